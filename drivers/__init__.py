@@ -1,0 +1,1 @@
+"""tiltlab.drivers: driver protocols, simulators, Modbus, serial and emulators."""

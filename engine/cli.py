@@ -1,0 +1,90 @@
+"""The `tiltlab` command. Subcommands live in engine/cmd_*.py and are imported only when used, so
+that `tiltlab check` starts fast (numpy, matplotlib and pymodbus load only where a command needs them).
+
+Exit codes: 0 ok, 1 the file or run is bad (diagnostics printed), 2 usage error. No user error ever
+ends in a Python traceback: DiagnosticError is printed in compiler style by `report_errors`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import click
+
+from . import __version__
+
+# command name -> (module, attribute, one-line help)
+COMMANDS = {
+    "check": ("tiltlab.engine.cmd_check", "command", "Validate a procedure without hardware (dry run)."),
+    "run": ("tiltlab.engine.cmd_run", "run_command", "Run a procedure on its station."),
+    "resume": ("tiltlab.engine.cmd_run", "resume_command", "Continue an interrupted run from its last completed step."),
+    "test": ("tiltlab.engine.cmd_run", "test_command", "Run a procedure's expect/assert clauses in simulation."),
+    "report": ("tiltlab.engine.cmd_report", "command", "Regenerate the reports of a run folder."),
+    "region": ("tiltlab.engine.cmd_region", "command", "Effective-angle range of a move on a station."),
+    "emulate": ("tiltlab.engine.cmd_emulate", "command", "Serve an emulated turntable or IMU on loopback."),
+    "schema": ("tiltlab.engine.cmd_schema", "command", "Print the JSON Schema of procedure files."),
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx):
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        module, attr, _ = COMMANDS[name]
+        try:
+            return getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as e:  # a command that is not built yet
+            @click.command(name=name, help=COMMANDS[name][2])
+            def missing():
+                raise click.ClickException(f"'{name}' is not available in this build ({e})")
+            return missing
+
+    def format_commands(self, ctx, formatter):
+        rows = [(name, help_) for name, (_, _, help_) in COMMANDS.items()]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+def print_diagnostics(diagnostics, stream=None) -> None:
+    """Compiler-style diagnostics with the source line and a caret."""
+    stream = stream or sys.stderr
+    cache: dict[str, list[str] | None] = {}
+    for d in diagnostics:
+        if d.file not in cache:
+            try:
+                with open(d.file, encoding="utf-8", errors="replace") as f:
+                    cache[d.file] = f.read().splitlines()
+            except OSError:
+                cache[d.file] = None
+        print(d.render(cache[d.file]), file=stream)
+
+
+def report_errors(func):
+    """Decorator for command bodies: DiagnosticError -> printed diagnostics and exit code 1."""
+    import functools
+
+    from .diagnostics import DiagnosticError
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except DiagnosticError as e:
+            print_diagnostics(e.diagnostics)
+            sys.exit(1)
+
+    return wrapper
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="tiltlab")
+def main() -> None:
+    """tiltlab: procedures for inertial-sensor test stations (IMU on a three-axis turntable)."""
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,182 @@
+"""Safe YAML loading that remembers where every key and value came from.
+
+Procedure and station files are YAML; errors must point at file, line and column, also inside a
+statement string. `load` composes the document with yaml.SafeLoader (no tags, no arbitrary objects)
+and builds plain dicts/lists subclasses that carry the position of each key and value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from .diagnostics import Diagnostic, DiagnosticError, Loc
+
+MAX_FILE_BYTES = 4 * 1024 * 1024  # a procedure is text written by a person; larger is a mistake
+
+
+@dataclass(frozen=True)
+class Span:
+    """Where a YAML node sits, and how to map an offset inside a string value to line:column."""
+
+    file: str
+    line: int  # 1-based
+    column: int  # 1-based, of the node's first character (a quote, for quoted scalars)
+    style: str | None = None  # None (plain), "'", '"', "|", ">"
+    end_line: int = 0
+    end_column: int = 0
+
+    @property
+    def loc(self) -> Loc:
+        return Loc(self.file, self.line, self.column)
+
+    def at_offset(self, offset: int, text: str | None = None) -> Loc:
+        """The place of character `offset` of the scalar's value.
+
+        Exact for single-line plain and quoted scalars (escapes aside) and for literal blocks; for
+        folded or multi-line flow scalars it falls back to counting lines in the value.
+        """
+        if self.style in ("|", ">") and text is not None:
+            before = text[:offset]
+            n = before.count("\n")
+            col_in_line = len(before) - (before.rfind("\n") + 1)
+            indent = self.column + 1 if self.column > 0 else 1
+            return Loc(self.file, self.line + 1 + n, indent + col_in_line)
+        lead = 1 if self.style in ("'", '"') else 0
+        if text is not None and "\n" in text[:offset]:
+            before = text[:offset]
+            n = before.count("\n")
+            return Loc(self.file, self.line + n, len(before) - before.rfind("\n"))
+        return Loc(self.file, self.line, self.column + lead + offset)
+
+
+class YMap(dict):
+    """A mapping that knows the span of each key and each value."""
+
+    span: Span
+    key_spans: dict
+    value_spans: dict
+
+    def key_loc(self, key) -> Loc:
+        return self.key_spans.get(key, self.span).loc
+
+    def value_span(self, key) -> Span:
+        return self.value_spans.get(key, self.span)
+
+    def value_loc(self, key) -> Loc:
+        return self.value_span(key).loc
+
+
+class YSeq(list):
+    """A sequence that knows the span of each item."""
+
+    span: Span
+    item_spans: list
+
+    def item_span(self, i: int) -> Span:
+        return self.item_spans[i] if 0 <= i < len(self.item_spans) else self.span
+
+    def item_loc(self, i: int) -> Loc:
+        return self.item_span(i).loc
+
+
+def _span(file: str, node: yaml.Node) -> Span:
+    style = getattr(node, "style", None)
+    return Span(file, node.start_mark.line + 1, node.start_mark.column + 1, style,
+                node.end_mark.line + 1, node.end_mark.column + 1)
+
+
+class _Builder:
+    def __init__(self, file: str):
+        self.file = file
+        self.constructor = yaml.SafeLoader("")  # only for safe scalar resolution (int, float, bool…)
+
+    def build(self, node: yaml.Node):
+        if isinstance(node, yaml.MappingNode):
+            out = YMap()
+            out.span = _span(self.file, node)
+            out.key_spans, out.value_spans = {}, {}
+            for knode, vnode in node.value:
+                if knode.tag == "tag:yaml.org,2002:merge":
+                    raise self._err(knode, "E001", "YAML merge keys ('<<') are not supported in tiltlab files")
+                key = self.build(knode)
+                if isinstance(key, (dict, list)):
+                    raise self._err(knode, "E001", "a mapping key must be a plain value")
+                if key in out:
+                    raise self._err(knode, "E003", f"duplicate key {key!r}",
+                                    hint=f"first given at line {out.key_spans[key].line}")
+                out[key] = self.build(vnode)
+                out.key_spans[key] = _span(self.file, knode)
+                out.value_spans[key] = _span(self.file, vnode)
+            return out
+        if isinstance(node, yaml.SequenceNode):
+            seq = YSeq(self.build(n) for n in node.value)
+            seq.span = _span(self.file, node)
+            seq.item_spans = [_span(self.file, n) for n in node.value]
+            return seq
+        if node.tag.startswith("tag:yaml.org,2002:"):
+            kind = node.tag.rsplit(":", 1)[1]
+            if kind in ("str", "int", "float", "bool", "null"):
+                return self.constructor.construct_object(node, deep=True)
+            if kind in ("timestamp", "binary", "set", "omap", "pairs"):
+                return node.value if isinstance(node.value, str) else str(node.value)
+        raise self._err(node, "E001", f"unsupported YAML tag {node.tag!r}")
+
+    def _err(self, node, code, message, hint=None):
+        return DiagnosticError(Diagnostic.at(_span(self.file, node).loc, "error", code, message, hint))
+
+
+def load_text(text: str, file: str = "<string>"):
+    """Parse YAML text into YMap/YSeq/scalars; a syntax error is a DiagnosticError at its place."""
+    if "\x00" in text:
+        line = text[: text.index("\x00")].count("\n") + 1
+        raise DiagnosticError(Diagnostic.at(Loc(file, line, 1), "error", "E002",
+                                            "file contains NUL bytes: this is not a text file"))
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)
+        msg = (e.problem or e.context or "invalid YAML").strip()
+        ctx = f" ({e.context})" if e.context and e.problem else ""
+        raise DiagnosticError(Diagnostic.at(Loc(file, line, col), "error", "E002", f"YAML syntax error: {msg}{ctx}")) from None
+    except yaml.YAMLError as e:
+        raise DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E002", f"YAML error: {e}")) from None
+    except RecursionError:
+        raise DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E002", "YAML nested too deeply")) from None
+    if node is None:
+        return None
+    try:
+        return _Builder(file).build(node)
+    except RecursionError:
+        raise DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E002", "YAML nested too deeply")) from None
+
+
+def read_source(path: str | Path) -> str:
+    """Read a file as UTF-8 text, or fail with a diagnostic (missing, too large, not text)."""
+    p = Path(path)
+    name = str(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E004", "file not found")) from None
+    except IsADirectoryError:
+        raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E004", "is a directory, not a file")) from None
+    except OSError as e:
+        raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E004", f"cannot read: {e.strerror}")) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E002",
+                                            f"file is {len(data)} bytes; tiltlab files are limited to {MAX_FILE_BYTES}"))
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data[: e.start].count(b"\n") + 1
+        col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
+        raise DiagnosticError(Diagnostic.at(Loc(name, line, col), "error", "E002",
+                                            "file is not UTF-8 text (binary data?)")) from None
+
+
+def load_file(path: str | Path):
+    return load_text(read_source(path), str(path))

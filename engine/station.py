@@ -1,0 +1,343 @@
+"""Station files: the turntable, the IMU on it, their drivers, limits and the safe state.
+
+A station YAML (procedures/stations/*.yaml, documented in docs/stations.md) is read into a frozen
+`Station`. This module checks what every station needs (the gimbal chain, the mounting, the output
+convention, travel and rate limits, units everywhere); the `settings` of each driver are kept as the
+positioned YAML mapping so that each driver reads and checks its own keys with file:line:col errors
+through `Settings`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import units as u
+from .diagnostics import Diagnostic, DiagnosticError, Loc
+from .model import AXES, AXIS_INDEX, FRAMES, Geometry, output_vector
+from .srcyaml import Span, YMap, YSeq, load_file, load_text
+
+OUTPUTS = ("specific-force", "gravity-vector")
+
+
+class Settings:
+    """Typed, positioned access to one mapping of a station file.
+
+    Each getter raises a DiagnosticError at the key's (or value's) place. `done()` reports keys that
+    nobody asked for, so a misspelt setting is an error and not silently ignored.
+    """
+
+    def __init__(self, data: YMap | None, where: str, file: str, parent_loc: Loc | None = None):
+        self.data = data if isinstance(data, YMap) else YMap()
+        if not hasattr(self.data, "span"):
+            self.data.span = Span(file, parent_loc.line if parent_loc else 1, parent_loc.column if parent_loc else 1)
+            self.data.key_spans, self.data.value_spans = {}, {}
+        self.where = where
+        self.file = file
+        self.used: set = set()
+
+    @property
+    def loc(self) -> Loc:
+        return self.data.span.loc
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def loc_of(self, key: str) -> Loc:
+        return self.data.value_loc(key) if key in self.data else self.loc
+
+    def error(self, key: str | None, code: str, message: str, hint: str | None = None) -> DiagnosticError:
+        loc = self.loc_of(key) if key is not None else self.loc
+        return DiagnosticError(Diagnostic.at(loc, "error", code, message, hint))
+
+    def raw(self, key: str, default=None):
+        self.used.add(key)
+        return self.data.get(key, default)
+
+    def _missing(self, key: str, what: str):
+        return DiagnosticError(Diagnostic.at(self.loc, "error", "E202", f"{self.where}: missing '{key}' ({what})"))
+
+    def quantity(self, key: str, dim: u.Dim, default: str | float | None = None, *, required: bool = False) -> float | None:
+        """The canonical (SI) value of a quantity setting."""
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise self._missing(key, u.dim_name(dim) + ", e.g. " + u.EXAMPLE_UNIT.get(dim, ""))
+            if default is None:
+                return None
+            return u.parse_quantity(default, dim).value
+        value = self.data[key]
+        try:
+            return u.parse_quantity(value, dim, what=f"{self.where}.{key}").value
+        except u.UnitError as e:
+            span = self.data.value_span(key)
+            loc = span.at_offset(e.offset, value if isinstance(value, str) else None)
+            raise DiagnosticError(Diagnostic.at(loc, "error", "E203", str(e), e.hint)) from None
+
+    def number(self, key: str, default: float | None = None, *, required: bool = False, integer: bool = False):
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise self._missing(key, "a number")
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (integer and not isinstance(value, int)):
+            raise self.error(key, "E204", f"{self.where}.{key}: expected {'an integer' if integer else 'a number'}, got {value!r}")
+        return value
+
+    def string(self, key: str, default: str | None = None, *, required: bool = False, choices=None) -> str | None:
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise self._missing(key, "text" if not choices else "one of " + ", ".join(choices))
+            return default
+        value = self.data[key]
+        if not isinstance(value, (str, int)) or isinstance(value, bool):
+            raise self.error(key, "E204", f"{self.where}.{key}: expected text, got {value!r}")
+        value = str(value)
+        if choices is not None and value not in choices:
+            raise self.error(key, "E205", f"{self.where}.{key}: {value!r} is not one of {', '.join(map(str, choices))}",
+                             u.suggest(value, choices))
+        return value
+
+    def boolean(self, key: str, default: bool | None = None) -> bool | None:
+        self.used.add(key)
+        if key not in self.data:
+            return default
+        value = self.data[key]
+        if not isinstance(value, bool):
+            raise self.error(key, "E204", f"{self.where}.{key}: expected true or false, got {value!r}")
+        return value
+
+    def section(self, key: str) -> "Settings":
+        self.used.add(key)
+        value = self.data.get(key)
+        if value is not None and not isinstance(value, YMap):
+            raise self.error(key, "E204", f"{self.where}.{key}: expected a mapping")
+        return Settings(value, f"{self.where}.{key}", self.file, self.loc_of(key))
+
+    def done(self, allowed_extra: tuple[str, ...] = ()) -> None:
+        for key in self.data:
+            if key not in self.used and key not in allowed_extra:
+                known = sorted(self.used | set(allowed_extra))
+                raise DiagnosticError(Diagnostic.at(self.data.key_loc(key), "error", "E201",
+                                                    f"{self.where}: unknown key {key!r}", u.suggest(str(key), known)))
+
+
+@dataclass(frozen=True)
+class Gimbal:
+    name: str  # outer | middle | inner
+    axis: str  # body axis it turns about: x | y | z
+    sign: int  # +1 | -1
+    travel: tuple[float, float] | None  # rad; None = continuous
+    max_rate: float  # rad/s
+    max_accel: float  # rad/s^2
+    resolution: float  # rad: the smallest step the table can command and resolve
+    accuracy: float  # rad
+
+
+@dataclass(frozen=True)
+class Station:
+    name: str
+    file: str
+    title: str
+    gimbals: tuple[Gimbal, Gimbal, Gimbal]
+    mounting: np.ndarray = field(repr=False)
+    output: str  # specific-force | gravity-vector
+    local_g: float  # in units of standard gravity
+    imu_rate: float  # Hz
+    noise_density: float  # g/sqrt(Hz), one-sided white noise, for the checker's noise sufficiency
+    imu_resolution: float  # g, the triad's resolution (dead band of the simulator)
+    scan_period: float  # s
+    settle_time: float  # s, default settling after a move
+    table_driver: str
+    imu_driver: str
+    table: Settings = field(repr=False, compare=False)  # the table section, for the driver to read
+    imu: Settings = field(repr=False, compare=False)  # the imu section, for the driver to read
+    safe_state: tuple[str, ...] = ("stop", "hold")
+    watchdog_overruns: int = 10
+    source: str = field(default="", repr=False, compare=False)
+
+    @property
+    def geometry(self) -> Geometry:
+        return Geometry(
+            axes=tuple(AXIS_INDEX[g.axis] for g in self.gimbals),
+            signs=tuple(g.sign for g in self.gimbals),
+            mounting=self.mounting,
+            f_n=output_vector(self.output, self.local_g),
+        )
+
+    def gimbal(self, name: str) -> Gimbal:
+        return self.gimbals[FRAMES.index(name)]
+
+    @property
+    def simulated(self) -> bool:
+        return self.table_driver == "sim" and self.imu_driver == "sim"
+
+
+TABLE_DRIVERS = ("sim", "modbus", "scpi")
+IMU_DRIVERS = ("sim", "serial")
+
+
+def load_station(path: str | Path) -> Station:
+    from .srcyaml import read_source
+
+    text = read_source(path)
+    return parse_station(text, str(path))
+
+
+def parse_station(text: str, file: str = "<station>") -> Station:
+    doc = load_text(text, file)
+    if doc is None:
+        raise DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E200", "station file is empty"))
+    if not isinstance(doc, YMap):
+        raise DiagnosticError(Diagnostic.at(getattr(doc, "span", Span(file, 1, 1)).loc, "error", "E200",
+                                            "a station file is a YAML mapping (tiltlab: 1, station: NAME, table: …, imu: …)"))
+    top = Settings(doc, "station", file)
+    version = top.number("tiltlab", required=True, integer=True)
+    if version != 1:
+        raise top.error("tiltlab", "E200", f"unsupported station format version {version}; this tiltlab reads version 1")
+    name = top.string("station", required=True)
+    title = top.string("title", name)
+    scan_period = top.quantity("scan_period", u.TIME, "10 ms")
+    if not 1e-4 <= scan_period <= 1.0:
+        raise top.error("scan_period", "E206", "scan_period must be between 0.1 ms and 1 s")
+    watchdog = top.number("watchdog_overruns", 10, integer=True)
+    safe_state = _safe_state(top)
+
+    table = top.section("table")
+    if not table.has("frames"):
+        raise table.error(None, "E202", "station.table: missing 'frames' (outer, middle, inner)")
+    table_driver = table.string("driver", "sim", choices=TABLE_DRIVERS)
+    gimbals = _gimbals(table.section("frames"))
+    settle_time = table.quantity("settle", u.TIME, "2 s")
+
+    imu = top.section("imu")
+    imu_driver = imu.string("driver", "sim", choices=IMU_DRIVERS)
+    mounting = _mounting(imu, "mounting")
+    output = imu.string("output", "specific-force", choices=OUTPUTS)
+    local_g = imu.quantity("local_g", u.ACCELERATION, "9.80665 m/s^2") / u.STANDARD_GRAVITY
+    if not 0.5 < local_g < 1.5:
+        raise imu.error("local_g", "E206", f"local_g of {local_g:.4f} g is not a value of gravity on Earth")
+    rate = imu.quantity("rate", u.FREQUENCY, "200 Hz")
+    if not 0.1 <= rate <= 100_000:
+        raise imu.error("rate", "E206", "imu.rate must be between 0.1 Hz and 100 kHz")
+    noise = imu.section("noise")
+    density = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)") / u.STANDARD_GRAVITY
+    resolution = imu.quantity("resolution", u.ACCELERATION, "0 g") / u.STANDARD_GRAVITY
+    top.done(allowed_extra=())
+    return Station(
+        name=name, file=file, title=title, gimbals=gimbals, mounting=mounting, output=output,
+        local_g=local_g, imu_rate=rate, noise_density=density, imu_resolution=resolution,
+        scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
+        table=table, imu=imu, safe_state=safe_state, watchdog_overruns=watchdog, source=text,
+    )
+
+
+SAFE_ACTIONS = ("stop", "hold", "disable", "home", "stop imu")
+
+
+def _safe_state(top: Settings) -> tuple[str, ...]:
+    raw = top.raw("safe_state", None)
+    if raw is None:
+        return ("stop", "hold")
+    if not isinstance(raw, YSeq) or not all(isinstance(x, str) for x in raw):
+        raise top.error("safe_state", "E204", "safe_state: expected a list of actions such as [stop, hold]")
+    for i, action in enumerate(raw):
+        if action not in SAFE_ACTIONS:
+            raise DiagnosticError(Diagnostic.at(raw.item_loc(i), "error", "E205",
+                                                f"safe_state: unknown action {action!r} (one of {', '.join(SAFE_ACTIONS)})",
+                                                u.suggest(action, SAFE_ACTIONS)))
+    return tuple(raw)
+
+
+def _gimbals(frames: Settings) -> tuple[Gimbal, Gimbal, Gimbal]:
+    for key in frames.data:
+        if key not in FRAMES:
+            raise DiagnosticError(Diagnostic.at(frames.data.key_loc(key), "error", "E207",
+                                                f"unknown frame {key!r}; frames are outer, middle, inner",
+                                                u.suggest(str(key), FRAMES)))
+    out = []
+    for name in FRAMES:
+        if name not in frames.data:
+            raise frames.error(None, "E202", f"station.table.frames: missing frame '{name}'")
+        s = frames.section(name)
+        axis_spec = s.string("axis", required=True)
+        sign = -1 if axis_spec.startswith("-") else 1
+        axis = axis_spec.lstrip("+-")
+        if axis not in AXES:
+            raise s.error("axis", "E208", f"unknown axis {axis_spec!r} for frame {name}; use x, y or z (optionally signed, e.g. -y)",
+                          u.suggest(axis, AXES))
+        travel = _travel(s)
+        out.append(Gimbal(
+            name=name, axis=axis, sign=sign, travel=travel,
+            max_rate=s.quantity("max_rate", u.ANGULAR_RATE, "20 deg/s"),
+            max_accel=s.quantity("max_accel", u.ANGULAR_ACCELERATION, "20 deg/s^2"),
+            resolution=s.quantity("resolution", u.ANGLE, "0.1 arcsec"),
+            accuracy=s.quantity("accuracy", u.ANGLE, "1 arcsec"),
+        ))
+        for q in ("max_rate", "max_accel", "resolution"):
+            if getattr(out[-1], q) <= 0:
+                raise s.error(q, "E206", f"{s.where}.{q} must be positive")
+        s.done()
+    return tuple(out)  # type: ignore[return-value]
+
+
+def _travel(s: Settings) -> tuple[float, float] | None:
+    raw = s.raw("travel", "continuous")
+    if raw == "continuous":
+        return None
+    if not isinstance(raw, YSeq) or len(raw) != 2:
+        raise s.error("travel", "E204", f"{s.where}.travel: expected 'continuous' or [min, max] with units, e.g. [-90 deg, 90 deg]")
+    lo_hi = []
+    for i, item in enumerate(raw):
+        try:
+            lo_hi.append(u.parse_quantity(item, u.ANGLE, what=f"{s.where}.travel").value)
+        except u.UnitError as e:
+            raise DiagnosticError(Diagnostic.at(raw.item_loc(i), "error", "E203", str(e), e.hint)) from None
+    if lo_hi[0] >= lo_hi[1]:
+        raise s.error("travel", "E206", f"{s.where}.travel: minimum must be below maximum")
+    return (lo_hi[0], lo_hi[1])
+
+
+def _mounting(imu: Settings, key: str) -> np.ndarray:
+    """IMU axes in inner-frame axes: `{x: +x, y: -z, z: +y}` or a 3x3 matrix (rows = IMU axes)."""
+    raw = imu.raw(key, None)
+    loc = imu.loc_of(key)
+    if raw is None:
+        return np.eye(3)
+    if isinstance(raw, YMap):
+        m = np.zeros((3, 3))
+        for k in raw:
+            if k not in AXES:
+                raise DiagnosticError(Diagnostic.at(raw.key_loc(k), "error", "E208",
+                                                    f"mounting: unknown IMU axis {k!r}; use x, y, z", u.suggest(str(k), AXES)))
+        for i, axis in enumerate(AXES):
+            if axis not in raw:
+                raise DiagnosticError(Diagnostic.at(loc, "error", "E202", f"mounting: missing IMU axis '{axis}'"))
+            spec = str(raw[axis]).strip()
+            sign = -1.0 if spec.startswith("-") else 1.0
+            name = spec.lstrip("+-")
+            if name not in AXES:
+                raise DiagnosticError(Diagnostic.at(raw.value_loc(axis), "error", "E208",
+                                                    f"mounting: {spec!r} is not an inner-frame axis (+x, -y, …)",
+                                                    u.suggest(name, AXES)))
+            m[i, AXIS_INDEX[name]] = sign
+    elif isinstance(raw, YSeq):
+        try:
+            m = np.array([[float(v) for v in row] for row in raw], dtype=float)
+        except (TypeError, ValueError):
+            raise DiagnosticError(Diagnostic.at(loc, "error", "E204", "mounting: a matrix is three rows of three numbers")) from None
+        if m.shape != (3, 3):
+            raise DiagnosticError(Diagnostic.at(loc, "error", "E204", "mounting: a matrix is three rows of three numbers"))
+    else:
+        raise DiagnosticError(Diagnostic.at(loc, "error", "E204", "mounting: expected an axis map {x: +x, y: +y, z: +z} or a 3x3 matrix"))
+    if not (np.allclose(m @ m.T, np.eye(3), atol=1e-6) and math.isclose(np.linalg.det(m), 1.0, abs_tol=1e-6)):
+        det = np.linalg.det(m)
+        why = "it mirrors the axes (det = -1)" if math.isclose(det, -1.0, abs_tol=1e-6) else "it is not orthonormal"
+        raise DiagnosticError(Diagnostic.at(loc, "error", "E209", f"mounting is not a rotation: {why}",
+                                            "a right-handed IMU needs det(M) = +1; flip the sign of one axis"))
+    return m

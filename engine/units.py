@@ -1,0 +1,263 @@
+"""Physical quantities with units and dimensions.
+
+Every quantity in a procedure or station file carries a unit. Values are held in one canonical unit
+per dimension (SI: m, s, rad, degC) so that arithmetic never mixes scales; `g` is standard gravity
+(9.80665 m/s^2), never gram. Dimensions are exponent vectors over (length, time, angle, temperature),
+with fractional exponents so that noise densities such as ug/sqrt(Hz) are first-class.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from fractions import Fraction
+
+STANDARD_GRAVITY = 9.80665  # m/s^2, exact by definition (CGPM 1901)
+
+Dim = tuple[Fraction, Fraction, Fraction, Fraction]  # length, time, angle, temperature
+
+
+def _dim(length=0, time=0, angle=0, temperature=0) -> Dim:
+    return (Fraction(length), Fraction(time), Fraction(angle), Fraction(temperature))
+
+
+DIMENSIONLESS = _dim()
+ANGLE = _dim(angle=1)
+TIME = _dim(time=1)
+FREQUENCY = _dim(time=-1)
+ACCELERATION = _dim(length=1, time=-2)
+ANGULAR_RATE = _dim(time=-1, angle=1)
+ANGULAR_ACCELERATION = _dim(time=-2, angle=1)
+ACCEL_DENSITY = _dim(length=1, time=Fraction(-3, 2))  # (m/s^2)/sqrt(Hz)
+TEMPERATURE = _dim(temperature=1)
+LENGTH = _dim(length=1)
+ACCEL_PER_TEMPERATURE = _dim(length=1, time=-2, temperature=-1)
+
+DIM_NAMES: dict[Dim, str] = {
+    DIMENSIONLESS: "dimensionless",
+    ANGLE: "angle",
+    TIME: "time",
+    FREQUENCY: "frequency",
+    ACCELERATION: "acceleration",
+    ANGULAR_RATE: "angular rate",
+    ANGULAR_ACCELERATION: "angular acceleration",
+    ACCEL_DENSITY: "noise density",
+    TEMPERATURE: "temperature",
+    LENGTH: "length",
+    ACCEL_PER_TEMPERATURE: "acceleration per temperature",
+}
+
+# name -> (factor to the canonical unit, dimension). Temperatures are degC only: offsets between
+# temperature scales would make products meaningless, and a lab thermometer reads degC anyway.
+UNITS: dict[str, tuple[float, Dim]] = {
+    "rad": (1.0, ANGLE),
+    "mrad": (1e-3, ANGLE),
+    "urad": (1e-6, ANGLE),
+    "deg": (math.pi / 180.0, ANGLE),
+    "arcmin": (math.pi / 180.0 / 60.0, ANGLE),
+    "arcsec": (math.pi / 180.0 / 3600.0, ANGLE),
+    "g": (STANDARD_GRAVITY, ACCELERATION),
+    "mg": (STANDARD_GRAVITY * 1e-3, ACCELERATION),
+    "ug": (STANDARD_GRAVITY * 1e-6, ACCELERATION),
+    "ng": (STANDARD_GRAVITY * 1e-9, ACCELERATION),
+    "m": (1.0, LENGTH),
+    "s": (1.0, TIME),
+    "ms": (1e-3, TIME),
+    "us": (1e-6, TIME),
+    "min": (60.0, TIME),
+    "h": (3600.0, TIME),
+    "Hz": (1.0, FREQUENCY),
+    "kHz": (1e3, FREQUENCY),
+    "degC": (1.0, TEMPERATURE),
+    "ppm": (1e-6, DIMENSIONLESS),
+    "percent": (1e-2, DIMENSIONLESS),
+    "%": (1e-2, DIMENSIONLESS),
+}
+
+# Spellings engineers type that mean one of the units above.
+ALIASES = {
+    "µg": "ug", "μg": "ug", "µrad": "urad", "μrad": "urad", "°": "deg", "degree": "deg",
+    "degrees": "deg", "sec": "s", "second": "s", "seconds": "s", "″": "arcsec", "′": "arcmin",
+    "°C": "degC", "rtHz": "sqrt(Hz)", "√Hz": "sqrt(Hz)",
+}
+
+
+class UnitError(ValueError):
+    """A unit that cannot be read, with the offset in the unit text where reading stopped."""
+
+    def __init__(self, message: str, offset: int = 0, hint: str | None = None):
+        super().__init__(message)
+        self.offset = offset
+        self.hint = hint
+
+
+def dim_name(dim: Dim) -> str:
+    if dim in DIM_NAMES:
+        return DIM_NAMES[dim]
+    parts = []
+    for base, exp in zip(("m", "s", "rad", "degC"), dim):
+        if exp:
+            parts.append(base if exp == 1 else f"{base}^{exp}")
+    return "·".join(parts) or "dimensionless"
+
+
+def dim_mul(a: Dim, b: Dim) -> Dim:
+    return tuple(x + y for x, y in zip(a, b))  # type: ignore[return-value]
+
+
+def dim_div(a: Dim, b: Dim) -> Dim:
+    return tuple(x - y for x, y in zip(a, b))  # type: ignore[return-value]
+
+
+def dim_pow(a: Dim, p: Fraction) -> Dim:
+    return tuple(x * p for x in a)  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """A value in the canonical unit of its dimension, with the unit text it was written in."""
+
+    value: float
+    dim: Dim = DIMENSIONLESS
+    unit: str = ""
+
+    def to(self, unit: str) -> float:
+        factor, dim = parse_unit(unit)
+        if dim != self.dim:
+            raise UnitError(f"cannot express {dim_name(self.dim)} in {unit} ({dim_name(dim)})")
+        return self.value / factor
+
+    @property
+    def dimension(self) -> str:
+        return dim_name(self.dim)
+
+    def __str__(self) -> str:
+        if self.unit:
+            return f"{self.to(self.unit):g} {self.unit}"
+        return f"{self.value:g}"
+
+
+_TOKEN = re.compile(r"\s*(sqrt\(|[()*/^]|[-+]?\d+(?:/\d+)?|[A-Za-z%µμ°″′√][A-Za-z%µμ°″′√]*)")
+
+
+def parse_unit(text: str) -> tuple[float, Dim]:
+    """Factor to canonical and dimension of a unit expression such as `deg/s^2` or `ug/sqrt(Hz)`."""
+    src = text.strip()
+    for alias, real in sorted(ALIASES.items(), key=lambda kv: -len(kv[0])):
+        if alias in src and not (alias in UNITS):
+            src = re.sub(rf"(?<![A-Za-z]){re.escape(alias)}(?![A-Za-z])", real, src)
+    if not src:
+        raise UnitError("missing unit", 0)
+    tokens = []
+    pos = 0
+    while pos < len(src):
+        m = _TOKEN.match(src, pos)
+        if not m:
+            raise UnitError(f"unexpected {src[pos]!r} in unit {text!r}", pos)
+        tokens.append((m.group(1), m.start(1)))
+        pos = m.end()
+    factor, dim, i = _parse_product(tokens, 0, src)
+    if i != len(tokens):
+        raise UnitError(f"unexpected {tokens[i][0]!r} in unit {text!r}", tokens[i][1])
+    return factor, dim
+
+
+def _parse_product(tokens, i, src):
+    factor, dim, i = _parse_power(tokens, i, src)
+    while i < len(tokens) and tokens[i][0] in "*/":
+        op = tokens[i][0]
+        f2, d2, i = _parse_power(tokens, i + 1, src)
+        if op == "*":
+            factor, dim = factor * f2, dim_mul(dim, d2)
+        else:
+            factor, dim = factor / f2, dim_div(dim, d2)
+    return factor, dim, i
+
+
+def _parse_power(tokens, i, src):
+    if i >= len(tokens):
+        raise UnitError("unit ends too early", len(src))
+    tok, off = tokens[i]
+    if tok == "sqrt(":
+        factor, dim, i = _parse_product(tokens, i + 1, src)
+        if i >= len(tokens) or tokens[i][0] != ")":
+            raise UnitError("missing ')' in unit", len(src))
+        factor, dim = math.sqrt(factor), dim_pow(dim, Fraction(1, 2))
+        i += 1
+    elif tok == "(":
+        factor, dim, i = _parse_product(tokens, i + 1, src)
+        if i >= len(tokens) or tokens[i][0] != ")":
+            raise UnitError("missing ')' in unit", len(src))
+        i += 1
+    elif tok in UNITS:
+        factor, dim = UNITS[tok]
+        i += 1
+    elif tok == "1":
+        factor, dim = 1.0, DIMENSIONLESS
+        i += 1
+    else:
+        raise UnitError(f"unknown unit {tok!r}", off, hint=suggest(tok, UNITS))
+    if i < len(tokens) and tokens[i][0] == "^":
+        if i + 1 >= len(tokens):
+            raise UnitError("missing exponent after '^'", len(src))
+        try:
+            p = Fraction(tokens[i + 1][0])
+        except ValueError:
+            raise UnitError(f"bad exponent {tokens[i + 1][0]!r}", tokens[i + 1][1]) from None
+        factor, dim = factor ** float(p), dim_pow(dim, p)
+        i += 2
+    return factor, dim, i
+
+
+_QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
+
+
+def parse_quantity(text: str | float | int, expect: Dim | None = None, *, what: str = "value") -> Quantity:
+    """Read `2 arcsec`, `1 ug`, `9.80665 m/s^2`. A bare number is dimensionless.
+
+    With `expect`, a quantity of another dimension, or a bare number where a dimension is expected,
+    is an error that names both dimensions.
+    """
+    if isinstance(text, bool):
+        raise UnitError(f"{what}: expected a quantity, got {text!r}")
+    if isinstance(text, (int, float)):
+        q = Quantity(float(text))
+    else:
+        m = _QUANTITY.match(str(text))
+        if not m:
+            raise UnitError(f"{what}: {text!r} is not a number with a unit", 0)
+        number, unit = m.group(1), m.group(2)
+        if unit:
+            try:
+                factor, dim = parse_unit(unit)
+            except UnitError as e:
+                raise UnitError(f"{what}: {e}", m.start(2) + e.offset, e.hint) from None
+            q = Quantity(float(number) * factor, dim, unit)
+        else:
+            q = Quantity(float(number))
+    if expect is not None and q.dim != expect:
+        if q.dim == DIMENSIONLESS and not q.unit:
+            raise UnitError(f"{what}: missing unit, expected {dim_name(expect)} (e.g. {EXAMPLE_UNIT.get(expect, '')})")
+        raise UnitError(f"{what}: expected {dim_name(expect)}, got {dim_name(q.dim)} ({text})")
+    return q
+
+
+EXAMPLE_UNIT = {
+    ANGLE: "2 arcsec", TIME: "60 s", FREQUENCY: "200 Hz", ACCELERATION: "1 ug",
+    ANGULAR_RATE: "10 deg/s", ANGULAR_ACCELERATION: "20 deg/s^2", ACCEL_DENSITY: "5 ug/sqrt(Hz)",
+    TEMPERATURE: "25 degC", LENGTH: "1 m", ACCEL_PER_TEMPERATURE: "1 ug/degC",
+}
+
+
+def suggest(word: str, candidates) -> str | None:
+    """'did you mean' for a misspelt name: the closest candidate, if it is close."""
+    import difflib
+
+    found = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
+    return f"did you mean {found[0]!r}?" if found else None
+
+
+def in_g(q: Quantity) -> float:
+    """An acceleration in units of standard gravity, the unit the model and reports work in."""
+    return q.value / STANDARD_GRAVITY

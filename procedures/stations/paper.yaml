@@ -1,0 +1,25 @@
+# The simulated station of the paper (Zhang et al., IEEE Access 2020, DOI 10.1109/ACCESS.2020.2979757).
+# The chain follows the paper's eq. (1), C = R_y(beta) R_x(alpha) R_z(gamma): outer about z (gamma),
+# middle about x (alpha), inner about y (beta). The paper's text names middle and inner the other way
+# round; docs/paper-notes.md explains why the tables and eq. (17)/(18) only follow from eq. (1).
+tiltlab: 1
+station: paper
+title: Tri-axial turntable with a tri-axial quartz-flexure accelerometer triad (simulated, paper set-up)
+scan_period: 10 ms
+safe_state: [stop, hold]
+table:
+  driver: sim
+  settle: 2 s
+  frames:
+    outer:  {axis: z, travel: continuous, max_rate: 20 deg/s, max_accel: 20 deg/s^2, resolution: 0.1 arcsec, accuracy: 1 arcsec}
+    middle: {axis: x, travel: continuous, max_rate: 20 deg/s, max_accel: 20 deg/s^2, resolution: 0.1 arcsec, accuracy: 1 arcsec}
+    inner:  {axis: y, travel: continuous, max_rate: 20 deg/s, max_accel: 20 deg/s^2, resolution: 0.1 arcsec, accuracy: 1 arcsec}
+imu:
+  driver: sim
+  mounting: {x: +x, y: +y, z: +z}
+  output: gravity-vector        # the paper's eq. (2): the gravity vector (0, 0, -g) seen in the body frame
+  local_g: 9.80665 m/s^2
+  rate: 200 Hz
+  resolution: 10 ug             # "the resolution of the tri-axial accelerometers are about 10 ug" (IV)
+  noise:
+    density: 2 ug/sqrt(Hz)

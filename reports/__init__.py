@@ -1,0 +1,1 @@
+"""tiltlab.reports: analysis of run folders and the report writers."""
