@@ -93,11 +93,84 @@ def reading(geom: Geometry, pose) -> np.ndarray:
 def increment(geom: Geometry, pose, move) -> np.ndarray:
     """Exact increment of a move (eq. (7)–(9) generalised): f_b(θ+Δθ) − f_b(θ), in g.
 
-    Computed as a difference of readings; for 2-arcsec moves the increment is ~1e-6 of the readings,
-    so float64 keeps ~10 significant digits of it, far more than the paper's five.
+    Not computed as a difference of readings: for a 2-arcsec move the increment is ~1e-6 of the
+    readings, so the subtraction would leave only ~10 significant digits, and the effective-angle
+    solver, whose slope is ~g·Δθ per radian, would then place endpoints no better than ~1e-11 rad.
+    Instead the product rule for differences, A'B'C' − ABC = ΔA·B'C' + A·ΔB·C' + A·B·ΔC, with
+    cos(a+d) − cos a = −2 sin(a+d/2) sin(d/2) and sin(a+d) − sin a = 2 cos(a+d/2) sin(d/2), keeps the
+    increment to full relative precision. Rotations are applied to vectors in closed form (no 3x3
+    products), which is also what makes 10^6 poses fast; `reading_difference` is the generic check.
+    """
+    pose = np.asarray(pose, dtype=float)
+    move = np.asarray(move, dtype=float)
+    shape = np.broadcast_shapes(pose.shape, move.shape)
+    rot, diff = [], []
+    for k in range(3):
+        sign = geom.signs[k]
+        a = sign * pose[..., k]
+        c, s = np.cos(a), np.sin(a)
+        dk = move[..., k]
+        if not np.any(dk):
+            rot.append((c, s, c, s))
+            diff.append(None)
+            continue
+        d = sign * dk
+        half = a + 0.5 * d
+        sd = np.sin(0.5 * d)
+        dc, ds = -2.0 * np.sin(half) * sd, 2.0 * np.cos(half) * sd
+        rot.append((c, s, c + dc, s + ds))
+        diff.append((dc, ds))
+    fn = tuple(float(v) for v in geom.f_n)
+    (_, _, co1, so1), (cm, sm, cm1, sm1), (ci, si, ci1, si1) = rot
+    ax_o, ax_m, ax_i = geom.axes
+    zero = (0.0, 0.0, 0.0)
+    u1 = _rotate(ax_o, co1, so1, fn)  # R_o' f_n
+    terms = []
+    if diff[2] is not None:  # ΔR_i R_m' R_o' f_n
+        terms.append(_rotate(ax_i, *diff[2], _rotate(ax_m, cm1, sm1, u1), diagonal=0.0))
+    if diff[1] is not None:  # R_i ΔR_m R_o' f_n
+        terms.append(_rotate(ax_i, ci, si, _rotate(ax_m, *diff[1], u1, diagonal=0.0)))
+    if diff[0] is not None:  # R_i R_m ΔR_o f_n
+        terms.append(_rotate(ax_i, ci, si, _rotate(ax_m, cm, sm, _rotate(ax_o, *diff[0], fn, diagonal=0.0))))
+    total = zero
+    for t in terms:
+        total = (total[0] + t[0], total[1] + t[1], total[2] + t[2])
+    return _mount(geom.mounting, total, shape)
+
+
+def reading_difference(geom: Geometry, pose, move) -> np.ndarray:
+    """The increment as the plain difference of two readings through the generic matrix chain.
+
+    Kept as the reference `increment` is tested against (and for any reader who wants eq. (7)–(9)
+    literally); it loses ~6 significant digits to cancellation for arcsec moves.
     """
     pose = np.asarray(pose, dtype=float)
     return reading(geom, pose + np.asarray(move, dtype=float)) - reading(geom, pose)
+
+
+def _rotate(axis: int, c, s, v, diagonal: float = 1.0):
+    """Passive elementary rotation (cos c, sin s) of the vector v = (x, y, z) about `axis`.
+
+    With `diagonal=0` and (c, s) replaced by their differences this applies R(a+d) − R(a) instead.
+    Components stay separate arrays so that nothing is stacked until the end.
+    """
+    x, y, z = v
+    if axis == 0:
+        return (x * diagonal, c * y + s * z, c * z - s * y)
+    if axis == 1:
+        return (c * x - s * z, y * diagonal, s * x + c * z)
+    return (c * x + s * y, c * y - s * x, z * diagonal)
+
+
+def _mount(m: np.ndarray, v, shape) -> np.ndarray:
+    out = np.empty(shape, dtype=float)
+    for i in range(3):
+        acc = 0.0
+        for j in range(3):
+            if m[i, j] != 0.0:  # axis-map mountings are mostly zeros
+                acc = acc + m[i, j] * v[j]
+        out[..., i] = acc
+    return out
 
 
 def jacobian(geom: Geometry, pose) -> np.ndarray:
@@ -136,3 +209,186 @@ def pose_vector(angles: dict[str, float] | None = None, **kw: float) -> np.ndarr
     """(outer, middle, inner) from a dict or keywords; missing frames are 0."""
     src = dict(angles or {}, **kw)
     return np.array([float(src.get(f, 0.0)) for f in FRAMES])
+
+
+# --- The paper's two namings of the frames -------------------------------------------------------
+
+# Which gimbal carries which of the paper's angles. Eq. (1) is R_y(β)·R_x(α)·R_z(γ): as a chain that is
+# outer about z (γ), middle about x (α), inner about y (β); PAPER_GEOMETRY and procedures/stations/
+# paper.yaml follow it because Tables 1 and 2 and eq. (17)/(18) only follow from it. The paper's text
+# ("rotate the outer frame, inner frame and middle frame ... by γ, α and β") names inner = α about x
+# and middle = β about y; under that naming its 8-step process leaves eq. (17) (docs/paper-notes.md).
+PAPER_SYMBOLS = {"gamma": "outer", "alpha": "middle", "beta": "inner"}
+PAPER_TEXT_SYMBOLS = {"gamma": "outer", "alpha": "inner", "beta": "middle"}
+
+
+def paper_text_geometry(output: str = "gravity-vector", local_g: float = 1.0) -> Geometry:
+    """The chain as the paper's text names it: outer about z (γ), middle about y (β), inner about x (α)."""
+    return Geometry.from_names({"outer": "z", "middle": "y", "inner": "x"}, output, local_g)
+
+
+def is_paper_chain(geom: Geometry) -> bool:
+    """True when `geom` is eq. (1)'s chain (outer z, middle x, inner y, all positive, IMU unrotated).
+
+    The output convention does not matter: it flips the sign of every increment, not its size, so the
+    paper's ranges (17) and (18) hold for either.
+    """
+    return (tuple(geom.axes) == PAPER_GEOMETRY.axes and tuple(geom.signs) == (1, 1, 1)
+            and np.allclose(geom.mounting, np.eye(3)) and np.allclose(geom.f_n[:2], 0.0))
+
+
+# --- The inverse: where does a move give a target increment? --------------------------------------
+
+GRID = 2048  # samples of a full turn before refinement; increments are smooth (first harmonic per frame)
+ROOT_TOL = 1e-12  # rad, bracket width at which refinement stops
+
+
+def frame_index(frame: str | int) -> int:
+    if isinstance(frame, (int, np.integer)):
+        if not 0 <= int(frame) < 3:
+            raise ValueError(f"frame index {frame} is not 0, 1 or 2")
+        return int(frame)
+    if frame not in FRAME_INDEX:
+        raise ValueError(f"unknown frame {frame!r}; frames are outer, middle, inner")
+    return FRAME_INDEX[frame]
+
+
+def axis_index(axis: str | int) -> int:
+    if isinstance(axis, (int, np.integer)):
+        if not 0 <= int(axis) < 3:
+            raise ValueError(f"axis index {axis} is not 0, 1 or 2")
+        return int(axis)
+    if axis not in AXIS_INDEX:
+        raise ValueError(f"unknown axis {axis!r}; axes are x, y, z")
+    return AXIS_INDEX[axis]
+
+
+def as_pose(pose) -> np.ndarray:
+    """A single pose (outer, middle, inner) in rad from an array or a {frame: rad} dict."""
+    if isinstance(pose, dict):
+        unknown = set(pose) - set(FRAMES)
+        if unknown:
+            raise ValueError(f"unknown frame(s) {sorted(unknown)}; frames are outer, middle, inner")
+        return pose_vector(pose)
+    p = np.asarray(pose, dtype=float)
+    if p.shape != (3,):
+        raise ValueError(f"a pose is three angles (outer, middle, inner), got shape {p.shape}")
+    return p
+
+
+def as_move(move) -> np.ndarray:
+    return as_pose(move)
+
+
+def _sweep(geom: Geometry, pose: np.ndarray, move: np.ndarray, frame: int):
+    """Increments as a function of one frame's angle, others held: t (K,) -> (K, 3)."""
+    def f(t):
+        t = np.asarray(t, dtype=float)
+        poses = np.empty(t.shape + (3,))
+        poses[...] = pose
+        poses[..., frame] = t
+        return increment(geom, poses, move)
+    return f
+
+
+def periodic_roots(h, start: float, constant_tol: float, n: int = GRID, tol: float = ROOT_TOL) -> list[np.ndarray]:
+    """All zeros in [start, start + 2π) of each column of a smooth 2π-periodic h: t (K,) -> (K, m).
+
+    A grid of n samples brackets the sign changes; a local minimum of |h| between samples of one sign
+    (two zeros closer than the grid spacing, e.g. a target near the extreme of the increment) is
+    located by golden section and split at its extreme. Brackets are then bisected, all at once, to
+    `tol`: bisection cannot fail on a bracket, and at ~35 vectorised steps it is cheap. A column whose
+    spread over the turn is below `constant_tol` does not depend on the angle: it has no isolated zeros.
+    """
+    step = 2.0 * np.pi / n
+    t = start + step * np.arange(n)
+    H = h(t)
+    m = H.shape[1]
+    roots: list[list[float]] = [[] for _ in range(m)]
+    a_list, b_list, col_list = [], [], []
+    ext_j, ext_col = [], []
+    for c in range(m):
+        hc = H[:, c]
+        if np.ptp(hc) <= constant_tol:
+            continue
+        nxt = np.roll(hc, -1)
+        roots[c].extend(t[hc == 0.0])
+        j = np.nonzero((hc * nxt) < 0.0)[0]
+        a_list.append(t[j]); b_list.append(t[j] + step); col_list.append(np.full(j.size, c))
+        prv = np.roll(hc, 1)
+        same = (hc * nxt > 0.0) & (hc * prv > 0.0)
+        local_min = same & (np.abs(hc) <= np.abs(nxt)) & (np.abs(hc) <= np.abs(prv))
+        # A parabola through the three samples: only a dip that could reach zero is refined.
+        curv = np.abs(nxt - 2.0 * hc + prv)
+        cand = np.nonzero(local_min & (np.abs(hc) <= 2.0 * curv))[0]
+        ext_j.append(cand); ext_col.append(np.full(cand.size, c))
+    if ext_j and sum(x.size for x in ext_j):
+        j = np.concatenate(ext_j)
+        cols = np.concatenate(ext_col)
+        sgn = np.sign(H[j, cols])
+        lo, hi = t[j] - step, t[j] + step
+        g = (np.sqrt(5.0) - 1.0) / 2.0
+        k = np.arange(j.size)
+        for _ in range(60):  # golden section on sgn·h to ~1e-15 of the bracket
+            x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+            f1, f2 = sgn * h(x1)[k, cols], sgn * h(x2)[k, cols]
+            left = f1 < f2
+            hi = np.where(left, x2, hi)
+            lo = np.where(left, lo, x1)
+            if np.all(hi - lo < tol):
+                break
+        x = 0.5 * (lo + hi)
+        fx = sgn * h(x)[k, cols]
+        for i in range(j.size):
+            if fx[i] < 0.0:
+                a_list.append(np.array([t[j[i]] - step, x[i]])); b_list.append(np.array([x[i], t[j[i]] + step]))
+                col_list.append(np.array([cols[i], cols[i]]))
+            elif fx[i] == 0.0:
+                roots[cols[i]].append(x[i])
+    if a_list:
+        a, b, cols = np.concatenate(a_list), np.concatenate(b_list), np.concatenate(col_list).astype(int)
+        if a.size:
+            k = np.arange(a.size)
+            fa = h(a)[k, cols]
+            for _ in range(80):
+                mid = 0.5 * (a + b)
+                fm = h(mid)[k, cols]
+                left = np.sign(fm) == np.sign(fa)
+                a = np.where(left, mid, a)
+                fa = np.where(left, fm, fa)
+                b = np.where(left, b, mid)
+                if np.all(b - a < tol):
+                    break
+            for r, c in zip(0.5 * (a + b), cols):
+                roots[c].append(r)
+    out = []
+    for rs in roots:
+        r = np.sort((np.asarray(rs, dtype=float) - start) % (2.0 * np.pi) + start)
+        if r.size > 1:  # a zero on a grid sample can also close a bracket
+            keep = np.concatenate([[True], np.diff(r) > 10 * tol])
+            r = r[keep]
+            if r.size > 1 and r[0] + 2.0 * np.pi - r[-1] <= 10 * tol:
+                r = r[:-1]
+        out.append(r)
+    return out
+
+
+def _constant_tol(geom: Geometry, move: np.ndarray) -> float:
+    # Rounding in the increment is ~1e-16 of |Δθ|·|f_n|; a spread below 1e-13 of it is no dependence.
+    return 1e-13 * float(np.linalg.norm(geom.f_n)) * float(np.abs(move).max() or 1.0)
+
+
+def angle_for_increment(geom: Geometry, pose, move, axis: str | int, target_g: float, frame: str | int) -> np.ndarray:
+    """All angles of `frame` in [0, 2π) at which the exact increment of `move` on `axis` is `target_g`.
+
+    The other frames stay as in `pose` (array (outer, middle, inner) or {frame: rad}); `move` likewise,
+    in rad; `target_g` in g in the geometry's output convention. Sorted, each to 1e-12 rad. Empty
+    when no angle gives the target, or when the increment on `axis` does not depend on `frame` at all
+    (e.g. the outer frame about the vertical).
+    """
+    k = frame_index(frame)
+    a = axis_index(axis)
+    p, mv = as_pose(pose), as_move(move)
+    f = _sweep(geom, p, mv, k)
+    (roots,) = periodic_roots(lambda t: f(t)[:, a:a + 1] - float(target_g), 0.0, _constant_tol(geom, mv))
+    return roots % (2.0 * np.pi)
