@@ -1,0 +1,385 @@
+"""Serial IMU frame formats: encoders and bulk parsers that resynchronise after corrupt bytes.
+
+Two formats (byte-by-byte definitions in docs/stations.md, "Hardware drivers"):
+
+- ``ascii``: one NMEA-like line per sample,
+  ``$IMU,<seq>,<t>,<ax>,<ay>,<az>,<temp>*<CS>\\r\\n``, where CS is two hex digits of the XOR of every
+  byte between ``$`` and ``*`` (both excluded). Accelerations in g, t in seconds of device time,
+  temp in degC.
+- ``binary``: a 40-byte KVH-1750-like frame: header FE 81 FF 55, gyro x/y/z and accel x/y/z as
+  big-endian float32, status, reserved byte, temperature int16 (0.01 degC), sequence uint32, CRC32
+  (zlib polynomial) of bytes 0..35, all big-endian. Device time is sequence / rate.
+
+A parser is fed whatever bytes have arrived and returns every complete, valid frame among them as
+numpy arrays. It works on the whole buffer at once (vectorised header search, vectorised checksums),
+never byte by byte, because a 921,600 baud line delivers up to ~2,300 binary frames a second and
+the scan loop must spend microseconds on them. Bytes that belong to no valid frame are skipped and
+counted; frames with a bad checksum are counted and never returned; gaps in the sequence numbers
+are counted as dropped frames.
+
+XOR-8 (the ascii format) detects every single corrupted byte in a line but misses about one in 256
+lines with several corrupted bytes whose changes cancel; the parser also rejects any line whose fields
+are not strictly numeric, which catches most of those. On a noisy line use the binary format: CRC32
+detects every burst of up to 32 bits and all but 2^-32 of the rest.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+FORMATS = ("ascii", "binary")
+
+# ---------------------------------------------------------------------------------------------
+# CRC32 (the zlib / IEEE 802.3 polynomial, reflected), table-driven and vectorised over frames.
+
+_CRC_TABLE = np.zeros(256, dtype=np.uint32)
+for _i in range(256):
+    _c = _i
+    for _ in range(8):
+        _c = (_c >> 1) ^ 0xEDB88320 if _c & 1 else _c >> 1
+    _CRC_TABLE[_i] = _c
+del _i, _c
+
+
+def crc32_rows(rows: np.ndarray) -> np.ndarray:
+    """zlib.crc32 of every row of a (n, m) uint8 array, vectorised over rows (m steps of n lanes)."""
+    crc = np.full(rows.shape[0], 0xFFFFFFFF, dtype=np.uint32)
+    for j in range(rows.shape[1]):
+        crc = _CRC_TABLE[(crc ^ rows[:, j]) & 0xFF] ^ (crc >> np.uint32(8))
+    return crc ^ np.uint32(0xFFFFFFFF)
+
+
+# ---------------------------------------------------------------------------------------------
+# What a parser returns.
+
+
+@dataclass
+class Frames:
+    """Valid frames decoded from one feed, in arrival order."""
+
+    seq: np.ndarray  # int64
+    t: np.ndarray  # float64, device time in seconds
+    accel: np.ndarray  # (n, 3) float64, g
+    temp: np.ndarray  # float64, degC
+    gyro: np.ndarray | None = None  # (n, 3) float64, rad/s (binary only)
+    status: np.ndarray | None = None  # uint8 (binary only)
+
+    def __len__(self) -> int:
+        return int(self.seq.shape[0])
+
+    @classmethod
+    def empty(cls, with_gyro: bool = False) -> "Frames":
+        return cls(np.empty(0, np.int64), np.empty(0), np.empty((0, 3)), np.empty(0),
+                   np.empty((0, 3)) if with_gyro else None, np.empty(0, np.uint8) if with_gyro else None)
+
+
+@dataclass
+class Counters:
+    frames: int = 0  # valid frames returned
+    bad_checksum: int = 0  # well-formed frames whose checksum failed
+    malformed: int = 0  # checksum right but a field is not a number (ascii only)
+    dropped: int = 0  # frames missing from the sequence (sum of gaps)
+    skipped_bytes: int = 0  # bytes that belonged to no valid frame
+    restarts: int = 0  # the sequence went backwards (the device restarted)
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class _SeqTracker:
+    last: int | None = None
+
+    def update(self, seq: np.ndarray, counters: Counters, modulus: int) -> None:
+        if seq.size == 0:
+            return
+        prev = np.empty_like(seq)
+        prev[0] = seq[0] - 1 if self.last is None else self.last
+        prev[1:] = seq[:-1]
+        gap = (seq - prev - 1) % modulus
+        # A jump backwards by less than half the range is a restart, not a huge gap.
+        back = gap > modulus // 2
+        counters.restarts += int(back.sum())
+        counters.dropped += int(gap[~back].sum())
+        self.last = int(seq[-1])
+
+
+class _Parser:
+    max_buffer = 1 << 20  # bytes kept at most; older bytes are skipped (the reader fell far behind)
+
+    def __init__(self) -> None:
+        self._buf = b""
+        self.counters = Counters()
+        self._seq = _SeqTracker()
+
+    @property
+    def pending(self) -> int:
+        """Bytes held back because they may begin a frame that has not fully arrived."""
+        return len(self._buf)
+
+    def feed(self, data: bytes) -> Frames:
+        buf = self._buf + bytes(data) if self._buf else bytes(data)
+        if len(buf) > self.max_buffer:
+            self.counters.skipped_bytes += len(buf) - self.max_buffer
+            buf = buf[-self.max_buffer:]
+        frames, keep_from = self._parse(buf)
+        self._buf = buf[keep_from:]
+        self.counters.frames += len(frames)
+        return frames
+
+    def _parse(self, buf: bytes) -> tuple[Frames, int]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+# ---------------------------------------------------------------------------------------------
+# Binary, KVH-1750-like.
+
+BINARY_HEADER = bytes((0xFE, 0x81, 0xFF, 0x55))
+BINARY_LENGTH = 40
+STATUS_OK = 0x77  # bits 0-2: gyro x/y/z valid; bits 4-6: accel x/y/z valid
+_BINARY_BODY = np.dtype([("header", ">u4"), ("gyro", ">f4", (3,)), ("accel", ">f4", (3,)), ("status", "u1"),
+                         ("reserved", "u1"), ("temp", ">i2"), ("seq", ">u4")])
+_BINARY_FRAME = np.dtype(_BINARY_BODY.descr + [("crc", ">u4")])
+assert _BINARY_FRAME.itemsize == BINARY_LENGTH
+
+
+def encode_binary(seq, accel, temp, gyro=None, status=None) -> bytes:
+    """Binary frames for n samples (seq (n,), accel (n, 3) g, temp (n,) degC, gyro (n, 3) rad/s)."""
+    seq = np.asarray(seq, dtype=np.int64).reshape(-1)
+    n = seq.shape[0]
+    rec = np.zeros(n, dtype=_BINARY_FRAME)
+    rec["header"] = int.from_bytes(BINARY_HEADER, "big")
+    rec["gyro"] = np.zeros((n, 3)) if gyro is None else np.asarray(gyro).reshape(n, 3)
+    rec["accel"] = np.asarray(accel).reshape(n, 3)
+    rec["status"] = STATUS_OK if status is None else status
+    rec["temp"] = np.clip(np.round(np.asarray(temp, dtype=float) * 100.0), -32768, 32767)
+    rec["seq"] = seq % (1 << 32)
+    rows = rec.view(np.uint8).reshape(n, BINARY_LENGTH)
+    rec["crc"] = crc32_rows(rows[:, :BINARY_LENGTH - 4])
+    return rec.tobytes()
+
+
+class BinaryParser(_Parser):
+    """Parser of the binary format; `rate` (Hz) turns sequence numbers into device time."""
+
+    format = "binary"
+
+    def __init__(self, rate: float) -> None:
+        super().__init__()
+        self.rate = float(rate)
+
+    def _parse(self, buf: bytes) -> tuple[Frames, int]:
+        a = np.frombuffer(buf, dtype=np.uint8)
+        n = a.shape[0]
+        L = BINARY_LENGTH
+        if n < 4:
+            keep_from = self._keep_prefix(a, 0)
+            self.counters.skipped_bytes += keep_from
+            return Frames.empty(True), keep_from
+        h = BINARY_HEADER
+        cand = np.flatnonzero((a[:-3] == h[0]) & (a[1:-2] == h[1]) & (a[2:-1] == h[2]) & (a[3:] == h[3]))
+        complete = cand[cand + L <= n]
+        if complete.size:
+            rows = a[complete[:, None] + np.arange(L)]
+            crc = rows[:, L - 4:].copy().view(">u4").reshape(-1)
+            ok = crc32_rows(rows[:, :L - 4]) == crc
+        else:
+            rows = np.empty((0, L), np.uint8)
+            ok = np.empty(0, bool)
+        good = complete[ok]
+        if good.size > 1 and np.any(np.diff(good) < L):
+            # Two valid frames overlap only in a hostile stream; keep the earlier one.
+            keep = np.zeros(good.size, bool)
+            end = -1
+            for i, p in enumerate(good):
+                if p >= end:
+                    keep[i] = True
+                    end = p + L
+            good_idx = np.flatnonzero(ok)[keep]
+            good = good[keep]
+        else:
+            good_idx = np.flatnonzero(ok)
+        end_last = int(good[-1]) + L if good.size else 0
+        # A failed candidate inside an accepted frame is part of that frame, not a bad checksum.
+        bad = complete[~ok]
+        if bad.size and good.size:
+            j = np.searchsorted(good, bad, side="right") - 1
+            inside = (j >= 0) & (bad < good[np.maximum(j, 0)] + L)
+            bad = bad[~inside]
+        self.counters.bad_checksum += int(bad.size)
+        # Keep from the first candidate after the last frame that has not fully arrived.
+        tail = cand[(cand >= end_last) & (cand + L > n)]
+        keep_from = int(tail[0]) if tail.size else self._keep_prefix(a, end_last)
+        self.counters.skipped_bytes += keep_from - L * int(good.size)
+        if good.size == 0:
+            return Frames.empty(True), keep_from
+        rec = rows[good_idx].copy().view(_BINARY_FRAME).reshape(-1)
+        seq = rec["seq"].astype(np.int64)
+        self._seq.update(seq, self.counters, 1 << 32)
+        return Frames(seq=seq, t=seq / self.rate, accel=rec["accel"].astype(np.float64),
+                      temp=rec["temp"].astype(np.float64) / 100.0, gyro=rec["gyro"].astype(np.float64),
+                      status=rec["status"].copy()), keep_from
+
+    @staticmethod
+    def _keep_prefix(a: np.ndarray, start: int) -> int:
+        """Where the unfinished header at the end of the buffer begins (1-3 bytes), else len(a)."""
+        n = a.shape[0]
+        for k in (3, 2, 1):
+            if n - k >= start and bytes(a[n - k:]) == BINARY_HEADER[:k]:
+                return n - k
+        return n
+
+
+# ---------------------------------------------------------------------------------------------
+# ASCII, NMEA-like.
+
+ASCII_TALKER = b"IMU"
+ASCII_MAX_LINE = 160  # bytes from '$' to '\n'; a longer "line" is garbage
+_DOLLAR, _STAR, _CR, _LF, _COMMA = 0x24, 0x2A, 0x0D, 0x0A, 0x2C
+_HEX = np.full(256, -1, dtype=np.int16)
+for _k, _ch in enumerate(b"0123456789ABCDEF"):
+    _HEX[_ch] = _k
+for _k, _ch in enumerate(b"abcdef"):
+    _HEX[_ch] = 10 + _k
+del _k, _ch
+_NUMERIC = np.zeros(256, dtype=bool)
+_NUMERIC[list(b"0123456789+-.eE,")] = True
+
+
+def _xor_checksum(payload: bytes) -> int:
+    return int(np.bitwise_xor.reduce(np.frombuffer(payload, np.uint8))) if payload else 0
+
+
+def encode_ascii(seq, t, accel, temp) -> bytes:
+    """ASCII lines for n samples. Accelerations get 9 decimals (1 ng), t 6 (1 us), temp 2."""
+    seq = np.asarray(seq, dtype=np.int64).reshape(-1)
+    t = np.asarray(t, dtype=float).reshape(-1)
+    accel = np.asarray(accel, dtype=float).reshape(-1, 3)
+    temp = np.asarray(temp, dtype=float).reshape(-1)
+    out = []
+    for i in range(seq.shape[0]):
+        body = b"IMU,%d,%.6f,%.9f,%.9f,%.9f,%.2f" % (seq[i], t[i], accel[i, 0], accel[i, 1], accel[i, 2], temp[i])
+        out.append(b"$%s*%02X\r\n" % (body, _xor_checksum(body)))
+    return b"".join(out)
+
+
+class AsciiParser(_Parser):
+    format = "ascii"
+
+    def _parse(self, buf: bytes) -> tuple[Frames, int]:
+        a = np.frombuffer(buf, dtype=np.uint8)
+        n = a.shape[0]
+        dollars = np.flatnonzero(a == _DOLLAR)
+        if dollars.size == 0:
+            self.counters.skipped_bytes += n
+            return Frames.empty(), n
+        stars = np.append(np.flatnonzero(a == _STAR), n)  # n: "no '*' yet"
+        # For each '$': the next '*' and the next '$'. A line is "$ ... * h h \r \n" with no '$'
+        # inside; a '$' followed by another '$' before its '*' began a line that was cut off.
+        js = np.searchsorted(stars, dollars, side="right")
+        star = stars[np.minimum(js, stars.size - 1)]
+        next_dollar = np.append(dollars[1:], n)
+        complete = (star + 4 < n) & (star < next_dollar) & (star - dollars <= ASCII_MAX_LINE)
+        s, e = dollars[complete], star[complete]
+        framed = (a[np.minimum(e + 3, n - 1)] == _CR) & (a[np.minimum(e + 4, n - 1)] == _LF)
+        hi, lo = _HEX[a[np.minimum(e + 1, n - 1)]], _HEX[a[np.minimum(e + 2, n - 1)]]
+        framed &= (hi >= 0) & (lo >= 0)
+        s, e, hi, lo = s[framed], e[framed], hi[framed], lo[framed]
+        prefix = np.bitwise_xor.accumulate(a)
+        xor = prefix[e - 1] ^ prefix[s]  # XOR of a[s+1 : e]
+        ok = xor == (hi * 16 + lo)
+        self.counters.bad_checksum += int((~ok).sum())
+        s, e = s[ok], e[ok]
+        # Where to keep from: the first '$' after the last framed line that may still be arriving.
+        end_last = int(e[-1]) + 5 if e.size else 0
+        # Only the last '$' can begin a line that is still arriving (any earlier one is followed by
+        # another '$' before its end, so that line was cut off).
+        last = int(dollars[-1])
+        waiting = not complete[-1] and last >= end_last and n - last <= ASCII_MAX_LINE + 5
+        keep_from = last if waiting else n
+        frames, good_bytes = self._decode(buf, a, s, e)
+        self.counters.skipped_bytes += keep_from - good_bytes
+        return frames, keep_from
+
+    def _decode(self, buf: bytes, a: np.ndarray, s: np.ndarray, e: np.ndarray) -> tuple[Frames, int]:
+        if s.size == 0:
+            return Frames.empty(), 0
+        # Strict syntax, vectorised: the talker, then only numeric characters and exactly 5 commas.
+        talker_ok = np.ones(s.size, bool)
+        for k, ch in enumerate(ASCII_TALKER + b","):
+            talker_ok &= a[np.minimum(s + 1 + k, a.shape[0] - 1)] == ch
+        body_start = s + 1 + len(ASCII_TALKER) + 1
+        talker_ok &= body_start < e
+        mark = np.zeros(a.shape[0] + 1, np.int32)
+        np.add.at(mark, body_start[talker_ok], 1)
+        np.add.at(mark, e[talker_ok], -1)
+        inside = np.cumsum(mark[:-1]) > 0
+        bad_char = inside & ~_NUMERIC[a]
+        comma = inside & (a == _COMMA)
+        csum_bad = np.concatenate(([0], np.cumsum(bad_char)))
+        csum_comma = np.concatenate(([0], np.cumsum(comma)))
+        syntax_ok = talker_ok.copy()
+        bs, ee = body_start[talker_ok], e[talker_ok]
+        syntax_ok[talker_ok] = ((csum_bad[ee] - csum_bad[bs]) == 0) & ((csum_comma[ee] - csum_comma[bs]) == 5)
+        idx = np.flatnonzero(syntax_ok)
+        values = None
+        if idx.size:
+            joined = b",".join(buf[b:x] for b, x in zip(body_start[idx].tolist(), e[idx].tolist()))
+            try:
+                values = np.fromstring(joined, sep=",")  # C parser; strict: raises on a bad token
+            except ValueError:
+                values = None
+            if values is None or values.size != 6 * idx.size:
+                values, idx = self._decode_slowly(buf, body_start, e, idx)
+            else:
+                values = values.reshape(-1, 6)
+        else:
+            values = np.empty((0, 6))
+        seq_f = values[:, 0]
+        integral = (seq_f == np.floor(seq_f)) & (seq_f >= 0) & np.isfinite(values).all(axis=1)
+        idx, values = idx[integral], values[integral]
+        self.counters.malformed += int(s.size - idx.size)
+        good_bytes = int((e[idx] + 5 - s[idx]).sum())
+        if idx.size == 0:
+            return Frames.empty(), good_bytes
+        seq = values[:, 0].astype(np.int64)
+        self._seq.update(seq, self.counters, 1 << 62)
+        return Frames(seq=seq, t=values[:, 1].copy(), accel=values[:, 2:5].copy(), temp=values[:, 5].copy()), good_bytes
+
+    @staticmethod
+    def _decode_slowly(buf, body_start, e, idx):
+        """One bad token spoilt the bulk parse: parse line by line and drop the lines that fail."""
+        rows, keep = [], []
+        for i in idx.tolist():
+            try:
+                row = [float(x) for x in buf[body_start[i]:e[i]].split(b",")]
+            except ValueError:
+                continue
+            if len(row) == 6:
+                rows.append(row)
+                keep.append(i)
+        return (np.array(rows, dtype=float).reshape(-1, 6), np.array(keep, dtype=np.int64))
+
+
+def make_parser(fmt: str, rate: float) -> _Parser:
+    if fmt == "ascii":
+        return AsciiParser()
+    if fmt == "binary":
+        return BinaryParser(rate)
+    raise ValueError(f"unknown IMU frame format {fmt!r}; one of {', '.join(FORMATS)}")
+
+
+def encode(fmt: str, seq, t, accel, temp, gyro=None) -> bytes:
+    if fmt == "ascii":
+        return encode_ascii(seq, t, accel, temp)
+    if fmt == "binary":
+        return encode_binary(seq, accel, temp, gyro)
+    raise ValueError(f"unknown IMU frame format {fmt!r}; one of {', '.join(FORMATS)}")
+
+
+def zlib_crc32(frame: bytes) -> int:
+    """The reference the vectorised CRC is tested against."""
+    return zlib.crc32(frame) & 0xFFFFFFFF

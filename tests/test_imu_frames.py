@@ -1,0 +1,191 @@
+"""The serial IMU frame formats: round trips, resynchronisation, and no bad frame ever reaching the data."""
+
+import zlib
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from tiltlab.drivers import imu_frames as fr
+
+SETTINGS = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def samples(n, seed=0):
+    rng = np.random.default_rng(seed)
+    seq = np.arange(n)
+    accel = rng.normal(0, 0.7, (n, 3))
+    temp = 25 + rng.normal(0, 1, n)
+    gyro = rng.normal(0, 0.01, (n, 3))
+    return seq, seq / 200.0, accel, temp, gyro
+
+
+def feed_in_chunks(parser, data, cuts):
+    cuts = sorted({c % (len(data) + 1) for c in cuts} | {0, len(data)})
+    out = [parser.feed(data[a:b]) for a, b in zip(cuts, cuts[1:])]
+    seq = np.concatenate([f.seq for f in out]) if out else np.empty(0, np.int64)
+    accel = np.concatenate([f.accel for f in out]) if out else np.empty((0, 3))
+    temp = np.concatenate([f.temp for f in out]) if out else np.empty(0)
+    return seq, accel, temp
+
+
+def test_binary_frame_is_40_bytes_with_the_kvh_header_and_a_zlib_crc():
+    seq, _, accel, temp, gyro = samples(3)
+    data = fr.encode_binary(seq, accel, temp, gyro)
+    assert len(data) == 3 * 40
+    frame = data[40:80]
+    assert frame[:4] == bytes.fromhex("FE81FF55")
+    assert int.from_bytes(frame[36:40], "big") == zlib.crc32(frame[:36])
+    assert int.from_bytes(frame[32:36], "big") == 1
+    assert frame[28] == fr.STATUS_OK
+
+
+def test_vectorised_crc_equals_zlib():
+    rows = np.random.default_rng(1).integers(0, 256, (50, 36), dtype=np.uint8)
+    assert list(fr.crc32_rows(rows)) == [zlib.crc32(r.tobytes()) for r in rows]
+
+
+def test_ascii_line_checksum_is_the_xor_between_dollar_and_star():
+    line = fr.encode_ascii([7], [0.035], [[0.0, 0.5, -1.0]], [24.5])
+    assert line.startswith(b"$IMU,7,0.035000,0.000000000,0.500000000,-1.000000000,24.50*")
+    assert line.endswith(b"\r\n")
+    body, cs = line[1:].split(b"*")
+    x = 0
+    for b in body:
+        x ^= b
+    assert cs[:2] == b"%02X" % x
+
+
+@SETTINGS
+@given(n=st.integers(0, 40), cuts=st.lists(st.integers(0, 4000), max_size=12), fmt=st.sampled_from(fr.FORMATS))
+def test_round_trip_in_any_chunking(n, cuts, fmt):
+    seq, t, accel, temp, gyro = samples(n)
+    parser = fr.make_parser(fmt, 200.0)
+    got_seq, got_accel, got_temp = feed_in_chunks(parser, fr.encode(fmt, seq, t, accel, temp, gyro), cuts)
+    assert list(got_seq) == list(seq)
+    tol = 1e-7 if fmt == "binary" else 1e-9  # float32 against 9 decimals
+    np.testing.assert_allclose(got_accel, accel, atol=tol * 8)
+    np.testing.assert_allclose(got_temp, temp, atol=0.006)
+    assert parser.counters.as_dict() == dict(frames=n, bad_checksum=0, malformed=0, dropped=0, skipped_bytes=0, restarts=0)
+    assert parser.pending == 0
+
+
+@SETTINGS
+@given(data=st.binary(max_size=3000), cuts=st.lists(st.integers(0, 3000), max_size=8), fmt=st.sampled_from(fr.FORMATS))
+def test_random_bytes_never_crash_and_every_byte_is_accounted_for(data, cuts, fmt):
+    parser = fr.make_parser(fmt, 200.0)
+    feed_in_chunks(parser, data, cuts)
+    c = parser.counters
+    if fmt == "binary":
+        assert c.frames * fr.BINARY_LENGTH + c.skipped_bytes + parser.pending == len(data)
+    else:
+        assert c.skipped_bytes + parser.pending <= len(data)
+    assert c.frames == 0 or fmt == "ascii"  # a random CRC32 match is a 2^-32 event
+
+
+def corrupt(data: bytes, edits):
+    """Apply (position, kind, byte) edits from the end backwards; return the new bytes and the
+    set of original byte positions that were touched."""
+    buf = bytearray(data)
+    touched = set()
+    if not buf:
+        return data, touched
+    # Positions are in the original's coordinates; editing from the end keeps them valid.
+    # One edit per position, so that a deletion does not move a later edit onto the next frame.
+    by_pos = {}
+    for p, k, v in edits:
+        by_pos.setdefault(p % len(data), (k, v))
+    for pos, (kind, value) in sorted(by_pos.items(), reverse=True):
+        touched.add(pos)
+        if kind == "flip":
+            buf[pos] ^= value or 1
+        elif kind == "delete":
+            del buf[pos]
+        else:
+            buf.insert(pos, value)
+    return bytes(buf), touched
+
+
+edit = st.tuples(st.integers(0, 10**6), st.sampled_from(["flip", "delete", "insert"]), st.integers(0, 255))
+
+
+@SETTINGS
+@given(n=st.integers(1, 60), edits=st.lists(edit, max_size=25), cuts=st.lists(st.integers(0, 3000), max_size=8))
+def test_binary_corruption_never_reaches_the_data_and_untouched_frames_all_arrive(n, edits, cuts):
+    seq, t, accel, temp, gyro = samples(n, seed=n)
+    clean = fr.encode_binary(seq, accel, temp, gyro)
+    dirty, touched = corrupt(clean, edits)
+    parser = fr.BinaryParser(200.0)
+    got_seq, got_accel, got_temp = feed_in_chunks(parser, dirty, cuts)
+    sent = dict(zip(seq.tolist(), np.asarray(accel, np.float32)))
+    for s, a in zip(got_seq.tolist(), got_accel):
+        assert np.array_equal(np.float32(a), sent[s]), "a corrupted frame reached the data"
+    untouched = {i for i in range(n) if not any(i * 40 <= p < (i + 1) * 40 for p in touched)}
+    assert untouched <= set(got_seq.tolist())
+    c = parser.counters
+    if len(got_seq):
+        assert c.dropped == int(got_seq.max()) + 1 - len(set(got_seq.tolist())) - int(got_seq.min())
+    assert c.frames * 40 + c.skipped_bytes + parser.pending == len(dirty)
+
+
+@SETTINGS
+@given(n=st.integers(1, 40), data=st.data(), cuts=st.lists(st.integers(0, 4000), max_size=8))
+def test_ascii_single_corruption_per_line_never_reaches_the_data(n, data, cuts):
+    seq, t, accel, temp, _ = samples(n, seed=n)
+    clean = fr.encode_ascii(seq, t, accel, temp)
+    starts = [i for i in range(len(clean)) if clean[i] == ord("$")] + [len(clean)]
+    # XOR-8 detects any one substituted, inserted or deleted byte per line (see the module docstring).
+    lines_hit = data.draw(st.sets(st.integers(0, n - 1)))
+    edits = []
+    for i in lines_hit:
+        pos = data.draw(st.integers(starts[i], starts[i + 1] - 1))
+        edits.append((pos, data.draw(st.sampled_from(["flip", "delete", "insert"])), data.draw(st.integers(0, 255))))
+    dirty, _ = corrupt(clean, edits)
+    parser = fr.AsciiParser()
+    got_seq, got_accel, _ = feed_in_chunks(parser, dirty, cuts)
+    assert len(set(got_seq.tolist())) == len(got_seq)
+    for s, a in zip(got_seq.tolist(), got_accel):
+        np.testing.assert_allclose(a, accel[s], atol=1e-9)
+    # A byte inserted right after a line's "\n" lands between lines and spoils nothing.
+    assert set(range(n)) - lines_hit <= set(got_seq.tolist())
+    c = parser.counters
+    assert c.bad_checksum + c.malformed <= len(lines_hit)
+
+
+def test_counters_report_what_was_lost():
+    seq, t, accel, temp, gyro = samples(10)
+    frames = [fr.encode_binary(seq[i:i + 1], accel[i:i + 1], temp[i:i + 1]) for i in range(10)]
+    frames[3] = frames[3][:20] + bytes([frames[3][20] ^ 0xFF]) + frames[3][21:]  # bad CRC
+    del frames[6]  # a gap in the sequence
+    stream = b"\x00garbage" + b"".join(frames)
+    p = fr.BinaryParser(200.0)
+    got = p.feed(stream)
+    assert got.seq.tolist() == [0, 1, 2, 4, 5, 7, 8, 9]
+    assert p.counters.bad_checksum == 1
+    assert p.counters.dropped == 2
+    assert p.counters.skipped_bytes == 8 + 40
+    np.testing.assert_allclose(got.t, got.seq / 200.0)
+
+
+def test_a_restarted_device_is_not_a_huge_gap():
+    p = fr.AsciiParser()
+    p.feed(fr.encode_ascii([100, 101], [0.5, 0.505], np.zeros((2, 3)), [20, 20]))
+    p.feed(fr.encode_ascii([0, 1], [0, 0.005], np.zeros((2, 3)), [20, 20]))
+    assert p.counters.restarts == 1 and p.counters.dropped == 0
+
+
+def test_a_line_with_a_non_numeric_field_and_a_right_checksum_is_malformed():
+    body = b"IMU,1,0.005,0.1,0.2,nan,25.0"
+    cs = 0
+    for b in body:
+        cs ^= b
+    p = fr.AsciiParser()
+    got = p.feed(b"$%s*%02X\r\n" % (body, cs) + fr.encode_ascii([2], [0.01], [[0, 0, 1]], [25]))
+    assert got.seq.tolist() == [2]
+    assert p.counters.malformed == 1
+
+
+def test_unknown_format_is_refused():
+    with pytest.raises(ValueError, match="ascii, binary"):
+        fr.make_parser("nmea", 200)
