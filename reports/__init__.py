@@ -1,1 +1,77 @@
-"""tiltlab.reports: analysis of run folders and the report writers."""
+"""tiltlab.reports: analysis of run folders and the report writers.
+
+`write_all(run_dir, operator=None) -> dict` is what the runtime calls at the end of every run (any
+status) and what `tiltlab report` calls: it reads the run folder (docs/run-folder.md), analyses it and
+writes result.json, report.md and report.html, and returns the result dict (docs/results.md).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+
+def analyse_run(run_dir, *, criterion=None):
+    """(Run, Samples, Analysis, station-or-None) of a run folder."""
+    from .analysis import Criterion, analyse
+    from .journal import read_run
+    from .samples import load_samples
+
+    run = read_run(run_dir)
+    samples = load_samples(run.path)
+    station = load_run_station(run.path)
+    rate = station.imu_rate if station is not None else None
+    true_res = None
+    if station is not None and station.simulated and station.imu_resolution > 0:
+        true_res = station.imu_resolution
+    an = analyse(run, samples, criterion=criterion or Criterion(), station_rate=rate, true_resolution_g=true_res)
+    return run, samples, an, station
+
+
+def load_run_station(run_path: Path):
+    """The run's own copy of its station, or None when it is missing or no longer loads."""
+    from tiltlab.engine.diagnostics import DiagnosticError
+    from tiltlab.engine.station import parse_station
+
+    path = Path(run_path) / "station.yaml"
+    try:
+        text = path.read_text(encoding="utf-8")
+        return parse_station(text, str(path))
+    except (OSError, DiagnosticError, ValueError):
+        return None
+
+
+def build(run_dir, operator: str | None = None, *, criterion=None):
+    """(result dict, Run, Samples, Analysis, station) without writing anything."""
+    from .result import build_result
+
+    run, samples, an, station = analyse_run(run_dir, criterion=criterion)
+    return build_result(run, an, operator), run, samples, an, station
+
+
+def _atomic_write(path: Path, data: str | bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    mode = "wb" if isinstance(data, bytes) else "w"
+    with open(tmp, mode, **({} if isinstance(data, bytes) else {"encoding": "utf-8"})) as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "html"), plots: bool = True) -> dict:
+    from . import markdown
+
+    result, run, samples, an, station = build(run_dir, operator)
+    path = Path(run_dir)
+    if "json" in formats:
+        _atomic_write(path / "result.json", json.dumps(result, indent=2, allow_nan=False) + "\n")
+    if "md" in formats:
+        _atomic_write(path / "report.md", markdown.render(result))
+    if "html" in formats:
+        from . import html
+
+        _atomic_write(path / "report.html", html.render(result, run, samples, an, station, plots=plots))
+    return result
+
+
+__all__ = ["write_all", "build", "analyse_run"]

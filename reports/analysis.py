@@ -1,0 +1,454 @@
+"""Analysis of a run: per measurement and axis the before/after means, their difference, its σ, the
+model's expected increment, the ratio and the IEEE 1293 50 % criterion; repeats summarised; per axis a
+resolution bracket from a staircase of increments.
+
+The verdict (docs/results.md). IEEE Std 1293 defines resolution as the smallest input increment that
+gives an output change of at least 50 % of the change expected from the nominal scale factor. Noise
+alone must not make a step "resolved", so the criterion is applied to a one-sided confidence bound:
+with d the observed difference projected on the expected direction (d = Δ·sign(e)), e the expected
+increment and σ the standard error of the difference,
+
+- resolved      if d − k·σ ≥ f·|e|   (even the pessimistic end of the interval passes),
+- unresolved    if d + k·σ <  f·|e|   (even the optimistic end fails),
+- inconclusive  otherwise (the measurement cannot tell; more dwell would),
+
+with f = 0.5 and k = 3 by default. `resolved` in result.json is true only for the first. σ is that of
+the difference of two window means, σ² = σ_b² + σ_a², each from automated blocking (stats.py), so
+correlated noise widens it; the windows are treated as independent of each other (they are separated
+by the move and its settling; a drift that is slow against the window is a bias this cannot see — the
+report states the before-window drift so a reader can judge).
+
+The resolution bracket of an axis: over the repeat groups (one `measure` statement at one pose and
+move, all its repeats) where the axis is measured and the group's verdict is definite, `upper` is the
+smallest |expected| that was resolved above every unresolved one and `lower` the largest |expected|
+unresolved below `upper`. Then lower < resolution ≤ upper in the criterion's sense. A staircase whose
+verdicts are not monotone in the increment is reported as such.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .journal import Run, read_run
+from .samples import Samples, load_samples
+from .stats import blocking_sem, exponential_smoothing
+
+AXES = ("x", "y", "z")
+FRACTION = 0.5
+K_SIGMA = 3.0
+# An expected increment below this cannot test any accelerometer (the paper's steps 5 and 7 give its
+# measured axes ~1e-10 g); such an axis is reported as degenerate, not judged.
+DEGENERATE_G = 1e-9
+# A window with less than this fraction of its samples present is not averaged.
+MIN_COVERAGE = 0.5
+
+
+@dataclass
+class Criterion:
+    fraction: float = FRACTION
+    k_sigma: float = K_SIGMA
+    degenerate_g: float = DEGENERATE_G
+    min_coverage: float = MIN_COVERAGE
+
+
+@dataclass
+class WindowStats:
+    t0: float
+    t1: float
+    n: int
+    expected_n: int | None
+    missing: int  # samples absent from the window (time coverage and sequence gaps)
+    mean_g: dict[str, float | None]
+    sigma_g: dict[str, float | None]  # standard error of the mean (blocking)
+    block: dict[str, int]  # block length chosen by the blocking rule, in samples
+    drift_g_per_s: dict[str, float | None]  # least-squares slope, for the reader to judge
+
+    @property
+    def coverage(self) -> float:
+        if not self.expected_n:
+            return 1.0 if self.n else 0.0
+        return min(1.0, self.n / self.expected_n)
+
+
+@dataclass
+class AxisResult:
+    axis: str
+    measured: bool
+    before_g: float | None
+    after_g: float | None
+    difference_g: float | None  # after - before
+    expected_g: float | None
+    ratio: float | None  # difference / expected
+    sigma_g: float | None  # standard error of the difference
+    ratio_low: float | None  # (d - kσ)/|e| with d projected on sign(e)
+    ratio_high: float | None
+    verdict: str  # resolved | unresolved | inconclusive | degenerate | no-data | not-measured
+    resolved: bool
+    note: str = ""
+
+
+@dataclass
+class MeasurementResult:
+    id: int
+    step: int | None
+    line: int | None
+    label: str | None
+    repeat: int
+    axes: list[str]
+    pose_deg: dict
+    move_deg: dict
+    before: WindowStats | None
+    after: WindowStats | None
+    results: dict[str, AxisResult]
+    t_start: float | None = None  # before.t0
+    t_end: float | None = None  # after.t1
+
+    def field(self, name: str, axes=AXES) -> dict:
+        return {a: getattr(self.results[a], name) for a in axes if a in self.results}
+
+
+@dataclass
+class GroupAxis:
+    axis: str
+    n: int
+    expected_g: float | None
+    mean_difference_g: float | None
+    spread_g: float | None  # sample standard deviation over repeats (ddof = 1), None for n < 2
+    sigma_mean_g: float | None  # standard error of the mean difference from the windows' σ
+    mean_ratio: float | None
+    min_ratio: float | None
+    max_ratio: float | None
+    verdicts: list[str]
+    verdict: str  # the common verdict of all repeats, or `mixed`
+
+
+@dataclass
+class Group:
+    key: str
+    step: int | None
+    line: int | None
+    label: str | None
+    pose_deg: dict
+    move_deg: dict
+    axes: list[str]
+    measurement_ids: list[int]
+    per_axis: dict[str, GroupAxis]
+
+
+@dataclass
+class AxisResolution:
+    axis: str
+    lower_g: float | None  # largest unresolved increment below `upper`
+    upper_g: float | None  # smallest resolved increment above every unresolved one
+    resolved_g: list[float]
+    unresolved_g: list[float]
+    inconclusive_g: list[float]
+    monotone: bool
+    statement: str
+    true_g: float | None = None  # the simulated IMU's configured resolution, when known
+    brackets_true: bool | None = None
+
+
+@dataclass
+class Analysis:
+    measurements: list[MeasurementResult]
+    groups: list[Group]
+    resolution: dict[str, AxisResolution]
+    criterion: Criterion
+    incomplete: list[dict] = field(default_factory=list)  # windows of measurements cut off by the end
+    notes: list[str] = field(default_factory=list)
+    sample_rate: float | None = None
+    n_samples: int = 0
+    samples_source: str = ""
+
+
+# ------------------------------------------------------------------ windows and verdicts
+
+def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
+    sl = samples.window(t0, t1)
+    n = sl.stop - sl.start
+    expected_n = int(math.floor((t1 - t0) * rate + 1e-9)) + 1 if rate else None
+    missing_time = max(0, expected_n - n) if expected_n is not None else 0
+    missing_seq = 0
+    if n >= 2:
+        seq = np.asarray(samples.seq[sl])
+        gaps = np.diff(seq)
+        missing_seq = int(np.sum(gaps[gaps > 1] - 1))
+    missing = max(missing_time, missing_seq)
+    mean, sigma, block, drift = {}, {}, {}, {}
+    if n:
+        a = np.asarray(samples.accel[sl], dtype=np.float64)
+        t = np.asarray(samples.t[sl], dtype=np.float64)
+        tc = t - t.mean()
+        denom = float(np.dot(tc, tc))
+        for k, axis in enumerate(AXES):
+            x = np.ascontiguousarray(a[:, k])
+            mean[axis] = float(x.mean())
+            s, b = blocking_sem(x)
+            sigma[axis] = None if math.isnan(s) else s
+            block[axis] = b
+            drift[axis] = float(np.dot(tc, x - mean[axis]) / denom) if denom > 0 else None
+    else:
+        for axis in AXES:
+            mean[axis] = sigma[axis] = drift[axis] = None
+            block[axis] = 0
+    return WindowStats(t0, t1, n, expected_n, missing, mean, sigma, block, drift)
+
+
+def judge(difference: float | None, expected: float | None, sigma: float | None,
+          criterion: Criterion = Criterion()) -> tuple[str, float | None, float | None, float | None, str]:
+    """(verdict, ratio, ratio_low, ratio_high, note) of one axis of one measurement."""
+    if difference is None or expected is None:
+        return "no-data", None, None, None, "no samples in a window"
+    if abs(expected) < criterion.degenerate_g:
+        return ("degenerate", None, None, None,
+                f"the expected increment ({expected:.2g} g) is too small to test a resolution")
+    ratio = difference / expected
+    d = difference * math.copysign(1.0, expected)
+    note = ""
+    if sigma is None:
+        sigma = 0.0
+        note = "σ unknown (the verdict uses the point estimate)"
+    ks = criterion.k_sigma * sigma
+    lo = (d - ks) / abs(expected)
+    hi = (d + ks) / abs(expected)
+    if lo >= criterion.fraction:
+        verdict = "resolved"
+    elif hi < criterion.fraction:
+        verdict = "unresolved"
+    else:
+        verdict = "inconclusive"
+        need = criterion.k_sigma * sigma / abs(d - criterion.fraction * abs(expected)) if d != criterion.fraction * abs(expected) else math.inf
+        note = (note + "; " if note else "") + (
+            f"the {criterion.k_sigma:g}σ interval of the ratio [{lo:.3f}, {hi:.3f}] straddles {criterion.fraction:g}"
+            + (f"; about {need ** 2:.1f}× the dwell would decide it" if math.isfinite(need) else ""))
+    return verdict, ratio, lo, hi, note
+
+
+def axis_from_means(axis: str, measured: bool, before: float | None, after: float | None,
+                    expected: float | None, sigma: float | None, criterion: Criterion = Criterion(),
+                    note: str = "") -> AxisResult:
+    """One axis of one measurement from its two means — the step shared by run folders and by the
+    paper's tables (which give only the means)."""
+    diff = after - before if before is not None and after is not None else None
+    if not measured:
+        ratio = diff / expected if diff is not None and expected and abs(expected) >= criterion.degenerate_g else None
+        return AxisResult(axis, False, before, after, diff, expected, ratio, sigma, None, None,
+                          "not-measured", False, note)
+    verdict, ratio, lo, hi, why = judge(diff, expected, sigma, criterion)
+    return AxisResult(axis, True, before, after, diff, expected, ratio, sigma, lo, hi, verdict,
+                      verdict == "resolved", "; ".join(x for x in (note, why) if x))
+
+
+def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
+                        criterion: Criterion = Criterion()) -> MeasurementResult:
+    b0, b1 = ev["before"]
+    a0, a1 = ev["after"]
+    wb = window_stats(samples, float(b0), float(b1), rate)
+    wa = window_stats(samples, float(a0), float(a1), rate)
+    axes = list(ev.get("axes") or [])
+    expected = ev.get("expected_g") or {}
+    results = {}
+    for axis in AXES:
+        measured = axis in axes
+        short = [w for w in (wb, wa) if w.n < 2 or w.coverage < criterion.min_coverage]
+        if short:
+            what = ", ".join(f"{'before' if w is wb else 'after'} window has {w.n} of {w.expected_n or '?'} samples"
+                             for w in short)
+            results[axis] = AxisResult(axis, measured, wb.mean_g[axis], wa.mean_g[axis], None,
+                                       _f(expected.get(axis)), None, None, None, None,
+                                       "no-data" if measured else "not-measured", False, what)
+            continue
+        sb, sa = wb.sigma_g[axis], wa.sigma_g[axis]
+        sigma = math.hypot(sb, sa) if sb is not None and sa is not None else None
+        note = ""
+        if wb.missing or wa.missing:
+            note = f"{wb.missing + wa.missing} samples missing from the windows"
+        results[axis] = axis_from_means(axis, measured, wb.mean_g[axis], wa.mean_g[axis],
+                                        _f(expected.get(axis)), sigma, criterion, note)
+    return MeasurementResult(
+        id=int(ev.get("id", 0)), step=ev.get("step"), line=ev.get("line"), label=ev.get("label"),
+        repeat=int(ev.get("repeat", 1)), axes=axes, pose_deg=dict(ev.get("pose_deg") or {}),
+        move_deg=dict(ev.get("move_deg") or {}), before=wb, after=wa, results=results,
+        t_start=float(b0), t_end=float(a1),
+    )
+
+
+def _f(v) -> float | None:
+    return None if v is None else float(v)
+
+
+# ------------------------------------------------------------------ repeats and staircase
+
+def _key(m: MeasurementResult) -> str:
+    def r(d):
+        return ",".join(f"{k}={float(v):.9f}" for k, v in sorted(d.items()))
+    return f"{m.step}|{m.line}|{m.label}|{r(m.pose_deg)}|{r(m.move_deg)}|{','.join(m.axes)}"
+
+
+def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
+    groups: dict[str, Group] = {}
+    members: dict[str, list[MeasurementResult]] = {}
+    for m in measurements:
+        k = _key(m)
+        if k not in groups:
+            groups[k] = Group(k, m.step, m.line, m.label, m.pose_deg, m.move_deg, list(m.axes), [], {})
+            members[k] = []
+        groups[k].measurement_ids.append(m.id)
+        members[k].append(m)
+    for k, g in groups.items():
+        for axis in AXES:
+            rs = [m.results[axis] for m in members[k]]
+            diffs = [r.difference_g for r in rs if r.difference_g is not None]
+            ratios = [r.ratio for r in rs if r.ratio is not None]
+            sig = [r.sigma_g for r in rs if r.sigma_g is not None]
+            exp = [r.expected_g for r in rs if r.expected_g is not None]
+            verdicts = [r.verdict for r in rs]
+            g.per_axis[axis] = GroupAxis(
+                axis=axis, n=len(rs),
+                expected_g=float(np.mean(exp)) if exp else None,
+                mean_difference_g=float(np.mean(diffs)) if diffs else None,
+                spread_g=float(np.std(diffs, ddof=1)) if len(diffs) >= 2 else None,
+                sigma_mean_g=float(math.sqrt(sum(s * s for s in sig)) / len(sig)) if sig and len(sig) == len(diffs) else None,
+                mean_ratio=float(np.mean(ratios)) if ratios else None,
+                min_ratio=float(min(ratios)) if ratios else None,
+                max_ratio=float(max(ratios)) if ratios else None,
+                verdicts=verdicts,
+                verdict=verdicts[0] if len(set(verdicts)) == 1 else "mixed",
+            )
+    return list(groups.values())
+
+
+def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = None) -> AxisResolution:
+    res, unres, inc = [], [], []
+    for g in groups:
+        if axis not in g.axes:
+            continue
+        ga = g.per_axis[axis]
+        if ga.expected_g is None:
+            continue
+        e = abs(ga.expected_g)
+        if ga.verdict == "resolved":
+            res.append(e)
+        elif ga.verdict == "unresolved":
+            unres.append(e)
+        elif ga.verdict in ("inconclusive", "mixed"):
+            inc.append(e)
+    res, unres, inc = sorted(res), sorted(unres), sorted(inc)
+    top_unres = max(unres) if unres else None
+    above = [e for e in res if top_unres is None or e > top_unres]
+    upper = min(above) if above else None
+    below = [e for e in unres if upper is None or e < upper]
+    lower = max(below) if below else None
+    monotone = not (res and unres and min(res) < max(unres))
+    out = AxisResolution(axis, lower, upper, res, unres, inc, monotone, "")
+    if true_g is not None and true_g > 0:
+        out.true_g = true_g
+        out.brackets_true = (upper is not None and lower is not None and lower < true_g <= upper)
+    out.statement = _statement(out)
+    return out
+
+
+def fmt_g(v: float | None) -> str:
+    """A value in g as a reader wants it: µg below 1 mg, mg below 1 g."""
+    if v is None:
+        return "—"
+    a = abs(v)
+    if a == 0:
+        return "0 µg"
+    if a < 1e-3:
+        return f"{v * 1e6:.4g} µg"
+    if a < 1.0:
+        return f"{v * 1e3:.5g} mg"
+    return f"{v:.7g} g"
+
+
+def _statement(r: AxisResolution) -> str:
+    ax = f"{r.axis} axis"
+    tested = len(r.resolved_g) + len(r.unresolved_g) + len(r.inconclusive_g)
+    if tested == 0:
+        return f"The {ax} was not measured."
+    if r.upper_g is not None and r.lower_g is not None:
+        s = (f"The {ax} resolution lies between {fmt_g(r.lower_g)} and {fmt_g(r.upper_g)}: the accelerometer "
+             f"followed an input step of {fmt_g(r.upper_g)} with at least half the expected output change, "
+             f"and did not follow one of {fmt_g(r.lower_g)}.")
+    elif r.upper_g is not None:
+        s = (f"The {ax} resolution is {fmt_g(r.upper_g)} or better: every step tested, down to "
+             f"{fmt_g(r.upper_g)}, produced at least half the expected output change. No smaller step was "
+             "tested, so no lower limit can be given.")
+    elif r.lower_g is not None:
+        s = (f"The {ax} resolution is coarser than {fmt_g(r.lower_g)}: no step tested, up to "
+             f"{fmt_g(r.lower_g)}, produced half the expected output change.")
+    else:
+        s = (f"No measurement of the {ax} was conclusive ({tested} tested); the dwell was too short for "
+             "the noise, or the expected increments were too small.")
+    if not r.monotone:
+        s += (" Caution: the verdicts are not monotone in the step size (a larger step failed where a "
+              "smaller one passed); the bracket uses the steps above the largest failure.")
+    if r.inconclusive_g:
+        s += f" {len(r.inconclusive_g)} step(s) were inconclusive and are not used."
+    if r.true_g is not None:
+        s += (f" The simulated IMU is configured with a resolution of {fmt_g(r.true_g)}; the bracket "
+              + ("contains it." if r.brackets_true else "does NOT contain it."))
+    return s
+
+
+# ------------------------------------------------------------------ a whole run
+
+def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion: Criterion = Criterion(),
+            station_rate: float | None = None, true_resolution_g: float | None = None) -> Analysis:
+    if not isinstance(run, Run):
+        run = read_run(run)
+    if samples is None:
+        samples = load_samples(run.path)
+    rate = station_rate or samples.rate()
+    ms = []
+    for ev in run.measurements:
+        try:
+            ms.append(analyse_measurement(ev, samples, rate, criterion))
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"journal measurement {ev.get('id')!r}: malformed ({e})") from None
+    groups = group_repeats(ms)
+    measured_axes = {a for m in ms for a in m.axes}
+    resolution = {a: resolution_bracket(groups, a, true_resolution_g) for a in AXES if a in measured_axes}
+    incomplete = _incomplete_windows(run)
+    return Analysis(ms, groups, resolution, criterion, incomplete, list(samples.notes) + list(run.notes),
+                    rate, len(samples), samples.source)
+
+
+def _incomplete_windows(run: Run) -> list[dict]:
+    """`window` events of measurements that have no `measurement` event (cut off by a fault or kill)."""
+    done = {e.get("id") for e in run.measurements}
+    return [{k: w.get(k) for k in ("step", "measurement", "repeat", "phase", "t0", "t1")}
+            for w in run.windows
+            if w.get("phase") in ("before", "after") and w.get("measurement") not in done]
+
+
+def smoothed_series(samples: Samples, m: MeasurementResult, axis: str, tau_s: float | None = None,
+                    margin_s: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(t, raw, smoothed, tau) over a measurement's span: the paper's "primary smoothing sequence".
+
+    Reading of the paper (IV, Fig. 4/5): "一次平滑" — first-order smoothing — is single exponential
+    smoothing; the green dashed line follows the raw output with a lag while the red lines are the
+    window means. τ defaults to 1/20 of the sampling window (at least 5 samples), long enough to show the
+    step through the noise and short against the window so the step stays visible.
+    """
+    t0 = (m.t_start or 0.0) - margin_s
+    t1 = (m.t_end or 0.0) + margin_s
+    sl = samples.window(t0, t1)
+    t = np.asarray(samples.t[sl], dtype=np.float64)
+    x = np.asarray(samples.accel[sl, AXES.index(axis)], dtype=np.float64)
+    rate = samples.rate() or 1.0
+    if tau_s is None:
+        w = m.before.t1 - m.before.t0 if m.before else 1.0
+        tau_s = max(w / 20.0, 5.0 / rate)
+    alpha = 1.0 - math.exp(-1.0 / (rate * tau_s))
+    return t, x, exponential_smoothing(x, alpha), tau_s
+
+
+def to_dict(obj) -> dict:
+    return asdict(obj)

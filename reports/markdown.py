@@ -1,0 +1,119 @@
+"""report.md: the result record as a document an engineer can read, diff and paste."""
+
+from __future__ import annotations
+
+from .analysis import AXES, fmt_g
+
+
+def _md(text) -> str:
+    """Text from procedure/station files inside Markdown: no raw HTML, no table breaks."""
+    s = "" if text is None else str(text)
+    s = s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace("|", "\\|")
+    return " ".join(s.split())
+
+
+def _e(v) -> str:
+    """A small value in g, in scientific notation with enough figures for µg increments."""
+    return "—" if v is None else f"{v:+.4e}"
+
+
+def _m(v) -> str:
+    """A window mean in g to 1 ng, so a µg step is visible in the before/after columns."""
+    return "—" if v is None else f"{v:+.9f}"
+
+
+def _sig(v) -> str:
+    return "—" if v is None else f"{v:.2e}"
+
+
+def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
+    drivers = h.get("drivers") or {}
+    if isinstance(drivers, dict):
+        dtext = ", ".join(
+            f"{k}: {v.get('name', '?')} {v.get('version', '')}".strip() if isinstance(v, dict) else f"{k}: {v}"
+            for k, v in drivers.items())
+    else:
+        dtext = str(drivers)
+    rows = [
+        ("Procedure", f"{h.get('procedure') or '?'}" + (f" — {h['title']}" if h.get("title") else "")),
+        ("Procedure file", f"{h.get('procedure_file') or 'procedure.yaml'}"),
+        ("Procedure SHA-256", f"{h.get('procedure_sha256') or '?'}"
+         + (" (copy in the run folder does NOT match)" if h.get("procedure_copy_matches") is False else "")),
+        ("Station", f"{h.get('station') or '?'}" + (f" — {h['station_title']}" if h.get("station_title") else "")
+         + (" (simulated)" if h.get("simulated") else "")),
+        ("tiltlab version", f"{h.get('tiltlab_version') or '?'} (report by {h.get('report_tiltlab_version')})"),
+        ("Drivers", dtext or "?"),
+    ]
+    if h.get("simulated") or h.get("seed") is not None:
+        rows.append(("Seed", str(h.get("seed"))))
+    rows += [
+        ("Start", f"{h.get('start_wall') or '?'}"),
+        ("End", f"{h.get('end_wall') or '?'}"
+         + (f" ({(h['end_t'] - h['start_t']):.1f} s of station time)" if h.get("end_t") is not None and h.get("start_t") is not None else "")),
+        ("Status", status.upper() if status != "completed" else "completed"),
+        ("Operator", h.get("operator") or "not recorded"),
+    ]
+    return rows
+
+
+def render(result: dict) -> str:
+    h = result["header"]
+    out = [f"# Resolution test report: {_md(h.get('procedure') or 'run')}", ""]
+    if result["status"] != "completed":
+        out += [f"> **This run did not complete (status: {result['status']}).** "
+                f"{_md(result.get('reason') or '')} Only the measurements finished before the end are evaluated.", ""]
+    out += ["| | |", "|---|---|"]
+    out += [f"| {k} | {_md(v)} |" for k, v in header_rows(h, result["status"])]
+    out += ["", "## Summary", ""]
+    out += [f"- {_md(s)}" for s in result["summary"]]
+    out += ["", "## Resolution per axis", "",
+            "| axis | lower (not resolved) | upper (resolved) | resolved steps | unresolved steps | inconclusive |",
+            "|---|---|---|---|---|---|"]
+    for a, r in result["resolution"].items():
+        out.append(f"| {a} | {fmt_g(r['lower_g'])} | {fmt_g(r['upper_g'])} | {len(r['resolved_g'])} | "
+                   f"{len(r['unresolved_g'])} | {len(r['inconclusive_g'])} |")
+    crit = result["criterion"]
+    out += ["", f"Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, "
+            f"judged on the {crit['k_sigma']:g}σ confidence bound of the difference; σ by {crit['sigma_method']}.", ""]
+    out += ["## Measurements", "",
+            "| # | step | rep | axis | before (g) | after (g) | difference (g) | expected (g) | ratio | σ (g) | verdict |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for m in result["measurements"]:
+        for a in AXES:
+            if a not in m["axes"]:
+                continue
+            ratio = m["ratio"].get(a)
+            out.append(
+                f"| {m['id']} | {m['step']} | {m['repeat']} | {a} | {_m(m['before_g'][a])} | {_m(m['after_g'][a])} | "
+                f"{_e(m['difference_g'][a])} | {_e(m['expected_g'][a])} | {'—' if ratio is None else f'{ratio:.3f}'} | "
+                f"{_sig(m['sigma_g'][a])} | {m['verdict'][a]} |")
+    if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
+        out += ["", "## Repeats", "", "| step | axis | n | expected | mean difference | spread (1σ) | ratio min–max | verdict |",
+                "|---|---|---|---|---|---|---|---|"]
+        for g in result["groups"]:
+            for a, ga in g["per_axis"].items():
+                rr = "—" if ga["min_ratio"] is None else f"{ga['min_ratio']:.3f}–{ga['max_ratio']:.3f}"
+                out.append(f"| {g['step']} | {a} | {ga['n']} | {fmt_g(ga['expected_g'])} | {fmt_g(ga['mean_difference_g'])} | "
+                           f"{fmt_g(ga['spread_g'])} | {rr} | {ga['verdict']} |")
+    notes = [(m["id"], a, n) for m in result["measurements"] for a, n in m["notes"].items()]
+    if notes:
+        out += ["", "### Notes on measurements", ""]
+        out += [f"- #{i} {a}: {_md(n)}" for i, a, n in notes]
+    if result["incomplete_measurements"]:
+        out += ["", "## Cut off", ""]
+        out += [f"- step {w['step']}, measurement {w['measurement']}, repeat {w['repeat']}: {w['phase']} window "
+                f"{w['t0']}–{w['t1']} s recorded, measurement not finished" for w in result["incomplete_measurements"]]
+    if result["faults"]:
+        out += ["", "## Faults", ""]
+        out += [f"- t = {f.get('t')} s, step {f.get('step')}: {_md(f.get('reason'))} (source: {_md(f.get('source'))})"
+                for f in result["faults"]]
+    if result["checks"]:
+        out += ["", "## Checks", ""]
+        out += [f"- line {c.get('line')}: {'passed' if c.get('passed') else 'FAILED'} — {_md(c.get('text'))}"
+                + (f" ({_md(c.get('message'))})" if c.get("message") else "") for c in result["checks"]]
+    if result["notes"]:
+        out += ["", "## Data notes", ""] + [f"- {_md(n)}" for n in result["notes"]]
+    s = result["samples"]
+    out += ["", f"Samples: {s['count']} read from {s['source'] or 'nowhere'}"
+            + (f" at {s['rate_hz']:.4g} Hz" if s.get("rate_hz") else "") + ".", ""]
+    return "\n".join(out)

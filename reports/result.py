@@ -1,0 +1,225 @@
+"""result.json: one versioned record of a run's outcome that report.md and report.html are rendered from
+(schema in docs/results.md).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from datetime import datetime, timezone
+from pathlib import Path
+
+import yaml
+
+from .analysis import AXES, Analysis, MeasurementResult, fmt_g
+from .journal import Run
+
+SCHEMA = "tiltlab-result"
+SCHEMA_VERSION = 1
+
+
+def operator_name(option: str | None, run: Run | None = None) -> str | None:
+    """The operator: the option, else TILTLAB_OPERATOR, else the journal's, else USER/USERNAME."""
+    if option:
+        return option
+    for var in ("TILTLAB_OPERATOR",):
+        if os.environ.get(var):
+            return os.environ[var]
+    if run is not None and run.start.get("operator"):
+        return str(run.start["operator"])
+    return os.environ.get("USER") or os.environ.get("USERNAME") or None
+
+
+def _sha256(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _yaml_head(path: Path) -> dict:
+    """Top-level scalars of a procedure or station file, without running the DSL parser (the report
+    must be made even for a procedure that no longer parses)."""
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8", errors="replace"))
+    except (OSError, yaml.YAMLError):
+        return {}
+    if not isinstance(doc, dict):
+        return {}
+    return doc
+
+
+def header(run: Run, operator: str | None = None) -> dict:
+    s = run.start
+    proc = _yaml_head(run.path / "procedure.yaml")
+    station = _yaml_head(run.path / "station.yaml")
+    sha = _sha256(run.path / "procedure.yaml")
+    journal_sha = s.get("procedure_sha256")
+    first, last = run.events[0], run.events[-1]
+    imu = station.get("imu") if isinstance(station.get("imu"), dict) else {}
+    return {
+        "procedure": s.get("procedure") or proc.get("procedure"),
+        "title": proc.get("title"),
+        "procedure_file": s.get("procedure_file"),
+        "procedure_sha256": journal_sha or sha,
+        "procedure_copy_matches": (sha == journal_sha) if (sha and journal_sha) else None,
+        "station": s.get("station") or station.get("station"),
+        "station_title": station.get("title"),
+        "station_file": s.get("station_file"),
+        "station_sha256": _sha256(run.path / "station.yaml"),
+        "simulated": _simulated(s, station),
+        "seed": s.get("seed"),
+        "realtime": s.get("realtime"),
+        "tiltlab_version": s.get("tiltlab_version"),
+        "report_tiltlab_version": _version(),
+        "drivers": s.get("drivers"),
+        "imu_resolution_configured": imu.get("resolution") if isinstance(imu, dict) else None,
+        "start_wall": first.get("wall"),
+        "end_wall": last.get("wall"),
+        "start_t": first.get("t"),
+        "end_t": last.get("t"),
+        "operator": operator_name(operator, run),
+        "resumed": len(run.starts) > 1 or bool(s.get("resumed_from")),
+        "report_generated": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+    }
+
+
+def _simulated(start: dict, station: dict) -> bool | None:
+    drivers = start.get("drivers")
+    if isinstance(drivers, dict):
+        names = [d.get("name") if isinstance(d, dict) else d for d in drivers.values()]
+        if names:
+            return all(n == "sim" for n in names)
+    table = station.get("table") if isinstance(station.get("table"), dict) else {}
+    imu = station.get("imu") if isinstance(station.get("imu"), dict) else {}
+    if table or imu:
+        return table.get("driver", "sim") == "sim" and imu.get("driver", "sim") == "sim"
+    return None
+
+
+def _version() -> str:
+    from tiltlab.engine import __version__
+
+    return __version__
+
+
+def _num(v):
+    if v is None:
+        return None
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _window(w) -> dict | None:
+    if w is None:
+        return None
+    return {"t0": w.t0, "t1": w.t1, "n": w.n, "expected_n": w.expected_n, "missing": w.missing,
+            "mean_g": w.mean_g, "sigma_g": w.sigma_g, "block": w.block, "drift_g_per_s": w.drift_g_per_s}
+
+
+def measurement_record(m: MeasurementResult) -> dict:
+    res = m.results
+    measured = [a for a in AXES if a in m.axes]
+    return {
+        "id": m.id, "step": m.step, "line": m.line, "label": m.label, "repeat": m.repeat,
+        "axes": m.axes, "pose_deg": m.pose_deg, "move_deg": m.move_deg,
+        "before_g": {a: _num(res[a].before_g) for a in AXES},
+        "after_g": {a: _num(res[a].after_g) for a in AXES},
+        "difference_g": {a: _num(res[a].difference_g) for a in AXES},
+        "expected_g": {a: _num(res[a].expected_g) for a in AXES},
+        "ratio": {a: _num(res[a].ratio) for a in AXES},
+        "sigma_g": {a: _num(res[a].sigma_g) for a in AXES},
+        "ratio_bounds": {a: [_num(res[a].ratio_low), _num(res[a].ratio_high)] for a in measured},
+        "verdict": {a: res[a].verdict for a in measured},
+        "resolved": {a: res[a].resolved for a in measured},
+        "notes": {a: res[a].note for a in AXES if res[a].note},
+        "windows": {"before": _window(m.before), "after": _window(m.after)},
+    }
+
+
+def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
+    hdr = header(run, operator)
+    status = run.status
+    end = run.end
+    measured_axes = [a for a in AXES if a in an.resolution]
+    result = {
+        "schema": SCHEMA,
+        "schema_version": SCHEMA_VERSION,
+        "status": status,
+        "reason": (end or {}).get("reason") if end else "the journal has no run_end: the run was interrupted or is still running",
+        "last_completed_step": (end or {}).get("last_completed_step") if end else _last_completed(run),
+        "header": hdr,
+        "criterion": {
+            "fraction": an.criterion.fraction, "k_sigma": an.criterion.k_sigma,
+            "rule": "resolved if (d - k*sigma) >= fraction*|expected|, unresolved if (d + k*sigma) < fraction*|expected|, "
+                    "else inconclusive; d = difference projected on the sign of expected",
+            "sigma_method": "automated blocking (Flyvbjerg-Petersen 1989, Jonsson 2018) per window; sigma_diff^2 = sigma_before^2 + sigma_after^2",
+            "degenerate_g": an.criterion.degenerate_g,
+            "min_coverage": an.criterion.min_coverage,
+        },
+        "samples": {"count": an.n_samples, "rate_hz": an.sample_rate, "source": an.samples_source,
+                    "journal_count": (end or {}).get("samples") if end else None,
+                    "imu_counters": run.counters},
+        "measurements": [measurement_record(m) for m in an.measurements],
+        "groups": [_group(g) for g in an.groups],
+        "resolution_g": {a: _num(an.resolution[a].upper_g) for a in measured_axes},
+        "resolution": {a: _resolution(an.resolution[a]) for a in measured_axes},
+        "incomplete_measurements": an.incomplete,
+        "faults": [{k: v for k, v in f.items() if k != "event"} for f in run.faults],
+        "checks": [{k: v for k, v in c.items() if k != "event"} for c in run.checks],
+        "notes": an.notes,
+        "summary": summary_lines(status, run, an),
+    }
+    return result
+
+
+def _last_completed(run: Run):
+    done = [s["step"] for s in run.steps if s.get("completed")]
+    return done[-1] if done else None
+
+
+def _group(g) -> dict:
+    return {
+        "step": g.step, "line": g.line, "label": g.label, "pose_deg": g.pose_deg, "move_deg": g.move_deg,
+        "axes": g.axes, "measurements": g.measurement_ids,
+        "per_axis": {a: {"n": ga.n, "expected_g": _num(ga.expected_g), "mean_difference_g": _num(ga.mean_difference_g),
+                         "spread_g": _num(ga.spread_g), "sigma_mean_g": _num(ga.sigma_mean_g),
+                         "mean_ratio": _num(ga.mean_ratio), "min_ratio": _num(ga.min_ratio),
+                         "max_ratio": _num(ga.max_ratio), "verdict": ga.verdict}
+                     for a, ga in g.per_axis.items() if a in g.axes},
+    }
+
+
+def _resolution(r) -> dict:
+    return {"lower_g": _num(r.lower_g), "upper_g": _num(r.upper_g), "resolved_g": r.resolved_g,
+            "unresolved_g": r.unresolved_g, "inconclusive_g": r.inconclusive_g, "monotone": r.monotone,
+            "configured_g": r.true_g, "brackets_configured": r.brackets_true, "statement": r.statement}
+
+
+def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
+    out = []
+    if status == "completed":
+        out.append(f"The run completed: {len(an.measurements)} measurement(s) analysed.")
+    else:
+        why = (run.end or {}).get("reason") or (run.faults[-1].get("reason") if run.faults else None)
+        last = (run.end or {}).get("last_completed_step") if run.end else _last_completed(run)
+        out.append(f"The run did NOT complete (status: {status}" + (f"; {why}" if why else "") + "). "
+                   f"The figures below cover the {len(an.measurements)} measurement(s) completed before it"
+                   + (f" (last completed step: {last})." if last is not None else "."))
+        if an.incomplete:
+            out.append(f"{len({(w['step'], w['measurement'], w['repeat']) for w in an.incomplete})} measurement(s) "
+                       "were cut off and are not evaluated.")
+    for a in AXES:
+        if a in an.resolution:
+            out.append(an.resolution[a].statement)
+    nres = sum(1 for m in an.measurements for a in m.axes if m.results[a].verdict == "resolved")
+    ntot = sum(1 for m in an.measurements for a in m.axes)
+    if ntot:
+        out.append(f"{nres} of {ntot} measured axis readings met the 50 % criterion at the "
+                   f"{an.criterion.k_sigma:g}σ confidence bound.")
+    return out
+
+
+__all__ = ["build_result", "header", "operator_name", "fmt_g", "SCHEMA", "SCHEMA_VERSION"]

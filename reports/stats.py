@@ -1,0 +1,133 @@
+"""Statistics of sample windows: the mean, its standard error with the samples' correlation taken into
+account, and the paper's "primary smoothing sequence".
+
+Standard error of a window mean — automated blocking (Flyvbjerg & Petersen, J. Chem. Phys. 91, 461
+(1989); stopping rule of Jonsson, Phys. Rev. E 98, 043304 (2018)). The window is averaged pairwise
+again and again; at blocking level k the n_k block means are nearly independent once the blocks are
+longer than the correlation time, and s_k^2 / n_k then estimates var(mean). Jonsson's statistic
+M_k = sum_{j>=k} n_j (gamma_j / s_j^2)^2 (gamma = lag-1 autocovariance of the block means) is
+chi^2-distributed with d-k degrees of freedom when the remaining levels are uncorrelated; the first
+level where it falls below the 99 % quantile is chosen. For white noise this is level 0 (the plain
+s/sqrt(n)); for drifting or filtered data it moves up and the error grows as it must. Odd lengths drop
+the last element at each level (the estimate is of the full window's mean; the dropped sample changes
+it by O(1/n)). A window whose samples are all equal (a quantised, noise-free output) has zero error.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# chi^2 0.99 quantiles for 1..10 degrees of freedom; Wilson-Hilferty beyond (error < 0.5 %).
+_CHI2_99 = (6.634897, 9.210340, 11.344867, 13.276704, 15.086272, 16.811894, 18.475307, 20.090235,
+            21.665994, 23.209251)
+_Z99 = 2.3263479
+
+
+def chi2_99(df: int) -> float:
+    if df <= len(_CHI2_99):
+        return _CHI2_99[df - 1]
+    a = 2.0 / (9.0 * df)
+    return df * (1.0 - a + _Z99 * math.sqrt(a)) ** 3
+
+
+def blocking_sem(x: np.ndarray, min_blocks: int = 8) -> tuple[float, int]:
+    """(standard error of the mean, chosen block length in samples) of a 1-D series.
+
+    `min_blocks`: the deepest level considered keeps at least this many blocks, so the error estimate
+    itself keeps a few degrees of freedom. n < 2 gives (nan, 0).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    if n < 2:
+        return math.nan, 0
+    mu = float(x.mean())
+    y = x - mu
+    s2, gam, ns = [], [], []
+    while y.shape[0] >= max(2, min_blocks):
+        m = y.shape[0]
+        ym = y - y.mean()
+        s2.append(float(np.dot(ym, ym)) / m)
+        gam.append(float(np.dot(ym[:-1], ym[1:])) / m)
+        ns.append(m)
+        if m % 2:
+            y = y[:-1]
+        y = 0.5 * (y[0::2] + y[1::2])
+    if not s2:
+        ym = y - y.mean()
+        return float(math.sqrt(np.dot(ym, ym) / (n * (n - 1)))), 1
+    if s2[0] == 0.0:
+        return 0.0, 1
+    d = len(s2)
+    terms = [ns[j] * (gam[j] / s2[j]) ** 2 if s2[j] > 0 else 0.0 for j in range(d)]
+    tail = np.cumsum(terms[::-1])[::-1]
+    k = d - 1
+    for j in range(d):
+        if tail[j] < chi2_99(d - j):
+            k = j
+            break
+    # s_k^2 / n_k with the unbiased (n-1) form so small-block levels are not optimistic.
+    sem2 = s2[k] / max(ns[k] - 1, 1)
+    return float(math.sqrt(sem2)), 2 ** k
+
+
+def exponential_smoothing(x: np.ndarray, alpha: float, s0: float | None = None) -> np.ndarray:
+    """First-order ("primary") exponential smoothing s_i = a x_i + (1 - a) s_{i-1}, s_0 = x_0.
+
+    Exact, vectorised in chunks: within a chunk of L samples the recursion is a weighted cumulative
+    sum with weights w^-j (w = 1 - a), L chosen so w^-L stays below e^40; only the carry between chunks
+    is a Python loop (n / L iterations).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    out = np.empty(n)
+    if n == 0:
+        return out
+    if not 0.0 < alpha <= 1.0:
+        raise ValueError(f"smoothing factor must be in (0, 1], got {alpha}")
+    if alpha == 1.0:
+        out[:] = x
+        return out
+    w = 1.0 - alpha
+    lw = -math.log(w)
+    L = int(max(1, min(n, math.floor(40.0 / lw))))
+    j = np.arange(L, dtype=np.float64)
+    up = np.exp(j * lw)  # w^-j
+    down = np.exp(-(j + 1.0) * lw)  # w^(j+1)
+    prev = float(x[0]) if s0 is None else float(s0)
+    # With s_{-1} = s0 (= x_0 by default), s_0 = a x_0 + w s0 = x_0: the sequence starts on the data.
+    for c in range(0, n, L):
+        seg = x[c : c + L]
+        m = seg.shape[0]
+        acc = np.cumsum(seg * up[:m]) * alpha
+        out[c : c + m] = down[:m] * (prev + acc / w)
+        prev = float(out[c + m - 1])
+    return out
+
+
+def moving_average(x: np.ndarray, width: int) -> np.ndarray:
+    """Centred moving average of `width` samples (shrinking at the ends), via a cumulative sum."""
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    if n == 0 or width <= 1:
+        return x.copy()
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    h = width // 2
+    i = np.arange(n)
+    lo = np.clip(i - h, 0, n)
+    hi = np.clip(i - h + width, 0, n)
+    return (c[hi] - c[lo]) / (hi - lo)
+
+
+def block_means(t: np.ndarray, x: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Reduce a series to at most `max_points` block means (for plots); x may be (n,) or (n, k)."""
+    n = t.shape[0]
+    if n <= max_points:
+        return np.asarray(t, float), np.asarray(x, float)
+    b = int(math.ceil(n / max_points))
+    m = (n // b) * b
+    tb = np.asarray(t[:m], float).reshape(-1, b).mean(axis=1)
+    xs = np.asarray(x[:m], float)
+    xb = xs.reshape((-1, b) + xs.shape[1:]).mean(axis=1)
+    return tb, xb
