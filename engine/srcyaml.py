@@ -141,7 +141,12 @@ def load_text(text: str, file: str = "<string>"):
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)
         msg = (e.problem or e.context or "invalid YAML").strip()
         ctx = f" ({e.context})" if e.context and e.problem else ""
-        raise DiagnosticError(Diagnostic.at(Loc(file, line, col), "error", "E002", f"YAML syntax error: {msg}{ctx}")) from None
+        # The problem mark is where the parser gave up; an unclosed bracket or quote opened earlier.
+        hint = None
+        cm = e.context_mark
+        if cm is not None and mark is not None and (cm.line, cm.column) != (mark.line, mark.column):
+            hint = f"{e.context or 'it'} started at line {cm.line + 1}, column {cm.column + 1}"
+        raise DiagnosticError(Diagnostic.at(Loc(file, line, col), "error", "E002", f"YAML syntax error: {msg}{ctx}", hint)) from None
     except yaml.YAMLError as e:
         raise DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E002", f"YAML error: {e}")) from None
     except RecursionError:

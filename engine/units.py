@@ -79,7 +79,7 @@ UNITS: dict[str, tuple[float, Dim]] = {
 ALIASES = {
     "µg": "ug", "μg": "ug", "µrad": "urad", "μrad": "urad", "°": "deg", "degree": "deg",
     "degrees": "deg", "sec": "s", "second": "s", "seconds": "s", "″": "arcsec", "′": "arcmin",
-    "°C": "degC", "rtHz": "sqrt(Hz)", "√Hz": "sqrt(Hz)",
+    "°C": "degC", "rtHz": "sqrt(Hz)", "√Hz": "sqrt(Hz)", "²": "^2", "³": "^3",
 }
 
 
@@ -146,6 +146,9 @@ def parse_unit(text: str) -> tuple[float, Dim]:
     src = text.strip()
     for alias, real in sorted(ALIASES.items(), key=lambda kv: -len(kv[0])):
         if alias in src and not (alias in UNITS):
+            if alias in ("²", "³"):  # superscripts sit right after a unit name: m/s²
+                src = src.replace(alias, real)
+                continue
             src = re.sub(rf"(?<![A-Za-z]){re.escape(alias)}(?![A-Za-z])", real, src)
     if not src:
         raise UnitError("missing unit", 0)
@@ -201,12 +204,19 @@ def _parse_power(tokens, i, src):
     if i < len(tokens) and tokens[i][0] == "^":
         if i + 1 >= len(tokens):
             raise UnitError("missing exponent after '^'", len(src))
+        j = i + 1
+        paren = tokens[j][0] == "("  # Hz^(1/2), Hz^(-1)
+        if paren:
+            j += 1
         try:
-            p = Fraction(tokens[i + 1][0])
+            p = Fraction(tokens[j][0]) if j < len(tokens) else None
         except ValueError:
-            raise UnitError(f"bad exponent {tokens[i + 1][0]!r}", tokens[i + 1][1]) from None
+            p = None
+        if p is None or (paren and (j + 1 >= len(tokens) or tokens[j + 1][0] != ")")):
+            bad = tokens[min(j, len(tokens) - 1)]
+            raise UnitError(f"bad exponent {bad[0]!r}", bad[1])
         factor, dim = factor ** float(p), dim_pow(dim, p)
-        i += 2
+        i = j + (2 if paren else 1)
     return factor, dim, i
 
 
@@ -236,6 +246,8 @@ def parse_quantity(text: str | float | int, expect: Dim | None = None, *, what: 
             q = Quantity(float(number) * factor, dim, unit)
         else:
             q = Quantity(float(number))
+        if not math.isfinite(q.value):
+            raise UnitError(f"{what}: {text!r} is out of range", 0)
     if expect is not None and q.dim != expect:
         if q.dim == DIMENSIONLESS and not q.unit:
             raise UnitError(f"{what}: missing unit, expected {dim_name(expect)} (e.g. {EXAMPLE_UNIT.get(expect, '')})")
