@@ -1,0 +1,522 @@
+"""`tiltlab run`, `tiltlab resume` and `tiltlab test`: a procedure on its station, through the scan engine.
+
+    tiltlab run FILE [--station S] [--out DIR] [--realtime] [--seed N] [--operator NAME]
+    tiltlab resume RUN_DIR [--realtime]
+    tiltlab test FILE [--station S] [--seed N]
+
+`run` checks the file first and sends nothing to any driver when it has errors. On a simulated
+station the run goes in virtual time (an hour of procedure in seconds) unless `--realtime`; hardware
+stations always run in real time. Ctrl-C (SIGINT) and SIGTERM abort the run through the station's
+safe state; SIGUSR1 pauses at the end of the current step, SIGUSR2 continues.
+
+A hidden option `--pace F` (virtual time only) lets station time run F times faster than wall time
+instead of as fast as possible: tests use it to signal a run in the middle of a measurement.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import signal
+import sys
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import click
+
+from . import __version__
+from .cli import print_diagnostics, report_errors
+from .diagnostics import Diagnostic, DiagnosticError, Loc
+
+EXIT_OK, EXIT_BAD = 0, 1
+
+
+# ---------------------------------------------------------------- loading and checking
+
+
+def _load(file: str, station_opt: str | None):
+    from .dsl import load_procedure
+
+    proc = load_procedure(file)
+    try:
+        from .checker import resolve_station
+    except ImportError:  # the checker not built yet: resolve the path the same way
+        resolve_station = _resolve_station
+    return proc, resolve_station(proc, station_opt)
+
+
+def _resolve_station(proc, override):
+    from .station import load_station
+
+    if override:
+        return load_station(override)
+    if not proc.station:
+        raise DiagnosticError(Diagnostic.at(Loc(proc.file, 1, 1), "error", "E200",
+                                            "the procedure names no station; give one with --station"))
+    return load_station(Path(proc.file).parent / proc.station)
+
+
+def _check(proc, station):
+    """Run the checker; print its diagnostics; return (ok, duration estimate in s or None)."""
+    try:
+        from .checker import check
+    except ImportError:
+        click.echo("warning: the checker is not available in this build; running unchecked", err=True)
+        return True, None
+    result = check(proc, station)
+    if result.diagnostics:
+        print_diagnostics(result.diagnostics)
+    return result.ok, getattr(result, "duration_s", None)
+
+
+def _sha256(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _make_clock(station, realtime: bool):
+    from tiltlab.drivers.clock import RealClock, VirtualClock
+
+    if realtime or not station.simulated:
+        return RealClock(), True
+    return VirtualClock(0.0), False
+
+
+def _make_drivers(station, clock, seed: int, force_sim: bool = False):
+    if force_sim:
+        from tiltlab.drivers.sim_imu import SimImu
+        from tiltlab.drivers.sim_table import SimTurntable
+
+        table = SimTurntable(station, clock, seed=seed)
+        return table, SimImu(station, table, clock, seed=seed)
+    from tiltlab.drivers.factory import make_drivers
+
+    return make_drivers(station, clock, seed=seed)
+
+
+def _driver_info(obj) -> dict:
+    return {"name": type(obj).__module__.rsplit(".", 1)[-1] + "." + type(obj).__name__,
+            "version": str(getattr(obj, "version", __version__))}
+
+
+@contextmanager
+def _signals(executor):
+    """SIGINT/SIGTERM abort through the safe state; SIGUSR1/2 pause and continue. Restored after."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    names = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
+    old = {}
+
+    def abort(signum, frame):
+        executor.request_abort(names.get(signum, f"signal {signum}"), "signal")
+
+    for s in names:
+        old[s] = signal.signal(s, abort)
+    for s, fn in ((getattr(signal, "SIGUSR1", None), lambda *_: executor.request_pause()),
+                  (getattr(signal, "SIGUSR2", None), lambda *_: executor.request_resume())):
+        if s is not None:
+            old[s] = signal.signal(s, fn)
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+# ---------------------------------------------------------------- running
+
+
+def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=None, pace=None,
+            observer=None, resume=None, resumed_from=None, t_offset=0.0, samples_before=0,
+            force_sim=False, reports=True):
+    """Run `proc` on `station` into `run_dir` (created, with the sources copied); returns the RunResult.
+
+    This is what `tiltlab run` and `tiltlab resume` do after checking; tests call it directly.
+    """
+    from .runfolder import JOURNAL, SAMPLES, Journal, SampleWriter
+    from .runtime import Executor
+
+    if force_sim:  # `tiltlab test`: the station's simulation, in virtual time, whatever its drivers
+        from tiltlab.drivers.clock import VirtualClock
+
+        clock, realtime = VirtualClock(0.0), False
+    else:
+        clock, realtime = _make_clock(station, realtime)
+    table, imu = _make_drivers(station, clock, seed, force_sim)
+    journal = Journal(run_dir / JOURNAL)
+    samples = SampleWriter(run_dir / SAMPLES)
+    run_start = {
+        "procedure": proc.name, "procedure_file": str(proc.file),
+        "procedure_sha256": _sha256(run_dir / "procedure.yaml"),
+        "station": station.name, "station_file": str(station.file),
+        "seed": seed, "realtime": realtime, "tiltlab_version": __version__,
+        "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},
+        "operator": operator, "resumed_from": resumed_from,
+        "scan_period_s": station.scan_period,
+        "_samples_before": samples_before,
+    }
+    if resume is not None:
+        run_start["resume_after_step"] = resume.step
+        run_start["superseded_measurements"] = list(resume.superseded)
+    ex = Executor(proc, station, table, imu, clock, journal=journal, samples=samples, run_dir=run_dir,
+                  realtime=realtime, t_offset=t_offset, pace=pace if not realtime else None,
+                  observer=observer, resume=resume, run_start=run_start)
+    try:
+        with _signals(ex):
+            result = ex.run()
+    finally:
+        for closer in (samples.close, journal.close, table.close, imu.close):
+            try:
+                closer()
+            except Exception:  # closing a lost link must not hide the run's own outcome
+                pass
+    if reports:
+        result.report = write_reports(run_dir, operator)
+    return result
+
+
+def write_reports(run_dir: Path, operator=None):
+    try:
+        from tiltlab.reports import write_all
+    except ImportError:
+        click.echo("warning: tiltlab.reports is not available in this build; no result.json/report written",
+                   err=True)
+        return None
+    try:
+        return write_all(run_dir, operator=operator)
+    except DiagnosticError as e:
+        print_diagnostics(e.diagnostics)
+    except Exception as e:  # the raw record is on disk; `tiltlab report RUN_DIR` can retry
+        click.echo(f"warning: the reports could not be written ({type(e).__name__}: {e}); "
+                   f"the run's record is complete, retry with `tiltlab report {run_dir}`", err=True)
+    return None
+
+
+def start_run(file, *, station_opt=None, out="runs", realtime=False, seed=0, operator=None, pace=None,
+              observer=None, force_sim=False, reports=True, proc=None, station=None):
+    from .runfolder import copy_sources, new_run_dir
+
+    if proc is None:
+        proc, station = _load(file, station_opt)
+    run_dir = new_run_dir(out, proc.name)
+    copy_sources(run_dir, proc.file, station.file)
+    return execute(proc, station, run_dir, realtime=realtime, seed=seed, operator=operator, pace=pace,
+                   observer=observer, force_sim=force_sim, reports=reports)
+
+
+def resume_point(run_dir: Path):
+    """What the journal says about an interrupted run: (ResumePoint, last run_start, last run_end)."""
+    from .runfolder import JOURNAL, read_journal
+    from .runtime import ResumePoint
+
+    path = run_dir / JOURNAL
+    if not path.exists():
+        raise DiagnosticError(Diagnostic.at(Loc(str(run_dir), 1, 1), "error", "E501",
+                                            "not a run folder (no journal.jsonl)"))
+    events = read_journal(path)
+    starts = [e for e in events if e.get("event") == "run_start"]
+    if not starts:
+        raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E502",
+                                            "the journal has no run_start event"))
+    last_start_index = max(i for i, e in enumerate(events) if e.get("event") == "run_start")
+    ends = [e for e in events[last_start_index:] if e.get("event") == "run_end"]
+    step_ends = [e for e in events if e.get("event") == "step_end"]
+    measurements = [e for e in events if e.get("event") == "measurement"]
+    last = step_ends[-1] if step_ends else None
+    step = int(last["step"]) if last else 0
+    pose = None
+    if last is not None:
+        from .model import FRAMES
+
+        pose = tuple(math.radians(last["pose_deg"][f]) for f in FRAMES)
+    imu_on = bool(last.get("imu_on", True)) if last else False
+    superseded = tuple(int(m["id"]) for m in measurements if int(m["step"]) > step)
+    next_id = max((int(m["id"]) for m in measurements), default=-1) + 1
+    point = ResumePoint(step=step, pose=pose, imu_on=imu_on, next_measurement=next_id,
+                        resumed_from=str(run_dir), superseded=superseded)
+    t_last = max((float(e.get("t", 0.0)) for e in events), default=0.0)
+    return point, starts, ends[-1] if ends else None, t_last
+
+
+def continue_run(run_dir, *, realtime=False, pace=None, observer=None, operator=None, reports=True):
+    """`tiltlab resume`: append to `run_dir` from the step after its last completed one."""
+    from .runfolder import SAMPLES, last_sample_time, repair
+    from .station import load_station
+
+    run_dir = Path(run_dir)
+    point, starts, end, t_last = resume_point(run_dir)
+    if end is not None and end.get("status") == "completed":
+        return None
+    repair(run_dir)
+    from .dsl import load_procedure
+
+    proc = load_procedure(run_dir / "procedure.yaml")
+    station = load_station(run_dir / "station.yaml")
+    t_samples = last_sample_time(run_dir / SAMPLES) or 0.0
+    # the resumed segment's clock starts after everything already recorded, on a whole second
+    t_offset = float(math.ceil(max(t_last, t_samples)) + 1)
+    seed = int(starts[0].get("seed", 0)) + len(starts)  # fresh noise, still reproducible
+    with open(run_dir / SAMPLES, "rb") as f:
+        samples_before = max(0, sum(1 for _ in f) - 1)
+    if operator is None:
+        operator = starts[-1].get("operator")
+    return execute(proc, station, run_dir, realtime=realtime,
+                   seed=seed, operator=operator, pace=pace, observer=observer, resume=point,
+                   resumed_from=str(run_dir), t_offset=t_offset, samples_before=samples_before,
+                   reports=reports)
+
+
+# ---------------------------------------------------------------- display
+
+
+class PlainObserver:
+    """Lines for logs and pipes: one per step boundary, state change and fault."""
+
+    def __init__(self, proc, echo=click.echo):
+        self.n = len(proc.steps)
+        self.echo = echo
+
+    def state(self, old, new, reason):
+        if new in ("paused", "completed", "aborted", "faulted") or old == "paused":
+            self.echo(f"state: {old} -> {new}" + (f" ({reason})" if reason else ""))
+
+    def step_start(self, step):
+        self.echo(f"step {step.index}/{self.n}: {step.text}")
+
+    def step_end(self, step):
+        pass
+
+    def tick(self, ex):
+        pass
+
+    def event(self, rec):
+        ev = rec.get("event")
+        if ev == "fault":
+            self.echo(f"FAULT ({rec['source']}): {rec['reason']}")
+        elif ev == "safe_state":
+            self.echo(f"safe state: {', '.join(rec['actions'])} ({'ok' if rec['ok'] else 'FAILED'})")
+        elif ev == "measurement":
+            axes = ", ".join(f"{a}: {rec['observed_g'][a] * 1e6:+.3f} ug (expected {rec['expected_g'][a] * 1e6:+.3f})"
+                             for a in rec["axes"])
+            self.echo(f"  measurement {rec['id']} (repeat {rec['repeat']}): {axes}")
+        elif ev == "log":
+            self.echo(f"  log: {rec['message']}")
+        elif ev == "check" and not rec["passed"]:
+            self.echo(f"  {'assert' if rec['hard'] else 'expect'} failed (line {rec['line']}): {rec['text']}")
+
+
+class RichObserver(PlainObserver):
+    """A progress bar (step, elapsed, ETA) and a live line with the pose and the latest sample."""
+
+    def __init__(self, proc, duration_s, console):
+        from rich.console import Group
+        from rich.live import Live
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.text import Text
+
+        self.console = console
+        super().__init__(proc, echo=lambda s: console.print(s, markup=False, highlight=False))
+        self.progress = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console,
+                                 auto_refresh=False)
+        self.total = duration_s if duration_s and duration_s > 0 else float(len(proc.steps))
+        self.by_time = bool(duration_s and duration_s > 0)
+        self.task = self.progress.add_task("starting", total=self.total)
+        self.line = Text("")
+        self.live = Live(Group(self.progress, self.line), console=console, refresh_per_second=8, transient=False)
+        self.t0 = None
+
+    def __enter__(self):
+        self.live.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        self.live.__exit__(*exc)
+
+    def step_start(self, step):
+        self.progress.update(self.task, description=f"step {step.index}/{self.n}: {step.text[:40]}")
+        if not self.by_time:
+            self.progress.update(self.task, completed=step.index - 1)
+        self.live.refresh()
+
+    def tick(self, ex):
+        img = ex.img
+        if self.t0 is None:
+            self.t0 = img.t
+        if self.by_time:
+            self.progress.update(self.task, completed=min(self.total, img.t - self.t0))
+        pose = ", ".join(f"{f} {math.degrees(a):9.4f}°" for f, a in
+                         zip(("outer", "middle", "inner"), (img.outer, img.middle, img.inner)))
+        if img.imu_on and img.samples:
+            sample = f"x {img.ax:+.7f} g  y {img.ay:+.7f} g  z {img.az:+.7f} g  {img.temp:.2f} °C"
+        else:
+            sample = "IMU off"
+        self.line.plain = f"t {img.t:8.1f} s | {pose} | {sample} | {img.samples} samples"
+        self.live.refresh()
+
+    def step_end(self, step):
+        if not self.by_time:
+            self.progress.update(self.task, completed=step.index)
+
+
+def _summary(result, console, proc) -> None:
+    from rich.table import Table
+
+    status_style = {"completed": "green", "aborted": "yellow", "faulted": "red"}.get(result.status, "")
+    t = Table(title=f"{proc.name}: [{status_style}]{result.status}[/]", show_header=False)
+    t.add_row("reason", result.reason)
+    t.add_row("station time", f"{result.station_time_s:.1f} s")
+    t.add_row("wall time", f"{result.wall_s:.2f} s")
+    t.add_row("samples", str(result.samples))
+    t.add_row("scans / overruns", f"{result.scans} / {result.overruns}")
+    t.add_row("last completed step", f"{result.last_completed_step} of {len(proc.steps)}")
+    if result.safe_state_ok is not None:
+        t.add_row("safe state", "ok" if result.safe_state_ok else "FAILED")
+    console.print(t)
+    if result.measurements:
+        m = Table(title="measurements (µg)")
+        for col in ("id", "step", "rep", "axis", "expected", "observed", "difference"):
+            m.add_column(col, justify="right")
+        for rec in result.measurements:
+            for a in ("x", "y", "z"):
+                e, o = rec["expected_g"][a] * 1e6, rec["observed_g"][a] * 1e6
+                mark = "*" if a in rec["axes"] else ""
+                m.add_row(str(rec["id"]), str(rec["step"]), str(rec["repeat"]), a + mark, f"{e:+.4f}", f"{o:+.4f}",
+                          f"{o - e:+.4f}")
+        console.print(m)
+        console.print("* measured axis")
+
+
+def _console():
+    from rich.console import Console
+
+    return Console(highlight=False)
+
+
+def _run_display(proc, duration, fn):
+    console = _console()
+    if sys.stdout.isatty():
+        with RichObserver(proc, duration, console) as obs:
+            result = fn(obs)
+    else:
+        result = fn(PlainObserver(proc))
+    return console, result
+
+
+def _finish(console, result, proc) -> None:
+    _summary(result, console, proc)
+    console.print(f"run folder: {result.run_dir}", markup=False, highlight=False)
+    sys.exit(EXIT_OK if result.status == "completed" else EXIT_BAD)
+
+
+# ---------------------------------------------------------------- commands
+
+
+@click.command("run")
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
+@click.option("--out", default="runs", show_default=True, metavar="DIR", help="Where run folders are made.")
+@click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the simulated station.")
+@click.option("--operator", metavar="NAME", help="Who ran it (recorded in the journal and the report).")
+@click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
+@report_errors
+def run_command(file, station_opt, out, realtime, seed, operator, pace):
+    """Run a procedure on its station; the record goes to a new folder under --out."""
+    proc, station = _load(file, station_opt)
+    ok, duration = _check(proc, station)
+    if not ok:
+        click.echo(f"{file}: not run: the file has errors (nothing was sent to the station)", err=True)
+        sys.exit(EXIT_BAD)
+    console, result = _run_display(proc, duration, lambda obs: start_run(
+        file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
+        proc=proc, station=station))
+    _finish(console, result, proc)
+
+
+@click.command("resume")
+@click.argument("run_dir", type=click.Path(file_okay=False, exists=True))
+@click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
+@click.option("--pace", type=float, hidden=True)
+@report_errors
+def resume_command(run_dir, realtime, pace):
+    """Continue an interrupted run from its last completed top-level step, in the same folder."""
+    from .dsl import load_procedure
+
+    run_dir = Path(run_dir)
+    point, _, end, _ = resume_point(run_dir)
+    if end is not None and end.get("status") == "completed":
+        click.echo(f"{run_dir}: the run is already completed; nothing to resume")
+        sys.exit(EXIT_OK)
+    proc = load_procedure(run_dir / "procedure.yaml")
+    click.echo(f"resuming {run_dir} after step {point.step} of {len(proc.steps)}")
+    console, result = _run_display(proc, None, lambda obs: continue_run(
+        run_dir, realtime=realtime, pace=pace, observer=obs))
+    _finish(console, result, proc)
+
+
+@click.command("test")
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--out", metavar="DIR", help="Keep the run folder here (default: a temporary folder, removed).")
+@report_errors
+def test_command(file, station_opt, seed, out):
+    """Run the procedure in simulation and report its expect/assert clauses per step."""
+    proc, station = _load(file, station_opt)
+    ok, _ = _check(proc, station)
+    if not ok:
+        click.echo(f"{file}: not tested: the file has errors", err=True)
+        sys.exit(EXIT_BAD)
+    with tempfile.TemporaryDirectory(prefix="tiltlab-test-") as tmp:
+        result = start_run(file, out=out or tmp, seed=seed, observer=None, force_sim=True, reports=False,
+                           proc=proc, station=station)
+        code = _test_report(proc, result)
+    sys.exit(code)
+
+
+def _test_report(proc, result) -> int:
+    from rich.table import Table
+
+    console = _console()
+    by_step: dict[int, list[dict]] = {}
+    for c in result.checks:
+        by_step.setdefault(c["step"], []).append(c)
+    t = Table(title=f"{proc.name}: expect/assert per step")
+    for col in ("step", "statement", "checks", "result"):
+        t.add_column(col)
+    failed = 0
+    for step in proc.steps:
+        checks = by_step.get(step.index, [])
+        ran = step.index <= result.last_completed_step or step.index in by_step
+        bad = [c for c in checks if not c["passed"]]
+        if bad:
+            verdict = "[red]FAIL[/]"
+            failed += 1
+        elif not ran:
+            verdict = "[yellow]not reached[/]"
+        elif checks:
+            verdict = "[green]pass[/]"
+        else:
+            verdict = "—"
+        t.add_row(str(step.index), step.text[:60], f"{len(checks) - len(bad)}/{len(checks)}", verdict)
+    console.print(t)
+    for c in result.checks:
+        if not c["passed"]:
+            kind = "assert" if c["hard"] else "expect"
+            console.print(f"{proc.file}:{c['line']}: {kind} failed: {c['text']}"
+                          + (f" ({c['message']})" if c["message"] else ""), markup=False, highlight=False)
+    n = len(result.checks)
+    if result.status != "completed":
+        console.print(f"run {result.status}: {result.reason}", markup=False, highlight=False)
+    if n == 0:
+        console.print("the procedure has no expect/assert clauses")
+    ok = failed == 0 and result.status == "completed"
+    console.print(f"{n - sum(not c['passed'] for c in result.checks)}/{n} checks passed; "
+                  f"{'PASS' if ok else 'FAIL'}", markup=False, highlight=False)
+    return EXIT_OK if ok else EXIT_BAD

@@ -1,0 +1,240 @@
+"""The run folder (docs/run-folder.md): the raw record a run leaves on disk as it goes.
+
+`journal.jsonl` gets one JSON object per event, written through to the OS at once (a SIGKILL loses
+nothing already written) and fsynced at every step boundary and fault (a power cut loses at most the
+current step). `samples.csv` gets the IMU's samples in blocks: the runtime hands over the arrays of
+each scan's batch and the writer formats a block at a time, flushed at least once a second of station
+time. Both files are only ever appended to; `repair()` cuts a line that a kill left half-written, so
+that `tiltlab resume` appends to whole lines.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+JOURNAL = "journal.jsonl"
+SAMPLES = "samples.csv"
+SAMPLES_HEADER = "seq,t_s,ax_g,ay_g,az_g,temp_degC\n"
+_ROW = "%d,%.6f,%.10g,%.10g,%.10g,%.3f\n"
+
+
+def utc_stamp(now: datetime | None = None) -> str:
+    return (now or datetime.now(timezone.utc)).strftime("%Y%m%dT%H%M%SZ")
+
+
+def wall_iso() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def new_run_dir(out: str | Path, procedure: str, now: datetime | None = None) -> Path:
+    """`out/<UTC time>-<procedure>/`, created; a second run in the same second gets `-2`, `-3`, …"""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "-", procedure).strip("-") or "procedure"
+    base = f"{utc_stamp(now)}-{safe}"
+    for n in range(1, 1000):
+        path = out / (base if n == 1 else f"{base}-{n}")
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            continue
+    raise OSError(f"cannot create a run folder under {out}")
+
+
+def copy_sources(run_dir: Path, procedure_file: str | Path, station_file: str | Path) -> None:
+    """Byte-exact copies, so a run folder says exactly what ran and on what."""
+    shutil.copyfile(procedure_file, run_dir / "procedure.yaml")
+    shutil.copyfile(station_file, run_dir / "station.yaml")
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (set, tuple)):
+        return list(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def _finite(o):
+    """JSON has no NaN/inf; the journal writes them as null rather than producing invalid JSON."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    return o
+
+
+class Journal:
+    """Append-only JSON-lines event log. Every event is written through to the OS immediately."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self._f = open(self.path, "a", encoding="utf-8")
+        self.events = 0
+
+    def write(self, event: str, t: float, **fields) -> dict:
+        record = {"t": round(float(t), 6), "wall": wall_iso(), "event": event, **fields}
+        self._f.write(json.dumps(_finite(record), default=_json_default, ensure_ascii=False) + "\n")
+        self._f.flush()
+        self.events += 1
+        return record
+
+    def sync(self) -> None:
+        """Step boundaries and faults: the journal is on the disk, not only in the page cache."""
+        if not self._f.closed:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self.sync()
+            self._f.close()
+
+
+class SampleWriter:
+    """samples.csv, appended in blocks. `add()` is called once per scan with that scan's batch."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self._f = open(self.path, "a", encoding="ascii", newline="")
+        if new:
+            self._f.write(SAMPLES_HEADER)
+            self._f.flush()
+        self._pending: list[np.ndarray] = []
+        self._pending_rows = 0
+        self.count = 0  # rows handed over by this writer (this process)
+        self.written = 0  # rows on disk (flushed)
+
+    def add(self, seq: np.ndarray, t: np.ndarray, accel: np.ndarray, temp: np.ndarray) -> None:
+        n = seq.shape[0]
+        if n == 0:
+            return
+        block = np.empty((n, 6))
+        block[:, 0] = seq
+        block[:, 1] = t
+        block[:, 2:5] = accel
+        block[:, 5] = temp
+        self._pending.append(block)
+        self._pending_rows += n
+        self.count += n
+
+    def flush(self) -> None:
+        if self._pending:
+            rows = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
+            self._pending.clear()
+            self._pending_rows = 0
+            # One format operation for the whole block: per-row Python formatting would cost more
+            # than the rest of the scan loop together at 200 Hz.
+            self._f.write((_ROW * rows.shape[0]) % tuple(rows.ravel().tolist()))
+            self.written += rows.shape[0]
+        self._f.flush()
+
+    def sync(self) -> None:
+        self.flush()
+        if not self._f.closed:
+            os.fsync(self._f.fileno())
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self.sync()
+            self._f.close()
+
+
+# ---------------------------------------------------------------- reading back
+
+
+def read_journal(path: str | Path) -> list[dict]:
+    """All complete events; a last line cut by a kill is ignored (repair() removes it before appending)."""
+    events = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            if not line.endswith("\n"):
+                break
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                events.append(json.loads(line))
+            except json.JSONDecodeError:
+                break
+    return events
+
+
+def read_samples(path: str | Path) -> dict[str, np.ndarray]:
+    """samples.csv as arrays: seq (int64), t, ax, ay, az, temp; a cut last line is ignored."""
+    with open(path, encoding="ascii") as f:
+        header = f.readline()
+        if header != SAMPLES_HEADER:
+            raise ValueError(f"{path}: not a tiltlab samples file (header {header!r})")
+        text = f.read()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    if not text:
+        data = np.empty((0, 6))
+    else:
+        data = np.loadtxt(text.splitlines(), delimiter=",", ndmin=2)
+    return {"seq": data[:, 0].astype(np.int64), "t": data[:, 1], "ax": data[:, 2], "ay": data[:, 3],
+            "az": data[:, 4], "temp": data[:, 5]}
+
+
+def _cut_partial_line(path: Path) -> int:
+    """Truncate a file after its last newline; returns the bytes removed."""
+    if not path.exists():
+        return 0
+    size = path.stat().st_size
+    if size == 0:
+        return 0
+    with open(path, "rb+") as f:
+        # A kill can only cut the last line, and a line is far shorter than 64 KiB.
+        back = min(size, 65536)
+        f.seek(size - back)
+        tail = f.read(back)
+        keep = tail.rfind(b"\n")
+        if keep >= 0:
+            new_size = size - back + keep + 1
+        else:
+            new_size = 0 if back == size else size
+        if new_size != size:
+            f.truncate(new_size)
+        return size - new_size
+
+
+def repair(run_dir: str | Path) -> dict[str, int]:
+    """Before appending to an interrupted run: drop half-written last lines of journal and samples."""
+    run_dir = Path(run_dir)
+    return {name: _cut_partial_line(run_dir / name) for name in (JOURNAL, SAMPLES)}
+
+
+def last_sample_time(path: str | Path) -> float | None:
+    """t_s of the last complete row of samples.csv (to continue the clock after it on resume)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    with open(path, "rb") as f:
+        size = f.seek(0, os.SEEK_END)
+        back = min(size, 4096)
+        f.seek(size - back)
+        lines = f.read(back).split(b"\n")
+    lines = [ln for ln in lines[:-1] if ln]  # the part after the last newline may be cut
+    for ln in reversed(lines):
+        parts = ln.split(b",")
+        if len(parts) == 6:
+            try:
+                return float(parts[1])
+            except ValueError:
+                return None
+    return None
