@@ -21,7 +21,7 @@ table{border-collapse:collapse;margin:.5em 0;font-size:.9em}td,th{border:1px sol
 th{background:#f2f2f2}td.l,th.l{text-align:left}.hdr td{text-align:left}
 .banner{background:#fde2e1;border:2px solid #c0392b;padding:.8em 1em;margin:1em 0;font-weight:600}
 .ok{color:#1e7d32;font-weight:600}.bad{color:#b71c1c;font-weight:600}.unk{color:#8a6d00;font-weight:600}
-figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}figcaption{font-size:.85em;color:#555}
+figure{margin:1em 0;display:inline-block;vertical-align:top}figure img{max-width:100%;border:1px solid #ddd}#plot-region img{max-width:900px}figcaption{font-size:.85em;color:#555}
 .summary li{margin:.3em 0}pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.85em}
 """
 
@@ -176,6 +176,9 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
             p.append("<h2>Log</h2><ul>")
             p += [f"<li>t = {esc(_t(e.get('t')))} s, line {esc(e.get('line'))}: {esc(e.get('message'))}</li>" for e in run.logs]
             p.append("</ul>")
+    fig_notes = list(figs.get("_notes", [])) + ([figs["_error"]] if figs.get("_error") else [])
+    if fig_notes:
+        p.append("<h2>Figures not drawn</h2><ul>" + "".join(f"<li>{esc(n)}</li>" for n in fig_notes) + "</ul>")
     if result["notes"]:
         p.append("<h2>Data notes</h2><ul>" + "".join(f"<li>{esc(n)}</li>" for n in result["notes"]) + "</ul>")
     if run is not None:

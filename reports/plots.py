@@ -1,0 +1,236 @@
+"""The report's figures (matplotlib, Agg backend, imported only here), as base64 PNG strings.
+
+- per measurement: the time series of each measured axis with the before/after means and the paper's
+  primary smoothing sequence (its Fig. 4/5);
+- expected against observed increments per axis with 3σ error bars and the 50 % line;
+- the effective-angle map of each distinct (move, axes) with the measured poses marked
+  (tiltlab.engine.region);
+- the run's pose timeline from the journal's step boundaries, measurement windows shaded.
+
+Each figure is made independently; one that fails is replaced by a note, never by a broken report.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import math
+
+import numpy as np
+
+from .analysis import AXES, smoothed_series
+from .stats import block_means
+
+MAX_SERIES = 40  # time-series figures per report; a long staircase lists the rest in a note
+MAX_POINTS = 3000  # raw points per series figure (block means beyond)
+COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
+VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c"}
+FRAMES = ("outer", "middle", "inner")
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    _plt().close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def all_figures(result: dict, run, samples, an, station) -> dict:
+    figs: dict = {}
+    notes = []
+
+    def attempt(name, fn, *args):
+        try:
+            out = fn(*args)
+        except Exception as e:  # noqa: BLE001 — a figure must never take the report down with it
+            notes.append(f"figure {name} could not be drawn: {type(e).__name__}: {e}")
+            return None
+        return out
+
+    if an.measurements:
+        v = attempt("increments", increments_figure, an)
+        if v:
+            figs["increments"] = v
+        for m in an.measurements[:MAX_SERIES]:
+            v = attempt(f"series {m.id}", series_figure, samples, m)
+            if v:
+                figs[f"series-{m.id}"] = v
+        if len(an.measurements) > MAX_SERIES:
+            figs["_series_omitted"] = (f"{len(an.measurements) - MAX_SERIES} further measurement(s) are not drawn; "
+                                       "their figures are in result.json and the tables above.")
+    if station is not None and an.measurements:
+        v = attempt("region", region_figure, run, an, station)
+        if isinstance(v, str):
+            figs["region"] = v
+        elif isinstance(v, tuple):
+            figs["_region_note"] = v[1]
+    elif an.measurements:
+        figs["_region_note"] = "The station file of the run does not load, so no effective-angle map is drawn."
+    if run.steps:
+        v = attempt("timeline", timeline_figure, run, an)
+        if v:
+            figs["timeline"] = v
+    if notes:
+        figs["_notes"] = notes
+    return figs
+
+
+def series_figure(samples, m) -> str:
+    plt = _plt()
+    axes = [a for a in AXES if a in m.axes] or list(AXES)
+    fig, axs = plt.subplots(len(axes), 1, figsize=(8.0, 1.9 + 1.5 * len(axes)), dpi=80, squeeze=False)
+    margin = 0.05 * ((m.t_end or 0) - (m.t_start or 0))
+    for ax, axis in zip(axs[:, 0], axes):
+        t, x, s, tau = smoothed_series(samples, m, axis, margin_s=margin)
+        if t.size == 0:
+            ax.text(0.5, 0.5, "no samples", transform=ax.transAxes, ha="center")
+            continue
+        t0 = m.t_start or float(t[0])
+        r = m.results[axis]
+        ref = r.before_g if r.before_g is not None else float(np.mean(x))
+        scale = 1e6  # µg relative to the before mean
+        tb, xb = block_means(t, x, MAX_POINTS)
+        ts, sb = block_means(t, s, MAX_POINTS)
+        ax.plot(tb - t0, (xb - ref) * scale, color="0.6", lw=0.6, label="output")
+        ax.plot(ts - t0, (sb - ref) * scale, color="#2ca02c", lw=1.4, ls="--", label=f"primary smoothing (τ = {tau:.3g} s)")
+        for w, mean in ((m.before, r.before_g), (m.after, r.after_g)):
+            if w is not None and mean is not None:
+                ax.plot([w.t0 - t0, w.t1 - t0], [(mean - ref) * scale] * 2, color="#d62728", lw=2.0)
+                ax.axvspan(w.t0 - t0, w.t1 - t0, color="#d62728", alpha=0.05)
+        if r.expected_g is not None and r.before_g is not None and m.after is not None:
+            ax.plot([m.after.t0 - t0, m.after.t1 - t0], [r.expected_g * scale] * 2, color="k", lw=0.8, ls=":",
+                    label="expected")
+        ax.set_ylabel(f"{axis} − before [µg]")
+        lo, hi = np.percentile((x - ref) * scale, [0.5, 99.5]) if x.size > 10 else ((x - ref).min() * scale, (x - ref).max() * scale)
+        lo = min(lo, 0.0, (r.difference_g or 0) * scale)
+        hi = max(hi, 0.0, (r.difference_g or 0) * scale)
+        pad = 0.15 * (hi - lo or 1.0)
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"{axis}: difference {((r.difference_g or 0) * 1e6):+.3f} µg, expected "
+                     f"{((r.expected_g or 0) * 1e6):+.3f} µg — {r.verdict}", fontsize=9)
+    axs[0, 0].legend(loc="upper left", fontsize=7, framealpha=0.8)
+    axs[-1, 0].set_xlabel("time from the start of the before window [s]")
+    fig.suptitle(f"Measurement #{m.id} (step {m.step}, repeat {m.repeat})", fontsize=10)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def increments_figure(an) -> str:
+    plt = _plt()
+    axes = [a for a in AXES if any(a in m.axes for m in an.measurements)]
+    fig, axs = plt.subplots(1, len(axes), figsize=(3.6 * len(axes) + 1.0, 3.6), dpi=80, squeeze=False)
+    k = an.criterion.k_sigma
+    for ax, axis in zip(axs[0], axes):
+        pts = []
+        for m in an.measurements:
+            r = m.results[axis]
+            if axis not in m.axes or r.expected_g is None or r.difference_g is None or r.verdict == "degenerate":
+                continue
+            sign = math.copysign(1.0, r.expected_g)
+            pts.append((abs(r.expected_g) * 1e6, r.difference_g * sign * 1e6, (r.sigma_g or 0.0) * k * 1e6, r.verdict))
+        if not pts:
+            ax.text(0.5, 0.5, "no testable measurement", transform=ax.transAxes, ha="center", fontsize=8)
+            ax.set_title(f"{axis} axis", fontsize=9)
+            continue
+        e = np.array([p[0] for p in pts])
+        top = float(e.max()) * 1.1
+        grid = np.linspace(0, top, 50)
+        ax.plot(grid, grid, color="0.4", lw=0.8, label="observed = expected")
+        ax.plot(grid, 0.5 * grid, color="k", lw=0.8, ls="--", label=f"{an.criterion.fraction:.0%} criterion")
+        for verdict in sorted({p[3] for p in pts}):
+            sel = [p for p in pts if p[3] == verdict]
+            ax.errorbar([p[0] for p in sel], [p[1] for p in sel], yerr=[p[2] for p in sel], fmt="o", ms=4,
+                        capsize=2, color=VERDICT_COLOURS.get(verdict, "#8a6d00"), label=verdict)
+        ax.set_xlim(0, top)
+        ax.set_xlabel("|expected increment| [µg]")
+        ax.set_ylabel("observed, along expected [µg]")
+        ax.set_title(f"{axis} axis", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=6, loc="upper left")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _bound_g(run) -> float:
+    """params.bound of the run's procedure copy (the resolution class), default 1 µg as the checker's."""
+    import yaml
+
+    from tiltlab.engine import units as u
+
+    try:
+        doc = yaml.safe_load((run.path / "procedure.yaml").read_text(encoding="utf-8"))
+        raw = (doc or {}).get("params", {}).get("bound")
+        if raw is not None:
+            return u.parse_quantity(str(raw), u.ACCELERATION).value / u.STANDARD_GRAVITY
+    except Exception:  # noqa: BLE001 — an unreadable bound falls back to the default, said in the title
+        pass
+    return 1e-6
+
+
+def region_figure(run, an, station):
+    try:
+        from tiltlab.engine.region import plot_region_map, region_map
+    except ImportError:
+        return (None, "The effective-angle map needs tiltlab.engine.region, which is not available in this build.")
+    combos: dict = {}
+    for m in an.measurements:
+        move = tuple(round(float(m.move_deg.get(f, 0.0)), 12) for f in FRAMES)
+        combos.setdefault((move, tuple(m.axes)), []).append(m)
+    if not combos:
+        return (None, "No measurement to map.")
+    (move, axes), ms = max(combos.items(), key=lambda kv: len(kv[1]))
+    poses = np.radians(np.array([[float(m.pose_deg.get(f, 0.0)) for f in FRAMES] for m in ms]))
+    spread = poses.max(axis=0) - poses.min(axis=0)
+    moved = [i for i, v in enumerate(move) if v]
+    order = sorted(range(3), key=lambda i: (-(i in moved), -spread[i], -i))
+    frames = tuple(FRAMES[i] for i in sorted(order[:2]))
+    bound = _bound_g(run)
+    rmap = region_map(station.geometry, poses[0], np.radians(np.array(move)), list(axes), bound, frames, n=181)
+    buf = io.BytesIO()
+    plot_region_map(rmap, buf, station=station.name, move={f: math.radians(v) for f, v in zip(FRAMES, move)},
+                    points=poses)
+    _plt().close("all")
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def timeline_figure(run, an) -> str:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9.0, 3.2), dpi=80)
+    pts = {f: ([], []) for f in FRAMES}
+    for s in run.steps:
+        for t, pose in ((s["t0"], s["pose0_deg"]), (s["t1"], s["pose1_deg"])):
+            if t is None or not isinstance(pose, dict):
+                continue
+            for f in FRAMES:
+                if f in pose:
+                    pts[f][0].append(float(t))
+                    pts[f][1].append(float(pose[f]))
+    colours = {"outer": "#9467bd", "middle": "#ff7f0e", "inner": "#17becf"}
+    for f in FRAMES:
+        if pts[f][0]:
+            ax.plot(pts[f][0], pts[f][1], marker=".", lw=1.2, color=colours[f], label=f)
+    for m in an.measurements:
+        if m.before is not None:
+            ax.axvspan(m.before.t0, m.before.t1, color="#d62728", alpha=0.08)
+        if m.after is not None:
+            ax.axvspan(m.after.t0, m.after.t1, color="#1f77b4", alpha=0.08)
+    for f in run.faults:
+        if f.get("t") is not None:
+            ax.axvline(float(f["t"]), color="#b71c1c", lw=1.5, ls="--")
+    ax.set_xlabel("station time [s]")
+    ax.set_ylabel("frame angle [deg]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    ax.set_title("Pose at the step boundaries (windows shaded: before red, after blue; faults dashed)", fontsize=9)
+    fig.tight_layout()
+    return _png(fig)
