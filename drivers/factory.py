@@ -1,0 +1,117 @@
+"""Build a station's drivers, and check their settings without building them.
+
+Drivers are registered by name. The simulator ("sim") is built in; the hardware drivers register
+themselves when their module is imported ("modbus", "scpi" for the table, "serial" for the IMU), and
+the factory imports those modules on first use, so `tiltlab check` on a simulated station never loads
+pymodbus or pyserial.
+
+A table factory is `factory(station, clock, seed) -> Turntable`; an IMU factory is
+`factory(station, table, clock, seed) -> Imu` (the simulated IMU reads the simulated table's true
+pose; a hardware IMU ignores `table`). A validator `validator(station) -> None` reads every key its
+driver understands from `station.table` / `station.imu` (Settings getters, which raise positioned
+diagnostics); `validate_station` then calls `Settings.done()` so that any key nobody read, a misspelt
+one for instance, is an error with file:line:col.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Callable
+
+from tiltlab.engine.station import Station
+
+from .protocols import Imu, Turntable
+
+
+@dataclass(frozen=True)
+class DriverEntry:
+    name: str
+    factory: Callable
+    validator: Callable[[Station], None]
+
+
+_TABLE: dict[str, DriverEntry] = {}
+_IMU: dict[str, DriverEntry] = {}
+
+# Where the drivers that are not built in live; importing the module registers them.
+_MODULES = {
+    ("table", "modbus"): "tiltlab.drivers.modbus_table",
+    ("table", "scpi"): "tiltlab.drivers.scpi_table",
+    ("imu", "serial"): "tiltlab.drivers.serial_imu",
+}
+
+
+def register_table_driver(name: str, factory: Callable, validator: Callable[[Station], None]) -> None:
+    _TABLE[name] = DriverEntry(name, factory, validator)
+
+
+def register_imu_driver(name: str, factory: Callable, validator: Callable[[Station], None]) -> None:
+    _IMU[name] = DriverEntry(name, factory, validator)
+
+
+def _entry(station: Station, kind: str) -> DriverEntry:
+    registry = _TABLE if kind == "table" else _IMU
+    section = station.table if kind == "table" else station.imu
+    name = station.table_driver if kind == "table" else station.imu_driver
+    if name not in registry and (kind, name) in _MODULES:
+        try:
+            importlib.import_module(_MODULES[(kind, name)])
+        except ImportError as e:
+            raise section.error("driver", "E205", f"station.{kind}.driver: the {name!r} driver cannot be loaded ({e})") from None
+    if name not in registry:
+        raise section.error("driver", "E205", f"station.{kind}.driver: no {kind} driver {name!r} is registered "
+                                              f"(known: {', '.join(sorted(registry))})")
+    return registry[name]
+
+
+def validate_station(station: Station) -> None:
+    """Check the driver sections of a station (every key read, no key unknown); build nothing."""
+    table = _entry(station, "table")
+    imu = _entry(station, "imu")
+    table.validator(station)
+    imu.validator(station)
+    station.table.done()
+    station.imu.done()
+
+
+def make_drivers(station: Station, clock, seed: int = 0) -> tuple[Turntable, Imu]:
+    """The station's turntable and IMU, unconnected and unstarted."""
+    validate_station(station)
+    table = _entry(station, "table").factory(station, clock, seed)
+    imu = _entry(station, "imu").factory(station, table, clock, seed)
+    return table, imu
+
+
+# -- the simulator ------------------------------------------------------------------------------
+
+def _sim_table(station: Station, clock, seed: int = 0):
+    from .sim_table import SimTurntable
+
+    return SimTurntable(station, clock, seed)
+
+
+def _sim_table_validate(station: Station) -> None:
+    from .sim_table import TableSimParams
+
+    TableSimParams.from_station(station)
+
+
+def _sim_imu(station: Station, table, clock, seed: int = 0):
+    from .sim_imu import SimImu
+
+    return SimImu(station, table, clock, seed)
+
+
+def _sim_imu_validate(station: Station) -> None:
+    from .sim_imu import ImuSimParams
+
+    if station.table_driver != "sim":
+        # The simulated triad reads the simulated table's true pose; it cannot sit on real hardware.
+        raise station.imu.error("driver", "E205", f"station.imu.driver: the sim IMU needs the sim table "
+                                                  f"(the table driver is {station.table_driver!r})")
+    ImuSimParams.from_station(station)
+
+
+register_table_driver("sim", _sim_table, _sim_table_validate)
+register_imu_driver("sim", _sim_imu, _sim_imu_validate)

@@ -1,0 +1,465 @@
+"""A simulated accelerometer triad on the simulated turntable.
+
+Sample k is taken at t = k / rate on the clock's time grid. For each sample, in this order:
+
+1. the true input: `model.reading(station.geometry, pose)` at the table's true (unquantised) pose at
+   that sample's time, from the station's chain, mounting, output convention and local g;
+2. the resolution dead band: per axis a play (backlash) operator of width r = `imu.resolution` on
+   the noise-free input; the output stays where it was until the input leaves the band
+   [y - r/2, y + r/2], then it is dragged along. While the table turns faster than
+   `sim.breakaway_rate` the sensor's stiction is broken and the play is re-centred (y = input); it
+   stays broken until the move that broke it is in position (the table's release time), so that after
+   a slew the play is centred and a small step Δ changes the output by max(0, |Δ| − r/2): the
+   IEEE 1293 50 % criterion then puts the resolution at exactly r (contracts.md, "Resolution
+   semantics");
+3. scale-factor error and misalignment: `diag(1 + s) · (I + M) · y` with M the small-angle
+   cross-axis matrix (M[i, j]: sensitivity of axis i to input along j, radians);
+4. bias, bias temperature coefficient × (T − T_ref), bias drift (random walk or first-order
+   Gauss–Markov), white noise of one-sided density N (per-sample σ = N·√(rate/2));
+5. output quantisation to the LSB.
+
+Everything the input does not depend on (noise, drift increments) is drawn from a seeded numpy
+Generator in fixed blocks indexed by the sample number, so a run is reproducible bit for bit given the
+seed, whatever the scan period or read pattern. Samples are computed ahead in vectorised chunks; the
+turntable tells the IMU (a listener) when a command changes the trajectory after time t, and samples
+after t are recomputed. A read per scan therefore costs a few microseconds: it slices what is already
+computed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tiltlab.engine import units as u
+from tiltlab.engine.model import AXES, reading
+from tiltlab.engine.station import Settings, Station
+
+from .protocols import DriverFault, ImuBatch
+
+G = u.STANDARD_GRAVITY
+DRIFT_MODELS = ("none", "random-walk", "gauss-markov")
+MISALIGNMENT_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
+SILENCE = 0.5  # s without a sample after which alive() is false
+_BLOCK = 4096  # rows of random numbers drawn at a time
+_CHUNK = 2.0  # s of samples computed ahead per chunk (a command recomputes from its time on)
+_EPS = 1e-9  # slack on the time grid: k/rate vs. a clock that accumulated rounding
+
+
+def _dim(length=0, time=0, angle=0, temperature=0):
+    from fractions import Fraction as F
+
+    return (F(length), F(time), F(angle), F(temperature))
+
+
+TEMPERATURE_RATE = _dim(temperature=1, time=-1)
+RANDOM_WALK_DIM = _dim(length=1, time=-2.5)
+
+
+@dataclass(frozen=True)
+class ImuSimParams:
+    rate: float  # Hz
+    resolution: float  # g, width of the play
+    density: float  # g/sqrt(Hz), one-sided white noise
+    breakaway_rate: float  # rad/s
+    bias: np.ndarray  # (3,) g
+    scale_factor: np.ndarray  # (3,) dimensionless error
+    misalignment: np.ndarray  # (3, 3) rad, zero diagonal
+    bias_tc: np.ndarray  # (3,) g/degC
+    drift_model: str
+    random_walk: float  # g/sqrt(s)
+    drift_sigma: float  # g, Gauss–Markov steady-state σ
+    drift_tau: float  # s, Gauss–Markov correlation time
+    temp_value: float  # degC at start
+    temp_drift: float  # degC/s
+    temp_reference: float  # degC, where the temperature coefficient is zero
+    temp_resolution: float  # degC, quantum of the reported temperature
+    lsb: float  # g, output quantum (0 = none)
+
+    @classmethod
+    def from_station(cls, station: Station) -> "ImuSimParams":
+        """Read (and check) `imu.sim` and `imu.noise`; unknown keys are errors with file:line:col."""
+        noise = station.imu.section("noise")
+        density = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)") / G
+        noise.done()
+        s = station.imu.section("sim")
+        breakaway = s.quantity("breakaway_rate", u.ANGULAR_RATE, "1 deg/s")
+        bias = _per_axis(s, "bias", u.ACCELERATION) / G
+        sf = _per_axis(s, "scale_factor", u.DIMENSIONLESS)
+        tc = _per_axis(s, "bias_tc", u.ACCEL_PER_TEMPERATURE) / G
+        mis = np.zeros((3, 3))
+        m = s.section("misalignment")
+        for key in MISALIGNMENT_KEYS:
+            mis[AXES.index(key[0]), AXES.index(key[1])] = m.quantity(key, u.ANGLE, "0 rad")
+        m.done()
+        d = s.section("drift")
+        model = d.string("model", "none", choices=DRIFT_MODELS)
+        rw = d.quantity("random_walk", RANDOM_WALK_DIM, "0 ug/sqrt(s)") / G
+        sigma = d.quantity("sigma", u.ACCELERATION, "0 ug") / G
+        tau = d.quantity("tau", u.TIME, "600 s")
+        if model == "random-walk" and not d.has("random_walk"):
+            raise d.error(None, "E202", f"{d.where}: a random-walk drift needs 'random_walk' (e.g. 0.01 ug/sqrt(s))")
+        if model == "gauss-markov" and not d.has("sigma"):
+            raise d.error(None, "E202", f"{d.where}: a Gauss-Markov drift needs 'sigma' and 'tau' (e.g. 0.5 ug, 600 s)")
+        if tau <= 0:
+            raise d.error("tau", "E206", f"{d.where}.tau must be positive")
+        if rw < 0 or sigma < 0:
+            raise d.error("random_walk" if rw < 0 else "sigma", "E206", f"{d.where}: drift parameters must not be negative")
+        d.done()
+        t = s.section("temperature")
+        value = t.quantity("value", u.TEMPERATURE, "25 degC")
+        temp_drift = t.quantity("drift", TEMPERATURE_RATE, "0 degC/h")
+        reference = t.quantity("reference", u.TEMPERATURE, f"{value} degC")
+        temp_res = t.quantity("resolution", u.TEMPERATURE, "0.01 degC")
+        if temp_res < 0:
+            raise t.error("resolution", "E206", f"{t.where}.resolution must not be negative")
+        t.done()
+        lsb = s.quantity("lsb", u.ACCELERATION, "0 g") / G
+        if lsb < 0:
+            raise s.error("lsb", "E206", f"{s.where}.lsb must not be negative")
+        if breakaway <= 0:
+            raise s.error("breakaway_rate", "E206", f"{s.where}.breakaway_rate must be positive")
+        s.done()
+        return cls(rate=station.imu_rate, resolution=station.imu_resolution, density=density,
+                   breakaway_rate=breakaway, bias=bias, scale_factor=sf, misalignment=mis, bias_tc=tc,
+                   drift_model=model, random_walk=rw, drift_sigma=sigma, drift_tau=tau,
+                   temp_value=value, temp_drift=temp_drift, temp_reference=reference,
+                   temp_resolution=temp_res, lsb=lsb)
+
+
+def _per_axis(s: Settings, key: str, dim) -> np.ndarray:
+    """`key: 5 ug` (all axes) or `key: {x: 5 ug, y: -3 ug}` (missing axes 0), canonical SI."""
+    if not s.has(key):
+        s.used.add(key)
+        return np.zeros(3)
+    if isinstance(s.data[key], dict):
+        sub = s.section(key)
+        out = np.array([sub.quantity(a, dim, "0") if dim == u.DIMENSIONLESS else sub.quantity(a, dim, _zero(dim))
+                        for a in AXES])
+        sub.done()
+        return out
+    return np.full(3, s.quantity(key, dim))
+
+
+def _zero(dim) -> str:
+    return "0 " + {u.ACCELERATION: "g", u.ACCEL_PER_TEMPERATURE: "g/degC"}.get(dim, "")
+
+
+def play(x: np.ndarray, reset: np.ndarray, y0: np.ndarray | None, half: float) -> np.ndarray:
+    """Play (backlash) operator per column of x (n, 3), half-width `half`, re-centred where `reset`.
+
+    y[k] = x[k] where reset[k], else clamp(y[k-1], x[k] - half, x[k] + half); y[-1] = y0 (None:
+    centred on the first input). Runs where the input stays inside the band, or where the play is
+    re-centred, are done in numpy; only samples that drag the play go through a Python loop.
+    """
+    n = x.shape[0]
+    if n == 0:
+        return x.copy()
+    if half <= 0.0:
+        return x.copy()
+    y = np.empty_like(x)
+    cur = (x[0].copy() if y0 is None else np.array(y0, dtype=float))
+    edges = np.flatnonzero(np.diff(reset.view(np.int8))) + 1
+    starts = np.concatenate(([0], edges))
+    ends = np.concatenate((edges, [n]))
+    for a, b in zip(starts.tolist(), ends.tolist()):
+        if reset[a]:
+            y[a:b] = x[a:b]
+            cur = x[b - 1].copy()
+            continue
+        seg = x[a:b]
+        for j in range(3):
+            c = float(cur[j])
+            col = seg[:, j]
+            if float(np.max(np.abs(col - c))) <= half:
+                y[a:b, j] = c
+                continue
+            out = y[a:b, j]
+            vals = col.tolist()
+            for i, v in enumerate(vals):
+                if v - c > half:
+                    c = v - half
+                elif c - v > half:
+                    c = v + half
+                out[i] = c
+            cur[j] = c
+    return y
+
+
+class SimImu:
+    """drivers.protocols.Imu on simulated physics (see the module docstring)."""
+
+    name = "sim"
+    version = "1"
+
+    def __init__(self, station: Station, table, clock, seed: int = 0):
+        self.station = station
+        self.table = table
+        self.clock = clock
+        self.seed = seed
+        self.params = p = ImuSimParams.from_station(station)
+        self.geometry = station.geometry
+        self.dt = 1.0 / p.rate
+        self._sigma = p.density * math.sqrt(p.rate / 2.0)
+        self._half = p.resolution / 2.0
+        k = np.diag(1.0 + p.scale_factor) @ (np.eye(3) + p.misalignment)
+        self._gain = None if np.array_equal(k, np.eye(3)) else k
+        self._silence = max(SILENCE, 3.0 * self.dt)
+        ss = np.random.SeedSequence(seed)
+        noise_seq, init_seq = ss.spawn(2)
+        self._rng = np.random.Generator(np.random.PCG64(noise_seq))
+        init = np.random.Generator(np.random.PCG64(init_seq))
+        self._drift0 = (init.standard_normal(3) * p.drift_sigma if p.drift_model == "gauss-markov"
+                        else np.zeros(3))
+        self._phi = math.exp(-self.dt / p.drift_tau)
+        # Random numbers by sample number: rows [z_base, z_base + len(z)) of one endless stream.
+        self._z = np.empty((0, 6))
+        self._z_base = 0
+        self._z_drawn = 0
+        # Computed samples k in [kb, ke): times, outputs and the state needed to continue from them.
+        self._started_once = False
+        self._k_origin = 0  # grid index of the first sample ever (random row 0)
+        self._kb = self._ke = self._kd = 0
+        self._t = np.empty(0)
+        self._out = np.empty((0, 3))
+        self._temp = np.empty(0)
+        self._y = np.empty((0, 3))
+        self._drift = np.empty((0, 3))
+        self._latch = np.empty(0)
+        self._latch_cap = math.inf  # a command at this time ends any stiction latch carried past it
+        # Production: list of [t_on, t_off] intervals; samples outside are lost (stopped, stalled).
+        self._on: list[list[float]] = []
+        self._running = False
+        self._stalled = False
+        self._seq = 0
+        self._last_t = -math.inf  # time of the last produced sample handed out or due
+        self._closed = False
+        table.add_listener(self._invalidate)
+
+    # -- protocol -----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self._check_open()
+        if self._running:
+            return
+        now = self.clock.now()
+        if not self._started_once:
+            k0 = math.ceil(now * self.params.rate - _EPS)
+            self._started_once = True
+            self._k_origin = self._kb = self._ke = self._kd = k0
+        self._running = True
+        if not self._stalled:
+            self._on.append([now, math.inf])
+
+    def read(self) -> ImuBatch:
+        self._check_open()
+        if not self._started_once:
+            return ImuBatch.empty()
+        now = self.clock.now()
+        kdue = math.floor(now * self.params.rate + _EPS) + 1
+        if kdue <= self._kd:
+            return ImuBatch.empty()
+        if kdue > self._ke:
+            self._compute(max(kdue, self._ke + max(1, int(_CHUNK * self.params.rate))))
+        i0, i1 = self._kd - self._kb, kdue - self._kb
+        t = self._t[i0:i1]
+        out, temp = self._out[i0:i1], self._temp[i0:i1]
+        self._kd = kdue
+        on = self._on
+        if not (len(on) == 1 and on[0][0] <= t[0] + _EPS and t[-1] <= on[0][1]):
+            keep = self._produced(t)
+            t, out, temp = t[keep], out[keep], temp[keep]
+        if self._kd - self._kb > 2 * _BLOCK:
+            self._trim()
+        n = t.shape[0]
+        if n == 0:
+            return ImuBatch.empty()
+        seq = np.arange(self._seq, self._seq + n, dtype=np.int64)
+        self._seq += n
+        self._last_t = float(t[-1])
+        return ImuBatch(seq, t, out, temp)
+
+    def alive(self) -> bool:
+        if self._closed or not self._on:
+            return False
+        now = self.clock.now()
+        t_on, t_off = self._on[-1]
+        last = min(now, t_off)
+        if last < t_on:
+            return False
+        # The latest grid time at or before `last` that is not before t_on: when a sample was produced.
+        k = math.floor(last * self.params.rate + _EPS)
+        t_last = k * self.dt
+        if t_last < t_on - _EPS:
+            return now - t_on < self._silence and t_off == math.inf
+        return now - t_last < self._silence
+
+    def stop(self) -> None:
+        self._check_open()
+        if self._running:
+            self._running = False
+            if not self._stalled and self._on:
+                self._on[-1][1] = self.clock.now()
+
+    def close(self) -> None:
+        if not self._closed:
+            self.stop()
+            self._closed = True
+
+    # -- extras for tests and emulators -------------------------------------------------------
+
+    def stall(self, on: bool = True) -> None:
+        """Simulate a device that stops sending (on=True) or resumes (on=False); seq stays gapless."""
+        now = self.clock.now()
+        if on and not self._stalled:
+            self._stalled = True
+            if self._running and self._on and self._on[-1][1] == math.inf:
+                self._on[-1][1] = now
+        elif not on and self._stalled:
+            self._stalled = False
+            if self._running:
+                self._on.append([now, math.inf])
+
+    @property
+    def samples_produced(self) -> int:
+        return self._seq
+
+    def samples_at(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
+        """Times and outputs of grid samples [k0, k1) computed so far (tests, emulators)."""
+        i0, i1 = k0 - self._kb, k1 - self._kb
+        if i0 < 0 or k1 > self._ke:
+            raise IndexError("samples not in the buffer")
+        return self._t[i0:i1], self._out[i0:i1]
+
+    # -- internals ----------------------------------------------------------------------------
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise DriverFault("sim imu: used after close()")
+
+    def _produced(self, t: np.ndarray) -> np.ndarray:
+        keep = np.zeros(t.shape[0], dtype=bool)
+        for t_on, t_off in self._on:
+            keep |= (t >= t_on - _EPS) & (t <= t_off + _EPS)
+        # Intervals that ended before these samples will never matter again.
+        while len(self._on) > 1 and self._on[0][1] < t[-1]:
+            self._on.pop(0)
+        return keep
+
+    def _invalidate(self, tc: float) -> None:
+        """The table's trajectory changed from tc on: samples after tc are no longer right."""
+        if not self._started_once:
+            return
+        k_keep = math.floor(tc * self.params.rate + _EPS) + 1
+        k_keep = max(k_keep, self._kd, self._kb)
+        if k_keep < self._ke:
+            n = k_keep - self._kb
+            self._t, self._out, self._temp = self._t[:n], self._out[:n], self._temp[:n]
+            self._y, self._drift, self._latch = self._y[:n], self._drift[:n], self._latch[:n]
+            self._ke = k_keep
+        self._latch_cap = min(self._latch_cap, tc)
+
+    def _trim(self) -> None:
+        # Keep the last delivered row: its state continues the next chunk.
+        n = self._kd - 1 - self._kb
+        if n <= 0:
+            return
+        self._t, self._out, self._temp = self._t[n:], self._out[n:], self._temp[n:]
+        self._y, self._drift, self._latch = self._y[n:], self._drift[n:], self._latch[n:]
+        self._kb += n
+
+    def _normals(self, r0: int, r1: int) -> np.ndarray:
+        """Standard normals of random rows [r0, r1) (row = sample number since the first start).
+
+        Rows are drawn in fixed blocks from one stream, so row r is the same whatever the chunking;
+        rows before the oldest undelivered sample are dropped (they are never recomputed).
+        """
+        floor = self._kd - self._k_origin
+        while self._z_drawn < r1:
+            block = self._rng.standard_normal((_BLOCK, 6))
+            lo = min(max(0, floor - self._z_base), self._z.shape[0])
+            self._z = np.concatenate((self._z[lo:], block))
+            self._z_base += lo
+            self._z_drawn += _BLOCK
+        i0 = r0 - self._z_base
+        if i0 < 0:
+            raise RuntimeError("sim imu: random rows were discarded before use")
+        return self._z[i0:i0 + (r1 - r0)]
+
+    def _compute(self, k1: int) -> None:
+        p = self.params
+        k0 = self._ke
+        n = k1 - k0
+        k = np.arange(k0, k1)
+        t = k * self.dt
+        pose, rate, release = self.table.motion_at(t)
+        x = reading(self.geometry, pose)
+
+        # Stiction latch: broken from a sample where a frame turns faster than breakaway_rate until
+        # that move's release time; a later command (latch_cap) ends it.
+        fast = np.abs(rate) > p.breakaway_rate
+        rel = np.where(fast, release, -math.inf).max(axis=1)
+        if self._ke > self._kb:
+            carry_latch = float(self._latch[-1])
+            carry_y = self._y[-1]
+            carry_drift = self._drift[-1]
+        else:
+            carry_latch, carry_y, carry_drift = -math.inf, None, self._drift0
+        carry_latch = min(carry_latch, self._latch_cap)
+        self._latch_cap = math.inf
+        latch = np.maximum.accumulate(np.concatenate(([carry_latch], rel)))[1:]
+        reset = fast.any(axis=1) | (latch > t)
+        y = play(x, reset, carry_y, self._half)
+
+        z = self._normals(k0 - self._k_origin, k1 - self._k_origin)
+        drift = self._drift_chunk(carry_drift, z[:, 3:6])
+        temp = p.temp_value + p.temp_drift * (t - self._k_origin * self.dt)
+        out = y if self._gain is None else y @ self._gain.T
+        if p.bias.any():
+            out = out + p.bias
+        if p.bias_tc.any():
+            out = out + (temp - p.temp_reference)[:, None] * p.bias_tc
+        if p.drift_model != "none":
+            out = out + drift
+        if self._sigma > 0:
+            out = out + self._sigma * z[:, 0:3]
+        if p.lsb > 0:
+            out = np.round(out / p.lsb) * p.lsb
+        if p.temp_resolution > 0:
+            temp = np.round(temp / p.temp_resolution) * p.temp_resolution
+
+        def cat(a, b):
+            return b if a.shape[0] == 0 else np.concatenate((a, b))
+
+        self._t = cat(self._t, t)
+        self._out = cat(self._out, out)
+        self._temp = cat(self._temp, temp)
+        self._y = cat(self._y, y)
+        self._drift = cat(self._drift, drift)
+        self._latch = cat(self._latch, latch)
+        self._ke = k1
+        assert self._t.shape[0] == self._ke - self._kb and n > 0
+
+    def _drift_chunk(self, b_prev: np.ndarray, w: np.ndarray) -> np.ndarray:
+        p = self.params
+        n = w.shape[0]
+        if p.drift_model == "random-walk":
+            return b_prev + np.cumsum(w * (p.random_walk * math.sqrt(self.dt)), axis=0)
+        if p.drift_model == "gauss-markov":
+            # b[j] = φ b[j-1] + e[j], solved in closed form over sub-blocks short enough that φ^-j
+            # stays well inside float range.
+            e = w * (p.drift_sigma * math.sqrt(1.0 - self._phi ** 2))
+            out = np.empty_like(e)
+            step = max(1, int(20.0 * p.drift_tau / self.dt))
+            b = np.asarray(b_prev, dtype=float)
+            for a in range(0, n, step):
+                m = min(step, n - a)
+                j = np.arange(m)
+                pw = self._phi ** j
+                acc = np.cumsum(e[a:a + m] / pw[:, None], axis=0)
+                out[a:a + m] = pw[:, None] * (self._phi * b + acc)
+                b = out[a + m - 1]
+            return out
+        return np.zeros((n, 3))
