@@ -1,0 +1,804 @@
+"""`tiltlab check`: execute a procedure symbolically against a station, without hardware.
+
+The checker walks the IR the way the runtime will, on a symbolic station state: the pose (what the
+table was commanded to), whether the IMU runs, the variables, and an estimated clock. Expressions are
+interpreted with engine/expr.py, the same interpreter the runtime uses; values that only the station
+knows (imu.x, imu.temp, table.fault, …) are stand-ins whose use is tracked, so a decision that depends
+on them is never taken for granted (an `if:` on a live signal checks both branches).
+
+For every measurement (each repeat of each `measure`, loops unrolled) it computes the exact increment
+of the move on every axis with tiltlab.engine.model.increment on the station's geometry and judges
+each measured axis against the bound (DESIGN.md §3):
+  exceeds      |Δf| > bound                      error   E410
+  degenerate   |Δf| < floor (1 % of the bound)   warning W402, with the numbers
+  noise        |Δf| < k·σ, σ = N/√T              warning W403, with the dwell that would do
+Station limits (travel, rates, the table's resolution) are errors; the duration is estimated from
+trapezoidal motion profiles and the dwells. Every code is documented in docs/checking.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import expr as ex
+from . import ir
+from . import units as u
+from .diagnostics import Diagnostic, DiagnosticError, Loc
+
+FRAMES = ("outer", "middle", "inner")
+AXES = ("x", "y", "z")
+MAX_EXECUTED = 200_000  # statements executed after unrolling; beyond this a procedure is a mistake
+DEFAULT_DWELL = 60.0  # s, the sampling window when neither the measure nor params.dwell give one
+DEFAULT_BOUND_G = 1e-6  # the resolution class of the paper, in g
+
+# what the procedure cannot know before the run, and the stand-in value used for dimensions
+_LIVE = {"imu.x", "imu.y", "imu.z", "imu.temp", "imu.dropped", "table.fault"}
+
+
+# ---------------------------------------------------------------- results
+
+@dataclass
+class Measurement:
+    """One repeat of one `measure`: where it happens, what it moves, what the model expects."""
+
+    step: int  # top-level step (1-based)
+    line: int
+    pose: dict[str, float]  # rad, before the move
+    move: dict[str, float]  # rad, the frames moved
+    axes: tuple[str, ...]  # the measured axes
+    increments_g: dict[str, float]  # exact, every axis, in the station's output convention
+    bound_g: float
+    status: dict[str, str]  # measured axis -> ok | degenerate | exceeds
+    column: int = 1
+    file: str = ""
+    repeat: int = 1  # 1-based repeat of the measure
+    repeats: int = 1
+    text: str = ""
+    label: str | None = None
+    linear_g: dict[str, float] = field(default_factory=dict)  # first-order increment, beside the exact one
+    floor_g: float = 0.0  # below this a measured axis is degenerate
+    sigma_g: float = 0.0  # σ of the before/after difference from the station's white noise
+    dwell_s: float = 0.0
+    settle_s: float = 0.0
+    t_s: float = 0.0  # estimated start time in the run
+
+    def to_json(self) -> dict:
+        return {
+            "step": self.step, "line": self.line, "column": self.column, "repeat": self.repeat,
+            "label": self.label, "text": self.text,
+            "pose_deg": {f: math.degrees(v) for f, v in self.pose.items()},
+            "move_deg": {f: math.degrees(v) for f, v in self.move.items()},
+            "axes": list(self.axes),
+            "increments_g": dict(self.increments_g),
+            "linear_increments_g": dict(self.linear_g),
+            "bound_g": self.bound_g, "floor_g": self.floor_g,
+            "status": dict(self.status),
+            "sigma_g": self.sigma_g, "dwell_s": self.dwell_s, "settle_s": self.settle_s, "t_s": self.t_s,
+        }
+
+
+@dataclass
+class CheckResult:
+    ok: bool
+    diagnostics: list[Diagnostic]
+    measurements: list[Measurement]
+    duration_s: float
+    procedure: str = ""
+    file: str = ""
+    station: str = ""
+    station_file: str = ""
+    statements_executed: int = 0
+
+    @property
+    def errors(self) -> list[Diagnostic]:
+        return [d for d in self.diagnostics if d.severity == "error"]
+
+    @property
+    def warnings(self) -> list[Diagnostic]:
+        return [d for d in self.diagnostics if d.severity == "warning"]
+
+    def to_json(self) -> dict:
+        """DESIGN.md §9: ok, diagnostics, measurements, duration_s (and a few more fields)."""
+        return {
+            "ok": self.ok,
+            "diagnostics": [d.to_json() for d in self.diagnostics],
+            "measurements": [m.to_json() for m in self.measurements],
+            "duration_s": self.duration_s,
+            "procedure": self.procedure, "file": self.file,
+            "station": self.station, "station_file": self.station_file,
+        }
+
+
+# ---------------------------------------------------------------- station
+
+def resolve_station(proc: ir.Procedure, override: str | None = None):
+    """The station to check against: `override` (a path, as given on the command line), else the
+    procedure's `station:`, relative to the procedure file."""
+    from .station import load_station
+
+    if override is not None:
+        return load_station(override)
+    if not proc.station:
+        raise DiagnosticError(Diagnostic.at(Loc(proc.file, 1, 1), "error", "E120",
+                                            "the procedure names no station",
+                                            "add `station: stations/paper.yaml` or pass --station FILE"))
+    path = Path(proc.file).parent / proc.station
+    if not path.is_file():
+        loc = _station_loc(proc)
+        hint = None
+        stations = Path(proc.file).parent / "stations"
+        if stations.is_dir():
+            hint = u.suggest(proc.station, [f"stations/{p.name}" for p in stations.glob("*.yaml")])
+        raise DiagnosticError(Diagnostic.at(loc, "error", "E120",
+                                            f"station file {proc.station!r} not found (looked for {path})",
+                                            hint or "the path is relative to the procedure file", len(proc.station)))
+    return load_station(path)
+
+
+def _station_loc(proc: ir.Procedure) -> Loc:
+    for i, line in enumerate(proc.source.splitlines(), 1):
+        if line.startswith("station:"):
+            col = line.find(proc.station or "", 8)
+            return Loc(proc.file, i, col + 1 if col >= 0 else 10)
+    return Loc(proc.file, 1, 1)
+
+
+# ---------------------------------------------------------------- symbolic execution
+
+class _Abort(Exception):
+    """Stops the symbolic run (a loop too large to unroll)."""
+
+
+class _Env(ex.Env):
+    """expr.Env that notes when a value the checker cannot know was used."""
+
+    def __init__(self, checker: "_Checker"):
+        super().__init__(params=checker.params, variables=checker.state.variables,
+                         signals=checker.signal, known_signals=tuple(_signal_names()))
+        self.checker = checker
+        self.variables = checker.state.variables  # shared, not copied: `set` writes into the state
+
+    def lookup(self, node: ir.Name):
+        if node.kind == "var" and node.name in self.checker.state.live_vars:
+            self.checker.tainted = True
+        return super().lookup(node)
+
+
+def _signal_names():
+    from .dsl import SIGNALS
+
+    return SIGNALS
+
+
+@dataclass
+class _State:
+    pose: list[float]
+    t: float = 0.0
+    imu_on: bool = False
+    in_position: bool = True
+    variables: dict = field(default_factory=dict)
+    live_vars: set = field(default_factory=set)
+    set_by: list = field(default_factory=lambda: [None, None, None])  # (step, text) that last moved each frame
+
+    def copy(self) -> "_State":
+        return _State(list(self.pose), self.t, self.imu_on, self.in_position, dict(self.variables),
+                      set(self.live_vars), list(self.set_by))
+
+
+class _Checker:
+    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float):
+        import numpy as np
+
+        from . import model
+
+        self.np = np
+        self.model = model
+        self.proc = proc
+        self.station = station
+        self.geom = station.geometry
+        self.floor_fraction = floor_fraction
+        self.k_sigma = k_sigma
+        self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
+        self.measurements: list[Measurement] = []
+        self.state = _State([0.0, 0.0, 0.0])
+        self.executed = 0
+        self.tainted = False
+        self.step: ir.Step | None = None
+        self.params: dict = {}
+        for p in proc.params:
+            self.params[p.name] = p.value
+        bound = self.params.get("bound")
+        self.bound_g = u.in_g(bound) if isinstance(bound, u.Quantity) and bound.dim == u.ACCELERATION else DEFAULT_BOUND_G
+        self.env = _Env(self)
+        self.sizes: dict[int, int] = {}
+        self.paper_frames = _paper_like(self.geom, model)
+
+    # diagnostics
+    def add(self, loc: Loc | None, severity: str, code: str, message: str, hint: str | None = None,
+            length: int = 1) -> None:
+        loc = loc or Loc(self.proc.file, 1, 1)
+        key = (severity, code, loc.line, loc.column)
+        if key in self.diags:
+            self.diags[key][1] += 1
+            return
+        self.diags[key] = [Diagnostic.at(loc, severity, code, message, hint, length), 1]
+
+    def add_error(self, e: DiagnosticError) -> None:
+        for d in e.diagnostics:
+            key = (d.severity, d.code, d.line, d.column)
+            if key in self.diags:
+                self.diags[key][1] += 1
+            else:
+                self.diags[key] = [d, 1]
+
+    # signals on the symbolic state
+    def signal(self, name: str):
+        s = self.state
+        if name.startswith("table.") and name[6:] in FRAMES:
+            return u.Quantity(s.pose[FRAMES.index(name[6:])], u.ANGLE, "deg")
+        if name == "table.in_position":
+            if not s.in_position:
+                self.tainted = True
+            return True
+        if name == "table.fault":
+            self.tainted = True
+            return False
+        if name == "clock.t":
+            return u.Quantity(s.t, u.TIME, "s")
+        if name == "imu.alive":
+            return s.imu_on
+        if name in ("imu.x", "imu.y", "imu.z"):
+            self.tainted = True
+            f = self.model.reading(self.geom, self.np.asarray(s.pose))
+            return u.Quantity(float(f["xyz".index(name[-1])]) * u.STANDARD_GRAVITY, u.ACCELERATION, "g")
+        if name == "imu.temp":
+            self.tainted = True
+            return u.Quantity(25.0, u.TEMPERATURE, "degC")
+        if name == "imu.dropped":
+            self.tainted = True
+            return u.Quantity(0.0)
+        raise KeyError(name)
+
+    # evaluation helpers
+    def eval(self, node: ir.Expr):
+        """Value of an expression and whether it depends on something only the run knows."""
+        self.tainted = False
+        value = ex.evaluate(node, self.env)
+        return value, self.tainted
+
+    def quantity(self, node: ir.Expr, dim, what: str) -> tuple[float, bool]:
+        value, live = self.eval(node)
+        if isinstance(value, bool) or not isinstance(value, u.Quantity):
+            raise ex.EvalError(node.loc, "E304", f"{what}: expected {u.dim_name(dim)}, got {ex.type_name(value)}")
+        if value.dim != dim:
+            if value.dim == u.DIMENSIONLESS:
+                raise ex.EvalError(node.loc, "E110", f"{what}: missing unit; expected {u.dim_name(dim)}",
+                                   f"write e.g. {u.EXAMPLE_UNIT.get(dim, '')}")
+            raise ex.EvalError(node.loc, "E111", f"{what}: expected {u.dim_name(dim)}, got {u.dim_name(value.dim)}",
+                               f"write e.g. {u.EXAMPLE_UNIT.get(dim, '')}")
+        if not math.isfinite(value.value):
+            raise ex.EvalError(node.loc, "E306", f"{what}: the value is not finite")
+        return value.value, live
+
+    def condition(self, node: ir.Expr, what: str) -> tuple[bool, bool]:
+        value, live = self.eval(node)
+        if not isinstance(value, bool):
+            raise ex.EvalError(node.loc, "E304", f"{what}: expected a condition (true/false), got {ex.type_name(value)}",
+                               "compare it, e.g. `table.inner > 1 deg`")
+        return value, live
+
+    def duration(self, node: ir.Expr, what: str) -> float:
+        d, live = self.quantity(node, u.TIME, what)
+        if d < 0:
+            raise ex.EvalError(node.loc, "E119", f"{what}: a duration cannot be negative ({d:g} s)")
+        return d
+
+    # motion
+    def move_time(self, frames: list[int], distances: list[float], rate: float | None) -> float:
+        t = 0.0
+        for k, dist in zip(frames, distances):
+            g = self.station.gimbals[k]
+            t = max(t, trapezoid_time(abs(dist), min(rate, g.max_rate) if rate else g.max_rate, g.max_accel))
+        return t
+
+    def do_move(self, mv: ir.Move, *, measuring: bool = False) -> tuple[list[float], float]:
+        """Evaluate a move's targets against the limits; returns the per-frame delta and its duration."""
+        delta = [0.0, 0.0, 0.0]
+        rate = None
+        if mv.rate is not None:
+            rate, _ = self.quantity(mv.rate, u.ANGULAR_RATE, "at")
+            slowest = min(self.station.gimbals[FRAMES.index(t.frame)].max_rate for t in mv.targets)
+            if rate <= 0:
+                raise ex.EvalError(mv.rate.loc, "E403", f"rate {math.degrees(rate):g} deg/s is not positive")
+            if rate > slowest * (1 + 1e-12):
+                raise ex.EvalError(mv.rate.loc, "E403",
+                                   f"rate {math.degrees(rate):g} deg/s is above the station's max_rate "
+                                   f"{math.degrees(slowest):g} deg/s", "leave out `at …` to move at the station's limit")
+        for t in mv.targets:
+            k = FRAMES.index(t.frame)
+            value, live = self.quantity(t.value, u.ANGLE, f"{t.frame} {'by' if t.relative else 'to'}")
+            if live:
+                self.add(t.value.loc, "warning", "W404",
+                         f"the {t.frame} target depends on a live signal; the check assumes the stand-in value "
+                         f"{math.degrees(value):g} deg")
+            g = self.station.gimbals[k]
+            if t.relative:
+                if value != 0 and abs(value) < g.resolution * (1 - 1e-9):
+                    raise ex.EvalError(t.value.loc, "E402",
+                                       f"a step of {_arcsec(value)} on {t.frame} is below the table's resolution "
+                                       f"({_arcsec(g.resolution)})", "the table cannot make this step; use a larger one")
+                target = self.state.pose[k] + value
+            else:
+                target = value
+            if g.travel is not None and not (g.travel[0] - 1e-12 <= target <= g.travel[1] + 1e-12):
+                raise ex.EvalError(t.value.loc, "E401",
+                                   f"{t.frame} would go to {math.degrees(target):.6g} deg, beyond its travel "
+                                   f"[{math.degrees(g.travel[0]):g}, {math.degrees(g.travel[1]):g}] deg",
+                                   f"station {self.station.name} ({self.station.file})")
+            # a relative step is applied as given, so that `by 2 arcsec` stays exactly 2 arcsec
+            delta[k] = value if t.relative else target - self.state.pose[k]
+        frames = [k for k in range(3) if delta[k] != 0.0]
+        return delta, self.move_time(frames, [delta[k] for k in frames], rate)
+
+    def apply(self, delta: list[float], text: str) -> None:
+        for k in range(3):
+            if delta[k] != 0.0:
+                self.state.pose[k] += delta[k]
+                self.state.set_by[k] = (self.step.index if self.step else 0, text)
+
+    # the walk
+    def run(self) -> None:
+        for node in self.proc.interlocks:
+            try:
+                self.condition(node, "interlock")
+            except DiagnosticError as e:
+                self.add_error(e)
+        failed_interlocks: set[int] = set()
+        for step in self.proc.steps:
+            self.step = step
+            for i, node in enumerate(self.proc.interlocks):
+                if i in failed_interlocks:
+                    continue
+                try:
+                    ok, live = self.condition(node, "interlock")
+                except DiagnosticError:
+                    continue
+                if not ok and not live:
+                    failed_interlocks.add(i)
+                    self.add(node.loc, "error", "E409",
+                             f"interlock is false when step {step.index} (`{step.text}`) begins: the run would trip there",
+                             "interlocks hold in every step; e.g. `imu.alive` only holds after `start imu`")
+            try:
+                self.stmt(step.stmt)
+            except _Abort:
+                return
+
+    def block(self, stmts) -> None:
+        for s in stmts:
+            self.stmt(s)
+
+    def stmt(self, s: ir.Stmt) -> None:
+        self.executed += 1
+        if self.executed > MAX_EXECUTED:
+            self.add(s.loc, "error", "E404", f"the procedure executes more than {MAX_EXECUTED} statements when its loops are unrolled")
+            raise _Abort
+        try:
+            self._stmt(s)
+        except _Abort:
+            raise
+        except DiagnosticError as e:
+            self.add_error(e)
+
+    def _stmt(self, s: ir.Stmt) -> None:
+        st = self.state
+        if isinstance(s, ir.Move):
+            delta, dt = self.do_move(s)
+            self.apply(delta, _step_text(self.step))
+            st.t += dt
+            st.in_position = s.wait
+        elif isinstance(s, ir.Measure):
+            self.measure(s)
+        elif isinstance(s, ir.Home):
+            delta = [-p for p in st.pose]
+            frames = [k for k in range(3) if delta[k]]
+            st.t += self.move_time(frames, [delta[k] for k in frames], None)
+            self.apply(delta, _step_text(self.step))
+            st.in_position = True
+        elif isinstance(s, ir.StartImu):
+            if st.imu_on:
+                self.add(s.loc, "warning", "W406", "the IMU is already started")
+            st.imu_on = True
+        elif isinstance(s, ir.StopImu):
+            if not st.imu_on:
+                self.add(s.loc, "warning", "W406", "the IMU is not running here")
+            st.imu_on = False
+        elif isinstance(s, (ir.Wait, ir.Settle)):
+            st.t += self.duration(s.duration, "wait" if isinstance(s, ir.Wait) else "settle")
+            if isinstance(s, ir.Settle):
+                st.in_position = True
+        elif isinstance(s, ir.Sample):
+            d = self.duration(s.duration, "sample")
+            if not st.imu_on:
+                raise ex.EvalError(s.loc, "E413", "sample while the IMU is not running", "add `start imu` before it")
+            st.t += d
+        elif isinstance(s, ir.WaitUntil):
+            self.wait_until(s)
+        elif isinstance(s, ir.SetVar):
+            value, live = self.eval(s.value)
+            st.variables[s.name] = value
+            (st.live_vars.add if live else st.live_vars.discard)(s.name)
+        elif isinstance(s, ir.Log):
+            for part in s.parts:
+                if not isinstance(part, str):
+                    self.eval(part)
+        elif isinstance(s, ir.Check):
+            ok, live = self.condition(s.condition, "assert" if s.hard else "expect")
+            if not ok and not live:
+                why = f": {s.message}" if s.message else ""
+                if s.hard:
+                    self.add(s.condition.loc, "error", "E407", f"assert is false at this point of the procedure{why}",
+                             "the run would abort here")
+                else:
+                    self.add(s.condition.loc, "warning", "W407", f"expect is false at this point of the procedure{why}")
+        elif isinstance(s, ir.Repeat):
+            self.repeat(s)
+        elif isinstance(s, ir.For):
+            self.for_loop(s)
+        elif isinstance(s, ir.If):
+            self.if_block(s)
+        else:  # pragma: no cover - the parser makes no other nodes
+            raise TypeError(f"unknown statement {s!r}")
+
+    def wait_until(self, s: ir.WaitUntil) -> None:
+        st = self.state
+        timeout = self.duration(s.timeout, "timeout") if s.timeout is not None else None
+        ok, live = self.condition(s.condition, "wait until")
+        if ok:
+            return
+        if live:
+            if timeout is None:
+                self.add(s.loc, "warning", "W405", "`wait until` on a live signal without a timeout may wait forever",
+                         "add `timeout T`")
+            else:
+                st.t += timeout  # the estimate assumes the worst case
+            return
+        # known false now: only time can change it
+        horizon = timeout if timeout is not None else 1e9
+        t0 = st.t
+        st.t = t0 + horizon
+        try:
+            later, live_later = self.condition(s.condition, "wait until")
+        finally:
+            st.t = t0
+        if not later:
+            if timeout is None:
+                self.add(s.condition.loc, "error", "E405", "`wait until` is false here and nothing the procedure does "
+                         "can make it true: the run would wait forever", "check the condition, and give a timeout")
+            else:
+                self.add(s.condition.loc, "error", "E406", f"`wait until` is false here and stays false for the whole "
+                         f"timeout of {timeout:g} s: the run would fault", "check the condition or the timeout")
+            return
+        lo, hi = 0.0, horizon
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            st.t = t0 + mid
+            try:
+                good, _ = self.condition(s.condition, "wait until")
+            finally:
+                st.t = t0
+            lo, hi = (lo, mid) if good else (mid, hi)
+        st.t = t0 + hi
+
+    def static_size(self, stmts) -> int:
+        total = 0
+        for s in stmts:
+            total += self._size(s)
+        return total
+
+    def _size(self, s) -> int:
+        key = id(s)
+        if key in self.sizes:
+            return self.sizes[key]
+        if isinstance(s, ir.Repeat):
+            n = 1 + self.static_size(s.body)  # the count is known only when the loop is reached
+        elif isinstance(s, ir.For):
+            n = 1 + self.static_size(s.body)
+        elif isinstance(s, ir.If):
+            n = 1 + max(self.static_size(s.then), self.static_size(s.otherwise))
+        else:
+            n = 1
+        self.sizes[key] = n
+        return n
+
+    def _budget(self, s, iterations: int, body) -> None:
+        need = iterations * max(1, self.static_size(body))
+        if self.executed + need > MAX_EXECUTED:
+            self.add(s.loc, "error", "E404",
+                     f"this loop would execute {need:.3g} statements ({iterations} × {self.static_size(body)}); "
+                     f"the limit for a procedure is {MAX_EXECUTED}", "split the procedure, or repeat fewer times")
+            raise _Abort
+
+    def repeat(self, s: ir.Repeat) -> None:
+        value, live = self.eval(s.count)
+        if isinstance(value, bool) or not isinstance(value, u.Quantity) or value.dim != u.DIMENSIONLESS:
+            raise ex.EvalError(s.count.loc, "E114", f"repeat: expected a whole number, got {ex.type_name(value)}")
+        n = value.value
+        if not math.isfinite(n):
+            raise ex.EvalError(s.count.loc, "E405", "repeat: the count is not finite: an endless loop")
+        if live:
+            raise ex.EvalError(s.count.loc, "E408", "repeat: the count depends on a live signal",
+                               "a repeat count must be known before the run")
+        if n != int(n) or n < 0:
+            raise ex.EvalError(s.count.loc, "E114", f"repeat: {n:g} is not a whole number of times")
+        self._budget(s, int(n), s.body)
+        for _ in range(int(n)):
+            self.block(s.body)
+
+    def for_loop(self, s: ir.For) -> None:
+        values, live = self.eval(s.values)
+        if not isinstance(values, list):
+            raise ex.EvalError(s.values.loc, "E304", f"for: expected a list such as [1 deg, 2 deg], got {ex.type_name(values)}")
+        if live:
+            raise ex.EvalError(s.values.loc, "E408", "for: the list depends on a live signal")
+        self._budget(s, len(values), s.body)
+        for v in values:
+            self.state.variables[s.var] = v
+            self.state.live_vars.discard(s.var)
+            self.block(s.body)
+
+    def if_block(self, s: ir.If) -> None:
+        ok, live = self.condition(s.condition, "if")
+        if not live:
+            self.block(s.then if ok else s.otherwise)
+            return
+        before = self.state.copy()
+        self.block(s.then)
+        after_then = self.state
+        self.state = before
+        self.env.variables = self.state.variables
+        self.block(s.otherwise)
+        if any(abs(a - b) > 1e-12 for a, b in zip(after_then.pose, self.state.pose)):
+            self.add(s.loc, "warning", "W408", "the pose after this `if` depends on a live signal; "
+                     "the check continues from the pose of its `then` branch")
+        after_then.t = max(after_then.t, self.state.t)
+        self.state = after_then
+        self.env.variables = self.state.variables
+
+    # measurements
+    def param_time(self, expr: ir.Expr | None, name: str, default: float, what: str) -> float:
+        if expr is not None:
+            return self.duration(expr, what)
+        p = self.params.get(name)
+        if isinstance(p, u.Quantity) and p.dim == u.TIME:
+            return p.value
+        return default
+
+    def measure(self, s: ir.Measure) -> None:
+        st = self.state
+        if not st.imu_on:
+            raise ex.EvalError(s.loc, "E413", "measure while the IMU is not running", "add `start imu` before it")
+        dwell = self.param_time(s.dwell, "dwell", DEFAULT_DWELL, "dwell")
+        settle = self.param_time(s.settle, "settle", self.station.settle_time, "settle")
+        if dwell <= 0:
+            raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+        sigma = self.station.noise_density / math.sqrt(dwell) if self.station.noise_density > 0 else 0.0
+        np = self.np
+        floor = self.floor_fraction * self.bound_g
+        for r in range(1, s.repeat + 1):
+            delta, dt = self.do_move(s.move, measuring=True)
+            pose = np.asarray(st.pose, dtype=float)
+            mv = np.asarray(delta, dtype=float)
+            inc = self.model.increment(self.geom, pose, mv)
+            lin = self.model.linear_increment(self.geom, pose, mv)
+            status = {}
+            for a in s.axes:
+                v = abs(float(inc[AXES.index(a)]))
+                status[a] = "exceeds" if v > self.bound_g else ("degenerate" if v < floor else "ok")
+            m = Measurement(
+                step=self.step.index if self.step else 0, line=s.loc.line, column=s.loc.column, file=s.loc.file,
+                pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
+                move={t.frame: float(delta[FRAMES.index(t.frame)]) for t in s.move.targets},
+                axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
+                status=status, repeat=r, repeats=s.repeat, text=_step_text(self.step), label=s.label,
+                linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor, sigma_g=sigma, dwell_s=dwell,
+                settle_s=settle, t_s=st.t,
+            )
+            self.measurements.append(m)
+            self.judge(s, m, floor)
+            st.t += dwell + dt + settle + dwell
+            self.apply(delta, _step_text(self.step))
+            if s.return_after:
+                st.t += dt + settle
+                self.apply([-d for d in delta], _step_text(self.step))
+
+    def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
+        where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
+        pose = _pose_text(m.pose)
+        over = [a for a in m.axes if m.status[a] == "exceeds"]
+        if over:
+            parts = ", ".join(f"|Δ{a}| = {abs(m.increments_g[a]):.3e} g" for a in over)
+            why = self.exceeds_why(m, over)
+            self.add(s.loc, "error", "E410",
+                     f"{where}: {parts} exceeds the bound {m.bound_g:.3g} g at pose {pose}{why}",
+                     "move to a pose inside the effective range (tiltlab region), or measure other axes")
+        degenerate = [a for a in m.axes if m.status[a] == "degenerate"]
+        if degenerate:
+            parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in degenerate)
+            hint = ("the pose is at the centre of the effective range, where the increment is second order "
+                    "in the step; move off-centre (tiltlab region --target) to exercise the axis")
+            noise = ""
+            if m.sigma_g > 0:
+                need = max(_dwell_needed(self.k_sigma, self.station.noise_density, abs(m.increments_g[a])) for a in degenerate)
+                noise = f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
+            self.add(s.loc, "warning", "W402",
+                     f"{where}: measured axes get second-order increments: {parts}, below the floor "
+                     f"{floor:.2e} g ({self.floor_fraction:.0%} of the bound {m.bound_g:.3g} g) at pose {pose}{noise}",
+                     hint)
+        if m.sigma_g > 0:
+            weak = [a for a in m.axes if m.status[a] == "ok" and abs(m.increments_g[a]) < self.k_sigma * m.sigma_g]
+            if weak:
+                need = max(_dwell_needed(self.k_sigma, self.station.noise_density, abs(m.increments_g[a])) for a in weak)
+                parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in weak)
+                self.add(s.loc, "warning", "W403",
+                         f"{where}: increments {parts} are below {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g "
+                         f"of the before/after difference (σ = N/√T, N = {self.station.noise_density:.2e} g/√Hz, "
+                         f"T = {m.dwell_s:g} s)",
+                         f"a dwell of {_duration_text(need)} would suffice")
+        self.paper_range(s, m)
+
+    def exceeds_why(self, m: Measurement, over: list[str]) -> str:
+        """Why: the move is first order on the axis at this pose; and where the effective range is."""
+        try:
+            from . import region
+        except ImportError:
+            return ""
+        pose = [m.pose[f] for f in FRAMES]
+        move = [m.move.get(f, 0.0) for f in FRAMES]
+        bits = []
+        for f in m.move:
+            try:
+                iv = region.effective_intervals(self.geom, pose, move, list(m.axes), m.bound_g, f)
+            except Exception:  # the solver is advisory here; the verdict above stands on its own
+                continue
+            if iv:
+                ranges = ", ".join(f"[{math.degrees(lo):.4f}, {math.degrees(hi):.4f}]" for lo, hi in iv[:4])
+                bits.append(f"{f} ∈ {ranges} deg")
+            else:
+                bits.append(f"no {f} angle")
+        linear = ", ".join(f"{a} {m.linear_g[a]:+.3e} g" for a in over)
+        text = f" (first order in the step: {linear})"
+        if bits:
+            text += f"; with the other frames held, the effective range of this move for axes {','.join(m.axes)} is " + "; ".join(bits)
+        return text
+
+    def paper_range(self, s: ir.Measure, m: Measurement) -> None:
+        """On a chain built like the paper's, compare the pose with its printed eq. (17)/(18)."""
+        if self.paper_frames is None:
+            return
+        alpha_k, beta_k = self.paper_frames
+        if set(m.move) - {FRAMES[alpha_k], FRAMES[beta_k]}:
+            return
+        axes = tuple(sorted(m.axes))
+        pose = [m.pose[f] for f in FRAMES]
+        alpha, beta = pose[alpha_k], pose[beta_k]
+        if axes == ("x", "y"):
+            eq, inside = "(17)", (_mod_pi_in(alpha, 1.4706, 1.6710) and _mod_pi_in(beta, -0.002, 0.002)
+                                  and _mod_pi_in(alpha + beta, 1.4706, 1.6710))
+            printed = "1.4706 ≤ α ≤ 1.6710, −0.002 ≤ β ≤ 0.002, α+β ∈ [1.4706, 1.6710] (all + π)"
+        elif axes == ("z",):
+            eq, inside = "(18)", _mod_pi_in(alpha + beta, -0.102, 0.102)
+            printed = "−0.102 ≤ α+β ≤ 0.102 (+ π)"
+        else:
+            return
+        if inside:
+            return
+        origin = []
+        for k in (alpha_k, beta_k):
+            who = self.state.set_by[k]
+            if who and who[0]:
+                origin.append(f"{FRAMES[k]} set by step {who[0]} (`{who[1]}`)")
+        origin_text = f"; {', '.join(origin)}" if origin else ""
+        chain = "eq. (1)'s chain (middle = α about x, inner = β about y)"
+        incs = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in m.axes)
+        self.add(s.loc, "warning", "W410",
+                 f"step {m.step}: the pose α = {alpha:.4f} rad ({FRAMES[alpha_k]}, about x), β = {beta:.4f} rad "
+                 f"({FRAMES[beta_k]}, about y) leaves the paper's eq. {eq} ({printed}){origin_text}. The paper's "
+                 f"ranges assume {chain}; on this station the exact increments are {incs}",
+                 "name the frames as eq. (1) does (procedures/stations/paper.yaml), or choose the pose with "
+                 "tiltlab region on this station")
+
+    def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
+        out = []
+        for d, count in self.diags.values():
+            if count > 1:
+                d = Diagnostic(d.severity, d.code, f"{d.message} (and {count - 1} more time{'s' if count > 2 else ''} here)",
+                               d.file, d.line, d.column, d.hint, d.source_line, d.length)
+            if strict and d.severity == "warning":
+                d = Diagnostic("error", d.code, d.message + " [--strict]", d.file, d.line, d.column, d.hint,
+                               d.source_line, d.length)
+            out.append(d)
+        out.sort(key=lambda d: (d.file != self.proc.file, d.line, d.column))
+        return out, not any(d.severity == "error" for d in out)
+
+
+def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: float = 0.01,
+          k_sigma: float = 3.0) -> CheckResult:
+    """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result."""
+    c = _Checker(proc, station, floor_fraction, k_sigma)
+    validate = _validator()
+    if validate is not None:
+        try:
+            validate(station)
+        except DiagnosticError as e:
+            c.add_error(e)
+    c.run()
+    diags, ok = c.result(strict)
+    return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.state.t,
+                       procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
+                       statements_executed=c.executed)
+
+
+def _validator():
+    try:
+        from tiltlab.drivers.factory import validate_station
+    except ImportError:
+        return None
+    return validate_station
+
+
+# ---------------------------------------------------------------- helpers
+
+def trapezoid_time(distance: float, v_max: float, a_max: float) -> float:
+    """Time of a rest-to-rest move under rate and acceleration limits (triangular when short)."""
+    if distance <= 0:
+        return 0.0
+    if distance <= v_max * v_max / a_max:
+        return 2.0 * math.sqrt(distance / a_max)
+    return distance / v_max + v_max / a_max
+
+
+def _dwell_needed(k: float, density: float, increment: float) -> float:
+    """T with k·N/√T = |Δf|: the sampling window at which the increment stands k σ above the noise."""
+    if increment <= 0:
+        return math.inf
+    return (k * density / increment) ** 2
+
+
+def _duration_text(t: float) -> str:
+    if not math.isfinite(t):
+        return "forever (the increment is zero)"
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60)):
+        if t >= size:
+            return f"{t / size:.3g} {unit}"
+    return f"{t:.3g} s"
+
+
+def _arcsec(rad: float) -> str:
+    return f"{math.degrees(abs(rad)) * 3600:.4g} arcsec"
+
+
+def _pose_text(pose: dict[str, float]) -> str:
+    return "(" + ", ".join(f"{f} {math.degrees(v):.6g}°" for f, v in pose.items()) + ")"
+
+
+def _step_text(step: ir.Step | None) -> str:
+    return step.text if step is not None else ""
+
+
+def _mod_pi_in(q: float, lo: float, hi: float) -> bool:
+    return ((q - lo) % math.pi) <= (hi - lo) + 1e-12
+
+
+def _paper_like(geom, model) -> tuple[int, int] | None:
+    """(α frame, β frame) when the chain is the paper's up to the naming of middle and inner: outer
+    about +z, the other two about +x and +y, the IMU unrotated. None otherwise."""
+    import numpy as np
+
+    if tuple(geom.signs) != (1, 1, 1) or geom.axes[0] != 2 or sorted(geom.axes[1:]) != [0, 1]:
+        return None
+    if not np.allclose(geom.mounting, np.eye(3)) or not np.allclose(geom.f_n[:2], 0.0):
+        return None
+    alpha_k = 1 if geom.axes[1] == 0 else 2
+    return alpha_k, 3 - alpha_k
