@@ -12,14 +12,14 @@ import os
 from pathlib import Path
 
 
-def analyse_run(run_dir, *, criterion=None):
+def analyse_run(run_dir, *, criterion=None, cache: bool = True):
     """(Run, Samples, Analysis, station-or-None) of a run folder."""
     from .analysis import Criterion, analyse
     from .journal import read_run
     from .samples import load_samples
 
     run = read_run(run_dir)
-    samples = load_samples(run.path)
+    samples = load_samples(run.path, cache=cache)
     station = load_run_station(run.path)
     rate = station.imu_rate if station is not None else None
     true_res = None

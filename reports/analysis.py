@@ -35,7 +35,7 @@ import numpy as np
 
 from .journal import Run, read_run
 from .samples import Samples, load_samples
-from .stats import blocking_sem, exponential_smoothing
+from .stats import blocking_sem_columns, exponential_smoothing
 
 AXES = ("x", "y", "z")
 FRACTION = 0.5
@@ -185,13 +185,14 @@ def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> 
         t = np.asarray(samples.t[sl], dtype=np.float64)
         tc = t - t.mean()
         denom = float(np.dot(tc, tc))
+        means = a.mean(axis=0)
+        sems, blocks = blocking_sem_columns(a)
+        slopes = (tc @ (a - means)) / denom if denom > 0 else [None] * 3
         for k, axis in enumerate(AXES):
-            x = np.ascontiguousarray(a[:, k])
-            mean[axis] = float(x.mean())
-            s, b = blocking_sem(x)
-            sigma[axis] = None if math.isnan(s) else s
-            block[axis] = b
-            drift[axis] = float(np.dot(tc, x - mean[axis]) / denom) if denom > 0 else None
+            mean[axis] = float(means[k])
+            sigma[axis] = None if math.isnan(sems[k]) else float(sems[k])
+            block[axis] = int(blocks[k])
+            drift[axis] = None if slopes[k] is None else float(slopes[k])
     else:
         for axis in AXES:
             mean[axis] = sigma[axis] = drift[axis] = None

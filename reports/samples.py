@@ -21,6 +21,7 @@ BIN_NAME = "samples.bin"
 CSV_NAME = "samples.csv"
 RECORD = np.dtype("<f8")  # one record = len(COLUMNS) of these
 RECORD_BYTES = RECORD.itemsize * len(COLUMNS)
+CACHE_MIN_ROWS = 200_000  # below this the CSV parses in well under a second; no side file is made
 
 
 class SamplesError(ValueError):
@@ -67,7 +68,12 @@ class Samples:
         return float(1.0 / np.median(dt)) if dt.size else None
 
 
-def load_samples(run_dir: str | Path) -> Samples:
+def load_samples(run_dir: str | Path, *, cache: bool = False) -> Samples:
+    """The run's samples: samples.bin when it agrees with samples.csv, else samples.csv parsed.
+
+    `cache`: after parsing a large CSV, write samples.bin so that the next report is fast (the check
+    against the CSV's last row keeps a cache that a later `tiltlab resume` made stale from being used).
+    """
     run_dir = Path(run_dir)
     csv = run_dir / CSV_NAME
     binf = run_dir / BIN_NAME
@@ -81,6 +87,12 @@ def load_samples(run_dir: str | Path) -> Samples:
     if not csv.exists():
         return Samples.empty(f"{CSV_NAME} is missing: no samples were recorded")
     m = parse_csv(csv)
+    if cache and m.shape[0] >= CACHE_MIN_ROWS:
+        try:
+            write_bin(run_dir, m)
+            notes.append(f"parsed {CSV_NAME} and wrote {BIN_NAME} beside it, so the next report reads it fast")
+        except OSError:
+            pass
     return Samples.from_matrix(m, CSV_NAME, notes)
 
 
@@ -120,18 +132,22 @@ def _last_csv_row(csv: Path) -> tuple[float, float] | None:
     return None
 
 
-def parse_csv(csv: Path, chunk_bytes: int = 64 << 20) -> np.ndarray:
-    """Parse samples.csv into an (n, 6) float64 matrix, chunk by chunk (bounded memory overhead).
+def parse_csv(csv: Path, chunk_bytes: int = 32 << 20) -> np.ndarray:
+    """Parse samples.csv into an (n, 6) float64 matrix, chunk by chunk.
 
-    A torn last line (a run killed mid-write) is dropped. Any other malformed line is an error that
-    names the line, since silently skipping samples would bias a window's mean.
+    The matrix is preallocated from the file size and the first chunk's bytes per row, so peak memory
+    is the result plus one chunk (not the result twice, as concatenating blocks would be). A torn last
+    line (a run killed mid-write) is dropped. Any other malformed line is an error that names the
+    line, since silently skipping samples would bias a window's mean.
     """
+    size = csv.stat().st_size
     with open(csv, "rb") as f:
         header = f.readline()
         cols = tuple(c.strip() for c in header.decode("utf-8", "replace").strip().split(","))
         if cols[: len(COLUMNS)] != COLUMNS:
             raise SamplesError(f"{csv}:1: expected the header {','.join(COLUMNS)}, got {header.strip()[:80]!r}")
-        blocks = []
+        out = None
+        n = 0
         line_no = 2
         rest = b""
         while True:
@@ -144,17 +160,35 @@ def parse_csv(csv: Path, chunk_bytes: int = 64 << 20) -> np.ndarray:
                 rest = data
                 continue
             body, rest = data[: cut + 1], data[cut + 1 :]
-            blocks.append(_parse_block(body, csv, line_no))
+            block = _parse_block(body, csv, line_no)
             line_no += body.count(b"\n")
+            if out is None:
+                per_row = max(1.0, len(body) / max(1, block.shape[0]))
+                out = np.empty((int(size / per_row * 1.02) + block.shape[0] + 16, len(COLUMNS)))
+            if n + block.shape[0] > out.shape[0]:
+                grown = np.empty((int((n + block.shape[0]) * 1.25) + 16, len(COLUMNS)))
+                grown[:n] = out[:n]
+                out = grown
+            out[n : n + block.shape[0]] = block
+            n += block.shape[0]
+            del block, body, data
         if rest.strip():
             # No newline at the end: the writer was interrupted inside this line unless it parses whole.
             try:
-                blocks.append(_parse_block(rest + b"\n", csv, line_no))
+                block = _parse_block(rest + b"\n", csv, line_no)
             except SamplesError:
-                pass
-    if not blocks:
+                block = None
+            if block is not None and block.shape[0]:
+                if out is None or n + block.shape[0] > out.shape[0]:
+                    grown = np.empty((n + block.shape[0], len(COLUMNS)))
+                    if out is not None:
+                        grown[:n] = out[:n]
+                    out = grown
+                out[n : n + block.shape[0]] = block
+                n += block.shape[0]
+    if out is None:
         return np.empty((0, len(COLUMNS)))
-    return np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
+    return out[:n]
 
 
 def _parse_block(body: bytes, csv: Path, first_line: int) -> np.ndarray:

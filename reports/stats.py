@@ -72,6 +72,48 @@ def blocking_sem(x: np.ndarray, min_blocks: int = 8) -> tuple[float, int]:
     return float(math.sqrt(sem2)), 2 ** k
 
 
+def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """`blocking_sem` of each column of an (n, k) array at once: (sem (k,), block length (k,)).
+
+    The same levels and stopping rule per column; vectorised because a long run has thousands of
+    windows × 3 axes and the per-call overhead of the 1-D version dominated the analysis time.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n, k = x.shape
+    if n < 2:
+        return np.full(k, np.nan), np.zeros(k, dtype=int)
+    # Work on rows (k, n): reductions along the contiguous axis are several times faster in numpy.
+    y = np.array(x.T, order="C")
+    y -= y.mean(axis=1, keepdims=True)
+    s2, gam, ns = [], [], []
+    while y.shape[1] >= max(2, min_blocks):
+        m = y.shape[1]
+        y -= y.mean(axis=1, keepdims=True)
+        s2.append(np.einsum("ij,ij->i", y, y) / m)
+        gam.append(np.einsum("ij,ij->i", y[:, :-1], y[:, 1:]) / m)
+        ns.append(m)
+        if m % 2:
+            y = y[:, :-1]
+        y = 0.5 * (y[:, 0::2] + y[:, 1::2])
+    if not s2:
+        y -= y.mean(axis=1, keepdims=True)
+        return np.sqrt(np.einsum("ij,ij->i", y, y) / (n * (n - 1))), np.ones(k, dtype=int)
+    S2 = np.array(s2)  # (d, k)
+    G = np.array(gam)
+    N = np.array(ns, dtype=np.float64)[:, None]
+    d = S2.shape[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        terms = np.where(S2 > 0, N * (G / np.where(S2 > 0, S2, 1.0)) ** 2, 0.0)
+    tail = np.cumsum(terms[::-1], axis=0)[::-1]
+    q = np.array([chi2_99(d - j) for j in range(d)])[:, None]
+    below = tail < q
+    level = np.where(below.any(axis=0), below.argmax(axis=0), d - 1)
+    cols = np.arange(k)
+    sem = np.sqrt(S2[level, cols] / np.maximum(N[level, 0] - 1, 1))
+    sem = np.where(S2[0] == 0.0, 0.0, sem)
+    return sem, np.where(S2[0] == 0.0, 1, 2 ** level)
+
+
 def exponential_smoothing(x: np.ndarray, alpha: float, s0: float | None = None) -> np.ndarray:
     """First-order ("primary") exponential smoothing s_i = a x_i + (1 - a) s_{i-1}, s_0 = x_0.
 

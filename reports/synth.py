@@ -190,12 +190,13 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
     return path
 
 
+_ROW = "%d,%.6f,%.10g,%.10g,%.10g,%.3f\n"  # the runtime's row format (docs/run-folder.md)
+
+
 def write_samples_csv(path: Path, seq, t, a, temp, chunk: int = 200_000) -> None:
-    with open(path, "w", encoding="utf-8") as f:
+    rows = np.column_stack([np.asarray(seq, float), t, a, temp])
+    with open(path, "w", encoding="ascii", newline="") as f:
         f.write("seq,t_s,ax_g,ay_g,az_g,temp_degC\n")
-        for i in range(0, len(t), chunk):
-            sl = slice(i, i + chunk)
-            f.write("".join(
-                f"{s},{tt:.6f},{x:.10g},{y:.10g},{z:.10g},{tc:.3f}\n"
-                for s, tt, x, y, z, tc in zip(seq[sl].tolist(), t[sl].tolist(), a[sl, 0].tolist(),
-                                              a[sl, 1].tolist(), a[sl, 2].tolist(), temp[sl].tolist())))
+        for i in range(0, rows.shape[0], chunk):
+            block = rows[i : i + chunk]
+            f.write((_ROW * block.shape[0]) % tuple(block.ravel().tolist()))
