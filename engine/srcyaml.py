@@ -27,6 +27,7 @@ class Span:
     style: str | None = None  # None (plain), "'", '"', "|", ">"
     end_line: int = 0
     end_column: int = 0
+    indent: int = 0  # block scalars (| and >): 1-based column where the content lines start
 
     @property
     def loc(self) -> Loc:
@@ -42,7 +43,7 @@ class Span:
             before = text[:offset]
             n = before.count("\n")
             col_in_line = len(before) - (before.rfind("\n") + 1)
-            indent = self.column + 1 if self.column > 0 else 1
+            indent = self.indent or (self.column + 1 if self.column > 0 else 1)
             return Loc(self.file, self.line + 1 + n, indent + col_in_line)
         lead = 1 if self.style in ("'", '"') else 0
         if text is not None and "\n" in text[:offset]:
@@ -84,8 +85,27 @@ class YSeq(list):
 
 def _span(file: str, node: yaml.Node) -> Span:
     style = getattr(node, "style", None)
+    indent = _block_indent(node.start_mark) if style in ("|", ">") else 0
     return Span(file, node.start_mark.line + 1, node.start_mark.column + 1, style,
-                node.end_mark.line + 1, node.end_mark.column + 1)
+                node.end_mark.line + 1, node.end_mark.column + 1, indent)
+
+
+def _block_indent(mark) -> int:
+    """Where a block scalar's content starts: its first non-blank line's indentation (not derivable
+    from the indicator's own column, which depends on whether it follows `key:` or `- `)."""
+    buf = getattr(mark, "buffer", None)
+    if not buf:
+        return 0
+    pos = buf.find("\n", mark.pointer)
+    while 0 <= pos < len(buf):
+        end = buf.find("\n", pos + 1)
+        line = buf[pos + 1: end if end >= 0 else len(buf)].rstrip("\x00")
+        if line.strip():
+            return len(line) - len(line.lstrip(" ")) + 1
+        if end < 0:
+            break
+        pos = end
+    return 0
 
 
 class _Builder:

@@ -1,0 +1,90 @@
+"""Positioned, safe YAML: every key and value knows its file:line:col; nothing but plain data loads."""
+
+import pytest
+
+from tiltlab.engine.diagnostics import DiagnosticError
+from tiltlab.engine.srcyaml import YMap, YSeq, load_file, load_text, read_source
+
+
+def one_error(fn, *args):
+    with pytest.raises(DiagnosticError) as e:
+        fn(*args)
+    assert len(e.value.diagnostics) == 1
+    return e.value.diagnostics[0]
+
+
+def test_positions_of_keys_values_and_items():
+    doc = load_text("a: 1\nsteps:\n  - move inner to 0 deg\n  - 'home'\n", "p.yaml")
+    assert isinstance(doc, YMap) and isinstance(doc["steps"], YSeq)
+    assert str(doc.key_loc("steps")) == "p.yaml:2:1"
+    assert str(doc.value_loc("a")) == "p.yaml:1:4"
+    assert str(doc["steps"].item_loc(1)) == "p.yaml:4:5"
+
+
+def test_offset_inside_a_statement_string():
+    text = "steps:\n  - move iner to 0 deg\n  - \"step  iner by 2 arcsec\"\n"
+    doc = load_text(text, "p.yaml")
+    plain, quoted = doc["steps"].item_span(0), doc["steps"].item_span(1)
+    assert str(plain.at_offset(5)) == "p.yaml:2:10"  # the 'i' of 'iner'
+    assert str(quoted.at_offset(6)) == "p.yaml:3:12"  # past the opening quote
+
+
+def test_offset_inside_a_literal_block():
+    text = "steps:\n  - |\n    move inner to 0 deg\n    step iner by 1 deg\n"
+    doc = load_text(text, "p.yaml")
+    value = doc["steps"][0]
+    offset = value.index("iner by")
+    loc = doc["steps"].item_span(0).at_offset(offset, value)
+    assert (loc.line, loc.column) == (4, 10)
+
+
+def test_syntax_error_is_one_diagnostic_at_its_place_with_where_it_began():
+    d = one_error(load_text, "table:\n  settle: [2 s\n  frames: {}\n", "s.yaml")
+    assert (d.file, d.line, d.code) == ("s.yaml", 3, "E002")
+    assert "YAML syntax error" in d.message
+    assert d.hint and "line 2" in d.hint
+
+
+def test_duplicate_keys_are_errors():
+    d = one_error(load_text, "a: 1\nb: 2\na: 3\n", "d.yaml")
+    assert (d.line, d.column, d.code) == (3, 1, "E003")
+    assert "first given at line 1" in d.hint
+
+
+@pytest.mark.parametrize("text", ["a: !!python/object:os.system ls\n", "a: !custom 1\n", "b: &x 1\n<<: {c: 2}\n"])
+def test_tags_and_merge_keys_are_refused(text):
+    d = one_error(load_text, text, "t.yaml")
+    assert d.code == "E001"
+
+
+def test_scalars_resolve_safely():
+    doc = load_text("i: 3\nf: 1.5\nb: true\nn: null\ns: 2 arcsec\nd: 2024-01-01\n")
+    assert doc == {"i": 3, "f": 1.5, "b": True, "n": None, "s": "2 arcsec", "d": "2024-01-01"}
+
+
+def test_nul_bytes_binary_and_missing_files(tmp_path):
+    assert one_error(load_text, "a: 1\n\x00", "n.yaml").line == 2
+    binary = tmp_path / "b.yaml"
+    binary.write_bytes(b"a: 1\nb: \xff\xfe\n")
+    d = one_error(read_source, binary)
+    assert (d.line, d.column) == (2, 4)
+    assert one_error(load_file, tmp_path / "missing.yaml").message == "file not found"
+    assert one_error(load_file, tmp_path).code == "E004"
+
+
+def test_deep_nesting_is_an_error_not_a_crash():
+    d = one_error(load_text, "a: " + "[" * 5000 + "]" * 5000 + "\n", "deep.yaml")
+    assert d.code == "E002"
+
+
+def test_empty_document_is_none():
+    assert load_text("# nothing\n") is None
+
+
+def test_offset_inside_a_literal_block_under_a_key():
+    text = "steps:\n  - measure: |\n      step iner by 1 deg\n"
+    doc = load_text(text, "p.yaml")
+    item = doc["steps"][0]
+    value = item["measure"]
+    loc = item.value_span("measure").at_offset(value.index("iner"), value)
+    assert (loc.line, loc.column) == (3, 12)

@@ -1,0 +1,93 @@
+"""Quantities with units: every number in a procedure or station file carries one."""
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tiltlab.engine import units as u
+
+
+@pytest.mark.parametrize("text,value,dim", [
+    ("2 arcsec", 2 * math.pi / 180 / 3600, u.ANGLE),
+    ("2arcsec", 2 * math.pi / 180 / 3600, u.ANGLE),
+    ("90 deg", math.pi / 2, u.ANGLE),
+    ("5 °", 5 * math.pi / 180, u.ANGLE),
+    ("3 mrad", 3e-3, u.ANGLE),
+    ("1 ug", 9.80665e-6, u.ACCELERATION),
+    ("1 µg", 9.80665e-6, u.ACCELERATION),
+    ("1e-6 g", 9.80665e-6, u.ACCELERATION),
+    ("9.80665 m/s^2", 9.80665, u.ACCELERATION),
+    ("9.80665 m/s²", 9.80665, u.ACCELERATION),
+    ("10 deg/s", math.radians(10), u.ANGULAR_RATE),
+    ("20 deg/s^2", math.radians(20), u.ANGULAR_ACCELERATION),
+    ("2 ug/sqrt(Hz)", 2 * 9.80665e-6, u.ACCEL_DENSITY),
+    ("2 ug/rtHz", 2 * 9.80665e-6, u.ACCEL_DENSITY),
+    ("2 ug/√Hz", 2 * 9.80665e-6, u.ACCEL_DENSITY),
+    ("2 ug/Hz^(1/2)", 2 * 9.80665e-6, u.ACCEL_DENSITY),
+    ("60 s", 60.0, u.TIME),
+    ("10 ms", 0.01, u.TIME),
+    ("2 min", 120.0, u.TIME),
+    ("200 Hz", 200.0, u.FREQUENCY),
+    ("25 degC", 25.0, u.TEMPERATURE),
+    ("1 ug/degC", 9.80665e-6, u.ACCEL_PER_TEMPERATURE),
+    ("-3 deg", -math.pi / 60, u.ANGLE),
+    (".5 s", 0.5, u.TIME),
+])
+def test_parse_quantity(text, value, dim):
+    q = u.parse_quantity(text)
+    assert q.value == pytest.approx(value, rel=1e-12)
+    assert q.dim == dim
+
+
+def test_g_is_standard_gravity_never_gram():
+    assert u.parse_quantity("1 g").value == u.STANDARD_GRAVITY == 9.80665
+    assert u.parse_quantity("1 g").dimension == "acceleration"
+    assert u.in_g(u.parse_quantity("3 mg")) == pytest.approx(3e-3)
+
+
+def test_bare_number_where_a_dimension_is_expected_says_so():
+    with pytest.raises(u.UnitError, match="missing unit, expected angle"):
+        u.parse_quantity("2", u.ANGLE, what="step")
+    with pytest.raises(u.UnitError, match="missing unit"):
+        u.parse_quantity(2.0, u.ANGLE)
+
+
+def test_wrong_dimension_names_both():
+    with pytest.raises(u.UnitError, match="expected angle, got time"):
+        u.parse_quantity("2 s", u.ANGLE)
+
+
+def test_unknown_unit_suggests_and_points_at_it():
+    with pytest.raises(u.UnitError) as e:
+        u.parse_quantity("2 arcsex", u.ANGLE)
+    assert "unknown unit 'arcsex'" in str(e.value)
+    assert e.value.hint == "did you mean 'arcsec'?"
+    assert e.value.offset == 2  # the place of the unit in the text, for file:line:col
+
+
+@pytest.mark.parametrize("text", ["1e999 deg", "inf deg", "nan s", "deg", "", "2 deg^", "2 deg^x", "2 (deg", True])
+def test_unreadable_quantities_are_errors(text):
+    with pytest.raises(u.UnitError):
+        u.parse_quantity(text)
+
+
+def test_to_converts_and_refuses_other_dimensions():
+    q = u.parse_quantity("1 deg")
+    assert q.to("arcsec") == pytest.approx(3600)
+    with pytest.raises(u.UnitError):
+        q.to("s")
+    assert str(u.parse_quantity("2 arcsec")) == "2 arcsec"
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-1e6, 1e6, allow_nan=False), st.sampled_from(["deg", "arcsec", "rad", "ug", "mg", "s", "ms", "Hz"]))
+def test_round_trip(x, unit):
+    q = u.parse_quantity(f"{x!r} {unit}")
+    assert q.to(unit) == pytest.approx(x, rel=1e-12, abs=1e-300)
+
+
+def test_suggest_only_close_names():
+    assert u.suggest("iner", ["outer", "middle", "inner"]) == "did you mean 'inner'?"
+    assert u.suggest("zzz", ["outer", "middle", "inner"]) is None
