@@ -1,0 +1,770 @@
+"""Emulated hardware: the simulator's physics, in real time, behind the real protocols.
+
+- `ModbusTableServer`: a pymodbus TCP (or RTU) server with the register map of drivers/modbus_table.py.
+- `ScpiTableServer`: an Acutrol-style ASCII command line on a TCP port or a pty.
+- `ImuStreamer`: IMU frames (drivers/imu_frames.py) on a pty or a TCP port.
+
+One `EmulatedStation` holds one SimTurntable (and the SimImu riding on it) on a RealClock; every
+server touches the physics under its lock, so a table emulator and the IMU emulator in one process
+share the same pose. Servers bind 127.0.0.1 unless told otherwise.
+
+Faults on request (`EmulatedStation.apply(command)`, reachable from the command line and from the
+control channel of `tiltlab emulate`):
+
+    fault REASON          raise the controller's fault bit (the table brakes to rest)
+    clear                 clear the fault bit
+    drop table|imu [S]    close the link (TCP: close connections and refuse new ones for S seconds;
+                          pty: go silent for S seconds)
+    mute table [S]        the table stops answering requests (timeouts), for S seconds or for good
+    kill table            shut the table server down for good (as if its process had died)
+    corrupt RATE          corrupt each IMU byte with probability RATE (0 stops)
+    stall [on|off]        the IMU stops producing samples (or resumes)
+    scpi-error CODE MSG   the next SCPI set command fails with that error
+"""
+
+from __future__ import annotations
+
+import asyncio
+import errno
+import math
+import os
+import socket
+import threading
+import time
+import tty
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..engine.model import FRAMES
+from ..engine.station import Station
+from .clock import RealClock
+from .imu_frames import encode
+from .modbus_table import (FAULT_TEXT_REGISTERS, FRAME_HOLD, FRAME_MOVE_BY, FRAME_MOVE_TO, FRAME_STOP,
+                           GLOBAL_CLEAR, GLOBAL_DISABLE, GLOBAL_ENABLE, GLOBAL_HOLD, GLOBAL_STOP, RegisterMap,
+                           text_to_regs)
+
+DEG = math.pi / 180.0
+HOST = "127.0.0.1"
+
+
+@dataclass
+class FaultState:
+    table_dropped_until: float = 0.0
+    imu_dropped_until: float = 0.0
+    table_muted_until: float = 0.0
+    table_killed: bool = False
+    corrupt_rate: float = 0.0
+    scpi_error: tuple[int, str] | None = None
+    log: list[str] = field(default_factory=list)
+
+
+class EmulatedStation:
+    """The physics every emulator of one process shares."""
+
+    def __init__(self, station: Station, seed: int = 0, clock=None, with_imu: bool = True):
+        from .sim_table import SimTurntable
+
+        self.station = station
+        self.clock = clock or RealClock()
+        self.lock = threading.RLock()
+        self.table = SimTurntable(station, self.clock, seed=seed)
+        self.table.connect()
+        self.imu = None
+        if with_imu:
+            from .sim_imu import SimImu
+
+            self.imu = SimImu(station, self.table, self.clock, seed=seed)
+            self.imu.start()
+        self.faults = FaultState()
+        self._rng = np.random.default_rng(seed + 1)
+        self.listeners: list = []  # servers told about drops and kills
+
+    def now(self) -> float:
+        return self.clock.now()
+
+    # -- faults ------------------------------------------------------------------------------
+    def apply(self, command: str) -> str:
+        """Run one fault command (see the module docstring); returns a one-line answer."""
+        words = command.strip().split()
+        if not words:
+            return "error: empty command"
+        verb, args = words[0].lower(), words[1:]
+        now = self.now()
+        f = self.faults
+        try:
+            if verb == "fault":
+                reason = " ".join(args) or "injected fault"
+                with self.lock:
+                    self.table.inject_fault(reason)
+            elif verb == "clear":
+                with self.lock:
+                    self.table.clear_fault()
+            elif verb in ("drop", "mute"):
+                what = args[0] if args else "table"
+                secs = float(args[1]) if len(args) > 1 else math.inf
+                if what not in ("table", "imu") or (verb == "mute" and what != "table"):
+                    return f"error: {verb} table" + ("|imu" if verb == "drop" else "")
+                setattr(f, f"{what}_{'dropped' if verb == 'drop' else 'muted'}_until", now + secs)
+                for li in self.listeners:
+                    li.on_fault(verb, what)
+            elif verb == "kill":
+                f.table_killed = True
+                for li in self.listeners:
+                    li.on_fault("kill", "table")
+            elif verb == "corrupt":
+                rate = float(args[0])
+                if not 0 <= rate <= 1:
+                    return "error: corrupt RATE with 0 <= RATE <= 1"
+                f.corrupt_rate = rate
+            elif verb == "stall":
+                on = not args or args[0].lower() in ("on", "1", "true")
+                with self.lock:
+                    if self.imu is None:
+                        return "error: no IMU in this emulator"
+                    self.imu.stall(on)
+            elif verb == "scpi-error":
+                f.scpi_error = (int(args[0]), " ".join(args[1:]) or "Execution error")
+            else:
+                return f"error: unknown command {verb!r}"
+        except (ValueError, IndexError) as e:
+            return f"error: {e}"
+        f.log.append(f"{now:.3f} {command.strip()}")
+        return "ok"
+
+    def corrupt(self, data: bytes) -> bytes:
+        rate = self.faults.corrupt_rate
+        if rate <= 0 or not data:
+            return data
+        a = np.frombuffer(data, np.uint8).copy()
+        hit = self._rng.random(a.size) < rate
+        a[hit] ^= self._rng.integers(1, 256, int(hit.sum()), dtype=np.uint8)
+        return a.tobytes()
+
+
+def _schedule(emu: EmulatedStation, at: float, command: str) -> threading.Timer:
+    t = threading.Timer(max(0.0, at), emu.apply, args=(command,))
+    t.daemon = True
+    t.start()
+    return t
+
+
+# ---------------------------------------------------------------------------------------------
+# Modbus
+
+
+class ModbusTableServer:
+    """pymodbus server whose registers are the SimTurntable's state, refreshed on every request."""
+
+    def __init__(self, emu: EmulatedStation, rmap: RegisterMap | None = None, host: str = HOST, port: int = 5020,
+                 transport: str = "tcp", serial_port: str | None = None, baud: int = 115200):
+        self.emu = emu
+        self.map = rmap or RegisterMap.default()
+        self.host, self.port = host, port
+        self.transport = transport
+        self.serial_port, self.baud = serial_port, baud
+        self._rate = {name: 0.0 for name in FRAMES}
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._server = None
+        self._thread: threading.Thread | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self.requests = 0
+        emu.listeners.append(self)
+
+    # registers --------------------------------------------------------------------------------
+    def _refresh(self, regs: list[int], start: int) -> None:
+        m = self.map
+        st = self.emu.table.status()
+
+        def put(addr, values):
+            regs[addr - start: addr - start + len(values)] = values
+
+        any_moving = st.moving
+        for name, f in m.frames.items():
+            put(f["position"], m.float_to_regs(st.positions[name] / DEG))
+            put(f["status"], [m.bits_word(enabled=st.enabled, in_position=st.in_position[name], fault=st.fault,
+                                          moving=not st.in_position[name] and st.moving)])
+        put(m.status, [m.bits_word(enabled=st.enabled, in_position=all(st.in_position.values()), fault=st.fault,
+                                   moving=any_moving)])
+        put(m.fault_code, [1 if st.fault else 0])
+        put(m.fault_text, text_to_regs(st.fault_reason if st.fault else "", FAULT_TEXT_REGISTERS))
+
+    def _written(self, regs: list[int], start: int, address: int, values: list[int]) -> None:
+        m = self.map
+        regs[address - start: address - start + len(values)] = values
+        touched = range(address, address + len(values))
+        t = self.emu.table
+        if m.command in touched:
+            cmd = regs[m.command - start]
+            {GLOBAL_ENABLE: t.enable, GLOBAL_DISABLE: t.disable, GLOBAL_STOP: t.stop, GLOBAL_HOLD: t.hold,
+             GLOBAL_CLEAR: t.clear_fault}.get(cmd, lambda: None)()
+        for name, f in m.frames.items():
+            if f["command"] not in touched:
+                continue
+            cmd = regs[f["command"] - start]
+            sp = m.regs_to_float(regs[f["setpoint"] - start: f["setpoint"] - start + 2])
+            rate = m.regs_to_float(regs[f["rate"] - start: f["rate"] - start + 2])
+            rate = rate * DEG if rate > 0 else None
+            if cmd == FRAME_MOVE_TO:
+                t.move_to(name, sp * DEG, rate)
+            elif cmd == FRAME_MOVE_BY:
+                t.move_by(name, sp * DEG, rate)
+            elif cmd in (FRAME_STOP, FRAME_HOLD):
+                t.stop() if cmd == FRAME_STOP else t.hold()  # the sim brakes all frames together
+
+    async def _action(self, function_code, start_address, address, count, registers, set_values):
+        self.requests += 1
+        f = self.emu.faults
+        while self.emu.now() < f.table_muted_until or f.table_killed:
+            await asyncio.sleep(0.05)  # no answer: the client times out
+        with self.emu.lock:
+            if set_values is None:
+                self._refresh(registers, start_address)
+            else:
+                self._written(registers, start_address, address, list(set_values))
+        return None
+
+    # server -----------------------------------------------------------------------------------
+    def _device(self):
+        from pymodbus.simulator import DataType, SimData, SimDevice
+
+        lo, count = self.map.span()
+        data = SimData(0, count=lo + count + 1, values=0, datatype=DataType.REGISTERS)
+        return SimDevice(0, simdata=[data], action=self._action)
+
+    async def _main(self) -> None:
+        from pymodbus.server import ModbusSerialServer, ModbusTcpServer
+
+        if self.transport == "tcp":
+            self._server = ModbusTcpServer(self._device(), address=(self.host, self.port))
+        else:
+            self._server = ModbusSerialServer(self._device(), port=self.serial_port, baudrate=self.baud)
+        await self._server.serve_forever(background=True)
+        if self.transport == "tcp":
+            self.port = self._server.transport.sockets[0].getsockname()[1]
+        self._ready.set()
+        await self._server.serving
+
+    def _run(self) -> None:
+        self._loop = asyncio.new_event_loop()
+        try:
+            self._loop.run_until_complete(self._main())
+        except BaseException as e:  # noqa: BLE001 - reported to start()
+            self._error = e
+            self._ready.set()
+        finally:
+            self._loop.close()
+
+    def start(self) -> "ModbusTableServer":
+        import logging
+
+        log = logging.getLogger("pymodbus")
+        if log.level == logging.NOTSET:
+            log.setLevel(logging.CRITICAL)  # connection chatter; faults are reported by the drivers
+        self._thread = threading.Thread(target=self._run, name="modbus-emulator", daemon=True)
+        self._thread.start()
+        self._ready.wait(10)
+        if self._error:
+            raise RuntimeError(f"modbus emulator could not start on {self.host}:{self.port}: {self._error}")
+        return self
+
+    @property
+    def url(self) -> str:
+        return f"tcp://{self.host}:{self.port}" if self.transport == "tcp" else f"rtu:{self.serial_port}"
+
+    def on_fault(self, verb: str, what: str) -> None:
+        if what != "table" or self._loop is None or self._server is None:
+            return
+        if verb in ("drop", "kill"):
+            self._loop.call_soon_threadsafe(self._drop_connections, verb == "kill")
+
+    def _drop_connections(self, shutdown: bool) -> None:
+        for conn in list(self._server.active_connections.values()):
+            conn.close()
+        if shutdown:
+            asyncio.ensure_future(self._server.shutdown())
+
+    def stop(self) -> None:
+        if self._loop is not None and self._server is not None and self._loop.is_running():
+            fut = asyncio.run_coroutine_threadsafe(self._server.shutdown(), self._loop)
+            try:
+                fut.result(5)
+            except Exception:  # noqa: BLE001 - already down
+                pass
+        if self._thread is not None:
+            self._thread.join(5)
+
+
+# ---------------------------------------------------------------------------------------------
+# Line transports shared by the SCPI table and the IMU stream
+
+
+def open_pty() -> tuple[int, int, str]:
+    """A pty in raw mode: (master fd, slave fd, slave path). The slave stays open here so that a
+    driver closing and reopening it does not hang the line up."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    tty.setraw(master)
+    os.set_blocking(master, False)
+    return master, slave, os.ttyname(slave)
+
+
+class _TcpListener:
+    def __init__(self, host: str, port: int):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((host, port))
+        self.sock.listen(4)
+        self.host, self.port = host, self.sock.getsockname()[1]
+
+    def close(self) -> None:
+        try:
+            self.sock.close()
+        except OSError:
+            pass
+
+
+# ---------------------------------------------------------------------------------------------
+# SCPI (Acutrol-style)
+
+SCPI_ERRORS = {
+    -100: "Command error", -102: "Syntax error", -109: "Missing parameter", -113: "Undefined header",
+    -200: "Execution error", -221: "Settings conflict", -222: "Data out of range",
+}
+STATUS_BITS = {"enabled": 0, "in_position": 1, "fault": 2, "moving": 3}
+_ERROR_QUERIES = (":SYST:ERR?", "SYST:ERR?", ":SYSTEM:ERROR?")
+
+
+class ScpiTableServer:
+    """The ASCII command line of docs/stations.md ("SCPI templates") on a TCP port or a pty.
+
+    Lines end in LF (CR LF accepted); commands in a line are separated by ';'; the replies of the
+    queries in a line come back as one line, separated by ';'. Set commands answer nothing; errors go
+    to the error queue (`:SYST:ERR?`, `code,"message"`), as in SCPI. After an error the rest of the
+    line is discarded (error queries right after the failed command still answer).
+    """
+
+    def __init__(self, emu: EmulatedStation, host: str = HOST, port: int = 5025, pty: bool = False,
+                 axes: dict[str, int] | None = None):
+        self.emu = emu
+        self.host, self.port = host, port
+        self.use_pty = pty
+        self.axes = axes or {"outer": 1, "middle": 2, "inner": 3}
+        self._by_number = {v: k for k, v in self.axes.items()}
+        self._rate: dict[str, float | None] = {k: None for k in FRAMES}
+        self._listener: _TcpListener | None = None
+        self._pty = None
+        self._stop = threading.Event()
+        self._conns: list[socket.socket] = []
+        self.commands = 0
+        emu.listeners.append(self)
+
+    # protocol ---------------------------------------------------------------------------------
+    def handle_line(self, line: str, errors: list[tuple[int, str]]) -> str | None:
+        replies = []
+        parts = [p.strip() for p in line.strip().split(";")]
+        i = 0
+        while i < len(parts):
+            part = parts[i]
+            i += 1
+            if not part:
+                continue
+            self.commands += 1
+            try:
+                r = self._one(part, errors)
+            except _ScpiError as e:
+                errors.append((e.code, e.message))
+                # The rest of the line is discarded, except the error queries that report it.
+                while i < len(parts) and parts[i].upper() in _ERROR_QUERIES:
+                    replies.append(self._one(parts[i], errors))
+                    i += 1
+                break
+            if r is not None:
+                replies.append(r)
+        return ";".join(replies) if replies else None
+
+    def _axis(self, arg: str) -> str:
+        try:
+            n = int(arg)
+        except ValueError:
+            raise _ScpiError(-102, f"axis {arg!r} is not a number") from None
+        if n not in self._by_number:
+            raise _ScpiError(-222, f"no axis {n}")
+        return self._by_number[n]
+
+    def _one(self, cmd: str, errors) -> str | None:
+        header, _, rest = cmd.partition(" ")
+        header = header.upper()
+        args = [a.strip() for a in rest.split(",")] if rest.strip() else []
+        t = self.emu.table
+        query = header.endswith("?")
+        if header == "*IDN?":
+            return "tiltlab,emulated-acutrol,0,1"
+        if header in _ERROR_QUERIES:
+            code, msg = errors.pop(0) if errors else (0, "No error")
+            return f'{code},"{msg}"'
+        if not query and self.emu.faults.scpi_error is not None:
+            code, msg = self.emu.faults.scpi_error
+            self.emu.faults.scpi_error = None
+            raise _ScpiError(code, msg)
+        with self.emu.lock:
+            if header == ":R:P?":
+                return f"{t.status().positions[self._axis(_need(args, 1)[0])] / DEG:.7f}"
+            if header == ":R:S?":
+                st = t.status()
+                a = self._axis(_need(args, 1)[0])
+                word = sum(1 << STATUS_BITS[k] for k, v in (("enabled", st.enabled), ("in_position", st.in_position[a]),
+                                                           ("fault", st.fault), ("moving", st.moving and not st.in_position[a])) if v)
+                return str(word)
+            if header == ":R:I?":
+                st = t.status()
+                return "0" if st.fault else "1"
+            if header == ":R:F?":
+                st = t.status()
+                return '"' + (st.fault_reason.replace('"', "'") if st.fault else "") + '"'
+            if query:
+                raise _ScpiError(-113, f"unknown query {header}")
+            if header == ":M:P":
+                self._axis(_need(args, 1)[0])
+                return None
+            if header in (":D:P", ":D:I"):
+                a, value = _need(args, 2)
+                frame = self._axis(a)
+                deg = _number(value)
+                if t.fault:
+                    raise _ScpiError(-221, f"axis {a}: the controller is faulted ({t.fault_reason})")
+                if not t.enabled:
+                    raise _ScpiError(-221, f"axis {a}: interlock open (drive disabled)")
+                target = deg * DEG if header == ":D:P" else t.setpoints()[frame] + deg * DEG
+                g = self.emu.station.gimbal(frame)
+                if g.travel is not None and not g.travel[0] <= target <= g.travel[1]:
+                    raise _ScpiError(-222, f"axis {a}: {target / DEG:.4f} deg is beyond travel")
+                (t.move_to(frame, deg * DEG, self._rate[frame]) if header == ":D:P"
+                 else t.move_by(frame, deg * DEG, self._rate[frame]))
+                return None
+            if header == ":L:R":
+                a, value = _need(args, 2)
+                frame = self._axis(a)
+                rate = _number(value)
+                if rate < 0 or rate * DEG > self.emu.station.gimbal(frame).max_rate * (1 + 1e-9):
+                    raise _ScpiError(-222, f"axis {a}: rate {rate} deg/s is beyond the frame's max_rate")
+                self._rate[frame] = rate * DEG if rate > 0 else None
+                return None
+            if header in (":I:C", ":I:O", ":A", ":H", ":C:F"):
+                {":I:C": t.enable, ":I:O": t.disable, ":A": t.stop, ":H": t.hold, ":C:F": t.clear_fault}[header]()
+                return None
+        raise _ScpiError(-113, f"unknown command {header}")
+
+    # transport --------------------------------------------------------------------------------
+    def start(self) -> "ScpiTableServer":
+        if self.use_pty:
+            master, slave, path = open_pty()
+            self._pty = (master, slave, path)
+            threading.Thread(target=self._serve_pty, name="scpi-pty", daemon=True).start()
+        else:
+            self._listener = _TcpListener(self.host, self.port)
+            self.port = self._listener.port
+            threading.Thread(target=self._accept, name="scpi-accept", daemon=True).start()
+        return self
+
+    @property
+    def url(self) -> str:
+        return self._pty[2] if self._pty else f"socket://{self.host}:{self.port}"
+
+    def _accept(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, _ = self._listener.sock.accept()
+            except OSError:
+                return
+            f = self.emu.faults
+            if self.emu.now() < f.table_dropped_until or f.table_killed:
+                conn.close()
+                continue
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._conns.append(conn)
+            threading.Thread(target=self._serve_socket, args=(conn,), daemon=True).start()
+
+    def _serve_socket(self, conn: socket.socket) -> None:
+        errors: list[tuple[int, str]] = []
+        buf = b""
+        try:
+            while not self._stop.is_set():
+                data = conn.recv(4096)
+                if not data:
+                    return
+                buf += data
+                while b"\n" in buf:
+                    line, buf = buf.split(b"\n", 1)
+                    reply = self._reply(line, errors)
+                    if reply is not None:
+                        conn.sendall(reply)
+        except OSError:
+            return
+        finally:
+            try:
+                conn.close()
+            except OSError:
+                pass
+            if conn in self._conns:
+                self._conns.remove(conn)
+
+    def _reply(self, line: bytes, errors) -> bytes | None:
+        f = self.emu.faults
+        while self.emu.now() < f.table_muted_until and not self._stop.is_set():
+            time.sleep(0.02)
+        if f.table_killed:
+            raise OSError("killed")
+        reply = self.handle_line(line.decode("ascii", "replace"), errors)
+        return None if reply is None else reply.encode("ascii", "replace") + b"\n"
+
+    def _serve_pty(self) -> None:
+        import select
+
+        master = self._pty[0]
+        errors: list[tuple[int, str]] = []
+        buf = b""
+        while not self._stop.is_set():
+            r, _, _ = select.select([master], [], [], 0.1)
+            if not r:
+                continue
+            try:
+                data = os.read(master, 4096)
+            except OSError as e:
+                if e.errno in (errno.EAGAIN, errno.EIO):
+                    time.sleep(0.01)
+                    continue
+                return
+            buf += data
+            while b"\n" in buf:
+                line, buf = buf.split(b"\n", 1)
+                if self.emu.now() < self.emu.faults.table_dropped_until:
+                    continue
+                try:
+                    reply = self._reply(line, errors)
+                except OSError:
+                    return
+                if reply is not None:
+                    os.write(master, reply)
+
+    def on_fault(self, verb: str, what: str) -> None:
+        if what == "table" and verb in ("drop", "kill"):
+            for c in list(self._conns):
+                try:
+                    c.shutdown(socket.SHUT_RDWR)
+                    c.close()
+                except OSError:
+                    pass
+            if verb == "kill" and self._listener:
+                self._listener.close()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.on_fault("drop", "table")
+        if self._listener:
+            self._listener.close()
+        if self._pty:
+            for fd in self._pty[:2]:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+
+
+class _ScpiError(Exception):
+    def __init__(self, code: int, detail: str):
+        super().__init__(detail)
+        self.code = code
+        self.message = f"{SCPI_ERRORS.get(code, 'Error')} - {detail}"
+
+
+def _need(args: list[str], n: int) -> list[str]:
+    if len(args) < n:
+        raise _ScpiError(-109, f"expected {n} parameter(s), got {len(args)}")
+    return args[:n]
+
+
+def _number(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise _ScpiError(-102, f"{text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise _ScpiError(-222, f"{text!r} is not finite")
+    return v
+
+
+# ---------------------------------------------------------------------------------------------
+# IMU stream
+
+
+class ImuStreamer:
+    """Streams the SimImu's samples as frames on a pty (default) or to TCP clients, in real time.
+
+    Samples are produced and sent every `period` seconds (a real IMU sends each frame as it is
+    sampled; batching by a few ms only adds latency, not loss). Bytes the reader does not take fill
+    the pty's buffer; beyond it they are dropped and counted in `overflow_bytes`, as a UART would.
+    """
+
+    def __init__(self, emu: EmulatedStation, fmt: str = "binary", pty: bool = True, host: str = HOST, port: int = 5030,
+                 period: float = 0.005):
+        if emu.imu is None:
+            raise ValueError("the emulated station has no IMU")
+        self.emu = emu
+        self.fmt = fmt
+        self.use_pty = pty
+        self.host, self.port = host, port
+        self.period = period
+        self._pty = None
+        self._listener: _TcpListener | None = None
+        self._clients: list[socket.socket] = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.sent_frames = 0
+        self.sent_bytes = 0
+        self.overflow_bytes = 0
+        self.record: list | None = None  # tests: set to [] to keep (seq, accel) of every frame sent
+        emu.listeners.append(self)
+
+    def start(self) -> "ImuStreamer":
+        if self.use_pty:
+            self._pty = open_pty()
+        else:
+            self._listener = _TcpListener(self.host, self.port)
+            self.port = self._listener.port
+            threading.Thread(target=self._accept, name="imu-accept", daemon=True).start()
+        self._thread = threading.Thread(target=self._run, name="imu-stream", daemon=True)
+        self._thread.start()
+        return self
+
+    @property
+    def url(self) -> str:
+        return self._pty[2] if self._pty else f"socket://{self.host}:{self.port}"
+
+    def _accept(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, _ = self._listener.sock.accept()
+            except OSError:
+                return
+            if self.emu.now() < self.emu.faults.imu_dropped_until:
+                conn.close()
+                continue
+            conn.setblocking(False)
+            self._clients.append(conn)
+
+    def _run(self) -> None:
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            next_t += self.period
+            with self.emu.lock:
+                batch = self.emu.imu.read()
+            if len(batch):
+                data = encode(self.fmt, batch.seq, batch.t, batch.accel, batch.temp, batch.gyro)
+                if self.record is not None:
+                    self.record.append((batch.seq.copy(), batch.accel.copy()))
+                self.sent_frames += len(batch)
+                if self.emu.now() >= self.emu.faults.imu_dropped_until:
+                    self._send(self.emu.corrupt(data))
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                next_t = time.monotonic()
+
+    def _send(self, data: bytes) -> None:
+        self.sent_bytes += len(data)
+        if self._pty:
+            try:
+                n = os.write(self._pty[0], data)
+            except BlockingIOError:
+                n = 0
+            except OSError:
+                return
+            self.overflow_bytes += len(data) - n
+            return
+        for c in list(self._clients):
+            try:
+                n = c.send(data)
+                self.overflow_bytes += len(data) - n
+            except BlockingIOError:
+                self.overflow_bytes += len(data)
+            except OSError:
+                self._clients.remove(c)
+                c.close()
+
+    def on_fault(self, verb: str, what: str) -> None:
+        if what == "imu" and verb == "drop":
+            for c in list(self._clients):
+                self._clients.remove(c)
+                try:
+                    c.close()
+                except OSError:
+                    pass
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread:
+            self._thread.join(2)
+        self.on_fault("drop", "imu")
+        if self._listener:
+            self._listener.close()
+        if self._pty:
+            for fd in self._pty[:2]:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+
+
+# ---------------------------------------------------------------------------------------------
+# Control channel
+
+
+class ControlServer:
+    """One command per line (the fault commands of the module docstring, plus `status`); one reply line each."""
+
+    def __init__(self, emu: EmulatedStation, host: str = HOST, port: int = 0):
+        self.emu = emu
+        self._listener = _TcpListener(host, port)
+        self.host, self.port = host, self._listener.port
+        self._stop = threading.Event()
+
+    def start(self) -> "ControlServer":
+        threading.Thread(target=self._accept, name="emulator-control", daemon=True).start()
+        return self
+
+    def _accept(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, _ = self._listener.sock.accept()
+            except OSError:
+                return
+            threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
+
+    def _serve(self, conn: socket.socket) -> None:
+        with conn, conn.makefile("rwb") as f:
+            for line in f:
+                cmd = line.decode("ascii", "replace").strip()
+                if cmd == "status":
+                    with self.emu.lock:
+                        st = self.emu.table.status()
+                    pose = " ".join(f"{k}={v / DEG:.6f}" for k, v in st.positions.items())
+                    reply = f"ok t={self.emu.now():.3f} {pose} enabled={int(st.enabled)} fault={int(st.fault)}"
+                else:
+                    reply = self.emu.apply(cmd)
+                f.write(reply.encode() + b"\n")
+                f.flush()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._listener.close()
+
+
+def control(host: str, port: int, command: str, timeout: float = 5.0) -> str:
+    """Send one command to an emulator's control channel; returns its reply."""
+    with socket.create_connection((host, port), timeout=timeout) as s, s.makefile("rwb") as f:
+        f.write(command.encode() + b"\n")
+        f.flush()
+        return f.readline().decode().strip()

@@ -1,0 +1,342 @@
+"""A turntable controller on Modbus TCP or RTU (pymodbus 3.x), register map from the station file.
+
+Station settings (`table:` section; docs/stations.md, "Hardware drivers", has the whole map):
+
+    table:
+      driver: modbus
+      transport: tcp            # tcp | rtu
+      host: 127.0.0.1           # tcp only
+      port: 5020                # tcp: the TCP port; rtu: the serial device. Env TILTLAB_TABLE_PORT overrides.
+      baud: 115200              # rtu only
+      device_id: 1
+      timeout: 0.25 s           # per request
+      retries: 2                # further attempts (with a reconnect) before the driver faults
+      registers:                # all optional; these are the defaults
+        word_order: big         # big: high word first (ABCD); little: low word first (CDAB)
+        command: 0              # global command word (1 enable, 2 disable, 3 stop, 4 hold, 5 clear fault)
+        status: 1               # global status word (bits below)
+        fault_code: 2
+        fault_text: 40          # 16 registers, ASCII, NUL padded: why the controller faulted
+        bits: {enabled: 0, in_position: 1, fault: 2, moving: 3}
+        frames:
+          outer:  {setpoint: 10, rate: 12, command: 14, position: 16, status: 18}
+          middle: {setpoint: 20, rate: 22, command: 24, position: 26, status: 28}
+          inner:  {setpoint: 30, rate: 32, command: 34, position: 36, status: 38}
+
+All registers are holding registers (function codes 3, 6, 16). Setpoint, rate and position are
+float32 in degrees and deg/s (rate 0 = the frame's max_rate); per-frame commands are 1 move to the
+setpoint, 2 move by the setpoint, 3 stop, 4 hold. The driver writes a frame's setpoint, rate and
+command in one request when they are contiguous, so a move is one round trip, and reads the whole
+status span in as few requests as the 125-register limit allows (one with the default map).
+
+Requests use pymodbus >= 3.10 keywords (`device_id=`, keyword-only `count=`). A request that times
+out or fails is retried after a reconnect; when `retries` further attempts also fail the driver
+raises DriverFault naming the controller and the last error, and the engine runs the safe state.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+import time
+from dataclasses import dataclass
+
+from ..engine import units as u
+from ..engine.model import FRAMES
+from ..engine.station import Settings, Station
+from .protocols import DriverFault, TableStatus
+
+ENV_PORT = "TILTLAB_TABLE_PORT"
+DEG = math.pi / 180.0
+
+GLOBAL_ENABLE, GLOBAL_DISABLE, GLOBAL_STOP, GLOBAL_HOLD, GLOBAL_CLEAR = 1, 2, 3, 4, 5
+FRAME_MOVE_TO, FRAME_MOVE_BY, FRAME_STOP, FRAME_HOLD = 1, 2, 3, 4
+FAULT_TEXT_REGISTERS = 16
+BIT_NAMES = ("enabled", "in_position", "fault", "moving")
+FRAME_FIELDS = ("setpoint", "rate", "command", "position", "status")
+FLOAT_FIELDS = ("setpoint", "rate", "position")
+DEFAULT_FRAMES = {name: {"setpoint": 10 + 10 * i, "rate": 12 + 10 * i, "command": 14 + 10 * i,
+                         "position": 16 + 10 * i, "status": 18 + 10 * i} for i, name in enumerate(FRAMES)}
+
+
+@dataclass(frozen=True)
+class RegisterMap:
+    word_order: str
+    command: int
+    status: int
+    fault_code: int
+    fault_text: int
+    bits: dict[str, int]
+    frames: dict[str, dict[str, int]]
+
+    @classmethod
+    def default(cls) -> "RegisterMap":
+        return cls("big", 0, 1, 2, 40, dict(zip(BIT_NAMES, range(4))), {k: dict(v) for k, v in DEFAULT_FRAMES.items()})
+
+    @classmethod
+    def from_settings(cls, s: Settings) -> "RegisterMap":
+        d = cls.default()
+        word_order = s.string("word_order", d.word_order, choices=("big", "little"))
+        addr = {k: _address(s, k, getattr(d, k)) for k in ("command", "status", "fault_code", "fault_text")}
+        bs = s.section("bits")
+        bits = {}
+        for name in BIT_NAMES:
+            bits[name] = bs.number(name, d.bits[name], integer=True)
+            if not 0 <= bits[name] <= 15:
+                raise bs.error(name, "E206", f"{bs.where}.{name}: a bit of a 16-bit register is 0..15")
+        bs.done()
+        fs = s.section("frames")
+        frames = {}
+        for name in FRAMES:
+            f = fs.section(name)
+            frames[name] = {k: _address(f, k, d.frames[name][k]) for k in FRAME_FIELDS}
+            f.done()
+        fs.done()
+        s.done()
+        rmap = cls(word_order, addr["command"], addr["status"], addr["fault_code"], addr["fault_text"], bits, frames)
+        clash = rmap.overlap()
+        if clash:
+            raise s.error(None, "E206", f"{s.where}: registers overlap: {clash}")
+        return rmap
+
+    def fields(self) -> list[tuple[str, int, int]]:
+        """(name, address, width in registers) of every field."""
+        out = [("command", self.command, 1), ("status", self.status, 1), ("fault_code", self.fault_code, 1),
+               ("fault_text", self.fault_text, FAULT_TEXT_REGISTERS)]
+        for name, f in self.frames.items():
+            for k, a in f.items():
+                out.append((f"{name}.{k}", a, 2 if k in FLOAT_FIELDS else 1))
+        return out
+
+    def overlap(self) -> str:
+        used: dict[int, str] = {}
+        for name, a, w in self.fields():
+            for r in range(a, a + w):
+                if r in used:
+                    return f"{used[r]} and {name} share register {r}"
+                used[r] = name
+        return ""
+
+    def span(self) -> tuple[int, int]:
+        """First register and count that cover every field."""
+        lo = min(a for _, a, _ in self.fields())
+        hi = max(a + w for _, a, w in self.fields())
+        return lo, hi - lo
+
+    # -- value coding (shared with the emulator) ------------------------------------------------
+    def float_to_regs(self, value: float) -> list[int]:
+        hi, lo = struct.unpack(">HH", struct.pack(">f", value))
+        return [hi, lo] if self.word_order == "big" else [lo, hi]
+
+    def regs_to_float(self, regs) -> float:
+        a, b = int(regs[0]), int(regs[1])
+        hi, lo = (a, b) if self.word_order == "big" else (b, a)
+        return struct.unpack(">f", struct.pack(">HH", hi, lo))[0]
+
+    def bits_word(self, **flags: bool) -> int:
+        return sum(1 << self.bits[k] for k, v in flags.items() if v)
+
+    def bit(self, word: int, name: str) -> bool:
+        return bool((int(word) >> self.bits[name]) & 1)
+
+
+def text_to_regs(text: str, n: int = FAULT_TEXT_REGISTERS) -> list[int]:
+    raw = text.encode("ascii", "replace")[: 2 * n].ljust(2 * n, b"\0")
+    return list(struct.unpack(f">{n}H", raw))
+
+
+def regs_to_text(regs) -> str:
+    return struct.pack(f">{len(regs)}H", *[int(r) for r in regs]).rstrip(b"\0").decode("ascii", "replace")
+
+
+def _address(s: Settings, key: str, default: int) -> int:
+    a = s.number(key, default, integer=True)
+    if not 0 <= a <= 65535:
+        raise s.error(key, "E206", f"{s.where}.{key}: a register address is 0..65535")
+    return a
+
+
+@dataclass(frozen=True)
+class ModbusConfig:
+    transport: str
+    host: str
+    port: str  # TCP port number (as text) or serial device
+    baud: int
+    device_id: int
+    timeout: float
+    retries: int
+    registers: RegisterMap
+
+    @classmethod
+    def from_settings(cls, s: Settings) -> "ModbusConfig":
+        transport = s.string("transport", "tcp", choices=("tcp", "rtu"))
+        host = s.string("host", "127.0.0.1")
+        port = s.string("port", "5020" if transport == "tcp" else None, required=transport == "rtu")
+        port = os.environ.get(ENV_PORT) or port
+        if transport == "tcp" and not str(port).isdigit():
+            raise s.error("port", "E206", f"{s.where}.port: a TCP port number, got {port!r}")
+        baud = s.number("baud", 115200, integer=True)
+        device_id = s.number("device_id", 1, integer=True)
+        if not 0 <= device_id <= 247:
+            raise s.error("device_id", "E206", f"{s.where}.device_id: a Modbus device id is 0..247")
+        timeout = s.quantity("timeout", u.TIME, "0.25 s")
+        retries = s.number("retries", 2, integer=True)
+        if timeout <= 0 or retries < 0:
+            raise s.error("timeout" if timeout <= 0 else "retries", "E206", f"{s.where}: timeout must be positive, retries >= 0")
+        registers = RegisterMap.from_settings(s.section("registers"))
+        return cls(transport, host, str(port), baud, device_id, timeout, retries, registers)
+
+    @property
+    def where(self) -> str:
+        return f"{self.host}:{self.port}" if self.transport == "tcp" else f"{self.port} (RTU)"
+
+
+class ModbusTable:
+    """drivers.protocols.Turntable on a Modbus controller (see the module docstring)."""
+
+    name = "modbus"
+
+    def __init__(self, station: Station, clock=None, config: ModbusConfig | None = None):
+        self.station = station
+        self.clock = clock
+        self.config = config or ModbusConfig.from_settings(station.table)
+        self.map = self.config.registers
+        self._client = None
+        self.requests = 0
+        self.reconnects = 0
+        self.last_error = ""
+
+    # -- transport -----------------------------------------------------------------------------
+    def _make_client(self):
+        import logging
+
+        # pymodbus logs every failed connect and dumps frames on errors; this driver reports them
+        # through DriverFault instead. Respect a level the user set.
+        log = logging.getLogger("pymodbus")
+        if log.level == logging.NOTSET:
+            log.setLevel(logging.CRITICAL)
+        c = self.config
+        if c.transport == "tcp":
+            from pymodbus.client import ModbusTcpClient
+
+            return ModbusTcpClient(c.host, port=int(c.port), timeout=c.timeout, retries=0)
+        from pymodbus.client import ModbusSerialClient
+
+        return ModbusSerialClient(c.port, baudrate=c.baud, timeout=c.timeout, retries=0)
+
+    def _call(self, what: str, fn_name: str, *args, **kwargs):
+        """One request with retries and reconnects; DriverFault when the controller is gone."""
+        from pymodbus.exceptions import ModbusException
+
+        err = ""
+        for attempt in range(self.config.retries + 1):
+            try:
+                if self._client is None or not self._client.connected:
+                    if self._client is None:
+                        self._client = self._make_client()
+                    if not self._client.connect():
+                        raise ConnectionError("connection refused")
+                    if attempt:
+                        self.reconnects += 1
+                self.requests += 1
+                rr = getattr(self._client, fn_name)(*args, device_id=self.config.device_id, **kwargs)
+                if rr.isError():
+                    # An exception response is an answer: the controller is there but refuses.
+                    raise DriverFault(f"modbus table {self.config.where}: {what} refused: {rr}")
+                return rr
+            except DriverFault:
+                raise
+            except (ModbusException, OSError, ConnectionError) as e:
+                err = f"{type(e).__name__}: {e}"
+                self.last_error = err
+                try:
+                    self._client.close()
+                except Exception:  # noqa: BLE001 - a broken socket may fail to close in any way
+                    pass
+                if attempt < self.config.retries:
+                    time.sleep(min(0.02 * (attempt + 1), self.config.timeout))
+        raise DriverFault(f"modbus table {self.config.where} stopped answering ({what}; "
+                          f"{self.config.retries + 1} attempts, timeout {self.config.timeout:g} s): {err}")
+
+    def _write(self, what: str, address: int, values: list[int]) -> None:
+        if len(values) == 1:
+            self._call(what, "write_register", address, values[0])
+        else:
+            self._call(what, "write_registers", address, values)
+
+    def _read(self, address: int, count: int) -> list[int]:
+        regs: list[int] = []
+        while count > 0:
+            n = min(count, 125)
+            regs += list(self._call("read status", "read_holding_registers", address, count=n).registers)
+            address += n
+            count -= n
+        return regs
+
+    # -- protocol ------------------------------------------------------------------------------
+    def connect(self) -> None:
+        self.status()  # proves the controller answers and the map is readable
+
+    def enable(self) -> None:
+        self._write("enable", self.map.command, [GLOBAL_ENABLE])
+
+    def disable(self) -> None:
+        self._write("disable", self.map.command, [GLOBAL_DISABLE])
+
+    def stop(self) -> None:
+        self._write("stop", self.map.command, [GLOBAL_STOP])
+
+    def hold(self) -> None:
+        self._write("hold", self.map.command, [GLOBAL_HOLD])
+
+    def clear_fault(self) -> None:
+        self._write("clear fault", self.map.command, [GLOBAL_CLEAR])
+
+    def move_to(self, frame: str, angle: float, rate: float | None = None) -> None:
+        self._move(frame, FRAME_MOVE_TO, angle, rate, f"move {frame} to {angle / DEG:.6f} deg")
+
+    def move_by(self, frame: str, delta: float, rate: float | None = None) -> None:
+        self._move(frame, FRAME_MOVE_BY, delta, rate, f"step {frame} by {delta / DEG * 3600:.4f} arcsec")
+
+    def _move(self, frame: str, cmd: int, value: float, rate: float | None, what: str) -> None:
+        if frame not in self.map.frames:
+            raise ValueError(f"unknown frame {frame!r}")
+        f = self.map.frames[frame]
+        sp = self.map.float_to_regs(value / DEG)
+        rt = self.map.float_to_regs(0.0 if rate is None else rate / DEG)
+        if f["rate"] == f["setpoint"] + 2 and f["command"] == f["setpoint"] + 4:
+            self._write(what, f["setpoint"], sp + rt + [cmd])
+        else:
+            self._write(what, f["setpoint"], sp)
+            self._write(what, f["rate"], rt)
+            self._write(what, f["command"], [cmd])
+
+    def status(self) -> TableStatus:
+        m = self.map
+        lo, count = m.span()
+        regs = self._read(lo, count)
+
+        def reg(a, w=1):
+            return regs[a - lo: a - lo + w]
+
+        word = reg(m.status)[0]
+        positions, in_pos = {}, {}
+        moving = m.bit(word, "moving")
+        for name, f in m.frames.items():
+            positions[name] = m.regs_to_float(reg(f["position"], 2)) * DEG
+            fw = reg(f["status"])[0]
+            in_pos[name] = m.bit(fw, "in_position")
+            moving = moving or m.bit(fw, "moving")
+        fault = m.bit(word, "fault")
+        reason = ""
+        if fault:
+            reason = regs_to_text(reg(m.fault_text, FAULT_TEXT_REGISTERS)) or f"fault code {reg(m.fault_code)[0]}"
+        return TableStatus(positions, in_pos, m.bit(word, "enabled"), fault, reason, moving)
+
+    def close(self) -> None:
+        if self._client is not None:
+            try:
+                self._client.close()
+            finally:
+                self._client = None

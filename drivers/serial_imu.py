@@ -1,0 +1,176 @@
+"""An IMU streaming frames on a serial line (a device, a pty, or socket://host:port through pyserial).
+
+Station settings (the `imu:` section, besides what every station has):
+
+    imu:
+      driver: serial
+      port: socket://127.0.0.1:5030   # pyserial URL or device path; env TILTLAB_IMU_PORT overrides it
+      baud: 921600                    # ignored by socket:// and ptys
+      format: binary                  # ascii | binary (docs/stations.md, "Hardware drivers")
+      stale_after: 0.5 s              # no valid frame for this long: imu.alive turns false
+      reconnect_every: 0.5 s          # after the line is lost, how often to try to reopen it
+
+`read()` never blocks: it takes whatever bytes have arrived, parses them in bulk and returns the valid
+frames as an ImuBatch whose `counters` are cumulative since start() (frames, bad_checksum, malformed,
+dropped, skipped_bytes, restarts, reconnects, lost_link).
+
+Timestamps: a frame carries device time (ascii: its t field; binary: sequence / rate). The driver
+maps it to the engine's clock with an offset that is the least (arrival time - device time) seen so
+far: every frame was sampled before it arrived, so this is the tightest bound and converges to the
+line's minimum latency. Stale bytes are flushed on start() so the first estimate is already close.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..engine import units as u
+from ..engine.station import Settings, Station
+from .imu_frames import FORMATS, make_parser
+from .protocols import Clock, ImuBatch
+
+ENV_PORT = "TILTLAB_IMU_PORT"
+
+
+@dataclass(frozen=True)
+class SerialImuConfig:
+    port: str
+    baud: int
+    format: str
+    stale_after: float
+    reconnect_every: float
+
+    @classmethod
+    def from_settings(cls, s: Settings) -> "SerialImuConfig":
+        """Reads (and marks as used) the serial IMU keys of a station's imu section."""
+        port = s.string("port", required=True)
+        baud = s.number("baud", 921600, integer=True)
+        fmt = s.string("format", "binary", choices=FORMATS)
+        stale = s.quantity("stale_after", u.TIME, "0.5 s")
+        every = s.quantity("reconnect_every", u.TIME, "0.5 s")
+        if baud <= 0:
+            raise s.error("baud", "E206", "imu.baud must be positive")
+        if stale <= 0:
+            raise s.error("stale_after", "E206", "imu.stale_after must be positive")
+        return cls(port=os.environ.get(ENV_PORT) or port, baud=baud, format=fmt, stale_after=stale,
+                   reconnect_every=every)
+
+
+class SerialImu:
+    """Implements drivers.protocols.Imu over a pyserial port."""
+
+    def __init__(self, station: Station, clock: Clock, config: SerialImuConfig | None = None):
+        self.config = config or SerialImuConfig.from_settings(station.imu)
+        self.rate = station.imu_rate
+        self.clock = clock
+        self._ser = None
+        self._running = False
+        self._parser = make_parser(self.config.format, self.rate)
+        self._offset: float | None = None
+        self._last_t = -np.inf
+        self._last_valid: float | None = None
+        self._next_retry = 0.0
+        self._extra = {"reconnects": 0, "lost_link": 0}
+        self.last_error = ""
+
+    # -- the line ------------------------------------------------------------------------------
+    def _open(self) -> None:
+        import serial
+
+        try:
+            self._ser = serial.serial_for_url(self.config.port, baudrate=self.config.baud, timeout=0)
+        except (serial.SerialException, OSError, ValueError) as e:
+            self._ser = None
+            self.last_error = f"cannot open IMU port {self.config.port}: {e}"
+            raise
+
+    def _lose(self, why: str) -> None:
+        self.last_error = f"IMU line {self.config.port} lost: {why}"
+        self._extra["lost_link"] += 1
+        try:
+            if self._ser is not None:
+                self._ser.close()
+        except Exception:  # noqa: BLE001 - closing a dead port may fail in any way
+            pass
+        self._ser = None
+        self._next_retry = self.clock.now() + self.config.reconnect_every
+
+    # -- protocol ------------------------------------------------------------------------------
+    def start(self) -> None:
+        from .protocols import DriverFault
+
+        if self._ser is None:
+            try:
+                self._open()
+            except Exception as e:  # noqa: BLE001 - pyserial raises several kinds
+                raise DriverFault(f"cannot open IMU port {self.config.port}: {e}") from e
+        try:
+            self._ser.reset_input_buffer()
+        except Exception:  # noqa: BLE001
+            pass
+        self._parser = make_parser(self.config.format, self.rate)
+        self._offset = None
+        self._running = True
+        self._last_valid = self.clock.now()  # grace: alive until stale_after without a frame
+
+    def read(self) -> ImuBatch:
+        if not self._running:
+            return self._batch(None)
+        now = self.clock.now()
+        if self._ser is None:
+            if now < self._next_retry:
+                return self._batch(None)
+            try:
+                self._open()
+                self._extra["reconnects"] += 1
+            except Exception:  # noqa: BLE001
+                self._next_retry = now + self.config.reconnect_every
+                return self._batch(None)
+        try:
+            data = self._ser.read(1 << 18)
+        except Exception as e:  # noqa: BLE001 - SerialException, OSError on a closed pty
+            self._lose(str(e))
+            return self._batch(None)
+        frames = self._parser.feed(data) if data else None
+        if frames is None or len(frames) == 0:
+            return self._batch(None)
+        t_dev = frames.t
+        if self._parser.counters.restarts and self._offset is not None and t_dev[0] + self._offset < self._last_t - 1.0:
+            self._offset = None  # the device restarted its clock
+        bound = now - float(t_dev[-1])
+        self._offset = bound if self._offset is None else min(self._offset, bound)
+        t = t_dev + self._offset
+        # The offset only ever shrinks; keep time stamps increasing across reads all the same.
+        t = np.maximum(t, np.nextafter(self._last_t, np.inf))
+        self._last_t = float(t[-1])
+        self._last_valid = now
+        return self._batch(frames, t)
+
+    def _batch(self, frames, t=None) -> ImuBatch:
+        counters = self._parser.counters.as_dict()
+        counters.update(self._extra)
+        if frames is None:
+            b = ImuBatch.empty()
+            b.counters = counters
+            return b
+        return ImuBatch(seq=frames.seq, t=t, accel=frames.accel, temp=frames.temp, gyro=frames.gyro,
+                        counters=counters)
+
+    def alive(self) -> bool:
+        if not self._running or self._last_valid is None:
+            return False
+        return self.clock.now() - self._last_valid <= self.config.stale_after
+
+    def stop(self) -> None:
+        self._running = False
+
+    def close(self) -> None:
+        self._running = False
+        if self._ser is not None:
+            try:
+                self._ser.close()
+            finally:
+                self._ser = None
