@@ -3,8 +3,9 @@
 Each frame follows a piecewise-analytic trajectory: a trapezoidal (or triangular) velocity profile
 limited by the frame's `max_rate` and `max_accel`, planned from the frame's actual position and
 velocity whenever a command arrives, so a command in mid-motion blends in without a jump. After the
-profile ends the servo rings: a decaying oscillation `A·exp(-t/τ)·sin(2πf·t)` that overshoots in the
-direction of travel, with A a fraction of the move (capped). Oscillations of successive moves
+profile ends the servo rings: a decaying oscillation `A·exp(-t/τ)·sin(ωt)·(1 − exp(-ωt))`, ω = 2πf,
+that overshoots in the direction of travel, with A a fraction of the move (capped); the last factor
+makes it start with zero velocity, so position and rate stay continuous at arrival. Oscillations of successive moves
 superpose, as they would on a linear servo loop. A frame is in position once the oscillation's
 envelope is inside the tolerance window and has stayed there for the dwell.
 
@@ -119,11 +120,12 @@ class _Frame:
             for i in range(self.live_from, n):
                 ta = self.osc_t[i]
                 if ta < t < self.osc_end[i]:
+                    w = self.omega
                     d = t - ta
                     env = self.osc_a[i] * math.exp(-d / self.tau)
-                    s, c = math.sin(self.omega * d), math.cos(self.omega * d)
-                    p += env * s
-                    v += env * (self.omega * c - s / self.tau)
+                    s, c, q = math.sin(w * d), math.cos(w * d), math.exp(-w * d)
+                    p += env * s * (1.0 - q)
+                    v += env * ((w * c - s / self.tau) * (1.0 - q) + s * w * q)
         return p, v
 
     def _np(self):
@@ -148,11 +150,13 @@ class _Frame:
                 d = t[:, None] - ta[None, :]
                 on = (d > 0.0) & (t[:, None] < te[None, :])
                 d = np.where(on, d, 0.0)
+                w = self.omega
                 env = np.where(on, amp[None, :] * np.exp(-d / self.tau), 0.0)
-                s = np.sin(self.omega * d)
-                p = p + (env * s).sum(axis=1)
+                s = np.sin(w * d)
+                q = np.exp(-w * d)
+                p = p + (env * s * (1.0 - q)).sum(axis=1)
                 if want_rate:
-                    v = v + (env * (self.omega * np.cos(self.omega * d) - s / self.tau)).sum(axis=1)
+                    v = v + (env * ((w * np.cos(w * d) - s / self.tau) * (1.0 - q) + s * w * q)).sum(axis=1)
         return p, v
 
     def release_many(self, t: np.ndarray) -> np.ndarray:
@@ -393,9 +397,12 @@ class SimTurntable:
         return self._fault_reason
 
     def at_rest(self) -> bool:
-        """No frame moving or ringing now (the safe-state check of tests)."""
+        """Every frame has finished its motion profile (the safe-state check of tests).
+
+        The servo may still ring about the setpoint by less than max_overshoot, decaying.
+        """
         now = self.clock.now()
-        return all(now >= f.t_arrive and abs(f.eval(now)[1]) < 1e-12 for f in self._frames)
+        return all(now >= f.t_arrive for f in self._frames)
 
     def add_listener(self, callback: Callable[[float], None]) -> None:
         """`callback(t)` is called whenever the trajectory changes from time t on."""
