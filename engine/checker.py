@@ -626,14 +626,16 @@ class _Checker:
         degenerate = [a for a in m.axes if m.status[a] == "degenerate"]
         if degenerate:
             parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in degenerate)
-            hint = ("the pose is at the centre of the effective range, where the increment is second order "
-                    "in the step; move off-centre (tiltlab region --target) to exercise the axis")
+            second = all(abs(m.linear_g[a]) < 0.5 * abs(m.increments_g[a]) for a in degenerate)
+            kind = "second-order increments (the first-order term vanishes at this pose)" if second else "increments"
+            hint = ("the pose is at (or next to) the centre of the effective range, where the increment of a small "
+                    "step nearly vanishes; choose the pose for a target increment with tiltlab region --target")
             noise = ""
             if m.sigma_g > 0:
                 need = max(_dwell_needed(self.k_sigma, self.station.noise_density, abs(m.increments_g[a])) for a in degenerate)
                 noise = f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
             self.add(s.loc, "warning", "W402",
-                     f"{where}: measured axes get second-order increments: {parts}, below the floor "
+                     f"{where}: measured axes get {kind}: {parts}, below the floor "
                      f"{floor:.2e} g ({self.floor_fraction:.0%} of the bound {m.bound_g:.3g} g) at pose {pose}{noise}",
                      hint)
         if m.sigma_g > 0:
