@@ -114,29 +114,27 @@ class SampleWriter:
         if new:
             self._f.write(SAMPLES_HEADER)
             self._f.flush()
-        self._pending: list[np.ndarray] = []
-        self._pending_rows = 0
+        self._pending: list[tuple] = []
         self.count = 0  # rows handed over by this writer (this process)
         self.written = 0  # rows on disk (flushed)
 
     def add(self, seq: np.ndarray, t: np.ndarray, accel: np.ndarray, temp: np.ndarray) -> None:
         n = seq.shape[0]
-        if n == 0:
-            return
-        block = np.empty((n, 6))
-        block[:, 0] = seq
-        block[:, 1] = t
-        block[:, 2:5] = accel
-        block[:, 5] = temp
-        self._pending.append(block)
-        self._pending_rows += n
-        self.count += n
+        if n:
+            # references only: the arrays are new per batch, and the block is built at flush time
+            self._pending.append((seq, t, accel, temp))
+            self.count += n
 
     def flush(self) -> None:
         if self._pending:
-            rows = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
-            self._pending.clear()
-            self._pending_rows = 0
+            p = self._pending
+            n = sum(x[0].shape[0] for x in p)
+            rows = np.empty((n, 6))
+            rows[:, 0] = np.concatenate([x[0] for x in p])
+            rows[:, 1] = np.concatenate([x[1] for x in p])
+            rows[:, 2:5] = np.concatenate([x[2] for x in p])
+            rows[:, 5] = np.concatenate([x[3] for x in p])
+            self._pending = []
             # One format operation for the whole block: per-row Python formatting would cost more
             # than the rest of the scan loop together at 200 Hz.
             self._f.write((_ROW * rows.shape[0]) % tuple(rows.ravel().tolist()))

@@ -73,7 +73,7 @@ class Image:
     """The process image: the inputs of one scan, latched at its start. Mutated in place every scan."""
 
     __slots__ = ("t", "scan", "outer", "middle", "inner", "fault", "fault_reason", "in_position", "moving",
-                 "enabled", "ax", "ay", "az", "temp", "alive", "dropped", "samples", "last_us", "imu_on",
+                 "enabled", "ax", "ay", "az", "temp", "alive", "dropped", "samples", "last_t", "imu_on",
                  "in_pos")
 
     def __init__(self) -> None:
@@ -91,7 +91,7 @@ class Image:
         self.alive = False
         self.dropped = 0
         self.samples = 0
-        self.last_us = -1  # time of the newest sample, integer microseconds
+        self.last_t = -math.inf  # time of the newest sample
         self.imu_on = False
 
     def pose(self) -> np.ndarray:
@@ -295,32 +295,38 @@ class RunStop(Exception):
         self.status, self.source, self.reason = status, source, reason
 
 
-@dataclass
 class Window:
-    """A sampling window [t0, t1) in integer microseconds, with running sums of the samples in it."""
+    """A sampling window [t0, t1], both ends included (as the reports read it): `t0` is the scan
+    that opens it, `t1 = t0 + dwell`, so a 60 s window at 200 Hz holds 12 001 samples. Times are
+    compared in integer microseconds, the resolution samples.csv records them with."""
 
-    t0_us: int
-    t1_us: int
-    n: int = 0
-    s: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    first_seq: int | None = None
-    last_seq: int | None = None
+    __slots__ = ("t0_us", "t1_us", "chunks", "n", "mean_g", "first_seq", "last_seq")
 
-    def add(self, t_us: np.ndarray, seq: np.ndarray, accel: np.ndarray) -> None:
-        if t_us[-1] < self.t0_us or t_us[0] >= self.t1_us:
-            return
-        m = (t_us >= self.t0_us) & (t_us < self.t1_us)
-        k = int(m.sum())
-        if k:
-            self.n += k
-            self.s += accel[m].sum(axis=0)
-            sq = seq[m]
-            if self.first_seq is None:
-                self.first_seq = int(sq[0])
-            self.last_seq = int(sq[-1])
+    def __init__(self, t0_us: int, t1_us: int):
+        self.t0_us, self.t1_us = t0_us, t1_us
+        self.chunks: list[tuple] = []
+        self.n = 0
+        self.mean_g = np.full(3, np.nan)
+        self.first_seq: int | None = None
+        self.last_seq: int | None = None
+
+    def finish(self) -> "Window":
+        if self.chunks:
+            t = np.concatenate([c[0] for c in self.chunks])
+            seq = np.concatenate([c[1] for c in self.chunks])
+            accel = np.concatenate([c[2] for c in self.chunks])
+            t_us = np.rint(t * 1e6).astype(np.int64)
+            m = (t_us >= self.t0_us) & (t_us <= self.t1_us)
+            self.n = int(m.sum())
+            if self.n:
+                self.mean_g = accel[m].mean(axis=0)
+                sq = seq[m]
+                self.first_seq, self.last_seq = int(sq[0]), int(sq[-1])
+        self.chunks = []
+        return self
 
     def mean(self) -> np.ndarray:
-        return self.s / self.n if self.n else np.full(3, np.nan)
+        return self.mean_g
 
     @property
     def span(self) -> list[float]:
@@ -359,7 +365,13 @@ class ResumePoint:
 
 
 class Observer:
-    """What the CLI's progress display hears; every method is optional and must be cheap."""
+    """What the CLI's progress display hears; every method is optional and must be cheap.
+
+    `tick` is called every `tick_every` scans, and at most once per `tick_seconds` of wall time.
+    """
+
+    tick_every = 32
+    tick_seconds = 0.1
 
     def state(self, old: str, new: str, reason: str) -> None: ...
     def step_start(self, step: ir.Step) -> None: ...
@@ -404,6 +416,7 @@ class Executor:
         self.step_results: dict[int, str] = {}
         self.windows: list[Window] = []
         self.interlocks: list[tuple[Callable[[Image], bool], str, bool]] = []
+        self._active: list[tuple[Callable[[Image], bool], str]] = []  # the armed ones
         self._outputs: list[tuple] = []
         self._abort: tuple[str, str] | None = None
         self._pause_requested = False
@@ -416,7 +429,6 @@ class Executor:
         self._consecutive_overruns = 0
         self.scans = 0
         self._batch = None
-        self._batch_t_us = None
         self._last_tick = 0.0
         self.safe_state_ok: bool | None = None
         self.stop: RunStop | None = None
@@ -474,7 +486,7 @@ class Executor:
 
     def _latch(self) -> None:
         img = self.img
-        img.t = self.now()
+        img.t = self.clock.now() + self.t_offset
         img.scan = self.scans
         st = self.table.status()
         pos = st.positions
@@ -482,25 +494,27 @@ class Executor:
         img.outer, img.middle, img.inner = float(pos["outer"]), float(pos["middle"]), float(pos["inner"])
         img.in_pos = st.in_position
         img.in_position = all(st.in_position.values())
-        img.fault, img.fault_reason = bool(st.fault), st.fault_reason
-        img.moving, img.enabled = bool(st.moving), bool(st.enabled)
+        img.fault = bool(st.fault)
+        img.fault_reason = st.fault_reason
+        img.moving = bool(st.moving)
+        img.enabled = bool(st.enabled)
         if img.imu_on:
             batch = self.imu.read()
-            n = len(batch)
+            seq = batch.seq
+            n = seq.shape[0]
             if n:
                 t = batch.t + self.t_offset if self.t_offset else batch.t
-                t_us = np.rint(t * 1e6).astype(np.int64)
                 accel = batch.accel
-                last = accel[-1]
-                img.ax, img.ay, img.az = float(last[0]), float(last[1]), float(last[2])
+                img.ax, img.ay, img.az = accel[-1].tolist()
                 img.temp = float(batch.temp[-1])
                 img.samples += n
-                img.last_us = int(t_us[-1])
+                img.last_t = float(t[-1])
                 if self.samples is not None:
-                    self.samples.add(batch.seq, t_us / 1e6, accel, batch.temp)
+                    self.samples.add(seq, t, accel, batch.temp)
+                self._batch = chunk = (t, seq, accel)
+                # Open windows keep references to the arrays; the arithmetic happens once, at the end.
                 for w in self.windows:
-                    w.add(t_us, batch.seq, accel)
-                self._batch, self._batch_t_us = batch, t_us
+                    w.chunks.append(chunk)
                 if not self._imu_armed:
                     self._arm_imu()
             else:
@@ -518,9 +532,11 @@ class Executor:
             if self.samples is not None:
                 self.samples.flush()
 
-    def _arm_imu(self) -> None:
-        """Interlocks on imu.* signals hold from the IMU's first sample (or the grace time) on."""
-        self._imu_armed = True
+    def _arm_imu(self, on: bool = True) -> None:
+        """Interlocks on imu.* signals hold from the IMU's first sample (or the grace time) on,
+        until `stop imu`: before `start imu` the IMU is not sending, by the procedure's own intent."""
+        self._imu_armed = on
+        self._active = [(c, t) for c, t, uses_imu in self.interlocks if on or not uses_imu]
 
     def _check(self) -> None:
         """Faults and interlocks on this scan's image; raises RunStop."""
@@ -532,10 +548,7 @@ class Executor:
             raise RunStop(FAULTED, "table", f"table fault: {img.fault_reason or 'fault bit set'}")
         if img.imu_on and self._imu_armed and not img.alive:
             raise RunStop(FAULTED, "imu", "the IMU stopped sending samples")
-        armed = self._imu_armed
-        for cond, text, uses_imu in self.interlocks:
-            if uses_imu and not armed:
-                continue
+        for cond, text in self._active:
             if not cond(img):
                 raise RunStop(FAULTED, "interlock", f"interlock tripped: {text}")
 
@@ -560,12 +573,12 @@ class Executor:
                 self.imu.start()
                 self.img.imu_on = True
                 self._imu_started_at = self.img.t
-                self._imu_armed = False
+                self._arm_imu(False)
             elif cmd == "imu_stop":
                 self.imu.stop()
                 self.img.imu_on = False
                 self.img.alive = False
-                self._imu_armed = False
+                self._arm_imu(False)
             else:  # pragma: no cover - a programming error, not a user one
                 raise AssertionError(f"unknown output {cmd}")
 
@@ -619,53 +632,62 @@ class Executor:
         for node in self.proc.interlocks:
             uses_imu = any(n.startswith("imu.") for n in _signals_of(node))
             self.interlocks.append((condition(node, self.env, self.img), expr_text(node), uses_imu))
+        self._arm_imu(False)
 
     def _loop(self, wall0: float) -> None:
         img = self.img
         program = self._program()
         wait: Transition | None = None
-        t_scan = img.t
+        period = self.period
+        t_first = img.t
+        k = 0  # scan number: scan k is at t_first + k * period (no accumulated rounding)
         wall_start = time.perf_counter()
-        t_first = t_scan
-        tick_every = 32
+        tick_every = max(1, int(getattr(self.observer, "tick_every", 32)))
+        tick_seconds = float(getattr(self.observer, "tick_seconds", 0.1))
         clock = self.clock
-        realtime = self.realtime
+        realtime, pace = self.realtime, self.pace
         watchdog = self.station.watchdog_overruns
+        check, latch, write = self._check, self._latch, self._write_outputs
         while True:
-            # logic on the image latched at the start of this scan
-            self._check()
+            # 2. faults and interlocks, 3. logic: on the image latched at the start of this scan
+            check()
             if wait is None or wait.fire(img):
                 try:
                     wait = program.send(None)
                 except StopIteration:
-                    self._write_outputs()
+                    write()
                     return
-            self._write_outputs()
+            # 4. outputs
+            if self._outputs:
+                write()
             self.scans += 1
-            # next scan
-            t_scan += self.period
+            k += 1
+            t_next = t_first + k * period
             if realtime:
-                if self.now() > t_scan:
+                late = self.now() - t_next
+                if late > 0:
                     self.overruns += 1
                     self._consecutive_overruns += 1
                     if self._consecutive_overruns >= watchdog:
-                        self._latch()
+                        latch()
                         raise RunStop(FAULTED, "watchdog",
                                       f"watchdog: {self._consecutive_overruns} consecutive scan overruns "
-                                      f"(scan period {self.period * 1e3:g} ms)")
+                                      f"(scan period {period * 1e3:g} ms)")
                     # skip to the next grid point rather than run a burst of late scans
-                    t_scan += math.ceil((self.now() - t_scan) / self.period) * self.period
+                    k += math.ceil(late / period)
+                    t_next = t_first + k * period
                 else:
                     self._consecutive_overruns = 0
-            clock.sleep_until(t_scan - self.t_offset)
-            if self.pace:
-                lag = wall_start + (t_scan - t_first) / self.pace - time.perf_counter()
+            clock.sleep_until(t_next - self.t_offset)
+            if pace:
+                lag = wall_start + (t_next - t_first) / pace - time.perf_counter()
                 if lag > 0:
                     time.sleep(lag)
-            self._latch()
-            if self.scans % tick_every == 0:
+            # 1. inputs
+            latch()
+            if k % tick_every == 0:
                 now = time.perf_counter()
-                if now - self._last_tick >= 0.1:
+                if now - self._last_tick >= tick_seconds:
                     self._last_tick = now
                     self.observer.tick(self)
 
@@ -692,7 +714,7 @@ class Executor:
             try:
                 if action == "stop":
                     self.table.stop()
-                    self._scan_until(lambda img: not img.moving, SAFE_STOP_TIMEOUT_S)
+                    self._scan_until(lambda img: not img.moving and img.in_position, SAFE_STOP_TIMEOUT_S)
                 elif action == "hold":
                     self.table.hold()
                 elif action == "disable":
@@ -710,8 +732,19 @@ class Executor:
             except Exception as e:  # keep going: every later action is still worth trying
                 actions.append(action)
                 errors.append(f"{action}: {type(e).__name__}: {e}")
-        self.safe_state_ok = not errors
         fields = {"actions": actions, "ok": not errors}
+        try:  # what the table says after the sequence, so the record shows the state it was left in
+            st = self.table.status()
+            fields["table"] = {"moving": bool(st.moving), "in_position": all(st.in_position.values()),
+                               "enabled": bool(st.enabled), "fault": bool(st.fault),
+                               "positions_deg": {f: math.degrees(float(st.positions[f])) for f in FRAMES}}
+            if st.moving:
+                errors.append("the table still reports motion after the safe-state sequence")
+                fields["ok"] = False
+        except Exception as e:
+            errors.append(f"status: {type(e).__name__}: {e}")
+            fields["ok"] = False
+        self.safe_state_ok = not errors
         if errors:
             fields["errors"] = errors
         self._j("safe_state", **fields)
@@ -944,19 +977,20 @@ class Executor:
     # ------------------------------------------------ sampling and measuring
 
     def _window(self, d: float):
-        """Sample [t, t + d): yields until the IMU has delivered a sample at or after the end."""
+        """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end."""
         img = self.img
         if not img.imu_on:
             raise RunStop(FAULTED, "imu", f"step {self.step_index}: sampling with the IMU stopped (start imu first)")
         t0 = int(round(img.t * 1e6))
         w = Window(t0, t0 + int(round(d * 1e6)))
         if self._batch is not None:  # this scan's samples were latched before the window opened
-            w.add(self._batch_t_us, self._batch.seq, self._batch.accel)
+            w.chunks.append(self._batch)
         self.windows.append(w)
-        t1_us = w.t1_us
-        end = Until(lambda img: img.last_us >= t1_us, w.t1_us / 1e6 + WINDOW_LATENCY_S, "window")
+        t_end = (w.t1_us - 0.5) / 1e6
+        end = Until(lambda img: img.last_t >= t_end, w.t1_us / 1e6 + WINDOW_LATENCY_S, "window")
         yield end
         self.windows.remove(w)
+        w.finish()
         if end.timed_out:
             raise RunStop(FAULTED, "imu", f"the IMU sent no sample after the window end ({w.t1_us / 1e6:.3f} s)")
         return w
