@@ -114,7 +114,7 @@ def test_local_g_scales_the_model():
     ("mounting: {x: +x, y: +y, z: +z}", "mounting: {x: +x, y: +y, w: +z}", "mounting:", "E208", "unknown IMU axis"),
     ("local_g: 9.80665 m/s^2", "local_g: 9.80665 m/s", "local_g:", "E203", "expected acceleration"),
     ("local_g: 9.80665 m/s^2", "local_g: 9.80665", "local_g:", "E203", "missing unit"),
-    ("rate: 200 Hz", "rate: 200 Hzz", "rate:", "E203", "unknown unit 'Hzz'"),
+    ("  rate: 200 Hz", "  rate: 200 Hzz", "  rate: 200 Hzz", "E203", "unknown unit 'Hzz'"),
     ("scan_period: 10 ms", "scan_perod: 10 ms", "scan_perod", "E201", "unknown key 'scan_perod'"),
     ("output: gravity-vector", "output: gravity", "output:", "E205", "'gravity' is not one of"),
     ("tiltlab: 1", "tiltlab: 2", "tiltlab:", "E200", "unsupported station format version 2"),
