@@ -90,6 +90,9 @@ class CheckResult:
     station: str = ""
     station_file: str = ""
     statements_executed: int = 0
+    # after each top-level step (1-based index): the commanded pose (rad) and the estimated clock (s)
+    step_poses: dict[int, dict[str, float]] = field(default_factory=dict)
+    step_times: dict[int, float] = field(default_factory=dict)
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -213,6 +216,8 @@ class _Checker:
         self.bound_g = u.in_g(bound) if isinstance(bound, u.Quantity) and bound.dim == u.ACCELERATION else DEFAULT_BOUND_G
         self.env = _Env(self)
         self.sizes: dict[int, int] = {}
+        self.step_poses: dict[int, dict[str, float]] = {}
+        self.step_times: dict[int, float] = {}
         self.paper_frames = _paper_like(self.geom, model)
 
     # diagnostics
@@ -374,6 +379,9 @@ class _Checker:
                 self.stmt(step.stmt)
             except _Abort:
                 return
+            finally:
+                self.step_poses[step.index] = {f: self.state.pose[k] for k, f in enumerate(FRAMES)}
+                self.step_times[step.index] = self.state.t
 
     def block(self, stmts) -> None:
         for s in stmts:
@@ -739,7 +747,7 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.state.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
-                       statements_executed=c.executed)
+                       statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times)
 
 
 def _validator():
