@@ -340,3 +340,33 @@ class ModbusTable:
                 self._client.close()
             finally:
                 self._client = None
+
+
+def _validate(station: Station) -> None:
+    ModbusConfig.from_settings(station.table)
+    _validate_sim_sections(station)
+
+
+def _validate_sim_sections(station: Station) -> None:
+    """A lab station may carry `sim:` sections: the physics its emulator runs (docs/stations.md)."""
+    if station.table.has("sim"):
+        from .sim_table import TableSimParams
+
+        TableSimParams.from_station(station)
+    if station.imu.has("sim"):
+        from .sim_imu import ImuSimParams
+
+        ImuSimParams.from_station(station)
+
+
+def _factory(station: Station, clock, seed: int = 0) -> ModbusTable:
+    return ModbusTable(station, clock)
+
+
+def _register() -> None:
+    from .factory import register_table_driver
+
+    register_table_driver("modbus", _factory, _validate)
+
+
+_register()

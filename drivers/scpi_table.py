@@ -299,3 +299,23 @@ class ScpiTable:
 
     def close(self) -> None:
         self._close_line()
+
+
+def _validate(station: Station) -> None:
+    from .modbus_table import _validate_sim_sections
+
+    ScpiConfig.from_settings(station.table)
+    _validate_sim_sections(station)
+
+
+def _factory(station: Station, clock, seed: int = 0) -> ScpiTable:
+    return ScpiTable(station, clock)
+
+
+def _register() -> None:
+    from .factory import register_table_driver
+
+    register_table_driver("scpi", _factory, _validate)
+
+
+_register()

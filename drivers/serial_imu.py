@@ -18,6 +18,8 @@ Timestamps: a frame carries device time (ascii: its t field; binary: sequence / 
 maps it to the engine's clock with an offset that is the least (arrival time - device time) seen so
 far: every frame was sampled before it arrived, so this is the tightest bound and converges to the
 line's minimum latency. Stale bytes are flushed on start() so the first estimate is already close.
+When device time falls behind arrival by more than RESYNC_AFTER (a device that paused but kept its
+sequence gapless), the offset starts again from the new bound.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from .imu_frames import FORMATS, make_parser
 from .protocols import Clock, ImuBatch
 
 ENV_PORT = "TILTLAB_IMU_PORT"
+RESYNC_AFTER = 0.25  # s
 
 
 @dataclass(frozen=True)
@@ -73,7 +76,7 @@ class SerialImu:
         self._last_t = -np.inf
         self._last_valid: float | None = None
         self._next_retry = 0.0
-        self._extra = {"reconnects": 0, "lost_link": 0}
+        self._extra = {"reconnects": 0, "lost_link": 0, "resyncs": 0}
         self.last_error = ""
 
     # -- the line ------------------------------------------------------------------------------
@@ -141,7 +144,13 @@ class SerialImu:
         if self._parser.counters.restarts and self._offset is not None and t_dev[0] + self._offset < self._last_t - 1.0:
             self._offset = None  # the device restarted its clock
         bound = now - float(t_dev[-1])
-        self._offset = bound if self._offset is None else min(self._offset, bound)
+        if self._offset is None or bound < self._offset:
+            self._offset = bound
+        elif bound - self._offset > RESYNC_AFTER:
+            # Device time fell behind arrival by far more than any line latency: the device paused
+            # with gapless sequence numbers (binary time is sequence / rate), so start again.
+            self._offset = bound
+            self._extra["resyncs"] += 1
         t = t_dev + self._offset
         # The offset only ever shrinks; keep time stamps increasing across reads all the same.
         t = np.maximum(t, np.nextafter(self._last_t, np.inf))
@@ -174,3 +183,24 @@ class SerialImu:
                 self._ser.close()
             finally:
                 self._ser = None
+
+
+def _validate(station: Station) -> None:
+    SerialImuConfig.from_settings(station.imu)
+    if station.imu.has("sim"):  # the physics of the IMU's emulator (docs/stations.md)
+        from .sim_imu import ImuSimParams
+
+        ImuSimParams.from_station(station)
+
+
+def _factory(station: Station, table, clock, seed: int = 0) -> SerialImu:
+    return SerialImu(station, clock)
+
+
+def _register() -> None:
+    from .factory import register_imu_driver
+
+    register_imu_driver("serial", _factory, _validate)
+
+
+_register()
