@@ -133,21 +133,26 @@ def _signals(executor):
 
 def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=None, pace=None,
             observer=None, resume=None, resumed_from=None, t_offset=0.0, samples_before=0,
-            force_sim=False, reports=True):
+            force_sim=False, reports=True, drivers=None):
     """Run `proc` on `station` into `run_dir` (created, with the sources copied); returns the RunResult.
 
-    This is what `tiltlab run` and `tiltlab resume` do after checking; tests call it directly.
+    This is what `tiltlab run` and `tiltlab resume` do after checking; tests call it directly, and
+    may pass `drivers=(table, imu, clock)` built by themselves to look at the simulator afterwards.
     """
     from .runfolder import JOURNAL, SAMPLES, Journal, SampleWriter
     from .runtime import Executor
 
-    if force_sim:  # `tiltlab test`: the station's simulation, in virtual time, whatever its drivers
-        from tiltlab.drivers.clock import VirtualClock
-
-        clock, realtime = VirtualClock(0.0), False
+    if drivers is not None:
+        table, imu, clock = drivers
+        realtime = realtime or not hasattr(clock, "advance")
     else:
-        clock, realtime = _make_clock(station, realtime)
-    table, imu = _make_drivers(station, clock, seed, force_sim)
+        if force_sim:  # `tiltlab test`: the station's simulation, in virtual time, whatever its drivers
+            from tiltlab.drivers.clock import VirtualClock
+
+            clock, realtime = VirtualClock(0.0), False
+        else:
+            clock, realtime = _make_clock(station, realtime)
+        table, imu = _make_drivers(station, clock, seed, force_sim)
     journal = Journal(run_dir / JOURNAL)
     samples = SampleWriter(run_dir / SAMPLES)
     run_start = {
@@ -198,7 +203,7 @@ def write_reports(run_dir: Path, operator=None):
 
 
 def start_run(file, *, station_opt=None, out="runs", realtime=False, seed=0, operator=None, pace=None,
-              observer=None, force_sim=False, reports=True, proc=None, station=None):
+              observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None):
     from .runfolder import copy_sources, new_run_dir
 
     if proc is None:
@@ -206,7 +211,7 @@ def start_run(file, *, station_opt=None, out="runs", realtime=False, seed=0, ope
     run_dir = new_run_dir(out, proc.name)
     copy_sources(run_dir, proc.file, station.file)
     return execute(proc, station, run_dir, realtime=realtime, seed=seed, operator=operator, pace=pace,
-                   observer=observer, force_sim=force_sim, reports=reports)
+                   observer=observer, force_sim=force_sim, reports=reports, drivers=drivers)
 
 
 def resume_point(run_dir: Path):
@@ -243,7 +248,8 @@ def resume_point(run_dir: Path):
     return point, starts, ends[-1] if ends else None, t_last
 
 
-def continue_run(run_dir, *, realtime=False, pace=None, observer=None, operator=None, reports=True):
+def continue_run(run_dir, *, realtime=False, pace=None, observer=None, operator=None, reports=True,
+                 drivers=None):
     """`tiltlab resume`: append to `run_dir` from the step after its last completed one."""
     from .runfolder import SAMPLES, last_sample_time, repair
     from .station import load_station
@@ -268,7 +274,7 @@ def continue_run(run_dir, *, realtime=False, pace=None, observer=None, operator=
     return execute(proc, station, run_dir, realtime=realtime,
                    seed=seed, operator=operator, pace=pace, observer=observer, resume=point,
                    resumed_from=str(run_dir), t_offset=t_offset, samples_before=samples_before,
-                   reports=reports)
+                   reports=reports, drivers=drivers)
 
 
 # ---------------------------------------------------------------- display

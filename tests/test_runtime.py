@@ -1,0 +1,296 @@
+"""The scan engine on the simulated station: the paper's 8-step procedure end to end, what the run
+folder holds afterwards, and the semantics of statements, interlocks, timers and states."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from runtime_helpers import (EIGHT_STEP, PAPER_STATION, events, run, samples, sigma_difference,
+                             station_variant, window_mean, write_procedure)
+from tiltlab.engine import expr as ex
+from tiltlab.engine import ir, runtime
+from tiltlab.engine import units as u
+from tiltlab.engine.diagnostics import Loc
+from tiltlab.engine.dsl import parse_expression
+from tiltlab.engine.model import increment
+from tiltlab.engine.station import load_station
+
+K_SIGMA = 4.0  # 24 axis comparisons per run; a 4σ excursion is a real disagreement, not luck
+
+
+@pytest.fixture(scope="module")
+def eight_step(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eight")
+    result, table, imu, clock = run(EIGHT_STEP, out)
+    return result, table, imu, clock
+
+
+def test_the_8_step_procedure_completes_on_the_simulated_station(eight_step):
+    result, table, imu, clock = eight_step
+    assert result.status == "completed", result.reason
+    assert result.last_completed_step == 8
+    ends = events(result.run_dir, "step_end")
+    assert [e["step"] for e in ends] == list(range(1, 9))
+    assert ends[-1]["pose_deg"] == {"outer": 0.0, "middle": 0.0, "inner": 0.0}  # step 8: home
+    assert events(result.run_dir, "run_end")[-1]["status"] == "completed"
+    assert (result.run_dir / "procedure.yaml").read_bytes() == EIGHT_STEP.read_bytes()
+    assert (result.run_dir / "station.yaml").read_bytes() == PAPER_STATION.read_bytes()
+
+
+def test_samples_csv_holds_every_sample_the_imu_produced(eight_step):
+    result, table, imu, clock = eight_step
+    s = samples(result.run_dir)
+    assert len(s["seq"]) == imu.samples_produced == result.samples > 40_000
+    assert np.array_equal(s["seq"], np.arange(len(s["seq"])))  # no gaps, in order
+    assert np.all(np.diff(s["t"]) > 0)
+    assert events(result.run_dir, "run_end")[-1]["samples"] == len(s["seq"])
+
+
+def test_windows_are_the_dwell_at_the_imu_rate_and_lie_around_the_settling(eight_step):
+    result, *_ = eight_step
+    station = load_station(PAPER_STATION)
+    s = samples(result.run_dir)
+    wins = [w for w in events(result.run_dir, "window") if w["measurement"] is not None]
+    assert len(wins) == 4
+    for w in wins:
+        assert w["t1"] - w["t0"] == pytest.approx(60.0)  # params.dwell of the file
+        _, n = window_mean(s, w["t0"], w["t1"])
+        assert n == w["n"] == 60 * int(station.imu_rate) + 1
+    for m in events(result.run_dir, "measurement"):
+        # the move and the 5 s settle (params.settle) lie between the windows
+        assert m["after"][0] - m["before"][1] >= 5.0
+
+
+def test_measured_axes_agree_with_the_model_within_the_simulated_noise(eight_step):
+    """On the paper's station (10 µg dead band) the measured axes of steps 5 and 7 see second-order
+    increments (~1e-10 g): the dead band holds their output, and the difference is noise only."""
+    result, *_ = eight_step
+    station = load_station(PAPER_STATION)
+    s = samples(result.run_dir)
+    ms = events(result.run_dir, "measurement")
+    assert [(m["step"], m["axes"]) for m in ms] == [(5, ["x", "y"]), (7, ["z"])]
+    for m in ms:
+        before, _ = window_mean(s, *m["before"])
+        after, _ = window_mean(s, *m["after"])
+        sigma = sigma_difference(station, m["before"][1] - m["before"][0], m["after"][0] - m["before"][0])
+        for a in m["axes"]:
+            i = "xyz".index(a)
+            assert abs(m["expected_g"][a]) < 1e-9
+            assert abs((after[i] - before[i]) - m["expected_g"][a]) < K_SIGMA * sigma, (m["id"], a)
+
+
+def test_every_axis_agrees_with_the_exact_increment_without_the_dead_band(tmp_path):
+    """The same procedure on the station without its resolution dead band: every axis, including the
+    ~9.7 µg increments of the unmeasured ones, matches the model within K·σ of the simulated noise."""
+    st_path = station_variant(tmp_path, "paper-no-deadband", {"resolution: 10 ug": "resolution: 0 ug"})
+    station = load_station(st_path)
+    result, *_ = run(EIGHT_STEP, tmp_path / "runs", station_path=st_path, seed=3)
+    assert result.status == "completed"
+    s = samples(result.run_dir)
+    big = 0
+    for m in events(result.run_dir, "measurement"):
+        pose = np.radians([m["pose_deg"][f] for f in ("outer", "middle", "inner")])
+        move = np.radians([m["move_deg"][f] for f in ("outer", "middle", "inner")])
+        assert np.allclose([m["expected_g"][a] for a in "xyz"], increment(station.geometry, pose, move), atol=1e-15)
+        before, _ = window_mean(s, *m["before"])
+        after, _ = window_mean(s, *m["after"])
+        sigma = sigma_difference(station, m["before"][1] - m["before"][0], m["after"][0] - m["before"][0])
+        assert 0.2e-6 < sigma < 0.4e-6  # 2 ug/sqrt(Hz) over 60 s, plus the drift: what the bound means
+        for i, a in enumerate("xyz"):
+            big += abs(m["expected_g"][a]) > 5e-6
+            assert abs((after[i] - before[i]) - m["expected_g"][a]) < K_SIGMA * sigma, (m["id"], a)
+    assert big == 2  # step 5's z and step 7's y: ~9.7 µg each, so the comparison has teeth
+
+
+def test_the_journal_tells_the_run_in_order(eight_step):
+    result, *_ = eight_step
+    ev = events(result.run_dir)
+    kinds = [e["event"] for e in ev]
+    assert kinds[0] == "run_start" and kinds[-1] == "run_end"
+    assert [(e["from"], e["to"]) for e in ev if e["event"] == "state"] == [("idle", "running"), ("running", "completed")]
+    start = ev[0]
+    for key in ("procedure", "procedure_file", "procedure_sha256", "station", "station_file", "seed", "realtime",
+                "tiltlab_version", "drivers", "operator", "resumed_from"):
+        assert key in start
+    assert start["realtime"] is False and start["resumed_from"] is None
+    cmds = [(e["command"], e["args"]) for e in ev if e["event"] == "command"]
+    assert cmds[0] == ("enable", {})
+    assert ("imu_start", {}) in cmds
+    assert ("move_to", {"frame": "middle", "angle_deg": 90.0}) in cmds
+    steps5 = [a for c, a in cmds if c == "move_by"]
+    assert {a["frame"] for a in steps5} == {"inner", "middle"}
+    assert all(a["delta_deg"] == pytest.approx(2 / 3600) for a in steps5)
+    times = [e["t"] for e in ev]
+    assert times == sorted(times)
+
+
+def test_virtual_time_runs_far_faster_than_real_time(eight_step):
+    result, *_ = eight_step
+    assert result.station_time_s > 250
+    assert result.scans == pytest.approx(result.station_time_s / 0.01, abs=2)
+    assert result.overruns == 0
+
+
+# ---------------------------------------------------------------- statements and SFC semantics
+
+
+def test_wait_until_with_timeout_faults_and_settle_waits_in_position(tmp_path):
+    proc = write_procedure(tmp_path, "  - move outer to 10 deg nowait\n"
+                                     "  - wait until table.outer > 5 deg timeout 10 s\n"
+                                     "  - settle 2 s\n"
+                                     "  - wait until table.outer > 20 deg timeout 3 s\n")
+    result, table, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "faulted" and "timeout" in result.reason and result.source == "timeout"
+    ev = events(result.run_dir)
+    starts = {e["step"]: e["t"] for e in ev if e["event"] == "step_start"}
+    ends = {e["step"]: e["t"] for e in ev if e["event"] == "step_end"}
+    # 5 deg at 20 deg/s^2 up to 20 deg/s: the condition holds at t = sqrt(2*5/20) ≈ 0.71 s
+    assert ends[2] - starts[2] == pytest.approx(math.sqrt(0.5), abs=0.03)
+    # settle: the table arrives at ~1.41 s, then in position, then 2 s more
+    assert ends[3] >= 1.41 + 2.0
+    assert ev[-1]["t"] - starts[4] == pytest.approx(3.0, abs=0.1)
+    assert table.at_rest() or not table.status().moving
+
+
+def test_set_log_for_if_repeat_and_checks(tmp_path):
+    proc = write_procedure(tmp_path, '  - set n = 0\n'
+                                     '  - repeat: 3\n'
+                                     '    steps:\n'
+                                     '      - set n = n + 1\n'
+                                     '  - for: a in [1 deg, 2 deg]\n'
+                                     '    steps:\n'
+                                     '      - move outer to a\n'
+                                     '  - if: table.outer > 1.5 deg\n'
+                                     '    then:\n'
+                                     '      - log "outer at {table.outer}, n = {n}"\n'
+                                     '    else:\n'
+                                     '      - log "wrong branch"\n'
+                                     '  - expect n == 3\n'
+                                     '  - expect n == 4, "deliberately false"\n'
+                                     '  - assert abs(table.outer - 2 deg) < 1 arcsec\n')
+    result, table, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "completed", result.reason
+    logs = [e["message"] for e in events(result.run_dir, "log")]
+    assert len(logs) == 1 and logs[0].startswith("outer at 2") and logs[0].endswith("n = 3")
+    checks = events(result.run_dir, "check")
+    assert [(c["passed"], c["hard"]) for c in checks] == [(True, False), (False, False), (True, True)]
+    assert checks[1]["message"] == "deliberately false"
+    assert result.step_results[6] == "fail" and result.step_results[5] == "pass"
+    assert math.degrees(table.true_pose()[0]) == pytest.approx(2.0, abs=1 / 3600)
+
+
+def test_a_failed_assert_aborts_through_the_safe_state(tmp_path):
+    proc = write_procedure(tmp_path, "  - move outer to 30 deg nowait\n  - wait 1 s\n"
+                                     "  - assert table.outer < 1 deg, \"outer moved\"\n  - move inner to 5 deg\n")
+    result, table, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "aborted" and result.source == "assert" and "outer moved" in result.reason
+    assert result.last_completed_step == 2
+    assert events(result.run_dir, "safe_state")[0]["ok"] is True
+    assert not table.status().moving  # stopped mid-move by the safe state, not at 30 deg
+    assert math.degrees(table.true_pose()[0]) < 29
+
+
+def test_measure_repeats_step_forward_and_return_goes_back(tmp_path):
+    proc = write_procedure(tmp_path, "  - start imu\n"
+                                     "  - measure: step inner by $step\n    axes: [x]\n    repeat: 3\n    dwell: 2 s\n"
+                                     "  - measure: step inner by 10 arcsec\n    axes: [x]\n    repeat: 2\n    return: true\n"
+                                     "    label: back and forth\n")
+    result, table, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "completed", result.reason
+    ms = events(result.run_dir, "measurement")
+    assert [m["repeat"] for m in ms] == [1, 2, 3, 1, 2]
+    assert [m["id"] for m in ms] == [0, 1, 2, 3, 4]
+    inner = [m["pose_deg"]["inner"] * 3600 for m in ms]
+    assert inner == pytest.approx([0, 2, 4, 6, 6])  # forward each repeat; `return` comes back
+    assert ms[3]["label"] == "back and forth"
+    assert ms[0]["after"][1] - ms[0]["after"][0] == pytest.approx(2.0)  # dwell: 2 s
+    assert ms[3]["after"][1] - ms[3]["after"][0] == pytest.approx(5.0)  # params.dwell
+    assert math.degrees(table.true_pose()[2]) * 3600 == pytest.approx(6.0, abs=0.2)
+
+
+def test_sampling_without_the_imu_faults(tmp_path):
+    proc = write_procedure(tmp_path, "  - sample 1 s as noise\n")
+    result, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "faulted" and result.source == "imu" and "start imu" in result.reason
+
+
+def test_sample_window_is_journalled_with_its_name(tmp_path):
+    proc = write_procedure(tmp_path, "  - start imu\n  - sample 3 s as noise\n")
+    result, *_ = run(proc, tmp_path / "runs")
+    w = events(result.run_dir, "window")
+    assert len(w) == 1 and w[0]["phase"] == "noise" and w[0]["n"] == 601
+    assert w[0]["seq"][1] - w[0]["seq"][0] == 600
+
+
+def test_pause_waits_at_the_step_boundary_and_scans_go_on(tmp_path):
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 2 s\n  - wait 1 s\n")
+
+    class PauseAfterStep2(runtime.Observer):
+        tick_every, tick_seconds = 1, 0.0
+        ex = None
+        paused_at = None
+
+        def step_end(self, step):
+            if step.index == 2:
+                self.ex.request_pause()
+
+        def state(self, old, new, reason):
+            if new == "paused":
+                self.paused_at = self.ex.img.t
+
+        def tick(self, ex_):
+            self.ex = ex_
+            if self.paused_at is not None and ex_.img.t - self.paused_at >= 4.0:
+                ex_.request_resume()
+
+    obs = PauseAfterStep2()
+    # the executor reaches the observer through tick before step 2 ends
+    result, *_ = run(proc, tmp_path / "runs", observer=obs)
+    assert result.status == "completed"
+    states = [(e["from"], e["to"]) for e in events(result.run_dir, "state")]
+    assert states == [("idle", "running"), ("running", "paused"), ("paused", "running"), ("running", "completed")]
+    ev = events(result.run_dir)
+    t_pause = next(e["t"] for e in ev if e["event"] == "state" and e["to"] == "paused")
+    t_go = next(e["t"] for e in ev if e["event"] == "state" and e["from"] == "paused")
+    assert t_go - t_pause == pytest.approx(4.0, abs=0.02)
+    s = samples(result.run_dir)
+    assert np.any((s["t"] > t_pause) & (s["t"] < t_go))  # the IMU is still recorded while paused
+
+
+# ---------------------------------------------------------------- conditions: fast path == interpreter
+
+_EXPRS = ["not table.fault", "imu.alive", "abs(table.outer) < 90 deg", "imu.x > 0.5 g or imu.z < -0.9 g",
+          "table.in_position and clock.t >= 2 s", "sqrt(imu.x^2 + imu.y^2 + imu.z^2) > 0.99 g",
+          "imu.temp < 30 degC and imu.dropped == 0", "max(table.inner, table.middle) - min(table.outer, 1 deg) < 2 deg",
+          "cos(table.middle) * 1 g > imu.y", "table.outer / 2 != 0 rad", "$limit > 2 * table.inner"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(outer=st.floats(-4, 4), middle=st.floats(-4, 4), inner=st.floats(-4, 4), ax=st.floats(-1.2, 1.2),
+       az=st.floats(-1.2, 1.2), temp=st.floats(20, 40), t=st.floats(0, 10), fault=st.booleans(), alive=st.booleans(),
+       dropped=st.integers(0, 3))
+def test_compiled_conditions_agree_with_the_interpreter(outer, middle, inner, ax, az, temp, t, fault, alive, dropped):
+    img = runtime.Image()
+    img.outer, img.middle, img.inner, img.ax, img.ay, img.az = outer, middle, inner, ax, 0.1, az
+    img.temp, img.t, img.fault, img.alive, img.dropped, img.in_position = temp, t, fault, alive, dropped, True
+    env = ex.Env({"limit": u.Quantity(1.0, u.ANGLE)}, None, img.signal)
+    for text in _EXPRS:
+        node = parse_expression(text)
+        cond = runtime.condition(node, env, img)
+        assert cond(img) is ex.evaluate(node, env), text
+
+
+def test_a_condition_that_is_not_boolean_is_an_error_at_its_place():
+    img = runtime.Image()
+    env = ex.Env({}, None, img.signal)
+    node = ir.Binary("+", ir.Name("table.outer", "signal", Loc("p.yaml", 7, 9)), ir.Num(1.0, u.ANGLE, Loc("p.yaml", 7, 23)),
+                     Loc("p.yaml", 7, 21))
+    with pytest.raises(ex.EvalError) as e:
+        runtime.condition(node, env, img)
+    assert (e.value.loc.line, e.value.loc.column) == (7, 9) or e.value.diagnostics[0].line == 7
+    assert "condition" in e.value.diagnostics[0].message
