@@ -58,7 +58,7 @@ class TableSimParams:
         p = cls(
             settle_tau=s.quantity("settle_tau", u.TIME, "0.2 s"),
             settle_freq=s.quantity("settle_freq", u.FREQUENCY, "4 Hz"),
-            overshoot=s.quantity("overshoot", u.DIMENSIONLESS, "2 %"),
+            overshoot=s.quantity("overshoot", u.DIMENSIONLESS, "0.1 %"),
             max_overshoot=s.quantity("max_overshoot", u.ANGLE, "5 arcsec"),
             tolerance=s.quantity("tolerance", u.ANGLE, "0.5 arcsec"),
             dwell=s.quantity("dwell", u.TIME, "0.1 s"),
@@ -90,8 +90,8 @@ class _Frame:
         self.osc_a: list[float] = []
         self.osc_end: list[float] = []
         self.live_from = 0  # terms before this index have all ended (by the latest scalar query)
-        # Moves (start, release): release = when the move is in position, or when the next move
-        # started, whichever came first; the IMU's stiction latch ends there.
+        # Moves (start, release): release = when the move is in position and has stopped ringing, or
+        # when the next move started, whichever came first; the IMU's stiction latch ends there.
         self.mv_t: list[float] = [t0]
         self.mv_release: list[float] = [t0]
         self.target = 0.0
@@ -211,8 +211,11 @@ class _Frame:
         self.target = target
         self.t_arrive = t_arr
         self.t_inpos = t_tol + dwell
+        # The move lets go of the IMU's stiction once it is in position and its ringing has died out
+        # (cut to zero), so that the play is left centred on the final input, not on a ringing one.
+        quiet = max((self.osc_end[i] for i in range(self.live_from, len(self.osc_t))), default=t_arr)
         self.mv_t.append(t0)
-        self.mv_release.append(self.t_inpos)
+        self.mv_release.append(max(self.t_inpos, quiet))
         self._arrays = None
 
 
@@ -371,8 +374,9 @@ class SimTurntable:
     def motion_at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Poses, rates and release times at the sorted times `t`, each (n, 3), in one pass.
 
-        The release time of a frame at t is when the move under way at t is (or was) in position,
-        or when the next command superseded it: the IMU simulator's stiction latch ends there.
+        The release time of a frame at t is when the move under way at t is (or was) in position
+        with its ringing died out, or when the next command superseded it: the IMU simulator's
+        stiction latch ends there.
         """
         t = np.asarray(t, dtype=float)
         pv = [f.eval_many(t, want_rate=True) for f in self._frames]

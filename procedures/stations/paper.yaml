@@ -13,7 +13,7 @@ table:
   sim:                          # the simulator only (docs/stations.md, "Simulated drivers")
     settle_tau: 0.2 s           # time constant of the servo's ringing after arrival
     settle_freq: 4 Hz
-    overshoot: 2 %              # of the move, capped at max_overshoot
+    overshoot: 0.1 %            # of the move, capped at max_overshoot: slews ring, arcsec steps hardly
     max_overshoot: 5 arcsec
     tolerance: 0.5 arcsec       # in-position window ...
     dwell: 0.1 s                # ... held this long
