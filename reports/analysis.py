@@ -86,7 +86,7 @@ class AxisResult:
     sigma_g: float | None  # standard error of the difference
     ratio_low: float | None  # (d - kσ)/|e| with d projected on sign(e)
     ratio_high: float | None
-    verdict: str  # resolved | unresolved | inconclusive | degenerate | no-data | not-measured
+    verdict: str  # resolved | unresolved | inconclusive | below-noise | degenerate | no-data | not-measured
     resolved: bool
     note: str = ""
 
@@ -151,6 +151,7 @@ class AxisResolution:
     statement: str
     true_g: float | None = None  # the simulated IMU's configured resolution, when known
     brackets_true: bool | None = None
+    untestable_g: list[float] = field(default_factory=list)  # below-noise or degenerate steps
 
 
 @dataclass
@@ -217,6 +218,13 @@ def judge(difference: float | None, expected: float | None, sigma: float | None,
     ks = criterion.k_sigma * sigma
     lo = (d - ks) / abs(expected)
     hi = (d + ks) / abs(expected)
+    f = criterion.fraction
+    if ks > 0 and ks >= max(f, 1.0 - f) * abs(expected):
+        # Neither a perfect sensor (d = |e|) nor a dead one (d = 0) could leave the kσ interval on one
+        # side of f·|e|: this measurement cannot test the criterion at all, whatever it observed.
+        return ("below-noise", ratio, lo, hi,
+                f"the expected increment ({expected:.3g} g) is below what this dwell can resolve "
+                f"({criterion.k_sigma:g}σ = {ks:.2g} g); a longer dwell or a larger step is needed")
     if lo >= criterion.fraction:
         verdict = "resolved"
     elif hi < criterion.fraction:
@@ -288,19 +296,23 @@ def _f(v) -> float | None:
 def _key(m: MeasurementResult) -> str:
     def r(d):
         return ",".join(f"{k}={float(v):.9f}" for k, v in sorted(d.items()))
-    return f"{m.step}|{m.line}|{m.label}|{r(m.pose_deg)}|{r(m.move_deg)}|{','.join(m.axes)}"
+    return f"{m.step}|{m.line}|{m.label}|{r(m.move_deg)}|{','.join(m.axes)}"
 
 
 def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
+    """The repeats of one `measure` (repeat 1, 2, … in a row, same step, line and move) form a group;
+    its pose is that of repeat 1 (a measure without `return` steps on from where the last one ended)."""
     groups: dict[str, Group] = {}
     members: dict[str, list[MeasurementResult]] = {}
+    current = None
     for m in measurements:
         k = _key(m)
-        if k not in groups:
-            groups[k] = Group(k, m.step, m.line, m.label, m.pose_deg, m.move_deg, list(m.axes), [], {})
-            members[k] = []
-        groups[k].measurement_ids.append(m.id)
-        members[k].append(m)
+        if current is None or m.repeat <= 1 or not current.startswith(k + "#"):
+            current = f"{k}#{len(groups)}"
+            groups[current] = Group(current, m.step, m.line, m.label, m.pose_deg, m.move_deg, list(m.axes), [], {})
+            members[current] = []
+        groups[current].measurement_ids.append(m.id)
+        members[current].append(m)
     for k, g in groups.items():
         for axis in AXES:
             rs = [m.results[axis] for m in members[k]]
@@ -325,7 +337,7 @@ def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
 
 
 def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = None) -> AxisResolution:
-    res, unres, inc = [], [], []
+    res, unres, inc, untestable = [], [], [], []
     for g in groups:
         if axis not in g.axes:
             continue
@@ -339,6 +351,8 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
             unres.append(e)
         elif ga.verdict in ("inconclusive", "mixed"):
             inc.append(e)
+        elif ga.verdict in ("below-noise", "degenerate"):
+            untestable.append(e)
     res, unres, inc = sorted(res), sorted(unres), sorted(inc)
     top_unres = max(unres) if unres else None
     above = [e for e in res if top_unres is None or e > top_unres]
@@ -346,10 +360,11 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
     below = [e for e in unres if upper is None or e < upper]
     lower = max(below) if below else None
     monotone = not (res and unres and min(res) < max(unres))
-    out = AxisResolution(axis, lower, upper, res, unres, inc, monotone, "")
+    out = AxisResolution(axis, lower, upper, res, unres, inc, monotone, "", untestable_g=sorted(untestable))
     if true_g is not None and true_g > 0:
         out.true_g = true_g
-        out.brackets_true = (upper is not None and lower is not None and lower < true_g <= upper)
+        if upper is not None and lower is not None:
+            out.brackets_true = lower < true_g <= upper
     out.statement = _statement(out)
     return out
 
@@ -370,7 +385,7 @@ def fmt_g(v: float | None) -> str:
 
 def _statement(r: AxisResolution) -> str:
     ax = f"{r.axis} axis"
-    tested = len(r.resolved_g) + len(r.unresolved_g) + len(r.inconclusive_g)
+    tested = len(r.resolved_g) + len(r.unresolved_g) + len(r.inconclusive_g) + len(r.untestable_g)
     if tested == 0:
         return f"The {ax} was not measured."
     if r.upper_g is not None and r.lower_g is not None:
@@ -385,16 +400,27 @@ def _statement(r: AxisResolution) -> str:
         s = (f"The {ax} resolution is coarser than {fmt_g(r.lower_g)}: no step tested, up to "
              f"{fmt_g(r.lower_g)}, produced half the expected output change.")
     else:
-        s = (f"No measurement of the {ax} was conclusive ({tested} tested); the dwell was too short for "
-             "the noise, or the expected increments were too small.")
+        s = f"No measurement of the {ax} was conclusive ({tested} tested)."
     if not r.monotone:
         s += (" Caution: the verdicts are not monotone in the step size (a larger step failed where a "
               "smaller one passed); the bracket uses the steps above the largest failure.")
     if r.inconclusive_g:
-        s += f" {len(r.inconclusive_g)} step(s) were inconclusive and are not used."
+        s += (f" {len(r.inconclusive_g)} step(s) were inconclusive (the confidence interval straddles the "
+              "50 % line, or repeats disagreed) and are not used.")
+    if r.untestable_g:
+        s += (f" {len(r.untestable_g)} step(s) could not test the criterion at all: their expected increment "
+              f"(largest {fmt_g(max(r.untestable_g))}) was too small for the noise of the dwell or "
+              "second-order at the pose.")
     if r.true_g is not None:
-        s += (f" The simulated IMU is configured with a resolution of {fmt_g(r.true_g)}; the bracket "
-              + ("contains it." if r.brackets_true else "does NOT contain it."))
+        s += f" The simulated IMU is configured with a resolution of {fmt_g(r.true_g)}"
+        if r.brackets_true is None:
+            one = ((r.upper_g is not None and r.true_g <= r.upper_g)
+                   or (r.lower_g is not None and r.true_g > r.lower_g))
+            s += ("; that is consistent with this one-sided result." if one and (r.upper_g or r.lower_g)
+                  else "; no bracket could be formed to compare it with." if not (r.upper_g or r.lower_g)
+                  else "; this result CONTRADICTS it.")
+        else:
+            s += "; the bracket contains it." if r.brackets_true else "; the bracket does NOT contain it."
     return s
 
 
@@ -407,8 +433,11 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
     if samples is None:
         samples = load_samples(run.path)
     rate = station_rate or samples.rate()
+    superseded = {i for st in run.starts for i in (st.get("superseded_measurements") or [])}
     ms = []
     for ev in run.measurements:
+        if ev.get("id") in superseded:  # its step was re-run by `tiltlab resume`: the re-run counts
+            continue
         try:
             ms.append(analyse_measurement(ev, samples, rate, criterion))
         except (KeyError, TypeError, ValueError) as e:

@@ -68,7 +68,7 @@ def header(run: Run, operator: str | None = None) -> dict:
         "station_title": station.get("title"),
         "station_file": s.get("station_file"),
         "station_sha256": _sha256(run.path / "station.yaml"),
-        "simulated": _simulated(s, station),
+        "simulated": _simulated(run, s, station),
         "seed": s.get("seed"),
         "realtime": s.get("realtime"),
         "tiltlab_version": s.get("tiltlab_version"),
@@ -85,12 +85,13 @@ def header(run: Run, operator: str | None = None) -> dict:
     }
 
 
-def _simulated(start: dict, station: dict) -> bool | None:
-    drivers = start.get("drivers")
-    if isinstance(drivers, dict):
-        names = [d.get("name") if isinstance(d, dict) else d for d in drivers.values()]
-        if names:
-            return all(n == "sim" for n in names)
+def _simulated(run: Run, start: dict, station: dict) -> bool | None:
+    """From the run's station copy (its drivers), which is what the run used."""
+    from . import load_run_station
+
+    st = load_run_station(run.path)
+    if st is not None:
+        return st.simulated
     table = station.get("table") if isinstance(station.get("table"), dict) else {}
     imu = station.get("imu") if isinstance(station.get("imu"), dict) else {}
     if table or imu:
@@ -194,7 +195,7 @@ def _group(g) -> dict:
 
 def _resolution(r) -> dict:
     return {"lower_g": _num(r.lower_g), "upper_g": _num(r.upper_g), "resolved_g": r.resolved_g,
-            "unresolved_g": r.unresolved_g, "inconclusive_g": r.inconclusive_g, "monotone": r.monotone,
+            "unresolved_g": r.unresolved_g, "inconclusive_g": r.inconclusive_g, "untestable_g": r.untestable_g, "monotone": r.monotone,
             "configured_g": r.true_g, "brackets_configured": r.brackets_true, "statement": r.statement}
 
 
