@@ -128,9 +128,8 @@ def test_eq14_to_16_bound_cosines_not_angles():
     # Erratum 3: "|β+α| <= arccos(0.1)" read literally admits α+β = 0, where |dg_x| = g·Δθ ≈ 9.7e-6 g.
     inc = model.increment(PAPER_GEOMETRY, model.pose_vector(middle=0.0, inner=0.0),
                           model.pose_vector(middle=STEP, inner=STEP))
-    assert abs(0.0) <= math.acos(0.1) and abs(inc[0]) > 9e-6
-    # the bound on |cos(α+β)| is what holds at the printed edge
-    assert abs(math.cos(math.acos(0.1))) == pytest.approx(0.1)
+    assert abs(inc[0]) > 9e-6
+    # what holds at the printed edge α+β = arccos(0.1) is |cos(α+β)| = 0.1, i.e. |dg_x| = 0.1·g·Δθ
     edge = model.increment(PAPER_GEOMETRY, model.pose_vector(middle=math.acos(0.1), inner=0.0),
                            model.pose_vector(middle=STEP, inner=STEP))
     assert abs(edge[0]) == pytest.approx(0.1 * STEP, rel=1e-4)
