@@ -99,6 +99,7 @@ class ImuSimParams:
         rw = d.quantity("random_walk", RANDOM_WALK_DIM, "0 ug/sqrt(s)") / G
         sigma = d.quantity("sigma", u.ACCELERATION, "0 ug") / G
         tau = d.quantity("tau", u.TIME, "600 s")
+        d.done()  # a misspelt key first: it is the likelier cause of a "missing" one
         if model == "random-walk" and not d.has("random_walk"):
             raise d.error(None, "E202", f"{d.where}: a random-walk drift needs 'random_walk' (e.g. 0.01 ug/sqrt(s))")
         if model == "gauss-markov" and not d.has("sigma"):
@@ -107,7 +108,6 @@ class ImuSimParams:
             raise d.error("tau", "E206", f"{d.where}.tau must be positive")
         if rw < 0 or sigma < 0:
             raise d.error("random_walk" if rw < 0 else "sigma", "E206", f"{d.where}: drift parameters must not be negative")
-        d.done()
         t = s.section("temperature")
         value = t.quantity("value", u.TEMPERATURE, "25 degC")
         temp_drift = t.quantity("drift", TEMPERATURE_RATE, "0 degC/h")
