@@ -446,10 +446,10 @@ class _Checker:
             if not ok and not live:
                 why = f": {s.message}" if s.message else ""
                 if s.hard:
-                    self.add(s.condition.loc, "error", "E407", f"assert is false at this point of the procedure{why}",
+                    self.add(start_loc(s.condition), "error", "E407", f"assert is false at this point of the procedure{why}",
                              "the run would abort here")
                 else:
-                    self.add(s.condition.loc, "warning", "W407", f"expect is false at this point of the procedure{why}")
+                    self.add(start_loc(s.condition), "warning", "W407", f"expect is false at this point of the procedure{why}")
         elif isinstance(s, ir.Repeat):
             self.repeat(s)
         elif isinstance(s, ir.For):
@@ -482,10 +482,10 @@ class _Checker:
             st.t = t0
         if not later:
             if timeout is None:
-                self.add(s.condition.loc, "error", "E405", "`wait until` is false here and nothing the procedure does "
+                self.add(start_loc(s.condition), "error", "E405", "`wait until` is false here and nothing the procedure does "
                          "can make it true: the run would wait forever", "check the condition, and give a timeout")
             else:
-                self.add(s.condition.loc, "error", "E406", f"`wait until` is false here and stays false for the whole "
+                self.add(start_loc(s.condition), "error", "E406", f"`wait until` is false here and stays false for the whole "
                          f"timeout of {timeout:g} s: the run would fault", "check the condition or the timeout")
             return
         lo, hi = 0.0, horizon
@@ -759,6 +759,13 @@ def _validator():
 
 
 # ---------------------------------------------------------------- helpers
+
+def start_loc(node: ir.Expr) -> Loc:
+    """Where an expression begins in the file (a Binary's own loc is its operator)."""
+    while isinstance(node, ir.Binary):
+        node = node.left
+    return node.loc
+
 
 def trapezoid_time(distance: float, v_max: float, a_max: float) -> float:
     """Time of a rest-to-rest move under rate and acceleration limits (triangular when short)."""

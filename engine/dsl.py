@@ -349,7 +349,7 @@ def _syntax_error(e, where: _Where, text: str, start: str) -> DiagnosticError:
         tok = e.token
         pos = tok.start_pos if tok.type != "$END" else len(text)
         pos = len(text) if pos is None else pos
-        got = "the end of the statement" if tok.type == "$END" else repr(str(tok))
+        got = "end of the statement" if tok.type == "$END" else repr(str(tok))
         expected = set(e.expected or ())
         if start == "statement" and pos == _first_word_pos(text) and tok.type != "$END":
             return _unknown_statement(text, where)

@@ -1,0 +1,10 @@
+# expect: E410 9:5
+tiltlab: 1
+procedure: bad
+station: ../../procedures/stations/paper.yaml
+params: {step: 2 arcsec, bound: 1 ug, dwell: 60 s, settle: 5 s}
+steps:
+  - start imu
+  - move middle to 45 deg
+  - measure: step middle by $step
+    axes: [y]

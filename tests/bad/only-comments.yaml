@@ -1,0 +1,3 @@
+# expect: E100 1:1
+# nothing here
+# at all

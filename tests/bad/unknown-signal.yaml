@@ -1,0 +1,7 @@
+# expect: E303 7:16
+tiltlab: 1
+procedure: bad
+station: ../../procedures/stations/paper.yaml
+params: {step: 2 arcsec, bound: 1 ug, dwell: 60 s, settle: 5 s}
+steps:
+  - wait until table.innr > 1 deg timeout 5 s

@@ -1,0 +1,6 @@
+# expect: E002 6:1
+tiltlab: 1
+procedure: bad
+station: ../../procedures/stations/paper.yaml
+steps:
+	- home
