@@ -190,7 +190,11 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
     results = []
     for frame in frames:
         intervals = region.effective_intervals(geom, pose, mv, axes, bound, frame)
+        travel = station.gimbal(frame).travel
+        reachable = region.clip_to_travel(intervals, travel) if travel is not None else None
         results.append({"frame": frame, "intervals_rad": _pairs(intervals), "intervals_deg": _pairs_deg(intervals),
+                        "travel_rad": list(travel) if travel is not None else None,
+                        "reachable_rad": _pairs(reachable),
                         "pose_inside": bool(region.contains(intervals, pose[model.FRAME_INDEX[frame]])),
                         "increments_at_pose_g": dict(zip(model.AXES, map(float, model.increment(geom, pose, mv)))),
                         "paper": _paper_comparison(geom, station, pose, move, axes, bound, frame)})
@@ -209,6 +213,10 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         print(f"\n{r['frame']} (others held):")
         print(f"  exact          deg: {_fmt_intervals(iv)}")
         print(f"                 rad: {_fmt_intervals(iv, 'rad')}")
+        if r["travel_rad"] is not None:
+            lo, hi = r["travel_rad"]
+            print(f"  within travel  deg: {_fmt_intervals(_tuples(r['reachable_rad']))}"
+                  f"   (travel [{_deg(lo):.4f}, {_deg(hi):.4f}]°)")
         inc = r["increments_at_pose_g"]
         print(f"  at the pose    {'inside' if r['pose_inside'] else 'OUTSIDE'}; increments x {inc['x']:+.5e} g, "
               f"y {inc['y']:+.5e} g, z {inc['z']:+.5e} g")

@@ -110,6 +110,21 @@ def contains(intervals: list[tuple[float, float]], angle, tol: float = 0.0):
     return inside if np.ndim(a) else bool(inside)
 
 
+def clip_to_travel(intervals: list[tuple[float, float]], travel: tuple[float, float] | None) -> list[tuple[float, float]]:
+    """The part of `intervals` a frame with travel limits [lo, hi] (rad, any turn) can reach."""
+    if travel is None or travel[1] - travel[0] >= TWO_PI:
+        return list(intervals)
+    lo, hi = travel
+
+    def reachable(t):
+        t = np.asarray(t, dtype=float)
+        return ((t - lo) % TWO_PI) <= (hi - lo)
+
+    edges = [e for iv in intervals if iv != FULL_TURN for e in iv] + [float(wrap(lo)), float(wrap(hi))]
+    return assemble(np.unique(np.asarray(edges, dtype=float)),
+                    lambda t: np.asarray(contains(intervals, t), dtype=bool) & reachable(t))
+
+
 def width(interval: tuple[float, float]) -> float:
     lo, hi = interval
     if (lo, hi) == FULL_TURN:
@@ -237,9 +252,12 @@ def plot_region_map(rmap: RegionMap, path, *, station: str = "", paper: bool = F
     poses (outer, middle, inner) in rad to mark, e.g. the measured poses of a run. matplotlib is
     imported here only: `tiltlab check` and the model never pay for it.
     """
+    import sys
+
     import matplotlib
 
-    matplotlib.use("Agg")
+    if "matplotlib.pyplot" not in sys.modules:  # headless by default; leave a caller's backend alone
+        matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch

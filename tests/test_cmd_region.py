@@ -150,3 +150,14 @@ def test_importing_the_command_does_not_load_numpy_or_matplotlib():
             "print('numpy' in sys.modules, 'matplotlib' in sys.modules)")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.stdout.split() == ["False", "False"]
+
+
+def test_travel_limits_are_shown(tmp_path):
+    limited = tmp_path / "limited.yaml"
+    limited.write_text(Path(PAPER).read_text().replace("    middle: {axis: x, travel: continuous,",
+                                                       "    middle: {axis: x, travel: [-90 deg, 120 deg],", 1))
+    r = run("--station", str(limited), "--move", MOVE, "--axis", "z", "--over", "middle", "--format", "json")
+    assert r.exit_code == 0, r.output
+    (frame,) = json.loads(r.output)["frames"]
+    assert len(frame["intervals_rad"]) == 2 and len(frame["reachable_rad"]) == 1  # the one around 180° is out
+    assert frame["travel_rad"] == pytest.approx([-math.pi / 2, math.radians(120)])

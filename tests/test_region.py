@@ -217,3 +217,15 @@ def test_plot_writes_svg_and_png(tmp_path):
                                move={"middle": STEP, "inner": STEP}, points=[[0, math.pi / 2, 0]])
         assert path.stat().st_size > 1000
     assert "eq. (17)" in (tmp_path / "map.svg").read_text()
+
+
+def test_clip_to_travel():
+    z = region.effective_intervals(PAPER_GEOMETRY, [0, 0, 0], BOTH, "z", BOUND, "middle")
+    clipped = region.clip_to_travel(z, (-math.pi / 2, math.pi / 2))
+    assert len(clipped) == 1 and np.allclose(clipped[0], [iv for iv in z if iv[0] < iv[1]][0])
+    # a travel that reaches past +180° keeps part of the interval across the seam
+    clipped = region.clip_to_travel(z, (-0.05, math.pi + 0.01))
+    assert len(clipped) == 2
+    assert clipped[0][0] == pytest.approx(-0.05) and clipped[1][1] == pytest.approx(-math.pi + 0.01)
+    assert region.clip_to_travel(z, None) == z
+    assert region.clip_to_travel([region.FULL_TURN], (-1.0, 1.0)) == [(-1.0, 1.0)]
