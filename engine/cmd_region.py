@@ -22,6 +22,7 @@ import click
 from .cli import report_errors
 
 FRAME_NAMES = ("outer", "middle", "inner")
+DEGENERATE_FRACTION = 0.01  # as the checker's default floor: an increment this small exercises nothing
 
 
 def _suggest(word, choices):
@@ -220,6 +221,10 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         inc = r["increments_at_pose_g"]
         print(f"  at the pose    {'inside' if r['pose_inside'] else 'OUTSIDE'}; increments x {inc['x']:+.5e} g, "
               f"y {inc['y']:+.5e} g, z {inc['z']:+.5e} g")
+        weak = [a for a in axes if abs(inc[a]) < DEGENERATE_FRACTION * bound]
+        if weak:
+            print(f"  note           {', '.join(weak)} below {DEGENERATE_FRACTION:.0%} of the bound here: inside the range but "
+                  f"the step exercises almost nothing (choose a pose with --target)")
         paper = r["paper"]
         if paper is None:
             continue

@@ -38,6 +38,7 @@ def test_text_output_shows_exact_and_paper_ranges():
     assert "k = 0.1 (as the paper)" in out
     assert "printed eq. (17)" in out and "[1.470600000, 1.671000000]" in out
     assert "inside" in out
+    assert "x, y below 1% of the bound here" in out  # the centre of the range is degenerate
 
 
 def test_z_range_and_eq18():
