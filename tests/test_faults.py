@@ -1,0 +1,228 @@
+"""Faults end in the station's safe state with the reason recorded and every sample kept; `resume`
+then completes the procedure.
+
+In-process tests drive the executor on the simulated station and look at the simulator afterwards;
+the signal tests run a real `tiltlab run` process. Those use the hidden `--pace F` option (virtual
+time at F times wall time) so that the run is slow enough to be signalled in the middle of a
+measurement, and `tiltlab resume` on the same folder afterwards.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from runtime_helpers import (events, journal_lines, only_run_dir, run, run_cli, samples, segments, sim_drivers,
+                             start_cli, station_variant, wait_for, write_procedure)
+from tiltlab.engine import runtime
+from tiltlab.engine.cmd_run import continue_run
+from tiltlab.engine.station import load_station
+
+STEPS = ("  - start imu\n"
+         "  - move middle to 90 deg\n"
+         "  - measure: step inner by $step, middle by $step\n    axes: [x, y]\n    dwell: 4 s\n"
+         "  - move middle to 0 deg\n"
+         "  - measure: step middle by $step\n    axes: [z]\n    dwell: 4 s\n"
+         "  - home\n")
+
+
+class At(runtime.Observer):
+    """Calls `action(executor)` once, on the first scan where `when(executor)` holds."""
+
+    tick_every, tick_seconds = 1, 0.0
+
+    def __init__(self, when, action):
+        self.when, self.action, self.done = when, action, False
+
+    def tick(self, ex):
+        if not self.done and self.when(ex):
+            self.done = True
+            self.action(ex)
+
+
+def in_safe_state(table, clock) -> None:
+    """What the simulator says after the safe state [stop, hold]: braked to rest and holding there."""
+    st = table.status()
+    assert not st.moving
+    assert all(st.in_position.values())
+    # what is left is the servo's ringing inside the in-position window: |rate| <= 2π f · window
+    p = table.params
+    assert np.all(np.abs(table.rate()) <= 2 * math.pi * p.settle_freq * p.tolerance)
+    pose = table.true_pose()
+    clock.advance(30.0)
+    assert table.at_rest()
+    assert np.allclose(table.true_pose(), pose, atol=5e-6)  # held, not drifting away
+
+
+def record_intact(run_dir, status, source) -> list[dict]:
+    ev = events(run_dir)
+    assert ev[0]["event"] == "run_start"
+    fault = [e for e in ev if e["event"] == "fault"]
+    assert len(fault) == 1 and fault[0]["source"] == source
+    safe = [e for e in ev if e["event"] == "safe_state"]
+    assert len(safe) == 1 and safe[0]["ok"] is True and safe[0]["actions"] == ["stop", "hold"]
+    assert safe[0]["table"]["moving"] is False
+    end = ev[-1]
+    assert end["event"] == "run_end" and end["status"] == status and end["reason"] == fault[0]["reason"]
+    s = samples(run_dir)
+    assert np.array_equal(s["seq"], np.arange(len(s["seq"])))
+    assert end["samples"] == len(s["seq"])
+    return ev
+
+
+def resume_and_complete(run_dir, seed=1):
+    station = load_station(run_dir / "station.yaml")
+    table, imu, clock = sim_drivers(station, seed)
+    result = continue_run(run_dir, drivers=(table, imu, clock), reports=False)
+    assert result.status == "completed", result.reason
+    ev = events(run_dir)
+    starts = [e for e in ev if e["event"] == "run_start"]
+    assert len(starts) == 2 and starts[1]["resumed_from"] == str(run_dir)
+    after = ev[ev.index(starts[1]):]
+    first_step = after[[e["event"] for e in after].index("step_start")]
+    assert first_step["step"] == starts[1]["resume_after_step"] + 1
+    assert [e["step"] for e in after if e["event"] == "step_end"][-1] == 6
+    assert ev[-1]["event"] == "run_end" and ev[-1]["status"] == "completed"
+    for seg in segments(run_dir):  # each device session numbers its samples from 0, without gaps
+        assert np.array_equal(seg["seq"], np.arange(len(seg["seq"])))
+    assert np.all(np.diff(samples(run_dir)["t"]) > 0)  # the resumed clock continues after the first
+    return result, table, ev
+
+
+def test_table_fault_mid_move(tmp_path):
+    proc = write_procedure(tmp_path, STEPS)
+    obs = At(lambda ex: ex.step_index == 2 and ex.img.moving and math.degrees(ex.img.middle) > 30,
+             lambda ex: ex.table.inject_fault("amplifier overcurrent on middle"))
+    result, table, imu, clock = run(proc, tmp_path / "runs", observer=obs)
+    assert obs.done
+    assert result.status == "faulted" and result.source == "table"
+    assert "amplifier overcurrent on middle" in result.reason
+    assert result.last_completed_step == 1
+    in_safe_state(table, clock)
+    assert 30 < math.degrees(table.true_pose()[1]) < 89  # braked where it was, not at the target
+    record_intact(result.run_dir, "faulted", "table")
+    assert len(samples(result.run_dir)["seq"]) == imu.samples_produced
+    _, table2, ev = resume_and_complete(result.run_dir)
+    resumed = ev[[e["event"] for e in ev].index("run_start", 1):]
+    moves = [e["args"] for e in resumed if e["event"] == "command" and e["command"] == "move_to"]
+    assert moves[:3] == [{"frame": f, "angle_deg": 0.0} for f in ("outer", "middle", "inner")]  # step 1's pose
+
+
+def test_an_interlock_that_trips(tmp_path):
+    """The IMU warms up at 36 °C/h; the interlock allows 25.25 °C, so it trips after 24.5 s, in step 5."""
+    hot = station_variant(tmp_path, "hot", {"drift: 0.05 degC/h": "drift: 36 degC/h"})
+    proc = write_procedure(tmp_path, STEPS, station=hot, interlocks='["not table.fault", "imu.temp < 25.25 degC"]')
+    result, table, imu, clock = run(proc, tmp_path / "runs")
+    assert result.status == "faulted" and result.source == "interlock"
+    assert result.reason == "interlock tripped: imu.temp < 25.25 degC"
+    ev = record_intact(result.run_dir, "faulted", "interlock")
+    fault = next(e for e in ev if e["event"] == "fault")
+    # 25.245 °C (reported to 0.01 °C, rounded: 25.25) is reached at 24.5 s; the next scan trips
+    assert fault["step"] == 5 and 24.5 <= fault["t"] <= 24.52
+    s = samples(result.run_dir)
+    assert s["temp"][-1] >= 25.25 and np.all(s["temp"][s["t"] < 24.49] < 25.25)
+    in_safe_state(table, clock)
+    # the resumed run starts cold again: it finishes the remaining steps well within 25 s
+    _, _, ev = resume_and_complete(result.run_dir)
+    ms = [e for e in ev if e["event"] == "measurement"]
+    assert [(m["id"], m["step"]) for m in ms] == [(0, 3), (1, 5)]
+
+
+def test_an_imu_that_stops_sending(tmp_path):
+    proc = write_procedure(tmp_path, STEPS)
+    obs = At(lambda ex: ex.step_index == 3 and ex.windows, lambda ex: ex.imu.stall())
+    result, table, imu, clock = run(proc, tmp_path / "runs", observer=obs)
+    assert obs.done
+    assert result.status == "faulted" and result.source == "imu" and "stopped sending" in result.reason
+    ev = record_intact(result.run_dir, "faulted", "imu")
+    fault = next(e for e in ev if e["event"] == "fault")
+    s = samples(result.run_dir)
+    assert 0.5 <= fault["t"] - s["t"][-1] <= 0.52  # alive() turns false after 0.5 s of silence
+    assert not [e for e in ev if e["event"] == "measurement"]  # the cut measurement is not reported
+    in_safe_state(table, clock)
+    resume_and_complete(result.run_dir)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_in_process_runs_the_safe_state(tmp_path, signum):
+    proc = write_procedure(tmp_path, STEPS)
+    obs = At(lambda ex: ex.step_index == 3 and ex.img.moving, lambda ex: os.kill(os.getpid(), signum))
+    result, table, imu, clock = run(proc, tmp_path / "runs", observer=obs)
+    assert result.status == "aborted" and result.source == "signal"
+    assert result.reason == {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}[signum]
+    record_intact(result.run_dir, "aborted", "signal")
+    in_safe_state(table, clock)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+
+
+# ---------------------------------------------------------------- real processes
+
+def _mid_measurement(run_dir):
+    """True once measurement 0's before-window is complete and its after-window is not."""
+    ev = journal_lines(run_dir)
+    return any(e["event"] == "window" and e.get("measurement") == 0 and e["phase"] == "before" for e in ev) and \
+        not any(e["event"] == "measurement" for e in ev)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_tiltlab_run_signalled_mid_measurement_then_resumed(tmp_path, signum):
+    proc = write_procedure(tmp_path, STEPS)
+    out = tmp_path / "runs"
+    p = start_cli(["run", str(proc), "--out", str(out), "--pace", "8"], cwd=tmp_path)
+    try:
+        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        wait_for(lambda: _mid_measurement(run_dir), what="the middle of measurement 0")
+        p.send_signal(signum)
+        stdout, stderr = p.communicate(timeout=30)
+    finally:
+        p.kill()
+    assert p.returncode == 1, stderr
+    assert "aborted" in stdout and "safe state: stop, hold (ok)" in stdout
+    ev = record_intact(run_dir, "aborted", "signal")
+    assert next(e for e in ev if e["event"] == "fault")["step"] == 3
+    r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "completed" in r.stdout and str(run_dir) in r.stdout
+    ev = events(run_dir)
+    assert ev[-1]["status"] == "completed"
+    m = [e for e in ev if e["event"] == "measurement"]
+    assert [e["step"] for e in m] == [3, 5]
+    for seg in segments(run_dir):
+        assert np.array_equal(seg["seq"], np.arange(len(seg["seq"])))
+
+
+def test_sigkill_mid_measurement_loses_no_flushed_sample_and_resumes(tmp_path):
+    proc = write_procedure(tmp_path, STEPS)
+    out = tmp_path / "runs"
+    p = start_cli(["run", str(proc), "--out", str(out), "--pace", "8"], cwd=tmp_path)
+    try:
+        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        wait_for(lambda: _mid_measurement(run_dir), what="the middle of measurement 0")
+        flushed = (run_dir / "samples.csv").read_bytes()
+        p.kill()
+        p.wait(timeout=10)
+    finally:
+        p.kill()
+    assert p.returncode == -signal.SIGKILL
+    flushed = flushed[: flushed.rfind(b"\n") + 1]  # complete lines the OS had at that moment
+    assert flushed.count(b"\n") > 1000  # the before-window at least: 4 s at 200 Hz, flushed every second
+    ev = journal_lines(run_dir)
+    assert not any(e["event"] == "run_end" for e in ev)
+    r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    final = (run_dir / "samples.csv").read_bytes()
+    assert final.startswith(flushed)
+    ev = events(run_dir)
+    start2 = [e for e in ev if e["event"] == "run_start"][1]
+    assert start2["resume_after_step"] == 2
+    assert ev[-1]["event"] == "run_end" and ev[-1]["status"] == "completed"
+    assert [e["step"] for e in ev if e["event"] == "measurement"] == [3, 5]
+    segs = segments(run_dir)
+    assert len(segs) == 2
+    for seg in segs:
+        assert np.array_equal(seg["seq"], np.arange(len(seg["seq"])))
+    assert (run_dir / "result.json").exists()
