@@ -1,0 +1,84 @@
+"""The run folder's writers and readers: naming, journal, samples in blocks, repair after a kill."""
+
+from __future__ import annotations
+
+import json
+from datetime import datetime, timezone
+
+import numpy as np
+import pytest
+
+from tiltlab.engine import runfolder as rf
+
+
+def test_run_folders_are_named_by_utc_time_and_procedure(tmp_path):
+    now = datetime(2026, 12, 12, 7, 15, 0, tzinfo=timezone.utc)
+    a = rf.new_run_dir(tmp_path / "runs", "paper-triaxial-8step", now)
+    b = rf.new_run_dir(tmp_path / "runs", "paper-triaxial-8step", now)
+    assert a.name == "20261212T071500Z-paper-triaxial-8step"
+    assert b.name == "20261212T071500Z-paper-triaxial-8step-2"
+    assert rf.new_run_dir(tmp_path, "a/b c", now).name == "20261212T071500Z-a-b-c"
+
+
+def test_sources_are_copied_byte_for_byte(tmp_path):
+    p, s = tmp_path / "p.yaml", tmp_path / "s.yaml"
+    p.write_bytes(b"tiltlab: 1\r\n# caf\xc3\xa9\n")
+    s.write_bytes(b"station: x\n")
+    rf.copy_sources(tmp_path, p, s)
+    assert (tmp_path / "procedure.yaml").read_bytes() == p.read_bytes()
+    assert (tmp_path / "station.yaml").read_bytes() == s.read_bytes()
+
+
+def test_journal_events_have_time_wall_clock_and_name(tmp_path):
+    j = rf.Journal(tmp_path / "journal.jsonl")
+    j.write("run_start", 0.0, procedure="p", seed=np.int64(3))
+    j.write("measurement", 12.3456789, expected_g={"x": np.float64(1e-6), "y": float("nan")})
+    j.sync()
+    lines = (tmp_path / "journal.jsonl").read_text().splitlines()
+    first, second = (json.loads(x) for x in lines)
+    assert first["event"] == "run_start" and first["seed"] == 3 and first["t"] == 0.0
+    assert datetime.fromisoformat(first["wall"].replace("Z", "+00:00")).tzinfo is not None
+    assert second["t"] == 12.345679 and second["expected_g"] == {"x": 1e-6, "y": None}  # JSON has no NaN
+    j.close()
+
+
+def test_samples_are_written_in_blocks_with_ten_significant_digits(tmp_path):
+    w = rf.SampleWriter(tmp_path / "samples.csv")
+    seq = np.arange(5)
+    t = seq / 200.0
+    accel = np.column_stack([np.full(5, 1.23456789012e-6), np.zeros(5), np.full(5, -0.99999876543219)])
+    w.add(seq[:2], t[:2], accel[:2], np.full(2, 25.0))
+    w.add(seq[2:], t[2:], accel[2:], np.full(3, 25.0123))
+    assert (tmp_path / "samples.csv").read_text() == rf.SAMPLES_HEADER  # nothing before a flush
+    w.flush()
+    lines = (tmp_path / "samples.csv").read_text().splitlines()
+    assert lines[0] == rf.SAMPLES_HEADER.strip()
+    assert lines[1] == "0,0.000000,1.23456789e-06,0,-0.9999987654,25.000"
+    assert lines[5] == "4,0.020000,1.23456789e-06,0,-0.9999987654,25.012"
+    w.close()
+    back = rf.read_samples(tmp_path / "samples.csv")
+    assert np.array_equal(back["seq"], seq) and np.allclose(back["t"], t)
+    assert back["az"][0] == pytest.approx(-0.9999987654, abs=1e-12)
+    # a second writer appends without a second header
+    w2 = rf.SampleWriter(tmp_path / "samples.csv")
+    w2.add(np.array([0]), np.array([1.0]), np.zeros((1, 3)), np.array([25.0]))
+    w2.close()
+    assert (tmp_path / "samples.csv").read_text().count("seq,") == 1
+
+
+def test_repair_cuts_what_a_kill_left_half_written(tmp_path):
+    (tmp_path / "journal.jsonl").write_text('{"t": 0, "event": "run_start"}\n{"t": 1, "ev')
+    (tmp_path / "samples.csv").write_text(rf.SAMPLES_HEADER + "0,0.000000,0,0,-1,25.000\n1,0.005000,0,0,-1,25")
+    assert len(rf.read_journal(tmp_path / "journal.jsonl")) == 1
+    assert len(rf.read_samples(tmp_path / "samples.csv")["seq"]) == 1
+    assert rf.last_sample_time(tmp_path / "samples.csv") == 0.0  # the cut row is not trusted
+    removed = rf.repair(tmp_path)
+    assert removed == {"journal.jsonl": len('{"t": 1, "ev'), "samples.csv": len("1,0.005000,0,0,-1,25")}
+    assert (tmp_path / "journal.jsonl").read_text().endswith("}\n")
+    assert rf.repair(tmp_path) == {"journal.jsonl": 0, "samples.csv": 0}  # idempotent
+
+
+def test_read_samples_rejects_a_file_that_is_not_one(tmp_path):
+    (tmp_path / "x.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match="not a tiltlab samples file"):
+        rf.read_samples(tmp_path / "x.csv")
