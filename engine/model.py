@@ -86,8 +86,17 @@ def dcm(geom: Geometry, pose) -> np.ndarray:
 
 
 def reading(geom: Geometry, pose) -> np.ndarray:
-    """What a perfect triad reads at rest at each pose, in g: shape (..., 3)."""
-    return dcm(geom, pose) @ geom.f_n
+    """What a perfect triad reads at rest at each pose, in g: shape (..., 3).
+
+    Equal to `dcm(geom, pose) @ geom.f_n` (tested), but rotates the vector in closed form instead of
+    building 3x3 matrices: the simulator calls this for every IMU sample.
+    """
+    pose = np.asarray(pose, dtype=float)
+    v = tuple(float(x) for x in geom.f_n)
+    for k in range(3):  # outer first: f = M R_i R_m R_o f_n
+        a = geom.signs[k] * pose[..., k]
+        v = _rotate(geom.axes[k], np.cos(a), np.sin(a), v)
+    return _mount(geom.mounting, v, pose.shape)
 
 
 def increment(geom: Geometry, pose, move) -> np.ndarray:

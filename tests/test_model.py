@@ -59,6 +59,14 @@ def test_dcm_is_a_rotation_for_any_chain_and_pose(chain, pose, seed):
 
 
 @FAST
+@given(chains, st.lists(poses, min_size=1, max_size=10), st.integers(0, 10_000))
+def test_reading_is_the_dcm_applied_to_f_n(chain, pose_list, seed):
+    geom = Geometry(chain[0], chain[1], proper_rotation(seed), np.array([0.2, -0.1, 0.97]))
+    p = np.array(pose_list)
+    assert np.allclose(model.reading(geom, p), model.dcm(geom, p) @ geom.f_n, rtol=0, atol=1e-15)
+
+
+@FAST
 @given(poses)
 def test_paper_chain_is_eq1_with_its_typo_corrected(pose):
     gamma, alpha, beta = pose
