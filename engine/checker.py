@@ -398,6 +398,8 @@ class _Checker:
             raise
         except DiagnosticError as e:
             self.add_error(e)
+        except RecursionError:
+            self.add(s.loc, "error", "E116", "expression nested too deeply to evaluate")
 
     def _stmt(self, s: ir.Stmt) -> None:
         st = self.state
@@ -594,6 +596,11 @@ class _Checker:
         sigma = self.station.noise_density / math.sqrt(dwell) if self.station.noise_density > 0 else 0.0
         np = self.np
         floor = self.floor_fraction * self.bound_g
+        if self.executed + s.repeat > MAX_EXECUTED:
+            self.add(s.loc, "error", "E404", f"this measure repeats {s.repeat} times; the limit for a procedure is "
+                     f"{MAX_EXECUTED} statements", "repeat fewer times")
+            raise _Abort
+        self.executed += s.repeat - 1
         for r in range(1, s.repeat + 1):
             delta, dt = self.do_move(s.move, measuring=True)
             pose = np.asarray(st.pose, dtype=float)
