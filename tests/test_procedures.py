@@ -1,0 +1,105 @@
+"""The shipped procedures: they check clean on the paper station, print every increment, and the
+staircase's poses are what the model's inverse says."""
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tiltlab.engine import checker, dsl, ir, model
+from tiltlab.engine.schema import schema_json
+from tiltlab.engine.station import load_station
+
+PROCEDURES = sorted(Path("procedures").glob("*.yaml"))
+PAPER = load_station("procedures/stations/paper.yaml")
+
+
+def test_the_four_procedures_are_shipped():
+    assert {p.stem for p in PROCEDURES} >= {"paper-triaxial-8step", "paper-xy-resolution", "paper-z-resolution",
+                                            "resolution-staircase"}
+
+
+@pytest.mark.parametrize("path", PROCEDURES, ids=lambda p: p.stem)
+def test_shipped_procedure_checks_without_errors(path):
+    proc = dsl.load_procedure(path)
+    result = checker.check(proc, checker.resolve_station(proc, None))
+    assert result.ok, [d.message for d in result.errors]
+    assert result.measurements and all(set(m.increments_g) == {"x", "y", "z"} for m in result.measurements)
+    assert all("exceeds" not in m.status.values() for m in result.measurements)
+
+
+@pytest.mark.parametrize("path", PROCEDURES, ids=lambda p: p.stem)
+def test_shipped_procedure_points_editors_at_the_schema(path):
+    first = path.read_text(encoding="utf-8").splitlines()[0]
+    m = re.fullmatch(r"# yaml-language-server: \$schema=(\S+)", first)
+    assert m and (path.parent / m.group(1)).resolve() == Path("procedures/tiltlab.schema.json").resolve()
+
+
+def test_the_shipped_schema_file_is_what_tiltlab_schema_prints():
+    assert Path("procedures/tiltlab.schema.json").read_text(encoding="utf-8") == schema_json()
+
+
+def _poses_and_rungs(proc):
+    """(middle angle, rung label) for each measure, the pose from the move just before it."""
+    out, middle = [], None
+    for step in proc.steps:
+        s = step.stmt
+        if isinstance(s, ir.Move):
+            for t in s.targets:
+                if t.frame == "middle" and not t.relative:
+                    middle = t.value.value
+        if isinstance(s, ir.Measure):
+            out.append((middle, s.label, s))
+    return out
+
+
+def test_staircase_poses_are_the_models_inverse():
+    proc = dsl.load_procedure("procedures/resolution-staircase.yaml")
+    step = proc.param("step").value.value
+    rungs = _poses_and_rungs(proc)
+    assert [label for _, label, _ in rungs] == ["0.25 ug", "0.5 ug", "1 ug", "2 ug", "5 ug", "10 ug", "20 ug"]
+    for middle, label, measure in rungs:
+        target = float(label.split()[0]) * 1e-6
+        roots = model.angle_for_increment(PAPER.geometry, [0, 0, 0], [0, step, 0], "y", target, "middle")
+        expected = min(r for r in roots if r > math.pi / 2)  # the root just above 90 deg, as the file says
+        assert middle == pytest.approx(expected, abs=1e-11), label
+        assert measure.axes == ("y",) and measure.move.targets[0].frame == "middle"
+
+
+def test_staircase_increments_are_the_rungs_every_repeat():
+    proc = dsl.load_procedure("procedures/resolution-staircase.yaml")
+    result = checker.check(proc, PAPER)
+    assert result.ok and not result.diagnostics
+    got = [m.increments_g["y"] for m in result.measurements]
+    want = [r * 1e-6 for r in (0.25, 0.5, 1, 2, 5, 10, 20) for _ in range(3)]
+    assert got == pytest.approx(want, rel=1e-9)
+
+
+def _first_repeat_poses(path):
+    result = checker.check(dsl.load_procedure(path), PAPER)
+    return [(m.pose["middle"], m.pose["inner"]) for m in result.measurements if m.repeat == 1]
+
+
+def _table_poses(table):
+    seen = []
+    for row in table["rows"]:
+        if (row[0], row[1]) not in seen:
+            seen.append((row[0], row[1]))
+    return seen
+
+
+def test_paper_experiment_poses_are_the_papers_alpha_middle_beta_inner():
+    tables = json.loads(Path("tests/data/paper_tables.json").read_text())
+    assert _first_repeat_poses("procedures/paper-xy-resolution.yaml") == _table_poses(tables["table3_xy_experiment"])
+    assert _first_repeat_poses("procedures/paper-z-resolution.yaml") == _table_poses(tables["table4_z_experiment"])
+
+
+def test_the_8_step_file_cites_each_of_the_papers_steps():
+    tables = json.loads(Path("tests/data/paper_tables.json").read_text())
+    text = Path("procedures/paper-triaxial-8step.yaml").read_text(encoding="utf-8")
+    for i, _ in enumerate(tables["eight_step_process"], 1):
+        assert f"# Step {i}:" in text
+    assert len(dsl.load_procedure("procedures/paper-triaxial-8step.yaml").steps) == len(tables["eight_step_process"])
