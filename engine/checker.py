@@ -311,6 +311,7 @@ class _Checker:
     def do_move(self, mv: ir.Move, *, measuring: bool = False) -> tuple[list[float], float]:
         """Evaluate a move's targets against the limits; returns the per-frame delta and its duration."""
         delta = [0.0, 0.0, 0.0]
+        self.last_targets = {}  # absolute targets, applied exactly (no pose + (target - pose) rounding)
         rate = None
         if mv.rate is not None:
             rate, _ = self.quantity(mv.rate, u.ANGULAR_RATE, "at")
@@ -344,13 +345,18 @@ class _Checker:
                                    f"station {self.station.name} ({self.station.file})")
             # a relative step is applied as given, so that `by 2 arcsec` stays exactly 2 arcsec
             delta[k] = value if t.relative else target - self.state.pose[k]
+            if not t.relative:
+                self.last_targets[k] = target
         frames = [k for k in range(3) if delta[k] != 0.0]
         return delta, self.move_time(frames, [delta[k] for k in frames], rate)
 
-    def apply(self, delta: list[float], text: str) -> None:
+    def apply(self, delta: list[float], text: str, exact: dict | None = None) -> None:
         for k in range(3):
+            if exact and k in exact:
+                self.state.pose[k] = exact[k]
             if delta[k] != 0.0:
-                self.state.pose[k] += delta[k]
+                if not (exact and k in exact):
+                    self.state.pose[k] += delta[k]
                 self.state.set_by[k] = (self.step.index if self.step else 0, text)
 
     # the walk
@@ -405,7 +411,7 @@ class _Checker:
         st = self.state
         if isinstance(s, ir.Move):
             delta, dt = self.do_move(s)
-            self.apply(delta, _step_text(self.step))
+            self.apply(delta, _step_text(self.step), self.last_targets)
             st.t += dt
             st.in_position = s.wait
         elif isinstance(s, ir.Measure):
@@ -414,7 +420,7 @@ class _Checker:
             delta = [-p for p in st.pose]
             frames = [k for k in range(3) if delta[k]]
             st.t += self.move_time(frames, [delta[k] for k in frames], None)
-            self.apply(delta, _step_text(self.step))
+            self.apply(delta, _step_text(self.step), {0: 0.0, 1: 0.0, 2: 0.0})
             st.in_position = True
         elif isinstance(s, ir.StartImu):
             if st.imu_on:
