@@ -289,7 +289,7 @@ def as_move(move) -> np.ndarray:
     return as_pose(move)
 
 
-def _sweep(geom: Geometry, pose: np.ndarray, move: np.ndarray, frame: int):
+def sweep(geom: Geometry, pose: np.ndarray, move: np.ndarray, frame: int):
     """Increments as a function of one frame's angle, others held: t (K,) -> (K, 3)."""
     def f(t):
         t = np.asarray(t, dtype=float)
@@ -382,7 +382,7 @@ def periodic_roots(h, start: float, constant_tol: float, n: int = GRID, tol: flo
     return out
 
 
-def _constant_tol(geom: Geometry, move: np.ndarray) -> float:
+def constant_tolerance(geom: Geometry, move: np.ndarray) -> float:
     # Rounding in the increment is ~1e-16 of |Δθ|·|f_n|; a spread below 1e-13 of it is no dependence.
     return 1e-13 * float(np.linalg.norm(geom.f_n)) * float(np.abs(move).max() or 1.0)
 
@@ -398,6 +398,6 @@ def angle_for_increment(geom: Geometry, pose, move, axis: str | int, target_g: f
     k = frame_index(frame)
     a = axis_index(axis)
     p, mv = as_pose(pose), as_move(move)
-    f = _sweep(geom, p, mv, k)
-    (roots,) = periodic_roots(lambda t: f(t)[:, a:a + 1] - float(target_g), 0.0, _constant_tol(geom, mv))
+    f = sweep(geom, p, mv, k)
+    (roots,) = periodic_roots(lambda t: f(t)[:, a:a + 1] - float(target_g), 0.0, constant_tolerance(geom, mv))
     return roots % (2.0 * np.pi)

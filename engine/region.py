@@ -53,14 +53,14 @@ def effective_intervals(geom: Geometry, pose, move, axes, bound_g: float, frame)
     k = model.frame_index(frame)
     ax = _axes(axes)
     p, mv = model.as_pose(pose), model.as_move(move)
-    f = model._sweep(geom, p, mv, k)
+    f = model.sweep(geom, p, mv, k)
     bound = float(bound_g)
 
     def h(t):
         inc = f(t)[:, ax]
         return np.concatenate([inc - bound, inc + bound], axis=1)
 
-    columns = model.periodic_roots(h, -math.pi, model._constant_tol(geom, mv))
+    columns = model.periodic_roots(h, -math.pi, model.constant_tolerance(geom, mv))
     edges = np.sort(np.concatenate(columns)) if columns else np.empty(0)
     if edges.size > 1:
         keep = np.concatenate([[True], np.diff(edges) > 1e-11])
