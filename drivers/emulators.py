@@ -461,7 +461,8 @@ class ScpiTableServer:
         if self.use_pty:
             master, slave, path = open_pty()
             self._pty = (master, slave, path)
-            threading.Thread(target=self._serve_pty, name="scpi-pty", daemon=True).start()
+            self._pty_thread = threading.Thread(target=self._serve_pty, name="scpi-pty", daemon=True)
+            self._pty_thread.start()
         else:
             self._listener = _TcpListener(self.host, self.port)
             self.port = self._listener.port
@@ -526,7 +527,10 @@ class ScpiTableServer:
         errors: list[tuple[int, str]] = []
         buf = b""
         while not self._stop.is_set():
-            r, _, _ = select.select([master], [], [], 0.1)
+            try:
+                r, _, _ = select.select([master], [], [], 0.1)
+            except (OSError, ValueError):
+                return
             if not r:
                 continue
             try:
@@ -565,6 +569,7 @@ class ScpiTableServer:
         if self._listener:
             self._listener.close()
         if self._pty:
+            self._pty_thread.join(2)
             for fd in self._pty[:2]:
                 try:
                     os.close(fd)

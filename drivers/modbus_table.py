@@ -205,6 +205,7 @@ class ModbusTable:
         self._client = None
         self.requests = 0
         self.reconnects = 0
+        self._was_connected = False
         self.last_error = ""
 
     # -- transport -----------------------------------------------------------------------------
@@ -237,8 +238,9 @@ class ModbusTable:
                         self._client = self._make_client()
                     if not self._client.connect():
                         raise ConnectionError("connection refused")
-                    if attempt:
+                    if self._was_connected:
                         self.reconnects += 1
+                    self._was_connected = True
                 self.requests += 1
                 rr = getattr(self._client, fn_name)(*args, device_id=self.config.device_id, **kwargs)
                 if rr.isError():

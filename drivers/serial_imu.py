@@ -11,8 +11,8 @@ Station settings (the `imu:` section, besides what every station has):
       reconnect_every: 0.5 s          # after the line is lost, how often to try to reopen it
 
 `read()` never blocks: it takes whatever bytes have arrived, parses them in bulk and returns the valid
-frames as an ImuBatch whose `counters` are cumulative since start() (frames, bad_checksum, malformed,
-dropped, skipped_bytes, restarts, reconnects, lost_link).
+frames as an ImuBatch whose `counters` are cumulative since start() (bad_checksum, malformed,
+dropped, skipped_bytes, restarts, reconnects, lost_link, resyncs); `frames` counts the valid ones.
 
 Timestamps: a frame carries device time (ascii: its t field; binary: sequence / rate). The driver
 maps it to the engine's clock with an offset that is the least (arrival time - device time) seen so
@@ -78,6 +78,7 @@ class SerialImu:
         self._next_retry = 0.0
         self._extra = {"reconnects": 0, "lost_link": 0, "resyncs": 0}
         self.last_error = ""
+        self.frames = 0
 
     # -- the line ------------------------------------------------------------------------------
     def _open(self) -> None:
@@ -159,7 +160,9 @@ class SerialImu:
         return self._batch(frames, t)
 
     def _batch(self, frames, t=None) -> ImuBatch:
+        # Only counters of trouble: they change rarely, so the engine journals each change.
         counters = self._parser.counters.as_dict()
+        self.frames = counters.pop("frames")
         counters.update(self._extra)
         if frames is None:
             b = ImuBatch.empty()

@@ -1,0 +1,104 @@
+"""The SCPI / Acutrol-style turntable driver against the emulated controller, over TCP and over a pty."""
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+
+from tiltlab.drivers.emulators import EmulatedStation, ScpiTableServer
+from tiltlab.drivers.protocols import DriverFault, Turntable
+from tiltlab.drivers.scpi_table import ScpiConfig, ScpiTable, split_reply
+from tiltlab.engine.diagnostics import DiagnosticError
+from tiltlab.engine.station import parse_station
+
+ROOT = Path(__file__).resolve().parent.parent
+LAB = ROOT / "procedures" / "stations" / "lab-scpi.yaml"
+ARCSEC = math.pi / 180 / 3600
+
+
+def station():
+    text = LAB.read_text().replace("max_rate: 20 deg/s, max_accel: 20 deg/s^2", "max_rate: 90 deg/s, max_accel: 360 deg/s^2")
+    return parse_station(text, "fast-scpi.yaml")
+
+
+@pytest.fixture(params=["tcp", "pty"])
+def rig(request):
+    st = station()
+    emu = EmulatedStation(st, with_imu=False)
+    server = ScpiTableServer(emu, port=0, pty=request.param == "pty").start()
+    cfg = ScpiConfig.from_settings(st.table)
+    cfg = ScpiConfig(server.url, 115200, 0.3, 1, cfg.axes, cfg.commands, cfg.bits)
+    table = ScpiTable(st, None, cfg)
+    yield emu, server, table
+    table.close()
+    server.stop()
+
+
+def wait_for(pred, timeout=5.0):
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def test_compound_replies_split_outside_quotes():
+    assert split_reply('1.5;0,"No error";-222,"Data out of range; axis 2"') == ["1.5", '0,"No error"', '-222,"Data out of range; axis 2"']
+
+
+def test_a_template_with_an_unknown_field_is_an_error_at_its_line():
+    text = LAB.read_text().replace('move_to: ":D:P {axis},{deg:.7f}"', 'move_to: ":D:P {axis},{degrees:.7f}"')
+    with pytest.raises(DiagnosticError) as e:
+        ScpiConfig.from_settings(parse_station(text, "bad.yaml").table)
+    d = e.value.diagnostics[0]
+    assert "unknown field {degrees}" in d.message and "{axis}, {deg}" in d.hint
+    assert d.line == next(i for i, l in enumerate(text.splitlines(), 1) if "{degrees" in l)
+
+
+def test_move_step_and_status(rig):
+    emu, server, table = rig
+    assert isinstance(table, Turntable)
+    table.connect()
+    table.enable()
+    table.move_to("inner", math.radians(45))
+    assert wait_for(lambda: table.status().in_position["inner"])
+    table.move_by("inner", 2 * ARCSEC)
+    assert wait_for(lambda: table.status().in_position["inner"])
+    st = table.status()
+    assert abs(st.positions["inner"] - math.radians(45) - 2 * ARCSEC) < 0.6 * ARCSEC
+    assert abs(emu.table.setpoints()["inner"] - math.radians(45) - 2 * ARCSEC) < 1e-3 * ARCSEC  # 7 decimals of a degree
+    assert st.enabled and not st.fault
+
+
+def test_an_error_reply_names_the_command_that_caused_it(rig):
+    emu, server, table = rig
+    with pytest.raises(DriverFault, match=r"':D:P 2,10.0000000' failed: -221,.*interlock open"):
+        table.move_to("middle", math.radians(10))  # not enabled yet
+    table.enable()
+    emu.apply("scpi-error -222 Data out of range")
+    with pytest.raises(DriverFault, match=r"':L:R 1,0.000000' failed: -222"):
+        table.move_by("outer", math.radians(1))
+    assert emu.table.setpoints()["outer"] == 0.0  # nothing after the refused command ran
+    table.move_to("outer", math.radians(1))  # the error queue was drained: the next command is fine
+
+
+def test_fault_and_interlock(rig):
+    emu, server, table = rig
+    table.enable()
+    emu.apply("fault encoder lost on axis 1")
+    st = table.status()
+    assert st.fault and st.fault_reason == "encoder lost on axis 1"
+    table.clear_fault()
+    assert not table.status().fault
+
+
+def test_a_dead_line_is_a_driver_fault(rig):
+    emu, server, table = rig
+    table.status()
+    emu.apply("mute table")
+    t0 = time.monotonic()
+    with pytest.raises(DriverFault, match="stopped answering"):
+        table.status()
+    assert time.monotonic() - t0 < 2 * (0.3 + 0.3) + 0.5  # two timeouts; pyserial waits 0.3 s after closing a socket
