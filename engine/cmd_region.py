@@ -202,7 +202,11 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
     plot_info = None
     if plot_path is not None:
         rmap = region.region_map(geom, pose, mv, axes, bound, mf, grid)
-        region.plot_region_map(rmap, plot_path, station=station.name, paper=model.is_paper_chain(geom), pose=pose, move=move)
+        try:
+            region.plot_region_map(rmap, plot_path, station=station.name, paper=model.is_paper_chain(geom), pose=pose,
+                                   move=move)
+        except OSError as e:
+            raise click.ClickException(f"cannot write the plot {plot_path}: {e.strerror or e}") from None
         plot_info = {"file": plot_path, "frames": mf, "grid": grid}
     if fmt == "json":
         print(json.dumps(dict(head, bound_g=bound, frames=results, plot=plot_info), indent=2))

@@ -162,3 +162,9 @@ def test_travel_limits_are_shown(tmp_path):
     (frame,) = json.loads(r.output)["frames"]
     assert len(frame["intervals_rad"]) == 2 and len(frame["reachable_rad"]) == 1  # the one around 180° is out
     assert frame["travel_rad"] == pytest.approx([-math.pi / 2, math.radians(120)])
+
+
+def test_unwritable_plot_is_an_error_not_a_traceback(tmp_path):
+    r = run("--station", PAPER, "--move", MOVE, "--axis", "x", "--over", "middle", "--grid", "32",
+            "--plot", str(tmp_path / "no" / "such" / "dir" / "map.svg"))
+    assert r.exit_code == 1 and "cannot write the plot" in r.output
