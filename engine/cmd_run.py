@@ -416,7 +416,8 @@ def _run_display(proc, duration, fn):
 
 def _finish(console, result, proc) -> None:
     _summary(result, console, proc)
-    console.print(f"run folder: {result.run_dir}", markup=False, highlight=False)
+    console.file.flush()
+    click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
     sys.exit(EXIT_OK if result.status == "completed" else EXIT_BAD)
 
 
@@ -515,8 +516,8 @@ def _test_report(proc, result) -> int:
     for c in result.checks:
         if not c["passed"]:
             kind = "assert" if c["hard"] else "expect"
-            console.print(f"{proc.file}:{c['line']}: {kind} failed: {c['text']}"
-                          + (f" ({c['message']})" if c["message"] else ""), markup=False, highlight=False)
+            click.echo(f"{proc.file}:{c['line']}: {kind} failed: {c['text']}"
+                       + (f" ({c['message']})" if c["message"] else ""))
     n = len(result.checks)
     if result.status != "completed":
         console.print(f"run {result.status}: {result.reason}", markup=False, highlight=False)

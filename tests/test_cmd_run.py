@@ -1,0 +1,114 @@
+"""`tiltlab run`, `tiltlab resume` and `tiltlab test` as a user types them."""
+
+from __future__ import annotations
+
+import io
+import shutil
+
+import numpy as np
+
+from runtime_helpers import REPO, events, only_run_dir, run_cli, samples, write_procedure
+from tiltlab.engine.cmd_run import RichObserver, start_run
+
+SHORT = ("  - start imu\n"
+         "  - move middle to 45 deg\n"
+         "  - measure: step middle by $step\n    axes: [y, z]\n    dwell: 2 s\n"
+         "  - home\n")
+# a 2-arcsec step at 45 deg gives ~6.9 ug: inside the checker's bound only with a 10 ug class
+PARAMS = "{step: 2 arcsec, dwell: 5 s, settle: 1 s, bound: 10 ug}"
+
+
+def test_the_readme_quick_start_runs_the_paper_procedure(tmp_path):
+    shutil.copytree(REPO / "procedures", tmp_path / "procedures")
+    r = run_cli(["run", "procedures/paper-triaxial-8step.yaml"], cwd=tmp_path, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    run_dir = only_run_dir(tmp_path / "runs")  # the default --out is ./runs
+    assert run_dir.name.endswith("-paper-triaxial-8step")
+    assert f"run folder: {run_dir.relative_to(tmp_path)}" in r.stdout or f"run folder: {run_dir}" in r.stdout
+    for line in ("step 8/8: home", "completed", "measurements"):
+        assert line in r.stdout
+    for name in ("procedure.yaml", "station.yaml", "journal.jsonl", "samples.csv", "result.json", "report.md",
+                 "report.html"):
+        assert (run_dir / name).is_file(), name
+
+
+def test_a_file_with_errors_is_refused_and_nothing_runs(tmp_path):
+    proc = write_procedure(tmp_path, "  - start imu\n  - move iner to 10 deg\n")
+    out = tmp_path / "runs"
+    r = run_cli(["run", str(proc), "--out", str(out)], cwd=tmp_path)
+    assert r.returncode == 1
+    assert f"{proc}:9:10:" in r.stderr and "iner" in r.stderr and "inner" in r.stderr  # file:line:col, a hint
+    assert "Traceback" not in r.stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_run_prints_plain_progress_a_summary_and_the_folder(tmp_path):
+    proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
+    r = run_cli(["run", str(proc), "--out", str(tmp_path / "runs"), "--seed", "7", "--operator", "A. Tester"],
+                cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    run_dir = only_run_dir(tmp_path / "runs")
+    assert [ln for ln in r.stdout.splitlines() if ln.startswith("step ")] == [
+        "step 1/4: start imu", "step 2/4: move middle to 45 deg", "step 3/4: measure: step middle by $step",
+        "step 4/4: home"]
+    assert "measurement 0 (repeat 1): y:" in r.stdout
+    assert r.stdout.rstrip().endswith(f"run folder: {run_dir}")
+    start = events(run_dir, "run_start")[0]
+    assert start["seed"] == 7 and start["operator"] == "A. Tester"
+
+
+def test_the_same_seed_gives_the_same_samples(tmp_path):
+    proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
+    a = start_run(str(proc), out=tmp_path / "a", seed=5, reports=False)
+    b = start_run(str(proc), out=tmp_path / "b", seed=5, reports=False)
+    c = start_run(str(proc), out=tmp_path / "c", seed=6, reports=False)
+    sa, sb, sc = samples(a.run_dir), samples(b.run_dir), samples(c.run_dir)
+    assert np.array_equal(sa["az"], sb["az"])
+    assert not np.array_equal(sa["az"], sc["az"])
+
+
+def test_resume_of_a_completed_run_has_nothing_to_do(tmp_path):
+    proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
+    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    r = run_cli(["resume", str(result.run_dir)], cwd=tmp_path)
+    assert r.returncode == 0 and "already completed" in r.stdout
+    assert len(events(result.run_dir, "run_start")) == 1
+
+
+def test_resume_of_a_folder_that_is_not_a_run_is_an_error(tmp_path):
+    r = run_cli(["resume", str(tmp_path)], cwd=tmp_path)
+    assert r.returncode == 1 and "not a run folder" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_tiltlab_test_reports_expect_and_assert_per_step(tmp_path):
+    good = write_procedure(tmp_path, "  - start imu\n  - move middle to 90 deg\n"
+                                     "  - expect abs(table.middle - 90 deg) < 1 arcsec\n"
+                                     "  - wait 1 s\n  - assert imu.y < -0.99 g, \"y points down at middle 90 deg\"\n",
+                           name="good")
+    r = run_cli(["test", str(good)], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "2/2 checks passed; PASS" in r.stdout
+    bad = write_procedure(tmp_path, "  - start imu\n  - move middle to 90 deg\n"
+                                    "  - expect imu.z < -0.99 g, \"z still down\"\n  - wait 1 s\n", name="bad")
+    r = run_cli(["test", str(bad)], cwd=tmp_path)
+    assert r.returncode == 1
+    assert "FAIL" in r.stdout and f"{bad}:10: expect failed: imu.z < -0.99 g (z still down)" in r.stdout
+    assert not (tmp_path / "runs").exists()  # test leaves no run folder behind unless --out
+
+
+def test_the_terminal_display_shows_progress_and_the_live_line(tmp_path):
+    from rich.console import Console
+
+    from tiltlab.engine.dsl import load_procedure
+
+    proc_path = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
+    proc = load_procedure(proc_path)
+    buf = io.StringIO()
+    console = Console(file=buf, force_terminal=True, width=160)
+    with RichObserver(proc, 20.0, console) as obs:
+        obs.tick_seconds = 0.0
+        result = start_run(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
+    assert result.status == "completed"
+    text = buf.getvalue()
+    assert "step 3/4: measure" in text and "ETA" in text
+    assert "middle" in text and " g " in text and "samples" in text  # pose and the latest sample
