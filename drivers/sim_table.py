@@ -289,6 +289,8 @@ class SimTurntable:
         self._closed = False
         self._listeners: list[Callable[[float], None]] = []
         self.commands = 0  # trajectory changes so far (for tests and emulators)
+        self._rev = 0  # bumped by every change of state; keys the status cache
+        self._cache = None
 
     # -- protocol -----------------------------------------------------------------------------
 
@@ -298,6 +300,7 @@ class SimTurntable:
     def enable(self) -> None:
         self._check_open()
         self._enabled = True
+        self._rev += 1
 
     def move_to(self, frame: str, angle: float, rate: float | None = None) -> None:
         self._check_open()
@@ -312,15 +315,26 @@ class SimTurntable:
 
     def status(self) -> TableStatus:
         now = self.clock.now()
+        cache = self._cache
+        if cache is not None and cache[0] == self._rev and cache[1] <= now < cache[2]:
+            return cache[3]
         positions, in_pos = {}, {}
         moving = False
+        still_until = math.inf  # the status cannot change before this unless a command comes
         for name, f in zip(FRAMES, self._frames):
             p, _ = f.eval(now)
             res = f.g.resolution
             positions[name] = round(p / res) * res
             in_pos[name] = now >= f.t_inpos
+            if now < f.t_arrive or any(f.osc_end[i] > now for i in range(f.live_from, len(f.osc_t))):
+                still_until = now  # moving or ringing: valid for this instant only
+            elif f.t_inpos > now:
+                still_until = min(still_until, f.t_inpos)
             moving = moving or now < f.t_arrive
-        return TableStatus(positions, in_pos, self._enabled, self._fault, self._fault_reason, moving)
+        st = TableStatus(positions, in_pos, self._enabled, self._fault, self._fault_reason, moving)
+        # A table at rest answers the scan loop's status() from the last one (TableStatus is frozen).
+        self._cache = (self._rev, now, still_until, st) if still_until > now else None
+        return st
 
     def stop(self) -> None:
         """Brake every frame to rest at its max_accel; the stopping point becomes the setpoint."""
@@ -337,6 +351,7 @@ class SimTurntable:
         self._check_open()
         self._brake_all()
         self._enabled = False
+        self._rev += 1
 
     def close(self) -> None:
         if not self._closed:
@@ -352,6 +367,7 @@ class SimTurntable:
     def clear_fault(self) -> None:
         self._fault = False
         self._fault_reason = ""
+        self._rev += 1
 
     def true_pose(self) -> np.ndarray:
         now = self.clock.now()
@@ -454,6 +470,7 @@ class SimTurntable:
         f = self._frames[i]
         f.plan(now, target, vmax, f.g.max_accel, p.overshoot, p.max_overshoot, p.tolerance, p.dwell)
         self.commands += 1
+        self._rev += 1
         for cb in self._listeners:
             cb(now)
 
@@ -473,4 +490,5 @@ class SimTurntable:
         if not self._fault:
             self._fault = True
             self._fault_reason = reason
+            self._rev += 1
         self._brake_all()

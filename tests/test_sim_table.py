@@ -266,3 +266,23 @@ def test_a_misspelt_sim_setting_is_an_error_with_its_place():
         SimTurntable(station("settle_tua: 0.3 s"), VirtualClock())
     d = e.value.diagnostics[0]
     assert d.code == "E201" and d.line == 4 and "settle_tau" in (d.hint or "")
+
+
+def test_status_of_a_table_at_rest_follows_every_change():
+    # status() of a table at rest is answered from the last one; every change must still show.
+    table, clock = ready()
+    table.move_by("outer", 1 * DEG)
+    run(clock, table, 3.0)
+    st = table.status()
+    assert st.in_position["outer"] and table.status() is st
+    table.inject_fault("e-stop")
+    assert table.status().fault
+    table.clear_fault()
+    assert not table.status().fault
+    table.move_by("outer", 10 * ARCSEC)
+    clock.advance(0.01)
+    assert not table.status().in_position["outer"]
+    run(clock, table, 1.0)
+    assert table.status().positions["outer"] == pytest.approx(1 * DEG + 10 * ARCSEC, abs=0.05 * ARCSEC)
+    table.disable()
+    assert not table.status().enabled
