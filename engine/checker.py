@@ -675,7 +675,7 @@ class _Checker:
         """Why: the move is first order on the axis at this pose; and where the effective range is."""
         try:
             from . import region
-        except ImportError:
+        except Exception:  # advisory text only: the verdict never depends on it
             return ""
         pose = [m.pose[f] for f in FRAMES]
         move = [m.move.get(f, 0.0) for f in FRAMES]
