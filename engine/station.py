@@ -267,7 +267,7 @@ def _gimbals(frames: Settings) -> tuple[Gimbal, Gimbal, Gimbal]:
         s = frames.section(name)
         axis_spec = s.string("axis", required=True)
         sign = -1 if axis_spec.startswith("-") else 1
-        axis = axis_spec.lstrip("+-")
+        axis = axis_spec[1:] if axis_spec[:1] in ("+", "-") else axis_spec  # one sign at most: "+-y" is a typo
         if axis not in AXES:
             raise s.error("axis", "E208", f"unknown axis {axis_spec!r} for frame {name}; use x, y or z (optionally signed, e.g. -y)",
                           u.suggest(axis, AXES))
@@ -320,7 +320,7 @@ def _mounting(imu: Settings, key: str) -> np.ndarray:
                 raise DiagnosticError(Diagnostic.at(loc, "error", "E202", f"mounting: missing IMU axis '{axis}'"))
             spec = str(raw[axis]).strip()
             sign = -1.0 if spec.startswith("-") else 1.0
-            name = spec.lstrip("+-")
+            name = spec[1:] if spec[:1] in ("+", "-") else spec
             if name not in AXES:
                 raise DiagnosticError(Diagnostic.at(raw.value_loc(axis), "error", "E208",
                                                     f"mounting: {spec!r} is not an inner-frame axis (+x, -y, …)",

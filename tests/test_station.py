@@ -120,6 +120,8 @@ def test_local_g_scales_the_model():
     ("tiltlab: 1", "tiltlab: 2", "tiltlab:", "E200", "unsupported station format version 2"),
     ("safe_state: [stop, hold]", "safe_state: [stop, hlod]", "safe_state:", "E205", "unknown action 'hlod'"),
     ("local_g: 9.80665 m/s^2", "local_g: 3 m/s^2", "local_g:", "E206", "not a value of gravity"),
+    ("middle: {axis: x,", "middle: {axis: +-x,", "middle: {axis: +-x", "E208", "unknown axis '+-x'"),
+    ("mounting: {x: +x, y: +y, z: +z}", "mounting: {x: +x, y: +y, z: --z}", "mounting:", "E208", "is not an inner-frame axis"),
 ])
 def test_bad_station_points_at_the_place(old, new, needle, code, message):
     text = edited(old, new)
