@@ -272,7 +272,7 @@ def test_status_of_a_table_at_rest_follows_every_change():
     # status() of a table at rest is answered from the last one; every change must still show.
     table, clock = ready()
     table.move_by("outer", 1 * DEG)
-    run(clock, table, 3.0)
+    run(clock, table, 8.0)  # arrived, and the ringing has died out
     st = table.status()
     assert st.in_position["outer"] and table.status() is st
     table.inject_fault("e-stop")
