@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -226,3 +227,43 @@ def test_sigkill_mid_measurement_loses_no_flushed_sample_and_resumes(tmp_path):
     for seg in segs:
         assert np.array_equal(seg["seq"], np.arange(len(seg["seq"])))
     assert (run_dir / "result.json").exists()
+
+
+# ---------------------------------------------------------------- real time: overruns and the watchdog
+
+def test_real_time_keeps_the_scan_period(tmp_path):
+    from tiltlab.engine.cmd_run import start_run
+
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 1 s\n")
+    result = start_run(str(proc), out=tmp_path / "runs", realtime=True, reports=False)
+    assert result.status == "completed", result.reason
+    assert events(result.run_dir, "run_start")[0]["realtime"] is True
+    assert result.wall_s == pytest.approx(result.station_time_s, abs=0.3)
+    assert result.scans + result.overruns >= 0.9 * result.station_time_s / 0.01
+    assert result.overruns < result.scans / 10  # a loaded CI machine may miss a few, never most
+
+
+def test_the_watchdog_faults_after_consecutive_overruns(tmp_path):
+    """A table link that takes 15 ms per status read cannot keep a 10 ms scan: after the station's
+    watchdog_overruns (10) late scans in a row the run faults, through the safe state."""
+    from tiltlab.drivers.clock import RealClock
+    from tiltlab.drivers.sim_imu import SimImu
+    from tiltlab.drivers.sim_table import SimTurntable
+    from tiltlab.engine.cmd_run import _load, start_run
+
+    class SlowLinkTable(SimTurntable):
+        def status(self):
+            time.sleep(0.015)
+            return super().status()
+
+    proc_path = write_procedure(tmp_path, "  - start imu\n  - wait 5 s\n")
+    proc, station = _load(str(proc_path), None)
+    clock = RealClock()
+    table = SlowLinkTable(station, clock)
+    imu = SimImu(station, table, clock)
+    result = start_run(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
+                       drivers=(table, imu, clock))
+    assert result.status == "faulted" and result.source == "watchdog"
+    assert "10 consecutive scan overruns" in result.reason
+    assert result.overruns == 10 and result.station_time_s < 1.0
+    record_intact(result.run_dir, "faulted", "watchdog")
