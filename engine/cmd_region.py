@@ -132,7 +132,24 @@ def _paper_comparison(geom, station, pose, move, axes, bound, frame):
 @click.option("--grid", "grid", default=361, show_default=True, type=click.IntRange(16, 4001), help="Map samples per frame.")
 @report_errors
 def command(station_path, move_text, axes, bound_text, over, at_text, target_text, fmt, plot_path, map_frames, grid):
-    """Effective-angle range of a move on a station (exact model), with the paper's ranges beside it."""
+    """Effective-angle range of a move on a station (exact model), with the paper's ranges beside it.
+
+    For each --over frame (the others held at --at) prints the intervals of its angle over a full
+    turn where every --axis keeps |Δf| <= --bound, solved on the exact increments (endpoints to
+    1e-12 rad). Intervals are in [-180°, 180°); one whose start exceeds its end runs across ±180°.
+    On the paper's chain (eq. (1)) the paper's closed form with the exact ratio bound/(g·Δθ), with
+    its rounded 0.1, and its printed eq. (17)/(18) are shown beside. Increments are in g, in the
+    station's output convention.
+
+    \b
+    Example:
+      tiltlab region --station procedures/stations/paper.yaml \\
+          --move "inner=2arcsec,middle=2arcsec" --axis x --axis y --over middle --plot map.svg
+      tiltlab region --station procedures/stations/paper.yaml \\
+          --move "middle=2arcsec" --axis z --over middle --target 0.5ug
+
+    Exit codes: 0 ok, 1 bad station file (file:line:col), 2 bad arguments.
+    """
     move = parse_frame_quantities(move_text, "--move")
     if not move or not any(move.values()):
         raise click.BadParameter("the move turns no frame", param_hint="--move")
