@@ -129,7 +129,7 @@ def _paper_comparison(geom, station, pose, move, axes, bound, frame):
               help="Write the 2-D map over two frames (.svg or .png).")
 @click.option("--map-frames", "map_frames", default=None,
               help="The two frames of the --plot map, e.g. middle,inner (default: the moved frames, else middle,inner).")
-@click.option("--grid", "grid", default=361, show_default=True, type=click.IntRange(16, 4001), help="Map samples per frame.")
+@click.option("--grid", "grid", default=361, show_default=True, type=click.IntRange(16, 1441), help="Map samples per frame.")
 @report_errors
 def command(station_path, move_text, axes, bound_text, over, at_text, target_text, fmt, plot_path, map_frames, grid):
     """Effective-angle range of a move on a station (exact model), with the paper's ranges beside it.

@@ -269,3 +269,22 @@ def test_angle_for_increment_accepts_dict_poses_and_rejects_unknown_names():
         model.angle_for_increment(PAPER_GEOMETRY, {"iner": 0.0}, [0, STEP, 0], "z", 0.5e-6, "middle")
     with pytest.raises(ValueError, match="unknown axis"):
         model.angle_for_increment(PAPER_GEOMETRY, [0, 0, 0], [0, STEP, 0], "w", 0.5e-6, "middle")
+
+
+@FAST
+@given(st.floats(0.1, 10), st.floats(-math.pi, math.pi), st.floats(-1.2, 1.2), st.floats(-math.pi, math.pi))
+def test_periodic_roots_of_a_first_harmonic(amplitude, phase, level, start):
+    # R cos(t − φ) = c·R has the two roots φ ± arccos(c) when |c| < 1 and none when |c| > 1.
+    h = lambda t: (amplitude * np.cos(t - phase) - level * amplitude)[:, None]  # noqa: E731
+    (roots,) = model.periodic_roots(h, start, constant_tol=1e-12)
+    assert np.all((roots >= start) & (roots < start + 2 * math.pi))
+    if abs(level) < 1 - 1e-12:
+        w = math.acos(level)
+        assert roots.size == 2
+        # near |c| = 1 the roots are ill-conditioned: δt ≈ rounding / (R sin w)
+        tol = max(1e-11, 1e-15 / max(math.sin(w), 1e-300))
+        for e in (phase - w, phase + w):
+            gap = np.abs((roots - e + math.pi) % (2 * math.pi) - math.pi)  # circular distance
+            assert gap.min() <= tol
+    elif abs(level) > 1 + 1e-9:
+        assert roots.size == 0
