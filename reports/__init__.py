@@ -58,10 +58,24 @@ def _atomic_write(path: Path, data: str | bytes) -> None:
     os.replace(tmp, path)
 
 
+def _clean(o):
+    """NaN and infinities → null, recursively: result.json is strict JSON for any reader."""
+    import math
+
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    return o
+
+
 def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "html"), plots: bool = True) -> dict:
     from . import markdown
 
     result, run, samples, an, station = build(run_dir, operator)
+    result = _clean(result)
     path = Path(run_dir)
     if "json" in formats:
         _atomic_write(path / "result.json", json.dumps(result, indent=2, allow_nan=False) + "\n")

@@ -21,7 +21,7 @@ table{border-collapse:collapse;margin:.5em 0;font-size:.9em}td,th{border:1px sol
 th{background:#f2f2f2}td.l,th.l{text-align:left}.hdr td{text-align:left}
 .banner{background:#fde2e1;border:2px solid #c0392b;padding:.8em 1em;margin:1em 0;font-weight:600}
 .ok{color:#1e7d32;font-weight:600}.bad{color:#b71c1c;font-weight:600}.unk{color:#8a6d00;font-weight:600}
-figure{margin:1em 0;display:inline-block;vertical-align:top}figure img{max-width:100%;border:1px solid #ddd}#plot-region img{max-width:900px}figcaption{font-size:.85em;color:#555}
+figure{margin:1em 0;display:inline-block;vertical-align:top}figure img{max-width:100%}img.plot{border:1px solid #6a6a6b}#plot-region img{max-width:900px}figcaption{font-size:.85em;color:#555}
 .summary li{margin:.3em 0}pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.85em}
 """
 

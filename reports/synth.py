@@ -80,6 +80,8 @@ class SynthRun:
     write_bin: bool = False
     temp: float = 25.0
     ar1: float = 0.0  # AR(1) coefficient of the noise (correlated noise), 0 = white
+    extra_events: list = field(default_factory=list)  # journal events (dicts with t, event, …) to add
+    step_text: str = "measure: step inner by 2 arcsec"
 
 
 def observed(expected: float, r: float) -> float:
@@ -121,7 +123,7 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
         if step_open != m.step:
             if step_open is not None:
                 add(t, "step_end", step=step_open, pose_deg=m.pose_deg)
-            add(t, "step_start", step=m.step, line=m.line, text=f"measure: step {i}", pose_deg=m.pose_deg)
+            add(t, "step_start", step=m.step, line=m.line, text=spec.step_text, pose_deg=m.pose_deg)
             step_open = m.step
         base = np.array(m.baseline_g, float)
         obs = m.observed_g or {a: observed(m.expected_g[a], spec.resolution_g) for a in AXES}
@@ -173,6 +175,9 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
     tt, aa, seq = tt[keep], aa[keep], seq[keep]
     if step_open is not None and spec.cut_after is None:
         add(end_t, "step_end", step=step_open, pose_deg=spec.measurements[-1].pose_deg)
+    for e in spec.extra_events:
+        add(e["t"], e["event"], **{k: v for k, v in e.items() if k not in ("t", "event")})
+    ev.sort(key=lambda e: e["t"])
     status = spec.status if spec.cut_after is None else "faulted"
     if status != "completed":
         add(end_t, "fault", step=step_open, reason="table: synthetic fault", source="table")

@@ -1,0 +1,88 @@
+"""`tiltlab report RUN_DIR [--format html|md|json] [--open] [--operator NAME]`, through the real CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tiltlab.reports.synth import SynthMeasurement, SynthRun, make_run
+
+
+def tiltlab(*args, env=None):
+    e = dict(os.environ, **(env or {}))
+    return subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=120, env=e)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    ms = [SynthMeasurement(expected_g={"x": e, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i)
+          for i, e in enumerate([4e-6, 12e-6])]
+    return make_run(tmp_path_factory.mktemp("r") / "run", SynthRun(ms, noise_density=0.3e-6, seed=3))
+
+
+def test_json_format_prints_result_json(run_dir):
+    p = tiltlab("report", run_dir, "--format", "json", "--operator", "Q. A. Lead", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    printed = json.loads(p.stdout)
+    assert printed == json.loads((run_dir / "result.json").read_text())
+    assert printed["header"]["operator"] == "Q. A. Lead"
+    assert printed["resolution"]["x"]["upper_g"] == pytest.approx(12e-6)
+
+
+def test_md_format_prints_the_markdown_report(run_dir):
+    p = tiltlab("report", run_dir, "--format", "md", "--no-plots", env={"TILTLAB_OPERATOR": "env op"})
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("# Resolution test report: synthetic")
+    assert "| Operator | env op |" in p.stdout
+
+
+def test_default_writes_all_three_and_prints_the_html_path(run_dir):
+    for f in ("result.json", "report.md", "report.html"):
+        (run_dir / f).unlink(missing_ok=True)
+    p = tiltlab("report", run_dir)
+    assert p.returncode == 0, p.stderr
+    assert Path(p.stdout.strip()) == run_dir / "report.html"
+    assert all((run_dir / f).stat().st_size > 0 for f in ("result.json", "report.md", "report.html"))
+    assert 'id="plot-increments"' in (run_dir / "report.html").read_text()
+
+
+def test_an_aborted_run_reports_with_a_note(tmp_path):
+    ms = [SynthMeasurement(expected_g={"x": 12e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i) for i in range(3)]
+    run = make_run(tmp_path / "run", SynthRun(ms, seed=4, cut_after=30.0))
+    p = tiltlab("report", run, "--format", "json", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    result = json.loads(p.stdout)
+    assert result["status"] == "faulted" and len(result["measurements"]) == 1
+    assert "status is faulted" in p.stderr
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda t: t / "nope", "no such directory"),
+    (lambda t: t, "not a run folder (it has no journal.jsonl)"),
+    (lambda t: (t / "f.txt").write_text("x") and t / "f.txt", "not a directory"),
+])
+def test_bad_run_dir_is_a_clear_error_without_traceback(tmp_path, make, message):
+    p = tiltlab("report", make(tmp_path))
+    assert p.returncode == 1
+    assert message in p.stderr and "Traceback" not in p.stderr
+
+
+def test_corrupt_samples_are_a_clear_error(tmp_path):
+    ms = [SynthMeasurement(expected_g={"x": 12e-6, "y": 0.0, "z": 0.0}, axes=("x",))]
+    run = make_run(tmp_path / "run", SynthRun(ms, seed=5))
+    lines = (run / "samples.csv").read_text().splitlines()
+    lines[10] = "garbage,row"
+    (run / "samples.csv").write_text("\n".join(lines) + "\n")
+    p = tiltlab("report", run)
+    assert p.returncode == 1 and "samples.csv:11" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_usage_error_exits_2():
+    p = tiltlab("report", "--format", "pdf", ".")
+    assert p.returncode == 2

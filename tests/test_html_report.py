@@ -1,0 +1,131 @@
+"""report.html: self-contained, escaped, and rendered by headless Chromium with its plots visible.
+
+The Chromium test is skipped only where chromium is absent and we are not in CI; in CI (CI=true) a
+missing chromium fails it.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tiltlab.reports import write_all
+from tiltlab.reports.synth import DEFAULT_PROCEDURE, SynthMeasurement, SynthRun, make_run
+
+EVIL = "<script>alert('pwned')</script>"
+BORDER = (0x6A, 0x6A, 0x6B)  # img.plot's border colour in reports/html.py, to find the plots on screen
+
+
+def evil_run(tmp_path, **kw) -> Path:
+    text = DEFAULT_PROCEDURE.replace("title: Synthetic run for the report tests", f'title: "{EVIL} & <b>bold</b>"')
+    ms = [SynthMeasurement(expected_g={"x": e, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i,
+                           label=f"{EVIL} label", pose_deg={"outer": 0.0, "middle": 0.0, "inner": 0.01 * i})
+          for i, e in enumerate([4e-6, 12e-6])]
+    spec = SynthRun(ms, noise_density=0.3e-6, seed=1, procedure_text=text, step_text=f"log \"{EVIL}\"",
+                    extra_events=[{"t": 5.0, "event": "log", "step": 2, "line": 7, "message": f"{EVIL} from a log"},
+                                  {"t": 6.0, "event": "check", "step": 2, "line": 8, "hard": False, "passed": False,
+                                   "text": f"imu.x < 1 {EVIL}", "message": "<img src=x onerror=alert(1)>"}],
+                    **kw)
+    return make_run(tmp_path / "run", spec)
+
+
+def test_procedure_text_is_escaped_everywhere(tmp_path):
+    run = evil_run(tmp_path)
+    write_all(run, plots=False)
+    html = (run / "report.html").read_text()
+    assert re.search(r"<script", html, re.I) is None
+    assert "<img src=x" not in html and "<b>bold</b>" not in html
+    assert "&lt;script&gt;alert(&#x27;pwned&#x27;)&lt;/script&gt;" in html
+    assert html.count("&lt;script&gt;") >= 4  # title, step text, log, check, procedure source
+    assert "&lt;img src=x onerror=alert(1)&gt;" in html
+
+
+def test_report_is_self_contained(tmp_path):
+    run = evil_run(tmp_path)
+    write_all(run)
+    html = (run / "report.html").read_text()
+    # nothing to fetch: every src is a data: URI, no stylesheet or script links, a CSP that forbids loads
+    srcs = re.findall(r'\bsrc="([^"]*)"', html)
+    assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert not re.search(r"<link\b|@import|url\(", html)
+    assert re.search(r"https?://", html) is None
+    assert "default-src 'none'" in html
+    for name in ("plot-increments", "plot-series-0", "plot-series-1", "plot-timeline", "plot-region"):
+        assert f'id="{name}"' in html
+    # every embedded PNG decodes to a picture that is not blank
+    import matplotlib.image as mpimg
+
+    for s in srcs:
+        img = mpimg.imread(io.BytesIO(base64.b64decode(s.split(",", 1)[1])), format="png")
+        assert img.shape[0] > 100 and img.shape[1] > 100 and float(img[..., :3].std()) > 0.02
+
+
+def test_aborted_run_has_a_banner(tmp_path):
+    run = evil_run(tmp_path, cut_after=25.0)
+    write_all(run, plots=False)
+    html = (run / "report.html").read_text()
+    assert 'id="status-banner"' in html and "status: faulted" in html
+
+
+def _chromium() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def _plot_boxes(px: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """Rectangles drawn in the border colour: (x0, y0, x1, y1) of each plot on the screenshot."""
+    mask = np.all(px[..., :3] == np.array(BORDER, dtype=px.dtype), axis=-1)
+    runs: dict[tuple[int, int], list[int]] = {}
+    for y in np.nonzero(mask.sum(axis=1) > 60)[0]:
+        row = mask[y]
+        edges = np.diff(np.concatenate(([0], row.astype(np.int8), [0])))
+        for x0, x1 in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+            if x1 - x0 > 60:
+                runs.setdefault((int(x0), int(x1)), []).append(int(y))
+    boxes = []
+    for (x0, x1), ys in runs.items():  # plots of the same width stacked: top and bottom edges alternate
+        ys = sorted(ys)
+        boxes += [(x0, top, x1, bottom) for top, bottom in zip(ys[0::2], ys[1::2]) if bottom - top > 60]
+    return sorted(boxes, key=lambda b: (b[1], b[0]))
+
+
+def test_chromium_renders_the_report_with_its_plots_and_no_console_messages(tmp_path):
+    exe = _chromium()
+    if exe is None:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail("chromium is not installed, and CI requires this test (.ci/run installs it)")
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    run = evil_run(tmp_path)
+    write_all(run)
+    html = (run / "report.html").read_text()
+    n_plots = html.count('class="plot"')
+    shot = tmp_path / "shot.png"
+    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           f"--user-data-dir={tmp_path / 'profile'}", "--hide-scrollbars", "--force-device-scale-factor=1",
+           f"--screenshot={shot}", "--window-size=1200,7000", "--enable-logging=stderr", "--v=0",
+           (run / "report.html").resolve().as_uri()]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert shot.exists(), proc.stderr[-2000:]
+    # The page has no script, so any console line at all (CSP violation, JS error, failed load) is a fault.
+    console = [ln for ln in proc.stderr.splitlines() if ":CONSOLE" in ln]
+    assert console == []
+    import matplotlib.image as mpimg
+
+    px = (mpimg.imread(shot) * 255).round().astype(np.uint8)
+    boxes = _plot_boxes(px)
+    assert len(boxes) == n_plots, (boxes, n_plots)
+    for x0, y0, x1, y1 in boxes:
+        inside = px[y0 + 2 : y1 - 1, x0 + 2 : x1 - 1, :3].astype(float)
+        assert inside.shape[0] > 100 and inside.shape[1] > 100
+        non_white = np.mean(np.any(inside < 245, axis=-1))
+        assert inside.std() > 10 and non_white > 0.02, (x0, y0, x1, y1, inside.std(), non_white)
+    # and the page itself rendered: the header table's text region is not blank
+    assert px[:300, :, :3].std() > 10

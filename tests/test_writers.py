@@ -1,0 +1,149 @@
+"""result.json (schema tiltlab-result/1, docs/results.md), report.md, and reading samples fast."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tiltlab.reports import write_all
+from tiltlab.reports.result import SCHEMA, SCHEMA_VERSION, operator_name
+from tiltlab.reports.journal import read_run
+from tiltlab.reports.samples import SamplesError, load_samples, parse_csv, write_bin
+from tiltlab.reports.synth import DEFAULT_PROCEDURE, SynthMeasurement, SynthRun, make_run
+
+
+def staircase(n=4, **kw) -> SynthRun:
+    ms = [SynthMeasurement(expected_g={"x": e, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i)
+          for i, e in enumerate([4e-6, 9e-6, 11e-6, 20e-6][:n])]
+    return SynthRun(ms, noise_density=0.2e-6, resolution_g=10e-6, **kw)
+
+
+def strict(text: str):
+    def bad(name):
+        raise ValueError(f"{name} in result.json")
+    return json.loads(text, parse_constant=bad)
+
+
+def test_result_json_has_the_external_contract(tmp_path):
+    run = make_run(tmp_path / "run", staircase(seed=1))
+    result = write_all(run, operator="J. Doe", plots=False)
+    on_disk = strict((run / "result.json").read_text())
+    assert on_disk == json.loads(json.dumps(result))
+    assert (on_disk["schema"], on_disk["schema_version"]) == (SCHEMA, SCHEMA_VERSION) == ("tiltlab-result", 1)
+    assert on_disk["status"] == "completed"
+    m = on_disk["measurements"][2]
+    for key in ("before_g", "after_g", "difference_g", "expected_g"):
+        assert set(m[key]) == {"x", "y", "z"} and isinstance(m[key]["x"], float)
+    assert m["difference_g"]["x"] == pytest.approx(m["after_g"]["x"] - m["before_g"]["x"], abs=1e-15)
+    assert m["resolved"] == {"x": True}
+    assert on_disk["measurements"][1]["resolved"] == {"x": False}
+    assert on_disk["resolution_g"] == {"x": pytest.approx(11e-6)}
+    assert on_disk["resolution"]["x"]["lower_g"] == pytest.approx(9e-6)
+    assert on_disk["criterion"]["fraction"] == 0.5 and on_disk["criterion"]["k_sigma"] == 3.0
+
+
+def test_header_carries_provenance(tmp_path, monkeypatch):
+    run = make_run(tmp_path / "run", staircase(seed=2))
+    monkeypatch.setenv("TILTLAB_OPERATOR", "from-env")
+    h = write_all(run, plots=False)["header"]
+    assert h["operator"] == "from-env"
+    assert h["procedure"] == "synthetic" and h["title"] == "Synthetic run for the report tests"
+    assert len(h["procedure_sha256"]) == 64 and h["procedure_copy_matches"] is True
+    assert h["station"] == "synthetic" and h["simulated"] is True and h["seed"] == 2
+    assert h["tiltlab_version"] == "0.1.0" and h["drivers"]["imu"]["version"] == "0.1.0"
+    assert h["start_wall"].startswith("2026-12-12T07:00:00") and h["end_t"] > h["start_t"] == 0.0
+    assert write_all(run, operator="option wins", plots=False)["header"]["operator"] == "option wins"
+    md = (run / "report.md").read_text()
+    for text in ("option wins", h["procedure_sha256"], "Seed | 2", "Status | completed", "synthetic"):
+        assert text in md
+
+
+def test_operator_falls_back_to_the_journal_then_user(tmp_path, monkeypatch):
+    monkeypatch.delenv("TILTLAB_OPERATOR", raising=False)
+    monkeypatch.setenv("USER", "unixname")
+    run = read_run(make_run(tmp_path / "run", staircase(seed=3)))
+    assert operator_name(None, run) == "unixname"
+    run.starts[0]["operator"] = "recorded"
+    assert operator_name(None, run) == "recorded"
+
+
+def test_an_aborted_run_is_marked_and_keeps_its_measurements(tmp_path):
+    run = make_run(tmp_path / "run", staircase(seed=4, cut_after=60.0))
+    result = write_all(run, plots=False)
+    assert result["status"] == "faulted"
+    assert len(result["measurements"]) == 2
+    assert result["incomplete_measurements"] and result["faults"][0]["reason"] == "table: synthetic fault"
+    assert "did NOT complete" in result["summary"][0] and "2 measurement(s) completed" in result["summary"][0]
+    md = (run / "report.md").read_text()
+    assert "**This run did not complete (status: faulted).**" in md
+    assert "## Cut off" in md and "## Faults" in md
+
+
+def test_markdown_escapes_procedure_text(tmp_path):
+    text = DEFAULT_PROCEDURE.replace("title: Synthetic run for the report tests",
+                                     "title: \"<script>alert('x')</script> | pipe\"")
+    run = make_run(tmp_path / "run", staircase(seed=5, procedure_text=text))
+    write_all(run, plots=False)
+    md = (run / "report.md").read_text()
+    assert "<script>" not in md
+    assert "&lt;script&gt;" in md and "\\| pipe" in md
+
+
+def test_samples_bin_is_used_when_it_agrees_with_the_csv(tmp_path):
+    run = make_run(tmp_path / "run", staircase(seed=6, write_bin=True))
+    s = load_samples(run)
+    assert s.source == "samples.bin" and not s.notes
+    csv = parse_csv(run / "samples.csv")
+    assert len(s) == csv.shape[0]
+    assert np.allclose(np.asarray(s.accel), csv[:, 2:5], rtol=1e-9, atol=0)
+    # The CSV grew (a resume appended to it) but the side file did not: the CSV wins, with a note.
+    with open(run / "samples.csv", "a") as f:
+        f.write(f"{len(s)},{float(s.t[-1]) + 0.005:.6f},0.1,0.2,-0.9,25.000\n")
+    s2 = load_samples(run)
+    assert s2.source == "samples.csv" and len(s2) == len(s) + 1 and "does not end where" in s2.notes[0]
+
+
+def test_csv_torn_last_line_is_dropped_and_a_bad_line_is_named(tmp_path):
+    run = make_run(tmp_path / "run", staircase(n=1, seed=7))
+    n = parse_csv(run / "samples.csv").shape[0]
+    with open(run / "samples.csv", "a") as f:
+        f.write("99999,1.0,0.00")  # killed mid-write
+    assert parse_csv(run / "samples.csv").shape[0] == n
+    lines = (run / "samples.csv").read_text().splitlines()
+    lines[5] = "5,0.025000,abc,0,0,25"
+    (run / "samples.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(SamplesError, match=r"samples.csv:6: not a sample row"):
+        parse_csv(run / "samples.csv")
+    (run / "samples.csv").write_text("time,x\n1,2\n")
+    with pytest.raises(SamplesError, match="expected the header"):
+        parse_csv(run / "samples.csv")
+
+
+def test_csv_parses_in_chunks_like_in_one(tmp_path):
+    run = make_run(tmp_path / "run", staircase(n=2, seed=8))
+    whole = parse_csv(run / "samples.csv")
+    small = parse_csv(run / "samples.csv", chunk_bytes=4096)
+    assert np.array_equal(whole, small)
+
+
+def test_a_large_csv_gets_a_side_file_for_the_next_report(tmp_path, monkeypatch):
+    import tiltlab.reports.samples as S
+
+    monkeypatch.setattr(S, "CACHE_MIN_ROWS", 100)
+    run = make_run(tmp_path / "run", staircase(n=1, seed=9))
+    assert not (run / "samples.bin").exists()
+    first = load_samples(run, cache=True)
+    assert first.source == "samples.csv" and (run / "samples.bin").exists()
+    again = load_samples(run, cache=True)
+    assert again.source == "samples.bin" and np.array_equal(np.asarray(again.t), np.asarray(first.t))
+
+
+def test_write_bin_round_trip(tmp_path):
+    m = np.arange(24, dtype=float).reshape(4, 6)
+    write_bin(tmp_path, m)
+    assert (tmp_path / "samples.bin").stat().st_size == 4 * 48
+    raw = np.fromfile(tmp_path / "samples.bin", dtype="<f8").reshape(-1, 6)
+    assert np.array_equal(raw, m)
