@@ -41,7 +41,8 @@ def main() -> None:
           f"  (target < 500 ms) {'OK' if best < 0.5 else 'SLOW'}")
 
     sub = poses[:100_000]
-    best_ref, _ = timed(lambda: model.reading_difference(geom, sub, move), 3)
+    generic = lambda: model.dcm(geom, sub + move) @ geom.f_n - model.dcm(geom, sub) @ geom.f_n  # noqa: E731
+    best_ref, _ = timed(generic, 3)
     print(f"  generic matrix chain (reference), 10^5:   best {best_ref * 1e3:7.1f} ms"
           f"  (x10 ≈ {best_ref * 1e4:.0f} ms for 10^6)")
 

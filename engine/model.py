@@ -10,6 +10,7 @@ of standard gravity g; angles in radians. Poses are arrays of shape (..., 3) in 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -124,9 +125,14 @@ def increment(geom: Geometry, pose, move) -> np.ndarray:
             diff.append(None)
             continue
         d = sign * dk
-        half = a + 0.5 * d
         sd = np.sin(0.5 * d)
-        dc, ds = -2.0 * np.sin(half) * sd, 2.0 * np.cos(half) * sd
+        if np.ndim(d) == 0:  # one move for all poses: the angle addition formulas save two array trig calls
+            ch, sh = math.cos(0.5 * float(d)), math.sin(0.5 * float(d))
+            sin_half, cos_half = s * ch + c * sh, c * ch - s * sh
+        else:
+            half = a + 0.5 * d
+            sin_half, cos_half = np.sin(half), np.cos(half)
+        dc, ds = -2.0 * sin_half * sd, 2.0 * cos_half * sd
         rot.append((c, s, c + dc, s + ds))
         diff.append((dc, ds))
     fn = tuple(float(v) for v in geom.f_n)
@@ -165,10 +171,29 @@ def _rotate(axis: int, c, s, v, diagonal: float = 1.0):
     """
     x, y, z = v
     if axis == 0:
-        return (x * diagonal, c * y + s * z, c * z - s * y)
+        return (_mul(diagonal, x), _lin(c, y, s, z), _lin(c, z, -s, y))
     if axis == 1:
-        return (c * x - s * z, y * diagonal, s * x + c * z)
-    return (c * x + s * y, c * y - s * x, z * diagonal)
+        return (_lin(c, x, -s, z), _mul(diagonal, y), _lin(s, x, c, z))
+    return (_lin(c, x, s, y), _lin(c, y, -s, x), _mul(diagonal, z))
+
+
+# Components that are exactly zero stay the Python float 0.0 and cost nothing: f_n = (0, 0, ±g)
+# through the first rotation about z is still (0, 0, ±g), which saves a third of the work.
+def _mul(a, b):
+    if (isinstance(a, float) and a == 0.0) or (isinstance(b, float) and b == 0.0):
+        return 0.0
+    if isinstance(a, float) and a == 1.0:
+        return b
+    return a * b
+
+
+def _lin(a, x, b, y):
+    p, q = _mul(a, x), _mul(b, y)
+    if isinstance(p, float) and p == 0.0:
+        return q
+    if isinstance(q, float) and q == 0.0:
+        return p
+    return p + q
 
 
 def _mount(m: np.ndarray, v, shape) -> np.ndarray:
