@@ -18,6 +18,9 @@ Sample k is taken at t = k / rate on the clock's time grid. For each sample, in 
    Gauss–Markov), white noise of one-sided density N (per-sample σ = N·√(rate/2));
 5. output quantisation to the LSB.
 
+The batch's `gyro` is the true angular rate of the body (a perfect gyro, no Earth rate), for frame
+formats that carry one.
+
 Everything the input does not depend on (noise, drift increments) is drawn from a seeded numpy
 Generator in fixed blocks indexed by the sample number, so a run is reproducible bit for bit given the
 seed, whatever the scan period or read pattern. Samples are computed ahead in vectorised chunks; the
@@ -34,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tiltlab.engine import units as u
-from tiltlab.engine.model import AXES, reading
+from tiltlab.engine.model import AXES, Geometry, elementary, reading
 from tiltlab.engine.station import Settings, Station
 
 from .protocols import DriverFault, ImuBatch
@@ -45,6 +48,8 @@ MISALIGNMENT_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
 SILENCE = 0.5  # s without a sample after which alive() is false
 _BLOCK = 4096  # rows of random numbers drawn at a time
 _CHUNK = 2.0  # s of samples computed ahead per chunk (a command recomputes from its time on)
+_MIN_CHUNK = 256  # samples: at low rates the per-chunk overhead, not the samples, would dominate
+_KEEP = 512  # delivered rows kept before trimming (the buffer is copied on every chunk)
 _EPS = 1e-9  # slack on the time grid: k/rate vs. a clock that accumulated rounding
 
 
@@ -188,6 +193,21 @@ def play(x: np.ndarray, reset: np.ndarray, y0: np.ndarray | None, half: float) -
     return y
 
 
+def body_rate(geom: Geometry, pose: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """Angular rate of the IMU body w.r.t. the navigation frame, in IMU axes (rad/s): (..., 3).
+
+    With C = M·R_i·R_m·R_o (passive), ω = M·(s_i θ̇_i e_i + R_i·(s_m θ̇_m e_m + R_m·s_o θ̇_o e_o)), so
+    that dC/dt = −[ω×]·C. Earth rate is not simulated.
+    """
+    e = np.eye(3)
+    ax, sg = geom.axes, geom.signs
+    r_i = elementary(ax[2], sg[2] * pose[..., 2])
+    r_m = elementary(ax[1], sg[1] * pose[..., 1])
+    w = sg[1] * rate[..., 1, None] * e[ax[1]] + (r_m @ (sg[0] * rate[..., 0, None] * e[ax[0]])[..., None])[..., 0]
+    w = sg[2] * rate[..., 2, None] * e[ax[2]] + (r_i @ w[..., None])[..., 0]
+    return w @ geom.mounting.T
+
+
 class SimImu:
     """drivers.protocols.Imu on simulated physics (see the module docstring)."""
 
@@ -225,6 +245,7 @@ class SimImu:
         self._t = np.empty(0)
         self._out = np.empty((0, 3))
         self._temp = np.empty(0)
+        self._gyro = np.empty((0, 3))
         self._y = np.empty((0, 3))
         self._drift = np.empty((0, 3))
         self._latch = np.empty(0)
@@ -262,16 +283,16 @@ class SimImu:
         if kdue <= self._kd:
             return ImuBatch.empty()
         if kdue > self._ke:
-            self._compute(max(kdue, self._ke + max(1, int(_CHUNK * self.params.rate))))
+            self._compute(max(kdue, self._ke + max(_MIN_CHUNK, int(_CHUNK * self.params.rate))))
         i0, i1 = self._kd - self._kb, kdue - self._kb
         t = self._t[i0:i1]
-        out, temp = self._out[i0:i1], self._temp[i0:i1]
+        out, temp, gyro = self._out[i0:i1], self._temp[i0:i1], self._gyro[i0:i1]
         self._kd = kdue
         on = self._on
         if not (len(on) == 1 and on[0][0] <= t[0] + _EPS and t[-1] <= on[0][1]):
             keep = self._produced(t)
-            t, out, temp = t[keep], out[keep], temp[keep]
-        if self._kd - self._kb > 2 * _BLOCK:
+            t, out, temp, gyro = t[keep], out[keep], temp[keep], gyro[keep]
+        if self._kd - self._kb > _KEEP:
             self._trim()
         n = t.shape[0]
         if n == 0:
@@ -279,7 +300,7 @@ class SimImu:
         seq = np.arange(self._seq, self._seq + n, dtype=np.int64)
         self._seq += n
         self._last_t = float(t[-1])
-        return ImuBatch(seq, t, out, temp)
+        return ImuBatch(seq, t, out, temp, gyro)
 
     def alive(self) -> bool:
         if self._closed or not self._on:
@@ -356,7 +377,7 @@ class SimImu:
         k_keep = max(k_keep, self._kd, self._kb)
         if k_keep < self._ke:
             n = k_keep - self._kb
-            self._t, self._out, self._temp = self._t[:n], self._out[:n], self._temp[:n]
+            self._t, self._out, self._temp, self._gyro = self._t[:n], self._out[:n], self._temp[:n], self._gyro[:n]
             self._y, self._drift, self._latch = self._y[:n], self._drift[:n], self._latch[:n]
             self._ke = k_keep
         self._latch_cap = min(self._latch_cap, tc)
@@ -366,7 +387,7 @@ class SimImu:
         n = self._kd - 1 - self._kb
         if n <= 0:
             return
-        self._t, self._out, self._temp = self._t[n:], self._out[n:], self._temp[n:]
+        self._t, self._out, self._temp, self._gyro = self._t[n:], self._out[n:], self._temp[n:], self._gyro[n:]
         self._y, self._drift, self._latch = self._y[n:], self._drift[n:], self._latch[n:]
         self._kb += n
 
@@ -395,7 +416,13 @@ class SimImu:
         k = np.arange(k0, k1)
         t = k * self.dt
         pose, rate, release = self.table.motion_at(t)
-        x = reading(self.geometry, pose)
+        still = not rate.any() and bool((pose == pose[0]).all())
+        if still:  # the table at rest: one reading for the whole chunk
+            x = np.repeat(reading(self.geometry, pose[:1]), n, axis=0)
+            gyro = np.zeros((n, 3))
+        else:
+            x = reading(self.geometry, pose)
+            gyro = body_rate(self.geometry, pose, rate)
 
         # Stiction latch: broken from a sample where a frame turns faster than breakaway_rate until
         # that move's release time; a later command (latch_cap) ends it.
@@ -436,6 +463,7 @@ class SimImu:
         self._t = cat(self._t, t)
         self._out = cat(self._out, out)
         self._temp = cat(self._temp, temp)
+        self._gyro = cat(self._gyro, gyro)
         self._y = cat(self._y, y)
         self._drift = cat(self._drift, drift)
         self._latch = cat(self._latch, latch)

@@ -90,6 +90,7 @@ class _Frame:
         self.osc_a: list[float] = []
         self.osc_end: list[float] = []
         self.live_from = 0  # terms before this index have all ended (by the latest scalar query)
+        self.quiet_after = t0  # no ringing term is non-zero after this time
         # Moves (start, release): release = when the move is in position and has stopped ringing, or
         # when the next move started, whichever came first; the IMU's stiction latch ends there.
         self.mv_t: list[float] = [t0]
@@ -136,6 +137,9 @@ class _Frame:
         return self._arrays
 
     def eval_many(self, t: np.ndarray, want_rate: bool = False):
+        if t.size and t[0] >= self.seg_t[-1] and t[0] >= self.quiet_after:
+            # At rest on the final segment with no ringing left: the common case, made cheap.
+            return np.full(t.shape, self.seg_p[-1]), (np.zeros(t.shape) if want_rate else None)
         seg_t, seg_p, seg_v, seg_a, osc_t, osc_a, osc_end, _, _ = self._np()
         k = np.searchsorted(seg_t, t, side="right") - 1
         np.clip(k, 0, None, out=k)
@@ -160,6 +164,8 @@ class _Frame:
         return p, v
 
     def release_many(self, t: np.ndarray) -> np.ndarray:
+        if t.size and t[0] >= self.mv_t[-1]:
+            return np.full(t.shape, self.mv_release[-1])
         *_, mv_t, mv_release = self._np()
         k = np.clip(np.searchsorted(mv_t, t, side="right") - 1, 0, None)
         return mv_release[k]
@@ -214,6 +220,7 @@ class _Frame:
         # The move lets go of the IMU's stiction once it is in position and its ringing has died out
         # (cut to zero), so that the play is left centred on the final input, not on a ringing one.
         quiet = max((self.osc_end[i] for i in range(self.live_from, len(self.osc_t))), default=t_arr)
+        self.quiet_after = quiet
         self.mv_t.append(t0)
         self.mv_release.append(max(self.t_inpos, quiet))
         self._arrays = None

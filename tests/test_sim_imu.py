@@ -306,3 +306,21 @@ def test_a_wrongly_typed_or_misspelt_setting_is_an_error_with_its_place():
     with pytest.raises(DiagnosticError) as e:
         SimImu(station(sim="bias: {x: 3 deg}"), SimTurntable(station(), VirtualClock()), VirtualClock())
     assert e.value.diagnostics[0].code == "E203" and "acceleration" in e.value.diagnostics[0].message
+
+
+def test_gyro_is_the_body_rate_of_the_chain():
+    st = station()
+    clock, table, imu = rig(st)
+    table.move_to("outer", 40 * DEG)
+    table.move_to("middle", -30 * DEG)
+    table.move_to("inner", 70 * DEG)
+    clock.advance(1.7)
+    b = imu.read()
+    t = b.t[-1]
+    h = 1e-6
+    pose, rate = table.true_pose_at([t])[0], table.rate_at([t])[0]
+    assert np.abs(rate).min() > 5 * DEG  # all three frames turning
+    c = model.dcm(st.geometry, pose)
+    dc = (model.dcm(st.geometry, pose + h * rate) - model.dcm(st.geometry, pose - h * rate)) / (2 * h)
+    w = -dc @ c.T  # = [ω×]
+    np.testing.assert_allclose(b.gyro[-1], [w[2, 1], w[0, 2], w[1, 0]], atol=1e-8)
