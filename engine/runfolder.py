@@ -22,6 +22,8 @@ import numpy as np
 
 JOURNAL = "journal.jsonl"
 SAMPLES = "samples.csv"
+SAMPLES_BIN = "samples.bin"  # binary twin of samples.csv for the reports (docs/run-folder.md)
+BIN_ROW = 48  # six little-endian float64
 SAMPLES_HEADER = "seq,t_s,ax_g,ay_g,az_g,temp_degC\n"
 _ROW = "%d,%.6f,%.10g,%.10g,%.10g,%.3f\n"
 
@@ -114,6 +116,10 @@ class SampleWriter:
         if new:
             self._f.write(SAMPLES_HEADER)
             self._f.flush()
+        # The binary twin is kept only if it holds every row from the first on: a run folder that
+        # has none (made before it existed) does not get one that starts half-way.
+        bin_path = self.path.with_name(SAMPLES_BIN)
+        self._bin = open(bin_path, "ab") if new or bin_path.exists() else None
         self._pending: list[tuple] = []
         self.count = 0  # rows handed over by this writer (this process)
         self.written = 0  # rows on disk (flushed)
@@ -134,12 +140,19 @@ class SampleWriter:
             rows[:, 1] = np.concatenate([x[1] for x in p])
             rows[:, 2:5] = np.concatenate([x[2] for x in p])
             rows[:, 5] = np.concatenate([x[3] for x in p])
+            # t_s to the microsecond, as the CSV prints it, so both files select the same windows
+            rows[:, 1] = np.round(rows[:, 1], 6)
             self._pending = []
             # One format operation for the whole block: per-row Python formatting would cost more
             # than the rest of the scan loop together at 200 Hz.
             self._f.write((_ROW * rows.shape[0]) % tuple(rows.ravel().tolist()))
             self.written += rows.shape[0]
-        self._f.flush()
+            self._f.flush()
+            if self._bin is not None:  # after the CSV: the CSV is the record, the twin follows it
+                rows.astype("<f8").tofile(self._bin)
+                self._bin.flush()
+        else:
+            self._f.flush()
 
     def sync(self) -> None:
         self.flush()
@@ -150,6 +163,8 @@ class SampleWriter:
         if not self._f.closed:
             self.sync()
             self._f.close()
+        if self._bin is not None and not self._bin.closed:
+            self._bin.close()
 
 
 # ---------------------------------------------------------------- reading back
@@ -212,9 +227,40 @@ def _cut_partial_line(path: Path) -> int:
 
 
 def repair(run_dir: str | Path) -> dict[str, int]:
-    """Before appending to an interrupted run: drop half-written last lines of journal and samples."""
+    """Before appending to an interrupted run: drop half-written last lines of journal and samples,
+    and bring samples.bin back to exactly the CSV's rows (a kill may leave it a block behind or a
+    torn record ahead)."""
     run_dir = Path(run_dir)
-    return {name: _cut_partial_line(run_dir / name) for name in (JOURNAL, SAMPLES)}
+    out = {name: _cut_partial_line(run_dir / name) for name in (JOURNAL, SAMPLES)}
+    _repair_bin(run_dir)
+    return out
+
+
+def _csv_rows(path: Path) -> int:
+    n = 0
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            n += chunk.count(b"\n")
+    return max(0, n - 1)
+
+
+def _repair_bin(run_dir: Path) -> None:
+    b, csv = run_dir / SAMPLES_BIN, run_dir / SAMPLES
+    if not b.exists() or not csv.exists():
+        return
+    n_csv = _csv_rows(csv)
+    n_bin = b.stat().st_size // BIN_ROW
+    if n_bin >= n_csv:
+        with open(b, "rb+") as f:
+            f.truncate(n_csv * BIN_ROW)
+        return
+    with open(csv, encoding="ascii") as f:
+        lines = f.readlines()[1 + n_bin:]
+    rows = np.loadtxt(lines, delimiter=",", ndmin=2)
+    with open(b, "rb+") as f:
+        f.truncate(n_bin * BIN_ROW)
+        f.seek(0, os.SEEK_END)
+        rows.astype("<f8").tofile(f)
 
 
 def last_sample_time(path: str | Path) -> float | None:

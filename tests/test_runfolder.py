@@ -82,3 +82,27 @@ def test_read_samples_rejects_a_file_that_is_not_one(tmp_path):
     (tmp_path / "x.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ValueError, match="not a tiltlab samples file"):
         rf.read_samples(tmp_path / "x.csv")
+
+
+def test_the_binary_twin_holds_the_same_rows_as_the_csv(tmp_path):
+    w = rf.SampleWriter(tmp_path / "samples.csv")
+    seq = np.arange(7)
+    w.add(seq, seq / 200.0 + 1e-13, np.random.default_rng(0).normal(size=(7, 3)), np.full(7, 25.0))
+    w.close()
+    csv = rf.read_samples(tmp_path / "samples.csv")
+    bin_ = np.fromfile(tmp_path / "samples.bin", dtype="<f8").reshape(-1, 6)
+    assert np.array_equal(bin_[:, 0], csv["seq"]) and np.array_equal(bin_[:, 1], csv["t"])  # t to 1 us, as printed
+    assert np.allclose(bin_[:, 4], csv["az"], rtol=1e-9)
+
+
+def test_repair_brings_the_binary_twin_back_to_the_csv(tmp_path):
+    w = rf.SampleWriter(tmp_path / "samples.csv")
+    w.add(np.arange(4), np.arange(4) / 200.0, np.zeros((4, 3)), np.full(4, 25.0))
+    w.close()
+    full = (tmp_path / "samples.bin").read_bytes()
+    (tmp_path / "samples.bin").write_bytes(full[: 2 * rf.BIN_ROW])  # killed before the twin caught up
+    rf.repair(tmp_path)
+    assert (tmp_path / "samples.bin").read_bytes() == full
+    (tmp_path / "samples.bin").write_bytes(full + b"\0" * 20)  # a torn record ahead
+    rf.repair(tmp_path)
+    assert (tmp_path / "samples.bin").read_bytes() == full
