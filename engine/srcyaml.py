@@ -84,7 +84,7 @@ class YSeq(list):
 
 
 def _span(file: str, node: yaml.Node) -> Span:
-    style = getattr(node, "style", None)
+    style = getattr(node, "style", None) or None  # libyaml gives '' for plain scalars, PyYAML None
     indent = _block_indent(node.start_mark) if style in ("|", ">") else 0
     return Span(file, node.start_mark.line + 1, node.start_mark.column + 1, style,
                 node.end_mark.line + 1, node.end_mark.column + 1, indent)
@@ -148,6 +148,42 @@ class _Builder:
         return DiagnosticError(Diagnostic.at(_span(self.file, node).loc, "error", code, message, hint))
 
 
+_FAST_LOADER = getattr(yaml, "CSafeLoader", None)  # libyaml, when PyYAML was built with it
+
+
+def _compose(text: str):
+    """Compose with libyaml (~8x faster on long procedures; same nodes and marks); on any error, again
+    with the Python parser, whose messages and marks the diagnostics are written for."""
+    if _FAST_LOADER is not None:
+        try:
+            node = yaml.compose(text, Loader=_FAST_LOADER)
+        except (yaml.YAMLError, RecursionError):
+            pass
+        else:
+            _give_block_marks_their_buffer(node, text)
+            return node
+    return yaml.compose(text, Loader=yaml.SafeLoader)
+
+
+def _give_block_marks_their_buffer(root, text: str) -> None:
+    """libyaml marks carry no buffer; _block_indent reads one, so block scalars get the text back."""
+    starts = None
+    stack = [root] if root is not None else []
+    while stack:
+        node = stack.pop()
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                stack += (k, v)
+        elif isinstance(node, yaml.SequenceNode):
+            stack += node.value
+        elif getattr(node, "style", None) in ("|", ">"):
+            if starts is None:
+                starts = [0] + [i + 1 for i, ch in enumerate(text) if ch == "\n"]
+            m = node.start_mark
+            pointer = starts[m.line] + m.column if m.line < len(starts) else len(text)
+            node.start_mark = yaml.error.Mark(m.name, m.index, m.line, m.column, text + "\0", pointer)
+
+
 def load_text(text: str, file: str = "<string>"):
     """Parse YAML text into YMap/YSeq/scalars; a syntax error is a DiagnosticError at its place."""
     if "\x00" in text:
@@ -155,7 +191,7 @@ def load_text(text: str, file: str = "<string>"):
         raise DiagnosticError(Diagnostic.at(Loc(file, line, 1), "error", "E002",
                                             "file contains NUL bytes: this is not a text file"))
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = _compose(text)
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)

@@ -156,3 +156,21 @@ def test_the_shipped_8_step_file_parses_into_the_papers_steps():
     assert kinds == ["StartImu", "Move", "Move", "Move", "Measure", "Move", "Measure", "Home"]
     assert [s.index for s in p.steps] == list(range(1, 9))
     assert p.station == "stations/paper.yaml"
+
+
+def test_libyaml_and_python_yaml_give_the_same_procedure(monkeypatch):
+    from pathlib import Path
+
+    from tiltlab.engine import srcyaml
+
+    files = sorted(Path("procedures").glob("*.yaml"))
+    fast = [dsl.load_procedure(p) for p in files]
+    monkeypatch.setattr(srcyaml, "_FAST_LOADER", None)
+    slow = [dsl.load_procedure(p) for p in files]
+    assert fast == slow  # IR equality includes every Loc
+    text = "tiltlab: 1\nprocedure: t\nsteps:\n  - |\n    move iner to 1 deg\n"
+    monkeypatch.undo()
+    (d_fast,) = error(dsl.parse_procedure, text, "b.yaml")
+    monkeypatch.setattr(srcyaml, "_FAST_LOADER", None)
+    (d_slow,) = error(dsl.parse_procedure, text, "b.yaml")
+    assert (d_fast.line, d_fast.column) == (d_slow.line, d_slow.column) == (5, 10)
