@@ -222,6 +222,7 @@ class SimImu:
         self.params = p = ImuSimParams.from_station(station)
         self.geometry = station.geometry
         self.dt = 1.0 / p.rate
+        self._rate = p.rate
         self._sigma = p.density * math.sqrt(p.rate / 2.0)
         self._half = p.resolution / 2.0
         k = np.diag(1.0 + p.scale_factor) @ (np.eye(3) + p.misalignment)
@@ -255,7 +256,6 @@ class SimImu:
         self._running = False
         self._stalled = False
         self._seq = 0
-        self._last_t = -math.inf  # time of the last produced sample handed out or due
         self._closed = False
         table.add_listener(self._invalidate)
 
@@ -275,31 +275,34 @@ class SimImu:
             self._on.append([now, math.inf])
 
     def read(self) -> ImuBatch:
-        self._check_open()
+        if self._closed:
+            raise DriverFault("sim imu: used after close()")
         if not self._started_once:
             return ImuBatch.empty()
-        now = self.clock.now()
-        kdue = math.floor(now * self.params.rate + _EPS) + 1
-        if kdue <= self._kd:
+        rate = self._rate
+        kdue = math.floor(self.clock.now() * rate + _EPS) + 1
+        kd = self._kd
+        if kdue <= kd:
             return ImuBatch.empty()
         if kdue > self._ke:
-            self._compute(max(kdue, self._ke + max(_MIN_CHUNK, int(_CHUNK * self.params.rate))))
-        i0, i1 = self._kd - self._kb, kdue - self._kb
+            self._compute(max(kdue, self._ke + max(_MIN_CHUNK, int(_CHUNK * rate))))
+        kb = self._kb
+        i0, i1 = kd - kb, kdue - kb
         t = self._t[i0:i1]
         out, temp, gyro = self._out[i0:i1], self._temp[i0:i1], self._gyro[i0:i1]
         self._kd = kdue
         on = self._on
-        if not (len(on) == 1 and on[0][0] <= t[0] + _EPS and t[-1] <= on[0][1]):
+        # Python floats, not numpy scalars: this test runs on every scan.
+        if not (len(on) == 1 and on[0][0] <= kd * self.dt + _EPS and (kdue - 1) * self.dt <= on[0][1]):
             keep = self._produced(t)
             t, out, temp, gyro = t[keep], out[keep], temp[keep], gyro[keep]
-        if self._kd - self._kb > _KEEP:
+        if kdue - kb > _KEEP:
             self._trim()
         n = t.shape[0]
         if n == 0:
             return ImuBatch.empty()
         seq = np.arange(self._seq, self._seq + n, dtype=np.int64)
         self._seq += n
-        self._last_t = float(t[-1])
         return ImuBatch(seq, t, out, temp, gyro)
 
     def alive(self) -> bool:
