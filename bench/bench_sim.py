@@ -13,8 +13,6 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
 from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.factory import make_drivers
 from tiltlab.engine.station import load_station
@@ -109,5 +107,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    np.seterr(all="raise")
     main()
