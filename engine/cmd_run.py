@@ -356,13 +356,15 @@ class RichObserver(PlainObserver):
             self.t0 = img.t
         if self.by_time:
             self.progress.update(self.task, completed=min(self.total, img.t - self.t0))
-        pose = ", ".join(f"{f} {math.degrees(a):9.4f}°" for f, a in
+        pose = "  ".join(f"{f} {math.degrees(a):+10.5f}°" for f, a in
                          zip(("outer", "middle", "inner"), (img.outer, img.middle, img.inner)))
         if img.imu_on and img.samples:
-            sample = f"x {img.ax:+.7f} g  y {img.ay:+.7f} g  z {img.az:+.7f} g  {img.temp:.2f} °C"
+            sample = (f"x {img.ax:+.7f} g  y {img.ay:+.7f} g  z {img.az:+.7f} g  {img.temp:.2f} °C  "
+                      f"({img.samples} samples)")
         else:
             sample = "IMU off"
-        self.line.plain = f"t {img.t:8.1f} s | {pose} | {sample} | {img.samples} samples"
+        # two short lines rather than one that wraps on an 80-column terminal
+        self.line.plain = f"t {img.t:9.2f} s  {pose}\n{'':13}{sample}"
         self.live.refresh()
 
     def step_end(self, step):
