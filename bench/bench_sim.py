@@ -33,9 +33,13 @@ def rig(seed=0):
     return station, clock, table, imu
 
 
-def per_call(fn, clock, n=30000, repeats=3) -> float:
-    """µs per call of fn() with the clock advanced by a scan between calls (best of `repeats`)."""
-    best = math.inf
+def per_call(fn, clock, n=20000, repeats=5) -> float:
+    """µs per call of fn() with the clock advanced by a scan between calls.
+
+    The machine is shared: the best of `repeats` loops with the call, minus the best of as many
+    loops without it.
+    """
+    with_call, bare = math.inf, math.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
         for _ in range(n):
@@ -45,8 +49,8 @@ def per_call(fn, clock, n=30000, repeats=3) -> float:
         for _ in range(n):
             clock.advance(SCAN)
         t2 = time.perf_counter()
-        best = min(best, ((t1 - t0) - (t2 - t1)) / n * 1e6)
-    return best
+        with_call, bare = min(with_call, t1 - t0), min(bare, t2 - t1)
+    return max(with_call - bare, 0.0) / n * 1e6
 
 
 def eight_steps(dwell=60.0, settle=5.0, repeats=3):
@@ -99,8 +103,8 @@ def main() -> None:
     print(f"read() at rest:      {per_call(imu.read, clock):6.2f} us per scan (200 Hz: 2 samples)")
     table.move_to("outer", 1e6 * DEG)  # a very long slew: moving throughout
     clock.advance(2.0)
-    print(f"status() moving:     {per_call(table.status, clock, n=10000):6.2f} us per scan")
-    print(f"read() moving:       {per_call(imu.read, clock, n=10000):6.2f} us per scan")
+    print(f"status() moving:     {per_call(table.status, clock, n=5000):6.2f} us per scan")
+    print(f"read() moving:       {per_call(imu.read, clock, n=5000):6.2f} us per scan")
     virtual, wall, n = eight_steps()
     print(f"8-step process, 60 s dwells, 200 Hz, bare loop: {virtual:.0f} s virtual in {wall:.3f} s wall, "
           f"ratio {virtual / wall:.0f}x, {n} samples")
