@@ -757,6 +757,9 @@ class ControlServer:
                         st = self.emu.table.status()
                     pose = " ".join(f"{k}={v / DEG:.6f}" for k, v in st.positions.items())
                     reply = f"ok t={self.emu.now():.3f} {pose} enabled={int(st.enabled)} fault={int(st.fault)}"
+                    for li in self.emu.listeners:
+                        if isinstance(li, ImuStreamer):
+                            reply += f" imu_sent={li.sent_frames}"
                 else:
                     reply = self.emu.apply(cmd)
                 f.write(reply.encode() + b"\n")

@@ -57,9 +57,11 @@ def _default_station() -> Path | None:
 @click.option("--drop-for", type=float, default=2.0, show_default=True, help="How long the dropped link refuses connections.")
 @click.option("--kill-after", type=float, default=None, help="Shut the table server down for good after S seconds.")
 @click.option("--duration", type=float, default=None, help="Exit after S seconds (default: run until Ctrl-C / SIGTERM).")
+@click.option("--record", type=click.Path(dir_okay=False), default=None,
+              help="On exit, write every IMU sample sent (seq, accel in g) to this .npz file (for tests).")
 @report_errors
 def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, fmt, control_port, seed, corrupt,
-            fault_after, fault_reason, stall_after, stall_for, drop_after, drop_for, kill_after, duration):
+            fault_after, fault_reason, stall_after, stall_for, drop_after, drop_for, kill_after, duration, record):
     from ..drivers.emulators import ControlServer, EmulatedStation, ImuStreamer, ModbusTableServer, ScpiTableServer
     from .station import load_station
 
@@ -110,7 +112,10 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, fmt
                     from ..drivers.serial_imu import SerialImuConfig
 
                     fmt = SerialImuConfig.from_settings(station.imu).format
-            streamer = ImuStreamer(emu, fmt=fmt, pty=imu_pty, host=host, port=imu_port).start()
+            streamer = ImuStreamer(emu, fmt=fmt, pty=imu_pty, host=host, port=imu_port)
+            if record:
+                streamer.record = []
+            streamer.start()
             started.append(streamer)
             announce(f"imu {streamer.url}")
         ctl = ControlServer(emu, host=host, port=control_port).start()
@@ -152,3 +157,8 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, fmt
         stop.wait(0.1)
     for s in reversed(started):
         s.stop()
+    if record and "imu" in services:
+        import numpy as np
+
+        rec = streamer.record or [(np.empty(0, np.int64), np.empty((0, 3)))]
+        np.savez(record, seq=np.concatenate([r[0] for r in rec]), accel=np.concatenate([r[1] for r in rec]))

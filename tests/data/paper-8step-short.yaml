@@ -4,7 +4,7 @@ tiltlab: 1
 procedure: paper-triaxial-8step-short
 title: Tri-axial resolution, 8-step process, short dwells (test variant)
 station: ../../procedures/stations/paper.yaml
-params: {step: 2 arcsec, bound: 1 ug, dwell: 1 s, settle: 0.5 s}
+params: {step: 2 arcsec, bound: 1 ug, dwell: 0.5 s, settle: 0.3 s}
 interlocks: ["not table.fault"]
 steps:
   - start imu

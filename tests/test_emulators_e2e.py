@@ -1,0 +1,284 @@
+"""End to end over real links: `tiltlab emulate` in one process, `tiltlab run --realtime` in another.
+
+The stations are the shipped lab-modbus / lab-scpi files with faster frames (180 deg/s) so that each
+run takes seconds; the simulated twin is the same file with the sim drivers, so both runs have the
+same physics. Each fault test checks that the run ends in the safe state with the reason recorded
+and that every sample the driver received is in samples.csv (gaps only where frames were dropped).
+"""
+
+import csv
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tiltlab.drivers.emulators import control
+
+ROOT = Path(__file__).resolve().parent.parent
+TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli"]
+SHORT_8STEP = ROOT / "tests" / "data" / "paper-8step-short.yaml"
+FAST = ("max_rate: 20 deg/s, max_accel: 20 deg/s^2", "max_rate: 180 deg/s, max_accel: 720 deg/s^2")
+
+FAULT_PROCEDURE = """\
+tiltlab: 1
+procedure: hw-fault
+title: a long move and a dwell, for fault tests over real links
+station: {station}
+params: {{dwell: 0.5 s, settle: 0.2 s}}
+interlocks: ["not table.fault"]
+steps:
+  - start imu
+  - move middle to 90 deg
+  - wait 0.5 s
+  - move middle to 0 deg
+  - wait 0.5 s
+"""
+
+
+def fast_station(tmp_path, name):
+    text = (ROOT / "procedures" / "stations" / f"{name}.yaml").read_text()
+    assert FAST[0] in text
+    path = tmp_path / f"fast-{name}.yaml"
+    path.write_text(text.replace(*FAST))
+    return path
+
+
+def sim_twin(hw_station: Path) -> Path:
+    """The same station on the sim drivers: drop the connection keys, keep frames, IMU model, sim."""
+    out, skip_indent = [], None
+    conn = re.compile(r"^  (transport|host|port|device_id|timeout|retries|baud|format|stale_after|axes|commands|"
+                      r"status_bits|registers|reconnect_every):")
+    for line in hw_station.read_text().splitlines():
+        indent = len(line) - len(line.lstrip())
+        if skip_indent is not None and (indent > skip_indent or not line.strip()):
+            continue
+        skip_indent = None
+        if conn.match(line):
+            skip_indent = 2
+            continue
+        out.append(re.sub(r"^  driver: (modbus|scpi|serial)", "  driver: sim", line))
+    path = hw_station.with_name(hw_station.stem + "-sim.yaml")
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+class Emulator:
+    def __init__(self, *args, env=None):
+        self.proc = subprocess.Popen(TILTLAB + ["emulate", *map(str, args)], stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+        self.addr = {}
+        lines = []
+
+        def read():
+            for line in self.proc.stdout:
+                lines.append(line.strip())
+                if line.strip() == "ready":
+                    return
+
+        t = threading.Thread(target=read, daemon=True)
+        t.start()
+        t.join(30)
+        assert lines and lines[-1] == "ready", f"emulator did not start: {lines} {self.proc.stderr.read() if self.proc.poll() is not None else ''}"
+        for line in lines:
+            k, _, v = line.partition(" ")
+            self.addr[k] = v
+        host, port = self.addr["control"].split(":")
+        self.control = (host, int(port))
+
+    def send(self, command):
+        return control(*self.control, command)
+
+    def pose(self):
+        reply = self.send("status")
+        return {k: float(v) for k, v in re.findall(r"(outer|middle|inner)=(\S+)", reply)}
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def env_for(emu: Emulator):
+    env = dict(os.environ)
+    env["TILTLAB_IMU_PORT"] = emu.addr["imu"]
+    table = emu.addr.get("table-modbus") or emu.addr.get("table-scpi")
+    env["TILTLAB_TABLE_PORT"] = table.rsplit(":", 1)[1] if "table-modbus" in emu.addr else table
+    return env
+
+
+def run(procedure, station, out, env=None, realtime=True, background=False):
+    cmd = TILTLAB + ["run", str(procedure), "--station", str(station), "--out", str(out)]
+    if realtime:
+        cmd.append("--realtime")
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+    if background:
+        return p
+    stdout, stderr = p.communicate(timeout=120)
+    return p.returncode, folder(out), stdout + stderr
+
+
+def folder(out):
+    runs = sorted(Path(out).iterdir())
+    assert len(runs) == 1, runs
+    return runs[0]
+
+
+def journal(run_dir):
+    return [json.loads(line) for line in (run_dir / "journal.jsonl").read_text().splitlines() if line.strip()]
+
+
+def samples(run_dir):
+    with open(run_dir / "samples.csv") as f:
+        rows = list(csv.DictReader(f))
+    seq = np.array([int(r["seq"]) for r in rows])
+    accel = np.array([[float(r["ax_g"]), float(r["ay_g"]), float(r["az_g"])] for r in rows])
+    return seq, accel
+
+
+def last_counters(events):
+    c = [e for e in events if e.get("event") == "imu_counters"]
+    return c[-1] if c else {"bad_checksum": 0, "dropped": 0, "skipped_bytes": 0}
+
+
+def assert_no_sample_lost(run_dir):
+    seq, _ = samples(run_dir)
+    assert len(seq) > 50
+    assert np.all(np.diff(seq) > 0), "samples out of order or repeated"
+    dropped = last_counters(journal(run_dir))["dropped"]
+    assert int(seq[-1] - seq[0] + 1 - len(seq)) == dropped, "a received sample is missing from samples.csv"
+
+
+def assert_safe_state(run_dir, status, reason_pattern):
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == status, result["reason"]
+    assert re.search(reason_pattern, result["reason"]), result["reason"]
+    events = journal(run_dir)
+    assert any("safe" in e.get("event", "") for e in events), "no safe-state record in the journal"
+    return result
+
+
+def agree(hw, sim, k=5.0):
+    """Each measured difference of the hardware run against the sim run, within k combined sigmas."""
+    assert len(hw["measurements"]) == len(sim["measurements"]) > 0
+    for a, b in zip(hw["measurements"], sim["measurements"]):
+        assert a["step"] == b["step"]
+        for axis in ("x", "y", "z"):
+            sigma = np.hypot(a["sigma_g"][axis], b["sigma_g"][axis])
+            assert abs(a["difference_g"][axis] - b["difference_g"][axis]) < k * sigma + 1e-9, (a["step"], axis)
+            assert abs(a["expected_g"][axis] - b["expected_g"][axis]) < 1e-9
+
+
+@pytest.fixture(scope="module")
+def sim_result(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sim")
+    station = sim_twin(fast_station(tmp, "lab-modbus"))
+    code, run_dir, output = run(SHORT_8STEP, station, tmp / "runs", realtime=False)
+    assert code == 0, output
+    return json.loads((run_dir / "result.json").read_text())
+
+
+def test_8step_over_modbus_and_an_imu_on_a_pty_agrees_with_the_simulator(tmp_path, sim_result):
+    station = fast_station(tmp_path, "lab-modbus")
+    emu = Emulator("table-modbus", "imu", "--pty", "--port", 0, "--station", station)
+    try:
+        assert emu.addr["imu"].startswith("/dev/")
+        code, run_dir, output = run(SHORT_8STEP, station, tmp_path / "runs", env_for(emu))
+    finally:
+        emu.stop()
+    assert code == 0, output
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == "completed"
+    assert_no_sample_lost(run_dir)
+    assert last_counters(journal(run_dir))["dropped"] == 0
+    agree(result, sim_result)
+
+
+def test_8step_over_scpi_on_tcp_agrees_with_the_simulator(tmp_path, sim_result):
+    station = fast_station(tmp_path, "lab-scpi")
+    emu = Emulator("table-scpi", "imu", "--port", 0, "--imu-port", 0, "--station", station)
+    try:
+        assert emu.addr["table-scpi"].startswith("socket://127.0.0.1:")
+        code, run_dir, output = run(SHORT_8STEP, station, tmp_path / "runs", env_for(emu))
+    finally:
+        emu.stop()
+    assert code == 0, output
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == "completed"
+    assert_no_sample_lost(run_dir)
+    agree(result, sim_result)
+
+
+def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["middle"] > 20):
+    """Start the fault procedure, inject once the table is mid-move, return (exit code, run dir)."""
+    proc_file = tmp_path / "hw-fault.yaml"
+    proc_file.write_text(FAULT_PROCEDURE.format(station=station))
+    emu = Emulator(*emulator_args, "--station", station)
+    try:
+        p = run(proc_file, station, tmp_path / "runs", env_for(emu), background=True)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end and p.poll() is None:
+            if when(emu.pose()):
+                inject(emu)
+                break
+            time.sleep(0.05)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        emu.stop()
+    return p.returncode, folder(tmp_path / "runs"), stdout + stderr, emu
+
+
+def test_modbus_server_killed_mid_move(tmp_path):
+    station = fast_station(tmp_path, "lab-modbus")
+    code, run_dir, output, _ = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
+                                         lambda emu: emu.send("kill table"))
+    assert code != 0, output
+    assert_safe_state(run_dir, "faulted", r"modbus table 127\.0\.0\.1:\d+ stopped answering")
+    assert_no_sample_lost(run_dir)
+
+
+def test_an_imu_that_stalls(tmp_path):
+    station = fast_station(tmp_path, "lab-modbus")
+    code, run_dir, output, _ = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
+                                         lambda emu: emu.send("stall on"))
+    assert code != 0, output
+    assert_safe_state(run_dir, "faulted", r"IMU stopped sending")
+    assert_no_sample_lost(run_dir)
+
+
+def test_one_percent_of_the_imu_bytes_corrupted(tmp_path):
+    station = fast_station(tmp_path, "lab-modbus")
+    record = tmp_path / "sent.npz"
+    code, run_dir, output, _ = fault_run(
+        tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0, "--corrupt", 0.01, "--record", record),
+        lambda emu: None)
+    assert code == 0, output
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == "completed"
+    seq, accel = samples(run_dir)
+    sent = np.load(record)
+    index = {s: i for i, s in enumerate(sent["seq"].tolist())}
+    want = sent["accel"][[index[s] for s in seq.tolist()]].astype(np.float32)
+    assert np.array_equal(accel.astype(np.float32), want), "a corrupted frame reached the data"
+    counters = last_counters(journal(run_dir))
+    assert counters["bad_checksum"] > 0 and counters["skipped_bytes"] > 0 and counters["dropped"] > 0
+    assert_no_sample_lost(run_dir)
+
+
+def test_scpi_error_reply_mid_run(tmp_path):
+    station = fast_station(tmp_path, "lab-scpi")
+    code, run_dir, output, _ = fault_run(tmp_path, station, ("table-scpi", "imu", "--port", 0, "--imu-port", 0),
+                                         lambda emu: emu.send("scpi-error -222 Data out of range"))
+    assert code != 0, output
+    assert_safe_state(run_dir, "faulted", r"':L:R 2,0\.000000' failed: -222")
+    assert_no_sample_lost(run_dir)
