@@ -142,3 +142,18 @@ def test_erratum_rows_share_a_pose_sum_with_rows_that_match():
     assert rows[2][1] + rows[2][2] == pytest.approx(rows[1][1] + rows[1][2])
     assert rows[1][3] == rows[5][3] == ERRATA[("table1_xy_simulation", 2, "g_xA")][1]
     assert np.isclose(rows[2][3], -9.5121e-07)
+
+
+def test_experiment_poses_give_the_measured_axes_almost_nothing():
+    # Tables 3 (x, y) and 4 (z): at the experiments' poses the model's increments on the measured axes
+    # are at most ~1e-8 g, a thousandth of the printed ~1e-5 g differences.
+    move = model.pose_vector(middle=STEP, inner=STEP)
+    for table, axes, diffs in (("table3_xy_experiment", (0, 1), ("gx_diff", "gy_diff")),
+                               ("table4_z_experiment", (2,), ("gz_diff",))):
+        cols = TABLES[table]["columns"]
+        for row in TABLES[table]["rows"]:
+            rec = dict(zip(cols, row))
+            inc = model.increment(PAPER_GEOMETRY, model.pose_vector(middle=rec["alpha_rad"], inner=rec["beta_rad"]), move)
+            for a, d in zip(axes, diffs):
+                assert abs(inc[a]) < 1e-8
+                assert abs(rec[d]) >= 9e-6
