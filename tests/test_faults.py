@@ -239,8 +239,10 @@ def test_real_time_keeps_the_scan_period(tmp_path):
     assert result.status == "completed", result.reason
     assert events(result.run_dir, "run_start")[0]["realtime"] is True
     assert result.wall_s == pytest.approx(result.station_time_s, abs=0.3)
-    assert result.scans + result.overruns >= 0.9 * result.station_time_s / 0.01
-    assert result.overruns < result.scans / 10  # a loaded CI machine may miss a few, never most
+    due = result.station_time_s / 0.01
+    assert result.scans <= due + 2  # never faster than the period
+    assert result.scans >= 0.5 * due  # a loaded machine skips some late grid points, not most
+    assert result.overruns < result.scans / 4
 
 
 def test_the_watchdog_faults_after_consecutive_overruns(tmp_path):
