@@ -229,3 +229,31 @@ def test_clip_to_travel():
     assert clipped[0][0] == pytest.approx(-0.05) and clipped[1][1] == pytest.approx(-math.pi + 0.01)
     assert region.clip_to_travel(z, None) == z
     assert region.clip_to_travel([region.FULL_TURN], (-1.0, 1.0)) == [(-1.0, 1.0)]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.tuples(*[st.integers(0, 2)] * 3), st.tuples(*[st.sampled_from([1, -1])] * 3),
+       st.tuples(*[st.floats(-math.pi, math.pi)] * 3), st.sets(st.sampled_from("xyz"), min_size=1),
+       st.sampled_from(["outer", "middle", "inner"]), st.floats(0.3, 1.5), st.integers(0, 3))
+def test_intervals_agree_with_a_dense_scan_on_any_chain(axes_, signs, pose, observed, frame, bound_ug, moved):
+    # Completeness: nothing the solver misses or adds, compared with brute force on 20001 angles
+    # (samples within 1e-6 rad of an endpoint are not compared: the scan cannot resolve them).
+    geom = Geometry(axes_, signs)
+    move = np.zeros(3)
+    move[moved % 3] = STEP
+    move[(moved + 1) % 3] = -STEP / 2  # two frames, unequal steps
+    observed = sorted(observed)
+    bound = bound_ug * 1e-6
+    intervals = region.effective_intervals(geom, pose, move, observed, bound, frame)
+    t = np.linspace(-math.pi, math.pi, 20001, endpoint=False)
+    p = np.tile(np.asarray(pose, float), (t.size, 1))
+    p[:, model.FRAME_INDEX[frame]] = t
+    inc = model.increment(geom, p, move)[:, [model.AXIS_INDEX[a] for a in observed]]
+    brute = np.all(np.abs(inc) <= bound, axis=1)
+    solved = region.contains(intervals, t)
+    ends = np.array(endpoints(intervals))
+    if ends.size:
+        near = np.min(np.abs((t[:, None] - ends[None, :] + math.pi) % (2 * math.pi) - math.pi), axis=1) < 1e-6
+    else:
+        near = np.zeros(t.size, dtype=bool)
+    assert np.array_equal(brute[~near], solved[~near])
