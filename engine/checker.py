@@ -218,6 +218,7 @@ class _Checker:
         self.sizes: dict[int, int] = {}
         self.step_poses: dict[int, dict[str, float]] = {}
         self.step_times: dict[int, float] = {}
+        self.exceeds_told = 0
         self.paper_frames = _paper_like(self.geom, model)
 
     # diagnostics
@@ -229,6 +230,15 @@ class _Checker:
             self.diags[key][1] += 1
             return
         self.diags[key] = [Diagnostic.at(loc, severity, code, message, hint, length), 1]
+
+    def again(self, loc: Loc, severity: str, code: str) -> bool:
+        """True (and counted) when this place already has this diagnostic: loops repeat findings, and
+        the text of the first is enough (its message is costly for E410)."""
+        key = (severity, code, loc.line, loc.column)
+        if key in self.diags:
+            self.diags[key][1] += 1
+            return True
+        return False
 
     def add_error(self, e: DiagnosticError) -> None:
         for d in e.diagnostics:
@@ -638,14 +648,17 @@ class _Checker:
         where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
         pose = _pose_text(m.pose)
         over = [a for a in m.axes if m.status[a] == "exceeds"]
-        if over:
+        if over and not self.again(s.loc, "error", "E410"):
             parts = ", ".join(f"|Δ{a}| = {abs(m.increments_g[a]):.3e} g" for a in over)
-            why = self.exceeds_why(m, over)
+            self.exceeds_told += 1
+            # the effective range costs a root search; a file with hundreds of these needs it only a few times
+            why = self.exceeds_why(m, over) if self.exceeds_told <= 20 else ""
+
             self.add(s.loc, "error", "E410",
                      f"{where}: {parts} exceeds the bound {m.bound_g:.3g} g at pose {pose}{why}",
                      "move to a pose inside the effective range (tiltlab region), or measure other axes")
         degenerate = [a for a in m.axes if m.status[a] == "degenerate"]
-        if degenerate:
+        if degenerate and not self.again(s.loc, "warning", "W402"):
             parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in degenerate)
             second = all(abs(m.linear_g[a]) < 0.5 * abs(m.increments_g[a]) for a in degenerate)
             kind = "second-order increments (the first-order term vanishes at this pose)" if second else "increments"
@@ -661,7 +674,7 @@ class _Checker:
                      hint)
         if m.sigma_g > 0:
             weak = [a for a in m.axes if m.status[a] == "ok" and abs(m.increments_g[a]) < self.k_sigma * m.sigma_g]
-            if weak:
+            if weak and not self.again(s.loc, "warning", "W403"):
                 need = max(_dwell_needed(self.k_sigma, self.station.noise_density, abs(m.increments_g[a])) for a in weak)
                 parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in weak)
                 self.add(s.loc, "warning", "W403",

@@ -149,7 +149,11 @@ class _Builder:
         text = str(tok)
         loc = self.loc(tok)
         try:
-            q = u.parse_quantity(text, what="quantity")
+            q = _quantities.get(text)
+            if q is None:
+                q = u.parse_quantity(text, what="quantity")
+                if len(_quantities) < _TREE_CACHE:
+                    _quantities[text] = q
         except u.UnitError as e:
             msg = str(e).removeprefix("quantity: ")
             raise _err(self.where(tok.start_pos + e.offset), "E109", msg, e.hint,
@@ -402,12 +406,27 @@ def _parse(text: str, where: _Where, start: str):
     if len(text) > MAX_STATEMENT_CHARS:
         raise _err(where(0), "E116", f"statement is {len(text)} characters long; the limit is {MAX_STATEMENT_CHARS}",
                    "split it into several statements")
+    key = (start, text)
+    tree = _trees.get(key)
+    if tree is not None:
+        return tree
     try:
-        return _lark().parse(text, start=start)
+        tree = _lark().parse(text, start=start)
     except LarkError as e:
         raise _syntax_error(e, where, text, start) from None
     except RecursionError:
         raise _err(where(0), "E116", "expression nested too deeply") from None
+    if len(_trees) >= _TREE_CACHE:
+        _trees.clear()
+    _trees[key] = tree  # trees are read, never changed, by _Builder: the same text parses once
+    return tree
+
+
+# Procedures repeat statements (`wait 5 s`, a measure per rung, unrolled loops written out); parse
+# trees depend on the text only, positions are added by _Builder, so identical texts share a tree.
+_TREE_CACHE = 4096
+_trees: dict = {}
+_quantities: dict = {}
 
 
 def _parse_expr_text(text: str, where: _Where) -> ir.Expr:
