@@ -15,9 +15,9 @@ frames as an ImuBatch whose `counters` are cumulative since start() (bad_checksu
 dropped, skipped_bytes, restarts, reconnects, lost_link, resyncs); `frames` counts the valid ones.
 
 Timestamps: a frame carries device time (ascii: its t field; binary: sequence / rate). The driver
-maps it to the engine's clock with an offset that is the least (arrival time - device time) seen so
-far: every frame was sampled before it arrived, so this is the tightest bound and converges to the
-line's minimum latency. Stale bytes are flushed on start() so the first estimate is already close.
+maps it to the engine's clock with an offset that tends to the least (arrival time - device time)
+seen so far: every frame was sampled before it arrived, so this is the tightest bound and converges to
+the line's minimum latency (slewed at SLEW, so that sample spacing stays even while it converges). Stale bytes are flushed on start() so the first estimate is already close.
 When device time falls behind arrival by more than RESYNC_AFTER (a device that paused but kept its
 sequence gapless), the offset starts again from the new bound.
 """
@@ -36,6 +36,7 @@ from .protocols import Clock, ImuBatch
 
 ENV_PORT = "TILTLAB_IMU_PORT"
 RESYNC_AFTER = 0.25  # s
+SLEW = 0.2  # the offset converges at most 0.2 s per second of samples
 
 
 @dataclass(frozen=True)
@@ -145,14 +146,21 @@ class SerialImu:
         if self._parser.counters.restarts and self._offset is not None and t_dev[0] + self._offset < self._last_t - 1.0:
             self._offset = None  # the device restarted its clock
         bound = now - float(t_dev[-1])
-        if self._offset is None or bound < self._offset:
+        if self._offset is None:
             self._offset = bound
-        elif bound - self._offset > RESYNC_AFTER:
-            # Device time fell behind arrival by far more than any line latency: the device paused
-            # with gapless sequence numbers (binary time is sequence / rate), so start again.
-            self._offset = bound
-            self._extra["resyncs"] += 1
-        t = t_dev + self._offset
+        if bound < self._offset:
+            # Slew towards the tighter bound sample by sample instead of jumping, so that the spacing
+            # of the stamps stays within SLEW of the sample period while the estimate converges.
+            off = np.maximum(bound, self._offset - SLEW * np.arange(1, len(t_dev) + 1) / self.rate)
+        else:
+            if bound - self._offset > RESYNC_AFTER:
+                # Device time fell behind arrival by far more than any line latency: the device
+                # paused with gapless sequence numbers (binary time is sequence / rate); start again.
+                self._offset = bound
+                self._extra["resyncs"] += 1
+            off = np.full(len(t_dev), self._offset)
+        self._offset = float(off[-1])
+        t = t_dev + off
         # The offset only ever shrinks; keep time stamps increasing across reads all the same.
         t = np.maximum(t, np.nextafter(self._last_t, np.inf))
         self._last_t = float(t[-1])
