@@ -10,8 +10,8 @@ For every measurement (each repeat of each `measure`, loops unrolled) it compute
 of the move on every axis with tiltlab.engine.model.increment on the station's geometry and judges
 each measured axis against the bound (DESIGN.md §3):
   exceeds      |Δf| > bound                      error   E410
-  degenerate   |Δf| < floor (1 % of the bound)   warning W402, with the numbers
-  noise        |Δf| < k·σ, σ = N/√T              warning W403, with the dwell that would do
+  degenerate   |Δf| < floor (1 % of the bound)   warning W451, with the numbers
+  noise        |Δf| < k·σ, σ = N/√T              warning W452, with the dwell that would do
 Station limits (travel, rates, the table's resolution) are errors; the duration is estimated from
 trapezoidal motion profiles and the dwells. Every code is documented in docs/checking.md.
 """
@@ -336,7 +336,7 @@ class _Checker:
             k = FRAMES.index(t.frame)
             value, live = self.quantity(t.value, u.ANGLE, f"{t.frame} {'by' if t.relative else 'to'}")
             if live:
-                self.add(t.value.loc, "warning", "W404",
+                self.add(t.value.loc, "warning", "W453",
                          f"the {t.frame} target depends on a live signal; the check assumes the stand-in value "
                          f"{math.degrees(value):g} deg")
             g = self.station.gimbals[k]
@@ -434,11 +434,11 @@ class _Checker:
             st.in_position = True
         elif isinstance(s, ir.StartImu):
             if st.imu_on:
-                self.add(s.loc, "warning", "W406", "the IMU is already started")
+                self.add(s.loc, "warning", "W455", "the IMU is already started")
             st.imu_on = True
         elif isinstance(s, ir.StopImu):
             if not st.imu_on:
-                self.add(s.loc, "warning", "W406", "the IMU is not running here")
+                self.add(s.loc, "warning", "W455", "the IMU is not running here")
             st.imu_on = False
         elif isinstance(s, (ir.Wait, ir.Settle)):
             st.t += self.duration(s.duration, "wait" if isinstance(s, ir.Wait) else "settle")
@@ -467,7 +467,7 @@ class _Checker:
                     self.add(start_loc(s.condition), "error", "E407", f"assert is false at this point of the procedure{why}",
                              "the run would abort here")
                 else:
-                    self.add(start_loc(s.condition), "warning", "W407", f"expect is false at this point of the procedure{why}")
+                    self.add(start_loc(s.condition), "warning", "W456", f"expect is false at this point of the procedure{why}")
         elif isinstance(s, ir.Repeat):
             self.repeat(s)
         elif isinstance(s, ir.For):
@@ -485,7 +485,7 @@ class _Checker:
             return
         if live:
             if timeout is None:
-                self.add(s.loc, "warning", "W405", "`wait until` on a live signal without a timeout may wait forever",
+                self.add(s.loc, "warning", "W454", "`wait until` on a live signal without a timeout may wait forever",
                          "add `timeout T`")
             else:
                 st.t += timeout  # the estimate assumes the worst case
@@ -586,7 +586,7 @@ class _Checker:
         self.env.variables = self.state.variables
         self.block(s.otherwise)
         if any(abs(a - b) > 1e-12 for a, b in zip(after_then.pose, self.state.pose)):
-            self.add(s.loc, "warning", "W408", "the pose after this `if` depends on a live signal; "
+            self.add(s.loc, "warning", "W457", "the pose after this `if` depends on a live signal; "
                      "the check continues from the pose of its `then` branch")
         after_then.t = max(after_then.t, self.state.t)
         self.state = after_then
@@ -658,7 +658,7 @@ class _Checker:
                      f"{where}: {parts} exceeds the bound {m.bound_g:.3g} g at pose {pose}{why}",
                      "move to a pose inside the effective range (tiltlab region), or measure other axes")
         degenerate = [a for a in m.axes if m.status[a] == "degenerate"]
-        if degenerate and not self.again(s.loc, "warning", "W402"):
+        if degenerate and not self.again(s.loc, "warning", "W451"):
             parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in degenerate)
             second = all(abs(m.linear_g[a]) < 0.5 * abs(m.increments_g[a]) for a in degenerate)
             kind = "second-order increments (the first-order term vanishes at this pose)" if second else "increments"
@@ -668,16 +668,16 @@ class _Checker:
             if m.sigma_g > 0:
                 need = max(_dwell_needed(self.k_sigma, self.station.noise_density, abs(m.increments_g[a])) for a in degenerate)
                 noise = f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
-            self.add(s.loc, "warning", "W402",
+            self.add(s.loc, "warning", "W451",
                      f"{where}: measured axes get {kind}: {parts}, below the floor "
                      f"{floor:.2e} g ({self.floor_fraction:.0%} of the bound {m.bound_g:.3g} g) at pose {pose}{noise}",
                      hint)
         if m.sigma_g > 0:
             weak = [a for a in m.axes if m.status[a] == "ok" and abs(m.increments_g[a]) < self.k_sigma * m.sigma_g]
-            if weak and not self.again(s.loc, "warning", "W403"):
+            if weak and not self.again(s.loc, "warning", "W452"):
                 need = max(_dwell_needed(self.k_sigma, self.station.noise_density, abs(m.increments_g[a])) for a in weak)
                 parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in weak)
-                self.add(s.loc, "warning", "W403",
+                self.add(s.loc, "warning", "W452",
                          f"{where}: increments {parts} are below {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g "
                          f"of the before/after difference (σ = N/√T, N = {self.station.noise_density:.2e} g/√Hz, "
                          f"T = {m.dwell_s:g} s)",
@@ -738,7 +738,7 @@ class _Checker:
         origin_text = f"; {', '.join(origin)}" if origin else ""
         chain = "eq. (1)'s chain (middle = α about x, inner = β about y)"
         incs = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in m.axes)
-        self.add(s.loc, "warning", "W410",
+        self.add(s.loc, "warning", "W458",
                  f"step {m.step}: the pose α = {alpha:.4f} rad ({FRAMES[alpha_k]}, about x), β = {beta:.4f} rad "
                  f"({FRAMES[beta_k]}, about y) leaves the paper's eq. {eq} ({printed}){origin_text}. The paper's "
                  f"ranges assume {chain}; on this station the exact increments are {incs}",

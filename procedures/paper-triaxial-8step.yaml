@@ -8,7 +8,7 @@
 # `tiltlab check` warns that steps 5 and 7 give their measured axes second-order increments
 # (~1e-10 g for 2 arcsec): the poses sit at the centre of the effective ranges (17) and (18), where the
 # constraint |df| <= 1 ug holds trivially. That is the paper's process as published; see
-# docs/checking.md (W402) and docs/paper-notes.md.
+# docs/checking.md (W451) and docs/paper-notes.md.
 tiltlab: 1
 procedure: paper-triaxial-8step
 title: Tri-axial resolution, 8-step process (Zhang et al. 2020, II-D)

@@ -8,7 +8,7 @@
 # frames of eq. (1) (procedures/stations/paper.yaml); both are stepped, as in eq. (13) (d alpha = d beta).
 #
 # The three poses lie within 0.0012 rad of the centre of (17), so `tiltlab check` reports increments of
-# a few 1e-9 g: inside the bound, and small against the IMU noise (see docs/checking.md, W402/W403).
+# a few 1e-9 g: inside the bound, and small against the IMU noise (see docs/checking.md, W451/W452).
 tiltlab: 1
 procedure: paper-xy-resolution
 title: x/y resolution at three poses of eq. (17), 3 repeats each (Zhang et al. 2020, IV, Table 3)

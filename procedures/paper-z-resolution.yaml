@@ -8,7 +8,7 @@
 #
 # |alpha + beta| <= 0.0008 rad at all three poses, next to the centre of (18): the z increment of the
 # step, about g * sin(alpha + beta) * 2 * 2 arcsec, is 1e-9 to 1e-8 g there, below 1 % of the bound;
-# `tiltlab check` prints every one and says so (docs/checking.md, W402).
+# `tiltlab check` prints every one and says so (docs/checking.md, W451).
 tiltlab: 1
 procedure: paper-z-resolution
 title: z resolution at three poses of eq. (18), 3 repeats each (Zhang et al. 2020, IV, Table 4)

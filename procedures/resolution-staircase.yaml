@@ -37,7 +37,7 @@ steps:
     axes: [y]
     repeat: 3
     return: true
-    dwell: 600 s        # 3 sigma of 2 ug/sqrt(Hz) noise is below 0.25 ug from 576 s on (tiltlab check, W403)
+    dwell: 600 s        # 3 sigma of 2 ug/sqrt(Hz) noise is below 0.25 ug from 576 s on (tiltlab check, W452)
     label: 0.25 ug
   - move middle to 1.581085509257 rad    # 90.589527 deg
   - measure: step middle by $step

@@ -89,7 +89,7 @@ def test_step8_home_returns_every_frame_to_zero(eight):
 
 
 def test_the_8_step_file_passes_with_the_two_degenerate_warnings(eight):
-    assert eight.ok and codes(eight) == ["W402", "W402"]
+    assert eight.ok and codes(eight) == ["W451", "W451"]
     w5, w7 = eight.diagnostics
     assert w5.line == 23 and "second-order" in w5.message and "-9.40e-11" in w5.message and "+4.70e-11" in w5.message
     assert w7.line == 26 and "+4.70e-11" in w7.message
@@ -97,7 +97,7 @@ def test_the_8_step_file_passes_with_the_two_degenerate_warnings(eight):
 
 def test_under_the_text_naming_step_4s_pose_leaves_eq17():
     result = checker.check(dsl.load_procedure(EIGHT), load_station(TEXT_NAMING))
-    (w,) = [d for d in result.diagnostics if d.code == "W410"]
+    (w,) = [d for d in result.diagnostics if d.code == "W458"]
     assert w.line == 23 and "eq. (17)" in w.message and "step 4" in w.message
     assert "α = 0.0000 rad (inner, about x)" in w.message and "β = 1.5708 rad (middle, about y)" in w.message
     assert result.ok  # the exact increments stay second order on this chain too: a warning, not an error
@@ -127,7 +127,7 @@ def test_noise_sufficiency_says_which_dwell_would_do(paper):
     assert m.status == {"y": "ok"} and m.sigma_g == pytest.approx(sigma)
     (w,) = r.diagnostics
     need = (3 * paper.noise_density / abs(m.increments_g["y"])) ** 2
-    assert w.code == "W403" and f"{need / 60:.3g} min" in w.hint
+    assert w.code == "W452" and f"{need / 60:.3g} min" in w.hint
 
 
 def test_measure_repeats_step_forward_unless_return(paper):
