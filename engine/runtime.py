@@ -37,6 +37,7 @@ from .model import FRAMES, increment
 from .runfolder import Journal, SampleWriter
 from .sfc import At, Held, NextScan, Transition, Until
 from .station import Station
+from tiltlab.drivers.protocols import DriverFault
 
 G0 = u.STANDARD_GRAVITY
 AXES = ("x", "y", "z")
@@ -488,7 +489,10 @@ class Executor:
         img = self.img
         img.t = self.clock.now() + self.t_offset
         img.scan = self.scans
-        st = self.table.status()
+        try:
+            st = self.table.status()
+        except DriverFault as e:
+            raise RunStop(FAULTED, "table", f"table: {e}") from None
         pos = st.positions
         # plain floats and bools: the compiled conditions compare them without numpy scalars
         img.outer, img.middle, img.inner = float(pos["outer"]), float(pos["middle"]), float(pos["inner"])
@@ -499,7 +503,11 @@ class Executor:
         img.moving = bool(st.moving)
         img.enabled = bool(st.enabled)
         if img.imu_on:
-            batch = self.imu.read()
+            try:
+                batch = self.imu.read()
+                alive = self.imu.alive()
+            except DriverFault as e:
+                raise RunStop(FAULTED, "imu", f"IMU: {e}") from None
             seq = batch.seq
             n = seq.shape[0]
             if n:
@@ -524,7 +532,7 @@ class Executor:
                 img.dropped = int(self._counters.get("dropped", 0))
                 self._j("imu_counters", bad_checksum=int(self._counters.get("bad_checksum", 0)),
                         dropped=img.dropped, skipped_bytes=int(self._counters.get("skipped_bytes", 0)))
-            img.alive = bool(self.imu.alive())
+            img.alive = bool(alive)
             if not self._imu_armed and img.t - self._imu_started_at >= IMU_GRACE_S:
                 self._arm_imu()
         if img.t - self._last_flush >= 1.0 - 1e-9:
@@ -559,31 +567,35 @@ class Executor:
         self._outputs = []
         for cmd, args in outs:
             self._j("command", step=self.step_index, command=cmd, args=args)
-            if cmd == "move_to":
-                self.table.move_to(args["frame"], math.radians(args["angle_deg"]), _rate(args))
-            elif cmd == "move_by":
-                self.table.move_by(args["frame"], math.radians(args["delta_deg"]), _rate(args))
-            elif cmd == "enable":
-                self.table.enable()
-            elif cmd == "stop":
-                self.table.stop()
-            elif cmd == "hold":
-                self.table.hold()
-            elif cmd == "imu_start":
-                self.imu.start()
-                self.img.imu_on = True
-                self._imu_started_at = self.img.t
-                self._arm_imu(False)
-            elif cmd == "imu_stop":
-                self.imu.stop()
-                self.img.imu_on = False
-                self.img.alive = False
-                self._arm_imu(False)
-            else:  # pragma: no cover - a programming error, not a user one
-                raise AssertionError(f"unknown output {cmd}")
+            try:
+                self._send(cmd, args)
+            except DriverFault as e:
+                source = "imu" if cmd.startswith("imu") else "table"
+                raise RunStop(FAULTED, source, f"{cmd}: {e}") from None
 
-    def _next_scan_time(self, t_scan: float) -> float:
-        return t_scan + self.period
+    def _send(self, cmd: str, args: dict) -> None:
+        if cmd == "move_to":
+            self.table.move_to(args["frame"], math.radians(args["angle_deg"]), _rate(args))
+        elif cmd == "move_by":
+            self.table.move_by(args["frame"], math.radians(args["delta_deg"]), _rate(args))
+        elif cmd == "enable":
+            self.table.enable()
+        elif cmd == "stop":
+            self.table.stop()
+        elif cmd == "hold":
+            self.table.hold()
+        elif cmd == "imu_start":
+            self.imu.start()
+            self.img.imu_on = True
+            self._imu_started_at = self.img.t
+            self._arm_imu(False)
+        elif cmd == "imu_stop":
+            self.imu.stop()
+            self.img.imu_on = False
+            self.img.alive = False
+            self._arm_imu(False)
+        else:  # pragma: no cover - a programming error, not a user one
+            raise AssertionError(f"unknown output {cmd}")
 
     def run(self) -> RunResult:
         wall0 = time.perf_counter()
@@ -609,9 +621,9 @@ class Executor:
             reason = f"{d.file}:{d.line}:{d.column}: {d.message}"
         except KeyboardInterrupt:
             status, reason, source = ABORTED, "interrupted (SIGINT)", "signal"
-        except Exception as e:  # a driver fault or a lost link: the safe state must still run
-            status, source = FAULTED, _source_of(e)
-            reason = f"{type(e).__name__}: {e}" if not _is_driver_fault(e) else str(e)
+        except Exception as e:  # a driver's own error (not a DriverFault): the safe state must still run
+            status, source = FAULTED, "table" if isinstance(e, DriverFault) else "runtime"
+            reason = f"{type(e).__name__}: {e}"
         if status != COMPLETED:
             self._fault(status, source, reason)
         self._set_state(status, reason)
@@ -1091,14 +1103,3 @@ def _signals_of(node) -> list[str]:
         for a in node.items:
             out += _signals_of(a)
     return out
-
-
-def _is_driver_fault(e: Exception) -> bool:
-    from tiltlab.drivers.protocols import DriverFault
-
-    return isinstance(e, DriverFault)
-
-
-def _source_of(e: Exception) -> str:
-    text = f"{type(e).__module__} {e}".lower()
-    return "imu" if "imu" in text else "table"

@@ -269,3 +269,16 @@ def test_the_watchdog_faults_after_consecutive_overruns(tmp_path):
     assert "10 consecutive scan overruns" in result.reason
     assert result.overruns == 10 and result.station_time_s < 1.0
     record_intact(result.run_dir, "faulted", "watchdog")
+
+
+def test_a_lost_table_link_faults_and_the_record_says_the_safe_state_failed(tmp_path):
+    proc = write_procedure(tmp_path, STEPS)
+    obs = At(lambda ex: ex.step_index == 2 and ex.img.moving, lambda ex: ex.table.close())
+    result, table, imu, clock = run(proc, tmp_path / "runs", observer=obs)
+    assert result.status == "faulted" and result.source == "table" and "used after close" in result.reason
+    ev = events(result.run_dir)
+    safe = next(e for e in ev if e["event"] == "safe_state")
+    assert safe["ok"] is False and any(err.startswith("stop:") for err in safe["errors"])
+    assert ev[-1]["event"] == "run_end" and ev[-1]["status"] == "faulted"
+    s = samples(result.run_dir)
+    assert np.array_equal(s["seq"], np.arange(len(s["seq"]))) and len(s["seq"]) == imu.samples_produced
