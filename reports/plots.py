@@ -21,7 +21,7 @@ import numpy as np
 from .analysis import AXES, smoothed_series
 from .stats import block_means
 
-MAX_SERIES = 40  # time-series figures per report; a long staircase lists the rest in a note
+MAX_SERIES = 12  # time-series figures per report (~0.3 s each); the rest are in the tables
 MAX_POINTS = 3000  # raw points per series figure (block means beyond)
 COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c"}
@@ -60,13 +60,14 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
         v = attempt("increments", increments_figure, an)
         if v:
             figs["increments"] = v
-        for m in an.measurements[:MAX_SERIES]:
+        for m in pick_series(an, MAX_SERIES):
             v = attempt(f"series {m.id}", series_figure, samples, m)
             if v:
                 figs[f"series-{m.id}"] = v
         if len(an.measurements) > MAX_SERIES:
-            figs["_series_omitted"] = (f"{len(an.measurements) - MAX_SERIES} further measurement(s) are not drawn; "
-                                       "their figures are in result.json and the tables above.")
+            figs["_series_omitted"] = (f"{len(an.measurements) - MAX_SERIES} further measurement(s) are not drawn "
+                                       "(the first repeat of each measure is); their figures are in result.json "
+                                       "and the tables above.")
     if station is not None and an.measurements:
         v = attempt("region", region_figure, run, an, station)
         if isinstance(v, str):
@@ -82,6 +83,19 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
     if notes:
         figs["_notes"] = notes
     return figs
+
+
+def pick_series(an, limit: int) -> list:
+    """All measurements if they fit; else the first repeat of each group, then later repeats, in run order."""
+    if len(an.measurements) <= limit:
+        return list(an.measurements)
+    by_id = {m.id: m for m in an.measurements}
+    firsts = [by_id[g.measurement_ids[0]] for g in an.groups]
+    chosen = firsts[:limit]
+    if len(chosen) < limit:
+        seen = {m.id for m in chosen}
+        chosen += [m for m in an.measurements if m.id not in seen][: limit - len(chosen)]
+    return sorted(chosen, key=lambda m: m.id)
 
 
 def series_figure(samples, m) -> str:
@@ -121,7 +135,9 @@ def series_figure(samples, m) -> str:
     axs[0, 0].legend(loc="upper left", fontsize=7, framealpha=0.8)
     axs[-1, 0].set_xlabel("time from the start of the before window [s]")
     fig.suptitle(f"Measurement #{m.id} (step {m.step}, repeat {m.repeat})", fontsize=10)
-    fig.tight_layout()
+    # Fixed margins: tight_layout measures every tick label and cost a third of the figure's time.
+    h = fig.get_figheight()
+    fig.subplots_adjust(left=0.11, right=0.98, top=1 - 0.55 / h, bottom=0.5 / h, hspace=0.55)
     return _png(fig)
 
 
@@ -150,14 +166,15 @@ def increments_figure(an) -> str:
         for verdict in sorted({p[3] for p in pts}):
             sel = [p for p in pts if p[3] == verdict]
             ax.errorbar([p[0] for p in sel], [p[1] for p in sel], yerr=[p[2] for p in sel], fmt="o", ms=4,
-                        capsize=2, color=VERDICT_COLOURS.get(verdict, "#8a6d00"), label=verdict)
+                        capsize=2 if len(pts) <= 100 else 0, color=VERDICT_COLOURS.get(verdict, "#8a6d00"),
+                        label=verdict)
         ax.set_xlim(0, top)
         ax.set_xlabel("|expected increment| [µg]")
         ax.set_ylabel("observed, along expected [µg]")
         ax.set_title(f"{axis} axis", fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6, loc="upper left")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.09, right=0.98, top=0.9, bottom=0.16, wspace=0.3)
     return _png(fig)
 
 
@@ -219,11 +236,26 @@ def timeline_figure(run, an) -> str:
     for f in FRAMES:
         if pts[f][0]:
             ax.plot(pts[f][0], pts[f][1], marker=".", lw=1.2, color=colours[f], label=f)
-    for m in an.measurements:
-        if m.before is not None:
-            ax.axvspan(m.before.t0, m.before.t1, color="#d62728", alpha=0.08)
-        if m.after is not None:
-            ax.axvspan(m.after.t0, m.after.t1, color="#1f77b4", alpha=0.08)
+    # The windows as one raster strip over the time axis: thousands of spans drawn one by one would take
+    # seconds, and the axes are only ~700 pixels wide anyway.
+    ylo, yhi = ax.get_ylim()
+    t_all = [w for m in an.measurements for w in (m.before, m.after) if w is not None]
+    if t_all:
+        xlo, xhi = ax.get_xlim()
+        nb = 1400
+        rgba = np.zeros((1, nb, 4))
+        edges = np.linspace(xlo, xhi, nb + 1)
+        for attr, colour in (("before", (0.84, 0.15, 0.16)), ("after", (0.12, 0.47, 0.71))):
+            for w in (getattr(m, attr) for m in an.measurements):
+                if w is None:
+                    continue
+                i0 = int(np.searchsorted(edges, w.t0, side="right")) - 1
+                i1 = int(np.searchsorted(edges, w.t1, side="left"))
+                rgba[0, max(i0, 0):max(i1, i0 + 1), :3] = colour
+                rgba[0, max(i0, 0):max(i1, i0 + 1), 3] = 0.12
+        ax.imshow(rgba, extent=(xlo, xhi, ylo, yhi), aspect="auto", interpolation="nearest", zorder=0)
+        ax.set_xlim(xlo, xhi)
+    ax.set_ylim(ylo, yhi)
     for f in run.faults:
         if f.get("t") is not None:
             ax.axvline(float(f["t"]), color="#b71c1c", lw=1.5, ls="--")
