@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
 
 from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.protocols import Imu
@@ -324,3 +326,32 @@ def test_gyro_is_the_body_rate_of_the_chain():
     dc = (model.dcm(st.geometry, pose + h * rate) - model.dcm(st.geometry, pose - h * rate)) / (2 * h)
     w = -dc @ c.T  # = [ω×]
     np.testing.assert_allclose(b.gyro[-1], [w[2, 1], w[0, 2], w[1, 0]], atol=1e-8)
+
+
+
+def play_reference(x, reset, y0, half):
+    """The play operator, one sample and one axis at a time."""
+    y = np.empty_like(x)
+    cur = x[0].copy() if y0 is None else np.array(y0, float)
+    for k in range(x.shape[0]):
+        for j in range(3):
+            if reset[k]:
+                cur[j] = x[k, j]
+            else:
+                cur[j] = min(max(cur[j], x[k, j] - half), x[k, j] + half)
+        y[k] = cur
+    return y
+
+
+@settings(max_examples=100, deadline=None)
+@given(steps=hs.lists(hs.tuples(hs.floats(-3, 3), hs.floats(-3, 3), hs.floats(-3, 3), hs.booleans()),
+                      min_size=1, max_size=60),
+       hold=hs.integers(0, 5), half=hs.floats(0.0, 2.0), centred=hs.booleans())
+def test_play_matches_the_sample_by_sample_definition(steps, hold, half, centred):
+    # Runs of constant input (hold) exercise the vectorised path, the steps the loop.
+    rows = [(a, b, c) for a, b, c, _ in steps for _ in range(hold + 1)]
+    resets = [r for *_, r in steps for _ in range(hold + 1)]
+    x = np.cumsum(np.array(rows), axis=0)
+    reset = np.array(resets) & (np.arange(len(resets)) % 7 == 0)
+    y0 = None if centred else x[0] + 0.5
+    np.testing.assert_array_equal(play(x, reset, y0, half), play_reference(x, reset, y0, half))

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
 
 from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.protocols import Turntable
@@ -286,3 +288,21 @@ def test_status_of_a_table_at_rest_follows_every_change():
     assert table.status().positions["outer"] == pytest.approx(1 * DEG + 10 * ARCSEC, abs=0.05 * ARCSEC)
     table.disable()
     assert not table.status().enabled
+
+
+
+@settings(max_examples=150, deadline=None)
+@given(p0=hs.floats(-10, 10), v0=hs.floats(-2, 2), target=hs.floats(-10, 10),
+       vmax=hs.floats(0.01, 1.5), amax=hs.floats(0.01, 3))
+def test_any_profile_lands_on_target_within_the_limits(p0, v0, target, vmax, amax):
+    segs, t_end = trapezoid(0.0, p0, v0, target, vmax, amax)
+    assert segs[-1] == (t_end, target, 0.0, 0.0)
+    for (t0, p, v, a), (t1, p1, v1, _) in zip(segs, segs[1:]):
+        dt = t1 - t0
+        assert dt >= 0 and abs(a) <= amax * (1 + 1e-12)
+        assert p + v * dt + 0.5 * a * dt * dt == pytest.approx(p1, abs=1e-9)
+        assert v + a * dt == pytest.approx(v1, abs=1e-9)
+        # Within a segment the speed is monotone, so its ends bound it; above vmax only while braking
+        # an initial speed that was already above it.
+        if abs(v0) <= vmax:
+            assert max(abs(v), abs(v1)) <= vmax * (1 + 1e-9)
