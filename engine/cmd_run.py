@@ -243,7 +243,8 @@ def resume_point(run_dir: Path):
     superseded = tuple(int(m["id"]) for m in measurements if int(m["step"]) > step)
     next_id = max((int(m["id"]) for m in measurements), default=-1) + 1
     point = ResumePoint(step=step, pose=pose, imu_on=imu_on, next_measurement=next_id,
-                        resumed_from=str(run_dir), superseded=superseded)
+                        resumed_from=str(run_dir), superseded=superseded,
+                        variables=last.get("vars") if last else None)
     t_last = max((float(e.get("t", 0.0)) for e in events), default=0.0)
     return point, starts, ends[-1] if ends else None, t_last
 

@@ -363,6 +363,32 @@ class ResumePoint:
     next_measurement: int = 0
     resumed_from: str | None = None
     superseded: tuple[int, ...] = ()
+    variables: dict | None = None  # `set` variables at that step's end (encode_vars form)
+
+
+def encode_vars(variables: dict) -> dict:
+    """`set` variables as JSON for step_end, so that a resumed run sees what the earlier steps set."""
+    def enc(v):
+        if isinstance(v, bool) or isinstance(v, str):
+            return v
+        if isinstance(v, u.Quantity):
+            return {"value": v.value, "dim": [str(x) for x in v.dim], "unit": v.unit}
+        if isinstance(v, list):
+            return [enc(x) for x in v]
+        return None
+    return {k: enc(v) for k, v in variables.items()}
+
+
+def decode_vars(data: dict) -> dict:
+    from fractions import Fraction
+
+    def dec(v):
+        if isinstance(v, dict):
+            return u.Quantity(float(v["value"]), tuple(Fraction(x) for x in v["dim"]), v.get("unit", ""))
+        if isinstance(v, list):
+            return [dec(x) for x in v]
+        return v
+    return {k: dec(v) for k, v in data.items() if v is not None}
 
 
 class Observer:
@@ -407,6 +433,8 @@ class Executor:
         self.variables: dict[str, ex.Value] = {}
         self.env = ex.Env(self.params, None, self.img.signal, tuple(SIGNALS))
         self.env.variables = self.variables  # shared, so SetVar is seen by compiled conditions
+        if resume is not None and resume.variables:
+            self.variables.update(decode_vars(resume.variables))
         self.setpoint = np.zeros(3)
         self.step: ir.Step | None = None
         self.step_index = 0
@@ -796,7 +824,7 @@ class Executor:
             self.last_completed = step.index
             self.step_results.setdefault(step.index, "pass")
             self._j("step_end", step=step.index, pose_deg=self.pose_deg(), measured_deg=self.measured_deg(),
-                    imu_on=img.imu_on)
+                    imu_on=img.imu_on, vars=encode_vars(self.variables))
             self._sync()
             self.observer.step_end(step)
             if self._pause_requested:

@@ -282,3 +282,16 @@ def test_a_lost_table_link_faults_and_the_record_says_the_safe_state_failed(tmp_
     assert ev[-1]["event"] == "run_end" and ev[-1]["status"] == "faulted"
     s = samples(result.run_dir)
     assert np.array_equal(s["seq"], np.arange(len(s["seq"]))) and len(s["seq"]) == imu.samples_produced
+
+
+def test_resume_restores_the_variables_the_earlier_steps_set(tmp_path):
+    proc = write_procedure(tmp_path, "  - start imu\n  - set target = 3 deg\n  - set k = 2\n"
+                                     "  - wait 2 s\n  - move outer to k * target\n  - assert abs(table.outer - 6 deg) < 1 arcsec\n")
+    obs = At(lambda ex: ex.step_index == 4 and ex.img.t > 1.0, lambda ex: ex.request_abort("operator stop", "signal"))
+    result, *_ = run(proc, tmp_path / "runs", observer=obs)
+    assert result.status == "aborted" and result.last_completed_step == 3
+    station = load_station(result.run_dir / "station.yaml")
+    table, imu, clock = sim_drivers(station)
+    again = continue_run(result.run_dir, drivers=(table, imu, clock), reports=False)
+    assert again.status == "completed", again.reason
+    assert math.degrees(table.true_pose()[0]) == pytest.approx(6.0, abs=1 / 3600)
