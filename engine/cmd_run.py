@@ -427,6 +427,27 @@ def _finish(console, result, proc) -> None:
 # ---------------------------------------------------------------- commands
 
 
+def _user_errors(func):
+    """Outside the scan (checking, making the folder, writing the reports) a Ctrl-C or an OS error
+    is still a message and exit code 1, never a traceback; inside the scan the executor's own
+    handlers turn them into the safe state and an aborted/faulted run."""
+    import functools
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except KeyboardInterrupt:
+            click.echo("interrupted", err=True)
+            sys.exit(EXIT_BAD)
+        except OSError as e:
+            where = f"{e.filename}: " if e.filename else ""
+            click.echo(f"error: {where}{e.strerror or e}", err=True)
+            sys.exit(EXIT_BAD)
+    return wrapper
+
+
+
 @click.command("run")
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
@@ -436,6 +457,7 @@ def _finish(console, result, proc) -> None:
 @click.option("--operator", metavar="NAME", help="Who ran it (recorded in the journal and the report).")
 @click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
 @report_errors
+@_user_errors
 def run_command(file, station_opt, out, realtime, seed, operator, pace):
     """Run a procedure on its station; the record goes to a new folder under --out."""
     proc, station = _load(file, station_opt)
@@ -454,6 +476,7 @@ def run_command(file, station_opt, out, realtime, seed, operator, pace):
 @click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
 @click.option("--pace", type=float, hidden=True)
 @report_errors
+@_user_errors
 def resume_command(run_dir, realtime, pace):
     """Continue an interrupted run from its last completed top-level step, in the same folder."""
     from .dsl import load_procedure
@@ -476,6 +499,7 @@ def resume_command(run_dir, realtime, pace):
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--out", metavar="DIR", help="Keep the run folder here (default: a temporary folder, removed).")
 @report_errors
+@_user_errors
 def test_command(file, station_opt, seed, out):
     """Run the procedure in simulation and report its expect/assert clauses per step."""
     proc, station = _load(file, station_opt)

@@ -112,3 +112,10 @@ def test_the_terminal_display_shows_progress_and_the_live_line(tmp_path):
     text = buf.getvalue()
     assert "step 3/4: measure" in text and "ETA" in text
     assert "middle" in text and " g " in text and "samples" in text  # pose and the latest sample
+
+
+def test_an_output_folder_that_cannot_be_made_is_a_message_not_a_traceback(tmp_path):
+    proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
+    (tmp_path / "file").write_text("")
+    r = run_cli(["run", str(proc), "--out", str(tmp_path / "file" / "runs")], cwd=tmp_path)
+    assert r.returncode == 1 and "Not a directory" in r.stderr and "Traceback" not in r.stderr
