@@ -411,6 +411,14 @@ class Observer:
 
 
 class Executor:
+    """Runs one procedure on one station's drivers; `run()` returns a RunResult, whatever happens.
+
+    The drivers are used through drivers/protocols.py only. `journal` and `samples` are the run
+    folder's writers (engine/runfolder.py); without them (a dry use in tests) nothing is written.
+    `resume` starts after a completed step of an earlier segment; `t_offset` shifts this segment's
+    clock so that its times follow the earlier ones.
+    """
+
     def __init__(self, proc: ir.Procedure, station: Station, table, imu, clock, *,
                  journal: Journal | None = None, samples: SampleWriter | None = None,
                  run_dir: Path | None = None, realtime: bool = False, t_offset: float = 0.0,
@@ -449,7 +457,6 @@ class Executor:
         self._outputs: list[tuple] = []
         self._abort: tuple[str, str] | None = None
         self._pause_requested = False
-        self._resume_requested = False
         self._imu_started_at: float | None = None
         self._imu_armed = False
         self._counters: dict[str, int] = {}
@@ -461,8 +468,6 @@ class Executor:
         self._last_tick = 0.0
         self.safe_state_ok: bool | None = None
         self.stop: RunStop | None = None
-        self.samples_seen = 0
-        self._fault_latched = False
 
     # ------------------------------------------------ control from outside (signal handlers, UI)
 
@@ -474,11 +479,9 @@ class Executor:
     def request_pause(self) -> None:
         """Pause at the end of the current top-level step (a measurement is never cut in two)."""
         self._pause_requested = True
-        self._resume_requested = False
 
     def request_resume(self) -> None:
         self._pause_requested = False
-        self._resume_requested = True
 
     # ------------------------------------------------ journal helpers
 
@@ -627,7 +630,6 @@ class Executor:
 
     def run(self) -> RunResult:
         wall0 = time.perf_counter()
-        proc, station = self.proc, self.station
         status, reason, source = COMPLETED, "all steps completed", None
         self.img.t = self.now()
         self._j("run_start", **{k: v for k, v in self.run_start.items() if not k.startswith("_")})
