@@ -331,9 +331,24 @@ def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
                 min_ratio=float(min(ratios)) if ratios else None,
                 max_ratio=float(max(ratios)) if ratios else None,
                 verdicts=verdicts,
-                verdict=verdicts[0] if len(set(verdicts)) == 1 else "mixed",
+                verdict=group_verdict(verdicts),
             )
     return list(groups.values())
+
+
+def group_verdict(verdicts: list[str]) -> str:
+    """The verdict of a repeat group: the definite verdict (resolved / unresolved) its repeats agree on,
+    `mixed` when definite verdicts conflict (e.g. hysteresis: a first step after a slew loses r/2 of the
+    dead band, later repeats that step back and forth lose r), and otherwise the common indefinite verdict
+    (`inconclusive` when those differ). An inconclusive repeat carries no evidence either way, so it
+    does not veto the others."""
+    definite = {v for v in verdicts if v in ("resolved", "unresolved")}
+    if len(definite) == 1:
+        return definite.pop()
+    if definite:
+        return "mixed"
+    rest = set(verdicts)
+    return rest.pop() if len(rest) == 1 else "inconclusive"
 
 
 def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = None) -> AxisResolution:

@@ -276,3 +276,15 @@ def test_paper_tables_reproduce_through_the_same_step(name, axes):
         assert off == [(2, "y")]  # 0.003233 − 0.003223 = 10 µg, printed 11 µg
     first = text.splitlines()[2 if n_blocks > 1 else 1].split("\t")
     assert first[1] == f"{rows[0][axes[0]][0]:.6f}"
+
+
+@pytest.mark.parametrize("verdicts, group", [
+    (["resolved", "resolved", "resolved"], "resolved"),
+    (["resolved", "inconclusive", "inconclusive"], "resolved"),  # inconclusive repeats carry no evidence
+    (["inconclusive", "unresolved", "unresolved"], "unresolved"),
+    (["resolved", "unresolved", "unresolved"], "mixed"),  # hysteresis: the first repeat after a slew differs
+    (["below-noise", "below-noise"], "below-noise"),
+    (["below-noise", "inconclusive"], "inconclusive"),
+])
+def test_group_verdict(verdicts, group):
+    assert A.group_verdict(verdicts) == group
