@@ -355,3 +355,34 @@ def test_play_matches_the_sample_by_sample_definition(steps, hold, half, centred
     reset = np.array(resets) & (np.arange(len(resets)) % 7 == 0)
     y0 = None if centred else x[0] + 0.5
     np.testing.assert_array_equal(play(x, reset, y0, half), play_reference(x, reset, y0, half))
+
+
+def test_a_measurement_on_the_paper_station_sees_the_step_minus_half_the_dead_band():
+    # The paper's triad: r = 10 ug, N = 2 ug/sqrt(Hz), bias, scale, misalignment, drift, temperature.
+    st = load_station(PAPER)
+    clock, table, imu = rig(st, seed=2)
+    table.move_to("middle", 60 * DEG)
+    collect(clock, imu, 12.0, dt=0.5)  # slew, settle, ringing gone
+
+    def window():
+        _, _, a, _ = collect(clock, imu, 60.0, dt=0.5)
+        return a.mean(axis=0)
+
+    pose = table.true_pose()
+    before = window()
+    table.move_by("inner", 8 * ARCSEC)  # ~0.2 deg/s at most: the play is not re-centred
+    collect(clock, imu, 5.0, dt=0.5)
+    after = window()
+    expected = model.increment(st.geometry, pose, [0, 0, 8 * ARCSEC])
+    axis = int(np.argmax(np.abs(expected)))
+    assert abs(expected[axis]) > 1.5 * st.imu_resolution  # 19.4 ug at 60 deg
+    observed = after - before
+    # Noise (density/sqrt(60 s)) and 65 s of Gauss-Markov drift (0.5 ug, 1800 s): sigma ~0.3 ug.
+    sigma = math.hypot(st.noise_density / math.sqrt(60), 0.5 * UG * math.sqrt(2 * (1 - math.exp(-65 / 1800))))
+    r = st.imu_resolution
+    want = expected.copy()
+    want[axis] -= math.copysign(r / 2, expected[axis])
+    for j in range(3):
+        small = abs(expected[j]) < r / 2  # inside the band: no change at all
+        target = 0.0 if small else want[j]
+        assert abs(observed[j] - target) < 4 * sigma, (j, observed[j], target)
