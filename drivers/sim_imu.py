@@ -141,15 +141,11 @@ def _per_axis(s: Settings, key: str, dim) -> np.ndarray:
         return np.zeros(3)
     if isinstance(s.data[key], dict):
         sub = s.section(key)
-        out = np.array([sub.quantity(a, dim, "0") if dim == u.DIMENSIONLESS else sub.quantity(a, dim, _zero(dim))
-                        for a in AXES])
+        zero = {u.ACCELERATION: "0 g", u.ACCEL_PER_TEMPERATURE: "0 g/degC"}.get(dim, "0")
+        out = np.array([sub.quantity(a, dim, zero) for a in AXES])
         sub.done()
         return out
     return np.full(3, s.quantity(key, dim))
-
-
-def _zero(dim) -> str:
-    return "0 " + {u.ACCELERATION: "g", u.ACCEL_PER_TEMPERATURE: "g/degC"}.get(dim, "")
 
 
 def play(x: np.ndarray, reset: np.ndarray, y0: np.ndarray | None, half: float) -> np.ndarray:
@@ -160,12 +156,10 @@ def play(x: np.ndarray, reset: np.ndarray, y0: np.ndarray | None, half: float) -
     re-centred, are done in numpy; only samples that drag the play go through a Python loop.
     """
     n = x.shape[0]
-    if n == 0:
-        return x.copy()
-    if half <= 0.0:
+    if n == 0 or half <= 0.0:
         return x.copy()
     y = np.empty_like(x)
-    cur = (x[0].copy() if y0 is None else np.array(y0, dtype=float))
+    cur = x[0].copy() if y0 is None else np.array(y0, dtype=float)
     edges = np.flatnonzero(np.diff(reset.view(np.int8))) + 1
     starts = np.concatenate(([0], edges))
     ends = np.concatenate((edges, [n]))
