@@ -335,8 +335,24 @@ _TOKEN_WORDS = {
     "STRING": "a \"text\"", "ADDOP": "'+' or '-'", "MULOP": "'*' or '/'", "POW": "'^'",
     "COMPARE": "a comparison", "TO": "'to'", "BY": "'by'", "AT": "'at'", "AS": "'as'", "IN": "'in'",
     "TIMEOUT": "'timeout'", "UNTIL": "'until'", "IMU": "'imu'", "NOWAIT": "'nowait'", "AND": "'and'",
-    "OR": "'or'", "NOT": "'not'", "TRUE": "true", "FALSE": "false", "$END": "the end",
+    "OR": "'or'", "NOT": "'not'", "TRUE": "true", "FALSE": "false", "$END": "the end of the statement",
+    "<end-of-file>": "the end of the statement",
 }
+
+
+def _near(word: str, candidates) -> str | None:
+    """'did you mean' that also catches one-letter slips in short keywords (`tp` for `to`)."""
+    hint = u.suggest(word, candidates)
+    if hint:
+        return hint
+    for c in candidates:
+        if len(c) == len(word) and sum(a != b for a, b in zip(c, word)) == 1:
+            return f"did you mean {c!r}?"
+        if abs(len(c) - len(word)) == 1:
+            short, long_ = sorted((c, word), key=len)
+            if any(long_[:i] + long_[i + 1:] == short for i in range(len(long_))):
+                return f"did you mean {c!r}?"
+    return None
 
 
 def _expected(tokens) -> str:
@@ -355,10 +371,21 @@ def _syntax_error(e, where: _Where, text: str, start: str) -> DiagnosticError:
         pos = len(text) if pos is None else pos
         got = "end of the statement" if tok.type == "$END" else repr(str(tok))
         expected = set(e.expected or ())
+        try:  # the exact set: LALR's default reductions make e.expected too wide
+            exact = e.interactive_parser.accepts() if e.interactive_parser is not None else None
+        except Exception:  # noqa: BLE001 - only the wording of the message depends on it
+            exact = None
+        if exact:
+            expected = set(exact)
         if start == "statement" and pos == _first_word_pos(text) and tok.type != "$END":
             return _unknown_statement(text, where)
         hint = None
-        if expected & {"TO", "BY"} and not expected - {"TO", "BY", "COMMA"}:
+        if tok.type == "NAME":
+            words = {t: _TOKEN_WORDS.get(t, "").strip("'") for t in expected}
+            hint = _near(str(tok), [w for w in words.values() if w.isalpha()])
+        if hint:
+            pass
+        elif expected & {"TO", "BY"} and not expected - {"TO", "BY", "COMMA"}:
             hint = "a frame target is `FRAME to ANGLE` (absolute) or `FRAME by ANGLE` (relative)"
         elif tok.type == "QUANTITY" and ("COMMA" in expected or "$END" in expected):
             hint = "separate frame targets with ','"
