@@ -144,6 +144,8 @@ _BINARY_BODY = np.dtype([("header", ">u4"), ("gyro", ">f4", (3,)), ("accel", ">f
                          ("reserved", "u1"), ("temp", ">i2"), ("seq", ">u4")])
 _BINARY_FRAME = np.dtype(_BINARY_BODY.descr + [("crc", ">u4")])
 assert _BINARY_FRAME.itemsize == BINARY_LENGTH
+_BINARY_OFFSETS = np.arange(BINARY_LENGTH)
+_VECTOR_CRC_FROM = 256  # candidates; below this zlib.crc32 per candidate is faster
 
 
 def encode_binary(seq, accel, temp, gyro=None, status=None) -> bytes:
@@ -183,9 +185,14 @@ class BinaryParser(_Parser):
         cand = np.flatnonzero((a[:-3] == h[0]) & (a[1:-2] == h[1]) & (a[2:-1] == h[2]) & (a[3:] == h[3]))
         complete = cand[cand + L <= n]
         if complete.size:
-            rows = a[complete[:, None] + np.arange(L)]
+            rows = a[complete[:, None] + _BINARY_OFFSETS]
             crc = rows[:, L - 4:].copy().view(">u4").reshape(-1)
-            ok = crc32_rows(rows[:, :L - 4]) == crc
+            if complete.size < _VECTOR_CRC_FROM:
+                # A scan's worth of frames: zlib per frame beats 36 vectorised steps over few lanes.
+                ok = np.fromiter((zlib.crc32(buf[p:p + L - 4]) for p in complete.tolist()), np.uint32,
+                                 complete.size) == crc
+            else:
+                ok = crc32_rows(rows[:, :L - 4]) == crc
         else:
             rows = np.empty((0, L), np.uint8)
             ok = np.empty(0, bool)
@@ -238,6 +245,8 @@ class BinaryParser(_Parser):
 
 ASCII_TALKER = b"IMU"
 ASCII_MAX_LINE = 160  # bytes from '$' to '\n'; a longer "line" is garbage
+_TALKER = np.frombuffer(ASCII_TALKER + b",", np.uint8)
+_TALKER_OFFSETS = np.arange(1, len(ASCII_TALKER) + 2)
 _DOLLAR, _STAR, _CR, _LF, _COMMA = 0x24, 0x2A, 0x0D, 0x0A, 0x2C
 _HEX = np.full(256, -1, dtype=np.int16)
 for _k, _ch in enumerate(b"0123456789ABCDEF"):
@@ -284,8 +293,9 @@ class AsciiParser(_Parser):
         next_dollar = np.append(dollars[1:], n)
         complete = (star + 4 < n) & (star < next_dollar) & (star - dollars <= ASCII_MAX_LINE)
         s, e = dollars[complete], star[complete]
-        framed = (a[np.minimum(e + 3, n - 1)] == _CR) & (a[np.minimum(e + 4, n - 1)] == _LF)
-        hi, lo = _HEX[a[np.minimum(e + 1, n - 1)]], _HEX[a[np.minimum(e + 2, n - 1)]]
+        # complete ⇒ e + 4 < n, so these gathers (and the talker's in _decode) stay in the buffer.
+        framed = (a[e + 3] == _CR) & (a[e + 4] == _LF)
+        hi, lo = _HEX[a[e + 1]], _HEX[a[e + 2]]
         framed &= (hi >= 0) & (lo >= 0)
         s, e, hi, lo = s[framed], e[framed], hi[framed], lo[framed]
         prefix = np.bitwise_xor.accumulate(a)
@@ -308,22 +318,14 @@ class AsciiParser(_Parser):
         if s.size == 0:
             return Frames.empty(), 0
         # Strict syntax, vectorised: the talker, then only numeric characters and exactly 5 commas.
-        talker_ok = np.ones(s.size, bool)
-        for k, ch in enumerate(ASCII_TALKER + b","):
-            talker_ok &= a[np.minimum(s + 1 + k, a.shape[0] - 1)] == ch
+        talker_ok = (a[s[:, None] + _TALKER_OFFSETS] == _TALKER).all(axis=1)
         body_start = s + 1 + len(ASCII_TALKER) + 1
         talker_ok &= body_start < e
-        mark = np.zeros(a.shape[0] + 1, np.int32)
-        np.add.at(mark, body_start[talker_ok], 1)
-        np.add.at(mark, e[talker_ok], -1)
-        inside = np.cumsum(mark[:-1]) > 0
-        bad_char = inside & ~_NUMERIC[a]
-        comma = inside & (a == _COMMA)
-        csum_bad = np.concatenate(([0], np.cumsum(bad_char)))
-        csum_comma = np.concatenate(([0], np.cumsum(comma)))
-        syntax_ok = talker_ok.copy()
-        bs, ee = body_start[talker_ok], e[talker_ok]
-        syntax_ok[talker_ok] = ((csum_bad[ee] - csum_bad[bs]) == 0) & ((csum_comma[ee] - csum_comma[bs]) == 5)
+        # Per-line counts of non-numeric characters and commas from two prefix sums over the buffer.
+        csum_bad = np.concatenate(([0], np.cumsum(~_NUMERIC[a])))
+        csum_comma = np.concatenate(([0], np.cumsum(a == _COMMA)))
+        bs = np.minimum(body_start, e)
+        syntax_ok = talker_ok & ((csum_bad[e] - csum_bad[bs]) == 0) & ((csum_comma[e] - csum_comma[bs]) == 5)
         idx = np.flatnonzero(syntax_ok)
         values = None
         if idx.size:

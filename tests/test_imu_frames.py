@@ -189,3 +189,22 @@ def test_a_line_with_a_non_numeric_field_and_a_right_checksum_is_malformed():
 def test_unknown_format_is_refused():
     with pytest.raises(ValueError, match="ascii, binary"):
         fr.make_parser("nmea", 200)
+
+
+def test_a_large_corrupted_batch_takes_the_vectorised_crc_path_and_still_rejects_every_bad_frame():
+    n = 3000  # above the size at which the parser switches from zlib per frame to the vectorised CRC
+    seq, t, accel, temp, gyro = samples(n, seed=7)
+    rng = np.random.default_rng(7)
+    a = np.frombuffer(fr.encode_binary(seq, accel, temp, gyro), np.uint8).copy()
+    hit = rng.random(a.size) < 0.01
+    a[hit] ^= rng.integers(1, 256, int(hit.sum()), dtype=np.uint8)
+    p = fr.BinaryParser(200.0)
+    got = p.feed(a.tobytes())
+    clean_frames = ~hit.reshape(n, 40).any(axis=1)
+    assert set(got.seq.tolist()) == set(np.flatnonzero(clean_frames).tolist())
+    np.testing.assert_array_equal(got.accel.astype(np.float32), accel[got.seq].astype(np.float32))
+    # A corrupted frame whose header survived is a bad checksum; one with a hit header is skipped bytes.
+    header_intact = ~hit.reshape(n, 40)[:, :4].any(axis=1)
+    expected = int((~clean_frames & header_intact).sum())
+    assert expected <= p.counters.bad_checksum <= expected + 3  # + a header made up by corruption
+    assert p.counters.dropped == n - len(got) - (n - 1 - int(got.seq.max())) - int(got.seq.min())
