@@ -50,6 +50,7 @@ class TableSimParams:
     max_overshoot: float  # rad, cap of the overshoot amplitude
     tolerance: float  # rad, in-position window
     dwell: float  # s, time inside the window before in_position is reported
+    position_error: bool = False  # simulate each frame's angle-dependent error within its accuracy
 
     @classmethod
     def from_station(cls, station: Station) -> "TableSimParams":
@@ -62,6 +63,7 @@ class TableSimParams:
             max_overshoot=s.quantity("max_overshoot", u.ANGLE, "5 arcsec"),
             tolerance=s.quantity("tolerance", u.ANGLE, "0.5 arcsec"),
             dwell=s.quantity("dwell", u.TIME, "0.1 s"),
+            position_error=s.boolean("position_error", False),
         )
         for key in ("settle_tau", "settle_freq", "tolerance"):
             if getattr(p, key) <= 0:
@@ -226,6 +228,20 @@ class _Frame:
         self._arrays = None
 
 
+def _position_error(station: Station, seed: int, harmonics: int = 4):
+    """Per frame, an angle-dependent error e(θ) = Σ a_h sin(hθ + φ_h) with Σ|a_h| = accuracy.
+
+    Encoder eccentricity and graduation errors are periodic in the angle; their low harmonics
+    dominate. Amplitudes and phases are drawn from the seed, so a station's "unit" is reproducible.
+    """
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, 0x7AB1E])))
+    w = rng.uniform(0.0, 1.0, (3, harmonics))
+    w /= w.sum(axis=1, keepdims=True)
+    amp = w * np.array([g.accuracy for g in station.gimbals])[:, None]
+    phase = rng.uniform(0.0, 2.0 * math.pi, (3, harmonics))
+    return amp, phase
+
+
 def trapezoid(t0: float, p0: float, v0: float, target: float, vmax: float, amax: float):
     """Time-optimal rest-to-rest-style profile from (p0, v0) to `target` at rest.
 
@@ -274,9 +290,9 @@ class SimTurntable:
 
     Commands are refused by raising the fault bit (never by an exception), as a motion controller
     would: a target beyond travel, a rate above the frame's limit, a move while disabled. A fault
-    brakes every frame to rest; `clear_fault()` clears it. The physics has no random part: given the
-    same commands at the same times it is identical bit for bit (`seed` is accepted for symmetry with
-    the IMU and kept for future random effects).
+    brakes every frame to rest; `clear_fault()` clears it. Given the same commands at the same times
+    the physics is identical bit for bit; its only random part, the optional positioning error
+    (`table.sim.position_error`), is drawn from `seed`.
     """
 
     name = "sim"
@@ -296,6 +312,7 @@ class SimTurntable:
         self._closed = False
         self._listeners: list[Callable[[float], None]] = []
         self.commands = 0  # trajectory changes so far (for tests and emulators)
+        self._err = _position_error(station, seed) if self.params.position_error else None
         self._rev = 0  # bumped by every change of state; keys the status cache
         self._cache = None
 
@@ -377,22 +394,18 @@ class SimTurntable:
         self._rev += 1
 
     def true_pose(self) -> np.ndarray:
-        now = self.clock.now()
-        return np.array([f.eval(now)[0] for f in self._frames])
+        return self.true_pose_at(np.array([self.clock.now()]))[0]
 
     def rate(self) -> np.ndarray:
-        now = self.clock.now()
-        return np.array([f.eval(now)[1] for f in self._frames])
+        return self.rate_at(np.array([self.clock.now()]))[0]
 
     def true_pose_at(self, t) -> np.ndarray:
         """True (unquantised) poses at the sorted times `t`: shape (n, 3), (outer, middle, inner)."""
-        t = np.asarray(t, dtype=float)
-        return np.stack([f.eval_many(t)[0] for f in self._frames], axis=-1)
+        return self.motion_at(t)[0]
 
     def rate_at(self, t) -> np.ndarray:
         """Frame rates (rad/s) at the sorted times `t`: shape (n, 3)."""
-        t = np.asarray(t, dtype=float)
-        return np.stack([f.eval_many(t, want_rate=True)[1] for f in self._frames], axis=-1)
+        return self.motion_at(t)[1]
 
     def motion_at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Poses, rates and release times at the sorted times `t`, each (n, 3), in one pass.
@@ -406,7 +419,23 @@ class SimTurntable:
         pose = np.stack([x[0] for x in pv], axis=-1)
         rate = np.stack([x[1] for x in pv], axis=-1)
         release = np.stack([f.release_many(t) for f in self._frames], axis=-1)
+        if self._err is not None:
+            # The servo puts the encoder on the trajectory; the frame's true angle is off by e(θ).
+            amp, phase = self._err
+            h = np.arange(1, amp.shape[1] + 1)
+            arg = pose[..., None] * h + phase
+            rate = rate * (1.0 + (amp * h * np.cos(arg)).sum(axis=-1))
+            pose = pose + (amp * np.sin(arg)).sum(axis=-1)
         return pose, rate, release
+
+    def position_error(self, angles) -> np.ndarray:
+        """True minus encoder angle of each frame at encoder angles (..., 3): zero unless simulated."""
+        angles = np.asarray(angles, dtype=float)
+        if self._err is None:
+            return np.zeros_like(angles)
+        amp, phase = self._err
+        h = np.arange(1, amp.shape[1] + 1)
+        return (amp * np.sin(angles[..., None] * h + phase)).sum(axis=-1)
 
     def setpoints(self) -> dict[str, float]:
         return {name: f.target for name, f in zip(FRAMES, self._frames)}

@@ -234,9 +234,10 @@ def test_vector_and_scalar_evaluation_agree():
     poses = table.true_pose_at(ts)
     rates = table.rate_at(ts)
     for t, p, v in zip(ts, poses, rates):
-        clock.sleep_until(t)
-        np.testing.assert_allclose(table.true_pose(), p, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(table.rate(), v, rtol=0, atol=1e-15)
+        # The scalar path is what status() runs on every scan.
+        scalar = np.array([f.eval(t) for f in table._frames])
+        np.testing.assert_allclose(scalar[:, 0], p, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(scalar[:, 1], v, rtol=0, atol=1e-15)
 
 
 def test_the_physics_is_deterministic():
@@ -306,3 +307,34 @@ def test_any_profile_lands_on_target_within_the_limits(p0, v0, target, vmax, ama
         # an initial speed that was already above it.
         if abs(v0) <= vmax:
             assert max(abs(v), abs(v1)) <= vmax * (1 + 1e-9)
+
+
+def test_position_error_within_accuracy_is_seeded_and_seen_by_the_true_pose():
+    st = station("position_error: true")
+    accuracy = st.gimbal("outer").accuracy  # the default, 1 arcsec
+
+    def landed(seed, angle):
+        clock = VirtualClock()
+        table = SimTurntable(st, clock, seed=seed)
+        table.enable()
+        table.move_to("outer", angle)
+        clock.advance(30.0)
+        return table.status().positions["outer"], table.true_pose()[0]
+
+    enc, true = landed(1, 40 * DEG)
+    assert enc == pytest.approx(40 * DEG, abs=0.05 * ARCSEC)  # the servo puts the encoder there
+    assert 0 < abs(true - 40 * DEG) <= accuracy
+    assert landed(1, 40 * DEG) == (enc, true)
+    assert landed(2, 40 * DEG)[1] != true
+    errors = SimTurntable(st, VirtualClock(), seed=1).position_error(np.linspace(0, 2 * np.pi, 721)[:, None].repeat(3, 1))
+    assert np.abs(errors).max() <= accuracy and np.ptp(errors[:, 0]) > 0.5 * accuracy
+    # Its slope is at most (harmonics x accuracy) per radian: a 2 arcsec step moves by 2 arcsec to ~1e-5.
+    clock = VirtualClock()
+    table = SimTurntable(st, clock, seed=1)
+    table.enable()
+    table.move_to("outer", 40 * DEG)
+    clock.advance(30.0)
+    before = table.true_pose()[0]
+    table.move_by("outer", 2 * ARCSEC)
+    clock.advance(10.0)
+    assert table.true_pose()[0] - before == pytest.approx(2 * ARCSEC, rel=4 * 4 * accuracy)
