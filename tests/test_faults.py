@@ -70,7 +70,7 @@ def record_intact(run_dir, status, source) -> list[dict]:
     end = ev[-1]
     assert end["event"] == "run_end" and end["status"] == status and end["reason"] == fault[0]["reason"]
     s = samples(run_dir)
-    assert np.array_equal(s["seq"], np.arange(len(s["seq"])))
+    assert len(s["seq"]) > 0 and np.all(np.diff(s["seq"]) == 1)  # no gaps (a real device need not start at 0)
     assert end["samples"] == len(s["seq"])
     return ev
 
@@ -295,3 +295,64 @@ def test_resume_restores_the_variables_the_earlier_steps_set(tmp_path):
     again = continue_run(result.run_dir, drivers=(table, imu, clock), reports=False)
     assert again.status == "completed", again.reason
     assert math.degrees(table.true_pose()[0]) == pytest.approx(6.0, abs=1 / 3600)
+
+
+# ---------------------------------------------------------------- the same engine on hardware links
+
+@pytest.fixture
+def lab(tmp_path, monkeypatch):
+    """The lab-modbus station behind its emulators: a Modbus TCP table server and an IMU streaming
+    binary frames on a TCP port, on loopback, in real time (drivers/emulators.py)."""
+    from tiltlab.drivers.emulators import EmulatedStation, ImuStreamer, ModbusTableServer
+    from tiltlab.drivers.modbus_table import ModbusConfig
+
+    from runtime_helpers import REPO
+
+    text = (REPO / "procedures" / "stations" / "lab-modbus.yaml").read_text(encoding="utf-8")
+    text = text.replace("max_rate: 20 deg/s, max_accel: 20 deg/s^2", "max_rate: 60 deg/s, max_accel: 240 deg/s^2")
+    st_path = tmp_path / "lab-fast.yaml"
+    st_path.write_text(text, encoding="utf-8")
+    station = load_station(st_path)
+    emu = EmulatedStation(station, seed=2)
+    server = ModbusTableServer(emu, ModbusConfig.from_settings(station.table).registers, port=0).start()
+    streamer = ImuStreamer(emu, fmt="binary", pty=False, port=0).start()
+    monkeypatch.setenv("TILTLAB_TABLE_PORT", str(server.port))
+    monkeypatch.setenv("TILTLAB_IMU_PORT", streamer.url)
+    yield st_path, emu
+    streamer.stop()
+    server.stop()
+
+
+LAB_STEPS = "  - start imu\n  - move middle to 30 deg\n  - sample 0.5 s as level\n  - home\n"
+
+
+def test_a_run_on_modbus_and_serial_links_in_real_time(tmp_path, lab):
+    from tiltlab.engine.cmd_run import start_run
+
+    st_path, emu = lab
+    proc = write_procedure(tmp_path, LAB_STEPS, station=st_path)
+    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    assert result.status == "completed", result.reason
+    start = events(result.run_dir, "run_start")[0]
+    assert start["realtime"] is True and "modbus" in start["drivers"]["table"]["name"]
+    assert math.degrees(emu.table.true_pose()[1]) == pytest.approx(0.0, abs=1 / 3600)  # home, on the emulator
+    s = samples(result.run_dir)
+    assert len(s["seq"]) >= 0.8 * 200 * result.station_time_s  # the stream arrived (a loaded machine may lag)
+    w = events(result.run_dir, "window")[0]
+    level, n = __import__("runtime_helpers").window_mean(s, w["t0"], w["t1"])
+    assert n == w["n"] > 80
+    # at middle 30 deg the paper chain's gravity vector reads y = -sin 30°, z = -cos 30° (± bias, noise)
+    assert level[1] == pytest.approx(-0.5, abs=1e-3) and level[2] == pytest.approx(-math.cos(math.radians(30)), abs=1e-3)
+
+
+def test_the_controllers_fault_bit_over_modbus_mid_move(tmp_path, lab):
+    from tiltlab.engine.cmd_run import start_run
+
+    st_path, emu = lab
+    proc = write_procedure(tmp_path, LAB_STEPS, station=st_path)
+    obs = At(lambda ex: ex.step_index == 2 and ex.img.moving, lambda ex: emu.apply("fault amplifier trip"))
+    result = start_run(str(proc), out=tmp_path / "runs", reports=False, observer=obs)
+    assert result.status == "faulted" and result.source == "table" and "amplifier trip" in result.reason
+    record_intact(result.run_dir, "faulted", "table")
+    assert emu.table.at_rest() or not emu.table.status().moving
+    assert 0 < math.degrees(emu.table.true_pose()[1]) < 29.9  # braked on the way, not at 30 deg
