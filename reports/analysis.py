@@ -492,7 +492,10 @@ def smoothed_series(samples: Samples, m: MeasurementResult, axis: str, tau_s: fl
         w = m.before.t1 - m.before.t0 if m.before else 1.0
         tau_s = max(w / 20.0, 5.0 / rate)
     alpha = 1.0 - math.exp(-1.0 / (rate * tau_s))
-    return t, x, exponential_smoothing(x, alpha), tau_s
+    # Start from the mean of the first τ, not from one noisy sample, so the curve has no start-up tail.
+    k = max(1, min(x.shape[0], int(round(tau_s * rate))))
+    s0 = float(x[:k].mean()) if x.shape[0] else None
+    return t, x, exponential_smoothing(x, alpha, s0=s0), tau_s
 
 
 def to_dict(obj) -> dict:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import html as _html
 
 from .analysis import AXES, fmt_g
-from .markdown import header_rows
+from .markdown import _sentence, header_rows
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
 
@@ -61,7 +61,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     p.append(f"<h1>{esc(title)}</h1>")
     if result["status"] != "completed":
         p.append(f'<div class="banner" id="status-banner">This run did not complete (status: {esc(result["status"])}). '
-                 f'{esc(result.get("reason") or "")} Only the measurements finished before the end are evaluated.</div>')
+                 f'{esc(_sentence(result.get("reason")))} Only the measurements finished before the end are evaluated.</div>')
     p.append('<table class="hdr" id="header">')
     for k, v in header_rows(h, result["status"]):
         p.append(f'<tr><th class="l">{esc(k)}</th><td>{esc(v)}</td></tr>')

@@ -17,6 +17,15 @@ def _e(v) -> str:
     return "—" if v is None else f"{v:+.4e}"
 
 
+def _sentence(text) -> str:
+    """A reason from the journal as a sentence of its own (capitalised, with a full stop)."""
+    s = " ".join(str(text or "").split())
+    if not s:
+        return ""
+    s = s[0].upper() + s[1:]
+    return s if s[-1] in ".!?" else s + "."
+
+
 def _m(v) -> str:
     """A window mean in g to 1 ng, so a µg step is visible in the before/after columns."""
     return "—" if v is None else f"{v:+.9f}"
@@ -61,7 +70,7 @@ def render(result: dict) -> str:
     out = [f"# Resolution test report: {_md(h.get('procedure') or 'run')}", ""]
     if result["status"] != "completed":
         out += [f"> **This run did not complete (status: {result['status']}).** "
-                f"{_md(result.get('reason') or '')} Only the measurements finished before the end are evaluated.", ""]
+                f"{_md(_sentence(result.get('reason')))} Only the measurements finished before the end are evaluated.", ""]
     out += ["| | |", "|---|---|"]
     out += [f"| {k} | {_md(v)} |" for k, v in header_rows(h, result["status"])]
     out += ["", "## Summary", ""]

@@ -99,12 +99,13 @@ def pick_series(an, limit: int) -> list:
 
 
 def series_figure(samples, m) -> str:
+    """The paper's Fig. 4/5 for one measurement: from the start of the before window to the end of the
+    after window (the move and its settling between them), in µg relative to the before mean."""
     plt = _plt()
     axes = [a for a in AXES if a in m.axes] or list(AXES)
-    fig, axs = plt.subplots(len(axes), 1, figsize=(8.0, 1.9 + 1.5 * len(axes)), dpi=80, squeeze=False)
-    margin = 0.05 * ((m.t_end or 0) - (m.t_start or 0))
+    fig, axs = plt.subplots(len(axes), 1, figsize=(6.6, 1.5 + 1.5 * len(axes)), dpi=80, squeeze=False)
     for ax, axis in zip(axs[:, 0], axes):
-        t, x, s, tau = smoothed_series(samples, m, axis, margin_s=margin)
+        t, x, s, tau = smoothed_series(samples, m, axis)
         if t.size == 0:
             ax.text(0.5, 0.5, "no samples", transform=ax.transAxes, ha="center")
             continue
@@ -124,9 +125,16 @@ def series_figure(samples, m) -> str:
             ax.plot([m.after.t0 - t0, m.after.t1 - t0], [r.expected_g * scale] * 2, color="k", lw=0.8, ls=":",
                     label="expected")
         ax.set_ylabel(f"{axis} − before [µg]")
-        lo, hi = np.percentile((x - ref) * scale, [0.5, 99.5]) if x.size > 10 else ((x - ref).min() * scale, (x - ref).max() * scale)
-        lo = min(lo, 0.0, (r.difference_g or 0) * scale)
-        hi = max(hi, 0.0, (r.difference_g or 0) * scale)
+        # Scale to the windows' data: the settling transient between them may ring far beyond the step.
+        inwin = np.zeros(t.shape, bool)
+        for w in (m.before, m.after):
+            if w is not None:
+                inwin |= (t >= w.t0) & (t <= w.t1)
+        y = (x[inwin] if inwin.any() else x) - ref
+        lo, hi = (np.percentile(y, [0.5, 99.5]) if y.size > 10 else (y.min(), y.max()))
+        lo, hi = lo * scale, hi * scale
+        marks = [0.0, (r.difference_g or 0) * scale, (r.expected_g or 0) * scale]
+        lo, hi = min([lo] + marks), max([hi] + marks)
         pad = 0.15 * (hi - lo or 1.0)
         ax.set_ylim(lo - pad, hi + pad)
         ax.grid(True, alpha=0.3)
@@ -137,7 +145,7 @@ def series_figure(samples, m) -> str:
     fig.suptitle(f"Measurement #{m.id} (step {m.step}, repeat {m.repeat})", fontsize=10)
     # Fixed margins: tight_layout measures every tick label and cost a third of the figure's time.
     h = fig.get_figheight()
-    fig.subplots_adjust(left=0.11, right=0.98, top=1 - 0.55 / h, bottom=0.5 / h, hspace=0.55)
+    fig.subplots_adjust(left=0.12, right=0.98, top=1 - 0.55 / h, bottom=0.5 / h, hspace=0.6)
     return _png(fig)
 
 

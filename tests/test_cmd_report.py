@@ -86,3 +86,43 @@ def test_corrupt_samples_are_a_clear_error(tmp_path):
 def test_usage_error_exits_2():
     p = tiltlab("report", "--format", "pdf", ".")
     assert p.returncode == 2
+
+
+# ------------------------------------------------------------------ on real runs of the runtime
+
+DATA = Path(__file__).parent / "data"
+
+
+def test_a_real_aborted_run_is_reported_as_such(tmp_path):
+    """The runtime calls write_all at the end of every run; an assert stops this one after one measurement."""
+    from tiltlab.engine.cmd_run import start_run
+
+    res = start_run(str(DATA / "procedures" / "abort-after-one.yaml"), out=str(tmp_path), seed=2)
+    run = Path(res.run_dir)
+    result = json.loads((run / "result.json").read_text())  # written by the runtime's call
+    assert result["status"] == "aborted" and "forced stop for the report test" in result["reason"]
+    assert len(result["measurements"]) == 1 and result["measurements"][0]["resolved"] == {"x": True}
+    assert result["faults"][0]["source"] == "assert"
+    assert result["header"]["seed"] == 2 and result["header"]["simulated"] is True
+    html = (run / "report.html").read_text()
+    assert "This run did not complete (status: aborted)" in html
+    # and `tiltlab report` regenerates the same verdicts
+    p = tiltlab("report", run, "--format", "json", "--no-plots")
+    again = json.loads(p.stdout)
+    assert again["measurements"] == result["measurements"] and again["status"] == "aborted"
+
+
+def test_a_killed_run_without_run_end_is_incomplete(tmp_path):
+    from tiltlab.engine.cmd_run import start_run
+
+    res = start_run(str(DATA / "procedures" / "abort-after-one.yaml"), out=str(tmp_path), seed=3, reports=False)
+    run = Path(res.run_dir)
+    lines = (run / "journal.jsonl").read_text().splitlines()
+    cut = next(i for i, ln in enumerate(lines) if '"event": "check"' in ln)
+    (run / "journal.jsonl").write_text("\n".join(lines[:cut]) + "\n" + lines[cut][:25])  # killed mid-line
+    p = tiltlab("report", run, "--format", "json", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    result = json.loads(p.stdout)
+    assert result["status"] == "incomplete" and len(result["measurements"]) == 1
+    assert any("incomplete" in n for n in result["notes"])
+    assert "did NOT complete" in result["summary"][0]
