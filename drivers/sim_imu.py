@@ -170,18 +170,21 @@ def play(x: np.ndarray, reset: np.ndarray, y0: np.ndarray | None, half: float) -
             continue
         seg = x[a:b]
         for j in range(3):
+            # Written as clamp(c, v - half, v + half), with the same roundings as the definition.
             c = float(cur[j])
             col = seg[:, j]
-            if float(np.max(np.abs(col - c))) <= half:
+            if bool(np.all(col - half <= c)) and bool(np.all(c <= col + half)):
                 y[a:b, j] = c
                 continue
             out = y[a:b, j]
-            vals = col.tolist()
-            for i, v in enumerate(vals):
-                if v - c > half:
-                    c = v - half
-                elif c - v > half:
-                    c = v + half
+            for i, v in enumerate(col.tolist()):
+                lo = v - half
+                if c < lo:
+                    c = lo
+                else:
+                    hi = v + half
+                    if c > hi:
+                        c = hi
                 out[i] = c
             cur[j] = c
     return y
