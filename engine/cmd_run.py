@@ -17,11 +17,9 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 import signal
 import sys
 import tempfile
-import time
 from contextlib import contextmanager
 from pathlib import Path
 

@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from runtime_helpers import (events, journal_lines, only_run_dir, run, run_cli, samples, segments, sim_drivers,
+from runtime_helpers import (events, journal_lines, run, run_cli, samples, segments, sim_drivers,
                              start_cli, station_variant, wait_for, write_procedure)
 from tiltlab.engine import runtime
 from tiltlab.engine.cmd_run import continue_run
