@@ -158,10 +158,16 @@ class ModbusTableServer:
 
     def __init__(self, emu: EmulatedStation, rmap: RegisterMap | None = None, host: str = HOST, port: int = 5020,
                  transport: str = "tcp", serial_port: str | None = None, baud: int = 115200):
+        """transport "rtu" without a serial_port serves on one end of a PtyBridge; `client_port` is
+        then the other end, for the driver."""
         self.emu = emu
         self.map = rmap or RegisterMap.default()
         self.host, self.port = host, port
         self.transport = transport
+        self.bridge = None
+        if transport == "rtu" and serial_port is None:
+            self.bridge = PtyBridge()
+            serial_port = self.bridge.a
         self.serial_port, self.baud = serial_port, baud
         self._rate = {name: 0.0 for name in FRAMES}
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -271,7 +277,14 @@ class ModbusTableServer:
 
     @property
     def url(self) -> str:
-        return f"tcp://{self.host}:{self.port}" if self.transport == "tcp" else f"rtu:{self.serial_port}"
+        return f"tcp://{self.host}:{self.port}" if self.transport == "tcp" else f"rtu:{self.client_port}"
+
+    @property
+    def client_port(self) -> str:
+        """Where a driver connects: host:port (tcp) or the serial device (rtu)."""
+        if self.transport == "tcp":
+            return f"{self.host}:{self.port}"
+        return self.bridge.b if self.bridge else self.serial_port
 
     def on_fault(self, verb: str, what: str) -> None:
         if what != "table" or self._loop is None or self._server is None:
@@ -294,6 +307,8 @@ class ModbusTableServer:
                 pass
         if self._thread is not None:
             self._thread.join(5)
+        if self.bridge is not None:
+            self.bridge.close()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -308,6 +323,52 @@ def open_pty() -> tuple[int, int, str]:
     tty.setraw(master)
     os.set_blocking(master, False)
     return master, slave, os.ttyname(slave)
+
+
+class PtyBridge:
+    """A null-modem cable between two ptys: whatever one side's program writes to its serial device
+    (`a` or `b`, a /dev/pts path) the other side's program reads. The Modbus RTU emulator opens one
+    end, the driver the other, both through pyserial as they would a real RS-485 adapter."""
+
+    def __init__(self) -> None:
+        self._ends = [open_pty(), open_pty()]
+        for master, _, _ in self._ends:
+            os.set_blocking(master, True)
+        self.a, self.b = self._ends[0][2], self._ends[1][2]
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="pty-bridge", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import select
+
+        ma, mb = self._ends[0][0], self._ends[1][0]
+        peer = {ma: mb, mb: ma}
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([ma, mb], [], [], 0.1)
+                for fd in ready:
+                    try:
+                        data = os.read(fd, 4096)
+                    except OSError as e:
+                        if e.errno == errno.EIO:  # no program has that end open right now
+                            time.sleep(0.01)
+                            continue
+                        raise
+                    if data:
+                        os.write(peer[fd], data)
+            except (OSError, ValueError):
+                return
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        for master, slave, _ in self._ends:
+            for fd in (master, slave):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
 
 
 class _TcpListener:

@@ -44,6 +44,7 @@ def _default_station() -> Path | None:
 @click.option("--imu-port", type=int, default=5030, show_default=True, help="IMU TCP port when not on a pty (0 = any).")
 @click.option("--pty", "imu_pty", is_flag=True, help="Stream the IMU on a pty instead of a TCP port.")
 @click.option("--scpi-pty", is_flag=True, help="Serve the SCPI table on a pty instead of a TCP port.")
+@click.option("--rtu", is_flag=True, help="Serve the Modbus table as RTU on a pty pair (prints the driver's end).")
 @click.option("--format", "fmt", type=click.Choice(["ascii", "binary"]), default=None,
               help="IMU frame format (default: the station's imu.format, else binary).")
 @click.option("--control-port", type=int, default=0, show_default=True, help="Fault-injection channel port (0 = any).")
@@ -60,7 +61,7 @@ def _default_station() -> Path | None:
 @click.option("--record", type=click.Path(dir_okay=False), default=None,
               help="On exit, write every IMU sample sent (seq, accel in g) to this .npz file (for tests).")
 @report_errors
-def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, fmt, control_port, seed, corrupt,
+def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu, fmt, control_port, seed, corrupt,
             fault_after, fault_reason, stall_after, stall_for, drop_after, drop_for, kill_after, duration, record):
     from ..drivers.emulators import ControlServer, EmulatedStation, ImuStreamer, ModbusTableServer, ScpiTableServer
     from .station import load_station
@@ -93,9 +94,10 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, fmt
 
                 cfg = ModbusConfig.from_settings(station.table)
                 rmap, device_port = cfg.registers, int(cfg.port) if cfg.transport == "tcp" else 5020
-            srv = ModbusTableServer(emu, rmap, host=host, port=device_port if port is None else port).start()
+            srv = ModbusTableServer(emu, rmap, host=host, port=device_port if port is None else port,
+                                    transport="rtu" if rtu else "tcp").start()
             started.append(srv)
-            announce(f"table-modbus {srv.host}:{srv.port}")
+            announce(f"table-modbus {srv.client_port}")
         if "table-scpi" in services:
             axes = None
             if station.table_driver == "scpi":

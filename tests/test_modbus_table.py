@@ -141,3 +141,22 @@ def test_a_mute_controller_times_out(rig):
     with pytest.raises(DriverFault, match="stopped answering"):
         table.status()
     assert 0.5 <= time.monotonic() - t0 < 2.0  # three 0.2 s timeouts
+
+
+def test_rtu_over_a_pty_pair():
+    station = parse_station(fast_station_text(), "fast-modbus.yaml")
+    emu = EmulatedStation(station, with_imu=False)
+    server = ModbusTableServer(emu, transport="rtu").start()
+    table = ModbusTable(station, None, ModbusConfig("rtu", "", server.client_port, 115200, 1, 0.3, 1, RegisterMap.default()))
+    try:
+        assert server.client_port.startswith("/dev/")
+        table.enable()
+        table.move_to("inner", math.radians(5))
+        assert wait_for(lambda: table.status().in_position["inner"])
+        assert abs(table.status().positions["inner"] - math.radians(5)) < 0.6 * ARCSEC
+        emu.apply("kill table")
+        with pytest.raises(DriverFault, match=r"\(RTU\) stopped answering"):
+            table.status()
+    finally:
+        table.close()
+        server.stop()
