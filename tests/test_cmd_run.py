@@ -119,3 +119,28 @@ def test_an_output_folder_that_cannot_be_made_is_a_message_not_a_traceback(tmp_p
     (tmp_path / "file").write_text("")
     r = run_cli(["run", str(proc), "--out", str(tmp_path / "file" / "runs")], cwd=tmp_path)
     assert r.returncode == 1 and "Not a directory" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_sigusr1_pauses_at_the_step_boundary_and_sigusr2_continues(tmp_path):
+    import signal
+
+    from runtime_helpers import journal_lines, start_cli, wait_for
+
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 4 s\n  - wait 1 s\n", name="pause")
+    out = tmp_path / "runs"
+    p = start_cli(["run", str(proc), "--out", str(out), "--pace", "10"], cwd=tmp_path)
+    try:
+        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        wait_for(lambda: any(e["event"] == "step_start" and e["step"] == 2 for e in journal_lines(run_dir)), what="step 2")
+        p.send_signal(signal.SIGUSR1)
+        wait_for(lambda: any(e["event"] == "state" and e["to"] == "paused" for e in journal_lines(run_dir)), what="pause")
+        ev = journal_lines(run_dir)
+        assert [e["step"] for e in ev if e["event"] == "step_end"] == [1, 2]  # paused after the step, not in it
+        p.send_signal(signal.SIGUSR2)
+        stdout, stderr = p.communicate(timeout=30)
+    finally:
+        p.kill()
+    assert p.returncode == 0, stderr
+    assert "state: running -> paused" in stdout and "state: paused -> running" in stdout
+    states = [(e["from"], e["to"]) for e in events(run_dir, "state")]
+    assert states == [("idle", "running"), ("running", "paused"), ("paused", "running"), ("running", "completed")]
