@@ -126,7 +126,7 @@ def test_sigusr1_pauses_at_the_step_boundary_and_sigusr2_continues(tmp_path):
 
     from runtime_helpers import journal_lines, start_cli, wait_for
 
-    proc = write_procedure(tmp_path, "  - start imu\n  - wait 4 s\n  - wait 1 s\n", name="pause")
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 8 s\n  - wait 1 s\n", name="pause")
     out = tmp_path / "runs"
     p = start_cli(["run", str(proc), "--out", str(out), "--pace", "10"], cwd=tmp_path)
     try:
