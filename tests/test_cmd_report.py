@@ -126,3 +126,28 @@ def test_a_killed_run_without_run_end_is_incomplete(tmp_path):
     assert result["status"] == "incomplete" and len(result["measurements"]) == 1
     assert any("incomplete" in n for n in result["notes"])
     assert "did NOT complete" in result["summary"][0]
+
+
+def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
+    """Kill a staircase inside its loop step (journal cut after two measurements), report, resume: the
+    step is re-run, the cut measurements are superseded, and the samples read are all of them (the
+    runtime's samples.bin twin follows the CSV through the resume)."""
+    from tiltlab.engine.cmd_run import continue_run, start_run
+
+    res = start_run(str(DATA / "procedures" / "staircase-10ug.yaml"), out=str(tmp_path), seed=5, reports=False)
+    run = Path(res.run_dir)
+    lines = (run / "journal.jsonl").read_text().splitlines()
+    meas = [i for i, ln in enumerate(lines) if '"event": "measurement"' in ln]
+    (run / "journal.jsonl").write_text("\n".join(lines[: meas[1] + 1]) + "\n")
+    from tiltlab.reports import samples as S
+
+    cut = json.loads(tiltlab("report", run, "--format", "json", "--no-plots").stdout)
+    assert cut["status"] == "incomplete" and len(cut["measurements"]) == 2
+    continue_run(run, reports=False)
+    p = tiltlab("report", run, "--format", "json", "--no-plots")
+    result = json.loads(p.stdout)
+    assert result["status"] == "completed" and result["header"]["resumed"] is True
+    assert [m["id"] for m in result["measurements"]] == [2, 3, 4, 5]
+    assert result["samples"]["count"] == S.parse_csv(run / "samples.csv").shape[0] > cut["samples"]["count"]
+    r = result["resolution"]["x"]
+    assert r["lower_g"] == pytest.approx(9e-6) and r["upper_g"] == pytest.approx(11e-6)
