@@ -377,10 +377,12 @@ class _Checker:
             except DiagnosticError as e:
                 self.add_error(e)
         failed_interlocks: set[int] = set()
+        # as the runtime does: interlocks on imu.* signals are armed from `start imu` to `stop imu`
+        on_imu = [_uses_imu(node) for node in self.proc.interlocks]
         for step in self.proc.steps:
             self.step = step
             for i, node in enumerate(self.proc.interlocks):
-                if i in failed_interlocks:
+                if i in failed_interlocks or (on_imu[i] and not self.state.imu_on):
                     continue
                 try:
                     ok, live = self.condition(node, "interlock")
@@ -388,9 +390,9 @@ class _Checker:
                     continue
                 if not ok and not live:
                     failed_interlocks.add(i)
-                    self.add(node.loc, "error", "E409",
+                    self.add(start_loc(node), "error", "E409",
                              f"interlock is false when step {step.index} (`{step.text}`) begins: the run would trip there",
-                             "interlocks hold in every step; e.g. `imu.alive` only holds after `start imu`")
+                             "interlocks must hold in every step (those on imu.* signals while the IMU runs)")
             try:
                 self.stmt(step.stmt)
             except _Abort:
@@ -785,6 +787,18 @@ def _validator():
 
 
 # ---------------------------------------------------------------- helpers
+
+def _uses_imu(node) -> bool:
+    if isinstance(node, ir.Name):
+        return node.kind == "signal" and node.name.startswith("imu.")
+    if isinstance(node, ir.Unary):
+        return _uses_imu(node.operand)
+    if isinstance(node, ir.Binary):
+        return _uses_imu(node.left) or _uses_imu(node.right)
+    if isinstance(node, (ir.Call, ir.ListExpr)):
+        return any(_uses_imu(a) for a in (node.args if isinstance(node, ir.Call) else node.items))
+    return False
+
 
 def start_loc(node: ir.Expr) -> Loc:
     """Where an expression begins in the file (a Binary's own loc is its operator)."""

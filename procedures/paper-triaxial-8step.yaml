@@ -14,7 +14,7 @@ procedure: paper-triaxial-8step
 title: Tri-axial resolution, 8-step process (Zhang et al. 2020, II-D)
 station: stations/paper.yaml
 params: {step: 2 arcsec, bound: 1 ug, dwell: 60 s, settle: 5 s}
-interlocks: ["not table.fault"]
+interlocks: ["not table.fault", "imu.alive"]
 steps:
   - start imu                                       # Step 1: turn on the three-axis turntable and collect data
   - move outer to 0 deg                             # Step 2: rotate the outer frame to 0 deg

@@ -215,3 +215,12 @@ def test_increments_agree_with_the_model_for_random_poses(paper):
         (m,) = r.measurements
         expect = model.increment(geom, [0.0, a, b], [0.0, 0.0, D])
         assert [m.increments_g[k] for k in "xyz"] == pytest.approx(list(expect), rel=1e-12, abs=1e-20)
+
+
+def test_imu_interlocks_are_armed_only_while_the_imu_runs(paper):
+    text = ("tiltlab: 1\nprocedure: t\ninterlocks: [\"imu.alive\", \"table.middle < 45 deg\"]\nsteps:\n"
+            "  - start imu\n  - stop imu\n  - move middle to 90 deg\n  - home\n")
+    r = checker.check(dsl.parse_procedure(text, "t.yaml"), paper)
+    (d,) = r.diagnostics
+    col = text.splitlines()[2].index("table.middle") + 1
+    assert (d.code, d.line, d.column) == ("E409", 3, col) and "step 4" in d.message

@@ -78,7 +78,7 @@ CASES = {
     "endless-wait": (steps("- wait until table.middle > 1 deg"), "E405", 6, "table.middle"),
     "wait-times-out": (steps("- wait until clock.t > 1 h timeout 10 s"), "E406", 6, "clock.t"),
     "assert-false": (steps("- move middle to 10 deg", "- assert table.middle < 5 deg"), "E407", 7, "table.middle"),
-    "interlock-false": (HEAD + PARAMS + "interlocks: [\"imu.alive\"]\nsteps:\n  - start imu\n", "E409", 5, "imu.alive"),
+    "interlock-false": (HEAD + PARAMS + "interlocks: [\"table.middle < 45 deg\"]\nsteps:\n  - move middle to 90 deg\n  - home\n", "E409", 5, "table.middle"),
     "exceeds-bound": (steps("- start imu", "- move middle to 45 deg", "- measure: step middle by $step", "  axes: [y]"), "E410", 8, "measure"),
     "measure-without-imu": (steps("- measure: step middle by $step", "  axes: [z]"), "E413", 6, "measure"),
     "station-not-found": ("tiltlab: 1\nprocedure: bad\nstation: stations/nope.yaml\nsteps: [home]\n", "E120", 3, "stations/nope"),
