@@ -391,6 +391,8 @@ def fmt_g(v: float | None) -> str:
     a = abs(v)
     if a == 0:
         return "0 µg"
+    if a < 1e-8:
+        return f"{v * 1e9:.4g} ng"
     if a < 1e-3:
         return f"{v * 1e6:.4g} µg"
     if a < 1.0:

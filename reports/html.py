@@ -74,10 +74,11 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     crit = result["criterion"]
     p.append("<h2>Resolution per axis</h2>")
     p.append('<table id="resolution"><tr><th>axis</th><th>lower (not resolved)</th><th>upper (resolved)</th>'
-             '<th>resolved</th><th>unresolved</th><th>inconclusive</th><th class="l">statement</th></tr>')
+             '<th>resolved</th><th>unresolved</th><th>inconclusive</th><th>untestable</th><th class="l">statement</th></tr>')
     for a, r in result["resolution"].items():
         p.append(f"<tr><td>{esc(a)}</td><td>{esc(fmt_g(r['lower_g']))}</td><td>{esc(fmt_g(r['upper_g']))}</td>"
                  f"<td>{len(r['resolved_g'])}</td><td>{len(r['unresolved_g'])}</td><td>{len(r['inconclusive_g'])}</td>"
+                 f"<td>{len(r['untestable_g'])}</td>"
                  f'<td class="l">{esc(r["statement"])}</td></tr>')
     p.append("</table>")
     p.append(f"<p>Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, judged on the "

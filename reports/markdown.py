@@ -76,11 +76,11 @@ def render(result: dict) -> str:
     out += ["", "## Summary", ""]
     out += [f"- {_md(s)}" for s in result["summary"]]
     out += ["", "## Resolution per axis", "",
-            "| axis | lower (not resolved) | upper (resolved) | resolved steps | unresolved steps | inconclusive |",
-            "|---|---|---|---|---|---|"]
+            "| axis | lower (not resolved) | upper (resolved) | resolved steps | unresolved steps | inconclusive | untestable |",
+            "|---|---|---|---|---|---|---|"]
     for a, r in result["resolution"].items():
         out.append(f"| {a} | {fmt_g(r['lower_g'])} | {fmt_g(r['upper_g'])} | {len(r['resolved_g'])} | "
-                   f"{len(r['unresolved_g'])} | {len(r['inconclusive_g'])} |")
+                   f"{len(r['unresolved_g'])} | {len(r['inconclusive_g'])} | {len(r['untestable_g'])} |")
     crit = result["criterion"]
     out += ["", f"Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, "
             f"judged on the {crit['k_sigma']:g}σ confidence bound of the difference; σ by {crit['sigma_method']}.", ""]

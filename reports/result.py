@@ -170,10 +170,20 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
         "incomplete_measurements": an.incomplete,
         "faults": [{k: v for k, v in f.items() if k != "event"} for f in run.faults],
         "checks": [{k: v for k, v in c.items() if k != "event"} for c in run.checks],
-        "notes": an.notes,
+        "notes": an.notes + _counter_notes(run.counters),
         "summary": summary_lines(status, run, an),
     }
     return result
+
+
+def _counter_notes(counters: dict | None) -> list[str]:
+    if not counters:
+        return []
+    lost = {k: v for k, v in counters.items() if isinstance(v, (int, float)) and v}
+    if not lost:
+        return []
+    return ["The IMU link lost data during the run: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in lost.items())
+            + " (cumulative counters from the journal); windows with missing samples say so."]
 
 
 def _last_completed(run: Run):

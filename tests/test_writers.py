@@ -147,3 +147,11 @@ def test_write_bin_round_trip(tmp_path):
     assert (tmp_path / "samples.bin").stat().st_size == 4 * 48
     raw = np.fromfile(tmp_path / "samples.bin", dtype="<f8").reshape(-1, 6)
     assert np.array_equal(raw, m)
+
+
+def test_imu_link_losses_are_noted(tmp_path):
+    spec = staircase(n=1, seed=10, extra_events=[{"t": 3.0, "event": "imu_counters", "bad_checksum": 2,
+                                                  "dropped": 5, "skipped_bytes": 0}])
+    result = write_all(make_run(tmp_path / "run", spec), plots=False)
+    assert result["samples"]["imu_counters"] == {"bad_checksum": 2, "dropped": 5, "skipped_bytes": 0}
+    assert any("bad checksum 2, dropped 5" in n for n in result["notes"])
