@@ -108,8 +108,6 @@ class _SeqTracker:
 
 
 class _Parser:
-    max_buffer = 1 << 20  # bytes kept at most; older bytes are skipped (the reader fell far behind)
-
     def __init__(self) -> None:
         self._buf = b""
         self.counters = Counters()
@@ -121,10 +119,9 @@ class _Parser:
         return len(self._buf)
 
     def feed(self, data: bytes) -> Frames:
+        # What is kept between feeds is at most one unfinished frame (< 40 or 165 bytes), so the
+        # buffer never grows, however far behind the reader falls.
         buf = self._buf + bytes(data) if self._buf else bytes(data)
-        if len(buf) > self.max_buffer:
-            self.counters.skipped_bytes += len(buf) - self.max_buffer
-            buf = buf[-self.max_buffer:]
         frames, keep_from = self._parse(buf)
         self._buf = buf[keep_from:]
         self.counters.frames += len(frames)

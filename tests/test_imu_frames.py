@@ -208,3 +208,16 @@ def test_a_large_corrupted_batch_takes_the_vectorised_crc_path_and_still_rejects
     expected = int((~clean_frames & header_intact).sum())
     assert expected <= p.counters.bad_checksum <= expected + 3  # + a header made up by corruption
     assert p.counters.dropped == n - len(got) - (n - 1 - int(got.seq.max())) - int(got.seq.min())
+
+
+@pytest.mark.parametrize("fmt", fr.FORMATS)
+def test_megabyte_feeds_lose_nothing_and_keep_at_most_one_unfinished_frame(fmt):
+    n = 40_000
+    seq, t, accel, temp, gyro = samples(n)
+    data = fr.encode(fmt, seq, t, accel, temp, gyro)
+    parser = fr.make_parser(fmt, 200.0)
+    got = 0
+    for i in range(0, len(data), 1 << 20):
+        got += len(parser.feed(data[i:i + (1 << 20)]))
+        assert parser.pending < 170
+    assert got == n and parser.counters.skipped_bytes == 0
