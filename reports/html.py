@@ -11,6 +11,7 @@ import html as _html
 
 from .analysis import AXES, fmt_g
 from .markdown import _sentence, header_rows
+from .tables import layout_from_result
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
 
@@ -126,6 +127,17 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                          f"<td>{esc(fmt_g(ga['mean_difference_g']))}</td><td>{esc(fmt_g(ga['spread_g']))}</td>"
                          f"<td>{rr}</td><td>{_verdict(ga['verdict'])}</td></tr>")
         p.append("</table>")
+
+    layout = layout_from_result(result)
+    if layout:
+        p.append("<h2>In the paper's layout</h2><p>As the paper's Tables 3–5: per pose the repeats, with the "
+                 "difference printed as before − after.</p>")
+        for cap, axes, rows in layout:
+            p.append(f'<table class="paper"><tr><th class="l" colspan="{1 + 3 * len(axes)}">{esc(cap)}</th></tr><tr><th>serial</th>'
+                     + "".join(f"<th>g_{a} before</th><th>g_{a} after</th><th>g_{a} difference</th>" for a in axes) + "</tr>")
+            for serial, cells in rows:
+                p.append(f"<tr><td>{serial}</td>" + "".join("".join(f"<td>{_m(v)}</td>" for v in cells[a]) for a in axes) + "</tr>")
+            p.append("</table>")
 
     series = [k for k in figs if k.startswith("series-")]
     if series:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from .analysis import AXES, fmt_g
+from .tables import layout_from_result
 
 
 def _md(text) -> str:
@@ -104,6 +105,16 @@ def render(result: dict) -> str:
                 rr = "—" if ga["min_ratio"] is None else f"{ga['min_ratio']:.3f}–{ga['max_ratio']:.3f}"
                 out.append(f"| {g['step']} | {a} | {ga['n']} | {fmt_g(ga['expected_g'])} | {fmt_g(ga['mean_difference_g'])} | "
                            f"{fmt_g(ga['spread_g'])} | {rr} | {ga['verdict']} |")
+    layout = layout_from_result(result)
+    if layout:
+        out += ["", "## In the paper's layout (Tables 3–5: difference = before − after)", ""]
+        for cap, axes, rows in layout:
+            out += [f"**{_md(cap)}**", "",
+                    "| serial | " + " | ".join(f"g_{a} before | g_{a} after | g_{a} difference" for a in axes) + " |",
+                    "|---|" + "---|---|---|" * len(axes)]
+            for serial, cells in rows:
+                out.append(f"| {serial} | " + " | ".join(" | ".join(_m(v) for v in cells[a]) for a in axes) + " |")
+            out.append("")
     notes = [(m["id"], a, n) for m in result["measurements"] for a, n in m["notes"].items()]
     if notes:
         out += ["", "### Notes on measurements", ""]

@@ -84,3 +84,28 @@ def render_text(blocks: list[TableBlock], axes: tuple[str, ...], *, paper_sign: 
 
 def _f(v, digits: int) -> str:
     return "—" if v is None else f"{v:.{digits}f}"
+
+
+def layout_from_result(result: dict) -> list[tuple[str, list[str], list[tuple[int, dict]]]]:
+    """The paper's layout from a result.json dict, for report.md and report.html: one block per repeat
+    group with repeats — (caption, axes, [(serial, {axis: (before, after, before − after)})]). The
+    difference column carries the paper's sign (before − after); result.json keeps after − before."""
+    by_id = {m["id"]: m for m in result["measurements"]}
+    out = []
+    for g in result["groups"]:
+        if len(g["measurements"]) < 2:
+            continue
+        axes = [a for a in AXES if a in g["axes"]]
+        cap = ", ".join(f"{f} = {float(v):.6g}°" for f, v in g["pose_deg"].items())
+        if g.get("label"):
+            cap = f"{g['label']} ({cap})"
+        rows = []
+        for i in g["measurements"]:
+            m = by_id[i]
+            cells = {}
+            for a in axes:
+                b, af = m["before_g"][a], m["after_g"][a]
+                cells[a] = (b, af, None if b is None or af is None else b - af)
+            rows.append((m["repeat"], cells))
+        out.append((cap, axes, rows))
+    return out

@@ -155,3 +155,16 @@ def test_imu_link_losses_are_noted(tmp_path):
     result = write_all(make_run(tmp_path / "run", spec), plots=False)
     assert result["samples"]["imu_counters"] == {"bad_checksum": 2, "dropped": 5, "skipped_bytes": 0}
     assert any("bad checksum 2, dropped 5" in n for n in result["notes"])
+
+
+def test_repeats_are_also_laid_out_as_the_papers_tables(tmp_path):
+    ms = [SynthMeasurement(expected_g={"x": 15e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2, repeat=r,
+                           label="alpha=0.1") for r in (1, 2, 3)]
+    result = write_all(make_run(tmp_path / "run", SynthRun(ms, noise_density=0.2e-6, seed=11)), plots=False)
+    md = (tmp_path / "run" / "report.md").read_text()
+    assert "## In the paper's layout" in md and "**alpha=0.1 (outer = 0°, middle = 90°, inner = 0°)**" in md
+    m = result["measurements"][1]
+    row = f"| 2 | {m['before_g']['x']:+.9f} | {m['after_g']['x']:+.9f} | {m['before_g']['x'] - m['after_g']['x']:+.9f} |"
+    assert row in md
+    html = (tmp_path / "run" / "report.html").read_text()
+    assert 'class="paper"' in html
