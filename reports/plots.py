@@ -61,6 +61,8 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
         if v:
             figs["increments"] = v
         for m in pick_series(an, MAX_SERIES):
+            if not ((m.before and m.before.n) or (m.after and m.after.n)):
+                continue  # no samples: the tables say no-data, an empty figure would add nothing
             v = attempt(f"series {m.id}", series_figure, samples, m)
             if v:
                 figs[f"series-{m.id}"] = v
@@ -140,7 +142,8 @@ def series_figure(samples, m) -> str:
         ax.grid(True, alpha=0.3)
         ax.set_title(f"{axis}: difference {((r.difference_g or 0) * 1e6):+.3f} µg, expected "
                      f"{((r.expected_g or 0) * 1e6):+.3f} µg — {r.verdict}", fontsize=9)
-    axs[0, 0].legend(loc="upper left", fontsize=7, framealpha=0.8)
+    if axs[0, 0].get_legend_handles_labels()[0]:
+        axs[0, 0].legend(loc="upper left", fontsize=7, framealpha=0.8)
     axs[-1, 0].set_xlabel("time from the start of the before window [s]")
     fig.suptitle(f"Measurement #{m.id} (step {m.step}, repeat {m.repeat})", fontsize=10)
     # Fixed margins: tight_layout measures every tick label and cost a third of the figure's time.

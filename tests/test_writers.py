@@ -168,3 +168,16 @@ def test_repeats_are_also_laid_out_as_the_papers_tables(tmp_path):
     assert row in md
     html = (tmp_path / "run" / "report.html").read_text()
     assert 'class="paper"' in html
+
+
+def test_a_run_folder_missing_its_copies_and_samples_still_reports(tmp_path):
+    run = make_run(tmp_path / "run", staircase(n=2, seed=12))
+    (run / "station.yaml").unlink()
+    (run / "procedure.yaml").write_text("title: [unclosed\n")
+    (run / "samples.csv").unlink()
+    result = write_all(run)
+    assert result["header"]["procedure"] == "synthetic" and result["header"]["title"] is None
+    assert [m["verdict"]["x"] for m in result["measurements"]] == ["no-data", "no-data"]
+    assert any("samples.csv is missing" in n for n in result["notes"])
+    html = (run / "report.html").read_text()
+    assert "station file of the run does not load" in html
