@@ -30,13 +30,22 @@ PATTERN = [
 ]
 
 
-def generate(n: int) -> str:
+UNIQUE = [  # every text different: no statement shares a parse tree with another
+    "move middle to {a} deg, inner to {b} deg",
+    "wait {i} ms",
+    "set n{i} = {i} * 2 arcsec + $step",
+    'log "pose {{table.middle}} after {i}"',
+    "move inner by {i}.5 arcsec",
+]
+
+
+def generate(n: int, pattern=PATTERN) -> str:
     lines = ["tiltlab: 1", "procedure: bench", f"station: {ROOT / 'procedures/stations/paper.yaml'}",
              "params: {step: 2 arcsec, bound: 1 ug, dwell: 1 s, settle: 1 s}", "steps:", "  - start imu"]
     count = 1
     i = 0
     while count < n:
-        text = PATTERN[i % len(PATTERN)].format(i=i, a=88 + (i % 40) * 0.1, b=(i % 7) * 0.01)
+        text = pattern[i % len(pattern)].format(i=i, a=88 + (i % 40) * 0.1, b=(i % 7) * 0.01)
         if text.startswith("measure"):
             lines += [f"  - {text}", "    axes: [y]"]
         else:
@@ -73,6 +82,17 @@ def main() -> None:
           f"{len(result.measurements)} measurements, {len(result.diagnostics)} diagnostics")
     print(f"  parse {parse:.3f} s + check {run:.3f} s = {parse + run:.3f} s   (target < 2 s)")
 
+    unique = generate(args.statements, UNIQUE)
+    dsl._trees.clear()
+    dsl._quantities.clear()
+    t0 = time.perf_counter()
+    uproc = dsl.parse_procedure(unique, "unique.yaml")
+    t1 = time.perf_counter()
+    uresult = checker.check(uproc, station)
+    t2 = time.perf_counter()
+    print(f"all-distinct statements ({len(uproc.steps)}, {len(uresult.diagnostics)} diagnostics): "
+          f"parse {t1 - t0:.3f} s + check {t2 - t1:.3f} s = {t2 - t0:.3f} s")
+
     with tempfile.TemporaryDirectory() as tmp:
         big = Path(tmp) / "bench.yaml"
         big.write_text(text)
@@ -93,6 +113,13 @@ def main() -> None:
         walls.append(time.perf_counter() - t0)
     print(f"`{' '.join(Path(c).name if i == 0 else c for i, c in enumerate(cmd))}`: exit {p.returncode}, "
           f"median {statistics.median(walls):.3f} s, min {min(walls):.3f} s wall over {args.runs} runs (target < 0.3 s)")
+    floor = []
+    for _ in range(args.runs):  # what the imports alone cost on this machine right now
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import numpy, yaml, lark, click"], capture_output=True)
+        floor.append(time.perf_counter() - t0)
+    print(f"  for scale: `python -c 'import numpy, yaml, lark, click'` median {statistics.median(floor):.3f} s, "
+          f"min {min(floor):.3f} s; load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":
