@@ -40,6 +40,9 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
             print(json.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
                               "measurements": [], "duration_s": 0.0}, indent=2))
         print_diagnostics(e.diagnostics)
+        if fmt == "text":
+            n = sum(d.severity == "error" for d in e.diagnostics)
+            print(f"check FAILED: {n} error{'s' if n != 1 else ''}", file=sys.stderr)
         sys.exit(1)
     if fmt == "json":
         print(json.dumps(result.to_json(), indent=2, ensure_ascii=False))
