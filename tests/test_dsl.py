@@ -174,3 +174,14 @@ def test_libyaml_and_python_yaml_give_the_same_procedure(monkeypatch):
     monkeypatch.setattr(srcyaml, "_FAST_LOADER", None)
     (d_slow,) = error(dsl.parse_procedure, text, "b.yaml")
     assert (d_fast.line, d_fast.column) == (d_slow.line, d_slow.column) == (5, 10)
+
+
+@pytest.mark.parametrize("text, value, dim", [
+    ("2″", 2 * ARCSEC, u.ANGLE), ("25 °C", 25.0, u.TEMPERATURE), ("5 µg", 5e-6 * u.STANDARD_GRAVITY, u.ACCELERATION),
+    ("3 μrad", 3e-6, u.ANGLE), ("10 deg/s^2", math.radians(10), u.ANGULAR_ACCELERATION),
+    ("1 m/s^2", 1.0, u.ACCELERATION), (".5 deg", math.radians(0.5), u.ANGLE), ("5 %", 0.05, u.DIMENSIONLESS),
+    ("2 min", 120.0, u.TIME), ("200 Hz", 200.0, u.FREQUENCY),
+])
+def test_units_of_the_reference(text, value, dim):
+    n = dsl.parse_expression(text)
+    assert n.value == pytest.approx(value, rel=1e-15) and n.dim == dim
