@@ -73,13 +73,42 @@ def child(mode: str, run_dir: Path, env: dict) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+def staircase(seeds: int, out: Path) -> None:
+    """The shipped staircase (B's, 60-600 s dwells) on the report tests' stations."""
+    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.reports import analyse_run
+
+    root = Path(__file__).resolve().parent.parent
+    for r_ug in (1, 10):
+        station = root / "tests" / "data" / "stations" / f"paper-res{r_ug}ug.yaml"
+        ok = 0
+        for seed in range(seeds):
+            d = out / f"staircase-{r_ug}ug-{seed}"
+            d.mkdir(parents=True, exist_ok=True)
+            t = time.perf_counter()
+            res = start_run(str(root / "procedures" / "resolution-staircase.yaml"), station_opt=str(station),
+                            out=str(d), seed=seed, reports=False)
+            _, _, an, _ = analyse_run(res.run_dir, cache=False)
+            b = an.resolution["y"]
+            ok += bool(b.brackets_true)
+            print(f"r = {r_ug} µg, seed {seed}: bracket ({b.lower_g}, {b.upper_g}] g, contains r: {b.brackets_true} "
+                  f"({time.perf_counter() - t:.1f} s)")
+        print(f"r = {r_ug} µg: {ok}/{seeds} brackets contain r")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=10_000_000)
     ap.add_argument("--dir", type=Path, default=Path(__file__).parent / "out" / "reports")
     ap.add_argument("--csv", action="store_true", help="also time the CSV-only fallback")
     ap.add_argument("--report", action="store_true", help="also time write_all with figures")
+    ap.add_argument("--staircase", type=int, default=0, metavar="SEEDS",
+                    help="run procedures/resolution-staircase.yaml on the 1 µg and 10 µg test stations for SEEDS "
+                         "seeds each and print the brackets (slow: ~12 s a run)")
     args = ap.parse_args()
+    if args.staircase:
+        staircase(args.staircase, args.dir)
+        return
     run_dir = args.dir / f"run-{args.samples}"
     marker = run_dir / "samples.bin"
     if not marker.exists():

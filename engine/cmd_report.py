@@ -19,7 +19,7 @@ import click
 @click.option("--format", "fmt", type=click.Choice(["html", "md", "json"]), default="html", show_default=True,
               help="What to print: the report's path (html), the Markdown report, or result.json.")
 @click.option("--open", "open_", is_flag=True, help="Open report.html in the default browser.")
-@click.option("--operator", default=None, help="Operator's name for the header (default: $TILTLAB_OPERATOR, the run's, $USER).")
+@click.option("--operator", default=None, help="Operator's name for the header (default: the run's, else $TILTLAB_OPERATOR, else $USER).")
 @click.option("--no-plots", is_flag=True, help="Leave the figures out of report.html (faster).")
 def command(run_dir: Path, fmt: str, open_: bool, operator: str | None, no_plots: bool) -> None:
     import json

@@ -20,15 +20,13 @@ SCHEMA_VERSION = 1
 
 
 def operator_name(option: str | None, run: Run | None = None) -> str | None:
-    """The operator: the option, else TILTLAB_OPERATOR, else the journal's, else USER/USERNAME."""
+    """The operator: the option, else the one the run recorded (who ran it), else TILTLAB_OPERATOR,
+    else USER/USERNAME."""
     if option:
         return option
-    for var in ("TILTLAB_OPERATOR",):
-        if os.environ.get(var):
-            return os.environ[var]
     if run is not None and run.start.get("operator"):
         return str(run.start["operator"])
-    return os.environ.get("USER") or os.environ.get("USERNAME") or None
+    return os.environ.get("TILTLAB_OPERATOR") or os.environ.get("USER") or os.environ.get("USERNAME") or None
 
 
 def _sha256(path: Path) -> str | None:

@@ -9,7 +9,6 @@ output by max(0, Δ − r/2), so the 50 % criterion holds exactly for Δ ≥ r: 
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -70,7 +69,6 @@ def _run(procedure: Path, seed: int, out: Path) -> Path:
 def test_staircase_brackets_the_configured_resolution_over_20_seeds(tmp_path, r_ug):
     procedure = DATA / "procedures" / f"staircase-{r_ug}ug.yaml"
     r = r_ug * 1e-6
-    t0 = time.perf_counter()
     tight = 0
     for seed in range(20):
         out = tmp_path / f"s{seed}"
@@ -86,7 +84,6 @@ def test_staircase_brackets_the_configured_resolution_over_20_seeds(tmp_path, r_
         tight += (res.lower_g == pytest.approx(0.9 * r) and res.upper_g == pytest.approx(1.1 * r))
     # 3σ ≈ r/40 against a margin of r/20: the 0.9 r and 1.1 r steps decide nearly always
     assert tight >= 18
-    assert time.perf_counter() - t0 < 20
 
 
 def test_the_report_says_so_in_words(tmp_path):

@@ -66,8 +66,11 @@ def test_operator_falls_back_to_the_journal_then_user(tmp_path, monkeypatch):
     monkeypatch.setenv("USER", "unixname")
     run = read_run(make_run(tmp_path / "run", staircase(seed=3)))
     assert operator_name(None, run) == "unixname"
-    run.starts[0]["operator"] = "recorded"
+    monkeypatch.setenv("TILTLAB_OPERATOR", "whoever regenerates")
+    assert operator_name(None, run) == "whoever regenerates"
+    run.starts[0]["operator"] = "recorded"  # who ran it, as the journal says, wins over the environment
     assert operator_name(None, run) == "recorded"
+    assert operator_name("option", run) == "option"
 
 
 def test_an_aborted_run_is_marked_and_keeps_its_measurements(tmp_path):
