@@ -219,6 +219,7 @@ class _Checker:
         self.step_poses: dict[int, dict[str, float]] = {}
         self.step_times: dict[int, float] = {}
         self.exceeds_told = 0
+        self.last_targets: dict[int, float] = {}
         self.paper_frames = _paper_like(self.geom, model)
 
     # diagnostics
@@ -318,7 +319,7 @@ class _Checker:
             t = max(t, trapezoid_time(abs(dist), min(rate, g.max_rate) if rate else g.max_rate, g.max_accel))
         return t
 
-    def do_move(self, mv: ir.Move, *, measuring: bool = False) -> tuple[list[float], float]:
+    def do_move(self, mv: ir.Move) -> tuple[list[float], float]:
         """Evaluate a move's targets against the limits; returns the per-frame delta and its duration."""
         delta = [0.0, 0.0, 0.0]
         self.last_targets = {}  # absolute targets, applied exactly (no pose + (target - pose) rounding)
@@ -620,7 +621,7 @@ class _Checker:
             raise _Abort
         self.executed += s.repeat - 1
         for r in range(1, s.repeat + 1):
-            delta, dt = self.do_move(s.move, measuring=True)
+            delta, dt = self.do_move(s.move)
             pose = np.asarray(st.pose, dtype=float)
             mv = np.asarray(delta, dtype=float)
             inc = self.model.increment(self.geom, pose, mv)
