@@ -214,13 +214,17 @@ def start_run(file, *, station_opt=None, out="runs", realtime=False, seed=0, ope
 
 def resume_point(run_dir: Path):
     """What the journal says about an interrupted run: (ResumePoint, last run_start, last run_end)."""
-    from .runfolder import JOURNAL, read_journal
+    from .runfolder import JOURNAL, is_busy, read_journal
     from .runtime import ResumePoint
 
     path = run_dir / JOURNAL
     if not path.exists():
         raise DiagnosticError(Diagnostic.at(Loc(str(run_dir), 1, 1), "error", "E501",
                                             "not a run folder (no journal.jsonl)"))
+    if is_busy(run_dir):
+        raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E503",
+                                            "the run is still going: another tiltlab process writes its journal",
+                                            "wait for it to end, or stop it (Ctrl-C / SIGTERM) first"))
     events = read_journal(path)
     starts = [e for e in events if e.get("event") == "run_start"]
     if not starts:

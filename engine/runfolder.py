@@ -20,6 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no lock, the rest works
+    fcntl = None
+
 JOURNAL = "journal.jsonl"
 SAMPLES = "samples.csv"
 SAMPLES_BIN = "samples.bin"  # binary twin of samples.csv for the reports (docs/run-folder.md)
@@ -79,12 +84,45 @@ def _finite(o):
     return o
 
 
+class RunFolderBusy(OSError):
+    """Another process is writing this run folder (its journal is locked)."""
+
+
+def _lock(f, path) -> None:
+    if fcntl is None:
+        return
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        raise RunFolderBusy(f"{path}: another tiltlab process is writing this run") from None
+
+
+def is_busy(run_dir: str | Path) -> bool:
+    """True while a run writes to the folder. The lock dies with its process, SIGKILL included."""
+    path = Path(run_dir) / JOURNAL
+    if fcntl is None or not path.exists():
+        return False
+    with open(path, "a", encoding="utf-8") as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+    return False
+
+
 class Journal:
-    """Append-only JSON-lines event log. Every event is written through to the OS immediately."""
+    """Append-only JSON-lines event log. Every event is written through to the OS immediately.
+
+    The writer holds an exclusive lock on the file while it is open, so that `tiltlab resume` can
+    tell a run that is still going from one that was killed.
+    """
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self._f = open(self.path, "a", encoding="utf-8")
+        _lock(self._f, self.path)
         self.events = 0
 
     def write(self, event: str, t: float, **fields) -> dict:

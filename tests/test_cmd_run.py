@@ -144,3 +144,24 @@ def test_sigusr1_pauses_at_the_step_boundary_and_sigusr2_continues(tmp_path):
     assert "state: running -> paused" in stdout and "state: paused -> running" in stdout
     states = [(e["from"], e["to"]) for e in events(run_dir, "state")]
     assert states == [("idle", "running"), ("running", "paused"), ("paused", "running"), ("running", "completed")]
+
+
+def test_resume_refuses_a_run_that_is_still_going(tmp_path):
+    import signal
+
+    from runtime_helpers import journal_lines, start_cli, wait_for
+
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 30 s\n", name="long")
+    out = tmp_path / "runs"
+    p = start_cli(["run", str(proc), "--out", str(out), "--pace", "10"], cwd=tmp_path)
+    try:
+        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        wait_for(lambda: any(e["event"] == "step_start" for e in journal_lines(run_dir)), what="step 1")
+        r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
+        assert r.returncode == 1 and "still going" in r.stderr
+        assert not any(e["event"] == "run_start" and e.get("resumed_from") for e in journal_lines(run_dir))
+        p.send_signal(signal.SIGTERM)
+        p.communicate(timeout=30)
+    finally:
+        p.kill()
+    assert events(run_dir, "run_end")[-1]["status"] == "aborted"
