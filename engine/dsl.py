@@ -9,6 +9,7 @@ The language reference is docs/dsl.md; the error codes are in docs/checking.md.
 
 from __future__ import annotations
 
+import contextvars
 import math
 from pathlib import Path
 
@@ -59,6 +60,10 @@ def _lark():
 
 # ---------------------------------------------------------------- positions
 
+# the text of the file being parsed, for positions inside plain scalars written over several lines
+_SOURCE: contextvars.ContextVar[str | None] = contextvars.ContextVar("tiltlab_dsl_source", default=None)
+
+
 class _Where:
     """Maps an offset inside one YAML string to a Loc in the file."""
 
@@ -68,7 +73,32 @@ class _Where:
         self.span, self.text, self.base = span, text, base
 
     def __call__(self, offset: int) -> Loc:
-        return self.span.at_offset(self.base + offset, self.text)
+        span = self.span
+        if span.style is None and span.end_line > span.line:
+            source = _SOURCE.get()
+            if source is not None:
+                return _folded_loc(source, span, self.text, self.base + offset)
+        return span.at_offset(self.base + offset, self.text)
+
+
+def _folded_loc(source: str, span: Span, value: str, offset: int) -> Loc:
+    """A plain scalar written over several lines reaches us folded (line break + indentation become
+    one space): walk the source beside the value to find where character `offset` was written."""
+    lines = source.split("\n")
+    line, col = span.line - 1, span.column - 1
+    for i, ch in enumerate(value[: offset + 1]):
+        while line < len(lines):
+            text = lines[line]
+            if col >= len(text):
+                line, col = line + 1, 0
+                continue
+            if text[col] == ch or text[col] not in " \t":
+                break
+            col += 1
+        if i == offset or line >= len(lines):
+            break
+        col += 1
+    return Loc(span.file, min(line, len(lines) - 1) + 1, col + 1)
 
 
 def _err(loc: Loc, code: str, message: str, hint: str | None = None, length: int = 1) -> DiagnosticError:
@@ -762,6 +792,14 @@ def _yaml_kind(v) -> str:
 
 def parse_procedure(text: str, file: str = "<procedure>") -> ir.Procedure:
     """Parse a procedure file's text; every error found is raised at once as one DiagnosticError."""
+    token = _SOURCE.set(text)
+    try:
+        return _parse_procedure(text, file)
+    finally:
+        _SOURCE.reset(token)
+
+
+def _parse_procedure(text: str, file: str) -> ir.Procedure:
     doc = load_text(text, file)
     if doc is None:
         raise _err(Loc(file, 1, 1), "E100", "procedure file is empty",

@@ -185,3 +185,9 @@ def test_libyaml_and_python_yaml_give_the_same_procedure(monkeypatch):
 def test_units_of_the_reference(text, value, dim):
     n = dsl.parse_expression(text)
     assert n.value == pytest.approx(value, rel=1e-15) and n.dim == dim
+
+
+def test_positions_inside_a_statement_written_over_several_lines():
+    text = "tiltlab: 1\nprocedure: t\nsteps:\n  - move inner to 0 deg,\n      middle to 90 deg,\n      iner to 3 deg\n"
+    (d,) = error(dsl.parse_procedure, text, "m.yaml")
+    assert (d.code, d.line, d.column) == ("E106", 6, 7)
