@@ -111,6 +111,8 @@ class CheckResult:
             "duration_s": self.duration_s,
             "procedure": self.procedure, "file": self.file,
             "station": self.station, "station_file": self.station_file,
+            "steps": [{"step": i, "pose_deg": {f: math.degrees(v) for f, v in pose.items()},
+                       "t_s": self.step_times.get(i, 0.0)} for i, pose in sorted(self.step_poses.items())],
         }
 
 

@@ -203,6 +203,7 @@ def test_json_is_the_external_contract(eight):
     m = j["measurements"][0]
     assert set(m) >= {"step", "line", "pose_deg", "move_deg", "axes", "increments_g", "bound_g", "status"}
     assert m["pose_deg"]["middle"] == pytest.approx(90.0) and m["move_deg"] == {"inner": 2 / 3600, "middle": 2 / 3600}
+    assert [s["step"] for s in j["steps"]] == list(range(1, 9)) and j["steps"][3]["t_s"] == pytest.approx(5.5)
 
 
 def test_increments_agree_with_the_model_for_random_poses(paper):
