@@ -188,14 +188,33 @@ def sim_result(tmp_path_factory):
     return json.loads((run_dir / "result.json").read_text())
 
 
-def test_8step_over_modbus_and_an_imu_on_a_pty_agrees_with_the_simulator(tmp_path, sim_result):
-    station = fast_station(tmp_path, "lab-modbus")
-    emu = Emulator("table-modbus", "imu", "--pty", "--port", 0, "--station", station)
-    try:
-        assert emu.addr["imu"].startswith("/dev/")
-        code, run_dir, output = run(SHORT_8STEP, station, tmp_path / "runs", env_for(emu))
-    finally:
-        emu.stop()
+@pytest.fixture(scope="module")
+def hardware_runs(tmp_path_factory):
+    """The 8-step variant against both emulator set-ups at once (they are independent processes on
+    their own ports), to keep the suite short: {name: (exit code, run dir, output, emulator addresses)}."""
+    setups = {
+        "modbus": ("lab-modbus", ("table-modbus", "imu", "--pty", "--port", 0)),
+        "scpi": ("lab-scpi", ("table-scpi", "imu", "--port", 0, "--imu-port", 0)),
+    }
+    started = {}
+    for name, (station_name, args) in setups.items():
+        tmp = tmp_path_factory.mktemp(name)
+        station = fast_station(tmp, station_name)
+        emu = Emulator(*args, "--station", station)
+        started[name] = (emu, tmp, run(SHORT_8STEP, station, tmp / "runs", env_for(emu), background=True))
+    out = {}
+    for name, (emu, tmp, p) in started.items():
+        try:
+            stdout, stderr = p.communicate(timeout=120)
+        finally:
+            emu.stop()
+        out[name] = (p.returncode, folder(tmp / "runs"), stdout + stderr, emu.addr)
+    return out
+
+
+def test_8step_over_modbus_and_an_imu_on_a_pty_agrees_with_the_simulator(hardware_runs, sim_result):
+    code, run_dir, output, addr = hardware_runs["modbus"]
+    assert addr["imu"].startswith("/dev/")
     assert code == 0, output
     result = json.loads((run_dir / "result.json").read_text())
     assert result["status"] == "completed"
@@ -204,14 +223,9 @@ def test_8step_over_modbus_and_an_imu_on_a_pty_agrees_with_the_simulator(tmp_pat
     agree(result, sim_result)
 
 
-def test_8step_over_scpi_on_tcp_agrees_with_the_simulator(tmp_path, sim_result):
-    station = fast_station(tmp_path, "lab-scpi")
-    emu = Emulator("table-scpi", "imu", "--port", 0, "--imu-port", 0, "--station", station)
-    try:
-        assert emu.addr["table-scpi"].startswith("socket://127.0.0.1:")
-        code, run_dir, output = run(SHORT_8STEP, station, tmp_path / "runs", env_for(emu))
-    finally:
-        emu.stop()
+def test_8step_over_scpi_on_tcp_agrees_with_the_simulator(hardware_runs, sim_result):
+    code, run_dir, output, addr = hardware_runs["scpi"]
+    assert addr["table-scpi"].startswith("socket://127.0.0.1:") and addr["imu"].startswith("socket://127.0.0.1:")
     assert code == 0, output
     result = json.loads((run_dir / "result.json").read_text())
     assert result["status"] == "completed"
