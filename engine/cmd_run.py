@@ -403,6 +403,12 @@ def _summary(result, console, proc) -> None:
         console.print("* measured axis")
 
 
+def _hms(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{s:02d}"
+
+
 def _console():
     from rich.console import Console
 
@@ -467,6 +473,9 @@ def run_command(file, station_opt, out, realtime, seed, operator, pace):
     if not ok:
         click.echo(f"{file}: not run: the file has errors (nothing was sent to the station)", err=True)
         sys.exit(EXIT_BAD)
+    timing = "virtual time" if station.simulated and not realtime else "real time"
+    about = f", about {_hms(duration)} of station time" if duration else ""
+    click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}")
     console, result = _run_display(proc, duration, lambda obs: start_run(
         file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
         proc=proc, station=station))
