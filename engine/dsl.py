@@ -808,6 +808,9 @@ def _parse_procedure(text: str, file: str) -> ir.Procedure:
         loc = getattr(doc, "span", Span(file, 1, 1)).loc
         raise _err(loc, "E100", f"a procedure file is a YAML mapping, not {_yaml_kind(doc)}",
                    "it starts with `tiltlab: 1`, `procedure: NAME`, `steps:` (see docs/dsl.md)")
+    if "steps" not in doc and ("table" in doc or "imu" in doc):
+        raise _err(doc.span.loc, "E100", "this is a station file, not a procedure",
+                   "check a procedure (procedures/*.yaml); give the station with --station FILE")
     r = _Reader(file, text)
     for key in doc:
         if key not in TOP_KEYS:

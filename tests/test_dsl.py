@@ -191,3 +191,8 @@ def test_positions_inside_a_statement_written_over_several_lines():
     text = "tiltlab: 1\nprocedure: t\nsteps:\n  - move inner to 0 deg,\n      middle to 90 deg,\n      iner to 3 deg\n"
     (d,) = error(dsl.parse_procedure, text, "m.yaml")
     assert (d.code, d.line, d.column) == ("E106", 6, 7)
+
+
+def test_a_station_file_is_not_a_procedure():
+    (d,) = error(dsl.load_procedure, "procedures/stations/paper.yaml")
+    assert d.code == "E100" and "station file" in d.message
