@@ -288,3 +288,31 @@ def test_paper_tables_reproduce_through_the_same_step(name, axes):
 ])
 def test_group_verdict(verdicts, group):
     assert A.group_verdict(verdicts) == group
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_g = st.floats(min_value=-5e-5, max_value=5e-5, allow_nan=False)
+_e = st.floats(min_value=2e-9, max_value=5e-5, allow_nan=False)
+_s = st.floats(min_value=0.0, max_value=5e-6, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(d=_g, e=_e, s=_s, neg=st.booleans(), bump=st.floats(min_value=0.0, max_value=2e-5))
+def test_verdict_rule_properties(d, e, s, neg, bump):
+    e = -e if neg else e
+    v, ratio, lo, hi, _ = A.judge(d, e, s)
+    if v == "resolved":
+        assert lo >= 0.5 and ratio >= 0.5
+    if v == "unresolved":
+        assert hi < 0.5
+    if v in ("resolved", "unresolved", "inconclusive"):
+        assert lo <= ratio <= hi
+    # more output change along the expected direction never turns a verdict worse
+    order = {"unresolved": 0, "inconclusive": 1, "resolved": 2}
+    v2 = A.judge(d + (bump if e > 0 else -bump), e, s)[0]
+    if v in order and v2 in order:
+        assert order[v2] >= order[v]
+    # more noise never makes a step resolved that was not
+    if v != "resolved":
+        assert A.judge(d, e, s * 2 + 1e-9)[0] != "resolved"
