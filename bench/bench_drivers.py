@@ -9,6 +9,8 @@
    (the whole map, 56 registers) and one move write; the same for the SCPI line over TCP.
 3. The achieved scan period and its jitter when a 10 ms loop on a RealClock polls the Modbus table and
    reads the serial IMU (binary frames on a pty) each scan, as the runtime does.
+4. The same figures for the runtime's own scan loop (engine/runtime.py) against `tiltlab emulate` in
+   another process.
 """
 
 from __future__ import annotations
@@ -164,6 +166,74 @@ def bench_scan(seconds: float, period: float = 0.010) -> None:
     srv.stop()
 
 
+RUNTIME_PROCEDURE = """\
+tiltlab: 1
+procedure: bench-scan
+station: lab-modbus.yaml
+interlocks: ["not table.fault"]
+steps:
+  - start imu
+  - move middle to 45 deg nowait
+  - wait {seconds} s
+"""
+
+
+def bench_runtime_scan(seconds: float) -> None:
+    """The runtime's own scan loop (engine/runtime.py) in real time against `tiltlab emulate` in
+    another process: Modbus table on TCP, IMU binary frames on a pty."""
+    import os
+    import subprocess
+    import tempfile
+    import threading
+
+    from tiltlab.drivers.clock import RealClock
+    from tiltlab.drivers.factory import make_drivers
+    from tiltlab.engine.dsl import parse_procedure
+    from tiltlab.engine.runtime import Executor, Observer
+    from tiltlab.engine.station import load_station
+
+    station_file = ROOT / "procedures" / "stations" / "lab-modbus.yaml"
+    print(f"4. the runtime's scan loop (engine/runtime.py), {seconds:g} s real time against `tiltlab emulate "
+          "table-modbus imu --pty` in its own process")
+    emu = subprocess.Popen([sys.executable, "-m", "tiltlab.engine.cli", "emulate", "table-modbus", "imu", "--pty",
+                            "--port", "0", "--station", str(station_file)], stdout=subprocess.PIPE, text=True)
+    addr = {}
+    try:
+        for line in emu.stdout:
+            if line.strip() == "ready":
+                break
+            k, _, v = line.strip().partition(" ")
+            addr[k] = v
+        os.environ["TILTLAB_IMU_PORT"] = addr["imu"]
+        os.environ["TILTLAB_TABLE_PORT"] = addr["table-modbus"].rsplit(":", 1)[1]
+        station = load_station(station_file)
+        clock = RealClock()
+        table, imu = make_drivers(station, clock)
+        proc = parse_procedure(RUNTIME_PROCEDURE.format(seconds=seconds), str(station_file.parent / "bench-scan.yaml"))
+
+        class Ticks(Observer):
+            tick_every, tick_seconds = 1, 0.0
+
+            def __init__(self):
+                self.t = []
+
+            def tick(self, ex_):
+                self.t.append(time.perf_counter())
+
+        obs = Ticks()
+        result = Executor(proc, station, table, imu, clock, realtime=True, observer=obs).run()
+        table.close()
+        imu.close()
+    finally:
+        emu.terminate()
+        emu.wait(10)
+    periods = np.diff(obs.t) * 1e3
+    jitter = np.abs(periods - station.scan_period * 1e3)
+    print(f"   status {result.status}, scans {result.scans}, overruns {result.overruns}, samples {result.samples}")
+    print(f"   period p50 {pct(periods, 50):.3f} ms  p99 {pct(periods, 99):.3f} ms   "
+          f"jitter p50 {pct(jitter, 50):.3f} ms  p99 {pct(jitter, 99):.3f} ms")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer frames and a shorter scan run")
@@ -171,6 +241,7 @@ def main() -> None:
     bench_parsers(20_000 if args.quick else 200_000)
     bench_round_trips(200 if args.quick else 2000)
     bench_scan(2.0 if args.quick else 10.0)
+    bench_runtime_scan(2.0 if args.quick else 10.0)
 
 
 if __name__ == "__main__":
