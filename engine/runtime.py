@@ -822,7 +822,10 @@ class Executor:
             self._sync()
             self.observer.step_start(step)
             self._step_checks_failed = False
+            scan0 = self.scans
             yield from self._stmt(step.stmt)
+            if self.scans == scan0:  # an SFC step is active for at least one scan
+                yield NextScan()
             self.last_completed = step.index
             self.step_results.setdefault(step.index, "pass")
             self._j("step_end", step=step.index, pose_deg=self.pose_deg(), measured_deg=self.measured_deg(),

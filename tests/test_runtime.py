@@ -294,3 +294,12 @@ def test_a_condition_that_is_not_boolean_is_an_error_at_its_place():
         runtime.condition(node, env, img)
     assert (e.value.loc.line, e.value.loc.column) == (7, 9) or e.value.diagnostics[0].line == 7
     assert "condition" in e.value.diagnostics[0].message
+
+
+def test_every_step_is_active_for_at_least_one_scan(tmp_path):
+    proc = write_procedure(tmp_path, "  - set a = 1\n  - set b = a + 1\n  - log \"b = {b}\"\n")
+    result, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "completed"
+    starts = [e["t"] for e in events(result.run_dir, "step_start")]
+    assert np.diff(starts) == pytest.approx([0.01, 0.01])  # one scan each, on the 10 ms grid
+    assert events(result.run_dir, "log")[0]["message"] == "b = 2"
