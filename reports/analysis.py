@@ -28,7 +28,7 @@ verdicts are not monotone in the increment is reported as such.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -498,7 +498,3 @@ def smoothed_series(samples: Samples, m: MeasurementResult, axis: str, tau_s: fl
     k = max(1, min(x.shape[0], int(round(tau_s * rate))))
     s0 = float(x[:k].mean()) if x.shape[0] else None
     return t, x, exponential_smoothing(x, alpha, s0=s0), tau_s
-
-
-def to_dict(obj) -> dict:
-    return asdict(obj)

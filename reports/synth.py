@@ -97,7 +97,6 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
     (path / "station.yaml").write_text(spec.station_text, encoding="utf-8")
     sha = hashlib.sha256(spec.procedure_text.encode()).hexdigest()
     ev: list[dict] = []
-    t_wall0 = "2026-12-12T07:00:00"
 
     def wall(t):
         s = int(t)
@@ -112,7 +111,6 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
         drivers={"table": {"name": "sim", "version": "0.1.0"}, "imu": {"name": "sim", "version": "0.1.0"}},
         operator=None, resumed_from=None)
     add(0.0, "state", **{"from": "idle", "to": "running", "reason": "start"})
-    del t_wall0
 
     dt = 1.0 / spec.rate
     sigma = spec.noise_density * math.sqrt(spec.rate / 2.0)
