@@ -467,7 +467,12 @@ def _user_errors(func):
 @report_errors
 @_user_errors
 def run_command(file, station_opt, out, realtime, seed, operator, pace):
-    """Run a procedure on its station; the record goes to a new folder under --out."""
+    """Run a procedure on its station; the record goes to a new folder under --out.
+
+    The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
+    the station's safe state (all data kept; `tiltlab resume` continues it); SIGUSR1 pauses at the
+    end of the current step, SIGUSR2 continues. Exit status 0 when the run completed, 1 otherwise.
+    """
     proc, station = _load(file, station_opt)
     ok, duration = _check(proc, station)
     if not ok:
