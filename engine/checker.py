@@ -221,6 +221,7 @@ class _Checker:
         self.step_poses: dict[int, dict[str, float]] = {}
         self.step_times: dict[int, float] = {}
         self.exceeds_told = 0
+        self.hints_given = 0
         self.last_targets: dict[int, float] = {}
         self.paper_frames = _paper_like(self.geom, model)
 
@@ -661,14 +662,16 @@ class _Checker:
 
             self.add(s.loc, "error", "E410",
                      f"{where}: {parts} exceeds the bound {m.bound_g:.3g} g at pose {pose}{why}",
-                     "move to a pose inside the effective range (tiltlab region), or measure other axes")
+                     self.pose_hint(m, "move to a pose inside the effective range (tiltlab region), "
+                                       "or measure other axes"))
         degenerate = [a for a in m.axes if m.status[a] == "degenerate"]
         if degenerate and not self.again(s.loc, "warning", "W451"):
             parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in degenerate)
             second = all(abs(m.linear_g[a]) < 0.5 * abs(m.increments_g[a]) for a in degenerate)
             kind = "second-order increments (the first-order term vanishes at this pose)" if second else "increments"
-            hint = ("the pose is at (or next to) the centre of the effective range, where the increment of a small "
-                    "step nearly vanishes; choose the pose for a target increment with tiltlab region --target")
+            hint = self.pose_hint(m, "the pose is at (or next to) the centre of the effective range, where the "
+                                  "increment of a small step nearly vanishes; choose the pose for a target "
+                                  "increment with tiltlab region --target")
             noise = ""
             if m.sigma_g > 0:
                 need = max(_dwell_needed(self.k_sigma, self.station.noise_density, abs(m.increments_g[a])) for a in degenerate)
@@ -688,6 +691,34 @@ class _Checker:
                          f"T = {m.dwell_s:g} s)",
                          f"a dwell of {_duration_text(need)} would suffice")
         self.paper_range(s, m)
+
+    def pose_hint(self, m: Measurement, default: str) -> str:
+        """For one measured axis: the nearest angle of each moved frame at which this move gives half
+        the bound (the model's inverse), so the fix is a number, not a search."""
+        if len(m.axes) != 1 or self.hints_given >= 20:
+            return default
+        self.hints_given += 1
+        axis = m.axes[0]
+        pose = [m.pose[f] for f in FRAMES]
+        move = [m.move.get(f, 0.0) for f in FRAMES]
+        sign = 1.0 if m.increments_g[axis] >= 0 else -1.0
+        target = 0.5 * m.bound_g * sign
+        found = []
+        for f in m.move:
+            k = FRAMES.index(f)
+            try:
+                roots = self.model.angle_for_increment(self.geom, pose, move, axis, target, f)
+            except Exception:  # advisory: the verdict above stands without it
+                continue
+            if len(roots):
+                here = pose[k]
+                best = min(roots, key=lambda r: abs((r - here + math.pi) % (2 * math.pi) - math.pi))
+                best = here + (best - here + math.pi) % (2 * math.pi) - math.pi
+                found.append(f"{f} to {math.degrees(best):.6f} deg")
+        if not found:
+            return default
+        return (f"{' or '.join(found)} (the others held) gives {target:+.3g} g on {axis} (half the bound) "
+                f"with this move; or see tiltlab region --target")
 
     def exceeds_why(self, m: Measurement, over: list[str]) -> str:
         """Why: the move is first order on the axis at this pose; and where the effective range is."""

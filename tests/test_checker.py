@@ -1,6 +1,7 @@
 """The dry run: symbolic execution of a procedure on a station, step by step."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -225,3 +226,12 @@ def test_imu_interlocks_are_armed_only_while_the_imu_runs(paper):
     (d,) = r.diagnostics
     col = text.splitlines()[2].index("table.middle") + 1
     assert (d.code, d.line, d.column) == ("E409", 3, col) and "step 4" in d.message
+
+
+def test_hints_give_a_pose_for_half_the_bound(paper):
+    r = run("  - start imu\n  - move middle to 45 deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
+    hint = r.diagnostics[0].hint
+    angle = float(re.search(r"middle to (-?[\d.]+) deg", hint).group(1))
+    r2 = run(f"  - start imu\n  - move middle to {angle} deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
+    (m,) = r2.measurements
+    assert m.status == {"y": "ok"} and abs(m.increments_g["y"]) == pytest.approx(0.5e-6, rel=1e-6)
