@@ -235,3 +235,8 @@ def test_hints_give_a_pose_for_half_the_bound(paper):
     r2 = run(f"  - start imu\n  - move middle to {angle} deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
     (m,) = r2.measurements
     assert m.status == {"y": "ok"} and abs(m.increments_g["y"]) == pytest.approx(0.5e-6, rel=1e-6)
+
+
+def test_only_steps_5_and_7_measure(eight):
+    assert [(m.step, m.repeat) for m in eight.measurements] == [(5, 1), (7, 1)]
+    assert [eight.step_times[i] for i in range(1, 9)] == sorted(eight.step_times[i] for i in range(1, 9))
