@@ -756,7 +756,8 @@ class Executor:
             try:
                 if action == "stop":
                     self.table.stop()
-                    self._scan_until(lambda img: not img.moving and img.in_position, SAFE_STOP_TIMEOUT_S)
+                    if not self._scan_until(lambda img: not img.moving and img.in_position, SAFE_STOP_TIMEOUT_S):
+                        errors.append(f"stop: the table did not come to rest in {SAFE_STOP_TIMEOUT_S:g} s")
                 elif action == "hold":
                     self.table.hold()
                 elif action == "disable":
@@ -764,7 +765,14 @@ class Executor:
                 elif action == "home":
                     for f in FRAMES:
                         self.table.move_to(f, 0.0, None)
-                    self._scan_until(lambda img: img.in_position and not img.moving, 600.0)
+                    tol = np.array([max(g.accuracy, g.resolution) for g in self.station.gimbals])
+
+                    def at_home(img):
+                        err = _wrap(np.array([img.outer, img.middle, img.inner]))
+                        return img.in_position and not img.moving and bool(np.all(np.abs(err) <= tol))
+                    # a faulted controller ignores motion commands: then home is not reached, and says so
+                    if not self._scan_until(at_home, 600.0):
+                        errors.append(f"home: the table did not reach 0 deg (at {self.measured_deg()} deg)")
                 elif action == "stop imu":
                     if self.img.imu_on:
                         self._latch()
@@ -792,8 +800,8 @@ class Executor:
         self._j("safe_state", **fields)
         self._sync()
 
-    def _scan_until(self, cond, timeout: float) -> None:
-        """Scans (latching, recording samples) without step logic, until cond or timeout."""
+    def _scan_until(self, cond, timeout: float) -> bool:
+        """Scans (latching, recording samples) without step logic, until cond (True) or timeout."""
         t_end = self.img.t + timeout
         t_scan = self.img.t
         for _ in range(int(timeout / self.period) + 2):
@@ -802,9 +810,12 @@ class Executor:
             try:
                 self._latch()
             except Exception:
-                return
-            if cond(self.img) or self.img.t >= t_end:
-                return
+                return False
+            if cond(self.img):
+                return True
+            if self.img.t >= t_end:
+                return False
+        return False
 
     # ------------------------------------------------ the program: steps and statements
 

@@ -356,3 +356,30 @@ def test_the_controllers_fault_bit_over_modbus_mid_move(tmp_path, lab):
     record_intact(result.run_dir, "faulted", "table")
     assert emu.table.at_rest() or not emu.table.status().moving
     assert 0 < math.degrees(emu.table.true_pose()[1]) < 29.9  # braked on the way, not at 30 deg
+
+
+def test_a_longer_safe_state_homes_disables_and_stops_the_imu(tmp_path):
+    st = station_variant(tmp_path, "safe-home", {"safe_state: [stop, hold]": "safe_state: [stop, home, disable, stop imu]"})
+    proc = write_procedure(tmp_path, STEPS, station=st)
+    obs = At(lambda ex: ex.step_index == 2 and math.degrees(ex.img.middle) > 40,
+             lambda ex: ex.request_abort("operator stop", "signal"))
+    result, table, imu, clock = run(proc, tmp_path / "runs", observer=obs)
+    assert result.status == "aborted"
+    safe = events(result.run_dir, "safe_state")[0]
+    assert safe["ok"] is True and safe["actions"] == ["stop", "home", "disable", "stop imu"]
+    assert np.allclose(table.true_pose(), 0.0, atol=2e-6) and not table.enabled
+    assert not imu.alive()
+    n = len(samples(result.run_dir)["seq"])
+    assert n == imu.samples_produced  # recorded through the homing, up to `stop imu`
+
+
+def test_home_in_the_safe_state_of_a_faulted_table_is_reported_as_not_reached(tmp_path):
+    st = station_variant(tmp_path, "safe-home", {"safe_state: [stop, hold]": "safe_state: [stop, home]"})
+    proc = write_procedure(tmp_path, STEPS, station=st)
+    obs = At(lambda ex: ex.step_index == 2 and math.degrees(ex.img.middle) > 40,
+             lambda ex: ex.table.inject_fault("encoder error"))
+    result, table, *_ = run(proc, tmp_path / "runs", observer=obs)
+    assert result.status == "faulted" and result.source == "table"
+    safe = events(result.run_dir, "safe_state")[0]
+    assert safe["ok"] is False and safe["errors"][0].startswith("home: the table did not reach 0 deg")
+    assert math.degrees(table.true_pose()[1]) > 40  # a faulted controller does not move
