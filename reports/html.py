@@ -146,7 +146,8 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                  "smoothing) and the before/after window means (red), as in Fig. 4 and 5 of the paper.</p>")
         for k in series:
             mid = k.split("-", 1)[1]
-            p.append(_img(figs[k], f"time series of measurement {mid}", f"Measurement #{mid}", f"plot-{k}"))
+            cap = figs.get("_captions", {}).get(k, f"Measurement #{mid}")
+            p.append(_img(figs[k], f"time series of measurement {mid}", cap, f"plot-{k}"))
         if figs.get("_series_omitted"):
             p.append(f"<p>{esc(figs['_series_omitted'])}</p>")
     if "region" in figs:

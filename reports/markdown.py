@@ -54,7 +54,8 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
         ("tiltlab version", f"{h.get('tiltlab_version') or '?'} (report by {h.get('report_tiltlab_version')})"),
         ("Drivers", dtext or "?"),
     ]
-    if h.get("simulated") or h.get("seed") is not None:
+    # A seed means something only on a simulated station; on hardware it would mislead.
+    if h.get("simulated") or (h.get("simulated") is None and h.get("seed") is not None):
         rows.append(("Seed", str(h.get("seed"))))
     rows += [
         ("Start", f"{h.get('start_wall') or '?'}"),

@@ -1,7 +1,8 @@
 """The report's figures (matplotlib, Agg backend, imported only here), as base64 PNG strings.
 
-- per measurement: the time series of each measured axis with the before/after means and the paper's
-  primary smoothing sequence (its Fig. 4/5);
+- per repeat group (the repeats of one measure side by side; a lone measurement alone): the time series
+  of each measured axis with the before/after means and the paper's primary smoothing sequence (its
+  Fig. 4/5);
 - expected against observed increments per axis with 3σ error bars and the 50 % line;
 - the effective-angle map of each distinct (move, axes) with the measured poses marked
   (tiltlab.engine.region);
@@ -21,7 +22,7 @@ import numpy as np
 from .analysis import AXES, smoothed_series
 from .stats import block_means
 
-MAX_SERIES = 12  # time-series figures per report (~0.3 s each); the rest are in the tables
+MAX_SERIES = 12  # time-series figures (repeat groups) per report (~0.3 s a panel); the rest are in the tables
 MAX_POINTS = 3000  # raw points per series figure (block means beyond)
 COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c"}
@@ -60,16 +61,24 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
         v = attempt("increments", increments_figure, an)
         if v:
             figs["increments"] = v
-        for m in pick_series(an, MAX_SERIES):
-            if not ((m.before and m.before.n) or (m.after and m.after.n)):
+        by_id = {m.id: m for m in an.measurements}
+        groups = [[by_id[i] for i in g.measurement_ids] for g in an.groups]
+        drawn = 0
+        for ms in groups[:MAX_SERIES]:
+            ms = [m for m in ms if (m.before and m.before.n) or (m.after and m.after.n)]
+            if not ms:
                 continue  # no samples: the tables say no-data, an empty figure would add nothing
-            v = attempt(f"series {m.id}", series_figure, samples, m)
+            v = attempt(f"series {ms[0].id}", series_figure, samples, ms)
             if v:
-                figs[f"series-{m.id}"] = v
-        if len(an.measurements) > MAX_SERIES:
-            figs["_series_omitted"] = (f"{len(an.measurements) - MAX_SERIES} further measurement(s) are not drawn "
-                                       "(the first repeat of each measure is); their figures are in result.json "
-                                       "and the tables above.")
+                key = f"series-{ms[0].id}"
+                figs[key] = v
+                figs.setdefault("_captions", {})[key] = (
+                    f"Measurement #{ms[0].id}" if len(ms) == 1 else
+                    f"Measurements #{ms[0].id}–#{ms[-1].id}: {len(ms)} repeats at one pose (as the paper's Fig. 4/5)")
+                drawn += len(ms)
+        if len(groups) > MAX_SERIES:
+            figs["_series_omitted"] = (f"{len(an.measurements) - drawn} further measurement(s) are not drawn; "
+                                       "their figures are in result.json and the tables above.")
     if station is not None and an.measurements:
         v = attempt("region", region_figure, run, an, station)
         if isinstance(v, str):
@@ -87,69 +96,70 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
     return figs
 
 
-def pick_series(an, limit: int) -> list:
-    """All measurements if they fit; else the first repeat of each group, then later repeats, in run order."""
-    if len(an.measurements) <= limit:
-        return list(an.measurements)
-    by_id = {m.id: m for m in an.measurements}
-    firsts = [by_id[g.measurement_ids[0]] for g in an.groups]
-    chosen = firsts[:limit]
-    if len(chosen) < limit:
-        seen = {m.id for m in chosen}
-        chosen += [m for m in an.measurements if m.id not in seen][: limit - len(chosen)]
-    return sorted(chosen, key=lambda m: m.id)
-
-
-def series_figure(samples, m) -> str:
-    """The paper's Fig. 4/5 for one measurement: from the start of the before window to the end of the
-    after window (the move and its settling between them), in µg relative to the before mean."""
+def series_figure(samples, ms) -> str:
+    """The paper's Fig. 4/5: for each measurement (a column; the repeats of one measure side by side)
+    and each measured axis (a row), from the start of the before window to the end of the after
+    window — the move and its settling between them — in µg relative to the before mean."""
     plt = _plt()
-    axes = [a for a in AXES if a in m.axes] or list(AXES)
-    fig, axs = plt.subplots(len(axes), 1, figsize=(6.6, 1.5 + 1.5 * len(axes)), dpi=80, squeeze=False)
-    for ax, axis in zip(axs[:, 0], axes):
-        t, x, s, tau = smoothed_series(samples, m, axis)
-        if t.size == 0:
-            ax.text(0.5, 0.5, "no samples", transform=ax.transAxes, ha="center")
-            continue
-        t0 = m.t_start or float(t[0])
-        r = m.results[axis]
-        ref = r.before_g if r.before_g is not None else float(np.mean(x))
-        scale = 1e6  # µg relative to the before mean
-        tb, xb = block_means(t, x, MAX_POINTS)
-        ts, sb = block_means(t, s, MAX_POINTS)
-        ax.plot(tb - t0, (xb - ref) * scale, color="0.6", lw=0.6, label="output")
-        ax.plot(ts - t0, (sb - ref) * scale, color="#2ca02c", lw=1.4, ls="--", label=f"primary smoothing (τ = {tau:.3g} s)")
-        for w, mean in ((m.before, r.before_g), (m.after, r.after_g)):
-            if w is not None and mean is not None:
-                ax.plot([w.t0 - t0, w.t1 - t0], [(mean - ref) * scale] * 2, color="#d62728", lw=2.0)
-                ax.axvspan(w.t0 - t0, w.t1 - t0, color="#d62728", alpha=0.05)
-        if r.expected_g is not None and r.before_g is not None and m.after is not None:
-            ax.plot([m.after.t0 - t0, m.after.t1 - t0], [r.expected_g * scale] * 2, color="k", lw=0.8, ls=":",
-                    label="expected")
-        ax.set_ylabel(f"{axis} − before [µg]")
-        # Scale to the windows' data: the settling transient between them may ring far beyond the step.
-        inwin = np.zeros(t.shape, bool)
-        for w in (m.before, m.after):
-            if w is not None:
-                inwin |= (t >= w.t0) & (t <= w.t1)
-        y = (x[inwin] if inwin.any() else x) - ref
-        lo, hi = (np.percentile(y, [0.5, 99.5]) if y.size > 10 else (y.min(), y.max()))
-        lo, hi = lo * scale, hi * scale
-        marks = [0.0, (r.difference_g or 0) * scale, (r.expected_g or 0) * scale]
-        lo, hi = min([lo] + marks), max([hi] + marks)
-        pad = 0.15 * (hi - lo or 1.0)
-        ax.set_ylim(lo - pad, hi + pad)
-        ax.grid(True, alpha=0.3)
-        ax.set_title(f"{axis}: difference {((r.difference_g or 0) * 1e6):+.3f} µg, expected "
-                     f"{((r.expected_g or 0) * 1e6):+.3f} µg — {r.verdict}", fontsize=9)
+    if not isinstance(ms, (list, tuple)):
+        ms = [ms]
+    axes = [a for a in AXES if a in ms[0].axes] or list(AXES)
+    ncol = len(ms)
+    width = 6.6 if ncol == 1 else min(13.0, 4.3 * ncol)
+    fig, axs = plt.subplots(len(axes), ncol, figsize=(width, 1.5 + 1.5 * len(axes)), dpi=80, squeeze=False)
+    for col, m in enumerate(ms):
+        for row, axis in enumerate(axes):
+            _series_panel(axs[row, col], samples, m, axis, ylabel=(col == 0), title_prefix=(
+                f"#{m.id} rep {m.repeat}, " if ncol > 1 else ""))
+        axs[-1, col].set_xlabel("time from the before window [s]")
     if axs[0, 0].get_legend_handles_labels()[0]:
-        axs[0, 0].legend(loc="upper left", fontsize=7, framealpha=0.8)
-    axs[-1, 0].set_xlabel("time from the start of the before window [s]")
-    fig.suptitle(f"Measurement #{m.id} (step {m.step}, repeat {m.repeat})", fontsize=10)
+        axs[0, 0].legend(loc="upper left", fontsize=6 if ncol > 1 else 7, framealpha=0.8)
+    m0 = ms[0]
+    fig.suptitle(f"Measurement #{m0.id} (step {m0.step}, repeat {m0.repeat})" if ncol == 1 else
+                 f"Measurements #{m0.id}–#{ms[-1].id} (step {m0.step}, repeats {m0.repeat}–{ms[-1].repeat})", fontsize=10)
     # Fixed margins: tight_layout measures every tick label and cost a third of the figure's time.
-    h = fig.get_figheight()
-    fig.subplots_adjust(left=0.12, right=0.98, top=1 - 0.55 / h, bottom=0.5 / h, hspace=0.6)
+    h, w = fig.get_figheight(), fig.get_figwidth()
+    fig.subplots_adjust(left=0.8 / w, right=1 - 0.15 / w, top=1 - 0.55 / h, bottom=0.5 / h, hspace=0.6, wspace=0.25)
     return _png(fig)
+
+
+def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str) -> None:
+    t, x, s, tau = smoothed_series(samples, m, axis)
+    if t.size == 0:
+        ax.text(0.5, 0.5, "no samples", transform=ax.transAxes, ha="center")
+        return
+    t0 = m.t_start or float(t[0])
+    r = m.results[axis]
+    ref = r.before_g if r.before_g is not None else float(np.mean(x))
+    scale = 1e6  # µg relative to the before mean
+    tb, xb = block_means(t, x, MAX_POINTS)
+    ts, sb = block_means(t, s, MAX_POINTS)
+    ax.plot(tb - t0, (xb - ref) * scale, color="0.6", lw=0.6, label="output")
+    ax.plot(ts - t0, (sb - ref) * scale, color="#2ca02c", lw=1.4, ls="--", label=f"primary smoothing (τ = {tau:.3g} s)")
+    for w, mean in ((m.before, r.before_g), (m.after, r.after_g)):
+        if w is not None and mean is not None:
+            ax.plot([w.t0 - t0, w.t1 - t0], [(mean - ref) * scale] * 2, color="#d62728", lw=2.0)
+            ax.axvspan(w.t0 - t0, w.t1 - t0, color="#d62728", alpha=0.05)
+    if r.expected_g is not None and r.before_g is not None and m.after is not None:
+        ax.plot([m.after.t0 - t0, m.after.t1 - t0], [r.expected_g * scale] * 2, color="k", lw=0.8, ls=":",
+                label="expected")
+    if ylabel:
+        ax.set_ylabel(f"{axis} − before [µg]")
+    # Scale to the windows' data: the settling transient between them may ring far beyond the step.
+    inwin = np.zeros(t.shape, bool)
+    for w in (m.before, m.after):
+        if w is not None:
+            inwin |= (t >= w.t0) & (t <= w.t1)
+    y = (x[inwin] if inwin.any() else x) - ref
+    lo, hi = (np.percentile(y, [0.5, 99.5]) if y.size > 10 else (y.min(), y.max()))
+    lo, hi = lo * scale, hi * scale
+    marks = [0.0, (r.difference_g or 0) * scale, (r.expected_g or 0) * scale]
+    lo, hi = min([lo] + marks), max([hi] + marks)
+    pad = 0.15 * (hi - lo or 1.0)
+    ax.set_ylim(lo - pad, hi + pad)
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"{title_prefix}{axis}: Δ {((r.difference_g or 0) * 1e6):+.3f} µg, expected "
+                 f"{((r.expected_g or 0) * 1e6):+.3f} µg — {r.verdict}", fontsize=8 if title_prefix else 9)
 
 
 def increments_figure(an) -> str:
