@@ -619,7 +619,8 @@ class _Checker:
         np = self.np
         floor = self.floor_fraction * self.bound_g
         if self.executed + s.repeat > MAX_EXECUTED:
-            self.add(s.loc, "error", "E404", f"this measure repeats {s.repeat} times; the limit for a procedure is "
+            times = str(s.repeat) if s.repeat < 10**12 else "more than 10^12"
+            self.add(s.loc, "error", "E404", f"this measure repeats {times} times; the limit for a procedure is "
                      f"{MAX_EXECUTED} statements", "repeat fewer times")
             raise _Abort
         self.executed += s.repeat - 1

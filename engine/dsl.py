@@ -531,11 +531,12 @@ class _Reader:
         if isinstance(value, bool):
             return ir.Bool(value, span.loc)
         if isinstance(value, (int, float)):
-            if not math.isfinite(value):
+            number = _finite(value)
+            if number is None:
                 raise _err(span.loc, "E405" if what == "repeat" else "E109",
-                           f"{what}: {value} is not a finite number",
+                           f"{what}: {_short(value)} is not a finite number",
                            "a repeat count is a whole number, e.g. 3" if what == "repeat" else None)
-            return ir.Num(float(value), u.DIMENSIONLESS, span.loc, "")
+            return ir.Num(number, u.DIMENSIONLESS, span.loc, "")
         if isinstance(value, str):
             if not value.strip():
                 raise _err(span.loc, "E108", f"{what}: empty expression")
@@ -728,9 +729,10 @@ class _Reader:
         if isinstance(value, bool):
             pv: u.Quantity | bool | str = value
         elif isinstance(value, (int, float)):
-            if not math.isfinite(value):
-                raise _err(vspan.loc, "E109", f"params.{key}: {value} is not a finite number")
-            pv = u.Quantity(float(value))
+            number = _finite(value)
+            if number is None:
+                raise _err(vspan.loc, "E109", f"params.{key}: {_short(value)} is not a finite number")
+            pv = u.Quantity(number)
         elif isinstance(value, str) and vspan.style in ("'", '"'):
             pv = value  # quoted: text
         elif isinstance(value, str):
@@ -772,6 +774,20 @@ class _Reader:
             if e is not None:
                 out.append(e)
         return tuple(out)
+
+
+def _finite(value) -> float | None:
+    """A YAML number as a float, or None when it is not finite (or too large for a float)."""
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _short(value) -> str:
+    text = str(value) if not isinstance(value, int) or value.bit_length() < 200 else "a number of %d digits" % len(str(value))
+    return text
 
 
 def _yaml_kind(v) -> str:

@@ -85,3 +85,19 @@ def test_deep_nesting_is_a_diagnostic(depth):
     check_text("tiltlab: 1\nprocedure: f\nsteps:\n  - set a = " + "-" * depth + "1\n")
     check_text("tiltlab: 1\nprocedure: f\nsteps:\n" + "".join("  " * i + "  - repeat: 1\n" + "  " * i + "    steps:\n"
                                                             for i in range(min(depth, 60))) + "  " * 60 + "  - home\n")
+
+
+BIG = "1" + "0" * 400
+
+
+@pytest.mark.parametrize("text", [
+    f"tiltlab: 1\nprocedure: t\nparams: {{n: {BIG}}}\nsteps: [home]\n",
+    f"tiltlab: 1\nprocedure: t\nsteps:\n  - repeat: {BIG}\n    steps: [home]\n",
+    f"tiltlab: 1\nprocedure: t\nsteps:\n  - start imu\n  - measure: step inner by 2 arcsec\n    axes: [x]\n    repeat: {BIG}\n",
+    f"tiltlab: 1\nprocedure: t\nsteps:\n  - wait {BIG} s\n",
+    f"tiltlab: {BIG}\nprocedure: t\nsteps: [home]\n",
+    "tiltlab: 1\nprocedure: t\nsteps:\n  - move inner to 1e308 deg * 10\n",
+    "tiltlab: 1\nprocedure: t\nsteps:\n  - set a = exp(1000)\n",
+])
+def test_numbers_too_large_for_a_float(text):
+    check_text(text)
