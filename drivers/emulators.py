@@ -142,13 +142,6 @@ class EmulatedStation:
         return a.tobytes()
 
 
-def _schedule(emu: EmulatedStation, at: float, command: str) -> threading.Timer:
-    t = threading.Timer(max(0.0, at), emu.apply, args=(command,))
-    t.daemon = True
-    t.start()
-    return t
-
-
 # ---------------------------------------------------------------------------------------------
 # Modbus
 

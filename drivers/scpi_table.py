@@ -154,7 +154,9 @@ class ScpiTable:
     def _open(self):
         import serial
 
-        self._ser = serial.serial_for_url(self.config.port, baudrate=self.config.baud, timeout=self.config.timeout)
+        # A short read timeout set once: changing it per read would reconfigure a tty every time.
+        self._ser = serial.serial_for_url(self.config.port, baudrate=self.config.baud,
+                                          timeout=min(self.config.timeout, 0.02))
         self._buf = b""
 
     def _close_line(self):
@@ -168,11 +170,9 @@ class ScpiTable:
     def _readline(self) -> bytes:
         deadline = time.monotonic() + self.config.timeout
         while b"\n" not in self._buf:
-            left = deadline - time.monotonic()
-            if left <= 0:
+            if time.monotonic() > deadline:
                 raise TimeoutError(f"no reply within {self.config.timeout:g} s")
-            self._ser.timeout = left
-            chunk = self._ser.read(max(1, self._ser.in_waiting or 1))
+            chunk = self._ser.read(max(1, self._ser.in_waiting))
             if chunk:
                 self._buf += chunk
         line, self._buf = self._buf.split(b"\n", 1)
