@@ -114,7 +114,8 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     p.append("</table>")
     notes = [(m["id"], a, n) for m in result["measurements"] for a, n in m["notes"].items()]
     if notes:
-        p.append("<ul>" + "".join(f"<li>#{i} {esc(a)}: {esc(n)}</li>" for i, a, n in notes) + "</ul>")
+        p.append(f"<details><summary>Notes on {len(notes)} measured axis reading(s)</summary><ul>"
+                 + "".join(f"<li>#{i} {esc(a)}: {esc(n)}</li>" for i, a, n in notes) + "</ul></details>")
 
     if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
         p.append("<h2>Repeats</h2>")

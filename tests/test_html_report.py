@@ -129,3 +129,19 @@ def test_chromium_renders_the_report_with_its_plots_and_no_console_messages(tmp_
         assert inside.std() > 10 and non_white > 0.02, (x0, y0, x1, y1, inside.std(), non_white)
     # and the page itself rendered: the header table's text region is not blank
     assert px[:300, :, :3].std() > 10
+
+
+def test_repeats_of_one_measure_share_one_figure(tmp_path):
+    ms = [SynthMeasurement(expected_g={"x": 15e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2, repeat=r) for r in (1, 2, 3)]
+    ms.append(SynthMeasurement(expected_g={"x": 4e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=3))
+    run = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=2))
+    write_all(run)
+    html = (run / "report.html").read_text()
+    assert 'id="plot-series-0"' in html and 'id="plot-series-3"' in html
+    assert 'id="plot-series-1"' not in html and 'id="plot-series-2"' not in html
+    assert "Measurements #0–#2: 3 repeats at one pose" in html
+    import matplotlib.image as mpimg
+
+    src = re.search(r'id="plot-series-0"><img class="plot" alt="[^"]*" src="data:image/png;base64,([^"]*)"', html).group(1)
+    img = mpimg.imread(io.BytesIO(base64.b64decode(src)), format="png")
+    assert img.shape[1] > 2 * img.shape[0]  # three panels side by side
