@@ -74,8 +74,7 @@ class Image:
     """The process image: the inputs of one scan, latched at its start. Mutated in place every scan."""
 
     __slots__ = ("t", "scan", "outer", "middle", "inner", "fault", "fault_reason", "in_position", "moving",
-                 "enabled", "ax", "ay", "az", "temp", "alive", "dropped", "samples", "last_t", "imu_on",
-                 "in_pos")
+                 "enabled", "ax", "ay", "az", "temp", "alive", "dropped", "samples", "last_t", "imu_on")
 
     def __init__(self) -> None:
         self.t = 0.0
@@ -84,7 +83,6 @@ class Image:
         self.fault = False
         self.fault_reason = ""
         self.in_position = True
-        self.in_pos: dict[str, bool] = {}
         self.moving = False
         self.enabled = False
         self.ax = self.ay = self.az = math.nan
@@ -527,7 +525,6 @@ class Executor:
         pos = st.positions
         # plain floats and bools: the compiled conditions compare them without numpy scalars
         img.outer, img.middle, img.inner = float(pos["outer"]), float(pos["middle"]), float(pos["inner"])
-        img.in_pos = st.in_position
         img.in_position = all(st.in_position.values())
         img.fault = bool(st.fault)
         img.fault_reason = st.fault_reason

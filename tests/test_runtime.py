@@ -86,7 +86,9 @@ def test_measured_axes_agree_with_the_model_within_the_simulated_noise(eight_ste
 
 def test_every_axis_agrees_with_the_exact_increment_without_the_dead_band(tmp_path):
     """The same procedure on the station without its resolution dead band: every axis, including the
-    ~9.7 µg increments of the unmeasured ones, matches the model within K·σ of the simulated noise."""
+    ~9.7 µg increments of the unmeasured ones, matches the model within K·σ of the simulated noise.
+    (The station's scale-factor errors (≤ 120 ppm) and misalignments (≤ 8 arcsec) change a 9.7 µg
+    increment by ~1 ng, three hundred times less than σ: they are not part of the bound.)"""
     st_path = station_variant(tmp_path, "paper-no-deadband", {"resolution: 10 ug": "resolution: 0 ug"})
     station = load_station(st_path)
     result, *_ = run(EIGHT_STEP, tmp_path / "runs", station_path=st_path, seed=3)
