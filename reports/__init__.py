@@ -23,10 +23,21 @@ def analyse_run(run_dir, *, criterion=None, cache: bool = True):
     station = load_run_station(run.path)
     rate = station.imu_rate if station is not None else None
     true_res = None
-    if station is not None and station.simulated and station.imu_resolution > 0:
+    if station is not None and run_is_simulated(run, station) and station.imu_resolution > 0:
         true_res = station.imu_resolution
     an = analyse(run, samples, criterion=criterion or Criterion(), station_rate=rate, true_resolution_g=true_res)
     return run, samples, an, station
+
+
+def run_is_simulated(run, station) -> bool | None:
+    """Whether the run ran on simulators: the journal's driver names first (`tiltlab test` simulates a
+    hardware station), else the station copy's drivers."""
+    drivers = run.start.get("drivers")
+    if isinstance(drivers, dict) and drivers:
+        names = [str(d.get("name", "")) if isinstance(d, dict) else str(d) for d in drivers.values()]
+        if all(names):
+            return all(n.lower().startswith("sim") for n in names)
+    return station.simulated if station is not None else None
 
 
 def load_run_station(run_path: Path):

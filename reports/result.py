@@ -84,17 +84,9 @@ def header(run: Run, operator: str | None = None) -> dict:
 
 
 def _simulated(run: Run, start: dict, station: dict) -> bool | None:
-    """From the run's station copy (its drivers), which is what the run used."""
-    from . import load_run_station
+    from . import load_run_station, run_is_simulated
 
-    st = load_run_station(run.path)
-    if st is not None:
-        return st.simulated
-    table = station.get("table") if isinstance(station.get("table"), dict) else {}
-    imu = station.get("imu") if isinstance(station.get("imu"), dict) else {}
-    if table or imu:
-        return table.get("driver", "sim") == "sim" and imu.get("driver", "sim") == "sim"
-    return None
+    return run_is_simulated(run, load_run_station(run.path))
 
 
 def _version() -> str:

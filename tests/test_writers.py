@@ -183,3 +183,17 @@ def test_a_run_folder_missing_its_copies_and_samples_still_reports(tmp_path):
     assert any("samples.csv is missing" in n for n in result["notes"])
     html = (run / "report.html").read_text()
     assert "station file of the run does not load" in html
+
+
+def test_a_hardware_run_gets_no_seed_and_no_comparison_with_the_configured_resolution(tmp_path):
+    run = make_run(tmp_path / "run", staircase(seed=13))
+    lines = (run / "journal.jsonl").read_text().splitlines()
+    first = json.loads(lines[0])
+    first["drivers"] = {"table": {"name": "modbus_table.ModbusTurntable", "version": "1"},
+                        "imu": {"name": "serial_imu.SerialImu", "version": "1"}}
+    (run / "journal.jsonl").write_text("\n".join([json.dumps(first)] + lines[1:]) + "\n")
+    result = write_all(run, plots=False)
+    assert result["header"]["simulated"] is False
+    assert result["resolution"]["x"]["configured_g"] is None
+    assert "simulated IMU" not in " ".join(result["summary"])
+    assert "| Seed |" not in (run / "report.md").read_text()
