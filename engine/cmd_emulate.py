@@ -34,7 +34,11 @@ def _default_station() -> Path | None:
     return None
 
 
-@click.command(name="emulate", help=__doc__.split("\n\n")[0])
+@click.command(name="emulate", help=(
+    "Serve an emulated turntable (table-modbus or table-scpi) and/or IMU (imu) on loopback, running the "
+    "simulator's physics in real time; services in one process share one simulated table. Prints one "
+    "line per service with its address, the control channel's address, and 'ready'.\n\n"
+    "Example: tiltlab emulate table-modbus imu --pty --station procedures/stations/lab-modbus.yaml"))
 @click.argument("services", nargs=-1, required=True, type=click.Choice(SERVICES))
 @click.option("--station", "station_path", type=click.Path(dir_okay=False), default=None,
               help="Station file: its frames, IMU model and sim sections are the physics; its register map / "
