@@ -157,7 +157,7 @@ def _compose(text: str):
     if _FAST_LOADER is not None:
         try:
             node = yaml.compose(text, Loader=_FAST_LOADER)
-        except (yaml.YAMLError, RecursionError):
+        except (yaml.YAMLError, RecursionError, UnicodeError):  # UnicodeError: lone surrogates
             pass
         else:
             _give_block_marks_their_buffer(node, text)

@@ -62,7 +62,7 @@ FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCh
 
 
 @FAST
-@given(st.text(max_size=300))
+@given(st.text(alphabet=st.characters(), max_size=300))  # any code point, lone surrogates included
 def test_random_text(text):
     check_text(text)
 
