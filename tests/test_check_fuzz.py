@@ -102,3 +102,26 @@ BIG = "1" + "0" * 400
 ])
 def test_numbers_too_large_for_a_float(text):
     check_text(text)
+
+
+_KEYS = st.sampled_from(["measure", "axes", "repeat", "dwell", "settle", "return", "label", "name", "steps", "for",
+                         "if", "then", "else", "do", "x", 1, True, None, 2.5])
+_SCALARS = st.one_of(st.none(), st.booleans(), st.integers(-10**20, 10**20), st.floats(allow_nan=True),
+                     st.sampled_from(PIECES + ["move inner by 2 arcsec", "home", "a in [1 deg]", "start imu", "[x]"]),
+                     st.text(max_size=20))
+_VALUES = st.recursive(_SCALARS, lambda c: st.one_of(st.lists(c, max_size=4), st.dictionaries(_KEYS, c, max_size=4)),
+                       max_leaves=20)
+_DOCS = st.fixed_dictionaries(
+    {"tiltlab": st.sampled_from([1, 1, 2, "1"]), "procedure": st.sampled_from(["p", 3, None]),
+     "steps": st.lists(_VALUES, max_size=6)},
+    optional={"params": st.dictionaries(st.sampled_from(["step", "bound", "dwell", "settle", "n", "x y"]), _SCALARS,
+                                        max_size=4),
+              "interlocks": _VALUES})
+
+
+@FAST
+@given(_DOCS)
+def test_random_yaml_structures(doc):
+    import yaml
+
+    check_text(yaml.safe_dump(doc, allow_unicode=True))
