@@ -810,7 +810,8 @@ class ControlServer:
                     with self.emu.lock:
                         st = self.emu.table.status()
                     pose = " ".join(f"{k}={v / DEG:.6f}" for k, v in st.positions.items())
-                    reply = f"ok t={self.emu.now():.3f} {pose} enabled={int(st.enabled)} fault={int(st.fault)}"
+                    reply = (f"ok t={self.emu.now():.3f} {pose} enabled={int(st.enabled)} fault={int(st.fault)} "
+                             f"moving={int(st.moving)}")
                     for li in self.emu.listeners:
                         if isinstance(li, ImuStreamer):
                             reply += f" imu_sent={li.sent_frames}"

@@ -159,12 +159,14 @@ def assert_no_sample_lost(run_dir):
     assert int(seq[-1] - seq[0] + 1 - len(seq)) == dropped, "a received sample is missing from samples.csv"
 
 
-def assert_safe_state(run_dir, status, reason_pattern):
+def assert_safe_state(run_dir, status, reason_pattern, safe_ok=True):
     result = json.loads((run_dir / "result.json").read_text())
     assert result["status"] == status, result["reason"]
     assert re.search(reason_pattern, result["reason"]), result["reason"]
-    events = journal(run_dir)
-    assert any("safe" in e.get("event", "") for e in events), "no safe-state record in the journal"
+    safe = [e for e in journal(run_dir) if e.get("event") == "safe_state"]
+    assert len(safe) == 1, "no safe-state record in the journal"
+    # A controller that is gone cannot be told to stop: the record says so instead of pretending.
+    assert safe[0]["ok"] is safe_ok, safe[0]
     return result
 
 
@@ -247,6 +249,7 @@ def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["
                 break
             time.sleep(0.05)
         stdout, stderr = p.communicate(timeout=60)
+        emu.after = emu.send("status") if emu.proc.poll() is None else ""
     finally:
         emu.stop()
     return p.returncode, folder(tmp_path / "runs"), stdout + stderr, emu
@@ -257,16 +260,17 @@ def test_modbus_server_killed_mid_move(tmp_path):
     code, run_dir, output, _ = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
                                          lambda emu: emu.send("kill table"))
     assert code != 0, output
-    assert_safe_state(run_dir, "faulted", r"modbus table 127\.0\.0\.1:\d+ stopped answering")
+    assert_safe_state(run_dir, "faulted", r"modbus table 127\.0\.0\.1:\d+ stopped answering", safe_ok=False)
     assert_no_sample_lost(run_dir)
 
 
 def test_an_imu_that_stalls(tmp_path):
     station = fast_station(tmp_path, "lab-modbus")
-    code, run_dir, output, _ = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
-                                         lambda emu: emu.send("stall on"))
+    code, run_dir, output, emu = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
+                                           lambda emu: emu.send("stall on"))
     assert code != 0, output
     assert_safe_state(run_dir, "faulted", r"IMU stopped sending")
+    assert "moving=0" in emu.after, emu.after  # the safe state stopped the table mid-move
     assert_no_sample_lost(run_dir)
 
 
@@ -291,8 +295,9 @@ def test_one_percent_of_the_imu_bytes_corrupted(tmp_path):
 
 def test_scpi_error_reply_mid_run(tmp_path):
     station = fast_station(tmp_path, "lab-scpi")
-    code, run_dir, output, _ = fault_run(tmp_path, station, ("table-scpi", "imu", "--port", 0, "--imu-port", 0),
-                                         lambda emu: emu.send("scpi-error -222 Data out of range"))
+    code, run_dir, output, emu = fault_run(tmp_path, station, ("table-scpi", "imu", "--port", 0, "--imu-port", 0),
+                                           lambda emu: emu.send("scpi-error -222 Data out of range"))
     assert code != 0, output
     assert_safe_state(run_dir, "faulted", r"':L:R 2,0\.000000' failed: -222")
+    assert "moving=0" in emu.after and "middle=90.0" in emu.after, emu.after  # the refused move never ran
     assert_no_sample_lost(run_dir)
