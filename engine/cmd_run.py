@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import signal
 import sys
 import tempfile
@@ -426,10 +427,20 @@ def _run_display(proc, duration, fn):
 
 
 def _finish(console, result, proc) -> None:
-    _summary(result, console, proc)
-    console.file.flush()
-    click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
-    sys.exit(EXIT_OK if result.status == "completed" else EXIT_BAD)
+    code = EXIT_OK if result.status == "completed" else EXIT_BAD
+    try:
+        _summary(result, console, proc)
+        console.file.flush()
+        click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
+        sys.stdout.flush()
+    except (BrokenPipeError, SystemExit):
+        # `tiltlab run … | head`: the reader left (rich turns that into SystemExit(1) itself); the
+        # run and its record are fine, and the exit status still says how the run ended
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except OSError:
+            pass
+    sys.exit(code)
 
 
 # ---------------------------------------------------------------- commands

@@ -486,7 +486,18 @@ class Executor:
     def _j(self, event: str, **fields) -> None:
         if self.journal is not None:
             rec = self.journal.write(event, self.img.t, **fields)
-            self.observer.event(rec)
+            self._tell("event", rec)
+
+    def _tell(self, method: str, *args) -> None:
+        """The display hears of the run; if it fails (a closed pipe, a dead terminal) the run goes on
+        without it: a measurement is never lost to its progress bar."""
+        try:
+            getattr(self.observer, method)(*args)
+        except Exception as e:
+            self.observer = Observer()
+            if self.journal is not None:
+                self.journal.write("log", self.img.t, step=self.step_index, line=0,
+                                   message=f"the display failed and was turned off ({type(e).__name__}: {e})")
 
     def _sync(self) -> None:
         if self.samples is not None:
@@ -500,7 +511,7 @@ class Executor:
             return
         self.state = new
         self._j("state", **{"from": old, "to": new, "reason": reason})
-        self.observer.state(old, new, reason)
+        self._tell("state", old, new, reason)
 
     def pose_deg(self, pose=None) -> dict[str, float]:
         pose = self.setpoint if pose is None else pose
@@ -728,7 +739,7 @@ class Executor:
                 now = time.perf_counter()
                 if now - self._last_tick >= tick_seconds:
                     self._last_tick = now
-                    self.observer.tick(self)
+                    self._tell("tick", self)
 
     def _drain(self) -> None:
         """Whatever the IMU delivered up to the end is kept, and everything goes to disk."""
@@ -828,7 +839,7 @@ class Executor:
             self._j("step_start", step=step.index, line=step.loc.line, text=step.text, pose_deg=self.pose_deg(),
                     **({"name": step.name} if step.name else {}))
             self._sync()
-            self.observer.step_start(step)
+            self._tell("step_start", step)
             self._step_checks_failed = False
             scan0 = self.scans
             yield from self._stmt(step.stmt)
@@ -839,7 +850,7 @@ class Executor:
             self._j("step_end", step=step.index, pose_deg=self.pose_deg(), measured_deg=self.measured_deg(),
                     imu_on=img.imu_on, vars=encode_vars(self.variables))
             self._sync()
-            self.observer.step_end(step)
+            self._tell("step_end", step)
             if self._pause_requested:
                 self._set_state(PAUSED, "pause requested")
                 yield Until(lambda img: not self._pause_requested, what="resume")

@@ -165,3 +165,20 @@ def test_resume_refuses_a_run_that_is_still_going(tmp_path):
     finally:
         p.kill()
     assert events(run_dir, "run_end")[-1]["status"] == "aborted"
+
+
+def test_a_reader_that_leaves_does_not_stop_the_run(tmp_path):
+    """`tiltlab run FILE | head -1`: the display loses its pipe, the measurement does not."""
+    from runtime_helpers import start_cli
+
+    proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
+    p = start_cli(["run", str(proc), "--out", str(tmp_path / "runs")], cwd=tmp_path)
+    first = p.stdout.readline()
+    p.stdout.close()
+    stderr = p.stderr.read()
+    p.wait(timeout=60)
+    assert first.startswith("short on station paper")
+    assert p.returncode == 0 and "Traceback" not in stderr
+    run_dir = only_run_dir(tmp_path / "runs")
+    assert events(run_dir, "run_end")[-1]["status"] == "completed"
+    assert (run_dir / "result.json").exists()
