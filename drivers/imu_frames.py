@@ -251,8 +251,11 @@ for _k, _ch in enumerate(b"0123456789ABCDEF"):
 for _k, _ch in enumerate(b"abcdef"):
     _HEX[_ch] = 10 + _k
 del _k, _ch
-_NUMERIC = np.zeros(256, dtype=bool)
-_NUMERIC[list(b"0123456789+-.eE,")] = True
+# Syntax weights: a comma counts 1, a character that is not part of a number 1024, so that one prefix
+# sum tells per line both "exactly five commas" and "nothing else but numbers" (lines are < 1024 bytes).
+_WEIGHT = np.full(256, 1024, dtype=np.int32)
+_WEIGHT[list(b"0123456789+-.eE")] = 0
+_WEIGHT[_COMMA] = 1
 
 
 def _xor_checksum(payload: bytes) -> int:
@@ -318,11 +321,9 @@ class AsciiParser(_Parser):
         talker_ok = (a[s[:, None] + _TALKER_OFFSETS] == _TALKER).all(axis=1)
         body_start = s + 1 + len(ASCII_TALKER) + 1
         talker_ok &= body_start < e
-        # Per-line counts of non-numeric characters and commas from two prefix sums over the buffer.
-        csum_bad = np.concatenate(([0], np.cumsum(~_NUMERIC[a])))
-        csum_comma = np.concatenate(([0], np.cumsum(a == _COMMA)))
-        bs = np.minimum(body_start, e)
-        syntax_ok = talker_ok & ((csum_bad[e] - csum_bad[bs]) == 0) & ((csum_comma[e] - csum_comma[bs]) == 5)
+        csum = np.zeros(a.shape[0] + 1, np.int64)
+        np.cumsum(_WEIGHT[a], out=csum[1:])
+        syntax_ok = talker_ok & ((csum[e] - csum[np.minimum(body_start, e)]) == 5)
         idx = np.flatnonzero(syntax_ok)
         values = None
         if idx.size:
