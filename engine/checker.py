@@ -182,13 +182,13 @@ class _State:
     pose: list[float]
     t: float = 0.0
     imu_on: bool = False
-    in_position: bool = True
+    moving_until: float = 0.0  # estimated end of the last `nowait` motion
     variables: dict = field(default_factory=dict)
     live_vars: set = field(default_factory=set)
     set_by: list = field(default_factory=lambda: [None, None, None])  # (step, text) that last moved each frame
 
     def copy(self) -> "_State":
-        return _State(list(self.pose), self.t, self.imu_on, self.in_position, dict(self.variables),
+        return _State(list(self.pose), self.t, self.imu_on, self.moving_until, dict(self.variables),
                       set(self.live_vars), list(self.set_by))
 
 
@@ -258,9 +258,7 @@ class _Checker:
         if name.startswith("table.") and name[6:] in FRAMES:
             return u.Quantity(s.pose[FRAMES.index(name[6:])], u.ANGLE, "deg")
         if name == "table.in_position":
-            if not s.in_position:
-                self.tainted = True
-            return True
+            return s.t >= s.moving_until  # on the estimated clock, so `wait until` can find the moment
         if name == "table.fault":
             self.tainted = True
             return False
@@ -428,16 +426,17 @@ class _Checker:
         if isinstance(s, ir.Move):
             delta, dt = self.do_move(s)
             self.apply(delta, _step_text(self.step), self.last_targets)
-            st.t += dt
-            st.in_position = s.wait
+            if s.wait:  # complete when the whole table is in position
+                st.t = max(st.t + dt, st.moving_until)
+            else:
+                st.moving_until = max(st.moving_until, st.t + dt)
         elif isinstance(s, ir.Measure):
             self.measure(s)
         elif isinstance(s, ir.Home):
             delta = [-p for p in st.pose]
             frames = [k for k in range(3) if delta[k]]
-            st.t += self.move_time(frames, [delta[k] for k in frames], None)
+            st.t = max(st.t + self.move_time(frames, [delta[k] for k in frames], None), st.moving_until)
             self.apply(delta, _step_text(self.step), {0: 0.0, 1: 0.0, 2: 0.0})
-            st.in_position = True
         elif isinstance(s, ir.StartImu):
             if st.imu_on:
                 self.add(s.loc, "warning", "W455", "the IMU is already started")
@@ -446,14 +445,15 @@ class _Checker:
             if not st.imu_on:
                 self.add(s.loc, "warning", "W455", "the IMU is not running here")
             st.imu_on = False
-        elif isinstance(s, (ir.Wait, ir.Settle)):
-            st.t += self.duration(s.duration, "wait" if isinstance(s, ir.Wait) else "settle")
-            if isinstance(s, ir.Settle):
-                st.in_position = True
+        elif isinstance(s, ir.Wait):
+            st.t += self.duration(s.duration, "wait")
+        elif isinstance(s, ir.Settle):  # until in position, then the dwell
+            st.t = max(st.t, st.moving_until) + self.duration(s.duration, "settle")
         elif isinstance(s, ir.Sample):
             d = self.duration(s.duration, "sample")
             if not st.imu_on:
                 raise ex.EvalError(s.loc, "E413", "sample while the IMU is not running", "add `start imu` before it")
+            self.still_moving(s.loc, "sample")
             st.t += d
         elif isinstance(s, ir.WaitUntil):
             self.wait_until(s)
@@ -598,6 +598,13 @@ class _Checker:
         self.state = after_then
         self.env.variables = self.state.variables
 
+    def still_moving(self, loc: Loc, what: str) -> None:
+        st = self.state
+        if st.t < st.moving_until:
+            self.add(loc, "warning", "W459",
+                     f"{what} while the table may still be moving: a `nowait` move is estimated to end "
+                     f"{st.moving_until - st.t:.3g} s later", "add `settle T` or `wait until table.in_position` before it")
+
     # measurements
     def param_time(self, expr: ir.Expr | None, name: str, default: float, what: str) -> float:
         if expr is not None:
@@ -611,6 +618,7 @@ class _Checker:
         st = self.state
         if not st.imu_on:
             raise ex.EvalError(s.loc, "E413", "measure while the IMU is not running", "add `start imu` before it")
+        self.still_moving(s.loc, "measure")
         dwell = self.param_time(s.dwell, "dwell", DEFAULT_DWELL, "dwell")
         settle = self.param_time(s.settle, "settle", self.station.settle_time, "settle")
         if dwell <= 0:
@@ -645,7 +653,7 @@ class _Checker:
             )
             self.measurements.append(m)
             self.judge(s, m, floor)
-            st.t += dwell + dt + settle + dwell
+            st.t = max(st.t + dwell + dt, st.moving_until) + settle + dwell
             self.apply(delta, _step_text(self.step))
             if s.return_after:
                 st.t += dt + settle

@@ -240,3 +240,12 @@ def test_hints_give_a_pose_for_half_the_bound(paper):
 def test_only_steps_5_and_7_measure(eight):
     assert [(m.step, m.repeat) for m in eight.measurements] == [(5, 1), (7, 1)]
     assert [eight.step_times[i] for i in range(1, 9)] == sorted(eight.step_times[i] for i in range(1, 9))
+
+
+def test_nowait_moves_run_on_while_the_procedure_goes_on(paper):
+    r = run("  - start imu\n  - move middle to 90 deg nowait\n  - sample 1 s\n"
+            "  - wait until table.in_position timeout 30 s\n  - sample 1 s\n", paper)
+    assert codes(r) == ["W459"] and r.diagnostics[0].line == 7
+    assert r.duration_s == pytest.approx(5.5 + 1.0)  # the wait ends when the 5.5 s move does
+    r = run("  - move middle to 90 deg nowait\n  - settle 2 s\n", paper)
+    assert r.ok and not r.diagnostics and r.duration_s == pytest.approx(7.5)
