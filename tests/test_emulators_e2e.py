@@ -301,3 +301,14 @@ def test_scpi_error_reply_mid_run(tmp_path):
     assert_safe_state(run_dir, "faulted", r"':L:R 2,0\.000000' failed: -222")
     assert "moving=0" in emu.after and "middle=90.0" in emu.after, emu.after  # the refused move never ran
     assert_no_sample_lost(run_dir)
+
+
+def test_the_controller_raises_its_fault_bit_mid_move(tmp_path):
+    station = fast_station(tmp_path, "lab-modbus")
+    code, run_dir, output, emu = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
+                                           lambda emu: emu.send("fault amplifier overtemperature"))
+    assert code != 0, output
+    # The reason travels in the fault_text registers and reaches the run's record.
+    assert_safe_state(run_dir, "faulted", r"amplifier overtemperature")
+    assert "moving=0" in emu.after, emu.after
+    assert_no_sample_lost(run_dir)
