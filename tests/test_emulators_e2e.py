@@ -171,14 +171,20 @@ def assert_safe_state(run_dir, status, reason_pattern, safe_ok=True):
 
 
 def agree(hw, sim, k=5.0):
-    """Each measured difference of the hardware run against the sim run, within k combined sigmas."""
+    """The hardware run against the sim run: each window's mean (pose, mounting, bias and scale
+    factor all enter it, so a wrong sign or frame would show by tens of ug) and each measured
+    difference, within k combined sigmas of the noise."""
     assert len(hw["measurements"]) == len(sim["measurements"]) > 0
     for a, b in zip(hw["measurements"], sim["measurements"]):
-        assert a["step"] == b["step"]
+        assert a["step"] == b["step"] and a["pose_deg"] == b["pose_deg"]
         for axis in ("x", "y", "z"):
             sigma = np.hypot(a["sigma_g"][axis], b["sigma_g"][axis])
             assert abs(a["difference_g"][axis] - b["difference_g"][axis]) < k * sigma + 1e-9, (a["step"], axis)
             assert abs(a["expected_g"][axis] - b["expected_g"][axis]) < 1e-9
+            for w in ("before", "after"):
+                wa, wb = a["windows"][w], b["windows"][w]
+                sigma = np.hypot(wa["sigma_g"][axis], wb["sigma_g"][axis])
+                assert abs(wa["mean_g"][axis] - wb["mean_g"][axis]) < k * sigma + 1e-7, (a["step"], w, axis)
 
 
 @pytest.fixture(scope="module")
