@@ -389,6 +389,8 @@ def _summary(result, console, proc) -> None:
     t.add_row("last completed step", f"{result.last_completed_step} of {len(proc.steps)}")
     if result.safe_state_ok is not None:
         t.add_row("safe state", "ok" if result.safe_state_ok else "FAILED")
+    for err in result.record_errors:
+        t.add_row("NOT RECORDED", err)
     console.print(t)
     if result.measurements:
         m = Table(title="measurements (µg)")

@@ -347,6 +347,7 @@ class RunResult:
     scans: int
     overruns: int
     safe_state_ok: bool | None
+    record_errors: list[str] = field(default_factory=list)
     step_results: dict[int, str] = field(default_factory=dict)
     report: dict | None = None
 
@@ -465,6 +466,8 @@ class Executor:
         self._batch = None
         self._last_tick = 0.0
         self.safe_state_ok: bool | None = None
+        self.record_errors: list[str] = []  # journal/sample writes that failed after a fault
+        self._safe = False  # in the safe-state sequence
         self.stop: RunStop | None = None
 
     # ------------------------------------------------ control from outside (signal handlers, UI)
@@ -500,8 +503,7 @@ class Executor:
                                    message=f"the display failed and was turned off ({type(e).__name__}: {e})")
 
     def _sync(self) -> None:
-        if self.samples is not None:
-            self.samples.flush()
+        self._flush_samples()
         if self.journal is not None:
             self.journal.sync()
 
@@ -576,8 +578,18 @@ class Executor:
                 self._arm_imu()
         if img.t - self._last_flush >= 1.0 - 1e-9:
             self._last_flush = img.t
-            if self.samples is not None:
-                self.samples.flush()
+            self._flush_samples()
+
+    def _flush_samples(self) -> None:
+        if self.samples is None:
+            return
+        try:
+            self.samples.flush()
+        except OSError as e:
+            if self._safe:  # the sequence goes on; the loss is on the record
+                self.record_errors.append(f"samples.csv: {e.strerror or e}")
+            else:
+                raise RunStop(FAULTED, "runtime", f"cannot write samples.csv: {e.strerror or e}") from None
 
     def _arm_imu(self, on: bool = True) -> None:
         """Interlocks on imu.* signals hold from the IMU's first sample (or the grace time) on,
@@ -662,18 +674,21 @@ class Executor:
         except Exception as e:  # a driver's own error (not a DriverFault): the safe state must still run
             status, source = FAULTED, "table" if isinstance(e, DriverFault) else "runtime"
             reason = f"{type(e).__name__}: {e}"
+        # From here on nothing may stop the safe state: a record that cannot be written (a full
+        # disk) is noted in `record_errors`, and the sequence still runs.
         if status != COMPLETED:
             self._fault(status, source, reason)
-        self._set_state(status, reason)
+        self._guard(self._set_state, status, reason)
         self._drain()
-        self._j("run_end", status=status, reason=reason, samples=self.samples_total(),
-                last_completed_step=self.last_completed)
-        self._sync()
+        self._guard(self._j, "run_end", status=status, reason=reason, samples=self.samples_total(),
+                    last_completed_step=self.last_completed)
+        self._guard(self._sync)
         return RunResult(status=status, reason=reason, source=source, run_dir=self.run_dir,
                          samples=self.img.samples, last_completed_step=self.last_completed,
                          measurements=self.measurements, checks=self.checks, station_time_s=self.img.t,
                          wall_s=time.perf_counter() - wall0, scans=self.scans, overruns=self.overruns,
-                         safe_state_ok=self.safe_state_ok, step_results=self.step_results)
+                         safe_state_ok=self.safe_state_ok, record_errors=self.record_errors,
+                         step_results=self.step_results)
 
     def samples_total(self) -> int:
         return int(self.run_start.get("_samples_before", 0)) + self.img.samples
@@ -748,16 +763,23 @@ class Executor:
                 self._latch()
         except Exception:
             pass
-        self._sync()
+        self._guard(self._sync)
 
     # ------------------------------------------------ faults and the safe state
 
+    def _guard(self, fn, *args, **kwargs) -> None:
+        try:
+            fn(*args, **kwargs)
+        except Exception as e:
+            self.record_errors.append(f"{type(e).__name__}: {e}")
+
     def _fault(self, status: str, source: str, reason: str) -> None:
-        self._j("fault", step=self.step_index, reason=reason, source=source)
-        self._sync()
+        self._guard(self._j, "fault", step=self.step_index, reason=reason, source=source)
+        self._guard(self._sync)
         self._safe_state()
 
     def _safe_state(self) -> None:
+        self._safe = True
         actions, errors = [], []
         self._outputs = []
         for action in self.station.safe_state:
@@ -805,8 +827,8 @@ class Executor:
         self.safe_state_ok = not errors
         if errors:
             fields["errors"] = errors
-        self._j("safe_state", **fields)
-        self._sync()
+        self._guard(self._j, "safe_state", **fields)
+        self._guard(self._sync)
 
     def _scan_until(self, cond, timeout: float) -> bool:
         """Scans (latching, recording samples) without step logic, until cond (True) or timeout."""

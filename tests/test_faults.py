@@ -383,3 +383,25 @@ def test_home_in_the_safe_state_of_a_faulted_table_is_reported_as_not_reached(tm
     safe = events(result.run_dir, "safe_state")[0]
     assert safe["ok"] is False and safe["errors"][0].startswith("home: the table did not reach 0 deg")
     assert math.degrees(table.true_pose()[1]) > 40  # a faulted controller does not move
+
+
+def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
+    """samples.csv on a device that is full (/dev/full: every write fails with ENOSPC)."""
+    from tiltlab.engine.cmd_run import _load
+    from tiltlab.engine.runfolder import Journal, SampleWriter
+
+    proc_path = write_procedure(tmp_path, STEPS)
+    proc, station = _load(str(proc_path), None)
+    table, imu, clock = sim_drivers(station)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    journal, writer = Journal(run_dir / "journal.jsonl"), SampleWriter(run_dir / "samples.csv")
+    writer._f.close()
+    writer._f = open("/dev/full", "w")
+    result = runtime.Executor(proc, station, table, imu, clock, journal=journal, samples=writer).run()
+    assert result.status == "faulted" and result.source == "runtime" and "samples.csv" in result.reason
+    assert "No space left on device" in result.reason
+    safe = next(e for e in events(run_dir, "safe_state"))
+    assert safe["actions"] == ["stop", "hold"]
+    assert result.record_errors  # the samples that could not be written are on the record as lost
+    in_safe_state(table, clock)
