@@ -318,3 +318,20 @@ def test_the_controller_raises_its_fault_bit_mid_move(tmp_path):
     assert_safe_state(run_dir, "faulted", r"amplifier overtemperature")
     assert "moving=0" in emu.after, emu.after
     assert_no_sample_lost(run_dir)
+
+
+def test_an_interlock_on_imu_dropped_trips_on_a_noisy_line(tmp_path):
+    station = fast_station(tmp_path, "lab-modbus")
+    proc_file = tmp_path / "hw-dropped.yaml"
+    proc_file.write_text(FAULT_PROCEDURE.format(station=station).replace(
+        'interlocks: ["not table.fault"]', 'interlocks: ["not table.fault", "imu.dropped < 40"]'))
+    emu = Emulator("table-modbus", "imu", "--pty", "--port", 0, "--corrupt", 0.01, "--station", station)
+    try:
+        code, run_dir, output = run(proc_file, station, tmp_path / "runs", env_for(emu))
+    finally:
+        emu.stop()
+    assert code != 0, output
+    # 1 % of the bytes spoils a third of the 40-byte frames: 40 are gone within the first second.
+    assert_safe_state(run_dir, "faulted", r"interlock tripped: imu.dropped < 40")
+    assert last_counters(journal(run_dir))["dropped"] >= 40
+    assert_no_sample_lost(run_dir)
