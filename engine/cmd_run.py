@@ -133,7 +133,8 @@ def _signals(executor):
 def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=None, pace=None,
             observer=None, resume=None, resumed_from=None, t_offset=0.0, samples_before=0,
             force_sim=False, reports=True, drivers=None):
-    """Run `proc` on `station` into `run_dir` (created, with the sources copied); returns the RunResult.
+    """Run `proc` on `station` into the existing `run_dir` (sources already copied there, or an earlier
+    segment's folder on resume); returns the RunResult.
 
     This is what `tiltlab run` and `tiltlab resume` do after checking; tests call it directly, and
     may pass `drivers=(table, imu, clock)` built by themselves to look at the simulator afterwards.
@@ -203,6 +204,8 @@ def write_reports(run_dir: Path, operator=None):
 
 def start_run(file, *, station_opt=None, out="runs", realtime=False, seed=0, operator=None, pace=None,
               observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None):
+    """A new run: a folder under `out` with copies of the procedure and station files, then `execute`.
+    `proc`/`station` may be given already loaded (and checked); `file` is then only for the record."""
     from .runfolder import copy_sources, new_run_dir
 
     if proc is None:
