@@ -19,9 +19,40 @@ import importlib
 from dataclasses import dataclass
 from typing import Callable
 
-from tiltlab.engine.station import Station
+from tiltlab.engine.diagnostics import DiagnosticError
+from tiltlab.engine.station import Settings, Station
 
 from .protocols import Imu, Turntable
+
+
+class Gather:
+    """Collects the diagnostics of independent settings, so that one pass reports all of them.
+
+    `g(fn, fallback)` returns fn() or, when it raises a DiagnosticError, records its diagnostics and
+    returns `fallback` (a value that lets the remaining checks go on without errors of their own);
+    `g.section(s, key)` is `s.section(key)` with an empty section as fallback; `g.done()` raises
+    everything recorded as one DiagnosticError.
+    """
+
+    def __init__(self) -> None:
+        self.diagnostics: list = []
+
+    def __call__(self, fn: Callable, fallback=None):
+        try:
+            return fn()
+        except DiagnosticError as e:
+            self.diagnostics.extend(e.diagnostics)
+            return fallback
+
+    def add(self, error: DiagnosticError) -> None:
+        self.diagnostics.extend(error.diagnostics)
+
+    def section(self, s: Settings, key: str) -> Settings:
+        return self(lambda: s.section(key), Settings(None, f"{s.where}.{key}", s.file, s.loc_of(key)))
+
+    def done(self) -> None:
+        if self.diagnostics:
+            raise DiagnosticError(self.diagnostics)
 
 
 @dataclass(frozen=True)
@@ -66,13 +97,18 @@ def _entry(station: Station, kind: str) -> DriverEntry:
 
 
 def validate_station(station: Station) -> None:
-    """Check the driver sections of a station (every key read, no key unknown); build nothing."""
-    table = _entry(station, "table")
-    imu = _entry(station, "imu")
-    table.validator(station)
-    imu.validator(station)
-    station.table.done()
-    station.imu.done()
+    """Check the driver sections of a station (every key read, no key unknown); build nothing.
+
+    The table's and the IMU's sections are checked independently and all their errors are raised
+    together. A section's unknown keys are looked for only when its validator passed: one that
+    stopped early has not read every key it knows, and those would look unknown.
+    """
+    g = Gather()
+    for kind, section in (("table", station.table), ("imu", station.imu)):
+        entry = g(lambda: _entry(station, kind))
+        if entry is not None and g(lambda: (entry.validator(station), True)[1], False):
+            g(section.done)
+    g.done()
 
 
 def make_drivers(station: Station, clock, seed: int = 0) -> tuple[Turntable, Imu]:

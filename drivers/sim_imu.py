@@ -40,6 +40,7 @@ from tiltlab.engine import units as u
 from tiltlab.engine.model import AXES, Geometry, elementary, reading
 from tiltlab.engine.station import Settings, Station
 
+from .factory import Gather
 from .protocols import DriverFault, ImuBatch
 
 G = u.STANDARD_GRAVITY
@@ -86,47 +87,50 @@ class ImuSimParams:
     @classmethod
     def from_station(cls, station: Station) -> "ImuSimParams":
         """Read (and check) `imu.sim` and `imu.noise`; unknown keys are errors with file:line:col."""
-        noise = station.imu.section("noise")
-        density = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)") / G
-        noise.done()
-        s = station.imu.section("sim")
-        breakaway = s.quantity("breakaway_rate", u.ANGULAR_RATE, "1 deg/s")
-        bias = _per_axis(s, "bias", u.ACCELERATION) / G
-        sf = _per_axis(s, "scale_factor", u.DIMENSIONLESS)
-        tc = _per_axis(s, "bias_tc", u.ACCEL_PER_TEMPERATURE) / G
+        g = Gather()
+        noise = g.section(station.imu, "noise")
+        density = g(lambda: noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)"), 0.0) / G
+        g(noise.done)
+        s = g.section(station.imu, "sim")
+        breakaway = g(lambda: s.quantity("breakaway_rate", u.ANGULAR_RATE, "1 deg/s"), math.radians(1.0))
+        bias = g(lambda: _per_axis(s, "bias", u.ACCELERATION), np.zeros(3)) / G
+        sf = g(lambda: _per_axis(s, "scale_factor", u.DIMENSIONLESS), np.zeros(3))
+        tc = g(lambda: _per_axis(s, "bias_tc", u.ACCEL_PER_TEMPERATURE), np.zeros(3)) / G
         mis = np.zeros((3, 3))
-        m = s.section("misalignment")
+        m = g.section(s, "misalignment")
         for key in MISALIGNMENT_KEYS:
-            mis[AXES.index(key[0]), AXES.index(key[1])] = m.quantity(key, u.ANGLE, "0 rad")
-        m.done()
-        d = s.section("drift")
-        model = d.string("model", "none", choices=DRIFT_MODELS)
-        rw = d.quantity("random_walk", RANDOM_WALK_DIM, "0 ug/sqrt(s)") / G
-        sigma = d.quantity("sigma", u.ACCELERATION, "0 ug") / G
-        tau = d.quantity("tau", u.TIME, "600 s")
-        d.done()  # a misspelt key first: it is the likelier cause of a "missing" one
-        if model == "random-walk" and not d.has("random_walk"):
-            raise d.error(None, "E202", f"{d.where}: a random-walk drift needs 'random_walk' (e.g. 0.01 ug/sqrt(s))")
-        if model == "gauss-markov" and not d.has("sigma"):
-            raise d.error(None, "E202", f"{d.where}: a Gauss-Markov drift needs 'sigma' and 'tau' (e.g. 0.5 ug, 600 s)")
+            mis[AXES.index(key[0]), AXES.index(key[1])] = g(lambda: m.quantity(key, u.ANGLE, "0 rad"), 0.0)
+        g(m.done)
+        d = g.section(s, "drift")
+        model = g(lambda: d.string("model", "none", choices=DRIFT_MODELS), "none")
+        rw = g(lambda: d.quantity("random_walk", RANDOM_WALK_DIM, "0 ug/sqrt(s)"), 0.0) / G
+        sigma = g(lambda: d.quantity("sigma", u.ACCELERATION, "0 ug"), 0.0) / G
+        tau = g(lambda: d.quantity("tau", u.TIME, "600 s"), 600.0)
+        if g(d.done, False) is not False:  # a misspelt key is the likelier cause of a "missing" one
+            if model == "random-walk" and not d.has("random_walk"):
+                g.add(d.error(None, "E202", f"{d.where}: a random-walk drift needs 'random_walk' (e.g. 0.01 ug/sqrt(s))"))
+            if model == "gauss-markov" and not d.has("sigma"):
+                g.add(d.error(None, "E202", f"{d.where}: a Gauss-Markov drift needs 'sigma' and 'tau' (e.g. 0.5 ug, 600 s)"))
         if tau <= 0:
-            raise d.error("tau", "E206", f"{d.where}.tau must be positive")
+            g.add(d.error("tau", "E206", f"{d.where}.tau must be positive"))
+            tau = 600.0
         if rw < 0 or sigma < 0:
-            raise d.error("random_walk" if rw < 0 else "sigma", "E206", f"{d.where}: drift parameters must not be negative")
-        t = s.section("temperature")
-        value = t.quantity("value", u.TEMPERATURE, "25 degC")
-        temp_drift = t.quantity("drift", TEMPERATURE_RATE, "0 degC/h")
-        reference = t.quantity("reference", u.TEMPERATURE, f"{value} degC")
-        temp_res = t.quantity("resolution", u.TEMPERATURE, "0.01 degC")
+            g.add(d.error("random_walk" if rw < 0 else "sigma", "E206", f"{d.where}: drift parameters must not be negative"))
+        t = g.section(s, "temperature")
+        value = g(lambda: t.quantity("value", u.TEMPERATURE, "25 degC"), 25.0)
+        temp_drift = g(lambda: t.quantity("drift", TEMPERATURE_RATE, "0 degC/h"), 0.0)
+        reference = g(lambda: t.quantity("reference", u.TEMPERATURE, f"{value} degC"), value)
+        temp_res = g(lambda: t.quantity("resolution", u.TEMPERATURE, "0.01 degC"), 0.01)
         if temp_res < 0:
-            raise t.error("resolution", "E206", f"{t.where}.resolution must not be negative")
-        t.done()
-        lsb = s.quantity("lsb", u.ACCELERATION, "0 g") / G
+            g.add(t.error("resolution", "E206", f"{t.where}.resolution must not be negative"))
+        g(t.done)
+        lsb = g(lambda: s.quantity("lsb", u.ACCELERATION, "0 g"), 0.0) / G
         if lsb < 0:
-            raise s.error("lsb", "E206", f"{s.where}.lsb must not be negative")
+            g.add(s.error("lsb", "E206", f"{s.where}.lsb must not be negative"))
         if breakaway <= 0:
-            raise s.error("breakaway_rate", "E206", f"{s.where}.breakaway_rate must be positive")
-        s.done()
+            g.add(s.error("breakaway_rate", "E206", f"{s.where}.breakaway_rate must be positive"))
+        g(s.done)
+        g.done()
         return cls(rate=station.imu_rate, resolution=station.imu_resolution, density=density,
                    breakaway_rate=breakaway, bias=bias, scale_factor=sf, misalignment=mis, bias_tc=tc,
                    drift_model=model, random_walk=rw, drift_sigma=sigma, drift_tau=tau,

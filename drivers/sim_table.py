@@ -33,6 +33,7 @@ from tiltlab.engine import units as u
 from tiltlab.engine.model import FRAMES
 from tiltlab.engine.station import Station
 
+from .factory import Gather
 from .protocols import DriverFault, TableStatus
 
 # An oscillation whose envelope is below this is cut to exactly zero, so that a table at rest has
@@ -55,24 +56,26 @@ class TableSimParams:
     @classmethod
     def from_station(cls, station: Station) -> "TableSimParams":
         """Read (and check) `table.sim`; unknown keys are errors with file:line:col."""
-        s = station.table.section("sim")
-        p = cls(
-            settle_tau=s.quantity("settle_tau", u.TIME, "0.2 s"),
-            settle_freq=s.quantity("settle_freq", u.FREQUENCY, "4 Hz"),
-            overshoot=s.quantity("overshoot", u.DIMENSIONLESS, "0.1 %"),
-            max_overshoot=s.quantity("max_overshoot", u.ANGLE, "5 arcsec"),
-            tolerance=s.quantity("tolerance", u.ANGLE, "0.5 arcsec"),
-            dwell=s.quantity("dwell", u.TIME, "0.1 s"),
-            position_error=s.boolean("position_error", False),
-        )
+        g = Gather()
+        s = g.section(station.table, "sim")
+        defaults = {"settle_tau": "0.2 s", "settle_freq": "4 Hz", "overshoot": "0.1 %", "max_overshoot": "5 arcsec",
+                    "tolerance": "0.5 arcsec", "dwell": "0.1 s"}
+        dims = {"settle_tau": u.TIME, "settle_freq": u.FREQUENCY, "overshoot": u.DIMENSIONLESS,
+                "max_overshoot": u.ANGLE, "tolerance": u.ANGLE, "dwell": u.TIME}
+        values = {}
+        for key, default in defaults.items():
+            fallback = u.parse_quantity(default, dims[key]).value
+            values[key] = g(lambda: s.quantity(key, dims[key], default), fallback)
         for key in ("settle_tau", "settle_freq", "tolerance"):
-            if getattr(p, key) <= 0:
-                raise s.error(key, "E206", f"{s.where}.{key} must be positive")
+            if values[key] <= 0:
+                g.add(s.error(key, "E206", f"{s.where}.{key} must be positive"))
         for key in ("overshoot", "max_overshoot", "dwell"):
-            if getattr(p, key) < 0:
-                raise s.error(key, "E206", f"{s.where}.{key} must not be negative")
-        s.done()
-        return p
+            if values[key] < 0:
+                g.add(s.error(key, "E206", f"{s.where}.{key} must not be negative"))
+        position_error = g(lambda: s.boolean("position_error", False), False)
+        g(s.done)
+        g.done()
+        return cls(position_error=position_error, **values)
 
 
 class _Frame:

@@ -92,6 +92,17 @@ def test_a_drift_model_without_its_parameter_is_an_error():
     assert d.code == "E202" and "sigma" in d.message and d.line == 17
 
 
+def test_every_mistake_of_the_driver_sections_is_reported_in_one_pass():
+    src = text(**{"settle_tau: 0.2 s": "settle_tua: 0.2 s",  # table.sim
+                  "bias: {x: 1 ug}": "bias: {x: 1 ug}\n    breakaway_rate: 1 deg\n    lsb: -1 ug",  # imu.sim
+                  "model: random-walk": "model: random-wlak"})  # imu.sim.drift, not a model
+    with pytest.raises(DiagnosticError) as e:
+        validate_station(parse_station(src, "st.yaml"))
+    got = [(d.code, d.line) for d in e.value.diagnostics]
+    # breakaway_rate of the wrong dimension, the drift model, the negative lsb, in reading order
+    assert got == [("E201", 5), ("E203", 17), ("E205", 19), ("E206", 18)]
+
+
 def test_the_sim_imu_needs_the_sim_table(monkeypatch):
     monkeypatch.setitem(factory._TABLE, "scpi", DriverEntry("scpi", lambda st, clock, seed: None, lambda st: None))
     src = text(table="scpi", **{"  sim: {settle_tau: 0.2 s}\n": ""})
