@@ -12,9 +12,11 @@ increment and σ the standard error of the difference,
 - unresolved    if d + k·σ <  f·|e|   (even the optimistic end fails),
 - inconclusive  otherwise (the measurement cannot tell; more dwell would),
 
-with f = 0.5 and k = 3 by default. `resolved` in result.json is true only for the first. σ is that of
+with f = 0.5 and k = 3 by default (widened to the Student-t quantile of the same confidence when σ
+rests on few blocks, see `student_k`). `resolved` in result.json is true only for the first. σ is that of
 the difference of two window means, σ² = σ_b² + σ_a², each from automated blocking (stats.py), so
-correlated noise widens it; the windows are treated as independent of each other (they are separated
+correlated noise widens it (floored by an AR(1) fit where blocking has too few correlation times to
+work with); the windows are treated as independent of each other (they are separated
 by the move and its settling; a drift that is slow against the window is a bias this cannot see — the
 report states the before-window drift so a reader can judge).
 
@@ -35,7 +37,7 @@ import numpy as np
 
 from .journal import Run, read_run
 from .samples import Samples, load_samples
-from .stats import blocking_sem_columns, exponential_smoothing
+from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing
 
 AXES = ("x", "y", "z")
 FRACTION = 0.5
@@ -64,7 +66,7 @@ class WindowStats:
     missing: int  # samples absent from the window (time coverage and sequence gaps)
     mean_g: dict[str, float | None]
     sigma_g: dict[str, float | None]  # standard error of the mean (blocking)
-    block: dict[str, int]  # block length chosen by the blocking rule, in samples
+    block: dict[str, int]  # samples per independent one: the blocking level's block, or n/n_eff of the AR(1) fit
     drift_g_per_s: dict[str, float | None]  # least-squares slope, for the reader to judge
 
     @property
@@ -89,6 +91,7 @@ class AxisResult:
     verdict: str  # resolved | unresolved | inconclusive | below-noise | degenerate | no-data | not-measured
     resolved: bool
     note: str = ""
+    k_used: float | None = None  # the k of the bounds: k_sigma, widened for σ of few degrees of freedom
 
 
 @dataclass
@@ -169,6 +172,32 @@ class Analysis:
 
 # ------------------------------------------------------------------ windows and verdicts
 
+def student_k(k: float, dof: float | None) -> float:
+    """The Student-t quantile with the one-sided confidence of a normal k (k = 3: 99.865 %) for `dof`
+    degrees of freedom (Abramowitz & Stegun 26.7.5, to 4th order; within ~1 % for dof >= 7).
+
+    A window whose noise is correlated over long stretches leaves blocking few blocks, so its σ is itself
+    uncertain; widening k by the t quantile keeps the verdict's confidence what it claims."""
+    if dof is None or not math.isfinite(dof) or dof > 1e6:
+        return k
+    v = max(float(dof), 1.0)
+    x = k
+    g1 = (x ** 3 + x) / 4
+    g2 = (5 * x ** 5 + 16 * x ** 3 + 3 * x) / 96
+    g3 = (3 * x ** 7 + 19 * x ** 5 + 17 * x ** 3 - 15 * x) / 384
+    g4 = (79 * x ** 9 + 776 * x ** 7 + 1482 * x ** 5 - 1920 * x ** 3 - 945 * x) / 92160
+    return x + g1 / v + g2 / v ** 2 + g3 / v ** 3 + g4 / v ** 4
+
+
+def welch_dof(s1: float, n1: float, s2: float, n2: float) -> float | None:
+    """Welch–Satterthwaite degrees of freedom of sqrt(s1² + s2²) with n1, n2 degrees of freedom each."""
+    num = (s1 * s1 + s2 * s2) ** 2
+    den = (s1 ** 4 / n1 if n1 > 0 else 0.0) + (s2 ** 4 / n2 if n2 > 0 else 0.0)
+    if num == 0.0 or den == 0.0:
+        return None
+    return num / den
+
+
 def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
     sl = samples.window(t0, t1)
     n = sl.stop - sl.start
@@ -188,6 +217,12 @@ def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> 
         denom = float(np.dot(tc, tc))
         means = a.mean(axis=0)
         sems, blocks = blocking_sem_columns(a)
+        # The larger of blocking and an AR(1) fit (stats.py: blocking is optimistic in windows of few
+        # correlation times); `block` then records the AR(1)'s samples per independent one.
+        ar_sems, n_eff = ar1_sem_columns(a)
+        use_ar = np.nan_to_num(ar_sems, nan=0.0) > np.nan_to_num(sems, nan=0.0)
+        sems = np.where(use_ar, ar_sems, sems)
+        blocks = np.where(use_ar, np.maximum(1, np.round(n / np.maximum(n_eff, 1.0))).astype(int), blocks)
         slopes = (tc @ (a - means)) / denom if denom > 0 else [None] * 3
         for k, axis in enumerate(AXES):
             mean[axis] = float(means[k])
@@ -202,8 +237,10 @@ def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> 
 
 
 def judge(difference: float | None, expected: float | None, sigma: float | None,
-          criterion: Criterion = Criterion()) -> tuple[str, float | None, float | None, float | None, str]:
-    """(verdict, ratio, ratio_low, ratio_high, note) of one axis of one measurement."""
+          criterion: Criterion = Criterion(), dof: float | None = None
+          ) -> tuple[str, float | None, float | None, float | None, str]:
+    """(verdict, ratio, ratio_low, ratio_high, note) of one axis of one measurement; `dof` is the
+    degrees of freedom of σ (None: known well enough, k is used as it is)."""
     if difference is None or expected is None:
         return "no-data", None, None, None, "no samples in a window"
     if abs(expected) < criterion.degenerate_g:
@@ -215,7 +252,11 @@ def judge(difference: float | None, expected: float | None, sigma: float | None,
     if sigma is None:
         sigma = 0.0
         note = "σ unknown (the verdict uses the point estimate)"
-    ks = criterion.k_sigma * sigma
+    k = student_k(criterion.k_sigma, dof)
+    if k > 1.05 * criterion.k_sigma:
+        note = (note + "; " if note else "") + (
+            f"σ rests on {dof:.0f} degrees of freedom (correlated noise, few blocks): k widened to {k:.2f}")
+    ks = k * sigma
     lo = (d - ks) / abs(expected)
     hi = (d + ks) / abs(expected)
     f = criterion.fraction
@@ -224,23 +265,23 @@ def judge(difference: float | None, expected: float | None, sigma: float | None,
         # side of f·|e|: this measurement cannot test the criterion at all, whatever it observed.
         return ("below-noise", ratio, lo, hi,
                 f"the expected increment ({expected:.3g} g) is below what this dwell can resolve "
-                f"({criterion.k_sigma:g}σ = {ks:.2g} g); a longer dwell or a larger step is needed")
+                f"({k:.3g}σ = {ks:.2g} g); a longer dwell or a larger step is needed")
     if lo >= criterion.fraction:
         verdict = "resolved"
     elif hi < criterion.fraction:
         verdict = "unresolved"
     else:
         verdict = "inconclusive"
-        need = criterion.k_sigma * sigma / abs(d - criterion.fraction * abs(expected)) if d != criterion.fraction * abs(expected) else math.inf
+        need = k * sigma / abs(d - criterion.fraction * abs(expected)) if d != criterion.fraction * abs(expected) else math.inf
         note = (note + "; " if note else "") + (
-            f"the {criterion.k_sigma:g}σ interval of the ratio [{lo:.3f}, {hi:.3f}] straddles {criterion.fraction:g}"
+            f"the {k:.3g}σ interval of the ratio [{lo:.3f}, {hi:.3f}] straddles {criterion.fraction:g}"
             + (f"; about {need ** 2:.1f}× the dwell would decide it" if math.isfinite(need) else ""))
     return verdict, ratio, lo, hi, note
 
 
 def axis_from_means(axis: str, measured: bool, before: float | None, after: float | None,
                     expected: float | None, sigma: float | None, criterion: Criterion = Criterion(),
-                    note: str = "") -> AxisResult:
+                    note: str = "", dof: float | None = None) -> AxisResult:
     """One axis of one measurement from its two means — the step shared by run folders and by the
     paper's tables (which give only the means)."""
     diff = after - before if before is not None and after is not None else None
@@ -248,9 +289,10 @@ def axis_from_means(axis: str, measured: bool, before: float | None, after: floa
         ratio = diff / expected if diff is not None and expected and abs(expected) >= criterion.degenerate_g else None
         return AxisResult(axis, False, before, after, diff, expected, ratio, sigma, None, None,
                           "not-measured", False, note)
-    verdict, ratio, lo, hi, why = judge(diff, expected, sigma, criterion)
+    verdict, ratio, lo, hi, why = judge(diff, expected, sigma, criterion, dof)
     return AxisResult(axis, True, before, after, diff, expected, ratio, sigma, lo, hi, verdict,
-                      verdict == "resolved", "; ".join(x for x in (note, why) if x))
+                      verdict == "resolved", "; ".join(x for x in (note, why) if x),
+                      student_k(criterion.k_sigma, dof) if sigma else None)
 
 
 def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
@@ -274,11 +316,17 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
             continue
         sb, sa = wb.sigma_g[axis], wa.sigma_g[axis]
         sigma = math.hypot(sb, sa) if sb is not None and sa is not None else None
+        dof = None
+        if sigma:
+            # blocks at the chosen level, less one, per window; combined by Welch–Satterthwaite
+            nb = max(wb.n // max(wb.block[axis], 1) - 1, 1)
+            na = max(wa.n // max(wa.block[axis], 1) - 1, 1)
+            dof = welch_dof(sb, nb, sa, na)
         note = ""
         if wb.missing or wa.missing:
             note = f"{wb.missing + wa.missing} samples missing from the windows"
         results[axis] = axis_from_means(axis, measured, wb.mean_g[axis], wa.mean_g[axis],
-                                        _f(expected.get(axis)), sigma, criterion, note)
+                                        _f(expected.get(axis)), sigma, criterion, note, dof)
     return MeasurementResult(
         id=int(ev.get("id", 0)), step=ev.get("step"), line=ev.get("line"), label=ev.get("label"),
         repeat=int(ev.get("repeat", 1)), axes=axes, pose_deg=dict(ev.get("pose_deg") or {}),

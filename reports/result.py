@@ -123,6 +123,7 @@ def measurement_record(m: MeasurementResult) -> dict:
         "ratio": {a: _num(res[a].ratio) for a in AXES},
         "sigma_g": {a: _num(res[a].sigma_g) for a in AXES},
         "ratio_bounds": {a: [_num(res[a].ratio_low), _num(res[a].ratio_high)] for a in measured},
+        "k_used": {a: _num(res[a].k_used) for a in measured},
         "verdict": {a: res[a].verdict for a in measured},
         "resolved": {a: res[a].resolved for a in measured},
         "notes": {a: res[a].note for a in AXES if res[a].note},
@@ -147,6 +148,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
             "rule": "resolved if (d - k*sigma) >= fraction*|expected|, unresolved if (d + k*sigma) < fraction*|expected|, "
                     "else inconclusive; d = difference projected on the sign of expected",
             "sigma_method": "automated blocking (Flyvbjerg-Petersen 1989, Jonsson 2018) per window; sigma_diff^2 = sigma_before^2 + sigma_after^2",
+            "k_widening": "k_sigma becomes the Student-t quantile of the same one-sided confidence for the blocks' degrees of freedom (Welch-Satterthwaite over the two windows)",
             "degenerate_g": an.criterion.degenerate_g,
             "min_coverage": an.criterion.min_coverage,
         },

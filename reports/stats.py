@@ -7,8 +7,16 @@ again and again; at blocking level k the n_k block means are nearly independent 
 longer than the correlation time, and s_k^2 / n_k then estimates var(mean). Jonsson's statistic
 M_k = sum_{j>=k} n_j (gamma_j / s_j^2)^2 (gamma = lag-1 autocovariance of the block means) is
 chi^2-distributed with d-k degrees of freedom when the remaining levels are uncorrelated; the first
-level where it falls below the 99 % quantile is chosen. For white noise this is level 0 (the plain
-s/sqrt(n)); for drifting or filtered data it moves up and the error grows as it must. Odd lengths drop
+level where it falls below a 99 % quantile is chosen. As in Jonsson's reference implementation the
+quantile at level k is that of k+1 degrees of freedom — stricter at the low levels than chi^2(d-k);
+with chi^2(d-k) a 3σ interval missed zero 0.9 % of the time instead of 0.27 % on AR(1) noise
+(φ = 0.9, 12 000 samples), with k+1 0.4 %. For white noise this is level 0 (the plain s/sqrt(n)); for
+drifting or filtered data it moves up and the error grows as it must.
+
+Blocking needs many correlation times in a window; with fewer it stops too early and is optimistic
+(AR(1) φ = 0.9 in 800 samples: 3σ missed 3 % of the time). `ar1_sem_columns` fits the lag-1
+autocorrelation and gives var(mean) of the AR(1) process with it; the analysis uses the larger of the
+two estimates (0.5 % in that case), so that short-range correlation is never under-counted. Odd lengths drop
 the last element at each level (the estimate is of the full window's mean; the dropped sample changes
 it by O(1/n)). A window whose samples are all equal (a quantised, noise-free output) has zero error.
 """
@@ -64,7 +72,7 @@ def blocking_sem(x: np.ndarray, min_blocks: int = 8) -> tuple[float, int]:
     tail = np.cumsum(terms[::-1])[::-1]
     k = d - 1
     for j in range(d):
-        if tail[j] < chi2_99(d - j):
+        if tail[j] < chi2_99(j + 1):
             k = j
             break
     # s_k^2 / n_k with the unbiased (n-1) form so small-block levels are not optimistic.
@@ -105,13 +113,34 @@ def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8) -> tuple[np.ndarray
     with np.errstate(divide="ignore", invalid="ignore"):
         terms = np.where(S2 > 0, N * (G / np.where(S2 > 0, S2, 1.0)) ** 2, 0.0)
     tail = np.cumsum(terms[::-1], axis=0)[::-1]
-    q = np.array([chi2_99(d - j) for j in range(d)])[:, None]
+    q = np.array([chi2_99(j + 1) for j in range(d)])[:, None]
     below = tail < q
     level = np.where(below.any(axis=0), below.argmax(axis=0), d - 1)
     cols = np.arange(k)
     sem = np.sqrt(S2[level, cols] / np.maximum(N[level, 0] - 1, 1))
     sem = np.where(S2[0] == 0.0, 0.0, sem)
     return sem, np.where(S2[0] == 0.0, 1, 2 ** level)
+
+
+def ar1_sem_columns(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Standard error of each column's mean under an AR(1) model fitted by its lag-1 autocorrelation r
+    (clipped to [0, 0.999]): var(mean) = s²/(n-1) · [(1+r)/(1-r) − 2r(1−r^n)/(n(1−r)²)].
+    Returns (sem (k,), effective number of independent samples (k,))."""
+    x = np.asarray(x, dtype=np.float64)
+    n, k = x.shape
+    if n < 3:
+        return np.full(k, np.nan), np.zeros(k)
+    y = np.array(x.T, order="C")
+    y -= y.mean(axis=1, keepdims=True)
+    c0 = np.einsum("ij,ij->i", y, y) / n
+    c1 = np.einsum("ij,ij->i", y[:, :-1], y[:, 1:]) / n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(c0 > 0, c1 / np.where(c0 > 0, c0, 1.0), 0.0)
+    r = np.clip(r, 0.0, 0.999)
+    f = (1 + r) / (1 - r) - 2 * r * (1 - r ** n) / (n * (1 - r) ** 2)
+    f = np.maximum(f, 1.0)
+    sem = np.sqrt(c0 * n / (n - 1) * f / n)
+    return sem, n / f
 
 
 def exponential_smoothing(x: np.ndarray, alpha: float, s0: float | None = None) -> np.ndarray:

@@ -29,13 +29,14 @@ def one(expected=8e-6, **kw) -> SynthMeasurement:
 
 def test_blocking_matches_s_over_sqrt_n_for_white_noise():
     rng = np.random.default_rng(1)
-    ratios = []
+    ratios, blocks = [], []
     for _ in range(20):
         x = rng.normal(0.0, 1.0, 4001)
         sem, block = blocking_sem(x)
         ratios.append(sem * math.sqrt(x.size))
-        assert block <= 4  # white noise: (almost always) no blocking needed
-    assert abs(np.mean(ratios) - 1.0) < 0.05
+        blocks.append(block)
+    assert np.median(blocks) <= 4  # white noise: little or no blocking (the stopping rule is strict)
+    assert abs(np.mean(ratios) - 1.0) < 0.06
 
 
 def test_blocking_widens_the_error_for_correlated_noise():
@@ -316,3 +317,52 @@ def test_verdict_rule_properties(d, e, s, neg, bump):
     # more noise never makes a step resolved that was not
     if v != "resolved":
         assert A.judge(d, e, s * 2 + 1e-9)[0] != "resolved"
+
+
+def test_few_degrees_of_freedom_widen_the_bound():
+    # 0.6 − 3·0.02 = 0.54 ≥ 0.5 passes with a well-known σ; with σ from 7 blocks k ≈ 4.5 and it fails
+    assert A.judge(6e-6, 10e-6, 0.2e-6)[0] == "resolved"
+    v, _, lo, _, note = A.judge(6e-6, 10e-6, 0.2e-6, dof=7)
+    assert v == "resolved" and lo == pytest.approx((6e-6 - A.student_k(3, 7) * 0.2e-6) / 10e-6)
+    assert A.judge(5.7e-6, 10e-6, 0.2e-6)[0] == "resolved"
+    v, _, _, _, note = A.judge(5.7e-6, 10e-6, 0.2e-6, dof=7)
+    assert v == "inconclusive" and "degrees of freedom" in note
+    assert A.student_k(3, 7) == pytest.approx(4.53, abs=0.05)  # t(0.99865; 7)
+    assert A.student_k(3, None) == 3 and A.student_k(3, 1e4) == pytest.approx(3.0, abs=0.002)
+
+
+def test_correlated_noise_alone_does_not_resolve_a_step(tmp_path):
+    """Strongly correlated noise (AR(1), φ = 0.995 at 200 Hz: a 1-s correlation time) and no response:
+    blocking has few blocks, and the t-widened bound still never calls a step resolved."""
+    ms = [SynthMeasurement(expected_g={"x": 3e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i,
+                           observed_g={"x": 0.0, "y": 0.0, "z": 0.0}) for i in range(30)]
+    spec = SynthRun(ms, noise_density=2e-6, dwell=4.0, settle=0.5, gap=0.2, seed=14, ar1=0.995)
+    an = A.analyse(make_run(tmp_path / "run", spec))
+    verdicts = [m.results["x"].verdict for m in an.measurements]
+    assert "resolved" not in verdicts
+    assert max(m.results["x"].k_used or 0 for m in an.measurements) > 3.1  # some windows had few blocks
+
+
+@pytest.mark.parametrize("phi, n, limit", [(0.0, 800, 0.01), (0.9, 800, 0.012), (0.9, 8000, 0.01)])
+def test_three_sigma_of_a_noise_only_difference_is_calibrated(phi, n, limit):
+    """No step at all, AR(1) noise: how often |after − before| exceeds 3σ of the analysis (nominal
+    0.27 %). Blocking alone missed 3.6 % at φ = 0.9 in 800 samples; with the AR(1) floor it stays near
+    nominal. 1000 pairs of windows per case, fixed seed."""
+    from tiltlab.reports.samples import Samples
+
+    rng = np.random.default_rng(31)
+    trials, misses = 1000, 0
+    for _ in range(trials):
+        e = rng.normal(size=2 * n + 2000)
+        y = exponential_smoothing(e / (1 - phi) * math.sqrt(1 - phi * phi), 1 - phi, s0=0.0)[2000:] if phi else e[: 2 * n]
+        m = np.zeros((2 * n, 6))
+        m[:, 0] = np.arange(2 * n)
+        m[:, 1] = np.arange(2 * n) / 200.0
+        m[:, 2] = y
+        s = Samples.from_matrix(m, "test")
+        wb = A.window_stats(s, 0.0, (n - 1) / 200.0, 200.0)
+        wa = A.window_stats(s, n / 200.0, (2 * n - 1) / 200.0, 200.0)
+        assert wb.n == wa.n == n
+        sigma = math.hypot(wb.sigma_g["x"], wa.sigma_g["x"])
+        misses += abs(wa.mean_g["x"] - wb.mean_g["x"]) > 3 * sigma
+    assert misses / trials <= limit

@@ -16,6 +16,7 @@ steps:
     steps:
       - move inner to 5 deg
       - move inner to 0 deg
+      - settle 5 s                    # let the slew's ringing die out before the before-window
       - measure: step inner by k * $unit
         axes: [x]
         label: staircase
