@@ -405,3 +405,25 @@ def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
     assert safe["actions"] == ["stop", "hold"]
     assert result.record_errors  # the samples that could not be written are on the record as lost
     in_safe_state(table, clock)
+
+
+def test_corrupt_imu_frames_are_counted_in_the_journal_and_show_as_sequence_gaps(tmp_path, lab):
+    """A noisy serial line: the driver drops frames that fail their CRC; the journal's imu_counters
+    say how many, and samples.csv's sequence numbers have exactly that many gaps."""
+    from tiltlab.engine.cmd_run import start_run
+
+    st_path, emu = lab
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 0.3 s\n  - sample 1 s as noisy\n  - wait 0.3 s\n",
+                           station=st_path)
+    obs = At(lambda ex: ex.step_index == 3, lambda ex: emu.apply("corrupt 0.002"))
+    result = start_run(str(proc), out=tmp_path / "runs", reports=False, observer=obs)
+    emu.apply("corrupt 0")
+    assert result.status == "completed", result.reason
+    counters = events(result.run_dir, "imu_counters")
+    assert counters and counters[-1]["bad_checksum"] > 0 and counters[-1]["dropped"] > 0
+    s = samples(result.run_dir)
+    gaps = np.diff(s["seq"])
+    assert np.all(gaps >= 1)
+    assert int((gaps - 1).sum()) == counters[-1]["dropped"]
+    w = events(result.run_dir, "window")[0]
+    assert w["n"] < 201  # the window is short of the frames the line lost
