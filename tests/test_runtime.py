@@ -305,3 +305,45 @@ def test_every_step_is_active_for_at_least_one_scan(tmp_path):
     starts = [e["t"] for e in events(result.run_dir, "step_start")]
     assert np.diff(starts) == pytest.approx([0.01, 0.01])  # one scan each, on the 10 ms grid
     assert events(result.run_dir, "log")[0]["message"] == "b = 2"
+
+
+_stmt = st.one_of(
+    st.builds(lambda d: (f"wait {d} s", ("wait", d)), st.sampled_from([0.01, 0.5, 1.25, 3])),
+    st.builds(lambda f, a: (f"move {f} to {a} deg", ("move", f, a)), st.sampled_from(["outer", "middle", "inner"]),
+              st.integers(-90, 90)),
+    st.builds(lambda f, a: (f"move {f} by {a} arcsec", ("step", f, a)), st.sampled_from(["outer", "middle", "inner"]),
+              st.integers(-20, 20)),
+    st.builds(lambda d: (f"settle {d} s", ("settle", d)), st.sampled_from([0.2, 1])),
+)
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.lists(_stmt, min_size=1, max_size=5))
+def test_any_sequence_of_moves_and_waits_keeps_the_journal_and_the_table_consistent(tmp_path_factory, stmts):
+    tmp = tmp_path_factory.mktemp("prop")
+    text = "  - start imu\n" + "".join(f"  - {s}\n" for s, _ in stmts)
+    proc = write_procedure(tmp, text)
+    result, table, imu, clock = run(proc, tmp / "runs")
+    assert result.status == "completed", result.reason
+    ev = events(result.run_dir)
+    assert [e["t"] for e in ev] == sorted(e["t"] for e in ev)
+    bounds = [(e["event"], e["step"]) for e in ev if e["event"] in ("step_start", "step_end")]
+    assert bounds == [(k, i) for i in range(1, len(stmts) + 2) for k in ("step_start", "step_end")]
+    starts = {e["step"]: e["t"] for e in ev if e["event"] == "step_start"}
+    ends = {e["step"]: e["t"] for e in ev if e["event"] == "step_end"}
+    target = {"outer": 0.0, "middle": 0.0, "inner": 0.0}
+    for i, (_, what) in enumerate(stmts, start=2):
+        if what[0] in ("wait", "settle"):
+            assert ends[i] - starts[i] >= what[1] - 1e-6
+        elif what[0] == "move":
+            target[what[1]] = float(what[2])
+        else:
+            target[what[1]] += what[2] / 3600
+        assert ends[i] - starts[i] >= 0.01 - 1e-9  # every step lasts at least one scan
+    assert ev[-2]["event"] == "state" and ev[-2]["to"] == "completed"
+    assert events(result.run_dir, "step_end")[-1]["pose_deg"] == pytest.approx(target, abs=1e-9)
+    # the table is where the setpoints say, to its accuracy (the last step may leave it ringing)
+    assert np.degrees(table.true_pose()) == pytest.approx([target[f] for f in ("outer", "middle", "inner")],
+                                                          abs=5 / 3600)
+    s = samples(result.run_dir)
+    assert np.array_equal(s["seq"], np.arange(len(s["seq"]))) and len(s["seq"]) == imu.samples_produced
