@@ -211,19 +211,20 @@ def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> 
     missing = max(missing_time, missing_seq)
     mean, sigma, block, drift = {}, {}, {}, {}
     if n:
-        a = np.asarray(samples.accel[sl], dtype=np.float64)
+        rows = np.array(np.asarray(samples.accel[sl], dtype=np.float64).T, order="C")  # (3, n), one copy
         t = np.asarray(samples.t[sl], dtype=np.float64)
         tc = t - t.mean()
         denom = float(np.dot(tc, tc))
-        means = a.mean(axis=0)
-        sems, blocks = blocking_sem_columns(a)
+        means = rows.mean(axis=1)
+        rows -= means[:, None]
+        sems, blocks = blocking_sem_columns(rows, rows=True)
         # The larger of blocking and an AR(1) fit (stats.py: blocking is optimistic in windows of few
         # correlation times); `block` then records the AR(1)'s samples per independent one.
-        ar_sems, n_eff = ar1_sem_columns(a)
+        ar_sems, n_eff = ar1_sem_columns(rows, rows=True)
         use_ar = np.nan_to_num(ar_sems, nan=0.0) > np.nan_to_num(sems, nan=0.0)
         sems = np.where(use_ar, ar_sems, sems)
         blocks = np.where(use_ar, np.maximum(1, np.round(n / np.maximum(n_eff, 1.0))).astype(int), blocks)
-        slopes = (tc @ (a - means)) / denom if denom > 0 else [None] * 3
+        slopes = (rows @ tc) / denom if denom > 0 else [None] * 3
         for k, axis in enumerate(AXES):
             mean[axis] = float(means[k])
             sigma[axis] = None if math.isnan(sems[k]) else float(sems[k])

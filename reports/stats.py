@@ -80,18 +80,19 @@ def blocking_sem(x: np.ndarray, min_blocks: int = 8) -> tuple[float, int]:
     return float(math.sqrt(sem2)), 2 ** k
 
 
-def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8) -> tuple[np.ndarray, np.ndarray]:
+def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8, *, rows: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """`blocking_sem` of each column of an (n, k) array at once: (sem (k,), block length (k,)).
 
     The same levels and stopping rule per column; vectorised because a long run has thousands of
     windows × 3 axes and the per-call overhead of the 1-D version dominated the analysis time.
     """
     x = np.asarray(x, dtype=np.float64)
-    n, k = x.shape
+    k, n = x.shape if rows else x.shape[::-1]
     if n < 2:
         return np.full(k, np.nan), np.zeros(k, dtype=int)
     # Work on rows (k, n): reductions along the contiguous axis are several times faster in numpy.
-    y = np.array(x.T, order="C")
+    # (`rows=True`: x is already (k, n), centred or not; it is not modified.)
+    y = np.array(x if rows else x.T, order="C")
     y -= y.mean(axis=1, keepdims=True)
     s2, gam, ns = [], [], []
     while y.shape[1] >= max(2, min_blocks):
@@ -122,16 +123,17 @@ def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8) -> tuple[np.ndarray
     return sem, np.where(S2[0] == 0.0, 1, 2 ** level)
 
 
-def ar1_sem_columns(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def ar1_sem_columns(x: np.ndarray, *, rows: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Standard error of each column's mean under an AR(1) model fitted by its lag-1 autocorrelation r
     (clipped to [0, 0.999]): var(mean) = s²/(n-1) · [(1+r)/(1-r) − 2r(1−r^n)/(n(1−r)²)].
     Returns (sem (k,), effective number of independent samples (k,))."""
     x = np.asarray(x, dtype=np.float64)
-    n, k = x.shape
+    k, n = x.shape if rows else x.shape[::-1]
     if n < 3:
         return np.full(k, np.nan), np.zeros(k)
-    y = np.array(x.T, order="C")
-    y -= y.mean(axis=1, keepdims=True)
+    y = x - x.mean(axis=1, keepdims=True) if rows else np.array(x.T, order="C")
+    if not rows:
+        y -= y.mean(axis=1, keepdims=True)
     c0 = np.einsum("ij,ij->i", y, y) / n
     c1 = np.einsum("ij,ij->i", y[:, :-1], y[:, 1:]) / n
     with np.errstate(divide="ignore", invalid="ignore"):
