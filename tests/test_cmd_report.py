@@ -104,6 +104,11 @@ def test_a_real_aborted_run_is_reported_as_such(tmp_path):
     assert len(result["measurements"]) == 1 and result["measurements"][0]["resolved"] == {"x": True}
     assert result["faults"][0]["source"] == "assert"
     assert result["header"]["seed"] == 2 and result["header"]["simulated"] is True
+    # the reports count the same samples in each window as the runtime did (inclusive [t0, t1])
+    windows = [json.loads(ln) for ln in (run / "journal.jsonl").read_text().splitlines() if '"event": "window"' in ln]
+    m = result["measurements"][0]
+    assert [w["n"] for w in windows[:2]] == [m["windows"]["before"]["n"], m["windows"]["after"]["n"]] == [1001, 1001]
+    assert m["windows"]["before"]["missing"] == 0
     html = (run / "report.html").read_text()
     assert "This run did not complete (status: aborted)" in html
     # and `tiltlab report` regenerates the same verdicts
