@@ -164,6 +164,7 @@ class Analysis:
     resolution: dict[str, AxisResolution]
     criterion: Criterion
     incomplete: list[dict] = field(default_factory=list)  # windows of measurements cut off by the end
+    sampled: list[dict] = field(default_factory=list)  # `sample … as NAME` windows: {step, name, stats}
     notes: list[str] = field(default_factory=list)
     sample_rate: float | None = None
     n_samples: int = 0
@@ -512,8 +513,13 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
     measured_axes = {a for m in ms for a in m.axes}
     resolution = {a: resolution_bracket(groups, a, true_resolution_g) for a in AXES if a in measured_axes}
     incomplete = _incomplete_windows(run)
-    return Analysis(ms, groups, resolution, criterion, incomplete, list(samples.notes) + list(run.notes),
-                    rate, len(samples), samples.source)
+    sampled = [{"step": w.get("step"), "name": w.get("phase"),
+                "stats": window_stats(samples, float(w["t0"]), float(w["t1"]), rate)}
+               for w in run.windows
+               if w.get("measurement") is None and w.get("t0") is not None and w.get("t1") is not None]
+    return Analysis(ms, groups, resolution, criterion, incomplete=incomplete, sampled=sampled,
+                    notes=list(samples.notes) + list(run.notes), sample_rate=rate, n_samples=len(samples),
+                    samples_source=samples.source)
 
 
 def _incomplete_windows(run: Run) -> list[dict]:

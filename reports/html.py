@@ -73,17 +73,18 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     p.append("</ul>")
 
     crit = result["criterion"]
-    p.append("<h2>Resolution per axis</h2>")
-    p.append('<table id="resolution"><tr><th>axis</th><th>lower (not resolved)</th><th>upper (resolved)</th>'
-             '<th>resolved</th><th>unresolved</th><th>inconclusive</th><th>untestable</th><th class="l">statement</th></tr>')
-    for a, r in result["resolution"].items():
-        p.append(f"<tr><td>{esc(a)}</td><td>{esc(fmt_g(r['lower_g']))}</td><td>{esc(fmt_g(r['upper_g']))}</td>"
-                 f"<td>{len(r['resolved_g'])}</td><td>{len(r['unresolved_g'])}</td><td>{len(r['inconclusive_g'])}</td>"
-                 f"<td>{len(r['untestable_g'])}</td>"
-                 f'<td class="l">{esc(r["statement"])}</td></tr>')
-    p.append("</table>")
-    p.append(f"<p>Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, judged on the "
-             f"{crit['k_sigma']:g}σ confidence bound of the difference; σ by {esc(crit['sigma_method'])}.</p>")
+    if result["resolution"]:
+        p.append("<h2>Resolution per axis</h2>")
+        p.append('<table id="resolution"><tr><th>axis</th><th>lower (not resolved)</th><th>upper (resolved)</th>'
+                 '<th>resolved</th><th>unresolved</th><th>inconclusive</th><th>untestable</th><th class="l">statement</th></tr>')
+        for a, r in result["resolution"].items():
+            p.append(f"<tr><td>{esc(a)}</td><td>{esc(fmt_g(r['lower_g']))}</td><td>{esc(fmt_g(r['upper_g']))}</td>"
+                     f"<td>{len(r['resolved_g'])}</td><td>{len(r['unresolved_g'])}</td><td>{len(r['inconclusive_g'])}</td>"
+                     f"<td>{len(r['untestable_g'])}</td>"
+                     f'<td class="l">{esc(r["statement"])}</td></tr>')
+        p.append("</table>")
+        p.append(f"<p>Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, judged on the "
+                 f"{crit['k_sigma']:g}σ confidence bound of the difference; σ by {esc(crit['sigma_method'])}.</p>")
 
     figs = {}
     if plots and run is not None and an is not None:
@@ -98,20 +99,21 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                       "Observed against expected increment per axis, error bars 3σ; the dashed line is the 50 % criterion.",
                       "plot-increments"))
 
-    p.append("<h2>Measurements</h2>")
-    p.append('<table id="measurements"><tr><th>#</th><th>step</th><th>rep</th><th>axis</th><th>before (g)</th>'
-             "<th>after (g)</th><th>difference (g)</th><th>expected (g)</th><th>ratio</th><th>σ (g)</th><th>verdict</th></tr>")
-    for m in result["measurements"]:
-        for a in AXES:
-            if a not in m["axes"]:
-                continue
-            ratio = m["ratio"].get(a)
-            sig = m["sigma_g"][a]
-            p.append(f"<tr><td>{m['id']}</td><td>{esc(m['step'])}</td><td>{m['repeat']}</td><td>{a}</td>"
-                     f"<td>{_m(m['before_g'][a])}</td><td>{_m(m['after_g'][a])}</td><td>{_e(m['difference_g'][a])}</td>"
-                     f"<td>{_e(m['expected_g'][a])}</td><td>{'—' if ratio is None else f'{ratio:.3f}'}</td>"
-                     f"<td>{'—' if sig is None else f'{sig:.2e}'}</td><td>{_verdict(m['verdict'][a])}</td></tr>")
-    p.append("</table>")
+    if result["measurements"]:
+        p.append("<h2>Measurements</h2>")
+        p.append('<table id="measurements"><tr><th>#</th><th>step</th><th>rep</th><th>axis</th><th>before (g)</th>'
+                 "<th>after (g)</th><th>difference (g)</th><th>expected (g)</th><th>ratio</th><th>σ (g)</th><th>verdict</th></tr>")
+        for m in result["measurements"]:
+            for a in AXES:
+                if a not in m["axes"]:
+                    continue
+                ratio = m["ratio"].get(a)
+                sig = m["sigma_g"][a]
+                p.append(f"<tr><td>{m['id']}</td><td>{esc(m['step'])}</td><td>{m['repeat']}</td><td>{a}</td>"
+                         f"<td>{_m(m['before_g'][a])}</td><td>{_m(m['after_g'][a])}</td><td>{_e(m['difference_g'][a])}</td>"
+                         f"<td>{_e(m['expected_g'][a])}</td><td>{'—' if ratio is None else f'{ratio:.3f}'}</td>"
+                         f"<td>{'—' if sig is None else f'{sig:.2e}'}</td><td>{_verdict(m['verdict'][a])}</td></tr>")
+        p.append("</table>")
     notes = [(m["id"], a, n) for m in result["measurements"] for a, n in m["notes"].items()]
     if notes:
         p.append(f"<details><summary>Notes on {len(notes)} measured axis reading(s)</summary><ul>"
@@ -162,6 +164,15 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append(_img(figs["timeline"], "pose timeline", "Commanded frames over the run (from the journal's step "
                       "boundaries); measurement windows shaded.", "plot-timeline"))
 
+    if result.get("sampled_windows"):
+        p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'
+                 "<th>t1 (s)</th><th>n</th><th>x mean (g)</th><th>y mean (g)</th><th>z mean (g)</th><th>σ x, y, z (g)</th></tr>")
+        for w in result["sampled_windows"]:
+            sg = ", ".join("—" if w["sigma_g"].get(a) is None else f"{w['sigma_g'][a]:.2e}" for a in AXES)
+            p.append(f"<tr><td>{esc(w['step'])}</td><td class=\"l\">{esc(w['name'])}</td><td>{w['t0']:.3f}</td>"
+                     f"<td>{w['t1']:.3f}</td><td>{w['n']}</td>" + "".join(f"<td>{_m(w['mean_g'].get(a))}</td>" for a in AXES)
+                     + f"<td>{esc(sg)}</td></tr>")
+        p.append("</table>")
     if result["incomplete_measurements"]:
         p.append("<h2>Cut off</h2><ul>")
         p += [f"<li>step {esc(w['step'])}, measurement {esc(w['measurement'])}, repeat {esc(w['repeat'])}: "

@@ -77,18 +77,20 @@ def render(result: dict) -> str:
     out += [f"| {k} | {_md(v)} |" for k, v in header_rows(h, result["status"])]
     out += ["", "## Summary", ""]
     out += [f"- {_md(s)}" for s in result["summary"]]
-    out += ["", "## Resolution per axis", "",
-            "| axis | lower (not resolved) | upper (resolved) | resolved steps | unresolved steps | inconclusive | untestable |",
-            "|---|---|---|---|---|---|---|"]
-    for a, r in result["resolution"].items():
-        out.append(f"| {a} | {fmt_g(r['lower_g'])} | {fmt_g(r['upper_g'])} | {len(r['resolved_g'])} | "
-                   f"{len(r['unresolved_g'])} | {len(r['inconclusive_g'])} | {len(r['untestable_g'])} |")
+    if result["resolution"]:
+        out += ["", "## Resolution per axis", "",
+                "| axis | lower (not resolved) | upper (resolved) | resolved steps | unresolved steps | inconclusive | untestable |",
+                "|---|---|---|---|---|---|---|"]
+        for a, r in result["resolution"].items():
+            out.append(f"| {a} | {fmt_g(r['lower_g'])} | {fmt_g(r['upper_g'])} | {len(r['resolved_g'])} | "
+                       f"{len(r['unresolved_g'])} | {len(r['inconclusive_g'])} | {len(r['untestable_g'])} |")
     crit = result["criterion"]
-    out += ["", f"Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, "
-            f"judged on the {crit['k_sigma']:g}σ confidence bound of the difference; σ by {crit['sigma_method']}.", ""]
-    out += ["## Measurements", "",
-            "| # | step | rep | axis | before (g) | after (g) | difference (g) | expected (g) | ratio | σ (g) | verdict |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    if result["measurements"]:
+        out += ["", f"Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, "
+                f"judged on the {crit['k_sigma']:g}σ confidence bound of the difference; σ by {crit['sigma_method']}.", ""]
+        out += ["## Measurements", "",
+                "| # | step | rep | axis | before (g) | after (g) | difference (g) | expected (g) | ratio | σ (g) | verdict |",
+                "|---|---|---|---|---|---|---|---|---|---|---|"]
     for m in result["measurements"]:
         for a in AXES:
             if a not in m["axes"]:
@@ -120,6 +122,14 @@ def render(result: dict) -> str:
     if notes:
         out += ["", "### Notes on measurements", ""]
         out += [f"- #{i} {a}: {_md(n)}" for i, a, n in notes]
+    if result.get("sampled_windows"):
+        out += ["", "## Sampled windows (`sample … as NAME`)", "",
+                "| step | name | t0 (s) | t1 (s) | n | x mean (g) | y mean (g) | z mean (g) | σ x, y, z (g) |",
+                "|---|---|---|---|---|---|---|---|---|"]
+        for w in result["sampled_windows"]:
+            sg = ", ".join(_sig(w["sigma_g"].get(a)) for a in AXES)
+            out.append(f"| {w['step']} | {_md(w['name'])} | {w['t0']:.3f} | {w['t1']:.3f} | {w['n']} | "
+                       + " | ".join(_m(w["mean_g"].get(a)) for a in AXES) + f" | {sg} |")
     if result["incomplete_measurements"]:
         out += ["", "## Cut off", ""]
         out += [f"- step {w['step']}, measurement {w['measurement']}, repeat {w['repeat']}: {w['phase']} window "

@@ -160,6 +160,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
         "resolution_g": {a: _num(an.resolution[a].upper_g) for a in measured_axes},
         "resolution": {a: _resolution(an.resolution[a]) for a in measured_axes},
         "incomplete_measurements": an.incomplete,
+        "sampled_windows": [{"step": w["step"], "name": w["name"], **_window(w["stats"])} for w in an.sampled],
         "faults": [{k: v for k, v in f.items() if k != "event"} for f in run.faults],
         "checks": [{k: v for k, v in c.items() if k != "event"} for c in run.checks],
         "notes": an.notes + _counter_notes(run.counters),
@@ -204,7 +205,8 @@ def _resolution(r) -> dict:
 def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
     out = []
     if status == "completed":
-        out.append(f"The run completed: {len(an.measurements)} measurement(s) analysed.")
+        out.append(f"The run completed: {len(an.measurements)} measurement(s) analysed."
+                   + ("" if an.measurements else " The procedure has no measure step, so no resolution is given."))
     else:
         why = (run.end or {}).get("reason") or (run.faults[-1].get("reason") if run.faults else None)
         last = (run.end or {}).get("last_completed_step") if run.end else _last_completed(run)

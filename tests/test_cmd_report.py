@@ -156,3 +156,19 @@ def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
     assert result["samples"]["count"] == S.parse_csv(run / "samples.csv").shape[0] > cut["samples"]["count"]
     r = result["resolution"]["x"]
     assert r["lower_g"] == pytest.approx(9e-6) and r["upper_g"] == pytest.approx(11e-6)
+
+
+def test_a_run_without_measurements_reports_its_sample_windows(tmp_path):
+    from tiltlab.engine.cmd_run import start_run
+
+    res = start_run(str(DATA / "procedures" / "sample-windows.yaml"), out=str(tmp_path), seed=1)
+    run = Path(res.run_dir)
+    result = json.loads((run / "result.json").read_text())  # the runtime's own call of write_all
+    assert result["status"] == "completed" and result["measurements"] == [] and result["resolution_g"] == {}
+    assert "no measure step" in result["summary"][0]
+    level, tilted = result["sampled_windows"]
+    assert (level["name"], tilted["name"]) == ("level", "tilted") and level["n"] == tilted["n"] == 601
+    # gravity-vector output (0, 0, -g) on the paper's chain: level reads z = -1 g, inner at 90 deg x = +1 g
+    assert level["mean_g"]["z"] == pytest.approx(-1.0, abs=2e-4) and tilted["mean_g"]["x"] == pytest.approx(1.0, abs=2e-4)
+    md = (run / "report.md").read_text()
+    assert "## Sampled windows" in md and "## Resolution per axis" not in md and "## Measurements" not in md
