@@ -153,7 +153,7 @@ def last_counters(events):
 
 def assert_no_sample_lost(run_dir):
     seq, _ = samples(run_dir)
-    assert len(seq) > 50
+    assert len(seq) > 20  # at 200 Hz, at least 0.1 s of data (a fault run may end early)
     assert np.all(np.diff(seq) > 0), "samples out of order or repeated"
     dropped = last_counters(journal(run_dir))["dropped"]
     assert int(seq[-1] - seq[0] + 1 - len(seq)) == dropped, "a received sample is missing from samples.csv"
@@ -241,7 +241,7 @@ def test_8step_over_scpi_on_tcp_agrees_with_the_simulator(hardware_runs, sim_res
     agree(result, sim_result)
 
 
-def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["middle"] > 20):
+def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["middle"] > 45):
     """Start the fault procedure, inject once the table is mid-move, return (exit code, run dir)."""
     proc_file = tmp_path / "hw-fault.yaml"
     proc_file.write_text(FAULT_PROCEDURE.format(station=station))
