@@ -243,7 +243,9 @@ def judge(difference: float | None, expected: float | None, sigma: float | None,
           ) -> tuple[str, float | None, float | None, float | None, str]:
     """(verdict, ratio, ratio_low, ratio_high, note) of one axis of one measurement; `dof` is the
     degrees of freedom of σ (None: known well enough, k is used as it is)."""
-    if difference is None or expected is None:
+    if expected is None:
+        return "no-data", None, None, None, "the journal gives no expected increment for this axis"
+    if difference is None:
         return "no-data", None, None, None, "no samples in a window"
     if abs(expected) < criterion.degenerate_g:
         return ("degenerate", None, None, None,
