@@ -262,10 +262,26 @@ def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["
 
 
 def test_modbus_server_killed_mid_move(tmp_path):
+    """The Modbus emulator's process is killed (SIGKILL) mid-move; the IMU streams on from its own."""
     station = fast_station(tmp_path, "lab-modbus")
-    code, run_dir, output, _ = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
-                                         lambda emu: emu.send("kill table"))
-    assert code != 0, output
+    proc_file = tmp_path / "hw-fault.yaml"
+    proc_file.write_text(FAULT_PROCEDURE.format(station=station))
+    table_emu = Emulator("table-modbus", "--port", 0, "--station", station)
+    imu_emu = Emulator("imu", "--pty", "--station", station)
+    try:
+        env = dict(os.environ, TILTLAB_IMU_PORT=imu_emu.addr["imu"],
+                   TILTLAB_TABLE_PORT=table_emu.addr["table-modbus"].rsplit(":", 1)[1])
+        p = run(proc_file, station, tmp_path / "runs", env, background=True)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end and p.poll() is None and table_emu.pose().get("middle", 0) <= 45:
+            time.sleep(0.05)
+        table_emu.proc.kill()
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        table_emu.stop()
+        imu_emu.stop()
+    assert p.returncode != 0, stdout + stderr
+    run_dir = folder(tmp_path / "runs")
     assert_safe_state(run_dir, "faulted", r"modbus table 127\.0\.0\.1:\d+ stopped answering", safe_ok=False)
     assert_no_sample_lost(run_dir)
 
