@@ -84,7 +84,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                      f'<td class="l">{esc(r["statement"])}</td></tr>')
         p.append("</table>")
         p.append(f"<p>Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, judged on the "
-                 f"{crit['k_sigma']:g}σ confidence bound of the difference; σ by {esc(crit['sigma_method'])}.</p>")
+                 f"{crit['k_sigma']:g}σ confidence bound of the difference (k widened for σ of few degrees of freedom); σ by {esc(crit['sigma_method'])}.</p>")
 
     figs = {}
     if plots and run is not None and an is not None:

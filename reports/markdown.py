@@ -87,7 +87,7 @@ def render(result: dict) -> str:
     crit = result["criterion"]
     if result["measurements"]:
         out += ["", f"Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, "
-                f"judged on the {crit['k_sigma']:g}σ confidence bound of the difference; σ by {crit['sigma_method']}.", ""]
+                f"judged on the {crit['k_sigma']:g}σ confidence bound of the difference (k widened for σ of few degrees of freedom); σ by {crit['sigma_method']}.", ""]
         out += ["## Measurements", "",
                 "| # | step | rep | axis | before (g) | after (g) | difference (g) | expected (g) | ratio | σ (g) | verdict |",
                 "|---|---|---|---|---|---|---|---|---|---|---|"]

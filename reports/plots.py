@@ -195,7 +195,8 @@ def increments_figure(an) -> str:
         ax.set_title(f"{axis} axis", fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6, loc="upper left")
-    fig.subplots_adjust(left=0.09, right=0.98, top=0.9, bottom=0.16, wspace=0.3)
+    w = fig.get_figwidth()
+    fig.subplots_adjust(left=0.75 / w, right=1 - 0.15 / w, top=0.9, bottom=0.16, wspace=0.35)
     return _png(fig)
 
 

@@ -147,7 +147,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
             "fraction": an.criterion.fraction, "k_sigma": an.criterion.k_sigma,
             "rule": "resolved if (d - k*sigma) >= fraction*|expected|, unresolved if (d + k*sigma) < fraction*|expected|, "
                     "else inconclusive; d = difference projected on the sign of expected",
-            "sigma_method": "automated blocking (Flyvbjerg-Petersen 1989, Jonsson 2018) per window; sigma_diff^2 = sigma_before^2 + sigma_after^2",
+            "sigma_method": "automated blocking (Flyvbjerg-Petersen 1989, Jonsson 2018) per window, floored by an AR(1) fit; sigma_diff^2 = sigma_before^2 + sigma_after^2",
             "k_widening": "k_sigma becomes the Student-t quantile of the same one-sided confidence for the blocks' degrees of freedom (Welch-Satterthwaite over the two windows)",
             "degenerate_g": an.criterion.degenerate_g,
             "min_coverage": an.criterion.min_coverage,
