@@ -117,6 +117,7 @@ class SerialImu:
         except Exception:  # noqa: BLE001
             pass
         self._parser = make_parser(self.config.format, self.rate)
+        self._extra = dict.fromkeys(self._extra, 0)
         self._offset = None
         self._running = True
         self._last_valid = self.clock.now()  # grace: alive until stale_after without a frame
