@@ -29,7 +29,7 @@ def command(run_dir: Path, fmt: str, open_: bool, operator: str | None, no_plots
     from tiltlab.reports.samples import SamplesError
 
     try:
-        result = write_all(run_dir, operator=operator, plots=not no_plots)
+        result = write_all(run_dir, operator=operator, plots=False if no_plots else None)
     except (RunFolderError, SamplesError) as e:
         click.echo(f"tiltlab report: error: {e}", err=True)
         sys.exit(1)

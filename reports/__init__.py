@@ -82,7 +82,14 @@ def _clean(o):
     return o
 
 
-def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "html"), plots: bool = True) -> dict:
+def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "html"), plots: bool | None = None) -> dict:
+    """Write result.json, report.md and report.html of a run folder; return the result dict.
+
+    `plots=None` draws the figures unless the environment sets TILTLAB_REPORT_PLOTS=0 (figures are
+    most of the time a report takes, ~0.3 s a panel; test suites that run many procedures may skip them).
+    """
+    if plots is None:
+        plots = os.environ.get("TILTLAB_REPORT_PLOTS", "1").strip().lower() not in ("0", "no", "false", "off")
     from . import markdown
 
     result, run, samples, an, station = build(run_dir, operator)

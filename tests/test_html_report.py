@@ -145,3 +145,13 @@ def test_repeats_of_one_measure_share_one_figure(tmp_path):
     src = re.search(r'id="plot-series-0"><img class="plot" alt="[^"]*" src="data:image/png;base64,([^"]*)"', html).group(1)
     img = mpimg.imread(io.BytesIO(base64.b64decode(src)), format="png")
     assert img.shape[1] > 2 * img.shape[0]  # three panels side by side
+
+
+def test_figures_can_be_switched_off_from_the_environment(tmp_path, monkeypatch):
+    run = evil_run(tmp_path)
+    monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "0")
+    write_all(run)
+    assert 'class="plot"' not in (run / "report.html").read_text()
+    monkeypatch.delenv("TILTLAB_REPORT_PLOTS")
+    write_all(run)
+    assert 'class="plot"' in (run / "report.html").read_text()
