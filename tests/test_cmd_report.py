@@ -45,7 +45,7 @@ def test_md_format_prints_the_markdown_report(run_dir):
 def test_default_writes_all_three_and_prints_the_html_path(run_dir):
     for f in ("result.json", "report.md", "report.html"):
         (run_dir / f).unlink(missing_ok=True)
-    p = tiltlab("report", run_dir)
+    p = tiltlab("report", run_dir, env={"TILTLAB_REPORT_PLOTS": "1"})
     assert p.returncode == 0, p.stderr
     assert Path(p.stdout.strip()) == run_dir / "report.html"
     assert all((run_dir / f).stat().st_size > 0 for f in ("result.json", "report.md", "report.html"))

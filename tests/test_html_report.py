@@ -50,7 +50,7 @@ def test_procedure_text_is_escaped_everywhere(tmp_path):
 
 def test_report_is_self_contained(tmp_path):
     run = evil_run(tmp_path)
-    write_all(run)
+    write_all(run, plots=True)
     html = (run / "report.html").read_text()
     # nothing to fetch: every src is a data: URI, no stylesheet or script links, a CSP that forbids loads
     srcs = re.findall(r'\bsrc="([^"]*)"', html)
@@ -103,7 +103,7 @@ def test_chromium_renders_the_report_with_its_plots_and_no_console_messages(tmp_
             pytest.fail("chromium is not installed, and CI requires this test (.ci/run installs it)")
         pytest.skip("chromium is not installed (apt-get install chromium)")
     run = evil_run(tmp_path)
-    write_all(run)
+    write_all(run, plots=True)
     html = (run / "report.html").read_text()
     n_plots = html.count('class="plot"')
     shot = tmp_path / "shot.png"
@@ -135,7 +135,7 @@ def test_repeats_of_one_measure_share_one_figure(tmp_path):
     ms = [SynthMeasurement(expected_g={"x": 15e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2, repeat=r) for r in (1, 2, 3)]
     ms.append(SynthMeasurement(expected_g={"x": 4e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=3))
     run = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=2))
-    write_all(run)
+    write_all(run, plots=True)
     html = (run / "report.html").read_text()
     assert 'id="plot-series-0"' in html and 'id="plot-series-3"' in html
     assert 'id="plot-series-1"' not in html and 'id="plot-series-2"' not in html

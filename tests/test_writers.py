@@ -177,7 +177,7 @@ def test_a_run_folder_missing_its_copies_and_samples_still_reports(tmp_path):
     (run / "station.yaml").unlink()
     (run / "procedure.yaml").write_text("title: [unclosed\n")
     (run / "samples.csv").unlink()
-    result = write_all(run)
+    result = write_all(run, plots=True)
     assert result["header"]["procedure"] == "synthetic" and result["header"]["title"] is None
     assert [m["verdict"]["x"] for m in result["measurements"]] == ["no-data", "no-data"]
     assert any("samples.csv is missing" in n for n in result["notes"])
