@@ -161,8 +161,8 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append("<h2>Effective-angle map</h2>" + f"<p>{esc(figs['_region_note'])}</p>")
     if "timeline" in figs:
         p.append("<h2>Pose timeline</h2>")
-        p.append(_img(figs["timeline"], "pose timeline", "Commanded frames over the run (from the journal's step "
-                      "boundaries); measurement windows shaded.", "plot-timeline"))
+        p.append(_img(figs["timeline"], "pose timeline", "Commanded frames over the run (from the journal's move "
+                      "commands); measurement windows shaded.", "plot-timeline"))
 
     if result.get("sampled_windows"):
         p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'

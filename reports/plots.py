@@ -242,10 +242,46 @@ def region_figure(run, an, station):
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def timeline_figure(run, an) -> str:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(9.0, 3.2), dpi=80)
-    pts = {f: ([], []) for f in FRAMES}
+def pose_timeline(run) -> dict[str, tuple[list[float], list[float]]]:
+    """Commanded angle of each frame over the run: from the journal's move commands (`move_to` angle,
+    `move_by` delta on the setpoint) where it has them, else from the step boundaries' poses."""
+    pts: dict[str, tuple[list[float], list[float]]] = {f: ([], []) for f in FRAMES}
+    setpoint: dict[str, float] = {}
+    for s in run.steps[:1]:
+        for f, v in (s.get("pose0_deg") or {}).items():
+            if f in pts:
+                setpoint[f] = float(v)
+                pts[f][0].append(float(s["t0"] or 0.0))
+                pts[f][1].append(float(v))
+    commands = [e for e in run.events if e.get("event") == "command" and e.get("command") in ("move_to", "move_by")]
+    if commands:
+        for e in run.events:
+            kind = e.get("event")
+            if kind == "step_start" and isinstance(e.get("pose_deg"), dict):
+                # a resumed segment starts from the pose of its step; re-anchor on every step's pose
+                for f, v in e["pose_deg"].items():
+                    if f in pts:
+                        setpoint[f] = float(v)
+            if kind != "command" or e.get("command") not in ("move_to", "move_by"):
+                continue
+            args = e.get("args") or {}
+            f = args.get("frame")
+            if f not in pts:
+                continue
+            if e["command"] == "move_to" and "angle_deg" in args:
+                setpoint[f] = float(args["angle_deg"])
+            elif e["command"] == "move_by" and "delta_deg" in args:
+                setpoint[f] = setpoint.get(f, 0.0) + float(args["delta_deg"])
+            else:
+                continue
+            pts[f][0].append(float(e.get("t", 0.0)))
+            pts[f][1].append(setpoint[f])
+        t_end = float(run.events[-1].get("t", 0.0))
+        for f in FRAMES:
+            if pts[f][0]:
+                pts[f][0].append(t_end)
+                pts[f][1].append(pts[f][1][-1])
+        return pts
     for s in run.steps:
         for t, pose in ((s["t0"], s["pose0_deg"]), (s["t1"], s["pose1_deg"])):
             if t is None or not isinstance(pose, dict):
@@ -254,10 +290,18 @@ def timeline_figure(run, an) -> str:
                 if f in pose:
                     pts[f][0].append(float(t))
                     pts[f][1].append(float(pose[f]))
+    return pts
+
+
+def timeline_figure(run, an) -> str:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9.0, 3.2), dpi=80)
+    pts = pose_timeline(run)
     colours = {"outer": "#9467bd", "middle": "#ff7f0e", "inner": "#17becf"}
     for f in FRAMES:
         if pts[f][0]:
-            ax.plot(pts[f][0], pts[f][1], marker=".", lw=1.2, color=colours[f], label=f)
+            # setpoints hold until the next command: a step plot, not a ramp
+            ax.plot(pts[f][0], pts[f][1], lw=1.2, color=colours[f], label=f, drawstyle="steps-post")
     # The windows as one raster strip over the time axis: thousands of spans drawn one by one would take
     # seconds, and the axes are only ~700 pixels wide anyway.
     ylo, yhi = ax.get_ylim()
@@ -285,6 +329,6 @@ def timeline_figure(run, an) -> str:
     ax.set_ylabel("frame angle [deg]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="best")
-    ax.set_title("Pose at the step boundaries (windows shaded: before red, after blue; faults dashed)", fontsize=9)
+    ax.set_title("Commanded pose (windows shaded: before red, after blue; faults dashed)", fontsize=9)
     fig.tight_layout()
     return _png(fig)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -172,3 +173,17 @@ def test_a_run_without_measurements_reports_its_sample_windows(tmp_path):
     assert level["mean_g"]["z"] == pytest.approx(-1.0, abs=2e-4) and tilted["mean_g"]["x"] == pytest.approx(1.0, abs=2e-4)
     md = (run / "report.md").read_text()
     assert "## Sampled windows" in md and "## Resolution per axis" not in md and "## Measurements" not in md
+
+
+def test_the_pose_timeline_follows_the_move_commands(tmp_path):
+    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.reports.journal import read_run
+    from tiltlab.reports.plots import pose_timeline
+
+    res = start_run(str(DATA / "procedures" / "staircase-10ug.yaml"), out=str(tmp_path), seed=1, reports=False)
+    t, inner = pose_timeline(read_run(res.run_dir))["inner"]
+    assert t == sorted(t)
+    assert inner.count(5.0) == 4  # the four slews out of the staircase loop
+    # the measure steps k · 10 µrad on the setpoint, k = 0.5, 0.9, 1.1, 2
+    steps = [b - a for a, b in zip(inner, inner[1:]) if 0 < b - a < 0.01]
+    assert steps == pytest.approx([k * math.degrees(1e-5) for k in (0.5, 0.9, 1.1, 2.0)], rel=1e-9)
