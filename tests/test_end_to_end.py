@@ -296,3 +296,41 @@ def test_an_unmeasured_axis_shows_the_hysteresis_of_repeats_without_a_slew(xy_ru
         s = pred[m["id"]]["sigma"]
         assert pred[m["id"]]["diff"][2] == pytest.approx(want, rel=1e-3)  # scale factor, misalignment, bias_tc
         assert abs(m["difference_g"]["z"] - want) < K * s
+
+
+def test_a_tripped_interlock_faults_the_run_and_the_report_says_why(tmp_path):
+    """A user's procedure whose interlock (y must point down) trips on the way back from 90°."""
+    proc = tmp_path / "trip.yaml"
+    proc.write_text(f"""tiltlab: 1
+procedure: trip
+station: {STATION}
+params: {{step: 2 arcsec, bound: 30 ug, dwell: 5 s, settle: 1 s}}
+interlocks: ["not table.fault", "imu.y < -0.5 g"]
+steps:
+  - move outer to 0 deg, inner to 0 deg
+  - move middle to 90 deg
+  - start imu
+  - measure: step middle by $step
+    axes: [z]
+  - move middle to 0 deg
+  - home
+""", encoding="utf-8")
+    assert cli("check", str(proc)).exit_code == 0
+    out = tmp_path / "runs"
+    r = cli("run", str(proc), "--out", str(out))
+    assert r.exit_code == 1
+    (run_dir,) = out.iterdir()
+    ev = journal(run_dir)
+    fault = next(e for e in ev if e["event"] == "fault")
+    assert fault["source"] == "interlock" and fault["step"] == 5 and "imu.y < -0.5 g" in fault["reason"]
+    # y = -sin(middle) in this convention: the trip comes as middle passes 30°, and the safe state
+    # brakes the frame (20 deg/s, 20 deg/s²: 10° more) and holds it there
+    safe = next(e for e in ev if e["event"] == "safe_state")
+    assert safe["ok"] and not safe["table"]["moving"]
+    assert 15.0 < safe["table"]["positions_deg"]["middle"] < 30.0
+    assert ev[-1]["event"] == "run_end" and ev[-1]["status"] == "faulted" and ev[-1]["last_completed_step"] == 4
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == "faulted" and "imu.y < -0.5 g" in result["reason"]
+    assert [f["source"] for f in result["faults"]] == ["interlock"]
+    assert len(result["measurements"]) == 1 and "did not complete" in result["summary"][0].lower()
+    assert_report_regenerates(run_dir)
