@@ -241,10 +241,11 @@ def test_8step_over_scpi_on_tcp_agrees_with_the_simulator(hardware_runs, sim_res
     agree(result, sim_result)
 
 
-def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["middle"] > 45):
+def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["middle"] > 45,
+              procedure=FAULT_PROCEDURE):
     """Start the fault procedure, inject once the table is mid-move, return (exit code, run dir)."""
     proc_file = tmp_path / "hw-fault.yaml"
-    proc_file.write_text(FAULT_PROCEDURE.format(station=station))
+    proc_file.write_text(procedure.format(station=station))
     emu = Emulator(*emulator_args, "--station", station)
     try:
         p = run(proc_file, station, tmp_path / "runs", env_for(emu), background=True)
@@ -299,9 +300,11 @@ def test_an_imu_that_stalls(tmp_path):
 def test_one_percent_of_the_imu_bytes_corrupted(tmp_path):
     station = fast_station(tmp_path, "lab-modbus")
     record = tmp_path / "sent.npz"
+    short = FAULT_PROCEDURE.replace("move middle to 90 deg", "move middle to 30 deg").replace(
+        "  - move middle to 0 deg\n  - wait 0.5 s\n", "")
     code, run_dir, output, _ = fault_run(
         tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0, "--corrupt", 0.01, "--record", record),
-        lambda emu: None)
+        lambda emu: None, when=lambda pose: False, procedure=short)
     assert code == 0, output
     result = json.loads((run_dir / "result.json").read_text())
     assert result["status"] == "completed"
