@@ -85,7 +85,9 @@ class Emulator:
         t = threading.Thread(target=read, daemon=True)
         t.start()
         t.join(30)
-        assert lines and lines[-1] == "ready", f"emulator did not start: {lines} {self.proc.stderr.read() if self.proc.poll() is not None else ''}"
+        if not lines or lines[-1] != "ready":
+            self.stop()
+            pytest.fail(f"emulator did not start: {lines} {self.proc.stderr.read()}")
         for line in lines:
             k, _, v = line.partition(" ")
             self.addr[k] = v
@@ -204,19 +206,22 @@ def hardware_runs(tmp_path_factory):
         "modbus": ("lab-modbus", ("table-modbus", "imu", "--pty", "--port", 0)),
         "scpi": ("lab-scpi", ("table-scpi", "imu", "--port", 0, "--imu-port", 0)),
     }
-    started = {}
-    for name, (station_name, args) in setups.items():
-        tmp = tmp_path_factory.mktemp(name)
-        station = fast_station(tmp, station_name)
-        emu = Emulator(*args, "--station", station)
-        started[name] = (emu, tmp, run(SHORT_8STEP, station, tmp / "runs", env_for(emu), background=True))
-    out = {}
-    for name, (emu, tmp, p) in started.items():
-        try:
+    started, out = {}, {}
+    try:
+        for name, (station_name, args) in setups.items():
+            tmp = tmp_path_factory.mktemp(name)
+            station = fast_station(tmp, station_name)
+            emu = Emulator(*args, "--station", station)
+            started[name] = (emu, tmp, None)
+            started[name] = (emu, tmp, run(SHORT_8STEP, station, tmp / "runs", env_for(emu), background=True))
+        for name, (emu, tmp, p) in started.items():
             stdout, stderr = p.communicate(timeout=120)
-        finally:
+            out[name] = (p.returncode, folder(tmp / "runs"), stdout + stderr, emu.addr)
+    finally:
+        for emu, _, p in started.values():
+            if p is not None and p.poll() is None:
+                p.kill()
             emu.stop()
-        out[name] = (p.returncode, folder(tmp / "runs"), stdout + stderr, emu.addr)
     return out
 
 
