@@ -252,6 +252,7 @@ def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["
     proc_file = tmp_path / "hw-fault.yaml"
     proc_file.write_text(procedure.format(station=station))
     emu = Emulator(*emulator_args, "--station", station)
+    p = None
     try:
         p = run(proc_file, station, tmp_path / "runs", env_for(emu), background=True)
         t_end = time.monotonic() + 30
@@ -263,6 +264,8 @@ def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["
         stdout, stderr = p.communicate(timeout=60)
         emu.after = emu.send("status") if emu.proc.poll() is None else ""
     finally:
+        if p is not None and p.poll() is None:
+            p.kill()
         emu.stop()
     return p.returncode, folder(tmp_path / "runs"), stdout + stderr, emu
 
