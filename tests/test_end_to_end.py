@@ -165,6 +165,20 @@ def predict(run_dir: Path) -> dict[int, dict]:
 
 # -- what every run folder must hold --------------------------------------------------------------
 
+# docs/run-folder.md, journal.jsonl: the fields each event must carry (besides t, wall, event)
+EVENT_FIELDS = {
+    "run_start": {"procedure", "procedure_file", "procedure_sha256", "station", "station_file", "seed", "realtime",
+                  "tiltlab_version", "drivers", "operator", "resumed_from"},
+    "state": {"from", "to", "reason"},
+    "step_start": {"step", "line", "text", "pose_deg"},
+    "step_end": {"step", "pose_deg"},
+    "command": {"step", "command", "args"},
+    "window": {"step", "measurement", "repeat", "phase", "t0", "t1"},
+    "measurement": {"id", "step", "line", "label", "repeat", "axes", "pose_deg", "move_deg", "expected_g", "before", "after"},
+    "fault": {"step", "reason", "source"},
+    "safe_state": {"actions", "ok"},
+    "run_end": {"status", "reason", "samples", "last_completed_step"},
+}
 RUN_FILES = ("procedure.yaml", "station.yaml", "journal.jsonl", "samples.csv", "result.json", "report.md", "report.html")
 
 
@@ -176,6 +190,11 @@ def assert_run_folder(run_dir: Path, procedure: Path) -> dict:
     ev = journal(run_dir)
     assert ev[0]["event"] == "run_start" and ev[-1]["event"] == "run_end"
     assert ev[-1]["status"] == "completed"
+    for e in ev:
+        assert {"t", "wall", "event"} <= set(e)
+        missing = EVENT_FIELDS.get(e["event"], set()) - set(e)
+        assert not missing, f"{e['event']} lacks {sorted(missing)}"
+    assert [e["t"] for e in ev] == sorted(e["t"] for e in ev)
     rows = np.loadtxt(run_dir / "samples.csv", delimiter=",", skiprows=1, ndmin=2)
     assert (run_dir / "samples.csv").read_text().split("\n", 1)[0] == "seq,t_s,ax_g,ay_g,az_g,temp_degC"
     assert ev[-1]["samples"] == len(rows)
