@@ -1,8 +1,8 @@
 # yaml-language-server: $schema=./tiltlab.schema.json
 #
-# The tri-axial resolution measurement process of Zhang et al., "Tri-axial quartz flexible
-# accelerometers resolution measurement based on a tri-axial turntable", IEEE Access 8 (2020),
-# DOI 10.1109/ACCESS.2020.2979757, section II-D, step for step. The paper ran the whole process three
+# The tri-axial resolution measurement process of Zhang et al., "High Precision Tri-Axial Quartz
+# Flexible Accelerometers Resolution Measurement Method Based on Tri-Axial Turntable", IEEE Access 8
+# (2020), DOI 10.1109/ACCESS.2020.2979757, section II-D, step for step. The paper ran the whole process three
 # times for its Table 5: run this file three times rather than repeating single steps.
 #
 # `tiltlab check` warns that steps 5 and 7 give their measured axes second-order increments
