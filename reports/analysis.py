@@ -199,17 +199,44 @@ def welch_dof(s1: float, n1: float, s2: float, n2: float) -> float | None:
     return num / den
 
 
+def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: float | None) -> int:
+    """Samples lost from the window [t0, t1] (the samples `sl`).
+
+    A window of D s at R Hz on a sample grid not aligned with it (a real-time run: the window opens at
+    a scan, the IMU samples on its own clock) holds floor(D·R) or floor(D·R) + 1 samples, so a count
+    against D·R + 1 would call the alignment a loss. Losses are therefore counted from the sequence
+    numbers: gaps inside the window, and at each end the gap to the neighbouring sample outside it,
+    as far as the lost samples' times (one period apart) fall inside the window. A window whose
+    samples stop short with nothing after them (the IMU stopped) is still held to floor(D·R)."""
+    n = sl.stop - sl.start
+    floor_n = int(math.floor((t1 - t0) * rate + 1e-9)) if rate else 0
+    if n == 0:
+        return floor_n + 1 if rate else 0
+    seq = samples.seq
+    s = np.asarray(seq[sl])
+    gaps = np.diff(s)
+    lost = int(np.sum(gaps[gaps > 1] - 1))
+    if rate:
+        tol = 1e-7  # t_s is written to the microsecond: exact lattice offsets come out within 1e-6 s
+        t_first, t_last = float(samples.t[sl.start]), float(samples.t[sl.stop - 1])
+        lead = int(math.floor((t_first - t0 + tol) * rate))
+        trail = int(math.floor((t1 - t_last + tol) * rate))
+        if sl.start > 0:  # the sample before the window says whether any were really lost
+            g = int(s[0]) - int(seq[sl.start - 1]) - 1
+            lead = min(lead, g) if g >= 0 else lead
+        if sl.stop < len(samples):
+            g = int(seq[sl.stop]) - int(s[-1]) - 1
+            trail = min(trail, g) if g >= 0 else trail
+        lost += max(lead, 0) + max(trail, 0)
+        lost = max(lost, floor_n - n)
+    return lost
+
+
 def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
     sl = samples.window(t0, t1)
     n = sl.stop - sl.start
-    expected_n = int(math.floor((t1 - t0) * rate + 1e-9)) + 1 if rate else None
-    missing_time = max(0, expected_n - n) if expected_n is not None else 0
-    missing_seq = 0
-    if n >= 2:
-        seq = np.asarray(samples.seq[sl])
-        gaps = np.diff(seq)
-        missing_seq = int(np.sum(gaps[gaps > 1] - 1))
-    missing = max(missing_time, missing_seq)
+    missing = window_missing(samples, sl, t0, t1, rate)
+    expected_n = n + missing if (rate or missing) else None
     mean, sigma, block, drift = {}, {}, {}, {}
     if n:
         rows = np.array(np.asarray(samples.accel[sl], dtype=np.float64).T, order="C")  # (3, n), one copy

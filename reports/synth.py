@@ -82,6 +82,9 @@ class SynthRun:
     ar1: float = 0.0  # AR(1) coefficient of the noise (correlated noise), 0 = white
     extra_events: list = field(default_factory=list)  # journal events (dicts with t, event, …) to add
     step_text: str = "measure: step inner by 2 arcsec"
+    # Sample times lag the grid the windows are laid on by this fraction of a period, as in a real-time
+    # run, where a window opens at a scan and the IMU samples on its own clock.
+    grid_offset: float = 0.0
 
 
 def observed(expected: float, r: float) -> float:
@@ -131,7 +134,7 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
         t_a0 = t_b1 + spec.settle
         t_a1 = t_a0 + spec.dwell
         t_move = t_b1 + 0.1 * spec.settle
-        tt = np.arange(math.ceil(t / dt - 1e-9), math.floor(t_a1 / dt + 1e-9) + 1) * dt
+        tt = (np.arange(math.ceil(t / dt - 1e-9), math.floor(t_a1 / dt + 1e-9) + 1) + spec.grid_offset) * dt
         tt = tt[tt > (segs_t[-1][-1] if segs_t else -1.0)]
         a = np.tile(base, (tt.size, 1))
         after = tt >= t_move

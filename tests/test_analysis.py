@@ -366,3 +366,29 @@ def test_three_sigma_of_a_noise_only_difference_is_calibrated(phi, n, limit):
         sigma = math.hypot(wb.sigma_g["x"], wa.sigma_g["x"])
         misses += abs(wa.mean_g["x"] - wb.mean_g["x"]) > 3 * sigma
     assert misses / trials <= limit
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.3, 0.5, 0.999])
+def test_a_window_off_the_sample_grid_has_no_missing_samples(tmp_path, offset):
+    """A real-time window opens at a scan, the IMU samples on its own clock: a 10 s window at 200 Hz
+    then holds 2000 samples (or 2001 when an end falls on a sample) and none is missing."""
+    an = A.analyse(make_run(tmp_path / "run", SynthRun([one(15e-6)], grid_offset=offset, seed=3)))
+    for w in (an.measurements[0].before, an.measurements[0].after):
+        assert w.n in (2000, 2001)
+        assert w.missing == 0 and w.expected_n == w.n
+    assert "missing" not in an.measurements[0].results["x"].note
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.4])
+def test_a_sample_lost_at_a_window_edge_is_counted(tmp_path, offset):
+    """The first and the last sample of the before-window [1, 11] s lost (seq gaps just outside the
+    samples the window still holds), and three in its middle."""
+    dt = 1 / 200
+    first = 1.0 + offset * dt if offset else 1.0
+    last = 11.0 - (1 - offset) * dt if offset else 11.0
+    spec = SynthRun([one(15e-6)], grid_offset=offset, seed=3,
+                    drop=[(first - 1e-7, first + 1e-7), (last - 1e-7, last + 1e-7), (5.0 + (offset - 0.01) * dt, 5.0 + (offset + 2.01) * dt)])
+    an = A.analyse(make_run(tmp_path / "run", spec))
+    w = an.measurements[0].before
+    assert w.missing == 5 and w.expected_n == w.n + 5
+    assert an.measurements[0].after.missing == 0
