@@ -517,7 +517,9 @@ class Executor:
 
     def pose_deg(self, pose=None) -> dict[str, float]:
         pose = self.setpoint if pose is None else pose
-        return {f: round(math.degrees(float(a)), 9) for f, a in zip(FRAMES, pose)}
+        # full precision (JSON writes repr floats): a reader recomputing the expected increment from
+        # pose_deg/move_deg gets the runtime's own value, not one off by the rounding of a 2-arcsec move
+        return {f: math.degrees(float(a)) for f, a in zip(FRAMES, pose)}
 
     def measured_deg(self) -> dict[str, float]:
         return self.pose_deg(self.img.pose())

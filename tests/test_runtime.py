@@ -66,6 +66,23 @@ def test_windows_are_the_dwell_at_the_imu_rate_and_lie_around_the_settling(eight
         assert m["after"][0] - m["before"][1] >= 5.0
 
 
+def test_the_journal_poses_give_back_the_expected_increment_to_full_precision(eight_step):
+    """A reader (the reports, a user's script) recomputing expected_g from the journal's pose_deg and
+    move_deg gets the runtime's own number: the angles are written in full, not rounded to 1e-9 deg
+    (which is 9e-7 of a 2-arcsec move)."""
+    result, *_ = eight_step
+    station = load_station(PAPER_STATION)
+    ms = events(result.run_dir, "measurement")
+    assert len(ms) == 2
+    for m in ms:
+        assert m["move_deg"]["middle"] == pytest.approx(2 / 3600, rel=1e-14)  # as the procedure gives it
+        pose = np.radians([m["pose_deg"][f] for f in ("outer", "middle", "inner")])
+        move = np.radians([m["move_deg"][f] for f in ("outer", "middle", "inner")])
+        recomputed = increment(station.geometry, pose, move)
+        expected = np.array([m["expected_g"][a] for a in "xyz"])
+        assert np.allclose(recomputed, expected, rtol=1e-12, atol=1e-20), (m["id"], recomputed - expected)
+
+
 def test_measured_axes_agree_with_the_model_within_the_simulated_noise(eight_step):
     """On the paper's station (10 µg dead band) the measured axes of steps 5 and 7 see second-order
     increments (~1e-10 g): the dead band holds their output, and the difference is noise only."""
