@@ -1111,6 +1111,9 @@ class Executor:
                    "before": before.span, "after": after.span,
                    "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)}}
             self.measurements.append(rec)
+            # Samples first, then the event, then fsync: a run killed after any repeat has that
+            # repeat's event and every sample of its windows on disk, so its report shows it.
+            self._flush_samples()
             self._j("measurement", **rec)
             if self.journal is not None:
                 self.journal.sync()

@@ -160,6 +160,45 @@ def test_a_signal_in_process_runs_the_safe_state(tmp_path, signum):
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
 
 
+REPEATS = ("  - start imu\n"
+           "  - move middle to 90 deg\n"
+           "  - measure: step inner by $step, middle by $step\n    axes: [x, y]\n    dwell: 4 s\n    repeat: 3\n"
+           "  - home\n")
+
+
+class OnDisk(runtime.Observer):
+    """At the instant each `measurement` event is journalled (a SIGKILL could land right after it),
+    what the run folder holds on disk for it, as another process would read it."""
+
+    def __init__(self, out):
+        self.out, self.seen = out, []
+
+    def event(self, rec):
+        if rec["event"] != "measurement":
+            return
+        run_dir = next(iter(self.out.iterdir()))
+        ev = journal_lines(run_dir)
+        after = [e for e in ev if e["event"] == "window" and e.get("measurement") == rec["id"] and e["phase"] == "after"]
+        on_disk = [e["id"] for e in ev if e["event"] == "measurement"]
+        s = samples(run_dir)  # complete lines only
+        n_after = int(np.sum((s["t"] >= after[0]["t0"]) & (s["t"] <= after[0]["t1"])))
+        self.seen.append((rec["id"], on_disk, n_after, after[0]["n"], int(s["seq"][-1]), after[0]["seq"][1]))
+
+
+def test_each_repeat_is_on_disk_when_its_measurement_event_is(tmp_path):
+    """A run killed between two repeats leaves the completed repeats complete: the event and every
+    sample of its windows are in the files before the run goes on (review finding 15)."""
+    proc = write_procedure(tmp_path, REPEATS, params="{step: 2 arcsec, dwell: 4 s, settle: 1 s, bound: 10 ug}")
+    obs = OnDisk(tmp_path / "runs")
+    result, *_ = run(proc, tmp_path / "runs", observer=obs)
+    assert result.status == "completed", result.reason
+    assert [x[0] for x in obs.seen] == [0, 1, 2]
+    for mid, on_disk, n_after, n_window, last_seq_on_disk, last_seq_window in obs.seen:
+        assert on_disk[-1] == mid
+        assert last_seq_on_disk >= last_seq_window
+        assert n_after == n_window == 4 * 200 + 1
+
+
 # ---------------------------------------------------------------- real processes
 
 def _mid_measurement(run_dir):
@@ -227,6 +266,33 @@ def test_sigkill_mid_measurement_loses_no_flushed_sample_and_resumes(tmp_path):
     for seg in segs:
         assert np.array_equal(seg["seq"], np.arange(len(seg["seq"])))
     assert (run_dir / "result.json").exists()
+
+
+def test_sigkill_between_repeats_keeps_the_completed_repeat_for_the_report(tmp_path):
+    from tiltlab.reports import write_all
+
+    proc = write_procedure(tmp_path, REPEATS, params="{step: 2 arcsec, dwell: 4 s, settle: 1 s, bound: 10 ug}")
+    out = tmp_path / "runs"
+    p = start_cli(["run", str(proc), "--out", str(out), "--pace", "8"], cwd=tmp_path)
+    try:
+        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        wait_for(lambda: any(e["event"] == "measurement" for e in journal_lines(run_dir)), what="repeat 1")
+        p.kill()
+        p.wait(timeout=10)
+    finally:
+        p.kill()
+    assert p.returncode == -signal.SIGKILL
+    ev = events(run_dir)
+    assert not any(e["event"] == "run_end" for e in ev)
+    m0 = next(e for e in ev if e["event"] == "measurement")
+    assert m0["id"] == 0 and m0["repeat"] == 1
+    windows = {w["phase"]: w for w in ev if w["event"] == "window" and w.get("measurement") == 0}
+    result = write_all(run_dir)
+    assert result["status"] == "incomplete"
+    got = next(m for m in result["measurements"] if m["id"] == 0)
+    for phase in ("before", "after"):  # every sample of both windows was on disk before the kill
+        assert got["windows"][phase]["n"] == windows[phase]["n"] == 4 * 200 + 1
+    assert set(got["verdict"]) == {"x", "y"} and "no-data" not in got["verdict"].values()
 
 
 # ---------------------------------------------------------------- real time: overruns and the watchdog
