@@ -216,6 +216,7 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
         if an.incomplete:
             out.append(f"{len({(w['step'], w['measurement'], w['repeat']) for w in an.incomplete})} measurement(s) "
                        "were cut off and are not evaluated.")
+    out += check_lines(run.checks)
     for a in AXES:
         if a in an.resolution:
             out.append(an.resolution[a].statement)
@@ -227,4 +228,36 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
     return out
 
 
-__all__ = ["build_result", "header", "operator_name", "fmt_g", "SCHEMA", "SCHEMA_VERSION"]
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def check_lines(checks: list[dict]) -> list[str]:
+    """The procedure's `expect` and `assert` outcomes as sentences for the summary: a customer reads
+    "1 of 2 expectations failed: line 11, y should be positive" there, not in a table further down.
+    A check evaluated several times (in a loop or repeat) counts each time; a failure is named once
+    per line with how often it failed."""
+    out = []
+    for hard, word in ((False, "expectation"), (True, "assertion")):
+        evs = [c for c in checks if bool(c.get("hard")) is hard]
+        if not evs:
+            continue
+        failed = [c for c in evs if not c.get("passed")]
+        if not failed:
+            out.append(f"All {_plural(len(evs), word)} held." if len(evs) > 1 else f"The {word} held.")
+            continue
+        seen: dict[tuple, int] = {}
+        for c in failed:
+            what = str(c.get("message") or "").strip() or f"{c.get('text') or '?'} was false"
+            seen[(c.get("line"), what)] = seen.get((c.get("line"), what), 0) + 1
+        named = "; ".join(f"line {line}, {what}" + (f" ({n} times)" if n > 1 else "")
+                          for (line, what), n in seen.items())
+        s = (f"The {word} failed: {named}." if len(evs) == 1
+             else f"{len(failed)} of {_plural(len(evs), word)} failed: {named}.")
+        if hard:
+            s += " The failed assertion stopped the run."
+        out.append(s)
+    return out
+
+
+__all__ = ["build_result", "check_lines", "header", "operator_name", "fmt_g", "SCHEMA", "SCHEMA_VERSION"]

@@ -197,3 +197,35 @@ def test_a_hardware_run_gets_no_seed_and_no_comparison_with_the_configured_resol
     assert result["resolution"]["x"]["configured_g"] is None
     assert "simulated IMU" not in " ".join(result["summary"])
     assert "| Seed |" not in (run / "report.md").read_text()
+
+
+def test_failed_expectations_and_assertions_are_in_the_summary(tmp_path):
+    """A customer reads the Summary, not the Checks section further down: a failed `expect` (the run
+    goes on) and a failed `assert` (it stops) are sentences there, in result.json and both reports."""
+    checks = [
+        {"t": 0.5, "event": "check", "step": 2, "line": 9, "hard": False, "passed": True,
+         "text": "imu.z < -0.9 g", "message": "z should point down"},
+        {"t": 0.6, "event": "check", "step": 2, "line": 11, "hard": False, "passed": False,
+         "text": "imu.y > 0 g", "message": "y should be positive"},
+        {"t": 0.7, "event": "check", "step": 2, "line": 12, "hard": True, "passed": False,
+         "text": "abs(imu.x) < 1 mg", "message": ""},
+    ]
+    run = make_run(tmp_path / "run", staircase(n=1, seed=1, extra_events=checks))
+    result = write_all(run, plots=False)
+    expect = "1 of 2 expectations failed: line 11, y should be positive."
+    assertion = "The assertion failed: line 12, abs(imu.x) < 1 mg was false. The failed assertion stopped the run."
+    assert expect in result["summary"] and assertion in result["summary"]
+    md = (run / "report.md").read_text()
+    summary_md = md.split("## Summary", 1)[1].split("\n## ", 1)[0]
+    assert expect in summary_md and assertion.replace("<", "&lt;") in summary_md  # Markdown escapes raw HTML
+    html = (run / "report.html").read_text()
+    summary_html = html.split('id="summary"', 1)[1].split("</ul>", 1)[0]
+    assert expect in summary_html and "abs(imu.x) &lt; 1 mg was false" in summary_html
+
+
+def test_expectations_that_held_are_one_sentence(tmp_path):
+    checks = [{"t": 0.5 + i / 10, "event": "check", "step": 2, "line": 9, "hard": False, "passed": True,
+               "text": "imu.z < -0.9 g", "message": ""} for i in range(3)]
+    result = write_all(make_run(tmp_path / "run", staircase(n=1, seed=1, extra_events=checks)), plots=False)
+    assert "All 3 expectations held." in result["summary"]
+    assert not any("assertion" in s for s in result["summary"])
