@@ -314,8 +314,13 @@ class PlainObserver:
         elif ev == "safe_state":
             self.echo(f"safe state: {', '.join(rec['actions'])} ({'ok' if rec['ok'] else 'FAILED'})")
         elif ev == "measurement":
-            axes = ", ".join(f"{a}: {rec['observed_g'][a] * 1e6:+.3f} ug (expected {rec['expected_g'][a] * 1e6:+.3f})"
-                             for a in rec["axes"])
+            from .runtime import measurement_has_data
+
+            if measurement_has_data(rec):
+                axes = ", ".join(f"{a}: difference {rec['observed_g'][a] * 1e6:+.3f} ug "
+                                 f"(expected {rec['expected_g'][a] * 1e6:+.3f})" for a in rec["axes"])
+            else:
+                axes = f"no data ({_coverage_text(rec)})"
             self.echo(f"  measurement {rec['id']} (repeat {rec['repeat']}): {axes}")
         elif ev == "log":
             self.echo(f"  log: {rec['message']}")
@@ -379,8 +384,34 @@ class RichObserver(PlainObserver):
             self.progress.update(self.task, completed=step.index)
 
 
+def _coverage_text(rec: dict) -> str:
+    """`after window has 50 of 101 samples`, for the windows that fail the coverage rule."""
+    from .runtime import window_has_data
+
+    wn = rec.get("window_n") or {}
+    short = [p for p in ("before", "after")
+             if p in wn and not window_has_data(int(wn[p]), int(wn["expected"]))]
+    return ", ".join(f"{p} window has {wn[p]} of {wn['expected']} samples" for p in short)
+
+
+def _checks_rows(checks: list[dict]) -> list[tuple[str, str]]:
+    """Summary rows for the `expect` clauses: how many failed, with their lines (a failed expect does
+    not stop the run, so the box is where it must not be missed)."""
+    expects = [c for c in checks if not c["hard"]]
+    if not expects:
+        return []
+    failed = [c for c in expects if not c["passed"]]
+    if not failed:
+        return [("expects", f"all {len(expects)} passed")]
+    where = "; ".join(f"line {c['line']}: {c['message'] or c['text']}" for c in failed[:3])
+    more = f"; … {len(failed) - 3} more" if len(failed) > 3 else ""
+    return [("expects failed", f"{len(failed)} of {len(expects)} ({where}{more})")]
+
+
 def _summary(result, console, proc) -> None:
     from rich.table import Table
+
+    from .runtime import measurement_has_data
 
     status_style = {"completed": "green", "aborted": "yellow", "faulted": "red"}.get(result.status, "")
     t = Table(title=f"{proc.name}: [{status_style}]{result.status}[/]", show_header=False)
@@ -390,23 +421,44 @@ def _summary(result, console, proc) -> None:
     t.add_row("samples", str(result.samples))
     t.add_row("scans / overruns", f"{result.scans} / {result.overruns}")
     t.add_row("last completed step", f"{result.last_completed_step} of {len(proc.steps)}")
+    for label, text in _checks_rows(result.checks):
+        t.add_row(label, f"[red]{_escape(text)}[/]" if label == "expects failed" else text)
     if result.safe_state_ok is not None:
         t.add_row("safe state", "ok" if result.safe_state_ok else "FAILED")
     for err in result.record_errors:
         t.add_row("NOT RECORDED", err)
     console.print(t)
     if result.measurements:
+        # The names are result.json's: "difference" is after − before (difference_g there), and what
+        # it misses the model by is the "error".
         m = Table(title="measurements (µg)")
-        for col in ("id", "step", "rep", "axis", "expected", "observed", "difference"):
+        for col in ("id", "step", "rep", "axis", "expected", "difference (after − before)",
+                    "error (difference − expected)"):
             m.add_column(col, justify="right")
+        empty = []
         for rec in result.measurements:
+            has_data = measurement_has_data(rec)
+            if not has_data:
+                empty.append(rec)
             for a in ("x", "y", "z"):
                 e, o = rec["expected_g"][a] * 1e6, rec["observed_g"][a] * 1e6
                 mark = "*" if a in rec["axes"] else ""
-                m.add_row(str(rec["id"]), str(rec["step"]), str(rec["repeat"]), a + mark, f"{e:+.4f}", f"{o:+.4f}",
-                          f"{o - e:+.4f}")
+                if has_data:
+                    cells = (f"{o:+.4f}", f"{o - e:+.4f}")
+                else:
+                    cells = ("[yellow]no data[/]", "[yellow]no data[/]")
+                m.add_row(str(rec["id"]), str(rec["step"]), str(rec["repeat"]), a + mark, f"{e:+.4f}", *cells)
         console.print(m)
-        console.print("* measured axis")
+        console.print("* measured axis", markup=False, highlight=False)
+        for rec in empty:
+            console.print(f"no data in measurement {rec['id']}: {_coverage_text(rec)} (fewer than half)",
+                          markup=False, highlight=False)
+
+
+def _escape(text: str) -> str:
+    from rich.markup import escape
+
+    return escape(text)
 
 
 def _hms(seconds: float) -> str:

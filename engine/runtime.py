@@ -332,6 +332,27 @@ class Window:
         return [self.t0_us / 1e6, self.t1_us / 1e6]
 
 
+def expected_samples(duration_s: float, rate_hz: float) -> int:
+    """Samples a window of `duration_s` holds at `rate_hz` when a sample falls on its start (the
+    simulated station's grid): floor(D·R) + 1, both ends being included. The reports' count too."""
+    return int(math.floor(duration_s * rate_hz + 1e-9)) + 1
+
+
+def window_has_data(n: int, expected: int) -> bool:
+    """The reports' coverage rule: a window with fewer than half its expected samples (or fewer than
+    two) has no usable mean."""
+    return n >= 2 and 2 * n >= expected
+
+
+def measurement_has_data(rec: dict) -> bool:
+    """Whether both windows of a `measurement` record pass the coverage rule (True when the record
+    does not say, as one written before `window_n` existed)."""
+    wn = rec.get("window_n")
+    if not wn:
+        return True
+    return all(window_has_data(int(wn[p]), int(wn["expected"])) for p in ("before", "after"))
+
+
 @dataclass
 class RunResult:
     status: str
@@ -1109,7 +1130,9 @@ class Executor:
                    "axes": list(m.axes), "pose_deg": self.pose_deg(pose), "move_deg": self.pose_deg(delta),
                    "expected_g": {a: float(expected[i]) for i, a in enumerate(AXES)},
                    "before": before.span, "after": after.span,
-                   "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)}}
+                   "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)},
+                   "window_n": {"before": before.n, "after": after.n,
+                                "expected": expected_samples(dwell, self.station.imu_rate)}}
             self.measurements.append(rec)
             # Samples first, then the event, then fsync: a run killed after any repeat has that
             # repeat's event and every sample of its windows on disk, so its report shows it.

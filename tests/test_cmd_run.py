@@ -6,6 +6,7 @@ import io
 import shutil
 
 import numpy as np
+import pytest
 
 from runtime_helpers import REPO, events, only_run_dir, run_cli, samples, write_procedure
 from tiltlab.engine.cmd_run import RichObserver, start_run
@@ -182,3 +183,115 @@ def test_a_reader_that_leaves_does_not_stop_the_run(tmp_path):
     run_dir = only_run_dir(tmp_path / "runs")
     assert events(run_dir, "run_end")[-1]["status"] == "completed"
     assert (run_dir / "result.json").exists()
+
+
+EXPECTS = ("  - start imu\n"
+           "  - move middle to 45 deg\n"
+           "  - measure: step middle by $step\n    axes: [y, z]\n    dwell: 2 s\n"
+           "  - expect imu.y > 0 g, \"y should be positive\"\n"
+           "  - expect imu.z < 0 g\n"
+           "  - home\n")
+
+
+def _box(result, proc_path, width=200) -> str:
+    from rich.console import Console
+
+    from tiltlab.engine.cmd_run import _summary
+    from tiltlab.engine.dsl import load_procedure
+
+    buf = io.StringIO()
+    _summary(result, Console(file=buf, width=width, color_system=None), load_procedure(proc_path))
+    return buf.getvalue()
+
+
+def test_the_summary_columns_are_named_and_computed_as_in_result_json(tmp_path):
+    """`difference` is after − before, as result.json's difference_g; what it misses the model by is
+    the `error` (review finding 3: the box used to call after − before "observed" and the error
+    "difference")."""
+    import json
+
+    proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
+    result = start_run(str(proc), out=tmp_path / "runs", seed=2)
+    text = _box(result, proc)
+    header = next(ln for ln in text.splitlines() if "expected" in ln)
+    assert "difference (after − before)" in header and "error (difference − expected)" in header
+    assert "observed" not in text
+    reported = json.loads((result.run_dir / "result.json").read_text())["measurements"][0]
+    rows = [ln.strip("│ ").split("│") for ln in text.splitlines() if ln.startswith("│") and "│ 0 │" in ln.replace("  ", " ")]
+    cells = {r[3].strip().rstrip("*"): [float(c) for c in r[4:7]] for r in rows}
+    assert set(cells) == {"x", "y", "z"}
+    for a, (expected, difference, error) in cells.items():
+        assert expected == pytest.approx(reported["expected_g"][a] * 1e6, abs=1e-4)
+        assert difference == pytest.approx(reported["difference_g"][a] * 1e6, abs=1e-4)
+        assert error == pytest.approx(difference - expected, abs=2e-4)
+
+
+def test_a_failed_expect_is_in_the_summary_box_and_the_exit_status_stays_0(tmp_path):
+    proc = write_procedure(tmp_path, EXPECTS, name="expects", params=PARAMS)
+    r = run_cli(["run", str(proc), "--out", str(tmp_path / "runs")], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr  # a completed run, as docs/runtime.md says
+    row = next(ln for ln in r.stdout.splitlines() if "expects failed" in ln)
+    assert "1 of 2 (line 13: y should be positive)" in row
+
+
+def test_the_summary_box_counts_expects_that_all_passed(tmp_path):
+    steps = EXPECTS.replace("imu.y > 0 g", "imu.y < 0 g")
+    proc = write_procedure(tmp_path, steps, name="passes", params=PARAMS)
+    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    text = _box(result, proc)
+    assert "expects failed" not in text and "all 2 passed" in text
+
+
+class _Stall:
+    """Stalls the IMU for `length` s from the opening of the first window (shorter than the 0.5 s
+    after which the IMU counts as silent, so the run goes on with a window that lost most samples)."""
+
+    tick_every, tick_seconds = 1, 0.0
+
+    def __init__(self, length):
+        self.length, self.t_on = length, None
+
+    def tick(self, ex_):
+        if self.t_on is None and ex_.windows:
+            self.t_on = ex_.img.t
+            ex_.imu.stall(True)
+        elif self.t_on is not None and ex_.img.t - self.t_on >= self.length:
+            ex_.imu.stall(False)
+
+    def __getattr__(self, name):  # the rest of the Observer interface: nothing to do
+        return lambda *a: None
+
+
+def test_a_window_with_less_than_half_its_samples_shows_no_data(tmp_path):
+    """Review finding 19: the box printed a difference for a window the reports call no-data. The rule
+    is the reports': fewer than half the expected samples (a 0.6 s window at 200 Hz expects 121)."""
+    from runtime_helpers import run
+
+    steps = SHORT.replace("dwell: 2 s", "dwell: 0.6 s")
+    proc = write_procedure(tmp_path, steps, name="stalled", params=PARAMS)
+    result, *_ = run(proc, tmp_path / "runs", observer=_Stall(0.45))
+    assert result.status == "completed", result.reason
+    (m,) = events(result.run_dir, "measurement")
+    wins = {w["phase"]: w for w in events(result.run_dir, "window")}
+    assert m["window_n"] == {"before": wins["before"]["n"], "after": wins["after"]["n"], "expected": 121}
+    assert wins["before"]["n"] < 60 and wins["after"]["n"] == 121
+    text = _box(result, proc)
+    rows = [ln for ln in text.splitlines() if ln.startswith("│") and ("x" in ln or "y" in ln or "z" in ln)]
+    assert len(rows) == 3 and all(ln.count("no data") == 2 for ln in rows)
+    assert f"no data in measurement 0: before window has {wins['before']['n']} of 121 samples" in text
+    lines = []
+    from tiltlab.engine.cmd_run import PlainObserver
+    from tiltlab.engine.dsl import load_procedure
+
+    PlainObserver(load_procedure(proc), echo=lines.append).event(m)
+    assert lines == [f"  measurement 0 (repeat 1): no data (before window has {wins['before']['n']} of 121 samples)"]
+
+
+def test_a_full_window_has_data_whatever_the_grid_phase():
+    """On a grid not aligned with the window's start a D-second window at R Hz holds D·R samples, one
+    fewer than on the simulator's aligned grid: that is complete, not missing data."""
+    from tiltlab.engine.runtime import expected_samples, window_has_data
+
+    assert expected_samples(60.0, 200.0) == 12001 and expected_samples(0.6, 200.0) == 121
+    assert window_has_data(12000, 12001) and window_has_data(61, 121)
+    assert not window_has_data(60, 121) and not window_has_data(1, 1)
