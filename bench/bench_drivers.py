@@ -41,8 +41,10 @@ def bench_parsers(n_frames: int) -> None:
     accel = rng.normal(0, 0.5, (n_frames, 3))
     temp = 25 + rng.normal(0, 0.1, n_frames)
     print(f"1. frame parsing (frames/s, best of {REPEATS})")
-    print(f"   {'format':<8} {'bytes/frame':>11} {'wire limit':>11} {'per-scan chunks':>16} {'x wire':>7} {'1 MiB chunks':>13} {'x wire':>7}")
-    for fmt in fr.FORMATS:
+    print(f"   {'format':<13} {'bytes/frame':>11} {'wire limit':>11} {'per-scan chunks':>16} {'x wire':>7} {'1 MiB chunks':>13} {'x wire':>7}")
+    # "ascii general" is the ascii parser with its clean-stream fast path switched off: what a noisy
+    # line costs, and the figure before the fast path existed.
+    for label, fmt, fast in (("ascii", "ascii", True), ("ascii general", "ascii", False), ("binary", "binary", True)):
         data = fr.encode(fmt, seq, seq / 200.0, accel, temp)
         per_frame = len(data) / n_frames
         wire = BAUD_BYTES / per_frame
@@ -51,6 +53,8 @@ def bench_parsers(n_frames: int) -> None:
             best = math.inf
             for _ in range(REPEATS):  # best of several: the machine is shared
                 parser = fr.make_parser(fmt, 200.0)
+                if fmt == "ascii":
+                    parser.fast = fast
                 t0 = time.perf_counter()
                 got = 0
                 for i in range(0, len(data), chunk):
@@ -58,7 +62,7 @@ def bench_parsers(n_frames: int) -> None:
                 best = min(best, time.perf_counter() - t0)
                 assert got == n_frames and parser.counters.bad_checksum == 0
             results.append(n_frames / best)
-        print(f"   {fmt:<8} {per_frame:>11.1f} {wire:>11,.0f} {results[0]:>16,.0f} {results[0] / wire:>7.0f} "
+        print(f"   {label:<13} {per_frame:>11.1f} {wire:>11,.0f} {results[0]:>16,.0f} {results[0] / wire:>7.0f} "
               f"{results[1]:>13,.0f} {results[1] / wire:>7.0f}")
     # With 1 % of the bytes corrupted (the acceptance test's stream)
     data = bytearray(fr.encode_binary(seq, accel, temp))

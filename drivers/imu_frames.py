@@ -25,6 +25,7 @@ detects every burst of up to 32 bits and all but 2^-32 of the rest.
 
 from __future__ import annotations
 
+import re
 import zlib
 from dataclasses import dataclass, field
 
@@ -95,6 +96,18 @@ class _SeqTracker:
 
     def update(self, seq: np.ndarray, counters: Counters, modulus: int) -> None:
         if seq.size == 0:
+            return
+        if seq.size <= 64:
+            # A scan's worth: plain ints beat half a dozen numpy calls on a few lanes.
+            prev = int(seq[0]) - 1 if self.last is None else self.last
+            for s in seq.tolist():
+                gap = (s - prev - 1) % modulus
+                if gap > modulus // 2:
+                    counters.restarts += 1
+                else:
+                    counters.dropped += gap
+                prev = s
+            self.last = prev
             return
         prev = np.empty_like(seq)
         prev[0] = seq[0] - 1 if self.last is None else self.last
@@ -275,10 +288,67 @@ def encode_ascii(seq, t, accel, temp) -> bytes:
     return b"".join(out)
 
 
+# One clean line, strictly: the talker, six fields of number characters, two hex digits, CR LF. Every
+# match is a line the general path would also frame and check (no '$' or '*' can occur inside it).
+_CLEAN_LINE = re.compile(rb"\$IMU,([0-9+\-.eE]*(?:,[0-9+\-.eE]*){5})\*([0-9A-Fa-f]{2})\r\n")
+_TALKER_XOR = _xor_checksum(ASCII_TALKER + b",") ^ _COMMA  # the talker, and the comma _fast appends
+
+
 class AsciiParser(_Parser):
     format = "ascii"
+    fast = True  # tests switch it off to hold the fast path to the general one
 
     def _parse(self, buf: bytes) -> tuple[Frames, int]:
+        if self.fast:
+            done = self._parse_clean(buf)
+            if done is not None:
+                return done
+        return self._parse_general(buf)
+
+    def _parse_clean(self, buf: bytes) -> tuple[Frames, int] | None:
+        """The common case, a clean stream, in a handful of C-level calls (a scan's ~13 lines cost
+        ~50 numpy calls on the general path, whose fixed cost per call dominates at that size).
+        Returns None, having changed nothing, unless the buffer is nothing but valid lines and at
+        most the beginning of one more; the general path then decides and counts."""
+        tail_start = buf.rfind(b"\n") + 1
+        tail = buf[tail_start:]
+        if tail:
+            # What the general path would keep waiting for: one '$' that began a line, no checksum
+            # complete yet (the '*' is followed by at most 4 bytes), not longer than a line.
+            star = tail.find(b"*")
+            if (tail[0] != _DOLLAR or tail.count(b"$") != 1 or len(tail) > ASCII_MAX_LINE + 5
+                    or (star >= 0 and len(tail) - star > 4)):
+                return None
+        if tail_start == 0:
+            return Frames.empty(), 0
+        lines = _CLEAN_LINE.findall(buf, 0, tail_start)
+        m = len(lines)
+        bodies = [b for b, _ in lines]
+        # The matches do not overlap and lie inside buf[:tail_start]; if their lengths add up to it,
+        # they cover it all: no garbage anywhere. ("$IMU," and "*HH\r\n" are 5 bytes each.)
+        if sum(map(len, bodies)) + 10 * m != tail_start or max(map(len, bodies)) > ASCII_MAX_LINE - 5:
+            return None
+        joined = b",".join(bodies) + b","
+        lens = np.fromiter(map(len, bodies), np.int64, m) + 1
+        xor = np.bitwise_xor.reduceat(np.frombuffer(joined, np.uint8), np.cumsum(lens) - lens) ^ _TALKER_XOR
+        sent = np.frombuffer(bytes.fromhex(b"".join(c for _, c in lines).decode()), np.uint8)
+        if not np.array_equal(xor, sent):
+            return None
+        try:
+            values = np.fromstring(joined[:-1], sep=",")  # C parser; strict: raises on a bad token
+        except ValueError:
+            return None
+        if values.size != 6 * m:
+            return None
+        values = values.reshape(m, 6)
+        seq_f = values[:, 0]
+        if not (np.isfinite(values).all() and np.array_equal(seq_f, np.floor(np.abs(seq_f)))):
+            return None
+        seq = seq_f.astype(np.int64)
+        self._seq.update(seq, self.counters, 1 << 62)
+        return Frames(seq=seq, t=values[:, 1].copy(), accel=values[:, 2:5].copy(), temp=values[:, 5].copy()), tail_start
+
+    def _parse_general(self, buf: bytes) -> tuple[Frames, int]:
         a = np.frombuffer(buf, dtype=np.uint8)
         n = a.shape[0]
         dollars = np.flatnonzero(a == _DOLLAR)

@@ -4,7 +4,7 @@ import zlib
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from tiltlab.drivers import imu_frames as fr
@@ -221,3 +221,57 @@ def test_megabyte_feeds_lose_nothing_and_keep_at_most_one_unfinished_frame(fmt):
         got += len(parser.feed(data[i:i + (1 << 20)]))
         assert parser.pending < 170
     assert got == n and parser.counters.skipped_bytes == 0
+
+
+def line_with_checksum(body: bytes, lower=False) -> bytes:
+    cs = 0
+    for b in body:
+        cs ^= b
+    return b"$%s*%s\r\n" % (body, (b"%02x" if lower else b"%02X") % cs)
+
+
+# Lines with a right checksum that the fast path must hand to the general one to count as malformed
+# (or, for the lower-case checksum, accept as the general path does).
+ODD_LINES = [line_with_checksum(b) for b in (b"IMU,1.5,0.1,0,0,1,25", b"IMU,-1,0.1,0,0,1,25", b"IMU,1,1e999,0,0,1,25",
+                                             b"IMU,1,0.1,1.2.3,0,1,25", b"IMU,1,0.1,,0,1,25", b"IMU,1,0.1,0,0,1,25,7",
+                                             b"IMU,1,0.1,0,0,1", b"IMU,3,0.1,e,0,1,25", b"IMU,,,,,,",
+                                             b"IMU,4,0.1,0,0,1,2" + b"0" * 150)]  # longer than a line may be
+CUT_OFF = b"$IMU,5,0.02"  # bytes lost on the line: a line cut off before its checksum
+ODD_LINES += [line_with_checksum(b"IMU,9,0.045,0.5,0,-1,25.5", lower=True), b"$IMU,9,0.045,0.5,0,-1,25.5*00\r\n", CUT_OFF]
+
+
+@SETTINGS
+@example(n=2, odd=[(1, CUT_OFF)], edits=[], cuts=[64 + len(CUT_OFF) + 10])  # feed ends in a cut-off line + a new one
+@given(n=st.integers(0, 30), odd=st.lists(st.tuples(st.integers(0, 30), st.sampled_from(ODD_LINES)), max_size=3),
+       edits=st.lists(edit, max_size=4), cuts=st.lists(st.integers(0, 3000), max_size=10))
+def test_ascii_fast_path_decides_exactly_as_the_general_path(n, odd, edits, cuts):
+    seq, t, accel, temp, _ = samples(n, seed=n)
+    lines = [fr.encode_ascii(seq[i:i + 1], t[i:i + 1], accel[i:i + 1], temp[i:i + 1]) for i in range(n)]
+    for pos, line in odd:
+        lines.insert(min(pos, len(lines)), line)
+    data, _ = corrupt(b"".join(lines), edits)
+    results = []
+    for fast in (True, False):
+        parser = fr.AsciiParser()
+        parser.fast = fast
+        cut = sorted({c % (len(data) + 1) for c in cuts} | {0, len(data)})
+        out, states = [], []
+        for a, b in zip(cut, cut[1:]):
+            out.append(parser.feed(data[a:b]))
+            states.append((parser.counters.as_dict(), parser.pending))  # after every feed, not only the last
+        got = [np.concatenate([getattr(f, k) for f in out]) if out else None for k in ("seq", "t", "accel", "temp")]
+        results.append((got, states))
+    (fast_got, fast_states), (gen_got, gen_states) = results
+    assert fast_states == gen_states
+    for a, b in zip(fast_got, gen_got):
+        assert (a is None and b is None) or np.array_equal(a, b)
+
+
+def test_ascii_fast_path_takes_a_clean_stream():
+    seq, t, accel, temp, _ = samples(20)
+    data = fr.encode_ascii(seq, t, accel, temp)
+    parser = fr.AsciiParser()
+    parser._parse_general = None  # any fall-back would raise
+    got = parser.feed(data[:700])
+    got2 = parser.feed(data[700:])
+    assert got.seq.tolist() + got2.seq.tolist() == list(range(20)) and parser.pending == 0
