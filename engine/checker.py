@@ -11,7 +11,8 @@ of the move on every axis with tiltlab.engine.model.increment on the station's g
 each measured axis against the bound (DESIGN.md §3):
   exceeds      |Δf| > bound                      error   E410
   degenerate   |Δf| < floor (1 % of the bound)   warning W451, with the numbers
-  noise        |Δf| < k·σ, σ = N/√T              warning W452, with the dwell that would do
+  noise        k·σ ≥ 50 %·|Δf|, σ = N/√T         warning W452, with the dwell that would do
+                 (engine/criteria.py: the reports' below-noise rule)
 Station limits (travel, rates, the table's resolution) are errors; the duration is estimated from
 trapezoidal motion profiles and the dwells. Every code is documented in docs/checking.md.
 """
@@ -22,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import criteria
 from . import expr as ex
 from . import ir
 from . import units as u
@@ -683,22 +685,29 @@ class _Checker:
                                   "increment with tiltlab region --target")
             noise = ""
             if m.sigma_g > 0:
-                need = max(_dwell_needed(self.k_sigma, self.station.noise_density, abs(m.increments_g[a])) for a in degenerate)
+                need = max(criteria.dwell_for(m.increments_g[a], self.station.noise_density, self.k_sigma)
+                           for a in degenerate)
                 noise = f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
             self.add(s.loc, "warning", "W451",
                      f"{where}: measured axes get {kind}: {parts}, below the floor "
                      f"{floor:.2e} g ({self.floor_fraction:.0%} of the bound {m.bound_g:.3g} g) at pose {pose}{noise}",
                      hint)
         if m.sigma_g > 0:
-            weak = [a for a in m.axes if m.status[a] == "ok" and abs(m.increments_g[a]) < self.k_sigma * m.sigma_g]
+            # the reports' below-noise rule (engine/criteria.py), so that a dwell passed here is one they can judge
+            weak = [a for a in m.axes if m.status[a] == "ok"
+                    and not criteria.decidable(m.increments_g[a], m.sigma_g, self.k_sigma, criteria.FRACTION)]
             if weak and not self.again(s.loc, "warning", "W452"):
-                need = max(_dwell_needed(self.k_sigma, self.station.noise_density, abs(m.increments_g[a])) for a in weak)
+                need = max(criteria.dwell_for(m.increments_g[a], self.station.noise_density, self.k_sigma,
+                                              criteria.FRACTION) for a in weak)
                 parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in weak)
+                share = criteria.margin(criteria.FRACTION)
                 self.add(s.loc, "warning", "W452",
-                         f"{where}: increments {parts} are below {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g "
-                         f"of the before/after difference (σ = N/√T, N = {self.station.noise_density:.2e} g/√Hz, "
-                         f"T = {m.dwell_s:g} s)",
-                         f"a dwell of {_duration_text(need)} would suffice")
+                         f"{where}: increments {parts} are too small for the {criteria.FRACTION:.0%} criterion "
+                         f"against the noise: {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g of the before/after "
+                         f"difference is not below {share:.0%} of |Δf| (σ = N/√T, N = "
+                         f"{self.station.noise_density:.2e} g/√Hz, T = {m.dwell_s:g} s); the report would call "
+                         f"{'them' if len(weak) > 1 else 'it'} below-noise",
+                         f"a dwell longer than {_duration_text(need, up=True)} would suffice")
         self.paper_range(s, m)
 
     def pose_hint(self, m: Measurement, default: str) -> str:
@@ -859,20 +868,18 @@ def trapezoid_time(distance: float, v_max: float, a_max: float) -> float:
     return distance / v_max + v_max / a_max
 
 
-def _dwell_needed(k: float, density: float, increment: float) -> float:
-    """T with k·N/√T = |Δf|: the sampling window at which the increment stands k σ above the noise."""
-    if increment <= 0:
-        return math.inf
-    return (k * density / increment) ** 2
-
-
-def _duration_text(t: float) -> str:
+def _duration_text(t: float, up: bool = False) -> str:
+    """3 significant figures; `up` rounds up, so a dwell the text names is never shorter than `t`."""
     if not math.isfinite(t):
         return "forever (the increment is zero)"
-    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60)):
-        if t >= size:
-            return f"{t / size:.3g} {unit}"
-    return f"{t:.3g} s"
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60), ("s", 1.0)):
+        if t >= size or unit == "s":
+            v = t / size
+            if up and v > 0:
+                step = 10.0 ** (math.floor(math.log10(v)) - 2)
+                v = math.ceil(v / step - 1e-9) * step
+            return f"{v:.0f} {unit}" if v >= 1000 else f"{v:.3g} {unit}"
+    return f"{t:.3g} s"  # pragma: no cover
 
 
 def _arcsec(rad: float) -> str:

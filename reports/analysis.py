@@ -291,7 +291,10 @@ def judge(difference: float | None, expected: float | None, sigma: float | None,
     lo = (d - ks) / abs(expected)
     hi = (d + ks) / abs(expected)
     f = criterion.fraction
-    if ks > 0 and ks >= max(f, 1.0 - f) * abs(expected):
+    # engine/criteria.py's rule, the one `tiltlab check` applies before the run (W452)
+    from tiltlab.engine.criteria import decidable
+
+    if ks > 0 and not decidable(expected, sigma, k, f):
         # Neither a perfect sensor (d = |e|) nor a dead one (d = 0) could leave the kσ interval on one
         # side of f·|e|: this measurement cannot test the criterion at all, whatever it observed.
         return ("below-noise", ratio, lo, hi,

@@ -121,14 +121,15 @@ def test_exceeds_is_an_error_with_the_reason(paper):
 
 
 def test_noise_sufficiency_says_which_dwell_would_do(paper):
-    # at middle = 88° the y increment of 2 arcsec is g·cos(88°)·dα ≈ 0.34 ug: inside the bound, under 3σ
+    # at middle = 88° the y increment of 2 arcsec is g·cos(88°)·dα ≈ 0.34 ug: inside the bound, but
+    # 3σ is not below half of it (the reports' below-noise rule, engine/criteria.py)
     r = run("  - start imu\n  - move middle to 88 deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
     (m,) = r.measurements
     sigma = paper.noise_density / math.sqrt(60.0)
     assert m.status == {"y": "ok"} and m.sigma_g == pytest.approx(sigma)
     (w,) = r.diagnostics
-    need = (3 * paper.noise_density / abs(m.increments_g["y"])) ** 2
-    assert w.code == "W452" and f"{need / 60:.3g} min" in w.hint
+    need = (3 * paper.noise_density / (0.5 * abs(m.increments_g["y"]))) ** 2
+    assert w.code == "W452" and 20 * 60 < need < 21 * 60 and "longer than 21 min" in w.hint
 
 
 def test_measure_repeats_step_forward_unless_return(paper):

@@ -1,0 +1,48 @@
+"""The noise-sufficiency rule shared by `tiltlab check` (W452) and the reports' `below-noise` verdict.
+
+A measured increment e is judged by the IEEE 1293 50 % criterion on a one-sided k·σ confidence bound
+of the observed difference d (reports/analysis.py, docs/results.md): resolved when d − kσ ≥ f·|e|,
+unresolved when d + kσ < f·|e|. Whatever the sensor does, d lies between 0 (a dead sensor) and |e|
+(a perfect one). If kσ ≥ max(f, 1 − f)·|e|, the kσ interval around either extreme still reaches
+across f·|e|, so no outcome of the run could decide the criterion: the measurement cannot test it.
+Hence one rule, `decidable`, and the checker asks it before the run with the σ that the station's
+white noise gives the before/after difference of two T-second windows, σ = N/√T (docs/checking.md),
+so a dwell the checker accepts is one the report can judge (unless the run's noise is worse than the
+station file says: the report uses the σ measured in the windows).
+
+Pure functions, no imports beyond math: the reports and the checker both load this module.
+"""
+
+from __future__ import annotations
+
+import math
+
+FRACTION = 0.5  # IEEE 1293: an output change of at least 50 % of the expected one
+K_SIGMA = 3.0
+
+
+def margin(fraction: float = FRACTION) -> float:
+    """max(f, 1 − f): the part of |e| that k·σ must stay below."""
+    return max(fraction, 1.0 - fraction)
+
+
+def decidable(expected_g: float, sigma_g: float, k: float = K_SIGMA, fraction: float = FRACTION) -> bool:
+    """True when the 50 % criterion can judge an expected increment `expected_g` measured with
+    standard error `sigma_g` of the difference: k·σ < max(f, 1 − f)·|e|."""
+    return k * sigma_g < margin(fraction) * abs(expected_g)
+
+
+def difference_sigma(density: float, dwell_s: float) -> float:
+    """σ of the difference of two window means of `dwell_s` seconds each under white noise of one-sided
+    density `density` (g/√Hz): each mean has variance N²/(2T), the difference twice that, σ = N/√T."""
+    return density / math.sqrt(dwell_s)
+
+
+def dwell_for(expected_g: float, density: float, k: float = K_SIGMA, fraction: float = FRACTION) -> float:
+    """The window length T (s) at which k·N/√T = max(f, 1 − f)·|e|: any dwell longer than this makes the
+    increment decidable; inf for a zero increment, 0 for a noiseless station."""
+    if density <= 0:
+        return 0.0
+    if expected_g == 0:
+        return math.inf
+    return (k * density / (margin(fraction) * abs(expected_g))) ** 2

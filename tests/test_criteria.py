@@ -1,0 +1,83 @@
+"""The noise-sufficiency rule: one function that both `tiltlab check` (W452) and the reports'
+below-noise verdict use, so a dwell the checker accepts is one the report can judge."""
+
+import math
+
+import pytest
+
+from tiltlab.engine import checker, criteria, dsl
+from tiltlab.engine.station import load_station
+from tiltlab.reports.analysis import Criterion, judge
+
+N = 2e-6  # g/√Hz, the paper station's white noise
+
+
+def test_an_increment_is_decidable_when_k_sigma_is_below_half_of_it():
+    assert criteria.decidable(1e-6, 0.16e-6)  # 3σ = 0.48 ug < 0.5 ug
+    assert not criteria.decidable(1e-6, 0.17e-6)  # 3σ = 0.51 ug
+    assert not criteria.decidable(-1e-6, 0.17e-6)  # the sign of the increment does not matter
+    assert criteria.decidable(-1e-6, 0.16e-6)
+
+
+def test_an_uneven_fraction_takes_the_larger_side():
+    # f = 0.8: a dead sensor (d = 0) must be told from 0.8|e|, so kσ must stay below 0.8|e|
+    assert criteria.decidable(1e-6, 0.25e-6, fraction=0.8)
+    assert not criteria.decidable(1e-6, 0.25e-6, fraction=0.5)
+    assert criteria.margin(0.2) == criteria.margin(0.8) == 0.8
+
+
+def test_dwell_for_is_where_the_rule_flips():
+    for e in (0.25e-6, 1e-6, -3e-6):
+        t = criteria.dwell_for(e, N)
+        assert t == pytest.approx((3 * N / (0.5 * abs(e))) ** 2)
+        assert criteria.decidable(e, criteria.difference_sigma(N, 1.001 * t))
+        assert not criteria.decidable(e, criteria.difference_sigma(N, 0.999 * t))
+
+
+def test_the_staircase_numbers():
+    # 2 ug/√Hz: 1 ug needs more than 144 s, 0.5 ug more than 576 s (four times the k·σ < |e| rule)
+    assert criteria.dwell_for(1e-6, N) == pytest.approx(144.0)
+    assert criteria.dwell_for(0.5e-6, N) == pytest.approx(576.0)
+    assert criteria.dwell_for(0.0, N) == math.inf and criteria.dwell_for(1e-6, 0.0) == 0.0
+
+
+@pytest.mark.parametrize("expected", [0.3e-6, -0.7e-6, 2e-6, 9e-6])
+@pytest.mark.parametrize("ratio", [0.0, 0.5, 1.0])
+def test_the_reports_below_noise_verdict_is_this_rule(expected, ratio):
+    crit = Criterion()
+    for sigma in [x * abs(expected) for x in (0.05, 0.1, 0.16, 0.1666, 0.1667, 0.17, 0.3, 1.0)]:
+        verdict = judge(ratio * expected, expected, sigma, crit)[0]
+        assert (verdict == "below-noise") == (not criteria.decidable(expected, sigma, crit.k_sigma, crit.fraction))
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_station("procedures/stations/paper.yaml")
+
+
+def _one_measure(station, dwell_s, middle_deg=88.0):
+    text = ("tiltlab: 1\nprocedure: t\nparams: {step: 2 arcsec, bound: 1 ug, settle: 5 s}\nsteps:\n"
+            f"  - start imu\n  - move middle to {middle_deg} deg\n"
+            f"  - measure: step middle by $step\n    axes: [y]\n    dwell: {dwell_s} s\n")
+    return checker.check(dsl.parse_procedure(text, "t.yaml"), station)
+
+
+def test_checker_warns_exactly_when_the_report_would_say_below_noise(paper):
+    # middle 88°: the 2 arcsec step gives y ≈ 0.34 ug; the old k·σ < |e| rule was met from 311 s on,
+    # the report's rule only from 1245 s on
+    for dwell in (60, 400, 1000, 1300, 3000):
+        r = _one_measure(paper, dwell)
+        (m,) = r.measurements
+        below = judge(m.increments_g["y"], m.increments_g["y"], m.sigma_g, Criterion())[0] == "below-noise"
+        assert ("W452" in [d.code for d in r.diagnostics]) == below, dwell
+    assert below is False
+
+
+def test_w452_names_a_dwell_that_would_suffice(paper):
+    r = _one_measure(paper, 400)
+    (w,) = r.diagnostics
+    (m,) = r.measurements
+    need = criteria.dwell_for(m.increments_g["y"], paper.noise_density)
+    assert w.code == "W452" and "below-noise" in w.message
+    assert f"longer than {math.ceil(need / 60 * 10) / 10:.3g} min" in w.hint
+    assert not _one_measure(paper, need * 1.001).diagnostics
