@@ -14,7 +14,10 @@ def command(output):
 
     text = schema_json()
     if output:
-        with open(output, "w", encoding="utf-8") as f:
-            f.write(text)
+        try:
+            with open(output, "w", encoding="utf-8") as f:
+                f.write(text)
+        except OSError as e:  # a missing folder, no permission, a full disk: a user error, not a traceback
+            raise click.ClickException(f"cannot write {output}: {e.strerror or e}") from None
     else:
         click.echo(text, nl=False)

@@ -84,3 +84,18 @@ def test_typical_mistakes_are_flagged_by_the_schema():
     bad_statement = dict(base, steps=["rotate inner to 5 deg"])
     assert validate(bad_statement, SCHEMA, SCHEMA)
     assert validate(dict(base, tiltlab=2), SCHEMA, SCHEMA)
+
+
+def test_schema_to_a_file(tmp_path):
+    out = tmp_path / "s.json"
+    result = CliRunner().invoke(main, ["schema", "-o", str(out)])
+    assert result.exit_code == 0 and out.read_text(encoding="utf-8") == schema_json()
+
+
+def test_schema_to_an_unwritable_place_is_one_line_naming_it_not_a_traceback(tmp_path):
+    target = tmp_path / "no" / "such" / "dir" / "s.json"
+    result = CliRunner().invoke(main, ["schema", "-o", str(target)])
+    assert result.exit_code == 1 and isinstance(result.exception, SystemExit)
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and str(target) in lines[0] and "No such file or directory" in lines[0]
+    assert "Traceback" not in result.output
