@@ -199,6 +199,24 @@ def test_each_repeat_is_on_disk_when_its_measurement_event_is(tmp_path):
         assert n_after == n_window == 4 * 200 + 1
 
 
+def test_an_imu_interlock_that_tripped_trips_again_on_resume_before_the_move_back(tmp_path):
+    """docs/runtime.md "Resume": the IMU restarts before the table is moved back, and its interlocks
+    are armed from its first sample, so a pose that violates one faults the resumed run at once."""
+    steps = ("  - move middle to 90 deg\n  - start imu\n  - wait 1 s\n  - move middle to 0 deg\n  - home\n")
+    proc = write_procedure(tmp_path, steps, interlocks='["not table.fault", "imu.y < -0.5 g"]')
+    result, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "faulted" and result.source == "interlock" and result.last_completed_step == 3
+    station = load_station(result.run_dir / "station.yaml")
+    table, imu, clock = sim_drivers(station, 1)  # a fresh simulated table stands at 0: imu.y = 0 g
+    again = continue_run(result.run_dir, drivers=(table, imu, clock), reports=False)
+    assert again.status == "faulted" and again.source == "interlock", again.reason
+    ev = events(result.run_dir)
+    start2 = [e for e in ev if e["event"] == "run_start"][1]
+    fault2 = [e for e in ev if e["event"] == "fault"][1]
+    assert fault2["t"] - start2["t"] < 0.1  # on the IMU's first samples, not when the table got back
+    assert again.last_completed_step == 3 and abs(math.degrees(table.true_pose()[1])) < 10
+
+
 # ---------------------------------------------------------------- real processes
 
 def _mid_measurement(run_dir):

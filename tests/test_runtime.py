@@ -246,6 +246,29 @@ def test_sample_window_is_journalled_with_its_name(tmp_path):
     assert w[0]["seq"][1] - w[0]["seq"][0] == 600
 
 
+def test_in_real_time_a_window_holds_the_samples_docs_run_folder_says(tmp_path):
+    """In real time the IMU's sample grid is not aligned with the scan that opens a window, so a window
+    of D s at R Hz holds D·R samples (floor(D·R) or floor(D·R) + 1 when D·R is not whole), not the
+    aligned grid's D·R + 1; the window event's n is what samples.csv has in [t0, t1], both ends in."""
+    from tiltlab.engine.cmd_run import start_run
+
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 0.2 s\n  - sample 1 s as a\n  - sample 0.5025 s as b\n")
+    result = start_run(str(proc), out=tmp_path / "runs", realtime=True, reports=False)
+    assert result.status == "completed", result.reason
+    s = samples(result.run_dir)
+    wins = {w["phase"]: w for w in events(result.run_dir, "window")}
+    for phase, d in (("a", 1.0), ("b", 0.5025)):
+        w = wins[phase]
+        assert round((w["t1"] - w["t0"]) * 1e6) == round(d * 1e6)
+        in_window = (s["t"] >= w["t0"]) & (s["t"] <= w["t1"])
+        assert w["n"] == int(in_window.sum())
+        assert w["seq"] == [int(s["seq"][in_window][0]), int(s["seq"][in_window][-1])]
+        assert w["n"] in (math.floor(d * 200), math.floor(d * 200) + 1), (phase, w["n"])
+        on_grid = bool(np.any(np.abs(s["t"] - w["t0"]) < 0.5e-6))  # a sample on t0: the aligned case
+        if d == 1.0:
+            assert w["n"] == (201 if on_grid else 200)
+
+
 def test_pause_waits_at_the_step_boundary_and_scans_go_on(tmp_path):
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 2 s\n  - wait 1 s\n")
 
