@@ -98,6 +98,8 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append(_img(figs["increments"], "expected against observed increments",
                       "Observed against expected increment per axis, error bars 3σ; the dashed line is the 50 % criterion.",
                       "plot-increments"))
+    elif figs.get("_increments_note"):
+        p.append(f'<p id="plot-increments-note">{esc(figs["_increments_note"])}</p>')
 
     if result["measurements"]:
         p.append("<h2>Measurements</h2>")
@@ -146,7 +148,10 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     if series:
         p.append("<h2>Time series</h2>")
         p.append("<p>Raw output (grey), the primary smoothing sequence (green, dashed: first-order exponential "
-                 "smoothing) and the before/after window means (red), as in Fig. 4 and 5 of the paper.</p>")
+                 "smoothing) and the before/after window means (red), as in Fig. 4 and 5 of the paper; the before "
+                 "window is shaded red, the after window blue, the move and its settling lie between them. Where the "
+                 "step is far below the raw noise the scale follows the smoothing and the raw output is left out "
+                 "(the panel says so).</p>")
         for k in series:
             mid = k.split("-", 1)[1]
             cap = figs.get("_captions", {}).get(k, f"Measurement #{mid}")

@@ -40,7 +40,8 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
     drivers = h.get("drivers") or {}
     if isinstance(drivers, dict):
         dtext = ", ".join(
-            f"{k}: {v.get('name', '?')} {v.get('version', '')}".strip() if isinstance(v, dict) else f"{k}: {v}"
+            f"{k}: {v.get('name', '?')}" + (f" (version {v['version']})" if v.get("version") not in (None, "") else "")
+            if isinstance(v, dict) else f"{k}: {v}"
             for k, v in drivers.items())
     else:
         dtext = str(drivers)
@@ -50,7 +51,8 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
         ("Procedure SHA-256", f"{h.get('procedure_sha256') or '?'}"
          + (" (copy in the run folder does NOT match)" if h.get("procedure_copy_matches") is False else "")),
         ("Station", f"{h.get('station') or '?'}" + (f" — {h['station_title']}" if h.get("station_title") else "")
-         + (" (simulated)" if h.get("simulated") else "")),
+         # said once: a station's title often says it already
+         + (" (simulated)" if h.get("simulated") and "simulated" not in str(h.get("station_title") or "").lower() else "")),
         ("tiltlab version", f"{h.get('tiltlab_version') or '?'} (report by {h.get('report_tiltlab_version')})"),
         ("Drivers", dtext or "?"),
     ]

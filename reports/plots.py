@@ -25,7 +25,8 @@ from .stats import block_means
 MAX_SERIES = 12  # time-series figures (repeat groups) per report (~0.3 s a panel); the rest are in the tables
 MAX_POINTS = 3000  # raw points per series figure (block means beyond)
 COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
-VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c"}
+VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c", "inconclusive": "#8a6d00", "below-noise": "0.55"}
+WINDOW_COLOURS = {"before": "#d62728", "after": "#1f77b4"}  # as the pose timeline shades them
 FRAMES = ("outer", "middle", "inner")
 
 
@@ -61,6 +62,10 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
         v = attempt("increments", increments_figure, an)
         if v:
             figs["increments"] = v
+        elif v is None and not notes:
+            figs["_increments_note"] = ("No measured axis reading could test the criterion (every expected "
+                                        "increment was second-order at its pose or below the noise of its dwell, "
+                                        "or a window had no data), so the expected-against-observed figure is not drawn.")
         by_id = {m.id: m for m in an.measurements}
         groups = [[by_id[i] for i in g.measurement_ids] for g in an.groups]
         drawn = 0
@@ -134,12 +139,13 @@ def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str) -> N
     scale = 1e6  # µg relative to the before mean
     tb, xb = block_means(t, x, MAX_POINTS)
     ts, sb = block_means(t, s, MAX_POINTS)
-    ax.plot(tb - t0, (xb - ref) * scale, color="0.6", lw=0.6, label="output")
+    raw_line = ax.plot(tb - t0, (xb - ref) * scale, color="0.6", lw=0.6, label="output")[0]
     ax.plot(ts - t0, (sb - ref) * scale, color="#2ca02c", lw=1.4, ls="--", label=f"primary smoothing (τ = {tau:.3g} s)")
-    for w, mean in ((m.before, r.before_g), (m.after, r.after_g)):
+    for w, mean, name in ((m.before, r.before_g, "before"), (m.after, r.after_g, "after")):
         if w is not None and mean is not None:
-            ax.plot([w.t0 - t0, w.t1 - t0], [(mean - ref) * scale] * 2, color="#d62728", lw=2.0)
-            ax.axvspan(w.t0 - t0, w.t1 - t0, color="#d62728", alpha=0.05)
+            ax.plot([w.t0 - t0, w.t1 - t0], [(mean - ref) * scale] * 2, color="#d62728", lw=2.0,
+                    label="window means" if name == "before" else None)
+            ax.axvspan(w.t0 - t0, w.t1 - t0, color=WINDOW_COLOURS[name], alpha=0.07)
     if r.expected_g is not None and r.before_g is not None and m.after is not None:
         ax.plot([m.after.t0 - t0, m.after.t1 - t0], [r.expected_g * scale] * 2, color="k", lw=0.8, ls=":",
                 label="expected")
@@ -150,11 +156,14 @@ def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str) -> N
     for w in (m.before, m.after):
         if w is not None:
             inwin |= (t >= w.t0) & (t <= w.t1)
-    y = (x[inwin] if inwin.any() else x) - ref
-    lo, hi = (np.percentile(y, [0.5, 99.5]) if y.size > 10 else (y.min(), y.max()))
-    lo, hi = lo * scale, hi * scale
     marks = [0.0, (r.difference_g or 0) * scale, (r.expected_g or 0) * scale]
-    lo, hi = min([lo] + marks), max([hi] + marks)
+    lo, hi, raw = series_limits(((x[inwin] if inwin.any() else x) - ref) * scale,
+                                ((s[inwin] if inwin.any() else s) - ref) * scale, marks)
+    if raw is not None:
+        # drawn at this scale the raw output would be a solid grey block hiding everything else
+        raw_line.remove()
+        ax.text(0.99, 0.03, f"raw output not drawn: 99 % of it within {raw[0]:.3g} to {raw[1]:+.3g} µg",
+                transform=ax.transAxes, ha="right", va="bottom", fontsize=6, color="0.35")
     pad = 0.15 * (hi - lo or 1.0)
     ax.set_ylim(lo - pad, hi + pad)
     ax.grid(True, alpha=0.3)
@@ -162,23 +171,43 @@ def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str) -> N
                  f"{((r.expected_g or 0) * 1e6):+.3f} µg — {r.verdict}", fontsize=8 if title_prefix else 9)
 
 
-def increments_figure(an) -> str:
-    plt = _plt()
-    axes = [a for a in AXES if any(a in m.axes for m in an.measurements)]
-    fig, axs = plt.subplots(1, len(axes), figsize=(3.6 * len(axes) + 1.0, 3.6), dpi=80, squeeze=False)
-    k = an.criterion.k_sigma
-    for ax, axis in zip(axs[0], axes):
-        pts = []
-        for m in an.measurements:
-            r = m.results[axis]
-            if axis not in m.axes or r.expected_g is None or r.difference_g is None or r.verdict == "degenerate":
-                continue
-            sign = math.copysign(1.0, r.expected_g)
-            pts.append((abs(r.expected_g) * 1e6, r.difference_g * sign * 1e6, (r.sigma_g or 0.0) * k * 1e6, r.verdict))
-        if not pts:
-            ax.text(0.5, 0.5, "no testable measurement", transform=ax.transAxes, ha="center", fontsize=8)
-            ax.set_title(f"{axis} axis", fontsize=9)
+def series_limits(raw, smooth, marks) -> tuple[float, float, tuple[float, float] | None]:
+    """(low, high, raw_range_or_None) of a time-series panel: the raw output's central 99 % and the marks
+    (0, the difference, the expected step); but a step far below the raw noise (a 0.25 µg rung under
+    ±50 µg of 200 Hz samples) would be a flat line in a band of noise, so then the scale follows the
+    smoothing sequence and the marks, and the raw range is returned for the panel to name instead."""
+    raw, smooth = np.asarray(raw, float), np.asarray(smooth, float)
+    lo, hi = (np.percentile(raw, [0.5, 99.5]) if raw.size > 10 else (raw.min(), raw.max()))
+    lo, hi = float(lo), float(hi)
+    slo, shi = min([float(smooth.min())] + marks), max([float(smooth.max())] + marks)
+    if raw.size > 10 and (hi - lo) > 6.0 * (shi - slo or 1e-12):
+        return slo, shi, (lo, hi)
+    return min([lo] + marks), max([hi] + marks), None
+
+
+def _increment_points(an, axis: str, k: float) -> list[tuple]:
+    pts = []
+    for m in an.measurements:
+        r = m.results[axis]
+        if axis not in m.axes or r.expected_g is None or r.difference_g is None or r.verdict == "degenerate":
             continue
+        sign = math.copysign(1.0, r.expected_g)
+        pts.append((abs(r.expected_g) * 1e6, r.difference_g * sign * 1e6, (r.sigma_g or 0.0) * k * 1e6, r.verdict))
+    return pts
+
+
+def increments_figure(an) -> str | None:
+    """Observed against expected increment per axis; None when no axis has a point to draw (empty axes
+    would only look like a broken figure)."""
+    k = an.criterion.k_sigma
+    by_axis = {a: _increment_points(an, a, k) for a in AXES if any(a in m.axes for m in an.measurements)}
+    axes = [a for a, pts in by_axis.items() if pts]
+    if not axes:
+        return None
+    plt = _plt()
+    fig, axs = plt.subplots(1, len(axes), figsize=(3.6 * len(axes) + 1.0, 3.6), dpi=80, squeeze=False)
+    for ax, axis in zip(axs[0], axes):
+        pts = by_axis[axis]
         e = np.array([p[0] for p in pts])
         top = float(e.max()) * 1.1
         grid = np.linspace(0, top, 50)
@@ -186,9 +215,10 @@ def increments_figure(an) -> str:
         ax.plot(grid, 0.5 * grid, color="k", lw=0.8, ls="--", label=f"{an.criterion.fraction:.0%} criterion")
         for verdict in sorted({p[3] for p in pts}):
             sel = [p for p in pts if p[3] == verdict]
+            colour = VERDICT_COLOURS.get(verdict, "#6a3d9a")
             ax.errorbar([p[0] for p in sel], [p[1] for p in sel], yerr=[p[2] for p in sel], fmt="o", ms=4,
-                        capsize=2 if len(pts) <= 100 else 0, color=VERDICT_COLOURS.get(verdict, "#8a6d00"),
-                        label=verdict)
+                        capsize=2 if len(pts) <= 100 else 0, color=colour,
+                        mfc="none" if verdict == "below-noise" else colour, label=verdict)
         ax.set_xlim(0, top)
         ax.set_xlabel("|expected increment| [µg]")
         ax.set_ylabel("observed, along expected [µg]")

@@ -223,8 +223,15 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
     nres = sum(1 for m in an.measurements for a in m.axes if m.results[a].verdict == "resolved")
     ntot = sum(1 for m in an.measurements for a in m.axes)
     if ntot:
+        # "0 of 3 met" alone reads as three failures; say which readings could not test the criterion
+        count = lambda v: sum(1 for m in an.measurements for a in m.axes if m.results[a].verdict == v)  # noqa: E731
+        parts = [f"{n} {what}" for n, what in (
+            (count("degenerate"), "with a second-order (near-zero) expected increment at the pose"),
+            (count("below-noise"), "with an expected increment below the noise of the dwell"),
+            (count("no-data"), "without enough samples")) if n]
         out.append(f"{nres} of {ntot} measured axis readings met the 50 % criterion at the "
-                   f"{an.criterion.k_sigma:g}σ confidence bound.")
+                   f"{an.criterion.k_sigma:g}σ confidence bound"
+                   + (f"; {', '.join(parts)} could not test it." if parts else "."))
     return out
 
 

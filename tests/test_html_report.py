@@ -155,3 +155,48 @@ def test_figures_can_be_switched_off_from_the_environment(tmp_path, monkeypatch)
     monkeypatch.delenv("TILTLAB_REPORT_PLOTS")
     write_all(run)
     assert 'class="plot"' in (run / "report.html").read_text()
+
+
+def test_a_run_with_nothing_testable_says_so_instead_of_empty_axes(tmp_path):
+    """The paper's 8-step process measures second-order increments (~1e-10 g): an expected-against-
+    observed figure would be empty axes labelled 0..1; the report says why there is none."""
+    ms = [SynthMeasurement(expected_g={"x": 9e-11, "y": 0.0, "z": 0.0}, axes=("x",), step=2)]
+    run = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=2))
+    write_all(run, plots=True)
+    html = (run / "report.html").read_text()
+    assert 'id="plot-increments"' not in html
+    assert 'id="plot-increments-note"' in html and "second-order" in html
+    assert 'id="plot-series-0"' in html  # the time series is still drawn
+
+
+def test_a_step_far_below_the_raw_noise_is_drawn_at_the_smoothing_scale():
+    from tiltlab.reports.plots import series_limits
+
+    rng = np.random.default_rng(0)
+    raw = rng.normal(0.0, 20.0, 20000)  # µg: 200 Hz samples of the paper station
+    smooth = rng.normal(0.0, 0.2, 20000)  # its primary smoothing sequence
+    lo, hi, cut = series_limits(raw, smooth, [0.0, 0.3, 0.25])
+    assert cut is not None and cut[0] < -40 and cut[1] > 40  # named in the panel instead of drawn
+    assert -1.5 < lo < 0 < 0.3 <= hi < 1.5  # the step (0.25 µg) spans a visible part of the axis
+    # a step well above the noise keeps the raw output in view, as the paper's Fig. 4/5
+    lo, hi, cut = series_limits(raw * 0.05, smooth, [0.0, 9.7, 9.7])
+    assert cut is None and lo < -1.0 and hi >= 9.7
+
+
+def test_every_verdict_has_its_own_colour_in_the_increments_figure():
+    from tiltlab.reports.plots import VERDICT_COLOURS
+
+    drawn = ("resolved", "unresolved", "inconclusive", "below-noise")  # no-data/degenerate have no point
+    assert len({VERDICT_COLOURS[v] for v in drawn}) == len(drawn)
+
+
+def test_the_header_says_simulated_once_and_names_driver_versions():
+    from tiltlab.reports.markdown import header_rows
+
+    h = {"station": "paper", "station_title": "Tri-axial turntable (simulated, paper set-up)", "simulated": True,
+         "drivers": {"table": {"name": "sim_table.SimTurntable", "version": "1"}, "imu": {"name": "serial", "version": ""}}}
+    rows = dict(header_rows(h, "completed"))
+    assert rows["Station"].lower().count("simulated") == 1
+    assert rows["Drivers"] == "table: sim_table.SimTurntable (version 1), imu: serial"
+    h["station_title"] = "Lab station"
+    assert dict(header_rows(h, "completed"))["Station"] == "paper — Lab station (simulated)"
