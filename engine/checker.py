@@ -65,11 +65,13 @@ class Measurement:
     dwell_s: float = 0.0
     settle_s: float = 0.0
     t_s: float = 0.0  # estimated start time in the run
+    # the enclosing loops, outermost first: for-variable -> its value, "repeat" -> "i/n" of a repeat block
+    loop: tuple[tuple[str, str], ...] = ()
 
     def to_json(self) -> dict:
         return {
             "step": self.step, "line": self.line, "column": self.column, "repeat": self.repeat,
-            "label": self.label, "text": self.text,
+            "label": self.label, "text": self.text, "loop": [{"name": k, "value": v} for k, v in self.loop],
             "pose_deg": {f: math.degrees(v) for f, v in self.pose.items()},
             "move_deg": {f: math.degrees(v) for f, v in self.move.items()},
             "axes": list(self.axes),
@@ -226,6 +228,8 @@ class _Checker:
         self.hints_given = 0
         self.last_targets: dict[int, float] = {}
         self.paper_frames = _paper_like(self.geom, model)
+        self.loops: list[tuple[str, str]] = []  # the loop iterations the walk is in, outermost first
+        self.lines = proc.source.splitlines()
 
     # diagnostics
     def add(self, loc: Loc | None, severity: str, code: str, message: str, hint: str | None = None,
@@ -567,8 +571,12 @@ class _Checker:
         if n != int(n) or n < 0:
             raise ex.EvalError(s.count.loc, "E114", f"repeat: {n:g} is not a whole number of times")
         self._budget(s, int(n), s.body)
-        for _ in range(int(n)):
-            self.block(s.body)
+        for i in range(int(n)):
+            self.loops.append(("repeat", f"{i + 1}/{int(n)}"))
+            try:
+                self.block(s.body)
+            finally:
+                self.loops.pop()
 
     def for_loop(self, s: ir.For) -> None:
         values, live = self.eval(s.values)
@@ -580,7 +588,11 @@ class _Checker:
         for v in values:
             self.state.variables[s.var] = v
             self.state.live_vars.discard(s.var)
-            self.block(s.body)
+            self.loops.append((s.var, _value_text(v)))
+            try:
+                self.block(s.body)
+            finally:
+                self.loops.pop()
 
     def if_block(self, s: ir.If) -> None:
         ok, live = self.condition(s.condition, "if")
@@ -634,6 +646,8 @@ class _Checker:
                      f"{MAX_EXECUTED} statements", "repeat fewer times")
             raise _Abort
         self.executed += s.repeat - 1
+        nested = self.step is not None and self.step.stmt is not s
+        text = (_measure_text(self.lines, s) if nested else None) or _step_text(self.step)
         for r in range(1, s.repeat + 1):
             delta, dt = self.do_move(s.move)
             pose = np.asarray(st.pose, dtype=float)
@@ -649,7 +663,7 @@ class _Checker:
                 pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
                 move={t.frame: float(delta[FRAMES.index(t.frame)]) for t in s.move.targets},
                 axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
-                status=status, repeat=r, repeats=s.repeat, text=_step_text(self.step), label=s.label,
+                status=status, repeat=r, repeats=s.repeat, text=text, label=s.label, loop=tuple(self.loops),
                 linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor, sigma_g=sigma, dwell_s=dwell,
                 settle_s=settle, t_s=st.t,
             )
@@ -663,6 +677,8 @@ class _Checker:
 
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
         where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
+        if m.loop:  # which iteration (a loop repeats the finding; the first is the one told)
+            where += " (" + ", ".join(f"{k} {v}" if k == "repeat" else f"{k} = {v}" for k, v in m.loop) + ")"
         pose = _pose_text(m.pose)
         over = [a for a in m.axes if m.status[a] == "exceeds"]
         if over and not self.again(s.loc, "error", "E410"):
@@ -892,6 +908,41 @@ def _pose_text(pose: dict[str, float]) -> str:
 
 def _step_text(step: ir.Step | None) -> str:
     return step.text if step is not None else ""
+
+
+def _value_text(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return repr(v)
+    return str(v)
+
+
+def _measure_text(lines: list[str], s: ir.Measure) -> str | None:
+    """`measure: …` as written, for a measure inside a block (the step's text is the block's header).
+    From the source line of the move: the IR keeps no text of nested statements."""
+    loc = s.move.loc
+    if not (1 <= loc.line <= len(lines)):
+        return None
+    rest = lines[loc.line - 1][loc.column - 1:]
+    quote = None
+    for i, ch in enumerate(rest):  # the end of the value: a comment, or the end of a flow mapping
+        if quote:
+            quote = None if ch == quote else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch == "#" and (i == 0 or rest[i - 1] in " \t"):
+            rest = rest[:i]
+            break
+    flow = rest.find(", axes:")
+    for key in (", axes:", ", repeat:", ", dwell:", ", settle:", ", return:", ", label:", ", name:"):
+        k = rest.find(key)
+        if k >= 0 and (flow < 0 or k < flow):
+            flow = k
+    if flow >= 0:
+        rest = rest[:flow]
+    rest = rest.strip().rstrip("}").strip().strip("'\"")
+    return f"measure: {rest}" if rest else None
 
 
 def _mod_pi_in(q: float, lo: float, hi: float) -> bool:

@@ -76,7 +76,9 @@ def render_text(result) -> str:
         rep = f" repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else ""
         label = f" [{m.label}]" if m.label else ""
         lines.append("")
-        lines.append(f"step {m.step}{rep}{label}  line {m.line}: {m.text}")
+        loop = ("  (" + ", ".join(f"{k} {v}" if k == "repeat" else f"{k} = {v}" for k, v in m.loop) + ")"
+                if m.loop else "")
+        lines.append(f"step {m.step}{rep}{label}  line {m.line}: {m.text}{loop}")
         lines.append("  pose  " + "  ".join(f"{f} {math.degrees(v):.6f}°" for f, v in m.pose.items()))
         lines.append("  move  " + "  ".join(f"{f} {math.degrees(v) * 3600:+.4g}″" for f, v in m.move.items()))
         lines.append(f"  bound {m.bound_g:.3g} g   floor {m.floor_g:.3g} g   σ(diff) {m.sigma_g:.3g} g"

@@ -1,12 +1,14 @@
 """`tiltlab check` on the command line: tables, JSON, exit codes, --station and --strict."""
 
 import json
+from pathlib import Path
 
 from click.testing import CliRunner
 
 from tiltlab.engine.cli import main
 
 EIGHT = "procedures/paper-triaxial-8step.yaml"
+PAPER = "procedures/stations/paper.yaml"
 
 
 def check(*args):
@@ -51,3 +53,46 @@ def test_missing_file_is_a_diagnostic_not_a_traceback():
 def test_bad_options_are_usage_errors():
     assert check(EIGHT, "--floor", "2").exit_code == 2
     assert check(EIGHT, "--format", "yaml").exit_code == 2
+
+
+LOOPED = """tiltlab: 1
+procedure: looped
+station: {station}
+params: {{dwell: 60 s, bound: 24 ug}}
+steps:
+  - start imu
+  - move middle to 95 deg
+  - for: a in [2 arcsec, 4 arcsec]
+    steps:
+      - repeat: 2
+        steps:
+          - measure: step middle by a   # a comment the header leaves out
+            axes: [y]
+            return: true
+      - {{measure: "step middle by a", axes: [y], return: true}}
+  - stop imu
+"""
+
+
+def test_a_measure_inside_loops_is_shown_with_its_own_text_and_the_loop_values(tmp_path):
+    f = tmp_path / "looped.yaml"
+    f.write_text(LOOPED.format(station=str(Path(PAPER).resolve())), encoding="utf-8")
+    r = check(str(f))
+    assert r.exit_code == 0, r.output
+    heads = [line for line in r.output.splitlines() if line.startswith("step ")]
+    assert heads == [
+        "step 3  line 12: measure: step middle by a  (a = 2 arcsec, repeat 1/2)",
+        "step 3  line 12: measure: step middle by a  (a = 2 arcsec, repeat 2/2)",
+        "step 3  line 15: measure: step middle by a  (a = 2 arcsec)",
+        "step 3  line 12: measure: step middle by a  (a = 4 arcsec, repeat 1/2)",
+        "step 3  line 12: measure: step middle by a  (a = 4 arcsec, repeat 2/2)",
+        "step 3  line 15: measure: step middle by a  (a = 4 arcsec)",
+    ]
+    obj = _json_part(check(str(f), "--format", "json").output)
+    assert obj["measurements"][4]["loop"] == [{"name": "a", "value": "4 arcsec"}, {"name": "repeat", "value": "2/2"}]
+    assert obj["measurements"][4]["text"] == "measure: step middle by a"
+
+
+def _json_part(output):
+    start = output.index("{")
+    return json.JSONDecoder().raw_decode(output[start:])[0]
