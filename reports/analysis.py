@@ -206,12 +206,13 @@ def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: floa
     a scan, the IMU samples on its own clock) holds floor(D·R) or floor(D·R) + 1 samples, so a count
     against D·R + 1 would call the alignment a loss. Losses are therefore counted from the sequence
     numbers: gaps inside the window, and at each end the gap to the neighbouring sample outside it,
-    as far as the lost samples' times (one period apart) fall inside the window. A window whose
-    samples stop short with nothing after them (the IMU stopped) is still held to floor(D·R)."""
+    as far as the lost samples' times (one period apart) fall inside the window; where there is no
+    sample beyond an end (the IMU stopped, or had not started) by time alone. So a hardware window whose
+    mapped sample times jitter by a fraction of a period holds one sample more or fewer without a loss
+    (docs/run-folder.md), and every lost frame still shows as a seq gap."""
     n = sl.stop - sl.start
-    floor_n = int(math.floor((t1 - t0) * rate + 1e-9)) if rate else 0
     if n == 0:
-        return floor_n + 1 if rate else 0
+        return int(math.floor((t1 - t0) * rate + 1e-9)) + 1 if rate else 0
     seq = samples.seq
     s = np.asarray(seq[sl])
     gaps = np.diff(s)
@@ -228,7 +229,6 @@ def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: floa
             g = int(seq[sl.stop]) - int(s[-1]) - 1
             trail = min(trail, g) if g >= 0 else trail
         lost += max(lead, 0) + max(trail, 0)
-        lost = max(lost, floor_n - n)
     return lost
 
 

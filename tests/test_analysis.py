@@ -392,3 +392,24 @@ def test_a_sample_lost_at_a_window_edge_is_counted(tmp_path, offset):
     w = an.measurements[0].before
     assert w.missing == 5 and w.expected_n == w.n + 5
     assert an.measurements[0].after.missing == 0
+
+
+def test_jittered_sample_times_at_a_window_edge_are_not_a_loss():
+    """Hardware: the device's sample times mapped onto the engine's clock jitter by a fraction of a
+    period, so a 1 s window at 200 Hz may hold 199 samples without losing one (seq has no gap);
+    a lost frame is a seq gap and is counted."""
+    from tiltlab.reports.samples import Samples
+
+    rate, n = 200.0, 1000
+    seq = np.arange(n, dtype=float)
+    t = seq / rate + 0.0013 + np.random.default_rng(4).uniform(-0.3, 0.3, n) / rate
+    t[200] = 1.0 - 0.4 / rate  # the first sample inside [1, 2] jitters late ...
+    t[199] = 1.0 - 0.05 / rate  # ... and the one before it lands just outside
+    t.sort()
+    s = Samples(seq, t, np.zeros((n, 3)), np.zeros(n))
+    sl = s.window(1.0, 2.0)
+    assert A.window_missing(s, sl, 1.0, 2.0, rate) == 0
+    keep = np.ones(n, bool)
+    keep[[300, 301]] = False  # two frames lost inside
+    s2 = Samples(seq[keep], t[keep], np.zeros((keep.sum(), 3)), np.zeros(keep.sum()))
+    assert A.window_missing(s2, s2.window(1.0, 2.0), 1.0, 2.0, rate) == 2
