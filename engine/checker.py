@@ -808,12 +808,22 @@ class _Checker:
         origin_text = f"; {', '.join(origin)}" if origin else ""
         chain = "eq. (1)'s chain (middle = α about x, inner = β about y)"
         incs = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in m.axes)
+        # the pose is what to change; the naming only matters when this chain is not eq. (1)'s itself
+        moves = ",".join(f"{f}={math.degrees(v) * 3600:.6g}arcsec" for f, v in m.move.items())
+        axes_opt = " ".join(f"--axis {a}" for a in m.axes)
+        at = ",".join(f"{f}={math.degrees(v):.6g}deg" for f, v in m.pose.items())
+        # half the bound, or half of the most the move can give (g·Σ|Δθ|) when that is less: a target it can reach
+        reach = self.station.local_g * sum(abs(v) for v in m.move.values())
+        target = f"{0.5 * min(m.bound_g, reach) * 1e6:.3g}ug"
+        hint = (f"choose the pose: tiltlab region --station {self.station.file} --move \"{moves}\" {axes_opt} "
+                f"--at \"{at}\" --target {target} gives the angles where this move yields {target}")
+        if not self.model.is_paper_chain(self.geom):
+            hint = ("this chain is the paper's with middle and inner named the other way round: on eq. (1)'s "
+                    "naming (procedures/stations/paper.yaml) the paper's ranges apply as printed; or " + hint)
         self.add(s.loc, "warning", "W458",
                  f"step {m.step}: the pose α = {alpha:.4f} rad ({FRAMES[alpha_k]}, about x), β = {beta:.4f} rad "
                  f"({FRAMES[beta_k]}, about y) leaves the paper's eq. {eq} ({printed}){origin_text}. The paper's "
-                 f"ranges assume {chain}; on this station the exact increments are {incs}",
-                 "name the frames as eq. (1) does (procedures/stations/paper.yaml), or choose the pose with "
-                 "tiltlab region on this station")
+                 f"ranges assume {chain}; on this station the exact increments are {incs}", hint)
 
     def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
         out = []

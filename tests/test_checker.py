@@ -104,6 +104,27 @@ def test_under_the_text_naming_step_4s_pose_leaves_eq17():
     assert result.ok  # the exact increments stay second order on this chain too: a warning, not an error
 
 
+def test_w458_on_the_papers_own_chain_points_at_the_pose_not_at_the_naming(paper):
+    r = run("  - start imu\n  - move middle to 90 deg\n  - measure: step middle by $step\n    axes: [z]\n", paper)
+    (w,) = [d for d in r.diagnostics if d.code == "W458"]
+    assert "eq. (18)" in w.message and "name the frames" not in w.hint and "naming" not in w.hint
+    assert "tiltlab region --station procedures/stations/paper.yaml" in w.hint
+    assert '--move "middle=2arcsec" --axis z --at "outer=0deg,middle=90deg,inner=0deg" --target 0.5ug' in w.hint
+
+
+def test_w458_on_a_chain_named_the_other_way_round_also_mentions_the_naming():
+    result = checker.check(dsl.load_procedure(EIGHT), load_station(TEXT_NAMING))
+    (w,) = [d for d in result.diagnostics if d.code == "W458"]
+    assert "eq. (1)'s naming" in w.hint and "--target 0.5ug" in w.hint
+
+
+def test_w458_target_is_one_the_move_can_reach(paper):
+    r = run("  - start imu\n  - move middle to 90 deg\n  - measure: step middle by $step\n    axes: [z]\n", paper,
+            params="{step: 2 arcsec, bound: 24 ug, dwell: 60 s}")
+    (w,) = [d for d in r.diagnostics if d.code == "W458"]
+    assert "--target 4.85ug" in w.hint  # half of g·2″ = 9.70 ug, not half of 24 ug (out of reach)
+
+
 def test_strict_turns_warnings_into_errors(paper):
     result = checker.check(dsl.load_procedure(EIGHT), paper, strict=True)
     assert not result.ok and {d.severity for d in result.diagnostics} == {"error"}
