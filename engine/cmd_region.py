@@ -174,6 +174,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
     from .station import load_station
 
     station = load_station(station_path)
+    _warn_driver_sections(station)
     geom = station.geometry
     pose = model.pose_vector(at)
     mv = model.pose_vector(move)
@@ -260,6 +261,25 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
             print(f"  paper, printed eq. {paper['printed_equation']}:  {sym} ∈ {_fmt_intervals(_tuples(paper['printed_rad']), 'rad')}")
     if plot_info:
         print(f"\nmap over {mf[0]} × {mf[1]} written to {plot_path}")
+
+
+def _warn_driver_sections(station) -> None:
+    """region needs only the geometry, but a station whose driver sections are wrong is one that check
+    and run refuse: say so (stderr, exit status unchanged) rather than let the user find out later."""
+    try:
+        from tiltlab.drivers.factory import validate_station
+    except ImportError:  # no drivers package: nothing to compare with
+        return
+    from .diagnostics import DiagnosticError
+
+    try:
+        validate_station(station)
+    except DiagnosticError as e:
+        n = len(e.diagnostics)
+        first = e.diagnostics[0]
+        print(f"warning: {station.file}: {n} error{'s' if n != 1 else ''} in the driver sections "
+              f"(first: {first.file}:{first.line}:{first.column}: {first.message}); the geometry is usable "
+              f"here, but tiltlab check and run refuse this station", file=sys.stderr)
 
 
 def _tuples(pairs):

@@ -168,3 +168,21 @@ def test_unwritable_plot_is_an_error_not_a_traceback(tmp_path):
     r = run("--station", PAPER, "--move", MOVE, "--axis", "x", "--over", "middle", "--grid", "32",
             "--plot", str(tmp_path / "no" / "such" / "dir" / "map.svg"))
     assert r.exit_code == 1 and "cannot write the plot" in r.output
+
+
+def test_a_station_with_broken_driver_sections_still_gives_ranges_with_a_warning(tmp_path):
+    bad = tmp_path / "st1.yaml"
+    text = Path(PAPER).read_text()
+    text = text.replace("settle_tau: 0.2 s", "settle_tua: 0.2 s").replace("breakaway_rate: 1 deg/s", "breakaway_rate: 1 deg")
+    bad.write_text(text)
+    p = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", "region", "--station", str(bad), "--move", MOVE,
+                        "--axis", "x", "--over", "middle"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and "exact          deg:" in p.stdout
+    (warning,) = [line for line in p.stderr.splitlines() if line.startswith("warning:")]
+    assert f"{bad}: 2 errors in the driver sections" in warning and "check and run refuse" in warning
+    assert f"{bad}:" in warning.split("(first: ", 1)[1]
+
+
+def test_a_sound_station_gives_no_warning():
+    r = CliRunner().invoke(main, ["region", "--station", PAPER, "--move", MOVE, "--axis", "x", "--over", "middle"])
+    assert r.exit_code == 0 and "warning:" not in r.output
