@@ -155,6 +155,7 @@ class AxisResolution:
     true_g: float | None = None  # the simulated IMU's configured resolution, when known
     brackets_true: bool | None = None
     untestable_g: list[float] = field(default_factory=list)  # below-noise or degenerate steps
+    degenerate_g: list[float] = field(default_factory=list)  # the second-order ones among them
 
 
 @dataclass
@@ -434,7 +435,7 @@ def group_verdict(verdicts: list[str]) -> str:
 
 
 def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = None) -> AxisResolution:
-    res, unres, inc, untestable = [], [], [], []
+    res, unres, inc, untestable, degenerate = [], [], [], [], []
     for g in groups:
         if axis not in g.axes:
             continue
@@ -450,6 +451,8 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
             inc.append(e)
         elif ga.verdict in ("below-noise", "degenerate"):
             untestable.append(e)
+            if ga.verdict == "degenerate":
+                degenerate.append(e)
     res, unres, inc = sorted(res), sorted(unres), sorted(inc)
     top_unres = max(unres) if unres else None
     above = [e for e in res if top_unres is None or e > top_unres]
@@ -457,7 +460,8 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
     below = [e for e in unres if upper is None or e < upper]
     lower = max(below) if below else None
     monotone = not (res and unres and min(res) < max(unres))
-    out = AxisResolution(axis, lower, upper, res, unres, inc, monotone, "", untestable_g=sorted(untestable))
+    out = AxisResolution(axis, lower, upper, res, unres, inc, monotone, "", untestable_g=sorted(untestable),
+                         degenerate_g=sorted(degenerate))
     if true_g is not None and true_g > 0:
         out.true_g = true_g
         if upper is not None and lower is not None:
@@ -482,9 +486,21 @@ def fmt_g(v: float | None) -> str:
     return f"{v:.7g} g"
 
 
+# A step of exactly the resolution changes the output by exactly half the expected change (IEEE 1293's
+# definition, and the simulator's dead band after a slew): the criterion's borderline, which a confidence
+# bound cannot pass, so the configured value lands on the bracket's open lower end.
+BORDERLINE = ("a step of exactly the resolution gives exactly half the expected change, the criterion's "
+              "borderline, which the confidence bound counts as not resolved; the result agrees with it.")
+
+
+def _steps(n: int) -> str:
+    return "1 step" if n == 1 else f"{n} steps"
+
+
 def _statement(r: AxisResolution) -> str:
     ax = f"{r.axis} axis"
-    tested = len(r.resolved_g) + len(r.unresolved_g) + len(r.inconclusive_g) + len(r.untestable_g)
+    decided = len(r.resolved_g) + len(r.unresolved_g)
+    tested = decided + len(r.inconclusive_g) + len(r.untestable_g)
     if tested == 0:
         return f"The {ax} was not measured."
     if r.upper_g is not None and r.lower_g is not None:
@@ -498,28 +514,43 @@ def _statement(r: AxisResolution) -> str:
     elif r.lower_g is not None:
         s = (f"The {ax} resolution is coarser than {fmt_g(r.lower_g)}: no step tested, up to "
              f"{fmt_g(r.lower_g)}, produced half the expected output change.")
+    elif len(r.untestable_g) == tested:
+        s = (f"No resolution can be given for the {ax}: "
+             + ("its step could not test the criterion." if tested == 1 else f"none of its {tested} steps could test the criterion."))
     else:
-        s = f"No measurement of the {ax} was conclusive ({tested} tested)."
+        s = f"No resolution can be given for the {ax}: none of its {tested} steps gave a definite verdict."
     if not r.monotone:
         s += (" Caution: the verdicts are not monotone in the step size (a larger step failed where a "
               "smaller one passed); the bracket uses the steps above the largest failure.")
     if r.inconclusive_g:
-        s += (f" {len(r.inconclusive_g)} step(s) were inconclusive (the confidence interval straddles the "
-              "50 % line, or repeats disagreed) and are not used.")
-    if r.untestable_g:
-        s += (f" {len(r.untestable_g)} step(s) could not test the criterion at all: their expected increment "
-              f"(largest {fmt_g(max(r.untestable_g))}) was too small for the noise of the dwell or "
-              "second-order at the pose.")
+        n = len(r.inconclusive_g)
+        s += (f" {_steps(n)} {'was' if n == 1 else 'were'} inconclusive (the confidence interval straddles the "
+              f"50 % line, or repeats disagreed) and {'is' if n == 1 else 'are'} not used.")
+    noisy = [e for e in r.untestable_g if e not in r.degenerate_g]
+    if noisy:
+        s += (f" {_steps(len(noisy))} {'was' if len(noisy) == 1 else 'were'} below the noise of the dwell "
+              f"(largest {fmt_g(max(noisy))}): there the "
+              "confidence interval is wider than half the expected change, so neither a perfect nor a dead "
+              "sensor could be told apart; a longer dwell or a larger step is needed.")
+    if r.degenerate_g:
+        s += (f" {_steps(len(r.degenerate_g))} had a second-order expected increment at the pose (largest "
+              f"{fmt_g(max(r.degenerate_g))}), which cannot test any accelerometer.")
     if r.true_g is not None:
         s += f" The simulated IMU is configured with a resolution of {fmt_g(r.true_g)}"
+        at_lower = r.lower_g is not None and abs(r.lower_g - r.true_g) <= 1e-3 * r.true_g
         if r.brackets_true is None:
             one = ((r.upper_g is not None and r.true_g <= r.upper_g)
                    or (r.lower_g is not None and r.true_g > r.lower_g))
-            s += ("; that is consistent with this one-sided result." if one and (r.upper_g or r.lower_g)
-                  else "; no bracket could be formed to compare it with." if not (r.upper_g or r.lower_g)
+            s += ("; no bracket could be formed to compare it with." if not (r.upper_g or r.lower_g)
+                  else f", the largest step not resolved: {BORDERLINE}" if at_lower
+                  else "; that is consistent with this one-sided result." if one
                   else "; this result CONTRADICTS it.")
+        elif r.brackets_true:
+            s += "; the bracket contains it."
+        elif at_lower:
+            s += f", the bracket's lower end: {BORDERLINE}"
         else:
-            s += "; the bracket contains it." if r.brackets_true else "; the bracket does NOT contain it."
+            s += "; the bracket does NOT contain it."
     return s
 
 

@@ -36,7 +36,34 @@ def test_bracket_ignores_inconclusive_steps_and_says_so():
     gs = [group(1, 5e-6, "unresolved"), group(2, 9e-6, "inconclusive"), group(3, 11e-6, "resolved")]
     r = A.resolution_bracket(gs, "x")
     assert (r.lower_g, r.upper_g) == (5e-6, 11e-6)
-    assert "1 step(s) were inconclusive" in r.statement
+    assert "1 step was inconclusive" in r.statement
+
+
+def test_the_statement_tells_second_order_steps_from_steps_below_the_noise():
+    """The 8-step process measures second-order increments; a staircase's small rungs drown in noise:
+    different causes, different remedies, so the sentence names each."""
+    r = A.resolution_bracket([group(1, 9e-11, "degenerate")], "x", true_g=10e-6)
+    assert r.statement.startswith("No resolution can be given for the x axis: its step could not test the criterion.")
+    assert "1 step had a second-order expected increment at the pose" in r.statement
+    assert "noise" not in r.statement and "no bracket could be formed" in r.statement
+    gs = [group(1, 0.5e-6, "below-noise"), group(2, 1e-6, "below-noise"), group(3, 5e-6, "unresolved"),
+          group(4, 20e-6, "resolved")]
+    r = A.resolution_bracket(gs, "x")
+    assert "2 steps were below the noise of the dwell (largest 1 µg)" in r.statement
+    assert "second-order" not in r.statement
+
+
+def test_a_configured_resolution_on_the_brackets_open_end_is_the_borderline_not_a_contradiction():
+    """A step of exactly r gives exactly half the expected change: it cannot pass the confidence bound,
+    so a staircase with a rung at r brackets (r, next rung] — which agrees with r, it does not refute it."""
+    gs = [group(1, 5e-6, "unresolved"), group(2, 10e-6, "unresolved"), group(3, 20e-6, "resolved")]
+    r = A.resolution_bracket(gs, "x", true_g=10e-6)
+    assert r.brackets_true is False  # result.json keeps the strict interval test
+    assert "NOT" not in r.statement and "the bracket's lower end" in r.statement and "borderline" in r.statement
+    r = A.resolution_bracket(gs, "x", true_g=4e-6)
+    assert "the bracket does NOT contain it" in r.statement
+    r = A.resolution_bracket(gs[:2], "x", true_g=10e-6)  # no resolved step: one-sided
+    assert "CONTRADICTS" not in r.statement and "borderline" in r.statement
 
 
 def test_a_non_monotone_staircase_is_bracketed_above_its_largest_failure():
