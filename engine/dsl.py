@@ -187,7 +187,7 @@ class _Builder:
         except u.UnitError as e:
             msg = str(e).removeprefix("quantity: ")
             raise _err(self.where(tok.start_pos + e.offset), "E109", msg, e.hint,
-                       max(1, len(text) - e.offset)) from None
+                       e.length or max(1, len(text) - e.offset)) from None
         if not math.isfinite(q.value):
             raise _err(loc, "E109", f"{text} is not a finite number", length=len(text))
         return ir.Num(q.value, q.dim, loc, q.unit)
@@ -740,7 +740,8 @@ class _Reader:
                 pv = u.parse_quantity(value, what=f"params.{key}")
             except u.UnitError as e:
                 raise _err(vspan.at_offset(e.offset, value), "E109", str(e), e.hint or
-                           "a parameter is a quantity such as 2 arcsec; quote it to make it text") from None
+                           "a parameter is a quantity such as 2 arcsec; quote it to make it text",
+                           e.length or 1) from None
         else:
             raise _err(vspan.loc, "E108", f"params.{key}: expected a quantity, got {_yaml_kind(value)}")
         if key in PARAM_DIMS and isinstance(pv, u.Quantity) and pv.dim != PARAM_DIMS[key]:

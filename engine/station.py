@@ -75,7 +75,7 @@ class Settings:
         except u.UnitError as e:
             span = self.data.value_span(key)
             loc = span.at_offset(e.offset, value if isinstance(value, str) else None)
-            raise DiagnosticError(Diagnostic.at(loc, "error", "E203", str(e), e.hint)) from None
+            raise DiagnosticError(Diagnostic.at(loc, "error", "E203", str(e), e.hint, e.length or 1)) from None
 
     def number(self, key: str, default: float | None = None, *, required: bool = False, integer: bool = False):
         self.used.add(key)

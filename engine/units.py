@@ -84,12 +84,14 @@ ALIASES = {
 
 
 class UnitError(ValueError):
-    """A unit that cannot be read, with the offset in the unit text where reading stopped."""
+    """A unit that cannot be read, with the offset in the unit text where reading stopped and, when
+    known, the length of the offending token (so a caret can underline all of it)."""
 
-    def __init__(self, message: str, offset: int = 0, hint: str | None = None):
+    def __init__(self, message: str, offset: int = 0, hint: str | None = None, length: int | None = None):
         super().__init__(message)
         self.offset = offset
         self.hint = hint
+        self.length = length
 
 
 def dim_name(dim: Dim) -> str:
@@ -200,7 +202,7 @@ def _parse_power(tokens, i, src):
         factor, dim = 1.0, DIMENSIONLESS
         i += 1
     else:
-        raise UnitError(f"unknown unit {tok!r}", off, hint=suggest(tok, UNITS))
+        raise UnitError(f"unknown unit {tok!r}", off, hint=suggest(tok, UNITS), length=len(tok))
     if i < len(tokens) and tokens[i][0] == "^":
         if i + 1 >= len(tokens):
             raise UnitError("missing exponent after '^'", len(src))
@@ -242,7 +244,7 @@ def parse_quantity(text: str | float | int, expect: Dim | None = None, *, what: 
             try:
                 factor, dim = parse_unit(unit)
             except UnitError as e:
-                raise UnitError(f"{what}: {e}", m.start(2) + e.offset, e.hint) from None
+                raise UnitError(f"{what}: {e}", m.start(2) + e.offset, e.hint, e.length) from None
             q = Quantity(float(number) * factor, dim, unit)
         else:
             q = Quantity(float(number))

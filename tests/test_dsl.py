@@ -196,3 +196,14 @@ def test_positions_inside_a_statement_written_over_several_lines():
 def test_a_station_file_is_not_a_procedure():
     (d,) = error(dsl.load_procedure, "procedures/stations/paper.yaml")
     assert d.code == "E100" and "station file" in d.message
+
+
+def test_a_misspelt_unit_in_a_parameter_is_underlined_whole():
+    (d,) = error(dsl.parse_procedure, "tiltlab: 1\nprocedure: t\nparams: {step: 2 arcsek}\nsteps:\n  - wait 1 s\n", "f.yaml")
+    assert (d.code, d.line, d.column, d.length) == ("E109", 3, 18, len("arcsek"))
+    assert d.render(["", "", "params: {step: 2 arcsek}"]).splitlines()[2].endswith("^~~~~~")
+
+
+def test_a_misspelt_unit_inside_a_compound_unit_is_underlined_alone():
+    (d,) = error(stmt, "move inner to 5 deg at 5 degs/s")
+    assert d.code == "E109" and d.length == len("degs")

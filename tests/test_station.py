@@ -158,3 +158,8 @@ def test_yaml_that_does_not_parse():
 @pytest.mark.parametrize("text,code", [("", "E200"), ("- a\n- b\n", "E200"), ("station: s\n", "E202")])
 def test_not_a_station(text, code):
     assert error_of(text).code == code
+
+
+def test_a_misspelt_unit_is_underlined_whole():
+    d = error_of(edited("max_rate: 20 deg/s, max_accel", "max_rate: 20 degs/s, max_accel"))
+    assert d.code == "E203" and d.length == len("degs")

@@ -91,3 +91,9 @@ def test_round_trip(x, unit):
 def test_suggest_only_close_names():
     assert u.suggest("iner", ["outer", "middle", "inner"]) == "did you mean 'inner'?"
     assert u.suggest("zzz", ["outer", "middle", "inner"]) is None
+
+
+def test_an_unknown_unit_knows_its_length_so_a_caret_can_underline_it():
+    with pytest.raises(u.UnitError) as e:
+        u.parse_quantity("2 arcsek/s", u.ANGULAR_RATE)
+    assert (e.value.offset, e.value.length) == (2, len("arcsek"))
