@@ -196,6 +196,12 @@ def parse_station(text: str, file: str = "<station>") -> Station:
     if not isinstance(doc, YMap):
         raise DiagnosticError(Diagnostic.at(getattr(doc, "span", Span(file, 1, 1)).loc, "error", "E200",
                                             "a station file is a YAML mapping (tiltlab: 1, station: NAME, table: …, imu: …)"))
+    if "procedure" in doc or "steps" in doc:  # a common slip: the procedure given where its station belongs
+        key = "procedure" if "procedure" in doc else "steps"
+        raise DiagnosticError(Diagnostic.at(doc.key_loc(key), "error", "E200",
+                                            f"this is a procedure file, not a station file (it has `{key}:`)",
+                                            "give the station file, e.g. procedures/stations/paper.yaml; the "
+                                            "procedure's own `station:` names it", len(key)))
     top = Settings(doc, "station", file)
     version = top.number("tiltlab", required=True, integer=True)
     if version != 1:

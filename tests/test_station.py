@@ -163,3 +163,12 @@ def test_not_a_station(text, code):
 def test_a_misspelt_unit_is_underlined_whole():
     d = error_of(edited("max_rate: 20 deg/s, max_accel", "max_rate: 20 degs/s, max_accel"))
     assert d.code == "E203" and d.length == len("degs")
+
+
+def test_a_procedure_given_as_a_station_says_so():
+    text = Path("procedures/paper-triaxial-8step.yaml").read_text(encoding="utf-8")
+    d = error_of(text)
+    assert d.code == "E200" and "this is a procedure file, not a station file" in d.message
+    assert d.line == line_of(text, "procedure:") and d.column == 1
+    d = error_of("tiltlab: 1\nstation: x\nsteps:\n  - home\n")
+    assert d.code == "E200" and "(it has `steps:`)" in d.message and d.line == 3
