@@ -229,3 +229,14 @@ def test_expectations_that_held_are_one_sentence(tmp_path):
     result = write_all(make_run(tmp_path / "run", staircase(n=1, seed=1, extra_events=checks)), plots=False)
     assert "All 3 expectations held." in result["summary"]
     assert not any("assertion" in s for s in result["summary"])
+
+
+def test_the_summary_says_which_readings_could_not_test_the_criterion(tmp_path):
+    """"0 of 2 met the criterion" alone reads as two failures; a second-order increment (the paper's
+    steps 5 and 7) cannot test it at all, and the summary says so."""
+    ms = [SynthMeasurement(expected_g={"x": e, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i)
+          for i, e in enumerate([9e-11, 20e-6])]
+    result = write_all(make_run(tmp_path / "run", SynthRun(ms, noise_density=0.2e-6, seed=1)), plots=False)
+    assert result["summary"][-1] == ("1 of 2 measured axis readings met the 50 % criterion at the 3σ confidence "
+                                     "bound; 1 with a second-order (near-zero) expected increment at the pose "
+                                     "could not test it.")
