@@ -104,6 +104,8 @@ def test_a_real_aborted_run_is_reported_as_such(tmp_path):
     assert result["status"] == "aborted" and "forced stop for the report test" in result["reason"]
     assert len(result["measurements"]) == 1 and result["measurements"][0]["resolved"] == {"x": True}
     assert result["faults"][0]["source"] == "assert"
+    assert ("The assertion failed: line 14, forced stop for the report test. The failed assertion stopped the run."
+            in result["summary"])
     assert result["header"]["seed"] == 2 and result["header"]["simulated"] is True
     # the reports count the same samples in each window as the runtime did (inclusive [t0, t1])
     windows = [json.loads(ln) for ln in (run / "journal.jsonl").read_text().splitlines() if '"event": "window"' in ln]
@@ -187,3 +189,21 @@ def test_the_pose_timeline_follows_the_move_commands(tmp_path):
     # the measure steps k · 10 µrad on the setpoint, k = 0.5, 0.9, 1.1, 2
     steps = [b - a for a, b in zip(inner, inner[1:]) if 0 < b - a < 0.01]
     assert steps == pytest.approx([k * math.degrees(1e-5) for k in (0.5, 0.9, 1.1, 2.0)], rel=1e-9)
+
+
+def test_a_failed_expect_of_a_real_run_is_in_the_summary(tmp_path):
+    """review-c1 #4: the run goes on after a failed `expect` (exit 0), and the report's Summary says so."""
+    from tiltlab.engine.cmd_run import start_run
+
+    text = (DATA / "procedures" / "abort-after-one.yaml").read_text()
+    text = text.replace('  - assert imu.x > 1 g, "forced stop for the report test"\n',
+                        '  - expect imu.z < -0.9 g, "z should point down"\n'
+                        '  - expect imu.y > 0.5 g, "y should be positive"\n')
+    text = text.replace("station: ../stations/", f"station: {DATA / 'stations'}/")
+    proc = tmp_path / "expects.yaml"
+    proc.write_text(text)
+    res = start_run(str(proc), out=str(tmp_path / "runs"), seed=2)
+    result = json.loads((Path(res.run_dir) / "result.json").read_text())
+    assert result["status"] == "completed"
+    assert "1 of 2 expectations failed: line 15, y should be positive." in result["summary"]
+    assert "1 of 2 expectations failed: line 15, y should be positive." in (Path(res.run_dir) / "report.md").read_text()
