@@ -207,3 +207,10 @@ def test_a_misspelt_unit_in_a_parameter_is_underlined_whole():
 def test_a_misspelt_unit_inside_a_compound_unit_is_underlined_alone():
     (d,) = error(stmt, "move inner to 5 deg at 5 degs/s")
     assert d.code == "E109" and d.length == len("degs")
+
+
+def test_a_list_parameter_says_where_the_list_belongs():
+    (d,) = error(dsl.parse_procedure, "tiltlab: 1\nprocedure: t\nparams: {steps: [1 arcsec, 3 arcsec]}\n"
+                 "steps:\n  - for: s in $steps\n    steps: [wait 1 s]\n", "f.yaml")
+    assert d.code == "E108" and "a parameter cannot be a list; write the list in the `for:` itself" in d.message
+    assert "for: s in [1 arcsec, 3 arcsec]" in d.hint and (d.line, d.column) == (3, 17)
