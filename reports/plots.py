@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .analysis import AXES, smoothed_series
+from .analysis import AXES, fmt_g, smoothed_series
 from .stats import block_means
 
 MAX_SERIES = 12  # time-series figures (repeat groups) per report (~0.3 s a panel); the rest are in the tables
@@ -167,8 +167,16 @@ def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str) -> N
     pad = 0.15 * (hi - lo or 1.0)
     ax.set_ylim(lo - pad, hi + pad)
     ax.grid(True, alpha=0.3)
-    ax.set_title(f"{title_prefix}{axis}: Δ {((r.difference_g or 0) * 1e6):+.3f} µg, expected "
-                 f"{((r.expected_g or 0) * 1e6):+.3f} µg — {r.verdict}", fontsize=8 if title_prefix else 9)
+    ax.set_title(f"{title_prefix}{axis}: Δ {signed_g(r.difference_g)}, expected {signed_g(r.expected_g)} — {r.verdict}",
+                 fontsize=8 if title_prefix else 9)
+
+
+def signed_g(v: float | None) -> str:
+    """A panel title's value with its sign and a unit that shows it: a second-order increment of 9.4e-11 g
+    is "-0.09402 ng", not "-0.000 µg"."""
+    if v is None:
+        return "—"
+    return ("+" if v >= 0 else "") + fmt_g(v)
 
 
 def series_limits(raw, smooth, marks) -> tuple[float, float, tuple[float, float] | None]:

@@ -200,3 +200,10 @@ def test_the_header_says_simulated_once_and_names_driver_versions():
     assert rows["Drivers"] == "table: sim_table.SimTurntable (version 1), imu: serial"
     h["station_title"] = "Lab station"
     assert dict(header_rows(h, "completed"))["Station"] == "paper — Lab station (simulated)"
+
+
+def test_panel_titles_show_second_order_increments_in_a_unit_that_shows_them():
+    from tiltlab.reports.plots import signed_g
+
+    assert signed_g(-9.4018e-11) == "-0.09402 ng" and signed_g(2.6694e-7) == "+0.2669 µg"
+    assert signed_g(None) == "—"
