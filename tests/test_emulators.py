@@ -33,18 +33,22 @@ def test_the_imu_sees_the_pose_the_modbus_table_was_commanded_to():
         imu.start()
         table.move_to("middle", math.radians(90))
         table.move_to("inner", math.radians(30))
-        t_end = time.monotonic() + 5
+        t_end = time.monotonic() + 20  # a deadline for a ~1 s move, however loaded the machine
         while not all(table.status().in_position.values()) and time.monotonic() < t_end:
             imu.read()
             time.sleep(0.01)
-        time.sleep(0.05)
-        imu.read()  # discard what was sampled while the table still moved
-        chunks = []
-        t_end = time.monotonic() + 0.5
-        while time.monotonic() < t_end:
-            chunks.append(imu.read().accel)
+        assert all(table.status().in_position.values())
+        t_in_position = clock.now()
+        # Keep only what was stamped after the table was seen in position (stamps are on the same
+        # clock), whatever was still on the line then; 100 samples (0.5 s at 200 Hz).
+        chunks, n = [], 0
+        while n < 100 and time.monotonic() < t_end:
+            b = imu.read()
+            chunks.append(b.accel[b.t > t_in_position])
+            n += len(chunks[-1])
             time.sleep(0.01)
         accel = np.concatenate(chunks)
+        assert len(accel) >= 100
     finally:
         imu.close()
         table.close()
@@ -69,7 +73,7 @@ def test_fault_commands_and_the_control_channel():
         data = bytes(1000)
         assert 300 < sum(b != 0 for b in emu.corrupt(data)) < 700
         assert control(ctl.host, ctl.port, "stall on") == "ok"
-        time.sleep(0.6)
+        time.sleep(0.6)  # the sim IMU is dead after 0.5 s of silence; sleep never returns early
         assert not emu.imu.alive()
         assert control(ctl.host, ctl.port, "drop table 2") == "ok"
         assert emu.faults.table_dropped_until > emu.now() + 1

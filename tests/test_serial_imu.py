@@ -9,7 +9,7 @@ import pytest
 from tiltlab.drivers.clock import RealClock
 from tiltlab.drivers.emulators import EmulatedStation, ImuStreamer
 from tiltlab.drivers.protocols import DriverFault, Imu
-from tiltlab.drivers.serial_imu import SerialImu, SerialImuConfig
+from tiltlab.drivers.serial_imu import SLEW, SerialImu, SerialImuConfig
 from tiltlab.engine.diagnostics import DiagnosticError
 from tiltlab.engine.station import load_station, parse_station
 
@@ -30,16 +30,28 @@ def rig(fmt, pty=True, corrupt=0.0):
     return emu, streamer, imu
 
 
-def collect(imu, seconds):
-    seq, t, accel = [], [], []
-    counters = {}
-    t_end = time.monotonic() + seconds
-    while time.monotonic() < t_end:
+def collect(imu, seconds=0.0, samples=0, until=None, timeout=10.0):
+    """Read every 10 ms, as the scan loop does, for at least `seconds` and until `samples` have
+    arrived (and `until(counters)` holds); stop right after a read that returned samples, so that
+    imu.alive() is asked while the line is fresh. A deadline, not a duration, bounds the wait: on a
+    loaded machine frames come late, never fewer. Returns seq, t, accel, counters, and the clock
+    time of the read that returned the last sample."""
+    seq, t, accel = [np.empty(0, np.int64)], [np.empty(0)], [np.empty((0, 3))]
+    counters, got, t_read = {}, 0, None
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
         b = imu.read()
-        seq.append(b.seq), t.append(b.t), accel.append(b.accel)
         counters = b.counters
+        if len(b):
+            seq.append(b.seq), t.append(b.t), accel.append(b.accel)
+            got += len(b)
+            t_read = imu.clock.now()
+            if time.monotonic() - t0 >= seconds and got >= samples and (until is None or until(counters)):
+                break
         time.sleep(0.01)
-    return np.concatenate(seq), np.concatenate(t), np.concatenate(accel), counters
+    else:
+        pytest.fail(f"{got} of {samples} samples in {timeout} s, counters {counters}")
+    return np.concatenate(seq), np.concatenate(t), np.concatenate(accel), counters, t_read
 
 
 def sent(streamer):
@@ -54,27 +66,32 @@ def test_every_sample_arrives_in_order_with_its_values(fmt, pty):
     try:
         assert isinstance(imu, Imu)
         imu.start()
-        seq, t, accel, counters = collect(imu, 0.7)
+        seq, t, accel, counters, _ = collect(imu, samples=140)  # 0.7 s at 200 Hz
         assert imu.alive()
     finally:
         imu.close()
         streamer.stop()
-    assert len(seq) > 100  # 200 Hz
     assert np.all(np.diff(seq) == 1), "a gap in a clean stream"
-    assert np.all(np.diff(t) > 0)
-    np.testing.assert_allclose(np.diff(t), 1 / 200, atol=2e-3)
     ref = sent(streamer)
     want = np.array([ref[s] for s in seq.tolist()])
     np.testing.assert_allclose(accel, want, atol=1e-7 if fmt == "binary" else 1e-9)
     assert counters["dropped"] == counters["bad_checksum"] == counters["skipped_bytes"] == 0
     assert abs(np.mean(accel[:, 2]) - (-1.0)) < 1e-3  # level, gravity-vector output
+    # Time stamps: what the driver promises, whatever the load (serial_imu.py's docstring). They
+    # increase; the offset only slews down, by at most SLEW per sample period, so the spacing lies
+    # in [(1 - SLEW) / rate, 1 / rate] (2 us: the ascii t field's 6 decimals); the one exception is
+    # a resync, a jump forward, counted. (A host that delays the sender by > RESYNC_AFTER causes one.)
+    d = np.diff(t)
+    assert np.all(d > 0)
+    even = (d >= (1 - SLEW) / 200 - 2e-6) & (d <= 1 / 200 + 2e-6)
+    assert np.all(even | (d > 1 / 200)) and np.count_nonzero(~even) <= counters["resyncs"], d[~even]
 
 
 def test_one_percent_corruption_never_reaches_the_data_and_is_counted():
     emu, streamer, imu = rig("binary", corrupt=0.01)
     try:
         imu.start()
-        seq, _, accel, counters = collect(imu, 1.0)
+        seq, _, accel, counters, _ = collect(imu, samples=130)  # ~200 frames sent, 2/3 of them intact
     finally:
         imu.close()
         streamer.stop()
@@ -88,19 +105,32 @@ def test_one_percent_corruption_never_reaches_the_data_and_is_counted():
 
 
 def test_a_stalled_imu_is_not_alive_and_comes_back():
-    emu, streamer, imu = rig("binary")
+    emu, streamer, imu = rig("binary")  # stale_after 0.3 s
+    clock = imu.clock
     try:
         imu.start()
-        collect(imu, 0.3)
+        collect(imu, samples=40)
         assert imu.alive()
         emu.apply("stall on")
-        _, _, _, _ = collect(imu, 0.5)
-        assert not imu.alive()
+        # Poll until it is declared dead (a deadline, not a fixed wait: frames already on the line
+        # still arrive after the stall, later on a loaded machine), and never earlier than
+        # stale_after after the last frame read.
+        t_frame, t_end = clock.now(), time.monotonic() + 10
+        while imu.alive() and time.monotonic() < t_end:
+            t_before = clock.now()
+            if len(imu.read()):
+                t_frame = t_before
+            time.sleep(0.01)
+        assert not imu.alive(), "still alive 10 s after the stall"
+        assert clock.now() - t_frame > 0.3
+        stalled_for = clock.now() - t_frame
         emu.apply("stall off")
-        seq, t, _, counters = collect(imu, 0.4)
-        assert imu.alive() and len(seq) > 40
+        seq, t, _, counters, t_read = collect(imu, samples=40)
+        assert imu.alive()
         assert counters["dropped"] == 0  # the device kept its sequence gapless across the stall
-        assert abs(t[-1] - (imu.clock.now())) < 0.1  # time stamps resynchronised after the pause
+        # Time stamps resynchronised after the pause: without it they would lag the read by the whole
+        # stall (> 0.3 s, binary time being sequence / rate); half of the least stall tells them apart.
+        assert counters["resyncs"] >= 1 and abs(t[-1] - t_read) < 0.15 < stalled_for / 2
     finally:
         imu.close()
         streamer.stop()
@@ -110,14 +140,16 @@ def test_a_dropped_tcp_link_is_reopened():
     emu, streamer, imu = rig("ascii", pty=False)
     try:
         imu.start()
-        collect(imu, 0.3)
+        collect(imu, samples=20)
         emu.apply("drop imu 0.2")
-        seq, _, _, counters = collect(imu, 1.5)
+        # Samples again after the driver noticed the loss and reconnected (the emulator refuses
+        # connections for 0.2 s; the driver retries every 0.1 s).
+        seq, _, _, counters = collect(imu, samples=20, until=lambda c: c["reconnects"] >= 1)[:4]
+        assert imu.alive()
     finally:
         imu.close()
         streamer.stop()
     assert counters["lost_link"] >= 1 and counters["reconnects"] >= 1
-    assert imu.alive() or len(seq) > 0
 
 
 def test_a_missing_port_is_a_driver_fault():
