@@ -27,6 +27,13 @@ steps:
     axes: [x, y]
     repeat: 3
     label: alpha=1.5708 beta=-0.0002
+  # The third pose is only 0.044 deg (middle) and 0.048 deg (inner) from where the second pose's three
+  # steps left the table. A move re-centres the simulated triad's resolution dead band only when its
+  # peak rate exceeds the IMU's breakaway_rate, i.e. when it is longer than breakaway_rate^2/max_accel
+  # = 0.05 deg on this station (docs/stations.md). So repeat 1 of this pose, unlike repeat 1 of the
+  # first two, does not follow a slew: it steps on from wherever the band was left, and its unmeasured
+  # z (exact increment 9.70 ug) can change by up to the full 9.70 ug rather than 9.70 - 10/2 = 4.70 ug.
+  # Read it like repeats 2 and 3 (the paper's Table 3 does not say what its table did between poses).
   - move middle to 1.5716 rad, inner to -0.001 rad                      # Table 3, third pose
   - measure: step inner by $step, middle by $step
     axes: [x, y]

@@ -114,3 +114,25 @@ def test_the_8_step_file_cites_each_of_the_papers_steps():
     for i, _ in enumerate(tables["eight_step_process"], 1):
         assert f"# Step {i}:" in text
     assert len(dsl.load_procedure("procedures/paper-triaxial-8step.yaml").steps) == len(tables["eight_step_process"])
+
+
+def test_the_xy_files_third_pose_is_too_short_a_move_to_re_centre_the_dead_band():
+    """As its comment says: a move re-centres the simulated dead band only when its peak rate
+    √(max_accel·d) exceeds breakaway_rate; the second pose's reposition does, the third's does not."""
+    from tiltlab.drivers.sim_imu import ImuSimParams
+
+    text = Path("procedures/paper-xy-resolution.yaml").read_text(encoding="utf-8")
+    assert "breakaway_rate^2/max_accel" in text and "= 0.05 deg on this station" in text
+    breakaway = ImuSimParams.from_station(PAPER).breakaway_rate
+    result = checker.check(dsl.load_procedure("procedures/paper-xy-resolution.yaml"), PAPER)
+    firsts = [m for m in result.measurements if m.repeat == 1]
+    lasts = [m for m in result.measurements if m.repeat == 3]
+
+    def recentres(before, after):
+        return any(math.sqrt(PAPER.gimbals[k].max_accel * abs(after.pose[f] - before.pose[f] - before.move.get(f, 0.0)))
+                   > breakaway for k, f in enumerate(("outer", "middle", "inner")))
+
+    assert math.degrees(breakaway ** 2 / PAPER.gimbals[1].max_accel) == pytest.approx(0.05)
+    assert recentres(lasts[0], firsts[1]) and not recentres(lasts[1], firsts[2])
+    moved = [math.degrees(abs(firsts[2].pose[f] - lasts[1].pose[f] - lasts[1].move[f])) for f in ("middle", "inner")]
+    assert moved == pytest.approx([0.0442, 0.0475], abs=5e-4)
