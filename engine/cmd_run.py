@@ -388,10 +388,10 @@ def _coverage_text(rec: dict) -> str:
     """`after window has 50 of 101 samples`, for the windows that fail the coverage rule."""
     from .runtime import window_has_data
 
-    wn = rec.get("window_n") or {}
+    wn, wm = rec.get("window_n") or {}, rec.get("window_missing") or {}
     short = [p for p in ("before", "after")
-             if p in wn and not window_has_data(int(wn[p]), int(wn["expected"]))]
-    return ", ".join(f"{p} window has {wn[p]} of {wn['expected']} samples" for p in short)
+             if p in wn and p in wm and not window_has_data(int(wn[p]), int(wm[p]))]
+    return ", ".join(f"{p} window has {wn[p]} of {wn[p] + wm[p]} samples" for p in short)
 
 
 def _checks_rows(checks: list[dict]) -> list[tuple[str, str]]:

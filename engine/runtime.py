@@ -296,15 +296,17 @@ class RunStop(Exception):
 
 class Window:
     """A sampling window [t0, t1], both ends included (as the reports read it): `t0` is the scan
-    that opens it, `t1 = t0 + dwell`, so a 60 s window at 200 Hz holds 12 001 samples. Times are
+    that opens it, `t1 = t0 + dwell`, so a 60 s window at 200 Hz holds 12 001 samples on the
+    simulator's aligned grid (12 000 on a grid not aligned with t0: docs/run-folder.md). Times are
     compared in integer microseconds, the resolution samples.csv records them with."""
 
-    __slots__ = ("t0_us", "t1_us", "chunks", "n", "mean_g", "first_seq", "last_seq")
+    __slots__ = ("t0_us", "t1_us", "rate", "chunks", "n", "missing", "mean_g", "first_seq", "last_seq")
 
-    def __init__(self, t0_us: int, t1_us: int):
-        self.t0_us, self.t1_us = t0_us, t1_us
+    def __init__(self, t0_us: int, t1_us: int, rate: float = 0.0):
+        self.t0_us, self.t1_us, self.rate = t0_us, t1_us, rate
         self.chunks: list[tuple] = []
         self.n = 0
+        self.missing = 0
         self.mean_g = np.full(3, np.nan)
         self.first_seq: int | None = None
         self.last_seq: int | None = None
@@ -319,9 +321,12 @@ class Window:
             self.n = int(m.sum())
             if self.n:
                 self.mean_g = accel[m].mean(axis=0)
-                sq = seq[m]
-                self.first_seq, self.last_seq = int(sq[0]), int(sq[-1])
+                idx = np.flatnonzero(m)
+                self.first_seq, self.last_seq = int(seq[idx[0]]), int(seq[idx[-1]])
+                self.missing = _missing(seq, t_us, int(idx[0]), int(idx[-1]), self.t0_us, self.t1_us, self.rate)
         self.chunks = []
+        if not self.n:
+            self.missing = expected_samples((self.t1_us - self.t0_us) / 1e6, self.rate) if self.rate else 0
         return self
 
     def mean(self) -> np.ndarray:
@@ -332,25 +337,47 @@ class Window:
         return [self.t0_us / 1e6, self.t1_us / 1e6]
 
 
+def _missing(seq, t_us, first: int, last: int, t0_us: int, t1_us: int, rate: float) -> int:
+    """Samples lost from a window whose samples are seq[first..last], counted as the reports count
+    them (reports/analysis.py window_missing): sequence gaps inside it, and at each end the periods
+    between the window's edge and its outermost sample, no more than the seq gap to the sample
+    beyond that end where one was received (a grid not aligned with t0 loses nothing there)."""
+    s = seq[first:last + 1]
+    gaps = np.diff(s)
+    lost = int(np.sum(gaps[gaps > 1] - 1))
+    if rate:
+        tol = 0.1  # µs: exact lattice offsets come out within the microsecond rounding
+        lead = math.floor((int(t_us[first]) - t0_us + tol) * rate / 1e6)
+        trail = math.floor((t1_us - int(t_us[last]) + tol) * rate / 1e6)
+        if first > 0:
+            g = int(seq[first]) - int(seq[first - 1]) - 1
+            lead = min(lead, g) if g >= 0 else lead
+        if last < len(seq) - 1:
+            g = int(seq[last + 1]) - int(seq[last]) - 1
+            trail = min(trail, g) if g >= 0 else trail
+        lost += max(lead, 0) + max(trail, 0)
+    return lost
+
+
 def expected_samples(duration_s: float, rate_hz: float) -> int:
     """Samples a window of `duration_s` holds at `rate_hz` when a sample falls on its start (the
-    simulated station's grid): floor(D·R) + 1, both ends being included. The reports' count too."""
+    simulated station's grid): floor(D·R) + 1, both ends being included."""
     return int(math.floor(duration_s * rate_hz + 1e-9)) + 1
 
 
-def window_has_data(n: int, expected: int) -> bool:
-    """The reports' coverage rule: a window with fewer than half its expected samples (or fewer than
-    two) has no usable mean."""
-    return n >= 2 and 2 * n >= expected
+def window_has_data(n: int, missing: int) -> bool:
+    """The reports' coverage rule: a window that holds fewer than half of its expected samples
+    (n + missing) or fewer than two has no usable mean."""
+    return n >= 2 and 2 * n >= n + missing
 
 
 def measurement_has_data(rec: dict) -> bool:
     """Whether both windows of a `measurement` record pass the coverage rule (True when the record
     does not say, as one written before `window_n` existed)."""
-    wn = rec.get("window_n")
-    if not wn:
+    wn, wm = rec.get("window_n"), rec.get("window_missing")
+    if not wn or not wm:
         return True
-    return all(window_has_data(int(wn[p]), int(wn["expected"])) for p in ("before", "after"))
+    return all(window_has_data(int(wn[p]), int(wm[p])) for p in ("before", "after"))
 
 
 @dataclass
@@ -959,7 +986,8 @@ class Executor:
             d = self._eval(s.duration, u.TIME, "sample")
             w = yield from self._window(d)
             self._j("window", step=self.step_index, measurement=None, repeat=None, phase=s.name or "sample",
-                    t0=w.span[0], t1=w.span[1], n=w.n, seq=[w.first_seq, w.last_seq])
+                    t0=w.span[0], t1=w.span[1], n=w.n, missing=w.missing,
+                    seq=[w.first_seq, w.last_seq])
         elif isinstance(s, ir.Measure):
             yield from self._measure(s)
         elif isinstance(s, ir.SetVar):
@@ -1091,7 +1119,7 @@ class Executor:
         if not img.imu_on:
             raise RunStop(FAULTED, "imu", f"step {self.step_index}: sampling with the IMU stopped (start imu first)")
         t0 = int(round(img.t * 1e6))
-        w = Window(t0, t0 + int(round(d * 1e6)))
+        w = Window(t0, t0 + int(round(d * 1e6)), self.station.imu_rate)
         if self._batch is not None:  # this scan's samples were latched before the window opened
             w.chunks.append(self._batch)
         self.windows.append(w)
@@ -1112,7 +1140,8 @@ class Executor:
             self.measurement_id += 1
             before = yield from self._window(dwell)
             self._j("window", step=self.step_index, measurement=mid, repeat=r, phase="before",
-                    t0=before.span[0], t1=before.span[1], n=before.n, seq=[before.first_seq, before.last_seq])
+                    t0=before.span[0], t1=before.span[1], n=before.n, missing=before.missing,
+                    seq=[before.first_seq, before.last_seq])
             pose = self.setpoint.copy()
             new, delta, cmds = self._targets(m.move)
             expected = increment(self.geometry, pose, delta)
@@ -1124,15 +1153,16 @@ class Executor:
             yield from self._settle(settle)
             after = yield from self._window(dwell)
             self._j("window", step=self.step_index, measurement=mid, repeat=r, phase="after",
-                    t0=after.span[0], t1=after.span[1], n=after.n, seq=[after.first_seq, after.last_seq])
+                    t0=after.span[0], t1=after.span[1], n=after.n, missing=after.missing,
+                    seq=[after.first_seq, after.last_seq])
             observed = after.mean() - before.mean()
             rec = {"id": mid, "step": self.step_index, "line": m.loc.line, "label": m.label, "repeat": r,
                    "axes": list(m.axes), "pose_deg": self.pose_deg(pose), "move_deg": self.pose_deg(delta),
                    "expected_g": {a: float(expected[i]) for i, a in enumerate(AXES)},
                    "before": before.span, "after": after.span,
                    "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)},
-                   "window_n": {"before": before.n, "after": after.n,
-                                "expected": expected_samples(dwell, self.station.imu_rate)}}
+                   "window_n": {"before": before.n, "after": after.n},
+                   "window_missing": {"before": before.missing, "after": after.missing}}
             self.measurements.append(rec)
             # Samples first, then the event, then fsync: a run killed after any repeat has that
             # repeat's event and every sample of its windows on disk, so its report shows it.

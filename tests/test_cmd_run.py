@@ -242,21 +242,41 @@ def test_the_summary_box_counts_expects_that_all_passed(tmp_path):
     assert "expects failed" not in text and "all 2 passed" in text
 
 
-class _Stall:
-    """Stalls the IMU for `length` s from the opening of the first window (shorter than the 0.5 s
-    after which the IMU counts as silent, so the run goes on with a window that lost most samples)."""
+class LossyLink:
+    """The simulated IMU behind a link that loses three frames in four while `lossy` is set (as the
+    1 %-per-byte corrupted serial line of review finding 19 loses about half): the lost frames are
+    gaps in seq, and the frames that get through keep the IMU alive."""
+
+    def __init__(self, imu):
+        self.imu, self.lossy = imu, False
+
+    def read(self):
+        from tiltlab.drivers.protocols import ImuBatch
+
+        b = self.imu.read()
+        if not self.lossy or not len(b):
+            return b
+        keep = b.seq % 4 == 0
+        return ImuBatch(seq=b.seq[keep], t=b.t[keep], accel=b.accel[keep], temp=b.temp[keep],
+                        gyro=None if b.gyro is None else b.gyro[keep], counters=b.counters)
+
+    def __getattr__(self, name):
+        return getattr(self.imu, name)
+
+
+class LoseFirstWindow:
+    """Observer: the link is lossy while the run's first sampling window is open."""
 
     tick_every, tick_seconds = 1, 0.0
 
-    def __init__(self, length):
-        self.length, self.t_on = length, None
+    def __init__(self, link):
+        self.link, self.opened, self.closed = link, False, False
 
     def tick(self, ex_):
-        if self.t_on is None and ex_.windows:
-            self.t_on = ex_.img.t
-            ex_.imu.stall(True)
-        elif self.t_on is not None and ex_.img.t - self.t_on >= self.length:
-            ex_.imu.stall(False)
+        if ex_.windows and not self.opened:
+            self.opened = self.link.lossy = True
+        elif self.opened and not ex_.windows and not self.closed:
+            self.closed, self.link.lossy = True, False
 
     def __getattr__(self, name):  # the rest of the Observer interface: nothing to do
         return lambda *a: None
@@ -264,34 +284,42 @@ class _Stall:
 
 def test_a_window_with_less_than_half_its_samples_shows_no_data(tmp_path):
     """Review finding 19: the box printed a difference for a window the reports call no-data. The rule
-    is the reports': fewer than half the expected samples (a 0.6 s window at 200 Hz expects 121)."""
-    from runtime_helpers import run
+    is the reports': fewer than half the expected samples, counted from the seq gaps (a 0.6 s window
+    at 200 Hz expects 121), and the box says what result.json says."""
+    import json
+
+    from runtime_helpers import sim_drivers
+    from tiltlab.engine.cmd_run import PlainObserver, _load
+    from tiltlab.engine.dsl import load_procedure
 
     steps = SHORT.replace("dwell: 2 s", "dwell: 0.6 s")
-    proc = write_procedure(tmp_path, steps, name="stalled", params=PARAMS)
-    result, *_ = run(proc, tmp_path / "runs", observer=_Stall(0.45))
+    path = write_procedure(tmp_path, steps, name="lossy", params=PARAMS)
+    proc, station = _load(str(path), None)
+    table, imu, clock = sim_drivers(station)
+    link = LossyLink(imu)
+    result = start_run(str(path), out=tmp_path / "runs", observer=LoseFirstWindow(link), proc=proc, station=station,
+                       drivers=(table, link, clock))
     assert result.status == "completed", result.reason
     (m,) = events(result.run_dir, "measurement")
     wins = {w["phase"]: w for w in events(result.run_dir, "window")}
-    assert m["window_n"] == {"before": wins["before"]["n"], "after": wins["after"]["n"], "expected": 121}
-    assert wins["before"]["n"] < 60 and wins["after"]["n"] == 121
-    text = _box(result, proc)
+    n = wins["before"]["n"]
+    assert 25 <= n <= 40 and wins["before"]["missing"] == 121 - n
+    assert m["window_n"] == {"before": n, "after": 121} and m["window_missing"] == {"before": 121 - n, "after": 0}
+    reported = json.loads((result.run_dir / "result.json").read_text())["measurements"][0]
+    assert reported["verdict"] == {"y": "no-data", "z": "no-data"}
+    assert reported["windows"]["before"]["n"] == n and reported["windows"]["before"]["expected_n"] == 121
+    text = _box(result, path)
     rows = [ln for ln in text.splitlines() if ln.startswith("│") and ("x" in ln or "y" in ln or "z" in ln)]
     assert len(rows) == 3 and all(ln.count("no data") == 2 for ln in rows)
-    assert f"no data in measurement 0: before window has {wins['before']['n']} of 121 samples" in text
+    assert f"no data in measurement 0: before window has {n} of 121 samples" in text
     lines = []
-    from tiltlab.engine.cmd_run import PlainObserver
-    from tiltlab.engine.dsl import load_procedure
-
-    PlainObserver(load_procedure(proc), echo=lines.append).event(m)
-    assert lines == [f"  measurement 0 (repeat 1): no data (before window has {wins['before']['n']} of 121 samples)"]
+    PlainObserver(load_procedure(path), echo=lines.append).event(m)
+    assert lines == [f"  measurement 0 (repeat 1): no data (before window has {n} of 121 samples)"]
 
 
-def test_a_full_window_has_data_whatever_the_grid_phase():
-    """On a grid not aligned with the window's start a D-second window at R Hz holds D·R samples, one
-    fewer than on the simulator's aligned grid: that is complete, not missing data."""
+def test_the_coverage_rule_is_half_the_expected_samples():
     from tiltlab.engine.runtime import expected_samples, window_has_data
 
     assert expected_samples(60.0, 200.0) == 12001 and expected_samples(0.6, 200.0) == 121
-    assert window_has_data(12000, 12001) and window_has_data(61, 121)
-    assert not window_has_data(60, 121) and not window_has_data(1, 1)
+    assert window_has_data(12000, 0) and window_has_data(61, 60)
+    assert not window_has_data(60, 61) and not window_has_data(1, 0)

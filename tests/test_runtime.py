@@ -61,6 +61,7 @@ def test_windows_are_the_dwell_at_the_imu_rate_and_lie_around_the_settling(eight
         assert w["t1"] - w["t0"] == pytest.approx(60.0)  # params.dwell of the file
         _, n = window_mean(s, w["t0"], w["t1"])
         assert n == w["n"] == 60 * int(station.imu_rate) + 1
+        assert w["missing"] == 0
     for m in events(result.run_dir, "measurement"):
         # the move and the 5 s settle (params.settle) lie between the windows
         assert m["after"][0] - m["before"][1] >= 5.0
@@ -264,6 +265,7 @@ def test_in_real_time_a_window_holds_the_samples_docs_run_folder_says(tmp_path):
         assert w["n"] == int(in_window.sum())
         assert w["seq"] == [int(s["seq"][in_window][0]), int(s["seq"][in_window][-1])]
         assert w["n"] in (math.floor(d * 200), math.floor(d * 200) + 1), (phase, w["n"])
+        assert w["missing"] == 0  # the alignment is not a loss
         on_grid = bool(np.any(np.abs(s["t"] - w["t0"]) < 0.5e-6))  # a sample on t0: the aligned case
         if d == 1.0:
             assert w["n"] == (201 if on_grid else 200)
