@@ -415,7 +415,7 @@ def _summary(result, console, proc) -> None:
 
     status_style = {"completed": "green", "aborted": "yellow", "faulted": "red"}.get(result.status, "")
     t = Table(title=f"{proc.name}: [{status_style}]{result.status}[/]", show_header=False)
-    t.add_row("reason", result.reason)
+    t.add_row("reason", _escape(result.reason))  # a reason quoting "[x, y]" is text, not markup
     t.add_row("station time", f"{result.station_time_s:.1f} s")
     t.add_row("wall time", f"{result.wall_s:.2f} s")
     t.add_row("samples", str(result.samples))
@@ -426,7 +426,7 @@ def _summary(result, console, proc) -> None:
     if result.safe_state_ok is not None:
         t.add_row("safe state", "ok" if result.safe_state_ok else "FAILED")
     for err in result.record_errors:
-        t.add_row("NOT RECORDED", err)
+        t.add_row("NOT RECORDED", _escape(err))
     console.print(t)
     if result.measurements:
         # The names are result.json's: "difference" is after − before (difference_g there), and what

@@ -323,3 +323,13 @@ def test_the_coverage_rule_is_half_the_expected_samples():
     assert expected_samples(60.0, 200.0) == 12001 and expected_samples(0.6, 200.0) == 121
     assert window_has_data(12000, 0) and window_has_data(61, 60)
     assert not window_has_data(60, 61) and not window_has_data(1, 0)
+
+
+def test_the_summary_prints_a_reason_with_brackets_as_written(tmp_path):
+    """rich reads "[x, y]" as a markup tag and drops it: the reason is text, shown as the run wrote it."""
+    steps = "  - start imu\n  - assert imu.y > 0 g, \"axes [x, y] must read [bold] values\"\n"
+    proc = write_procedure(tmp_path, steps, name="brackets")
+    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    assert result.status == "aborted"
+    text = _box(result, proc)
+    assert "axes [x, y] must read [bold] values" in text
