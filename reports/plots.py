@@ -28,6 +28,9 @@ COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c", "inconclusive": "#8a6d00", "below-noise": "0.55"}
 WINDOW_COLOURS = {"before": "#d62728", "after": "#1f77b4"}  # as the pose timeline shades them
 FRAMES = ("outer", "middle", "inner")
+FRAME_COLOURS = {"outer": "#9467bd", "middle": "#ff7f0e", "inner": "#17becf"}
+# own dash patterns: frames at the same angle (outer and inner at 0° in the 8-step process) hide each other
+FRAME_STYLES = {"outer": "-", "middle": (0, (6, 2)), "inner": (0, (1.5, 1.5))}
 
 
 def _plt():
@@ -335,11 +338,12 @@ def timeline_figure(run, an) -> str:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9.0, 3.2), dpi=80)
     pts = pose_timeline(run)
-    colours = {"outer": "#9467bd", "middle": "#ff7f0e", "inner": "#17becf"}
+    colours, styles = FRAME_COLOURS, FRAME_STYLES
     for f in FRAMES:
         if pts[f][0]:
             # setpoints hold until the next command: a step plot, not a ramp
-            ax.plot(pts[f][0], pts[f][1], lw=1.2, color=colours[f], label=f, drawstyle="steps-post")
+            ax.plot(pts[f][0], pts[f][1], lw=1.4, color=colours[f], label=f, drawstyle="steps-post",
+                    ls=styles[f])
     # The windows as one raster strip over the time axis: thousands of spans drawn one by one would take
     # seconds, and the axes are only ~700 pixels wide anyway.
     ylo, yhi = ax.get_ylim()

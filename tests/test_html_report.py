@@ -207,3 +207,9 @@ def test_panel_titles_show_second_order_increments_in_a_unit_that_shows_them():
 
     assert signed_g(-9.4018e-11) == "-0.09402 ng" and signed_g(2.6694e-7) == "+0.2669 µg"
     assert signed_g(None) == "—"
+
+
+def test_frames_at_the_same_angle_stay_visible_in_the_pose_timeline():
+    from tiltlab.reports.plots import FRAME_STYLES, FRAMES
+
+    assert len({str(FRAME_STYLES[f]) for f in FRAMES}) == 3  # a solid line under another stays visible
