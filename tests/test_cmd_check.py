@@ -96,3 +96,15 @@ def test_a_measure_inside_loops_is_shown_with_its_own_text_and_the_loop_values(t
 def _json_part(output):
     start = output.index("{")
     return json.JSONDecoder().raw_decode(output[start:])[0]
+
+
+def test_check_loads_no_plotting_terminal_ui_or_hardware_libraries():
+    """Start-up: `tiltlab check` needs numpy (the model) and lark, nothing that draws or talks to hardware."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom tiltlab.engine.cli import main\n"
+            "try:\n    main(['check', 'procedures/paper-triaxial-8step.yaml'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('matplotlib', 'rich', 'pymodbus', 'serial', 'scipy') if m in sys.modules))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.stdout.strip().splitlines()[-1] == "[]", p.stdout + p.stderr
