@@ -253,6 +253,13 @@ class ModbusTableServer:
             self._error = e
             self._ready.set()
         finally:
+            # Requests still parked (a muted or killed table) end here, not as "Task was destroyed
+            # but it is pending" on stderr at exit.
+            pending = asyncio.all_tasks(self._loop)
+            for task in pending:
+                task.cancel()
+            if pending:
+                self._loop.run_until_complete(asyncio.gather(*pending, return_exceptions=True))
             self._loop.close()
 
     def start(self) -> "ModbusTableServer":

@@ -24,6 +24,7 @@ import click
 from .cli import report_errors
 
 SERVICES = ("table-modbus", "table-scpi", "imu")
+SHUTDOWN_BUDGET = 0.5  # s from SIGTERM / Ctrl-C to the servers given up on
 
 
 def _default_station() -> Path | None:
@@ -154,15 +155,23 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
     announce("ready")
 
     stop = threading.Event()
+
+    def on_signal(sig, _frame):
+        stop.set()
+        signal.signal(sig, signal.SIG_DFL)  # a second Ctrl-C / SIGTERM ends the process at once
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, on_signal)
     t_end = None if duration is None else time.monotonic() + duration
     while not stop.is_set():
         if t_end is not None and time.monotonic() >= t_end:
             break
         stop.wait(0.1)
-    for s in reversed(started):
-        s.stop()
+    # Exit promptly whatever the servers are doing (a parked request, a client that will not let
+    # go): they stop in a daemon thread given SHUTDOWN_BUDGET, and the process ends after it anyway.
+    stopper = threading.Thread(target=lambda: [s.stop() for s in reversed(started)], name="emulate-stop", daemon=True)
+    stopper.start()
+    stopper.join(SHUTDOWN_BUDGET)
     if record and "imu" in services:
         import numpy as np
 

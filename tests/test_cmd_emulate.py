@@ -91,3 +91,58 @@ def test_a_busy_port_is_a_clear_error():
         r = subprocess.run(TILTLAB + ["emulate", "table-scpi", "--port", str(port), "--station", str(LAB)],
                            capture_output=True, text=True, cwd=ROOT, timeout=30)
     assert r.returncode == 1 and "cannot serve" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_sigterm_ends_it_within_a_second_with_clients_connected_and_a_request_parked():
+    """The worst case measured: a Modbus driver polling mid-move, a serial IMU reading the pty, and a
+    request the muted table never answers when SIGTERM comes; it must still exit at once (CI and
+    test teardowns send SIGTERM and wait)."""
+    import math
+    import signal
+    import time
+
+    from tiltlab.drivers.clock import RealClock
+    from tiltlab.drivers.modbus_table import ModbusConfig, ModbusTable
+    from tiltlab.drivers.serial_imu import SerialImu, SerialImuConfig
+    from tiltlab.engine.station import load_station
+
+    p, lines = start("table-modbus", "imu", "--pty", "--port", 0, "--station", LAB)
+    done = threading.Event()
+    try:
+        addr = dict(line.split(" ", 1) for line in lines if not line.startswith("#") and " " in line)
+        station = load_station(LAB)
+        host, port = addr["table-modbus"].split(":")
+        table = ModbusTable(station, None, ModbusConfig("tcp", host, port, 0, 1, 0.25, 5,
+                                                        ModbusConfig.from_settings(station.table).registers))
+        imu = SerialImu(station, RealClock(), SerialImuConfig(addr["imu"], 921600, "binary", 0.5, 0.5))
+        table.enable()
+        imu.start()
+        table.move_to("middle", math.radians(45))
+
+        def poll():
+            while not done.is_set():
+                try:
+                    table.status()
+                    imu.read()
+                except Exception:  # noqa: BLE001 - the emulator goes away under it
+                    pass
+                time.sleep(0.01)
+
+        threading.Thread(target=poll, daemon=True).start()
+        time.sleep(0.3)
+        assert len(imu.read()) or imu.alive()  # the clients really are talking to it
+        ctl_host, ctl_port = addr["control"].split(":")
+        assert control(ctl_host, int(ctl_port), "mute table 30") == "ok"
+        time.sleep(0.1)  # the poller's next request is now parked
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGTERM)
+        code = p.wait(10)
+        took = time.monotonic() - t0
+    finally:
+        done.set()
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    stderr = p.stderr.read()
+    assert code == 0 and took < 1.0, (code, took, stderr)
+    assert "Traceback" not in stderr and "Task was destroyed" not in stderr, stderr
