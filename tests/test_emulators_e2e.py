@@ -70,21 +70,28 @@ def sim_twin(hw_station: Path) -> Path:
 
 
 class Emulator:
-    def __init__(self, *args, env=None):
+    """`tiltlab emulate ARGS` in its own process; `wait=False` returns at once (call ready() before
+    use), so that several emulators start side by side."""
+
+    def __init__(self, *args, env=None, wait=True):
         self.proc = subprocess.Popen(TILTLAB + ["emulate", *map(str, args)], stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
         self.addr = {}
-        lines = []
+        self._lines = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        if wait:
+            self.ready()
 
-        def read():
-            for line in self.proc.stdout:
-                lines.append(line.strip())
-                if line.strip() == "ready":
-                    return
+    def _read(self):
+        for line in self.proc.stdout:
+            self._lines.append(line.strip())
+            if line.strip() == "ready":
+                return
 
-        t = threading.Thread(target=read, daemon=True)
-        t.start()
-        t.join(30)
+    def ready(self):
+        self._reader.join(30)
+        lines = self._lines
         if not lines or lines[-1] != "ready":
             self.stop()
             pytest.fail(f"emulator did not start: {lines} {self.proc.stderr.read()}")
@@ -93,6 +100,7 @@ class Emulator:
             self.addr[k] = v
         host, port = self.addr["control"].split(":")
         self.control = (host, int(port))
+        return self
 
     def send(self, command):
         return control(*self.control, command)
@@ -123,6 +131,9 @@ def run(procedure, station, out, env=None, realtime=True, background=False):
     cmd = TILTLAB + ["run", str(procedure), "--station", str(station), "--out", str(out)]
     if realtime:
         cmd.append("--realtime")
+    # No figures: these tests read result.json, the journal and samples.csv, and drawing the plots
+    # costs ~0.7 s a run (tests/test_html_report.py checks the figures).
+    env = dict(env or os.environ, TILTLAB_REPORT_PLOTS="0")
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
     if background:
         return p
@@ -190,39 +201,50 @@ def agree(hw, sim, k=5.0):
 
 
 @pytest.fixture(scope="module")
-def sim_result(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("sim")
-    station = sim_twin(fast_station(tmp, "lab-modbus"))
-    code, run_dir, output = run(SHORT_8STEP, station, tmp / "runs", realtime=False)
-    assert code == 0, output
-    return json.loads((run_dir / "result.json").read_text())
-
-
-@pytest.fixture(scope="module")
-def hardware_runs(tmp_path_factory):
-    """The 8-step variant against both emulator set-ups at once (they are independent processes on
-    their own ports), to keep the suite short: {name: (exit code, run dir, output, emulator addresses)}."""
+def runs_8step(tmp_path_factory):
+    """The 8-step variant on the simulator (as fast as it computes) and against both emulator set-ups
+    in real time, all at once (independent processes on their own ports), to keep the suite short:
+    {"sim": result dict, name: (exit code, run dir, output, emulator addresses)}."""
     setups = {
         "modbus": ("lab-modbus", ("table-modbus", "imu", "--pty", "--port", 0)),
         "scpi": ("lab-scpi", ("table-scpi", "imu", "--port", 0, "--imu-port", 0)),
     }
+    sim_tmp = tmp_path_factory.mktemp("sim")
+    sim = run(SHORT_8STEP, sim_twin(fast_station(sim_tmp, "lab-modbus")), sim_tmp / "runs", realtime=False,
+              background=True)
     started, out = {}, {}
     try:
         for name, (station_name, args) in setups.items():
             tmp = tmp_path_factory.mktemp(name)
             station = fast_station(tmp, station_name)
-            emu = Emulator(*args, "--station", station)
-            started[name] = (emu, tmp, None)
-            started[name] = (emu, tmp, run(SHORT_8STEP, station, tmp / "runs", env_for(emu), background=True))
-        for name, (emu, tmp, p) in started.items():
+            started[name] = [Emulator(*args, "--station", station, wait=False), tmp, station, None]
+        for name, entry in started.items():
+            emu, tmp, station, _ = entry
+            emu.ready()
+            entry[3] = run(SHORT_8STEP, station, tmp / "runs", env_for(emu), background=True)
+        for name, (emu, tmp, _, p) in started.items():
             stdout, stderr = p.communicate(timeout=120)
             out[name] = (p.returncode, folder(tmp / "runs"), stdout + stderr, emu.addr)
+        stdout, stderr = sim.communicate(timeout=120)
+        assert sim.returncode == 0, stdout + stderr
+        out["sim"] = json.loads((folder(sim_tmp / "runs") / "result.json").read_text())
     finally:
-        for emu, _, p in started.values():
+        for p in [sim] + [entry[3] for entry in started.values()]:
             if p is not None and p.poll() is None:
                 p.kill()
-            emu.stop()
+        for entry in started.values():
+            entry[0].stop()
     return out
+
+
+@pytest.fixture(scope="module")
+def sim_result(runs_8step):
+    return runs_8step["sim"]
+
+
+@pytest.fixture(scope="module")
+def hardware_runs(runs_8step):
+    return runs_8step
 
 
 def test_8step_over_modbus_and_an_imu_on_a_pty_agrees_with_the_simulator(hardware_runs, sim_result):
