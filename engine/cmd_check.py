@@ -25,7 +25,7 @@ from .cli import print_diagnostics
 @click.option("--floor", "floor_fraction", type=float, default=0.01, show_default=True,
               help="Degenerate floor as a fraction of the bound.")
 @click.option("--k-sigma", type=float, default=3.0, show_default=True,
-              help="Noise sufficiency: warn below k·σ.")
+              help="Noise sufficiency: warn when k·σ is not below half the increment (the reports' below-noise rule).")
 def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
     """Validate a procedure without hardware: syntax, units, station limits, and the exact
     increment of every measurement on the station's geometry."""
