@@ -934,24 +934,23 @@ def _measure_text(lines: list[str], s: ir.Measure) -> str | None:
     loc = s.move.loc
     if not (1 <= loc.line <= len(lines)):
         return None
-    rest = lines[loc.line - 1][loc.column - 1:]
-    quote = None
-    for i, ch in enumerate(rest):  # the end of the value: a comment, or the end of a flow mapping
-        if quote:
-            quote = None if ch == quote else quote
-        elif ch in "'\"":
-            quote = ch
-        elif ch == "#" and (i == 0 or rest[i - 1] in " \t"):
-            rest = rest[:i]
-            break
-    flow = rest.find(", axes:")
-    for key in (", axes:", ", repeat:", ", dwell:", ", settle:", ", return:", ", label:", ", name:"):
-        k = rest.find(key)
-        if k >= 0 and (flow < 0 or k < flow):
-            flow = k
-    if flow >= 0:
-        rest = rest[:flow]
-    rest = rest.strip().rstrip("}").strip().strip("'\"")
+    line = lines[loc.line - 1]
+    start = loc.column - 1
+    quote = line[start - 1] if 0 < start <= len(line) and line[start - 1] in "'\"" else None
+    if quote:  # a quoted value ends at its closing quote
+        end = line.find(quote, start)
+        rest = line[start:end if end >= 0 else len(line)]
+    else:  # a plain value ends at a comment, or at the next key of a flow mapping
+        rest = line[start:]
+        hash_at = next((i for i, ch in enumerate(rest) if ch == "#" and (i == 0 or rest[i - 1] in " \t")), -1)
+        if hash_at >= 0:
+            rest = rest[:hash_at]
+        cuts = [k for k in (rest.find(f", {key}:") for key in ("axes", "repeat", "dwell", "settle", "return",
+                                                               "label", "name")) if k >= 0]
+        if cuts:
+            rest = rest[:min(cuts)]
+        rest = rest.strip().rstrip("}")
+    rest = rest.strip()
     return f"measure: {rest}" if rest else None
 
 

@@ -69,7 +69,13 @@ steps:
           - measure: step middle by a   # a comment the header leaves out
             axes: [y]
             return: true
-      - {{measure: "step middle by a", axes: [y], return: true}}
+      - {{measure: "step middle by a", axes: [y], return: true}}   # flow style, quoted
+  - for: b in [2 arcsec]
+    steps:
+      - measure: "step middle by b"   # quoted, a comment after it
+        axes: [y]
+        return: true
+      - {{measure: step middle by b, axes: [y], return: true}}
   - stop imu
 """
 
@@ -87,6 +93,8 @@ def test_a_measure_inside_loops_is_shown_with_its_own_text_and_the_loop_values(t
         "step 3  line 12: measure: step middle by a  (a = 4 arcsec, repeat 1/2)",
         "step 3  line 12: measure: step middle by a  (a = 4 arcsec, repeat 2/2)",
         "step 3  line 15: measure: step middle by a  (a = 4 arcsec)",
+        "step 4  line 18: measure: step middle by b  (b = 2 arcsec)",
+        "step 4  line 21: measure: step middle by b  (b = 2 arcsec)",
     ]
     obj = _json_part(check(str(f), "--format", "json").output)
     assert obj["measurements"][4]["loop"] == [{"name": "a", "value": "4 arcsec"}, {"name": "repeat", "value": "2/2"}]
