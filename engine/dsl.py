@@ -744,8 +744,8 @@ class _Reader:
                            e.length or 1) from None
         elif isinstance(value, YSeq):  # a staircase is the obvious wish; the list belongs in the loop
             raise _err(vspan.loc, "E108", f"params.{key}: a parameter cannot be a list; write the list in the "
-                       f"`for:` itself", f"e.g. `for: s in [1 arcsec, 3 arcsec]` (a parameter is a quantity, "
-                       f"a number, true/false or quoted text)")
+                       f"`for:` itself", "e.g. `for: s in [1 arcsec, 3 arcsec]` (a parameter is a quantity, "
+                       "a number, true/false or quoted text)")
         else:
             raise _err(vspan.loc, "E108", f"params.{key}: expected a quantity, got {_yaml_kind(value)}")
         if key in PARAM_DIMS and isinstance(pv, u.Quantity) and pv.dim != PARAM_DIMS[key]:
