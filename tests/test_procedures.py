@@ -60,7 +60,7 @@ def test_staircase_poses_are_the_models_inverse():
     proc = dsl.load_procedure("procedures/resolution-staircase.yaml")
     step = proc.param("step").value.value
     rungs = _poses_and_rungs(proc)
-    assert [label for _, label, _ in rungs] == ["0.5 ug", "1 ug", "2 ug", "5 ug", "10 ug", "20 ug"]
+    assert [label for _, label, _ in rungs] == ["0.25 ug", "0.5 ug", "1 ug", "2 ug", "5 ug", "10 ug", "20 ug"]
     for middle, label, measure in rungs:
         target = float(label.split()[0]) * 1e-6
         roots = model.angle_for_increment(PAPER.geometry, [0, 0, 0], [0, step, 0], "y", target, "middle")
@@ -74,7 +74,7 @@ def test_staircase_increments_are_the_rungs_every_repeat():
     result = checker.check(proc, PAPER)
     assert result.ok and not result.diagnostics
     got = [m.increments_g["y"] for m in result.measurements]
-    want = [r * 1e-6 for r, n in ((0.5, 1), (1, 3), (2, 3), (5, 3), (10, 3), (20, 3)) for _ in range(n)]
+    want = [r * 1e-6 for r, n in ((0.25, 1), (0.5, 1), (1, 3), (2, 3), (5, 3), (10, 3), (20, 3)) for _ in range(n)]
     assert got == pytest.approx(want, rel=1e-9)
 
 
