@@ -18,7 +18,10 @@ ARCSEC = math.pi / 180 / 3600
 
 
 def station():
-    text = LAB.read_text().replace("max_rate: 20 deg/s, max_accel: 20 deg/s^2", "max_rate: 90 deg/s, max_accel: 360 deg/s^2")
+    text = LAB.read_text().replace("max_rate: 20 deg/s, max_accel: 20 deg/s^2", "max_rate: 180 deg/s, max_accel: 720 deg/s^2")
+    # Fast frames that settle fast: these tests are about the protocol, not the ringing (0.5 s a move).
+    assert "settle_tau: 0.2 s" in text and "max_rate: 180 deg/s" in text
+    text = text.replace("settle_tau: 0.2 s", "settle_tau: 0.05 s")
     return parse_station(text, "fast-scpi.yaml")
 
 
