@@ -1,8 +1,8 @@
 """End to end over real links: `tiltlab emulate` in one process, `tiltlab run --realtime` in another.
 
-The stations are the shipped lab-modbus / lab-scpi files with faster frames (180 deg/s) so that each
-run takes seconds; the simulated twin is the same file with the sim drivers, so both runs have the
-same physics. Each fault test checks that the run ends in the safe state with the reason recorded
+The stations are the shipped lab-modbus / lab-scpi files with faster frames (180 deg/s, settling with
+tau 0.05 s) so that each run takes seconds; the simulated twin is the same file with the sim drivers,
+so both runs have the same physics. Each fault test checks that the run ends in the safe state with the reason recorded
 and that every sample the driver received is in samples.csv (gaps only where frames were dropped).
 """
 
@@ -25,6 +25,9 @@ ROOT = Path(__file__).resolve().parent.parent
 TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli"]
 SHORT_8STEP = ROOT / "tests" / "data" / "paper-8step-short.yaml"
 FAST = ("max_rate: 20 deg/s, max_accel: 20 deg/s^2", "max_rate: 180 deg/s, max_accel: 720 deg/s^2")
+# Ringing that dies out within 0.3 s rather than 0.5 s after each move: the sim twin has the same physics,
+# and the measure steps' own settle (0.3 s) still comes before every window.
+SETTLE = ("settle_tau: 0.2 s", "settle_tau: 0.05 s")
 
 FAULT_PROCEDURE = """\
 tiltlab: 1
@@ -44,9 +47,9 @@ steps:
 
 def fast_station(tmp_path, name):
     text = (ROOT / "procedures" / "stations" / f"{name}.yaml").read_text()
-    assert FAST[0] in text
+    assert FAST[0] in text and SETTLE[0] in text
     path = tmp_path / f"fast-{name}.yaml"
-    path.write_text(text.replace(*FAST))
+    path.write_text(text.replace(*FAST).replace(*SETTLE))
     return path
 
 
