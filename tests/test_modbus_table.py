@@ -11,6 +11,7 @@ from tiltlab.drivers.modbus_table import ModbusConfig, ModbusTable, RegisterMap,
 from tiltlab.drivers.protocols import DriverFault, Turntable
 from tiltlab.engine.diagnostics import DiagnosticError
 from tiltlab.engine.station import load_station, parse_station
+from runtime_helpers import wait_for
 
 ROOT = Path(__file__).resolve().parent.parent
 LAB = ROOT / "procedures" / "stations" / "lab-modbus.yaml"
@@ -37,15 +38,6 @@ def rig(request):
     yield emu, server, table
     table.close()
     server.stop()
-
-
-def wait_for(pred, timeout=5.0):
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def test_the_default_map_has_no_overlaps_and_fits_one_request():

@@ -11,6 +11,7 @@ from tiltlab.drivers.protocols import DriverFault, Turntable
 from tiltlab.drivers.scpi_table import ScpiConfig, ScpiTable, split_reply
 from tiltlab.engine.diagnostics import DiagnosticError
 from tiltlab.engine.station import parse_station
+from runtime_helpers import wait_for
 
 ROOT = Path(__file__).resolve().parent.parent
 LAB = ROOT / "procedures" / "stations" / "lab-scpi.yaml"
@@ -36,15 +37,6 @@ def rig(request):
     yield emu, server, table
     table.close()
     server.stop()
-
-
-def wait_for(pred, timeout=5.0):
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def test_compound_replies_split_outside_quotes():
