@@ -33,6 +33,7 @@ import threading
 import time
 import tty
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -379,11 +380,52 @@ class _TcpListener:
         self.sock.listen(4)
         self.host, self.port = host, self.sock.getsockname()[1]
 
+    def accept_in_thread(self, name: str, stop: threading.Event, on_conn: Callable[[socket.socket], None],
+                         refuse: Callable[[], bool] = lambda: False) -> None:
+        """Accept connections in a daemon thread until `stop` is set or the socket is closed; a
+        connection arriving while `refuse()` holds (a dropped or killed link) is closed at once."""
+        threading.Thread(target=self._accept, args=(stop, on_conn, refuse), name=name, daemon=True).start()
+
+    def _accept(self, stop, on_conn, refuse) -> None:
+        while not stop.is_set():
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            if refuse():
+                conn.close()
+                continue
+            on_conn(conn)
+
     def close(self) -> None:
         try:
             self.sock.close()
         except OSError:
             pass
+
+
+class _LineTransport:
+    """What the SCPI table and the IMU stream share: a pty or a TCP listener on host:port, and the
+    URL a pyserial driver opens to reach either (subclasses set host, port, _pty, _listener, _stop)."""
+
+    @property
+    def url(self) -> str:
+        return self._pty[2] if self._pty else f"socket://{self.host}:{self.port}"
+
+    def _listen(self, name: str, on_conn: Callable[[socket.socket], None], refuse: Callable[[], bool]) -> None:
+        self._listener = _TcpListener(self.host, self.port)
+        self.port = self._listener.port
+        self._listener.accept_in_thread(name, self._stop, on_conn, refuse)
+
+    def _close_transport(self) -> None:
+        if self._listener:
+            self._listener.close()
+        if self._pty:
+            for fd in self._pty[:2]:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
 
 
 # ---------------------------------------------------------------------------------------------
@@ -397,7 +439,7 @@ STATUS_BITS = {"enabled": 0, "in_position": 1, "fault": 2, "moving": 3}
 _ERROR_QUERIES = (":SYST:ERR?", "SYST:ERR?", ":SYSTEM:ERROR?")
 
 
-class ScpiTableServer:
+class ScpiTableServer(_LineTransport):
     """The ASCII command line of docs/stations.md ("SCPI templates") on a TCP port or a pty.
 
     Lines end in LF (CR LF accepted); commands in a line are separated by ';'; the replies of the
@@ -525,28 +567,17 @@ class ScpiTableServer:
             self._pty_thread = threading.Thread(target=self._serve_pty, name="scpi-pty", daemon=True)
             self._pty_thread.start()
         else:
-            self._listener = _TcpListener(self.host, self.port)
-            self.port = self._listener.port
-            threading.Thread(target=self._accept, name="scpi-accept", daemon=True).start()
+            self._listen("scpi-accept", self._connected, self._refusing)
         return self
 
-    @property
-    def url(self) -> str:
-        return self._pty[2] if self._pty else f"socket://{self.host}:{self.port}"
+    def _refusing(self) -> bool:
+        f = self.emu.faults
+        return self.emu.now() < f.table_dropped_until or f.table_killed
 
-    def _accept(self) -> None:
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._listener.sock.accept()
-            except OSError:
-                return
-            f = self.emu.faults
-            if self.emu.now() < f.table_dropped_until or f.table_killed:
-                conn.close()
-                continue
-            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._conns.append(conn)
-            threading.Thread(target=self._serve_socket, args=(conn,), daemon=True).start()
+    def _connected(self, conn: socket.socket) -> None:
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._conns.append(conn)
+        threading.Thread(target=self._serve_socket, args=(conn,), daemon=True).start()
 
     def _serve_socket(self, conn: socket.socket) -> None:
         errors: list[tuple[int, str]] = []
@@ -627,15 +658,9 @@ class ScpiTableServer:
     def stop(self) -> None:
         self._stop.set()
         self.on_fault("drop", "table")
-        if self._listener:
-            self._listener.close()
         if self._pty:
             self._pty_thread.join(2)
-            for fd in self._pty[:2]:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
+        self._close_transport()
 
 
 class _ScpiError(Exception):
@@ -665,7 +690,7 @@ def _number(text: str) -> float:
 # IMU stream
 
 
-class ImuStreamer:
+class ImuStreamer(_LineTransport):
     """Streams the SimImu's samples as frames on a pty (default) or to TCP clients, in real time.
 
     Samples are produced and sent every `period` seconds (a real IMU sends each frame as it is
@@ -697,28 +722,14 @@ class ImuStreamer:
         if self.use_pty:
             self._pty = open_pty()
         else:
-            self._listener = _TcpListener(self.host, self.port)
-            self.port = self._listener.port
-            threading.Thread(target=self._accept, name="imu-accept", daemon=True).start()
+            self._listen("imu-accept", self._connected, lambda: self.emu.now() < self.emu.faults.imu_dropped_until)
         self._thread = threading.Thread(target=self._run, name="imu-stream", daemon=True)
         self._thread.start()
         return self
 
-    @property
-    def url(self) -> str:
-        return self._pty[2] if self._pty else f"socket://{self.host}:{self.port}"
-
-    def _accept(self) -> None:
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._listener.sock.accept()
-            except OSError:
-                return
-            if self.emu.now() < self.emu.faults.imu_dropped_until:
-                conn.close()
-                continue
-            conn.setblocking(False)
-            self._clients.append(conn)
+    def _connected(self, conn: socket.socket) -> None:
+        conn.setblocking(False)
+        self._clients.append(conn)
 
     def _run(self) -> None:
         next_t = time.monotonic()
@@ -774,14 +785,7 @@ class ImuStreamer:
         if self._thread:
             self._thread.join(2)
         self.on_fault("drop", "imu")
-        if self._listener:
-            self._listener.close()
-        if self._pty:
-            for fd in self._pty[:2]:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
+        self._close_transport()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -798,16 +802,11 @@ class ControlServer:
         self._stop = threading.Event()
 
     def start(self) -> "ControlServer":
-        threading.Thread(target=self._accept, name="emulator-control", daemon=True).start()
+        self._listener.accept_in_thread("emulator-control", self._stop, self._connected)
         return self
 
-    def _accept(self) -> None:
-        while not self._stop.is_set():
-            try:
-                conn, _ = self._listener.sock.accept()
-            except OSError:
-                return
-            threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
+    def _connected(self, conn: socket.socket) -> None:
+        threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
 
     def _serve(self, conn: socket.socket) -> None:
         with conn, conn.makefile("rwb") as f:
