@@ -123,6 +123,20 @@ def only_run_dir(out: Path) -> Path:
     return dirs[0]
 
 
+# A lab station's frames at 180 deg/s that settle with tau 0.05 s: the tests over real links are about
+# the protocols and the faults, not the ringing (0.5 s a move).
+FAST_FRAMES = {"max_rate: 20 deg/s, max_accel: 20 deg/s^2": "max_rate: 180 deg/s, max_accel: 720 deg/s^2",
+               "settle_tau: 0.2 s": "settle_tau: 0.05 s"}
+
+
+def fast_frames(text: str) -> str:
+    """A station's text with the FAST_FRAMES replacements made (each must occur in it)."""
+    for old, new in FAST_FRAMES.items():
+        assert old in text, f"{old!r} is not in the station"
+        text = text.replace(old, new)
+    return text
+
+
 def wait_for(pred, timeout: float = 30.0, what: str = "condition"):
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:

@@ -20,14 +20,11 @@ import numpy as np
 import pytest
 
 from tiltlab.drivers.emulators import control
+from runtime_helpers import fast_frames
 
 ROOT = Path(__file__).resolve().parent.parent
 TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli"]
 SHORT_8STEP = ROOT / "tests" / "data" / "paper-8step-short.yaml"
-FAST = ("max_rate: 20 deg/s, max_accel: 20 deg/s^2", "max_rate: 180 deg/s, max_accel: 720 deg/s^2")
-# Ringing that dies out within 0.3 s rather than 0.5 s after each move: the sim twin has the same physics,
-# and the measure steps' own settle (0.3 s) still comes before every window.
-SETTLE = ("settle_tau: 0.2 s", "settle_tau: 0.05 s")
 
 FAULT_PROCEDURE = """\
 tiltlab: 1
@@ -46,10 +43,10 @@ steps:
 
 
 def fast_station(tmp_path, name):
-    text = (ROOT / "procedures" / "stations" / f"{name}.yaml").read_text()
-    assert FAST[0] in text and SETTLE[0] in text
+    # Ringing that dies out within 0.3 s rather than 0.5 s after each move: the sim twin has the same
+    # physics, and the measure steps' own settle (0.3 s) still comes before every window.
     path = tmp_path / f"fast-{name}.yaml"
-    path.write_text(text.replace(*FAST).replace(*SETTLE))
+    path.write_text(fast_frames((ROOT / "procedures" / "stations" / f"{name}.yaml").read_text()))
     return path
 
 

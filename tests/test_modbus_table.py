@@ -11,7 +11,7 @@ from tiltlab.drivers.modbus_table import ModbusConfig, ModbusTable, RegisterMap,
 from tiltlab.drivers.protocols import DriverFault, Turntable
 from tiltlab.engine.diagnostics import DiagnosticError
 from tiltlab.engine.station import load_station, parse_station
-from runtime_helpers import wait_for
+from runtime_helpers import fast_frames, wait_for
 
 ROOT = Path(__file__).resolve().parent.parent
 LAB = ROOT / "procedures" / "stations" / "lab-modbus.yaml"
@@ -19,11 +19,7 @@ ARCSEC = math.pi / 180 / 3600
 
 
 def fast_station_text(word_order="big"):
-    text = LAB.read_text().replace("max_rate: 20 deg/s, max_accel: 20 deg/s^2", "max_rate: 180 deg/s, max_accel: 720 deg/s^2")
-    # Fast frames that settle fast: these tests are about the protocol, not the ringing (0.5 s a move).
-    assert "settle_tau: 0.2 s" in text and "max_rate: 180 deg/s" in text
-    text = text.replace("settle_tau: 0.2 s", "settle_tau: 0.05 s")
-    return text.replace("word_order: big", f"word_order: {word_order}")
+    return fast_frames(LAB.read_text()).replace("word_order: big", f"word_order: {word_order}")
 
 
 @pytest.fixture
