@@ -147,6 +147,11 @@ def wait_for(pred, timeout: float = 30.0, what: str = "condition"):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def wait_for_run_folder(out: Path, timeout: float = 30.0) -> Path:
+    """The run folder a `tiltlab run --out OUT` started in the background makes, once it is there."""
+    return wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, timeout, what="run folder")
+
+
 def journal_lines(run_dir: Path) -> list[dict]:
     """The journal as a separate reader sees it while the run goes (torn last line skipped)."""
     path = Path(run_dir) / "journal.jsonl"

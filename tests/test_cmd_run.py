@@ -125,13 +125,13 @@ def test_an_output_folder_that_cannot_be_made_is_a_message_not_a_traceback(tmp_p
 def test_sigusr1_pauses_at_the_step_boundary_and_sigusr2_continues(tmp_path):
     import signal
 
-    from runtime_helpers import journal_lines, start_cli, wait_for
+    from runtime_helpers import journal_lines, start_cli, wait_for, wait_for_run_folder
 
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 8 s\n  - wait 1 s\n", name="pause")
     out = tmp_path / "runs"
     p = start_cli(["run", str(proc), "--out", str(out), "--pace", "10"], cwd=tmp_path)
     try:
-        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        run_dir = wait_for_run_folder(out)
         wait_for(lambda: any(e["event"] == "step_start" and e["step"] == 2 for e in journal_lines(run_dir)), what="step 2")
         p.send_signal(signal.SIGUSR1)
         wait_for(lambda: any(e["event"] == "state" and e["to"] == "paused" for e in journal_lines(run_dir)), what="pause")
@@ -150,13 +150,13 @@ def test_sigusr1_pauses_at_the_step_boundary_and_sigusr2_continues(tmp_path):
 def test_resume_refuses_a_run_that_is_still_going(tmp_path):
     import signal
 
-    from runtime_helpers import journal_lines, start_cli, wait_for
+    from runtime_helpers import journal_lines, start_cli, wait_for, wait_for_run_folder
 
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 30 s\n", name="long")
     out = tmp_path / "runs"
     p = start_cli(["run", str(proc), "--out", str(out), "--pace", "10"], cwd=tmp_path)
     try:
-        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        run_dir = wait_for_run_folder(out)
         wait_for(lambda: any(e["event"] == "step_start" for e in journal_lines(run_dir)), what="step 1")
         r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
         assert r.returncode == 1 and "still going" in r.stderr

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from runtime_helpers import (events, journal_lines, run, run_cli, samples, segments, sim_drivers,
-                             start_cli, station_variant, wait_for, write_procedure)
+                             start_cli, station_variant, wait_for, wait_for_run_folder, write_procedure)
 from tiltlab.engine import runtime
 from tiltlab.engine.cmd_run import continue_run
 from tiltlab.engine.station import load_station
@@ -232,7 +232,7 @@ def test_tiltlab_run_signalled_mid_measurement_then_resumed(tmp_path, signum):
     out = tmp_path / "runs"
     p = start_cli(["run", str(proc), "--out", str(out), "--pace", "8"], cwd=tmp_path)
     try:
-        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        run_dir = wait_for_run_folder(out)
         wait_for(lambda: _mid_measurement(run_dir), what="the middle of measurement 0")
         p.send_signal(signum)
         stdout, stderr = p.communicate(timeout=30)
@@ -258,7 +258,7 @@ def test_sigkill_mid_measurement_loses_no_flushed_sample_and_resumes(tmp_path):
     out = tmp_path / "runs"
     p = start_cli(["run", str(proc), "--out", str(out), "--pace", "8"], cwd=tmp_path)
     try:
-        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        run_dir = wait_for_run_folder(out)
         wait_for(lambda: _mid_measurement(run_dir), what="the middle of measurement 0")
         flushed = (run_dir / "samples.csv").read_bytes()
         p.kill()
@@ -293,7 +293,7 @@ def test_sigkill_between_repeats_keeps_the_completed_repeat_for_the_report(tmp_p
     out = tmp_path / "runs"
     p = start_cli(["run", str(proc), "--out", str(out), "--pace", "8"], cwd=tmp_path)
     try:
-        run_dir = wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, what="run folder")
+        run_dir = wait_for_run_folder(out)
         wait_for(lambda: any(e["event"] == "measurement" for e in journal_lines(run_dir)), what="repeat 1")
         p.kill()
         p.wait(timeout=10)
