@@ -33,6 +33,17 @@ def pct(values, p):
     return float(np.percentile(np.asarray(values), p))
 
 
+def print_round_trips(name: str, fn, n: int) -> None:
+    """Time n calls of fn, in ms, after one untimed call (a lazy connect or first-call cost is no round trip)."""
+    fn()
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        ts.append((time.perf_counter() - t0) * 1e3)
+    print(f"   {name:<36} p50 {pct(ts, 50):.3f}  p99 {pct(ts, 99):.3f}  max {max(ts):.3f}")
+
+
 def bench_parsers(n_frames: int) -> None:
     from tiltlab.drivers import imu_frames as fr
 
@@ -96,13 +107,7 @@ def bench_round_trips(n: int) -> None:
     table.enable()
     for name, fn in (("modbus status read (56 registers)", table.status),
                      ("modbus move write (5 registers)", lambda: table.move_by("inner", 1e-9))):
-        fn()
-        ts = []
-        for _ in range(n):
-            t0 = time.perf_counter()
-            fn()
-            ts.append((time.perf_counter() - t0) * 1e3)
-        print(f"   {name:<36} p50 {pct(ts, 50):.3f}  p99 {pct(ts, 99):.3f}  max {max(ts):.3f}")
+        print_round_trips(name, fn, n)
     table.close()
     srv.stop()
 
@@ -114,13 +119,7 @@ def bench_round_trips(n: int) -> None:
     table.enable()
     for name, fn in (("scpi status (7 queries, one line)", table.status),
                      ("scpi move (3 commands + error queries)", lambda: table.move_by("inner", 1e-9))):
-        fn()
-        ts = []
-        for _ in range(n):
-            t0 = time.perf_counter()
-            fn()
-            ts.append((time.perf_counter() - t0) * 1e3)
-        print(f"   {name:<36} p50 {pct(ts, 50):.3f}  p99 {pct(ts, 99):.3f}  max {max(ts):.3f}")
+        print_round_trips(name, fn, n)
     table.close()
     srv.stop()
 
