@@ -55,13 +55,28 @@ def generate(n: int, pattern=PATTERN) -> str:
     return "\n".join(lines) + "\n"
 
 
+def fresh_parse_and_check(text: str, name: str, station):
+    """(procedure, check result, parse s, check s), with the parse caches emptied first: no help from
+    an earlier round or text, as in a fresh process."""
+    from tiltlab.engine import checker, dsl
+
+    dsl._trees.clear()
+    dsl._quantities.clear()
+    t0 = time.perf_counter()
+    proc = dsl.parse_procedure(text, name)
+    t1 = time.perf_counter()
+    result = checker.check(proc, station)
+    t2 = time.perf_counter()
+    return proc, result, t1 - t0, t2 - t1
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--statements", type=int, default=10_000)
     ap.add_argument("--runs", type=int, default=7)
     args = ap.parse_args()
 
-    from tiltlab.engine import checker, dsl
+    from tiltlab.engine import dsl
     from tiltlab.engine.station import load_station
 
     text = generate(args.statements)
@@ -69,29 +84,16 @@ def main() -> None:
     dsl.parse_procedure("tiltlab: 1\nprocedure: warm\nsteps: [home]\n", "warm.yaml")  # grammar loaded once
     times = []
     for _ in range(3):
-        dsl._trees.clear()  # no help from the previous round: parse as a fresh process would
-        dsl._quantities.clear()
-        t0 = time.perf_counter()
-        proc = dsl.parse_procedure(text, "bench.yaml")
-        t1 = time.perf_counter()
-        result = checker.check(proc, station)
-        t2 = time.perf_counter()
-        times.append((t1 - t0, t2 - t1))
+        proc, result, parse, run = fresh_parse_and_check(text, "bench.yaml", station)
+        times.append((parse, run))
     parse, run = min(times, key=lambda t: t[0] + t[1])
     print(f"generated procedure: {len(proc.steps)} statements, {result.statements_executed} executed, "
           f"{len(result.measurements)} measurements, {len(result.diagnostics)} diagnostics")
     print(f"  parse {parse:.3f} s + check {run:.3f} s = {parse + run:.3f} s   (target < 2 s)")
 
-    unique = generate(args.statements, UNIQUE)
-    dsl._trees.clear()
-    dsl._quantities.clear()
-    t0 = time.perf_counter()
-    uproc = dsl.parse_procedure(unique, "unique.yaml")
-    t1 = time.perf_counter()
-    uresult = checker.check(uproc, station)
-    t2 = time.perf_counter()
+    uproc, uresult, uparse, urun = fresh_parse_and_check(generate(args.statements, UNIQUE), "unique.yaml", station)
     print(f"all-distinct statements ({len(uproc.steps)}, {len(uresult.diagnostics)} diagnostics): "
-          f"parse {t1 - t0:.3f} s + check {t2 - t1:.3f} s = {t2 - t0:.3f} s")
+          f"parse {uparse:.3f} s + check {urun:.3f} s = {uparse + urun:.3f} s")
 
     with tempfile.TemporaryDirectory() as tmp:
         big = Path(tmp) / "bench.yaml"
