@@ -323,7 +323,7 @@ class _Checker:
         t = 0.0
         for k, dist in zip(frames, distances):
             g = self.station.gimbals[k]
-            t = max(t, trapezoid_time(abs(dist), min(rate, g.max_rate) if rate else g.max_rate, g.max_accel))
+            t = max(t, g.move_time(dist, rate))
         return t
 
     def do_move(self, mv: ir.Move) -> tuple[list[float], float]:
@@ -883,15 +883,6 @@ def start_loc(node: ir.Expr) -> Loc:
     while isinstance(node, ir.Binary):
         node = node.left
     return node.loc
-
-
-def trapezoid_time(distance: float, v_max: float, a_max: float) -> float:
-    """Time of a rest-to-rest move under rate and acceleration limits (triangular when short)."""
-    if distance <= 0:
-        return 0.0
-    if distance <= v_max * v_max / a_max:
-        return 2.0 * math.sqrt(distance / a_max)
-    return distance / v_max + v_max / a_max
 
 
 def _duration_text(t: float, up: bool = False) -> str:

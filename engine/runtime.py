@@ -1089,10 +1089,7 @@ class Executor:
         # generous: the trapezoid time at the station's limits, twice, plus 30 s
         timeout = 30.0
         for k, g in enumerate(self.station.gimbals):
-            d = abs(delta[k])
-            t_acc = g.max_rate / g.max_accel
-            tm = 2 * math.sqrt(d / g.max_accel) if d < g.max_rate * t_acc else d / g.max_rate + t_acc
-            timeout = max(timeout, 2 * tm + 30.0)
+            timeout = max(timeout, 2 * g.move_time(delta[k]) + 30.0)
 
         def done(img: Image) -> bool:
             if not img.in_position:

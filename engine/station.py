@@ -18,7 +18,7 @@ import numpy as np
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 from .model import AXES, AXIS_INDEX, FRAMES, Geometry, output_vector
-from .srcyaml import Span, YMap, YSeq, load_file, load_text
+from .srcyaml import Span, YMap, YSeq, load_text
 
 OUTPUTS = ("specific-force", "gravity-vector")
 
@@ -137,6 +137,20 @@ class Gimbal:
     max_accel: float  # rad/s^2
     resolution: float  # rad: the smallest step the table can command and resolve
     accuracy: float  # rad
+
+    def move_time(self, distance: float, rate: float | None = None) -> float:
+        """Time of a rest-to-rest move under the rate and acceleration limits (triangular when short).
+
+        The checker's duration estimate and the runtime's motion timeout both use it, so that the two
+        cannot disagree on how long a move takes.
+        """
+        distance = abs(distance)
+        v_max = min(rate, self.max_rate) if rate else self.max_rate
+        if distance <= 0:
+            return 0.0
+        if distance <= v_max * v_max / self.max_accel:
+            return 2.0 * math.sqrt(distance / self.max_accel)
+        return distance / v_max + v_max / self.max_accel
 
 
 @dataclass(frozen=True)
