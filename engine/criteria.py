@@ -19,6 +19,14 @@ import math
 
 FRACTION = 0.5  # IEEE 1293: an output change of at least 50 % of the expected one
 K_SIGMA = 3.0
+MIN_COVERAGE = 0.5  # a window with fewer than half its samples has no usable mean
+
+
+def window_has_data(n: int, missing: int, min_coverage: float = MIN_COVERAGE) -> bool:
+    """The coverage rule of the reports and of `tiltlab run`'s summary: a window of `n` samples with
+    `missing` lost ones has a usable mean when it holds at least two samples and at least
+    `min_coverage` of the n + missing it should hold."""
+    return n >= 2 and n >= min_coverage * (n + missing)
 
 
 def margin(fraction: float = FRACTION) -> float:

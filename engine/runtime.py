@@ -33,6 +33,7 @@ import numpy as np
 from . import expr as ex
 from . import ir
 from . import units as u
+from .criteria import window_has_data
 from .model import FRAMES, increment
 from .runfolder import Journal, SampleWriter
 from .sfc import At, Held, NextScan, Transition, Until
@@ -363,12 +364,6 @@ def expected_samples(duration_s: float, rate_hz: float) -> int:
     """Samples a window of `duration_s` holds at `rate_hz` when a sample falls on its start (the
     simulated station's grid): floor(D·R) + 1, both ends being included."""
     return int(math.floor(duration_s * rate_hz + 1e-9)) + 1
-
-
-def window_has_data(n: int, missing: int) -> bool:
-    """The reports' coverage rule: a window that holds fewer than half of its expected samples
-    (n + missing) or fewer than two has no usable mean."""
-    return n >= 2 and 2 * n >= n + missing
 
 
 def measurement_has_data(rec: dict) -> bool:

@@ -35,18 +35,16 @@ from pathlib import Path
 
 import numpy as np
 
+from tiltlab.engine.criteria import FRACTION, K_SIGMA, MIN_COVERAGE, decidable, window_has_data
+
 from .journal import Run, read_run
 from .samples import Samples, load_samples
 from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing
 
 AXES = ("x", "y", "z")
-FRACTION = 0.5
-K_SIGMA = 3.0
 # An expected increment below this cannot test any accelerometer (the paper's steps 5 and 7 give its
 # measured axes ~1e-10 g); such an axis is reported as degenerate, not judged.
 DEGENERATE_G = 1e-9
-# A window with less than this fraction of its samples present is not averaged.
-MIN_COVERAGE = 0.5
 
 
 @dataclass
@@ -293,8 +291,6 @@ def judge(difference: float | None, expected: float | None, sigma: float | None,
     hi = (d + ks) / abs(expected)
     f = criterion.fraction
     # engine/criteria.py's rule, the one `tiltlab check` applies before the run (W452)
-    from tiltlab.engine.criteria import decidable
-
     if ks > 0 and not decidable(expected, sigma, k, f):
         # Neither a perfect sensor (d = |e|) nor a dead one (d = 0) could leave the kσ interval on one
         # side of f·|e|: this measurement cannot test the criterion at all, whatever it observed.
@@ -341,7 +337,7 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
     results = {}
     for axis in AXES:
         measured = axis in axes
-        short = [w for w in (wb, wa) if w.n < 2 or w.coverage < criterion.min_coverage]
+        short = [w for w in (wb, wa) if not window_has_data(w.n, w.missing, criterion.min_coverage)]
         if short:
             what = ", ".join(f"{'before' if w is wb else 'after'} window has {w.n} of {w.expected_n or '?'} samples"
                              for w in short)
