@@ -389,3 +389,10 @@ def test_any_sequence_of_moves_and_waits_keeps_the_journal_and_the_table_consist
                                                           abs=5 / 3600)
     s = samples(result.run_dir)
     assert np.array_equal(s["seq"], np.arange(len(s["seq"]))) and len(s["seq"]) == imu.samples_produced
+
+
+def test_the_runtime_serves_every_signal_the_language_names():
+    """The checker accepts the names of dsl.SIGNALS; the scan's process image must serve each of them."""
+    from tiltlab.engine import dsl, runtime
+
+    assert set(runtime.SIGNALS) == set(dsl.SIGNALS)
