@@ -38,9 +38,13 @@ class LazyGroup(click.Group):
         try:
             return getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as e:  # a command that is not built yet
+            # Python deletes `e` when the except block ends: the command runs later, so it keeps
+            # the message, not the exception variable
+            why = f"{type(e).__name__}: {e}"
+
             @click.command(name=name, help=COMMANDS[name][2])
             def missing():
-                raise click.ClickException(f"'{name}' is not available in this build ({e})")
+                raise click.ClickException(f"'{name}' is not available in this build ({why})")
             return missing
 
     def format_commands(self, ctx, formatter):

@@ -22,6 +22,7 @@ import signal
 import sys
 import tempfile
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import click
@@ -100,18 +101,34 @@ def _driver_info(obj) -> dict:
             "version": str(getattr(obj, "version", __version__))}
 
 
+class _SignalState:
+    """What the handlers know: whether the run itself is over (then only its reports are left)."""
+
+    run_over = False
+
+
 @contextmanager
 def _signals(executor):
-    """SIGINT/SIGTERM abort through the safe state; SIGUSR1/2 pause and continue. Restored after."""
+    """SIGINT/SIGTERM abort through the safe state; SIGUSR1/2 pause and continue. Restored after.
+
+    The handlers stay installed while the reports are written: a second Ctrl-C right after the
+    first (or one that lands after `run_end`) must not kill the process before result.json exists.
+    Such a signal is acknowledged on stderr and the reports are finished first.
+    """
     import threading
 
+    state = _SignalState()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield state
         return
     names = {signal.SIGINT: "interrupted (SIGINT)", signal.SIGTERM: "terminated (SIGTERM)"}
     old = {}
 
     def abort(signum, frame):
+        if state.run_over:
+            click.echo(f"{names.get(signum, f'signal {signum}')}: the run has ended; "
+                       "writing its reports first", err=True)
+            return
         executor.request_abort(names.get(signum, f"signal {signum}"), "signal")
 
     for s in names:
@@ -121,7 +138,7 @@ def _signals(executor):
         if s is not None:
             old[s] = signal.signal(s, fn)
     try:
-        yield
+        yield state
     finally:
         for s, h in old.items():
             signal.signal(s, h)
@@ -132,33 +149,42 @@ def _signals(executor):
 
 def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=None, pace=None,
             observer=None, resume=None, resumed_from=None, t_offset=0.0, samples_before=0,
-            force_sim=False, reports=True, drivers=None):
+            force_sim=False, reports=True, drivers=None, journal=None, forced=None):
     """Run `proc` on `station` into the existing `run_dir` (sources already copied there, or an earlier
     segment's folder on resume); returns the RunResult.
 
     This is what `tiltlab run` and `tiltlab resume` do after checking; tests call it directly, and
     may pass `drivers=(table, imu, clock)` built by themselves to look at the simulator afterwards.
+    `journal` is the folder's Journal when the caller already holds it (resume takes its lock before
+    it looks at the folder); `forced` lists the source changes `resume --force` overrode.
     """
     from .runfolder import JOURNAL, SAMPLES, Journal, SampleWriter
     from .runtime import Executor
 
-    if drivers is not None:
-        table, imu, clock = drivers
-        realtime = realtime or not hasattr(clock, "advance")
-    else:
-        if force_sim:  # `tiltlab test`: the station's simulation, in virtual time, whatever its drivers
-            from tiltlab.drivers.clock import VirtualClock
-
-            clock, realtime = VirtualClock(0.0), False
+    try:
+        if drivers is not None:
+            table, imu, clock = drivers
+            realtime = realtime or not hasattr(clock, "advance")
         else:
-            clock, realtime = _make_clock(station, realtime)
-        table, imu = _make_drivers(station, clock, seed, force_sim)
-    journal = Journal(run_dir / JOURNAL)
+            if force_sim:  # `tiltlab test`: the station's simulation, in virtual time, whatever its drivers
+                from tiltlab.drivers.clock import VirtualClock
+
+                clock, realtime = VirtualClock(0.0), False
+            else:
+                clock, realtime = _make_clock(station, realtime)
+            table, imu = _make_drivers(station, clock, seed, force_sim)
+    except BaseException:
+        if journal is not None:
+            journal.close()
+        raise
+    if journal is None:
+        journal = Journal(run_dir / JOURNAL)
     samples = SampleWriter(run_dir / SAMPLES)
     run_start = {
         "procedure": proc.name, "procedure_file": str(proc.file),
         "procedure_sha256": _sha256(run_dir / "procedure.yaml"),
         "station": station.name, "station_file": str(station.file),
+        "station_sha256": _sha256(run_dir / "station.yaml"),
         "seed": seed, "realtime": realtime, "tiltlab_version": __version__,
         "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},
         "operator": operator, "resumed_from": resumed_from,
@@ -168,24 +194,30 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
     if resume is not None:
         run_start["resume_after_step"] = resume.step
         run_start["superseded_measurements"] = list(resume.superseded)
+    if forced:
+        run_start["forced"] = [{"file": c.file, "recorded_sha256": c.recorded, "sha256": c.now}
+                               for c in forced]
     ex = Executor(proc, station, table, imu, clock, journal=journal, samples=samples, run_dir=run_dir,
                   realtime=realtime, t_offset=t_offset, pace=pace if not realtime else None,
                   observer=observer, resume=resume, run_start=run_start)
-    try:
-        with _signals(ex):
+    with _signals(ex) as signals:
+        try:
             result = ex.run()
-    finally:
-        for closer in (samples.close, journal.close, table.close, imu.close):
-            try:
-                closer()
-            except Exception:  # closing a lost link must not hide the run's own outcome
-                pass
-    if reports:
-        result.report = write_reports(run_dir, operator)
+        finally:
+            signals.run_over = True
+            for closer in (samples.close, journal.close, table.close, imu.close):
+                try:
+                    closer()
+                except Exception:  # closing a lost link must not hide the run's own outcome
+                    pass
+        if reports:
+            result.report = write_reports(run_dir, operator, result.record_errors)
     return result
 
 
-def write_reports(run_dir: Path, operator=None):
+def write_reports(run_dir: Path, operator=None, record_errors=()):
+    """result.json, report.md and report.html; None (and a message saying what is on disk) when they
+    cannot be written. `record_errors` are the run's writes that failed (RunResult.record_errors)."""
     try:
         from tiltlab.reports import write_all
     except ImportError:
@@ -197,8 +229,14 @@ def write_reports(run_dir: Path, operator=None):
     except DiagnosticError as e:
         print_diagnostics(e.diagnostics)
     except Exception as e:  # the raw record is on disk; `tiltlab report RUN_DIR` can retry
-        click.echo(f"warning: the reports could not be written ({type(e).__name__}: {e}); "
-                   f"the run's record is complete, retry with `tiltlab report {run_dir}`", err=True)
+        from .runfolder import REPORTS
+
+        kept = [n for n in REPORTS if (Path(run_dir) / n).is_file()]
+        record = ("the run's record (journal.jsonl, samples.csv) is complete" if not record_errors else
+                  "the run's record is NOT complete (see NOT RECORDED)")
+        click.echo(f"warning: the reports could not be written ({type(e).__name__}: {e}); {record}; "
+                   + (f"left from before: {', '.join(kept)}; " if kept else "no report files; ")
+                   + f"retry with `tiltlab report {run_dir}`", err=True)
     return None
 
 
@@ -216,20 +254,17 @@ def start_run(file, *, station_opt=None, out="runs", realtime=False, seed=0, ope
                    observer=observer, force_sim=force_sim, reports=reports, drivers=drivers)
 
 
-def resume_point(run_dir: Path):
-    """What the journal says about an interrupted run: (ResumePoint, last run_start, last run_end)."""
-    from .runfolder import JOURNAL, is_busy, read_journal
+def resume_point(run_dir: Path, events: list[dict] | None = None):
+    """What the journal says about an interrupted run: (ResumePoint, run_starts, last run_end, last t).
+    Reads the journal unless its `events` are given (a damaged journal is a diagnostic, E504)."""
+    from .runfolder import JOURNAL
     from .runtime import ResumePoint
 
     path = run_dir / JOURNAL
-    if not path.exists():
-        raise DiagnosticError(Diagnostic.at(Loc(str(run_dir), 1, 1), "error", "E501",
-                                            "not a run folder (no journal.jsonl)"))
-    if is_busy(run_dir):
-        raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E503",
-                                            "the run is still going: another tiltlab process writes its journal",
-                                            "wait for it to end, or stop it (Ctrl-C / SIGTERM) first"))
-    events = read_journal(path)
+    if events is None:
+        if not path.exists():
+            raise _not_a_run_folder(run_dir)
+        events = _read_journal_or_diagnostic(path)
     starts = [e for e in events if e.get("event") == "run_start"]
     if not starts:
         raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E502",
@@ -255,33 +290,129 @@ def resume_point(run_dir: Path):
     return point, starts, ends[-1] if ends else None, t_last
 
 
-def continue_run(run_dir, *, realtime=False, pace=None, observer=None, operator=None, reports=True,
-                 drivers=None):
-    """`tiltlab resume`: append to `run_dir` from the step after its last completed one."""
-    from .runfolder import SAMPLES, last_sample_time, repair
+def _not_a_run_folder(run_dir) -> DiagnosticError:
+    return DiagnosticError(Diagnostic.at(Loc(str(run_dir), 1, 1), "error", "E501",
+                                         "not a run folder (no journal.jsonl)"))
+
+
+def _read_journal_or_diagnostic(path: Path) -> list[dict]:
+    from .runfolder import JournalDamaged, read_journal
+
+    try:
+        return read_journal(path)
+    except JournalDamaged as e:
+        raise DiagnosticError(Diagnostic.at(
+            Loc(str(path), e.line, 1), "error", "E504",
+            f"the journal is damaged at line {e.line} ({e.why}) and has events after it; "
+            "the point to resume from cannot be trusted",
+            "a kill only ever cuts the last line: this file was damaged otherwise; start a new run "
+            "(`tiltlab report` still reads the folder up to the damage)")) from None
+
+
+@dataclass
+class AlreadyCompleted:
+    """`tiltlab resume` of a completed run: nothing to run; the reports that were missing or stale
+    (file -> why) were written again (`report` is the result dict, None when that failed)."""
+
+    run_dir: Path
+    rewritten: dict[str, str]
+    report: dict | None = None
+    status: str = "completed"
+
+
+@dataclass
+class ResumePlan:
+    """A checked, repaired run folder ready to continue, its journal open and locked (`close()`
+    releases it when the plan is not run)."""
+
+    run_dir: Path
+    journal: object
+    proc: object
+    station: object
+    point: object
+    seed: int
+    t_offset: float
+    samples_before: int
+    operator: str | None
+    forced: list = field(default_factory=list)
+    repaired: dict = field(default_factory=dict)
+
+    def close(self) -> None:
+        self.journal.close()
+
+
+def prepare_resume(run_dir, *, force=False, reports=True):
+    """Everything `tiltlab resume` does before the table moves, under the folder's lock, in this
+    order: take the journal's lock (E503 if another process holds it: nothing is read or changed
+    before), read the journal (E504 if it is damaged anywhere but its tail), then either (a completed
+    run) rewrite the reports that are missing or stale and return AlreadyCompleted, or compare the
+    procedure and station copies with the hashes of the last `run_start` (E505 unless `force`),
+    cut the torn tails (repair) and load the sources: a ResumePlan."""
+    from .dsl import load_procedure
+    from .runfolder import (JOURNAL, SAMPLES, Journal, RunFolderBusy, last_sample_time, repair,
+                            source_changes, stale_outputs)
     from .station import load_station
 
     run_dir = Path(run_dir)
-    point, starts, end, t_last = resume_point(run_dir)
-    if end is not None and end.get("status") == "completed":
-        return None
-    repair(run_dir)
-    from .dsl import load_procedure
+    path = run_dir / JOURNAL
+    if not path.is_file():
+        raise _not_a_run_folder(run_dir)
+    try:
+        journal = Journal(path)
+    except RunFolderBusy:
+        raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E503",
+                                            "the run is still going: another tiltlab process writes its journal",
+                                            "wait for it to end, or stop it (Ctrl-C / SIGTERM) first")) from None
+    try:
+        events = _read_journal_or_diagnostic(path)
+        point, starts, end, t_last = resume_point(run_dir, events)
+        if end is not None and end.get("status") == "completed":
+            stale = stale_outputs(run_dir, events)
+            done = AlreadyCompleted(run_dir, stale)
+            if stale and reports:
+                done.report = write_reports(run_dir, starts[-1].get("operator"))
+            journal.close()
+            return done
+        changes = source_changes(run_dir, starts[-1])
+        if changes and not force:
+            raise DiagnosticError([Diagnostic.at(
+                Loc(str(run_dir / c.file), 1, 1), "error", "E505",
+                f"{c.describe()}; resume runs the copy that the journal's run ran, and this is not it",
+                "restore the file, start a new run with the edited file, or resume with --force "
+                "(the override is journalled)") for c in changes])
+        repaired = repair(run_dir)
+        proc = load_procedure(run_dir / "procedure.yaml")
+        station = load_station(run_dir / "station.yaml")
+        t_samples = last_sample_time(run_dir / SAMPLES) or 0.0
+        # the resumed segment's clock starts after everything already recorded, on a whole second
+        t_offset = float(math.ceil(max(t_last, t_samples)) + 1)
+        seed = int(starts[0].get("seed", 0)) + len(starts)  # fresh noise, still reproducible
+        with open(run_dir / SAMPLES, "rb") as f:
+            samples_before = max(0, sum(1 for _ in f) - 1)
+        return ResumePlan(run_dir, journal, proc, station, point, seed, t_offset, samples_before,
+                          starts[-1].get("operator"), changes, repaired)
+    except BaseException:
+        journal.close()
+        raise
 
-    proc = load_procedure(run_dir / "procedure.yaml")
-    station = load_station(run_dir / "station.yaml")
-    t_samples = last_sample_time(run_dir / SAMPLES) or 0.0
-    # the resumed segment's clock starts after everything already recorded, on a whole second
-    t_offset = float(math.ceil(max(t_last, t_samples)) + 1)
-    seed = int(starts[0].get("seed", 0)) + len(starts)  # fresh noise, still reproducible
-    with open(run_dir / SAMPLES, "rb") as f:
-        samples_before = max(0, sum(1 for _ in f) - 1)
-    if operator is None:
-        operator = starts[-1].get("operator")
-    return execute(proc, station, run_dir, realtime=realtime,
-                   seed=seed, operator=operator, pace=pace, observer=observer, resume=point,
-                   resumed_from=str(run_dir), t_offset=t_offset, samples_before=samples_before,
-                   reports=reports, drivers=drivers)
+
+def run_resume(plan: ResumePlan, *, realtime=False, pace=None, observer=None, operator=None, reports=True,
+               drivers=None):
+    """Execute a ResumePlan: append to its folder from the step after its last completed one."""
+    return execute(plan.proc, plan.station, plan.run_dir, realtime=realtime, seed=plan.seed,
+                   operator=operator or plan.operator, pace=pace, observer=observer, resume=plan.point,
+                   resumed_from=str(plan.run_dir), t_offset=plan.t_offset, samples_before=plan.samples_before,
+                   reports=reports, drivers=drivers, journal=plan.journal, forced=plan.forced)
+
+
+def continue_run(run_dir, *, realtime=False, pace=None, observer=None, operator=None, reports=True,
+                 drivers=None, force=False):
+    """`tiltlab resume`: prepare_resume, then run_resume; AlreadyCompleted for a completed run."""
+    plan = prepare_resume(run_dir, force=force, reports=reports)
+    if isinstance(plan, AlreadyCompleted):
+        return plan
+    return run_resume(plan, realtime=realtime, pace=pace, observer=observer, operator=operator,
+                      reports=reports, drivers=drivers)
 
 
 # ---------------------------------------------------------------- display
@@ -558,22 +689,38 @@ def run_command(file, station_opt, out, realtime, seed, operator, pace):
 @click.command("resume")
 @click.argument("run_dir", type=click.Path(file_okay=False, exists=True))
 @click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
+@click.option("--force", is_flag=True,
+              help="Resume although procedure.yaml or station.yaml differ from what ran (journalled).")
 @click.option("--pace", type=float, hidden=True)
 @report_errors
 @_user_errors
-def resume_command(run_dir, realtime, pace):
-    """Continue an interrupted run from its last completed top-level step, in the same folder."""
-    from .dsl import load_procedure
+def resume_command(run_dir, realtime, force, pace):
+    """Continue an interrupted run from its last completed top-level step, in the same folder.
 
+    A completed run has nothing to resume; its reports are written again if they are missing or
+    older than the journal. An edited procedure.yaml or station.yaml is refused unless --force.
+    """
     run_dir = Path(run_dir)
-    point, _, end, _ = resume_point(run_dir)
-    if end is not None and end.get("status") == "completed":
-        click.echo(f"{run_dir}: the run is already completed; nothing to resume")
+    plan = prepare_resume(run_dir, force=force)
+    if isinstance(plan, AlreadyCompleted):
+        if not plan.rewritten:
+            click.echo(f"{run_dir}: the run is already completed; nothing to resume")
+            sys.exit(EXIT_OK)
+        why = ", ".join(f"{n} ({w})" for n, w in plan.rewritten.items())
+        if plan.report is None:
+            click.echo(f"{run_dir}: the run is already completed; its reports are missing or stale ({why}) "
+                       "and could not be written again", err=True)
+            sys.exit(EXIT_BAD)
+        click.echo(f"{run_dir}: the run is already completed; nothing to resume; "
+                   f"wrote its missing or stale reports again: {why}")
         sys.exit(EXIT_OK)
-    proc = load_procedure(run_dir / "procedure.yaml")
-    click.echo(f"resuming {run_dir} after step {point.step} of {len(proc.steps)}")
-    console, result = _run_display(proc, None, lambda obs: continue_run(
-        run_dir, realtime=realtime, pace=pace, observer=obs))
+    for c in plan.forced:
+        click.echo(f"warning: --force: {c.describe()}; resuming with it (journalled in run_start.forced)",
+                   err=True)
+    proc = plan.proc
+    click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}")
+    console, result = _run_display(proc, None, lambda obs: run_resume(
+        plan, realtime=realtime, pace=pace, observer=obs))
     _finish(console, result, proc)
 
 

@@ -15,6 +15,7 @@ import math
 import os
 import re
 import shutil
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -208,20 +209,64 @@ class SampleWriter:
 # ---------------------------------------------------------------- reading back
 
 
-def read_journal(path: str | Path) -> list[dict]:
-    """All complete events; a last line cut by a kill is ignored (repair() removes it before appending)."""
-    events = []
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            if not line.endswith("\n"):
-                break
-            line = line.strip()
-            if not line:
+class JournalDamaged(ValueError):
+    """A journal line that is not a whole JSON event, with whole events after it: the file was
+    damaged (not cut by a kill, which only ever tears the last line). `line` is 1-based."""
+
+    def __init__(self, path, line: int, why: str):
+        super().__init__(f"{path}:{line}: {why}")
+        self.path, self.line, self.why = Path(path), line, why
+
+
+def scan_journal(path: str | Path) -> tuple[list[dict], int, tuple[int, str] | None]:
+    """(events, bytes of whole events from the start, first damaged line followed by a good one).
+
+    The tail after the last whole event (a line a kill cut, or several lines a power cut left as
+    garbage) is not damage: `repair()` cuts it. A bad line with a good event after it is damage,
+    returned as (line number, why) and never skipped: the events after it cannot be trusted to
+    follow from the ones before.
+    """
+    events: list[dict] = []
+    good_end = 0
+    bad: tuple[int, str] | None = None
+    damage: tuple[int, str] | None = None
+    offset = 0
+    with open(path, "rb") as f:
+        for n, raw in enumerate(f, start=1):
+            offset += len(raw)
+            ev, why = _parse_event(raw)
+            if why == "blank":
                 continue
-            try:
-                events.append(json.loads(line))
-            except json.JSONDecodeError:
-                break
+            if ev is None:
+                bad = bad or (n, why)
+                continue
+            if bad is not None and damage is None:
+                damage = bad
+            events.append(ev)
+            good_end = offset
+    return events, good_end, damage
+
+
+def _parse_event(raw: bytes) -> tuple[dict | None, str]:
+    if not raw.endswith(b"\n"):
+        return None, "the line is cut (no end of line)"
+    if not raw.strip():
+        return None, "blank"
+    try:
+        ev = json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None, "not a JSON object"
+    if not isinstance(ev, dict) or "event" not in ev:
+        return None, "not a journal event (a JSON object with an 'event')"
+    return ev, ""
+
+
+def read_journal(path: str | Path) -> list[dict]:
+    """All whole events. A torn tail (what a kill or a full disk leaves) is ignored, and repair()
+    removes it before appending; a damaged line with events after it raises JournalDamaged."""
+    events, _, damage = scan_journal(path)
+    if damage is not None:
+        raise JournalDamaged(path, *damage)
     return events
 
 
@@ -269,9 +314,24 @@ def repair(run_dir: str | Path) -> dict[str, int]:
     and bring samples.bin back to exactly the CSV's rows (a kill may leave it a block behind or a
     torn record ahead)."""
     run_dir = Path(run_dir)
-    out = {name: _cut_partial_line(run_dir / name) for name in (JOURNAL, SAMPLES)}
+    out = {JOURNAL: _cut_journal_tail(run_dir / JOURNAL), SAMPLES: _cut_partial_line(run_dir / SAMPLES)}
     _repair_bin(run_dir)
     return out
+
+
+def _cut_journal_tail(path: Path) -> int:
+    """Truncate the journal after its last whole event; returns the bytes removed. Refuses (raises
+    JournalDamaged) a journal damaged before that, which must not be appended to."""
+    if not path.exists():
+        return 0
+    _, good_end, damage = scan_journal(path)
+    if damage is not None:
+        raise JournalDamaged(path, *damage)
+    size = path.stat().st_size
+    if good_end < size:
+        with open(path, "rb+") as f:
+            f.truncate(good_end)
+    return size - good_end
 
 
 def _csv_rows(path: Path) -> int:
@@ -320,3 +380,85 @@ def last_sample_time(path: str | Path) -> float | None:
             except ValueError:
                 return None
     return None
+
+
+# ---------------------------------------------------------------- what `tiltlab resume` checks
+
+SOURCES = {"procedure.yaml": "procedure_sha256", "station.yaml": "station_sha256"}  # file -> run_start key
+REPORTS = ("result.json", "report.md", "report.html")
+
+
+def sha256_file(path: str | Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class SourceChange:
+    """A copy in the run folder that is not what the journal says ran (`now` None: it is gone)."""
+
+    file: str
+    recorded: str
+    now: str | None
+
+    def describe(self) -> str:
+        if self.now is None:
+            return f"{self.file} is missing (the journal records sha256 {self.recorded[:12]}…)"
+        return (f"{self.file} was changed after the run started: sha256 {self.now[:12]}…, "
+                f"the journal records {self.recorded[:12]}…")
+
+
+def source_changes(run_dir: str | Path, run_start: dict) -> list[SourceChange]:
+    """The run folder's procedure.yaml and station.yaml against the hashes of `run_start` (the last
+    segment's). A journal from before station_sha256 was recorded is checked on the procedure only."""
+    out = []
+    for name, key in SOURCES.items():
+        recorded = run_start.get(key)
+        if not recorded:
+            continue
+        path = Path(run_dir) / name
+        now = sha256_file(path) if path.is_file() else None
+        if now != recorded:
+            out.append(SourceChange(name, str(recorded), now))
+    return out
+
+
+def _wall_epoch(wall) -> float | None:
+    try:
+        return datetime.fromisoformat(str(wall).replace("Z", "+00:00")).timestamp()
+    except ValueError:
+        return None
+
+
+def stale_outputs(run_dir: str | Path, events: list[dict]) -> dict[str, str]:
+    """The reports that do not describe the journal as it stands, with why: missing, written before
+    the journal's last event (a kill between `run_end` and the reports, or a resumed segment whose
+    reports never got written), or a result.json whose status is not the journal's."""
+    run_dir = Path(run_dir)
+    ends = [e for e in events if e.get("event") == "run_end"]
+    status = str(ends[-1].get("status")) if ends else "incomplete"
+    last_wall = _wall_epoch(events[-1].get("wall")) if events else None
+    out: dict[str, str] = {}
+    for name in REPORTS:
+        path = run_dir / name
+        if not path.is_file():
+            out[name] = "missing"
+            continue
+        # `wall` is truncated to the millisecond, so a report written after the event is never older
+        if last_wall is not None and path.stat().st_mtime < last_wall:
+            out[name] = "older than the journal's last event"
+            continue
+        if name == "result.json":
+            try:
+                said = json.loads(path.read_text(encoding="utf-8")).get("status")
+            except (OSError, ValueError, AttributeError):
+                out[name] = "unreadable"
+                continue
+            if said != status:
+                out[name] = f"says {said}, the journal says {status}"
+    return out

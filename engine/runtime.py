@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import operator
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -696,6 +697,7 @@ class Executor:
     def run(self) -> RunResult:
         wall0 = time.perf_counter()
         status, reason, source = COMPLETED, "all steps completed", None
+        trace = None
         self.img.t = self.now()
         self._j("run_start", **{k: v for k, v in self.run_start.items() if not k.startswith("_")})
         try:
@@ -719,10 +721,12 @@ class Executor:
         except Exception as e:  # a driver's own error (not a DriverFault): the safe state must still run
             status, source = FAULTED, "table" if isinstance(e, DriverFault) else "runtime"
             reason = f"{type(e).__name__}: {e}"
+            if not isinstance(e, DriverFault):  # a bug: the one-line reason is not enough to find it
+                trace = traceback.format_exc()
         # From here on nothing may stop the safe state: a record that cannot be written (a full
         # disk) is noted in `record_errors`, and the sequence still runs.
         if status != COMPLETED:
-            self._fault(status, source, reason)
+            self._fault(status, source, reason, trace)
         self._guard(self._set_state, status, reason)
         self._drain()
         self._guard(self._j, "run_end", status=status, reason=reason, samples=self.samples_total(),
@@ -818,8 +822,9 @@ class Executor:
         except Exception as e:
             self.record_errors.append(f"{type(e).__name__}: {e}")
 
-    def _fault(self, status: str, source: str, reason: str) -> None:
-        self._guard(self._j, "fault", step=self.step_index, reason=reason, source=source)
+    def _fault(self, status: str, source: str, reason: str, trace: str | None = None) -> None:
+        extra = {"traceback": trace} if trace else {}
+        self._guard(self._j, "fault", step=self.step_index, reason=reason, source=source, **extra)
         self._guard(self._sync)
         self._safe_state()
 
