@@ -442,6 +442,8 @@ class PlainObserver:
         ev = rec.get("event")
         if ev == "fault":
             self.echo(f"FAULT ({rec['source']}): {rec['reason']}")
+            if rec.get("traceback"):
+                self.echo("  an error inside tiltlab or a driver: its traceback is in journal.jsonl (fault event)")
         elif ev == "safe_state":
             self.echo(f"safe state: {', '.join(rec['actions'])} ({'ok' if rec['ok'] else 'FAILED'})")
         elif ev == "measurement":

@@ -1100,7 +1100,7 @@ class Executor:
             err = _wrap(np.array([img.outer, img.middle, img.inner]) - target)
             return bool(np.all(np.abs(err) <= tol))
 
-        return _Motion(done, t_cmd + timeout, what, self)
+        return _Motion(done, t_cmd + timeout, what, self, target)
 
     def _settle(self, d: float):
         w = Held(_in_position, d, self.img.t + d + 600.0, "settle")
@@ -1187,20 +1187,38 @@ class Executor:
 
 
 class _Motion(Transition):
-    __slots__ = ("done", "ex")
+    __slots__ = ("done", "ex", "target")
 
-    def __init__(self, done, timeout_at, what, ex_):
+    def __init__(self, done, timeout_at, what, ex_, target):
         super().__init__(timeout_at, what)
         self.done = done
         self.ex = ex_
+        self.target = target
 
     def fire(self, img) -> bool:
         if self.done(img):
+            self._check_arrival(img)
             return True
         if img.t >= self.deadline:
             raise RunStop(FAULTED, "timeout", f"{self.what}: the table did not reach its setpoint "
                                               f"{self.ex.pose_deg()} (deg) in time")
         return False
+
+
+    def _check_arrival(self, img) -> None:
+        """The encoders against the setpoint once the move is complete: a table that reports in
+        position somewhere else (a wrong word order, a controller in the wrong units, a frame that
+        never got the command) must not pass for one that got there."""
+        err = _wrap(img.pose() - self.target)
+        gimbals = self.ex.station.gimbals
+        for k, f in enumerate(FRAMES):
+            acc = gimbals[k].accuracy
+            if abs(err[k]) > acc:
+                raise RunStop(FAULTED, "table",
+                              f"{self.what}: the {f} frame ended at {math.degrees(img.pose()[k]):.6f} deg, "
+                              f"target {math.degrees(self.target[k]):.6f} deg: off by "
+                              f"{math.degrees(abs(err[k])) * 3600:.4g} arcsec, outside its accuracy "
+                              f"{math.degrees(acc) * 3600:.4g} arcsec")
 
 
 def _in_position(img: Image) -> bool:

@@ -359,10 +359,14 @@ def test_a_lost_table_link_faults_and_the_record_says_the_safe_state_failed(tmp_
     proc = write_procedure(tmp_path, STEPS)
     obs = At(lambda ex: ex.step_index == 2 and ex.img.moving, lambda ex: ex.table.close())
     result, table, imu, clock = run(proc, tmp_path / "runs", observer=obs)
-    assert result.status == "faulted" and result.source == "table" and "used after close" in result.reason
+    assert result.status == "faulted" and result.source == "table"
+    # the simulator's status() still answers after close() with the braked table, which then reports
+    # in position short of its target: the arrival check (item 5) faults the move where it stopped
+    assert "used after close" in result.reason or "the middle frame ended at" in result.reason, result.reason
     ev = events(result.run_dir)
     safe = next(e for e in ev if e["event"] == "safe_state")
-    assert safe["ok"] is False and any(err.startswith("stop:") for err in safe["errors"])
+    assert safe["ok"] is False
+    assert any(err.startswith("stop:") and "used after close" in err for err in safe["errors"]), safe["errors"]
     assert ev[-1]["event"] == "run_end" and ev[-1]["status"] == "faulted"
     s = samples(result.run_dir)
     assert np.array_equal(s["seq"], np.arange(len(s["seq"]))) and len(s["seq"]) == imu.samples_produced
@@ -427,6 +431,31 @@ def test_a_run_on_modbus_and_serial_links_in_real_time(tmp_path, lab):
     assert n == w["n"] > 80
     # at middle 30 deg the paper chain's gravity vector reads y = -sin 30°, z = -cos 30° (± bias, noise)
     assert level[1] == pytest.approx(-0.5, abs=1e-3) and level[2] == pytest.approx(-math.cos(math.radians(30)), abs=1e-3)
+
+
+def test_a_move_that_ends_away_from_its_target_faults_the_run(tmp_path, lab):
+    """Issue 9 item 5: the station file says `word_order: little`, the controller sends and reads
+    big-endian floats. `move middle to 30 deg` reaches the controller as ~1e-41 deg, the table stays
+    at 0 and reports in position; the encoders are compared with the setpoint at the end of the
+    move, and the run faults there instead of completing with every sample taken at the wrong pose."""
+    from tiltlab.engine.cmd_run import start_run
+
+    st_path, emu = lab
+    text = st_path.read_text(encoding="utf-8")
+    assert text.count("word_order: big") == 1
+    wrong = tmp_path / "lab-wrong-word-order.yaml"
+    wrong.write_text(text.replace("word_order: big", "word_order: little"), encoding="utf-8")
+    proc = write_procedure(tmp_path, LAB_STEPS, station=wrong)
+    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    assert result.status == "faulted" and result.source == "table", result.reason
+    assert result.reason.startswith("move: the middle frame ended at 0.000000 deg, target 30.000000 deg: "
+                                    "off by 1.08e+05 arcsec, outside its accuracy 1 arcsec"), result.reason
+    assert result.last_completed_step == 1
+    (fault,) = events(result.run_dir, "fault")
+    assert fault["step"] == 2
+    assert not events(result.run_dir, "window")  # nothing was sampled at the wrong pose
+    assert abs(math.degrees(emu.table.true_pose()[1])) < 1e-6  # the table never left 0
+    assert events(result.run_dir, "safe_state")[0]["ok"] is True
 
 
 def test_the_controllers_fault_bit_over_modbus_mid_move(tmp_path, lab):
@@ -511,3 +540,44 @@ def test_corrupt_imu_frames_are_counted_in_the_journal_and_show_as_sequence_gaps
     assert int((gaps - 1).sum()) == counters[-1]["dropped"]
     w = events(result.run_dir, "window")[0]
     assert w["n"] < 201  # the window is short of the frames the line lost
+
+
+def test_an_unexpected_error_puts_its_traceback_in_the_fault_event(tmp_path):
+    """Issue 9 item 15: a bug (here a driver that does arithmetic on a None) used to become a one-line
+    reason with no traceback anywhere. The fault event carries it; the safe state still runs."""
+    from tiltlab.drivers.clock import VirtualClock
+    from tiltlab.drivers.sim_imu import SimImu
+    from tiltlab.drivers.sim_table import SimTurntable
+    from tiltlab.engine.cmd_run import _load, start_run
+
+    class BuggyTable(SimTurntable):
+        def move_to(self, frame, angle, rate=None):
+            if frame == "middle":
+                angle = angle + self.calibration_offset()
+            super().move_to(frame, angle, rate)
+
+        def calibration_offset(self):
+            return None
+
+    proc_path = write_procedure(tmp_path, STEPS)
+    proc, station = _load(str(proc_path), None)
+    clock = VirtualClock(0.0)
+    table = BuggyTable(station, clock)
+    imu = SimImu(station, table, clock)
+    result = start_run(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
+                       drivers=(table, imu, clock))
+    assert result.status == "faulted" and result.source == "runtime"
+    assert result.reason == "TypeError: unsupported operand type(s) for +: 'float' and 'NoneType'"
+    (fault,) = events(result.run_dir, "fault")
+    tb = fault["traceback"]
+    assert tb.startswith("Traceback (most recent call last):") and tb.rstrip().endswith(result.reason)
+    assert "in move_to" in tb and "angle = angle + self.calibration_offset()" in tb
+    assert events(result.run_dir, "safe_state")[0]["ok"] is True
+
+
+def test_a_station_fault_has_no_traceback(tmp_path):
+    proc = write_procedure(tmp_path, STEPS)
+    obs = At(lambda ex: ex.step_index == 2 and ex.img.moving, lambda ex: ex.table.inject_fault("encoder error"))
+    result, *_ = run(proc, tmp_path / "runs", observer=obs)
+    (fault,) = events(result.run_dir, "fault")
+    assert fault["source"] == "table" and "traceback" not in fault
