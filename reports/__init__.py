@@ -64,9 +64,17 @@ def build(run_dir, operator: str | None = None, *, criterion=None):
 def _atomic_write(path: Path, data: str | bytes) -> None:
     tmp = path.with_name(path.name + ".tmp")
     mode = "wb" if isinstance(data, bytes) else "w"
-    with open(tmp, mode, **({} if isinstance(data, bytes) else {"encoding": "utf-8"})) as f:
-        f.write(data)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, mode, **({} if isinstance(data, bytes) else {"encoding": "utf-8"})) as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        # a full disk: no half-written NAME.tmp left beside the report it failed to replace
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
 
 
 def _clean(o):
