@@ -6,7 +6,8 @@
    time (what the driver sees at 921,600 baud) and in 1 MiB chunks, beside the line's own limit at
    921,600 baud 8N1 (92,160 bytes/s). Target: at least 100 times the wire.
 2. Modbus round trips on loopback against the emulator (a real pymodbus server): one status read
-   (the whole map, 56 registers) and one move write; the same for the SCPI line over TCP.
+   (only mapped registers: 4 requests, 10 registers with the default map) and one move write; the
+   same for the SCPI line over TCP.
 3. The achieved scan period and its jitter when a 10 ms loop on a RealClock polls the Modbus table and
    reads the serial IMU (binary frames on a pty) each scan, as the runtime does.
 4. The same figures for the runtime's own scan loop (engine/runtime.py) against `tiltlab emulate` in
@@ -105,7 +106,7 @@ def bench_round_trips(n: int) -> None:
     cfg = ModbusConfig.from_settings(st.table)
     table = ModbusTable(st, None, ModbusConfig("tcp", "127.0.0.1", str(srv.port), 0, 1, 1.0, 0, cfg.registers))
     table.enable()
-    for name, fn in (("modbus status read (56 registers)", table.status),
+    for name, fn in (("modbus status read (4 blocks, 10 regs)", table.status),
                      ("modbus move write (5 registers)", lambda: table.move_by("inner", 1e-9))):
         print_round_trips(name, fn, n)
     table.close()

@@ -16,6 +16,8 @@ control channel of `tiltlab emulate`):
     drop table|imu [S]    close the link (TCP: close connections and refuse new ones for S seconds;
                           pty: go silent for S seconds)
     mute table [S]        the table stops answering requests (timeouts), for S seconds or for good
+    delay table S [N [TEXT]]  the next N requests (default 1; SCPI: lines that contain TEXT) are
+                          carried out at once but answered S seconds late
     kill table            shut the table server down for good (as if its process had died)
     corrupt RATE          corrupt each IMU byte with probability RATE (0 stops)
     stall [on|off]        the IMU stops producing samples (or resumes)
@@ -55,6 +57,9 @@ class FaultState:
     imu_dropped_until: float = 0.0
     table_muted_until: float = 0.0
     table_killed: bool = False
+    table_delay: float = 0.0  # seconds by which the next table_delays replies come late
+    table_delays: int = 0
+    table_delay_match: str = ""  # SCPI: only replies to lines that contain this text
     corrupt_rate: float = 0.0
     scpi_error: tuple[int, str] | None = None
     log: list[str] = field(default_factory=list)
@@ -109,6 +114,13 @@ class EmulatedStation:
                 setattr(f, f"{what}_{'dropped' if verb == 'drop' else 'muted'}_until", now + secs)
                 for li in self.listeners:
                     li.on_fault(verb, what)
+            elif verb == "delay":
+                if not args or args[0] != "table" or len(args) < 2:
+                    return "error: delay table SECONDS [COUNT [TEXT]]"
+                secs, count = float(args[1]), int(args[2]) if len(args) > 2 else 1
+                if not (secs >= 0 and math.isfinite(secs)) or count < 0:
+                    return "error: delay table SECONDS [COUNT [TEXT]] with SECONDS >= 0, COUNT >= 0"
+                f.table_delay, f.table_delays, f.table_delay_match = secs, count, " ".join(args[3:])
             elif verb == "kill":
                 f.table_killed = True
                 for li in self.listeners:
@@ -132,6 +144,14 @@ class EmulatedStation:
             return f"error: {e}"
         f.log.append(f"{now:.3f} {command.strip()}")
         return "ok"
+
+    def take_delay(self, line: str = "") -> float:
+        """How late the reply to the request just carried out goes out (`delay table`), 0 if on time."""
+        f = self.faults
+        if f.table_delays <= 0 or f.table_delay_match not in line:
+            return 0.0
+        f.table_delays -= 1
+        return f.table_delay
 
     def corrupt(self, data: bytes) -> bytes:
         rate = self.faults.corrupt_rate
@@ -170,6 +190,7 @@ class ModbusTableServer:
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self.requests = 0
+        self._mapped = {r for _, a, w in self.map.fields() for r in range(a, a + w)}
         emu.listeners.append(self)
 
     # registers --------------------------------------------------------------------------------
@@ -214,15 +235,24 @@ class ModbusTableServer:
                 t.stop() if cmd == FRAME_STOP else t.hold()  # the sim brakes all frames together
 
     async def _action(self, function_code, start_address, address, count, registers, set_values):
+        from pymodbus.constants import ExcCodes
+
         self.requests += 1
         f = self.emu.faults
-        while self.emu.now() < f.table_muted_until or f.table_killed:
-            await asyncio.sleep(0.05)  # no answer: the client times out
+        while (self.emu.now() < f.table_muted_until or f.table_killed
+               or (self.transport != "tcp" and self.emu.now() < f.table_dropped_until)):
+            await asyncio.sleep(0.05)  # no answer: the client times out (a dropped serial line is silent)
+        if not self._mapped.issuperset(range(address, address + count)):
+            # As many PLCs do: a register that is not in the map does not exist.
+            return ExcCodes.ILLEGAL_ADDRESS
         with self.emu.lock:
             if set_values is None:
                 self._refresh(registers, start_address)
             else:
                 self._written(registers, start_address, address, list(set_values))
+            late = self.emu.take_delay()
+        if late > 0:
+            await asyncio.sleep(late)  # carried out at once, answered late
         return None
 
     # server -----------------------------------------------------------------------------------
@@ -238,6 +268,7 @@ class ModbusTableServer:
 
         if self.transport == "tcp":
             self._server = ModbusTcpServer(self._device(), address=(self.host, self.port))
+            self._refuse_while_dropped(self._server)
         else:
             self._server = ModbusSerialServer(self._device(), port=self.serial_port, baudrate=self.baud)
         await self._server.serve_forever(background=True)
@@ -286,6 +317,25 @@ class ModbusTableServer:
         if self.transport == "tcp":
             return f"{self.host}:{self.port}"
         return self.bridge.b if self.bridge else self.serial_port
+
+    def _refuse_while_dropped(self, server) -> None:
+        """`drop table S` refuses new connections for S seconds (as the SCPI emulator does): a client
+        that connects meanwhile is disconnected at once, before any request is read."""
+        make = server.callback_new_connection
+
+        def new_connection():
+            handler = make()
+            if self.emu.now() < self.emu.faults.table_dropped_until:
+                made = handler.connection_made
+
+                def refuse(transport):
+                    made(transport)
+                    transport.abort()
+
+                handler.connection_made = refuse
+            return handler
+
+        server.callback_new_connection = new_connection
 
     def on_fault(self, verb: str, what: str) -> None:
         if what != "table" or self._loop is None or self._server is None:
@@ -609,8 +659,14 @@ class ScpiTableServer(_LineTransport):
             time.sleep(0.02)
         if f.table_killed:
             raise OSError("killed")
-        reply = self.handle_line(line.decode("ascii", "replace"), errors)
-        return None if reply is None else reply.encode("ascii", "replace") + b"\n"
+        text = line.decode("ascii", "replace")
+        reply = self.handle_line(text, errors)
+        if reply is None:
+            return None
+        late = self.emu.take_delay(text)
+        if late > 0:
+            time.sleep(late)  # carried out at once, answered late; later lines wait their turn
+        return reply.encode("ascii", "replace") + b"\n"
 
     def _serve_pty(self) -> None:
         import select

@@ -26,11 +26,14 @@ Station settings (`table:` section; docs/stations.md, "Hardware drivers", has th
 All registers are holding registers (function codes 3, 6, 16). Setpoint, rate and position are
 float32 in degrees and deg/s (rate 0 = the frame's max_rate); per-frame commands are 1 move to the
 setpoint, 2 move by the setpoint, 3 stop, 4 hold. The driver writes a frame's setpoint, rate and
-command in one request when they are contiguous, so a move is one round trip, and reads the whole
-status span in as few requests as the 125-register limit allows (one with the default map).
+command in one request when they are contiguous, so a move is one round trip, and reads only mapped
+registers: one request per run of consecutive mapped registers holding the status fields (four with
+the default map); the fault code and text only when a fault bit (global or any frame's) is set.
 
 Requests use pymodbus >= 3.10 keywords (`device_id=`, keyword-only `count=`). A request that times
-out or fails is retried after a reconnect; when `retries` further attempts also fail the driver
+out or fails is retried after a reconnect, but only if a second copy of it is harmless: a step is
+sent as an absolute target whenever the driver knows the frame's setpoint, and a step sent as an
+increment (setpoint unknown) is never re-sent. When `retries` further attempts also fail the driver
 raises DriverFault naming the controller and the last error, and the engine runs the safe state.
 """
 
@@ -124,6 +127,28 @@ class RegisterMap:
         hi = max(a + w for _, a, w in self.fields())
         return lo, hi - lo
 
+    def blocks(self, names) -> list[tuple[int, int]]:
+        """(address, count) of the fewest reads that cover the named fields and no register outside
+        the map: runs of consecutive mapped registers, trimmed to the named fields, at most 125 each.
+        Many PLCs answer exception 2 (illegal data address) for a register that is not in their map."""
+        mapped = {r for _, a, w in self.fields() for r in range(a, a + w)}
+        wanted = sorted({r for name, a, w in self.fields() if name in names for r in range(a, a + w)})
+        out: list[tuple[int, int]] = []
+        for r in wanted:
+            if out:
+                a, n = out[-1]
+                # Extend the last block across mapped registers only (a write field between two read
+                # fields is readable: all fields are holding registers).
+                if n < 125 and all(x in mapped for x in range(a + n, r + 1)) and r - a < 125:
+                    out[-1] = (a, r - a + 1)
+                    continue
+            out.append((r, 1))
+        return out
+
+    def status_fields(self) -> list[str]:
+        """What one status read needs each scan: the global status word and each frame's position and status."""
+        return ["status"] + [f"{name}.{k}" for name in self.frames for k in ("position", "status")]
+
     # -- value coding (shared with the emulator) ------------------------------------------------
     def float_to_regs(self, value: float) -> list[int]:
         hi, lo = struct.unpack(">HH", struct.pack(">f", value))
@@ -139,6 +164,18 @@ class RegisterMap:
 
     def bit(self, word: int, name: str) -> bool:
         return bool((int(word) >> self.bits[name]) & 1)
+
+
+_FUNCTION_CODES = {"read_holding_registers": 3, "write_register": 6, "write_registers": 16}
+
+
+class _NoReply(Exception):
+    """A request that is not safe to repeat was sent and got no reply: it may have been carried out."""
+
+
+def _f32(x: float) -> float:
+    """x as float32 carries it (the registers' precision)."""
+    return struct.unpack(">f", struct.pack(">f", x))[0]
 
 
 def text_to_regs(text: str, n: int = FAULT_TEXT_REGISTERS) -> list[int]:
@@ -207,6 +244,9 @@ class ModbusTable:
         self.reconnects = 0
         self._was_connected = False
         self.last_error = ""
+        self._setpoint_deg: dict[str, float | None] = dict.fromkeys(FRAMES)  # None: unknown
+        self._status_blocks = self.map.blocks(self.map.status_fields())
+        self._fault_blocks = self.map.blocks(["fault_code", "fault_text"])
 
     # -- transport -----------------------------------------------------------------------------
     def _make_client(self):
@@ -226,12 +266,17 @@ class ModbusTable:
 
         return ModbusSerialClient(c.port, baudrate=c.baud, timeout=c.timeout, retries=0)
 
-    def _call(self, what: str, fn_name: str, *args, **kwargs):
-        """One request with retries and reconnects; DriverFault when the controller is gone."""
+    def _call(self, what: str, fn_name: str, *args, repeatable: bool = True, **kwargs):
+        """One request with retries and reconnects; DriverFault when the controller is gone.
+
+        A request that may have reached the controller (it was sent, then no reply came) is sent
+        again only when `repeatable`: a second copy of it leaves the controller as one would. For
+        the others `_NoReply` is raised after the first such failure, and the caller decides."""
         from pymodbus.exceptions import ModbusException
 
         err = ""
         for attempt in range(self.config.retries + 1):
+            sent = False
             try:
                 if self._client is None or not self._client.connected:
                     if self._client is None:
@@ -242,10 +287,16 @@ class ModbusTable:
                         self.reconnects += 1
                     self._was_connected = True
                 self.requests += 1
+                sent = True
                 rr = getattr(self._client, fn_name)(*args, device_id=self.config.device_id, **kwargs)
                 if rr.isError():
                     # An exception response is an answer: the controller is there but refuses.
                     raise DriverFault(f"modbus table {self.config.where}: {what} refused: {rr}")
+                if getattr(rr, "function_code", None) != _FUNCTION_CODES[fn_name] or (
+                        fn_name == "read_holding_registers" and len(rr.registers) != kwargs["count"]):
+                    # RTU has no transaction ids: a late reply to an earlier request can arrive in
+                    # this one's place. It is not this request's answer.
+                    raise ConnectionError(f"a reply that is not this request's ({type(rr).__name__})")
                 return rr
             except DriverFault:
                 raise
@@ -256,24 +307,24 @@ class ModbusTable:
                     self._client.close()
                 except Exception:  # noqa: BLE001 - a broken socket may fail to close in any way
                     pass
+                if sent and not repeatable:
+                    raise _NoReply(err) from None
                 if attempt < self.config.retries:
                     time.sleep(min(0.02 * (attempt + 1), self.config.timeout))
         raise DriverFault(f"modbus table {self.config.where} stopped answering ({what}; "
                           f"{self.config.retries + 1} attempts, timeout {self.config.timeout:g} s): {err}")
 
-    def _write(self, what: str, address: int, values: list[int]) -> None:
+    def _write(self, what: str, address: int, values: list[int], repeatable: bool = True) -> None:
         if len(values) == 1:
-            self._call(what, "write_register", address, values[0])
+            self._call(what, "write_register", address, values[0], repeatable=repeatable)
         else:
-            self._call(what, "write_registers", address, values)
+            self._call(what, "write_registers", address, values, repeatable=repeatable)
 
-    def _read(self, address: int, count: int) -> list[int]:
-        regs: list[int] = []
-        while count > 0:
-            n = min(count, 125)
-            regs += list(self._call("read status", "read_holding_registers", address, count=n).registers)
-            address += n
-            count -= n
+    def _read_blocks(self, blocks: list[tuple[int, int]]) -> dict[int, int]:
+        regs: dict[int, int] = {}
+        for address, count in blocks:
+            got = self._call("read status", "read_holding_registers", address, count=count).registers
+            regs.update(zip(range(address, address + count), got))
         return regs
 
     # -- protocol ------------------------------------------------------------------------------
@@ -284,16 +335,23 @@ class ModbusTable:
         self._write("enable", self.map.command, [GLOBAL_ENABLE])
 
     def disable(self) -> None:
+        self._forget_setpoints()
         self._write("disable", self.map.command, [GLOBAL_DISABLE])
 
     def stop(self) -> None:
+        self._forget_setpoints()  # the controller now holds wherever each frame comes to rest
         self._write("stop", self.map.command, [GLOBAL_STOP])
 
     def hold(self) -> None:
+        self._forget_setpoints()
         self._write("hold", self.map.command, [GLOBAL_HOLD])
 
     def clear_fault(self) -> None:
+        self._forget_setpoints()
         self._write("clear fault", self.map.command, [GLOBAL_CLEAR])
+
+    def _forget_setpoints(self) -> None:
+        self._setpoint_deg = dict.fromkeys(FRAMES)
 
     def move_to(self, frame: str, angle: float, rate: float | None = None) -> None:
         self._move(frame, FRAME_MOVE_TO, angle, rate, f"move {frame} to {angle / DEG:.6f} deg")
@@ -302,39 +360,70 @@ class ModbusTable:
         self._move(frame, FRAME_MOVE_BY, delta, rate, f"step {frame} by {delta / DEG * 3600:.4f} arcsec")
 
     def _move(self, frame: str, cmd: int, value: float, rate: float | None, what: str) -> None:
+        """Every command that moves the table must be safe to send twice, because a request whose
+        reply does not come is sent again (the controller may have carried it out and only the
+        reply was late; it may also carry the first copy out after the second). An absolute target
+        is: a second copy, in either order, leaves the same demand. So a step is sent as the
+        absolute target setpoint + step whenever the driver knows the setpoint: it commanded the
+        frame's target since connecting, and no stop, hold, disable, clear or fault came since.
+        Otherwise it travels as the controller's increment (command 2) and is never re-sent: no
+        reply is a DriverFault saying so."""
         if frame not in self.map.frames:
             raise ValueError(f"unknown frame {frame!r}")
+        base = self._setpoint_deg[frame]
+        self._setpoint_deg[frame] = None  # unknown until this command is confirmed
+        if cmd == FRAME_MOVE_TO or base is not None:
+            # The setpoint is kept unrounded, so that n steps of d land within half a float32
+            # quantum of n*d instead of adding up n roundings.
+            target = value / DEG if cmd == FRAME_MOVE_TO else base + value / DEG
+            self._send_move(frame, _f32(target), rate, FRAME_MOVE_TO, what)
+            self._setpoint_deg[frame] = target
+            return
+        try:
+            self._send_move(frame, _f32(value / DEG), rate, FRAME_MOVE_BY, what, repeatable=False)
+        except _NoReply as e:
+            raise DriverFault(
+                f"modbus table {self.config.where}: {what}: no reply ({e}); not re-sent: the controller "
+                "may have carried it out, and with its setpoint unknown the step cannot be sent as an "
+                "absolute target") from None
+
+    def _send_move(self, frame: str, deg: float, rate: float | None, cmd: int, what: str,
+                   repeatable: bool = True) -> None:
         f = self.map.frames[frame]
-        sp = self.map.float_to_regs(value / DEG)
+        sp = self.map.float_to_regs(deg)
         rt = self.map.float_to_regs(0.0 if rate is None else rate / DEG)
         if f["rate"] == f["setpoint"] + 2 and f["command"] == f["setpoint"] + 4:
-            self._write(what, f["setpoint"], sp + rt + [cmd])
+            self._write(what, f["setpoint"], sp + rt + [cmd], repeatable)
         else:
+            # Setpoint and rate do nothing until the command word arrives: only that write moves.
             self._write(what, f["setpoint"], sp)
             self._write(what, f["rate"], rt)
-            self._write(what, f["command"], [cmd])
+            self._write(what, f["command"], [cmd], repeatable)
 
     def status(self) -> TableStatus:
         m = self.map
-        lo, count = m.span()
-        regs = self._read(lo, count)
-
-        def reg(a, w=1):
-            return regs[a - lo: a - lo + w]
-
-        word = reg(m.status)[0]
+        regs = self._read_blocks(self._status_blocks)
+        word = regs[m.status]
         positions, in_pos = {}, {}
         moving = m.bit(word, "moving")
+        faulted = ["global status"] if m.bit(word, "fault") else []
         for name, f in m.frames.items():
-            positions[name] = m.regs_to_float(reg(f["position"], 2)) * DEG
-            fw = reg(f["status"])[0]
+            positions[name] = m.regs_to_float([regs[f["position"]], regs[f["position"] + 1]]) * DEG
+            fw = regs[f["status"]]
             in_pos[name] = m.bit(fw, "in_position")
             moving = moving or m.bit(fw, "moving")
-        fault = m.bit(word, "fault")
+            if m.bit(fw, "fault"):
+                faulted.append(f"{name} frame")
         reason = ""
-        if fault:
-            reason = regs_to_text(reg(m.fault_text, FAULT_TEXT_REGISTERS)) or f"fault code {reg(m.fault_code)[0]}"
-        return TableStatus(positions, in_pos, m.bit(word, "enabled"), fault, reason, moving)
+        if faulted:
+            # The fault bit of any frame faults the table, as the global one does (and as the SCPI
+            # driver does for any axis). The text and code are read only then.
+            self._forget_setpoints()
+            more = self._read_blocks(self._fault_blocks)
+            code = more[m.fault_code]
+            text = regs_to_text([more[r] for r in range(m.fault_text, m.fault_text + FAULT_TEXT_REGISTERS)])
+            reason = text or f"{f'fault code {code}' if code else 'fault bit set'} ({', '.join(faulted)})"
+        return TableStatus(positions, in_pos, m.bit(word, "enabled"), bool(faulted), reason, moving)
 
     def close(self) -> None:
         if self._client is not None:

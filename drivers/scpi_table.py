@@ -7,7 +7,7 @@ Station settings (`table:` section; the templates are documented in docs/station
       port: socket://127.0.0.1:5025   # pyserial URL or device path; env TILTLAB_TABLE_PORT overrides it
       baud: 115200                    # serial devices only
       timeout: 0.5 s                  # per reply
-      retries: 1                      # further attempts (after reopening the line) before faulting
+      retries: 1                      # further attempts before faulting (docs/stations.md: per command kind)
       axes: {outer: 1, middle: 2, inner: 3}
       commands:                       # Python format templates; these are the defaults
         mode_position: ":M:P {axis}"
@@ -29,6 +29,9 @@ Station settings (`table:` section; the templates are documented in docs/station
 Every set command travels with the error query in one line (`cmd;:SYST:ERR?`), so each command is
 one round trip and a non-zero error names the command that caused it; the driver raises DriverFault
 with both and sends nothing after a refused command. The status of all frames is one compound query per scan.
+Replies are matched to their lines (a late reply is owed and discarded when it comes), and a step is
+sent as an absolute target whenever the setpoint is known, so that no command that moves the table is
+ever carried out twice by a retry (docs/stations.md, "SCPI turntable", has the rule per command kind).
 """
 
 from __future__ import annotations
@@ -121,6 +124,10 @@ def _check_template(s: Settings, key: str, template: str) -> None:
         raise s.error(key, "E206", f"{s.where}.{key}: bad template {template!r}: {e}") from None
 
 
+class _NoReply(Exception):
+    """A line that is not safe to repeat was sent and its reply did not come: it may have been carried out."""
+
+
 def split_reply(line: str) -> list[str]:
     """Split a compound reply at ';' outside double quotes."""
     out, cur, quoted = [], [], False
@@ -147,16 +154,38 @@ class ScpiTable:
         self.config = config or ScpiConfig.from_settings(station.table)
         self._ser = None
         self._buf = b""
+        self._owed: list[float] = []  # deadlines of replies still to come for lines that timed out
         self.round_trips = 0
+        self.late_replies = 0  # owed replies that came and were discarded
+        self.stray_bytes = 0  # bytes of replies that matched no request
         self.last_error = ""
+        self._setpoint_deg: dict[str, float | None] = dict.fromkeys(FRAMES)  # None: unknown
 
     # -- line ----------------------------------------------------------------------------------
+    # The controller answers the lines in the order they came, one reply line per line with a
+    # query. A reply that comes after its timeout still comes, on a serial line even after the port
+    # was reopened; the driver keeps count of such owed replies and discards them when they arrive,
+    # so that every later reply stays matched to its own request instead of being shifted by one.
+
+    @property
+    def _is_socket(self) -> bool:
+        return self.config.port.startswith("socket://")
+
     def _open(self):
         import serial
 
         # A short read timeout set once: changing it per read would reconfigure a tty every time.
         self._ser = serial.serial_for_url(self.config.port, baudrate=self.config.baud,
                                           timeout=min(self.config.timeout, 0.02))
+        if self._is_socket:
+            self._owed = []  # a new connection carries no reply of the old one
+        self._flush_input()
+
+    def _flush_input(self) -> None:
+        try:
+            self._ser.reset_input_buffer()
+        except Exception:  # noqa: BLE001 - not every pyserial backend can
+            pass
         self._buf = b""
 
     def _close_line(self):
@@ -167,8 +196,7 @@ class ScpiTable:
             pass
         self._ser = None
 
-    def _readline(self) -> bytes:
-        deadline = time.monotonic() + self.config.timeout
+    def _readline(self, deadline: float) -> bytes:
         while b"\n" not in self._buf:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"no reply within {self.config.timeout:g} s")
@@ -178,29 +206,72 @@ class ScpiTable:
         line, self._buf = self._buf.split(b"\n", 1)
         return line.rstrip(b"\r")
 
-    def _exchange(self, line: str, n_replies: int) -> list[str]:
-        """Send one line, read its reply; reopen and retry on a lost line; DriverFault at the end."""
+    def _settle(self) -> None:
+        """Before a new line is sent: take the owed replies of earlier lines as they arrive (each
+        until its deadline, one more timeout after its own), then drop whatever else has arrived."""
+        while self._owed:
+            try:
+                self._readline(self._owed[0])
+                self.late_replies += 1
+                self._owed.pop(0)
+            except TimeoutError:
+                self._owed = [d for d in self._owed if d > time.monotonic()]
+        stale = len(self._buf) + (self._ser.in_waiting or 0)
+        if stale:
+            self.stray_bytes += stale
+            self._flush_input()
+
+    def _reply(self, n_replies: int, deadline: float) -> list[str]:
+        """The next reply line with n_replies parts; a line of another shape is a stray reply of an
+        earlier request and is skipped."""
+        while True:
+            parts = split_reply(self._readline(deadline).decode("ascii", "replace"))
+            if len(parts) == n_replies:
+                return parts
+            self.stray_bytes += len(";".join(parts)) + 1
+
+    def _exchange(self, line: str, n_replies: int, repeatable: bool = True) -> list[str]:
+        """Send one line and return its reply. A line with no reply yet is sent again only when
+        `repeatable` (a second copy leaves the controller as one would); otherwise the driver waits
+        one more timeout for the reply, which says what happened, and raises _NoReply without it."""
         import serial
 
         err = ""
         for attempt in range(self.config.retries + 1):
+            sent = False
             try:
                 if self._ser is None:
                     self._open()
+                if attempt == 0:
+                    self._settle()
                 self._ser.write(line.encode("ascii") + b"\n")
+                sent = True
                 self.round_trips += 1
                 if n_replies == 0:
                     return []
-                parts = split_reply(self._readline().decode("ascii", "replace"))
-                if len(parts) != n_replies:
-                    raise DriverFault(f"scpi table {self.config.port}: {line!r} got {len(parts)} replies, expected {n_replies}: {';'.join(parts)!r}")
-                return parts
-            except DriverFault:
+                try:
+                    return self._reply(n_replies, time.monotonic() + self.config.timeout)
+                except TimeoutError:
+                    if repeatable:
+                        raise
+                    try:  # the reply of a command not to be repeated is worth one more timeout
+                        return self._reply(n_replies, time.monotonic() + self.config.timeout)
+                    except TimeoutError:
+                        self._owed.append(time.monotonic() + self.config.timeout)
+                        raise _NoReply(f"no reply within {2 * self.config.timeout:g} s") from None
+            except (_NoReply, DriverFault):
                 raise
-            except (serial.SerialException, OSError, TimeoutError, ValueError) as e:
+            except TimeoutError as e:
+                # The line stays open: the late reply, if it comes, is this line's and is owed.
+                err = f"TimeoutError: {e}"
+                self.last_error = err
+                self._owed.append(time.monotonic() + self.config.timeout)
+            except (serial.SerialException, OSError, ValueError) as e:
                 err = f"{type(e).__name__}: {e}"
                 self.last_error = err
                 self._close_line()
+                if sent and not repeatable:
+                    raise _NoReply(f"the line was lost after sending ({err})") from None
                 if attempt < self.config.retries:
                     time.sleep(0.02)
         raise DriverFault(f"scpi table {self.config.port} stopped answering ({line!r}; "
@@ -209,12 +280,20 @@ class ScpiTable:
     def _cmd(self, key: str, **fields) -> str:
         return self.config.commands[key].format(**fields)
 
-    def _set(self, commands: list[str]) -> None:
+    def _set(self, commands: list[str], repeatable: bool = True) -> None:
         """Run set commands one at a time, each with the error query in the same line, and stop at
-        the first that fails (later commands of a move must not run after a refused one)."""
+        the first that fails (later commands of a move must not run after a refused one). With
+        `repeatable` False the last command is not safe to send twice (a step from an unknown setpoint)."""
         err_q = self.config.commands["error"]
-        for cmd in commands:
-            reply = self._exchange(f"{cmd};{err_q}", 1)[0]
+        for i, cmd in enumerate(commands):
+            once = not repeatable and i == len(commands) - 1
+            try:
+                reply = self._exchange(f"{cmd};{err_q}", 1, repeatable=not once)[0]
+            except _NoReply as e:
+                raise DriverFault(
+                    f"scpi table {self.config.port}: {cmd!r}: {e}; not re-sent: the controller may have "
+                    "carried it out, and with its setpoint unknown the step cannot be sent as an "
+                    "absolute target") from None
             code_text, _, msg = reply.partition(",")
             try:
                 code = int(code_text)
@@ -249,15 +328,19 @@ class ScpiTable:
         self._all("enable")
 
     def disable(self) -> None:
+        self._forget_setpoints()
         self._all("disable")
 
     def stop(self) -> None:
+        self._forget_setpoints()
         self._all("stop")
 
     def hold(self) -> None:
+        self._forget_setpoints()
         self._all("hold")
 
     def clear_fault(self) -> None:
+        self._forget_setpoints()
         self._set([self._cmd("clear_fault")])
 
     def move_to(self, frame: str, angle: float, rate: float | None = None) -> None:
@@ -267,10 +350,24 @@ class ScpiTable:
         self._move(frame, "move_by", delta, rate)
 
     def _move(self, frame: str, key: str, value: float, rate: float | None) -> None:
+        """As the Modbus driver: a step from a known setpoint (the driver commanded the frame's
+        target since connecting; no stop, hold, disable, clear or fault since) is sent as the
+        absolute target, which is safe to send twice; from an unknown setpoint as the increment
+        (`move_by`), which is never sent twice."""
         a = self._axis(frame)
-        self._set([self._cmd("rate", axis=a, rate=0.0 if rate is None else rate / DEG),
-                   self._cmd("mode_position", axis=a),
-                   self._cmd(key, axis=a, deg=value / DEG)])
+        base = self._setpoint_deg[frame]
+        self._setpoint_deg[frame] = None  # unknown until this command is confirmed
+        rate_cmd = self._cmd("rate", axis=a, rate=0.0 if rate is None else rate / DEG)
+        if key == "move_to" or base is not None:
+            target = value / DEG if key == "move_to" else base + value / DEG
+            self._set([rate_cmd, self._cmd("mode_position", axis=a), self._cmd("move_to", axis=a, deg=target)])
+            self._setpoint_deg[frame] = target
+            return
+        self._set([rate_cmd, self._cmd("mode_position", axis=a), self._cmd("move_by", axis=a, deg=value / DEG)],
+                  repeatable=False)
+
+    def _forget_setpoints(self) -> None:
+        self._setpoint_deg = dict.fromkeys(FRAMES)
 
     def status(self) -> TableStatus:
         c = self.config
@@ -288,11 +385,15 @@ class ScpiTable:
         def bit(w, name):
             return bool((w >> c.bits[name]) & 1)
 
-        fault = interlock == 0 or any(bit(w, "fault") for w in words)
+        faulted = (["interlock open"] if interlock == 0 else []) + [
+            f"{f} axis {c.axes[f]}" for i, f in enumerate(FRAMES) if bit(words[i], "fault")]
+        fault = bool(faulted)
         reason = ""
         if fault:
+            # Any axis's fault bit (or the open interlock) faults the table, as any frame's does on Modbus.
+            self._forget_setpoints()
             reason = self._exchange(self._cmd("fault_reason"), 1)[0].strip('"') or (
-                "interlock open" if interlock == 0 else "fault bit set")
+                f"fault bit set ({', '.join(faulted)})" if faulted[0] != "interlock open" else "interlock open")
         return TableStatus(positions, {f: bit(words[i], "in_position") for i, f in enumerate(FRAMES)},
                            all(bit(w, "enabled") for w in words), fault, reason,
                            any(bit(w, "moving") for w in words))

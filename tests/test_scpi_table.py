@@ -93,3 +93,55 @@ def test_a_dead_line_is_a_driver_fault(rig):
     with pytest.raises(DriverFault, match="stopped answering"):
         table.status()
     assert time.monotonic() - t0 < 2 * (0.3 + 0.3) + 0.5  # two timeouts; pyserial waits 0.3 s after closing a socket
+
+
+# -- late replies: matched to their lines, and a step never carried out twice (issue 9, items 1, 2)
+
+def test_three_steps_with_late_replies_move_exactly_three_steps(rig):
+    """The issue's case: each step's reply comes 0.45 s late with a 0.3 s timeout. The steps go
+    out as absolute targets (the setpoint is known after the move to), so the retried line is
+    harmless: 3 x 10 arcsec is 30 arcsec, on TCP and on a serial line."""
+    emu, server, table = rig
+    table.enable()
+    table.move_to("middle", math.radians(45))
+    for _ in range(3):
+        emu.apply("delay table 0.45 1 :D:")
+        table.move_by("middle", 10 * ARCSEC)
+    assert wait_for(lambda: table.status().in_position["middle"])
+    moved = (emu.table.setpoints()["middle"] - math.radians(45)) / ARCSEC
+    assert abs(moved - 30) < 1e-3, moved  # 7 decimals of a degree
+
+
+def test_a_late_reply_does_not_shift_the_later_ones(rig):
+    """One status reply comes late: it is taken as the answer to its own line (or to the retry of
+    it), the second copy is discarded when it arrives, and every later reply answers its own line."""
+    emu, server, table = rig
+    table.enable()
+    table.status()
+    emu.apply("delay table 0.45 1 :R:P?")
+    table.status()
+    for i in range(1, 6):
+        table.move_to("inner", math.radians(i))
+        assert wait_for(lambda: table.status().in_position["inner"])
+        assert abs(table.status().positions["inner"] - math.radians(i)) < 0.6 * ARCSEC
+    assert table.late_replies + (table.stray_bytes > 0) >= 1
+
+
+def test_a_step_from_an_unknown_setpoint_waits_for_its_late_reply(rig):
+    """No move to since connecting: the step is the controller's increment, not safe to repeat. A
+    reply within two timeouts tells the driver it ran; a later one is a fault without a re-send."""
+    emu, server, table = rig
+    table.enable()
+    emu.apply("delay table 0.45 1 :D:I")
+    table.move_by("middle", 10 * ARCSEC)
+    assert abs(emu.table.setpoints()["middle"] / ARCSEC - 10) < 1e-3
+    assert wait_for(lambda: table.status().in_position["middle"])
+    table.stop()  # the setpoint is unknown again
+    before = emu.table.setpoints()["middle"]
+    emu.apply("delay table 0.8 1 :D:I")
+    with pytest.raises(DriverFault, match=r"':D:I 2,0.0027778'.*not re-sent"):
+        table.move_by("middle", 10 * ARCSEC)
+    st = table.status()  # the late reply is discarded when it comes, not taken for this line's
+    assert not st.fault and table.late_replies == 1
+    assert abs((emu.table.setpoints()["middle"] - before) / ARCSEC - 10) < 1e-3  # once, not twice
+
