@@ -106,7 +106,7 @@ def bench_round_trips(n: int) -> None:
     cfg = ModbusConfig.from_settings(st.table)
     table = ModbusTable(st, None, ModbusConfig("tcp", "127.0.0.1", str(srv.port), 0, 1, 1.0, 0, cfg.registers))
     table.enable()
-    for name, fn in (("modbus status read (4 blocks, 10 regs)", table.status),
+    for name, fn in (("modbus status read (4 requests)", table.status),
                      ("modbus move write (5 registers)", lambda: table.move_by("inner", 1e-9))):
         print_round_trips(name, fn, n)
     table.close()
