@@ -125,7 +125,7 @@ class CheckResult:
 def resolve_station(proc: ir.Procedure, override: str | None = None):
     """The station to check against: `override` (a path, as given on the command line), else the
     procedure's `station:`, relative to the procedure file."""
-    from .station import load_station
+    from .station import is_station_name, load_station
 
     if override is not None:
         return load_station(override)
@@ -134,7 +134,13 @@ def resolve_station(proc: ir.Procedure, override: str | None = None):
                                             "the procedure names no station",
                                             "add `station: stations/paper.yaml` or pass --station FILE"))
     path = Path(proc.file).parent / proc.station
-    if not path.is_file():
+    if not is_station_name(proc.station):  # never open it: a diagnostic would quote its first line
+        raise DiagnosticError(Diagnostic.at(_station_loc(proc), "error", "E120",
+                                            f"station {proc.station!r} is not a station file: a station file is a "
+                                            "YAML mapping in a file named *.yaml or *.yml",
+                                            "name the station file, e.g. `station: stations/paper.yaml`",
+                                            len(proc.station)))
+    if not path.exists():  # a directory or a pipe is load_station's E004
         loc = _station_loc(proc)
         hint = None
         stations = Path(proc.file).parent / "stations"

@@ -54,13 +54,26 @@ def print_diagnostics(diagnostics, stream=None) -> None:
     stream = stream or sys.stderr
     cache: dict[str, list[str] | None] = {}
     for d in diagnostics:
+        if not d.quote:  # a file that may not be what it was named as: never read, never echoed
+            print(d.render(None), file=stream)
+            continue
         if d.file not in cache:
-            try:
-                with open(d.file, encoding="utf-8", errors="replace") as f:
-                    cache[d.file] = f.read().splitlines()
-            except OSError:
-                cache[d.file] = None
+            cache[d.file] = _source_lines(d.file)
         print(d.render(cache[d.file]), file=stream)
+
+
+def _source_lines(file: str) -> list[str] | None:
+    """The lines of a regular file to quote (not a FIFO or device, which could block or never end)."""
+    import os
+    import stat
+
+    try:
+        if not stat.S_ISREG(os.stat(file).st_mode):
+            return None
+        with open(file, encoding="utf-8", errors="replace") as f:
+            return f.read().splitlines()
+    except (OSError, ValueError):
+        return None
 
 
 def report_errors(func):

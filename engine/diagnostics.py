@@ -35,18 +35,22 @@ class Diagnostic:
     hint: str | None = None
     source_line: str | None = field(default=None, compare=False)
     length: int = field(default=1, compare=False)
+    # False for a file that may not be what it was named as (a station: that is not a YAML mapping):
+    # its lines are never echoed, so a diagnostic cannot leak a file such as /etc/shadow
+    quote: bool = field(default=True, compare=False)
 
     @classmethod
     def at(cls, loc: Loc | None, severity: str, code: str, message: str, hint: str | None = None,
-           length: int = 1, source_line: str | None = None) -> "Diagnostic":
+           length: int = 1, source_line: str | None = None, quote: bool = True) -> "Diagnostic":
         if loc is None:
             loc = Loc("<unknown>", 1, 1)
-        return cls(severity, code, message, loc.file, loc.line, loc.column, hint, source_line, length)
+        return cls(severity, code, message, loc.file, loc.line, loc.column, hint, source_line, length, quote)
 
     def to_json(self) -> dict:
         d = asdict(self)
         d.pop("source_line")
         d.pop("length")
+        d.pop("quote")
         if d["hint"] is None:
             d.pop("hint")
         return d
@@ -54,8 +58,8 @@ class Diagnostic:
     def render(self, source_lines: list[str] | None = None) -> str:
         """Compiler style: `file:line:col: error[E101]: message`, the source line, a caret, a hint."""
         out = [f"{self.file}:{self.line}:{self.column}: {self.severity}[{self.code}]: {self.message}"]
-        text = self.source_line
-        if text is None and source_lines is not None and 1 <= self.line <= len(source_lines):
+        text = self.source_line if self.quote else None
+        if text is None and self.quote and source_lines is not None and 1 <= self.line <= len(source_lines):
             text = source_lines[self.line - 1]
         if text is not None:
             text = text.rstrip("\n")

@@ -7,6 +7,8 @@ and builds plain dicts/lists subclasses that carry the position of each key and 
 
 from __future__ import annotations
 
+import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -149,39 +151,129 @@ class _Builder:
 
 
 _FAST_LOADER = getattr(yaml, "CSafeLoader", None)  # libyaml, when PyYAML was built with it
+MAX_DEPTH = 100  # YAML nesting levels; the deepest procedure (32 nested blocks, E115) needs about 70
 
 
 def _compose(text: str):
     """Compose with libyaml (~8x faster on long procedures; same nodes and marks); on any error, again
-    with the Python parser, whose messages and marks the diagnostics are written for."""
+    with the Python parser, whose messages and marks the diagnostics are written for.
+
+    Returns (node, fast): `fast` when libyaml composed it (its marks carry no buffer)."""
     if _FAST_LOADER is not None:
         try:
             node = yaml.compose(text, Loader=_FAST_LOADER)
         except (yaml.YAMLError, RecursionError, UnicodeError):  # UnicodeError: lone surrogates
             pass
         else:
-            _give_block_marks_their_buffer(node, text)
-            return node
-    return yaml.compose(text, Loader=yaml.SafeLoader)
+            return node, True
+    return yaml.compose(text, Loader=yaml.SafeLoader), False
 
 
-def _give_block_marks_their_buffer(root, text: str) -> None:
-    """libyaml marks carry no buffer; _block_indent reads one, so block scalars get the text back."""
+def _walk(root, text: str, file: str, fast: bool) -> None:
+    """One pass over the composed nodes before anything is built from them.
+
+    The composer turns an alias into the anchored node itself, so the "tree" is a graph: a recursive
+    alias (`x: &a [*a]`) is a cycle, and a "billion laughs" file a DAG whose expansion is exponential.
+    tiltlab files have no use for aliases (every value has one place in the file, which diagnostics
+    and reports point at), so the first node met twice stops the load, with an error at its alias
+    (_alias_error). Each node is visited once, so the walk ends in time linear in the file's size.
+    It also bounds the nesting depth (_too_deep) and, for libyaml's nodes, gives
+    block scalars the text their marks lack (_block_indent reads it).
+    """
+    if root is None:
+        return
     starts = None
-    stack = [root] if root is not None else []
+    seen: set[int] = set()
+    stack = [(root, 1)]
     while stack:
-        node = stack.pop()
+        node, depth = stack.pop()
+        if id(node) in seen:
+            raise _alias_error(text, file)
+        seen.add(id(node))
+        if depth > MAX_DEPTH:
+            raise _too_deep(text, file)
         if isinstance(node, yaml.MappingNode):
             for k, v in node.value:
-                stack += (k, v)
+                stack += ((k, depth + 1), (v, depth + 1))
         elif isinstance(node, yaml.SequenceNode):
-            stack += node.value
-        elif getattr(node, "style", None) in ("|", ">"):
+            stack += ((n, depth + 1) for n in node.value)
+        elif fast and getattr(node, "style", None) in ("|", ">"):
             if starts is None:
                 starts = [0] + [i + 1 for i, ch in enumerate(text) if ch == "\n"]
             m = node.start_mark
             pointer = starts[m.line] + m.column if m.line < len(starts) else len(text)
             node.start_mark = yaml.error.Mark(m.name, m.index, m.line, m.column, text + "\0", pointer)
+
+
+_NODE_EVENTS = (yaml.MappingStartEvent, yaml.SequenceStartEvent, yaml.ScalarEvent, yaml.AliasEvent)
+
+
+def _alias_error(text: str, file: str) -> DiagnosticError:
+    """The file's first alias (or a merge key before it) as an E001 at its place.
+
+    Taken from the parser's events, because a composed node keeps only its anchor's place. Neither
+    parser recurses, and the events of a "billion laughs" file are as few as its lines."""
+    anchors: dict[str, tuple[int, int]] = {}
+    open_anchors: list[str | None] = []  # the anchors of the collections being parsed, innermost last
+    at_key: list[bool | None] = []  # per open collection: for a mapping, whether the next node is a key
+    for ev in yaml.parse(text, Loader=_FAST_LOADER or yaml.SafeLoader):
+        is_key = False
+        if isinstance(ev, _NODE_EVENTS) and at_key and at_key[-1] is not None:
+            is_key = at_key[-1]
+            at_key[-1] = not is_key
+        m = ev.start_mark
+        loc = Loc(file, m.line + 1, m.column + 1)
+        if isinstance(ev, yaml.AliasEvent):
+            name = ev.anchor
+            where = anchors.get(name)
+            at = f"line {where[0]}, column {where[1]}" if where else "earlier in the file"
+            if name in open_anchors:
+                return DiagnosticError(Diagnostic.at(
+                    loc, "error", "E001", f"recursive YAML alias *{name}: it refers to the value that contains it",
+                    f"the anchor &{name} is at {at}; tiltlab files do not use anchors and aliases", len(name) + 1))
+            return DiagnosticError(Diagnostic.at(
+                loc, "error", "E001", f"YAML aliases (*{name}) are not supported in tiltlab files",
+                f"the anchor &{name} is at {at}; write the value out where it is used (params, `repeat:` "
+                "and `for:` share values and steps)", len(name) + 1))
+        anchor = getattr(ev, "anchor", None)
+        if anchor is not None:
+            anchors[anchor] = (loc.line, loc.column)
+        if isinstance(ev, yaml.ScalarEvent) and is_key and ev.value == "<<" and ev.implicit[0]:
+            return DiagnosticError(Diagnostic.at(loc, "error", "E001",
+                                                 "YAML merge keys ('<<') are not supported in tiltlab files"))
+        if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            open_anchors.append(anchor)
+            at_key.append(True if isinstance(ev, yaml.MappingStartEvent) else None)
+        elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            open_anchors.pop()
+            at_key.pop()
+    # not reached: a node met twice is an alias, and the events have every alias
+    return DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E001",
+                                         "YAML aliases are not supported in tiltlab files"))
+
+
+def _too_deep(text: str, file: str) -> DiagnosticError:
+    """E002 at the first node (in the file's order) deeper than MAX_DEPTH: a collection or a scalar
+    one level below its parent, as the walk counts."""
+    loc = Loc(file, 1, 1)
+    for loader in (_FAST_LOADER, yaml.SafeLoader):  # libyaml stops at 1000 levels; Python's does not
+        if loader is None:
+            continue
+        depth = 0
+        try:
+            for ev in yaml.parse(text, Loader=loader):
+                if isinstance(ev, _NODE_EVENTS) and depth + 1 > MAX_DEPTH:
+                    loc = Loc(file, ev.start_mark.line + 1, ev.start_mark.column + 1)
+                    break
+                if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                    depth += 1
+                elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                    depth -= 1
+        except yaml.YAMLError:
+            continue
+        break
+    return DiagnosticError(Diagnostic.at(loc, "error", "E002",
+                                         f"YAML nested too deeply (more than {MAX_DEPTH} levels)"))
 
 
 def load_text(text: str, file: str = "<string>"):
@@ -191,7 +283,7 @@ def load_text(text: str, file: str = "<string>"):
         raise DiagnosticError(Diagnostic.at(Loc(file, line, 1), "error", "E002",
                                             "file contains NUL bytes: this is not a text file"))
     try:
-        node = _compose(text)
+        node, fast = _compose(text)
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)
@@ -206,13 +298,14 @@ def load_text(text: str, file: str = "<string>"):
     except yaml.YAMLError as e:
         raise DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E002", f"YAML error: {e}")) from None
     except RecursionError:
-        raise DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E002", "YAML nested too deeply")) from None
+        raise _too_deep(text, file) from None
     if node is None:
         return None
+    _walk(node, text, file, fast)
     try:
         return _Builder(file).build(node)
-    except RecursionError:
-        raise DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E002", "YAML nested too deeply")) from None
+    except RecursionError:  # not expected below MAX_DEPTH; still never a traceback
+        raise _too_deep(text, file) from None
 
 
 def read_source(path: str | Path) -> str:
@@ -220,7 +313,15 @@ def read_source(path: str | Path) -> str:
     p = Path(path)
     name = str(path)
     try:
-        data = p.read_bytes()
+        # a FIFO or a device (/dev/zero) would block or never end: only regular files are opened
+        mode = os.stat(p).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError
+        if not stat.S_ISREG(mode):
+            raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E004",
+                                                "not a regular file (a device or a pipe?)", quote=False))
+        with open(p, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E004", "file not found")) from None
     except IsADirectoryError:
@@ -229,7 +330,7 @@ def read_source(path: str | Path) -> str:
         raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E004", f"cannot read: {e.strerror}")) from None
     if len(data) > MAX_FILE_BYTES:
         raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E002",
-                                            f"file is {len(data)} bytes; tiltlab files are limited to {MAX_FILE_BYTES}"))
+                                            f"file is over {MAX_FILE_BYTES} bytes, the limit for tiltlab files"))
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:

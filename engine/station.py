@@ -10,7 +10,7 @@ through `Settings`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -196,26 +196,50 @@ TABLE_DRIVERS = ("sim", "modbus", "scpi")
 IMU_DRIVERS = ("sim", "serial")
 
 
+STATION_SUFFIXES = (".yaml", ".yml")
+NOT_A_MAPPING = "a station file is a YAML mapping (tiltlab: 1, station: NAME, table: …, imu: …)"
+
+
+def is_station_name(path: str | Path) -> bool:
+    """A station file is named *.yaml or *.yml; anything else (/etc/shadow, /proc/self/environ) is
+    never opened, so that no diagnostic can echo a line of it."""
+    return Path(path).suffix.lower() in STATION_SUFFIXES
+
+
 def load_station(path: str | Path) -> Station:
     from .srcyaml import read_source
 
-    text = read_source(path)
-    return parse_station(text, str(path))
+    name = str(path)
+    if not is_station_name(path):
+        raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E200",
+                                            "not a station file: its name does not end in .yaml or .yml (not read)",
+                                            NOT_A_MAPPING, quote=False))
+    try:
+        text = read_source(path)
+    except DiagnosticError as e:  # not UTF-8, too large: its lines are not a station's to show
+        raise DiagnosticError([replace(d, quote=False) for d in e.diagnostics]) from None
+    return parse_station(text, name)
 
 
 def parse_station(text: str, file: str = "<station>") -> Station:
-    doc = load_text(text, file)
+    try:
+        doc = load_text(text, file)
+    except DiagnosticError as e:
+        if _starts_as_mapping(text):  # a station file with a YAML mistake: show the line
+            raise
+        raise _not_a_station(file, Loc(file, 1, 1)) from None
     if doc is None:
         raise DiagnosticError(Diagnostic.at(Loc(file, 1, 1), "error", "E200", "station file is empty"))
     if not isinstance(doc, YMap):
-        raise DiagnosticError(Diagnostic.at(getattr(doc, "span", Span(file, 1, 1)).loc, "error", "E200",
-                                            "a station file is a YAML mapping (tiltlab: 1, station: NAME, table: …, imu: …)"))
+        raise _not_a_station(file, getattr(doc, "span", Span(file, 1, 1)).loc)
     if "procedure" in doc or "steps" in doc:  # a common slip: the procedure given where its station belongs
         key = "procedure" if "procedure" in doc else "steps"
         raise DiagnosticError(Diagnostic.at(doc.key_loc(key), "error", "E200",
                                             f"this is a procedure file, not a station file (it has `{key}:`)",
                                             "give the station file, e.g. procedures/stations/paper.yaml; the "
                                             "procedure's own `station:` names it", len(key)))
+    if "tiltlab" not in doc and "station" not in doc:  # some other YAML mapping (or /etc/shadow, which parses as one)
+        raise _not_a_station(file, doc.span.loc)
     top = Settings(doc, "station", file)
     version = top.number("tiltlab", required=True, integer=True)
     if version != 1:
@@ -255,6 +279,28 @@ def parse_station(text: str, file: str = "<station>") -> Station:
         scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
         table=table, imu=imu, safe_state=safe_state, watchdog_overruns=watchdog, source=text,
     )
+
+
+def _not_a_station(file: str, loc: Loc) -> DiagnosticError:
+    """A file that is no YAML mapping is not a station file, whatever its name: said without a word of
+    its contents (neither its lines nor the YAML parser's message, which may quote a token)."""
+    return DiagnosticError(Diagnostic.at(loc, "error", "E200", f"not a station file: {NOT_A_MAPPING}",
+                                         quote=False))
+
+
+def _starts_as_mapping(text: str) -> bool:
+    """Whether the YAML document's first node is a mapping (the parser's events, up to that node)."""
+    import yaml
+
+    try:
+        for ev in yaml.parse(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+            if isinstance(ev, (yaml.ScalarEvent, yaml.SequenceStartEvent, yaml.AliasEvent)):
+                return False
+            if isinstance(ev, yaml.MappingStartEvent):
+                return True
+    except yaml.YAMLError:
+        return False
+    return False
 
 
 SAFE_ACTIONS = ("stop", "hold", "disable", "home", "stop imu")

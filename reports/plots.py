@@ -243,12 +243,12 @@ def increments_figure(an) -> str | None:
 
 def _bound_g(run) -> float:
     """params.bound of the run's procedure copy (the resolution class), default 1 µg as the checker's."""
-    import yaml
-
     from tiltlab.engine import units as u
+    from tiltlab.engine.srcyaml import load_text
 
     try:
-        doc = yaml.safe_load((run.path / "procedure.yaml").read_text(encoding="utf-8"))
+        path = run.path / "procedure.yaml"
+        doc = load_text(path.read_text(encoding="utf-8"), str(path))  # check's loader: no aliases
         raw = (doc or {}).get("params", {}).get("bound")
         if raw is not None:
             return u.parse_quantity(str(raw), u.ACCELERATION).value / u.STANDARD_GRAVITY

@@ -10,7 +10,6 @@ import os
 from datetime import datetime, timezone
 from pathlib import Path
 
-import yaml
 
 from .analysis import AXES, Analysis, MeasurementResult, fmt_g
 from .journal import Run
@@ -39,9 +38,12 @@ def _sha256(path: Path) -> str | None:
 def _yaml_head(path: Path) -> dict:
     """Top-level scalars of a procedure or station file, without running the DSL parser (the report
     must be made even for a procedure that no longer parses)."""
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8", errors="replace"))
-    except (OSError, yaml.YAMLError):
+    from tiltlab.engine.diagnostics import DiagnosticError
+    from tiltlab.engine.srcyaml import load_text
+
+    try:  # the same safe loader as check and run: no aliases, so no bomb and no cycle (docs/dsl.md)
+        doc = load_text(path.read_text(encoding="utf-8", errors="replace"), str(path))
+    except (OSError, DiagnosticError):
         return {}
     if not isinstance(doc, dict):
         return {}

@@ -3,8 +3,10 @@ where (`# expect: CODE LINE:COL`); `tiltlab check` must report exactly that firs
 show a traceback. tests/bad/make_corpus.py writes the corpus."""
 
 import re
+import signal
 import subprocess
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -24,9 +26,25 @@ def expected(path: Path):
     return m.group(1).decode(), int(m.group(2)), int(m.group(3))
 
 
+@contextmanager
+def deadline(seconds: float):
+    """A check that hangs (a YAML alias cycle, a bomb) fails the test instead of hanging the suite."""
+    def expired(signum, frame):
+        raise TimeoutError(f"still checking after {seconds} s")
+
+    old = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
 def first_error(path: Path):
     try:
-        result = run_check(str(path))
+        with deadline(20):
+            result = run_check(str(path))
     except DiagnosticError as e:
         errors = e.diagnostics
     else:

@@ -88,3 +88,52 @@ def test_offset_inside_a_literal_block_under_a_key():
     value = item["measure"]
     loc = item.value_span("measure").at_offset(value.index("iner"), value)
     assert (loc.line, loc.column) == (3, 12)
+
+
+@pytest.mark.parametrize("text,place", [
+    ("a: &x 5\nb: *x\n", (2, 4)),  # a scalar
+    ("a: &x 5\n*x : 3\n", (2, 1)),  # a key
+    ("steps:\n  - &m move inner to 1 deg\n  - *m\n", (3, 5)),  # a step
+])
+def test_aliases_are_refused_at_the_alias(text, place):
+    d = one_error(load_text, text, "a.yaml")
+    assert d.code == "E001" and (d.line, d.column) == place and "aliases" in d.message
+    assert "the anchor &" in d.hint
+
+
+def test_a_merge_key_before_its_alias_is_told_as_a_merge_key():
+    d = one_error(load_text, "b: &b {a: 1}\nsteps:\n  - <<: *b\n", "m.yaml")
+    assert (d.code, d.line, d.column) == ("E001", 3, 5) and "merge keys" in d.message
+
+
+def test_a_cycle_and_a_bomb_end_in_milliseconds():
+    """In a subprocess: before the fix the first looped forever and the second expanded for minutes."""
+    import subprocess
+    import sys
+
+    code = (
+        "import time\n"
+        "from tiltlab.engine.srcyaml import load_text\n"
+        "from tiltlab.engine.diagnostics import DiagnosticError\n"
+        "laughs = 'a0: &a0 [' + ', '.join(['lol'] * 10) + ']\\n' + ''.join("
+        "f'a{i}: &a{i} [' + ', '.join([f'*a{i - 1}'] * 10) + ']\\n' for i in range(1, 10))\n"
+        "for text in ('x: &a [*a]\\n', 'x: &a {y: [1, {z: *a}]}\\n', laughs):\n"
+        "    t0 = time.perf_counter()\n"
+        "    try:\n"
+        "        load_text(text, 'f.yaml')\n"
+        "    except DiagnosticError as e:\n"
+        "        d = e.diagnostics[0]\n"
+        "        print(d.code, d.line, d.column, round(time.perf_counter() - t0, 3))\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    rows = [line.split() for line in p.stdout.splitlines()]
+    assert [r[:3] for r in rows] == [["E001", "1", "8"], ["E001", "1", "19"], ["E001", "2", "10"]], p.stdout + p.stderr
+    assert all(float(r[3]) < 0.5 for r in rows), rows
+
+
+@pytest.mark.parametrize("levels", [150, 5000])  # the walk's limit, and one too deep for the composer
+def test_deep_nesting_is_reported_where_it_goes_too_deep(levels):
+    text = "a:\n  b: " + "[" * levels + "]" * levels + "\n"
+    d = one_error(load_text, text, "deep.yaml")
+    # depth 1 the document, 2 a's mapping, 3 the first '[' (column 6): the 99th '[' is 101 levels deep
+    assert (d.code, d.line, d.column) == ("E002", 2, 6 + 98) and "more than 100 levels" in d.message

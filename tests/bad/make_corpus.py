@@ -18,6 +18,16 @@ def steps(*lines, head=HEAD + PARAMS):
 
 
 LONG_TEXT = "x" * 5000
+# a "billion laughs": 9 levels of 10 aliases each would expand to 10^9 strings
+LAUGHS = ('a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n'
+          + "".join(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]\n" for i in range(1, 10)))
+
+
+def deep_flow(levels: int, first_depth: int) -> str:
+    """Nested flow mappings whose keys name their YAML depth (`d4` sits 4 levels deep)."""
+    keys = [f"d{d}" for d in range(first_depth + 1, first_depth + levels + 1)]
+    return "".join("{" + k + ": " for k in keys) + "1" + "}" * levels
+
 VERY_LONG = "move inner to 0 deg" + ", outer to 0 deg" * 800
 
 # name: (text, code, line of the error counted in `text` (1-based), text at the column)
@@ -27,6 +37,11 @@ CASES = {
     "yaml-tab-indent": (HEAD + "steps:\n\t- home\n", "E002", 5, "\t"),
     "yaml-duplicate-key": (HEAD + "steps: [home]\nsteps: [home]\n", "E003", 5, "steps"),
     "yaml-merge-key": (HEAD + "base: &b {a: 1}\nsteps:\n  - <<: *b\n", "E001", 6, "<<"),
+    "yaml-alias": (steps("- &m move inner to 1 deg", "- *m"), "E001", 7, "*m"),
+    "yaml-recursive-alias": (HEAD + "steps: &s [home, *s]\n", "E001", 4, "*s"),
+    "yaml-billion-laughs": (HEAD + LAUGHS + "steps: [home]\n", "E001", 5, "*a0"),
+    "yaml-nested-too-deep": (HEAD + "steps:\n  - " + deep_flow(150, 3) + "\n", "E002", 5, "d101:"),
+    "yaml-nested-far-too-deep": (HEAD + "steps:\n  - " + deep_flow(3000, 3) + "\n", "E002", 5, "d101:"),
     "empty-file": ("", "E100", 1, None),
     "only-comments": ("# nothing here\n# at all\n", "E100", 1, None),
     "top-level-list": ("- move inner to 0 deg\n- home\n", "E100", 1, "-"),
@@ -81,6 +96,8 @@ CASES = {
     "interlock-false": (HEAD + PARAMS + "interlocks: [\"table.middle < 45 deg\"]\nsteps:\n  - move middle to 90 deg\n  - home\n", "E409", 5, "table.middle"),
     "exceeds-bound": (steps("- start imu", "- move middle to 45 deg", "- measure: step middle by $step", "  axes: [y]"), "E410", 8, "measure"),
     "measure-without-imu": (steps("- measure: step middle by $step", "  axes: [z]"), "E413", 6, "measure"),
+    "station-not-a-station-file": ("tiltlab: 1\nprocedure: bad\nstation: /proc/self/environ\nsteps: [home]\n", "E120", 3,
+                                   "/proc"),
     "station-not-found": ("tiltlab: 1\nprocedure: bad\nstation: stations/nope.yaml\nsteps: [home]\n", "E120", 3, "stations/nope"),
     "very-long-line": (steps(f'- log "{LONG_TEXT} {{table.innr}}"'), "E303", 6, "table.innr"),
     "statement-too-long": (steps(f"- {VERY_LONG}"), "E116", 6, "move"),

@@ -1,0 +1,8 @@
+# expect: E001 8:5
+tiltlab: 1
+procedure: bad
+station: ../../procedures/stations/paper.yaml
+params: {step: 2 arcsec, bound: 1 ug, dwell: 60 s, settle: 5 s}
+steps:
+  - &m move inner to 1 deg
+  - *m
