@@ -541,7 +541,7 @@ class ScpiTableServer(_LineTransport):
                     raise _ScpiError(-221, f"axis {a}: interlock open (drive disabled)")
                 target = deg * DEG if header == ":D:P" else t.setpoints()[frame] + deg * DEG
                 g = self.emu.station.gimbal(frame)
-                if g.travel is not None and not g.travel[0] <= target <= g.travel[1]:
+                if not g.within_travel(target):
                     raise _ScpiError(-222, f"axis {a}: {target / DEG:.4f} deg is beyond travel")
                 (t.move_to(frame, deg * DEG, self._rate[frame]) if header == ":D:P"
                  else t.move_by(frame, deg * DEG, self._rate[frame]))
@@ -550,7 +550,7 @@ class ScpiTableServer(_LineTransport):
                 a, value = _need(args, 2)
                 frame = self._axis(a)
                 rate = _number(value)
-                if rate < 0 or rate * DEG > self.emu.station.gimbal(frame).max_rate * (1 + 1e-9):
+                if rate < 0 or (rate > 0 and not self.emu.station.gimbal(frame).rate_allowed(rate * DEG)):
                     raise _ScpiError(-222, f"axis {a}: rate {rate} deg/s is beyond the frame's max_rate")
                 self._rate[frame] = rate * DEG if rate > 0 else None
                 return None

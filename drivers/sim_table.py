@@ -489,7 +489,7 @@ class SimTurntable:
         if not math.isfinite(target):
             self._raise_fault(f"{what}: target is not a finite angle")
             return
-        if g.travel is not None and not (g.travel[0] - 1e-12 <= target <= g.travel[1] + 1e-12):
+        if not g.within_travel(target):
             self._raise_fault(f"{what}: target beyond the {g.name} frame's travel "
                               f"[{g.travel[0] / _DEG:g} deg, {g.travel[1] / _DEG:g} deg]")
             return
@@ -497,7 +497,7 @@ class SimTurntable:
         if not vmax > 0:
             self._raise_fault(f"{what}: rate must be positive")
             return
-        if vmax > g.max_rate * (1 + 1e-9):
+        if not g.rate_allowed(vmax):
             self._raise_fault(f"{what}: rate {vmax / _DEG:g} deg/s exceeds the {g.name} frame's "
                               f"max_rate {g.max_rate / _DEG:g} deg/s")
             return
@@ -531,3 +531,32 @@ class SimTurntable:
             self._fault_reason = reason
             self._rev += 1
         self._brake_all()
+
+
+class SimMotion:
+    """The simulated table's timing of moves, for the checker's duration estimate
+    (engine/checker.py TrapezoidMotion's protocol): the same physics as SimTurntable (trapezoid,
+    ringing decay to the tolerance, in-position dwell), driven on a virtual clock of its own."""
+
+    def __init__(self, station: Station):
+        from .clock import VirtualClock
+
+        self.clock = VirtualClock(0.0)
+        self.table = SimTurntable(station, self.clock)
+        self.table.enable()
+
+    def command(self, t: float, plan) -> float:
+        """Commands an interpreter MovePlan at `t`; returns when every frame is in position."""
+        self.clock.sleep_until(t)
+        for tg in plan.targets:
+            frame = FRAMES[tg.frame]
+            if tg.relative:
+                self.table.move_by(frame, tg.value, plan.rate)
+            else:
+                self.table.move_to(frame, tg.value, plan.rate)
+        return max(f.t_inpos for f in self.table._frames)
+
+    def copy(self) -> "SimMotion":
+        import copy
+
+        return copy.deepcopy(self)

@@ -28,15 +28,11 @@ from . import expr as ex
 from . import ir
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
+from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, drain, nothing
+from .signals import AXES, FRAMES, SIGNALS
 
-FRAMES = ("outer", "middle", "inner")
-AXES = ("x", "y", "z")
 MAX_EXECUTED = 200_000  # statements executed after unrolling; beyond this a procedure is a mistake
-DEFAULT_DWELL = 60.0  # s, the sampling window when neither the measure nor params.dwell give one
 DEFAULT_BOUND_G = 1e-6  # the resolution class of the paper, in g
-
-# what the procedure cannot know before the run, and the stand-in value used for dimensions
-_LIVE = {"imu.x", "imu.y", "imu.z", "imu.temp", "imu.dropped", "table.fault"}
 
 
 # ---------------------------------------------------------------- results
@@ -164,40 +160,60 @@ class _Env(ex.Env):
     """expr.Env that notes when a value the checker cannot know was used."""
 
     def __init__(self, checker: "_Checker"):
-        super().__init__(params=checker.params, variables=checker.state.variables,
-                         signals=checker.signal, known_signals=tuple(_signal_names()))
+        super().__init__(params=checker.interp.params, signals=checker.signal, known_signals=tuple(SIGNALS))
         self.checker = checker
-        self.variables = checker.state.variables  # shared, not copied: `set` writes into the state
+        self.variables = checker.interp.variables  # shared: `set` writes into the interpreter's variables
 
     def lookup(self, node: ir.Name):
-        if node.kind == "var" and node.name in self.checker.state.live_vars:
+        if node.kind == "var" and node.name in self.checker.interp.live_vars:
             self.checker.tainted = True
         return super().lookup(node)
 
 
-def _signal_names():
-    from .dsl import SIGNALS
+class TrapezoidMotion:
+    """The checker's timing of moves when nothing better is known of the table: each frame is in
+    position when its rest-to-rest trapezoid ends (Gimbal.move_time). A simulated station's session
+    passes drivers/sim_table.SimMotion instead, which adds the servo's ringing and in-position dwell."""
 
-    return SIGNALS
+    def __init__(self, station):
+        self.station = station
+        self.busy = [0.0, 0.0, 0.0]  # when each frame is in position again
+
+    def command(self, t: float, plan: MovePlan) -> float:
+        """Commands `plan` at `t`; returns when every frame is in position."""
+        delta = plan.delta
+        for k in {tg.frame for tg in plan.targets}:
+            if delta[k] != 0.0:
+                self.busy[k] = t + self.station.gimbals[k].move_time(delta[k], plan.rate)
+        return max(self.busy)
+
+    def copy(self) -> "TrapezoidMotion":
+        other = TrapezoidMotion(self.station)
+        other.busy = list(self.busy)
+        return other
 
 
 @dataclass
-class _State:
-    pose: list[float]
-    t: float = 0.0
-    imu_on: bool = False
-    moving_until: float = 0.0  # estimated end of the last `nowait` motion
-    variables: dict = field(default_factory=dict)
-    live_vars: set = field(default_factory=set)
-    set_by: list = field(default_factory=lambda: [None, None, None])  # (step, text) that last moved each frame
+class _Clock:
+    """The symbolic station's clock: `t` is the scan on which the program runs (as in the runtime)."""
 
-    def copy(self) -> "_State":
-        return _State(list(self.pose), self.t, self.imu_on, self.moving_until, dict(self.variables),
-                      set(self.live_vars), list(self.set_by))
+    t: float = 0.0
+    moving_until: float = 0.0  # when the last `nowait` motion is estimated to end
+    set_by: list = field(default_factory=lambda: [None, None, None])  # (step, text) that last moved each frame
+    motion: object = None
+    step_scan: float = 0.0  # the scan a step began on
+
+    def copy(self) -> "_Clock":
+        return _Clock(self.t, self.moving_until, list(self.set_by), self.motion.copy(), self.step_scan)
 
 
 class _Checker:
-    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float):
+    """The symbolic back end of engine/interpreter.py: a station of poses, an estimated clock in
+    scans, the model's increments and the station's limits. Every finding is a diagnostic."""
+
+    symbolic = True
+
+    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None):
         import numpy as np
 
         from . import model
@@ -207,17 +223,16 @@ class _Checker:
         self.proc = proc
         self.station = station
         self.geom = station.geometry
+        self.period = station.scan_period
         self.floor_fraction = floor_fraction
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.state = _State([0.0, 0.0, 0.0])
+        self.interp = Interpreter(proc, self, self.geom, station.settle_time)
+        self.params = self.interp.params
+        self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
         self.executed = 0
         self.tainted = False
-        self.step: ir.Step | None = None
-        self.params: dict = {}
-        for p in proc.params:
-            self.params[p.name] = p.value
         bound = self.params.get("bound")
         self.bound_g = u.in_g(bound) if isinstance(bound, u.Quantity) and bound.dim == u.ACCELERATION else DEFAULT_BOUND_G
         self.env = _Env(self)
@@ -226,10 +241,15 @@ class _Checker:
         self.step_times: dict[int, float] = {}
         self.exceeds_told = 0
         self.hints_given = 0
-        self.last_targets: dict[int, float] = {}
         self.paper_frames = _paper_like(self.geom, model)
-        self.loops: list[tuple[str, str]] = []  # the loop iterations the walk is in, outermost first
         self.lines = proc.source.splitlines()
+        self.failed_interlocks: set[int] = set()
+        self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
+        self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
+
+    @property
+    def step(self) -> ir.Step | None:
+        return self.interp.step
 
     # diagnostics
     def add(self, loc: Loc | None, severity: str, code: str, message: str, hint: str | None = None,
@@ -260,21 +280,21 @@ class _Checker:
 
     # signals on the symbolic state
     def signal(self, name: str):
-        s = self.state
+        pose, c = self.interp.pose, self.clock
         if name.startswith("table.") and name[6:] in FRAMES:
-            return u.Quantity(s.pose[FRAMES.index(name[6:])], u.ANGLE, "deg")
+            return u.Quantity(pose[FRAMES.index(name[6:])], u.ANGLE, "deg")
         if name == "table.in_position":
-            return s.t >= s.moving_until  # on the estimated clock, so `wait until` can find the moment
+            return c.t >= c.moving_until  # on the estimated clock, so `wait until` can find the moment
         if name == "table.fault":
             self.tainted = True
             return False
         if name == "clock.t":
-            return u.Quantity(s.t, u.TIME, "s")
+            return u.Quantity(c.t, u.TIME, "s")
         if name == "imu.alive":
-            return s.imu_on
+            return self.interp.imu_on
         if name in ("imu.x", "imu.y", "imu.z"):
             self.tainted = True
-            f = self.model.reading(self.geom, self.np.asarray(s.pose))
+            f = self.model.reading(self.geom, self.np.asarray(pose))
             return u.Quantity(float(f["xyz".index(name[-1])]) * u.STANDARD_GRAVITY, u.ACCELERATION, "g")
         if name == "imu.temp":
             self.tainted = True
@@ -284,232 +304,211 @@ class _Checker:
             return u.Quantity(0.0)
         raise KeyError(name)
 
-    # evaluation helpers
-    def eval(self, node: ir.Expr):
+    # ------------------------------------------------ the back end's evaluation and policy
+
+    def evaluate(self, node: ir.Expr):
         """Value of an expression and whether it depends on something only the run knows."""
         self.tainted = False
         value = ex.evaluate(node, self.env)
         return value, self.tainted
 
-    def quantity(self, node: ir.Expr, dim, what: str) -> tuple[float, bool]:
-        value, live = self.eval(node)
-        if isinstance(value, bool) or not isinstance(value, u.Quantity):
-            raise ex.EvalError(node.loc, "E304", f"{what}: expected {u.dim_name(dim)}, got {ex.type_name(value)}")
-        if value.dim != dim:
-            if value.dim == u.DIMENSIONLESS:
-                raise ex.EvalError(node.loc, "E110", f"{what}: missing unit; expected {u.dim_name(dim)}",
-                                   f"write e.g. {u.EXAMPLE_UNIT.get(dim, '')}")
-            raise ex.EvalError(node.loc, "E111", f"{what}: expected {u.dim_name(dim)}, got {u.dim_name(value.dim)}",
-                               f"write e.g. {u.EXAMPLE_UNIT.get(dim, '')}")
-        if not math.isfinite(value.value):
-            raise ex.EvalError(node.loc, "E306", f"{what}: the value is not finite")
-        return value.value, live
-
-    def condition(self, node: ir.Expr, what: str) -> tuple[bool, bool]:
-        value, live = self.eval(node)
-        if not isinstance(value, bool):
-            raise ex.EvalError(node.loc, "E304", f"{what}: expected a condition (true/false), got {ex.type_name(value)}",
-                               "compare it, e.g. `table.inner > 1 deg`")
-        return value, live
-
-    def duration(self, node: ir.Expr, what: str) -> float:
-        d, live = self.quantity(node, u.TIME, what)
-        if d < 0:
-            raise ex.EvalError(node.loc, "E119", f"{what}: a duration cannot be negative ({d:g} s)")
-        return d
-
-    # motion
-    def move_time(self, frames: list[int], distances: list[float], rate: float | None) -> float:
-        t = 0.0
-        for k, dist in zip(frames, distances):
-            g = self.station.gimbals[k]
-            t = max(t, g.move_time(dist, rate))
-        return t
-
-    def do_move(self, mv: ir.Move) -> tuple[list[float], float]:
-        """Evaluate a move's targets against the limits; returns the per-frame delta and its duration."""
-        delta = [0.0, 0.0, 0.0]
-        self.last_targets = {}  # absolute targets, applied exactly (no pose + (target - pose) rounding)
-        rate = None
-        if mv.rate is not None:
-            rate, _ = self.quantity(mv.rate, u.ANGULAR_RATE, "at")
-            slowest = min(self.station.gimbals[FRAMES.index(t.frame)].max_rate for t in mv.targets)
-            if rate <= 0:
-                raise ex.EvalError(mv.rate.loc, "E403", f"rate {math.degrees(rate):g} deg/s is not positive")
-            if rate > slowest * (1 + 1e-12):
-                raise ex.EvalError(mv.rate.loc, "E403",
-                                   f"rate {math.degrees(rate):g} deg/s is above the station's max_rate "
-                                   f"{math.degrees(slowest):g} deg/s", "leave out `at …` to move at the station's limit")
-        for t in mv.targets:
-            k = FRAMES.index(t.frame)
-            value, live = self.quantity(t.value, u.ANGLE, f"{t.frame} {'by' if t.relative else 'to'}")
-            if live:
-                self.add(t.value.loc, "warning", "W453",
-                         f"the {t.frame} target depends on a live signal; the check assumes the stand-in value "
-                         f"{math.degrees(value):g} deg")
-            g = self.station.gimbals[k]
-            if t.relative:
-                if value != 0 and abs(value) < g.resolution * (1 - 1e-9):
-                    raise ex.EvalError(t.value.loc, "E402",
-                                       f"a step of {_arcsec(value)} on {t.frame} is below the table's resolution "
-                                       f"({_arcsec(g.resolution)})", "the table cannot make this step; use a larger one")
-                target = self.state.pose[k] + value
-            else:
-                target = value
-            if g.travel is not None and not (g.travel[0] - 1e-12 <= target <= g.travel[1] + 1e-12):
-                raise ex.EvalError(t.value.loc, "E401",
-                                   f"{t.frame} would go to {math.degrees(target):.6g} deg, beyond its travel "
-                                   f"[{math.degrees(g.travel[0]):g}, {math.degrees(g.travel[1]):g}] deg",
-                                   f"station {self.station.name} ({self.station.file})")
-            # a relative step is applied as given, so that `by 2 arcsec` stays exactly 2 arcsec
-            delta[k] = value if t.relative else target - self.state.pose[k]
-            if not t.relative:
-                self.last_targets[k] = target
-        frames = [k for k in range(3) if delta[k] != 0.0]
-        return delta, self.move_time(frames, [delta[k] for k in frames], rate)
-
-    def apply(self, delta: list[float], text: str, exact: dict | None = None) -> None:
-        for k in range(3):
-            if exact and k in exact:
-                self.state.pose[k] = exact[k]
-            if delta[k] != 0.0:
-                if not (exact and k in exact):
-                    self.state.pose[k] += delta[k]
-                self.state.set_by[k] = (self.step.index if self.step else 0, text)
-
-    # the walk
-    def run(self) -> None:
-        for node in self.proc.interlocks:
-            try:
-                self.condition(node, "interlock")
-            except DiagnosticError as e:
-                self.add_error(e)
-        failed_interlocks: set[int] = set()
-        # as the runtime does: interlocks on imu.* signals are armed from `start imu` to `stop imu`
-        on_imu = [_uses_imu(node) for node in self.proc.interlocks]
-        for step in self.proc.steps:
-            self.step = step
-            for i, node in enumerate(self.proc.interlocks):
-                if i in failed_interlocks or (on_imu[i] and not self.state.imu_on):
-                    continue
-                try:
-                    ok, live = self.condition(node, "interlock")
-                except DiagnosticError:
-                    continue
-                if not ok and not live:
-                    failed_interlocks.add(i)
-                    self.add(start_loc(node), "error", "E409",
-                             f"interlock is false when step {step.index} (`{step.text}`) begins: the run would trip there",
-                             "interlocks must hold in every step (those on imu.* signals while the IMU runs)")
-            try:
-                self.stmt(step.stmt)
-            except _Abort:
-                return
-            finally:
-                self.step_poses[step.index] = {f: self.state.pose[k] for k, f in enumerate(FRAMES)}
-                self.step_times[step.index] = self.state.t
-
-    def block(self, stmts) -> None:
-        for s in stmts:
-            self.stmt(s)
-
-    def stmt(self, s: ir.Stmt) -> None:
+    def statement(self, s: ir.Stmt) -> None:
         self.executed += 1
         if self.executed > MAX_EXECUTED:
             self.add(s.loc, "error", "E404", f"the procedure executes more than {MAX_EXECUTED} statements when its loops are unrolled")
             raise _Abort
-        try:
-            self._stmt(s)
-        except _Abort:
-            raise
-        except DiagnosticError as e:
-            self.add_error(e)
-        except RecursionError:
-            self.add(s.loc, "error", "E116", "expression nested too deeply to evaluate")
 
-    def _stmt(self, s: ir.Stmt) -> None:
-        st = self.state
-        if isinstance(s, ir.Move):
-            delta, dt = self.do_move(s)
-            self.apply(delta, _step_text(self.step), self.last_targets)
-            if s.wait:  # complete when the whole table is in position
-                st.t = max(st.t + dt, st.moving_until)
-            else:
-                st.moving_until = max(st.moving_until, st.t + dt)
-        elif isinstance(s, ir.Measure):
-            self.measure(s)
-        elif isinstance(s, ir.Home):
-            delta = [-p for p in st.pose]
-            frames = [k for k in range(3) if delta[k]]
-            st.t = max(st.t + self.move_time(frames, [delta[k] for k in frames], None), st.moving_until)
-            self.apply(delta, _step_text(self.step), {0: 0.0, 1: 0.0, 2: 0.0})
-        elif isinstance(s, ir.StartImu):
-            if st.imu_on:
-                self.add(s.loc, "warning", "W455", "the IMU is already started")
-            st.imu_on = True
-        elif isinstance(s, ir.StopImu):
-            if not st.imu_on:
-                self.add(s.loc, "warning", "W455", "the IMU is not running here")
-            st.imu_on = False
-        elif isinstance(s, ir.Wait):
-            st.t += self.duration(s.duration, "wait")
-        elif isinstance(s, ir.Settle):  # until in position, then the dwell
-            st.t = max(st.t, st.moving_until) + self.duration(s.duration, "settle")
-        elif isinstance(s, ir.Sample):
-            d = self.duration(s.duration, "sample")
-            if not st.imu_on:
-                raise ex.EvalError(s.loc, "E413", "sample while the IMU is not running", "add `start imu` before it")
-            self.still_moving(s.loc, "sample")
-            st.t += d
-        elif isinstance(s, ir.WaitUntil):
-            self.wait_until(s)
-        elif isinstance(s, ir.SetVar):
-            value, live = self.eval(s.value)
-            st.variables[s.name] = value
-            (st.live_vars.add if live else st.live_vars.discard)(s.name)
-        elif isinstance(s, ir.Log):
-            for part in s.parts:
-                if not isinstance(part, str):
-                    self.eval(part)
-        elif isinstance(s, ir.Check):
-            ok, live = self.condition(s.condition, "assert" if s.hard else "expect")
-            if not ok and not live:
-                why = f": {s.message}" if s.message else ""
-                if s.hard:
-                    self.add(start_loc(s.condition), "error", "E407", f"assert is false at this point of the procedure{why}",
-                             "the run would abort here")
-                else:
-                    self.add(start_loc(s.condition), "warning", "W456", f"expect is false at this point of the procedure{why}")
-        elif isinstance(s, ir.Repeat):
-            self.repeat(s)
-        elif isinstance(s, ir.For):
-            self.for_loop(s)
-        elif isinstance(s, ir.If):
-            self.if_block(s)
-        else:  # pragma: no cover - the parser makes no other nodes
-            raise TypeError(f"unknown statement {s!r}")
+    def recover(self, s: ir.Stmt, error: DiagnosticError) -> bool:
+        self.add_error(error)
+        return True
 
-    def wait_until(self, s: ir.WaitUntil) -> None:
-        st = self.state
-        timeout = self.duration(s.timeout, "timeout") if s.timeout is not None else None
-        ok, live = self.condition(s.condition, "wait until")
-        if ok:
+    def loop(self, s: ir.Stmt, iterations: int, body: tuple) -> None:
+        if isinstance(s, ir.Measure):
+            if self.executed + iterations > MAX_EXECUTED:
+                times = str(iterations) if iterations < 10**12 else "more than 10^12"
+                self.add(s.loc, "error", "E404", f"this measure repeats {times} times; the limit for a procedure is "
+                         f"{MAX_EXECUTED} statements", "repeat fewer times")
+                raise _Abort
+            self.executed += iterations - 1
             return
+        need = iterations * max(1, self.static_size(body))
+        if self.executed + need > MAX_EXECUTED:
+            self.add(s.loc, "error", "E404",
+                     f"this loop would execute {need:.3g} statements ({iterations} × {self.static_size(body)}); "
+                     f"the limit for a procedure is {MAX_EXECUTED}", "split the procedure, or repeat fewer times")
+            raise _Abort
+
+    def fork(self) -> _Clock:
+        return self.clock.copy()
+
+    def restore(self, state: _Clock) -> None:
+        self.clock = state.copy()
+
+    def join(self, s: ir.If, else_state: _Clock, poses_differ: bool) -> None:
+        if poses_differ:
+            self.add(s.loc, "warning", "W457", "the pose after this `if` depends on a live signal; "
+                     "the check continues from the pose of its `then` branch")
+        self.clock.t = max(self.clock.t, else_state.t)  # the estimate takes the longer branch
+
+    # ------------------------------------------------ the clock, in scans as the runtime counts them
+
+    def scan_at(self, t: float) -> float:
+        """The first scan at or after `t` on the grid k·period (the runtime's TON tolerance)."""
+        p = self.period
+        k = (t - 1e-9) / p
+        if not abs(k) < 2.0 ** 52:  # beyond a float's integers (or infinite): no grid to round to
+            return t
+        return math.ceil(k) * p
+
+    def after(self, t: float) -> None:
+        """A transition yielded on this scan fires on the first later scan at or after `t`."""
+        c = self.clock
+        c.t = self.scan_at(max(c.t + self.period, t))
+
+    def next_scan(self) -> None:
+        self.clock.t = self.scan_at(self.clock.t + self.period)
+
+    # ------------------------------------------------ primitives
+
+    def step_start(self, step: ir.Step):
+        self.clock.step_scan = self.clock.t
+        for i in armed_interlocks(self.proc.interlocks, self.interp.imu_on):
+            if i in self.failed_interlocks:
+                continue
+            node = self.proc.interlocks[i]
+            try:
+                ok, live = self.interp.condition(node, "interlock")
+            except DiagnosticError:
+                continue
+            if not ok and not live:
+                self.failed_interlocks.add(i)
+                self.add(start_loc(node), "error", "E409",
+                         f"interlock is false when step {step.index} (`{step.text}`) begins: the run would trip there",
+                         "interlocks must hold in every step (those on imu.* signals while the IMU runs)")
+        return nothing()
+
+    def step_end(self, step: ir.Step):
+        if self.clock.t == self.clock.step_scan:  # an SFC step is active for at least one scan
+            self.next_scan()
+        self.record_step(step)
+        return nothing()
+
+    def record_step(self, step: ir.Step) -> None:
+        self.step_poses[step.index] = {f: self.interp.pose[k] for k, f in enumerate(FRAMES)}
+        self.step_times[step.index] = self.clock.t
+
+    def limits(self, plan: MovePlan) -> None:
+        """The station's limits on a move: E401 travel, E402 resolution, E403 rate; W453 live targets."""
+        if plan.rate is not None:
+            gimbals = [self.station.gimbals[t.frame] for t in plan.targets]
+            slowest = min(g.max_rate for g in gimbals)
+            if plan.rate <= 0:
+                raise ex.EvalError(plan.rate_node.loc, "E403", f"rate {math.degrees(plan.rate):g} deg/s is not positive")
+            if not all(g.rate_allowed(plan.rate) for g in gimbals):
+                raise ex.EvalError(plan.rate_node.loc, "E403",
+                                   f"rate {math.degrees(plan.rate):g} deg/s is above the station's max_rate "
+                                   f"{math.degrees(slowest):g} deg/s", "leave out `at …` to move at the station's limit")
+        pose = list(plan.old)
+        for t in plan.targets:
+            frame = FRAMES[t.frame]
+            if t.live:
+                self.add(t.node.loc, "warning", "W453",
+                         f"the {frame} target depends on a live signal; the check assumes the stand-in value "
+                         f"{math.degrees(t.value):g} deg")
+            g = self.station.gimbals[t.frame]
+            if t.relative and t.value != 0 and abs(t.value) < g.resolution * (1 - 1e-9):
+                raise ex.EvalError(t.node.loc, "E402",
+                                   f"a step of {_arcsec(t.value)} on {frame} is below the table's resolution "
+                                   f"({_arcsec(g.resolution)})", "the table cannot make this step; use a larger one")
+            pose[t.frame] = pose[t.frame] + t.value if t.relative else t.value
+            if not g.within_travel(pose[t.frame]):
+                raise ex.EvalError(t.node.loc, "E401",
+                                   f"{frame} would go to {math.degrees(pose[t.frame]):.6g} deg, beyond its travel "
+                                   f"[{math.degrees(g.travel[0]):g}, {math.degrees(g.travel[1]):g}] deg",
+                                   f"station {self.station.name} ({self.station.file})")
+
+    def move(self, plan: MovePlan, wait: bool):
+        c = self.clock
+        delta = plan.delta
+        for k in range(3):
+            if delta[k] != 0.0:
+                c.set_by[k] = (self.step.index if self.step else 0, _step_text(self.step))
+        done = c.motion.command(c.t, plan)
+        self.next_scan()  # the commands go out on this scan
+        if wait:  # complete when the whole table is in position
+            self.after(max(done, c.moving_until))
+        else:
+            c.moving_until = max(c.moving_until, done)
+        return nothing()
+
+    def imu_power(self, s: ir.Stmt, on: bool):
+        if on and self.interp.imu_on:
+            self.add(s.loc, "warning", "W455", "the IMU is already started")
+        if not on and not self.interp.imu_on:
+            self.add(s.loc, "warning", "W455", "the IMU is not running here")
+        self.next_scan()
+        return nothing()
+
+    def no_imu(self, s: ir.Stmt, what: str) -> None:
+        raise ex.EvalError(s.loc, "E413", f"{what} while the IMU is not running", "add `start imu` before it")
+
+    def wait(self, seconds: float):
+        self.after(self.clock.t + seconds)
+        return nothing()
+
+    def settle(self, seconds: float):  # until in position, then the dwell (a TON)
+        c = self.clock
+        start = self.scan_at(max(c.t + self.period, c.moving_until))
+        c.t = self.scan_at(start + seconds)
+        return nothing()
+
+    def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
+        if phase == "sample" or (phase == "before" and measurement[1] == 1):
+            self.still_moving(s.loc, "sample" if phase == "sample" else "measure")
+        if measurement is not None and phase == "before":  # the measurement's start, and who set its pose
+            self.window_starts[measurement[0]] = (self.clock.t, list(self.clock.set_by))
+        # complete on the scan that has latched the first sample at or after the window's end (the
+        # IMU samples at k/rate on the station's clock)
+        end = self.clock.t + seconds
+        rate = self.station.imu_rate
+        if rate > 0 and abs(end * rate) < 2.0 ** 52:
+            end = math.ceil((end - 0.5e-6) * rate - 1e-9) / rate  # the runtime counts a sample 0.5 µs early
+        self.after(end)
+        return nothing()
+
+    def check(self, s: ir.Check, passed: bool, live: bool):
+        if not passed and not live:
+            why = f": {s.message}" if s.message else ""
+            if s.hard:
+                self.add(start_loc(s.condition), "error", "E407", f"assert is false at this point of the procedure{why}",
+                         "the run would abort here")
+            else:
+                self.add(start_loc(s.condition), "warning", "W456", f"expect is false at this point of the procedure{why}")
+        return nothing()
+
+    def log(self, s: ir.Log, message: str):
+        return nothing()
+
+    def wait_until(self, s: ir.WaitUntil, timeout: float | None):
+        c = self.clock
+        ok, live = self.interp.condition(s.condition, "wait until")
+        if ok:
+            return nothing()
         if live:
             if timeout is None:
                 self.add(s.loc, "warning", "W454", "`wait until` on a live signal without a timeout may wait forever",
                          "add `timeout T`")
             else:
-                st.t += timeout  # the estimate assumes the worst case
-            return
+                self.after(c.t + timeout)  # the estimate assumes the worst case
+            return nothing()
         # known false now: only time can change it
         horizon = timeout if timeout is not None else 1e9
-        t0 = st.t
-        st.t = t0 + horizon
+        t0 = c.t
+        c.t = t0 + horizon
         try:
-            later, live_later = self.condition(s.condition, "wait until")
+            later, _ = self.interp.condition(s.condition, "wait until")
         finally:
-            st.t = t0
+            c.t = t0
         if not later:
             if timeout is None:
                 self.add(start_loc(s.condition), "error", "E405", "`wait until` is false here and nothing the procedure does "
@@ -517,17 +516,31 @@ class _Checker:
             else:
                 self.add(start_loc(s.condition), "error", "E406", f"`wait until` is false here and stays false for the whole "
                          f"timeout of {timeout:g} s: the run would fault", "check the condition or the timeout")
-            return
+            return nothing()
         lo, hi = 0.0, horizon
         for _ in range(60):
             mid = 0.5 * (lo + hi)
-            st.t = t0 + mid
+            c.t = t0 + mid
             try:
-                good, _ = self.condition(s.condition, "wait until")
+                good, _ = self.interp.condition(s.condition, "wait until")
             finally:
-                st.t = t0
+                c.t = t0
             lo, hi = (lo, mid) if good else (mid, hi)
-        st.t = t0 + hi
+        self.after(t0 + hi)
+        return nothing()
+
+    # the walk
+    def run(self) -> None:
+        for node in self.proc.interlocks:
+            try:
+                self.interp.condition(node, "interlock")
+            except DiagnosticError as e:
+                self.add_error(e)
+        try:
+            drain(self.interp.program())
+        except _Abort:
+            if self.step is not None:
+                self.record_step(self.step)
 
     def static_size(self, stmts) -> int:
         total = 0
@@ -550,130 +563,42 @@ class _Checker:
         self.sizes[key] = n
         return n
 
-    def _budget(self, s, iterations: int, body) -> None:
-        need = iterations * max(1, self.static_size(body))
-        if self.executed + need > MAX_EXECUTED:
-            self.add(s.loc, "error", "E404",
-                     f"this loop would execute {need:.3g} statements ({iterations} × {self.static_size(body)}); "
-                     f"the limit for a procedure is {MAX_EXECUTED}", "split the procedure, or repeat fewer times")
-            raise _Abort
-
-    def repeat(self, s: ir.Repeat) -> None:
-        value, live = self.eval(s.count)
-        if isinstance(value, bool) or not isinstance(value, u.Quantity) or value.dim != u.DIMENSIONLESS:
-            raise ex.EvalError(s.count.loc, "E114", f"repeat: expected a whole number, got {ex.type_name(value)}")
-        n = value.value
-        if not math.isfinite(n):
-            raise ex.EvalError(s.count.loc, "E405", "repeat: the count is not finite: an endless loop")
-        if live:
-            raise ex.EvalError(s.count.loc, "E408", "repeat: the count depends on a live signal",
-                               "a repeat count must be known before the run")
-        if n != int(n) or n < 0:
-            raise ex.EvalError(s.count.loc, "E114", f"repeat: {n:g} is not a whole number of times")
-        self._budget(s, int(n), s.body)
-        for i in range(int(n)):
-            self.loops.append(("repeat", f"{i + 1}/{int(n)}"))
-            try:
-                self.block(s.body)
-            finally:
-                self.loops.pop()
-
-    def for_loop(self, s: ir.For) -> None:
-        values, live = self.eval(s.values)
-        if not isinstance(values, list):
-            raise ex.EvalError(s.values.loc, "E304", f"for: expected a list such as [1 deg, 2 deg], got {ex.type_name(values)}")
-        if live:
-            raise ex.EvalError(s.values.loc, "E408", "for: the list depends on a live signal")
-        self._budget(s, len(values), s.body)
-        for v in values:
-            self.state.variables[s.var] = v
-            self.state.live_vars.discard(s.var)
-            self.loops.append((s.var, _value_text(v)))
-            try:
-                self.block(s.body)
-            finally:
-                self.loops.pop()
-
-    def if_block(self, s: ir.If) -> None:
-        ok, live = self.condition(s.condition, "if")
-        if not live:
-            self.block(s.then if ok else s.otherwise)
-            return
-        before = self.state.copy()
-        self.block(s.then)
-        after_then = self.state
-        self.state = before
-        self.env.variables = self.state.variables
-        self.block(s.otherwise)
-        if any(abs(a - b) > 1e-12 for a, b in zip(after_then.pose, self.state.pose)):
-            self.add(s.loc, "warning", "W457", "the pose after this `if` depends on a live signal; "
-                     "the check continues from the pose of its `then` branch")
-        after_then.t = max(after_then.t, self.state.t)
-        self.state = after_then
-        self.env.variables = self.state.variables
-
     def still_moving(self, loc: Loc, what: str) -> None:
-        st = self.state
-        if st.t < st.moving_until:
+        c = self.clock
+        if c.t < c.moving_until:
             self.add(loc, "warning", "W459",
                      f"{what} while the table may still be moving: a `nowait` move is estimated to end "
-                     f"{st.moving_until - st.t:.3g} s later", "add `settle T` or `wait until table.in_position` before it")
+                     f"{c.moving_until - c.t:.3g} s later", "add `settle T` or `wait until table.in_position` before it")
 
     # measurements
-    def param_time(self, expr: ir.Expr | None, name: str, default: float, what: str) -> float:
-        if expr is not None:
-            return self.duration(expr, what)
-        p = self.params.get(name)
-        if isinstance(p, u.Quantity) and p.dim == u.TIME:
-            return p.value
-        return default
-
-    def measure(self, s: ir.Measure) -> None:
-        st = self.state
-        if not st.imu_on:
-            raise ex.EvalError(s.loc, "E413", "measure while the IMU is not running", "add `start imu` before it")
-        self.still_moving(s.loc, "measure")
-        dwell = self.param_time(s.dwell, "dwell", DEFAULT_DWELL, "dwell")
-        settle = self.param_time(s.settle, "settle", self.station.settle_time, "settle")
-        if dwell <= 0:
-            raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
-        sigma = self.station.noise_density / math.sqrt(dwell) if self.station.noise_density > 0 else 0.0
+    def measured(self, spec: MeasureSpec, before, after):
+        s = spec.stmt
         np = self.np
+        t_s, self.set_by_at_pose = self.window_starts.pop(spec.id)
         floor = self.floor_fraction * self.bound_g
-        if self.executed + s.repeat > MAX_EXECUTED:
-            times = str(s.repeat) if s.repeat < 10**12 else "more than 10^12"
-            self.add(s.loc, "error", "E404", f"this measure repeats {times} times; the limit for a procedure is "
-                     f"{MAX_EXECUTED} statements", "repeat fewer times")
-            raise _Abort
-        self.executed += s.repeat - 1
+        sigma = criteria.difference_sigma(self.station.noise_density, spec.dwell) if self.station.noise_density > 0 else 0.0
         nested = self.step is not None and self.step.stmt is not s
         text = (_measure_text(self.lines, s) if nested else None) or _step_text(self.step)
-        for r in range(1, s.repeat + 1):
-            delta, dt = self.do_move(s.move)
-            pose = np.asarray(st.pose, dtype=float)
-            mv = np.asarray(delta, dtype=float)
-            inc = self.model.increment(self.geom, pose, mv)
-            lin = self.model.linear_increment(self.geom, pose, mv)
-            status = {}
-            for a in s.axes:
-                v = abs(float(inc[AXES.index(a)]))
-                status[a] = "exceeds" if v > self.bound_g else ("degenerate" if v < floor else "ok")
-            m = Measurement(
-                step=self.step.index if self.step else 0, line=s.loc.line, column=s.loc.column, file=s.loc.file,
-                pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
-                move={t.frame: float(delta[FRAMES.index(t.frame)]) for t in s.move.targets},
-                axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
-                status=status, repeat=r, repeats=s.repeat, text=text, label=s.label, loop=tuple(self.loops),
-                linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor, sigma_g=sigma, dwell_s=dwell,
-                settle_s=settle, t_s=st.t,
-            )
-            self.measurements.append(m)
-            self.judge(s, m, floor)
-            st.t = max(st.t + dwell + dt, st.moving_until) + settle + dwell
-            self.apply(delta, _step_text(self.step))
-            if s.return_after:
-                st.t += dt + settle
-                self.apply([-d for d in delta], _step_text(self.step))
+        pose = np.asarray(spec.pose, dtype=float)
+        delta = spec.move.delta
+        lin = self.model.linear_increment(self.geom, pose, np.asarray(delta, dtype=float))
+        inc = spec.expected_g
+        status = {}
+        for a in s.axes:
+            v = abs(inc[AXES.index(a)])
+            status[a] = "exceeds" if v > self.bound_g else ("degenerate" if v < floor else "ok")
+        m = Measurement(
+            step=self.step.index if self.step else 0, line=s.loc.line, column=s.loc.column, file=s.loc.file,
+            pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
+            move={t.frame: float(delta[FRAMES.index(t.frame)]) for t in s.move.targets},
+            axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
+            status=status, repeat=spec.repeat, repeats=s.repeat, text=text, label=s.label,
+            loop=tuple(self.interp.loops), linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor,
+            sigma_g=sigma, dwell_s=spec.dwell, settle_s=spec.settle, t_s=t_s,
+        )
+        self.measurements.append(m)
+        self.judge(s, m, floor)
+        return nothing()
 
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
         where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
@@ -802,7 +727,7 @@ class _Checker:
             return
         origin = []
         for k in (alpha_k, beta_k):
-            who = self.state.set_by[k]
+            who = self.set_by_at_pose[k]
             if who and who[0]:
                 origin.append(f"{FRAMES[k]} set by step {who[0]} (`{who[1]}`)")
         origin_text = f"; {', '.join(origin)}" if origin else ""
@@ -840,43 +765,24 @@ class _Checker:
 
 
 def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: float = 0.01,
-          k_sigma: float = 3.0) -> CheckResult:
-    """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result."""
-    c = _Checker(proc, station, floor_fraction, k_sigma)
-    validate = _validator()
-    if validate is not None:
-        try:
-            validate(station)
-        except DiagnosticError as e:
-            c.add_error(e)
+          k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None) -> CheckResult:
+    """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result.
+
+    `motion` times the moves (default: TrapezoidMotion; a simulated station's session passes the
+    simulator's own model); `station_errors` are the drivers' findings on the station file, which
+    the caller (engine/session.py) gathers, so that the checker needs no driver.
+    """
+    c = _Checker(proc, station, floor_fraction, k_sigma, motion)
+    if station_errors is not None:
+        c.add_error(station_errors)
     c.run()
     diags, ok = c.result(strict)
-    return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.state.t,
+    return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times)
 
 
-def _validator():
-    try:
-        from tiltlab.drivers.factory import validate_station
-    except ImportError:
-        return None
-    return validate_station
-
-
 # ---------------------------------------------------------------- helpers
-
-def _uses_imu(node) -> bool:
-    if isinstance(node, ir.Name):
-        return node.kind == "signal" and node.name.startswith("imu.")
-    if isinstance(node, ir.Unary):
-        return _uses_imu(node.operand)
-    if isinstance(node, ir.Binary):
-        return _uses_imu(node.left) or _uses_imu(node.right)
-    if isinstance(node, (ir.Call, ir.ListExpr)):
-        return any(_uses_imu(a) for a in (node.args if isinstance(node, ir.Call) else node.items))
-    return False
-
 
 def start_loc(node: ir.Expr) -> Loc:
     """Where an expression begins in the file (a Binary's own loc is its operator)."""
@@ -909,14 +815,6 @@ def _pose_text(pose: dict[str, float]) -> str:
 
 def _step_text(step: ir.Step | None) -> str:
     return step.text if step is not None else ""
-
-
-def _value_text(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return repr(v)
-    return str(v)
 
 
 def _measure_text(lines: list[str], s: ir.Measure) -> str | None:

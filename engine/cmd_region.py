@@ -21,7 +21,7 @@ import click
 
 from .cli import report_errors
 
-FRAME_NAMES = ("outer", "middle", "inner")
+from .signals import FRAMES as FRAME_NAMES
 DEGENERATE_FRACTION = 0.01  # as the checker's default floor: an increment this small exercises nothing
 
 

@@ -60,11 +60,8 @@ def _resolve_station(proc, override):
 
 def _check(proc, station):
     """Run the checker; print its diagnostics; return (ok, duration estimate in s or None)."""
-    try:
-        from .checker import check
-    except ImportError:
-        click.echo("warning: the checker is not available in this build; running unchecked", err=True)
-        return True, None
+    from .session import check
+
     result = check(proc, station)
     if result.diagnostics:
         print_diagnostics(result.diagnostics)

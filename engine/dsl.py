@@ -16,28 +16,17 @@ from pathlib import Path
 from . import ir
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
+from .signals import AXES, FRAMES, SIGNALS  # noqa: F401  (dsl.FRAMES, dsl.AXES: the schema reads them here)
 from .srcyaml import Span, YMap, YSeq, load_text, read_source
 
 FORMAT_VERSION = 1
-FRAMES = ("outer", "middle", "inner")  # same order as tiltlab.engine.model.FRAMES (kept numpy-free)
-AXES = ("x", "y", "z")
-
-# Live signals a procedure may read; the runtime's process image provides exactly these.
-SIGNALS = {
-    "table.outer": "angle", "table.middle": "angle", "table.inner": "angle",
-    "table.fault": "boolean", "table.in_position": "boolean",
-    "imu.x": "acceleration", "imu.y": "acceleration", "imu.z": "acceleration",
-    "imu.temp": "temperature", "imu.alive": "boolean", "imu.dropped": "number",
-    "clock.t": "time",
-}
-
 STATEMENTS = ("move", "step", "home", "start imu", "stop imu", "wait", "wait until", "settle", "sample",
               "set", "log", "assert", "expect", "measure", "repeat", "for", "if")
 TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "interlocks", "steps")
 MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name")
 BLOCK_KEYS = {"repeat": ("repeat", "steps", "name"), "for": ("for", "steps", "name"),
               "if": ("if", "then", "else", "name"), "do": ("do", "name")}
-# Parameters whose meaning the checker and the runtime share (notes/contracts.md).
+# Parameters whose meaning the checker and the runtime share (engine/interpreter.py reads them).
 PARAM_DIMS = {"dwell": u.TIME, "settle": u.TIME, "bound": u.ACCELERATION, "step": u.ANGLE}
 MAX_NESTING = 32
 MAX_STATEMENT_CHARS = 10_000

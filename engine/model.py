@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-FRAMES = ("outer", "middle", "inner")
-AXES = ("x", "y", "z")
+from .signals import AXES, FRAMES
+
 FRAME_INDEX = {name: i for i, name in enumerate(FRAMES)}
 AXIS_INDEX = {name: i for i, name in enumerate(AXES)}
 

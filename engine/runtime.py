@@ -34,34 +34,20 @@ from . import expr as ex
 from . import ir
 from . import units as u
 from .criteria import window_has_data
-from .model import FRAMES, increment
+from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, format_value, nothing, uses_imu
 from .runfolder import Journal, SampleWriter
 from .sfc import At, Held, NextScan, Transition, Until
+from .signals import AXES, FRAMES, SIGNALS
 from .station import Station
+from .windows import expected_samples, lost_samples
 from tiltlab.drivers.protocols import DriverFault
 
 G0 = u.STANDARD_GRAVITY
-AXES = ("x", "y", "z")
 
 IDLE, RUNNING, PAUSED, COMPLETED, ABORTED, FAULTED = "idle", "running", "paused", "completed", "aborted", "faulted"
 
-# signal name -> (image attribute, dimension or None for a boolean): the names of dsl.SIGNALS.
 # Accelerations are kept in g in the image (as journalled) and scaled to the canonical m/s^2 when an
 # expression reads them.
-SIGNALS: dict[str, tuple[str, tuple | None]] = {
-    "table.outer": ("outer", u.ANGLE),
-    "table.middle": ("middle", u.ANGLE),
-    "table.inner": ("inner", u.ANGLE),
-    "table.fault": ("fault", None),
-    "table.in_position": ("in_position", None),
-    "imu.x": ("ax", u.ACCELERATION),
-    "imu.y": ("ay", u.ACCELERATION),
-    "imu.z": ("az", u.ACCELERATION),
-    "imu.temp": ("temp", u.TEMPERATURE),
-    "imu.alive": ("alive", None),
-    "imu.dropped": ("dropped", u.DIMENSIONLESS),
-    "clock.t": ("t", u.TIME),
-}
 _SCALE = {"ax": G0, "ay": G0, "az": G0}
 
 # How long a started IMU may stay silent before its interlocks are armed anyway (a real device
@@ -99,7 +85,8 @@ class Image:
 
     def signal(self, name: str) -> ex.Value:
         """A signal as the expression interpreter sees it (a Quantity or a bool)."""
-        attr, dim = SIGNALS[name]  # KeyError: unknown signal (Env turns it into E303)
+        sig = SIGNALS[name]  # KeyError: unknown signal (Env turns it into E303)
+        attr, dim = sig.attr, sig.dim
         v = getattr(self, attr)
         if dim is None:
             return bool(v)
@@ -124,19 +111,36 @@ def _raw(v):
     return v.value if isinstance(v, u.Quantity) else v
 
 
+def _shape(v) -> tuple:
+    """What a name's value is, as far as the compiled closures rely on it: a boolean, a text, or a
+    quantity of one dimension."""
+    if isinstance(v, u.Quantity):
+        return ("q", v.dim)
+    return (type(v).__name__,)
+
+
+def _pow(a, b):
+    v = a ** b
+    if isinstance(v, complex):  # the interpreter's E306: let it say so
+        raise _NotFast
+    return v
+
+
 def _fast(node: ir.Expr, env: ex.Env) -> Callable[[Image], object]:
     """A closure computing the same value as expr.evaluate, on raw canonical floats and bools.
 
-    Dimensions are not re-checked here: `condition()` runs expr.evaluate once first, which checks
-    them, and signals never change dimension. Anything unusual raises _NotFast and the caller falls
-    back to the interpreter for that expression.
+    Dimensions are checked once: `condition()` runs expr.evaluate first, and signals never change
+    dimension. A variable is looked up on every call, as the interpreter does (a `set` variable
+    first, else the parameter of that name), and one whose value is no longer of the kind it was
+    compiled for (`set a = 1 s` where a was an angle) raises _NotFast: anything unusual falls back
+    to the interpreter, whose answer (or error) stands.
     """
     if isinstance(node, (ir.Num, ir.Bool, ir.Str)):
         value = node.value
         return lambda img: value
     if isinstance(node, ir.Name):
         if node.kind == "signal":
-            attr, dim = SIGNALS[node.name]
+            attr, dim = SIGNALS[node.name].attr, SIGNALS[node.name].dim
             scale = _SCALE.get(attr)
             if dim is None:
                 getter = operator.attrgetter(attr)
@@ -150,13 +154,14 @@ def _fast(node: ir.Expr, env: ex.Env) -> Callable[[Image], object]:
                 raise _NotFast
             return lambda img: value
         variables, params, name = env.variables, env.params, node.name
-        if name not in variables and name in params:
-            value = _raw(params[name])
-            return lambda img: value
+        v0 = variables[name] if name in variables else params[name]  # KeyError: the interpreter's E302
+        if isinstance(v0, list):
+            raise _NotFast
+        shape = _shape(v0)
 
         def var(img):
-            v = variables[name]
-            if isinstance(v, list):
+            v = variables[name] if name in variables else params[name]
+            if isinstance(v, list) or _shape(v) != shape:
                 raise _NotFast
             return _raw(v)
         return var
@@ -187,7 +192,7 @@ def _fast(node: ir.Expr, env: ex.Env) -> Callable[[Image], object]:
                 return (x == y) == want
             return eq
         if op in _ARITH:
-            f = _ARITH[op]
+            f = _pow if op == "^" else _ARITH[op]
             return lambda img: f(a(img), b(img))
         raise _NotFast
     if isinstance(node, ir.Call) and node.func in _FUNCS:
@@ -265,25 +270,6 @@ def expr_text(node: ir.Expr) -> str:
     return str(node)
 
 
-_DISPLAY = {u.ANGLE: "deg", u.ACCELERATION: "ug", u.TIME: "s", u.TEMPERATURE: "degC"}
-
-
-def format_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, u.Quantity):
-        unit = v.unit or _DISPLAY.get(v.dim)
-        if unit:
-            try:
-                return f"{v.to(unit):.6g} {unit}"
-            except u.UnitError:
-                pass
-        return f"{v.value:.6g}"
-    if isinstance(v, list):
-        return "[" + ", ".join(format_value(x) for x in v) + "]"
-    return str(v)
-
-
 # ---------------------------------------------------------------- results
 
 
@@ -324,7 +310,11 @@ class Window:
                 self.mean_g = accel[m].mean(axis=0)
                 idx = np.flatnonzero(m)
                 self.first_seq, self.last_seq = int(seq[idx[0]]), int(seq[idx[-1]])
-                self.missing = _missing(seq, t_us, int(idx[0]), int(idx[-1]), self.t0_us, self.t1_us, self.rate)
+                first, last = int(idx[0]), int(idx[-1])
+                self.missing = lost_samples(seq[first:last + 1], int(t_us[first]), int(t_us[last]),
+                                            int(seq[first - 1]) if first > 0 else None,
+                                            int(seq[last + 1]) if last < len(seq) - 1 else None,
+                                            self.t0_us, self.t1_us, self.rate)
         self.chunks = []
         if not self.n:
             self.missing = expected_samples((self.t1_us - self.t0_us) / 1e6, self.rate) if self.rate else 0
@@ -336,34 +326,6 @@ class Window:
     @property
     def span(self) -> list[float]:
         return [self.t0_us / 1e6, self.t1_us / 1e6]
-
-
-def _missing(seq, t_us, first: int, last: int, t0_us: int, t1_us: int, rate: float) -> int:
-    """Samples lost from a window whose samples are seq[first..last], counted as the reports count
-    them (reports/analysis.py window_missing): sequence gaps inside it, and at each end the periods
-    between the window's edge and its outermost sample, no more than the seq gap to the sample
-    beyond that end where one was received (a grid not aligned with t0 loses nothing there)."""
-    s = seq[first:last + 1]
-    gaps = np.diff(s)
-    lost = int(np.sum(gaps[gaps > 1] - 1))
-    if rate:
-        tol = 0.1  # µs: exact lattice offsets come out within the microsecond rounding
-        lead = math.floor((int(t_us[first]) - t0_us + tol) * rate / 1e6)
-        trail = math.floor((t1_us - int(t_us[last]) + tol) * rate / 1e6)
-        if first > 0:
-            g = int(seq[first]) - int(seq[first - 1]) - 1
-            lead = min(lead, g) if g >= 0 else lead
-        if last < len(seq) - 1:
-            g = int(seq[last + 1]) - int(seq[last]) - 1
-            trail = min(trail, g) if g >= 0 else trail
-        lost += max(lead, 0) + max(trail, 0)
-    return lost
-
-
-def expected_samples(duration_s: float, rate_hz: float) -> int:
-    """Samples a window of `duration_s` holds at `rate_hz` when a sample falls on its start (the
-    simulated station's grid): floor(D·R) + 1, both ends being included."""
-    return int(math.floor(duration_s * rate_hz + 1e-9)) + 1
 
 
 def measurement_has_data(rec: dict) -> bool:
@@ -479,22 +441,24 @@ class Executor:
         self.geometry = station.geometry
         self.img = Image()
         self.state = IDLE
-        self.params = {p.name: p.value for p in proc.params}
-        self.variables: dict[str, ex.Value] = {}
+        self.interp = Interpreter(proc, self, self.geometry, station.settle_time,
+                                  imu_on=bool(resume.imu_on) if resume else False,
+                                  next_measurement=resume.next_measurement if resume else 0)
+        self.params = self.interp.params
+        self.variables: dict[str, ex.Value] = self.interp.variables
         self.env = ex.Env(self.params, None, self.img.signal, tuple(SIGNALS))
         self.env.variables = self.variables  # shared, so SetVar is seen by compiled conditions
         if resume is not None and resume.variables:
             self.variables.update(decode_vars(resume.variables))
-        self.setpoint = np.zeros(3)
         self.step: ir.Step | None = None
         self.step_index = 0
         self.last_completed = resume.step if resume else 0
-        self.measurement_id = resume.next_measurement if resume else 0
+        self._step_scan0 = 0
         self.measurements: list[dict] = []
         self.checks: list[dict] = []
         self.step_results: dict[int, str] = {}
         self.windows: list[Window] = []
-        self.interlocks: list[tuple[Callable[[Image], bool], str, bool]] = []
+        self.interlocks: list[tuple[Callable[[Image], bool], str]] = []
         self._active: list[tuple[Callable[[Image], bool], str]] = []  # the armed ones
         self._outputs: list[tuple] = []
         self._abort: tuple[str, str] | None = None
@@ -512,6 +476,15 @@ class Executor:
         self.record_errors: list[str] = []  # journal/sample writes that failed after a fault
         self._safe = False  # in the safe-state sequence
         self.stop: RunStop | None = None
+
+    @property
+    def setpoint(self) -> np.ndarray:
+        """The commanded pose (rad): the interpreter's."""
+        return np.array(self.interp.pose, dtype=float)
+
+    @setpoint.setter
+    def setpoint(self, pose) -> None:
+        self.interp.pose = [float(a) for a in pose]
 
     # ------------------------------------------------ control from outside (signal handlers, UI)
 
@@ -640,7 +613,7 @@ class Executor:
         """Interlocks on imu.* signals hold from the IMU's first sample (or the grace time) on,
         until `stop imu`: before `start imu` the IMU is not sending, by the procedure's own intent."""
         self._imu_armed = on
-        self._active = [(c, t) for c, t, uses_imu in self.interlocks if on or not uses_imu]
+        self._active = [self.interlocks[i] for i in armed_interlocks(self.proc.interlocks, on)]
 
     def _check(self) -> None:
         """Faults and interlocks on this scan's image; raises RunStop."""
@@ -740,8 +713,7 @@ class Executor:
 
     def _compile_interlocks(self) -> None:
         for node in self.proc.interlocks:
-            uses_imu = any(n.startswith("imu.") for n in _signals_of(node))
-            self.interlocks.append((condition(node, self.env, self.img), expr_text(node), uses_imu))
+            self.interlocks.append((condition(node, self.env, self.img), expr_text(node)))
         self._arm_imu(False)
 
     def _loop(self, wall0: float) -> None:
@@ -895,33 +867,9 @@ class Executor:
     # ------------------------------------------------ the program: steps and statements
 
     def _program(self):
-        img = self.img
         if self.resume is not None:
             yield from self._resume_preamble()
-        start = self.resume.step + 1 if self.resume else 1
-        for step in self.proc.steps:
-            if step.index < start:
-                continue
-            self.step, self.step_index = step, step.index
-            self._j("step_start", step=step.index, line=step.loc.line, text=step.text, pose_deg=self.pose_deg(),
-                    **({"name": step.name} if step.name else {}))
-            self._sync()
-            self._tell("step_start", step)
-            self._step_checks_failed = False
-            scan0 = self.scans
-            yield from self._stmt(step.stmt)
-            if self.scans == scan0:  # an SFC step is active for at least one scan
-                yield NextScan()
-            self.last_completed = step.index
-            self.step_results.setdefault(step.index, "pass")
-            self._j("step_end", step=step.index, pose_deg=self.pose_deg(), measured_deg=self.measured_deg(),
-                    imu_on=img.imu_on, vars=encode_vars(self.variables))
-            self._sync()
-            self._tell("step_end", step)
-            if self._pause_requested:
-                self._set_state(PAUSED, "pause requested")
-                yield Until(lambda img: not self._pause_requested, what="resume")
-                self._set_state(RUNNING, "resumed by the operator")
+        yield from self.interp.program(self.resume.step + 1 if self.resume else 1)
         self.step = None
 
     def _resume_preamble(self):
@@ -932,9 +880,10 @@ class Executor:
             self._j("log", step=r.step, line=0, message=f"resume: moving back to the pose of step {r.step}")
             for f, a in zip(FRAMES, r.pose):
                 self._out("move_to", {"frame": f, "angle_deg": math.degrees(a)})
+            old = self.setpoint
             self.setpoint = np.array(r.pose, dtype=float)
             yield NextScan()
-            yield self._motion_complete(self.img.pose(), "resume move")
+            yield self._motion_complete(old, "resume move")
             yield Held(_in_position, self.station.settle_time, self.img.t + 600.0, "settle")
         else:
             yield NextScan()
@@ -942,130 +891,136 @@ class Executor:
     def _out(self, cmd: str, args: dict) -> None:
         self._outputs.append((cmd, args))
 
-    def _eval(self, node: ir.Expr, dim=None, what: str = "value"):
-        v = ex.evaluate(node, self.env)
-        if dim is not None:
-            if not isinstance(v, u.Quantity) or v.dim != dim:
-                raise ex.EvalError(_loc(node), "E305", f"{what}: expected {u.dim_name(dim)}, got {ex.type_name(v)}")
-            return v.value
-        return v
+    # ------------------------------------------------ the interpreter's back end (engine/interpreter.py)
 
-    def _stmt(self, s: ir.Stmt):
-        if isinstance(s, ir.Move):
-            yield from self._move(s)
-        elif isinstance(s, ir.Home):
-            yield from self._move_abs({f: 0.0 for f in FRAMES}, None, True, "home")
-        elif isinstance(s, ir.StartImu):
-            self._out("imu_start", {})
+    symbolic = False  # an `if` takes the branch its condition gives
+
+    def evaluate(self, node: ir.Expr):
+        return ex.evaluate(node, self.env), False
+
+    def statement(self, s: ir.Stmt) -> None:
+        pass
+
+    def recover(self, s: ir.Stmt, error) -> bool:
+        return False  # an error ends the run (aborted, with file:line:col)
+
+    def loop(self, s: ir.Stmt, iterations: int, body: tuple) -> None:
+        pass
+
+    def fork(self):  # pragma: no cover - only a symbolic back end explores both branches
+        raise AssertionError("the runtime does not fork")
+
+    restore = join = fork
+
+    def step_start(self, step: ir.Step):
+        self.step, self.step_index = step, step.index
+        self._j("step_start", step=step.index, line=step.loc.line, text=step.text, pose_deg=self.pose_deg(),
+                **({"name": step.name} if step.name else {}))
+        self._sync()
+        self._tell("step_start", step)
+        self._step_scan0 = self.scans
+        return nothing()
+
+    def step_end(self, step: ir.Step):
+        img = self.img
+        if self.scans == self._step_scan0:  # an SFC step is active for at least one scan
             yield NextScan()
-        elif isinstance(s, ir.StopImu):
-            self._out("imu_stop", {})
-            yield NextScan()
-        elif isinstance(s, ir.Wait):
-            d = self._eval(s.duration, u.TIME, "wait")
-            yield At(self.img.t + d)
-        elif isinstance(s, ir.WaitUntil):
-            cond = condition(s.condition, self.env, self.img)
-            timeout = self._eval(s.timeout, u.TIME, "timeout") if s.timeout is not None else math.inf
-            if cond(self.img):
-                return
-            w = Until(cond, self.img.t + timeout, "wait until")
-            yield w
-            if w.timed_out:
-                raise RunStop(FAULTED, "timeout", f"line {s.loc.line}: timeout after {timeout:g} s waiting until "
-                                                  f"{expr_text(s.condition)}")
-        elif isinstance(s, ir.Settle):
-            d = self._eval(s.duration, u.TIME, "settle")
-            yield from self._settle(d)
-        elif isinstance(s, ir.Sample):
-            d = self._eval(s.duration, u.TIME, "sample")
-            w = yield from self._window(d)
-            self._j("window", step=self.step_index, measurement=None, repeat=None, phase=s.name or "sample",
-                    t0=w.span[0], t1=w.span[1], n=w.n, missing=w.missing,
-                    seq=[w.first_seq, w.last_seq])
-        elif isinstance(s, ir.Measure):
-            yield from self._measure(s)
-        elif isinstance(s, ir.SetVar):
-            self.variables[s.name] = self._eval(s.value)
-        elif isinstance(s, ir.Log):
-            msg = "".join(p if isinstance(p, str) else format_value(self._eval(p)) for p in s.parts)
-            self._j("log", step=self.step_index, line=s.loc.line, message=msg)
-        elif isinstance(s, ir.Check):
-            v = self._eval(s.condition)
-            if not isinstance(v, bool):
-                raise ex.EvalError(_loc(s.condition), "E304", f"expected a condition (true/false), got {ex.type_name(v)}")
-            rec = {"step": self.step_index, "line": s.loc.line, "hard": s.hard, "passed": v,
-                   "text": expr_text(s.condition), "message": s.message or ""}
-            self.checks.append(rec)
-            self._j("check", **rec)
-            if not v:
-                self.step_results[self.step_index] = "fail"
-                if s.hard:
-                    raise RunStop(ABORTED, "assert", f"line {s.loc.line}: assert failed: "
-                                                     f"{s.message or expr_text(s.condition)}")
-        elif isinstance(s, ir.Repeat):
-            n = self._eval(s.count)
-            count = int(round(_raw(n))) if isinstance(n, u.Quantity) else int(n)
-            for _ in range(count):
-                for b in s.body:
-                    yield from self._stmt(b)
-        elif isinstance(s, ir.For):
-            values = self._eval(s.values)
-            if not isinstance(values, list):
-                values = [values]
-            for v in values:
-                self.variables[s.var] = v
-                for b in s.body:
-                    yield from self._stmt(b)
-        elif isinstance(s, ir.If):
-            c = self._eval(s.condition)
-            for b in (s.then if c is True else s.otherwise):
-                yield from self._stmt(b)
-        else:  # pragma: no cover - the IR is closed
-            raise AssertionError(f"unknown statement {type(s).__name__}")
+        self.last_completed = step.index
+        self.step_results.setdefault(step.index, "pass")
+        self._j("step_end", step=step.index, pose_deg=self.pose_deg(), measured_deg=self.measured_deg(),
+                imu_on=img.imu_on, vars=encode_vars(self.variables))
+        self._sync()
+        self._tell("step_end", step)
+        if self._pause_requested:
+            self._set_state(PAUSED, "pause requested")
+            yield Until(lambda img: not self._pause_requested, what="resume")
+            self._set_state(RUNNING, "resumed by the operator")
 
-    # ------------------------------------------------ motion
+    def limits(self, plan: MovePlan) -> None:
+        pass  # the table's controller refuses what is beyond its limits (a fault); `check` told before
 
-    def _targets(self, move: ir.Move) -> tuple[np.ndarray, np.ndarray, list]:
-        """New setpoint, the commanded change (rad), and the commands to send."""
-        new = self.setpoint.copy()
-        rate = self._eval(move.rate, u.ANGULAR_RATE, "rate") if move.rate is not None else None
-        cmds = []
-        for tgt in move.targets:
-            k = FRAMES.index(tgt.frame)
-            a = self._eval(tgt.value, u.ANGLE, f"{tgt.frame} angle")
-            args = {"frame": tgt.frame}
-            if tgt.relative:
-                new[k] += a
-                args["delta_deg"] = math.degrees(a)
-                cmd = "move_by"
+    def move(self, plan: MovePlan, wait: bool):
+        rate = {"rate_deg_s": math.degrees(plan.rate)} if plan.rate is not None else {}
+        for t in plan.targets:
+            frame = FRAMES[t.frame]
+            if t.relative:
+                self._out("move_by", {"frame": frame, "delta_deg": math.degrees(t.value), **rate})
             else:
-                new[k] = a
-                args["angle_deg"] = math.degrees(a)
-                cmd = "move_to"
-            if rate is not None:
-                args["rate_deg_s"] = math.degrees(rate)
-            cmds.append((cmd, args))
-        return new, new - self.setpoint, cmds
-
-    def _move(self, move: ir.Move):
-        new, delta, cmds = self._targets(move)
-        for cmd, args in cmds:
-            self._out(cmd, args)
-        old = self.setpoint
-        self.setpoint = new
-        yield NextScan()
-        if move.wait:
-            yield self._motion_complete(old, "move")
-
-    def _move_abs(self, angles: dict[str, float], rate, wait: bool, what: str):
-        old = self.setpoint.copy()
-        for f, a in angles.items():
-            self.setpoint[FRAMES.index(f)] = a
-            self._out("move_to", {"frame": f, "angle_deg": math.degrees(a)})
+                self._out("move_to", {"frame": frame, "angle_deg": math.degrees(t.value), **rate})
         yield NextScan()
         if wait:
-            yield self._motion_complete(old, what)
+            yield self._motion_complete(np.array(plan.old), plan.what)
+
+    def imu_power(self, s: ir.Stmt, on: bool):
+        self._out("imu_start" if on else "imu_stop", {})
+        yield NextScan()
+
+    def no_imu(self, s: ir.Stmt, what: str) -> None:
+        raise RunStop(FAULTED, "imu", f"step {self.step_index}: sampling with the IMU stopped (start imu first)")
+
+    def wait(self, seconds: float):
+        yield At(self.img.t + seconds)
+
+    def wait_until(self, s: ir.WaitUntil, timeout: float | None):
+        cond = condition(s.condition, self.env, self.img)
+        timeout = math.inf if timeout is None else timeout
+        if cond(self.img):
+            return
+        w = Until(cond, self.img.t + timeout, "wait until")
+        yield w
+        if w.timed_out:
+            raise RunStop(FAULTED, "timeout", f"line {s.loc.line}: timeout after {timeout:g} s waiting until "
+                                              f"{expr_text(s.condition)}")
+
+    def settle(self, d: float):
+        w = Held(_in_position, d, self.img.t + d + 600.0, "settle")
+        yield w
+        if w.timed_out:
+            raise RunStop(FAULTED, "timeout", f"the table did not stay in position for {d:g} s within 600 s")
+
+    def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
+        w = yield from self._window(seconds)
+        mid, r = measurement if measurement is not None else (None, None)
+        self._j("window", step=self.step_index, measurement=mid, repeat=r, phase=phase,
+                t0=w.span[0], t1=w.span[1], n=w.n, missing=w.missing, seq=[w.first_seq, w.last_seq])
+        return w
+
+    def check(self, s: ir.Check, passed: bool, live: bool):
+        rec = {"step": self.step_index, "line": s.loc.line, "hard": s.hard, "passed": passed,
+               "text": expr_text(s.condition), "message": s.message or ""}
+        self.checks.append(rec)
+        self._j("check", **rec)
+        if not passed:
+            self.step_results[self.step_index] = "fail"
+            if s.hard:
+                raise RunStop(ABORTED, "assert", f"line {s.loc.line}: assert failed: "
+                                                 f"{s.message or expr_text(s.condition)}")
+        return nothing()
+
+    def log(self, s: ir.Log, message: str):
+        self._j("log", step=self.step_index, line=s.loc.line, message=message)
+        return nothing()
+
+    def measured(self, spec: MeasureSpec, before: "Window", after: "Window"):
+        m = spec.stmt
+        observed = after.mean() - before.mean()
+        rec = {"id": spec.id, "step": self.step_index, "line": m.loc.line, "label": m.label, "repeat": spec.repeat,
+               "axes": list(m.axes), "pose_deg": self.pose_deg(spec.pose), "move_deg": self.pose_deg(spec.move.delta),
+               "expected_g": {a: spec.expected_g[i] for i, a in enumerate(AXES)},
+               "before": before.span, "after": after.span,
+               "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)},
+               "window_n": {"before": before.n, "after": after.n},
+               "window_missing": {"before": before.missing, "after": after.missing}}
+        self.measurements.append(rec)
+        # Samples first, then the event, then fsync: a run killed after any repeat has that
+        # repeat's event and every sample of its windows on disk, so its report shows it.
+        self._flush_samples()
+        self._j("measurement", **rec)
+        if self.journal is not None:
+            self.journal.sync()
+        return nothing()
+
+    # ------------------------------------------------ motion
 
     def _motion_complete(self, old: np.ndarray, what: str) -> Transition:
         """In position on every frame, and either seen moving, at the setpoint, or given 0.5 s.
@@ -1073,7 +1028,7 @@ class Executor:
         The table's in-position bit alone is not enough: a controller may report the previous
         position as in position for a scan or two after a command.
         """
-        target = self.setpoint.copy()
+        target = self.setpoint
         delta = _wrap(target - old)
         tol = []
         for k, g in enumerate(self.station.gimbals):
@@ -1097,13 +1052,7 @@ class Executor:
 
         return _Motion(done, t_cmd + timeout, what, self)
 
-    def _settle(self, d: float):
-        w = Held(_in_position, d, self.img.t + d + 600.0, "settle")
-        yield w
-        if w.timed_out:
-            raise RunStop(FAULTED, "timeout", f"the table did not stay in position for {d:g} s within 600 s")
-
-    # ------------------------------------------------ sampling and measuring
+    # ------------------------------------------------ sampling
 
     def _window(self, d: float):
         """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end."""
@@ -1123,62 +1072,6 @@ class Executor:
         if end.timed_out:
             raise RunStop(FAULTED, "imu", f"the IMU sent no sample after the window end ({w.t1_us / 1e6:.3f} s)")
         return w
-
-    def _measure(self, m: ir.Measure):
-        dwell = self._default(m.dwell, "dwell", 60.0)
-        settle = self._default(m.settle, "settle", self.station.settle_time)
-        for r in range(1, m.repeat + 1):
-            mid = self.measurement_id
-            self.measurement_id += 1
-            before = yield from self._window(dwell)
-            self._j("window", step=self.step_index, measurement=mid, repeat=r, phase="before",
-                    t0=before.span[0], t1=before.span[1], n=before.n, missing=before.missing,
-                    seq=[before.first_seq, before.last_seq])
-            pose = self.setpoint.copy()
-            new, delta, cmds = self._targets(m.move)
-            expected = increment(self.geometry, pose, delta)
-            for cmd, args in cmds:
-                self._out(cmd, args)
-            self.setpoint = new
-            yield NextScan()
-            yield self._motion_complete(pose, "measure move")
-            yield from self._settle(settle)
-            after = yield from self._window(dwell)
-            self._j("window", step=self.step_index, measurement=mid, repeat=r, phase="after",
-                    t0=after.span[0], t1=after.span[1], n=after.n, missing=after.missing,
-                    seq=[after.first_seq, after.last_seq])
-            observed = after.mean() - before.mean()
-            rec = {"id": mid, "step": self.step_index, "line": m.loc.line, "label": m.label, "repeat": r,
-                   "axes": list(m.axes), "pose_deg": self.pose_deg(pose), "move_deg": self.pose_deg(delta),
-                   "expected_g": {a: float(expected[i]) for i, a in enumerate(AXES)},
-                   "before": before.span, "after": after.span,
-                   "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)},
-                   "window_n": {"before": before.n, "after": after.n},
-                   "window_missing": {"before": before.missing, "after": after.missing}}
-            self.measurements.append(rec)
-            # Samples first, then the event, then fsync: a run killed after any repeat has that
-            # repeat's event and every sample of its windows on disk, so its report shows it.
-            self._flush_samples()
-            self._j("measurement", **rec)
-            if self.journal is not None:
-                self.journal.sync()
-            if m.return_after:
-                back = self.setpoint.copy()
-                self.setpoint = pose.copy()
-                for k, f in enumerate(FRAMES):
-                    if delta[k] != 0.0:
-                        self._out("move_by", {"frame": f, "delta_deg": -math.degrees(delta[k])})
-                yield NextScan()
-                yield self._motion_complete(back, "measure return")
-                yield from self._settle(settle)
-
-    def _default(self, node, param: str, fallback: float) -> float:
-        if node is not None:
-            return self._eval(node, u.TIME, param)
-        v = self.params.get(param)
-        if isinstance(v, u.Quantity) and v.dim == u.TIME:
-            return v.value
-        return fallback
 
 
 class _Motion(Transition):
@@ -1209,21 +1102,3 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 def _rate(args: dict):
     r = args.get("rate_deg_s")
     return None if r is None else math.radians(r)
-
-
-def _signals_of(node) -> list[str]:
-    out = []
-    if isinstance(node, ir.Name):
-        if node.kind == "signal":
-            out.append(node.name)
-    elif isinstance(node, ir.Unary):
-        out += _signals_of(node.operand)
-    elif isinstance(node, ir.Binary):
-        out += _signals_of(node.left) + _signals_of(node.right)
-    elif isinstance(node, ir.Call):
-        for a in node.args:
-            out += _signals_of(a)
-    elif isinstance(node, ir.ListExpr):
-        for a in node.items:
-            out += _signals_of(a)
-    return out

@@ -127,6 +127,10 @@ class Settings:
                                                     f"{self.where}: unknown key {key!r}", u.suggest(str(key), known)))
 
 
+TRAVEL_TOL = 1e-12  # rad: a target computed as pose + step may land a rounding beyond the limit
+RATE_TOL = 1e-9  # relative: a rate written in deg/s comes back from radians a rounding above max_rate
+
+
 @dataclass(frozen=True)
 class Gimbal:
     name: str  # outer | middle | inner
@@ -137,6 +141,16 @@ class Gimbal:
     max_accel: float  # rad/s^2
     resolution: float  # rad: the smallest step the table can command and resolve
     accuracy: float  # rad
+
+    def within_travel(self, target: float) -> bool:
+        """Whether `target` (rad) is inside the frame's travel (always, for a continuous frame): the
+        one limit check of the checker (E401), the simulated table and the emulators."""
+        return self.travel is None or self.travel[0] - TRAVEL_TOL <= target <= self.travel[1] + TRAVEL_TOL
+
+    def rate_allowed(self, rate: float) -> bool:
+        """Whether a commanded rate (rad/s) is positive and within max_rate (checker E403, simulator,
+        emulators)."""
+        return 0.0 < rate <= self.max_rate * (1.0 + RATE_TOL)
 
     def move_time(self, distance: float, rate: float | None = None) -> float:
         """Time of a rest-to-rest move under the rate and acceleration limits (triangular when short).

@@ -36,12 +36,13 @@ from pathlib import Path
 import numpy as np
 
 from tiltlab.engine.criteria import FRACTION, K_SIGMA, MIN_COVERAGE, decidable, window_has_data
+from tiltlab.engine.signals import AXES
+from tiltlab.engine.windows import expected_samples, lost_samples
 
 from .journal import Run, read_run
 from .samples import Samples, load_samples
 from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing
 
-AXES = ("x", "y", "z")
 # An expected increment below this cannot test any accelerometer (the paper's steps 5 and 7 give its
 # measured axes ~1e-10 g); such an axis is reported as degenerate, not judged.
 DEGENERATE_G = 1e-9
@@ -199,36 +200,19 @@ def welch_dof(s1: float, n1: float, s2: float, n2: float) -> float | None:
 
 
 def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: float | None) -> int:
-    """Samples lost from the window [t0, t1] (the samples `sl`).
-
-    A window of D s at R Hz on a sample grid not aligned with it (a real-time run: the window opens at
-    a scan, the IMU samples on its own clock) holds floor(D·R) or floor(D·R) + 1 samples, so a count
-    against D·R + 1 would call the alignment a loss. Losses are therefore counted from the sequence
-    numbers: gaps inside the window, and at each end the gap to the neighbouring sample outside it,
-    as far as the lost samples' times (one period apart) fall inside the window; where there is no
-    sample beyond an end (the IMU stopped, or had not started) by time alone. So a hardware window whose
-    mapped sample times jitter by a fraction of a period holds one sample more or fewer without a loss
-    (docs/run-folder.md), and every lost frame still shows as a seq gap."""
+    """Samples lost from the window [t0, t1] (the samples `sl`), by the one accounting the runtime
+    uses too (engine/windows.py lost_samples): a hardware window whose mapped sample times jitter by
+    a fraction of a period holds one sample more or fewer without a loss (docs/run-folder.md), and
+    every lost frame still shows as a seq gap."""
     n = sl.stop - sl.start
+    t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
     if n == 0:
-        return int(math.floor((t1 - t0) * rate + 1e-9)) + 1 if rate else 0
+        return expected_samples((t1_us - t0_us) / 1e6, rate) if rate else 0
     seq = samples.seq
-    s = np.asarray(seq[sl])
-    gaps = np.diff(s)
-    lost = int(np.sum(gaps[gaps > 1] - 1))
-    if rate:
-        tol = 1e-7  # t_s is written to the microsecond: exact lattice offsets come out within 1e-6 s
-        t_first, t_last = float(samples.t[sl.start]), float(samples.t[sl.stop - 1])
-        lead = int(math.floor((t_first - t0 + tol) * rate))
-        trail = int(math.floor((t1 - t_last + tol) * rate))
-        if sl.start > 0:  # the sample before the window says whether any were really lost
-            g = int(s[0]) - int(seq[sl.start - 1]) - 1
-            lead = min(lead, g) if g >= 0 else lead
-        if sl.stop < len(samples):
-            g = int(seq[sl.stop]) - int(s[-1]) - 1
-            trail = min(trail, g) if g >= 0 else trail
-        lost += max(lead, 0) + max(trail, 0)
-    return lost
+    return lost_samples(np.asarray(seq[sl]), int(round(float(samples.t[sl.start]) * 1e6)),
+                        int(round(float(samples.t[sl.stop - 1]) * 1e6)),
+                        int(seq[sl.start - 1]) if sl.start > 0 else None,
+                        int(seq[sl.stop]) if sl.stop < len(samples) else None, t0_us, t1_us, rate)
 
 
 def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:

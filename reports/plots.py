@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from tiltlab.engine.signals import FRAMES
+
 from .analysis import AXES, fmt_g, smoothed_series
 from .stats import block_means
 
@@ -27,7 +29,6 @@ MAX_POINTS = 3000  # raw points per series figure (block means beyond)
 COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c", "inconclusive": "#8a6d00", "below-noise": "0.55"}
 WINDOW_COLOURS = {"before": "#d62728", "after": "#1f77b4"}  # as the pose timeline shades them
-FRAMES = ("outer", "middle", "inner")
 FRAME_COLOURS = {"outer": "#9467bd", "middle": "#ff7f0e", "inner": "#17becf"}
 # own dash patterns: frames at the same angle (outer and inner at 0° in the 8-step process) hide each other
 FRAME_STYLES = {"outer": "-", "middle": (0, (6, 2)), "inner": (0, (1.5, 1.5))}

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .samples import write_bin
+from tiltlab.engine.signals import AXES
 
-AXES = ("x", "y", "z")
+from .samples import write_bin
 
 DEFAULT_PROCEDURE = """tiltlab: 1
 procedure: synthetic

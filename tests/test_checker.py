@@ -42,7 +42,9 @@ def pose(result, step):
 # ---- the paper's 8 steps, one test each (pose after the step, increments it produces) ----
 
 def test_step1_start_imu_leaves_the_table_at_rest(eight):
-    assert pose(eight, 1) == [0.0, 0.0, 0.0] and eight.step_times[1] == 0.0
+    # the estimate counts scans as the runtime does: `start imu` goes out on the first scan, and the
+    # step ends on the next one (the runtime's step_end is at 0.01 s too)
+    assert pose(eight, 1) == [0.0, 0.0, 0.0] and eight.step_times[1] == pytest.approx(0.01)
 
 
 def test_step2_outer_to_0(eight):
@@ -55,8 +57,9 @@ def test_step3_inner_to_0(eight):
 
 def test_step4_middle_to_90_deg_takes_a_trapezoidal_profile(eight):
     assert pose(eight, 4) == [0.0, pytest.approx(math.pi / 2, abs=1e-15), 0.0]
-    # 90 deg at 20 deg/s and 20 deg/s^2: 90/20 + 20/20 = 5.5 s
-    assert eight.step_times[4] == pytest.approx(5.5)
+    # 90 deg at 20 deg/s and 20 deg/s^2: 90/20 + 20/20 = 5.5 s after the step's command (the trapezoid
+    # alone: checker.check without the simulator's motion model, which adds the in-position time)
+    assert eight.step_times[4] - eight.step_times[3] == pytest.approx(5.5)
 
 
 def test_step5_inner_and_middle_by_2_arcsec_is_second_order_on_x_and_y(eight, paper):
@@ -226,7 +229,7 @@ def test_json_is_the_external_contract(eight):
     m = j["measurements"][0]
     assert set(m) >= {"step", "line", "pose_deg", "move_deg", "axes", "increments_g", "bound_g", "status"}
     assert m["pose_deg"]["middle"] == pytest.approx(90.0) and m["move_deg"] == {"inner": 2 / 3600, "middle": 2 / 3600}
-    assert [s["step"] for s in j["steps"]] == list(range(1, 9)) and j["steps"][3]["t_s"] == pytest.approx(5.5)
+    assert [s["step"] for s in j["steps"]] == list(range(1, 9)) and j["steps"][3]["t_s"] - j["steps"][2]["t_s"] == pytest.approx(5.5)
 
 
 def test_increments_agree_with_the_model_for_random_poses(paper):
@@ -268,6 +271,7 @@ def test_nowait_moves_run_on_while_the_procedure_goes_on(paper):
     r = run("  - start imu\n  - move middle to 90 deg nowait\n  - sample 1 s\n"
             "  - wait until table.in_position timeout 30 s\n  - sample 1 s\n", paper)
     assert codes(r) == ["W459"] and r.diagnostics[0].line == 7
-    assert r.duration_s == pytest.approx(5.5 + 1.0)  # the wait ends when the 5.5 s move does
+    assert r.duration_s == pytest.approx(0.01 + 5.5 + 1.0)  # the wait ends when the 5.5 s move does (after
+    # the scan of `start imu`)
     r = run("  - move middle to 90 deg nowait\n  - settle 2 s\n", paper)
     assert r.ok and not r.diagnostics and r.duration_s == pytest.approx(7.5)

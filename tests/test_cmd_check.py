@@ -23,7 +23,8 @@ def test_text_table_has_every_increment_and_the_warnings():
     assert "x     -9.401772e-11 g" in out and "y     +4.700886e-11 g" in out and "z     +9.696274e-06 g" in out
     assert "DEGENERATE" in out and "(not measured)" in out
     assert out.count("warning[W451]") == 2 and "check ok: 0 errors, 2 warnings" in out
-    assert "estimated duration 0:04:21" in out
+    # the run takes 262.74 s of station time: the estimate counts the in-position time and the scans
+    assert "estimated duration 0:04:23 (262.7 s)" in out
 
 
 def test_json_is_one_object_with_the_contract_fields():

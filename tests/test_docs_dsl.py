@@ -6,9 +6,10 @@ from pathlib import Path
 
 from tiltlab.engine import dsl
 
-DSL_MD = Path("docs/dsl.md").read_text(encoding="utf-8")
-CHECKING_MD = Path("docs/checking.md").read_text(encoding="utf-8")
-SOURCES = ["engine/dsl.py", "engine/checker.py", "engine/expr.py", "engine/srcyaml.py", "engine/station.py"]
+REPO = Path(__file__).resolve().parents[1]
+DSL_MD = (REPO / "docs" / "dsl.md").read_text(encoding="utf-8")
+CHECKING_MD = (REPO / "docs" / "checking.md").read_text(encoding="utf-8")
+SOURCES = [REPO / "engine" / f for f in ("dsl.py", "interpreter.py", "checker.py", "expr.py", "srcyaml.py", "station.py")]
 
 
 def test_every_yaml_example_of_the_language_reference_parses():
