@@ -26,6 +26,7 @@ from pathlib import Path
 from . import criteria
 from . import expr as ex
 from . import ir
+from . import signals
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, drain, nothing
@@ -182,9 +183,8 @@ class TrapezoidMotion:
     def command(self, t: float, plan: MovePlan) -> float:
         """Commands `plan` at `t`; returns when every frame is in position."""
         delta = plan.delta
-        for k in {tg.frame for tg in plan.targets}:
-            if delta[k] != 0.0:
-                self.busy[k] = t + self.station.gimbals[k].move_time(delta[k], plan.rate)
+        for k in {tg.frame for tg in plan.targets}:  # a command replaces what its frame was doing
+            self.busy[k] = t + self.station.gimbals[k].move_time(delta[k], plan.rate)
         return max(self.busy)
 
     def copy(self) -> "TrapezoidMotion":
@@ -278,31 +278,29 @@ class _Checker:
             else:
                 self.diags[key] = [d, 1]
 
-    # signals on the symbolic state
+    # signals on the symbolic state: what the procedure commanded, and stand-ins for what only the
+    # station knows (their use is tracked: a decision on them is never taken for granted)
+    LIVE = ("fault", "ax", "ay", "az", "temp", "dropped")
+
     def signal(self, name: str):
+        attr = SIGNALS[name].attr  # KeyError: unknown signal (the Env's E303)
+        if attr in self.LIVE:
+            self.tainted = True
+        return signals.value(name, self.standin(attr))
+
+    def standin(self, attr: str):
         pose, c = self.interp.pose, self.clock
-        if name.startswith("table.") and name[6:] in FRAMES:
-            return u.Quantity(pose[FRAMES.index(name[6:])], u.ANGLE, "deg")
-        if name == "table.in_position":
+        if attr in FRAMES:
+            return pose[FRAMES.index(attr)]
+        if attr == "in_position":
             return c.t >= c.moving_until  # on the estimated clock, so `wait until` can find the moment
-        if name == "table.fault":
-            self.tainted = True
-            return False
-        if name == "clock.t":
-            return u.Quantity(c.t, u.TIME, "s")
-        if name == "imu.alive":
+        if attr == "t":
+            return c.t
+        if attr == "alive":
             return self.interp.imu_on
-        if name in ("imu.x", "imu.y", "imu.z"):
-            self.tainted = True
-            f = self.model.reading(self.geom, self.np.asarray(pose))
-            return u.Quantity(float(f["xyz".index(name[-1])]) * u.STANDARD_GRAVITY, u.ACCELERATION, "g")
-        if name == "imu.temp":
-            self.tainted = True
-            return u.Quantity(25.0, u.TEMPERATURE, "degC")
-        if name == "imu.dropped":
-            self.tainted = True
-            return u.Quantity(0.0)
-        raise KeyError(name)
+        if attr in ("ax", "ay", "az"):  # a perfect triad at the commanded pose, in g
+            return float(self.model.reading(self.geom, self.np.asarray(pose))["xyz".index(attr[1])])
+        return {"fault": False, "temp": 25.0, "dropped": 0}[attr]
 
     # ------------------------------------------------ the back end's evaluation and policy
 
@@ -433,12 +431,11 @@ class _Checker:
         for k in range(3):
             if delta[k] != 0.0:
                 c.set_by[k] = (self.step.index if self.step else 0, _step_text(self.step))
-        done = c.motion.command(c.t, plan)
+        # when the whole table is in position again: a command replaces what its frames were doing
+        c.moving_until = c.motion.command(c.t, plan)
         self.next_scan()  # the commands go out on this scan
-        if wait:  # complete when the whole table is in position
-            self.after(max(done, c.moving_until))
-        else:
-            c.moving_until = max(c.moving_until, done)
+        if wait:
+            self.after(c.moving_until)
         return nothing()
 
     def imu_power(self, s: ir.Stmt, on: bool):

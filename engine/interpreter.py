@@ -26,7 +26,7 @@ where the sequence of one repeat is spelt out; pass what a back end must know th
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Generator, Protocol
 
 from . import expr as ex

@@ -32,9 +32,10 @@ import numpy as np
 
 from . import expr as ex
 from . import ir
+from . import signals
 from . import units as u
 from .criteria import window_has_data
-from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, format_value, nothing, uses_imu
+from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, nothing
 from .runfolder import Journal, SampleWriter
 from .sfc import At, Held, NextScan, Transition, Until
 from .signals import AXES, FRAMES, SIGNALS
@@ -42,13 +43,9 @@ from .station import Station
 from .windows import expected_samples, lost_samples
 from tiltlab.drivers.protocols import DriverFault
 
-G0 = u.STANDARD_GRAVITY
-
 IDLE, RUNNING, PAUSED, COMPLETED, ABORTED, FAULTED = "idle", "running", "paused", "completed", "aborted", "faulted"
 
-# Accelerations are kept in g in the image (as journalled) and scaled to the canonical m/s^2 when an
-# expression reads them.
-_SCALE = {"ax": G0, "ay": G0, "az": G0}
+_SCALE = signals.SCALE
 
 # How long a started IMU may stay silent before its interlocks are armed anyway (a real device
 # needs a moment for its first frame), and how long a window waits for its last sample.
@@ -85,12 +82,7 @@ class Image:
 
     def signal(self, name: str) -> ex.Value:
         """A signal as the expression interpreter sees it (a Quantity or a bool)."""
-        sig = SIGNALS[name]  # KeyError: unknown signal (Env turns it into E303)
-        attr, dim = sig.attr, sig.dim
-        v = getattr(self, attr)
-        if dim is None:
-            return bool(v)
-        return u.Quantity(float(v) * _SCALE.get(attr, 1.0), dim)
+        return signals.value(name, getattr(self, SIGNALS[name].attr))  # KeyError: unknown (E303)
 
 
 # ---------------------------------------------------------------- fast conditions
@@ -949,7 +941,7 @@ class Executor:
                 self._out("move_to", {"frame": frame, "angle_deg": math.degrees(t.value), **rate})
         yield NextScan()
         if wait:
-            yield self._motion_complete(np.array(plan.old), plan.what)
+            yield self._motion_complete(np.array(plan.old), plan.what, plan.rate)
 
     def imu_power(self, s: ir.Stmt, on: bool):
         self._out("imu_start" if on else "imu_stop", {})
@@ -1022,7 +1014,7 @@ class Executor:
 
     # ------------------------------------------------ motion
 
-    def _motion_complete(self, old: np.ndarray, what: str) -> Transition:
+    def _motion_complete(self, old: np.ndarray, what: str, rate: float | None = None) -> Transition:
         """In position on every frame, and either seen moving, at the setpoint, or given 0.5 s.
 
         The table's in-position bit alone is not enough: a controller may report the previous
@@ -1036,10 +1028,11 @@ class Executor:
         tol = np.array(tol)
         t_cmd = self.img.t
         seen = [False]
-        # generous: the trapezoid time at the station's limits, twice, plus 30 s
+        # generous: the trapezoid time of the move as commanded (its rate, the whole way: an absolute
+        # target on a continuous frame is not reached the short way round), twice, plus 30 s
         timeout = 30.0
         for k, g in enumerate(self.station.gimbals):
-            timeout = max(timeout, 2 * g.move_time(delta[k]) + 30.0)
+            timeout = max(timeout, 2 * g.move_time(target[k] - old[k], rate) + 30.0)
 
         def done(img: Image) -> bool:
             if not img.in_position:

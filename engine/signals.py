@@ -23,8 +23,6 @@ class Signal:
     dim: tuple | None
 
 
-# Accelerations are kept in g in the process image (as journalled) and scaled to the canonical
-# m/s^2 when an expression reads them (runtime.Image.signal).
 SIGNALS: dict[str, Signal] = {
     "table.outer": Signal("outer", u.ANGLE),
     "table.middle": Signal("middle", u.ANGLE),
@@ -39,3 +37,16 @@ SIGNALS: dict[str, Signal] = {
     "imu.dropped": Signal("dropped", u.DIMENSIONLESS),
     "clock.t": Signal("t", u.TIME),
 }
+
+# Accelerations are kept in g in the process image (as journalled) and scaled to the canonical
+# m/s^2 when an expression reads them.
+SCALE = {"ax": u.STANDARD_GRAVITY, "ay": u.STANDARD_GRAVITY, "az": u.STANDARD_GRAVITY}
+
+
+def value(name: str, raw) -> bool | u.Quantity:
+    """The value an expression sees for signal `name` whose process-image attribute holds `raw`
+    (the runtime's image, or the checker's stand-in). KeyError for an unknown name."""
+    sig = SIGNALS[name]
+    if sig.dim is None:
+        return bool(raw)
+    return u.Quantity(float(raw) * SCALE.get(sig.attr, 1.0), sig.dim)

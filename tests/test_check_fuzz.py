@@ -11,9 +11,11 @@ from tiltlab.engine import checker, dsl
 from tiltlab.engine.diagnostics import DiagnosticError
 from tiltlab.engine.station import load_station
 
-SHIPPED = sorted(Path("procedures").glob("*.yaml"))
+REPO = Path(__file__).resolve().parents[1]
+
+SHIPPED = sorted((REPO / "procedures").glob("*.yaml"))
 TEXTS = {p.name: p.read_text(encoding="utf-8") for p in SHIPPED}
-STATION = load_station("procedures/stations/paper.yaml")
+STATION = load_station(REPO / "procedures/stations/paper.yaml")
 # pieces of the language, so that mutations often stay close to something meaningful
 PIECES = ["move", "step", "inner", "middle", "outer", " to ", " by ", "deg", "arcsec", "$step", "ug", "g", " s",
           "repeat: 3", "steps:", "measure:", "axes: [x]", "if:", "then:", "for: a in [1 deg]", "-", "  ", "\n",

@@ -13,8 +13,10 @@ from tiltlab.engine import checker, dsl, ir, model
 from tiltlab.engine.schema import schema_json
 from tiltlab.engine.station import load_station
 
-PROCEDURES = sorted(Path("procedures").glob("*.yaml"))
-PAPER = load_station("procedures/stations/paper.yaml")
+REPO = Path(__file__).resolve().parents[1]
+
+PROCEDURES = sorted((REPO / "procedures").glob("*.yaml"))
+PAPER = load_station(REPO / "procedures/stations/paper.yaml")
 
 
 def test_the_four_procedures_are_shipped():
@@ -35,11 +37,11 @@ def test_shipped_procedure_checks_without_errors(path):
 def test_shipped_procedure_points_editors_at_the_schema(path):
     first = path.read_text(encoding="utf-8").splitlines()[0]
     m = re.fullmatch(r"# yaml-language-server: \$schema=(\S+)", first)
-    assert m and (path.parent / m.group(1)).resolve() == Path("procedures/tiltlab.schema.json").resolve()
+    assert m and (path.parent / m.group(1)).resolve() == Path(REPO / "procedures/tiltlab.schema.json").resolve()
 
 
 def test_the_shipped_schema_file_is_what_tiltlab_schema_prints():
-    assert Path("procedures/tiltlab.schema.json").read_text(encoding="utf-8") == schema_json()
+    assert Path(REPO / "procedures/tiltlab.schema.json").read_text(encoding="utf-8") == schema_json()
 
 
 def _poses_and_rungs(proc):
@@ -57,7 +59,7 @@ def _poses_and_rungs(proc):
 
 
 def test_staircase_poses_are_the_models_inverse():
-    proc = dsl.load_procedure("procedures/resolution-staircase.yaml")
+    proc = dsl.load_procedure(REPO / "procedures/resolution-staircase.yaml")
     step = proc.param("step").value.value
     rungs = _poses_and_rungs(proc)
     assert [label for _, label, _ in rungs] == ["0.25 ug", "0.5 ug", "1 ug", "2 ug", "5 ug", "10 ug", "20 ug"]
@@ -70,7 +72,7 @@ def test_staircase_poses_are_the_models_inverse():
 
 
 def test_staircase_increments_are_the_rungs_every_repeat():
-    proc = dsl.load_procedure("procedures/resolution-staircase.yaml")
+    proc = dsl.load_procedure(REPO / "procedures/resolution-staircase.yaml")
     result = checker.check(proc, PAPER)
     assert result.ok and not result.diagnostics
     got = [m.increments_g["y"] for m in result.measurements]
@@ -83,7 +85,7 @@ def test_every_staircase_rung_is_decidable_by_the_reports_rule_with_margin():
     the σ the report estimates from the samples may come out larger and still judge the rung."""
     from tiltlab.engine import criteria
 
-    result = checker.check(dsl.load_procedure("procedures/resolution-staircase.yaml"), PAPER)
+    result = checker.check(dsl.load_procedure(REPO / "procedures/resolution-staircase.yaml"), PAPER)
     for m in result.measurements:
         e = m.increments_g["y"]
         assert criteria.decidable(e, m.sigma_g / 0.8), (e, m.dwell_s)
@@ -103,17 +105,17 @@ def _table_poses(table):
 
 
 def test_paper_experiment_poses_are_the_papers_alpha_middle_beta_inner():
-    tables = json.loads(Path("tests/data/paper_tables.json").read_text())
-    assert _first_repeat_poses("procedures/paper-xy-resolution.yaml") == _table_poses(tables["table3_xy_experiment"])
-    assert _first_repeat_poses("procedures/paper-z-resolution.yaml") == _table_poses(tables["table4_z_experiment"])
+    tables = json.loads(Path(REPO / "tests/data/paper_tables.json").read_text())
+    assert _first_repeat_poses(REPO / "procedures/paper-xy-resolution.yaml") == _table_poses(tables["table3_xy_experiment"])
+    assert _first_repeat_poses(REPO / "procedures/paper-z-resolution.yaml") == _table_poses(tables["table4_z_experiment"])
 
 
 def test_the_8_step_file_cites_each_of_the_papers_steps():
-    tables = json.loads(Path("tests/data/paper_tables.json").read_text())
-    text = Path("procedures/paper-triaxial-8step.yaml").read_text(encoding="utf-8")
+    tables = json.loads(Path(REPO / "tests/data/paper_tables.json").read_text())
+    text = Path(REPO / "procedures/paper-triaxial-8step.yaml").read_text(encoding="utf-8")
     for i, _ in enumerate(tables["eight_step_process"], 1):
         assert f"# Step {i}:" in text
-    assert len(dsl.load_procedure("procedures/paper-triaxial-8step.yaml").steps) == len(tables["eight_step_process"])
+    assert len(dsl.load_procedure(REPO / "procedures/paper-triaxial-8step.yaml").steps) == len(tables["eight_step_process"])
 
 
 def test_the_xy_files_third_pose_is_too_short_a_move_to_re_centre_the_dead_band():
@@ -121,10 +123,10 @@ def test_the_xy_files_third_pose_is_too_short_a_move_to_re_centre_the_dead_band(
     √(max_accel·d) exceeds breakaway_rate; the second pose's reposition does, the third's does not."""
     from tiltlab.drivers.sim_imu import ImuSimParams
 
-    text = Path("procedures/paper-xy-resolution.yaml").read_text(encoding="utf-8")
+    text = Path(REPO / "procedures/paper-xy-resolution.yaml").read_text(encoding="utf-8")
     assert "breakaway_rate^2/max_accel" in text and "= 0.05 deg on this station" in text
     breakaway = ImuSimParams.from_station(PAPER).breakaway_rate
-    result = checker.check(dsl.load_procedure("procedures/paper-xy-resolution.yaml"), PAPER)
+    result = checker.check(dsl.load_procedure(REPO / "procedures/paper-xy-resolution.yaml"), PAPER)
     firsts = [m for m in result.measurements if m.repeat == 1]
     lasts = [m for m in result.measurements if m.repeat == 3]
 

@@ -391,8 +391,27 @@ def test_any_sequence_of_moves_and_waits_keeps_the_journal_and_the_table_consist
     assert np.array_equal(s["seq"], np.arange(len(s["seq"]))) and len(s["seq"]) == imu.samples_produced
 
 
-def test_the_runtime_serves_every_signal_the_language_names():
-    """The checker accepts the names of dsl.SIGNALS; the scan's process image must serve each of them."""
-    from tiltlab.engine import dsl, runtime
+def test_the_runtime_and_the_checker_serve_every_signal_the_language_names():
+    """engine/signals.py declares the signals once; the scan's process image and the checker's
+    symbolic station serve each of them with its declared dimension (or a boolean)."""
+    from tiltlab.engine import checker, dsl, runtime
+    from tiltlab.engine.signals import SIGNALS
+    from tiltlab.engine.station import load_station
 
-    assert set(runtime.SIGNALS) == set(dsl.SIGNALS)
+    assert dsl.SIGNALS is SIGNALS and set(runtime.Image.__slots__) >= {s.attr for s in SIGNALS.values()}
+    proc = dsl.parse_procedure("tiltlab: 1\nprocedure: p\nsteps: [home]\n", "p.yaml")
+    symbolic = checker._Checker(proc, load_station(PAPER_STATION), 0.01, 3.0)
+    img = runtime.Image()
+    for name, sig in SIGNALS.items():
+        for v in (img.signal(name), symbolic.signal(name)):
+            assert isinstance(v, bool) if sig.dim is None else (isinstance(v, u.Quantity) and v.dim == sig.dim), name
+
+
+def test_a_slow_move_the_long_way_round_is_given_the_time_it_needs(tmp_path):
+    """The motion timeout is the trapezoid of the move as commanded: at its `at` rate, over the whole
+    way (from -90.25 deg to 180 deg a continuous frame turns 270.25 deg, not -89.75 deg): 54 s at
+    5 deg/s, beyond the 41 s the wrapped distance at max_rate gave."""
+    proc = write_procedure(tmp_path, "  - move middle to -90.25 deg\n  - move middle to 180 deg at 5 deg/s\n")
+    result, table, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "completed", result.reason
+    assert math.degrees(table.setpoints()["middle"]) == pytest.approx(180.0)
