@@ -556,6 +556,12 @@ class SimMotion:
                 self.table.move_to(frame, tg.value, plan.rate)
         return max(f.t_inpos for f in self.table._frames)
 
+    def position(self, t: float) -> list[float]:
+        """The encoders at `t` (not before the last command)."""
+        self.clock.sleep_until(t)
+        pos = self.table.status().positions
+        return [pos[f] for f in FRAMES]
+
     def copy(self) -> "SimMotion":
         import copy
 

@@ -31,6 +31,7 @@ from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, drain, nothing
 from .signals import AXES, FRAMES, SIGNALS
+from .station import at_setpoint
 
 MAX_EXECUTED = 200_000  # statements executed after unrolling; beyond this a procedure is a mistake
 DEFAULT_BOUND_G = 1e-6  # the resolution class of the paper, in g
@@ -350,21 +351,30 @@ class _Checker:
 
     # ------------------------------------------------ the clock, in scans as the runtime counts them
 
-    def scan_at(self, t: float) -> float:
-        """The first scan at or after `t` on the grid k·period (the runtime's TON tolerance)."""
-        p = self.period
-        k = (t - 1e-9) / p
-        if not abs(k) < 2.0 ** 52:  # beyond a float's integers (or infinite): no grid to round to
-            return t
-        return math.ceil(k) * p
+    def scan(self) -> int:
+        """The index of the scan the program is on: scan k is at k·period, as in the runtime."""
+        return round(self.clock.t / self.period)
 
-    def after(self, t: float) -> None:
-        """A transition yielded on this scan fires on the first later scan at or after `t`."""
-        c = self.clock
-        c.t = self.scan_at(max(c.t + self.period, t))
+    def first_scan(self, ok, estimate: float, k_min: int) -> float:
+        """The time of the first scan k >= k_min for which ok(k·period) holds (ok is monotone)."""
+        p = self.period
+        if not abs(estimate / p) < 2.0 ** 52:  # beyond a float's integers (or infinite): no grid left
+            return max(estimate, k_min * p)
+        k = max(k_min, math.ceil(estimate / p))
+        while k > k_min and ok((k - 1) * p):
+            k -= 1
+        while not ok(k * p):
+            k += 1
+        return k * p
+
+    def after(self, t: float, tol: float = 1e-9) -> None:
+        """A transition yielded on this scan fires on the first later scan at or after `t`, less
+        `tol` (the runtime's timers allow 1e-9 s; the table's in-position bit none)."""
+        end = t - tol
+        self.clock.t = self.first_scan(lambda x: x >= end, end, self.scan() + 1)
 
     def next_scan(self) -> None:
-        self.clock.t = self.scan_at(self.clock.t + self.period)
+        self.clock.t = (self.scan() + 1) * self.period
 
     # ------------------------------------------------ primitives
 
@@ -432,10 +442,18 @@ class _Checker:
             if delta[k] != 0.0:
                 c.set_by[k] = (self.step.index if self.step else 0, _step_text(self.step))
         # when the whole table is in position again: a command replaces what its frames were doing
-        c.moving_until = c.motion.command(c.t, plan)
+        t_cmd = c.t
+        c.moving_until = c.motion.command(t_cmd, plan)
         self.next_scan()  # the commands go out on this scan
         if wait:
-            self.after(c.moving_until)
+            self.after(c.moving_until, 0.0)
+            if c.t == (round(t_cmd / self.period) + 2) * self.period and hasattr(c.motion, "position"):
+                # in position when first looked at: the runtime waits until the encoders read the
+                # setpoint (or 0.5 s), as a controller may still report the last move's position
+                tol = [g.setpoint_tolerance((n - o + math.pi) % (2 * math.pi) - math.pi)
+                       for g, n, o in zip(self.station.gimbals, plan.new, plan.old)]
+                while c.t - t_cmd < 0.5 and not at_setpoint(c.motion.position(c.t), plan.new, tol):
+                    self.next_scan()
         return nothing()
 
     def imu_power(self, s: ir.Stmt, on: bool):
@@ -455,8 +473,8 @@ class _Checker:
 
     def settle(self, seconds: float):  # until in position, then the dwell (a TON)
         c = self.clock
-        start = self.scan_at(max(c.t + self.period, c.moving_until))
-        c.t = self.scan_at(start + seconds)
+        start = self.first_scan(lambda x: x >= c.moving_until, c.moving_until, self.scan() + 1)
+        c.t = self.first_scan(lambda x: x - start >= seconds - 1e-9, start + seconds, round(start / self.period))
         return nothing()
 
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
@@ -464,13 +482,19 @@ class _Checker:
             self.still_moving(s.loc, "sample" if phase == "sample" else "measure")
         if measurement is not None and phase == "before":  # the measurement's start, and who set its pose
             self.window_starts[measurement[0]] = (self.clock.t, list(self.clock.set_by))
-        # complete on the scan that has latched the first sample at or after the window's end (the
-        # IMU samples at k/rate on the station's clock)
-        end = self.clock.t + seconds
+        # complete on the scan that has latched the first sample at or after the window's end, in
+        # whole microseconds as the runtime has it (the IMU samples at k/rate on the station's clock)
+        end = (round(self.clock.t * 1e6) + round(seconds * 1e6) - 0.5) / 1e6
         rate = self.station.imu_rate
-        if rate > 0 and abs(end * rate) < 2.0 ** 52:
-            end = math.ceil((end - 0.5e-6) * rate - 1e-9) / rate  # the runtime counts a sample 0.5 µs early
-        self.after(end)
+        if not (rate > 0 and abs(end * rate) < 2.0 ** 52):
+            self.after(end, 0.0)
+            return nothing()
+        k = math.ceil(end * rate)
+        while (k - 1) / rate >= end:
+            k -= 1
+        while k / rate < end:
+            k += 1
+        self.clock.t = self.first_scan(lambda x: math.floor(x * rate + 1e-9) >= k, k / rate, self.scan() + 1)
         return nothing()
 
     def check(self, s: ir.Check, passed: bool, live: bool):
@@ -523,7 +547,14 @@ class _Checker:
             finally:
                 c.t = t0
             lo, hi = (lo, mid) if good else (mid, hi)
-        self.after(t0 + hi)
+
+        def holds(x: float) -> bool:  # the condition on the scan at x, as the runtime latches it
+            c.t = x
+            try:
+                return self.interp.condition(s.condition, "wait until")[0]
+            finally:
+                c.t = t0
+        c.t = self.first_scan(holds, t0 + hi, self.scan() + 1)
         return nothing()
 
     # the walk

@@ -613,6 +613,8 @@ def _test_report(proc, result) -> int:
         if bad:
             verdict = "[red]FAIL[/]"
             failed += 1
+        elif step.index == result.stopped_in_step:  # where the run faulted or was aborted
+            verdict = f"[red]{result.status.upper()}[/]"
         elif not ran:
             verdict = "[yellow]not reached[/]"
         elif checks:

@@ -39,7 +39,7 @@ from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, n
 from .runfolder import Journal, SampleWriter
 from .sfc import At, Held, NextScan, Transition, Until
 from .signals import AXES, FRAMES, SIGNALS
-from .station import Station
+from .station import Station, at_setpoint
 from .windows import expected_samples, lost_samples
 from tiltlab.drivers.protocols import DriverFault
 
@@ -347,6 +347,7 @@ class RunResult:
     record_errors: list[str] = field(default_factory=list)
     step_results: dict[int, str] = field(default_factory=dict)
     report: dict | None = None
+    stopped_in_step: int | None = None  # the step under way when the run faulted or was aborted
 
 
 @dataclass(frozen=True)
@@ -698,7 +699,8 @@ class Executor:
                          measurements=self.measurements, checks=self.checks, station_time_s=self.img.t,
                          wall_s=time.perf_counter() - wall0, scans=self.scans, overruns=self.overruns,
                          safe_state_ok=self.safe_state_ok, record_errors=self.record_errors,
-                         step_results=self.step_results)
+                         step_results=self.step_results,
+                         stopped_in_step=(self.step_index or None) if status != COMPLETED and self.step else None)
 
     def samples_total(self) -> int:
         return int(self.run_start.get("_samples_before", 0)) + self.img.samples
@@ -1022,10 +1024,7 @@ class Executor:
         """
         target = self.setpoint
         delta = _wrap(target - old)
-        tol = []
-        for k, g in enumerate(self.station.gimbals):
-            tol.append(max(g.resolution, min(g.accuracy, abs(delta[k]) / 2.0)))
-        tol = np.array(tol)
+        tol = np.array([g.setpoint_tolerance(delta[k]) for k, g in enumerate(self.station.gimbals)])
         t_cmd = self.img.t
         seen = [False]
         # generous: the trapezoid time of the move as commanded (its rate, the whole way: an absolute
@@ -1040,8 +1039,7 @@ class Executor:
                 return False
             if seen[0] or img.t - t_cmd >= 0.5:
                 return True
-            err = _wrap(np.array([img.outer, img.middle, img.inner]) - target)
-            return bool(np.all(np.abs(err) <= tol))
+            return at_setpoint((img.outer, img.middle, img.inner), target, tol)
 
         return _Motion(done, t_cmd + timeout, what, self)
 

@@ -127,6 +127,15 @@ class Settings:
                                                     f"{self.where}: unknown key {key!r}", u.suggest(str(key), known)))
 
 
+def at_setpoint(positions, setpoint, tolerances) -> bool:
+    """Whether every frame reads within its tolerance of its setpoint, the short way round (rad):
+    the runtime's motion-complete rule and the checker's model of it, computed the same way."""
+    for p, s, tol in zip(positions, setpoint, tolerances):
+        if not abs((float(p) - float(s) + math.pi) % (2 * math.pi) - math.pi) <= tol:
+            return False
+    return True
+
+
 TRAVEL_TOL = 1e-12  # rad: a target computed as pose + step may land a rounding beyond the limit
 RATE_TOL = 1e-9  # relative: a rate written in deg/s comes back from radians a rounding above max_rate
 
@@ -151,6 +160,12 @@ class Gimbal:
         """Whether a commanded rate (rad/s) is positive and within max_rate (checker E403, simulator,
         emulators)."""
         return 0.0 < rate <= self.max_rate * (1.0 + RATE_TOL)
+
+    def setpoint_tolerance(self, distance: float) -> float:
+        """How near its setpoint the frame must read for a move of `distance` (rad) to count as made
+        when the table never reported motion: half the move, at most the accuracy, at least the
+        resolution (the runtime's motion-complete rule, and the checker's estimate of it)."""
+        return max(self.resolution, min(self.accuracy, abs(distance) / 2.0))
 
     def move_time(self, distance: float, rate: float | None = None) -> float:
         """Time of a rest-to-rest move under the rate and acceleration limits (triangular when short).

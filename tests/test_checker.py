@@ -195,7 +195,8 @@ def test_wait_until_a_condition_that_never_holds(paper):
     r = run("  - wait until table.inner > 1 deg\n", paper)
     assert codes(r) == ["E405"]
     r = run("  - wait until clock.t > 30 s timeout 60 s\n", paper)
-    assert r.ok and r.duration_s == pytest.approx(30.0, abs=1e-6)
+    # the first scan on which it holds, as the runtime sees it: `>` is strict, so 30.01 s on 10 ms scans
+    assert r.ok and r.duration_s == pytest.approx(30.01, abs=1e-6)
 
 
 def test_types_and_dimensions_of_computed_values(paper):

@@ -97,6 +97,17 @@ def test_tiltlab_test_reports_expect_and_assert_per_step(tmp_path):
     assert not (tmp_path / "runs").exists()  # test leaves no run folder behind unless --out
 
 
+def test_tiltlab_test_names_the_step_that_faulted(tmp_path):
+    """Issue 9 item 14: the step under way when the run faulted was shown as "not reached"."""
+    proc = write_procedure(tmp_path, "  - start imu\n  - expect table.middle < 1 deg\n  - move middle to 20 deg\n",
+                           name="trip", interlocks='["table.middle < 10 deg"]')
+    r = run_cli(["test", str(proc)], cwd=tmp_path)
+    assert r.returncode == 1
+    row = next(line for line in r.stdout.splitlines() if "move middle to 20 deg" in line)
+    assert "FAULTED" in row and "not reached" not in r.stdout, r.stdout
+    assert "run faulted: interlock tripped: table.middle < 10 deg" in r.stdout
+
+
 def test_the_terminal_display_shows_progress_and_the_live_line(tmp_path):
     from rich.console import Console
 
