@@ -90,7 +90,9 @@ class ImuSimParams:
         g = Gather()
         noise = g.section(station.imu, "noise")
         density = g(lambda: noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)"), 0.0) / G
-        g(noise.done)
+        from tiltlab.engine.noise_config import KEYS as NOISE_KEYS  # the model's terms: read by the station
+
+        g(lambda: noise.done(allowed_extra=NOISE_KEYS))
         s = g.section(station.imu, "sim")
         breakaway = g(lambda: s.quantity("breakaway_rate", u.ANGULAR_RATE, "1 deg/s"), math.radians(1.0))
         bias = g(lambda: _per_axis(s, "bias", u.ACCELERATION), np.zeros(3)) / G

@@ -174,6 +174,14 @@ class Station:
     safe_state: tuple[str, ...] = ("stop", "hold")
     watchdog_overruns: int = 10
     source: str = field(default="", repr=False, compare=False)
+    # per axis: the noise model of imu.noise (engine/noise_config.py), for check's and the reports' σ
+    noise_models: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def noise_model(self, axis: str):
+        """The station's noise model of one axis (white noise of `noise_density` when none is given)."""
+        from .noise import NoiseModel
+
+        return self.noise_models.get(axis) or NoiseModel(density=self.noise_density)
 
     @property
     def geometry(self) -> Geometry:
@@ -245,7 +253,10 @@ def parse_station(text: str, file: str = "<station>") -> Station:
     rate = imu.quantity("rate", u.FREQUENCY, "200 Hz")
     if not 0.1 <= rate <= 100_000:
         raise imu.error("rate", "E206", "imu.rate must be between 0.1 Hz and 100 kHz")
+    from .noise_config import read_noise  # the noise model that check and the reports share
+
     noise = imu.section("noise")
+    noise_models = read_noise(noise, file)
     density = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)") / u.STANDARD_GRAVITY
     resolution = imu.quantity("resolution", u.ACCELERATION, "0 g") / u.STANDARD_GRAVITY
     top.done(allowed_extra=())
@@ -254,6 +265,7 @@ def parse_station(text: str, file: str = "<station>") -> Station:
         local_g=local_g, imu_rate=rate, noise_density=density, imu_resolution=resolution,
         scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
         table=table, imu=imu, safe_state=safe_state, watchdog_overruns=watchdog, source=text,
+        noise_models=noise_models,
     )
 
 

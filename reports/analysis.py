@@ -168,6 +168,7 @@ class Analysis:
     sample_rate: float | None = None
     n_samples: int = 0
     samples_source: str = ""
+    noise: dict = field(default_factory=dict)  # axis -> allan.AxisNoise of a `sample … as noise` hold
 
 
 # ------------------------------------------------------------------ windows and verdicts
@@ -576,9 +577,11 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
                 "stats": window_stats(samples, float(w["t0"]), float(w["t1"]), rate)}
                for w in run.windows
                if w.get("measurement") is None and w.get("t0") is not None and w.get("t1") is not None]
+    from .allan import analyse_windows
+
     return Analysis(ms, groups, resolution, criterion, incomplete=incomplete, sampled=sampled,
                     notes=list(samples.notes) + list(run.notes), sample_rate=rate, n_samples=len(samples),
-                    samples_source=samples.source)
+                    samples_source=samples.source, noise=analyse_windows(samples, run.windows, rate))
 
 
 def _incomplete_windows(run: Run) -> list[dict]:

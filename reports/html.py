@@ -169,6 +169,18 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append(_img(figs["timeline"], "pose timeline", "Commanded frames over the run (from the journal's move "
                       "commands); measurement windows shaded.", "plot-timeline"))
 
+    if result.get("noise"):
+        p.append("<h2>Noise (overlapping Allan deviation)</h2>")
+        if "adev" in figs:
+            p.append(_img(figs["adev"], "Allan deviation", "Overlapping ADEV of the `noise` hold per axis with its "
+                          "68 % intervals, and the fitted model (white, bias instability, random walk).", "plot-adev"))
+        p.append('<table id="noise"><tr><th>axis</th><th>white density (µg/√Hz)</th><th>bias instability (µg)</th>'
+                 "<th>random walk (µg/√s)</th><th>quantisation (µg·s)</th></tr>")
+        for a, n in result["noise"].items():
+            cells = "".join("<td>—</td>" if v is None else f"<td>{v * 1e6:.3g}</td>" for v in (
+                n["white_density_g_rtHz"], n["bias_instability_g"], n["random_walk_g_rts"], n["quantisation_g_s"]))
+            p.append(f"<tr><td>{esc(a)}</td>{cells}</tr>")
+        p.append("</table>")
     if result.get("sampled_windows"):
         p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'
                  "<th>t1 (s)</th><th>n</th><th>x mean (g)</th><th>y mean (g)</th><th>z mean (g)</th><th>σ x, y, z (g)</th></tr>")

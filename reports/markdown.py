@@ -69,6 +69,27 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
     return rows
 
 
+def noise_section(result: dict) -> list[str]:
+    """The Allan-deviation table of a `sample … as noise` hold (result.json's noise.<axis>)."""
+    noise = result.get("noise") or {}
+    if not noise:
+        return []
+    out = ["", "## Noise (overlapping Allan deviation of the `noise` hold)", "",
+           "| axis | white density (µg/√Hz) | bias instability (µg) | random walk (µg/√s) | quantisation (µg·s) | τ (s) |",
+           "|---|---|---|---|---|---|"]
+    def u(v, scale=1e6):
+        return "—" if v is None else f"{v * scale:.3g}"
+    for a, n in noise.items():
+        out.append(f"| {a} | {u(n['white_density_g_rtHz'])} | {u(n['bias_instability_g'])} | "
+                   f"{u(n['random_walk_g_rts'])} | {u(n['quantisation_g_s'])} | {n['tau_s'][0]:.3g}–{n['tau_s'][-1]:.3g} |")
+    out += ["", "ADEV per τ (µg; 68 % interval):", ""]
+    for a, n in noise.items():
+        cells = ", ".join(f"{t:.3g} s: {d * 1e6:.3g} [{lo * 1e6:.3g}, {hi * 1e6:.3g}]"
+                          for t, d, lo, hi in zip(n["tau_s"], n["adev_g"], n["adev_lo_g"], n["adev_hi_g"]))
+        out.append(f"- {a}: {cells}")
+    return out
+
+
 def render(result: dict) -> str:
     h = result["header"]
     out = [f"# Resolution test report: {_md(h.get('procedure') or 'run')}", ""]
@@ -132,6 +153,7 @@ def render(result: dict) -> str:
             sg = ", ".join(_sig(w["sigma_g"].get(a)) for a in AXES)
             out.append(f"| {w['step']} | {_md(w['name'])} | {w['t0']:.3f} | {w['t1']:.3f} | {w['n']} | "
                        + " | ".join(_m(w["mean_g"].get(a)) for a in AXES) + f" | {sg} |")
+    out += noise_section(result)
     if result["incomplete_measurements"]:
         out += ["", "## Cut off", ""]
         out += [f"- step {w['step']}, measurement {w['measurement']}, repeat {w['repeat']}: {w['phase']} window "

@@ -95,6 +95,10 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
             figs["_region_note"] = v[1]
     elif an.measurements:
         figs["_region_note"] = "The station file of the run does not load, so no effective-angle map is drawn."
+    if result.get("noise"):
+        v = attempt("adev", adev_figure, result["noise"])
+        if v:
+            figs["adev"] = v
     if run.steps:
         v = attempt("timeline", timeline_figure, run, an)
         if v:
@@ -102,6 +106,28 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
     if notes:
         figs["_notes"] = notes
     return figs
+
+
+def adev_figure(noise: dict) -> str:
+    """Log-log overlapping ADEV per axis with its intervals and the fitted model (result.json noise)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.8), dpi=100)
+    for axis, n in noise.items():
+        t = np.asarray(n["tau_s"], dtype=float)
+        d = np.asarray(n["adev_g"], dtype=float) * 1e6
+        lo = d - np.asarray(n["adev_lo_g"], dtype=float) * 1e6
+        hi = np.asarray(n["adev_hi_g"], dtype=float) * 1e6 - d
+        line = ax.errorbar(t, d, yerr=[lo, hi], fmt="o", ms=3, capsize=2, label=f"{axis} ADEV")
+        ax.plot(t, np.asarray(n["fit_adev_g"], dtype=float) * 1e6, "-", color=line[0].get_color(), alpha=0.7,
+                label=f"{axis} fit")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("τ (s)")
+    ax.set_ylabel("Allan deviation (µg)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, ncol=3)
+    fig.tight_layout()
+    return _png(fig)
 
 
 def series_figure(samples, ms) -> str:

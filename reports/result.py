@@ -161,6 +161,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
         "resolution": {a: _resolution(an.resolution[a]) for a in measured_axes},
         "incomplete_measurements": an.incomplete,
         "sampled_windows": [{"step": w["step"], "name": w["name"], **_window(w["stats"])} for w in an.sampled],
+        "noise": {a: n.to_json() for a, n in an.noise.items()},
         "faults": [{k: v for k, v in f.items() if k != "event"} for f in run.faults],
         "checks": [{k: v for k, v in c.items() if k != "event"} for c in run.checks],
         "notes": an.notes + _counter_notes(run.counters),
@@ -217,6 +218,9 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
             out.append(f"{len({(w['step'], w['measurement'], w['repeat']) for w in an.incomplete})} measurement(s) "
                        "were cut off and are not evaluated.")
     out += check_lines(run.checks)
+    from .allan import statement as noise_statement
+
+    out += [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
     for a in AXES:
         if a in an.resolution:
             out.append(an.resolution[a].statement)
