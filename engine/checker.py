@@ -24,7 +24,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import criteria
+from . import deadband
 from . import expr as ex
+from . import noise
 from . import ir
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
@@ -67,6 +69,14 @@ class Measurement:
     t_s: float = 0.0  # estimated start time in the run
     # the enclosing loops, outermost first: for-variable -> its value, "repeat" -> "i/n" of a repeat block
     loop: tuple[tuple[str, str], ...] = ()
+    # measured axis -> first-step | continuation | reversal: the input's path since the last slew
+    # (engine/deadband.py)
+    history: dict[str, str] = field(default_factory=dict)
+    design: str = "before-after"
+    approach_deg: dict[str, float] = field(default_factory=dict)  # the excursion per frame, when approached
+    dead_s: float = 0.0  # dead time between the before and after windows (move and settle)
+    back_dead_s: float = 0.0  # between the after and back windows (the excursion back and settle)
+    sigma_axes_g: dict[str, float] = field(default_factory=dict)  # per measured axis, from its noise model
 
     def to_json(self) -> dict:
         return {
@@ -79,7 +89,11 @@ class Measurement:
             "linear_increments_g": dict(self.linear_g),
             "bound_g": self.bound_g, "floor_g": self.floor_g,
             "status": dict(self.status),
-            "sigma_g": self.sigma_g, "dwell_s": self.dwell_s, "settle_s": self.settle_s, "t_s": self.t_s,
+            "sigma_g": self.sigma_g, "sigma_axes_g": dict(self.sigma_axes_g), "dwell_s": self.dwell_s,
+            "settle_s": self.settle_s, "dead_s": self.dead_s, "t_s": self.t_s,
+            "history": dict(self.history), "design": self.design,
+            "approach_deg": {f: math.degrees(v) for f, v in self.approach_deg.items()},
+            "back_dead_s": self.back_dead_s,
         }
 
 
@@ -230,6 +244,10 @@ class _Checker:
         self.paper_frames = _paper_like(self.geom, model)
         self.loops: list[tuple[str, str]] = []  # the loop iterations the walk is in, outermost first
         self.lines = proc.source.splitlines()
+        half = 0.5 * (station.imu_resolution or self.bound_g)
+        self.play = deadband.PlayHistory(half)  # the dead band's state along the commanded path
+        self.last_rate: float | None = None
+        self.slew_step: int | None = None  # the top-level step of the last slew
 
     # diagnostics
     def add(self, loc: Loc | None, severity: str, code: str, message: str, hint: str | None = None,
@@ -366,7 +384,20 @@ class _Checker:
             if not t.relative:
                 self.last_targets[k] = target
         frames = [k for k in range(3) if delta[k] != 0.0]
+        self.last_rate = rate
         return delta, self.move_time(frames, [delta[k] for k in frames], rate)
+
+    def track(self, delta: list[float], rate: float | None = None) -> None:
+        """The dead band's history along a move from the current pose (call before `apply`)."""
+        if not any(delta):
+            return
+        if deadband.is_slew(self.station, delta, rate):
+            self.play.slew()
+            self.slew_step = self.step.index if self.step else 0
+        else:
+            inc = self.model.increment(self.geom, self.np.asarray(self.state.pose, dtype=float),
+                                       self.np.asarray(delta, dtype=float))
+            self.play.move(inc)
 
     def apply(self, delta: list[float], text: str, exact: dict | None = None) -> None:
         for k in range(3):
@@ -431,6 +462,7 @@ class _Checker:
         st = self.state
         if isinstance(s, ir.Move):
             delta, dt = self.do_move(s)
+            self.track(delta, self.last_rate)
             self.apply(delta, _step_text(self.step), self.last_targets)
             if s.wait:  # complete when the whole table is in position
                 st.t = max(st.t + dt, st.moving_until)
@@ -442,6 +474,7 @@ class _Checker:
             delta = [-p for p in st.pose]
             frames = [k for k in range(3) if delta[k]]
             st.t = max(st.t + self.move_time(frames, [delta[k] for k in frames], None), st.moving_until)
+            self.track(delta)
             self.apply(delta, _step_text(self.step), {0: 0.0, 1: 0.0, 2: 0.0})
         elif isinstance(s, ir.StartImu):
             if st.imu_on:
@@ -637,7 +670,6 @@ class _Checker:
         settle = self.param_time(s.settle, "settle", self.station.settle_time, "settle")
         if dwell <= 0:
             raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
-        sigma = self.station.noise_density / math.sqrt(dwell) if self.station.noise_density > 0 else 0.0
         np = self.np
         floor = self.floor_fraction * self.bound_g
         if self.executed + s.repeat > MAX_EXECUTED:
@@ -648,8 +680,15 @@ class _Checker:
         self.executed += s.repeat - 1
         nested = self.step is not None and self.step.stmt is not s
         text = (_measure_text(self.lines, s) if nested else None) or _step_text(self.step)
+        approach_size = self.approach_size(s)
         for r in range(1, s.repeat + 1):
             delta, dt = self.do_move(s.move)
+            sizes = []
+            if s.approach is not None and not (s.design == "before-after-back" and r > 1):
+                # the back window of the last repeat followed an excursion at this pose: already centred
+                sizes = self.excursion(delta, approach_size)
+                st.t += deadband.excursion_time(self.station, sizes) + settle
+                self.play.slew()
             pose = np.asarray(st.pose, dtype=float)
             mv = np.asarray(delta, dtype=float)
             inc = self.model.increment(self.geom, pose, mv)
@@ -658,22 +697,59 @@ class _Checker:
             for a in s.axes:
                 v = abs(float(inc[AXES.index(a)]))
                 status[a] = "exceeds" if v > self.bound_g else ("degenerate" if v < floor else "ok")
+            history = {a: self.play.kind(AXES.index(a), float(inc[AXES.index(a)])) for a in s.axes}
+            dead = dt + settle
+            back_sizes = self.excursion(delta, approach_size) if s.design == "before-after-back" else []
+            back_dead = (self.back_time(delta, back_sizes) + settle) if back_sizes else 0.0
+            sig = {a: self.sigma_of(a, dwell, dead, s.design, back_dead) for a in s.axes}
             m = Measurement(
                 step=self.step.index if self.step else 0, line=s.loc.line, column=s.loc.column, file=s.loc.file,
                 pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
                 move={t.frame: float(delta[FRAMES.index(t.frame)]) for t in s.move.targets},
                 axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
                 status=status, repeat=r, repeats=s.repeat, text=text, label=s.label, loop=tuple(self.loops),
-                linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor, sigma_g=sigma, dwell_s=dwell,
-                settle_s=settle, t_s=st.t,
+                linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor,
+                sigma_g=max(sig.values(), default=0.0), dwell_s=dwell, settle_s=settle, t_s=st.t,
+                history=history, design=s.design, dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
+                approach_deg={FRAMES[k]: v for k, v in enumerate(sizes) if v},
             )
             self.measurements.append(m)
             self.judge(s, m, floor)
             st.t = max(st.t + dwell + dt, st.moving_until) + settle + dwell
+            self.play.move(inc)
             self.apply(delta, _step_text(self.step))
-            if s.return_after:
-                st.t += dt + settle
+            if back_sizes:
+                st.t += back_dead + dwell
+                self.play.slew()
                 self.apply([-d for d in delta], _step_text(self.step))
+            elif s.return_after:
+                st.t += dt + settle
+                self.track([-d for d in delta])
+                self.apply([-d for d in delta], _step_text(self.step))
+
+    def approach_size(self, s: ir.Measure) -> float | None:
+        """The `approach: ANGLE` size (rad), None for `approach: true` (from the station) or none."""
+        if s.approach is None or s.approach is True:
+            return None
+        size, _ = self.quantity(s.approach, u.ANGLE, "approach")
+        if size <= 0:
+            raise ex.EvalError(s.approach.loc, "E119", "approach: the excursion must be a positive angle")
+        return size
+
+    def excursion(self, delta: list[float], size: float | None) -> list[float]:
+        return deadband.excursion(self.station, delta, size, self.state.pose)
+
+    def back_time(self, delta: list[float], sizes: list[float]) -> float:
+        return deadband.back_time(self.station, delta, sizes)
+
+    def sigma_of(self, axis: str, dwell: float, dead: float, design: str, back_dead: float) -> float:
+        """σ of the measurement's estimate on one axis from the station's noise model (engine/noise.py)."""
+        model = self.station.noise_model(axis)
+        if model.empty:
+            return 0.0
+        if design == "before-after-back":
+            return noise.sigma(model, noise.before_after_back(dwell, dead, back_dead))
+        return noise.difference_sigma(model, dwell, dead)
 
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
         where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
@@ -701,8 +777,7 @@ class _Checker:
                                   "increment with tiltlab region --target")
             noise = ""
             if m.sigma_g > 0:
-                need = max(criteria.dwell_for(m.increments_g[a], self.station.noise_density, self.k_sigma)
-                           for a in degenerate)
+                need = max(self.dwell_needed(m, a) for a in degenerate)
                 noise = f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
             self.add(s.loc, "warning", "W451",
                      f"{where}: measured axes get {kind}: {parts}, below the floor "
@@ -711,20 +786,55 @@ class _Checker:
         if m.sigma_g > 0:
             # the reports' below-noise rule (engine/criteria.py), so that a dwell passed here is one they can judge
             weak = [a for a in m.axes if m.status[a] == "ok"
-                    and not criteria.decidable(m.increments_g[a], m.sigma_g, self.k_sigma, criteria.FRACTION)]
+                    and not criteria.decidable(m.increments_g[a], m.sigma_axes_g.get(a, m.sigma_g), self.k_sigma,
+                                               criteria.FRACTION)]
             if weak and not self.again(s.loc, "warning", "W452"):
-                need = max(criteria.dwell_for(m.increments_g[a], self.station.noise_density, self.k_sigma,
-                                              criteria.FRACTION) for a in weak)
+                need = max(self.dwell_needed(m, a) for a in weak)
                 parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in weak)
                 share = criteria.margin(criteria.FRACTION)
+                model = self.station.noise_model(weak[0])
+                estimate = ("before/after/back estimate" if m.design == "before-after-back"
+                            else "before/after difference")
+                fix = (f"a dwell longer than {_duration_text(need, up=True)} would suffice" if math.isfinite(need)
+                       else "no dwell suffices against this noise model (the drift grows with the dwell): use a "
+                            "larger step, or `design: before-after-back`, which cancels a linear drift")
                 self.add(s.loc, "warning", "W452",
                          f"{where}: increments {parts} are too small for the {criteria.FRACTION:.0%} criterion "
-                         f"against the noise: {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g of the before/after "
-                         f"difference is not below {share:.0%} of |Δf| (σ = N/√T, N = "
-                         f"{self.station.noise_density:.2e} g/√Hz, T = {m.dwell_s:g} s); the report would call "
-                         f"{'them' if len(weak) > 1 else 'it'} below-noise",
-                         f"a dwell longer than {_duration_text(need, up=True)} would suffice")
+                         f"against the noise: {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g of the {estimate} "
+                         f"is not below {share:.0%} of |Δf| (σ from the station's noise model: {model.describe()}; "
+                         f"T = {m.dwell_s:g} s, dead time {m.dead_s:.3g} s); the report would call "
+                         f"{'them' if len(weak) > 1 else 'it'} below-noise", fix)
+        self.history_warning(s, m, where)
         self.paper_range(s, m)
+
+    def dwell_needed(self, m: Measurement, axis: str) -> float:
+        """The shortest dwell at which the axis' increment is decidable under the noise model."""
+        return criteria.dwell_for_sigma(
+            m.increments_g[axis], lambda t: self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s),
+            self.k_sigma, criteria.FRACTION)
+
+    def history_warning(self, s: ir.Measure, m: Measurement, where: str) -> None:
+        """W460: a repeat whose step is not a first step after a slew does not test the resolution the
+        50 % criterion names (engine/deadband.py): a continuation passes steps below it, a reversal fails
+        steps up to twice it."""
+        bad = {a: k for a, k in m.history.items() if k != "first-step" and m.status.get(a) == "ok"}
+        if not bad or self.again(s.loc, "warning", "W460"):
+            return
+        kinds = set(bad.values())
+        what = []
+        if "continuation" in kinds:
+            what.append("a continuation (the play is already taken up in the step's direction, so the output "
+                        "follows the step in full and a step smaller than the resolution passes)")
+        if "reversal" in kinds:
+            what.append("a reversal (the play is taken up against the step, so the output moves only after "
+                        "the input has crossed the whole dead band: a step up to twice the resolution fails)")
+        since = f" since the last slew (step {self.slew_step})" if self.slew_step else " (no slew before it)"
+        axes = ", ".join(f"{a} {k}" for a, k in bad.items())
+        self.add(s.loc, "warning", "W460",
+                 f"{where}: the step is not a first step on the dead band{since}: {axes}; it is "
+                 + " and ".join(what) + ", so this repeat does not test the resolution it claims",
+                 "add `approach: true` to the measure: an excursion before each repeat re-centres the play, "
+                 "and every repeat is a first step (docs/dsl.md)")
 
     def pose_hint(self, m: Measurement, default: str) -> str:
         """For one measured axis: the nearest angle of each moved frame at which this move gives half

@@ -6,9 +6,11 @@ unresolved when d + kσ < f·|e|. Whatever the sensor does, d lies between 0 (a 
 (a perfect one). If kσ ≥ max(f, 1 − f)·|e|, the kσ interval around either extreme still reaches
 across f·|e|, so no outcome of the run could decide the criterion: the measurement cannot test it.
 Hence one rule, `decidable`, and the checker asks it before the run with the σ that the station's
-white noise gives the before/after difference of two T-second windows, σ = N/√T (docs/checking.md),
-so a dwell the checker accepts is one the report can judge (unless the run's noise is worse than the
-station file says: the report uses the σ measured in the windows).
+noise model (engine/noise.py: white noise, bias instability, random walk, Gauss–Markov drift) gives
+the measurement's estimate — the before/after difference of two T-second windows D apart (the move and
+the settle), or the drift-cancelling before/after/back design — the same σ the reports use, so a dwell
+the checker accepts is one the report can judge (unless the run's noise is worse than the model: the
+reports then take the σ the windows show). For white noise alone σ = N/√T (`difference_sigma`).
 
 Pure functions, no imports beyond math: the reports and the checker both load this module.
 """
@@ -54,3 +56,27 @@ def dwell_for(expected_g: float, density: float, k: float = K_SIGMA, fraction: f
     if expected_g == 0:
         return math.inf
     return (k * density / (margin(fraction) * abs(expected_g))) ** 2
+
+
+def dwell_for_sigma(expected_g: float, sigma_at, k: float = K_SIGMA, fraction: float = FRACTION,
+                    t_min: float = 0.1, t_max: float = 1e7) -> float:
+    """The shortest window length T (s) at which k·σ(T) < max(f, 1 − f)·|e|, for a σ(T) of the
+    station's noise model (engine/noise.py) that need not fall with T: with a random walk or a
+    Gauss–Markov drift σ has a minimum, and past it a longer dwell makes things worse. inf when no T
+    up to `t_max` decides the increment."""
+    if expected_g == 0:
+        return math.inf
+    need = margin(fraction) * abs(expected_g) / k
+    grid = [t_min * (t_max / t_min) ** (i / 120) for i in range(121)]
+    prev = None
+    for t in grid:
+        if sigma_at(t) < need:
+            if prev is None:
+                return t
+            lo, hi = prev, t
+            for _ in range(50):
+                mid = math.sqrt(lo * hi)
+                lo, hi = (lo, mid) if sigma_at(mid) < need else (mid, hi)
+            return hi
+        prev = t
+    return math.inf

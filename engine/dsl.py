@@ -34,7 +34,8 @@ SIGNALS = {
 STATEMENTS = ("move", "step", "home", "start imu", "stop imu", "wait", "wait until", "settle", "sample",
               "set", "log", "assert", "expect", "measure", "repeat", "for", "if")
 TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "interlocks", "steps")
-MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name")
+MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name", "approach", "design")
+DESIGNS = ("before-after", "before-after-back")
 BLOCK_KEYS = {"repeat": ("repeat", "steps", "name"), "for": ("for", "steps", "name"),
               "if": ("if", "then", "else", "name"), "do": ("do", "name")}
 # Parameters whose meaning the checker and the runtime share (notes/contracts.md).
@@ -698,7 +699,30 @@ class _Reader:
             if not isinstance(m["label"], str):
                 raise _err(m.value_loc("label"), "E108", "label: expected text")
             label = m["label"]
-        return ir.Measure(move, tuple(axes), repeat, dwell, settle, loc, return_after, label, axes_span.loc)
+        approach = self._approach(m)
+        design = "before-after"
+        if "design" in m:
+            d = m["design"]
+            if d not in DESIGNS:
+                raise _err(m.value_loc("design"), "E108", f"design: expected one of {', '.join(DESIGNS)}, got {d!r}",
+                           u.suggest(str(d), DESIGNS))
+            design = d
+            if design == "before-after-back" and return_after:
+                raise _err(m.value_loc("return"), "E121", "return: the before-after-back design already ends at "
+                           "the pose it started from", "leave out `return: true`")
+        return ir.Measure(move, tuple(axes), repeat, dwell, settle, loc, return_after, label, axes_span.loc,
+                          approach, design)
+
+    def _approach(self, m: YMap):
+        """`approach: true|false` or `approach: ANGLE` (the excursion's size)."""
+        if "approach" not in m:
+            return None
+        v = m["approach"]
+        if isinstance(v, bool):
+            return True if v else None
+        if not isinstance(v, str):
+            raise _err(m.value_loc("approach"), "E108", "approach: expected true, false or an angle such as 0.5 deg")
+        return self.expr_value(v, m.value_span("approach"), "approach")
 
     def _time_key(self, m: YMap, key: str) -> ir.Expr | None:
         if key not in m:

@@ -164,6 +164,10 @@ class Measure:
     return_after: bool = False
     label: str | None = None
     axes_loc: Loc | None = None
+    # an excursion before each repeat that re-centres the dead band's play (engine/approach.py):
+    # None = none, True = size and rate from the station, an Expr = the excursion's size (an angle)
+    approach: "Expr | bool | None" = None
+    design: str = "before-after"  # | before-after-back (the drift-cancelling design, docs/dsl.md)
 
 
 @dataclass(frozen=True)

@@ -30,11 +30,13 @@ from typing import Callable
 
 import numpy as np
 
+from . import deadband
 from . import expr as ex
 from . import ir
 from . import units as u
 from .criteria import window_has_data
 from .model import FRAMES, increment
+from .noise import back_weights
 from .runfolder import Journal, SampleWriter
 from .sfc import At, Held, NextScan, Transition, Until
 from .station import Station
@@ -486,6 +488,9 @@ class Executor:
         if resume is not None and resume.variables:
             self.variables.update(decode_vars(resume.variables))
         self.setpoint = np.zeros(3)
+        # the dead band's history along the commanded path, as the checker tracks it (engine/deadband.py)
+        self.play = deadband.PlayHistory(0.5 * (station.imu_resolution or 1e-6))
+        self._last_rate = None
         self.step: ir.Step | None = None
         self.step_index = 0
         self.last_completed = resume.step if resume else 0
@@ -1046,10 +1051,21 @@ class Executor:
             if rate is not None:
                 args["rate_deg_s"] = math.degrees(rate)
             cmds.append((cmd, args))
+        self._last_rate = rate
         return new, new - self.setpoint, cmds
+
+    def _track(self, delta, rate=None) -> None:
+        """Feed the dead band's history with a move from the current setpoint (before it changes)."""
+        if not np.any(delta):
+            return
+        if deadband.is_slew(self.station, delta, rate):
+            self.play.slew()
+        else:
+            self.play.move(increment(self.geometry, self.setpoint.copy(), np.asarray(delta, dtype=float)))
 
     def _move(self, move: ir.Move):
         new, delta, cmds = self._targets(move)
+        self._track(delta, self._last_rate)
         for cmd, args in cmds:
             self._out(cmd, args)
         old = self.setpoint
@@ -1060,6 +1076,7 @@ class Executor:
 
     def _move_abs(self, angles: dict[str, float], rate, wait: bool, what: str):
         old = self.setpoint.copy()
+        self._track(np.array([angles.get(f, old[k]) for k, f in enumerate(FRAMES)]) - old, rate)
         for f, a in angles.items():
             self.setpoint[FRAMES.index(f)] = a
             self._out("move_to", {"frame": f, "angle_deg": math.degrees(a)})
@@ -1127,18 +1144,27 @@ class Executor:
     def _measure(self, m: ir.Measure):
         dwell = self._default(m.dwell, "dwell", 60.0)
         settle = self._default(m.settle, "settle", self.station.settle_time)
+        size = self._approach_size(m)
+        back = m.design == "before-after-back"
         for r in range(1, m.repeat + 1):
             mid = self.measurement_id
             self.measurement_id += 1
+            pose = self.setpoint.copy()
+            new, delta, cmds = self._targets(m.move)
+            expected = increment(self.geometry, pose, delta)
+            sizes = []
+            if m.approach is not None and not (back and r > 1):
+                # (the last repeat's back window followed an excursion at this very pose)
+                sizes = deadband.excursion(self.station, delta, size, pose)
+                yield from self._excursion(pose, sizes, delta * 0.0, settle, "measure approach")
+            history = {a: self.play.kind(i, float(expected[i])) for i, a in enumerate(AXES) if a in m.axes}
             before = yield from self._window(dwell)
             self._j("window", step=self.step_index, measurement=mid, repeat=r, phase="before",
                     t0=before.span[0], t1=before.span[1], n=before.n, missing=before.missing,
                     seq=[before.first_seq, before.last_seq])
-            pose = self.setpoint.copy()
-            new, delta, cmds = self._targets(m.move)
-            expected = increment(self.geometry, pose, delta)
             for cmd, args in cmds:
                 self._out(cmd, args)
+            self.play.move(expected)
             self.setpoint = new
             yield NextScan()
             yield self._motion_complete(pose, "measure move")
@@ -1147,14 +1173,35 @@ class Executor:
             self._j("window", step=self.step_index, measurement=mid, repeat=r, phase="after",
                     t0=after.span[0], t1=after.span[1], n=after.n, missing=after.missing,
                     seq=[after.first_seq, after.last_seq])
-            observed = after.mean() - before.mean()
+            windows = [before, after]
+            if back:
+                # back to the start pose by an excursion, so the play is re-centred at the start input
+                out = deadband.excursion(self.station, delta, size, pose)
+                yield from self._excursion(pose, out, delta, settle, "measure back")
+                third = yield from self._window(dwell)
+                self._j("window", step=self.step_index, measurement=mid, repeat=r, phase="back",
+                        t0=third.span[0], t1=third.span[1], n=third.n, missing=third.missing,
+                        seq=[third.first_seq, third.last_seq])
+                windows.append(third)
+            if back:
+                w1, w2 = deadband_weights(before, after, windows[2])
+                observed = after.mean() - (w1 * before.mean() + w2 * windows[2].mean())
+            else:
+                observed = after.mean() - before.mean()
             rec = {"id": mid, "step": self.step_index, "line": m.loc.line, "label": m.label, "repeat": r,
                    "axes": list(m.axes), "pose_deg": self.pose_deg(pose), "move_deg": self.pose_deg(delta),
                    "expected_g": {a: float(expected[i]) for i, a in enumerate(AXES)},
                    "before": before.span, "after": after.span,
                    "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)},
                    "window_n": {"before": before.n, "after": after.n},
-                   "window_missing": {"before": before.missing, "after": after.missing}}
+                   "window_missing": {"before": before.missing, "after": after.missing},
+                   "design": m.design, "history": history}
+            if back:
+                rec["back"] = windows[2].span
+                rec["window_n"]["back"] = windows[2].n
+                rec["window_missing"]["back"] = windows[2].missing
+            if sizes:
+                rec["approach_deg"] = {f: math.degrees(sizes[k]) for k, f in enumerate(FRAMES) if sizes[k]}
             self.measurements.append(rec)
             # Samples first, then the event, then fsync: a run killed after any repeat has that
             # repeat's event and every sample of its windows on disk, so its report shows it.
@@ -1162,15 +1209,37 @@ class Executor:
             self._j("measurement", **rec)
             if self.journal is not None:
                 self.journal.sync()
-            if m.return_after:
-                back = self.setpoint.copy()
+            if m.return_after and not back:
+                back_from = self.setpoint.copy()
+                self._track(pose - back_from)
                 self.setpoint = pose.copy()
                 for k, f in enumerate(FRAMES):
                     if delta[k] != 0.0:
                         self._out("move_by", {"frame": f, "delta_deg": -math.degrees(delta[k])})
                 yield NextScan()
-                yield self._motion_complete(back, "measure return")
+                yield self._motion_complete(back_from, "measure return")
                 yield from self._settle(settle)
+
+    def _approach_size(self, m: ir.Measure) -> float | None:
+        if m.approach is None or m.approach is True:
+            return None
+        return self._eval(m.approach, u.ANGLE, "approach")
+
+    def _excursion(self, pose: np.ndarray, sizes, offset: np.ndarray, settle: float, what: str):
+        """From pose + offset out by `sizes` and back to `pose`, each leg at the frames' limits (a slew),
+        then settle: the dead band's play is re-centred at the input of `pose`."""
+        out = pose + offset + np.asarray(sizes, dtype=float)
+        for target in (out, pose):
+            old = self.setpoint.copy()
+            self.setpoint = target.copy()
+            for k, f in enumerate(FRAMES):
+                if target[k] != old[k]:
+                    self._out("move_by", {"frame": f, "delta_deg": math.degrees(target[k] - old[k])})
+            yield NextScan()
+            yield self._motion_complete(old, what)
+        self.setpoint = pose.copy()
+        self.play.slew()
+        yield from self._settle(settle)
 
     def _default(self, node, param: str, fallback: float) -> float:
         if node is not None:
@@ -1179,6 +1248,12 @@ class Executor:
         if isinstance(v, u.Quantity) and v.dim == u.TIME:
             return v.value
         return fallback
+
+
+def deadband_weights(before: "Window", after: "Window", back: "Window") -> tuple[float, float]:
+    """The before-after-back design's weights of before and back (engine/noise.back_weights)."""
+    c = [0.5 * (w.span[0] + w.span[1]) for w in (before, after, back)]
+    return back_weights(c[0], c[1], c[2])
 
 
 class _Motion(Transition):

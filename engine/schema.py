@@ -57,6 +57,13 @@ def procedure_schema() -> dict:
             "settle": _quantity("Settling after the move (default params.settle, else the station's).", "5 s"),
             "return": {"type": "boolean", "description": "Move back after each repeat (default false)."},
             "label": {"type": "string", "description": "A label for reports."},
+            "approach": {"type": ["boolean", "string"], "pattern": _QUANTITY,
+                         "description": "Before each repeat, an excursion that re-centres the dead band's play, so "
+                                        "every repeat is a first step: true (size and rate from the station) or its size.",
+                         "examples": [True, "0.5 deg"]},
+            "design": {"enum": list(dsl.DESIGNS),
+                       "description": "before-after (default), or before-after-back: a third window after an "
+                                      "excursion back to the start pose; the estimate cancels a linear drift."},
             "name": name,
         },
     }

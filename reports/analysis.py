@@ -37,6 +37,9 @@ import numpy as np
 
 from tiltlab.engine.criteria import FRACTION, K_SIGMA, MIN_COVERAGE, decidable, window_has_data
 
+from tiltlab.engine.noise import back_weights, windows_from_spans
+from tiltlab.engine.noise import sigma as noise_sigma
+
 from .journal import Run, read_run
 from .samples import Samples, load_samples
 from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing
@@ -90,6 +93,10 @@ class AxisResult:
     resolved: bool
     note: str = ""
     k_used: float | None = None  # the k of the bounds: k_sigma, widened for σ of few degrees of freedom
+    back_g: float | None = None  # the back window's mean (design before-after-back)
+    sigma_model_g: float | None = None  # σ of the estimate from the station's noise model (engine/noise.py)
+    sigma_windows_g: float | None = None  # σ of the estimate from the windows (blocking, AR(1) floor)
+    sigma_source: str = "windows"  # which of the two sigma_g is: model | windows
 
 
 @dataclass
@@ -106,7 +113,11 @@ class MeasurementResult:
     after: WindowStats | None
     results: dict[str, AxisResult]
     t_start: float | None = None  # before.t0
-    t_end: float | None = None  # after.t1
+    t_end: float | None = None  # after.t1 (back.t1 in the before-after-back design)
+    back: WindowStats | None = None
+    design: str = "before-after"
+    weights: list = field(default_factory=lambda: [-1.0, 1.0])  # of before, after (, back) in the estimate
+    history: dict = field(default_factory=dict)  # axis -> first-step | continuation | reversal (the journal's)
 
     def field(self, name: str, axes=AXES) -> dict:
         return {a: getattr(self.results[a], name) for a in axes if a in self.results}
@@ -327,43 +338,83 @@ def axis_from_means(axis: str, measured: bool, before: float | None, after: floa
                       student_k(criterion.k_sigma, dof) if sigma else None)
 
 
+# The cross-check of the model by the windows: a window σ (blocking) this much above the model's σ of
+# the same estimate says the run was noisier than the station's noise model, and σ is taken from the
+# windows instead (with a note). Blocking scatters by ~10 % on windows of a minute, hence the margin.
+MODEL_EXCESS = 1.5
+
+
+def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], str]:
+    """The windows of a measurement event and the weights of their means in its estimate:
+    before/after (−1, +1), or before/after/back (−w₁, +1, −w₂), the weights that interpolate the
+    reference linearly to the after window's centre (engine/noise.back_weights)."""
+    b0, b1 = (float(v) for v in ev["before"])
+    a0, a1 = (float(v) for v in ev["after"])
+    if ev.get("back"):
+        c0, c1 = (float(v) for v in ev["back"])
+        w1, w2 = back_weights(0.5 * (b0 + b1), 0.5 * (a0 + a1), 0.5 * (c0 + c1))
+        return [(b0, b1), (a0, a1), (c0, c1)], [-w1, 1.0, -w2], "before-after-back"
+    return [(b0, b1), (a0, a1)], [-1.0, 1.0], "before-after"
+
+
 def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
-                        criterion: Criterion = Criterion()) -> MeasurementResult:
-    b0, b1 = ev["before"]
-    a0, a1 = ev["after"]
-    wb = window_stats(samples, float(b0), float(b1), rate)
-    wa = window_stats(samples, float(a0), float(a1), rate)
+                        criterion: Criterion = Criterion(), noise_models: dict | None = None) -> MeasurementResult:
+    spans, weights, design = design_weights(ev)
+    stats = [window_stats(samples, t0, t1, rate) for t0, t1 in spans]
+    wb, wa = stats[0], stats[1]
+    wc = stats[2] if len(stats) > 2 else None
+    names = ["before", "after", "back"]
     axes = list(ev.get("axes") or [])
     expected = ev.get("expected_g") or {}
+    wins = windows_from_spans(spans, weights)
     results = {}
     for axis in AXES:
         measured = axis in axes
-        short = [w for w in (wb, wa) if not window_has_data(w.n, w.missing, criterion.min_coverage)]
+        short = [(names[i], w) for i, w in enumerate(stats) if not window_has_data(w.n, w.missing, criterion.min_coverage)]
         if short:
-            what = ", ".join(f"{'before' if w is wb else 'after'} window has {w.n} of {w.expected_n or '?'} samples"
-                             for w in short)
+            what = ", ".join(f"{name} window has {w.n} of {w.expected_n or '?'} samples" for name, w in short)
             results[axis] = AxisResult(axis, measured, wb.mean_g[axis], wa.mean_g[axis], None,
                                        _f(expected.get(axis)), None, None, None, None,
                                        "no-data" if measured else "not-measured", False, what)
             continue
-        sb, sa = wb.sigma_g[axis], wa.sigma_g[axis]
-        sigma = math.hypot(sb, sa) if sb is not None and sa is not None else None
+        sig = [w.sigma_g[axis] for w in stats]
+        s_win = (math.sqrt(sum((c * s) ** 2 for c, s in zip(weights, sig))) if all(s is not None for s in sig) else None)
         dof = None
-        if sigma:
+        if s_win:
             # blocks at the chosen level, less one, per window; combined by Welch–Satterthwaite
-            nb = max(wb.n // max(wb.block[axis], 1) - 1, 1)
-            na = max(wa.n // max(wa.block[axis], 1) - 1, 1)
-            dof = welch_dof(sb, nb, sa, na)
+            parts = [(abs(c) * s, max(w.n // max(w.block[axis], 1) - 1, 1)) for c, s, w in zip(weights, sig, stats)]
+            num = sum(p * p for p, _ in parts) ** 2
+            den = sum(p ** 4 / n for p, n in parts)
+            dof = num / den if num and den else None
+        model = (noise_models or {}).get(axis)
+        s_model = noise_sigma(model, wins) if model is not None and not model.empty else None
         note = ""
-        if wb.missing or wa.missing:
-            note = f"{wb.missing + wa.missing} samples missing from the windows"
-        results[axis] = axis_from_means(axis, measured, wb.mean_g[axis], wa.mean_g[axis],
-                                        _f(expected.get(axis)), sigma, criterion, note, dof)
+        if stats[0].missing + stats[1].missing + (wc.missing if wc else 0):
+            note = f"{sum(w.missing for w in stats)} samples missing from the windows"
+        sigma, source = s_win, "windows"
+        if s_model:
+            if s_win is not None and s_win > MODEL_EXCESS * s_model:
+                note = (note + "; " if note else "") + (
+                    f"the windows' σ ({s_win:.2g} g) exceeds the station's noise model ({s_model:.2g} g, "
+                    f"{model.describe()}) by {s_win / s_model:.2g}×: noise or drift beyond the model; σ is the windows'")
+            else:
+                sigma, source, dof = s_model, "model", None
+        means = [w.mean_g[axis] for w in stats]
+        before = means[0]
+        if wc is not None and None not in means:
+            # the reference the after window is compared with: before and back interpolated
+            before = -(weights[0] * means[0] + weights[2] * means[2])
+        r = axis_from_means(axis, measured, before, means[1], _f(expected.get(axis)), sigma, criterion, note, dof)
+        r.before_g = means[0]
+        r.back_g = means[2] if wc is not None else None
+        r.sigma_model_g, r.sigma_windows_g, r.sigma_source = s_model, s_win, source
+        results[axis] = r
     return MeasurementResult(
         id=int(ev.get("id", 0)), step=ev.get("step"), line=ev.get("line"), label=ev.get("label"),
         repeat=int(ev.get("repeat", 1)), axes=axes, pose_deg=dict(ev.get("pose_deg") or {}),
         move_deg=dict(ev.get("move_deg") or {}), before=wb, after=wa, results=results,
-        t_start=float(b0), t_end=float(a1),
+        t_start=spans[0][0], t_end=spans[-1][1], back=wc, design=design, weights=weights,
+        history=dict(ev.get("history") or {}),
     )
 
 
@@ -554,7 +605,8 @@ def _statement(r: AxisResolution) -> str:
 # ------------------------------------------------------------------ a whole run
 
 def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion: Criterion = Criterion(),
-            station_rate: float | None = None, true_resolution_g: float | None = None) -> Analysis:
+            station_rate: float | None = None, true_resolution_g: float | None = None,
+            noise_models: dict | None = None) -> Analysis:
     if not isinstance(run, Run):
         run = read_run(run)
     if samples is None:
@@ -566,7 +618,7 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
         if ev.get("id") in superseded:  # its step was re-run by `tiltlab resume`: the re-run counts
             continue
         try:
-            ms.append(analyse_measurement(ev, samples, rate, criterion))
+            ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models))
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"journal measurement {ev.get('id')!r}: malformed ({e})") from None
     groups = group_repeats(ms)

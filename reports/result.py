@@ -122,12 +122,19 @@ def measurement_record(m: MeasurementResult) -> dict:
         "expected_g": {a: _num(res[a].expected_g) for a in AXES},
         "ratio": {a: _num(res[a].ratio) for a in AXES},
         "sigma_g": {a: _num(res[a].sigma_g) for a in AXES},
+        "sigma_model_g": {a: _num(res[a].sigma_model_g) for a in AXES},
+        "sigma_windows_g": {a: _num(res[a].sigma_windows_g) for a in AXES},
+        "sigma_source": {a: res[a].sigma_source for a in measured},
+        "design": m.design, "weights": m.weights,
+        "back_g": {a: _num(res[a].back_g) for a in AXES} if m.back is not None else None,
+        "history": m.history,
         "ratio_bounds": {a: [_num(res[a].ratio_low), _num(res[a].ratio_high)] for a in measured},
         "k_used": {a: _num(res[a].k_used) for a in measured},
         "verdict": {a: res[a].verdict for a in measured},
         "resolved": {a: res[a].resolved for a in measured},
         "notes": {a: res[a].note for a in AXES if res[a].note},
-        "windows": {"before": _window(m.before), "after": _window(m.after)},
+        "windows": {"before": _window(m.before), "after": _window(m.after),
+                    **({"back": _window(m.back)} if m.back is not None else {})},
     }
 
 
@@ -147,7 +154,9 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
             "fraction": an.criterion.fraction, "k_sigma": an.criterion.k_sigma,
             "rule": "resolved if (d - k*sigma) >= fraction*|expected|, unresolved if (d + k*sigma) < fraction*|expected|, "
                     "else inconclusive; d = difference projected on the sign of expected",
-            "sigma_method": "automated blocking (Flyvbjerg-Petersen 1989, Jonsson 2018) per window, floored by an AR(1) fit; sigma_diff^2 = sigma_before^2 + sigma_after^2",
+            "sigma_method": "the station's noise model (imu.noise): sigma^2 = integral of S(f)|H(f)|^2 over the estimate's windows (engine/noise.py); "
+                            "cross-checked by the windows (automated blocking, Flyvbjerg-Petersen 1989, Jonsson 2018, floored by an AR(1) fit), "
+                            "whose sigma is used instead when it exceeds the model's by more than 1.5x (noted), or when the station has no noise model",
             "k_widening": "k_sigma becomes the Student-t quantile of the same one-sided confidence for the blocks' degrees of freedom (Welch-Satterthwaite over the two windows)",
             "degenerate_g": an.criterion.degenerate_g,
             "min_coverage": an.criterion.min_coverage,

@@ -97,7 +97,10 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
     path.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(spec.seed)
     (path / "procedure.yaml").write_text(spec.procedure_text, encoding="utf-8")
-    (path / "station.yaml").write_text(spec.station_text, encoding="utf-8")
+    station_text = spec.station_text
+    if station_text == DEFAULT_STATION:  # the station's noise model is the noise this run is made with
+        station_text = station_text.replace("density: 2 ug/sqrt(Hz)", f"density: {spec.noise_density * 1e6:.9g} ug/sqrt(Hz)")
+    (path / "station.yaml").write_text(station_text, encoding="utf-8")
     sha = hashlib.sha256(spec.procedure_text.encode()).hexdigest()
     ev: list[dict] = []
 

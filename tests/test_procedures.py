@@ -19,7 +19,7 @@ PAPER = load_station("procedures/stations/paper.yaml")
 
 def test_the_four_procedures_are_shipped():
     assert {p.stem for p in PROCEDURES} >= {"paper-triaxial-8step", "paper-xy-resolution", "paper-z-resolution",
-                                            "resolution-staircase"}
+                                            "resolution-staircase", "noise-allan", "triaxial-resolution"}
 
 
 @pytest.mark.parametrize("path", PROCEDURES, ids=lambda p: p.stem)
@@ -27,7 +27,9 @@ def test_shipped_procedure_checks_without_errors(path):
     proc = dsl.load_procedure(path)
     result = checker.check(proc, checker.resolve_station(proc, None))
     assert result.ok, [d.message for d in result.errors]
-    assert result.measurements and all(set(m.increments_g) == {"x", "y", "z"} for m in result.measurements)
+    # noise-allan is a static hold: its result is the Allan deviation, not increments
+    assert result.measurements or path.stem == "noise-allan"
+    assert all(set(m.increments_g) == {"x", "y", "z"} for m in result.measurements)
     assert all("exceeds" not in m.status.values() for m in result.measurements)
 
 
