@@ -163,8 +163,9 @@ class AxisResolution:
     statement: str
     true_g: float | None = None  # the simulated IMU's configured resolution, when known
     brackets_true: bool | None = None
-    untestable_g: list[float] = field(default_factory=list)  # below-noise or degenerate steps
+    untestable_g: list[float] = field(default_factory=list)  # below-noise, degenerate or no-data steps
     degenerate_g: list[float] = field(default_factory=list)  # the second-order ones among them
+    mixed_g: list[float] = field(default_factory=list)  # repeats disagreed: counted as failed
 
 
 @dataclass
@@ -468,22 +469,33 @@ def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
 
 
 def group_verdict(verdicts: list[str]) -> str:
-    """The verdict of a repeat group: the definite verdict (resolved / unresolved) its repeats agree on,
-    `mixed` when definite verdicts conflict (e.g. hysteresis: a first step after a slew loses r/2 of the
-    dead band, later repeats that step back and forth lose r), and otherwise the common indefinite verdict
-    (`inconclusive` when those differ). An inconclusive repeat carries no evidence either way, so it
-    does not veto the others."""
-    definite = {v for v in verdicts if v in ("resolved", "unresolved")}
-    if len(definite) == 1:
-        return definite.pop()
-    if definite:
-        return "mixed"
-    rest = set(verdicts)
-    return rest.pop() if len(rest) == 1 else "inconclusive"
+    """The verdict of a repeat group: the worst repeat decides (IEEE 1293's minimum input change that
+    gives at least 50 % must give it every time).
+
+    - `resolved` only when every repeat is resolved;
+    - `unresolved` when every repeat that decided was unresolved (inconclusive ones do not save it);
+    - `mixed` when resolved and unresolved repeats conflict (counted as not resolved in the bracket,
+      and said so in the statement: the dead band's history often is why, docs/results.md);
+    - `inconclusive` when a repeat is inconclusive (or untestable) and none failed;
+    - otherwise the common untestable verdict (below-noise, degenerate, no-data)."""
+    vs = set(verdicts)
+    if not vs:
+        return "no-data"
+    if "unresolved" in vs:
+        return "mixed" if "resolved" in vs else "unresolved"
+    if vs == {"resolved"}:
+        return "resolved"
+    if len(vs) == 1:
+        return vs.pop()
+    return "inconclusive"
 
 
 def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = None) -> AxisResolution:
-    res, unres, inc, untestable, degenerate = [], [], [], [], []
+    """The IEEE 1293 resolution of an axis: the largest, over the input range, of the minimum input
+    change that gives at least 50 % of the expected output change. A failed step (unresolved, or mixed:
+    the worst repeat decides) anywhere in the range puts the resolution above it; so the bracket is
+    `lower` = the largest failed step, `upper` = the smallest resolved step above it."""
+    res, unres, mixed, inc, untestable, degenerate = [], [], [], [], [], []
     for g in groups:
         if axis not in g.axes:
             continue
@@ -495,26 +507,28 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
             res.append(e)
         elif ga.verdict == "unresolved":
             unres.append(e)
-        elif ga.verdict in ("inconclusive", "mixed"):
+        elif ga.verdict == "mixed":
+            mixed.append(e)
+        elif ga.verdict == "inconclusive":
             inc.append(e)
-        elif ga.verdict in ("below-noise", "degenerate"):
+        elif ga.verdict in ("below-noise", "degenerate", "no-data"):
             untestable.append(e)
             if ga.verdict == "degenerate":
                 degenerate.append(e)
-    res, unres, inc = sorted(res), sorted(unres), sorted(inc)
-    top_unres = max(unres) if unres else None
-    above = [e for e in res if top_unres is None or e > top_unres]
+    res, unres, mixed, inc = sorted(res), sorted(unres), sorted(mixed), sorted(inc)
+    failed = sorted(unres + mixed)
+    top_fail = max(failed) if failed else None
+    above = [e for e in res if top_fail is None or e > top_fail]
     upper = min(above) if above else None
-    below = [e for e in unres if upper is None or e < upper]
-    lower = max(below) if below else None
-    monotone = not (res and unres and min(res) < max(unres))
+    lower = top_fail
+    monotone = not (res and failed and min(res) < max(failed))
     out = AxisResolution(axis, lower, upper, res, unres, inc, monotone, "", untestable_g=sorted(untestable),
-                         degenerate_g=sorted(degenerate))
+                         degenerate_g=sorted(degenerate), mixed_g=mixed)
     if true_g is not None and true_g > 0:
         out.true_g = true_g
         if upper is not None and lower is not None:
             out.brackets_true = lower < true_g <= upper
-    out.statement = _statement(out)
+    out.statement = statement(out)
     return out
 
 
@@ -545,44 +559,73 @@ def _steps(n: int) -> str:
     return "1 step" if n == 1 else f"{n} steps"
 
 
-def _statement(r: AxisResolution) -> str:
+def _list(values: list[float]) -> str:
+    """1 µg, 2 µg and 5 µg — the steps named in a sentence, smallest first, each once."""
+    vs = [fmt_g(v) for v in sorted(set(values))]
+    return vs[0] if len(vs) == 1 else ", ".join(vs[:-1]) + " and " + vs[-1]
+
+
+def statement(r: AxisResolution) -> str:
+    """The resolution sentence of one axis. Every number in it comes from the lists of `r` (the same
+    lists result.json gives as resolution.<axis>), so the sentence cannot say more than the tables."""
     ax = f"{r.axis} axis"
-    decided = len(r.resolved_g) + len(r.unresolved_g)
-    tested = decided + len(r.inconclusive_g) + len(r.untestable_g)
-    if tested == 0:
+    failed = sorted(r.unresolved_g + r.mixed_g)
+    tested = sorted(r.resolved_g + failed + r.inconclusive_g + r.untestable_g)
+    if not tested:
         return f"The {ax} was not measured."
-    if r.upper_g is not None and r.lower_g is not None:
-        s = (f"The {ax} resolution lies between {fmt_g(r.lower_g)} and {fmt_g(r.upper_g)}: the accelerometer "
-             f"followed an input step of {fmt_g(r.upper_g)} with at least half the expected output change, "
-             f"and did not follow one of {fmt_g(r.lower_g)}.")
-    elif r.upper_g is not None:
-        s = (f"The {ax} resolution is {fmt_g(r.upper_g)} or better: every step tested, down to "
-             f"{fmt_g(r.upper_g)}, produced at least half the expected output change. No smaller step was "
-             "tested, so no lower limit can be given.")
+    parts = []
+    if r.upper_g is not None:
+        passed_from = [e for e in r.resolved_g if e >= r.upper_g]
+        smaller = [e for e in tested if e < r.upper_g]
+        passed = (f"every repeat of the {_steps(len(passed_from))} of {_list(passed_from)} produced at least half "
+                  f"the expected output change" if len(passed_from) > 1 else
+                  f"every repeat of the step of {fmt_g(r.upper_g)} produced at least half the expected output change")
+        if r.lower_g is not None:
+            parts.append(f"The {ax} resolution lies between {fmt_g(r.lower_g)} and {fmt_g(r.upper_g)}: {passed}, "
+                         f"and the step of {fmt_g(r.lower_g)} did not"
+                         + (" in every repeat." if r.lower_g in r.mixed_g else "."))
+        else:
+            parts.append(f"The {ax} resolution is {fmt_g(r.upper_g)} or better: {passed}.")
+            if smaller:
+                parts.append(f"Smaller steps were tested ({_list(smaller)}) but gave no definite failure, so no "
+                             "lower limit can be given.")
+            else:
+                parts.append("No smaller step was tested, so no lower limit can be given.")
     elif r.lower_g is not None:
-        s = (f"The {ax} resolution is coarser than {fmt_g(r.lower_g)}: no step tested, up to "
-             f"{fmt_g(r.lower_g)}, produced half the expected output change.")
-    elif len(r.untestable_g) == tested:
-        s = (f"No resolution can be given for the {ax}: "
-             + ("its step could not test the criterion." if tested == 1 else f"none of its {tested} steps could test the criterion."))
+        parts.append(f"The {ax} resolution is coarser than {fmt_g(r.lower_g)}: no step up to {fmt_g(r.lower_g)} "
+                     "produced half the expected output change in every repeat"
+                     + (f", and no larger step was resolved ({_list([e for e in tested if e > r.lower_g])} "
+                        "tested)." if any(e > r.lower_g for e in tested) else ", and no larger step was tested."))
+    elif len(r.untestable_g) == len(tested):
+        parts.append(f"No resolution can be given for the {ax}: "
+                     + ("its step could not test the criterion." if len(tested) == 1
+                        else f"none of its {len(tested)} steps could test the criterion."))
     else:
-        s = f"No resolution can be given for the {ax}: none of its {tested} steps gave a definite verdict."
+        parts.append(f"No resolution can be given for the {ax}: none of its {len(tested)} steps gave a definite "
+                     "verdict in every repeat.")
     if not r.monotone:
-        s += (" Caution: the verdicts are not monotone in the step size (a larger step failed where a "
-              "smaller one passed); the bracket uses the steps above the largest failure.")
+        passed_below = [e for e in r.resolved_g if e < max(failed)]
+        parts.append(f"Caution: the verdicts are not monotone in the step size: the step of {fmt_g(max(failed))} "
+                     f"failed where the smaller {_list(passed_below)} passed; the bracket uses the steps above the "
+                     "largest failure.")
+    if r.mixed_g:
+        parts.append(f"At {_list(r.mixed_g)} the repeats disagreed (resolved in some, not in others); the worst "
+                     "repeat decides, so these count as not resolved.")
     if r.inconclusive_g:
         n = len(r.inconclusive_g)
-        s += (f" {_steps(n)} {'was' if n == 1 else 'were'} inconclusive (the confidence interval straddles the "
-              f"50 % line, or repeats disagreed) and {'is' if n == 1 else 'are'} not used.")
+        parts.append(f"{_steps(n)} ({_list(r.inconclusive_g)}) {'was' if n == 1 else 'were'} inconclusive (the "
+                     f"confidence interval of at least one repeat straddles the 50 % line) and "
+                     f"{'is' if n == 1 else 'are'} not used.")
     noisy = [e for e in r.untestable_g if e not in r.degenerate_g]
     if noisy:
-        s += (f" {_steps(len(noisy))} {'was' if len(noisy) == 1 else 'were'} below the noise of the dwell "
-              f"(largest {fmt_g(max(noisy))}): there the "
-              "confidence interval is wider than half the expected change, so neither a perfect nor a dead "
-              "sensor could be told apart; a longer dwell or a larger step is needed.")
+        parts.append(f"{_steps(len(noisy))} ({_list(noisy)}) {'was' if len(noisy) == 1 else 'were'} below the "
+                     "noise of the dwell or without data: there the confidence interval is wider than half the "
+                     "expected change, so neither a perfect nor a dead sensor could be told apart; a longer dwell "
+                     "or a larger step is needed.")
     if r.degenerate_g:
-        s += (f" {_steps(len(r.degenerate_g))} had a second-order expected increment at the pose (largest "
-              f"{fmt_g(max(r.degenerate_g))}), which cannot test any accelerometer.")
+        parts.append(f"{_steps(len(r.degenerate_g))} had a second-order expected increment at the pose (largest "
+                     f"{fmt_g(max(r.degenerate_g))}), which cannot test any accelerometer.")
+    s = " ".join(parts)
     if r.true_g is not None:
         s += f" The simulated IMU is configured with a resolution of {fmt_g(r.true_g)}"
         at_lower = r.lower_g is not None and abs(r.lower_g - r.true_g) <= 1e-3 * r.true_g
@@ -600,6 +643,9 @@ def _statement(r: AxisResolution) -> str:
         else:
             s += "; the bracket does NOT contain it."
     return s
+
+
+_statement = statement  # the former name
 
 
 # ------------------------------------------------------------------ a whole run

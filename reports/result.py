@@ -208,7 +208,7 @@ def _group(g) -> dict:
 
 def _resolution(r) -> dict:
     return {"lower_g": _num(r.lower_g), "upper_g": _num(r.upper_g), "resolved_g": r.resolved_g,
-            "unresolved_g": r.unresolved_g, "inconclusive_g": r.inconclusive_g, "untestable_g": r.untestable_g, "monotone": r.monotone,
+            "unresolved_g": r.unresolved_g, "inconclusive_g": r.inconclusive_g, "mixed_g": r.mixed_g, "untestable_g": r.untestable_g, "monotone": r.monotone,
             "configured_g": r.true_g, "brackets_configured": r.brackets_true, "statement": r.statement}
 
 

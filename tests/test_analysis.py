@@ -281,7 +281,8 @@ def test_paper_tables_reproduce_through_the_same_step(name, axes):
 
 @pytest.mark.parametrize("verdicts, group", [
     (["resolved", "resolved", "resolved"], "resolved"),
-    (["resolved", "inconclusive", "inconclusive"], "resolved"),  # inconclusive repeats carry no evidence
+    # the worst repeat decides (IEEE 1293): an inconclusive repeat makes the group inconclusive
+    (["resolved", "inconclusive", "inconclusive"], "inconclusive"),
     (["inconclusive", "unresolved", "unresolved"], "unresolved"),
     (["resolved", "unresolved", "unresolved"], "mixed"),  # hysteresis: the first repeat after a slew differs
     (["below-noise", "below-noise"], "below-noise"),

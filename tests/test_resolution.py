@@ -36,7 +36,7 @@ def test_bracket_ignores_inconclusive_steps_and_says_so():
     gs = [group(1, 5e-6, "unresolved"), group(2, 9e-6, "inconclusive"), group(3, 11e-6, "resolved")]
     r = A.resolution_bracket(gs, "x")
     assert (r.lower_g, r.upper_g) == (5e-6, 11e-6)
-    assert "1 step was inconclusive" in r.statement
+    assert "1 step (9 µg) was inconclusive" in r.statement
 
 
 def test_the_statement_tells_second_order_steps_from_steps_below_the_noise():
@@ -49,7 +49,7 @@ def test_the_statement_tells_second_order_steps_from_steps_below_the_noise():
     gs = [group(1, 0.5e-6, "below-noise"), group(2, 1e-6, "below-noise"), group(3, 5e-6, "unresolved"),
           group(4, 20e-6, "resolved")]
     r = A.resolution_bracket(gs, "x")
-    assert "2 steps were below the noise of the dwell (largest 1 µg)" in r.statement
+    assert "2 steps (0.5 µg and 1 µg) were below the noise of the dwell" in r.statement
     assert "second-order" not in r.statement
 
 
