@@ -28,8 +28,14 @@ imu:
   local_g: 9.80665 m/s^2
   rate: 200 Hz
   resolution: 10 ug             # "the resolution of the tri-axial accelerometers are about 10 ug" (IV)
-  noise:
-    density: 2 ug/sqrt(Hz)
+  noise:                        # the noise model of tiltlab check's and the reports' σ (docs/stations.md)
+    density: 2 ug/sqrt(Hz)      # white noise (the simulator generates this)
+    # fitted by procedures/noise-allan.yaml on this station (4 h hold, seed 0): the largest of the
+    # three axes' fits (x 0.096 ug, 0.0143 ug/sqrt(s); y 0.034, 0.0148; z 0.12, 0.0134)
+    bias_instability: 0.12 ug
+    random_walk: 0.015 ug/sqrt(s)
+    date: 2026-12-15
+    source: "tiltlab run procedures/noise-allan.yaml (hold 4 h, seed 0), result.json noise.x/y/z"
   sim:                          # the simulator only (docs/stations.md, "Simulated drivers")
     breakaway_rate: 1 deg/s     # faster table motion re-centres the resolution dead band
     bias: {x: 35 ug, y: -22 ug, z: 48 ug}
