@@ -1,33 +1,31 @@
 # yaml-language-server: $schema=./tiltlab.schema.json
 #
-# A staircase of known input increments on the y axis: 0.25, 0.5, 1, 2, 5, 10 and 20 ug, to bracket the
-# resolution of the triad by the IEEE 1293 definition (the smallest input increment whose output change
-# is at least 50 % of the expected one).
+# A staircase of known input increments on the y axis, 2, 5, 8, 12.5 and 20 ug, to bracket the
+# resolution of the triad by the IEEE 1293 definition (the largest, over the input range, of the
+# smallest input change whose output change is at least 50 % of the expected one).
 #
-# Why 20 ug: the paper's triad is of the 10 ug class (Zhang et al., IEEE Access 8 (2020),
-# DOI 10.1109/ACCESS.2020.2979757, IV). A 10 ug rung sits right at the 50 % criterion of such a triad
-# (a dead band of 10 ug passes 10 - 10/2 = 5 ug of it), so a bracket needs a rung above it that is
-# clearly resolved: 20 ug. The rungs below 10 ug bracket finer triads (the 1 ug test station).
+# Why these rungs: the paper's triad is of the 10 ug class (Zhang et al., IEEE Access 8 (2020),
+# DOI 10.1109/ACCESS.2020.2979757, IV). After a re-centring of its dead band a step of e changes the
+# output by max(0, e - r/2): on a 10 ug triad 2 and 5 ug give nothing, 8 ug 3 ug (ratio 0.375), 12.5 ug
+# 7.5 ug (0.6) and 20 ug 15 ug (0.75), so the staircase straddles the class on both sides. Smaller rungs
+# (for finer triads) need longer dwells: with this station's drift no dwell makes a 0.25 ug rung
+# decidable (tiltlab check says so, W452).
 #
-# Why a 10 arcsec step: a step of dtheta changes any axis by at most g * dtheta; 2 arcsec gives at most
-# 9.70 ug, too little for the 10 and 20 ug rungs. One step size for every rung keeps the rungs
-# comparable: only the pose changes.
+# Why a 10 arcsec step: a step of dtheta changes any axis by at most g * dtheta; 10 arcsec gives at most
+# 48.5 ug. One step size for every rung keeps the rungs comparable: only the pose changes.
 #
-# The dwells: a rung e can only be judged by the 50 % criterion when 3 sigma of the before/after
-# difference is below e/2 (engine/criteria.py: the rule of tiltlab check's W452 and of the report's
-# below-noise verdict), sigma = N/sqrt(T) with the station's N = 2 ug/sqrt(Hz): T > (6 N / e)^2, i.e.
-# more than 2304 s for 0.25 ug, 576 s for 0.5 ug, 144 s for 1 ug, 36 s for 2 ug. Each dwell below is
-# about 1.6 times that (3 sigma at 80 % of e/2), so that the sigma the report estimates from the
-# samples, which scatters and also sees the slow drift, still leaves the rung decidable. The 0.25 and
-# 0.5 ug rungs are measured once: their 2 x 3700 s and 2 x 960 s windows are most of the run's 2.8 h of
-# station time (seconds of wall time in simulation), and only a first repeat follows a slew (later
-# repeats see the dead band's hysteresis, docs/stations.md).
+# The design: `approach: true` re-centres the dead band's play before each repeat (an excursion of
+# 0.2 deg and back at the frame's max rate), so every repeat is a first step after a slew, and
+# `design: before-after-back` adds a third window after an excursion back to the start pose: the
+# estimate after - (before + back)/2 cancels a linear drift (docs/dsl.md). The dwell, 120 s: the sigma
+# of that estimate under the station's noise model (white 2 ug/sqrt(Hz), bias instability, random walk;
+# engine/noise.py) is near its minimum there, about 0.2 ug, so 3 sigma is below half of every rung.
 #
 # How the poses were obtained: from the model's inverse on procedures/stations/paper.yaml (eq. (1)
 # chain, gravity-vector output), with outer = inner = 0 and the move "middle by 10 arcsec", the middle
 # angle at which the exact y increment equals the rung, taking the root just above 90 deg:
 #     tiltlab region --station procedures/stations/paper.yaml --move middle=10arcsec --axis y \
-#         --over middle --target 0.25ug          (and 0.5ug, 1ug, 2ug, 5ug, 10ug, 20ug)
+#         --over middle --target 2ug          (and 5ug, 8ug, 12.5ug, 20ug)
 # i.e. tiltlab.engine.model.angle_for_increment(geom, (0, 0, 0), (0, 10", 0), "y", rung, "middle").
 # tests/test_procedures.py re-derives every pose and compares it with this file.
 #
@@ -35,55 +33,47 @@
 # beyond the staircase), and its 1 % floor (0.24 ug) stays below the smallest rung.
 tiltlab: 1
 procedure: resolution-staircase
-title: Resolution staircase on y, 0.25 to 20 ug (poses from the model's inverse)
+title: Resolution staircase on y, 2 to 20 ug (poses from the model's inverse; approach, before-after-back)
 station: stations/paper.yaml
-params: {step: 10 arcsec, bound: 24 ug, dwell: 60 s, settle: 5 s}   # 60 s: decidable from 36 s on at 2 ug
+params: {step: 10 arcsec, bound: 24 ug, dwell: 120 s, settle: 5 s}
 interlocks: ["not table.fault"]
 steps:
   - start imu
   - move outer to 0 deg, inner to 0 deg
-  - move middle to 1.575928729121 rad    # 90.294065 deg
-  - measure: step middle by $step
-    axes: [y]
-    return: true
-    dwell: 3700 s       # decidable from 2304 s on (3 sigma < 0.125 ug)
-    label: 0.25 ug
-  - move middle to 1.581085509257 rad    # 90.589527 deg
-  - measure: step middle by $step
-    axes: [y]
-    return: true
-    dwell: 960 s        # decidable from 576 s on (3 sigma < 0.25 ug)
-    label: 0.5 ug
-  - move middle to 1.591400029613 rad    # 91.180505 deg
-  - measure: step middle by $step
-    axes: [y]
-    repeat: 3
-    return: true
-    dwell: 240 s        # decidable from 144 s on (3 sigma < 0.5 ug)
-    label: 1 ug
   - move middle to 1.612036757095 rad    # 92.362903 deg
   - measure: step middle by $step
     axes: [y]
-    repeat: 3
-    return: true
+    repeat: 2
+    approach: true
+    design: before-after-back
     label: 2 ug
   - move middle to 1.674088194285 rad    # 95.918188 deg
   - measure: step middle by $step
     axes: [y]
-    repeat: 3
-    return: true
+    repeat: 2
+    approach: true
+    design: before-after-back
     label: 5 ug
-  - move middle to 1.778528219791 rad    # 101.902161 deg
+  - move middle to 1.736542107055 rad    # 99.496534 deg
   - measure: step middle by $step
     axes: [y]
-    repeat: 3
-    return: true
-    label: 10 ug
+    repeat: 2
+    approach: true
+    design: before-after-back
+    label: 8 ug
+  - move middle to 1.831548722423 rad    # 104.940012 deg
+  - measure: step middle by $step
+    axes: [y]
+    repeat: 2
+    approach: true
+    design: before-after-back
+    label: 12.5 ug
   - move middle to 1.996001320741 rad    # 114.362452 deg
   - measure: step middle by $step
     axes: [y]
-    repeat: 3
-    return: true
+    repeat: 2
+    approach: true
+    design: before-after-back
     label: 20 ug
   - home
   - stop imu

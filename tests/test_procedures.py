@@ -62,7 +62,7 @@ def test_staircase_poses_are_the_models_inverse():
     proc = dsl.load_procedure("procedures/resolution-staircase.yaml")
     step = proc.param("step").value.value
     rungs = _poses_and_rungs(proc)
-    assert [label for _, label, _ in rungs] == ["0.25 ug", "0.5 ug", "1 ug", "2 ug", "5 ug", "10 ug", "20 ug"]
+    assert [label for _, label, _ in rungs] == ["2 ug", "5 ug", "8 ug", "12.5 ug", "20 ug"]
     for middle, label, measure in rungs:
         target = float(label.split()[0]) * 1e-6
         roots = model.angle_for_increment(PAPER.geometry, [0, 0, 0], [0, step, 0], "y", target, "middle")
@@ -76,7 +76,7 @@ def test_staircase_increments_are_the_rungs_every_repeat():
     result = checker.check(proc, PAPER)
     assert result.ok and not result.diagnostics
     got = [m.increments_g["y"] for m in result.measurements]
-    want = [r * 1e-6 for r, n in ((0.25, 1), (0.5, 1), (1, 3), (2, 3), (5, 3), (10, 3), (20, 3)) for _ in range(n)]
+    want = [r * 1e-6 for r in (2, 5, 8, 12.5, 20) for _ in range(2)]
     assert got == pytest.approx(want, rel=1e-9)
 
 
@@ -138,3 +138,42 @@ def test_the_xy_files_third_pose_is_too_short_a_move_to_re_centre_the_dead_band(
     assert recentres(lasts[0], firsts[1]) and not recentres(lasts[1], firsts[2])
     moved = [math.degrees(abs(firsts[2].pose[f] - lasts[1].pose[f] - lasts[1].move[f])) for f in ("middle", "inner")]
     assert moved == pytest.approx([0.0442, 0.0475], abs=5e-4)
+
+
+def test_triaxial_poses_are_the_models_inverse_inside_the_papers_ranges():
+    """x, y together (inner and middle stepped), then z (middle stepped): each pose gives the measured
+    axes the rung as a first-order increment, inside the paper's printed eq. (17)/(18) (no W458)."""
+    proc = dsl.load_procedure("procedures/triaxial-resolution.yaml")
+    step = proc.param("step").value.value
+    rungs = _poses_and_rungs(proc)
+    labels = [label for _, label, _ in rungs]
+    assert labels == [f"x y {e} ug" for e in ("5", "8", "12.5", "20")] + [f"z {e} ug" for e in ("5", "8", "12.5", "20")]
+    for middle, label, measure in rungs:
+        target = float(label.split()[-2]) * 1e-6
+        if measure.axes == ("x", "y"):
+            move, axis, lo = [0, step, step], "y", math.pi / 2
+        else:
+            move, axis, lo = [0, step, 0], "z", 0.0
+        roots = model.angle_for_increment(PAPER.geometry, [0, 0, 0], move, axis, target, "middle")
+        assert middle == pytest.approx(min(r for r in roots if r > lo), abs=1e-11), label
+    result = checker.check(proc, PAPER)
+    assert result.ok and not result.diagnostics
+    for m in result.measurements:
+        e = float(m.label.split()[-2]) * 1e-6
+        for a in m.axes:  # first order: the linearised increment is the exact one within 0.1 ug
+            assert abs(m.increments_g[a]) == pytest.approx(e, rel=0.01)
+            assert m.linear_g[a] == pytest.approx(m.increments_g[a], abs=0.1e-6)
+
+
+def test_the_resolution_procedures_make_every_repeat_a_first_step_and_cancel_drift():
+    for path in ("procedures/triaxial-resolution.yaml", "procedures/resolution-staircase.yaml"):
+        result = checker.check(dsl.load_procedure(path), PAPER)
+        assert result.measurements
+        for m in result.measurements:
+            assert m.design == "before-after-back" and set(m.history.values()) == {"first-step"}, (path, m.step)
+        assert not [d for d in result.diagnostics if d.code in ("W452", "W460")]
+
+
+def test_the_main_job_takes_under_an_hour_of_station_time():
+    result = checker.check(dsl.load_procedure("procedures/triaxial-resolution.yaml"), PAPER)
+    assert result.duration_s < 3600
