@@ -73,7 +73,7 @@ class Measurement:
     # (engine/deadband.py)
     history: dict[str, str] = field(default_factory=dict)
     design: str = "before-after"
-    approach_deg: dict[str, float] = field(default_factory=dict)  # the excursion per frame, when approached
+    approach: dict[str, float] = field(default_factory=dict)  # rad: the excursion per frame, when approached
     dead_s: float = 0.0  # dead time between the before and after windows (move and settle)
     back_dead_s: float = 0.0  # between the after and back windows (the excursion back and settle)
     sigma_axes_g: dict[str, float] = field(default_factory=dict)  # per measured axis, from its noise model
@@ -92,7 +92,7 @@ class Measurement:
             "sigma_g": self.sigma_g, "sigma_axes_g": dict(self.sigma_axes_g), "dwell_s": self.dwell_s,
             "settle_s": self.settle_s, "dead_s": self.dead_s, "t_s": self.t_s,
             "history": dict(self.history), "design": self.design,
-            "approach_deg": {f: math.degrees(v) for f, v in self.approach_deg.items()},
+            "approach_deg": {f: math.degrees(v) for f, v in self.approach.items()},
             "back_dead_s": self.back_dead_s,
         }
 
@@ -711,7 +711,7 @@ class _Checker:
                 linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor,
                 sigma_g=max(sig.values(), default=0.0), dwell_s=dwell, settle_s=settle, t_s=st.t,
                 history=history, design=s.design, dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
-                approach_deg={FRAMES[k]: v for k, v in enumerate(sizes) if v},
+                approach={FRAMES[k]: v for k, v in enumerate(sizes) if v},
             )
             self.measurements.append(m)
             self.judge(s, m, floor)
