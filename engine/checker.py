@@ -778,7 +778,10 @@ class _Checker:
             noise = ""
             if m.sigma_g > 0:
                 need = max(self.dwell_needed(m, a) for a in degenerate)
-                noise = f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
+                noise = (f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
+                         if math.isfinite(need) else
+                         f"; against noise σ = {m.sigma_g:.2e} g no dwell would decide it (the station's drift "
+                         "grows with the dwell)")
             self.add(s.loc, "warning", "W451",
                      f"{where}: measured axes get {kind}: {parts}, below the floor "
                      f"{floor:.2e} g ({self.floor_fraction:.0%} of the bound {m.bound_g:.3g} g) at pose {pose}{noise}",

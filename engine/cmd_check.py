@@ -83,6 +83,7 @@ def render_text(result) -> str:
         lines.append("  move  " + "  ".join(f"{f} {math.degrees(v) * 3600:+.4g}″" for f, v in m.move.items()))
         lines.append(f"  bound {m.bound_g:.3g} g   floor {m.floor_g:.3g} g   σ(diff) {m.sigma_g:.3g} g"
                      f"   dwell {m.dwell_s:g} s")
+        lines.append(dead_band_line(m))
         lines.append("  axis  exact increment   linearised        status")
         for a in ("x", "y", "z"):
             status = STATUS_MARK[m.status[a]] if a in m.status else "(not measured)"
@@ -97,6 +98,14 @@ def summary_line(result) -> str:
     e, w = len(result.errors), len(result.warnings)
     verdict = "ok" if result.ok else "FAILED"
     return f"check {verdict}: {e} error{'s' if e != 1 else ''}, {w} warning{'s' if w != 1 else ''}"
+
+
+def dead_band_line(m) -> str:
+    """The design and the dead band's history of one repeat (engine/deadband.py), for the table."""
+    hist = "  ".join(f"{a} {k}" for a, k in m.history.items())
+    approach = ("   approach " + ", ".join(f"{f} {math.degrees(v):.3g}°" for f, v in m.approach.items())
+                if m.approach else "")
+    return f"  design {m.design}   dead time {m.dead_s:.3g} s   dead band {hist}{approach}"
 
 
 def _hms(t: float) -> str:

@@ -141,9 +141,37 @@ def test_exceeds_is_an_error_with_the_reason(paper):
     assert "first order" in r.diagnostics[0].message and "effective range" in r.diagnostics[0].message
 
 
-def test_noise_sufficiency_says_which_dwell_would_do(paper):
+def white_only(station_file=PAPER):
+    """The paper station with white noise alone in its noise model."""
+    from tiltlab.engine.station import parse_station
+
+    text = open(station_file, encoding="utf-8").read()
+    for line in ("    bias_instability: 0.12 ug\n", "    random_walk: 0.015 ug/sqrt(s)\n"):
+        assert line in text
+        text = text.replace(line, "")
+    return parse_station(text, station_file)
+
+
+def test_noise_sufficiency_with_the_stations_drift_says_which_dwell_would_do(paper):
+    """σ from the paper station's fitted model (white, bias instability, random walk) with the dead time
+    of the move and settle (engine/noise.py): the same σ the report uses."""
+    from tiltlab.engine import criteria, noise
+
+    r = run("  - start imu\n  - move middle to 88 deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
+    (m,) = r.measurements
+    assert m.dead_s > 5.0  # the 2-arcsec move and the settle of 5 s
+    assert m.sigma_g == pytest.approx(noise.difference_sigma(paper.noise_model("y"), 60.0, m.dead_s))
+    (w,) = r.diagnostics
+    need = criteria.dwell_for_sigma(m.increments_g["y"], lambda t: noise.difference_sigma(paper.noise_model("y"), t, m.dead_s))
+    assert w.code == "W452" and "bias instability 0.12 µg" in w.message
+    # the random walk makes a longer dwell worse past σ's minimum: here no dwell decides 0.34 ug
+    assert need == math.inf and "no dwell suffices" in w.hint and "before-after-back" in w.hint
+
+
+def test_noise_sufficiency_says_which_dwell_would_do():
     # at middle = 88° the y increment of 2 arcsec is g·cos(88°)·dα ≈ 0.34 ug: inside the bound, but
     # 3σ is not below half of it (the reports' below-noise rule, engine/criteria.py)
+    paper = white_only()
     r = run("  - start imu\n  - move middle to 88 deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
     (m,) = r.measurements
     sigma = paper.noise_density / math.sqrt(60.0)

@@ -52,6 +52,20 @@ def test_the_reports_below_noise_verdict_is_this_rule(expected, ratio):
 
 @pytest.fixture(scope="module")
 def paper():
+    """The paper station with white noise alone in its model (σ = N/√T, the closed form)."""
+    from tiltlab.engine.station import parse_station
+
+    path = "procedures/stations/paper.yaml"
+    text = open(path, encoding="utf-8").read()
+    for line in ("    bias_instability: 0.12 ug\n", "    random_walk: 0.015 ug/sqrt(s)\n"):
+        assert line in text
+        text = text.replace(line, "")
+    return parse_station(text, path)
+
+
+@pytest.fixture(scope="module")
+def drifting():
+    """The paper station as shipped: its fitted model has bias instability and a random walk."""
     return load_station("procedures/stations/paper.yaml")
 
 
@@ -81,3 +95,20 @@ def test_w452_names_a_dwell_that_would_suffice(paper):
     assert w.code == "W452" and "below-noise" in w.message
     assert f"longer than {math.ceil(need / 60 * 10) / 10:.3g} min" in w.hint
     assert not _one_measure(paper, need * 1.001).diagnostics
+
+
+def test_with_the_stations_drift_the_checker_still_warns_exactly_when_the_report_would(drifting):
+    """The same rule on the same σ: the model's (with its dead time) in both. At middle 92.36° the
+    10 arcsec step gives y 2 ug; the drift makes σ fall and then rise with the dwell."""
+    text = lambda dwell: (  # noqa: E731
+        "tiltlab: 1\nprocedure: t\nparams: {step: 10 arcsec, bound: 24 ug, settle: 5 s}\nsteps:\n"
+        "  - start imu\n  - move middle to 92.362903 deg\n"
+        f"  - measure: step middle by $step\n    axes: [y]\n    dwell: {dwell} s\n")
+    seen = set()
+    for dwell in (20, 100, 300, 1000, 5000, 20000):
+        r = checker.check(dsl.parse_procedure(text(dwell), "t.yaml"), drifting)
+        (m,) = r.measurements
+        below = judge(m.increments_g["y"], m.increments_g["y"], m.sigma_g, Criterion())[0] == "below-noise"
+        assert ("W452" in [d.code for d in r.diagnostics]) == below, dwell
+        seen.add(below)
+    assert seen == {True, False}  # decidable in the middle, not at either end
