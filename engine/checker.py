@@ -248,6 +248,7 @@ class _Checker:
         self.play = deadband.PlayHistory(half)  # the dead band's state along the commanded path
         self.last_rate: float | None = None
         self.slew_step: int | None = None  # the top-level step of the last slew
+        self.sigma_cache: dict = {}  # (axis, dead time, design, back dead time) -> {dwell: σ}
 
     # diagnostics
     def add(self, loc: Loc | None, severity: str, code: str, message: str, hint: str | None = None,
@@ -812,9 +813,17 @@ class _Checker:
 
     def dwell_needed(self, m: Measurement, axis: str) -> float:
         """The shortest dwell at which the axis' increment is decidable under the noise model."""
-        return criteria.dwell_for_sigma(
-            m.increments_g[axis], lambda t: self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s),
-            self.k_sigma, criteria.FRACTION)
+        model = self.station.noise_model(axis)
+        if model.white_only and m.design == "before-after":  # σ = N/√T: the closed form
+            return criteria.dwell_for(m.increments_g[axis], model.density, self.k_sigma, criteria.FRACTION)
+        key = (axis, round(m.dead_s, 3), m.design, round(m.back_dead_s, 3))
+        cache = self.sigma_cache.setdefault(key, {})
+
+        def sigma_at(t: float) -> float:  # the grid is the same for every increment: cached
+            if t not in cache:
+                cache[t] = self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s)
+            return cache[t]
+        return criteria.dwell_for_sigma(m.increments_g[axis], sigma_at, self.k_sigma, criteria.FRACTION)
 
     def history_warning(self, s: ir.Measure, m: Measurement, where: str) -> None:
         """W460: a repeat whose step is not a first step after a slew does not test the resolution the

@@ -74,7 +74,7 @@ def dwell_for_sigma(expected_g: float, sigma_at, k: float = K_SIGMA, fraction: f
             if prev is None:
                 return t
             lo, hi = prev, t
-            for _ in range(50):
+            for _ in range(40):
                 mid = math.sqrt(lo * hi)
                 lo, hi = (lo, mid) if sigma_at(mid) < need else (mid, hi)
             return hi

@@ -134,33 +134,31 @@ def windows_from_spans(spans: list[tuple[float, float]], weights: list[float]) -
 
 # ------------------------------------------------------------------ time domain (the fast path)
 
-def _g_rw(u):  # second antiderivative of |u|
-    a = np.abs(u)
-    return a ** 3 / 6.0
+def _g_rw(u: float) -> float:  # second antiderivative of |u|
+    a = abs(u)
+    return a * a * a / 6.0
 
 
-def _g_gm(tc):
-    def g(u):  # of 1 − e^{−|u|/τc}
-        a = np.abs(u) / tc
-        return tc * tc * (0.5 * a * a - (np.expm1(-a) + a))
+def _g_gm(tc: float):
+    def g(u: float) -> float:  # of 1 − e^{−|u|/τc}
+        a = abs(u) / tc
+        return tc * tc * (0.5 * a * a - (math.expm1(-a) + a))
     return g
 
 
-def _g_flicker(u):  # of ln|u|
-    a = np.abs(np.asarray(u, dtype=float))
-    out = np.zeros_like(a)
-    nz = a > 0
-    out[nz] = 0.5 * a[nz] ** 2 * np.log(a[nz]) - 0.75 * a[nz] ** 2
-    return out
+def _g_flicker(u: float) -> float:  # of ln|u|
+    a = abs(u)
+    return 0.5 * a * a * math.log(a) - 0.75 * a * a if a > 0 else 0.0
 
 
 def _box_mean_pairs(wins: tuple[Win, ...], G) -> float:
-    """Σ_ij c_i c_j ⟨g(t − s)⟩ over window i (t) and window j (s), g'' = G's kernel."""
+    """Σ_ij c_i c_j ⟨g(t − s)⟩ over window i (t) and window j (s), G the second antiderivative of g.
+    Plain floats: the checker evaluates this for every measurement (and to find a sufficient dwell)."""
     total = 0.0
     for wi in wins:
         for wj in wins:
-            a, b, c, d = wi.start, wi.end, wj.start, wj.end
-            integral = float(G(b - c) - G(a - c) - G(b - d) + G(a - d))
+            a, b, c, d = wi.start, wi.start + wi.length, wj.start, wj.start + wj.length
+            integral = G(b - c) - G(a - c) - G(b - d) + G(a - d)
             total += wi.weight * wj.weight * integral / (wi.length * wj.length)
     return total
 
