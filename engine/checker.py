@@ -24,7 +24,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import criteria
+from . import deadband
 from . import expr as ex
+from . import noise
 from . import ir
 from . import signals
 from . import units as u
@@ -65,6 +67,14 @@ class Measurement:
     t_s: float = 0.0  # estimated start time in the run
     # the enclosing loops, outermost first: for-variable -> its value, "repeat" -> "i/n" of a repeat block
     loop: tuple[tuple[str, str], ...] = ()
+    # measured axis -> first-step | continuation | reversal: the input's path since the last slew
+    # (engine/deadband.py)
+    history: dict[str, str] = field(default_factory=dict)
+    design: str = "before-after"
+    approach: dict[str, float] = field(default_factory=dict)  # rad: the excursion per frame, when approached
+    dead_s: float = 0.0  # dead time between the before and after windows (move and settle)
+    back_dead_s: float = 0.0  # between the after and back windows (the excursion back and settle)
+    sigma_axes_g: dict[str, float] = field(default_factory=dict)  # per measured axis, from its noise model
 
     def to_json(self) -> dict:
         return {
@@ -77,7 +87,11 @@ class Measurement:
             "linear_increments_g": dict(self.linear_g),
             "bound_g": self.bound_g, "floor_g": self.floor_g,
             "status": dict(self.status),
-            "sigma_g": self.sigma_g, "dwell_s": self.dwell_s, "settle_s": self.settle_s, "t_s": self.t_s,
+            "sigma_g": self.sigma_g, "sigma_axes_g": dict(self.sigma_axes_g), "dwell_s": self.dwell_s,
+            "settle_s": self.settle_s, "dead_s": self.dead_s, "t_s": self.t_s,
+            "history": dict(self.history), "design": self.design,
+            "approach_deg": {f: math.degrees(v) for f, v in self.approach.items()},
+            "back_dead_s": self.back_dead_s,
         }
 
 
@@ -235,7 +249,7 @@ class _Checker:
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.interp = Interpreter(proc, self, self.geom, station.settle_time)
+        self.interp = Interpreter(proc, self, station)
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
         self.executed = 0
@@ -253,6 +267,7 @@ class _Checker:
         self.failed_interlocks: set[int] = set()
         self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
         self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
+        self.sigma_cache: dict = {}  # (axis, dead time, design, back dead time) -> {dwell: σ}
 
     @property
     def step(self) -> ir.Step | None:
@@ -605,12 +620,11 @@ class _Checker:
                      f"{c.moving_until - c.t:.3g} s later", "add `settle T` or `wait until table.in_position` before it")
 
     # measurements
-    def measured(self, spec: MeasureSpec, before, after):
+    def measured(self, spec: MeasureSpec, before, after, back=None):
         s = spec.stmt
         np = self.np
         t_s, self.set_by_at_pose = self.window_starts.pop(spec.id)
         floor = self.floor_fraction * self.bound_g
-        sigma = criteria.difference_sigma(self.station.noise_density, spec.dwell) if self.station.noise_density > 0 else 0.0
         nested = self.step is not None and self.step.stmt is not s
         text = (_measure_text(self.lines, s) if nested else None) or _step_text(self.step)
         pose = np.asarray(spec.pose, dtype=float)
@@ -621,6 +635,11 @@ class _Checker:
         for a in s.axes:
             v = abs(inc[AXES.index(a)])
             status[a] = "exceeds" if v > self.bound_g else ("degenerate" if v < floor else "ok")
+        # the noise model's dead times: the move at the frames' limits and the settle (engine/noise.py)
+        dt = max((g.move_time(d, spec.move.rate) for g, d in zip(self.station.gimbals, delta) if d), default=0.0)
+        dead = dt + spec.settle
+        back_dead = (deadband.back_time(self.station, delta, spec.back) + spec.settle) if spec.back else 0.0
+        sig = {a: self.sigma_of(a, spec.dwell, dead, s.design, back_dead) for a in s.axes}
         m = Measurement(
             step=self.step.index if self.step else 0, line=s.loc.line, column=s.loc.column, file=s.loc.file,
             pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
@@ -628,11 +647,22 @@ class _Checker:
             axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
             status=status, repeat=spec.repeat, repeats=s.repeat, text=text, label=s.label,
             loop=tuple(self.interp.loops), linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor,
-            sigma_g=sigma, dwell_s=spec.dwell, settle_s=spec.settle, t_s=t_s,
+            sigma_g=max(sig.values(), default=0.0), dwell_s=spec.dwell, settle_s=spec.settle, t_s=t_s,
+            history=dict(spec.history), design=s.design, dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
+            approach={FRAMES[k]: v for k, v in enumerate(spec.approach) if v},
         )
         self.measurements.append(m)
         self.judge(s, m, floor)
         return nothing()
+
+    def sigma_of(self, axis: str, dwell: float, dead: float, design: str, back_dead: float) -> float:
+        """σ of the measurement's estimate on one axis from the station's noise model (engine/noise.py)."""
+        model = self.station.noise_model(axis)
+        if model.empty:
+            return 0.0
+        if design == "before-after-back":
+            return noise.sigma(model, noise.before_after_back(dwell, dead, back_dead))
+        return noise.difference_sigma(model, dwell, dead)
 
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
         where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
@@ -660,9 +690,11 @@ class _Checker:
                                   "increment with tiltlab region --target")
             noise = ""
             if m.sigma_g > 0:
-                need = max(criteria.dwell_for(m.increments_g[a], self.station.noise_density, self.k_sigma)
-                           for a in degenerate)
-                noise = f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
+                need = max(self.dwell_needed(m, a) for a in degenerate)
+                noise = (f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
+                         if math.isfinite(need) else
+                         f"; against noise σ = {m.sigma_g:.2e} g no dwell would decide it (the station's drift "
+                         "grows with the dwell)")
             self.add(s.loc, "warning", "W451",
                      f"{where}: measured axes get {kind}: {parts}, below the floor "
                      f"{floor:.2e} g ({self.floor_fraction:.0%} of the bound {m.bound_g:.3g} g) at pose {pose}{noise}",
@@ -670,20 +702,64 @@ class _Checker:
         if m.sigma_g > 0:
             # the reports' below-noise rule (engine/criteria.py), so that a dwell passed here is one they can judge
             weak = [a for a in m.axes if m.status[a] == "ok"
-                    and not criteria.decidable(m.increments_g[a], m.sigma_g, self.k_sigma, criteria.FRACTION)]
+                    and not criteria.decidable(m.increments_g[a], m.sigma_axes_g.get(a, m.sigma_g), self.k_sigma,
+                                               criteria.FRACTION)]
             if weak and not self.again(s.loc, "warning", "W452"):
-                need = max(criteria.dwell_for(m.increments_g[a], self.station.noise_density, self.k_sigma,
-                                              criteria.FRACTION) for a in weak)
+                need = max(self.dwell_needed(m, a) for a in weak)
                 parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in weak)
                 share = criteria.margin(criteria.FRACTION)
+                model = self.station.noise_model(weak[0])
+                estimate = ("before/after/back estimate" if m.design == "before-after-back"
+                            else "before/after difference")
+                fix = (f"a dwell longer than {_duration_text(need, up=True)} would suffice" if math.isfinite(need)
+                       else "no dwell suffices against this noise model (the drift grows with the dwell): use a "
+                            "larger step, or `design: before-after-back`, which cancels a linear drift")
                 self.add(s.loc, "warning", "W452",
                          f"{where}: increments {parts} are too small for the {criteria.FRACTION:.0%} criterion "
-                         f"against the noise: {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g of the before/after "
-                         f"difference is not below {share:.0%} of |Δf| (σ = N/√T, N = "
-                         f"{self.station.noise_density:.2e} g/√Hz, T = {m.dwell_s:g} s); the report would call "
-                         f"{'them' if len(weak) > 1 else 'it'} below-noise",
-                         f"a dwell longer than {_duration_text(need, up=True)} would suffice")
+                         f"against the noise: {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g of the {estimate} "
+                         f"is not below {share:.0%} of |Δf| (σ from the station's noise model: {model.describe()}; "
+                         f"T = {m.dwell_s:g} s, dead time {m.dead_s:.3g} s); the report would call "
+                         f"{'them' if len(weak) > 1 else 'it'} below-noise", fix)
+        self.history_warning(s, m, where)
         self.paper_range(s, m)
+
+    def dwell_needed(self, m: Measurement, axis: str) -> float:
+        """The shortest dwell at which the axis' increment is decidable under the noise model."""
+        model = self.station.noise_model(axis)
+        if model.white_only and m.design == "before-after":  # σ = N/√T: the closed form
+            return criteria.dwell_for(m.increments_g[axis], model.density, self.k_sigma, criteria.FRACTION)
+        key = (axis, round(m.dead_s, 3), m.design, round(m.back_dead_s, 3))
+        cache = self.sigma_cache.setdefault(key, {})
+
+        def sigma_at(t: float) -> float:  # the grid is the same for every increment: cached
+            if t not in cache:
+                cache[t] = self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s)
+            return cache[t]
+        return criteria.dwell_for_sigma(m.increments_g[axis], sigma_at, self.k_sigma, criteria.FRACTION)
+
+    def history_warning(self, s: ir.Measure, m: Measurement, where: str) -> None:
+        """W460: a repeat whose step is not a first step after a slew does not test the resolution the
+        50 % criterion names (engine/deadband.py): a continuation passes steps below it, a reversal fails
+        steps up to twice it."""
+        bad = {a: k for a, k in m.history.items() if k != "first-step" and m.status.get(a) == "ok"}
+        if not bad or self.again(s.loc, "warning", "W460"):
+            return
+        kinds = set(bad.values())
+        what = []
+        if "continuation" in kinds:
+            what.append("a continuation (the play is already taken up in the step's direction, so the output "
+                        "follows the step in full and a step smaller than the resolution passes)")
+        if "reversal" in kinds:
+            what.append("a reversal (the play is taken up against the step, so the output moves only after "
+                        "the input has crossed the whole dead band: a step up to twice the resolution fails)")
+        since = (f" since the last slew (step {self.interp.slew_step})" if self.interp.slew_step
+                 else " (no slew before it)")
+        axes = ", ".join(f"{a} {k}" for a, k in bad.items())
+        self.add(s.loc, "warning", "W460",
+                 f"{where}: the step is not a first step on the dead band{since}: {axes}; it is "
+                 + " and ".join(what) + ", so this repeat does not test the resolution it claims",
+                 "add `approach: true` to the measure: an excursion before each repeat re-centres the play, "
+                 "and every repeat is a first step (docs/dsl.md)")
 
     def pose_hint(self, m: Measurement, default: str) -> str:
         """For one measured axis: the nearest angle of each moved frame at which this move gives half

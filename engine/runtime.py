@@ -37,6 +37,7 @@ from . import signals
 from . import units as u
 from .criteria import window_has_data
 from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, nothing
+from .noise import back_weights
 from .runfolder import Journal, SampleWriter
 from .sfc import At, Held, NextScan, Transition, Until
 from .signals import AXES, FRAMES, SIGNALS
@@ -435,7 +436,7 @@ class Executor:
         self.geometry = station.geometry
         self.img = Image()
         self.state = IDLE
-        self.interp = Interpreter(proc, self, self.geometry, station.settle_time,
+        self.interp = Interpreter(proc, self, station,
                                   imu_on=bool(resume.imu_on) if resume else False,
                                   next_measurement=resume.next_measurement if resume else 0)
         self.params = self.interp.params
@@ -1000,16 +1001,27 @@ class Executor:
         self._j("log", step=self.step_index, line=s.loc.line, message=message)
         return nothing()
 
-    def measured(self, spec: MeasureSpec, before: "Window", after: "Window"):
+    def measured(self, spec: MeasureSpec, before: "Window", after: "Window", back: "Window | None" = None):
         m = spec.stmt
-        observed = after.mean() - before.mean()
+        if back is not None:  # the before-after-back design: before and back weighted to the after time
+            w1, w2 = deadband_weights(before, after, back)
+            observed = after.mean() - (w1 * before.mean() + w2 * back.mean())
+        else:
+            observed = after.mean() - before.mean()
         rec = {"id": spec.id, "step": self.step_index, "line": m.loc.line, "label": m.label, "repeat": spec.repeat,
                "axes": list(m.axes), "pose_deg": self.pose_deg(spec.pose), "move_deg": self.pose_deg(spec.move.delta),
                "expected_g": {a: spec.expected_g[i] for i, a in enumerate(AXES)},
                "before": before.span, "after": after.span,
                "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)},
                "window_n": {"before": before.n, "after": after.n},
-               "window_missing": {"before": before.missing, "after": after.missing}}
+               "window_missing": {"before": before.missing, "after": after.missing},
+               "design": m.design, "history": dict(spec.history)}
+        if back is not None:
+            rec["back"] = back.span
+            rec["window_n"]["back"] = back.n
+            rec["window_missing"]["back"] = back.missing
+        if spec.approach:
+            rec["approach_deg"] = {f: math.degrees(spec.approach[k]) for k, f in enumerate(FRAMES) if spec.approach[k]}
         self.measurements.append(rec)
         # Samples first, then the event, then fsync: a run killed after any repeat has that
         # repeat's event and every sample of its windows on disk, so its report shows it.
@@ -1068,6 +1080,12 @@ class Executor:
         if end.timed_out:
             raise RunStop(FAULTED, "imu", f"the IMU sent no sample after the window end ({w.t1_us / 1e6:.3f} s)")
         return w
+
+
+def deadband_weights(before: "Window", after: "Window", back: "Window") -> tuple[float, float]:
+    """The before-after-back design's weights of before and back (engine/noise.back_weights)."""
+    c = [0.5 * (w.span[0] + w.span[1]) for w in (before, after, back)]
+    return back_weights(c[0], c[1], c[2])
 
 
 class _Motion(Transition):

@@ -9,7 +9,8 @@ from tiltlab.engine import dsl
 REPO = Path(__file__).resolve().parents[1]
 DSL_MD = (REPO / "docs" / "dsl.md").read_text(encoding="utf-8")
 CHECKING_MD = (REPO / "docs" / "checking.md").read_text(encoding="utf-8")
-SOURCES = [REPO / "engine" / f for f in ("dsl.py", "interpreter.py", "checker.py", "expr.py", "srcyaml.py", "station.py")]
+SOURCES = [REPO / "engine" / f for f in ("dsl.py", "interpreter.py", "checker.py", "expr.py", "srcyaml.py", "station.py",
+                                         "noise_config.py")]
 
 
 def test_every_yaml_example_of_the_language_reference_parses():

@@ -64,7 +64,7 @@ def test_interlocks_on_the_imu_are_armed_only_while_it_runs():
 
 def test_a_relative_step_is_the_step_written_and_the_pose_follows_it():
     interp = interpreter.Interpreter(dsl.parse_procedure("tiltlab: 1\nprocedure: p\nsteps: [home]\n", "p.yaml"),
-                                     None, STATION.geometry, 1.0, pose=(0.1, 0.2, 0.3))
+                                     None, STATION, pose=(0.1, 0.2, 0.3))
     t = interpreter.Target(1, 1e-5, True, ir.Num(1e-5, u.ANGLE, None))
     plan = interp._plan((t,), None, None, "move")
     assert plan.delta == (0.0, 1e-5, 0.0) and plan.new == (0.1, 0.2 + 1e-5, 0.3)
