@@ -158,7 +158,10 @@ def test_two_sigints_20_ms_apart_still_leave_the_reports(tmp_path, monkeypatch):
     assert events(run_dir)[-1]["status"] == "aborted"
     assert all((run_dir / n).is_file() for n in REPORTS) and status_of(run_dir) == "aborted"
     assert stdout.rstrip().endswith(f"run folder: {run_dir}")
-    assert "interrupted (SIGINT): already stopping" in stderr  # the second one, acknowledged
+    # the second one, acknowledged wherever it lands: while the run stops, or (on a fast machine, the
+    # safe state taking less than 20 ms of wall time) in the report writing, the case this test is about
+    assert ("interrupted (SIGINT): already stopping" in stderr
+            or "interrupted (SIGINT): the run has ended; writing its reports first" in stderr), stderr
 
 
 # ---------------------------------------------------------------- item 21: what resume trusts
