@@ -127,6 +127,19 @@ class Settings:
                                                     f"{self.where}: unknown key {key!r}", u.suggest(str(key), known)))
 
 
+def at_setpoint(positions, setpoint, tolerances) -> bool:
+    """Whether every frame reads within its tolerance of its setpoint, the short way round (rad):
+    the runtime's motion-complete rule and the checker's model of it, computed the same way."""
+    for p, s, tol in zip(positions, setpoint, tolerances):
+        if not abs((float(p) - float(s) + math.pi) % (2 * math.pi) - math.pi) <= tol:
+            return False
+    return True
+
+
+TRAVEL_TOL = 1e-12  # rad: a target computed as pose + step may land a rounding beyond the limit
+RATE_TOL = 1e-9  # relative: a rate written in deg/s comes back from radians a rounding above max_rate
+
+
 @dataclass(frozen=True)
 class Gimbal:
     name: str  # outer | middle | inner
@@ -137,6 +150,22 @@ class Gimbal:
     max_accel: float  # rad/s^2
     resolution: float  # rad: the smallest step the table can command and resolve
     accuracy: float  # rad
+
+    def within_travel(self, target: float) -> bool:
+        """Whether `target` (rad) is inside the frame's travel (always, for a continuous frame): the
+        one limit check of the checker (E401), the simulated table and the emulators."""
+        return self.travel is None or self.travel[0] - TRAVEL_TOL <= target <= self.travel[1] + TRAVEL_TOL
+
+    def rate_allowed(self, rate: float) -> bool:
+        """Whether a commanded rate (rad/s) is positive and within max_rate (checker E403, simulator,
+        emulators)."""
+        return 0.0 < rate <= self.max_rate * (1.0 + RATE_TOL)
+
+    def setpoint_tolerance(self, distance: float) -> float:
+        """How near its setpoint the frame must read for a move of `distance` (rad) to count as made
+        when the table never reported motion: half the move, at most the accuracy, at least the
+        resolution (the runtime's motion-complete rule, and the checker's estimate of it)."""
+        return max(self.resolution, min(self.accuracy, abs(distance) / 2.0))
 
     def move_time(self, distance: float, rate: float | None = None) -> float:
         """Time of a rest-to-rest move under the rate and acceleration limits (triangular when short).
@@ -174,6 +203,14 @@ class Station:
     safe_state: tuple[str, ...] = ("stop", "hold")
     watchdog_overruns: int = 10
     source: str = field(default="", repr=False, compare=False)
+    # per axis: the noise model of imu.noise (engine/noise_config.py), for check's and the reports' σ
+    noise_models: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def noise_model(self, axis: str):
+        """The station's noise model of one axis (white noise of `noise_density` when none is given)."""
+        from .noise import NoiseModel
+
+        return self.noise_models.get(axis) or NoiseModel(density=self.noise_density)
 
     @property
     def geometry(self) -> Geometry:
@@ -269,7 +306,10 @@ def parse_station(text: str, file: str = "<station>") -> Station:
     rate = imu.quantity("rate", u.FREQUENCY, "200 Hz")
     if not 0.1 <= rate <= 100_000:
         raise imu.error("rate", "E206", "imu.rate must be between 0.1 Hz and 100 kHz")
+    from .noise_config import read_noise  # the noise model that check and the reports share
+
     noise = imu.section("noise")
+    noise_models = read_noise(noise, file)
     density = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)") / u.STANDARD_GRAVITY
     resolution = imu.quantity("resolution", u.ACCELERATION, "0 g") / u.STANDARD_GRAVITY
     top.done(allowed_extra=())
@@ -278,6 +318,7 @@ def parse_station(text: str, file: str = "<station>") -> Station:
         local_g=local_g, imu_rate=rate, noise_density=density, imu_resolution=resolution,
         scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
         table=table, imu=imu, safe_state=safe_state, watchdog_overruns=watchdog, source=text,
+        noise_models=noise_models,
     )
 
 

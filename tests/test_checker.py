@@ -42,7 +42,9 @@ def pose(result, step):
 # ---- the paper's 8 steps, one test each (pose after the step, increments it produces) ----
 
 def test_step1_start_imu_leaves_the_table_at_rest(eight):
-    assert pose(eight, 1) == [0.0, 0.0, 0.0] and eight.step_times[1] == 0.0
+    # the estimate counts scans as the runtime does: `start imu` goes out on the first scan, and the
+    # step ends on the next one (the runtime's step_end is at 0.01 s too)
+    assert pose(eight, 1) == [0.0, 0.0, 0.0] and eight.step_times[1] == pytest.approx(0.01)
 
 
 def test_step2_outer_to_0(eight):
@@ -55,8 +57,9 @@ def test_step3_inner_to_0(eight):
 
 def test_step4_middle_to_90_deg_takes_a_trapezoidal_profile(eight):
     assert pose(eight, 4) == [0.0, pytest.approx(math.pi / 2, abs=1e-15), 0.0]
-    # 90 deg at 20 deg/s and 20 deg/s^2: 90/20 + 20/20 = 5.5 s
-    assert eight.step_times[4] == pytest.approx(5.5)
+    # 90 deg at 20 deg/s and 20 deg/s^2: 90/20 + 20/20 = 5.5 s after the step's command (the trapezoid
+    # alone: checker.check without the simulator's motion model, which adds the in-position time)
+    assert eight.step_times[4] - eight.step_times[3] == pytest.approx(5.5)
 
 
 def test_step5_inner_and_middle_by_2_arcsec_is_second_order_on_x_and_y(eight, paper):
@@ -141,9 +144,37 @@ def test_exceeds_is_an_error_with_the_reason(paper):
     assert "first order" in r.diagnostics[0].message and "effective range" in r.diagnostics[0].message
 
 
-def test_noise_sufficiency_says_which_dwell_would_do(paper):
+def white_only(station_file=PAPER):
+    """The paper station with white noise alone in its noise model."""
+    from tiltlab.engine.station import parse_station
+
+    text = open(station_file, encoding="utf-8").read()
+    for line in ("    bias_instability: 0.12 ug\n", "    random_walk: 0.015 ug/sqrt(s)\n"):
+        assert line in text
+        text = text.replace(line, "")
+    return parse_station(text, station_file)
+
+
+def test_noise_sufficiency_with_the_stations_drift_says_which_dwell_would_do(paper):
+    """σ from the paper station's fitted model (white, bias instability, random walk) with the dead time
+    of the move and settle (engine/noise.py): the same σ the report uses."""
+    from tiltlab.engine import criteria, noise
+
+    r = run("  - start imu\n  - move middle to 88 deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
+    (m,) = r.measurements
+    assert m.dead_s > 5.0  # the 2-arcsec move and the settle of 5 s
+    assert m.sigma_g == pytest.approx(noise.difference_sigma(paper.noise_model("y"), 60.0, m.dead_s))
+    (w,) = r.diagnostics
+    need = criteria.dwell_for_sigma(m.increments_g["y"], lambda t: noise.difference_sigma(paper.noise_model("y"), t, m.dead_s))
+    assert w.code == "W452" and "bias instability 0.12 µg" in w.message
+    # the random walk makes a longer dwell worse past σ's minimum: here no dwell decides 0.34 ug
+    assert need == math.inf and "no dwell suffices" in w.hint and "before-after-back" in w.hint
+
+
+def test_noise_sufficiency_says_which_dwell_would_do():
     # at middle = 88° the y increment of 2 arcsec is g·cos(88°)·dα ≈ 0.34 ug: inside the bound, but
     # 3σ is not below half of it (the reports' below-noise rule, engine/criteria.py)
+    paper = white_only()
     r = run("  - start imu\n  - move middle to 88 deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
     (m,) = r.measurements
     sigma = paper.noise_density / math.sqrt(60.0)
@@ -192,7 +223,8 @@ def test_wait_until_a_condition_that_never_holds(paper):
     r = run("  - wait until table.inner > 1 deg\n", paper)
     assert codes(r) == ["E405"]
     r = run("  - wait until clock.t > 30 s timeout 60 s\n", paper)
-    assert r.ok and r.duration_s == pytest.approx(30.0, abs=1e-6)
+    # the first scan on which it holds, as the runtime sees it: `>` is strict, so 30.01 s on 10 ms scans
+    assert r.ok and r.duration_s == pytest.approx(30.01, abs=1e-6)
 
 
 def test_types_and_dimensions_of_computed_values(paper):
@@ -226,7 +258,7 @@ def test_json_is_the_external_contract(eight):
     m = j["measurements"][0]
     assert set(m) >= {"step", "line", "pose_deg", "move_deg", "axes", "increments_g", "bound_g", "status"}
     assert m["pose_deg"]["middle"] == pytest.approx(90.0) and m["move_deg"] == {"inner": 2 / 3600, "middle": 2 / 3600}
-    assert [s["step"] for s in j["steps"]] == list(range(1, 9)) and j["steps"][3]["t_s"] == pytest.approx(5.5)
+    assert [s["step"] for s in j["steps"]] == list(range(1, 9)) and j["steps"][3]["t_s"] - j["steps"][2]["t_s"] == pytest.approx(5.5)
 
 
 def test_increments_agree_with_the_model_for_random_poses(paper):
@@ -268,6 +300,7 @@ def test_nowait_moves_run_on_while_the_procedure_goes_on(paper):
     r = run("  - start imu\n  - move middle to 90 deg nowait\n  - sample 1 s\n"
             "  - wait until table.in_position timeout 30 s\n  - sample 1 s\n", paper)
     assert codes(r) == ["W459"] and r.diagnostics[0].line == 7
-    assert r.duration_s == pytest.approx(5.5 + 1.0)  # the wait ends when the 5.5 s move does
+    assert r.duration_s == pytest.approx(0.01 + 5.5 + 1.0)  # the wait ends when the 5.5 s move does (after
+    # the scan of `start imu`)
     r = run("  - move middle to 90 deg nowait\n  - settle 2 s\n", paper)
     assert r.ok and not r.diagnostics and r.duration_s == pytest.approx(7.5)
