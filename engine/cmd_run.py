@@ -212,6 +212,9 @@ def start_run(file, *, station_opt=None, out="runs", realtime=False, seed=0, ope
         proc, station = _load(file, station_opt)
     run_dir = new_run_dir(out, proc.name)
     copy_sources(run_dir, proc.file, station.file)
+    op = proc.param("operator")
+    if operator is None and op is not None and isinstance(op.value, str):  # --operator wins over params
+        operator = op.value
     return execute(proc, station, run_dir, realtime=realtime, seed=seed, operator=operator, pace=pace,
                    observer=observer, force_sim=force_sim, reports=reports, drivers=drivers)
 
@@ -247,7 +250,7 @@ def resume_point(run_dir: Path):
         pose = tuple(math.radians(last["pose_deg"][f]) for f in FRAMES)
     imu_on = bool(last.get("imu_on", True)) if last else False
     superseded = tuple(int(m["id"]) for m in measurements if int(m["step"]) > step)
-    next_id = max((int(m["id"]) for m in measurements), default=-1) + 1
+    next_id = max((int(m["id"]) for m in measurements), default=0) + 1
     point = ResumePoint(step=step, pose=pose, imu_on=imu_on, next_measurement=next_id,
                         resumed_from=str(run_dir), superseded=superseded,
                         variables=last.get("vars") if last else None)
@@ -394,65 +397,10 @@ def _coverage_text(rec: dict) -> str:
     return ", ".join(f"{p} window has {wn[p]} of {wn[p] + wm[p]} samples" for p in short)
 
 
-def _checks_rows(checks: list[dict]) -> list[tuple[str, str]]:
-    """Summary rows for the `expect` clauses: how many failed, with their lines (a failed expect does
-    not stop the run, so the box is where it must not be missed)."""
-    expects = [c for c in checks if not c["hard"]]
-    if not expects:
-        return []
-    failed = [c for c in expects if not c["passed"]]
-    if not failed:
-        return [("expects", f"all {len(expects)} passed")]
-    where = "; ".join(f"line {c['line']}: {c['message'] or c['text']}" for c in failed[:3])
-    more = f"; … {len(failed) - 3} more" if len(failed) > 3 else ""
-    return [("expects failed", f"{len(failed)} of {len(expects)} ({where}{more})")]
-
-
 def _summary(result, console, proc) -> None:
-    from rich.table import Table
+    from .run_summary import print_summary  # the closing summary has its own module
 
-    from .runtime import measurement_has_data
-
-    status_style = {"completed": "green", "aborted": "yellow", "faulted": "red"}.get(result.status, "")
-    t = Table(title=f"{proc.name}: [{status_style}]{result.status}[/]", show_header=False)
-    t.add_row("reason", _escape(result.reason))  # a reason quoting "[x, y]" is text, not markup
-    t.add_row("station time", f"{result.station_time_s:.1f} s")
-    t.add_row("wall time", f"{result.wall_s:.2f} s")
-    t.add_row("samples", str(result.samples))
-    t.add_row("scans / overruns", f"{result.scans} / {result.overruns}")
-    t.add_row("last completed step", f"{result.last_completed_step} of {len(proc.steps)}")
-    for label, text in _checks_rows(result.checks):
-        t.add_row(label, f"[red]{_escape(text)}[/]" if label == "expects failed" else text)
-    if result.safe_state_ok is not None:
-        t.add_row("safe state", "ok" if result.safe_state_ok else "FAILED")
-    for err in result.record_errors:
-        t.add_row("NOT RECORDED", _escape(err))
-    console.print(t)
-    if result.measurements:
-        # The names are result.json's: "difference" is after − before (difference_g there), and what
-        # it misses the model by is the "error".
-        m = Table(title="measurements (µg)")
-        for col in ("id", "step", "rep", "axis", "expected", "difference (after − before)",
-                    "error (difference − expected)"):
-            m.add_column(col, justify="right")
-        empty = []
-        for rec in result.measurements:
-            has_data = measurement_has_data(rec)
-            if not has_data:
-                empty.append(rec)
-            for a in ("x", "y", "z"):
-                e, o = rec["expected_g"][a] * 1e6, rec["observed_g"][a] * 1e6
-                mark = "*" if a in rec["axes"] else ""
-                if has_data:
-                    cells = (f"{o:+.4f}", f"{o - e:+.4f}")
-                else:
-                    cells = ("[yellow]no data[/]", "[yellow]no data[/]")
-                m.add_row(str(rec["id"]), str(rec["step"]), str(rec["repeat"]), a + mark, f"{e:+.4f}", *cells)
-        console.print(m)
-        console.print("* measured axis", markup=False, highlight=False)
-        for rec in empty:
-            console.print(f"no data in measurement {rec['id']}: {_coverage_text(rec)} (fewer than half)",
-                          markup=False, highlight=False)
+    print_summary(result, console, proc)
 
 
 def _escape(text: str) -> str:
@@ -484,7 +432,9 @@ def _run_display(proc, duration, fn):
 
 
 def _finish(console, result, proc) -> None:
-    code = EXIT_OK if result.status == "completed" else EXIT_BAD
+    from .run_summary import exit_code
+
+    code, _ = exit_code(result)  # 1 also when an expect or assert failed; the summary says why
     try:
         _summary(result, console, proc)
         console.file.flush()
@@ -530,7 +480,8 @@ def _user_errors(func):
 @click.option("--out", default="runs", show_default=True, metavar="DIR", help="Where run folders are made.")
 @click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the simulated station.")
-@click.option("--operator", metavar="NAME", help="Who ran it (recorded in the journal and the report).")
+@click.option("--operator", metavar="NAME",
+              help="Who ran it (recorded in the journal and the report; default: the procedure's params.operator).")
 @click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
 @report_errors
 @_user_errors
@@ -539,7 +490,9 @@ def run_command(file, station_opt, out, realtime, seed, operator, pace):
 
     The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
     the station's safe state (all data kept; `tiltlab resume` continues it); SIGUSR1 pauses at the
-    end of the current step, SIGUSR2 continues. Exit status 0 when the run completed, 1 otherwise.
+    end of the current step, SIGUSR2 continues. Exit status 0 when the run completed and every
+    expect and assert held; 1 when it did not complete or any expect or assert failed (the closing
+    summary's "exit status" row says which).
     """
     proc, station = _load(file, station_opt)
     ok, duration = _check(proc, station)
@@ -562,7 +515,10 @@ def run_command(file, station_opt, out, realtime, seed, operator, pace):
 @report_errors
 @_user_errors
 def resume_command(run_dir, realtime, pace):
-    """Continue an interrupted run from its last completed top-level step, in the same folder."""
+    """Continue an interrupted run from its last completed top-level step, in the same folder.
+
+    Exit status as for `tiltlab run`: 1 when the run does not complete or any expect or assert failed.
+    """
     from .dsl import load_procedure
 
     run_dir = Path(run_dir)
@@ -601,13 +557,15 @@ def test_command(file, station_opt, seed, out):
 def _test_report(proc, result) -> int:
     from rich.table import Table
 
+    from .run_summary import at_word  # wrapped or cut at a word, never mid-word
+
     console = _console()
     by_step: dict[int, list[dict]] = {}
     for c in result.checks:
         by_step.setdefault(c["step"], []).append(c)
     t = Table(title=f"{proc.name}: expect/assert per step")
     for col in ("step", "statement", "checks", "result"):
-        t.add_column(col)
+        t.add_column(col, overflow="fold")  # a word longer than the column folds; others wrap at words
     failed = 0
     for step in proc.steps:
         checks = by_step.get(step.index, [])
@@ -622,7 +580,7 @@ def _test_report(proc, result) -> int:
             verdict = "[green]pass[/]"
         else:
             verdict = "—"
-        t.add_row(str(step.index), step.text[:60], f"{len(checks) - len(bad)}/{len(checks)}", verdict)
+        t.add_row(str(step.index), at_word(step.text), f"{len(checks) - len(bad)}/{len(checks)}", verdict)
     console.print(t)
     for c in result.checks:
         if not c["passed"]:

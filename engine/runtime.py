@@ -402,7 +402,7 @@ class ResumePoint:
     step: int
     pose: tuple[float, float, float] | None
     imu_on: bool
-    next_measurement: int = 0
+    next_measurement: int = 1  # measurements are numbered from 1, as steps and repeats
     resumed_from: str | None = None
     superseded: tuple[int, ...] = ()
     variables: dict | None = None  # `set` variables at that step's end (encode_vars form)
@@ -489,7 +489,7 @@ class Executor:
         self.step: ir.Step | None = None
         self.step_index = 0
         self.last_completed = resume.step if resume else 0
-        self.measurement_id = resume.next_measurement if resume else 0
+        self.measurement_id = resume.next_measurement if resume else 1
         self.measurements: list[dict] = []
         self.checks: list[dict] = []
         self.step_results: dict[int, str] = {}

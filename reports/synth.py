@@ -120,7 +120,7 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
     t = 0.0
     segs_t, segs_a = [], []
     step_open = None
-    for i, m in enumerate(spec.measurements):
+    for i, m in enumerate(spec.measurements, start=1):  # numbered from 1, as the runtime does
         if step_open != m.step:
             if step_open is not None:
                 add(t, "step_end", step=step_open, pose_deg=m.pose_deg)

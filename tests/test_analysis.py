@@ -124,7 +124,7 @@ def test_the_settling_transient_is_not_in_either_window(tmp_path):
 
 
 def test_missing_samples_are_counted_and_a_gutted_window_is_not_averaged(tmp_path):
-    # before window of measurement 0 is [1, 11] s; lose 2 s of it; measurement 1's before is [24, 34] s: lose 8 s
+    # before window of measurement 1 is [1, 11] s; lose 2 s of it; measurement 2's before is [24, 34] s: lose 8 s
     spec = SynthRun([one(15e-6, step=2), one(15e-6, step=3)], noise_density=0.2e-6, seed=7,
                     drop=[(3.0, 5.0), (25.0, 33.0)])
     an = A.analyse(make_run(tmp_path / "run", spec))

@@ -52,7 +52,7 @@ def test_run_prints_plain_progress_a_summary_and_the_folder(tmp_path):
     assert [ln for ln in r.stdout.splitlines() if ln.startswith("step ")] == [
         "step 1/4: start imu", "step 2/4: move middle to 45 deg", "step 3/4: measure: step middle by $step",
         "step 4/4: home"]
-    assert "measurement 0 (repeat 1): y:" in r.stdout
+    assert "measurement 1 (repeat 1): y:" in r.stdout
     assert r.stdout.rstrip().endswith(f"run folder: {run_dir}")
     start = events(run_dir, "run_start")[0]
     assert start["seed"] == 7 and start["operator"] == "A. Tester"
@@ -213,25 +213,68 @@ def test_the_summary_columns_are_named_and_computed_as_in_result_json(tmp_path):
     proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
     result = start_run(str(proc), out=tmp_path / "runs", seed=2)
     text = _box(result, proc)
-    header = next(ln for ln in text.splitlines() if "expected" in ln)
+    header = next(ln for ln in text.splitlines() if "expected" in ln and "difference" in ln)
     assert "difference (after − before)" in header and "error (difference − expected)" in header
     assert "observed" not in text
     reported = json.loads((result.run_dir / "result.json").read_text())["measurements"][0]
-    rows = [ln.strip("│ ").split("│") for ln in text.splitlines() if ln.startswith("│") and "│ 0 │" in ln.replace("  ", " ")]
-    cells = {r[3].strip().rstrip("*"): [float(c) for c in r[4:7]] for r in rows}
+    rows = [[c.strip() for c in ln.strip("│ ").split("│")] for ln in text.splitlines()
+            if ln.startswith("│") and ln.split("│")[1].strip() == "1"]
+    cells = {r[3]: r[4:8] for r in rows}
     assert set(cells) == {"x", "y", "z"}
-    for a, (expected, difference, error) in cells.items():
-        assert expected == pytest.approx(reported["expected_g"][a] * 1e6, abs=1e-4)
-        assert difference == pytest.approx(reported["difference_g"][a] * 1e6, abs=1e-4)
-        assert error == pytest.approx(difference - expected, abs=2e-4)
+    for a, (expected, difference, error, verdict) in cells.items():
+        assert float(expected) == pytest.approx(reported["expected_g"][a] * 1e6, abs=1e-4)
+        assert float(difference) == pytest.approx(reported["difference_g"][a] * 1e6, abs=1e-4)
+        if a in ("y", "z"):  # the measured axes: judged, with the verdict result.json gives
+            assert float(error) == pytest.approx(float(difference) - float(expected), abs=2e-4)
+            assert verdict == reported["verdict"][a]
+        else:  # x is not in the measure's axes: its change is shown, not judged
+            assert error == "—" and verdict == "not judged"
+    assert "not judged: an axis the measure does not name" in text
 
 
-def test_a_failed_expect_is_in_the_summary_box_and_the_exit_status_stays_0(tmp_path):
+def test_a_failed_expect_is_in_the_summary_box_and_the_run_exits_1(tmp_path):
+    """Issue 15 item 8: a completed run whose expect failed exits 1 (a script must not miss it), and
+    the summary says why."""
     proc = write_procedure(tmp_path, EXPECTS, name="expects", params=PARAMS)
     r = run_cli(["run", str(proc), "--out", str(tmp_path / "runs")], cwd=tmp_path)
-    assert r.returncode == 0, r.stdout + r.stderr  # a completed run, as docs/runtime.md says
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
     row = next(ln for ln in r.stdout.splitlines() if "expects failed" in ln)
     assert "1 of 2 (line 13: y should be positive)" in row
+    status = next(ln for ln in r.stdout.splitlines() if "exit status" in ln)
+    assert "1 (1 expect failed)" in status
+    assert (only_run_dir(tmp_path / "runs") / "result.json").exists()  # the record is whole all the same
+
+
+def test_run_help_states_the_exit_status_of_a_failed_expect():
+    r = run_cli(["run", "--help"], cwd=REPO)
+    assert r.returncode == 0
+    text = " ".join(r.stdout.split())
+    assert "1 when it did not complete or any expect or assert failed" in text
+
+
+def test_a_run_whose_checks_all_held_exits_0_and_says_so(tmp_path):
+    steps = EXPECTS.replace("imu.y > 0 g", "imu.y < 0 g")
+    proc = write_procedure(tmp_path, steps, name="holds", params=PARAMS)
+    r = run_cli(["run", str(proc), "--out", str(tmp_path / "runs")], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "0 (completed, every check held)" in r.stdout
+
+
+def test_the_summary_states_the_result_per_axis_in_one_line(tmp_path):
+    """Issue 15 item 7: one line per measured axis, the bracket or why there is none, as the report's."""
+    import json
+
+    from tiltlab.reports.axis_line import axis_lines
+
+    proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
+    result = start_run(str(proc), out=tmp_path / "runs", seed=2)
+    text = _box(result, proc)
+    lines = axis_lines(json.loads((result.run_dir / "result.json").read_text()))
+    assert [ln.split(":")[0] for ln in lines] == ["y", "z"]
+    for ln in lines:
+        assert sum(ln in row for row in text.splitlines()) == 1, (ln, text)
+    assert next(row for row in text.splitlines() if lines[0] in row).split("│")[1].strip() == "result"
 
 
 def test_the_summary_box_counts_expects_that_all_passed(tmp_path):
@@ -309,12 +352,12 @@ def test_a_window_with_less_than_half_its_samples_shows_no_data(tmp_path):
     assert reported["verdict"] == {"y": "no-data", "z": "no-data"}
     assert reported["windows"]["before"]["n"] == n and reported["windows"]["before"]["expected_n"] == 121
     text = _box(result, path)
-    rows = [ln for ln in text.splitlines() if ln.startswith("│") and ("x" in ln or "y" in ln or "z" in ln)]
+    rows = [ln for ln in text.splitlines() if ln.startswith("│") and ln.split("│")[1].strip() == "1"]
     assert len(rows) == 3 and all(ln.count("no data") == 2 for ln in rows)
-    assert f"no data in measurement 0: before window has {n} of 121 samples" in text
+    assert f"no data in measurement 1: before window has {n} of 121 samples" in text
     lines = []
     PlainObserver(load_procedure(path), echo=lines.append).event(m)
-    assert lines == [f"  measurement 0 (repeat 1): no data (before window has {n} of 121 samples)"]
+    assert lines == [f"  measurement 1 (repeat 1): no data (before window has {n} of 121 samples)"]
 
 
 def test_the_coverage_rule_is_half_the_expected_samples():
@@ -333,3 +376,54 @@ def test_the_summary_prints_a_reason_with_brackets_as_written(tmp_path):
     assert result.status == "aborted"
     text = _box(result, proc)
     assert "axes [x, y] must read [bold] values" in text
+
+
+def test_tiltlab_test_wraps_a_long_statement_at_words_never_mid_word(tmp_path):
+    """Issue 15 item 9: the table cut statements at 60 characters, mid-word ("about -co")."""
+    text = "expect abs(imu.y - imu.y) < 1 ug, \"a very long message about -cosine terms of the middle frame\""
+    proc = write_procedure(tmp_path, f"  - start imu\n  - wait 1 s\n  - '{text}'\n", name="long")
+    env = {"COLUMNS": "70"}
+    import os
+    import subprocess
+
+    from runtime_helpers import TILTLAB
+
+    r = subprocess.run(TILTLAB + ["test", str(proc)], cwd=tmp_path, capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ, **env))
+    assert r.returncode == 0, r.stdout + r.stderr
+    row_lines = [ln for ln in r.stdout.splitlines() if ln.startswith("│")]
+    cells = " ".join(ln.split("│")[2].strip() for ln in row_lines)
+    words = cells.split()
+    assert "-cosine" in words and "-co" not in words
+    assert " ".join(words).endswith(" ".join(text.split()))  # every word, whole, in order
+    assert max(len(ln) for ln in r.stdout.splitlines()) <= 70
+
+
+def test_a_statement_longer_than_the_limit_is_cut_at_a_word():
+    from tiltlab.engine.run_summary import at_word
+
+    assert at_word("move middle to 90 deg") == "move middle to 90 deg"
+    cut = at_word("expect imu.y > 0 g, \"a message about -cosine terms\"", limit=40)
+    assert cut == "expect imu.y > 0 g, \"a message about …"
+
+
+def test_the_operator_comes_from_the_procedure_params_and_the_option_wins(tmp_path):
+    """Issue 15 item 6: docs/dsl.md's `operator: "A. N. Other"` param did nothing."""
+    import json
+
+    params = "{step: 2 arcsec, dwell: 5 s, settle: 1 s, bound: 10 ug, operator: \"A. N. Other\"}"
+    proc = write_procedure(tmp_path, SHORT, name="op", params=params)
+    env_free = {k: v for k, v in __import__("os").environ.items() if k not in ("USER", "USERNAME", "TILTLAB_OPERATOR")}
+    import subprocess
+
+    from runtime_helpers import TILTLAB
+
+    for extra, who in (([], "A. N. Other"), (["--operator", "B. Tester"], "B. Tester")):
+        out = tmp_path / ("runs" + str(len(extra)))
+        r = subprocess.run(TILTLAB + ["run", str(proc), "--out", str(out)] + extra, cwd=tmp_path,
+                           capture_output=True, text=True, timeout=60, env=env_free)
+        assert r.returncode == 0, r.stdout + r.stderr
+        run_dir = only_run_dir(out)
+        assert events(run_dir, "run_start")[0]["operator"] == who
+        assert json.loads((run_dir / "result.json").read_text())["header"]["operator"] == who
+        assert f"| Operator | {who} |" in (run_dir / "report.md").read_text()

@@ -220,9 +220,9 @@ def test_an_imu_interlock_that_tripped_trips_again_on_resume_before_the_move_bac
 # ---------------------------------------------------------------- real processes
 
 def _mid_measurement(run_dir):
-    """True once measurement 0's before-window is complete and its after-window is not."""
+    """True once measurement 1's before-window is complete and its after-window is not."""
     ev = journal_lines(run_dir)
-    return any(e["event"] == "window" and e.get("measurement") == 0 and e["phase"] == "before" for e in ev) and \
+    return any(e["event"] == "window" and e.get("measurement") == 1 and e["phase"] == "before" for e in ev) and \
         not any(e["event"] == "measurement" for e in ev)
 
 
@@ -233,7 +233,7 @@ def test_tiltlab_run_signalled_mid_measurement_then_resumed(tmp_path, signum):
     p = start_cli(["run", str(proc), "--out", str(out), "--pace", "8"], cwd=tmp_path)
     try:
         run_dir = wait_for_run_folder(out)
-        wait_for(lambda: _mid_measurement(run_dir), what="the middle of measurement 0")
+        wait_for(lambda: _mid_measurement(run_dir), what="the middle of measurement 1")
         p.send_signal(signum)
         stdout, stderr = p.communicate(timeout=30)
     finally:
@@ -259,7 +259,7 @@ def test_sigkill_mid_measurement_loses_no_flushed_sample_and_resumes(tmp_path):
     p = start_cli(["run", str(proc), "--out", str(out), "--pace", "8"], cwd=tmp_path)
     try:
         run_dir = wait_for_run_folder(out)
-        wait_for(lambda: _mid_measurement(run_dir), what="the middle of measurement 0")
+        wait_for(lambda: _mid_measurement(run_dir), what="the middle of measurement 1")
         flushed = (run_dir / "samples.csv").read_bytes()
         p.kill()
         p.wait(timeout=10)
@@ -303,11 +303,11 @@ def test_sigkill_between_repeats_keeps_the_completed_repeat_for_the_report(tmp_p
     ev = events(run_dir)
     assert not any(e["event"] == "run_end" for e in ev)
     m0 = next(e for e in ev if e["event"] == "measurement")
-    assert m0["id"] == 0 and m0["repeat"] == 1
-    windows = {w["phase"]: w for w in ev if w["event"] == "window" and w.get("measurement") == 0}
+    assert m0["id"] == 1 and m0["repeat"] == 1  # numbered from 1, as steps and repeats
+    windows = {w["phase"]: w for w in ev if w["event"] == "window" and w.get("measurement") == 1}
     result = write_all(run_dir)
     assert result["status"] == "incomplete"
-    got = next(m for m in result["measurements"] if m["id"] == 0)
+    got = next(m for m in result["measurements"] if m["id"] == 1)
     for phase in ("before", "after"):  # every sample of both windows was on disk before the kill
         assert got["windows"][phase]["n"] == windows[phase]["n"] == 4 * 200 + 1
     assert set(got["verdict"]) == {"x", "y"} and "no-data" not in got["verdict"].values()

@@ -224,7 +224,7 @@ def test_measure_repeats_step_forward_and_return_goes_back(tmp_path):
     assert result.status == "completed", result.reason
     ms = events(result.run_dir, "measurement")
     assert [m["repeat"] for m in ms] == [1, 2, 3, 1, 2]
-    assert [m["id"] for m in ms] == [0, 1, 2, 3, 4]
+    assert [m["id"] for m in ms] == [1, 2, 3, 4, 5]  # numbered from 1, as steps and repeats
     inner = [m["pose_deg"]["inner"] * 3600 for m in ms]
     assert inner == pytest.approx([0, 2, 4, 6, 6])  # forward each repeat; `return` comes back
     assert ms[3]["label"] == "back and forth"
