@@ -323,6 +323,11 @@ def _travel(s: Settings) -> tuple[float, float] | None:
     return (lo_hi[0], lo_hi[1])
 
 
+# A mounting matrix is a rotation when every element of M·Mᵀ − I and det M − 1 are within this
+# (docs/stations.md says so): 7 decimals of cos 45° pass, 5 do not.
+MOUNTING_TOL = 1e-6
+
+
 def _mounting(imu: Settings, key: str) -> np.ndarray:
     """IMU axes in inner-frame axes: `{x: +x, y: -z, z: +y}` or a 3x3 matrix (rows = IMU axes)."""
     raw = imu.raw(key, None)
@@ -355,9 +360,15 @@ def _mounting(imu: Settings, key: str) -> np.ndarray:
             raise DiagnosticError(Diagnostic.at(loc, "error", "E204", "mounting: a matrix is three rows of three numbers"))
     else:
         raise DiagnosticError(Diagnostic.at(loc, "error", "E204", "mounting: expected an axis map {x: +x, y: +y, z: +z} or a 3x3 matrix"))
-    if not (np.allclose(m @ m.T, np.eye(3), atol=1e-6) and math.isclose(np.linalg.det(m), 1.0, abs_tol=1e-6)):
-        det = np.linalg.det(m)
-        why = "it mirrors the axes (det = -1)" if math.isclose(det, -1.0, abs_tol=1e-6) else "it is not orthonormal"
-        raise DiagnosticError(Diagnostic.at(loc, "error", "E209", f"mounting is not a rotation: {why}",
-                                            "a right-handed IMU needs det(M) = +1; flip the sign of one axis"))
+    off = float(np.max(np.abs(m @ m.T - np.eye(3))))
+    det = float(np.linalg.det(m))
+    if not (off <= MOUNTING_TOL and abs(det - 1.0) <= MOUNTING_TOL):
+        if math.isclose(det, -1.0, abs_tol=MOUNTING_TOL) and off <= MOUNTING_TOL:
+            why, hint = "it mirrors the axes (det = -1)", "a right-handed IMU needs det(M) = +1; flip the sign of one axis"
+        else:
+            why = f"it is not orthonormal (the largest element of M·Mᵀ − I is {off:.2g}, det M = {det:.7g})"
+            hint = ((f"every element of M·Mᵀ − I must be within {MOUNTING_TOL:g}: write the entries to 7 decimals "
+                     "(cos 45° = 0.7071068; 0.70711 is off by 1.4e-5)") if off < 1e-3 else
+                    "the rows must be unit vectors at right angles to each other (no axis repeated)")
+        raise DiagnosticError(Diagnostic.at(loc, "error", "E209", f"mounting is not a rotation: {why}", hint))
     return m

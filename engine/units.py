@@ -75,10 +75,17 @@ UNITS: dict[str, tuple[float, Dim]] = {
     "%": (1e-2, DIMENSIONLESS),
 }
 
-# Spellings engineers type that mean one of the units above.
+# Spellings engineers type that mean one of the units above. For each unit that has any, the usual
+# ones all (a file that may say `seconds` but not `secs` or `minutes` trips over the rule): docs/dsl.md
+# lists exactly these, and tests/test_docs_consistency.py keeps the two equal.
 ALIASES = {
     "µg": "ug", "μg": "ug", "µrad": "urad", "μrad": "urad", "°": "deg", "degree": "deg",
-    "degrees": "deg", "sec": "s", "second": "s", "seconds": "s", "″": "arcsec", "′": "arcmin",
+    "degrees": "deg", "″": "arcsec", "′": "arcmin",
+    "sec": "s", "secs": "s", "second": "s", "seconds": "s",
+    "msec": "ms", "msecs": "ms", "millisecond": "ms", "milliseconds": "ms",
+    "µs": "us", "μs": "us", "usec": "us", "usecs": "us", "microsecond": "us", "microseconds": "us",
+    "mins": "min", "minute": "min", "minutes": "min",
+    "hr": "h", "hrs": "h", "hour": "h", "hours": "h",
     "°C": "degC", "rtHz": "sqrt(Hz)", "√Hz": "sqrt(Hz)", "²": "^2", "³": "^3",
 }
 
@@ -202,7 +209,7 @@ def _parse_power(tokens, i, src):
         factor, dim = 1.0, DIMENSIONLESS
         i += 1
     else:
-        raise UnitError(f"unknown unit {tok!r}", off, hint=suggest(tok, UNITS), length=len(tok))
+        raise UnitError(f"unknown unit {tok!r}", off, hint=suggest(tok, [*UNITS, *ALIASES]), length=len(tok))
     if i < len(tokens) and tokens[i][0] == "^":
         if i + 1 >= len(tokens):
             raise UnitError("missing exponent after '^'", len(src))

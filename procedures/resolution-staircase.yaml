@@ -19,7 +19,7 @@
 # more than 2304 s for 0.25 ug, 576 s for 0.5 ug, 144 s for 1 ug, 36 s for 2 ug. Each dwell below is
 # about 1.6 times that (3 sigma at 80 % of e/2), so that the sigma the report estimates from the
 # samples, which scatters and also sees the slow drift, still leaves the rung decidable. The 0.25 and
-# 0.5 ug rungs are measured once: their 2 x 3700 s and 2 x 960 s windows are most of the run's 2.8 h of
+# 0.5 ug rungs are measured once: their 2 x 3700 s and 2 x 960 s windows are most of the run's 3.4 h of
 # station time (seconds of wall time in simulation), and only a first repeat follows a slew (later
 # repeats see the dead band's hysteresis, docs/stations.md).
 #

@@ -204,7 +204,7 @@ def test_an_aborted_run_keeps_what_was_measured(tmp_path):
     an = A.analyse(run)
     assert run.status == "faulted"
     assert len(an.measurements) == 2
-    assert {w["measurement"] for w in an.incomplete} == {2}
+    assert {w["measurement"] for w in an.incomplete} == {3}  # the third, numbered from 1
 
 
 def test_a_torn_last_journal_line_is_ignored_with_a_note(tmp_path):

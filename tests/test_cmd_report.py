@@ -155,7 +155,7 @@ def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
     p = tiltlab("report", run, "--format", "json", "--no-plots")
     result = json.loads(p.stdout)
     assert result["status"] == "completed" and result["header"]["resumed"] is True
-    assert [m["id"] for m in result["measurements"]] == [2, 3, 4, 5]
+    assert [m["id"] for m in result["measurements"]] == [3, 4, 5, 6]  # ids from 1: the re-run goes on from 3
     assert result["samples"]["count"] == S.parse_csv(run / "samples.csv").shape[0] > cut["samples"]["count"]
     r = result["resolution"]["x"]
     assert r["lower_g"] == pytest.approx(9e-6) and r["upper_g"] == pytest.approx(11e-6)

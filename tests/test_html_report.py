@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import base64
 import io
-import os
 import re
-import shutil
-import subprocess
 from pathlib import Path
 
+import chromium
 import numpy as np
 import pytest
 
@@ -58,7 +56,7 @@ def test_report_is_self_contained(tmp_path):
     assert not re.search(r"<link\b|@import|url\(", html)
     assert re.search(r"https?://", html) is None
     assert "default-src 'none'" in html
-    for name in ("plot-increments", "plot-series-0", "plot-series-1", "plot-timeline", "plot-region"):
+    for name in ("plot-increments", "plot-series-1", "plot-series-2", "plot-timeline", "plot-region"):
         assert f'id="{name}"' in html
     # every embedded PNG decodes to a picture that is not blank
     import matplotlib.image as mpimg
@@ -73,10 +71,6 @@ def test_aborted_run_has_a_banner(tmp_path):
     write_all(run, plots=False)
     html = (run / "report.html").read_text()
     assert 'id="status-banner"' in html and "status: faulted" in html
-
-
-def _chromium() -> str | None:
-    return shutil.which("chromium") or shutil.which("chromium-browser")
 
 
 def _plot_boxes(px: np.ndarray) -> list[tuple[int, int, int, int]]:
@@ -97,22 +91,13 @@ def _plot_boxes(px: np.ndarray) -> list[tuple[int, int, int, int]]:
 
 
 def test_chromium_renders_the_report_with_its_plots_and_no_console_messages(tmp_path):
-    exe = _chromium()
-    if exe is None:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail("chromium is not installed, and CI requires this test (.ci/run installs it)")
-        pytest.skip("chromium is not installed (apt-get install chromium)")
+    exe = chromium.require()
     run = evil_run(tmp_path)
     write_all(run, plots=True)
     html = (run / "report.html").read_text()
     n_plots = html.count('class="plot"')
     shot = tmp_path / "shot.png"
-    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={tmp_path / 'profile'}", "--hide-scrollbars", "--force-device-scale-factor=1",
-           f"--screenshot={shot}", "--window-size=1200,7000", "--enable-logging=stderr", "--v=0",
-           (run / "report.html").resolve().as_uri()]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    proc = chromium.screenshot(exe, run / "report.html", shot, tmp_path / "profile", width=1200)
     assert shot.exists(), proc.stderr[-2000:]
     # The page has no script, so any console line at all (CSP violation, JS error, failed load) is a fault.
     console = [ln for ln in proc.stderr.splitlines() if ":CONSOLE" in ln]
@@ -137,12 +122,12 @@ def test_repeats_of_one_measure_share_one_figure(tmp_path):
     run = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=2))
     write_all(run, plots=True)
     html = (run / "report.html").read_text()
-    assert 'id="plot-series-0"' in html and 'id="plot-series-3"' in html
-    assert 'id="plot-series-1"' not in html and 'id="plot-series-2"' not in html
-    assert "Measurements #0–#2: 3 repeats at one pose" in html
+    assert 'id="plot-series-1"' in html and 'id="plot-series-4"' in html
+    assert 'id="plot-series-2"' not in html and 'id="plot-series-3"' not in html
+    assert "Measurements #1–#3: 3 repeats at one pose" in html
     import matplotlib.image as mpimg
 
-    src = re.search(r'id="plot-series-0"><img class="plot" alt="[^"]*" src="data:image/png;base64,([^"]*)"', html).group(1)
+    src = re.search(r'id="plot-series-1"><img class="plot" alt="[^"]*" src="data:image/png;base64,([^"]*)"', html).group(1)
     img = mpimg.imread(io.BytesIO(base64.b64decode(src)), format="png")
     assert img.shape[1] > 2 * img.shape[0]  # three panels side by side
 
@@ -166,7 +151,7 @@ def test_a_run_with_nothing_testable_says_so_instead_of_empty_axes(tmp_path):
     html = (run / "report.html").read_text()
     assert 'id="plot-increments"' not in html
     assert 'id="plot-increments-note"' in html and "second-order" in html
-    assert 'id="plot-series-0"' in html  # the time series is still drawn
+    assert 'id="plot-series-1"' in html  # the time series is still drawn
 
 
 def test_a_step_far_below_the_raw_noise_is_drawn_at_the_smoothing_scale():
