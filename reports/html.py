@@ -9,21 +9,26 @@ from __future__ import annotations
 
 import html as _html
 
+from . import criterion_text
 from .analysis import AXES, fmt_g
-from .markdown import _sentence, header_rows
+from .axis_line import axis_lines
+from .markdown import _sentence, header_rows, ratio_range
 from .tables import layout_from_result
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
 
 STYLE = """
-body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:2em auto;max-width:1100px;color:#222;padding:0 1em}
+body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:2em auto;max-width:1200px;color:#222;padding:0 16px;box-sizing:border-box}
 h1{font-size:1.6em;margin-bottom:.2em}h2{margin-top:1.6em;border-bottom:1px solid #ccc;padding-bottom:.2em}
 table{border-collapse:collapse;margin:.5em 0;font-size:.9em}td,th{border:1px solid #ccc;padding:.25em .5em;text-align:right}
 th{background:#f2f2f2}td.l,th.l{text-align:left}.hdr td{text-align:left}
 .banner{background:#fde2e1;border:2px solid #c0392b;padding:.8em 1em;margin:1em 0;font-weight:600}
 .ok{color:#1e7d32;font-weight:600}.bad{color:#b71c1c;font-weight:600}.unk{color:#8a6d00;font-weight:600}
-figure{margin:1em 0;display:inline-block;vertical-align:top}figure img{max-width:100%}img.plot{border:1px solid #6a6a6b}#plot-region img{max-width:900px}figcaption{font-size:.85em;color:#555}
-.summary li{margin:.3em 0}pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.85em}
+figure{margin:1em 0;display:block}figure img{max-width:100%;height:auto;display:block}img.plot{border:1px solid #6a6a6b}
+figcaption{font-size:.95em;color:#444;margin-top:.3em;max-width:1150px}
+.summary li{margin:.3em 0}ul.axis-results{font-size:1.15em;font-weight:600;list-style:none;padding-left:0}
+pre{background:#f7f7f7;padding:.6em;overflow:auto;font-size:.85em}
+details.stats{margin:.5em 0 1em}details.stats li{margin:.5em 0}math{font-size:1.1em}
 """
 
 
@@ -68,24 +73,6 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append(f'<tr><th class="l">{esc(k)}</th><td>{esc(v)}</td></tr>')
     p.append("</table>")
 
-    p.append('<h2>Summary</h2><ul class="summary" id="summary">')
-    p += [f"<li>{esc(s)}</li>" for s in result["summary"]]
-    p.append("</ul>")
-
-    crit = result["criterion"]
-    if result["resolution"]:
-        p.append("<h2>Resolution per axis</h2>")
-        p.append('<table id="resolution"><tr><th>axis</th><th>lower (not resolved)</th><th>upper (resolved)</th>'
-                 '<th>resolved</th><th>unresolved</th><th>inconclusive</th><th>untestable</th><th class="l">statement</th></tr>')
-        for a, r in result["resolution"].items():
-            p.append(f"<tr><td>{esc(a)}</td><td>{esc(fmt_g(r['lower_g']))}</td><td>{esc(fmt_g(r['upper_g']))}</td>"
-                     f"<td>{len(r['resolved_g'])}</td><td>{len(r['unresolved_g'])}</td><td>{len(r['inconclusive_g'])}</td>"
-                     f"<td>{len(r['untestable_g'])}</td>"
-                     f'<td class="l">{esc(r["statement"])}</td></tr>')
-        p.append("</table>")
-        p.append(f"<p>Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, judged on the "
-                 f"{crit['k_sigma']:g}σ confidence bound of the difference (k widened for σ of few degrees of freedom); σ by {esc(crit['sigma_method'])}.</p>")
-
     figs = {}
     if plots and run is not None and an is not None:
         try:
@@ -94,12 +81,47 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
             figs = {"_error": f"plots unavailable: {e}"}
         else:
             figs = _plots.all_figures(result, run, samples, an, station)
+    captions = figs.get("_captions", {})
+
+    # The result per axis first, in one line each; then the rest of the summary, each sentence once.
+    p.append('<h2>Summary</h2><div id="summary">')
+    lines = list(result["summary"])
+    per_axis = [ln for ln in axis_lines(result) if ln in lines]
+    if per_axis:
+        p.append('<ul class="axis-results" id="axis-results">' + "".join(f"<li>{esc(ln)}</li>" for ln in per_axis)
+                 + "</ul>")
+    rest = [ln for ln in lines if ln not in per_axis]
+    if rest:
+        p.append('<ul class="summary">' + "".join(f"<li>{esc(ln)}</li>" for ln in rest) + "</ul>")
+    p.append("</div>")
+
+    # the figure that carries the verdict: first, full width
     if "increments" in figs:
         p.append(_img(figs["increments"], "expected against observed increments",
-                      "Observed against expected increment per axis, error bars 3σ; the dashed line is the 50 % criterion.",
-                      "plot-increments"))
+                      f"Observed against expected increment of each measured step, per axis; error bars "
+                      f"{result['criterion']['k_sigma']:g}σ. A step is resolved where its bar stays above the dashed "
+                      f"{result['criterion']['fraction']:.0%} line.", "plot-increments"))
     elif figs.get("_increments_note"):
         p.append(f'<p id="plot-increments-note">{esc(figs["_increments_note"])}</p>')
+
+    if result["measurements"]:
+        p.append('<h2>The criterion</h2><div id="criterion">')
+        p += [f"<p>{esc(t)}</p>" for t in criterion_text.plain(result)]
+        p.append('<details class="stats" id="criterion-statistics"><summary>The statistics behind it</summary><ul>')
+        p += [f'<li><math display="inline"><mrow>{mathml}</mrow></math> — {esc(what)}</li>'
+              for mathml, _, what in criterion_text.FORMULAS]
+        p.append(f"</ul><p>{esc(criterion_text.constants(result))}</p></details></div>")
+
+    if result["resolution"]:
+        p.append("<h2>Resolution per axis</h2>")
+        p.append('<table id="resolution"><tr><th>axis</th><th>lower (not resolved)</th><th>upper (resolved)</th>'
+                 '<th>resolved</th><th>unresolved</th><th>inconclusive</th><th>untestable</th><th class="l">why</th></tr>')
+        for a, r in result["resolution"].items():
+            p.append(f"<tr><td>{esc(a)}</td><td>{esc(fmt_g(r['lower_g']))}</td><td>{esc(fmt_g(r['upper_g']))}</td>"
+                     f"<td>{len(r['resolved_g'])}</td><td>{len(r['unresolved_g'])}</td><td>{len(r['inconclusive_g'])}</td>"
+                     f"<td>{len(r['untestable_g'])}</td>"
+                     f'<td class="l">{esc(r["statement"])}</td></tr>')
+        p.append("</table>")
 
     if result["measurements"]:
         p.append("<h2>Measurements</h2>")
@@ -124,10 +146,10 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
         p.append("<h2>Repeats</h2>")
         p.append('<table id="repeats"><tr><th>step</th><th>axis</th><th>n</th><th>expected</th><th>mean difference</th>'
-                 "<th>spread (1σ)</th><th>ratio min–max</th><th>verdict</th></tr>")
+                 "<th>spread (1σ)</th><th>ratio (lowest to highest)</th><th>verdict</th></tr>")
         for g in result["groups"]:
             for a, ga in g["per_axis"].items():
-                rr = "—" if ga["min_ratio"] is None else f"{ga['min_ratio']:.3f}–{ga['max_ratio']:.3f}"
+                rr = ratio_range(ga["min_ratio"], ga["max_ratio"])
                 p.append(f"<tr><td>{esc(g['step'])}</td><td>{esc(a)}</td><td>{ga['n']}</td><td>{esc(fmt_g(ga['expected_g']))}</td>"
                          f"<td>{esc(fmt_g(ga['mean_difference_g']))}</td><td>{esc(fmt_g(ga['spread_g']))}</td>"
                          f"<td>{rr}</td><td>{_verdict(ga['verdict'])}</td></tr>")
@@ -135,11 +157,13 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
 
     layout = layout_from_result(result)
     if layout:
-        p.append("<h2>In the paper's layout</h2><p>As the paper's Tables 3–5: per pose the repeats, with the "
-                 "difference printed as before − after.</p>")
+        p.append("<h2>In the paper's layout</h2><p>As the paper's Tables 3–5: per pose the repeats. The paper "
+                 "prints the difference as before − after, the opposite sign of the tables above (after − before); "
+                 "its columns say so.</p>")
         for cap, axes, rows in layout:
             p.append(f'<table class="paper"><tr><th class="l" colspan="{1 + 3 * len(axes)}">{esc(cap)}</th></tr><tr><th>serial</th>'
-                     + "".join(f"<th>g_{a} before</th><th>g_{a} after</th><th>g_{a} difference</th>" for a in axes) + "</tr>")
+                     + "".join(f"<th>g_{a} before</th><th>g_{a} after</th><th>g_{a} difference (before − after)</th>"
+                               for a in axes) + "</tr>")
             for serial, cells in rows:
                 p.append(f"<tr><td>{serial}</td>" + "".join("".join(f"<td>{_m(v)}</td>" for v in cells[a]) for a in axes) + "</tr>")
             p.append("</table>")
@@ -154,20 +178,15 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                  "(the panel says so).</p>")
         for k in series:
             mid = k.split("-", 1)[1]
-            cap = figs.get("_captions", {}).get(k, f"Measurement #{mid}")
-            p.append(_img(figs[k], f"time series of measurement {mid}", cap, f"plot-{k}"))
+            p.append(_img(figs[k], f"time series of measurement {mid}", captions.get(k, f"Measurement #{mid}."),
+                          f"plot-{k}"))
         if figs.get("_series_omitted"):
             p.append(f"<p>{esc(figs['_series_omitted'])}</p>")
-    if "region" in figs:
-        p.append("<h2>Effective-angle map</h2>")
-        p.append(_img(figs["region"], "effective-angle map", "Where the move's increments stay within the bound "
-                      "(shaded), with the measured poses marked.", "plot-region"))
-    elif figs.get("_region_note"):
-        p.append("<h2>Effective-angle map</h2>" + f"<p>{esc(figs['_region_note'])}</p>")
     if "timeline" in figs:
         p.append("<h2>Pose timeline</h2>")
-        p.append(_img(figs["timeline"], "pose timeline", "Commanded frames over the run (from the journal's move "
-                      "commands); measurement windows shaded.", "plot-timeline"))
+        p.append(_img(figs["timeline"], "pose timeline", "The angle commanded to each frame over the run (from the "
+                      "journal's move commands), with the before windows shaded red and the after windows blue.",
+                      "plot-timeline"))
 
     if result.get("sampled_windows"):
         p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'
@@ -212,6 +231,12 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append("<h2>Figures not drawn</h2><ul>" + "".join(f"<li>{esc(n)}</li>" for n in fig_notes) + "</ul>")
     if result["notes"]:
         p.append("<h2>Data notes</h2><ul>" + "".join(f"<li>{esc(n)}</li>" for n in result["notes"]) + "</ul>")
+    maps = sorted((k for k in figs if k.startswith("region-")), key=lambda k: int(k.split("-")[1]))
+    if maps or figs.get("_region_notes"):
+        p.append('<h2 id="appendix-maps">Appendix: effective-angle maps</h2>')
+        for k in maps:
+            p.append(_img(figs[k], "effective-angle map", captions.get(k, ""), f"plot-{k}"))
+        p += [f"<p>{esc(n)}</p>" for n in figs.get("_region_notes", [])]
     if run is not None:
         src = (run.path / "procedure.yaml")
         try:

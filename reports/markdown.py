@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from . import criterion_text
 from .analysis import AXES, fmt_g
 from .tables import layout_from_result
 
@@ -30,6 +31,21 @@ def _sentence(text) -> str:
 def _m(v) -> str:
     """A window mean in g to 1 ng, so a µg step is visible in the before/after columns."""
     return "—" if v is None else f"{v:+.9f}"
+
+
+def ratio_range(lo, hi) -> str:
+    """A repeat group's ratios from lowest to highest: `−0.161` when they agree to the printed digits,
+    `−0.161 to +0.052` otherwise (a dash between two signed numbers reads as `-0.161–-0.161`)."""
+    if lo is None or hi is None:
+        return "—"
+    a, b = f"{lo:+.3f}".replace("-", "−"), f"{hi:+.3f}".replace("-", "−")
+    return a if a == b else f"{a} to {b}"
+
+
+def status_text(status: str, resumed: bool | None) -> str:
+    """The header's status: a resumed run says so there, not only in its Faults section."""
+    s = status.upper() if status != "completed" else "completed"
+    return s + (" (resumed after an interruption: see Faults)" if resumed else "")
 
 
 def _sig(v) -> str:
@@ -63,7 +79,7 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
         ("Start", f"{h.get('start_wall') or '?'}"),
         ("End", f"{h.get('end_wall') or '?'}"
          + (f" ({(h['end_t'] - h['start_t']):.1f} s of station time)" if h.get("end_t") is not None and h.get("start_t") is not None else "")),
-        ("Status", status.upper() if status != "completed" else "completed"),
+        ("Status", status_text(status, h.get("resumed"))),
         ("Operator", h.get("operator") or "not recorded"),
     ]
     return rows
@@ -79,6 +95,11 @@ def render(result: dict) -> str:
     out += [f"| {k} | {_md(v)} |" for k, v in header_rows(h, result["status"])]
     out += ["", "## Summary", ""]
     out += [f"- {_md(s)}" for s in result["summary"]]
+    if result["measurements"]:
+        out += ["", "## The criterion", ""] + [_md(t) for t in criterion_text.plain(result)]
+        out += ["", "The statistics behind it:", ""]
+        out += [f"- {f}: {_md(what)}" for _, f, what in criterion_text.FORMULAS]
+        out += ["", _md(criterion_text.constants(result))]
     if result["resolution"]:
         out += ["", "## Resolution per axis", "",
                 "| axis | lower (not resolved) | upper (resolved) | resolved steps | unresolved steps | inconclusive | untestable |",
@@ -86,11 +107,9 @@ def render(result: dict) -> str:
         for a, r in result["resolution"].items():
             out.append(f"| {a} | {fmt_g(r['lower_g'])} | {fmt_g(r['upper_g'])} | {len(r['resolved_g'])} | "
                        f"{len(r['unresolved_g'])} | {len(r['inconclusive_g'])} | {len(r['untestable_g'])} |")
-    crit = result["criterion"]
+        out += [""] + [f"- {a}: {_md(r['statement'])}" for a, r in result["resolution"].items()]
     if result["measurements"]:
-        out += ["", f"Criterion (IEEE 1293): output change ≥ {crit['fraction']:.0%} of the expected change, "
-                f"judged on the {crit['k_sigma']:g}σ confidence bound of the difference (k widened for σ of few degrees of freedom); σ by {crit['sigma_method']}.", ""]
-        out += ["## Measurements", "",
+        out += ["", "## Measurements", "",
                 "| # | step | rep | axis | before (g) | after (g) | difference (g) | expected (g) | ratio | σ (g) | verdict |",
                 "|---|---|---|---|---|---|---|---|---|---|---|"]
     for m in result["measurements"]:
@@ -103,19 +122,22 @@ def render(result: dict) -> str:
                 f"{_e(m['difference_g'][a])} | {_e(m['expected_g'][a])} | {'—' if ratio is None else f'{ratio:.3f}'} | "
                 f"{_sig(m['sigma_g'][a])} | {m['verdict'][a]} |")
     if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
-        out += ["", "## Repeats", "", "| step | axis | n | expected | mean difference | spread (1σ) | ratio min–max | verdict |",
+        out += ["", "## Repeats", "", "| step | axis | n | expected | mean difference | spread (1σ) | ratio (lowest to highest) | verdict |",
                 "|---|---|---|---|---|---|---|---|"]
         for g in result["groups"]:
             for a, ga in g["per_axis"].items():
-                rr = "—" if ga["min_ratio"] is None else f"{ga['min_ratio']:.3f}–{ga['max_ratio']:.3f}"
+                rr = ratio_range(ga["min_ratio"], ga["max_ratio"])
                 out.append(f"| {g['step']} | {a} | {ga['n']} | {fmt_g(ga['expected_g'])} | {fmt_g(ga['mean_difference_g'])} | "
                            f"{fmt_g(ga['spread_g'])} | {rr} | {ga['verdict']} |")
     layout = layout_from_result(result)
     if layout:
-        out += ["", "## In the paper's layout (Tables 3–5: difference = before − after)", ""]
+        out += ["", "## In the paper's layout (Tables 3–5)", "",
+                "The paper prints the difference as before − after, the opposite sign of the tables above; its "
+                "columns say so.", ""]
         for cap, axes, rows in layout:
             out += [f"**{_md(cap)}**", "",
-                    "| serial | " + " | ".join(f"g_{a} before | g_{a} after | g_{a} difference" for a in axes) + " |",
+                    "| serial | " + " | ".join(f"g_{a} before | g_{a} after | g_{a} difference (before − after)"
+                                               for a in axes) + " |",
                     "|---|" + "---|---|---|" * len(axes)]
             for serial, cells in rows:
                 out.append(f"| {serial} | " + " | ".join(" | ".join(_m(v) for v in cells[a]) for a in axes) + " |")

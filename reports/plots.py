@@ -23,6 +23,16 @@ from .analysis import AXES, fmt_g, smoothed_series
 from .stats import block_means
 
 MAX_SERIES = 12  # time-series figures (repeat groups) per report (~0.3 s a panel); the rest are in the tables
+MAX_MAPS = 4  # effective-angle maps (distinct move and axes) per report
+# Sized for a 1280 px page: the report's column is 1168 CSS px (html.py), a figure 11.5 in at 100 dpi is
+# 1150 px and is shown at that size, unscaled, so a font of F pt is F·100/72 px on screen; 8 pt is the
+# smallest text (11 px: legends and labels ≥ 10 px).
+DPI = 100
+PAGE_IN = 11.5
+MIN_PT = 8.0
+RC = {"font.size": 10, "axes.titlesize": 10, "axes.labelsize": 10, "xtick.labelsize": 9, "ytick.labelsize": 9,
+      "legend.fontsize": 9, "figure.dpi": DPI, "savefig.dpi": DPI}
+SERIES_COLS = 3  # repeats side by side in one time-series figure; more wrap onto further rows
 MAX_POINTS = 3000  # raw points per series figure (block means beyond)
 COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c", "inconclusive": "#8a6d00", "below-noise": "0.55"}
@@ -42,9 +52,21 @@ def _plt():
     return plt
 
 
+_font_px: list[float] = []  # the smallest text of the last figure drawn, in px (for all_figures' record)
+
+
+def min_font_px(fig) -> float:
+    """The smallest visible text of a figure in pixels of its PNG (= CSS px, shown unscaled)."""
+    from matplotlib.text import Text
+
+    sizes = [t.get_fontsize() for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
+    return min(sizes) * fig.dpi / 72.0 if sizes else float("inf")
+
+
 def _png(fig) -> str:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png")
+    _font_px[:] = [min_font_px(fig)]
+    fig.savefig(buf, format="png", dpi=fig.dpi)
     _plt().close(fig)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -54,11 +76,15 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
     notes = []
 
     def attempt(name, fn, *args):
+        _font_px[:] = []
         try:
-            out = fn(*args)
+            with _plt().rc_context(RC):
+                out = fn(*args)
         except Exception as e:  # noqa: BLE001 — a figure must never take the report down with it
             notes.append(f"figure {name} could not be drawn: {type(e).__name__}: {e}")
             return None
+        if _font_px:
+            figs.setdefault("_font_px", {})[name] = _font_px[0]
         return out
 
     if an.measurements:
@@ -66,9 +92,8 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
         if v:
             figs["increments"] = v
         elif v is None and not notes:
-            figs["_increments_note"] = ("No measured axis reading could test the criterion (every expected "
-                                        "increment was second-order at its pose or below the noise of its dwell, "
-                                        "or a window had no data), so the expected-against-observed figure is not drawn.")
+            figs["_increments_note"] = ("The expected-against-observed figure is not drawn: no reading of this "
+                                        "run could test the criterion.")
         by_id = {m.id: m for m in an.measurements}
         groups = [[by_id[i] for i in g.measurement_ids] for g in an.groups]
         drawn = 0
@@ -76,25 +101,27 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
             ms = [m for m in ms if (m.before and m.before.n) or (m.after and m.after.n)]
             if not ms:
                 continue  # no samples: the tables say no-data, an empty figure would add nothing
-            v = attempt(f"series {ms[0].id}", series_figure, samples, ms)
+            key = f"series-{ms[0].id}"
+            v = attempt(key, series_figure, samples, ms)
             if v:
-                key = f"series-{ms[0].id}"
                 figs[key] = v
-                figs.setdefault("_captions", {})[key] = (
-                    f"Measurement #{ms[0].id}" if len(ms) == 1 else
-                    f"Measurements #{ms[0].id}–#{ms[-1].id}: {len(ms)} repeats at one pose (as the paper's Fig. 4/5)")
+                figs.setdefault("_captions", {})[key] = series_caption(ms)
                 drawn += len(ms)
         if len(groups) > MAX_SERIES:
             figs["_series_omitted"] = (f"{len(an.measurements) - drawn} further measurement(s) are not drawn; "
                                        "their figures are in result.json and the tables above.")
     if station is not None and an.measurements:
-        v = attempt("region", region_figure, run, an, station)
-        if isinstance(v, str):
-            figs["region"] = v
-        elif isinstance(v, tuple):
-            figs["_region_note"] = v[1]
+        bound = _bound_g(run)
+        for i, (move, axes, ms) in enumerate(map_cases(an)[:MAX_MAPS]):
+            key = f"region-{i + 1}"
+            v = attempt(key, region_figure, station, move, axes, ms, an, bound)
+            if isinstance(v, tuple):
+                figs[key] = v[0]
+                figs.setdefault("_captions", {})[key] = v[1]
+            elif isinstance(v, str):  # nothing to show: said instead of drawn
+                figs.setdefault("_region_notes", []).append(v)
     elif an.measurements:
-        figs["_region_note"] = "The station file of the run does not load, so no effective-angle map is drawn."
+        figs["_region_notes"] = ["The station file of the run does not load, so no effective-angle map is drawn."]
     if run.steps:
         v = attempt("timeline", timeline_figure, run, an)
         if v:
@@ -104,34 +131,56 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
     return figs
 
 
+def _ids(ms) -> str:
+    return f"#{ms[0].id}" if len(ms) == 1 else f"#{ms[0].id}–#{ms[-1].id}"
+
+
+def series_caption(ms) -> str:
+    """The one caption of a time-series figure: which measurement(s), where in the procedure."""
+    m0 = ms[0]
+    label = f" “{m0.label}”" if m0.label else ""
+    if len(ms) == 1:
+        return f"Measurement #{m0.id}{label}: step {m0.step}, repeat {m0.repeat}."
+    return (f"Measurements {_ids(ms)}{label}: step {m0.step}, {len(ms)} repeats at one pose side by side "
+            "(as the paper's Fig. 4/5).")
+
+
 def series_figure(samples, ms) -> str:
-    """The paper's Fig. 4/5: for each measurement (a column; the repeats of one measure side by side)
-    and each measured axis (a row), from the start of the before window to the end of the after
-    window — the move and its settling between them — in µg relative to the before mean."""
+    """The paper's Fig. 4/5: for each measurement (a column; the repeats of one measure side by side,
+    SERIES_COLS to a row) and each measured axis (a row), from the start of the before window to the
+    end of the after window — the move and its settling between them — in µg relative to the before
+    mean. One legend for the figure, above the panels (never on the data); the caption is the report's."""
     plt = _plt()
     if not isinstance(ms, (list, tuple)):
         ms = [ms]
     axes = [a for a in AXES if a in ms[0].axes] or list(AXES)
-    ncol = len(ms)
-    width = 6.6 if ncol == 1 else min(13.0, 4.3 * ncol)
-    fig, axs = plt.subplots(len(axes), ncol, figsize=(width, 1.5 + 1.5 * len(axes)), dpi=80, squeeze=False)
-    for col, m in enumerate(ms):
-        for row, axis in enumerate(axes):
-            _series_panel(axs[row, col], samples, m, axis, ylabel=(col == 0), title_prefix=(
-                f"#{m.id} rep {m.repeat}, " if ncol > 1 else ""))
-        axs[-1, col].set_xlabel("time from the before window [s]")
-    if axs[0, 0].get_legend_handles_labels()[0]:
-        axs[0, 0].legend(loc="upper left", fontsize=6 if ncol > 1 else 7, framealpha=0.8)
-    m0 = ms[0]
-    fig.suptitle(f"Measurement #{m0.id} (step {m0.step}, repeat {m0.repeat})" if ncol == 1 else
-                 f"Measurements #{m0.id}–#{ms[-1].id} (step {m0.step}, repeats {m0.repeat}–{ms[-1].repeat})", fontsize=10)
+    ncol = min(len(ms), SERIES_COLS)
+    chunks = [ms[i:i + ncol] for i in range(0, len(ms), ncol)]
+    nrow = len(axes) * len(chunks)
+    fig, axs = plt.subplots(nrow, ncol, figsize=(PAGE_IN, 0.5 + 3.3 * nrow), squeeze=False)
+    for c, chunk in enumerate(chunks):
+        for col in range(ncol):
+            for row, axis in enumerate(axes):
+                ax = axs[c * len(axes) + row, col]
+                if col >= len(chunk):
+                    ax.set_visible(False)
+                    continue
+                m = chunk[col]
+                _series_panel(ax, samples, m, axis, ylabel=(col == 0),
+                              title_prefix=(f"#{m.id} repeat {m.repeat}, " if len(ms) > 1 else ""))
+    handles, labels = axs[0, 0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="upper center", ncol=len(handles), bbox_to_anchor=(0.5, 1.0),
+                   frameon=False)
     # Fixed margins: tight_layout measures every tick label and cost a third of the figure's time.
     h, w = fig.get_figheight(), fig.get_figwidth()
-    fig.subplots_adjust(left=0.8 / w, right=1 - 0.15 / w, top=1 - 0.55 / h, bottom=0.5 / h, hspace=0.6, wspace=0.25)
+    fig.subplots_adjust(left=0.85 / w, right=1 - 0.2 / w, top=1 - 0.95 / h, bottom=0.85 / h,
+                        hspace=0.65, wspace=0.22)
     return _png(fig)
 
 
 def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str) -> None:
+    ax.set_xlabel("time from the before window [s]")
     t, x, s, tau = smoothed_series(samples, m, axis)
     if t.size == 0:
         ax.text(0.5, 0.5, "no samples", transform=ax.transAxes, ha="center")
@@ -165,13 +214,13 @@ def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str) -> N
     if raw is not None:
         # drawn at this scale the raw output would be a solid grey block hiding everything else
         raw_line.remove()
-        ax.text(0.99, 0.03, f"raw output not drawn: 99 % of it within {raw[0]:.3g} to {raw[1]:+.3g} µg",
-                transform=ax.transAxes, ha="right", va="bottom", fontsize=6, color="0.35")
+        # said under the axes, off the data
+        ax.set_xlabel(f"time from the before window [s]\nraw output not drawn: 99 % in {raw[0]:.3g} to {raw[1]:+.3g} µg")
     pad = 0.15 * (hi - lo or 1.0)
     ax.set_ylim(lo - pad, hi + pad)
     ax.grid(True, alpha=0.3)
-    ax.set_title(f"{title_prefix}{axis}: Δ {signed_g(r.difference_g)}, expected {signed_g(r.expected_g)} — {r.verdict}",
-                 fontsize=8 if title_prefix else 9)
+    ax.set_title(f"{title_prefix}{axis}: {r.verdict}\nΔ {signed_g(r.difference_g)}, expected {signed_g(r.expected_g)}",
+                 fontsize=9)
 
 
 def signed_g(v: float | None) -> str:
@@ -208,36 +257,43 @@ def _increment_points(an, axis: str, k: float) -> list[tuple]:
 
 
 def increments_figure(an) -> str | None:
-    """Observed against expected increment per axis; None when no axis has a point to draw (empty axes
-    would only look like a broken figure)."""
+    """Observed against expected increment per axis (the verdict): the report's first and largest
+    figure, a full-width panel per axis; None when no axis has a point to draw (empty axes would only
+    look like a broken figure)."""
     k = an.criterion.k_sigma
     by_axis = {a: _increment_points(an, a, k) for a in AXES if any(a in m.axes for m in an.measurements)}
     axes = [a for a, pts in by_axis.items() if pts]
     if not axes:
         return None
     plt = _plt()
-    fig, axs = plt.subplots(1, len(axes), figsize=(3.6 * len(axes) + 1.0, 3.6), dpi=80, squeeze=False)
+    height = 6.0 if len(axes) == 1 else 5.0
+    fig, axs = plt.subplots(1, len(axes), figsize=(PAGE_IN, height), squeeze=False)
+    handles = {}
     for ax, axis in zip(axs[0], axes):
         pts = by_axis[axis]
         e = np.array([p[0] for p in pts])
         top = float(e.max()) * 1.1
         grid = np.linspace(0, top, 50)
-        ax.plot(grid, grid, color="0.4", lw=0.8, label="observed = expected")
-        ax.plot(grid, 0.5 * grid, color="k", lw=0.8, ls="--", label=f"{an.criterion.fraction:.0%} criterion")
+        handles["observed = expected"] = ax.plot(grid, grid, color="0.4", lw=1.0)[0]
+        handles[f"{an.criterion.fraction:.0%} criterion"] = ax.plot(grid, an.criterion.fraction * grid, color="k",
+                                                                    lw=1.0, ls="--")[0]
         for verdict in sorted({p[3] for p in pts}):
             sel = [p for p in pts if p[3] == verdict]
             colour = VERDICT_COLOURS.get(verdict, "#6a3d9a")
-            ax.errorbar([p[0] for p in sel], [p[1] for p in sel], yerr=[p[2] for p in sel], fmt="o", ms=4,
-                        capsize=2 if len(pts) <= 100 else 0, color=colour,
-                        mfc="none" if verdict == "below-noise" else colour, label=verdict)
+            h = ax.errorbar([p[0] for p in sel], [p[1] for p in sel], yerr=[p[2] for p in sel], fmt="o", ms=6,
+                            capsize=3 if len(pts) <= 100 else 0, color=colour,
+                            mfc="none" if verdict == "below-noise" else colour)
+            handles[verdict] = h
         ax.set_xlim(0, top)
         ax.set_xlabel("|expected increment| [µg]")
-        ax.set_ylabel("observed, along expected [µg]")
-        ax.set_title(f"{axis} axis", fontsize=9)
+        ax.set_ylabel("observed change, along the expected one [µg]" if ax is axs[0, 0] else "")
+        ax.set_title(f"{axis} axis (error bars {k:g}σ)")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=6, loc="upper left")
-    w = fig.get_figwidth()
-    fig.subplots_adjust(left=0.75 / w, right=1 - 0.15 / w, top=0.9, bottom=0.16, wspace=0.35)
+    # one legend for the figure, beside the panels: it never hides a point
+    fig.legend(list(handles.values()), list(handles.keys()), loc="upper right", bbox_to_anchor=(1.0, 0.93),
+               frameon=False)
+    w, h = fig.get_figwidth(), fig.get_figheight()
+    fig.subplots_adjust(left=0.9 / w, right=1 - 2.3 / w, top=1 - 0.45 / h, bottom=0.7 / h, wspace=0.25)
     return _png(fig)
 
 
@@ -257,30 +313,104 @@ def _bound_g(run) -> float:
     return 1e-6
 
 
-def region_figure(run, an, station):
-    try:
-        from tiltlab.engine.region import plot_region_map, region_map
-    except ImportError:
-        return (None, "The effective-angle map needs tiltlab.engine.region, which is not available in this build.")
-    combos: dict = {}
+def map_cases(an) -> list[tuple[tuple, tuple, list]]:
+    """The distinct (move in deg per frame, measured axes) of a run, in run order, each with its
+    measurements: one effective-angle map each."""
+    cases: dict = {}
     for m in an.measurements:
         move = tuple(round(float(m.move_deg.get(f, 0.0)), 12) for f in FRAMES)
-        combos.setdefault((move, tuple(m.axes)), []).append(m)
-    if not combos:
-        return (None, "No measurement to map.")
-    (move, axes), ms = max(combos.items(), key=lambda kv: len(kv[1]))
-    poses = np.radians(np.array([[float(m.pose_deg.get(f, 0.0)) for f in FRAMES] for m in ms]))
+        cases.setdefault((move, tuple(m.axes)), []).append(m)
+    return [(move, axes, ms) for (move, axes), ms in cases.items()]
+
+
+def _map_frames(move, ms) -> tuple[str, str]:
+    """The two frames to map over: the moved ones first, then the one whose angle varies most."""
+    poses = np.array([[float(m.pose_deg.get(f, 0.0)) for f in FRAMES] for m in ms])
     spread = poses.max(axis=0) - poses.min(axis=0)
     moved = [i for i, v in enumerate(move) if v]
     order = sorted(range(3), key=lambda i: (-(i in moved), -spread[i], -i))
-    frames = tuple(FRAMES[i] for i in sorted(order[:2]))
-    bound = _bound_g(run)
-    rmap = region_map(station.geometry, poses[0], np.radians(np.array(move)), list(axes), bound, frames, n=181)
-    buf = io.BytesIO()
-    plot_region_map(rmap, buf, station=station.name, move={f: math.radians(v) for f, v in zip(FRAMES, move)},
-                    points=poses)
-    _plt().close("all")
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+    return tuple(FRAMES[i] for i in sorted(order[:2]))
+
+
+def _pose_labels(an, ms) -> list[tuple[str, tuple[float, float, float]]]:
+    """(label, pose in deg) per repeat group among `ms`: its label, else its measurement numbers."""
+    ids = {m.id for m in ms}
+    out = []
+    for g in an.groups:
+        mids = [i for i in g.measurement_ids if i in ids]
+        if not mids:
+            continue
+        first = next(m for m in ms if m.id == mids[0])
+        nums = f"#{mids[0]}" if len(mids) == 1 else f"#{mids[0]}–#{mids[-1]}"
+        out.append((f"{first.label} ({nums})" if first.label else nums,
+                    tuple(float(first.pose_deg.get(f, 0.0)) for f in FRAMES)))
+    return out
+
+
+def region_figure(station, move, axes, ms, an, bound: float):
+    """One effective-angle map: over the two frames the measure turns (the third held at the first
+    measurement's angle), where this move changes every measured axis by at most the bound, where by
+    less than 1 % of it (too little to test), and every measured pose with its label. Returns
+    (png, caption), or a sentence saying why the map is left out: when the whole map is inside the
+    bound it shows nothing the bound does not already say."""
+    from tiltlab.engine.region import region_map, wrap
+
+    frames = _map_frames(move, ms)
+    pose0 = np.radians([float(ms[0].pose_deg.get(f, 0.0)) for f in FRAMES])
+    mv = np.radians(np.array(move))
+    rmap = region_map(station.geometry, pose0, mv, list(axes), bound, frames, n=361)
+    moved = ", ".join(f"{f} by {v * 3600:.3g}″" for f, v in zip(FRAMES, move) if v)
+    held = [f for f in FRAMES if f not in frames]
+    held_text = f"{held[0]} held at {float(ms[0].pose_deg.get(held[0], 0.0)):.6g}°" if held else ""
+    axes_text = ", ".join(axes)
+    if rmap.ok.all():
+        return (f"No effective-angle map for the move {moved} on {axes_text}: at every angle of {frames[0]} and "
+                f"{frames[1]} it changes {axes_text} by at most the bound {fmt_g(bound)}, so the map would be "
+                "shaded all over.")
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(PAGE_IN, 7.0))
+    a_deg, b_deg = np.degrees(rmap.a), np.degrees(rmap.b)
+    idx = [AXES.index(a) for a in axes]
+    floor = 0.01 * bound
+    low = np.all(np.abs(rmap.increments[..., idx]) < floor, axis=-1)
+    from matplotlib.patches import Patch
+
+    ax.contourf(a_deg, b_deg, rmap.ok.T.astype(float), levels=[0.5, 1.5], colors=["#2ca02c"], alpha=0.35)
+    if low.any():
+        ax.contourf(a_deg, b_deg, low.T.astype(float), levels=[0.5, 1.5], colors=["0.25"], alpha=0.6)
+    i, j = FRAMES.index(frames[0]), FRAMES.index(frames[1])
+    labels = _pose_labels(an, ms)
+    xs = [float(np.degrees(wrap(math.radians(p[i])))) for _, p in labels]
+    ys = [float(np.degrees(wrap(math.radians(p[j])))) for _, p in labels]
+    ax.plot(xs, ys, "o", ms=8, mfc="none", mec="k", mew=1.6, zorder=5)
+    # labels in a column beside the map, each joined to its pose: poses a fraction of a degree apart
+    # (a staircase's rungs) would otherwise print their labels over each other
+    order = sorted(range(len(labels)), key=lambda k: (-ys[k], xs[k]))
+    n = len(labels)
+    for rank, k in enumerate(order):
+        yf = 0.5 if n == 1 else 0.95 - 0.9 * rank / (n - 1)
+        ax.annotate(f"{labels[k][0]}: {frames[0]} {labels[k][1][i]:.4g}°, {frames[1]} {labels[k][1][j]:.4g}°",
+                    xy=(xs[k], ys[k]), xycoords="data", xytext=(1.03, yf), textcoords="axes fraction",
+                    va="center", fontsize=9, arrowprops={"arrowstyle": "-", "lw": 0.7, "color": "0.35"})
+    ax.set_xlim(-180, 180)
+    ax.set_ylim(-180, 180)
+    ax.set_xticks(range(-180, 181, 45))
+    ax.set_yticks(range(-180, 181, 45))
+    ax.set_xlabel(f"{frames[0]} [deg]")
+    ax.set_ylabel(f"{frames[1]} [deg]")
+    ax.set_aspect("equal")
+    ax.grid(True, alpha=0.3)
+    handles = [Patch(color="#2ca02c", alpha=0.45, label=f"|Δ{axes_text}| ≤ bound {fmt_g(bound)}")]
+    if low.any():
+        handles.append(Patch(color="0.25", alpha=0.7, label=f"< 1 % of the bound ({fmt_g(floor)}): too little to test"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, frameon=False)
+    w, h = fig.get_figwidth(), fig.get_figheight()
+    fig.subplots_adjust(left=0.8 / w, right=1 - 4.6 / w, top=1 - 0.2 / h, bottom=1.0 / h)
+    caption = (f"Where the move {moved} (as measured{', ' + held_text if held_text else ''}) changes "
+               f"{axes_text} by no more than the bound {fmt_g(bound)} (green) and by less than 1 % of it, too "
+               "little to test a resolution (dark), over the angles of "
+               f"{frames[0]} and {frames[1]}; each measured pose is circled and labelled.")
+    return _png(fig), caption
 
 
 def pose_timeline(run) -> dict[str, tuple[list[float], list[float]]]:
@@ -336,7 +466,7 @@ def pose_timeline(run) -> dict[str, tuple[list[float], list[float]]]:
 
 def timeline_figure(run, an) -> str:
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(9.0, 3.2), dpi=80)
+    fig, ax = plt.subplots(figsize=(PAGE_IN, 4.0))
     pts = pose_timeline(run)
     colours, styles = FRAME_COLOURS, FRAME_STYLES
     for f in FRAMES:
@@ -370,7 +500,17 @@ def timeline_figure(run, an) -> str:
     ax.set_xlabel("station time [s]")
     ax.set_ylabel("frame angle [deg]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
-    ax.set_title("Commanded pose (windows shaded: before red, after blue; faults dashed)", fontsize=9)
-    fig.tight_layout()
+    from matplotlib.patches import Patch
+
+    handles, _ = ax.get_legend_handles_labels()
+    handles += [Patch(color=(0.84, 0.15, 0.16), alpha=0.3, label="before window"),
+                Patch(color=(0.12, 0.47, 0.71), alpha=0.3, label="after window")]
+    if any(f.get("t") is not None for f in run.faults):
+        from matplotlib.lines import Line2D
+
+        handles.append(Line2D([], [], color="#b71c1c", lw=1.5, ls="--", label="fault"))
+    # beside the axes, never on the data (frames at the same angle run along the whole plot)
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    w, h = fig.get_figwidth(), fig.get_figheight()
+    fig.subplots_adjust(left=0.85 / w, right=1 - 1.9 / w, top=1 - 0.2 / h, bottom=0.65 / h)
     return _png(fig)

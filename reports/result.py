@@ -164,8 +164,12 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
         "faults": [{k: v for k, v in f.items() if k != "event"} for f in run.faults],
         "checks": [{k: v for k, v in c.items() if k != "event"} for c in run.checks],
         "notes": an.notes + _counter_notes(run.counters),
-        "summary": summary_lines(status, run, an),
     }
+    # The result per axis in one line first (from the records above, as the terminal prints it); the
+    # full sentence of each axis is in `resolution.<axis>.statement`, said there and not again here.
+    from .axis_line import axis_lines
+
+    result["summary"] = axis_lines(result) + summary_lines(status, run, an)
     return result
 
 
@@ -217,21 +221,16 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
             out.append(f"{len({(w['step'], w['measurement'], w['repeat']) for w in an.incomplete})} measurement(s) "
                        "were cut off and are not evaluated.")
     out += check_lines(run.checks)
-    for a in AXES:
-        if a in an.resolution:
-            out.append(an.resolution[a].statement)
     nres = sum(1 for m in an.measurements for a in m.axes if m.results[a].verdict == "resolved")
     ntot = sum(1 for m in an.measurements for a in m.axes)
     if ntot:
-        # "0 of 3 met" alone reads as three failures; say which readings could not test the criterion
-        count = lambda v: sum(1 for m in an.measurements for a in m.axes if m.results[a].verdict == v)  # noqa: E731
-        parts = [f"{n} {what}" for n, what in (
-            (count("degenerate"), "with a second-order (near-zero) expected increment at the pose"),
-            (count("below-noise"), "with an expected increment below the noise of the dwell"),
-            (count("no-data"), "without enough samples")) if n]
-        out.append(f"{nres} of {ntot} measured axis readings met the 50 % criterion at the "
+        # "0 of 3 met" alone reads as three failures: say how many could not test the criterion (the
+        # per-axis lines above the count say why, so it is not said twice)
+        untestable = sum(1 for m in an.measurements for a in m.axes
+                         if m.results[a].verdict in ("degenerate", "below-noise", "no-data"))
+        out.append(f"{nres} of {ntot} measured axis readings met the {an.criterion.fraction * 100:g} % criterion at the "
                    f"{an.criterion.k_sigma:g}σ confidence bound"
-                   + (f"; {', '.join(parts)} could not test it." if parts else "."))
+                   + (f"; {'all' if untestable == ntot else untestable} of them could not test it." if untestable else "."))
     return out
 
 

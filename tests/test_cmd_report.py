@@ -133,7 +133,7 @@ def test_a_killed_run_without_run_end_is_incomplete(tmp_path):
     result = json.loads(p.stdout)
     assert result["status"] == "incomplete" and len(result["measurements"]) == 1
     assert any("incomplete" in n for n in result["notes"])
-    assert "did NOT complete" in result["summary"][0]
+    assert "did NOT complete" in next(ln for ln in result["summary"] if "complete" in ln)
 
 
 def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):

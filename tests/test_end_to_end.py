@@ -351,5 +351,5 @@ steps:
     result = json.loads((run_dir / "result.json").read_text())
     assert result["status"] == "faulted" and "imu.y < -0.5 g" in result["reason"]
     assert [f["source"] for f in result["faults"]] == ["interlock"]
-    assert len(result["measurements"]) == 1 and "did not complete" in result["summary"][0].lower()
+    assert len(result["measurements"]) == 1 and any("did not complete" in ln.lower() for ln in result["summary"])
     assert_report_regenerates(run_dir)

@@ -130,7 +130,7 @@ def test_an_interlock_that_trips(tmp_path):
     # the resumed run starts cold again: it finishes the remaining steps well within 25 s
     _, _, ev = resume_and_complete(result.run_dir)
     ms = [e for e in ev if e["event"] == "measurement"]
-    assert [(m["id"], m["step"]) for m in ms] == [(0, 3), (1, 5)]
+    assert [(m["id"], m["step"]) for m in ms] == [(1, 3), (2, 5)]
 
 
 def test_an_imu_that_stops_sending(tmp_path):

@@ -56,7 +56,7 @@ def test_report_is_self_contained(tmp_path):
     assert not re.search(r"<link\b|@import|url\(", html)
     assert re.search(r"https?://", html) is None
     assert "default-src 'none'" in html
-    for name in ("plot-increments", "plot-series-1", "plot-series-2", "plot-timeline", "plot-region"):
+    for name in ("plot-increments", "plot-series-1", "plot-series-2", "plot-timeline", "plot-region-1"):
         assert f'id="{name}"' in html
     # every embedded PNG decodes to a picture that is not blank
     import matplotlib.image as mpimg
@@ -124,7 +124,7 @@ def test_repeats_of_one_measure_share_one_figure(tmp_path):
     html = (run / "report.html").read_text()
     assert 'id="plot-series-1"' in html and 'id="plot-series-4"' in html
     assert 'id="plot-series-2"' not in html and 'id="plot-series-3"' not in html
-    assert "Measurements #1–#3: 3 repeats at one pose" in html
+    assert "Measurements #1–#3: step 2, 3 repeats at one pose side by side" in html
     import matplotlib.image as mpimg
 
     src = re.search(r'id="plot-series-1"><img class="plot" alt="[^"]*" src="data:image/png;base64,([^"]*)"', html).group(1)
@@ -150,7 +150,8 @@ def test_a_run_with_nothing_testable_says_so_instead_of_empty_axes(tmp_path):
     write_all(run, plots=True)
     html = (run / "report.html").read_text()
     assert 'id="plot-increments"' not in html
-    assert 'id="plot-increments-note"' in html and "second-order" in html
+    assert 'id="plot-increments-note"' in html and "no reading of this run could test the criterion" in html
+    assert "second-order" in html  # the axis's line says why
     assert 'id="plot-series-1"' in html  # the time series is still drawn
 
 

@@ -116,7 +116,8 @@ def test_staircase_brackets_the_configured_resolution_over_20_seeds(tmp_path, r_
 def test_the_report_says_so_in_words(tmp_path):
     run_dir = _run(DATA / "procedures" / "staircase-10ug.yaml", 4, tmp_path)
     result = write_all(run_dir, operator="A. Tester", plots=False)
-    words = " ".join(result["summary"])
+    assert result["summary"][0] == "x: 9 µg < resolution ≤ 11 µg"  # the result first, in one line
+    words = result["resolution"]["x"]["statement"]  # the full sentence: in the per-axis table, said once
     assert "The x axis resolution lies between 9 µg and 11 µg" in words
     assert "configured with a resolution of 10 µg; the bracket contains it" in words
     assert result["resolution_g"] == {"x": pytest.approx(11e-6)}

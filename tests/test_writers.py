@@ -78,7 +78,8 @@ def test_an_aborted_run_is_marked_and_keeps_its_measurements(tmp_path):
     assert result["status"] == "faulted"
     assert len(result["measurements"]) == 2
     assert result["incomplete_measurements"] and result["faults"][0]["reason"] == "table: synthetic fault"
-    assert "did NOT complete" in result["summary"][0] and "2 measurement(s) completed" in result["summary"][0]
+    run_line = next(ln for ln in result["summary"] if "complete" in ln)  # after the per-axis lines
+    assert "did NOT complete" in run_line and "2 measurement(s) completed" in run_line
     md = (run / "report.md").read_text()
     assert "**This run did not complete (status: faulted).**" in md
     assert "## Cut off" in md and "## Faults" in md
@@ -219,7 +220,7 @@ def test_failed_expectations_and_assertions_are_in_the_summary(tmp_path):
     summary_md = md.split("## Summary", 1)[1].split("\n## ", 1)[0]
     assert expect in summary_md and assertion.replace("<", "&lt;") in summary_md  # Markdown escapes raw HTML
     html = (run / "report.html").read_text()
-    summary_html = html.split('id="summary"', 1)[1].split("</ul>", 1)[0]
+    summary_html = html.split('id="summary"', 1)[1].split("</div>", 1)[0]
     assert expect in summary_html and "abs(imu.x) &lt; 1 mg was false" in summary_html
 
 
@@ -233,10 +234,16 @@ def test_expectations_that_held_are_one_sentence(tmp_path):
 
 def test_the_summary_says_which_readings_could_not_test_the_criterion(tmp_path):
     """"0 of 2 met the criterion" alone reads as two failures; a second-order increment (the paper's
-    steps 5 and 7) cannot test it at all, and the summary says so."""
+    steps 5 and 7) cannot test it at all, and the summary says so: why in the axis's own line first,
+    how many in the count (not the reason a second time)."""
     ms = [SynthMeasurement(expected_g={"x": e, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i)
           for i, e in enumerate([9e-11, 20e-6])]
     result = write_all(make_run(tmp_path / "run", SynthRun(ms, noise_density=0.2e-6, seed=1)), plots=False)
+    assert result["summary"][0] == "x: resolution ≤ 20 µg (every step tested was resolved; no lower limit)"
     assert result["summary"][-1] == ("1 of 2 measured axis readings met the 50 % criterion at the 3σ confidence "
-                                     "bound; 1 with a second-order (near-zero) expected increment at the pose "
-                                     "could not test it.")
+                                     "bound; 1 of them could not test it.")
+    ms = [SynthMeasurement(expected_g={"x": 9e-11, "y": 0.0, "z": 0.0}, axes=("x",), step=2)]
+    result = write_all(make_run(tmp_path / "run2", SynthRun(ms, noise_density=0.2e-6, seed=1)), plots=False)
+    assert result["summary"][0] == ("x: no resolution: its step had a second-order (near-zero) expected increment "
+                                    "at the pose")
+    assert result["summary"][-1].endswith("; all of them could not test it.")
