@@ -50,8 +50,11 @@ def _verdict(v: str) -> str:
     return f'<span class="{cls}">{esc(v)}</span>'
 
 
-def _img(fig_b64: str, alt: str, caption: str, ident: str) -> str:
-    return (f'<figure id="{esc(ident)}"><img class="plot" alt="{esc(alt)}" src="data:image/png;base64,{fig_b64}">'
+def _img(fig_b64: str, alt: str, caption: str, ident: str, text_px: float | None = None) -> str:
+    """A figure with its one caption; `text_px` (its smallest text, px at the PNG's own size, which the
+    page shows unscaled on a 1280 px screen) is kept as data-min-text-px for the layout test."""
+    size = f' data-min-text-px="{text_px:.1f}"' if text_px is not None else ""
+    return (f'<figure id="{esc(ident)}"><img class="plot" alt="{esc(alt)}"{size} src="data:image/png;base64,{fig_b64}">'
             f"<figcaption>{esc(caption)}</figcaption></figure>")
 
 
@@ -82,6 +85,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         else:
             figs = _plots.all_figures(result, run, samples, an, station)
     captions = figs.get("_captions", {})
+    px = figs.get("_font_px", {})
 
     # The result per axis first, in one line each; then the rest of the summary, each sentence once.
     p.append('<h2>Summary</h2><div id="summary">')
@@ -100,7 +104,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append(_img(figs["increments"], "expected against observed increments",
                       f"Observed against expected increment of each measured step, per axis; error bars "
                       f"{result['criterion']['k_sigma']:g}σ. A step is resolved where its bar stays above the dashed "
-                      f"{result['criterion']['fraction']:.0%} line.", "plot-increments"))
+                      f"{result['criterion']['fraction']:.0%} line.", "plot-increments", px.get("increments")))
     elif figs.get("_increments_note"):
         p.append(f'<p id="plot-increments-note">{esc(figs["_increments_note"])}</p>')
 
@@ -179,14 +183,14 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         for k in series:
             mid = k.split("-", 1)[1]
             p.append(_img(figs[k], f"time series of measurement {mid}", captions.get(k, f"Measurement #{mid}."),
-                          f"plot-{k}"))
+                          f"plot-{k}", px.get(k)))
         if figs.get("_series_omitted"):
             p.append(f"<p>{esc(figs['_series_omitted'])}</p>")
     if "timeline" in figs:
         p.append("<h2>Pose timeline</h2>")
         p.append(_img(figs["timeline"], "pose timeline", "The angle commanded to each frame over the run (from the "
                       "journal's move commands), with the before windows shaded red and the after windows blue.",
-                      "plot-timeline"))
+                      "plot-timeline", px.get("timeline")))
 
     if result.get("sampled_windows"):
         p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'
@@ -235,7 +239,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     if maps or figs.get("_region_notes"):
         p.append('<h2 id="appendix-maps">Appendix: effective-angle maps</h2>')
         for k in maps:
-            p.append(_img(figs[k], "effective-angle map", captions.get(k, ""), f"plot-{k}"))
+            p.append(_img(figs[k], "effective-angle map", captions.get(k, ""), f"plot-{k}", px.get(k)))
         p += [f"<p>{esc(n)}</p>" for n in figs.get("_region_notes", [])]
     if run is not None:
         src = (run.path / "procedure.yaml")
