@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import criteria
+from . import criteria, hints
 from . import expr as ex
 from . import ir
 from . import units as u
@@ -696,9 +696,7 @@ class _Checker:
             parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in degenerate)
             second = all(abs(m.linear_g[a]) < 0.5 * abs(m.increments_g[a]) for a in degenerate)
             kind = "second-order increments (the first-order term vanishes at this pose)" if second else "increments"
-            hint = self.pose_hint(m, "the pose is at (or next to) the centre of the effective range, where the "
-                                  "increment of a small step nearly vanishes; choose the pose for a target "
-                                  "increment with tiltlab region --target")
+            hint = self.pose_hint(m, hints.degenerate_hint(second, floor, m.bound_g))
             noise = ""
             if m.sigma_g > 0:
                 need = max(criteria.dwell_for(m.increments_g[a], self.station.noise_density, self.k_sigma)
@@ -751,8 +749,10 @@ class _Checker:
                 found.append(f"{f} to {math.degrees(best):.6f} deg")
         if not found:
             return default
-        return (f"{' or '.join(found)} (the others held) gives {target:+.3g} g on {axis} (half the bound) "
-                f"with this move; or see tiltlab region --target")
+        # the dwell with the pose: at half the bound the noise may need more than this measure's dwell (W452)
+        dwell = hints.dwell_for_hint(target, self.station.noise_density, self.k_sigma, m.dwell_s) \
+            if self.station.noise_density > 0 else None
+        return hints.pose_and_dwell(found, target, axis, *(dwell or (None, None)))
 
     def exceeds_why(self, m: Measurement, over: list[str]) -> str:
         """Why: the move is first order on the axis at this pose; and where the effective range is."""
@@ -781,8 +781,8 @@ class _Checker:
 
     def paper_range(self, s: ir.Measure, m: Measurement) -> None:
         """On a chain built like the paper's, compare the pose with its printed eq. (17)/(18)."""
-        if self.paper_frames is None:
-            return
+        if self.paper_frames is None or not hints.paper_ranges_apply(m.bound_g, m.move):
+            return  # the printed ranges are for the paper's 1 µg and 2″; elsewhere the exact check judges
         alpha_k, beta_k = self.paper_frames
         if set(m.move) - {FRAMES[alpha_k], FRAMES[beta_k]}:
             return

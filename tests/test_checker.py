@@ -118,11 +118,12 @@ def test_w458_on_a_chain_named_the_other_way_round_also_mentions_the_naming():
     assert "eq. (1)'s naming" in w.hint and "--target 0.5ug" in w.hint
 
 
-def test_w458_target_is_one_the_move_can_reach(paper):
+def test_w458_is_not_given_where_the_procedures_own_bound_is_not_the_papers(paper):
+    """With a 24 µg bound the paper's printed eq. (18) (derived for 1 µg) says nothing: the exact check
+    against 24 µg judges the pose (here: a first-order 9.7 µg, inside the bound, no finding at all)."""
     r = run("  - start imu\n  - move middle to 90 deg\n  - measure: step middle by $step\n    axes: [z]\n", paper,
             params="{step: 2 arcsec, bound: 24 ug, dwell: 60 s}")
-    (w,) = [d for d in r.diagnostics if d.code == "W458"]
-    assert "--target 4.85ug" in w.hint  # half of g·2″ = 9.70 ug, not half of 24 ug (out of reach)
+    assert not [d for d in r.diagnostics if d.code in ("W458", "E410", "W451")]
 
 
 def test_strict_turns_warnings_into_errors(paper):

@@ -192,7 +192,7 @@ def test_each_repeat_is_on_disk_when_its_measurement_event_is(tmp_path):
     obs = OnDisk(tmp_path / "runs")
     result, *_ = run(proc, tmp_path / "runs", observer=obs)
     assert result.status == "completed", result.reason
-    assert [x[0] for x in obs.seen] == [0, 1, 2]
+    assert [x[0] for x in obs.seen] == [1, 2, 3]  # numbered from 1
     for mid, on_disk, n_after, n_window, last_seq_on_disk, last_seq_window in obs.seen:
         assert on_disk[-1] == mid
         assert last_seq_on_disk >= last_seq_window

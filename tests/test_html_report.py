@@ -127,7 +127,7 @@ def test_repeats_of_one_measure_share_one_figure(tmp_path):
     assert "Measurements #1–#3: step 2, 3 repeats at one pose side by side" in html
     import matplotlib.image as mpimg
 
-    src = re.search(r'id="plot-series-1"><img class="plot" alt="[^"]*" src="data:image/png;base64,([^"]*)"', html).group(1)
+    src = re.search(r'id="plot-series-1"><img class="plot" [^>]*src="data:image/png;base64,([^"]*)"', html).group(1)
     img = mpimg.imread(io.BytesIO(base64.b64decode(src)), format="png")
     assert img.shape[1] > 2 * img.shape[0]  # three panels side by side
 
