@@ -199,3 +199,91 @@ def test_frames_at_the_same_angle_stay_visible_in_the_pose_timeline():
     from tiltlab.reports.plots import FRAME_STYLES, FRAMES
 
     assert len({str(FRAME_STYLES[f]) for f in FRAMES}) == 3  # a solid line under another stays visible
+
+
+def test_the_criterion_is_in_words_with_the_statistics_typeset_behind_a_details_element(tmp_path):
+    """Issue 15 item 4: one dense line, and `sigma_diff^2 = sigma_before^2 + sigma_after^2` as plain text."""
+    ms = [SynthMeasurement(expected_g={"x": e, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i)
+          for i, e in enumerate([4e-6, 20e-6])]
+    run = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=3))
+    write_all(run, plots=False)
+    html = (run / "report.html").read_text()
+    crit = html.split('id="criterion"', 1)[1].split("</div>", 1)[0]
+    words, stats = crit.split('<details class="stats"', 1)
+    assert "sigma_diff" not in html and "sigma_before^2" not in html
+    assert "at least 50% of the change the model expects" in words and "For example, measurement #" in words
+    assert "standard error of a before/after difference was" in words
+    assert "<math" not in words and stats.count("<math") >= 5 and "<msubsup>" in stats
+    md = (run / "report.md").read_text()
+    assert "σ² = σ_b² + σ_a²" in md and "sigma_diff" not in md
+
+
+def test_ratio_ranges_the_paper_layouts_sign_and_a_resumed_runs_status_are_printed_plainly():
+    from tiltlab.reports.markdown import header_rows, ratio_range
+
+    assert ratio_range(-0.1612, -0.1609) == "−0.161"  # not "-0.161–-0.161"
+    assert ratio_range(-0.235, 0.098) == "−0.235 to +0.098"
+    assert ratio_range(None, None) == "—"
+    rows = dict(header_rows({"resumed": True}, "completed"))
+    assert rows["Status"].startswith("completed (resumed")
+    assert dict(header_rows({"resumed": False}, "completed"))["Status"] == "completed"
+
+
+def test_the_paper_layout_says_its_sign_next_to_the_numbers(tmp_path):
+    ms = [SynthMeasurement(expected_g={"x": 15e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2, repeat=r) for r in (1, 2)]
+    run = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=2))
+    write_all(run, plots=False)
+    html = (run / "report.html").read_text()
+    md = (run / "report.md").read_text()
+    assert "In the paper's layout" in html  # a group of two repeats
+    assert "g_x difference (before − after)</th>" in html
+    assert "g_x difference (before − after) |" in md
+
+
+def _capture_figures(monkeypatch):
+    """The figures plots.py draws, kept open (drawn, not encoded) to look at their artists."""
+    from tiltlab.reports import plots
+
+    figs = []
+    monkeypatch.setattr(plots, "_png", lambda fig: (figs.append(fig), fig.canvas.draw(), "png")[2])
+    return figs
+
+
+def test_the_pose_timeline_and_verdict_legends_sit_off_the_data(tmp_path, monkeypatch):
+    from tiltlab.reports import analyse_run, plots
+
+    ms = [SynthMeasurement(expected_g={"x": e, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i)
+          for i, e in enumerate([4e-6, 12e-6])]
+    run_dir = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=1))
+    run, samples, an, station = analyse_run(run_dir)
+    figs = _capture_figures(monkeypatch)
+    with plots._plt().rc_context(plots.RC):
+        plots.timeline_figure(run, an)
+        plots.increments_figure(an)
+    for fig in figs:
+        renderer = fig.canvas.get_renderer()
+        legends = [ax.get_legend() for ax in fig.axes if ax.get_legend()] + list(fig.legends)
+        assert legends
+        for leg in legends:
+            lb = leg.get_window_extent(renderer)
+            for ax in fig.axes:
+                assert not lb.overlaps(ax.get_window_extent(renderer)), "a legend on the data"
+        assert plots.min_font_px(fig) >= 10
+
+
+def test_every_measured_pose_is_labelled_on_its_map_and_a_map_that_says_nothing_is_left_out(tmp_path):
+    from tiltlab.reports import analyse_run, plots
+
+    ms = [SynthMeasurement(expected_g={"x": 15e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2, repeat=r,
+                           label="rung") for r in (1, 2)]
+    ms.append(SynthMeasurement(expected_g={"x": 4e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=3,
+                               pose_deg={"outer": 0.0, "middle": 80.0, "inner": 0.0}))
+    run_dir = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=1))
+    run, samples, an, station = analyse_run(run_dir)
+    ((move, axes, group),) = plots.map_cases(an)
+    labels = plots._pose_labels(an, group)
+    assert [lab for lab, _ in labels] == ["rung (#1–#2)", "#3"]  # one per pose, repeats together
+    png, caption = plots.region_figure(station, move, axes, group, an, 1e-6)
+    assert caption.count(".") == 1 and "each measured pose is circled and labelled" in caption
+    note = plots.region_figure(station, move, axes, group, an, 1e-3)  # 1 mg: the whole map inside the bound
+    assert isinstance(note, str) and note.startswith("No effective-angle map") and "shaded all over" in note
