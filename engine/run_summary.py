@@ -89,11 +89,15 @@ def print_summary(result, console, proc) -> None:
     for err in result.record_errors:
         t.add_row("NOT RECORDED", escape(err))
     report = getattr(result, "report", None)
-    for i, line in enumerate(axis_lines(report) if report else []):
-        t.add_row("result" if i == 0 else "", escape(line))
     code, why = exit_code(result)
     t.add_row("exit status", f"{code} ({escape(why)})" if code == EXIT_OK else f"[red]{code} ({escape(why)})[/]")
     console.print(t)
+    # the result per axis, each on a line of its own under the box (a table cell would wrap it)
+    lines = axis_lines(report) if report else []
+    if lines:
+        console.print("result per axis:", markup=False, highlight=False)
+        for line in lines:
+            console.print(line, markup=False, highlight=False, soft_wrap=True)
     if not result.measurements:
         return
     verdicts = verdicts_by_id(report)

@@ -12,11 +12,11 @@ from .analysis import AXES, fmt_g
 
 # Why a group could not take part in a bracket, as a phrase after "its N step(s)".
 _WHY = {
-    "degenerate": "had a second-order (near-zero) expected increment at the pose",
-    "below-noise": "had an expected increment below the noise of the dwell",
-    "inconclusive": "{was} inconclusive (the confidence interval straddles the 50 % line)",
+    "degenerate": "had a second-order (near-zero) increment at its pose",
+    "below-noise": "{was} below the noise of its dwell",
+    "inconclusive": "{was} inconclusive (interval across the 50 % line)",
     "mixed": "had repeats that disagreed",
-    "no-data": "had windows without enough samples",
+    "no-data": "had too few samples in a window",
 }
 
 

@@ -96,7 +96,9 @@ def render(result: dict) -> str:
     out += ["", "## Summary", ""]
     out += [f"- {_md(s)}" for s in result["summary"]]
     if result["measurements"]:
-        out += ["", "## The criterion", ""] + [_md(t) for t in criterion_text.plain(result)]
+        out += ["", "## The criterion"]
+        for t in criterion_text.plain(result):  # a paragraph each
+            out += ["", _md(t)]
         out += ["", "The statistics behind it:", ""]
         out += [f"- {f}: {_md(what)}" for _, f, what in criterion_text.FORMULAS]
         out += ["", _md(criterion_text.constants(result))]

@@ -272,9 +272,10 @@ def test_the_summary_states_the_result_per_axis_in_one_line(tmp_path):
     text = _box(result, proc)
     lines = axis_lines(json.loads((result.run_dir / "result.json").read_text()))
     assert [ln.split(":")[0] for ln in lines] == ["y", "z"]
-    for ln in lines:
-        assert sum(ln in row for row in text.splitlines()) == 1, (ln, text)
-    assert next(row for row in text.splitlines() if lines[0] in row).split("│")[1].strip() == "result"
+    rows = text.splitlines()
+    at = rows.index("result per axis:")
+    assert rows[at + 1: at + 1 + len(lines)] == lines  # each a whole line of its own, in axis order
+    assert all(sum(ln in row for row in rows) == 1 for ln in lines)
 
 
 def test_the_summary_box_counts_expects_that_all_passed(tmp_path):

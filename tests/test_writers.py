@@ -244,6 +244,5 @@ def test_the_summary_says_which_readings_could_not_test_the_criterion(tmp_path):
                                      "bound; 1 of them could not test it.")
     ms = [SynthMeasurement(expected_g={"x": 9e-11, "y": 0.0, "z": 0.0}, axes=("x",), step=2)]
     result = write_all(make_run(tmp_path / "run2", SynthRun(ms, noise_density=0.2e-6, seed=1)), plots=False)
-    assert result["summary"][0] == ("x: no resolution: its step had a second-order (near-zero) expected increment "
-                                    "at the pose")
+    assert result["summary"][0] == "x: no resolution: its step had a second-order (near-zero) increment at its pose"
     assert result["summary"][-1].endswith("; all of them could not test it.")
