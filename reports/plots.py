@@ -342,8 +342,9 @@ def _pose_labels(an, ms) -> list[tuple[str, tuple[float, float, float]]]:
             continue
         first = next(m for m in ms if m.id == mids[0])
         nums = f"#{mids[0]}" if len(mids) == 1 else f"#{mids[0]}–#{mids[-1]}"
+        verdicts = sorted({g.per_axis[a].verdict for a in g.axes if a in g.per_axis})
         out.append((f"{first.label} ({nums})" if first.label else nums,
-                    tuple(float(first.pose_deg.get(f, 0.0)) for f in FRAMES)))
+                    tuple(float(first.pose_deg.get(f, 0.0)) for f in FRAMES), "/".join(verdicts)))
     return out
 
 
@@ -380,8 +381,8 @@ def region_figure(station, move, axes, ms, an, bound: float):
         ax.contourf(a_deg, b_deg, low.T.astype(float), levels=[0.5, 1.5], colors=["0.25"], alpha=0.6)
     i, j = FRAMES.index(frames[0]), FRAMES.index(frames[1])
     labels = _pose_labels(an, ms)
-    xs = [float(np.degrees(wrap(math.radians(p[i])))) for _, p in labels]
-    ys = [float(np.degrees(wrap(math.radians(p[j])))) for _, p in labels]
+    xs = [float(np.degrees(wrap(math.radians(p[i])))) for _, p, _ in labels]
+    ys = [float(np.degrees(wrap(math.radians(p[j])))) for _, p, _ in labels]
     ax.plot(xs, ys, "o", ms=8, mfc="none", mec="k", mew=1.6, zorder=5)
     # labels in a column beside the map, each joined to its pose: poses a fraction of a degree apart
     # (a staircase's rungs) would otherwise print their labels over each other
@@ -389,7 +390,8 @@ def region_figure(station, move, axes, ms, an, bound: float):
     n = len(labels)
     for rank, k in enumerate(order):
         yf = 0.5 if n == 1 else 0.95 - 0.9 * rank / (n - 1)
-        ax.annotate(f"{labels[k][0]}: {frames[0]} {labels[k][1][i]:.4g}°, {frames[1]} {labels[k][1][j]:.4g}°",
+        ax.annotate(f"{labels[k][0]}: {frames[0]} {labels[k][1][i]:.4g}°, {frames[1]} {labels[k][1][j]:.4g}° "
+                    f"({labels[k][2]})",
                     xy=(xs[k], ys[k]), xycoords="data", xytext=(1.03, yf), textcoords="axes fraction",
                     va="center", fontsize=9, arrowprops={"arrowstyle": "-", "lw": 0.7, "color": "0.35"})
     ax.set_xlim(-180, 180)
@@ -406,10 +408,10 @@ def region_figure(station, move, axes, ms, an, bound: float):
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, frameon=False)
     w, h = fig.get_figwidth(), fig.get_figheight()
     fig.subplots_adjust(left=0.8 / w, right=1 - 4.6 / w, top=1 - 0.2 / h, bottom=1.0 / h)
+    dark = " and by less than 1 % of it, too little to test a resolution (dark)" if low.any() else ""
     caption = (f"Where the move {moved} (as measured{', ' + held_text if held_text else ''}) changes "
-               f"{axes_text} by no more than the bound {fmt_g(bound)} (green) and by less than 1 % of it, too "
-               "little to test a resolution (dark), over the angles of "
-               f"{frames[0]} and {frames[1]}; each measured pose is circled and labelled.")
+               f"{axes_text} by no more than the bound {fmt_g(bound)} (green){dark}, over the angles of "
+               f"{frames[0]} and {frames[1]}; each measured pose is circled and labelled with its verdict.")
     return _png(fig), caption
 
 
