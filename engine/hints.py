@@ -38,21 +38,28 @@ def nice_dwell(seconds: float) -> tuple[float, str]:
     return m * 60.0, f"{m} min"
 
 
-def dwell_for_hint(target_g: float, density: float, k: float, dwell_now: float) -> tuple[str, float] | None:
-    """(the `dwell:` to propose with a pose that gives `target_g`, the least dwell the noise rule
-    needs there), or None when the current dwell already suffices. A margin of 1.5 above the rule's
-    threshold: the report judges with the σ it measures, which scatters about the station file's N/√T
-    and also sees drift."""
-    need = criteria.dwell_for(target_g, density, k)
-    if not math.isfinite(need) or need < dwell_now:
-        return None
-    return nice_dwell(1.5 * need)[1], need
+NO_DWELL = "none"  # no dwell decides it: the station's drift grows with the dwell
+
+
+def choose_dwell(need_s: float, decides) -> str:
+    """The `dwell:` to propose where the noise rule needs at least `need_s`: 1.5 times that rounded up
+    (the report judges with the σ it measures, which scatters about the model's and also sees drift),
+    else 1.2 times, else the threshold rounded up, the first that `decides(seconds)` accepts (with a
+    drift σ grows again with the dwell, so longer is not always better)."""
+    for factor in (1.5, 1.2, 1.0):
+        value, text = nice_dwell(factor * need_s)
+        if decides(value):
+            return text
+    return nice_dwell(need_s)[1]
 
 
 def pose_and_dwell(found: list[str], target_g: float, axis: str, dwell: str | None, need_s: float | None) -> str:
     """W451/E410's hint for one measured axis: the pose (and, where the noise needs it, the dwell)."""
     text = f"{' or '.join(found)} (the others held) gives {target_g:+.3g} g on {axis} (half the bound) with this move"
-    if dwell is not None:
+    if dwell == NO_DWELL:
+        text += ("; no dwell decides that increment against this station's noise (its drift grows with the "
+                 "dwell): give this measure `design: before-after-back`, which cancels a linear drift")
+    elif dwell is not None:
         text += (f"; with it give this measure `dwell: {dwell}` (at that increment the noise needs more than "
                  f"{_minutes(need_s)})")
     return text + "; or see tiltlab region --target"
@@ -75,5 +82,5 @@ def degenerate_hint(second_order: bool, floor_g: float, bound_g: float) -> str:
             "resolution class under test")
 
 
-__all__ = ["paper_ranges_apply", "nice_dwell", "dwell_for_hint", "pose_and_dwell", "degenerate_hint",
+__all__ = ["paper_ranges_apply", "nice_dwell", "choose_dwell", "NO_DWELL", "pose_and_dwell", "degenerate_hint",
            "PAPER_STEP_RAD", "PAPER_BOUND_G"]

@@ -43,7 +43,7 @@ def plain(result: dict) -> list[str]:
     if sig:
         lo, hi = min(sig), max(sig)
         span = fmt_g(lo) if fmt_g(lo) == fmt_g(hi) else f"{fmt_g(lo)} to {fmt_g(hi)}"
-        out.append(f"In this run the standard error of a before/after difference was {span}.")
+        out.append(f"In this run the standard error of a measured change was {span}.")
     ex = example(result)
     if ex is not None:
         m, a = ex
@@ -67,27 +67,31 @@ def plain(result: dict) -> list[str]:
 FORMULAS = [
     ("<mi>d</mi><mo>=</mo><mi>Δ</mi><mo>·</mo><mi>sgn</mi><mo>(</mo><mi>e</mi><mo>)</mo>",
      "d = Δ · sgn(e)",
-     "the observed difference Δ = after − before of the two window means, projected on the sign of the "
-     "expected increment e"),
+     "the observed change Δ (after − before of the window means; after − (before + back)/2 in the "
+     "before-after-back design), projected on the sign of the expected increment e"),
     ("<mi>d</mi><mo>−</mo><mi>k</mi><mi>σ</mi><mo>≥</mo><mi>f</mi><mo>·</mo><mo>|</mo><mi>e</mi><mo>|</mo>",
      "d − kσ ≥ f·|e|",
      "resolved; unresolved when d + kσ < f·|e|; inconclusive otherwise"),
-    ("<msup><mi>σ</mi><mn>2</mn></msup><mo>=</mo><msubsup><mi>σ</mi><mtext>b</mtext><mn>2</mn></msubsup>"
+    ("<msup><mi>σ</mi><mn>2</mn></msup><mo>=</mo><msubsup><mo>∫</mo><mn>0</mn><mi>∞</mi></msubsup>"
+     "<mi>S</mi><mo>(</mo><mi>f</mi><mo>)</mo><mo>·</mo><msup><mrow><mo>|</mo><mi>H</mi><mo>(</mo><mi>f</mi><mo>)</mo>"
+     "<mo>|</mo></mrow><mn>2</mn></msup><mo>d</mo><mi>f</mi>",
+     "σ² = ∫₀^∞ S(f)·|H(f)|² df",
+     "the standard error of the estimate from the station's noise model: S its one-sided power spectral "
+     "density (white noise, bias instability, random walk), H the estimate's response over its windows"),
+    ("<msubsup><mi>σ</mi><mtext>w</mtext><mn>2</mn></msubsup><mo>=</mo><msubsup><mi>σ</mi><mtext>b</mtext><mn>2</mn></msubsup>"
      "<mo>+</mo><msubsup><mi>σ</mi><mtext>a</mtext><mn>2</mn></msubsup>",
-     "σ² = σ_b² + σ_a²",
-     "the standard error of the difference, from those of the before and after means (the windows are "
-     "separated by the move and its settling, so treated as independent)"),
-    ("<msub><mi>σ</mi><mtext>b</mtext></msub><mo>,</mo><msub><mi>σ</mi><mtext>a</mtext></msub>",
-     "σ_b, σ_a",
-     "each by automated blocking (Flyvbjerg and Petersen 1989, Jonsson 2018), so correlated noise widens it, "
-     "and never less than an AR(1) fit gives (blocking is optimistic in a window of few correlation times)"),
+     "σ_w² = σ_b² + σ_a²",
+     "the cross-check from the samples: σ of the before and after means by automated blocking (Flyvbjerg "
+     "and Petersen 1989, Jonsson 2018), never less than an AR(1) fit gives; used instead of the model's σ when "
+     "it exceeds it by more than 1.5 times (the run was noisier than the model; noted) or when the station has "
+     "no noise model"),
     ("<mi>ν</mi><mo>=</mo><mfrac><msup><mrow><mo>(</mo><msubsup><mi>σ</mi><mtext>b</mtext><mn>2</mn></msubsup>"
      "<mo>+</mo><msubsup><mi>σ</mi><mtext>a</mtext><mn>2</mn></msubsup><mo>)</mo></mrow><mn>2</mn></msup>"
      "<mrow><msubsup><mi>σ</mi><mtext>b</mtext><mn>4</mn></msubsup><mo>/</mo><msub><mi>ν</mi><mtext>b</mtext></msub>"
      "<mo>+</mo><msubsup><mi>σ</mi><mtext>a</mtext><mn>4</mn></msubsup><mo>/</mo><msub><mi>ν</mi><mtext>a</mtext></msub></mrow></mfrac>",
      "ν = (σ_b² + σ_a²)² / (σ_b⁴/ν_b + σ_a⁴/ν_a)",
-     "the degrees of freedom of σ (Welch–Satterthwaite; ν_b, ν_a: the blocks of each window less one); where "
-     "they are few, k becomes the Student-t quantile of the same one-sided confidence"),
+     "the degrees of freedom of the windows' σ (Welch–Satterthwaite; ν_b, ν_a: the blocks of each window "
+     "less one); where they are few, k becomes the Student-t quantile of the same one-sided confidence"),
     ("<mi>k</mi><mi>σ</mi><mo>≥</mo><mo>max</mo><mo>(</mo><mi>f</mi><mo>,</mo><mn>1</mn><mo>−</mo><mi>f</mi><mo>)</mo>"
      "<mo>·</mo><mo>|</mo><mi>e</mi><mo>|</mo>",
      "kσ ≥ max(f, 1 − f)·|e|",

@@ -122,6 +122,10 @@ def all_figures(result: dict, run, samples, an, station) -> dict:
                 figs.setdefault("_region_notes", []).append(v)
     elif an.measurements:
         figs["_region_notes"] = ["The station file of the run does not load, so no effective-angle map is drawn."]
+    if result.get("noise"):
+        v = attempt("adev", adev_figure, result["noise"])
+        if v:
+            figs["adev"] = v
     if run.steps:
         v = attempt("timeline", timeline_figure, run, an)
         if v:
@@ -143,6 +147,29 @@ def series_caption(ms) -> str:
         return f"Measurement #{m0.id}{label}: step {m0.step}, repeat {m0.repeat}."
     return (f"Measurements {_ids(ms)}{label}: step {m0.step}, {len(ms)} repeats at one pose side by side "
             "(as the paper's Fig. 4/5).")
+
+
+def adev_figure(noise: dict) -> str:
+    """Log-log overlapping ADEV per axis with its intervals and the fitted model (result.json noise)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(PAGE_IN, 5.0))
+    for axis, n in noise.items():
+        t = np.asarray(n["tau_s"], dtype=float)
+        d = np.asarray(n["adev_g"], dtype=float) * 1e6
+        lo = d - np.asarray(n["adev_lo_g"], dtype=float) * 1e6
+        hi = np.asarray(n["adev_hi_g"], dtype=float) * 1e6 - d
+        line = ax.errorbar(t, d, yerr=[lo, hi], fmt="o", ms=3, capsize=2, label=f"{axis} ADEV")
+        ax.plot(t, np.asarray(n["fit_adev_g"], dtype=float) * 1e6, "-", color=line[0].get_color(), alpha=0.7,
+                label=f"{axis} fit")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("τ (s)")
+    ax.set_ylabel("Allan deviation (µg)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside the data, not on it
+    w, h = fig.get_figwidth(), fig.get_figheight()
+    fig.subplots_adjust(left=0.9 / w, right=1 - 1.8 / w, top=1 - 0.2 / h, bottom=0.65 / h)
+    return _png(fig)
 
 
 def series_figure(samples, ms) -> str:

@@ -82,14 +82,12 @@ def test_paper_case_rule():
     assert not hints.paper_ranges_apply(1e-6, {"middle": 5 * two})
 
 
-def test_a_proposed_dwell_is_written_as_a_person_writes_it_and_suffices():
-    from tiltlab.engine import criteria
+def test_a_proposed_dwell_is_written_as_a_person_writes_it_and_decides():
     from tiltlab.engine import units as u
 
     for need in (7.2, 95.0, 333.0, 577.0, 3601.0):
         value, text = hints.nice_dwell(need)
         assert value >= need and u.parse_quantity(text, u.TIME).value == value
-    text, need = hints.dwell_for_hint(5e-7, 2e-6, 3.0, 60.0)  # N in g/√Hz, as station.noise_density
-    assert need == criteria.dwell_for(5e-7, 2e-6, 3.0) and u.parse_quantity(text, u.TIME).value >= need
-    assert criteria.decidable(5e-7, criteria.difference_sigma(2e-6, u.parse_quantity(text, u.TIME).value))
-    assert hints.dwell_for_hint(5e-7, 2e-6, 3.0, 3600.0) is None  # already long enough: nothing to add
+    assert hints.choose_dwell(577.0, lambda t: True) == "15 min"  # 1.5 × 9.6 min, rounded up
+    # with a drift σ grows again beyond some dwell: a shorter margin, down to the threshold rounded up
+    assert hints.choose_dwell(577.0, lambda t: t <= 700) == "580 s"

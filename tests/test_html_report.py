@@ -212,10 +212,10 @@ def test_the_criterion_is_in_words_with_the_statistics_typeset_behind_a_details_
     words, stats = crit.split('<details class="stats"', 1)
     assert "sigma_diff" not in html and "sigma_before^2" not in html
     assert "at least 50% of the change the model expects" in words and "For example, measurement #" in words
-    assert "standard error of a before/after difference was" in words
+    assert "standard error of a measured change was" in words
     assert "<math" not in words and stats.count("<math") >= 5 and "<msubsup>" in stats
     md = (run / "report.md").read_text()
-    assert "σ² = σ_b² + σ_a²" in md and "sigma_diff" not in md
+    assert "σ² = ∫₀^∞ S(f)·|H(f)|² df" in md and "σ_w² = σ_b² + σ_a²" in md and "sigma_diff" not in md
 
 
 def test_ratio_ranges_the_paper_layouts_sign_and_a_resumed_runs_status_are_printed_plainly():
