@@ -880,9 +880,10 @@ class _Checker:
         # the dwell with the pose: at half the bound the noise may need more than this measure's dwell (W452)
         return hints.pose_and_dwell(found, target, axis, *self.dwell_for_target(m, axis, target))
 
-    def dwell_for_target(self, m: Measurement, axis: str, target: float) -> tuple[str | None, float | None]:
+    def dwell_for_target(self, m: Measurement, axis: str, target: float):
         """(the `dwell:` a pose giving `target` on `axis` needs under the station's noise model, the least
-        dwell the rule needs), or (None, None) when this measure's dwell already decides it."""
+        dwell the rule needs, the `design:` it needs or None), all None when this measure's dwell already
+        decides it; where no dwell of the measure's design does, before-after-back is tried."""
         import dataclasses
 
         def decides(t: float) -> bool:
@@ -890,11 +891,22 @@ class _Checker:
                                       self.k_sigma, criteria.FRACTION)
 
         if decides(m.dwell_s):
-            return None, None
-        need = self.dwell_needed(dataclasses.replace(m, increments_g={**m.increments_g, axis: target}), axis)
-        if not math.isfinite(need):
-            return hints.NO_DWELL, None
-        return hints.choose_dwell(need, decides), need
+            return None, None, None
+        at_target = dataclasses.replace(m, increments_g={**m.increments_g, axis: target})
+        need = self.dwell_needed(at_target, axis)
+        if math.isfinite(need):
+            return hints.choose_dwell(need, decides), need, None
+        if m.design == "before-after":  # a drift no dwell averages out: the design that cancels it
+            delta = [m.move.get(f, 0.0) for f in FRAMES]
+            back_dead = self.back_time(delta, self.excursion(delta, None)) + m.settle_s
+            bab = dataclasses.replace(at_target, design="before-after-back", back_dead_s=back_dead)
+            need = self.dwell_needed(bab, axis)
+            if math.isfinite(need):
+                def decides_bab(t: float) -> bool:
+                    return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, bab.design, back_dead),
+                                              self.k_sigma, criteria.FRACTION)
+                return hints.choose_dwell(need, decides_bab), need, bab.design
+        return hints.NO_DWELL, None, None
 
     def exceeds_why(self, m: Measurement, over: list[str]) -> str:
         """Why: the move is first order on the axis at this pose; and where the effective range is."""

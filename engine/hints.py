@@ -53,15 +53,19 @@ def choose_dwell(need_s: float, decides) -> str:
     return nice_dwell(need_s)[1]
 
 
-def pose_and_dwell(found: list[str], target_g: float, axis: str, dwell: str | None, need_s: float | None) -> str:
-    """W451/E410's hint for one measured axis: the pose (and, where the noise needs it, the dwell)."""
+def pose_and_dwell(found: list[str], target_g: float, axis: str, dwell: str | None, need_s: float | None,
+                   design: str | None = None) -> str:
+    """W451/E410's hint for one measured axis: the pose, and where the noise needs them the dwell (and
+    the design) to give the measure with it."""
     text = f"{' or '.join(found)} (the others held) gives {target_g:+.3g} g on {axis} (half the bound) with this move"
     if dwell == NO_DWELL:
-        text += ("; no dwell decides that increment against this station's noise (its drift grows with the "
-                 "dwell): give this measure `design: before-after-back`, which cancels a linear drift")
+        text += ("; no dwell decides that increment against this station's noise, even with `design: "
+                 "before-after-back`: a larger step or a larger bound")
     elif dwell is not None:
-        text += (f"; with it give this measure `dwell: {dwell}` (at that increment the noise needs more than "
-                 f"{_minutes(need_s)})")
+        keys = (f"`design: {design}` and " if design else "") + f"`dwell: {dwell}`"
+        why = (" (its drift grows with the dwell; this design cancels a linear drift)" if design else "")
+        text += (f"; with it give this measure {keys} (at that increment the noise needs more than "
+                 f"{_minutes(need_s)}{why})")
     return text + "; or see tiltlab region --target"
 
 

@@ -149,9 +149,11 @@ def test_readme_station_time_of_the_quick_start_is_the_checks_estimate():
     from tiltlab.engine.dsl import load_procedure
 
     text = " ".join(_text(REPO / "README.md").split())
-    minutes = float(re.search(r"about (\d+) minutes of station time", text).group(1))
-    proc = load_procedure(str(REPO / "procedures/paper-triaxial-8step.yaml"))
-    assert minutes == pytest.approx(check(proc, resolve_station(proc, None)).duration_s / 60, abs=0.5)
+    claims = re.findall(r"`(procedures/[\w.-]+\.yaml)`: about (\d+) minutes of station time", text)
+    assert claims
+    for path, minutes in claims:
+        proc = load_procedure(str(REPO / path))
+        assert float(minutes) == pytest.approx(check(proc, resolve_station(proc, None)).duration_s / 60, abs=0.5), path
 
 
 def test_the_units_docs_list_are_exactly_the_ones_accepted():

@@ -28,20 +28,40 @@ def _codes(result, line=None):
 def test_following_w451s_hint_on_the_8_step_gives_a_file_that_passes(tmp_path):
     """Issue 15 item 11: the hint's pose ("middle to 2.955559 deg") gave W452 at the file's 60 s dwell;
     the hint now proposes the dwell with the pose, and the file it leads to has no finding at that step."""
+    # on a station whose noise is white (the shipped one's drift terms make half of 1 µg undecidable at
+    # any dwell: the next test), as the paper's own station file would have it
+    white = tmp_path / "white.yaml"
+    station_text = STATION.read_text(encoding="utf-8")
+    for line in ("    bias_instability: 0.12 ug\n", "    random_walk: 0.015 ug/sqrt(s)\n"):
+        assert station_text.count(line) == 1
+        station_text = station_text.replace(line, "")
+    white.write_text(station_text, encoding="utf-8")
     text = (REPO / "procedures" / "paper-triaxial-8step.yaml").read_text(encoding="utf-8")
-    text = text.replace("station: stations/paper.yaml", f"station: {STATION}")
+    text = text.replace("station: stations/paper.yaml", f"station: {white}")
     first = _check_text(text, tmp_path)
     (w,) = [d for d in first.diagnostics if d.code == "W451" and d.line == 26]
-    m = re.search(r"(\w+) to ([-\d.]+) deg \(the others held\).*`dwell: ([^`]+)`", w.hint)
+    m = re.search(r"(\w+) to ([-\d.]+) deg \(the others held\).*?(?:`design: ([\w-]+)` and )?`dwell: ([^`]+)`",
+                  w.hint)
     assert m, w.hint
-    frame, angle, dwell = m.groups()
+    frame, angle, design, dwell = m.groups()
     assert frame == "middle"
     fixed = text.replace("  - move middle to 0 deg ", f"  - move middle to {angle} deg ", 1)
-    fixed = fixed.replace("    axes: [z]", f"    axes: [z]\n    dwell: {dwell}", 1)
+    keys = f"\n    dwell: {dwell}" + (f"\n    design: {design}" if design else "")
+    fixed = fixed.replace("    axes: [z]", "    axes: [z]" + keys, 1)
     assert fixed.count(angle) == 1 and f"dwell: {dwell}" in fixed
     again = _check_text(fixed, tmp_path, "fixed.yaml")
     assert again.ok
     assert not _codes(again, 26), again.diagnostics  # step 7 (line 26) has no finding left at all
+
+
+def test_where_no_dwell_can_decide_the_proposed_increment_the_hint_says_so_instead_of_a_dwell(tmp_path):
+    """On the shipped station (white noise, bias instability and random walk) half of 1 µg cannot be
+    decided at any dwell, in either design: the hint says so rather than proposing a dwell that W452
+    would refuse next."""
+    eight = load_procedure(str(REPO / "procedures" / "paper-triaxial-8step.yaml"))
+    (w,) = [d for d in check(eight, resolve_station(eight, None)).diagnostics if d.code == "W451" and d.line == 26]
+    assert "middle to 2.955559 deg" in w.hint and "`dwell:" not in w.hint
+    assert "no dwell decides that increment against this station's noise" in w.hint
 
 
 def test_w451_on_a_first_order_increment_below_a_large_bounds_floor_says_so(tmp_path):
