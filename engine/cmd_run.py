@@ -61,11 +61,8 @@ def _resolve_station(proc, override):
 
 def _check(proc, station):
     """Run the checker; print its diagnostics; return (ok, duration estimate in s or None)."""
-    try:
-        from .checker import check
-    except ImportError:
-        click.echo("warning: the checker is not available in this build; running unchecked", err=True)
-        return True, None
+    from .session import check
+
     result = check(proc, station)
     if result.diagnostics:
         print_diagnostics(result.diagnostics)
@@ -721,6 +718,8 @@ def _test_report(proc, result) -> int:
         if bad:
             verdict = "[red]FAIL[/]"
             failed += 1
+        elif step.index == result.stopped_in_step:  # where the run faulted or was aborted
+            verdict = f"[red]{result.status.upper()}[/]"
         elif not ran:
             verdict = "[yellow]not reached[/]"
         elif checks:
