@@ -805,7 +805,9 @@ class _Checker:
             return hints.choose_dwell(need, decides), need, None
         if m.design == "before-after":  # a drift no dwell averages out: the design that cancels it
             delta = [m.move.get(f, 0.0) for f in FRAMES]
-            back_dead = self.back_time(delta, self.excursion(delta, None)) + m.settle_s
+            pose = [m.pose[f] for f in FRAMES]
+            back = deadband.excursion(self.station, delta, None, pose)
+            back_dead = deadband.back_time(self.station, delta, back) + m.settle_s
             bab = dataclasses.replace(at_target, design="before-after-back", back_dead_s=back_dead)
             need = self.dwell_needed(bab, axis)
             if math.isfinite(need):
