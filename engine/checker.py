@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import criteria
+from . import criteria, hints
 from . import deadband
 from . import expr as ex
 from . import noise
@@ -685,9 +685,7 @@ class _Checker:
             parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in degenerate)
             second = all(abs(m.linear_g[a]) < 0.5 * abs(m.increments_g[a]) for a in degenerate)
             kind = "second-order increments (the first-order term vanishes at this pose)" if second else "increments"
-            hint = self.pose_hint(m, "the pose is at (or next to) the centre of the effective range, where the "
-                                  "increment of a small step nearly vanishes; choose the pose for a target "
-                                  "increment with tiltlab region --target")
+            hint = self.pose_hint(m, hints.degenerate_hint(second, floor, m.bound_g))
             noise = ""
             if m.sigma_g > 0:
                 need = max(self.dwell_needed(m, a) for a in degenerate)
@@ -786,8 +784,38 @@ class _Checker:
                 found.append(f"{f} to {math.degrees(best):.6f} deg")
         if not found:
             return default
-        return (f"{' or '.join(found)} (the others held) gives {target:+.3g} g on {axis} (half the bound) "
-                f"with this move; or see tiltlab region --target")
+        # the dwell with the pose: at half the bound the noise may need more than this measure's dwell (W452)
+        return hints.pose_and_dwell(found, target, axis, *self.dwell_for_target(m, axis, target))
+
+    def dwell_for_target(self, m: Measurement, axis: str, target: float):
+        """(the `dwell:` a pose giving `target` on `axis` needs under the station's noise model, the least
+        dwell the rule needs, the `design:` it needs or None), all None when this measure's dwell already
+        decides it; where no dwell of the measure's design does, before-after-back is tried."""
+        import dataclasses
+
+        def decides(t: float) -> bool:
+            return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s),
+                                      self.k_sigma, criteria.FRACTION)
+
+        if decides(m.dwell_s):
+            return None, None, None
+        at_target = dataclasses.replace(m, increments_g={**m.increments_g, axis: target})
+        need = self.dwell_needed(at_target, axis)
+        if math.isfinite(need):
+            return hints.choose_dwell(need, decides), need, None
+        if m.design == "before-after":  # a drift no dwell averages out: the design that cancels it
+            delta = [m.move.get(f, 0.0) for f in FRAMES]
+            pose = [m.pose[f] for f in FRAMES]
+            back = deadband.excursion(self.station, delta, None, pose)
+            back_dead = deadband.back_time(self.station, delta, back) + m.settle_s
+            bab = dataclasses.replace(at_target, design="before-after-back", back_dead_s=back_dead)
+            need = self.dwell_needed(bab, axis)
+            if math.isfinite(need):
+                def decides_bab(t: float) -> bool:
+                    return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, bab.design, back_dead),
+                                              self.k_sigma, criteria.FRACTION)
+                return hints.choose_dwell(need, decides_bab), need, bab.design
+        return hints.NO_DWELL, None, None
 
     def exceeds_why(self, m: Measurement, over: list[str]) -> str:
         """Why: the move is first order on the axis at this pose; and where the effective range is."""
@@ -816,8 +844,8 @@ class _Checker:
 
     def paper_range(self, s: ir.Measure, m: Measurement) -> None:
         """On a chain built like the paper's, compare the pose with its printed eq. (17)/(18)."""
-        if self.paper_frames is None:
-            return
+        if self.paper_frames is None or not hints.paper_ranges_apply(m.bound_g, m.move):
+            return  # the printed ranges are for the paper's 1 µg and 2″; elsewhere the exact check judges
         alpha_k, beta_k = self.paper_frames
         if set(m.move) - {FRAMES[alpha_k], FRAMES[beta_k]}:
             return
