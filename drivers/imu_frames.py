@@ -13,9 +13,13 @@ Two formats (byte-by-byte definitions in docs/stations.md, "Hardware drivers"):
 A parser is fed whatever bytes have arrived and returns every complete, valid frame among them as
 numpy arrays. It works on the whole buffer at once (vectorised header search, vectorised checksums),
 never byte by byte, because a 921,600 baud line delivers up to ~2,300 binary frames a second and
-the scan loop must spend microseconds on them. Bytes that belong to no valid frame are skipped and
-counted; frames with a bad checksum are counted and never returned; gaps in the sequence numbers
-are counted as dropped frames.
+the scan loop must spend microseconds on them. Bytes that belong to no returned frame are skipped and
+counted; frames with a bad checksum, cut off by the next frame (truncated), with a field that breaks
+its syntax (ascii: the sequence number is an integer of 1-19 digits, at most 2^63 - 1), with a NaN or
+infinite value, or (binary) with an accelerometer marked invalid in the status byte are counted and
+never returned; a repeated sequence number is a duplicate (counted, not returned), gaps in the
+sequence numbers are counted as dropped frames, and the binary sequence is unwrapped at 2^32 for its
+device time. docs/stations.md ("Serial IMU") lists every counter.
 
 XOR-8 (the ascii format) detects every single corrupted byte in a line but misses about one in 256
 lines with several corrupted bytes whose changes cancel; the parser also rejects any line whose fields
@@ -80,10 +84,14 @@ class Frames:
 @dataclass
 class Counters:
     frames: int = 0  # valid frames returned
-    bad_checksum: int = 0  # well-formed frames whose checksum failed
-    malformed: int = 0  # checksum right but a field is not a number (ascii only)
+    bad_checksum: int = 0  # complete frames whose checksum failed
+    truncated: int = 0  # frames cut off by the next one (binary: a valid frame starts inside; ascii: no *HH CR LF end)
+    malformed: int = 0  # ascii: checksum right but a field is not what its syntax allows
+    non_finite: int = 0  # checksum right but a value is NaN or infinite
+    accel_invalid: int = 0  # binary: checksum right but the status byte marks an accelerometer invalid
     dropped: int = 0  # frames missing from the sequence (sum of gaps)
-    skipped_bytes: int = 0  # bytes that belonged to no valid frame
+    duplicates: int = 0  # a frame with the previous frame's sequence number (not returned)
+    skipped_bytes: int = 0  # bytes that belonged to no frame with a right checksum
     restarts: int = 0  # the sequence went backwards (the device restarted)
 
     def as_dict(self) -> dict[str, int]:
@@ -92,39 +100,69 @@ class Counters:
 
 @dataclass
 class _SeqTracker:
-    last: int | None = None
+    """Gaps, duplicates and restarts of the sequence numbers, and their unwrapped count.
 
-    def update(self, seq: np.ndarray, counters: Counters, modulus: int) -> None:
-        if seq.size == 0:
-            return
+    `modulus` None: the numbers never wrap (ascii, 0 ... 2^63-1); else they wrap at it (binary, 2^32).
+    Step d from the previous number (mod modulus): 1 is the next frame, 2... a gap of d-1 dropped
+    frames, 0 a duplicate, and a step back (d > modulus/2 + 1, or negative without a modulus) a
+    restart. The unwrapped number grows by d across wraps and restarts from the raw one."""
+
+    modulus: int | None = None
+    last: int | None = None
+    last_ext: int = 0
+
+    def update(self, seq: np.ndarray, counters: Counters) -> tuple[np.ndarray | None, np.ndarray]:
+        """Counts seq's steps; returns (rows to keep, None = all; unwrapped numbers of all rows)."""
+        M = self.modulus
         if seq.size <= 64:
-            # A scan's worth: plain ints beat half a dozen numpy calls on a few lanes.
+            # A scan's worth: plain ints beat a dozen numpy calls on a few lanes.
             prev = int(seq[0]) - 1 if self.last is None else self.last
-            for s in seq.tolist():
-                gap = (s - prev - 1) % modulus
-                if gap > modulus // 2:
+            ext_prev = (int(seq[0]) - 1) if self.last is None else self.last_ext
+            keep = None
+            ext = []
+            for i, s in enumerate(seq.tolist()):
+                d = s - prev if M is None else (s - prev) % M
+                if d == 0:
+                    counters.duplicates += 1
+                    keep = np.ones(seq.size, bool) if keep is None else keep
+                    keep[i] = False
+                    e = ext_prev
+                elif d < 0 or (M is not None and d > M // 2 + 1):
                     counters.restarts += 1
+                    e = s
                 else:
-                    counters.dropped += gap
-                prev = s
-            self.last = prev
-            return
+                    counters.dropped += d - 1
+                    e = ext_prev + d
+                ext.append(e)
+                prev, ext_prev = s, e
+            self.last, self.last_ext = prev, ext_prev
+            return keep, np.array(ext, dtype=np.int64)
         prev = np.empty_like(seq)
         prev[0] = seq[0] - 1 if self.last is None else self.last
         prev[1:] = seq[:-1]
-        gap = (seq - prev - 1) % modulus
-        # A jump backwards by less than half the range is a restart, not a huge gap.
-        back = gap > modulus // 2
+        d = seq - prev if M is None else (seq - prev) % M
+        dup = d == 0
+        back = d < 0 if M is None else d > M // 2 + 1
+        fwd = ~(dup | back)
+        counters.duplicates += int(dup.sum())
         counters.restarts += int(back.sum())
-        counters.dropped += int(gap[~back].sum())
-        self.last = int(seq[-1])
+        counters.dropped += int((d[fwd] - 1).sum())
+        step = np.where(fwd, d, 0)
+        base = (int(seq[0]) - 1) if self.last is None else self.last_ext
+        ext = base + np.cumsum(step)
+        for r in np.flatnonzero(back).tolist():  # rare: each restart starts the count again from the raw number
+            ext[r:] += int(seq[r]) - int(ext[r])
+        self.last, self.last_ext = int(seq[-1]), int(ext[-1])
+        return (None if not dup.any() else ~dup), ext
 
 
 class _Parser:
+    modulus: int | None = None
+
     def __init__(self) -> None:
         self._buf = b""
         self.counters = Counters()
-        self._seq = _SeqTracker()
+        self._seq = _SeqTracker(self.modulus)
 
     @property
     def pending(self) -> int:
@@ -150,6 +188,7 @@ class _Parser:
 BINARY_HEADER = bytes((0xFE, 0x81, 0xFF, 0x55))
 BINARY_LENGTH = 40
 STATUS_OK = 0x77  # bits 0-2: gyro x/y/z valid; bits 4-6: accel x/y/z valid
+ACCEL_VALID = 0x70
 _BINARY_BODY = np.dtype([("header", ">u4"), ("gyro", ">f4", (3,)), ("accel", ">f4", (3,)), ("status", "u1"),
                          ("reserved", "u1"), ("temp", ">i2"), ("seq", ">u4")])
 _BINARY_FRAME = np.dtype(_BINARY_BODY.descr + [("crc", ">u4")])
@@ -178,6 +217,7 @@ class BinaryParser(_Parser):
     """Parser of the binary format; `rate` (Hz) turns sequence numbers into device time."""
 
     format = "binary"
+    modulus = 1 << 32
 
     def __init__(self, rate: float) -> None:
         super().__init__()
@@ -226,18 +266,42 @@ class BinaryParser(_Parser):
             j = np.searchsorted(good, bad, side="right") - 1
             inside = (j >= 0) & (bad < good[np.maximum(j, 0)] + L)
             bad = bad[~inside]
+            # A failed one with a valid frame starting inside its 40 bytes was cut off by it.
+            k = np.searchsorted(good, bad, side="right")
+            cut = (k < good.size) & (good[np.minimum(k, good.size - 1)] < bad + L)
+            self.counters.truncated += int(cut.sum())
+            bad = bad[~cut]
         self.counters.bad_checksum += int(bad.size)
         # Keep from the first candidate after the last frame that has not fully arrived.
         tail = cand[(cand >= end_last) & (cand + L > n)]
         keep_from = int(tail[0]) if tail.size else self._keep_prefix(a, end_last)
-        self.counters.skipped_bytes += keep_from - L * int(good.size)
         if good.size == 0:
+            self.counters.skipped_bytes += keep_from
             return Frames.empty(True), keep_from
         rec = rows[good_idx].copy().view(_BINARY_FRAME).reshape(-1)
+        accel = rec["accel"].astype(np.float64)
+        gyro = rec["gyro"].astype(np.float64)
+        # The checksum is right, but the device says an accelerometer is invalid, or a value is not
+        # a number: neither is a sample. (The gyro bits are not checked: the engine uses no gyro.)
+        status_ok = (rec["status"] & ACCEL_VALID) == ACCEL_VALID
+        finite = np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1)
+        self.counters.accel_invalid += int((~status_ok).sum())
+        self.counters.non_finite += int((status_ok & ~finite).sum())
+        if not (status_ok.all() and finite.all()):
+            use = status_ok & finite
+            rec, accel, gyro = rec[use], accel[use], gyro[use]
+        if rec.size == 0:
+            self.counters.skipped_bytes += keep_from
+            return Frames.empty(True), keep_from
         seq = rec["seq"].astype(np.int64)
-        self._seq.update(seq, self.counters, 1 << 32)
-        return Frames(seq=seq, t=seq / self.rate, accel=rec["accel"].astype(np.float64),
-                      temp=rec["temp"].astype(np.float64) / 100.0, gyro=rec["gyro"].astype(np.float64),
+        keep, ext = self._seq.update(seq, self.counters)
+        # Device time from the unwrapped count: a wrap at 2^32 inside one read stays a step of 1/rate.
+        t = ext / self.rate
+        if keep is not None:
+            rec, accel, gyro, seq, t = rec[keep], accel[keep], gyro[keep], seq[keep], t[keep]
+        # Every byte is in a returned frame, or skipped (garbage, and every rejected frame), or kept.
+        self.counters.skipped_bytes += keep_from - L * int(seq.size)
+        return Frames(seq=seq, t=t, accel=accel, temp=rec["temp"].astype(np.float64) / 100.0, gyro=gyro,
                       status=rec["status"].copy()), keep_from
 
     @staticmethod
@@ -288,10 +352,22 @@ def encode_ascii(seq, t, accel, temp) -> bytes:
     return b"".join(out)
 
 
-# One clean line, strictly: the talker, six fields of number characters, two hex digits, CR LF. Every
-# match is a line the general path would also frame and check (no '$' or '*' can occur inside it).
-_CLEAN_LINE = re.compile(rb"\$IMU,([0-9+\-.eE]*(?:,[0-9+\-.eE]*){5})\*([0-9A-Fa-f]{2})\r\n")
+# One clean line, strictly: the talker, an unsigned integer, five fields of number characters, two hex
+# digits, CR LF. Every match is a line the general path would also frame and check (no '$' or '*'
+# can occur inside it).
+_CLEAN_LINE = re.compile(rb"\$IMU,(([0-9]{1,19}),[0-9+\-.eE]*(?:,[0-9+\-.eE]*){4})\*([0-9A-Fa-f]{2})\r\n")
 _TALKER_XOR = _xor_checksum(ASCII_TALKER + b",") ^ _COMMA  # the talker, and the comma _fast appends
+SEQ_MAX = (1 << 63) - 1  # ascii sequence numbers: 1 to 19 decimal digits, 0 ... 2^63 - 1
+_SEQ_MAX_TEXT = b"%d" % SEQ_MAX
+_DIGIT = np.zeros(256, dtype=np.int32)
+_DIGIT[list(b"0123456789")] = 1
+
+
+def _seq_values(texts: list[bytes]) -> np.ndarray | None:
+    """The sequence fields (1-19 digits each) as int64, or None if one is above 2^63 - 1."""
+    if max(map(len, texts)) == 19 and any(len(x) == 19 and x > _SEQ_MAX_TEXT for x in texts):
+        return None
+    return np.array(texts).astype(np.int64)
 
 
 class AsciiParser(_Parser):
@@ -323,7 +399,9 @@ class AsciiParser(_Parser):
             return Frames.empty(), 0
         lines = _CLEAN_LINE.findall(buf, 0, tail_start)
         m = len(lines)
-        bodies = [b for b, _ in lines]
+        if m == 0:
+            return None
+        bodies = [b for b, _, _ in lines]
         # The matches do not overlap and lie inside buf[:tail_start]; if their lengths add up to it,
         # they cover it all: no garbage anywhere. ("$IMU," and "*HH\r\n" are 5 bytes each.)
         if sum(map(len, bodies)) + 10 * m != tail_start or max(map(len, bodies)) > ASCII_MAX_LINE - 5:
@@ -331,7 +409,7 @@ class AsciiParser(_Parser):
         joined = b",".join(bodies) + b","
         lens = np.fromiter(map(len, bodies), np.int64, m) + 1
         xor = np.bitwise_xor.reduceat(np.frombuffer(joined, np.uint8), np.cumsum(lens) - lens) ^ _TALKER_XOR
-        sent = np.frombuffer(bytes.fromhex(b"".join(c for _, c in lines).decode()), np.uint8)
+        sent = np.frombuffer(bytes.fromhex(b"".join(c for _, _, c in lines).decode()), np.uint8)
         if not np.array_equal(xor, sent):
             return None
         try:
@@ -341,12 +419,21 @@ class AsciiParser(_Parser):
         if values.size != 6 * m:
             return None
         values = values.reshape(m, 6)
-        seq_f = values[:, 0]
-        if not (np.isfinite(values).all() and np.array_equal(seq_f, np.floor(np.abs(seq_f)))):
+        seq = _seq_values([q for _, q, _ in lines])  # exact: the float parse of this column is not used
+        if seq is None or not np.isfinite(values[:, 1:]).all():
             return None
-        seq = seq_f.astype(np.int64)
-        self._seq.update(seq, self.counters, 1 << 62)
-        return Frames(seq=seq, t=values[:, 1].copy(), accel=values[:, 2:5].copy(), temp=values[:, 5].copy()), tail_start
+        frames, keep = self._frames(seq, values[:, 1:])
+        if keep is not None:  # a duplicate's bytes are skipped, as on the general path
+            self.counters.skipped_bytes += int((lens[~keep] + 9).sum())
+        return frames, tail_start
+
+    def _frames(self, seq: np.ndarray, values: np.ndarray) -> tuple[Frames, np.ndarray | None]:
+        """Frames from the sequence numbers and the (n, 5) other fields, duplicates left out; and
+        which rows were kept (None: all)."""
+        keep, _ = self._seq.update(seq, self.counters)
+        if keep is not None:
+            seq, values = seq[keep], values[keep]
+        return Frames(seq=seq, t=values[:, 0].copy(), accel=values[:, 1:4].copy(), temp=values[:, 4].copy()), keep
 
     def _parse_general(self, buf: bytes) -> tuple[Frames, int]:
         a = np.frombuffer(buf, dtype=np.uint8)
@@ -380,6 +467,8 @@ class AsciiParser(_Parser):
         last = int(dollars[-1])
         waiting = not complete[-1] and last >= end_last and n - last <= ASCII_MAX_LINE + 5
         keep_from = last if waiting else n
+        # Every other '$' that did not begin a line ending in "*HH\r\n" began one that was cut off.
+        self.counters.truncated += int(dollars.size - framed.size + (~framed).sum()) - int(waiting)
         frames, good_bytes = self._decode(buf, a, s, e)
         self.counters.skipped_bytes += keep_from - good_bytes
         return frames, keep_from
@@ -387,51 +476,64 @@ class AsciiParser(_Parser):
     def _decode(self, buf: bytes, a: np.ndarray, s: np.ndarray, e: np.ndarray) -> tuple[Frames, int]:
         if s.size == 0:
             return Frames.empty(), 0
-        # Strict syntax, vectorised: the talker, then only numeric characters and exactly 5 commas.
+        # Strict syntax, vectorised: the talker, then only numeric characters and exactly 5 commas,
+        # and the first field (the sequence number) 1 to 19 digits.
         talker_ok = (a[s[:, None] + _TALKER_OFFSETS] == _TALKER).all(axis=1)
         body_start = s + 1 + len(ASCII_TALKER) + 1
         talker_ok &= body_start < e
         csum = np.zeros(a.shape[0] + 1, np.int64)
         np.cumsum(_WEIGHT[a], out=csum[1:])
         syntax_ok = talker_ok & ((csum[e] - csum[np.minimum(body_start, e)]) == 5)
+        commas = np.flatnonzero(a == _COMMA)
+        first = commas[np.minimum(np.searchsorted(commas, body_start), commas.size - 1)] if commas.size else e
+        digits = np.zeros(a.shape[0] + 1, np.int64)
+        np.cumsum(_DIGIT[a], out=digits[1:])
+        seq_len = first - body_start
+        syntax_ok &= (seq_len >= 1) & (seq_len <= 19) & (digits[np.maximum(first, body_start)] - digits[body_start] == seq_len)
         idx = np.flatnonzero(syntax_ok)
-        values = None
+        seq = np.empty(0, np.int64)
+        values = np.empty((0, 5))
         if idx.size:
-            joined = b",".join(buf[b:x] for b, x in zip(body_start[idx].tolist(), e[idx].tolist()))
+            texts = [buf[b:c] for b, c in zip(body_start[idx].tolist(), first[idx].tolist())]
+            in_range = np.array([len(x) < 19 or x <= _SEQ_MAX_TEXT for x in texts])
+            idx = idx[in_range]
+            texts = [x for x, r in zip(texts, in_range.tolist()) if r]
+        if idx.size:
+            seq = np.array(texts).astype(np.int64)
+            joined = b",".join(buf[c + 1:x] for c, x in zip(first[idx].tolist(), e[idx].tolist()))
             try:
                 values = np.fromstring(joined, sep=",")  # C parser; strict: raises on a bad token
             except ValueError:
                 values = None
-            if values is None or values.size != 6 * idx.size:
-                values, idx = self._decode_slowly(buf, body_start, e, idx)
+            if values is None or values.size != 5 * idx.size:
+                keep = self._decode_slowly(buf, first + 1, e, idx)
+                idx, seq, values = idx[keep[0]], seq[keep[0]], keep[1]
             else:
-                values = values.reshape(-1, 6)
-        else:
-            values = np.empty((0, 6))
-        seq_f = values[:, 0]
-        integral = (seq_f == np.floor(seq_f)) & (seq_f >= 0) & np.isfinite(values).all(axis=1)
-        idx, values = idx[integral], values[integral]
+                values = values.reshape(-1, 5)
         self.counters.malformed += int(s.size - idx.size)
-        good_bytes = int((e[idx] + 5 - s[idx]).sum())
+        finite = np.isfinite(values).all(axis=1)
+        self.counters.non_finite += int((~finite).sum())
+        idx, seq, values = idx[finite], seq[finite], values[finite]
         if idx.size == 0:
-            return Frames.empty(), good_bytes
-        seq = values[:, 0].astype(np.int64)
-        self._seq.update(seq, self.counters, 1 << 62)
-        return Frames(seq=seq, t=values[:, 1].copy(), accel=values[:, 2:5].copy(), temp=values[:, 5].copy()), good_bytes
+            return Frames.empty(), 0
+        frames, keep = self._frames(seq, values)
+        lens = e[idx] + 5 - s[idx]
+        return frames, int(lens.sum() if keep is None else lens[keep].sum())  # bytes of returned lines
 
     @staticmethod
-    def _decode_slowly(buf, body_start, e, idx):
-        """One bad token spoilt the bulk parse: parse line by line and drop the lines that fail."""
+    def _decode_slowly(buf, start, e, idx):
+        """One bad token spoilt the bulk parse: parse line by line and drop the lines that fail.
+        Returns (which of idx parse, their (m, 5) values)."""
         rows, keep = [], []
-        for i in idx.tolist():
+        for j, i in enumerate(idx.tolist()):
             try:
-                row = [float(x) for x in buf[body_start[i]:e[i]].split(b",")]
+                row = [float(x) for x in buf[start[i]:e[i]].split(b",")]
             except ValueError:
                 continue
-            if len(row) == 6:
+            if len(row) == 5:
                 rows.append(row)
-                keep.append(i)
-        return (np.array(rows, dtype=float).reshape(-1, 6), np.array(keep, dtype=np.int64))
+                keep.append(j)
+        return np.array(keep, dtype=np.int64), np.array(rows, dtype=float).reshape(-1, 5)
 
 
 def make_parser(fmt: str, rate: float) -> _Parser:

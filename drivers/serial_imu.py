@@ -11,8 +11,10 @@ Station settings (the `imu:` section, besides what every station has):
       reconnect_every: 0.5 s          # after the line is lost, how often to try to reopen it
 
 `read()` never blocks: it takes whatever bytes have arrived, parses them in bulk and returns the valid
-frames as an ImuBatch whose `counters` are cumulative since start() (bad_checksum, malformed,
-dropped, skipped_bytes, restarts, reconnects, lost_link, resyncs); `frames` counts the valid ones.
+frames as an ImuBatch whose `counters` are cumulative since start() (the parser's, imu_frames.Counters,
+and bad_time, reconnects, lost_link, resyncs; docs/stations.md lists them); `frames` counts the valid
+ones. When no valid frame came for stale_after, `stale_reason()` says why: the line was lost, N frames
+in a row were rejected (and for what), bytes came that formed no frame, or nothing came at all.
 
 Timestamps: a frame carries device time (ascii: its t field; binary: sequence / rate). The driver
 maps it to the engine's clock with an offset that tends to the least (arrival time - device time)
@@ -32,6 +34,7 @@ import numpy as np
 from ..engine import units as u
 from ..engine.station import Settings, Station
 from .imu_frames import FORMATS, make_parser
+from .imu_time import DeviceTime
 from .protocols import Clock, ImuBatch
 
 ENV_PORT = "TILTLAB_IMU_PORT"
@@ -78,6 +81,10 @@ class SerialImu:
         self._last_valid: float | None = None
         self._next_retry = 0.0
         self._extra = {"reconnects": 0, "lost_link": 0, "resyncs": 0}
+        self._device_time = DeviceTime(self.rate) if self.config.format == "ascii" else None
+        self._bytes_since_valid = 0
+        self._rejected_at_valid: dict[str, int] = {}
+        self._lost_why = ""  # why the line was lost, while it is
         self.last_error = ""
         self.frames = 0
 
@@ -94,6 +101,7 @@ class SerialImu:
 
     def _lose(self, why: str) -> None:
         self.last_error = f"IMU line {self.config.port} lost: {why}"
+        self._lost_why = why or "read failed"
         self._extra["lost_link"] += 1
         try:
             if self._ser is not None:
@@ -118,6 +126,9 @@ class SerialImu:
             pass
         self._parser = make_parser(self.config.format, self.rate)
         self._extra = dict.fromkeys(self._extra, 0)
+        self._device_time = DeviceTime(self.rate) if self.config.format == "ascii" else None
+        self._bytes_since_valid = 0
+        self._rejected_at_valid = {}
         self._offset = None
         self._running = True
         self._last_valid = self.clock.now()  # grace: alive until stale_after without a frame
@@ -132,6 +143,7 @@ class SerialImu:
             try:
                 self._open()
                 self._extra["reconnects"] += 1
+                self._lost_why = ""
             except Exception:  # noqa: BLE001
                 self._next_retry = now + self.config.reconnect_every
                 return self._batch(None)
@@ -140,10 +152,16 @@ class SerialImu:
         except Exception as e:  # noqa: BLE001 - SerialException, OSError on a closed pty
             self._lose(str(e))
             return self._batch(None)
+        self._bytes_since_valid += len(data)
         frames = self._parser.feed(data) if data else None
         if frames is None or len(frames) == 0:
             return self._batch(None)
         t_dev = frames.t
+        if self._device_time is not None:
+            # ascii: an outlier time field is replaced by the time its sequence number gives (imu_time.py)
+            t_dev, stepped = self._device_time.clean(frames.seq, t_dev, self._plausible(now))
+            if stepped:
+                self._offset = None
         if self._parser.counters.restarts and self._offset is not None and t_dev[0] + self._offset < self._last_t - 1.0:
             self._offset = None  # the device restarted its clock
         bound = now - float(t_dev[-1])
@@ -166,12 +184,49 @@ class SerialImu:
         t = np.maximum(t, np.nextafter(self._last_t, np.inf))
         self._last_t = float(t[-1])
         self._last_valid = now
+        self._bytes_since_valid = 0
+        self._rejected_at_valid = self._rejected()
         return self._batch(frames, t)
+
+    def _plausible(self, now: float):
+        """A device time that, on the run's clock, falls after the last stamp and not after `now`
+        (its arrival) is a sample's: a device that paused with a gapless sequence."""
+        if self._offset is None:
+            return None
+        margin = 0.5 / self.rate + 0.01
+        return lambda t_dev: self._last_t < t_dev + self._offset <= now + margin
+
+    _REJECTS = ("bad_checksum", "truncated", "malformed", "non_finite", "accel_invalid")
+
+    def _rejected(self) -> dict[str, int]:
+        c = self._parser.counters
+        return {k: getattr(c, k) for k in self._REJECTS}
+
+    def stale_reason(self) -> str:
+        """Why no valid frame came for stale_after (the run's fault reason when imu.alive turns false)."""
+        now = self.clock.now()
+        quiet = now - (self._last_valid if self._last_valid is not None else now)
+        if self._ser is None and self._lost_why:
+            return (f"the IMU line {self.config.port} was lost ({self._lost_why}) and is not back after "
+                    f"{quiet:.2f} s (reopened every {self.config.reconnect_every:g} s)")
+        now_rej, then = self._rejected(), self._rejected_at_valid
+        rejected = {k: now_rej[k] - then.get(k, 0) for k in self._REJECTS if now_rej[k] > then.get(k, 0)}
+        total = sum(rejected.values())
+        if total and set(rejected) == {"bad_checksum"}:
+            return f"no valid IMU frame for {quiet:.2f} s: {total} consecutive frames failed their checksum"
+        if total:
+            what = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in rejected.items())
+            return f"no valid IMU frame for {quiet:.2f} s: {total} consecutive frames rejected ({what})"
+        if self._bytes_since_valid:
+            return (f"no valid IMU frame for {quiet:.2f} s: {self._bytes_since_valid} bytes arrived but formed no "
+                    f"{self.config.format} frame (wrong format or baud rate?)")
+        return f"the IMU stopped sending samples: no bytes for {quiet:.2f} s"
 
     def _batch(self, frames, t=None) -> ImuBatch:
         # Only counters of trouble: they change rarely, so the engine journals each change.
         counters = self._parser.counters.as_dict()
         self.frames = counters.pop("frames")
+        counters["bad_time"] = self._device_time.bad_time if self._device_time is not None else 0
         counters.update(self._extra)
         if frames is None:
             b = ImuBatch.empty()

@@ -616,8 +616,7 @@ class Executor:
             if batch.counters and batch.counters != self._counters:
                 self._counters = dict(batch.counters)
                 img.dropped = int(self._counters.get("dropped", 0))
-                self._j("imu_counters", bad_checksum=int(self._counters.get("bad_checksum", 0)),
-                        dropped=img.dropped, skipped_bytes=int(self._counters.get("skipped_bytes", 0)))
+                self._j("imu_counters", **{k: int(v) for k, v in self._counters.items()})  # every counter
             img.alive = bool(alive)
             if not self._imu_armed and img.t - self._imu_started_at >= IMU_GRACE_S:
                 self._arm_imu()
@@ -651,7 +650,8 @@ class Executor:
         if img.fault:
             raise RunStop(FAULTED, "table", f"table fault: {img.fault_reason or 'fault bit set'}")
         if img.imu_on and self._imu_armed and not img.alive:
-            raise RunStop(FAULTED, "imu", "the IMU stopped sending samples")
+            why = getattr(self.imu, "stale_reason", None)  # a driver that can tell what happened says so
+            raise RunStop(FAULTED, "imu", (why() if why else "") or "the IMU stopped sending samples")
         for cond, text in self._active:
             if not cond(img):
                 raise RunStop(FAULTED, "interlock", f"interlock tripped: {text}")

@@ -345,6 +345,22 @@ def test_one_percent_of_the_imu_bytes_corrupted(tmp_path):
     assert np.array_equal(accel.astype(np.float32), want), "a corrupted frame reached the data"
     counters = last_counters(journal(run_dir))
     assert counters["bad_checksum"] > 0 and counters["skipped_bytes"] > 0 and counters["dropped"] > 0
+    # The journal carries every counter of the driver (docs/run-folder.md), not three of them.
+    assert set(counters) - {"t", "wall", "event"} == set(SERIAL_IMU_COUNTERS), counters
+    assert_no_sample_lost(run_dir)
+
+
+SERIAL_IMU_COUNTERS = ("bad_checksum", "truncated", "malformed", "non_finite", "accel_invalid", "dropped",
+                       "duplicates", "skipped_bytes", "restarts", "bad_time", "reconnects", "lost_link", "resyncs")
+
+
+def test_an_imu_line_that_carries_only_garbage_says_so(tmp_path):
+    """Issue 9, item 12: the fault reason is what happened, not "stopped sending samples"."""
+    station = fast_station(tmp_path, "lab-modbus")
+    code, run_dir, output, emu = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
+                                           lambda emu: emu.send("corrupt 1"))
+    assert code != 0, output
+    assert_safe_state(run_dir, "faulted", r"no valid IMU frame for 0\.\d\d s: \d+ bytes arrived but formed no binary frame")
     assert_no_sample_lost(run_dir)
 
 

@@ -67,7 +67,8 @@ def test_round_trip_in_any_chunking(n, cuts, fmt):
     tol = 1e-7 if fmt == "binary" else 1e-9  # float32 against 9 decimals
     np.testing.assert_allclose(got_accel, accel, atol=tol * 8)
     np.testing.assert_allclose(got_temp, temp, atol=0.006)
-    assert parser.counters.as_dict() == dict(frames=n, bad_checksum=0, malformed=0, dropped=0, skipped_bytes=0, restarts=0)
+    assert parser.counters.as_dict() == dict(frames=n, bad_checksum=0, truncated=0, malformed=0, non_finite=0, accel_invalid=0,
+                                             dropped=0, duplicates=0, skipped_bytes=0, restarts=0)
     assert parser.pending == 0
 
 
@@ -235,7 +236,14 @@ def line_with_checksum(body: bytes, lower=False) -> bytes:
 ODD_LINES = [line_with_checksum(b) for b in (b"IMU,1.5,0.1,0,0,1,25", b"IMU,-1,0.1,0,0,1,25", b"IMU,1,1e999,0,0,1,25",
                                              b"IMU,1,0.1,1.2.3,0,1,25", b"IMU,1,0.1,,0,1,25", b"IMU,1,0.1,0,0,1,25,7",
                                              b"IMU,1,0.1,0,0,1", b"IMU,3,0.1,e,0,1,25", b"IMU,,,,,,",
-                                             b"IMU,4,0.1,0,0,1,2" + b"0" * 150)]  # longer than a line may be
+                                             b"IMU,4,0.1,0,0,1,2" + b"0" * 150,  # longer than a line may be
+                                             # the sequence number is an unsigned integer of 1-19 digits, at most 2^63 - 1
+                                             b"IMU,7.0,0.1,0,0,1,25", b"IMU,1e2,0.1,0,0,1,25", b"IMU,+7,0.1,0,0,1,25",
+                                             b"IMU,9223372036854775808,0.1,0,0,1,25", b"IMU,18446744073709551616,0.1,0,0,1,25",
+                                             b"IMU,9223372036854775807,0.1,0,0,1,25", b"IMU,9007199254740993,0.1,0,0,1,25",
+                                             b"IMU,0009,0.1,0,0,1,25", b"IMU,12345678901234567890,0.1,0,0,1,25",
+                                             # non-finite values; a duplicate of the sequence number 1 above
+                                             b"IMU,2,0.1,-1e999,0,1,25", b"IMU,2,0.1,0,0,1,1e400", b"IMU,1,0.1,0,0,1,25")]
 CUT_OFF = b"$IMU,5,0.02"  # bytes lost on the line: a line cut off before its checksum
 ODD_LINES += [line_with_checksum(b"IMU,9,0.045,0.5,0,-1,25.5", lower=True), b"$IMU,9,0.045,0.5,0,-1,25.5*00\r\n", CUT_OFF]
 
@@ -275,3 +283,118 @@ def test_ascii_fast_path_takes_a_clean_stream():
     got = parser.feed(data[:700])
     got2 = parser.feed(data[700:])
     assert got.seq.tolist() + got2.seq.tolist() == list(range(20)) and parser.pending == 0
+
+
+# -- sequence numbers, status bits and non-finite values (issue 9, items 8-10, 12) ---------------
+
+@pytest.mark.parametrize("n", [10, 300])  # a scan's worth (plain-int path) and a vectorised batch
+def test_a_binary_sequence_that_wraps_inside_one_read_keeps_its_time_base(n):
+    seq = (1 << 32) - n // 2 + np.arange(n)  # encoded modulo 2^32: ..., 4294967295, 0, 1, ...
+    data = fr.encode_binary(seq, np.zeros((n, 3)), np.full(n, 25.0))
+    p = fr.BinaryParser(200.0)
+    got = p.feed(data)
+    assert got.seq.tolist() == (seq % (1 << 32)).tolist()
+    np.testing.assert_allclose(np.diff(got.t), 1 / 200.0, rtol=0, atol=1e-8)  # t ~ 2.1e7 s: its ulp is 4e-9 s
+    assert got.t[0] == pytest.approx(int(seq[0]) / 200.0)
+    assert p.counters.dropped == p.counters.restarts == 0
+    more = p.feed(fr.encode_binary(seq[-1:] + 1, np.zeros((1, 3)), [25.0]))  # and across reads
+    assert more.t[0] - got.t[-1] == pytest.approx(1 / 200.0)
+
+
+def test_binary_frames_marked_invalid_or_not_finite_are_counted_and_never_returned():
+    n = 8
+    accel = np.full((n, 3), 0.5)
+    status = np.full(n, fr.STATUS_OK, np.uint8)
+    status[1] = 0x67  # accel x invalid
+    status[2] = 0x07  # no accelerometer valid
+    status[3] = 0x70  # gyros invalid: not checked, the engine uses no gyro
+    accel[4, 1] = np.nan
+    accel[5, 2] = np.inf
+    gyro = np.zeros((n, 3))
+    gyro[6, 0] = -np.inf
+    p = fr.BinaryParser(200.0)
+    got = p.feed(fr.encode_binary(np.arange(n), accel, np.full(n, 25.0), gyro, status=status))
+    assert got.seq.tolist() == [0, 3, 7]
+    c = p.counters
+    assert (c.accel_invalid, c.non_finite, c.bad_checksum, c.dropped) == (2, 3, 0, 5)
+    assert c.frames * 40 + c.skipped_bytes == n * 40
+
+
+def test_a_cut_off_binary_frame_is_truncated_not_a_bad_checksum():
+    seq, t, accel, temp, gyro = samples(5)
+    frames = [fr.encode_binary(seq[i:i + 1], accel[i:i + 1], temp[i:i + 1]) for i in range(5)]
+    frames[1] = frames[1][:23]  # the line lost the rest of frame 1: frame 2 starts inside its 40 bytes
+    frames[3] = frames[3][:30] + bytes([frames[3][30] ^ 0x10]) + frames[3][31:]  # a flipped bit: bad CRC
+    p = fr.BinaryParser(200.0)
+    got = p.feed(b"".join(frames))
+    assert got.seq.tolist() == [0, 2, 4]
+    assert (p.counters.truncated, p.counters.bad_checksum) == (1, 1)
+
+
+def test_a_cut_off_ascii_line_is_counted_as_truncated():
+    seq, t, accel, temp, _ = samples(4)
+    lines = [fr.encode_ascii(seq[i:i + 1], t[i:i + 1], accel[i:i + 1], temp[i:i + 1]) for i in range(4)]
+    lines[1] = lines[1][:25]  # cut before its checksum
+    lines[2] = lines[2][:-3] + b"\r\n"  # cut inside "*HH"
+    p = fr.AsciiParser()
+    got = p.feed(b"".join(lines))
+    assert got.seq.tolist() == [0, 3]
+    assert (p.counters.truncated, p.counters.bad_checksum, p.counters.malformed) == (2, 0, 0)
+    assert p.counters.skipped_bytes == len(lines[1]) + len(lines[2])
+
+
+@pytest.mark.parametrize("fmt", fr.FORMATS)
+def test_a_repeated_sequence_number_is_a_duplicate_not_a_restart(fmt):
+    seq = np.array([0, 1, 1, 2, 3, 3, 3, 4])
+    data = fr.encode(fmt, seq, seq / 200.0, np.zeros((8, 3)), np.full(8, 25.0))
+    p = fr.make_parser(fmt, 200.0)
+    got = p.feed(data)
+    assert got.seq.tolist() == [0, 1, 2, 3, 4]
+    assert (p.counters.duplicates, p.counters.restarts, p.counters.dropped) == (3, 0, 0)
+
+
+def test_ascii_sequence_numbers_are_exact_unsigned_integers():
+    import warnings
+
+    bodies = [b"IMU,9007199254740993,0.1,0,0,1,25", b"IMU,9223372036854775807,0.2,0,0,1,25",
+              b"IMU,7.0,0.3,0,0,1,25", b"IMU,1e2,0.3,0,0,1,25", b"IMU,+7,0.3,0,0,1,25",
+              b"IMU,18446744073709551616,0.3,0,0,1,25", b"IMU,-1,0.3,0,0,1,25"]
+    for fast in (True, False):
+        p = fr.AsciiParser()
+        p.fast = fast
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # 2^64 must not be a numpy overflow warning either
+            got = p.feed(b"".join(line_with_checksum(b) for b in bodies))
+        assert got.seq.tolist() == [2**53 + 1, 2**63 - 1]
+        assert p.counters.malformed == 5
+
+
+@SETTINGS
+@given(status=st.lists(st.integers(0, 255), min_size=1, max_size=300),
+       bad=st.lists(st.tuples(st.integers(0, 299), st.integers(0, 5), st.sampled_from([np.nan, np.inf, -np.inf])), max_size=6),
+       cuts=st.lists(st.integers(0, 12000), max_size=6))
+def test_binary_zlib_and_vectorised_crc_paths_decide_alike_on_status_bits_and_non_finite_values(status, bad, cuts):
+    """The two CRC paths (zlib per frame below 256 candidates, vectorised above) are one parser:
+    same frames, same counters, whatever the status bits and values; and the counters say exactly
+    which frames the status byte or a non-finite value rejected."""
+    n = len(status)
+    vals = np.full((n, 6), 0.25)
+    for i, j, v in bad:
+        if i < n:
+            vals[i, j] = v
+    data = fr.encode_binary(np.arange(n), vals[:, 3:], np.full(n, 25.0), vals[:, :3], status=np.array(status, np.uint8))
+    results = []
+    for threshold in (0, 10**9):
+        old, fr._VECTOR_CRC_FROM = fr._VECTOR_CRC_FROM, threshold
+        try:
+            p = fr.BinaryParser(200.0)
+            seq, accel, _ = feed_in_chunks(p, data, cuts)
+        finally:
+            fr._VECTOR_CRC_FROM = old
+        results.append((seq.tolist(), accel.tolist(), p.counters.as_dict()))
+    assert results[0] == results[1]
+    accel_ok = (np.array(status) & 0x70) == 0x70
+    finite = np.isfinite(vals).all(axis=1)
+    c = results[0][2]
+    assert c["accel_invalid"] == int((~accel_ok).sum()) and c["non_finite"] == int((accel_ok & ~finite).sum())
+    assert results[0][0] == np.flatnonzero(accel_ok & finite).tolist()

@@ -166,3 +166,131 @@ def test_settings_are_checked_where_they_are_written(monkeypatch):
     assert "'nmea' is not one of ascii, binary" in e.value.diagnostics[0].message
     monkeypatch.setenv("TILTLAB_IMU_PORT", "/dev/pts/99")
     assert SerialImuConfig.from_settings(load_station(LAB).imu).port == "/dev/pts/99"
+
+
+# -- a line written by the test itself: a pty whose other end the driver opens through pyserial ----
+
+class Line:
+    """A pty the test writes frames to; the driver reads its slave path, on a virtual clock."""
+
+    def __init__(self, fmt, stale_after=0.5):
+        import os
+
+        from tiltlab.drivers.clock import VirtualClock
+        from tiltlab.drivers.emulators import open_pty
+
+        self.os = os
+        self.master, self.slave, path = open_pty()
+        self.clock = VirtualClock(100.0)
+        self.imu = SerialImu(load_station(LAB), self.clock, SerialImuConfig(path, 921600, fmt, stale_after, 0.1))
+        self.imu.start()
+
+    def send(self, data: bytes, dt: float = 0.01):
+        """Advance the clock by dt (the bytes' arrival time), write them in pieces the pty takes and
+        read them; returns (seq, t, counters) of everything read."""
+        self.clock.advance(dt)
+        got = []
+        for i in range(0, len(data), 1024):
+            self.os.write(self.master, data[i:i + 1024])
+            time.sleep(0.01)
+            got.append(self.imu.read())
+        time.sleep(0.01)
+        got.append(self.imu.read())
+        return (np.concatenate([b.seq for b in got]), np.concatenate([b.t for b in got]), got[-1].counters)
+
+    def close(self):
+        self.imu.close()
+        for fd in (self.master, self.slave):
+            self.os.close(fd)
+
+
+def _xor(body: bytes) -> int:
+    x = 0
+    for c in body:
+        x ^= c
+    return x
+
+
+def ascii_lines(seq, t):
+    from tiltlab.drivers.imu_frames import encode_ascii
+
+    n = len(seq)
+    return encode_ascii(np.asarray(seq), np.asarray(t, dtype=float), np.zeros((n, 3)), np.full(n, 25.0))
+
+
+@pytest.mark.parametrize("outlier", [1e6, -1e6, 1e308])
+def test_one_outlier_time_field_does_not_poison_later_stamps(outlier):
+    """Issue 9, item 11: a valid line whose t is 1e6, -1e6 or 1e308. It keeps its data, is stamped
+    from its sequence number and counted; the stamps after it go on 5 ms apart."""
+    line = Line("ascii")
+    try:
+        stamps = []
+        for k in range(6):
+            seq = np.arange(2 * k, 2 * k + 2)
+            data = ascii_lines(seq, seq / 200.0)
+            if k == 3:  # the second line's t field, written as a device might (checksum right)
+                body = b"IMU,%d,%r,0.0,0.0,-1.0,25.00" % (seq[1], outlier)
+                data = ascii_lines(seq[:1], seq[:1] / 200.0) + b"$%s*%02X\r\n" % (body, _xor(body))
+            got_seq, got_t, counters = line.send(data)
+            assert got_seq.tolist() == seq.tolist()
+            stamps += got_t.tolist()
+        d = np.diff(stamps)
+        np.testing.assert_allclose(d, 1 / 200.0, atol=1e-5)
+        assert counters["bad_time"] == 1
+    finally:
+        line.close()
+
+
+def test_a_device_that_paused_with_a_gapless_sequence_keeps_its_own_time():
+    """Not an outlier: the device time jumps ahead with the arrivals (a pause), and is taken."""
+    line = Line("ascii")
+    try:
+        _, t1, _ = line.send(ascii_lines([0, 1], [0.0, 0.005]))
+        _, t2, counters = line.send(ascii_lines([2, 3], [0.3, 0.305]), dt=0.3)
+        assert counters["bad_time"] == 0
+        assert t2[0] - t1[-1] == pytest.approx(0.295, abs=1e-6)
+    finally:
+        line.close()
+
+
+def test_the_fault_reason_says_what_happened():
+    """Issue 9, item 12: not always "stopped sending samples"."""
+    from tiltlab.drivers.imu_frames import encode_binary
+
+    line = Line("binary", stale_after=0.3)
+    try:
+        good = encode_binary(np.arange(4), np.zeros((4, 3)), np.full(4, 25.0))
+        assert len(line.send(good)[0]) == 4
+        bad = bytearray(encode_binary(np.arange(4, 224), np.zeros((220, 3)), np.full(220, 25.0)))
+        for i in range(220):
+            bad[i * 40 + 20] ^= 0x01  # every frame's CRC fails
+        line.send(bytes(bad), dt=0.4)
+        assert not line.imu.alive()
+        assert line.imu.stale_reason() == "no valid IMU frame for 0.40 s: 220 consecutive frames failed their checksum"
+        line.send(encode_binary([224], np.zeros((1, 3)), [25.0]))
+        assert line.imu.alive()
+        line.send(b"\x00" * 300, dt=0.4)
+        assert "300 bytes arrived but formed no binary frame" in line.imu.stale_reason()
+        line.send(encode_binary([225], np.zeros((1, 3)), [25.0]))
+        line.clock.advance(0.5)
+        assert line.imu.stale_reason() == "the IMU stopped sending samples: no bytes for 0.50 s"
+    finally:
+        line.close()
+
+
+def test_a_lost_line_is_the_fault_reason():
+    emu, streamer, imu = rig("ascii", pty=False)
+    try:
+        imu.start()
+        collect(imu, samples=20)
+        emu.apply("kill table")  # not the IMU: nothing changes
+        emu.apply("drop imu 30")
+        t_end = time.monotonic() + 10
+        while imu.alive() and time.monotonic() < t_end:
+            imu.read()
+            time.sleep(0.01)
+        assert not imu.alive()
+        assert f"the IMU line {streamer.url} was lost" in imu.stale_reason()
+    finally:
+        imu.close()
+        streamer.stop()
