@@ -146,7 +146,12 @@ class _SeqTracker:
         fwd = ~(dup | back)
         counters.duplicates += int(dup.sum())
         counters.restarts += int(back.sum())
-        counters.dropped += int((d[fwd] - 1).sum())
+        gaps = d[fwd] - 1
+        # Python ints when a sum of ascii gaps (each up to 2^63) could overflow int64.
+        counters.dropped += int(gaps.sum()) if gaps.size == 0 or gaps.max() < 1 << 40 else sum(gaps.tolist())
+        if M is None:  # no wrap: the unwrapped numbers are the numbers
+            self.last, self.last_ext = int(seq[-1]), int(seq[-1])
+            return (None if not dup.any() else ~dup), seq
         step = np.where(fwd, d, 0)
         base = (int(seq[0]) - 1) if self.last is None else self.last_ext
         ext = base + np.cumsum(step)
