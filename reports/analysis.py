@@ -344,6 +344,17 @@ def axis_from_means(axis: str, measured: bool, before: float | None, after: floa
 # windows instead (with a note). Blocking scatters by ~10 % on windows of a minute, hence the margin.
 MODEL_EXCESS = 1.5
 
+# The dead band's history of a step (engine/deadband.py, the journal's `history`), when it is not a
+# first step: the verdict then does not test the resolution it names, and the note says why.
+HISTORY_NOTES = {
+    "continuation": ("dead band: a continuation of the last step in the same direction (the play was already "
+                     "taken up), so the output follows the step in full and a step below the resolution can "
+                     "pass; `approach: true` makes every repeat a first step"),
+    "reversal": ("dead band: a reversal of the last motion (the play was taken up against the step), so the "
+                 "output moves only after the whole dead band and a step up to twice the resolution can fail; "
+                 "`approach: true` makes every repeat a first step"),
+}
+
 
 def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], str]:
     """The windows of a measurement event and the weights of their means in its estimate:
@@ -405,6 +416,9 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
         if wc is not None and None not in means:
             # the reference the after window is compared with: before and back interpolated
             before = -(weights[0] * means[0] + weights[2] * means[2])
+        kind = (ev.get("history") or {}).get(axis)
+        if measured and kind in HISTORY_NOTES:
+            note = (note + "; " if note else "") + HISTORY_NOTES[kind]
         r = axis_from_means(axis, measured, before, means[1], _f(expected.get(axis)), sigma, criterion, note, dof)
         r.before_g = means[0]
         r.back_g = means[2] if wc is not None else None

@@ -45,6 +45,8 @@ def test_forward_repeats_continue_and_approach_makes_each_a_first_step(tmp_path)
     d = diffs(plain)
     assert d[0] == pytest.approx(7.5, abs=1.5) and all(v == pytest.approx(12.5, abs=1.5) for v in d[1:])
     assert [m["history"]["y"] for m in plain["result"]["measurements"]] == ["first-step", "continuation", "continuation"]
+    notes = [m["notes"].get("y", "") for m in plain["result"]["measurements"]]
+    assert "dead band" not in notes[0] and all("dead band: a continuation" in n for n in notes[1:])
     approached = run(tmp_path / "b", "    approach: true\n")
     assert all(v == pytest.approx(7.5, abs=1.5) for v in diffs(approached))
     assert {m["history"]["y"] for m in approached["result"]["measurements"]} == {"first-step"}
