@@ -232,6 +232,7 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
     from .allan import statement as noise_statement
 
     out += [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
+    out += design_lines(an)
     for a in AXES:
         if a in an.resolution:
             out.append(an.resolution[a].statement)
@@ -247,6 +248,24 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
         out.append(f"{nres} of {ntot} measured axis readings met the 50 % criterion at the "
                    f"{an.criterion.k_sigma:g}σ confidence bound"
                    + (f"; {', '.join(parts)} could not test it." if parts else "."))
+    return out
+
+
+def design_lines(an: Analysis) -> list[str]:
+    """What the estimates are and what the dead band's history made of them (from the measurements)."""
+    out = []
+    back = [m for m in an.measurements if m.design == "before-after-back"]
+    if back:
+        out.append(f"{_plural(len(back), 'measurement')} used the before-after-back design: the difference is "
+                   "after − (w₁·before + w₂·back), the reference interpolated to the after window, which cancels "
+                   "a linear drift; σ is that of the three windows' estimate.")
+    odd = [(m, a, m.history[a]) for m in an.measurements for a in m.axes if m.history.get(a) in ("continuation", "reversal")]
+    if odd:
+        kinds = sorted({k for _, _, k in odd})
+        out.append(f"{_plural(len(odd), 'measured axis reading')} followed {' or '.join('a ' + k for k in kinds)} of "
+                   "the last motion on the dead band (see the notes): "
+                   + ("they do not test the resolution they name." if len(odd) > 1 else
+                      "it does not test the resolution it names."))
     return out
 
 

@@ -47,6 +47,8 @@ def test_forward_repeats_continue_and_approach_makes_each_a_first_step(tmp_path)
     assert [m["history"]["y"] for m in plain["result"]["measurements"]] == ["first-step", "continuation", "continuation"]
     notes = [m["notes"].get("y", "") for m in plain["result"]["measurements"]]
     assert "dead band" not in notes[0] and all("dead band: a continuation" in n for n in notes[1:])
+    words = " ".join(plain["result"]["summary"])
+    assert "2 measured axis readings followed a continuation of the last motion on the dead band" in words
     approached = run(tmp_path / "b", "    approach: true\n")
     assert all(v == pytest.approx(7.5, abs=1.5) for v in diffs(approached))
     assert {m["history"]["y"] for m in approached["result"]["measurements"]} == {"first-step"}
@@ -74,3 +76,4 @@ def test_the_back_design_journals_a_third_window_and_cancels_the_reference(tmp_p
     ev = [e for e in r["events"] if e["event"] == "measurement"]
     assert "approach_deg" in ev[0] and "approach_deg" not in ev[1]
     assert all(m["sigma_source"]["y"] == "model" for m in ms)
+    assert "2 measurements used the before-after-back design" in " ".join(r["result"]["summary"])
