@@ -522,7 +522,7 @@ def _coverage_text(rec: dict) -> str:
     from .runtime import window_has_data
 
     wn, wm = rec.get("window_n") or {}, rec.get("window_missing") or {}
-    short = [p for p in ("before", "after")
+    short = [p for p in ("before", "after", "back")
              if p in wn and p in wm and not window_has_data(int(wn[p]), int(wm[p]))]
     return ", ".join(f"{p} window has {wn[p]} of {wn[p] + wm[p]} samples" for p in short)
 

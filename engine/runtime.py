@@ -375,7 +375,7 @@ def measurement_has_data(rec: dict) -> bool:
     wn, wm = rec.get("window_n"), rec.get("window_missing")
     if not wn or not wm:
         return True
-    return all(window_has_data(int(wn[p]), int(wm[p])) for p in ("before", "after"))
+    return all(window_has_data(int(wn[p]), int(wm[p])) for p in ("before", "after", "back") if p in wn and p in wm)
 
 
 @dataclass

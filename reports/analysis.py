@@ -701,7 +701,7 @@ def _incomplete_windows(run: Run) -> list[dict]:
     done = {e.get("id") for e in run.measurements}
     return [{k: w.get(k) for k in ("step", "measurement", "repeat", "phase", "t0", "t1")}
             for w in run.windows
-            if w.get("phase") in ("before", "after") and w.get("measurement") not in done]
+            if w.get("phase") in ("before", "after", "back") and w.get("measurement") not in done]
 
 
 def smoothed_series(samples: Samples, m: MeasurementResult, axis: str, tau_s: float | None = None,

@@ -31,6 +31,34 @@ def twin_station(station_file: str | Path, out_dir: str | Path) -> Path:
     return path
 
 
+def fitted_station(station_file: str | Path, out_dir: str | Path, hold: str = "4 h", seed: int = 999) -> Path:
+    """A copy of the station whose noise model is measured, not given: procedures/noise-allan.yaml is
+    run on it (its own simulator, `hold` long) and the copy's `imu.noise` names that run's result.json
+    (`from:`), keeping only the white density that drives the simulator."""
+    from tiltlab.engine.cmd_run import start_run
+
+    from . import write_all
+
+    out_dir = Path(out_dir)
+    root = Path(__file__).resolve().parent.parent
+    text = (root / "procedures" / "noise-allan.yaml").read_text(encoding="utf-8")
+    text = text.replace("hold: 4 h", f"hold: {hold}")
+    proc = out_dir / "noise-allan.yaml"
+    proc.write_text(text, encoding="utf-8")
+    runs = out_dir / "noise-runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    start_run(str(proc), station_opt=str(station_file), out=str(runs), seed=seed, reports=False)
+    run_dir = max(runs.iterdir(), key=lambda p: p.stat().st_mtime)
+    write_all(run_dir, plots=False)
+    (out_dir / "noise.json").write_text((run_dir / "result.json").read_text(encoding="utf-8"), encoding="utf-8")
+    data = yaml.safe_load(Path(station_file).read_text(encoding="utf-8"))
+    density = data["imu"]["noise"]["density"]
+    data["imu"]["noise"] = {"density": density, "from": "noise.json", "source": f"noise-allan, hold {hold}, seed {seed}"}
+    path = out_dir / f"{Path(station_file).stem}-fitted.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False, allow_unicode=True), encoding="utf-8")
+    return path
+
+
 @dataclass
 class SeedResult:
     seed: int
