@@ -50,7 +50,29 @@ def load_run_station(run_path: Path):
     try:
         text = path.read_text(encoding="utf-8")
         return parse_station(text, str(path))
-    except (OSError, DiagnosticError, ValueError):
+    except DiagnosticError as e:
+        # an `imu.noise.from:` result is named relative to the original station file, not to its copy
+        if any(d.code == "E210" for d in e.diagnostics):
+            return _station_beside_original(run_path, text)
+        return None
+    except (OSError, ValueError):
+        return None
+
+
+def _station_beside_original(run_path: Path, text: str):
+    """The run's station copy parsed as if it stood where the run found it (the journal's
+    `station_file`), so that a relative `imu.noise.from` resolves; None when that fails too."""
+    import json
+
+    from tiltlab.engine.diagnostics import DiagnosticError
+    from tiltlab.engine.station import parse_station
+
+    try:
+        with open(Path(run_path) / "journal.jsonl", encoding="utf-8") as f:
+            start = json.loads(f.readline())
+        original = start.get("station_file")
+        return parse_station(text, str(original)) if original else None
+    except (OSError, ValueError, DiagnosticError, AttributeError):
         return None
 
 

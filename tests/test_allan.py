@@ -120,3 +120,28 @@ def test_inline_noise_terms_and_their_errors():
             parse_station(station.replace(*((bad, code) if isinstance(code, str) else ())), "s.yaml")
         assert e.value.diagnostics[0].code in ("E203", "E206", "E210")
     assert NoiseModel().empty and not m.white_only
+
+
+def test_a_run_on_a_station_with_a_noise_result_reports_with_that_model(noise_result, tmp_path):
+    """The run folder's station copy names `from: noise.json` relative to the original station file;
+    the reports resolve it there (the journal's station_file), not beside the copy."""
+    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.reports import analyse_run
+
+    station = (ROOT / "procedures" / "stations" / "paper.yaml").read_text(encoding="utf-8")
+    (tmp_path / "noise.json").write_text((noise_result / "result.json").read_text())
+    st_file = tmp_path / "paper.yaml"
+    st_file.write_text(station.replace("    density: 2 ug/sqrt(Hz)      # white noise (the simulator generates this)",
+                                       "    from: noise.json\n    density: 2 ug/sqrt(Hz)"), encoding="utf-8")
+    proc = tmp_path / "p.yaml"
+    proc.write_text("tiltlab: 1\nprocedure: p\nparams: {step: 10 arcsec, bound: 24 ug, dwell: 5 s}\nsteps:\n"
+                    "  - start imu\n  - move middle to 1.9960013207406981 rad\n"
+                    "  - measure: step middle by $step\n    axes: [y]\n", encoding="utf-8")
+    out = tmp_path / "runs"
+    start_run(str(proc), station_opt=str(st_file), out=str(out), seed=3, reports=False)
+    (run_dir,) = list(out.iterdir())
+    _, _, an, st = analyse_run(run_dir, cache=False)
+    fit = json.loads((noise_result / "result.json").read_text())["noise"]["y"]
+    assert st is not None and st.noise_model("y").random_walk == pytest.approx(fit["random_walk_g_rts"])
+    (m,) = an.measurements
+    assert m.results["y"].sigma_source == "model"
