@@ -359,7 +359,7 @@ class ResumePoint:
     step: int
     pose: tuple[float, float, float] | None
     imu_on: bool
-    next_measurement: int = 0
+    next_measurement: int = 1  # measurements are numbered from 1, as steps and repeats
     resumed_from: str | None = None
     superseded: tuple[int, ...] = ()
     variables: dict | None = None  # `set` variables at that step's end (encode_vars form)
@@ -438,7 +438,7 @@ class Executor:
         self.state = IDLE
         self.interp = Interpreter(proc, self, station,
                                   imu_on=bool(resume.imu_on) if resume else False,
-                                  next_measurement=resume.next_measurement if resume else 0)
+                                  next_measurement=resume.next_measurement if resume else 1)
         self.params = self.interp.params
         self.variables: dict[str, ex.Value] = self.interp.variables
         self.env = ex.Env(self.params, None, self.img.signal, tuple(SIGNALS))
