@@ -470,6 +470,7 @@ class Executor:
         self.safe_state_ok: bool | None = None
         self.record_errors: list[str] = []  # journal/sample writes that failed after a fault
         self._safe = False  # in the safe-state sequence
+        self._imu_lost: str | None = None  # why the IMU could no longer be read in the safe state
         self.stop: RunStop | None = None
 
     @property
@@ -544,6 +545,13 @@ class Executor:
         img = self.img
         img.t = self.clock.now() + self.t_offset
         img.scan = self.scans
+        self._latch_table()
+        if img.imu_on:
+            self._latch_imu()
+        self._flush_every_second()
+
+    def _latch_table(self) -> None:
+        img = self.img
         try:
             st = self.table.status()
         except DriverFault as e:
@@ -556,41 +564,76 @@ class Executor:
         img.fault_reason = st.fault_reason
         img.moving = bool(st.moving)
         img.enabled = bool(st.enabled)
-        if img.imu_on:
-            try:
-                batch = self.imu.read()
-                alive = self.imu.alive()
-            except DriverFault as e:
-                raise RunStop(FAULTED, "imu", f"IMU: {e}") from None
-            seq = batch.seq
-            n = seq.shape[0]
-            if n:
-                t = batch.t + self.t_offset if self.t_offset else batch.t
-                accel = batch.accel
-                img.ax, img.ay, img.az = accel[-1].tolist()
-                img.temp = float(batch.temp[-1])
-                img.samples += n
-                img.last_t = float(t[-1])
-                if self.samples is not None:
-                    self.samples.add(seq, t, accel, batch.temp)
-                self._batch = chunk = (t, seq, accel)
-                # Open windows keep references to the arrays; the arithmetic happens once, at the end.
-                for w in self.windows:
-                    w.chunks.append(chunk)
-                if not self._imu_armed:
-                    self._arm_imu()
-            else:
-                self._batch = None
-            if batch.counters and batch.counters != self._counters:
-                self._counters = dict(batch.counters)
-                img.dropped = int(self._counters.get("dropped", 0))
-                self._j("imu_counters", **{k: int(v) for k, v in self._counters.items()})  # every counter
-            img.alive = bool(alive)
-            if not self._imu_armed and img.t - self._imu_started_at >= IMU_GRACE_S:
+
+    def _latch_imu(self) -> None:
+        img = self.img
+        try:
+            batch = self.imu.read()
+            alive = self.imu.alive()
+        except DriverFault as e:
+            raise RunStop(FAULTED, "imu", f"IMU: {e}") from None
+        seq = batch.seq
+        n = seq.shape[0]
+        if n:
+            t = batch.t + self.t_offset if self.t_offset else batch.t
+            accel = batch.accel
+            img.ax, img.ay, img.az = accel[-1].tolist()
+            img.temp = float(batch.temp[-1])
+            img.samples += n
+            img.last_t = float(t[-1])
+            if self.samples is not None:
+                self.samples.add(seq, t, accel, batch.temp)
+            self._batch = chunk = (t, seq, accel)
+            # Open windows keep references to the arrays; the arithmetic happens once, at the end.
+            for w in self.windows:
+                w.chunks.append(chunk)
+            if not self._imu_armed:
                 self._arm_imu()
+        else:
+            self._batch = None
+        if batch.counters and batch.counters != self._counters:
+            self._counters = dict(batch.counters)
+            img.dropped = int(self._counters.get("dropped", 0))
+            self._j("imu_counters", **{k: int(v) for k, v in self._counters.items()})  # every counter
+        img.alive = bool(alive)
+        if not self._imu_armed and img.t - self._imu_started_at >= IMU_GRACE_S:
+            self._arm_imu()
+
+    def _flush_every_second(self) -> None:
+        img = self.img
         if img.t - self._last_flush >= 1.0 - 1e-9:
             self._last_flush = img.t
             self._flush_samples()
+
+    def _safe_latch(self) -> str | None:
+        """A scan's inputs during the safe state and the drain: the IMU is read and recorded
+        whatever the table does (a dead table link must not stop the record); returns why the
+        table's status could not be read, or None."""
+        img = self.img
+        img.t = self.now()
+        img.scan = self.scans
+        why = None
+        try:
+            self._latch_table()
+        except RunStop as e:
+            why = e.reason
+        except Exception as e:  # a driver's own error: reported, the IMU is still read
+            why = f"{type(e).__name__}: {e}"
+        self._record_imu()
+        self._flush_every_second()
+        return why
+
+    def _record_imu(self) -> None:
+        """Read the IMU once, in the safe state: what it delivered while an action blocked is kept.
+        A read that fails is noted once (in the safe state's errors) and the IMU is not read again."""
+        if not self.img.imu_on or self._imu_lost is not None:
+            return
+        try:
+            self._latch_imu()
+        except RunStop as e:
+            self._imu_lost = e.reason
+        except Exception as e:
+            self._imu_lost = f"IMU: {type(e).__name__}: {e}"
 
     def _flush_samples(self) -> None:
         if self.samples is None:
@@ -774,11 +817,8 @@ class Executor:
 
     def _drain(self) -> None:
         """Whatever the IMU delivered up to the end is kept, and everything goes to disk."""
-        try:
-            if self.img.imu_on:
-                self._latch()
-        except Exception:
-            pass
+        self.img.t = max(self.img.t, self.now())
+        self._record_imu()
         self._guard(self._sync)
 
     # ------------------------------------------------ faults and the safe state
@@ -790,6 +830,7 @@ class Executor:
             self.record_errors.append(f"{type(e).__name__}: {e}")
 
     def _fault(self, status: str, source: str, reason: str, trace: str | None = None) -> None:
+        self.img.t = max(self.img.t, self.now())  # a read that blocked before it failed took time
         extra = {"traceback": trace} if trace else {}
         self._guard(self._j, "fault", step=self.step_index, reason=reason, source=source, **extra)
         self._guard(self._sync)
@@ -803,8 +844,10 @@ class Executor:
             try:
                 if action == "stop":
                     self.table.stop()
-                    if not self._scan_until(lambda img: not img.moving and img.in_position, SAFE_STOP_TIMEOUT_S):
-                        errors.append(f"stop: the table did not come to rest in {SAFE_STOP_TIMEOUT_S:g} s")
+                    why = self._scan_until(lambda img: not img.moving and img.in_position, SAFE_STOP_TIMEOUT_S,
+                                           f"the table did not come to rest in {SAFE_STOP_TIMEOUT_S:g} s")
+                    if why:
+                        errors.append(f"stop: {why}")
                 elif action == "hold":
                     self.table.hold()
                 elif action == "disable":
@@ -818,17 +861,24 @@ class Executor:
                         err = _wrap(np.array([img.outer, img.middle, img.inner]))
                         return img.in_position and not img.moving and bool(np.all(np.abs(err) <= tol))
                     # a faulted controller ignores motion commands: then home is not reached, and says so
-                    if not self._scan_until(at_home, 600.0):
-                        errors.append(f"home: the table did not reach 0 deg (at {self.measured_deg()} deg)")
+                    why = self._scan_until(at_home, 600.0, "the table did not reach 0 deg")
+                    if why:
+                        errors.append(f"home: {why} (at {self.measured_deg()} deg)")
                 elif action == "stop imu":
                     if self.img.imu_on:
-                        self._latch()
+                        self._record_imu()
                         self.imu.stop()
                         self.img.imu_on = False
                 actions.append(action)
             except Exception as e:  # keep going: every later action is still worth trying
                 actions.append(action)
                 errors.append(f"{action}: {type(e).__name__}: {e}")
+            # an action that blocked (a driver waiting out its timeouts) held up the scans: what the
+            # IMU sent meanwhile is read now, so the record goes on through the whole sequence
+            self._record_imu()
+        if self._imu_lost is not None:
+            errors.append(f"the IMU could not be read during the safe state ({self._imu_lost}); "
+                          "samples end there")
         fields = {"actions": actions, "ok": not errors}
         try:  # what the table says after the sequence, so the record shows the state it was left in
             st = self.table.status()
@@ -844,25 +894,27 @@ class Executor:
         self.safe_state_ok = not errors
         if errors:
             fields["errors"] = errors
+        self.img.t = max(self.img.t, self.now())  # the event's own time: the sequence took time
         self._guard(self._j, "safe_state", **fields)
         self._guard(self._sync)
 
-    def _scan_until(self, cond, timeout: float) -> bool:
-        """Scans (latching, recording samples) without step logic, until cond (True) or timeout."""
+    def _scan_until(self, cond, timeout: float, timeout_text: str) -> str | None:
+        """Scans (latching, recording samples) without step logic, until cond: None when it holds,
+        else why not: `timeout_text` after `timeout` s, or the real cause at once when the table's
+        status cannot be read (waiting out the timeout on a dead link would only hide it)."""
         t_end = self.img.t + timeout
         t_scan = self.img.t
         for _ in range(int(timeout / self.period) + 2):
             t_scan += self.period
             self.clock.sleep_until(t_scan - self.t_offset)
-            try:
-                self._latch()
-            except Exception:
-                return False
+            why = self._safe_latch()
+            if why is not None:
+                return f"the table's status could not be read ({why})"
             if cond(self.img):
-                return True
+                return None
             if self.img.t >= t_end:
-                return False
-        return False
+                return timeout_text
+        return timeout_text
 
     # ------------------------------------------------ the program: steps and statements
 

@@ -19,6 +19,8 @@ import pytest
 
 from runtime_helpers import (events, journal_lines, run, run_cli, samples, segments, sim_drivers,
                              start_cli, station_variant, wait_for, wait_for_run_folder, write_procedure)
+from tiltlab.drivers.protocols import DriverFault
+from tiltlab.drivers.sim_table import SimTurntable
 from tiltlab.engine import runtime
 from tiltlab.engine.cmd_run import continue_run
 from tiltlab.engine.station import load_station
@@ -581,3 +583,79 @@ def test_a_station_fault_has_no_traceback(tmp_path):
     result, *_ = run(proc, tmp_path / "runs", observer=obs)
     (fault,) = events(result.run_dir, "fault")
     assert fault["source"] == "table" and "traceback" not in fault
+
+
+class LostStatusLink(SimTurntable):
+    """A simulated table whose status reads fail from `lose()` on (commands still go through, as
+    on a controller whose status block stops answering), and whose `stop` then takes 3 s to return:
+    a driver waiting out its timeouts and retries, on the station's clock."""
+
+    lost = False
+
+    def lose(self):
+        self.lost = True
+
+    def status(self):
+        if self.lost:
+            raise DriverFault("status read: no reply (timeout 0.25 s, 2 retries)")
+        return super().status()
+
+    def stop(self):
+        super().stop()
+        if self.lost:
+            self.clock.advance(3.0)
+
+
+def test_recording_goes_on_through_a_blocking_safe_state_and_a_read_failure_is_its_own_cause(tmp_path):
+    """Issue 9 item 6: samples.csv ended at the fault while run_end came 3 s later, the safe_state
+    event carried the fault's time, and the failed status read was reported as "the table did not
+    come to rest in 60 s", 0.01 s after the fault."""
+    from tiltlab.drivers.clock import VirtualClock
+    from tiltlab.drivers.sim_imu import SimImu
+    from tiltlab.engine.cmd_run import _load, start_run
+
+    proc_path = write_procedure(tmp_path, "  - start imu\n  - wait 2 s\n  - wait 2 s\n")
+    proc, station = _load(str(proc_path), None)
+    clock = VirtualClock(0.0)
+    table = LostStatusLink(station, clock)
+    imu = SimImu(station, table, clock)
+    obs = At(lambda ex: ex.step_index == 3, lambda ex: ex.table.lose())
+    result = start_run(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
+                       drivers=(table, imu, clock), observer=obs)
+    assert result.status == "faulted" and result.source == "table"
+    assert result.reason == "table: status read: no reply (timeout 0.25 s, 2 retries)"
+    (fault,) = events(result.run_dir, "fault")
+    (safe,) = events(result.run_dir, "safe_state")
+    end = events(result.run_dir, "run_end")[-1]
+    assert safe["ok"] is False
+    assert safe["errors"][0] == ("stop: the table's status could not be read "
+                                 "(table: status read: no reply (timeout 0.25 s, 2 retries))")
+    assert not any("did not come to rest" in e for e in safe["errors"])
+    assert safe["t"] >= fault["t"] + 3.0  # its own time: after the 3 s the stop command took
+    assert end["t"] >= safe["t"]
+    s = samples(result.run_dir)
+    assert np.array_equal(s["seq"], np.arange(len(s["seq"])))  # nothing lost, nothing twice
+    assert len(s["seq"]) == imu.samples_produced == end["samples"]
+    assert s["t"][-1] >= fault["t"] + 3.0 - 0.005  # recorded through the blocking stop, to the end
+
+
+def test_recording_goes_on_while_a_muted_modbus_table_blocks_the_safe_state(tmp_path, lab):
+    """The same on real links, in real time: the Modbus controller stops answering (`mute table`);
+    the status read times out and faults the run, and each safe-state command then blocks for the
+    driver's timeouts. The IMU's TCP stream is read after each of them: samples.csv goes on to the
+    end of the run instead of stopping at the fault."""
+    from tiltlab.engine.cmd_run import start_run
+
+    st_path, emu = lab
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 1 s\n  - wait 10 s\n", station=st_path)
+    obs = At(lambda ex: ex.step_index == 3, lambda ex: emu.apply("mute table"))
+    result = start_run(str(proc), out=tmp_path / "runs", reports=False, observer=obs)
+    assert result.status == "faulted" and result.source == "table", result.reason
+    (fault,) = events(result.run_dir, "fault")
+    (safe,) = events(result.run_dir, "safe_state")
+    end = events(result.run_dir, "run_end")[-1]
+    assert safe["ok"] is False and safe["t"] - fault["t"] >= 0.5  # the timeouts took real time
+    assert not any("did not come to rest" in e for e in safe["errors"]), safe["errors"]
+    s = samples(result.run_dir)
+    assert s["t"][-1] >= safe["t"] - 0.3, (s["t"][-1], fault["t"], safe["t"])
+    assert end["samples"] == len(s["seq"])
