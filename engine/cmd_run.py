@@ -207,9 +207,25 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
                     closer()
                 except Exception:  # closing a lost link must not hide the run's own outcome
                     pass
+        _account_for_the_record(result, run_dir, journal, samples)
         if reports:
             result.report = write_reports(run_dir, operator, result.record_errors)
     return result
+
+
+def _account_for_the_record(result, run_dir: Path, journal, samples) -> None:
+    """A record that could not be written whole (a full disk) is summed up exactly: what each writer
+    lost (NOT RECORDED, replacing the runtime's bare "No space left on device" lines), and what the
+    folder holds, read back from the disk (KEPT)."""
+    from .runfolder import describe_kept
+
+    losses = samples.losses() + journal.losses()
+    if not losses and not result.record_errors:
+        return
+    if losses:
+        rest = [e for e in result.record_errors if "No space left on device" not in e]
+        result.record_errors = losses + rest
+    result.record_kept = describe_kept(run_dir)
 
 
 def write_reports(run_dir: Path, operator=None, record_errors=()):

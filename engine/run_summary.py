@@ -88,6 +88,8 @@ def print_summary(result, console, proc) -> None:
         t.add_row("safe state", "ok" if result.safe_state_ok else "FAILED")
     for err in result.record_errors:
         t.add_row("NOT RECORDED", escape(err))
+    for kept in getattr(result, "record_kept", ()):  # read back from the disk: exactly what is there
+        t.add_row("KEPT", escape(kept))
     report = getattr(result, "report", None)
     code, why = exit_code(result)
     t.add_row("exit status", f"{code} ({escape(why)})" if code == EXIT_OK else f"[red]{code} ({escape(why)})[/]")

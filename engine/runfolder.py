@@ -1,7 +1,7 @@
 """The run folder (docs/run-folder.md): the raw record a run leaves on disk as it goes.
 
-`journal.jsonl` gets one JSON object per event, written through to the OS at once (a SIGKILL loses
-nothing already written) and fsynced at every step boundary and fault (a power cut loses at most the
+`journal.jsonl` gets one JSON object per event, written through to the OS at once as one whole line
+(a SIGKILL loses nothing already written; a full disk loses the events it refuses, never a part of one) and fsynced at every step boundary and fault (a power cut loses at most the
 current step). `samples.csv` gets the IMU's samples in blocks: the runtime hands over the arrays of
 each scan's batch and the writer formats a block at a time, flushed at least once a second of station
 time. Both files are only ever appended to; `repair()` cuts a line that a kill left half-written, so
@@ -89,13 +89,13 @@ class RunFolderBusy(OSError):
     """Another process is writing this run folder (its journal is locked)."""
 
 
-def _lock(f, path) -> None:
+def _lock(fd: int, path) -> None:
     if fcntl is None:
         return
     try:
-        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-        f.close()
+        os.close(fd)
         raise RunFolderBusy(f"{path}: another tiltlab process is writing this run") from None
 
 
@@ -113,8 +113,48 @@ def is_busy(run_dir: str | Path) -> bool:
     return False
 
 
+class _AppendFile:
+    """A file appended to in whole records: a record is written entirely or not at all. A write
+    that fails part-way (a full disk) is cut back to the end of the last whole record, so the file
+    never holds a torn record that later records would follow (docs/run-folder.md)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.fd: int | None = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        self.size = os.fstat(self.fd).st_size
+
+    def append(self, data: bytes) -> None:
+        view = memoryview(data)
+        try:
+            while view:
+                n = os.write(self.fd, view)
+                view = view[n:]
+        except OSError:
+            try:
+                os.ftruncate(self.fd, self.size)
+            except OSError:
+                pass
+            raise
+        self.size += len(data)
+
+    @property
+    def closed(self) -> bool:
+        return self.fd is None
+
+    def sync(self) -> None:
+        if self.fd is not None:
+            os.fsync(self.fd)
+
+    def close(self) -> None:
+        if self.fd is not None:
+            fd, self.fd = self.fd, None
+            os.close(fd)
+
+
 class Journal:
-    """Append-only JSON-lines event log. Every event is written through to the OS immediately.
+    """Append-only JSON-lines event log. Every event is written through to the OS immediately, as
+    one whole line: an event that cannot be written (a full disk) leaves no part of itself, is
+    listed in `lost`, and the write raises OSError.
 
     The writer holds an exclusive lock on the file while it is open, so that `tiltlab resume` can
     tell a run that is still going from one that was killed.
@@ -122,46 +162,68 @@ class Journal:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        self._f = open(self.path, "a", encoding="utf-8")
-        _lock(self._f, self.path)
+        self._file = _AppendFile(self.path)
+        _lock(self._file.fd, self.path)
         self.events = 0
+        self.last: dict | None = None  # the last event written whole
+        self.lost: list[str] = []  # names of the events that could not be written
+        self.error: str | None = None  # why (the first failure)
 
     def write(self, event: str, t: float, **fields) -> dict:
         record = {"t": round(float(t), 6), "wall": wall_iso(), "event": event, **fields}
-        self._f.write(json.dumps(_finite(record), default=_json_default, ensure_ascii=False) + "\n")
-        self._f.flush()
+        line = json.dumps(_finite(record), default=_json_default, ensure_ascii=False) + "\n"
+        try:
+            self._file.append(line.encode("utf-8"))
+        except OSError as e:
+            self.lost.append(event)
+            self.error = self.error or (e.strerror or str(e))
+            raise
         self.events += 1
+        self.last = record
         return record
 
     def sync(self) -> None:
         """Step boundaries and faults: the journal is on the disk, not only in the page cache."""
-        if not self._f.closed:
-            self._f.flush()
-            os.fsync(self._f.fileno())
+        self._file.sync()
 
     def close(self) -> None:
-        if not self._f.closed:
-            self.sync()
-            self._f.close()
+        if not self._file.closed:
+            try:
+                self.sync()
+            finally:
+                self._file.close()
+
+    def losses(self) -> list[str]:
+        """What this writer could not write, for the run summary's NOT RECORDED."""
+        if not self.lost:
+            return []
+        names = ", ".join(self.lost[:6]) + (f", … {len(self.lost) - 6} more" if len(self.lost) > 6 else "")
+        return [f"{JOURNAL}: {len(self.lost)} event(s) not written ({names}): {self.error}"]
 
 
 class SampleWriter:
-    """samples.csv, appended in blocks. `add()` is called once per scan with that scan's batch."""
+    """samples.csv, appended in blocks. `add()` is called once per scan with that scan's batch.
+
+    A block is written whole or not at all (a full disk): its rows are counted in `lost` (with their
+    time span), the file keeps only whole rows, and flush raises OSError. samples.bin follows the
+    CSV; if the twin cannot be written it is no longer written (readers then use the CSV)."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         new = not self.path.exists() or self.path.stat().st_size == 0
-        self._f = open(self.path, "a", encoding="ascii", newline="")
+        self._f = _AppendFile(self.path)
         if new:
-            self._f.write(SAMPLES_HEADER)
-            self._f.flush()
+            self._f.append(SAMPLES_HEADER.encode("ascii"))
         # The binary twin is kept only if it holds every row from the first on: a run folder that
         # has none (made before it existed) does not get one that starts half-way.
         bin_path = self.path.with_name(SAMPLES_BIN)
-        self._bin = open(bin_path, "ab") if new or bin_path.exists() else None
+        self._bin = _AppendFile(bin_path) if new or bin_path.exists() else None
         self._pending: list[tuple] = []
         self.count = 0  # rows handed over by this writer (this process)
         self.written = 0  # rows on disk (flushed)
+        self.lost = 0  # rows handed over that could not be written
+        self.lost_span: list[float] | None = None  # [first, last] t_s of the lost rows
+        self.error: str | None = None
 
     def add(self, seq: np.ndarray, t: np.ndarray, accel: np.ndarray, temp: np.ndarray) -> None:
         n = seq.shape[0]
@@ -171,39 +233,87 @@ class SampleWriter:
             self.count += n
 
     def flush(self) -> None:
-        if self._pending:
-            p = self._pending
-            n = sum(x[0].shape[0] for x in p)
-            rows = np.empty((n, 6))
-            rows[:, 0] = np.concatenate([x[0] for x in p])
-            rows[:, 1] = np.concatenate([x[1] for x in p])
-            rows[:, 2:5] = np.concatenate([x[2] for x in p])
-            rows[:, 5] = np.concatenate([x[3] for x in p])
-            # t_s to the microsecond, as the CSV prints it, so both files select the same windows
-            rows[:, 1] = np.round(rows[:, 1], 6)
-            self._pending = []
-            # One format operation for the whole block: per-row Python formatting would cost more
-            # than the rest of the scan loop together at 200 Hz.
-            self._f.write((_ROW * rows.shape[0]) % tuple(rows.ravel().tolist()))
-            self.written += rows.shape[0]
-            self._f.flush()
-            if self._bin is not None:  # after the CSV: the CSV is the record, the twin follows it
-                rows.astype("<f8").tofile(self._bin)
-                self._bin.flush()
-        else:
-            self._f.flush()
+        if not self._pending:
+            return
+        p = self._pending
+        n = sum(x[0].shape[0] for x in p)
+        rows = np.empty((n, 6))
+        rows[:, 0] = np.concatenate([x[0] for x in p])
+        rows[:, 1] = np.concatenate([x[1] for x in p])
+        rows[:, 2:5] = np.concatenate([x[2] for x in p])
+        rows[:, 5] = np.concatenate([x[3] for x in p])
+        # t_s to the microsecond, as the CSV prints it, so both files select the same windows
+        rows[:, 1] = np.round(rows[:, 1], 6)
+        self._pending = []
+        # One format operation for the whole block: per-row Python formatting would cost more
+        # than the rest of the scan loop together at 200 Hz.
+        text = (_ROW * rows.shape[0]) % tuple(rows.ravel().tolist())
+        try:
+            self._f.append(text.encode("ascii"))
+        except OSError as e:
+            self.lost += n
+            t0 = float(rows[0, 1]) if self.lost_span is None else self.lost_span[0]
+            self.lost_span = [t0, float(rows[-1, 1])]
+            self.error = self.error or (e.strerror or str(e))
+            raise
+        self.written += n
+        if self._bin is not None:  # after the CSV: the CSV is the record, the twin follows it
+            try:
+                self._bin.append(rows.astype("<f8").tobytes())
+            except OSError:
+                self._bin.close()
+                self._bin = None
 
     def sync(self) -> None:
         self.flush()
-        if not self._f.closed:
-            os.fsync(self._f.fileno())
+        self._f.sync()
 
     def close(self) -> None:
         if not self._f.closed:
-            self.sync()
-            self._f.close()
-        if self._bin is not None and not self._bin.closed:
-            self._bin.close()
+            try:
+                self.sync()
+            finally:
+                self._f.close()
+                if self._bin is not None:
+                    self._bin.close()
+
+    def losses(self) -> list[str]:
+        if not self.lost:
+            return []
+        a, b = self.lost_span
+        return [f"{SAMPLES}: {self.lost} sample(s) received and not written (t {a:.3f}–{b:.3f} s): {self.error}"]
+
+
+def describe_kept(run_dir: str | Path) -> list[str]:
+    """What the run folder holds, read back from the disk: for the summary of a run whose record is
+    not complete, so that it says exactly what was kept."""
+    run_dir = Path(run_dir)
+    out = []
+    path = run_dir / JOURNAL
+    if path.exists():
+        events, good_end, damage = scan_journal(path)
+        size = path.stat().st_size
+        if events:
+            last = events[-1]
+            end = "" if any(e.get("event") == "run_end" for e in events[-1:]) else \
+                "; no run_end after it (the reports call the run incomplete)"
+            out.append(f"{JOURNAL}: {len(events)} whole event(s), the last `{last.get('event')}` at "
+                       f"t {float(last.get('t', 0.0)):.3f} s{end}"
+                       + (f"; {size - good_end} byte(s) of a torn tail" if good_end < size else ""))
+        else:
+            out.append(f"{JOURNAL}: no whole event")
+    csv = run_dir / SAMPLES
+    if csv.exists():
+        rows = _csv_rows(csv)
+        t_last = last_sample_time(csv)
+        out.append(f"{SAMPLES}: {rows} sample(s)" + (f", the last at t {t_last:.3f} s" if t_last is not None else ""))
+    for name in REPORTS:
+        if (run_dir / name).is_file():
+            out.append(f"{name}: written")
+    left = sorted(p.name for p in run_dir.glob("*.tmp"))
+    if left:
+        out.append("left over: " + ", ".join(left))
+    return out
 
 
 # ---------------------------------------------------------------- reading back

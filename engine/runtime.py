@@ -347,6 +347,7 @@ class RunResult:
     overruns: int
     safe_state_ok: bool | None
     record_errors: list[str] = field(default_factory=list)
+    record_kept: list[str] = field(default_factory=list)  # what the folder holds, when errors
     step_results: dict[int, str] = field(default_factory=dict)
     report: dict | None = None
     stopped_in_step: int | None = None  # the step under way when the run faulted or was aborted
@@ -500,7 +501,12 @@ class Executor:
 
     def _j(self, event: str, **fields) -> None:
         if self.journal is not None:
-            rec = self.journal.write(event, self.img.t, **fields)
+            try:
+                rec = self.journal.write(event, self.img.t, **fields)
+            except OSError as e:
+                if self._safe:  # the sequence goes on; the writer lists what it lost
+                    raise
+                raise RunStop(FAULTED, "runtime", f"cannot write journal.jsonl: {e.strerror or e}") from None
             self._tell("event", rec)
 
     def _tell(self, method: str, *args) -> None:
@@ -641,8 +647,10 @@ class Executor:
         try:
             self.samples.flush()
         except OSError as e:
-            if self._safe:  # the sequence goes on; the loss is on the record
-                self.record_errors.append(f"samples.csv: {e.strerror or e}")
+            if self._safe:  # the sequence goes on; the writer counts what it lost
+                msg = f"samples.csv: {e.strerror or e}"
+                if msg not in self.record_errors:
+                    self.record_errors.append(msg)
             else:
                 raise RunStop(FAULTED, "runtime", f"cannot write samples.csv: {e.strerror or e}") from None
 
@@ -739,8 +747,9 @@ class Executor:
             self._fault(status, source, reason, trace)
         self._guard(self._set_state, status, reason)
         self._drain()
+        lost = int(getattr(self.samples, "lost", 0) or 0)
         self._guard(self._j, "run_end", status=status, reason=reason, samples=self.samples_total(),
-                    last_completed_step=self.last_completed)
+                    last_completed_step=self.last_completed, **({"samples_not_written": lost} if lost else {}))
         self._guard(self._sync)
         return RunResult(status=status, reason=reason, source=source, run_dir=self.run_dir,
                          samples=self.img.samples, last_completed_step=self.last_completed,
@@ -827,7 +836,9 @@ class Executor:
         try:
             fn(*args, **kwargs)
         except Exception as e:
-            self.record_errors.append(f"{type(e).__name__}: {e}")
+            msg = f"{type(e).__name__}: {e}"
+            if msg not in self.record_errors:  # a full disk refuses every write: say it once
+                self.record_errors.append(msg)
 
     def _fault(self, status: str, source: str, reason: str, trace: str | None = None) -> None:
         self.img.t = max(self.img.t, self.now())  # a read that blocked before it failed took time

@@ -511,8 +511,9 @@ def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir()
     journal, writer = Journal(run_dir / "journal.jsonl"), SampleWriter(run_dir / "samples.csv")
-    writer._f.close()
-    writer._f = open("/dev/full", "w")
+    full = os.open("/dev/full", os.O_WRONLY)  # the writer's file descriptor now writes to a full device
+    os.dup2(full, writer._f.fd)
+    os.close(full)
     result = runtime.Executor(proc, station, table, imu, clock, journal=journal, samples=writer).run()
     assert result.status == "faulted" and result.source == "runtime" and "samples.csv" in result.reason
     assert "No space left on device" in result.reason
