@@ -176,7 +176,11 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         raise
     if journal is None:
         journal = Journal(run_dir / JOURNAL)
-    samples = SampleWriter(run_dir / SAMPLES)
+    try:
+        samples = SampleWriter(run_dir / SAMPLES)
+    except BaseException:  # (a full disk before the first sample): the lock is not kept
+        journal.close()
+        raise
     run_start = {
         "procedure": proc.name, "procedure_file": str(proc.file),
         "procedure_sha256": _sha256(run_dir / "procedure.yaml"),
