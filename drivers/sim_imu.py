@@ -13,7 +13,9 @@ Sample k is taken at t = k / rate on the clock's time grid. For each sample, in 
    IEEE 1293 50 % criterion then puts the resolution at exactly r (contracts.md, "Resolution
    semantics");
 3. scale-factor error and misalignment: `diag(1 + s) · (I + M) · y` with M the small-angle
-   cross-axis matrix (M[i, j]: sensitivity of axis i to input along j, radians);
+   cross-axis matrix (M[i, j]: sensitivity of axis i to input along j, radians), plus the
+   second-order term `K2 ∘ y²` (`sim.k2`, per axis, g/g²): the calibration model of
+   engine/calibration.py;
 4. bias, bias temperature coefficient × (T − T_ref), bias drift (random walk or first-order
    Gauss–Markov), white noise of one-sided density N (per-sample σ = N·√(rate/2));
 5. output quantisation to the LSB.
@@ -61,6 +63,7 @@ def _dim(length=0, time=0, angle=0, temperature=0):
 
 
 TEMPERATURE_RATE = _dim(temperature=1, time=-1)
+PER_ACCELERATION = _dim(length=-1, time=2)  # K2: g/g², written e.g. `20 ug/g^2`
 RANDOM_WALK_DIM = _dim(length=1, time=-2.5)
 
 
@@ -73,6 +76,7 @@ class ImuSimParams:
     bias: np.ndarray  # (3,) g
     scale_factor: np.ndarray  # (3,) dimensionless error
     misalignment: np.ndarray  # (3, 3) rad, zero diagonal
+    k2: np.ndarray  # (3,) g/g², second-order coefficient on each axis's own input
     bias_tc: np.ndarray  # (3,) g/degC
     drift_model: str
     random_walk: float  # g/sqrt(s)
@@ -101,6 +105,7 @@ class ImuSimParams:
         for key in MISALIGNMENT_KEYS:
             mis[AXES.index(key[0]), AXES.index(key[1])] = g(lambda: m.quantity(key, u.ANGLE, "0 rad"), 0.0)
         g(m.done)
+        k2 = g(lambda: _per_axis(s, "k2", PER_ACCELERATION), np.zeros(3)) * G
         d = g.section(s, "drift")
         model = g(lambda: d.string("model", "none", choices=DRIFT_MODELS), "none")
         rw = g(lambda: d.quantity("random_walk", RANDOM_WALK_DIM, "0 ug/sqrt(s)"), 0.0) / G
@@ -132,7 +137,7 @@ class ImuSimParams:
         g(s.done)
         g.done()
         return cls(rate=station.imu_rate, resolution=station.imu_resolution, density=density,
-                   breakaway_rate=breakaway, bias=bias, scale_factor=sf, misalignment=mis, bias_tc=tc,
+                   breakaway_rate=breakaway, bias=bias, scale_factor=sf, misalignment=mis, k2=k2, bias_tc=tc,
                    drift_model=model, random_walk=rw, drift_sigma=sigma, drift_tau=tau,
                    temp_value=value, temp_drift=temp_drift, temp_reference=reference,
                    temp_resolution=temp_res, lsb=lsb)
@@ -145,7 +150,7 @@ def _per_axis(s: Settings, key: str, dim) -> np.ndarray:
         return np.zeros(3)
     if isinstance(s.data[key], dict):
         sub = s.section(key)
-        zero = {u.ACCELERATION: "0 g", u.ACCEL_PER_TEMPERATURE: "0 g/degC"}.get(dim, "0")
+        zero = {u.ACCELERATION: "0 g", u.ACCEL_PER_TEMPERATURE: "0 g/degC", PER_ACCELERATION: "0 1/g"}.get(dim, "0")
         out = np.array([sub.quantity(a, dim, zero) for a in AXES])
         sub.done()
         return out
@@ -448,6 +453,8 @@ class SimImu:
         drift = self._drift_chunk(carry_drift, z[:, 3:6])
         temp = p.temp_value + p.temp_drift * (t - self._k_origin * self.dt)
         out = y if self._gain is None else y @ self._gain.T
+        if p.k2.any():
+            out = out + p.k2 * y * y
         if p.bias.any():
             out = out + p.bias
         if p.bias_tc.any():

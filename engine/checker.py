@@ -97,6 +97,7 @@ class CheckResult:
     # after each top-level step (1-based index): the commanded pose (rad) and the estimated clock (s)
     step_poses: dict[int, dict[str, float]] = field(default_factory=dict)
     step_times: dict[int, float] = field(default_factory=dict)
+    calibrations: list = field(default_factory=list)  # engine/calib_check.CalibrationPlan, one per `calibrate:`
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -117,6 +118,7 @@ class CheckResult:
             "station": self.station, "station_file": self.station_file,
             "steps": [{"step": i, "pose_deg": {f: math.degrees(v) for f, v in pose.items()},
                        "t_s": self.step_times.get(i, 0.0)} for i, pose in sorted(self.step_poses.items())],
+            "calibrations": [p.to_json() for p in self.calibrations],
         }
 
 
@@ -438,6 +440,10 @@ class _Checker:
                 st.moving_until = max(st.moving_until, st.t + dt)
         elif isinstance(s, ir.Measure):
             self.measure(s)
+        elif isinstance(s, ir.Calibrate):  # engine/calib_check.py: positions, identifiability, predicted σ
+            from .calib_check import check_calibrate
+
+            check_calibrate(self, s)
         elif isinstance(s, ir.Home):
             delta = [-p for p in st.pose]
             frames = [k for k in range(3) if delta[k]]
@@ -853,7 +859,8 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.state.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
-                       statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times)
+                       statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
+                       calibrations=getattr(c, "calibrations", []))
 
 
 def _validator():

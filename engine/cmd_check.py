@@ -70,7 +70,8 @@ STATUS_MARK = {"ok": "ok", "degenerate": "DEGENERATE", "exceeds": "EXCEEDS"}
 def render_text(result) -> str:
     """One table per measurement: where, pose, move, the exact increment per axis and its status."""
     lines = [f"{result.procedure} ({result.file}) on station {result.station} ({result.station_file})"]
-    if not result.measurements:
+    plans = getattr(result, "calibrations", [])
+    if not result.measurements and not plans:
         lines.append("  no measurements")
     for m in result.measurements:
         rep = f" repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else ""
@@ -87,6 +88,10 @@ def render_text(result) -> str:
         for a in ("x", "y", "z"):
             status = STATUS_MARK[m.status[a]] if a in m.status else "(not measured)"
             lines.append(f"  {a:<4}  {m.increments_g[a]:+.6e} g   {m.linear_g[a]:+.6e} g   {status}")
+    if plans:
+        from .calib_check import render_plans
+
+        lines.extend(render_plans(plans))
     lines.append("")
     lines.append(f"estimated duration {_hms(result.duration_s)} ({result.duration_s:.1f} s), "
                  f"{len(result.measurements)} measurement{'s' if len(result.measurements) != 1 else ''}")

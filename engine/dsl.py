@@ -32,7 +32,7 @@ SIGNALS = {
 }
 
 STATEMENTS = ("move", "step", "home", "start imu", "stop imu", "wait", "wait until", "settle", "sample",
-              "set", "log", "assert", "expect", "measure", "repeat", "for", "if")
+              "set", "log", "assert", "expect", "measure", "repeat", "for", "if", "calibrate")
 TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "interlocks", "steps")
 MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name")
 BLOCK_KEYS = {"repeat": ("repeat", "steps", "name"), "for": ("for", "steps", "name"),
@@ -43,7 +43,7 @@ MAX_NESTING = 32
 MAX_STATEMENT_CHARS = 10_000
 
 _GRAMMAR = Path(__file__).with_name("dsl.lark")
-_STARTS = ["statement", "measure_move", "for_header", "expr"]
+_STARTS = ["statement", "measure_move", "for_header", "expr", "scheme", "orientation"]
 _parser = None
 
 
@@ -450,7 +450,7 @@ def _unknown_statement(text: str, where: _Where) -> DiagnosticError:
     word = text[pos:].split(None, 1)[0] if text[pos:].split() else text
     head = word.split(":")[0]
     hint = u.suggest(head, [s.split()[0] for s in STATEMENTS])
-    if head in ("measure", "repeat", "for", "if"):
+    if head in ("measure", "calibrate", "repeat", "for", "if"):
         hint = f"'{head}' is a block: write it as a YAML mapping, `- {head}: …` (see docs/dsl.md)"
     if hint is None:
         hint = "statements: move, step, home, start imu, stop imu, wait, settle, sample, set, log, assert, expect"
@@ -579,7 +579,7 @@ class _Reader:
                            u.suggest(str(key), allowed) or "keys: " + ", ".join(allowed), len(str(key)))
 
     def block(self, m: YMap, span: Span, depth: int):
-        kinds = [k for k in ("measure", "repeat", "for", "if", "do") if k in m]
+        kinds = [k for k in ("measure", "calibrate", "repeat", "for", "if", "do") if k in m]
         name = None
         if "name" in m:
             name = m["name"]
@@ -589,9 +589,9 @@ class _Reader:
             first = next(iter(m), None)
             if first is None:
                 raise _err(span.loc, "E105", "empty step")
-            guess = u.suggest(str(first), ("measure", "repeat", "for", "if", "do"))
+            guess = u.suggest(str(first), ("measure", "calibrate", "repeat", "for", "if", "do"))
             raise _err(m.key_loc(first), "E105", f"unknown block {first!r}",
-                       guess or "blocks are measure:, repeat:, for:, if: (or do: for a named statement)",
+                       guess or "blocks are measure:, calibrate:, repeat:, for:, if: (or do: for a named statement)",
                        len(str(first)))
         if "measure" in m and len(kinds) > 1 and kinds[1] == "repeat":
             kinds = ["measure"]  # `repeat:` is a key of measure
@@ -604,6 +604,11 @@ class _Reader:
         if kind == "measure":
             self.check_keys(m, MEASURE_KEYS, "measure")
             return self.measure(m, head_loc), text, name
+        if kind == "calibrate":  # engine/calib_dsl.py: the scheme, its positions and the fitted groups
+            from .calib_dsl import CALIBRATE_KEYS, parse_calibrate
+
+            self.check_keys(m, CALIBRATE_KEYS, "calibrate")
+            return parse_calibrate(self, m, head_loc), text, name
         self.check_keys(m, BLOCK_KEYS[kind], kind)
         if kind == "do":
             value = m["do"]

@@ -167,6 +167,42 @@ class Measure:
 
 
 @dataclass(frozen=True)
+class Orientation:
+    """One position of a calibration: a body direction pointing up, or frame angles.
+
+    `up` is the body direction asked to point away from the Earth (`+x up` is (1, 0, 0), `z down`
+    (0, 0, -1)); otherwise `targets` are absolute frame angles (frames not named at 0).
+    """
+
+    text: str
+    loc: Loc
+    up: tuple[float, float, float] | None = None
+    targets: tuple[FrameTarget, ...] = ()
+
+
+@dataclass(frozen=True)
+class Calibrate:
+    """Visit a scheme of orientations, settle and average over a dwell at each; fit the model.
+
+    `scheme` is `tumble` (count 6, 12 or 24), `dividing` (count points of `frame` over a turn, the
+    other frames where they stand) or `positions` (the `positions` list). `fit` names the parameter
+    groups of engine/calibration.py (bias, scale_factor, misalignment, k2). docs/calibration.md.
+    """
+
+    scheme: str
+    count: int
+    frame: str | None
+    positions: tuple[Orientation, ...]
+    fit: tuple[str, ...]
+    dwell: Expr | None
+    settle: Expr | None
+    loc: Loc
+    label: str | None = None
+    fit_loc: Loc | None = None
+    scheme_loc: Loc | None = None
+
+
+@dataclass(frozen=True)
 class SetVar:
     name: str
     value: Expr
@@ -215,7 +251,7 @@ class If:
 
 
 Stmt = (Move | Home | StartImu | StopImu | Wait | WaitUntil | Settle | Sample | Measure | SetVar | Log
-        | Check | Repeat | For | If)
+        | Check | Repeat | For | If | Calibrate)
 
 
 @dataclass(frozen=True)

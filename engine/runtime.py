@@ -985,6 +985,10 @@ class Executor:
                     seq=[w.first_seq, w.last_seq])
         elif isinstance(s, ir.Measure):
             yield from self._measure(s)
+        elif isinstance(s, ir.Calibrate):  # engine/calib_run.py: slew, settle, dwell per position
+            from .calib_run import run_calibrate
+
+            yield from run_calibrate(self, s)
         elif isinstance(s, ir.SetVar):
             self.variables[s.name] = self._eval(s.value)
         elif isinstance(s, ir.Log):

@@ -77,6 +77,28 @@ def procedure_schema() -> dict:
         "type": "object", "description": "A named single statement.", "required": ["do"],
         "additionalProperties": False, "properties": {"do": statement, "name": name},
     }
+    calibrate = {
+        "type": "object",
+        "description": "Visit a scheme of orientations, settle and average over a dwell at each, and fit bias, scale "
+                       "factor, misalignment and K2 (docs/calibration.md).",
+        "required": ["calibrate"],
+        "additionalProperties": False,
+        "properties": {
+            "calibrate": {"type": "string", "pattern": r"^\s*(tumble\s+\S+|dividing\s+\S+\s+\S+|positions)\s*$",
+                          "description": "tumble 6|12|24, dividing FRAME N, or positions (the `positions:` list).",
+                          "examples": ["tumble 24", "tumble 6", "dividing inner 8", "positions"]},
+            "positions": {"type": "array", "minItems": 1, "items": {"type": "string"},
+                          "description": "Orientations: `+x up`, `z down`, or frame angles `middle to 90 deg, inner to 45 deg`.",
+                          "examples": [["+x up", "x down", "middle to 90 deg, inner to 45 deg"]]},
+            "fit": {"type": "array", "minItems": 1, "uniqueItems": True,
+                    "items": {"enum": ["bias", "scale_factor", "misalignment", "k2"]},
+                    "description": "Parameter groups to fit (default all four)."},
+            "dwell": _quantity("Averaging window at each position (default params.dwell, else 60 s).", "60 s"),
+            "settle": _quantity("Settling after each move (default params.settle, else the station's).", "5 s"),
+            "label": {"type": "string", "description": "A label for reports."},
+            "name": name,
+        },
+    }
     params = {
         "type": "object",
         "description": "Named values, used as $name. Quantities carry units; quoted values are text.",
@@ -110,8 +132,10 @@ def procedure_schema() -> dict:
         },
         "definitions": {
             "steps": {"type": "array", "minItems": 1, "items": {"$ref": "#/definitions/step"}},
-            "step": {"anyOf": [{"$ref": f"#/definitions/{k}"} for k in ("statement", "measure", "repeat", "for", "if", "do")]},
-            "statement": statement, "measure": measure, "repeat": repeat, "for": for_, "if": if_, "do": do,
+            "step": {"anyOf": [{"$ref": f"#/definitions/{k}"}
+                               for k in ("statement", "measure", "calibrate", "repeat", "for", "if", "do")]},
+            "statement": statement, "measure": measure, "calibrate": calibrate, "repeat": repeat, "for": for_,
+            "if": if_, "do": do,
         },
     }
 

@@ -58,7 +58,13 @@ def build(run_dir, operator: str | None = None, *, criterion=None):
     from .result import build_result
 
     run, samples, an, station = analyse_run(run_dir, criterion=criterion)
-    return build_result(run, an, operator), run, samples, an, station
+    result = build_result(run, an, operator)
+    from .calibration import calibration_result  # a `calibrate:` run's fit (docs/calibration.md)
+
+    calibration = calibration_result(run, samples, station)
+    if calibration is not None:
+        result["calibration"] = calibration
+    return result, run, samples, an, station
 
 
 def _atomic_write(path: Path, data: str | bytes) -> None:
@@ -97,6 +103,9 @@ def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "h
     path = Path(run_dir)
     if "json" in formats:
         _atomic_write(path / "result.json", json.dumps(result, indent=2, allow_nan=False) + "\n")
+        from .calibration import write_files
+
+        write_files(path, result, _atomic_write)  # calibration.json, calibration-imucal.json
     if "md" in formats:
         _atomic_write(path / "report.md", markdown.render(result))
     if "html" in formats:

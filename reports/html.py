@@ -169,6 +169,9 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append(_img(figs["timeline"], "pose timeline", "Commanded frames over the run (from the journal's move "
                       "commands); measurement windows shaded.", "plot-timeline"))
 
+    from .calibration import html_section
+
+    p += html_section(result, plots=plots)
     if result.get("sampled_windows"):
         p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'
                  "<th>t1 (s)</th><th>n</th><th>x mean (g)</th><th>y mean (g)</th><th>z mean (g)</th><th>σ x, y, z (g)</th></tr>")

@@ -144,6 +144,9 @@ def render(result: dict) -> str:
         out += ["", "## Checks", ""]
         out += [f"- line {c.get('line')}: {'passed' if c.get('passed') else 'FAILED'} — {_md(c.get('text'))}"
                 + (f" ({_md(c.get('message'))})" if c.get("message") else "") for c in result["checks"]]
+    from .calibration import markdown_section
+
+    out += markdown_section(result)
     if result["notes"]:
         out += ["", "## Data notes", ""] + [f"- {_md(n)}" for n in result["notes"]]
     s = result["samples"]

@@ -27,8 +27,11 @@ def test_shipped_procedure_checks_without_errors(path):
     proc = dsl.load_procedure(path)
     result = checker.check(proc, checker.resolve_station(proc, None))
     assert result.ok, [d.message for d in result.errors]
-    assert result.measurements and all(set(m.increments_g) == {"x", "y", "z"} for m in result.measurements)
+    # a resolution procedure measures; a calibration procedure (docs/calibration.md) calibrates, fully identified
+    assert result.measurements or result.calibrations
+    assert all(set(m.increments_g) == {"x", "y", "z"} for m in result.measurements)
     assert all("exceeds" not in m.status.values() for m in result.measurements)
+    assert all(not c.unidentified and c.rank == c.needed for c in result.calibrations)
 
 
 @pytest.mark.parametrize("path", PROCEDURES, ids=lambda p: p.stem)

@@ -1,0 +1,168 @@
+"""What `tiltlab check` does with a `calibrate:` statement (docs/checking.md E470-E473, W471-W472).
+
+Before the run it knows the positions (engine/calib_plan.py, the runtime's own expansion), hence the
+inputs a at each, hence the design matrix of the model on the station's chain and mounting
+(engine/calibration.py). It then
+
+- errors (E470) when the design is rank-deficient for the parameter groups asked for, naming the
+  parameters the positions leave undetermined;
+- warns (W471) when it is poorly conditioned;
+- predicts each parameter's σ from the station's noise model and the dwell (the covariance the fit
+  will report on data that follow the noise model), shown beside the measurement tables;
+- estimates the time: a slew, a settle and a dwell per position.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import expr as ex
+from . import ir
+from . import units as u
+from .calib_plan import plan, predicted_sigma, samples_per_window
+from .calibration import POOR_CONDITION, identify
+from .diagnostics import DiagnosticError
+from .model import FRAMES
+from .schemes import inputs
+
+DEFAULT_DWELL = 60.0
+
+
+@dataclass
+class CalibrationPlan:
+    """One `calibrate:` as the check sees it; `to_json()` is in `tiltlab check --format json`."""
+
+    step: int
+    line: int
+    scheme: str
+    fit: tuple[str, ...]
+    positions: list[dict]
+    dwell_s: float
+    settle_s: float
+    sigma_position_g: float  # σ of one position's mean (0: the station gives no noise model)
+    rank: tuple[int, int, int]
+    needed: tuple[int, int, int]
+    condition: tuple[float, float, float]
+    unidentified: tuple[str, ...]
+    predicted_sigma: dict = field(default_factory=dict)
+    dof: int = 0
+    t_s: float = 0.0
+    duration_s: float = 0.0
+
+    def to_json(self) -> dict:
+        return {"step": self.step, "line": self.line, "scheme": self.scheme, "fit": list(self.fit),
+                "positions": self.positions, "dwell_s": self.dwell_s, "settle_s": self.settle_s,
+                "sigma_position_g": self.sigma_position_g, "rank": list(self.rank), "parameters": list(self.needed),
+                "condition": [c if math.isfinite(c) else None for c in self.condition],
+                "unidentified": list(self.unidentified), "predicted_sigma": self.predicted_sigma, "dof": self.dof,
+                "t_s": self.t_s, "duration_s": self.duration_s}
+
+
+def scheme_text(s: ir.Calibrate) -> str:
+    if s.scheme == "tumble":
+        return f"tumble {s.count}"
+    if s.scheme == "dividing":
+        return f"dividing {s.frame} {s.count}"
+    return f"positions ({len(s.positions)})"
+
+
+def check_calibrate(c, s: ir.Calibrate) -> None:
+    """Called by the checker for a `calibrate:`; `c` is the checker (engine/checker.py)."""
+    st = c.state
+    if not st.imu_on:
+        raise ex.EvalError(s.loc, "E413", "calibrate while the IMU is not running", "add `start imu` before it")
+    plans = getattr(c, "calibrations", None)
+    if plans is None:
+        plans = c.calibrations = []
+    if plans:
+        raise ex.EvalError(s.loc, "E473", f"a procedure calibrates once; line {plans[0].line} calibrates already",
+                           "one `calibrate:` per procedure (its result is result.json's `calibration`)")
+    c.still_moving(s.loc, "calibrate")
+    dwell = c.param_time(s.dwell, "dwell", DEFAULT_DWELL, "dwell")
+    settle = c.param_time(s.settle, "settle", c.station.settle_time, "settle")
+    if dwell <= 0:
+        raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+
+    def angle(node):
+        value, live = c.quantity(node, u.ANGLE, "position angle")
+        if live:
+            c.add(node.loc, "warning", "W453", "a calibration angle depends on a live signal; the check assumes "
+                  f"the stand-in value {math.degrees(value):g} deg")
+        return value
+
+    positions = plan(s, c.station, np.asarray(st.pose, dtype=float), angle)
+    t0 = st.t
+    for p in positions:
+        delta = [float((p.pose[k] - st.pose[k] + math.pi) % (2 * math.pi) - math.pi) for k in range(3)]
+        frames = [k for k in range(3) if p.pose[k] != st.pose[k]]
+        dt = c.move_time(frames, [delta[k] for k in frames], None)
+        c.apply([p.pose[k] - st.pose[k] for k in range(3)], f"calibrate {scheme_text(s)}",
+                {k: float(p.pose[k]) for k in range(3)})
+        st.t += dt + settle + dwell
+    sigma = predicted_sigma(c.station, dwell)
+    a = inputs(c.geom, positions)
+    idf = identify(a, sigma if sigma > 0 else 1.0, s.fit)
+    pred = idf.sigma if sigma > 0 else {}
+    rows = []
+    for p, ai in zip(positions, a):
+        rows.append({"label": p.label, "pose_deg": {f: math.degrees(float(p.pose[k])) for k, f in enumerate(FRAMES)},
+                     "input_g": {x: float(ai[i]) for i, x in enumerate("xyz")}})
+    plans.append(CalibrationPlan(
+        step=c.step.index if c.step else 0, line=s.loc.line, scheme=scheme_text(s), fit=s.fit, positions=rows,
+        dwell_s=dwell, settle_s=settle, sigma_position_g=sigma, rank=idf.rank, needed=idf.needed,
+        condition=idf.condition, unidentified=idf.unidentified, predicted_sigma=pred, dof=idf.dof, t_s=t0,
+        duration_s=st.t - t0))
+    where = s.scheme_loc or s.loc
+    if idf.deficient:
+        lost = ", ".join(idf.unidentified) or "a combination of parameters"
+        c.add(where, "error", "E470",
+              f"calibrate {scheme_text(s)}: the {len(positions)} positions cannot identify {lost} "
+              f"(rank {sum(idf.rank)} of {sum(idf.needed)} parameters for fit [{', '.join(s.fit)}])",
+              "add positions that give these inputs (e.g. `tumble 24`), or leave the group out of `fit:`")
+    elif idf.dof < 0:  # cannot happen when the rank is full; kept as a guard for the message below
+        pass
+    else:
+        worst = max(idf.condition)
+        if worst > POOR_CONDITION:
+            c.add(where, "warning", "W471",
+                  f"calibrate {scheme_text(s)}: the design is poorly conditioned (condition number {worst:.3g}): "
+                  "small input errors move the parameters by much more than their σ", "spread the positions "
+                  "over more directions (e.g. `tumble 24`)")
+        if idf.dof == 0:
+            c.add(where, "warning", "W472",
+                  f"calibrate {scheme_text(s)}: as many unknowns as means ({3 * len(positions)}): the fit has no "
+                  "degrees of freedom, so χ² cannot check the noise model", "add positions")
+
+
+def render_plans(plans) -> list[str]:
+    """Text lines for `tiltlab check`'s table: the positions and the predicted σ."""
+    lines: list[str] = []
+    for p in plans:
+        lines.append("")
+        lines.append(f"step {p.step}  line {p.line}: calibrate {p.scheme}, fit [{', '.join(p.fit)}], "
+                     f"{len(p.positions)} positions, dwell {p.dwell_s:g} s, settle {p.settle_s:g} s")
+        for i, row in enumerate(p.positions):
+            pose = "  ".join(f"{f} {v:8.3f}°" for f, v in row["pose_deg"].items())
+            inp = " ".join(f"{v:+.4f}" for v in row["input_g"].values())
+            lines.append(f"  {i + 1:3d} {row['label']:<22} {pose}   a = ({inp}) g")
+        cond = ", ".join(f"{x:.3g}" if math.isfinite(x) else "inf" for x in p.condition)
+        lines.append(f"  rank {sum(p.rank)} of {sum(p.needed)}   condition (x, y, z) {cond}   dof {p.dof}")
+        if p.unidentified:
+            lines.append("  not identified: " + ", ".join(p.unidentified))
+        if p.predicted_sigma:
+            lines.append(f"  predicted σ (σ of a position's mean {p.sigma_position_g:.3g} g):")
+            for key, unit, scale in (("bias_g", "ug", 1e6), ("scale_factor", "ppm", 1e6),
+                                     ("misalignment_rad", "arcsec", 180 / math.pi * 3600), ("k2_per_g", "ug/g^2", 1e6)):
+                vals = p.predicted_sigma.get(key, {})
+                parts = [f"{k} {v * scale:.3g}" for k, v in vals.items() if v is not None]
+                if parts:
+                    lines.append(f"    {key:<17} {', '.join(parts)} {unit}")
+        else:
+            lines.append("  predicted σ: the station gives no noise model (imu.noise.density)")
+    return lines
+
+
+__all__ = ["check_calibrate", "CalibrationPlan", "render_plans", "samples_per_window", "DiagnosticError"]
