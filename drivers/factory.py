@@ -106,6 +106,10 @@ def validate_station(station: Station) -> None:
     g = Gather()
     for kind, section in (("table", station.table), ("imu", station.imu)):
         entry = g(lambda: _entry(station, kind))
+        if kind == "imu":  # `imu.calibration: FILE`, for any IMU driver (drivers/calibrated_imu.py)
+            from .calibrated_imu import load_station_calibration
+
+            g(lambda: load_station_calibration(station))
         if entry is not None and g(lambda: (entry.validator(station), True)[1], False):
             g(section.done)
     g.done()
@@ -116,7 +120,9 @@ def make_drivers(station: Station, clock, seed: int = 0) -> tuple[Turntable, Imu
     validate_station(station)
     table = _entry(station, "table").factory(station, clock, seed)
     imu = _entry(station, "imu").factory(station, table, clock, seed)
-    return table, imu
+    from .calibrated_imu import apply_calibration
+
+    return table, apply_calibration(station, imu)
 
 
 # -- the simulator ------------------------------------------------------------------------------

@@ -88,14 +88,19 @@ def _make_drivers(station, clock, seed: int, force_sim: bool = False):
         from tiltlab.drivers.sim_imu import SimImu
         from tiltlab.drivers.sim_table import SimTurntable
 
+        from tiltlab.drivers.calibrated_imu import apply_calibration
+
         table = SimTurntable(station, clock, seed=seed)
-        return table, SimImu(station, table, clock, seed=seed)
+        return table, apply_calibration(station, SimImu(station, table, clock, seed=seed))
     from tiltlab.drivers.factory import make_drivers
 
     return make_drivers(station, clock, seed=seed)
 
 
 def _driver_info(obj) -> dict:
+    inner = getattr(obj, "calibrated_from", None)  # drivers/calibrated_imu.py: the wrapped driver, and the file
+    if inner is not None:
+        return {**_driver_info(inner), "calibration": obj.calibration_file, "calibration_sha256": obj.calibration_sha256}
     return {"name": type(obj).__module__.rsplit(".", 1)[-1] + "." + type(obj).__name__,
             "version": str(getattr(obj, "version", __version__))}
 
