@@ -160,6 +160,13 @@ def test_no_redundancy_and_poor_conditioning_are_warned():
     assert tight.calibrations[0].condition[2] > cal.POOR_CONDITION
 
 
+def test_an_exact_fit_is_warned():
+    # two positions, bias and scale factor: six unknowns, six means
+    result = check('  - calibrate: positions\n    positions: ["+z up", "middle to 45 deg, inner to 45 deg"]\n'
+                   "    fit: [bias, scale_factor]\n")
+    assert result.ok and [d.code for d in result.warnings] == ["W472"] and result.calibrations[0].dof == 0
+
+
 def test_calibrate_needs_the_imu_and_happens_once():
     proc = dsl.parse_procedure(proc_text("  - stop imu\n  - calibrate: tumble 6\n"), "cal.yaml")
     assert "E413" in [d.code for d in checker.check(proc, PAPER).errors]

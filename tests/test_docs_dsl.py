@@ -8,7 +8,8 @@ from tiltlab.engine import dsl
 
 DSL_MD = Path("docs/dsl.md").read_text(encoding="utf-8")
 CHECKING_MD = Path("docs/checking.md").read_text(encoding="utf-8")
-SOURCES = ["engine/dsl.py", "engine/checker.py", "engine/expr.py", "engine/srcyaml.py", "engine/station.py"]
+SOURCES = ["engine/dsl.py", "engine/checker.py", "engine/expr.py", "engine/srcyaml.py", "engine/station.py",
+           "engine/calib_dsl.py", "engine/calib_check.py", "engine/calib_plan.py", "drivers/calibrated_imu.py"]
 
 
 def test_every_yaml_example_of_the_language_reference_parses():

@@ -1,0 +1,81 @@
+"""The calibration's truth and speed figures: spread over seeds against the reported σ, fit and check time.
+
+    python bench/bench_calibration.py [SEEDS]
+
+On the paper station's 24-position tumble (procedures/calibration-tumble.yaml's scheme), with known bias
+(tens of µg), scale factor (hundreds of ppm), misalignment (arcseconds) and K2 (tens of µg/g²) and
+N = 2 µg/√Hz over a 60 s dwell, per-position means are drawn from the noise model SEEDS times (default
+2000; the test suite does 200). For every parameter it prints the empirical spread of the estimates over
+the σ the fit reports (1 within ±15 % is the issue's criterion), the largest |estimate − truth|/σ, and
+then the time of one fit and of `tiltlab check` on the shipped procedure (best and median of repeats:
+the machine is shared).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from tiltlab.engine import calibration as cal
+from tiltlab.engine import checker, dsl, schemes
+from tiltlab.engine.station import load_station
+
+ARCSEC = math.pi / 180 / 3600
+BIAS = np.array([35e-6, -22e-6, 48e-6])
+SCALE = np.array([320e-6, -180e-6, 260e-6])
+MIS = np.array([[0, 8, -5], [4, 0, 6], [-7, 3, 0]]) * ARCSEC
+K2 = np.array([25e-6, -15e-6, 40e-6])
+NAMES = ["bias x", "bias y", "bias z", "s x", "s y", "s z", "M xy", "M xz", "M yx", "M yz", "M zx", "M zy",
+         "K2 x", "K2 y", "K2 z"]
+
+
+def flat(values: dict) -> np.ndarray:
+    return np.array([v for g in ("bias_g", "scale_factor", "misalignment_rad", "k2_per_g") for v in values[g].values()],
+                    dtype=float)
+
+
+def timed(fn, repeats: int) -> tuple[float, float]:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), statistics.median(times)
+
+
+def main() -> None:
+    seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 2000
+    station = load_station("procedures/stations/paper.yaml")
+    geom = station.geometry
+    a = np.array([schemes.reading(geom, schemes.solve_up(geom, d)) for d in schemes.tumble_directions(24)])
+    sigma = cal.mean_sigma(2e-6, 200.0, 60 * 200 + 1)
+    y0 = BIAS + a @ (np.diag(1 + SCALE) @ (np.eye(3) + MIS)).T + K2 * a ** 2
+    truth = np.concatenate([BIAS, SCALE, [MIS[0, 1], MIS[0, 2], MIS[1, 0], MIS[1, 2], MIS[2, 0], MIS[2, 1]], K2])
+    rng = np.random.default_rng(1)
+    est, sig = [], []
+    for _ in range(seeds):
+        f = cal.fit(a, y0 + sigma * rng.standard_normal(a.shape), sigma)
+        est.append(flat(f.values_json()))
+        sig.append(flat(f.sigma))
+    est, sig = np.array(est), np.array(sig)
+    ratio = est.std(axis=0, ddof=1) / sig.mean(axis=0)
+    worst = np.max(np.abs(est - truth) / sig, axis=0)
+    print(f"24-position tumble, {seeds} seeds, σ of a position's mean {sigma:.3e} g")
+    print(f"{'parameter':<10} {'σ reported':>12} {'spread/σ':>9} {'max |err|/σ':>12}")
+    for n, s, r, w in zip(NAMES, sig.mean(axis=0), ratio, worst):
+        print(f"{n:<10} {s:12.3e} {r:9.3f} {w:12.2f}")
+    print(f"spread/σ over all parameters: {ratio.min():.3f} … {ratio.max():.3f} (criterion: within 0.85 … 1.15)")
+    best, med = timed(lambda: cal.fit(a, y0, sigma), 200)
+    print(f"one fit (24 positions, 15 parameters): best {best * 1e3:.3f} ms, median {med * 1e3:.3f} ms")
+    proc = dsl.load_procedure("procedures/calibration-tumble.yaml")
+    best, med = timed(lambda: checker.check(proc, station), 10)
+    print(f"check of procedures/calibration-tumble.yaml (24 poses solved, design, σ): best {best * 1e3:.1f} ms, "
+          f"median {med * 1e3:.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
