@@ -96,7 +96,7 @@ def check_calibrate(c, s: ir.Calibrate) -> None:
     positions = plan(s, c.station, np.asarray(st.pose, dtype=float), angle)
     t0 = st.t
     for p in positions:
-        delta = [float((p.pose[k] - st.pose[k] + math.pi) % (2 * math.pi) - math.pi) for k in range(3)]
+        delta = [float(p.pose[k] - st.pose[k]) for k in range(3)]  # the frames turn literally (engine/schemes.py)
         frames = [k for k in range(3) if p.pose[k] != st.pose[k]]
         dt = c.move_time(frames, [delta[k] for k in frames], None)
         c.apply([p.pose[k] - st.pose[k] for k in range(3)], f"calibrate {scheme_text(s)}",

@@ -90,14 +90,21 @@ def up_vector(geom: Geometry, pose) -> np.ndarray:
     return dcm(geom, pose) @ np.array([0.0, 0.0, 1.0])
 
 
-def _fits(angle: float, travel) -> float | None:
-    """The angle, or its equivalent a turn away, inside `travel` (None = continuous)."""
-    if travel is None:
-        return angle
-    for a in (angle, angle - 2 * math.pi, angle + 2 * math.pi):
-        if travel[0] - 1e-12 <= a <= travel[1] + 1e-12:
-            return a
-    return None
+def _fits(angle: float, travel, near: float) -> float | None:
+    """The angle, or an equivalent whole turns away, inside `travel` (None = continuous) and nearest to
+    `near`: the table turns a frame literally from where it stands, so 180° after −135° is commanded as
+    −180° (45° of travel), not as 180° (315°). A continuous frame stays within one turn of zero, so that
+    a scheme never winds it up further."""
+    best = None
+    for k in range(-2, 3):
+        a = angle + 2 * math.pi * k
+        if travel is None and abs(a) >= 2 * math.pi - 1e-12:
+            continue
+        if travel is not None and not travel[0] - 1e-12 <= a <= travel[1] + 1e-12:
+            continue
+        if best is None or abs(a - near) < abs(best - near) - 1e-12:
+            best = a
+    return best
 
 
 def solve_up(geom: Geometry, up, travels=(None, None, None), near=None) -> np.ndarray | None:
@@ -105,7 +112,8 @@ def solve_up(geom: Geometry, up, travels=(None, None, None), near=None) -> np.nd
 
     Multiples of 45° are tried first (the shipped schemes need no others on an axis-aligned chain);
     among those that fit, the one nearest to `near` (the previous position; default the zero pose)
-    wins, ties going to the smaller angles. Otherwise a least-squares solve from the best grid point.
+    wins (the frames turn literally, so "nearest" counts whole turns), ties going to the smaller angles.
+    Otherwise a least-squares solve from the best grid point.
     """
     target = _unit(up)
     near = np.zeros(3) if near is None else np.asarray(near, dtype=float)
@@ -115,14 +123,13 @@ def solve_up(geom: Geometry, up, travels=(None, None, None), near=None) -> np.nd
     for idx in np.flatnonzero(err < UP_TOL):
         pose = []
         for k in range(3):
-            a = _fits(float(grid[idx, k]), travels[k])
+            a = _fits(float(grid[idx, k]), travels[k], float(near[k]))
             if a is None:
                 break
             pose.append(a)
         else:
             p = np.array(pose)
-            d = np.abs((p - near + math.pi) % (2 * math.pi) - math.pi)
-            cost = float(d.sum()) + 1e-3 * float(np.abs(p).sum())
+            cost = float(np.abs(p - near).sum()) + 1e-3 * float(np.abs(p).sum())
             if cost < best_cost - 1e-12:
                 best, best_cost = p, cost
     if best is not None:
@@ -133,7 +140,7 @@ def solve_up(geom: Geometry, up, travels=(None, None, None), near=None) -> np.nd
         start = grid[idx]
         sol = least_squares(lambda p: up_vector(geom, p) - target, start, xtol=1e-15, ftol=1e-15, gtol=1e-15)
         if np.linalg.norm(up_vector(geom, sol.x) - target) < UP_TOL:
-            pose = [_fits(float((a + math.pi) % (2 * math.pi) - math.pi), travels[k]) for k, a in enumerate(sol.x)]
+            pose = [_fits(float(a), travels[k], float(near[k])) for k, a in enumerate(sol.x)]
             if all(a is not None for a in pose):
                 return np.array(pose)
     return None

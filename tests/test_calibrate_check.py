@@ -123,6 +123,11 @@ def test_the_shipped_procedure_checks_with_its_predicted_sigma():
     for row in p.positions:
         pose = np.radians([row["pose_deg"][f] for f in ("outer", "middle", "inner")])
         assert schemes.reading(PAPER.geometry, pose) == pytest.approx(-schemes.up_vector(PAPER.geometry, pose))
+    # frames turn literally: the next position is reached the short way (−180° after −135°, not 180°), and a
+    # continuous frame stays within a turn of zero
+    poses = np.array([[r["pose_deg"][f] for f in ("outer", "middle", "inner")] for r in p.positions])
+    assert poses[6, 1] == pytest.approx(-180) and np.all(np.abs(poses) < 360)
+    assert np.max(np.abs(np.diff(poses, axis=0))) <= 225 + 1e-9
     # 24 slews, settles and dwells: about 28 min of station time
     assert 24 * 65 < p.duration_s < 24 * 75
 
