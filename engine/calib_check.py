@@ -1,7 +1,8 @@
 """What `tiltlab check` does with a `calibrate:` statement (docs/checking.md E470-E473, W471-W472).
 
-Before the run it knows the positions (engine/calib_plan.py, the runtime's own expansion), hence the
-inputs a at each, hence the design matrix of the model on the station's chain and mounting
+The interpreter (engine/calib_interp.py) expands the positions exactly as the run will
+(engine/calib_plan.py) and hands them to the checker's `calibration` primitive (`planned` here). It
+knows the inputs a at each, hence the design matrix of the model on the station's chain and mounting
 (engine/calibration.py). It then
 
 - errors (E470) when the design is rank-deficient for the parameter groups asked for, naming the
@@ -9,7 +10,7 @@ inputs a at each, hence the design matrix of the model on the station's chain an
 - warns (W471) when it is poorly conditioned;
 - predicts each parameter's σ from the station's noise model and the dwell (the covariance the fit
   will report on data that follow the noise model), shown beside the measurement tables;
-- estimates the time: a slew, a settle and a dwell per position.
+- estimates the time: the interpreter's moves and settles, and a dwell per position (`window`).
 """
 
 from __future__ import annotations
@@ -17,18 +18,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from . import expr as ex
 from . import ir
-from . import units as u
-from .calib_plan import plan, predicted_sigma, samples_per_window
+from .calib_plan import predicted_sigma
 from .calibration import POOR_CONDITION, identify
-from .diagnostics import DiagnosticError
 from .model import FRAMES
 from .schemes import inputs
-
-DEFAULT_DWELL = 60.0
 
 
 @dataclass
@@ -69,11 +64,10 @@ def scheme_text(s: ir.Calibrate) -> str:
     return f"positions ({len(s.positions)})"
 
 
-def check_calibrate(c, s: ir.Calibrate) -> None:
-    """Called by the checker for a `calibrate:`; `c` is the checker (engine/checker.py)."""
-    st = c.state
-    if not st.imu_on:
-        raise ex.EvalError(s.loc, "E413", "calibrate while the IMU is not running", "add `start imu` before it")
+def planned(c, spec) -> None:
+    """The checker's `calibration` primitive: E473, the design's rank and condition (E470, W471, W472)
+    and the predicted σ, recorded for `tiltlab check`'s table. `c` is the checker (engine/checker.py)."""
+    s = spec.stmt
     plans = getattr(c, "calibrations", None)
     if plans is None:
         plans = c.calibrations = []
@@ -81,40 +75,19 @@ def check_calibrate(c, s: ir.Calibrate) -> None:
         raise ex.EvalError(s.loc, "E473", f"a procedure calibrates once; line {plans[0].line} calibrates already",
                            "one `calibrate:` per procedure (its result is result.json's `calibration`)")
     c.still_moving(s.loc, "calibrate")
-    dwell = c.param_time(s.dwell, "dwell", DEFAULT_DWELL, "dwell")
-    settle = c.param_time(s.settle, "settle", c.station.settle_time, "settle")
-    if dwell <= 0:
-        raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
-
-    def angle(node):
-        value, live = c.quantity(node, u.ANGLE, "position angle")
-        if live:
-            c.add(node.loc, "warning", "W453", "a calibration angle depends on a live signal; the check assumes "
-                  f"the stand-in value {math.degrees(value):g} deg")
-        return value
-
-    positions = plan(s, c.station, np.asarray(st.pose, dtype=float), angle)
-    t0 = st.t
-    for p in positions:
-        delta = [float(p.pose[k] - st.pose[k]) for k in range(3)]  # the frames turn literally (engine/schemes.py)
-        frames = [k for k in range(3) if p.pose[k] != st.pose[k]]
-        dt = c.move_time(frames, [delta[k] for k in frames], None)
-        c.apply([p.pose[k] - st.pose[k] for k in range(3)], f"calibrate {scheme_text(s)}",
-                {k: float(p.pose[k]) for k in range(3)})
-        st.t += dt + settle + dwell
-    sigma = predicted_sigma(c.station, dwell)
+    positions = spec.positions
+    sigma = predicted_sigma(c.station, spec.dwell)
     a = inputs(c.geom, positions)
     idf = identify(a, sigma if sigma > 0 else 1.0, s.fit)
-    pred = idf.sigma if sigma > 0 else {}
     rows = []
     for p, ai in zip(positions, a):
         rows.append({"label": p.label, "pose_deg": {f: math.degrees(float(p.pose[k])) for k, f in enumerate(FRAMES)},
                      "input_g": {x: float(ai[i]) for i, x in enumerate("xyz")}})
     plans.append(CalibrationPlan(
         step=c.step.index if c.step else 0, line=s.loc.line, scheme=scheme_text(s), fit=s.fit, positions=rows,
-        dwell_s=dwell, settle_s=settle, sigma_position_g=sigma, rank=idf.rank, needed=idf.needed,
-        condition=idf.condition, unidentified=idf.unidentified, predicted_sigma=pred, dof=idf.dof, t_s=t0,
-        duration_s=st.t - t0))
+        dwell_s=spec.dwell, settle_s=spec.settle, sigma_position_g=sigma, rank=idf.rank, needed=idf.needed,
+        condition=idf.condition, unidentified=idf.unidentified, predicted_sigma=idf.sigma if sigma > 0 else {},
+        dof=idf.dof, t_s=c.clock.t))
     where = s.scheme_loc or s.loc
     if idf.deficient:
         lost = ", ".join(idf.unidentified) or "a combination of parameters"
@@ -122,19 +95,25 @@ def check_calibrate(c, s: ir.Calibrate) -> None:
               f"calibrate {scheme_text(s)}: the {len(positions)} positions cannot identify {lost} "
               f"(rank {sum(idf.rank)} of {sum(idf.needed)} parameters for fit [{', '.join(s.fit)}])",
               "add positions that give these inputs (e.g. `tumble 24`), or leave the group out of `fit:`")
-    elif idf.dof < 0:  # cannot happen when the rank is full; kept as a guard for the message below
-        pass
-    else:
-        worst = max(idf.condition)
-        if worst > POOR_CONDITION:
-            c.add(where, "warning", "W471",
-                  f"calibrate {scheme_text(s)}: the design is poorly conditioned (condition number {worst:.3g}): "
-                  "small input errors move the parameters by much more than their σ", "spread the positions "
-                  "over more directions (e.g. `tumble 24`)")
-        if idf.dof == 0:
-            c.add(where, "warning", "W472",
-                  f"calibrate {scheme_text(s)}: as many unknowns as means ({3 * len(positions)}): the fit has no "
-                  "degrees of freedom, so χ² cannot check the noise model", "add positions")
+        return
+    worst = max(idf.condition)
+    if worst > POOR_CONDITION:
+        c.add(where, "warning", "W471",
+              f"calibrate {scheme_text(s)}: the design is poorly conditioned (condition number {worst:.3g}): "
+              "small input errors move the parameters by much more than their σ", "spread the positions "
+              "over more directions (e.g. `tumble 24`)")
+    if idf.dof == 0:
+        c.add(where, "warning", "W472",
+              f"calibrate {scheme_text(s)}: as many unknowns as means ({3 * len(positions)}): the fit has no "
+              "degrees of freedom, so χ² cannot check the noise model", "add positions")
+
+
+def window(c, spec, k: int):
+    """The checker's `calibration_window` primitive: the dwell on the clock, as a `sample` window."""
+    yield from c.sample(spec.stmt, spec.dwell, "calibration")
+    plans = getattr(c, "calibrations", [])
+    if plans and k == len(spec.positions) - 1:
+        plans[-1].duration_s = c.clock.t - plans[-1].t_s
 
 
 def render_plans(plans) -> list[str]:
@@ -165,4 +144,4 @@ def render_plans(plans) -> list[str]:
     return lines
 
 
-__all__ = ["check_calibrate", "CalibrationPlan", "render_plans", "samples_per_window", "DiagnosticError"]
+__all__ = ["planned", "window", "CalibrationPlan", "render_plans", "scheme_text"]
