@@ -59,11 +59,12 @@ def build(run_dir, operator: str | None = None, *, criterion=None):
 
     run, samples, an, station = analyse_run(run_dir, criterion=criterion)
     result = build_result(run, an, operator)
-    from .calibration import calibration_result  # a `calibrate:` run's fit (docs/calibration.md)
+    from .calibration import calibration_result, summary_sentence  # a `calibrate:` run's fit (docs/calibration.md)
 
     calibration = calibration_result(run, samples, station)
     if calibration is not None:
         result["calibration"] = calibration
+        result["summary"].append(summary_sentence(calibration))
     return result, run, samples, an, station
 
 

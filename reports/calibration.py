@@ -226,12 +226,29 @@ def parameter_rows(c: dict) -> list[tuple[str, str, str, str, str]]:
     return rows
 
 
+def summary_sentence(c: dict) -> str:
+    """The report summary's sentence on the calibration."""
+    m = c["model"]
+    n = len(c["positions"])
+    if c.get("chi2") is None:
+        return f"Calibration ({m.get('scheme')}, {n} positions): no fit: {m.get('error') or 'no data'}."
+    verdict = ("the residuals exceed the noise model (p < 0.001), so every σ is widened by √(χ²/dof)"
+               if m.get("sigma_scaled") else "the residuals agree with the noise model")
+    partial = f" ({m['error']})" if m.get("error") else ""
+    if not c["dof"]:
+        return (f"Calibration ({m.get('scheme')}, {n} positions{partial}): fitted {', '.join(m.get('fit') or [])} "
+                "exactly: no degrees of freedom are left to check the noise model.")
+    return (f"Calibration ({m.get('scheme')}, {n} positions{partial}): fitted {', '.join(m.get('fit') or [])}; "
+            f"χ²/dof = {c['chi2'] / c['dof']:.2f} on {c['dof']} degrees of freedom: {verdict}.")
+
+
 def _fit_line(c: dict) -> str:
     m = c["model"]
     if c.get("chi2") is None:
         return f"No fit: {m.get('error') or 'no data'}."
     p = m.get("p_value")
-    line = (f"χ² = {c['chi2']:.2f} on {c['dof']} degrees of freedom (χ²/dof = {c['chi2'] / c['dof']:.2f}"
+    ratio = f"{c['chi2'] / c['dof']:.2f}" if c["dof"] else "—"
+    line = (f"χ² = {c['chi2']:.2f} on {c['dof']} degrees of freedom (χ²/dof = {ratio}"
             + (f", p = {p:.3g}" if p is not None and math.isfinite(p) else "") + f"); residual RMS "
             f"{c['residual_rms_g'] * 1e6:.3f} µg; σ from the {m.get('sigma_source')}")
     if m.get("sigma_scaled"):

@@ -76,6 +76,25 @@ def test_the_means_are_recomputed_from_the_samples_and_agree_with_the_runtime(ca
         assert p["input_g"] == e["input_g"] and p["pose_deg"] == e["pose_deg"]
 
 
+def test_the_check_predicted_the_run(calibrated):
+    """One meaning (engine/interpreter.py): the check's positions are the run's, its σ is the fit's (the
+    residuals agree with the noise model here, so σ is not widened), its duration is the run's station time."""
+    from tiltlab.engine import dsl, session
+
+    tmp, st, run_dir, result = calibrated
+    predicted = session.check(dsl.load_procedure(tmp / "tumble.yaml"), load_station(st))
+    (plan,) = predicted.calibrations
+    c = result["calibration"]
+    assert [p["pose_deg"] for p in plan.positions] == [p["pose_deg"] for p in c["positions"]]
+    assert [p["input_g"] for p in plan.positions] == [p["input_g"] for p in c["positions"]]
+    v_pred, v_fit = flat({**c, "sigma": plan.predicted_sigma})[1], flat(c)[1]
+    assert v_fit == pytest.approx(v_pred, rel=1e-3)  # the fit's σ at its K1 against the nominal K1 = I
+    t_run = events(run_dir, "run_end")[0]["t"]
+    assert abs(predicted.duration_s - t_run) <= 0.01 * t_run, (predicted.duration_s, t_run)
+    assert "Calibration (tumble 24, 24 positions): fitted bias, scale_factor, misalignment, k2" in result["summary"][-1]
+    assert "agree with the noise model" in result["summary"][-1]
+
+
 def test_calibration_json_and_the_imucal_export(calibrated):
     _, _, run_dir, result = calibrated
     doc = json.loads((run_dir / "calibration.json").read_text())
