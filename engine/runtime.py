@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import operator
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -661,6 +662,7 @@ class Executor:
     def run(self) -> RunResult:
         wall0 = time.perf_counter()
         status, reason, source = COMPLETED, "all steps completed", None
+        trace = None
         self.img.t = self.now()
         self._j("run_start", **{k: v for k, v in self.run_start.items() if not k.startswith("_")})
         try:
@@ -684,10 +686,12 @@ class Executor:
         except Exception as e:  # a driver's own error (not a DriverFault): the safe state must still run
             status, source = FAULTED, "table" if isinstance(e, DriverFault) else "runtime"
             reason = f"{type(e).__name__}: {e}"
+            if not isinstance(e, DriverFault):  # a bug: the one-line reason is not enough to find it
+                trace = traceback.format_exc()
         # From here on nothing may stop the safe state: a record that cannot be written (a full
         # disk) is noted in `record_errors`, and the sequence still runs.
         if status != COMPLETED:
-            self._fault(status, source, reason)
+            self._fault(status, source, reason, trace)
         self._guard(self._set_state, status, reason)
         self._drain()
         self._guard(self._j, "run_end", status=status, reason=reason, samples=self.samples_total(),
@@ -782,8 +786,9 @@ class Executor:
         except Exception as e:
             self.record_errors.append(f"{type(e).__name__}: {e}")
 
-    def _fault(self, status: str, source: str, reason: str) -> None:
-        self._guard(self._j, "fault", step=self.step_index, reason=reason, source=source)
+    def _fault(self, status: str, source: str, reason: str, trace: str | None = None) -> None:
+        extra = {"traceback": trace} if trace else {}
+        self._guard(self._j, "fault", step=self.step_index, reason=reason, source=source, **extra)
         self._guard(self._sync)
         self._safe_state()
 
@@ -1054,7 +1059,7 @@ class Executor:
             err = _wrap(np.array([img.outer, img.middle, img.inner]) - target)
             return bool(np.all(np.abs(err) <= tol))
 
-        return _Motion(done, t_cmd + timeout, what, self)
+        return _Motion(done, t_cmd + timeout, what, self, target)
 
     # ------------------------------------------------ sampling
 
@@ -1079,20 +1084,38 @@ class Executor:
 
 
 class _Motion(Transition):
-    __slots__ = ("done", "ex")
+    __slots__ = ("done", "ex", "target")
 
-    def __init__(self, done, timeout_at, what, ex_):
+    def __init__(self, done, timeout_at, what, ex_, target):
         super().__init__(timeout_at, what)
         self.done = done
         self.ex = ex_
+        self.target = target
 
     def fire(self, img) -> bool:
         if self.done(img):
+            self._check_arrival(img)
             return True
         if img.t >= self.deadline:
             raise RunStop(FAULTED, "timeout", f"{self.what}: the table did not reach its setpoint "
                                               f"{self.ex.pose_deg()} (deg) in time")
         return False
+
+
+    def _check_arrival(self, img) -> None:
+        """The encoders against the setpoint once the move is complete: a table that reports in
+        position somewhere else (a wrong word order, a controller in the wrong units, a frame that
+        never got the command) must not pass for one that got there."""
+        err = _wrap(img.pose() - self.target)
+        gimbals = self.ex.station.gimbals
+        for k, f in enumerate(FRAMES):
+            acc = gimbals[k].accuracy
+            if abs(err[k]) > acc:
+                raise RunStop(FAULTED, "table",
+                              f"{self.what}: the {f} frame ended at {math.degrees(img.pose()[k]):.6f} deg, "
+                              f"target {math.degrees(self.target[k]):.6f} deg: off by "
+                              f"{math.degrees(abs(err[k])) * 3600:.4g} arcsec, outside its accuracy "
+                              f"{math.degrees(acc) * 3600:.4g} arcsec")
 
 
 def _in_position(img: Image) -> bool:
