@@ -232,7 +232,7 @@ def summary_sentence(c: dict) -> str:
     n = len(c["positions"])
     if c.get("chi2") is None:
         return f"Calibration ({m.get('scheme')}, {n} positions): no fit: {m.get('error') or 'no data'}."
-    verdict = ("the residuals exceed the noise model (p < 0.001), so every σ is widened by √(χ²/dof)"
+    verdict = ("the residuals exceed the noise model (p below 0.001), so every σ is widened by √(χ²/dof)"
                if m.get("sigma_scaled") else "the residuals agree with the noise model")
     partial = f" ({m['error']})" if m.get("error") else ""
     if not c["dof"]:
@@ -252,8 +252,8 @@ def _fit_line(c: dict) -> str:
             + (f", p = {p:.3g}" if p is not None and math.isfinite(p) else "") + f"); residual RMS "
             f"{c['residual_rms_g'] * 1e6:.3f} µg; σ from the {m.get('sigma_source')}")
     if m.get("sigma_scaled"):
-        line += ("; χ² rejects the noise model (p < 0.001: drift or an effect outside the model), so every σ is "
-                 "widened by √(χ²/dof)")
+        line += ("; χ² rejects the noise model (p below 0.001: drift or an effect outside the model), so every σ "
+                 "is widened by √(χ²/dof)")
     if m.get("error"):
         line += f"; {m['error']}"
     return line + "."
