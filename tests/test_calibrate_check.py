@@ -200,3 +200,24 @@ def test_cli_text_and_json(tmp_path):
     bad = write_procedure(tmp_path, "  - start imu\n  - calibrate: dividing inner 4\n", name="c4")
     out = subprocess.run(TILTLAB + ["check", str(bad)], capture_output=True, text=True)
     assert out.returncode == 1 and "error[E470]" in out.stderr and "Traceback" not in out.stderr
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=15, deadline=None)
+@given(q=st.lists(st.floats(-1, 1, allow_nan=False), min_size=4, max_size=4).filter(lambda v: sum(x * x for x in v) > 0.1),
+       d=st.lists(st.floats(-1, 1, allow_nan=False), min_size=3, max_size=3).filter(lambda v: sum(x * x for x in v) > 0.1))
+def test_any_direction_on_a_turned_imu_is_solved(q, d):
+    """A mounting that is no axis map (a general rotation) has no 45° grid solution: the least-squares
+    solve finds the pose, and the asked direction then points up to 1e-9."""
+    w, x, y, z = np.array(q) / np.linalg.norm(q)
+    m = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    geom = Geometry.from_names({"outer": "z", "middle": "x", "inner": "y"}, "specific-force", mounting=m)
+    up = np.array(d) / np.linalg.norm(d)
+    pose = schemes.solve_up(geom, up)
+    assert pose is not None and np.all(np.abs(pose) < 2 * math.pi)
+    assert np.linalg.norm(schemes.up_vector(geom, pose) - up) < 1e-9
