@@ -158,6 +158,21 @@ def test_a_missing_calibration_file_is_a_positioned_error(tmp_path):
     assert d.code == "E210" and d.line == 30 and "nowhere.json" in d.message
 
 
+def test_a_calibration_without_a_fit_cannot_be_applied(tmp_path):
+    from tiltlab.drivers.factory import validate_station
+    from tiltlab.engine.diagnostics import DiagnosticError
+
+    (tmp_path / "nofit.json").write_text(json.dumps({"calibration": {
+        "bias_g": {"x": None, "y": None, "z": None}, "scale_factor": {"x": 0, "y": 0, "z": 0},
+        "misalignment_rad": {k: 0 for k in cal.MISALIGNMENT_KEYS}, "k2_per_g": {"x": 0, "y": 0, "z": 0}}}))
+    (tmp_path / "junk.json").write_text("{not json")
+    for name, why in (("nofit.json", "no fitted parameters"), ("junk.json", "not JSON")):
+        st = station_variant(tmp_path, "st-" + name[:4], {"  rate: 200 Hz\n": f"  rate: 200 Hz\n  calibration: {name}\n"})
+        with pytest.raises(DiagnosticError) as e:
+            validate_station(load_station(st))
+        assert e.value.diagnostics[0].code == "E210" and why in e.value.diagnostics[0].message
+
+
 def cut_after(run_dir, out, positions: int):
     """A copy of the run folder with the journal as a run killed after `positions` positions leaves it."""
     out.mkdir()
