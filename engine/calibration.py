@@ -116,7 +116,9 @@ def fit_axis(a: np.ndarray, y: np.ndarray, sigma: np.ndarray, axis: int, groups)
     if A.shape[1] == 0:
         theta, cov, rank, cond = np.zeros(0), np.zeros((0, 0)), 0, 1.0
     else:
-        theta, _, rank, sv = np.linalg.lstsq(Aw, y * w, rcond=None)
+        theta, _, _, sv = np.linalg.lstsq(Aw, y * w, rcond=None)
+        # the rank by the same rule as `identify`, so that what the check accepted the fit accepts
+        rank = int(np.sum(sv > RANK_TOL * sv[0])) if sv.size and sv[0] > 0 else 0
         cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
         cov = np.linalg.pinv(Aw.T @ Aw)
     r = y - A @ theta
@@ -228,9 +230,9 @@ def fit(a: np.ndarray, y: np.ndarray, sigma: np.ndarray, groups=GROUPS) -> Fit:
     """
     a = np.asarray(a, dtype=float)
     y = np.asarray(y, dtype=float)
-    sigma = _per_position(sigma, n := a.shape[0])
-    groups = tuple(g for g in GROUPS if g in set(groups))
     n = a.shape[0]
+    sigma = _per_position(sigma, n)
+    groups = tuple(g for g in GROUPS if g in set(groups))
     bias, scale, k2 = np.zeros(3), np.zeros(3), np.zeros(3)
     mis = np.zeros((3, 3))
     sig: dict = {"bias_g": {}, "scale_factor": {}, "misalignment_rad": {}, "k2_per_g": {}}
