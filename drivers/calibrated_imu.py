@@ -28,14 +28,14 @@ def calibration_path(station: Station) -> Path | None:
         return None
     raw = s.raw(KEY)
     if not isinstance(raw, str) or not raw.strip():
-        raise s.error(KEY, "E210", "imu.calibration: expected the path of a calibration.json",
+        raise s.error(KEY, "E211", "imu.calibration: expected the path of a calibration.json",
                       "e.g. calibration: ../runs/20261215T040859Z-calibration-tumble/calibration.json")
     p = Path(raw)
     return p if p.is_absolute() else Path(station.file).parent / p
 
 
 def load_station_calibration(station: Station):
-    """(K0, K1, K2, path, sha256) of the station's calibration, or None; E210 with file:line:col if unusable."""
+    """(K0, K1, K2, path, sha256) of the station's calibration, or None; E211 with file:line:col if unusable."""
     path = calibration_path(station)
     if path is None:
         return None
@@ -47,7 +47,7 @@ def load_station_calibration(station: Station):
     except (OSError, ValueError) as e:
         why = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
         loc = station.imu.loc_of(KEY)
-        raise DiagnosticError(Diagnostic.at(loc, "error", "E210", f"imu.calibration: {path}: {why}",
+        raise DiagnosticError(Diagnostic.at(loc, "error", "E211", f"imu.calibration: {path}: {why}",
                                             "name a calibration.json written by a `calibrate:` run")) from None
     return bias, k1, k2, path, sha
 

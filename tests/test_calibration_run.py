@@ -155,7 +155,7 @@ def test_a_missing_calibration_file_is_a_positioned_error(tmp_path):
     with pytest.raises(DiagnosticError) as e:
         validate_station(load_station(st))
     d = e.value.diagnostics[0]
-    assert d.code == "E210" and d.line == 30 and "nowhere.json" in d.message
+    assert d.code == "E211" and d.line == 30 and "nowhere.json" in d.message
 
 
 def test_a_calibration_without_a_fit_cannot_be_applied(tmp_path):
@@ -170,7 +170,7 @@ def test_a_calibration_without_a_fit_cannot_be_applied(tmp_path):
         st = station_variant(tmp_path, "st-" + name[:4], {"  rate: 200 Hz\n": f"  rate: 200 Hz\n  calibration: {name}\n"})
         with pytest.raises(DiagnosticError) as e:
             validate_station(load_station(st))
-        assert e.value.diagnostics[0].code == "E210" and why in e.value.diagnostics[0].message
+        assert e.value.diagnostics[0].code == "E211" and why in e.value.diagnostics[0].message
 
 
 def cut_after(run_dir, out, positions: int):
