@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 
 from . import expr as ex
 from . import ir
+import numpy as np
+
 from .calib_plan import predicted_sigma
 from .calibration import POOR_CONDITION, identify
 from .model import FRAMES
@@ -37,7 +39,7 @@ class CalibrationPlan:
     positions: list[dict]
     dwell_s: float
     settle_s: float
-    sigma_position_g: float  # σ of one position's mean (0: the station gives no noise model)
+    sigma_position_g: dict  # {x, y, z}: σ of one position's mean (0: the station gives no noise model)
     rank: tuple[int, int, int]
     needed: tuple[int, int, int]
     condition: tuple[float, float, float]
@@ -78,15 +80,17 @@ def planned(c, spec) -> None:
     positions = spec.positions
     sigma = predicted_sigma(c.station, spec.dwell)
     a = inputs(c.geom, positions)
-    idf = identify(a, sigma if sigma > 0 else 1.0, s.fit)
+    known = bool(np.all(sigma > 0))
+    idf = identify(a, np.tile(sigma if known else np.ones(3), (len(positions), 1)), s.fit)
     rows = []
     for p, ai in zip(positions, a):
         rows.append({"label": p.label, "pose_deg": {f: math.degrees(float(p.pose[k])) for k, f in enumerate(FRAMES)},
                      "input_g": {x: float(ai[i]) for i, x in enumerate("xyz")}})
     plans.append(CalibrationPlan(
         step=c.step.index if c.step else 0, line=s.loc.line, scheme=scheme_text(s), fit=s.fit, positions=rows,
-        dwell_s=spec.dwell, settle_s=spec.settle, sigma_position_g=sigma, rank=idf.rank, needed=idf.needed,
-        condition=idf.condition, unidentified=idf.unidentified, predicted_sigma=idf.sigma if sigma > 0 else {},
+        dwell_s=spec.dwell, settle_s=spec.settle, sigma_position_g={x: float(v) for x, v in zip("xyz", sigma)},
+        rank=idf.rank, needed=idf.needed, condition=idf.condition, unidentified=idf.unidentified,
+        predicted_sigma=idf.sigma if known else {},
         dof=idf.dof, t_s=c.clock.t))
     where = s.scheme_loc or s.loc
     if idf.deficient:
@@ -132,7 +136,8 @@ def render_plans(plans) -> list[str]:
         if p.unidentified:
             lines.append("  not identified: " + ", ".join(p.unidentified))
         if p.predicted_sigma:
-            lines.append(f"  predicted σ (σ of a position's mean {p.sigma_position_g:.3g} g):")
+            spm = sorted(set(f"{v:.3g}" for v in p.sigma_position_g.values()))
+            lines.append(f"  predicted σ (σ of a position's mean {'/'.join(spm)} g):")
             for key, unit, scale in (("bias_g", "ug", 1e6), ("scale_factor", "ppm", 1e6),
                                      ("misalignment_rad", "arcsec", 180 / math.pi * 3600), ("k2_per_g", "ug/g^2", 1e6)):
                 vals = p.predicted_sigma.get(key, {})

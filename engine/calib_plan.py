@@ -15,7 +15,7 @@ import numpy as np
 from . import ir
 from .calibration import mean_sigma
 from .diagnostics import Diagnostic, DiagnosticError
-from .model import FRAMES
+from .model import AXES, FRAMES
 from .schemes import Position, direction_label, dividing, pose_label, solve_up, tumble_directions
 
 MAX_POSITIONS = 1000
@@ -85,8 +85,16 @@ def samples_per_window(dwell: float, rate: float) -> int:
     return int(math.floor(dwell * rate + 1e-9)) + 1
 
 
-def predicted_sigma(station, dwell: float) -> float:
-    """σ of one position's mean from the station's noise model (0 when the station gives none)."""
-    if station.noise_density <= 0:
-        return 0.0
-    return mean_sigma(station.noise_density, station.imu_rate, samples_per_window(dwell, station.imu_rate))
+def axis_densities(station) -> np.ndarray:
+    """Each axis's white-noise density (g/√Hz): the station's per-axis noise model where it has one
+    (`Station.noise_model(axis)`), else `imu.noise.density` for all three."""
+    per_axis = getattr(station, "noise_model", None)
+    if callable(per_axis):
+        return np.array([float(getattr(per_axis(a), "density", station.noise_density)) for a in AXES])
+    return np.full(3, float(station.noise_density))
+
+
+def predicted_sigma(station, dwell: float) -> np.ndarray:
+    """σ (3,) of one position's mean per axis from the station's noise model (0 where it gives none)."""
+    n = samples_per_window(dwell, station.imu_rate)
+    return np.array([mean_sigma(d, station.imu_rate, n) if d > 0 else 0.0 for d in axis_densities(station)])

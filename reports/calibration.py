@@ -41,7 +41,9 @@ def _groups(run) -> list[tuple[dict, list[dict]]]:
 
 def position_means(samples, positions: list[dict], station, rate: float | None):
     """Per position: (mean (3,), σ of the mean (3,), n). σ from the noise model when the station has one."""
-    density = station.noise_density if station is not None else 0.0
+    from tiltlab.engine.calib_plan import axis_densities
+
+    density = axis_densities(station) if station is not None else np.zeros(3)
     r = station.imu_rate if station is not None else (rate or 0.0)
     means, sigmas, counts = [], [], []
     for p in positions:
@@ -55,12 +57,9 @@ def position_means(samples, positions: list[dict], station, rate: float | None):
             sigmas.append(np.full(3, np.nan))
             continue
         means.append(acc.mean(axis=0))
-        if density > 0 and r > 0:
-            sigmas.append(np.full(3, cal.mean_sigma(density, r, n)))
-        elif n > 1:
-            sigmas.append(acc.std(axis=0, ddof=1) / math.sqrt(n))
-        else:
-            sigmas.append(np.full(3, np.nan))
+        scatter = acc.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(3, np.nan)
+        model = np.array([cal.mean_sigma(d, r, n) if d > 0 and r > 0 else np.nan for d in density])
+        sigmas.append(np.where(np.isfinite(model), model, scatter))
     return np.array(means).reshape(-1, 3), np.array(sigmas).reshape(-1, 3), counts
 
 
@@ -71,11 +70,13 @@ def calibration_result(run, samples, station) -> dict | None:
         return None
     start, positions = groups[-1]
     fit_groups = tuple(start.get("fit") or cal.GROUPS)
-    density = station.noise_density if station is not None else 0.0
+    from tiltlab.engine.calib_plan import axis_densities
+
+    has_model = station is not None and bool(np.all(axis_densities(station) > 0))
     model = {"equation": cal.EQUATION, "fit": list(fit_groups), "scheme": start.get("scheme"),
              "label": start.get("label"), "step": start.get("step"), "output": getattr(station, "output", None),
              "positions_planned": start.get("positions"), "dwell_s": start.get("dwell_s"),
-             "sigma_source": "noise model (imu.noise.density)" if density > 0 else "window scatter (no noise model)",
+             "sigma_source": "noise model (imu.noise.density)" if has_model else "window scatter (no noise model)",
              "sigma_scaled": False, "p_value": None, "error": None}
     out = {"model": model,
            "bias_g": {a: None for a in AXES}, "scale_factor": {a: None for a in AXES},

@@ -115,9 +115,9 @@ def test_the_shipped_procedure_checks_with_its_predicted_sigma():
     assert p.dof == 24 * 3 - 15
     # σ of a position's mean N·√(rate/2)/√n, and the parameters' σ from the whitened design
     n = int(60 * 200) + 1
-    assert p.sigma_position_g == pytest.approx(2e-6 * 9.80665 / 9.80665 * math.sqrt(100) / math.sqrt(n))
+    assert p.sigma_position_g == pytest.approx({a: 2e-6 * math.sqrt(100) / math.sqrt(n) for a in "xyz"})
     a = np.array([[r["input_g"][k] for k in "xyz"] for r in p.positions])
-    assert p.predicted_sigma == cal.identify(a, p.sigma_position_g).sigma
+    assert p.predicted_sigma == cal.identify(a, p.sigma_position_g["x"]).sigma
     # the poses are what the station's chain needs: each position's input is the direction asked for, in the
     # station's gravity-vector convention (−1 g along the axis that points up)
     for row in p.positions:
