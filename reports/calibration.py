@@ -291,19 +291,21 @@ def residuals_figure(c: dict) -> str | None:
     if not pos or not fitted(c):
         return None
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8.0, 3.4), dpi=100)
+    fig, ax = plt.subplots(figsize=(8.0, 4.2), dpi=100)
     idx = np.arange(1, len(pos) + 1)
     for k, (a, color) in enumerate(zip(AXES, ("tab:red", "tab:green", "tab:blue"))):
         r = np.array([np.nan if p["residual_g"][a] is None else p["residual_g"][a] * 1e6 for p in pos])
         s = np.array([np.nan if p["sigma_g"][a] is None else p["sigma_g"][a] * 1e6 for p in pos])
-        ax.errorbar(idx + (k - 1) * 0.2, r, yerr=s, fmt="o", ms=3.5, capsize=2, color=color, label=a)
+        ax.errorbar(idx + (k - 1) * 0.2, r, yerr=s, fmt="o", ms=3.5, capsize=2, color=color, label=f"axis {a}")
     ax.axhline(0.0, color="0.5", lw=0.8)
-    ax.set_xlabel("position")
     ax.set_ylabel("residual (µg)")
     ax.set_xticks(idx)
-    ax.tick_params(axis="x", labelsize=7)
-    ax.legend(ncol=3, fontsize=8, loc="upper right")
-    ax.set_title(f"Calibration residuals ({c['model'].get('scheme')}), ±1σ of each position's mean", fontsize=10)
+    ax.set_xticklabels([f"{p['index'] + 1} {p.get('label') or ''}" for p in pos], rotation=90, fontsize=8)
+    ax.set_xlim(0.4, len(pos) + 0.6)
+    # the legend above the axes, off the data
+    ax.legend(ncol=3, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+    ax.set_title(f"Calibration residuals ({c['model'].get('scheme')}), ±1σ of each position's mean", fontsize=10,
+                 pad=22)
     fig.tight_layout()
     return _png(fig)
 
