@@ -200,6 +200,24 @@ def test_a_run_cut_short_keeps_its_positions_and_says_so(calibrated, tmp_path):
     assert all(p["mean_g"]["x"] is not None for p in c["positions"])
 
 
+def test_a_step_done_again_by_resume_counts_once(calibrated, tmp_path):
+    """A resumed run that re-ran the calibrate step journals a second calibration_start: the reports fit
+    the later one (here the same positions again, after a first attempt cut off after 5)."""
+    _, _, run_dir, result = calibrated
+    lines = (run_dir / "journal.jsonl").read_text().splitlines()
+    first = next(i for i, line in enumerate(lines) if '"event": "calibration_start"' in line)
+    cut = [i for i, line in enumerate(lines) if '"event": "calibration_position"' in line][4]
+    doubled = lines[:cut + 1] + lines[first:]
+    out = tmp_path / "resumed"
+    out.mkdir()
+    for name in ("procedure.yaml", "station.yaml", "samples.csv"):
+        (out / name).write_bytes((run_dir / name).read_bytes())
+    (out / "journal.jsonl").write_text("\n".join(doubled) + "\n")
+    c = write_all(out, formats=("json",))["calibration"]
+    assert len(c["positions"]) == 24 and c["model"]["error"] is None
+    assert c["bias_g"] == result["calibration"]["bias_g"]
+
+
 def test_station_k2_reaches_the_output(tmp_path):
     """sim.k2 is the second-order term on each axis's own input: +x up and x down differ from the linear
     model by the same K2·g² on x."""
