@@ -215,7 +215,7 @@ def test_a_step_done_again_by_resume_counts_once(calibrated, tmp_path):
     (out / "journal.jsonl").write_text("\n".join(doubled) + "\n")
     c = write_all(out, formats=("json",))["calibration"]
     assert len(c["positions"]) == 24 and c["model"]["error"] is None
-    assert c["bias_g"] == result["calibration"]["bias_g"]
+    assert c["bias_g"] == pytest.approx(result["calibration"]["bias_g"], abs=1e-15)  # samples.csv, not .bin
 
 
 def test_station_k2_reaches_the_output(tmp_path):
