@@ -17,6 +17,7 @@ import math
 from . import ir
 from . import units as u
 from .calibration import GROUPS
+from .dsl import AXES, FRAMES, _Builder, _err, _parse, _Where, _yaml_kind  # dsl.py imports this module lazily
 from .schemes import TUMBLES
 from .srcyaml import YSeq
 
@@ -26,8 +27,6 @@ MAX_POSITIONS = 1000
 
 
 def parse_calibrate(reader, m, loc) -> ir.Calibrate:
-    from .dsl import AXES, FRAMES, _Builder, _err, _parse, _Where, _yaml_kind
-
     value = m["calibrate"]
     span = m.value_span("calibrate")
     if not isinstance(value, str) or not value.strip():
@@ -46,7 +45,7 @@ def parse_calibrate(reader, m, loc) -> ir.Calibrate:
         if word != "tumble":
             raise _err(wloc, "E130", f"calibrate: {word} takes no count here",
                        "write `tumble N`, `dividing FRAME N` or `positions`", len(word))
-        count = _count(c[1], where, _err)
+        count = _count(c[1], where)
         if count not in TUMBLES:
             raise _err(where(c[1].start_pos), "E130", f"calibrate: there is no tumble {count}",
                        f"the shipped tumbles are {', '.join(map(str, TUMBLES))}; list other positions "
@@ -59,7 +58,7 @@ def parse_calibrate(reader, m, loc) -> ir.Calibrate:
         if frame not in FRAMES:
             raise _err(where(c[1].start_pos), "E106", f"unknown frame {frame!r}; frames are outer, middle, inner",
                        u.suggest(frame, FRAMES), len(frame))
-        count = _count(c[2], where, _err)
+        count = _count(c[2], where)
         if count < 2:
             raise _err(where(c[2].start_pos), "E130", f"calibrate: a dividing head of {count} point(s)",
                        "at least 2 points")
@@ -85,7 +84,7 @@ def parse_calibrate(reader, m, loc) -> ir.Calibrate:
             if not isinstance(item, str) or not item.strip():
                 raise _err(ispan.loc, "E108", f"positions: expected an orientation such as `+x up`, got "
                            f"{_yaml_kind(item)}")
-            positions.append(reader.collect(_orientation, item, ispan, _Builder, _Where, _parse, _err, AXES))
+            positions.append(reader.collect(_orientation, item, ispan))
         positions = [p for p in positions if p is not None]
     elif "positions" in m:
         raise _err(m.key_loc("positions"), "E131", f"calibrate: {value.strip()} has its own positions",
@@ -117,41 +116,41 @@ def parse_calibrate(reader, m, loc) -> ir.Calibrate:
     return ir.Calibrate(word, count, frame, tuple(positions), tuple(fit), dwell, settle, loc, label, fit_loc, span.loc)
 
 
-def _count(tok, where, err) -> int:
+def _count(tok, where) -> int:
     text = str(tok)
     try:
         q = u.parse_quantity(text, what="count")
     except u.UnitError:
         q = None
     if q is None or q.dim != u.DIMENSIONLESS or q.unit or not math.isfinite(q.value) or q.value != int(q.value):
-        raise err(where(tok.start_pos), "E130", f"calibrate: {text!r} is not a whole number of positions",
-                  length=len(text))
+        raise _err(where(tok.start_pos), "E130", f"calibrate: {text!r} is not a whole number of positions",
+                   length=len(text))
     return int(q.value)
 
 
-def _orientation(text: str, span, builder, where_cls, parse, err, axes) -> ir.Orientation:
-    where = where_cls(span, text)
-    tree = parse(text, where, "orientation")
+def _orientation(text: str, span) -> ir.Orientation:
+    where = _Where(span, text)
+    tree = _parse(text, where, "orientation")
     loc = where(len(text) - len(text.lstrip()))
     if tree.data == "orient_axis":
         sign_tok, axis_tok, word_tok = tree.children
         axis = str(axis_tok)
         word = str(word_tok)
-        if axis not in axes:
-            raise err(where(axis_tok.start_pos), "E133", f"orientation: unknown axis {axis!r}; axes are x, y, z",
-                      u.suggest(axis, axes), len(axis))
+        if axis not in AXES:
+            raise _err(where(axis_tok.start_pos), "E133", f"orientation: unknown axis {axis!r}; axes are x, y, z",
+                       u.suggest(axis, AXES), len(axis))
         if word not in ("up", "down"):
-            raise err(where(word_tok.start_pos), "E133", f"orientation: {word!r}: an axis points up or down",
-                      u.suggest(word, ("up", "down")) or "e.g. `+x up`, `z down`", len(word))
+            raise _err(where(word_tok.start_pos), "E133", f"orientation: {word!r}: an axis points up or down",
+                       u.suggest(word, ("up", "down")) or "e.g. `+x up`, `z down`", len(word))
         sign = -1.0 if sign_tok is not None and str(sign_tok) == "-" else 1.0
         if word == "down":
             sign = -sign
         up = [0.0, 0.0, 0.0]
-        up[axes.index(axis)] = sign
+        up[AXES.index(axis)] = sign
         return ir.Orientation(text.strip(), loc, up=tuple(up))
-    targets = builder(where).targets(tree.children[0])
+    targets = _Builder(where).targets(tree.children[0])
     for t in targets:
         if t.relative:
-            raise err(t.loc, "E117", f"orientation: {t.frame} 'by' an angle; a position gives frame angles",
+            raise _err(t.loc, "E117", f"orientation: {t.frame} 'by' an angle; a position gives frame angles",
                       f"write `{t.frame} to …` (frames not named are at 0 deg)")
     return ir.Orientation(text.strip(), loc, targets=targets)
