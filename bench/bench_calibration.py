@@ -1,6 +1,6 @@
 """The calibration's truth and speed figures: spread over seeds against the reported σ, fit and check time.
 
-    python bench/bench_calibration.py [SEEDS]
+    python bench/bench_calibration.py [SEEDS] [RUNS]
 
 On the paper station's 24-position tumble (procedures/calibration-tumble.yaml's scheme), with known bias
 (tens of µg), scale factor (hundreds of ppm), misalignment (arcseconds) and K2 (tens of µg/g²) and
@@ -8,7 +8,9 @@ N = 2 µg/√Hz over a 60 s dwell, per-position means are drawn from the noise m
 2000; the test suite does 200). For every parameter it prints the empirical spread of the estimates over
 the σ the fit reports (1 within ±15 % is the issue's criterion), the largest |estimate − truth|/σ, and
 then the time of one fit and of `tiltlab check` on the shipped procedure (best and median of repeats:
-the machine is shared).
+the machine is shared). With RUNS > 0 (default 0) it also runs the 24-position tumble end to end RUNS
+times on the simulated paper station with K2 and without drift (10 s dwells: runtime, samples.csv,
+reports; ~2 s of wall time a run) and prints the same spread against σ for the whole chain.
 """
 
 from __future__ import annotations
@@ -77,5 +79,57 @@ def main() -> None:
           f"median {med * 1e3:.1f} ms")
 
 
+def end_to_end(runs: int) -> None:
+    import tempfile
+    from pathlib import Path
+
+    from tiltlab.drivers.clock import VirtualClock
+    from tiltlab.drivers.sim_imu import ImuSimParams
+    from tiltlab.drivers.sim_imu import SimImu
+    from tiltlab.drivers.sim_table import SimTurntable
+    from tiltlab.engine.cmd_run import _load, start_run
+    from tiltlab.reports import write_all
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-cal-"))
+    text = Path("procedures/stations/paper.yaml").read_text(encoding="utf-8")
+    for old, new in (("    drift: {model: gauss-markov, sigma: 0.5 ug, tau: 1800 s}\n", ""),
+                     ("    bias_tc: {x: 2 ug/degC, y: -1.5 ug/degC, z: 3 ug/degC}\n",
+                      "    k2: {x: 25 ug/g^2, y: -15 ug/g^2, z: 40 ug/g^2}\n")):
+        assert old in text
+        text = text.replace(old, new)
+    (tmp / "truth.yaml").write_text(text, encoding="utf-8")
+    proc_path = tmp / "tumble.yaml"
+    proc_path.write_text(f"tiltlab: 1\nprocedure: tumble\nstation: {tmp / 'truth.yaml'}\n"
+                         "params: {dwell: 10 s, settle: 2 s}\nsteps:\n  - start imu\n  - calibrate: tumble 24\n",
+                         encoding="utf-8")
+    proc, station = _load(str(proc_path), None)
+    p = ImuSimParams.from_station(station)
+    m = p.misalignment
+    truth = np.concatenate([p.bias, p.scale_factor, [m[0, 1], m[0, 2], m[1, 0], m[1, 2], m[2, 0], m[2, 1]], p.k2])
+    est, sig, chi2 = [], [], []
+    t0 = time.perf_counter()
+    for seed in range(runs):
+        clock = VirtualClock(0.0)
+        table = SimTurntable(station, clock, seed=seed)
+        imu = SimImu(station, table, clock, seed=seed)
+        out = tmp / f"runs-{seed}"
+        start_run(str(proc_path), out=out, reports=False, proc=proc, station=station, drivers=(table, imu, clock),
+                  seed=seed)
+        c = write_all(next(out.iterdir()), formats=("json",))["calibration"]
+        est.append(flat(c))
+        sig.append(flat(c["sigma"]))
+        chi2.append(c["chi2"] / c["dof"])
+    est, sig = np.array(est), np.array(sig)
+    ratio = est.std(axis=0, ddof=1) / sig.mean(axis=0)
+    worst = np.max(np.abs(est - truth) / sig, axis=0)
+    print(f"\nend to end on the simulator: {runs} runs of tumble 24 (10 s dwells), "
+          f"{(time.perf_counter() - t0) / runs:.2f} s of wall time a run, mean χ²/dof {np.mean(chi2):.3f}")
+    print(f"{'parameter':<10} {'σ reported':>12} {'spread/σ':>9} {'max |err|/σ':>12}")
+    for n, s_, r, w in zip(NAMES, sig.mean(axis=0), ratio, worst):
+        print(f"{n:<10} {s_:12.3e} {r:9.3f} {w:12.2f}")
+
+
 if __name__ == "__main__":
     main()
+    if len(sys.argv) > 2 and int(sys.argv[2]) > 0:
+        end_to_end(int(sys.argv[2]))
