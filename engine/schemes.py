@@ -102,7 +102,8 @@ def _fits(angle: float, travel, near: float) -> float | None:
             continue
         if travel is not None and not travel[0] - 1e-12 <= a <= travel[1] + 1e-12:
             continue
-        if best is None or abs(a - near) < abs(best - near) - 1e-12:
+        d, d_best = abs(a - near), (abs(best - near) if best is not None else math.inf)
+        if d < d_best - 1e-12 or (d <= d_best + 1e-12 and abs(a) < abs(best)):  # ties: the smaller angle
             best = a
     return best
 
