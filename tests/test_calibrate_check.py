@@ -75,6 +75,12 @@ def test_a_direction_outside_the_travel_is_found_elsewhere_or_refused():
     assert schemes.solve_up(geom, [0, 0, -1], both) is None
 
 
+def test_of_two_equally_near_angles_the_smaller_is_taken():
+    """x down after +x up (inner −90°): inner 90° and −270° are both half a turn away; 90° it is."""
+    pose = schemes.solve_up(PAPER.geometry, [-1, 0, 0], near=np.radians([0, 0, -90]))
+    assert np.degrees(pose) == pytest.approx([0, 0, 90])
+
+
 def test_the_parser_builds_the_statement():
     proc = dsl.parse_procedure(proc_text('  - calibrate: positions\n    positions: ["+x up", "y down", "-z up", '
                                          '"middle to 90 deg, inner to $tilt"]\n    fit: [k2, bias]\n    dwell: 10 s\n'
