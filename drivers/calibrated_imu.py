@@ -39,7 +39,7 @@ def load_station_calibration(station: Station):
     path = calibration_path(station)
     if path is None:
         return None
-    from tiltlab.reports.calibration import load_file
+    from tiltlab.engine.calibration import load_file
 
     try:
         bias, k1, k2 = load_file(path)

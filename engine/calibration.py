@@ -15,13 +15,16 @@ the whole 15-parameter problem at once, which the tests prove equal.
 
 Everything here is a pure function of numpy arrays: the checker calls `identify` before the run
 (rank, condition, predicted σ from the noise model and dwells), the reports call `fit` on the
-per-position means afterwards.
+per-position means afterwards, and a station that references a calibration file reads it back with
+`load_file` and applies it with `correct`.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -400,3 +403,41 @@ def correct(y: np.ndarray, bias: np.ndarray, k1: np.ndarray, k2: np.ndarray, ite
         for _ in range(iterations):
             a = (base - np.asarray(k2) * a ** 2) @ inv.T
     return a
+
+
+# ---------------------------------------------------------------- a calibration as a file
+
+def parameters(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K0 (3,), K1 (3, 3), K2 (3,)) from calibration.json or result.json (its `calibration`).
+
+    Raises ValueError with the reason when the document holds no usable calibration.
+    """
+    c = doc.get("calibration") if isinstance(doc, dict) else None
+    if not isinstance(c, dict):
+        raise ValueError("no 'calibration' object (a run folder's calibration.json or result.json)")
+    try:
+        bias = np.array([float(c["bias_g"][a]) for a in AXES])
+        s = np.array([float(c["scale_factor"][a]) for a in AXES])
+        k2 = np.array([float(c["k2_per_g"][a]) for a in AXES])
+        m = np.zeros((3, 3))
+        for key in MISALIGNMENT_KEYS:
+            m[AXES.index(key[0]), AXES.index(key[1])] = float(c["misalignment_rad"][key])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError("the calibration has no fitted parameters (bias_g, scale_factor, misalignment_rad, "
+                         "k2_per_g with numbers)") from None
+    if not all(np.all(np.isfinite(v)) for v in (bias, s, k2, m)):
+        raise ValueError("the calibration's parameters are not finite")
+    k1 = np.diag(1.0 + s) @ (np.eye(3) + m)
+    if abs(np.linalg.det(k1)) < 1e-6:
+        raise ValueError("the calibration's scale/misalignment matrix is singular")
+    return bias, k1, k2
+
+
+def load_file(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K0, K1, K2) from a calibration.json (or result.json); ValueError/OSError with the reason."""
+    text = Path(path).read_text(encoding="utf-8")
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"not JSON ({e.msg} at line {e.lineno})") from None
+    return parameters(doc)

@@ -18,6 +18,7 @@ import numpy as np
 
 from tiltlab.engine import calibration as cal
 from tiltlab.engine import units as u
+from tiltlab.engine.calibration import parameters
 
 AXES = cal.AXES
 FILE = "calibration.json"
@@ -137,32 +138,6 @@ def calibration_document(result: dict, run_name: str | None = None) -> dict:
             "calibration": result["calibration"]}
 
 
-def parameters(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(K0 (3,), K1 (3, 3), K2 (3,)) from calibration.json or result.json (its `calibration`).
-
-    Raises ValueError with the reason when the document holds no usable calibration.
-    """
-    c = doc.get("calibration") if isinstance(doc, dict) else None
-    if not isinstance(c, dict):
-        raise ValueError("no 'calibration' object (a run folder's calibration.json or result.json)")
-    try:
-        bias = np.array([float(c["bias_g"][a]) for a in AXES])
-        s = np.array([float(c["scale_factor"][a]) for a in AXES])
-        k2 = np.array([float(c["k2_per_g"][a]) for a in AXES])
-        m = np.zeros((3, 3))
-        for key in cal.MISALIGNMENT_KEYS:
-            m[AXES.index(key[0]), AXES.index(key[1])] = float(c["misalignment_rad"][key])
-    except (KeyError, TypeError, ValueError):
-        raise ValueError("the calibration has no fitted parameters (bias_g, scale_factor, misalignment_rad, "
-                         "k2_per_g with numbers)") from None
-    if not all(np.all(np.isfinite(v)) for v in (bias, s, k2, m)):
-        raise ValueError("the calibration's parameters are not finite")
-    k1 = np.diag(1.0 + s) @ (np.eye(3) + m)
-    if abs(np.linalg.det(k1)) < 1e-6:
-        raise ValueError("the calibration's scale/misalignment matrix is singular")
-    return bias, k1, k2
-
-
 def imucal_document(calibration: dict, comment: str = "") -> dict:
     """The calibration in imucal's JSON format (CalibrationInfo 2.0.0, cal_type Turntable).
 
@@ -196,16 +171,6 @@ def write_files(run_dir, result: dict, write) -> None:
         h = result.get("header", {})
         doc = imucal_document(c, f"procedure {h.get('procedure')}, station {h.get('station')}, run {path.name}.")
         write(path / IMUCAL_FILE, json.dumps(doc, indent=4) + "\n")
-
-
-def load_file(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(K0, K1, K2) from a calibration.json (or result.json); ValueError/OSError with the reason."""
-    text = Path(path).read_text(encoding="utf-8")
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise ValueError(f"not JSON ({e.msg} at line {e.lineno})") from None
-    return parameters(doc)
 
 
 # ---------------------------------------------------------------- report section
