@@ -24,13 +24,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import criteria
+from . import deadband
 from . import expr as ex
+from . import noise
 from . import ir
 from . import signals
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, drain, nothing
 from .signals import AXES, FRAMES, SIGNALS
+from .station import at_setpoint
 
 MAX_EXECUTED = 200_000  # statements executed after unrolling; beyond this a procedure is a mistake
 DEFAULT_BOUND_G = 1e-6  # the resolution class of the paper, in g
@@ -64,6 +67,14 @@ class Measurement:
     t_s: float = 0.0  # estimated start time in the run
     # the enclosing loops, outermost first: for-variable -> its value, "repeat" -> "i/n" of a repeat block
     loop: tuple[tuple[str, str], ...] = ()
+    # measured axis -> first-step | continuation | reversal: the input's path since the last slew
+    # (engine/deadband.py)
+    history: dict[str, str] = field(default_factory=dict)
+    design: str = "before-after"
+    approach: dict[str, float] = field(default_factory=dict)  # rad: the excursion per frame, when approached
+    dead_s: float = 0.0  # dead time between the before and after windows (move and settle)
+    back_dead_s: float = 0.0  # between the after and back windows (the excursion back and settle)
+    sigma_axes_g: dict[str, float] = field(default_factory=dict)  # per measured axis, from its noise model
 
     def to_json(self) -> dict:
         return {
@@ -76,7 +87,11 @@ class Measurement:
             "linear_increments_g": dict(self.linear_g),
             "bound_g": self.bound_g, "floor_g": self.floor_g,
             "status": dict(self.status),
-            "sigma_g": self.sigma_g, "dwell_s": self.dwell_s, "settle_s": self.settle_s, "t_s": self.t_s,
+            "sigma_g": self.sigma_g, "sigma_axes_g": dict(self.sigma_axes_g), "dwell_s": self.dwell_s,
+            "settle_s": self.settle_s, "dead_s": self.dead_s, "t_s": self.t_s,
+            "history": dict(self.history), "design": self.design,
+            "approach_deg": {f: math.degrees(v) for f, v in self.approach.items()},
+            "back_dead_s": self.back_dead_s,
         }
 
 
@@ -236,7 +251,7 @@ class _Checker:
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.interp = Interpreter(proc, self, self.geom, station.settle_time)
+        self.interp = Interpreter(proc, self, station)
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
         self.executed = 0
@@ -254,6 +269,7 @@ class _Checker:
         self.failed_interlocks: set[int] = set()
         self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
         self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
+        self.sigma_cache: dict = {}  # (axis, dead time, design, back dead time) -> {dwell: σ}
 
     @property
     def step(self) -> ir.Step | None:
@@ -358,21 +374,30 @@ class _Checker:
 
     # ------------------------------------------------ the clock, in scans as the runtime counts them
 
-    def scan_at(self, t: float) -> float:
-        """The first scan at or after `t` on the grid k·period (the runtime's TON tolerance)."""
-        p = self.period
-        k = (t - 1e-9) / p
-        if not abs(k) < 2.0 ** 52:  # beyond a float's integers (or infinite): no grid to round to
-            return t
-        return math.ceil(k) * p
+    def scan(self) -> int:
+        """The index of the scan the program is on: scan k is at k·period, as in the runtime."""
+        return round(self.clock.t / self.period)
 
-    def after(self, t: float) -> None:
-        """A transition yielded on this scan fires on the first later scan at or after `t`."""
-        c = self.clock
-        c.t = self.scan_at(max(c.t + self.period, t))
+    def first_scan(self, ok, estimate: float, k_min: int) -> float:
+        """The time of the first scan k >= k_min for which ok(k·period) holds (ok is monotone)."""
+        p = self.period
+        if not abs(estimate / p) < 2.0 ** 52:  # beyond a float's integers (or infinite): no grid left
+            return max(estimate, k_min * p)
+        k = max(k_min, math.ceil(estimate / p))
+        while k > k_min and ok((k - 1) * p):
+            k -= 1
+        while not ok(k * p):
+            k += 1
+        return k * p
+
+    def after(self, t: float, tol: float = 1e-9) -> None:
+        """A transition yielded on this scan fires on the first later scan at or after `t`, less
+        `tol` (the runtime's timers allow 1e-9 s; the table's in-position bit none)."""
+        end = t - tol
+        self.clock.t = self.first_scan(lambda x: x >= end, end, self.scan() + 1)
 
     def next_scan(self) -> None:
-        self.clock.t = self.scan_at(self.clock.t + self.period)
+        self.clock.t = (self.scan() + 1) * self.period
 
     # ------------------------------------------------ primitives
 
@@ -440,10 +465,18 @@ class _Checker:
             if delta[k] != 0.0:
                 c.set_by[k] = (self.step.index if self.step else 0, _step_text(self.step))
         # when the whole table is in position again: a command replaces what its frames were doing
-        c.moving_until = c.motion.command(c.t, plan)
+        t_cmd = c.t
+        c.moving_until = c.motion.command(t_cmd, plan)
         self.next_scan()  # the commands go out on this scan
         if wait:
-            self.after(c.moving_until)
+            self.after(c.moving_until, 0.0)
+            if c.t == (round(t_cmd / self.period) + 2) * self.period and hasattr(c.motion, "position"):
+                # in position when first looked at: the runtime waits until the encoders read the
+                # setpoint (or 0.5 s), as a controller may still report the last move's position
+                tol = [g.setpoint_tolerance((n - o + math.pi) % (2 * math.pi) - math.pi)
+                       for g, n, o in zip(self.station.gimbals, plan.new, plan.old)]
+                while c.t - t_cmd < 0.5 and not at_setpoint(c.motion.position(c.t), plan.new, tol):
+                    self.next_scan()
         return nothing()
 
     def imu_power(self, s: ir.Stmt, on: bool):
@@ -463,8 +496,8 @@ class _Checker:
 
     def settle(self, seconds: float):  # until in position, then the dwell (a TON)
         c = self.clock
-        start = self.scan_at(max(c.t + self.period, c.moving_until))
-        c.t = self.scan_at(start + seconds)
+        start = self.first_scan(lambda x: x >= c.moving_until, c.moving_until, self.scan() + 1)
+        c.t = self.first_scan(lambda x: x - start >= seconds - 1e-9, start + seconds, round(start / self.period))
         return nothing()
 
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
@@ -472,13 +505,19 @@ class _Checker:
             self.still_moving(s.loc, "sample" if phase == "sample" else "measure")
         if measurement is not None and phase == "before":  # the measurement's start, and who set its pose
             self.window_starts[measurement[0]] = (self.clock.t, list(self.clock.set_by))
-        # complete on the scan that has latched the first sample at or after the window's end (the
-        # IMU samples at k/rate on the station's clock)
-        end = self.clock.t + seconds
+        # complete on the scan that has latched the first sample at or after the window's end, in
+        # whole microseconds as the runtime has it (the IMU samples at k/rate on the station's clock)
+        end = (round(self.clock.t * 1e6) + round(seconds * 1e6) - 0.5) / 1e6
         rate = self.station.imu_rate
-        if rate > 0 and abs(end * rate) < 2.0 ** 52:
-            end = math.ceil((end - 0.5e-6) * rate - 1e-9) / rate  # the runtime counts a sample 0.5 µs early
-        self.after(end)
+        if not (rate > 0 and abs(end * rate) < 2.0 ** 52):
+            self.after(end, 0.0)
+            return nothing()
+        k = math.ceil(end * rate)
+        while (k - 1) / rate >= end:
+            k -= 1
+        while k / rate < end:
+            k += 1
+        self.clock.t = self.first_scan(lambda x: math.floor(x * rate + 1e-9) >= k, k / rate, self.scan() + 1)
         return nothing()
 
     def check(self, s: ir.Check, passed: bool, live: bool):
@@ -531,7 +570,14 @@ class _Checker:
             finally:
                 c.t = t0
             lo, hi = (lo, mid) if good else (mid, hi)
-        self.after(t0 + hi)
+
+        def holds(x: float) -> bool:  # the condition on the scan at x, as the runtime latches it
+            c.t = x
+            try:
+                return self.interp.condition(s.condition, "wait until")[0]
+            finally:
+                c.t = t0
+        c.t = self.first_scan(holds, t0 + hi, self.scan() + 1)
         return nothing()
 
     # the walk
@@ -576,12 +622,11 @@ class _Checker:
                      f"{c.moving_until - c.t:.3g} s later", "add `settle T` or `wait until table.in_position` before it")
 
     # measurements
-    def measured(self, spec: MeasureSpec, before, after):
+    def measured(self, spec: MeasureSpec, before, after, back=None):
         s = spec.stmt
         np = self.np
         t_s, self.set_by_at_pose = self.window_starts.pop(spec.id)
         floor = self.floor_fraction * self.bound_g
-        sigma = criteria.difference_sigma(self.station.noise_density, spec.dwell) if self.station.noise_density > 0 else 0.0
         nested = self.step is not None and self.step.stmt is not s
         text = (_measure_text(self.lines, s) if nested else None) or _step_text(self.step)
         pose = np.asarray(spec.pose, dtype=float)
@@ -592,6 +637,11 @@ class _Checker:
         for a in s.axes:
             v = abs(inc[AXES.index(a)])
             status[a] = "exceeds" if v > self.bound_g else ("degenerate" if v < floor else "ok")
+        # the noise model's dead times: the move at the frames' limits and the settle (engine/noise.py)
+        dt = max((g.move_time(d, spec.move.rate) for g, d in zip(self.station.gimbals, delta) if d), default=0.0)
+        dead = dt + spec.settle
+        back_dead = (deadband.back_time(self.station, delta, spec.back) + spec.settle) if spec.back else 0.0
+        sig = {a: self.sigma_of(a, spec.dwell, dead, s.design, back_dead) for a in s.axes}
         m = Measurement(
             step=self.step.index if self.step else 0, line=s.loc.line, column=s.loc.column, file=s.loc.file,
             pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
@@ -599,11 +649,22 @@ class _Checker:
             axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
             status=status, repeat=spec.repeat, repeats=s.repeat, text=text, label=s.label,
             loop=tuple(self.interp.loops), linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor,
-            sigma_g=sigma, dwell_s=spec.dwell, settle_s=spec.settle, t_s=t_s,
+            sigma_g=max(sig.values(), default=0.0), dwell_s=spec.dwell, settle_s=spec.settle, t_s=t_s,
+            history=dict(spec.history), design=s.design, dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
+            approach={FRAMES[k]: v for k, v in enumerate(spec.approach) if v},
         )
         self.measurements.append(m)
         self.judge(s, m, floor)
         return nothing()
+
+    def sigma_of(self, axis: str, dwell: float, dead: float, design: str, back_dead: float) -> float:
+        """σ of the measurement's estimate on one axis from the station's noise model (engine/noise.py)."""
+        model = self.station.noise_model(axis)
+        if model.empty:
+            return 0.0
+        if design == "before-after-back":
+            return noise.sigma(model, noise.before_after_back(dwell, dead, back_dead))
+        return noise.difference_sigma(model, dwell, dead)
 
     def calibration(self, spec):  # engine/calib_check.py: identifiability, predicted σ (E470, W471)
         from .calib_check import planned
@@ -642,9 +703,11 @@ class _Checker:
                                   "increment with tiltlab region --target")
             noise = ""
             if m.sigma_g > 0:
-                need = max(criteria.dwell_for(m.increments_g[a], self.station.noise_density, self.k_sigma)
-                           for a in degenerate)
-                noise = f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
+                need = max(self.dwell_needed(m, a) for a in degenerate)
+                noise = (f"; against noise σ = {m.sigma_g:.2e} g it would take a dwell of {_duration_text(need)}"
+                         if math.isfinite(need) else
+                         f"; against noise σ = {m.sigma_g:.2e} g no dwell would decide it (the station's drift "
+                         "grows with the dwell)")
             self.add(s.loc, "warning", "W451",
                      f"{where}: measured axes get {kind}: {parts}, below the floor "
                      f"{floor:.2e} g ({self.floor_fraction:.0%} of the bound {m.bound_g:.3g} g) at pose {pose}{noise}",
@@ -652,20 +715,64 @@ class _Checker:
         if m.sigma_g > 0:
             # the reports' below-noise rule (engine/criteria.py), so that a dwell passed here is one they can judge
             weak = [a for a in m.axes if m.status[a] == "ok"
-                    and not criteria.decidable(m.increments_g[a], m.sigma_g, self.k_sigma, criteria.FRACTION)]
+                    and not criteria.decidable(m.increments_g[a], m.sigma_axes_g.get(a, m.sigma_g), self.k_sigma,
+                                               criteria.FRACTION)]
             if weak and not self.again(s.loc, "warning", "W452"):
-                need = max(criteria.dwell_for(m.increments_g[a], self.station.noise_density, self.k_sigma,
-                                              criteria.FRACTION) for a in weak)
+                need = max(self.dwell_needed(m, a) for a in weak)
                 parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in weak)
                 share = criteria.margin(criteria.FRACTION)
+                model = self.station.noise_model(weak[0])
+                estimate = ("before/after/back estimate" if m.design == "before-after-back"
+                            else "before/after difference")
+                fix = (f"a dwell longer than {_duration_text(need, up=True)} would suffice" if math.isfinite(need)
+                       else "no dwell suffices against this noise model (the drift grows with the dwell): use a "
+                            "larger step, or `design: before-after-back`, which cancels a linear drift")
                 self.add(s.loc, "warning", "W452",
                          f"{where}: increments {parts} are too small for the {criteria.FRACTION:.0%} criterion "
-                         f"against the noise: {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g of the before/after "
-                         f"difference is not below {share:.0%} of |Δf| (σ = N/√T, N = "
-                         f"{self.station.noise_density:.2e} g/√Hz, T = {m.dwell_s:g} s); the report would call "
-                         f"{'them' if len(weak) > 1 else 'it'} below-noise",
-                         f"a dwell longer than {_duration_text(need, up=True)} would suffice")
+                         f"against the noise: {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g of the {estimate} "
+                         f"is not below {share:.0%} of |Δf| (σ from the station's noise model: {model.describe()}; "
+                         f"T = {m.dwell_s:g} s, dead time {m.dead_s:.3g} s); the report would call "
+                         f"{'them' if len(weak) > 1 else 'it'} below-noise", fix)
+        self.history_warning(s, m, where)
         self.paper_range(s, m)
+
+    def dwell_needed(self, m: Measurement, axis: str) -> float:
+        """The shortest dwell at which the axis' increment is decidable under the noise model."""
+        model = self.station.noise_model(axis)
+        if model.white_only and m.design == "before-after":  # σ = N/√T: the closed form
+            return criteria.dwell_for(m.increments_g[axis], model.density, self.k_sigma, criteria.FRACTION)
+        key = (axis, round(m.dead_s, 3), m.design, round(m.back_dead_s, 3))
+        cache = self.sigma_cache.setdefault(key, {})
+
+        def sigma_at(t: float) -> float:  # the grid is the same for every increment: cached
+            if t not in cache:
+                cache[t] = self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s)
+            return cache[t]
+        return criteria.dwell_for_sigma(m.increments_g[axis], sigma_at, self.k_sigma, criteria.FRACTION)
+
+    def history_warning(self, s: ir.Measure, m: Measurement, where: str) -> None:
+        """W460: a repeat whose step is not a first step after a slew does not test the resolution the
+        50 % criterion names (engine/deadband.py): a continuation passes steps below it, a reversal fails
+        steps up to twice it."""
+        bad = {a: k for a, k in m.history.items() if k != "first-step" and m.status.get(a) == "ok"}
+        if not bad or self.again(s.loc, "warning", "W460"):
+            return
+        kinds = set(bad.values())
+        what = []
+        if "continuation" in kinds:
+            what.append("a continuation (the play is already taken up in the step's direction, so the output "
+                        "follows the step in full and a step smaller than the resolution passes)")
+        if "reversal" in kinds:
+            what.append("a reversal (the play is taken up against the step, so the output moves only after "
+                        "the input has crossed the whole dead band: a step up to twice the resolution fails)")
+        since = (f" since the last slew (step {self.interp.slew_step})" if self.interp.slew_step
+                 else " (no slew before it)")
+        axes = ", ".join(f"{a} {k}" for a, k in bad.items())
+        self.add(s.loc, "warning", "W460",
+                 f"{where}: the step is not a first step on the dead band{since}: {axes}; it is "
+                 + " and ".join(what) + ", so this repeat does not test the resolution it claims",
+                 "add `approach: true` to the measure: an excursion before each repeat re-centres the play, "
+                 "and every repeat is a first step (docs/dsl.md)")
 
     def pose_hint(self, m: Measurement, default: str) -> str:
         """For one measured axis: the nearest angle of each moved frame at which this move gives half

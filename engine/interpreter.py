@@ -36,6 +36,7 @@ from .diagnostics import DiagnosticError
 from .signals import AXES, FRAMES
 
 DEFAULT_DWELL_S = 60.0  # a measure's sampling window when neither it nor params.dwell give one
+DEFAULT_BOUND_G = 1e-6  # a measure's bound when params.bound gives none: the resolution class of the paper
 
 Gen = Generator[object, None, object]
 
@@ -84,6 +85,9 @@ class MeasureSpec:
     pose: tuple[float, float, float]  # rad, before the move
     move: MovePlan
     expected_g: tuple[float, float, float]  # the model's exact increment on x, y, z
+    history: dict  # measured axis -> first-step | continuation | reversal (engine/deadband.py)
+    approach: tuple = ()  # rad per frame: the excursion made before the before window (`approach`)
+    back: tuple = ()  # rad per frame: the excursion of the before-after-back design's return
 
 
 class Backend(Protocol):
@@ -105,7 +109,7 @@ class Backend(Protocol):
     def wait_until(self, s: ir.WaitUntil, timeout: float | None) -> Gen: ...
     def settle(self, seconds: float) -> Gen: ...
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement: tuple[int, int] | None = None) -> Gen: ...
-    def measured(self, spec: MeasureSpec, before, after) -> Gen: ...
+    def measured(self, spec: MeasureSpec, before, after, back=None) -> Gen: ...
     def calibration(self, spec) -> Gen: ...  # a `calibrate:`'s plan (engine/calib_interp.CalibrationSpec)
     def calibration_window(self, spec, k: int) -> Gen: ...  # the dwell at position k
     def check(self, s: ir.Check, passed: bool, live: bool) -> Gen: ...
@@ -198,17 +202,28 @@ def value_text(v) -> str:
 class Interpreter:
     """Executes a procedure's steps on a back end (see the module docstring)."""
 
-    def __init__(self, proc: ir.Procedure, backend: Backend, geometry, settle_default: float, *,
+    def __init__(self, proc: ir.Procedure, backend: Backend, station, *,
                  pose=(0.0, 0.0, 0.0), variables: dict | None = None, imu_on: bool = False,
                  next_measurement: int = 0):
-        from . import model  # numpy: loaded when a procedure is executed, not when it is parsed
+        import numpy as np  # loaded when a procedure is executed, not when it is parsed
 
+        from . import deadband, model
+
+        self._np = np
         self._increment = model.increment
+        self.deadband = deadband
         self.proc = proc
         self.be = backend
-        self.geometry = geometry
-        self.settle_default = settle_default
+        self.station = station
+        self.geometry = station.geometry
+        self.settle_default = station.settle_time
         self.params: dict = {p.name: p.value for p in proc.params}
+        bound = param_default(self.params, "bound", u.ACCELERATION)
+        # the dead band's state along the commanded path (engine/deadband.py); a station without a
+        # resolution uses half the bound
+        self.play = deadband.PlayHistory(0.5 * (station.imu_resolution or
+                                                (bound / u.STANDARD_GRAVITY if bound else DEFAULT_BOUND_G)))
+        self.slew_step: int | None = None  # the top-level step of the last slew
         self.pose = [float(a) for a in pose]  # rad: the commanded setpoint
         self.variables: dict = {} if variables is None else variables
         self.live_vars: set[str] = set()  # variables whose value came from a live signal
@@ -421,40 +436,96 @@ class Interpreter:
             new[t.frame] = new[t.frame] + t.value if t.relative else t.value
         return MovePlan(targets, rate, rate_node, tuple(self.pose), tuple(new), what)
 
-    def go(self, plan: MovePlan, wait: bool) -> Gen:
-        """The back end checks its limits, the setpoint becomes the plan's new pose, the back end moves."""
+    def go(self, plan: MovePlan, wait: bool, track: bool = True) -> Gen:
+        """The back end checks its limits, the setpoint becomes the plan's new pose, the back end moves.
+        `track`: the move feeds the dead band's history (a measure's own moves feed it themselves)."""
         self.be.limits(plan)
+        if track:
+            self.track(plan.delta, plan.rate)
         self.pose = list(plan.new)
         yield from self.be.move(plan, wait)
+
+    def track(self, delta, rate: float | None = None) -> None:
+        """The dead band's history along a move from the current pose (before the pose changes)."""
+        if not any(delta):
+            return
+        if self.deadband.is_slew(self.station, delta, rate):
+            self.slew()
+        else:
+            np = self._np
+            self.play.move(self._increment(self.geometry, np.asarray(self.pose, dtype=float),
+                                           np.asarray(delta, dtype=float)))
+
+    def slew(self) -> None:
+        self.play.slew()
+        self.slew_step = self.step.index if self.step else 0
+
+    def excursion(self, s: ir.Measure, pose, sizes, offset, settle: float, what: str) -> Gen:
+        """From pose + offset out by `sizes` and back to `pose`, each leg at the frames' limits (a
+        slew), then settle: the dead band's play is re-centred at the input of `pose`."""
+        out = [p + o + e for p, o, e in zip(pose, offset, sizes)]
+        for target in (out, list(pose)):
+            targets = tuple(Target(k, target[k] - self.pose[k], True, s.move.loc)
+                            for k in range(3) if target[k] != self.pose[k])
+            yield from self.go(MovePlan(targets, None, None, tuple(self.pose), tuple(target), what), True, track=False)
+        self.pose = list(pose)
+        self.slew()
+        yield from self.be.settle(settle)
 
     # ------------------------------------------------ measure
 
     def measure(self, s: ir.Measure) -> Gen:
-        """Sample before, move, settle, sample after; `repeat` times; optionally move back."""
+        """Per repeat: (approach), sample before, move, settle, sample after, (back: an excursion back
+        to the start pose and a third window), (return); `repeat` times."""
         self.need_imu(s, "measure")
         dwell = self.time_or_param(s.dwell, "dwell", DEFAULT_DWELL_S)
         settle = self.time_or_param(s.settle, "settle", self.settle_default)
         if dwell <= 0:
             raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+        size = self.approach_size(s)
+        back = s.design == "before-after-back"
         self.be.loop(s, s.repeat, ())
         for r in range(1, s.repeat + 1):
             mid = self.next_measurement
             self.next_measurement += 1
+            plan = self.plan_move(s.move, "measure move")
+            pose, delta = plan.old, plan.delta
+            expected = tuple(float(v) for v in self._increment(self.geometry, self._np.asarray(pose),
+                                                                 self._np.asarray(delta)))
+            sizes = ()
+            if s.approach is not None and not (back and r > 1):
+                # (the last repeat's back window followed an excursion at this very pose)
+                sizes = tuple(self.deadband.excursion(self.station, delta, size, pose))
+                yield from self.excursion(s, pose, sizes, (0.0, 0.0, 0.0), settle, "measure approach")
+            history = {a: self.play.kind(i, expected[i]) for i, a in enumerate(AXES) if a in s.axes}
+            back_sizes = tuple(self.deadband.excursion(self.station, delta, size, pose)) if back else ()
+            spec = MeasureSpec(s, mid, r, dwell, settle, pose, plan, expected, history, sizes, back_sizes)
             before = yield from self.be.sample(s, dwell, "before", (mid, r))
-            plan = self.plan_move(s.move, "measure move")  # evaluated when the move is made
-            spec = MeasureSpec(s, mid, r, dwell, settle, plan.old, plan,
-                               tuple(float(v) for v in self._increment(self.geometry, plan.old, plan.delta)))
-            yield from self.go(plan, True)
+            self.be.limits(plan)
+            self.play.move(expected)
+            yield from self.go(plan, True, track=False)
             yield from self.be.settle(settle)
             after = yield from self.be.sample(s, dwell, "after", (mid, r))
-            yield from self.be.measured(spec, before, after)
-            if s.return_after:
-                back = tuple(Target(k, -d, True, s.move.loc) for k, d in enumerate(plan.delta) if d != 0.0)
-                ret = MovePlan(back, None, None, tuple(self.pose), plan.old, "measure return")
-                yield from self.go(ret, True)
+            third = None
+            if back:
+                yield from self.excursion(s, pose, back_sizes, delta, settle, "measure back")
+                third = yield from self.be.sample(s, dwell, "back", (mid, r))
+            yield from self.be.measured(spec, before, after, third)
+            if s.return_after and not back:
+                ret = tuple(Target(k, -d, True, s.move.loc) for k, d in enumerate(delta) if d != 0.0)
+                yield from self.go(MovePlan(ret, None, None, tuple(self.pose), pose, "measure return"), True)
                 yield from self.be.settle(settle)
 
+    def approach_size(self, s: ir.Measure) -> float | None:
+        """The `approach: ANGLE` size (rad); None for `approach: true` (the station's) or no approach."""
+        if s.approach is None or s.approach is True:
+            return None
+        size, _ = self.quantity(s.approach, u.ANGLE, "approach")
+        if size <= 0:
+            raise ex.EvalError(s.approach.loc, "E119", "approach: the excursion must be a positive angle")
+        return size
 
-__all__ = ["AXES", "FRAMES", "DEFAULT_DWELL_S", "Backend", "Interpreter", "MeasureSpec", "MovePlan", "Target",
+
+__all__ = ["AXES", "FRAMES", "DEFAULT_BOUND_G", "DEFAULT_DWELL_S", "Backend", "Interpreter", "MeasureSpec", "MovePlan", "Target",
            "armed_interlocks", "drain", "format_value", "nothing", "param_default", "signals_of", "uses_imu",
            "value_text"]

@@ -37,10 +37,11 @@ from . import signals
 from . import units as u
 from .criteria import window_has_data
 from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, nothing
+from .noise import back_weights
 from .runfolder import Journal, SampleWriter
 from .sfc import At, Held, NextScan, Transition, Until
 from .signals import AXES, FRAMES, SIGNALS
-from .station import Station
+from .station import Station, at_setpoint
 from .windows import expected_samples, lost_samples
 from tiltlab.drivers.protocols import DriverFault
 
@@ -348,6 +349,7 @@ class RunResult:
     record_errors: list[str] = field(default_factory=list)
     step_results: dict[int, str] = field(default_factory=dict)
     report: dict | None = None
+    stopped_in_step: int | None = None  # the step under way when the run faulted or was aborted
 
 
 @dataclass(frozen=True)
@@ -434,7 +436,7 @@ class Executor:
         self.geometry = station.geometry
         self.img = Image()
         self.state = IDLE
-        self.interp = Interpreter(proc, self, self.geometry, station.settle_time,
+        self.interp = Interpreter(proc, self, station,
                                   imu_on=bool(resume.imu_on) if resume else False,
                                   next_measurement=resume.next_measurement if resume else 0)
         self.params = self.interp.params
@@ -702,7 +704,8 @@ class Executor:
                          measurements=self.measurements, checks=self.checks, station_time_s=self.img.t,
                          wall_s=time.perf_counter() - wall0, scans=self.scans, overruns=self.overruns,
                          safe_state_ok=self.safe_state_ok, record_errors=self.record_errors,
-                         step_results=self.step_results)
+                         step_results=self.step_results,
+                         stopped_in_step=(self.step_index or None) if status != COMPLETED and self.step else None)
 
     def samples_total(self) -> int:
         return int(self.run_start.get("_samples_before", 0)) + self.img.samples
@@ -998,16 +1001,27 @@ class Executor:
         self._j("log", step=self.step_index, line=s.loc.line, message=message)
         return nothing()
 
-    def measured(self, spec: MeasureSpec, before: "Window", after: "Window"):
+    def measured(self, spec: MeasureSpec, before: "Window", after: "Window", back: "Window | None" = None):
         m = spec.stmt
-        observed = after.mean() - before.mean()
+        if back is not None:  # the before-after-back design: before and back weighted to the after time
+            w1, w2 = deadband_weights(before, after, back)
+            observed = after.mean() - (w1 * before.mean() + w2 * back.mean())
+        else:
+            observed = after.mean() - before.mean()
         rec = {"id": spec.id, "step": self.step_index, "line": m.loc.line, "label": m.label, "repeat": spec.repeat,
                "axes": list(m.axes), "pose_deg": self.pose_deg(spec.pose), "move_deg": self.pose_deg(spec.move.delta),
                "expected_g": {a: spec.expected_g[i] for i, a in enumerate(AXES)},
                "before": before.span, "after": after.span,
                "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)},
                "window_n": {"before": before.n, "after": after.n},
-               "window_missing": {"before": before.missing, "after": after.missing}}
+               "window_missing": {"before": before.missing, "after": after.missing},
+               "design": m.design, "history": dict(spec.history)}
+        if back is not None:
+            rec["back"] = back.span
+            rec["window_n"]["back"] = back.n
+            rec["window_missing"]["back"] = back.missing
+        if spec.approach:
+            rec["approach_deg"] = {f: math.degrees(spec.approach[k]) for k, f in enumerate(FRAMES) if spec.approach[k]}
         self.measurements.append(rec)
         # Samples first, then the event, then fsync: a run killed after any repeat has that
         # repeat's event and every sample of its windows on disk, so its report shows it.
@@ -1038,10 +1052,7 @@ class Executor:
         """
         target = self.setpoint
         delta = _wrap(target - old)
-        tol = []
-        for k, g in enumerate(self.station.gimbals):
-            tol.append(max(g.resolution, min(g.accuracy, abs(delta[k]) / 2.0)))
-        tol = np.array(tol)
+        tol = np.array([g.setpoint_tolerance(delta[k]) for k, g in enumerate(self.station.gimbals)])
         t_cmd = self.img.t
         seen = [False]
         # generous: the trapezoid time of the move as commanded (its rate, the whole way: an absolute
@@ -1056,8 +1067,7 @@ class Executor:
                 return False
             if seen[0] or img.t - t_cmd >= 0.5:
                 return True
-            err = _wrap(np.array([img.outer, img.middle, img.inner]) - target)
-            return bool(np.all(np.abs(err) <= tol))
+            return at_setpoint((img.outer, img.middle, img.inner), target, tol)
 
         return _Motion(done, t_cmd + timeout, what, self, target)
 
@@ -1081,6 +1091,12 @@ class Executor:
         if end.timed_out:
             raise RunStop(FAULTED, "imu", f"the IMU sent no sample after the window end ({w.t1_us / 1e6:.3f} s)")
         return w
+
+
+def deadband_weights(before: "Window", after: "Window", back: "Window") -> tuple[float, float]:
+    """The before-after-back design's weights of before and back (engine/noise.back_weights)."""
+    c = [0.5 * (w.span[0] + w.span[1]) for w in (before, after, back)]
+    return back_weights(c[0], c[1], c[2])
 
 
 class _Motion(Transition):

@@ -39,6 +39,9 @@ from tiltlab.engine.criteria import FRACTION, K_SIGMA, MIN_COVERAGE, decidable, 
 from tiltlab.engine.signals import AXES
 from tiltlab.engine.windows import expected_samples, lost_samples
 
+from tiltlab.engine.noise import back_weights, windows_from_spans
+from tiltlab.engine.noise import sigma as noise_sigma
+
 from .journal import Run, read_run
 from .samples import Samples, load_samples
 from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing
@@ -91,6 +94,10 @@ class AxisResult:
     resolved: bool
     note: str = ""
     k_used: float | None = None  # the k of the bounds: k_sigma, widened for σ of few degrees of freedom
+    back_g: float | None = None  # the back window's mean (design before-after-back)
+    sigma_model_g: float | None = None  # σ of the estimate from the station's noise model (engine/noise.py)
+    sigma_windows_g: float | None = None  # σ of the estimate from the windows (blocking, AR(1) floor)
+    sigma_source: str = "windows"  # which of the two sigma_g is: model | windows
 
 
 @dataclass
@@ -107,7 +114,11 @@ class MeasurementResult:
     after: WindowStats | None
     results: dict[str, AxisResult]
     t_start: float | None = None  # before.t0
-    t_end: float | None = None  # after.t1
+    t_end: float | None = None  # after.t1 (back.t1 in the before-after-back design)
+    back: WindowStats | None = None
+    design: str = "before-after"
+    weights: list = field(default_factory=lambda: [-1.0, 1.0])  # of before, after (, back) in the estimate
+    history: dict = field(default_factory=dict)  # axis -> first-step | continuation | reversal (the journal's)
 
     def field(self, name: str, axes=AXES) -> dict:
         return {a: getattr(self.results[a], name) for a in axes if a in self.results}
@@ -153,8 +164,9 @@ class AxisResolution:
     statement: str
     true_g: float | None = None  # the simulated IMU's configured resolution, when known
     brackets_true: bool | None = None
-    untestable_g: list[float] = field(default_factory=list)  # below-noise or degenerate steps
+    untestable_g: list[float] = field(default_factory=list)  # below-noise, degenerate or no-data steps
     degenerate_g: list[float] = field(default_factory=list)  # the second-order ones among them
+    mixed_g: list[float] = field(default_factory=list)  # repeats disagreed: counted as failed
 
 
 @dataclass
@@ -169,6 +181,7 @@ class Analysis:
     sample_rate: float | None = None
     n_samples: int = 0
     samples_source: str = ""
+    noise: dict = field(default_factory=dict)  # axis -> allan.AxisNoise of a `sample … as noise` hold
 
 
 # ------------------------------------------------------------------ windows and verdicts
@@ -310,43 +323,83 @@ def axis_from_means(axis: str, measured: bool, before: float | None, after: floa
                       student_k(criterion.k_sigma, dof) if sigma else None)
 
 
+# The cross-check of the model by the windows: a window σ (blocking) this much above the model's σ of
+# the same estimate says the run was noisier than the station's noise model, and σ is taken from the
+# windows instead (with a note). Blocking scatters by ~10 % on windows of a minute, hence the margin.
+MODEL_EXCESS = 1.5
+
+
+def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], str]:
+    """The windows of a measurement event and the weights of their means in its estimate:
+    before/after (−1, +1), or before/after/back (−w₁, +1, −w₂), the weights that interpolate the
+    reference linearly to the after window's centre (engine/noise.back_weights)."""
+    b0, b1 = (float(v) for v in ev["before"])
+    a0, a1 = (float(v) for v in ev["after"])
+    if ev.get("back"):
+        c0, c1 = (float(v) for v in ev["back"])
+        w1, w2 = back_weights(0.5 * (b0 + b1), 0.5 * (a0 + a1), 0.5 * (c0 + c1))
+        return [(b0, b1), (a0, a1), (c0, c1)], [-w1, 1.0, -w2], "before-after-back"
+    return [(b0, b1), (a0, a1)], [-1.0, 1.0], "before-after"
+
+
 def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
-                        criterion: Criterion = Criterion()) -> MeasurementResult:
-    b0, b1 = ev["before"]
-    a0, a1 = ev["after"]
-    wb = window_stats(samples, float(b0), float(b1), rate)
-    wa = window_stats(samples, float(a0), float(a1), rate)
+                        criterion: Criterion = Criterion(), noise_models: dict | None = None) -> MeasurementResult:
+    spans, weights, design = design_weights(ev)
+    stats = [window_stats(samples, t0, t1, rate) for t0, t1 in spans]
+    wb, wa = stats[0], stats[1]
+    wc = stats[2] if len(stats) > 2 else None
+    names = ["before", "after", "back"]
     axes = list(ev.get("axes") or [])
     expected = ev.get("expected_g") or {}
+    wins = windows_from_spans(spans, weights)
     results = {}
     for axis in AXES:
         measured = axis in axes
-        short = [w for w in (wb, wa) if not window_has_data(w.n, w.missing, criterion.min_coverage)]
+        short = [(names[i], w) for i, w in enumerate(stats) if not window_has_data(w.n, w.missing, criterion.min_coverage)]
         if short:
-            what = ", ".join(f"{'before' if w is wb else 'after'} window has {w.n} of {w.expected_n or '?'} samples"
-                             for w in short)
+            what = ", ".join(f"{name} window has {w.n} of {w.expected_n or '?'} samples" for name, w in short)
             results[axis] = AxisResult(axis, measured, wb.mean_g[axis], wa.mean_g[axis], None,
                                        _f(expected.get(axis)), None, None, None, None,
                                        "no-data" if measured else "not-measured", False, what)
             continue
-        sb, sa = wb.sigma_g[axis], wa.sigma_g[axis]
-        sigma = math.hypot(sb, sa) if sb is not None and sa is not None else None
+        sig = [w.sigma_g[axis] for w in stats]
+        s_win = (math.sqrt(sum((c * s) ** 2 for c, s in zip(weights, sig))) if all(s is not None for s in sig) else None)
         dof = None
-        if sigma:
+        if s_win:
             # blocks at the chosen level, less one, per window; combined by Welch–Satterthwaite
-            nb = max(wb.n // max(wb.block[axis], 1) - 1, 1)
-            na = max(wa.n // max(wa.block[axis], 1) - 1, 1)
-            dof = welch_dof(sb, nb, sa, na)
+            parts = [(abs(c) * s, max(w.n // max(w.block[axis], 1) - 1, 1)) for c, s, w in zip(weights, sig, stats)]
+            num = sum(p * p for p, _ in parts) ** 2
+            den = sum(p ** 4 / n for p, n in parts)
+            dof = num / den if num and den else None
+        model = (noise_models or {}).get(axis)
+        s_model = noise_sigma(model, wins) if model is not None and not model.empty else None
         note = ""
-        if wb.missing or wa.missing:
-            note = f"{wb.missing + wa.missing} samples missing from the windows"
-        results[axis] = axis_from_means(axis, measured, wb.mean_g[axis], wa.mean_g[axis],
-                                        _f(expected.get(axis)), sigma, criterion, note, dof)
+        if stats[0].missing + stats[1].missing + (wc.missing if wc else 0):
+            note = f"{sum(w.missing for w in stats)} samples missing from the windows"
+        sigma, source = s_win, "windows"
+        if s_model:
+            if s_win is not None and s_win > MODEL_EXCESS * s_model:
+                note = (note + "; " if note else "") + (
+                    f"the windows' σ ({s_win:.2g} g) exceeds the station's noise model ({s_model:.2g} g, "
+                    f"{model.describe()}) by {s_win / s_model:.2g}×: noise or drift beyond the model; σ is the windows'")
+            else:
+                sigma, source, dof = s_model, "model", None
+        means = [w.mean_g[axis] for w in stats]
+        before = means[0]
+        if wc is not None and None not in means:
+            # the reference the after window is compared with: before and back interpolated
+            before = -(weights[0] * means[0] + weights[2] * means[2])
+        r = axis_from_means(axis, measured, before, means[1], _f(expected.get(axis)), sigma, criterion, note, dof)
+        r.before_g = means[0]
+        r.back_g = means[2] if wc is not None else None
+        r.sigma_model_g, r.sigma_windows_g, r.sigma_source = s_model, s_win, source
+        results[axis] = r
     return MeasurementResult(
         id=int(ev.get("id", 0)), step=ev.get("step"), line=ev.get("line"), label=ev.get("label"),
         repeat=int(ev.get("repeat", 1)), axes=axes, pose_deg=dict(ev.get("pose_deg") or {}),
         move_deg=dict(ev.get("move_deg") or {}), before=wb, after=wa, results=results,
-        t_start=float(b0), t_end=float(a1),
+        t_start=spans[0][0], t_end=spans[-1][1], back=wc, design=design, weights=weights,
+        history=dict(ev.get("history") or {}),
     )
 
 
@@ -400,22 +453,33 @@ def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
 
 
 def group_verdict(verdicts: list[str]) -> str:
-    """The verdict of a repeat group: the definite verdict (resolved / unresolved) its repeats agree on,
-    `mixed` when definite verdicts conflict (e.g. hysteresis: a first step after a slew loses r/2 of the
-    dead band, later repeats that step back and forth lose r), and otherwise the common indefinite verdict
-    (`inconclusive` when those differ). An inconclusive repeat carries no evidence either way, so it
-    does not veto the others."""
-    definite = {v for v in verdicts if v in ("resolved", "unresolved")}
-    if len(definite) == 1:
-        return definite.pop()
-    if definite:
-        return "mixed"
-    rest = set(verdicts)
-    return rest.pop() if len(rest) == 1 else "inconclusive"
+    """The verdict of a repeat group: the worst repeat decides (IEEE 1293's minimum input change that
+    gives at least 50 % must give it every time).
+
+    - `resolved` only when every repeat is resolved;
+    - `unresolved` when every repeat that decided was unresolved (inconclusive ones do not save it);
+    - `mixed` when resolved and unresolved repeats conflict (counted as not resolved in the bracket,
+      and said so in the statement: the dead band's history often is why, docs/results.md);
+    - `inconclusive` when a repeat is inconclusive (or untestable) and none failed;
+    - otherwise the common untestable verdict (below-noise, degenerate, no-data)."""
+    vs = set(verdicts)
+    if not vs:
+        return "no-data"
+    if "unresolved" in vs:
+        return "mixed" if "resolved" in vs else "unresolved"
+    if vs == {"resolved"}:
+        return "resolved"
+    if len(vs) == 1:
+        return vs.pop()
+    return "inconclusive"
 
 
 def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = None) -> AxisResolution:
-    res, unres, inc, untestable, degenerate = [], [], [], [], []
+    """The IEEE 1293 resolution of an axis: the largest, over the input range, of the minimum input
+    change that gives at least 50 % of the expected output change. A failed step (unresolved, or mixed:
+    the worst repeat decides) anywhere in the range puts the resolution above it; so the bracket is
+    `lower` = the largest failed step, `upper` = the smallest resolved step above it."""
+    res, unres, mixed, inc, untestable, degenerate = [], [], [], [], [], []
     for g in groups:
         if axis not in g.axes:
             continue
@@ -427,26 +491,28 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
             res.append(e)
         elif ga.verdict == "unresolved":
             unres.append(e)
-        elif ga.verdict in ("inconclusive", "mixed"):
+        elif ga.verdict == "mixed":
+            mixed.append(e)
+        elif ga.verdict == "inconclusive":
             inc.append(e)
-        elif ga.verdict in ("below-noise", "degenerate"):
+        elif ga.verdict in ("below-noise", "degenerate", "no-data"):
             untestable.append(e)
             if ga.verdict == "degenerate":
                 degenerate.append(e)
-    res, unres, inc = sorted(res), sorted(unres), sorted(inc)
-    top_unres = max(unres) if unres else None
-    above = [e for e in res if top_unres is None or e > top_unres]
+    res, unres, mixed, inc = sorted(res), sorted(unres), sorted(mixed), sorted(inc)
+    failed = sorted(unres + mixed)
+    top_fail = max(failed) if failed else None
+    above = [e for e in res if top_fail is None or e > top_fail]
     upper = min(above) if above else None
-    below = [e for e in unres if upper is None or e < upper]
-    lower = max(below) if below else None
-    monotone = not (res and unres and min(res) < max(unres))
+    lower = top_fail
+    monotone = not (res and failed and min(res) < max(failed))
     out = AxisResolution(axis, lower, upper, res, unres, inc, monotone, "", untestable_g=sorted(untestable),
-                         degenerate_g=sorted(degenerate))
+                         degenerate_g=sorted(degenerate), mixed_g=mixed)
     if true_g is not None and true_g > 0:
         out.true_g = true_g
         if upper is not None and lower is not None:
             out.brackets_true = lower < true_g <= upper
-    out.statement = _statement(out)
+    out.statement = statement(out)
     return out
 
 
@@ -477,44 +543,73 @@ def _steps(n: int) -> str:
     return "1 step" if n == 1 else f"{n} steps"
 
 
-def _statement(r: AxisResolution) -> str:
+def _list(values: list[float]) -> str:
+    """1 µg, 2 µg and 5 µg — the steps named in a sentence, smallest first, each once."""
+    vs = [fmt_g(v) for v in sorted(set(values))]
+    return vs[0] if len(vs) == 1 else ", ".join(vs[:-1]) + " and " + vs[-1]
+
+
+def statement(r: AxisResolution) -> str:
+    """The resolution sentence of one axis. Every number in it comes from the lists of `r` (the same
+    lists result.json gives as resolution.<axis>), so the sentence cannot say more than the tables."""
     ax = f"{r.axis} axis"
-    decided = len(r.resolved_g) + len(r.unresolved_g)
-    tested = decided + len(r.inconclusive_g) + len(r.untestable_g)
-    if tested == 0:
+    failed = sorted(r.unresolved_g + r.mixed_g)
+    tested = sorted(r.resolved_g + failed + r.inconclusive_g + r.untestable_g)
+    if not tested:
         return f"The {ax} was not measured."
-    if r.upper_g is not None and r.lower_g is not None:
-        s = (f"The {ax} resolution lies between {fmt_g(r.lower_g)} and {fmt_g(r.upper_g)}: the accelerometer "
-             f"followed an input step of {fmt_g(r.upper_g)} with at least half the expected output change, "
-             f"and did not follow one of {fmt_g(r.lower_g)}.")
-    elif r.upper_g is not None:
-        s = (f"The {ax} resolution is {fmt_g(r.upper_g)} or better: every step tested, down to "
-             f"{fmt_g(r.upper_g)}, produced at least half the expected output change. No smaller step was "
-             "tested, so no lower limit can be given.")
+    parts = []
+    if r.upper_g is not None:
+        passed_from = [e for e in r.resolved_g if e >= r.upper_g]
+        smaller = [e for e in tested if e < r.upper_g]
+        passed = (f"every repeat of the {_steps(len(passed_from))} of {_list(passed_from)} produced at least half "
+                  f"the expected output change" if len(passed_from) > 1 else
+                  f"every repeat of the step of {fmt_g(r.upper_g)} produced at least half the expected output change")
+        if r.lower_g is not None:
+            parts.append(f"The {ax} resolution lies between {fmt_g(r.lower_g)} and {fmt_g(r.upper_g)}: {passed}, "
+                         f"and the step of {fmt_g(r.lower_g)} did not"
+                         + (" in every repeat." if r.lower_g in r.mixed_g else "."))
+        else:
+            parts.append(f"The {ax} resolution is {fmt_g(r.upper_g)} or better: {passed}.")
+            if smaller:
+                parts.append(f"Smaller steps were tested ({_list(smaller)}) but gave no definite failure, so no "
+                             "lower limit can be given.")
+            else:
+                parts.append("No smaller step was tested, so no lower limit can be given.")
     elif r.lower_g is not None:
-        s = (f"The {ax} resolution is coarser than {fmt_g(r.lower_g)}: no step tested, up to "
-             f"{fmt_g(r.lower_g)}, produced half the expected output change.")
-    elif len(r.untestable_g) == tested:
-        s = (f"No resolution can be given for the {ax}: "
-             + ("its step could not test the criterion." if tested == 1 else f"none of its {tested} steps could test the criterion."))
+        parts.append(f"The {ax} resolution is coarser than {fmt_g(r.lower_g)}: no step up to {fmt_g(r.lower_g)} "
+                     "produced half the expected output change in every repeat"
+                     + (f", and no larger step was resolved ({_list([e for e in tested if e > r.lower_g])} "
+                        "tested)." if any(e > r.lower_g for e in tested) else ", and no larger step was tested."))
+    elif len(r.untestable_g) == len(tested):
+        parts.append(f"No resolution can be given for the {ax}: "
+                     + ("its step could not test the criterion." if len(tested) == 1
+                        else f"none of its {len(tested)} steps could test the criterion."))
     else:
-        s = f"No resolution can be given for the {ax}: none of its {tested} steps gave a definite verdict."
+        parts.append(f"No resolution can be given for the {ax}: none of its {len(tested)} steps gave a definite "
+                     "verdict in every repeat.")
     if not r.monotone:
-        s += (" Caution: the verdicts are not monotone in the step size (a larger step failed where a "
-              "smaller one passed); the bracket uses the steps above the largest failure.")
+        passed_below = [e for e in r.resolved_g if e < max(failed)]
+        parts.append(f"Caution: the verdicts are not monotone in the step size: the step of {fmt_g(max(failed))} "
+                     f"failed where the smaller {_list(passed_below)} passed; the bracket uses the steps above the "
+                     "largest failure.")
+    if r.mixed_g:
+        parts.append(f"At {_list(r.mixed_g)} the repeats disagreed (resolved in some, not in others); the worst "
+                     "repeat decides, so these count as not resolved.")
     if r.inconclusive_g:
         n = len(r.inconclusive_g)
-        s += (f" {_steps(n)} {'was' if n == 1 else 'were'} inconclusive (the confidence interval straddles the "
-              f"50 % line, or repeats disagreed) and {'is' if n == 1 else 'are'} not used.")
+        parts.append(f"{_steps(n)} ({_list(r.inconclusive_g)}) {'was' if n == 1 else 'were'} inconclusive (the "
+                     f"confidence interval of at least one repeat straddles the 50 % line) and "
+                     f"{'is' if n == 1 else 'are'} not used.")
     noisy = [e for e in r.untestable_g if e not in r.degenerate_g]
     if noisy:
-        s += (f" {_steps(len(noisy))} {'was' if len(noisy) == 1 else 'were'} below the noise of the dwell "
-              f"(largest {fmt_g(max(noisy))}): there the "
-              "confidence interval is wider than half the expected change, so neither a perfect nor a dead "
-              "sensor could be told apart; a longer dwell or a larger step is needed.")
+        parts.append(f"{_steps(len(noisy))} ({_list(noisy)}) {'was' if len(noisy) == 1 else 'were'} below the "
+                     "noise of the dwell or without data: there the confidence interval is wider than half the "
+                     "expected change, so neither a perfect nor a dead sensor could be told apart; a longer dwell "
+                     "or a larger step is needed.")
     if r.degenerate_g:
-        s += (f" {_steps(len(r.degenerate_g))} had a second-order expected increment at the pose (largest "
-              f"{fmt_g(max(r.degenerate_g))}), which cannot test any accelerometer.")
+        parts.append(f"{_steps(len(r.degenerate_g))} had a second-order expected increment at the pose (largest "
+                     f"{fmt_g(max(r.degenerate_g))}), which cannot test any accelerometer.")
+    s = " ".join(parts)
     if r.true_g is not None:
         s += f" The simulated IMU is configured with a resolution of {fmt_g(r.true_g)}"
         at_lower = r.lower_g is not None and abs(r.lower_g - r.true_g) <= 1e-3 * r.true_g
@@ -534,10 +629,14 @@ def _statement(r: AxisResolution) -> str:
     return s
 
 
+_statement = statement  # the former name
+
+
 # ------------------------------------------------------------------ a whole run
 
 def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion: Criterion = Criterion(),
-            station_rate: float | None = None, true_resolution_g: float | None = None) -> Analysis:
+            station_rate: float | None = None, true_resolution_g: float | None = None,
+            noise_models: dict | None = None) -> Analysis:
     if not isinstance(run, Run):
         run = read_run(run)
     if samples is None:
@@ -549,7 +648,7 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
         if ev.get("id") in superseded:  # its step was re-run by `tiltlab resume`: the re-run counts
             continue
         try:
-            ms.append(analyse_measurement(ev, samples, rate, criterion))
+            ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models))
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"journal measurement {ev.get('id')!r}: malformed ({e})") from None
     groups = group_repeats(ms)
@@ -560,9 +659,11 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
                 "stats": window_stats(samples, float(w["t0"]), float(w["t1"]), rate)}
                for w in run.windows
                if w.get("measurement") is None and w.get("t0") is not None and w.get("t1") is not None]
+    from .allan import analyse_windows
+
     return Analysis(ms, groups, resolution, criterion, incomplete=incomplete, sampled=sampled,
                     notes=list(samples.notes) + list(run.notes), sample_rate=rate, n_samples=len(samples),
-                    samples_source=samples.source)
+                    samples_source=samples.source, noise=analyse_windows(samples, run.windows, rate))
 
 
 def _incomplete_windows(run: Run) -> list[dict]:

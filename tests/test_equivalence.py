@@ -1,6 +1,7 @@
 """One meaning for a procedure: what `tiltlab check` predicts is what the simulated run journals.
 
-Hypothesis writes procedures (moves, measures, repeats, fors, ifs, sets, waits, settles) for random
+Hypothesis writes procedures (moves, measures with their options, repeats, fors, ifs, sets, waits,
+settles) for random
 simulated stations (chains, rates, accelerations, servo ringing, IMU and scan rates). Each is checked
 and run; per step the checker's commanded pose equals the journal's step_end pose (1e-9 deg), per
 measurement its expected increment equals the runtime's (1e-12 g), and its estimated duration is
@@ -96,14 +97,17 @@ def simple():
         st.builds(lambda d: line(f"sample {d} s"), st.sampled_from([0.1, 0.5])),
         st.just(line("home")),
         st.builds(measure, st.lists(st.tuples(frame, arcsec), min_size=1, max_size=2, unique_by=lambda t: t[0]),
-                  st.sampled_from([1, 2]), st.sampled_from([0.1, 0.5]), st.sampled_from([0, 0.2]), st.booleans()),
+                  st.sampled_from([1, 2]), st.sampled_from([0.1, 0.5]), st.sampled_from([0, 0.2]), st.booleans(),
+                  st.sampled_from([None, "true", "0.5 deg"]), st.sampled_from(["before-after", "before-after-back"])),
     )
 
 
-def measure(moves, repeat, dwell, settle, back):
+def measure(moves, repeat, dwell, settle, back, approach, design):
     what = ", ".join(f"{f} by {a} arcsec" for f, a in moves)
-    return [f"measure: step {what}", "axes: [x, y, z]", f"repeat: {repeat}", f"dwell: {dwell} s",
-            f"settle: {settle} s", f"return: {'true' if back else 'false'}"]
+    return ([f"measure: step {what}", "axes: [x, y, z]", f"repeat: {repeat}", f"dwell: {dwell} s",
+             f"settle: {settle} s", f"design: {design}"]
+            + ([f"return: {'true' if back else 'false'}"] if design == "before-after" else [])
+            + ([f"approach: {approach}"] if approach else []))
 
 
 def block(lines: list[list[str]]) -> list[str]:
