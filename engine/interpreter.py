@@ -204,7 +204,7 @@ class Interpreter:
 
     def __init__(self, proc: ir.Procedure, backend: Backend, station, *,
                  pose=(0.0, 0.0, 0.0), variables: dict | None = None, imu_on: bool = False,
-                 next_measurement: int = 0):
+                 next_measurement: int = 1):  # numbered from 1, as steps and repeats
         import numpy as np  # loaded when a procedure is executed, not when it is parsed
 
         from . import deadband, model
