@@ -256,7 +256,7 @@ def residuals_figure(c: dict) -> str | None:
     if not pos or not fitted(c):
         return None
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8.0, 4.2), dpi=100)
+    fig, ax = plt.subplots(figsize=(11.5, 4.5), dpi=100)  # the reports' figure width (docs/decisions.md)
     idx = np.arange(1, len(pos) + 1)
     for k, (a, color) in enumerate(zip(AXES, ("tab:red", "tab:green", "tab:blue"))):
         r = np.array([np.nan if p["residual_g"][a] is None else p["residual_g"][a] * 1e6 for p in pos])
@@ -267,10 +267,8 @@ def residuals_figure(c: dict) -> str | None:
     ax.set_xticks(idx)
     ax.set_xticklabels([f"{p['index'] + 1} {p.get('label') or ''}" for p in pos], rotation=90, fontsize=8)
     ax.set_xlim(0.4, len(pos) + 0.6)
-    # the legend above the axes, off the data
+    # the legend above the axes, off the data; the caption is the HTML's
     ax.legend(ncol=3, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
-    ax.set_title(f"Calibration residuals ({c['model'].get('scheme')}), ±1σ of each position's mean", fontsize=10,
-                 pad=22)
     fig.tight_layout()
     return _png(fig)
 
@@ -300,8 +298,9 @@ def html_section(result: dict, *, plots: bool = True) -> list[str]:
             p.append(f"<p>calibration figure not drawn: {esc(str(e))}</p>")
         if fig:
             p.append(f'<figure id="plot-calibration"><img class="plot" alt="calibration residuals per position" '
-                     f'src="data:image/png;base64,{fig}"><figcaption>Residual (mean − model) of each axis at each '
-                     "position, with ±1σ of the position's mean.</figcaption></figure>")
+                     f'src="data:image/png;base64,{fig}"><figcaption>Calibration residuals ({esc(str(m.get("scheme")))}): '
+                     "the mean − model of each axis at each position, with ±1σ of the position's mean."
+                     "</figcaption></figure>")
     p.append('<table id="calibration-residuals"><tr><th>#</th><th class="l">position</th><th>outer</th><th>middle</th>'
              "<th>inner</th><th>n</th><th>x (µg)</th><th>y (µg)</th><th>z (µg)</th></tr>")
     for q in c["positions"]:
