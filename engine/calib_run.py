@@ -19,8 +19,8 @@ from .model import AXES, FRAMES, reading
 def started(x, spec) -> None:
     """`x` is the runtime's Executor."""
     s = spec.stmt
-    cid = getattr(x, "calibration_id", 0)
-    x.calibration_id = cid + 1
+    cid = getattr(x, "calibration_id", 0) + 1  # numbered from 1, as measurements are (docs/decisions.md)
+    x.calibration_id = cid
     x._j("calibration_start", id=cid, step=x.step_index, line=s.loc.line, label=s.label, scheme=scheme_text(s),
          fit=list(s.fit), positions=len(spec.positions), dwell_s=spec.dwell, settle_s=spec.settle)
 
@@ -31,7 +31,7 @@ def window(x, spec, k: int):
     w = yield from x._window(spec.dwell)
     a = reading(x.geometry, p.pose)
     mean = w.mean()
-    rec = {"calibration": x.calibration_id - 1, "index": k, "label": p.label, "step": x.step_index,
+    rec = {"calibration": x.calibration_id, "index": k + 1, "label": p.label, "step": x.step_index,
            "line": s.loc.line, "pose_deg": {f: math.degrees(float(p.pose[i])) for i, f in enumerate(FRAMES)},
            "input_g": {ax: float(a[i]) for i, ax in enumerate(AXES)},
            "window": w.span, "n": w.n, "missing": w.missing, "seq": [w.first_seq, w.last_seq],
@@ -43,4 +43,4 @@ def window(x, spec, k: int):
     if x.journal is not None:
         x.journal.sync()
     if k == len(spec.positions) - 1:
-        x._j("calibration_end", id=x.calibration_id - 1, step=x.step_index, positions=len(spec.positions))
+        x._j("calibration_end", id=x.calibration_id, step=x.step_index, positions=len(spec.positions))

@@ -109,7 +109,7 @@ def calibration_result(run, samples, station) -> dict | None:
         model["error"] = "no position has samples"
     for k, p in enumerate(positions):
         out["positions"].append({
-            "index": p.get("index", k), "label": p.get("label"), "pose_deg": p.get("pose_deg"),
+            "index": p.get("index", k + 1), "label": p.get("label"), "pose_deg": p.get("pose_deg"),
             "input_g": p.get("input_g"), "window": p.get("window"), "n": counts[k], "missing": p.get("missing"),
             "mean_g": {x: _num(y[k, i]) for i, x in enumerate(AXES)},
             "sigma_g": {x: _num(s[k, i]) for i, x in enumerate(AXES)},
@@ -240,7 +240,7 @@ def markdown_section(result: dict) -> list[str]:
     for p in c["positions"]:
         pose = p.get("pose_deg") or {}
         res = p["residual_g"]
-        out.append(f"| {p['index'] + 1} | {p.get('label')} | " + " | ".join(f"{float(pose.get(f, 0.0)):.3f}°"
+        out.append(f"| {p['index']} | {p.get('label')} | " + " | ".join(f"{float(pose.get(f, 0.0)):.3f}°"
                    for f in ("outer", "middle", "inner")) + f" | {p['n']} | "
                    + " | ".join("—" if res[a] is None else f"{res[a] * 1e6:+.3f}" for a in AXES) + " |")
     out += ["", f"The run folder's `{FILE}` holds these parameters (a station applies them with "
@@ -265,7 +265,7 @@ def residuals_figure(c: dict) -> str | None:
     ax.axhline(0.0, color="0.5", lw=0.8)
     ax.set_ylabel("residual (µg)")
     ax.set_xticks(idx)
-    ax.set_xticklabels([f"{p['index'] + 1} {p.get('label') or ''}" for p in pos], rotation=90, fontsize=8)
+    ax.set_xticklabels([f"{p['index']} {p.get('label') or ''}" for p in pos], rotation=90, fontsize=8)
     ax.set_xlim(0.4, len(pos) + 0.6)
     # the legend above the axes, off the data; the caption is the HTML's
     ax.legend(ncol=3, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
@@ -306,7 +306,7 @@ def html_section(result: dict, *, plots: bool = True) -> list[str]:
     for q in c["positions"]:
         pose = q.get("pose_deg") or {}
         res = q["residual_g"]
-        p.append(f"<tr><td>{q['index'] + 1}</td><td class=\"l\">{esc(str(q.get('label')))}</td>"
+        p.append(f"<tr><td>{q['index']}</td><td class=\"l\">{esc(str(q.get('label')))}</td>"
                  + "".join(f"<td>{float(pose.get(f, 0.0)):.3f}°</td>" for f in ("outer", "middle", "inner"))
                  + f"<td>{q['n']}</td>" + "".join(f"<td>{'—' if res[a] is None else f'{res[a] * 1e6:+.3f}'}</td>"
                                                   for a in AXES) + "</tr>")

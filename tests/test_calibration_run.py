@@ -69,7 +69,7 @@ def test_the_run_recovers_the_simulators_truth_within_4_sigma(calibrated):
 def test_the_means_are_recomputed_from_the_samples_and_agree_with_the_runtime(calibrated):
     _, _, run_dir, result = calibrated
     live = events(run_dir, "calibration_position")
-    assert [e["index"] for e in live] == list(range(24))
+    assert [e["index"] for e in live] == list(range(1, 25))  # numbered from 1, as measurements are
     for e, p in zip(live, result["calibration"]["positions"]):
         for a in "xyz":  # samples.csv keeps 10 significant digits
             assert p["mean_g"][a] == pytest.approx(e["mean_g"][a], abs=2e-10)
