@@ -183,7 +183,6 @@ class ModbusTableServer:
             self.bridge = PtyBridge()
             serial_port = self.bridge.a
         self.serial_port, self.baud = serial_port, baud
-        self._rate = {name: 0.0 for name in FRAMES}
         self._loop: asyncio.AbstractEventLoop | None = None
         self._server = None
         self._thread: threading.Thread | None = None

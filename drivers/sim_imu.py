@@ -10,8 +10,8 @@ Sample k is taken at t = k / rate on the clock's time grid. For each sample, in 
    `sim.breakaway_rate` the sensor's stiction is broken and the play is re-centred (y = input); it
    stays broken until the move that broke it is in position (the table's release time), so that after
    a slew the play is centred and a small step Δ changes the output by max(0, |Δ| − r/2): the
-   IEEE 1293 50 % criterion then puts the resolution at exactly r (contracts.md, "Resolution
-   semantics");
+   IEEE 1293 50 % criterion then puts the resolution at exactly r (docs/stations.md,
+   "Simulated drivers");
 3. scale-factor error and misalignment: `diag(1 + s) · (I + M) · y` with M the small-angle
    cross-axis matrix (M[i, j]: sensitivity of axis i to input along j, radians);
 4. bias, bias temperature coefficient × (T − T_ref), bias drift (random walk or first-order

@@ -8,7 +8,7 @@ on them is never taken for granted (an `if:` on a live signal checks both branch
 
 For every measurement (each repeat of each `measure`, loops unrolled) it computes the exact increment
 of the move on every axis with tiltlab.engine.model.increment on the station's geometry and judges
-each measured axis against the bound (DESIGN.md §3):
+each measured axis against the bound (docs/checking.md):
   exceeds      |Δf| > bound                      error   E410
   degenerate   |Δf| < floor (1 % of the bound)   warning W451, with the numbers
   noise        k·σ ≥ 50 %·|Δf|, σ = N/√T         warning W452, with the dwell that would do
@@ -119,7 +119,7 @@ class CheckResult:
         return [d for d in self.diagnostics if d.severity == "warning"]
 
     def to_json(self) -> dict:
-        """DESIGN.md §9: ok, diagnostics, measurements, duration_s (and a few more fields)."""
+        """docs/checking.md's JSON: ok, diagnostics, measurements, duration_s (and a few more fields)."""
         return {
             "ok": self.ok,
             "diagnostics": [d.to_json() for d in self.diagnostics],

@@ -2,7 +2,7 @@
 
 Exit codes: 0 the procedure is fine (warnings allowed unless --strict), 1 it has errors (diagnostics
 printed), 2 usage error (click). Diagnostics go to stderr in compiler style; the measurement table
-(text) or the JSON object (DESIGN.md §9) goes to stdout.
+(text) or the JSON object (docs/checking.md) goes to stdout.
 """
 
 from __future__ import annotations

@@ -266,10 +266,8 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
 def _warn_driver_sections(station) -> None:
     """region needs only the geometry, but a station whose driver sections are wrong is one that check
     and run refuse: say so (stderr, exit status unchanged) rather than let the user find out later."""
-    try:
-        from tiltlab.drivers.factory import validate_station
-    except ImportError:  # no drivers package: nothing to compare with
-        return
+    from tiltlab.drivers.factory import validate_station
+
     from .diagnostics import DiagnosticError
 
     try:

@@ -40,23 +40,10 @@ EXIT_OK, EXIT_BAD = 0, 1
 def _load(file: str, station_opt: str | None):
     from .dsl import load_procedure
 
+    from .checker import resolve_station
+
     proc = load_procedure(file)
-    try:
-        from .checker import resolve_station
-    except ImportError:  # the checker not built yet: resolve the path the same way
-        resolve_station = _resolve_station
     return proc, resolve_station(proc, station_opt)
-
-
-def _resolve_station(proc, override):
-    from .station import load_station
-
-    if override:
-        return load_station(override)
-    if not proc.station:
-        raise DiagnosticError(Diagnostic.at(Loc(proc.file, 1, 1), "error", "E200",
-                                            "the procedure names no station; give one with --station"))
-    return load_station(Path(proc.file).parent / proc.station)
 
 
 def _check(proc, station):
@@ -215,12 +202,8 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
 def write_reports(run_dir: Path, operator=None, record_errors=()):
     """result.json, report.md and report.html; None (and a message saying what is on disk) when they
     cannot be written. `record_errors` are the run's writes that failed (RunResult.record_errors)."""
-    try:
-        from tiltlab.reports import write_all
-    except ImportError:
-        click.echo("warning: tiltlab.reports is not available in this build; no result.json/report written",
-                   err=True)
-        return None
+    from tiltlab.reports import write_all
+
     try:
         return write_all(run_dir, operator=operator)
     except DiagnosticError as e:

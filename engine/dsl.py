@@ -97,14 +97,6 @@ def _err(loc: Loc, code: str, message: str, hint: str | None = None, length: int
 
 # ---------------------------------------------------------------- tree -> IR
 
-def _tok_loc(where: _Where, tok) -> Loc:
-    return where(tok.start_pos)
-
-
-def _loc_of(node) -> Loc:
-    return node.loc
-
-
 class _Builder:
     """Turns lark trees into IR nodes (a hand-written walk: faster than a Transformer, and it keeps
     each node's Loc at the token that matters for a caret: the operator, the function name…)."""

@@ -1,6 +1,6 @@
 """The gravity-subdivision model: pure, vectorised functions of a gimbal chain and poses.
 
-Conventions (DESIGN.md §2): frames outer, middle, inner; passive elementary rotations; the IMU on the
+Conventions (docs/paper-notes.md): frames outer, middle, inner; passive elementary rotations; the IMU on the
 inner frame; `C_n^b = M · R_inner(θi) · R_middle(θm) · R_outer(θo)` with M the IMU mounting; a perfect
 triad reads `f_b = C_n^b · f_n`, with `f_n = (0, 0, +g_local)` for `specific-force` output and
 `(0, 0, -g_local)` for the paper's `gravity-vector` output (its eq. (2)). Accelerations are in units

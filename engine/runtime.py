@@ -1,4 +1,4 @@
-"""The scan engine: runs a checked procedure on a station, PLC style (DESIGN.md §6).
+"""The scan engine: runs a checked procedure on a station, PLC style (docs/runtime.md).
 
 Every scan, at a fixed period (station.scan_period):
 

@@ -285,10 +285,8 @@ def _bound_g(run) -> float:
 
 
 def region_figure(run, an, station):
-    try:
-        from tiltlab.engine.region import plot_region_map, region_map
-    except ImportError:
-        return (None, "The effective-angle map needs tiltlab.engine.region, which is not available in this build.")
+    from tiltlab.engine.region import plot_region_map, region_map
+
     combos: dict = {}
     for m in an.measurements:
         move = tuple(round(float(m.move_deg.get(f, 0.0)), 12) for f in FRAMES)

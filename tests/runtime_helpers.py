@@ -93,7 +93,7 @@ def window_mean(s: dict[str, np.ndarray], t0: float, t1: float) -> tuple[np.ndar
 
 def sigma_difference(station, dwell: float, separation: float) -> float:
     """σ (g) of the difference of two `dwell`-second window means `separation` seconds apart, from
-    the noise the simulator was given: white noise of density N (σ = N/√T, DESIGN.md §3) and the
+    the noise the simulator was given: white noise of density N (σ = N/√T, docs/checking.md) and the
     Gauss–Markov bias drift of the station's imu.sim section (variance 2σ²(1 − e^(−Δt/τ)))."""
     from tiltlab.drivers.sim_imu import ImuSimParams
 

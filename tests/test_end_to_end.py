@@ -2,7 +2,7 @@
 procedures and the paper's simulated station, through the real CLI entry point.
 
 The observed differences are compared with what the station *should* show, derived here from the
-model and the simulator's documented semantics (docs/stations.md, "Simulated drivers"; contracts.md):
+model and the simulator's documented semantics (docs/stations.md, "Simulated drivers"):
 
 - the triad's noise-free input at a commanded pose is `model.reading`;
 - its resolution dead band is a play of width r on each axis: a table move whose peak rate exceeds

@@ -181,7 +181,7 @@ def eight_step_increments(geom):
 
 
 def test_eight_step_process_measures_second_order_increments():
-    # DESIGN.md §3: at the centre of the range the measured axes see ~1e-10 g, not ~1e-6 g.
+    # docs/checking.md (W451): at the centre of the range the measured axes see ~1e-10 g, not ~1e-6 g.
     step5, step7 = eight_step_increments(PAPER_GEOMETRY)
     x5, y5, z5 = step5
     assert x5 == pytest.approx(-math.sin(STEP) ** 2, rel=1e-12)  # −Δθ², second order

@@ -2,7 +2,7 @@
 of steps at 0.5, 0.9, 1.1 and 2 times the IMU's configured resolution r brackets r for 20 seeds, for
 r = 1 µg and r = 10 µg.
 
-The simulator's dead band (contracts.md, "Resolution semantics"): after a slew a step Δ changes the
+The simulator's dead band (docs/stations.md, "Simulated drivers"): after a slew a step Δ changes the
 output by max(0, Δ − r/2), so the 50 % criterion holds exactly for Δ ≥ r: 0.9 r gives a ratio of 0.444,
 1.1 r 0.545. The test stations' noise makes 3σ of a 5-s difference ≈ r/40, well inside that margin.
 """
