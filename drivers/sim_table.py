@@ -538,12 +538,16 @@ class SimMotion:
     (engine/checker.py TrapezoidMotion's protocol): the same physics as SimTurntable (trapezoid,
     ringing decay to the tolerance, in-position dwell), driven on a virtual clock of its own."""
 
-    def __init__(self, station: Station):
+    def __init__(self, station: Station, pose=None):
         from .clock import VirtualClock
 
-        self.clock = VirtualClock(0.0)
+        # a table that starts at `pose` (rad) got there long before t = 0 and is at rest
+        self.clock = VirtualClock(-3600.0 if pose is not None else 0.0)
         self.table = SimTurntable(station, self.clock)
         self.table.enable()
+        if pose is not None:
+            for frame, angle in zip(FRAMES, pose):
+                self.table.move_to(frame, float(angle))
 
     def command(self, t: float, plan) -> float:
         """Commands an interpreter MovePlan at `t`; returns when every frame is in position."""

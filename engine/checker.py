@@ -234,7 +234,8 @@ class _Checker:
 
     symbolic = True
 
-    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None):
+    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None,
+                 start: int = 1, stop: int | None = None, pose=None, variables=None, imu_on: bool = False):
         import numpy as np
 
         from . import model
@@ -249,7 +250,9 @@ class _Checker:
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.interp = Interpreter(proc, self, station)
+        self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
+                                  variables=dict(variables or {}))
+        self.start, self.stop = start, stop
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
         self.executed = 0
@@ -586,7 +589,7 @@ class _Checker:
             except DiagnosticError as e:
                 self.add_error(e)
         try:
-            drain(self.interp.program())
+            drain(self.interp.program(self.start, self.stop))
         except _Abort:
             if self.step is not None:
                 self.record_step(self.step)
@@ -875,14 +878,17 @@ class _Checker:
 
 
 def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: float = 0.01,
-          k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None) -> CheckResult:
+          k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None,
+          start: int = 1, stop: int | None = None, pose=None, variables: dict | None = None,
+          imu_on: bool = False) -> CheckResult:
     """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result.
 
     `motion` times the moves (default: TrapezoidMotion; a simulated station's session passes the
     simulator's own model); `station_errors` are the drivers' findings on the station file, which
-    the caller (engine/session.py) gathers, so that the checker needs no driver.
+    the caller (engine/session.py) gathers, so that the checker needs no driver. `start`/`stop`
+    check a range of steps from a given `pose` (rad), `variables` and IMU state (tiltlab.testing).
     """
-    c = _Checker(proc, station, floor_fraction, k_sigma, motion)
+    c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on)
     if station_errors is not None:
         c.add_error(station_errors)
     c.run()

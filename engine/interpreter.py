@@ -271,10 +271,10 @@ class Interpreter:
 
     # ------------------------------------------------ steps and blocks
 
-    def program(self, start: int = 1) -> Gen:
-        """Every top-level step from `start` (1-based) on."""
+    def program(self, start: int = 1, stop: int | None = None) -> Gen:
+        """The top-level steps from `start` to `stop` (1-based, both included; None: to the end)."""
         for step in self.proc.steps:
-            if step.index < start:
+            if step.index < start or (stop is not None and step.index > stop):
                 continue
             self.step = step
             yield from self.be.step_start(step)

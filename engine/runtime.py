@@ -422,7 +422,7 @@ class Executor:
                  journal: Journal | None = None, samples: SampleWriter | None = None,
                  run_dir: Path | None = None, realtime: bool = False, t_offset: float = 0.0,
                  pace: float | None = None, observer: Observer | None = None, resume: ResumePoint | None = None,
-                 run_start: dict | None = None):
+                 run_start: dict | None = None, stop_after: int | None = None):
         self.proc, self.station = proc, station
         self.table, self.imu, self.clock = table, imu, clock
         self.journal, self.samples, self.run_dir = journal, samples, run_dir
@@ -431,6 +431,7 @@ class Executor:
         self.pace = pace
         self.observer = observer or Observer()
         self.resume = resume
+        self.stop_after = stop_after  # the last step to run (tiltlab.testing runs a range of steps)
         self.run_start = run_start or {}
         self.period = station.scan_period
         self.geometry = station.geometry
@@ -869,7 +870,7 @@ class Executor:
     def _program(self):
         if self.resume is not None:
             yield from self._resume_preamble()
-        yield from self.interp.program(self.resume.step + 1 if self.resume else 1)
+        yield from self.interp.program(self.resume.step + 1 if self.resume else 1, self.stop_after)
         self.step = None
 
     def _resume_preamble(self):
