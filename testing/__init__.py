@@ -26,7 +26,7 @@ from pathlib import Path
 
 from tiltlab.engine import ir, session
 from tiltlab.engine import units as u
-from tiltlab.engine.signals import AXES, FRAMES
+from tiltlab.engine.signals import FRAMES
 
 __all__ = ["Check", "Measurement", "Prediction", "Procedure", "Run", "StepResult", "load"]
 
