@@ -266,13 +266,10 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
 def _warn_driver_sections(station) -> None:
     """region needs only the geometry, but a station whose driver sections are wrong is one that check
     and run refuse: say so (stderr, exit status unchanged) rather than let the user find out later."""
-    from tiltlab.drivers.factory import validate_station
+    from .session import station_errors
 
-    from .diagnostics import DiagnosticError
-
-    try:
-        validate_station(station)
-    except DiagnosticError as e:
+    e = station_errors(station)
+    if e is not None:
         n = len(e.diagnostics)
         first = e.diagnostics[0]
         print(f"warning: {station.file}: {n} error{'s' if n != 1 else ''} in the driver sections "

@@ -24,13 +24,11 @@ import click
 def command(run_dir: Path, fmt: str, open_: bool, operator: str | None, no_plots: bool) -> None:
     import json
 
-    from tiltlab.reports import write_all
-    from tiltlab.reports.journal import RunFolderError
-    from tiltlab.reports.samples import SamplesError
+    from .session import ReportError, report
 
     try:
-        result = write_all(run_dir, operator=operator, plots=False if no_plots else None)
-    except (RunFolderError, SamplesError) as e:
+        result = report(run_dir, operator=operator, plots=False if no_plots else None)
+    except ReportError as e:
         click.echo(f"tiltlab report: error: {e}", err=True)
         sys.exit(1)
     except (OSError, ValueError) as e:

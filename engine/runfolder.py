@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .diagnostics import Diagnostic, DiagnosticError, Loc
+
 try:
     import fcntl
 except ImportError:  # pragma: no cover - not POSIX: no lock, the rest works
@@ -462,3 +464,61 @@ def stale_outputs(run_dir: str | Path, events: list[dict]) -> dict[str, str]:
             if said != status:
                 out[name] = f"says {said}, the journal says {status}"
     return out
+
+
+# ---------------------------------------------------------------- where a run resumes
+
+
+def resume_point(run_dir: Path, events: list[dict] | None = None):
+    """What the journal says about an interrupted run: (ResumePoint, run_starts, last run_end, last t).
+    Reads the journal unless its `events` are given (a damaged journal is a diagnostic, E504)."""
+    from .runfolder import JOURNAL
+    from .runtime import ResumePoint
+
+    path = run_dir / JOURNAL
+    if events is None:
+        if not path.exists():
+            raise not_a_run_folder(run_dir)
+        events = read_journal_or_diagnostic(path)
+    starts = [e for e in events if e.get("event") == "run_start"]
+    if not starts:
+        raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E502",
+                                            "the journal has no run_start event"))
+    last_start_index = max(i for i, e in enumerate(events) if e.get("event") == "run_start")
+    ends = [e for e in events[last_start_index:] if e.get("event") == "run_end"]
+    step_ends = [e for e in events if e.get("event") == "step_end"]
+    measurements = [e for e in events if e.get("event") == "measurement"]
+    last = step_ends[-1] if step_ends else None
+    step = int(last["step"]) if last else 0
+    pose = None
+    if last is not None:
+        from .model import FRAMES
+
+        pose = tuple(math.radians(last["pose_deg"][f]) for f in FRAMES)
+    imu_on = bool(last.get("imu_on", True)) if last else False
+    superseded = tuple(int(m["id"]) for m in measurements if int(m["step"]) > step)
+    next_id = max((int(m["id"]) for m in measurements), default=-1) + 1
+    point = ResumePoint(step=step, pose=pose, imu_on=imu_on, next_measurement=next_id,
+                        resumed_from=str(run_dir), superseded=superseded,
+                        variables=last.get("vars") if last else None)
+    t_last = max((float(e.get("t", 0.0)) for e in events), default=0.0)
+    return point, starts, ends[-1] if ends else None, t_last
+
+
+def not_a_run_folder(run_dir) -> DiagnosticError:
+    return DiagnosticError(Diagnostic.at(Loc(str(run_dir), 1, 1), "error", "E501",
+                                         "not a run folder (no journal.jsonl)"))
+
+
+def read_journal_or_diagnostic(path: Path) -> list[dict]:
+    from .runfolder import JournalDamaged, read_journal
+
+    try:
+        return read_journal(path)
+    except JournalDamaged as e:
+        raise DiagnosticError(Diagnostic.at(
+            Loc(str(path), e.line, 1), "error", "E504",
+            f"the journal is damaged at line {e.line} ({e.why}) and has events after it; "
+            "the point to resume from cannot be trusted",
+            "a kill only ever cuts the last line: this file was damaged otherwise; start a new run "
+            "(`tiltlab report` still reads the folder up to the damage)")) from None

@@ -489,6 +489,10 @@ class Executor:
         if self._abort is None:
             self._abort = (source, reason)
 
+    @property
+    def abort_requested(self) -> bool:
+        return self._abort is not None
+
     def request_pause(self) -> None:
         """Pause at the end of the current top-level step (a measurement is never cut in two)."""
         self._pause_requested = True

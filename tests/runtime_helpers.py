@@ -56,7 +56,7 @@ def sim_drivers(station, seed: int = 0, t0: float = 0.0):
 def run(proc_path: Path, out: Path, *, station_path: Path | None = None, observer=None, seed: int = 0,
         reports: bool = False):
     """Parse and run on the simulated station; returns (result, table, imu, clock)."""
-    from tiltlab.engine.cmd_run import _load, start_run
+    from tiltlab.engine.session import load as _load, start as start_run
 
     proc, station = _load(str(proc_path), str(station_path) if station_path else None)
     table, imu, clock = sim_drivers(station, seed)

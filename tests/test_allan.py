@@ -51,7 +51,7 @@ def test_quantisation_is_fitted_where_it_shows():
 
 
 def _noise_run(tmp_path: Path, hold: str = "20 min") -> Path:
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     text = (ROOT / "procedures" / "noise-allan.yaml").read_text(encoding="utf-8")
     text = text.replace("station: stations/paper.yaml", f"station: {ROOT / 'procedures' / 'stations' / 'paper.yaml'}")

@@ -96,7 +96,7 @@ DATA = Path(__file__).parent / "data"
 
 def test_a_real_aborted_run_is_reported_as_such(tmp_path):
     """The runtime calls write_all at the end of every run; an assert stops this one after one measurement."""
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     res = start_run(str(DATA / "procedures" / "abort-after-one.yaml"), out=str(tmp_path), seed=2)
     run = Path(res.run_dir)
@@ -121,7 +121,7 @@ def test_a_real_aborted_run_is_reported_as_such(tmp_path):
 
 
 def test_a_killed_run_without_run_end_is_incomplete(tmp_path):
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     res = start_run(str(DATA / "procedures" / "abort-after-one.yaml"), out=str(tmp_path), seed=3, reports=False)
     run = Path(res.run_dir)
@@ -140,7 +140,7 @@ def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
     """Kill a staircase inside its loop step (journal cut after two measurements), report, resume: the
     step is re-run, the cut measurements are superseded, and the samples read are all of them (the
     runtime's samples.bin twin follows the CSV through the resume)."""
-    from tiltlab.engine.cmd_run import continue_run, start_run
+    from tiltlab.engine.session import resume as continue_run, start as start_run
 
     res = start_run(str(DATA / "procedures" / "staircase-10ug.yaml"), out=str(tmp_path), seed=5, reports=False)
     run = Path(res.run_dir)
@@ -162,7 +162,7 @@ def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
 
 
 def test_a_run_without_measurements_reports_its_sample_windows(tmp_path):
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     res = start_run(str(DATA / "procedures" / "sample-windows.yaml"), out=str(tmp_path), seed=1)
     run = Path(res.run_dir)
@@ -178,7 +178,7 @@ def test_a_run_without_measurements_reports_its_sample_windows(tmp_path):
 
 
 def test_the_pose_timeline_follows_the_move_commands(tmp_path):
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
     from tiltlab.reports.journal import read_run
     from tiltlab.reports.plots import pose_timeline
 
@@ -193,7 +193,7 @@ def test_the_pose_timeline_follows_the_move_commands(tmp_path):
 
 def test_a_failed_expect_of_a_real_run_is_in_the_summary(tmp_path):
     """review-c1 #4: the run goes on after a failed `expect` (exit 0), and the report's Summary says so."""
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     text = (DATA / "procedures" / "abort-after-one.yaml").read_text()
     text = text.replace('  - assert imu.x > 1 g, "forced stop for the report test"\n',

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from runtime_helpers import REPO, events, only_run_dir, run_cli, samples, write_procedure
-from tiltlab.engine.cmd_run import RichObserver, start_run
+from tiltlab.engine.cmd_run import RichObserver
+from tiltlab.engine.session import start as start_run
 
 SHORT = ("  - start imu\n"
          "  - move middle to 45 deg\n"
@@ -300,7 +301,8 @@ def test_a_window_with_less_than_half_its_samples_shows_no_data(tmp_path):
     import json
 
     from runtime_helpers import sim_drivers
-    from tiltlab.engine.cmd_run import PlainObserver, _load
+    from tiltlab.engine.cmd_run import PlainObserver
+    from tiltlab.engine.session import load as _load
     from tiltlab.engine.dsl import load_procedure
 
     steps = SHORT.replace("dwell: 2 s", "dwell: 0.6 s")

@@ -20,7 +20,7 @@ import pytest
 from runtime_helpers import (events, journal_lines, run, run_cli, samples, segments, sim_drivers,
                              start_cli, station_variant, wait_for, wait_for_run_folder, write_procedure)
 from tiltlab.engine import runtime
-from tiltlab.engine.cmd_run import continue_run
+from tiltlab.engine.session import resume as continue_run
 from tiltlab.engine.station import load_station
 
 STEPS = ("  - start imu\n"
@@ -316,7 +316,7 @@ def test_sigkill_between_repeats_keeps_the_completed_repeat_for_the_report(tmp_p
 # ---------------------------------------------------------------- real time: overruns and the watchdog
 
 def test_real_time_keeps_the_scan_period(tmp_path):
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 1 s\n")
     result = start_run(str(proc), out=tmp_path / "runs", realtime=True, reports=False)
@@ -335,7 +335,7 @@ def test_the_watchdog_faults_after_consecutive_overruns(tmp_path):
     from tiltlab.drivers.clock import RealClock
     from tiltlab.drivers.sim_imu import SimImu
     from tiltlab.drivers.sim_table import SimTurntable
-    from tiltlab.engine.cmd_run import _load, start_run
+    from tiltlab.engine.session import load as _load, start as start_run
 
     class SlowLinkTable(SimTurntable):
         def status(self):
@@ -415,7 +415,7 @@ LAB_STEPS = "  - start imu\n  - move middle to 30 deg\n  - sample 0.5 s as level
 
 
 def test_a_run_on_modbus_and_serial_links_in_real_time(tmp_path, lab):
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     st_path, emu = lab
     proc = write_procedure(tmp_path, LAB_STEPS, station=st_path)
@@ -438,7 +438,7 @@ def test_a_move_that_ends_away_from_its_target_faults_the_run(tmp_path, lab):
     big-endian floats. `move middle to 30 deg` reaches the controller as ~1e-41 deg, the table stays
     at 0 and reports in position; the encoders are compared with the setpoint at the end of the
     move, and the run faults there instead of completing with every sample taken at the wrong pose."""
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     st_path, emu = lab
     text = st_path.read_text(encoding="utf-8")
@@ -459,7 +459,7 @@ def test_a_move_that_ends_away_from_its_target_faults_the_run(tmp_path, lab):
 
 
 def test_the_controllers_fault_bit_over_modbus_mid_move(tmp_path, lab):
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     st_path, emu = lab
     proc = write_procedure(tmp_path, LAB_STEPS, station=st_path)
@@ -500,7 +500,7 @@ def test_home_in_the_safe_state_of_a_faulted_table_is_reported_as_not_reached(tm
 
 def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
     """samples.csv on a device that is full (/dev/full: every write fails with ENOSPC)."""
-    from tiltlab.engine.cmd_run import _load
+    from tiltlab.engine.session import load as _load
     from tiltlab.engine.runfolder import Journal, SampleWriter
 
     proc_path = write_procedure(tmp_path, STEPS)
@@ -523,7 +523,7 @@ def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
 def test_corrupt_imu_frames_are_counted_in_the_journal_and_show_as_sequence_gaps(tmp_path, lab):
     """A noisy serial line: the driver drops frames that fail their CRC; the journal's imu_counters
     say how many, and samples.csv's sequence numbers have exactly that many gaps."""
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     st_path, emu = lab
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 0.3 s\n  - sample 1 s as noisy\n  - wait 0.3 s\n",
@@ -548,7 +548,7 @@ def test_an_unexpected_error_puts_its_traceback_in_the_fault_event(tmp_path):
     from tiltlab.drivers.clock import VirtualClock
     from tiltlab.drivers.sim_imu import SimImu
     from tiltlab.drivers.sim_table import SimTurntable
-    from tiltlab.engine.cmd_run import _load, start_run
+    from tiltlab.engine.session import load as _load, start as start_run
 
     class BuggyTable(SimTurntable):
         def move_to(self, frame, angle, rate=None):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tiltlab.engine.cmd_run import start_run
+from tiltlab.engine.session import start as start_run
 from tiltlab.reports import write_all
 
 ROOT = Path(__file__).resolve().parent.parent

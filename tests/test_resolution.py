@@ -86,7 +86,7 @@ def test_one_sided_results():
 
 
 def _run(procedure: Path, seed: int, out: Path) -> Path:
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     res = start_run(str(procedure), out=str(out), seed=seed, reports=False)
     return Path(res.run_dir) if hasattr(res, "run_dir") else max(out.iterdir(), key=lambda p: p.stat().st_mtime)

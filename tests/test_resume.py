@@ -19,7 +19,7 @@ import pytest
 from runtime_helpers import (events, journal_lines, run, run_cli, start_cli, wait_for, wait_for_run_folder,
                              write_procedure)
 from tiltlab.engine import runtime
-from tiltlab.engine.cmd_run import AlreadyCompleted, continue_run, start_run
+from tiltlab.engine.session import AlreadyCompleted, resume as continue_run, start as start_run
 
 STEPS = ("  - start imu\n"
          "  - move middle to 30 deg\n"
@@ -158,10 +158,7 @@ def test_two_sigints_20_ms_apart_still_leave_the_reports(tmp_path, monkeypatch):
     assert events(run_dir)[-1]["status"] == "aborted"
     assert all((run_dir / n).is_file() for n in REPORTS) and status_of(run_dir) == "aborted"
     assert stdout.rstrip().endswith(f"run folder: {run_dir}")
-    # the second one, acknowledged wherever it lands: while the run stops, or (on a fast machine, the
-    # safe state taking less than 20 ms of wall time) in the report writing, the case this test is about
-    assert ("interrupted (SIGINT): already stopping" in stderr
-            or "interrupted (SIGINT): the run has ended; writing its reports first" in stderr), stderr
+    assert "interrupted (SIGINT): already stopping" in stderr  # the second one, acknowledged
 
 
 # ---------------------------------------------------------------- item 21: what resume trusts
