@@ -23,6 +23,7 @@ from pathlib import Path
 
 import click
 
+from . import events as journal_events
 from .cli import print_diagnostics, report_errors
 from .session import AlreadyCompleted, check, load, prepare_resume, run_resume, start
 
@@ -65,13 +66,13 @@ class PlainObserver:
 
     def event(self, rec):
         ev = rec.get("event")
-        if ev == "fault":
+        if ev == journal_events.FAULT:
             self.echo(f"FAULT ({rec['source']}): {rec['reason']}")
             if rec.get("traceback"):
                 self.echo("  an error inside tiltlab or a driver: its traceback is in journal.jsonl (fault event)")
-        elif ev == "safe_state":
+        elif ev == journal_events.SAFE_STATE:
             self.echo(f"safe state: {', '.join(rec['actions'])} ({'ok' if rec['ok'] else 'FAILED'})")
-        elif ev == "measurement":
+        elif ev == journal_events.MEASUREMENT:
             from .runtime import measurement_has_data
 
             if measurement_has_data(rec):
@@ -80,9 +81,9 @@ class PlainObserver:
             else:
                 axes = f"no data ({_coverage_text(rec)})"
             self.echo(f"  measurement {rec['id']} (repeat {rec['repeat']}): {axes}")
-        elif ev == "log":
+        elif ev == journal_events.LOG:
             self.echo(f"  log: {rec['message']}")
-        elif ev == "check" and not rec["passed"]:
+        elif ev == journal_events.CHECK and not rec["passed"]:
             self.echo(f"  {'assert' if rec['hard'] else 'expect'} failed (line {rec['line']}): {rec['text']}")
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import events as journal_events
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 
 try:
@@ -129,6 +130,7 @@ class Journal:
         self.events = 0
 
     def write(self, event: str, t: float, **fields) -> dict:
+        journal_events.check(event, fields)  # every event is one of engine/events.py, with its fields
         record = {"t": round(float(t), 6), "wall": wall_iso(), "event": event, **fields}
         self._f.write(json.dumps(_finite(record), default=_json_default, ensure_ascii=False) + "\n")
         self._f.flush()
@@ -480,14 +482,19 @@ def resume_point(run_dir: Path, events: list[dict] | None = None):
         if not path.exists():
             raise not_a_run_folder(run_dir)
         events = read_journal_or_diagnostic(path)
-    starts = [e for e in events if e.get("event") == "run_start"]
+    newer = journal_events.newer_than_known(events)
+    if newer is not None:
+        raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E506",
+                                            f"journal format {newer} is newer than this tiltlab resumes "
+                                            f"({journal_events.FORMAT})", "resume it with a newer tiltlab"))
+    starts = journal_events.of(events, journal_events.RUN_START)
     if not starts:
         raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E502",
                                             "the journal has no run_start event"))
     last_start_index = max(i for i, e in enumerate(events) if e.get("event") == "run_start")
-    ends = [e for e in events[last_start_index:] if e.get("event") == "run_end"]
-    step_ends = [e for e in events if e.get("event") == "step_end"]
-    measurements = [e for e in events if e.get("event") == "measurement"]
+    ends = journal_events.of(events[last_start_index:], journal_events.RUN_END)
+    step_ends = journal_events.of(events, journal_events.STEP_END)
+    measurements = journal_events.of(events, journal_events.MEASUREMENT)
     last = step_ends[-1] if step_ends else None
     step = int(last["step"]) if last else 0
     pose = None

@@ -31,6 +31,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import events as journal_events
 from . import expr as ex
 from . import ir
 from . import signals
@@ -671,7 +672,8 @@ class Executor:
         status, reason, source = COMPLETED, "all steps completed", None
         trace = None
         self.img.t = self.now()
-        self._j("run_start", **{k: v for k, v in self.run_start.items() if not k.startswith("_")})
+        self._j("run_start", **{"journal_format": journal_events.FORMAT, "procedure": self.proc.name,
+                                **{k: v for k, v in self.run_start.items() if not k.startswith("_")}})
         try:
             self.table.connect()
             self._latch()

@@ -11,7 +11,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-JOURNAL = "journal.jsonl"
+from tiltlab.engine import events as ev
+from tiltlab.engine.runfolder import JOURNAL
 
 
 class RunFolderError(ValueError):
@@ -89,33 +90,37 @@ def read_run(run_dir: str | Path) -> Run:
 
 
 def _build(path: Path, events: list[dict], notes: list[str]) -> Run:
-    by = lambda name: [e for e in events if e.get("event") == name]  # noqa: E731
+    newer = ev.newer_than_known(events)
+    if newer is not None:
+        raise RunFolderError(f"{path / JOURNAL}: journal format {newer} is newer than this tiltlab reads "
+                             f"({ev.FORMAT}); use a newer tiltlab")
+    by = lambda kind: ev.of(events, kind)  # noqa: E731
     steps: dict[tuple, dict] = {}
     order: list[tuple] = []
     start_index = -1
     for e in events:
         kind = e.get("event")
-        if kind == "run_start":
+        if kind == ev.RUN_START:
             start_index += 1
-        elif kind == "step_start":
+        elif kind == ev.STEP_START:
             key = (start_index, e.get("step"))
             steps[key] = {"step": e.get("step"), "line": e.get("line"), "text": e.get("text", ""),
                           "t0": e.get("t"), "t1": None, "pose0_deg": e.get("pose_deg"), "pose1_deg": None,
                           "completed": False}
             order.append(key)
-        elif kind == "step_end":
+        elif kind == ev.STEP_END:
             key = (start_index, e.get("step"))
             if key in steps:
                 steps[key].update(t1=e.get("t"), pose1_deg=e.get("pose_deg"), completed=True)
     counters = None
-    for e in by("imu_counters"):
+    for e in by(ev.IMU_COUNTERS):
         counters = {k: v for k, v in e.items() if k not in ("t", "wall", "event")}
-    ends = by("run_end")
+    ends = by(ev.RUN_END)
     return Run(
-        path=path, events=events, starts=by("run_start"), end=ends[-1] if ends else None,
-        measurements=by("measurement"), windows=by("window"), steps=[steps[k] for k in order],
-        faults=by("fault"), checks=by("check"), logs=by("log"), states=by("state"),
-        safe_states=by("safe_state"), counters=counters, notes=notes,
+        path=path, events=events, starts=by(ev.RUN_START), end=ends[-1] if ends else None,
+        measurements=by(ev.MEASUREMENT), windows=by(ev.WINDOW), steps=[steps[k] for k in order],
+        faults=by(ev.FAULT), checks=by(ev.CHECK), logs=by(ev.LOG), states=by(ev.STATE),
+        safe_states=by(ev.SAFE_STATE), counters=counters, notes=notes,
     )
 
 

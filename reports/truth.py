@@ -64,7 +64,7 @@ class TruthFigures:
 
 
 def _run(procedure: str, station: str, out: Path, seed: int):
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
 
     from . import analyse_run
 

@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from tiltlab.engine import events as ev
 from tiltlab.engine import ir, session
 from tiltlab.engine import units as u
 from tiltlab.engine.signals import FRAMES
@@ -217,18 +218,17 @@ def _step_result(step: ir.Step, result, events: list[dict], predicted, first: in
     mine = [e for e in events if e.get("step") == step.index]
     commands: dict[str, list[dict]] = {"table": [], "imu": []}
     for e in mine:
-        if e["event"] == "command" and e["command"] != "enable":
+        if e["event"] == ev.COMMAND and e["command"] != "enable":
             commands["imu" if e["command"].startswith("imu") else "table"].append({"command": e["command"], **e["args"]})
-    start = next((e for e in mine if e["event"] == "step_start"), None)
-    end = next((e for e in mine if e["event"] == "step_end"), None)
+    start = next(iter(ev.of(mine, ev.STEP_START)), None)
+    end = next(iter(ev.of(mine, ev.STEP_END)), None)
     if end is not None:
         status, reason = "completed", ""
     elif start is not None:
         status, reason = result.status, result.reason
     else:
         status, reason = "not reached", ""
-    checks = [Check(e["text"], e["passed"], e["hard"], e["line"], e.get("message", "")) for e in mine
-              if e["event"] == "check"]
+    checks = [Check(e["text"], e["passed"], e["hard"], e["line"], e.get("message", "")) for e in ev.of(mine, ev.CHECK)]
     prior = predicted.step_times.get(step.index - 1, 0.0) if step.index > first else 0.0
     preds = tuple(m for m in predicted.measurements if m.step == step.index)
     lines = {step.loc.line} | {m.line for m in preds}
@@ -236,7 +236,7 @@ def _step_result(step: ir.Step, result, events: list[dict], predicted, first: in
         pose_deg=_deg(predicted.step_poses[step.index]) if step.index in predicted.step_poses else {},
         duration_s=predicted.step_times.get(step.index, prior) - prior, measurements=preds,
         diagnostics=tuple(d for d in predicted.diagnostics if d.line in lines))
-    measured = [e for e in mine if e["event"] == "measurement"]
+    measured = ev.of(mine, ev.MEASUREMENT)
     measurements = [Measurement(e["repeat"], tuple(e["axes"]), e["pose_deg"], e["move_deg"], e["expected_g"],
                                 e["observed_g"], dict(p.increments_g) if p is not None else {}, e["window_n"])
                     for e, p in zip(measured, list(preds) + [None] * (len(measured) - len(preds)))]

@@ -8,7 +8,9 @@ from datetime import datetime, timezone
 import numpy as np
 import pytest
 
+from tiltlab.engine import events
 from tiltlab.engine import runfolder as rf
+from tiltlab.engine.diagnostics import DiagnosticError
 
 
 def test_run_folders_are_named_by_utc_time_and_procedure(tmp_path):
@@ -31,8 +33,9 @@ def test_sources_are_copied_byte_for_byte(tmp_path):
 
 def test_journal_events_have_time_wall_clock_and_name(tmp_path):
     j = rf.Journal(tmp_path / "journal.jsonl")
-    j.write("run_start", 0.0, procedure="p", seed=np.int64(3))
-    j.write("measurement", 12.3456789, expected_g={"x": np.float64(1e-6), "y": float("nan")})
+    j.write("run_start", 0.0, journal_format=1, procedure="p", seed=np.int64(3))
+    others = {f: None for f in events.MEASUREMENT.required if f != "expected_g"}
+    j.write("measurement", 12.3456789, expected_g={"x": np.float64(1e-6), "y": float("nan")}, **others)
     j.sync()
     lines = (tmp_path / "journal.jsonl").read_text().splitlines()
     first, second = (json.loads(x) for x in lines)
@@ -40,6 +43,28 @@ def test_journal_events_have_time_wall_clock_and_name(tmp_path):
     assert datetime.fromisoformat(first["wall"].replace("Z", "+00:00")).tzinfo is not None
     assert second["t"] == 12.345679 and second["expected_g"] == {"x": 1e-6, "y": None}  # JSON has no NaN
     j.close()
+
+
+def test_the_writer_takes_only_the_events_engine_events_declares_with_their_fields(tmp_path):
+    j = rf.Journal(tmp_path / "journal.jsonl")
+    with pytest.raises(ValueError, match="not declared"):
+        j.write("measurment", 1.0, id=0)
+    with pytest.raises(ValueError, match="lacks reason, source"):
+        j.write("fault", 1.0, step=2)
+    j.close()
+    assert (tmp_path / "journal.jsonl").read_text() == ""  # nothing half-written
+
+
+def test_a_journal_of_a_newer_format_is_refused_by_its_readers(tmp_path):
+    from tiltlab.reports.journal import RunFolderError, read_run
+
+    (tmp_path / "journal.jsonl").write_text(json.dumps({"t": 0, "wall": "x", "event": "run_start", "procedure": "p",
+                                                        "journal_format": events.FORMAT + 1}) + "\n")
+    with pytest.raises(RunFolderError, match="newer than this tiltlab reads"):
+        read_run(tmp_path)
+    with pytest.raises(DiagnosticError) as e:
+        rf.resume_point(tmp_path)
+    assert e.value.diagnostics[0].code == "E506"
 
 
 def test_samples_are_written_in_blocks_with_ten_significant_digits(tmp_path):
