@@ -504,7 +504,7 @@ def resume_point(run_dir: Path, events: list[dict] | None = None):
         pose = tuple(math.radians(last["pose_deg"][f]) for f in FRAMES)
     imu_on = bool(last.get("imu_on", True)) if last else False
     superseded = tuple(int(m["id"]) for m in measurements if int(m["step"]) > step)
-    next_id = max((int(m["id"]) for m in measurements), default=-1) + 1
+    next_id = max((int(m["id"]) for m in measurements), default=0) + 1
     point = ResumePoint(step=step, pose=pose, imu_on=imu_on, next_measurement=next_id,
                         resumed_from=str(run_dir), superseded=superseded,
                         variables=last.get("vars") if last else None)

@@ -329,7 +329,7 @@ def measurement_has_data(rec: dict) -> bool:
     wn, wm = rec.get("window_n"), rec.get("window_missing")
     if not wn or not wm:
         return True
-    return all(window_has_data(int(wn[p]), int(wm[p])) for p in ("before", "after"))
+    return all(window_has_data(int(wn[p]), int(wm[p])) for p in ("before", "after", "back") if p in wn and p in wm)
 
 
 @dataclass
@@ -360,7 +360,7 @@ class ResumePoint:
     step: int
     pose: tuple[float, float, float] | None
     imu_on: bool
-    next_measurement: int = 0
+    next_measurement: int = 1  # measurements are numbered from 1, as steps and repeats
     resumed_from: str | None = None
     superseded: tuple[int, ...] = ()
     variables: dict | None = None  # `set` variables at that step's end (encode_vars form)
@@ -440,7 +440,7 @@ class Executor:
         self.state = IDLE
         self.interp = Interpreter(proc, self, station,
                                   imu_on=bool(resume.imu_on) if resume else False,
-                                  next_measurement=resume.next_measurement if resume else 0)
+                                  next_measurement=resume.next_measurement if resume else 1)
         self.params = self.interp.params
         self.variables: dict[str, ex.Value] = self.interp.variables
         self.env = ex.Env(self.params, None, self.img.signal, tuple(SIGNALS))

@@ -311,6 +311,9 @@ def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operato
         proc, station = load(file, station_opt)
     run_dir = new_run_dir(out, proc.name)
     copy_sources(run_dir, proc.file, station.file)
+    op = proc.param("operator")
+    if operator is None and op is not None and isinstance(op.value, str):  # --operator wins over params
+        operator = op.value
     return execute(proc, station, run_dir, realtime=realtime, seed=seed, operator=operator, pace=pace,
                    observer=observer, force_sim=force_sim, reports=reports, drivers=drivers)
 
