@@ -26,6 +26,9 @@ import click
 from . import events as journal_events
 from .cli import print_diagnostics, report_errors
 from .session import AlreadyCompleted, check, load, prepare_resume, run_resume, start
+# The names this module had before engine/session.py took the application layer: code written
+# against them (other branches' tests) keeps working; new code uses tiltlab.engine.session.
+from .session import load as _load, resume as continue_run, start as start_run  # noqa: E402,F401
 
 EXIT_OK, EXIT_BAD = 0, 1
 

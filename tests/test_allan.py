@@ -125,7 +125,7 @@ def test_inline_noise_terms_and_their_errors():
 def test_a_run_on_a_station_with_a_noise_result_reports_with_that_model(noise_result, tmp_path):
     """The run folder's station copy names `from: noise.json` relative to the original station file;
     the reports resolve it there (the journal's station_file), not beside the copy."""
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.session import start as start_run
     from tiltlab.reports import analyse_run
 
     station = (ROOT / "procedures" / "stations" / "paper.yaml").read_text(encoding="utf-8")

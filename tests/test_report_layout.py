@@ -19,7 +19,7 @@ import chromium
 import numpy as np
 import pytest
 
-from tiltlab.engine.cmd_run import start_run
+from tiltlab.engine.session import start as start_run
 
 REPO = Path(__file__).resolve().parents[1]
 BORDER = (0x6A, 0x6A, 0x6B)  # img.plot's border colour in reports/html.py
