@@ -29,7 +29,7 @@ from tiltlab.engine import ir, session
 from tiltlab.engine import units as u
 from tiltlab.engine.signals import FRAMES
 
-__all__ = ["Check", "Measurement", "Prediction", "Procedure", "Run", "StepResult", "load"]
+__all__ = ["Check", "Measurement", "Prediction", "Procedure", "Run", "StepResult", "assert_as_predicted", "load"]
 
 
 @dataclass(frozen=True)
@@ -169,6 +169,19 @@ class Procedure:
                 c.run()
                 self._before[first] = (tuple(c.interp.pose), dict(c.interp.variables), c.interp.imu_on)
         return self._before[first]
+
+
+def assert_as_predicted(step: StepResult, *, duration_rel: float = 0.01) -> None:
+    """The step completed and did what `tiltlab check` predicted: the commanded pose to 1e-9 deg,
+    the duration within `duration_rel`, every measurement's increment to 1e-12 g."""
+    assert step.status == "completed", f"step {step.index} {step.status}: {step.reason}"
+    for f in FRAMES:
+        assert abs(step.pose_deg[f] - step.predicted.pose_deg[f]) <= 1e-9, (f, step.pose_deg, step.predicted.pose_deg)
+    assert abs(step.duration_s - step.predicted.duration_s) <= duration_rel * max(step.predicted.duration_s, 1e-9), \
+        (step.duration_s, step.predicted.duration_s)
+    for m in step.measurements:
+        for a in m.expected_g:
+            assert abs(m.expected_g[a] - m.predicted_g[a]) <= 1e-12, (m.repeat, a, m.expected_g, m.predicted_g)
 
 
 def load(procedure: str | Path, station: str | Path | None = None, *, seed: int = 0) -> Procedure:

@@ -9,46 +9,38 @@ from pathlib import Path
 
 import pytest
 
-from tiltlab.testing import load
+from tiltlab.testing import assert_as_predicted, load
 
 PROCEDURE = load(Path(__file__).resolve().parents[2] / "procedures" / "noise-allan.yaml")
-
-
-def as_predicted(step):
-    assert step.status == "completed", step.reason
-    assert step.pose_deg == pytest.approx(step.predicted.pose_deg, abs=1e-9)
-    assert step.duration_s == pytest.approx(step.predicted.duration_s, rel=0.01)
-    for m in step.measurements:
-        assert m.expected_g == pytest.approx(m.predicted_g, abs=1e-12)
 
 
 def test_step_1_starts_the_imu():
     step = PROCEDURE.step(1)
     assert step.commands == {"table": [], "imu": [{"command": "imu_start"}]}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_2_puts_every_frame_at_0_deg():
     step = PROCEDURE.step(2)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("outer", 0.0), ("middle", 0.0), ("inner", 0.0)]
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_3_settles_for_the_settle_parameter():
     step = PROCEDURE.step(3)
     assert step.commands == {"table": [], "imu": []}
     assert step.duration_s == pytest.approx(30.0, abs=0.05)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_4_holds_still_and_samples_for_the_hold_parameter():
     step = PROCEDURE.step(4, params={"hold": "20 s"})  # four hours in the procedure; 20 s here
     assert step.commands == {"table": [], "imu": []}
     assert step.duration_s == pytest.approx(20.0, abs=0.05)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_5_stops_the_imu():
     step = PROCEDURE.step(5)
     assert step.commands == {"table": [], "imu": [{"command": "imu_stop"}]}
-    as_predicted(step)
+    assert_as_predicted(step)

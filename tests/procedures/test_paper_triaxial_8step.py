@@ -10,36 +10,27 @@ from pathlib import Path
 
 import pytest
 
-from tiltlab.testing import load
+from tiltlab.testing import assert_as_predicted, load
 
 PROCEDURE = load(Path(__file__).resolve().parents[2] / "procedures" / "paper-triaxial-8step.yaml")
-
-
-def as_predicted(step):
-    """The run did what the checker predicted: pose, duration (1 %) and every increment (1e-12 g)."""
-    assert step.status == "completed", step.reason
-    assert step.pose_deg == pytest.approx(step.predicted.pose_deg, abs=1e-9)
-    assert step.duration_s == pytest.approx(step.predicted.duration_s, rel=0.01)
-    for m in step.measurements:
-        assert m.expected_g == pytest.approx(m.predicted_g, abs=1e-12)
 
 
 def test_step_1_starts_the_imu_and_moves_nothing():
     step = PROCEDURE.step(1)
     assert step.commands == {"table": [], "imu": [{"command": "imu_start"}]}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_2_turns_the_outer_frame_to_0_deg():
     step = PROCEDURE.step(2)
     assert step.commands["table"] == [{"command": "move_to", "frame": "outer", "angle_deg": 0.0}]
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_3_turns_the_inner_frame_to_0_deg():
     step = PROCEDURE.step(3)
     assert step.commands["table"] == [{"command": "move_to", "frame": "inner", "angle_deg": 0.0}]
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_4_turns_the_middle_frame_to_90_deg():
@@ -47,7 +38,7 @@ def test_step_4_turns_the_middle_frame_to_90_deg():
     assert step.commands["table"] == [{"command": "move_to", "frame": "middle", "angle_deg": 90.0}]
     assert step.pose_deg == {"outer": 0.0, "middle": 90.0, "inner": 0.0}
     assert step.measured_deg["middle"] == pytest.approx(90.0, abs=1 / 3600)  # within the frame's accuracy
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_5_steps_inner_and_middle_by_2_arcsec_and_measures_x_and_y():
@@ -58,13 +49,13 @@ def test_step_5_steps_inner_and_middle_by_2_arcsec_and_measures_x_and_y():
     # at the centre of the effective range the measured axes see second-order increments only (W451)
     assert abs(m.expected_g["x"]) < 1e-9 and abs(m.expected_g["y"]) < 1e-9
     assert [d.code for d in step.predicted.diagnostics] == ["W451"]
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_6_turns_the_middle_frame_back_to_0_deg():
     step = PROCEDURE.step(6)
     assert step.commands["table"] == [{"command": "move_to", "frame": "middle", "angle_deg": 0.0}]
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_7_steps_middle_by_2_arcsec_and_measures_z():
@@ -72,7 +63,7 @@ def test_step_7_steps_middle_by_2_arcsec_and_measures_z():
     (m,) = step.measurements
     assert m.axes == ("z",) and abs(m.expected_g["z"]) < 1e-9
     assert m.expected_g["y"] == pytest.approx(-9.696e-6, rel=1e-3)  # the unmeasured y axis sees 2 arcsec in full
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_8_homes_every_frame():
@@ -80,4 +71,4 @@ def test_step_8_homes_every_frame():
     assert [c["frame"] for c in step.commands["table"]] == ["outer", "middle", "inner"]
     assert all(c == {"command": "move_to", "frame": c["frame"], "angle_deg": 0.0} for c in step.commands["table"])
     assert step.pose_deg == {"outer": 0.0, "middle": 0.0, "inner": 0.0}
-    as_predicted(step)
+    assert_as_predicted(step)

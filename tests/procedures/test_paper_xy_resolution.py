@@ -10,23 +10,15 @@ from pathlib import Path
 
 import pytest
 
-from tiltlab.testing import load
+from tiltlab.testing import assert_as_predicted, load
 
 PROCEDURE = load(Path(__file__).resolve().parents[2] / "procedures" / "paper-xy-resolution.yaml")
-
-
-def as_predicted(step):
-    assert step.status == "completed", step.reason
-    assert step.pose_deg == pytest.approx(step.predicted.pose_deg, abs=1e-9)
-    assert step.duration_s == pytest.approx(step.predicted.duration_s, rel=0.01)
-    for m in step.measurements:
-        assert m.expected_g == pytest.approx(m.predicted_g, abs=1e-12)
 
 
 def test_step_1_starts_the_imu():
     step = PROCEDURE.step(1)
     assert step.commands == {"table": [], "imu": [{"command": "imu_start"}]}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_2_goes_to_the_first_pose_of_table_3():
@@ -36,7 +28,7 @@ def test_step_2_goes_to_the_first_pose_of_table_3():
     assert [c["angle_deg"] for c in step.commands["table"]] == pytest.approx([a for _, a in targets])
     for frame, angle in targets:
         assert step.pose_deg[frame] == pytest.approx(angle, abs=1e-9)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_3_measures_x_and_y_three_times_at_the_first_pose():
@@ -47,7 +39,7 @@ def test_step_3_measures_x_and_y_three_times_at_the_first_pose():
     assert all(min(m.window_n.values()) > 0 for m in step.measurements)  # every window holds samples
     # the checker's increments are what the run expects, repeat by repeat (each repeat steps on)
     assert len({tuple(m.pose_deg.values()) for m in step.measurements}) == 3
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_4_goes_to_the_second_pose():
@@ -57,7 +49,7 @@ def test_step_4_goes_to_the_second_pose():
     assert [c["angle_deg"] for c in step.commands["table"]] == pytest.approx([a for _, a in targets])
     for frame, angle in targets:
         assert step.pose_deg[frame] == pytest.approx(angle, abs=1e-9)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_5_measures_x_and_y_three_times_at_the_second_pose():
@@ -68,7 +60,7 @@ def test_step_5_measures_x_and_y_three_times_at_the_second_pose():
     assert all(min(m.window_n.values()) > 0 for m in step.measurements)  # every window holds samples
     # the checker's increments are what the run expects, repeat by repeat (each repeat steps on)
     assert len({tuple(m.pose_deg.values()) for m in step.measurements}) == 3
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_6_goes_to_the_third_pose():
@@ -78,7 +70,7 @@ def test_step_6_goes_to_the_third_pose():
     assert [c["angle_deg"] for c in step.commands["table"]] == pytest.approx([a for _, a in targets])
     for frame, angle in targets:
         assert step.pose_deg[frame] == pytest.approx(angle, abs=1e-9)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_7_measures_x_and_y_three_times_at_the_third_pose():
@@ -89,17 +81,17 @@ def test_step_7_measures_x_and_y_three_times_at_the_third_pose():
     assert all(min(m.window_n.values()) > 0 for m in step.measurements)  # every window holds samples
     # the checker's increments are what the run expects, repeat by repeat (each repeat steps on)
     assert len({tuple(m.pose_deg.values()) for m in step.measurements}) == 3
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_8_homes_every_frame():
     step = PROCEDURE.step(8)
     assert [(c["command"], c["angle_deg"]) for c in step.commands["table"]] == [("move_to", 0.0)] * 3
     assert step.pose_deg == {"outer": 0.0, "middle": 0.0, "inner": 0.0}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_9_stops_the_imu():
     step = PROCEDURE.step(9)
     assert step.commands == {"table": [], "imu": [{"command": "imu_stop"}]}
-    as_predicted(step)
+    assert_as_predicted(step)

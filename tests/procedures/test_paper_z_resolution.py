@@ -10,23 +10,15 @@ from pathlib import Path
 
 import pytest
 
-from tiltlab.testing import load
+from tiltlab.testing import assert_as_predicted, load
 
 PROCEDURE = load(Path(__file__).resolve().parents[2] / "procedures" / "paper-z-resolution.yaml")
-
-
-def as_predicted(step):
-    assert step.status == "completed", step.reason
-    assert step.pose_deg == pytest.approx(step.predicted.pose_deg, abs=1e-9)
-    assert step.duration_s == pytest.approx(step.predicted.duration_s, rel=0.01)
-    for m in step.measurements:
-        assert m.expected_g == pytest.approx(m.predicted_g, abs=1e-12)
 
 
 def test_step_1_starts_the_imu():
     step = PROCEDURE.step(1)
     assert step.commands == {"table": [], "imu": [{"command": "imu_start"}]}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_2_goes_to_the_first_pose_of_table_4():
@@ -36,7 +28,7 @@ def test_step_2_goes_to_the_first_pose_of_table_4():
     assert [c["angle_deg"] for c in step.commands["table"]] == pytest.approx([a for _, a in targets])
     for frame, angle in targets:
         assert step.pose_deg[frame] == pytest.approx(angle, abs=1e-9)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_3_measures_z_three_times_at_the_first_pose():
@@ -45,7 +37,7 @@ def test_step_3_measures_z_three_times_at_the_first_pose():
     assert [m.repeat for m in step.measurements] == [1, 2, 3]
     assert all(m.axes == ('z',) for m in step.measurements)
     assert all(min(m.window_n.values()) > 0 for m in step.measurements)  # every window holds samples
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_4_goes_to_the_second_pose():
@@ -55,7 +47,7 @@ def test_step_4_goes_to_the_second_pose():
     assert [c["angle_deg"] for c in step.commands["table"]] == pytest.approx([a for _, a in targets])
     for frame, angle in targets:
         assert step.pose_deg[frame] == pytest.approx(angle, abs=1e-9)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_5_measures_z_three_times_at_the_second_pose():
@@ -64,7 +56,7 @@ def test_step_5_measures_z_three_times_at_the_second_pose():
     assert [m.repeat for m in step.measurements] == [1, 2, 3]
     assert all(m.axes == ('z',) for m in step.measurements)
     assert all(min(m.window_n.values()) > 0 for m in step.measurements)  # every window holds samples
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_6_goes_to_the_third_pose():
@@ -74,7 +66,7 @@ def test_step_6_goes_to_the_third_pose():
     assert [c["angle_deg"] for c in step.commands["table"]] == pytest.approx([a for _, a in targets])
     for frame, angle in targets:
         assert step.pose_deg[frame] == pytest.approx(angle, abs=1e-9)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_7_measures_z_three_times_at_the_third_pose():
@@ -83,17 +75,17 @@ def test_step_7_measures_z_three_times_at_the_third_pose():
     assert [m.repeat for m in step.measurements] == [1, 2, 3]
     assert all(m.axes == ('z',) for m in step.measurements)
     assert all(min(m.window_n.values()) > 0 for m in step.measurements)  # every window holds samples
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_8_homes_every_frame():
     step = PROCEDURE.step(8)
     assert [(c["command"], c["angle_deg"]) for c in step.commands["table"]] == [("move_to", 0.0)] * 3
     assert step.pose_deg == {"outer": 0.0, "middle": 0.0, "inner": 0.0}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_9_stops_the_imu():
     step = PROCEDURE.step(9)
     assert step.commands == {"table": [], "imu": [{"command": "imu_stop"}]}
-    as_predicted(step)
+    assert_as_predicted(step)

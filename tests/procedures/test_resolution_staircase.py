@@ -10,36 +10,28 @@ from pathlib import Path
 
 import pytest
 
-from tiltlab.testing import load
+from tiltlab.testing import assert_as_predicted, load
 
 PROCEDURE = load(Path(__file__).resolve().parents[2] / "procedures" / "resolution-staircase.yaml")
-
-
-def as_predicted(step):
-    assert step.status == "completed", step.reason
-    assert step.pose_deg == pytest.approx(step.predicted.pose_deg, abs=1e-9)
-    assert step.duration_s == pytest.approx(step.predicted.duration_s, rel=0.01)
-    for m in step.measurements:
-        assert m.expected_g == pytest.approx(m.predicted_g, abs=1e-12)
 
 
 def test_step_1_starts_the_imu():
     step = PROCEDURE.step(1)
     assert step.commands == {"table": [], "imu": [{"command": "imu_start"}]}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_2_puts_outer_and_inner_at_0_deg():
     step = PROCEDURE.step(2)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("outer", 0.0), ("inner", 0.0)]
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_3_turns_the_middle_frame_to_92_362903_deg():
     step = PROCEDURE.step(3)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(1.612036757095)))]
     assert step.pose_deg["middle"] == pytest.approx(92.362903, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_4_measures_the_2_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -50,14 +42,14 @@ def test_step_4_measures_the_2_ug_rung_twice_after_an_approach_with_a_back_windo
     for m in step.measurements:
         assert m.axes == ('y',) and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["y"]) == pytest.approx(2e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_5_turns_the_middle_frame_to_95_918188_deg():
     step = PROCEDURE.step(5)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(1.674088194285)))]
     assert step.pose_deg["middle"] == pytest.approx(95.918188, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_6_measures_the_5_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -68,14 +60,14 @@ def test_step_6_measures_the_5_ug_rung_twice_after_an_approach_with_a_back_windo
     for m in step.measurements:
         assert m.axes == ('y',) and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["y"]) == pytest.approx(5e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_7_turns_the_middle_frame_to_99_496534_deg():
     step = PROCEDURE.step(7)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(1.736542107055)))]
     assert step.pose_deg["middle"] == pytest.approx(99.496534, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_8_measures_the_8_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -86,14 +78,14 @@ def test_step_8_measures_the_8_ug_rung_twice_after_an_approach_with_a_back_windo
     for m in step.measurements:
         assert m.axes == ('y',) and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["y"]) == pytest.approx(8e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_9_turns_the_middle_frame_to_104_940012_deg():
     step = PROCEDURE.step(9)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(1.831548722423)))]
     assert step.pose_deg["middle"] == pytest.approx(104.940012, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_10_measures_the_12_5_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -104,14 +96,14 @@ def test_step_10_measures_the_12_5_ug_rung_twice_after_an_approach_with_a_back_w
     for m in step.measurements:
         assert m.axes == ('y',) and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["y"]) == pytest.approx(12.5e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_11_turns_the_middle_frame_to_114_362452_deg():
     step = PROCEDURE.step(11)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(1.996001320741)))]
     assert step.pose_deg["middle"] == pytest.approx(114.362452, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_12_measures_the_20_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -122,17 +114,17 @@ def test_step_12_measures_the_20_ug_rung_twice_after_an_approach_with_a_back_win
     for m in step.measurements:
         assert m.axes == ('y',) and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["y"]) == pytest.approx(20e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_13_homes_every_frame():
     step = PROCEDURE.step(13)
     assert [(c["command"], c["angle_deg"]) for c in step.commands["table"]] == [("move_to", 0.0)] * 3
     assert step.pose_deg == {"outer": 0.0, "middle": 0.0, "inner": 0.0}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_14_stops_the_imu():
     step = PROCEDURE.step(14)
     assert step.commands == {"table": [], "imu": [{"command": "imu_stop"}]}
-    as_predicted(step)
+    assert_as_predicted(step)

@@ -10,36 +10,28 @@ from pathlib import Path
 
 import pytest
 
-from tiltlab.testing import load
+from tiltlab.testing import assert_as_predicted, load
 
 PROCEDURE = load(Path(__file__).resolve().parents[2] / "procedures" / "triaxial-resolution.yaml")
-
-
-def as_predicted(step):
-    assert step.status == "completed", step.reason
-    assert step.pose_deg == pytest.approx(step.predicted.pose_deg, abs=1e-9)
-    assert step.duration_s == pytest.approx(step.predicted.duration_s, rel=0.01)
-    for m in step.measurements:
-        assert m.expected_g == pytest.approx(m.predicted_g, abs=1e-12)
 
 
 def test_step_1_starts_the_imu():
     step = PROCEDURE.step(1)
     assert step.commands == {"table": [], "imu": [{"command": "imu_start"}]}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_2_puts_outer_and_inner_at_0_deg():
     step = PROCEDURE.step(2)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("outer", 0.0), ("inner", 0.0)]
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_3_turns_the_middle_frame_to_90_976557_deg():
     step = PROCEDURE.step(3)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(1.587840463127)))]
     assert step.pose_deg["middle"] == pytest.approx(90.976557, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_4_measures_xy_at_the_5_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -51,14 +43,14 @@ def test_step_4_measures_xy_at_the_5_ug_rung_twice_after_an_approach_with_a_back
         assert m.axes == ('x', 'y') and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["x"]) == pytest.approx(5e-6, rel=0.01)
         assert abs(m.expected_g["y"]) == pytest.approx(5e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_5_turns_the_middle_frame_to_91_567612_deg():
     step = PROCEDURE.step(5)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(1.598156325027)))]
     assert step.pose_deg["middle"] == pytest.approx(91.567612, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_6_measures_xy_at_the_8_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -70,14 +62,14 @@ def test_step_6_measures_xy_at_the_8_ug_rung_twice_after_an_approach_with_a_back
         assert m.axes == ('x', 'y') and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["x"]) == pytest.approx(8e-6, rel=0.01)
         assert abs(m.expected_g["y"]) == pytest.approx(8e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_7_turns_the_middle_frame_to_92_45453_deg():
     step = PROCEDURE.step(7)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(1.613635953623)))]
     assert step.pose_deg["middle"] == pytest.approx(92.45453, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_8_measures_xy_at_the_12_5_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -89,14 +81,14 @@ def test_step_8_measures_xy_at_the_12_5_ug_rung_twice_after_an_approach_with_a_b
         assert m.axes == ('x', 'y') and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["x"]) == pytest.approx(12.5e-6, rel=0.01)
         assert abs(m.expected_g["y"]) == pytest.approx(12.5e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_9_turns_the_middle_frame_to_93_934145_deg():
     step = PROCEDURE.step(9)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(1.639460104101)))]
     assert step.pose_deg["middle"] == pytest.approx(93.934145, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_10_measures_xy_at_the_20_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -108,14 +100,14 @@ def test_step_10_measures_xy_at_the_20_ug_rung_twice_after_an_approach_with_a_ba
         assert m.axes == ('x', 'y') and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["x"]) == pytest.approx(20e-6, rel=0.01)
         assert abs(m.expected_g["y"]) == pytest.approx(20e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_11_turns_the_middle_frame_to_0_976557_deg():
     step = PROCEDURE.step(11)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(0.017044136332)))]
     assert step.pose_deg["middle"] == pytest.approx(0.976557, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_12_measures_z_at_the_5_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -126,14 +118,14 @@ def test_step_12_measures_z_at_the_5_ug_rung_twice_after_an_approach_with_a_back
     for m in step.measurements:
         assert m.axes == ('z',) and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["z"]) == pytest.approx(5e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_13_turns_the_middle_frame_to_1_567612_deg():
     step = PROCEDURE.step(13)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(0.027359998232)))]
     assert step.pose_deg["middle"] == pytest.approx(1.567612, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_14_measures_z_at_the_8_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -144,14 +136,14 @@ def test_step_14_measures_z_at_the_8_ug_rung_twice_after_an_approach_with_a_back
     for m in step.measurements:
         assert m.axes == ('z',) and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["z"]) == pytest.approx(8e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_15_turns_the_middle_frame_to_2_45453_deg():
     step = PROCEDURE.step(15)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(0.042839626828)))]
     assert step.pose_deg["middle"] == pytest.approx(2.45453, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_16_measures_z_at_the_12_5_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -162,14 +154,14 @@ def test_step_16_measures_z_at_the_12_5_ug_rung_twice_after_an_approach_with_a_b
     for m in step.measurements:
         assert m.axes == ('z',) and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["z"]) == pytest.approx(12.5e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_17_turns_the_middle_frame_to_3_934145_deg():
     step = PROCEDURE.step(17)
     assert [(c["frame"], c["angle_deg"]) for c in step.commands["table"]] == [("middle", pytest.approx(math.degrees(0.068663777307)))]
     assert step.pose_deg["middle"] == pytest.approx(3.934145, abs=1e-6)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_18_measures_z_at_the_20_ug_rung_twice_after_an_approach_with_a_back_window():
@@ -180,17 +172,17 @@ def test_step_18_measures_z_at_the_20_ug_rung_twice_after_an_approach_with_a_bac
     for m in step.measurements:
         assert m.axes == ('z',) and set(m.window_n) == {"before", "after", "back"}
         assert abs(m.expected_g["z"]) == pytest.approx(20e-6, rel=0.01)
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_19_homes_every_frame():
     step = PROCEDURE.step(19)
     assert [(c["command"], c["angle_deg"]) for c in step.commands["table"]] == [("move_to", 0.0)] * 3
     assert step.pose_deg == {"outer": 0.0, "middle": 0.0, "inner": 0.0}
-    as_predicted(step)
+    assert_as_predicted(step)
 
 
 def test_step_20_stops_the_imu():
     step = PROCEDURE.step(20)
     assert step.commands == {"table": [], "imu": [{"command": "imu_stop"}]}
-    as_predicted(step)
+    assert_as_predicted(step)
