@@ -5,8 +5,10 @@ meaning of a procedure: the commanded pose, the variables, whether the IMU was s
 defaults (a measure's dwell and settle), how `repeat`, `for`, `if`, `set`, `wait`, `settle`,
 `sample`, `measure`, `move`/`home`, `assert`/`expect` and `log` evaluate their expressions, which
 values are errors (an `if` on a number, a `repeat` of 2.5 times, a negative duration), the order in
-which a measure samples, moves, settles and samples again, and which interlocks are armed (those on
-imu.* signals only while the IMU runs). A back end supplies what a station does:
+which a measure approaches, samples, moves, settles, samples again and goes back (its `approach`,
+`design` and `return` options), the dead band's history along the commanded path
+(engine/deadband.py), and which interlocks are armed (those on imu.* signals only while the IMU
+runs). A back end supplies what a station does:
 
 - engine/checker.py (`_Checker`), a symbolic station: poses, an estimated clock, the model's
   increments, the station's limits; each finding is a diagnostic and the walk goes on;
@@ -20,7 +22,9 @@ Adding a statement: its IR node (ir.py), its parsing (dsl.py), one branch in `In
 below that evaluates its expressions with `quantity`/`duration`/`condition` and calls back-end
 primitives; a new primitive is a method on `Backend` with one implementation in each back end.
 Adding a measure option: a field on `ir.Measure` (parsed in dsl.py), read in `Interpreter.measure`,
-where the sequence of one repeat is spelt out; pass what a back end must know through `MeasureSpec`.
+where the sequence of one repeat is spelt out; pass what a back end must know through `MeasureSpec`
+(the checker judges it in `_Checker.measured`, the runtime journals it in `Executor.measured`).
+tests/test_equivalence.py then proves the two back ends agree: add the option to its generator.
 """
 
 from __future__ import annotations
