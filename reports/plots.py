@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from tiltlab.engine import events as ev
 from tiltlab.engine.signals import FRAMES
 
 from .analysis import AXES, fmt_g, smoothed_series
@@ -454,11 +455,11 @@ def pose_timeline(run) -> dict[str, tuple[list[float], list[float]]]:
                 setpoint[f] = float(v)
                 pts[f][0].append(float(s["t0"] or 0.0))
                 pts[f][1].append(float(v))
-    commands = [e for e in run.events if e.get("event") == "command" and e.get("command") in ("move_to", "move_by")]
+    commands = [e for e in ev.of(run.events, ev.COMMAND) if e.get("command") in ("move_to", "move_by")]
     if commands:
         for e in run.events:
             kind = e.get("event")
-            if kind == "step_start" and isinstance(e.get("pose_deg"), dict):
+            if kind == ev.STEP_START and isinstance(e.get("pose_deg"), dict):
                 # a resumed segment starts from the pose of its step; re-anchor on every step's pose
                 for f, v in e["pose_deg"].items():
                     if f in pts:
