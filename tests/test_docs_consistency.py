@@ -128,20 +128,23 @@ def test_examples_said_to_be_as_shipped_are_the_shipped_files(doc):
     assert _yaml_lines(m.group(2)) == shipped
 
 
-def test_station_time_stated_in_the_staircase_comments_is_the_checks_estimate():
-    """Its comments said 2.8 h where `tiltlab check` estimates 3:26:28."""
+def test_station_time_stated_in_a_procedures_comments_is_the_checks_estimate():
+    """The staircase's comments said 2.8 h where `tiltlab check` estimated 3:26:28."""
     from tiltlab.engine.checker import check, resolve_station
     from tiltlab.engine.dsl import load_procedure
 
     for path in sorted((REPO / "procedures").glob("*.yaml")):
         comments = " ".join(ln.lstrip("# ").strip() for ln in _text(path).splitlines() if ln.lstrip().startswith("#"))
-        claims = re.findall(r"(\d+(?:\.\d+)?) h of station time", comments)
-        if not claims:
+        hour_claims = re.findall(r"(\d+(?:\.\d+)?) h of station time", comments)
+        minute_claims = re.findall(r"[Ss]tation time: about (\d+) min\b", comments)
+        if not (hour_claims or minute_claims):
             continue
         proc = load_procedure(str(path))
-        hours = check(proc, resolve_station(proc, None)).duration_s / 3600
-        for c in claims:
-            assert float(c) == pytest.approx(hours, abs=0.05), f"{path.name}: {c} h, the check says {hours:.2f} h"
+        seconds = check(proc, resolve_station(proc, None)).duration_s
+        for c in hour_claims:
+            assert float(c) == pytest.approx(seconds / 3600, abs=0.05), f"{path.name}: {c} h, the check: {seconds:.0f} s"
+        for c in minute_claims:  # "about": within a tenth
+            assert float(c) == pytest.approx(seconds / 60, rel=0.1), f"{path.name}: about {c} min, the check: {seconds:.0f} s"
 
 
 def test_readme_station_time_of_the_quick_start_is_the_checks_estimate():
