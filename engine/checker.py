@@ -109,6 +109,7 @@ class CheckResult:
     # after each top-level step (1-based index): the commanded pose (rad) and the estimated clock (s)
     step_poses: dict[int, dict[str, float]] = field(default_factory=dict)
     step_times: dict[int, float] = field(default_factory=dict)
+    calibrations: list = field(default_factory=list)  # engine/calib_check.CalibrationPlan, one per `calibrate:`
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -129,6 +130,7 @@ class CheckResult:
             "station": self.station, "station_file": self.station_file,
             "steps": [{"step": i, "pose_deg": {f: math.degrees(v) for f, v in pose.items()},
                        "t_s": self.step_times.get(i, 0.0)} for i, pose in sorted(self.step_poses.items())],
+            "calibrations": [p.to_json() for p in self.calibrations],
         }
 
 
@@ -664,6 +666,17 @@ class _Checker:
             return noise.sigma(model, noise.before_after_back(dwell, dead, back_dead))
         return noise.difference_sigma(model, dwell, dead)
 
+    def calibration(self, spec):  # engine/calib_check.py: identifiability, predicted σ (E470, W471)
+        from .calib_check import planned
+
+        planned(self, spec)
+        return nothing()
+
+    def calibration_window(self, spec, k: int):
+        from .calib_check import window
+
+        return window(self, spec, k)
+
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
         where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
         if m.loop:  # which iteration (a loop repeats the finding; the first is the one told)
@@ -917,7 +930,8 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
-                       statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times)
+                       statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
+                       calibrations=getattr(c, "calibrations", []))
 
 
 # ---------------------------------------------------------------- helpers

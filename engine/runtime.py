@@ -1031,6 +1031,17 @@ class Executor:
             self.journal.sync()
         return nothing()
 
+    def calibration(self, spec):  # engine/calib_run.py: the journal's calibration events
+        from .calib_run import started
+
+        started(self, spec)
+        return nothing()
+
+    def calibration_window(self, spec, k: int):
+        from .calib_run import window
+
+        return window(self, spec, k)
+
     # ------------------------------------------------ motion
 
     def _motion_complete(self, old: np.ndarray, what: str, rate: float | None = None) -> Transition:
