@@ -35,6 +35,11 @@ COMMAND = Event("command", ("step", "command", "args"))
 WINDOW = Event("window", ("step", "measurement", "repeat", "phase", "t0", "t1", "n", "missing", "seq"))
 MEASUREMENT = Event("measurement", ("id", "step", "line", "label", "repeat", "axes", "pose_deg", "move_deg",
                                     "expected_g", "before", "after", "observed_g", "window_n", "window_missing"))
+CALIBRATION_START = Event("calibration_start", ("id", "step", "line", "label", "scheme", "fit", "positions",
+                                                "dwell_s", "settle_s"))
+CALIBRATION_POSITION = Event("calibration_position", ("calibration", "index", "label", "step", "line", "pose_deg",
+                                                      "input_g", "window", "n", "missing", "seq", "mean_g"))
+CALIBRATION_END = Event("calibration_end", ("id", "step", "positions"))
 CHECK = Event("check", ("step", "line", "hard", "passed", "text", "message"))
 LOG = Event("log", ("step", "line", "message"))
 IMU_COUNTERS = Event("imu_counters", ())
@@ -43,6 +48,7 @@ SAFE_STATE = Event("safe_state", ("actions", "ok"))
 RUN_END = Event("run_end", ("status", "reason", "samples", "last_completed_step"))
 
 EVENTS: dict[str, Event] = {e: e for e in (RUN_START, STATE, STEP_START, STEP_END, COMMAND, WINDOW, MEASUREMENT,
+                                           CALIBRATION_START, CALIBRATION_POSITION, CALIBRATION_END,
                                            CHECK, LOG, IMU_COUNTERS, FAULT, SAFE_STATE, RUN_END)}
 
 
