@@ -8,7 +8,7 @@ on them is never taken for granted (an `if:` on a live signal checks both branch
 
 For every measurement (each repeat of each `measure`, loops unrolled) it computes the exact increment
 of the move on every axis with tiltlab.engine.model.increment on the station's geometry and judges
-each measured axis against the bound (DESIGN.md §3):
+each measured axis against the bound (docs/checking.md):
   exceeds      |Δf| > bound                      error   E410
   degenerate   |Δf| < floor (1 % of the bound)   warning W451, with the numbers
   noise        k·σ ≥ 50 %·|Δf|, σ = N/√T         warning W452, with the dwell that would do
@@ -120,7 +120,7 @@ class CheckResult:
         return [d for d in self.diagnostics if d.severity == "warning"]
 
     def to_json(self) -> dict:
-        """DESIGN.md §9: ok, diagnostics, measurements, duration_s (and a few more fields)."""
+        """docs/checking.md's JSON: ok, diagnostics, measurements, duration_s (and a few more fields)."""
         return {
             "ok": self.ok,
             "diagnostics": [d.to_json() for d in self.diagnostics],
@@ -236,7 +236,8 @@ class _Checker:
 
     symbolic = True
 
-    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None):
+    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None,
+                 start: int = 1, stop: int | None = None, pose=None, variables=None, imu_on: bool = False):
         import numpy as np
 
         from . import model
@@ -251,7 +252,9 @@ class _Checker:
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.interp = Interpreter(proc, self, station)
+        self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
+                                  variables=dict(variables or {}))
+        self.start, self.stop = start, stop
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
         self.executed = 0
@@ -588,7 +591,7 @@ class _Checker:
             except DiagnosticError as e:
                 self.add_error(e)
         try:
-            drain(self.interp.program())
+            drain(self.interp.program(self.start, self.stop))
         except _Abort:
             if self.step is not None:
                 self.record_step(self.step)
@@ -916,14 +919,17 @@ class _Checker:
 
 
 def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: float = 0.01,
-          k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None) -> CheckResult:
+          k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None,
+          start: int = 1, stop: int | None = None, pose=None, variables: dict | None = None,
+          imu_on: bool = False) -> CheckResult:
     """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result.
 
     `motion` times the moves (default: TrapezoidMotion; a simulated station's session passes the
     simulator's own model); `station_errors` are the drivers' findings on the station file, which
-    the caller (engine/session.py) gathers, so that the checker needs no driver.
+    the caller (engine/session.py) gathers, so that the checker needs no driver. `start`/`stop`
+    check a range of steps from a given `pose` (rad), `variables` and IMU state (tiltlab.testing).
     """
-    c = _Checker(proc, station, floor_fraction, k_sigma, motion)
+    c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on)
     if station_errors is not None:
         c.add_error(station_errors)
     c.run()

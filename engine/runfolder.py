@@ -21,6 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from . import events as journal_events
+from .diagnostics import Diagnostic, DiagnosticError, Loc
+
 try:
     import fcntl
 except ImportError:  # pragma: no cover - not POSIX: no lock, the rest works
@@ -127,6 +130,7 @@ class Journal:
         self.events = 0
 
     def write(self, event: str, t: float, **fields) -> dict:
+        journal_events.check(event, fields)  # every event is one of engine/events.py, with its fields
         record = {"t": round(float(t), 6), "wall": wall_iso(), "event": event, **fields}
         self._f.write(json.dumps(_finite(record), default=_json_default, ensure_ascii=False) + "\n")
         self._f.flush()
@@ -462,3 +466,66 @@ def stale_outputs(run_dir: str | Path, events: list[dict]) -> dict[str, str]:
             if said != status:
                 out[name] = f"says {said}, the journal says {status}"
     return out
+
+
+# ---------------------------------------------------------------- where a run resumes
+
+
+def resume_point(run_dir: Path, events: list[dict] | None = None):
+    """What the journal says about an interrupted run: (ResumePoint, run_starts, last run_end, last t).
+    Reads the journal unless its `events` are given (a damaged journal is a diagnostic, E504)."""
+    from .runfolder import JOURNAL
+    from .runtime import ResumePoint
+
+    path = run_dir / JOURNAL
+    if events is None:
+        if not path.exists():
+            raise not_a_run_folder(run_dir)
+        events = read_journal_or_diagnostic(path)
+    newer = journal_events.newer_than_known(events)
+    if newer is not None:
+        raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E506",
+                                            f"journal format {newer} is newer than this tiltlab resumes "
+                                            f"({journal_events.FORMAT})", "resume it with a newer tiltlab"))
+    starts = journal_events.of(events, journal_events.RUN_START)
+    if not starts:
+        raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E502",
+                                            "the journal has no run_start event"))
+    last_start_index = max(i for i, e in enumerate(events) if e.get("event") == "run_start")
+    ends = journal_events.of(events[last_start_index:], journal_events.RUN_END)
+    step_ends = journal_events.of(events, journal_events.STEP_END)
+    measurements = journal_events.of(events, journal_events.MEASUREMENT)
+    last = step_ends[-1] if step_ends else None
+    step = int(last["step"]) if last else 0
+    pose = None
+    if last is not None:
+        from .model import FRAMES
+
+        pose = tuple(math.radians(last["pose_deg"][f]) for f in FRAMES)
+    imu_on = bool(last.get("imu_on", True)) if last else False
+    superseded = tuple(int(m["id"]) for m in measurements if int(m["step"]) > step)
+    next_id = max((int(m["id"]) for m in measurements), default=0) + 1
+    point = ResumePoint(step=step, pose=pose, imu_on=imu_on, next_measurement=next_id,
+                        resumed_from=str(run_dir), superseded=superseded,
+                        variables=last.get("vars") if last else None)
+    t_last = max((float(e.get("t", 0.0)) for e in events), default=0.0)
+    return point, starts, ends[-1] if ends else None, t_last
+
+
+def not_a_run_folder(run_dir) -> DiagnosticError:
+    return DiagnosticError(Diagnostic.at(Loc(str(run_dir), 1, 1), "error", "E501",
+                                         "not a run folder (no journal.jsonl)"))
+
+
+def read_journal_or_diagnostic(path: Path) -> list[dict]:
+    from .runfolder import JournalDamaged, read_journal
+
+    try:
+        return read_journal(path)
+    except JournalDamaged as e:
+        raise DiagnosticError(Diagnostic.at(
+            Loc(str(path), e.line, 1), "error", "E504",
+            f"the journal is damaged at line {e.line} ({e.why}) and has events after it; "
+            "the point to resume from cannot be trusted",
+            "a kill only ever cuts the last line: this file was damaged otherwise; start a new run "
+            "(`tiltlab report` still reads the folder up to the damage)")) from None
