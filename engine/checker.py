@@ -26,6 +26,7 @@ from pathlib import Path
 from . import criteria
 from . import expr as ex
 from . import ir
+from . import limits
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 
@@ -236,6 +237,7 @@ class _Checker:
         self.paper_frames = _paper_like(self.geom, model)
         self.loops: list[tuple[str, str]] = []  # the loop iterations the walk is in, outermost first
         self.lines = proc.source.splitlines()
+        self.over_limit: tuple[Loc, float] | None = None
 
     # diagnostics
     def add(self, loc: Loc | None, severity: str, code: str, message: str, hint: str | None = None,
@@ -432,6 +434,8 @@ class _Checker:
             self.add_error(e)
         except RecursionError:
             self.add(s.loc, "error", "E116", "expression nested too deeply to evaluate")
+        if self.over_limit is None and limits.too_long(self.state.t, self.station.max_duration):
+            self.over_limit = (s.loc, self.state.t)  # where the estimate first passes max_duration
 
     def _stmt(self, s: ir.Stmt) -> None:
         st = self.state
@@ -831,6 +835,17 @@ class _Checker:
                  f"({FRAMES[beta_k]}, about y) leaves the paper's eq. {eq} ({printed}){origin_text}. The paper's "
                  f"ranges assume {chain}; on this station the exact increments are {incs}", hint)
 
+    def time_limit(self) -> None:
+        """E411: the estimated station time is above the station's max_duration (engine/limits.py)."""
+        if self.over_limit is None:
+            return
+        loc, t_here = self.over_limit
+        limit = self.station.max_duration
+        self.add(loc, "error", "E411",
+                 limits.too_long_message("the procedure", self.state.t, limit)
+                 + f"; the estimate passes it here ({limits.duration_text(t_here)})",
+                 f"shorten the waits and dwells, or raise `max_duration` in the station file ({self.station.file})")
+
     def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
         out = []
         for d, count in self.diags.values():
@@ -856,6 +871,7 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
         except DiagnosticError as e:
             c.add_error(e)
     c.run()
+    c.time_limit()
     diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.state.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,

@@ -7,12 +7,12 @@ printed), 2 usage error (click). Diagnostics go to stderr in compiler style; the
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 
 import click
 
+from . import jsonout
 from .cli import print_diagnostics
 
 
@@ -37,15 +37,15 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
         result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma)
     except DiagnosticError as e:
         if fmt == "json":
-            print(json.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
-                              "measurements": [], "duration_s": 0.0}, indent=2))
+            print(jsonout.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
+                                 "measurements": [], "duration_s": 0.0}, indent=2))
         print_diagnostics(e.diagnostics)
         if fmt == "text":
             n = sum(d.severity == "error" for d in e.diagnostics)
             print(f"check FAILED: {n} error{'s' if n != 1 else ''}", file=sys.stderr)
         sys.exit(1)
     if fmt == "json":
-        print(json.dumps(result.to_json(), indent=2, ensure_ascii=False))
+        print(jsonout.dumps(result.to_json(), indent=2, ensure_ascii=False))  # strict: no Infinity
         print_diagnostics(result.diagnostics)
     else:
         print(render_text(result))
@@ -88,7 +88,8 @@ def render_text(result) -> str:
             status = STATUS_MARK[m.status[a]] if a in m.status else "(not measured)"
             lines.append(f"  {a:<4}  {m.increments_g[a]:+.6e} g   {m.linear_g[a]:+.6e} g   {status}")
     lines.append("")
-    lines.append(f"estimated duration {_hms(result.duration_s)} ({result.duration_s:.1f} s), "
+    seconds = f"{result.duration_s:.1f}" if result.duration_s < 1e9 else f"{result.duration_s:.3g}"
+    lines.append(f"estimated duration {_hms(result.duration_s)} ({seconds} s), "
                  f"{len(result.measurements)} measurement{'s' if len(result.measurements) != 1 else ''}")
     return "\n".join(lines)
 
@@ -100,5 +101,9 @@ def summary_line(result) -> str:
 
 
 def _hms(t: float) -> str:
+    if not t < 1e9:  # ~32 years, or not finite: h:mm:ss means nothing there (and E411 says so)
+        from .limits import duration_text
+
+        return duration_text(t)
     t = int(round(t))
     return f"{t // 3600:d}:{t % 3600 // 60:02d}:{t % 60:02d}"

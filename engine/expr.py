@@ -153,13 +153,13 @@ def _binary(node: ir.Binary, env: Env) -> Value:
                 ">": qa.value > qb.value, ">=": qa.value >= qb.value}[op]
     if op in ("+", "-"):
         _same_dim(qa, qb, node.loc, op)
-        return _q(qa.value + qb.value if op == "+" else qa.value - qb.value, qa.dim)
+        return _q(_finite(qa.value + qb.value if op == "+" else qa.value - qb.value, node.loc, op), qa.dim)
     if op == "*":
-        return _q(qa.value * qb.value, u.dim_mul(qa.dim, qb.dim))
+        return _q(_finite(qa.value * qb.value, node.loc, op), u.dim_mul(qa.dim, qb.dim))
     if op == "/":
         if qb.value == 0:
             raise EvalError(node.loc, "E306", "division by zero")
-        return _q(qa.value / qb.value, u.dim_div(qa.dim, qb.dim))
+        return _q(_finite(qa.value / qb.value, node.loc, op), u.dim_div(qa.dim, qb.dim))
     if op == "^":
         if qb.dim != u.DIMENSIONLESS:
             raise EvalError(node.loc, "E305", f"an exponent must be a plain number, got {u.dim_name(qb.dim)}")
@@ -176,6 +176,14 @@ def _binary(node: ir.Binary, env: Env) -> Value:
             raise EvalError(node.loc, "E306", "power of a negative number is not real")
         return _q(value, u.dim_pow(qa.dim, p))
     raise EvalError(node.loc, "E304", f"unknown operator {op!r}")
+
+
+def _finite(value: float, loc: Loc, op: str) -> float:
+    """Arithmetic on floats overflows to inf without an error; an infinite value would then turn
+    into an OverflowError (round, int) or a wait that never ends. Every operation stays finite."""
+    if math.isfinite(value):
+        return value
+    raise EvalError(loc, "E306", f"'{op}' overflows: the result is beyond the largest number (about 1.8e308)")
 
 
 def _call(node: ir.Call, env: Env) -> Value:

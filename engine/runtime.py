@@ -33,6 +33,7 @@ import numpy as np
 
 from . import expr as ex
 from . import ir
+from . import limits
 from . import units as u
 from .criteria import window_has_data
 from .model import FRAMES, increment
@@ -944,6 +945,12 @@ class Executor:
         else:
             yield NextScan()
 
+    def _within_limit(self, seconds: float, what: str) -> None:
+        """Refuse, before it starts, a wait, window or move longer than the station's max_duration:
+        a run reached without `tiltlab check` (E411) must not hang (engine/limits.py)."""
+        if limits.too_long(seconds, self.station.max_duration):
+            raise RunStop(FAULTED, "timeout", limits.too_long_message(what, seconds, self.station.max_duration))
+
     def _out(self, cmd: str, args: dict) -> None:
         self._outputs.append((cmd, args))
 
@@ -968,6 +975,7 @@ class Executor:
             yield NextScan()
         elif isinstance(s, ir.Wait):
             d = self._eval(s.duration, u.TIME, "wait")
+            self._within_limit(d, f"line {s.loc.line}: wait")
             yield At(self.img.t + d)
         elif isinstance(s, ir.WaitUntil):
             cond = condition(s.condition, self.env, self.img)
@@ -981,9 +989,11 @@ class Executor:
                                                   f"{expr_text(s.condition)}")
         elif isinstance(s, ir.Settle):
             d = self._eval(s.duration, u.TIME, "settle")
+            self._within_limit(d, f"line {s.loc.line}: settle")
             yield from self._settle(d)
         elif isinstance(s, ir.Sample):
             d = self._eval(s.duration, u.TIME, "sample")
+            self._within_limit(d, f"line {s.loc.line}: sample")
             w = yield from self._window(d)
             self._j("window", step=self.step_index, measurement=None, repeat=None, phase=s.name or "sample",
                     t0=w.span[0], t1=w.span[1], n=w.n, missing=w.missing,
@@ -1051,7 +1061,10 @@ class Executor:
             if rate is not None:
                 args["rate_deg_s"] = math.degrees(rate)
             cmds.append((cmd, args))
-        return new, new - self.setpoint, cmds
+        delta = new - self.setpoint
+        self._within_limit(max(g.move_time(d, rate) for g, d in zip(self.station.gimbals, delta)),
+                           f"line {move.loc.line}: move")  # before anything is sent
+        return new, delta, cmds
 
     def _move(self, move: ir.Move):
         new, delta, cmds = self._targets(move)
@@ -1132,6 +1145,7 @@ class Executor:
     def _measure(self, m: ir.Measure):
         dwell = self._default(m.dwell, "dwell", 60.0)
         settle = self._default(m.settle, "settle", self.station.settle_time)
+        self._within_limit(2 * dwell + settle, f"line {m.loc.line}: measure")
         for r in range(1, m.repeat + 1):
             mid = self.measurement_id
             self.measurement_id += 1

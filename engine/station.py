@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import limits
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 from .model import AXES, AXIS_INDEX, FRAMES, Geometry, output_vector
@@ -76,6 +77,14 @@ class Settings:
             span = self.data.value_span(key)
             loc = span.at_offset(e.offset, value if isinstance(value, str) else None)
             raise DiagnosticError(Diagnostic.at(loc, "error", "E203", str(e), e.hint, e.length or 1)) from None
+
+    def ranged(self, key: str, dim: u.Dim, default: str, name: str | None = None) -> float:
+        """A quantity setting inside its physical range (engine/limits.py), else E206 at the value."""
+        value = self.quantity(key, dim, default)
+        where = limits.outside(name or key, value)
+        if where is not None:
+            raise self.error(key, "E206", f"{self.where}.{key} must be {where}", "a value a real station can have")
+        return value
 
     def number(self, key: str, default: float | None = None, *, required: bool = False, integer: bool = False):
         self.used.add(key)
@@ -174,6 +183,8 @@ class Station:
     safe_state: tuple[str, ...] = ("stop", "hold")
     watchdog_overruns: int = 10
     source: str = field(default="", repr=False, compare=False)
+    # s: the longest a procedure may keep the station (check: E411; the runtime refuses longer waits)
+    max_duration: float = 7 * 86400.0
 
     @property
     def geometry(self) -> Geometry:
@@ -250,6 +261,9 @@ def parse_station(text: str, file: str = "<station>") -> Station:
     if not 1e-4 <= scan_period <= 1.0:
         raise top.error("scan_period", "E206", "scan_period must be between 0.1 ms and 1 s")
     watchdog = top.number("watchdog_overruns", 10, integer=True)
+    if not 1 <= watchdog <= 1_000_000:
+        raise top.error("watchdog_overruns", "E206", "watchdog_overruns must be between 1 and 1000000")
+    max_duration = top.ranged("max_duration", u.TIME, limits.DEFAULT_MAX_DURATION)
     safe_state = _safe_state(top)
 
     table = top.section("table")
@@ -257,7 +271,7 @@ def parse_station(text: str, file: str = "<station>") -> Station:
         raise table.error(None, "E202", "station.table: missing 'frames' (outer, middle, inner)")
     table_driver = table.string("driver", "sim", choices=TABLE_DRIVERS)
     gimbals = _gimbals(table.section("frames"))
-    settle_time = table.quantity("settle", u.TIME, "2 s")
+    settle_time = table.ranged("settle", u.TIME, "2 s")
 
     imu = top.section("imu")
     imu_driver = imu.string("driver", "sim", choices=IMU_DRIVERS)
@@ -270,14 +284,15 @@ def parse_station(text: str, file: str = "<station>") -> Station:
     if not 0.1 <= rate <= 100_000:
         raise imu.error("rate", "E206", "imu.rate must be between 0.1 Hz and 100 kHz")
     noise = imu.section("noise")
-    density = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)") / u.STANDARD_GRAVITY
-    resolution = imu.quantity("resolution", u.ACCELERATION, "0 g") / u.STANDARD_GRAVITY
+    density = noise.ranged("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)", "noise.density") / u.STANDARD_GRAVITY
+    resolution = imu.ranged("resolution", u.ACCELERATION, "0 g", "imu.resolution") / u.STANDARD_GRAVITY
     top.done(allowed_extra=())
     return Station(
         name=name, file=file, title=title, gimbals=gimbals, mounting=mounting, output=output,
         local_g=local_g, imu_rate=rate, noise_density=density, imu_resolution=resolution,
         scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
         table=table, imu=imu, safe_state=safe_state, watchdog_overruns=watchdog, source=text,
+        max_duration=max_duration,
     )
 
 
@@ -340,14 +355,11 @@ def _gimbals(frames: Settings) -> tuple[Gimbal, Gimbal, Gimbal]:
         travel = _travel(s)
         out.append(Gimbal(
             name=name, axis=axis, sign=sign, travel=travel,
-            max_rate=s.quantity("max_rate", u.ANGULAR_RATE, "20 deg/s"),
-            max_accel=s.quantity("max_accel", u.ANGULAR_ACCELERATION, "20 deg/s^2"),
-            resolution=s.quantity("resolution", u.ANGLE, "0.1 arcsec"),
-            accuracy=s.quantity("accuracy", u.ANGLE, "1 arcsec"),
+            max_rate=s.ranged("max_rate", u.ANGULAR_RATE, "20 deg/s"),
+            max_accel=s.ranged("max_accel", u.ANGULAR_ACCELERATION, "20 deg/s^2"),
+            resolution=s.ranged("resolution", u.ANGLE, "0.1 arcsec"),
+            accuracy=s.ranged("accuracy", u.ANGLE, "1 arcsec"),
         ))
-        for q in ("max_rate", "max_accel", "resolution"):
-            if getattr(out[-1], q) <= 0:
-                raise s.error(q, "E206", f"{s.where}.{q} must be positive")
         s.done()
     return tuple(out)  # type: ignore[return-value]
 
@@ -364,6 +376,10 @@ def _travel(s: Settings) -> tuple[float, float] | None:
             lo_hi.append(u.parse_quantity(item, u.ANGLE, what=f"{s.where}.travel").value)
         except u.UnitError as e:
             raise DiagnosticError(Diagnostic.at(raw.item_loc(i), "error", "E203", str(e), e.hint)) from None
+        where = limits.outside("travel", lo_hi[-1])
+        if where is not None:
+            raise DiagnosticError(Diagnostic.at(raw.item_loc(i), "error", "E206",
+                                                f"{s.where}.travel: each end must be {where}"))
     if lo_hi[0] >= lo_hi[1]:
         raise s.error("travel", "E206", f"{s.where}.travel: minimum must be below maximum")
     return (lo_hi[0], lo_hi[1])

@@ -1,0 +1,7 @@
+# expect: E306 7:25
+tiltlab: 1
+procedure: bad
+station: ../../procedures/stations/paper.yaml
+params: {step: 2 arcsec, bound: 1 ug, dwell: 60 s, settle: 5 s}
+steps:
+  - set a = round(1e308 * 10)

@@ -1,0 +1,10 @@
+# expect: E411 8:5
+tiltlab: 1
+procedure: bad
+station: ../../procedures/stations/paper.yaml
+params: {step: 2 arcsec, bound: 1 ug, dwell: 60 s, settle: 5 s}
+steps:
+  - start imu
+  - measure: step inner by $step
+    axes: [z]
+    dwell: 1e12 s

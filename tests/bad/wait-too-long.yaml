@@ -1,0 +1,8 @@
+# expect: E411 8:5
+tiltlab: 1
+procedure: bad
+station: ../../procedures/stations/paper.yaml
+params: {step: 2 arcsec, bound: 1 ug, dwell: 60 s, settle: 5 s}
+steps:
+  - wait 1 s
+  - wait 1e12 s
