@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import string
 import time
 from dataclasses import dataclass
@@ -107,6 +108,30 @@ class ScpiConfig:
         return cls(os.environ.get(ENV_PORT) or port, baud, timeout, retries, axes, commands, bits)
 
 
+MAX_FIELD_WIDTH = 64  # characters of one formatted field; a command line is short
+MAX_FIELD_PRECISION = 17  # digits after the point: a float64 has no more
+# Python's format-spec mini-language: [[fill]align][sign][z][#][0][width][grouping][.precision][type]
+_SPEC = re.compile(r"(?:.?[<>=^])?[-+ ]?z?#?0?(?P<width>\d*)[,_]?(?:\.(?P<precision>\d+))?[a-zA-Z%]?", re.S)
+
+
+def _bad_format_spec(template: str) -> str | None:
+    """What is wrong with a field's format spec (nested, unreadable, too wide or too precise), or None."""
+    for _, name, spec, _ in string.Formatter().parse(template):
+        if name is None or not spec:
+            continue
+        if "{" in spec or "}" in spec:
+            return f"a nested field in the format of {{{name}}}"
+        m = _SPEC.fullmatch(spec)
+        if m is None:
+            return f"the format {spec[:40]!r} of {{{name}}} is not a number format"
+        for part, limit in (("width", MAX_FIELD_WIDTH), ("precision", MAX_FIELD_PRECISION)):
+            digits = m[part] or "0"
+            if len(digits) > 6 or int(digits) > limit:  # (a long run of digits is not even read as a number)
+                shown = f"{int(digits):,}" if len(digits) <= 12 else f"of {len(digits):,} digits"
+                return f"the {part} {shown} of {{{name}}} is above {limit}"
+    return None
+
+
 def _check_template(s: Settings, key: str, template: str) -> None:
     try:
         names = {f for _, f, _, _ in string.Formatter().parse(template) if f is not None}
@@ -118,6 +143,11 @@ def _check_template(s: Settings, key: str, template: str) -> None:
                       f"this command may use {', '.join('{' + f + '}' for f in sorted(FIELDS[key])) or 'no fields'}")
     if ";" in template or "\n" in template:
         raise s.error(key, "E206", f"{s.where}.{key}: one command per template (no ';' or newline)")
+    bad = _bad_format_spec(template)
+    if bad is not None:  # before the trial format below: `{deg:>2000000000}` would allocate 2 GB
+        raise s.error(key, "E206", f"{s.where}.{key}: {bad} in {template[:80]!r}",
+                      f"a field's width is at most {MAX_FIELD_WIDTH} and its precision at most {MAX_FIELD_PRECISION}, "
+                      "e.g. {deg:.6f}")
     try:
         template.format(axis=1, deg=1.0, rate=1.0)
     except (ValueError, IndexError, KeyError) as e:

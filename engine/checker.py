@@ -550,7 +550,11 @@ class _Checker:
         if key in self.sizes:
             return self.sizes[key]
         if isinstance(s, ir.Repeat):
-            n = 1 + self.static_size(s.body)  # the count is known only when the loop is reached
+            # a literal count is known now, so nested loops are judged by their product at the outermost;
+            # any other count is known only when the loop is reached
+            count = s.count.value if isinstance(s.count, ir.Num) and s.count.dim == u.DIMENSIONLESS else None
+            times = int(count) if count is not None and math.isfinite(count) and count == int(count) and count >= 0 else 1
+            n = 1 + times * self.static_size(s.body)
         elif isinstance(s, ir.For):
             n = 1 + self.static_size(s.body)
         elif isinstance(s, ir.If):
@@ -564,8 +568,9 @@ class _Checker:
         need = iterations * max(1, self.static_size(body))
         if self.executed + need > MAX_EXECUTED:
             self.add(s.loc, "error", "E404",
-                     f"this loop would execute {need:.3g} statements ({iterations} × {self.static_size(body)}); "
-                     f"the limit for a procedure is {MAX_EXECUTED}", "split the procedure, or repeat fewer times")
+                     f"this loop would execute {_count(need)} statements ({_count(iterations)} × "
+                     f"{_count(self.static_size(body))}); the limit for a procedure is {MAX_EXECUTED:,}",
+                     "split the procedure, or repeat fewer times")
             raise _Abort
 
     def repeat(self, s: ir.Repeat) -> None:
@@ -919,6 +924,11 @@ def _duration_text(t: float, up: bool = False) -> str:
                 v = math.ceil(v / step - 1e-9) * step
             return f"{v:.0f} {unit}" if v >= 1000 else f"{v:.3g} {unit}"
     return f"{t:.3g} s"  # pragma: no cover
+
+
+def _count(n: int) -> str:
+    """A count as a whole number with separators (1,000,000,000), not 1e+09."""
+    return f"{n:,}" if n < 10**18 else "more than 10^18"
 
 
 def _arcsec(rad: float) -> str:

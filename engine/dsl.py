@@ -41,6 +41,7 @@ BLOCK_KEYS = {"repeat": ("repeat", "steps", "name"), "for": ("for", "steps", "na
 PARAM_DIMS = {"dwell": u.TIME, "settle": u.TIME, "bound": u.ACCELERATION, "step": u.ANGLE}
 MAX_NESTING = 32
 MAX_STATEMENT_CHARS = 10_000
+MAX_NAME_CHARS = 100  # the procedure's name is part of its run folder's name (at most 255 bytes)
 
 _GRAMMAR = Path(__file__).with_name("dsl.lark")
 _STARTS = ["statement", "measure_move", "for_header", "expr"]
@@ -851,6 +852,11 @@ def _parse_procedure(text: str, file: str) -> ir.Procedure:
     elif not isinstance(name, (str, int)) or isinstance(name, bool) or not str(name).strip():
         r.errors.append(Diagnostic.at(doc.value_loc("procedure"), "error", "E108", "procedure: expected a name"))
         name = Path(file).stem
+    elif len(str(name)) > MAX_NAME_CHARS:
+        r.errors.append(Diagnostic.at(doc.value_loc("procedure"), "error", "E122",
+                                      f"procedure: the name is {len(str(name)):,} characters long; the limit is "
+                                      f"{MAX_NAME_CHARS} (it names the run folders)",
+                                      "a short name, e.g. `procedure: xy-resolution`; the long text belongs in title:"))
     name = str(name)
     strings = {}
     for key in ("title", "description", "station"):

@@ -140,6 +140,8 @@ class _Builder:
             return seq
         if node.tag.startswith("tag:yaml.org,2002:"):
             kind = node.tag.rsplit(":", 1)[1]
+            if kind == "str" and not node.value.isascii():
+                _refuse_surrogates(node, self)
             if kind in ("str", "int", "float", "bool", "null"):
                 return self.constructor.construct_object(node, deep=True)
             if kind in ("timestamp", "binary", "set", "omap", "pairs"):
@@ -148,6 +150,16 @@ class _Builder:
 
     def _err(self, node, code, message, hint=None):
         return DiagnosticError(Diagnostic.at(_span(self.file, node).loc, "error", code, message, hint))
+
+
+def _refuse_surrogates(node, builder: "_Builder") -> None:
+    """A lone surrogate ("\\ud800" in a double-quoted string) is no character: it cannot be written as
+    UTF-8, so a `log` of it would fault the run when the journal is written. E002 at its scalar."""
+    for i, ch in enumerate(node.value):
+        if "\ud800" <= ch <= "\udfff":
+            raise builder._err(node, "E002", f"text with a lone surrogate (U+{ord(ch):04X}, character {i + 1} of "
+                                             "the value): it is not a character and cannot be written as UTF-8",
+                               "remove the \\u escape, or give the character itself")
 
 
 _FAST_LOADER = getattr(yaml, "CSafeLoader", None)  # libyaml, when PyYAML was built with it

@@ -88,7 +88,7 @@ CASES = {
     "below-resolution-param": (HEAD + "params: {step: 0.02 arcsec}\nsteps:\n  - start imu\n  - measure: step inner by $step\n    axes: [x]\n", "E402", 7, "$step"),
     "rate-too-high": (steps("- move inner to 10 deg at 100 deg/s"), "E403", 6, "100"),
     "huge-loop": (steps("- repeat: 100000000", "  steps:", "    - wait 1 s"), "E404", 6, "repeat"),
-    "nested-huge-loops": (steps("- repeat: 1000", "  steps:", "    - repeat: 1000", "      steps:", "        - wait 1 s"), "E404", 8, "repeat"),
+    "nested-huge-loops": (steps("- repeat: 1000", "  steps:", "    - repeat: 1000", "      steps:", "        - wait 1 s"), "E404", 6, "repeat"),
     "endless-repeat": (steps("- repeat: .inf", "  steps: [home]"), "E405", 6, ".inf"),
     "endless-wait": (steps("- wait until table.middle > 1 deg"), "E405", 6, "table.middle"),
     "wait-times-out": (steps("- wait until clock.t > 1 h timeout 10 s"), "E406", 6, "clock.t"),
@@ -102,6 +102,9 @@ CASES = {
     "rate-far-too-low": (steps("- move inner to 10 deg at 1e-300 deg/s"), "E411", 6, "move"),
     "move-overflows": (steps("- move middle to 1e308 deg * 10 * 10"), "E411", 6, "move"),
     "arithmetic-overflow": (steps("- set a = round(1e308 * 10)"), "E306", 6, "* 10"),
+    "procedure-name-too-long": ("tiltlab: 1\nprocedure: " + "n" * 300 + "\nstation: ../../procedures/stations/paper.yaml\n"
+                                "steps: [home]\n", "E122", 2, "nnn"),
+    "lone-surrogate": (steps('- "log \\"pose \\ud800\\""'), "E002", 6, '"log'),
     "station-not-a-station-file": ("tiltlab: 1\nprocedure: bad\nstation: /proc/self/environ\nsteps: [home]\n", "E120", 3,
                                    "/proc"),
     "station-not-found": ("tiltlab: 1\nprocedure: bad\nstation: stations/nope.yaml\nsteps: [home]\n", "E120", 3, "stations/nope"),

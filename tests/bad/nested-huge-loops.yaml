@@ -1,4 +1,4 @@
-# expect: E404 9:9
+# expect: E404 7:5
 tiltlab: 1
 procedure: bad
 station: ../../procedures/stations/paper.yaml

@@ -1,0 +1,7 @@
+# expect: E002 7:5
+tiltlab: 1
+procedure: bad
+station: ../../procedures/stations/paper.yaml
+params: {step: 2 arcsec, bound: 1 ug, dwell: 60 s, settle: 5 s}
+steps:
+  - "log \"pose \ud800\""
