@@ -13,12 +13,12 @@ staircase). numpy and matplotlib are imported only here, and matplotlib only for
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 
 import click
 
+from . import jsonout
 from .cli import report_errors
 
 FRAME_NAMES = ("outer", "middle", "inner")
@@ -195,7 +195,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
                 results.append({"frame": frame, "axis": axis, "angles_rad": [float(a) for a in angles],
                                 "angles_deg": [_deg(a) for a in angles]})
         if fmt == "json":
-            print(json.dumps(dict(head, target_g=target, solutions=results), indent=2))
+            print(jsonout.dumps(dict(head, target_g=target, solutions=results), indent=2))
         else:
             _print_head(head, station)
             print(f"target increment: {target:.6g} g (exact model, {station.output} convention)")
@@ -227,7 +227,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
             raise click.ClickException(f"cannot write the plot {plot_path}: {e.strerror or e}") from None
         plot_info = {"file": plot_path, "frames": mf, "grid": grid}
     if fmt == "json":
-        print(json.dumps(dict(head, bound_g=bound, frames=results, plot=plot_info), indent=2))
+        print(jsonout.dumps(dict(head, bound_g=bound, frames=results, plot=plot_info), indent=2))
         return
     _print_head(head, station)
     print(f"bound: |Δf| <= {bound:.6g} g on axes {', '.join(axes)} (exact increments)")

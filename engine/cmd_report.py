@@ -22,9 +22,9 @@ import click
 @click.option("--operator", default=None, help="Operator's name for the header (default: the run's, else $TILTLAB_OPERATOR, else $USER).")
 @click.option("--no-plots", is_flag=True, help="Leave the figures out of report.html (faster).")
 def command(run_dir: Path, fmt: str, open_: bool, operator: str | None, no_plots: bool) -> None:
-    import json
-
     from tiltlab.reports import write_all
+
+    from . import jsonout
     from tiltlab.reports.journal import RunFolderError
     from tiltlab.reports.samples import SamplesError
 
@@ -38,7 +38,7 @@ def command(run_dir: Path, fmt: str, open_: bool, operator: str | None, no_plots
         sys.exit(1)
     html_path = Path(run_dir) / "report.html"
     if fmt == "json":
-        click.echo(json.dumps(result, indent=2))
+        click.echo(jsonout.dumps(result, indent=2))
     elif fmt == "md":
         click.echo((Path(run_dir) / "report.md").read_text(encoding="utf-8"))
     else:

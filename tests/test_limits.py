@@ -162,3 +162,10 @@ def test_the_runtime_refuses_what_the_check_would_have_refused(tmp_path, steps, 
     assert (status, source) == ("faulted", "timeout")
     assert what in lines[1] and "more than the station's max_duration of 7 days" in lines[1], lines[1]
     assert all(abs(float(x)) < 1e-6 for x in lines[2].split()), lines[2]
+
+
+def test_strict_json_writes_non_finite_numbers_as_null():
+    from tiltlab.engine import jsonout
+
+    text = jsonout.dumps({"a": [float("inf"), float("nan"), 1.5], "b": (float("-inf"),), "c": "x"})
+    assert json.loads(text, parse_constant=lambda name: pytest.fail(name)) == {"a": [None, None, 1.5], "b": [None], "c": "x"}
