@@ -166,16 +166,23 @@ _FAST_LOADER = getattr(yaml, "CSafeLoader", None)  # libyaml, when PyYAML was bu
 MAX_DEPTH = 100  # YAML nesting levels; the deepest procedure (32 nested blocks, E115) needs about 70
 
 
-def _compose(text: str):
+def _compose(text: str, file: str):
     """Compose with libyaml (~8x faster on long procedures; same nodes and marks); on any error, again
-    with the Python parser, whose messages and marks the diagnostics are written for.
+    with the Python parser, whose messages and marks the diagnostics are written for, unless the error
+    is nesting too deep (the Python parser would take seconds to say so).
 
     Returns (node, fast): `fast` when libyaml composed it (its marks carry no buffer)."""
     if _FAST_LOADER is not None:
         try:
             node = yaml.compose(text, Loader=_FAST_LOADER)
-        except (yaml.YAMLError, RecursionError, UnicodeError):  # UnicodeError: lone surrogates
-            pass
+        except (yaml.YAMLError, RecursionError, UnicodeError) as e:  # UnicodeError: lone surrogates
+            mark = getattr(e, "problem_mark", None)
+            if mark is not None and "nesting depth" in str(getattr(e, "problem", "")):
+                # libyaml stops at 1000 levels, before emitting any event; the text up to there has
+                # them, and the first node too deep among them
+                deep = _first_too_deep(text[:mark.index], file, _FAST_LOADER)
+                if deep is not None:
+                    raise _too_deep(text, file, deep) from None
         else:
             return node, True
     return yaml.compose(text, Loader=yaml.SafeLoader), False
@@ -264,27 +271,30 @@ def _alias_error(text: str, file: str) -> DiagnosticError:
                                          "YAML aliases are not supported in tiltlab files"))
 
 
-def _too_deep(text: str, file: str) -> DiagnosticError:
-    """E002 at the first node (in the file's order) deeper than MAX_DEPTH: a collection or a scalar
-    one level below its parent, as the walk counts."""
-    loc = Loc(file, 1, 1)
-    for loader in (_FAST_LOADER, yaml.SafeLoader):  # libyaml stops at 1000 levels; Python's does not
-        if loader is None:
-            continue
-        depth = 0
-        try:
-            for ev in yaml.parse(text, Loader=loader):
-                if isinstance(ev, _NODE_EVENTS) and depth + 1 > MAX_DEPTH:
-                    loc = Loc(file, ev.start_mark.line + 1, ev.start_mark.column + 1)
-                    break
-                if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
-                    depth += 1
-                elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
-                    depth -= 1
-        except yaml.YAMLError:
-            continue
-        break
-    return DiagnosticError(Diagnostic.at(loc, "error", "E002",
+def _first_too_deep(text: str, file: str, loader) -> Loc | None:
+    """The first node (in the file's order) deeper than MAX_DEPTH, a scalar counting one level below
+    its collection as the walk does; None when there is none before the end or a syntax error."""
+    depth = 0
+    try:
+        for ev in yaml.parse(text, Loader=loader):
+            if isinstance(ev, _NODE_EVENTS) and depth + 1 > MAX_DEPTH:
+                return Loc(file, ev.start_mark.line + 1, ev.start_mark.column + 1)
+            if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                depth += 1
+            elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                depth -= 1
+    except yaml.YAMLError:
+        pass
+    return None
+
+
+def _too_deep(text: str, file: str, loc: Loc | None = None) -> DiagnosticError:
+    """E002 at the first node deeper than MAX_DEPTH (libyaml's events first: its parser is linear, and
+    stops at 1000 levels; Python's has no such stop, but is quadratic in the depth of flow nesting)."""
+    for loader in (_FAST_LOADER, yaml.SafeLoader):
+        if loc is None and loader is not None:
+            loc = _first_too_deep(text, file, loader)
+    return DiagnosticError(Diagnostic.at(loc or Loc(file, 1, 1), "error", "E002",
                                          f"YAML nested too deeply (more than {MAX_DEPTH} levels)"))
 
 
@@ -295,7 +305,7 @@ def load_text(text: str, file: str = "<string>"):
         raise DiagnosticError(Diagnostic.at(Loc(file, line, 1), "error", "E002",
                                             "file contains NUL bytes: this is not a text file"))
     try:
-        node, fast = _compose(text)
+        node, fast = _compose(text, file)
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)

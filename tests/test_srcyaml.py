@@ -128,7 +128,8 @@ def test_a_cycle_and_a_bomb_end_in_milliseconds():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     rows = [line.split() for line in p.stdout.splitlines()]
     assert [r[:3] for r in rows] == [["E001", "1", "8"], ["E001", "1", "19"], ["E001", "2", "10"]], p.stdout + p.stderr
-    assert all(float(r[3]) < 0.5 for r in rows), rows
+    # a guard against a hang (before: forever, and minutes), not a speed figure: bench/bench_bad_yaml.py
+    assert all(float(r[3]) < 5 for r in rows), rows
 
 
 @pytest.mark.parametrize("levels", [150, 5000])  # the walk's limit, and one too deep for the composer

@@ -32,7 +32,7 @@ def refused_fast(args, cwd, where: str, timeout: float = 30.0) -> str:
     assert p.returncode == 1, out
     assert "Traceback" not in out
     assert f"{where}: error[E001]" in out, out
-    assert wall < 10, f"took {wall:.1f} s"  # the process start is most of it; the refusal itself is ~ms
+    assert wall < 10, f"took {wall:.1f} s"  # a hang guard; bench/bench_bad_yaml.py times the refusal (~0.1 ms)
     return out
 
 
