@@ -29,17 +29,15 @@ from . import expr as ex
 from . import noise
 from . import ir
 from . import limits
+from . import signals
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
+from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, drain, nothing
+from .signals import AXES, FRAMES, SIGNALS
+from .station import at_setpoint
 
-FRAMES = ("outer", "middle", "inner")
-AXES = ("x", "y", "z")
 MAX_EXECUTED = 200_000  # statements executed after unrolling; beyond this a procedure is a mistake
-DEFAULT_DWELL = 60.0  # s, the sampling window when neither the measure nor params.dwell give one
 DEFAULT_BOUND_G = 1e-6  # the resolution class of the paper, in g
-
-# what the procedure cannot know before the run, and the stand-in value used for dimensions
-_LIVE = {"imu.x", "imu.y", "imu.z", "imu.temp", "imu.dropped", "table.fault"}
 
 
 # ---------------------------------------------------------------- results
@@ -185,40 +183,59 @@ class _Env(ex.Env):
     """expr.Env that notes when a value the checker cannot know was used."""
 
     def __init__(self, checker: "_Checker"):
-        super().__init__(params=checker.params, variables=checker.state.variables,
-                         signals=checker.signal, known_signals=tuple(_signal_names()))
+        super().__init__(params=checker.interp.params, signals=checker.signal, known_signals=tuple(SIGNALS))
         self.checker = checker
-        self.variables = checker.state.variables  # shared, not copied: `set` writes into the state
+        self.variables = checker.interp.variables  # shared: `set` writes into the interpreter's variables
 
     def lookup(self, node: ir.Name):
-        if node.kind == "var" and node.name in self.checker.state.live_vars:
+        if node.kind == "var" and node.name in self.checker.interp.live_vars:
             self.checker.tainted = True
         return super().lookup(node)
 
 
-def _signal_names():
-    from .dsl import SIGNALS
+class TrapezoidMotion:
+    """The checker's timing of moves when nothing better is known of the table: each frame is in
+    position when its rest-to-rest trapezoid ends (Gimbal.move_time). A simulated station's session
+    passes drivers/sim_table.SimMotion instead, which adds the servo's ringing and in-position dwell."""
 
-    return SIGNALS
+    def __init__(self, station):
+        self.station = station
+        self.busy = [0.0, 0.0, 0.0]  # when each frame is in position again
+
+    def command(self, t: float, plan: MovePlan) -> float:
+        """Commands `plan` at `t`; returns when every frame is in position."""
+        delta = plan.delta
+        for k in {tg.frame for tg in plan.targets}:  # a command replaces what its frame was doing
+            self.busy[k] = t + self.station.gimbals[k].move_time(delta[k], plan.rate)
+        return max(self.busy)
+
+    def copy(self) -> "TrapezoidMotion":
+        other = TrapezoidMotion(self.station)
+        other.busy = list(self.busy)
+        return other
 
 
 @dataclass
-class _State:
-    pose: list[float]
-    t: float = 0.0
-    imu_on: bool = False
-    moving_until: float = 0.0  # estimated end of the last `nowait` motion
-    variables: dict = field(default_factory=dict)
-    live_vars: set = field(default_factory=set)
-    set_by: list = field(default_factory=lambda: [None, None, None])  # (step, text) that last moved each frame
+class _Clock:
+    """The symbolic station's clock: `t` is the scan on which the program runs (as in the runtime)."""
 
-    def copy(self) -> "_State":
-        return _State(list(self.pose), self.t, self.imu_on, self.moving_until, dict(self.variables),
-                      set(self.live_vars), list(self.set_by))
+    t: float = 0.0
+    moving_until: float = 0.0  # when the last `nowait` motion is estimated to end
+    set_by: list = field(default_factory=lambda: [None, None, None])  # (step, text) that last moved each frame
+    motion: object = None
+    step_scan: float = 0.0  # the scan a step began on
+
+    def copy(self) -> "_Clock":
+        return _Clock(self.t, self.moving_until, list(self.set_by), self.motion.copy(), self.step_scan)
 
 
 class _Checker:
-    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float):
+    """The symbolic back end of engine/interpreter.py: a station of poses, an estimated clock in
+    scans, the model's increments and the station's limits. Every finding is a diagnostic."""
+
+    symbolic = True
+
+    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None):
         import numpy as np
 
         from . import model
@@ -228,17 +245,16 @@ class _Checker:
         self.proc = proc
         self.station = station
         self.geom = station.geometry
+        self.period = station.scan_period
         self.floor_fraction = floor_fraction
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.state = _State([0.0, 0.0, 0.0])
+        self.interp = Interpreter(proc, self, station)
+        self.params = self.interp.params
+        self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
         self.executed = 0
         self.tainted = False
-        self.step: ir.Step | None = None
-        self.params: dict = {}
-        for p in proc.params:
-            self.params[p.name] = p.value
         bound = self.params.get("bound")
         self.bound_g = u.in_g(bound) if isinstance(bound, u.Quantity) and bound.dim == u.ACCELERATION else DEFAULT_BOUND_G
         self.env = _Env(self)
@@ -247,16 +263,18 @@ class _Checker:
         self.step_times: dict[int, float] = {}
         self.exceeds_told = 0
         self.hints_given = 0
-        self.last_targets: dict[int, float] = {}
         self.paper_frames = _paper_like(self.geom, model)
-        self.loops: list[tuple[str, str]] = []  # the loop iterations the walk is in, outermost first
         self.lines = proc.source.splitlines()
-        half = 0.5 * (station.imu_resolution or self.bound_g)
-        self.play = deadband.PlayHistory(half)  # the dead band's state along the commanded path
-        self.last_rate: float | None = None
-        self.slew_step: int | None = None  # the top-level step of the last slew
+        self.current: ir.Stmt | None = None  # the statement being walked (the last one begun)
+        self.over_limit: tuple[Loc, float] | None = None  # where the estimate first passed max_duration
+        self.failed_interlocks: set[int] = set()
+        self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
+        self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
         self.sigma_cache: dict = {}  # (axis, dead time, design, back dead time) -> {dwell: σ}
-        self.over_limit: tuple[Loc, float] | None = None
+
+    @property
+    def step(self) -> ir.Step | None:
+        return self.interp.step
 
     # diagnostics
     def add(self, loc: Loc | None, severity: str, code: str, message: str, hint: str | None = None,
@@ -285,275 +303,277 @@ class _Checker:
             else:
                 self.diags[key] = [d, 1]
 
-    # signals on the symbolic state
-    def signal(self, name: str):
-        s = self.state
-        if name.startswith("table.") and name[6:] in FRAMES:
-            return u.Quantity(s.pose[FRAMES.index(name[6:])], u.ANGLE, "deg")
-        if name == "table.in_position":
-            return s.t >= s.moving_until  # on the estimated clock, so `wait until` can find the moment
-        if name == "table.fault":
-            self.tainted = True
-            return False
-        if name == "clock.t":
-            return u.Quantity(s.t, u.TIME, "s")
-        if name == "imu.alive":
-            return s.imu_on
-        if name in ("imu.x", "imu.y", "imu.z"):
-            self.tainted = True
-            f = self.model.reading(self.geom, self.np.asarray(s.pose))
-            return u.Quantity(float(f["xyz".index(name[-1])]) * u.STANDARD_GRAVITY, u.ACCELERATION, "g")
-        if name == "imu.temp":
-            self.tainted = True
-            return u.Quantity(25.0, u.TEMPERATURE, "degC")
-        if name == "imu.dropped":
-            self.tainted = True
-            return u.Quantity(0.0)
-        raise KeyError(name)
+    # signals on the symbolic state: what the procedure commanded, and stand-ins for what only the
+    # station knows (their use is tracked: a decision on them is never taken for granted)
+    LIVE = ("fault", "ax", "ay", "az", "temp", "dropped")
 
-    # evaluation helpers
-    def eval(self, node: ir.Expr):
+    def signal(self, name: str):
+        attr = SIGNALS[name].attr  # KeyError: unknown signal (the Env's E303)
+        if attr in self.LIVE:
+            self.tainted = True
+        return signals.value(name, self.standin(attr))
+
+    def standin(self, attr: str):
+        pose, c = self.interp.pose, self.clock
+        if attr in FRAMES:
+            return pose[FRAMES.index(attr)]
+        if attr == "in_position":
+            return c.t >= c.moving_until  # on the estimated clock, so `wait until` can find the moment
+        if attr == "t":
+            return c.t
+        if attr == "alive":
+            return self.interp.imu_on
+        if attr in ("ax", "ay", "az"):  # a perfect triad at the commanded pose, in g
+            return float(self.model.reading(self.geom, self.np.asarray(pose))["xyz".index(attr[1])])
+        return {"fault": False, "temp": 25.0, "dropped": 0}[attr]
+
+    # ------------------------------------------------ the back end's evaluation and policy
+
+    def evaluate(self, node: ir.Expr):
         """Value of an expression and whether it depends on something only the run knows."""
         self.tainted = False
         value = ex.evaluate(node, self.env)
         return value, self.tainted
 
-    def quantity(self, node: ir.Expr, dim, what: str) -> tuple[float, bool]:
-        value, live = self.eval(node)
-        if isinstance(value, bool) or not isinstance(value, u.Quantity):
-            raise ex.EvalError(node.loc, "E304", f"{what}: expected {u.dim_name(dim)}, got {ex.type_name(value)}")
-        if value.dim != dim:
-            if value.dim == u.DIMENSIONLESS:
-                raise ex.EvalError(node.loc, "E110", f"{what}: missing unit; expected {u.dim_name(dim)}",
-                                   f"write e.g. {u.EXAMPLE_UNIT.get(dim, '')}")
-            raise ex.EvalError(node.loc, "E111", f"{what}: expected {u.dim_name(dim)}, got {u.dim_name(value.dim)}",
-                               f"write e.g. {u.EXAMPLE_UNIT.get(dim, '')}")
-        if not math.isfinite(value.value):
-            raise ex.EvalError(node.loc, "E306", f"{what}: the value is not finite")
-        return value.value, live
-
-    def condition(self, node: ir.Expr, what: str) -> tuple[bool, bool]:
-        value, live = self.eval(node)
-        if not isinstance(value, bool):
-            raise ex.EvalError(node.loc, "E304", f"{what}: expected a condition (true/false), got {ex.type_name(value)}",
-                               "compare it, e.g. `table.inner > 1 deg`")
-        return value, live
-
-    def duration(self, node: ir.Expr, what: str) -> float:
-        d, live = self.quantity(node, u.TIME, what)
-        if d < 0:
-            raise ex.EvalError(node.loc, "E119", f"{what}: a duration cannot be negative ({d:g} s)")
-        return d
-
-    # motion
-    def move_time(self, frames: list[int], distances: list[float], rate: float | None) -> float:
-        t = 0.0
-        for k, dist in zip(frames, distances):
-            g = self.station.gimbals[k]
-            t = max(t, g.move_time(dist, rate))
-        return t
-
-    def do_move(self, mv: ir.Move) -> tuple[list[float], float]:
-        """Evaluate a move's targets against the limits; returns the per-frame delta and its duration."""
-        delta = [0.0, 0.0, 0.0]
-        self.last_targets = {}  # absolute targets, applied exactly (no pose + (target - pose) rounding)
-        rate = None
-        if mv.rate is not None:
-            rate, _ = self.quantity(mv.rate, u.ANGULAR_RATE, "at")
-            slowest = min(self.station.gimbals[FRAMES.index(t.frame)].max_rate for t in mv.targets)
-            if rate <= 0:
-                raise ex.EvalError(mv.rate.loc, "E403", f"rate {math.degrees(rate):g} deg/s is not positive")
-            if rate > slowest * (1 + 1e-12):
-                raise ex.EvalError(mv.rate.loc, "E403",
-                                   f"rate {math.degrees(rate):g} deg/s is above the station's max_rate "
-                                   f"{math.degrees(slowest):g} deg/s", "leave out `at …` to move at the station's limit")
-        for t in mv.targets:
-            k = FRAMES.index(t.frame)
-            value, live = self.quantity(t.value, u.ANGLE, f"{t.frame} {'by' if t.relative else 'to'}")
-            if live:
-                self.add(t.value.loc, "warning", "W453",
-                         f"the {t.frame} target depends on a live signal; the check assumes the stand-in value "
-                         f"{math.degrees(value):g} deg")
-            g = self.station.gimbals[k]
-            if t.relative:
-                if value != 0 and abs(value) < g.resolution * (1 - 1e-9):
-                    raise ex.EvalError(t.value.loc, "E402",
-                                       f"a step of {_arcsec(value)} on {t.frame} is below the table's resolution "
-                                       f"({_arcsec(g.resolution)})", "the table cannot make this step; use a larger one")
-                target = self.state.pose[k] + value
-            else:
-                target = value
-            if g.travel is not None and not (g.travel[0] - 1e-12 <= target <= g.travel[1] + 1e-12):
-                raise ex.EvalError(t.value.loc, "E401",
-                                   f"{t.frame} would go to {math.degrees(target):.6g} deg, beyond its travel "
-                                   f"[{math.degrees(g.travel[0]):g}, {math.degrees(g.travel[1]):g}] deg",
-                                   f"station {self.station.name} ({self.station.file})")
-            # a relative step is applied as given, so that `by 2 arcsec` stays exactly 2 arcsec
-            delta[k] = value if t.relative else target - self.state.pose[k]
-            if not t.relative:
-                self.last_targets[k] = target
-        frames = [k for k in range(3) if delta[k] != 0.0]
-        self.last_rate = rate
-        return delta, self.move_time(frames, [delta[k] for k in frames], rate)
-
-    def track(self, delta: list[float], rate: float | None = None) -> None:
-        """The dead band's history along a move from the current pose (call before `apply`)."""
-        if not any(delta):
-            return
-        if deadband.is_slew(self.station, delta, rate):
-            self.play.slew()
-            self.slew_step = self.step.index if self.step else 0
-        else:
-            inc = self.model.increment(self.geom, self.np.asarray(self.state.pose, dtype=float),
-                                       self.np.asarray(delta, dtype=float))
-            self.play.move(inc)
-
-    def apply(self, delta: list[float], text: str, exact: dict | None = None) -> None:
-        for k in range(3):
-            if exact and k in exact:
-                self.state.pose[k] = exact[k]
-            if delta[k] != 0.0:
-                if not (exact and k in exact):
-                    self.state.pose[k] += delta[k]
-                self.state.set_by[k] = (self.step.index if self.step else 0, text)
-
-    # the walk
-    def run(self) -> None:
-        for node in self.proc.interlocks:
-            try:
-                self.condition(node, "interlock")
-            except DiagnosticError as e:
-                self.add_error(e)
-        failed_interlocks: set[int] = set()
-        # as the runtime does: interlocks on imu.* signals are armed from `start imu` to `stop imu`
-        on_imu = [_uses_imu(node) for node in self.proc.interlocks]
-        for step in self.proc.steps:
-            self.step = step
-            for i, node in enumerate(self.proc.interlocks):
-                if i in failed_interlocks or (on_imu[i] and not self.state.imu_on):
-                    continue
-                try:
-                    ok, live = self.condition(node, "interlock")
-                except DiagnosticError:
-                    continue
-                if not ok and not live:
-                    failed_interlocks.add(i)
-                    self.add(start_loc(node), "error", "E409",
-                             f"interlock is false when step {step.index} (`{step.text}`) begins: the run would trip there",
-                             "interlocks must hold in every step (those on imu.* signals while the IMU runs)")
-            try:
-                self.stmt(step.stmt)
-            except _Abort:
-                return
-            finally:
-                self.step_poses[step.index] = {f: self.state.pose[k] for k, f in enumerate(FRAMES)}
-                self.step_times[step.index] = self.state.t
-
-    def block(self, stmts) -> None:
-        for s in stmts:
-            self.stmt(s)
-
-    def stmt(self, s: ir.Stmt) -> None:
+    def statement(self, s: ir.Stmt) -> None:
+        self.note_time()  # the clock so far is the statements' before this one
+        self.current = s
         self.executed += 1
         if self.executed > MAX_EXECUTED:
             self.add(s.loc, "error", "E404", f"the procedure executes more than {MAX_EXECUTED} statements when its loops are unrolled")
             raise _Abort
-        try:
-            self._stmt(s)
-        except _Abort:
-            raise
-        except DiagnosticError as e:
-            self.add_error(e)
-        except RecursionError:
-            self.add(s.loc, "error", "E116", "expression nested too deeply to evaluate")
-        if self.over_limit is None and limits.too_long(self.state.t, self.station.max_duration):
-            self.over_limit = (s.loc, self.state.t)  # where the estimate first passes max_duration
 
-    def _stmt(self, s: ir.Stmt) -> None:
-        st = self.state
-        if isinstance(s, ir.Move):
-            delta, dt = self.do_move(s)
-            self.track(delta, self.last_rate)
-            self.apply(delta, _step_text(self.step), self.last_targets)
-            if s.wait:  # complete when the whole table is in position
-                st.t = max(st.t + dt, st.moving_until)
-            else:
-                st.moving_until = max(st.moving_until, st.t + dt)
-        elif isinstance(s, ir.Measure):
-            self.measure(s)
-        elif isinstance(s, ir.Home):
-            delta = [-p for p in st.pose]
-            frames = [k for k in range(3) if delta[k]]
-            st.t = max(st.t + self.move_time(frames, [delta[k] for k in frames], None), st.moving_until)
-            self.track(delta)
-            self.apply(delta, _step_text(self.step), {0: 0.0, 1: 0.0, 2: 0.0})
-        elif isinstance(s, ir.StartImu):
-            if st.imu_on:
-                self.add(s.loc, "warning", "W455", "the IMU is already started")
-            st.imu_on = True
-        elif isinstance(s, ir.StopImu):
-            if not st.imu_on:
-                self.add(s.loc, "warning", "W455", "the IMU is not running here")
-            st.imu_on = False
-        elif isinstance(s, ir.Wait):
-            st.t += self.duration(s.duration, "wait")
-        elif isinstance(s, ir.Settle):  # until in position, then the dwell
-            st.t = max(st.t, st.moving_until) + self.duration(s.duration, "settle")
-        elif isinstance(s, ir.Sample):
-            d = self.duration(s.duration, "sample")
-            if not st.imu_on:
-                raise ex.EvalError(s.loc, "E413", "sample while the IMU is not running", "add `start imu` before it")
-            self.still_moving(s.loc, "sample")
-            st.t += d
-        elif isinstance(s, ir.WaitUntil):
-            self.wait_until(s)
-        elif isinstance(s, ir.SetVar):
-            value, live = self.eval(s.value)
-            st.variables[s.name] = value
-            (st.live_vars.add if live else st.live_vars.discard)(s.name)
-        elif isinstance(s, ir.Log):
-            for part in s.parts:
-                if not isinstance(part, str):
-                    self.eval(part)
-        elif isinstance(s, ir.Check):
-            ok, live = self.condition(s.condition, "assert" if s.hard else "expect")
-            if not ok and not live:
-                why = f": {s.message}" if s.message else ""
-                if s.hard:
-                    self.add(start_loc(s.condition), "error", "E407", f"assert is false at this point of the procedure{why}",
-                             "the run would abort here")
-                else:
-                    self.add(start_loc(s.condition), "warning", "W456", f"expect is false at this point of the procedure{why}")
-        elif isinstance(s, ir.Repeat):
-            self.repeat(s)
-        elif isinstance(s, ir.For):
-            self.for_loop(s)
-        elif isinstance(s, ir.If):
-            self.if_block(s)
-        else:  # pragma: no cover - the parser makes no other nodes
-            raise TypeError(f"unknown statement {s!r}")
+    def recover(self, s: ir.Stmt, error: DiagnosticError) -> bool:
+        self.add_error(error)
+        return True
 
-    def wait_until(self, s: ir.WaitUntil) -> None:
-        st = self.state
-        timeout = self.duration(s.timeout, "timeout") if s.timeout is not None else None
-        ok, live = self.condition(s.condition, "wait until")
-        if ok:
+    def loop(self, s: ir.Stmt, iterations: int, body: tuple) -> None:
+        if isinstance(s, ir.Measure):
+            if self.executed + iterations > MAX_EXECUTED:
+                times = str(iterations) if iterations < 10**12 else "more than 10^12"
+                self.add(s.loc, "error", "E404", f"this measure repeats {times} times; the limit for a procedure is "
+                         f"{MAX_EXECUTED} statements", "repeat fewer times")
+                raise _Abort
+            self.executed += iterations - 1
             return
+        need = iterations * max(1, self.static_size(body))
+        if self.executed + need > MAX_EXECUTED:
+            self.add(s.loc, "error", "E404",
+                     f"this loop would execute {_count(need)} statements ({_count(iterations)} × "
+                     f"{_count(self.static_size(body))}); the limit for a procedure is {MAX_EXECUTED:,}",
+                     "split the procedure, or repeat fewer times")
+            raise _Abort
+
+    def note_time(self) -> None:
+        """Remember the statement after which the estimated clock first passed max_duration."""
+        if self.over_limit is None and self.current is not None and \
+                limits.too_long(self.clock.t, self.station.max_duration):
+            self.over_limit = (self.current.loc, self.clock.t)
+
+    def time_limit(self) -> None:
+        """E411: the estimated station time is above the station's max_duration (engine/limits.py)."""
+        self.note_time()
+        if self.over_limit is None:
+            return
+        loc, t_here = self.over_limit
+        self.add(loc, "error", "E411",
+                 limits.too_long_message("the procedure", self.clock.t, self.station.max_duration)
+                 + f"; the estimate passes it here ({limits.duration_text(t_here)})",
+                 f"shorten the waits and dwells, or raise `max_duration` in the station file ({self.station.file})")
+
+    def fork(self) -> _Clock:
+        return self.clock.copy()
+
+    def restore(self, state: _Clock) -> None:
+        self.clock = state.copy()
+
+    def join(self, s: ir.If, else_state: _Clock, poses_differ: bool) -> None:
+        if poses_differ:
+            self.add(s.loc, "warning", "W457", "the pose after this `if` depends on a live signal; "
+                     "the check continues from the pose of its `then` branch")
+        self.clock.t = max(self.clock.t, else_state.t)  # the estimate takes the longer branch
+
+    # ------------------------------------------------ the clock, in scans as the runtime counts them
+
+    def scan(self) -> int:
+        """The index of the scan the program is on: scan k is at k·period, as in the runtime."""
+        return round(self.clock.t / self.period)
+
+    def first_scan(self, ok, estimate: float, k_min: int) -> float:
+        """The time of the first scan k >= k_min for which ok(k·period) holds (ok is monotone)."""
+        p = self.period
+        if not abs(estimate / p) < 2.0 ** 52:  # beyond a float's integers (or infinite): no grid left
+            return max(estimate, k_min * p)
+        k = max(k_min, math.ceil(estimate / p))
+        while k > k_min and ok((k - 1) * p):
+            k -= 1
+        while not ok(k * p):
+            k += 1
+        return k * p
+
+    def after(self, t: float, tol: float = 1e-9) -> None:
+        """A transition yielded on this scan fires on the first later scan at or after `t`, less
+        `tol` (the runtime's timers allow 1e-9 s; the table's in-position bit none)."""
+        end = t - tol
+        self.clock.t = self.first_scan(lambda x: x >= end, end, self.scan() + 1)
+
+    def next_scan(self) -> None:
+        self.clock.t = (self.scan() + 1) * self.period
+
+    # ------------------------------------------------ primitives
+
+    def step_start(self, step: ir.Step):
+        self.clock.step_scan = self.clock.t
+        for i in armed_interlocks(self.proc.interlocks, self.interp.imu_on):
+            if i in self.failed_interlocks:
+                continue
+            node = self.proc.interlocks[i]
+            try:
+                ok, live = self.interp.condition(node, "interlock")
+            except DiagnosticError:
+                continue
+            if not ok and not live:
+                self.failed_interlocks.add(i)
+                self.add(start_loc(node), "error", "E409",
+                         f"interlock is false when step {step.index} (`{step.text}`) begins: the run would trip there",
+                         "interlocks must hold in every step (those on imu.* signals while the IMU runs)")
+        return nothing()
+
+    def step_end(self, step: ir.Step):
+        if self.clock.t == self.clock.step_scan:  # an SFC step is active for at least one scan
+            self.next_scan()
+        self.record_step(step)
+        return nothing()
+
+    def record_step(self, step: ir.Step) -> None:
+        self.step_poses[step.index] = {f: self.interp.pose[k] for k, f in enumerate(FRAMES)}
+        self.step_times[step.index] = self.clock.t
+
+    def limits(self, plan: MovePlan) -> None:
+        """The station's limits on a move: E401 travel, E402 resolution, E403 rate; W453 live targets."""
+        if plan.rate is not None:
+            gimbals = [self.station.gimbals[t.frame] for t in plan.targets]
+            slowest = min(g.max_rate for g in gimbals)
+            if plan.rate <= 0:
+                raise ex.EvalError(plan.rate_node.loc, "E403", f"rate {math.degrees(plan.rate):g} deg/s is not positive")
+            if not all(g.rate_allowed(plan.rate) for g in gimbals):
+                raise ex.EvalError(plan.rate_node.loc, "E403",
+                                   f"rate {math.degrees(plan.rate):g} deg/s is above the station's max_rate "
+                                   f"{math.degrees(slowest):g} deg/s", "leave out `at …` to move at the station's limit")
+        pose = list(plan.old)
+        for t in plan.targets:
+            frame = FRAMES[t.frame]
+            if t.live:
+                self.add(t.node.loc, "warning", "W453",
+                         f"the {frame} target depends on a live signal; the check assumes the stand-in value "
+                         f"{math.degrees(t.value):g} deg")
+            g = self.station.gimbals[t.frame]
+            if t.relative and t.value != 0 and abs(t.value) < g.resolution * (1 - 1e-9):
+                raise ex.EvalError(t.node.loc, "E402",
+                                   f"a step of {_arcsec(t.value)} on {frame} is below the table's resolution "
+                                   f"({_arcsec(g.resolution)})", "the table cannot make this step; use a larger one")
+            pose[t.frame] = pose[t.frame] + t.value if t.relative else t.value
+            if not g.within_travel(pose[t.frame]):
+                raise ex.EvalError(t.node.loc, "E401",
+                                   f"{frame} would go to {math.degrees(pose[t.frame]):.6g} deg, beyond its travel "
+                                   f"[{math.degrees(g.travel[0]):g}, {math.degrees(g.travel[1]):g}] deg",
+                                   f"station {self.station.name} ({self.station.file})")
+
+    def move(self, plan: MovePlan, wait: bool):
+        c = self.clock
+        delta = plan.delta
+        for k in range(3):
+            if delta[k] != 0.0:
+                c.set_by[k] = (self.step.index if self.step else 0, _step_text(self.step))
+        # when the whole table is in position again: a command replaces what its frames were doing
+        t_cmd = c.t
+        c.moving_until = c.motion.command(t_cmd, plan)
+        self.next_scan()  # the commands go out on this scan
+        if wait:
+            self.after(c.moving_until, 0.0)
+            if c.t == (round(t_cmd / self.period) + 2) * self.period and hasattr(c.motion, "position"):
+                # in position when first looked at: the runtime waits until the encoders read the
+                # setpoint (or 0.5 s), as a controller may still report the last move's position
+                tol = [g.setpoint_tolerance((n - o + math.pi) % (2 * math.pi) - math.pi)
+                       for g, n, o in zip(self.station.gimbals, plan.new, plan.old)]
+                while c.t - t_cmd < 0.5 and not at_setpoint(c.motion.position(c.t), plan.new, tol):
+                    self.next_scan()
+        return nothing()
+
+    def imu_power(self, s: ir.Stmt, on: bool):
+        if on and self.interp.imu_on:
+            self.add(s.loc, "warning", "W455", "the IMU is already started")
+        if not on and not self.interp.imu_on:
+            self.add(s.loc, "warning", "W455", "the IMU is not running here")
+        self.next_scan()
+        return nothing()
+
+    def no_imu(self, s: ir.Stmt, what: str) -> None:
+        raise ex.EvalError(s.loc, "E413", f"{what} while the IMU is not running", "add `start imu` before it")
+
+    def wait(self, seconds: float):
+        self.after(self.clock.t + seconds)
+        return nothing()
+
+    def settle(self, seconds: float):  # until in position, then the dwell (a TON)
+        c = self.clock
+        start = self.first_scan(lambda x: x >= c.moving_until, c.moving_until, self.scan() + 1)
+        c.t = self.first_scan(lambda x: x - start >= seconds - 1e-9, start + seconds, round(start / self.period))
+        return nothing()
+
+    def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
+        if phase == "sample" or (phase == "before" and measurement[1] == 1):
+            self.still_moving(s.loc, "sample" if phase == "sample" else "measure")
+        if measurement is not None and phase == "before":  # the measurement's start, and who set its pose
+            self.window_starts[measurement[0]] = (self.clock.t, list(self.clock.set_by))
+        # complete on the scan that has latched the first sample at or after the window's end, in
+        # whole microseconds as the runtime has it (the IMU samples at k/rate on the station's clock)
+        end = (round(self.clock.t * 1e6) + round(seconds * 1e6) - 0.5) / 1e6
+        rate = self.station.imu_rate
+        if not (rate > 0 and abs(end * rate) < 2.0 ** 52):
+            self.after(end, 0.0)
+            return nothing()
+        k = math.ceil(end * rate)
+        while (k - 1) / rate >= end:
+            k -= 1
+        while k / rate < end:
+            k += 1
+        self.clock.t = self.first_scan(lambda x: math.floor(x * rate + 1e-9) >= k, k / rate, self.scan() + 1)
+        return nothing()
+
+    def check(self, s: ir.Check, passed: bool, live: bool):
+        if not passed and not live:
+            why = f": {s.message}" if s.message else ""
+            if s.hard:
+                self.add(start_loc(s.condition), "error", "E407", f"assert is false at this point of the procedure{why}",
+                         "the run would abort here")
+            else:
+                self.add(start_loc(s.condition), "warning", "W456", f"expect is false at this point of the procedure{why}")
+        return nothing()
+
+    def log(self, s: ir.Log, message: str):
+        return nothing()
+
+    def wait_until(self, s: ir.WaitUntil, timeout: float | None):
+        c = self.clock
+        ok, live = self.interp.condition(s.condition, "wait until")
+        if ok:
+            return nothing()
         if live:
             if timeout is None:
                 self.add(s.loc, "warning", "W454", "`wait until` on a live signal without a timeout may wait forever",
                          "add `timeout T`")
             else:
-                st.t += timeout  # the estimate assumes the worst case
-            return
+                self.after(c.t + timeout)  # the estimate assumes the worst case
+            return nothing()
         # known false now: only time can change it
         horizon = timeout if timeout is not None else 1e9
-        t0 = st.t
-        st.t = t0 + horizon
+        t0 = c.t
+        c.t = t0 + horizon
         try:
-            later, live_later = self.condition(s.condition, "wait until")
+            later, _ = self.interp.condition(s.condition, "wait until")
         finally:
-            st.t = t0
+            c.t = t0
         if not later:
             if timeout is None:
                 self.add(start_loc(s.condition), "error", "E405", "`wait until` is false here and nothing the procedure does "
@@ -561,17 +581,38 @@ class _Checker:
             else:
                 self.add(start_loc(s.condition), "error", "E406", f"`wait until` is false here and stays false for the whole "
                          f"timeout of {timeout:g} s: the run would fault", "check the condition or the timeout")
-            return
+            return nothing()
         lo, hi = 0.0, horizon
         for _ in range(60):
             mid = 0.5 * (lo + hi)
-            st.t = t0 + mid
+            c.t = t0 + mid
             try:
-                good, _ = self.condition(s.condition, "wait until")
+                good, _ = self.interp.condition(s.condition, "wait until")
             finally:
-                st.t = t0
+                c.t = t0
             lo, hi = (lo, mid) if good else (mid, hi)
-        st.t = t0 + hi
+
+        def holds(x: float) -> bool:  # the condition on the scan at x, as the runtime latches it
+            c.t = x
+            try:
+                return self.interp.condition(s.condition, "wait until")[0]
+            finally:
+                c.t = t0
+        c.t = self.first_scan(holds, t0 + hi, self.scan() + 1)
+        return nothing()
+
+    # the walk
+    def run(self) -> None:
+        for node in self.proc.interlocks:
+            try:
+                self.interp.condition(node, "interlock")
+            except DiagnosticError as e:
+                self.add_error(e)
+        try:
+            drain(self.interp.program())
+        except _Abort:
+            if self.step is not None:
+                self.record_step(self.step)
 
     def static_size(self, stmts) -> int:
         total = 0
@@ -598,165 +639,48 @@ class _Checker:
         self.sizes[key] = n
         return n
 
-    def _budget(self, s, iterations: int, body) -> None:
-        need = iterations * max(1, self.static_size(body))
-        if self.executed + need > MAX_EXECUTED:
-            self.add(s.loc, "error", "E404",
-                     f"this loop would execute {_count(need)} statements ({_count(iterations)} × "
-                     f"{_count(self.static_size(body))}); the limit for a procedure is {MAX_EXECUTED:,}",
-                     "split the procedure, or repeat fewer times")
-            raise _Abort
-
-    def repeat(self, s: ir.Repeat) -> None:
-        value, live = self.eval(s.count)
-        if isinstance(value, bool) or not isinstance(value, u.Quantity) or value.dim != u.DIMENSIONLESS:
-            raise ex.EvalError(s.count.loc, "E114", f"repeat: expected a whole number, got {ex.type_name(value)}")
-        n = value.value
-        if not math.isfinite(n):
-            raise ex.EvalError(s.count.loc, "E405", "repeat: the count is not finite: an endless loop")
-        if live:
-            raise ex.EvalError(s.count.loc, "E408", "repeat: the count depends on a live signal",
-                               "a repeat count must be known before the run")
-        if n != int(n) or n < 0:
-            raise ex.EvalError(s.count.loc, "E114", f"repeat: {n:g} is not a whole number of times")
-        self._budget(s, int(n), s.body)
-        for i in range(int(n)):
-            self.loops.append(("repeat", f"{i + 1}/{int(n)}"))
-            try:
-                self.block(s.body)
-            finally:
-                self.loops.pop()
-
-    def for_loop(self, s: ir.For) -> None:
-        values, live = self.eval(s.values)
-        if not isinstance(values, list):
-            raise ex.EvalError(s.values.loc, "E304", f"for: expected a list such as [1 deg, 2 deg], got {ex.type_name(values)}")
-        if live:
-            raise ex.EvalError(s.values.loc, "E408", "for: the list depends on a live signal")
-        self._budget(s, len(values), s.body)
-        for v in values:
-            self.state.variables[s.var] = v
-            self.state.live_vars.discard(s.var)
-            self.loops.append((s.var, _value_text(v)))
-            try:
-                self.block(s.body)
-            finally:
-                self.loops.pop()
-
-    def if_block(self, s: ir.If) -> None:
-        ok, live = self.condition(s.condition, "if")
-        if not live:
-            self.block(s.then if ok else s.otherwise)
-            return
-        before = self.state.copy()
-        self.block(s.then)
-        after_then = self.state
-        self.state = before
-        self.env.variables = self.state.variables
-        self.block(s.otherwise)
-        if any(abs(a - b) > 1e-12 for a, b in zip(after_then.pose, self.state.pose)):
-            self.add(s.loc, "warning", "W457", "the pose after this `if` depends on a live signal; "
-                     "the check continues from the pose of its `then` branch")
-        after_then.t = max(after_then.t, self.state.t)
-        self.state = after_then
-        self.env.variables = self.state.variables
-
     def still_moving(self, loc: Loc, what: str) -> None:
-        st = self.state
-        if st.t < st.moving_until:
+        c = self.clock
+        if c.t < c.moving_until:
             self.add(loc, "warning", "W459",
                      f"{what} while the table may still be moving: a `nowait` move is estimated to end "
-                     f"{st.moving_until - st.t:.3g} s later", "add `settle T` or `wait until table.in_position` before it")
+                     f"{c.moving_until - c.t:.3g} s later", "add `settle T` or `wait until table.in_position` before it")
 
     # measurements
-    def param_time(self, expr: ir.Expr | None, name: str, default: float, what: str) -> float:
-        if expr is not None:
-            return self.duration(expr, what)
-        p = self.params.get(name)
-        if isinstance(p, u.Quantity) and p.dim == u.TIME:
-            return p.value
-        return default
-
-    def measure(self, s: ir.Measure) -> None:
-        st = self.state
-        if not st.imu_on:
-            raise ex.EvalError(s.loc, "E413", "measure while the IMU is not running", "add `start imu` before it")
-        self.still_moving(s.loc, "measure")
-        dwell = self.param_time(s.dwell, "dwell", DEFAULT_DWELL, "dwell")
-        settle = self.param_time(s.settle, "settle", self.station.settle_time, "settle")
-        if dwell <= 0:
-            raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+    def measured(self, spec: MeasureSpec, before, after, back=None):
+        s = spec.stmt
         np = self.np
+        t_s, self.set_by_at_pose = self.window_starts.pop(spec.id)
         floor = self.floor_fraction * self.bound_g
-        if self.executed + s.repeat > MAX_EXECUTED:
-            times = str(s.repeat) if s.repeat < 10**12 else "more than 10^12"
-            self.add(s.loc, "error", "E404", f"this measure repeats {times} times; the limit for a procedure is "
-                     f"{MAX_EXECUTED} statements", "repeat fewer times")
-            raise _Abort
-        self.executed += s.repeat - 1
         nested = self.step is not None and self.step.stmt is not s
         text = (_measure_text(self.lines, s) if nested else None) or _step_text(self.step)
-        approach_size = self.approach_size(s)
-        for r in range(1, s.repeat + 1):
-            delta, dt = self.do_move(s.move)
-            sizes = []
-            if s.approach is not None and not (s.design == "before-after-back" and r > 1):
-                # the back window of the last repeat followed an excursion at this pose: already centred
-                sizes = self.excursion(delta, approach_size)
-                st.t += deadband.excursion_time(self.station, sizes) + settle
-                self.play.slew()
-            pose = np.asarray(st.pose, dtype=float)
-            mv = np.asarray(delta, dtype=float)
-            inc = self.model.increment(self.geom, pose, mv)
-            lin = self.model.linear_increment(self.geom, pose, mv)
-            status = {}
-            for a in s.axes:
-                v = abs(float(inc[AXES.index(a)]))
-                status[a] = "exceeds" if v > self.bound_g else ("degenerate" if v < floor else "ok")
-            history = {a: self.play.kind(AXES.index(a), float(inc[AXES.index(a)])) for a in s.axes}
-            dead = dt + settle
-            back_sizes = self.excursion(delta, approach_size) if s.design == "before-after-back" else []
-            back_dead = (self.back_time(delta, back_sizes) + settle) if back_sizes else 0.0
-            sig = {a: self.sigma_of(a, dwell, dead, s.design, back_dead) for a in s.axes}
-            m = Measurement(
-                step=self.step.index if self.step else 0, line=s.loc.line, column=s.loc.column, file=s.loc.file,
-                pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
-                move={t.frame: float(delta[FRAMES.index(t.frame)]) for t in s.move.targets},
-                axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
-                status=status, repeat=r, repeats=s.repeat, text=text, label=s.label, loop=tuple(self.loops),
-                linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor,
-                sigma_g=max(sig.values(), default=0.0), dwell_s=dwell, settle_s=settle, t_s=st.t,
-                history=history, design=s.design, dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
-                approach={FRAMES[k]: v for k, v in enumerate(sizes) if v},
-            )
-            self.measurements.append(m)
-            self.judge(s, m, floor)
-            st.t = max(st.t + dwell + dt, st.moving_until) + settle + dwell
-            self.play.move(inc)
-            self.apply(delta, _step_text(self.step))
-            if back_sizes:
-                st.t += back_dead + dwell
-                self.play.slew()
-                self.apply([-d for d in delta], _step_text(self.step))
-            elif s.return_after:
-                st.t += dt + settle
-                self.track([-d for d in delta])
-                self.apply([-d for d in delta], _step_text(self.step))
-
-    def approach_size(self, s: ir.Measure) -> float | None:
-        """The `approach: ANGLE` size (rad), None for `approach: true` (from the station) or none."""
-        if s.approach is None or s.approach is True:
-            return None
-        size, _ = self.quantity(s.approach, u.ANGLE, "approach")
-        if size <= 0:
-            raise ex.EvalError(s.approach.loc, "E119", "approach: the excursion must be a positive angle")
-        return size
-
-    def excursion(self, delta: list[float], size: float | None) -> list[float]:
-        return deadband.excursion(self.station, delta, size, self.state.pose)
-
-    def back_time(self, delta: list[float], sizes: list[float]) -> float:
-        return deadband.back_time(self.station, delta, sizes)
+        pose = np.asarray(spec.pose, dtype=float)
+        delta = spec.move.delta
+        lin = self.model.linear_increment(self.geom, pose, np.asarray(delta, dtype=float))
+        inc = spec.expected_g
+        status = {}
+        for a in s.axes:
+            v = abs(inc[AXES.index(a)])
+            status[a] = "exceeds" if v > self.bound_g else ("degenerate" if v < floor else "ok")
+        # the noise model's dead times: the move at the frames' limits and the settle (engine/noise.py)
+        dt = max((g.move_time(d, spec.move.rate) for g, d in zip(self.station.gimbals, delta) if d), default=0.0)
+        dead = dt + spec.settle
+        back_dead = (deadband.back_time(self.station, delta, spec.back) + spec.settle) if spec.back else 0.0
+        sig = {a: self.sigma_of(a, spec.dwell, dead, s.design, back_dead) for a in s.axes}
+        m = Measurement(
+            step=self.step.index if self.step else 0, line=s.loc.line, column=s.loc.column, file=s.loc.file,
+            pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
+            move={t.frame: float(delta[FRAMES.index(t.frame)]) for t in s.move.targets},
+            axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
+            status=status, repeat=spec.repeat, repeats=s.repeat, text=text, label=s.label,
+            loop=tuple(self.interp.loops), linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor,
+            sigma_g=max(sig.values(), default=0.0), dwell_s=spec.dwell, settle_s=spec.settle, t_s=t_s,
+            history=dict(spec.history), design=s.design, dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
+            approach={FRAMES[k]: v for k, v in enumerate(spec.approach) if v},
+        )
+        self.measurements.append(m)
+        self.judge(s, m, floor)
+        return nothing()
 
     def sigma_of(self, axis: str, dwell: float, dead: float, design: str, back_dead: float) -> float:
         """σ of the measurement's estimate on one axis from the station's noise model (engine/noise.py)."""
@@ -855,7 +779,8 @@ class _Checker:
         if "reversal" in kinds:
             what.append("a reversal (the play is taken up against the step, so the output moves only after "
                         "the input has crossed the whole dead band: a step up to twice the resolution fails)")
-        since = f" since the last slew (step {self.slew_step})" if self.slew_step else " (no slew before it)"
+        since = (f" since the last slew (step {self.interp.slew_step})" if self.interp.slew_step
+                 else " (no slew before it)")
         axes = ", ".join(f"{a} {k}" for a, k in bad.items())
         self.add(s.loc, "warning", "W460",
                  f"{where}: the step is not a first step on the dead band{since}: {axes}; it is "
@@ -939,7 +864,7 @@ class _Checker:
             return
         origin = []
         for k in (alpha_k, beta_k):
-            who = self.state.set_by[k]
+            who = self.set_by_at_pose[k]
             if who and who[0]:
                 origin.append(f"{FRAMES[k]} set by step {who[0]} (`{who[1]}`)")
         origin_text = f"; {', '.join(origin)}" if origin else ""
@@ -962,17 +887,6 @@ class _Checker:
                  f"({FRAMES[beta_k]}, about y) leaves the paper's eq. {eq} ({printed}){origin_text}. The paper's "
                  f"ranges assume {chain}; on this station the exact increments are {incs}", hint)
 
-    def time_limit(self) -> None:
-        """E411: the estimated station time is above the station's max_duration (engine/limits.py)."""
-        if self.over_limit is None:
-            return
-        loc, t_here = self.over_limit
-        limit = self.station.max_duration
-        self.add(loc, "error", "E411",
-                 limits.too_long_message("the procedure", self.state.t, limit)
-                 + f"; the estimate passes it here ({limits.duration_text(t_here)})",
-                 f"shorten the waits and dwells, or raise `max_duration` in the station file ({self.station.file})")
-
     def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
         out = []
         for d, count in self.diags.values():
@@ -988,44 +902,25 @@ class _Checker:
 
 
 def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: float = 0.01,
-          k_sigma: float = 3.0) -> CheckResult:
-    """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result."""
-    c = _Checker(proc, station, floor_fraction, k_sigma)
-    validate = _validator()
-    if validate is not None:
-        try:
-            validate(station)
-        except DiagnosticError as e:
-            c.add_error(e)
+          k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None) -> CheckResult:
+    """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result.
+
+    `motion` times the moves (default: TrapezoidMotion; a simulated station's session passes the
+    simulator's own model); `station_errors` are the drivers' findings on the station file, which
+    the caller (engine/session.py) gathers, so that the checker needs no driver.
+    """
+    c = _Checker(proc, station, floor_fraction, k_sigma, motion)
+    if station_errors is not None:
+        c.add_error(station_errors)
     c.run()
     c.time_limit()
     diags, ok = c.result(strict)
-    return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.state.t,
+    return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times)
 
 
-def _validator():
-    try:
-        from tiltlab.drivers.factory import validate_station
-    except ImportError:
-        return None
-    return validate_station
-
-
 # ---------------------------------------------------------------- helpers
-
-def _uses_imu(node) -> bool:
-    if isinstance(node, ir.Name):
-        return node.kind == "signal" and node.name.startswith("imu.")
-    if isinstance(node, ir.Unary):
-        return _uses_imu(node.operand)
-    if isinstance(node, ir.Binary):
-        return _uses_imu(node.left) or _uses_imu(node.right)
-    if isinstance(node, (ir.Call, ir.ListExpr)):
-        return any(_uses_imu(a) for a in (node.args if isinstance(node, ir.Call) else node.items))
-    return False
-
 
 def start_loc(node: ir.Expr) -> Loc:
     """Where an expression begins in the file (a Binary's own loc is its operator)."""
@@ -1063,14 +958,6 @@ def _pose_text(pose: dict[str, float]) -> str:
 
 def _step_text(step: ir.Step | None) -> str:
     return step.text if step is not None else ""
-
-
-def _value_text(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return repr(v)
-    return str(v)
 
 
 def _measure_text(lines: list[str], s: ir.Measure) -> str | None:

@@ -147,9 +147,10 @@ RUN_WITHOUT_CHECK = textwrap.dedent("""
 
 
 @pytest.mark.parametrize("steps,what", [
-    ("  - wait 1e12 s\n", "line 8: wait takes 31,688 years of station time"),
-    ("  - start imu\n  - measure: step inner by $step\n    axes: [z]\n    dwell: 1e12 s\n", "line 9: measure takes"),
-    ("  - move inner to 10 deg at 1e-300 deg/s\n", "line 8: move takes 3.17e+293 years"),
+    ("  - wait 1e12 s\n", "step 1: wait takes 31,688 years of station time"),
+    ("  - start imu\n  - measure: step inner by $step\n    axes: [z]\n    dwell: 1e12 s\n",
+     "line 9: the before window takes 31,688 years"),
+    ("  - move inner to 10 deg at 1e-300 deg/s\n", "step 1: move takes 3.17e+293 years"),
 ])
 def test_the_runtime_refuses_what_the_check_would_have_refused(tmp_path, steps, what):
     """Reached without `tiltlab check` (the library's run), such a step faults before it starts, in a
