@@ -110,6 +110,8 @@ class Backend(Protocol):
     def settle(self, seconds: float) -> Gen: ...
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement: tuple[int, int] | None = None) -> Gen: ...
     def measured(self, spec: MeasureSpec, before, after, back=None) -> Gen: ...
+    def calibration(self, spec) -> Gen: ...  # a `calibrate:`'s plan (engine/calib_interp.CalibrationSpec)
+    def calibration_window(self, spec, k: int) -> Gen: ...  # the dwell at position k
     def check(self, s: ir.Check, passed: bool, live: bool) -> Gen: ...
     def log(self, s: ir.Log, message: str) -> Gen: ...
     def fork(self) -> object: ...  # a copy of the back end's own state, for an `if` explored both ways
@@ -366,6 +368,10 @@ class Interpreter:
                 yield from self.both_branches(s)
             else:
                 yield from self.block(s.then if ok else s.otherwise)
+        elif isinstance(s, ir.Calibrate):  # engine/calib_interp.py: positions, moves, settles, dwells
+            from .calib_interp import calibrate
+
+            yield from calibrate(self, s)
         else:  # pragma: no cover - the parser makes no other nodes
             raise TypeError(f"unknown statement {s!r}")
 
