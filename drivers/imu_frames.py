@@ -118,8 +118,10 @@ class _SeqTracker:
             # A scan's worth: plain ints beat a dozen numpy calls on a few lanes.
             prev = int(seq[0]) - 1 if self.last is None else self.last
             ext_prev = (int(seq[0]) - 1) if self.last is None else self.last_ext
+            off0 = ext_prev - prev  # unwrapped - raw: constant unless the batch wraps or restarts
             keep = None
             ext = []
+            same = True
             for i, s in enumerate(seq.tolist()):
                 d = s - prev if M is None else (s - prev) % M
                 if d == 0:
@@ -134,8 +136,11 @@ class _SeqTracker:
                     counters.dropped += d - 1
                     e = ext_prev + d
                 ext.append(e)
+                same = same and e - s == off0
                 prev, ext_prev = s, e
             self.last, self.last_ext = prev, ext_prev
+            if M is None or same:
+                return keep, (seq if off0 == 0 or M is None else seq + off0)
             return keep, np.array(ext, dtype=np.int64)
         prev = np.empty_like(seq)
         prev[0] = seq[0] - 1 if self.last is None else self.last
@@ -290,9 +295,9 @@ class BinaryParser(_Parser):
         # a number: neither is a sample. (The gyro bits are not checked: the engine uses no gyro.)
         status_ok = (rec["status"] & ACCEL_VALID) == ACCEL_VALID
         finite = np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1)
-        self.counters.accel_invalid += int((~status_ok).sum())
-        self.counters.non_finite += int((status_ok & ~finite).sum())
         if not (status_ok.all() and finite.all()):
+            self.counters.accel_invalid += int((~status_ok).sum())
+            self.counters.non_finite += int((status_ok & ~finite).sum())
             use = status_ok & finite
             rec, accel, gyro = rec[use], accel[use], gyro[use]
         if rec.size == 0:
@@ -364,8 +369,10 @@ _CLEAN_LINE = re.compile(rb"\$IMU,(([0-9]{1,19}),[0-9+\-.eE]*(?:,[0-9+\-.eE]*){4
 _TALKER_XOR = _xor_checksum(ASCII_TALKER + b",") ^ _COMMA  # the talker, and the comma _fast appends
 SEQ_MAX = (1 << 63) - 1  # ascii sequence numbers: 1 to 19 decimal digits, 0 ... 2^63 - 1
 _SEQ_MAX_TEXT = b"%d" % SEQ_MAX
-_DIGIT = np.zeros(256, dtype=np.int32)
+_DIGIT = np.zeros(256, dtype=np.int8)
 _DIGIT[list(b"0123456789")] = 1
+_SEQ_OFFSETS = np.arange(21)  # up to 19 digits, the comma after them, one more
+_EXACT = float(1 << 53)  # below this a parsed float64 is the integer itself
 
 
 def _seq_values(texts: list[bytes]) -> np.ndarray | None:
@@ -424,9 +431,14 @@ class AsciiParser(_Parser):
         if values.size != 6 * m:
             return None
         values = values.reshape(m, 6)
-        seq = _seq_values([q for _, q, _ in lines])  # exact: the float parse of this column is not used
-        if seq is None or not np.isfinite(values[:, 1:]).all():
+        if not np.isfinite(values[:, 1:]).all():
             return None
+        if values[:, 0].max() < _EXACT:  # every sequence number exact as parsed
+            seq = values[:, 0].astype(np.int64)
+        else:
+            seq = _seq_values([q for _, q, _ in lines])
+            if seq is None:
+                return None
         frames, keep = self._frames(seq, values[:, 1:])
         if keep is not None:  # a duplicate's bytes are skipped, as on the general path
             self.counters.skipped_bytes += int((lens[~keep] + 9).sum())
@@ -489,36 +501,41 @@ class AsciiParser(_Parser):
         csum = np.zeros(a.shape[0] + 1, np.int64)
         np.cumsum(_WEIGHT[a], out=csum[1:])
         syntax_ok = talker_ok & ((csum[e] - csum[np.minimum(body_start, e)]) == 5)
-        commas = np.flatnonzero(a == _COMMA)
-        first = commas[np.minimum(np.searchsorted(commas, body_start), commas.size - 1)] if commas.size else e
-        digits = np.zeros(a.shape[0] + 1, np.int64)
-        np.cumsum(_DIGIT[a], out=digits[1:])
-        seq_len = first - body_start
-        syntax_ok &= (seq_len >= 1) & (seq_len <= 19) & (digits[np.maximum(first, body_start)] - digits[body_start] == seq_len)
+        # The sequence field: its first 21 bytes at most, gathered per line (not a pass over the buffer).
+        head = a[np.minimum(body_start[:, None] + _SEQ_OFFSETS, a.shape[0] - 1)]
+        leading_digits = np.cumprod(_DIGIT[head], axis=1).sum(axis=1)
+        seq_len = np.minimum(leading_digits, 20)
+        ends_in_comma = head[np.arange(head.shape[0]), np.minimum(seq_len, 20)] == _COMMA
+        syntax_ok &= (seq_len >= 1) & (seq_len <= 19) & ends_in_comma
         idx = np.flatnonzero(syntax_ok)
-        seq = np.empty(0, np.int64)
-        values = np.empty((0, 5))
+        values = np.empty((0, 6))
         if idx.size:
-            texts = [buf[b:c] for b, c in zip(body_start[idx].tolist(), first[idx].tolist())]
-            in_range = np.array([len(x) < 19 or x <= _SEQ_MAX_TEXT for x in texts])
-            idx = idx[in_range]
-            texts = [x for x, r in zip(texts, in_range.tolist()) if r]
-        if idx.size:
-            seq = np.array(texts).astype(np.int64)
-            joined = b",".join(buf[c + 1:x] for c, x in zip(first[idx].tolist(), e[idx].tolist()))
+            joined = b",".join(buf[b:x] for b, x in zip(body_start[idx].tolist(), e[idx].tolist()))
             try:
                 values = np.fromstring(joined, sep=",")  # C parser; strict: raises on a bad token
             except ValueError:
                 values = None
-            if values is None or values.size != 5 * idx.size:
-                keep = self._decode_slowly(buf, first + 1, e, idx)
-                idx, seq, values = idx[keep[0]], seq[keep[0]], keep[1]
+            if values is None or values.size != 6 * idx.size:
+                values, idx = self._decode_slowly(buf, body_start, e, idx)
             else:
-                values = values.reshape(-1, 5)
+                values = values.reshape(-1, 6)
+        # Sequence numbers below 2^53 are exact as parsed; the others again from their digits.
+        exact = values[:, 0] < _EXACT
+        seq = np.where(exact, values[:, 0], 0.0).astype(np.int64)
+        big = np.flatnonzero(~exact)
+        if big.size:
+            ok = np.ones(idx.size, bool)
+            for j in big.tolist():
+                v = int(buf[body_start[idx[j]]:body_start[idx[j]] + seq_len[idx[j]]])
+                if v <= SEQ_MAX:
+                    seq[j] = v
+                else:
+                    ok[j] = False
+            idx, seq, values = idx[ok], seq[ok], values[ok]
         self.counters.malformed += int(s.size - idx.size)
-        finite = np.isfinite(values).all(axis=1)
+        finite = np.isfinite(values[:, 1:]).all(axis=1)
         self.counters.non_finite += int((~finite).sum())
-        idx, seq, values = idx[finite], seq[finite], values[finite]
+        idx, seq, values = idx[finite], seq[finite], values[finite, 1:]
         if idx.size == 0:
             return Frames.empty(), 0
         frames, keep = self._frames(seq, values)
@@ -526,19 +543,18 @@ class AsciiParser(_Parser):
         return frames, int(lens.sum() if keep is None else lens[keep].sum())  # bytes of returned lines
 
     @staticmethod
-    def _decode_slowly(buf, start, e, idx):
-        """One bad token spoilt the bulk parse: parse line by line and drop the lines that fail.
-        Returns (which of idx parse, their (m, 5) values)."""
+    def _decode_slowly(buf, body_start, e, idx):
+        """One bad token spoilt the bulk parse: parse line by line and drop the lines that fail."""
         rows, keep = [], []
-        for j, i in enumerate(idx.tolist()):
+        for i in idx.tolist():
             try:
-                row = [float(x) for x in buf[start[i]:e[i]].split(b",")]
+                row = [float(x) for x in buf[body_start[i]:e[i]].split(b",")]
             except ValueError:
                 continue
-            if len(row) == 5:
+            if len(row) == 6:
                 rows.append(row)
-                keep.append(j)
-        return np.array(keep, dtype=np.int64), np.array(rows, dtype=float).reshape(-1, 5)
+                keep.append(i)
+        return (np.array(rows, dtype=float).reshape(-1, 6), np.array(keep, dtype=np.int64))
 
 
 def make_parser(fmt: str, rate: float) -> _Parser:
