@@ -29,10 +29,12 @@ def test_shipped_procedure_checks_without_errors(path):
     proc = dsl.load_procedure(path)
     result = checker.check(proc, checker.resolve_station(proc, None))
     assert result.ok, [d.message for d in result.errors]
-    # noise-allan is a static hold: its result is the Allan deviation, not increments
-    assert result.measurements or path.stem == "noise-allan"
+    # noise-allan is a static hold: its result is the Allan deviation, not increments; a calibration procedure
+    # (docs/calibration.md) calibrates, fully identified
+    assert result.measurements or result.calibrations or path.stem == "noise-allan"
     assert all(set(m.increments_g) == {"x", "y", "z"} for m in result.measurements)
     assert all("exceeds" not in m.status.values() for m in result.measurements)
+    assert all(not c.unidentified and c.rank == c.needed for c in result.calibrations)
 
 
 @pytest.mark.parametrize("path", PROCEDURES, ids=lambda p: p.stem)
