@@ -22,15 +22,12 @@ import click
 @click.option("--operator", default=None, help="Operator's name for the header (default: the run's, else $TILTLAB_OPERATOR, else $USER).")
 @click.option("--no-plots", is_flag=True, help="Leave the figures out of report.html (faster).")
 def command(run_dir: Path, fmt: str, open_: bool, operator: str | None, no_plots: bool) -> None:
-    from tiltlab.reports import write_all
-
     from . import jsonout
-    from tiltlab.reports.journal import RunFolderError
-    from tiltlab.reports.samples import SamplesError
+    from .session import ReportError, report
 
     try:
-        result = write_all(run_dir, operator=operator, plots=False if no_plots else None)
-    except (RunFolderError, SamplesError) as e:
+        result = report(run_dir, operator=operator, plots=False if no_plots else None)
+    except ReportError as e:
         click.echo(f"tiltlab report: error: {e}", err=True)
         sys.exit(1)
     except (OSError, ValueError) as e:

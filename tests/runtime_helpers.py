@@ -56,7 +56,7 @@ def sim_drivers(station, seed: int = 0, t0: float = 0.0):
 def run(proc_path: Path, out: Path, *, station_path: Path | None = None, observer=None, seed: int = 0,
         reports: bool = False):
     """Parse and run on the simulated station; returns (result, table, imu, clock)."""
-    from tiltlab.engine.cmd_run import _load, start_run
+    from tiltlab.engine.session import load as _load, start as start_run
 
     proc, station = _load(str(proc_path), str(station_path) if station_path else None)
     table, imu, clock = sim_drivers(station, seed)
@@ -93,7 +93,7 @@ def window_mean(s: dict[str, np.ndarray], t0: float, t1: float) -> tuple[np.ndar
 
 def sigma_difference(station, dwell: float, separation: float) -> float:
     """σ (g) of the difference of two `dwell`-second window means `separation` seconds apart, from
-    the noise the simulator was given: white noise of density N (σ = N/√T, DESIGN.md §3) and the
+    the noise the simulator was given: white noise of density N (σ = N/√T, docs/checking.md) and the
     Gauss–Markov bias drift of the station's imu.sim section (variance 2σ²(1 − e^(−Δt/τ)))."""
     from tiltlab.drivers.sim_imu import ImuSimParams
 
