@@ -8,7 +8,7 @@ on them is never taken for granted (an `if:` on a live signal checks both branch
 
 For every measurement (each repeat of each `measure`, loops unrolled) it computes the exact increment
 of the move on every axis with tiltlab.engine.model.increment on the station's geometry and judges
-each measured axis against the bound (DESIGN.md §3):
+each measured axis against the bound (docs/checking.md):
   exceeds      |Δf| > bound                      error   E410
   degenerate   |Δf| < floor (1 % of the bound)   warning W451, with the numbers
   noise        k·σ ≥ 50 %·|Δf|, σ = N/√T         warning W452, with the dwell that would do
@@ -28,6 +28,7 @@ from . import deadband
 from . import expr as ex
 from . import noise
 from . import ir
+from . import limits
 from . import signals
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
@@ -109,6 +110,7 @@ class CheckResult:
     # after each top-level step (1-based index): the commanded pose (rad) and the estimated clock (s)
     step_poses: dict[int, dict[str, float]] = field(default_factory=dict)
     step_times: dict[int, float] = field(default_factory=dict)
+    calibrations: list = field(default_factory=list)  # engine/calib_check.CalibrationPlan, one per `calibrate:`
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -119,7 +121,7 @@ class CheckResult:
         return [d for d in self.diagnostics if d.severity == "warning"]
 
     def to_json(self) -> dict:
-        """DESIGN.md §9: ok, diagnostics, measurements, duration_s (and a few more fields)."""
+        """docs/checking.md's JSON: ok, diagnostics, measurements, duration_s (and a few more fields)."""
         return {
             "ok": self.ok,
             "diagnostics": [d.to_json() for d in self.diagnostics],
@@ -129,6 +131,7 @@ class CheckResult:
             "station": self.station, "station_file": self.station_file,
             "steps": [{"step": i, "pose_deg": {f: math.degrees(v) for f, v in pose.items()},
                        "t_s": self.step_times.get(i, 0.0)} for i, pose in sorted(self.step_poses.items())],
+            "calibrations": [p.to_json() for p in self.calibrations],
         }
 
 
@@ -234,7 +237,8 @@ class _Checker:
 
     symbolic = True
 
-    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None):
+    def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None,
+                 start: int = 1, stop: int | None = None, pose=None, variables=None, imu_on: bool = False):
         import numpy as np
 
         from . import model
@@ -249,7 +253,9 @@ class _Checker:
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.interp = Interpreter(proc, self, station)
+        self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
+                                  variables=dict(variables or {}))
+        self.start, self.stop = start, stop
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
         self.executed = 0
@@ -264,6 +270,8 @@ class _Checker:
         self.hints_given = 0
         self.paper_frames = _paper_like(self.geom, model)
         self.lines = proc.source.splitlines()
+        self.current: ir.Stmt | None = None  # the statement being walked (the last one begun)
+        self.over_limit: tuple[Loc, float] | None = None  # where the estimate first passed max_duration
         self.failed_interlocks: set[int] = set()
         self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
         self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
@@ -333,6 +341,8 @@ class _Checker:
         return value, self.tainted
 
     def statement(self, s: ir.Stmt) -> None:
+        self.note_time()  # the clock so far is the statements' before this one
+        self.current = s
         self.executed += 1
         if self.executed > MAX_EXECUTED:
             self.add(s.loc, "error", "E404", f"the procedure executes more than {MAX_EXECUTED} statements when its loops are unrolled")
@@ -354,9 +364,27 @@ class _Checker:
         need = iterations * max(1, self.static_size(body))
         if self.executed + need > MAX_EXECUTED:
             self.add(s.loc, "error", "E404",
-                     f"this loop would execute {need:.3g} statements ({iterations} × {self.static_size(body)}); "
-                     f"the limit for a procedure is {MAX_EXECUTED}", "split the procedure, or repeat fewer times")
+                     f"this loop would execute {_count(need)} statements ({_count(iterations)} × "
+                     f"{_count(self.static_size(body))}); the limit for a procedure is {MAX_EXECUTED:,}",
+                     "split the procedure, or repeat fewer times")
             raise _Abort
+
+    def note_time(self) -> None:
+        """Remember the statement after which the estimated clock first passed max_duration."""
+        if self.over_limit is None and self.current is not None and \
+                limits.too_long(self.clock.t, self.station.max_duration):
+            self.over_limit = (self.current.loc, self.clock.t)
+
+    def time_limit(self) -> None:
+        """E411: the estimated station time is above the station's max_duration (engine/limits.py)."""
+        self.note_time()
+        if self.over_limit is None:
+            return
+        loc, t_here = self.over_limit
+        self.add(loc, "error", "E411",
+                 limits.too_long_message("the procedure", self.clock.t, self.station.max_duration)
+                 + f"; the estimate passes it here ({limits.duration_text(t_here)})",
+                 f"shorten the waits and dwells, or raise `max_duration` in the station file ({self.station.file})")
 
     def fork(self) -> _Clock:
         return self.clock.copy()
@@ -586,7 +614,7 @@ class _Checker:
             except DiagnosticError as e:
                 self.add_error(e)
         try:
-            drain(self.interp.program())
+            drain(self.interp.program(self.start, self.stop))
         except _Abort:
             if self.step is not None:
                 self.record_step(self.step)
@@ -602,7 +630,11 @@ class _Checker:
         if key in self.sizes:
             return self.sizes[key]
         if isinstance(s, ir.Repeat):
-            n = 1 + self.static_size(s.body)  # the count is known only when the loop is reached
+            # a literal count is known now, so nested loops are judged by their product at the outermost;
+            # any other count is known only when the loop is reached
+            count = s.count.value if isinstance(s.count, ir.Num) and s.count.dim == u.DIMENSIONLESS else None
+            times = int(count) if count is not None and math.isfinite(count) and count == int(count) and count >= 0 else 1
+            n = 1 + times * self.static_size(s.body)
         elif isinstance(s, ir.For):
             n = 1 + self.static_size(s.body)
         elif isinstance(s, ir.If):
@@ -663,6 +695,17 @@ class _Checker:
         if design == "before-after-back":
             return noise.sigma(model, noise.before_after_back(dwell, dead, back_dead))
         return noise.difference_sigma(model, dwell, dead)
+
+    def calibration(self, spec):  # engine/calib_check.py: identifiability, predicted σ (E470, W471)
+        from .calib_check import planned
+
+        planned(self, spec)
+        return nothing()
+
+    def calibration_window(self, spec, k: int):
+        from .calib_check import window
+
+        return window(self, spec, k)
 
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
         where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
@@ -903,21 +946,26 @@ class _Checker:
 
 
 def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: float = 0.01,
-          k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None) -> CheckResult:
+          k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None,
+          start: int = 1, stop: int | None = None, pose=None, variables: dict | None = None,
+          imu_on: bool = False) -> CheckResult:
     """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result.
 
     `motion` times the moves (default: TrapezoidMotion; a simulated station's session passes the
     simulator's own model); `station_errors` are the drivers' findings on the station file, which
-    the caller (engine/session.py) gathers, so that the checker needs no driver.
+    the caller (engine/session.py) gathers, so that the checker needs no driver. `start`/`stop`
+    check a range of steps from a given `pose` (rad), `variables` and IMU state (tiltlab.testing).
     """
-    c = _Checker(proc, station, floor_fraction, k_sigma, motion)
+    c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on)
     if station_errors is not None:
         c.add_error(station_errors)
     c.run()
+    c.time_limit()
     diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
-                       statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times)
+                       statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
+                       calibrations=getattr(c, "calibrations", []))
 
 
 # ---------------------------------------------------------------- helpers
@@ -941,6 +989,11 @@ def _duration_text(t: float, up: bool = False) -> str:
                 v = math.ceil(v / step - 1e-9) * step
             return f"{v:.0f} {unit}" if v >= 1000 else f"{v:.3g} {unit}"
     return f"{t:.3g} s"  # pragma: no cover
+
+
+def _count(n: int) -> str:
+    """A count as a whole number with separators (1,000,000,000), not 1e+09."""
+    return f"{n:,}" if n < 10**18 else "more than 10^18"
 
 
 def _arcsec(rad: float) -> str:

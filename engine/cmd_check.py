@@ -2,17 +2,17 @@
 
 Exit codes: 0 the procedure is fine (warnings allowed unless --strict), 1 it has errors (diagnostics
 printed), 2 usage error (click). Diagnostics go to stderr in compiler style; the measurement table
-(text) or the JSON object (DESIGN.md §9) goes to stdout.
+(text) or the JSON object (docs/checking.md) goes to stdout.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 
 import click
 
+from . import jsonout
 from .cli import print_diagnostics
 
 
@@ -37,15 +37,15 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
         result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma)
     except DiagnosticError as e:
         if fmt == "json":
-            print(json.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
-                              "measurements": [], "duration_s": 0.0}, indent=2))
+            print(jsonout.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
+                                 "measurements": [], "duration_s": 0.0}, indent=2))
         print_diagnostics(e.diagnostics)
         if fmt == "text":
             n = sum(d.severity == "error" for d in e.diagnostics)
             print(f"check FAILED: {n} error{'s' if n != 1 else ''}", file=sys.stderr)
         sys.exit(1)
     if fmt == "json":
-        print(json.dumps(result.to_json(), indent=2, ensure_ascii=False))
+        print(jsonout.dumps(result.to_json(), indent=2, ensure_ascii=False))  # strict: no Infinity
         print_diagnostics(result.diagnostics)
     else:
         print(render_text(result))
@@ -71,7 +71,8 @@ STATUS_MARK = {"ok": "ok", "degenerate": "DEGENERATE", "exceeds": "EXCEEDS"}
 def render_text(result) -> str:
     """One table per measurement: where, pose, move, the exact increment per axis and its status."""
     lines = [f"{result.procedure} ({result.file}) on station {result.station} ({result.station_file})"]
-    if not result.measurements:
+    plans = getattr(result, "calibrations", [])
+    if not result.measurements and not plans:
         lines.append("  no measurements")
     for m in result.measurements:
         rep = f" repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else ""
@@ -89,8 +90,13 @@ def render_text(result) -> str:
         for a in ("x", "y", "z"):
             status = STATUS_MARK[m.status[a]] if a in m.status else "(not measured)"
             lines.append(f"  {a:<4}  {m.increments_g[a]:+.6e} g   {m.linear_g[a]:+.6e} g   {status}")
+    if plans:
+        from .calib_check import render_plans
+
+        lines.extend(render_plans(plans))
     lines.append("")
-    lines.append(f"estimated duration {_hms(result.duration_s)} ({result.duration_s:.1f} s), "
+    seconds = f"{result.duration_s:.1f}" if result.duration_s < 1e9 else f"{result.duration_s:.3g}"
+    lines.append(f"estimated duration {_hms(result.duration_s)} ({seconds} s), "
                  f"{len(result.measurements)} measurement{'s' if len(result.measurements) != 1 else ''}")
     return "\n".join(lines)
 
@@ -110,5 +116,9 @@ def dead_band_line(m) -> str:
 
 
 def _hms(t: float) -> str:
+    if not t < 1e9:  # ~32 years, or not finite: h:mm:ss means nothing there (and E411 says so)
+        from .limits import duration_text
+
+        return duration_text(t)
     t = int(round(t))
     return f"{t // 3600:d}:{t % 3600 // 60:02d}:{t % 60:02d}"

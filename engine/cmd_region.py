@@ -13,12 +13,12 @@ staircase). numpy and matplotlib are imported only here, and matplotlib only for
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 
 import click
 
+from . import jsonout
 from .cli import report_errors
 
 from .signals import FRAMES as FRAME_NAMES
@@ -195,7 +195,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
                 results.append({"frame": frame, "axis": axis, "angles_rad": [float(a) for a in angles],
                                 "angles_deg": [_deg(a) for a in angles]})
         if fmt == "json":
-            print(json.dumps(dict(head, target_g=target, solutions=results), indent=2))
+            print(jsonout.dumps(dict(head, target_g=target, solutions=results), indent=2))
         else:
             _print_head(head, station)
             print(f"target increment: {target:.6g} g (exact model, {station.output} convention)")
@@ -227,7 +227,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
             raise click.ClickException(f"cannot write the plot {plot_path}: {e.strerror or e}") from None
         plot_info = {"file": plot_path, "frames": mf, "grid": grid}
     if fmt == "json":
-        print(json.dumps(dict(head, bound_g=bound, frames=results, plot=plot_info), indent=2))
+        print(jsonout.dumps(dict(head, bound_g=bound, frames=results, plot=plot_info), indent=2))
         return
     _print_head(head, station)
     print(f"bound: |Δf| <= {bound:.6g} g on axes {', '.join(axes)} (exact increments)")
@@ -266,15 +266,10 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
 def _warn_driver_sections(station) -> None:
     """region needs only the geometry, but a station whose driver sections are wrong is one that check
     and run refuse: say so (stderr, exit status unchanged) rather than let the user find out later."""
-    try:
-        from tiltlab.drivers.factory import validate_station
-    except ImportError:  # no drivers package: nothing to compare with
-        return
-    from .diagnostics import DiagnosticError
+    from .session import station_errors
 
-    try:
-        validate_station(station)
-    except DiagnosticError as e:
+    e = station_errors(station)
+    if e is not None:
         n = len(e.diagnostics)
         first = e.diagnostics[0]
         print(f"warning: {station.file}: {n} error{'s' if n != 1 else ''} in the driver sections "

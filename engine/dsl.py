@@ -21,7 +21,7 @@ from .srcyaml import Span, YMap, YSeq, load_text, read_source
 
 FORMAT_VERSION = 1
 STATEMENTS = ("move", "step", "home", "start imu", "stop imu", "wait", "wait until", "settle", "sample",
-              "set", "log", "assert", "expect", "measure", "repeat", "for", "if")
+              "set", "log", "assert", "expect", "measure", "repeat", "for", "if", "calibrate")
 TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "interlocks", "steps")
 MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name", "approach", "design")
 DESIGNS = ("before-after", "before-after-back")
@@ -31,9 +31,10 @@ BLOCK_KEYS = {"repeat": ("repeat", "steps", "name"), "for": ("for", "steps", "na
 PARAM_DIMS = {"dwell": u.TIME, "settle": u.TIME, "bound": u.ACCELERATION, "step": u.ANGLE}
 MAX_NESTING = 32
 MAX_STATEMENT_CHARS = 10_000
+MAX_NAME_CHARS = 100  # the procedure's name is part of its run folder's name (at most 255 bytes)
 
 _GRAMMAR = Path(__file__).with_name("dsl.lark")
-_STARTS = ["statement", "measure_move", "for_header", "expr"]
+_STARTS = ["statement", "measure_move", "for_header", "expr", "scheme", "orientation"]
 _parser = None
 
 
@@ -96,14 +97,6 @@ def _err(loc: Loc, code: str, message: str, hint: str | None = None, length: int
 
 
 # ---------------------------------------------------------------- tree -> IR
-
-def _tok_loc(where: _Where, tok) -> Loc:
-    return where(tok.start_pos)
-
-
-def _loc_of(node) -> Loc:
-    return node.loc
-
 
 class _Builder:
     """Turns lark trees into IR nodes (a hand-written walk: faster than a Transformer, and it keeps
@@ -440,7 +433,7 @@ def _unknown_statement(text: str, where: _Where) -> DiagnosticError:
     word = text[pos:].split(None, 1)[0] if text[pos:].split() else text
     head = word.split(":")[0]
     hint = u.suggest(head, [s.split()[0] for s in STATEMENTS])
-    if head in ("measure", "repeat", "for", "if"):
+    if head in ("measure", "calibrate", "repeat", "for", "if"):
         hint = f"'{head}' is a block: write it as a YAML mapping, `- {head}: …` (see docs/dsl.md)"
     if hint is None:
         hint = "statements: move, step, home, start imu, stop imu, wait, settle, sample, set, log, assert, expect"
@@ -569,7 +562,7 @@ class _Reader:
                            u.suggest(str(key), allowed) or "keys: " + ", ".join(allowed), len(str(key)))
 
     def block(self, m: YMap, span: Span, depth: int):
-        kinds = [k for k in ("measure", "repeat", "for", "if", "do") if k in m]
+        kinds = [k for k in ("measure", "calibrate", "repeat", "for", "if", "do") if k in m]
         name = None
         if "name" in m:
             name = m["name"]
@@ -579,9 +572,9 @@ class _Reader:
             first = next(iter(m), None)
             if first is None:
                 raise _err(span.loc, "E105", "empty step")
-            guess = u.suggest(str(first), ("measure", "repeat", "for", "if", "do"))
+            guess = u.suggest(str(first), ("measure", "calibrate", "repeat", "for", "if", "do"))
             raise _err(m.key_loc(first), "E105", f"unknown block {first!r}",
-                       guess or "blocks are measure:, repeat:, for:, if: (or do: for a named statement)",
+                       guess or "blocks are measure:, calibrate:, repeat:, for:, if: (or do: for a named statement)",
                        len(str(first)))
         if "measure" in m and len(kinds) > 1 and kinds[1] == "repeat":
             kinds = ["measure"]  # `repeat:` is a key of measure
@@ -594,6 +587,11 @@ class _Reader:
         if kind == "measure":
             self.check_keys(m, MEASURE_KEYS, "measure")
             return self.measure(m, head_loc), text, name
+        if kind == "calibrate":  # engine/calib_dsl.py: the scheme, its positions and the fitted groups
+            from .calib_dsl import CALIBRATE_KEYS, parse_calibrate
+
+            self.check_keys(m, CALIBRATE_KEYS, "calibrate")
+            return parse_calibrate(self, m, head_loc), text, name
         self.check_keys(m, BLOCK_KEYS[kind], kind)
         if kind == "do":
             value = m["do"]
@@ -864,6 +862,11 @@ def _parse_procedure(text: str, file: str) -> ir.Procedure:
     elif not isinstance(name, (str, int)) or isinstance(name, bool) or not str(name).strip():
         r.errors.append(Diagnostic.at(doc.value_loc("procedure"), "error", "E108", "procedure: expected a name"))
         name = Path(file).stem
+    elif len(str(name)) > MAX_NAME_CHARS:
+        r.errors.append(Diagnostic.at(doc.value_loc("procedure"), "error", "E122",
+                                      f"procedure: the name is {len(str(name)):,} characters long; the limit is "
+                                      f"{MAX_NAME_CHARS} (it names the run folders)",
+                                      "a short name, e.g. `procedure: xy-resolution`; the long text belongs in title:"))
     name = str(name)
     strings = {}
     for key in ("title", "description", "station"):

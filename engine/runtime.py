@@ -1,4 +1,4 @@
-"""The scan engine: runs a checked procedure on a station, PLC style (DESIGN.md §6).
+"""The scan engine: runs a checked procedure on a station, PLC style (docs/runtime.md).
 
 Every scan, at a fixed period (station.scan_period):
 
@@ -31,8 +31,10 @@ from typing import Callable
 
 import numpy as np
 
+from . import events as journal_events
 from . import expr as ex
 from . import ir
+from . import limits
 from . import signals
 from . import units as u
 from .criteria import window_has_data
@@ -423,7 +425,7 @@ class Executor:
                  journal: Journal | None = None, samples: SampleWriter | None = None,
                  run_dir: Path | None = None, realtime: bool = False, t_offset: float = 0.0,
                  pace: float | None = None, observer: Observer | None = None, resume: ResumePoint | None = None,
-                 run_start: dict | None = None):
+                 run_start: dict | None = None, stop_after: int | None = None):
         self.proc, self.station = proc, station
         self.table, self.imu, self.clock = table, imu, clock
         self.journal, self.samples, self.run_dir = journal, samples, run_dir
@@ -432,6 +434,7 @@ class Executor:
         self.pace = pace
         self.observer = observer or Observer()
         self.resume = resume
+        self.stop_after = stop_after  # the last step to run (tiltlab.testing runs a range of steps)
         self.run_start = run_start or {}
         self.period = station.scan_period
         self.geometry = station.geometry
@@ -489,6 +492,10 @@ class Executor:
         """Safe to call from a signal handler: the next scan stops the run."""
         if self._abort is None:
             self._abort = (source, reason)
+
+    @property
+    def abort_requested(self) -> bool:
+        return self._abort is not None
 
     def request_pause(self) -> None:
         """Pause at the end of the current top-level step (a measurement is never cut in two)."""
@@ -717,7 +724,8 @@ class Executor:
         status, reason, source = COMPLETED, "all steps completed", None
         trace = None
         self.img.t = self.now()
-        self._j("run_start", **{k: v for k, v in self.run_start.items() if not k.startswith("_")})
+        self._j("run_start", **{"journal_format": journal_events.FORMAT, "procedure": self.proc.name,
+                                **{k: v for k, v in self.run_start.items() if not k.startswith("_")}})
         try:
             self.table.connect()
             self._latch()
@@ -932,7 +940,7 @@ class Executor:
     def _program(self):
         if self.resume is not None:
             yield from self._resume_preamble()
-        yield from self.interp.program(self.resume.step + 1 if self.resume else 1)
+        yield from self.interp.program(self.resume.step + 1 if self.resume else 1, self.stop_after)
         self.step = None
 
     def _resume_preamble(self):
@@ -1000,7 +1008,16 @@ class Executor:
             self._set_state(RUNNING, "resumed by the operator")
 
     def limits(self, plan: MovePlan) -> None:
-        pass  # the table's controller refuses what is beyond its limits (a fault); `check` told before
+        # the table's controller refuses what is beyond its limits (a fault); `check` told before. A move
+        # too slow to end within max_duration (`at 1e-300 deg/s`) is refused here, before it is sent.
+        self._within_limit(max(g.move_time(d, plan.rate) for g, d in zip(self.station.gimbals, plan.delta)),
+                           f"step {self.step_index}: {plan.what}")
+
+    def _within_limit(self, seconds: float, what: str) -> None:
+        """Refuse, before it starts, a wait, window or move longer than the station's max_duration:
+        a run reached without `tiltlab check` (E411) must not hang (engine/limits.py)."""
+        if limits.too_long(seconds, self.station.max_duration):
+            raise RunStop(FAULTED, "timeout", limits.too_long_message(what, seconds, self.station.max_duration))
 
     def move(self, plan: MovePlan, wait: bool):
         rate = {"rate_deg_s": math.degrees(plan.rate)} if plan.rate is not None else {}
@@ -1022,6 +1039,7 @@ class Executor:
         raise RunStop(FAULTED, "imu", f"step {self.step_index}: sampling with the IMU stopped (start imu first)")
 
     def wait(self, seconds: float):
+        self._within_limit(seconds, f"step {self.step_index}: wait")
         yield At(self.img.t + seconds)
 
     def wait_until(self, s: ir.WaitUntil, timeout: float | None):
@@ -1036,12 +1054,14 @@ class Executor:
                                               f"{expr_text(s.condition)}")
 
     def settle(self, d: float):
+        self._within_limit(d, f"step {self.step_index}: settle")
         w = Held(_in_position, d, self.img.t + d + 600.0, "settle")
         yield w
         if w.timed_out:
             raise RunStop(FAULTED, "timeout", f"the table did not stay in position for {d:g} s within 600 s")
 
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
+        self._within_limit(seconds, f"line {s.loc.line}: the {phase} window")
         w = yield from self._window(seconds)
         mid, r = measurement if measurement is not None else (None, None)
         self._j("window", step=self.step_index, measurement=mid, repeat=r, phase=phase,
@@ -1093,6 +1113,17 @@ class Executor:
         if self.journal is not None:
             self.journal.sync()
         return nothing()
+
+    def calibration(self, spec):  # engine/calib_run.py: the journal's calibration events
+        from .calib_run import started
+
+        started(self, spec)
+        return nothing()
+
+    def calibration_window(self, spec, k: int):
+        from .calib_run import window
+
+        return window(self, spec, k)
 
     # ------------------------------------------------ motion
 
