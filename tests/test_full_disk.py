@@ -87,7 +87,7 @@ def test_a_journal_on_a_full_disk_never_holds_a_torn_line(tmp_path, small_disk):
             "n = 0\n"
             "while True:\n"
             "    try:\n"
-            "        j.write('log', float(n), message='x' * 2000)\n"
+            "        j.write('log', float(n), step=0, line=0, message='x' * 2000)\n"
             "        n += 1\n"
             "    except OSError as e:\n"
             "        break\n"
