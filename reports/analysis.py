@@ -646,6 +646,27 @@ def statement(r: AxisResolution) -> str:
 _statement = statement  # the former name
 
 
+def short_statement(axis: str, r: dict) -> str | None:
+    """The one-line form of an axis' result (the summary's first lines, `tiltlab run`'s closing
+    summary), from result.json's `resolution.<axis>` lists like `statement`; None when there is no
+    bracket at all (the caller then says why, per group)."""
+    lo, hi = r.get("lower_g"), r.get("upper_g")
+    tested = sorted(set((r.get("resolved_g") or []) + (r.get("unresolved_g") or []) + (r.get("mixed_g") or [])
+                        + (r.get("inconclusive_g") or []) + (r.get("untestable_g") or [])))
+    if lo is not None and hi is not None:
+        return f"{axis}: {fmt_g(lo)} < resolution ≤ {fmt_g(hi)}"
+    if hi is not None:
+        smaller = [e for e in tested if e < hi]
+        why = ("smaller steps tested gave no definite failure" if smaller else "no smaller step was tested")
+        return f"{axis}: resolution ≤ {fmt_g(hi)} ({why}; no lower limit)"
+    if lo is not None:
+        larger = [e for e in tested if e > lo]
+        why = ("no step tested was resolved" if not r.get("resolved_g") else
+               "no step above it was resolved" if larger else "no larger step was tested")
+        return f"{axis}: resolution coarser than {fmt_g(lo)} ({why})"
+    return None
+
+
 # ------------------------------------------------------------------ a whole run
 
 def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion: Criterion = Criterion(),

@@ -8,7 +8,7 @@ is the short form a reader takes in at a glance.
 
 from __future__ import annotations
 
-from .analysis import AXES, fmt_g
+from .analysis import AXES, short_statement
 
 # Why a group could not take part in a bracket, as a phrase after "its N step(s)".
 _WHY = {
@@ -32,13 +32,9 @@ def axis_line(result: dict, axis: str) -> str:
     r = (result.get("resolution") or {}).get(axis)
     if r is None:
         return f"{axis}: not measured"
-    lo, hi = r.get("lower_g"), r.get("upper_g")
-    if lo is not None and hi is not None:
-        return f"{axis}: {fmt_g(lo)} < resolution ≤ {fmt_g(hi)}"
-    if hi is not None:
-        return f"{axis}: resolution ≤ {fmt_g(hi)} (every step tested was resolved; no lower limit)"
-    if lo is not None:
-        return f"{axis}: resolution coarser than {fmt_g(lo)} (no step tested was resolved)"
+    line = short_statement(axis, r)  # the bracket's wording lives with the statement (reports/analysis.py)
+    if line is not None:
+        return line
     verdicts = group_verdicts(result, axis)
     counts: dict[str, int] = {}
     for v in verdicts:

@@ -97,3 +97,22 @@ def test_the_sentence_cannot_name_a_step_the_lists_do_not_have():
         if r.upper_g is not None:
             assert all(e in r.resolved_g for e in [r.upper_g])
             assert not any(e >= r.upper_g for e in r.unresolved_g + r.mixed_g)
+
+
+def test_the_one_line_form_says_no_more_than_the_lists():
+    """The summary's first line per axis (reports/axis_line.py) from the same lists as the statement."""
+    from tiltlab.reports.result import _resolution
+
+    def line(*groups):
+        return A.short_statement("y", _resolution(bracket(*groups)))
+
+    assert line(group(1, 8 * UG, ["inconclusive"]), group(2, 20 * UG, ["resolved"])) == \
+        "y: resolution ≤ 20 µg (smaller steps tested gave no definite failure; no lower limit)"
+    assert line(group(1, 20 * UG, ["resolved"])) == "y: resolution ≤ 20 µg (no smaller step was tested; no lower limit)"
+    assert line(group(1, 5 * UG, ["resolved"]), group(2, 8 * UG, ["unresolved"])) == \
+        "y: resolution coarser than 8 µg (no larger step was tested)"
+    assert line(group(1, 8 * UG, ["unresolved"]), group(2, 20 * UG, ["inconclusive"])) == \
+        "y: resolution coarser than 8 µg (no step tested was resolved)"
+    assert line(group(1, 5 * UG, ["resolved"]), group(2, 8 * UG, ["unresolved"]), group(3, 20 * UG, ["mixed"])) == \
+        "y: resolution coarser than 20 µg (no larger step was tested)"
+    assert line(group(1, 5 * UG, ["inconclusive"])) is None

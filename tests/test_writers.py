@@ -239,7 +239,8 @@ def test_the_summary_says_which_readings_could_not_test_the_criterion(tmp_path):
     ms = [SynthMeasurement(expected_g={"x": e, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i)
           for i, e in enumerate([9e-11, 20e-6])]
     result = write_all(make_run(tmp_path / "run", SynthRun(ms, noise_density=0.2e-6, seed=1)), plots=False)
-    assert result["summary"][0] == "x: resolution ≤ 20 µg (every step tested was resolved; no lower limit)"
+    # the second-order step was tested too: the line must not say every step tested was resolved
+    assert result["summary"][0] == "x: resolution ≤ 20 µg (smaller steps tested gave no definite failure; no lower limit)"
     assert result["summary"][-1] == ("1 of 2 measured axis readings met the 50 % criterion at the 3σ confidence "
                                      "bound; 1 of them could not test it.")
     ms = [SynthMeasurement(expected_g={"x": 9e-11, "y": 0.0, "z": 0.0}, axes=("x",), step=2)]
