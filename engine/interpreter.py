@@ -5,8 +5,10 @@ meaning of a procedure: the commanded pose, the variables, whether the IMU was s
 defaults (a measure's dwell and settle), how `repeat`, `for`, `if`, `set`, `wait`, `settle`,
 `sample`, `measure`, `move`/`home`, `assert`/`expect` and `log` evaluate their expressions, which
 values are errors (an `if` on a number, a `repeat` of 2.5 times, a negative duration), the order in
-which a measure samples, moves, settles and samples again, and which interlocks are armed (those on
-imu.* signals only while the IMU runs). A back end supplies what a station does:
+which a measure approaches, samples, moves, settles, samples again and goes back (its `approach`,
+`design` and `return` options), the dead band's history along the commanded path
+(engine/deadband.py), and which interlocks are armed (those on imu.* signals only while the IMU
+runs). A back end supplies what a station does:
 
 - engine/checker.py (`_Checker`), a symbolic station: poses, an estimated clock, the model's
   increments, the station's limits; each finding is a diagnostic and the walk goes on;
@@ -20,7 +22,9 @@ Adding a statement: its IR node (ir.py), its parsing (dsl.py), one branch in `In
 below that evaluates its expressions with `quantity`/`duration`/`condition` and calls back-end
 primitives; a new primitive is a method on `Backend` with one implementation in each back end.
 Adding a measure option: a field on `ir.Measure` (parsed in dsl.py), read in `Interpreter.measure`,
-where the sequence of one repeat is spelt out; pass what a back end must know through `MeasureSpec`.
+where the sequence of one repeat is spelt out; pass what a back end must know through `MeasureSpec`
+(the checker judges it in `_Checker.measured`, the runtime journals it in `Executor.measured`).
+tests/test_equivalence.py then proves the two back ends agree: add the option to its generator.
 """
 
 from __future__ import annotations
@@ -110,6 +114,8 @@ class Backend(Protocol):
     def settle(self, seconds: float) -> Gen: ...
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement: tuple[int, int] | None = None) -> Gen: ...
     def measured(self, spec: MeasureSpec, before, after, back=None) -> Gen: ...
+    def calibration(self, spec) -> Gen: ...  # a `calibrate:`'s plan (engine/calib_interp.CalibrationSpec)
+    def calibration_window(self, spec, k: int) -> Gen: ...  # the dwell at position k
     def check(self, s: ir.Check, passed: bool, live: bool) -> Gen: ...
     def log(self, s: ir.Log, message: str) -> Gen: ...
     def fork(self) -> object: ...  # a copy of the back end's own state, for an `if` explored both ways
@@ -271,10 +277,10 @@ class Interpreter:
 
     # ------------------------------------------------ steps and blocks
 
-    def program(self, start: int = 1) -> Gen:
-        """Every top-level step from `start` (1-based) on."""
+    def program(self, start: int = 1, stop: int | None = None) -> Gen:
+        """The top-level steps from `start` to `stop` (1-based, both included; None: to the end)."""
         for step in self.proc.steps:
-            if step.index < start:
+            if step.index < start or (stop is not None and step.index > stop):
                 continue
             self.step = step
             yield from self.be.step_start(step)
@@ -366,6 +372,10 @@ class Interpreter:
                 yield from self.both_branches(s)
             else:
                 yield from self.block(s.then if ok else s.otherwise)
+        elif isinstance(s, ir.Calibrate):  # engine/calib_interp.py: positions, moves, settles, dwells
+            from .calib_interp import calibrate
+
+            yield from calibrate(self, s)
         else:  # pragma: no cover - the parser makes no other nodes
             raise TypeError(f"unknown statement {s!r}")
 
