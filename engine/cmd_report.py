@@ -47,4 +47,10 @@ def command(run_dir: Path, fmt: str, open_: bool, operator: str | None, no_plots
         click.echo(f"note: the run's status is {result['status']}; the report covers what was measured before the end",
                    err=True)
     if open_:
-        webbrowser.open(html_path.resolve().as_uri())
+        try:
+            opened = webbrowser.open(html_path.resolve().as_uri())
+        except Exception:  # webbrowser.Error, or a browser command that cannot start
+            opened = False
+        if not opened:
+            click.echo(f"tiltlab report: could not open a browser here (none found, or it failed to start); "
+                       f"open {html_path.resolve()} yourself", err=True)

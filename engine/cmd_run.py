@@ -132,7 +132,7 @@ def _signals(executor):
 
 def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=None, pace=None,
             observer=None, resume=None, resumed_from=None, t_offset=0.0, samples_before=0,
-            force_sim=False, reports=True, drivers=None):
+            force_sim=False, reports=True, drivers=None, unit=None):
     """Run `proc` on `station` into the existing `run_dir` (sources already copied there, or an earlier
     segment's folder on resume); returns the RunResult.
 
@@ -161,13 +161,15 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         "station": station.name, "station_file": str(station.file),
         "seed": seed, "realtime": realtime, "tiltlab_version": __version__,
         "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},
-        "operator": operator, "resumed_from": resumed_from,
+        "operator": operator, "unit": unit or station.unit, "resumed_from": resumed_from,
         "scan_period_s": station.scan_period,
         "_samples_before": samples_before,
     }
     if resume is not None:
         run_start["resume_after_step"] = resume.step
         run_start["superseded_measurements"] = list(resume.superseded)
+    if hasattr(observer, "open_run"):  # the run history and the live page (engine/history.py, console_server.py)
+        observer.open_run(run_dir)
     ex = Executor(proc, station, table, imu, clock, journal=journal, samples=samples, run_dir=run_dir,
                   realtime=realtime, t_offset=t_offset, pace=pace if not realtime else None,
                   observer=observer, resume=resume, run_start=run_start)
@@ -203,7 +205,7 @@ def write_reports(run_dir: Path, operator=None):
 
 
 def start_run(file, *, station_opt=None, out="runs", realtime=False, seed=0, operator=None, pace=None,
-              observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None):
+              observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None, unit=None):
     """A new run: a folder under `out` with copies of the procedure and station files, then `execute`.
     `proc`/`station` may be given already loaded (and checked); `file` is then only for the record."""
     from .runfolder import copy_sources, new_run_dir
@@ -213,7 +215,7 @@ def start_run(file, *, station_opt=None, out="runs", realtime=False, seed=0, ope
     run_dir = new_run_dir(out, proc.name)
     copy_sources(run_dir, proc.file, station.file)
     return execute(proc, station, run_dir, realtime=realtime, seed=seed, operator=operator, pace=pace,
-                   observer=observer, force_sim=force_sim, reports=reports, drivers=drivers)
+                   observer=observer, force_sim=force_sim, reports=reports, drivers=drivers, unit=unit)
 
 
 def resume_point(run_dir: Path):
@@ -328,62 +330,6 @@ class PlainObserver:
             self.echo(f"  {'assert' if rec['hard'] else 'expect'} failed (line {rec['line']}): {rec['text']}")
 
 
-class RichObserver(PlainObserver):
-    """A progress bar (step, elapsed, ETA) and a live line with the pose and the latest sample."""
-
-    def __init__(self, proc, duration_s, console):
-        from rich.console import Group
-        from rich.live import Live
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-        from rich.text import Text
-
-        self.console = console
-        super().__init__(proc, echo=lambda s: console.print(s, markup=False, highlight=False))
-        self.progress = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console,
-                                 auto_refresh=False)
-        self.total = duration_s if duration_s and duration_s > 0 else float(len(proc.steps))
-        self.by_time = bool(duration_s and duration_s > 0)
-        self.task = self.progress.add_task("starting", total=self.total)
-        self.line = Text("")
-        self.live = Live(Group(self.progress, self.line), console=console, refresh_per_second=8, transient=False)
-        self.t0 = None
-
-    def __enter__(self):
-        self.live.__enter__()
-        return self
-
-    def __exit__(self, *exc):
-        self.live.__exit__(*exc)
-
-    def step_start(self, step):
-        self.progress.update(self.task, description=f"step {step.index}/{self.n}: {step.text[:40]}")
-        if not self.by_time:
-            self.progress.update(self.task, completed=step.index - 1)
-        self.live.refresh()
-
-    def tick(self, ex):
-        img = ex.img
-        if self.t0 is None:
-            self.t0 = img.t
-        if self.by_time:
-            self.progress.update(self.task, completed=min(self.total, img.t - self.t0))
-        pose = "  ".join(f"{f} {math.degrees(a):+10.5f}°" for f, a in
-                         zip(("outer", "middle", "inner"), (img.outer, img.middle, img.inner)))
-        if img.imu_on and img.samples:
-            sample = (f"x {img.ax:+.7f} g  y {img.ay:+.7f} g  z {img.az:+.7f} g  {img.temp:.2f} °C  "
-                      f"({img.samples} samples)")
-        else:
-            sample = "IMU off"
-        # two short lines rather than one that wraps on an 80-column terminal
-        self.line.plain = f"t {img.t:9.2f} s  {pose}\n{'':13}{sample}"
-        self.live.refresh()
-
-    def step_end(self, step):
-        if not self.by_time:
-            self.progress.update(self.task, completed=step.index)
-
-
 def _coverage_text(rec: dict) -> str:
     """`after window has 50 of 101 samples`, for the windows that fail the coverage rule."""
     from .runtime import window_has_data
@@ -473,13 +419,17 @@ def _console():
     return Console(highlight=False)
 
 
-def _run_display(proc, duration, fn):
+def _run_display(proc, duration, fn, extra=()):
+    """Run `fn(observer)` with the terminal's display (engine/progress.py) and the `extra` observers."""
+    from .progress import BarDisplay, Fanout, LineProgress
+
     console = _console()
     if sys.stdout.isatty():
-        with RichObserver(proc, duration, console) as obs:
-            result = fn(obs)
+        echo = PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False))
+        with BarDisplay(proc, duration, console, echo) as obs:
+            result = fn(Fanout(obs, *extra))
     else:
-        result = fn(PlainObserver(proc))
+        result = fn(Fanout(PlainObserver(proc), LineProgress(proc, duration), *extra))
     return console, result
 
 
@@ -531,10 +481,11 @@ def _user_errors(func):
 @click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the simulated station.")
 @click.option("--operator", metavar="NAME", help="Who ran it (recorded in the journal and the report).")
+@click.option("--unit", metavar="SN", help="Serial number of the unit under test (default: the station's unit:).")
 @click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
 @report_errors
 @_user_errors
-def run_command(file, station_opt, out, realtime, seed, operator, pace):
+def run_command(file, station_opt, out, realtime, seed, operator, unit, pace):
     """Run a procedure on its station; the record goes to a new folder under --out.
 
     The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
@@ -549,9 +500,13 @@ def run_command(file, station_opt, out, realtime, seed, operator, pace):
     timing = "virtual time" if station.simulated and not realtime else "real time"
     about = f", about {_hms(duration)} of station time" if duration else ""
     click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}")
+    from .history import Indexer, database_url
+
+    indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
     console, result = _run_display(proc, duration, lambda obs: start_run(
         file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
-        proc=proc, station=station))
+        proc=proc, station=station, unit=unit), extra=(indexer,))
+    indexer.finish(result.run_dir)
     _finish(console, result, proc)
 
 
@@ -572,8 +527,14 @@ def resume_command(run_dir, realtime, pace):
         sys.exit(EXIT_OK)
     proc = load_procedure(run_dir / "procedure.yaml")
     click.echo(f"resuming {run_dir} after step {point.step} of {len(proc.steps)}")
+    from .history import Indexer, database_url
+    from .station import load_station
+
+    indexer = Indexer(database_url(run_dir.parent, load_station(run_dir / "station.yaml")),
+                      warn=lambda m: click.echo(m, err=True))
     console, result = _run_display(proc, None, lambda obs: continue_run(
-        run_dir, realtime=realtime, pace=pace, observer=obs))
+        run_dir, realtime=realtime, pace=pace, observer=obs), extra=(indexer,))
+    indexer.finish(run_dir)
     _finish(console, result, proc)
 
 

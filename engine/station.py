@@ -174,6 +174,8 @@ class Station:
     safe_state: tuple[str, ...] = ("stop", "hold")
     watchdog_overruns: int = 10
     source: str = field(default="", repr=False, compare=False)
+    unit: str | None = None  # serial number of the unit mounted on the station (docs/history.md)
+    database: str | None = None  # the run history's URL or SQLite path (docs/history.md)
 
     @property
     def geometry(self) -> Geometry:
@@ -227,6 +229,8 @@ def parse_station(text: str, file: str = "<station>") -> Station:
         raise top.error("scan_period", "E206", "scan_period must be between 0.1 ms and 1 s")
     watchdog = top.number("watchdog_overruns", 10, integer=True)
     safe_state = _safe_state(top)
+    unit = top.string("unit")
+    database = top.string("database")
 
     table = top.section("table")
     if not table.has("frames"):
@@ -254,6 +258,7 @@ def parse_station(text: str, file: str = "<station>") -> Station:
         local_g=local_g, imu_rate=rate, noise_density=density, imu_resolution=resolution,
         scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
         table=table, imu=imu, safe_state=safe_state, watchdog_overruns=watchdog, source=text,
+        unit=unit, database=database,
     )
 
 

@@ -149,7 +149,9 @@ def wait_for(pred, timeout: float = 30.0, what: str = "condition"):
 
 def wait_for_run_folder(out: Path, timeout: float = 30.0) -> Path:
     """The run folder a `tiltlab run --out OUT` started in the background makes, once it is there."""
-    return wait_for(lambda: next(iter(out.iterdir()), None) if out.exists() else None, timeout, what="run folder")
+    # folders only: the runs folder also holds the run history's tiltlab.sqlite (docs/history.md)
+    return wait_for(lambda: next((p for p in out.iterdir() if p.is_dir()), None) if out.exists() else None,
+                    timeout, what="run folder")
 
 
 def journal_lines(run_dir: Path) -> list[dict]:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from runtime_helpers import REPO, events, only_run_dir, run_cli, samples, write_procedure
-from tiltlab.engine.cmd_run import RichObserver, start_run
+from tiltlab.engine.cmd_run import PlainObserver, start_run
 
 SHORT = ("  - start imu\n"
          "  - move middle to 45 deg\n"
@@ -106,7 +106,10 @@ def test_the_terminal_display_shows_progress_and_the_live_line(tmp_path):
     proc = load_procedure(proc_path)
     buf = io.StringIO()
     console = Console(file=buf, force_terminal=True, width=160)
-    with RichObserver(proc, 20.0, console) as obs:
+    from tiltlab.engine.progress import BarDisplay
+
+    events = PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False))
+    with BarDisplay(proc, 20.0, console, events) as obs:
         obs.tick_seconds = 0.0
         result = start_run(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
     assert result.status == "completed"

@@ -142,7 +142,7 @@ def run(procedure, station, out, env=None, realtime=True, background=False):
 
 
 def folder(out):
-    runs = sorted(Path(out).iterdir())
+    runs = sorted(p for p in Path(out).iterdir() if p.is_dir())  # not the history's tiltlab.sqlite
     assert len(runs) == 1, runs
     return runs[0]
 

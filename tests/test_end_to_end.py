@@ -338,7 +338,7 @@ steps:
     out = tmp_path / "runs"
     r = cli("run", str(proc), "--out", str(out))
     assert r.exit_code == 1
-    (run_dir,) = out.iterdir()
+    (run_dir,) = [p for p in out.iterdir() if p.is_dir()]  # not the history's tiltlab.sqlite
     ev = journal(run_dir)
     fault = next(e for e in ev if e["event"] == "fault")
     assert fault["source"] == "interlock" and fault["step"] == 5 and "imu.y < -0.5 g" in fault["reason"]
