@@ -156,7 +156,7 @@ def record_at_start(run_dir: Path, start: dict) -> RunRecord | None:
     first = _first_start(Path(run_dir) / "journal.jsonl") or start
     return RunRecord(
         run_key=run_key(first), run_dir=str(Path(run_dir).resolve()), procedure=start.get("procedure"),
-        procedure_sha256=start.get("procedure_sha256"), station=start.get("station"), unit=start.get("unit"),
+        procedure_sha256=start.get("procedure_sha256"), station=start.get("station"), unit=start.get("unit") or first.get("unit"),
         operator=start.get("operator"), status="running", started_at=first.get("wall"), seed=start.get("seed"),
         tiltlab_version=start.get("tiltlab_version"), host=socket.gethostname(), indexed_at=_now())
 
