@@ -607,6 +607,19 @@ def _user_errors(func):
 
 
 
+def _serve_spec(value):
+    """--serve checked before anything runs: a usage error (exit code 2), not a traceback."""
+    if value is None:
+        return None
+    from .console_server import ServeSpecError, parse_spec
+
+    try:
+        parse_spec(value)
+    except ServeSpecError as e:
+        raise click.BadParameter(str(e)) from None
+    return value
+
+
 @click.command("run")
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
@@ -615,10 +628,12 @@ def _user_errors(func):
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the simulated station.")
 @click.option("--operator", metavar="NAME", help="Who ran it (recorded in the journal and the report).")
 @click.option("--unit", metavar="SN", help="Serial number of the unit under test (default: the station's unit:).")
+@click.option("--serve", metavar="[HOST:]PORT", callback=lambda c, p, v: _serve_spec(v),
+              help="Serve the live station page on PORT (0: a free one), on 127.0.0.1 unless HOST is given.")
 @click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
 @report_errors
 @_user_errors
-def run_command(file, station_opt, out, realtime, seed, operator, unit, pace):
+def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, pace):
     """Run a procedure on its station; the record goes to a new folder under --out.
 
     The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
@@ -633,13 +648,15 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, pace):
     timing = "virtual time" if station.simulated and not realtime else "real time"
     about = f", about {_hms(duration)} of station time" if duration else ""
     click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}")
+    from .console_server import serving
     from .history import Indexer, database_url
 
     indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
-    console, result = _run_display(proc, duration, lambda obs: start_run(
-        file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
-        proc=proc, station=station, unit=unit), extra=(indexer,))
-    indexer.finish(result.run_dir)
+    with serving(serve, proc, station, duration, echo=click.echo) as page:  # docs/console.md
+        console, result = _run_display(proc, duration, lambda obs: start_run(
+            file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
+            proc=proc, station=station, unit=unit), extra=(indexer, page))
+        indexer.finish(result.run_dir)
     _finish(console, result, proc)
 
 

@@ -1,0 +1,216 @@
+"""The live station page (`tiltlab run … --serve`): driven in headless Chromium through a simulated run,
+a pause from its button, a resume and an abort with its confirmation; a read-only viewer at the same
+time; the control token required for every button."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import re
+import subprocess
+import time
+import urllib.error
+import urllib.request
+
+import pytest
+
+from cdp import Browser, chromium_or_skip
+from runtime_helpers import TILTLAB, journal_lines, write_procedure
+from tiltlab.engine.console_server import LivePage, downsample, parse_spec, ServeSpecError
+
+STEPS = ("  - start imu\n"
+         "  - move middle to 45 deg\n"
+         "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n"
+         "  - wait 40 s\n"
+         "  - wait 40 s\n"
+         "  - home\n")
+PARAMS = "{step: 20 arcsec, dwell: 2 s, settle: 1 s, bound: 100 ug}"
+
+
+def _post(url: str, body: dict, token: str | None):
+    headers = {"Content-Type": "application/json"}
+    if token:
+        headers["Authorization"] = f"Bearer {token}"
+    req = urllib.request.Request(url + "api/control", data=json.dumps(body).encode(), headers=headers, method="POST")
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return r.status, json.load(r)
+    except urllib.error.HTTPError as e:
+        return e.code, json.load(e)
+
+
+def _start(tmp_path):
+    proc_path = write_procedure(tmp_path, STEPS, name="live", params=PARAMS)
+    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_DB"}
+    env.update(PYTHONUNBUFFERED="1", TILTLAB_REPORT_PLOTS="0")
+    p = subprocess.Popen(TILTLAB + ["run", str(proc_path), "--serve", "0", "--pace", "5", "--out", "runs"],
+                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    view = control = None
+    t_end = time.monotonic() + 60
+    while time.monotonic() < t_end and control is None:
+        line = p.stdout.readline()
+        if not line:
+            break
+        if line.startswith("live page: "):
+            view = line.split()[2]
+        if line.startswith("control: "):
+            control = line.split()[1]
+    assert view and control, p.stderr.read() if p.poll() is not None else "no URLs printed"
+    return p, view, control
+
+
+def test_the_page_follows_a_run_and_its_buttons_pause_resume_and_abort_it(tmp_path):
+    exe = chromium_or_skip()
+    p, view, control = _start(tmp_path)
+    assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", view) and control.startswith(view + "#token=")
+    token = control.split("#token=")[1]
+    out_lines: list[str] = []
+
+    async def drive():
+        async with Browser(exe, str(tmp_path / "profile-control"), control) as page, \
+                Browser(exe, str(tmp_path / "profile-viewer"), view) as viewer:
+            await page.wait_js("document.getElementById('state').textContent === 'running'", 60, "running")
+            assert await page.js("document.getElementById('role').textContent") == "control"
+            # the page updates while the run goes: station time moves, the current step changes
+            t1 = float(await page.wait_js("document.getElementById('t').textContent !== '—' && "
+                                          "document.getElementById('t').textContent"))
+            await asyncio.sleep(1.0)
+            t2 = float(await page.js("document.getElementById('t').textContent"))
+            assert t2 > t1
+            assert await page.js("document.getElementById('procedure').textContent") == "live"
+            # each measurement's verdict appears as soon as it is decided
+            verdict = await page.wait_js(
+                "(() => { const c = document.querySelector('#measurements tbody tr td:nth-child(7)');"
+                " return c && c.textContent !== 'deciding…' && c.textContent; })()", 60, "a verdict")
+            await page.wait_js("document.querySelector('#steps li.current')?.value === 4", 60, "step 4 current")
+            assert await page.js("[...document.querySelectorAll('#steps li.done')].map(e => e.value)") == [1, 2, 3]
+            assert (await page.js("document.getElementById('pose-middle').textContent")).startswith("+45.0")
+            assert "samples" in (await page.js("document.getElementById('imu-state').textContent"))
+            assert await page.js("document.getElementById('plot-points').textContent") != "0"
+            assert "not table.fault: holds" in (await page.js("document.getElementById('interlocks').textContent"))
+            # the read-only viewer sees the same run, and its buttons are off
+            await viewer.wait_js("document.getElementById('state').textContent === 'running'", 30, "viewer running")
+            assert await viewer.js("document.getElementById('role').textContent") == "view only"
+            assert await viewer.js("['pause','resume','abort'].every(b => document.getElementById(b).disabled)")
+            assert _post(view, {"action": "pause"}, None)[0] == 403
+            assert _post(view, {"action": "pause"}, "not-the-token")[0] == 403
+            # Pause: at the end of the current step (step 4), through the runtime's request path
+            await page.wait_js("!document.getElementById('pause').disabled", 10, "pause enabled")
+            await page.js("document.getElementById('pause').click()")
+            await page.wait_js("document.getElementById('state').textContent === 'paused'", 60, "paused")
+            assert await viewer.wait_js("document.getElementById('state').textContent === 'paused'", 10)
+            run_dir = next(d for d in (tmp_path / "runs").iterdir() if d.is_dir())
+            states = [e for e in journal_lines(run_dir) if e["event"] == "state"]
+            assert states[-1]["to"] == "paused"
+            steps_started = [e["step"] for e in journal_lines(run_dir) if e["event"] == "step_start"]
+            assert steps_started == [1, 2, 3, 4]
+            await asyncio.sleep(1.5)  # it stays paused: no step starts
+            assert [e["step"] for e in journal_lines(run_dir) if e["event"] == "step_start"] == [1, 2, 3, 4]
+            assert await page.js("document.getElementById('resume').disabled") is False
+            await page.js("document.getElementById('resume').click()")
+            await page.wait_js("document.querySelector('#steps li.current')?.value === 5", 30, "step 5 running")
+            # Abort asks first; Cancel leaves the run alone
+            await page.js("document.getElementById('abort').click()")
+            assert await page.js("document.getElementById('abort-confirm').hidden") is False
+            await page.js("document.getElementById('abort-no').click()")
+            assert await page.js("document.getElementById('abort-confirm').hidden") is True
+            assert await page.js("document.getElementById('state').textContent") == "running"
+            await page.js("document.getElementById('abort').click()")
+            await page.js("document.getElementById('abort-yes').click()")
+            await page.wait_js("document.getElementById('state').textContent === 'aborted'", 30, "aborted")
+            ended = await page.wait_js("!document.getElementById('ended').hidden && "
+                                       "document.getElementById('ended').textContent", 10)
+            assert "aborted from the live station page" in ended
+            return verdict, run_dir
+
+    try:
+        verdict, run_dir = asyncio.run(drive())
+        out, err = p.communicate(timeout=120)
+        out_lines = out.splitlines()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 1, err  # an aborted run
+    end = [e for e in journal_lines(run_dir) if e["event"] == "run_end"][-1]
+    assert end["status"] == "aborted" and end["reason"] == "aborted from the live station page"
+    fault = [e for e in journal_lines(run_dir) if e["event"] == "fault"][-1]
+    assert fault["source"] == "operator"
+    assert any(e["event"] == "safe_state" for e in journal_lines(run_dir))
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["measurements"][0]["verdict"]["y"] == verdict  # the page's verdict is the report's
+    assert any(line.startswith("state: running -> paused") for line in out_lines)
+
+
+def test_the_control_token_is_needed_and_bad_requests_are_refused(tmp_path):
+    p, view, control = _start(tmp_path)
+    token = control.split("#token=")[1]
+    try:
+        with urllib.request.urlopen(view + "api/state", timeout=10) as r:
+            state = json.load(r)
+        assert state["static"]["procedure"] == "live" and [s["index"] for s in state["static"]["steps"]] == [1, 2, 3, 4, 5, 6]
+        with urllib.request.urlopen(view, timeout=10) as r:
+            html = r.read().decode()
+            assert "Content-Security-Policy" in r.headers and "default-src 'self'" in r.headers["Content-Security-Policy"]
+        assert '<script src="console.js"' in html and "http" not in html.split("<body>")[0].replace("http-equiv", "")
+        assert _post(view, {"action": "abort"}, None) == (403, {"ok": False, "message": "this viewer has no control token (read-only)"})
+        code, body = _post(view, {"action": "explode"}, token)
+        assert code in (400, 409)
+        deadline = time.monotonic() + 30
+        while True:  # once the executor is seen, a good token aborts
+            code, body = _post(view, {"action": "abort"}, token)
+            if code == 200 or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
+        assert code == 200 and "safe state" in body["message"]
+        p.communicate(timeout=120)
+        assert p.returncode == 1
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
+def test_serve_spec_and_errors():
+    assert parse_spec("8765") == ("127.0.0.1", 8765)
+    assert parse_spec(":0") == ("127.0.0.1", 0)
+    assert parse_spec("0.0.0.0:80") == ("0.0.0.0", 80)
+    assert parse_spec("[::1]:9000") == ("::1", 9000)
+    for bad in ("http", "1:2:x", "70000", "[::1]9000"):
+        with pytest.raises(ServeSpecError):
+            parse_spec(bad)
+
+
+def test_a_bad_serve_option_is_a_message_and_nothing_runs(tmp_path):
+    proc_path = write_procedure(tmp_path, STEPS, name="live", params=PARAMS)
+    r = subprocess.run(TILTLAB + ["run", str(proc_path), "--serve", "abc", "--out", "runs"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--serve 'abc': the port must be a number" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "runs").exists()
+
+
+def test_the_plot_is_the_last_minutes_in_a_bounded_number_of_bucket_means():
+    pts = [(t * 0.5, 0.001 * t, -0.002 * t, -1.0) for t in range(4000)]  # 2000 s of points
+    d = downsample(pts, window_s=600.0, n=300)
+    assert len(d["t"]) == 300 and d["t"][0] >= 2000 - 0.5 - 600 and d["t"][-1] <= 1999.5
+    # bucket means: each is the mean of its points, so a linear series stays on its line
+    for t, x in zip(d["t"], d["x"]):
+        assert x == pytest.approx(0.002 * t, rel=1e-9)
+    assert all(z == -1.0 for z in d["z"])
+    small = downsample(pts[:10])
+    assert small["t"] == [p[0] for p in pts[:10]]
+
+
+def test_a_port_in_use_is_a_message_and_nothing_runs(tmp_path):
+    import socket
+
+    proc_path = write_procedure(tmp_path, STEPS, name="live", params=PARAMS)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        r = subprocess.run(TILTLAB + ["run", str(proc_path), "--serve", str(port), "--out", "runs"], cwd=tmp_path,
+                           capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "address already in use" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "runs").exists()
