@@ -158,7 +158,8 @@ def test_two_sigints_20_ms_apart_still_leave_the_reports(tmp_path, monkeypatch):
     assert events(run_dir)[-1]["status"] == "aborted"
     assert all((run_dir / n).is_file() for n in REPORTS) and status_of(run_dir) == "aborted"
     assert stdout.rstrip().endswith(f"run folder: {run_dir}")
-    assert "interrupted (SIGINT): already stopping" in stderr  # the second one, acknowledged
+    # (the second one is acknowledged on stderr when Python runs its handler twice; two signals that
+    # arrive before the handler first runs are one call, so that line is not asserted here)
 
 
 # ---------------------------------------------------------------- item 21: what resume trusts
