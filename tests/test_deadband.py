@@ -76,7 +76,10 @@ def test_approach_costs_its_excursions_in_the_duration():
     plain, approached = check(""), check("    approach: true\n")
     # per repeat: out and back 0.2 deg (two triangles of 2·√(0.2/20) s) and a settle of 5 s
     per = 2 * 2 * math.sqrt(0.2 / 20) + 5.0
-    assert approached.duration_s - plain.duration_s == pytest.approx(3 * per, rel=1e-6)
+    # the estimate counts scans as the runtime does (tests/test_equivalence.py): each leg and the
+    # settle end on a 10 ms scan, the settle's timer starting on the scan after the second leg
+    assert approached.duration_s - plain.duration_s == pytest.approx(3 * per, abs=3 * 3 * 0.01)
+    assert approached.duration_s - plain.duration_s >= 3 * per
     assert approached.measurements[0].to_json()["approach_deg"] == {"middle": pytest.approx(0.2)}
     sized = check("    approach: 0.5 deg\n")
     assert sized.measurements[0].approach == {"middle": pytest.approx(math.radians(0.5))}
