@@ -201,8 +201,9 @@ class LivePage:
         img = ex.img
         interlocks = []
         # the executor's compiled interlocks and the armed ones (imu.* ones arm with the IMU's first sample)
-        armed = {text for _, text in getattr(ex, "_active", ())}
-        for cond, text, _ in getattr(ex, "interlocks", ()):
+        armed = {item[1] for item in getattr(ex, "_active", ())}
+        for item in getattr(ex, "interlocks", ()):  # (condition, text, …)
+            cond, text = item[0], item[1]
             try:
                 ok = bool(cond(img))
             except Exception:  # an interlock that cannot be evaluated yet (no IMU sample) is unknown
