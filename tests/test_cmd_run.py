@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from runtime_helpers import REPO, events, only_run_dir, run_cli, samples, write_procedure
-from tiltlab.engine.cmd_run import PlainObserver, start_run
+from tiltlab.engine.cmd_run import RichObserver
+from tiltlab.engine.session import start as start_run
 
 SHORT = ("  - start imu\n"
          "  - move middle to 45 deg\n"
@@ -117,10 +118,7 @@ def test_the_terminal_display_shows_progress_and_the_live_line(tmp_path):
     proc = load_procedure(proc_path)
     buf = io.StringIO()
     console = Console(file=buf, force_terminal=True, width=160)
-    from tiltlab.engine.progress import BarDisplay
-
-    events = PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False))
-    with BarDisplay(proc, 20.0, console, events) as obs:
+    with RichObserver(proc, 20.0, console) as obs:
         obs.tick_seconds = 0.0
         result = start_run(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
     assert result.status == "completed"
@@ -347,7 +345,8 @@ def test_a_window_with_less_than_half_its_samples_shows_no_data(tmp_path):
     import json
 
     from runtime_helpers import sim_drivers
-    from tiltlab.engine.cmd_run import PlainObserver, _load
+    from tiltlab.engine.cmd_run import PlainObserver
+    from tiltlab.engine.session import load as _load
     from tiltlab.engine.dsl import load_procedure
 
     steps = SHORT.replace("dwell: 2 s", "dwell: 0.6 s")

@@ -10,7 +10,8 @@ REPO = Path(__file__).resolve().parents[1]
 DSL_MD = (REPO / "docs" / "dsl.md").read_text(encoding="utf-8")
 CHECKING_MD = (REPO / "docs" / "checking.md").read_text(encoding="utf-8")
 SOURCES = [REPO / "engine" / f for f in ("dsl.py", "interpreter.py", "checker.py", "expr.py", "srcyaml.py", "station.py",
-                                         "noise_config.py")]
+                                         "noise_config.py", "calib_dsl.py", "calib_check.py", "calib_plan.py")]
+SOURCES.append(REPO / "drivers" / "calibrated_imu.py")
 
 
 def test_every_yaml_example_of_the_language_reference_parses():
