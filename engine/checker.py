@@ -28,6 +28,7 @@ from . import deadband
 from . import expr as ex
 from . import noise
 from . import ir
+from . import limits
 from . import signals
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
@@ -269,6 +270,8 @@ class _Checker:
         self.hints_given = 0
         self.paper_frames = _paper_like(self.geom, model)
         self.lines = proc.source.splitlines()
+        self.current: ir.Stmt | None = None  # the statement being walked (the last one begun)
+        self.over_limit: tuple[Loc, float] | None = None  # where the estimate first passed max_duration
         self.failed_interlocks: set[int] = set()
         self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
         self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
@@ -338,6 +341,8 @@ class _Checker:
         return value, self.tainted
 
     def statement(self, s: ir.Stmt) -> None:
+        self.note_time()  # the clock so far is the statements' before this one
+        self.current = s
         self.executed += 1
         if self.executed > MAX_EXECUTED:
             self.add(s.loc, "error", "E404", f"the procedure executes more than {MAX_EXECUTED} statements when its loops are unrolled")
@@ -359,9 +364,27 @@ class _Checker:
         need = iterations * max(1, self.static_size(body))
         if self.executed + need > MAX_EXECUTED:
             self.add(s.loc, "error", "E404",
-                     f"this loop would execute {need:.3g} statements ({iterations} × {self.static_size(body)}); "
-                     f"the limit for a procedure is {MAX_EXECUTED}", "split the procedure, or repeat fewer times")
+                     f"this loop would execute {_count(need)} statements ({_count(iterations)} × "
+                     f"{_count(self.static_size(body))}); the limit for a procedure is {MAX_EXECUTED:,}",
+                     "split the procedure, or repeat fewer times")
             raise _Abort
+
+    def note_time(self) -> None:
+        """Remember the statement after which the estimated clock first passed max_duration."""
+        if self.over_limit is None and self.current is not None and \
+                limits.too_long(self.clock.t, self.station.max_duration):
+            self.over_limit = (self.current.loc, self.clock.t)
+
+    def time_limit(self) -> None:
+        """E411: the estimated station time is above the station's max_duration (engine/limits.py)."""
+        self.note_time()
+        if self.over_limit is None:
+            return
+        loc, t_here = self.over_limit
+        self.add(loc, "error", "E411",
+                 limits.too_long_message("the procedure", self.clock.t, self.station.max_duration)
+                 + f"; the estimate passes it here ({limits.duration_text(t_here)})",
+                 f"shorten the waits and dwells, or raise `max_duration` in the station file ({self.station.file})")
 
     def fork(self) -> _Clock:
         return self.clock.copy()
@@ -607,7 +630,11 @@ class _Checker:
         if key in self.sizes:
             return self.sizes[key]
         if isinstance(s, ir.Repeat):
-            n = 1 + self.static_size(s.body)  # the count is known only when the loop is reached
+            # a literal count is known now, so nested loops are judged by their product at the outermost;
+            # any other count is known only when the loop is reached
+            count = s.count.value if isinstance(s.count, ir.Num) and s.count.dim == u.DIMENSIONLESS else None
+            times = int(count) if count is not None and math.isfinite(count) and count == int(count) and count >= 0 else 1
+            n = 1 + times * self.static_size(s.body)
         elif isinstance(s, ir.For):
             n = 1 + self.static_size(s.body)
         elif isinstance(s, ir.If):
@@ -933,6 +960,7 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     if station_errors is not None:
         c.add_error(station_errors)
     c.run()
+    c.time_limit()
     diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
@@ -961,6 +989,11 @@ def _duration_text(t: float, up: bool = False) -> str:
                 v = math.ceil(v / step - 1e-9) * step
             return f"{v:.0f} {unit}" if v >= 1000 else f"{v:.3g} {unit}"
     return f"{t:.3g} s"  # pragma: no cover
+
+
+def _count(n: int) -> str:
+    """A count as a whole number with separators (1,000,000,000), not 1e+09."""
+    return f"{n:,}" if n < 10**18 else "more than 10^18"
 
 
 def _arcsec(rad: float) -> str:

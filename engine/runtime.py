@@ -34,6 +34,7 @@ import numpy as np
 from . import events as journal_events
 from . import expr as ex
 from . import ir
+from . import limits
 from . import signals
 from . import units as u
 from .criteria import window_has_data
@@ -944,7 +945,16 @@ class Executor:
             self._set_state(RUNNING, "resumed by the operator")
 
     def limits(self, plan: MovePlan) -> None:
-        pass  # the table's controller refuses what is beyond its limits (a fault); `check` told before
+        # the table's controller refuses what is beyond its limits (a fault); `check` told before. A move
+        # too slow to end within max_duration (`at 1e-300 deg/s`) is refused here, before it is sent.
+        self._within_limit(max(g.move_time(d, plan.rate) for g, d in zip(self.station.gimbals, plan.delta)),
+                           f"step {self.step_index}: {plan.what}")
+
+    def _within_limit(self, seconds: float, what: str) -> None:
+        """Refuse, before it starts, a wait, window or move longer than the station's max_duration:
+        a run reached without `tiltlab check` (E411) must not hang (engine/limits.py)."""
+        if limits.too_long(seconds, self.station.max_duration):
+            raise RunStop(FAULTED, "timeout", limits.too_long_message(what, seconds, self.station.max_duration))
 
     def move(self, plan: MovePlan, wait: bool):
         rate = {"rate_deg_s": math.degrees(plan.rate)} if plan.rate is not None else {}
@@ -966,6 +976,7 @@ class Executor:
         raise RunStop(FAULTED, "imu", f"step {self.step_index}: sampling with the IMU stopped (start imu first)")
 
     def wait(self, seconds: float):
+        self._within_limit(seconds, f"step {self.step_index}: wait")
         yield At(self.img.t + seconds)
 
     def wait_until(self, s: ir.WaitUntil, timeout: float | None):
@@ -980,12 +991,14 @@ class Executor:
                                               f"{expr_text(s.condition)}")
 
     def settle(self, d: float):
+        self._within_limit(d, f"step {self.step_index}: settle")
         w = Held(_in_position, d, self.img.t + d + 600.0, "settle")
         yield w
         if w.timed_out:
             raise RunStop(FAULTED, "timeout", f"the table did not stay in position for {d:g} s within 600 s")
 
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
+        self._within_limit(seconds, f"line {s.loc.line}: the {phase} window")
         w = yield from self._window(seconds)
         mid, r = measurement if measurement is not None else (None, None)
         self._j("window", step=self.step_index, measurement=mid, repeat=r, phase=phase,

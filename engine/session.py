@@ -219,7 +219,7 @@ def _signals(executor):
 
 def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=None, pace=None,
             observer=None, resume=None, resumed_from=None, t_offset=0.0, samples_before=0,
-            force_sim=False, reports=True, drivers=None, journal=None, forced=None):
+            force_sim=False, reports=True, drivers=None, journal=None, forced=None, unit=None):
     """Run `proc` on `station` into the existing `run_dir` (sources already copied there, or an earlier
     segment's folder on resume); returns the RunResult.
 
@@ -257,7 +257,7 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         "station_sha256": _sha256(run_dir / "station.yaml"),
         "seed": seed, "realtime": realtime, "tiltlab_version": __version__,
         "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},
-        "operator": operator, "resumed_from": resumed_from,
+        "operator": operator, "unit": unit or station.unit, "resumed_from": resumed_from,
         "scan_period_s": station.scan_period,
         "_samples_before": samples_before,
     }
@@ -267,6 +267,8 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
     if forced:
         run_start["forced"] = [{"file": c.file, "recorded_sha256": c.recorded, "sha256": c.now}
                                for c in forced]
+    if hasattr(observer, "open_run"):  # the run history and the live page (engine/history.py, console_server.py)
+        observer.open_run(run_dir)
     ex = Executor(proc, station, table, imu, clock, journal=journal, samples=samples, run_dir=run_dir,
                   realtime=realtime, t_offset=t_offset, pace=pace if not realtime else None,
                   observer=observer, resume=resume, run_start=run_start)
@@ -307,7 +309,7 @@ def write_reports(run_dir: Path, operator=None, record_errors=()):
 
 
 def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operator=None, pace=None,
-              observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None):
+              observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None, unit=None):
     """A new run: a folder under `out` with copies of the procedure and station files, then `execute`.
     `proc`/`station` may be given already loaded (and checked); `file` is then only for the record."""
     from .runfolder import copy_sources, new_run_dir
@@ -320,7 +322,7 @@ def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operato
     if operator is None and op is not None and isinstance(op.value, str):  # --operator wins over params
         operator = op.value
     return execute(proc, station, run_dir, realtime=realtime, seed=seed, operator=operator, pace=pace,
-                   observer=observer, force_sim=force_sim, reports=reports, drivers=drivers)
+                   observer=observer, force_sim=force_sim, reports=reports, drivers=drivers, unit=unit)
 
 
 @dataclass
