@@ -90,60 +90,13 @@ class PlainObserver:
             self.echo(f"  {'assert' if rec['hard'] else 'expect'} failed (line {rec['line']}): {rec['text']}")
 
 
-class RichObserver(PlainObserver):
-    """A progress bar (step, elapsed, ETA) and a live line with the pose and the latest sample."""
+def RichObserver(proc, duration_s, console):
+    """The terminal's display (engine/progress.py: a bar and live lines cut to the width) with the
+    event lines of PlainObserver above it."""
+    from .progress import BarDisplay
 
-    def __init__(self, proc, duration_s, console):
-        from rich.console import Group
-        from rich.live import Live
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-        from rich.text import Text
-
-        self.console = console
-        super().__init__(proc, echo=lambda s: console.print(s, markup=False, highlight=False))
-        self.progress = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console,
-                                 auto_refresh=False)
-        self.total = duration_s if duration_s and duration_s > 0 else float(len(proc.steps))
-        self.by_time = bool(duration_s and duration_s > 0)
-        self.task = self.progress.add_task("starting", total=self.total)
-        self.line = Text("")
-        self.live = Live(Group(self.progress, self.line), console=console, refresh_per_second=8, transient=False)
-        self.t0 = None
-
-    def __enter__(self):
-        self.live.__enter__()
-        return self
-
-    def __exit__(self, *exc):
-        self.live.__exit__(*exc)
-
-    def step_start(self, step):
-        self.progress.update(self.task, description=f"step {step.index}/{self.n}: {step.text[:40]}")
-        if not self.by_time:
-            self.progress.update(self.task, completed=step.index - 1)
-        self.live.refresh()
-
-    def tick(self, ex):
-        img = ex.img
-        if self.t0 is None:
-            self.t0 = img.t
-        if self.by_time:
-            self.progress.update(self.task, completed=min(self.total, img.t - self.t0))
-        pose = "  ".join(f"{f} {math.degrees(a):+10.5f}°" for f, a in
-                         zip(("outer", "middle", "inner"), (img.outer, img.middle, img.inner)))
-        if img.imu_on and img.samples:
-            sample = (f"x {img.ax:+.7f} g  y {img.ay:+.7f} g  z {img.az:+.7f} g  {img.temp:.2f} °C  "
-                      f"({img.samples} samples)")
-        else:
-            sample = "IMU off"
-        # two short lines rather than one that wraps on an 80-column terminal
-        self.line.plain = f"t {img.t:9.2f} s  {pose}\n{'':13}{sample}"
-        self.live.refresh()
-
-    def step_end(self, step):
-        if not self.by_time:
-            self.progress.update(self.task, completed=step.index)
+    return BarDisplay(proc, duration_s, console,
+                      PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False)))
 
 
 def _coverage_text(rec: dict) -> str:
@@ -180,13 +133,16 @@ def _console():
     return Console(highlight=False)
 
 
-def _run_display(proc, duration, fn):
+def _run_display(proc, duration, fn, extra=()):
+    """Run `fn(observer)` with the terminal's display (engine/progress.py) and the `extra` observers."""
+    from .progress import Fanout, LineProgress
+
     console = _console()
     if sys.stdout.isatty():
         with RichObserver(proc, duration, console) as obs:
-            result = fn(obs)
+            result = fn(Fanout(obs, *extra))
     else:
-        result = fn(PlainObserver(proc))
+        result = fn(Fanout(PlainObserver(proc), LineProgress(proc, duration), *extra))
     return console, result
 
 
@@ -233,6 +189,19 @@ def _user_errors(func):
 
 
 
+def _serve_spec(value):
+    """--serve checked before anything runs: a usage error (exit code 2), not a traceback."""
+    if value is None:
+        return None
+    from .console_server import ServeSpecError, parse_spec
+
+    try:
+        parse_spec(value)
+    except ServeSpecError as e:
+        raise click.BadParameter(str(e)) from None
+    return value
+
+
 @click.command("run")
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
@@ -241,10 +210,13 @@ def _user_errors(func):
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the simulated station.")
 @click.option("--operator", metavar="NAME",
               help="Who ran it (recorded in the journal and the report; default: the procedure's params.operator).")
+@click.option("--unit", metavar="SN", help="Serial number of the unit under test (default: the station's unit:).")
+@click.option("--serve", metavar="[HOST:]PORT", callback=lambda c, p, v: _serve_spec(v),
+              help="Serve the live station page on PORT (0: a free one), on 127.0.0.1 unless HOST is given.")
 @click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
 @report_errors
 @_user_errors
-def run_command(file, station_opt, out, realtime, seed, operator, pace):
+def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, pace):
     """Run a procedure on its station; the record goes to a new folder under --out.
 
     The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
@@ -261,9 +233,15 @@ def run_command(file, station_opt, out, realtime, seed, operator, pace):
     timing = "virtual time" if station.simulated and not realtime else "real time"
     about = f", about {_hms(duration)} of station time" if duration else ""
     click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}")
-    console, result = _run_display(proc, duration, lambda obs: start(
-        file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
-        proc=proc, station=station))
+    from .console_server import serving
+    from .history import Indexer, database_url
+
+    indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
+    with serving(serve, proc, station, duration, echo=click.echo) as page:  # docs/console.md
+        console, result = _run_display(proc, duration, lambda obs: start(
+            file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
+            proc=proc, station=station, unit=unit), extra=(indexer, page))
+        indexer.finish(result.run_dir)
     _finish(console, result, proc)
 
 
@@ -301,8 +279,12 @@ def resume_command(run_dir, realtime, force, pace):
                    err=True)
     proc = plan.proc
     click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}")
+    from .history import Indexer, database_url
+
+    indexer = Indexer(database_url(run_dir.parent, plan.station), warn=lambda m: click.echo(m, err=True))
     console, result = _run_display(proc, None, lambda obs: run_resume(
-        plan, realtime=realtime, pace=pace, observer=obs))
+        plan, realtime=realtime, pace=pace, observer=obs), extra=(indexer,))
+    indexer.finish(run_dir)
     _finish(console, result, proc)
 
 
