@@ -58,14 +58,15 @@ def test_a_run_that_fills_the_disk_says_exactly_what_it_kept(tmp_path, small_dis
     assert "Traceback" not in err
     assert "record is complete" not in out + err  # it is not, and the run used to say it was
     assert "the run's record is NOT complete (see NOT RECORDED)" in err
-    (run_dir,) = (keep / "runs").iterdir()
+    (run_dir,) = [p for p in (keep / "runs").iterdir() if p.is_dir()]  # (runs/ may also hold the history)
     assert not list(run_dir.glob("*.tmp"))  # no 0-byte result.json.tmp beside the missing result.json
     # the journal holds whole events only, and the summary says exactly how many and which was last
     events, good_end, damage = scan_journal(run_dir / "journal.jsonl")
     assert damage is None and good_end == (run_dir / "journal.jsonl").stat().st_size
     kept = describe_kept(run_dir)
-    for line in kept:
-        assert f"│ KEPT                │ {line}" in out, (line, out)
+    for line in kept:  # the record's files as the summary saw them (the reports come after it)
+        if line.startswith(("journal.jsonl", "samples.csv")):
+            assert f"│ KEPT                │ {line}" in out, (line, out)
     s = read_samples(run_dir / "samples.csv")
     assert f"samples.csv: {len(s['seq'])} sample(s), the last at t {s['t'][-1]:.3f} s" in kept
     not_written = [ln for ln in out.splitlines() if "NOT RECORDED" in ln and "samples.csv:" in ln]
