@@ -42,7 +42,8 @@ from .runfolder import Journal, SampleWriter
 from .sfc import At, Held, NextScan, Transition, Until
 from .signals import AXES, FRAMES, SIGNALS
 from .station import Station, at_setpoint
-from .windows import expected_samples, lost_samples
+from .window_sums import WindowSums
+from .windows import expected_samples
 from tiltlab.drivers.protocols import DriverFault
 
 IDLE, RUNNING, PAUSED, COMPLETED, ABORTED, FAULTED = "idle", "running", "paused", "completed", "aborted", "faulted"
@@ -281,36 +282,29 @@ class Window:
     simulator's aligned grid (12 000 on a grid not aligned with t0: docs/run-folder.md). Times are
     compared in integer microseconds, the resolution samples.csv records them with."""
 
-    __slots__ = ("t0_us", "t1_us", "rate", "chunks", "n", "missing", "mean_g", "first_seq", "last_seq")
+    __slots__ = ("t0_us", "t1_us", "rate", "sums", "n", "missing", "mean_g", "first_seq", "last_seq")
 
     def __init__(self, t0_us: int, t1_us: int, rate: float = 0.0):
         self.t0_us, self.t1_us, self.rate = t0_us, t1_us, rate
-        self.chunks: list[tuple] = []
+        # Running sums, not the batches: memory stays flat however long the window (window_sums.py).
+        self.sums = WindowSums(t0_us, t1_us)
         self.n = 0
         self.missing = 0
         self.mean_g = np.full(3, np.nan)
         self.first_seq: int | None = None
         self.last_seq: int | None = None
 
+    def add(self, chunk: tuple) -> None:
+        self.sums.add(chunk)
+
     def finish(self) -> "Window":
-        if self.chunks:
-            t = np.concatenate([c[0] for c in self.chunks])
-            seq = np.concatenate([c[1] for c in self.chunks])
-            accel = np.concatenate([c[2] for c in self.chunks])
-            t_us = np.rint(t * 1e6).astype(np.int64)
-            m = (t_us >= self.t0_us) & (t_us <= self.t1_us)
-            self.n = int(m.sum())
-            if self.n:
-                self.mean_g = accel[m].mean(axis=0)
-                idx = np.flatnonzero(m)
-                self.first_seq, self.last_seq = int(seq[idx[0]]), int(seq[idx[-1]])
-                first, last = int(idx[0]), int(idx[-1])
-                self.missing = lost_samples(seq[first:last + 1], int(t_us[first]), int(t_us[last]),
-                                            int(seq[first - 1]) if first > 0 else None,
-                                            int(seq[last + 1]) if last < len(seq) - 1 else None,
-                                            self.t0_us, self.t1_us, self.rate)
-        self.chunks = []
-        if not self.n:
+        s = self.sums
+        self.mean_g = s.mean()
+        self.n = s.n
+        if self.n:
+            self.first_seq, self.last_seq = s.first_seq, s.last_seq
+            self.missing = s.missing(self.rate)
+        else:
             self.missing = expected_samples((self.t1_us - self.t0_us) / 1e6, self.rate) if self.rate else 0
         return self
 
@@ -574,9 +568,9 @@ class Executor:
                 if self.samples is not None:
                     self.samples.add(seq, t, accel, batch.temp)
                 self._batch = chunk = (t, seq, accel)
-                # Open windows keep references to the arrays; the arithmetic happens once, at the end.
+                # Open windows hold the arrays until a few thousand samples have gathered, then fold them.
                 for w in self.windows:
-                    w.chunks.append(chunk)
+                    w.add(chunk)
                 if not self._imu_armed:
                     self._arm_imu()
             else:
@@ -1081,7 +1075,7 @@ class Executor:
         t0 = int(round(img.t * 1e6))
         w = Window(t0, t0 + int(round(d * 1e6)), self.station.imu_rate)
         if self._batch is not None:  # this scan's samples were latched before the window opened
-            w.chunks.append(self._batch)
+            w.add(self._batch)
         self.windows.append(w)
         t_end = (w.t1_us - 0.5) / 1e6
         end = Until(lambda img: img.last_t >= t_end, w.t1_us / 1e6 + WINDOW_LATENCY_S, "window")

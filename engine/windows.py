@@ -30,14 +30,22 @@ def lost_samples(seq: np.ndarray, t_first_us: int, t_last_us: int, seq_before: i
     neighbouring samples outside the window where there are any."""
     gaps = np.diff(np.asarray(seq, dtype=np.int64))
     lost = int(np.sum(gaps[gaps > 1] - 1))
-    if rate:
-        lead = math.floor((t_first_us - t0_us + EDGE_TOL_US) * rate / 1e6)
-        trail = math.floor((t1_us - t_last_us + EDGE_TOL_US) * rate / 1e6)
-        if seq_before is not None:
-            g = int(seq[0]) - seq_before - 1
-            lead = min(lead, g) if g >= 0 else lead
-        if seq_after is not None:
-            g = seq_after - int(seq[-1]) - 1
-            trail = min(trail, g) if g >= 0 else trail
-        lost += max(lead, 0) + max(trail, 0)
-    return lost
+    return lost + edge_losses(int(seq[0]), int(seq[-1]), t_first_us, t_last_us, seq_before, seq_after,
+                              t0_us, t1_us, rate)
+
+
+def edge_losses(first_seq: int, last_seq: int, t_first_us: int, t_last_us: int, seq_before: int | None,
+                seq_after: int | None, t0_us: int, t1_us: int, rate: float | None) -> int:
+    """The part of `lost_samples` at the window's two ends (the gaps inside are counted apart, so
+    that a window kept as running sums needs only its outermost samples and their neighbours)."""
+    if not rate:
+        return 0
+    lead = math.floor((t_first_us - t0_us + EDGE_TOL_US) * rate / 1e6)
+    trail = math.floor((t1_us - t_last_us + EDGE_TOL_US) * rate / 1e6)
+    if seq_before is not None:
+        g = first_seq - seq_before - 1
+        lead = min(lead, g) if g >= 0 else lead
+    if seq_after is not None:
+        g = seq_after - last_seq - 1
+        trail = min(trail, g) if g >= 0 else trail
+    return max(lead, 0) + max(trail, 0)
