@@ -1,0 +1,216 @@
+"""Every figure of issue 13's table that exists today, in one command, each as the table names it.
+
+    python bench/bench_issue13.py [--runs 3] [--rss-dwell 10800] [--analysis-samples 10000000]
+                                  [--skip NAME ...]
+
+Prints the load average before and after (the figures move with it: say it when you quote them),
+then, median of --runs unless said otherwise:
+
+  scan       virtual-time 8-step (procedures/paper-triaxial-8step.yaml, 60 s dwells), scan loop
+             only (no reports): station time / wall time.              target >= 1500 x
+  run        `tiltlab run` of the same file end to end in a fresh process (start-up, check, run,
+             reports): station time / wall time, and the wall time.      target >= 500 x
+  rss        peak RSS (VmHWM) of a fresh process running the 8-step with every dwell set to
+             --rss-dwell seconds (default 3 h, the table's case; takes minutes) and, beside it, with
+             60 s dwells: flat in the window length is the target.      target <= 150 MB
+  folder     size of the run folder of procedures/resolution-staircase.yaml (one run), per file.
+                                                                          target <= 125 MB
+  check      `tiltlab check` of the 8-step, wall, divided by the wall of
+             `python -c "import numpy, yaml, lark, click"` (runs interleaved, medians).
+                                                                          target <= 1.15
+  check10k   parse + check of a generated procedure of 10,000 statements (bench_check.py's
+             generator, caches emptied), and of 100,000 to show (non)linearity.  target < 0.6 s
+  analysis   analysis of 10^7 samples (bench_reports.py's synthetic run folder, made once under
+             bench/out/reports), wall and peak RSS of a fresh process.  target < 0.7 s, < 500 MiB
+
+Not here (no code for them yet): `tiltlab report` of a 100-repeat run, and the real-time p99
+jitter under SCHED_FIFO (issue 13 item 6); bench_reports.py --report and bench_drivers.py time
+what exists of those.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+EIGHT = REPO / "procedures" / "paper-triaxial-8step.yaml"
+STAIRCASE = REPO / "procedures" / "resolution-staircase.yaml"
+STATION = REPO / "procedures" / "stations" / "paper.yaml"
+PY = sys.executable
+TILTLAB = [PY, "-m", "tiltlab.engine.cli"]
+
+RUN_CHILD = r"""
+import json, sys
+from tiltlab.engine.cmd_run import start_run
+r = start_run(sys.argv[1], out=sys.argv[2], reports=False)
+hwm = 0
+for line in open("/proc/self/status"):
+    if line.startswith("VmHWM:"):
+        hwm = int(line.split()[1]) * 1024
+print(json.dumps({"status": r.status, "station_s": r.station_time_s, "wall_s": r.wall_s,
+                  "samples": r.samples, "hwm": hwm}))
+"""
+
+
+def load() -> str:
+    return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+
+
+def eight_step(tmp: Path, dwell_s: float | None = None) -> Path:
+    """The shipped 8-step, its station by absolute path, its dwell changed where asked."""
+    text = EIGHT.read_text(encoding="utf-8").replace("station: stations/paper.yaml", f"station: {STATION}")
+    if dwell_s is not None:
+        assert "dwell: 60 s" in text
+        text = text.replace("dwell: 60 s", f"dwell: {dwell_s:g} s")
+    path = tmp / f"8step-{dwell_s or 60:g}s.yaml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def child_run(proc: Path, out: Path) -> dict:
+    import json
+
+    p = subprocess.run([PY, "-c", RUN_CHILD, str(proc), str(out)], capture_output=True, text=True, check=True)
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def wall(cmd: list[str], **kw) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **kw)
+    return time.perf_counter() - t0
+
+
+def bench_scan(tmp: Path, runs: int) -> float:
+    from tiltlab.engine.cmd_run import start_run
+
+    proc = eight_step(tmp)
+    ratios = []
+    for i in range(runs):
+        r = start_run(str(proc), out=tmp / f"scan{i}", reports=False)
+        assert r.status == "completed", r.reason
+        ratios.append(r.station_time_s / r.wall_s)
+        shutil.rmtree(tmp / f"scan{i}")
+    print(f"scan      virtual-time 8-step, 60 s dwells, scan loop only: median {statistics.median(ratios):.0f} x "
+          f"real time (runs {', '.join(f'{x:.0f}' for x in ratios)}; {r.station_time_s:.0f} s of station time)"
+          f"   target >= 1500 x")
+    return r.station_time_s
+
+
+def bench_run(tmp: Path, runs: int, station_s: float) -> None:
+    walls = []
+    for i in range(runs):
+        walls.append(wall(TILTLAB + ["run", str(eight_step(tmp)), "--out", str(tmp / f"run{i}")]))
+        shutil.rmtree(tmp / f"run{i}")
+    w = statistics.median(walls)
+    print(f"run       `tiltlab run` 8-step end to end: median {station_s / w:.0f} x real time "
+          f"({w:.2f} s wall; runs {', '.join(f'{x:.2f}' for x in walls)})   target >= 500 x")
+
+
+def bench_rss(tmp: Path, dwell_s: float) -> None:
+    rows = []
+    for d in (60.0, dwell_s):
+        r = child_run(eight_step(tmp, d), tmp / f"rss{d:g}")
+        assert r["status"] == "completed", r
+        shutil.rmtree(tmp / f"rss{d:g}")
+        rows.append(f"{d:g} s dwells {r['hwm'] / 1e6:.0f} MB ({r['samples']} samples, "
+                    f"{r['station_s'] / r['wall_s']:.0f} x)")
+    print(f"rss       peak RSS, 8-step, scan loop: {';  '.join(rows)}   target <= 150 MB, flat in the dwell")
+
+
+def bench_folder(tmp: Path) -> None:
+    out = tmp / "staircase"
+    t = wall(TILTLAB + ["run", str(STAIRCASE), "--out", str(out)], cwd=REPO)
+    (run_dir,) = [p for p in out.iterdir() if p.is_dir()]
+    files = sorted(((f.stat().st_size, f.relative_to(run_dir)) for f in run_dir.rglob("*") if f.is_file()), reverse=True)
+    total = sum(s for s, _ in files)
+    big = ", ".join(f"{name} {s / 1e6:.0f} MB" for s, name in files[:3])
+    print(f"folder    run folder of the shipped staircase: {total / 1e6:.0f} MB ({big}; run {t:.1f} s wall)"
+          f"   target <= 125 MB")
+    shutil.rmtree(out)
+
+
+def bench_check(runs: int) -> None:
+    floor = [PY, "-c", "import numpy, yaml, lark, click"]
+    check = TILTLAB + ["check", str(EIGHT)]
+    fl, ch = [], []
+    for _ in range(max(runs, 5)):  # interleaved: both sides see the same load
+        fl.append(wall(floor))
+        ch.append(wall(check, cwd=REPO))
+    f, c = statistics.median(fl), statistics.median(ch)
+    print(f"check     `tiltlab check` 8-step wall / import floor: {c / f:.2f} ({c * 1e3:.0f} ms / {f * 1e3:.0f} ms)"
+          f"   target <= 1.15")
+
+
+def bench_check10k(runs: int) -> None:
+    sys.path.insert(0, str(REPO / "bench"))
+    import bench_check as bc
+    from tiltlab.engine.station import load_station
+
+    station = load_station(STATION)
+    out = []
+    for n in (10_000, 100_000):
+        text = bc.generate(n)
+        times = []
+        for _ in range(runs if n == 10_000 else 1):
+            _, result, tp, tc = bc.fresh_parse_and_check(text, "bench.yaml", station)
+            times.append(tp + tc)
+        out.append((n, statistics.median(times)))
+    (n1, t1), (n2, t2) = out
+    print(f"check10k  check of 10,000 statements: median {t1:.2f} s;  100,000: {t2:.2f} s "
+          f"({t2 / t1:.1f} x for 10 x the statements)   target < 0.6 s, linear")
+
+
+def bench_analysis(runs: int, n: int) -> None:
+    sys.path.insert(0, str(REPO / "bench"))
+    import bench_reports as br
+
+    run_dir = REPO / "bench" / "out" / "reports" / f"run-{n}"
+    if not (run_dir / "result.json").exists() and not (run_dir / "samples.bin").exists():
+        run_dir.mkdir(parents=True, exist_ok=True)
+        br.make(run_dir, n)
+    env = dict(os.environ)
+    res = [br.child("bin", run_dir, env) for _ in range(runs)]
+    secs = statistics.median(r["seconds"] for r in res)
+    peak = max(r["peak_rss_mib"] for r in res)
+    print(f"analysis  analysis of {n:.0e} samples: median {secs:.2f} s, peak {peak:.0f} MiB   target < 0.7 s, < 500 MiB")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--rss-dwell", type=float, default=3 * 3600.0, help="dwell of the peak-RSS run, s")
+    ap.add_argument("--analysis-samples", type=int, default=10_000_000)
+    ap.add_argument("--skip", nargs="*", default=[],
+                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis"])
+    a = ap.parse_args()
+    print(f"issue 13 bench, {os.cpu_count()} cores, load average {load()}")
+    with tempfile.TemporaryDirectory(prefix="bench13-") as d:
+        tmp = Path(d)
+        station_s = None
+        if "scan" not in a.skip or "run" not in a.skip:
+            station_s = bench_scan(tmp, a.runs)
+        if "run" not in a.skip:
+            bench_run(tmp, a.runs, station_s)
+        if "rss" not in a.skip:
+            bench_rss(tmp, a.rss_dwell)
+        if "folder" not in a.skip:
+            bench_folder(tmp)
+        if "check" not in a.skip:
+            bench_check(a.runs)
+        if "check10k" not in a.skip:
+            bench_check10k(a.runs)
+        if "analysis" not in a.skip:
+            bench_analysis(a.runs, a.analysis_samples)
+    print(f"load average after: {load()}")
+
+
+if __name__ == "__main__":
+    main()
