@@ -1,4 +1,4 @@
-"""The scan engine: runs a checked procedure on a station, PLC style (DESIGN.md §6).
+"""The scan engine: runs a checked procedure on a station, PLC style (docs/runtime.md).
 
 Every scan, at a fixed period (station.scan_period):
 
@@ -31,6 +31,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import events as journal_events
 from . import expr as ex
 from . import ir
 from . import signals
@@ -416,7 +417,7 @@ class Executor:
                  journal: Journal | None = None, samples: SampleWriter | None = None,
                  run_dir: Path | None = None, realtime: bool = False, t_offset: float = 0.0,
                  pace: float | None = None, observer: Observer | None = None, resume: ResumePoint | None = None,
-                 run_start: dict | None = None):
+                 run_start: dict | None = None, stop_after: int | None = None):
         self.proc, self.station = proc, station
         self.table, self.imu, self.clock = table, imu, clock
         self.journal, self.samples, self.run_dir = journal, samples, run_dir
@@ -425,6 +426,7 @@ class Executor:
         self.pace = pace
         self.observer = observer or Observer()
         self.resume = resume
+        self.stop_after = stop_after  # the last step to run (tiltlab.testing runs a range of steps)
         self.run_start = run_start or {}
         self.period = station.scan_period
         self.geometry = station.geometry
@@ -481,6 +483,10 @@ class Executor:
         """Safe to call from a signal handler: the next scan stops the run."""
         if self._abort is None:
             self._abort = (source, reason)
+
+    @property
+    def abort_requested(self) -> bool:
+        return self._abort is not None
 
     def request_pause(self) -> None:
         """Pause at the end of the current top-level step (a measurement is never cut in two)."""
@@ -660,7 +666,8 @@ class Executor:
         status, reason, source = COMPLETED, "all steps completed", None
         trace = None
         self.img.t = self.now()
-        self._j("run_start", **{k: v for k, v in self.run_start.items() if not k.startswith("_")})
+        self._j("run_start", **{"journal_format": journal_events.FORMAT, "procedure": self.proc.name,
+                                **{k: v for k, v in self.run_start.items() if not k.startswith("_")}})
         try:
             self.table.connect()
             self._latch()
@@ -863,7 +870,7 @@ class Executor:
     def _program(self):
         if self.resume is not None:
             yield from self._resume_preamble()
-        yield from self.interp.program(self.resume.step + 1 if self.resume else 1)
+        yield from self.interp.program(self.resume.step + 1 if self.resume else 1, self.stop_after)
         self.step = None
 
     def _resume_preamble(self):

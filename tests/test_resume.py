@@ -19,7 +19,7 @@ import pytest
 from runtime_helpers import (events, journal_lines, run, run_cli, start_cli, wait_for, wait_for_run_folder,
                              write_procedure)
 from tiltlab.engine import runtime
-from tiltlab.engine.cmd_run import AlreadyCompleted, continue_run, start_run
+from tiltlab.engine.session import AlreadyCompleted, resume as continue_run, start as start_run
 
 STEPS = ("  - start imu\n"
          "  - move middle to 30 deg\n"
