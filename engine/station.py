@@ -216,6 +216,8 @@ class Station:
     max_duration: float = 7 * 86400.0
     # per axis: the noise model of imu.noise (engine/noise_config.py), for check's and the reports' σ
     noise_models: dict = field(default_factory=dict, repr=False, compare=False)
+    unit: str | None = None  # serial number of the unit mounted on the station (docs/history.md)
+    database: str | None = None  # the run history's URL or SQLite path (docs/history.md)
 
     def noise_model(self, axis: str):
         """The station's noise model of one axis (white noise of `noise_density` when none is given)."""
@@ -302,6 +304,8 @@ def parse_station(text: str, file: str = "<station>") -> Station:
         raise top.error("watchdog_overruns", "E206", "watchdog_overruns must be between 1 and 1000000")
     max_duration = top.ranged("max_duration", u.TIME, limits.DEFAULT_MAX_DURATION)
     safe_state = _safe_state(top)
+    unit = top.string("unit")
+    database = top.string("database")
 
     table = top.section("table")
     if not table.has("frames"):
@@ -334,6 +338,7 @@ def parse_station(text: str, file: str = "<station>") -> Station:
         table=table, imu=imu, safe_state=safe_state, watchdog_overruns=watchdog, source=text,
         max_duration=max_duration,
         noise_models=noise_models,
+        unit=unit, database=database,
     )
 
 
