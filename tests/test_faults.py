@@ -176,7 +176,7 @@ class OnDisk(runtime.Observer):
     def event(self, rec):
         if rec["event"] != "measurement":
             return
-        run_dir = next(iter(self.out.iterdir()))
+        run_dir = next(p for p in self.out.iterdir() if p.is_dir())  # runs/ also holds tiltlab.sqlite
         ev = journal_lines(run_dir)
         after = [e for e in ev if e["event"] == "window" and e.get("measurement") == rec["id"] and e["phase"] == "after"]
         on_disk = [e["id"] for e in ev if e["event"] == "measurement"]

@@ -89,7 +89,7 @@ def _run(procedure: Path, seed: int, out: Path) -> Path:
     from tiltlab.engine.session import start as start_run
 
     res = start_run(str(procedure), out=str(out), seed=seed, reports=False)
-    return Path(res.run_dir) if hasattr(res, "run_dir") else max(out.iterdir(), key=lambda p: p.stat().st_mtime)
+    return Path(res.run_dir) if hasattr(res, "run_dir") else max((p for p in out.iterdir() if p.is_dir()), key=lambda p: p.stat().st_mtime)
 
 
 @pytest.mark.parametrize("r_ug", [1, 10])

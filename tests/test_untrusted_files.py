@@ -58,7 +58,7 @@ def test_check_run_and_test_refuse_aliases_in_a_procedure(lab):
     refused_fast(["check", "bomb.yaml"], lab, "bomb.yaml:8:10")
     refused_fast(["run", "bomb.yaml", "--out", "runs"], lab, "bomb.yaml:8:10")
     refused_fast(["run", "cycle.yaml", "--out", "runs"], lab, "cycle.yaml:7:8")
-    assert not (lab / "runs").exists() or not any((lab / "runs").iterdir())  # nothing ran, nothing sent
+    assert not (lab / "runs").exists() or not any(p.is_dir() for p in (lab / "runs").iterdir())  # nothing ran, nothing sent
     refused_fast(["test", "bomb.yaml"], lab, "bomb.yaml:8:10")
 
 
@@ -77,7 +77,7 @@ def _interrupted_run(lab: Path) -> Path:
     """A run folder as a crash after step 1 leaves it: the journal ends after the first step_end."""
     p = run_cli(["run", "p.yaml", "--out", "runs"], lab)
     assert p.returncode == 0, p.stdout + p.stderr
-    run_dir = next((lab / "runs").iterdir())
+    run_dir = next(p for p in (lab / "runs").iterdir() if p.is_dir())  # runs/ also holds tiltlab.sqlite
     journal = run_dir / "journal.jsonl"
     lines = journal.read_text(encoding="utf-8").splitlines(keepends=True)
     first_end = next(i for i, line in enumerate(lines) if '"step_end"' in line)
