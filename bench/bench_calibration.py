@@ -16,7 +16,6 @@ reports; ~2 s of wall time a run) and prints the same spread against σ for the 
 from __future__ import annotations
 
 import math
-import statistics
 import sys
 import time
 
@@ -25,6 +24,8 @@ import numpy as np
 from tiltlab.engine import calibration as cal
 from tiltlab.engine import checker, dsl, schemes
 from tiltlab.engine.station import load_station
+
+from bench_model import timed  # run as `python bench/…`: bench/ is on sys.path
 
 ARCSEC = math.pi / 180 / 3600
 BIAS = np.array([35e-6, -22e-6, 48e-6])
@@ -38,15 +39,6 @@ NAMES = ["bias x", "bias y", "bias z", "s x", "s y", "s z", "M xy", "M xz", "M y
 def flat(values: dict) -> np.ndarray:
     return np.array([v for g in ("bias_g", "scale_factor", "misalignment_rad", "k2_per_g") for v in values[g].values()],
                     dtype=float)
-
-
-def timed(fn, repeats: int) -> tuple[float, float]:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), statistics.median(times)
 
 
 def main() -> None:
