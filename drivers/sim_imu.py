@@ -328,6 +328,24 @@ class SimImu:
             return now - t_on < self._silence and t_off == math.inf
         return now - t_last < self._silence
 
+    def horizon(self) -> float | None:
+        """What read() and alive() will do before the next call on this object, for the scan loop's
+        skip of quiet scans in virtual time (engine/runtime.py, `Executor._quiet_scans`).
+
+        Returns math.inf while the IMU is running, producing and alive: until another method of
+        this IMU is called (stop, stall, close), alive() stays true, every read() returns exactly
+        the grid samples due by the clock (none from the future) and no counters. None: no promise
+        (stopped, stalled, just started, or a subclass that reads its own way).
+        """
+        cls = type(self)
+        if cls.read is not SimImu.read or cls.alive is not SimImu.alive or self._closed:
+            return None
+        if not (self._running and not self._stalled and self._on and self._on[-1][1] == math.inf):
+            return None
+        # alive() is true from the start on: `now - t_on < silence` until the first sample, then
+        # `now - t_last < dt` with dt < silence.
+        return math.inf if self.alive() else None
+
     def stop(self) -> None:
         self._check_open()
         if self._running:

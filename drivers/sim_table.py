@@ -363,6 +363,29 @@ class SimTurntable:
         self._cache = (self._rev, now, still_until, st) if still_until > now else None
         return st
 
+    def horizon(self) -> tuple[float, float] | None:
+        """What status() will answer before the next call on this object, for the scan loop's skip
+        of quiet scans in virtual time (engine/runtime.py, `Executor._quiet_scans`).
+
+        Returns (t_flags, t_pos) in clock time: until another method of this table is called (a
+        command, a stop, an injected fault), status() at any time before t_flags reports the same
+        in_position, moving, enabled and fault as now, and at any time before t_pos the same
+        positions. The flags change only where a frame arrives (t_arrive) or comes into position
+        (t_inpos); positions are constant once a frame has arrived and its ringing is cut to zero.
+        None: no promise (a subclass that answers status() its own way, a closed table).
+        """
+        if self._closed or type(self).status is not SimTurntable.status:
+            return None
+        now = self.clock.now()
+        t_flags = t_pos = math.inf
+        for f in self._frames:
+            for te in (f.t_arrive, f.t_inpos):
+                if te > now and te < t_flags:
+                    t_flags = te
+            if now < f.t_arrive or any(f.osc_end[i] > now for i in range(f.live_from, len(f.osc_t))):
+                t_pos = now
+        return t_flags, t_pos
+
     def stop(self) -> None:
         """Brake every frame to rest at its max_accel; the stopping point becomes the setpoint."""
         self._check_open()

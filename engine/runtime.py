@@ -46,6 +46,7 @@ from .signals import AXES, FRAMES, SIGNALS
 from .station import Station, at_setpoint
 from .window_sums import WindowSums
 from .windows import expected_samples
+from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.protocols import DriverFault
 
 IDLE, RUNNING, PAUSED, COMPLETED, ABORTED, FAULTED = "idle", "running", "paused", "completed", "aborted", "faulted"
@@ -453,6 +454,8 @@ class Executor:
         self.windows: list[Window] = []
         self.interlocks: list[tuple[Callable[[Image], bool], str]] = []
         self._active: list[tuple[Callable[[Image], bool], str]] = []  # the armed ones
+        self._interlock_kinds: list[frozenset] = []  # what each interlock reads (_signal_kinds)
+        self._active_kinds: frozenset = frozenset()  # ... and the armed ones together
         self._outputs: list[tuple] = []
         self._abort: tuple[str, str] | None = None
         self._pause_requested = False
@@ -659,7 +662,9 @@ class Executor:
         """Interlocks on imu.* signals hold from the IMU's first sample (or the grace time) on,
         until `stop imu`: before `start imu` the IMU is not sending, by the procedure's own intent."""
         self._imu_armed = on
-        self._active = [self.interlocks[i] for i in armed_interlocks(self.proc.interlocks, on)]
+        armed = armed_interlocks(self.proc.interlocks, on)
+        self._active = [self.interlocks[i] for i in armed]
+        self._active_kinds = frozenset().union(*(self._interlock_kinds[i] for i in armed))
 
     def _check(self) -> None:
         """Faults and interlocks on this scan's image; raises RunStop."""
@@ -767,6 +772,7 @@ class Executor:
     def _compile_interlocks(self) -> None:
         for node in self.proc.interlocks:
             self.interlocks.append((condition(node, self.env, self.img), expr_text(node)))
+            self._interlock_kinds.append(_signal_kinds(node))
         self._arm_imu(False)
 
     def _loop(self, wall0: float) -> None:
@@ -783,18 +789,25 @@ class Executor:
         realtime, pace = self.realtime, self.pace
         watchdog = self.station.watchdog_overruns
         check, latch, write = self._check, self._latch, self._write_outputs
+        skip = self._skipper(t_first, period, tick_every)
         while True:
             # 2. faults and interlocks, 3. logic: on the image latched at the start of this scan
             check()
+            fresh = False
             if wait is None or wait.fire(img):
                 try:
                     wait = program.send(None)
                 except StopIteration:
                     write()
                     return
+                fresh = True
             # 4. outputs
             if self._outputs:
                 write()
+            if skip is not None and not fresh:  # virtual time: skip the scans that would only record samples
+                m = skip(wait, k)
+                self.scans += m
+                k += m
             self.scans += 1
             k += 1
             t_next = t_first + k * period
@@ -825,6 +838,60 @@ class Executor:
                 if now - self._last_tick >= tick_seconds:
                     self._last_tick = now
                     self._tell("tick", self)
+
+    coalesce = True  # skip quiet scans in virtual time (tests turn it off to compare with every scan run)
+
+    def _skipper(self, t_first: float, period: float, tick_every: int):
+        """The skip of quiet scans in virtual time, or None where it does not apply.
+
+        On a virtual clock, with drivers that say what their next scans will read (the simulators'
+        `horizon()`), the scans before the next one on which anything could happen are not run one
+        by one: the clock jumps to that scan, whose latch reads every sample since the last one (the
+        record and the windows get the same samples, in fewer batches: window_sums.py sums them the
+        same to the bit). A skipped scan is one on which, scan by scan, no interlock, fault or
+        transition could fire, no samples would be flushed and no observer would tick: what the
+        run records is the same as with every scan run (tests/test_quiet_scans.py compares them).
+        Never in real time or paced runs, nor on any driver without `horizon()` (the hardware ones).
+        """
+        if not self.coalesce or self.realtime or self.pace or type(self.clock) is not VirtualClock:
+            return None
+        table_h, imu_h = getattr(self.table, "horizon", None), getattr(self.imu, "horizon", None)
+        if table_h is None or imu_h is None:
+            return None
+        img, off = self.img, self.t_offset
+
+        def skip(wait: Transition, k: int) -> int:
+            """How many scans after scan k can be skipped (wait: the transition scan k left waiting,
+            already tested on scan k's image)."""
+            if self._abort is not None or self._outputs:
+                return 0
+            h = table_h()
+            if h is None:
+                return 0
+            until = {"flags": h[0] + off, "pos": h[1] + off, "now": -math.inf}
+            if img.imu_on:
+                a = imu_h() if self._imu_armed else None
+                if a is None:  # not yet armed (arming is a change), stopped, stalled, or no promise
+                    return 0
+                until["imu"], until["sample"] = a + off, -math.inf
+            else:  # the IMU is not read: its signals stay as they are
+                until["imu"] = until["sample"] = math.inf
+            t = min(_quiet_until(wait, img, until), until["flags"], until["imu"], img.t + MAX_SKIP_S)
+            for kind in self._active_kinds:
+                t = min(t, until[kind])
+            if self.samples is not None:  # the once-a-second flush (_flush_every_second) stays on its scan
+                t = min(t, self._last_flush + 1.0 - 1e-9)
+            t -= QUIET_MARGIN_S
+            if not t > img.t:
+                return 0
+            # the next scan to run is the first at or after t (scan i is at t_first + i * period)
+            i = max(k + 1, math.ceil((t - t_first) / period))
+            while i > k + 1 and t_first + (i - 1) * period >= t:
+                i -= 1
+            if getattr(type(self.observer), "tick", None) not in (None, Observer.tick):
+                i = min(i, (k // tick_every + 1) * tick_every)  # every scan that may tick is run
+            return i - (k + 1)
+        return skip
 
     def _drain(self) -> None:
         """Whatever the IMU delivered up to the end is kept, and everything goes to disk."""
@@ -1041,7 +1108,7 @@ class Executor:
         timeout = math.inf if timeout is None else timeout
         if cond(self.img):
             return
-        w = Until(cond, self.img.t + timeout, "wait until")
+        w = _SignalUntil(cond, self.img.t + timeout, "wait until", _signal_kinds(s.condition))
         yield w
         if w.timed_out:
             raise RunStop(FAULTED, "timeout", f"line {s.loc.line}: timeout after {timeout:g} s waiting until "
@@ -1146,7 +1213,7 @@ class Executor:
                 return True
             return at_setpoint((img.outer, img.middle, img.inner), target, tol)
 
-        return _Motion(done, t_cmd + timeout, what, self, target)
+        return _Motion(done, t_cmd + timeout, what, self, target, t_cmd)
 
     # ------------------------------------------------ sampling
 
@@ -1161,13 +1228,84 @@ class Executor:
             w.add(self._batch)
         self.windows.append(w)
         t_end = (w.t1_us - 0.5) / 1e6
-        end = Until(lambda img: img.last_t >= t_end, w.t1_us / 1e6 + WINDOW_LATENCY_S, "window")
+        end = _WindowEnd(t_end, w.t1_us / 1e6 + WINDOW_LATENCY_S)
         yield end
         self.windows.remove(w)
         w.finish()
         if end.timed_out:
             raise RunStop(FAULTED, "imu", f"the IMU sent no sample after the window end ({w.t1_us / 1e6:.3f} s)")
         return w
+
+
+# ---------------------------------------------------------------- quiet scans (Executor._skipper)
+
+# A skip spans at most this long: within the IMU simulator's compute chunk (2 s: its samples stay
+# the same bit for bit), and an abort from a signal handler is seen within it (a millisecond of wall).
+MAX_SKIP_S = 1.0
+QUIET_MARGIN_S = 1e-6  # skipped scans end this far before anything could fire: rounding never skips one
+
+# What each signal's value rests on, as Executor._skipper's `until` names it: the table's status
+# flags, its positions, the IMU's liveness and counters, each new sample, or the clock itself.
+_KIND = {"table.fault": "flags", "table.in_position": "flags", "table.outer": "pos", "table.middle": "pos",
+         "table.inner": "pos", "imu.alive": "imu", "imu.dropped": "imu", "imu.x": "sample", "imu.y": "sample",
+         "imu.z": "sample", "imu.temp": "sample", "clock.t": "now"}
+
+
+def _signal_kinds(node: ir.Expr) -> frozenset:
+    """What a condition's value rests on: the kinds of the signals it reads (variables and
+    parameters change only by statements, never between two scans of the same wait)."""
+    from .interpreter import signals_of
+
+    return frozenset(_KIND.get(n, "now") for n in signals_of(node))
+
+
+class _WindowEnd(Until):
+    """A window's end: the IMU has delivered a sample at or after `t_end`."""
+
+    __slots__ = ("t_end",)
+
+    def __init__(self, t_end: float, timeout_at: float):
+        super().__init__(lambda img: img.last_t >= t_end, timeout_at, "window")
+        self.t_end = t_end
+
+
+class _SignalUntil(Until):
+    """`wait until`: an Until whose condition reads the signals of `kinds` only."""
+
+    __slots__ = ("kinds",)
+
+    def __init__(self, cond, timeout_at: float, what: str, kinds: frozenset):
+        super().__init__(cond, timeout_at, what)
+        self.kinds = kinds
+
+
+def _quiet_until(wait: Transition, img: Image, until: dict) -> float:
+    """The earliest time at which `wait`, tested on scan k's image and not fired, could fire, given
+    that the inputs of each kind stay as on scan k until `until[kind]`; -inf when it cannot tell.
+    A skipped scan must leave a transition as it was, so the ones with state (a TON, a move's
+    `seen`) are answered only where that state cannot change while the inputs stay the same."""
+    tp = type(wait)
+    if tp is At:
+        return wait.t_end
+    if tp is _WindowEnd:  # a simulated IMU sends no sample from the future: last_t <= the scan's t
+        return min(wait.t_end if img.imu_on else math.inf, wait.deadline - 1e-9)
+    if tp is _SignalUntil:
+        return min([wait.deadline - 1e-9, *(until[kind] for kind in wait.kinds)])
+    if tp is Held and wait.cond is _in_position:
+        t = min(until["flags"], wait.deadline - 1e-9)
+        if img.in_position:
+            if wait.ton.start is None:
+                return -math.inf
+            t = min(t, wait.ton.start + wait.ton.pt - 1e-9)
+        return t
+    if tp is _Motion:
+        # not in position: done() only notes it (seen, already noted on scan k) until the flags change;
+        # in position and not done: it may become so by the time since the command or the encoders
+        t = min(until["flags"], wait.deadline - 1e-9)
+        if img.in_position:
+            t = min(t, wait.t_cmd + 0.5, until["pos"])
+        return t
+    return -math.inf
 
 
 def deadband_weights(before: "Window", after: "Window", back: "Window") -> tuple[float, float]:
@@ -1177,13 +1315,14 @@ def deadband_weights(before: "Window", after: "Window", back: "Window") -> tuple
 
 
 class _Motion(Transition):
-    __slots__ = ("done", "ex", "target")
+    __slots__ = ("done", "ex", "target", "t_cmd")
 
-    def __init__(self, done, timeout_at, what, ex_, target):
+    def __init__(self, done, timeout_at, what, ex_, target, t_cmd=-math.inf):
         super().__init__(timeout_at, what)
         self.done = done
         self.ex = ex_
         self.target = target
+        self.t_cmd = t_cmd  # done() may answer by the time since the command (0.5 s) while in position
 
     def fire(self, img) -> bool:
         if self.done(img):

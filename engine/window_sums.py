@@ -7,6 +7,11 @@ number and time) with their neighbours outside the window, and the running count
 That is everything `windows.lost_samples` and the mean need, so a 3 h window costs the same few
 kilobytes as a 1 s one. The result equals the one from concatenating every batch (integers exactly,
 the mean to float rounding: tests/test_window_sums.py proves it on random batch sequences).
+
+The accelerations inside the window are summed in blocks of exactly FOLD samples counted from the
+window's first sample inside, whatever the batches were: the mean is then the same bit for bit
+however the stream was cut into batches (one per scan, or one per run of skipped scans: the scan
+loop's virtual-time skip in engine/runtime.py relies on it).
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ FOLD = 4096
 
 
 class WindowSums:
-    __slots__ = ("t0_us", "t1_us", "pending", "pending_n", "n", "_sum", "_comp", "first_seq", "last_seq",
+    __slots__ = ("t0_us", "t1_us", "pending", "pending_n", "n", "_sum", "_comp", "_rows", "_rows_n",
+                 "first_seq", "last_seq",
                  "t_first_us", "t_last_us", "seq_before", "seq_after", "_after_open", "_prev_seq",
                  "_gaps", "_gaps_at_first", "_gaps_at_last")
 
@@ -31,7 +37,9 @@ class WindowSums:
         self.pending_n = 0
         self.n = 0
         self._sum = np.zeros(3)
-        self._comp = np.zeros(3)  # Neumaier compensation across folds: the sum stays as exact as one pass
+        self._comp = np.zeros(3)  # Neumaier compensation across blocks: the sum stays as exact as one pass
+        self._rows: list[np.ndarray] = []  # accelerations inside, not yet summed (fewer than FOLD + a batch)
+        self._rows_n = 0
         self.first_seq: int | None = None
         self.last_seq: int | None = None
         self.t_first_us = self.t_last_us = 0
@@ -79,21 +87,41 @@ class WindowSums:
             self._after_open = last + 1 == len(seq)
             self.seq_after = None if self._after_open else int(seq[last + 1])
             self.n += idx.size
-            x = (accel if idx.size == len(seq) else accel[m]).sum(axis=0)
-            s = self._sum
-            total = s + x
-            self._comp += np.where(np.abs(s) >= np.abs(x), (s - total) + x, (x - total) + s)
-            self._sum = total
+            self._rows.append(accel if idx.size == len(seq) else accel[m])
+            self._rows_n += idx.size
+            if self._rows_n >= FOLD:
+                self._sum_blocks()
         elif self._after_open:
             self.seq_after, self._after_open = int(seq[0]), False
         self._prev_seq = int(seq[-1])
         self._gaps = int(cum[-1])
+
+    def _sum_blocks(self) -> None:
+        """Add every whole block of FOLD rows to the sum; the rest waits for more rows (or the end)."""
+        rows = self._rows[0] if len(self._rows) == 1 else np.concatenate(self._rows)
+        whole = (rows.shape[0] // FOLD) * FOLD
+        for a in range(0, whole, FOLD):
+            self._add(rows[a:a + FOLD])
+        rest = rows[whole:]
+        self._rows = [rest] if rest.shape[0] else []
+        self._rows_n = rest.shape[0]
+
+    def _add(self, block: np.ndarray) -> None:
+        # The same block of values gives the same bits: a contiguous (k, 3) array, summed down.
+        x = np.ascontiguousarray(block, dtype=float).sum(axis=0)
+        s = self._sum
+        total = s + x
+        self._comp += np.where(np.abs(s) >= np.abs(x), (s - total) + x, (x - total) + s)
+        self._sum = total
 
     def mean(self) -> np.ndarray:
         """Mean acceleration of the samples inside (NaN when there are none)."""
         self.fold()
         if not self.n:
             return np.full(3, np.nan)
+        if self._rows_n:  # the last, partial block: summed last, as if the window went on
+            self._add(self._rows[0] if len(self._rows) == 1 else np.concatenate(self._rows))
+            self._rows, self._rows_n = [], 0
         comp = np.where(np.isfinite(self._comp), self._comp, 0.0)  # an infinite sample stays infinite
         return (self._sum + comp) / self.n
 

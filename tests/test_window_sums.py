@@ -121,3 +121,35 @@ def test_a_long_window_holds_no_more_than_one_fold_of_samples():
     w.finish()
     assert w.n == 400_000 and w.missing == 0 and (w.first_seq, w.last_seq) == (0, 399_999)
     assert w.mean().tolist() == [0.0, 0.0, 1.0]
+
+
+def rebatch(chunks, cuts):
+    """The same samples in other batches: cut the concatenated stream at the sorted indices `cuts`."""
+    if not chunks:
+        return []
+    t = np.concatenate([c[0] for c in chunks])
+    seq = np.concatenate([c[1] for c in chunks])
+    accel = np.concatenate([c[2] for c in chunks])
+    edges = [0, *sorted({min(c, len(seq)) for c in cuts}), len(seq)]
+    return [(t[a:b], seq[a:b], accel[a:b]) for a, b in zip(edges, edges[1:])]
+
+
+@settings(max_examples=200, deadline=None)
+@given(streams(), st.lists(st.integers(0, 500), max_size=30), st.sampled_from([1, 3, 8, 4096]))
+def test_the_mean_is_the_same_bit_for_bit_however_the_stream_is_batched(stream, cuts, fold):
+    """One batch per scan or one per run of skipped scans (runtime.Executor._quiet_scans): the
+    window reports the same, to the last bit of its mean."""
+    chunks, t0_us, t1_us, rate = stream
+    old = window_sums.FOLD
+    window_sums.FOLD = fold
+    try:
+        results = []
+        for batches in (chunks, rebatch(chunks, cuts), rebatch(chunks, [])):
+            w = Window(t0_us, t1_us, rate)
+            for c in batches:
+                w.add(c)
+            w.finish()
+            results.append((w.n, w.first_seq, w.last_seq, w.missing, w.mean().tobytes()))
+    finally:
+        window_sums.FOLD = old
+    assert results[0] == results[1] == results[2]
