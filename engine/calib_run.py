@@ -40,7 +40,6 @@ def window(x, spec, k: int):
     # samples first, then the event, then fsync: as for a measurement (a killed run keeps the position)
     x._flush_samples()
     x._j("calibration_position", **rec)
-    if x.journal is not None:
-        x.journal.sync()
+    x._fsync_journal()
     if k == len(spec.positions) - 1:
         x._j("calibration_end", id=x.calibration_id, step=x.step_index, positions=len(spec.positions))

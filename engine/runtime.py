@@ -526,7 +526,15 @@ class Executor:
 
     def _sync(self) -> None:
         self._flush_samples()
-        if self.journal is not None:
+        self._fsync_journal()
+
+    def _fsync_journal(self) -> None:
+        """Step boundaries, measurements and faults: the journal on the disk, not only in the page
+        cache, so that a power cut loses no completed step. Not in virtual time: there every write
+        still goes to the OS at once (a killed run loses nothing), the run folder is fsynced when
+        closed, and a simulated run that a power cut interrupts takes seconds to repeat; 20-odd
+        fsyncs of a few ms each would cost more than the rest of its scan loop (docs/decisions.md)."""
+        if self.journal is not None and self.realtime:
             self.journal.sync()
 
     def _set_state(self, new: str, reason: str = "") -> None:
@@ -1171,8 +1179,7 @@ class Executor:
         # repeat's event and every sample of its windows on disk, so its report shows it.
         self._flush_samples()
         self._j("measurement", **rec)
-        if self.journal is not None:
-            self.journal.sync()
+        self._fsync_journal()
         return nothing()
 
     def calibration(self, spec):  # engine/calib_run.py: the journal's calibration events

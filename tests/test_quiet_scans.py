@@ -268,3 +268,28 @@ def test_the_imu_promise_holds_while_it_runs(tmp_path):
             t_last = b.t[-1]
         if dt == 0.3:
             table.move_by("middle", 5 * DEG)  # a command changes the trajectory, not the promise
+
+
+# -- durability in virtual time
+
+
+def test_virtual_time_fsyncs_the_run_folder_once_at_its_close_real_time_at_every_step(tmp_path, monkeypatch):
+    """Step boundaries and measurements fsync the journal in real time (a power cut loses no
+    completed step); a simulated run in virtual time writes the same through to the OS and is
+    fsynced when its folder is closed (docs/decisions.md)."""
+    import os
+
+    from tiltlab.engine.session import start
+
+    calls = []
+    fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (calls.append(fd), fsync(fd)))
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 0.05 s\n  - sample 0.05 s\n  - log \"done\"\n")
+    counts = {}
+    for realtime in (False, True):
+        calls.clear()
+        r = start(str(proc), out=tmp_path / f"runs{int(realtime)}", realtime=realtime, reports=False)
+        assert r.status == "completed", r.reason
+        counts[realtime] = len(calls)
+    assert counts[False] == 2  # samples and journal, each once, at the close
+    assert counts[True] >= 2 + 2 * 4  # and every step's start and end
