@@ -1,13 +1,17 @@
 """Every figure of issue 13's table that exists today, in one command, each as the table names it.
 
     python bench/bench_issue13.py [--runs 3] [--rss-dwell 10800] [--analysis-samples 10000000]
-                                  [--skip NAME ...]
+                                  [--scan-against REF] [--skip NAME ...]
 
 Prints the load average before and after (the figures move with it: say it when you quote them),
 then, median of --runs unless said otherwise:
 
   scan       virtual-time 8-step (procedures/paper-triaxial-8step.yaml, 60 s dwells), scan loop
              only (no reports): station time / wall time.              target >= 1500 x
+             Beside it, in the same bench run: the same code with every scan run (the quiet-scan skip
+             off: Executor.coalesce), the share of the wall spent in the sample writer, and with
+             --scan-against REF the code of git revision REF (a temporary worktree), each in a fresh
+             process (a warm-up run, then --runs runs).
   run        `tiltlab run` of the same file end to end in a fresh process (start-up, check, run,
              reports): station time / wall time, and the wall time.      target >= 500 x
   rss        peak RSS (VmHWM) of a fresh process running the 8-step with every dwell set to
@@ -88,20 +92,92 @@ def wall(cmd: list[str], **kw) -> float:
     return time.perf_counter() - t0
 
 
-def bench_scan(tmp: Path, runs: int) -> float:
-    from tiltlab.engine.cmd_run import start_run
+SCAN_CHILD = r"""
+import json, shutil, sys, time
+from tiltlab.engine import runfolder, runtime
+from tiltlab.engine.cmd_run import start_run
 
+proc, out, runs, coalesce = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1"
+if not coalesce:
+    runtime.Executor.coalesce = False  # (code without the skip has no such switch: it runs every scan)
+inside = [0.0]
+
+def timed(f):
+    def g(*a, **k):
+        t0 = time.perf_counter()
+        try:
+            return f(*a, **k)
+        finally:
+            inside[0] += time.perf_counter() - t0
+    return g
+
+# the sample writer's time inside the scan loop: its flush (add only keeps references; timing each
+# of its calls would cost the scan-by-scan loop more than it measures)
+runfolder.SampleWriter.flush = timed(runfolder.SampleWriter.flush)
+rows = []
+for i in range(runs + 1):  # the first run warms up (lazy imports, numpy's first calls)
+    inside[0] = 0.0
+    r = start_run(proc, out=f"{out}/{i}", reports=False)
+    assert r.status == "completed", r.reason
+    shutil.rmtree(f"{out}/{i}")
+    if i:
+        rows.append({"ratio": r.station_time_s / r.wall_s, "wall": r.wall_s, "writer": inside[0],
+                     "station_s": r.station_time_s, "scans": r.scans})
+print(json.dumps(rows))
+"""
+
+
+def scan_child(proc: Path, out: Path, runs: int, coalesce: bool, pythonpath: str | None = None) -> list[dict]:
+    import json
+
+    env = dict(os.environ)
+    if pythonpath:
+        env["PYTHONPATH"] = pythonpath
+    p = subprocess.run([PY, "-c", SCAN_CHILD, str(proc), str(out), str(runs), "1" if coalesce else "0"],
+                       capture_output=True, text=True, env=env)
+    if p.returncode:
+        raise RuntimeError(p.stderr)
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def old_code(tmp: Path, ref: str) -> str:
+    """PYTHONPATH under which `tiltlab` is git revision `ref` of this repository (a temporary worktree)."""
+    wt = tmp / "old-worktree"
+    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "-q", "--detach", str(wt), ref], check=True)
+    pkg = tmp / "old-path" / "tiltlab"
+    pkg.mkdir(parents=True)
+    for sub in ("engine", "drivers", "reports", "testing"):  # pyproject's package-dir, as the install maps it
+        (pkg / sub).symlink_to(wt / sub)
+    return str(pkg.parent)
+
+
+def bench_scan(tmp: Path, runs: int, against: str | None = None) -> float:
     proc = eight_step(tmp)
-    ratios = []
-    for i in range(runs):
-        r = start_run(str(proc), out=tmp / f"scan{i}", reports=False)
-        assert r.status == "completed", r.reason
-        ratios.append(r.station_time_s / r.wall_s)
-        shutil.rmtree(tmp / f"scan{i}")
-    print(f"scan      virtual-time 8-step, 60 s dwells, scan loop only: median {statistics.median(ratios):.0f} x "
-          f"real time (runs {', '.join(f'{x:.0f}' for x in ratios)}; {r.station_time_s:.0f} s of station time)"
-          f"   target >= 1500 x")
-    return r.station_time_s
+
+    def line(rows):
+        med = statistics.median(x["ratio"] for x in rows)
+        share = statistics.median(x["writer"] / x["wall"] for x in rows)
+        each = ", ".join(f"{x['ratio']:.0f}" for x in rows)
+        return med, (f"median {med:.0f} x (runs {each}; "
+                     f"wall {statistics.median(x['wall'] for x in rows) * 1e3:.0f} ms, sample writer {share:.0%} of it)")
+
+    new, new_line = line(scan_child(proc, tmp / "scan-new", runs, True))
+    every, every_line = line(scan_child(proc, tmp / "scan-every", runs, False))
+    rows = scan_child(proc, tmp / "scan-new", 1, True)
+    print(f"scan      virtual-time 8-step, 60 s dwells, scan loop only: {new_line}; "
+          f"{rows[0]['station_s']:.0f} s of station time, {rows[0]['scans']} scans   target >= 1500 x")
+    print(f"            every scan run (no quiet-scan skip): {every_line}: the skip {new / every:.1f} x faster")
+    if against:
+        try:
+            path = old_code(tmp, against)
+            old, old_line = line(scan_child(proc, tmp / "scan-old", runs, True, path))
+            rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", against],
+                                 capture_output=True, text=True).stdout.strip()
+            print(f"            {against} ({rev}): {old_line}: this code {new / old:.1f} x faster")
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tmp / "old-worktree")],
+                           capture_output=True)
+    return rows[0]["station_s"]
 
 
 def bench_run(tmp: Path, runs: int, station_s: float) -> None:
@@ -188,6 +264,7 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--rss-dwell", type=float, default=3 * 3600.0, help="dwell of the peak-RSS run, s")
     ap.add_argument("--analysis-samples", type=int, default=10_000_000)
+    ap.add_argument("--scan-against", metavar="REF", help="also time the scan loop of git revision REF (e.g. main)")
     ap.add_argument("--skip", nargs="*", default=[],
                     choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis"])
     a = ap.parse_args()
@@ -196,7 +273,7 @@ def main() -> None:
         tmp = Path(d)
         station_s = None
         if "scan" not in a.skip or "run" not in a.skip:
-            station_s = bench_scan(tmp, a.runs)
+            station_s = bench_scan(tmp, a.runs, a.scan_against)
         if "run" not in a.skip:
             bench_run(tmp, a.runs, station_s)
         if "rss" not in a.skip:
