@@ -871,8 +871,10 @@ class Executor:
         def skip(wait: Transition, k: int) -> int:
             """How many scans after scan k can be skipped (wait: the transition scan k left waiting,
             already tested on scan k's image)."""
-            if self._abort is not None or self._outputs:
+            if self._abort is not None or self._outputs or type(wait) not in _FORESEEN:
                 return 0
+            if "now" in self._active_kinds or (img.imu_on and "sample" in self._active_kinds):
+                return 0  # an interlock on the clock or on each sample: every scan counts
             h = table_h()
             if h is None:
                 return 0
@@ -1355,6 +1357,9 @@ class _Motion(Transition):
                               f"target {math.degrees(self.target[k]):.6f} deg: off by "
                               f"{math.degrees(abs(err[k])) * 3600:.4g} arcsec, outside its accuracy "
                               f"{math.degrees(acc) * 3600:.4g} arcsec")
+
+
+_FORESEEN = (At, _WindowEnd, _SignalUntil, Held, _Motion)  # the transitions _quiet_until can answer for
 
 
 def _in_position(img: Image) -> bool:
