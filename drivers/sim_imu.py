@@ -346,6 +346,25 @@ class SimImu:
         # `now - t_last < dt` with dt < silence.
         return math.inf if self.alive() else None
 
+    def peek(self, nows: list[float]):
+        """What read() called at each of the clock times `nows` in turn (increasing, none before now)
+        would deliver, without delivering it: (accel, temp, due), `due[j]` the number of those samples
+        delivered by the j-th call. For the scan loop's skip of quiet scans under an interlock on
+        samples (engine/runtime.py); computes ahead exactly as read() would. None where horizon()
+        makes no promise or samples of an earlier on-interval may still be due."""
+        if not nows or self.horizon() is None:
+            return None
+        rate, kd = self._rate, self._kd
+        due = [max(math.floor(t * rate + _EPS) + 1, kd) - kd for t in nows]
+        n = due[-1]
+        on = self._on
+        if not (len(on) == 1 and on[0][0] <= kd * self.dt + _EPS):
+            return None
+        if kd + n > self._ke:
+            self._compute(max(kd + n, self._ke + max(_MIN_CHUNK, int(_CHUNK * rate))))
+        i0 = kd - self._kb
+        return self._out[i0:i0 + n], self._temp[i0:i0 + n], due
+
     def stop(self) -> None:
         self._check_open()
         if self._running:

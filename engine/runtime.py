@@ -456,6 +456,7 @@ class Executor:
         self._active: list[tuple[Callable[[Image], bool], str]] = []  # the armed ones
         self._interlock_kinds: list[frozenset] = []  # what each interlock reads (_signal_kinds)
         self._active_kinds: frozenset = frozenset()  # ... and the armed ones together
+        self._active_on_samples: list[Callable[[Image], bool]] = []  # the armed ones on imu.x/y/z/temp
         self._outputs: list[tuple] = []
         self._abort: tuple[str, str] | None = None
         self._pause_requested = False
@@ -673,6 +674,7 @@ class Executor:
         armed = armed_interlocks(self.proc.interlocks, on)
         self._active = [self.interlocks[i] for i in armed]
         self._active_kinds = frozenset().union(*(self._interlock_kinds[i] for i in armed))
+        self._active_on_samples = [self.interlocks[i][0] for i in armed if "sample" in self._interlock_kinds[i]]
 
     def _check(self) -> None:
         """Faults and interlocks on this scan's image; raises RunStop."""
@@ -866,6 +868,7 @@ class Executor:
         table_h, imu_h = getattr(self.table, "horizon", None), getattr(self.imu, "horizon", None)
         if table_h is None or imu_h is None:
             return None
+        peek = getattr(self.imu, "peek", None)
         img, off = self.img, self.t_offset
 
         def skip(wait: Transition, k: int) -> int:
@@ -873,8 +876,14 @@ class Executor:
             already tested on scan k's image)."""
             if self._abort is not None or self._outputs or type(wait) not in _FORESEEN:
                 return 0
-            if "now" in self._active_kinds or (img.imu_on and "sample" in self._active_kinds):
-                return 0  # an interlock on the clock or on each sample: every scan counts
+            if "now" in self._active_kinds:
+                return 0  # an interlock on the clock: every scan counts
+            # conditions on each sample (interlocks, a `wait until`) are tested on each skipped scan's
+            # samples, peeked from the IMU before the jump (_first_on_samples)
+            wait_cond = wait.cond if type(wait) is _SignalUntil and "sample" in wait.kinds else None
+            on_samples = img.imu_on and (bool(self._active_on_samples) or wait_cond is not None)
+            if on_samples and peek is None:
+                return 0
             h = table_h()
             if h is None:
                 return 0
@@ -883,7 +892,7 @@ class Executor:
                 a = imu_h() if self._imu_armed else None
                 if a is None:  # not yet armed (arming is a change), stopped, stalled, or no promise
                     return 0
-                until["imu"], until["sample"] = a + off, -math.inf
+                until["imu"], until["sample"] = a + off, (math.inf if on_samples else -math.inf)
             else:  # the IMU is not read: its signals stay as they are
                 until["imu"] = until["sample"] = math.inf
             t = min(_quiet_until(wait, img, until), until["flags"], until["imu"], img.t + MAX_SKIP_S)
@@ -900,8 +909,40 @@ class Executor:
                 i -= 1
             if getattr(type(self.observer), "tick", None) not in (None, Observer.tick):
                 i = min(i, (k // tick_every + 1) * tick_every)  # every scan that may tick is run
+            if on_samples and i > k + 1:
+                i = self._first_on_samples(peek, wait_cond, k, i, t_first, period)
             return i - (k + 1)
         return skip
+
+    def _first_on_samples(self, peek, wait_cond, k: int, i: int, t_first: float, period: float) -> int:
+        """The first of scans k+1 … i-1 on whose image (its latest sample) an interlock on samples
+        is false or `wait_cond` true, else i: that scan is then run, and trips or fires as it would
+        have scan by scan. The image is set to each scan's sample in turn, and put back."""
+        img, off = self.img, self.t_offset
+        got = peek([t_first + j * period - off for j in range(k + 1, i)])  # each scan's clock, as _loop sets it
+        if got is None:
+            return k + 1
+        accel, temp, due = got
+        conds = self._active_on_samples
+        saved = (img.ax, img.ay, img.az, img.temp)
+        last = 0
+        try:
+            for j, n in enumerate(due, k + 1):
+                if n == last:  # no new sample on scan j: its image is the one already tested
+                    continue
+                last = n
+                img.ax, img.ay, img.az = accel[n - 1].tolist()
+                img.temp = float(temp[n - 1])
+                for cond in conds:
+                    if not cond(img):
+                        return j
+                if wait_cond is not None and wait_cond(img):
+                    return j
+        except Exception:  # an error (the interpreter's, with its place) is raised on scan j itself
+            return j
+        finally:
+            img.ax, img.ay, img.az, img.temp = saved
+        return i
 
     def _drain(self) -> None:
         """Whatever the IMU delivered up to the end is kept, and everything goes to disk."""

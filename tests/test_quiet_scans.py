@@ -100,14 +100,39 @@ def test_the_8step_records_the_same_and_skips_most_scans(tmp_path, monkeypatch):
     assert reads1 < reads0 / 10  # skipped: about one a second, plus the moves' flag changes
 
 
-def test_a_time_varying_interlock_keeps_every_scan_and_trips_on_the_same_one(tmp_path, monkeypatch):
+def test_an_interlock_on_samples_trips_on_the_same_scan(tmp_path, monkeypatch):
+    """Each skipped scan's latest sample is tested (peeked from the IMU before the jump)."""
     hot = station_variant(tmp_path, "hot", {"drift: 0.05 degC/h": "drift: 36 degC/h"})
     proc = write_procedure(tmp_path, EIGHT_STEP, station=hot, interlocks='["not table.fault", "imu.temp < 25.1 degC"]')
     runs = both(proc, tmp_path, monkeypatch)
     assert_same(runs)
     (r0, _, reads0, _), (_, _, reads1, _) = runs
     assert r0[0] == "faulted" and r0[2] == "interlock"
-    assert reads1 == reads0  # an interlock on each sample's temperature: no scan is quiet
+    assert reads1 < reads0 / 10
+
+
+def test_a_wait_until_on_samples_ends_on_the_same_sample(tmp_path, monkeypatch):
+    """|imu.y| > 110 ug is 3 σ of the paper station's noise from its reading (-51 ug): met by one sample
+    seconds later, on a scan the skip must not jump over."""
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 1 s\n  - wait until abs(imu.y) > 110 ug timeout 60 s\n"
+                                     "  - log \"y {imu.y / 1 ug} ug at {clock.t}\"\n  - sample 1 s\n")
+    runs = both(proc, tmp_path, monkeypatch)
+    assert_same(runs)
+    (r0, f0, reads0, _), (_, _, reads1, _) = runs
+    assert r0[0] == "completed"
+    (log,) = [e for e in f0["journal.jsonl"] if e["event"] == "log"]
+    assert log["t"] > 1.2  # the condition held first well after the wait began
+    assert reads1 < reads0 / 5
+
+
+def test_an_interlock_on_the_clock_keeps_every_scan(tmp_path, monkeypatch):
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 3 s\n  - sample 2 s\n",
+                           interlocks='["not table.fault", "clock.t < 4.5 s"]')
+    runs = both(proc, tmp_path, monkeypatch)
+    assert_same(runs)
+    (r0, _, reads0, _), (_, _, reads1, _) = runs
+    assert r0[0] == "faulted" and r0[2] == "interlock"
+    assert reads1 == reads0
 
 
 class Ticks(runtime.Observer):
@@ -150,22 +175,29 @@ STATEMENTS = st.one_of(
               st.sampled_from([0.5, 15])),
     st.builds("assert table.middle < {:g} deg".format, st.sampled_from([5, 50])),
     st.builds("expect abs(imu.y) < {:g} g".format, st.sampled_from([0.1, 2])),
+    st.builds("wait until abs(imu.y) > {:g} ug timeout {:g} s".format, st.sampled_from([40, 70, 5e5]),
+              st.sampled_from([0.5, 4])),
+    st.builds("wait until imu.temp >= {:g} degC timeout 10 s".format, st.sampled_from([25.01, 25.02])),
     st.just("stop imu\n  - wait 0.7 s\n  - start imu"),
     st.just('log "middle {table.middle / 1 deg} at {clock.t}"'),
     st.just("measure: step middle by $step\n    axes: [y]\n    dwell: 1 s\n    settle: 0.5 s"),
 )
 INTERLOCKS = st.sampled_from(['["not table.fault"]', '["not table.fault", "imu.alive"]',
                               '["table.in_position or clock.t < 1000 s"]', '["abs(table.middle) < 12 deg"]',
-                              '["clock.t < 7.5 s"]', '["imu.dropped < 1", "abs(imu.z) < 2 g"]'])
+                              '["clock.t < 7.5 s"]', '["imu.dropped < 1", "abs(imu.z) < 2 g"]',
+                              '["imu.temp < 25.03 degC"]', '["abs(imu.x) < 80 ug or abs(table.middle) > 1 deg"]'])
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                  HealthCheck.too_slow])
-@given(st.lists(STATEMENTS, min_size=1, max_size=7), INTERLOCKS)
-def test_random_procedures_record_the_same_with_quiet_scans_skipped(tmp_path_factory, monkeypatch, stmts, interlocks):
+@given(st.lists(STATEMENTS, min_size=1, max_size=7), INTERLOCKS, st.booleans())
+def test_random_procedures_record_the_same_with_quiet_scans_skipped(tmp_path_factory, monkeypatch, stmts,
+                                                                     interlocks, warming):
     tmp = tmp_path_factory.mktemp("q")
+    # a warming IMU (36 degC/h) moves imu.temp by its 0.01 degC resolution every second
+    station = station_variant(tmp, "hot", {"drift: 0.05 degC/h": "drift: 36 degC/h"}) if warming else PAPER_STATION
     steps = "  - start imu\n" + "".join(f"  - {s}\n" for s in stmts)
-    proc = write_procedure(tmp, steps, interlocks=interlocks)
+    proc = write_procedure(tmp, steps, interlocks=interlocks, station=station)
     assert_same(both(proc, tmp, monkeypatch))
 
 
@@ -293,3 +325,24 @@ def test_virtual_time_fsyncs_the_run_folder_once_at_its_close_real_time_at_every
         counts[realtime] = len(calls)
     assert counts[False] == 2  # samples and journal, each once, at the close
     assert counts[True] >= 2 + 2 * 4  # and every step's start and end
+
+
+def test_peek_is_what_the_reads_at_those_times_deliver():
+    station = load_station(PAPER_STATION)
+    table, imu, clock = sim_drivers(station)
+    table.enable()
+    imu.start()
+    clock.advance(0.5)
+    imu.read()
+    table.move_by("middle", 3 * DEG)  # samples ahead are recomputed: peek sees the new trajectory
+    nows = [clock.now() + 0.0025 * j for j in range(1, 300, 7)]
+    accel, temp, due = imu.peek(nows)
+    got = []
+    for t in nows:
+        clock.sleep_until(t)
+        got.append(imu.read())
+    assert [sum(len(b) for b in got[:j + 1]) for j in range(len(nows))] == due
+    assert np.array_equal(np.concatenate([b.accel for b in got]), accel)
+    assert np.array_equal(np.concatenate([b.temp for b in got]), temp)
+    imu.stall()
+    assert imu.peek([clock.now() + 1.0]) is None
