@@ -65,9 +65,13 @@ def _default_station() -> Path | None:
 @click.option("--duration", type=float, default=None, help="Exit after S seconds (default: run until Ctrl-C / SIGTERM).")
 @click.option("--record", type=click.Path(dir_okay=False), default=None,
               help="On exit, write every IMU sample sent (seq, accel in g) to this .npz file (for tests).")
+@click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO",
+              help="Serve under SCHED_FIFO at priority PRIO (1-99; 10 is plenty), every service thread; refused "
+                   "with exit status 1 if the system does not allow it (docs/runtime.md).")
 @report_errors
 def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu, fmt, control_port, seed, corrupt,
-            fault_after, fault_reason, stall_after, stall_for, drop_after, drop_for, kill_after, duration, record):
+            fault_after, fault_reason, stall_after, stall_for, drop_after, drop_for, kill_after, duration, record,
+            sched_fifo):
     from ..drivers.emulators import ControlServer, EmulatedStation, ImuStreamer, ModbusTableServer, ScpiTableServer
     from .station import load_station
 
@@ -83,6 +87,14 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
     station = load_station(station_path)
     if not 0 <= corrupt <= 1:
         raise click.UsageError("--corrupt is a probability between 0 and 1")
+    if sched_fifo is not None:
+        # before any server starts: their threads inherit the policy of this one (engine/sched_fifo.py)
+        from .sched_fifo import FifoRefused, enter
+
+        try:
+            enter(sched_fifo)
+        except FifoRefused as e:
+            raise click.ClickException(f"--sched-fifo {sched_fifo}: {e}; nothing was served") from None
 
     emu = EmulatedStation(station, seed=seed, with_imu="imu" in services)
     started = []
@@ -151,7 +163,8 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
         t.daemon = True
         t.start()
     announce(f"# station {station.name} ({station_path}); faults: "
-             + (", ".join(f"{c} at {a:g} s" for a, c in schedule) or "none") + (f"; corrupt {corrupt:g}" if corrupt else ""))
+             + (", ".join(f"{c} at {a:g} s" for a, c in schedule) or "none") + (f"; corrupt {corrupt:g}" if corrupt else "")
+             + (f"; SCHED_FIFO {sched_fifo}" if sched_fifo else ""))
     announce("ready")
 
     stop = threading.Event()

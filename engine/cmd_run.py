@@ -1,7 +1,7 @@
 """`tiltlab run`, `tiltlab resume` and `tiltlab test`: a procedure on its station, through the scan engine.
 
-    tiltlab run FILE [--station S] [--out DIR] [--realtime] [--seed N] [--operator NAME]
-    tiltlab resume RUN_DIR [--realtime]
+    tiltlab run FILE [--station S] [--out DIR] [--realtime [--sched-fifo PRIO]] [--seed N] [--operator NAME]
+    tiltlab resume RUN_DIR [--realtime] [--sched-fifo PRIO]
     tiltlab test FILE [--station S] [--seed N]
 
 `run` checks the file first and sends nothing to any driver when it has errors. On a simulated
@@ -202,6 +202,26 @@ def _serve_spec(value):
     return value
 
 
+_SCHED_FIFO_HELP = ("Scan under SCHED_FIFO at priority PRIO (1-99; 10 is plenty: above every normal task), "
+                    "real time only; refused with exit status 1 if the system does not allow it (docs/runtime.md).")
+
+
+def _enter_fifo(priority, real_time: bool, what: str):
+    """--sched-fifo before anything is sent to the station (engine/sched_fifo.py): a usage error in
+    virtual time (a loop that never sleeps must not run under SCHED_FIFO), exit status 1 with one
+    line when the system refuses."""
+    from .sched_fifo import Fifo, FifoRefused
+
+    if priority is not None and not real_time:
+        raise click.UsageError("--sched-fifo needs real time (--realtime, or a hardware station): "
+                               "a virtual-time run never sleeps")
+    try:
+        return Fifo(priority)
+    except FifoRefused as e:
+        click.echo(f"{what}: not run: --sched-fifo {priority}: {e}; nothing was sent to the station", err=True)
+        sys.exit(EXIT_BAD)
+
+
 @click.command("run")
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
@@ -213,10 +233,11 @@ def _serve_spec(value):
 @click.option("--unit", metavar="SN", help="Serial number of the unit under test (default: the station's unit:).")
 @click.option("--serve", metavar="[HOST:]PORT", callback=lambda c, p, v: _serve_spec(v),
               help="Serve the live station page on PORT (0: a free one), on 127.0.0.1 unless HOST is given.")
+@click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
 @click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
 @report_errors
 @_user_errors
-def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, pace):
+def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, sched_fifo, pace):
     """Run a procedure on its station; the record goes to a new folder under --out.
 
     The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
@@ -231,17 +252,20 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, p
         click.echo(f"{file}: not run: the file has errors (nothing was sent to the station)", err=True)
         sys.exit(EXIT_BAD)
     timing = "virtual time" if station.simulated and not realtime else "real time"
+    fifo = _enter_fifo(sched_fifo, timing == "real time", file)
     about = f", about {_hms(duration)} of station time" if duration else ""
-    click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}")
+    click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}"
+               + (f" under SCHED_FIFO {sched_fifo}" if sched_fifo else ""))
     from .console_server import serving
     from .history import Indexer, database_url
 
-    indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
-    with serving(serve, proc, station, duration, echo=click.echo) as page:  # docs/console.md
-        console, result = _run_display(proc, duration, lambda obs: start(
-            file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
-            proc=proc, station=station, unit=unit), extra=(indexer, page))
-        indexer.finish(result.run_dir)
+    with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)
+        indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
+        with serving(serve, proc, station, duration, echo=click.echo) as page:  # docs/console.md
+            console, result = _run_display(proc, duration, lambda obs: start(
+                file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
+                proc=proc, station=station, unit=unit), extra=(indexer, page, fifo))
+            indexer.finish(result.run_dir)
     _finish(console, result, proc)
 
 
@@ -250,10 +274,11 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, p
 @click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
 @click.option("--force", is_flag=True,
               help="Resume although procedure.yaml or station.yaml differ from what ran (journalled).")
+@click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
 @click.option("--pace", type=float, hidden=True)
 @report_errors
 @_user_errors
-def resume_command(run_dir, realtime, force, pace):
+def resume_command(run_dir, realtime, force, sched_fifo, pace):
     """Continue an interrupted run from its last completed top-level step, in the same folder.
 
     A completed run has nothing to resume; its reports are written again if they are missing or
@@ -278,13 +303,15 @@ def resume_command(run_dir, realtime, force, pace):
         click.echo(f"warning: --force: {c.describe()}; resuming with it (journalled in run_start.forced)",
                    err=True)
     proc = plan.proc
+    fifo = _enter_fifo(sched_fifo, realtime or not plan.station.simulated, str(run_dir))
     click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}")
     from .history import Indexer, database_url
 
-    indexer = Indexer(database_url(run_dir.parent, plan.station), warn=lambda m: click.echo(m, err=True))
-    console, result = _run_display(proc, None, lambda obs: run_resume(
-        plan, realtime=realtime, pace=pace, observer=obs), extra=(indexer,))
-    indexer.finish(run_dir)
+    with fifo:
+        indexer = Indexer(database_url(run_dir.parent, plan.station), warn=lambda m: click.echo(m, err=True))
+        console, result = _run_display(proc, None, lambda obs: run_resume(
+            plan, realtime=realtime, pace=pace, observer=obs), extra=(indexer, fifo))
+        indexer.finish(run_dir)
     _finish(console, result, proc)
 
 

@@ -81,6 +81,10 @@ def print_summary(result, console, proc) -> None:
     t.add_row("wall time", f"{result.wall_s:.2f} s")
     t.add_row("samples", str(result.samples))
     t.add_row("scans / overruns", f"{result.scans} / {result.overruns}")
+    if getattr(result, "scan_timing", None):  # real time: the scheduler apart from the round trips
+        from .scan_timing import summary_text
+
+        t.add_row("scan timing", summary_text(result.scan_timing))
     t.add_row("last completed step", f"{result.last_completed_step} of {len(proc.steps)}")
     for label, text in checks_rows(result.checks):
         t.add_row(label, f"[red]{escape(text)}[/]" if label == "expects failed" else text)

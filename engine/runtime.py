@@ -347,6 +347,7 @@ class RunResult:
     step_results: dict[int, str] = field(default_factory=dict)
     report: dict | None = None
     stopped_in_step: int | None = None  # the step under way when the run faulted or was aborted
+    scan_timing: dict | None = None  # real time: wake-up lateness, work, period (engine/scan_timing.py)
 
 
 @dataclass(frozen=True)
@@ -462,6 +463,7 @@ class Executor:
         self._last_flush = 0.0
         self.overruns = 0
         self._consecutive_overruns = 0
+        self.timing = None  # real time: a ScanTiming (engine/scan_timing.py), made by the loop
         self.scans = 0
         self._batch = None
         self._last_tick = 0.0
@@ -750,15 +752,17 @@ class Executor:
         self._guard(self._set_state, status, reason)
         self._drain()
         lost = int(getattr(self.samples, "lost", 0) or 0)
+        timing = self.timing.summary(self.overruns) if self.timing is not None else None
         self._guard(self._j, "run_end", status=status, reason=reason, samples=self.samples_total(),
-                    last_completed_step=self.last_completed, **({"samples_not_written": lost} if lost else {}))
+                    last_completed_step=self.last_completed, **({"samples_not_written": lost} if lost else {}),
+                    **({"scan_timing": timing} if timing else {}))
         self._guard(self._sync)
         return RunResult(status=status, reason=reason, source=source, run_dir=self.run_dir,
                          samples=self.img.samples, last_completed_step=self.last_completed,
                          measurements=self.measurements, checks=self.checks, station_time_s=self.img.t,
                          wall_s=time.perf_counter() - wall0, scans=self.scans, overruns=self.overruns,
                          safe_state_ok=self.safe_state_ok, record_errors=self.record_errors,
-                         step_results=self.step_results,
+                         step_results=self.step_results, scan_timing=timing,
                          stopped_in_step=(self.step_index or None) if status != COMPLETED and self.step else None)
 
     def samples_total(self) -> int:
@@ -783,6 +787,8 @@ class Executor:
         realtime, pace = self.realtime, self.pace
         watchdog = self.station.watchdog_overruns
         check, latch, write = self._check, self._latch, self._write_outputs
+        # real time: the sleep is timed, wake-up lateness apart from the scan's work (scan_timing.py)
+        sleep_until = self._timed_sleep() if realtime else clock.sleep_until
         while True:
             # 2. faults and interlocks, 3. logic: on the image latched at the start of this scan
             check()
@@ -813,7 +819,7 @@ class Executor:
                     t_next = t_first + k * period
                 else:
                     self._consecutive_overruns = 0
-            clock.sleep_until(t_next - self.t_offset)
+            sleep_until(t_next - self.t_offset)
             if pace:
                 lag = wall_start + (t_next - t_first) / pace - time.perf_counter()
                 if lag > 0:
@@ -825,6 +831,12 @@ class Executor:
                 if now - self._last_tick >= tick_seconds:
                     self._last_tick = now
                     self._tell("tick", self)
+
+    def _timed_sleep(self):
+        from .scan_timing import ScanTiming
+
+        self.timing = ScanTiming(self.clock)
+        return self.timing.sleep_until
 
     def _drain(self) -> None:
         """Whatever the IMU delivered up to the end is kept, and everything goes to disk."""
