@@ -60,6 +60,8 @@ class Histogram:
         for i, c in enumerate(accumulate(self.counts)):
             if c >= rank:
                 break
+        if i == _BINS - 1:  # beyond 1 s: the bin has no upper edge but the maximum
+            return self.max
         upper = (i + 1 if i < FINE_US else FINE_US + (i - FINE_US + 1) * COARSE_US) / 1e6
         return min(upper, self.max)
 
