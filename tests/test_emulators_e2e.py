@@ -127,8 +127,8 @@ def env_for(emu: Emulator):
     return env
 
 
-def run(procedure, station, out, env=None, realtime=True, background=False):
-    cmd = TILTLAB + ["run", str(procedure), "--station", str(station), "--out", str(out)]
+def run(procedure, station, out, env=None, realtime=True, background=False, extra=()):
+    cmd = TILTLAB + ["run", str(procedure), "--station", str(station), "--out", str(out), *extra]
     if realtime:
         cmd.append("--realtime")
     # No figures: these tests read result.json, the journal and samples.csv, and drawing the plots
@@ -204,9 +204,11 @@ def agree(hw, sim, k=5.0):
 def runs_8step(tmp_path_factory):
     """The 8-step variant on the simulator (as fast as it computes) and against both emulator set-ups
     in real time, all at once (independent processes on their own ports), to keep the suite short:
-    {"sim": result dict, name: (exit code, run dir, output, emulator addresses)}."""
+    {"sim": result dict, name: (exit code, run dir, output, emulator addresses)}. The Modbus pair
+    runs under SCHED_FIFO (both processes) where the machine allows it."""
+    fifo = sched_fifo_args()
     setups = {
-        "modbus": ("lab-modbus", ("table-modbus", "imu", "--pty", "--port", 0)),
+        "modbus": ("lab-modbus", ("table-modbus", "imu", "--pty", "--port", 0, *fifo)),
         "scpi": ("lab-scpi", ("table-scpi", "imu", "--port", 0, "--imu-port", 0)),
     }
     sim_tmp = tmp_path_factory.mktemp("sim")
@@ -221,7 +223,8 @@ def runs_8step(tmp_path_factory):
         for name, entry in started.items():
             emu, tmp, station, _ = entry
             emu.ready()
-            entry[3] = run(SHORT_8STEP, station, tmp / "runs", env_for(emu), background=True)
+            entry[3] = run(SHORT_8STEP, station, tmp / "runs", env_for(emu), background=True,
+                           extra=fifo if name == "modbus" else ())
         for name, (emu, tmp, _, p) in started.items():
             stdout, stderr = p.communicate(timeout=120)
             out[name] = (p.returncode, folder(tmp / "runs"), stdout + stderr, emu.addr)
@@ -235,6 +238,25 @@ def runs_8step(tmp_path_factory):
         for entry in started.values():
             entry[0].stop()
     return out
+
+
+def sched_fifo_args() -> list:
+    """`--sched-fifo 10` where this machine grants it (probed in a thread: the test process's main
+    thread keeps its policy), else nothing."""
+    from tiltlab.engine.sched_fifo import Fifo, FifoRefused
+
+    ok = []
+
+    def probe():
+        try:
+            Fifo(10).close()
+            ok.append(True)
+        except FifoRefused:
+            pass
+    t = threading.Thread(target=probe)
+    t.start()
+    t.join(10)
+    return ["--sched-fifo", "10"] if ok else []
 
 
 @pytest.fixture(scope="module")
@@ -256,6 +278,23 @@ def test_8step_over_modbus_and_an_imu_on_a_pty_agrees_with_the_simulator(hardwar
     assert_no_sample_lost(run_dir)
     assert last_counters(journal(run_dir))["dropped"] == 0
     agree(result, sim_result)
+
+
+def test_a_real_time_run_journals_its_scan_timing_and_policy(hardware_runs):
+    """run_end.scan_timing: the scheduler's wake-up lateness apart from the work (engine/scan_timing.py),
+    and the policy both processes ran under."""
+    fifo = bool(sched_fifo_args())
+    for name in ("modbus", "scpi"):
+        code, run_dir, output, addr = hardware_runs[name]
+        assert code == 0, output
+        (end,) = [e for e in journal(run_dir) if e.get("event") == "run_end"]
+        st = end["scan_timing"]
+        assert st["policy"] == ("SCHED_FIFO 10" if fifo and name == "modbus" else "SCHED_OTHER"), st
+        assert st["wakeups"] > 100, st
+        for key in ("wake_late_ms", "work_ms", "period_ms"):
+            assert 0 <= st[key]["p50"] <= st[key]["p99"] <= st[key]["max"], st
+        if fifo and name == "modbus":
+            assert addr["#"].endswith("; SCHED_FIFO 10") and "under SCHED_FIFO 10" in output
 
 
 def test_8step_over_scpi_on_tcp_agrees_with_the_simulator(hardware_runs, sim_result):
