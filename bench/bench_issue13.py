@@ -22,10 +22,12 @@ then, median of --runs unless said otherwise:
              generator, caches emptied), and of 100,000 to show (non)linearity.  target < 0.6 s
   analysis   analysis of 10^7 samples (bench_reports.py's synthetic run folder, made once under
              bench/out/reports), wall and peak RSS of a fresh process.  target < 0.7 s, < 500 MiB
+  jitter     real-time 10 ms scan on the Modbus emulator (bench_realtime.py, 10 s per case, one run):
+             p99 wake-up lateness under SCHED_FIFO 10, alone and with 4 CPU hogs, beside the default
+             policy's.                                               target <= 1 ms, also with 4 hogs
 
-Not here (no code for them yet): `tiltlab report` of a 100-repeat run, and the real-time p99
-jitter under SCHED_FIFO (issue 13 item 6); bench_reports.py --report and bench_drivers.py time
-what exists of those.
+Not here (no code for it yet): `tiltlab report` of a 100-repeat run; bench_reports.py --report
+times what exists of it.
 """
 
 from __future__ import annotations
@@ -183,13 +185,23 @@ def bench_analysis(runs: int, n: int) -> None:
     print(f"analysis  analysis of {n:.0e} samples: median {secs:.2f} s, peak {peak:.0f} MiB   target < 0.7 s, < 500 MiB")
 
 
+def bench_jitter(seconds: float = 10.0) -> None:
+    sys.path.insert(0, str(REPO / "bench"))
+    import bench_realtime as brt
+
+    p99 = {name: st["wake_late_ms"]["p99"] for name, st in brt.cases(seconds, 10, 4)}
+    print(f"jitter    real-time 10 ms scan on the Modbus emulator, p99 wake-up lateness: SCHED_FIFO "
+          f"{p99['fifo']:.2f} ms, with 4 hogs {p99['fifo+4 hogs']:.2f} ms (default policy {p99['default']:.2f} ms, "
+          f"with 4 hogs {p99['default+4 hogs']:.2f} ms)   target <= 1 ms, also with 4 hogs")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--rss-dwell", type=float, default=3 * 3600.0, help="dwell of the peak-RSS run, s")
     ap.add_argument("--analysis-samples", type=int, default=10_000_000)
     ap.add_argument("--skip", nargs="*", default=[],
-                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis"])
+                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis", "jitter"])
     a = ap.parse_args()
     print(f"issue 13 bench, {os.cpu_count()} cores, load average {load()}")
     with tempfile.TemporaryDirectory(prefix="bench13-") as d:
@@ -209,6 +221,8 @@ def main() -> None:
             bench_check10k(a.runs)
         if "analysis" not in a.skip:
             bench_analysis(a.runs, a.analysis_samples)
+        if "jitter" not in a.skip:
+            bench_jitter()
     print(f"load average after: {load()}")
 
 
