@@ -5,8 +5,10 @@ without CPU hogs (issue 13 item 6).
 
 Each case is `tiltlab emulate table-modbus imu --pty` in one process and `tiltlab run --realtime` of
 a procedure that starts the IMU, sets a move going and waits --seconds, in another (the shipped
-procedures/stations/lab-modbus.yaml: Modbus TCP on loopback, binary IMU frames on a pty), read back
-from the journal's `run_end.scan_timing` (engine/scan_timing.py). One line per case:
+procedures/stations/lab-modbus.yaml, its watchdog_overruns raised to 1000000 so that a loaded case
+is measured for its whole length instead of faulting: Modbus TCP on loopback, binary IMU frames on a
+pty), read back from the journal's `run_end.scan_timing` (engine/scan_timing.py). One line per case,
+with the scans and the overruns (scans that ended after the next was due):
 
   wake-up lateness   when the sleep returned minus when the scan was due: the scheduler's jitter,
                      the figure SCHED_FIFO is for                                target p99 <= 1 ms
@@ -104,17 +106,27 @@ def _kill(p: subprocess.Popen | None) -> None:
         p.wait()
 
 
+def bench_station(tmp: Path) -> Path:
+    text = STATION.read_text(encoding="utf-8")
+    assert text.count("watchdog_overruns: 20\n") == 1
+    path = tmp / "lab-modbus-no-watchdog.yaml"
+    path.write_text(text.replace("watchdog_overruns: 20\n", "watchdog_overruns: 1000000\n"), encoding="utf-8")
+    return path
+
+
 def run_case(seconds: float, fifo: int | None, hogs: int, tmp: Path) -> dict:
     """One case: the run_end.scan_timing of a real-time run against the Modbus emulator."""
     fifo_args = ["--sched-fifo", str(fifo)] if fifo else []
+    station = bench_station(tmp)
     proc = tmp / f"bench-realtime-{fifo or 0}-{hogs}.yaml"
-    proc.write_text(PROCEDURE.format(station=STATION, seconds=f"{seconds:g}"), encoding="utf-8")
+    proc.write_text(PROCEDURE.format(station=station, seconds=f"{seconds:g}"), encoding="utf-8")
     out = tmp / proc.stem
     emu = run = None
     with Hogs(hogs):
         try:
             emu = subprocess.Popen(TILTLAB + ["emulate", "table-modbus", "imu", "--pty", "--port", "0",
-                                              "--control-port", "0", "--station", str(STATION), *fifo_args],
+                                              "--control-port", "0", "--station", str(station), *fifo_args,
+                                              "--duration", f"{seconds + 150:g}"],  # gone even if this script is killed
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
             addr = {}
             for line in emu.stdout:
@@ -133,14 +145,13 @@ def run_case(seconds: float, fifo: int | None, hogs: int, tmp: Path) -> dict:
         finally:
             _kill(run)
             _kill(emu)
-    if run.returncode != 0:
-        raise SystemExit(f"the run failed (exit {run.returncode}):\n{output}")
-    (run_dir,) = [p for p in out.iterdir() if p.is_dir()]
-    for line in (run_dir / "journal.jsonl").read_text().splitlines():
+    runs = [p for p in out.iterdir() if p.is_dir()] if out.is_dir() else []
+    for line in (runs[0] / "journal.jsonl").read_text().splitlines() if runs else ():
         rec = json.loads(line)
-        if rec.get("event") == "run_end":
-            return rec["scan_timing"]
-    raise SystemExit(f"{run_dir}: no run_end in the journal")
+        if rec.get("event") == "run_end" and "scan_timing" in rec:
+            # a run that faulted (under load) is still measured up to its end: the line says how it ended
+            return {**rec["scan_timing"], "status": rec["status"], "reason": rec["reason"]}
+    raise SystemExit(f"the run failed (exit {run.returncode}) without a run_end:\n{output}")
 
 
 def line(name: str, st: dict) -> str:
@@ -148,7 +159,8 @@ def line(name: str, st: dict) -> str:
         s = st[key]
         return f"{s['p50']:7.3f} {s['p99']:7.3f} {s['max']:8.3f}"
     return (f"{name:<16} {three('wake_late_ms')}   {three('period_ms')}   {three('work_ms')}   "
-            f"{st['wakeups'] + st['behind']:6d} {st['overruns']:5d}  {st['policy']}")
+            f"{st['wakeups'] + st['behind']:6d} {st['overruns']:5d}  {st['policy']}"
+            + ("" if st.get("status", "completed") == "completed" else f"  {st['status'].upper()}: {st['reason']}"))
 
 
 HEADER = (f"{'case':<16} {'wake-up lateness (ms)':^24}   {'scan period (ms)':^24}   {'work (ms)':^24}   "
