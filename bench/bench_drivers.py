@@ -11,7 +11,8 @@
 3. The achieved scan period and its jitter when a 10 ms loop on a RealClock polls the Modbus table and
    reads the serial IMU (binary frames on a pty) each scan, as the runtime does.
 4. The same figures for the runtime's own scan loop (engine/runtime.py) against `tiltlab emulate` in
-   another process.
+   another process, and its wake-up lateness apart from the work (bench_realtime.py has the cases
+   with SCHED_FIFO and CPU hogs).
 """
 
 from __future__ import annotations
@@ -236,6 +237,9 @@ def bench_runtime_scan(seconds: float) -> None:
     print(f"   status {result.status}, scans {result.scans}, overruns {result.overruns}, samples {result.samples}")
     print(f"   period p50 {pct(periods, 50):.3f} ms  p99 {pct(periods, 99):.3f} ms   "
           f"jitter p50 {pct(jitter, 50):.3f} ms  p99 {pct(jitter, 99):.3f} ms")
+    st = result.scan_timing  # the scheduler apart from the round trips (engine/scan_timing.py; bench_realtime.py)
+    print(f"   wake-up lateness p50 {st['wake_late_ms']['p50']:.3f} ms  p99 {st['wake_late_ms']['p99']:.3f} ms   "
+          f"work p50 {st['work_ms']['p50']:.3f} ms  p99 {st['work_ms']['p99']:.3f} ms  ({st['policy']})")
 
 
 def main() -> None:
