@@ -16,7 +16,8 @@ then, median of --runs unless said otherwise:
   folder     size of the run folder of procedures/resolution-staircase.yaml (one run), per file.
                                                                           target <= 125 MB
   check      `tiltlab check` of the 8-step, wall, divided by the wall of
-             `python -c "import numpy, yaml, lark, click"` (runs interleaved, medians).
+             `python -c "import numpy, yaml, lark, click"` (runs interleaved, medians), with the
+             bytecode caches written (and, when PYTHONDONTWRITEBYTECODE is set, also without them).
                                                                           target <= 1.15
   check10k   parse + check of a generated procedure of 10,000 statements (bench_check.py's
              generator, caches emptied), and of 100,000 to show (non)linearity.  target < 0.6 s
@@ -138,15 +139,25 @@ def bench_folder(tmp: Path) -> None:
 
 
 def bench_check(runs: int) -> None:
+    """With Python's bytecode caches, as an installed tiltlab runs (pip writes them; an editable install
+    writes them on its first run): with PYTHONDONTWRITEBYTECODE set in the shell, tiltlab's own modules
+    would be compiled from source on every run while numpy, yaml, lark and click (installed with their
+    caches) are not, which is not the import floor the ratio compares with. That figure is printed too."""
     floor = [PY, "-c", "import numpy, yaml, lark, click"]
     check = TILTLAB + ["check", str(EIGHT)]
-    fl, ch = [], []
-    for _ in range(max(runs, 5)):  # interleaved: both sides see the same load
-        fl.append(wall(floor))
-        ch.append(wall(check, cwd=REPO))
-    f, c = statistics.median(fl), statistics.median(ch)
-    print(f"check     `tiltlab check` 8-step wall / import floor: {c / f:.2f} ({c * 1e3:.0f} ms / {f * 1e3:.0f} ms)"
-          f"   target <= 1.15")
+    cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    wall(check, cwd=REPO, env=cached)  # writes the bytecode caches and the parser's cache
+    variants = [("", cached)]
+    if "PYTHONDONTWRITEBYTECODE" in os.environ:
+        variants.append((" without bytecode caches (PYTHONDONTWRITEBYTECODE)", dict(os.environ)))
+    for what, env in variants:
+        fl, ch = [], []
+        for _ in range(max(runs, 5)):  # interleaved: both sides see the same load
+            fl.append(wall(floor, env=env))
+            ch.append(wall(check, cwd=REPO, env=env))
+        f, c = statistics.median(fl), statistics.median(ch)
+        print(f"check     `tiltlab check` 8-step wall / import floor{what}: {c / f:.2f} ({c * 1e3:.0f} ms / "
+              f"{f * 1e3:.0f} ms)   target <= 1.15")
 
 
 def bench_check10k(runs: int) -> None:

@@ -13,7 +13,6 @@ import hashlib
 from dataclasses import replace
 from pathlib import Path
 
-from tiltlab.engine.calibration import correct
 from tiltlab.engine.diagnostics import Diagnostic, DiagnosticError
 from tiltlab.engine.station import Station
 
@@ -56,6 +55,11 @@ class CalibratedImu:
     """drivers.protocols.Imu: another IMU's readings, corrected by a calibration."""
 
     def __init__(self, inner, bias, k1, k2, path: Path, sha256: str):
+        # engine/calibration.py (numpy, the fit) only where a calibration is applied: `tiltlab check`
+        # validates every station through this module and never needs it
+        from tiltlab.engine.calibration import correct
+
+        self._correct = correct
         self.calibrated_from = inner
         self.bias, self.k1, self.k2 = bias, k1, k2
         self.calibration_file = str(path)
@@ -67,7 +71,7 @@ class CalibratedImu:
         batch = self.calibrated_from.read()
         if len(batch) == 0:
             return batch
-        return replace(batch, accel=correct(batch.accel, self.bias, self.k1, self.k2))
+        return replace(batch, accel=self._correct(batch.accel, self.bias, self.k1, self.k2))
 
     def start(self) -> None:
         self.calibrated_from.start()

@@ -255,6 +255,10 @@ class _Checker:
         self.measurements: list[Measurement] = []
         self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
                                   variables=dict(variables or {}))
+        # a procedure comes back to the same poses with the same steps (repeats, loops, a staircase's
+        # rungs): the model's exact and first-order increments once per pose and move (bench_check.py)
+        self.interp._increment = _per_pose(model.increment)
+        self.linear_increment = _per_pose(model.linear_increment)
         self.start, self.stop = start, stop
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
@@ -661,7 +665,7 @@ class _Checker:
         text = (_measure_text(self.lines, s) if nested else None) or _step_text(self.step)
         pose = np.asarray(spec.pose, dtype=float)
         delta = spec.move.delta
-        lin = self.model.linear_increment(self.geom, pose, np.asarray(delta, dtype=float))
+        lin = self.linear_increment(self.geom, pose, np.asarray(delta, dtype=float))
         inc = spec.expected_g
         status = {}
         for a in s.axes:
@@ -1049,3 +1053,23 @@ def _paper_like(geom, model) -> tuple[int, int] | None:
         return None
     alpha_k = 1 if geom.axes[1] == 0 else 2
     return alpha_k, 3 - alpha_k
+
+
+def _per_pose(fn):
+    """fn(geom, pose, move) of engine/model.py remembered per (geometry, pose, move), the same float
+    bits: the very array it gave the first time, made read-only so that no caller can change it."""
+    import numpy as np
+
+    seen: dict = {}
+
+    def remembered(geom, pose, move):
+        pose, move = np.asarray(pose, dtype=float), np.asarray(move, dtype=float)
+        key = (id(geom), pose.shape, pose.tobytes(), move.shape, move.tobytes())
+        out = seen.get(key)
+        if out is None:
+            out = fn(geom, pose, move)
+            out.flags.writeable = False
+            seen[key] = out
+        return out
+    return remembered
+

@@ -12,7 +12,6 @@ import sys
 
 import click
 
-from . import jsonout
 from .cli import print_diagnostics
 
 
@@ -37,6 +36,8 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
         result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma)
     except DiagnosticError as e:
         if fmt == "json":
+            from . import jsonout
+
             print(jsonout.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
                                  "measurements": [], "duration_s": 0.0}, indent=2))
         print_diagnostics(e.diagnostics)
@@ -45,6 +46,8 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
             print(f"check FAILED: {n} error{'s' if n != 1 else ''}", file=sys.stderr)
         sys.exit(1)
     if fmt == "json":
+        from . import jsonout  # JSON only when asked for: `check`'s start-up (tests/test_import_floor.py)
+
         print(jsonout.dumps(result.to_json(), indent=2, ensure_ascii=False))  # strict: no Infinity
         print_diagnostics(result.diagnostics)
     else:

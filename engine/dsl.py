@@ -39,14 +39,42 @@ _parser = None
 
 
 def _lark():
-    """The LALR parser, built once per process; lark caches the grammar analysis on disk."""
+    """The LALR parser, built once per process from the analysis cached in the user's cache folder
+    (docs/decisions.md, "The parser's cache"): building it from the grammar takes ~0.1 s."""
     global _parser
     if _parser is None:
         from lark import Lark
 
-        _parser = Lark(_GRAMMAR.read_text(encoding="utf-8"), parser="lalr", start=_STARTS, cache=True,
+        grammar = _GRAMMAR.read_text(encoding="utf-8")
+        _parser = Lark(grammar, parser="lalr", start=_STARTS, cache=parser_cache_file(grammar) or False,
                        maybe_placeholders=True)
     return _parser
+
+
+def parser_cache_file(grammar: str) -> str | None:
+    """Where lark keeps the parser's tables: $XDG_CACHE_HOME/tiltlab (else ~/.cache/tiltlab), one file
+    per grammar, lark and Python version. None (build it in memory every time) when that folder cannot
+    be made or written: a read-only home must not stop a check.
+
+    Not lark's own `cache=True`: that is a pickle at a name anyone can predict in the shared temporary
+    folder, which another user could plant; this folder is the user's own. lark checks the grammar's
+    hash stored inside the file, and rebuilds (and rewrites) a file that is stale or damaged."""
+    import hashlib
+    import os
+    import sys
+
+    from lark import __version__ as lark_version
+
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    folder = os.path.join(base, "tiltlab")
+    try:
+        os.makedirs(folder, mode=0o700, exist_ok=True)
+    except OSError:
+        return None
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return None
+    digest = hashlib.sha256(grammar.encode("utf-8")).hexdigest()[:16]
+    return os.path.join(folder, f"dsl-{digest}-lark{lark_version}-py{sys.version_info[0]}{sys.version_info[1]}.cache")
 
 
 # ---------------------------------------------------------------- positions

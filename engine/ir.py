@@ -8,16 +8,64 @@ diagnostic can point at it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from operator import attrgetter
 
 from .diagnostics import Loc
 from .units import Dim, Quantity
 
 
+class _Node:
+    """__repr__, __eq__ and __hash__ exactly as @dataclass(frozen=True) writes them, written once here.
+
+    @dataclass compiles six functions per class; for the ~30 IR classes that was 14-18 ms of every
+    `tiltlab check`'s start-up. `_node` lets it compile only the three that must be per class
+    (__init__, and frozen's __setattr__/__delattr__) and gives the rest from here: the same fields
+    (repr=False and compare=False ones left out), the same order, the same results.
+    """
+
+    __slots__ = ()
+    _repr_get = _cmp_get = staticmethod(lambda self: ())
+    _repr_names: tuple[str, ...] = ()
+
+    def __repr__(self):
+        values = self._repr_get(self)
+        inner = ", ".join(f"{n}={v!r}" for n, v in zip(self._repr_names, values))
+        return f"{self.__class__.__qualname__}({inner})"
+
+    def __eq__(self, other):
+        if other.__class__ is self.__class__:
+            return self._cmp_get(self) == other._cmp_get(other)
+        return NotImplemented
+
+    def __hash__(self):
+        return hash(self._cmp_get(self))
+
+
+def _getter(names: tuple[str, ...]):
+    """A function giving the tuple of those attributes (attrgetter gives a bare value for one name)."""
+    if len(names) == 1:
+        one = attrgetter(names[0])
+        return lambda self: (one(self),)
+    return attrgetter(*names) if names else (lambda self: ())
+
+
+def _node(cls):
+    """@dataclass(frozen=True) for an IR class (see _Node)."""
+    if not cls.__doc__:  # @dataclass would build one with inspect.signature: time, and nobody reads it
+        cls.__doc__ = cls.__name__
+    cls = dataclass(frozen=True, repr=False, eq=False)(cls)
+    fs = fields(cls)
+    cls._repr_names = tuple(f.name for f in fs if f.repr)
+    cls._repr_get = staticmethod(_getter(cls._repr_names))
+    cls._cmp_get = staticmethod(_getter(tuple(f.name for f in fs if f.compare)))
+    return cls
+
+
 # ---------------------------------------------------------------- expressions
 
-@dataclass(frozen=True)
-class Num:
+@_node
+class Num(_Node):
     """A literal, already in canonical units: `2 arcsec` is Num(9.696e-6, ANGLE)."""
 
     value: float
@@ -26,20 +74,20 @@ class Num:
     unit: str = ""
 
 
-@dataclass(frozen=True)
-class Str:
+@_node
+class Str(_Node):
     value: str
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Bool:
+@_node
+class Bool(_Node):
     value: bool
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Name:
+@_node
+class Name(_Node):
     """A parameter (`$step`), a variable (`x`), or a live signal (`table.inner`, `imu.alive`)."""
 
     name: str
@@ -47,30 +95,30 @@ class Name:
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Unary:
+@_node
+class Unary(_Node):
     op: str  # "-" | "+" | "not"
     operand: "Expr"
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Binary:
+@_node
+class Binary(_Node):
     op: str  # + - * / ^ < <= > >= == != and or
     left: "Expr"
     right: "Expr"
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Call:
+@_node
+class Call(_Node):
     func: str  # sin cos tan asin acos atan atan2 sqrt abs min max round floor ceil
     args: tuple["Expr", ...]
     loc: Loc
 
 
-@dataclass(frozen=True)
-class ListExpr:
+@_node
+class ListExpr(_Node):
     items: tuple["Expr", ...]
     loc: Loc
 
@@ -80,16 +128,16 @@ Expr = Num | Str | Bool | Name | Unary | Binary | Call | ListExpr
 
 # ---------------------------------------------------------------- statements
 
-@dataclass(frozen=True)
-class FrameTarget:
+@_node
+class FrameTarget(_Node):
     frame: str  # outer | middle | inner
     value: Expr  # an angle
     relative: bool  # `by` (relative) or `to` (absolute)
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Move:
+@_node
+class Move(_Node):
     """`move inner to 0 deg, middle to 90 deg`, `move inner by 2 arcsec`, `step inner by $step`."""
 
     targets: tuple[FrameTarget, ...]
@@ -98,31 +146,31 @@ class Move:
     wait: bool = True  # the step completes when the table is in position
 
 
-@dataclass(frozen=True)
-class Home:
+@_node
+class Home(_Node):
     loc: Loc
 
 
-@dataclass(frozen=True)
-class StartImu:
+@_node
+class StartImu(_Node):
     loc: Loc
 
 
-@dataclass(frozen=True)
-class StopImu:
+@_node
+class StopImu(_Node):
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Wait:
+@_node
+class Wait(_Node):
     """`wait 5 s`."""
 
     duration: Expr
     loc: Loc
 
 
-@dataclass(frozen=True)
-class WaitUntil:
+@_node
+class WaitUntil(_Node):
     """`wait until table.inner > 1 deg timeout 10 s`: a fault when the timeout elapses first."""
 
     condition: Expr
@@ -130,16 +178,16 @@ class WaitUntil:
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Settle:
+@_node
+class Settle(_Node):
     """`settle 5 s`: wait until the table is in position, then dwell."""
 
     duration: Expr
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Sample:
+@_node
+class Sample(_Node):
     """`sample 60 s as before`: record a window of IMU data under a name."""
 
     duration: Expr
@@ -147,8 +195,8 @@ class Sample:
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Measure:
+@_node
+class Measure(_Node):
     """Sample before, move, settle, sample after; `repeat` times (the paper's procedure, IV).
 
     `axes` are the measured axes; the others are reported but not judged. A repeat returns the table
@@ -170,8 +218,8 @@ class Measure:
     design: str = "before-after"  # | before-after-back (the drift-cancelling design, docs/dsl.md)
 
 
-@dataclass(frozen=True)
-class Orientation:
+@_node
+class Orientation(_Node):
     """One position of a calibration: a body direction pointing up, or frame angles.
 
     `up` is the body direction asked to point away from the Earth (`+x up` is (1, 0, 0), `z down`
@@ -184,8 +232,8 @@ class Orientation:
     targets: tuple[FrameTarget, ...] = ()
 
 
-@dataclass(frozen=True)
-class Calibrate:
+@_node
+class Calibrate(_Node):
     """Visit a scheme of orientations, settle and average over a dwell at each; fit the model.
 
     `scheme` is `tumble` (count 6, 12 or 24), `dividing` (count points of `frame` over a turn, the
@@ -206,23 +254,23 @@ class Calibrate:
     scheme_loc: Loc | None = None
 
 
-@dataclass(frozen=True)
-class SetVar:
+@_node
+class SetVar(_Node):
     name: str
     value: Expr
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Log:
+@_node
+class Log(_Node):
     """`log "pose reached: {table.middle}"`: message parts are text and expressions."""
 
     parts: tuple[str | Expr, ...]
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Check:
+@_node
+class Check(_Node):
     """`assert expr` (aborts the run when false) or `expect expr` (recorded; `tiltlab test` reports it)."""
 
     condition: Expr
@@ -231,23 +279,23 @@ class Check:
     message: str | None = None
 
 
-@dataclass(frozen=True)
-class Repeat:
+@_node
+class Repeat(_Node):
     count: Expr
     body: tuple["Stmt", ...]
     loc: Loc
 
 
-@dataclass(frozen=True)
-class For:
+@_node
+class For(_Node):
     var: str
     values: Expr  # a ListExpr, or an expression that evaluates to a list
     body: tuple["Stmt", ...]
     loc: Loc
 
 
-@dataclass(frozen=True)
-class If:
+@_node
+class If(_Node):
     condition: Expr
     then: tuple["Stmt", ...]
     otherwise: tuple["Stmt", ...]
@@ -258,8 +306,8 @@ Stmt = (Move | Home | StartImu | StopImu | Wait | WaitUntil | Settle | Sample | 
         | Check | Repeat | For | If | Calibrate)
 
 
-@dataclass(frozen=True)
-class Step:
+@_node
+class Step(_Node):
     """A top-level entry of `steps:`, the unit of progress, journal boundaries and resume."""
 
     index: int  # 1-based, as the paper numbers its steps
@@ -269,15 +317,15 @@ class Step:
     name: str | None = None  # an optional `name:` given in the file
 
 
-@dataclass(frozen=True)
-class Param:
+@_node
+class Param(_Node):
     name: str
     value: Quantity | bool | str
     loc: Loc
 
 
-@dataclass(frozen=True)
-class Procedure:
+@_node
+class Procedure(_Node):
     name: str
     title: str
     file: str

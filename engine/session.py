@@ -27,7 +27,6 @@ from . import __version__
 from . import checker
 from .cli import print_diagnostics
 from .diagnostics import Diagnostic, DiagnosticError, Loc
-from .runfolder import not_a_run_folder, read_journal_or_diagnostic, resume_point
 
 
 def motion_model(station):
@@ -385,8 +384,8 @@ def prepare_resume(run_dir, *, force=False, reports=True):
     procedure and station copies with the hashes of the last `run_start` (E505 unless `force`),
     cut the torn tails (repair) and load the sources: a ResumePlan."""
     from .dsl import load_procedure
-    from .runfolder import (JOURNAL, SAMPLES, Journal, RunFolderBusy, last_sample_time, repair,
-                            source_changes, stale_outputs)
+    from .runfolder import (JOURNAL, SAMPLES, Journal, RunFolderBusy, last_sample_time, not_a_run_folder,
+                            read_journal_or_diagnostic, repair, resume_point, source_changes, stale_outputs)
     from .station import load_station
 
     run_dir = Path(run_dir)

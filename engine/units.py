@@ -8,6 +8,7 @@ with fractional exponents so that noise densities such as ug/sqrt(Hz) are first-
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -150,6 +151,7 @@ class Quantity:
 _TOKEN = re.compile(r"\s*(sqrt\(|[()*/^]|[-+]?\d+(?:/\d+)?|[A-Za-z%µμ°″′√][A-Za-z%µμ°″′√]*)")
 
 
+@functools.lru_cache(maxsize=1024)  # a procedure names a handful of units thousands of times
 def parse_unit(text: str) -> tuple[float, Dim]:
     """Factor to canonical and dimension of a unit expression such as `deg/s^2` or `ug/sqrt(Hz)`."""
     src = text.strip()

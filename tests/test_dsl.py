@@ -1,6 +1,7 @@
 """The procedure language: statements into IR nodes, with positions in the YAML file."""
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -214,3 +215,32 @@ def test_a_list_parameter_says_where_the_list_belongs():
                  "steps:\n  - for: s in $steps\n    steps: [wait 1 s]\n", "f.yaml")
     assert d.code == "E108" and "a parameter cannot be a list; write the list in the `for:` itself" in d.message
     assert "for: s in [1 arcsec, 3 arcsec]" in d.hint and (d.line, d.column) == (3, 17)
+
+
+# ---------------------------------------------------------------- the parser's cache (docs/decisions.md)
+
+def test_the_parser_tables_are_cached_in_the_users_cache_folder(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(dsl, "_parser", None)
+    grammar = dsl._GRAMMAR.read_text(encoding="utf-8")
+    path = dsl.parser_cache_file(grammar)
+    assert Path(path).parent == tmp_path / "tiltlab" and not Path(path).exists()
+    dsl._lark()
+    assert (tmp_path / "tiltlab").stat().st_mode & 0o777 == 0o700 and Path(path).stat().st_size > 1000
+    monkeypatch.setattr(dsl, "_parser", None)  # as a second process: loads the file, parses the same
+    from lark import Lark
+
+    built = Lark(grammar, parser="lalr", start=dsl._STARTS, maybe_placeholders=True)
+    for text in ("move inner by 2 arcsec", "wait until table.inner > 1 deg timeout 10 s", "log \"a {clock.t}\""):
+        assert dsl._lark().parse(text, start="statement") == built.parse(text, start="statement")
+
+
+def test_an_unwritable_cache_folder_builds_the_parser_in_memory(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))  # makedirs fails under a regular file
+    monkeypatch.setattr(dsl, "_parser", None)
+    monkeypatch.setattr(dsl, "_trees", {})
+    assert dsl.parser_cache_file("grammar") is None
+    assert isinstance(stmt("move inner by 2 arcsec"), ir.Move)
+    assert dsl._parser is not None
