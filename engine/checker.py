@@ -25,6 +25,7 @@ from pathlib import Path
 
 from . import criteria, hints
 from . import deadband
+from . import gcpause
 from . import expr as ex
 from . import noise
 from . import ir
@@ -960,12 +961,13 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     the caller (engine/session.py) gathers, so that the checker needs no driver. `start`/`stop`
     check a range of steps from a given `pose` (rad), `variables` and IMU state (tiltlab.testing).
     """
-    c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on)
-    if station_errors is not None:
-        c.add_error(station_errors)
-    c.run()
-    c.time_limit()
-    diags, ok = c.result(strict)
+    with gcpause.paused():  # engine/gcpause.py: thousands of records that all live to the end
+        c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on)
+        if station_errors is not None:
+            c.add_error(station_errors)
+        c.run()
+        c.time_limit()
+        diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,

@@ -7,6 +7,7 @@ ends in a Python traceback: DiagnosticError is printed in compiler style by `rep
 
 from __future__ import annotations
 
+import gc
 import importlib
 import sys
 
@@ -38,7 +39,7 @@ class LazyGroup(click.Group):
             return None
         module, attr, _ = COMMANDS[name]
         try:
-            return getattr(importlib.import_module(module), attr)
+            command = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as e:  # a command that is not built yet
             # Python deletes `e` when the except block ends: the command runs later, so it keeps
             # the message, not the exception variable
@@ -48,6 +49,11 @@ class LazyGroup(click.Group):
             def missing():
                 raise click.ClickException(f"'{name}' is not available in this build ({why})")
             return missing
+        # What the command's modules made lives as long as the process: out of the collector's sight,
+        # so that no collection walks it again, nor the one at exit (~30 ms of `tiltlab check`'s
+        # ~200; docs/decisions.md, "check at the import floor").
+        gc.freeze()
+        return command
 
     def format_commands(self, ctx, formatter):
         rows = [(name, help_) for name, (_, _, help_) in COMMANDS.items()]

@@ -67,7 +67,9 @@ def dwell_for_sigma(expected_g: float, sigma_at, k: float = K_SIGMA, fraction: f
     if expected_g == 0:
         return math.inf
     need = margin(fraction) * abs(expected_g) / k
-    grid = [t_min * (t_max / t_min) ** (i / 120) for i in range(121)]
+    grid = _GRIDS.get((t_min, t_max))
+    if grid is None:  # the same 121 lengths for every increment: made once
+        grid = _GRIDS[(t_min, t_max)] = tuple(t_min * (t_max / t_min) ** (i / 120) for i in range(121))
     prev = None
     for t in grid:
         if sigma_at(t) < need:
@@ -80,3 +82,6 @@ def dwell_for_sigma(expected_g: float, sigma_at, k: float = K_SIGMA, fraction: f
             return hi
         prev = t
     return math.inf
+
+
+_GRIDS: dict[tuple[float, float], tuple[float, ...]] = {}

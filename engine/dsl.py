@@ -13,7 +13,7 @@ import contextvars
 import math
 from pathlib import Path
 
-from . import ir
+from . import gcpause, ir
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 from .signals import AXES, FRAMES, SIGNALS  # noqa: F401  (dsl.FRAMES, dsl.AXES: the schema reads them here)
@@ -854,7 +854,8 @@ def parse_procedure(text: str, file: str = "<procedure>") -> ir.Procedure:
     """Parse a procedure file's text; every error found is raised at once as one DiagnosticError."""
     token = _SOURCE.set(text)
     try:
-        return _parse_procedure(text, file)
+        with gcpause.paused():  # engine/gcpause.py: a node per statement, expression and position
+            return _parse_procedure(text, file)
     finally:
         _SOURCE.reset(token)
 

@@ -305,3 +305,17 @@ def test_nowait_moves_run_on_while_the_procedure_goes_on(paper):
     # the scan of `start imu`)
     r = run("  - move middle to 90 deg nowait\n  - settle 2 s\n", paper)
     assert r.ok and not r.diagnostics and r.duration_s == pytest.approx(7.5)
+
+
+@pytest.mark.parametrize("name", ["resolution-staircase", "triaxial-resolution", "paper-xy-resolution"])
+def test_increments_remembered_per_pose_give_the_result_computed_every_time(name, paper, monkeypatch):
+    """checker._per_pose (the model once per pose and move) is the model itself, to the bit."""
+    from tiltlab.engine import jsonout
+
+    proc = dsl.load_procedure(f"procedures/{name}.yaml")
+    fast = checker.check(proc, paper)
+    monkeypatch.setattr(checker, "_per_pose", lambda fn: fn)
+    slow = checker.check(proc, paper)
+    assert jsonout.dumps(fast.to_json()) == jsonout.dumps(slow.to_json())
+    assert [d.render(None) for d in fast.diagnostics] == [d.render(None) for d in slow.diagnostics]
+    assert len(fast.measurements) > 1
