@@ -30,6 +30,20 @@ COMMANDS = {
 }
 
 
+_frozen = False
+
+
+def _freeze_once() -> None:
+    """What the first command's modules made lives as long as the process: out of the collector's
+    sight, so that no collection walks it again, nor the one at exit (~30 ms of `tiltlab check`'s
+    ~200; docs/decisions.md). Once: a process that runs many commands (the tests, through click's
+    CliRunner) would otherwise freeze, for good, whatever garbage each one left."""
+    global _frozen
+    if not _frozen:
+        _frozen = True
+        gc.freeze()
+
+
 class LazyGroup(click.Group):
     def list_commands(self, ctx):
         return list(COMMANDS)
@@ -49,10 +63,7 @@ class LazyGroup(click.Group):
             def missing():
                 raise click.ClickException(f"'{name}' is not available in this build ({why})")
             return missing
-        # What the command's modules made lives as long as the process: out of the collector's sight,
-        # so that no collection walks it again, nor the one at exit (~30 ms of `tiltlab check`'s
-        # ~200; docs/decisions.md, "check at the import floor").
-        gc.freeze()
+        _freeze_once()
         return command
 
     def format_commands(self, ctx, formatter):
