@@ -180,13 +180,16 @@ def play(x: np.ndarray, reset: np.ndarray, y0: np.ndarray | None, half: float) -
             cur = x[b - 1].copy()
             continue
         seg = x[a:b]
+        # Which axes' inputs stay inside the band all along (all of them while the table rests): one
+        # vectorised test for the three, the same comparisons as clamp's below.
+        inside = ((seg - half) <= cur).all(axis=0) & (cur <= (seg + half)).all(axis=0)
         for j in range(3):
             # Written as clamp(c, v - half, v + half), with the same roundings as the definition.
             c = float(cur[j])
-            col = seg[:, j]
-            if bool(np.all(col - half <= c)) and bool(np.all(c <= col + half)):
+            if inside[j]:
                 y[a:b, j] = c
                 continue
+            col = seg[:, j]
             out = y[a:b, j]
             for i, v in enumerate(col.tolist()):
                 lo = v - half
@@ -259,6 +262,7 @@ class SimImu:
         self._drift = np.empty((0, 3))
         self._latch = np.empty(0)
         self._latch_cap = math.inf  # a command at this time ends any stiction latch carried past it
+        self._still: tuple[bytes, np.ndarray] | None = None  # (pose, reading) of the table at rest
         # Production: list of [t_on, t_off] intervals; samples outside are lost (stopped, stalled).
         self._on: list[list[float]] = []
         self._running = False
@@ -465,8 +469,11 @@ class SimImu:
         t = k * self.dt
         pose, rate, release = self.table.motion_at(t)
         still = not rate.any() and bool((pose == pose[0]).all())
-        if still:  # the table at rest: one reading for the whole chunk
-            x = np.repeat(reading(self.geometry, pose[:1]), n, axis=0)
+        if still:  # the table at rest: one reading for the whole chunk (the last pose's, kept)
+            key = pose[0].tobytes()
+            if self._still is None or self._still[0] != key:
+                self._still = (key, reading(self.geometry, pose[:1]))
+            x = np.repeat(self._still[1], n, axis=0)
             gyro = np.zeros((n, 3))
         else:
             x = reading(self.geometry, pose)
