@@ -441,6 +441,15 @@ class SimTurntable:
         stiction latch ends there.
         """
         t = np.asarray(t, dtype=float)
+        if self._err is None and t.size and all(t[0] >= f.seg_t[-1] and t[0] >= f.quiet_after and t[0] >= f.mv_t[-1]
+                                                for f in self._frames):
+            # Every frame at rest on its final segment, no ringing, its last move's release known:
+            # the values eval_many and release_many give in that case, without their per-frame arrays.
+            shape = (t.shape[0], len(self._frames))
+            pose, release = np.empty(shape), np.empty(shape)
+            pose[:] = [f.seg_p[-1] for f in self._frames]
+            release[:] = [f.mv_release[-1] for f in self._frames]
+            return pose, np.zeros(shape), release
         pv = [f.eval_many(t, want_rate=True) for f in self._frames]
         pose = np.stack([x[0] for x in pv], axis=-1)
         rate = np.stack([x[1] for x in pv], axis=-1)

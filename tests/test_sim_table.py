@@ -338,3 +338,29 @@ def test_position_error_within_accuracy_is_seeded_and_seen_by_the_true_pose():
     table.move_by("outer", 2 * ARCSEC)
     clock.advance(10.0)
     assert table.true_pose()[0] - before == pytest.approx(2 * ARCSEC, rel=4 * 4 * accuracy)
+
+
+@settings(max_examples=60, deadline=None)
+@given(hs.lists(hs.tuples(hs.sampled_from(["outer", "middle", "inner"]), hs.floats(-20, 20), hs.floats(0, 30)),
+                max_size=4),
+       hs.floats(0, 40), hs.integers(1, 50), hs.booleans())
+def test_motion_at_rest_equals_the_frames_own_evaluation(moves, later, n, position_error):
+    """motion_at's shortcut for a table at rest gives what each frame's eval_many/release_many give."""
+    table, clock = ready(station("position_error: true" if position_error else ""))
+    for frame, deg, after in moves:
+        table.move_by(frame, deg * DEG)
+        clock.advance(after)
+    clock.advance(later)
+    t = clock.now() + np.arange(n) * 0.005
+    pose, rate, release = table.motion_at(t)
+    ref = [f.eval_many(t, want_rate=True) for f in table._frames]
+    ref_pose = np.stack([p for p, _ in ref], axis=-1)
+    ref_rate = np.stack([v for _, v in ref], axis=-1)
+    if table._err is not None:  # the encoder-error terms are applied on top, as in motion_at
+        amp, phase = table._err
+        h = np.arange(1, amp.shape[1] + 1)
+        arg = ref_pose[..., None] * h + phase
+        ref_rate = ref_rate * (1.0 + (amp * h * np.cos(arg)).sum(axis=-1))
+        ref_pose = ref_pose + (amp * np.sin(arg)).sum(axis=-1)
+    assert np.array_equal(pose, ref_pose) and np.array_equal(rate, ref_rate)
+    assert np.array_equal(release, np.stack([f.release_many(t) for f in table._frames], axis=-1))
