@@ -103,7 +103,7 @@ class _Where:
 def _folded_loc(source: str, span: Span, value: str, offset: int) -> Loc:
     """A plain scalar written over several lines reaches us folded (line break + indentation become
     one space): walk the source beside the value to find where character `offset` was written."""
-    lines = source.split("\n")
+    lines = _lines(source)
     line, col = span.line - 1, span.column - 1
     for i, ch in enumerate(value[: offset + 1]):
         while line < len(lines):
@@ -118,6 +118,18 @@ def _folded_loc(source: str, span: Span, value: str, offset: int) -> Loc:
             break
         col += 1
     return Loc(span.file, min(line, len(lines) - 1) + 1, col + 1)
+
+
+_split: tuple[str, list[str]] = ("", [""])
+
+
+def _lines(source: str) -> list[str]:
+    """The source's lines, split once per file (not once per position asked for: a file of many
+    folded scalars would take time quadratic in its length)."""
+    global _split
+    if _split[0] is not source:
+        _split = (source, source.split("\n"))
+    return _split[1]
 
 
 def _err(loc: Loc, code: str, message: str, hint: str | None = None, length: int = 1) -> DiagnosticError:
@@ -858,6 +870,8 @@ def parse_procedure(text: str, file: str = "<procedure>") -> ir.Procedure:
             return _parse_procedure(text, file)
     finally:
         _SOURCE.reset(token)
+        global _split
+        _split = ("", [""])  # the file's lines are not kept past its parse
 
 
 def _parse_procedure(text: str, file: str) -> ir.Procedure:

@@ -244,3 +244,34 @@ def test_an_unwritable_cache_folder_builds_the_parser_in_memory(tmp_path, monkey
     assert dsl.parser_cache_file("grammar") is None
     assert isinstance(stmt("move inner by 2 arcsec"), ir.Move)
     assert dsl._parser is not None
+
+
+def test_positions_in_folded_scalars_split_the_file_once_not_once_per_position(monkeypatch):
+    """A plain scalar over several lines is located by walking the file's lines: split once per file
+    (it was split for every position, which made 8,000 such statements take 28 s instead of 0.5)."""
+
+    class Counting(str):
+        splits = 0
+
+        def split(self, *args, **kw):
+            Counting.splits += 1
+            return str.split(self, *args, **kw)
+
+    class Source:  # dsl._SOURCE, handing the walk a text that counts its splits
+        def set(self, text):
+            self.text = Counting(text)
+
+        def get(self):
+            return self.text
+
+        def reset(self, token):
+            pass
+
+    monkeypatch.setattr(dsl, "_SOURCE", Source())
+    n = 40
+    text = "tiltlab: 1\nprocedure: f\nsteps:\n" + "".join(
+        f"  - move inner to\n    {i} deg,\n    middle to 1 deg\n" for i in range(n))
+    proc = dsl.parse_procedure(text, "f.yaml")
+    middle = proc.steps[-1].stmt.targets[1]
+    assert (middle.loc.line, middle.loc.column) == (3 + 3 * n, 5)
+    assert Counting.splits == 1
