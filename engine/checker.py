@@ -280,7 +280,7 @@ class _Checker:
         self.failed_interlocks: set[int] = set()
         self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
         self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
-        self.sigma_cache: dict = {}  # (axis, dead time, design, back dead time) -> {dwell: σ}
+        self.sigma_cache: dict = {}  # (noise model, dead time, design, back dead time) -> {dwell: σ}
 
     @property
     def step(self) -> ir.Step | None:
@@ -774,7 +774,8 @@ class _Checker:
         model = self.station.noise_model(axis)
         if model.white_only and m.design == "before-after":  # σ = N/√T: the closed form
             return criteria.dwell_for(m.increments_g[axis], model.density, self.k_sigma, criteria.FRACTION)
-        key = (axis, round(m.dead_s, 3), m.design, round(m.back_dead_s, 3))
+        # by the model, not the axis: σ depends on nothing else, and a station's axes mostly share one
+        key = (model, round(m.dead_s, 3), m.design, round(m.back_dead_s, 3))
         cache = self.sigma_cache.setdefault(key, {})
 
         def sigma_at(t: float) -> float:  # the grid is the same for every increment: cached
