@@ -150,11 +150,10 @@ class _Builder:
 
     # expressions
     def expr(self, t) -> ir.Expr:
-        from lark import Token
-
-        if isinstance(t, Token):  # ?-rules inline single children
-            raise AssertionError(f"unexpected token {t!r}")
-        kind = t.data
+        try:
+            kind = t.data
+        except AttributeError:  # a bare Token (?-rules inline single children): the grammar's bug
+            raise AssertionError(f"unexpected token {t!r}") from None
         c = t.children
         if kind == "num":
             return self.quantity(c[0])
@@ -481,8 +480,6 @@ def _unknown_statement(text: str, where: _Where) -> DiagnosticError:
 
 
 def _parse(text: str, where: _Where, start: str):
-    from lark.exceptions import LarkError
-
     if len(text) > MAX_STATEMENT_CHARS:
         raise _err(where(0), "E116", f"statement is {len(text)} characters long; the limit is {MAX_STATEMENT_CHARS}",
                    "split it into several statements")
@@ -492,10 +489,14 @@ def _parse(text: str, where: _Where, start: str):
         return tree
     try:
         tree = _lark().parse(text, start=start)
-    except LarkError as e:
-        raise _syntax_error(e, where, text, start) from None
     except RecursionError:
         raise _err(where(0), "E116", "expression nested too deeply") from None
+    except Exception as e:
+        from lark.exceptions import LarkError  # here, not on each of a file's thousands of parses
+
+        if not isinstance(e, LarkError):
+            raise
+        raise _syntax_error(e, where, text, start) from None
     if len(_trees) >= _TREE_CACHE:
         _trees.clear()
     _trees[key] = tree  # trees are read, never changed, by _Builder: the same text parses once
