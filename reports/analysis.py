@@ -37,14 +37,15 @@ import numpy as np
 
 from tiltlab.engine.criteria import FRACTION, K_SIGMA, MIN_COVERAGE, decidable, window_has_data
 from tiltlab.engine.signals import AXES
-from tiltlab.engine.windows import expected_samples, lost_samples
+from tiltlab.engine.windows import edge_losses, expected_samples, lost_samples
 
 from tiltlab.engine.noise import back_weights, windows_from_spans
 from tiltlab.engine.noise import sigma as noise_sigma
 
 from .journal import Run, read_run
 from .samples import Samples, load_samples
-from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing
+from .resident import release
+from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing, window_sems
 
 # An expected increment below this cannot test any accelerometer (the paper's steps 5 and 7 give its
 # measured axes ~1e-10 g); such an axis is reported as degenerate, not judged.
@@ -229,6 +230,121 @@ def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: floa
 
 
 def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
+    return window_stats_many(samples, [(t0, t1)], rate)[0]
+
+
+# float64 elements of one batch of equal-length windows (accelerations, times and seq): 4 MiB, so a
+# batch's temporaries stay small beside the samples and mostly in cache.
+BATCH_ELEMENTS = 1 << 19
+# samples read between two `resident.release` calls (48 MB of samples.bin records)
+RELEASE_ROWS = 1_000_000
+SEARCH_CHUNK = 64  # windows searched between two releases
+
+
+def window_stats_many(samples: Samples, spans, rate: float | None) -> list[WindowStats]:
+    """`window_stats` of many windows [(t0, t1), …] at once, in the order given.
+
+    Windows of equal length are stacked into one (windows × 3, n) array and reduced along its rows
+    (stats.window_sems: blocking and AR(1) from one pass of sums per level), so a run of thousands of
+    windows costs a few numpy calls per batch instead of a dozen per window. The numbers are those of
+    `window_stats_reference` up to float64 rounding (tests/test_window_batch.py). The resident pages of
+    a memory-mapped samples.bin are given back as the batches go (reports/resident.py), so the peak
+    memory is that of a batch, not of the file.
+    """
+    spans = [(float(a), float(b)) for a, b in spans]
+    k = len(spans)
+    out: list[WindowStats | None] = [None] * k
+    if not k:
+        return []
+    t, seq, accel = samples.t, samples.seq, samples.accel
+    total = len(samples)
+    lo = np.array([a for a, _ in spans], dtype=np.float64)
+    hi = np.array([b for _, b in spans], dtype=np.float64)
+    i0 = np.empty(k, dtype=np.int64)
+    i1 = np.empty(k, dtype=np.int64)
+    # Each binary search touches ~14 pages of a mapped file all over it (and the kernel maps the
+    # pages around each): searched in chunks with the pages given back between them, not all at once.
+    for c in range(0, k, SEARCH_CHUNK):
+        i0[c : c + SEARCH_CHUNK] = np.searchsorted(t, lo[c : c + SEARCH_CHUNK], side="left")
+        i1[c : c + SEARCH_CHUNK] = np.searchsorted(t, hi[c : c + SEARCH_CHUNK], side="right")
+        release(t)
+    i1 = np.maximum(i0, i1)
+    lengths = i1 - i0
+    empty = {axis: None for axis in AXES}
+    order = np.lexsort((i0, lengths))
+    read = 0
+    pos = 0
+    while pos < k:
+        n = int(lengths[order[pos]])
+        end = pos
+        while end < k and lengths[order[end]] == n:
+            end += 1
+        if n == 0:
+            for j in order[pos:end]:
+                t0, t1 = spans[j]
+                t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
+                missing = expected_samples((t1_us - t0_us) / 1e6, rate) if rate else 0
+                out[j] = WindowStats(t0, t1, 0, missing if (rate or missing) else None, missing, dict(empty),
+                                     dict(empty), {a: 0 for a in AXES}, dict(empty))
+            pos = end
+            continue
+        per = max(1, BATCH_ELEMENTS // (5 * n))
+        for b0 in range(pos, end, per):
+            idx = order[b0 : min(end, b0 + per)]
+            _batch(samples, spans, idx, i0, n, rate, total, out)
+            read += n * len(idx)
+            if read >= RELEASE_ROWS:
+                release(t, seq, accel)
+                read = 0
+        pos = end
+    release(t, seq, accel)
+    return out  # type: ignore[return-value]
+
+
+def _batch(samples: Samples, spans, idx, i0, n: int, rate, total: int, out: list) -> None:
+    """The windows `idx` (all of n samples, starting at i0[idx]) into out[idx]."""
+    w = len(idx)
+    A = np.empty((w, 3, n))
+    T = np.empty((w, n))
+    Q = np.empty((w, n))
+    t, seq, accel = samples.t, samples.seq, samples.accel
+    for j, i in enumerate(i0[idx]):
+        A[j] = accel[i : i + n].T
+        T[j] = t[i : i + n]
+        Q[j] = seq[i : i + n]
+    means = A.mean(axis=2)  # (w, 3)
+    A -= means[:, :, None]
+    T -= T.mean(axis=1, keepdims=True)
+    denom = np.einsum("wn,wn->w", T, T)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slopes = np.einsum("wan,wn->wa", A, T) / denom[:, None]
+    gaps = np.diff(Q.astype(np.int64), axis=1)
+    inner = np.where(gaps > 1, gaps - 1, 0).sum(axis=1)
+    sems, blocks, ar_sems, n_eff = window_sems(A.reshape(3 * w, n), centred=True)
+    # The larger of blocking and an AR(1) fit (stats.py: blocking is optimistic in windows of few
+    # correlation times); `block` then records the AR(1)'s samples per independent one.
+    use_ar = np.nan_to_num(ar_sems, nan=0.0) > np.nan_to_num(sems, nan=0.0)
+    sems = np.where(use_ar, ar_sems, sems).reshape(w, 3)
+    blocks = np.where(use_ar, np.maximum(1, np.round(n / np.maximum(n_eff, 1.0))).astype(int), blocks).reshape(w, 3)
+    sems_l, blocks_l, means_l, slopes_l = sems.tolist(), blocks.tolist(), means.tolist(), slopes.tolist()
+    for j, (wi, i) in enumerate(zip(idx.tolist(), i0[idx].tolist())):
+        t0, t1 = spans[wi]
+        t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
+        missing = int(inner[j]) + edge_losses(
+            int(Q[j, 0]), int(Q[j, -1]), int(round(float(t[i]) * 1e6)), int(round(float(t[i + n - 1]) * 1e6)),
+            int(seq[i - 1]) if i > 0 else None, int(seq[i + n]) if i + n < total else None, t0_us, t1_us, rate)
+        expected_n = n + missing if (rate or missing) else None
+        good = denom[j] > 0
+        mean = dict(zip(AXES, means_l[j]))
+        sigma = {a: None if math.isnan(v) else v for a, v in zip(AXES, sems_l[j])}
+        block = dict(zip(AXES, blocks_l[j]))
+        drift = dict(zip(AXES, slopes_l[j])) if good else dict.fromkeys(AXES)
+        out[wi] = WindowStats(t0, t1, n, expected_n, missing, mean, sigma, block, drift)
+
+
+def window_stats_reference(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
+    """One window the straightforward way (the reference `window_stats_many` is held equal to in
+    tests/test_window_batch.py): its own copy, blocking and AR(1) each from their own sums."""
     sl = samples.window(t0, t1)
     n = sl.stop - sl.start
     missing = window_missing(samples, sl, t0, t1, rate)
@@ -354,9 +470,13 @@ def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], st
 
 
 def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
-                        criterion: Criterion = Criterion(), noise_models: dict | None = None) -> MeasurementResult:
+                        criterion: Criterion = Criterion(), noise_models: dict | None = None,
+                        stats: list[WindowStats] | None = None) -> MeasurementResult:
+    """One measurement event; `stats`: its windows' WindowStats when already computed (`analyse`
+    computes those of all measurements in one `window_stats_many`)."""
     spans, weights, design = design_weights(ev)
-    stats = [window_stats(samples, t0, t1, rate) for t0, t1 in spans]
+    if stats is None:
+        stats = window_stats_many(samples, spans, rate)
     wb, wa = stats[0], stats[1]
     wc = stats[2] if len(stats) > 2 else None
     names = ["before", "after", "back"]
@@ -678,22 +798,36 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
         samples = load_samples(run.path)
     rate = station_rate or samples.rate()
     superseded = {i for st in run.starts for i in (st.get("superseded_measurements") or [])}
-    ms = []
-    for ev in run.measurements:
-        if ev.get("id") in superseded:  # its step was re-run by `tiltlab resume`: the re-run counts
-            continue
+    # its step was re-run by `tiltlab resume`: the re-run counts
+    events = [ev for ev in run.measurements if ev.get("id") not in superseded]
+    # All windows of all measurements in one batched pass (window_stats_many), up to the first
+    # measurement whose windows are malformed; that one then raises below, in journal order.
+    spans = []
+    for ev in events:
         try:
-            ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models))
+            spans.append(design_weights(ev)[0])
+        except (KeyError, TypeError, ValueError):
+            break
+    flat = window_stats_many(samples, [sp for s in spans for sp in s], rate)
+    ms = []
+    at = 0
+    for i, ev in enumerate(events):
+        try:
+            if i < len(spans):
+                stats, at = flat[at : at + len(spans[i])], at + len(spans[i])
+            else:
+                stats = None
+            ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models, stats))
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"journal measurement {ev.get('id')!r}: malformed ({e})") from None
     groups = group_repeats(ms)
     measured_axes = {a for m in ms for a in m.axes}
     resolution = {a: resolution_bracket(groups, a, true_resolution_g) for a in AXES if a in measured_axes}
     incomplete = _incomplete_windows(run)
-    sampled = [{"step": w.get("step"), "name": w.get("phase"),
-                "stats": window_stats(samples, float(w["t0"]), float(w["t1"]), rate)}
-               for w in run.windows
-               if w.get("measurement") is None and w.get("t0") is not None and w.get("t1") is not None]
+    named = [w for w in run.windows
+             if w.get("measurement") is None and w.get("t0") is not None and w.get("t1") is not None]
+    named_stats = window_stats_many(samples, [(float(w["t0"]), float(w["t1"])) for w in named], rate)
+    sampled = [{"step": w.get("step"), "name": w.get("phase"), "stats": st} for w, st in zip(named, named_stats)]
     from .allan import analyse_windows
 
     return Analysis(ms, groups, resolution, criterion, incomplete=incomplete, sampled=sampled,

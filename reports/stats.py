@@ -204,3 +204,82 @@ def block_means(t: np.ndarray, x: np.ndarray, max_points: int) -> tuple[np.ndarr
     xs = np.asarray(x[:m], float)
     xb = xs.reshape((-1, b) + xs.shape[1:]).mean(axis=1)
     return tb, xb
+
+
+# ------------------------------------------------------------------ the fast path (one pass of sums)
+
+def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Blocking and AR(1) standard errors of each row of an (R, n) array from one pass of sums per
+    blocking level: (blocking sem (R,), block length (R,), AR(1) sem (R,), AR(1) n_eff (R,)).
+
+    The same estimates as `blocking_sem_columns(x, rows=True)` and `ar1_sem_columns(x, rows=True)`,
+    which stay as the straightforward reference (tests/test_stats.py holds the two equal to float64
+    rounding). Instead of re-centring the block means at every level, each level takes the sums
+    S = Σz, Q = Σz², C = Σz_i z_{i+1} of its block sums z (the rows centred once, so these are well
+    conditioned) and gives s² = (Q − S²/m)/m and γ = (C − μ(2S − z_0 − z_{m−1}) + (m−1)μ²)/m with
+    μ = S/m, scaled by the block length² (block means are block sums / 2^k, exact in binary). The
+    lag-1 autocorrelation of the AR(1) fit is level 0's γ/s², so its sums are not computed twice.
+    All rows are reduced along one axis at once, so equal-length windows stacked in one array cost
+    one numpy call per level, not one per window. `centred`: x is already centred (it is then used as
+    the level-0 block sums in place and overwritten).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    R, n = x.shape
+    nan = np.full(R, np.nan)
+    if n < 2:
+        return nan, np.zeros(R, dtype=int), nan.copy(), np.zeros(R)
+    if centred:
+        z = x
+    else:
+        z = x - x.mean(axis=1, keepdims=True)
+    # A window whose samples are all equal has zero error by definition (not by rounding).
+    const = z.max(axis=1) == z.min(axis=1)
+    s2, gam, ns = [], [], []
+    scale = 1.0  # block length 2^k: z holds sums of that many centred samples
+    while True:
+        m = z.shape[1]
+        S = z.sum(axis=1)
+        Q = np.einsum("ij,ij->i", z, z)
+        C = np.einsum("ij,ij->i", z[:, :-1], z[:, 1:])
+        mu = S / m
+        inv = 1.0 / (m * scale * scale)
+        s2.append(np.maximum(Q - S * mu, 0.0) * inv)
+        gam.append((C - mu * (2.0 * S - z[:, 0] - z[:, m - 1]) + (m - 1) * mu * mu) * inv)
+        ns.append(m)
+        if m % 2:
+            z = z[:, :-1]
+        if z.shape[1] // 2 < max(2, min_blocks):
+            break
+        z = z[:, 0::2] + z[:, 1::2]
+        scale *= 2.0
+    c0, c1 = s2[0], gam[0]
+    # AR(1) (ar1_sem_columns), from level 0's sums
+    if n < 3:
+        ar_sem, n_eff = nan.copy(), np.zeros(R)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(c0 > 0, c1 / np.where(c0 > 0, c0, 1.0), 0.0)
+        r = np.clip(r, 0.0, 0.999)
+        f = (1 + r) / (1 - r) - 2 * r * (1 - r ** n) / (n * (1 - r) ** 2)
+        f = np.maximum(f, 1.0)
+        ar_sem = np.sqrt(c0 * n / (n - 1) * f / n)
+        ar_sem = np.where(const, 0.0, ar_sem)
+        n_eff = n / f
+    # blocking (blocking_sem_columns): the levels that keep at least min_blocks blocks
+    if n < max(2, min_blocks):
+        sem = np.sqrt(c0 / (n - 1))
+        return np.where(const, 0.0, sem), np.ones(R, dtype=int), ar_sem, n_eff
+    S2 = np.array(s2)  # (d, R)
+    G = np.array(gam)
+    N = np.array(ns, dtype=np.float64)[:, None]
+    d = S2.shape[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        terms = np.where(S2 > 0, N * (G / np.where(S2 > 0, S2, 1.0)) ** 2, 0.0)
+    tail = np.cumsum(terms[::-1], axis=0)[::-1]
+    q = np.array([chi2_99(j + 1) for j in range(d)])[:, None]
+    below = tail < q
+    level = np.where(below.any(axis=0), below.argmax(axis=0), d - 1)
+    cols = np.arange(R)
+    sem = np.sqrt(S2[level, cols] / np.maximum(N[level, 0] - 1, 1))
+    return np.where(const, 0.0, sem), np.where(const, 1, 2 ** level), ar_sem, n_eff
