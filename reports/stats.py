@@ -56,8 +56,9 @@ def blocking_sem(x: np.ndarray, min_blocks: int = 8) -> tuple[float, int]:
     while y.shape[0] >= max(2, min_blocks):
         m = y.shape[0]
         ym = y - y.mean()
-        s2.append(float(np.dot(ym, ym)) / m)
-        gam.append(float(np.dot(ym[:-1], ym[1:])) / m)
+        tie = bool(ym.max() == ym.min())  # all block means equal: no variance (not a rounding residue)
+        s2.append(0.0 if tie else float(np.dot(ym, ym)) / m)
+        gam.append(0.0 if tie else float(np.dot(ym[:-1], ym[1:])) / m)
         ns.append(m)
         if m % 2:
             y = y[:-1]
@@ -98,8 +99,9 @@ def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8, *, rows: bool = Fal
     while y.shape[1] >= max(2, min_blocks):
         m = y.shape[1]
         y -= y.mean(axis=1, keepdims=True)
-        s2.append(np.einsum("ij,ij->i", y, y) / m)
-        gam.append(np.einsum("ij,ij->i", y[:, :-1], y[:, 1:]) / m)
+        tie = y.max(axis=1) == y.min(axis=1)
+        s2.append(np.where(tie, 0.0, np.einsum("ij,ij->i", y, y) / m))
+        gam.append(np.where(tie, 0.0, np.einsum("ij,ij->i", y[:, :-1], y[:, 1:]) / m))
         ns.append(m)
         if m % 2:
             y = y[:, :-1]
@@ -244,8 +246,23 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
         C = np.einsum("ij,ij->i", z[:, :-1], z[:, 1:])
         mu = S / m
         inv = 1.0 / (m * scale * scale)
-        s2.append(np.maximum(Q - S * mu, 0.0) * inv)
-        gam.append((C - mu * (2.0 * S - z[:, 0] - z[:, m - 1]) + (m - 1) * mu * mu) * inv)
+        v = np.maximum(Q - S * mu, 0.0) * inv
+        g = (C - mu * (2.0 * S - z[:, 0] - z[:, m - 1]) + (m - 1) * mu * mu) * inv
+        # A level whose block means are all equal has no variance; its computed one is a rounding
+        # residue (~2^-52 of the block means squared), which as γ/s² would read as a correlation.
+        # Such a level has collapsed by far more than 10^-6 of level 0's variance: only those rows
+        # are compared exactly.
+        tie = const if not s2 else np.zeros(R, dtype=bool)
+        if s2:
+            low = np.flatnonzero(v <= 1e-6 * s2[0])
+            if low.size:
+                zl = z[low]
+                tie[low] = zl.max(axis=1) == zl.min(axis=1)
+        if tie.any():
+            v = np.where(tie, 0.0, v)
+            g = np.where(tie, 0.0, g)
+        s2.append(v)
+        gam.append(g)
         ns.append(m)
         if m % 2:
             z = z[:, :-1]
