@@ -44,7 +44,8 @@ from tiltlab.engine.noise import sigma as noise_sigma
 
 from .journal import Run, read_run
 from .samples import Samples, load_samples
-from .resident import release
+from . import timeindex
+from .resident import release_rows
 from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing, window_sems
 
 # An expected increment below this cannot test any accelerometer (the paper's steps 5 and 7 give its
@@ -233,93 +234,92 @@ def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> 
     return window_stats_many(samples, [(t0, t1)], rate)[0]
 
 
-# float64 elements of one batch of equal-length windows (accelerations, times and seq): 4 MiB, so a
-# batch's temporaries stay small beside the samples and mostly in cache.
-BATCH_ELEMENTS = 1 << 19
-# samples read between two `resident.release` calls (48 MB of samples.bin records)
-RELEASE_ROWS = 1_000_000
-SEARCH_CHUNK = 64  # windows searched between two releases
+# Rows of samples per chunk of consecutive windows (in time): found, batched by length, computed, and
+# their pages given back (resident.release_rows) before the next; 12 MB of samples.bin records.
+CHUNK_ROWS = 1 << 18
+# Accelerations of one batch of equal-length windows stacked (float64 elements): 2 MiB, so that the
+# dozen passes of a batch over them (centring, the sums of every blocking level) run in cache.
+BATCH_ELEMENTS = 1 << 18
 
 
 def window_stats_many(samples: Samples, spans, rate: float | None) -> list[WindowStats]:
     """`window_stats` of many windows [(t0, t1), …] at once, in the order given.
 
-    Windows of equal length are stacked into one (windows × 3, n) array and reduced along its rows
-    (stats.window_sems: blocking and AR(1) from one pass of sums per level), so a run of thousands of
-    windows costs a few numpy calls per batch instead of a dozen per window. The numbers are those of
-    `window_stats_reference` up to float64 rounding (tests/test_window_batch.py). The resident pages of
-    a memory-mapped samples.bin are given back as the batches go (reports/resident.py), so the peak
-    memory is that of a batch, not of the file.
+    The windows are taken in time order, a chunk of consecutive ones at a time; in a chunk, windows of
+    equal length are stacked into one (windows × 3, n) array and reduced along its rows
+    (stats.window_sems: blocking and AR(1) from one pass of sums per level), so thousands of windows
+    cost a few numpy calls per chunk instead of a dozen per window. The numbers are those of
+    `window_stats_reference` up to float64 rounding (tests/test_window_batch.py). Each chunk's pages of
+    a memory-mapped samples.bin are given back when it is done (reports/resident.py), so the peak
+    memory is that of a chunk, not of the file.
     """
     spans = [(float(a), float(b)) for a, b in spans]
     k = len(spans)
     out: list[WindowStats | None] = [None] * k
     if not k:
         return []
-    t, seq, accel = samples.t, samples.seq, samples.accel
+    t, seq, accel = (np.asarray(a) for a in (samples.t, samples.seq, samples.accel))  # plain views
     total = len(samples)
     lo = np.array([a for a, _ in spans], dtype=np.float64)
     hi = np.array([b for _, b in spans], dtype=np.float64)
-    i0 = np.empty(k, dtype=np.int64)
-    i1 = np.empty(k, dtype=np.int64)
-    # Each binary search touches ~14 pages of a mapped file all over it (and the kernel maps the
-    # pages around each): searched in chunks with the pages given back between them, not all at once.
-    for c in range(0, k, SEARCH_CHUNK):
-        i0[c : c + SEARCH_CHUNK] = np.searchsorted(t, lo[c : c + SEARCH_CHUNK], side="left")
-        i1[c : c + SEARCH_CHUNK] = np.searchsorted(t, hi[c : c + SEARCH_CHUNK], side="right")
-        release(t)
-    i1 = np.maximum(i0, i1)
-    lengths = i1 - i0
+    order = np.argsort(lo, kind="stable")
+    starts = lo[order]
+    chunk_s = CHUNK_ROWS / (rate or samples.rate() or 200.0)
     empty = {axis: None for axis in AXES}
-    order = np.lexsort((i0, lengths))
-    read = 0
     pos = 0
     while pos < k:
-        n = int(lengths[order[pos]])
-        end = pos
-        while end < k and lengths[order[end]] == n:
-            end += 1
-        if n == 0:
-            for j in order[pos:end]:
-                t0, t1 = spans[j]
-                t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
-                missing = expected_samples((t1_us - t0_us) / 1e6, rate) if rate else 0
-                out[j] = WindowStats(t0, t1, 0, missing if (rate or missing) else None, missing, dict(empty),
-                                     dict(empty), {a: 0 for a in AXES}, dict(empty))
-            pos = end
-            continue
-        per = max(1, BATCH_ELEMENTS // (5 * n))
-        for b0 in range(pos, end, per):
-            idx = order[b0 : min(end, b0 + per)]
-            _batch(samples, spans, idx, i0, n, rate, total, out)
-            read += n * len(idx)
-            if read >= RELEASE_ROWS:
-                release(t, seq, accel)
-                read = 0
+        # the next chunk: consecutive windows (by start) starting within about CHUNK_ROWS samples
+        end = max(pos + 1, int(np.searchsorted(starts, starts[pos] + chunk_s, side="right")))
+        sel = order[pos:end]
+        i0 = timeindex.search(t, lo[sel], "left")
+        i1 = np.maximum(i0, timeindex.search(t, hi[sel], "right"))
+        lengths = i1 - i0
+        for n in np.unique(lengths).tolist():
+            these = np.flatnonzero(lengths == n)
+            if n == 0:
+                for j in sel[these].tolist():
+                    t0, t1 = spans[j]
+                    t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
+                    missing = expected_samples((t1_us - t0_us) / 1e6, rate) if rate else 0
+                    out[j] = WindowStats(t0, t1, 0, missing if (rate or missing) else None, missing, dict(empty),
+                                         dict(empty), {a: 0 for a in AXES}, dict(empty))
+                continue
+            per = max(1, BATCH_ELEMENTS // (3 * n))
+            for b0 in range(0, these.size, per):
+                part = these[b0 : b0 + per]
+                _batch(samples, spans, sel[part], i0[part], n, rate, total, out)
+        release_rows((t, seq, accel), int(i0.min()) - 2 * timeindex.HALF, int(i1.max()) + 2 * timeindex.HALF)
         pos = end
-    release(t, seq, accel)
     return out  # type: ignore[return-value]
 
 
-def _batch(samples: Samples, spans, idx, i0, n: int, rate, total: int, out: list) -> None:
-    """The windows `idx` (all of n samples, starting at i0[idx]) into out[idx]."""
+def _batch(samples: Samples, spans, idx, starts, n: int, rate, total: int, out: list) -> None:
+    """The windows `idx` (all of n samples, starting at `starts`) into out[idx]."""
     w = len(idx)
     A = np.empty((w, 3, n))
     T = np.empty((w, n))
     Q = np.empty((w, n))
-    t, seq, accel = samples.t, samples.seq, samples.accel
-    for j, i in enumerate(i0[idx]):
+    t, seq, accel = (np.asarray(a) for a in (samples.t, samples.seq, samples.accel))  # plain views
+    for j, i in enumerate(starts.tolist()):
         A[j] = accel[i : i + n].T
         T[j] = t[i : i + n]
         Q[j] = seq[i : i + n]
+    # lost frames inside: seq gaps beyond 1. Where seq only increases (every run the runtime
+    # writes), they sum to last − first − (n − 1); the gaps are added up only where it does not.
+    rising = (Q[:, 1:] > Q[:, :-1]).all(axis=1)
+    inner = Q[:, -1] - Q[:, 0] - (n - 1)
+    if not rising.all():
+        bad = np.flatnonzero(~rising)
+        gaps = np.diff(Q[bad], axis=1)
+        inner[bad] = np.maximum(gaps - 1.0, 0.0).sum(axis=1)  # seq holds integers, exact in float64
     means = A.mean(axis=2)  # (w, 3)
     A -= means[:, :, None]
     T -= T.mean(axis=1, keepdims=True)
     denom = np.einsum("wn,wn->w", T, T)
+    # einsum, not matmul: BLAS would start its threads for these small products, which on a loaded
+    # machine spin against the other processes (`rows @ tc` per window took seconds that way)
     with np.errstate(divide="ignore", invalid="ignore"):
         slopes = np.einsum("wan,wn->wa", A, T) / denom[:, None]
-    gaps = np.diff(Q.astype(np.int64), axis=1)
-    inner = np.where(gaps > 1, gaps - 1, 0).sum(axis=1)
     sems, blocks, ar_sems, n_eff = window_sems(A.reshape(3 * w, n), centred=True)
     # The larger of blocking and an AR(1) fit (stats.py: blocking is optimistic in windows of few
     # correlation times); `block` then records the AR(1)'s samples per independent one.
@@ -327,7 +327,7 @@ def _batch(samples: Samples, spans, idx, i0, n: int, rate, total: int, out: list
     sems = np.where(use_ar, ar_sems, sems).reshape(w, 3)
     blocks = np.where(use_ar, np.maximum(1, np.round(n / np.maximum(n_eff, 1.0))).astype(int), blocks).reshape(w, 3)
     sems_l, blocks_l, means_l, slopes_l = sems.tolist(), blocks.tolist(), means.tolist(), slopes.tolist()
-    for j, (wi, i) in enumerate(zip(idx.tolist(), i0[idx].tolist())):
+    for j, (wi, i) in enumerate(zip(idx.tolist(), starts.tolist())):
         t0, t1 = spans[wi]
         t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
         missing = int(inner[j]) + edge_losses(

@@ -235,9 +235,8 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
         z = x
     else:
         z = x - x.mean(axis=1, keepdims=True)
-    # A window whose samples are all equal has zero error by definition (not by rounding).
-    const = z.max(axis=1) == z.min(axis=1)
     s2, gam, ns = [], [], []
+    const = np.zeros(R, dtype=bool)
     scale = 1.0  # block length 2^k: z holds sums of that many centred samples
     while True:
         m = z.shape[1]
@@ -252,12 +251,15 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
         # residue (~2^-52 of the block means squared), which as γ/s² would read as a correlation.
         # Such a level has collapsed by far more than 10^-6 of level 0's variance: only those rows
         # are compared exactly.
-        tie = const if not s2 else np.zeros(R, dtype=bool)
-        if s2:
-            low = np.flatnonzero(v <= 1e-6 * s2[0])
-            if low.size:
-                zl = z[low]
-                tie[low] = zl.max(axis=1) == zl.min(axis=1)
+        # At level 0 (a window whose samples are all equal, σ = 0 by definition) the variance is
+        # then a rounding residue of the centred sum of squares.
+        tie = np.zeros(R, dtype=bool)
+        low = np.flatnonzero(v <= (1e-6 * s2[0] if s2 else 1e-9 * Q * inv))
+        if low.size:
+            zl = z[low]
+            tie[low] = zl.max(axis=1) == zl.min(axis=1)
+        if not s2:
+            const = tie
         if tie.any():
             v = np.where(tie, 0.0, v)
             g = np.where(tie, 0.0, g)
