@@ -58,8 +58,8 @@ def runs(draw):
         m[:, 2 + k] = column(draw(st.sampled_from(["white", "walk", "quantised", "step", "constant"])), n, rng)
     m[:, 5] = 25.0
     m = m[keep]
-    if n > 3 and draw(st.booleans()):  # a sequence number repeated or going back (a restarted IMU)
-        j = draw(st.integers(1, m.shape[0] - 1)) if m.shape[0] > 1 else 0
+    if m.shape[0] > 1 and draw(st.booleans()):  # a sequence number repeated or going back
+        j = draw(st.integers(1, m.shape[0] - 1))
         m[j, 0] = m[j - 1, 0] - draw(st.sampled_from([0.0, 1.0, 5.0]))
     span = 100.0 + n / rate
     spans = []
