@@ -29,8 +29,9 @@ verdicts are not monotone in the increment is reported as such.
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -456,6 +457,19 @@ HISTORY_NOTES = {
 }
 
 
+@functools.lru_cache(maxsize=4096)
+def _model_sigma_at(model, wins) -> float:
+    return noise_sigma(model, wins)
+
+
+def _model_sigma(model, wins) -> float:
+    """The noise model's σ of a measurement's estimate. It depends on the windows' lengths, spacing and
+    weights only (engine/noise.py: any origin), so the windows are put on the first one's start and the
+    value is shared by every repeat of the same design instead of computed per measurement."""
+    s0 = wins[0].start
+    return _model_sigma_at(model, tuple(replace(w, start=w.start - s0) for w in wins))
+
+
 def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], str]:
     """The windows of a measurement event and the weights of their means in its estimate:
     before/after (−1, +1), or before/after/back (−w₁, +1, −w₂), the weights that interpolate the
@@ -503,7 +517,7 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
             den = sum(p ** 4 / n for p, n in parts)
             dof = num / den if num and den else None
         model = (noise_models or {}).get(axis)
-        s_model = noise_sigma(model, wins) if model is not None and not model.empty else None
+        s_model = _model_sigma(model, wins) if model is not None and not model.empty else None
         note = ""
         if stats[0].missing + stats[1].missing + (wc.missing if wc else 0):
             note = f"{sum(w.missing for w in stats)} samples missing from the windows"
@@ -549,6 +563,21 @@ def _key(m: MeasurementResult) -> str:
     return f"{m.step}|{m.line}|{m.label}|{r(m.move_deg)}|{','.join(m.axes)}"
 
 
+def _mean(xs: list[float]) -> float:
+    """np.mean of a short list, bit for bit: below 8 numbers numpy adds them in order, as sum() does,
+    without the cost of making an array (thousands of groups × axes × fields)."""
+    return sum(xs) / len(xs) if len(xs) < 8 else float(np.mean(xs))
+
+
+def _std1(xs: list[float]) -> float:
+    """np.std(xs, ddof=1), bit for bit in the same way."""
+    n = len(xs)
+    if n >= 8:
+        return float(np.std(xs, ddof=1))
+    m = sum(xs) / n
+    return math.sqrt(sum((v - m) * (v - m) for v in xs) / (n - 1))
+
+
 def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
     """The repeats of one `measure` (repeat 1, 2, … in a row, same step, line and move) form a group;
     its pose is that of repeat 1 (a measure without `return` steps on from where the last one ended)."""
@@ -573,11 +602,11 @@ def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
             verdicts = [r.verdict for r in rs]
             g.per_axis[axis] = GroupAxis(
                 axis=axis, n=len(rs),
-                expected_g=float(np.mean(exp)) if exp else None,
-                mean_difference_g=float(np.mean(diffs)) if diffs else None,
-                spread_g=float(np.std(diffs, ddof=1)) if len(diffs) >= 2 else None,
+                expected_g=_mean(exp) if exp else None,
+                mean_difference_g=_mean(diffs) if diffs else None,
+                spread_g=_std1(diffs) if len(diffs) >= 2 else None,
                 sigma_mean_g=float(math.sqrt(sum(s * s for s in sig)) / len(sig)) if sig and len(sig) == len(diffs) else None,
-                mean_ratio=float(np.mean(ratios)) if ratios else None,
+                mean_ratio=_mean(ratios) if ratios else None,
                 min_ratio=float(min(ratios)) if ratios else None,
                 max_ratio=float(max(ratios)) if ratios else None,
                 verdicts=verdicts,

@@ -151,3 +151,14 @@ def test_a_level_of_equal_block_means_has_no_variance():
         fast = window_sems((x - x.mean())[None, :], centred=True)
         assert one[1] == cols[1][0] == fast[1][0] == 1
         assert math.isclose(cols[0][0], one[0], rel_tol=1e-12) and math.isclose(fast[0][0], one[0], rel_tol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1e-3, 1e-3, allow_nan=False, allow_subnormal=False), min_size=2, max_size=12))
+def test_group_means_are_numpys(xs):
+    """analysis._mean and _std1 (the repeat groups' summaries without numpy's per-call cost) give
+    np.mean and np.std(ddof=1) bit for bit."""
+    from tiltlab.reports.analysis import _mean, _std1
+
+    assert _mean(xs) == float(np.mean(xs))
+    assert _std1(xs) == float(np.std(xs, ddof=1))

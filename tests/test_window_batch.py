@@ -128,3 +128,23 @@ def test_a_run_analysed_in_batches_equals_the_reference(tmp_path):
             check(w, A.window_stats_reference(samples, w.t0, w.t1, an.sample_rate), samples)
     assert math.isfinite(an.measurements[0].results["x"].sigma_g)
     assert run.measurements
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.floats(0.0, 1e5), st.floats(0.5, 600.0), st.floats(0.0, 120.0), st.booleans(),
+       st.sampled_from([(2e-6, 0, 0, 0), (0, 1e-7, 0, 0), (0, 0, 3e-8, 0), (1e-6, 2e-7, 1e-8, 1e-7)]))
+def test_the_model_sigma_shared_by_repeats_is_the_models(t0, dwell, dead, back, terms):
+    """analysis._model_sigma (windows moved to start at 0 and the value shared between repeats of one
+    design) against engine/noise.sigma on the journal's absolute times."""
+    from tiltlab.engine.noise import NoiseModel, windows_from_spans
+    from tiltlab.engine.noise import sigma
+
+    model = NoiseModel(density=terms[0], bias_instability=terms[1], random_walk=terms[2], quantisation=terms[3])
+    spans = [(t0, t0 + dwell), (t0 + dwell + dead, t0 + 2 * dwell + dead)]
+    weights = [-1.0, 1.0]
+    if back:
+        spans.append((t0 + 2 * dwell + 2 * dead, t0 + 3 * dwell + 2 * dead))
+        weights = [-0.5, 1.0, -0.5]
+    wins = windows_from_spans(spans, weights)
+    ref = sigma(model, wins)
+    assert abs(A._model_sigma(model, wins) - ref) <= RTOL * ref
