@@ -236,11 +236,11 @@ def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> 
 
 
 # Rows of samples per chunk of consecutive windows (in time): found, batched by length, computed, and
-# their pages given back (resident.release_rows) before the next; 12 MB of samples.bin records.
-CHUNK_ROWS = 1 << 18
-# Accelerations of one batch of equal-length windows stacked (float64 elements): 2 MiB, so that the
-# dozen passes of a batch over them (centring, the sums of every blocking level) run in cache.
-BATCH_ELEMENTS = 1 << 18
+# their pages given back (resident.release_rows) before the next; 48 MB of samples.bin records.
+CHUNK_ROWS = 1 << 20
+# Accelerations of one batch of equal-length windows stacked (float64 elements): 4 MiB — few numpy
+# calls per window, temporaries small beside the samples (tuned on the 10^7-sample bench).
+BATCH_ELEMENTS = 1 << 19
 
 
 def window_stats_many(samples: Samples, spans, rate: float | None) -> list[WindowStats]:

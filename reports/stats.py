@@ -223,8 +223,8 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
     μ = S/m, scaled by the block length² (block means are block sums / 2^k, exact in binary). The
     lag-1 autocorrelation of the AR(1) fit is level 0's γ/s², so its sums are not computed twice.
     All rows are reduced along one axis at once, so equal-length windows stacked in one array cost
-    one numpy call per level, not one per window. `centred`: x is already centred (it is then used as
-    the level-0 block sums in place and overwritten).
+    a few numpy calls per level, not per window. `centred`: x is already centred (used as given, not
+    modified).
     """
     x = np.asarray(x, dtype=np.float64)
     R, n = x.shape
@@ -235,44 +235,43 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
         z = x
     else:
         z = x - x.mean(axis=1, keepdims=True)
-    s2, gam, ns = [], [], []
-    const = np.zeros(R, dtype=bool)
-    scale = 1.0  # block length 2^k: z holds sums of that many centred samples
+    # One pass of sums per level; the arithmetic on them is done for all levels at once below.
+    sums, levels, ns = [], [], []
     while True:
         m = z.shape[1]
-        S = z.sum(axis=1)
-        Q = np.einsum("ij,ij->i", z, z)
-        C = np.einsum("ij,ij->i", z[:, :-1], z[:, 1:])
-        mu = S / m
-        inv = 1.0 / (m * scale * scale)
-        v = np.maximum(Q - S * mu, 0.0) * inv
-        g = (C - mu * (2.0 * S - z[:, 0] - z[:, m - 1]) + (m - 1) * mu * mu) * inv
-        # A level whose block means are all equal has no variance; its computed one is a rounding
-        # residue (~2^-52 of the block means squared), which as γ/s² would read as a correlation.
-        # Such a level has collapsed by far more than 10^-6 of level 0's variance: only those rows
-        # are compared exactly.
-        # At level 0 (a window whose samples are all equal, σ = 0 by definition) the variance is
-        # then a rounding residue of the centred sum of squares.
-        tie = np.zeros(R, dtype=bool)
-        low = np.flatnonzero(v <= (1e-6 * s2[0] if s2 else 1e-9 * Q * inv))
-        if low.size:
-            zl = z[low]
-            tie[low] = zl.max(axis=1) == zl.min(axis=1)
-        if not s2:
-            const = tie
-        if tie.any():
-            v = np.where(tie, 0.0, v)
-            g = np.where(tie, 0.0, g)
-        s2.append(v)
-        gam.append(g)
+        sums.append((z.sum(axis=1), np.einsum("ij,ij->i", z, z), np.einsum("ij,ij->i", z[:, :-1], z[:, 1:]),
+                     z[:, 0] + z[:, m - 1]))
+        levels.append(z)
         ns.append(m)
         if m % 2:
             z = z[:, :-1]
         if z.shape[1] // 2 < max(2, min_blocks):
             break
         z = z[:, 0::2] + z[:, 1::2]
-        scale *= 2.0
-    c0, c1 = s2[0], gam[0]
+    S, Q, C, ends = (np.array(a) for a in zip(*sums))  # (d, R) each
+    M = np.array(ns, dtype=np.float64)[:, None]
+    inv = 1.0 / (M * 4.0 ** np.arange(len(ns))[:, None])  # 1/(m·B²), B = 2^k samples per block
+    mu = S / M
+    V = np.maximum(Q - S * mu, 0.0) * inv
+    G = (C - mu * (2.0 * S - ends) + (M - 1) * mu * mu) * inv
+    # A level whose block means are all equal has no variance: its computed one is a rounding residue
+    # (~2^-52 of the block means squared), which as γ/s² would read as a strong correlation. Level 0
+    # then is a window whose samples are all equal (σ = 0 by definition); a deeper level has collapsed
+    # by far more than 10^-6 of level 0's variance. Only such rows are compared exactly.
+    tie = np.zeros(V.shape, dtype=bool)
+    cand = np.empty(V.shape, dtype=bool)
+    cand[0] = V[0] <= 1e-9 * Q[0] * inv[0]
+    for k in np.flatnonzero(cand[0]).tolist():
+        tie[0, k] = levels[0][k].max() == levels[0][k].min()
+    cand[1:] = V[1:] <= 1e-6 * np.where(tie[0], 0.0, V[0])
+    for lev, row in zip(*np.nonzero(cand[1:])):
+        zl = levels[lev + 1][row]
+        tie[lev + 1, row] = zl.max() == zl.min()
+    if tie.any():
+        V = np.where(tie, 0.0, V)
+        G = np.where(tie, 0.0, G)
+    const = tie[0]
+    c0, c1 = V[0], G[0]
     # AR(1) (ar1_sem_columns), from level 0's sums
     if n < 3:
         ar_sem, n_eff = nan.copy(), np.zeros(R)
@@ -289,9 +288,7 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
     if n < max(2, min_blocks):
         sem = np.sqrt(c0 / (n - 1))
         return np.where(const, 0.0, sem), np.ones(R, dtype=int), ar_sem, n_eff
-    S2 = np.array(s2)  # (d, R)
-    G = np.array(gam)
-    N = np.array(ns, dtype=np.float64)[:, None]
+    S2, N = V, M  # (d, R), (d, 1)
     d = S2.shape[0]
     with np.errstate(divide="ignore", invalid="ignore"):
         terms = np.where(S2 > 0, N * (G / np.where(S2 > 0, S2, 1.0)) ** 2, 0.0)

@@ -18,7 +18,7 @@ def columns(draw):
         dt[draw(st.integers(0, n - 1))] += draw(st.sampled_from([0.01, 0.5, 30.0, 3600.0]))
     if draw(st.booleans()):  # jittered stamps
         dt[1:] += rng.uniform(0.0, 0.002, n - 1)
-    if draw(st.booleans()):  # repeated stamps
+    if n > 1 and draw(st.booleans()):  # repeated stamps
         dt[rng.integers(1, n, size=max(1, n // 50))] = 0.0
     t = np.cumsum(dt)
     picks = t[rng.integers(0, n, size=20)]
