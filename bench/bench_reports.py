@@ -1,12 +1,15 @@
-"""Analysis of a run of 10^7 samples: target < 2 s and < 1 GiB peak memory.
+"""Analysis of a run of 10^7 samples: target < 0.7 s and < 500 MiB peak memory (issue 13).
 
-    python bench/bench_reports.py [--samples 10000000] [--dir bench/out/reports] [--csv] [--report]
+    python bench/bench_reports.py [--samples 10000000] [--dir bench/out/reports] [--runs 3] [--csv] [--report]
 
 Makes (once, then reuses) a synthetic run folder of N samples at 200 Hz — 1000 measurements of
 20-s windows on three axes for 10^7 — with samples.csv and its binary twin samples.bin
 (docs/run-folder.md), then times, each in a fresh process so that peak RSS is the analysis's own:
 
-- analysis from samples.bin (what a run written by the runtime gives),
+- analysis from samples.bin (what a run written by the runtime gives), and beside it, interleaved
+  over --runs, the same with the windows computed one at a time by `window_stats_reference` (the
+  straightforward numeric core the batched one replaced: each window copied, blocking and AR(1)
+  each from their own sums, np.searchsorted over the whole file): median wall, CPU and peak RSS,
 - with --csv: analysis from samples.csv alone (the fallback: parsing 10^7 rows dominates),
 - with --report: write_all (result.json, report.md, report.html with figures; 40 series figures max).
 
@@ -19,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -34,6 +38,9 @@ if mode == "report":
     n = None
 else:
     from tiltlab.reports import analyse_run
+    if mode == "reference":
+        from tiltlab.reports import analysis as A
+        A.window_stats_many = lambda s, spans, rate: [A.window_stats_reference(s, a, b, rate) for a, b in spans]
     run, samples, an, station = analyse_run(run_dir, cache=False)
     n = len(samples)
     src = samples.source
@@ -47,7 +54,7 @@ def peak_mib():
     except OSError:
         pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({"seconds": dt, "peak_rss_mib": peak_mib(),
+print(json.dumps({"seconds": dt, "cpu_s": time.process_time(), "peak_rss_mib": peak_mib(),
                   "samples": n, "source": None if n is None else src}))
 """
 
@@ -100,6 +107,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=10_000_000)
     ap.add_argument("--dir", type=Path, default=Path(__file__).parent / "out" / "reports")
+    ap.add_argument("--runs", type=int, default=3, help="runs of each analysis (medians)")
     ap.add_argument("--csv", action="store_true", help="also time the CSV-only fallback")
     ap.add_argument("--report", action="store_true", help="also time write_all with figures")
     ap.add_argument("--staircase", type=int, default=0, metavar="SEEDS",
@@ -114,10 +122,21 @@ def main() -> None:
     if not marker.exists():
         make(run_dir, args.samples)
     env = dict(os.environ)
-    r = child("analyse", run_dir, env)
-    print(f"analysis from {r['source']}: {r['samples']} samples in {r['seconds']:.2f} s, "
-          f"peak RSS {r['peak_rss_mib']:.0f} MiB  (target < 2 s, < 1024 MiB: "
-          f"{'met' if r['seconds'] < 2 and r['peak_rss_mib'] < 1024 else 'NOT met'})")
+    print(f"load average {' '.join(Path('/proc/loadavg').read_text().split()[:3])}")
+    res: dict[str, list[dict]] = {"analyse": [], "reference": []}
+    for _ in range(args.runs):  # interleaved: both see the same load
+        for mode in res:
+            res[mode].append(child(mode, run_dir, env))
+    med = {m: {k: statistics.median(r[k] for r in rs) for k in ("seconds", "cpu_s", "peak_rss_mib")}
+           for m, rs in res.items()}
+    r = res["analyse"][0]
+    new, old = med["analyse"], med["reference"]
+    print(f"analysis from {r['source']}: {r['samples']} samples in {new['seconds']:.2f} s (CPU {new['cpu_s']:.2f} s), "
+          f"peak RSS {new['peak_rss_mib']:.0f} MiB  (target < 0.7 s, < 500 MiB: "
+          f"{'met' if new['seconds'] < 0.7 and new['peak_rss_mib'] < 500 else 'NOT met'})")
+    print(f"  windows one at a time (window_stats_reference, the former core): {old['seconds']:.2f} s "
+          f"(CPU {old['cpu_s']:.2f} s), peak RSS {old['peak_rss_mib']:.0f} MiB; medians of {args.runs}, "
+          f"load average after {' '.join(Path('/proc/loadavg').read_text().split()[:3])}")
     if args.csv:
         hidden = run_dir / "samples.bin.hidden"
         os.replace(marker, hidden)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -236,11 +237,14 @@ def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> 
 
 
 # Rows of samples per chunk of consecutive windows (in time): found, batched by length, computed, and
-# their pages given back (resident.release_rows) before the next; 48 MB of samples.bin records.
-CHUNK_ROWS = 1 << 20
+# their pages given back (resident.release_rows) before the next; 24 MB of samples.bin records.
+CHUNK_ROWS = 1 << 19
 # Accelerations of one batch of equal-length windows stacked (float64 elements): 4 MiB — few numpy
 # calls per window, temporaries small beside the samples (tuned on the 10^7-sample bench).
 BATCH_ELEMENTS = 1 << 19
+# Threads over the chunks of a long run: the cores this process may use, at most two (the reports'
+# machine has two; the analysis is memory-bound beyond that).
+THREADS = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
 
 
 def window_stats_many(samples: Samples, spans, rate: float | None) -> list[WindowStats]:
@@ -267,11 +271,15 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
     starts = lo[order]
     chunk_s = CHUNK_ROWS / (rate or samples.rate() or 200.0)
     empty = {axis: None for axis in AXES}
+    chunks = []
     pos = 0
     while pos < k:
         # the next chunk: consecutive windows (by start) starting within about CHUNK_ROWS samples
         end = max(pos + 1, int(np.searchsorted(starts, starts[pos] + chunk_s, side="right")))
-        sel = order[pos:end]
+        chunks.append(order[pos:end])
+        pos = end
+
+    def chunk(sel: np.ndarray) -> None:
         i0 = timeindex.search(t, lo[sel], "left")
         i1 = np.maximum(i0, timeindex.search(t, hi[sel], "right"))
         lengths = i1 - i0
@@ -290,7 +298,19 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
                 part = these[b0 : b0 + per]
                 _batch(samples, spans, sel[part], i0[part], n, rate, total, out)
         release_rows((t, seq, accel), int(i0.min()) - 2 * timeindex.HALF, int(i1.max()) + 2 * timeindex.HALF)
-        pos = end
+
+    workers = min(THREADS, len(chunks))
+    if workers > 1:
+        # numpy releases the GIL in its loops over a batch; each chunk writes its own entries of `out`,
+        # and a window's numbers do not depend on the batch it is in (tests/test_stats.py)
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers) as pool:
+            for _ in pool.map(chunk, chunks):
+                pass
+    else:
+        for sel in chunks:
+            chunk(sel)
     return out  # type: ignore[return-value]
 
 

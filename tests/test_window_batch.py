@@ -148,3 +148,26 @@ def test_the_model_sigma_shared_by_repeats_is_the_models(t0, dwell, dead, back, 
     wins = windows_from_spans(spans, weights)
     ref = sigma(model, wins)
     assert abs(A._model_sigma(model, wins) - ref) <= RTOL * ref
+
+
+def test_chunks_and_threads_do_not_change_a_number(monkeypatch):
+    """A long run is cut into chunks of consecutive windows, analysed on two threads: the numbers are
+    bit for bit those of one chunk on one thread (a window's numbers do not depend on its batch)."""
+    rng = np.random.default_rng(8)
+    n = 30_000
+    m = np.zeros((n, 6))
+    m[:, 0] = np.arange(n)
+    m[:, 1] = 50.0 + np.arange(n) / 200.0
+    m[:, 2:5] = [0.0025, 0.0023, -0.99999] + 1e-6 * np.cumsum(rng.normal(size=(n, 3)), axis=0) * 0.1
+    m = np.delete(m, np.arange(7000, 7013), axis=0)  # a lost burst
+    s = Samples.from_matrix(m, "test")
+    spans = [(50.0 + a, 50.0 + a + d) for a, d in zip(rng.uniform(0, 150, 60), rng.choice([2.0, 5.0, 0.3], 60))]
+    monkeypatch.setattr(A, "THREADS", 1)
+    one = A.window_stats_many(s, spans, 200.0)
+    monkeypatch.setattr(A, "CHUNK_ROWS", 1500)
+    monkeypatch.setattr(A, "BATCH_ELEMENTS", 4000)
+    monkeypatch.setattr(A, "THREADS", 2)
+    many = A.window_stats_many(s, spans, 200.0)
+    assert many == one
+    for (t0, t1), w in zip(spans, many):
+        check(w, A.window_stats_reference(s, t0, t1, 200.0), s)
