@@ -32,7 +32,7 @@ from __future__ import annotations
 import functools
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +41,7 @@ from tiltlab.engine.criteria import FRACTION, K_SIGMA, MIN_COVERAGE, decidable, 
 from tiltlab.engine.signals import AXES
 from tiltlab.engine.windows import edge_losses, expected_samples, lost_samples
 
-from tiltlab.engine.noise import back_weights, windows_from_spans
+from tiltlab.engine.noise import Win, back_weights, windows_from_spans
 from tiltlab.engine.noise import sigma as noise_sigma
 
 from .journal import Run, read_run
@@ -487,7 +487,7 @@ def _model_sigma(model, wins) -> float:
     weights only (engine/noise.py: any origin), so the windows are put on the first one's start and the
     value is shared by every repeat of the same design instead of computed per measurement."""
     s0 = wins[0].start
-    return _model_sigma_at(model, tuple(replace(w, start=w.start - s0) for w in wins))
+    return _model_sigma_at(model, tuple(Win(w.start - s0, w.length, w.weight) for w in wins))
 
 
 def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], str]:
