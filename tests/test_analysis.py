@@ -349,23 +349,31 @@ def test_three_sigma_of_a_noise_only_difference_is_calibrated(phi, n, limit):
     """No step at all, AR(1) noise: how often |after − before| exceeds 3σ of the analysis (nominal
     0.27 %). Blocking alone missed 3.6 % at φ = 0.9 in 800 samples; with the AR(1) floor it stays near
     nominal. 1000 pairs of windows per case, fixed seed."""
+    from scipy.signal import lfilter
+
     from tiltlab.reports.samples import Samples
 
     rng = np.random.default_rng(31)
-    trials, misses = 1000, 0
-    for _ in range(trials):
-        e = rng.normal(size=2 * n + 2000)
-        y = exponential_smoothing(e / (1 - phi) * math.sqrt(1 - phi * phi), 1 - phi, s0=0.0)[2000:] if phi else e[: 2 * n]
-        m = np.zeros((2 * n, 6))
-        m[:, 0] = np.arange(2 * n)
-        m[:, 1] = np.arange(2 * n) / 200.0
-        m[:, 2] = y
+    trials, misses, block = 1000, 0, 50
+    for first in range(0, trials, block):  # 50 trials back to back in one series, analysed at once
+        ys = []
+        for _ in range(block):
+            e = rng.normal(size=2 * n + 2000)
+            # AR(1) of unit variance, s_i = φ s_{i-1} + sqrt(1 − φ²) e_i from s = 0, its start-up dropped
+            ys.append(lfilter([math.sqrt(1 - phi * phi)], [1.0, -phi], e)[2000:] if phi else e[: 2 * n])
+        m = np.zeros((2 * n * block, 6))
+        m[:, 0] = np.arange(2 * n * block)
+        m[:, 1] = np.arange(2 * n * block) / 200.0
+        m[:, 2] = np.concatenate(ys)
         s = Samples.from_matrix(m, "test")
-        wb = A.window_stats(s, 0.0, (n - 1) / 200.0, 200.0)
-        wa = A.window_stats(s, n / 200.0, (2 * n - 1) / 200.0, 200.0)
-        assert wb.n == wa.n == n
-        sigma = math.hypot(wb.sigma_g["x"], wa.sigma_g["x"])
-        misses += abs(wa.mean_g["x"] - wb.mean_g["x"]) > 3 * sigma
+        spans = []
+        for j in range(block):
+            spans += [(2 * n * j / 200.0, (2 * n * j + n - 1) / 200.0), ((2 * n * j + n) / 200.0, (2 * n * j + 2 * n - 1) / 200.0)]
+        stats = A.window_stats_many(s, spans, 200.0)
+        for wb, wa in zip(stats[0::2], stats[1::2]):
+            assert wb.n == wa.n == n and wb.missing == wa.missing == 0
+            sigma = math.hypot(wb.sigma_g["x"], wa.sigma_g["x"])
+            misses += abs(wa.mean_g["x"] - wb.mean_g["x"]) > 3 * sigma
     assert misses / trials <= limit
 
 
