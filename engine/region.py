@@ -252,18 +252,16 @@ def plot_region_map(rmap: RegionMap, path, *, station: str = "", paper: bool = F
     poses (outer, middle, inner) in rad to mark, e.g. the measured poses of a run. matplotlib is
     imported here only: `tiltlab check` and the model never pay for it.
     """
-    import sys
-
-    import matplotlib
-
-    if "matplotlib.pyplot" not in sys.modules:  # headless by default; leave a caller's backend alone
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # the object API on an Agg canvas: no pyplot, so no global figure registry and no GUI backend
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     a_deg, b_deg = np.degrees(rmap.a), np.degrees(rmap.b)
-    fig, ax = plt.subplots(figsize=(11.0, 7.0), dpi=110)
+    fig = Figure(figsize=(11.0, 7.0), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     handles = []
     for k, name in enumerate(model.AXES):
         mask = rmap.within[..., k].T.astype(float)
@@ -301,7 +299,6 @@ def plot_region_map(rmap: RegionMap, path, *, station: str = "", paper: bool = F
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, framealpha=0.85)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 
 
 def _overlay_paper(ax, frames, handles, Line2D) -> None:

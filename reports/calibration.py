@@ -250,13 +250,13 @@ def markdown_section(result: dict) -> list[str]:
 
 def residuals_figure(c: dict) -> str | None:
     """Residual per position and axis with ±σ of the position's mean, as a base64 PNG."""
-    from .plots import _plt, _png
+    from .plots import _png, new_figure
 
     pos = c["positions"]
     if not pos or not fitted(c):
         return None
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(11.5, 4.5), dpi=100)  # the reports' figure width (docs/decisions.md)
+    fig = new_figure((11.5, 4.5), dpi=100)  # the reports' figure width (docs/decisions.md)
+    ax = fig.subplots()
     idx = np.arange(1, len(pos) + 1)
     for k, (a, color) in enumerate(zip(AXES, ("tab:red", "tab:green", "tab:blue"))):
         r = np.array([np.nan if p["residual_g"][a] is None else p["residual_g"][a] * 1e6 for p in pos])

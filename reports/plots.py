@@ -1,4 +1,5 @@
-"""The report's figures (matplotlib, Agg backend, imported only here), as base64 PNG strings.
+"""The report's figures (matplotlib's object API on an Agg canvas, never pyplot; imported only here), as
+base64 PNG strings.
 
 - per repeat group (the repeats of one measure side by side; a lone measurement alone): the time series
   of each measured axis with the before/after means and the paper's primary smoothing sequence (its
@@ -23,7 +24,7 @@ from tiltlab.engine import events as ev
 from tiltlab.engine.signals import FRAMES
 
 from .analysis import AXES, fmt_g, smoothed_series
-from .stats import block_means
+from .envelope import envelope
 
 MAX_SERIES = 12  # time-series figures (repeat groups) per report (~0.3 s a panel); the rest are in the tables
 MAX_MAPS = 4  # effective-angle maps (distinct move and axes) per report
@@ -36,7 +37,9 @@ MIN_PT = 8.0
 RC = {"font.size": 10, "axes.titlesize": 10, "axes.labelsize": 10, "xtick.labelsize": 9, "ytick.labelsize": 9,
       "legend.fontsize": 9, "figure.dpi": DPI, "savefig.dpi": DPI}
 SERIES_COLS = 3  # repeats side by side in one time-series figure; more wrap onto further rows
-MAX_POINTS = 3000  # raw points per series figure (block means beyond)
+# A repeat group's figure shows its first and last SERIES_COLS repeats (two rows of panels): 100 repeats
+# drawn whole were a figure 22,000 px tall and 15 s of a report; the tables list every repeat.
+SERIES_MAX_REPEATS = 2 * SERIES_COLS
 COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c", "inconclusive": "#8a6d00", "below-noise": "0.55"}
 WINDOW_COLOURS = {"before": "#d62728", "after": "#1f77b4"}  # as the pose timeline shades them
@@ -45,13 +48,22 @@ FRAME_COLOURS = {"outer": "#9467bd", "middle": "#ff7f0e", "inner": "#17becf"}
 FRAME_STYLES = {"outer": "-", "middle": (0, (6, 2)), "inner": (0, (1.5, 1.5))}
 
 
-def _plt():
+def new_figure(figsize, *, dpi: float = DPI, layout=None):
+    """A matplotlib Figure on its own Agg canvas: the object API, never pyplot (pyplot's import alone
+    was a quarter of `tiltlab run`, and its global figure registry only keeps figures alive)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=dpi, layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def rc_context(rc=None):
+    """The reports' style (RC) for the figures drawn inside it; matplotlib's rc_context, without pyplot."""
     import matplotlib
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
+    return matplotlib.rc_context(RC if rc is None else rc)
 
 
 _font_px: list[float] = []  # the smallest text of the last figure drawn, in px (for all_figures' record)
@@ -67,94 +79,136 @@ def min_font_px(fig) -> float:
 
 def _png(fig) -> str:
     buf = io.BytesIO()
-    _font_px[:] = [min_font_px(fig)]
     fig.savefig(buf, format="png", dpi=fig.dpi)
-    _plt().close(fig)
+    # measured after the draw: the ticks exist then (before it findobj would build them all a second time)
+    # and their labels carry their text, so they count too
+    _font_px[:] = [min_font_px(fig)]
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def all_figures(result: dict, run, samples, an, station) -> dict:
-    figs: dict = {}
-    notes = []
+def all_figures(result: dict, run, samples, an, station, *, parallel: bool = True) -> dict:
+    """Every figure the report shows (and only those), as {key: base64 PNG} with the captions and notes
+    report.html prints beside them. The figures are planned first, then drawn — on two processes where
+    that is safe (figure_jobs.run_jobs) — then assembled in the planned order, so the report is the
+    same either way."""
+    from .figure_jobs import Job, run_jobs
 
-    def attempt(name, fn, *args):
-        _font_px[:] = []
-        try:
-            with _plt().rc_context(RC):
-                out = fn(*args)
-        except Exception as e:  # noqa: BLE001 — a figure must never take the report down with it
-            notes.append(f"figure {name} could not be drawn: {type(e).__name__}: {e}")
-            return None
-        if _font_px:
-            figs.setdefault("_font_px", {})[name] = _font_px[0]
-        return out
-
+    jobs: list = []
+    series: list = []  # (key, the group's measurements, the repeats drawn)
+    maps: list = []
     if an.measurements:
-        v = attempt("increments", increments_figure, an)
-        if v:
-            figs["increments"] = v
-        elif v is None and not notes:
-            figs["_increments_note"] = ("The expected-against-observed figure is not drawn: no reading of this "
-                                        "run could test the criterion.")
+        jobs.append(Job("increments", increments_figure, (an,), cost=2.0))
         by_id = {m.id: m for m in an.measurements}
         groups = [[by_id[i] for i in g.measurement_ids] for g in an.groups]
-        drawn = 0
         for ms in groups[:MAX_SERIES]:
             ms = [m for m in ms if (m.before and m.before.n) or (m.after and m.after.n)]
             if not ms:
                 continue  # no samples: the tables say no-data, an empty figure would add nothing
             key = f"series-{ms[0].id}"
-            v = attempt(key, series_figure, samples, ms)
-            if v:
-                figs[key] = v
-                figs.setdefault("_captions", {})[key] = series_caption(ms)
-                drawn += len(ms)
-        if len(groups) > MAX_SERIES:
-            figs["_series_omitted"] = (f"{len(an.measurements) - drawn} further measurement(s) are not drawn; "
-                                       "their figures are in result.json and the tables above.")
+            shown = shown_repeats(ms)
+            series.append((key, ms, shown))
+            jobs.append(Job(key, series_figure, (samples, shown), cost=float(len(shown) * max(1, len(ms[0].axes)))))
     if station is not None and an.measurements:
         bound = _bound_g(run)
         for i, (move, axes, ms) in enumerate(map_cases(an)[:MAX_MAPS]):
-            key = f"region-{i + 1}"
-            v = attempt(key, region_figure, station, move, axes, ms, an, bound)
-            if isinstance(v, tuple):
-                figs[key] = v[0]
-                figs.setdefault("_captions", {})[key] = v[1]
-            elif isinstance(v, str):  # nothing to show: said instead of drawn
-                figs.setdefault("_region_notes", []).append(v)
-    elif an.measurements:
-        figs["_region_notes"] = ["The station file of the run does not load, so no effective-angle map is drawn."]
+            maps.append(f"region-{i + 1}")
+            jobs.append(Job(maps[-1], region_figure, (station, move, axes, ms, an, bound), cost=2.0))
     if result.get("noise"):
-        v = attempt("adev", adev_figure, result["noise"])
-        if v:
-            figs["adev"] = v
+        jobs.append(Job("adev", adev_figure, (result["noise"],), cost=1.0))
     if run.steps:
-        v = attempt("timeline", timeline_figure, run, an)
+        jobs.append(Job("timeline", timeline_figure, (run, an), cost=1.0))
+    done = run_jobs(jobs, parallel=parallel)
+
+    figs: dict = {}
+    notes = [done[j.name].note for j in jobs if done[j.name].note]
+
+    def value(name):
+        out = done[name]
+        if out.font_px is not None:
+            figs.setdefault("_font_px", {})[name] = out.font_px
+        return out.value
+
+    if an.measurements:
+        v = value("increments")
         if v:
-            figs["timeline"] = v
+            figs["increments"] = v
+        elif v is None and not done["increments"].note:
+            figs["_increments_note"] = ("The expected-against-observed figure is not drawn: no reading of this "
+                                        "run could test the criterion.")
+        drawn = 0
+        for key, ms, shown in series:
+            v = value(key)
+            if v:
+                figs[key] = v
+                figs.setdefault("_captions", {})[key] = series_caption(ms, shown)
+                drawn += len(shown)
+        if len(an.groups) > MAX_SERIES:
+            figs["_series_omitted"] = (f"{len(an.measurements) - drawn} further measurement(s) are not drawn; "
+                                       "their figures are in result.json and the tables above.")
+    for key in maps:
+        v = value(key)
+        if isinstance(v, tuple):
+            figs[key] = v[0]
+            figs.setdefault("_captions", {})[key] = v[1]
+        elif isinstance(v, str):  # nothing to show: said instead of drawn
+            figs.setdefault("_region_notes", []).append(v)
+    if station is None and an.measurements:
+        figs["_region_notes"] = ["The station file of the run does not load, so no effective-angle map is drawn."]
+    for key in ("adev", "timeline"):
+        if key in done:
+            v = value(key)
+            if v:
+                figs[key] = v
     if notes:
         figs["_notes"] = notes
     return figs
+
+
+def draw(job):
+    """One figure drawn in the reports' style: (value, smallest text in px or None, note or None); a
+    figure that fails becomes a note, never a broken report."""
+    _font_px[:] = []
+    try:
+        with rc_context():
+            out = job.fn(*job.args)
+    except Exception as e:  # noqa: BLE001 — a figure must never take the report down with it
+        return None, None, f"figure {job.name} could not be drawn: {type(e).__name__}: {e}"
+    return out, (_font_px[0] if _font_px else None), None
 
 
 def _ids(ms) -> str:
     return f"#{ms[0].id}" if len(ms) == 1 else f"#{ms[0].id}–#{ms[-1].id}"
 
 
-def series_caption(ms) -> str:
-    """The one caption of a time-series figure: which measurement(s), where in the procedure."""
+def shown_repeats(ms) -> list:
+    """The repeats of a group its figure draws: all of up to SERIES_MAX_REPEATS, else the first and the
+    last SERIES_COLS (where a drift or a settling trend over the repeats shows)."""
+    if len(ms) <= SERIES_MAX_REPEATS:
+        return list(ms)
+    return list(ms[:SERIES_COLS]) + list(ms[-SERIES_COLS:])
+
+
+def series_caption(ms, shown=None) -> str:
+    """The one caption of a time-series figure: which measurement(s), where in the procedure, and
+    which of the group's repeats are drawn when not all are."""
     m0 = ms[0]
     label = f" “{m0.label}”" if m0.label else ""
     if len(ms) == 1:
         return f"Measurement #{m0.id}{label}: step {m0.step}, repeat {m0.repeat}."
-    return (f"Measurements {_ids(ms)}{label}: step {m0.step}, {len(ms)} repeats at one pose side by side "
+    text = (f"Measurements {_ids(ms)}{label}: step {m0.step}, {len(ms)} repeats at one pose side by side "
             "(as the paper's Fig. 4/5).")
+    if shown is not None and len(shown) < len(ms):
+        first, last = shown[:SERIES_COLS], shown[SERIES_COLS:]
+        text += (f" Drawn: repeats {first[0].repeat}–{first[-1].repeat} ({_ids(first)}) and "
+                 f"{last[0].repeat}–{last[-1].repeat} ({_ids(last)}); the other {len(ms) - len(shown)} are in the "
+                 "tables.")
+    return text
 
 
 def adev_figure(noise: dict) -> str:
     """Log-log overlapping ADEV per axis with its intervals and the fitted model (result.json noise)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(PAGE_IN, 5.0))
+    fig = new_figure((PAGE_IN, 5.0))
+    ax = fig.subplots()
     for axis, n in noise.items():
         t = np.asarray(n["tau_s"], dtype=float)
         d = np.asarray(n["adev_g"], dtype=float) * 1e6
@@ -179,14 +233,14 @@ def series_figure(samples, ms) -> str:
     SERIES_COLS to a row) and each measured axis (a row), from the start of the before window to the
     end of the after window — the move and its settling between them — in µg relative to the before
     mean. One legend for the figure, above the panels (never on the data); the caption is the report's."""
-    plt = _plt()
     if not isinstance(ms, (list, tuple)):
         ms = [ms]
     axes = [a for a in AXES if a in ms[0].axes] or list(AXES)
     ncol = min(len(ms), SERIES_COLS)
     chunks = [ms[i:i + ncol] for i in range(0, len(ms), ncol)]
     nrow = len(axes) * len(chunks)
-    fig, axs = plt.subplots(nrow, ncol, figsize=(PAGE_IN, 0.5 + 3.3 * nrow), squeeze=False)
+    fig = new_figure((PAGE_IN, 0.5 + 3.3 * nrow))
+    axs = fig.subplots(nrow, ncol, squeeze=False)
     for c, chunk in enumerate(chunks):
         for col in range(ncol):
             for row, axis in enumerate(axes):
@@ -195,7 +249,7 @@ def series_figure(samples, ms) -> str:
                     ax.set_visible(False)
                     continue
                 m = chunk[col]
-                _series_panel(ax, samples, m, axis, ylabel=(col == 0),
+                _series_panel(ax, samples, m, axis, ylabel=(col == 0), columns=int(PAGE_IN * DPI / ncol),
                               title_prefix=(f"#{m.id} repeat {m.repeat}, " if len(ms) > 1 else ""))
     handles, labels = axs[0, 0].get_legend_handles_labels()
     if handles:
@@ -208,7 +262,8 @@ def series_figure(samples, ms) -> str:
     return _png(fig)
 
 
-def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str) -> None:
+def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str, columns: int) -> None:
+    """One panel; `columns` is (at least) its width in pixels, what its lines are reduced to."""
     ax.set_xlabel("time from the before window [s]")
     t, x, s, tau = smoothed_series(samples, m, axis)
     if t.size == 0:
@@ -218,8 +273,8 @@ def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str) -> N
     r = m.results[axis]
     ref = r.before_g if r.before_g is not None else float(np.mean(x))
     scale = 1e6  # µg relative to the before mean
-    tb, xb = block_means(t, x, MAX_POINTS)
-    ts, sb = block_means(t, s, MAX_POINTS)
+    tb, xb = envelope(t, x, columns)  # every spike kept at its height (reports/envelope.py)
+    ts, sb = envelope(t, s, columns)
     raw_line = ax.plot(tb - t0, (xb - ref) * scale, color="0.6", lw=0.6, label="output")[0]
     ax.plot(ts - t0, (sb - ref) * scale, color="#2ca02c", lw=1.4, ls="--", label=f"primary smoothing (τ = {tau:.3g} s)")
     for w, mean, name in ((m.before, r.before_g, "before"), (m.after, r.after_g, "after")):
@@ -294,9 +349,9 @@ def increments_figure(an) -> str | None:
     axes = [a for a, pts in by_axis.items() if pts]
     if not axes:
         return None
-    plt = _plt()
     height = 6.0 if len(axes) == 1 else 5.0
-    fig, axs = plt.subplots(1, len(axes), figsize=(PAGE_IN, height), squeeze=False)
+    fig = new_figure((PAGE_IN, height))
+    axs = fig.subplots(1, len(axes), squeeze=False)
     handles = {}
     for ax, axis in zip(axs[0], axes):
         pts = by_axis[axis]
@@ -397,8 +452,8 @@ def region_figure(station, move, axes, ms, an, bound: float):
         return (f"No effective-angle map for the move {moved} on {axes_text}: at every angle of {frames[0]} and "
                 f"{frames[1]} it changes {axes_text} by at most the bound {fmt_g(bound)}, so the map would be "
                 "shaded all over.")
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(PAGE_IN, 7.0))
+    fig = new_figure((PAGE_IN, 7.0))
+    ax = fig.subplots()
     a_deg, b_deg = np.degrees(rmap.a), np.degrees(rmap.b)
     idx = [AXES.index(a) for a in axes]
     floor = 0.01 * bound
@@ -496,8 +551,8 @@ def pose_timeline(run) -> dict[str, tuple[list[float], list[float]]]:
 
 
 def timeline_figure(run, an) -> str:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(PAGE_IN, 4.0))
+    fig = new_figure((PAGE_IN, 4.0))
+    ax = fig.subplots()
     pts = pose_timeline(run)
     colours, styles = FRAME_COLOURS, FRAME_STYLES
     for f in FRAMES:

@@ -10,7 +10,7 @@ from __future__ import annotations
 from datetime import datetime
 
 from .html import CSP, STYLE, esc
-from .plots import _plt, _png
+from .plots import _png, new_figure
 
 AXIS_COLOURS = {"x": "#1f77b4", "y": "#2ca02c", "z": "#d62728"}
 
@@ -42,8 +42,8 @@ def resolution_figure(records) -> str | None:
     pts = resolution_points(records)
     if not pts:
         return None
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(9, 4), dpi=100, layout="constrained")
+    fig = new_figure((9, 4), dpi=100, layout="constrained")
+    ax = fig.subplots()
     for axis in sorted(pts):
         rows = pts[axis]
         colour = AXIS_COLOURS.get(axis, "#555")
@@ -79,9 +79,8 @@ def calibration_figure(records, values) -> str | None:
     keys = sorted(series)[:12]
     cols = min(3, len(keys))
     rows = (len(keys) + cols - 1) // cols
-    plt = _plt()
-    fig, axs = plt.subplots(rows, cols, figsize=(3.3 * cols, 2.4 * rows), dpi=100, layout="constrained",
-                            squeeze=False)
+    fig = new_figure((3.3 * cols, 2.4 * rows), dpi=100, layout="constrained")
+    axs = fig.subplots(rows, cols, squeeze=False)
     for ax, key in zip(axs.flat, keys):
         pts = series[key]
         ax.plot([w for w, _ in pts], [v for _, v in pts], "o-", color="#444")

@@ -257,7 +257,7 @@ def test_the_pose_timeline_and_verdict_legends_sit_off_the_data(tmp_path, monkey
     run_dir = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=1))
     run, samples, an, station = analyse_run(run_dir)
     figs = _capture_figures(monkeypatch)
-    with plots._plt().rc_context(plots.RC):
+    with plots.rc_context():
         plots.timeline_figure(run, an)
         plots.increments_figure(an)
     for fig in figs:
@@ -288,3 +288,22 @@ def test_every_measured_pose_is_labelled_on_its_map_and_a_map_that_says_nothing_
     assert caption.count(".") == 1 and "each measured pose is circled and labelled with its verdict" in caption
     note = plots.region_figure(station, move, axes, group, an, 1e-3)  # 1 mg: the whole map inside the bound
     assert isinstance(note, str) and note.startswith("No effective-angle map") and "shaded all over" in note
+
+
+def test_a_group_of_many_repeats_draws_its_first_and_last_three_and_says_so(tmp_path):
+    from tiltlab.reports.plots import SERIES_COLS, SERIES_MAX_REPEATS
+
+    ms = [SynthMeasurement(expected_g={"x": 15e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2, repeat=r)
+          for r in range(1, 9)]
+    run = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=2, dwell=3.0))
+    write_all(run, plots=True)
+    html = (run / "report.html").read_text()
+    assert (SERIES_COLS, SERIES_MAX_REPEATS) == (3, 6)
+    assert ("Measurements #1–#8: step 2, 8 repeats at one pose side by side (as the paper&#x27;s Fig. 4/5). Drawn: "
+            "repeats 1–3 (#1–#3) and 6–8 (#6–#8); the other 2 are in the tables.") in html
+    import matplotlib.image as mpimg
+
+    src = re.search(r'id="plot-series-1"><img class="plot" [^>]*src="data:image/png;base64,([^"]*)"', html).group(1)
+    img = mpimg.imread(io.BytesIO(base64.b64decode(src)), format="png")
+    assert 600 < img.shape[0] < 800 and img.shape[1] == 1150  # two rows of panels (3.3 in each), not three
+    assert html.count("<tr><td>") >= 8  # every repeat is still in the tables

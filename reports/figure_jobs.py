@@ -1,0 +1,110 @@
+"""The report's figures drawn on two processes: the planned figures (plots.all_figures) split by their
+cost between this process and one forked child, which sends its PNGs back through a pipe.
+
+Figures are most of a report's time and each is independent, so on a machine with two cores the
+report is ready in about half the time. The fork is used only where it is safe: on Linux, with no
+other thread running (a fork copies one thread; a live display or a server thread could hold a lock
+forever in the child). Anything else — no fork, a fork or pipe that fails, a child that dies — draws
+the figures here, one after the other: the report is the same either way, only later
+(docs/decisions.md, "Figures"). The environment variable TILTLAB_REPORT_PARALLEL=0 forces that.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import sys
+import threading
+from dataclasses import dataclass, field
+
+
+@dataclass
+class Job:
+    name: str
+    fn: object
+    args: tuple = ()
+    cost: float = 1.0  # relative drawing time (a panel of a time series is 1)
+
+
+@dataclass
+class Outcome:
+    value: object = None
+    font_px: float | None = None
+    note: str | None = None
+
+
+@dataclass
+class Split:
+    here: list = field(default_factory=list)
+    child: list = field(default_factory=list)
+
+
+def split(jobs) -> Split:
+    """Longest first, each to the side with less work so far (this process on a tie)."""
+    out, load = Split(), [0.0, 0.0]
+    for j in sorted(jobs, key=lambda j: -j.cost):
+        side = 0 if load[0] <= load[1] else 1
+        (out.here if side == 0 else out.child).append(j)
+        load[side] += j.cost
+    return out
+
+
+def can_fork() -> bool:
+    if os.environ.get("TILTLAB_REPORT_PARALLEL", "1").strip().lower() in ("0", "no", "false", "off"):
+        return False
+    return sys.platform.startswith("linux") and hasattr(os, "fork") and threading.active_count() == 1
+
+
+def run_jobs(jobs, *, parallel: bool = True) -> dict[str, Outcome]:
+    from .plots import draw
+
+    parts = split(jobs)
+    if parallel and parts.child and can_fork():
+        try:
+            return _forked(parts, draw)
+        except OSError:
+            pass  # no fork or no pipe here: drawn one after the other below
+    return {j.name: Outcome(*draw(j)) for j in jobs}
+
+
+def _forked(parts: Split, draw) -> dict[str, Outcome]:
+    # imported once, before the fork: the child inherits matplotlib instead of importing it again
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+    r, w = os.pipe()
+    try:
+        pid = os.fork()
+    except OSError:
+        os.close(r)
+        os.close(w)
+        raise
+    if pid == 0:  # the child: draw its share, send it, leave without running the parent's exit code
+        code = 1
+        try:
+            os.close(r)
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
+                signal.signal(sig, signal.SIG_IGN)  # the parent's handlers speak for the run; it waits for us
+            data = pickle.dumps({j.name: draw(j) for j in parts.child}, protocol=pickle.HIGHEST_PROTOCOL)
+            with os.fdopen(w, "wb") as f:
+                f.write(data)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(w)
+    try:
+        out = {j.name: Outcome(*draw(j)) for j in parts.here}
+    finally:
+        with os.fdopen(r, "rb") as f:  # read to the end before waiting: the child blocks on a full pipe
+            data = f.read()
+        _, status = os.waitpid(pid, 0)
+    theirs = {}
+    if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
+        try:
+            theirs = pickle.loads(data)
+        except Exception:  # noqa: BLE001 — a short message from a dying child: drawn here instead
+            theirs = {}
+    for j in parts.child:
+        out[j.name] = Outcome(*theirs[j.name]) if j.name in theirs else Outcome(*draw(j))
+    return out
