@@ -133,28 +133,25 @@ def _console():
     return Console(highlight=False)
 
 
-def _run_display(proc, duration, fn, extra=()):
-    """Run `fn(observer)` with the terminal's display (engine/progress.py) and the `extra` observers."""
-    from .progress import Fanout, LineProgress
+class _EarlySummary:
+    """The closing summary, printed as soon as result.json is written and before report.html's figures
+    are drawn (reports.write_all's on_result): the operator reads the verdict while the figures are
+    made; `run folder:` follows once every report is on disk. The bar's display stops first."""
 
-    console = _console()
-    if sys.stdout.isatty():
-        with RichObserver(proc, duration, console) as obs:
-            result = fn(Fanout(obs, *extra))
-    else:
-        result = fn(Fanout(PlainObserver(proc), LineProgress(proc, duration), *extra))
-    return console, result
+    def __init__(self, console, proc):
+        self.console, self.proc, self.display, self.printed = console, proc, None, False
+
+    def __call__(self, result, report) -> None:
+        result.report = report
+        if self.display is not None:
+            self.display.__exit__(None, None, None)  # rich's Live stops once; the `with` ends it again harmlessly
+        self.printed = True
+        _say(lambda: (_summary(result, self.console, self.proc), self.console.file.flush()))
 
 
-def _finish(console, result, proc) -> None:
-    from .run_summary import exit_code
-
-    code, _ = exit_code(result)  # 1 also when an expect or assert failed; the summary says why
+def _say(fn) -> None:
     try:
-        _summary(result, console, proc)
-        console.file.flush()
-        click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
-        sys.stdout.flush()
+        fn()
     except (BrokenPipeError, SystemExit):
         # `tiltlab run … | head`: the reader left (rich turns that into SystemExit(1) itself); the
         # run and its record are fine, and the exit status still says how the run ended
@@ -162,6 +159,38 @@ def _finish(console, result, proc) -> None:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         except OSError:
             pass
+
+
+def _run_display(proc, duration, fn, extra=()):
+    """Run `fn(observer, early_summary)` with the terminal's display (engine/progress.py) and the
+    `extra` observers."""
+    from .progress import Fanout, LineProgress
+
+    console = _console()
+    early = _EarlySummary(console, proc)
+    if sys.stdout.isatty():
+        with RichObserver(proc, duration, console) as obs:
+            early.display = obs
+            result = fn(Fanout(obs, *extra), early)
+    else:
+        result = fn(Fanout(PlainObserver(proc), LineProgress(proc, duration), *extra), early)
+    result.summary_printed = early.printed
+    return console, result
+
+
+def _finish(console, result, proc) -> None:
+    from .run_summary import exit_code
+
+    code, _ = exit_code(result)  # 1 also when an expect or assert failed; the summary says why
+
+    def say():
+        if not getattr(result, "summary_printed", False):  # no report (or none written): said here
+            _summary(result, console, proc)
+            console.file.flush()
+        click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
+        sys.stdout.flush()
+
+    _say(say)
     sys.exit(code)
 
 
@@ -238,9 +267,9 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, p
 
     indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
     with serving(serve, proc, station, duration, echo=click.echo) as page:  # docs/console.md
-        console, result = _run_display(proc, duration, lambda obs: start(
+        console, result = _run_display(proc, duration, lambda obs, early: start(
             file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
-            proc=proc, station=station, unit=unit), extra=(indexer, page))
+            proc=proc, station=station, unit=unit, on_result=early), extra=(indexer, page))
         indexer.finish(result.run_dir)
     _finish(console, result, proc)
 
@@ -282,8 +311,8 @@ def resume_command(run_dir, realtime, force, pace):
     from .history import Indexer, database_url
 
     indexer = Indexer(database_url(run_dir.parent, plan.station), warn=lambda m: click.echo(m, err=True))
-    console, result = _run_display(proc, None, lambda obs: run_resume(
-        plan, realtime=realtime, pace=pace, observer=obs), extra=(indexer,))
+    console, result = _run_display(proc, None, lambda obs, early: run_resume(
+        plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer,))
     indexer.finish(run_dir)
     _finish(console, result, proc)
 

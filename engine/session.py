@@ -219,7 +219,7 @@ def _signals(executor):
 
 def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=None, pace=None,
             observer=None, resume=None, resumed_from=None, t_offset=0.0, samples_before=0,
-            force_sim=False, reports=True, drivers=None, journal=None, forced=None, unit=None):
+            force_sim=False, reports=True, drivers=None, journal=None, forced=None, unit=None, on_result=None):
     """Run `proc` on `station` into the existing `run_dir` (sources already copied there, or an earlier
     segment's folder on resume); returns the RunResult.
 
@@ -288,7 +288,9 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
                     pass
         _account_for_the_record(result, run_dir, journal, samples)
         if reports:
-            result.report = write_reports(run_dir, operator, result.record_errors)
+            # `on_result(run_result, report)`: `tiltlab run`'s summary, printed before the figures are drawn
+            early = None if on_result is None else (lambda rep: on_result(result, rep))
+            result.report = write_reports(run_dir, operator, result.record_errors, on_result=early)
     return result
 
 
@@ -307,13 +309,14 @@ def _account_for_the_record(result, run_dir: Path, journal, samples) -> None:
     result.record_kept = describe_kept(run_dir)
 
 
-def write_reports(run_dir: Path, operator=None, record_errors=()):
+def write_reports(run_dir: Path, operator=None, record_errors=(), on_result=None):
     """result.json, report.md and report.html; None (and a message saying what is on disk) when they
-    cannot be written. `record_errors` are the run's writes that failed (RunResult.record_errors)."""
+    cannot be written. `record_errors` are the run's writes that failed (RunResult.record_errors);
+    `on_result(result)` is called between report.md and report.html (reports.write_all)."""
     from tiltlab.reports import write_all
 
     try:
-        return write_all(run_dir, operator=operator)
+        return write_all(run_dir, operator=operator, on_result=on_result)
     except DiagnosticError as e:
         print_diagnostics(e.diagnostics)
     except Exception as e:  # the raw record is on disk; `tiltlab report RUN_DIR` can retry
@@ -329,7 +332,8 @@ def write_reports(run_dir: Path, operator=None, record_errors=()):
 
 
 def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operator=None, pace=None,
-              observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None, unit=None):
+              observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None, unit=None,
+              on_result=None):
     """A new run: a folder under `out` with copies of the procedure and station files, then `execute`.
     `proc`/`station` may be given already loaded (and checked); `file` is then only for the record."""
     from .runfolder import copy_sources, new_run_dir
@@ -342,7 +346,8 @@ def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operato
     if operator is None and op is not None and isinstance(op.value, str):  # --operator wins over params
         operator = op.value
     return execute(proc, station, run_dir, realtime=realtime, seed=seed, operator=operator, pace=pace,
-                   observer=observer, force_sim=force_sim, reports=reports, drivers=drivers, unit=unit)
+                   observer=observer, force_sim=force_sim, reports=reports, drivers=drivers, unit=unit,
+                   on_result=on_result)
 
 
 @dataclass
@@ -433,12 +438,12 @@ def prepare_resume(run_dir, *, force=False, reports=True):
 
 
 def run_resume(plan: ResumePlan, *, realtime=False, pace=None, observer=None, operator=None, reports=True,
-               drivers=None):
+               drivers=None, on_result=None):
     """Execute a ResumePlan: append to its folder from the step after its last completed one."""
     return execute(plan.proc, plan.station, plan.run_dir, realtime=realtime, seed=plan.seed,
                    operator=operator or plan.operator, pace=pace, observer=observer, resume=plan.point,
                    resumed_from=str(plan.run_dir), t_offset=plan.t_offset, samples_before=plan.samples_before,
-                   reports=reports, drivers=drivers, journal=plan.journal, forced=plan.forced)
+                   reports=reports, drivers=drivers, journal=plan.journal, forced=plan.forced, on_result=on_result)
 
 
 def resume(run_dir, *, realtime=False, pace=None, observer=None, operator=None, reports=True,

@@ -120,11 +120,14 @@ def _clean(o):
     return o
 
 
-def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "html"), plots: bool | None = None) -> dict:
+def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "html"), plots: bool | None = None,
+              on_result=None) -> dict:
     """Write result.json, report.md and report.html of a run folder; return the result dict.
 
     `plots=None` draws the figures unless the environment sets TILTLAB_REPORT_PLOTS=0 (figures are
-    most of the time a report takes, ~0.3 s a panel; test suites that run many procedures may skip them).
+    most of the time a report takes; test suites that run many procedures may skip them).
+    In that order: result.json and report.md (fast), then `on_result(result)` (`tiltlab run` prints
+    its summary there, before the figures), then report.html with its figures; each file atomically.
     """
     if plots is None:
         plots = os.environ.get("TILTLAB_REPORT_PLOTS", "1").strip().lower() not in ("0", "no", "false", "off")
@@ -140,10 +143,18 @@ def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "h
         write_files(path, result, _atomic_write)  # calibration.json, calibration-imucal.json
     if "md" in formats:
         _atomic_write(path / "report.md", markdown.render(result))
+    failed = None
+    if on_result is not None:
+        try:
+            on_result(result)
+        except BaseException as e:  # noqa: BLE001 — (a reader that left the pipe) report.html is still written
+            failed = e
     if "html" in formats:
         from . import html
 
         _atomic_write(path / "report.html", html.render(result, run, samples, an, station, plots=plots))
+    if failed is not None:
+        raise failed
     return result
 
 

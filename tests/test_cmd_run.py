@@ -441,3 +441,20 @@ def test_the_operator_comes_from_the_procedure_params_and_the_option_wins(tmp_pa
         assert events(run_dir, "run_start")[0]["operator"] == who
         assert json.loads((run_dir / "result.json").read_text())["header"]["operator"] == who
         assert f"| Operator | {who} |" in (run_dir / "report.md").read_text()
+
+
+def test_the_summary_comes_after_result_json_and_before_the_figures_and_the_command_after_them(tmp_path):
+    proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
+    seen = []
+
+    def early(result, report):  # what `tiltlab run` prints its summary from, and what is on disk then
+        seen.append((report["status"], sorted(p.name for p in result.run_dir.glob("re*"))))
+
+    res = start_run(str(proc), out=str(tmp_path / "runs"), on_result=early)
+    assert seen == [("completed", ["report.md", "result.json"])]  # report.html (the figures) not yet
+    assert (res.run_dir / "report.html").is_file() and res.report["status"] == "completed"
+    # and on the terminal: the summary once, then the folder once every report is written
+    r = run_cli(["run", str(proc), "--out", str(tmp_path / "cli")], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count("exit status") == 1 and r.stdout.rstrip().endswith(f"run folder: {only_run_dir(tmp_path / 'cli')}")
+    assert r.stdout.index("exit status") < r.stdout.index("run folder:")
