@@ -22,10 +22,13 @@ then, median of --runs unless said otherwise:
              generator, caches emptied), and of 100,000 to show (non)linearity.  target < 0.6 s
   analysis   analysis of 10^7 samples (bench_reports.py's synthetic run folder, made once under
              bench/out/reports), wall and peak RSS of a fresh process.  target < 0.7 s, < 500 MiB
+  report100  `tiltlab report` of the 8-step with `repeat: 100` on both measures (200 measurements,
+             ~25,000 s of station time; run once, reports=False, kept under bench/out/report100),
+             with figures; beside it the same with the figures on one process
+             (TILTLAB_REPORT_PARALLEL=0) and --no-plots.                  target <= 4 s with plots
 
-Not here (no code for them yet): `tiltlab report` of a 100-repeat run, and the real-time p99
-jitter under SCHED_FIFO (issue 13 item 6); bench_reports.py --report and bench_drivers.py time
-what exists of those.
+Not here (no code for it yet): the real-time p99 jitter under SCHED_FIFO (issue 13 item 6);
+bench_drivers.py times what exists of it.
 """
 
 from __future__ import annotations
@@ -183,13 +186,49 @@ def bench_analysis(runs: int, n: int) -> None:
     print(f"analysis  analysis of {n:.0e} samples: median {secs:.2f} s, peak {peak:.0f} MiB   target < 0.7 s, < 500 MiB")
 
 
+def hundred_repeats() -> Path:
+    """The 8-step with `repeat: 100` on both measures, run once (no reports) and kept: its run folder."""
+    text = eight_step(Path(tempfile.gettempdir())).read_text(encoding="utf-8")
+    for axes in ("axes: [x, y]", "axes: [z]"):
+        assert text.count(axes) == 1
+        text = text.replace(axes, f"{axes}\n    repeat: 100", 1)
+    base = REPO / "bench" / "out" / "report100"
+    done = base / "run-folder.txt"
+    if done.exists() and Path(done.read_text().strip()).is_dir():
+        return Path(done.read_text().strip())
+    shutil.rmtree(base, ignore_errors=True)
+    base.mkdir(parents=True)
+    proc = base / "8step-repeat100.yaml"
+    proc.write_text(text, encoding="utf-8")
+    r = child_run(proc, base / "runs")
+    assert r["status"] == "completed", r
+    (run_dir,) = [p for p in (base / "runs").iterdir() if p.is_dir()]
+    done.write_text(str(run_dir))
+    return run_dir
+
+
+def bench_report100(runs: int) -> None:
+    run_dir = hundred_repeats()
+    cmd = TILTLAB + ["report", str(run_dir)]
+    serial = dict(os.environ, TILTLAB_REPORT_PARALLEL="0")
+    walls: dict[str, list[float]] = {"plots": [], "one process": [], "no plots": []}
+    for _ in range(runs):  # interleaved: each variant sees the same load
+        walls["plots"].append(wall(cmd))
+        walls["one process"].append(wall(cmd, env=serial))
+        walls["no plots"].append(wall(cmd + ["--no-plots"]))
+    med = {k: statistics.median(v) for k, v in walls.items()}
+    print(f"report100 `tiltlab report` of a 100-repeat run (200 measurements): median {med['plots']:.2f} s with "
+          f"plots (runs {', '.join(f'{x:.2f}' for x in walls['plots'])}); figures on one process "
+          f"{med['one process']:.2f} s; --no-plots {med['no plots']:.2f} s   target <= 4 s with plots")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--rss-dwell", type=float, default=3 * 3600.0, help="dwell of the peak-RSS run, s")
     ap.add_argument("--analysis-samples", type=int, default=10_000_000)
     ap.add_argument("--skip", nargs="*", default=[],
-                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis"])
+                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis", "report100"])
     a = ap.parse_args()
     print(f"issue 13 bench, {os.cpu_count()} cores, load average {load()}")
     with tempfile.TemporaryDirectory(prefix="bench13-") as d:
@@ -209,6 +248,8 @@ def main() -> None:
             bench_check10k(a.runs)
         if "analysis" not in a.skip:
             bench_analysis(a.runs, a.analysis_samples)
+        if "report100" not in a.skip:
+            bench_report100(a.runs)
     print(f"load average after: {load()}")
 
 

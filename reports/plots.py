@@ -1,15 +1,17 @@
 """The report's figures (matplotlib's object API on an Agg canvas, never pyplot; imported only here), as
 base64 PNG strings.
 
-- per repeat group (the repeats of one measure side by side; a lone measurement alone): the time series
-  of each measured axis with the before/after means and the paper's primary smoothing sequence (its
-  Fig. 4/5);
+- per repeat group (the repeats of one measure side by side, at most the first and last three; a lone
+  measurement alone): the time series of each measured axis with the before/after means and the
+  paper's primary smoothing sequence (its Fig. 4/5), each line reduced to a min/max envelope per pixel
+  column (envelope.py);
 - expected against observed increments per axis with 3σ error bars and the 50 % line;
 - the effective-angle map of each distinct (move, axes) with the measured poses marked
   (tiltlab.engine.region);
 - the run's pose timeline from the journal's step boundaries, measurement windows shaded.
 
-Each figure is made independently; one that fails is replaced by a note, never by a broken report.
+Each figure is made independently (figure_jobs.py draws them on two processes where it can); one that
+fails is replaced by a note, never by a broken report.
 """
 
 from __future__ import annotations
