@@ -141,10 +141,15 @@ class _EarlySummary:
     def __init__(self, console, proc):
         self.console, self.proc, self.display, self.printed = console, proc, None, False
 
+    def reports_start(self) -> None:
+        """The run is over: its bar stops (rich's Live stops once; the `with` ends it again harmlessly),
+        and with it the display's refresh thread, so the report's figures may use a second process."""
+        if self.display is not None:
+            self.display.__exit__(None, None, None)
+
     def __call__(self, result, report) -> None:
         result.report = report
-        if self.display is not None:
-            self.display.__exit__(None, None, None)  # rich's Live stops once; the `with` ends it again harmlessly
+        self.reports_start()
         self.printed = True
         _say(lambda: (_summary(result, self.console, self.proc), self.console.file.flush()))
 

@@ -289,6 +289,8 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         _account_for_the_record(result, run_dir, journal, samples)
         if reports:
             # `on_result(run_result, report)`: `tiltlab run`'s summary, printed before the figures are drawn
+            if hasattr(on_result, "reports_start"):
+                on_result.reports_start()  # the terminal's live display stops: the figures may fork
             early = None if on_result is None else (lambda rep: on_result(result, rep))
             result.report = write_reports(run_dir, operator, result.record_errors, on_result=early)
     return result

@@ -131,11 +131,25 @@ def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "h
     """
     if plots is None:
         plots = os.environ.get("TILTLAB_REPORT_PLOTS", "1").strip().lower() not in ("0", "no", "false", "off")
-    from . import markdown
 
     result, run, samples, an, station = build(run_dir, operator)
     result = _clean(result)
     path = Path(run_dir)
+    from . import html
+
+    # the figures first: a forked child draws its share while result.json, report.md and the run's
+    # summary are written (reports/figure_jobs.py)
+    pending = html.figures(result, run, samples, an, station) if plots and "html" in formats else None
+    try:
+        return _write(path, result, run, samples, an, station, formats, plots, on_result, pending)
+    finally:
+        if pending is not None:
+            pending.close()  # a report that failed early still waits for the child it started
+
+
+def _write(path, result, run, samples, an, station, formats, plots, on_result, pending) -> dict:
+    from . import html, markdown
+
     if "json" in formats:
         _atomic_write(path / "result.json", json.dumps(result, indent=2, allow_nan=False) + "\n")
         from .calibration import write_files
@@ -150,9 +164,8 @@ def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "h
         except BaseException as e:  # noqa: BLE001 — (a reader that left the pipe) report.html is still written
             failed = e
     if "html" in formats:
-        from . import html
-
-        _atomic_write(path / "report.html", html.render(result, run, samples, an, station, plots=plots))
+        figs = pending.finish() if pending is not None else None
+        _atomic_write(path / "report.html", html.render(result, run, samples, an, station, plots=plots, figs=figs))
     if failed is not None:
         raise failed
     return result

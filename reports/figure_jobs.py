@@ -57,18 +57,62 @@ def can_fork() -> bool:
 
 
 def run_jobs(jobs, *, parallel: bool = True) -> dict[str, Outcome]:
-    from .plots import draw
+    return start_jobs(jobs, parallel=parallel).finish()
 
+
+def start_jobs(jobs, *, parallel: bool = True) -> "Running":
+    """Start the child's share now (when it can fork); `finish()` draws this process's share and
+    collects the child's. Between the two the caller may do other work (write_all writes result.json
+    and report.md and prints the run's summary there)."""
     parts = split(jobs)
     if parallel and parts.child and can_fork():
         try:
-            return _forked(parts, draw)
+            return Running(parts, _fork(parts.child))
         except OSError:
-            pass  # no fork or no pipe here: drawn one after the other below
-    return {j.name: Outcome(*draw(j)) for j in jobs}
+            pass  # no fork or no pipe here: all drawn here by finish()
+    return Running(Split(here=list(jobs)), None)
 
 
-def _forked(parts: Split, draw) -> dict[str, Outcome]:
+class Running:
+    def __init__(self, parts: Split, child):
+        self.parts, self.child, self.result = parts, child, None
+
+    def finish(self) -> dict[str, Outcome]:
+        from .plots import draw
+
+        if self.result is not None:
+            return self.result
+        out: dict[str, Outcome] = {}
+        try:
+            for j in self.parts.here:
+                out[j.name] = Outcome(*draw(j))
+        finally:
+            theirs = self.close()
+        for j in self.parts.child:
+            out[j.name] = Outcome(*theirs[j.name]) if j.name in theirs else Outcome(*draw(j))
+        self.result = out
+        return out
+
+    def close(self) -> dict:
+        """Wait for the child (if any) and return what it sent ({} if it failed); idempotent."""
+        if self.child is None:
+            return {}
+        pid, r = self.child
+        self.child = None
+        with os.fdopen(r, "rb") as f:  # read to the end before waiting: the child blocks on a full pipe
+            data = f.read()
+        _, status = os.waitpid(pid, 0)
+        if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
+            return {}
+        try:
+            return pickle.loads(data)
+        except Exception:  # noqa: BLE001 — a short message from a dying child: drawn here instead
+            return {}
+
+
+def _fork(jobs) -> tuple[int, int]:
+    from .plots import draw
+
     # imported once, before the fork: the child inherits matplotlib instead of importing it again
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
@@ -86,25 +130,11 @@ def _forked(parts: Split, draw) -> dict[str, Outcome]:
             os.close(r)
             for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
                 signal.signal(sig, signal.SIG_IGN)  # the parent's handlers speak for the run; it waits for us
-            data = pickle.dumps({j.name: draw(j) for j in parts.child}, protocol=pickle.HIGHEST_PROTOCOL)
+            data = pickle.dumps({j.name: draw(j) for j in jobs}, protocol=pickle.HIGHEST_PROTOCOL)
             with os.fdopen(w, "wb") as f:
                 f.write(data)
             code = 0
         finally:
             os._exit(code)
     os.close(w)
-    try:
-        out = {j.name: Outcome(*draw(j)) for j in parts.here}
-    finally:
-        with os.fdopen(r, "rb") as f:  # read to the end before waiting: the child blocks on a full pipe
-            data = f.read()
-        _, status = os.waitpid(pid, 0)
-    theirs = {}
-    if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
-        try:
-            theirs = pickle.loads(data)
-        except Exception:  # noqa: BLE001 — a short message from a dying child: drawn here instead
-            theirs = {}
-    for j in parts.child:
-        out[j.name] = Outcome(*theirs[j.name]) if j.name in theirs else Outcome(*draw(j))
-    return out
+    return pid, r

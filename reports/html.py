@@ -32,6 +32,40 @@ details.stats{margin:.5em 0 1em}details.stats li{margin:.5em 0}math{font-size:1.
 """
 
 
+class _NoFigures:
+    def __init__(self, error: str):
+        self.error = error
+
+    def finish(self) -> dict:
+        return {"_error": self.error}
+
+    def close(self) -> None:
+        pass
+
+
+def figures(result, run, samples, an, station):
+    """The report's figures started (plots.start_figures): `.finish()` gives them, `.close()` drops them."""
+    try:
+        from . import plots as _plots
+    except ImportError as e:  # matplotlib missing: the report is still whole, without figures
+        return _NoFigures(f"plots unavailable: {e}")
+    try:
+        return _plots.start_figures(result, run, samples, an, station)
+    except Exception as e:  # noqa: BLE001 — raised where report.html is made, after result.json and report.md
+        return _Failed(e)
+
+
+class _Failed:
+    def __init__(self, e):
+        self.e = e
+
+    def finish(self):
+        raise self.e
+
+    def close(self) -> None:
+        pass
+
+
 def esc(text) -> str:
     return _html.escape("" if text is None else str(text), quote=True)
 
@@ -58,7 +92,9 @@ def _img(fig_b64: str, alt: str, caption: str, ident: str, text_px: float | None
             f"<figcaption>{esc(caption)}</figcaption></figure>")
 
 
-def render(result: dict, run=None, samples=None, an=None, station=None, *, plots: bool = True) -> str:
+def render(result: dict, run=None, samples=None, an=None, station=None, *, plots: bool = True, figs=None) -> str:
+    """report.html; `figs` are plots.all_figures' (write_all starts drawing them before result.json),
+    else they are drawn here."""
     h = result["header"]
     title = f"Resolution test report: {h.get('procedure') or 'run'}"
     p = []
@@ -76,14 +112,14 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append(f'<tr><th class="l">{esc(k)}</th><td>{esc(v)}</td></tr>')
     p.append("</table>")
 
-    figs = {}
-    if plots and run is not None and an is not None:
-        try:
-            from . import plots as _plots
-        except ImportError as e:  # matplotlib missing: the report is still whole, without figures
-            figs = {"_error": f"plots unavailable: {e}"}
-        else:
-            figs = _plots.all_figures(result, run, samples, an, station)
+    if not plots:
+        figs = {}
+    elif figs is not None:
+        pass
+    elif run is None or an is None:
+        figs = {}
+    else:
+        figs = figures(result, run, samples, an, station).finish()
     captions = figs.get("_captions", {})
     px = figs.get("_font_px", {})
 

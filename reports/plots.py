@@ -91,9 +91,27 @@ def _png(fig) -> str:
 def all_figures(result: dict, run, samples, an, station, *, parallel: bool = True) -> dict:
     """Every figure the report shows (and only those), as {key: base64 PNG} with the captions and notes
     report.html prints beside them. The figures are planned first, then drawn — on two processes where
-    that is safe (figure_jobs.run_jobs) — then assembled in the planned order, so the report is the
-    same either way."""
-    from .figure_jobs import Job, run_jobs
+    that is safe (figure_jobs.py) — then assembled in the planned order, so the report is the same
+    either way."""
+    return start_figures(result, run, samples, an, station, parallel=parallel).finish()
+
+
+class PendingFigures:
+    """Figures being drawn (figure_jobs.start_jobs); `finish()` returns all_figures' dict."""
+
+    def __init__(self, running, assemble):
+        self.running, self.assemble = running, assemble
+
+    def finish(self) -> dict:
+        return self.assemble(self.running.finish())
+
+    def close(self) -> None:
+        """Leave without the figures (the report failed elsewhere): the child is waited for."""
+        self.running.close()
+
+
+def start_figures(result: dict, run, samples, an, station, *, parallel: bool = True) -> PendingFigures:
+    from .figure_jobs import Job, start_jobs
 
     jobs: list = []
     series: list = []  # (key, the group's measurements, the repeats drawn)
@@ -119,8 +137,11 @@ def all_figures(result: dict, run, samples, an, station, *, parallel: bool = Tru
         jobs.append(Job("adev", adev_figure, (result["noise"],), cost=1.0))
     if run.steps:
         jobs.append(Job("timeline", timeline_figure, (run, an), cost=1.0))
-    done = run_jobs(jobs, parallel=parallel)
+    return PendingFigures(start_jobs(jobs, parallel=parallel),
+                          lambda done: _assemble(done, jobs, series, maps, an, station))
 
+
+def _assemble(done, jobs, series, maps, an, station) -> dict:
     figs: dict = {}
     notes = [done[j.name].note for j in jobs if done[j.name].note]
 
