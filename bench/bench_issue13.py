@@ -27,13 +27,13 @@ then, median of --runs unless said otherwise:
              generator, caches emptied), and of 100,000 to show (non)linearity.  target < 0.6 s
   analysis   analysis of 10^7 samples (bench_reports.py's synthetic run folder, made once under
              bench/out/reports), wall and peak RSS of a fresh process.  target < 0.7 s, < 500 MiB
+  jitter     real-time 10 ms scan on the Modbus emulator (bench_realtime.py, 10 s per case, one run):
+             p99 wake-up lateness under SCHED_FIFO 10, alone and with 4 CPU hogs, beside the default
+             policy's.                                               target <= 1 ms, also with 4 hogs
   report100  `tiltlab report` of the 8-step with `repeat: 100` on both measures (200 measurements,
              ~25,000 s of station time; run once, reports=False, kept under bench/out/report100),
              with figures; beside it the same with the figures on one process
              (TILTLAB_REPORT_PARALLEL=0) and --no-plots.                  target <= 4 s with plots
-
-Not here (no code for it yet): the real-time p99 jitter under SCHED_FIFO (issue 13 item 6);
-bench_drivers.py times what exists of it.
 """
 
 from __future__ import annotations
@@ -273,6 +273,16 @@ def bench_analysis(runs: int, n: int) -> None:
     print(f"analysis  analysis of {n:.0e} samples: median {secs:.2f} s, peak {peak:.0f} MiB   target < 0.7 s, < 500 MiB")
 
 
+def bench_jitter(seconds: float = 10.0) -> None:
+    sys.path.insert(0, str(REPO / "bench"))
+    import bench_realtime as brt
+
+    p99 = {name: st["wake_late_ms"]["p99"] for name, st in brt.cases(seconds, 10, 4)}
+    print(f"jitter    real-time 10 ms scan on the Modbus emulator, p99 wake-up lateness: SCHED_FIFO "
+          f"{p99['fifo']:.2f} ms, with 4 hogs {p99['fifo+4 hogs']:.2f} ms (default policy {p99['default']:.2f} ms, "
+          f"with 4 hogs {p99['default+4 hogs']:.2f} ms)   target <= 1 ms, also with 4 hogs")
+
+
 def hundred_repeats() -> Path:
     """The 8-step with `repeat: 100` on both measures, run once (no reports) and kept: its run folder."""
     text = eight_step(Path(tempfile.gettempdir())).read_text(encoding="utf-8")
@@ -316,7 +326,7 @@ def main() -> None:
     ap.add_argument("--analysis-samples", type=int, default=10_000_000)
     ap.add_argument("--scan-against", metavar="REF", help="also time the scan loop of git revision REF (e.g. main)")
     ap.add_argument("--skip", nargs="*", default=[],
-                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis", "report100"])
+                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis", "jitter", "report100"])
     a = ap.parse_args()
     print(f"issue 13 bench, {os.cpu_count()} cores, load average {load()}")
     with tempfile.TemporaryDirectory(prefix="bench13-") as d:
@@ -336,6 +346,8 @@ def main() -> None:
             bench_check10k(a.runs)
         if "analysis" not in a.skip:
             bench_analysis(a.runs, a.analysis_samples)
+        if "jitter" not in a.skip:
+            bench_jitter()
         if "report100" not in a.skip:
             bench_report100(a.runs)
     print(f"load average after: {load()}")
