@@ -3,6 +3,7 @@ dies costs nothing but time, and matplotlib.pyplot is never imported."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -19,24 +20,36 @@ def _run(tmp_path, repeats=4):
     return make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=2, dwell=4.0))
 
 
-def test_figures_drawn_on_two_processes_equal_those_drawn_on_one(tmp_path, monkeypatch):
-    from tiltlab.reports import analyse_run, plots
-    from tiltlab.reports.result import build_result
+EQUAL = r"""
+import json, os, sys
+from tiltlab.reports import analyse_run, plots
+from tiltlab.reports.result import build_result
+run, samples, an, station = analyse_run(sys.argv[1])
+result = build_result(run, an, None)
+pids = []
+real_draw = plots.draw
+plots.draw = lambda job: (pids.append(os.getpid()), real_draw(job))[1]
+serial = plots.all_figures(result, run, samples, an, station, parallel=False)
+n_serial = len(pids)
+pids.clear()
+both = plots.all_figures(result, run, samples, an, station, parallel=True)
+print(json.dumps({"equal": both == serial, "order": list(both) == list(serial), "keys": sorted(serial),
+                  "drawn_serial": n_serial, "drawn_here": len(pids)}))
+"""
 
-    monkeypatch.delenv("TILTLAB_REPORT_PARALLEL", raising=False)
-    run, samples, an, station = analyse_run(_run(tmp_path))
-    result = build_result(run, an, None)
-    pids = []
-    real_draw = plots.draw
-    monkeypatch.setattr(plots, "draw", lambda job: (pids.append(os.getpid()), real_draw(job))[1])
-    serial = plots.all_figures(result, run, samples, an, station, parallel=False)
-    pids.clear()
-    both = plots.all_figures(result, run, samples, an, station, parallel=True)
-    assert both == serial  # byte for byte the same PNGs, captions, notes and order
-    assert list(both) == list(serial)
-    assert {k for k in serial if not k.startswith("_")} >= {"increments", "series-1", "series-5", "timeline"}
+
+def test_figures_drawn_on_two_processes_equal_those_drawn_on_one(tmp_path):
+    # in a fresh process: one thread, as under `tiltlab report` (a test process may hold server threads,
+    # and then the figures are rightly drawn on one process)
+    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_REPORT_PARALLEL"}
+    p = subprocess.run([sys.executable, "-c", EQUAL, str(_run(tmp_path))], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = json.loads(p.stdout.splitlines()[-1])
+    assert out["equal"] and out["order"]  # byte for byte the same PNGs, captions, notes, in the same order
+    assert {"increments", "series-1", "series-5", "timeline"} <= set(out["keys"])
     # this process drew its share only: the rest came from the child (whose calls are not seen here)
-    assert 0 < len(pids) < sum(1 for k in serial if not k.startswith("_"))
+    assert 0 < out["drawn_here"] < out["drawn_serial"]
 
 
 def _dies_in_a_child(parent):
