@@ -30,9 +30,10 @@ then, median of --runs unless said otherwise:
   jitter     real-time 10 ms scan on the Modbus emulator (bench_realtime.py, 10 s per case, one run):
              p99 wake-up lateness under SCHED_FIFO 10, alone and with 4 CPU hogs, beside the default
              policy's.                                               target <= 1 ms, also with 4 hogs
-
-Not here (no code for it yet): `tiltlab report` of a 100-repeat run; bench_reports.py --report
-times what exists of it.
+  report100  `tiltlab report` of the 8-step with `repeat: 100` on both measures (200 measurements,
+             ~25,000 s of station time; run once, reports=False, kept under bench/out/report100),
+             with figures; beside it the same with the figures on one process
+             (TILTLAB_REPORT_PARALLEL=0) and --no-plots.                  target <= 4 s with plots
 """
 
 from __future__ import annotations
@@ -282,6 +283,42 @@ def bench_jitter(seconds: float = 10.0) -> None:
           f"with 4 hogs {p99['default+4 hogs']:.2f} ms)   target <= 1 ms, also with 4 hogs")
 
 
+def hundred_repeats() -> Path:
+    """The 8-step with `repeat: 100` on both measures, run once (no reports) and kept: its run folder."""
+    text = eight_step(Path(tempfile.gettempdir())).read_text(encoding="utf-8")
+    for axes in ("axes: [x, y]", "axes: [z]"):
+        assert text.count(axes) == 1
+        text = text.replace(axes, f"{axes}\n    repeat: 100", 1)
+    base = REPO / "bench" / "out" / "report100"
+    done = base / "run-folder.txt"
+    if done.exists() and Path(done.read_text().strip()).is_dir():
+        return Path(done.read_text().strip())
+    shutil.rmtree(base, ignore_errors=True)
+    base.mkdir(parents=True)
+    proc = base / "8step-repeat100.yaml"
+    proc.write_text(text, encoding="utf-8")
+    r = child_run(proc, base / "runs")
+    assert r["status"] == "completed", r
+    (run_dir,) = [p for p in (base / "runs").iterdir() if p.is_dir()]
+    done.write_text(str(run_dir))
+    return run_dir
+
+
+def bench_report100(runs: int) -> None:
+    run_dir = hundred_repeats()
+    cmd = TILTLAB + ["report", str(run_dir)]
+    serial = dict(os.environ, TILTLAB_REPORT_PARALLEL="0")
+    walls: dict[str, list[float]] = {"plots": [], "one process": [], "no plots": []}
+    for _ in range(runs):  # interleaved: each variant sees the same load
+        walls["plots"].append(wall(cmd))
+        walls["one process"].append(wall(cmd, env=serial))
+        walls["no plots"].append(wall(cmd + ["--no-plots"]))
+    med = {k: statistics.median(v) for k, v in walls.items()}
+    print(f"report100 `tiltlab report` of a 100-repeat run (200 measurements): median {med['plots']:.2f} s with "
+          f"plots (runs {', '.join(f'{x:.2f}' for x in walls['plots'])}); figures on one process "
+          f"{med['one process']:.2f} s; --no-plots {med['no plots']:.2f} s   target <= 4 s with plots")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
@@ -289,7 +326,7 @@ def main() -> None:
     ap.add_argument("--analysis-samples", type=int, default=10_000_000)
     ap.add_argument("--scan-against", metavar="REF", help="also time the scan loop of git revision REF (e.g. main)")
     ap.add_argument("--skip", nargs="*", default=[],
-                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis", "jitter"])
+                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis", "jitter", "report100"])
     a = ap.parse_args()
     print(f"issue 13 bench, {os.cpu_count()} cores, load average {load()}")
     with tempfile.TemporaryDirectory(prefix="bench13-") as d:
@@ -311,6 +348,8 @@ def main() -> None:
             bench_analysis(a.runs, a.analysis_samples)
         if "jitter" not in a.skip:
             bench_jitter()
+        if "report100" not in a.skip:
+            bench_report100(a.runs)
     print(f"load average after: {load()}")
 
 
