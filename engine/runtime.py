@@ -348,6 +348,7 @@ class RunResult:
     step_results: dict[int, str] = field(default_factory=dict)
     report: dict | None = None
     stopped_in_step: int | None = None  # the step under way when the run faulted or was aborted
+    scan_timing: dict | None = None  # real time: wake-up lateness, work, period (engine/scan_timing.py)
 
 
 @dataclass(frozen=True)
@@ -456,6 +457,7 @@ class Executor:
         self._active: list[tuple[Callable[[Image], bool], str]] = []  # the armed ones
         self._interlock_kinds: list[frozenset] = []  # what each interlock reads (_signal_kinds)
         self._active_kinds: frozenset = frozenset()  # ... and the armed ones together
+        self._active_on_samples: list[Callable[[Image], bool]] = []  # the armed ones on imu.x/y/z/temp
         self._outputs: list[tuple] = []
         self._abort: tuple[str, str] | None = None
         self._pause_requested = False
@@ -465,6 +467,7 @@ class Executor:
         self._last_flush = 0.0
         self.overruns = 0
         self._consecutive_overruns = 0
+        self.timing = None  # real time: a ScanTiming (engine/scan_timing.py), made by the loop
         self.scans = 0
         self._batch = None
         self._last_tick = 0.0
@@ -673,6 +676,7 @@ class Executor:
         armed = armed_interlocks(self.proc.interlocks, on)
         self._active = [self.interlocks[i] for i in armed]
         self._active_kinds = frozenset().union(*(self._interlock_kinds[i] for i in armed))
+        self._active_on_samples = [self.interlocks[i][0] for i in armed if "sample" in self._interlock_kinds[i]]
 
     def _check(self) -> None:
         """Faults and interlocks on this scan's image; raises RunStop."""
@@ -763,15 +767,17 @@ class Executor:
         self._guard(self._set_state, status, reason)
         self._drain()
         lost = int(getattr(self.samples, "lost", 0) or 0)
+        timing = self.timing.summary(self.overruns) if self.timing is not None else None
         self._guard(self._j, "run_end", status=status, reason=reason, samples=self.samples_total(),
-                    last_completed_step=self.last_completed, **({"samples_not_written": lost} if lost else {}))
+                    last_completed_step=self.last_completed, **({"samples_not_written": lost} if lost else {}),
+                    **({"scan_timing": timing} if timing else {}))
         self._guard(self._sync)
         return RunResult(status=status, reason=reason, source=source, run_dir=self.run_dir,
                          samples=self.img.samples, last_completed_step=self.last_completed,
                          measurements=self.measurements, checks=self.checks, station_time_s=self.img.t,
                          wall_s=time.perf_counter() - wall0, scans=self.scans, overruns=self.overruns,
                          safe_state_ok=self.safe_state_ok, record_errors=self.record_errors,
-                         step_results=self.step_results,
+                         step_results=self.step_results, scan_timing=timing,
                          stopped_in_step=(self.step_index or None) if status != COMPLETED and self.step else None)
 
     def samples_total(self) -> int:
@@ -797,6 +803,8 @@ class Executor:
         realtime, pace = self.realtime, self.pace
         watchdog = self.station.watchdog_overruns
         check, latch, write = self._check, self._latch, self._write_outputs
+        # real time: the sleep is timed, wake-up lateness apart from the scan's work (scan_timing.py)
+        sleep_until = self._timed_sleep() if realtime else clock.sleep_until
         skip = self._skipper(t_first, period, tick_every)
         while True:
             # 2. faults and interlocks, 3. logic: on the image latched at the start of this scan
@@ -834,7 +842,7 @@ class Executor:
                     t_next = t_first + k * period
                 else:
                     self._consecutive_overruns = 0
-            clock.sleep_until(t_next - self.t_offset)
+            sleep_until(t_next - self.t_offset)
             if pace:
                 lag = wall_start + (t_next - t_first) / pace - time.perf_counter()
                 if lag > 0:
@@ -846,6 +854,12 @@ class Executor:
                 if now - self._last_tick >= tick_seconds:
                     self._last_tick = now
                     self._tell("tick", self)
+
+    def _timed_sleep(self):
+        from .scan_timing import ScanTiming
+
+        self.timing = ScanTiming(self.clock)
+        return self.timing.sleep_until
 
     coalesce = True  # skip quiet scans in virtual time (tests turn it off to compare with every scan run)
 
@@ -866,12 +880,21 @@ class Executor:
         table_h, imu_h = getattr(self.table, "horizon", None), getattr(self.imu, "horizon", None)
         if table_h is None or imu_h is None:
             return None
+        peek = getattr(self.imu, "peek", None)
         img, off = self.img, self.t_offset
 
         def skip(wait: Transition, k: int) -> int:
             """How many scans after scan k can be skipped (wait: the transition scan k left waiting,
             already tested on scan k's image)."""
-            if self._abort is not None or self._outputs:
+            if self._abort is not None or self._outputs or type(wait) not in _FORESEEN:
+                return 0
+            if "now" in self._active_kinds:
+                return 0  # an interlock on the clock: every scan counts
+            # conditions on each sample (interlocks, a `wait until`) are tested on each skipped scan's
+            # samples, peeked from the IMU before the jump (_first_on_samples)
+            wait_cond = wait.cond if type(wait) is _SignalUntil and "sample" in wait.kinds else None
+            on_samples = img.imu_on and (bool(self._active_on_samples) or wait_cond is not None)
+            if on_samples and peek is None:
                 return 0
             h = table_h()
             if h is None:
@@ -881,7 +904,7 @@ class Executor:
                 a = imu_h() if self._imu_armed else None
                 if a is None:  # not yet armed (arming is a change), stopped, stalled, or no promise
                     return 0
-                until["imu"], until["sample"] = a + off, -math.inf
+                until["imu"], until["sample"] = a + off, (math.inf if on_samples else -math.inf)
             else:  # the IMU is not read: its signals stay as they are
                 until["imu"] = until["sample"] = math.inf
             t = min(_quiet_until(wait, img, until), until["flags"], until["imu"], img.t + MAX_SKIP_S)
@@ -898,8 +921,40 @@ class Executor:
                 i -= 1
             if getattr(type(self.observer), "tick", None) not in (None, Observer.tick):
                 i = min(i, (k // tick_every + 1) * tick_every)  # every scan that may tick is run
+            if on_samples and i > k + 1:
+                i = self._first_on_samples(peek, wait_cond, k, i, t_first, period)
             return i - (k + 1)
         return skip
+
+    def _first_on_samples(self, peek, wait_cond, k: int, i: int, t_first: float, period: float) -> int:
+        """The first of scans k+1 … i-1 on whose image (its latest sample) an interlock on samples
+        is false or `wait_cond` true, else i: that scan is then run, and trips or fires as it would
+        have scan by scan. The image is set to each scan's sample in turn, and put back."""
+        img, off = self.img, self.t_offset
+        got = peek([t_first + j * period - off for j in range(k + 1, i)])  # each scan's clock, as _loop sets it
+        if got is None:
+            return k + 1
+        accel, temp, due = got
+        conds = self._active_on_samples
+        saved = (img.ax, img.ay, img.az, img.temp)
+        last = 0
+        try:
+            for j, n in enumerate(due, k + 1):
+                if n == last:  # no new sample on scan j: its image is the one already tested
+                    continue
+                last = n
+                img.ax, img.ay, img.az = accel[n - 1].tolist()
+                img.temp = float(temp[n - 1])
+                for cond in conds:
+                    if not cond(img):
+                        return j
+                if wait_cond is not None and wait_cond(img):
+                    return j
+        except Exception:  # an error (the interpreter's, with its place) is raised on scan j itself
+            return j
+        finally:
+            img.ax, img.ay, img.az, img.temp = saved
+        return i
 
     def _drain(self) -> None:
         """Whatever the IMU delivered up to the end is kept, and everything goes to disk."""
@@ -1355,6 +1410,9 @@ class _Motion(Transition):
                               f"target {math.degrees(self.target[k]):.6f} deg: off by "
                               f"{math.degrees(abs(err[k])) * 3600:.4g} arcsec, outside its accuracy "
                               f"{math.degrees(acc) * 3600:.4g} arcsec")
+
+
+_FORESEEN = (At, _WindowEnd, _SignalUntil, Held, _Motion)  # the transitions _quiet_until can answer for
 
 
 def _in_position(img: Image) -> bool:
