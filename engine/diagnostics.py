@@ -6,10 +6,12 @@ catches `DiagnosticError`, prints each diagnostic in compiler style and exits 1.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, field
+
+from .records import frozen
 
 
-@dataclass(frozen=True)
+@frozen
 class Loc:
     """A place in a source file; line and column are 1-based, as editors show them."""
 
@@ -24,7 +26,7 @@ class Loc:
         return Loc(self.file, self.line, self.column + columns)
 
 
-@dataclass(frozen=True)
+@frozen
 class Diagnostic:
     severity: str  # "error" | "warning" | "note"
     code: str  # stable identifier, documented in docs/checking.md (E### errors, W### warnings)

@@ -30,13 +30,13 @@ tests/test_equivalence.py then proves the two back ends agree: add the option to
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Generator, Protocol
 
 from . import expr as ex
 from . import ir
 from . import units as u
 from .diagnostics import DiagnosticError
+from .records import frozen
 from .signals import AXES, FRAMES
 
 DEFAULT_DWELL_S = 60.0  # a measure's sampling window when neither it nor params.dwell give one
@@ -47,7 +47,7 @@ Gen = Generator[object, None, object]
 
 # ---------------------------------------------------------------- records handed to the back ends
 
-@dataclass(frozen=True)
+@frozen
 class Target:
     frame: int  # index into FRAMES
     value: float  # rad: the absolute angle (`to`) or the step (`by`)
@@ -56,7 +56,7 @@ class Target:
     live: bool = False  # depends on a live signal (the checker's stand-in value)
 
 
-@dataclass(frozen=True)
+@frozen
 class MovePlan:
     """A move, evaluated: the targets, an optional rate (rad/s), the pose before and after (rad)."""
 
@@ -77,7 +77,7 @@ class MovePlan:
         return (d[0], d[1], d[2])
 
 
-@dataclass(frozen=True)
+@frozen
 class MeasureSpec:
     """One repeat of a measure, as the interpreter decided it."""
 

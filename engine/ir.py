@@ -8,10 +8,10 @@ diagnostic can point at it.
 
 from __future__ import annotations
 
-from dataclasses import MISSING, FrozenInstanceError, dataclass, field, fields
-from operator import attrgetter
+from dataclasses import FrozenInstanceError, dataclass, field, fields
 
 from .diagnostics import Loc
+from .records import compile_inits, getter
 from .units import Dim, Quantity
 
 
@@ -23,7 +23,7 @@ class _Node:
     comes from here (the same fields, repr=False and compare=False ones left out, the same order, the
     same results), frozen's __setattr__/__delattr__ are shared (no IR class is subclassed, so
     frozen's `type(self) is cls` test is always true: they always raise), and every class's __init__,
-    the one @dataclass(frozen=True) writes, is compiled by `_compile_inits` in one exec() for all.
+    the one @dataclass(frozen=True) writes, is compiled by records.compile_inits in one exec() for all.
     """
 
     __slots__ = ()
@@ -50,14 +50,6 @@ class _Node:
         raise FrozenInstanceError(f"cannot delete field {name!r}")
 
 
-def _getter(names: tuple[str, ...]):
-    """A function giving the tuple of those attributes (attrgetter gives a bare value for one name)."""
-    if len(names) == 1:
-        one = attrgetter(names[0])
-        return lambda self: (one(self),)
-    return attrgetter(*names) if names else (lambda self: ())
-
-
 def _node(cls):
     """@dataclass(frozen=True) for an IR class (see _Node)."""
     if not cls.__doc__:  # @dataclass would build one with inspect.signature: time, and nobody reads it
@@ -65,52 +57,13 @@ def _node(cls):
     cls = dataclass(init=False, repr=False, eq=False)(cls)  # fields only: nothing compiled
     fs = fields(cls)
     cls._repr_names = tuple(f.name for f in fs if f.repr)
-    cls._repr_get = staticmethod(_getter(cls._repr_names))
-    cls._cmp_get = staticmethod(_getter(tuple(f.name for f in fs if f.compare)))
+    cls._repr_get = staticmethod(getter(cls._repr_names))
+    cls._cmp_get = staticmethod(getter(tuple(f.name for f in fs if f.compare)))
     _PENDING.append(cls)
     return cls
 
 
 _PENDING: list[type] = []
-
-
-def _compile_inits(classes: list[type]) -> None:
-    """Give each class the __init__ @dataclass(frozen=True) would write (fields in order, defaults,
-    default factories, values set through object.__setattr__), all compiled by one exec()."""
-    ns: dict = {"__dataclass_builtins_object__": object, "_HAS_DEFAULT_FACTORY": _HAS_FACTORY}
-    src = []
-    for k, cls in enumerate(classes):
-        params, body = ["self"], []
-        for f in fields(cls):
-            if not f.init:
-                raise TypeError(f"{cls.__name__}.{f.name}: init=False fields are not supported here")
-            if f.default_factory is not MISSING:
-                ns[f"_f{k}_{f.name}"] = f.default_factory
-                params.append(f"{f.name}=_HAS_DEFAULT_FACTORY")
-                value = f"_f{k}_{f.name}() if {f.name} is _HAS_DEFAULT_FACTORY else {f.name}"
-            else:
-                if f.default is not MISSING:
-                    ns[f"_d{k}_{f.name}"] = f.default
-                    params.append(f"{f.name}=_d{k}_{f.name}")
-                else:
-                    params.append(f.name)
-                value = f.name
-            body.append(f"    __dataclass_builtins_object__.__setattr__(self, {f.name!r}, {value})")
-        src.append(f"def _init{k}({', '.join(params)}):\n" + ("\n".join(body) or "    pass") + "\n")
-    exec("\n".join(src), ns)
-    for k, cls in enumerate(classes):
-        init = ns[f"_init{k}"]
-        init.__name__ = "__init__"
-        init.__qualname__ = f"{cls.__qualname__}.__init__"
-        type.__setattr__(cls, "__init__", init)
-
-
-class _HasFactory:  # dataclasses' own sentinel is private: this one plays its part
-    def __repr__(self):
-        return "<factory>"
-
-
-_HAS_FACTORY = _HasFactory()
 
 
 # ---------------------------------------------------------------- expressions
@@ -391,5 +344,5 @@ class Procedure(_Node):
         return next((p for p in self.params if p.name == name), None)
 
 
-_compile_inits(_PENDING)
+compile_inits(_PENDING)
 del _PENDING

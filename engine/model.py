@@ -11,17 +11,18 @@ of standard gravity g; angles in radians. Poses are arrays of shape (..., 3) in 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
 
+from .records import frozen
 from .signals import AXES, FRAMES
 
 FRAME_INDEX = {name: i for i, name in enumerate(FRAMES)}
 AXIS_INDEX = {name: i for i, name in enumerate(AXES)}
 
 
-@dataclass(frozen=True)
+@frozen
 class Geometry:
     """What the model needs of a station: the chain, the mounting and the output convention.
 

@@ -33,15 +33,17 @@ Pure functions on dataclasses; numpy only (scipy is not needed here).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
+
+from .records import frozen
 
 LN2 = math.log(2.0)
 FLICKER_ADEV = math.sqrt(2.0 * LN2 / math.pi)  # 0.664: the ADEV floor of flicker noise of coefficient B
 
 
-@dataclass(frozen=True)
+@frozen
 class NoiseModel:
     """One axis' noise, in g-based SI units. Zero terms are absent."""
 
@@ -83,7 +85,7 @@ class NoiseModel:
         return ", ".join(parts) or "no noise"
 
 
-@dataclass(frozen=True)
+@frozen
 class Win:
     """A window of the estimate: start (s, any origin), length τ (s), weight c of its mean."""
 

@@ -7,15 +7,14 @@ readings by FRAMES and AXES. Kept free of numpy so that the parser stays light.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from . import units as u
+from .records import frozen
 
 FRAMES = ("outer", "middle", "inner")  # the order of every pose: (outer, middle, inner)
 AXES = ("x", "y", "z")
 
 
-@dataclass(frozen=True)
+@frozen
 class Signal:
     """A live signal: the process-image attribute that holds it and its dimension (None: a boolean)."""
 

@@ -9,17 +9,17 @@ from __future__ import annotations
 
 import os
 import stat
-from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
 from .diagnostics import Diagnostic, DiagnosticError, Loc
+from .records import frozen
 
 MAX_FILE_BYTES = 4 * 1024 * 1024  # a procedure is text written by a person; larger is a mistake
 
 
-@dataclass(frozen=True)
+@frozen
 class Span:
     """Where a YAML node sits, and how to map an offset inside a string value to line:column."""
 

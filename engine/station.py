@@ -10,7 +10,7 @@ through `Settings`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import field, replace
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +19,7 @@ from . import limits
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 from .model import AXES, AXIS_INDEX, FRAMES, Geometry, output_vector
+from .records import frozen
 from .srcyaml import Span, YMap, YSeq, load_text
 
 OUTPUTS = ("specific-force", "gravity-vector")
@@ -149,7 +150,7 @@ TRAVEL_TOL = 1e-12  # rad: a target computed as pose + step may land a rounding 
 RATE_TOL = 1e-9  # relative: a rate written in deg/s comes back from radians a rounding above max_rate
 
 
-@dataclass(frozen=True)
+@frozen
 class Gimbal:
     name: str  # outer | middle | inner
     axis: str  # body axis it turns about: x | y | z
@@ -191,7 +192,7 @@ class Gimbal:
         return distance / v_max + v_max / self.max_accel
 
 
-@dataclass(frozen=True)
+@frozen
 class Station:
     name: str
     file: str

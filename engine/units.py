@@ -11,8 +11,9 @@ from __future__ import annotations
 import functools
 import math
 import re
-from dataclasses import dataclass
 from fractions import Fraction
+
+from .records import frozen
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, exact by definition (CGPM 1901)
 
@@ -124,7 +125,7 @@ def dim_pow(a: Dim, p: Fraction) -> Dim:
     return tuple(x * p for x in a)  # type: ignore[return-value]
 
 
-@dataclass(frozen=True)
+@frozen
 class Quantity:
     """A value in the canonical unit of its dimension, with the unit text it was written in."""
 

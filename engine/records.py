@@ -1,0 +1,128 @@
+"""`@frozen`: @dataclass(frozen=True) without its start-up cost, for classes on `tiltlab check`'s path.
+
+@dataclass(frozen=True) compiles six functions per class, each by its own exec() (__init__, __repr__,
+__eq__, __hash__, __setattr__, __delattr__): ~0.3 ms a class, paid at import by every command. `frozen`
+lets @dataclass compile none of them. __repr__, __eq__ and __hash__ are written once here and read
+each class's fields from tuples made at decoration (the fields @dataclass would use, in its order:
+repr=False fields left out of __repr__, compare=False ones out of __eq__ and __hash__);
+__setattr__/__delattr__ always raise, as frozen's do for an instance of the class itself (these
+classes are not subclassed); __init__, the one @dataclass(frozen=True) writes, is compiled on the
+class's first instantiation, so a class the command never builds costs no exec() at all.
+tests/test_records.py proves every decorated class equal to its @dataclass(frozen=True) twin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, FrozenInstanceError, dataclass, fields
+from operator import attrgetter
+
+
+def getter(names: tuple[str, ...]):
+    """A function giving the tuple of those attributes (attrgetter gives a bare value for one name)."""
+    if len(names) == 1:
+        one = attrgetter(names[0])
+        return lambda self: (one(self),)
+    return attrgetter(*names) if names else (lambda self: ())
+
+
+class HasFactory:  # dataclasses' own sentinel is private: this one plays its part
+    def __repr__(self):
+        return "<factory>"
+
+
+HAS_FACTORY = HasFactory()
+
+
+def init_source(cls, name: str, ns: dict) -> str:
+    """The source of the __init__ @dataclass(frozen=True) writes for cls, as function `name`; the
+    defaults and factories it refers to are put in ns."""
+    params, body = ["self"], []
+    for f in fields(cls):
+        if not f.init:
+            raise TypeError(f"{cls.__name__}.{f.name}: init=False fields are not supported here")
+        if f.default_factory is not MISSING:
+            ns[f"{name}_f_{f.name}"] = f.default_factory
+            params.append(f"{f.name}=_HAS_DEFAULT_FACTORY")
+            value = f"{name}_f_{f.name}() if {f.name} is _HAS_DEFAULT_FACTORY else {f.name}"
+        else:
+            if f.default is not MISSING:
+                ns[f"{name}_d_{f.name}"] = f.default
+                params.append(f"{f.name}={name}_d_{f.name}")
+            else:
+                params.append(f.name)
+            value = f.name
+        body.append(f"    __dataclass_builtins_object__.__setattr__(self, {f.name!r}, {value})")
+    if hasattr(cls, "__post_init__"):
+        body.append("    self.__post_init__()")
+    return f"def {name}({', '.join(params)}):\n" + ("\n".join(body) or "    pass") + "\n"
+
+
+def compile_inits(classes) -> None:
+    """Give each class its frozen __init__, all compiled by one exec()."""
+    ns: dict = {"__dataclass_builtins_object__": object, "_HAS_DEFAULT_FACTORY": HAS_FACTORY}
+    src = [init_source(cls, f"_init{k}", ns) for k, cls in enumerate(classes)]
+    exec("\n".join(src), ns)
+    for k, cls in enumerate(classes):
+        init = ns[f"_init{k}"]
+        init.__name__ = "__init__"
+        init.__qualname__ = f"{cls.__qualname__}.__init__"
+        type.__setattr__(cls, "__init__", init)
+
+
+def _repr(self):
+    values = self._repr_get(self)
+    inner = ", ".join(f"{n}={v!r}" for n, v in zip(self._repr_names, values))
+    return f"{self.__class__.__qualname__}({inner})"
+
+
+def _eq(self, other):
+    if other.__class__ is self.__class__:
+        return self._cmp_get(self) == other._cmp_get(other)
+    return NotImplemented
+
+
+def _hash(self):
+    return hash(self._hash_get(self))
+
+
+def _setattr(self, name, value):
+    raise FrozenInstanceError(f"cannot assign to field {name!r}")
+
+
+def _delattr(self, name):
+    raise FrozenInstanceError(f"cannot delete field {name!r}")
+
+
+def shared_methods(cls) -> None:
+    """__repr__, __eq__, __hash__, __setattr__, __delattr__ of @dataclass(frozen=True), from here."""
+    fs = fields(cls)
+    cls._repr_names = tuple(f.name for f in fs if f.repr)
+    cls._repr_get = staticmethod(getter(cls._repr_names))
+    cls._cmp_get = staticmethod(getter(tuple(f.name for f in fs if f.compare)))
+    # @dataclass hashes the fields with hash=None and compare=True, or hash=True
+    cls._hash_get = staticmethod(getter(tuple(f.name for f in fs if (f.compare if f.hash is None else f.hash))))
+    for name, fn in (("__repr__", _repr), ("__eq__", _eq), ("__hash__", _hash), ("__setattr__", _setattr),
+                     ("__delattr__", _delattr)):
+        if name in cls.__dict__:
+            raise TypeError(f"{cls.__name__} defines {name}: use @dataclass(frozen=True)")
+        type.__setattr__(cls, name, fn)
+
+
+FROZEN: list[type] = []  # every class made by `frozen`, for tests/test_records.py
+
+
+def frozen(cls):
+    """@dataclass(frozen=True) for a class that is not subclassed (see the module's docstring)."""
+    if not cls.__doc__:  # @dataclass would build one with inspect.signature: time, and nobody reads it
+        cls.__doc__ = cls.__name__
+    cls = dataclass(init=False, repr=False, eq=False)(cls)  # fields only: nothing compiled
+    shared_methods(cls)
+
+    def __init__(self, *args, **kwargs):  # the first instance compiles the real one
+        compile_inits([cls])
+        cls.__init__(self, *args, **kwargs)
+
+    __init__.__qualname__ = f"{cls.__qualname__}.__init__"
+    type.__setattr__(cls, "__init__", __init__)
+    FROZEN.append(cls)
+    return cls

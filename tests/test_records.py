@@ -1,0 +1,72 @@
+"""engine/records.py: a class made by @frozen behaves as the same class made by @dataclass(frozen=True):
+the same fields and defaults, __init__ (positional, keyword, defaults, wrong calls), __repr__, __eq__,
+__hash__, and no assignment or deletion."""
+
+import dataclasses
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tiltlab.engine import checker, records  # noqa: F401  (imports every module of `check`'s path)
+
+CLASSES = list(records.FROZEN)
+VALUES = st.one_of(st.none(), st.booleans(), st.integers(-3, 3), st.sampled_from(["", "a", "é"]),
+                   st.tuples(st.integers(0, 2), st.integers(0, 2)), st.floats(allow_nan=False))
+
+
+def reference(cls):
+    """The same class made by @dataclass(frozen=True) itself."""
+    ns = {"__annotations__": {}, "__qualname__": cls.__qualname__, "__module__": cls.__module__}
+    for f in dataclasses.fields(cls):
+        ns["__annotations__"][f.name] = f.type
+        kw = {"repr": f.repr, "compare": f.compare, "hash": f.hash}
+        if f.default is not dataclasses.MISSING:
+            kw["default"] = f.default
+        if f.default_factory is not dataclasses.MISSING:
+            kw["default_factory"] = f.default_factory
+        ns[f.name] = dataclasses.field(**kw)
+    return dataclasses.dataclass(frozen=True)(type(cls.__name__, (), ns))
+
+
+REFERENCE = {c: reference(c) for c in CLASSES}
+
+
+def test_the_classes_of_the_check_path_are_made_by_frozen():
+    names = {c.__name__ for c in CLASSES}
+    assert {"Loc", "Diagnostic", "Quantity", "Span", "Station", "Gimbal", "NoiseModel", "MeasureSpec"} <= names
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(CLASSES), st.data())
+def test_init_repr_eq_and_hash_are_the_dataclass_ones(cls, data):
+    ref = REFERENCE[cls]
+    fs = dataclasses.fields(cls)
+    required = [f for f in fs if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    n = data.draw(st.integers(len(required), len(fs)))  # positional: every required field, some optional ones
+    args = [data.draw(VALUES) for _ in range(n)]
+    kwargs = {f.name: data.draw(VALUES) for f in fs[n:] if data.draw(st.booleans())}
+    a, r = cls(*args, **kwargs), ref(*args, **kwargs)
+    assert repr(a) == repr(r)
+    assert [getattr(a, f.name) for f in fs] == [getattr(r, f.name) for f in fs]
+    other = [data.draw(VALUES) for _ in range(n)] if data.draw(st.booleans()) else list(args)
+    b, s = cls(*other, **kwargs), ref(*other, **kwargs)
+    assert (a == b) is (r == s) and (a != b) is (r != s)
+    assert (a == 1) is False and a.__eq__(r) is NotImplemented
+    try:
+        h = hash(r)
+    except TypeError:
+        with pytest.raises(TypeError):
+            hash(a)
+    else:
+        assert hash(a) == h
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.x = 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        del a.__dict__  # any attribute: frozen's __delattr__ refuses them all on the class itself
+    assert dataclasses.replace(a) == a
+    with pytest.raises(TypeError):
+        cls(*args, *[None] * (len(fs) + 1 - n))
+    if required:
+        with pytest.raises(TypeError):
+            cls()
