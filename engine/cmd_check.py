@@ -61,7 +61,7 @@ def run_check(file: str, station_path: str | None = None, **kw):
     """load → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
     from .checker import resolve_station
     from .dsl import load_procedure
-    from .session import check
+    from .check_run import check
 
     proc = load_procedure(file)
     station = resolve_station(proc, station_path)

@@ -32,12 +32,20 @@ def reference(cls):
 REFERENCE = {c: reference(c) for c in CLASSES}
 
 
+def outcome(fn):
+    """What fn() gives, or the type of what it raises."""
+    try:
+        return ("value", fn())
+    except Exception as e:  # noqa: BLE001 (the exception is the result compared)
+        return ("raises", type(e))
+
+
 def test_the_classes_of_the_check_path_are_made_by_frozen():
     names = {c.__name__ for c in CLASSES}
     assert {"Loc", "Diagnostic", "Quantity", "Span", "Station", "Gimbal", "NoiseModel", "MeasureSpec"} <= names
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(st.sampled_from(CLASSES), st.data())
 def test_init_repr_eq_and_hash_are_the_dataclass_ones(cls, data):
     ref = REFERENCE[cls]
@@ -48,18 +56,13 @@ def test_init_repr_eq_and_hash_are_the_dataclass_ones(cls, data):
     kwargs = {f.name: data.draw(VALUES) for f in fs[n:] if data.draw(st.booleans())}
     a, r = cls(*args, **kwargs), ref(*args, **kwargs)
     assert repr(a) == repr(r)
-    assert [getattr(a, f.name) for f in fs] == [getattr(r, f.name) for f in fs]
+    assert repr([getattr(a, f.name) for f in fs]) == repr([getattr(r, f.name) for f in fs])
     other = [data.draw(VALUES) for _ in range(n)] if data.draw(st.booleans()) else list(args)
     b, s = cls(*other, **kwargs), ref(*other, **kwargs)
-    assert (a == b) is (r == s) and (a != b) is (r != s)
+    assert outcome(lambda: a == b) == outcome(lambda: r == s)  # an array field raises in both
+    assert outcome(lambda: a != b) == outcome(lambda: r != s)
     assert (a == 1) is False and a.__eq__(r) is NotImplemented
-    try:
-        h = hash(r)
-    except TypeError:
-        with pytest.raises(TypeError):
-            hash(a)
-    else:
-        assert hash(a) == h
+    assert outcome(lambda: hash(a)) == outcome(lambda: hash(r))
     with pytest.raises(dataclasses.FrozenInstanceError):
         a.x = 1
     with pytest.raises(dataclasses.FrozenInstanceError):
