@@ -280,7 +280,26 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     expect and assert held; 1 when it did not complete or any expect or assert failed (the closing
     summary's "exit status" row says which).
     """
-    proc, station = load(file, station_opt)
+    from tiltlab.reports import figure_worker
+
+    # virtual time only: there the figures' import is a large part of the run's wall time, and the
+    # worker imports it during the check and the scan (reports/figure_worker.py); a real-time run is
+    # long, and its scan shares the machine with nothing it did not ask for
+    worker = figure_worker.start() if not realtime else None
+    try:
+        proc, station = load(file, station_opt)
+        if worker is not None and station.simulated:
+            figure_worker.install(worker)
+        elif worker is not None:
+            worker.stop()
+        _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve, sched_fifo, pace)
+    finally:
+        figure_worker.stop_installed()  # not used (no report drawn): ended, never left behind
+        if worker is not None:
+            worker.stop()
+
+
+def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve, sched_fifo, pace):
     ok, duration = _check(proc, station)
     if not ok:
         click.echo(f"{file}: not run: the file has errors (nothing was sent to the station)", err=True)

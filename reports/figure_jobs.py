@@ -64,6 +64,12 @@ def start_jobs(jobs, *, parallel: bool = True) -> "Running":
     """Start the child's share now (when it can fork); `finish()` draws this process's share and
     collects the child's. Between the two the caller may do other work (write_all writes result.json
     and report.md and prints the run's summary there)."""
+    if parallel and jobs:
+        from . import figure_worker
+
+        worker = figure_worker.take()  # forked at the start of `tiltlab run`, matplotlib imported there
+        if worker is not None and worker.submit(jobs):
+            return FromWorker(list(jobs), worker)
     parts = split(jobs)
     if parallel and parts.child and can_fork():
         try:
@@ -108,6 +114,28 @@ class Running:
             return pickle.loads(data)
         except Exception:  # noqa: BLE001 — a short message from a dying child: drawn here instead
             return {}
+
+
+class FromWorker:
+    """The jobs sent to the figure worker (figure_worker.py): what it does not send back is drawn here."""
+
+    def __init__(self, jobs, worker):
+        self.jobs, self.worker, self.result = jobs, worker, None
+
+    def finish(self) -> dict[str, Outcome]:
+        if self.result is None:
+            w, self.worker = self.worker, None
+            theirs = w.collect() if w is not None else {}
+            from .plots import draw
+
+            self.result = {j.name: Outcome(*(theirs[j.name] if j.name in theirs else draw(j))) for j in self.jobs}
+        return self.result
+
+    def close(self) -> None:
+        """Leave without the figures (the report failed elsewhere): the worker is stopped, not waited for."""
+        w, self.worker = self.worker, None
+        if w is not None:
+            w.stop()
 
 
 def _fork(jobs) -> tuple[int, int]:

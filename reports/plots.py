@@ -80,8 +80,17 @@ def min_font_px(fig) -> float:
 
 
 def _png(fig) -> str:
+    """The figure as PNG: drawn on its Agg canvas, then encoded as RGB at zlib level 1. Every figure is
+    opaque (a white face), so the alpha channel savefig writes is 255 everywhere: without it the PNG at
+    level 1 is as small as savefig's RGBA at level 6, in about half the encoding time (a fifth of the
+    figures' time went to zlib); the pixels are the same (docs/decisions.md, "Figures")."""
+    from PIL import Image
+
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=fig.dpi)
+    Image.fromarray(rgba, "RGBA").convert("RGB").save(buf, format="png", compress_level=1,
+                                                    dpi=(fig.dpi, fig.dpi))
     # measured after the draw: the ticks exist then (before it findobj would build them all a second time)
     # and their labels carry their text, so they count too
     _font_px[:] = [min_font_px(fig)]

@@ -1,0 +1,176 @@
+"""A figure worker forked at the start of `tiltlab run`: it imports matplotlib while the check and the
+scan run on the other core, then draws the report's figures (the jobs figure_jobs.py would draw) and
+sends their PNGs back — half of them on a child of its own, as figure_jobs.start_jobs does.
+
+Importing matplotlib was about half a second of a virtual-time run's wall time, spent after the run;
+here it is spent during it, on a core the scan does not use. The worker is forked before any driver
+is opened or the run folder is made, so it holds no hardware connection, no lock and no journal; it
+dies with its parent (PR_SET_PDEATHSIG, and an end of file on its pipe), ignores the run's signals
+(the parent's handlers speak for the run: a Ctrl-C aborts the run, whose report is still drawn here),
+and draws exactly what the parent would draw itself: anything it does not send back (a worker that
+died, a job that does not pickle) the parent draws as before (docs/decisions.md, "Figures").
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import struct
+
+_HEAD = struct.Struct("<Q")  # every message: its length, then a pickle
+_installed: "Worker | None" = None  # the worker the next report's figures go to (figure_jobs.start_jobs)
+
+
+def _send(fd: int, obj) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    view = memoryview(_HEAD.pack(len(data)) + data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _recv(fd: int):
+    """The next message, or None at an end of file (the other side left)."""
+    head = _read(fd, _HEAD.size)
+    if head is None:
+        return None
+    body = _read(fd, _HEAD.unpack(head)[0])
+    return None if body is None else pickle.loads(body)
+
+
+def _read(fd: int, n: int) -> bytes | None:
+    parts, got = [], 0
+    while got < n:
+        b = os.read(fd, min(n - got, 1 << 20))
+        if not b:
+            return None
+        parts.append(b)
+        got += len(b)
+    return b"".join(parts)
+
+
+class Worker:
+    """The parent's handle: `submit(jobs)` once, then `collect()`; `stop()` ends it whatever its state."""
+
+    def __init__(self, pid: int, to_worker: int, from_worker: int):
+        self.pid, self.to_worker, self.from_worker = pid, to_worker, from_worker
+
+    def submit(self, jobs) -> bool:
+        """Send the jobs; False (the worker stopped) when they could not be sent."""
+        try:
+            _send(self.to_worker, list(jobs))
+            return True
+        except Exception:  # noqa: BLE001 — a job that does not pickle, a worker that died: drawn here
+            self.stop()
+            return False
+
+    def collect(self) -> dict:
+        """{job name: (value, smallest text px, note)} as plots.draw returns it; {} if the worker failed."""
+        try:
+            out = _recv(self.from_worker) if self.pid else None
+        except Exception:  # noqa: BLE001 — a torn message from a dying worker: drawn here instead
+            out = None
+        self.stop(kill=out is None)
+        return out if isinstance(out, dict) else {}
+
+    def stop(self, kill: bool = True) -> None:
+        """Close the pipes and wait for the worker (killed first unless it has sent its answer); idempotent."""
+        if not self.pid:
+            return
+        pid, self.pid = self.pid, 0
+        for fd in (self.to_worker, self.from_worker):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        if kill:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+        try:
+            os.waitpid(pid, 0)
+        except ChildProcessError:
+            pass
+
+
+def start() -> Worker | None:
+    """Fork the worker where figure_jobs would fork (Linux, one thread, not switched off), else None."""
+    from .figure_jobs import can_fork
+
+    if not can_fork() or os.environ.get("TILTLAB_REPORT_PLOTS", "1").strip().lower() in ("0", "no", "false", "off"):
+        return None
+    parent = os.getpid()
+    try:
+        jobs_r, jobs_w = os.pipe()
+        out_r, out_w = os.pipe()
+    except OSError:
+        return None
+    try:
+        pid = os.fork()
+    except OSError:
+        for fd in (jobs_r, jobs_w, out_r, out_w):
+            os.close(fd)
+        return None
+    if pid == 0:
+        code = 1
+        try:
+            os.close(jobs_w)
+            os.close(out_r)
+            code = _serve(parent, jobs_r, out_w)
+        finally:
+            os._exit(code)
+    os.close(jobs_r)
+    os.close(out_w)
+    return Worker(pid, jobs_w, out_r)
+
+
+def _serve(parent: int, jobs_r: int, out_w: int) -> int:
+    """The worker's life: die with the parent, import, wait for one set of jobs, draw, answer."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: no orphan
+    except Exception:  # noqa: BLE001 — without it the pipe's end of file still ends us
+        pass
+    if os.getppid() != parent:  # the parent left before prctl took effect
+        return 0
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
+        signal.signal(sig, signal.SIG_IGN)
+    # the point of this process: everything the figures import, imported before they are asked for
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.contour  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    import matplotlib.patches  # noqa: F401
+    import PIL.PngImagePlugin  # noqa: F401
+
+    import tiltlab.engine.region  # noqa: F401
+
+    from . import plots  # noqa: F401
+    from .figure_jobs import start_jobs
+
+    jobs = _recv(jobs_r)
+    if jobs is None:
+        return 0  # the parent drew nothing (no report, a check that failed): nothing to do
+    done = start_jobs(jobs).finish()  # this process and one child of its own, as the parent would
+    _send(out_w, {name: (o.value, o.font_px, o.note) for name, o in done.items()})
+    return 0
+
+
+def install(worker: Worker | None) -> None:
+    """The worker the next report's figures are sent to (None: none)."""
+    global _installed
+    _installed = worker
+
+
+def take() -> Worker | None:
+    """The installed worker, once: a second report draws its own figures."""
+    global _installed
+    w, _installed = _installed, None
+    return w
+
+
+def stop_installed() -> None:
+    w = take()
+    if w is not None:
+        w.stop()

@@ -1,0 +1,103 @@
+"""The figure worker `tiltlab run` forks at its start: it draws byte for byte what this process would,
+a worker that dies leaves its figures to this process, and it never outlives its parent."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+from tiltlab.reports.synth import SynthMeasurement, SynthRun, make_run
+
+
+def _run(tmp_path):
+    ms = [SynthMeasurement(expected_g={"x": 15e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2, repeat=r)
+          for r in range(1, 3)]
+    return make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=2, dwell=4.0))
+
+
+# in a fresh process: one thread, as `tiltlab run` is at its start
+EQUAL = r"""
+import json, os, signal, sys
+from tiltlab.reports import analyse_run, figure_worker, plots
+from tiltlab.reports.result import build_result
+worker = figure_worker.start()  # before matplotlib is imported here, as in `tiltlab run`
+run, samples, an, station = analyse_run(sys.argv[1])
+result = build_result(run, an, None)
+if sys.argv[2] == "kill":
+    os.kill(worker.pid, signal.SIGKILL)
+figure_worker.install(worker)
+drawn_here = []
+real_draw = plots.draw
+plots.draw = lambda job: (drawn_here.append(job.name), real_draw(job))[1]
+via_worker = plots.all_figures(result, run, samples, an, station, parallel=True)
+n_here = len(drawn_here)
+mpl_before = "matplotlib.figure" in sys.modules
+here = plots.all_figures(result, run, samples, an, station, parallel=False)
+print(json.dumps({"equal": via_worker == here, "order": list(via_worker) == list(here), "drawn_here": n_here,
+                  "drawn_serial": len(drawn_here) - n_here, "worker_left": worker.pid,
+                  "keys": sorted(here), "mpl_here_before": mpl_before}))
+"""
+
+
+def _equal(tmp_path, mode):
+    env = {k: v for k, v in os.environ.items() if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS")}
+    p = subprocess.run([sys.executable, "-c", EQUAL, str(_run(tmp_path)), mode], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout.splitlines()[-1])
+
+
+def test_the_worker_draws_byte_for_byte_what_this_process_draws(tmp_path):
+    out = _equal(tmp_path, "use")
+    assert out["equal"] and out["order"]  # the same PNGs, captions and notes, in the same order
+    assert {"increments", "series-1", "timeline"} <= set(out["keys"])
+    assert out["drawn_here"] == 0 and out["drawn_serial"] > 0  # all of them came from the worker
+    assert out["mpl_here_before"] is False  # and matplotlib was never imported in this process for them
+    assert out["worker_left"] == 0  # collected and waited for
+
+
+def test_a_worker_that_died_leaves_its_figures_to_this_process(tmp_path):
+    out = _equal(tmp_path, "kill")
+    assert out["equal"] and out["order"]
+    # drawn as without a worker: here, and on the child figure_jobs forks when it can
+    assert 0 < out["drawn_here"] <= out["drawn_serial"]
+
+
+ORPHAN = r"""
+import os, sys
+from tiltlab.reports import figure_worker
+w = figure_worker.start()
+print(w.pid, flush=True)
+os._exit(0)  # the parent dies without a word: no stop(), no end of file it meant to send
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except FileNotFoundError:
+        return False
+
+
+def test_the_worker_dies_with_its_parent():
+    env = {k: v for k, v in os.environ.items() if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS")}
+    p = subprocess.run([sys.executable, "-c", ORPHAN], capture_output=True, text=True, env=env, timeout=60)
+    pid = int(p.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(pid)
+
+
+def test_no_worker_where_figures_are_off_or_drawn_on_one_process(monkeypatch):
+    from tiltlab.reports import figure_worker
+
+    monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "0")
+    assert figure_worker.start() is None
+    monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "1")
+    monkeypatch.setenv("TILTLAB_REPORT_PARALLEL", "0")
+    assert figure_worker.start() is None
