@@ -28,6 +28,9 @@ run, samples, an, station = analyse_run(sys.argv[1])
 result = build_result(run, an, None)
 if sys.argv[2] == "kill":
     os.kill(worker.pid, signal.SIGKILL)
+if sys.argv[2] == "kill-after-submit":  # it dies while it draws: nothing (or half a message) comes back
+    real_collect = figure_worker.Worker.collect
+    figure_worker.Worker.collect = lambda self: (os.kill(self.pid, signal.SIGKILL), real_collect(self))[1]
 figure_worker.install(worker)
 drawn_here = []
 real_draw = plots.draw
@@ -64,6 +67,8 @@ def test_a_worker_that_died_leaves_its_figures_to_this_process(tmp_path):
     assert out["equal"] and out["order"]
     # drawn as without a worker: here, and on the child figure_jobs forks when it can
     assert 0 < out["drawn_here"] <= out["drawn_serial"]
+    out = _equal(tmp_path / "2", "kill-after-submit")
+    assert out["equal"] and out["order"] and out["drawn_here"] == out["drawn_serial"] > 0  # all drawn here
 
 
 ORPHAN = r"""
