@@ -13,7 +13,8 @@ then, median of --runs unless said otherwise:
              --scan-against REF the code of git revision REF (a temporary worktree), each in a fresh
              process (a warm-up run, then --runs runs).
   run        `tiltlab run` of the same file end to end in a fresh process (start-up, check, run,
-             reports): station time / wall time, and the wall time.      target >= 500 x
+             reports): station time / wall time, and the wall time, with bytecode caches (as
+             installed; also without them when the shell sets PYTHONDONTWRITEBYTECODE). target >= 500 x
   rss        peak RSS (VmHWM) of a fresh process running the 8-step with every dwell set to
              --rss-dwell seconds (default 3 h, the table's case; takes minutes) and, beside it, with
              60 s dwells: flat in the window length is the target.      target <= 150 MB
@@ -185,13 +186,22 @@ def bench_scan(tmp: Path, runs: int, against: str | None = None) -> float:
 
 
 def bench_run(tmp: Path, runs: int, station_s: float) -> None:
-    walls = []
-    for i in range(runs):
-        walls.append(wall(TILTLAB + ["run", str(eight_step(tmp)), "--out", str(tmp / f"run{i}")]))
-        shutil.rmtree(tmp / f"run{i}")
-    w = statistics.median(walls)
-    print(f"run       `tiltlab run` 8-step end to end: median {station_s / w:.0f} x real time "
-          f"({w:.2f} s wall; runs {', '.join(f'{x:.2f}' for x in walls)})   target >= 500 x")
+    """With Python's bytecode caches, as an installed tiltlab runs (see bench_check); without them too
+    when the shell sets PYTHONDONTWRITEBYTECODE (tiltlab's modules then compile on every run)."""
+    cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    wall(TILTLAB + ["run", str(eight_step(tmp)), "--out", str(tmp / "run-warm")], env=cached)  # writes the caches
+    shutil.rmtree(tmp / "run-warm")
+    variants = [("", cached)]
+    if "PYTHONDONTWRITEBYTECODE" in os.environ:
+        variants.append((" without bytecode caches (PYTHONDONTWRITEBYTECODE)", dict(os.environ)))
+    for what, env in variants:
+        walls = []
+        for i in range(runs):
+            walls.append(wall(TILTLAB + ["run", str(eight_step(tmp)), "--out", str(tmp / f"run{i}")], env=env))
+            shutil.rmtree(tmp / f"run{i}")
+        w = statistics.median(walls)
+        print(f"run       `tiltlab run` 8-step end to end{what}: median {station_s / w:.0f} x real time "
+              f"({w:.2f} s wall; runs {', '.join(f'{x:.2f}' for x in walls)})   target >= 500 x")
 
 
 def bench_rss(tmp: Path, dwell_s: float) -> None:
