@@ -126,7 +126,9 @@ def start_figures(result: dict, run, samples, an, station, *, parallel: bool = T
     series: list = []  # (key, the group's measurements, the repeats drawn)
     maps: list = []
     if an.measurements:
-        jobs.append(Job("increments", increments_figure, (an,), cost=2.0))
+        # no point to draw (every reading degenerate, as in the 8-step): no figure, next to no time
+        points = any(_increment_points(an, a, an.criterion.k_sigma) for a in AXES)
+        jobs.append(Job("increments", increments_figure, (an,), cost=2.0 if points else 0.0))
         by_id = {m.id: m for m in an.measurements}
         groups = [[by_id[i] for i in g.measurement_ids] for g in an.groups]
         for ms in groups[:MAX_SERIES]:
