@@ -4,11 +4,13 @@ installs it and says so when it cannot)."""
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 
@@ -42,3 +44,22 @@ def dump_dom(exe: str, page: Path, profile: Path) -> str:
            "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}", "--dump-dom",
            Path(page).resolve().as_uri()]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
+
+
+def pixels(png) -> np.ndarray:
+    """A screenshot's pixels as uint8 (rows, columns, RGB[A]): what `(matplotlib.image.imread(png) * 255)
+    .round()` gives for Chromium's 8-bit RGB(A) PNGs, without the float image of a 18000 px page
+    in between (that cost seconds per screenshot)."""
+    from PIL import Image
+
+    with Image.open(png) as img:
+        assert img.mode in ("RGB", "RGBA"), img.mode  # 8 bits a channel: the values are the bytes
+        return np.asarray(img)
+
+
+def png_size(data: bytes) -> tuple[int, int]:
+    """(width, height) of a PNG from its header, without decoding the picture."""
+    from PIL import Image
+
+    with Image.open(io.BytesIO(data)) as img:
+        return img.size

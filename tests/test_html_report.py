@@ -102,9 +102,7 @@ def test_chromium_renders_the_report_with_its_plots_and_no_console_messages(tmp_
     # The page has no script, so any console line at all (CSP violation, JS error, failed load) is a fault.
     console = [ln for ln in proc.stderr.splitlines() if ":CONSOLE" in ln]
     assert console == []
-    import matplotlib.image as mpimg
-
-    px = (mpimg.imread(shot) * 255).round().astype(np.uint8)
+    px = chromium.pixels(shot)
     boxes = _plot_boxes(px)
     assert len(boxes) == n_plots, (boxes, n_plots)
     for x0, y0, x1, y1 in boxes:

@@ -10,8 +10,8 @@ each figure has one caption, and every sentence of the summary appears once in t
 from __future__ import annotations
 
 import base64
+import concurrent.futures
 import html.parser
-import io
 import re
 from pathlib import Path
 
@@ -101,18 +101,23 @@ def _plot_boxes(px: np.ndarray) -> list[tuple[int, int, int, int]]:
 
 
 def _png_size(src: str) -> tuple[int, int]:
-    import matplotlib.image as mpimg
-
-    img = mpimg.imread(io.BytesIO(base64.b64decode(src.split(",", 1)[1])), format="png")
-    return img.shape[1], img.shape[0]
+    return chromium.png_size(base64.b64decode(src.split(",", 1)[1]))
 
 
 @pytest.mark.parametrize("name", ["paper-triaxial-8step", "resolution-staircase"])
 def test_the_rendered_report_has_readable_figures_and_says_each_thing_once(reports, name, tmp_path):
     exe = chromium.require()
     page = reports[name] / "report.html"
+    # The DOM and the screenshot come from two Chromium processes started side by side (their own
+    # profiles): each one's start-up is mostly waiting, so the pair takes little more than one.
+    shot = tmp_path / "shot.png"
+    height = 18000 if name == "resolution-staircase" else 9000
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:
+        dom_text = pool.submit(chromium.dump_dom, exe, page, tmp_path / "profile-dom")
+        shot_proc = pool.submit(chromium.screenshot, exe, page, shot, tmp_path / "profile", width=PAGE, height=height)
+        dom_text, proc = dom_text.result(), shot_proc.result()
     dom = _Dom()
-    dom.feed(chromium.dump_dom(exe, page, tmp_path / "profile-dom"))
+    dom.feed(dom_text)
     figures = [f for f in dom.figures if f["img"] is not None]
     assert figures, "no figure rendered"
 
@@ -131,14 +136,9 @@ def test_the_rendered_report_has_readable_figures_and_says_each_thing_once(repor
             assert text.count(sentence) == 1, (sentence, text.count(sentence))
 
     # the screenshot at 1280 px: every figure at its own size (not scaled down), wide on the page
-    shot = tmp_path / "shot.png"
-    height = 18000 if name == "resolution-staircase" else 9000
-    proc = chromium.screenshot(exe, page, shot, tmp_path / "profile", width=PAGE, height=height)
     assert shot.exists(), proc.stderr[-2000:]
     assert [ln for ln in proc.stderr.splitlines() if ":CONSOLE" in ln] == []
-    import matplotlib.image as mpimg
-
-    px = (mpimg.imread(shot) * 255).round().astype(np.uint8)
+    px = chromium.pixels(shot)
     boxes = _plot_boxes(px)
     assert len(boxes) == len(figures), (boxes, [f["id"] for f in figures])
     for (x0, y0, x1, y1), f in zip(boxes, figures):  # page order is the DOM's order
