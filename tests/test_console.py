@@ -22,8 +22,8 @@ from tiltlab.engine.console_server import LivePage, downsample, parse_spec, Serv
 STEPS = ("  - start imu\n"
          "  - move middle to 45 deg\n"
          "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n"
-         "  - wait 40 s\n"
-         "  - wait 40 s\n"
+         "  - wait 20 s\n"  # 4 s at --pace 5: the page is read and paused within it, ends it paused
+         "  - wait 40 s\n"  # aborted from the page, never waited out
          "  - home\n")
 PARAMS = "{step: 20 arcsec, dwell: 2 s, settle: 1 s, bound: 100 ug}"
 
