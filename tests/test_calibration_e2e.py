@@ -29,7 +29,11 @@ def flat(c):
 
 
 def test_a_tumble_over_modbus_and_a_pty_agrees_with_the_simulator(tmp_path):
+    # Twice the fast frames' rate and four times their acceleration: the six poses' moves are most
+    # of the wall time, and the fit compared here does not depend on how fast the table got there.
     station = fast_station(tmp_path, "lab-modbus")
+    station.write_text(station.read_text().replace("max_rate: 180 deg/s, max_accel: 720 deg/s^2",
+                                                   "max_rate: 360 deg/s, max_accel: 2880 deg/s^2"))
     twin = sim_twin(station)
     (tmp_path / "hw").mkdir()
     (tmp_path / "sim").mkdir()
