@@ -12,6 +12,11 @@ from runtime_helpers import REPO, events, only_run_dir, run_cli, samples, write_
 from tiltlab.engine.cmd_run import RichObserver
 from tiltlab.engine.session import start as start_run
 
+@pytest.fixture(autouse=True)
+def _no_plots(monkeypatch):  # the reports' figures are not what these tests are about (and cost ~0.7 s a
+    monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "0")  # run; tests/test_html_report.py checks them)
+
+
 SHORT = ("  - start imu\n"
          "  - move middle to 45 deg\n"
          "  - measure: step middle by $step\n    axes: [y, z]\n    dwell: 2 s\n"
@@ -20,7 +25,8 @@ SHORT = ("  - start imu\n"
 PARAMS = "{step: 2 arcsec, dwell: 5 s, settle: 1 s, bound: 10 ug}"
 
 
-def test_the_readme_quick_start_runs_the_paper_procedure(tmp_path):
+def test_the_readme_quick_start_runs_the_paper_procedure(tmp_path, monkeypatch):
+    monkeypatch.delenv("TILTLAB_REPORT_PLOTS")  # as the README's reader runs it: with the figures
     shutil.copytree(REPO / "procedures", tmp_path / "procedures")
     r = run_cli(["run", "procedures/paper-triaxial-8step.yaml"], cwd=tmp_path, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr

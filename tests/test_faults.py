@@ -25,6 +25,11 @@ from tiltlab.engine import runtime
 from tiltlab.engine.session import resume as continue_run
 from tiltlab.engine.station import load_station
 
+@pytest.fixture(autouse=True)
+def _no_plots(monkeypatch):  # the reports' figures are not what these tests are about (and cost ~0.7 s a
+    monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "0")  # run; tests/test_html_report.py checks them)
+
+
 STEPS = ("  - start imu\n"
          "  - move middle to 90 deg\n"
          "  - measure: step inner by $step, middle by $step\n    axes: [x, y]\n    dwell: 4 s\n"
