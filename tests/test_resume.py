@@ -240,7 +240,9 @@ def test_concurrent_resumes_one_runs_the_others_refuse_before_touching_the_folde
     """Three `tiltlab resume` started together: the one that takes the journal's lock first resumes;
     the others are refused (E503) and never get as far as announcing a resume. They used to pass the
     "still going" check, print "resuming", repair the folder, and only then fail on the lock."""
-    proc = write_procedure(tmp_path, STEPS.replace("sample 1 s as second", "wait 12 s"))
+    # The resumed run holds the lock for its move back, the wait and home: ~2.5 s at --pace 4, much
+    # longer than the three processes' start-ups differ by.
+    proc = write_procedure(tmp_path, STEPS.replace("sample 1 s as second", "wait 4 s"))
     result, *_ = run(proc, tmp_path / "runs", observer=AbortAt(4))
     run_dir = result.run_dir
     procs = [start_cli(["resume", str(run_dir), "--pace", "4"], cwd=tmp_path) for _ in range(3)]

@@ -126,9 +126,17 @@ def test_a_station_that_is_not_a_station_file_is_never_shown(lab):
         (["region", "--station", "/proc/self/environ", "--move", "inner=2arcsec", "--axis", "x", "--over", "inner"],
          "/proc/self/environ:1:1: error[E200]"),
     ]
-    for args, where in cases:
-        p = subprocess.run(TILTLAB + args, cwd=lab, capture_output=True, text=True, timeout=30, env=env)
-        out = p.stdout + p.stderr
+    # each case its own `tiltlab` process, all started at once (they only read the lab folder)
+    procs = [subprocess.Popen(TILTLAB + args, cwd=lab, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=env) for args, _ in cases]
+    try:
+        outs = [p.communicate(timeout=60) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    for (args, where), p, (stdout, stderr) in zip(cases, procs, outs):
+        out = stdout + stderr
         assert p.returncode == 1 and where in out and "Traceback" not in out, (args, out)
         assert secret not in out, (args, out)
 
