@@ -29,7 +29,9 @@ verdicts are not monotone in the increment is reported as such.
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,14 +39,16 @@ import numpy as np
 
 from tiltlab.engine.criteria import FRACTION, K_SIGMA, MIN_COVERAGE, decidable, window_has_data
 from tiltlab.engine.signals import AXES
-from tiltlab.engine.windows import expected_samples, lost_samples
+from tiltlab.engine.windows import edge_losses, expected_samples, lost_samples
 
-from tiltlab.engine.noise import back_weights, windows_from_spans
+from tiltlab.engine.noise import Win, back_weights, windows_from_spans
 from tiltlab.engine.noise import sigma as noise_sigma
 
 from .journal import Run, read_run
 from .samples import Samples, load_samples
-from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing
+from . import timeindex
+from .resident import release_rows
+from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing, window_sems
 
 # An expected increment below this cannot test any accelerometer (the paper's steps 5 and 7 give its
 # measured axes ~1e-10 g); such an axis is reported as degenerate, not judged.
@@ -229,6 +233,139 @@ def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: floa
 
 
 def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
+    return window_stats_many(samples, [(t0, t1)], rate)[0]
+
+
+# Rows of samples per chunk of consecutive windows (in time): found, batched by length, computed, and
+# their pages given back (resident.release_rows) before the next; 24 MB of samples.bin records.
+CHUNK_ROWS = 1 << 19
+# Accelerations of one batch of equal-length windows stacked (float64 elements): 4 MiB — few numpy
+# calls per window, temporaries small beside the samples (tuned on the 10^7-sample bench).
+BATCH_ELEMENTS = 1 << 19
+# Threads over the chunks of a long run: the cores this process may use, at most two (the reports'
+# machine has two; the analysis is memory-bound beyond that).
+THREADS = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def window_stats_many(samples: Samples, spans, rate: float | None) -> list[WindowStats]:
+    """`window_stats` of many windows [(t0, t1), …] at once, in the order given.
+
+    The windows are taken in time order, a chunk of consecutive ones at a time; in a chunk, windows of
+    equal length are stacked into one (windows × 3, n) array and reduced along its rows
+    (stats.window_sems: blocking and AR(1) from one pass of sums per level), so thousands of windows
+    cost a few numpy calls per chunk instead of a dozen per window. The numbers are those of
+    `window_stats_reference` up to float64 rounding (tests/test_window_batch.py). Each chunk's pages of
+    a memory-mapped samples.bin are given back when it is done (reports/resident.py), so the peak
+    memory is that of a chunk, not of the file.
+    """
+    spans = [(float(a), float(b)) for a, b in spans]
+    k = len(spans)
+    out: list[WindowStats | None] = [None] * k
+    if not k:
+        return []
+    t, seq, accel = (np.asarray(a) for a in (samples.t, samples.seq, samples.accel))  # plain views
+    total = len(samples)
+    lo = np.array([a for a, _ in spans], dtype=np.float64)
+    hi = np.array([b for _, b in spans], dtype=np.float64)
+    order = np.argsort(lo, kind="stable")
+    starts = lo[order]
+    chunk_s = CHUNK_ROWS / (rate or samples.rate() or 200.0)
+    empty = {axis: None for axis in AXES}
+    chunks = []
+    pos = 0
+    while pos < k:
+        # the next chunk: consecutive windows (by start) starting within about CHUNK_ROWS samples
+        end = max(pos + 1, int(np.searchsorted(starts, starts[pos] + chunk_s, side="right")))
+        chunks.append(order[pos:end])
+        pos = end
+
+    def chunk(sel: np.ndarray) -> None:
+        i0 = timeindex.search(t, lo[sel], "left")
+        i1 = np.maximum(i0, timeindex.search(t, hi[sel], "right"))
+        lengths = i1 - i0
+        for n in np.unique(lengths).tolist():
+            these = np.flatnonzero(lengths == n)
+            if n == 0:
+                for j in sel[these].tolist():
+                    t0, t1 = spans[j]
+                    t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
+                    missing = expected_samples((t1_us - t0_us) / 1e6, rate) if rate else 0
+                    out[j] = WindowStats(t0, t1, 0, missing if (rate or missing) else None, missing, dict(empty),
+                                         dict(empty), {a: 0 for a in AXES}, dict(empty))
+                continue
+            per = max(1, BATCH_ELEMENTS // (3 * n))
+            for b0 in range(0, these.size, per):
+                part = these[b0 : b0 + per]
+                _batch(samples, spans, sel[part], i0[part], n, rate, total, out)
+        release_rows((t, seq, accel), int(i0.min()) - 2 * timeindex.HALF, int(i1.max()) + 2 * timeindex.HALF)
+
+    workers = min(THREADS, len(chunks))
+    if workers > 1:
+        # numpy releases the GIL in its loops over a batch; each chunk writes its own entries of `out`,
+        # and a window's numbers do not depend on the batch it is in (tests/test_stats.py)
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers) as pool:
+            for _ in pool.map(chunk, chunks):
+                pass
+    else:
+        for sel in chunks:
+            chunk(sel)
+    return out  # type: ignore[return-value]
+
+
+def _batch(samples: Samples, spans, idx, starts, n: int, rate, total: int, out: list) -> None:
+    """The windows `idx` (all of n samples, starting at `starts`) into out[idx]."""
+    w = len(idx)
+    A = np.empty((w, 3, n))
+    T = np.empty((w, n))
+    Q = np.empty((w, n))
+    t, seq, accel = (np.asarray(a) for a in (samples.t, samples.seq, samples.accel))  # plain views
+    for j, i in enumerate(starts.tolist()):
+        A[j] = accel[i : i + n].T
+        T[j] = t[i : i + n]
+        Q[j] = seq[i : i + n]
+    # lost frames inside: seq gaps beyond 1. Where seq only increases (every run the runtime
+    # writes), they sum to last − first − (n − 1); the gaps are added up only where it does not.
+    rising = (Q[:, 1:] > Q[:, :-1]).all(axis=1)
+    inner = Q[:, -1] - Q[:, 0] - (n - 1)
+    if not rising.all():
+        bad = np.flatnonzero(~rising)
+        gaps = np.diff(Q[bad], axis=1)
+        inner[bad] = np.maximum(gaps - 1.0, 0.0).sum(axis=1)  # seq holds integers, exact in float64
+    means = A.mean(axis=2)  # (w, 3)
+    A -= means[:, :, None]
+    T -= T.mean(axis=1, keepdims=True)
+    denom = np.einsum("wn,wn->w", T, T)
+    # einsum, not matmul: BLAS would start its threads for these small products, which on a loaded
+    # machine spin against the other processes (`rows @ tc` per window took seconds that way)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slopes = np.einsum("wan,wn->wa", A, T) / denom[:, None]
+    sems, blocks, ar_sems, n_eff = window_sems(A.reshape(3 * w, n), centred=True)
+    # The larger of blocking and an AR(1) fit (stats.py: blocking is optimistic in windows of few
+    # correlation times); `block` then records the AR(1)'s samples per independent one.
+    use_ar = np.nan_to_num(ar_sems, nan=0.0) > np.nan_to_num(sems, nan=0.0)
+    sems = np.where(use_ar, ar_sems, sems).reshape(w, 3)
+    blocks = np.where(use_ar, np.maximum(1, np.round(n / np.maximum(n_eff, 1.0))).astype(int), blocks).reshape(w, 3)
+    sems_l, blocks_l, means_l, slopes_l = sems.tolist(), blocks.tolist(), means.tolist(), slopes.tolist()
+    for j, (wi, i) in enumerate(zip(idx.tolist(), starts.tolist())):
+        t0, t1 = spans[wi]
+        t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
+        missing = int(inner[j]) + edge_losses(
+            int(Q[j, 0]), int(Q[j, -1]), int(round(float(t[i]) * 1e6)), int(round(float(t[i + n - 1]) * 1e6)),
+            int(seq[i - 1]) if i > 0 else None, int(seq[i + n]) if i + n < total else None, t0_us, t1_us, rate)
+        expected_n = n + missing if (rate or missing) else None
+        good = denom[j] > 0
+        mean = dict(zip(AXES, means_l[j]))
+        sigma = {a: None if math.isnan(v) else v for a, v in zip(AXES, sems_l[j])}
+        block = dict(zip(AXES, blocks_l[j]))
+        drift = dict(zip(AXES, slopes_l[j])) if good else dict.fromkeys(AXES)
+        out[wi] = WindowStats(t0, t1, n, expected_n, missing, mean, sigma, block, drift)
+
+
+def window_stats_reference(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
+    """One window the straightforward way (the reference `window_stats_many` is held equal to in
+    tests/test_window_batch.py): its own copy, blocking and AR(1) each from their own sums."""
     sl = samples.window(t0, t1)
     n = sl.stop - sl.start
     missing = window_missing(samples, sl, t0, t1, rate)
@@ -340,6 +477,19 @@ HISTORY_NOTES = {
 }
 
 
+@functools.lru_cache(maxsize=4096)
+def _model_sigma_at(model, wins) -> float:
+    return noise_sigma(model, wins)
+
+
+def _model_sigma(model, wins) -> float:
+    """The noise model's σ of a measurement's estimate. It depends on the windows' lengths, spacing and
+    weights only (engine/noise.py: any origin), so the windows are put on the first one's start and the
+    value is shared by every repeat of the same design instead of computed per measurement."""
+    s0 = wins[0].start
+    return _model_sigma_at(model, tuple(Win(w.start - s0, w.length, w.weight) for w in wins))
+
+
 def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], str]:
     """The windows of a measurement event and the weights of their means in its estimate:
     before/after (−1, +1), or before/after/back (−w₁, +1, −w₂), the weights that interpolate the
@@ -354,9 +504,13 @@ def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], st
 
 
 def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
-                        criterion: Criterion = Criterion(), noise_models: dict | None = None) -> MeasurementResult:
+                        criterion: Criterion = Criterion(), noise_models: dict | None = None,
+                        stats: list[WindowStats] | None = None) -> MeasurementResult:
+    """One measurement event; `stats`: its windows' WindowStats when already computed (`analyse`
+    computes those of all measurements in one `window_stats_many`)."""
     spans, weights, design = design_weights(ev)
-    stats = [window_stats(samples, t0, t1, rate) for t0, t1 in spans]
+    if stats is None:
+        stats = window_stats_many(samples, spans, rate)
     wb, wa = stats[0], stats[1]
     wc = stats[2] if len(stats) > 2 else None
     names = ["before", "after", "back"]
@@ -383,7 +537,7 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
             den = sum(p ** 4 / n for p, n in parts)
             dof = num / den if num and den else None
         model = (noise_models or {}).get(axis)
-        s_model = noise_sigma(model, wins) if model is not None and not model.empty else None
+        s_model = _model_sigma(model, wins) if model is not None and not model.empty else None
         note = ""
         if stats[0].missing + stats[1].missing + (wc.missing if wc else 0):
             note = f"{sum(w.missing for w in stats)} samples missing from the windows"
@@ -429,6 +583,21 @@ def _key(m: MeasurementResult) -> str:
     return f"{m.step}|{m.line}|{m.label}|{r(m.move_deg)}|{','.join(m.axes)}"
 
 
+def _mean(xs: list[float]) -> float:
+    """np.mean of a short list, bit for bit: below 8 numbers numpy adds them in order, as sum() does,
+    without the cost of making an array (thousands of groups × axes × fields)."""
+    return sum(xs) / len(xs) if len(xs) < 8 else float(np.mean(xs))
+
+
+def _std1(xs: list[float]) -> float:
+    """np.std(xs, ddof=1), bit for bit in the same way."""
+    n = len(xs)
+    if n >= 8:
+        return float(np.std(xs, ddof=1))
+    m = sum(xs) / n
+    return math.sqrt(sum((v - m) * (v - m) for v in xs) / (n - 1))
+
+
 def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
     """The repeats of one `measure` (repeat 1, 2, … in a row, same step, line and move) form a group;
     its pose is that of repeat 1 (a measure without `return` steps on from where the last one ended)."""
@@ -453,11 +622,11 @@ def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
             verdicts = [r.verdict for r in rs]
             g.per_axis[axis] = GroupAxis(
                 axis=axis, n=len(rs),
-                expected_g=float(np.mean(exp)) if exp else None,
-                mean_difference_g=float(np.mean(diffs)) if diffs else None,
-                spread_g=float(np.std(diffs, ddof=1)) if len(diffs) >= 2 else None,
+                expected_g=_mean(exp) if exp else None,
+                mean_difference_g=_mean(diffs) if diffs else None,
+                spread_g=_std1(diffs) if len(diffs) >= 2 else None,
                 sigma_mean_g=float(math.sqrt(sum(s * s for s in sig)) / len(sig)) if sig and len(sig) == len(diffs) else None,
-                mean_ratio=float(np.mean(ratios)) if ratios else None,
+                mean_ratio=_mean(ratios) if ratios else None,
                 min_ratio=float(min(ratios)) if ratios else None,
                 max_ratio=float(max(ratios)) if ratios else None,
                 verdicts=verdicts,
@@ -678,22 +847,36 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
         samples = load_samples(run.path)
     rate = station_rate or samples.rate()
     superseded = {i for st in run.starts for i in (st.get("superseded_measurements") or [])}
-    ms = []
-    for ev in run.measurements:
-        if ev.get("id") in superseded:  # its step was re-run by `tiltlab resume`: the re-run counts
-            continue
+    # its step was re-run by `tiltlab resume`: the re-run counts
+    events = [ev for ev in run.measurements if ev.get("id") not in superseded]
+    # All windows of all measurements in one batched pass (window_stats_many), up to the first
+    # measurement whose windows are malformed; that one then raises below, in journal order.
+    spans = []
+    for ev in events:
         try:
-            ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models))
+            spans.append(design_weights(ev)[0])
+        except (KeyError, TypeError, ValueError):
+            break
+    flat = window_stats_many(samples, [sp for s in spans for sp in s], rate)
+    ms = []
+    at = 0
+    for i, ev in enumerate(events):
+        try:
+            if i < len(spans):
+                stats, at = flat[at : at + len(spans[i])], at + len(spans[i])
+            else:
+                stats = None
+            ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models, stats))
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"journal measurement {ev.get('id')!r}: malformed ({e})") from None
     groups = group_repeats(ms)
     measured_axes = {a for m in ms for a in m.axes}
     resolution = {a: resolution_bracket(groups, a, true_resolution_g) for a in AXES if a in measured_axes}
     incomplete = _incomplete_windows(run)
-    sampled = [{"step": w.get("step"), "name": w.get("phase"),
-                "stats": window_stats(samples, float(w["t0"]), float(w["t1"]), rate)}
-               for w in run.windows
-               if w.get("measurement") is None and w.get("t0") is not None and w.get("t1") is not None]
+    named = [w for w in run.windows
+             if w.get("measurement") is None and w.get("t0") is not None and w.get("t1") is not None]
+    named_stats = window_stats_many(samples, [(float(w["t0"]), float(w["t1"])) for w in named], rate)
+    sampled = [{"step": w.get("step"), "name": w.get("phase"), "stats": st} for w, st in zip(named, named_stats)]
     from .allan import analyse_windows
 
     return Analysis(ms, groups, resolution, criterion, incomplete=incomplete, sampled=sampled,
