@@ -21,6 +21,7 @@ COMMANDS = {
     "resume": ("tiltlab.engine.cmd_run", "resume_command", "Continue an interrupted run from its last completed step."),
     "test": ("tiltlab.engine.cmd_run", "test_command", "Run a procedure's expect/assert clauses in simulation."),
     "report": ("tiltlab.engine.cmd_report", "command", "Regenerate the reports of a run folder."),
+    "export": ("tiltlab.engine.cmd_export", "command", "Write a run folder's samples as CSV."),
     "runs": ("tiltlab.engine.cmd_history", "runs_command", "List and filter the run history."),
     "history": ("tiltlab.engine.cmd_history", "history_command", "A unit's figures across runs, with trend plots."),
     "region": ("tiltlab.engine.cmd_region", "command", "Effective-angle range of a move on a station."),

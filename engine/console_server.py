@@ -9,7 +9,7 @@ through the Executor's own request methods, the path SIGINT/SIGUSR1/SIGUSR2 take
 read-only viewers may watch; a control request must carry the token printed at start.
 
 Each measurement's verdict is decided off the scan thread, as soon as its event arrives: the tail of
-samples.csv (flushed before the event is written) through reports/analysis.analyse_measurement, the
+samples.rec (flushed before the event is written) through reports/analysis.analyse_measurement, the
 same function the report uses, so the page shows the verdict the report will give.
 """
 
@@ -92,44 +92,12 @@ def downsample(points, window_s: float = PLOT_WINDOW_S, n: int = PLOT_POINTS) ->
     return out
 
 
-def tail_samples(csv: Path, t0: float, chunk: int = 1 << 20):
-    """The samples of samples.csv from just before `t0` on, read from the end of the file (a run of
-    hours holds millions of rows; a measurement's windows are at its end)."""
-    from tiltlab.reports.samples import Samples, _parse_block
-
-    with open(csv, "rb") as f:
-        header = f.readline()
-        start = len(header)
-        f.seek(0, 2)
-        size = f.tell()
-        pos = size
-        while pos > start:
-            pos = max(start, pos - chunk)
-            f.seek(pos)
-            data = f.read(min(chunk, size - pos))
-            nl = data.find(b"\n") if pos > start else -1
-            first = data[nl + 1:] if pos > start else data
-            line = first.split(b"\n", 1)[0]
-            try:
-                if float(line.split(b",")[1]) < t0:
-                    pos = pos + nl + 1 if pos > start else pos
-                    break
-            except (IndexError, ValueError):
-                pass
-        f.seek(pos)
-        body = f.read(size - pos)
-    cut = body.rfind(b"\n")
-    body = body[:cut + 1]
-    if not body.strip():
-        return Samples.empty()
-    return Samples.from_matrix(_parse_block(body, csv, 0), "samples.csv")
-
-
 def measurement_verdicts(run_dir: Path, rec: dict, rate: float | None) -> dict:
     """{axis: {verdict, ratio, difference_g, expected_g, sigma_g}} of one measurement event."""
     from tiltlab.reports.analysis import analyse_measurement
+    from tiltlab.reports.samples import tail_samples
 
-    samples = tail_samples(Path(run_dir) / "samples.csv", float(rec["before"][0]) - 1.0)
+    samples = tail_samples(Path(run_dir), float(rec["before"][0]) - 1.0)
     m = analyse_measurement(rec, samples, rate)
     return {a: {"verdict": r.verdict, "ratio": _num(r.ratio), "difference_g": _num(r.difference_g),
                 "expected_g": _num(r.expected_g), "sigma_g": _num(r.sigma_g)}

@@ -2,10 +2,12 @@
 
 `journal.jsonl` gets one JSON object per event, written through to the OS at once as one whole line
 (a SIGKILL loses nothing already written; a full disk loses the events it refuses, never a part of one) and fsynced at every step boundary and fault (a power cut loses at most the
-current step). `samples.csv` gets the IMU's samples in blocks: the runtime hands over the arrays of
-each scan's batch and the writer formats a block at a time, flushed at least once a second of station
-time. Both files are only ever appended to; `repair()` cuts a line that a kill left half-written, so
-that `tiltlab resume` appends to whole lines.
+current step). `samples.rec` (engine/samplefile.py) gets the IMU's samples as fixed binary records in
+blocks: the runtime hands over the arrays of each scan's batch and the writer packs a block at a time,
+flushed at least once a second of station time. Both files are only ever appended to, in whole lines
+and whole records; `repair()` cuts a line or record that a kill left half-written, so that `tiltlab
+resume` appends to whole ones. A run folder made before samples.rec (samples.csv, perhaps with its
+binary twin samples.bin) is read as it is and resumed in its own format (CsvSampleWriter).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import events as journal_events
+from . import samplefile
 from .diagnostics import Diagnostic, DiagnosticError, Loc
 
 try:
@@ -30,11 +33,12 @@ except ImportError:  # pragma: no cover - not POSIX: no lock, the rest works
     fcntl = None
 
 JOURNAL = "journal.jsonl"
-SAMPLES = "samples.csv"
-SAMPLES_BIN = "samples.bin"  # binary twin of samples.csv for the reports (docs/run-folder.md)
-BIN_ROW = 48  # six little-endian float64
-SAMPLES_HEADER = "seq,t_s,ax_g,ay_g,az_g,temp_degC\n"
-_ROW = "%d,%.6f,%.10g,%.10g,%.10g,%.3f\n"
+SAMPLES = samplefile.NAME  # samples.rec: the sample file a run writes (docs/run-folder.md)
+# Run folders made before samples.rec: the CSV was the record, samples.bin its headerless twin
+SAMPLES_CSV = "samples.csv"
+SAMPLES_BIN = "samples.bin"
+BIN_ROW = 48  # the twin's record: six little-endian float64
+SAMPLES_HEADER = samplefile.CSV_HEADER
 
 
 def utc_stamp(now: datetime | None = None) -> str:
@@ -206,7 +210,77 @@ class Journal:
 
 
 class SampleWriter:
-    """samples.csv, appended in blocks. `add()` is called once per scan with that scan's batch.
+    """samples.rec, appended in blocks of fixed binary records (engine/samplefile.py). `add()` is
+    called once per scan with that scan's batch; `flush()` packs the pending batches into one block
+    and appends it with one write.
+
+    A block is written whole or not at all (a full disk): its samples are counted in `lost` (with
+    their time span), the file is cut back to its last whole record, and flush raises OSError."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.name = self.path.name
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        if not new:
+            with open(self.path, "rb") as f:
+                samplefile.check_header(self.path, f.read(samplefile.HEADER_BYTES))
+        self._f = _AppendFile(self.path)
+        if new:
+            self._f.append(samplefile.HEADER)
+        self._pending: list[tuple] = []
+        self.count = 0  # samples handed over by this writer (this process)
+        self.written = 0  # samples on disk (flushed)
+        self.lost = 0  # samples handed over that could not be written
+        self.lost_span: list[float] | None = None  # [first, last] t_s of the lost samples
+        self.error: str | None = None
+
+    def add(self, seq: np.ndarray, t: np.ndarray, accel: np.ndarray, temp: np.ndarray) -> None:
+        n = seq.shape[0]
+        if n:
+            # references only: the arrays are new per batch, and the block is built at flush time
+            self._pending.append((seq, t, accel, temp))
+            self.count += n
+
+    def flush(self) -> None:
+        if not self._pending:
+            return
+        p, self._pending = self._pending, []
+        if len(p) == 1:
+            seq, t, accel, temp = p[0]
+        else:
+            seq, t, accel, temp = (np.concatenate([x[k] for x in p]) for k in range(4))
+        n = seq.shape[0]
+        try:
+            self._f.append(samplefile.pack(seq, t, accel, temp))
+        except OSError as e:
+            self.lost += n
+            t0 = round(float(t[0]), 6) if self.lost_span is None else self.lost_span[0]
+            self.lost_span = [t0, round(float(t[-1]), 6)]
+            self.error = self.error or (e.strerror or str(e))
+            raise
+        self.written += n
+
+    def sync(self) -> None:
+        self.flush()
+        self._f.sync()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            try:
+                self.sync()
+            finally:
+                self._f.close()
+
+    def losses(self) -> list[str]:
+        if not self.lost:
+            return []
+        a, b = self.lost_span
+        return [f"{self.name}: {self.lost} sample(s) received and not written (t {a:.3f}–{b:.3f} s): {self.error}"]
+
+
+class CsvSampleWriter:
+    """samples.csv, appended in blocks: the writer of run folders made before samples.rec, which
+    `tiltlab resume` continues in their own format. `add()` is called once per scan with its batch.
 
     A block is written whole or not at all (a full disk): its rows are counted in `lost` (with their
     time span), the file keeps only whole rows, and flush raises OSError. samples.bin follows the
@@ -214,6 +288,7 @@ class SampleWriter:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
+        self.name = self.path.name
         new = not self.path.exists() or self.path.stat().st_size == 0
         self._f = _AppendFile(self.path)
         if new:
@@ -251,7 +326,7 @@ class SampleWriter:
         self._pending = []
         # One format operation for the whole block: per-row Python formatting would cost more
         # than the rest of the scan loop together at 200 Hz.
-        text = (_ROW * rows.shape[0]) % tuple(rows.ravel().tolist())
+        text = samplefile.format_csv(*rows.T)
         try:
             self._f.append(text.encode("ascii"))
         except OSError as e:
@@ -285,7 +360,34 @@ class SampleWriter:
         if not self.lost:
             return []
         a, b = self.lost_span
-        return [f"{SAMPLES}: {self.lost} sample(s) received and not written (t {a:.3f}–{b:.3f} s): {self.error}"]
+        return [f"{self.name}: {self.lost} sample(s) received and not written (t {a:.3f}–{b:.3f} s): {self.error}"]
+
+
+def samples_path(run_dir: str | Path) -> Path:
+    """The folder's sample file: samples.rec, or samples.csv in a folder made before it (one that
+    has samples.csv and no samples.rec); samples.rec for a new folder."""
+    run_dir = Path(run_dir)
+    rec, csv = run_dir / SAMPLES, run_dir / SAMPLES_CSV
+    return csv if csv.exists() and not rec.exists() else rec
+
+
+def open_sample_writer(run_dir: str | Path):
+    """The writer that appends to the folder's samples in its own format: samples.rec, or (a folder
+    made before it, resumed) samples.csv and its twin (docs/decisions.md)."""
+    path = samples_path(run_dir)
+    return CsvSampleWriter(path) if path.name == SAMPLES_CSV else SampleWriter(path)
+
+
+def _is_csv(path: Path) -> bool:
+    return path.suffix == ".csv"
+
+
+def sample_count(path: str | Path) -> int:
+    """Whole samples in a sample file (samples.rec or samples.csv); 0 when it does not exist."""
+    path = Path(path)
+    if not path.exists():
+        return 0
+    return _csv_rows(path) if _is_csv(path) else samplefile.count(path)
 
 
 def describe_kept(run_dir: str | Path) -> list[str]:
@@ -306,11 +408,13 @@ def describe_kept(run_dir: str | Path) -> list[str]:
                        + (f"; {size - good_end} byte(s) of a torn tail" if good_end < size else ""))
         else:
             out.append(f"{JOURNAL}: no whole event")
-    csv = run_dir / SAMPLES
-    if csv.exists():
-        rows = _csv_rows(csv)
-        t_last = last_sample_time(csv)
-        out.append(f"{SAMPLES}: {rows} sample(s)" + (f", the last at t {t_last:.3f} s" if t_last is not None else ""))
+    spath = samples_path(run_dir)
+    if spath.exists():
+        rows = sample_count(spath)
+        t_last = last_sample_time(spath)
+        torn = "" if _is_csv(spath) else _torn_bytes(spath)
+        out.append(f"{spath.name}: {rows} sample(s)" + (f", the last at t {t_last:.3f} s" if t_last is not None else "")
+                   + (f"; {torn} byte(s) of a torn record" if torn else ""))
     for name in REPORTS:
         if (run_dir / name).is_file():
             out.append(f"{name}: written")
@@ -385,7 +489,13 @@ def read_journal(path: str | Path) -> list[dict]:
 
 
 def read_samples(path: str | Path) -> dict[str, np.ndarray]:
-    """samples.csv as arrays: seq (int64), t, ax, ay, az, temp; a cut last line is ignored."""
+    """A sample file as arrays: seq (int64), t, ax, ay, az, temp. samples.rec: its whole records (a
+    torn last one is ignored); samples.csv (older folders): its rows, a cut last line ignored."""
+    path = Path(path)
+    if not _is_csv(path):
+        r = samplefile.read(path)
+        return {"seq": r["seq"], "t": r["t_s"], "ax": r["ax_g"], "ay": r["ay_g"], "az": r["az_g"],
+                "temp": r["temp_degC"]}
     with open(path, encoding="ascii") as f:
         header = f.readline()
         if header != SAMPLES_HEADER:
@@ -424,13 +534,44 @@ def _cut_partial_line(path: Path) -> int:
 
 
 def repair(run_dir: str | Path) -> dict[str, int]:
-    """Before appending to an interrupted run: drop half-written last lines of journal and samples,
-    and bring samples.bin back to exactly the CSV's rows (a kill may leave it a block behind or a
-    torn record ahead)."""
+    """Before appending to an interrupted run: drop the half-written last line of the journal and
+    the torn last record of samples.rec ({file: bytes removed}). An older folder's samples.csv loses
+    its half-written last line, and its samples.bin is brought back to exactly the CSV's rows (a
+    kill may leave it a block behind or a torn record ahead)."""
     run_dir = Path(run_dir)
-    out = {JOURNAL: _cut_journal_tail(run_dir / JOURNAL), SAMPLES: _cut_partial_line(run_dir / SAMPLES)}
-    _repair_bin(run_dir)
+    spath = samples_path(run_dir)
+    out = {JOURNAL: _cut_journal_tail(run_dir / JOURNAL)}
+    if _is_csv(spath):
+        out[SAMPLES_CSV] = _cut_partial_line(spath)
+        _repair_bin(run_dir)
+    else:
+        out[SAMPLES] = _cut_torn_record(spath)
     return out
+
+
+def _torn_bytes(path: Path) -> int:
+    """Bytes after the last whole record of samples.rec (a write a kill cut)."""
+    size = path.stat().st_size
+    if size <= samplefile.HEADER_BYTES:
+        return 0
+    return (size - samplefile.HEADER_BYTES) % samplefile.RECORD_BYTES
+
+
+def _cut_torn_record(path: Path) -> int:
+    """Truncate samples.rec to its whole records (a header a kill cut is written whole again)."""
+    if not path.exists():
+        return 0
+    size = path.stat().st_size
+    with open(path, "rb+") as f:
+        samplefile.check_header(path, f.read(samplefile.HEADER_BYTES))
+        if size < samplefile.HEADER_BYTES:
+            f.seek(0)
+            f.write(samplefile.HEADER)
+            return 0
+        keep = samplefile.HEADER_BYTES + samplefile.whole_records(size) * samplefile.RECORD_BYTES
+        if keep != size:
+            f.truncate(keep)
+    return size - keep
 
 
 def _cut_journal_tail(path: Path) -> int:
@@ -457,7 +598,7 @@ def _csv_rows(path: Path) -> int:
 
 
 def _repair_bin(run_dir: Path) -> None:
-    b, csv = run_dir / SAMPLES_BIN, run_dir / SAMPLES
+    b, csv = run_dir / SAMPLES_BIN, run_dir / SAMPLES_CSV
     if not b.exists() or not csv.exists():
         return
     n_csv = _csv_rows(csv)
@@ -476,10 +617,19 @@ def _repair_bin(run_dir: Path) -> None:
 
 
 def last_sample_time(path: str | Path) -> float | None:
-    """t_s of the last complete row of samples.csv (to continue the clock after it on resume)."""
+    """t_s of the last whole sample of a sample file (to continue the clock after it on resume):
+    the last whole record of samples.rec, or the last complete row of an older samples.csv."""
     path = Path(path)
     if not path.exists():
         return None
+    if not _is_csv(path):
+        n = samplefile.count(path)
+        if n == 0:
+            return None
+        with open(path, "rb") as f:
+            f.seek(samplefile.HEADER_BYTES + (n - 1) * samplefile.RECORD_BYTES)
+            rec = np.frombuffer(f.read(samplefile.RECORD_BYTES), dtype=samplefile.SAMPLE_DTYPE)
+        return float(rec["t_s"][0])
     with open(path, "rb") as f:
         size = f.seek(0, os.SEEK_END)
         back = min(size, 4096)

@@ -333,7 +333,7 @@ class RunResult:
     reason: str
     source: str | None
     run_dir: Path | None
-    samples: int  # rows of samples.csv written by this run (segment)
+    samples: int  # samples written to the run folder's sample file by this run (segment)
     last_completed_step: int
     measurements: list[dict]
     checks: list[dict]
@@ -649,11 +649,11 @@ class Executor:
             self.samples.flush()
         except OSError as e:
             if self._safe:  # the sequence goes on; the writer counts what it lost
-                msg = f"samples.csv: {e.strerror or e}"
+                msg = f"{self.samples.name}: {e.strerror or e}"
                 if msg not in self.record_errors:
                     self.record_errors.append(msg)
             else:
-                raise RunStop(FAULTED, "runtime", f"cannot write samples.csv: {e.strerror or e}") from None
+                raise RunStop(FAULTED, "runtime", f"cannot write {self.samples.name}: {e.strerror or e}") from None
 
     def _arm_imu(self, on: bool = True) -> None:
         """Interlocks on imu.* signals hold from the IMU's first sample (or the grace time) on,

@@ -228,7 +228,7 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
     `journal` is the folder's Journal when the caller already holds it (resume takes its lock before
     it looks at the folder); `forced` lists the source changes `resume --force` overrode.
     """
-    from .runfolder import JOURNAL, SAMPLES, Journal, SampleWriter
+    from .runfolder import JOURNAL, Journal, open_sample_writer
     from .runtime import Executor
 
     try:
@@ -250,7 +250,7 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
     if journal is None:
         journal = Journal(run_dir / JOURNAL)
     try:
-        samples = SampleWriter(run_dir / SAMPLES)
+        samples = open_sample_writer(run_dir)  # samples.rec; an older folder resumed: its samples.csv
     except BaseException:  # (a full disk before the first sample): the lock is not kept
         journal.close()
         raise
@@ -317,10 +317,10 @@ def write_reports(run_dir: Path, operator=None, record_errors=()):
     except DiagnosticError as e:
         print_diagnostics(e.diagnostics)
     except Exception as e:  # the raw record is on disk; `tiltlab report RUN_DIR` can retry
-        from .runfolder import REPORTS
+        from .runfolder import REPORTS, samples_path
 
         kept = [n for n in REPORTS if (Path(run_dir) / n).is_file()]
-        record = ("the run's record (journal.jsonl, samples.csv) is complete" if not record_errors else
+        record = (f"the run's record (journal.jsonl, {samples_path(run_dir).name}) is complete" if not record_errors else
                   "the run's record is NOT complete (see NOT RECORDED)")
         click.echo(f"warning: the reports could not be written ({type(e).__name__}: {e}); {record}; "
                    + (f"left from before: {', '.join(kept)}; " if kept else "no report files; ")
@@ -385,8 +385,8 @@ def prepare_resume(run_dir, *, force=False, reports=True):
     procedure and station copies with the hashes of the last `run_start` (E505 unless `force`),
     cut the torn tails (repair) and load the sources: a ResumePlan."""
     from .dsl import load_procedure
-    from .runfolder import (JOURNAL, SAMPLES, Journal, RunFolderBusy, last_sample_time, repair,
-                            source_changes, stale_outputs)
+    from .runfolder import (JOURNAL, Journal, RunFolderBusy, last_sample_time, repair, sample_count,
+                            samples_path, source_changes, stale_outputs)
     from .station import load_station
 
     run_dir = Path(run_dir)
@@ -419,12 +419,11 @@ def prepare_resume(run_dir, *, force=False, reports=True):
         repaired = repair(run_dir)
         proc = load_procedure(run_dir / "procedure.yaml")
         station = load_station(run_dir / "station.yaml")
-        t_samples = last_sample_time(run_dir / SAMPLES) or 0.0
+        t_samples = last_sample_time(samples_path(run_dir)) or 0.0
         # the resumed segment's clock starts after everything already recorded, on a whole second
         t_offset = float(math.ceil(max(t_last, t_samples)) + 1)
         seed = int(starts[0].get("seed", 0)) + len(starts)  # fresh noise, still reproducible
-        with open(run_dir / SAMPLES, "rb") as f:
-            samples_before = max(0, sum(1 for _ in f) - 1)
+        samples_before = sample_count(samples_path(run_dir))
         return ResumePlan(run_dir, journal, proc, station, point, seed, t_offset, samples_before,
                           starts[-1].get("operator"), changes, repaired)
     except BaseException:

@@ -1,11 +1,16 @@
-"""Reading a run's IMU samples fast: `samples.csv`, or its binary twin `samples.bin` when present.
+"""Reading a run's IMU samples fast: `samples.rec`, or an older run folder's `samples.csv` (or its
+binary twin `samples.bin` when present).
 
-A run of 10^7 samples (14 h at 200 Hz) is ~700 MB of CSV. numpy's C `loadtxt` parses it at about
-0.4 s per 10^6 rows on this machine, too slow for the 2-s analysis target; the runtime therefore also
-appends every sample to `samples.bin` (docs/run-folder.md): raw little-endian float64 records of the
-six CSV columns, which are memory-mapped here at no parsing cost. The CSV stays the record of the
-run; the binary file is used only when it agrees with the CSV's last row (so a stale or torn side
-file never silently replaces the data), else the CSV is parsed in chunks.
+A run writes its samples as fixed binary records (`samples.rec`, engine/samplefile.py and
+docs/run-folder.md): a 128-byte header, then 48-byte little-endian records of SAMPLE_DTYPE, which
+are memory-mapped here at no parsing cost. A numpy user reads one with `read(path)` (or
+`np.fromfile(path, dtype=SAMPLE_DTYPE, offset=HEADER_BYTES)`), a pandas user with
+`pd.DataFrame(read(path))`.
+
+Run folders made before samples.rec hold `samples.csv` (~700 MB for 10^7 samples; numpy's C
+`loadtxt` parses it at about 0.4 s per 10^6 rows) and often `samples.bin`: raw little-endian float64
+records of the six CSV columns, used only when it agrees with the CSV's last row (so a stale or torn
+side file never silently replaces the data), else the CSV is parsed in chunks.
 """
 
 from __future__ import annotations
@@ -16,8 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-COLUMNS = ("seq", "t_s", "ax_g", "ay_g", "az_g", "temp_degC")
-BIN_NAME = "samples.bin"
+from tiltlab.engine import samplefile
+from tiltlab.engine.samplefile import HEADER_BYTES, SAMPLE_DTYPE, SampleFileError, read  # noqa: F401 (the API)
+
+COLUMNS = samplefile.COLUMNS
+REC_NAME = samplefile.NAME
+BIN_NAME = "samples.bin"  # older folders: the CSV's headerless twin
 CSV_NAME = "samples.csv"
 RECORD = np.dtype("<f8")  # one record = len(COLUMNS) of these
 RECORD_BYTES = RECORD.itemsize * len(COLUMNS)
@@ -25,18 +34,18 @@ CACHE_MIN_ROWS = 200_000  # below this the CSV parses in well under a second; no
 
 
 class SamplesError(ValueError):
-    """samples.csv is missing or unreadable; the message says which file and line."""
+    """A sample file is unreadable; the message says which file (and line, for a CSV)."""
 
 
 @dataclass
 class Samples:
     """All samples of a run, in arrival order. Arrays may be memory-mapped views (read-only)."""
 
-    seq: np.ndarray  # float64 holding integers (exact below 2^53)
+    seq: np.ndarray  # int64 (samples.rec), or float64 holding integers (an older folder's CSV)
     t: np.ndarray  # s, engine clock
     accel: np.ndarray  # (n, 3) g; may be a strided view of the record matrix
     temp: np.ndarray
-    source: str = ""  # "samples.bin" | "samples.csv" | "" (no samples)
+    source: str = ""  # "samples.rec" | "samples.bin" | "samples.csv" | "" (no samples)
     notes: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
@@ -46,6 +55,15 @@ class Samples:
     def empty(cls, note: str = "") -> "Samples":
         m = np.empty((0, 6))
         return cls(m[:, 0], m[:, 1], m[:, 2:5], m[:, 5], "", [note] if note else [])
+
+    @classmethod
+    def from_rec(cls, path: Path) -> "Samples":
+        """samples.rec memory-mapped: views of its records, nothing copied."""
+        try:
+            m, seq = samplefile.matrix(path)
+        except SampleFileError as e:
+            raise SamplesError(str(e)) from None
+        return cls(seq, m[:, 1], m[:, 2:5], m[:, 5], REC_NAME, [])
 
     @classmethod
     def from_matrix(cls, m: np.ndarray, source: str, notes=None) -> "Samples":
@@ -69,12 +87,16 @@ class Samples:
 
 
 def load_samples(run_dir: str | Path, *, cache: bool = False) -> Samples:
-    """The run's samples: samples.bin when it agrees with samples.csv, else samples.csv parsed.
+    """The run's samples: samples.rec; in an older folder without it, samples.bin when it agrees with
+    samples.csv, else samples.csv parsed.
 
     `cache`: after parsing a large CSV, write samples.bin so that the next report is fast (the check
     against the CSV's last row keeps a cache that a later `tiltlab resume` made stale from being used).
     """
     run_dir = Path(run_dir)
+    rec = run_dir / REC_NAME
+    if rec.exists():
+        return Samples.from_rec(rec)
     csv = run_dir / CSV_NAME
     binf = run_dir / BIN_NAME
     if binf.exists():
@@ -85,7 +107,7 @@ def load_samples(run_dir: str | Path, *, cache: bool = False) -> Samples:
     else:
         notes = []
     if not csv.exists():
-        return Samples.empty(f"{CSV_NAME} is missing: no samples were recorded")
+        return Samples.empty(f"{REC_NAME} is missing: no samples were recorded")
     m = parse_csv(csv)
     if cache and m.shape[0] >= CACHE_MIN_ROWS:
         try:
@@ -213,8 +235,60 @@ def _parse_block(body: bytes, csv: Path, first_line: int) -> np.ndarray:
 
 
 def write_bin(run_dir: str | Path, m: np.ndarray) -> Path:
-    """Write (or replace) samples.bin from an (n, 6) matrix — for tests, benches and `tiltlab report`'s
-    cache; the runtime appends the same records as it writes the CSV."""
+    """Write (or replace) an older folder's samples.bin from an (n, 6) matrix — `tiltlab report`'s
+    cache of a large samples.csv, and tests and benches of such folders."""
     path = Path(run_dir) / BIN_NAME
     np.ascontiguousarray(m, dtype=RECORD).tofile(path)
     return path
+
+
+def write_rec(run_dir: str | Path, seq, t, accel, temp) -> Path:
+    """Write (or replace) samples.rec from arrays, as the runtime appends them — for synthetic run
+    folders (reports/synth.py), tests and benches."""
+    path = Path(run_dir) / REC_NAME
+    with open(path, "wb") as f:
+        f.write(samplefile.HEADER)
+        f.write(samplefile.pack(np.asarray(seq, np.int64), np.asarray(t, float), np.asarray(accel, float),
+                                np.asarray(temp, float)))
+    return path
+
+
+def tail_samples(run_dir: str | Path, t0: float, chunk: int = 1 << 20) -> Samples:
+    """The samples from just before `t0` on (the live console's verdicts of a measurement that just
+    ended, at the end of a file that may hold millions): a slice of samples.rec's memory map, or an
+    older folder's samples.csv read from its end."""
+    run_dir = Path(run_dir)
+    rec = run_dir / REC_NAME
+    if rec.exists():
+        s = Samples.from_rec(rec)
+        i0 = max(0, int(np.searchsorted(s.t, t0, side="left")) - 1)
+        return Samples(s.seq[i0:], s.t[i0:], s.accel[i0:], s.temp[i0:], REC_NAME, [])
+    csv = run_dir / CSV_NAME
+    if not csv.exists():
+        return Samples.empty()
+    with open(csv, "rb") as f:
+        header = f.readline()
+        start = len(header)
+        f.seek(0, 2)
+        size = f.tell()
+        pos = size
+        while pos > start:
+            pos = max(start, pos - chunk)
+            f.seek(pos)
+            data = f.read(min(chunk, size - pos))
+            nl = data.find(b"\n") if pos > start else -1
+            first = data[nl + 1:] if pos > start else data
+            line = first.split(b"\n", 1)[0]
+            try:
+                if float(line.split(b",")[1]) < t0:
+                    pos = pos + nl + 1 if pos > start else pos
+                    break
+            except (IndexError, ValueError):
+                pass
+        f.seek(pos)
+        body = f.read(size - pos)
+    cut = body.rfind(b"\n")
+    body = body[:cut + 1]
+    if not body.strip():
+        return Samples.empty()
+    return Samples.from_matrix(_parse_block(body, csv, 0), CSV_NAME)

@@ -16,7 +16,7 @@ import numpy as np
 
 from tiltlab.engine.signals import AXES
 
-from .samples import write_bin
+from .samples import write_bin, write_rec
 
 DEFAULT_PROCEDURE = """tiltlab: 1
 procedure: synthetic
@@ -77,6 +77,9 @@ class SynthRun:
     station_text: str = DEFAULT_STATION
     drop: list = field(default_factory=list)  # (t0, t1) ranges of samples to leave out (lost frames)
     cut_after: float | None = None  # end the run (faulted) at this time: later samples/events are lost
+    # "rec": samples.rec, as the runtime writes; "csv": samples.csv, as a run folder made before
+    # samples.rec (with `write_bin`, also its samples.bin twin)
+    sample_format: str = "rec"
     write_bin: bool = False
     temp: float = 25.0
     ar1: float = 0.0  # AR(1) coefficient of the noise (correlated noise), 0 = white
@@ -192,6 +195,9 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
     with open(path / "journal.jsonl", "w", encoding="utf-8") as f:
         for e in ev:
             f.write(json.dumps(e) + "\n")
+    if spec.sample_format == "rec" and not spec.write_bin:
+        write_rec(path, seq, tt, aa, np.full(tt.size, spec.temp))
+        return path
     write_samples_csv(path / "samples.csv", seq, tt, aa, np.full(tt.size, spec.temp))
     if spec.write_bin:
         m = np.column_stack([seq.astype(float), tt, aa, np.full(tt.size, spec.temp)])
