@@ -9,7 +9,7 @@ N = 2 µg/√Hz over a 60 s dwell, per-position means are drawn from the noise m
 the σ the fit reports (1 within ±15 % is the issue's criterion), the largest |estimate − truth|/σ, and
 then the time of one fit and of `tiltlab check` on the shipped procedure (best and median of repeats:
 the machine is shared). With RUNS > 0 (default 0) it also runs the 24-position tumble end to end RUNS
-times on the simulated paper station with K2 and without drift (10 s dwells: runtime, samples.csv,
+times on the simulated paper station with K2 and without drift (10 s dwells: runtime, samples.rec,
 reports; ~2 s of wall time a run) and prints the same spread against σ for the whole chain.
 """
 

@@ -13,8 +13,12 @@ then, median of --runs unless said otherwise:
   rss        peak RSS (VmHWM) of a fresh process running the 8-step with every dwell set to
              --rss-dwell seconds (default 3 h, the table's case; takes minutes) and, beside it, with
              60 s dwells: flat in the window length is the target.      target <= 150 MB
-  folder     size of the run folder of procedures/resolution-staircase.yaml (one run), per file.
+  folder     size of the run folder of procedures/resolution-staircase.yaml (one run), per file,
+             beside what the same samples took before samples.rec (samples.csv + samples.bin).
                                                                           target <= 125 MB
+  export     `tiltlab export` of that folder to CSV (fresh process, -o FILE): wall time and MB/s of
+             CSV; and the sample writer's cost in the scan loop for the same samples in 1 s blocks,
+             the old CSV + twin writer beside samples.rec's (in process, min of --runs).
   check      `tiltlab check` of the 8-step, wall, divided by the wall of
              `python -c "import numpy, yaml, lark, click"` (runs interleaved, medians).
                                                                           target <= 1.15
@@ -125,16 +129,59 @@ def bench_rss(tmp: Path, dwell_s: float) -> None:
     print(f"rss       peak RSS, 8-step, scan loop: {';  '.join(rows)}   target <= 150 MB, flat in the dwell")
 
 
-def bench_folder(tmp: Path) -> None:
+def bench_folder(tmp: Path) -> Path:
     out = tmp / "staircase"
     t = wall(TILTLAB + ["run", str(STAIRCASE), "--out", str(out)], cwd=REPO)
     (run_dir,) = [p for p in out.iterdir() if p.is_dir()]
     files = sorted(((f.stat().st_size, f.relative_to(run_dir)) for f in run_dir.rglob("*") if f.is_file()), reverse=True)
     total = sum(s for s, _ in files)
     big = ", ".join(f"{name} {s / 1e6:.0f} MB" for s, name in files[:3])
-    print(f"folder    run folder of the shipped staircase: {total / 1e6:.0f} MB ({big}; run {t:.1f} s wall)"
+    old = ""
+    rec = run_dir / "samples.rec"
+    if rec.exists():  # the same samples as the folder held them before: samples.csv and its 48-B-a-row twin
+        csv = tmp / "staircase.csv"
+        subprocess.run(TILTLAB + ["export", str(run_dir), "-o", str(csv)], check=True)
+        twin = rec.stat().st_size - 128
+        old = (f"; before samples.rec: {(total - rec.stat().st_size + csv.stat().st_size + twin) / 1e6:.0f} MB "
+               f"(samples.csv {csv.stat().st_size / 1e6:.0f} MB + samples.bin {twin / 1e6:.0f} MB)")
+    print(f"folder    run folder of the shipped staircase: {total / 1e6:.0f} MB ({big}; run {t:.1f} s wall){old}"
           f"   target <= 125 MB")
-    shutil.rmtree(out)
+    return run_dir
+
+
+def bench_export(tmp: Path, run_dir: Path, runs: int) -> None:
+    import numpy as np
+
+    from tiltlab.engine import runfolder as rf
+
+    out = tmp / "export.csv"
+    walls = [wall(TILTLAB + ["export", str(run_dir), "-o", str(out)]) for _ in range(runs)]
+    w = statistics.median(walls)
+    mb = out.stat().st_size / 1e6
+    n = rf.sample_count(run_dir / "samples.rec")
+    # The scan loop's writer for the same samples, 200 a block (a second at 200 Hz): old and new
+    s = rf.read_samples(run_dir)
+    accel = np.column_stack([s["ax"], s["ay"], s["az"]])
+    cost = {}
+    for name, make in (("csv+bin", lambda d: rf.CsvSampleWriter(d / "samples.csv")),
+                       ("rec", lambda d: rf.SampleWriter(d / "samples.rec"))):
+        best = float("inf")
+        for i in range(runs):
+            d = tmp / f"writer-{name}-{i}"
+            d.mkdir()
+            wr = make(d)
+            t0 = time.perf_counter()
+            for k in range(0, n, 200):
+                wr.add(s["seq"][k:k + 200], s["t"][k:k + 200], accel[k:k + 200], s["temp"][k:k + 200])
+                wr.flush()
+            wr.close()
+            best = min(best, time.perf_counter() - t0)
+            shutil.rmtree(d)
+        cost[name] = best
+    print(f"export    `tiltlab export` of the staircase ({n} samples) to CSV: median {w:.2f} s wall, "
+          f"{mb / w:.0f} MB/s ({mb:.0f} MB; runs {', '.join(f'{x:.2f}' for x in walls)});  "
+          f"scan-loop writer for them: old csv+bin {cost['csv+bin']:.2f} s, samples.rec {cost['rec']:.3f} s "
+          f"({cost['csv+bin'] / cost['rec']:.0f} x less)")
 
 
 def bench_check(runs: int) -> None:
@@ -189,7 +236,7 @@ def main() -> None:
     ap.add_argument("--rss-dwell", type=float, default=3 * 3600.0, help="dwell of the peak-RSS run, s")
     ap.add_argument("--analysis-samples", type=int, default=10_000_000)
     ap.add_argument("--skip", nargs="*", default=[],
-                    choices=["scan", "run", "rss", "folder", "check", "check10k", "analysis"])
+                    choices=["scan", "run", "rss", "folder", "export", "check", "check10k", "analysis"])
     a = ap.parse_args()
     print(f"issue 13 bench, {os.cpu_count()} cores, load average {load()}")
     with tempfile.TemporaryDirectory(prefix="bench13-") as d:
@@ -201,8 +248,10 @@ def main() -> None:
             bench_run(tmp, a.runs, station_s)
         if "rss" not in a.skip:
             bench_rss(tmp, a.rss_dwell)
-        if "folder" not in a.skip:
-            bench_folder(tmp)
+        if "folder" not in a.skip or "export" not in a.skip:
+            folder = bench_folder(tmp)
+            if "export" not in a.skip:
+                bench_export(tmp, folder, a.runs)
         if "check" not in a.skip:
             bench_check(a.runs)
         if "check10k" not in a.skip:

@@ -3,7 +3,7 @@
 FILE (relative to the station file) is a run folder's calibration.json, or its result.json, whose
 `calibration` holds K0, s, M and K2 (engine/calibration.py). Every batch the driver reads is then
 corrected sample by sample, a = K1⁻¹·(y − K0 − K2 ∘ a²) (`calibration.correct`), before the runtime
-sees it, so samples.csv, the live signals and the reports all hold corrected values. Any IMU driver
+sees it, so samples.rec, the live signals and the reports all hold corrected values. Any IMU driver
 is wrapped the same way; the run's journal names the file and its SHA-256 beside the driver.
 """
 

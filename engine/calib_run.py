@@ -4,7 +4,7 @@ The interpreter (engine/calib_interp.py) moves the table to each position and se
 `calibration` primitive journals the start (`started`), its `calibration_window` primitive samples
 the dwell and journals a `calibration_position` event with the pose, the model's input a and the
 window (`window`). The fit is not done here: the reports (reports/calibration.py) recompute every
-mean from samples.csv and fit, so `tiltlab report` regenerates it and a run cut short keeps every
+mean from samples.rec and fit, so `tiltlab report` regenerates it and a run cut short keeps every
 completed position.
 """
 

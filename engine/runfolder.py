@@ -490,8 +490,11 @@ def read_journal(path: str | Path) -> list[dict]:
 
 def read_samples(path: str | Path) -> dict[str, np.ndarray]:
     """A sample file as arrays: seq (int64), t, ax, ay, az, temp. samples.rec: its whole records (a
-    torn last one is ignored); samples.csv (older folders): its rows, a cut last line ignored."""
+    torn last one is ignored); samples.csv (older folders): its rows, a cut last line ignored.
+    A run folder for `path` reads the folder's sample file (samples_path)."""
     path = Path(path)
+    if path.is_dir():
+        path = samples_path(path)
     if not _is_csv(path):
         r = samplefile.read(path)
         return {"seq": r["seq"], "t": r["t_s"], "ax": r["ax_g"], "ay": r["ay_g"], "az": r["az_g"],

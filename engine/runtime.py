@@ -333,7 +333,7 @@ class RunResult:
     reason: str
     source: str | None
     run_dir: Path | None
-    samples: int  # samples written to the run folder's sample file by this run (segment)
+    samples: int  # rows of samples.csv written by this run (segment)
     last_completed_step: int
     measurements: list[dict]
     checks: list[dict]

@@ -2,7 +2,7 @@
 report section (docs/calibration.md, docs/results.md).
 
 The runtime journals one `calibration_position` event per position (pose, the model's input a, the
-window); everything else is recomputed here from samples.csv: each position's mean, its σ from the
+window); everything else is recomputed here from samples.rec: each position's mean, its σ from the
 station's noise model (or, when the station gives none, from the window's scatter), the fit
 (engine/calibration.py), χ² and the residuals.
 """

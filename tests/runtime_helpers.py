@@ -75,11 +75,11 @@ def events(run_dir: Path, kind: str | None = None) -> list[dict]:
 def samples(run_dir: Path) -> dict[str, np.ndarray]:
     from tiltlab.engine.runfolder import read_samples
 
-    return read_samples(Path(run_dir) / "samples.csv")
+    return read_samples(Path(run_dir))  # samples.rec (or an older folder's samples.csv)
 
 
 def segments(run_dir: Path) -> list[dict[str, np.ndarray]]:
-    """samples.csv cut where a resumed run restarted its device (seq back to 0)."""
+    """The run's samples cut where a resumed run restarted its device (seq back to 0)."""
     s = samples(run_dir)
     cuts = [0] + [int(i) + 1 for i in np.flatnonzero(np.diff(s["seq"]) < 0)] + [len(s["seq"])]
     return [{k: v[a:b] for k, v in s.items()} for a, b in zip(cuts[:-1], cuts[1:])]

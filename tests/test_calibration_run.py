@@ -1,5 +1,5 @@
 """A calibration run end to end on the simulated station: the runtime visits the positions, the reports
-fit them from samples.csv, and the outputs (result.json `calibration`, calibration.json, the imucal
+fit them from samples.rec, and the outputs (result.json `calibration`, calibration.json, the imucal
 export, the report section) hold the simulator's truth within 4σ; a station that references the
 calibration then reads corrected values."""
 
@@ -71,7 +71,7 @@ def test_the_means_are_recomputed_from_the_samples_and_agree_with_the_runtime(ca
     live = events(run_dir, "calibration_position")
     assert [e["index"] for e in live] == list(range(1, 25))  # numbered from 1, as measurements are
     for e, p in zip(live, result["calibration"]["positions"]):
-        for a in "xyz":  # samples.csv keeps 10 significant digits
+        for a in "xyz":
             assert p["mean_g"][a] == pytest.approx(e["mean_g"][a], abs=2e-10)
         assert p["input_g"] == e["input_g"] and p["pose_deg"] == e["pose_deg"]
 
@@ -176,7 +176,7 @@ def test_a_calibration_without_a_fit_cannot_be_applied(tmp_path):
 def cut_after(run_dir, out, positions: int):
     """A copy of the run folder with the journal as a run killed after `positions` positions leaves it."""
     out.mkdir()
-    for name in ("procedure.yaml", "station.yaml", "samples.csv"):
+    for name in ("procedure.yaml", "station.yaml", "samples.rec"):
         (out / name).write_bytes((run_dir / name).read_bytes())
     keep, seen = [], 0
     for line in (run_dir / "journal.jsonl").read_text().splitlines():
@@ -210,12 +210,12 @@ def test_a_step_done_again_by_resume_counts_once(calibrated, tmp_path):
     doubled = lines[:cut + 1] + lines[first:]
     out = tmp_path / "resumed"
     out.mkdir()
-    for name in ("procedure.yaml", "station.yaml", "samples.csv"):
+    for name in ("procedure.yaml", "station.yaml", "samples.rec"):
         (out / name).write_bytes((run_dir / name).read_bytes())
     (out / "journal.jsonl").write_text("\n".join(doubled) + "\n")
     c = write_all(out, formats=("json",))["calibration"]
     assert len(c["positions"]) == 24 and c["model"]["error"] is None
-    assert c["bias_g"] == pytest.approx(result["calibration"]["bias_g"], abs=1e-15)  # samples.csv, not .bin
+    assert c["bias_g"] == pytest.approx(result["calibration"]["bias_g"], abs=1e-15)
 
 
 def test_station_k2_reaches_the_output(tmp_path):

@@ -77,6 +77,12 @@ def test_bad_run_dir_is_a_clear_error_without_traceback(tmp_path, make, message)
 def test_corrupt_samples_are_a_clear_error(tmp_path):
     ms = [SynthMeasurement(expected_g={"x": 12e-6, "y": 0.0, "z": 0.0}, axes=("x",))]
     run = make_run(tmp_path / "run", SynthRun(ms, seed=5))
+    (run / "samples.rec").write_bytes(b"TILTLAB SAMPLES v9\n" + (run / "samples.rec").read_bytes()[19:])
+    p = tiltlab("report", run)
+    assert p.returncode == 1 and "Traceback" not in p.stderr
+    assert "samples.rec: 'TILTLAB SAMPLES v9' is a newer sample format than this tiltlab reads (v1)" in p.stderr
+    # an older folder's samples.csv: the bad line is named
+    run = make_run(tmp_path / "old", SynthRun(ms, seed=5, sample_format="csv"))
     lines = (run / "samples.csv").read_text().splitlines()
     lines[10] = "garbage,row"
     (run / "samples.csv").write_text("\n".join(lines) + "\n")
@@ -139,7 +145,7 @@ def test_a_killed_run_without_run_end_is_incomplete(tmp_path):
 def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
     """Kill a staircase inside its loop step (journal cut after two measurements), report, resume: the
     step is re-run, the cut measurements are superseded, and the samples read are all of them (the
-    runtime's samples.bin twin follows the CSV through the resume)."""
+    resumed segment appends to samples.rec)."""
     from tiltlab.engine.session import resume as continue_run, start as start_run
 
     res = start_run(str(DATA / "procedures" / "staircase-10ug.yaml"), out=str(tmp_path), seed=5, reports=False)
@@ -156,7 +162,7 @@ def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
     result = json.loads(p.stdout)
     assert result["status"] == "completed" and result["header"]["resumed"] is True
     assert [m["id"] for m in result["measurements"]] == [3, 4, 5, 6]  # ids from 1: the re-run goes on from 3
-    assert result["samples"]["count"] == S.parse_csv(run / "samples.csv").shape[0] > cut["samples"]["count"]
+    assert result["samples"]["count"] == S.read(run / "samples.rec").shape[0] > cut["samples"]["count"]
     r = result["resolution"]["x"]
     assert r["lower_g"] == pytest.approx(9e-6) and r["upper_g"] == pytest.approx(11e-6)
 

@@ -29,7 +29,7 @@ def test_the_readme_quick_start_runs_the_paper_procedure(tmp_path):
     assert f"run folder: {run_dir.relative_to(tmp_path)}" in r.stdout or f"run folder: {run_dir}" in r.stdout
     for line in ("step 8/8: home", "completed", "measurements"):
         assert line in r.stdout
-    for name in ("procedure.yaml", "station.yaml", "journal.jsonl", "samples.csv", "result.json", "report.md",
+    for name in ("procedure.yaml", "station.yaml", "journal.jsonl", "samples.rec", "result.json", "report.md",
                  "report.html"):
         assert (run_dir / name).is_file(), name
 

@@ -226,3 +226,22 @@ def test_the_readme_test_time_is_the_one_the_suite_bench_compares_with():
         sys.path.pop(0)
     lo, hi = bench_suite.readme_minutes(_text(REPO / "README.md"))
     assert 0 < lo <= hi <= 6
+
+
+def test_the_sample_file_is_laid_out_as_docs_run_folder_says():
+    """An independent reader works from docs/run-folder.md alone: its header text, byte offsets,
+    types and CSV example are the code's."""
+    from tiltlab.engine import samplefile
+
+    text = _text(REPO / "docs" / "run-folder.md")
+    flat = " ".join(text.split())  # the prose is wrapped
+    first, second = samplefile.HEADER.decode("ascii").split("\n")[:2]
+    assert f"Its first line is `{first}`" in flat and f"`{second.rstrip()}`" in flat
+    rows = re.findall(r"^\| (\d+)–(\d+) \| `(\w+)` \| (\w+)", text, re.M)
+    assert [r[2] for r in rows] == list(samplefile.SAMPLE_DTYPE.names)
+    for lo, hi, name, kind in rows:
+        dt, off = samplefile.SAMPLE_DTYPE.fields[name]
+        assert (int(lo), int(hi) + 1 - int(lo)) == (off, dt.itemsize) and dt.byteorder in "<="
+        assert kind == {"i": "int64", "f": "float64"}[dt.kind]
+    assert samplefile.HEADER_BYTES == 128 and "offset=128" in text and "Bytes 0–127: the header" in flat
+    assert samplefile.CSV_ROW % (0, 0.0, 1.2e-6, -3.4e-6, -1.0000021, 25.0) in text

@@ -3,10 +3,9 @@
 The stations are the shipped lab-modbus / lab-scpi files with faster frames (180 deg/s, settling with
 tau 0.05 s) so that each run takes seconds; the simulated twin is the same file with the sim drivers,
 so both runs have the same physics. Each fault test checks that the run ends in the safe state with the reason recorded
-and that every sample the driver received is in samples.csv (gaps only where frames were dropped).
+and that every sample the driver received is in samples.rec (gaps only where frames were dropped).
 """
 
-import csv
 import json
 import os
 import re
@@ -131,7 +130,7 @@ def run(procedure, station, out, env=None, realtime=True, background=False):
     cmd = TILTLAB + ["run", str(procedure), "--station", str(station), "--out", str(out)]
     if realtime:
         cmd.append("--realtime")
-    # No figures: these tests read result.json, the journal and samples.csv, and drawing the plots
+    # No figures: these tests read result.json, the journal and samples.rec, and drawing the plots
     # costs ~0.7 s a run (tests/test_html_report.py checks the figures).
     env = dict(env or os.environ, TILTLAB_REPORT_PLOTS="0")
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
@@ -152,11 +151,10 @@ def journal(run_dir):
 
 
 def samples(run_dir):
-    with open(run_dir / "samples.csv") as f:
-        rows = list(csv.DictReader(f))
-    seq = np.array([int(r["seq"]) for r in rows])
-    accel = np.array([[float(r["ax_g"]), float(r["ay_g"]), float(r["az_g"])] for r in rows])
-    return seq, accel
+    from tiltlab.reports.samples import read
+
+    r = read(run_dir / "samples.rec")
+    return r["seq"], np.column_stack([r["ax_g"], r["ay_g"], r["az_g"]])
 
 
 def last_counters(events):
@@ -169,7 +167,7 @@ def assert_no_sample_lost(run_dir):
     assert len(seq) > 20  # at 200 Hz, at least 0.1 s of data (a fault run may end early)
     assert np.all(np.diff(seq) > 0), "samples out of order or repeated"
     dropped = last_counters(journal(run_dir))["dropped"]
-    assert int(seq[-1] - seq[0] + 1 - len(seq)) == dropped, "a received sample is missing from samples.csv"
+    assert int(seq[-1] - seq[0] + 1 - len(seq)) == dropped, "a received sample is missing from samples.rec"
 
 
 def assert_safe_state(run_dir, status, reason_pattern, safe_ok=True):

@@ -31,6 +31,7 @@ from click.testing import CliRunner
 from tiltlab.drivers.sim_imu import ImuSimParams
 from tiltlab.drivers.sim_table import TableSimParams
 from tiltlab.engine.cli import main
+from tiltlab.reports.samples import SAMPLE_DTYPE
 from tiltlab.engine.model import increment, reading
 from tiltlab.engine.station import load_station
 
@@ -179,7 +180,7 @@ EVENT_FIELDS = {
     "safe_state": {"actions", "ok"},
     "run_end": {"status", "reason", "samples", "last_completed_step"},
 }
-RUN_FILES = ("procedure.yaml", "station.yaml", "journal.jsonl", "samples.csv", "result.json", "report.md", "report.html")
+RUN_FILES = ("procedure.yaml", "station.yaml", "journal.jsonl", "samples.rec", "result.json", "report.md", "report.html")
 
 
 def assert_run_folder(run_dir: Path, procedure: Path) -> dict:
@@ -195,10 +196,10 @@ def assert_run_folder(run_dir: Path, procedure: Path) -> dict:
         missing = EVENT_FIELDS.get(e["event"], set()) - set(e)
         assert not missing, f"{e['event']} lacks {sorted(missing)}"
     assert [e["t"] for e in ev] == sorted(e["t"] for e in ev)
-    rows = np.loadtxt(run_dir / "samples.csv", delimiter=",", skiprows=1, ndmin=2)
-    assert (run_dir / "samples.csv").read_text().split("\n", 1)[0] == "seq,t_s,ax_g,ay_g,az_g,temp_degC"
+    rows = np.fromfile(run_dir / "samples.rec", dtype=SAMPLE_DTYPE, offset=128)  # as docs/run-folder.md says
+    assert (run_dir / "samples.rec").read_bytes().startswith(b"TILTLAB SAMPLES v1\n")
     assert ev[-1]["samples"] == len(rows)
-    assert np.array_equal(rows[:, 0], np.arange(len(rows)))  # one segment, no gaps
+    assert np.array_equal(rows["seq"], np.arange(len(rows)))  # one segment, no gaps
     result = json.loads((run_dir / "result.json").read_text())
     assert result["status"] == "completed"
     return result

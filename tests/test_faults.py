@@ -262,19 +262,19 @@ def test_sigkill_mid_measurement_loses_no_flushed_sample_and_resumes(tmp_path):
     try:
         run_dir = wait_for_run_folder(out)
         wait_for(lambda: _mid_measurement(run_dir), what="the middle of measurement 1")
-        flushed = (run_dir / "samples.csv").read_bytes()
+        flushed = (run_dir / "samples.rec").read_bytes()
         p.kill()
         p.wait(timeout=10)
     finally:
         p.kill()
     assert p.returncode == -signal.SIGKILL
-    flushed = flushed[: flushed.rfind(b"\n") + 1]  # complete lines the OS had at that moment
-    assert flushed.count(b"\n") > 1000  # the before-window at least: 4 s at 200 Hz, flushed every second
+    flushed = flushed[: 128 + (len(flushed) - 128) // 48 * 48]  # whole records the OS had at that moment
+    assert (len(flushed) - 128) // 48 > 1000  # the before-window at least: 4 s at 200 Hz, flushed every second
     ev = journal_lines(run_dir)
     assert not any(e["event"] == "run_end" for e in ev)
     r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
-    final = (run_dir / "samples.csv").read_bytes()
+    final = (run_dir / "samples.rec").read_bytes()
     assert final.startswith(flushed)
     ev = events(run_dir)
     start2 = [e for e in ev if e["event"] == "run_start"][1]
@@ -501,7 +501,7 @@ def test_home_in_the_safe_state_of_a_faulted_table_is_reported_as_not_reached(tm
 
 
 def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
-    """samples.csv on a device that is full (/dev/full: every write fails with ENOSPC)."""
+    """samples.rec on a device that is full (/dev/full: every write fails with ENOSPC)."""
     from tiltlab.engine.session import load as _load
     from tiltlab.engine.runfolder import Journal, SampleWriter
 
@@ -510,12 +510,12 @@ def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
     table, imu, clock = sim_drivers(station)
     run_dir = tmp_path / "run"
     run_dir.mkdir()
-    journal, writer = Journal(run_dir / "journal.jsonl"), SampleWriter(run_dir / "samples.csv")
+    journal, writer = Journal(run_dir / "journal.jsonl"), SampleWriter(run_dir / "samples.rec")
     full = os.open("/dev/full", os.O_WRONLY)  # the writer's file descriptor now writes to a full device
     os.dup2(full, writer._f.fd)
     os.close(full)
     result = runtime.Executor(proc, station, table, imu, clock, journal=journal, samples=writer).run()
-    assert result.status == "faulted" and result.source == "runtime" and "samples.csv" in result.reason
+    assert result.status == "faulted" and result.source == "runtime" and "samples.rec" in result.reason
     assert "No space left on device" in result.reason
     safe = next(e for e in events(run_dir, "safe_state"))
     assert safe["actions"] == ["stop", "hold"]
@@ -525,7 +525,7 @@ def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
 
 def test_corrupt_imu_frames_are_counted_in_the_journal_and_show_as_sequence_gaps(tmp_path, lab):
     """A noisy serial line: the driver drops frames that fail their CRC; the journal's imu_counters
-    say how many, and samples.csv's sequence numbers have exactly that many gaps."""
+    say how many, and samples.rec's sequence numbers have exactly that many gaps."""
     from tiltlab.engine.session import start as start_run
 
     st_path, emu = lab

@@ -65,14 +65,17 @@ def test_a_run_that_fills_the_disk_says_exactly_what_it_kept(tmp_path, small_dis
     assert damage is None and good_end == (run_dir / "journal.jsonl").stat().st_size
     kept = describe_kept(run_dir)
     for line in kept:  # the record's files as the summary saw them (the reports come after it)
-        if line.startswith(("journal.jsonl", "samples.csv")):
+        if line.startswith(("journal.jsonl", "samples.rec")):
             assert f"│ KEPT                │ {line}" in out, (line, out)
-    s = read_samples(run_dir / "samples.csv")
-    assert f"samples.csv: {len(s['seq'])} sample(s), the last at t {s['t'][-1]:.3f} s" in kept
-    not_written = [ln for ln in out.splitlines() if "NOT RECORDED" in ln and "samples.csv:" in ln]
+    assert not (run_dir / "samples.csv").exists()  # one sample file: samples.rec
+    s = read_samples(run_dir / "samples.rec")
+    # whole records only: the block the disk refused was cut back to the last whole record
+    assert ((run_dir / "samples.rec").stat().st_size - 128) % 48 == 0
+    assert f"samples.rec: {len(s['seq'])} sample(s), the last at t {s['t'][-1]:.3f} s" in kept
+    not_written = [ln for ln in out.splitlines() if "NOT RECORDED" in ln and "samples.rec:" in ln]
     assert len(not_written) == 1 and "sample(s) received and not written" in not_written[0]
     fault = next(e for e in events if e["event"] == "fault")
-    assert fault["reason"] == "cannot write samples.csv: No space left on device"
+    assert fault["reason"] == "cannot write samples.rec: No space left on device"
     end = events[-1]
     if end["event"] == "run_end":  # what fits in the journal's last page still gets written
         assert end["samples"] - end["samples_not_written"] == len(s["seq"])

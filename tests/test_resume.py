@@ -14,6 +14,7 @@ import signal
 import subprocess
 import time
 
+import numpy as np
 import pytest
 
 from runtime_helpers import (events, journal_lines, run, run_cli, start_cli, wait_for, wait_for_run_folder,
@@ -222,8 +223,8 @@ def test_resume_touches_nothing_while_another_process_holds_the_lock(tmp_path):
     run_dir = aborted_run(tmp_path)
     with open(run_dir / "journal.jsonl", "ab") as f:  # the torn tails a kill leaves
         f.write(b'{"t": 9.0, "ev')
-    with open(run_dir / "samples.csv", "ab") as f:
-        f.write(b"12,0.06")
+    with open(run_dir / "samples.rec", "ab") as f:
+        f.write(b"\x0c\x00\x00")  # part of a record
     snapshot = {p.name: p.read_bytes() for p in run_dir.iterdir()}
     holder = open(run_dir / "journal.jsonl", "a")
     fcntl.flock(holder.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -256,3 +257,38 @@ def test_concurrent_resumes_one_runs_the_others_refuse_before_touching_the_folde
     ev = events(run_dir)
     assert [e["event"] for e in ev].count("run_start") == 2
     assert ev[-1]["event"] == "run_end" and ev[-1]["status"] == "completed"
+
+
+# ---------------------------------------------------------------- issue 13: a folder made before samples.rec
+
+
+def test_a_folder_made_before_samples_rec_is_resumed_in_its_own_format(tmp_path):
+    """An interrupted run whose folder holds samples.csv and its samples.bin twin (what tiltlab wrote
+    before samples.rec), with the torn tails a kill leaves: resume appends to both, adds no samples.rec,
+    and the report reads every sample of both segments."""
+    from tiltlab.engine import runfolder as rf
+    from tiltlab.reports import write_all
+    from tiltlab.reports.export import csv_chunks
+    from tiltlab.reports.samples import load_samples, parse_csv
+
+    run_dir = aborted_run(tmp_path)
+    before = rf.read_samples(run_dir / "samples.rec")
+    (run_dir / "samples.csv").write_bytes(b"".join(csv_chunks(run_dir)))  # the same samples, as they were kept
+    parsed = parse_csv(run_dir / "samples.csv")
+    parsed.astype("<f8").tofile(run_dir / "samples.bin")
+    (run_dir / "samples.rec").unlink()
+    with open(run_dir / "samples.csv", "ab") as f:
+        f.write(b"12,0.06")  # a kill inside a row
+    r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert not (run_dir / "samples.rec").exists()
+    after = parse_csv(run_dir / "samples.csv")
+    n0 = len(before["seq"])
+    assert np.array_equal(after[:n0], parsed) and len(after) > n0
+    assert after[n0, 0] == 0 and after[n0, 1] > before["t"][-1]  # the second segment, its clock after the first
+    twin = np.fromfile(run_dir / "samples.bin", "<f8").reshape(-1, 6)  # it followed: the same rows, unrounded
+    assert np.array_equal(twin[:, :2], after[:, :2]) and np.allclose(twin[:, 2:], after[:, 2:], rtol=1e-9, atol=0)
+    s = load_samples(run_dir)
+    assert s.source == "samples.bin" and len(s) == len(after)
+    assert write_all(run_dir, formats=("json",))["status"] == "completed"
+    assert events(run_dir, "run_end")[-1]["samples"] == len(after)  # the journal vouches for every row

@@ -8,7 +8,7 @@ from datetime import datetime, timezone
 import numpy as np
 import pytest
 
-from tiltlab.engine import events
+from tiltlab.engine import events, samplefile
 from tiltlab.engine import runfolder as rf
 from tiltlab.engine.diagnostics import DiagnosticError
 
@@ -67,8 +67,120 @@ def test_a_journal_of_a_newer_format_is_refused_by_its_readers(tmp_path):
     assert e.value.diagnostics[0].code == "E506"
 
 
-def test_samples_are_written_in_blocks_with_ten_significant_digits(tmp_path):
-    w = rf.SampleWriter(tmp_path / "samples.csv")
+def _block(n, t0=0.0, seed=0):
+    seq = np.arange(n)
+    accel = np.random.default_rng(seed).normal(0.0, 1e-3, (n, 3)) + [0.0, 0.0, -1.0]
+    return seq, t0 + seq / 200.0, accel, np.full(n, 25.0)
+
+
+def test_samples_are_fixed_binary_records_a_numpy_user_reads_in_one_line(tmp_path):
+    from tiltlab.reports.samples import HEADER_BYTES, SAMPLE_DTYPE, read
+
+    w = rf.SampleWriter(tmp_path / "samples.rec")
+    seq, t, accel, temp = _block(5)
+    w.add(seq[:2], t[:2], accel[:2], temp[:2])
+    w.add(seq[2:], t[2:] + 1e-9, accel[2:], temp[2:])
+    assert (tmp_path / "samples.rec").read_bytes() == samplefile.HEADER  # nothing before a flush
+    w.flush()
+    w.close()
+    assert (tmp_path / "samples.rec").stat().st_size == 128 + 5 * 48
+    raw = np.fromfile(tmp_path / "samples.rec", dtype=SAMPLE_DTYPE, offset=HEADER_BYTES)
+    assert np.array_equal(raw["seq"], seq) and raw["seq"].dtype == np.int64
+    assert np.array_equal(raw["t_s"], np.round(t, 6))  # to the microsecond, as windows select
+    assert np.array_equal(raw["az_g"], accel[:, 2])  # float64, exact
+    assert np.array_equal(read(tmp_path / "samples.rec"), raw)
+    # byte for byte what the docs say: little-endian int64 seq, then five float64
+    b = (tmp_path / "samples.rec").read_bytes()[128 + 48:128 + 96]
+    assert int.from_bytes(b[:8], "little") == 1
+    assert np.frombuffer(b[40:], "<f8")[0] == 25.0
+    # a second writer appends without a second header
+    w2 = rf.SampleWriter(tmp_path / "samples.rec")
+    w2.add(*_block(1, 10.0))
+    w2.close()
+    assert rf.read_samples(tmp_path)["t"].tolist()[-1] == 10.0 and samplefile.count(tmp_path / "samples.rec") == 6
+
+
+def test_a_file_that_is_not_samples_rec_is_refused(tmp_path):
+    (tmp_path / "samples.rec").write_bytes(b"\0" * 200)
+    with pytest.raises(ValueError, match="not a tiltlab sample file"):
+        rf.read_samples(tmp_path / "samples.rec")
+    with pytest.raises(ValueError, match="not a tiltlab sample file"):
+        rf.SampleWriter(tmp_path / "samples.rec")  # never appended to
+    (tmp_path / "samples.rec").write_bytes(b"TILTLAB SAMPLES v2\n" + b" " * 109)
+    with pytest.raises(ValueError, match="newer sample format"):
+        rf.read_samples(tmp_path / "samples.rec")
+
+
+def test_repair_cuts_a_torn_record_and_keeps_every_whole_one(tmp_path):
+    w = rf.SampleWriter(tmp_path / "samples.rec")
+    w.add(*_block(4))
+    w.close()
+    whole = (tmp_path / "samples.rec").read_bytes()
+    with open(tmp_path / "samples.rec", "ab") as f:
+        f.write(whole[128:128 + 30])  # a kill inside the next block's first record
+    assert len(rf.read_samples(tmp_path)["seq"]) == 4  # readers trust whole records only
+    assert rf.last_sample_time(tmp_path / "samples.rec") == 0.015
+    assert "samples.rec: 4 sample(s), the last at t 0.015 s; 30 byte(s) of a torn record" in rf.describe_kept(tmp_path)
+    assert rf.repair(tmp_path) == {"journal.jsonl": 0, "samples.rec": 30}
+    assert (tmp_path / "samples.rec").read_bytes() == whole
+    assert rf.repair(tmp_path) == {"journal.jsonl": 0, "samples.rec": 0}  # idempotent
+    (tmp_path / "samples.rec").write_bytes(samplefile.HEADER[:50])  # killed inside the header
+    assert rf.sample_count(tmp_path / "samples.rec") == 0 and rf.last_sample_time(tmp_path / "samples.rec") is None
+    rf.repair(tmp_path)
+    assert (tmp_path / "samples.rec").read_bytes() == samplefile.HEADER
+
+
+def test_a_folder_keeps_its_own_sample_format(tmp_path):
+    new, old = tmp_path / "new", tmp_path / "old"
+    new.mkdir()
+    old.mkdir()
+    (old / "samples.csv").write_text(rf.SAMPLES_HEADER)
+    assert rf.samples_path(new).name == "samples.rec" and type(rf.open_sample_writer(new)) is rf.SampleWriter
+    w = rf.open_sample_writer(old)  # resumed: appended as it was written
+    assert type(w) is rf.CsvSampleWriter and w.path == old / "samples.csv"
+    w.close()
+    assert not (old / "samples.rec").exists()
+
+
+def test_a_kill_mid_write_leaves_whole_records_after_repair(tmp_path):
+    """SIGKILL at random moments into a writer appending large blocks: after repair the file is the
+    header and whole records, each one of those the writer handed over, in order."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = ("import numpy as np, sys\n"
+            "from tiltlab.engine.runfolder import SampleWriter\n"
+            "w = SampleWriter(sys.argv[1])\n"
+            "n, k = 20000, 0\n"
+            "while True:\n"
+            "    seq = np.arange(k, k + n)\n"
+            "    w.add(seq, seq / 200.0, np.column_stack([seq * 1.0, -seq * 1.0, seq * 0.5]), np.full(n, 25.0))\n"
+            "    w.flush()\n"
+            "    k += n\n"
+            "    if k == n: print('go', flush=True)\n")
+    for i, delay in enumerate((0.0, 0.003, 0.011)):
+        d = tmp_path / str(i)
+        d.mkdir()
+        p = subprocess.Popen([sys.executable, "-c", code, str(d / "samples.rec")], stdout=subprocess.PIPE)
+        assert p.stdout.readline() == b"go\n"
+        time.sleep(delay)
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait()
+        p.stdout.close()
+        rf.repair(d)
+        size = (d / "samples.rec").stat().st_size
+        assert (size - 128) % 48 == 0
+        s = rf.read_samples(d)
+        assert len(s["seq"]) >= 20000
+        assert np.array_equal(s["seq"], np.arange(len(s["seq"])))
+        assert np.array_equal(s["ax"], s["seq"] * 1.0) and np.array_equal(s["az"], s["seq"] * 0.5)
+
+
+def test_an_older_folders_samples_csv_is_appended_in_blocks_with_ten_significant_digits(tmp_path):
+    w = rf.CsvSampleWriter(tmp_path / "samples.csv")
     seq = np.arange(5)
     t = seq / 200.0
     accel = np.column_stack([np.full(5, 1.23456789012e-6), np.zeros(5), np.full(5, -0.99999876543219)])
@@ -85,7 +197,7 @@ def test_samples_are_written_in_blocks_with_ten_significant_digits(tmp_path):
     assert np.array_equal(back["seq"], seq) and np.allclose(back["t"], t)
     assert back["az"][0] == pytest.approx(-0.9999987654, abs=1e-12)
     # a second writer appends without a second header
-    w2 = rf.SampleWriter(tmp_path / "samples.csv")
+    w2 = rf.CsvSampleWriter(tmp_path / "samples.csv")
     w2.add(np.array([0]), np.array([1.0]), np.zeros((1, 3)), np.array([25.0]))
     w2.close()
     assert (tmp_path / "samples.csv").read_text().count("seq,") == 1
@@ -110,7 +222,7 @@ def test_read_samples_rejects_a_file_that_is_not_one(tmp_path):
 
 
 def test_the_binary_twin_holds_the_same_rows_as_the_csv(tmp_path):
-    w = rf.SampleWriter(tmp_path / "samples.csv")
+    w = rf.CsvSampleWriter(tmp_path / "samples.csv")
     seq = np.arange(7)
     w.add(seq, seq / 200.0 + 1e-13, np.random.default_rng(0).normal(size=(7, 3)), np.full(7, 25.0))
     w.close()
@@ -121,7 +233,7 @@ def test_the_binary_twin_holds_the_same_rows_as_the_csv(tmp_path):
 
 
 def test_repair_brings_the_binary_twin_back_to_the_csv(tmp_path):
-    w = rf.SampleWriter(tmp_path / "samples.csv")
+    w = rf.CsvSampleWriter(tmp_path / "samples.csv")
     w.add(np.arange(4), np.arange(4) / 200.0, np.zeros((4, 3)), np.full(4, 25.0))
     w.close()
     full = (tmp_path / "samples.bin").read_bytes()

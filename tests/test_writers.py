@@ -10,7 +10,7 @@ import pytest
 from tiltlab.reports import write_all
 from tiltlab.reports.result import SCHEMA, SCHEMA_VERSION, operator_name
 from tiltlab.reports.journal import read_run
-from tiltlab.reports.samples import SamplesError, load_samples, parse_csv, write_bin
+from tiltlab.reports.samples import SAMPLE_DTYPE, SamplesError, load_samples, parse_csv, write_bin
 from tiltlab.reports.synth import DEFAULT_PROCEDURE, SynthMeasurement, SynthRun, make_run
 
 
@@ -110,7 +110,7 @@ def test_samples_bin_is_used_when_it_agrees_with_the_csv(tmp_path):
 
 
 def test_csv_torn_last_line_is_dropped_and_a_bad_line_is_named(tmp_path):
-    run = make_run(tmp_path / "run", staircase(n=1, seed=7))
+    run = make_run(tmp_path / "run", staircase(n=1, seed=7, sample_format="csv"))
     n = parse_csv(run / "samples.csv").shape[0]
     with open(run / "samples.csv", "a") as f:
         f.write("99999,1.0,0.00")  # killed mid-write
@@ -126,7 +126,7 @@ def test_csv_torn_last_line_is_dropped_and_a_bad_line_is_named(tmp_path):
 
 
 def test_csv_parses_in_chunks_like_in_one(tmp_path):
-    run = make_run(tmp_path / "run", staircase(n=2, seed=8))
+    run = make_run(tmp_path / "run", staircase(n=2, seed=8, sample_format="csv"))
     whole = parse_csv(run / "samples.csv")
     small = parse_csv(run / "samples.csv", chunk_bytes=4096)
     assert np.array_equal(whole, small)
@@ -136,12 +136,34 @@ def test_a_large_csv_gets_a_side_file_for_the_next_report(tmp_path, monkeypatch)
     import tiltlab.reports.samples as S
 
     monkeypatch.setattr(S, "CACHE_MIN_ROWS", 100)
-    run = make_run(tmp_path / "run", staircase(n=1, seed=9))
+    run = make_run(tmp_path / "run", staircase(n=1, seed=9, sample_format="csv"))
     assert not (run / "samples.bin").exists()
     first = load_samples(run, cache=True)
     assert first.source == "samples.csv" and (run / "samples.bin").exists()
     again = load_samples(run, cache=True)
     assert again.source == "samples.bin" and np.array_equal(np.asarray(again.t), np.asarray(first.t))
+
+
+def test_samples_rec_is_read_as_a_memory_map_with_int64_seq(tmp_path):
+    run = make_run(tmp_path / "run", staircase(n=1, seed=14))
+    s = load_samples(run)
+    assert s.source == "samples.rec" and not s.notes and s.seq.dtype == np.int64
+    assert isinstance(s.t.base, np.memmap) or isinstance(s.t, np.memmap)  # nothing parsed or copied
+    raw = np.fromfile(run / "samples.rec", dtype=SAMPLE_DTYPE, offset=128)
+    assert np.array_equal(s.seq, raw["seq"]) and np.array_equal(s.t, raw["t_s"])
+    assert np.array_equal(s.accel, np.column_stack([raw["ax_g"], raw["ay_g"], raw["az_g"]]))
+    # a folder holding both (an export into it): samples.rec is the record
+    (run / "samples.csv").write_text("seq,t_s,ax_g,ay_g,az_g,temp_degC\n")
+    assert load_samples(run).source == "samples.rec"
+
+
+def test_an_older_folder_with_only_samples_csv_reports_as_before(tmp_path):
+    rec = write_all(make_run(tmp_path / "rec", staircase(seed=15)), plots=False)
+    csv = write_all(make_run(tmp_path / "csv", staircase(seed=15, sample_format="csv")), plots=False)
+    assert rec["samples"]["source"] == "samples.rec" and csv["samples"]["source"] == "samples.csv"
+    assert [m["verdict"] for m in rec["measurements"]] == [m["verdict"] for m in csv["measurements"]]
+    for a, b in zip(rec["measurements"], csv["measurements"]):  # the CSV holds 10 digits of the same data
+        assert a["after_g"]["x"] == pytest.approx(b["after_g"]["x"], rel=1e-8, abs=1e-12)
 
 
 def test_write_bin_round_trip(tmp_path):
@@ -177,11 +199,11 @@ def test_a_run_folder_missing_its_copies_and_samples_still_reports(tmp_path):
     run = make_run(tmp_path / "run", staircase(n=2, seed=12))
     (run / "station.yaml").unlink()
     (run / "procedure.yaml").write_text("title: [unclosed\n")
-    (run / "samples.csv").unlink()
+    (run / "samples.rec").unlink()
     result = write_all(run, plots=True)
     assert result["header"]["procedure"] == "synthetic" and result["header"]["title"] is None
     assert [m["verdict"]["x"] for m in result["measurements"]] == ["no-data", "no-data"]
-    assert any("samples.csv is missing" in n for n in result["notes"])
+    assert any("samples.rec is missing" in n for n in result["notes"])
     html = (run / "report.html").read_text()
     assert "station file of the run does not load" in html
 
