@@ -6,7 +6,8 @@ Makes (once, then reuses) a synthetic run folder of N samples at 200 Hz — 1000
 20-s windows on three axes for 10^7 — with samples.csv and its binary twin samples.bin
 (docs/run-folder.md), then times, each in a fresh process so that peak RSS is the analysis's own:
 
-- analysis from samples.bin (what a run written by the runtime gives),
+- analysis from samples.bin (memory-mapped as a run's samples.rec is: docs/run-folder.md; the folder
+  is made once in the older layout so that --csv can time the CSV fallback on the same data),
 - with --csv: analysis from samples.csv alone (the fallback: parsing 10^7 rows dominates),
 - with --report: write_all (result.json, report.md, report.html with figures; 40 series figures max).
 
