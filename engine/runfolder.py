@@ -222,8 +222,9 @@ class SampleWriter:
         self.name = self.path.name
         new = not self.path.exists() or self.path.stat().st_size == 0
         if not new:
-            with open(self.path, "rb") as f:
-                samplefile.check_header(self.path, f.read(samplefile.HEADER_BYTES))
+            # appending after a torn record would shift every later one: cut it (resume's repair()
+            # already has; this keeps any other caller from misaligning the file)
+            _cut_torn_record(self.path)
         self._f = _AppendFile(self.path)
         if new:
             self._f.append(samplefile.HEADER)

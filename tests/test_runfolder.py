@@ -124,6 +124,12 @@ def test_repair_cuts_a_torn_record_and_keeps_every_whole_one(tmp_path):
     assert rf.repair(tmp_path) == {"journal.jsonl": 0, "samples.rec": 30}
     assert (tmp_path / "samples.rec").read_bytes() == whole
     assert rf.repair(tmp_path) == {"journal.jsonl": 0, "samples.rec": 0}  # idempotent
+    with open(tmp_path / "samples.rec", "ab") as f:
+        f.write(whole[128:128 + 30])
+    w = rf.SampleWriter(tmp_path / "samples.rec")  # a writer opened without repair appends aligned too
+    w.add(*_block(1, 5.0))
+    w.close()
+    assert rf.read_samples(tmp_path)["t"].tolist() == [0.0, 0.005, 0.01, 0.015, 5.0]
     (tmp_path / "samples.rec").write_bytes(samplefile.HEADER[:50])  # killed inside the header
     assert rf.sample_count(tmp_path / "samples.rec") == 0 and rf.last_sample_time(tmp_path / "samples.rec") is None
     rf.repair(tmp_path)

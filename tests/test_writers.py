@@ -269,3 +269,16 @@ def test_the_summary_says_which_readings_could_not_test_the_criterion(tmp_path):
     result = write_all(make_run(tmp_path / "run2", SynthRun(ms, noise_density=0.2e-6, seed=1)), plots=False)
     assert result["summary"][0] == "x: no resolution: its step had a second-order (near-zero) increment at its pose"
     assert result["summary"][-1].endswith("; all of them could not test it.")
+
+
+def test_the_live_pages_tail_is_the_same_samples_in_both_formats(tmp_path):
+    from tiltlab.reports.samples import tail_samples
+
+    rec = load_samples(make_run(tmp_path / "rec", staircase(n=2, seed=16)))
+    for run in (tmp_path / "rec", make_run(tmp_path / "csv", staircase(n=2, seed=16, sample_format="csv"))):
+        tail = tail_samples(run, 20.0, chunk=4096)  # the CSV is read back from its end, 4 KiB at a time
+        assert float(tail.t[0]) < 20.0  # from before t0 on (the CSV: from a block boundary before it)
+        i, j = int(np.searchsorted(tail.t, 20.0)), int(np.searchsorted(rec.t, 20.0))
+        assert len(tail) - i == len(rec) - j > 1000
+        assert np.array_equal(np.asarray(tail.seq[i:]), np.asarray(rec.seq[j:]))
+        assert np.allclose(np.asarray(tail.accel[i:]), np.asarray(rec.accel[j:]), rtol=1e-9, atol=0)
