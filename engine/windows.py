@@ -1,6 +1,6 @@
 """Sample accounting of a sampling window, one rule for the runtime and the reports.
 
-A window is [t0, t1], both ends included, in integer microseconds (the resolution samples.csv
+A window is [t0, t1], both ends included, in integer microseconds (the resolution samples.rec
 records times with). Losses are counted from the sequence numbers: gaps inside the window, and at
 each end the periods between the window's edge and its outermost sample, no more than the seq gap
 to the sample beyond that end where one was received. A window of D s at R Hz on a sample grid not
