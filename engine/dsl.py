@@ -103,7 +103,7 @@ class _Where:
 def _folded_loc(source: str, span: Span, value: str, offset: int) -> Loc:
     """A plain scalar written over several lines reaches us folded (line break + indentation become
     one space): walk the source beside the value to find where character `offset` was written."""
-    lines = source.split("\n")
+    lines = _lines(source)
     line, col = span.line - 1, span.column - 1
     for i, ch in enumerate(value[: offset + 1]):
         while line < len(lines):
@@ -118,6 +118,18 @@ def _folded_loc(source: str, span: Span, value: str, offset: int) -> Loc:
             break
         col += 1
     return Loc(span.file, min(line, len(lines) - 1) + 1, col + 1)
+
+
+_split: tuple[str, list[str]] = ("", [""])
+
+
+def _lines(source: str) -> list[str]:
+    """The source's lines, split once per file (not once per position asked for: a file of many
+    folded scalars would take time quadratic in its length)."""
+    global _split
+    if _split[0] is not source:
+        _split = (source, source.split("\n"))
+    return _split[1]
 
 
 def _err(loc: Loc, code: str, message: str, hint: str | None = None, length: int = 1) -> DiagnosticError:
@@ -138,11 +150,10 @@ class _Builder:
 
     # expressions
     def expr(self, t) -> ir.Expr:
-        from lark import Token
-
-        if isinstance(t, Token):  # ?-rules inline single children
-            raise AssertionError(f"unexpected token {t!r}")
-        kind = t.data
+        try:
+            kind = t.data
+        except AttributeError:  # a bare Token (?-rules inline single children): the grammar's bug
+            raise AssertionError(f"unexpected token {t!r}") from None
         c = t.children
         if kind == "num":
             return self.quantity(c[0])
@@ -469,8 +480,6 @@ def _unknown_statement(text: str, where: _Where) -> DiagnosticError:
 
 
 def _parse(text: str, where: _Where, start: str):
-    from lark.exceptions import LarkError
-
     if len(text) > MAX_STATEMENT_CHARS:
         raise _err(where(0), "E116", f"statement is {len(text)} characters long; the limit is {MAX_STATEMENT_CHARS}",
                    "split it into several statements")
@@ -480,10 +489,14 @@ def _parse(text: str, where: _Where, start: str):
         return tree
     try:
         tree = _lark().parse(text, start=start)
-    except LarkError as e:
-        raise _syntax_error(e, where, text, start) from None
     except RecursionError:
         raise _err(where(0), "E116", "expression nested too deeply") from None
+    except Exception as e:
+        from lark.exceptions import LarkError  # here, not on each of a file's thousands of parses
+
+        if not isinstance(e, LarkError):
+            raise
+        raise _syntax_error(e, where, text, start) from None
     if len(_trees) >= _TREE_CACHE:
         _trees.clear()
     _trees[key] = tree  # trees are read, never changed, by _Builder: the same text parses once
@@ -858,6 +871,8 @@ def parse_procedure(text: str, file: str = "<procedure>") -> ir.Procedure:
             return _parse_procedure(text, file)
     finally:
         _SOURCE.reset(token)
+        global _split
+        _split = ("", [""])  # the file's lines are not kept past its parse
 
 
 def _parse_procedure(text: str, file: str) -> ir.Procedure:

@@ -56,8 +56,9 @@ def blocking_sem(x: np.ndarray, min_blocks: int = 8) -> tuple[float, int]:
     while y.shape[0] >= max(2, min_blocks):
         m = y.shape[0]
         ym = y - y.mean()
-        s2.append(float(np.dot(ym, ym)) / m)
-        gam.append(float(np.dot(ym[:-1], ym[1:])) / m)
+        tie = bool(ym.max() == ym.min())  # all block means equal: no variance (not a rounding residue)
+        s2.append(0.0 if tie else float(np.dot(ym, ym)) / m)
+        gam.append(0.0 if tie else float(np.dot(ym[:-1], ym[1:])) / m)
         ns.append(m)
         if m % 2:
             y = y[:-1]
@@ -98,8 +99,9 @@ def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8, *, rows: bool = Fal
     while y.shape[1] >= max(2, min_blocks):
         m = y.shape[1]
         y -= y.mean(axis=1, keepdims=True)
-        s2.append(np.einsum("ij,ij->i", y, y) / m)
-        gam.append(np.einsum("ij,ij->i", y[:, :-1], y[:, 1:]) / m)
+        tie = y.max(axis=1) == y.min(axis=1)
+        s2.append(np.where(tie, 0.0, np.einsum("ij,ij->i", y, y) / m))
+        gam.append(np.where(tie, 0.0, np.einsum("ij,ij->i", y[:, :-1], y[:, 1:]) / m))
         ns.append(m)
         if m % 2:
             y = y[:, :-1]
@@ -204,3 +206,96 @@ def block_means(t: np.ndarray, x: np.ndarray, max_points: int) -> tuple[np.ndarr
     xs = np.asarray(x[:m], float)
     xb = xs.reshape((-1, b) + xs.shape[1:]).mean(axis=1)
     return tb, xb
+
+
+# ------------------------------------------------------------------ the fast path (one pass of sums)
+
+def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Blocking and AR(1) standard errors of each row of an (R, n) array from one pass of sums per
+    blocking level: (blocking sem (R,), block length (R,), AR(1) sem (R,), AR(1) n_eff (R,)).
+
+    The same estimates as `blocking_sem_columns(x, rows=True)` and `ar1_sem_columns(x, rows=True)`,
+    which stay as the straightforward reference (tests/test_stats.py holds the two equal to float64
+    rounding). Instead of re-centring the block means at every level, each level takes the sums
+    S = Σz, Q = Σz², C = Σz_i z_{i+1} of its block sums z (the rows centred once, so these are well
+    conditioned) and gives s² = (Q − S²/m)/m and γ = (C − μ(2S − z_0 − z_{m−1}) + (m−1)μ²)/m with
+    μ = S/m, scaled by the block length² (block means are block sums / 2^k, exact in binary). The
+    lag-1 autocorrelation of the AR(1) fit is level 0's γ/s², so its sums are not computed twice.
+    All rows are reduced along one axis at once, so equal-length windows stacked in one array cost
+    a few numpy calls per level, not per window. `centred`: x is already centred (used as given, not
+    modified).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    R, n = x.shape
+    nan = np.full(R, np.nan)
+    if n < 2:
+        return nan, np.zeros(R, dtype=int), nan.copy(), np.zeros(R)
+    if centred:
+        z = x
+    else:
+        z = x - x.mean(axis=1, keepdims=True)
+    # One pass of sums per level; the arithmetic on them is done for all levels at once below.
+    sums, levels, ns = [], [], []
+    while True:
+        m = z.shape[1]
+        sums.append((z.sum(axis=1), np.einsum("ij,ij->i", z, z), np.einsum("ij,ij->i", z[:, :-1], z[:, 1:]),
+                     z[:, 0] + z[:, m - 1]))
+        levels.append(z)
+        ns.append(m)
+        if m % 2:
+            z = z[:, :-1]
+        if z.shape[1] // 2 < max(2, min_blocks):
+            break
+        z = z[:, 0::2] + z[:, 1::2]
+    S, Q, C, ends = (np.array(a) for a in zip(*sums))  # (d, R) each
+    M = np.array(ns, dtype=np.float64)[:, None]
+    inv = 1.0 / (M * 4.0 ** np.arange(len(ns))[:, None])  # 1/(m·B²), B = 2^k samples per block
+    mu = S / M
+    V = np.maximum(Q - S * mu, 0.0) * inv
+    G = (C - mu * (2.0 * S - ends) + (M - 1) * mu * mu) * inv
+    # A level whose block means are all equal has no variance: its computed one is a rounding residue
+    # (~2^-52 of the block means squared), which as γ/s² would read as a strong correlation. Level 0
+    # then is a window whose samples are all equal (σ = 0 by definition); a deeper level has collapsed
+    # by far more than 10^-6 of level 0's variance. Only such rows are compared exactly.
+    tie = np.zeros(V.shape, dtype=bool)
+    cand = np.empty(V.shape, dtype=bool)
+    cand[0] = V[0] <= 1e-9 * Q[0] * inv[0]
+    for k in np.flatnonzero(cand[0]).tolist():
+        tie[0, k] = levels[0][k].max() == levels[0][k].min()
+    cand[1:] = V[1:] <= 1e-6 * np.where(tie[0], 0.0, V[0])
+    for lev, row in zip(*np.nonzero(cand[1:])):
+        zl = levels[lev + 1][row]
+        tie[lev + 1, row] = zl.max() == zl.min()
+    if tie.any():
+        V = np.where(tie, 0.0, V)
+        G = np.where(tie, 0.0, G)
+    const = tie[0]
+    c0, c1 = V[0], G[0]
+    # AR(1) (ar1_sem_columns), from level 0's sums
+    if n < 3:
+        ar_sem, n_eff = nan.copy(), np.zeros(R)
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(c0 > 0, c1 / np.where(c0 > 0, c0, 1.0), 0.0)
+        r = np.clip(r, 0.0, 0.999)
+        f = (1 + r) / (1 - r) - 2 * r * (1 - r ** n) / (n * (1 - r) ** 2)
+        f = np.maximum(f, 1.0)
+        ar_sem = np.sqrt(c0 * n / (n - 1) * f / n)
+        ar_sem = np.where(const, 0.0, ar_sem)
+        n_eff = n / f
+    # blocking (blocking_sem_columns): the levels that keep at least min_blocks blocks
+    if n < max(2, min_blocks):
+        sem = np.sqrt(c0 / (n - 1))
+        return np.where(const, 0.0, sem), np.ones(R, dtype=int), ar_sem, n_eff
+    S2, N = V, M  # (d, R), (d, 1)
+    d = S2.shape[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        terms = np.where(S2 > 0, N * (G / np.where(S2 > 0, S2, 1.0)) ** 2, 0.0)
+    tail = np.cumsum(terms[::-1], axis=0)[::-1]
+    q = np.array([chi2_99(j + 1) for j in range(d)])[:, None]
+    below = tail < q
+    level = np.where(below.any(axis=0), below.argmax(axis=0), d - 1)
+    cols = np.arange(R)
+    sem = np.sqrt(S2[level, cols] / np.maximum(N[level, 0] - 1, 1))
+    return np.where(const, 0.0, sem), np.where(const, 1, 2 ** level), ar_sem, n_eff
