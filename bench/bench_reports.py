@@ -6,7 +6,8 @@ Makes (once, then reuses) a synthetic run folder of N samples at 200 Hz — 1000
 20-s windows on three axes for 10^7 — with samples.csv and its binary twin samples.bin
 (docs/run-folder.md), then times, each in a fresh process so that peak RSS is the analysis's own:
 
-- analysis from samples.bin (what a run written by the runtime gives), and beside it, interleaved
+- analysis from samples.bin (memory-mapped as a run's samples.rec is: docs/run-folder.md; the folder
+  is made once in the older layout so that --csv can time the CSV fallback on the same data), and beside it, interleaved
   over --runs, the same with the windows computed one at a time by `window_stats_reference` (the
   straightforward numeric core the batched one replaced: each window copied, blocking and AR(1)
   each from their own sums, np.searchsorted over the whole file): median wall, CPU and peak RSS,

@@ -283,7 +283,7 @@ class Window:
     """A sampling window [t0, t1], both ends included (as the reports read it): `t0` is the scan
     that opens it, `t1 = t0 + dwell`, so a 60 s window at 200 Hz holds 12 001 samples on the
     simulator's aligned grid (12 000 on a grid not aligned with t0: docs/run-folder.md). Times are
-    compared in integer microseconds, the resolution samples.csv records them with."""
+    compared in integer microseconds, the resolution samples.rec records them with."""
 
     __slots__ = ("t0_us", "t1_us", "rate", "sums", "n", "missing", "mean_g", "first_seq", "last_seq")
 
@@ -334,7 +334,7 @@ class RunResult:
     reason: str
     source: str | None
     run_dir: Path | None
-    samples: int  # rows of samples.csv written by this run (segment)
+    samples: int  # samples written to the run folder by this run (segment)
     last_completed_step: int
     measurements: list[dict]
     checks: list[dict]
@@ -663,11 +663,11 @@ class Executor:
             self.samples.flush()
         except OSError as e:
             if self._safe:  # the sequence goes on; the writer counts what it lost
-                msg = f"samples.csv: {e.strerror or e}"
+                msg = f"{self.samples.name}: {e.strerror or e}"
                 if msg not in self.record_errors:
                     self.record_errors.append(msg)
             else:
-                raise RunStop(FAULTED, "runtime", f"cannot write samples.csv: {e.strerror or e}") from None
+                raise RunStop(FAULTED, "runtime", f"cannot write {self.samples.name}: {e.strerror or e}") from None
 
     def _arm_imu(self, on: bool = True) -> None:
         """Interlocks on imu.* signals hold from the IMU's first sample (or the grace time) on,
