@@ -80,8 +80,17 @@ def min_font_px(fig) -> float:
 
 
 def _png(fig) -> str:
+    """The figure as PNG: drawn on its Agg canvas, then encoded as RGB at zlib level 1. Every figure is
+    opaque (a white face), so the alpha channel savefig writes is 255 everywhere: without it the PNG at
+    level 1 is as small as savefig's RGBA at level 6, in about half the encoding time (a fifth of the
+    figures' time went to zlib); the pixels are the same (docs/decisions.md, "Figures")."""
+    from PIL import Image
+
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=fig.dpi)
+    Image.fromarray(rgba, "RGBA").convert("RGB").save(buf, format="png", compress_level=1,
+                                                    dpi=(fig.dpi, fig.dpi))
     # measured after the draw: the ticks exist then (before it findobj would build them all a second time)
     # and their labels carry their text, so they count too
     _font_px[:] = [min_font_px(fig)]
@@ -117,7 +126,9 @@ def start_figures(result: dict, run, samples, an, station, *, parallel: bool = T
     series: list = []  # (key, the group's measurements, the repeats drawn)
     maps: list = []
     if an.measurements:
-        jobs.append(Job("increments", increments_figure, (an,), cost=2.0))
+        # no point to draw (every reading degenerate, as in the 8-step): no figure, next to no time
+        points = any(_increment_points(an, a, an.criterion.k_sigma) for a in AXES)
+        jobs.append(Job("increments", increments_figure, (an,), cost=2.0 if points else 0.0))
         by_id = {m.id: m for m in an.measurements}
         groups = [[by_id[i] for i in g.measurement_ids] for g in an.groups]
         for ms in groups[:MAX_SERIES]:
