@@ -31,7 +31,8 @@ then, median of --runs unless said otherwise:
   check10k   parse + check of a generated procedure of 10,000 statements (bench_check.py's
              generator, caches emptied), and of 100,000 to show (non)linearity.  target < 0.6 s
   analysis   analysis of 10^7 samples (bench_reports.py's synthetic run folder, made once under
-             bench/out/reports), wall and peak RSS of a fresh process.  target < 0.7 s, < 500 MiB
+             bench/out/reports, and its twin in a run's own layout, samples.rec, which is what is
+             timed), wall and peak RSS of a fresh process.              target < 0.7 s, < 500 MiB
   jitter     real-time 10 ms scan on the Modbus emulator (bench_realtime.py, 10 s per case, one run):
              p99 wake-up lateness under SCHED_FIFO 10, alone and with 4 CPU hogs, beside the default
              policy's.                                               target <= 1 ms, also with 4 hogs
@@ -315,6 +316,23 @@ def bench_check10k(runs: int) -> None:
           f"({t2 / t1:.1f} x for 10 x the statements)   target < 0.6 s, linear")
 
 
+def rec_twin(run_dir: Path) -> Path:
+    """The same run in today's layout: samples.rec (what a run writes) instead of bench_reports'
+    older samples.csv + samples.bin, made once beside it."""
+    import numpy as np
+    from tiltlab.reports.samples import COLUMNS, RECORD, write_rec
+
+    twin = run_dir.with_name(run_dir.name + "-rec")
+    if (twin / "samples.rec").exists():
+        return twin
+    twin.mkdir(parents=True, exist_ok=True)
+    for name in ("journal.jsonl", "procedure.yaml", "station.yaml"):
+        shutil.copyfile(run_dir / name, twin / name)
+    m = np.fromfile(run_dir / "samples.bin", dtype=RECORD).reshape(-1, len(COLUMNS))
+    write_rec(twin, m[:, 0].astype(np.int64), m[:, 1], m[:, 2:5], m[:, 5])
+    return twin
+
+
 def bench_analysis(runs: int, n: int) -> None:
     sys.path.insert(0, str(REPO / "bench"))
     import bench_reports as br
@@ -323,11 +341,14 @@ def bench_analysis(runs: int, n: int) -> None:
     if not (run_dir / "result.json").exists() and not (run_dir / "samples.bin").exists():
         run_dir.mkdir(parents=True, exist_ok=True)
         br.make(run_dir, n)
+    twin = rec_twin(run_dir)
     env = dict(os.environ)
-    res = [br.child("bin", run_dir, env) for _ in range(runs)]
+    res = [br.child("bin", twin, env) for _ in range(runs)]
     secs = statistics.median(r["seconds"] for r in res)
     peak = max(r["peak_rss_mib"] for r in res)
-    print(f"analysis  analysis of {n:.0e} samples: median {secs:.2f} s, peak {peak:.0f} MiB   target < 0.7 s, < 500 MiB")
+    each = ", ".join(f"{r['seconds']:.2f}" for r in res)
+    print(f"analysis  analysis of {n:.0e} samples ({res[0]['source']}): median {secs:.2f} s "
+          f"(runs {each}), peak {peak:.0f} MiB   target < 0.7 s, < 500 MiB")
 
 
 def bench_jitter(seconds: float = 10.0) -> None:
