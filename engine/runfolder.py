@@ -1,8 +1,10 @@
 """The run folder (docs/run-folder.md): the raw record a run leaves on disk as it goes.
 
 `journal.jsonl` gets one JSON object per event, written through to the OS at once as one whole line
-(a SIGKILL loses nothing already written; a full disk loses the events it refuses, never a part of one) and fsynced at every step boundary and fault (a power cut loses at most the
-current step). `samples.rec` (engine/samplefile.py) gets the IMU's samples as fixed binary records in
+(a SIGKILL loses nothing already written; a full disk loses the events it refuses, never a part of one).
+In real time it is also fsynced at every step boundary, measurement and fault (a power cut loses at
+most the current step); in virtual time only when the folder is closed, since a simulated run is
+repeated in seconds (docs/decisions.md). `samples.rec` (engine/samplefile.py) gets the IMU's samples as fixed binary records in
 blocks: the runtime hands over the arrays of each scan's batch and the writer packs a block at a time,
 flushed at least once a second of station time. Both files are only ever appended to, in whole lines
 and whole records; `repair()` cuts a line or record that a kill left half-written, so that `tiltlab
