@@ -28,10 +28,13 @@ SHUTDOWN_BUDGET = 0.5  # s from SIGTERM / Ctrl-C to the servers given up on
 
 
 def _default_station() -> Path | None:
-    here = Path(__file__).resolve().parent.parent / "procedures" / "stations"
-    for name in ("lab-modbus.yaml", "paper.yaml"):
-        if (here / name).exists():
-            return here / name
+    # procedures/stations/ of the current folder (the help's relative default), then of the source
+    # tree an editable install runs from; `pip install .` ships no procedures/.
+    for here in (Path.cwd() / "procedures" / "stations",
+                 Path(__file__).resolve().parent.parent / "procedures" / "stations"):
+        for name in ("lab-modbus.yaml", "paper.yaml"):
+            if (here / name).is_file():
+                return here / name
     return None
 
 
