@@ -211,25 +211,13 @@ class Journal:
         return [f"{JOURNAL}: {len(self.lost)} event(s) not written ({names}): {self.error}"]
 
 
-class SampleWriter:
-    """samples.rec, appended in blocks of fixed binary records (engine/samplefile.py). `add()` is
-    called once per scan with that scan's batch; `flush()` packs the pending batches into one block
-    and appends it with one write.
-
-    A block is written whole or not at all (a full disk): its samples are counted in `lost` (with
-    their time span), the file is cut back to its last whole record, and flush raises OSError."""
+class _SampleBlocks:
+    """What both sample writers share: the scan's batches kept by reference until a flush, a block
+    appended whole or not at all, and the count of what a full disk refused."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.name = self.path.name
-        new = not self.path.exists() or self.path.stat().st_size == 0
-        if not new:
-            # appending after a torn record would shift every later one: cut it (resume's repair()
-            # already has; this keeps any other caller from misaligning the file)
-            _cut_torn_record(self.path)
-        self._f = _AppendFile(self.path)
-        if new:
-            self._f.append(samplefile.HEADER)
         self._pending: list[tuple] = []
         self.count = 0  # samples handed over by this writer (this process)
         self.written = 0  # samples on disk (flushed)
@@ -244,21 +232,13 @@ class SampleWriter:
             self._pending.append((seq, t, accel, temp))
             self.count += n
 
-    def flush(self) -> None:
-        if not self._pending:
-            return
-        p, self._pending = self._pending, []
-        if len(p) == 1:
-            seq, t, accel, temp = p[0]
-        else:
-            seq, t, accel, temp = (np.concatenate([x[k] for x in p]) for k in range(4))
-        n = seq.shape[0]
+    def _append(self, data: bytes, n: int, t_first: float, t_last: float) -> None:
+        """One block of n samples, written whole or not at all (then counted lost; OSError raised)."""
         try:
-            self._f.append(samplefile.pack(seq, t, accel, temp))
+            self._f.append(data)
         except OSError as e:
             self.lost += n
-            t0 = round(float(t[0]), 6) if self.lost_span is None else self.lost_span[0]
-            self.lost_span = [t0, round(float(t[-1]), 6)]
+            self.lost_span = [t_first if self.lost_span is None else self.lost_span[0], t_last]
             self.error = self.error or (e.strerror or str(e))
             raise
         self.written += n
@@ -281,7 +261,38 @@ class SampleWriter:
         return [f"{self.name}: {self.lost} sample(s) received and not written (t {a:.3f}–{b:.3f} s): {self.error}"]
 
 
-class CsvSampleWriter:
+class SampleWriter(_SampleBlocks):
+    """samples.rec, appended in blocks of fixed binary records (engine/samplefile.py). `add()` is
+    called once per scan with that scan's batch; `flush()` packs the pending batches into one block
+    and appends it with one write.
+
+    A block is written whole or not at all (a full disk): its samples are counted in `lost` (with
+    their time span), the file is cut back to its last whole record, and flush raises OSError."""
+
+    def __init__(self, path: str | Path):
+        super().__init__(path)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        if not new:
+            # appending after a torn record would shift every later one: cut it (resume's repair()
+            # already has; this keeps any other caller from misaligning the file)
+            _cut_torn_record(self.path)
+        self._f = _AppendFile(self.path)
+        if new:
+            self._f.append(samplefile.HEADER)
+
+    def flush(self) -> None:
+        if not self._pending:
+            return
+        p, self._pending = self._pending, []
+        if len(p) == 1:
+            seq, t, accel, temp = p[0]
+        else:
+            seq, t, accel, temp = (np.concatenate([x[k] for x in p]) for k in range(4))
+        self._append(samplefile.pack(seq, t, accel, temp), seq.shape[0],
+                     round(float(t[0]), 6), round(float(t[-1]), 6))
+
+
+class CsvSampleWriter(_SampleBlocks):
     """samples.csv, appended in blocks: the writer of run folders made before samples.rec, which
     `tiltlab resume` continues in their own format. `add()` is called once per scan with its batch.
 
@@ -290,8 +301,7 @@ class CsvSampleWriter:
     CSV; if the twin cannot be written it is no longer written (readers then use the CSV)."""
 
     def __init__(self, path: str | Path):
-        self.path = Path(path)
-        self.name = self.path.name
+        super().__init__(path)
         new = not self.path.exists() or self.path.stat().st_size == 0
         self._f = _AppendFile(self.path)
         if new:
@@ -300,19 +310,6 @@ class CsvSampleWriter:
         # has none (made before it existed) does not get one that starts half-way.
         bin_path = self.path.with_name(SAMPLES_BIN)
         self._bin = _AppendFile(bin_path) if new or bin_path.exists() else None
-        self._pending: list[tuple] = []
-        self.count = 0  # rows handed over by this writer (this process)
-        self.written = 0  # rows on disk (flushed)
-        self.lost = 0  # rows handed over that could not be written
-        self.lost_span: list[float] | None = None  # [first, last] t_s of the lost rows
-        self.error: str | None = None
-
-    def add(self, seq: np.ndarray, t: np.ndarray, accel: np.ndarray, temp: np.ndarray) -> None:
-        n = seq.shape[0]
-        if n:
-            # references only: the arrays are new per batch, and the block is built at flush time
-            self._pending.append((seq, t, accel, temp))
-            self.count += n
 
     def flush(self) -> None:
         if not self._pending:
@@ -330,15 +327,7 @@ class CsvSampleWriter:
         # One format operation for the whole block: per-row Python formatting would cost more
         # than the rest of the scan loop together at 200 Hz.
         text = samplefile.format_csv(*rows.T)
-        try:
-            self._f.append(text.encode("ascii"))
-        except OSError as e:
-            self.lost += n
-            t0 = float(rows[0, 1]) if self.lost_span is None else self.lost_span[0]
-            self.lost_span = [t0, float(rows[-1, 1])]
-            self.error = self.error or (e.strerror or str(e))
-            raise
-        self.written += n
+        self._append(text.encode("ascii"), n, float(rows[0, 1]), float(rows[-1, 1]))
         if self._bin is not None:  # after the CSV: the CSV is the record, the twin follows it
             try:
                 self._bin.append(rows.astype("<f8").tobytes())
@@ -346,24 +335,13 @@ class CsvSampleWriter:
                 self._bin.close()
                 self._bin = None
 
-    def sync(self) -> None:
-        self.flush()
-        self._f.sync()
-
     def close(self) -> None:
-        if not self._f.closed:
-            try:
-                self.sync()
-            finally:
-                self._f.close()
-                if self._bin is not None:
-                    self._bin.close()
-
-    def losses(self) -> list[str]:
-        if not self.lost:
-            return []
-        a, b = self.lost_span
-        return [f"{self.name}: {self.lost} sample(s) received and not written (t {a:.3f}–{b:.3f} s): {self.error}"]
+        was_open = not self._f.closed
+        try:
+            super().close()
+        finally:
+            if was_open and self._bin is not None:
+                self._bin.close()
 
 
 def samples_path(run_dir: str | Path) -> Path:

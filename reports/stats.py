@@ -110,8 +110,15 @@ def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8, *, rows: bool = Fal
         y -= y.mean(axis=1, keepdims=True)
         return np.sqrt(np.einsum("ij,ij->i", y, y) / (n * (n - 1))), np.ones(k, dtype=int)
     S2 = np.array(s2)  # (d, k)
-    G = np.array(gam)
-    N = np.array(ns, dtype=np.float64)[:, None]
+    level, sem = _blocking_level(S2, np.array(gam), np.array(ns, dtype=np.float64)[:, None])
+    sem = np.where(S2[0] == 0.0, 0.0, sem)
+    return sem, np.where(S2[0] == 0.0, 1, 2 ** level)
+
+
+def _blocking_level(S2: np.ndarray, G: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The blocking level of each column and its standard error of the mean, from every level's
+    variance S2 (d, k), lag-1 autocovariance G (d, k) and block count N (d, 1): the first level from
+    which on the summed N·(G/S2)² stays below the 99 % χ² quantile (uncorrelated blocks)."""
     d = S2.shape[0]
     with np.errstate(divide="ignore", invalid="ignore"):
         terms = np.where(S2 > 0, N * (G / np.where(S2 > 0, S2, 1.0)) ** 2, 0.0)
@@ -119,10 +126,8 @@ def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8, *, rows: bool = Fal
     q = np.array([chi2_99(j + 1) for j in range(d)])[:, None]
     below = tail < q
     level = np.where(below.any(axis=0), below.argmax(axis=0), d - 1)
-    cols = np.arange(k)
-    sem = np.sqrt(S2[level, cols] / np.maximum(N[level, 0] - 1, 1))
-    sem = np.where(S2[0] == 0.0, 0.0, sem)
-    return sem, np.where(S2[0] == 0.0, 1, 2 ** level)
+    sem = np.sqrt(S2[level, np.arange(S2.shape[1])] / np.maximum(N[level, 0] - 1, 1))
+    return level, sem
 
 
 def ar1_sem_columns(x: np.ndarray, *, rows: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -288,14 +293,5 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
     if n < max(2, min_blocks):
         sem = np.sqrt(c0 / (n - 1))
         return np.where(const, 0.0, sem), np.ones(R, dtype=int), ar_sem, n_eff
-    S2, N = V, M  # (d, R), (d, 1)
-    d = S2.shape[0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        terms = np.where(S2 > 0, N * (G / np.where(S2 > 0, S2, 1.0)) ** 2, 0.0)
-    tail = np.cumsum(terms[::-1], axis=0)[::-1]
-    q = np.array([chi2_99(j + 1) for j in range(d)])[:, None]
-    below = tail < q
-    level = np.where(below.any(axis=0), below.argmax(axis=0), d - 1)
-    cols = np.arange(R)
-    sem = np.sqrt(S2[level, cols] / np.maximum(N[level, 0] - 1, 1))
+    level, sem = _blocking_level(V, G, M)
     return np.where(const, 0.0, sem), np.where(const, 1, 2 ** level), ar_sem, n_eff

@@ -8,22 +8,10 @@ import pytest
 
 from tiltlab.engine import dsl, ir
 
+from dataclass_twin import reference
+
 ROOT = Path(__file__).resolve().parent.parent
 CLASSES = [c for c in vars(ir).values() if isinstance(c, type) and dataclasses.is_dataclass(c)]
-
-
-def reference(cls):
-    """The same class made by @dataclass(frozen=True) itself."""
-    ns = {"__annotations__": {}, "__qualname__": cls.__qualname__, "__module__": cls.__module__}
-    for f in dataclasses.fields(cls):
-        ns["__annotations__"][f.name] = f.type
-        kw = {"repr": f.repr, "compare": f.compare, "hash": f.hash}
-        if f.default is not dataclasses.MISSING:
-            kw["default"] = f.default
-        if f.default_factory is not dataclasses.MISSING:
-            kw["default_factory"] = f.default_factory
-        ns[f.name] = dataclasses.field(**kw)
-    return dataclasses.dataclass(frozen=True)(type(cls.__name__, (), ns))
 
 
 REFERENCE = {c: reference(c) for c in CLASSES}

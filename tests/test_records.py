@@ -10,23 +10,11 @@ from hypothesis import strategies as st
 
 from tiltlab.engine import checker, records  # noqa: F401  (imports every module of `check`'s path)
 
+from dataclass_twin import reference
+
 CLASSES = list(records.FROZEN)
 VALUES = st.one_of(st.none(), st.booleans(), st.integers(-3, 3), st.sampled_from(["", "a", "é"]),
                    st.tuples(st.integers(0, 2), st.integers(0, 2)), st.floats(allow_nan=False))
-
-
-def reference(cls):
-    """The same class made by @dataclass(frozen=True) itself."""
-    ns = {"__annotations__": {}, "__qualname__": cls.__qualname__, "__module__": cls.__module__}
-    for f in dataclasses.fields(cls):
-        ns["__annotations__"][f.name] = f.type
-        kw = {"repr": f.repr, "compare": f.compare, "hash": f.hash}
-        if f.default is not dataclasses.MISSING:
-            kw["default"] = f.default
-        if f.default_factory is not dataclasses.MISSING:
-            kw["default_factory"] = f.default_factory
-        ns[f.name] = dataclasses.field(**kw)
-    return dataclasses.dataclass(frozen=True)(type(cls.__name__, (), ns))
 
 
 REFERENCE = {c: reference(c) for c in CLASSES}

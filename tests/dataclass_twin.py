@@ -1,0 +1,18 @@
+"""A class's twin made by @dataclass(frozen=True) itself: the reference that engine/ir.py's nodes
+and engine/records.py's @frozen records are compared with (tests/test_ir.py, tests/test_records.py)."""
+
+import dataclasses
+
+
+def reference(cls):
+    """The same class made by @dataclass(frozen=True) itself."""
+    ns = {"__annotations__": {}, "__qualname__": cls.__qualname__, "__module__": cls.__module__}
+    for f in dataclasses.fields(cls):
+        ns["__annotations__"][f.name] = f.type
+        kw = {"repr": f.repr, "compare": f.compare, "hash": f.hash}
+        if f.default is not dataclasses.MISSING:
+            kw["default"] = f.default
+        if f.default_factory is not dataclasses.MISSING:
+            kw["default_factory"] = f.default_factory
+        ns[f.name] = dataclasses.field(**kw)
+    return dataclasses.dataclass(frozen=True)(type(cls.__name__, (), ns))
