@@ -16,13 +16,14 @@ one for instance, is an error with file:line:col.
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from tiltlab.engine.diagnostics import DiagnosticError
+from tiltlab.engine.records import frozen
 from tiltlab.engine.station import Settings, Station
 
-from .protocols import Imu, Turntable
+if TYPE_CHECKING:  # the check validates settings and builds no driver: it does not import them
+    from .protocols import Imu, Turntable
 
 
 class Gather:
@@ -55,7 +56,7 @@ class Gather:
             raise DiagnosticError(self.diagnostics)
 
 
-@dataclass(frozen=True)
+@frozen
 class DriverEntry:
     name: str
     factory: Callable
@@ -134,7 +135,7 @@ def _sim_table(station: Station, clock, seed: int = 0):
 
 
 def _sim_table_validate(station: Station) -> None:
-    from .sim_table import TableSimParams
+    from .sim_settings import TableSimParams
 
     TableSimParams.from_station(station)
 
@@ -146,7 +147,7 @@ def _sim_imu(station: Station, table, clock, seed: int = 0):
 
 
 def _sim_imu_validate(station: Station) -> None:
-    from .sim_imu import ImuSimParams
+    from .sim_settings import ImuSimParams
 
     if station.table_driver != "sim":
         # The simulated triad reads the simulated table's true pose; it cannot sit on real hardware.

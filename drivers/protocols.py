@@ -12,17 +12,19 @@ state.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+from tiltlab.engine.records import frozen, record
 
 
 class DriverFault(RuntimeError):
     """A driver lost its device or the device reported a fault; the message says which and why."""
 
 
-@dataclass(frozen=True)
+@frozen
 class TableStatus:
     positions: dict[str, float]  # rad, per frame, as the encoders read
     in_position: dict[str, bool]  # per frame: at its setpoint and settled
@@ -32,7 +34,7 @@ class TableStatus:
     moving: bool = False
 
 
-@dataclass
+@record
 class ImuBatch:
     """Samples that arrived since the last read, as arrays (one row per sample)."""
 

@@ -24,58 +24,21 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from tiltlab.engine import units as u
 from tiltlab.engine.model import FRAMES
 from tiltlab.engine.station import Station
 
-from .factory import Gather
 from .protocols import DriverFault, TableStatus
+from .sim_settings import TableSimParams  # noqa: F401  (read here: the simulator's settings)
 
 # An oscillation whose envelope is below this is cut to exactly zero, so that a table at rest has
 # a bit-for-bit constant pose (the IMU simulator's dead band relies on it to skip idle samples).
 OSC_CUTOFF = 1e-14  # rad
 
 _DEG = math.pi / 180.0
-
-
-@dataclass(frozen=True)
-class TableSimParams:
-    settle_tau: float  # s, time constant of the decaying oscillation after arrival
-    settle_freq: float  # Hz, frequency of that oscillation
-    overshoot: float  # fraction of the move's length
-    max_overshoot: float  # rad, cap of the overshoot amplitude
-    tolerance: float  # rad, in-position window
-    dwell: float  # s, time inside the window before in_position is reported
-    position_error: bool = False  # simulate each frame's angle-dependent error within its accuracy
-
-    @classmethod
-    def from_station(cls, station: Station) -> "TableSimParams":
-        """Read (and check) `table.sim`; unknown keys are errors with file:line:col."""
-        g = Gather()
-        s = g.section(station.table, "sim")
-        defaults = {"settle_tau": "0.2 s", "settle_freq": "4 Hz", "overshoot": "0.1 %", "max_overshoot": "5 arcsec",
-                    "tolerance": "0.5 arcsec", "dwell": "0.1 s"}
-        dims = {"settle_tau": u.TIME, "settle_freq": u.FREQUENCY, "overshoot": u.DIMENSIONLESS,
-                "max_overshoot": u.ANGLE, "tolerance": u.ANGLE, "dwell": u.TIME}
-        values = {}
-        for key, default in defaults.items():
-            fallback = u.parse_quantity(default, dims[key]).value
-            values[key] = g(lambda: s.quantity(key, dims[key], default), fallback)
-        for key in ("settle_tau", "settle_freq", "tolerance"):
-            if values[key] <= 0:
-                g.add(s.error(key, "E206", f"{s.where}.{key} must be positive"))
-        for key in ("overshoot", "max_overshoot", "dwell"):
-            if values[key] < 0:
-                g.add(s.error(key, "E206", f"{s.where}.{key} must not be negative"))
-        position_error = g(lambda: s.boolean("position_error", False), False)
-        g(s.done)
-        g.done()
-        return cls(position_error=position_error, **values)
 
 
 class _Frame:

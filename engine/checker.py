@@ -20,7 +20,7 @@ trapezoidal motion profiles and the dwells. Every code is documented in docs/che
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
 from . import criteria, hints
@@ -33,6 +33,7 @@ from . import limits
 from . import signals
 from . import units as u
 from .diagnostics import Diagnostic, DiagnosticError, Loc
+from .records import record
 from .interpreter import Interpreter, MeasureSpec, MovePlan, armed_interlocks, drain, nothing
 from .signals import AXES, FRAMES, SIGNALS
 from .station import at_setpoint
@@ -43,7 +44,7 @@ DEFAULT_BOUND_G = 1e-6  # the resolution class of the paper, in g
 
 # ---------------------------------------------------------------- results
 
-@dataclass
+@record
 class Measurement:
     """One repeat of one `measure`: where it happens, what it moves, what the model expects."""
 
@@ -97,7 +98,7 @@ class Measurement:
         }
 
 
-@dataclass
+@record
 class CheckResult:
     ok: bool
     diagnostics: list[Diagnostic]
@@ -218,7 +219,7 @@ class TrapezoidMotion:
         return other
 
 
-@dataclass
+@record
 class _Clock:
     """The symbolic station's clock: `t` is the scan on which the program runs (as in the runtime)."""
 
@@ -281,6 +282,7 @@ class _Checker:
         self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
         self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
         self.sigma_cache: dict = {}  # (noise model, dead time, design, back dead time) -> {dwell: σ}
+        self.dwell_cache: dict = {}  # (that key, increment, k) -> the shortest deciding dwell
 
     @property
     def step(self) -> ir.Step | None:
@@ -776,13 +778,19 @@ class _Checker:
             return criteria.dwell_for(m.increments_g[axis], model.density, self.k_sigma, criteria.FRACTION)
         # by the model, not the axis: σ depends on nothing else, and a station's axes mostly share one
         key = (model, round(m.dead_s, 3), m.design, round(m.back_dead_s, 3))
+        # a file repeats its increments (a measure per rung, unrolled loops): each searched once
+        found = self.dwell_cache.get((key, m.increments_g[axis], self.k_sigma))
+        if found is not None:
+            return found
         cache = self.sigma_cache.setdefault(key, {})
 
         def sigma_at(t: float) -> float:  # the grid is the same for every increment: cached
             if t not in cache:
                 cache[t] = self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s)
             return cache[t]
-        return criteria.dwell_for_sigma(m.increments_g[axis], sigma_at, self.k_sigma, criteria.FRACTION)
+        found = criteria.dwell_for_sigma(m.increments_g[axis], sigma_at, self.k_sigma, criteria.FRACTION)
+        self.dwell_cache[(key, m.increments_g[axis], self.k_sigma)] = found
+        return found
 
     def history_warning(self, s: ir.Measure, m: Measurement, where: str) -> None:
         """W460: a repeat whose step is not a first step after a slew does not test the resolution the

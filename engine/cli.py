@@ -7,7 +7,6 @@ ends in a Python traceback: DiagnosticError is printed in compiler style by `rep
 
 from __future__ import annotations
 
-import gc
 import importlib
 import sys
 
@@ -42,7 +41,9 @@ def _freeze_once() -> None:
     global _frozen
     if not _frozen:
         _frozen = True
-        gc.freeze()
+        from . import gcpause
+
+        gcpause.freeze_for_good()
 
 
 class LazyGroup(click.Group):

@@ -26,9 +26,11 @@ return leg makes the step a reversal, which errs towards "not resolved", never t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
+
+from .records import record
 
 DEFAULT_BREAKAWAY = math.radians(1.0)  # rad/s: the simulator's default imu.sim.breakaway_rate
 KINDS = ("first-step", "continuation", "reversal")
@@ -44,9 +46,21 @@ def breakaway_rate(station) -> float:
     if value is None:
         return DEFAULT_BREAKAWAY
     try:
-        return u.parse_quantity(value, u.ANGULAR_RATE).value
+        return _RATES[value]
+    except (KeyError, TypeError):  # TypeError: a value YAML made a list or a mapping
+        pass
+    try:
+        rate = u.parse_quantity(value, u.ANGULAR_RATE).value
     except (u.UnitError, TypeError, ValueError):
-        return DEFAULT_BREAKAWAY
+        rate = DEFAULT_BREAKAWAY
+    try:
+        _RATES[value] = rate  # asked for at every move and measure of a check: parsed once per text
+    except TypeError:
+        pass
+    return rate
+
+
+_RATES: dict = {}
 
 
 def peak_rate(gimbal, distance: float, rate: float | None = None) -> float:
@@ -89,7 +103,7 @@ def excursion_time(station, sizes) -> float:
     return 2.0 * max((g.move_time(s) for g, s in zip(station.gimbals, sizes) if s), default=0.0)
 
 
-@dataclass
+@record
 class PlayHistory:
     """The play's offset per axis (g) and what moved since the last slew."""
 

@@ -86,12 +86,21 @@ _SOURCE: contextvars.ContextVar[str | None] = contextvars.ContextVar("tiltlab_ds
 class _Where:
     """Maps an offset inside one YAML string to a Loc in the file."""
 
-    __slots__ = ("span", "text", "base")
+    __slots__ = ("span", "text", "base", "file", "line", "column")
 
     def __init__(self, span: Span, text: str, base: int = 0):
         self.span, self.text, self.base = span, text, base
+        # one line of a plain or quoted scalar (most statements): a column per offset, as at_offset
+        # computes it, without its tests on every token
+        self.line = 0
+        style = span.style
+        if style not in ("|", ">") and "\n" not in text and not (style is None and span.end_line > span.line):
+            self.file, self.line = span.file, span.line
+            self.column = span.column + (1 if style in ("'", '"') else 0) + base
 
     def __call__(self, offset: int) -> Loc:
+        if self.line:
+            return Loc(self.file, self.line, self.column + offset)
         span = self.span
         if span.style is None and span.end_line > span.line:
             source = _SOURCE.get()

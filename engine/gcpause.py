@@ -23,6 +23,17 @@ import gc
 from contextlib import contextmanager
 
 
+_frozen = False  # freeze_for_good() was called: get_freeze_count() need not count them (it walks them all)
+
+
+def freeze_for_good() -> None:
+    """gc.freeze() of what a process keeps to its end (the CLI's modules, once imported); from then on
+    a pause ends by re-enabling only (unfreezing would hand those back to the collector)."""
+    global _frozen
+    _frozen = True
+    gc.freeze()
+
+
 @contextmanager
 def paused():
     """Disable the collector inside the block; nested blocks and an already disabled collector are
@@ -34,7 +45,7 @@ def paused():
     try:
         yield
     finally:
-        if gc.get_freeze_count() == 0:
+        if not _frozen and gc.get_freeze_count() == 0:  # counting is a walk of the frozen: asked only here
             gc.freeze()  # every tracked object to the permanent generation, the counter to 0…
             gc.unfreeze()  # …and from there to the oldest generation: promoted, never walked
         gc.enable()

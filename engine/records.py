@@ -33,10 +33,28 @@ class HasFactory:  # dataclasses' own sentinel is private: this one plays its pa
 HAS_FACTORY = HasFactory()
 
 
-def init_source(cls, name: str, ns: dict) -> str:
+def _stores_in_dict(cls) -> bool:
+    """True when a field can be set by writing the instance's __dict__, as object.__setattr__ would
+    (the class has a __dict__ and no field is a data descriptor): twice as fast, and a check makes a
+    Loc for every token and a Span for every YAML node."""
+    if not any("__dict__" in vars(k) for k in cls.__mro__):
+        return False
+    for f in fields(cls):
+        for k in cls.__mro__:
+            if f.name in vars(k):
+                if hasattr(type(vars(k)[f.name]), "__set__"):
+                    return False
+                break
+    return True
+
+
+def init_source(cls, name: str, ns: dict, frozen: bool = True) -> str:
     """The source of the __init__ @dataclass(frozen=True) writes for cls, as function `name`; the
-    defaults and factories it refers to are put in ns."""
-    params, body = ["self"], []
+    defaults and factories it refers to are put in ns. Fields go straight into the instance's
+    __dict__ where that is the same (_stores_in_dict), else through object.__setattr__ as
+    @dataclass's do."""
+    direct = frozen and _stores_in_dict(cls)
+    params, body = ["self"], ["    __d = self.__dict__"] if direct else []
     for f in fields(cls):
         if not f.init:
             raise TypeError(f"{cls.__name__}.{f.name}: init=False fields are not supported here")
@@ -51,16 +69,20 @@ def init_source(cls, name: str, ns: dict) -> str:
             else:
                 params.append(f.name)
             value = f.name
-        body.append(f"    __dataclass_builtins_object__.__setattr__(self, {f.name!r}, {value})")
+        if not frozen:  # as @dataclass writes a mutable class's __init__
+            body.append(f"    self.{f.name} = {value}")
+        else:
+            body.append(f"    __d[{f.name!r}] = {value}" if direct else
+                        f"    __dataclass_builtins_object__.__setattr__(self, {f.name!r}, {value})")
     if hasattr(cls, "__post_init__"):
         body.append("    self.__post_init__()")
     return f"def {name}({', '.join(params)}):\n" + ("\n".join(body) or "    pass") + "\n"
 
 
-def compile_inits(classes) -> None:
-    """Give each class its frozen __init__, all compiled by one exec()."""
+def compile_inits(classes, frozen: bool = True) -> None:
+    """Give each class its __init__ (frozen's, or a mutable @dataclass's), all compiled by one exec()."""
     ns: dict = {"__dataclass_builtins_object__": object, "_HAS_DEFAULT_FACTORY": HAS_FACTORY}
-    src = [init_source(cls, f"_init{k}", ns) for k, cls in enumerate(classes)]
+    src = [init_source(cls, f"_init{k}", ns, frozen) for k, cls in enumerate(classes)]
     exec("\n".join(src), ns)
     for k, cls in enumerate(classes):
         init = ns[f"_init{k}"]
@@ -125,4 +147,34 @@ def frozen(cls):
     __init__.__qualname__ = f"{cls.__qualname__}.__init__"
     type.__setattr__(cls, "__init__", __init__)
     FROZEN.append(cls)
+    return cls
+
+
+RECORDS: list[type] = []  # every class made by `record`, for tests/test_records.py
+
+
+def record(cls):
+    """@dataclass (mutable: eq=True, so unhashable) for a class that is not subclassed, without its
+    start-up cost: the fields only, __repr__ and __eq__ from here, __init__ compiled on the first
+    instance (as `frozen` does). tests/test_records.py proves each equal to its @dataclass twin."""
+    if not cls.__doc__:
+        cls.__doc__ = cls.__name__
+    cls = dataclass(init=False, repr=False, eq=False)(cls)
+    fs = fields(cls)
+    cls._repr_names = tuple(f.name for f in fs if f.repr)
+    cls._repr_get = staticmethod(getter(cls._repr_names))
+    cls._cmp_get = staticmethod(getter(tuple(f.name for f in fs if f.compare)))
+    for name, fn in (("__repr__", _repr), ("__eq__", _eq)):
+        if name in cls.__dict__:
+            raise TypeError(f"{cls.__name__} defines {name}: use @dataclass")
+        type.__setattr__(cls, name, fn)
+    cls.__hash__ = None  # what @dataclass(eq=True) sets on a mutable class
+
+    def __init__(self, *args, **kwargs):  # the first instance compiles the real one
+        compile_inits([cls], frozen=False)
+        cls.__init__(self, *args, **kwargs)
+
+    __init__.__qualname__ = f"{cls.__qualname__}.__init__"
+    cls.__init__ = __init__
+    RECORDS.append(cls)
     return cls

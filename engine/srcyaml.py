@@ -110,10 +110,19 @@ def _block_indent(mark) -> int:
     return 0
 
 
+_STR = "tag:yaml.org,2002:str"
+_SCALARS = ("int", "float", "bool", "null")
+
+
 class _Builder:
     def __init__(self, file: str):
         self.file = file
         self.constructor = yaml.SafeLoader("")  # only for safe scalar resolution (int, float, bool…)
+        # SafeConstructor's own function per tag, called as construct_object calls it (a scalar is
+        # built once: construct_object's cache and recursion guard are for collections and aliases)
+        c = self.constructor
+        self.scalar = {f"tag:yaml.org,2002:{k}": (lambda node, f=c.yaml_constructors[f"tag:yaml.org,2002:{k}"]: f(c, node))
+                       for k in _SCALARS}
 
     def build(self, node: yaml.Node):
         if isinstance(node, yaml.MappingNode):
@@ -138,12 +147,17 @@ class _Builder:
             seq.span = _span(self.file, node)
             seq.item_spans = [_span(self.file, n) for n in node.value]
             return seq
-        if node.tag.startswith("tag:yaml.org,2002:"):
-            kind = node.tag.rsplit(":", 1)[1]
-            if kind == "str" and not node.value.isascii():
+        tag = node.tag
+        if tag == _STR:  # most of a procedure: SafeConstructor's str is the scalar's value
+            value = node.value
+            if not value.isascii():
                 _refuse_surrogates(node, self)
-            if kind in ("str", "int", "float", "bool", "null"):
-                return self.constructor.construct_object(node, deep=True)
+            return value
+        scalar = self.scalar.get(tag)
+        if scalar is not None:
+            return scalar(node)
+        if tag.startswith("tag:yaml.org,2002:"):
+            kind = tag.rsplit(":", 1)[1]
             if kind in ("timestamp", "binary", "set", "omap", "pairs"):
                 return node.value if isinstance(node.value, str) else str(node.value)
         raise self._err(node, "E001", f"unsupported YAML tag {node.tag!r}")

@@ -11,9 +11,10 @@ from tiltlab.engine import gcpause
 
 
 @pytest.fixture
-def unfrozen():
+def unfrozen(monkeypatch):
     """Start with no frozen objects (the CLI's tests, run earlier in this process, freeze once)."""
     gc.unfreeze()
+    monkeypatch.setattr(gcpause, "_frozen", False)
     yield
     gc.unfreeze()
 
@@ -76,4 +77,21 @@ def test_objects_frozen_by_someone_else_stay_frozen(unfrozen):
     with gcpause.paused():
         kept = [[i] for i in range(1_000)]
     assert gc.get_freeze_count() == frozen  # not handed back to the collector
+    assert gc.isenabled() and len(kept) == 1_000
+
+
+def test_after_freeze_for_good_a_pause_leaves_the_frozen_alone_without_counting_them(unfrozen, monkeypatch):
+    gcpause.freeze_for_good()
+    frozen = gc.get_freeze_count()
+    assert frozen > 0
+
+    def no_count():
+        raise AssertionError("get_freeze_count walks every frozen object: not asked once they are known")
+
+    count = gc.get_freeze_count
+    monkeypatch.setattr(gc, "get_freeze_count", no_count)
+    with gcpause.paused():
+        kept = [[i] for i in range(1_000)]
+    monkeypatch.setattr(gc, "get_freeze_count", count)
+    assert gc.get_freeze_count() > frozen // 2  # still frozen (a frozen object freed meanwhile leaves the count)
     assert gc.isenabled() and len(kept) == 1_000

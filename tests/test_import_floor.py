@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parent.parent
 NOT_FOR_CHECK = ("scipy", "allantools", "matplotlib", "aiohttp", "psycopg", "rich", "pymodbus", "serial",
                  "pandas", "tiltlab.reports", "tiltlab.engine.runtime", "tiltlab.engine.runfolder",
                  "tiltlab.engine.history", "tiltlab.engine.console_server", "tiltlab.engine.calibration",
-                 "tiltlab.engine.region", "tiltlab.engine.cmd_run", "tiltlab.engine.session")
+                 "tiltlab.engine.region", "tiltlab.engine.cmd_run", "tiltlab.engine.session",
+                 "tiltlab.drivers.sim_imu")  # the IMU's settings are checked, no IMU simulated (sim_settings.py)
 
 CHILD = r"""
 import json, sys

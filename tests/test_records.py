@@ -1,6 +1,7 @@
 """engine/records.py: a class made by @frozen behaves as the same class made by @dataclass(frozen=True):
 the same fields and defaults, __init__ (positional, keyword, defaults, wrong calls), __repr__, __eq__,
-__hash__, and no assignment or deletion."""
+__hash__, and no assignment or deletion; one made by @record as the same class made by @dataclass:
+the same __init__, __repr__ and __eq__, unhashable, its fields assignable."""
 
 import dataclasses
 
@@ -8,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tiltlab.drivers import protocols  # noqa: F401  (TableStatus, ImuBatch: the runtime's records)
 from tiltlab.engine import checker, records  # noqa: F401  (imports every module of `check`'s path)
 
 from dataclass_twin import reference
@@ -55,6 +57,47 @@ def test_init_repr_eq_and_hash_are_the_dataclass_ones(cls, data):
         a.x = 1
     with pytest.raises(dataclasses.FrozenInstanceError):
         del a.__dict__  # any attribute: frozen's __delattr__ refuses them all on the class itself
+    assert dataclasses.replace(a) == a
+    with pytest.raises(TypeError):
+        cls(*args, *[None] * (len(fs) + 1 - n))
+    if required:
+        with pytest.raises(TypeError):
+            cls()
+
+
+MUTABLE = list(records.RECORDS)
+MUTABLE_REFERENCE = {c: reference(c, frozen=False) for c in MUTABLE}
+
+
+def test_the_mutable_records_of_the_check_path_are_made_by_record():
+    names = {c.__name__ for c in MUTABLE}
+    assert {"Measurement", "CheckResult", "PlayHistory", "ImuBatch"} <= names
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(MUTABLE), st.data())
+def test_a_record_is_the_mutable_dataclass(cls, data):
+    ref = MUTABLE_REFERENCE[cls]
+    fs = dataclasses.fields(cls)
+    required = [f for f in fs if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    n = data.draw(st.integers(len(required), len(fs)))
+    args = [data.draw(VALUES) for _ in range(n)]
+    kwargs = {f.name: data.draw(VALUES) for f in fs[n:] if data.draw(st.booleans())}
+    a, r = cls(*args, **kwargs), ref(*args, **kwargs)
+    assert repr(a) == repr(r)
+    assert repr([getattr(a, f.name) for f in fs]) == repr([getattr(r, f.name) for f in fs])
+    other = [data.draw(VALUES) for _ in range(n)] if data.draw(st.booleans()) else list(args)
+    b, s = cls(*other, **kwargs), ref(*other, **kwargs)
+    assert outcome(lambda: a == b) == outcome(lambda: r == s)
+    assert outcome(lambda: a != b) == outcome(lambda: r != s)
+    assert (a == 1) is False and a.__eq__(r) is NotImplemented
+    assert cls.__hash__ is None and ref.__hash__ is None
+    with pytest.raises(TypeError):
+        hash(a)
+    name = fs[0].name
+    setattr(a, name, "changed")
+    setattr(r, name, "changed")
+    assert getattr(a, name) == "changed" and repr([getattr(a, f.name) for f in fs]) == repr([getattr(r, f.name) for f in fs])
     assert dataclasses.replace(a) == a
     with pytest.raises(TypeError):
         cls(*args, *[None] * (len(fs) + 1 - n))
