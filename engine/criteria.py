@@ -75,13 +75,48 @@ def dwell_for_sigma(expected_g: float, sigma_at, k: float = K_SIGMA, fraction: f
         if sigma_at(t) < need:
             if prev is None:
                 return t
-            lo, hi = prev, t
-            for _ in range(40):
-                mid = math.sqrt(lo * hi)
-                lo, hi = (lo, mid) if sigma_at(mid) < need else (mid, hi)
-            return hi
+            return crossing(sigma_at, need, prev, t)
         prev = t
     return math.inf
+
+
+def crossing(sigma_at, need: float, lo: float, hi: float, halvings: int = 40) -> float:
+    """A length T in (lo, hi] with σ(T) < need, within the width `halvings` bisections in ln T would
+    leave of the crossing, given σ(lo) ≥ need > σ(hi).
+
+    Regula falsi on σ − need over ln T with the Illinois rule (the end that stays has its value halved),
+    a bisection step whenever two steps in a row did not halve the bracket, and no step nearer an end
+    than the width (Dekker's rule): the same bracket, so the same answer to within that width and
+    σ's rounding, in about ten evaluations of σ instead of forty (each is
+    the noise model's integral over the windows: ~20-40 µs, and a check asks for hundreds).
+    tests/test_criteria.py holds it to bisection's answer."""
+    a, b = math.log(lo), math.log(hi)
+    tol = (b - a) * 2.0 ** -halvings
+    fa, fb = sigma_at(lo) - need, sigma_at(hi) - need
+    side = 0  # which end moved last: -1 the upper (hi), +1 the lower
+    slow = 0
+    while b - a > tol:
+        width = b - a
+        x = b - fb * width / (fb - fa) if slow < 2 else 0.5 * (a + b)
+        if not a < x < b:
+            x = 0.5 * (a + b)
+        # never nearer an end than half the width asked for: next to the converged end, that step
+        # across either closes the bracket or moves the other end (and x stays inside it)
+        x = min(max(x, a + 0.5 * tol), b - 0.5 * tol)
+        t = math.exp(x)
+        fx = sigma_at(t) - need
+        if fx < 0:
+            b, fb, hi = x, fx, t
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = x, fx
+            if side == +1:
+                fb *= 0.5
+            side = +1
+        slow = 0 if b - a <= 0.5 * width else slow + 1
+    return hi
 
 
 _GRIDS: dict[tuple[float, float], tuple[float, ...]] = {}

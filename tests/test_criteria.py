@@ -4,6 +4,8 @@ below-noise verdict use, so a dwell the checker accepts is one the report can ju
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tiltlab.engine import checker, criteria, dsl
 from tiltlab.engine.station import load_station
@@ -112,3 +114,62 @@ def test_with_the_stations_drift_the_checker_still_warns_exactly_when_the_report
         assert ("W452" in [d.code for d in r.diagnostics]) == below, dwell
         seen.add(below)
     assert seen == {True, False}  # decidable in the middle, not at either end
+
+
+def _bisected(sigma_at, need, lo, hi, halvings=40):
+    """The reference: bisection in ln T, as the dwell search did before `crossing`."""
+    for _ in range(halvings):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if sigma_at(mid) < need else (mid, hi)
+    return hi
+
+
+@settings(max_examples=300, deadline=None)
+@given(density=st.floats(1e-7, 1e-4), bias=st.floats(0, 1e-6), walk=st.floats(0, 1e-7),
+       quant=st.floats(0, 1e-6), gm=st.floats(0, 1e-6), tau=st.floats(1.0, 1e5),
+       dead=st.floats(0, 60.0), design=st.sampled_from(["before-after", "before-after-back"]),
+       e=st.floats(1e-8, 1e-4))
+def test_the_dwell_search_finds_bisections_crossing_in_fewer_evaluations(density, bias, walk, quant, gm, tau,
+                                                                          dead, design, e):
+    """Regula falsi (criteria.crossing) against bisection, over noise models with every term: the same
+    grid cell, a length that decides (σ below the need), and bisection's answer to 1e-9 (both end
+    within 1e-13 of a sign change of σ − need; where σ is flat there, its rounding moves the change)."""
+    from tiltlab.engine import noise
+
+    model = noise.NoiseModel(density=density, bias_instability=bias, random_walk=walk, quantisation=quant,
+                             gm_sigma=gm, gm_tau=tau)
+    calls = []
+
+    def sigma_at(t):
+        calls.append(t)
+        wins = noise.before_after(t, dead) if design == "before-after" else noise.before_after_back(t, dead, dead)
+        return noise.sigma(model, wins)
+
+    found = criteria.dwell_for_sigma(e, sigma_at)
+    need = criteria.margin(criteria.FRACTION) * e / criteria.K_SIGMA
+    grid = [0.1 * 1e8 ** (i / 120) for i in range(121)]
+    first = next((i for i, t in enumerate(grid) if sigma_at(t) < need), None)
+    if first is None:
+        assert found == math.inf
+        return
+    if first == 0:
+        assert found == grid[0]
+        return
+    assert sigma_at(found) < need and grid[first - 1] < found <= grid[first]
+    assert found == pytest.approx(_bisected(sigma_at, need, grid[first - 1], grid[first]), rel=1e-9)
+
+
+def test_the_crossing_takes_about_ten_evaluations_where_bisection_took_forty():
+    calls = []
+
+    def sigma_at(t):
+        calls.append(t)
+        return 1e-6 / math.sqrt(t) + 1e-9 * t  # white noise and a drift: a minimum, as with a random walk
+
+    assert sigma_at(10.0) > 3.1e-7 > sigma_at(11.66)
+    calls.clear()
+    hi = criteria.crossing(sigma_at, 3.1e-7, 10.0, 11.66)
+    evaluations = len(calls)
+    assert sigma_at(hi) < 3.1e-7
+    assert hi == pytest.approx(_bisected(sigma_at, 3.1e-7, 10.0, 11.66), rel=1e-12)
+    assert evaluations <= 14 + 2  # the two ends, then the steps (bisection: 40)
