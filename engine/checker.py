@@ -281,7 +281,7 @@ class _Checker:
         self.failed_interlocks: set[int] = set()
         self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
         self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
-        self.sigma_cache: dict = {}  # (noise model, dead time, design, back dead time) -> {dwell: σ}
+        self.sigma_cache: dict = {}  # (noise model, dead time, design, back dead time) -> {dwell: σ, None: σ on the grid}
         self.dwell_cache: dict = {}  # (that key, increment, k) -> the shortest deciding dwell
 
     @property
@@ -782,13 +782,17 @@ class _Checker:
         found = self.dwell_cache.get((key, m.increments_g[axis], self.k_sigma))
         if found is not None:
             return found
-        cache = self.sigma_cache.setdefault(key, {})
+        cache = self.sigma_cache.get(key)
+        if cache is None:  # σ over the whole grid of lengths, once per key (sigma_of's numbers, at once)
+            cache = self.sigma_cache[key] = {}
+            cache[None] = noise.sigma_grid(model, m.design, criteria.dwell_grid(), m.dead_s, m.back_dead_s).tolist()
 
-        def sigma_at(t: float) -> float:  # the grid is the same for every increment: cached
+        def sigma_at(t: float) -> float:  # between two lengths of the grid
             if t not in cache:
                 cache[t] = self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s)
             return cache[t]
-        found = criteria.dwell_for_sigma(m.increments_g[axis], sigma_at, self.k_sigma, criteria.FRACTION)
+        found = criteria.dwell_for_sigma(m.increments_g[axis], sigma_at, self.k_sigma, criteria.FRACTION,
+                                         on_grid=cache[None])
         self.dwell_cache[(key, m.increments_g[axis], self.k_sigma)] = found
         return found
 

@@ -58,21 +58,28 @@ def dwell_for(expected_g: float, density: float, k: float = K_SIGMA, fraction: f
     return (k * density / (margin(fraction) * abs(expected_g))) ** 2
 
 
-def dwell_for_sigma(expected_g: float, sigma_at, k: float = K_SIGMA, fraction: float = FRACTION,
-                    t_min: float = 0.1, t_max: float = 1e7) -> float:
-    """The shortest window length T (s) at which k·σ(T) < max(f, 1 − f)·|e|, for a σ(T) of the
-    station's noise model (engine/noise.py) that need not fall with T: with a random walk or a
-    Gauss–Markov drift σ has a minimum, and past it a longer dwell makes things worse. inf when no T
-    up to `t_max` decides the increment."""
-    if expected_g == 0:
-        return math.inf
-    need = margin(fraction) * abs(expected_g) / k
+def dwell_grid(t_min: float = 0.1, t_max: float = 1e7) -> tuple[float, ...]:
+    """The window lengths dwell_for_sigma tries first: 121, evenly in ln T."""
     grid = _GRIDS.get((t_min, t_max))
     if grid is None:  # the same 121 lengths for every increment: made once
         grid = _GRIDS[(t_min, t_max)] = tuple(t_min * (t_max / t_min) ** (i / 120) for i in range(121))
+    return grid
+
+
+def dwell_for_sigma(expected_g: float, sigma_at, k: float = K_SIGMA, fraction: float = FRACTION,
+                    t_min: float = 0.1, t_max: float = 1e7, on_grid=None) -> float:
+    """The shortest window length T (s) at which k·σ(T) < max(f, 1 − f)·|e|, for a σ(T) of the
+    station's noise model (engine/noise.py) that need not fall with T: with a random walk or a
+    Gauss–Markov drift σ has a minimum, and past it a longer dwell makes things worse. inf when no T
+    up to `t_max` decides the increment. `on_grid`: σ at dwell_grid(t_min, t_max)'s lengths, when the
+    caller has them (noise.sigma_grid: the same numbers, all at once)."""
+    if expected_g == 0:
+        return math.inf
+    need = margin(fraction) * abs(expected_g) / k
+    grid = dwell_grid(t_min, t_max)
     prev = None
-    for t in grid:
-        if sigma_at(t) < need:
+    for i, t in enumerate(grid):
+        if (on_grid[i] if on_grid is not None else sigma_at(t)) < need:
             if prev is None:
                 return t
             return crossing(sigma_at, need, prev, t)

@@ -87,3 +87,26 @@ def test_transfer_of_two_windows_is_the_design_formula():
     T = tau + dead
     want = 4 * np.sin(np.pi * f * T) ** 2 * np.sinc(f * tau) ** 2
     assert n.transfer2(n.before_after(tau, dead), f) == pytest.approx(want, rel=1e-9, abs=1e-15)
+
+
+all_terms = st.builds(
+    n.NoiseModel,
+    density=st.floats(0, 5e-6), bias_instability=st.floats(0, 1e-6), random_walk=st.floats(0, 0.2e-6),
+    quantisation=st.floats(0, 1e-6), gm_sigma=st.floats(0, 3e-6), gm_tau=st.floats(0.5, 5000))
+
+
+@settings(max_examples=200, deadline=None)
+@given(all_terms, st.lists(st.floats(0.1, 1e7), min_size=1, max_size=8), st.floats(0, 1e4), st.floats(0, 1e4),
+       st.sampled_from(["before-after", "before-after-back"]))
+def test_sigma_over_a_grid_of_lengths_is_sigma_at_each(model, taus, d1, d2, design):
+    """sigma_grid (numpy over the lengths, the checker's dwell search) against sigma() one length at a time."""
+    grid = n.sigma_grid(model, design, taus, d1, d2)
+    one = [n.sigma(model, n.before_after(t, d1) if design == "before-after" else n.before_after_back(t, d1, d2))
+           for t in taus]
+    assert grid.shape == (len(taus),)
+    assert grid.tolist() == one  # the same operations in the same order: the same numbers
+
+
+def test_sigma_over_a_grid_refuses_an_unknown_design():
+    with pytest.raises(ValueError):
+        n.sigma_grid(n.NoiseModel(density=1e-6), "after-only", [1.0], 0.0)
