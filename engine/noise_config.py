@@ -22,7 +22,6 @@ sensor for the σ of a difference (the simulator's own drift is `imu.sim.drift`)
 
 from __future__ import annotations
 
-import json
 import math
 from fractions import Fraction
 from pathlib import Path
@@ -73,6 +72,8 @@ def read_noise(noise, station_file: str) -> dict[str, NoiseModel]:
 def _from_result(noise, ref: str, station_file: str, base: NoiseModel) -> dict[str, NoiseModel]:
     path = Path(station_file).parent / ref
     try:
+        import json  # only for a station whose noise comes `from:` a result file
+
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as e:
         raise DiagnosticError(Diagnostic.at(noise.loc_of("from"), "error", "E210",
