@@ -104,9 +104,7 @@ def crossing(sigma_at, need: float, lo: float, hi: float, halvings: int = 40) ->
     slow = 0
     while b - a > tol:
         width = b - a
-        x = b - fb * width / (fb - fa) if slow < 2 else 0.5 * (a + b)
-        if not a < x < b:
-            x = 0.5 * (a + b)
+        x = b - fb * width / (fb - fa) if slow < 2 and fb != fa else 0.5 * (a + b)
         # never nearer an end than half the width asked for: next to the converged end, that step
         # across either closes the bracket or moves the other end (and x stays inside it)
         x = min(max(x, a + 0.5 * tol), b - 0.5 * tol)

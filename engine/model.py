@@ -383,18 +383,7 @@ def periodic_roots(h, start: float, constant_tol: float, n: int = GRID, tol: flo
     if a_list:
         a, b, cols = np.concatenate(a_list), np.concatenate(b_list), np.concatenate(col_list).astype(int)
         if a.size:
-            k = np.arange(a.size)
-            fa = h(a)[k, cols]
-            for _ in range(80):
-                mid = 0.5 * (a + b)
-                fm = h(mid)[k, cols]
-                left = np.sign(fm) == np.sign(fa)
-                a = np.where(left, mid, a)
-                fa = np.where(left, fm, fa)
-                b = np.where(left, b, mid)
-                if np.all(b - a < tol):
-                    break
-            for r, c in zip(0.5 * (a + b), cols):
+            for r, c in zip(_refine(h, a, b, cols, tol), cols):
                 roots[c].append(r)
     out = []
     for rs in roots:
@@ -406,6 +395,40 @@ def periodic_roots(h, start: float, constant_tol: float, n: int = GRID, tol: flo
                 r = r[:-1]
         out.append(r)
     return out
+
+
+def _refine(h, a: np.ndarray, b: np.ndarray, cols: np.ndarray, tol: float) -> np.ndarray:
+    """The zero inside each bracket [a, b] of column `cols` of h (a sign change), to a bracket narrower
+    than `tol`, all brackets at once; the midpoints.
+
+    Regula falsi with the Illinois rule (the end that stays has its value halved), a bisection step
+    for a bracket that two steps in a row did not halve, and no step nearer an end than a quarter of
+    `tol` (Dekker's rule): like bisection it keeps a sign change inside the bracket, so it cannot
+    fail, and it ends in ~6-10 evaluations of h where bisection took ~33 (each is the whole model on
+    every bracket). tests/test_model.py holds it to bisection's roots."""
+    k = np.arange(a.size)
+    fa, fb = h(a)[k, cols], h(b)[k, cols]
+    side = np.zeros(a.size, dtype=np.int8)  # which end moved last: -1 b, +1 a
+    slow = np.zeros(a.size, dtype=np.int8)
+    for _ in range(200):  # a bisection at least every third step: 200 is far past 2π / 2048 → 1e-12
+        active = (b - a) >= tol
+        if not active.any():
+            break
+        width = b - a
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = b - fb * width / (fb - fa)
+        x = np.where(~np.isfinite(x) | (slow >= 2), 0.5 * (a + b), x)
+        x = np.clip(x, a + 0.25 * tol, b - 0.25 * tol)  # a step onto (or past) an end: just inside it
+        fx = h(x)[k, cols]
+        right = active & (np.sign(fx) == np.sign(fa))  # the zero is right of x: a moves
+        left = active & ~right  # b moves (fx of b's sign, or zero)
+        fb = np.where(right & (side == 1), 0.5 * fb, fb)
+        fa = np.where(left & (side == -1), 0.5 * fa, fa)
+        a, fa = np.where(right, x, a), np.where(right, fx, fa)
+        b, fb = np.where(left, x, b), np.where(left, fx, fb)
+        side = np.where(right, 1, np.where(left, -1, side)).astype(np.int8)
+        slow = np.where(active, np.where(b - a <= 0.5 * width, 0, slow + 1), slow).astype(np.int8)
+    return 0.5 * (a + b)
 
 
 def constant_tolerance(geom: Geometry, move: np.ndarray) -> float:

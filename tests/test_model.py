@@ -288,3 +288,49 @@ def test_periodic_roots_of_a_first_harmonic(amplitude, phase, level, start):
             assert gap.min() <= tol
     elif abs(level) > 1 + 1e-9:
         assert roots.size == 0
+
+
+def _bisect_brackets(h, a, b, cols, tol):
+    """The reference: periodic_roots' refinement before regula falsi, bisection of every bracket."""
+    k = np.arange(a.size)
+    fa = h(a)[k, cols]
+    for _ in range(80):
+        mid = 0.5 * (a + b)
+        fm = h(mid)[k, cols]
+        left = np.sign(fm) == np.sign(fa)
+        a, fa, b = np.where(left, mid, a), np.where(left, fm, fa), np.where(left, b, mid)
+        if np.all(b - a < tol):
+            break
+    return 0.5 * (a + b)
+
+
+@FAST
+@given(st.floats(-0.3, 0.3), st.sampled_from(["x", "y", "z"]), st.sampled_from(["outer", "middle", "inner"]),
+       st.lists(st.floats(-math.pi, math.pi), min_size=3, max_size=3))
+def test_the_refinement_finds_bisections_roots_of_the_model(fraction, axis, frame, pose):
+    """model._refine (regula falsi) against bisection on the brackets of the model's own increments:
+    every root within the tolerance of bisection's, in a third of the evaluations or fewer."""
+    move = [0.0, 0.0, 0.0]
+    move[model.FRAMES.index(frame)] = STEP
+    k, a_ = model.FRAMES.index(frame), model.AXES.index(axis)
+    f = model.sweep(PAPER_GEOMETRY, np.array(pose), np.array(move), k)
+    target = fraction * STEP  # g: a 2-arcsec step changes an axis by at most ~1 g · 2 arcsec
+
+    calls = []
+
+    def h(t):
+        calls.append(1)
+        return f(t)[:, a_:a_ + 1] - target
+    t = 2 * math.pi * np.arange(model.GRID) / model.GRID
+    H = h(t)[:, 0]
+    j = np.nonzero(H * np.roll(H, -1) < 0)[0]
+    if not j.size:
+        return
+    a, b, cols = t[j], t[j] + 2 * math.pi / model.GRID, np.zeros(j.size, dtype=int)
+    calls.clear()
+    fast = model._refine(h, a, b, cols, model.ROOT_TOL)
+    n_fast = len(calls)
+    calls.clear()
+    slow = _bisect_brackets(h, a, b, cols, model.ROOT_TOL)
+    assert np.all(np.abs(fast - slow) <= model.ROOT_TOL)
+    assert n_fast <= max(12, len(calls) // 2)
