@@ -283,6 +283,7 @@ class _Checker:
         self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
         self.sigma_cache: dict = {}  # (noise model, dead time, design, back dead time) -> {dwell: σ, None: σ on the grid}
         self.dwell_cache: dict = {}  # (that key, increment, k) -> the shortest deciding dwell
+        self.sigmas: dict = {}  # (noise model, dwell, dead time, design, back dead time) -> σ
 
     @property
     def step(self) -> ir.Step | None:
@@ -695,13 +696,20 @@ class _Checker:
         return nothing()
 
     def sigma_of(self, axis: str, dwell: float, dead: float, design: str, back_dead: float) -> float:
-        """σ of the measurement's estimate on one axis from the station's noise model (engine/noise.py)."""
+        """σ of the measurement's estimate on one axis from the station's noise model (engine/noise.py);
+        remembered: a file's measures mostly share their dwell, dead time and design."""
         model = self.station.noise_model(axis)
         if model.empty:
             return 0.0
-        if design == "before-after-back":
-            return noise.sigma(model, noise.before_after_back(dwell, dead, back_dead))
-        return noise.difference_sigma(model, dwell, dead)
+        key = (model, dwell, dead, design, back_dead)
+        found = self.sigmas.get(key)
+        if found is None:
+            if design == "before-after-back":
+                found = noise.sigma(model, noise.before_after_back(dwell, dead, back_dead))
+            else:
+                found = noise.difference_sigma(model, dwell, dead)
+            self.sigmas[key] = found
+        return found
 
     def calibration(self, spec):  # engine/calib_check.py: identifiability, predicted σ (E470, W471)
         from .calib_check import planned

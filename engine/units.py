@@ -114,11 +114,12 @@ def dim_name(dim: Dim) -> str:
 
 
 def dim_mul(a: Dim, b: Dim) -> Dim:
-    return tuple(x + y for x, y in zip(a, b))  # type: ignore[return-value]
+    # most exponents are 0: Fraction arithmetic only where both are not (equal values either way)
+    return tuple((x + y if x else y) if y else x for x, y in zip(a, b))  # type: ignore[return-value]
 
 
 def dim_div(a: Dim, b: Dim) -> Dim:
-    return tuple(x - y for x, y in zip(a, b))  # type: ignore[return-value]
+    return tuple((x - y if x else -y) if y else x for x, y in zip(a, b))  # type: ignore[return-value]
 
 
 def dim_pow(a: Dim, p: Fraction) -> Dim:
