@@ -12,7 +12,7 @@ import html as _html
 from . import criterion_text
 from .analysis import AXES, fmt_g
 from .axis_line import axis_lines
-from .markdown import _sentence, header_rows, ratio_range
+from .markdown import _sentence, header_rows, ratio_range, report_title
 from .tables import layout_from_result
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
@@ -96,7 +96,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     """report.html; `figs` are plots.all_figures' (write_all starts drawing them before result.json),
     else they are drawn here."""
     h = result["header"]
-    title = f"Resolution test report: {h.get('procedure') or 'run'}"
+    title = report_title(result)
     p = []
     p.append("<!DOCTYPE html>")
     p.append('<html lang="en"><head><meta charset="utf-8">')

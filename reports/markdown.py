@@ -52,6 +52,17 @@ def _sig(v) -> str:
     return "—" if v is None else f"{v:.2e}"
 
 
+def report_title(result: dict) -> str:
+    """What the report is of, from what the run measured: a resolution test (measurements), a
+    calibration, a noise run (Allan deviation), or a combination; a run with none of them is a run."""
+    kinds = [k for k, present in (("resolution test", result.get("measurements")),
+                                  ("calibration", result.get("calibration")),
+                                  ("noise (Allan deviation)", result.get("noise"))) if present]
+    what = " and ".join([", ".join(kinds[:-1]), kinds[-1]] if len(kinds) > 2 else kinds) if kinds else "run"
+    name = (result.get("header") or {}).get("procedure") or "run"
+    return f"{what[0].upper()}{what[1:]} report: {name}"
+
+
 def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
     drivers = h.get("drivers") or {}
     if isinstance(drivers, dict):
@@ -108,7 +119,7 @@ def noise_section(result: dict) -> list[str]:
 
 def render(result: dict) -> str:
     h = result["header"]
-    out = [f"# Resolution test report: {_md(h.get('procedure') or 'run')}", ""]
+    out = [f"# {_md(report_title(result))}", ""]
     if result["status"] != "completed":
         out += [f"> **This run did not complete (status: {result['status']}).** "
                 f"{_md(_sentence(result.get('reason')))} Only the measurements finished before the end are evaluated.", ""]

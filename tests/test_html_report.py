@@ -305,3 +305,30 @@ def test_a_group_of_many_repeats_draws_its_first_and_last_three_and_says_so(tmp_
     img = mpimg.imread(io.BytesIO(base64.b64decode(src)), format="png")
     assert 600 < img.shape[0] < 800 and img.shape[1] == 1150  # two rows of panels (3.3 in each), not three
     assert html.count("<tr><td>") >= 8  # every repeat is still in the tables
+
+
+@pytest.mark.parametrize("keys, title", [
+    ({"measurements": [1]}, "Resolution test report: p"),
+    ({"calibration": {"a": 1}}, "Calibration report: p"),
+    ({"noise": {"x": {}}}, "Noise (Allan deviation) report: p"),
+    ({"measurements": [1], "noise": {"x": {}}}, "Resolution test and noise (Allan deviation) report: p"),
+    ({"measurements": [1], "calibration": {"a": 1}, "noise": {"x": {}}},
+     "Resolution test, calibration and noise (Allan deviation) report: p"),
+    ({"measurements": [], "noise": {}}, "Run report: p"),
+])
+def test_the_title_says_what_the_run_measured(keys, title):
+    """A calibration or a noise run is not titled a resolution test (both reports read report_title)."""
+    from tiltlab.reports.markdown import report_title
+
+    assert report_title({"header": {"procedure": "p"}, **keys}) == title
+
+
+def test_both_reports_carry_the_title(tmp_path):
+    from tiltlab.reports.markdown import report_title
+
+    run = make_run(tmp_path / "run", SynthRun([SynthMeasurement(expected_g={"x": 4e-6, "y": 0.0, "z": 0.0}, axes=("x",))]))
+    result = write_all(run, plots=False)
+    title = report_title(result)
+    assert title.startswith("Resolution test report: ")
+    assert (run / "report.md").read_text(encoding="utf-8").startswith(f"# {title}\n")
+    assert f"<title>{title}</title>" in (run / "report.html").read_text(encoding="utf-8")
