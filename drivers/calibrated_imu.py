@@ -29,6 +29,9 @@ def calibration_path(station: Station) -> Path | None:
     if not isinstance(raw, str) or not raw.strip():
         raise s.error(KEY, "E211", "imu.calibration: expected the path of a calibration.json",
                       "e.g. calibration: ../runs/20261215T040859Z-calibration-tumble/calibration.json")
+    copy = station.copies.get("imu_calibration")  # a run folder's copy of the file (runfolder.STATION_INPUTS)
+    if copy is not None:
+        return Path(copy)
     p = Path(raw)
     return p if p.is_absolute() else Path(station.file).parent / p
 

@@ -326,7 +326,7 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
 @click.argument("run_dir", type=click.Path(file_okay=False, exists=True))
 @click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
 @click.option("--force", is_flag=True,
-              help="Resume although procedure.yaml or station.yaml differ from what ran (journalled).")
+              help="Resume although the folder's copies (procedure.yaml, station.yaml, noise-from.json, imu-calibration.json) differ from what ran (journalled).")
 @click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
 @click.option("--pace", type=float, hidden=True)
 @report_errors
@@ -335,7 +335,7 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
     """Continue an interrupted run from its last completed top-level step, in the same folder.
 
     A completed run has nothing to resume; its reports are written again if they are missing or
-    older than the journal. An edited procedure.yaml or station.yaml is refused unless --force.
+    older than the journal. An edited copy (procedure.yaml, station.yaml, noise-from.json, imu-calibration.json) is refused unless --force.
     Exit status as for `tiltlab run`: 1 when the run does not complete or any expect or assert failed.
     """
     run_dir = Path(run_dir)

@@ -37,8 +37,9 @@ QUANTISATION = (Fraction(1), Fraction(-1), Fraction(0), Fraction(0))  # (m/sÂ²)Â
 G = u.STANDARD_GRAVITY
 
 
-def read_noise(noise, station_file: str) -> dict[str, NoiseModel]:
-    """The model per axis from a `Settings` of `imu.noise` (marks every key it knows as used)."""
+def read_noise(noise, station_file: str, noise_from: str | None = None) -> dict[str, NoiseModel]:
+    """The model per axis from a `Settings` of `imu.noise` (marks every key it knows as used).
+    `noise_from`: the file to read for `from:` instead of the one it names (a run folder's copy)."""
     density = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)") / G
     bias = noise.quantity("bias_instability", u.ACCELERATION, "0 g") / G
     rw = noise.quantity("random_walk", RANDOM_WALK, "0 ug/sqrt(s)") / G
@@ -65,12 +66,17 @@ def read_noise(noise, station_file: str) -> dict[str, NoiseModel]:
     models = {a: base for a in AXES}
     ref = noise.raw("from")
     if ref is not None:
-        models = _from_result(noise, str(ref), station_file, base)
+        models = _from_result(noise, str(ref), station_file, base, noise_from)
     return models
 
 
-def _from_result(noise, ref: str, station_file: str, base: NoiseModel) -> dict[str, NoiseModel]:
-    path = Path(station_file).parent / ref
+def from_path(ref: str, station_file: str) -> Path:
+    """Where `imu.noise.from: REF` of the station file `station_file` points."""
+    return Path(station_file).parent / ref
+
+
+def _from_result(noise, ref: str, station_file: str, base: NoiseModel, noise_from: str | None = None) -> dict[str, NoiseModel]:
+    path = Path(noise_from) if noise_from is not None else from_path(ref, station_file)
     try:
         import json  # only for a station whose noise comes `from:` a result file
 

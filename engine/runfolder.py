@@ -67,10 +67,41 @@ def new_run_dir(out: str | Path, procedure: str, now: datetime | None = None) ->
     raise OSError(f"cannot create a run folder under {out}")
 
 
-def copy_sources(run_dir: Path, procedure_file: str | Path, station_file: str | Path) -> None:
-    """Byte-exact copies, so a run folder says exactly what ran and on what."""
+def copy_sources(run_dir: Path, procedure_file: str | Path, station_file: str | Path,
+                 inputs: dict | None = None) -> None:
+    """Byte-exact copies, so a run folder says exactly what ran and on what: the procedure, the
+    station, and the files the station names ({role: path}, station_inputs), as STATION_INPUTS."""
     shutil.copyfile(procedure_file, run_dir / "procedure.yaml")
     shutil.copyfile(station_file, run_dir / "station.yaml")
+    for role, path in (inputs or {}).items():
+        shutil.copyfile(path, run_dir / STATION_INPUTS[role])
+
+
+def station_inputs(station) -> dict:
+    """{role: path} of the files `station` names and reads (STATION_INPUTS), those it has."""
+    from tiltlab.drivers.calibrated_imu import calibration_path
+
+    out = {}
+    if station.noise_from is not None:
+        out["noise_from"] = station.noise_from
+    calibration = calibration_path(station)
+    if calibration is not None:
+        out["imu_calibration"] = str(calibration)
+    return out
+
+
+def run_copies(run_dir: str | Path) -> dict:
+    """{role: path} of the run folder's copies of its station's files (a folder from before them: {})."""
+    run_dir = Path(run_dir)
+    return {role: run_dir / name for role, name in STATION_INPUTS.items() if (run_dir / name).is_file()}
+
+
+def load_run_station(run_dir: str | Path):
+    """The run folder's station copy, reading the files it names from the folder's copies of them
+    (STATION_INPUTS) where the run made them; a folder from before them resolves them as written."""
+    from .station import load_station
+
+    return load_station(Path(run_dir) / "station.yaml", copies=run_copies(run_dir))
 
 
 def _json_default(o):
@@ -632,7 +663,13 @@ def last_sample_time(path: str | Path) -> float | None:
 
 # ---------------------------------------------------------------- what `tiltlab resume` checks
 
-SOURCES = {"procedure.yaml": "procedure_sha256", "station.yaml": "station_sha256"}  # file -> run_start key
+# the files the station names, copied byte for byte at the start (role -> name in the folder): the
+# noise model (`imu.noise.from:`) the run was checked and is reported with, the calibration
+# (`imu.calibration:`) its readings were corrected by, whatever becomes of the files they named
+STATION_INPUTS = {"noise_from": "noise-from.json", "imu_calibration": "imu-calibration.json"}
+NOISE_FROM = STATION_INPUTS["noise_from"]
+SOURCES = {"procedure.yaml": "procedure_sha256", "station.yaml": "station_sha256",
+           **{name: f"{role}_sha256" for role, name in STATION_INPUTS.items()}}  # file -> run_start key
 REPORTS = ("result.json", "report.md", "report.html")
 
 

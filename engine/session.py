@@ -110,6 +110,21 @@ def _sha256(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _input_records(run_dir: Path, station) -> dict:
+    """run_start's record of the folder's copies of the station's files: per copy its hash
+    (`<role>_sha256`, which resume compares) and the file this segment read it from (`<role>_file`:
+    the station's own at the start, the folder's copy on a resume)."""
+    from .runfolder import STATION_INPUTS, station_inputs
+
+    named = station_inputs(station)
+    out = {}
+    for role, name in STATION_INPUTS.items():
+        if (run_dir / name).is_file():
+            out[f"{role}_file"] = str(station.copies.get(role) or named.get(role))
+            out[f"{role}_sha256"] = _sha256(run_dir / name)
+    return out
+
+
 def _make_clock(station, realtime: bool):
     from tiltlab.drivers.clock import RealClock, VirtualClock
 
@@ -228,6 +243,7 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         "procedure_sha256": _sha256(run_dir / "procedure.yaml"),
         "station": station.name, "station_file": str(station.file),
         "station_sha256": _sha256(run_dir / "station.yaml"),
+        **_input_records(run_dir, station),
         "seed": seed, "realtime": realtime, "tiltlab_version": __version__,
         "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},
         "operator": operator, "unit": unit or station.unit, "resumed_from": resumed_from,
@@ -307,12 +323,12 @@ def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operato
               on_result=None):
     """A new run: a folder under `out` with copies of the procedure and station files, then `execute`.
     `proc`/`station` may be given already loaded (and checked); `file` is then only for the record."""
-    from .runfolder import copy_sources, new_run_dir
+    from .runfolder import copy_sources, new_run_dir, station_inputs
 
     if proc is None:
         proc, station = load(file, station_opt)
     run_dir = new_run_dir(out, proc.name)
-    copy_sources(run_dir, proc.file, station.file)
+    copy_sources(run_dir, proc.file, station.file, station_inputs(station))
     op = proc.param("operator")
     if operator is None and op is not None and isinstance(op.value, str):  # --operator wins over params
         operator = op.value
@@ -361,10 +377,9 @@ def prepare_resume(run_dir, *, force=False, reports=True):
     procedure and station copies with the hashes of the last `run_start` (E505 unless `force`),
     cut the torn tails (repair) and load the sources: a ResumePlan."""
     from .dsl import load_procedure
-    from .runfolder import (JOURNAL, Journal, RunFolderBusy, last_sample_time, not_a_run_folder,
-                            read_journal_or_diagnostic, repair, resume_point, sample_count, samples_path,
-                            source_changes, stale_outputs)
-    from .station import load_station
+    from .runfolder import (JOURNAL, Journal, RunFolderBusy, last_sample_time, load_run_station,
+                            not_a_run_folder, read_journal_or_diagnostic, repair, resume_point, sample_count,
+                            samples_path, source_changes, stale_outputs)
 
     run_dir = Path(run_dir)
     path = run_dir / JOURNAL
@@ -395,7 +410,7 @@ def prepare_resume(run_dir, *, force=False, reports=True):
                 "(the override is journalled)") for c in changes])
         repaired = repair(run_dir)
         proc = load_procedure(run_dir / "procedure.yaml")
-        station = load_station(run_dir / "station.yaml")
+        station = load_run_station(run_dir)
         t_samples = last_sample_time(samples_path(run_dir)) or 0.0
         # the resumed segment's clock starts after everything already recorded, on a whole second
         t_offset = float(math.ceil(max(t_last, t_samples)) + 1)

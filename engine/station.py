@@ -219,6 +219,11 @@ class Station:
     noise_models: dict = field(default_factory=dict, repr=False, compare=False)
     unit: str | None = None  # serial number of the unit mounted on the station (docs/history.md)
     database: str | None = None  # the run history's URL or SQLite path (docs/history.md)
+    # the file `imu.noise.from:` names, None without one (a run copies it: runfolder.STATION_INPUTS)
+    noise_from: str | None = field(default=None, compare=False)
+    # the files read instead of those the station names: {"noise_from" | "imu_calibration": path}, a
+    # run folder's copies (runfolder.load_run_station)
+    copies: dict = field(default_factory=dict, repr=False, compare=False)
 
     def noise_model(self, axis: str):
         """The station's noise model of one axis (white noise of `noise_density` when none is given)."""
@@ -257,7 +262,7 @@ def is_station_name(path: str | Path) -> bool:
     return Path(path).suffix.lower() in STATION_SUFFIXES
 
 
-def load_station(path: str | Path) -> Station:
+def load_station(path: str | Path, *, copies: dict | None = None) -> Station:
     from .srcyaml import read_source
 
     name = str(path)
@@ -269,10 +274,14 @@ def load_station(path: str | Path) -> Station:
         text = read_source(path)
     except DiagnosticError as e:  # not UTF-8, too large: its lines are not a station's to show
         raise DiagnosticError([replace(d, quote=False) for d in e.diagnostics]) from None
-    return parse_station(text, name)
+    return parse_station(text, name, copies=copies)
 
 
-def parse_station(text: str, file: str = "<station>") -> Station:
+def parse_station(text: str, file: str = "<station>", *, copies: dict | None = None) -> Station:
+    """`copies`: the files to read instead of those the station names relative to `file`,
+    {"noise_from": for `imu.noise.from`, "imu_calibration": for `imu.calibration`} (a run folder's
+    copies of them, runfolder.STATION_INPUTS)."""
+    copies = {k: str(v) for k, v in (copies or {}).items()}
     try:
         doc = load_text(text, file)
     except DiagnosticError as e:
@@ -325,10 +334,11 @@ def parse_station(text: str, file: str = "<station>") -> Station:
     rate = imu.quantity("rate", u.FREQUENCY, "200 Hz")
     if not 0.1 <= rate <= 100_000:
         raise imu.error("rate", "E206", "imu.rate must be between 0.1 Hz and 100 kHz")
-    from .noise_config import read_noise  # the noise model that check and the reports share
+    from .noise_config import from_path, read_noise  # the noise model that check and the reports share
 
     noise = imu.section("noise")
-    noise_models = read_noise(noise, file)
+    noise_models = read_noise(noise, file, copies.get("noise_from"))
+    ref = noise.raw("from")
     density = noise.ranged("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)", "noise.density") / u.STANDARD_GRAVITY
     resolution = imu.ranged("resolution", u.ACCELERATION, "0 g", "imu.resolution") / u.STANDARD_GRAVITY
     top.done(allowed_extra=())
@@ -340,6 +350,7 @@ def parse_station(text: str, file: str = "<station>") -> Station:
         max_duration=max_duration,
         noise_models=noise_models,
         unit=unit, database=database,
+        noise_from=str(from_path(str(ref), file)) if ref is not None else None, copies=copies,
     )
 
 

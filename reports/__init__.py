@@ -46,13 +46,16 @@ def load_run_station(run_path: Path):
     from tiltlab.engine.diagnostics import DiagnosticError
     from tiltlab.engine.station import parse_station
 
+    from tiltlab.engine.runfolder import run_copies
+
     path = Path(run_path) / "station.yaml"
+    copies = run_copies(run_path)  # the run's copies of the files its station names
     try:
         text = path.read_text(encoding="utf-8")
-        return parse_station(text, str(path))
+        return parse_station(text, str(path), copies=copies)
     except DiagnosticError as e:
-        # an `imu.noise.from:` result is named relative to the original station file, not to its copy
-        if any(d.code == "E210" for d in e.diagnostics):
+        # a folder from before the copies: its `imu.noise.from:` is named relative to the original station
+        if any(d.code == "E210" for d in e.diagnostics) and "noise_from" not in copies:
             return _station_beside_original(run_path, text)
         return None
     except (OSError, ValueError):

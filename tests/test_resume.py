@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pytest
 
-from runtime_helpers import (events, journal_lines, run, run_cli, start_cli, wait_for, wait_for_run_folder,
+from runtime_helpers import (events, journal_lines, run, run_cli, start_cli, station_variant, wait_for, wait_for_run_folder,
                              write_procedure)
 from tiltlab.engine import runtime
 from tiltlab.engine.session import AlreadyCompleted, resume as continue_run, start as start_run
@@ -294,3 +294,90 @@ def test_a_folder_made_before_samples_rec_is_resumed_in_its_own_format(tmp_path)
     assert s.source == "samples.bin" and len(s) == len(after)
     assert write_all(run_dir, formats=("json",))["status"] == "completed"
     assert events(run_dir, "run_end")[-1]["samples"] == len(after)  # the journal vouches for every row
+
+
+# ---------------------------------------------------------------- a station whose noise comes `from:` a result
+
+NOISE_RESULT = {"noise": {a: {"white_density_g_rtHz": 2.5e-6, "bias_instability_g": 1.2e-7, "random_walk_g_rts": 1.5e-8,
+                              "quantisation_g_s": 0.0} for a in ("x", "y", "z")},
+                "header": {"start_wall": "2026-12-15T00:00:00Z"}}
+
+
+def noise_from_station(tmp_path):
+    (tmp_path / "noise").mkdir()
+    result = tmp_path / "noise" / "fit.json"
+    result.write_text(json.dumps(NOISE_RESULT), encoding="utf-8")
+    station = station_variant(tmp_path, "from-station", {
+        "    density: 2 ug/sqrt(Hz)      # white noise (the simulator generates this)\n":
+        "    from: noise/fit.json\n    density: 2 ug/sqrt(Hz)\n"})
+    return station, result
+
+
+def test_a_run_keeps_the_noise_result_its_station_names_and_resume_and_report_read_that_copy(tmp_path):
+    """`imu.noise.from:` is named relative to the station file; the run folder's station copy sits
+    elsewhere. The run copies the result (noise-from.json, hashed in run_start), so that resume, which
+    failed with E210 before, and the reports read the noise model the run was checked with, even after
+    the original is moved away or changed."""
+    from tiltlab.engine.runfolder import NOISE_FROM, load_run_station
+    from tiltlab.engine.station import load_station
+    from tiltlab.reports import load_run_station as report_station
+
+    station, result = noise_from_station(tmp_path)
+    proc = write_procedure(tmp_path, STEPS, station=station)
+    r, *_ = run(proc, tmp_path / "runs", observer=AbortAt(4))
+    run_dir = r.run_dir
+    assert (run_dir / NOISE_FROM).read_bytes() == result.read_bytes()
+    (start,) = events(run_dir, "run_start")
+    assert start["noise_from_file"] == str(result) and len(start["noise_from_sha256"]) == 64
+    models = load_station(station).noise_models
+    assert models["x"].density == 2.5e-6  # read from the result, not the station's own 2 ug/√Hz
+    result.write_text(json.dumps({"noise": {}}), encoding="utf-8")  # the original changes…
+    result.rename(tmp_path / "noise" / "moved.json")  # …and moves away
+    assert load_run_station(run_dir).noise_models == models
+    assert report_station(run_dir).noise_models == models
+    r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert status_of(run_dir) == "completed"
+
+
+def test_resume_refuses_an_edited_copy_of_the_noise_result(tmp_path):
+    from tiltlab.engine.runfolder import NOISE_FROM
+
+    station, _ = noise_from_station(tmp_path)
+    proc = write_procedure(tmp_path, STEPS, station=station)
+    r, *_ = run(proc, tmp_path / "runs", observer=AbortAt(4))
+    copy = r.run_dir / NOISE_FROM
+    copy.write_text(copy.read_text(encoding="utf-8").replace("2.5e-06", "3e-06"), encoding="utf-8")
+    r2 = run_cli(["resume", str(r.run_dir)], cwd=tmp_path)
+    assert r2.returncode == 1
+    assert f"error[E505]: {NOISE_FROM} was changed after the run started" in r2.stderr
+
+
+def test_a_run_keeps_the_calibration_its_station_applies_and_resume_applies_that_copy(tmp_path):
+    """`imu.calibration:` likewise: copied as imu-calibration.json, hashed in run_start; a resume after
+    the original moved away corrects the readings with the copy (it failed with E211 before)."""
+    from tiltlab.engine.runfolder import STATION_INPUTS
+
+    (tmp_path / "cal").mkdir()
+    original = tmp_path / "cal" / "c.json"
+    original.write_text(json.dumps({"calibration": {
+        "bias_g": {"x": 1e-4, "y": 0.0, "z": 0.0}, "scale_factor": {"x": 0.0, "y": 0.0, "z": 0.0},
+        "misalignment_rad": {k: 0.0 for k in ("xy", "xz", "yx", "yz", "zx", "zy")},
+        "k2_per_g": {"x": 0.0, "y": 0.0, "z": 0.0}}}), encoding="utf-8")
+    station = station_variant(tmp_path, "cal-station", {"  rate: 200 Hz\n": "  rate: 200 Hz\n  calibration: cal/c.json\n"})
+    proc = write_procedure(tmp_path, STEPS, station=station)
+    r = start_run(str(proc), out=tmp_path / "runs", observer=AbortAt(4), reports=False)  # the station's own drivers
+    assert r.status == "aborted"
+    copy = r.run_dir / STATION_INPUTS["imu_calibration"]
+    assert copy.read_bytes() == original.read_bytes()
+    (start,) = events(r.run_dir, "run_start")
+    assert start["imu_calibration_file"] == str(original) and len(start["imu_calibration_sha256"]) == 64
+    original.rename(tmp_path / "cal" / "moved.json")
+    r2 = run_cli(["resume", str(r.run_dir)], cwd=tmp_path)
+    assert r2.returncode == 0, r2.stderr
+    assert status_of(r.run_dir) == "completed"
+    starts = events(r.run_dir, "run_start")
+    assert starts[-1]["imu_calibration_file"] == str(copy)  # the resumed segment read the copy
+    # the IMU driver of both segments was corrected by the same calibration, by its hash
+    assert starts[-1]["drivers"]["imu"]["calibration_sha256"] == starts[0]["drivers"]["imu"]["calibration_sha256"] \
+        == start["imu_calibration_sha256"]
