@@ -88,10 +88,14 @@ def print_diagnostics(diagnostics, stream=None) -> None:
 
 
 def _source_lines(file: str) -> list[str] | None:
-    """The lines of a regular file to quote (not a FIFO or device, which could block or never end)."""
+    """The lines of a regular file to quote (not a FIFO or device, which could block or never end),
+    named *.yaml or *.yml: any other file given by mistake (/etc/shadow, ~/.aws/credentials) is
+    diagnosed, never echoed."""
     import os
     import stat
 
+    if not file.lower().endswith((".yaml", ".yml")):
+        return None
     try:
         if not stat.S_ISREG(os.stat(file).st_mode):
             return None

@@ -955,7 +955,14 @@ def _parse_procedure(text: str, file: str) -> ir.Procedure:
 
 
 def load_procedure(path: str | Path) -> ir.Procedure:
-    """Read and parse a procedure file; raises DiagnosticError (and nothing else) for a bad file."""
+    """Read and parse a procedure file; raises DiagnosticError (and nothing else) for a bad file.
+    A file not named *.yaml or *.yml is not read (E100): a file given by mistake (/etc/shadow, a
+    credentials file) must not have a line or a key of it echoed by a diagnostic."""
+    if not str(path).lower().endswith((".yaml", ".yml")):
+        raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E100",
+                                            "not a procedure file: its name does not end in .yaml or .yml (not read)",
+                                            "procedures are YAML files, e.g. procedures/paper-triaxial-8step.yaml",
+                                            quote=False))
     text = read_source(path)
     try:
         return parse_procedure(text, str(path))

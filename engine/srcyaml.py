@@ -316,8 +316,10 @@ def load_text(text: str, file: str = "<string>"):
     """Parse YAML text into YMap/YSeq/scalars; a syntax error is a DiagnosticError at its place."""
     if "\x00" in text:
         line = text[: text.index("\x00")].count("\n") + 1
+        # not quoted: a binary file's line is nobody's to read on a terminal (/proc/self/environ
+        # holds the environment's secrets)
         raise DiagnosticError(Diagnostic.at(Loc(file, line, 1), "error", "E002",
-                                            "file contains NUL bytes: this is not a text file"))
+                                            "file contains NUL bytes: this is not a text file", quote=False))
     try:
         node, fast = _compose(text, file)
     except yaml.MarkedYAMLError as e:

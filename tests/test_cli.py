@@ -22,3 +22,23 @@ def test_a_command_whose_attribute_is_missing_says_so(monkeypatch):
     monkeypatch.setitem(cli.COMMANDS, "half", ("tiltlab.engine.cmd_check", "no_such_command", "Half built."))
     r = CliRunner().invoke(cli.main, ["half"])
     assert r.exit_code == 1 and "'half' is not available in this build (AttributeError" in r.output
+
+
+def test_a_file_that_is_no_yaml_file_is_diagnosed_without_echoing_a_line(tmp_path):
+    """`tiltlab check` of a file given by mistake says why at file:line:col and prints none of its
+    lines nor keys: a credentials file, the environment (NUL bytes), plain text; a file named *.yaml
+    is read, and its line quoted."""
+    secret = "s3cr3t-AKIA-0123"
+    files = {"credentials": f"[default]\naws_secret = {secret}\n", "environ": f"A=1\0TOKEN={secret}\0",
+             "notes.txt": f"{secret}: a line of text\n"}
+    for name, text in files.items():
+        (tmp_path / name).write_text(text, encoding="utf-8")
+        r = CliRunner().invoke(cli.main, ["check", str(tmp_path / name)])
+        assert r.exit_code == 1 and f"{tmp_path / name}:1:1: error[E100]: not a procedure file" in r.output, r.output
+        assert secret not in r.output, r.output
+    (tmp_path / "environ.yaml").write_text(files["environ"], encoding="utf-8")  # NUL bytes, named as YAML
+    r = CliRunner().invoke(cli.main, ["check", str(tmp_path / "environ.yaml")])
+    assert r.exit_code == 1 and "error[E002]: file contains NUL bytes" in r.output and secret not in r.output
+    (tmp_path / "wrong.yaml").write_text("- move inner by 1 deg\n", encoding="utf-8")  # a procedure written wrong
+    r = CliRunner().invoke(cli.main, ["check", str(tmp_path / "wrong.yaml")])
+    assert "1 | - move inner by 1 deg" in r.output
