@@ -211,16 +211,14 @@ class ModbusConfig:
         host = s.string("host", "127.0.0.1")
         port = s.string("port", "5020" if transport == "tcp" else None, required=transport == "rtu")
         port = os.environ.get(ENV_PORT) or port
-        if transport == "tcp" and not str(port).isdigit():
-            raise s.error("port", "E206", f"{s.where}.port: a TCP port number, got {port!r}")
-        baud = s.number("baud", 115200, integer=True)
+        if transport == "tcp" and not (str(port).isdigit() and 1 <= int(port) <= 65535):
+            raise s.error("port", "E206", f"{s.where}.port: a TCP port number (1..65535), got {port!r}")
+        baud = s.whole("baud", 115200)
         device_id = s.number("device_id", 1, integer=True)
         if not 0 <= device_id <= 247:
             raise s.error("device_id", "E206", f"{s.where}.device_id: a Modbus device id is 0..247")
-        timeout = s.quantity("timeout", u.TIME, "0.25 s")
-        retries = s.number("retries", 2, integer=True)
-        if timeout <= 0 or retries < 0:
-            raise s.error("timeout" if timeout <= 0 else "retries", "E206", f"{s.where}: timeout must be positive, retries >= 0")
+        timeout = s.ranged("timeout", u.TIME, "0.25 s")
+        retries = s.whole("retries", 2)
         registers = RegisterMap.from_settings(s.section("registers"))
         return cls(transport, host, str(port), baud, device_id, timeout, retries, registers)
 

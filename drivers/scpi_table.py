@@ -86,11 +86,9 @@ class ScpiConfig:
     @classmethod
     def from_settings(cls, s: Settings) -> "ScpiConfig":
         port = s.string("port", "socket://127.0.0.1:5025")
-        baud = s.number("baud", 115200, integer=True)
-        timeout = s.quantity("timeout", u.TIME, "0.5 s")
-        retries = s.number("retries", 1, integer=True)
-        if timeout <= 0 or retries < 0:
-            raise s.error("timeout" if timeout <= 0 else "retries", "E206", f"{s.where}: timeout must be positive, retries >= 0")
+        baud = s.whole("baud", 115200)
+        timeout = s.ranged("timeout", u.TIME, "0.5 s")
+        retries = s.whole("retries", 1)
         ax = s.section("axes")
         axes = {name: ax.number(name, i + 1, integer=True) for i, name in enumerate(FRAMES)}
         ax.done()

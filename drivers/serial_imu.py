@@ -54,14 +54,10 @@ class SerialImuConfig:
     def from_settings(cls, s: Settings) -> "SerialImuConfig":
         """Reads (and marks as used) the serial IMU keys of a station's imu section."""
         port = s.string("port", required=True)
-        baud = s.number("baud", 921600, integer=True)
+        baud = s.whole("baud", 921600)
         fmt = s.string("format", "binary", choices=FORMATS)
-        stale = s.quantity("stale_after", u.TIME, "0.5 s")
-        every = s.quantity("reconnect_every", u.TIME, "0.5 s")
-        if baud <= 0:
-            raise s.error("baud", "E206", "imu.baud must be positive")
-        if stale <= 0:
-            raise s.error("stale_after", "E206", "imu.stale_after must be positive")
+        stale = s.ranged("stale_after", u.TIME, "0.5 s")
+        every = s.ranged("reconnect_every", u.TIME, "0.5 s")
         return cls(port=os.environ.get(ENV_PORT) or port, baud=baud, format=fmt, stale_after=stale,
                    reconnect_every=every)
 

@@ -26,6 +26,18 @@ RANGES: dict[str, tuple[u.Dim, str, str]] = {
     "max_duration": (u.TIME, "1 s", "8784 h"),  # 366 days
     "noise.density": (u.ACCEL_DENSITY, "0 ug/sqrt(Hz)", "1 g/sqrt(Hz)"),
     "imu.resolution": (u.ACCELERATION, "0 g", "1 g"),
+    # the drivers' waits: a request's timeout, a serial IMU's silence and reconnect period; longer
+    # would leave the scan (and the safe state) waiting on a dead link for minutes
+    "timeout": (u.TIME, "1 ms", "60 s"),
+    "stale_after": (u.TIME, "1 ms", "60 s"),
+    "reconnect_every": (u.TIME, "1 ms", "60 s"),
+}
+
+# integer settings -> (lowest, highest)
+INTEGER_RANGES: dict[str, tuple[int, int]] = {
+    "retries": (0, 10),  # each retry may wait a whole timeout: more would hold a dead link for minutes
+    "baud": (50, 10_000_000),
+    "tcp_port": (1, 65535),
 }
 
 

@@ -87,6 +87,14 @@ class Settings:
             raise self.error(key, "E206", f"{self.where}.{key} must be {where}", "a value a real station can have")
         return value
 
+    def whole(self, key: str, default: int, name: str | None = None) -> int:
+        """An integer setting inside its range (engine/limits.py INTEGER_RANGES), else E206 at the value."""
+        value = self.number(key, default, integer=True)
+        lo, hi = limits.INTEGER_RANGES[name or key]
+        if not lo <= value <= hi:
+            raise self.error(key, "E206", f"{self.where}.{key} must be between {lo} and {hi}")
+        return value
+
     def number(self, key: str, default: float | None = None, *, required: bool = False, integer: bool = False):
         self.used.add(key)
         if key not in self.data:

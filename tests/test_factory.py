@@ -152,3 +152,32 @@ def test_register_functions_fill_the_registry(monkeypatch):
     factory.register_imu_driver("serial", SimImu, lambda st: None)
     assert factory._TABLE["scpi"].factory is SimTurntable
     assert factory._IMU["serial"].factory is SimImu
+
+
+LAB = {"modbus": "procedures/stations/lab-modbus.yaml", "scpi": "procedures/stations/lab-scpi.yaml"}
+
+
+@pytest.mark.parametrize("station, old, new, key", [
+    ("modbus", "  timeout: 0.25 s\n", "  timeout: 0 s\n", "timeout"),
+    ("modbus", "  timeout: 0.25 s\n", "  timeout: 1 h\n", "timeout"),  # a dead link would hold the scan an hour
+    ("modbus", "  retries: 2\n", "  retries: 1000\n", "retries"),
+    ("modbus", "  retries: 2\n", "  retries: -1\n", "retries"),
+    ("modbus", "  port: 5020\n", "  port: 70000\n", "port"),
+    ("modbus", "  baud: 921600\n", "  baud: 0\n", "baud"),  # the serial IMU's
+    ("modbus", "  stale_after: 0.5 s\n", "  stale_after: 0 s\n", "stale_after"),
+    ("modbus", "  stale_after: 0.5 s\n", "  stale_after: 0.5 s\n  reconnect_every: 0 s\n", "reconnect_every"),
+    ("scpi", "  timeout: 0.5 s\n", "  timeout: 1000 s\n", "timeout"),
+    ("scpi", "  retries: 1\n", "  retries: 11\n", "retries"),
+])
+def test_the_drivers_waits_and_counts_have_ranges(station, old, new, key):
+    """A timeout, retry count, port or baud rate outside what a link can have is E206 at its value,
+    before anything is opened: a timeout of an hour or a thousand retries would hold the scan (and the
+    safe state) on a dead link for as long."""
+    src = open(LAB[station], encoding="utf-8").read()
+    assert src.count(old) == 1, old
+    src = src.replace(old, new)
+    with pytest.raises(DiagnosticError) as e:
+        validate_station(parse_station(src, "st.yaml"))
+    (d,) = e.value.diagnostics
+    line = next(i for i, l in enumerate(src.splitlines(), 1) if l.strip().startswith(f"{key}:"))
+    assert d.code == "E206" and d.line == line and f".{key}" in d.message, d
