@@ -153,6 +153,9 @@ class _Builder:
 
     def __init__(self, where: _Where):
         self.where = where
+        if where.line:  # one line: the column is an offset away (_Where's fast case, without its call)
+            file, line, column = where.file, where.line, where.column
+            self.loc = lambda tok: Loc(file, line, column + tok.start_pos)
 
     def loc(self, tok) -> Loc:
         return self.where(tok.start_pos)
