@@ -56,12 +56,16 @@ def generate(n: int, pattern=PATTERN) -> str:
 
 
 def fresh_parse_and_check(text: str, name: str, station):
-    """(procedure, check result, parse s, check s), with the parse caches emptied first: no help from
-    an earlier round or text, as in a fresh process."""
+    """(procedure, check result, parse s, check s), with the parse caches emptied and the garbage of
+    earlier rounds collected first: no help from, and no cost of, an earlier round or text, as in a
+    fresh process."""
+    import gc
+
     from tiltlab.engine import checker, dsl
 
     dsl._trees.clear()
     dsl._quantities.clear()
+    gc.collect()
     t0 = time.perf_counter()
     proc = dsl.parse_procedure(text, name)
     t1 = time.perf_counter()

@@ -1,7 +1,7 @@
 """Every figure of issue 13's table that exists today, in one command, each as the table names it.
 
     python bench/bench_issue13.py [--runs 3] [--rss-dwell 10800] [--analysis-samples 10000000]
-                                  [--scan-against REF] [--skip NAME ...]
+                                  [--scan-against REF] [--check-against REF] [--skip NAME ...]
 
 Prints the load average before and after (the figures move with it: say it when you quote them),
 then, median of --runs unless said otherwise:
@@ -30,6 +30,8 @@ then, median of --runs unless said otherwise:
                                                                           target <= 1.15
   check10k   parse + check of a generated procedure of 10,000 statements (bench_check.py's
              generator, caches emptied), and of 100,000 to show (non)linearity.  target < 0.6 s
+             With --check-against REF, the same 10,000 in fresh processes of this code and of git
+             revision REF taking turns (the machine's speed drifts; both see the drift alike).
   analysis   analysis of 10^7 samples (bench_reports.py's synthetic run folder, made once under
              bench/out/reports, and its twin in a run's own layout, samples.rec, which is what is
              timed), wall and peak RSS of a fresh process.              target < 0.7 s, < 500 MiB
@@ -310,10 +312,57 @@ def bench_check10k(runs: int) -> None:
         for _ in range(runs if n == 10_000 else 1):
             _, result, tp, tc = bc.fresh_parse_and_check(text, "bench.yaml", station)
             times.append(tp + tc)
-        out.append((n, statistics.median(times)))
-    (n1, t1), (n2, t2) = out
-    print(f"check10k  check of 10,000 statements: median {t1:.2f} s;  100,000: {t2:.2f} s "
+        out.append((n, statistics.median(times), times))
+    (n1, t1, each), (n2, t2, _) = out
+    print(f"check10k  check of 10,000 statements: median {t1:.2f} s (runs {', '.join(f'{t:.2f}' for t in each)});  "
+          f"100,000: {t2:.2f} s "
           f"({t2 / t1:.1f} x for 10 x the statements)   target < 0.6 s, linear")
+
+
+CHECK10K_CHILD = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])  # bench/, for the generator: the same text for either code
+import bench_check as bc
+from tiltlab.engine.station import load_station
+
+station = load_station(sys.argv[2])
+text = bc.generate(10_000)
+bc.fresh_parse_and_check(text, "bench.yaml", station)  # warm-up: the parser's tables, lazy imports
+rows = []
+for _ in range(int(sys.argv[3])):
+    _, _, tp, tc = bc.fresh_parse_and_check(text, "bench.yaml", station)
+    rows.append(tp + tc)
+print(json.dumps(rows))
+"""
+
+
+def check10k_against(tmp: Path, ref: str, runs: int) -> None:
+    """This code and revision `ref`, each in fresh processes taking turns (the machine's speed drifts
+    from minute to minute: the two see the same drift), the minimum and median of all their runs."""
+    import json
+
+    path = old_code(tmp, ref)
+    try:
+        rows: dict[str, list[float]] = {"this": [], ref: []}
+        for _ in range(max(runs, 3)):
+            for name, pp in (("this", None), (ref, path)):
+                env = dict(os.environ)
+                if pp:
+                    env["PYTHONPATH"] = pp
+                p = subprocess.run([PY, "-c", CHECK10K_CHILD, str(REPO / "bench"), str(STATION), "3"],
+                                   capture_output=True, text=True, env=env)
+                if p.returncode:
+                    raise RuntimeError(p.stderr)
+                rows[name] += json.loads(p.stdout.strip().splitlines()[-1])
+        rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", ref], capture_output=True,
+                             text=True).stdout.strip()
+        new, old = rows["this"], rows[ref]
+        print(f"            against {ref} ({rev}), in turns: this code min {min(new):.2f} s, median "
+              f"{statistics.median(new):.2f} s; {ref} min {min(old):.2f} s, median {statistics.median(old):.2f} s "
+              f"(this code {statistics.median(new) / statistics.median(old):.2f} x the time)")
+    finally:
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tmp / "old-worktree")],
+                       capture_output=True)
 
 
 def rec_twin(run_dir: Path) -> Path:
@@ -403,6 +452,8 @@ def main() -> None:
     ap.add_argument("--rss-dwell", type=float, default=3 * 3600.0, help="dwell of the peak-RSS run, s")
     ap.add_argument("--analysis-samples", type=int, default=10_000_000)
     ap.add_argument("--scan-against", metavar="REF", help="also time the scan loop of git revision REF (e.g. main)")
+    ap.add_argument("--check-against", metavar="REF",
+                    help="also time the check of 10,000 statements of git revision REF, in turns with this code")
     ap.add_argument("--skip", nargs="*", default=[],
                     choices=["scan", "run", "rss", "folder", "export", "check", "check10k", "analysis", "jitter", "report100"])
     a = ap.parse_args()
@@ -424,6 +475,8 @@ def main() -> None:
             bench_check(a.runs)
         if "check10k" not in a.skip:
             bench_check10k(a.runs)
+            if a.check_against:
+                check10k_against(tmp, a.check_against, a.runs)
         if "analysis" not in a.skip:
             bench_analysis(a.runs, a.analysis_samples)
         if "jitter" not in a.skip:
