@@ -132,8 +132,12 @@ def _bisected(sigma_at, need, lo, hi, halvings=40):
 def test_the_dwell_search_finds_bisections_crossing_in_fewer_evaluations(density, bias, walk, quant, gm, tau,
                                                                           dead, design, e):
     """Regula falsi (criteria.crossing) against bisection, over noise models with every term: the same
-    grid cell, a length that decides (σ below the need), and bisection's answer to 1e-9 (both end
-    within 1e-13 of a sign change of σ − need; where σ is flat there, its rounding moves the change)."""
+    grid cell, a length that decides (σ below the need), and a sign change of σ − need as narrow as
+    bisection's 40 halvings leave: a length it evaluated that does not decide lies that close below the
+    answer. (Where σ is flat at the crossing its rounding makes several sign changes, e.g. a
+    Gauss–Markov term at τ ≪ τc: each method ends at one of them, not always the same one, so the
+    answers are held to that property, not to each other's value; test_the_crossing_takes_... below
+    holds them to each other where the crossing is well defined.)"""
     from tiltlab.engine import noise
 
     model = noise.NoiseModel(density=density, bias_instability=bias, random_walk=walk, quantisation=quant,
@@ -146,6 +150,7 @@ def test_the_dwell_search_finds_bisections_crossing_in_fewer_evaluations(density
         return noise.sigma(model, wins)
 
     found = criteria.dwell_for_sigma(e, sigma_at)
+    evaluated = list(calls)
     need = criteria.margin(criteria.FRACTION) * e / criteria.K_SIGMA
     grid = [0.1 * 1e8 ** (i / 120) for i in range(121)]
     first = next((i for i, t in enumerate(grid) if sigma_at(t) < need), None)
@@ -156,7 +161,8 @@ def test_the_dwell_search_finds_bisections_crossing_in_fewer_evaluations(density
         assert found == grid[0]
         return
     assert sigma_at(found) < need and grid[first - 1] < found <= grid[first]
-    assert found == pytest.approx(_bisected(sigma_at, need, grid[first - 1], grid[first]), rel=1e-9)
+    width = math.log(grid[first] / grid[first - 1]) * 2.0 ** -40 + 1e-15  # in ln T (+ exp/log rounding)
+    assert any(found * math.exp(-width) <= t < found and sigma_at(t) >= need for t in evaluated)
 
 
 def test_the_crossing_takes_about_ten_evaluations_where_bisection_took_forty():
