@@ -439,11 +439,11 @@ def _validate(station: Station) -> None:
 def _validate_sim_sections(station: Station) -> None:
     """A lab station may carry `sim:` sections: the physics its emulator runs (docs/stations.md)."""
     if station.table.has("sim"):
-        from .sim_table import TableSimParams
+        from .sim_settings import TableSimParams
 
         TableSimParams.from_station(station)
     if station.imu.has("sim"):
-        from .sim_imu import ImuSimParams
+        from .sim_settings import ImuSimParams
 
         ImuSimParams.from_station(station)
 

@@ -251,7 +251,7 @@ class SerialImu:
 def _validate(station: Station) -> None:
     SerialImuConfig.from_settings(station.imu)
     if station.imu.has("sim"):  # the physics of the IMU's emulator (docs/stations.md)
-        from .sim_imu import ImuSimParams
+        from .sim_settings import ImuSimParams
 
         ImuSimParams.from_station(station)
 

@@ -42,7 +42,7 @@ from tiltlab.engine.model import Geometry, elementary, reading
 from tiltlab.engine.station import Station
 
 from .protocols import DriverFault, ImuBatch
-from .sim_settings import ImuSimParams  # noqa: F401  (read here: the simulator's settings)
+from .sim_settings import ImuSimParams
 
 G = u.STANDARD_GRAVITY
 SILENCE = 0.5  # s without a sample after which alive() is false

@@ -32,7 +32,7 @@ from tiltlab.engine.model import FRAMES
 from tiltlab.engine.station import Station
 
 from .protocols import DriverFault, TableStatus
-from .sim_settings import TableSimParams  # noqa: F401  (read here: the simulator's settings)
+from .sim_settings import TableSimParams
 
 # An oscillation whose envelope is below this is cut to exactly zero, so that a table at rest has
 # a bit-for-bit constant pose (the IMU simulator's dead band relies on it to skip idle samples).

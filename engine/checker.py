@@ -281,8 +281,9 @@ class _Checker:
         self.failed_interlocks: set[int] = set()
         self.window_starts: dict[int, tuple] = {}  # measurement id -> (start of its before window, set_by)
         self.set_by_at_pose: list = [None, None, None]  # for the measurement being judged
-        self.sigma_cache: dict = {}  # (noise model, dead time, design, back dead time) -> {dwell: σ, None: σ on the grid}
-        self.dwell_cache: dict = {}  # (that key, increment, k) -> the shortest deciding dwell
+        self.sigma_cache: dict = {}  # (noise model, dead time, design, back dead time) -> {dwell: σ}
+        self.sigma_grids: dict = {}  # that key -> σ at criteria.dwell_grid()'s lengths
+        self.dwell_cache: dict = {}  # (that key, increment) -> the shortest deciding dwell
         self.sigmas: dict = {}  # (noise model, dwell, dead time, design, back dead time) -> σ
 
     @property
@@ -787,21 +788,22 @@ class _Checker:
         # by the model, not the axis: σ depends on nothing else, and a station's axes mostly share one
         key = (model, round(m.dead_s, 3), m.design, round(m.back_dead_s, 3))
         # a file repeats its increments (a measure per rung, unrolled loops): each searched once
-        found = self.dwell_cache.get((key, m.increments_g[axis], self.k_sigma))
+        found = self.dwell_cache.get((key, m.increments_g[axis]))
         if found is not None:
             return found
-        cache = self.sigma_cache.get(key)
-        if cache is None:  # σ over the whole grid of lengths, once per key (sigma_of's numbers, at once)
-            cache = self.sigma_cache[key] = {}
-            cache[None] = noise.sigma_grid(model, m.design, criteria.dwell_grid(), m.dead_s, m.back_dead_s).tolist()
+        grid = self.sigma_grids.get(key)
+        if grid is None:  # σ over the whole grid of lengths, once per key (sigma_of's numbers, at once)
+            grid = self.sigma_grids[key] = noise.sigma_grid(model, m.design, criteria.dwell_grid(), m.dead_s,
+                                                            m.back_dead_s).tolist()
+        cache = self.sigma_cache.setdefault(key, {})
 
         def sigma_at(t: float) -> float:  # between two lengths of the grid
             if t not in cache:
                 cache[t] = self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s)
             return cache[t]
         found = criteria.dwell_for_sigma(m.increments_g[axis], sigma_at, self.k_sigma, criteria.FRACTION,
-                                         on_grid=cache[None])
-        self.dwell_cache[(key, m.increments_g[axis], self.k_sigma)] = found
+                                         on_grid=grid)
+        self.dwell_cache[(key, m.increments_g[axis])] = found
         return found
 
     def history_warning(self, s: ir.Measure, m: Measurement, where: str) -> None:

@@ -93,10 +93,10 @@ def crossing(sigma_at, need: float, lo: float, hi: float, halvings: int = 40) ->
 
     Regula falsi on σ − need over ln T with the Illinois rule (the end that stays has its value halved),
     a bisection step whenever two steps in a row did not halve the bracket, and no step nearer an end
-    than the width (Dekker's rule): the same bracket, so the same answer to within that width and
-    σ's rounding, in about ten evaluations of σ instead of forty (each is
-    the noise model's integral over the windows: ~20-40 µs, and a check asks for hundreds).
-    tests/test_criteria.py holds it to bisection's answer."""
+    than half the width (Dekker's rule): the same bracket, closed to the same width around a sign
+    change of σ − need, in about ten evaluations of σ instead of forty (each is the noise model's
+    integral over the windows: ~20-40 µs, and a check asks for hundreds). tests/test_criteria.py holds
+    it to that, and to bisection's answer where the crossing is well defined."""
     a, b = math.log(lo), math.log(hi)
     tol = (b - a) * 2.0 ** -halvings
     fa, fb = sigma_at(lo) - need, sigma_at(hi) - need

@@ -25,6 +25,7 @@ return leg makes the step a reversal, which errs towards "not resolved", never t
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import field
 
@@ -39,28 +40,24 @@ KINDS = ("first-step", "continuation", "reversal")
 def breakaway_rate(station) -> float:
     """The rate (rad/s) above which the table's motion re-centres the play: `imu.sim.breakaway_rate`
     when the station gives one, else the simulator's default (1 deg/s)."""
-    from . import units as u
-
     sim = station.imu.data.get("sim") if hasattr(station.imu, "data") else None
     value = sim.get("breakaway_rate") if isinstance(sim, dict) else None
     if value is None:
         return DEFAULT_BREAKAWAY
     try:
-        return _RATES[value]
-    except (KeyError, TypeError):  # TypeError: a value YAML made a list or a mapping
-        pass
+        return _parsed_rate(value)  # asked for at every move and measure of a check: parsed once per text
+    except TypeError:  # a list or a mapping (unhashable): not a rate
+        return DEFAULT_BREAKAWAY
+
+
+@functools.lru_cache(maxsize=64)
+def _parsed_rate(value) -> float:
+    from . import units as u
+
     try:
-        rate = u.parse_quantity(value, u.ANGULAR_RATE).value
+        return u.parse_quantity(value, u.ANGULAR_RATE).value
     except (u.UnitError, TypeError, ValueError):
-        rate = DEFAULT_BREAKAWAY
-    try:
-        _RATES[value] = rate  # asked for at every move and measure of a check: parsed once per text
-    except TypeError:
-        pass
-    return rate
-
-
-_RATES: dict = {}
+        return DEFAULT_BREAKAWAY
 
 
 def peak_rate(gimbal, distance: float, rate: float | None = None) -> float:

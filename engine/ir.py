@@ -8,46 +8,33 @@ diagnostic can point at it.
 
 from __future__ import annotations
 
-from dataclasses import FrozenInstanceError, dataclass, field, fields
+from dataclasses import dataclass, field
 
 from .diagnostics import Loc
-from .records import compile_inits, getter
+from .records import FROZEN_METHODS, compile_inits, field_getters
 from .units import Dim, Quantity
 
 
 class _Node:
-    """__repr__, __eq__ and __hash__ exactly as @dataclass(frozen=True) writes them, written once here.
+    """__repr__, __eq__ and __hash__ exactly as @dataclass(frozen=True) writes them, written once
+    (engine/records.py FROZEN_METHODS, as `records.frozen` classes have them).
 
     @dataclass compiles six functions per class, each by its own exec(); for the ~30 IR classes that
     was 14-18 ms of every `tiltlab check`'s start-up. `_node` lets @dataclass compile none: the rest
-    comes from here (the same fields, repr=False and compare=False ones left out, the same order, the
-    same results), frozen's __setattr__/__delattr__ are shared (no IR class is subclassed, so
+    comes from records (the same fields, repr=False and compare=False ones left out, the same order,
+    the same results), frozen's __setattr__/__delattr__ are shared (no IR class is subclassed, so
     frozen's `type(self) is cls` test is always true: they always raise), and every class's __init__,
     the one @dataclass(frozen=True) writes, is compiled by records.compile_inits in one exec() for all.
     """
 
     __slots__ = ()
-    _repr_get = _cmp_get = staticmethod(lambda self: ())
+    _repr_get = _cmp_get = _hash_get = staticmethod(lambda self: ())
     _repr_names: tuple[str, ...] = ()
-
-    def __repr__(self):
-        values = self._repr_get(self)
-        inner = ", ".join(f"{n}={v!r}" for n, v in zip(self._repr_names, values))
-        return f"{self.__class__.__qualname__}({inner})"
-
-    def __eq__(self, other):
-        if other.__class__ is self.__class__:
-            return self._cmp_get(self) == other._cmp_get(other)
-        return NotImplemented
-
-    def __hash__(self):
-        return hash(self._cmp_get(self))
-
-    def __setattr__(self, name, value):
-        raise FrozenInstanceError(f"cannot assign to field {name!r}")
-
-    def __delattr__(self, name):
-        raise FrozenInstanceError(f"cannot delete field {name!r}")
+    __repr__ = FROZEN_METHODS["__repr__"]
+    __eq__ = FROZEN_METHODS["__eq__"]
+    __hash__ = FROZEN_METHODS["__hash__"]
+    __setattr__ = FROZEN_METHODS["__setattr__"]
+    __delattr__ = FROZEN_METHODS["__delattr__"]
 
 
 def _node(cls):
@@ -55,10 +42,7 @@ def _node(cls):
     if not cls.__doc__:  # @dataclass would build one with inspect.signature: time, and nobody reads it
         cls.__doc__ = cls.__name__
     cls = dataclass(init=False, repr=False, eq=False)(cls)  # fields only: nothing compiled
-    fs = fields(cls)
-    cls._repr_names = tuple(f.name for f in fs if f.repr)
-    cls._repr_get = staticmethod(getter(cls._repr_names))
-    cls._cmp_get = staticmethod(getter(tuple(f.name for f in fs if f.compare)))
+    field_getters(cls)
     _PENDING.append(cls)
     return cls
 

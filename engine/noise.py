@@ -196,7 +196,8 @@ def terms(model: NoiseModel, wins: tuple[Win, ...]) -> dict[str, float]:
 
 def _each(f, x: np.ndarray) -> np.ndarray:
     """f (one of math's) element by element: the same roundings as the scalar path."""
-    return np.fromiter(map(f, x.tolist()), float, x.size)
+    x = np.asarray(x)  # a window's fixed end makes some differences plain numbers
+    return np.fromiter(map(f, x.ravel().tolist()), float, x.size).reshape(x.shape)
 
 
 def _flicker_log(v: float) -> float:
@@ -209,55 +210,43 @@ def _square(v: float) -> float:
 
 def sigma_grid(model: NoiseModel, design: str, taus, dead: float, back_dead: float = 0.0) -> np.ndarray:
     """σ of a design's estimate (before-after, or before-after-back with D₂ = `back_dead`) at every
-    window length of `taus` (s) at once: sigma() over the design's windows, the same operations in the
-    same order (math's own functions, element by element, for the logarithms and powers), in numpy
-    over the lengths. The checker's dwell search asks for its whole grid of lengths per noise model
-    and dead time, and 121 calls of sigma() were most of a check's time. tests/test_noise.py holds
-    it to sigma() at each length."""
+    window length of `taus` (s) at once: terms() over the design's windows with arrays of lengths in
+    them, the same operations in the same order (_box_mean_pairs itself; math's own functions, element
+    by element, for the logarithms and powers), so the same numbers. The checker's dwell search asks
+    for its whole grid of lengths per noise model and dead time, and 121 calls of sigma() were most
+    of a check's time. tests/test_noise.py holds it equal to sigma() at each length."""
     tau = np.asarray(taus, dtype=float).ravel()
     if model.empty:
         return np.zeros_like(tau)
-    one = np.ones_like(tau)
-    if design == "before-after-back":
+    if design == "before-after":
+        wins = before_after(tau, dead)
+    elif design == "before-after-back":  # before_after_back's windows and weights, over the arrays
         c1, c2, c3 = 0.0 + 0.5 * tau, (tau + dead) + 0.5 * tau, (2 * tau + dead + back_dead) + 0.5 * tau
         w2 = (c2 - c1) / (c3 - c1)  # back_weights: the span is positive for τ > 0
-        wins = [(0.0 * tau, -(1.0 - w2)), (tau + dead, one), (2 * tau + dead + back_dead, -w2)]
-    elif design == "before-after":
-        wins = [(0.0 * tau, -one), (tau + dead, one)]
+        wins = (Win(0.0, tau, -(1.0 - w2)), Win(tau + dead, tau, 1.0), Win(2 * tau + dead + back_dead, tau, -w2))
     else:
         raise ValueError(f"unknown design {design!r}")
-
-    def pairs(G):
-        total = 0.0
-        for si, wi in wins:
-            for sj, wj in wins:
-                a, b, c, d = si, si + tau, sj, sj + tau
-                total = total + wi * wj * (G(b - c) - G(a - c) - G(b - d) + G(a - d)) / (tau * tau)
-        return total
-
-    def rw(u):
-        a = np.abs(u)
-        return a * a * a / 6.0
 
     def flicker(u):
         a = np.abs(u)
         return np.where(a > 0, 0.5 * a * a * _each(_flicker_log, a) - 0.75 * a * a, 0.0)
 
     parts = []
-    if model.density:
-        parts.append(0.5 * model.density ** 2 * sum(_each(_square, w) / tau for _, w in wins))
+    if model.density:  # Python's w ** 2, as terms() squares each weight
+        parts.append(0.5 * model.density ** 2 * sum(_each(_square, np.broadcast_to(w.weight, tau.shape)) / w.length
+                                                     for w in wins))
     if model.random_walk:
-        parts.append(-0.5 * model.random_walk ** 2 * pairs(rw))
+        parts.append(-0.5 * model.random_walk ** 2 * _box_mean_pairs(wins, _g_rw))
     if model.bias_instability:
         h = model.bias_instability ** 2 / math.pi
-        parts.append(-0.5 * 2.0 * h * pairs(flicker))
+        parts.append(-0.5 * 2.0 * h * _box_mean_pairs(wins, flicker))
     if model.gm_sigma and model.gm_tau > 0:
         tc = model.gm_tau
 
         def gm(u):
             a = np.abs(u) / tc
             return tc * tc * (0.5 * a * a - (_each(math.expm1, -a) + a))
-        parts.append(-0.5 * 2.0 * model.gm_sigma ** 2 * pairs(gm))
+        parts.append(-0.5 * 2.0 * model.gm_sigma ** 2 * _box_mean_pairs(wins, gm))
     if model.quantisation:  # distinct window ends (rounded, as _endpoint_sum): one length at a time
         parts.append(model.quantisation ** 2 * np.array([_endpoint_sum(
             before_after(t, dead) if design == "before-after" else before_after_back(t, dead, back_dead))

@@ -91,6 +91,16 @@ def compile_inits(classes, frozen: bool = True) -> None:
         type.__setattr__(cls, "__init__", init)
 
 
+def field_getters(cls) -> None:
+    """The fields @dataclass's methods read, as getters on cls: repr'd (`_repr_names`, `_repr_get`),
+    compared (`_cmp_get`) and hashed (`_hash_get`: hash=None and compare=True, or hash=True)."""
+    fs = fields(cls)
+    cls._repr_names = tuple(f.name for f in fs if f.repr)
+    cls._repr_get = staticmethod(getter(cls._repr_names))
+    cls._cmp_get = staticmethod(getter(tuple(f.name for f in fs if f.compare)))
+    cls._hash_get = staticmethod(getter(tuple(f.name for f in fs if (f.compare if f.hash is None else f.hash))))
+
+
 def _repr(self):
     values = self._repr_get(self)
     inner = ", ".join(f"{n}={v!r}" for n, v in zip(self._repr_names, values))
@@ -115,16 +125,15 @@ def _delattr(self, name):
     raise FrozenInstanceError(f"cannot delete field {name!r}")
 
 
+# what @dataclass(frozen=True) writes per class, written once (ir._Node takes them too)
+FROZEN_METHODS = {"__repr__": _repr, "__eq__": _eq, "__hash__": _hash, "__setattr__": _setattr,
+                  "__delattr__": _delattr}
+
+
 def shared_methods(cls) -> None:
     """__repr__, __eq__, __hash__, __setattr__, __delattr__ of @dataclass(frozen=True), from here."""
-    fs = fields(cls)
-    cls._repr_names = tuple(f.name for f in fs if f.repr)
-    cls._repr_get = staticmethod(getter(cls._repr_names))
-    cls._cmp_get = staticmethod(getter(tuple(f.name for f in fs if f.compare)))
-    # @dataclass hashes the fields with hash=None and compare=True, or hash=True
-    cls._hash_get = staticmethod(getter(tuple(f.name for f in fs if (f.compare if f.hash is None else f.hash))))
-    for name, fn in (("__repr__", _repr), ("__eq__", _eq), ("__hash__", _hash), ("__setattr__", _setattr),
-                     ("__delattr__", _delattr)):
+    field_getters(cls)
+    for name, fn in FROZEN_METHODS.items():
         if name in cls.__dict__:
             raise TypeError(f"{cls.__name__} defines {name}: use @dataclass(frozen=True)")
         type.__setattr__(cls, name, fn)
@@ -160,10 +169,7 @@ def record(cls):
     if not cls.__doc__:
         cls.__doc__ = cls.__name__
     cls = dataclass(init=False, repr=False, eq=False)(cls)
-    fs = fields(cls)
-    cls._repr_names = tuple(f.name for f in fs if f.repr)
-    cls._repr_get = staticmethod(getter(cls._repr_names))
-    cls._cmp_get = staticmethod(getter(tuple(f.name for f in fs if f.compare)))
+    field_getters(cls)
     for name, fn in (("__repr__", _repr), ("__eq__", _eq)):
         if name in cls.__dict__:
             raise TypeError(f"{cls.__name__} defines {name}: use @dataclass")

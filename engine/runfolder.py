@@ -667,7 +667,6 @@ def last_sample_time(path: str | Path) -> float | None:
 # noise model (`imu.noise.from:`) the run was checked and is reported with, the calibration
 # (`imu.calibration:`) its readings were corrected by, whatever becomes of the files they named
 STATION_INPUTS = {"noise_from": "noise-from.json", "imu_calibration": "imu-calibration.json"}
-NOISE_FROM = STATION_INPUTS["noise_from"]
 SOURCES = {"procedure.yaml": "procedure_sha256", "station.yaml": "station_sha256",
            **{name: f"{role}_sha256" for role, name in STATION_INPUTS.items()}}  # file -> run_start key
 REPORTS = ("result.json", "report.md", "report.html")

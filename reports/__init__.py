@@ -42,35 +42,33 @@ def run_is_simulated(run, station) -> bool | None:
 
 
 def load_run_station(run_path: Path):
-    """The run's own copy of its station, or None when it is missing or no longer loads."""
+    """The run's own copy of its station (as resume loads it: runfolder.load_run_station), or None
+    when it is missing or no longer loads."""
     from tiltlab.engine.diagnostics import DiagnosticError
-    from tiltlab.engine.station import parse_station
+    from tiltlab.engine.runfolder import load_run_station as load, run_copies
 
-    from tiltlab.engine.runfolder import run_copies
-
-    path = Path(run_path) / "station.yaml"
-    copies = run_copies(run_path)  # the run's copies of the files its station names
     try:
-        text = path.read_text(encoding="utf-8")
-        return parse_station(text, str(path), copies=copies)
+        return load(run_path)
     except DiagnosticError as e:
         # a folder from before the copies: its `imu.noise.from:` is named relative to the original station
-        if any(d.code == "E210" for d in e.diagnostics) and "noise_from" not in copies:
-            return _station_beside_original(run_path, text)
+        if any(d.code == "E210" for d in e.diagnostics) and "noise_from" not in run_copies(run_path):
+            return _station_beside_original(run_path)
         return None
     except (OSError, ValueError):
         return None
 
 
-def _station_beside_original(run_path: Path, text: str):
+def _station_beside_original(run_path: Path):
     """The run's station copy parsed as if it stood where the run found it (the journal's
     `station_file`), so that a relative `imu.noise.from` resolves; None when that fails too."""
     import json
 
     from tiltlab.engine.diagnostics import DiagnosticError
+    from tiltlab.engine.srcyaml import read_source
     from tiltlab.engine.station import parse_station
 
     try:
+        text = read_source(Path(run_path) / "station.yaml")
         with open(Path(run_path) / "journal.jsonl", encoding="utf-8") as f:
             start = json.loads(f.readline())
         original = start.get("station_file")

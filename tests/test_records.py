@@ -35,13 +35,14 @@ def test_the_classes_of_the_check_path_are_made_by_frozen():
     assert {"Loc", "Diagnostic", "Quantity", "Span", "Station", "Gimbal", "NoiseModel", "MeasureSpec"} <= names
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.sampled_from(CLASSES), st.data())
-def test_init_repr_eq_and_hash_are_the_dataclass_ones(cls, data):
-    ref = REFERENCE[cls]
+def twins(cls, ref, data):
+    """Instances of cls and of its @dataclass twin from the same drawn arguments (positional: every
+    required field, some optional ones; then some by keyword), compared as @dataclass's are: repr,
+    fields, ==, != against the same or other arguments, and the constructor's refusals.
+    Returns (a, r): cls's and the twin's instance, for the checks that differ."""
     fs = dataclasses.fields(cls)
     required = [f for f in fs if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
-    n = data.draw(st.integers(len(required), len(fs)))  # positional: every required field, some optional ones
+    n = data.draw(st.integers(len(required), len(fs)))
     args = [data.draw(VALUES) for _ in range(n)]
     kwargs = {f.name: data.draw(VALUES) for f in fs[n:] if data.draw(st.booleans())}
     a, r = cls(*args, **kwargs), ref(*args, **kwargs)
@@ -52,17 +53,24 @@ def test_init_repr_eq_and_hash_are_the_dataclass_ones(cls, data):
     assert outcome(lambda: a == b) == outcome(lambda: r == s)  # an array field raises in both
     assert outcome(lambda: a != b) == outcome(lambda: r != s)
     assert (a == 1) is False and a.__eq__(r) is NotImplemented
-    assert outcome(lambda: hash(a)) == outcome(lambda: hash(r))
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        a.x = 1
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        del a.__dict__  # any attribute: frozen's __delattr__ refuses them all on the class itself
     assert dataclasses.replace(a) == a
     with pytest.raises(TypeError):
         cls(*args, *[None] * (len(fs) + 1 - n))
     if required:
         with pytest.raises(TypeError):
             cls()
+    return a, r
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(CLASSES), st.data())
+def test_init_repr_eq_and_hash_are_the_dataclass_ones(cls, data):
+    a, r = twins(cls, REFERENCE[cls], data)
+    assert outcome(lambda: hash(a)) == outcome(lambda: hash(r))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.x = 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        del a.__dict__  # any attribute: frozen's __delattr__ refuses them all on the class itself
 
 
 MUTABLE = list(records.RECORDS)
@@ -77,30 +85,12 @@ def test_the_mutable_records_of_the_check_path_are_made_by_record():
 @settings(max_examples=200, deadline=None)
 @given(st.sampled_from(MUTABLE), st.data())
 def test_a_record_is_the_mutable_dataclass(cls, data):
-    ref = MUTABLE_REFERENCE[cls]
-    fs = dataclasses.fields(cls)
-    required = [f for f in fs if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
-    n = data.draw(st.integers(len(required), len(fs)))
-    args = [data.draw(VALUES) for _ in range(n)]
-    kwargs = {f.name: data.draw(VALUES) for f in fs[n:] if data.draw(st.booleans())}
-    a, r = cls(*args, **kwargs), ref(*args, **kwargs)
-    assert repr(a) == repr(r)
-    assert repr([getattr(a, f.name) for f in fs]) == repr([getattr(r, f.name) for f in fs])
-    other = [data.draw(VALUES) for _ in range(n)] if data.draw(st.booleans()) else list(args)
-    b, s = cls(*other, **kwargs), ref(*other, **kwargs)
-    assert outcome(lambda: a == b) == outcome(lambda: r == s)
-    assert outcome(lambda: a != b) == outcome(lambda: r != s)
-    assert (a == 1) is False and a.__eq__(r) is NotImplemented
-    assert cls.__hash__ is None and ref.__hash__ is None
+    a, r = twins(cls, MUTABLE_REFERENCE[cls], data)
+    assert cls.__hash__ is None and MUTABLE_REFERENCE[cls].__hash__ is None
     with pytest.raises(TypeError):
         hash(a)
+    fs = dataclasses.fields(cls)
     name = fs[0].name
     setattr(a, name, "changed")
     setattr(r, name, "changed")
     assert getattr(a, name) == "changed" and repr([getattr(a, f.name) for f in fs]) == repr([getattr(r, f.name) for f in fs])
-    assert dataclasses.replace(a) == a
-    with pytest.raises(TypeError):
-        cls(*args, *[None] * (len(fs) + 1 - n))
-    if required:
-        with pytest.raises(TypeError):
-            cls()

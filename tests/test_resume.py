@@ -318,7 +318,7 @@ def test_a_run_keeps_the_noise_result_its_station_names_and_resume_and_report_re
     elsewhere. The run copies the result (noise-from.json, hashed in run_start), so that resume, which
     failed with E210 before, and the reports read the noise model the run was checked with, even after
     the original is moved away or changed."""
-    from tiltlab.engine.runfolder import NOISE_FROM, load_run_station
+    from tiltlab.engine.runfolder import STATION_INPUTS, load_run_station
     from tiltlab.engine.station import load_station
     from tiltlab.reports import load_run_station as report_station
 
@@ -326,7 +326,7 @@ def test_a_run_keeps_the_noise_result_its_station_names_and_resume_and_report_re
     proc = write_procedure(tmp_path, STEPS, station=station)
     r, *_ = run(proc, tmp_path / "runs", observer=AbortAt(4))
     run_dir = r.run_dir
-    assert (run_dir / NOISE_FROM).read_bytes() == result.read_bytes()
+    assert (run_dir / STATION_INPUTS["noise_from"]).read_bytes() == result.read_bytes()
     (start,) = events(run_dir, "run_start")
     assert start["noise_from_file"] == str(result) and len(start["noise_from_sha256"]) == 64
     models = load_station(station).noise_models
@@ -341,16 +341,16 @@ def test_a_run_keeps_the_noise_result_its_station_names_and_resume_and_report_re
 
 
 def test_resume_refuses_an_edited_copy_of_the_noise_result(tmp_path):
-    from tiltlab.engine.runfolder import NOISE_FROM
+    from tiltlab.engine.runfolder import STATION_INPUTS
 
     station, _ = noise_from_station(tmp_path)
     proc = write_procedure(tmp_path, STEPS, station=station)
     r, *_ = run(proc, tmp_path / "runs", observer=AbortAt(4))
-    copy = r.run_dir / NOISE_FROM
+    copy = r.run_dir / STATION_INPUTS["noise_from"]
     copy.write_text(copy.read_text(encoding="utf-8").replace("2.5e-06", "3e-06"), encoding="utf-8")
     r2 = run_cli(["resume", str(r.run_dir)], cwd=tmp_path)
     assert r2.returncode == 1
-    assert f"error[E505]: {NOISE_FROM} was changed after the run started" in r2.stderr
+    assert f"error[E505]: {copy.name} was changed after the run started" in r2.stderr
 
 
 def test_a_run_keeps_the_calibration_its_station_applies_and_resume_applies_that_copy(tmp_path):
