@@ -8,11 +8,19 @@ ends in a Python traceback: DiagnosticError is printed in compiler style by `rep
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
-import click
+# Before anything imports numpy: its OpenBLAS starts a thread per core at import, and each spins for
+# about 0.1 s of CPU before it sleeps, again after every BLAS call. tiltlab's matrices are tiny (the
+# calibration's least squares is positions × 12), so the threads buy nothing, and on the 2-core
+# stations' PCs their spinning took a core from the scan and the figures (docs/decisions.md). A value
+# the user's environment sets is kept.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from . import __version__
+import click  # noqa: E402
+
+from . import __version__  # noqa: E402
 
 # command name -> (module, attribute, one-line help)
 COMMANDS = {
@@ -54,6 +62,10 @@ class LazyGroup(click.Group):
         if name not in COMMANDS:
             return None
         module, attr, _ = COMMANDS[name]
+        if name == "run":  # the figure worker imports on the idle core while run's modules load here
+            from tiltlab.reports import figure_worker
+
+            figure_worker.prestart()
         try:
             command = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as e:  # a command that is not built yet

@@ -42,3 +42,25 @@ def test_a_file_that_is_no_yaml_file_is_diagnosed_without_echoing_a_line(tmp_pat
     (tmp_path / "wrong.yaml").write_text("- move inner by 1 deg\n", encoding="utf-8")  # a procedure written wrong
     r = CliRunner().invoke(cli.main, ["check", str(tmp_path / "wrong.yaml")])
     assert "1 | - move inner by 1 deg" in r.output
+
+
+_BLAS = r"""
+import os, sys
+import tiltlab.engine.cli  # what the `tiltlab` script imports first, before any command imports numpy
+import numpy  # noqa: F401
+threads = len(os.listdir("/proc/self/task")) if os.path.isdir("/proc/self/task") else 1
+print(os.environ.get("OPENBLAS_NUM_THREADS"), threads)
+"""
+
+
+def test_the_cli_runs_numpys_blas_on_one_thread_unless_the_user_says_otherwise():
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", _BLAS], capture_output=True, text=True, env=env, timeout=60)
+    assert out.returncode == 0 and out.stdout.split() == ["1", "1"], out.stderr  # numpy started no thread
+    out = subprocess.run([sys.executable, "-c", _BLAS], capture_output=True, text=True,
+                         env=dict(env, OPENBLAS_NUM_THREADS="3"), timeout=60)
+    assert out.stdout.split()[0] == "3"  # the user's own setting is kept
