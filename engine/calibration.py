@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
 import numpy as np
+
+from .records import frozen, record
 
 AXES = ("x", "y", "z")
 GROUPS = ("bias", "scale_factor", "misalignment", "k2")  # the parameter groups a procedure may fit
@@ -42,7 +44,7 @@ CHI2_REJECT_P = 1e-3
 RANK_TOL = 1e-9  # singular values below this fraction of the largest are zero
 
 
-@dataclass(frozen=True)
+@frozen
 class Columns:
     """Which linear unknowns axis i has: names and the input column of each."""
 
@@ -100,7 +102,7 @@ def block_design(a: np.ndarray, groups) -> np.ndarray:
     return out
 
 
-@dataclass(frozen=True)
+@frozen
 class AxisSolution:
     theta: np.ndarray  # the linear unknowns, as `columns(axis, groups).names`
     cov: np.ndarray  # their covariance from the noise model (before any χ² scaling)
@@ -177,7 +179,7 @@ def _axis_parameters(axis: int, cols: Columns, theta: np.ndarray, cov: np.ndarra
     return values, sig
 
 
-@dataclass
+@record
 class Fit:
     """The result of `fit`; `to_json()` is result.json's `calibration` (docs/results.md)."""
 
@@ -281,7 +283,7 @@ def fit(a: np.ndarray, y: np.ndarray, sigma: np.ndarray, groups=GROUPS) -> Fit:
 
 # ---------------------------------------------------------------- before the run
 
-@dataclass(frozen=True)
+@frozen
 class Identifiability:
     """What a set of positions can identify, known before the run (the checker's E470/W471)."""
 

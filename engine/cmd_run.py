@@ -15,6 +15,7 @@ instead of as fast as possible: tests use it to signal a run in the middle of a 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -285,7 +286,11 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     # virtual time only: there the figures' import is a large part of the run's wall time, and the
     # worker imports it during the check and the scan (reports/figure_worker.py); a real-time run is
     # long, and its scan shares the machine with nothing it did not ask for
-    worker = figure_worker.start() if not realtime else None
+    if realtime:
+        figure_worker.drop_early()  # forked as the command was looked up (cli.py); not wanted here
+        worker = None
+    else:
+        worker = figure_worker.start()
     try:
         proc, station = load(file, station_opt)
         if worker is not None and station.simulated:
@@ -309,12 +314,17 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
     about = f", about {_hms(duration)} of station time" if duration else ""
     click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}"
                + (f" under SCHED_FIFO {sched_fifo}" if sched_fifo else ""))
-    from .console_server import serving
     from .history import Indexer, database_url
 
+    if serve:
+        from .console_server import serving
+
+        live = serving(serve, proc, station, duration, echo=click.echo)
+    else:  # no page: asyncio and the server's modules are not imported (20 ms of a virtual-time run)
+        live = contextlib.nullcontext(None)
     with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)
         indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
-        with serving(serve, proc, station, duration, echo=click.echo) as page:  # docs/console.md
+        with live as page:  # docs/console.md
             console, result = _run_display(proc, duration, lambda obs, early: start(
                 file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
                 proc=proc, station=station, unit=unit, on_result=early), extra=(indexer, page, fifo))

@@ -19,11 +19,11 @@ and the reports use, so a station can carry the fit as its `imu.noise` (docs/sta
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from tiltlab.engine.noise import FLICKER_ADEV, NoiseModel, adev as model_adev, avar_basis
+from tiltlab.engine.records import record
 
 AXES = ("x", "y", "z")
 NAME = "noise"  # `sample T as noise` windows are analysed
@@ -33,7 +33,7 @@ TERMS = ("quantisation", "density", "bias_instability", "random_walk")
 ALPHA = {"quantisation": 2, "density": 0, "bias_instability": -1, "random_walk": -2}  # of frequency data
 
 
-@dataclass
+@record
 class AxisNoise:
     axis: str
     tau_s: list[float]

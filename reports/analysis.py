@@ -32,12 +32,13 @@ from __future__ import annotations
 import functools
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
 import numpy as np
 
 from tiltlab.engine.criteria import FRACTION, K_SIGMA, MIN_COVERAGE, decidable, window_has_data
+from tiltlab.engine.records import record
 from tiltlab.engine.signals import AXES
 from tiltlab.engine.windows import edge_losses, expected_samples, lost_samples
 
@@ -55,7 +56,7 @@ from .stats import ar1_sem_columns, blocking_sem_columns, exponential_smoothing,
 DEGENERATE_G = 1e-9
 
 
-@dataclass
+@record
 class Criterion:
     fraction: float = FRACTION
     k_sigma: float = K_SIGMA
@@ -63,7 +64,7 @@ class Criterion:
     min_coverage: float = MIN_COVERAGE
 
 
-@dataclass
+@record
 class WindowStats:
     t0: float
     t1: float
@@ -82,7 +83,7 @@ class WindowStats:
         return min(1.0, self.n / self.expected_n)
 
 
-@dataclass
+@record
 class AxisResult:
     axis: str
     measured: bool
@@ -104,7 +105,7 @@ class AxisResult:
     sigma_source: str = "windows"  # which of the two sigma_g is: model | windows
 
 
-@dataclass
+@record
 class MeasurementResult:
     id: int
     step: int | None
@@ -128,7 +129,7 @@ class MeasurementResult:
         return {a: getattr(self.results[a], name) for a in axes if a in self.results}
 
 
-@dataclass
+@record
 class GroupAxis:
     axis: str
     n: int
@@ -143,7 +144,7 @@ class GroupAxis:
     verdict: str  # the common verdict of all repeats, or `mixed`
 
 
-@dataclass
+@record
 class Group:
     key: str
     step: int | None
@@ -156,7 +157,7 @@ class Group:
     per_axis: dict[str, GroupAxis]
 
 
-@dataclass
+@record
 class AxisResolution:
     axis: str
     lower_g: float | None  # largest unresolved increment below `upper`
@@ -173,7 +174,7 @@ class AxisResolution:
     mixed_g: list[float] = field(default_factory=list)  # repeats disagreed: counted as failed
 
 
-@dataclass
+@record
 class Analysis:
     measurements: list[MeasurementResult]
     groups: list[Group]
@@ -283,7 +284,7 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
         i0 = timeindex.search(t, lo[sel], "left")
         i1 = np.maximum(i0, timeindex.search(t, hi[sel], "right"))
         lengths = i1 - i0
-        for n in np.unique(lengths).tolist():
+        for n in sorted(set(lengths.tolist())):  # np.unique imports numpy.ma (15 ms of every report)
             these = np.flatnonzero(lengths == n)
             if n == 0:
                 for j in sel[these].tolist():

@@ -8,18 +8,19 @@ and the reports mark the rest.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
 from tiltlab.engine import events as ev
 from tiltlab.engine.runfolder import JOURNAL
+from tiltlab.engine.records import record
 
 
 class RunFolderError(ValueError):
     """RUN_DIR is not a run folder (or its journal is unreadable); the message says why."""
 
 
-@dataclass
+@record
 class Run:
     """What the journal says about a run."""
 

@@ -16,13 +16,14 @@ side file never silently replaces the data), else the CSV is parsed in chunks.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
 import numpy as np
 
 from tiltlab.engine import samplefile
 from tiltlab.engine.samplefile import HEADER_BYTES, SAMPLE_DTYPE, SampleFileError, read  # noqa: F401 (the API)
+from tiltlab.engine.records import record
 
 COLUMNS = samplefile.COLUMNS
 REC_NAME = samplefile.NAME
@@ -37,7 +38,7 @@ class SamplesError(ValueError):
     """A sample file is unreadable; the message says which file (and line, for a CSV)."""
 
 
-@dataclass
+@record
 class Samples:
     """All samples of a run, in arrival order. Arrays may be memory-mapped views (read-only)."""
 

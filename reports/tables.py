@@ -9,18 +9,18 @@ sense of the model (eq. (7)–(9)). `paper_sign=True` prints the paper's sign.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from tiltlab.engine.records import record
 
 from .analysis import AXES, AxisResult, Criterion, axis_from_means
 
 
-@dataclass
+@record
 class TableRow:
     serial: int
     cells: dict[str, AxisResult]  # per axis
 
 
-@dataclass
+@record
 class TableBlock:
     caption: str  # e.g. "α = 1.5698, β = 0.0002"; "" for a table without pose groups
     rows: list[TableRow]

@@ -10,7 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tiltlab.drivers import protocols  # noqa: F401  (TableStatus, ImuBatch: the runtime's records)
-from tiltlab.engine import checker, records  # noqa: F401  (imports every module of `check`'s path)
+from tiltlab.engine import calibration, checker, records  # noqa: F401  (imports every module of `check`'s path)
+from tiltlab.reports import allan, analysis, journal, samples, tables  # noqa: F401  (the report's records)
 
 from dataclass_twin import reference
 
@@ -33,6 +34,7 @@ def outcome(fn):
 def test_the_classes_of_the_check_path_are_made_by_frozen():
     names = {c.__name__ for c in CLASSES}
     assert {"Loc", "Diagnostic", "Quantity", "Span", "Station", "Gimbal", "NoiseModel", "MeasureSpec"} <= names
+    assert {"Columns", "AxisSolution", "Identifiability"} <= names  # the calibration's solved records
 
 
 def twins(cls, ref, data):
@@ -80,6 +82,9 @@ MUTABLE_REFERENCE = {c: reference(c, frozen=False) for c in MUTABLE}
 def test_the_mutable_records_of_the_check_path_are_made_by_record():
     names = {c.__name__ for c in MUTABLE}
     assert {"Measurement", "CheckResult", "PlayHistory", "ImuBatch"} <= names
+    # and those every report builds (`tiltlab run` makes them after the scan, before the figures)
+    assert {"Run", "Samples", "Criterion", "WindowStats", "AxisResult", "MeasurementResult", "GroupAxis", "Group",
+            "AxisResolution", "Analysis", "AxisNoise", "Fit", "TableRow", "TableBlock"} <= names
 
 
 @settings(max_examples=200, deadline=None)
