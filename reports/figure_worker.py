@@ -20,6 +20,7 @@ import struct
 
 _HEAD = struct.Struct("<Q")  # every message: its length, then a pickle
 _installed: "Worker | None" = None  # the worker the next report's figures go to (figure_jobs.start_jobs)
+_early: "Worker | None" = None  # forked by `prestart()` before the command's modules loaded, not yet taken
 
 
 def _send(fd: int, obj) -> None:
@@ -73,16 +74,19 @@ class Worker:
         self.stop(kill=out is None)
         return out if isinstance(out, dict) else {}
 
-    def stop(self, kill: bool = True) -> None:
-        """Close the pipes and wait for the worker (killed first unless it has sent its answer); idempotent."""
-        if not self.pid:
-            return
-        pid, self.pid = self.pid, 0
+    def _close_pipes(self) -> None:
         for fd in (self.to_worker, self.from_worker):
             try:
                 os.close(fd)
             except OSError:
                 pass
+
+    def stop(self, kill: bool = True) -> None:
+        """Close the pipes and wait for the worker (killed first unless it has sent its answer); idempotent."""
+        if not self.pid:
+            return
+        pid, self.pid = self.pid, 0
+        self._close_pipes()
         if kill:
             try:
                 os.kill(pid, signal.SIGKILL)
@@ -94,8 +98,42 @@ class Worker:
             pass
 
 
+def prestart() -> None:
+    """Fork the worker now, as the `run` command is looked up and before its modules (numpy, lark, the
+    checker) load: on a 2-core machine the second core is idle then, and the worker's imports (numpy's
+    among them) are done by the time the run's analysis is (docs/decisions.md, "Figures"). `start()`
+    hands this worker on; one not taken (a usage error, --help) dies with this process."""
+    global _early
+    if _early is None:
+        _early = _fork_worker()
+
+
 def start() -> Worker | None:
-    """Fork the worker where figure_jobs would fork (Linux, one thread, not switched off), else None."""
+    """The worker `prestart()` forked if it is still alive, else a new one where figure_jobs would
+    fork (Linux, one thread, not switched off), else None."""
+    global _early
+    w, _early = _early, None
+    if w is not None:
+        try:
+            done, _ = os.waitpid(w.pid, os.WNOHANG)
+        except ChildProcessError:
+            done = w.pid
+        if not done:
+            return w
+        w.pid = 0  # it died (and is reaped now): its pipes closed, a new one forked
+        w._close_pipes()
+    return _fork_worker()
+
+
+def drop_early() -> None:
+    """Stop the worker `prestart()` forked, if any (a real-time run draws its figures itself, later)."""
+    global _early
+    w, _early = _early, None
+    if w is not None:
+        w.stop()
+
+
+def _fork_worker() -> Worker | None:
     from .figure_jobs import can_fork
 
     if not can_fork() or os.environ.get("TILTLAB_REPORT_PLOTS", "1").strip().lower() in ("0", "no", "false", "off"):
@@ -138,11 +176,11 @@ def _serve(parent: int, jobs_r: int, out_w: int) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
         signal.signal(sig, signal.SIG_IGN)
     # the point of this process: everything the figures import, imported before they are asked for
+    _skip_set_docstrings()
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.contour  # noqa: F401
     import matplotlib.figure  # noqa: F401
     import matplotlib.patches  # noqa: F401
-    import PIL.PngImagePlugin  # noqa: F401
 
     import tiltlab.engine.region  # noqa: F401
 
@@ -155,6 +193,20 @@ def _serve(parent: int, jobs_r: int, out_w: int) -> int:
     done = start_jobs(jobs).finish()  # this process and one child of its own, as the parent would
     _send(out_w, {name: (o.value, o.font_px, o.note) for name, o in done.items()})
     return 0
+
+
+def _skip_set_docstrings() -> None:
+    """As matplotlib defines each Artist class it builds the signature and docstring of its `set()`
+    for help() and IDEs: a third of its import here (~0.1 s of the 0.3 s), spent before any figure
+    can be drawn. This process only draws and exits, so it skips them. `set()` is the same function
+    without them, and nothing matplotlib draws reads them. The figures are byte for byte the parent's
+    (tests/test_figure_worker.py). A matplotlib without this hook is imported as it is."""
+    try:
+        from matplotlib.artist import Artist  # defines no subclass: every one is defined after this
+    except Exception:  # noqa: BLE001 — no matplotlib: the figures' own import says so, as before
+        return
+    if callable(getattr(Artist, "_update_set_signature_and_docstring", None)):
+        Artist._update_set_signature_and_docstring = classmethod(lambda cls: None)
 
 
 def install(worker: Worker | None) -> None:

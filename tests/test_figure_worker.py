@@ -106,3 +106,86 @@ def test_no_worker_where_figures_are_off_or_drawn_on_one_process(monkeypatch):
     monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "1")
     monkeypatch.setenv("TILTLAB_REPORT_PARALLEL", "0")
     assert figure_worker.start() is None
+
+
+EARLY = r"""
+import json, os, signal, sys, time
+from tiltlab.reports import figure_worker
+figure_worker.prestart()  # as `tiltlab run` is looked up: before numpy is imported here
+early = figure_worker._early.pid
+numpy_here = "numpy" in sys.modules
+if sys.argv[1] == "die":
+    os.kill(early, signal.SIGKILL)
+    time.sleep(0.2)
+if sys.argv[1] == "drop":
+    figure_worker.drop_early()
+    print(json.dumps({"early": early, "left": figure_worker._early is None}))
+    sys.exit(0)
+w = figure_worker.start()
+print(json.dumps({"early": early, "handed": w.pid, "numpy_here": numpy_here, "again": figure_worker._early is None}))
+w.stop()
+"""
+
+
+def _early(mode):
+    env = {k: v for k, v in os.environ.items() if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS")}
+    p = subprocess.run([sys.executable, "-c", EARLY, mode], capture_output=True, text=True, env=env, timeout=60)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout.splitlines()[-1])
+
+
+def test_the_worker_forked_as_run_is_looked_up_is_the_one_the_run_takes():
+    out = _early("use")
+    assert out["handed"] == out["early"] and out["again"]
+    assert out["numpy_here"] is False  # forked before this process imported numpy: its import is the worker's own
+
+
+def test_a_worker_forked_early_that_died_is_replaced_and_one_not_wanted_is_stopped():
+    out = _early("die")
+    assert out["handed"] != out["early"] and out["handed"] > 0
+    out = _early("drop")
+    assert out["left"] and not _alive(out["early"])
+
+
+def test_looking_up_run_forks_the_worker_and_a_real_time_run_stops_it(monkeypatch):
+    import click
+
+    from tiltlab.engine import cli
+    from tiltlab.reports import figure_worker
+
+    monkeypatch.delenv("TILTLAB_REPORT_PLOTS", raising=False)
+    monkeypatch.delenv("TILTLAB_REPORT_PARALLEL", raising=False)
+    monkeypatch.setattr(figure_worker, "_early", None)
+    forked = []
+    monkeypatch.setattr(figure_worker, "_fork_worker", lambda: forked.append(1) or "worker")
+    cli.main.get_command(click.Context(cli.main), "check")
+    assert forked == []  # only `run` has figures to draw
+    cli.main.get_command(click.Context(cli.main), "run")
+    assert forked == [1] and figure_worker._early == "worker"
+    stopped = []
+    monkeypatch.setattr(figure_worker, "_early", type("W", (), {"stop": lambda self: stopped.append(1)})())
+    figure_worker.drop_early()
+    assert stopped == [1] and figure_worker._early is None
+
+
+SKIP = r"""
+import json, sys
+from tiltlab.reports import figure_worker
+if sys.argv[1] == "skip":
+    figure_worker._skip_set_docstrings()
+from matplotlib.lines import Line2D
+line = Line2D([0, 1], [0, 1])
+line.set(color="r", linewidth=2.5)  # set() works the same without its generated docstring
+print(json.dumps({"doc": Line2D.set.__doc__ or "", "color": line.get_color(), "lw": line.get_linewidth()}))
+"""
+
+
+def test_the_worker_skips_matplotlibs_set_docstrings_and_set_still_works():
+    outs = {}
+    for mode in ("skip", "plain"):
+        p = subprocess.run([sys.executable, "-c", SKIP, mode], capture_output=True, text=True, timeout=60)
+        assert p.returncode == 0, p.stderr[-2000:]
+        outs[mode] = json.loads(p.stdout.splitlines()[-1])
+    assert "Supported properties" in outs["plain"]["doc"]  # what a plain import builds
+    assert "Supported properties" not in outs["skip"]["doc"]  # and the worker does not
+    assert outs["skip"]["color"] == outs["plain"]["color"] == "r" and outs["skip"]["lw"] == outs["plain"]["lw"] == 2.5
