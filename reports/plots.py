@@ -17,7 +17,6 @@ fails is replaced by a note, never by a broken report.
 from __future__ import annotations
 
 import base64
-import io
 import math
 
 import numpy as np
@@ -80,21 +79,20 @@ def min_font_px(fig) -> float:
 
 
 def _png(fig) -> str:
-    """The figure as PNG: drawn on its Agg canvas, then encoded as RGB at zlib level 1. Every figure is
-    opaque (a white face), so the alpha channel savefig writes is 255 everywhere: without it the PNG at
-    level 1 is as small as savefig's RGBA at level 6, in about half the encoding time (a fifth of the
-    figures' time went to zlib); the pixels are the same (docs/decisions.md, "Figures")."""
-    from PIL import Image
+    """The figure as PNG: drawn on its Agg canvas, then encoded as RGB (reports/png.py). Every figure is
+    opaque (a white face), so the alpha channel savefig writes is 255 everywhere: without it, and with
+    one filter for every row instead of Pillow's search among five, the 8-step's figures take as many
+    bytes as savefig's RGBA at level 6, in a third of the time Pillow took at level 1; the pixels are
+    the same (docs/decisions.md, "Figures")."""
+    from .png import encode_rgb
 
     fig.canvas.draw()
     rgba = np.asarray(fig.canvas.buffer_rgba())
-    buf = io.BytesIO()
-    Image.fromarray(rgba, "RGBA").convert("RGB").save(buf, format="png", compress_level=1,
-                                                    dpi=(fig.dpi, fig.dpi))
+    data = encode_rgb(rgba[..., :3], fig.dpi)
     # measured after the draw: the ticks exist then (before it findobj would build them all a second time)
     # and their labels carry their text, so they count too
     _font_px[:] = [min_font_px(fig)]
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+    return base64.b64encode(data).decode("ascii")
 
 
 def all_figures(result: dict, run, samples, an, station, *, parallel: bool = True) -> dict:
