@@ -189,3 +189,20 @@ def test_the_worker_skips_matplotlibs_set_docstrings_and_set_still_works():
     assert "Supported properties" in outs["plain"]["doc"]  # what a plain import builds
     assert "Supported properties" not in outs["skip"]["doc"]  # and the worker does not
     assert outs["skip"]["color"] == outs["plain"]["color"] == "r" and outs["skip"]["lw"] == outs["plain"]["lw"] == 2.5
+
+
+def test_the_worker_keeps_freed_memory_where_malloc_is_glibcs():
+    from tiltlab.reports import figure_worker
+
+    calls = []
+
+    class Libc:
+        def mallopt(self, param, value):
+            calls.append((param, value))
+            return 1
+
+    figure_worker._keep_freed_memory(Libc())
+    # no mmap() of its own below 256 MiB, no trimming below 1 GiB: a figure's buffers are reused, not refaulted
+    assert calls == [(-3, 1 << 28), (-1, 1 << 30)]
+    figure_worker._keep_freed_memory(None)  # no libc handle (prctl failed): nothing, and no error
+    figure_worker._keep_freed_memory(object())  # a libc without mallopt (musl): the same
