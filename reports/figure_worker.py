@@ -99,12 +99,14 @@ class Worker:
 
 
 def prestart() -> None:
-    """Fork the worker now, as the `run` command is looked up and before its modules (numpy, lark, the
-    checker) load: on a 2-core machine the second core is idle then, and the worker's imports (numpy's
-    among them) are done by the time the run's analysis is (docs/decisions.md, "Figures"). `start()`
-    hands this worker on; one not taken (a usage error, --help) dies with this process."""
+    """Fork the worker now, as the `run` command is looked up: after numpy (which both need) and before
+    `run`'s own modules (lark, the checker, the runtime) load. On a 2-core machine the second core is
+    idle then, and the worker's imports are done before the run's analysis is (docs/decisions.md,
+    "Figures"). `start()` hands this worker on; one not taken (a usage error, --help) dies with this
+    process."""
     global _early
     if _early is None:
+        import numpy  # noqa: F401 — `run` imports it anyway: imported once, here, and the worker inherits it
         _early = _fork_worker()
 
 

@@ -111,9 +111,10 @@ def test_no_worker_where_figures_are_off_or_drawn_on_one_process(monkeypatch):
 EARLY = r"""
 import json, os, signal, sys, time
 from tiltlab.reports import figure_worker
-figure_worker.prestart()  # as `tiltlab run` is looked up: before numpy is imported here
+lark_before = "lark" in sys.modules
+figure_worker.prestart()  # as `tiltlab run` is looked up: after numpy, before run's own modules
 early = figure_worker._early.pid
-numpy_here = "numpy" in sys.modules
+numpy_here = "numpy" in sys.modules and not lark_before
 if sys.argv[1] == "die":
     os.kill(early, signal.SIGKILL)
     time.sleep(0.2)
@@ -137,7 +138,7 @@ def _early(mode):
 def test_the_worker_forked_as_run_is_looked_up_is_the_one_the_run_takes():
     out = _early("use")
     assert out["handed"] == out["early"] and out["again"]
-    assert out["numpy_here"] is False  # forked before this process imported numpy: its import is the worker's own
+    assert out["numpy_here"] is True  # numpy imported before the fork (the worker inherits it), nothing else of run
 
 
 def test_a_worker_forked_early_that_died_is_replaced_and_one_not_wanted_is_stopped():
