@@ -1,7 +1,8 @@
 """Every figure of issue 13's table that exists today, in one command, each as the table names it.
 
     python bench/bench_issue13.py [--runs 3] [--rss-dwell 10800] [--analysis-samples 10000000]
-                                  [--scan-against REF] [--check-against REF] [--skip NAME ...]
+                                  [--scan-against REF] [--run-against REF] [--check-against REF]
+                                  [--skip NAME ...]
 
 Prints the load average before and after (the figures move with it: say it when you quote them),
 then, median of --runs unless said otherwise:
@@ -15,6 +16,8 @@ then, median of --runs unless said otherwise:
   run        `tiltlab run` of the same file end to end in a fresh process (start-up, check, run,
              reports): station time / wall time, and the wall time, with bytecode caches (as
              installed; also without them when the shell sets PYTHONDONTWRITEBYTECODE). target >= 500 x
+             With --run-against REF, this code and git revision REF in fresh processes taking turns
+             (at least 5 each): wall, and CPU (user + system, the figure worker's included).
   rss        peak RSS (VmHWM) of a fresh process running the 8-step with every dwell set to
              --rss-dwell seconds (default 3 h, the table's case; takes minutes) and, beside it, with
              60 s dwells: flat in the window length is the target.      target <= 150 MB
@@ -156,6 +159,7 @@ def old_code(tmp: Path, ref: str) -> str:
     """PYTHONPATH under which `tiltlab` is git revision `ref` of this repository (a temporary worktree)."""
     wt = tmp / "old-worktree"
     subprocess.run(["git", "-C", str(REPO), "worktree", "add", "-q", "--detach", str(wt), ref], check=True)
+    shutil.rmtree(tmp / "old-path", ignore_errors=True)  # an earlier --*-against's links, if any
     pkg = tmp / "old-path" / "tiltlab"
     pkg.mkdir(parents=True)
     for sub in ("engine", "drivers", "reports", "testing"):  # pyproject's package-dir, as the install maps it
@@ -209,6 +213,48 @@ def bench_run(tmp: Path, runs: int, station_s: float) -> None:
         w = statistics.median(walls)
         print(f"run       `tiltlab run` 8-step end to end{what}: median {station_s / w:.0f} x real time "
               f"({w:.2f} s wall; runs {', '.join(f'{x:.2f}' for x in walls)})   target >= 500 x")
+
+
+def run_against(tmp: Path, ref: str, runs: int, station_s: float) -> None:
+    """`tiltlab run` of the 8-step by this code and by git revision `ref`, fresh processes taking turns
+    (both see the machine's drift alike), with bytecode caches: wall and CPU (user + system of the
+    command and every process it forks: the figure worker and its child)."""
+    import resource
+
+    cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    path = old_code(tmp, ref)
+    proc = eight_step(tmp)
+
+    def one(env) -> tuple[float, float]:
+        out = tmp / "run-against"
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        w = wall(TILTLAB + ["run", str(proc), "--out", str(out)], env=env)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        shutil.rmtree(out)
+        return w, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+    try:
+        variants = {"this": cached, ref: dict(cached, PYTHONPATH=path)}
+        for env in variants.values():  # bytecode caches written, as installed
+            one(env)
+        rows: dict[str, list[tuple[float, float]]] = {k: [] for k in variants}
+        for _ in range(max(runs, 5)):
+            for name, env in variants.items():
+                rows[name].append(one(env))
+        rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", ref], capture_output=True,
+                             text=True).stdout.strip()
+
+        def said(name):
+            walls, cpus = [w for w, _ in rows[name]], [c for _, c in rows[name]]
+            w = statistics.median(walls)
+            return (f"median {w:.2f} s ({station_s / w:.0f} x), min {min(walls):.2f} s, CPU {statistics.median(cpus):.2f} s", w)
+
+        (new, w_new), (old, w_old) = said("this"), said(ref)
+        print(f"            against {ref} ({rev}), in turns: this code {new}; {ref} {old} "
+              f"(this code {w_new / w_old:.2f} x the time)")
+    finally:
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tmp / "old-worktree")],
+                       capture_output=True)
 
 
 def bench_rss(tmp: Path, dwell_s: float) -> None:
@@ -452,6 +498,8 @@ def main() -> None:
     ap.add_argument("--rss-dwell", type=float, default=3 * 3600.0, help="dwell of the peak-RSS run, s")
     ap.add_argument("--analysis-samples", type=int, default=10_000_000)
     ap.add_argument("--scan-against", metavar="REF", help="also time the scan loop of git revision REF (e.g. main)")
+    ap.add_argument("--run-against", metavar="REF",
+                    help="also time `tiltlab run` of the 8-step by git revision REF, in turns with this code")
     ap.add_argument("--check-against", metavar="REF",
                     help="also time the check of 10,000 statements of git revision REF, in turns with this code")
     ap.add_argument("--skip", nargs="*", default=[],
@@ -465,6 +513,8 @@ def main() -> None:
             station_s = bench_scan(tmp, a.runs, a.scan_against)
         if "run" not in a.skip:
             bench_run(tmp, a.runs, station_s)
+            if a.run_against:
+                run_against(tmp, a.run_against, a.runs, station_s)
         if "rss" not in a.skip:
             bench_rss(tmp, a.rss_dwell)
         if "folder" not in a.skip or "export" not in a.skip:
