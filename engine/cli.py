@@ -62,11 +62,11 @@ class LazyGroup(click.Group):
         if name not in COMMANDS:
             return None
         module, attr, _ = COMMANDS[name]
-        if name == "run":  # the figure worker imports on the idle core while run's modules load here
-            from tiltlab.reports import figure_worker
-
-            figure_worker.prestart()
         try:
+            if name == "run":  # the figure worker imports on the idle core while run's modules load here
+                from tiltlab.reports import figure_worker
+
+                figure_worker.prestart()  # numpy first: a broken one is said as the command's own import
             command = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as e:  # a command that is not built yet
             # Python deletes `e` when the except block ends: the command runs later, so it keeps
