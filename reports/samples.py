@@ -70,6 +70,19 @@ class Samples:
     def from_matrix(cls, m: np.ndarray, source: str, notes=None) -> "Samples":
         return cls(m[:, 0], m[:, 1], m[:, 2:5], m[:, 5], source, list(notes or []))
 
+    def __reduce_ex__(self, protocol):
+        """Pickled as the file it maps where it is samples.rec memory-mapped whole (from_rec): the
+        figure worker maps the same records from the page cache instead of receiving 48 bytes a sample
+        through a pipe (36 MB and ~0.1 s for the staircase). Its size and mtime go with it, so a file
+        that changed meanwhile refuses to load (the worker then fails and the parent draws the
+        figures itself). Any other Samples is pickled by value."""
+        mapped = _mapped_rec(self)
+        if mapped is None:
+            return super().__reduce_ex__(protocol)
+        path, rows = mapped
+        st = os.stat(path)
+        return _reopen_rec, (path, rows, st.st_size, st.st_mtime_ns, list(self.notes))
+
     def window(self, t0: float, t1: float) -> slice:
         """Index range of the samples with t0 <= t <= t1 (t is non-decreasing in arrival order)."""
         i0 = int(np.searchsorted(self.t, t0, side="left"))
@@ -85,6 +98,33 @@ class Samples:
         dt = np.diff(np.asarray(self.t[:k]))
         dt = dt[dt > 0]
         return float(1.0 / np.median(dt)) if dt.size else None
+
+
+def _mapped_rec(s: Samples) -> tuple[str, int] | None:
+    """(path, rows) when s is exactly Samples.from_rec(path) of a file of that many records: its four
+    arrays the views from_rec makes of one read-only np.memmap of the whole file."""
+    m = getattr(s.t, "base", None)
+    if s.source != REC_NAME or not isinstance(m, np.memmap) or m.mode != "r" or not m.filename:
+        return None
+    if m.offset != HEADER_BYTES or m.ndim != 2 or m.shape[1] != len(COLUMNS) or m.dtype != RECORD:
+        return None
+    expected = (m[:, 0].view("<i8"), m[:, 1], m[:, 2:5], m[:, 5])
+    for a, e in zip((s.seq, s.t, s.accel, s.temp), expected):
+        if (a.__array_interface__["data"][0] != e.__array_interface__["data"][0] or a.shape != e.shape
+                or a.strides != e.strides or a.dtype != e.dtype):
+            return None
+    return m.filename, int(m.shape[0])
+
+
+def _reopen_rec(path: str, rows: int, size: int, mtime_ns: int, notes: list) -> Samples:
+    st = os.stat(path)
+    if (st.st_size, st.st_mtime_ns) != (size, mtime_ns):
+        raise SamplesError(f"{path}: changed since it was read (size or time): its samples are not sent this way")
+    s = Samples.from_rec(Path(path))
+    if len(s) != rows:
+        raise SamplesError(f"{path}: {len(s)} records where {rows} were read")
+    s.notes = list(notes)
+    return s
 
 
 def load_samples(run_dir: str | Path, *, cache: bool = False) -> Samples:
