@@ -102,12 +102,16 @@ def prestart() -> None:
     """Fork the worker now, as the `run` command is looked up: after numpy (which both need) and before
     `run`'s own modules (lark, the checker, the runtime) load. On a 2-core machine the second core is
     idle then, and the worker's imports are done before the run's analysis is (docs/decisions.md,
-    "Figures"). `start()` hands this worker on; one not taken (a usage error, --help) dies with this
-    process."""
+    "Figures"). `start()` hands this worker on; one not taken (a usage error, --help) is stopped and
+    waited for as this process exits."""
     global _early
     if _early is None:
         import numpy  # noqa: F401 — `run` imports it anyway: imported once, here, and the worker inherits it
         _early = _fork_worker()
+        if _early is not None:
+            import atexit
+
+            atexit.register(drop_early)  # never an orphan, not even for a moment
 
 
 def start() -> Worker | None:

@@ -207,3 +207,20 @@ def test_the_worker_keeps_freed_memory_where_malloc_is_glibcs():
     assert calls == [(-3, 1 << 28), (-1, 1 << 30)]
     figure_worker._keep_freed_memory(None)  # no libc handle (prctl failed): nothing, and no error
     figure_worker._keep_freed_memory(object())  # a libc without mallopt (musl): the same
+
+
+UNTAKEN = r"""
+import sys
+from tiltlab.reports import figure_worker
+figure_worker.prestart()  # `tiltlab run --help`, or a usage error: run_command never takes it
+print(figure_worker._early.pid, flush=True)
+sys.exit(2)
+"""
+
+
+def test_a_worker_forked_early_and_never_taken_is_stopped_and_waited_for_at_exit():
+    env = {k: v for k, v in os.environ.items() if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS")}
+    p = subprocess.run([sys.executable, "-c", UNTAKEN], capture_output=True, text=True, env=env, timeout=60)
+    assert p.returncode == 2, p.stderr[-2000:]
+    pid = int(p.stdout.split()[0])
+    assert not os.path.exists(f"/proc/{pid}")  # reaped by this process itself: not even a zombie left to init
