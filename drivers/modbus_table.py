@@ -45,6 +45,7 @@ import struct
 import time
 from dataclasses import dataclass
 
+from ..engine import limits
 from ..engine import units as u
 from ..engine.model import FRAMES
 from ..engine.station import Settings, Station
@@ -211,8 +212,9 @@ class ModbusConfig:
         host = s.string("host", "127.0.0.1")
         port = s.string("port", "5020" if transport == "tcp" else None, required=transport == "rtu")
         port = os.environ.get(ENV_PORT) or port
-        if transport == "tcp" and not (str(port).isdigit() and 1 <= int(port) <= 65535):
-            raise s.error("port", "E206", f"{s.where}.port: a TCP port number (1..65535), got {port!r}")
+        lo, hi = limits.INTEGER_RANGES["tcp_port"]  # a string (it may come from the environment): not s.whole
+        if transport == "tcp" and not (str(port).isdigit() and lo <= int(port) <= hi):
+            raise s.error("port", "E206", f"{s.where}.port: a TCP port number ({lo}..{hi}), got {port!r}")
         baud = s.whole("baud", 115200)
         device_id = s.number("device_id", 1, integer=True)
         if not 0 <= device_id <= 247:

@@ -8,10 +8,10 @@ diagnostic can point at it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from .diagnostics import Loc
-from .records import FROZEN_METHODS, compile_inits, field_getters
+from .records import FROZEN_METHODS, compile_inits, fields_only
 from .units import Dim, Quantity
 
 
@@ -39,10 +39,7 @@ class _Node:
 
 def _node(cls):
     """@dataclass(frozen=True) for an IR class (see _Node)."""
-    if not cls.__doc__:  # @dataclass would build one with inspect.signature: time, and nobody reads it
-        cls.__doc__ = cls.__name__
-    cls = dataclass(init=False, repr=False, eq=False)(cls)  # fields only: nothing compiled
-    field_getters(cls)
+    cls = fields_only(cls)
     _PENDING.append(cls)
     return cls
 

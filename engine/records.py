@@ -91,6 +91,28 @@ def compile_inits(classes, frozen: bool = True) -> None:
         type.__setattr__(cls, "__init__", init)
 
 
+def fields_only(cls):
+    """cls as a dataclass with its fields and nothing compiled (no __init__, __repr__ or __eq__, and no
+    docstring built by inspect.signature: time, and nobody reads it), with its field getters."""
+    if not cls.__doc__:
+        cls.__doc__ = cls.__name__
+    cls = dataclass(init=False, repr=False, eq=False)(cls)
+    field_getters(cls)
+    return cls
+
+
+def _init_on_first_use(cls, frozen: bool) -> None:
+    """An __init__ that compiles the class's real one (compile_inits) on its first call, then calls it:
+    a class the command never builds costs no exec() at all."""
+
+    def __init__(self, *args, **kwargs):
+        compile_inits([cls], frozen=frozen)
+        cls.__init__(self, *args, **kwargs)
+
+    __init__.__qualname__ = f"{cls.__qualname__}.__init__"
+    type.__setattr__(cls, "__init__", __init__)
+
+
 def field_getters(cls) -> None:
     """The fields @dataclass's methods read, as getters on cls: repr'd (`_repr_names`, `_repr_get`),
     compared (`_cmp_get`) and hashed (`_hash_get`: hash=None and compare=True, or hash=True)."""
@@ -130,12 +152,11 @@ FROZEN_METHODS = {"__repr__": _repr, "__eq__": _eq, "__hash__": _hash, "__setatt
                   "__delattr__": _delattr}
 
 
-def shared_methods(cls) -> None:
-    """__repr__, __eq__, __hash__, __setattr__, __delattr__ of @dataclass(frozen=True), from here."""
-    field_getters(cls)
-    for name, fn in FROZEN_METHODS.items():
+def _set_methods(cls, methods: dict, instead: str) -> None:
+    """The methods from here, on a class that defines none of them itself."""
+    for name, fn in methods.items():
         if name in cls.__dict__:
-            raise TypeError(f"{cls.__name__} defines {name}: use @dataclass(frozen=True)")
+            raise TypeError(f"{cls.__name__} defines {name}: use {instead}")
         type.__setattr__(cls, name, fn)
 
 
@@ -144,17 +165,9 @@ FROZEN: list[type] = []  # every class made by `frozen`, for tests/test_records.
 
 def frozen(cls):
     """@dataclass(frozen=True) for a class that is not subclassed (see the module's docstring)."""
-    if not cls.__doc__:  # @dataclass would build one with inspect.signature: time, and nobody reads it
-        cls.__doc__ = cls.__name__
-    cls = dataclass(init=False, repr=False, eq=False)(cls)  # fields only: nothing compiled
-    shared_methods(cls)
-
-    def __init__(self, *args, **kwargs):  # the first instance compiles the real one
-        compile_inits([cls])
-        cls.__init__(self, *args, **kwargs)
-
-    __init__.__qualname__ = f"{cls.__qualname__}.__init__"
-    type.__setattr__(cls, "__init__", __init__)
+    cls = fields_only(cls)
+    _set_methods(cls, FROZEN_METHODS, "@dataclass(frozen=True)")
+    _init_on_first_use(cls, frozen=True)
     FROZEN.append(cls)
     return cls
 
@@ -166,21 +179,9 @@ def record(cls):
     """@dataclass (mutable: eq=True, so unhashable) for a class that is not subclassed, without its
     start-up cost: the fields only, __repr__ and __eq__ from here, __init__ compiled on the first
     instance (as `frozen` does). tests/test_records.py proves each equal to its @dataclass twin."""
-    if not cls.__doc__:
-        cls.__doc__ = cls.__name__
-    cls = dataclass(init=False, repr=False, eq=False)(cls)
-    field_getters(cls)
-    for name, fn in (("__repr__", _repr), ("__eq__", _eq)):
-        if name in cls.__dict__:
-            raise TypeError(f"{cls.__name__} defines {name}: use @dataclass")
-        type.__setattr__(cls, name, fn)
+    cls = fields_only(cls)
+    _set_methods(cls, {"__repr__": _repr, "__eq__": _eq}, "@dataclass")
     cls.__hash__ = None  # what @dataclass(eq=True) sets on a mutable class
-
-    def __init__(self, *args, **kwargs):  # the first instance compiles the real one
-        compile_inits([cls], frozen=False)
-        cls.__init__(self, *args, **kwargs)
-
-    __init__.__qualname__ = f"{cls.__qualname__}.__init__"
-    cls.__init__ = __init__
+    _init_on_first_use(cls, frozen=False)
     RECORDS.append(cls)
     return cls

@@ -191,7 +191,25 @@ class _AppendFile:
             os.close(fd)
 
 
-class Journal:
+class _AppendWriter:
+    """A writer of one _AppendFile (`self._file`): `sync()` puts it on the disk, `close()` syncs and
+    closes it, once."""
+
+    _file: _AppendFile
+
+    def sync(self) -> None:
+        """On the disk, not only in the page cache (the journal at step boundaries and faults)."""
+        self._file.sync()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            try:
+                self.sync()
+            finally:
+                self._file.close()
+
+
+class Journal(_AppendWriter):
     """Append-only JSON-lines event log. Every event is written through to the OS immediately, as
     one whole line: an event that cannot be written (a full disk) leaves no part of itself, is
     listed in `lost`, and the write raises OSError.
@@ -223,17 +241,6 @@ class Journal:
         self.last = record
         return record
 
-    def sync(self) -> None:
-        """Step boundaries and faults: the journal is on the disk, not only in the page cache."""
-        self._file.sync()
-
-    def close(self) -> None:
-        if not self._file.closed:
-            try:
-                self.sync()
-            finally:
-                self._file.close()
-
     def losses(self) -> list[str]:
         """What this writer could not write, for the run summary's NOT RECORDED."""
         if not self.lost:
@@ -242,7 +249,7 @@ class Journal:
         return [f"{JOURNAL}: {len(self.lost)} event(s) not written ({names}): {self.error}"]
 
 
-class _SampleBlocks:
+class _SampleBlocks(_AppendWriter):
     """What both sample writers share: the scan's batches kept by reference until a flush, a block
     appended whole or not at all, and the count of what a full disk refused."""
 
@@ -266,7 +273,7 @@ class _SampleBlocks:
     def _append(self, data: bytes, n: int, t_first: float, t_last: float) -> None:
         """One block of n samples, written whole or not at all (then counted lost; OSError raised)."""
         try:
-            self._f.append(data)
+            self._file.append(data)
         except OSError as e:
             self.lost += n
             self.lost_span = [t_first if self.lost_span is None else self.lost_span[0], t_last]
@@ -276,14 +283,7 @@ class _SampleBlocks:
 
     def sync(self) -> None:
         self.flush()
-        self._f.sync()
-
-    def close(self) -> None:
-        if not self._f.closed:
-            try:
-                self.sync()
-            finally:
-                self._f.close()
+        self._file.sync()
 
     def losses(self) -> list[str]:
         if not self.lost:
@@ -307,9 +307,9 @@ class SampleWriter(_SampleBlocks):
             # appending after a torn record would shift every later one: cut it (resume's repair()
             # already has; this keeps any other caller from misaligning the file)
             _cut_torn_record(self.path)
-        self._f = _AppendFile(self.path)
+        self._file = _AppendFile(self.path)
         if new:
-            self._f.append(samplefile.HEADER)
+            self._file.append(samplefile.HEADER)
 
     def flush(self) -> None:
         if not self._pending:
@@ -334,9 +334,9 @@ class CsvSampleWriter(_SampleBlocks):
     def __init__(self, path: str | Path):
         super().__init__(path)
         new = not self.path.exists() or self.path.stat().st_size == 0
-        self._f = _AppendFile(self.path)
+        self._file = _AppendFile(self.path)
         if new:
-            self._f.append(SAMPLES_HEADER.encode("ascii"))
+            self._file.append(SAMPLES_HEADER.encode("ascii"))
         # The binary twin is kept only if it holds every row from the first on: a run folder that
         # has none (made before it existed) does not get one that starts half-way.
         bin_path = self.path.with_name(SAMPLES_BIN)
@@ -367,7 +367,7 @@ class CsvSampleWriter(_SampleBlocks):
                 self._bin = None
 
     def close(self) -> None:
-        was_open = not self._f.closed
+        was_open = not self._file.closed
         try:
             super().close()
         finally:
@@ -567,9 +567,7 @@ def repair(run_dir: str | Path) -> dict[str, int]:
 def _torn_bytes(path: Path) -> int:
     """Bytes after the last whole record of samples.rec (a write a kill cut)."""
     size = path.stat().st_size
-    if size <= samplefile.HEADER_BYTES:
-        return 0
-    return (size - samplefile.HEADER_BYTES) % samplefile.RECORD_BYTES
+    return 0 if size <= samplefile.HEADER_BYTES else size - samplefile.whole_end(size)
 
 
 def _cut_torn_record(path: Path) -> int:
@@ -583,7 +581,7 @@ def _cut_torn_record(path: Path) -> int:
             f.seek(0)
             f.write(samplefile.HEADER)
             return 0
-        keep = samplefile.HEADER_BYTES + samplefile.whole_records(size) * samplefile.RECORD_BYTES
+        keep = samplefile.whole_end(size)
         if keep != size:
             f.truncate(keep)
     return size - keep

@@ -53,6 +53,11 @@ def whole_records(size: int) -> int:
     return max(0, size - HEADER_BYTES) // RECORD_BYTES
 
 
+def whole_end(size: int) -> int:
+    """Where the last whole record of a file of `size` bytes ends (the header's end when it has none)."""
+    return HEADER_BYTES + whole_records(size) * RECORD_BYTES
+
+
 def count(path: str | Path) -> int:
     """Whole records in the file (its header checked)."""
     path = Path(path)

@@ -517,7 +517,7 @@ def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
     run_dir.mkdir()
     journal, writer = Journal(run_dir / "journal.jsonl"), SampleWriter(run_dir / "samples.rec")
     full = os.open("/dev/full", os.O_WRONLY)  # the writer's file descriptor now writes to a full device
-    os.dup2(full, writer._f.fd)
+    os.dup2(full, writer._file.fd)
     os.close(full)
     result = runtime.Executor(proc, station, table, imu, clock, journal=journal, samples=writer).run()
     assert result.status == "faulted" and result.source == "runtime" and "samples.rec" in result.reason

@@ -12,6 +12,11 @@ import time
 from tiltlab.reports.synth import SynthMeasurement, SynthRun, make_run
 
 
+def _figures_on() -> dict:
+    """This environment without the switches that turn the worker off (a suite may set them)."""
+    return {k: v for k, v in os.environ.items() if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS")}
+
+
 def _run(tmp_path):
     ms = [SynthMeasurement(expected_g={"x": 15e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2, repeat=r)
           for r in range(1, 3)]
@@ -46,7 +51,7 @@ print(json.dumps({"equal": via_worker == here, "order": list(via_worker) == list
 
 
 def _equal(tmp_path, mode):
-    env = {k: v for k, v in os.environ.items() if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS")}
+    env = _figures_on()
     p = subprocess.run([sys.executable, "-c", EQUAL, str(_run(tmp_path)), mode], capture_output=True, text=True,
                        env=env, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
@@ -89,7 +94,7 @@ def _alive(pid: int) -> bool:
 
 
 def test_the_worker_dies_with_its_parent():
-    env = {k: v for k, v in os.environ.items() if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS")}
+    env = _figures_on()
     p = subprocess.run([sys.executable, "-c", ORPHAN], capture_output=True, text=True, env=env, timeout=60)
     pid = int(p.stdout.split()[0])
     deadline = time.monotonic() + 10
@@ -129,7 +134,7 @@ w.stop()
 
 
 def _early(mode):
-    env = {k: v for k, v in os.environ.items() if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS")}
+    env = _figures_on()
     p = subprocess.run([sys.executable, "-c", EARLY, mode], capture_output=True, text=True, env=env, timeout=60)
     assert p.returncode == 0, p.stderr[-2000:]
     return json.loads(p.stdout.splitlines()[-1])
@@ -219,7 +224,7 @@ sys.exit(2)
 
 
 def test_a_worker_forked_early_and_never_taken_is_stopped_and_waited_for_at_exit():
-    env = {k: v for k, v in os.environ.items() if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS")}
+    env = _figures_on()
     p = subprocess.run([sys.executable, "-c", UNTAKEN], capture_output=True, text=True, env=env, timeout=60)
     assert p.returncode == 2, p.stderr[-2000:]
     pid = int(p.stdout.split()[0])
