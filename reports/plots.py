@@ -141,7 +141,8 @@ def start_figures(result: dict, run, samples, an, station, *, parallel: bool = T
         bound = _bound_g(run)
         for i, (move, axes, ms) in enumerate(map_cases(an)[:MAX_MAPS]):
             maps.append(f"region-{i + 1}")
-            jobs.append(Job(maps[-1], region_figure, (station, move, axes, ms, an, bound), cost=2.0))
+            # the geometry, not the station: the worker unpickles the job, and a Station brings its YAML loader
+            jobs.append(Job(maps[-1], region_figure, (station.geometry, move, axes, ms, an, bound), cost=2.0))
     if result.get("noise"):
         jobs.append(Job("adev", adev_figure, (result["noise"],), cost=1.0))
     if run.steps:
@@ -464,7 +465,7 @@ def _pose_labels(an, ms) -> list[tuple[str, tuple[float, float, float]]]:
     return out
 
 
-def region_figure(station, move, axes, ms, an, bound: float):
+def region_figure(geometry, move, axes, ms, an, bound: float):
     """One effective-angle map: over the two frames the measure turns (the third held at the first
     measurement's angle), where this move changes every measured axis by at most the bound, where by
     less than 1 % of it (too little to test), and every measured pose with its label. Returns
@@ -475,7 +476,7 @@ def region_figure(station, move, axes, ms, an, bound: float):
     frames = _map_frames(move, ms)
     pose0 = np.radians([float(ms[0].pose_deg.get(f, 0.0)) for f in FRAMES])
     mv = np.radians(np.array(move))
-    rmap = region_map(station.geometry, pose0, mv, list(axes), bound, frames, n=361)
+    rmap = region_map(geometry, pose0, mv, list(axes), bound, frames, n=361)
     moved = ", ".join(f"{f} by {v * 3600:.3g}″" for f, v in zip(FRAMES, move) if v)
     held = [f for f in FRAMES if f not in frames]
     held_text = f"{held[0]} held at {float(ms[0].pose_deg.get(held[0], 0.0)):.6g}°" if held else ""

@@ -282,9 +282,9 @@ def test_every_measured_pose_is_labelled_on_its_map_and_a_map_that_says_nothing_
     labels = plots._pose_labels(an, group)
     assert [lab for lab, _, _ in labels] == ["rung (#1–#2)", "#3"]  # one per pose, repeats together
     assert all(verdict for _, _, verdict in labels)
-    png, caption = plots.region_figure(station, move, axes, group, an, 1e-6)
+    png, caption = plots.region_figure(station.geometry, move, axes, group, an, 1e-6)
     assert caption.count(".") == 1 and "each measured pose is circled and labelled with its verdict" in caption
-    note = plots.region_figure(station, move, axes, group, an, 1e-3)  # 1 mg: the whole map inside the bound
+    note = plots.region_figure(station.geometry, move, axes, group, an, 1e-3)  # 1 mg: the whole map inside the bound
     assert isinstance(note, str) and note.startswith("No effective-angle map") and "shaded all over" in note
 
 
