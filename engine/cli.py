@@ -49,9 +49,12 @@ def _freeze_once() -> None:
     global _frozen
     if not _frozen:
         _frozen = True
+        import gc
+
         from . import gcpause
 
         gcpause.freeze_for_good()
+        gc.enable()  # off while the modules loaded when the `tiltlab` script started (entry.py)
 
 
 class LazyGroup(click.Group):

@@ -1,0 +1,126 @@
+"""The `tiltlab` script (engine/entry.py): `tiltlab run` forks its figure worker before the command
+line loads, once, and the run takes that worker; every other command starts as cli.py alone would."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+EIGHT = REPO / "procedures" / "paper-triaxial-8step.yaml"
+
+# in a fresh process, as the script starts: every fork of a figure worker is recorded with what was
+# loaded at that moment, and printed as the process exits
+SPY = r"""
+import atexit, json, os, sys
+from tiltlab.reports import figure_worker
+forks = []
+real = figure_worker._fork_worker
+def spy():
+    forks.append({"click": "click" in sys.modules, "cli": "tiltlab.engine.cli" in sys.modules,
+                  "blas": os.environ.get("OPENBLAS_NUM_THREADS")})
+    return real()
+figure_worker._fork_worker = spy
+atexit.register(lambda: print("FORKS " + json.dumps(forks), flush=True))
+sys.argv = ["tiltlab", *sys.argv[1:]]
+from tiltlab.engine.entry import main
+main()
+"""
+
+# the same, for a command that is not `run`: does it load the figure worker at all?
+PLAIN = r"""
+import atexit, sys
+atexit.register(lambda: print("WORKER", "tiltlab.reports.figure_worker" in sys.modules, flush=True))
+sys.argv = ["tiltlab", *sys.argv[1:]]
+from tiltlab.engine.entry import main
+main()
+"""
+
+
+def _env() -> dict:
+    """Figures on (a suite may switch them off), and numpy's threads as the user left them."""
+    return {k: v for k, v in os.environ.items()
+            if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS", "OPENBLAS_NUM_THREADS")}
+
+
+def _forks(out: str) -> list:
+    return json.loads(next(line for line in out.splitlines() if line.startswith("FORKS "))[6:])
+
+
+def test_run_forks_its_worker_before_the_command_line_loads_and_the_run_takes_it(tmp_path):
+    p = subprocess.run([sys.executable, "-c", SPY, "run", str(EIGHT), "--out", str(tmp_path / "runs")],
+                       capture_output=True, text=True, env=_env(), timeout=120, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-2000:]
+    # one worker, forked before click and cli.py were imported, with numpy's BLAS already on one thread
+    assert _forks(p.stdout) == [{"click": False, "cli": False, "blas": "1"}]
+    (run_dir,) = [d for d in (tmp_path / "runs").iterdir() if d.is_dir()]
+    assert "data:image/png;base64," in (run_dir / "report.html").read_text(encoding="utf-8")
+
+
+def test_a_run_that_never_starts_forks_once_and_leaves_no_worker(tmp_path):
+    p = subprocess.run([sys.executable, "-c", SPY, "run", "--help"], capture_output=True, text=True, env=_env(),
+                       timeout=60, cwd=tmp_path)
+    assert p.returncode == 0 and "Usage:" in p.stdout, p.stderr[-2000:]
+    assert len(_forks(p.stdout)) == 1  # the early one; get_command's prestart() does not fork a second
+    p = subprocess.run([sys.executable, "-c", SPY, "run"], capture_output=True, text=True, env=_env(), timeout=60,
+                       cwd=tmp_path)
+    assert p.returncode == 2 and "Missing argument" in p.stderr  # a usage error, still said by click
+
+
+def test_other_commands_start_without_the_figure_worker(tmp_path):
+    p = subprocess.run([sys.executable, "-c", PLAIN, "check", str(EIGHT)], capture_output=True, text=True,
+                       env=_env(), timeout=60, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.split()[-2:] == ["WORKER", "False"]
+
+
+# `tiltlab` with a file beside it: an atexit handler registered first (by a command, say) writes it,
+# and with THREAD a non-daemon thread writes it a little later instead
+LEAVE = r"""
+import atexit, sys, threading, time
+mark = sys.argv.pop(1)
+if sys.argv[1] == "THREAD":
+    sys.argv.pop(1)
+    threading.Thread(target=lambda: (time.sleep(0.3), open(mark, "w").write("thread"))).start()
+else:
+    atexit.register(lambda: open(mark, "w").write("atexit"))
+sys.stdout.write("unflushed, no newline")
+sys.argv = ["tiltlab", *sys.argv[1:]]
+from tiltlab.engine.entry import main
+main()
+"""
+
+
+def _leave(tmp_path, *args):
+    mark = tmp_path / "mark"
+    p = subprocess.run([sys.executable, "-c", LEAVE, str(mark), *args], capture_output=True, text=True, env=_env(),
+                       timeout=60, cwd=tmp_path)
+    return p, (mark.read_text() if mark.exists() else None)
+
+
+def test_the_script_ends_with_the_commands_status_its_atexit_handlers_run_and_its_output_flushed(tmp_path):
+    p, mark = _leave(tmp_path, "--version")
+    assert (p.returncode, mark) == (0, "atexit") and p.stdout.startswith("unflushed, no newline")
+    assert "tiltlab, version" in p.stdout
+    (tmp_path / "bad.yaml").write_text("name: x\nsteps: [\n", encoding="utf-8")
+    p, mark = _leave(tmp_path, "check", str(tmp_path / "bad.yaml"))
+    assert (p.returncode, mark) == (1, "atexit") and "error" in p.stdout + p.stderr
+    p, mark = _leave(tmp_path, "check")  # a usage error
+    assert (p.returncode, mark) == (2, "atexit") and "Missing argument" in p.stderr
+
+
+def test_a_thread_still_running_is_waited_for_as_python_would(tmp_path):
+    p, mark = _leave(tmp_path, "THREAD", "--version")
+    assert p.returncode == 0 and mark == "thread"
+
+
+def test_a_reader_that_left_makes_the_status_120_as_in_python(tmp_path):
+    code = ("import sys\nfrom tiltlab.engine import entry\n"
+            "class Gone:\n    def write(self, s): return len(s)\n"
+            "    def flush(self): raise BrokenPipeError(32, 'Broken pipe')\n"
+            "sys.stdout = Gone()\nentry.leave(0)\n")
+    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 120
+    assert subprocess.run([sys.executable, "-c", code.replace("leave(0)", "leave(1)")], timeout=60).returncode == 1
