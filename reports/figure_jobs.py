@@ -82,6 +82,7 @@ def start_jobs(jobs, *, parallel: bool = True) -> "Running":
 class Running:
     def __init__(self, parts: Split, child):
         self.parts, self.child, self.result = parts, child, None
+        self.unreaped = 0  # a child whose answer was read: its exit is waited for by close()
 
     def finish(self) -> dict[str, Outcome]:
         from .plots import draw
@@ -93,27 +94,36 @@ class Running:
             for j in self.parts.here:
                 out[j.name] = Outcome(*draw(j))
         finally:
-            theirs = self.close()
+            theirs = self._read()
         for j in self.parts.child:
             out[j.name] = Outcome(*theirs[j.name]) if j.name in theirs else Outcome(*draw(j))
         self.result = out
         return out
 
-    def close(self) -> dict:
-        """Wait for the child (if any) and return what it sent ({} if it failed); idempotent."""
+    def _read(self) -> dict:
+        """What the child sent, read to its end of file ({} if it failed: a child that dies before it
+        has written the whole pickle leaves a torn one); its exit is waited for later, by close()."""
         if self.child is None:
             return {}
         pid, r = self.child
-        self.child = None
+        self.child, self.unreaped = None, pid
         with os.fdopen(r, "rb") as f:  # read to the end before waiting: the child blocks on a full pipe
             data = f.read()
-        _, status = os.waitpid(pid, 0)
-        if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
-            return {}
         try:
-            return pickle.loads(data)
+            out = pickle.loads(data)
         except Exception:  # noqa: BLE001 — a short message from a dying child: drawn here instead
             return {}
+        return out if isinstance(out, dict) else {}
+
+    def close(self) -> None:
+        """Wait for the child (its answer read and dropped if finish() did not read it); idempotent."""
+        self._read()
+        pid, self.unreaped = self.unreaped, 0
+        if pid:
+            try:
+                os.waitpid(pid, 0)
+            except ChildProcessError:
+                pass
 
 
 class FromWorker:

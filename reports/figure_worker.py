@@ -55,6 +55,7 @@ class Worker:
 
     def __init__(self, pid: int, to_worker: int, from_worker: int):
         self.pid, self.to_worker, self.from_worker = pid, to_worker, from_worker
+        self.answered = False  # it sent its figures: it only waits for its child and exits
 
     def submit(self, jobs) -> bool:
         """Send the jobs; False (the worker stopped) when they could not be sent."""
@@ -66,28 +67,38 @@ class Worker:
             return False
 
     def collect(self) -> dict:
-        """{job name: (value, smallest text px, note)} as plots.draw returns it; {} if the worker failed."""
+        """{job name: (value, smallest text px, note)} as plots.draw returns it; {} if the worker failed.
+        A worker that answered is left to exit on its own (its teardown, a few ms, overlaps the writing
+        of report.html) and is waited for by `stop()`, which `tiltlab run` calls before it ends."""
         try:
             out = _recv(self.from_worker) if self.pid else None
         except Exception:  # noqa: BLE001 — a torn message from a dying worker: drawn here instead
             out = None
-        self.stop(kill=out is None)
-        return out if isinstance(out, dict) else {}
+        if isinstance(out, dict):
+            self.answered = True
+            self._close_pipes()
+            return out
+        self.stop()
+        return {}
 
     def _close_pipes(self) -> None:
-        for fd in (self.to_worker, self.from_worker):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
+        """Close both pipes once: a second close could close a descriptor the number was given to since."""
+        fds, self.to_worker, self.from_worker = (self.to_worker, self.from_worker), -1, -1
+        for fd in fds:
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
 
     def stop(self, kill: bool = True) -> None:
-        """Close the pipes and wait for the worker (killed first unless it has sent its answer); idempotent."""
+        """Close the pipes and wait for the worker, killed first unless it has answered (then it is
+        reaping its own child, which a kill would leave to init); idempotent."""
         if not self.pid:
             return
         pid, self.pid = self.pid, 0
         self._close_pipes()
-        if kill:
+        if kill and not self.answered:
             try:
                 os.kill(pid, signal.SIGKILL)
             except OSError:
@@ -183,6 +194,10 @@ def _serve(parent: int, jobs_r: int, out_w: int) -> int:
         return 0
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
         signal.signal(sig, signal.SIG_IGN)
+    import gc
+
+    # no collection while matplotlib loads (a tenth of its import here): what it builds is no garbage
+    gc.disable()
     # the point of this process: everything the figures import, imported before they are asked for
     _skip_set_docstrings()
     import matplotlib.backends.backend_agg  # noqa: F401
@@ -195,11 +210,18 @@ def _serve(parent: int, jobs_r: int, out_w: int) -> int:
     from . import plots  # noqa: F401
     from .figure_jobs import start_jobs
 
+    # all of it out of the collector's sight for good (the child forked to draw never walks, and so
+    # never copies, those pages either), then collections for the figures' own garbage
+    gc.freeze()
+    gc.enable()
     jobs = _recv(jobs_r)
     if jobs is None:
         return 0  # the parent drew nothing (no report, a check that failed): nothing to do
-    done = start_jobs(jobs).finish()  # this process and one child of its own, as the parent would
+    running = start_jobs(jobs)
+    done = running.finish()  # this process and one child of its own, as the parent would
     _send(out_w, {name: (o.value, o.font_px, o.note) for name, o in done.items()})
+    os.close(out_w)  # the parent reads its end of file now, not after this process's teardown
+    running.close()  # the child's exit waited for with the answer already on its way
     return 0
 
 

@@ -44,8 +44,11 @@ via_worker = plots.all_figures(result, run, samples, an, station, parallel=True)
 n_here = len(drawn_here)
 mpl_before = "matplotlib.figure" in sys.modules
 here = plots.all_figures(result, run, samples, an, station, parallel=False)
+answered, pid = worker.answered, worker.pid
+status = os.waitpid(pid, 0)[1] if pid else None  # what worker.stop() waits for, here with its status
 print(json.dumps({"equal": via_worker == here, "order": list(via_worker) == list(here), "drawn_here": n_here,
-                  "drawn_serial": len(drawn_here) - n_here, "worker_left": worker.pid,
+                  "drawn_serial": len(drawn_here) - n_here, "answered": answered,
+                  "exit_status": os.WEXITSTATUS(status) if status is not None and os.WIFEXITED(status) else None,
                   "keys": sorted(here), "mpl_here_before": mpl_before}))
 """
 
@@ -64,7 +67,8 @@ def test_the_worker_draws_byte_for_byte_what_this_process_draws(tmp_path):
     assert {"increments", "series-1", "timeline"} <= set(out["keys"])
     assert out["drawn_here"] == 0 and out["drawn_serial"] > 0  # all of them came from the worker
     assert out["mpl_here_before"] is False  # and matplotlib was never imported in this process for them
-    assert out["worker_left"] == 0  # collected and waited for
+    # it answered, then exited on its own (status 0, not killed) once it had reaped its own child
+    assert out["answered"] is True and out["exit_status"] == 0
 
 
 def test_a_worker_that_died_leaves_its_figures_to_this_process(tmp_path):
@@ -229,3 +233,21 @@ def test_a_worker_forked_early_and_never_taken_is_stopped_and_waited_for_at_exit
     assert p.returncode == 2, p.stderr[-2000:]
     pid = int(p.stdout.split()[0])
     assert not os.path.exists(f"/proc/{pid}")  # reaped by this process itself: not even a zombie left to init
+
+
+def test_the_jobs_sent_to_the_worker_carry_no_station_and_so_no_yaml_loader(tmp_path, monkeypatch):
+    # the worker unpickles its jobs on the run's longest chain: a Station would import its YAML loader
+    # there (~15 ms); an effective-angle map needs only the station's geometry
+    import pickle
+
+    from tiltlab.reports import analyse_run, figure_jobs, plots
+    from tiltlab.reports.result import build_result
+
+    run, samples, an, station = analyse_run(_run(tmp_path))
+    sent = []
+    monkeypatch.setattr(figure_jobs, "start_jobs",
+                        lambda jobs, parallel=True: sent.extend(jobs) or figure_jobs.Running(figure_jobs.Split(), None))
+    plots.start_figures(build_result(run, an, None), run, samples, an, station, parallel=False)
+    assert station is not None and any(j.name.startswith("region-") for j in sent)
+    data = pickle.dumps(sent, protocol=pickle.HIGHEST_PROTOCOL)
+    assert b"tiltlab.engine.station" not in data and b"srcyaml" not in data
