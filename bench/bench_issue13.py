@@ -66,6 +66,12 @@ STATION = REPO / "procedures" / "stations" / "paper.yaml"
 PY = sys.executable
 TILTLAB = [PY, "-m", "tiltlab.engine.cli"]
 
+
+def script(tree: Path) -> list[str]:
+    """What the `tiltlab` script of the tree `tree` runs: engine/entry.py where there is one (it forks
+    `run`'s figure worker before the command line loads), else the CLI itself (older revisions)."""
+    return [PY, "-m", "tiltlab.engine.entry"] if (tree / "engine" / "entry.py").exists() else TILTLAB
+
 RUN_CHILD = r"""
 import json, sys
 from tiltlab.engine.cmd_run import start_run
@@ -200,7 +206,8 @@ def bench_run(tmp: Path, runs: int, station_s: float) -> None:
     """With Python's bytecode caches, as an installed tiltlab runs (see bench_check); without them too
     when the shell sets PYTHONDONTWRITEBYTECODE (tiltlab's modules then compile on every run)."""
     cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    wall(TILTLAB + ["run", str(eight_step(tmp)), "--out", str(tmp / "run-warm")], env=cached)  # writes the caches
+    run = script(REPO)
+    wall(run + ["run", str(eight_step(tmp)), "--out", str(tmp / "run-warm")], env=cached)  # writes the caches
     shutil.rmtree(tmp / "run-warm")
     variants = [("", cached)]
     if "PYTHONDONTWRITEBYTECODE" in os.environ:
@@ -208,7 +215,7 @@ def bench_run(tmp: Path, runs: int, station_s: float) -> None:
     for what, env in variants:
         walls = []
         for i in range(runs):
-            walls.append(wall(TILTLAB + ["run", str(eight_step(tmp)), "--out", str(tmp / f"run{i}")], env=env))
+            walls.append(wall(run + ["run", str(eight_step(tmp)), "--out", str(tmp / f"run{i}")], env=env))
             shutil.rmtree(tmp / f"run{i}")
         w = statistics.median(walls)
         print(f"run       `tiltlab run` 8-step end to end{what}: median {station_s / w:.0f} x real time "
@@ -225,22 +232,22 @@ def run_against(tmp: Path, ref: str, runs: int, station_s: float) -> None:
     path = old_code(tmp, ref)
     proc = eight_step(tmp)
 
-    def one(env) -> tuple[float, float]:
+    def one(env, cmd) -> tuple[float, float]:
         out = tmp / "run-against"
         r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        w = wall(TILTLAB + ["run", str(proc), "--out", str(out)], env=env)
+        w = wall(cmd + ["run", str(proc), "--out", str(out)], env=env)
         r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         shutil.rmtree(out)
         return w, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
     try:
-        variants = {"this": cached, ref: dict(cached, PYTHONPATH=path)}
-        for env in variants.values():  # bytecode caches written, as installed
-            one(env)
+        variants = {"this": (cached, script(REPO)), ref: (dict(cached, PYTHONPATH=path), script(tmp / "old-worktree"))}
+        for env, cmd in variants.values():  # bytecode caches written, as installed
+            one(env, cmd)
         rows: dict[str, list[tuple[float, float]]] = {k: [] for k in variants}
         for _ in range(max(runs, 5)):
-            for name, env in variants.items():
-                rows[name].append(one(env))
+            for name, (env, cmd) in variants.items():
+                rows[name].append(one(env, cmd))
         rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", ref], capture_output=True,
                              text=True).stdout.strip()
 
@@ -329,7 +336,7 @@ def bench_check(runs: int) -> None:
     would be compiled from source on every run while numpy, yaml, lark and click (installed with their
     caches) are not, which is not the import floor the ratio compares with. That figure is printed too."""
     floor = [PY, "-c", "import numpy, yaml, lark, click"]
-    check = TILTLAB + ["check", str(EIGHT)]
+    check = script(REPO) + ["check", str(EIGHT)]
     cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     wall(check, cwd=REPO, env=cached)  # writes the bytecode caches and the parser's cache
     variants = [("", cached)]
