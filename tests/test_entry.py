@@ -22,7 +22,9 @@ real = figure_worker._fork_worker
 def spy():
     forks.append({"click": "click" in sys.modules, "cli": "tiltlab.engine.cli" in sys.modules,
                   "blas": os.environ.get("OPENBLAS_NUM_THREADS")})
-    return real()
+    w = real()
+    print("WORKER_PID", w.pid if w else 0, flush=True)
+    return w
 figure_worker._fork_worker = spy
 atexit.register(lambda: print("FORKS " + json.dumps(forks), flush=True))
 sys.argv = ["tiltlab", *sys.argv[1:]]
@@ -65,6 +67,8 @@ def test_a_run_that_never_starts_forks_once_and_leaves_no_worker(tmp_path):
                        timeout=60, cwd=tmp_path)
     assert p.returncode == 0 and "Usage:" in p.stdout, p.stderr[-2000:]
     assert len(_forks(p.stdout)) == 1  # the early one; get_command's prestart() does not fork a second
+    pid = int(next(line for line in p.stdout.splitlines() if line.startswith("WORKER_PID")).split()[1])
+    assert pid and not os.path.exists(f"/proc/{pid}")  # stopped and reaped as the script left: not a zombie
     p = subprocess.run([sys.executable, "-c", SPY, "run"], capture_output=True, text=True, env=_env(), timeout=60,
                        cwd=tmp_path)
     assert p.returncode == 2 and "Missing argument" in p.stderr  # a usage error, still said by click
