@@ -105,13 +105,13 @@ def main() -> None:
         walls = []
         for _ in range(3):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", "check", str(big)], capture_output=True)
+            subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", "check", str(big)], capture_output=True)
             walls.append(time.perf_counter() - t0)
         print(f"  tiltlab check of it in a subprocess: median {statistics.median(walls):.3f} s wall")
 
     eight = ROOT / "procedures/paper-triaxial-8step.yaml"
     exe = Path(sys.executable).with_name("tiltlab")
-    cmd = [str(exe), "check", str(eight)] if exe.exists() else [sys.executable, "-m", "tiltlab.engine.cli", "check", str(eight)]
+    cmd = [str(exe), "check", str(eight)] if exe.exists() else [sys.executable, "-m", "tiltlab.engine.entry", "check", str(eight)]
     walls = []
     for _ in range(args.runs):
         t0 = time.perf_counter()

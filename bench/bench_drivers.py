@@ -200,7 +200,7 @@ def bench_runtime_scan(seconds: float) -> None:
     station_file = ROOT / "procedures" / "stations" / "lab-modbus.yaml"
     print(f"4. the runtime's scan loop (engine/runtime.py), {seconds:g} s real time against `tiltlab emulate "
           "table-modbus imu --pty` in its own process")
-    emu = subprocess.Popen([sys.executable, "-m", "tiltlab.engine.cli", "emulate", "table-modbus", "imu", "--pty",
+    emu = subprocess.Popen([sys.executable, "-m", "tiltlab.engine.entry", "emulate", "table-modbus", "imu", "--pty",
                             "--port", "0", "--station", str(station_file)], stdout=subprocess.PIPE, text=True)
     addr = {}
     try:

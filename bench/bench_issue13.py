@@ -72,6 +72,9 @@ def script(tree: Path) -> list[str]:
     `run`'s figure worker before the command line loads), else the CLI itself (older revisions)."""
     return [PY, "-m", "tiltlab.engine.entry"] if (tree / "engine" / "entry.py").exists() else TILTLAB
 
+
+SCRIPT = script(REPO)  # the rows that time this tree only
+
 RUN_CHILD = r"""
 import json, sys
 from tiltlab.engine.cmd_run import start_run
@@ -206,7 +209,7 @@ def bench_run(tmp: Path, runs: int, station_s: float) -> None:
     """With Python's bytecode caches, as an installed tiltlab runs (see bench_check); without them too
     when the shell sets PYTHONDONTWRITEBYTECODE (tiltlab's modules then compile on every run)."""
     cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    run = script(REPO)
+    run = SCRIPT
     wall(run + ["run", str(eight_step(tmp)), "--out", str(tmp / "run-warm")], env=cached)  # writes the caches
     shutil.rmtree(tmp / "run-warm")
     variants = [("", cached)]
@@ -277,7 +280,7 @@ def bench_rss(tmp: Path, dwell_s: float) -> None:
 
 def bench_folder(tmp: Path) -> Path:
     out = tmp / "staircase"
-    t = wall(TILTLAB + ["run", str(STAIRCASE), "--out", str(out)], cwd=REPO)
+    t = wall(SCRIPT + ["run", str(STAIRCASE), "--out", str(out)], cwd=REPO)
     (run_dir,) = [p for p in out.iterdir() if p.is_dir()]
     files = sorted(((f.stat().st_size, f.relative_to(run_dir)) for f in run_dir.rglob("*") if f.is_file()), reverse=True)
     total = sum(s for s, _ in files)
@@ -286,7 +289,7 @@ def bench_folder(tmp: Path) -> Path:
     rec = run_dir / "samples.rec"
     if rec.exists():  # the same samples as the folder held them before: samples.csv and its 48-B-a-row twin
         csv = tmp / "staircase.csv"
-        subprocess.run(TILTLAB + ["export", str(run_dir), "-o", str(csv)], check=True)
+        subprocess.run(SCRIPT + ["export", str(run_dir), "-o", str(csv)], check=True)
         twin = rec.stat().st_size - 128
         old = (f"; before samples.rec: {(total - rec.stat().st_size + csv.stat().st_size + twin) / 1e6:.0f} MB "
                f"(samples.csv {csv.stat().st_size / 1e6:.0f} MB + samples.bin {twin / 1e6:.0f} MB)")
@@ -301,7 +304,7 @@ def bench_export(tmp: Path, run_dir: Path, runs: int) -> None:
     from tiltlab.engine import runfolder as rf
 
     out = tmp / "export.csv"
-    walls = [wall(TILTLAB + ["export", str(run_dir), "-o", str(out)]) for _ in range(runs)]
+    walls = [wall(SCRIPT + ["export", str(run_dir), "-o", str(out)]) for _ in range(runs)]
     w = statistics.median(walls)
     mb = out.stat().st_size / 1e6
     n = rf.sample_count(run_dir / "samples.rec")
@@ -336,7 +339,7 @@ def bench_check(runs: int) -> None:
     would be compiled from source on every run while numpy, yaml, lark and click (installed with their
     caches) are not, which is not the import floor the ratio compares with. That figure is printed too."""
     floor = [PY, "-c", "import numpy, yaml, lark, click"]
-    check = script(REPO) + ["check", str(EIGHT)]
+    check = SCRIPT + ["check", str(EIGHT)]
     cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     wall(check, cwd=REPO, env=cached)  # writes the bytecode caches and the parser's cache
     variants = [("", cached)]
@@ -486,7 +489,7 @@ def hundred_repeats() -> Path:
 
 def bench_report100(runs: int) -> None:
     run_dir = hundred_repeats()
-    cmd = TILTLAB + ["report", str(run_dir)]
+    cmd = SCRIPT + ["report", str(run_dir)]
     serial = dict(os.environ, TILTLAB_REPORT_PARALLEL="0")
     walls: dict[str, list[float]] = {"plots": [], "one process": [], "no plots": []}
     for _ in range(runs):  # interleaved: each variant sees the same load

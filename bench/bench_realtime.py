@@ -36,7 +36,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 STATION = REPO / "procedures" / "stations" / "lab-modbus.yaml"
-TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli"]
+TILTLAB = [sys.executable, "-m", "tiltlab.engine.entry"]
 CASES = ("default", "fifo", "default+hogs", "fifo+hogs")
 
 PROCEDURE = """\

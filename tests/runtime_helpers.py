@@ -19,7 +19,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 PAPER_STATION = REPO / "procedures" / "stations" / "paper.yaml"
 EIGHT_STEP = REPO / "procedures" / "paper-triaxial-8step.yaml"
-TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli"]
+TILTLAB = [sys.executable, "-m", "tiltlab.engine.entry"]
 
 
 def write_procedure(dirpath: Path, steps: str, *, name: str = "t", params: str = "{step: 2 arcsec, dwell: 5 s, settle: 1 s}",

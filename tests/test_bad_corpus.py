@@ -77,7 +77,7 @@ def test_cli_exit_code_1_without_traceback(path):
 @pytest.mark.parametrize("name", ["binary-nul", "very-long-line", "empty-file"])
 def test_real_process(name):
     path = BAD / f"{name}.yaml"
-    p = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", "check", str(path), "--format", "json"],
+    p = subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", "check", str(path), "--format", "json"],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 1 and "Traceback" not in p.stderr
     import json

@@ -17,7 +17,7 @@ from tiltlab.engine.station import load_station
 from runtime_helpers import PAPER_STATION, station_variant, write_procedure
 
 PAPER = load_station(PAPER_STATION)
-TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli"]
+TILTLAB = [sys.executable, "-m", "tiltlab.engine.entry"]
 
 
 def proc_text(block: str, station=PAPER_STATION) -> str:

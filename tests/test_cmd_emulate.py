@@ -12,7 +12,7 @@ import pytest
 from tiltlab.drivers.emulators import control
 
 ROOT = Path(__file__).resolve().parent.parent
-TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli"]
+TILTLAB = [sys.executable, "-m", "tiltlab.engine.entry"]
 LAB = ROOT / "procedures" / "stations" / "lab-modbus.yaml"
 
 

@@ -21,7 +21,7 @@ from tiltlab.reports.synth import SynthMeasurement, SynthRun, make_run
 
 
 def tiltlab(*args):
-    return subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", *map(str, args)],
                           capture_output=True, timeout=120)
 
 

@@ -125,7 +125,7 @@ def test_bad_station_is_one_error_line_exit_1(tmp_path, name):
 def test_bad_station_through_the_real_command(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(Path(PAPER).read_text().replace("middle: {axis: x,", "middle: {axis: xx,", 1))
-    p = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", "region", "--station", str(bad), "--move", MOVE,
+    p = subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", "region", "--station", str(bad), "--move", MOVE,
                         "--axis", "x"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 1
     assert "Traceback" not in p.stderr + p.stdout
@@ -175,7 +175,7 @@ def test_a_station_with_broken_driver_sections_still_gives_ranges_with_a_warning
     text = Path(PAPER).read_text()
     text = text.replace("settle_tau: 0.2 s", "settle_tua: 0.2 s").replace("breakaway_rate: 1 deg/s", "breakaway_rate: 1 deg")
     bad.write_text(text)
-    p = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", "region", "--station", str(bad), "--move", MOVE,
+    p = subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", "region", "--station", str(bad), "--move", MOVE,
                         "--axis", "x", "--over", "middle"], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0 and "exact          deg:" in p.stdout
     (warning,) = [line for line in p.stderr.splitlines() if line.startswith("warning:")]

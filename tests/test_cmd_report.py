@@ -16,7 +16,7 @@ from tiltlab.reports.synth import SynthMeasurement, SynthRun, make_run
 
 def tiltlab(*args, env=None):
     e = dict(os.environ, **(env or {}))
-    return subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", *map(str, args)],
                           capture_output=True, text=True, timeout=120, env=e)
 
 

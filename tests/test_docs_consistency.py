@@ -87,7 +87,7 @@ def test_diagnostics_quoted_in_the_docs_are_what_tiltlab_check_prints():
     for path in DOCS:
         for cmd, quoted in _quoted_runs(_text(path)):
             args = shlex.split(cmd)[1:]
-            r = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", *args], cwd=REPO, capture_output=True,
+            r = subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", *args], cwd=REPO, capture_output=True,
                                text=True, timeout=120)
             printed = [ln for ln in (r.stdout + r.stderr).splitlines() if DIAG.match(ln)]
             for q in quoted:

@@ -22,7 +22,7 @@ from tiltlab.drivers.emulators import control
 from runtime_helpers import fast_frames
 
 ROOT = Path(__file__).resolve().parent.parent
-TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli"]
+TILTLAB = [sys.executable, "-m", "tiltlab.engine.entry"]
 SHORT_8STEP = ROOT / "tests" / "data" / "paper-8step-short.yaml"
 
 FAULT_PROCEDURE = """\

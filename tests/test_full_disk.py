@@ -51,7 +51,7 @@ def test_a_run_that_fills_the_disk_says_exactly_what_it_kept(tmp_path, small_dis
 
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 30 s\n  - home\n", name="full")
     keep = tmp_path / "kept"
-    in_small_disk(small_disk, f"{sys.executable} -m tiltlab.engine.cli run {proc} --out {small_disk}/runs "
+    in_small_disk(small_disk, f"{sys.executable} -m tiltlab.engine.entry run {proc} --out {small_disk}/runs "
                               f"> {tmp_path}/stdout 2> {tmp_path}/stderr; echo $? > {tmp_path}/rc", keep)
     out, err = (tmp_path / "stdout").read_text(), (tmp_path / "stderr").read_text()
     assert (tmp_path / "rc").read_text().strip() == "1", out + err

@@ -89,7 +89,7 @@ def test_report_open_says_when_no_browser_can_be_opened(tmp_path):
     env = dict(os.environ, BROWSER="false", TILTLAB_REPORT_PLOTS="0")
     env.pop("DISPLAY", None)
     env.pop("WAYLAND_DISPLAY", None)
-    rep = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli", "report", run_dir, "--open"], cwd=tmp_path,
+    rep = subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", "report", run_dir, "--open"], cwd=tmp_path,
                          capture_output=True, text=True, env=env, timeout=120)
     assert rep.returncode == 0
     assert "could not open a browser" in rep.stderr and "report.html yourself" in rep.stderr
