@@ -34,8 +34,9 @@ main()
 
 # the same, for a command that is not `run`: does it load the figure worker at all?
 PLAIN = r"""
-import atexit, sys
+import atexit, gc, sys
 atexit.register(lambda: print("WORKER", "tiltlab.reports.figure_worker" in sys.modules, flush=True))
+atexit.register(lambda: print("GC", gc.isenabled(), flush=True))  # the collector, as the command ran
 sys.argv = ["tiltlab", *sys.argv[1:]]
 from tiltlab.engine.entry import main
 main()
@@ -78,7 +79,8 @@ def test_other_commands_start_without_the_figure_worker(tmp_path):
     p = subprocess.run([sys.executable, "-c", PLAIN, "check", str(EIGHT)], capture_output=True, text=True,
                        env=_env(), timeout=60, cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
-    assert p.stdout.split()[-2:] == ["WORKER", "False"]
+    assert p.stdout.split()[-4:] == ["GC", "True", "WORKER", "False"]
+    # off only while the modules loaded: a long real-time run collects its cycles as ever
 
 
 # `tiltlab` with a file beside it: an atexit handler registered first (by a command, say) writes it,

@@ -251,3 +251,27 @@ def test_the_jobs_sent_to_the_worker_carry_no_station_and_so_no_yaml_loader(tmp_
     assert station is not None and any(j.name.startswith("region-") for j in sent)
     data = pickle.dumps(sent, protocol=pickle.HIGHEST_PROTOCOL)
     assert b"tiltlab.engine.station" not in data and b"srcyaml" not in data
+
+
+GC_STATE = r"""
+import gc, json
+from tiltlab.reports import figure_worker
+from tiltlab.reports.figure_jobs import Job
+gc.disable()  # as the `tiltlab` script forks it: with the collector off (engine/entry.py)
+worker = figure_worker.start()
+gc.enable()
+# drawn by the worker, as a figure would be: the collector's state there, and matplotlib's modules frozen
+print(json.dumps({"sent": worker.submit([Job("gc", gc.isenabled), Job("frozen", gc.get_freeze_count)]),
+                  "got": worker.collect()}))
+worker.stop()
+"""
+
+
+def test_the_worker_draws_with_the_collector_on_after_loading_with_it_off():
+    p = subprocess.run([sys.executable, "-c", GC_STATE], capture_output=True, text=True, env=_figures_on(),
+                       timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = json.loads(p.stdout.splitlines()[-1])
+    assert out["sent"] is True
+    assert out["got"]["gc"][0] is True  # a report of many figures frees their cycles as it goes
+    assert out["got"]["frozen"][0] > 10_000  # what matplotlib's import built (~100k objects): never walked again
