@@ -50,6 +50,7 @@ then, median of --runs unless said otherwise:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import statistics
@@ -164,16 +165,28 @@ def scan_child(proc: Path, out: Path, runs: int, coalesce: bool, pythonpath: str
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def old_code(tmp: Path, ref: str) -> str:
-    """PYTHONPATH under which `tiltlab` is git revision `ref` of this repository (a temporary worktree)."""
+@contextlib.contextmanager
+def old_code(tmp: Path, ref: str):
+    """git revision `ref` of this repository in a temporary worktree, removed afterwards: yields
+    (the PYTHONPATH under which `tiltlab` is that revision, the worktree, its short hash)."""
     wt = tmp / "old-worktree"
-    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "-q", "--detach", str(wt), ref], check=True)
-    shutil.rmtree(tmp / "old-path", ignore_errors=True)  # an earlier --*-against's links, if any
-    pkg = tmp / "old-path" / "tiltlab"
-    pkg.mkdir(parents=True)
-    for sub in ("engine", "drivers", "reports", "testing"):  # pyproject's package-dir, as the install maps it
-        (pkg / sub).symlink_to(wt / sub)
-    return str(pkg.parent)
+    try:
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "-q", "--detach", str(wt), ref], check=True)
+        shutil.rmtree(tmp / "old-path", ignore_errors=True)  # an earlier --*-against's links, if any
+        pkg = tmp / "old-path" / "tiltlab"
+        pkg.mkdir(parents=True)
+        for sub in ("engine", "drivers", "reports", "testing"):  # pyproject's package-dir, as the install maps it
+            (pkg / sub).symlink_to(wt / sub)
+        rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", ref], capture_output=True,
+                             text=True).stdout.strip()
+        yield str(pkg.parent), wt, rev
+    finally:
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(wt)], capture_output=True)
+
+
+def with_bytecode_caches() -> dict:
+    """This environment without PYTHONDONTWRITEBYTECODE: tiltlab's modules cached, as installed (see bench_check)."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
 def bench_scan(tmp: Path, runs: int, against: str | None = None) -> float:
@@ -193,24 +206,17 @@ def bench_scan(tmp: Path, runs: int, against: str | None = None) -> float:
           f"{rows[0]['station_s']:.0f} s of station time, {rows[0]['scans']} scans   target >= 1500 x")
     print(f"            every scan run (no quiet-scan skip): {every_line}: the skip {new / every:.1f} x faster")
     if against:
-        try:
-            path = old_code(tmp, against)
+        with old_code(tmp, against) as (path, _, rev):
             old, old_line = line(scan_child(proc, tmp / "scan-old", runs, True, path))
-            rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", against],
-                                 capture_output=True, text=True).stdout.strip()
-            print(f"            {against} ({rev}): {old_line}: this code {new / old:.1f} x faster")
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tmp / "old-worktree")],
-                           capture_output=True)
+        print(f"            {against} ({rev}): {old_line}: this code {new / old:.1f} x faster")
     return rows[0]["station_s"]
 
 
 def bench_run(tmp: Path, runs: int, station_s: float) -> None:
     """With Python's bytecode caches, as an installed tiltlab runs (see bench_check); without them too
     when the shell sets PYTHONDONTWRITEBYTECODE (tiltlab's modules then compile on every run)."""
-    cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    run = SCRIPT
-    wall(run + ["run", str(eight_step(tmp)), "--out", str(tmp / "run-warm")], env=cached)  # writes the caches
+    cached = with_bytecode_caches()
+    wall(SCRIPT + ["run", str(eight_step(tmp)), "--out", str(tmp / "run-warm")], env=cached)  # writes the caches
     shutil.rmtree(tmp / "run-warm")
     variants = [("", cached)]
     if "PYTHONDONTWRITEBYTECODE" in os.environ:
@@ -218,7 +224,7 @@ def bench_run(tmp: Path, runs: int, station_s: float) -> None:
     for what, env in variants:
         walls = []
         for i in range(runs):
-            walls.append(wall(run + ["run", str(eight_step(tmp)), "--out", str(tmp / f"run{i}")], env=env))
+            walls.append(wall(SCRIPT + ["run", str(eight_step(tmp)), "--out", str(tmp / f"run{i}")], env=env))
             shutil.rmtree(tmp / f"run{i}")
         w = statistics.median(walls)
         print(f"run       `tiltlab run` 8-step end to end{what}: median {station_s / w:.0f} x real time "
@@ -231,8 +237,7 @@ def run_against(tmp: Path, ref: str, runs: int, station_s: float) -> None:
     command and every process it forks: the figure worker and its child)."""
     import resource
 
-    cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    path = old_code(tmp, ref)
+    cached = with_bytecode_caches()
     proc = eight_step(tmp)
 
     def one(env, cmd) -> tuple[float, float]:
@@ -243,28 +248,23 @@ def run_against(tmp: Path, ref: str, runs: int, station_s: float) -> None:
         shutil.rmtree(out)
         return w, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
-    try:
-        variants = {"this": (cached, script(REPO)), ref: (dict(cached, PYTHONPATH=path), script(tmp / "old-worktree"))}
+    with old_code(tmp, ref) as (path, tree, rev):
+        variants = {"this": (cached, SCRIPT), ref: (dict(cached, PYTHONPATH=path), script(tree))}
         for env, cmd in variants.values():  # bytecode caches written, as installed
             one(env, cmd)
         rows: dict[str, list[tuple[float, float]]] = {k: [] for k in variants}
         for _ in range(max(runs, 5)):
             for name, (env, cmd) in variants.items():
                 rows[name].append(one(env, cmd))
-        rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", ref], capture_output=True,
-                             text=True).stdout.strip()
 
-        def said(name):
-            walls, cpus = [w for w, _ in rows[name]], [c for _, c in rows[name]]
-            w = statistics.median(walls)
-            return (f"median {w:.2f} s ({station_s / w:.0f} x), min {min(walls):.2f} s, CPU {statistics.median(cpus):.2f} s", w)
+    def said(name):
+        walls, cpus = [w for w, _ in rows[name]], [c for _, c in rows[name]]
+        w = statistics.median(walls)
+        return (f"median {w:.2f} s ({station_s / w:.0f} x), min {min(walls):.2f} s, CPU {statistics.median(cpus):.2f} s", w)
 
-        (new, w_new), (old, w_old) = said("this"), said(ref)
-        print(f"            against {ref} ({rev}), in turns: this code {new}; {ref} {old} "
-              f"(this code {w_new / w_old:.2f} x the time)")
-    finally:
-        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tmp / "old-worktree")],
-                       capture_output=True)
+    (new, w_new), (old, w_old) = said("this"), said(ref)
+    print(f"            against {ref} ({rev}), in turns: this code {new}; {ref} {old} "
+          f"(this code {w_new / w_old:.2f} x the time)")
 
 
 def bench_rss(tmp: Path, dwell_s: float) -> None:
@@ -340,7 +340,7 @@ def bench_check(runs: int) -> None:
     caches) are not, which is not the import floor the ratio compares with. That figure is printed too."""
     floor = [PY, "-c", "import numpy, yaml, lark, click"]
     check = SCRIPT + ["check", str(EIGHT)]
-    cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    cached = with_bytecode_caches()
     wall(check, cwd=REPO, env=cached)  # writes the bytecode caches and the parser's cache
     variants = [("", cached)]
     if "PYTHONDONTWRITEBYTECODE" in os.environ:
@@ -397,9 +397,8 @@ def check10k_against(tmp: Path, ref: str, runs: int) -> None:
     from minute to minute: the two see the same drift), the minimum and median of all their runs."""
     import json
 
-    path = old_code(tmp, ref)
-    try:
-        rows: dict[str, list[float]] = {"this": [], ref: []}
+    rows: dict[str, list[float]] = {"this": [], ref: []}
+    with old_code(tmp, ref) as (path, _, rev):
         for _ in range(max(runs, 3)):
             for name, pp in (("this", None), (ref, path)):
                 env = dict(os.environ)
@@ -410,15 +409,10 @@ def check10k_against(tmp: Path, ref: str, runs: int) -> None:
                 if p.returncode:
                     raise RuntimeError(p.stderr)
                 rows[name] += json.loads(p.stdout.strip().splitlines()[-1])
-        rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", ref], capture_output=True,
-                             text=True).stdout.strip()
-        new, old = rows["this"], rows[ref]
-        print(f"            against {ref} ({rev}), in turns: this code min {min(new):.2f} s, median "
-              f"{statistics.median(new):.2f} s; {ref} min {min(old):.2f} s, median {statistics.median(old):.2f} s "
-              f"(this code {statistics.median(new) / statistics.median(old):.2f} x the time)")
-    finally:
-        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tmp / "old-worktree")],
-                       capture_output=True)
+    new, old = rows["this"], rows[ref]
+    print(f"            against {ref} ({rev}), in turns: this code min {min(new):.2f} s, median "
+          f"{statistics.median(new):.2f} s; {ref} min {min(old):.2f} s, median {statistics.median(old):.2f} s "
+          f"(this code {statistics.median(new) / statistics.median(old):.2f} x the time)")
 
 
 def rec_twin(run_dir: Path) -> Path:

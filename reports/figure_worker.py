@@ -91,14 +91,14 @@ class Worker:
                 except OSError:
                     pass
 
-    def stop(self, kill: bool = True) -> None:
+    def stop(self) -> None:
         """Close the pipes and wait for the worker, killed first unless it has answered (then it is
         reaping its own child, which a kill would leave to init); idempotent."""
         if not self.pid:
             return
         pid, self.pid = self.pid, 0
         self._close_pipes()
-        if kill and not self.answered:
+        if not self.answered:
             try:
                 os.kill(pid, signal.SIGKILL)
             except OSError:
