@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import base64
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -117,12 +118,21 @@ class PendingFigures:
         self.running.close()
 
 
-def start_figures(result: dict, run, samples, an, station, *, parallel: bool = True) -> PendingFigures:
-    from .figure_jobs import Job, start_jobs
+@dataclass
+class FigurePlan:
+    """The figures a report will draw (plan_figures): the jobs, and what assembling them needs."""
+    jobs: list = field(default_factory=list)
+    series: list = field(default_factory=list)  # (key, the group's measurements, the repeats drawn)
+    maps: list = field(default_factory=list)  # the region maps' keys
 
-    jobs: list = []
-    series: list = []  # (key, the group's measurements, the repeats drawn)
-    maps: list = []
+
+def plan_figures(result: dict, run, samples, an, station) -> FigurePlan:
+    """Every figure of the report as a job (figure_jobs.Job), nothing drawn yet: what start_figures
+    draws, and what bench/bench_figures.py times figure by figure."""
+    from .figure_jobs import Job
+
+    plan = FigurePlan()
+    jobs, series, maps = plan.jobs, plan.series, plan.maps
     if an.measurements:
         # no point to draw (every reading degenerate, as in the 8-step): no figure, next to no time
         points = any(_increment_points(an, a, an.criterion.k_sigma) for a in AXES)
@@ -147,11 +157,18 @@ def start_figures(result: dict, run, samples, an, station, *, parallel: bool = T
         jobs.append(Job("adev", adev_figure, (result["noise"],), cost=1.0))
     if run.steps:
         jobs.append(Job("timeline", timeline_figure, (run, an), cost=1.0))
-    return PendingFigures(start_jobs(jobs, parallel=parallel),
-                          lambda done: _assemble(done, jobs, series, maps, an, station))
+    return plan
 
 
-def _assemble(done, jobs, series, maps, an, station) -> dict:
+def start_figures(result: dict, run, samples, an, station, *, parallel: bool = True) -> PendingFigures:
+    from .figure_jobs import start_jobs
+
+    plan = plan_figures(result, run, samples, an, station)
+    return PendingFigures(start_jobs(plan.jobs, parallel=parallel), lambda done: _assemble(done, plan, an, station))
+
+
+def _assemble(done, plan: FigurePlan, an, station) -> dict:
+    jobs, series, maps = plan.jobs, plan.series, plan.maps
     figs: dict = {}
     notes = [done[j.name].note for j in jobs if done[j.name].note]
 
