@@ -16,7 +16,6 @@ instead of as fast as possible: tests use it to signal a run in the middle of a 
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import sys
 import tempfile
@@ -139,8 +138,19 @@ class _EarlySummary:
     are drawn (reports.write_all's on_result): the operator reads the verdict while the figures are
     made; `run folder:` follows once every report is on disk. The bar's display stops first."""
 
-    def __init__(self, console, proc):
-        self.console, self.proc, self.display, self.printed = console, proc, None, False
+    def __init__(self, proc, console=None, then=None):
+        self.proc, self.display, self.printed = proc, None, False
+        self._console = console
+        self.then = then  # then(result) once the summary is out: the history's row (run_command)
+
+    @property
+    def console(self):
+        """rich's Console, made when first used. Output that is not a terminal has no bar, so nothing
+        uses it before the summary, which is printed while the figures are drawn: rich's import
+        (~15 ms) is then spent beside the drawing, not before the run (docs/decisions.md, "Figures")."""
+        if self._console is None:
+            self._console = _console()
+        return self._console
 
     def reports_start(self) -> None:
         """The run is over: its bar stops (rich's Live stops once; the `with` ends it again harmlessly),
@@ -153,6 +163,8 @@ class _EarlySummary:
         self.reports_start()
         self.printed = True
         _say(lambda: (_summary(result, self.console, self.proc), self.console.file.flush()))
+        if self.then is not None:
+            self.then(result)
 
 
 def _say(fn) -> None:
@@ -167,32 +179,33 @@ def _say(fn) -> None:
             pass
 
 
-def _run_display(proc, duration, fn, extra=()):
+def _run_display(proc, duration, fn, extra=(), then=None):
     """Run `fn(observer, early_summary)` with the terminal's display (engine/progress.py) and the
-    `extra` observers."""
+    `extra` observers; returns (the summary's printer, its console made only if used, and the result).
+    `then(result)` follows the early summary, where there is one."""
     from .progress import Fanout, LineProgress
 
-    console = _console()
-    early = _EarlySummary(console, proc)
     if sys.stdout.isatty():
-        with RichObserver(proc, duration, console) as obs:
+        early = _EarlySummary(proc, _console(), then)
+        with RichObserver(proc, duration, early.console) as obs:
             early.display = obs
             result = fn(Fanout(obs, *extra), early)
     else:
+        early = _EarlySummary(proc, then=then)
         result = fn(Fanout(PlainObserver(proc), LineProgress(proc, duration), *extra), early)
     result.summary_printed = early.printed
-    return console, result
+    return early, result
 
 
-def _finish(console, result, proc) -> None:
+def _finish(summary: _EarlySummary, result, proc) -> None:
     from .run_summary import exit_code
 
     code, _ = exit_code(result)  # 1 also when an expect or assert failed; the summary says why
 
     def say():
         if not getattr(result, "summary_printed", False):  # no report (or none written): said here
-            _summary(result, console, proc)
-            console.file.flush()
+            _summary(result, summary.console, proc)
+            summary.console.file.flush()
         click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
         sys.stdout.flush()
 
@@ -325,11 +338,12 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
     with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)
         indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
         with live as page:  # docs/console.md
-            console, result = _run_display(proc, duration, lambda obs, early: start(
+            summary, result = _run_display(proc, duration, lambda obs, early: start(
                 file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
-                proc=proc, station=station, unit=unit, on_result=early), extra=(indexer, page, fifo))
-            indexer.finish(result.run_dir)
-    _finish(console, result, proc)
+                proc=proc, station=station, unit=unit, on_result=early), extra=(indexer, page, fifo),
+                then=lambda r: indexer.finish(r.run_dir))  # the row while the figures are drawn
+            indexer.finish(result.run_dir)  # (done already when the summary came early)
+    _finish(summary, result, proc)
 
 
 @click.command("resume")
@@ -372,10 +386,11 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
 
     with fifo:
         indexer = Indexer(database_url(run_dir.parent, plan.station), warn=lambda m: click.echo(m, err=True))
-        console, result = _run_display(proc, None, lambda obs, early: run_resume(
-            plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo))
+        summary, result = _run_display(proc, None, lambda obs, early: run_resume(
+            plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo),
+            then=lambda r: indexer.finish(run_dir))
         indexer.finish(run_dir)
-    _finish(console, result, proc)
+    _finish(summary, result, proc)
 
 
 @click.command("test")

@@ -467,7 +467,7 @@ class _SqliteTx:
 
 class Indexer:
     """Indexes the run at its start (from the runtime's run_start event) and at its end (`finish`,
-    once the reports are on disk). A database that cannot be reached costs a warning, never the run:
+    once result.json is on disk). A database that cannot be reached costs a warning, never the run:
     `tiltlab runs --rebuild` indexes the folder later."""
 
     tick_every = 1 << 30  # it needs no ticks
@@ -478,6 +478,7 @@ class Indexer:
         self.run_dir: Path | None = None
         self.warn = warn or (lambda msg: None)
         self.failed = False
+        self.finished: Path | None = None
 
     def open_run(self, run_dir) -> None:
         self.run_dir = Path(run_dir)
@@ -493,8 +494,13 @@ class Indexer:
             self._write(record_at_start(self.run_dir, rec), final=False)
 
     def finish(self, run_dir=None) -> None:
+        """The run's final row, from its journal and result.json (nothing of it is in report.html), once
+        per folder: `tiltlab run` and `resume` call it as soon as result.json is written, while the
+        figures are drawn (the row's database write then waits on no one), and again at the end, where
+        it is a no-op or, when no summary came early, the first call."""
         folder = Path(run_dir) if run_dir is not None else self.run_dir
-        if folder is not None:
+        if folder is not None and folder != self.finished:
+            self.finished = folder
             rec = record_from_folder(folder)
             if rec is not None:
                 self._write(rec, final=True)

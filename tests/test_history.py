@@ -178,6 +178,42 @@ def test_tiltlab_run_indexes_into_the_runs_folder_by_default_and_says_when_it_ca
     assert "tiltlab runs --rebuild" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_tiltlab_run_writes_the_final_row_once_with_result_json_before_report_html(tmp_path, monkeypatch):
+    """The row is final as soon as result.json is on disk: `tiltlab run` writes it while the figures
+    are drawn, and its second call at the end writes nothing again."""
+    from click.testing import CliRunner
+
+    from tiltlab.engine.cli import main
+
+    writes = []
+    real_write = hist.Indexer._write
+
+    def spy(self, rec, final):
+        if final:
+            folder = Path(rec.run_dir)
+            writes.append(sorted(p.name for p in folder.glob("re*")))
+        return real_write(self, rec, final)
+
+    monkeypatch.setattr(hist.Indexer, "_write", spy)
+    proc = write_procedure(tmp_path, STEPS, name="cli", params=PARAMS)
+    r = CliRunner().invoke(main, ["run", str(proc), "--out", str(tmp_path / "runs")])
+    assert r.exit_code == 0, r.output
+    assert writes == [["report.md", "result.json"]]  # once, and report.html not written yet
+    with hist.History(str(tmp_path / "runs" / hist.SQLITE_NAME)) as h:
+        (rec,) = h.runs()
+    assert rec.status == "completed" and [a.axis for a in rec.axes] == ["y"]
+
+
+def test_an_indexer_writes_a_folders_final_row_once(tmp_path, db_url):
+    res = _run(tmp_path, db_url, name="once")
+    idx = hist.Indexer(db_url)
+    calls = []
+    idx._write = lambda rec, final: calls.append(final)
+    idx.finish(res.run_dir)
+    idx.finish(res.run_dir)
+    assert calls == [True]
+
+
 def test_a_database_at_schema_1_is_migrated_keeping_its_rows(tmp_path):
     path = tmp_path / "old.sqlite"
     c = sqlite3.connect(path)
