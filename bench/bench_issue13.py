@@ -509,7 +509,11 @@ def main() -> None:
     ap.add_argument("--skip", nargs="*", default=[],
                     choices=["scan", "run", "rss", "folder", "export", "check", "check10k", "analysis", "jitter", "report100"])
     a = ap.parse_args()
-    print(f"issue 13 bench, {os.cpu_count()} cores, load average {load()}")
+    from importlib.metadata import version
+
+    # the run row moves with matplotlib's release (README, "Dependencies"): said with the figures
+    print(f"issue 13 bench, {os.cpu_count()} cores, load average {load()}, Python {sys.version.split()[0]}, "
+          f"matplotlib {version('matplotlib')}")
     with tempfile.TemporaryDirectory(prefix="bench13-") as d:
         tmp = Path(d)
         station_s = None
