@@ -152,8 +152,17 @@ class RegionMap:
     bound_g: float
 
 
-def region_map(geom: Geometry, pose, move, axes, bound_g: float, frames, n: int = 361) -> RegionMap:
-    """The 2-D map of where the move's increments stay within the bound, over two frames."""
+MAP_BLOCK_ROWS = 32  # grid rows per block of region_map's arithmetic
+
+
+def region_map(geom: Geometry, pose, move, axes, bound_g: float, frames, n: int = 361,
+               rows: int = MAP_BLOCK_ROWS) -> RegionMap:
+    """The 2-D map of where the move's increments stay within the bound, over two frames.
+
+    Computed `rows` grid rows at a time: the increments are elementwise, so the result is the same
+    bit for bit, but the whole 361×361 grid at once made ~35 MB of temporaries, and in the fresh
+    process that draws a report's map (reports/figure_worker.py) each new page costs a fault: 8,700
+    faults and 35–38 ms against 1,800 and 13–15 ms in blocks of 32 rows (docs/decisions.md, "Figures")."""
     if len(frames) != 2:
         raise ValueError("a region map is over two frames")
     i, j = (model.frame_index(f) for f in frames)
@@ -162,12 +171,18 @@ def region_map(geom: Geometry, pose, move, axes, bound_g: float, frames, n: int 
     ax = _axes(axes)
     p, mv = model.as_pose(pose), model.as_move(move)
     grid = -math.pi + TWO_PI * np.arange(n) / n
-    poses = np.empty((n, n, 3))
-    poses[...] = p
-    poses[:, :, i] = grid[:, None]
-    poses[:, :, j] = grid[None, :]
-    inc = model.increment(geom, poses, mv)
-    within = np.abs(inc) <= bound_g
+    inc = np.empty((n, n, 3))
+    within = np.empty((n, n, 3), dtype=bool)
+    rows = max(1, int(rows))
+    for r0 in range(0, n, rows):
+        r1 = min(n, r0 + rows)
+        poses = np.empty((r1 - r0, n, 3))
+        poses[...] = p
+        poses[:, :, i] = grid[r0:r1, None]
+        poses[:, :, j] = grid[None, :]
+        block = inc[r0:r1]
+        block[...] = model.increment(geom, poses, mv)
+        np.less_equal(np.abs(block), bound_g, out=within[r0:r1])
     return RegionMap(model.FRAMES[i], model.FRAMES[j], grid, grid.copy(), inc, within,
                      np.all(within[..., ax], axis=-1), tuple(model.AXES[a] for a in ax), float(bound_g))
 

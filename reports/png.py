@@ -41,4 +41,4 @@ def encode_rgb(rgb: np.ndarray, dpi: float | None = None, *, level: int = 1) -> 
     if dpi:
         ppm = int(dpi / INCH_M + 0.5)
         phys = _chunk(b"pHYs", struct.pack(">IIB", ppm, ppm, 1))  # unit 1: the metre
-    return SIGNATURE + head + phys + _chunk(b"IDAT", zlib.compress(raw.tobytes(), level)) + _chunk(b"IEND", b"")
+    return SIGNATURE + head + phys + _chunk(b"IDAT", zlib.compress(raw, level)) + _chunk(b"IEND", b"")

@@ -190,6 +190,28 @@ def test_region_map_matches_the_interval_solver():
     assert np.array_equal(rmap.ok, rmap.within[..., 0] & rmap.within[..., 1])
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.tuples(*[st.integers(0, 2)] * 3), st.tuples(*[st.sampled_from([1, -1])] * 3),
+       st.tuples(*[st.floats(-math.pi, math.pi)] * 3), st.tuples(*[st.floats(-1e-3, 1e-3)] * 3),
+       st.sampled_from([("outer", "middle"), ("middle", "inner"), ("inner", "outer")]),
+       st.integers(2, 40), st.integers(1, 50))
+def test_region_map_in_blocks_is_the_whole_grid_bit_for_bit(axes_, signs, pose, move, frames, n, rows):
+    """region_map works a few grid rows at a time (fewer new pages to fault in); the increments are
+    elementwise, so any block size gives exactly what the whole grid at once gives."""
+    geom = Geometry(axes_, signs)
+    rmap = region.region_map(geom, pose, move, ["x", "z"], 1e-6, list(frames), n=n, rows=rows)
+    i, j = (model.frame_index(f) for f in frames)
+    grid = -math.pi + 2 * math.pi * np.arange(n) / n
+    poses = np.empty((n, n, 3))
+    poses[...] = pose
+    poses[:, :, i] = grid[:, None]
+    poses[:, :, j] = grid[None, :]
+    whole = model.increment(geom, poses, np.asarray(move, float))
+    assert np.array_equal(rmap.increments, whole)
+    assert np.array_equal(rmap.within, np.abs(whole) <= 1e-6)
+    assert np.array_equal(rmap.ok, np.all(np.abs(whole)[..., [0, 2]] <= 1e-6, axis=-1))
+
+
 def test_region_map_rejects_one_frame_twice():
     with pytest.raises(ValueError):
         region.region_map(PAPER_GEOMETRY, [0, 0, 0], BOTH, "x", BOUND, ["middle", "middle"], n=16)
