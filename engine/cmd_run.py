@@ -127,10 +127,14 @@ def _hms(seconds: float) -> str:
     return f"{h}:{m:02d}:{s:02d}"
 
 
-def _console():
+def _console(**options):
+    """The terminal's console (`options` go to rich's Console: tests give a file and a width). Text is
+    printed as written: no highlighting, and no emoji codes (rich would print ":warning:" in a
+    procedure's message as a sign; it also saves loading rich's emoji table and matching every line
+    against it)."""
     from rich.console import Console
 
-    return Console(highlight=False)
+    return Console(highlight=False, emoji=False, **options)
 
 
 class _EarlySummary:

@@ -144,8 +144,10 @@ class BarDisplay:
         self.console = console
         self.events = events
         self.est = Estimate(proc, duration_s)
-        self.progress = Progress(TextColumn("{task.description}"), BarColumn(bar_width=self.BAR),
-                                 TextColumn("{task.fields[tail]}"), console=console, auto_refresh=False)
+        # the step's text as written: rich's markup would print "[bold]" in it as a style, drop "[x, y]"
+        # and raise on "[/x]"
+        self.progress = Progress(TextColumn("{task.description}", markup=False), BarColumn(bar_width=self.BAR),
+                                 TextColumn("{task.fields[tail]}", markup=False), console=console, auto_refresh=False)
         self.task = self.progress.add_task("starting", total=1.0, tail="")
         self.line = Text("", no_wrap=True, overflow="crop")
         self.live = Live(Group(self.progress, self.line), console=console, refresh_per_second=8, transient=False)

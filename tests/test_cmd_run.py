@@ -398,6 +398,24 @@ def test_the_summary_prints_a_reason_with_brackets_as_written(tmp_path):
     assert "axes [x, y] must read [bold] values" in text
 
 
+def test_the_terminal_prints_emoji_codes_in_a_message_as_written(tmp_path):
+    """rich turns ":warning:" into a sign and "[bold]" into a style by default (and raises on "[/x]"): on
+    a terminal `tiltlab run` prints the procedure's messages and step texts as they are written."""
+    from tiltlab.engine.cmd_run import _console
+    from tiltlab.engine.dsl import load_procedure
+
+    steps = "  - start imu\n  - 'log \"y :warning: at :thumbs_up: [bold] pose [/x]\"'\n  - wait 1 s\n"
+    proc_path = write_procedure(tmp_path, steps, name="emoji", params=PARAMS)
+    console = _console(file=io.StringIO(), force_terminal=True, width=160)  # `tiltlab run`'s, on a terminal
+    with RichObserver(load_procedure(proc_path), 2.0, console) as obs:
+        result = start_run(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
+    assert result.status == "completed"
+    text = console.file.getvalue()
+    assert "log: y :warning: at :thumbs_up: [bold] pose [/x]" in text  # the event line
+    assert 'log "y :warning: at :thumbs_up: [bold] pose [/x]"' in text  # the bar's step text
+    assert "\u26a0" not in text and "\U0001f44d" not in text
+
+
 def test_tiltlab_test_wraps_a_long_statement_at_words_never_mid_word(tmp_path):
     """Issue 15 item 9: the table cut statements at 60 characters, mid-word ("about -co")."""
     text = "expect abs(imu.y - imu.y) < 1 ug, \"a very long message about -cosine terms of the middle frame\""
