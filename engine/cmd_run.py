@@ -446,7 +446,8 @@ def _test_report(proc, result) -> int:
             verdict = "[green]pass[/]"
         else:
             verdict = "—"
-        t.add_row(str(step.index), at_word(step.text), f"{len(checks) - len(bad)}/{len(checks)}", verdict)
+        # the statement is text: "[bold]" in it is not a style, "[/x]" not an error
+        t.add_row(str(step.index), _escape(at_word(step.text)), f"{len(checks) - len(bad)}/{len(checks)}", verdict)
     console.print(t)
     for c in result.checks:
         if not c["passed"]:

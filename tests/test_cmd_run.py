@@ -416,6 +416,15 @@ def test_the_terminal_prints_emoji_codes_in_a_message_as_written(tmp_path):
     assert "\u26a0" not in text and "\U0001f44d" not in text
 
 
+def test_tiltlab_test_prints_a_statement_with_brackets_as_written(tmp_path):
+    """rich read "[/x]" in a statement as a closing tag and `tiltlab test` ended in a traceback."""
+    proc = write_procedure(tmp_path, "  - start imu\n  - 'log \"[/x] and [bold] text\"'\n  - expect imu.z < 0 g\n",
+                           name="brackets")
+    r = run_cli(["test", str(proc)], cwd=tmp_path)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert 'log "[/x] and [bold] text"' in r.stdout
+
+
 def test_tiltlab_test_wraps_a_long_statement_at_words_never_mid_word(tmp_path):
     """Issue 15 item 9: the table cut statements at 60 characters, mid-word ("about -co")."""
     text = "expect abs(imu.y - imu.y) < 1 ug, \"a very long message about -cosine terms of the middle frame\""
