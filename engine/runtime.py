@@ -805,7 +805,7 @@ class Executor:
         check, latch, write = self._check, self._latch, self._write_outputs
         # real time: the sleep is timed, wake-up lateness apart from the scan's work (scan_timing.py)
         sleep_until = self._timed_sleep() if realtime else clock.sleep_until
-        skip = self._skipper(t_first, period, tick_every)
+        skip = self._skipper(t_first, period, tick_every, tick_seconds)
         while True:
             # 2. faults and interlocks, 3. logic: on the image latched at the start of this scan
             check()
@@ -863,7 +863,7 @@ class Executor:
 
     coalesce = True  # skip quiet scans in virtual time (tests turn it off to compare with every scan run)
 
-    def _skipper(self, t_first: float, period: float, tick_every: int):
+    def _skipper(self, t_first: float, period: float, tick_every: int, tick_seconds: float = 0.0):
         """The skip of quiet scans in virtual time, or None where it does not apply.
 
         On a virtual clock, with drivers that say what their next scans will read (the simulators'
@@ -873,6 +873,11 @@ class Executor:
         same to the bit). A skipped scan is one on which, scan by scan, no interlock, fault or
         transition could fire, no samples would be flushed and no observer would tick: what the
         run records is the same as with every scan run (tests/test_quiet_scans.py compares them).
+        An observer ticks on every `tick_every`-th scan once `tick_seconds` of wall time have passed
+        since its last tick; while they have not (the skip itself takes microseconds), no scan ahead
+        could tick, so none is run for it: the terminal's display, which asks for a tick every 0.1 s,
+        had every 32nd scan of a virtual-time run run for ticks that the clock then refused (820
+        scans of the 8-step's 26,274, ~20 ms of its ~75 ms).
         Never in real time or paced runs, nor on any driver without `horizon()` (the hardware ones).
         """
         if not self.coalesce or self.realtime or self.pace or type(self.clock) is not VirtualClock:
@@ -882,6 +887,7 @@ class Executor:
             return None
         peek = getattr(self.imu, "peek", None)
         img, off = self.img, self.t_offset
+        ticks = getattr(type(self.observer), "tick", None) not in (None, Observer.tick)
 
         def skip(wait: Transition, k: int) -> int:
             """How many scans after scan k can be skipped (wait: the transition scan k left waiting,
@@ -919,7 +925,7 @@ class Executor:
             i = max(k + 1, math.ceil((t - t_first) / period))
             while i > k + 1 and t_first + (i - 1) * period >= t:
                 i -= 1
-            if getattr(type(self.observer), "tick", None) not in (None, Observer.tick):
+            if ticks and time.perf_counter() - self._last_tick >= tick_seconds:
                 i = min(i, (k // tick_every + 1) * tick_every)  # every scan that may tick is run
             if on_samples and i > k + 1:
                 i = self._first_on_samples(peek, wait_cond, k, i, t_first, period)

@@ -159,6 +159,33 @@ def test_an_observer_ticks_on_the_same_scans(tmp_path, monkeypatch):
     assert observers[0].seen == observers[1].seen and len(observers[0].seen) > 30
 
 
+class Gated(Ticks):
+    """Asks for a tick every 16 scans but at most once an hour of wall time: the first is due at once,
+    no other comes here."""
+
+    tick_seconds = 3600.0
+
+
+def test_no_scan_is_run_for_a_tick_that_its_wall_clock_gate_refuses(tmp_path, monkeypatch):
+    """The terminal's display asks for a tick every 0.1 s of wall time: a virtual-time run need not
+    run the scans on which that tick could not come; with the gate open they are run, as before."""
+    proc = write_procedure(tmp_path, "  - start imu\n  - wait 3 s\n  - move middle to 10 deg\n  - sample 2 s\n")
+    observers = []
+
+    def make():
+        observers.append(Gated(16))
+        return observers[-1]
+
+    gated = both(proc, tmp_path / "gated", monkeypatch, observer=make)
+    plain = both(proc, tmp_path / "plain", monkeypatch)
+    ticking = both(proc, tmp_path / "ticking", monkeypatch, observer=lambda: Ticks(16))
+    assert_same(gated)
+    assert observers[0].seen == observers[1].seen and len(observers[0].seen) == 1  # the same one tick
+    (_, _, every_scan, _), (_, _, skipped, _) = gated
+    assert skipped == plain[1][2] + 1  # the gated observer costs one scan of its own: its one tick's
+    assert skipped < ticking[1][2] < every_scan  # an open gate runs every 16th scan, still fewer than all
+
+
 # Procedures drawn at random from statements whose waits end in each way the skip must foresee: a
 # time, a window's last sample, the table's flags (moves, settle, wait until), a timeout, an
 # interlock or assert that trips, the IMU stopped and started again.
