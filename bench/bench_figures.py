@@ -21,18 +21,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-EIGHT = REPO / "procedures" / "paper-triaxial-8step.yaml"
-STATION = REPO / "procedures" / "stations" / "paper.yaml"
+# run as `python bench/…`: bench/ is on sys.path; the same 8-step file, environment and timer as its run row
+from bench_issue13 import eight_step, wall_and_cpu, with_bytecode_caches
 
 DRAW_CHILD = r"""
 import gc, json, sys, time
@@ -57,35 +54,19 @@ print(json.dumps({"matplotlib": matplotlib.__version__, "times": times}))
 """
 
 
-def eight_step(tmp: Path) -> Path:
-    text = EIGHT.read_text(encoding="utf-8").replace("station: stations/paper.yaml", f"station: {STATION}")
-    path = tmp / "8step.yaml"
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
-def cached_env() -> dict:
-    """Bytecode caches written and read, as an installed tiltlab runs."""
-    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-
-
 def draw(py: str, run_dir: Path, draws: int) -> dict:
     p = subprocess.run([py, "-c", DRAW_CHILD, str(run_dir), str(draws)], capture_output=True, text=True,
-                       env=cached_env())
+                       env=with_bytecode_caches())
     if p.returncode != 0:
         raise SystemExit(f"{py}: the drawing child failed:\n{p.stderr}")
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
 def run(py: str, proc: Path, out: Path) -> tuple[float, float]:
-    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    subprocess.run([py, "-m", "tiltlab.engine.entry", "run", str(proc), "--out", str(out)], check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=cached_env())
-    wall = time.perf_counter() - t0
-    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    timed = wall_and_cpu([py, "-m", "tiltlab.engine.entry", "run", str(proc), "--out", str(out)],
+                         env=with_bytecode_caches())
     shutil.rmtree(out)
-    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return timed
 
 
 def main(argv=None) -> None:
@@ -102,7 +83,7 @@ def main(argv=None) -> None:
         proc = eight_step(tmp)
         subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", "run", str(proc), "--out", str(tmp / "made")],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                       env=dict(cached_env(), TILTLAB_REPORT_PLOTS="0"))
+                       env=dict(with_bytecode_caches(), TILTLAB_REPORT_PLOTS="0"))
         (run_dir,) = [d for d in (tmp / "made").iterdir() if d.is_dir()]  # beside it: the history
         for py in pys:  # bytecode caches written, fonts found: the first run of each is not counted
             run(py, proc, tmp / "warm")

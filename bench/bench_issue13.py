@@ -117,6 +117,17 @@ def wall(cmd: list[str], **kw) -> float:
     return time.perf_counter() - t0
 
 
+def wall_and_cpu(cmd: list[str], **kw) -> tuple[float, float]:
+    """wall(cmd) and its CPU: user + system of the command and of every process it forks (the figure
+    worker and its child), all reaped by the time it returns."""
+    import resource
+
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    w = wall(cmd, **kw)
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return w, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
 SCAN_CHILD = r"""
 import json, shutil, sys, time
 from tiltlab.engine import runfolder, runtime
@@ -235,18 +246,14 @@ def run_against(tmp: Path, ref: str, runs: int, station_s: float) -> None:
     """`tiltlab run` of the 8-step by this code and by git revision `ref`, fresh processes taking turns
     (both see the machine's drift alike), with bytecode caches: wall and CPU (user + system of the
     command and every process it forks: the figure worker and its child)."""
-    import resource
-
     cached = with_bytecode_caches()
     proc = eight_step(tmp)
 
     def one(env, cmd) -> tuple[float, float]:
         out = tmp / "run-against"
-        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        w = wall(cmd + ["run", str(proc), "--out", str(out)], env=env)
-        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        timed = wall_and_cpu(cmd + ["run", str(proc), "--out", str(out)], env=env)
         shutil.rmtree(out)
-        return w, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+        return timed
 
     with old_code(tmp, ref) as (path, tree, rev):
         variants = {"this": (cached, SCRIPT), ref: (dict(cached, PYTHONPATH=path), script(tree))}

@@ -185,8 +185,8 @@ def _say(fn) -> None:
 
 def _run_display(proc, duration, fn, extra=(), then=None):
     """Run `fn(observer, early_summary)` with the terminal's display (engine/progress.py) and the
-    `extra` observers; returns (the summary's printer, its console made only if used, and the result).
-    `then(result)` follows the early summary, where there is one."""
+    `extra` observers; returns (the summary's printer, the result). The printer's console is made only
+    where it is used; `then(result)` follows the early summary, where there is one."""
     from .progress import Fanout, LineProgress
 
     if sys.stdout.isatty():

@@ -863,7 +863,7 @@ class Executor:
 
     coalesce = True  # skip quiet scans in virtual time (tests turn it off to compare with every scan run)
 
-    def _skipper(self, t_first: float, period: float, tick_every: int, tick_seconds: float = 0.0):
+    def _skipper(self, t_first: float, period: float, tick_every: int, tick_seconds: float):
         """The skip of quiet scans in virtual time, or None where it does not apply.
 
         On a virtual clock, with drivers that say what their next scans will read (the simulators'

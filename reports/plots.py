@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import base64
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
 
 from tiltlab.engine import events as ev
+from tiltlab.engine.records import record
 from tiltlab.engine.signals import FRAMES
 
 from .analysis import AXES, fmt_g, smoothed_series
@@ -118,7 +119,7 @@ class PendingFigures:
         self.running.close()
 
 
-@dataclass
+@record
 class FigurePlan:
     """The figures a report will draw (plan_figures): the jobs, and what assembling them needs."""
     jobs: list = field(default_factory=list)
