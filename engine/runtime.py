@@ -464,13 +464,16 @@ class Executor:
         self._imu_started_at: float | None = None
         self._imu_armed = False
         self._counters: dict[str, int] = {}
-        self._last_flush = 0.0
+        self._last_flush = -math.inf  # station time of the last once-a-second flush; run() starts it
         self.overruns = 0
         self._consecutive_overruns = 0
         self.timing = None  # real time: a ScanTiming (engine/scan_timing.py), made by the loop
         self.scans = 0
         self._batch = None
-        self._last_tick = 0.0
+        # wall time (perf_counter) of the observer's last tick: none yet, so the first is due at once
+        # whatever the clock's origin (on Linux it counts from boot: 0.0 kept a fresh machine's first
+        # tick waiting for tick_seconds after the boot)
+        self._last_tick = -math.inf
         self.safe_state_ok: bool | None = None
         self.record_errors: list[str] = []  # journal/sample writes that failed after a fault
         self._safe = False  # in the safe-state sequence
@@ -735,6 +738,7 @@ class Executor:
         status, reason, source = COMPLETED, "all steps completed", None
         trace = None
         self.img.t = self.now()
+        self._last_flush = self.img.t  # once a second from the run's start, wherever its clock began
         self._j("run_start", **{"journal_format": journal_events.FORMAT, "procedure": self.proc.name,
                                 **{k: v for k, v in self.run_start.items() if not k.startswith("_")}})
         try:

@@ -107,6 +107,17 @@ def sigma_difference(station, dwell: float, separation: float) -> float:
     return math.hypot(white, drift)
 
 
+def wall_clock_reads(monkeypatch, now_s: float) -> None:
+    """time.perf_counter and time.monotonic shifted to read `now_s` at this moment, as on a machine
+    booted `now_s` seconds ago (on Linux both count from boot): the wall-clock gates must not depend on
+    where the clock's origin is. `.ci/run` also runs the tests marked `clock` with the real clocks near
+    zero (a time namespace)."""
+    for name in ("perf_counter", "monotonic"):
+        real = getattr(time, name)
+        shift = now_s - real()
+        monkeypatch.setattr(time, name, lambda real=real, shift=shift: real() + shift)
+
+
 def start_cli(args: list[str], cwd: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen(TILTLAB + args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)

@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from runtime_helpers import PAPER_STATION, run, sim_drivers, station_variant, write_procedure
+from runtime_helpers import PAPER_STATION, run, sim_drivers, station_variant, wall_clock_reads, write_procedure
 from tiltlab.drivers.sim_imu import SimImu
 from tiltlab.drivers.sim_table import SimTurntable
 from tiltlab.engine import runtime
@@ -147,6 +147,7 @@ class Ticks(runtime.Observer):
         self.seen.append((ex.scans, ex.img.t, ex.img.samples))
 
 
+@pytest.mark.clock
 def test_an_observer_ticks_on_the_same_scans(tmp_path, monkeypatch):
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 3 s\n  - move middle to 10 deg\n  - sample 2 s\n")
     observers = []
@@ -166,9 +167,17 @@ class Gated(Ticks):
     tick_seconds = 3600.0
 
 
-def test_no_scan_is_run_for_a_tick_that_its_wall_clock_gate_refuses(tmp_path, monkeypatch):
+# the wall clock as on a machine booted half a second, a quarter of an hour (the clock that once made the
+# first tick wait for the hour to pass) or ten days ago: the first tick is due at once on each
+CLOCK_ORIGINS = pytest.mark.parametrize("booted_s", [0.5, 815.0, 10 * 86400.0])
+
+
+@pytest.mark.clock
+@CLOCK_ORIGINS
+def test_no_scan_is_run_for_a_tick_that_its_wall_clock_gate_refuses(tmp_path, monkeypatch, booted_s):
     """The terminal's display asks for a tick every 0.1 s of wall time: a virtual-time run need not
     run the scans on which that tick could not come; with the gate open they are run, as before."""
+    wall_clock_reads(monkeypatch, booted_s)
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 3 s\n  - move middle to 10 deg\n  - sample 2 s\n")
     observers = []
 

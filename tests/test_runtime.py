@@ -247,6 +247,7 @@ def test_sample_window_is_journalled_with_its_name(tmp_path):
     assert w[0]["seq"][1] - w[0]["seq"][0] == 600
 
 
+@pytest.mark.clock
 def test_in_real_time_a_window_holds_the_samples_docs_run_folder_says(tmp_path):
     """In real time the IMU's sample grid is not aligned with the scan that opens a window, so a window
     of D s at R Hz holds D·R samples (floor(D·R) or floor(D·R) + 1 when D·R is not whole), not the
@@ -271,6 +272,30 @@ def test_in_real_time_a_window_holds_the_samples_docs_run_folder_says(tmp_path):
             assert w["n"] == (201 if on_grid else 200)
 
 
+@pytest.mark.clock
+def test_the_once_a_second_flush_counts_from_the_runs_start_whatever_the_clocks_origin(tmp_path, monkeypatch):
+    """Samples go to disk once a second of station time since the run started: a run whose clock starts
+    at 1000 s (a resumed segment's offset, a real clock made before the run) flushes at the same moments
+    of its run as one whose clock starts at 0, not at once on its first scan."""
+    from runtime_helpers import sim_drivers
+    from tiltlab.engine.session import load, start
+
+    proc_path = write_procedure(tmp_path, "  - start imu\n  - sample 3.5 s\n")
+    flushes: list[float] = []
+    real = runtime.Executor._flush_samples
+    monkeypatch.setattr(runtime.Executor, "_flush_samples", lambda self: (flushes.append(self.img.t), real(self))[1])
+    seen = {}
+    for t0 in (0.0, 1000.0):
+        flushes.clear()
+        proc, station = load(str(proc_path), None)
+        result = start(str(proc_path), out=tmp_path / f"runs{t0:g}", proc=proc, station=station,
+                       drivers=sim_drivers(station, 0, t0), reports=False)
+        assert result.status == "completed", result.reason
+        seen[t0] = [round(t - t0, 6) for t in flushes]
+    assert seen[0.0] == seen[1000.0]
+
+
+@pytest.mark.clock
 def test_pause_waits_at_the_step_boundary_and_scans_go_on(tmp_path):
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 2 s\n  - wait 1 s\n")
 
