@@ -29,6 +29,7 @@ def test_virtual_clock_refuses_to_run_backwards():
         VirtualClock().advance(-0.1)
 
 
+@pytest.mark.clock
 def test_real_clock_starts_near_zero_and_sleeps():
     clock = RealClock()
     assert 0.0 <= clock.now() < 0.5

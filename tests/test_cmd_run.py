@@ -115,6 +115,7 @@ def test_tiltlab_test_names_the_step_that_faulted(tmp_path):
     assert "run faulted: interlock tripped: table.middle < 10 deg" in r.stdout
 
 
+@pytest.mark.clock
 def test_the_terminal_display_shows_progress_and_the_live_line(tmp_path):
     from rich.console import Console
 

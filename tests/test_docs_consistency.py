@@ -245,3 +245,13 @@ def test_the_sample_file_is_laid_out_as_docs_run_folder_says():
         assert kind == {"i": "int64", "f": "float64"}[dt.kind]
     assert samplefile.HEADER_BYTES == 128 and "offset=128" in text and "Bytes 0–127: the header" in flat
     assert samplefile.CSV_ROW % (0, 0.0, 1.2e-6, -3.4e-6, -1.0000021, 25.0) in text
+
+
+def test_ci_runs_the_clock_tests_near_zero_as_the_readme_says():
+    """The README says .ci/run runs the tests marked `clock` again in a time namespace: the marker is
+    registered, tests carry it, and the step is in .ci/run."""
+    ci = _text(REPO / ".ci/run")
+    assert "unshare --time" in ci and "pytest -q -m clock" in ci
+    assert re.search(r'^markers = \[\n\s+"clock: ', _text(REPO / "pyproject.toml"), re.M)  # no tomllib on 3.10
+    marked = [p.name for p in (REPO / "tests").glob("test_*.py") if "@pytest.mark.clock" in _text(p)]
+    assert "test_quiet_scans.py" in marked and "`.ci/run` runs the marked tests" in " ".join(_text(REPO / "README.md").split())

@@ -8,6 +8,7 @@ import io
 import re
 import time
 
+import pytest
 from rich.console import Console
 
 from runtime_helpers import run_cli, write_procedure
@@ -23,6 +24,7 @@ PARAMS = "{step: 2 arcsec, dwell: 5 s, settle: 1 s, bound: 10 ug}"
 ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
 
 
+@pytest.mark.clock
 def test_the_bar_and_the_live_lines_fit_80_columns_with_the_eta_whole(tmp_path):
     proc_path = write_procedure(tmp_path, LONG_TEXT, name="a-procedure-with-a-long-name", params=PARAMS)
     proc = load_procedure(proc_path)
@@ -47,6 +49,7 @@ def test_fit_cuts_with_an_ellipsis():
     assert fit("abcdef", 4) == "abc…" and fit("abc", 4) == "abc" and fit("abc", 0) == ""
 
 
+@pytest.mark.clock
 def test_off_a_terminal_the_progress_line_comes_at_each_step_and_at_a_bounded_rate(tmp_path):
     # a 6 s wait paced at 2x: 3 s of wall time in one step, with a line every 0.5 s at most
     proc_path = write_procedure(tmp_path, "  - start imu\n  - wait 6 s\n  - home\n", name="w")
@@ -69,6 +72,7 @@ def test_off_a_terminal_the_progress_line_comes_at_each_step_and_at_a_bounded_ra
     assert re.match(r"progress: \d+% step 2/3 \d:\d\d:\d\d/0:00:06 ETA (\d:\d\d:\d\d|-:--:--): wait 6 s$", texts[-2])
 
 
+@pytest.mark.clock
 def test_a_piped_run_prints_plain_progress_lines(tmp_path):
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 2 s\n  - home\n", name="piped")
     r = run_cli(["run", str(proc), "--out", str(tmp_path / "runs")], cwd=tmp_path)

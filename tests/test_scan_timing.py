@@ -69,6 +69,7 @@ def test_histogram_quantiles_by_nearest_rank_on_fine_and_coarse_bins():
     assert h.quantile(1.0) == 5.0 and h.n == 102
 
 
+@pytest.mark.clock
 def test_the_runtime_times_every_real_time_scan_from_its_scheduled_grid_point(tmp_path):
     """The executor in real time on a clock whose every sleep ends 0.3 ms late: run_end's scan_timing
     says 0.3 ms for every wake-up, and the loop slept on every scan (none behind)."""
