@@ -7,10 +7,13 @@ other thread running (a fork copies one thread; a live display or a server threa
 forever in the child). Anything else — no fork, a fork or pipe that fails, a child that dies — draws
 the figures here, one after the other: the report is the same either way, only later
 (docs/decisions.md, "Figures"). The environment variable TILTLAB_REPORT_PARALLEL=0 forces that.
+The child dies with the process that forked it (`die_with_parent`): a killed command leaves no
+orphan drawing on.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import pickle
 import signal
@@ -148,6 +151,21 @@ class FromWorker:
             w.stop()
 
 
+PR_SET_PDEATHSIG = 1  # prctl(2)
+
+
+def die_with_parent(parent: int) -> bool:
+    """Ask the kernel to SIGKILL this forked process when the one that forked it dies (Linux's
+    PR_SET_PDEATHSIG; nothing where there is no prctl), so that a SIGKILL of `tiltlab run` leaves no
+    orphan drawing on. False when `parent` (its pid, taken before the fork) has already gone: it died
+    before the setting took, and nothing will ever read this process's work."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except Exception:  # noqa: BLE001 — no prctl (not Linux): the pipe's broken end still ends the child
+        pass
+    return os.getppid() == parent
+
+
 def _fork(jobs) -> tuple[int, int]:
     from .plots import draw
 
@@ -155,6 +173,7 @@ def _fork(jobs) -> tuple[int, int]:
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
 
+    parent = os.getpid()
     r, w = os.pipe()
     try:
         pid = os.fork()
@@ -166,12 +185,13 @@ def _fork(jobs) -> tuple[int, int]:
         code = 1
         try:
             os.close(r)
-            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
-                signal.signal(sig, signal.SIG_IGN)  # the parent's handlers speak for the run; it waits for us
-            data = pickle.dumps({j.name: draw(j) for j in jobs}, protocol=pickle.HIGHEST_PROTOCOL)
-            with os.fdopen(w, "wb") as f:
-                f.write(data)
-            code = 0
+            if die_with_parent(parent):  # else the parent is gone: nobody would read the figures
+                for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
+                    signal.signal(sig, signal.SIG_IGN)  # the parent's handlers speak for the run; it waits for us
+                data = pickle.dumps({j.name: draw(j) for j in jobs}, protocol=pickle.HIGHEST_PROTOCOL)
+                with os.fdopen(w, "wb") as f:
+                    f.write(data)
+                code = 0
         finally:
             os._exit(code)
     os.close(w)

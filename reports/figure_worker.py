@@ -5,7 +5,8 @@ sends their PNGs back — half of them on a child of its own, as figure_jobs.sta
 Importing matplotlib was about half a second of a virtual-time run's wall time, spent after the run;
 here it is spent during it, on a core the scan does not use. The worker is forked before any driver
 is opened or the run folder is made, so it holds no hardware connection, no lock and no journal; it
-dies with its parent (PR_SET_PDEATHSIG, and an end of file on its pipe), ignores the run's signals
+dies with its parent (PR_SET_PDEATHSIG, and an end of file on its pipe), and its drawing child with
+it (figure_jobs.die_with_parent: a SIGKILL of `tiltlab run` leaves no orphan), ignores the run's signals
 (the parent's handlers speak for the run: a Ctrl-C aborts the run, whose report is still drawn here),
 and draws exactly what the parent would draw itself: anything it does not send back (a worker that
 died, a job that does not pickle) the parent draws as before (docs/decisions.md, "Figures").
@@ -184,16 +185,17 @@ def _fork_worker() -> Worker | None:
 
 def _serve(parent: int, jobs_r: int, out_w: int) -> int:
     """The worker's life: die with the parent, import, wait for one set of jobs, draw, answer."""
+    from .figure_jobs import die_with_parent
+
+    if not die_with_parent(parent):  # without prctl the pipe's end of file still ends us
+        return 0
     try:
         import ctypes
 
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: no orphan
-    except Exception:  # noqa: BLE001 — without it the pipe's end of file still ends us
+    except Exception:  # noqa: BLE001 — no libc handle: malloc as it is
         libc = None
     _keep_freed_memory(libc)
-    if os.getppid() != parent:  # the parent left before prctl took effect
-        return 0
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
         signal.signal(sig, signal.SIG_IGN)
     import gc

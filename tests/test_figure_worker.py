@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -257,7 +258,7 @@ GC_STATE = r"""
 import gc, json
 from tiltlab.reports import figure_worker
 from tiltlab.reports.figure_jobs import Job
-gc.disable()  # as the `tiltlab` script forks it: with the collector off (engine/entry.py)
+gc.disable()  # as cli.py forks it under the `tiltlab` script: with the collector off (engine/entry.py)
 worker = figure_worker.start()
 gc.enable()
 # drawn by the worker, as a figure would be: the collector's state there, and matplotlib's modules frozen
@@ -275,3 +276,76 @@ def test_the_worker_draws_with_the_collector_on_after_loading_with_it_off():
     assert out["sent"] is True
     assert out["got"]["gc"][0] is True  # a report of many figures frees their cycles as it goes
     assert out["got"]["frozen"][0] > 10_000  # what matplotlib's import built (~100k objects): never walked again
+
+
+def _children(pid: int) -> list[int]:
+    """The live processes whose parent is `pid` (from /proc: no CONFIG_PROC_CHILDREN needed)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    state, ppid = f.read().rsplit(")", 1)[1].split()[:2]
+            except (FileNotFoundError, ProcessLookupError, IndexError):
+                continue
+            if int(ppid) == pid and state not in ("Z", "X"):
+                out.append(int(d))
+    return out
+
+
+def _state(pid: int) -> str | None:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return None
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (0 once it is gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except FileNotFoundError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+
+
+def test_a_killed_run_leaves_no_drawing_child(tmp_path):
+    """SIGKILL of `tiltlab run` while its figure worker's child draws: the kernel kills the worker
+    (PR_SET_PDEATHSIG) and the worker's death kills the drawing child the same way. The child is
+    stopped (SIGSTOP) before the kill, so that only a signal from the kernel can end it: an orphan
+    that would finish its figures and then exit is caught as well."""
+    eight = os.path.join(os.path.dirname(__file__), "..", "procedures", "paper-triaxial-8step.yaml")
+    p = subprocess.Popen([sys.executable, "-m", "tiltlab.engine.entry", "run", eight, "--out", str(tmp_path / "runs")],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_figures_on(), cwd=tmp_path)
+    drawing = None
+    try:
+        deadline = time.monotonic() + 60
+        while drawing is None and p.poll() is None and time.monotonic() < deadline:
+            # the worker is `tiltlab run`'s only child; its child exists only while it draws
+            drawing = next((c for w in _children(p.pid) for c in _children(w)), None)
+            if drawing is None:
+                time.sleep(0.001)
+        assert drawing is not None, "no drawing child seen while the run lasted"
+        # stopped once it is drawing (20 ms of CPU: well past its first statements, where it asks for
+        # the signal; its share of the figures takes several times that)
+        while _cpu_s(drawing) < 0.02 and _alive(drawing) and time.monotonic() < deadline:
+            time.sleep(0.001)
+        os.kill(drawing, signal.SIGSTOP)
+        deadline = time.monotonic() + 5
+        while _state(drawing) not in ("T", None) and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert _state(drawing) == "T", "the drawing child ended before it could be stopped"
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=30)
+        deadline = time.monotonic() + 10
+        while _alive(drawing) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert not _alive(drawing), "the drawing child outlived the killed run"
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        if drawing is not None and _alive(drawing):
+            os.kill(drawing, signal.SIGKILL)
