@@ -69,8 +69,8 @@ TILTLAB = [PY, "-m", "tiltlab.engine.cli"]
 
 
 def script(tree: Path) -> list[str]:
-    """What the `tiltlab` script of the tree `tree` runs: engine/entry.py where there is one (it forks
-    `run`'s figure worker before the command line loads), else the CLI itself (older revisions)."""
+    """What the `tiltlab` script of the tree `tree` runs: engine/entry.py where there is one, else
+    the CLI itself (older revisions)."""
     return [PY, "-m", "tiltlab.engine.entry"] if (tree / "engine" / "entry.py").exists() else TILTLAB
 
 

@@ -304,7 +304,7 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     # worker imports it during the check and the scan (reports/figure_worker.py); a real-time run is
     # long, and its scan shares the machine with nothing it did not ask for
     if realtime:
-        figure_worker.drop_early()  # forked as the command started (entry.py, cli.py); not wanted here
+        figure_worker.drop_early()  # forked as cli.py looked `run` up; not wanted here
         worker = None
     else:
         worker = figure_worker.start()

@@ -1,9 +1,7 @@
-"""The `tiltlab` console script. For `tiltlab run` it forks the figure worker before the command line
-is parsed: the worker's matplotlib import is the longest chain of a virtual-time run (the check, the
-scan and the analysis finish on the other core about when it does), so click's and cli.py's ~20 ms of
-import are better spent beside it than in front of it. When the command has ended it leaves without
-tearing the interpreter down (docs/decisions.md, "Figures"). Everything else is engine/cli.py's, which
-`python -m tiltlab.engine.cli` runs directly, as it always did."""
+"""The `tiltlab` console script: engine/cli.py with the collector off and numpy's BLAS on one thread
+while the command's modules load (`tiltlab run`'s figure worker is forked by cli.py, as it looks `run`
+up). When the command has ended it leaves without tearing the interpreter down (docs/decisions.md,
+"Figures"). `python -m tiltlab.engine.cli` runs cli.py directly, as it always did."""
 
 from __future__ import annotations
 
@@ -16,17 +14,10 @@ def main() -> None:
 
     # no collection while the modules load (numpy's, click's, then the command's: nothing they build
     # is garbage); cli.py turns the collector back on once the command's modules are in, after moving
-    # all of it out of the collector's sight (cli._freeze_once). The figure worker is forked with it off
-    # and does the same with matplotlib's (reports/figure_worker.py).
+    # all of it out of the collector's sight (cli._freeze_once). The figure worker does the same with
+    # matplotlib's (reports/figure_worker.py).
     gc.disable()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as cli.py says why
-    if sys.argv[1:2] == ["run"]:
-        try:
-            from tiltlab.reports import figure_worker
-
-            figure_worker.prestart()
-        except ImportError:
-            pass  # a broken numpy: the command's own import says so, in cli.py's words
     from .cli import main as cli_main
 
     try:

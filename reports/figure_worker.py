@@ -111,12 +111,12 @@ class Worker:
 
 
 def prestart() -> None:
-    """Fork the worker now: as the `tiltlab` script starts `run` (engine/entry.py, before click loads),
-    or as cli.py looks `run` up (`python -m tiltlab.engine.cli`, click's CliRunner); after numpy (which
-    both need) and before `run`'s own modules (lark, the checker, the runtime) load. A second call
-    while this worker is not yet taken forks none. On a 2-core machine the second core is
-    idle then, and the worker's imports are done before the run's analysis is (docs/decisions.md,
-    "Figures"). `start()` hands this worker on; one not taken (a usage error, --help) is stopped and
+    """Fork the worker now: as cli.py looks `run` up (the `tiltlab` script, `python -m
+    tiltlab.engine.cli`, click's CliRunner); after numpy (which both need) and before `run`'s own
+    modules (lark, the checker, the runtime) load. A second call while this worker is not yet taken
+    forks none. On a 2-core machine the second core is idle then, and the worker's imports are done
+    before the run's analysis is (docs/decisions.md, "Figures"). `start()` hands this worker on; one
+    not taken (a usage error, --help: click reads the arguments after the lookup) is stopped and
     waited for as this process exits."""
     global _early
     if _early is None:

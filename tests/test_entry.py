@@ -1,5 +1,5 @@
-"""The `tiltlab` script (engine/entry.py): `tiltlab run` forks its figure worker before the command
-line loads, once, and the run takes that worker; every other command starts as cli.py alone would."""
+"""The `tiltlab` script (engine/entry.py): `tiltlab run` forks its figure worker once, as cli.py looks
+`run` up, and the run takes that worker; every other command starts as cli.py alone would."""
 
 from __future__ import annotations
 
@@ -53,12 +53,12 @@ def _forks(out: str) -> list:
     return json.loads(next(line for line in out.splitlines() if line.startswith("FORKS "))[6:])
 
 
-def test_run_forks_its_worker_before_the_command_line_loads_and_the_run_takes_it(tmp_path):
+def test_run_forks_its_worker_once_as_cli_looks_run_up_and_the_run_takes_it(tmp_path):
     p = subprocess.run([sys.executable, "-c", SPY, "run", str(EIGHT), "--out", str(tmp_path / "runs")],
                        capture_output=True, text=True, env=_env(), timeout=120, cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
-    # one worker, forked before click and cli.py were imported, with numpy's BLAS already on one thread
-    assert _forks(p.stdout) == [{"click": False, "cli": False, "blas": "1"}]
+    # one worker, forked by cli.py (the script forks none of its own), with numpy's BLAS on one thread
+    assert _forks(p.stdout) == [{"click": True, "cli": True, "blas": "1"}]
     (run_dir,) = [d for d in (tmp_path / "runs").iterdir() if d.is_dir()]
     assert "data:image/png;base64," in (run_dir / "report.html").read_text(encoding="utf-8")
 
@@ -67,7 +67,7 @@ def test_a_run_that_never_starts_forks_once_and_leaves_no_worker(tmp_path):
     p = subprocess.run([sys.executable, "-c", SPY, "run", "--help"], capture_output=True, text=True, env=_env(),
                        timeout=60, cwd=tmp_path)
     assert p.returncode == 0 and "Usage:" in p.stdout, p.stderr[-2000:]
-    assert len(_forks(p.stdout)) == 1  # the early one; get_command's prestart() does not fork a second
+    assert len(_forks(p.stdout)) == 1  # get_command's, as it looks `run` up: click reads --help after that
     pid = int(next(line for line in p.stdout.splitlines() if line.startswith("WORKER_PID")).split()[1])
     assert pid and not os.path.exists(f"/proc/{pid}")  # stopped and reaped as the script left: not a zombie
     p = subprocess.run([sys.executable, "-c", SPY, "run"], capture_output=True, text=True, env=_env(), timeout=60,
