@@ -1,5 +1,7 @@
-"""The `tiltlab` script (engine/entry.py): `tiltlab run` forks its figure worker once, as cli.py looks
-`run` up, and the run takes that worker; every other command starts as cli.py alone would."""
+"""The `tiltlab` script (engine/entry.py): it starts cli.py with the collector off and numpy's BLAS on
+one thread, and ends as Python does (profilers, atexit handlers and buffered writers all see the end,
+and the status is Python's); `tiltlab run` forks its figure worker once, as cli.py looks `run` up, and
+the run takes that worker; every other command starts without it."""
 
 from __future__ import annotations
 
@@ -83,14 +85,19 @@ def test_other_commands_start_without_the_figure_worker(tmp_path):
     # off only while the modules loaded: a long real-time run collects its cycles as ever
 
 
-# `tiltlab` with a file beside it: an atexit handler registered first (by a command, say) writes it,
-# and with THREAD a non-daemon thread writes it a little later instead
+# `tiltlab` with a file beside it: an atexit handler registered first (by a command, say) writes it;
+# with THREAD a non-daemon thread writes it a little later instead, and with OPEN a buffered writer
+# left open (nobody closes it: Python's teardown flushes it)
 LEAVE = r"""
 import atexit, sys, threading, time
 mark = sys.argv.pop(1)
 if sys.argv[1] == "THREAD":
     sys.argv.pop(1)
     threading.Thread(target=lambda: (time.sleep(0.3), open(mark, "w").write("thread"))).start()
+elif sys.argv[1] == "OPEN":
+    sys.argv.pop(1)
+    left_open = open(mark, "w")
+    left_open.write("buffered")
 else:
     atexit.register(lambda: open(mark, "w").write("atexit"))
 sys.stdout.write("unflushed, no newline")
@@ -123,10 +130,46 @@ def test_a_thread_still_running_is_waited_for_as_python_would(tmp_path):
     assert p.returncode == 0 and mark == "thread"
 
 
+def test_a_buffered_writer_left_open_is_flushed_as_python_ends(tmp_path):
+    p, mark = _leave(tmp_path, "OPEN", "--version")
+    assert p.returncode == 0 and mark == "buffered"
+
+
+def test_a_profiler_around_the_script_writes_its_profile(tmp_path):
+    """`python -m cProfile -o p.out $(which tiltlab) check FILE`: the profile is written once the
+    script's main() has returned to the profiler, which an exit that skips Python's never let it do."""
+    import pstats
+
+    out = tmp_path / "p.out"
+    p = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(out), "-m", "tiltlab.engine.entry", "check",
+                        str(EIGHT)], capture_output=True, text=True, env=_env(), timeout=120, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert out.exists(), "no profile written"
+    stats = pstats.Stats(str(out))
+    assert any(fn == "main" and "entry.py" in path for path, _, fn in stats.stats)  # the script's own main
+
+
+# the script's standard output, whose reader leaves once the command is done: only the flush as the
+# process ends fails (the first atexit handler registered runs last)
+GONE = r"""
+import atexit, sys
+class Gone:
+    left = False
+    def write(self, s): return len(s)
+    def flush(self):
+        if Gone.left:
+            raise BrokenPipeError(32, "Broken pipe")
+atexit.register(lambda: setattr(Gone, "left", True))
+sys.stdout = Gone()
+sys.argv = ["tiltlab", *sys.argv[1:]]
+from tiltlab.engine.entry import main
+main()
+"""
+
+
 def test_a_reader_that_left_makes_the_status_120_as_in_python(tmp_path):
-    code = ("import sys\nfrom tiltlab.engine import entry\n"
-            "class Gone:\n    def write(self, s): return len(s)\n"
-            "    def flush(self): raise BrokenPipeError(32, 'Broken pipe')\n"
-            "sys.stdout = Gone()\nentry.leave(0)\n")
-    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 120
-    assert subprocess.run([sys.executable, "-c", code.replace("leave(0)", "leave(1)")], timeout=60).returncode == 1
+    (tmp_path / "bad.yaml").write_text("name: x\nsteps: [\n", encoding="utf-8")
+    for args in (["--version"], ["check", str(tmp_path / "bad.yaml")], ["check"]):  # status 0, 1 and 2
+        p = subprocess.run([sys.executable, "-c", GONE, *args], capture_output=True, text=True, env=_env(),
+                           timeout=60, cwd=tmp_path)
+        assert p.returncode == 120, (args, p.returncode, p.stderr[-2000:])  # what Python says when it cannot flush
