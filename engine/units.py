@@ -225,12 +225,23 @@ def _parse_power(tokens, i, src):
             p = Fraction(tokens[j][0]) if j < len(tokens) else None
         except ValueError:
             p = None
+        except ZeroDivisionError:  # `deg^-1/0`
+            raise UnitError(f"bad exponent {_short(tokens[j][0])!r}: its denominator is 0", tokens[j][1]) from None
         if p is None or (paren and (j + 1 >= len(tokens) or tokens[j + 1][0] != ")")):
             bad = tokens[min(j, len(tokens) - 1)]
-            raise UnitError(f"bad exponent {bad[0]!r}", bad[1])
-        factor, dim = factor ** float(p), dim_pow(dim, p)
+            raise UnitError(f"bad exponent {_short(bad[0])!r}", bad[1])
+        try:
+            factor = factor ** float(p)
+        except OverflowError:  # `deg^-99999999999999999999`: no float is that large
+            raise UnitError(f"exponent {_short(tokens[j][0])!r} is out of range", tokens[j][1]) from None
+        dim = dim_pow(dim, p)
         i = j + (2 if paren else 1)
     return factor, dim, i
+
+
+def _short(token: str) -> str:
+    """A token as a message quotes it: an exponent of thousands of digits is not shown whole."""
+    return token if len(token) <= 24 else token[:20] + "…"
 
 
 _QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")

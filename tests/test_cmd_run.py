@@ -491,3 +491,13 @@ def test_the_summary_comes_after_result_json_and_before_the_figures_and_the_comm
     assert r.returncode == 0, r.stderr
     assert r.stdout.count("exit status") == 1 and r.stdout.rstrip().endswith(f"run folder: {only_run_dir(tmp_path / 'cli')}")
     assert r.stdout.index("exit status") < r.stdout.index("run folder:")
+
+
+@pytest.mark.parametrize("name", ["unit-exponent-zero-denominator", "unit-exponent-overflow"])
+def test_run_of_a_file_with_an_unreadable_unit_is_a_diagnostic_not_a_traceback(tmp_path, name):
+    """`tiltlab run` on `move inner to 1 deg^-1/0` ended in a ZeroDivisionError traceback."""
+    path = REPO / "tests" / "bad" / f"{name}.yaml"
+    r = run_cli(["run", str(path), "--out", str(tmp_path / "runs")], cwd=tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
+    assert f"{path}:7:25: error[E109]" in r.stdout + r.stderr

@@ -97,3 +97,16 @@ def test_an_unknown_unit_knows_its_length_so_a_caret_can_underline_it():
     with pytest.raises(u.UnitError) as e:
         u.parse_quantity("2 arcsek/s", u.ANGULAR_RATE)
     assert (e.value.offset, e.value.length) == (2, len("arcsek"))
+
+
+@pytest.mark.parametrize("unit, bad", [
+    ("deg^-1/0", "-1/0"), ("Hz^(1/0)", "1/0"), ("s^0/0", "0/0"),  # a fraction of denominator 0
+    ("deg^-99999999999999999999", "-99999999999999999999"),  # deg's factor to that power is no float
+])
+def test_an_exponent_that_is_no_number_is_a_unit_error_at_it(unit, bad):
+    """`deg^-1/0` ended in ZeroDivisionError from Fraction(-1, 0), `deg^-99…9` in OverflowError:
+    tracebacks out of `tiltlab check`, where a UnitError is a diagnostic at the exponent."""
+    with pytest.raises(u.UnitError) as e:
+        u.parse_quantity(f"2 {unit}")
+    assert e.value.offset == 2 + unit.index(bad)
+    assert "exponent" in str(e.value)

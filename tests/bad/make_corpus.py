@@ -66,6 +66,8 @@ CASES = {
     "wrong-dimension-rate": (steps("- move inner to 5 deg at 1 deg"), "E111", 6, "1 deg"),
     "unknown-unit": (steps("- wait 3 furlong"), "E109", 6, "furlong"),
     "misspelt-unit-param": (HEAD + "params: {step: 2 arcsek}\nsteps: [home]\n", "E109", 4, "arcsek"),
+    "unit-exponent-zero-denominator": (steps("- move inner to 1 deg^-1/0"), "E109", 6, "-1/0"),
+    "unit-exponent-overflow": (steps("- move inner to 1 deg^-99999999999999999999"), "E109", 6, "-999"),
     "gram-is-not-a-unit-here": (steps("- wait until imu.x > 1 gram"), "E109", 6, "gram"),
     "missing-to-or-by": (steps("- move inner 5 deg"), "E101", 6, "5 deg"),
     "unbalanced-paren": (steps("- wait (5 s"), "E101", 6, "$END"),
