@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import stat
+import sys
 from pathlib import Path
 
 import yaml
@@ -112,6 +113,11 @@ def _block_indent(mark) -> int:
 
 _STR = "tag:yaml.org,2002:str"
 _SCALARS = ("int", "float", "bool", "null")
+_INT = "tag:yaml.org,2002:int"
+
+
+def _int_digits_limit() -> int:
+    return sys.get_int_max_str_digits() if hasattr(sys, "get_int_max_str_digits") else 4300
 
 
 class _Builder:
@@ -155,7 +161,14 @@ class _Builder:
             return value
         scalar = self.scalar.get(tag)
         if scalar is not None:
-            return scalar(node)
+            try:
+                return scalar(node)
+            except ValueError:  # int(): more decimal digits than Python reads (sys.get_int_max_str_digits)
+                if tag != _INT:
+                    raise
+                digits = sum(ch.isdigit() for ch in node.value)
+                raise self._err(node, "E002", f"an integer of {digits} digits: more than the {_int_digits_limit()} "
+                                "digits a number may have") from None
         if tag.startswith("tag:yaml.org,2002:"):
             kind = tag.rsplit(":", 1)[1]
             if kind in ("timestamp", "binary", "set", "omap", "pairs"):

@@ -260,7 +260,7 @@ def parse_quantity(text: str | float | int, expect: Dim | None = None, *, what: 
     else:
         m = _QUANTITY.match(str(text))
         if not m:
-            raise UnitError(f"{what}: {text!r} is not a number with a unit", 0)
+            raise UnitError(f"{what}: {_short(str(text))!r} is not a number with a unit", 0)
         number, unit = m.group(1), m.group(2)
         if unit:
             try:
@@ -271,7 +271,7 @@ def parse_quantity(text: str | float | int, expect: Dim | None = None, *, what: 
         else:
             q = Quantity(float(number))
         if not math.isfinite(q.value):
-            raise UnitError(f"{what}: {text!r} is out of range", 0)
+            raise UnitError(f"{what}: {_short(str(text))!r} is out of range", 0)
     if expect is not None and q.dim != expect:
         if q.dim == DIMENSIONLESS and not q.unit:
             raise UnitError(f"{what}: missing unit, expected {dim_name(expect)} (e.g. {EXAMPLE_UNIT.get(expect, '')})")

@@ -138,3 +138,21 @@ def test_deep_nesting_is_reported_where_it_goes_too_deep(levels):
     d = one_error(load_text, text, "deep.yaml")
     # depth 1 the document, 2 a's mapping, 3 the first '[' (column 6): the 99th '[' is 101 levels deep
     assert (d.code, d.line, d.column) == ("E002", 2, 6 + 98) and "more than 100 levels" in d.message
+
+
+@pytest.mark.parametrize("text, line, column", [
+    ("a: " + "9" * 5000 + "\n", 1, 4),
+    ("a: [1, -" + "7" * 4301 + "]\n", 1, 8),
+    ("a: " + "1_" * 4400 + "1\n", 1, 4),  # PyYAML drops the underscores: 4401 digits
+    ("b: 1\n? " + "9" * 5000 + "\n: key\n", 2, 3),  # a key (explicit: a plain one is at most 1024 characters)
+])
+def test_an_integer_of_more_digits_than_python_reads_is_an_error_at_it(text, line, column):
+    """PyYAML's int constructor raised ValueError (Python reads at most 4300 digits by default): a
+    traceback out of `tiltlab check` for `tiltlab: 999…9` or `repeat: 777…7`."""
+    d = one_error(load_text, text, "big.yaml")
+    assert (d.code, d.line, d.column) == ("E002", line, column)
+    assert "digits" in d.message
+
+
+def test_a_long_integer_within_the_limit_still_loads():
+    assert load_text("a: " + "9" * 4000 + "\n")["a"] == int("9" * 4000)

@@ -110,3 +110,10 @@ def test_an_exponent_that_is_no_number_is_a_unit_error_at_it(unit, bad):
         u.parse_quantity(f"2 {unit}")
     assert e.value.offset == 2 + unit.index(bad)
     assert "exponent" in str(e.value)
+
+
+def test_a_number_of_thousands_of_digits_is_out_of_range_in_a_short_message():
+    """`set a = 999…9` (5000 digits) is E109, which quoted all 5000 digits."""
+    with pytest.raises(u.UnitError, match="out of range") as e:
+        u.parse_quantity("9" * 5000 + " deg")
+    assert len(str(e.value)) < 80

@@ -42,6 +42,8 @@ CASES = {
     "yaml-billion-laughs": (HEAD + LAUGHS + "steps: [home]\n", "E001", 5, "*a0"),
     "yaml-nested-too-deep": (HEAD + "steps:\n  - " + deep_flow(150, 3) + "\n", "E002", 5, "d101:"),
     "yaml-nested-far-too-deep": (HEAD + "steps:\n  - " + deep_flow(3000, 3) + "\n", "E002", 5, "d101:"),
+    "yaml-integer-too-long": ("tiltlab: " + "9" * 5000 + "\nprocedure: bad\nsteps: [home]\n", "E002", 1, "9"),
+    "yaml-integer-too-long-repeat": (steps("- repeat: " + "7" * 5000, "  steps: [home]"), "E002", 6, "7"),
     "empty-file": ("", "E100", 1, None),
     "only-comments": ("# nothing here\n# at all\n", "E100", 1, None),
     "top-level-list": ("- move inner to 0 deg\n- home\n", "E100", 1, "-"),
