@@ -161,14 +161,17 @@ class _Builder:
         return self.where(tok.start_pos)
 
     # expressions
-    def expr(self, t) -> ir.Expr:
+    def expr(self, t, dim: u.Dim | None = None) -> ir.Expr:
+        """The IR of expression tree t. `dim`: the dimension its place takes (a move's angle, a wait's
+        time), for the "did you mean" of a literal there with an unknown unit (`move inner by 10 asec`:
+        'arcsec', not 'sec'); a sign keeps it, any other operation drops it."""
         try:
             kind = t.data
         except AttributeError:  # a bare Token (?-rules inline single children): the grammar's bug
             raise AssertionError(f"unexpected token {t!r}") from None
         c = t.children
         if kind == "num":
-            return self.quantity(c[0])
+            return self.quantity(c[0], dim)
         if kind == "string":
             return ir.Str(_unquote(c[0], self.loc(c[0])), self.loc(c[0]))
         if kind == "true":
@@ -206,16 +209,16 @@ class _Builder:
             return ir.Binary("^" if op == "**" else str(op), self.expr(left), self.expr(right), self.loc(op))
         if kind == "unop":
             op, operand = c
-            return ir.Unary(str(op), self.expr(operand), self.loc(op))
+            return ir.Unary(str(op), self.expr(operand, dim if str(op) in "+-" else None), self.loc(op))
         raise AssertionError(f"unknown expression rule {kind}")
 
-    def quantity(self, tok) -> ir.Num:
+    def quantity(self, tok, dim: u.Dim | None = None) -> ir.Num:
         text = str(tok)
         loc = self.loc(tok)
         try:
             q = _quantities.get(text)
             if q is None:
-                q = u.parse_quantity(text, what="quantity")
+                q = u.parse_quantity(text, what="quantity", likely=dim)
                 if len(_quantities) < _TREE_CACHE:
                     _quantities[text] = q
         except u.UnitError as e:
@@ -241,7 +244,7 @@ class _Builder:
                 raise _err(loc, "E106", f"frame {frame} is given twice in one move",
                            f"first at column {seen[frame].column}", len(frame))
             seen[frame] = loc
-            expr = self.expr(value)
+            expr = self.expr(value, u.ANGLE)
             _expect_literal(expr, u.ANGLE, f"{frame} {direction}")
             out.append(ir.FrameTarget(frame, expr, str(direction) == "by", loc))
         return tuple(out)
@@ -256,7 +259,7 @@ class _Builder:
             if getattr(c, "data", None) == "targets":
                 targets = self.targets(c)
             elif getattr(c, "data", None) == "rate":
-                rate = self.expr(c.children[1])
+                rate = self.expr(c.children[1], u.ANGULAR_RATE)
                 _expect_literal(rate, u.ANGULAR_RATE, "at")
             elif getattr(c, "type", None) == "NOWAIT":
                 wait = False
@@ -277,21 +280,21 @@ class _Builder:
         if kind == "stop_imu":
             return ir.StopImu(loc)
         if kind == "wait":
-            d = self.expr(c[1])
+            d = self.expr(c[1], u.TIME)
             _expect_literal(d, u.TIME, "wait")
             return ir.Wait(d, loc)
         if kind == "wait_until":
             cond = self.expr(c[2])
-            timeout = self.expr(c[4]) if len(c) > 4 and c[4] is not None else None
+            timeout = self.expr(c[4], u.TIME) if len(c) > 4 and c[4] is not None else None
             if timeout is not None:
                 _expect_literal(timeout, u.TIME, "timeout")
             return ir.WaitUntil(cond, timeout, loc)
         if kind == "settle":
-            d = self.expr(c[1])
+            d = self.expr(c[1], u.TIME)
             _expect_literal(d, u.TIME, "settle")
             return ir.Settle(d, loc)
         if kind == "sample":
-            d = self.expr(c[1])
+            d = self.expr(c[1], u.TIME)
             _expect_literal(d, u.TIME, "sample")
             name = str(c[3]) if len(c) > 3 and c[3] is not None else None
             return ir.Sample(d, name, loc)
@@ -522,10 +525,10 @@ _trees: dict = {}
 _quantities: dict = {}
 
 
-def _parse_expr_text(text: str, where: _Where) -> ir.Expr:
+def _parse_expr_text(text: str, where: _Where, dim: u.Dim | None = None) -> ir.Expr:
     tree = _parse(text, where, "expr")
     try:
-        return _Builder(where).expr(tree)
+        return _Builder(where).expr(tree, dim)
     except RecursionError:
         raise _err(where(0), "E116", "expression nested too deeply") from None
 
@@ -541,9 +544,10 @@ def parse_statement(text: str, span: Span | None = None) -> ir.Stmt:
         raise _err(where(0), "E116", "expression nested too deeply") from None
 
 
-def parse_expression(text: str, span: Span | None = None) -> ir.Expr:
+def parse_expression(text: str, span: Span | None = None, dim: u.Dim | None = None) -> ir.Expr:
+    """An expression string; `dim` as in _Builder.expr (the dimension its place takes, for hints)."""
     span = span or Span("<expression>", 1, 1)
-    return _parse_expr_text(text, _Where(span, text))
+    return _parse_expr_text(text, _Where(span, text), dim)
 
 
 # ---------------------------------------------------------------- YAML structure -> IR
@@ -563,7 +567,7 @@ class _Reader:
             return None
 
     # scalars given as YAML values: text to parse, or a YAML number/bool standing for itself
-    def expr_value(self, value, span: Span, what: str) -> ir.Expr:
+    def expr_value(self, value, span: Span, what: str, dim: u.Dim | None = None) -> ir.Expr:
         if isinstance(value, bool):
             return ir.Bool(value, span.loc)
         if isinstance(value, (int, float)):
@@ -576,7 +580,7 @@ class _Reader:
         if isinstance(value, str):
             if not value.strip():
                 raise _err(span.loc, "E108", f"{what}: empty expression")
-            return parse_expression(value, span)
+            return parse_expression(value, span, dim)
         raise _err(span.loc, "E108", f"{what}: expected an expression, got {_yaml_kind(value)}")
 
     def statement_list(self, seq, span: Span, where: str, depth: int) -> tuple[ir.Stmt, ...]:
@@ -762,12 +766,12 @@ class _Reader:
             return True if v else None
         if not isinstance(v, str):
             raise _err(m.value_loc("approach"), "E108", "approach: expected true, false or an angle such as 0.5 deg")
-        return self.expr_value(v, m.value_span("approach"), "approach")
+        return self.expr_value(v, m.value_span("approach"), "approach", u.ANGLE)
 
     def _time_key(self, m: YMap, key: str) -> ir.Expr | None:
         if key not in m:
             return None
-        expr = self.expr_value(m[key], m.value_span(key), key)
+        expr = self.expr_value(m[key], m.value_span(key), key, u.TIME)
         _expect_literal(expr, u.TIME, key)
         return expr
 
@@ -801,7 +805,7 @@ class _Reader:
             pv = value  # quoted: text
         elif isinstance(value, str):
             try:
-                pv = u.parse_quantity(value, what=f"params.{key}")
+                pv = u.parse_quantity(value, what=f"params.{key}", likely=PARAM_DIMS.get(key))
             except u.UnitError as e:
                 raise _err(vspan.at_offset(e.offset, value), "E109", str(e), e.hint or
                            "a parameter is a quantity such as 2 arcsec; quote it to make it text",

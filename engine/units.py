@@ -81,8 +81,11 @@ UNITS: dict[str, tuple[float, Dim]] = {
 # ones all (a file that may say `seconds` but not `secs` or `minutes` trips over the rule): docs/dsl.md
 # lists exactly these, and tests/test_docs_consistency.py keeps the two equal.
 ALIASES = {
-    "µg": "ug", "μg": "ug", "µrad": "urad", "μrad": "urad", "°": "deg", "degree": "deg",
-    "degrees": "deg", "″": "arcsec", "′": "arcmin",
+    "µg": "ug", "μg": "ug", "radian": "rad", "radians": "rad", "milliradian": "mrad", "milliradians": "mrad",
+    "µrad": "urad", "μrad": "urad", "microradian": "urad", "microradians": "urad",
+    "°": "deg", "degree": "deg", "degrees": "deg",
+    "′": "arcmin", "arcmins": "arcmin", "arcminute": "arcmin", "arcminutes": "arcmin",
+    "″": "arcsec", "arcsecs": "arcsec", "arcsecond": "arcsec", "arcseconds": "arcsec",
     "sec": "s", "secs": "s", "second": "s", "seconds": "s",
     "msec": "ms", "msecs": "ms", "millisecond": "ms", "milliseconds": "ms",
     "µs": "us", "μs": "us", "usec": "us", "usecs": "us", "microsecond": "us", "microseconds": "us",
@@ -96,11 +99,13 @@ class UnitError(ValueError):
     """A unit that cannot be read, with the offset in the unit text where reading stopped and, when
     known, the length of the offending token (so a caret can underline all of it)."""
 
-    def __init__(self, message: str, offset: int = 0, hint: str | None = None, length: int | None = None):
+    def __init__(self, message: str, offset: int = 0, hint: str | None = None, length: int | None = None,
+                 unknown: int | None = None):
         super().__init__(message)
         self.offset = offset
         self.hint = hint
         self.length = length
+        self.unknown = unknown  # an unknown name: its index among the unit's tokens (for parse_unit's hint)
 
 
 def dim_name(dim: Dim) -> str:
@@ -150,33 +155,79 @@ class Quantity:
         return f"{self.value:g}"
 
 
-_TOKEN = re.compile(r"\s*(sqrt\(|[()*/^]|[-+]?\d+(?:/\d+)?|[A-Za-z%µμ°″′√][A-Za-z%µμ°″′√]*)")
+# A unit's tokens: `sqrt(`, an operator or bracket, a (signed, maybe fractional) exponent, a superscript
+# power, a name. Names are read whole, so that a spelling (ALIASES) is one token.
+_TOKEN = re.compile(r"\s*(sqrt\(|[()*/^]|[-+]?\d+(?:/\d+)?|[²³]|[A-Za-z%µμ°″′√][A-Za-z%µμ°″′√]*)")
 
 
 @functools.lru_cache(maxsize=1024)  # a procedure names a handful of units thousands of times
-def parse_unit(text: str) -> tuple[float, Dim]:
-    """Factor to canonical and dimension of a unit expression such as `deg/s^2` or `ug/sqrt(Hz)`."""
-    src = text.strip()
-    for alias, real in sorted(ALIASES.items(), key=lambda kv: -len(kv[0])):
-        if alias in src and not (alias in UNITS):
-            if alias in ("²", "³"):  # superscripts sit right after a unit name: m/s²
-                src = src.replace(alias, real)
-                continue
-            src = re.sub(rf"(?<![A-Za-z]){re.escape(alias)}(?![A-Za-z])", real, src)
-    if not src:
+def parse_unit(text: str, expect: Dim | None = None) -> tuple[float, Dim]:
+    """Factor to canonical and dimension of a unit expression such as `deg/s^2` or `ug/sqrt(Hz)`.
+
+    `expect` is the dimension the caller wants, for the hint of an unknown unit only ("did you mean"
+    a unit that gives that dimension); the caller judges the dimension itself."""
+    tokens = _tokens(text)
+    try:
+        return _parse(tokens, text)
+    except UnitError as e:
+        if e.unknown is not None:
+            e.hint = _unit_hint(tokens, e.unknown, text, expect)
+        raise
+
+
+def _tokens(text: str) -> list[tuple[str, int]]:
+    """(token, offset in `text`) of each token; a spelling in ALIASES stands for the tokens of the unit
+    it spells, each at the spelling's place (so a later error is found where it is in `text`)."""
+    if not text.strip():
         raise UnitError("missing unit", 0)
+    end = len(text.rstrip())
     tokens = []
     pos = 0
-    while pos < len(src):
-        m = _TOKEN.match(src, pos)
+    while pos < end:
+        m = _TOKEN.match(text, pos)
         if not m:
-            raise UnitError(f"unexpected {src[pos]!r} in unit {text!r}", pos)
-        tokens.append((m.group(1), m.start(1)))
+            raise UnitError(f"unexpected {text[pos]!r} in unit {text!r}", pos)
+        tok, off = m.group(1), m.start(1)
+        spelled = ALIASES.get(tok)
+        if spelled is None:
+            tokens.append((tok, off))
+        else:
+            tokens += ((t, off) for t in _SPELLED[spelled])
         pos = m.end()
-    factor, dim, i = _parse_product(tokens, 0, src)
+    return tokens
+
+
+def _parse(tokens, text):
+    factor, dim, i = _parse_product(tokens, 0, text)
     if i != len(tokens):
         raise UnitError(f"unexpected {tokens[i][0]!r} in unit {text!r}", tokens[i][1])
     return factor, dim
+
+
+_SPELLED = {real: [m.group(1) for m in _TOKEN.finditer(real)] for real in set(ALIASES.values())}
+# the names a "did you mean" may offer (not the superscripts, which are no names)
+_NAMES = [*UNITS, *(a for a, real in ALIASES.items() if not real.startswith("^"))]
+
+
+def _unit_hint(tokens, i: int, text: str, expect: Dim | None) -> str | None:
+    """"did you mean" for the unknown name tokens[i]: the closest name; with `expect`, the closest of
+    the names that make the whole unit of that dimension (`10 asec` for an angle: 'arcsec', not
+    'sec'), or, with none close, that dimension's units when the name is the whole unit."""
+    word, off = tokens[i]
+    if expect is None:
+        return suggest(word, _NAMES)
+    fits = []
+    for name in _NAMES:
+        spelled = [(t, off) for t in _SPELLED.get(ALIASES.get(name, ""), [name])]
+        try:
+            if _parse(tokens[:i] + spelled + tokens[i + 1:], text)[1] == expect:
+                fits.append(name)
+        except (UnitError, ArithmeticError):
+            pass
+    hint = suggest(word, fits)
+    if hint is None and len(tokens) == 1 and any(d == expect for _, d in UNITS.values()):
+        hint = f"{dim_name(expect)} units: " + ", ".join(n for n, (_, d) in UNITS.items() if d == expect)
+    return hint
 
 
 def _parse_product(tokens, i, src):
@@ -212,8 +263,8 @@ def _parse_power(tokens, i, src):
     elif tok == "1":
         factor, dim = 1.0, DIMENSIONLESS
         i += 1
-    else:
-        raise UnitError(f"unknown unit {tok!r}", off, hint=suggest(tok, [*UNITS, *ALIASES]), length=len(tok))
+    else:  # parse_unit gives the hint, which depends on the other tokens
+        raise UnitError(f"unknown unit {tok!r}", off, length=len(tok), unknown=i)
     if i < len(tokens) and tokens[i][0] == "^":
         if i + 1 >= len(tokens):
             raise UnitError("missing exponent after '^'", len(src))
@@ -247,11 +298,13 @@ def _short(token: str) -> str:
 _QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
 
 
-def parse_quantity(text: str | float | int, expect: Dim | None = None, *, what: str = "value") -> Quantity:
+def parse_quantity(text: str | float | int, expect: Dim | None = None, *, what: str = "value",
+                   likely: Dim | None = None) -> Quantity:
     """Read `2 arcsec`, `1 ug`, `9.80665 m/s^2`. A bare number is dimensionless.
 
     With `expect`, a quantity of another dimension, or a bare number where a dimension is expected,
-    is an error that names both dimensions.
+    is an error that names both dimensions. `likely` is the dimension a caller that judges it itself
+    expects: an unknown unit's "did you mean" offers units of that dimension (as with `expect`).
     """
     if isinstance(text, bool):
         raise UnitError(f"{what}: expected a quantity, got {text!r}")
@@ -264,7 +317,7 @@ def parse_quantity(text: str | float | int, expect: Dim | None = None, *, what: 
         number, unit = m.group(1), m.group(2)
         if unit:
             try:
-                factor, dim = parse_unit(unit)
+                factor, dim = parse_unit(unit, expect or likely)
             except UnitError as e:
                 raise UnitError(f"{what}: {e}", m.start(2) + e.offset, e.hint, e.length) from None
             q = Quantity(float(number) * factor, dim, unit)

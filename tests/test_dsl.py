@@ -275,3 +275,23 @@ def test_positions_in_folded_scalars_split_the_file_once_not_once_per_position(m
     middle = proc.steps[-1].stmt.targets[1]
     assert (middle.loc.line, middle.loc.column) == (3 + 3 * n, 5)
     assert Counting.splits == 1
+
+
+@pytest.mark.parametrize("statement, hint", [
+    ("move inner by 10 asec", "did you mean 'arcsec'?"),
+    ("move inner by -10 asec", "did you mean 'arcsec'?"),
+    ("move inner to 5 deg at 1 deg/secnd", "did you mean 'second'?"),
+    ("wait 5 furlong", "time units: s, ms, us, min, h"),
+    ("wait until table.in_position timeout 3 degs", "time units: s, ms, us, min, h"),  # 'deg' is nearest
+])
+def test_a_misspelt_unit_where_a_dimension_is_expected_gets_a_unit_of_it(statement, hint):
+    (d,) = error(stmt, statement)
+    assert d.code == "E109" and d.hint == hint
+
+
+def test_a_misspelt_unit_in_a_parameter_of_known_dimension_gets_a_unit_of_it():
+    (d,) = error(dsl.parse_procedure, "tiltlab: 1\nprocedure: t\nparams: {step: 10 asec}\nsteps:\n  - wait 1 s\n", "f.yaml")
+    assert (d.code, d.hint) == ("E109", "did you mean 'arcsec'?")
+    (d,) = error(dsl.parse_procedure, "tiltlab: 1\nprocedure: t\nsteps:\n  - start imu\n  - measure: step inner by 1 arcsec\n"
+                 "    axes: [x]\n    dwell: 5 secnds\n", "f.yaml")
+    assert (d.code, d.hint) == ("E109", "did you mean 'seconds'?")

@@ -132,10 +132,10 @@ def test_bad_station_points_at_the_place(old, new, needle, code, message):
 
 
 def test_unit_error_column_is_inside_the_value():
-    text = edited("accuracy: 1 arcsec}\n    middle", "accuracy: 1 arcsecs}\n    middle")
+    text = edited("accuracy: 1 arcsec}\n    middle", "accuracy: 1 arcsecz}\n    middle")
     d = error_of(text)
     line = text.splitlines()[d.line - 1]
-    assert line[d.column - 1:].startswith("arcsecs")
+    assert line[d.column - 1:].startswith("arcsecz")
     assert d.hint == "did you mean 'arcsec'?"
 
 

@@ -117,3 +117,66 @@ def test_a_number_of_thousands_of_digits_is_out_of_range_in_a_short_message():
     with pytest.raises(u.UnitError, match="out of range") as e:
         u.parse_quantity("9" * 5000 + " deg")
     assert len(str(e.value)) < 80
+
+
+@pytest.mark.parametrize("text, arcsec", [
+    ("10 arcsecond", 10), ("10 arcseconds", 10), ("10 arcsecs", 10),
+    ("2 arcminute", 120), ("2 arcminutes", 120), ("2 arcmins", 120),
+    ("1 radian", 3600 * 180 / math.pi), ("1 radians", 3600 * 180 / math.pi),
+    ("1 milliradian", 3.6 * 180 / math.pi), ("2 milliradians", 7.2 * 180 / math.pi),
+    ("1 microradian", 3.6e-3 * 180 / math.pi), ("1 microradians", 3.6e-3 * 180 / math.pi),
+    ("1 arcseconds/s", 1),
+])
+def test_the_usual_spellings_of_angle_units_are_accepted(text, arcsec):
+    """`step: 10 arcseconds` was E109 ("did you mean 'seconds'?") although `seconds` was accepted."""
+    q = u.parse_quantity(text)
+    assert q.value == pytest.approx(math.radians(arcsec / 3600), rel=1e-12)
+    assert q.dim == (u.ANGULAR_RATE if "/s" in text else u.ANGLE)
+
+
+@pytest.mark.parametrize("text, expect, hint", [
+    ("10 asec", u.ANGLE, "did you mean 'arcsec'?"),  # 'sec' is nearer, and a time
+    ("10 arcsecondz", u.ANGLE, "did you mean 'arcsecond'?"),
+    ("10 secnds", u.TIME, "did you mean 'seconds'?"),
+    ("1 deg/secnd", u.ANGULAR_RATE, "did you mean 'second'?"),  # the unknown part of a compound
+    ("1 arcsecnd/s", u.ANGULAR_RATE, "did you mean 'arcsecond'?"),
+    ("3 furlong", u.TIME, "time units: s, ms, us, min, h"),  # nothing near: the dimension's units
+    ("1 arcmn", u.ANGLE, "did you mean 'arcmin'?"),
+])
+def test_an_unknown_unit_gets_a_suggestion_of_the_expected_dimension(text, expect, hint):
+    with pytest.raises(u.UnitError) as e:
+        u.parse_quantity(text, expect)
+    assert e.value.hint == hint
+
+
+def test_a_suggested_unit_always_has_the_expected_dimension():
+    """Every unit and spelling with one letter dropped or doubled, where any dimension is expected:
+    a 'did you mean' names a unit that gives that dimension, or there is none."""
+    words = [w for w in [*u.UNITS, *u.ALIASES] if len(w) > 2 and w.isalpha()]
+    dims = [u.ANGLE, u.TIME, u.FREQUENCY, u.ACCELERATION, u.ANGULAR_RATE, u.DIMENSIONLESS]
+    tried = 0
+    for word in words:
+        for typo in {word[:i] + word[i + 1:] for i in range(len(word))} | {word + word[-1]}:
+            if typo in u.UNITS or typo in u.ALIASES:
+                continue
+            for dim in dims:
+                for unit in (typo, f"{typo}/s"):
+                    with pytest.raises(u.UnitError) as e:
+                        u.parse_unit(unit, dim)
+                    tried += 1
+                    if e.value.hint and e.value.hint.startswith("did you mean"):
+                        name = e.value.hint.split("'")[1]
+                        assert u.parse_unit(unit.replace(typo, name, 1))[1] == dim, (unit, dim, name)
+    assert tried > 1000
+
+
+@pytest.mark.parametrize("text, word", [
+    ("2 degrees/sekond", "sekond"), ("2 µg/sqrt(Hx)", "Hx"), ("2 m/s²/foo", "foo"), ("2 ug/rtHz/sekond", "sekond"),
+    ("2 ″/sekond", "sekond"),
+])
+def test_an_unknown_unit_after_another_spelling_is_found_where_it_is(text, word):
+    """The spellings were replaced in the text before it was read, so the place of a later unknown
+    unit was off by the difference in length (`degrees` → `deg`: 4 columns early)."""
+    with pytest.raises(u.UnitError) as e:
+        u.parse_quantity(text)
+    assert (e.value.offset, e.value.length) == (text.index(word), len(word))
