@@ -40,11 +40,14 @@ class _Node:
 def _node(cls):
     """@dataclass(frozen=True) for an IR class (see _Node)."""
     cls = fields_only(cls)
-    _PENDING.append(cls)
+    if _PENDING is None:  # made after this module's import: its __init__ on its own
+        compile_inits([cls])
+    else:
+        _PENDING.append(cls)
     return cls
 
 
-_PENDING: list[type] = []
+_PENDING: list[type] | None = []  # this module's classes, whose __init__s are compiled at its end
 
 
 # ---------------------------------------------------------------- expressions
@@ -326,4 +329,4 @@ class Procedure(_Node):
 
 
 compile_inits(_PENDING)
-del _PENDING
+_PENDING = None

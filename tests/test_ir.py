@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from tiltlab.engine import dsl, ir
+from tiltlab.engine.diagnostics import Loc
 
 from dataclass_twin import reference
 
@@ -59,3 +60,20 @@ def test_compare_false_fields_are_left_out_and_nodes_stay_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         a.steps[0].stmt.loc = None
     assert (ir.Home(a.steps[0].loc) == 1) is False and ir.Home.__eq__(a.steps[0].stmt, 1) is NotImplemented
+
+
+def test_a_class_made_with_node_after_the_import_is_a_whole_ir_class():
+    """ir.py deleted _PENDING once its own classes were built, so a later `@_node` raised NameError."""
+
+    @ir._node
+    class Later(ir._Node):
+        value: float
+        loc: Loc
+        unit: str = ""
+
+    a, b = Later(1.5, Loc("f.yaml", 2, 3)), Later(1.5, Loc("f.yaml", 2, 3))
+    assert a == b and hash(a) == hash(b) and a != Later(2.0, a.loc)
+    ref = reference(Later)(1.5, Loc("f.yaml", 2, 3))
+    assert repr(a) == repr(ref) and a.unit == ""
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.value = 2.0
