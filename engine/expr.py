@@ -123,7 +123,8 @@ def _same_dim(a: u.Quantity, b: u.Quantity, loc: Loc, op: str) -> None:
         hint = None
         if u.DIMENSIONLESS in (a.dim, b.dim):
             other = b.dim if a.dim == u.DIMENSIONLESS else a.dim
-            hint = f"give the number a unit, e.g. {u.EXAMPLE_UNIT.get(other, '')}".rstrip(", e.g. ")
+            example = u.EXAMPLE_UNIT.get(other)
+            hint = f"give the number a unit, e.g. {example}" if example else "give the number a unit"
         raise EvalError(loc, "E305", f"'{op}' between {u.dim_name(a.dim)} and {u.dim_name(b.dim)}", hint)
 
 

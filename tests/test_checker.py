@@ -236,6 +236,16 @@ def test_types_and_dimensions_of_computed_values(paper):
     assert codes(run("  - assert table.inner > 1 deg\n", paper)) == ["E407"]
 
 
+@pytest.mark.parametrize("steps, hint", [
+    ("  - set a = 1 ug + 1\n", "give the number a unit, e.g. 1 ug"),  # was cut to "e.g. 1 u"
+    ("  - set a = 2 s - 1\n", "give the number a unit, e.g. 60 s"),
+    ("  - set a = 1 m^2 + 1\n", "give the number a unit"),  # a dimension without an example
+])
+def test_a_number_added_to_a_quantity_gets_a_whole_example_unit(paper, steps, hint):
+    (d,) = run(steps, paper).errors
+    assert (d.code, d.hint) == ("E305", hint)
+
+
 def test_if_on_a_live_signal_checks_both_branches(paper):
     r = run("  - start imu\n  - if: imu.temp > 30 degC\n    then:\n      - move inner by 0.01 arcsec\n"
             "    else:\n      - move outer by 0.01 arcsec\n", paper)
