@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -188,8 +187,6 @@ def bench_runtime_scan(seconds: float) -> None:
     another process: Modbus table on TCP, IMU binary frames on a pty."""
     import os
     import subprocess
-    import tempfile
-    import threading
 
     from tiltlab.drivers.clock import RealClock
     from tiltlab.drivers.factory import make_drivers

@@ -21,7 +21,6 @@ import json
 import math
 import secrets
 import threading
-import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from importlib import resources

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import math
 
-from . import criteria
-
 # The paper's own case, for which its eq. (17) and (18) are printed: a 2″ step of each moved frame
 # against a 1 µg bound (k = bound / (g·Δθ) ≈ 0.1). Another bound or step has other ranges; there the
 # exact check of the increments against the procedure's own bound (E410, W451) judges the pose.

@@ -292,7 +292,7 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
     copies = {k: str(v) for k, v in (copies or {}).items()}
     try:
         doc = load_text(text, file)
-    except DiagnosticError as e:
+    except DiagnosticError:
         if _starts_as_mapping(text):  # a station file with a YAML mistake: show the line
             raise
         raise _not_a_station(file, Loc(file, 1, 1)) from None

@@ -7,7 +7,6 @@ import sys
 import threading
 from pathlib import Path
 
-import pytest
 
 from tiltlab.drivers.emulators import control
 

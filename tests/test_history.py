@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from pg_server import pg_server, pg_url  # noqa: F401  (fixtures)
-from runtime_helpers import PAPER_STATION, TILTLAB, run_cli, station_variant, write_procedure
+from runtime_helpers import PAPER_STATION, TILTLAB, station_variant, write_procedure
 from tiltlab.engine import history as hist
 from tiltlab.engine.cmd_run import start_run
 
