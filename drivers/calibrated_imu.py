@@ -88,7 +88,7 @@ class CalibratedImu:
     def close(self) -> None:
         self.calibrated_from.close()
 
-    def __getattr__(self, name):  # extras of the wrapped driver (stall, samples_at, connect, …)
+    def __getattr__(self, name):  # extras of the wrapped driver (stall, connect, …)
         return getattr(self.__dict__["calibrated_from"], name)
 
 

@@ -571,8 +571,3 @@ def encode(fmt: str, seq, t, accel, temp, gyro=None) -> bytes:
     if fmt == "binary":
         return encode_binary(seq, accel, temp, gyro)
     raise ValueError(f"unknown IMU frame format {fmt!r}; one of {', '.join(FORMATS)}")
-
-
-def zlib_crc32(frame: bytes) -> int:
-    """The reference the vectorised CRC is tested against."""
-    return zlib.crc32(frame) & 0xFFFFFFFF

@@ -293,13 +293,6 @@ class SimImu:
     def samples_produced(self) -> int:
         return self._seq
 
-    def samples_at(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
-        """Times and outputs of grid samples [k0, k1) computed so far (tests, emulators)."""
-        i0, i1 = k0 - self._kb, k1 - self._kb
-        if i0 < 0 or k1 > self._ke:
-            raise IndexError("samples not in the buffer")
-        return self._t[i0:i1], self._out[i0:i1]
-
     # -- internals ----------------------------------------------------------------------------
 
     def _check_open(self) -> None:

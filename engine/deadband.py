@@ -95,11 +95,6 @@ def back_time(station, delta, sizes) -> float:
                default=0.0)
 
 
-def excursion_time(station, sizes) -> float:
-    """Out and back at the frames' limits (s), settling not included."""
-    return 2.0 * max((g.move_time(s) for g, s in zip(station.gimbals, sizes) if s), default=0.0)
-
-
 @record
 class PlayHistory:
     """The play's offset per axis (g) and what moved since the last slew."""

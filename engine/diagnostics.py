@@ -22,9 +22,6 @@ class Loc:
     def __str__(self) -> str:
         return f"{self.file}:{self.line}:{self.column}"
 
-    def shifted(self, columns: int) -> "Loc":
-        return Loc(self.file, self.line, self.column + columns)
-
 
 @frozen
 class Diagnostic:

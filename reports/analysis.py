@@ -208,15 +208,6 @@ def student_k(k: float, dof: float | None) -> float:
     return x + g1 / v + g2 / v ** 2 + g3 / v ** 3 + g4 / v ** 4
 
 
-def welch_dof(s1: float, n1: float, s2: float, n2: float) -> float | None:
-    """Welch–Satterthwaite degrees of freedom of sqrt(s1² + s2²) with n1, n2 degrees of freedom each."""
-    num = (s1 * s1 + s2 * s2) ** 2
-    den = (s1 ** 4 / n1 if n1 > 0 else 0.0) + (s2 ** 4 / n2 if n2 > 0 else 0.0)
-    if num == 0.0 or den == 0.0:
-        return None
-    return num / den
-
-
 def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: float | None) -> int:
     """Samples lost from the window [t0, t1] (the samples `sl`), by the one accounting the runtime
     uses too (engine/windows.py lost_samples): a hardware window whose mapped sample times jitter by
@@ -233,10 +224,6 @@ def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: floa
                         int(seq[sl.stop]) if sl.stop < len(samples) else None, t0_us, t1_us, rate)
 
 
-def window_stats(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
-    return window_stats_many(samples, [(t0, t1)], rate)[0]
-
-
 # Rows of samples per chunk of consecutive windows (in time): found, batched by length, computed, and
 # their pages given back (resident.release_rows) before the next; 24 MB of samples.bin records.
 CHUNK_ROWS = 1 << 19
@@ -249,7 +236,7 @@ THREADS = min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity"
 
 
 def window_stats_many(samples: Samples, spans, rate: float | None) -> list[WindowStats]:
-    """`window_stats` of many windows [(t0, t1), …] at once, in the order given.
+    """The WindowStats of many windows [(t0, t1), …] at once, in the order given.
 
     The windows are taken in time order, a chunk of consecutive ones at a time; in a chunk, windows of
     equal length are stacked into one (windows × 3, n) array and reduced along its rows

@@ -200,19 +200,6 @@ def moving_average(x: np.ndarray, width: int) -> np.ndarray:
     return (c[hi] - c[lo]) / (hi - lo)
 
 
-def block_means(t: np.ndarray, x: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray]:
-    """Reduce a series to at most `max_points` block means (for plots); x may be (n,) or (n, k)."""
-    n = t.shape[0]
-    if n <= max_points:
-        return np.asarray(t, float), np.asarray(x, float)
-    b = int(math.ceil(n / max_points))
-    m = (n // b) * b
-    tb = np.asarray(t[:m], float).reshape(-1, b).mean(axis=1)
-    xs = np.asarray(x[:m], float)
-    xb = xs.reshape((-1, b) + xs.shape[1:]).mean(axis=1)
-    return tb, xb
-
-
 # ------------------------------------------------------------------ the fast path (one pass of sums)
 
 def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False

@@ -50,18 +50,6 @@ def from_means(rows: list[dict], axes: tuple[str, ...], *, expected_g: dict | No
     return blocks
 
 
-def from_analysis(an, axes: tuple[str, ...] | None = None) -> list[TableBlock]:
-    """The same layout from a run's analysis: one block per repeat group (a pose)."""
-    blocks = []
-    by_id = {m.id: m for m in an.measurements}
-    for g in an.groups:
-        ax = tuple(a for a in AXES if a in (axes or g.axes))
-        cap = ", ".join(f"{f} = {float(v):.6g}°" for f, v in g.pose_deg.items())
-        rows = [TableRow(by_id[i].repeat, {a: by_id[i].results[a] for a in ax}) for i in g.measurement_ids]
-        blocks.append(TableBlock(cap, rows))
-    return blocks
-
-
 def render_text(blocks: list[TableBlock], axes: tuple[str, ...], *, paper_sign: bool = False,
                 digits: int = 6) -> str:
     """Plain-text table in the paper's layout; values in g with `digits` decimals as the paper prints."""

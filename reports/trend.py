@@ -22,10 +22,6 @@ def _when(rec) -> datetime | None:
         return None
 
 
-def _ug(v) -> str:
-    return "—" if v is None else f"{v * 1e6:.4g}"
-
-
 def resolution_points(records) -> dict[str, list[tuple[int, datetime, float | None, float | None]]]:
     """Per axis, (run number, start time, lower_g, upper_g) of each run whose bracket has an end."""
     out: dict[str, list] = {}
