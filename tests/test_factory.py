@@ -59,11 +59,30 @@ def test_the_paper_station_builds_simulated_drivers():
     assert imu.seed == 3 and imu.table is table
 
 
+def errors_of(station):
+    with pytest.raises(DiagnosticError) as e:
+        validate_station(station)
+    return e.value.diagnostics
+
+
 def test_validation_is_repeatable():
+    """`tiltlab run` validates a station in its check and again when it builds the drivers (and a
+    station's Settings remember the keys read): each pass on the same station finds what the first
+    did, nothing for a good one, the same errors for a bad one."""
     st = parse_station(text(), "st.yaml")
-    validate_station(st)
-    validate_station(st)
-    make_drivers(st, VirtualClock())
+    assert validate_station(st) is None
+    assert validate_station(st) is None
+    table, imu = make_drivers(st, VirtualClock())  # a third pass
+    assert isinstance(table, SimTurntable) and isinstance(imu, SimImu)
+    # misspelt keys of the table's and the IMU's own sections, whose Settings live on the station
+    bad = parse_station(text(**{"  sim: {settle": "  sims: {settle", "  resolution: 10 ug": "  resolutoin: 10 ug"}),
+                        "st.yaml")
+    first = errors_of(bad)
+    assert [(d.code, d.line, d.column) for d in first] == [("E201", 5, 3), ("E201", 12, 3)]
+    assert errors_of(bad) == first
+    with pytest.raises(DiagnosticError) as e:
+        make_drivers(bad, VirtualClock())
+    assert e.value.diagnostics == first
 
 
 @pytest.mark.parametrize("old, new, line, column, hint", [
