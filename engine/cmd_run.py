@@ -340,14 +340,21 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
     else:  # no page: asyncio and the server's modules are not imported (20 ms of a virtual-time run)
         live = contextlib.nullcontext(None)
     with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)
-        indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
-        with live as page:  # docs/console.md
-            summary, result = _run_display(proc, duration, lambda obs, early: start(
-                file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
-                proc=proc, station=station, unit=unit, on_result=early), extra=(indexer, page, fifo),
-                then=lambda r: indexer.finish(r.run_dir))  # the row while the figures are drawn
-            indexer.finish(result.run_dir)  # (done already when the summary came early)
+        indexer = Indexer(database_url(out, station), warn=_warn)
+        try:
+            with live as page:  # docs/console.md
+                summary, result = _run_display(proc, duration, lambda obs, early: start(
+                    file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
+                    proc=proc, station=station, unit=unit, on_result=early), extra=(indexer, page, fifo),
+                    then=lambda r: indexer.finish(r.run_dir))  # the row while the figures are drawn
+                indexer.finish(result.run_dir)  # (done already when the summary came early)
+        finally:
+            indexer.close()  # a bounded wait for the rows (engine/history.py)
     _finish(summary, result, proc)
+
+
+def _warn(message: str) -> None:
+    click.echo(message, err=True)
 
 
 @click.command("resume")
@@ -389,11 +396,14 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
     from .history import Indexer, database_url
 
     with fifo:
-        indexer = Indexer(database_url(run_dir.parent, plan.station), warn=lambda m: click.echo(m, err=True))
-        summary, result = _run_display(proc, None, lambda obs, early: run_resume(
-            plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo),
-            then=lambda r: indexer.finish(run_dir))
-        indexer.finish(run_dir)
+        indexer = Indexer(database_url(run_dir.parent, plan.station), warn=_warn)
+        try:
+            summary, result = _run_display(proc, None, lambda obs, early: run_resume(
+                plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo),
+                then=lambda r: indexer.finish(run_dir))
+            indexer.finish(run_dir)
+        finally:
+            indexer.close()
     _finish(summary, result, proc)
 
 

@@ -4,7 +4,8 @@ Each run is indexed twice by `tiltlab run`: when its journal's `run_start` is wr
 `running`) and after its reports are written (its status, times and, from result.json, the per-axis
 resolution brackets and any calibration parameters). The run folder stays the record; the index is
 a copy that `tiltlab runs --rebuild` makes again from the folders, so nothing is lost when the
-database is.
+database is, and a run never waits long for it: the Indexer writes from a thread of its own, with
+short timeouts, and the run waits for it at its end for RUN_WAIT_S at most.
 
 Identity. A run's key is derived from its journal's first `run_start` (wall time to the millisecond,
 station, procedure and its sha256): the same key whether it is indexed at start, at end, after a
@@ -19,11 +20,13 @@ carries its version (table `schema_version`); `connect` applies the missing migr
 
 from __future__ import annotations
 
+import collections
 import hashlib
 import json
 import os
 import socket
 import sqlite3
+import threading
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -289,7 +292,11 @@ def describe(url: str) -> str:
 class History:
     """One connection to the index; use as a context manager. All writes are upserts on run_key."""
 
-    def __init__(self, url: str):
+    def __init__(self, url: str, *, connect_timeout_s: int = 10, statement_timeout_s: float | None = None,
+                 busy_timeout_s: float = 30.0):
+        """`connect_timeout_s`: PostgreSQL's connection (libpq takes 2 s at least); `statement_timeout_s`:
+        each PostgreSQL statement, a lock wait included (None: the server's setting); `busy_timeout_s`:
+        how long a SQLite write waits for another writer's lock."""
         self.url = url
         self.pg = is_postgres(url)
         try:
@@ -298,12 +305,19 @@ class History:
 
                 # autocommit: each `transaction()` below is a real BEGIN/COMMIT (in psycopg's default
                 # mode a read would leave a transaction open and every later one a mere savepoint)
-                self.conn = psycopg.connect(url, connect_timeout=10, autocommit=True)
+                self.conn = psycopg.connect(url, connect_timeout=connect_timeout_s, autocommit=True)
+                if statement_timeout_s is not None:  # set_config, not SET: SET takes no parameter
+                    try:
+                        self.conn.execute("SELECT set_config('statement_timeout', %s, false)",
+                                          (str(max(1, round(statement_timeout_s * 1000))),))
+                    except BaseException:
+                        self.conn.close()
+                        raise
             else:
                 Path(url).parent.mkdir(parents=True, exist_ok=True)
                 # autocommit mode: every transaction is opened explicitly (BEGIN IMMEDIATE), so two
                 # writers on one file wait for each other instead of failing on a lock upgrade
-                self.conn = sqlite3.connect(url, timeout=30.0, isolation_level=None)
+                self.conn = sqlite3.connect(url, timeout=busy_timeout_s, isolation_level=None)
                 self.conn.execute("PRAGMA foreign_keys = ON")
         except Exception as e:  # psycopg.OperationalError, sqlite3.OperationalError, OSError
             raise HistoryError(f"cannot open the run history {describe(url)}: {e}".strip()) from None
@@ -464,11 +478,22 @@ class _SqliteTx:
 
 # ------------------------------------------------------------------ the observer of `tiltlab run`
 
+# An index write is a copy of what the run folder holds (`tiltlab runs --rebuild` makes it again), so
+# a database that is slow or has hung must not hold the run up: the writes go to a thread of their
+# own, with short timeouts, and the run waits for them at its end for RUN_WAIT_S at most.
+WRITE_CONNECT_TIMEOUT_S = 2  # libpq's shortest
+WRITE_STATEMENT_TIMEOUT_S = 2.0
+WRITE_BUSY_TIMEOUT_S = 2.0
+RUN_WAIT_S = 0.5
+
 
 class Indexer:
     """Indexes the run at its start (from the runtime's run_start event) and at its end (`finish`,
-    once result.json is on disk). A database that cannot be reached costs a warning, never the run:
-    `tiltlab runs --rebuild` indexes the folder later."""
+    once result.json is on disk). The rows are made where they are asked for (on the scan thread, the
+    start row: the journal's first line) and written by a daemon thread, in order; `close` waits for
+    them a bounded time and warns about every write that failed or has not ended. A database that
+    cannot be reached costs a warning, never the run: `tiltlab runs --rebuild` indexes the folder
+    later."""
 
     tick_every = 1 << 30  # it needs no ticks
     tick_seconds = 1e9
@@ -479,6 +504,11 @@ class Indexer:
         self.warn = warn or (lambda msg: None)
         self.failed = False
         self.finished: Path | None = None
+        self._cv = threading.Condition()
+        self._queue: collections.deque[tuple[RunRecord, bool]] = collections.deque()
+        self._writing = False
+        self._thread: threading.Thread | None = None
+        self._errors: list[str] = []
 
     def open_run(self, run_dir) -> None:
         self.run_dir = Path(run_dir)
@@ -506,12 +536,69 @@ class Indexer:
                 self._write(rec, final=True)
 
     def _write(self, rec: RunRecord | None, final: bool) -> None:
+        """Queue one row for the writer thread. A final row makes the run's rows still queued before it
+        needless (it holds all they hold), so they are dropped: a hung database then costs one
+        connection timeout, not one per row."""
         if rec is None:
             return
-        try:
-            with History(self.url) as h:
-                h.upsert(rec, final=final)
-        except Exception as e:  # the run must go on; say so once per write
-            self.failed = True
-            self.warn(f"warning: run history {describe(self.url)} not updated ({type(e).__name__}: {e}); "
+        with self._cv:
+            if final:
+                kept = [q for q in self._queue if q[0].run_key != rec.run_key]
+                self._queue.clear()
+                self._queue.extend(kept)
+            self._queue.append((rec, final))
+            if self._thread is None:
+                # a daemon: a write still waiting for the database when the run ends must not keep the
+                # process alive (the transaction it is in is then never committed: the row stays as it was)
+                self._thread = threading.Thread(target=self._writer, name="tiltlab-history", daemon=True)
+                self._thread.start()
+
+    def _writer(self) -> None:
+        """Writes the queue out, then ends: an idle thread would keep the report from forking its
+        figures' second process (reports/figure_jobs.can_fork wants this process's only thread)."""
+        while True:
+            with self._cv:
+                if not self._queue:
+                    self._thread = None
+                    self._cv.notify_all()
+                    return
+                rec, final = self._queue.popleft()
+                self._writing = True
+            error = None
+            try:
+                self._store(rec, final)
+            except Exception as e:  # the run must go on; close() says so
+                error = f"{type(e).__name__}: {e}".strip()
+            with self._cv:
+                self._writing = False
+                if error is not None:
+                    self.failed = True
+                    if error not in self._errors:
+                        self._errors.append(error)
+                self._cv.notify_all()
+
+    def _store(self, rec: RunRecord, final: bool) -> None:
+        with History(self.url, connect_timeout_s=WRITE_CONNECT_TIMEOUT_S, statement_timeout_s=WRITE_STATEMENT_TIMEOUT_S,
+                     busy_timeout_s=WRITE_BUSY_TIMEOUT_S) as h:
+            h.upsert(rec, final=final)
+
+    def wait(self, timeout_s: float) -> bool:
+        """True once every queued row is written (or has failed); False if `timeout_s` passed first."""
+        with self._cv:
+            return self._cv.wait_for(lambda: not self._queue and not self._writing, timeout=max(0.0, timeout_s))
+
+    def close(self, timeout_s: float = RUN_WAIT_S) -> bool:
+        """The run's end: wait at most `timeout_s` for the rows, then warn once about each distinct
+        failure and about rows not written yet. True when every row is in the database."""
+        done = self.wait(timeout_s)
+        with self._cv:
+            errors, self._errors = self._errors, []
+        for error in errors:
+            self.warn(f"warning: run history {describe(self.url)} not updated ({error}); "
                       f"`tiltlab runs --rebuild` indexes the run folder later")
+        if not done:
+            self.failed = True
+            self.warn(f"warning: run history {describe(self.url)} not updated within {timeout_s:g} s (the database "
+                      f"has not answered); the run does not wait for it: `tiltlab runs --rebuild` indexes the "
+                      f"run folder later")
+        return done and not errors

@@ -245,3 +245,16 @@ def test_the_sample_file_is_laid_out_as_docs_run_folder_says():
         assert kind == {"i": "int64", "f": "float64"}[dt.kind]
     assert samplefile.HEADER_BYTES == 128 and "offset=128" in text and "Bytes 0–127: the header" in flat
     assert samplefile.CSV_ROW % (0, 0.0, 1.2e-6, -3.4e-6, -1.0000021, 25.0) in text
+
+
+def test_the_index_write_limits_docs_history_states_are_the_indexers():
+    """docs/history.md gives the run's wait for its rows and each write's timeouts as figures."""
+    from tiltlab.engine import history
+
+    flat = " ".join(_text(REPO / "docs" / "history.md").split())
+    assert f"waits for its rows {history.RUN_WAIT_S:g} s at most" in flat
+    assert f"delays a run by at most {history.RUN_WAIT_S:g} s" in flat
+    assert f"not updated within {history.RUN_WAIT_S:g} s" in flat
+    assert f"{history.WRITE_CONNECT_TIMEOUT_S:g} s to connect to PostgreSQL" in flat
+    assert f"{history.WRITE_STATEMENT_TIMEOUT_S:g} s for each of its statements" in flat
+    assert f"{history.WRITE_BUSY_TIMEOUT_S:g} s for a SQLite file another writer has locked" in flat

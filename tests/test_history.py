@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import sqlite3
 import subprocess
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -55,7 +57,7 @@ def _run(tmp_path, db_url, *, name="h", unit=None, station=PAPER_STATION, out=No
     idx = hist.Indexer(db_url)
     res = start_run(str(proc), out=out or tmp_path / "runs", observer=idx, unit=unit, seed=seed)
     idx.finish(res.run_dir)
-    assert not idx.failed
+    assert idx.close(30) and not idx.failed  # its rows are written by a thread of its own: all of them
     return res
 
 
@@ -64,6 +66,7 @@ def test_a_run_is_indexed_when_it_starts_and_again_when_it_ends(tmp_path, db_url
 
     class Probe(hist.Indexer):
         def step_start(self, step):  # while the run goes, the index already has it, as running
+            assert self.wait(30)  # the writer thread has written what was queued
             with hist.History(db_url) as h:
                 seen.append([(r.status, r.unit) for r in h.runs()])
 
@@ -72,6 +75,7 @@ def test_a_run_is_indexed_when_it_starts_and_again_when_it_ends(tmp_path, db_url
     res = start_run(str(proc), out=tmp_path / "runs", observer=idx, unit="SN-7")
     assert seen and seen[0] == [("running", "SN-7")]
     idx.finish(res.run_dir)
+    assert idx.close(30)
     with hist.History(db_url) as h:
         (rec,) = h.runs()
     assert rec.status == "completed" and rec.unit == "SN-7" and rec.procedure == "h" and rec.station == "paper"
@@ -290,3 +294,61 @@ def test_two_simulated_stations_write_one_postgresql_at_once_and_each_run_is_lis
     (a, b) = sorted(runs, key=lambda x: x["started_at"])
     assert b["started_at"] < a["ended_at"]
     assert not (tmp_path / "runs1" / hist.SQLITE_NAME).exists()  # nothing went to a local SQLite file
+
+
+class BlackHole:
+    """A TCP listener on 127.0.0.1 that accepts every connection and never answers: a database host
+    whose server has hung (or a firewall that lets the handshake through). The test's own thread
+    accepts; the connections are held open, never read nor written, until the end."""
+
+    def __init__(self):
+        self.sock = socket.create_server(("127.0.0.1", 0), backlog=16)
+        self.port = self.sock.getsockname()[1]
+        self.accepted: list[socket.socket] = []
+        self.thread = threading.Thread(target=self._accept, daemon=True)
+        self.thread.start()
+
+    def _accept(self):
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:  # closed: the test is over
+                return
+            self.accepted.append(conn)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.sock.close()
+        for c in self.accepted:
+            c.close()
+        self.thread.join(5)
+
+
+def test_a_database_that_never_answers_delays_tiltlab_run_by_less_than_a_second(tmp_path, db_url):
+    """The index's writes leave the run's path: a database that accepts the connection and never
+    answers costs the run at most a second (it cost two connection timeouts, 20 s), a warning, and a
+    row that `tiltlab runs --rebuild` writes later into a database that works."""
+    proc = write_procedure(tmp_path, STEPS, name="hole", params=PARAMS)
+
+    def timed(out, db):
+        t0 = time.monotonic()
+        r = cli(["run", str(proc), "--out", out], tmp_path, TILTLAB_DB=db)
+        wall_s = time.monotonic() - t0
+        assert r.returncode == 0, r.stderr
+        return wall_s, r
+
+    # the same run against a database that answers, twice: the bound is the faster plus one second
+    baseline_s = min(timed(f"base{i}", db_url)[0] for i in range(2))
+    with BlackHole() as hole:
+        url = f"postgresql://tiltlab@127.0.0.1:{hole.port}/tiltlab"
+        wall_s, r = timed("held", url)
+        assert hole.accepted  # the index did try this database: the run was not spared the hang
+    assert wall_s < baseline_s + 1.0, f"{wall_s:.2f} s against {baseline_s:.2f} s with a database that answers"
+    assert f"run history {url} not updated" in r.stderr and "tiltlab runs --rebuild" in r.stderr
+    assert "Traceback" not in r.stderr
+    rebuilt = cli(["runs", "--rebuild", "--runs", "held", "--db", db_url, "--format", "json"], tmp_path)
+    assert rebuilt.returncode == 0, rebuilt.stderr
+    held = [x for x in json.loads(rebuilt.stdout) if "/held/" in x["run_dir"]]
+    assert [(x["procedure"], x["status"], [a["axis"] for a in x["axes"]]) for x in held] == [("hole", "completed", ["y"])]
