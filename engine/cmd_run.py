@@ -25,6 +25,7 @@ import click
 
 from . import events as journal_events
 from .cli import print_diagnostics, report_errors
+from .diagnostics import DiagnosticError
 from .session import AlreadyCompleted, check, load, prepare_resume, run_resume, start
 # The names this module had before engine/session.py took the application layer: code written
 # against them (other branches' tests) keeps working; new code uses tiltlab.engine.session.
@@ -357,6 +358,25 @@ def _warn(message: str) -> None:
     click.echo(message, err=True)
 
 
+def _index_as_found(run_dir: Path) -> None:
+    """A resume that runs nothing still indexes the folder as it is on disk: a run killed after its
+    `run_end` (or in its scan) was left `running` in the index. The database is found as for the run
+    (the folder's station copy may name one)."""
+    from .history import Indexer, database_url
+    from .runfolder import load_run_station
+
+    try:
+        station = load_run_station(run_dir)
+    except Exception:  # a folder whose station copy cannot be read: TILTLAB_DB or the runs folder's file
+        station = None
+    indexer = Indexer(database_url(run_dir.parent, station), warn=_warn)
+    try:
+        indexer.finish(run_dir)
+    except Exception as e:  # the folder as found cannot be read back: the resume's own message says why
+        _warn(f"warning: {run_dir} not indexed ({type(e).__name__}: {e})")
+    indexer.close()
+
+
 @click.command("resume")
 @click.argument("run_dir", type=click.Path(file_okay=False, exists=True))
 @click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
@@ -374,8 +394,15 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
     Exit status as for `tiltlab run`: 1 when the run does not complete or any expect or assert failed.
     """
     run_dir = Path(run_dir)
-    plan = prepare_resume(run_dir, force=force)
+    try:
+        plan = prepare_resume(run_dir, force=force)
+    except DiagnosticError as e:
+        # E503: the process that holds the folder indexes it; E504: its journal cannot be read
+        if not any(d.code in ("E503", "E504") for d in e.diagnostics):
+            _index_as_found(run_dir)
+        raise
     if isinstance(plan, AlreadyCompleted):
+        _index_as_found(run_dir)  # after its reports are written again: the row has their figures
         if not plan.rewritten:
             click.echo(f"{run_dir}: the run is already completed; nothing to resume")
             sys.exit(EXIT_OK)

@@ -2,10 +2,11 @@
 
 Each run is indexed twice by `tiltlab run`: when its journal's `run_start` is written (status
 `running`) and after its reports are written (its status, times and, from result.json, the per-axis
-resolution brackets and any calibration parameters). The run folder stays the record; the index is
-a copy that `tiltlab runs --rebuild` makes again from the folders, so nothing is lost when the
-database is, and a run never waits long for it: the Indexer writes from a thread of its own, with
-short timeouts, and the run waits for it at its end for RUN_WAIT_S at most.
+resolution brackets and any calibration parameters); a `tiltlab resume` that runs nothing indexes the
+folder as it finds it. The run folder stays the record; the index is a copy that `tiltlab runs
+--rebuild` makes again from the folders, so nothing is lost when the database is, and a run never
+waits long for it: the Indexer writes from a thread of its own, with short timeouts, and the run waits
+for it at its end for RUN_WAIT_S at most.
 
 Identity. A run's key is derived from its journal's first `run_start` (wall time to the millisecond,
 station, procedure and its sha256): the same key whether it is indexed at start, at end, after a

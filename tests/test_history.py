@@ -296,6 +296,55 @@ def test_two_simulated_stations_write_one_postgresql_at_once_and_each_run_is_lis
     assert not (tmp_path / "runs1" / hist.SQLITE_NAME).exists()  # nothing went to a local SQLite file
 
 
+def test_resume_of_a_run_killed_after_its_run_end_indexes_it_as_what_it_ended(tmp_path, db_url):
+    """A run killed between its journal's `run_end` and its final row (here: stopped where the runtime
+    says "run ended, reports not yet written") was left `running` in the index; `tiltlab resume`
+    finds it completed, writes its reports again and indexes it, and so does a resume that has
+    nothing to write again."""
+    proc = write_procedure(tmp_path, STEPS, name="killed", params=PARAMS)
+    idx = hist.Indexer(db_url)  # the start row, as `tiltlab run` writes it; the kill prevents `finish`
+    res = start_run(str(proc), out=tmp_path / "runs", observer=idx, reports=False)
+    assert idx.close(30)
+    assert res.status == "completed" and not (Path(res.run_dir) / "result.json").exists()
+    with hist.History(db_url) as h:
+        assert [r.status for r in h.runs()] == ["running"]
+
+    def listed():
+        r = cli(["runs", "--format", "json"], tmp_path, TILTLAB_DB=db_url)
+        assert r.returncode == 0, r.stderr
+        return [(x["status"], [a["axis"] for a in x["axes"]]) for x in json.loads(r.stdout)]
+
+    r = cli(["resume", str(res.run_dir)], tmp_path, TILTLAB_DB=db_url)
+    assert r.returncode == 0 and "wrote its missing or stale reports again" in r.stdout, r.stdout + r.stderr
+    assert listed() == [("completed", ["y"])]
+    with hist.History(db_url) as h:  # the reports are up to date: "nothing to resume" indexes too
+        rec = h.runs()[0]
+        rec.status = "running"
+        h.upsert(rec, final=False)
+    r = cli(["resume", str(res.run_dir)], tmp_path, TILTLAB_DB=db_url)
+    assert r.returncode == 0 and "nothing to resume" in r.stdout and "wrote" not in r.stdout, r.stdout + r.stderr
+    assert listed() == [("completed", ["y"])]
+
+
+def test_a_refused_resume_of_a_killed_run_indexes_it_as_incomplete(tmp_path, db_url):
+    """A run killed in its scan leaves its start row `running`; a resume that is refused (here: the
+    folder's procedure copy was edited, E505) still indexes what it found: a run no process holds,
+    with no `run_end`."""
+    proc = write_procedure(tmp_path, STEPS, name="cut", params=PARAMS)
+    idx = hist.Indexer(db_url)
+    res = start_run(str(proc), out=tmp_path / "runs", observer=idx, reports=False)
+    assert idx.close(30)
+    journal = Path(res.run_dir) / "journal.jsonl"
+    lines = journal.read_text().splitlines(keepends=True)
+    journal.write_text("".join(l for l in lines if '"run_end"' not in l))  # what a SIGKILL mid-scan leaves
+    copy = Path(res.run_dir) / "procedure.yaml"
+    copy.write_text(copy.read_text() + "# edited\n")
+    r = cli(["resume", str(res.run_dir)], tmp_path, TILTLAB_DB=db_url)
+    assert r.returncode == 1 and "E505" in r.stderr + r.stdout, r.stdout + r.stderr
+    with hist.History(db_url) as h:
+        assert [(x.status, x.reason) for x in h.runs()] == [("incomplete", "the journal has no run_end: the run was killed")]
+
+
 class BlackHole:
     """A TCP listener on 127.0.0.1 that accepts every connection and never answers: a database host
     whose server has hung (or a firewall that lets the handshake through). The test's own thread
