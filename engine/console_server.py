@@ -6,7 +6,9 @@ under a lock, which costs microseconds a tick. `ConsoleServer` serves the page, 
 snapshots from its own thread with aiohttp: `GET /events` is a server-sent-event stream of snapshots
 (at most 5 a second, only when something changed), `POST /api/control` pauses, resumes or aborts
 through the Executor's own request methods, the path SIGINT/SIGUSR1/SIGUSR2 take. Any number of
-read-only viewers may watch; a control request must carry the token printed at start.
+read-only viewers may watch; a control request must carry the token printed at start. Every request
+whose `Host` is not the address or name the server was bound to is refused (421, engine/host_header.py:
+a DNS-rebinding page must not read the snapshot).
 
 Each measurement's verdict is decided off the scan thread, as soon as its event arrives: the tail of
 samples.rec (flushed before the event is written) through reports/analysis.analyse_measurement, the
@@ -27,6 +29,7 @@ from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
 
+from .host_header import HostPolicy
 from .progress import Estimate
 
 FRAMES = ("outer", "middle", "inner")
@@ -264,6 +267,7 @@ class ConsoleServer:
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._stopping: asyncio.Event | None = None
+        self.hosts: HostPolicy | None = None  # known once the socket is bound (its port, its addresses)
         self.assets = {name: resources.files("tiltlab.engine").joinpath("data", name).read_bytes() for name in ASSETS}
 
     @property
@@ -300,7 +304,7 @@ class ConsoleServer:
         from aiohttp import web
 
         self._stopping = asyncio.Event()
-        app = web.Application()
+        app = web.Application(middlewares=[self._host_guard()])
         app.router.add_get("/", self._asset("console.html"))
         for name in ASSETS:
             app.router.add_get(f"/{name}", self._asset(name))
@@ -311,13 +315,28 @@ class ConsoleServer:
         await runner.setup()
         site = web.TCPSite(runner, self.host, self.port)
         await site.start()
-        sock = site._server.sockets[0] if site._server and site._server.sockets else None
-        if sock is not None:
-            self.port = sock.getsockname()[1]
+        sockets = list(site._server.sockets) if site._server and site._server.sockets else []
+        if sockets:
+            self.port = sockets[0].getsockname()[1]
+        self.hosts = HostPolicy(self.host, self.port, [s.getsockname()[0] for s in sockets])
         self._ready.set()
         await self._stopping.wait()
         await asyncio.sleep(2 * PUSH_PERIOD_S)  # the last snapshot (the run's end) reaches the viewers
         await runner.cleanup()
+
+    def _host_guard(self):
+        """aiohttp middleware: a request is answered only if its Host is this server's (module docstring)."""
+        from aiohttp import web
+
+        @web.middleware
+        async def guard(request, handler):
+            sockname = request.transport.get_extra_info("sockname") if request.transport is not None else None
+            hosts = request.headers.getall("Host", [])
+            if len(hosts) != 1 or self.hosts is None or not self.hosts.allows(hosts[0], sockname[0] if sockname else None):
+                return web.Response(status=421, text=f"421 Misdirected Request: this is the live page at {self.url}; "
+                                                     "it answers only requests addressed to it (their Host)\n")
+            return await handler(request)
+        return guard
 
     def _asset(self, name: str):
         from aiohttp import web

@@ -5,6 +5,7 @@ time; the control token required for every button."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import re
@@ -214,3 +215,94 @@ def test_a_port_in_use_is_a_message_and_nothing_runs(tmp_path):
                            capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and "address already in use" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "runs").exists()
+
+
+# ---------------------------------------------------------------- the Host header (DNS rebinding)
+
+
+def _page(tmp_path):
+    from tiltlab.engine.session import load
+
+    proc, station = load(str(write_procedure(tmp_path, STEPS, name="live", params=PARAMS)))
+    return LivePage(proc, station, None)
+
+
+def _raw(addr: str, port: int, host: str | None, method: str = "GET", path: str = "/api/state",
+         extra: str = "", body: bytes = b"") -> tuple[int, bytes]:
+    """One HTTP/1.1 request written byte by byte, as a page on another origin gets its browser to send
+    it after DNS rebinding: the Host is the attacker's name, the address is this server's."""
+    import socket
+
+    head = f"{method} {path} HTTP/1.1\r\n" + (f"Host: {host}\r\n" if host is not None else "")
+    head += f"Connection: close\r\nContent-Length: {len(body)}\r\n{extra}\r\n"
+    with socket.create_connection((addr, port), timeout=10) as s:
+        s.sendall(head.encode("latin-1") + body)
+        data = b""
+        while chunk := s.recv(65536):
+            data += chunk
+    status_line, _, rest = data.partition(b"\r\n")
+    return int(status_line.split()[1]), rest.partition(b"\r\n\r\n")[2]
+
+
+@contextlib.contextmanager
+def _server(tmp_path, host):
+    from tiltlab.engine.console_server import ConsoleServer
+
+    page = _page(tmp_path)
+    server = ConsoleServer(page, host, 0)
+    try:
+        server.start()
+    except OSError as e:
+        page.close()
+        pytest.skip(f"cannot bind {host} here: {e}")
+    try:
+        yield server, page
+    finally:
+        server.stop()
+        page.close()
+
+
+def test_a_forged_host_is_refused_and_the_bound_address_and_localhost_are_answered(tmp_path):
+    with _server(tmp_path, "127.0.0.1") as (server, page):
+        port = server.port
+        for host in (f"127.0.0.1:{port}", "127.0.0.1", f"localhost:{port}", "localhost", f"LocalHost:{port}"):
+            code, body = _raw("127.0.0.1", port, host)
+            assert code == 200 and json.loads(body)["static"]["procedure"] == "live", host
+        for host in ("evil.example", f"evil.example:{port}", f"127.0.0.1.evil.example:{port}", f"[::1]:{port}",
+                     f"127.0.0.1:{port + 1}", f"localhost:{port}x", ""):
+            code, body = _raw("127.0.0.1", port, host)
+            assert code == 421 and b'"procedure"' not in body, (host, code)
+        assert _raw("127.0.0.1", port, None)[0] == 400  # no Host at all: aiohttp's parser refuses it first
+        for method, path in (("GET", "/"), ("GET", "/console.js"), ("GET", "/events")):
+            assert _raw("127.0.0.1", port, "evil.example", method, path)[0] == 421, path
+        # a button pressed from the attacker's page, even with the token, reaches nothing
+        code, body = _raw("127.0.0.1", port, f"evil.example:{port}", "POST", "/api/control",
+                          f"Authorization: Bearer {page.token}\r\nContent-Type: application/json\r\n",
+                          b'{"action": "abort"}')
+        assert code == 421 and b"abort" not in body
+
+
+def test_an_ipv6_loopback_page_answers_its_bracketed_forms_and_localhost(tmp_path):
+    with _server(tmp_path, "::1") as (server, _):
+        port = server.port
+        for host in (f"[::1]:{port}", "[::1]", f"[0:0:0:0:0:0:0:1]:{port}", f"localhost:{port}"):
+            assert _raw("::1", port, host)[0] == 200, host
+        for host in ("::1", f"127.0.0.1:{port}", f"evil.example:{port}", f"[::2]:{port}"):
+            assert _raw("::1", port, host)[0] == 421, host
+
+
+def test_a_page_bound_to_a_name_or_to_every_interface_answers_its_names_only(tmp_path):
+    import socket
+
+    with _server(tmp_path, "localhost") as (server, _):  # the name, and the addresses it was bound to
+        port = server.port
+        for host in (f"localhost:{port}", f"127.0.0.1:{port}"):
+            assert _raw("127.0.0.1", port, host)[0] == 200, host
+        assert _raw("127.0.0.1", port, f"evil.example:{port}")[0] == 421
+    with _server(tmp_path, "0.0.0.0") as (server, _):  # the address it was reached at, the machine's name
+        port = server.port
+        for host in (f"127.0.0.1:{port}", f"localhost:{port}", f"{socket.gethostname()}:{port}", f"0.0.0.0:{port}"):
+            assert _raw("127.0.0.1", port, host)[0] == 200, host
+        for host in (f"evil.example:{port}", f"10.1.2.3:{port}"):
+            assert _raw("127.0.0.1", port, host)[0] == 421, host
+
