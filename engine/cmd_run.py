@@ -337,7 +337,7 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
     if serve:
         from .console_server import serving
 
-        live = serving(serve, proc, station, duration, echo=click.echo)
+        live = serving(serve, proc, station, duration, echo=click.echo, warn=_warn)
     else:  # no page: asyncio and the server's modules are not imported (20 ms of a virtual-time run)
         live = contextlib.nullcontext(None)
     with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)

@@ -22,6 +22,7 @@ import collections
 import json
 import math
 import secrets
+import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -324,6 +325,10 @@ class ConsoleServer:
         await asyncio.sleep(2 * PUSH_PERIOD_S)  # the last snapshot (the run's end) reaches the viewers
         await runner.cleanup()
 
+    @property
+    def reachable_from_others(self) -> bool:
+        return self.hosts is not None and self.hosts.reachable_from_others
+
     def _host_guard(self):
         """aiohttp middleware: a request is answered only if its Host is this server's (module docstring)."""
         from aiohttp import web
@@ -395,8 +400,10 @@ class ConsoleServer:
 
 
 @contextmanager
-def serving(spec: str | None, proc, station, duration_s, echo=print):
-    """The live page for the duration of the block (None when `spec` is None)."""
+def serving(spec: str | None, proc, station, duration_s, echo=print, warn=None):
+    """The live page for the duration of the block (None when `spec` is None); `warn` (default: stderr)
+    gets the warning about a page that other machines can reach."""
+    warn = warn or (lambda message: print(message, file=sys.stderr))
     if not spec:
         yield None
         return
@@ -406,6 +413,10 @@ def serving(spec: str | None, proc, station, duration_s, echo=print):
     server.start()
     echo(f"live page: {server.url} (view only)")
     echo(f"control:   {server.url}#token={page.token}")
+    if server.reachable_from_others:
+        warn(f"warning: the live page is reachable from other machines (bound to {host}): anyone who can reach "
+             f"port {server.port} can watch, and the control token travels in clear (plain HTTP) with every "
+             "button pressed; --serve without a host keeps it to this machine (docs/console.md)")
     try:
         yield page
     finally:

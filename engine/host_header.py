@@ -88,6 +88,11 @@ class HostPolicy:
         if any(ip.is_loopback for ip in self.addresses):
             self.names.add("localhost")
 
+    @property
+    def reachable_from_others(self) -> bool:
+        """Bound to an address other machines can connect to (every interface counts)."""
+        return self.wildcard or any(not ip.is_loopback for ip in self.addresses)
+
     def allows(self, host_header: str | None, local_address: str | None = None) -> bool:
         """Whether to answer a request with this `Host` that reached the server at `local_address`."""
         parsed = parse_host(host_header)

@@ -306,3 +306,20 @@ def test_a_page_bound_to_a_name_or_to_every_interface_answers_its_names_only(tmp
         for host in (f"evil.example:{port}", f"10.1.2.3:{port}"):
             assert _raw("127.0.0.1", port, host)[0] == 421, host
 
+
+def test_a_page_other_machines_can_reach_is_warned_about_on_stderr(tmp_path):
+    proc_path = write_procedure(tmp_path, "  - start imu\n  - home\n", name="short", params=PARAMS)
+    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_DB"}
+    env.update(TILTLAB_REPORT_PLOTS="0")
+
+    def served(spec):
+        r = subprocess.run(TILTLAB + ["run", str(proc_path), "--serve", spec, "--out", "runs"], cwd=tmp_path,
+                           capture_output=True, text=True, timeout=120, env=env)
+        assert r.returncode == 0, r.stderr
+        return r
+
+    wide = served("0.0.0.0:0")
+    assert "warning: the live page is reachable from other machines" in wide.stderr
+    assert "the control token travels in clear" in wide.stderr
+    for spec in ("0", "localhost:0"):  # loopback only: nothing to warn about
+        assert "reachable from other machines" not in served(spec).stderr
