@@ -25,6 +25,7 @@ import click
 
 from . import events as journal_events
 from .cli import print_diagnostics, report_errors
+from .diagnostics import DiagnosticError
 from .session import AlreadyCompleted, check, load, prepare_resume, run_resume, start
 # The names this module had before engine/session.py took the application layer: code written
 # against them (other branches' tests) keeps working; new code uses tiltlab.engine.session.
@@ -336,18 +337,44 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
     if serve:
         from .console_server import serving
 
-        live = serving(serve, proc, station, duration, echo=click.echo)
+        live = serving(serve, proc, station, duration, echo=click.echo, warn=_warn)
     else:  # no page: asyncio and the server's modules are not imported (20 ms of a virtual-time run)
         live = contextlib.nullcontext(None)
     with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)
-        indexer = Indexer(database_url(out, station), warn=lambda m: click.echo(m, err=True))
-        with live as page:  # docs/console.md
-            summary, result = _run_display(proc, duration, lambda obs, early: start(
-                file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
-                proc=proc, station=station, unit=unit, on_result=early), extra=(indexer, page, fifo),
-                then=lambda r: indexer.finish(r.run_dir))  # the row while the figures are drawn
-            indexer.finish(result.run_dir)  # (done already when the summary came early)
+        indexer = Indexer(database_url(out, station), warn=_warn)
+        try:
+            with live as page:  # docs/console.md
+                summary, result = _run_display(proc, duration, lambda obs, early: start(
+                    file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
+                    proc=proc, station=station, unit=unit, on_result=early), extra=(indexer, page, fifo),
+                    then=lambda r: indexer.finish(r.run_dir))  # the row while the figures are drawn
+                indexer.finish(result.run_dir)  # (done already when the summary came early)
+        finally:
+            indexer.close()  # a bounded wait for the rows (engine/history.py)
     _finish(summary, result, proc)
+
+
+def _warn(message: str) -> None:
+    click.echo(message, err=True)
+
+
+def _index_as_found(run_dir: Path) -> None:
+    """A resume that runs nothing still indexes the folder as it is on disk: a run killed after its
+    `run_end` (or in its scan) was left `running` in the index. The database is found as for the run
+    (the folder's station copy may name one)."""
+    from .history import Indexer, database_url
+    from .runfolder import load_run_station
+
+    try:
+        station = load_run_station(run_dir)
+    except Exception:  # a folder whose station copy cannot be read: TILTLAB_DB or the runs folder's file
+        station = None
+    indexer = Indexer(database_url(run_dir.parent, station), warn=_warn)
+    try:
+        indexer.finish(run_dir)
+    except Exception as e:  # the folder as found cannot be read back: the resume's own message says why
+        _warn(f"warning: {run_dir} not indexed ({type(e).__name__}: {e})")
+    indexer.close()
 
 
 @click.command("resume")
@@ -367,8 +394,15 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
     Exit status as for `tiltlab run`: 1 when the run does not complete or any expect or assert failed.
     """
     run_dir = Path(run_dir)
-    plan = prepare_resume(run_dir, force=force)
+    try:
+        plan = prepare_resume(run_dir, force=force)
+    except DiagnosticError as e:
+        # E503: the process that holds the folder indexes it; E504: its journal cannot be read
+        if not any(d.code in ("E503", "E504") for d in e.diagnostics):
+            _index_as_found(run_dir)
+        raise
     if isinstance(plan, AlreadyCompleted):
+        _index_as_found(run_dir)  # after its reports are written again: the row has their figures
         if not plan.rewritten:
             click.echo(f"{run_dir}: the run is already completed; nothing to resume")
             sys.exit(EXIT_OK)
@@ -389,11 +423,14 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
     from .history import Indexer, database_url
 
     with fifo:
-        indexer = Indexer(database_url(run_dir.parent, plan.station), warn=lambda m: click.echo(m, err=True))
-        summary, result = _run_display(proc, None, lambda obs, early: run_resume(
-            plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo),
-            then=lambda r: indexer.finish(run_dir))
-        indexer.finish(run_dir)
+        indexer = Indexer(database_url(run_dir.parent, plan.station), warn=_warn)
+        try:
+            summary, result = _run_display(proc, None, lambda obs, early: run_resume(
+                plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo),
+                then=lambda r: indexer.finish(run_dir))
+            indexer.finish(run_dir)
+        finally:
+            indexer.close()
     _finish(summary, result, proc)
 
 

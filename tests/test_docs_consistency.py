@@ -255,3 +255,16 @@ def test_ci_runs_the_clock_tests_near_zero_as_the_readme_says():
     assert re.search(r'^markers = \[\n\s+"clock: ', _text(REPO / "pyproject.toml"), re.M)  # no tomllib on 3.10
     marked = [p.name for p in (REPO / "tests").glob("test_*.py") if "@pytest.mark.clock" in _text(p)]
     assert "test_quiet_scans.py" in marked and "`.ci/run` runs the marked tests" in " ".join(_text(REPO / "README.md").split())
+
+
+def test_the_index_write_limits_docs_history_states_are_the_indexers():
+    """docs/history.md gives the run's wait for its rows and each write's timeouts as figures."""
+    from tiltlab.engine import history
+
+    flat = " ".join(_text(REPO / "docs" / "history.md").split())
+    assert f"waits for its rows {history.RUN_WAIT_S:g} s at most" in flat
+    assert f"delays a run by at most {history.RUN_WAIT_S:g} s" in flat
+    assert f"not updated within {history.RUN_WAIT_S:g} s" in flat
+    assert f"{history.WRITE_CONNECT_TIMEOUT_S:g} s to connect to PostgreSQL" in flat
+    assert f"{history.WRITE_STATEMENT_TIMEOUT_S:g} s for each of its statements" in flat
+    assert f"{history.WRITE_BUSY_TIMEOUT_S:g} s for a SQLite file another writer has locked" in flat

@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import sqlite3
 import subprocess
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -55,7 +57,7 @@ def _run(tmp_path, db_url, *, name="h", unit=None, station=PAPER_STATION, out=No
     idx = hist.Indexer(db_url)
     res = start_run(str(proc), out=out or tmp_path / "runs", observer=idx, unit=unit, seed=seed)
     idx.finish(res.run_dir)
-    assert not idx.failed
+    assert idx.close(30) and not idx.failed  # its rows are written by a thread of its own: all of them
     return res
 
 
@@ -64,6 +66,7 @@ def test_a_run_is_indexed_when_it_starts_and_again_when_it_ends(tmp_path, db_url
 
     class Probe(hist.Indexer):
         def step_start(self, step):  # while the run goes, the index already has it, as running
+            assert self.wait(30)  # the writer thread has written what was queued
             with hist.History(db_url) as h:
                 seen.append([(r.status, r.unit) for r in h.runs()])
 
@@ -72,6 +75,7 @@ def test_a_run_is_indexed_when_it_starts_and_again_when_it_ends(tmp_path, db_url
     res = start_run(str(proc), out=tmp_path / "runs", observer=idx, unit="SN-7")
     assert seen and seen[0] == [("running", "SN-7")]
     idx.finish(res.run_dir)
+    assert idx.close(30)
     with hist.History(db_url) as h:
         (rec,) = h.runs()
     assert rec.status == "completed" and rec.unit == "SN-7" and rec.procedure == "h" and rec.station == "paper"
@@ -290,3 +294,110 @@ def test_two_simulated_stations_write_one_postgresql_at_once_and_each_run_is_lis
     (a, b) = sorted(runs, key=lambda x: x["started_at"])
     assert b["started_at"] < a["ended_at"]
     assert not (tmp_path / "runs1" / hist.SQLITE_NAME).exists()  # nothing went to a local SQLite file
+
+
+def test_resume_of_a_run_killed_after_its_run_end_indexes_it_as_what_it_ended(tmp_path, db_url):
+    """A run killed between its journal's `run_end` and its final row (here: stopped where the runtime
+    says "run ended, reports not yet written") was left `running` in the index; `tiltlab resume`
+    finds it completed, writes its reports again and indexes it, and so does a resume that has
+    nothing to write again."""
+    proc = write_procedure(tmp_path, STEPS, name="killed", params=PARAMS)
+    idx = hist.Indexer(db_url)  # the start row, as `tiltlab run` writes it; the kill prevents `finish`
+    res = start_run(str(proc), out=tmp_path / "runs", observer=idx, reports=False)
+    assert idx.close(30)
+    assert res.status == "completed" and not (Path(res.run_dir) / "result.json").exists()
+    with hist.History(db_url) as h:
+        assert [r.status for r in h.runs()] == ["running"]
+
+    def listed():
+        r = cli(["runs", "--format", "json"], tmp_path, TILTLAB_DB=db_url)
+        assert r.returncode == 0, r.stderr
+        return [(x["status"], [a["axis"] for a in x["axes"]]) for x in json.loads(r.stdout)]
+
+    r = cli(["resume", str(res.run_dir)], tmp_path, TILTLAB_DB=db_url)
+    assert r.returncode == 0 and "wrote its missing or stale reports again" in r.stdout, r.stdout + r.stderr
+    assert listed() == [("completed", ["y"])]
+    with hist.History(db_url) as h:  # the reports are up to date: "nothing to resume" indexes too
+        rec = h.runs()[0]
+        rec.status = "running"
+        h.upsert(rec, final=False)
+    r = cli(["resume", str(res.run_dir)], tmp_path, TILTLAB_DB=db_url)
+    assert r.returncode == 0 and "nothing to resume" in r.stdout and "wrote" not in r.stdout, r.stdout + r.stderr
+    assert listed() == [("completed", ["y"])]
+
+
+def test_a_refused_resume_of_a_killed_run_indexes_it_as_incomplete(tmp_path, db_url):
+    """A run killed in its scan leaves its start row `running`; a resume that is refused (here: the
+    folder's procedure copy was edited, E505) still indexes what it found: a run no process holds,
+    with no `run_end`."""
+    proc = write_procedure(tmp_path, STEPS, name="cut", params=PARAMS)
+    idx = hist.Indexer(db_url)
+    res = start_run(str(proc), out=tmp_path / "runs", observer=idx, reports=False)
+    assert idx.close(30)
+    journal = Path(res.run_dir) / "journal.jsonl"
+    lines = journal.read_text().splitlines(keepends=True)
+    journal.write_text("".join(l for l in lines if '"run_end"' not in l))  # what a SIGKILL mid-scan leaves
+    copy = Path(res.run_dir) / "procedure.yaml"
+    copy.write_text(copy.read_text() + "# edited\n")
+    r = cli(["resume", str(res.run_dir)], tmp_path, TILTLAB_DB=db_url)
+    assert r.returncode == 1 and "E505" in r.stderr + r.stdout, r.stdout + r.stderr
+    with hist.History(db_url) as h:
+        assert [(x.status, x.reason) for x in h.runs()] == [("incomplete", "the journal has no run_end: the run was killed")]
+
+
+class BlackHole:
+    """A TCP listener on 127.0.0.1 that accepts every connection and never answers: a database host
+    whose server has hung (or a firewall that lets the handshake through). The test's own thread
+    accepts; the connections are held open, never read nor written, until the end."""
+
+    def __init__(self):
+        self.sock = socket.create_server(("127.0.0.1", 0), backlog=16)
+        self.port = self.sock.getsockname()[1]
+        self.accepted: list[socket.socket] = []
+        self.thread = threading.Thread(target=self._accept, daemon=True)
+        self.thread.start()
+
+    def _accept(self):
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:  # closed: the test is over
+                return
+            self.accepted.append(conn)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.sock.close()
+        for c in self.accepted:
+            c.close()
+        self.thread.join(5)
+
+
+def test_a_database_that_never_answers_delays_tiltlab_run_by_less_than_a_second(tmp_path, db_url):
+    """The index's writes leave the run's path: a database that accepts the connection and never
+    answers costs the run at most a second (it cost two connection timeouts, 20 s), a warning, and a
+    row that `tiltlab runs --rebuild` writes later into a database that works."""
+    proc = write_procedure(tmp_path, STEPS, name="hole", params=PARAMS)
+
+    def timed(out, db):
+        t0 = time.monotonic()
+        r = cli(["run", str(proc), "--out", out], tmp_path, TILTLAB_DB=db)
+        wall_s = time.monotonic() - t0
+        assert r.returncode == 0, r.stderr
+        return wall_s, r
+
+    # the same run against a database that answers, twice: the bound is the faster plus one second
+    baseline_s = min(timed(f"base{i}", db_url)[0] for i in range(2))
+    with BlackHole() as hole:
+        url = f"postgresql://tiltlab@127.0.0.1:{hole.port}/tiltlab"
+        wall_s, r = timed("held", url)
+        assert hole.accepted  # the index did try this database: the run was not spared the hang
+    assert wall_s < baseline_s + 1.0, f"{wall_s:.2f} s against {baseline_s:.2f} s with a database that answers"
+    assert f"run history {url} not updated" in r.stderr and "tiltlab runs --rebuild" in r.stderr
+    assert "Traceback" not in r.stderr
+    rebuilt = cli(["runs", "--rebuild", "--runs", "held", "--db", db_url, "--format", "json"], tmp_path)
+    assert rebuilt.returncode == 0, rebuilt.stderr
+    held = [x for x in json.loads(rebuilt.stdout) if "/held/" in x["run_dir"]]
+    assert [(x["procedure"], x["status"], [a["axis"] for a in x["axes"]]) for x in held] == [("hole", "completed", ["y"])]
