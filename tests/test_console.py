@@ -18,7 +18,7 @@ import pytest
 
 from cdp import Browser, chromium_or_skip
 from runtime_helpers import TILTLAB, journal_lines, write_procedure
-from tiltlab.engine.console_server import downsample, parse_spec, ServeSpecError
+from tiltlab.engine.console_server import LivePage, ServeSpecError, downsample, parse_spec
 
 STEPS = ("  - start imu\n"
          "  - move middle to 45 deg\n"
