@@ -16,12 +16,9 @@ and bad_time, reconnects, lost_link, resyncs; docs/stations.md lists them); `fra
 ones. When no valid frame came for stale_after, `stale_reason()` says why: the line was lost, N frames
 in a row were rejected (and for what), bytes came that formed no frame, or nothing came at all.
 
-Timestamps: a frame carries device time (ascii: its t field; binary: sequence / rate). The driver
-maps it to the engine's clock with an offset that tends to the least (arrival time - device time)
-seen so far: every frame was sampled before it arrived, so this is the tightest bound and converges to
-the line's minimum latency (slewed at SLEW, so that sample spacing stays even while it converges). Stale bytes are flushed on start() so the first estimate is already close.
-When device time falls behind arrival by more than RESYNC_AFTER (a device that paused but kept its
-sequence gapless), the offset starts again from the new bound.
+Timestamps: drivers/imu_stamps.py maps each frame's device time (ascii: its t field; binary:
+sequence / rate) to the engine's clock. Stale bytes are flushed on start() so the first estimate is
+already close.
 """
 
 from __future__ import annotations
@@ -29,17 +26,13 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-import numpy as np
-
 from ..engine import units as u
 from ..engine.station import Settings, Station
 from .imu_frames import FORMATS, make_parser
-from .imu_time import DeviceTime
+from .imu_stamps import Stamper
 from .protocols import Clock, ImuBatch
 
 ENV_PORT = "TILTLAB_IMU_PORT"
-RESYNC_AFTER = 0.25  # s
-SLEW = 0.2  # the offset converges at most 0.2 s per second of samples
 
 
 @dataclass(frozen=True)
@@ -72,12 +65,10 @@ class SerialImu:
         self._ser = None
         self._running = False
         self._parser = make_parser(self.config.format, self.rate)
-        self._offset: float | None = None
-        self._last_t = -np.inf
+        self._stamper = Stamper(self.rate, self.config.format)
         self._last_valid: float | None = None
         self._next_retry = 0.0
-        self._extra = {"reconnects": 0, "lost_link": 0, "resyncs": 0}
-        self._device_time = DeviceTime(self.rate) if self.config.format == "ascii" else None
+        self._extra = {"reconnects": 0, "lost_link": 0}
         self._bytes_since_valid = 0
         self._rejected_at_valid: dict[str, int] = {}
         self._lost_why = ""  # why the line was lost, while it is
@@ -122,10 +113,9 @@ class SerialImu:
             pass
         self._parser = make_parser(self.config.format, self.rate)
         self._extra = dict.fromkeys(self._extra, 0)
-        self._device_time = DeviceTime(self.rate) if self.config.format == "ascii" else None
+        self._stamper = Stamper(self.rate, self.config.format)
         self._bytes_since_valid = 0
         self._rejected_at_valid = {}
-        self._offset = None
         self._running = True
         self._last_valid = self.clock.now()  # grace: alive until stale_after without a frame
 
@@ -152,45 +142,11 @@ class SerialImu:
         frames = self._parser.feed(data) if data else None
         if frames is None or len(frames) == 0:
             return self._batch(None)
-        t_dev = frames.t
-        if self._device_time is not None:
-            # ascii: an outlier time field is replaced by the time its sequence number gives (imu_time.py)
-            t_dev, stepped = self._device_time.clean(frames.seq, t_dev, self._plausible(now))
-            if stepped:
-                self._offset = None
-        if self._parser.counters.restarts and self._offset is not None and t_dev[0] + self._offset < self._last_t - 1.0:
-            self._offset = None  # the device restarted its clock
-        bound = now - float(t_dev[-1])
-        if self._offset is None:
-            self._offset = bound
-        if bound < self._offset:
-            # Slew towards the tighter bound sample by sample instead of jumping, so that the spacing
-            # of the stamps stays within SLEW of the sample period while the estimate converges.
-            off = np.maximum(bound, self._offset - SLEW * np.arange(1, len(t_dev) + 1) / self.rate)
-        else:
-            if bound - self._offset > RESYNC_AFTER:
-                # Device time fell behind arrival by far more than any line latency: the device
-                # paused with gapless sequence numbers (binary time is sequence / rate); start again.
-                self._offset = bound
-                self._extra["resyncs"] += 1
-            off = np.full(len(t_dev), self._offset)
-        self._offset = float(off[-1])
-        t = t_dev + off
-        # The offset only ever shrinks; keep time stamps increasing across reads all the same.
-        t = np.maximum(t, np.nextafter(self._last_t, np.inf))
-        self._last_t = float(t[-1])
+        t = self._stamper.stamp(frames.seq, frames.t, now, restarted=self._parser.counters.restarts > 0)
         self._last_valid = now
         self._bytes_since_valid = 0
         self._rejected_at_valid = self._rejected()
         return self._batch(frames, t)
-
-    def _plausible(self, now: float):
-        """A device time that, on the run's clock, falls after the last stamp and not after `now`
-        (its arrival) is a sample's: a device that paused with a gapless sequence."""
-        if self._offset is None:
-            return None
-        margin = 0.5 / self.rate + 0.01
-        return lambda t_dev: self._last_t < t_dev + self._offset <= now + margin
 
     _REJECTS = ("bad_checksum", "truncated", "malformed", "non_finite", "accel_invalid")
 
@@ -222,8 +178,9 @@ class SerialImu:
         # Only counters of trouble: they change rarely, so the engine journals each change.
         counters = self._parser.counters.as_dict()
         self.frames = counters.pop("frames")
-        counters["bad_time"] = self._device_time.bad_time if self._device_time is not None else 0
+        counters["bad_time"] = self._stamper.bad_time
         counters.update(self._extra)
+        counters["resyncs"] = self._stamper.resyncs
         if frames is None:
             b = ImuBatch.empty()
             b.counters = counters

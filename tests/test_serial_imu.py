@@ -8,8 +8,9 @@ import pytest
 
 from tiltlab.drivers.clock import RealClock
 from tiltlab.drivers.emulators import EmulatedStation, ImuStreamer
+from tiltlab.drivers.imu_stamps import SLEW
 from tiltlab.drivers.protocols import DriverFault, Imu
-from tiltlab.drivers.serial_imu import SLEW, SerialImu, SerialImuConfig
+from tiltlab.drivers.serial_imu import SerialImu, SerialImuConfig
 from tiltlab.engine.diagnostics import DiagnosticError
 from tiltlab.engine.station import load_station, parse_station
 
@@ -77,7 +78,7 @@ def test_every_sample_arrives_in_order_with_its_values(fmt, pty):
     np.testing.assert_allclose(accel, want, atol=1e-7 if fmt == "binary" else 1e-9)
     assert counters["dropped"] == counters["bad_checksum"] == counters["skipped_bytes"] == 0
     assert abs(np.mean(accel[:, 2]) - (-1.0)) < 1e-3  # level, gravity-vector output
-    # Time stamps: what the driver promises, whatever the load (serial_imu.py's docstring). They
+    # Time stamps: what the driver promises, whatever the load (imu_stamps.py's docstring). They
     # increase; the offset only slews down, by at most SLEW per sample period, so the spacing lies
     # in [(1 - SLEW) / rate, 1 / rate] (2 us: the ascii t field's 6 decimals); the one exception is
     # a resync, a jump forward, counted. (A host that delays the sender by > RESYNC_AFTER causes one.)
