@@ -5,8 +5,10 @@ engine's clock with an offset that tends to the least (arrival time - device tim
 frame was sampled before it arrived, so this is the tightest bound and converges to the line's
 minimum latency (slewed at SLEW, so that sample spacing stays even while it converges). When device
 time falls behind arrival by more than RESYNC_AFTER (a device that paused but kept its sequence
-gapless), the offset starts again from the new bound. An ascii t field is first checked against the
-sequence numbers (drivers/imu_time.py).
+gapless), the offset starts again from the new bound; where the device's clock took a new base (it
+stepped, or the device restarted), the estimate starts again from the new base's frames. An ascii t
+field is first checked against the sequence numbers (drivers/imu_time.py). Stamps increase strictly,
+by at least MIN_SPACING of a period.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from .imu_time import DeviceTime
 
 RESYNC_AFTER = 0.25  # s
 SLEW = 0.2  # the offset converges at most 0.2 s per second of samples
+MIN_SPACING = 0.25  # of a sample period: the least spacing of two stamps
 
 
 class Stamper:
@@ -28,21 +31,44 @@ class Stamper:
         self.device_time = DeviceTime(rate) if fmt == "ascii" else None
         self.offset: float | None = None
         self.last_t = -np.inf
+        self.last_dev = -np.inf  # device time of the last frame (binary: where a restart shows)
         self.resyncs = 0
 
     @property
     def bad_time(self) -> int:
         return self.device_time.bad_time if self.device_time is not None else 0
 
-    def stamp(self, seq: np.ndarray, t_dev: np.ndarray, now: float, restarted: bool = False) -> np.ndarray:
-        """Run-clock stamps of frames (seq, device time t_dev) that arrived by `now`, in arrival order;
-        `restarted`: the device's sequence has gone back since start."""
+    def stamp(self, seq: np.ndarray, t_dev: np.ndarray, now: float) -> np.ndarray:
+        """Run-clock stamps of frames (seq, device time t_dev) that arrived by `now`, in arrival order."""
         if self.device_time is not None:
-            t_dev, stepped = self.device_time.clean(seq, t_dev, self._plausible(now))
-            if stepped:
+            t_dev, bases = self.device_time.clean(seq, t_dev, self._plausible(now), fresh=self.offset is None)
+        else:
+            # binary: device time is the unwrapped sequence / rate, which goes back only where the
+            # device restarted its count
+            bases = np.flatnonzero(np.diff(t_dev, prepend=self.last_dev) <= 0).tolist()
+        self.last_dev = float(t_dev[-1])
+        # Each stretch of one device-time base gets its own offset: where the device's clock stepped
+        # (or restarted) the estimate starts again from the new base's frames, while the frames
+        # before the step keep the old one. One offset across the step would stamp the frames of
+        # one base with the other's, so that the last before it and the first after it can share a stamp.
+        cuts = [0] + sorted({b for b in bases if b > 0}) + [len(t_dev)]
+        parts = []
+        for k, (a, b) in enumerate(zip(cuts, cuts[1:])):
+            if k > 0 or 0 in bases:
                 self.offset = None
-        if restarted and self.offset is not None and t_dev[0] + self.offset < self.last_t - 1.0:
-            self.offset = None  # the device restarted its clock
+            parts.append(self._stretch(t_dev[a:b], now))
+        t = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        # Strictly increasing, by at least MIN_SPACING of a period: within the read and across reads,
+        # whatever the device's clock did. Stamps taken from time fields that passed the outlier check
+        # are never closer than 0.3 of a period; this binds only where the base changed.
+        g = MIN_SPACING / self.rate
+        ramp = g * np.arange(1, len(t) + 1)
+        t = ramp + np.maximum.accumulate(np.maximum(t - ramp, self.last_t))
+        self.last_t = float(t[-1])
+        return t
+
+    def _stretch(self, t_dev: np.ndarray, now: float) -> np.ndarray:
+        """Stamps of frames of one device-time base, with the offset estimate carried on."""
         bound = now - float(t_dev[-1])
         if self.offset is None:
             self.offset = bound
@@ -58,11 +84,7 @@ class Stamper:
                 self.resyncs += 1
             off = np.full(len(t_dev), self.offset)
         self.offset = float(off[-1])
-        t = t_dev + off
-        # The offset only ever shrinks; keep time stamps increasing across reads all the same.
-        t = np.maximum(t, np.nextafter(self.last_t, np.inf))
-        self.last_t = float(t[-1])
-        return t
+        return t_dev + off
 
     def _plausible(self, now: float):
         """A device time that, on the run's clock, falls after the last stamp and not after `now`

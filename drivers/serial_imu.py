@@ -142,7 +142,7 @@ class SerialImu:
         frames = self._parser.feed(data) if data else None
         if frames is None or len(frames) == 0:
             return self._batch(None)
-        t = self._stamper.stamp(frames.seq, frames.t, now, restarted=self._parser.counters.restarts > 0)
+        t = self._stamper.stamp(frames.seq, frames.t, now)
         self._last_valid = now
         self._bytes_since_valid = 0
         self._rejected_at_valid = self._rejected()

@@ -242,6 +242,24 @@ def test_one_outlier_time_field_does_not_poison_later_stamps(outlier):
         line.close()
 
 
+def test_two_lines_whose_t_lags_a_period_do_not_share_a_stamp():
+    """Issue 23, item 12: under load two lines came with t one period behind (2806 and 2807), in
+    one read, and 2807 got 2806's stamp. Both are outliers, stamped from their sequence numbers."""
+    line = Line("ascii")
+    try:
+        stamps = []
+        for k in range(2790, 2830, 4):
+            seq = np.arange(k, k + 4)
+            t = seq / 200.0 - np.isin(seq, (2806, 2807)) / 200.0
+            got_seq, got_t, counters = line.send(ascii_lines(seq, t), dt=0.02)
+            assert got_seq.tolist() == seq.tolist()
+            stamps += got_t.tolist()
+        np.testing.assert_allclose(np.diff(stamps), 1 / 200.0, atol=2e-6)
+        assert counters["bad_time"] == 2
+    finally:
+        line.close()
+
+
 def test_a_device_that_paused_with_a_gapless_sequence_keeps_its_own_time():
     """Not an outlier: the device time jumps ahead with the arrivals (a pause), and is taken."""
     line = Line("ascii")
