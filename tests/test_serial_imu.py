@@ -8,8 +8,9 @@ import pytest
 
 from tiltlab.drivers.clock import RealClock
 from tiltlab.drivers.emulators import EmulatedStation, ImuStreamer
+from tiltlab.drivers.imu_stamps import SLEW
 from tiltlab.drivers.protocols import DriverFault, Imu
-from tiltlab.drivers.serial_imu import SLEW, SerialImu, SerialImuConfig
+from tiltlab.drivers.serial_imu import SerialImu, SerialImuConfig
 from tiltlab.engine.diagnostics import DiagnosticError
 from tiltlab.engine.station import load_station, parse_station
 
@@ -77,7 +78,7 @@ def test_every_sample_arrives_in_order_with_its_values(fmt, pty):
     np.testing.assert_allclose(accel, want, atol=1e-7 if fmt == "binary" else 1e-9)
     assert counters["dropped"] == counters["bad_checksum"] == counters["skipped_bytes"] == 0
     assert abs(np.mean(accel[:, 2]) - (-1.0)) < 1e-3  # level, gravity-vector output
-    # Time stamps: what the driver promises, whatever the load (serial_imu.py's docstring). They
+    # Time stamps: what the driver promises, whatever the load (imu_stamps.py's docstring). They
     # increase; the offset only slews down, by at most SLEW per sample period, so the spacing lies
     # in [(1 - SLEW) / rate, 1 / rate] (2 us: the ascii t field's 6 decimals); the one exception is
     # a resync, a jump forward, counted. (A host that delays the sender by > RESYNC_AFTER causes one.)
@@ -237,6 +238,24 @@ def test_one_outlier_time_field_does_not_poison_later_stamps(outlier):
         d = np.diff(stamps)
         np.testing.assert_allclose(d, 1 / 200.0, atol=1e-5)
         assert counters["bad_time"] == 1
+    finally:
+        line.close()
+
+
+def test_two_lines_whose_t_lags_a_period_do_not_share_a_stamp():
+    """Issue 23, item 12: under load two lines came with t one period behind (2806 and 2807), in
+    one read, and 2807 got 2806's stamp. Both are outliers, stamped from their sequence numbers."""
+    line = Line("ascii")
+    try:
+        stamps = []
+        for k in range(2790, 2830, 4):
+            seq = np.arange(k, k + 4)
+            t = seq / 200.0 - np.isin(seq, (2806, 2807)) / 200.0
+            got_seq, got_t, counters = line.send(ascii_lines(seq, t), dt=0.02)
+            assert got_seq.tolist() == seq.tolist()
+            stamps += got_t.tolist()
+        np.testing.assert_allclose(np.diff(stamps), 1 / 200.0, atol=2e-6)
+        assert counters["bad_time"] == 2
     finally:
         line.close()
 
