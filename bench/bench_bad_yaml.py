@@ -12,8 +12,8 @@ import statistics
 import time
 from pathlib import Path
 
-from tiltlab.engine.diagnostics import DiagnosticError
-from tiltlab.engine.srcyaml import load_text
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.lang.source_yaml import load_text
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUGHS = ('a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n'

@@ -20,12 +20,13 @@ import sys
 import time
 
 import numpy as np
-
-from tiltlab.engine import calibration as cal
-from tiltlab.engine import checker, dsl, schemes
-from tiltlab.engine.station import load_station
-
 from bench_model import timed  # run as `python bench/…`: bench/ is on sys.path
+
+from tiltlab.engine.core.check import checker
+from tiltlab.engine.lang import parser as dsl
+from tiltlab.engine.model import calibration_fit as cal
+from tiltlab.engine.model import orientation_schemes as schemes
+from tiltlab.engine.model.station import load_station
 
 ARCSEC = math.pi / 180 / 3600
 BIAS = np.array([35e-6, -22e-6, 48e-6])
@@ -76,11 +77,10 @@ def end_to_end(runs: int) -> None:
     from pathlib import Path
 
     from tiltlab.drivers.clock import VirtualClock
-    from tiltlab.drivers.sim_imu import ImuSimParams
-    from tiltlab.drivers.sim_imu import SimImu
-    from tiltlab.drivers.sim_table import SimTurntable
-    from tiltlab.engine.cmd_run import _load, start_run
-    from tiltlab.reports import write_all
+    from tiltlab.drivers.sim.imu import ImuSimParams, SimImu
+    from tiltlab.drivers.sim.table import SimTurntable
+    from tiltlab.engine.cli.run import _load, start_run
+    from tiltlab.reports.render.write import write_all
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-cal-"))
     text = Path("procedures/stations/paper.yaml").read_text(encoding="utf-8")

@@ -61,7 +61,8 @@ def fresh_parse_and_check(text: str, name: str, station):
     fresh process."""
     import gc
 
-    from tiltlab.engine import checker, dsl
+    from tiltlab.engine.core.check import checker
+    from tiltlab.engine.lang import parser as dsl
 
     dsl._trees.clear()
     dsl._quantities.clear()
@@ -80,8 +81,8 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=7)
     args = ap.parse_args()
 
-    from tiltlab.engine import dsl
-    from tiltlab.engine.station import load_station
+    from tiltlab.engine.lang import parser as dsl
+    from tiltlab.engine.model.station import load_station
 
     text = generate(args.statements)
     station = load_station(ROOT / "procedures/stations/paper.yaml")
@@ -105,13 +106,13 @@ def main() -> None:
         walls = []
         for _ in range(3):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", "check", str(big)], capture_output=True)
+            subprocess.run([sys.executable, "-m", "tiltlab.engine.cli.entry", "check", str(big)], capture_output=True)
             walls.append(time.perf_counter() - t0)
         print(f"  tiltlab check of it in a subprocess: median {statistics.median(walls):.3f} s wall")
 
     eight = ROOT / "procedures/paper-triaxial-8step.yaml"
     exe = Path(sys.executable).with_name("tiltlab")
-    cmd = [str(exe), "check", str(eight)] if exe.exists() else [sys.executable, "-m", "tiltlab.engine.entry", "check", str(eight)]
+    cmd = [str(exe), "check", str(eight)] if exe.exists() else [sys.executable, "-m", "tiltlab.engine.cli.entry", "check", str(eight)]
     walls = []
     for _ in range(args.runs):
         t0 = time.perf_counter()

@@ -10,7 +10,7 @@
    same for the SCPI line over TCP.
 3. The achieved scan period and its jitter when a 10 ms loop on a RealClock polls the Modbus table and
    reads the serial IMU (binary frames on a pty) each scan, as the runtime does.
-4. The same figures for the runtime's own scan loop (engine/runtime.py) against `tiltlab emulate` in
+4. The same figures for the runtime's own scan loop (engine/core/run/executor.py) against `tiltlab emulate` in
    another process, and its wake-up lateness apart from the work (bench_realtime.py has the cases
    with SCHED_FIFO and CPU hogs).
 """
@@ -94,10 +94,14 @@ def bench_parsers(n_frames: int) -> None:
 
 
 def bench_round_trips(n: int) -> None:
-    from tiltlab.drivers.emulators import EmulatedStation, ModbusTableServer, ScpiTableServer
+    from tiltlab.drivers.emulators import (
+        EmulatedStation,
+        ModbusTableServer,
+        ScpiTableServer,
+    )
     from tiltlab.drivers.modbus_table import ModbusConfig, ModbusTable
     from tiltlab.drivers.scpi_table import ScpiConfig, ScpiTable
-    from tiltlab.engine.station import load_station
+    from tiltlab.engine.model.station import load_station
 
     print("2. round trips on loopback against the emulators (ms)")
     st = load_station(ROOT / "procedures" / "stations" / "lab-modbus.yaml")
@@ -127,10 +131,14 @@ def bench_round_trips(n: int) -> None:
 
 def bench_scan(seconds: float, period: float = 0.010) -> None:
     from tiltlab.drivers.clock import RealClock
-    from tiltlab.drivers.emulators import EmulatedStation, ImuStreamer, ModbusTableServer
+    from tiltlab.drivers.emulators import (
+        EmulatedStation,
+        ImuStreamer,
+        ModbusTableServer,
+    )
     from tiltlab.drivers.modbus_table import ModbusConfig, ModbusTable
     from tiltlab.drivers.serial_imu import SerialImu, SerialImuConfig
-    from tiltlab.engine.station import load_station
+    from tiltlab.engine.model.station import load_station
 
     print(f"3. a {period * 1e3:.0f} ms scan on a RealClock: Modbus status + serial IMU read (binary, pty) per scan")
     st = load_station(ROOT / "procedures" / "stations" / "lab-modbus.yaml")
@@ -183,21 +191,21 @@ steps:
 
 
 def bench_runtime_scan(seconds: float) -> None:
-    """The runtime's own scan loop (engine/runtime.py) in real time against `tiltlab emulate` in
+    """The runtime's own scan loop (engine/core/run/executor.py) in real time against `tiltlab emulate` in
     another process: Modbus table on TCP, IMU binary frames on a pty."""
     import os
     import subprocess
 
     from tiltlab.drivers.clock import RealClock
     from tiltlab.drivers.factory import make_drivers
-    from tiltlab.engine.dsl import parse_procedure
-    from tiltlab.engine.runtime import Executor, Observer
-    from tiltlab.engine.station import load_station
+    from tiltlab.engine.core.run.executor import Executor, Observer
+    from tiltlab.engine.lang.parser import parse_procedure
+    from tiltlab.engine.model.station import load_station
 
     station_file = ROOT / "procedures" / "stations" / "lab-modbus.yaml"
-    print(f"4. the runtime's scan loop (engine/runtime.py), {seconds:g} s real time against `tiltlab emulate "
+    print(f"4. the runtime's scan loop (engine/core/run/executor.py), {seconds:g} s real time against `tiltlab emulate "
           "table-modbus imu --pty` in its own process")
-    emu = subprocess.Popen([sys.executable, "-m", "tiltlab.engine.entry", "emulate", "table-modbus", "imu", "--pty",
+    emu = subprocess.Popen([sys.executable, "-m", "tiltlab.engine.cli.entry", "emulate", "table-modbus", "imu", "--pty",
                             "--port", "0", "--station", str(station_file)], stdout=subprocess.PIPE, text=True)
     addr = {}
     try:
@@ -234,7 +242,7 @@ def bench_runtime_scan(seconds: float) -> None:
     print(f"   status {result.status}, scans {result.scans}, overruns {result.overruns}, samples {result.samples}")
     print(f"   period p50 {pct(periods, 50):.3f} ms  p99 {pct(periods, 99):.3f} ms   "
           f"jitter p50 {pct(jitter, 50):.3f} ms  p99 {pct(jitter, 99):.3f} ms")
-    st = result.scan_timing  # the scheduler apart from the round trips (engine/scan_timing.py; bench_realtime.py)
+    st = result.scan_timing  # the scheduler apart from the round trips (engine/core/run/scan_timing.py; bench_realtime.py)
     print(f"   wake-up lateness p50 {st['wake_late_ms']['p50']:.3f} ms  p99 {st['wake_late_ms']['p99']:.3f} ms   "
           f"work p50 {st['work_ms']['p50']:.3f} ms  p99 {st['work_ms']['p99']:.3f} ms  ({st['policy']})")
 

@@ -9,7 +9,7 @@ installed, e.g. one with a different matplotlib) gets, in turns:
   draw  a fresh process that draws every figure of the 8-step's report (plots.plan_figures) on one
         process, --draws times after one warm-up draw, the imports frozen out of the collector's way
         as in the figure worker: the median time of each figure and of all of them, in ms;
-  run   `tiltlab run` of the 8-step end to end (python -m tiltlab.engine.entry): the wall time and
+  run   `tiltlab run` of the 8-step end to end (python -m tiltlab.engine.cli.entry): the wall time and
         the CPU (user + system, the figure worker's and its child's included).
 
 It prints each interpreter's matplotlib version, medians of --runs, and the ratios to the first
@@ -34,8 +34,8 @@ from bench_issue13 import eight_step, wall_and_cpu, with_bytecode_caches
 DRAW_CHILD = r"""
 import gc, json, sys, time
 import matplotlib
-from tiltlab.reports import build
-from tiltlab.reports import plots
+from tiltlab.reports.render.write import build
+from tiltlab.reports.render import plots
 run_dir, draws = sys.argv[1], int(sys.argv[2])
 result, run, samples, an, station = build(run_dir)
 jobs = [j for j in plots.plan_figures(result, run, samples, an, station).jobs if j.cost > 0]
@@ -63,7 +63,7 @@ def draw(py: str, run_dir: Path, draws: int) -> dict:
 
 
 def run(py: str, proc: Path, out: Path) -> tuple[float, float]:
-    timed = wall_and_cpu([py, "-m", "tiltlab.engine.entry", "run", str(proc), "--out", str(out)],
+    timed = wall_and_cpu([py, "-m", "tiltlab.engine.cli.entry", "run", str(proc), "--out", str(out)],
                          env=with_bytecode_caches())
     shutil.rmtree(out)
     return timed
@@ -81,7 +81,7 @@ def main(argv=None) -> None:
     with tempfile.TemporaryDirectory(prefix="tiltlab-bench-figures-") as t:
         tmp = Path(t)
         proc = eight_step(tmp)
-        subprocess.run([sys.executable, "-m", "tiltlab.engine.entry", "run", str(proc), "--out", str(tmp / "made")],
+        subprocess.run([sys.executable, "-m", "tiltlab.engine.cli.entry", "run", str(proc), "--out", str(tmp / "made")],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                        env=dict(with_bytecode_caches(), TILTLAB_REPORT_PLOTS="0"))
         (run_dir,) = [d for d in (tmp / "made").iterdir() if d.is_dir()]  # beside it: the history

@@ -65,20 +65,23 @@ EIGHT = REPO / "procedures" / "paper-triaxial-8step.yaml"
 STAIRCASE = REPO / "procedures" / "resolution-staircase.yaml"
 STATION = REPO / "procedures" / "stations" / "paper.yaml"
 PY = sys.executable
-TILTLAB = [PY, "-m", "tiltlab.engine.cli"]
+TILTLAB = [PY, "-m", "tiltlab.engine.cli.main"]
 
 
 def script(tree: Path) -> list[str]:
-    """What the `tiltlab` script of the tree `tree` runs: engine/entry.py where there is one, else
+    """What the `tiltlab` script of the tree `tree` runs: engine/cli/entry.py where there is one, else
     the CLI itself (older revisions)."""
-    return [PY, "-m", "tiltlab.engine.entry"] if (tree / "engine" / "entry.py").exists() else TILTLAB
+    for entry, module in (("engine/cli/entry.py", "tiltlab.engine.cli.entry"), ("engine/entry.py", "tiltlab.engine.entry")):
+        if (tree / entry).exists():
+            return [PY, "-m", module]
+    return TILTLAB
 
 
 SCRIPT = script(REPO)  # the rows that time this tree only
 
 RUN_CHILD = r"""
 import json, sys
-from tiltlab.engine.cmd_run import start_run
+from tiltlab.engine.cli.run import start_run
 r = start_run(sys.argv[1], out=sys.argv[2], reports=False)
 hwm = 0
 for line in open("/proc/self/status"):
@@ -130,8 +133,9 @@ def wall_and_cpu(cmd: list[str], **kw) -> tuple[float, float]:
 
 SCAN_CHILD = r"""
 import json, shutil, sys, time
-from tiltlab.engine import runfolder, runtime
-from tiltlab.engine.cmd_run import start_run
+from tiltlab.engine.record import run_folder as runfolder
+from tiltlab.engine.core.run import executor as runtime
+from tiltlab.engine.cli.run import start_run
 
 proc, out, runs, coalesce = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1"
 if not coalesce:
@@ -308,7 +312,7 @@ def bench_folder(tmp: Path) -> Path:
 def bench_export(tmp: Path, run_dir: Path, runs: int) -> None:
     import numpy as np
 
-    from tiltlab.engine import runfolder as rf
+    from tiltlab.engine.record import run_folder as rf
 
     out = tmp / "export.csv"
     walls = [wall(SCRIPT + ["export", str(run_dir), "-o", str(out)]) for _ in range(runs)]
@@ -365,7 +369,8 @@ def bench_check(runs: int) -> None:
 def bench_check10k(runs: int) -> None:
     sys.path.insert(0, str(REPO / "bench"))
     import bench_check as bc
-    from tiltlab.engine.station import load_station
+
+    from tiltlab.engine.model.station import load_station
 
     station = load_station(STATION)
     out = []
@@ -386,7 +391,7 @@ CHECK10K_CHILD = r"""
 import json, sys
 sys.path.insert(0, sys.argv[1])  # bench/, for the generator: the same text for either code
 import bench_check as bc
-from tiltlab.engine.station import load_station
+from tiltlab.engine.model.station import load_station
 
 station = load_station(sys.argv[2])
 text = bc.generate(10_000)
@@ -426,7 +431,8 @@ def rec_twin(run_dir: Path) -> Path:
     """The same run in today's layout: samples.rec (what a run writes) instead of bench_reports'
     older samples.csv + samples.bin, made once beside it."""
     import numpy as np
-    from tiltlab.reports.samples import COLUMNS, RECORD, write_rec
+
+    from tiltlab.reports.analysis.samples import COLUMNS, RECORD, write_rec
 
     twin = run_dir.with_name(run_dir.name + "-rec")
     if (twin / "samples.rec").exists():

@@ -15,7 +15,8 @@ import time
 
 import numpy as np
 
-from tiltlab.engine import model, region
+from tiltlab.engine.model import gimbal as model
+from tiltlab.engine.model import region
 
 STEP = 2 * math.pi / 180 / 3600
 

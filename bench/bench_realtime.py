@@ -7,7 +7,7 @@ Each case is `tiltlab emulate table-modbus imu --pty` in one process and `tiltla
 a procedure that starts the IMU, sets a move going and waits --seconds, in another (the shipped
 procedures/stations/lab-modbus.yaml, its watchdog_overruns raised to 1000000 so that a loaded case
 is measured for its whole length instead of faulting: Modbus TCP on loopback, binary IMU frames on a
-pty), read back from the journal's `run_end.scan_timing` (engine/scan_timing.py). One line per case,
+pty), read back from the journal's `run_end.scan_timing` (engine/core/run/scan_timing.py). One line per case,
 with the scans and the overruns (scans that ended after the next was due):
 
   wake-up lateness   when the sleep returned minus when the scan was due: the scheduler's jitter,
@@ -36,7 +36,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 STATION = REPO / "procedures" / "stations" / "lab-modbus.yaml"
-TILTLAB = [sys.executable, "-m", "tiltlab.engine.entry"]
+TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli.entry"]
 CASES = ("default", "fifo", "default+hogs", "fifo+hogs")
 
 PROCEDURE = """\

@@ -34,13 +34,13 @@ import json, resource, sys, time
 t0 = time.perf_counter()
 mode, run_dir = sys.argv[1], sys.argv[2]
 if mode == "report":
-    from tiltlab.reports import write_all
+    from tiltlab.reports.render.write import write_all
     write_all(run_dir)
     n = None
 else:
-    from tiltlab.reports import analyse_run
+    from tiltlab.reports.analysis.run import analyse_run
     if mode == "reference":
-        from tiltlab.reports import analysis as A
+        from tiltlab.reports.analysis import measurements as analysis as A
         A.window_stats_many = lambda s, spans, rate: [A.window_stats_reference(s, a, b, rate) for a, b in spans]
     run, samples, an, station = analyse_run(run_dir, cache=False)
     n = len(samples)
@@ -61,7 +61,7 @@ print(json.dumps({"seconds": dt, "cpu_s": time.process_time(), "peak_rss_mib": p
 
 
 def make(run_dir: Path, n_samples: int) -> None:
-    from tiltlab.reports.synth import SynthMeasurement, SynthRun, make_run
+    from tiltlab.testing.synthetic_runs import SynthMeasurement, SynthRun, make_run
 
     rate, dwell, settle, gap = 200.0, 20.0, 5.0, 5.0
     per = (gap + 2 * dwell + settle) * rate
@@ -83,8 +83,8 @@ def child(mode: str, run_dir: Path, env: dict) -> dict:
 
 def staircase(seeds: int, out: Path) -> None:
     """The shipped staircase (B's, 60-600 s dwells) on the report tests' stations."""
-    from tiltlab.engine.cmd_run import start_run
-    from tiltlab.reports import analyse_run
+    from tiltlab.engine.cli.run import start_run
+    from tiltlab.reports.analysis.run import analyse_run
 
     root = Path(__file__).resolve().parent.parent
     for r_ug in (1, 10):

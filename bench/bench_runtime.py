@@ -49,7 +49,7 @@ def twenty_minute_procedure(tmp: Path) -> Path:
 
 
 def bench_8step(tmp: Path) -> None:
-    from tiltlab.engine.cmd_run import start_run
+    from tiltlab.engine.cli.run import start_run
 
     proc = twenty_minute_procedure(tmp)
     ratios, walls = [], []
@@ -69,7 +69,7 @@ class _PreparedTable:
     """A table that answers status() with one prepared record: only the engine's work is left."""
 
     def __init__(self):
-        from tiltlab.drivers.protocols import TableStatus
+        from tiltlab.engine.core.devices import TableStatus
 
         self._st = TableStatus({"outer": 0.0, "middle": 0.0, "inner": 0.0},
                                {"outer": True, "middle": True, "inner": True}, True, False)
@@ -97,7 +97,7 @@ class _Off:
 
 def bench_scan_cost(tmp: Path) -> float:
     from tiltlab.drivers.clock import VirtualClock
-    from tiltlab.engine.cmd_run import _load, start_run
+    from tiltlab.engine.cli.run import _load, start_run
 
     path = tmp / "wait.yaml"
     path.write_text(f"tiltlab: 1\nprocedure: wait\ntitle: only waits\nstation: {STATION}\n"

@@ -1,6 +1,6 @@
 """One noise model for the dry run and the verdict (issue 10, item 2): for every shipped procedure on
 the paper station, the σ that `tiltlab check` predicts for each measurement and measured axis against
-the σ the report gives after a simulated run (seed 0). Both come from engine/noise.py on the station's
+the σ the report gives after a simulated run (seed 0). Both come from engine/model/noise.py on the station's
 noise model (imu.noise); the check estimates the dead time of the move and settle, the report takes it
 from the journal's window times, and takes the windows' own σ instead when it exceeds the model's by
 1.5×. Prints the ratio report/check per procedure (must lie within 0.8–1.2) and the windows' σ over the
@@ -16,9 +16,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from tiltlab.engine import checker, dsl
-from tiltlab.engine.cmd_run import start_run
-from tiltlab.reports import analyse_run
+from tiltlab.engine.cli.run import start_run
+from tiltlab.engine.core.check import checker
+from tiltlab.engine.lang import parser as dsl
+from tiltlab.reports.analysis.run import analyse_run
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.factory import make_drivers
-from tiltlab.engine.station import load_station
+from tiltlab.engine.model.station import load_station
 
 PAPER = Path(__file__).resolve().parents[1] / "procedures" / "stations" / "paper.yaml"
 DEG = math.pi / 180

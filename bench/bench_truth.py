@@ -6,7 +6,7 @@ random walk), which is how a real station gets its model. Prints, per case: how 
 seeds the bracket contains r (must be at least 19 of 20), and the RMS of (observed − true)/σ over all
 steps (must be at most 1.5), with σ the report's (the station's noise model) and, for comparison, the
 σ the windows alone give (blocking with an AR(1) floor: the former method, blind to drift slower than a
-window). The truth is the noise-free twin run (reports/truth.py).
+window). The truth is the noise-free twin run (testing/truth.py).
 
     python bench/bench_truth.py [--seeds 20] [--no-fitted]
 """
@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tiltlab.reports.truth import fitted_station, truth_figures
+from tiltlab.testing.truth import fitted_station, truth_figures
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"

@@ -1,7 +1,7 @@
 """`imu.calibration: FILE` in a station: the IMU's readings corrected by a calibration (docs/calibration.md).
 
 FILE (relative to the station file) is a run folder's calibration.json, or its result.json, whose
-`calibration` holds K0, s, M and K2 (engine/calibration.py). Every batch the driver reads is then
+`calibration` holds K0, s, M and K2 (engine/model/calibration_fit.py). Every batch the driver reads is then
 corrected sample by sample, a = K1⁻¹·(y − K0 − K2 ∘ a²) (`calibration.correct`), before the runtime
 sees it, so samples.rec, the live signals and the reports all hold corrected values. Any IMU driver
 is wrapped the same way; the run's journal names the file and its SHA-256 beside the driver.
@@ -13,8 +13,8 @@ import hashlib
 from dataclasses import replace
 from pathlib import Path
 
-from tiltlab.engine.diagnostics import Diagnostic, DiagnosticError
-from tiltlab.engine.station import Station
+from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError
+from tiltlab.engine.model.station import Station
 
 KEY = "calibration"
 
@@ -41,7 +41,7 @@ def load_station_calibration(station: Station):
     path = calibration_path(station)
     if path is None:
         return None
-    from tiltlab.engine.calibration import load_file
+    from tiltlab.engine.model.calibration_fit import load_file
 
     try:
         bias, k1, k2 = load_file(path)
@@ -58,9 +58,9 @@ class CalibratedImu:
     """drivers.protocols.Imu: another IMU's readings, corrected by a calibration."""
 
     def __init__(self, inner, bias, k1, k2, path: Path, sha256: str):
-        # engine/calibration.py (numpy, the fit) only where a calibration is applied: `tiltlab check`
+        # engine/model/calibration_fit.py (numpy, the fit) only where a calibration is applied: `tiltlab check`
         # validates every station through this module and never needs it
-        from tiltlab.engine.calibration import correct
+        from tiltlab.engine.model.calibration_fit import correct
 
         self._correct = correct
         self.calibrated_from = inner

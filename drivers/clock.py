@@ -1,6 +1,6 @@
 """Clocks for the scan loop: virtual time for simulated stations, monotonic wall time for hardware.
 
-Both implement `tiltlab.drivers.protocols.Clock`. The simulators never read the wall clock; they
+Both implement `tiltlab.engine.core.devices.Clock`. The simulators never read the wall clock; they
 integrate their physics up to `clock.now()` whenever they are asked, so a virtual clock that jumps
 ahead by a scan period per scan makes an hour of procedure run in seconds.
 """

@@ -39,13 +39,24 @@ from typing import Callable
 
 import numpy as np
 
-from ..engine.model import FRAMES
-from ..engine.station import Station
-from .clock import RealClock
-from .imu_frames import encode
-from .modbus_table import (FAULT_TEXT_REGISTERS, FRAME_HOLD, FRAME_MOVE_BY, FRAME_MOVE_TO, FRAME_STOP,
-                           GLOBAL_CLEAR, GLOBAL_DISABLE, GLOBAL_ENABLE, GLOBAL_HOLD, GLOBAL_STOP, RegisterMap,
-                           text_to_regs)
+from tiltlab.drivers.clock import RealClock
+from tiltlab.drivers.imu_frames import encode
+from tiltlab.drivers.modbus_table import (
+    FAULT_TEXT_REGISTERS,
+    FRAME_HOLD,
+    FRAME_MOVE_BY,
+    FRAME_MOVE_TO,
+    FRAME_STOP,
+    GLOBAL_CLEAR,
+    GLOBAL_DISABLE,
+    GLOBAL_ENABLE,
+    GLOBAL_HOLD,
+    GLOBAL_STOP,
+    RegisterMap,
+    text_to_regs,
+)
+from tiltlab.engine.model.gimbal import FRAMES
+from tiltlab.engine.model.station import Station
 
 DEG = math.pi / 180.0
 HOST = "127.0.0.1"
@@ -69,7 +80,7 @@ class EmulatedStation:
     """The physics every emulator of one process shares."""
 
     def __init__(self, station: Station, seed: int = 0, clock=None, with_imu: bool = True):
-        from .sim_table import SimTurntable
+        from tiltlab.drivers.sim.table import SimTurntable
 
         self.station = station
         self.clock = clock or RealClock()
@@ -78,7 +89,7 @@ class EmulatedStation:
         self.table.connect()
         self.imu = None
         if with_imu:
-            from .sim_imu import SimImu
+            from tiltlab.drivers.sim.imu import SimImu
 
             self.imu = SimImu(station, self.table, self.clock, seed=seed)
             self.imu.start()

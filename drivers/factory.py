@@ -18,12 +18,12 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Callable
 
-from tiltlab.engine.diagnostics import DiagnosticError
-from tiltlab.engine.records import frozen
-from tiltlab.engine.station import Settings, Station
+from tiltlab.engine.base.frozen import frozen
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.model.station import Settings, Station
 
 if TYPE_CHECKING:  # the check validates settings and builds no driver: it does not import them
-    from .protocols import Imu, Turntable
+    from tiltlab.engine.core.devices import Imu, Turntable
 
 
 class Gather:
@@ -108,7 +108,7 @@ def validate_station(station: Station) -> None:
     for kind, section in (("table", station.table), ("imu", station.imu)):
         entry = g(lambda: _entry(station, kind))
         if kind == "imu":  # `imu.calibration: FILE`, for any IMU driver (drivers/calibrated_imu.py)
-            from .calibrated_imu import load_station_calibration
+            from tiltlab.drivers.calibrated_imu import load_station_calibration
 
             g(lambda: load_station_calibration(station))
         if entry is not None and g(lambda: (entry.validator(station), True)[1], False):
@@ -121,7 +121,7 @@ def make_drivers(station: Station, clock, seed: int = 0) -> tuple[Turntable, Imu
     validate_station(station)
     table = _entry(station, "table").factory(station, clock, seed)
     imu = _entry(station, "imu").factory(station, table, clock, seed)
-    from .calibrated_imu import apply_calibration
+    from tiltlab.drivers.calibrated_imu import apply_calibration
 
     return table, apply_calibration(station, imu)
 
@@ -129,25 +129,25 @@ def make_drivers(station: Station, clock, seed: int = 0) -> tuple[Turntable, Imu
 # -- the simulator ------------------------------------------------------------------------------
 
 def _sim_table(station: Station, clock, seed: int = 0):
-    from .sim_table import SimTurntable
+    from tiltlab.drivers.sim.table import SimTurntable
 
     return SimTurntable(station, clock, seed)
 
 
 def _sim_table_validate(station: Station) -> None:
-    from .sim_settings import TableSimParams
+    from tiltlab.drivers.sim.settings import TableSimParams
 
     TableSimParams.from_station(station)
 
 
 def _sim_imu(station: Station, table, clock, seed: int = 0):
-    from .sim_imu import SimImu
+    from tiltlab.drivers.sim.imu import SimImu
 
     return SimImu(station, table, clock, seed)
 
 
 def _sim_imu_validate(station: Station) -> None:
-    from .sim_settings import ImuSimParams
+    from tiltlab.drivers.sim.settings import ImuSimParams
 
     if station.table_driver != "sim":
         # The simulated triad reads the simulated table's true pose; it cannot sit on real hardware.

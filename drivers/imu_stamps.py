@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .imu_time import DeviceTime
+from tiltlab.drivers.imu_time import DeviceTime
 
 RESYNC_AFTER = 0.25  # s
 SLEW = 0.2  # the offset converges at most 0.2 s per second of samples

@@ -45,11 +45,11 @@ import struct
 import time
 from dataclasses import dataclass
 
-from ..engine import limits
-from ..engine import units as u
-from ..engine.model import FRAMES
-from ..engine.station import Settings, Station
-from .protocols import DriverFault, TableStatus
+from tiltlab.engine.core.devices import DriverFault, TableStatus
+from tiltlab.engine.lang import units as u
+from tiltlab.engine.model import limits
+from tiltlab.engine.model.gimbal import FRAMES
+from tiltlab.engine.model.station import Settings, Station
 
 ENV_PORT = "TILTLAB_TABLE_PORT"
 DEG = math.pi / 180.0
@@ -441,11 +441,11 @@ def _validate(station: Station) -> None:
 def _validate_sim_sections(station: Station) -> None:
     """A lab station may carry `sim:` sections: the physics its emulator runs (docs/stations.md)."""
     if station.table.has("sim"):
-        from .sim_settings import TableSimParams
+        from tiltlab.drivers.sim.settings import TableSimParams
 
         TableSimParams.from_station(station)
     if station.imu.has("sim"):
-        from .sim_settings import ImuSimParams
+        from tiltlab.drivers.sim.settings import ImuSimParams
 
         ImuSimParams.from_station(station)
 
@@ -455,7 +455,7 @@ def _factory(station: Station, clock, seed: int = 0) -> ModbusTable:
 
 
 def _register() -> None:
-    from .factory import register_table_driver
+    from tiltlab.drivers.factory import register_table_driver
 
     register_table_driver("modbus", _factory, _validate)
 

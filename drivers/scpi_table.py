@@ -43,10 +43,10 @@ import string
 import time
 from dataclasses import dataclass
 
-from ..engine import units as u
-from ..engine.model import FRAMES
-from ..engine.station import Settings, Station
-from .protocols import DriverFault, TableStatus
+from tiltlab.engine.core.devices import DriverFault, TableStatus
+from tiltlab.engine.lang import units as u
+from tiltlab.engine.model.gimbal import FRAMES
+from tiltlab.engine.model.station import Settings, Station
 
 ENV_PORT = "TILTLAB_TABLE_PORT"
 DEG = math.pi / 180.0
@@ -431,7 +431,7 @@ class ScpiTable:
 
 
 def _validate(station: Station) -> None:
-    from .modbus_table import _validate_sim_sections
+    from tiltlab.drivers.modbus_table import _validate_sim_sections
 
     ScpiConfig.from_settings(station.table)
     _validate_sim_sections(station)
@@ -442,7 +442,7 @@ def _factory(station: Station, clock, seed: int = 0) -> ScpiTable:
 
 
 def _register() -> None:
-    from .factory import register_table_driver
+    from tiltlab.drivers.factory import register_table_driver
 
     register_table_driver("scpi", _factory, _validate)
 

@@ -26,11 +26,11 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from ..engine import units as u
-from ..engine.station import Settings, Station
-from .imu_frames import FORMATS, make_parser
-from .imu_stamps import Stamper
-from .protocols import Clock, ImuBatch
+from tiltlab.drivers.imu_frames import FORMATS, make_parser
+from tiltlab.drivers.imu_stamps import Stamper
+from tiltlab.engine.core.devices import Clock, ImuBatch
+from tiltlab.engine.lang import units as u
+from tiltlab.engine.model.station import Settings, Station
 
 ENV_PORT = "TILTLAB_IMU_PORT"
 
@@ -100,7 +100,7 @@ class SerialImu:
 
     # -- protocol ------------------------------------------------------------------------------
     def start(self) -> None:
-        from .protocols import DriverFault
+        from tiltlab.engine.core.devices import DriverFault
 
         if self._ser is None:
             try:
@@ -208,7 +208,7 @@ class SerialImu:
 def _validate(station: Station) -> None:
     SerialImuConfig.from_settings(station.imu)
     if station.imu.has("sim"):  # the physics of the IMU's emulator (docs/stations.md)
-        from .sim_settings import ImuSimParams
+        from tiltlab.drivers.sim.settings import ImuSimParams
 
         ImuSimParams.from_station(station)
 
@@ -218,7 +218,7 @@ def _factory(station: Station, table, clock, seed: int = 0) -> SerialImu:
 
 
 def _register() -> None:
-    from .factory import register_imu_driver
+    from tiltlab.drivers.factory import register_imu_driver
 
     register_imu_driver("serial", _factory, _validate)
 

@@ -19,14 +19,14 @@
 # `design: before-after-back` adds a third window after an excursion back to the start pose: the
 # estimate after - (before + back)/2 cancels a linear drift (docs/dsl.md). The dwell, 120 s: the sigma
 # of that estimate under the station's noise model (white 2 ug/sqrt(Hz), bias instability, random walk;
-# engine/noise.py) is near its minimum there, about 0.2 ug, so 3 sigma is below half of every rung.
+# engine/model/noise.py) is near its minimum there, about 0.2 ug, so 3 sigma is below half of every rung.
 #
 # How the poses were obtained: from the model's inverse on procedures/stations/paper.yaml (eq. (1)
 # chain, gravity-vector output), with outer = inner = 0 and the move "middle by 10 arcsec", the middle
 # angle at which the exact y increment equals the rung, taking the root just above 90 deg:
 #     tiltlab region --station procedures/stations/paper.yaml --move middle=10arcsec --axis y \
 #         --over middle --target 2ug          (and 5ug, 8ug, 12.5ug, 20ug)
-# i.e. tiltlab.engine.model.angle_for_increment(geom, (0, 0, 0), (0, 10", 0), "y", rung, "middle").
+# i.e. tiltlab.engine.model.gimbal.angle_for_increment(geom, (0, 0, 0), (0, 10", 0), "y", rung, "middle").
 # tests/test_procedures.py re-derives every pose and compares it with this file.
 #
 # bound: 24 ug, 20 % above the top rung: the check still catches a pose that is off (an increment

@@ -24,10 +24,11 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tiltlab.engine import events as ev
-from tiltlab.engine import ir, session
-from tiltlab.engine import units as u
-from tiltlab.engine.signals import FRAMES
+from tiltlab.engine.app import session
+from tiltlab.engine.lang import ir
+from tiltlab.engine.lang import units as u
+from tiltlab.engine.lang.signals import FRAMES
+from tiltlab.engine.record import events as ev
 
 __all__ = ["Check", "Measurement", "Prediction", "Procedure", "Run", "StepResult", "assert_as_predicted", "load"]
 
@@ -63,7 +64,7 @@ class Prediction:
 
     pose_deg: dict[str, float]  # commanded, after the step
     duration_s: float
-    measurements: tuple  # tiltlab.engine.checker.Measurement, one per repeat
+    measurements: tuple  # tiltlab.engine.core.check.checker.Measurement, one per repeat
     diagnostics: tuple  # the check's diagnostics at this step's lines
 
 
@@ -163,7 +164,7 @@ class Procedure:
             if first == 1:
                 self._before[first] = ((0.0, 0.0, 0.0), {}, False)
             else:
-                from tiltlab.engine import checker
+                from tiltlab.engine.core.check import checker
 
                 c = checker._Checker(self.ir, self.station, 0.01, 3.0, stop=first - 1)
                 c.run()

@@ -1,5 +1,5 @@
-"""A class's twin made by @dataclass itself: the reference that engine/ir.py's nodes and
-engine/records.py's @frozen and @record classes are compared with (tests/test_ir.py,
+"""A class's twin made by @dataclass itself: the reference that engine/lang/ir.py's nodes and
+engine/base/frozen.py's @frozen and @record classes are compared with (tests/test_ir.py,
 tests/test_records.py)."""
 
 import dataclasses

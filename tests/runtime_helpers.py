@@ -19,7 +19,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 PAPER_STATION = REPO / "procedures" / "stations" / "paper.yaml"
 EIGHT_STEP = REPO / "procedures" / "paper-triaxial-8step.yaml"
-TILTLAB = [sys.executable, "-m", "tiltlab.engine.entry"]
+TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli.entry"]
 
 
 def write_procedure(dirpath: Path, steps: str, *, name: str = "t", params: str = "{step: 2 arcsec, dwell: 5 s, settle: 1 s}",
@@ -45,8 +45,8 @@ def station_variant(dirpath: Path, name: str, replace: dict[str, str]) -> Path:
 
 def sim_drivers(station, seed: int = 0, t0: float = 0.0):
     from tiltlab.drivers.clock import VirtualClock
-    from tiltlab.drivers.sim_imu import SimImu
-    from tiltlab.drivers.sim_table import SimTurntable
+    from tiltlab.drivers.sim.imu import SimImu
+    from tiltlab.drivers.sim.table import SimTurntable
 
     clock = VirtualClock(t0)
     table = SimTurntable(station, clock, seed=seed)
@@ -56,7 +56,8 @@ def sim_drivers(station, seed: int = 0, t0: float = 0.0):
 def run(proc_path: Path, out: Path, *, station_path: Path | None = None, observer=None, seed: int = 0,
         reports: bool = False):
     """Parse and run on the simulated station; returns (result, table, imu, clock)."""
-    from tiltlab.engine.session import load as _load, start as start_run
+    from tiltlab.engine.app.session import load as _load
+    from tiltlab.engine.app.session import start as start_run
 
     proc, station = _load(str(proc_path), str(station_path) if station_path else None)
     table, imu, clock = sim_drivers(station, seed)
@@ -66,14 +67,14 @@ def run(proc_path: Path, out: Path, *, station_path: Path | None = None, observe
 
 
 def events(run_dir: Path, kind: str | None = None) -> list[dict]:
-    from tiltlab.engine.runfolder import read_journal
+    from tiltlab.engine.record.run_folder import read_journal
 
     ev = read_journal(Path(run_dir) / "journal.jsonl")
     return [e for e in ev if kind is None or e["event"] == kind]
 
 
 def samples(run_dir: Path) -> dict[str, np.ndarray]:
-    from tiltlab.engine.runfolder import read_samples
+    from tiltlab.engine.record.run_folder import read_samples
 
     return read_samples(Path(run_dir))  # samples.rec (or an older folder's samples.csv)
 
@@ -95,7 +96,7 @@ def sigma_difference(station, dwell: float, separation: float) -> float:
     """σ (g) of the difference of two `dwell`-second window means `separation` seconds apart, from
     the noise the simulator was given: white noise of density N (σ = N/√T, docs/checking.md) and the
     Gauss–Markov bias drift of the station's imu.sim section (variance 2σ²(1 − e^(−Δt/τ)))."""
-    from tiltlab.drivers.sim_imu import ImuSimParams
+    from tiltlab.drivers.sim.imu import ImuSimParams
 
     p = ImuSimParams.from_station(station)
     white = p.density / math.sqrt(dwell)

@@ -1,0 +1,1 @@
+"""tiltlab.drivers.sim: the simulated station: a turntable and an IMU with physics, and their settings."""

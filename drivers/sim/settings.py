@@ -1,0 +1,163 @@
+"""The simulated drivers' settings, read and checked from a station file without the simulators.
+
+`tiltlab check` validates a simulated station's `table.sim:`, `imu.sim:` and `imu.noise:` sections
+(drivers/factory.py) and builds no simulator: these classes are all it needs, so the check does not
+import the simulators' physics (drivers/sim/table.py, drivers/sim/imu.py), which read them from here.
+Keys and units: docs/stations.md, "Simulated drivers".
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tiltlab.drivers.factory import Gather
+from tiltlab.engine.base.frozen import frozen
+from tiltlab.engine.lang import units as u
+from tiltlab.engine.model.gimbal import AXES
+from tiltlab.engine.model.station import Settings, Station
+
+G = u.STANDARD_GRAVITY
+DRIFT_MODELS = ("none", "random-walk", "gauss-markov")
+MISALIGNMENT_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
+
+
+def _dim(length=0, time=0, angle=0, temperature=0):
+    from fractions import Fraction as F
+
+    return (F(length), F(time), F(angle), F(temperature))
+
+
+TEMPERATURE_RATE = _dim(temperature=1, time=-1)
+PER_ACCELERATION = _dim(length=-1, time=2)  # K2: g/g², written e.g. `20 ug/g^2`
+RANDOM_WALK_DIM = _dim(length=1, time=-2.5)
+
+
+@frozen
+class TableSimParams:
+    settle_tau: float  # s, time constant of the decaying oscillation after arrival
+    settle_freq: float  # Hz, frequency of that oscillation
+    overshoot: float  # fraction of the move's length
+    max_overshoot: float  # rad, cap of the overshoot amplitude
+    tolerance: float  # rad, in-position window
+    dwell: float  # s, time inside the window before in_position is reported
+    position_error: bool = False  # simulate each frame's angle-dependent error within its accuracy
+
+    @classmethod
+    def from_station(cls, station: Station) -> "TableSimParams":
+        """Read (and check) `table.sim`; unknown keys are errors with file:line:col."""
+        g = Gather()
+        s = g.section(station.table, "sim")
+        defaults = {"settle_tau": "0.2 s", "settle_freq": "4 Hz", "overshoot": "0.1 %", "max_overshoot": "5 arcsec",
+                    "tolerance": "0.5 arcsec", "dwell": "0.1 s"}
+        dims = {"settle_tau": u.TIME, "settle_freq": u.FREQUENCY, "overshoot": u.DIMENSIONLESS,
+                "max_overshoot": u.ANGLE, "tolerance": u.ANGLE, "dwell": u.TIME}
+        values = {}
+        for key, default in defaults.items():
+            fallback = u.parse_quantity(default, dims[key]).value
+            values[key] = g(lambda: s.quantity(key, dims[key], default), fallback)
+        for key in ("settle_tau", "settle_freq", "tolerance"):
+            if values[key] <= 0:
+                g.add(s.error(key, "E206", f"{s.where}.{key} must be positive"))
+        for key in ("overshoot", "max_overshoot", "dwell"):
+            if values[key] < 0:
+                g.add(s.error(key, "E206", f"{s.where}.{key} must not be negative"))
+        position_error = g(lambda: s.boolean("position_error", False), False)
+        g(s.done)
+        g.done()
+        return cls(position_error=position_error, **values)
+
+
+@frozen
+class ImuSimParams:
+    rate: float  # Hz
+    resolution: float  # g, width of the play
+    density: float  # g/sqrt(Hz), one-sided white noise
+    breakaway_rate: float  # rad/s
+    bias: np.ndarray  # (3,) g
+    scale_factor: np.ndarray  # (3,) dimensionless error
+    misalignment: np.ndarray  # (3, 3) rad, zero diagonal
+    k2: np.ndarray  # (3,) g/g², second-order coefficient on each axis's own input
+    bias_tc: np.ndarray  # (3,) g/degC
+    drift_model: str
+    random_walk: float  # g/sqrt(s)
+    drift_sigma: float  # g, Gauss–Markov steady-state σ
+    drift_tau: float  # s, Gauss–Markov correlation time
+    temp_value: float  # degC at start
+    temp_drift: float  # degC/s
+    temp_reference: float  # degC, where the temperature coefficient is zero
+    temp_resolution: float  # degC, quantum of the reported temperature
+    lsb: float  # g, output quantum (0 = none)
+
+    @classmethod
+    def from_station(cls, station: Station) -> "ImuSimParams":
+        """Read (and check) `imu.sim` and `imu.noise`; unknown keys are errors with file:line:col."""
+        g = Gather()
+        noise = g.section(station.imu, "noise")
+        density = g(lambda: noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)"), 0.0) / G
+        from tiltlab.engine.model.noise_section import (
+            KEYS as NOISE_KEYS,  # the model's terms: read by the station
+        )
+
+        g(lambda: noise.done(allowed_extra=NOISE_KEYS))
+        s = g.section(station.imu, "sim")
+        breakaway = g(lambda: s.quantity("breakaway_rate", u.ANGULAR_RATE, "1 deg/s"), math.radians(1.0))
+        bias = g(lambda: _per_axis(s, "bias", u.ACCELERATION), np.zeros(3)) / G
+        sf = g(lambda: _per_axis(s, "scale_factor", u.DIMENSIONLESS), np.zeros(3))
+        tc = g(lambda: _per_axis(s, "bias_tc", u.ACCEL_PER_TEMPERATURE), np.zeros(3)) / G
+        mis = np.zeros((3, 3))
+        m = g.section(s, "misalignment")
+        for key in MISALIGNMENT_KEYS:
+            mis[AXES.index(key[0]), AXES.index(key[1])] = g(lambda: m.quantity(key, u.ANGLE, "0 rad"), 0.0)
+        g(m.done)
+        k2 = g(lambda: _per_axis(s, "k2", PER_ACCELERATION), np.zeros(3)) * G
+        d = g.section(s, "drift")
+        model = g(lambda: d.string("model", "none", choices=DRIFT_MODELS), "none")
+        rw = g(lambda: d.quantity("random_walk", RANDOM_WALK_DIM, "0 ug/sqrt(s)"), 0.0) / G
+        sigma = g(lambda: d.quantity("sigma", u.ACCELERATION, "0 ug"), 0.0) / G
+        tau = g(lambda: d.quantity("tau", u.TIME, "600 s"), 600.0)
+        if g(d.done, False) is not False:  # a misspelt key is the likelier cause of a "missing" one
+            if model == "random-walk" and not d.has("random_walk"):
+                g.add(d.error(None, "E202", f"{d.where}: a random-walk drift needs 'random_walk' (e.g. 0.01 ug/sqrt(s))"))
+            if model == "gauss-markov" and not d.has("sigma"):
+                g.add(d.error(None, "E202", f"{d.where}: a Gauss-Markov drift needs 'sigma' and 'tau' (e.g. 0.5 ug, 600 s)"))
+        if tau <= 0:
+            g.add(d.error("tau", "E206", f"{d.where}.tau must be positive"))
+            tau = 600.0
+        if rw < 0 or sigma < 0:
+            g.add(d.error("random_walk" if rw < 0 else "sigma", "E206", f"{d.where}: drift parameters must not be negative"))
+        t = g.section(s, "temperature")
+        value = g(lambda: t.quantity("value", u.TEMPERATURE, "25 degC"), 25.0)
+        temp_drift = g(lambda: t.quantity("drift", TEMPERATURE_RATE, "0 degC/h"), 0.0)
+        reference = g(lambda: t.quantity("reference", u.TEMPERATURE, f"{value} degC"), value)
+        temp_res = g(lambda: t.quantity("resolution", u.TEMPERATURE, "0.01 degC"), 0.01)
+        if temp_res < 0:
+            g.add(t.error("resolution", "E206", f"{t.where}.resolution must not be negative"))
+        g(t.done)
+        lsb = g(lambda: s.quantity("lsb", u.ACCELERATION, "0 g"), 0.0) / G
+        if lsb < 0:
+            g.add(s.error("lsb", "E206", f"{s.where}.lsb must not be negative"))
+        if breakaway <= 0:
+            g.add(s.error("breakaway_rate", "E206", f"{s.where}.breakaway_rate must be positive"))
+        g(s.done)
+        g.done()
+        return cls(rate=station.imu_rate, resolution=station.imu_resolution, density=density,
+                   breakaway_rate=breakaway, bias=bias, scale_factor=sf, misalignment=mis, k2=k2, bias_tc=tc,
+                   drift_model=model, random_walk=rw, drift_sigma=sigma, drift_tau=tau,
+                   temp_value=value, temp_drift=temp_drift, temp_reference=reference,
+                   temp_resolution=temp_res, lsb=lsb)
+
+
+def _per_axis(s: Settings, key: str, dim) -> np.ndarray:
+    """`key: 5 ug` (all axes) or `key: {x: 5 ug, y: -3 ug}` (missing axes 0), canonical SI."""
+    if not s.has(key):
+        s.used.add(key)
+        return np.zeros(3)
+    if isinstance(s.data[key], dict):
+        sub = s.section(key)
+        zero = {u.ACCELERATION: "0 g", u.ACCEL_PER_TEMPERATURE: "0 g/degC", PER_ACCELERATION: "0 1/g"}.get(dim, "0")
+        out = np.array([sub.quantity(a, dim, zero) for a in AXES])
+        sub.done()
+        return out
+    return np.full(3, s.quantity(key, dim))

@@ -1,0 +1,129 @@
+"""`tiltlab check FILE [--station S] [--format text|json] [--strict]`: the dry run.
+
+Exit codes: 0 the procedure is fine (warnings allowed unless --strict), 1 it has errors (diagnostics
+printed), 2 usage error (click). Diagnostics go to stderr in compiler style; the measurement table
+(text) or the JSON object (docs/checking.md) goes to stdout.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import click
+
+from tiltlab.engine.cli.main import print_diagnostics
+
+
+@click.command(name="check")
+@click.argument("file", type=click.Path(dir_okay=False, path_type=str))
+@click.option("--station", "station_path", metavar="FILE", default=None,
+              help="Station file to check against (default: the procedure's `station:`).")
+@click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
+@click.option("--strict", is_flag=True, help="Treat warnings as errors.")
+@click.option("--floor", "floor_fraction", type=float, default=0.01, show_default=True,
+              help="Degenerate floor as a fraction of the bound.")
+@click.option("--k-sigma", type=float, default=3.0, show_default=True,
+              help="Noise sufficiency: warn when k·σ is not below half the increment (the reports' below-noise rule).")
+def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
+    """Validate a procedure without hardware: syntax, units, station limits, and the exact
+    increment of every measurement on the station's geometry."""
+    from tiltlab.engine.lang.diagnostics import DiagnosticError
+
+    if not (0 < floor_fraction < 1) or not (k_sigma > 0) or not math.isfinite(k_sigma):
+        raise click.UsageError("--floor must be in (0, 1) and --k-sigma positive")
+    try:
+        result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma)
+    except DiagnosticError as e:
+        if fmt == "json":
+            from tiltlab.engine.base import strict_json as jsonout
+
+            print(jsonout.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
+                                 "measurements": [], "duration_s": 0.0}, indent=2))
+        print_diagnostics(e.diagnostics)
+        if fmt == "text":
+            n = sum(d.severity == "error" for d in e.diagnostics)
+            print(f"check FAILED: {n} error{'s' if n != 1 else ''}", file=sys.stderr)
+        sys.exit(1)
+    if fmt == "json":
+        from tiltlab.engine.base import (
+            strict_json as jsonout,  # JSON only when asked for: `check`'s start-up (tests/test_import_floor.py)
+        )
+
+        print(jsonout.dumps(result.to_json(), indent=2, ensure_ascii=False))  # strict: no Infinity
+        print_diagnostics(result.diagnostics)
+    else:
+        print(render_text(result))
+        print_diagnostics(result.diagnostics)
+        print(summary_line(result), file=sys.stderr)
+    sys.exit(0 if result.ok else 1)
+
+
+def run_check(file: str, station_path: str | None = None, **kw):
+    """load → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
+    from tiltlab.engine.app.check import check
+    from tiltlab.engine.core.check.checker import resolve_station
+    from tiltlab.engine.lang.parser import load_procedure
+
+    proc = load_procedure(file)
+    station = resolve_station(proc, station_path)
+    return check(proc, station, **kw)
+
+
+STATUS_MARK = {"ok": "ok", "degenerate": "DEGENERATE", "exceeds": "EXCEEDS"}
+
+
+def render_text(result) -> str:
+    """One table per measurement: where, pose, move, the exact increment per axis and its status."""
+    lines = [f"{result.procedure} ({result.file}) on station {result.station} ({result.station_file})"]
+    plans = getattr(result, "calibrations", [])
+    if not result.measurements and not plans:
+        lines.append("  no measurements")
+    for m in result.measurements:
+        rep = f" repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else ""
+        label = f" [{m.label}]" if m.label else ""
+        lines.append("")
+        loop = ("  (" + ", ".join(f"{k} {v}" if k == "repeat" else f"{k} = {v}" for k, v in m.loop) + ")"
+                if m.loop else "")
+        lines.append(f"step {m.step}{rep}{label}  line {m.line}: {m.text}{loop}")
+        lines.append("  pose  " + "  ".join(f"{f} {math.degrees(v):.6f}°" for f, v in m.pose.items()))
+        lines.append("  move  " + "  ".join(f"{f} {math.degrees(v) * 3600:+.4g}″" for f, v in m.move.items()))
+        lines.append(f"  bound {m.bound_g:.3g} g   floor {m.floor_g:.3g} g   σ(diff) {m.sigma_g:.3g} g"
+                     f"   dwell {m.dwell_s:g} s")
+        lines.append(dead_band_line(m))
+        lines.append("  axis  exact increment   linearised        status")
+        for a in ("x", "y", "z"):
+            status = STATUS_MARK[m.status[a]] if a in m.status else "(not measured)"
+            lines.append(f"  {a:<4}  {m.increments_g[a]:+.6e} g   {m.linear_g[a]:+.6e} g   {status}")
+    if plans:
+        from tiltlab.engine.core.check.calibrate_check import render_plans
+
+        lines.extend(render_plans(plans))
+    lines.append("")
+    seconds = f"{result.duration_s:.1f}" if result.duration_s < 1e9 else f"{result.duration_s:.3g}"
+    lines.append(f"estimated duration {_hms(result.duration_s)} ({seconds} s), "
+                 f"{len(result.measurements)} measurement{'s' if len(result.measurements) != 1 else ''}")
+    return "\n".join(lines)
+
+
+def summary_line(result) -> str:
+    e, w = len(result.errors), len(result.warnings)
+    verdict = "ok" if result.ok else "FAILED"
+    return f"check {verdict}: {e} error{'s' if e != 1 else ''}, {w} warning{'s' if w != 1 else ''}"
+
+
+def dead_band_line(m) -> str:
+    """The design and the dead band's history of one repeat (engine/model/deadband.py), for the table."""
+    hist = "  ".join(f"{a} {k}" for a, k in m.history.items())
+    approach = ("   approach " + ", ".join(f"{f} {math.degrees(v):.3g}°" for f, v in m.approach.items())
+                if m.approach else "")
+    return f"  design {m.design}   dead time {m.dead_s:.3g} s   dead band {hist}{approach}"
+
+
+def _hms(t: float) -> str:
+    if not t < 1e9:  # ~32 years, or not finite: h:mm:ss means nothing there (and E411 says so)
+        from tiltlab.engine.model.limits import duration_text
+
+        return duration_text(t)
+    t = int(round(t))
+    return f"{t // 3600:d}:{t % 3600 // 60:02d}:{t % 60:02d}"

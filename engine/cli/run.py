@@ -1,0 +1,516 @@
+"""`tiltlab run`, `tiltlab resume` and `tiltlab test`: a procedure on its station, through the scan engine.
+
+    tiltlab run FILE [--station S] [--out DIR] [--realtime [--sched-fifo PRIO]] [--seed N] [--operator NAME]
+    tiltlab resume RUN_DIR [--realtime] [--sched-fifo PRIO]
+    tiltlab test FILE [--station S] [--seed N]
+
+`run` checks the file first and sends nothing to any driver when it has errors. On a simulated
+station the run goes in virtual time (an hour of procedure in seconds) unless `--realtime`; hardware
+stations always run in real time. Ctrl-C (SIGINT) and SIGTERM abort the run through the station's
+safe state; SIGUSR1 pauses at the end of the current step, SIGUSR2 continues.
+
+A hidden option `--pace F` (virtual time only) lets station time run F times faster than wall time
+instead of as fast as possible: tests use it to signal a run in the middle of a measurement.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import click
+
+from tiltlab.engine.app.session import (
+    AlreadyCompleted,
+    check,
+    load,
+    prepare_resume,
+    run_resume,
+    start,
+)
+
+# The names this module had before engine/app/session.py took the application layer: code written
+# against them (other branches' tests) keeps working; new code uses tiltlab.engine.app.session.
+from tiltlab.engine.app.session import load as _load  # noqa: E402,F401
+from tiltlab.engine.app.session import resume as continue_run
+from tiltlab.engine.app.session import start as start_run
+from tiltlab.engine.cli.main import print_diagnostics, report_errors
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.record import events as journal_events
+
+EXIT_OK, EXIT_BAD = 0, 1
+
+
+# ---------------------------------------------------------------- loading and checking
+
+
+def _check(proc, station):
+    """Run the checker; print its diagnostics; return (ok, duration estimate in s or None)."""
+    result = check(proc, station)
+    if result.diagnostics:
+        print_diagnostics(result.diagnostics)
+    return result.ok, getattr(result, "duration_s", None)
+
+
+# ---------------------------------------------------------------- display
+
+
+class PlainObserver:
+    """Lines for logs and pipes: one per step boundary, state change and fault."""
+
+    def __init__(self, proc, echo=click.echo):
+        self.n = len(proc.steps)
+        self.echo = echo
+
+    def state(self, old, new, reason):
+        if new in ("paused", "completed", "aborted", "faulted") or old == "paused":
+            self.echo(f"state: {old} -> {new}" + (f" ({reason})" if reason else ""))
+
+    def step_start(self, step):
+        self.echo(f"step {step.index}/{self.n}: {step.text}")
+
+    def step_end(self, step):
+        pass
+
+    def tick(self, ex):
+        pass
+
+    def event(self, rec):
+        ev = rec.get("event")
+        if ev == journal_events.FAULT:
+            self.echo(f"FAULT ({rec['source']}): {rec['reason']}")
+            if rec.get("traceback"):
+                self.echo("  an error inside tiltlab or a driver: its traceback is in journal.jsonl (fault event)")
+        elif ev == journal_events.SAFE_STATE:
+            self.echo(f"safe state: {', '.join(rec['actions'])} ({'ok' if rec['ok'] else 'FAILED'})")
+        elif ev == journal_events.MEASUREMENT:
+            from tiltlab.engine.core.run.executor import measurement_has_data
+
+            if measurement_has_data(rec):
+                axes = ", ".join(f"{a}: difference {rec['observed_g'][a] * 1e6:+.3f} ug "
+                                 f"(expected {rec['expected_g'][a] * 1e6:+.3f})" for a in rec["axes"])
+            else:
+                axes = f"no data ({_coverage_text(rec)})"
+            self.echo(f"  measurement {rec['id']} (repeat {rec['repeat']}): {axes}")
+        elif ev == journal_events.LOG:
+            self.echo(f"  log: {rec['message']}")
+        elif ev == journal_events.CHECK and not rec["passed"]:
+            self.echo(f"  {'assert' if rec['hard'] else 'expect'} failed (line {rec['line']}): {rec['text']}")
+
+
+def RichObserver(proc, duration_s, console):
+    """The terminal's display (engine/app/progress.py: a bar and live lines cut to the width) with the
+    event lines of PlainObserver above it."""
+    from tiltlab.engine.app.progress import BarDisplay
+
+    return BarDisplay(proc, duration_s, console,
+                      PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False)))
+
+
+def _coverage_text(rec: dict) -> str:
+    """`after window has 50 of 101 samples`, for the windows that fail the coverage rule."""
+    from tiltlab.engine.core.run.executor import window_has_data
+
+    wn, wm = rec.get("window_n") or {}, rec.get("window_missing") or {}
+    short = [p for p in ("before", "after", "back")
+             if p in wn and p in wm and not window_has_data(int(wn[p]), int(wm[p]))]
+    return ", ".join(f"{p} window has {wn[p]} of {wn[p] + wm[p]} samples" for p in short)
+
+
+def _summary(result, console, proc) -> None:
+    from tiltlab.engine.cli.summary import (
+        print_summary,  # the closing summary has its own module
+    )
+
+    print_summary(result, console, proc)
+
+
+def _escape(text: str) -> str:
+    from rich.markup import escape
+
+    return escape(text)
+
+
+def _hms(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{s:02d}"
+
+
+def _console(**options):
+    """The terminal's console (`options` go to rich's Console: tests give a file and a width). Text is
+    printed as written: no highlighting, and no emoji codes (rich would print ":warning:" in a
+    procedure's message as a sign; it also saves loading rich's emoji table and matching every line
+    against it)."""
+    from rich.console import Console
+
+    return Console(highlight=False, emoji=False, **options)
+
+
+class _EarlySummary:
+    """The closing summary, printed as soon as result.json is written and before report.html's figures
+    are drawn (reports.write_all's on_result): the operator reads the verdict while the figures are
+    made; `run folder:` follows once every report is on disk. The bar's display stops first."""
+
+    def __init__(self, proc, console=None, then=None):
+        self.proc, self.display, self.printed = proc, None, False
+        self._console = console
+        self.then = then  # then(result) once the summary is out: the history's row (run_command)
+
+    @property
+    def console(self):
+        """rich's Console, made when first used. Output that is not a terminal has no bar, so nothing
+        uses it before the summary, which is printed while the figures are drawn: rich's import
+        (~15 ms) is then spent beside the drawing, not before the run (docs/decisions.md, "Figures")."""
+        if self._console is None:
+            self._console = _console()
+        return self._console
+
+    def reports_start(self) -> None:
+        """The run is over: its bar stops (rich's Live stops once; the `with` ends it again harmlessly),
+        and with it the display's refresh thread, so the report's figures may use a second process."""
+        if self.display is not None:
+            self.display.__exit__(None, None, None)
+
+    def __call__(self, result, report) -> None:
+        result.report = report
+        self.reports_start()
+        self.printed = True
+        _say(lambda: (_summary(result, self.console, self.proc), self.console.file.flush()))
+        if self.then is not None:
+            self.then(result)
+
+
+def _say(fn) -> None:
+    try:
+        fn()
+    except (BrokenPipeError, SystemExit):
+        # `tiltlab run … | head`: the reader left (rich turns that into SystemExit(1) itself); the
+        # run and its record are fine, and the exit status still says how the run ended
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except OSError:
+            pass
+
+
+def _run_display(proc, duration, fn, extra=(), then=None):
+    """Run `fn(observer, early_summary)` with the terminal's display (engine/app/progress.py) and the
+    `extra` observers; returns (the summary's printer, the result). The printer's console is made only
+    where it is used; `then(result)` follows the early summary, where there is one."""
+    from tiltlab.engine.app.progress import Fanout, LineProgress
+
+    if sys.stdout.isatty():
+        early = _EarlySummary(proc, _console(), then)
+        with RichObserver(proc, duration, early.console) as obs:
+            early.display = obs
+            result = fn(Fanout(obs, *extra), early)
+    else:
+        early = _EarlySummary(proc, then=then)
+        result = fn(Fanout(PlainObserver(proc), LineProgress(proc, duration), *extra), early)
+    result.summary_printed = early.printed
+    return early, result
+
+
+def _finish(summary: _EarlySummary, result, proc) -> None:
+    from tiltlab.engine.cli.summary import exit_code
+
+    code, _ = exit_code(result)  # 1 also when an expect or assert failed; the summary says why
+
+    def say():
+        if not getattr(result, "summary_printed", False):  # no report (or none written): said here
+            _summary(result, summary.console, proc)
+            summary.console.file.flush()
+        click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
+        sys.stdout.flush()
+
+    _say(say)
+    sys.exit(code)
+
+
+# ---------------------------------------------------------------- commands
+
+
+def _user_errors(func):
+    """Outside the scan (checking, making the folder, writing the reports) a Ctrl-C or an OS error
+    is still a message and exit code 1, never a traceback; inside the scan the executor's own
+    handlers turn them into the safe state and an aborted/faulted run."""
+    import functools
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except KeyboardInterrupt:
+            click.echo("interrupted", err=True)
+            sys.exit(EXIT_BAD)
+        except OSError as e:
+            where = f"{e.filename}: " if e.filename else ""
+            click.echo(f"error: {where}{e.strerror or e}", err=True)
+            sys.exit(EXIT_BAD)
+    return wrapper
+
+
+
+def _serve_spec(value):
+    """--serve checked before anything runs: a usage error (exit code 2), not a traceback."""
+    if value is None:
+        return None
+    from tiltlab.engine.app.console_server import ServeSpecError, parse_spec
+
+    try:
+        parse_spec(value)
+    except ServeSpecError as e:
+        raise click.BadParameter(str(e)) from None
+    return value
+
+
+_SCHED_FIFO_HELP = ("Scan under SCHED_FIFO at priority PRIO (1-99; 10 is plenty: above every normal task), "
+                    "real time only; refused with exit status 1 if the system does not allow it (docs/runtime.md).")
+
+
+def _enter_fifo(priority, real_time: bool, what: str):
+    """--sched-fifo before anything is sent to the station (engine/app/sched_fifo.py): a usage error in
+    virtual time (a loop that never sleeps must not run under SCHED_FIFO), exit status 1 with one
+    line when the system refuses."""
+    from tiltlab.engine.app.sched_fifo import Fifo, FifoRefused
+
+    if priority is not None and not real_time:
+        raise click.UsageError("--sched-fifo needs real time (--realtime, or a hardware station): "
+                               "a virtual-time run never sleeps")
+    try:
+        return Fifo(priority)
+    except FifoRefused as e:
+        click.echo(f"{what}: not run: --sched-fifo {priority}: {e}; nothing was sent to the station", err=True)
+        sys.exit(EXIT_BAD)
+
+
+@click.command("run")
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
+@click.option("--out", default="runs", show_default=True, metavar="DIR", help="Where run folders are made.")
+@click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the simulated station.")
+@click.option("--operator", metavar="NAME",
+              help="Who ran it (recorded in the journal and the report; default: the procedure's params.operator).")
+@click.option("--unit", metavar="SN", help="Serial number of the unit under test (default: the station's unit:).")
+@click.option("--serve", metavar="[HOST:]PORT", callback=lambda c, p, v: _serve_spec(v),
+              help="Serve the live station page on PORT (0: a free one), on 127.0.0.1 unless HOST is given.")
+@click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
+@click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
+@report_errors
+@_user_errors
+def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, sched_fifo, pace):
+    """Run a procedure on its station; the record goes to a new folder under --out.
+
+    The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
+    the station's safe state (all data kept; `tiltlab resume` continues it); SIGUSR1 pauses at the
+    end of the current step, SIGUSR2 continues. Exit status 0 when the run completed and every
+    expect and assert held; 1 when it did not complete or any expect or assert failed (the closing
+    summary's "exit status" row says which).
+    """
+    from tiltlab.reports.render import figure_worker
+
+    # virtual time only: there the figures' import is a large part of the run's wall time, and the
+    # worker imports it during the check and the scan (reports/render/figure_worker.py); a real-time run is
+    # long, and its scan shares the machine with nothing it did not ask for
+    if realtime:
+        figure_worker.drop_early()  # forked as cli.py looked `run` up; not wanted here
+        worker = None
+    else:
+        worker = figure_worker.start()
+    try:
+        proc, station = load(file, station_opt)
+        if worker is not None and station.simulated:
+            figure_worker.install(worker)
+        elif worker is not None:
+            worker.stop()
+        _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve, sched_fifo, pace)
+    finally:
+        figure_worker.stop_installed()  # not used (no report drawn): ended, never left behind
+        if worker is not None:
+            worker.stop()
+
+
+def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve, sched_fifo, pace):
+    ok, duration = _check(proc, station)
+    if not ok:
+        click.echo(f"{file}: not run: the file has errors (nothing was sent to the station)", err=True)
+        sys.exit(EXIT_BAD)
+    timing = "virtual time" if station.simulated and not realtime else "real time"
+    fifo = _enter_fifo(sched_fifo, timing == "real time", file)
+    about = f", about {_hms(duration)} of station time" if duration else ""
+    click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}"
+               + (f" under SCHED_FIFO {sched_fifo}" if sched_fifo else ""))
+    from tiltlab.engine.record.history import Indexer, database_url
+
+    if serve:
+        from tiltlab.engine.app.console_server import serving
+
+        live = serving(serve, proc, station, duration, echo=click.echo, warn=_warn)
+    else:  # no page: asyncio and the server's modules are not imported (20 ms of a virtual-time run)
+        live = contextlib.nullcontext(None)
+    with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)
+        indexer = Indexer(database_url(out, station), warn=_warn)
+        try:
+            with live as page:  # docs/console.md
+                summary, result = _run_display(proc, duration, lambda obs, early: start(
+                    file, out=out, realtime=realtime, seed=seed, operator=operator, pace=pace, observer=obs,
+                    proc=proc, station=station, unit=unit, on_result=early), extra=(indexer, page, fifo),
+                    then=lambda r: indexer.finish(r.run_dir))  # the row while the figures are drawn
+                indexer.finish(result.run_dir)  # (done already when the summary came early)
+        finally:
+            indexer.close()  # a bounded wait for the rows (engine/record/history.py)
+    _finish(summary, result, proc)
+
+
+def _warn(message: str) -> None:
+    click.echo(message, err=True)
+
+
+def _index_as_found(run_dir: Path) -> None:
+    """A resume that runs nothing still indexes the folder as it is on disk: a run killed after its
+    `run_end` (or in its scan) was left `running` in the index. The database is found as for the run
+    (the folder's station copy may name one)."""
+    from tiltlab.engine.record.history import Indexer, database_url
+    from tiltlab.engine.record.run_folder import load_run_station
+
+    try:
+        station = load_run_station(run_dir)
+    except Exception:  # a folder whose station copy cannot be read: TILTLAB_DB or the runs folder's file
+        station = None
+    indexer = Indexer(database_url(run_dir.parent, station), warn=_warn)
+    try:
+        indexer.finish(run_dir)
+    except Exception as e:  # the folder as found cannot be read back: the resume's own message says why
+        _warn(f"warning: {run_dir} not indexed ({type(e).__name__}: {e})")
+    indexer.close()
+
+
+@click.command("resume")
+@click.argument("run_dir", type=click.Path(file_okay=False, exists=True))
+@click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
+@click.option("--force", is_flag=True,
+              help="Resume although the folder's copies (procedure.yaml, station.yaml, noise-from.json, imu-calibration.json) differ from what ran (journalled).")
+@click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
+@click.option("--pace", type=float, hidden=True)
+@report_errors
+@_user_errors
+def resume_command(run_dir, realtime, force, sched_fifo, pace):
+    """Continue an interrupted run from its last completed top-level step, in the same folder.
+
+    A completed run has nothing to resume; its reports are written again if they are missing or
+    older than the journal. An edited copy (procedure.yaml, station.yaml, noise-from.json, imu-calibration.json) is refused unless --force.
+    Exit status as for `tiltlab run`: 1 when the run does not complete or any expect or assert failed.
+    """
+    run_dir = Path(run_dir)
+    try:
+        plan = prepare_resume(run_dir, force=force)
+    except DiagnosticError as e:
+        # E503: the process that holds the folder indexes it; E504: its journal cannot be read
+        if not any(d.code in ("E503", "E504") for d in e.diagnostics):
+            _index_as_found(run_dir)
+        raise
+    if isinstance(plan, AlreadyCompleted):
+        _index_as_found(run_dir)  # after its reports are written again: the row has their figures
+        if not plan.rewritten:
+            click.echo(f"{run_dir}: the run is already completed; nothing to resume")
+            sys.exit(EXIT_OK)
+        why = ", ".join(f"{n} ({w})" for n, w in plan.rewritten.items())
+        if plan.report is None:
+            click.echo(f"{run_dir}: the run is already completed; its reports are missing or stale ({why}) "
+                       "and could not be written again", err=True)
+            sys.exit(EXIT_BAD)
+        click.echo(f"{run_dir}: the run is already completed; nothing to resume; "
+                   f"wrote its missing or stale reports again: {why}")
+        sys.exit(EXIT_OK)
+    for c in plan.forced:
+        click.echo(f"warning: --force: {c.describe()}; resuming with it (journalled in run_start.forced)",
+                   err=True)
+    proc = plan.proc
+    fifo = _enter_fifo(sched_fifo, realtime or not plan.station.simulated, str(run_dir))
+    click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}")
+    from tiltlab.engine.record.history import Indexer, database_url
+
+    with fifo:
+        indexer = Indexer(database_url(run_dir.parent, plan.station), warn=_warn)
+        try:
+            summary, result = _run_display(proc, None, lambda obs, early: run_resume(
+                plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo),
+                then=lambda r: indexer.finish(run_dir))
+            indexer.finish(run_dir)
+        finally:
+            indexer.close()
+    _finish(summary, result, proc)
+
+
+@click.command("test")
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--out", metavar="DIR", help="Keep the run folder here (default: a temporary folder, removed).")
+@report_errors
+@_user_errors
+def test_command(file, station_opt, seed, out):
+    """Run the procedure in simulation and report its expect/assert clauses per step."""
+    proc, station = load(file, station_opt)
+    ok, _ = _check(proc, station)
+    if not ok:
+        click.echo(f"{file}: not tested: the file has errors", err=True)
+        sys.exit(EXIT_BAD)
+    with tempfile.TemporaryDirectory(prefix="tiltlab-test-") as tmp:
+        result = start(file, out=out or tmp, seed=seed, observer=None, force_sim=True, reports=False,
+                           proc=proc, station=station)
+        code = _test_report(proc, result)
+    sys.exit(code)
+
+
+def _test_report(proc, result) -> int:
+    from rich.table import Table
+
+    from tiltlab.engine.cli.summary import (
+        at_word,  # wrapped or cut at a word, never mid-word
+    )
+
+    console = _console()
+    by_step: dict[int, list[dict]] = {}
+    for c in result.checks:
+        by_step.setdefault(c["step"], []).append(c)
+    t = Table(title=f"{proc.name}: expect/assert per step")
+    for col in ("step", "statement", "checks", "result"):
+        t.add_column(col, overflow="fold")  # a word longer than the column folds; others wrap at words
+    failed = 0
+    for step in proc.steps:
+        checks = by_step.get(step.index, [])
+        ran = step.index <= result.last_completed_step or step.index in by_step
+        bad = [c for c in checks if not c["passed"]]
+        if bad:
+            verdict = "[red]FAIL[/]"
+            failed += 1
+        elif step.index == result.stopped_in_step:  # where the run faulted or was aborted
+            verdict = f"[red]{result.status.upper()}[/]"
+        elif not ran:
+            verdict = "[yellow]not reached[/]"
+        elif checks:
+            verdict = "[green]pass[/]"
+        else:
+            verdict = "—"
+        # the statement is text: "[bold]" in it is not a style, "[/x]" not an error
+        t.add_row(str(step.index), _escape(at_word(step.text)), f"{len(checks) - len(bad)}/{len(checks)}", verdict)
+    console.print(t)
+    for c in result.checks:
+        if not c["passed"]:
+            kind = "assert" if c["hard"] else "expect"
+            click.echo(f"{proc.file}:{c['line']}: {kind} failed: {c['text']}"
+                       + (f" ({c['message']})" if c["message"] else ""))
+    n = len(result.checks)
+    if result.status != "completed":
+        console.print(f"run {result.status}: {result.reason}", markup=False, highlight=False)
+    if n == 0:
+        console.print("the procedure has no expect/assert clauses")
+    ok = failed == 0 and result.status == "completed"
+    console.print(f"{n - sum(not c['passed'] for c in result.checks)}/{n} checks passed; "
+                  f"{'PASS' if ok else 'FAIL'}", markup=False, highlight=False)
+    return EXIT_OK if ok else EXIT_BAD

@@ -1,0 +1,57 @@
+"""What a `calibrate:` statement means, for both back ends of engine/core/interpreter.py.
+
+The sequence, written once: the IMU must run; the dwell and settle default as a measure's do; the
+positions are expanded on the station (engine/model/calibration_positions.py) from the commanded pose; the back end is
+told the plan (`calibration`: the checker judges identifiability and predicts σ there, the runtime
+journals the start); then for each position an absolute move of the frames that change, the settle,
+and the back end's `calibration_window` (the checker's clock advances by the dwell; the runtime
+samples it and journals the position).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tiltlab.engine.lang import expressions as ex
+from tiltlab.engine.lang import ir
+from tiltlab.engine.lang import units as u
+from tiltlab.engine.model.calibration_positions import plan
+from tiltlab.engine.model.orientation_schemes import Position
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    stmt: ir.Calibrate
+    positions: tuple[Position, ...]
+    dwell: float  # s
+    settle: float  # s
+
+
+def calibrate(it, s: ir.Calibrate):
+    """The statement on interpreter `it` (a generator, as every statement)."""
+    from tiltlab.engine.core.interpreter import DEFAULT_DWELL_S, Target
+
+    it.need_imu(s, "calibrate")
+    dwell = it.time_or_param(s.dwell, "dwell", DEFAULT_DWELL_S)
+    settle = it.time_or_param(s.settle, "settle", it.settle_default)
+    if dwell <= 0:
+        raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+    be = it.be
+
+    def angle(node):
+        value, live = it.quantity(node, u.ANGLE, "position angle")
+        if live and be.symbolic:  # the checker's stand-in value, as for a move target (W453)
+            be.add(node.loc, "warning", "W453", "a calibration angle depends on a live signal; the check assumes "
+                   f"the stand-in value {value * 180 / 3.141592653589793:g} deg")
+        return value
+
+    positions = tuple(plan(s, be.station, it.pose, angle))
+    spec = CalibrationSpec(s, positions, dwell, settle)
+    be.loop(s, len(positions), ())
+    yield from be.calibration(spec)
+    for k, p in enumerate(positions):
+        targets = tuple(Target(f, float(p.pose[f]), False, s.loc) for f in range(3) if float(p.pose[f]) != it.pose[f])
+        if targets:
+            yield from it.go(it._plan(targets, None, None, "calibration move"), True)
+        yield from be.settle(settle)
+        yield from be.calibration_window(spec, k)

@@ -1,0 +1,350 @@
+"""Effective-angle ranges: where a small move keeps every observed axis's increment within a bound.
+
+The paper's constraint (eq. (13)) is |Δf_a| <= bound for each observed axis a. This module solves it
+on the exact increment (model.increment), never on the linearised one: over a full turn of one frame
+(the others held) the feasible set is a union of intervals whose endpoints are the zeros of
+Δf_a − bound and Δf_a + bound, found with model.periodic_roots to 1e-12 rad. The paper's closed forms
+(|cos(α+β)|, |cos α|, |sin(α+β)| <= bound/(g·Δθ)) are what the tests check this against.
+
+Intervals are (lo, hi) in radians with both ends in [-π, π). An interval with lo > hi crosses the ±π
+seam: it is [lo, π) ∪ [-π, hi]. The whole turn is (-π, π). Intervals are sorted by lo and merged, so
+no two touch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tiltlab.engine.model import gimbal as model
+from tiltlab.engine.model.gimbal import Geometry
+
+TWO_PI = 2.0 * math.pi
+FULL_TURN = (-math.pi, math.pi)
+
+
+def wrap(angle):
+    """An angle (or array) in [-π, π)."""
+    return (np.asarray(angle, dtype=float) + math.pi) % TWO_PI - math.pi
+
+
+def _axes(axes) -> list[int]:
+    if isinstance(axes, str):
+        axes = [a for a in axes.replace(",", " ").split()] if (" " in axes or "," in axes) else list(axes)
+    elif isinstance(axes, int):
+        axes = [axes]
+    out = sorted({model.axis_index(a) for a in axes})
+    if not out:
+        raise ValueError("no axes given")
+    return out
+
+
+def effective_intervals(geom: Geometry, pose, move, axes, bound_g: float, frame) -> list[tuple[float, float]]:
+    """The intervals of `frame` (others as in `pose`) where every |Δf_a| <= bound_g, a in `axes`.
+
+    `pose` and `move` are (outer, middle, inner) in rad or {frame: rad}; `axes` "x"/"y"/"z" or a list;
+    `bound_g` in g. Solved on the exact increment over the full turn; endpoints satisfy
+    |Δf_a| = bound_g for some observed a, to 1e-12 rad. See the module docstring for the seam.
+    """
+    if not bound_g > 0:
+        raise ValueError("the bound must be positive")
+    k = model.frame_index(frame)
+    ax = _axes(axes)
+    p, mv = model.as_pose(pose), model.as_move(move)
+    f = model.sweep(geom, p, mv, k)
+    bound = float(bound_g)
+
+    def h(t):
+        inc = f(t)[:, ax]
+        return np.concatenate([inc - bound, inc + bound], axis=1)
+
+    columns = model.periodic_roots(h, -math.pi, model.constant_tolerance(geom, mv))
+    edges = np.sort(np.concatenate(columns)) if columns else np.empty(0)
+    if edges.size > 1:
+        keep = np.concatenate([[True], np.diff(edges) > 1e-11])
+        edges = edges[keep]
+
+    def feasible(t):
+        return np.all(np.abs(f(np.atleast_1d(t))[:, ax]) <= bound, axis=1)
+
+    return assemble(edges, feasible)
+
+
+def assemble(edges: np.ndarray, feasible) -> list[tuple[float, float]]:
+    """Merged intervals from sorted candidate edges in [-π, π) and a vectorised test of inner points.
+
+    Between consecutive edges the status cannot change, so each arc is tested at its middle (the last
+    arc runs across the seam back to the first edge); runs of feasible arcs become one interval.
+    """
+    if edges.size == 0:
+        return [FULL_TURN] if feasible(np.array([0.0]))[0] else []
+    nxt = np.append(edges[1:], edges[0] + TWO_PI)
+    ok = np.asarray(feasible(wrap(0.5 * (edges + nxt))), dtype=bool)
+    if ok.all():
+        return [FULL_TURN]
+    arcs: list[list] = []
+    n = edges.size
+    start = int(np.argmin(ok))  # begin on an infeasible arc so that every run of feasible arcs is whole
+    for step in range(1, n + 1):
+        j = (start + step) % n
+        if ok[j]:
+            if arcs and arcs[-1][2] == (j - 1) % n:
+                arcs[-1][1] = nxt[j]
+                arcs[-1][2] = j
+            else:
+                arcs.append([edges[j], nxt[j], j])
+    return sorted((float(wrap(lo)), float(wrap(hi))) for lo, hi, _ in arcs)
+
+
+def contains(intervals: list[tuple[float, float]], angle, tol: float = 0.0):
+    """Whether `angle` (rad, any turn; scalar or array) lies in one of the intervals (seam-aware)."""
+    a = wrap(angle)
+    inside = np.zeros(np.shape(a), dtype=bool)
+    for lo, hi in intervals:
+        if (lo, hi) == FULL_TURN:
+            return np.ones(np.shape(a), dtype=bool) if np.ndim(a) else True
+        width = (hi - lo) % TWO_PI
+        inside |= ((a - lo + tol) % TWO_PI) <= width + 2 * tol
+    return inside if np.ndim(a) else bool(inside)
+
+
+def clip_to_travel(intervals: list[tuple[float, float]], travel: tuple[float, float] | None) -> list[tuple[float, float]]:
+    """The part of `intervals` a frame with travel limits [lo, hi] (rad, any turn) can reach."""
+    if travel is None or travel[1] - travel[0] >= TWO_PI:
+        return list(intervals)
+    lo, hi = travel
+
+    def reachable(t):
+        t = np.asarray(t, dtype=float)
+        return ((t - lo) % TWO_PI) <= (hi - lo)
+
+    edges = [e for iv in intervals if iv != FULL_TURN for e in iv] + [float(wrap(lo)), float(wrap(hi))]
+    return assemble(np.unique(np.asarray(edges, dtype=float)),
+                    lambda t: np.asarray(contains(intervals, t), dtype=bool) & reachable(t))
+
+
+def width(interval: tuple[float, float]) -> float:
+    lo, hi = interval
+    if (lo, hi) == FULL_TURN:
+        return TWO_PI
+    return (hi - lo) % TWO_PI
+
+
+@dataclass(frozen=True)
+class RegionMap:
+    """Increments and feasibility on an n×n grid over two frames (others as in the pose).
+
+    `first`/`second` are the frame names, `a`/`b` their angles (n,) in [-π, π); `increments` is
+    (n, n, 3) in g with [i, j] at a[i], b[j]; `within` (n, n, 3) says |Δf| <= bound per axis x, y, z;
+    `ok` (n, n) is the conjunction over the observed `axes`.
+    """
+
+    first: str
+    second: str
+    a: np.ndarray
+    b: np.ndarray
+    increments: np.ndarray
+    within: np.ndarray
+    ok: np.ndarray
+    axes: tuple[str, ...]
+    bound_g: float
+
+
+MAP_BLOCK_ROWS = 32  # grid rows per block of region_map's arithmetic
+
+
+def region_map(geom: Geometry, pose, move, axes, bound_g: float, frames, n: int = 361,
+               rows: int = MAP_BLOCK_ROWS) -> RegionMap:
+    """The 2-D map of where the move's increments stay within the bound, over two frames.
+
+    Computed `rows` grid rows at a time: the increments are elementwise, so the result is the same
+    bit for bit, but the whole 361×361 grid at once made ~35 MB of temporaries, and in the fresh
+    process that draws a report's map (reports/render/figure_worker.py) each new page costs a fault: 8,700
+    faults and 35–38 ms against 1,800 and 13–15 ms in blocks of 32 rows (docs/decisions.md, "Figures")."""
+    if len(frames) != 2:
+        raise ValueError("a region map is over two frames")
+    i, j = (model.frame_index(f) for f in frames)
+    if i == j:
+        raise ValueError("a region map is over two different frames")
+    ax = _axes(axes)
+    p, mv = model.as_pose(pose), model.as_move(move)
+    grid = -math.pi + TWO_PI * np.arange(n) / n
+    inc = np.empty((n, n, 3))
+    within = np.empty((n, n, 3), dtype=bool)
+    rows = max(1, int(rows))
+    for r0 in range(0, n, rows):
+        r1 = min(n, r0 + rows)
+        poses = np.empty((r1 - r0, n, 3))
+        poses[...] = p
+        poses[:, :, i] = grid[r0:r1, None]
+        poses[:, :, j] = grid[None, :]
+        block = inc[r0:r1]
+        block[...] = model.increment(geom, poses, mv)
+        np.less_equal(np.abs(block), bound_g, out=within[r0:r1])
+    return RegionMap(model.FRAMES[i], model.FRAMES[j], grid, grid.copy(), inc, within,
+                     np.all(within[..., ax], axis=-1), tuple(model.AXES[a] for a in ax), float(bound_g))
+
+
+# --- The paper's closed forms and printed ranges, for comparison beside the solver's --------------
+#
+# In the paper's symbols on eq. (1)'s chain (α = middle, β = inner, dα = dβ = Δθ) the linearised
+# constraints (13) are x: |cos(α+β)| <= k, y: |cos α| <= k, z: |sin(α+β)| <= k with k = bound/(g·Δθ);
+# each is a band of α, or of α+β, modulo π. The paper prints (17) and (18) from k = 0.1 rather than
+# the exact 0.10313. A condition is (quantity, lo, hi): quantity ∈ [lo, hi] modulo π.
+
+PRINTED_EQ17 = (("alpha", 1.4706, 1.6710), ("beta", -0.002, 0.002), ("alpha+beta", 1.4706, 1.6710))
+PRINTED_EQ18 = (("alpha+beta", -0.102, 0.102),)
+PAPER_K = 0.1  # what the paper uses for 1e-6 g / (g · 2 arcsec)
+
+
+def exact_k(bound_g: float, step_rad: float, local_g: float = 1.0) -> float:
+    """bound/(g·Δθ): the right-hand side of the closed forms (0.10313 for 1 µg and 2 arcsec)."""
+    return bound_g / (local_g * step_rad)
+
+
+def closed_form_conditions(axes, k: float) -> list[tuple[str, float, float]]:
+    """Eq. (14)–(16) as they should read (erratum 3): bands of |cos|/|sin| <= k, for the given k."""
+    c, s = math.acos(min(k, 1.0)), math.asin(min(k, 1.0))
+    table = {0: ("alpha+beta", c, math.pi - c), 1: ("alpha", c, math.pi - c), 2: ("alpha+beta", -s, s)}
+    return [table[a] for a in _axes(axes)]
+
+
+def printed_conditions(axes) -> tuple[str, tuple] | None:
+    """The printed range that covers exactly these axes: (17) for x and y, (18) for z; else None."""
+    ax = tuple(_axes(axes))
+    if ax == (0, 1):
+        return "(17)", PRINTED_EQ17
+    if ax == (2,):
+        return "(18)", PRINTED_EQ18
+    return None
+
+
+def paper_intervals(conditions, over, pose) -> list[tuple[float, float]] | None:
+    """The intervals of `over` (middle = α or inner = β, the other as in `pose`) meeting `conditions`.
+
+    None for the outer frame (γ does not enter the paper's constraints).
+    """
+    k = model.frame_index(over)
+    if k == 0:
+        return None
+    p = model.as_pose(pose)
+    alpha, beta = p[1], p[2]
+    edges, checks = [], []
+    for quantity, lo, hi in conditions:
+        offset = {"alpha": (1.0 if k == 1 else 0.0, 0.0 if k == 1 else alpha),
+                  "beta": (1.0 if k == 2 else 0.0, 0.0 if k == 2 else beta),
+                  "alpha+beta": (1.0, beta if k == 1 else alpha)}[quantity]
+        slope, const = offset
+        checks.append((slope, const, lo, hi))
+        if slope:
+            for bound in (lo, hi):
+                edges.extend(wrap(bound - const + np.array([0.0, math.pi])))
+
+    def feasible(t):
+        t = np.asarray(t, dtype=float)
+        ok = np.ones(t.shape, dtype=bool)
+        for slope, const, lo, hi in checks:
+            q = slope * t + const
+            ok &= ((q - lo) % math.pi) <= (hi - lo) + 1e-15
+        return ok
+
+    return assemble(np.unique(np.asarray(edges, dtype=float)), feasible)
+
+
+# --- The map as a picture -----------------------------------------------------------------------
+
+AXIS_COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
+
+
+def plot_region_map(rmap: RegionMap, path, *, station: str = "", paper: bool = False, pose=None,
+                    move: dict | None = None, points=None) -> None:
+    """Draw where x, y and z stay within the bound over the map's two frames (SVG or PNG by suffix).
+
+    With `paper` (eq. (1)'s chain, map over middle = α and inner = β) the printed eq. (17) and (18)
+    are drawn over it, so the gap between them and the exact region is visible. `points` are extra
+    poses (outer, middle, inner) in rad to mark, e.g. the measured poses of a run. matplotlib is
+    imported here only: `tiltlab check` and the model never pay for it.
+    """
+    # the object API on an Agg canvas: no pyplot, so no global figure registry and no GUI backend
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    a_deg, b_deg = np.degrees(rmap.a), np.degrees(rmap.b)
+    fig = Figure(figsize=(11.0, 7.0), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    handles = []
+    for k, name in enumerate(model.AXES):
+        mask = rmap.within[..., k].T.astype(float)
+        if mask.any():
+            ax.contourf(a_deg, b_deg, mask, levels=[0.5, 1.5], colors=[AXIS_COLOURS[name]], alpha=0.28)
+        handles.append(Patch(color=AXIS_COLOURS[name], alpha=0.4, label=f"|Δf_{name}| <= {rmap.bound_g:.3g} g"))
+    if rmap.ok.any() and not rmap.ok.all():
+        ax.contour(a_deg, b_deg, rmap.ok.T.astype(float), levels=[0.5], colors="k", linewidths=1.2)
+        handles.append(Line2D([], [], color="k", lw=1.2, label="all of " + ", ".join(rmap.axes)))
+    frames = (rmap.first, rmap.second)
+    if paper and set(frames) == {"middle", "inner"}:
+        _overlay_paper(ax, frames, handles, Line2D)
+    if pose is not None:
+        p = model.as_pose(pose)
+        i, j = model.FRAME_INDEX[rmap.first], model.FRAME_INDEX[rmap.second]
+        ax.plot([np.degrees(wrap(p[i]))], [np.degrees(wrap(p[j]))], marker="*", ms=13, color="k", ls="none")
+        handles.append(Line2D([], [], marker="*", color="k", ls="none", ms=10, label="the pose"))
+    if points is not None:
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        i, j = model.FRAME_INDEX[rmap.first], model.FRAME_INDEX[rmap.second]
+        ax.plot(np.degrees(wrap(pts[:, i])), np.degrees(wrap(pts[:, j])), "o", mfc="none", mec="k")
+        handles.append(Line2D([], [], marker="o", mfc="none", mec="k", ls="none", label="measured poses"))
+    ax.set_xlim(-180, 180)
+    ax.set_ylim(-180, 180)
+    ax.set_xticks(range(-180, 181, 45))
+    ax.set_yticks(range(-180, 181, 45))
+    sym = {"middle": " (α)", "inner": " (β)", "outer": " (γ)"} if paper else {}
+    ax.set_xlabel(f"{rmap.first}{sym.get(rmap.first, '')} [deg]")
+    ax.set_ylabel(f"{rmap.second}{sym.get(rmap.second, '')} [deg]")
+    what = ", ".join(f"{f} by {np.degrees(v) * 3600:.3g}″" for f, v in (move or {}).items() if v)
+    ax.set_title(f"Effective region{' on ' + station if station else ''}: {what}\n"
+                 f"exact increments, bound {rmap.bound_g:.3g} g", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.set_aspect("equal")
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, framealpha=0.85)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _overlay_paper(ax, frames, handles, Line2D) -> None:
+    """Eq. (17) and (18) as printed, in degrees, on the (α, β) plane (either orientation)."""
+    alpha_is_x = frames[0] == "middle"
+    span = np.array([-400.0, 400.0])
+    shifts = [-2, -1, 0, 1, 2]
+
+    def sum_line(c_rad, **kw):  # α + β = c (+kπ)
+        for n in shifts:
+            c = np.degrees(c_rad + n * math.pi)
+            ax.plot(span, c - span, **kw)
+
+    def alpha_line(c_rad, **kw):
+        for n in shifts:
+            c = np.degrees(c_rad + n * math.pi)
+            (ax.axvline if alpha_is_x else ax.axhline)(c, **kw)
+
+    def beta_line(c_rad, **kw):
+        for n in shifts:
+            c = np.degrees(c_rad + n * math.pi)
+            (ax.axhline if alpha_is_x else ax.axvline)(c, **kw)
+
+    style17 = dict(color="#9467bd", lw=0.9, ls="--")
+    for c in (PRINTED_EQ17[0][1], PRINTED_EQ17[0][2]):
+        alpha_line(c, **style17)
+        sum_line(c, **dict(style17, ls=":"))
+    for c in (PRINTED_EQ17[1][1], PRINTED_EQ17[1][2]):
+        beta_line(c, **dict(style17, lw=0.6))
+    style18 = dict(color="#ff7f0e", lw=0.9, ls="-.")
+    for c in (PRINTED_EQ18[0][1], PRINTED_EQ18[0][2]):
+        sum_line(c, **style18)
+    handles.append(Line2D([], [], **style17, label="eq. (17) as printed: α, β bounds (--), α+β (··)"))
+    handles.append(Line2D([], [], **style18, label="eq. (18) as printed: |α+β| <= 0.102 (+π)"))

@@ -1,0 +1,314 @@
+"""The calibration of a run: result.json's `calibration`, calibration.json, the imucal export and the
+report section (docs/calibration.md, docs/results.md).
+
+The runtime journals one `calibration_position` event per position (pose, the model's input a, the
+window); everything else is recomputed here from samples.rec: each position's mean, its σ from the
+station's noise model (or, when the station gives none, from the window's scatter), the fit
+(engine/model/calibration_fit.py), χ² and the residuals.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from tiltlab.engine.lang import units as u
+from tiltlab.engine.model import calibration_fit as cal
+from tiltlab.engine.model.calibration_fit import parameters
+
+AXES = cal.AXES
+FILE = "calibration.json"
+IMUCAL_FILE = "calibration-imucal.json"
+FILE_SCHEMA = "tiltlab-calibration"
+FILE_VERSION = 1
+IMUCAL_FORMAT_VERSION = "2.0.0"  # imucal's CalibrationInfo JSON (`_format_version`)
+
+
+def _groups(run) -> list[tuple[dict, list[dict]]]:
+    """(calibration_start, its positions) in journal order; a resumed run that re-ran the step has two."""
+    out: list[tuple[dict, list[dict]]] = []
+    for e in run.events:
+        kind = e.get("event")
+        if kind == "calibration_start":
+            out.append((e, []))
+        elif kind == "calibration_position" and out:
+            out[-1][1].append(e)
+    return out
+
+
+def position_means(samples, positions: list[dict], station, rate: float | None):
+    """Per position: (mean (3,), σ of the mean (3,), n). σ from the noise model when the station has one."""
+    from tiltlab.engine.model.calibration_positions import axis_densities
+
+    density = axis_densities(station) if station is not None else np.zeros(3)
+    r = station.imu_rate if station is not None else (rate or 0.0)
+    means, sigmas, counts = [], [], []
+    for p in positions:
+        t0, t1 = (float(v) for v in p["window"])
+        sl = samples.window(t0, t1)
+        acc = np.asarray(samples.accel[sl], dtype=float)
+        n = acc.shape[0]
+        counts.append(n)
+        if n == 0:
+            means.append(np.full(3, np.nan))
+            sigmas.append(np.full(3, np.nan))
+            continue
+        means.append(acc.mean(axis=0))
+        scatter = acc.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(3, np.nan)
+        model = np.array([cal.mean_sigma(d, r, n) if d > 0 and r > 0 else np.nan for d in density])
+        sigmas.append(np.where(np.isfinite(model), model, scatter))
+    return np.array(means).reshape(-1, 3), np.array(sigmas).reshape(-1, 3), counts
+
+
+def calibration_result(run, samples, station) -> dict | None:
+    """result.json's `calibration` (None when the run has no `calibrate:`)."""
+    groups = _groups(run)
+    if not groups:
+        return None
+    start, positions = groups[-1]
+    fit_groups = tuple(start.get("fit") or cal.GROUPS)
+    from tiltlab.engine.model.calibration_positions import axis_densities
+
+    has_model = station is not None and bool(np.all(axis_densities(station) > 0))
+    model = {"equation": cal.EQUATION, "fit": list(fit_groups), "scheme": start.get("scheme"),
+             "label": start.get("label"), "step": start.get("step"), "output": getattr(station, "output", None),
+             "positions_planned": start.get("positions"), "dwell_s": start.get("dwell_s"),
+             "sigma_source": "noise model (imu.noise.density)" if has_model else "window scatter (no noise model)",
+             "sigma_scaled": False, "p_value": None, "error": None}
+    out = {"model": model,
+           "bias_g": {a: None for a in AXES}, "scale_factor": {a: None for a in AXES},
+           "misalignment_rad": {k: None for k in cal.MISALIGNMENT_KEYS}, "k2_per_g": {a: None for a in AXES},
+           "sigma": {"bias_g": {a: None for a in AXES}, "scale_factor": {a: None for a in AXES},
+                     "misalignment_rad": {k: None for k in cal.MISALIGNMENT_KEYS}, "k2_per_g": {a: None for a in AXES}},
+           "residual_rms_g": None, "chi2": None, "dof": None, "positions": []}
+    a = np.array([[float(p["input_g"][x]) for x in AXES] for p in positions]).reshape(-1, 3)
+    y, s, counts = position_means(samples, positions, station, samples.rate())
+    ok = np.all(np.isfinite(y), axis=1) & np.all(np.isfinite(s) & (s > 0), axis=1)
+    residuals = np.full_like(y, np.nan)
+    if len(positions) < (start.get("positions") or 0):
+        model["error"] = f"{len(positions)} of {start.get('positions')} positions were measured (the run stopped)"
+    if ok.any():
+        try:
+            f = cal.fit(a[ok], y[ok], s[ok], fit_groups)
+        except ValueError as e:
+            model["error"] = (model["error"] + "; " if model["error"] else "") + f"no fit: {e}"
+        else:
+            out.update(f.values_json())
+            out["sigma"] = f.sigma
+            out["residual_rms_g"] = f.residual_rms
+            out["chi2"] = f.chi2
+            out["dof"] = f.dof
+            model["sigma_scaled"] = f.scaled
+            model["p_value"] = f.p_value
+            residuals[ok] = f.residuals
+    elif positions:
+        model["error"] = "no position has samples"
+    for k, p in enumerate(positions):
+        out["positions"].append({
+            "index": p.get("index", k + 1), "label": p.get("label"), "pose_deg": p.get("pose_deg"),
+            "input_g": p.get("input_g"), "window": p.get("window"), "n": counts[k], "missing": p.get("missing"),
+            "mean_g": {x: _num(y[k, i]) for i, x in enumerate(AXES)},
+            "sigma_g": {x: _num(s[k, i]) for i, x in enumerate(AXES)},
+            "residual_g": {x: _num(residuals[k, i]) for i, x in enumerate(AXES)},
+        })
+    return out
+
+
+def _num(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def fitted(calibration: dict | None) -> bool:
+    return bool(calibration) and calibration.get("chi2") is not None
+
+
+# ---------------------------------------------------------------- files
+
+def calibration_document(result: dict, run_name: str | None = None) -> dict:
+    """calibration.json: the result's `calibration` with where it comes from (docs/run-folder.md)."""
+    h = result.get("header", {})
+    return {"schema": FILE_SCHEMA, "schema_version": FILE_VERSION,
+            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "procedure": h.get("procedure"), "station": h.get("station"), "run": run_name,
+            "calibration": result["calibration"]}
+
+
+def imucal_document(calibration: dict, comment: str = "") -> dict:
+    """The calibration in imucal's JSON format (CalibrationInfo 2.0.0, cal_type Turntable).
+
+    imucal corrects with acc = R_a⁻¹·K_a⁻¹·(raw − b_a): K_a·R_a is our K1 divided by g (raw in g, out
+    in m/s²), K_a the rows' norms, R_a the rows made unit; b_a = K0. K2 has no place in it and is left
+    out (the comment says so); the gyroscope fields are the identity (tiltlab calibrates no gyro).
+    """
+    bias, k1, k2 = parameters({"calibration": calibration})
+    g = u.STANDARD_GRAVITY
+    norms = np.linalg.norm(k1, axis=1)
+    note = ("tiltlab multi-position calibration, accelerometer only, in the station's output convention; "
+            "K2 (second order) is not in this format and is left out: "
+            + ", ".join(f"{a} {v:.6g} g/g^2" for a, v in zip(AXES, k2)) + "; gyroscope fields are the identity.")
+    return {
+        "acc_unit": "m/s^2", "gyr_unit": "deg/s", "from_acc_unit": "g", "from_gyr_unit": "deg/s",
+        "comment": (comment + " " if comment else "") + note,
+        "K_a": np.diag(norms / g).tolist(), "R_a": (k1 / norms[:, None]).tolist(), "b_a": bias.tolist(),
+        "K_g": np.eye(3).tolist(), "R_g": np.eye(3).tolist(), "K_ga": np.zeros((3, 3)).tolist(),
+        "b_g": [0.0, 0.0, 0.0], "cal_type": "Turntable", "_format_version": IMUCAL_FORMAT_VERSION,
+    }
+
+
+def write_files(run_dir, result: dict, write) -> None:
+    """calibration.json (and its imucal twin when fitted) beside result.json; `write(path, text)`."""
+    c = result.get("calibration")
+    if not c:
+        return
+    path = Path(run_dir)
+    write(path / FILE, json.dumps(calibration_document(result, path.name), indent=2, allow_nan=False) + "\n")
+    if fitted(c):
+        h = result.get("header", {})
+        doc = imucal_document(c, f"procedure {h.get('procedure')}, station {h.get('station')}, run {path.name}.")
+        write(path / IMUCAL_FILE, json.dumps(doc, indent=4) + "\n")
+
+
+# ---------------------------------------------------------------- report section
+
+_UNITS = (("bias_g", "bias K0", "µg", 1e6), ("scale_factor", "scale factor s", "ppm", 1e6),
+          ("misalignment_rad", "misalignment M", "arcsec", 180.0 / math.pi * 3600.0),
+          ("k2_per_g", "second order K2", "µg/g²", 1e6))
+
+
+def parameter_rows(c: dict) -> list[tuple[str, str, str, str, str]]:
+    """(group, key, value, σ, unit) for the tables of both report formats."""
+    rows = []
+    for key, name, unit, scale in _UNITS:
+        for k, v in c[key].items():
+            s = c["sigma"][key].get(k)
+            rows.append((name, k, "—" if v is None else f"{v * scale:+.4f}",
+                         "(not fitted)" if s is None and v is not None else ("—" if s is None else f"{s * scale:.4f}"),
+                         unit))
+    return rows
+
+
+def summary_sentence(c: dict) -> str:
+    """The report summary's sentence on the calibration."""
+    m = c["model"]
+    n = len(c["positions"])
+    if c.get("chi2") is None:
+        return f"Calibration ({m.get('scheme')}, {n} positions): no fit: {m.get('error') or 'no data'}."
+    verdict = ("the residuals exceed the noise model (p below 0.001), so every σ is widened by √(χ²/dof)"
+               if m.get("sigma_scaled") else "the residuals agree with the noise model")
+    partial = f" ({m['error']})" if m.get("error") else ""
+    if not c["dof"]:
+        return (f"Calibration ({m.get('scheme')}, {n} positions{partial}): fitted {', '.join(m.get('fit') or [])} "
+                "exactly: no degrees of freedom are left to check the noise model.")
+    return (f"Calibration ({m.get('scheme')}, {n} positions{partial}): fitted {', '.join(m.get('fit') or [])}; "
+            f"χ²/dof = {c['chi2'] / c['dof']:.2f} on {c['dof']} degrees of freedom: {verdict}.")
+
+
+def _fit_line(c: dict) -> str:
+    m = c["model"]
+    if c.get("chi2") is None:
+        return f"No fit: {m.get('error') or 'no data'}."
+    p = m.get("p_value")
+    ratio = f"{c['chi2'] / c['dof']:.2f}" if c["dof"] else "—"
+    line = (f"χ² = {c['chi2']:.2f} on {c['dof']} degrees of freedom (χ²/dof = {ratio}"
+            + (f", p = {p:.3g}" if p is not None and math.isfinite(p) else "") + f"); residual RMS "
+            f"{c['residual_rms_g'] * 1e6:.3f} µg; σ from the {m.get('sigma_source')}")
+    if m.get("sigma_scaled"):
+        line += ("; χ² rejects the noise model (p below 0.001: drift or an effect outside the model), so every σ "
+                 "is widened by √(χ²/dof)")
+    if m.get("error"):
+        line += f"; {m['error']}"
+    return line + "."
+
+
+def markdown_section(result: dict) -> list[str]:
+    c = result.get("calibration")
+    if not c:
+        return []
+    m = c["model"]
+    out = ["", "## Calibration", "",
+           f"Scheme `{m.get('scheme')}`, fit [{', '.join(m.get('fit') or [])}], model `{m.get('equation')}` "
+           f"(a the input in g, in the station's `{m.get('output')}` convention). {_fit_line(c)}", "",
+           "| parameter | | value | σ | unit |", "|---|---|---:|---:|---|"]
+    out += [f"| {g} | {k} | {v} | {s} | {un} |" for g, k, v, s, un in parameter_rows(c)]
+    out += ["", "Residuals per position (mean − model, µg):", "",
+            "| # | position | outer | middle | inner | n | x | y | z |", "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for p in c["positions"]:
+        pose = p.get("pose_deg") or {}
+        res = p["residual_g"]
+        out.append(f"| {p['index']} | {p.get('label')} | " + " | ".join(f"{float(pose.get(f, 0.0)):.3f}°"
+                   for f in ("outer", "middle", "inner")) + f" | {p['n']} | "
+                   + " | ".join("—" if res[a] is None else f"{res[a] * 1e6:+.3f}" for a in AXES) + " |")
+    out += ["", f"The run folder's `{FILE}` holds these parameters (a station applies them with "
+            f"`imu.calibration: {FILE}`); `{IMUCAL_FILE}` is the same calibration in imucal's format (without K2)."]
+    return out
+
+
+def residuals_figure(c: dict) -> str | None:
+    """Residual per position and axis with ±σ of the position's mean, as a base64 PNG."""
+    from tiltlab.reports.render.plots import _png, new_figure
+
+    pos = c["positions"]
+    if not pos or not fitted(c):
+        return None
+    fig = new_figure((11.5, 4.5), dpi=100)  # the reports' figure width (docs/decisions.md)
+    ax = fig.subplots()
+    idx = np.arange(1, len(pos) + 1)
+    for k, (a, color) in enumerate(zip(AXES, ("tab:red", "tab:green", "tab:blue"))):
+        r = np.array([np.nan if p["residual_g"][a] is None else p["residual_g"][a] * 1e6 for p in pos])
+        s = np.array([np.nan if p["sigma_g"][a] is None else p["sigma_g"][a] * 1e6 for p in pos])
+        ax.errorbar(idx + (k - 1) * 0.2, r, yerr=s, fmt="o", ms=3.5, capsize=2, color=color, label=f"axis {a}")
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_ylabel("residual (µg)")
+    ax.set_xticks(idx)
+    ax.set_xticklabels([f"{p['index']} {p.get('label') or ''}" for p in pos], rotation=90, fontsize=8)
+    ax.set_xlim(0.4, len(pos) + 0.6)
+    # the legend above the axes, off the data; the caption is the HTML's
+    ax.legend(ncol=3, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def html_section(result: dict, *, plots: bool = True) -> list[str]:
+    from html import escape as esc
+
+    c = result.get("calibration")
+    if not c:
+        return []
+    m = c["model"]
+    p = ['<h2 id="calibration">Calibration</h2>',
+         f"<p>Scheme <code>{esc(str(m.get('scheme')))}</code>, fit [{esc(', '.join(m.get('fit') or []))}], model "
+         f"<code>{esc(str(m.get('equation')))}</code> (a the input in g, in the station's "
+         f"<code>{esc(str(m.get('output')))}</code> convention). {esc(_fit_line(c))}</p>",
+         '<table id="calibration-parameters"><tr><th class="l">parameter</th><th class="l"></th><th>value</th>'
+         "<th>σ</th><th class=\"l\">unit</th></tr>"]
+    for g, k, v, s, un in parameter_rows(c):
+        p.append(f'<tr><td class="l">{esc(g)}</td><td class="l">{esc(k)}</td><td>{esc(v)}</td><td>{esc(s)}</td>'
+                 f'<td class="l">{esc(un)}</td></tr>')
+    p.append("</table>")
+    if plots:
+        try:
+            fig = residuals_figure(c)
+        except Exception as e:  # noqa: BLE001 - a figure that fails leaves the tables
+            fig = None
+            p.append(f"<p>calibration figure not drawn: {esc(str(e))}</p>")
+        if fig:
+            p.append(f'<figure id="plot-calibration"><img class="plot" alt="calibration residuals per position" '
+                     f'src="data:image/png;base64,{fig}"><figcaption>Calibration residuals ({esc(str(m.get("scheme")))}): '
+                     "the mean − model of each axis at each position, with ±1σ of the position's mean."
+                     "</figcaption></figure>")
+    p.append('<table id="calibration-residuals"><tr><th>#</th><th class="l">position</th><th>outer</th><th>middle</th>'
+             "<th>inner</th><th>n</th><th>x (µg)</th><th>y (µg)</th><th>z (µg)</th></tr>")
+    for q in c["positions"]:
+        pose = q.get("pose_deg") or {}
+        res = q["residual_g"]
+        p.append(f"<tr><td>{q['index']}</td><td class=\"l\">{esc(str(q.get('label')))}</td>"
+                 + "".join(f"<td>{float(pose.get(f, 0.0)):.3f}°</td>" for f in ("outer", "middle", "inner"))
+                 + f"<td>{q['n']}</td>" + "".join(f"<td>{'—' if res[a] is None else f'{res[a] * 1e6:+.3f}'}</td>"
+                                                  for a in AXES) + "</tr>")
+    p.append("</table>")
+    return p

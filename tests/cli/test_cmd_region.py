@@ -1,0 +1,189 @@
+"""`tiltlab region`: effective-angle ranges and the inverse from the command line."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from tiltlab.engine.cli.main import main
+from tiltlab.engine.model import gimbal as model
+from tiltlab.engine.model import region
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = str(ROOT / "procedures" / "stations" / "paper.yaml")
+TEXT_NAMING = str(Path(__file__).parents[1] / "data" / "stations" / "paper-text-naming.yaml")
+STEP = 2 * math.pi / 180 / 3600
+MOVE = "inner=2arcsec,middle=2arcsec"
+
+
+def run(*args):
+    result = CliRunner().invoke(main, ["region", *args])
+    assert "Traceback" not in result.output
+    return result
+
+
+def test_text_output_shows_exact_and_paper_ranges():
+    r = run("--station", PAPER, "--move", MOVE, "--axis", "x", "--axis", "y", "--bound", "1ug",
+            "--over", "middle", "--at", "middle=90deg")
+    assert r.exit_code == 0, r.output
+    out = r.output
+    assert "eq. (1) chain" in out
+    assert "[84.080145, 95.919021]" in out  # exact, deg
+    assert "[1.467475370, 1.674102739]" in out  # exact, rad
+    assert "k = bound/(g·Δθ) = 0.10313" in out
+    assert "k = 0.1 (as the paper)" in out
+    assert "printed eq. (17)" in out and "[1.470600000, 1.671000000]" in out
+    assert "inside" in out
+    assert "x, y below 1% of the bound here" in out  # the centre of the range is degenerate
+
+
+def test_z_range_and_eq18():
+    r = run("--station", PAPER, "--move", MOVE, "--axis", "z", "--over", "middle")
+    assert r.exit_code == 0, r.output
+    assert "printed eq. (18)" in r.output and "[-0.102000000, 0.102000000]" in r.output
+    assert "(across ±180°)" in r.output  # the range around α = π is one interval across the seam
+
+
+def test_json_matches_the_library():
+    r = run("--station", PAPER, "--move", MOVE, "--axis", "x", "--axis", "y", "--format", "json")
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.output)
+    assert data["paper_chain"] is True and data["axes"] == ["x", "y"] and data["bound_g"] == pytest.approx(1e-6)
+    frames = {f["frame"]: f for f in data["frames"]}
+    assert set(frames) == {"outer", "middle", "inner"}
+    expected = region.effective_intervals(model.PAPER_GEOMETRY, [0, 0, 0], [0, STEP, STEP], "xy", 1e-6, "middle")
+    assert np.allclose(frames["middle"]["intervals_rad"], expected, atol=1e-12)
+    assert frames["middle"]["paper"]["k_exact"] == pytest.approx(0.10313, abs=5e-6)
+    assert frames["outer"]["paper"] is None
+
+
+def test_target_prints_the_inverse():
+    r = run("--station", PAPER, "--move", "middle=2arcsec", "--axis", "z", "--over", "middle",
+            "--target", "0.5ug", "--format", "json")
+    assert r.exit_code == 0, r.output
+    (sol,) = json.loads(r.output)["solutions"]
+    expected = model.angle_for_increment(model.PAPER_GEOMETRY, [0, 0, 0], [0, STEP, 0], "z", 0.5e-6, "middle")
+    assert np.allclose(sol["angles_rad"], expected, atol=1e-12)
+    for a in sol["angles_rad"]:
+        assert model.increment(model.PAPER_GEOMETRY, [0, a, 0], [0, STEP, 0])[2] == pytest.approx(0.5e-6, rel=1e-9)
+    text = run("--station", PAPER, "--move", "middle=2arcsec", "--axis", "z", "--over", "middle", "--target", "0.5ug")
+    assert "target increment: 5e-07 g" in text.output and "°" in text.output
+
+
+def test_target_out_of_reach_says_so():
+    r = run("--station", PAPER, "--move", "middle=2arcsec", "--axis", "z", "--over", "middle", "--target", "20ug")
+    assert r.exit_code == 0 and "no angle of this frame gives it" in r.output
+
+
+def test_text_naming_station_is_not_compared_with_the_paper():
+    r = run("--station", TEXT_NAMING, "--move", MOVE, "--axis", "x", "--axis", "y", "--over", "inner",
+            "--at", "inner=1.5708rad")
+    assert r.exit_code == 0, r.output
+    assert "not the paper's chain" in r.output and "printed eq." not in r.output
+    assert "exact          deg: none" in r.output
+
+
+@pytest.mark.parametrize("suffix", [".svg", ".png"])
+def test_plot(tmp_path, suffix):
+    path = tmp_path / f"map{suffix}"
+    r = run("--station", PAPER, "--move", MOVE, "--axis", "x", "--axis", "y", "--over", "middle",
+            "--plot", str(path), "--grid", "91")
+    assert r.exit_code == 0, r.output
+    assert path.stat().st_size > 1000 and "map over middle × inner" in r.output
+
+
+BAD_STATIONS = {
+    "unknown-axis": (("middle: {axis: x,", "middle: {axis: w,"), "E208"),
+    "mounting-not-rotation": (("mounting: {x: +x, y: +y, z: +z}", "mounting: {x: +x, y: +y, z: -z}"), "E209"),
+    "missing-frame": (("    inner:  {axis: y,", "    #inner:  {axis: y,"), "E202"),
+    "wrong-unit": (("local_g: 9.80665 m/s^2", "local_g: 9.80665 deg"), "E203"),
+    "missing-unit": (("resolution: 10 ug", "resolution: 10"), "E203"),
+    "yaml-does-not-parse": (("  settle: 2 s", "  settle: [2 s"), "E002"),
+}
+
+
+@pytest.mark.parametrize("name", list(BAD_STATIONS))
+def test_bad_station_is_one_error_line_exit_1(tmp_path, name):
+    (old, new), code = BAD_STATIONS[name]
+    text = Path(PAPER).read_text()
+    assert old in text
+    bad = tmp_path / f"{name}.yaml"
+    bad.write_text(text.replace(old, new, 1))
+    r = run("--station", str(bad), "--move", MOVE, "--axis", "x")
+    assert r.exit_code == 1
+    errors = [line for line in r.output.splitlines() if ": error[" in line]
+    assert len(errors) == 1
+    place, _, rest = errors[0].partition(": error[")
+    file, line, col = place.rsplit(":", 2)
+    assert file == str(bad) and int(line) >= 1 and int(col) >= 1 and rest.startswith(code)
+
+
+def test_bad_station_through_the_real_command(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(Path(PAPER).read_text().replace("middle: {axis: x,", "middle: {axis: xx,", 1))
+    p = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli.entry", "region", "--station", str(bad), "--move", MOVE,
+                        "--axis", "x"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 1
+    assert "Traceback" not in p.stderr + p.stdout
+    first = p.stderr.splitlines()[0]
+    assert first.startswith(f"{bad}:") and "error[E208]: unknown axis 'xx'" in first
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--move", "iner=2arcsec", "--axis", "x"], "did you mean 'inner'"),
+    (["--move", "inner=2", "--axis", "x"], "missing unit"),
+    (["--move", "inner=2arcsec", "--axis", "x", "--bound", "1 deg"], "expected acceleration"),
+    (["--move", "inner=2arcsec"], "at least one --axis"),
+    (["--move", "inner=0deg", "--axis", "x"], "turns no frame"),
+    (["--move", "inner=2arcsec", "--axis", "x", "--plot", "map.pdf"], ".svg or .png"),
+])
+def test_bad_arguments_are_usage_errors(args, message):
+    r = run("--station", PAPER, *args)
+    assert r.exit_code == 2 and message in r.output
+
+
+def test_importing_the_command_does_not_load_numpy_or_matplotlib():
+    code = ("import sys, tiltlab.engine.cli.main, tiltlab.engine.cli.region; "
+            "print('numpy' in sys.modules, 'matplotlib' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.stdout.split() == ["False", "False"]
+
+
+def test_travel_limits_are_shown(tmp_path):
+    limited = tmp_path / "limited.yaml"
+    limited.write_text(Path(PAPER).read_text().replace("    middle: {axis: x, travel: continuous,",
+                                                       "    middle: {axis: x, travel: [-90 deg, 120 deg],", 1))
+    r = run("--station", str(limited), "--move", MOVE, "--axis", "z", "--over", "middle", "--format", "json")
+    assert r.exit_code == 0, r.output
+    (frame,) = json.loads(r.output)["frames"]
+    assert len(frame["intervals_rad"]) == 2 and len(frame["reachable_rad"]) == 1  # the one around 180° is out
+    assert frame["travel_rad"] == pytest.approx([-math.pi / 2, math.radians(120)])
+
+
+def test_unwritable_plot_is_an_error_not_a_traceback(tmp_path):
+    r = run("--station", PAPER, "--move", MOVE, "--axis", "x", "--over", "middle", "--grid", "32",
+            "--plot", str(tmp_path / "no" / "such" / "dir" / "map.svg"))
+    assert r.exit_code == 1 and "cannot write the plot" in r.output
+
+
+def test_a_station_with_broken_driver_sections_still_gives_ranges_with_a_warning(tmp_path):
+    bad = tmp_path / "st1.yaml"
+    text = Path(PAPER).read_text()
+    text = text.replace("settle_tau: 0.2 s", "settle_tua: 0.2 s").replace("breakaway_rate: 1 deg/s", "breakaway_rate: 1 deg")
+    bad.write_text(text)
+    p = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli.entry", "region", "--station", str(bad), "--move", MOVE,
+                        "--axis", "x", "--over", "middle"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and "exact          deg:" in p.stdout
+    (warning,) = [line for line in p.stderr.splitlines() if line.startswith("warning:")]
+    assert f"{bad}: 2 errors in the driver sections" in warning and "check and run refuse" in warning
+    assert f"{bad}:" in warning.split("(first: ", 1)[1]
+
+
+def test_a_sound_station_gives_no_warning():
+    r = CliRunner().invoke(main, ["region", "--station", PAPER, "--move", MOVE, "--axis", "x", "--over", "middle"])
+    assert r.exit_code == 0 and "warning:" not in r.output

@@ -1,0 +1,51 @@
+"""`tiltlab check` imports only what the check uses (issue 13 item 4): the heavy libraries (SciPy,
+allantools, matplotlib, aiohttp, psycopg, rich, pymodbus, pyserial) and the modules of the run, the
+reports and the history stay out of its process, so that its start-up stays at the import floor."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1].parent
+
+# what `check` must not load for a procedure without `calibrate:` on a station without imu.calibration
+NOT_FOR_CHECK = ("scipy", "allantools", "matplotlib", "aiohttp", "psycopg", "rich", "pymodbus", "serial",
+                 "pandas", "tiltlab.reports", "tiltlab.engine.core.run.executor", "tiltlab.engine.record.run_folder",
+                 "tiltlab.engine.record.history", "tiltlab.engine.app.console_server", "tiltlab.engine.model.calibration_fit",
+                 "tiltlab.engine.model.region", "tiltlab.engine.cli.run", "tiltlab.engine.app.session",
+                 "tiltlab.drivers.sim.imu")  # the IMU's settings are checked, no IMU simulated (sim_settings.py)
+
+CHILD = r"""
+import json, sys
+from tiltlab.engine.cli.main import main
+try:
+    main(sys.argv[1:], prog_name="tiltlab")
+except SystemExit as e:
+    code = e.code
+print(json.dumps({"code": code, "modules": sorted(sys.modules)}), file=sys.stderr)
+"""
+
+
+def loaded_by(*args):
+    p = subprocess.run([sys.executable, "-c", CHILD, *args], capture_output=True, text=True, cwd=ROOT,
+                       timeout=120)
+    report = json.loads(p.stderr.strip().splitlines()[-1])
+    return report["code"], set(report["modules"])
+
+
+def heavy(modules):
+    return sorted(m for m in modules if any(m == h or m.startswith(h + ".") for h in NOT_FOR_CHECK))
+
+
+def test_check_of_the_8_step_loads_none_of_the_heavy_modules():
+    code, modules = loaded_by("check", "procedures/paper-triaxial-8step.yaml")
+    assert code == 0
+    assert heavy(modules) == []
+    assert "tiltlab.engine.core.check.checker" in modules  # it did check
+
+
+def test_check_with_json_output_loads_none_either():
+    code, modules = loaded_by("check", "procedures/paper-xy-resolution.yaml", "--format", "json")
+    assert code == 0
+    assert heavy(modules) == []

@@ -1,0 +1,270 @@
+"""The docs say what the code does: every diagnostic code a doc names exists and the lines a doc quotes
+are the ones the tool prints; "as shipped" examples are the shipped files; the units docs/dsl.md lists
+are exactly those accepted; the figures the docs and comments give (station time, the mounting
+tolerance, what .ci/run says of a missing browser, the README's test time) are the code's."""
+
+from __future__ import annotations
+
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+DOCS = sorted((REPO / "docs").glob("*.md")) + [REPO / "README.md"]
+SOURCE_DIRS = ("engine", "drivers", "reports")
+DIAG = re.compile(r"^(?P<file>\S+):(?P<line>\d+):(?P<col>\d+): (?P<sev>warning|error)\[(?P<code>[EW]\d{3})\]: (?P<msg>.*)$")
+
+
+def _text(path: Path) -> str:
+    return path.read_text(encoding="utf-8")
+
+
+def _codes_in_source() -> set[str]:
+    codes = set()
+    for d in SOURCE_DIRS:
+        for path in (REPO / d).rglob("*.py"):
+            codes |= set(re.findall(r'"([EW]\d{3})"', _text(path)))
+    return codes
+
+
+def test_every_code_a_doc_names_is_one_the_tool_emits():
+    """docs/paper-notes.md called the degenerate warning W402 and the eq. (17) one W410 (the tool says
+    W451 and W458; E402 and E410 are other findings)."""
+    emitted = _codes_in_source()
+    for path in DOCS:
+        named = set(re.findall(r"\b([EW]\d{3})\b", _text(path)))
+        unknown = named - emitted
+        assert not unknown, f"{path.name} names codes the tool never emits: {sorted(unknown)}"
+
+
+def _quoted_runs(text: str):
+    """(command, [diagnostic lines]) for each `tiltlab check` a doc shows with its output: a ```sh block
+    followed by a plain ``` block, or a plain block whose first line is `$ tiltlab check …`. A quoted
+    line may be wrapped over several lines and abridged with "..." or "…"."""
+    blocks = list(re.finditer(r"```(\w*)\n(.*?)```", text, re.S))
+    for i, b in enumerate(blocks):
+        lang, body = b.group(1), b.group(2)
+        cmd, out = None, None
+        if lang == "sh" and i + 1 < len(blocks) and blocks[i + 1].group(1) == "" \
+                and text[b.end():blocks[i + 1].start()].strip() == "":
+            lines = [ln for ln in body.splitlines() if ln.strip()]
+            if len(lines) == 1:
+                cmd, out = lines[0], blocks[i + 1].group(2)
+        elif lang == "" and body.startswith("$ tiltlab check"):
+            first, _, out = body.partition("\n")
+            cmd = first[2:]
+        if not cmd or not cmd.startswith("tiltlab check"):
+            continue
+        diags, cur = [], None
+        for ln in out.splitlines():
+            if DIAG.match(ln):
+                cur = ln
+                diags.append(cur)
+            elif cur is not None and ln and not ln.startswith(" "):
+                diags[-1] += " " + ln  # a line wrapped for the page
+                cur = diags[-1]
+            else:
+                cur = None
+        if diags:
+            yield cmd, diags
+
+
+def _pieces(message: str) -> list[str]:
+    return [p.strip() for p in re.split(r"\.\.\.|…", message) if p.strip()]
+
+
+def _same_up_to_wrapping(piece: str, actual: str) -> bool:
+    squash = lambda s: " ".join(s.split())  # noqa: E731
+    return squash(piece) in squash(actual)
+
+
+def test_diagnostics_quoted_in_the_docs_are_what_tiltlab_check_prints():
+    found = 0
+    for path in DOCS:
+        for cmd, quoted in _quoted_runs(_text(path)):
+            args = shlex.split(cmd)[1:]
+            r = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli.entry", *args], cwd=REPO, capture_output=True,
+                               text=True, timeout=120)
+            printed = [ln for ln in (r.stdout + r.stderr).splitlines() if DIAG.match(ln)]
+            for q in quoted:
+                mq = DIAG.match(q)
+                same_place = [a for a in printed if DIAG.match(a).group("file", "line", "col", "sev", "code")
+                              == mq.group("file", "line", "col", "sev", "code")]
+                assert same_place, f"{path.name}: `{cmd}` prints no {mq.group('code')} at line {mq.group('line')}: {printed}"
+                pieces = _pieces(mq.group("msg"))
+                assert any(all(_same_up_to_wrapping(p, DIAG.match(a).group("msg")) for p in pieces) for a in same_place), \
+                    f"{path.name}: quoted {q!r}, printed {same_place}"
+                found += 1
+    assert found >= 5  # checking.md and paper-notes.md quote W451 and W458 lines
+
+
+def _yaml_lines(text: str) -> list[str]:
+    """A YAML file's content lines without comments (`#` outside quotes) and blank lines."""
+    out = []
+    for ln in text.splitlines():
+        quoted = False
+        for i, ch in enumerate(ln):
+            if ch in "\"'":
+                quoted = not quoted
+            elif ch == "#" and not quoted and (i == 0 or ln[i - 1] in " \t"):
+                ln = ln[:i]
+                break
+        if ln.strip():
+            out.append(ln.rstrip())
+    return out
+
+
+@pytest.mark.parametrize("doc", ["README.md", "docs/dsl.md"])
+def test_examples_said_to_be_as_shipped_are_the_shipped_files(doc):
+    """docs/dsl.md's example "as shipped" had one interlock where the file has two."""
+    text = _text(REPO / doc)
+    m = re.search(r"as shipped[^`]*`(procedures/[\w./-]+\.yaml)`[^\n]*\n(?:[^\n]*\n)*?```yaml\n(.*?)```", text, re.S)
+    assert m, f"{doc}: no 'as shipped' example"
+    shipped = _yaml_lines(_text(REPO / m.group(1)))
+    assert _yaml_lines(m.group(2)) == shipped
+
+
+def test_station_time_stated_in_a_procedures_comments_is_the_checks_estimate():
+    """The staircase's comments said 2.8 h where `tiltlab check` estimated 3:26:28."""
+    from tiltlab.engine.core.check.checker import check, resolve_station
+    from tiltlab.engine.lang.parser import load_procedure
+
+    for path in sorted((REPO / "procedures").glob("*.yaml")):
+        comments = " ".join(ln.lstrip("# ").strip() for ln in _text(path).splitlines() if ln.lstrip().startswith("#"))
+        hour_claims = re.findall(r"(\d+(?:\.\d+)?) h of station time", comments)
+        minute_claims = re.findall(r"[Ss]tation time: about (\d+) min\b", comments)
+        if not (hour_claims or minute_claims):
+            continue
+        proc = load_procedure(str(path))
+        seconds = check(proc, resolve_station(proc, None)).duration_s
+        for c in hour_claims:
+            assert float(c) == pytest.approx(seconds / 3600, abs=0.05), f"{path.name}: {c} h, the check: {seconds:.0f} s"
+        for c in minute_claims:  # "about": within a tenth
+            assert float(c) == pytest.approx(seconds / 60, rel=0.1), f"{path.name}: about {c} min, the check: {seconds:.0f} s"
+
+
+def test_readme_station_time_of_the_quick_start_is_the_checks_estimate():
+    from tiltlab.engine.core.check.checker import check, resolve_station
+    from tiltlab.engine.lang.parser import load_procedure
+
+    text = " ".join(_text(REPO / "README.md").split())
+    claims = re.findall(r"`(procedures/[\w.-]+\.yaml)`: about (\d+) minutes of station time", text)
+    assert claims
+    for path, minutes in claims:
+        proc = load_procedure(str(REPO / path))
+        assert float(minutes) == pytest.approx(check(proc, resolve_station(proc, None)).duration_s / 60, abs=0.5), path
+
+
+def test_the_units_docs_list_are_exactly_the_ones_accepted():
+    """`sec`, `second` and `seconds` were accepted, `secs`, `minutes`, `hours` and `msec` refused, and
+    docs/dsl.md listed only s, ms, us, min and h."""
+    from tiltlab.engine.lang import units as u
+
+    section = _text(REPO / "docs/dsl.md").split("## Units", 1)[1].split("\n## ", 1)[0]
+    rows = [ln for ln in section.splitlines() if ln.startswith("| ") and not ln.startswith(("| dimension |", "| compounds"))]
+    listed = {w for ln in rows for w in re.findall(r"`([^`]+)`", ln)}
+    listed.discard("m/s^2")  # a compound, shown with acceleration
+    compounds = next(ln for ln in section.splitlines() if ln.startswith("| compounds"))
+    spelled = {k for k, v in u.ALIASES.items() if v in ("sqrt(Hz)", "^2", "^3")}
+    assert all(f"`{k}`" in compounds for k in spelled)
+    assert listed == set(u.UNITS) | (set(u.ALIASES) - spelled)
+    for word in listed:
+        u.parse_unit(word)  # every listed spelling is accepted …
+    for word in ("secz", "minuts", "hourz", "msex"):
+        with pytest.raises(u.UnitError):  # … and a misspelling is not
+            u.parse_unit(word)
+
+
+@pytest.mark.parametrize("decimals, ok", [(7, True), (6, True), (5, False)])
+def test_the_mounting_tolerance_is_the_one_docs_stations_states(tmp_path, decimals, ok):
+    """A 45° mounting written to 5 decimals fails with E209; the docs now say so, and why."""
+    from tiltlab.engine.lang.diagnostics import DiagnosticError
+    from tiltlab.engine.model import station as st
+
+    doc = " ".join(_text(REPO / "docs/stations.md").split())
+    assert "every element of M·Mᵀ − I is within ±1e-6 and det M within 1e-6 of +1" in doc
+    assert st.MOUNTING_TOL == 1e-6
+    c = f"{0.5 ** 0.5:.{decimals}f}"
+    text = _text(REPO / "procedures/stations/paper.yaml").replace(
+        "mounting: {x: +x, y: +y, z: +z}", f"mounting: [[{c}, -{c}, 0], [{c}, {c}, 0], [0, 0, 1]]")
+    assert "mounting: [[" in text
+    if ok:
+        st.parse_station(text, "m.yaml")
+    else:
+        with pytest.raises(DiagnosticError) as e:
+            st.parse_station(text, "m.yaml")
+        d = e.value.diagnostics[0]
+        assert d.code == "E209" and "7 decimals" in d.hint
+
+
+def test_ci_says_what_a_missing_chromium_does_to_the_browser_tests(monkeypatch):
+    """.ci/run said the browser test "will fail" without chromium, where it is skipped (unless CI=true)."""
+    import chromium
+
+    ci = _text(REPO / ".ci/run")
+    assert "the browser tests will be skipped (they fail instead where CI=true)" in ci
+    monkeypatch.setattr(chromium, "find", lambda: None)
+    monkeypatch.delenv("CI", raising=False)
+    with pytest.raises(pytest.skip.Exception):
+        chromium.require()
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception):
+        chromium.require()
+
+
+def test_the_readme_test_time_is_the_one_the_suite_bench_compares_with():
+    """The README's figure is what bench/bench_suite.py (which times the whole suite, never a unit
+    test) reads and prints next to its measurement, and within the project's 6-minute budget."""
+    sys.path.insert(0, str(REPO / "bench"))
+    try:
+        import bench_suite
+    finally:
+        sys.path.pop(0)
+    lo, hi = bench_suite.readme_minutes(_text(REPO / "README.md"))
+    assert 0 < lo <= hi <= 6
+
+
+def test_the_sample_file_is_laid_out_as_docs_run_folder_says():
+    """An independent reader works from docs/run-folder.md alone: its header text, byte offsets,
+    types and CSV example are the code's."""
+    from tiltlab.engine.record import sample_file as samplefile
+
+    text = _text(REPO / "docs" / "run-folder.md")
+    flat = " ".join(text.split())  # the prose is wrapped
+    first, second = samplefile.HEADER.decode("ascii").split("\n")[:2]
+    assert f"Its first line is `{first}`" in flat and f"`{second.rstrip()}`" in flat
+    rows = re.findall(r"^\| (\d+)–(\d+) \| `(\w+)` \| (\w+)", text, re.M)
+    assert [r[2] for r in rows] == list(samplefile.SAMPLE_DTYPE.names)
+    for lo, hi, name, kind in rows:
+        dt, off = samplefile.SAMPLE_DTYPE.fields[name]
+        assert (int(lo), int(hi) + 1 - int(lo)) == (off, dt.itemsize) and dt.byteorder in "<="
+        assert kind == {"i": "int64", "f": "float64"}[dt.kind]
+    assert samplefile.HEADER_BYTES == 128 and "offset=128" in text and "Bytes 0–127: the header" in flat
+    assert samplefile.CSV_ROW % (0, 0.0, 1.2e-6, -3.4e-6, -1.0000021, 25.0) in text
+
+
+def test_ci_runs_the_clock_tests_near_zero_as_the_readme_says():
+    """The README says .ci/run runs the tests marked `clock` again in a time namespace: the marker is
+    registered, tests carry it, and the step is in .ci/run."""
+    ci = _text(REPO / ".ci/run")
+    assert "unshare --time" in ci and "pytest -q -m clock" in ci
+    assert re.search(r'^markers = \[\n\s+"clock: ', _text(REPO / "pyproject.toml"), re.M)  # no tomllib on 3.10
+    marked = [p.name for p in (REPO / "tests").rglob("test_*.py") if "@pytest.mark.clock" in _text(p)]
+    assert "test_quiet_scans.py" in marked and "`.ci/run` runs the marked tests" in " ".join(_text(REPO / "README.md").split())
+
+
+def test_the_index_write_limits_docs_history_states_are_the_indexers():
+    """docs/history.md gives the run's wait for its rows and each write's timeouts as figures."""
+    from tiltlab.engine.record import history
+
+    flat = " ".join(_text(REPO / "docs" / "history.md").split())
+    assert f"waits for its rows {history.RUN_WAIT_S:g} s at most" in flat
+    assert f"delays a run by at most {history.RUN_WAIT_S:g} s" in flat
+    assert f"not updated within {history.RUN_WAIT_S:g} s" in flat
+    assert f"{history.WRITE_CONNECT_TIMEOUT_S:g} s to connect to PostgreSQL" in flat
+    assert f"{history.WRITE_STATEMENT_TIMEOUT_S:g} s for each of its statements" in flat
+    assert f"{history.WRITE_BUSY_TIMEOUT_S:g} s for a SQLite file another writer has locked" in flat

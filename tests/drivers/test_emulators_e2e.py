@@ -1,0 +1,439 @@
+"""End to end over real links: `tiltlab emulate` in one process, `tiltlab run --realtime` in another.
+
+The stations are the shipped lab-modbus / lab-scpi files with faster frames (180 deg/s, settling with
+tau 0.05 s) so that each run takes seconds; the simulated twin is the same file with the sim drivers,
+so both runs have the same physics. Each fault test checks that the run ends in the safe state with the reason recorded
+and that every sample the driver received is in samples.rec (gaps only where frames were dropped).
+"""
+
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from runtime_helpers import fast_frames
+
+from tiltlab.drivers.emulators import control
+
+ROOT = Path(__file__).resolve().parents[1].parent
+TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli.entry"]
+SHORT_8STEP = ROOT / "tests" / "data" / "paper-8step-short.yaml"
+
+FAULT_PROCEDURE = """\
+tiltlab: 1
+procedure: hw-fault
+title: a long move and a dwell, for fault tests over real links
+station: {station}
+params: {{dwell: 0.5 s, settle: 0.2 s}}
+interlocks: ["not table.fault"]
+steps:
+  - start imu
+  - move middle to 90 deg
+  - wait 0.5 s
+  - move middle to 0 deg
+  - wait 0.5 s
+"""
+
+
+def fast_station(tmp_path, name):
+    # Ringing that dies out within 0.3 s rather than 0.5 s after each move: the sim twin has the same
+    # physics, and the measure steps' own settle (0.3 s) still comes before every window.
+    path = tmp_path / f"fast-{name}.yaml"
+    path.write_text(fast_frames((ROOT / "procedures" / "stations" / f"{name}.yaml").read_text()))
+    return path
+
+
+def sim_twin(hw_station: Path) -> Path:
+    """The same station on the sim drivers: drop the connection keys, keep frames, IMU model, sim."""
+    out, skip_indent = [], None
+    conn = re.compile(r"^  (transport|host|port|device_id|timeout|retries|baud|format|stale_after|axes|commands|"
+                      r"status_bits|registers|reconnect_every):")
+    for line in hw_station.read_text().splitlines():
+        indent = len(line) - len(line.lstrip())
+        if skip_indent is not None and (indent > skip_indent or not line.strip()):
+            continue
+        skip_indent = None
+        if conn.match(line):
+            skip_indent = 2
+            continue
+        out.append(re.sub(r"^  driver: (modbus|scpi|serial)", "  driver: sim", line))
+    path = hw_station.with_name(hw_station.stem + "-sim.yaml")
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+class Emulator:
+    """`tiltlab emulate ARGS` in its own process; `wait=False` returns at once (call ready() before
+    use), so that several emulators start side by side."""
+
+    def __init__(self, *args, env=None, wait=True):
+        self.proc = subprocess.Popen(TILTLAB + ["emulate", *map(str, args)], stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+        self.addr = {}
+        self._lines = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        if wait:
+            self.ready()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self._lines.append(line.strip())
+            if line.strip() == "ready":
+                return
+
+    def ready(self):
+        self._reader.join(30)
+        lines = self._lines
+        if not lines or lines[-1] != "ready":
+            self.stop()
+            pytest.fail(f"emulator did not start: {lines} {self.proc.stderr.read()}")
+        for line in lines:
+            k, _, v = line.partition(" ")
+            self.addr[k] = v
+        host, port = self.addr["control"].split(":")
+        self.control = (host, int(port))
+        return self
+
+    def send(self, command):
+        return control(*self.control, command)
+
+    def pose(self):
+        reply = self.send("status")
+        return {k: float(v) for k, v in re.findall(r"(outer|middle|inner)=(\S+)", reply)}
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def env_for(emu: Emulator):
+    env = dict(os.environ)
+    env["TILTLAB_IMU_PORT"] = emu.addr["imu"]
+    table = emu.addr.get("table-modbus") or emu.addr.get("table-scpi")
+    env["TILTLAB_TABLE_PORT"] = table.rsplit(":", 1)[1] if "table-modbus" in emu.addr else table
+    return env
+
+
+def run(procedure, station, out, env=None, realtime=True, background=False, extra=()):
+    cmd = TILTLAB + ["run", str(procedure), "--station", str(station), "--out", str(out), *extra]
+    if realtime:
+        cmd.append("--realtime")
+    # No figures: these tests read result.json, the journal and samples.rec, and drawing the plots
+    # costs ~0.7 s a run (tests/test_html_report.py checks the figures).
+    env = dict(env or os.environ, TILTLAB_REPORT_PLOTS="0")
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+    if background:
+        return p
+    stdout, stderr = p.communicate(timeout=120)
+    return p.returncode, folder(out), stdout + stderr
+
+
+def folder(out):
+    runs = sorted(p for p in Path(out).iterdir() if p.is_dir())  # not the history's tiltlab.sqlite
+    assert len(runs) == 1, runs
+    return runs[0]
+
+
+def journal(run_dir):
+    return [json.loads(line) for line in (run_dir / "journal.jsonl").read_text().splitlines() if line.strip()]
+
+
+def samples(run_dir):
+    from tiltlab.reports.analysis.samples import read
+
+    r = read(run_dir / "samples.rec")
+    return r["seq"], np.column_stack([r["ax_g"], r["ay_g"], r["az_g"]])
+
+
+def last_counters(events):
+    c = [e for e in events if e.get("event") == "imu_counters"]
+    return c[-1] if c else {"bad_checksum": 0, "dropped": 0, "skipped_bytes": 0}
+
+
+def assert_no_sample_lost(run_dir):
+    seq, _ = samples(run_dir)
+    assert len(seq) > 20  # at 200 Hz, at least 0.1 s of data (a fault run may end early)
+    assert np.all(np.diff(seq) > 0), "samples out of order or repeated"
+    dropped = last_counters(journal(run_dir))["dropped"]
+    assert int(seq[-1] - seq[0] + 1 - len(seq)) == dropped, "a received sample is missing from samples.rec"
+
+
+def assert_safe_state(run_dir, status, reason_pattern, safe_ok=True):
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == status, result["reason"]
+    assert re.search(reason_pattern, result["reason"]), result["reason"]
+    safe = [e for e in journal(run_dir) if e.get("event") == "safe_state"]
+    assert len(safe) == 1, "no safe-state record in the journal"
+    # A controller that is gone cannot be told to stop: the record says so instead of pretending.
+    assert safe[0]["ok"] is safe_ok, safe[0]
+    return result
+
+
+def agree(hw, sim, k=5.0):
+    """The hardware run against the sim run: each window's mean (pose, mounting, bias and scale
+    factor all enter it, so a wrong sign or frame would show by tens of ug) and each measured
+    difference, within k combined sigmas of the noise."""
+    assert len(hw["measurements"]) == len(sim["measurements"]) > 0
+    for a, b in zip(hw["measurements"], sim["measurements"]):
+        assert a["step"] == b["step"] and a["pose_deg"] == b["pose_deg"]
+        for axis in ("x", "y", "z"):
+            sigma = np.hypot(a["sigma_g"][axis], b["sigma_g"][axis])
+            assert abs(a["difference_g"][axis] - b["difference_g"][axis]) < k * sigma + 1e-9, (a["step"], axis)
+            assert abs(a["expected_g"][axis] - b["expected_g"][axis]) < 1e-9
+            for w in ("before", "after"):
+                wa, wb = a["windows"][w], b["windows"][w]
+                sigma = np.hypot(wa["sigma_g"][axis], wb["sigma_g"][axis])
+                assert abs(wa["mean_g"][axis] - wb["mean_g"][axis]) < k * sigma + 1e-7, (a["step"], w, axis)
+
+
+@pytest.fixture(scope="module")
+def runs_8step(tmp_path_factory):
+    """The 8-step variant on the simulator (as fast as it computes) and against both emulator set-ups
+    in real time, all at once (independent processes on their own ports), to keep the suite short:
+    {"sim": result dict, name: (exit code, run dir, output, emulator addresses)}. The Modbus pair
+    runs under SCHED_FIFO (both processes) where the machine allows it."""
+    fifo = sched_fifo_args()
+    setups = {
+        "modbus": ("lab-modbus", ("table-modbus", "imu", "--pty", "--port", 0, *fifo)),
+        "scpi": ("lab-scpi", ("table-scpi", "imu", "--port", 0, "--imu-port", 0)),
+    }
+    sim_tmp = tmp_path_factory.mktemp("sim")
+    sim = run(SHORT_8STEP, sim_twin(fast_station(sim_tmp, "lab-modbus")), sim_tmp / "runs", realtime=False,
+              background=True)
+    started, out = {}, {}
+    try:
+        for name, (station_name, args) in setups.items():
+            tmp = tmp_path_factory.mktemp(name)
+            station = fast_station(tmp, station_name)
+            started[name] = [Emulator(*args, "--station", station, wait=False), tmp, station, None]
+        for name, entry in started.items():
+            emu, tmp, station, _ = entry
+            emu.ready()
+            entry[3] = run(SHORT_8STEP, station, tmp / "runs", env_for(emu), background=True,
+                           extra=fifo if name == "modbus" else ())
+        for name, (emu, tmp, _, p) in started.items():
+            stdout, stderr = p.communicate(timeout=120)
+            out[name] = (p.returncode, folder(tmp / "runs"), stdout + stderr, emu.addr)
+        stdout, stderr = sim.communicate(timeout=120)
+        assert sim.returncode == 0, stdout + stderr
+        out["sim"] = json.loads((folder(sim_tmp / "runs") / "result.json").read_text())
+    finally:
+        for p in [sim] + [entry[3] for entry in started.values()]:
+            if p is not None and p.poll() is None:
+                p.kill()
+        for entry in started.values():
+            entry[0].stop()
+    return out
+
+
+def sched_fifo_args() -> list:
+    """`--sched-fifo 10` where this machine grants it (probed in a thread: the test process's main
+    thread keeps its policy), else nothing."""
+    from tiltlab.engine.app.sched_fifo import Fifo, FifoRefused
+
+    ok = []
+
+    def probe():
+        try:
+            Fifo(10).close()
+            ok.append(True)
+        except FifoRefused:
+            pass
+    t = threading.Thread(target=probe)
+    t.start()
+    t.join(10)
+    return ["--sched-fifo", "10"] if ok else []
+
+
+@pytest.fixture(scope="module")
+def sim_result(runs_8step):
+    return runs_8step["sim"]
+
+
+@pytest.fixture(scope="module")
+def hardware_runs(runs_8step):
+    return runs_8step
+
+
+def test_8step_over_modbus_and_an_imu_on_a_pty_agrees_with_the_simulator(hardware_runs, sim_result):
+    code, run_dir, output, addr = hardware_runs["modbus"]
+    assert addr["imu"].startswith("/dev/")
+    assert code == 0, output
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == "completed"
+    assert_no_sample_lost(run_dir)
+    assert last_counters(journal(run_dir))["dropped"] == 0
+    agree(result, sim_result)
+
+
+def test_a_real_time_run_journals_its_scan_timing_and_policy(hardware_runs):
+    """run_end.scan_timing: the scheduler's wake-up lateness apart from the work (engine/core/run/scan_timing.py),
+    and the policy both processes ran under."""
+    fifo = bool(sched_fifo_args())
+    for name in ("modbus", "scpi"):
+        code, run_dir, output, addr = hardware_runs[name]
+        assert code == 0, output
+        (end,) = [e for e in journal(run_dir) if e.get("event") == "run_end"]
+        st = end["scan_timing"]
+        assert st["policy"] == ("SCHED_FIFO 10" if fifo and name == "modbus" else "SCHED_OTHER"), st
+        assert st["wakeups"] > 100, st
+        for key in ("wake_late_ms", "work_ms", "period_ms"):
+            assert 0 <= st[key]["p50"] <= st[key]["p99"] <= st[key]["max"], st
+        if fifo and name == "modbus":
+            assert addr["#"].endswith("; SCHED_FIFO 10") and "under SCHED_FIFO 10" in output
+
+
+def test_8step_over_scpi_on_tcp_agrees_with_the_simulator(hardware_runs, sim_result):
+    code, run_dir, output, addr = hardware_runs["scpi"]
+    assert addr["table-scpi"].startswith("socket://127.0.0.1:") and addr["imu"].startswith("socket://127.0.0.1:")
+    assert code == 0, output
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == "completed"
+    assert_no_sample_lost(run_dir)
+    agree(result, sim_result)
+
+
+def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["middle"] > 45,
+              procedure=FAULT_PROCEDURE):
+    """Start the fault procedure, inject once the table is mid-move, return (exit code, run dir)."""
+    proc_file = tmp_path / "hw-fault.yaml"
+    proc_file.write_text(procedure.format(station=station))
+    emu = Emulator(*emulator_args, "--station", station)
+    p = None
+    try:
+        p = run(proc_file, station, tmp_path / "runs", env_for(emu), background=True)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end and p.poll() is None:
+            if when(emu.pose()):
+                inject(emu)
+                break
+            time.sleep(0.05)
+        stdout, stderr = p.communicate(timeout=60)
+        emu.after = emu.send("status") if emu.proc.poll() is None else ""
+    finally:
+        if p is not None and p.poll() is None:
+            p.kill()
+        emu.stop()
+    return p.returncode, folder(tmp_path / "runs"), stdout + stderr, emu
+
+
+def test_modbus_server_killed_mid_move(tmp_path):
+    """The Modbus emulator's process is killed (SIGKILL) mid-move; the IMU streams on from its own."""
+    station = fast_station(tmp_path, "lab-modbus")
+    proc_file = tmp_path / "hw-fault.yaml"
+    proc_file.write_text(FAULT_PROCEDURE.format(station=station))
+    table_emu = Emulator("table-modbus", "--port", 0, "--station", station)
+    imu_emu = Emulator("imu", "--pty", "--station", station)
+    try:
+        env = dict(os.environ, TILTLAB_IMU_PORT=imu_emu.addr["imu"],
+                   TILTLAB_TABLE_PORT=table_emu.addr["table-modbus"].rsplit(":", 1)[1])
+        p = run(proc_file, station, tmp_path / "runs", env, background=True)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end and p.poll() is None and table_emu.pose().get("middle", 0) <= 45:
+            time.sleep(0.05)
+        table_emu.proc.kill()
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        table_emu.stop()
+        imu_emu.stop()
+    assert p.returncode != 0, stdout + stderr
+    run_dir = folder(tmp_path / "runs")
+    assert_safe_state(run_dir, "faulted", r"modbus table 127\.0\.0\.1:\d+ stopped answering", safe_ok=False)
+    assert_no_sample_lost(run_dir)
+
+
+def test_an_imu_that_stalls(tmp_path):
+    station = fast_station(tmp_path, "lab-modbus")
+    code, run_dir, output, emu = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
+                                           lambda emu: emu.send("stall on"))
+    assert code != 0, output
+    assert_safe_state(run_dir, "faulted", r"IMU stopped sending")
+    assert "moving=0" in emu.after, emu.after  # the safe state stopped the table mid-move
+    assert_no_sample_lost(run_dir)
+
+
+def test_one_percent_of_the_imu_bytes_corrupted(tmp_path):
+    station = fast_station(tmp_path, "lab-modbus")
+    record = tmp_path / "sent.npz"
+    short = FAULT_PROCEDURE.replace("move middle to 90 deg", "move middle to 30 deg").replace(
+        "  - move middle to 0 deg\n  - wait 0.5 s\n", "")
+    code, run_dir, output, _ = fault_run(
+        tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0, "--corrupt", 0.01, "--record", record),
+        lambda emu: None, when=lambda pose: False, procedure=short)
+    assert code == 0, output
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == "completed"
+    seq, accel = samples(run_dir)
+    sent = np.load(record)
+    index = {s: i for i, s in enumerate(sent["seq"].tolist())}
+    want = sent["accel"][[index[s] for s in seq.tolist()]].astype(np.float32)
+    assert np.array_equal(accel.astype(np.float32), want), "a corrupted frame reached the data"
+    counters = last_counters(journal(run_dir))
+    assert counters["bad_checksum"] > 0 and counters["skipped_bytes"] > 0 and counters["dropped"] > 0
+    # The journal carries every counter of the driver (docs/run-folder.md), not three of them.
+    assert set(counters) - {"t", "wall", "event"} == set(SERIAL_IMU_COUNTERS), counters
+    assert_no_sample_lost(run_dir)
+
+
+SERIAL_IMU_COUNTERS = ("bad_checksum", "truncated", "malformed", "non_finite", "accel_invalid", "dropped",
+                       "duplicates", "skipped_bytes", "restarts", "bad_time", "reconnects", "lost_link", "resyncs")
+
+
+def test_an_imu_line_that_carries_only_garbage_says_so(tmp_path):
+    """Issue 9, item 12: the fault reason is what happened, not "stopped sending samples"."""
+    station = fast_station(tmp_path, "lab-modbus")
+    code, run_dir, output, emu = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
+                                           lambda emu: emu.send("corrupt 1"))
+    assert code != 0, output
+    assert_safe_state(run_dir, "faulted", r"no valid IMU frame for 0\.\d\d s: \d+ bytes arrived but formed no binary frame")
+    assert_no_sample_lost(run_dir)
+
+
+def test_scpi_error_reply_mid_run(tmp_path):
+    station = fast_station(tmp_path, "lab-scpi")
+    code, run_dir, output, emu = fault_run(tmp_path, station, ("table-scpi", "imu", "--port", 0, "--imu-port", 0),
+                                           lambda emu: emu.send("scpi-error -222 Data out of range"))
+    assert code != 0, output
+    assert_safe_state(run_dir, "faulted", r"':L:R 2,0\.000000' failed: -222")
+    assert "moving=0" in emu.after and "middle=90.0" in emu.after, emu.after  # the refused move never ran
+    assert_no_sample_lost(run_dir)
+
+
+def test_the_controller_raises_its_fault_bit_mid_move(tmp_path):
+    station = fast_station(tmp_path, "lab-modbus")
+    code, run_dir, output, emu = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
+                                           lambda emu: emu.send("fault amplifier overtemperature"))
+    assert code != 0, output
+    # The reason travels in the fault_text registers and reaches the run's record.
+    assert_safe_state(run_dir, "faulted", r"amplifier overtemperature")
+    assert "moving=0" in emu.after, emu.after
+    assert_no_sample_lost(run_dir)
+
+
+def test_an_interlock_on_imu_dropped_trips_on_a_noisy_line(tmp_path):
+    station = fast_station(tmp_path, "lab-modbus")
+    proc_file = tmp_path / "hw-dropped.yaml"
+    proc_file.write_text(FAULT_PROCEDURE.format(station=station).replace(
+        'interlocks: ["not table.fault"]', 'interlocks: ["not table.fault", "imu.dropped < 40"]'))
+    emu = Emulator("table-modbus", "imu", "--pty", "--port", 0, "--corrupt", 0.01, "--station", station)
+    try:
+        code, run_dir, output = run(proc_file, station, tmp_path / "runs", env_for(emu))
+    finally:
+        emu.stop()
+    assert code != 0, output
+    # 1 % of the bytes spoils a third of the 40-byte frames: 40 are gone within the first second.
+    assert_safe_state(run_dir, "faulted", r"interlock tripped: imu.dropped < 40")
+    assert last_counters(journal(run_dir))["dropped"] >= 40
+    assert_no_sample_lost(run_dir)

@@ -1,0 +1,147 @@
+"""Noise measured, not assumed: the Allan-deviation analysis of a static hold (reports/analysis/allan.py), its
+result.json keys, and a station carrying the fitted model (engine/model/noise_section.py)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.model.noise import NoiseModel
+from tiltlab.engine.model.station import parse_station
+from tiltlab.reports.analysis.allan import analyse_axis
+
+ROOT = Path(__file__).resolve().parents[1].parent
+KEYS = {"tau_s", "adev_g", "adev_lo_g", "adev_hi_g", "white_density_g_rtHz", "bias_instability_g", "random_walk_g_rts"}
+
+
+def test_the_fit_recovers_white_noise_and_random_walk():
+    rate, n = 100.0, 100 * 3600 * 2
+    rng = np.random.default_rng(3)
+    density, k = 2e-6, 0.03e-6
+    x = density * math.sqrt(rate / 2) * rng.standard_normal(n) + np.cumsum(k / math.sqrt(rate) * rng.standard_normal(n))
+    a = analyse_axis("x", x, rate)
+    assert a.white_density_g_rtHz == pytest.approx(density, rel=0.03)
+    assert a.random_walk_g_rts == pytest.approx(k, rel=0.25)
+    assert a.quantisation_g_s is None  # it does not show
+    # the intervals bracket the estimate and widen at long τ (fewer degrees of freedom)
+    assert all(lo < d < hi for lo, d, hi in zip(a.adev_lo_g, a.adev_g, a.adev_hi_g))
+    rel = [(hi - lo) / d for lo, d, hi in zip(a.adev_lo_g, a.adev_g, a.adev_hi_g)]
+    assert rel[-1] > 5 * rel[0]
+    assert a.tau_s[-1] <= n / rate / 4
+
+
+def test_quantisation_is_fitted_where_it_shows():
+    """Quantisation in the Allan sense (ADEV = √3·Q/τ) is that of the integrated output: a sensor whose
+    velocity increments are counted in quanta q (g·s) and differenced."""
+    rate, n = 200.0, 200 * 600
+    rng = np.random.default_rng(4)
+    q = 1e-7  # g·s per count: coarse against 0.1 ug/sqrt(Hz) of white noise
+    v = np.cumsum(0.1e-6 * math.sqrt(rate / 2) * rng.standard_normal(n + 1)) / rate
+    # counted with a dither of one quantum, so that successive rounding errors are independent: the
+    # error of each count then has σ = q/√6, which is Q
+    x = np.diff(np.round(v / q + rng.uniform(-0.5, 0.5, n + 1)) * q) * rate
+    a = analyse_axis("x", x, rate)
+    assert a.quantisation_g_s is not None
+    assert a.quantisation_g_s == pytest.approx(q / math.sqrt(6), rel=0.2)
+
+
+def _noise_run(tmp_path: Path, hold: str = "20 min") -> Path:
+    from tiltlab.engine.app.session import start as start_run
+
+    text = (ROOT / "procedures" / "noise-allan.yaml").read_text(encoding="utf-8")
+    text = text.replace("station: stations/paper.yaml", f"station: {ROOT / 'procedures' / 'stations' / 'paper.yaml'}")
+    text = text.replace("hold: 4 h", f"hold: {hold}")
+    proc = tmp_path / "noise.yaml"
+    proc.write_text(text, encoding="utf-8")
+    out = tmp_path / "runs"
+    start_run(str(proc), out=str(out), seed=1, reports=False)
+    (run_dir,) = list(out.iterdir())
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def noise_result(tmp_path_factory):
+    from tiltlab.reports.render.write import write_all
+
+    run_dir = _noise_run(tmp_path_factory.mktemp("allan"))
+    write_all(run_dir, plots=True)
+    return run_dir
+
+
+def test_a_noise_hold_gives_result_json_noise_per_axis(noise_result):
+    r = json.loads((noise_result / "result.json").read_text())
+    assert set(r["noise"]) == {"x", "y", "z"}
+    for a, n in r["noise"].items():
+        assert KEYS <= set(n)
+        assert len(n["tau_s"]) == len(n["adev_g"]) == len(n["adev_lo_g"]) == len(n["adev_hi_g"]) >= 8
+        assert n["white_density_g_rtHz"] == pytest.approx(2e-6, rel=0.05)  # the paper station's 2 ug/sqrt(Hz)
+        assert n["adev_g"][0] == pytest.approx(2e-6 / math.sqrt(2 * n["tau_s"][0]), rel=0.05)
+    words = " ".join(r["summary"])
+    assert "Noise of the y axis (Allan deviation over" in words and "white noise 2 µg/√Hz" in words
+    md = (noise_result / "report.md").read_text()
+    assert "## Noise (overlapping Allan deviation of the `noise` hold)" in md
+    html = (noise_result / "report.html").read_text()
+    assert 'id="plot-adev"' in html and 'id="noise"' in html
+
+
+def test_a_station_can_carry_the_fitted_model_from_a_noise_result(noise_result, tmp_path):
+    station = (ROOT / "procedures" / "stations" / "paper.yaml").read_text(encoding="utf-8")
+    (tmp_path / "noise.json").write_text((noise_result / "result.json").read_text())
+    text = station.replace("    density: 2 ug/sqrt(Hz)      # white noise (the simulator generates this)",
+                           "    from: noise.json\n    density: 2 ug/sqrt(Hz)")
+    st = parse_station(text, str(tmp_path / "paper.yaml"))
+    r = json.loads((noise_result / "result.json").read_text())
+    for a in "xyz":
+        m = st.noise_model(a)
+        assert m.density == pytest.approx(r["noise"][a]["white_density_g_rtHz"])
+        assert m.random_walk == pytest.approx(r["noise"][a]["random_walk_g_rts"])
+        assert m.date == "2026-12-15"  # the inline date wins over the run's
+    assert st.noise_density == pytest.approx(2e-6)  # what the simulator generates stays the inline density
+
+
+def test_inline_noise_terms_and_their_errors():
+    station = (ROOT / "procedures" / "stations" / "paper.yaml").read_text(encoding="utf-8")
+    st = parse_station(station, str(ROOT / "procedures" / "stations" / "paper.yaml"))
+    m = st.noise_model("y")
+    assert (m.density, m.bias_instability, m.random_walk) == pytest.approx((2e-6, 0.12e-6, 0.015e-6))
+    assert m.date == "2026-12-15" and "noise-allan" in m.source
+    gm = station.replace("    random_walk: 0.015 ug/sqrt(s)\n", "    gauss_markov: {sigma: 0.5 ug, tau: 1800 s}\n")
+    m = parse_station(gm, "s.yaml").noise_model("x")
+    assert (m.gm_sigma, m.gm_tau, m.random_walk) == pytest.approx((0.5e-6, 1800.0, 0.0))
+    for bad, code in (("random_walk: 0.015 ug/sqrt(s)", "random_walk: 0.015 ug"),
+                      ("random_walk: 0.015 ug/sqrt(s)", "random_walk: -0.015 ug/sqrt(s)"),
+                      ("    random_walk: 0.015 ug/sqrt(s)\n", "    from: missing.json\n")):
+        with pytest.raises(DiagnosticError) as e:
+            parse_station(station.replace(*((bad, code) if isinstance(code, str) else ())), "s.yaml")
+        assert e.value.diagnostics[0].code in ("E203", "E206", "E210")
+    assert NoiseModel().empty and not m.white_only
+
+
+def test_a_run_on_a_station_with_a_noise_result_reports_with_that_model(noise_result, tmp_path):
+    """The run folder's station copy names `from: noise.json` relative to the original station file;
+    the reports resolve it there (the journal's station_file), not beside the copy."""
+    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.reports.analysis.run import analyse_run
+
+    station = (ROOT / "procedures" / "stations" / "paper.yaml").read_text(encoding="utf-8")
+    (tmp_path / "noise.json").write_text((noise_result / "result.json").read_text())
+    st_file = tmp_path / "paper.yaml"
+    st_file.write_text(station.replace("    density: 2 ug/sqrt(Hz)      # white noise (the simulator generates this)",
+                                       "    from: noise.json\n    density: 2 ug/sqrt(Hz)"), encoding="utf-8")
+    proc = tmp_path / "p.yaml"
+    proc.write_text("tiltlab: 1\nprocedure: p\nparams: {step: 10 arcsec, bound: 24 ug, dwell: 5 s}\nsteps:\n"
+                    "  - start imu\n  - move middle to 1.9960013207406981 rad\n"
+                    "  - measure: step middle by $step\n    axes: [y]\n", encoding="utf-8")
+    out = tmp_path / "runs"
+    start_run(str(proc), station_opt=str(st_file), out=str(out), seed=3, reports=False)
+    (run_dir,) = list(out.iterdir())
+    _, _, an, st = analyse_run(run_dir, cache=False)
+    fit = json.loads((noise_result / "result.json").read_text())["noise"]["y"]
+    assert st is not None and st.noise_model("y").random_walk == pytest.approx(fit["random_walk_g_rts"])
+    (m,) = an.measurements
+    assert m.results["y"].sigma_source == "model"
