@@ -34,7 +34,8 @@ Requests use pymodbus >= 3.10 keywords (`device_id=`, keyword-only `count=`). A 
 out or fails is retried after a reconnect, but only if a second copy of it is harmless: a step is
 sent as an absolute target whenever the driver knows the frame's setpoint, and a step sent as an
 increment (setpoint unknown) is never re-sent. When `retries` further attempts also fail the driver
-raises DriverFault naming the controller and the last error, and the engine runs the safe state.
+raises LinkLost (a DriverFault) naming the controller and the last error, and the engine runs the safe
+state, whose commands it tries again after `reopen()` while the link is down (docs/runtime.md).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ from ..engine import limits
 from ..engine import units as u
 from ..engine.model import FRAMES
 from ..engine.station import Settings, Station
-from .protocols import DriverFault, TableStatus
+from .protocols import DriverFault, LinkLost, TableStatus
 
 ENV_PORT = "TILTLAB_TABLE_PORT"
 DEG = math.pi / 180.0
@@ -311,8 +312,8 @@ class ModbusTable:
                     raise _NoReply(err) from None
                 if attempt < self.config.retries:
                     time.sleep(min(0.02 * (attempt + 1), self.config.timeout))
-        raise DriverFault(f"modbus table {self.config.where} stopped answering ({what}; "
-                          f"{self.config.retries + 1} attempts, timeout {self.config.timeout:g} s): {err}")
+        raise LinkLost(f"modbus table {self.config.where} stopped answering ({what}; "
+                       f"{self.config.retries + 1} attempts, timeout {self.config.timeout:g} s): {err}")
 
     def _write(self, what: str, address: int, values: list[int], repeatable: bool = True) -> None:
         if len(values) == 1:
@@ -424,6 +425,15 @@ class ModbusTable:
             text = regs_to_text([more[r] for r in range(m.fault_text, m.fault_text + FAULT_TEXT_REGISTERS)])
             reason = text or f"{f'fault code {code}' if code else 'fault bit set'} ({', '.join(faulted)})"
         return TableStatus(positions, in_pos, m.bit(word, "enabled"), bool(faulted), reason, moving)
+
+    def reopen(self) -> None:
+        """Close the connection: the next request opens a new one (a socket the controller may have
+        forgotten, or a serial port in a bad state, is not used again)."""
+        if self._client is not None:
+            try:
+                self._client.close()
+            except Exception:  # noqa: BLE001 - a broken socket may fail to close in any way
+                pass
 
     def close(self) -> None:
         if self._client is not None:

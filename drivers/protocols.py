@@ -6,8 +6,8 @@ Angles are radians, accelerations units of standard gravity g, times seconds. Fr
 
 Calls never block for long: the engine's scan loop calls `poll()`-style methods once per scan and a
 driver answers from what it has. A lost link or a controller fault is reported through
-`TableStatus.fault` / `ImuBatch` counters or by raising `DriverFault`; the engine then runs the safe
-state.
+`TableStatus.fault` / `ImuBatch` counters or by raising `DriverFault` (`LinkLost` when the device
+could not be reached); the engine then runs the safe state.
 """
 
 from __future__ import annotations
@@ -22,6 +22,13 @@ from tiltlab.engine.records import frozen, record
 
 class DriverFault(RuntimeError):
     """A driver lost its device or the device reported a fault; the message says which and why."""
+
+
+class LinkLost(DriverFault):
+    """The driver could not reach its device at all (no reply, the connection refused or closed),
+    after its own retries: a command may go through once the link is back, unlike one the device
+    answered and refused. Such a driver also has `reopen()`, which closes the link so that the next
+    request opens it afresh (the engine's safe state retries its commands so, docs/runtime.md)."""
 
 
 @frozen

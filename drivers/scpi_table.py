@@ -46,7 +46,7 @@ from dataclasses import dataclass
 from ..engine import units as u
 from ..engine.model import FRAMES
 from ..engine.station import Settings, Station
-from .protocols import DriverFault, TableStatus
+from .protocols import DriverFault, LinkLost, TableStatus
 
 ENV_PORT = "TILTLAB_TABLE_PORT"
 DEG = math.pi / 180.0
@@ -184,6 +184,8 @@ class ScpiTable:
         self._buf = b""
         self._owed: list[float] = []  # deadlines of replies still to come for lines that timed out
         self.round_trips = 0
+        self.reconnects = 0  # openings of the line after the first
+        self._opened = False
         self.late_replies = 0  # owed replies that came and were discarded
         self.stray_bytes = 0  # bytes of replies that matched no request
         self.last_error = ""
@@ -205,6 +207,8 @@ class ScpiTable:
         # A short read timeout set once: changing it per read would reconfigure a tty every time.
         self._ser = serial.serial_for_url(self.config.port, baudrate=self.config.baud,
                                           timeout=min(self.config.timeout, 0.02))
+        self.reconnects += self._opened
+        self._opened = True
         if self._is_socket:
             self._owed = []  # a new connection carries no reply of the old one
         self._flush_input()
@@ -302,8 +306,8 @@ class ScpiTable:
                     raise _NoReply(f"the line was lost after sending ({err})") from None
                 if attempt < self.config.retries:
                     time.sleep(0.02)
-        raise DriverFault(f"scpi table {self.config.port} stopped answering ({line!r}; "
-                          f"{self.config.retries + 1} attempts, timeout {self.config.timeout:g} s): {err}")
+        raise LinkLost(f"scpi table {self.config.port} stopped answering ({line!r}; "
+                       f"{self.config.retries + 1} attempts, timeout {self.config.timeout:g} s): {err}")
 
     def _cmd(self, key: str, **fields) -> str:
         return self.config.commands[key].format(**fields)
@@ -425,6 +429,11 @@ class ScpiTable:
         return TableStatus(positions, {f: bit(words[i], "in_position") for i, f in enumerate(FRAMES)},
                            all(bit(w, "enabled") for w in words), fault, reason,
                            any(bit(w, "moving") for w in words))
+
+    def reopen(self) -> None:
+        """Close the line: the next command opens it again (a socket: a new connection; a device:
+        the port reopened, its input flushed, the replies still owed waited for as ever)."""
+        self._close_line()
 
     def close(self) -> None:
         self._close_line()

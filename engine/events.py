@@ -44,12 +44,13 @@ CHECK = Event("check", ("step", "line", "hard", "passed", "text", "message"))
 LOG = Event("log", ("step", "line", "message"))
 IMU_COUNTERS = Event("imu_counters", ())
 FAULT = Event("fault", ("step", "reason", "source"))
+SAFE_STATE_TRY = Event("safe_state_try", ("action", "try", "ok"))
 SAFE_STATE = Event("safe_state", ("actions", "ok"))
 RUN_END = Event("run_end", ("status", "reason", "samples", "last_completed_step"))
 
 EVENTS: dict[str, Event] = {e: e for e in (RUN_START, STATE, STEP_START, STEP_END, COMMAND, WINDOW, MEASUREMENT,
                                            CALIBRATION_START, CALIBRATION_POSITION, CALIBRATION_END,
-                                           CHECK, LOG, IMU_COUNTERS, FAULT, SAFE_STATE, RUN_END)}
+                                           CHECK, LOG, IMU_COUNTERS, FAULT, SAFE_STATE_TRY, SAFE_STATE, RUN_END)}
 
 
 def check(event: str, fields: dict) -> None:

@@ -24,6 +24,9 @@ RANGES: dict[str, tuple[u.Dim, str, str]] = {
     "travel": (u.ANGLE, "-3600 deg", "3600 deg"),
     "settle": (u.TIME, "0 s", "1 h"),
     "max_duration": (u.TIME, "1 s", "8784 h"),  # 366 days
+    # how long the safe state retries a command whose link is down: meanwhile only the controller's
+    # own communication watchdog protects the table (docs/stations.md)
+    "safe_state_retry": (u.TIME, "0 s", "1 h"),
     "noise.density": (u.ACCEL_DENSITY, "0 ug/sqrt(Hz)", "1 g/sqrt(Hz)"),
     "imu.resolution": (u.ACCELERATION, "0 g", "1 g"),
     # the drivers' waits: a request's timeout, a serial IMU's silence and reconnect period; longer

@@ -47,7 +47,7 @@ from .station import Station, at_setpoint
 from .window_sums import WindowSums
 from .windows import expected_samples
 from tiltlab.drivers.clock import VirtualClock
-from tiltlab.drivers.protocols import DriverFault
+from tiltlab.drivers.protocols import DriverFault, LinkLost
 
 IDLE, RUNNING, PAUSED, COMPLETED, ABORTED, FAULTED = "idle", "running", "paused", "completed", "aborted", "faulted"
 
@@ -58,6 +58,7 @@ _SCALE = signals.SCALE
 IMU_GRACE_S = 2.0
 WINDOW_LATENCY_S = 2.0
 SAFE_STOP_TIMEOUT_S = 60.0
+SAFE_RETRY_EVERY_S = 0.5  # between tries of a safe-state command whose table link is down
 
 
 class Image:
@@ -269,6 +270,10 @@ def expr_text(node: ir.Expr) -> str:
 
 
 # ---------------------------------------------------------------- results
+
+
+class _GaveUp(Exception):
+    """A safe-state command that could not reach the table before its retries ran out."""
 
 
 class RunStop(Exception):
@@ -989,21 +994,29 @@ class Executor:
         self._safe = True
         actions, errors = [], []
         self._outputs = []
+        # A command that cannot reach the table (its link is down) is tried again on a reopened
+        # link until this time: a link back within it still gets the table stopped, where it would
+        # otherwise carry on to its setpoint (the controller's own watchdog aside, docs/stations.md).
+        deadline = self.now() + self.station.safe_state_retry_s
         for action in self.station.safe_state:
             try:
                 if action == "stop":
-                    self.table.stop()
+                    self._command(action, self.table.stop, deadline)
                     why = self._scan_until(lambda img: not img.moving and img.in_position, SAFE_STOP_TIMEOUT_S,
                                            f"the table did not come to rest in {SAFE_STOP_TIMEOUT_S:g} s")
                     if why:
                         errors.append(f"stop: {why}")
                 elif action == "hold":
-                    self.table.hold()
+                    self._command(action, self.table.hold, deadline)
                 elif action == "disable":
-                    self.table.disable()
+                    self._command(action, self.table.disable, deadline)
                 elif action == "home":
-                    for f in FRAMES:
-                        self.table.move_to(f, 0.0, None)
+
+                    def home():
+                        for f in FRAMES:  # absolute targets: sending them again on a retry is harmless
+                            self.table.move_to(f, 0.0, None)
+
+                    self._command(action, home, deadline)
                     tol = np.array([max(g.accuracy, g.resolution) for g in self.station.gimbals])
 
                     def at_home(img):
@@ -1019,6 +1032,9 @@ class Executor:
                         self.imu.stop()
                         self.img.imu_on = False
                 actions.append(action)
+            except _GaveUp as e:
+                actions.append(action)
+                errors.append(f"{action}: {e}")
             except Exception as e:  # keep going: every later action is still worth trying
                 actions.append(action)
                 errors.append(f"{action}: {type(e).__name__}: {e}")
@@ -1046,6 +1062,45 @@ class Executor:
         self.img.t = max(self.img.t, self.now())  # the event's own time: the sequence took time
         self._guard(self._j, "safe_state", **fields)
         self._guard(self._sync)
+
+    def _command(self, action: str, send: Callable[[], None], deadline: float) -> None:
+        """Send one safe-state command. While the table cannot be reached (LinkLost) it is tried
+        again every SAFE_RETRY_EVERY_S, the link reopened before each try and the IMU recorded in
+        between, until `deadline`; then _GaveUp says so. Each try of a command whose first one
+        failed is journalled (`safe_state_try`)."""
+        n = 0
+        while True:
+            n += 1
+            try:
+                send()
+            except LinkLost as e:
+                self.img.t = max(self.img.t, self.now())  # the try took the driver's timeouts
+                self._guard(self._j, "safe_state_try", **{"action": action, "try": n, "ok": False, "error": str(e)})
+                if self.img.t >= deadline - 0.5 * self.period:  # (the last wait ends at the deadline)
+                    raise _GaveUp(f"not carried out: the table's link did not come back within "
+                                  f"{self.station.safe_state_retry_s:g} s ({n} {'try' if n == 1 else 'tries'}, "
+                                  f"the link reopened before each retry): {e}") from None
+                self._record_until(min(self.img.t + SAFE_RETRY_EVERY_S, deadline))
+                reopen = getattr(self.table, "reopen", None)  # a driver on a link has one
+                if reopen is not None:
+                    reopen()
+                continue
+            if n > 1:
+                self.img.t = max(self.img.t, self.now())
+                self._guard(self._j, "safe_state_try", **{"action": action, "try": n, "ok": True})
+            return
+
+    def _record_until(self, t_end: float) -> None:
+        """Scans that record the IMU and nothing else, the last one at t_end: the table's link is
+        down, and a status read would only wait out the driver's timeouts again."""
+        t_scan = self.img.t
+        while t_scan < t_end:
+            t_scan = min(t_scan + self.period, t_end)
+            self.clock.sleep_until(t_scan - self.t_offset)
+            self.img.t = max(self.img.t, self.now())
+            self.img.scan = self.scans
+            self._record_imu()
+            self._flush_every_second()
 
     def _scan_until(self, cond, timeout: float, timeout_text: str) -> str | None:
         """Scans (latching, recording samples) without step logic, until cond: None when it holds,

@@ -219,6 +219,8 @@ class Station:
     table: Settings = field(repr=False, compare=False)  # the table section, for the driver to read
     imu: Settings = field(repr=False, compare=False)  # the imu section, for the driver to read
     safe_state: tuple[str, ...] = ("stop", "hold")
+    # s: how long the safe state retries a command whose link is down (reopening it before each try)
+    safe_state_retry_s: float = 10.0
     watchdog_overruns: int = 10
     source: str = field(default="", repr=False, compare=False)
     # s: the longest a procedure may keep the station (check: E411; the runtime refuses longer waits)
@@ -322,6 +324,7 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
         raise top.error("watchdog_overruns", "E206", "watchdog_overruns must be between 1 and 1000000")
     max_duration = top.ranged("max_duration", u.TIME, limits.DEFAULT_MAX_DURATION)
     safe_state = _safe_state(top)
+    safe_state_retry = top.ranged("safe_state_retry", u.TIME, "10 s")
     unit = top.string("unit")
     database = top.string("database")
 
@@ -354,7 +357,8 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
         name=name, file=file, title=title, gimbals=gimbals, mounting=mounting, output=output,
         local_g=local_g, imu_rate=rate, noise_density=density, imu_resolution=resolution,
         scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
-        table=table, imu=imu, safe_state=safe_state, watchdog_overruns=watchdog, source=text,
+        table=table, imu=imu, safe_state=safe_state, safe_state_retry_s=safe_state_retry,
+        watchdog_overruns=watchdog, source=text,
         max_duration=max_duration,
         noise_models=noise_models,
         unit=unit, database=database,

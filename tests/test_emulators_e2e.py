@@ -332,6 +332,9 @@ def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["
 def test_modbus_server_killed_mid_move(tmp_path):
     """The Modbus emulator's process is killed (SIGKILL) mid-move; the IMU streams on from its own."""
     station = fast_station(tmp_path, "lab-modbus")
+    # the safe state's commands are tried for 1 s (not the default 10 s): the server never comes back
+    station.write_text(station.read_text().replace("safe_state: [stop, hold]\n",
+                                                   "safe_state: [stop, hold]\nsafe_state_retry: 1 s\n"))
     proc_file = tmp_path / "hw-fault.yaml"
     proc_file.write_text(FAULT_PROCEDURE.format(station=station))
     table_emu = Emulator("table-modbus", "--port", 0, "--station", station)
@@ -437,3 +440,80 @@ def test_an_interlock_on_imu_dropped_trips_on_a_noisy_line(tmp_path):
     assert_safe_state(run_dir, "faulted", r"interlock tripped: imu.dropped < 40")
     assert last_counters(journal(run_dir))["dropped"] >= 40
     assert_no_sample_lost(run_dir)
+
+
+# -- the table link drops while the table moves: the safe state's commands are retried -------------
+
+SLOW_MOVE_PROCEDURE = """\
+tiltlab: 1
+procedure: hw-link-drop
+title: a slow move, for a table link that drops in the middle of it
+station: {station}
+interlocks: ["not table.fault"]
+steps:
+  - start imu
+  - move middle to 90 deg at 10 deg/s
+  - wait 0.5 s
+"""
+
+# (emulator arguments, seconds the link stays down): over a pty the link drops silent, and each
+# request waits out the driver's timeouts (0.5 s, one retry), so it stays down longer there, past the
+# driver's own retries of the first stop command.
+LINK_SETUPS = {
+    "modbus": ("lab-modbus", ("table-modbus", "imu", "--pty", "--port", 0), 1.5),
+    "scpi-tcp": ("lab-scpi", ("table-scpi", "imu", "--port", 0, "--imu-port", 0), 1.5),
+    "scpi-pty": ("lab-scpi", ("table-scpi", "imu", "--scpi-pty", "--imu-port", 0), 3.0),
+}
+
+
+def tries(run_dir):
+    return [e for e in journal(run_dir) if e.get("event") == "safe_state_try"]
+
+
+@pytest.mark.parametrize("setup", list(LINK_SETUPS))
+def test_a_table_link_back_in_time_gets_the_safe_states_stop(tmp_path, setup):
+    """Issue 23, item 11: the link drops mid-move, so the run faults and its stop cannot be sent;
+    the controller would carry on to 90 deg. The stop is tried again, on a reopened link, until it
+    goes through: the table stops short of 90 deg, and every try is in the journal."""
+    name, args, down = LINK_SETUPS[setup]
+    station = fast_station(tmp_path, name)
+    code, run_dir, output, emu = fault_run(tmp_path, station, args, lambda emu: emu.send(f"drop table {down}"),
+                                           when=lambda pose: pose["middle"] > 5, procedure=SLOW_MOVE_PROCEDURE)
+    assert code != 0, output
+    assert_safe_state(run_dir, "faulted", r"(modbus|scpi) table .* stopped answering")
+    middle = float(re.search(r"middle=(\S+)", emu.after)[1])
+    assert "moving=0" in emu.after and middle < 80, emu.after  # stopped where the stop came, not at 90
+    stop = [e for e in tries(run_dir) if e["action"] == "stop"]
+    assert len(stop) >= 2 and [e["try"] for e in stop] == list(range(1, len(stop) + 1)), stop
+    assert all(e["ok"] is False and "stopped answering" in e["error"] for e in stop[:-1]), stop
+    assert stop[-1]["ok"] is True, stop
+    assert_no_sample_lost(run_dir)
+
+
+@pytest.mark.parametrize("setup", ["modbus", "scpi-pty"])
+def test_a_table_link_that_never_comes_back_is_given_up_after_the_bound(tmp_path, setup):
+    """The link drops for good: the stop is tried for the station's safe_state_retry (2 s here)
+    and given up; the record says so, with every try, and keeps every sample to the end."""
+    name, args, _ = LINK_SETUPS[setup]
+    station = fast_station(tmp_path, name)
+    station.write_text(station.read_text().replace("safe_state: [stop, hold]\n",
+                                                   "safe_state: [stop, hold]\nsafe_state_retry: 2 s\n"))
+    code, run_dir, output, emu = fault_run(tmp_path, station, args, lambda emu: emu.send("drop table"),
+                                           when=lambda pose: pose["middle"] > 5, procedure=SLOW_MOVE_PROCEDURE)
+    assert code != 0, output
+    assert_safe_state(run_dir, "faulted", r"(modbus|scpi) table .* stopped answering", safe_ok=False)
+    events = journal(run_dir)
+    (fault,) = [e for e in events if e.get("event") == "fault"]
+    (safe,) = [e for e in events if e.get("event") == "safe_state"]
+    stop = [e for e in tries(run_dir) if e["action"] == "stop"]
+    assert len(stop) >= 2 and not any(e["ok"] for e in stop), stop
+    assert re.fullmatch(r"stop: not carried out: the table's link did not come back within 2 s "
+                        rf"\({len(stop)} tries, the link reopened before each retry\): .*stopped answering.*",
+                        safe["errors"][0]), safe["errors"]
+    # given up after the bound: no sooner, and not much later (one more try's driver timeouts, hold's)
+    assert 2.0 <= safe["t"] - fault["t"] < 12.0, (fault["t"], safe["t"])
+    assert "moving=1" in emu.after or "middle=90.0" in emu.after, emu.after  # nothing stopped it
+    assert_no_sample_lost(run_dir)
+    from tiltlab.reports.samples import read
+
+    assert read(run_dir / "samples.rec")["t_s"][-1] >= safe["t"] - 0.2  # recorded through the tries

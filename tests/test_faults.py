@@ -19,7 +19,7 @@ import pytest
 
 from runtime_helpers import (events, journal_lines, run, run_cli, samples, segments, sim_drivers,
                              start_cli, station_variant, wait_for, wait_for_run_folder, write_procedure)
-from tiltlab.drivers.protocols import DriverFault
+from tiltlab.drivers.protocols import DriverFault, LinkLost
 from tiltlab.drivers.sim_table import SimTurntable
 from tiltlab.engine import runtime
 from tiltlab.engine.session import resume as continue_run
@@ -645,6 +645,97 @@ def test_recording_goes_on_through_a_blocking_safe_state_and_a_read_failure_is_i
     assert s["t"][-1] >= fault["t"] + 3.0 - 0.005  # recorded through the blocking stop, to the end
 
 
+class DroppingLink(SimTurntable):
+    """The simulated table behind a link that drops: from drop(seconds) on, for that long, every
+    request raises LinkLost, as a hardware driver does after its own retries; reopen() is counted.
+    The table itself carries on with what it was told, as a controller does."""
+
+    down_until = -math.inf
+
+    def drop(self, seconds):
+        self.down_until = self.clock.now() + seconds
+        self.reopened = []
+
+    def _link(self):
+        if self.clock.now() < self.down_until:
+            raise LinkLost("sim table: no reply (link down)")
+
+    def status(self):
+        self._link()
+        return super().status()
+
+    def stop(self):
+        self._link()
+        super().stop()
+
+    def hold(self):
+        self._link()
+        super().hold()
+
+    def reopen(self):
+        self.reopened.append(self.clock.now())
+
+
+def _dropping_link_run(tmp_path, seconds, station_path=None):
+    from tiltlab.drivers.clock import VirtualClock
+    from tiltlab.drivers.sim_imu import SimImu
+    from tiltlab.engine.session import load as _load, start as start_run
+
+    kw = {"station": station_path} if station_path else {}
+    proc_path = write_procedure(tmp_path, "  - start imu\n  - move middle to 90 deg at 10 deg/s\n  - wait 1 s\n", **kw)
+    proc, station = _load(str(proc_path), None)
+    clock = VirtualClock(0.0)
+    table = DroppingLink(station, clock)
+    imu = SimImu(station, table, clock)
+    obs = At(lambda ex: ex.img.middle > math.radians(5), lambda ex: ex.table.drop(seconds))
+    result = start_run(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
+                       drivers=(table, imu, clock), observer=obs)
+    return result, table, imu
+
+
+def test_a_stop_that_cannot_reach_the_table_is_tried_again_on_a_reopened_link(tmp_path):
+    """Issue 23, item 11, in virtual time: the link is down for 1.2 s from mid-move. The stop is
+    tried every 0.5 s, the link reopened before each retry, each try journalled, the IMU recorded
+    throughout; the stop that goes through halts the table far short of 90 deg."""
+    result, table, imu = _dropping_link_run(tmp_path, 1.2)
+    assert result.status == "faulted" and result.reason == "table: sim table: no reply (link down)"
+    (safe,) = events(result.run_dir, "safe_state")
+    assert safe["ok"] is True, safe
+    tries = events(result.run_dir, "safe_state_try")
+    assert [(e["action"], e["try"], e["ok"]) for e in tries] == [("stop", 1, False), ("stop", 2, False),
+                                                                ("stop", 3, False), ("stop", 4, True)]
+    assert all(e["error"] == "sim table: no reply (link down)" for e in tries[:-1])
+    # one reopen between each two tries, and the tries SAFE_RETRY_EVERY_S apart
+    assert len(table.reopened) == 3
+    np.testing.assert_allclose(np.diff([e["t"] for e in tries]), runtime.SAFE_RETRY_EVERY_S, atol=0.011)
+    assert all(a["t"] - 1e-6 <= r <= b["t"] + 1e-6 for a, r, b in zip(tries, table.reopened, tries[1:]))
+    assert not table.status().moving and math.degrees(table.status().positions["middle"]) < 30
+    s = samples(result.run_dir)
+    assert np.array_equal(s["seq"], np.arange(len(s["seq"]))) and len(s["seq"]) == imu.samples_produced
+    assert s["t"][-1] >= safe["t"] - 0.01  # recorded through the tries
+
+
+def test_a_link_that_stays_down_is_given_up_after_safe_state_retry(tmp_path):
+    station = station_variant(tmp_path, "retry", {"safe_state: [stop, hold]\n":
+                                                  "safe_state: [stop, hold]\nsafe_state_retry: 3 s\n"})
+    result, table, imu = _dropping_link_run(tmp_path, math.inf, station_path=station)
+    (fault,) = events(result.run_dir, "fault")
+    (safe,) = events(result.run_dir, "safe_state")
+    tries = events(result.run_dir, "safe_state_try")
+    stop = [e for e in tries if e["action"] == "stop"]
+    assert [e["try"] for e in stop] == list(range(1, 8)) and not any(e["ok"] for e in tries)  # 0, 0.5 … 3 s
+    assert [e["action"] for e in tries[7:]] == ["hold"]  # after the bound: one try
+    assert safe["ok"] is False and safe["errors"][:2] == [
+        "stop: not carried out: the table's link did not come back within 3 s (7 tries, the link reopened "
+        "before each retry): sim table: no reply (link down)",
+        "hold: not carried out: the table's link did not come back within 3 s (1 try, the link reopened "
+        "before each retry): sim table: no reply (link down)"]
+    assert 3.0 <= safe["t"] - fault["t"] < 3.1
+    s = samples(result.run_dir)
+    assert np.array_equal(s["seq"], np.arange(len(s["seq"]))) and len(s["seq"]) == imu.samples_produced
+    assert s["t"][-1] >= safe["t"] - 0.01
+
+
 def test_recording_goes_on_while_a_muted_modbus_table_blocks_the_safe_state(tmp_path, lab):
     """The same on real links, in real time: the Modbus controller stops answering (`mute table`);
     the status read times out and faults the run, and each safe-state command then blocks for the
@@ -653,6 +744,9 @@ def test_recording_goes_on_while_a_muted_modbus_table_blocks_the_safe_state(tmp_
     from tiltlab.engine.cmd_run import start_run
 
     st_path, emu = lab
+    # each command is tried again for 1 s (not the default 10 s: the table never answers again)
+    st_path.write_text(st_path.read_text().replace("safe_state: [stop, hold]\n",
+                                                   "safe_state: [stop, hold]\nsafe_state_retry: 1 s\n"))
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 1 s\n  - wait 10 s\n", station=st_path)
     obs = At(lambda ex: ex.step_index == 3, lambda ex: emu.apply("mute table"))
     result = start_run(str(proc), out=tmp_path / "runs", reports=False, observer=obs)

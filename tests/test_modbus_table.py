@@ -8,7 +8,7 @@ import pytest
 
 from tiltlab.drivers.emulators import EmulatedStation, ModbusTableServer
 from tiltlab.drivers.modbus_table import ModbusConfig, ModbusTable, RegisterMap, text_to_regs, regs_to_text
-from tiltlab.drivers.protocols import DriverFault, Turntable
+from tiltlab.drivers.protocols import DriverFault, LinkLost, Turntable
 from tiltlab.engine.diagnostics import DiagnosticError
 from tiltlab.engine.station import load_station, parse_station
 from runtime_helpers import fast_frames, wait_for
@@ -123,6 +123,25 @@ def test_a_dropped_connection_is_reconnected(rig):
     assert table.reconnects == 0
     table.status()  # the closed socket is noticed and the driver connects again
     assert table.reconnects == 1
+
+
+def test_reopen_closes_the_connection_and_the_next_request_opens_a_new_one(rig):
+    """The safe state retries a command on a reopened link (docs/runtime.md): reopen() leaves no
+    connection to reuse, however alive the old one looked."""
+    emu, server, table = rig
+    table.status()
+    table.reopen()
+    assert table.reconnects == 0
+    table.status()
+    assert table.reconnects == 1
+
+
+def test_a_controller_out_of_reach_is_a_lost_link(rig):
+    emu, server, table = rig
+    table.status()
+    emu.apply("drop table 30")
+    with pytest.raises(LinkLost, match="stopped answering"):
+        table.stop()
 
 
 def test_a_killed_server_is_a_driver_fault_naming_the_controller(rig):

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from tiltlab.drivers.emulators import EmulatedStation, ScpiTableServer
-from tiltlab.drivers.protocols import DriverFault, Turntable
+from tiltlab.drivers.protocols import DriverFault, LinkLost, Turntable
 from tiltlab.drivers.scpi_table import ScpiConfig, ScpiTable, split_reply
 from tiltlab.engine.diagnostics import DiagnosticError
 from tiltlab.engine.station import parse_station
@@ -93,6 +93,29 @@ def test_a_dead_line_is_a_driver_fault(rig):
     with pytest.raises(DriverFault, match="stopped answering"):
         table.status()
     assert time.monotonic() - t0 < 2 * (0.3 + 0.3) + 0.5  # two timeouts; pyserial waits 0.3 s after closing a socket
+
+
+def test_reopen_closes_the_line_and_the_next_command_opens_it_again(rig):
+    """The safe state retries a command on a reopened link (docs/runtime.md): a new connection, or
+    the device opened again, not the line the lost request went out on."""
+    emu, server, table = rig
+    table.status()
+    table.reopen()
+    assert table.reconnects == 0
+    table.stop()
+    assert table.reconnects == 1 and not emu.table.status().moving
+
+
+def test_a_silent_line_is_a_lost_link_and_a_refused_command_is_not(rig):
+    emu, server, table = rig
+    table.status()
+    emu.apply("scpi-error -221 Settings conflict")
+    with pytest.raises(DriverFault, match="failed: -221") as refused:
+        table.enable()
+    assert not isinstance(refused.value, LinkLost)  # the controller answered: trying again changes nothing
+    emu.apply("drop table 30")
+    with pytest.raises(LinkLost, match="stopped answering"):
+        table.stop()
 
 
 # -- late replies: matched to their lines, and a step never carried out twice (issue 9, items 1, 2)

@@ -89,6 +89,7 @@ def test_minimal_station_takes_documented_defaults():
     assert st.output == "specific-force" and st.local_g == 1.0 and st.imu_rate == 200.0
     assert st.gimbals[1].sign == -1 and st.geometry.signs == (1, -1, 1)
     assert st.safe_state == ("stop", "hold") and st.scan_period == pytest.approx(0.01)
+    assert st.safe_state_retry_s == 10.0
     assert np.array_equal(st.mounting, np.eye(3))
 
 
@@ -120,6 +121,10 @@ def test_local_g_scales_the_model():
     ("tiltlab: 1", "tiltlab: 2", "tiltlab:", "E200", "unsupported station format version 2"),
     ("safe_state: [stop, hold]", "safe_state: [stop, hlod]", "safe_state:", "E205", "unknown action 'hlod'"),
     ("local_g: 9.80665 m/s^2", "local_g: 3 m/s^2", "local_g:", "E206", "not a value of gravity"),
+    ("safe_state: [stop, hold]", "safe_state: [stop, hold]\nsafe_state_retry: 2 h", "safe_state_retry:", "E206",
+     "between 0 s and 1 h"),
+    ("safe_state: [stop, hold]", "safe_state: [stop, hold]\nsafe_state_retry: 2", "safe_state_retry:", "E203",
+     "missing unit"),
     ("middle: {axis: x,", "middle: {axis: +-x,", "middle: {axis: +-x", "E208", "unknown axis '+-x'"),
     ("mounting: {x: +x, y: +y, z: +z}", "mounting: {x: +x, y: +y, z: --z}", "mounting:", "E208", "is not an inner-frame axis"),
 ])
