@@ -45,7 +45,8 @@ class Stamper:
         else:
             # binary: device time is the unwrapped sequence / rate, which goes back only where the
             # device restarted its count
-            bases = np.flatnonzero(np.diff(t_dev, prepend=self.last_dev) <= 0).tolist()
+            back = t_dev[0] <= self.last_dev or (len(t_dev) > 1 and not (t_dev[1:] > t_dev[:-1]).all())
+            bases = np.flatnonzero(np.diff(t_dev, prepend=self.last_dev) <= 0).tolist() if back else []
         self.last_dev = float(t_dev[-1])
         # Each stretch of one device-time base gets its own offset: where the device's clock stepped
         # (or restarted) the estimate starts again from the new base's frames, while the frames
@@ -62,8 +63,9 @@ class Stamper:
         # whatever the device's clock did. Stamps taken from time fields that passed the outlier check
         # are never closer than 0.3 of a period; this binds only where the base changed.
         g = MIN_SPACING / self.rate
-        ramp = g * np.arange(1, len(t) + 1)
-        t = ramp + np.maximum.accumulate(np.maximum(t - ramp, self.last_t))
+        if t[0] - self.last_t < g or (len(t) > 1 and not (t[1:] - t[:-1] >= g).all()):
+            ramp = g * np.arange(1, len(t) + 1)
+            t = ramp + np.maximum.accumulate(np.maximum(t - ramp, self.last_t))
         self.last_t = float(t[-1])
         return t
 
