@@ -1065,8 +1065,8 @@ class Executor:
 
     def _command(self, action: str, send: Callable[[], None], deadline: float) -> None:
         """Send one safe-state command. While the table cannot be reached (LinkLost) it is tried
-        again every SAFE_RETRY_EVERY_S, the link reopened before each try and the IMU recorded in
-        between, until `deadline`; then _GaveUp says so. Each try of a command whose first one
+        again SAFE_RETRY_EVERY_S after each failed try, the link reopened before each retry and the
+        IMU recorded in between, until `deadline`; then _GaveUp says so. Each try of a command whose first one
         failed is journalled (`safe_state_try`)."""
         n = 0
         while True:
