@@ -10,9 +10,13 @@ from dataclass_twin import reference
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tiltlab.engine.base import frozen as records  # noqa: F401  (imports every module of `check`'s path)
-from tiltlab.engine.core import devices as protocols  # noqa: F401  (TableStatus, ImuBatch: the runtime's records)
-from tiltlab.reports.render import tables  # noqa: F401  (the report's records)
+from tiltlab.engine.base import frozen as records
+# imported for their records (every module of `check`'s path, the runtime's and the report's):
+from tiltlab.engine.core.check import checker  # noqa: F401
+from tiltlab.engine.model import calibration_fit  # noqa: F401
+from tiltlab.reports.analysis import allan, journal, measurements, samples  # noqa: F401
+from tiltlab.engine.core import devices  # noqa: F401  (TableStatus, ImuBatch: the runtime's records)
+from tiltlab.reports.render import tables  # noqa: F401
 
 CLASSES = list(records.FROZEN)
 VALUES = st.one_of(st.none(), st.booleans(), st.integers(-3, 3), st.sampled_from(["", "a", "é"]),
