@@ -29,7 +29,7 @@ import tempfile
 from pathlib import Path
 
 # run as `python bench/…`: bench/ is on sys.path; the same 8-step file, environment and timer as its run row
-from bench_issue13 import eight_step, wall_and_cpu, with_bytecode_caches
+from bench_commands import eight_step, wall_and_cpu, with_bytecode_caches
 
 DRAW_CHILD = r"""
 import gc, json, sys, time

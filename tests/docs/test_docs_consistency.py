@@ -268,3 +268,18 @@ def test_the_index_write_limits_docs_history_states_are_the_indexers():
     assert f"{history.WRITE_CONNECT_TIMEOUT_S:g} s to connect to PostgreSQL" in flat
     assert f"{history.WRITE_STATEMENT_TIMEOUT_S:g} s for each of its statements" in flat
     assert f"{history.WRITE_BUSY_TIMEOUT_S:g} s for a SQLite file another writer has locked" in flat
+
+
+# ------------------------------------------------------------------ the layout the docs describe
+
+PRODUCT_DIRS = ("engine", "drivers", "reports", "testing")
+MAX_MODULES_PER_FOLDER = 16
+# Paths a doc tells the reader to make (an example file, a virtual environment), not the repository's.
+MADE_BY_THE_READER = ("procedures/mine.yaml", "bench/.venv-bluesky", "test_my_procedure.py")
+
+
+def test_no_module_is_named_after_an_issue():
+    """A name says what the module does or measures (bench/bench_issue13.py timed the commands)."""
+    named = [p.relative_to(REPO).as_posix() for top in PRODUCT_DIRS + ("tests", "bench")
+             for p in (REPO / top).rglob("*.py") if re.search(r"issue_?\d", p.name)]
+    assert named == []

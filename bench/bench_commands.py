@@ -1,8 +1,13 @@
-"""Every figure of issue 13's table that exists today, in one command, each as the table names it.
+"""Whole tiltlab commands timed, each figure printed beside its target.
 
-    python bench/bench_issue13.py [--runs 3] [--rss-dwell 10800] [--analysis-samples 10000000]
-                                  [--scan-against REF] [--run-against REF] [--check-against REF]
-                                  [--skip NAME ...]
+The rows: the scan loop, `tiltlab run`, peak memory, the run folder's size, `tiltlab export`, `tiltlab
+check` (against the import floor, and on 10,000 statements), the analysis of 10^7 samples, real-time
+jitter and `tiltlab report` of 200 measurements (docs/performance.md says what the speed and memory
+decisions rest on).
+
+    python bench/bench_commands.py [--runs 3] [--rss-dwell 10800] [--analysis-samples 10000000]
+                                   [--scan-against REF] [--run-against REF] [--check-against REF]
+                                   [--skip NAME ...]
 
 Prints the load average before and after (the figures move with it: say it when you quote them),
 then, median of --runs unless said otherwise:
@@ -525,9 +530,9 @@ def main() -> None:
     from importlib.metadata import version
 
     # the run row moves with matplotlib's release (README, "Dependencies"): said with the figures
-    print(f"issue 13 bench, {os.cpu_count()} cores, load average {load()}, Python {sys.version.split()[0]}, "
+    print(f"tiltlab commands bench, {os.cpu_count()} cores, load average {load()}, Python {sys.version.split()[0]}, "
           f"matplotlib {version('matplotlib')}")
-    with tempfile.TemporaryDirectory(prefix="bench13-") as d:
+    with tempfile.TemporaryDirectory(prefix="bench-commands-") as d:
         tmp = Path(d)
         station_s = None
         if "scan" not in a.skip or "run" not in a.skip:
