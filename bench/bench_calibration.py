@@ -15,8 +15,8 @@ reports; ~2 s of wall time a run) and prints the same spread against σ for the 
 
 from __future__ import annotations
 
+import argparse
 import math
-import sys
 import time
 
 import numpy as np
@@ -42,8 +42,7 @@ def flat(values: dict) -> np.ndarray:
                     dtype=float)
 
 
-def main() -> None:
-    seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 2000
+def main(seeds: int) -> None:
     station = load_station("procedures/stations/paper.yaml")
     geom = station.geometry
     a = np.array([schemes.reading(geom, schemes.solve_up(geom, d)) for d in schemes.tumble_directions(24)])
@@ -122,6 +121,10 @@ def end_to_end(runs: int) -> None:
 
 
 if __name__ == "__main__":
-    main()
-    if len(sys.argv) > 2 and int(sys.argv[2]) > 0:
-        end_to_end(int(sys.argv[2]))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("seeds", nargs="?", type=int, default=2000, help="noise draws of the spread (default 2000)")
+    ap.add_argument("runs", nargs="?", type=int, default=0, help="end-to-end tumbles on the simulator (default 0)")
+    a = ap.parse_args()
+    main(a.seeds)
+    if a.runs > 0:
+        end_to_end(a.runs)

@@ -9,6 +9,7 @@ the code, the median of the moment), and the same for the inverse (angle_for_inc
 
 from __future__ import annotations
 
+import argparse
 import math
 import statistics
 import time
@@ -31,6 +32,7 @@ def timed(fn, repeats: int) -> tuple[float, float]:
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # --help, nothing else
     rng = np.random.default_rng(0)
     poses = rng.uniform(-math.pi, math.pi, size=(1_000_000, 3))
     move = model.pose_vector(middle=STEP, inner=STEP)

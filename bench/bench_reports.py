@@ -40,7 +40,7 @@ if mode == "report":
 else:
     from tiltlab.reports.analysis.run import analyse_run
     if mode == "reference":
-        from tiltlab.reports.analysis import measurements as analysis as A
+        from tiltlab.reports.analysis import measurements as A
         A.window_stats_many = lambda s, spans, rate: [A.window_stats_reference(s, a, b, rate) for a, b in spans]
     run, samples, an, station = analyse_run(run_dir, cache=False)
     n = len(samples)

@@ -21,6 +21,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import statistics
 import subprocess
@@ -153,6 +154,7 @@ def bench_bluesky() -> None:
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # --help, nothing else
     with tempfile.TemporaryDirectory(prefix="tiltlab-bench-") as tmp:
         tmp = Path(tmp)
         t0 = time.perf_counter()

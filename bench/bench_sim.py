@@ -4,11 +4,12 @@ Prints the cost of `SimTurntable.status()` and `SimImu.read()` per 10 ms scan (t
 table moving), and the virtual/wall ratio of the paper's 8-step process driven by a bare loop with
 60 s dwells at 200 Hz (~20 minutes of station time): the runtime's budget is 2.4 s for all of it.
 
-    /tmp/venv/bin/python bench/bench_sim.py
+    python bench/bench_sim.py
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import time
 from pathlib import Path
@@ -98,6 +99,7 @@ def eight_steps(dwell=60.0, settle=5.0, repeats=3):
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # --help, nothing else
     _, clock, table, imu = rig()
     print(f"status() at rest:    {per_call(table.status, clock):6.2f} us per scan")
     print(f"read() at rest:      {per_call(imu.read, clock):6.2f} us per scan (200 Hz: 2 samples)")

@@ -9,6 +9,7 @@ shared machine; this is a bench, run on purpose).
 
 from __future__ import annotations
 
+import argparse
 import re
 import subprocess
 import sys
@@ -29,6 +30,7 @@ def readme_minutes(text: str) -> tuple[float, float]:
 
 
 def main() -> int:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # --help, nothing else
     lo, hi = readme_minutes((REPO / "README.md").read_text(encoding="utf-8"))
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"], cwd=REPO)

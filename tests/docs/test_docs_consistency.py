@@ -278,8 +278,22 @@ MAX_MODULES_PER_FOLDER = 16
 MADE_BY_THE_READER = ("procedures/mine.yaml", "bench/.venv-bluesky", "test_my_procedure.py")
 
 
+def _section(text: str, heading: str) -> str:
+    return text.split(f"\n## {heading}\n", 1)[1].split("\n## ", 1)[0]
+
+
 def test_no_module_is_named_after_an_issue():
     """A name says what the module does or measures (bench/bench_issue13.py timed the commands)."""
     named = [p.relative_to(REPO).as_posix() for top in PRODUCT_DIRS + ("tests", "bench")
              for p in (REPO / top).rglob("*.py") if re.search(r"issue_?\d", p.name)]
     assert named == []
+
+
+@pytest.mark.parametrize("bench", sorted(p.name for p in (REPO / "bench").glob("bench_*.py")))
+def test_every_bench_answers_help_without_measuring(bench):
+    """The README's Benchmarks section runs each script; `--help` says what it takes and measures
+    nothing (bench_calibration.py died on it, bench_suite.py ran the whole suite)."""
+    r = subprocess.run([sys.executable, str(REPO / "bench" / bench), "--help"], cwd=REPO, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.startswith("usage:"), (r.stdout + r.stderr)[-2000:]
+    assert f"python bench/{bench}" in _section(_text(REPO / "README.md"), "Benchmarks"), f"README's Benchmarks does not list {bench}"
