@@ -278,8 +278,57 @@ MAX_MODULES_PER_FOLDER = 16
 MADE_BY_THE_READER = ("procedures/mine.yaml", "bench/.venv-bluesky", "test_my_procedure.py")
 
 
+def _packages() -> list[tuple[str, str]]:
+    """(folder, import name) of every folder with an __init__.py under the four product folders."""
+    found = []
+    for top in PRODUCT_DIRS:
+        for init in sorted((REPO / top).rglob("__init__.py")):
+            folder = init.parent.relative_to(REPO)
+            found.append((folder.as_posix(), "tiltlab." + ".".join(folder.parts)))
+    return found
+
+
+def _modules(folder: str) -> list[str]:
+    return sorted(p.name for p in (REPO / folder).glob("*.py") if p.name != "__init__.py")
+
+
 def _section(text: str, heading: str) -> str:
     return text.split(f"\n## {heading}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_every_package_folder_is_listed_in_pyproject():
+    """setuptools installs only the packages pyproject.toml lists: a subpackage left out is missing from
+    an installed tiltlab (pip install -e hides it, the wheel does not)."""
+    toml = _text(REPO / "pyproject.toml")
+    table = toml.split("\n[tool.setuptools]\n", 1)[1].split("\n[", 1)[0]
+    listed = set(re.findall(r'"([\w.]+)"', re.search(r"^packages = \[(.*?)\]", table, re.M | re.S).group(1)))
+    assert listed == {name for _, name in _packages()}
+
+
+def test_no_source_folder_holds_more_than_16_modules():
+    """A folder a newcomer can take in at a glance; past that it wants cutting into subpackages."""
+    folders = {p.parent for top in PRODUCT_DIRS for p in (REPO / top).rglob("*.py")}
+    crowded = {f.relative_to(REPO).as_posix(): len(_modules(f.relative_to(REPO).as_posix())) for f in folders}
+    assert {f: n for f, n in crowded.items() if n > MAX_MODULES_PER_FOLDER} == {}
+
+
+def test_the_readme_names_every_subpackage_and_each_of_its_modules():
+    """README's "What is where" has a row per package (its folder and import name) that names every
+    module the folder holds: it listed the old flat modules after the move to subpackages."""
+    section = _section(_text(REPO / "README.md"), "What is where")
+    rows = {m.group(1): m.group(0) for m in re.finditer(r"^\| `([\w/]+)/` \|.*$", section, re.M)}
+    for folder, name in _packages():
+        assert folder in rows, f"README's What is where has no row for `{folder}/`"
+        assert f"`{name}`" in rows[folder], f"README: the row of `{folder}/` does not give `{name}`"
+        missing = [m for m in _modules(folder) if f"`{m}`" not in rows[folder]]
+        assert not missing, f"README: the row of `{folder}/` does not name {missing}"
+
+
+def test_the_architecture_doc_names_every_subpackage():
+    text = _text(REPO / "docs" / "architecture.md")
+    missing = [name for folder, name in _packages() if name not in text and f"{folder}/" not in text]
+    assert not missing, f"docs/architecture.md does not name {missing}"
+    assert "lint-imports" in text and "docs/architecture.md" in _text(REPO / "README.md")
 
 
 def test_no_module_is_named_after_an_issue():
