@@ -346,3 +346,22 @@ def test_every_bench_answers_help_without_measuring(bench):
                        text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.startswith("usage:"), (r.stdout + r.stderr)[-2000:]
     assert f"python bench/{bench}" in _section(_text(REPO / "README.md"), "Benchmarks"), f"README's Benchmarks does not list {bench}"
+
+
+def _anchor(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading: lower case, punctuation dropped, spaces as hyphens."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def test_every_link_to_a_heading_lands_on_one():
+    """docs/decisions.md's entries link what superseded them and docs/performance.md's measurements;
+    a renamed heading must not leave a link pointing nowhere."""
+    broken = []
+    for path in DOCS:
+        text = _text(path)
+        for m in re.finditer(r"\]\(([\w./-]*\.md)?#([^)\s]+)\)", text):
+            target = path.parent / m.group(1) if m.group(1) else path
+            heads = {_anchor(h) for h in re.findall(r"^#{1,6} (.+)$", _text(target), re.M)}
+            if m.group(2) not in heads:
+                broken.append(f"{path.name}:{text.count(chr(10), 0, m.start()) + 1}: {m.group(0)}")
+    assert not broken, "\n".join(broken)
