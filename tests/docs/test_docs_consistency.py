@@ -331,6 +331,48 @@ def test_the_architecture_doc_names_every_subpackage():
     assert "lint-imports" in text and "docs/architecture.md" in _text(REPO / "README.md")
 
 
+def _named_paths(text: str):
+    """(line, path) of every repository path a doc gives (engine/…, tests/…, bench/…)."""
+    for m in re.finditer(r"(?<![\w./-])((?:engine|drivers|reports|testing|tests|bench|procedures|docs)/[\w./*-]*[\w/])",
+                         text):
+        yield text.count("\n", 0, m.start()) + 1, m.group(1)
+
+
+def test_every_path_a_doc_names_exists():
+    """After the move to subpackages the docs named tests/test_quiet_scans.py, engine/runtime.py …"""
+    stale = []
+    for path in DOCS:
+        for line, named in _named_paths(_text(path)):
+            if named.startswith(MADE_BY_THE_READER):
+                continue
+            if not (any(REPO.glob(named)) if "*" in named else (REPO / named).exists()):
+                stale.append(f"{path.name}:{line}: {named}")
+    assert not stale, "\n".join(stale)
+
+
+def test_every_module_a_doc_names_by_its_file_name_exists():
+    """A bare `runtime.py` or `cli.py` in a doc is a module that was renamed; `file.py::test` names a
+    test that must be in a file of that name."""
+    files = {}
+    for top in PRODUCT_DIRS + ("tests", "bench"):
+        for p in (REPO / top).rglob("*"):
+            if p.suffix in (".py", ".lark"):
+                files.setdefault(p.name, []).append(p)
+    stale = []
+    for path in DOCS:
+        text = _text(path)
+        for m in re.finditer(r"(?<![\w./-])(\w+\.(?:py|lark))(?:::(\w+))?\b", text):
+            name, test = m.groups()
+            where = f"{path.name}:{text.count(chr(10), 0, m.start()) + 1}"
+            if name in MADE_BY_THE_READER:
+                continue
+            if name not in files:
+                stale.append(f"{where}: {name}")
+            elif test and not any(re.search(rf"^(?:def |class )?{test}\b", _text(p), re.M) for p in files[name]):
+                stale.append(f"{where}: {name}::{test}")
+    assert not stale, "\n".join(stale)
+
+
 def test_no_module_is_named_after_an_issue():
     """A name says what the module does or measures (bench/bench_issue13.py timed the commands)."""
     named = [p.relative_to(REPO).as_posix() for top in PRODUCT_DIRS + ("tests", "bench")
