@@ -1,1 +1,1 @@
-"""tiltlab.drivers: driver protocols, simulators, Modbus, serial and emulators."""
+"""tiltlab.drivers: the drivers behind engine/core/devices.py: simulators, Modbus, SCPI, serial, emulators."""

@@ -29,7 +29,7 @@ def calibration_path(station: Station) -> Path | None:
     if not isinstance(raw, str) or not raw.strip():
         raise s.error(KEY, "E211", "imu.calibration: expected the path of a calibration.json",
                       "e.g. calibration: ../runs/20261215T040859Z-calibration-tumble/calibration.json")
-    copy = station.copies.get("imu_calibration")  # a run folder's copy of the file (runfolder.STATION_INPUTS)
+    copy = station.copies.get("imu_calibration")  # a run folder's copy of the file (run_folder.STATION_INPUTS)
     if copy is not None:
         return Path(copy)
     p = Path(raw)
@@ -55,7 +55,7 @@ def load_station_calibration(station: Station):
 
 
 class CalibratedImu:
-    """drivers.protocols.Imu: another IMU's readings, corrected by a calibration."""
+    """engine.core.devices.Imu: another IMU's readings, corrected by a calibration."""
 
     def __init__(self, inner, bias, k1, k2, path: Path, sha256: str):
         # engine/model/calibration_fit.py (numpy, the fit) only where a calibration is applied: `tiltlab check`

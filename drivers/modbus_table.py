@@ -230,7 +230,7 @@ class ModbusConfig:
 
 
 class ModbusTable:
-    """drivers.protocols.Turntable on a Modbus controller (see the module docstring)."""
+    """engine.core.devices.Turntable on a Modbus controller (see the module docstring)."""
 
     name = "modbus"
 

@@ -172,7 +172,7 @@ def split_reply(line: str) -> list[str]:
 
 
 class ScpiTable:
-    """drivers.protocols.Turntable on an ASCII command line (see the module docstring)."""
+    """engine.core.devices.Turntable on an ASCII command line (see the module docstring)."""
 
     name = "scpi"
 

@@ -56,7 +56,7 @@ class SerialImuConfig:
 
 
 class SerialImu:
-    """Implements drivers.protocols.Imu over a pyserial port."""
+    """Implements engine.core.devices.Imu over a pyserial port."""
 
     def __init__(self, station: Station, clock: Clock, config: SerialImuConfig | None = None):
         self.config = config or SerialImuConfig.from_settings(station.imu)

@@ -5,7 +5,7 @@ procedure on the same station with `imu.noise.density` 0 and no `imu.sim.drift` 
 table along the same path at the same times, and its window estimates are the true output changes of
 the dead band, scale factor and misalignment. Over seeds this gives, per measurement, (observed −
 true)/σ, which must scatter like a standard normal if σ covers the noise and the drift, and the
-verdicts against the configured resolution r. tests/test_truth.py and bench/bench_truth.py use it.
+verdicts against the configured resolution r. tests/reports/test_truth.py and bench/bench_truth.py use it.
 """
 
 from __future__ import annotations

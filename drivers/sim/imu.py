@@ -2,7 +2,7 @@
 
 Sample k is taken at t = k / rate on the clock's time grid. For each sample, in this order:
 
-1. the true input: `model.reading(station.geometry, pose)` at the table's true (unquantised) pose at
+1. the true input: `gimbal.reading(station.geometry, pose)` at the table's true (unquantised) pose at
    that sample's time, from the station's chain, mounting, output convention and local g;
 2. the resolution dead band: per axis a play (backlash) operator of width r = `imu.resolution` on
    the noise-free input; the output stays where it was until the input leaves the band
@@ -113,7 +113,7 @@ def body_rate(geom: Geometry, pose: np.ndarray, rate: np.ndarray) -> np.ndarray:
 
 
 class SimImu:
-    """drivers.protocols.Imu on simulated physics (see the module docstring)."""
+    """engine.core.devices.Imu on simulated physics (see the module docstring)."""
 
     name = "sim"
     version = "1"

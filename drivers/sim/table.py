@@ -251,7 +251,7 @@ def trapezoid(t0: float, p0: float, v0: float, target: float, vmax: float, amax:
 
 
 class SimTurntable:
-    """drivers.protocols.Turntable on simulated physics (see the module docstring).
+    """engine.core.devices.Turntable on simulated physics (see the module docstring).
 
     Commands are refused by raising the fault bit (never by an exception), as a motion controller
     would: a target beyond travel, a rate above the frame's limit, a move while disabled. A fault

@@ -11,7 +11,7 @@ whose `Host` is not the address or name the server was bound to is refused (421,
 a DNS-rebinding page must not read the snapshot).
 
 Each measurement's verdict is decided off the scan thread, as soon as its event arrives: the tail of
-samples.rec (flushed before the event is written) through reports/analysis.analyse_measurement, the
+samples.rec (flushed before the event is written) through reports/analysis/measurements.analyse_measurement, the
 same function the report uses, so the page shows the verdict the report will give.
 """
 

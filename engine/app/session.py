@@ -6,7 +6,7 @@
     session.resume(run.run_dir)                     # tiltlab resume
     session.simulate(proc, station, first=4, last=5)   # steps on the simulation (tiltlab.testing)
 
-The click commands (engine/cmd_*.py) are thin wrappers around these functions, and so are
+The click commands (engine/cli/) are thin wrappers around these functions, and so are
 tiltlab.testing and the tests. This is the one engine module that builds drivers (their factory and
 the simulator's models) and writes the reports: the checker and the runtime only see what is
 passed to them.

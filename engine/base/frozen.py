@@ -1,14 +1,14 @@
 """`@frozen`: @dataclass(frozen=True) without its start-up cost, for classes on `tiltlab check`'s path.
 
 @dataclass(frozen=True) compiles six functions per class, each by its own exec() (__init__, __repr__,
-__eq__, __hash__, __setattr__, __delattr__): ~0.3 ms a class, paid at import by every command. `frozen`
+__eq__, __hash__, __setattr__, __delattr__), paid at import by every command for every class. `frozen`
 lets @dataclass compile none of them. __repr__, __eq__ and __hash__ are written once here and read
 each class's fields from tuples made at decoration (the fields @dataclass would use, in its order:
 repr=False fields left out of __repr__, compare=False ones out of __eq__ and __hash__);
 __setattr__/__delattr__ always raise, as frozen's do for an instance of the class itself (these
 classes are not subclassed); __init__, the one @dataclass(frozen=True) writes, is compiled on the
 class's first instantiation, so a class the command never builds costs no exec() at all.
-tests/test_records.py proves every decorated class equal to its @dataclass(frozen=True) twin.
+tests/base/test_frozen.py proves every decorated class equal to its @dataclass(frozen=True) twin.
 """
 
 from __future__ import annotations
@@ -160,7 +160,7 @@ def _set_methods(cls, methods: dict, instead: str) -> None:
         type.__setattr__(cls, name, fn)
 
 
-FROZEN: list[type] = []  # every class made by `frozen`, for tests/test_records.py
+FROZEN: list[type] = []  # every class made by `frozen`, for tests/base/test_frozen.py
 
 
 def frozen(cls):
@@ -172,13 +172,13 @@ def frozen(cls):
     return cls
 
 
-RECORDS: list[type] = []  # every class made by `record`, for tests/test_records.py
+RECORDS: list[type] = []  # every class made by `record`, for tests/base/test_frozen.py
 
 
 def record(cls):
     """@dataclass (mutable: eq=True, so unhashable) for a class that is not subclassed, without its
     start-up cost: the fields only, __repr__ and __eq__ from here, __init__ compiled on the first
-    instance (as `frozen` does). tests/test_records.py proves each equal to its @dataclass twin."""
+    instance (as `frozen` does). tests/base/test_frozen.py proves each equal to its @dataclass twin."""
     cls = fields_only(cls)
     _set_methods(cls, {"__repr__": _repr, "__eq__": _eq}, "@dataclass")
     cls.__hash__ = None  # what @dataclass(eq=True) sets on a mutable class

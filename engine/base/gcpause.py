@@ -3,14 +3,14 @@
 Parsing a procedure makes a node for every statement, expression and position, and the check a
 record for every measurement; nearly all of them live until the check ends, and none of them form
 reference cycles. With the collector on, every 700 new objects start a collection that walks the
-young ones, and the older generations are walked again and again as they grow: for 10,000
-statements that was a fifth of the time, and more than linear in the file's length. So the
+young ones, and the older generations are walked again and again as they grow: a large share of
+the time on a long file, and more than linear in the file's length. So the
 collector waits until the structure is built (a cycle made meanwhile is collected then).
 
 Re-enabling alone still cost one walk of everything built: the allocation counter kept counting
 while the collector was off, so the first allocation after the block collected the youngest
-generation, i.e. every object made in the block (~0.1 s each for parse and check of 10,000
-statements). Instead the block's end moves all tracked objects to the oldest generation without
+generation, i.e. every object made in the block, once after the parse and once after the check.
+Instead the block's end moves all tracked objects to the oldest generation without
 walking them (gc.freeze() then gc.unfreeze(), which also resets the counter): a cycle made meanwhile
 is still collected, by the next full collection. Where something else has frozen objects (the CLI
 does, once its modules are imported) unfreezing would hand those back to the collector, so there the

@@ -1,1 +1,1 @@
-"""tiltlab.engine.cli.main: the `tiltlab` command: the script's entry, the click group, one module per subcommand, the terminal's summary."""
+"""tiltlab.engine.cli: the `tiltlab` command: the script's entry, the click group, one module per subcommand, the terminal's summary."""

@@ -47,7 +47,7 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
         sys.exit(1)
     if fmt == "json":
         from tiltlab.engine.base import (
-            strict_json as jsonout,  # JSON only when asked for: `check`'s start-up (tests/test_import_floor.py)
+            strict_json as jsonout,  # JSON only when asked for: `check`'s start-up (tests/cli/test_import_floor.py)
         )
 
         print(jsonout.dumps(result.to_json(), indent=2, ensure_ascii=False))  # strict: no Infinity

@@ -1,7 +1,7 @@
 """The `tiltlab` console script: engine/cli/main.py with the collector off and numpy's BLAS on one thread
 while the command's modules load. It ends as Python does (click's SystemExit), so profilers, coverage,
 atexit handlers and buffered writers all see the end, and the status is Python's (docs/decisions.md,
-"The end of the process"). `python -m tiltlab.engine.cli.main` runs cli.py directly, as it always did."""
+"The end of the process"). `python -m tiltlab.engine.cli.main` runs main.py directly, as it always did."""
 
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ def main() -> None:
     import gc
 
     # no collection while the modules load (numpy's, click's, then the command's: nothing they build
-    # is garbage); cli.py turns the collector back on once the command's modules are in, after moving
-    # all of it out of the collector's sight (cli._freeze_once). The figure worker does the same with
+    # is garbage); main.py turns the collector back on once the command's modules are in, after moving
+    # all of it out of the collector's sight (main._freeze_once). The figure worker does the same with
     # matplotlib's (reports/render/figure_worker.py).
     gc.disable()
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as cli.py says why
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as main.py says why
     from tiltlab.engine.cli.main import main as cli_main
 
     cli_main()

@@ -1,4 +1,4 @@
-"""The `tiltlab` command. Subcommands live in engine/cmd_*.py and are imported only when used, so
+"""The `tiltlab` command. Subcommands live in engine/cli/, one module each, and are imported only when used, so
 that `tiltlab check` starts fast (numpy, matplotlib and pymodbus load only where a command needs them).
 
 Exit codes: 0 ok, 1 the file or run is bad (diagnostics printed), 2 usage error. No user error ever
@@ -11,8 +11,8 @@ import importlib
 import os
 import sys
 
-# Before anything imports numpy: its OpenBLAS starts a thread per core at import, and each spins for
-# about 0.1 s of CPU before it sleeps, again after every BLAS call. tiltlab's matrices are tiny (the
+# Before anything imports numpy: its OpenBLAS starts a thread per core at import, and each spins on
+# the CPU before it sleeps, again after every BLAS call. tiltlab's matrices are tiny (the
 # calibration's least squares is positions × 12), so the threads buy nothing, and on the 2-core
 # stations' PCs their spinning took a core from the scan and the figures (docs/decisions.md). A value
 # the user's environment sets is kept.
@@ -43,8 +43,8 @@ _frozen = False
 
 def _freeze_once() -> None:
     """What the first command's modules made lives as long as the process: out of the collector's
-    sight, so that no collection walks it again, nor the one at exit (~30 ms of `tiltlab check`'s
-    ~200; docs/decisions.md). Once: a process that runs many commands (the tests, through click's
+    sight, so that no collection walks it again, nor the one at exit (docs/decisions.md, "The
+    collector"). Once: a process that runs many commands (the tests, through click's
     CliRunner) would otherwise freeze, for good, whatever garbage each one left."""
     global _frozen
     if not _frozen:

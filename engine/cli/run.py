@@ -164,7 +164,7 @@ class _EarlySummary:
     def console(self):
         """rich's Console, made when first used. Output that is not a terminal has no bar, so nothing
         uses it before the summary, which is printed while the figures are drawn: rich's import
-        (~15 ms) is then spent beside the drawing, not before the run (docs/decisions.md, "Figures")."""
+        is then spent beside the drawing, not before the run (docs/decisions.md, "Figures")."""
         if self._console is None:
             self._console = _console()
         return self._console
@@ -317,7 +317,7 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     # worker imports it during the check and the scan (reports/render/figure_worker.py); a real-time run is
     # long, and its scan shares the machine with nothing it did not ask for
     if realtime:
-        figure_worker.drop_early()  # forked as cli.py looked `run` up; not wanted here
+        figure_worker.drop_early()  # forked as main.py looked `run` up; not wanted here
         worker = None
     else:
         worker = figure_worker.start()
@@ -350,7 +350,7 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
         from tiltlab.engine.app.console_server import serving
 
         live = serving(serve, proc, station, duration, echo=click.echo, warn=_warn)
-    else:  # no page: asyncio and the server's modules are not imported (20 ms of a virtual-time run)
+    else:  # no page: asyncio and the server's modules are not imported (a virtual-time run is short)
         live = contextlib.nullcontext(None)
     with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)
         indexer = Indexer(database_url(out, station), warn=_warn)

@@ -18,13 +18,13 @@ runs). A back end supplies what a station does:
 Every statement is a generator (`yield from`), so that the runtime's back end can wait between
 scans; the checker's primitives never yield. The back-end primitives are listed in `Backend`.
 
-Adding a statement: its IR node (ir.py), its parsing (dsl.py), one branch in `Interpreter._stmt`
-below that evaluates its expressions with `quantity`/`duration`/`condition` and calls back-end
+Adding a statement: its IR node (engine/lang/ir.py), its parsing (engine/lang/parser.py), one
+branch in `Interpreter._stmt` below that evaluates its expressions with `quantity`/`duration`/`condition` and calls back-end
 primitives; a new primitive is a method on `Backend` with one implementation in each back end.
-Adding a measure option: a field on `ir.Measure` (parsed in dsl.py), read in `Interpreter.measure`,
+Adding a measure option: a field on `ir.Measure` (parsed in parser.py), read in `Interpreter.measure`,
 where the sequence of one repeat is spelt out; pass what a back end must know through `MeasureSpec`
 (the checker judges it in `_Checker.measured`, the runtime journals it in `Executor.measured`).
-tests/test_equivalence.py then proves the two back ends agree: add the option to its generator.
+tests/core/test_equivalence.py then proves the two back ends agree: add the option to its generator.
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ class Backend(Protocol):
     def settle(self, seconds: float) -> Gen: ...
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement: tuple[int, int] | None = None) -> Gen: ...
     def measured(self, spec: MeasureSpec, before, after, back=None) -> Gen: ...
-    def calibration(self, spec) -> Gen: ...  # a `calibrate:`'s plan (engine/calib_interp.CalibrationSpec)
+    def calibration(self, spec) -> Gen: ...  # a `calibrate:`'s plan (engine/core/calibrate.CalibrationSpec)
     def calibration_window(self, spec, k: int) -> Gen: ...  # the dwell at position k
     def check(self, s: ir.Check, passed: bool, live: bool) -> Gen: ...
     def log(self, s: ir.Log, message: str) -> Gen: ...

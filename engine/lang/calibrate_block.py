@@ -16,7 +16,7 @@ import math
 
 from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
-from tiltlab.engine.lang.parser import (  # dsl.py imports this module lazily
+from tiltlab.engine.lang.parser import (  # parser.py imports this module lazily
     AXES,
     FRAMES,
     _Builder,

@@ -17,14 +17,14 @@ from tiltlab.engine.lang.units import Dim, Quantity
 
 class _Node:
     """__repr__, __eq__ and __hash__ exactly as @dataclass(frozen=True) writes them, written once
-    (engine/base/frozen.py FROZEN_METHODS, as `records.frozen` classes have them).
+    (engine/base/frozen.py FROZEN_METHODS, as `@frozen` classes have them).
 
     @dataclass compiles six functions per class, each by its own exec(); for the ~30 IR classes that
-    was 14-18 ms of every `tiltlab check`'s start-up. `_node` lets @dataclass compile none: the rest
-    comes from records (the same fields, repr=False and compare=False ones left out, the same order,
+    was a visible share of every `tiltlab check`'s start-up. `_node` lets @dataclass compile none: the rest
+    comes from engine/base/frozen.py (the same fields, repr=False and compare=False ones left out, the same order,
     the same results), frozen's __setattr__/__delattr__ are shared (no IR class is subclassed, so
     frozen's `type(self) is cls` test is always true: they always raise), and every class's __init__,
-    the one @dataclass(frozen=True) writes, is compiled by records.compile_inits in one exec() for all.
+    the one @dataclass(frozen=True) writes, is compiled by frozen.compile_inits in one exec() for all.
     """
 
     __slots__ = ()

@@ -17,7 +17,7 @@ from tiltlab.engine.base import gcpause
 from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
-from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS  # noqa: F401  (dsl.FRAMES, dsl.AXES: the schema reads them here)
+from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS  # noqa: F401  (the schema reads parser.FRAMES and AXES)
 from tiltlab.engine.lang.source_yaml import Span, YMap, YSeq, load_text, read_source
 
 FORMAT_VERSION = 1
@@ -41,7 +41,8 @@ _parser = None
 
 def _lark():
     """The LALR parser, built once per process from the analysis cached in the user's cache folder
-    (docs/decisions.md, "The parser's cache"): building it from the grammar takes ~0.1 s."""
+    (docs/decisions.md, "The parser's cache"): building it from the grammar would be a large share
+    of `tiltlab check`'s start-up."""
     global _parser
     if _parser is None:
         from lark import Lark

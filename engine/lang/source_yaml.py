@@ -194,7 +194,7 @@ MAX_DEPTH = 100  # YAML nesting levels; the deepest procedure (32 nested blocks,
 
 
 def _compose(text: str, file: str):
-    """Compose with libyaml (~8x faster on long procedures; same nodes and marks); on any error, again
+    """Compose with libyaml (C, so long procedures load fast; same nodes and marks); on any error, again
     with the Python parser, whose messages and marks the diagnostics are written for, unless the error
     is nesting too deep (the Python parser would take seconds to say so).
 

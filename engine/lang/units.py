@@ -79,7 +79,7 @@ UNITS: dict[str, tuple[float, Dim]] = {
 
 # Spellings engineers type that mean one of the units above. For each unit that has any, the usual
 # ones all (a file that may say `seconds` but not `secs` or `minutes` trips over the rule): docs/dsl.md
-# lists exactly these, and tests/test_docs_consistency.py keeps the two equal.
+# lists exactly these, and tests/docs/test_docs_consistency.py keeps the two equal.
 ALIASES = {
     "µg": "ug", "μg": "ug", "radian": "rad", "radians": "rad", "milliradian": "mrad", "milliradians": "mrad",
     "µrad": "urad", "μrad": "urad", "microradian": "urad", "microradians": "urad",

@@ -1,1 +1,1 @@
-"""tiltlab.engine.model.gimbal: the station and its physics, as pure functions: gimbal geometry, effective angles, noise, dead band, limits, calibration."""
+"""tiltlab.engine.model: the station and its physics, as pure functions: gimbal geometry, effective angles, noise, dead band, limits, calibration."""

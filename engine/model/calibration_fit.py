@@ -1,7 +1,7 @@
 """Multi-position calibration of an accelerometer triad: the model, its design matrix and its fit.
 
 The model (docs/calibration.md), per axis i of the triad, at a static position with input a (the
-reading of a perfect triad, in g, in the station's output convention: `model.reading`):
+reading of a perfect triad, in g, in the station's output convention: `gimbal.reading`):
 
     y = K0 + diag(1 + s)·(I + M)·a + K2 ∘ a²
 
@@ -228,7 +228,7 @@ class Fit:
 def fit(a: np.ndarray, y: np.ndarray, sigma: np.ndarray, groups=GROUPS) -> Fit:
     """Fit the model to per-position means.
 
-    a (n, 3): the inputs (`model.reading` at each position's commanded pose); y (n, 3): the mean
+    a (n, 3): the inputs (`gimbal.reading` at each position's commanded pose); y (n, 3): the mean
     output at each position; sigma (n, 3): the σ of each mean from the noise model. Raises
     ValueError when the positions cannot identify the parameters asked for (the checker tells
     before the run: `identify`).

@@ -95,7 +95,7 @@ def crossing(sigma_at, need: float, lo: float, hi: float, halvings: int = 40) ->
     a bisection step whenever two steps in a row did not halve the bracket, and no step nearer an end
     than half the width (Dekker's rule): the same bracket, closed to the same width around a sign
     change of σ − need, in about ten evaluations of σ instead of forty (each is the noise model's
-    integral over the windows: ~20-40 µs, and a check asks for hundreds). tests/test_criteria.py holds
+    integral over the windows, and a check asks for hundreds). tests/model/test_criteria.py holds
     it to that, and to bisection's answer where the crossing is well defined."""
     a, b = math.log(lo), math.log(hi)
     tol = (b - a) * 2.0 ** -halvings

@@ -405,7 +405,7 @@ def _refine(h, a: np.ndarray, b: np.ndarray, cols: np.ndarray, tol: float) -> np
     for a bracket that two steps in a row did not halve, and no step nearer an end than a quarter of
     `tol` (Dekker's rule): like bisection it keeps a sign change inside the bracket, so it cannot
     fail, and it ends in ~6-10 evaluations of h where bisection took ~33 (each is the whole model on
-    every bracket). tests/test_model.py holds it to bisection's roots."""
+    every bracket). tests/model/test_gimbal.py holds it to bisection's roots."""
     k = np.arange(a.size)
     fa, fb = h(a)[k, cols], h(b)[k, cols]
     side = np.zeros(a.size, dtype=np.int8)  # which end moved last: -1 b, +1 a

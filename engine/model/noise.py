@@ -25,7 +25,7 @@ and of the station file's keys):
 `variance` evaluates the integral in the time domain: for a zero-sum filter σ² = −½ ΣΣ c_i c_j ⟨D⟩_ij
 with D(u) the structure function of the term (K²|u|, 2σ_b²(1 − e^{−|u|/τ_c}), 2(B²/π)·ln|u| + const),
 averaged over the two windows in closed form. `variance_psd` integrates the PSD numerically; the
-tests prove the two equal (tests/test_noise.py), and the closed forms of the table.
+tests prove the two equal (tests/model/test_noise.py), and the closed forms of the table.
 
 Pure functions on dataclasses; numpy only (scipy is not needed here).
 """
@@ -214,7 +214,7 @@ def sigma_grid(model: NoiseModel, design: str, taus, dead: float, back_dead: flo
     them, the same operations in the same order (_box_mean_pairs itself; math's own functions, element
     by element, for the logarithms and powers), so the same numbers. The checker's dwell search asks
     for its whole grid of lengths per noise model and dead time, and 121 calls of sigma() were most
-    of a check's time. tests/test_noise.py holds it equal to sigma() at each length."""
+    of a check's time. tests/model/test_noise.py holds it equal to sigma() at each length."""
     tau = np.asarray(taus, dtype=float).ravel()
     if model.empty:
         return np.zeros_like(tau)

@@ -1,9 +1,9 @@
 """Effective-angle ranges: where a small move keeps every observed axis's increment within a bound.
 
 The paper's constraint (eq. (13)) is |Δf_a| <= bound for each observed axis a. This module solves it
-on the exact increment (model.increment), never on the linearised one: over a full turn of one frame
+on the exact increment (gimbal.increment), never on the linearised one: over a full turn of one frame
 (the others held) the feasible set is a union of intervals whose endpoints are the zeros of
-Δf_a − bound and Δf_a + bound, found with model.periodic_roots to 1e-12 rad. The paper's closed forms
+Δf_a − bound and Δf_a + bound, found with gimbal.periodic_roots to 1e-12 rad. The paper's closed forms
 (|cos(α+β)|, |cos α|, |sin(α+β)| <= bound/(g·Δθ)) are what the tests check this against.
 
 Intervals are (lo, hi) in radians with both ends in [-π, π). An interval with lo > hi crosses the ±π
@@ -160,9 +160,9 @@ def region_map(geom: Geometry, pose, move, axes, bound_g: float, frames, n: int 
     """The 2-D map of where the move's increments stay within the bound, over two frames.
 
     Computed `rows` grid rows at a time: the increments are elementwise, so the result is the same
-    bit for bit, but the whole 361×361 grid at once made ~35 MB of temporaries, and in the fresh
-    process that draws a report's map (reports/render/figure_worker.py) each new page costs a fault: 8,700
-    faults and 35–38 ms against 1,800 and 13–15 ms in blocks of 32 rows (docs/decisions.md, "Figures")."""
+    bit for bit, but the whole 361×361 grid at once made tens of MB of temporaries, and in the fresh
+    process that draws a report's map (reports/render/figure_worker.py) each new page costs a fault
+    (docs/decisions.md, "Figures"; docs/performance.md has the measurements)."""
     if len(frames) != 2:
         raise ValueError("a region map is over two frames")
     i, j = (model.frame_index(f) for f in frames)

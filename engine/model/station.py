@@ -233,10 +233,10 @@ class Station:
     noise_models: dict = field(default_factory=dict, repr=False, compare=False)
     unit: str | None = None  # serial number of the unit mounted on the station (docs/history.md)
     database: str | None = None  # the run history's URL or SQLite path (docs/history.md)
-    # the file `imu.noise.from:` names, None without one (a run copies it: runfolder.STATION_INPUTS)
+    # the file `imu.noise.from:` names, None without one (a run copies it: run_folder.STATION_INPUTS)
     noise_from: str | None = field(default=None, compare=False)
     # the files read instead of those the station names: {"noise_from" | "imu_calibration": path}, a
-    # run folder's copies (runfolder.load_run_station)
+    # run folder's copies (run_folder.load_run_station)
     copies: dict = field(default_factory=dict, repr=False, compare=False)
 
     def noise_model(self, axis: str):
@@ -294,7 +294,7 @@ def load_station(path: str | Path, *, copies: dict | None = None) -> Station:
 def parse_station(text: str, file: str = "<station>", *, copies: dict | None = None) -> Station:
     """`copies`: the files to read instead of those the station names relative to `file`,
     {"noise_from": for `imu.noise.from`, "imu_calibration": for `imu.calibration`} (a run folder's
-    copies of them, runfolder.STATION_INPUTS)."""
+    copies of them, run_folder.STATION_INPUTS)."""
     copies = {k: str(v) for k, v in (copies or {}).items()}
     try:
         doc = load_text(text, file)

@@ -4,7 +4,7 @@ Every line of journal.jsonl is {"t", "wall", "event", ...fields}. Each kind of e
 here: its name (an `Event` is the name's string, so `record["event"] == events.RUN_END` reads as
 it says) and the fields it always carries. The writer (engine/record/run_folder.py `Journal.write`)
 refuses an event that is not declared or lacks one of its fields; the readers (reports/analysis/journal.py,
-runfolder.resume_point, tiltlab.testing, the progress lines) select events by these names.
+run_folder.resume_point, tiltlab.testing, the progress lines) select events by these names.
 
 FORMAT is the journal's format version, written in `run_start` as `journal_format`: a reader
 refuses a journal of a newer format than it knows. A field added to an event keeps the format; a

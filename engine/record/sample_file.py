@@ -1,8 +1,8 @@
 """samples.rec, the run folder's sample file (docs/run-folder.md "samples.rec"): a 128-byte ASCII
 header, then fixed 48-byte little-endian records `seq int64, t_s, ax_g, ay_g, az_g, temp_degC float64`.
 
-One binary format written in the scan loop (issue 13): a block of records is one `tobytes()` of a
-numpy array, where formatting CSV rows cost a fifth of the loop. Fixed-size records make validity a
+One binary format written in the scan loop: a block of records is one `tobytes()` of a numpy
+array, where formatting CSV rows was a large share of the loop. Fixed-size records make validity a
 matter of the file size: every whole record after the header is a sample; a partial one at the end
 is a write a kill cut, ignored by every reader and cut by `repair`. The CSV of old run folders, and
 of `tiltlab export`, is formatted here too, so both have one definition.

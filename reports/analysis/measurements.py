@@ -238,7 +238,7 @@ def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: floa
 
 
 # Rows of samples per chunk of consecutive windows (in time): found, batched by length, computed, and
-# their pages given back (resident.release_rows) before the next; 24 MB of samples.bin records.
+# their pages given back (resident.release_rows) before the next; 24 MB of 48-byte sample records.
 CHUNK_ROWS = 1 << 19
 # Accelerations of one batch of equal-length windows stacked (float64 elements): 4 MiB — few numpy
 # calls per window, temporaries small beside the samples (tuned on the 10^7-sample bench).
@@ -255,7 +255,7 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
     equal length are stacked into one (windows × 3, n) array and reduced along its rows
     (stats.window_sems: blocking and AR(1) from one pass of sums per level), so thousands of windows
     cost a few numpy calls per chunk instead of a dozen per window. The numbers are those of
-    `window_stats_reference` up to float64 rounding (tests/test_window_batch.py). Each chunk's pages of
+    `window_stats_reference` up to float64 rounding (tests/reports/test_window_batch.py). Each chunk's pages of
     a memory-mapped samples.bin are given back when it is done (reports/analysis/resident.py), so the peak
     memory is that of a chunk, not of the file.
     """
@@ -284,7 +284,7 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
         i0 = timeindex.search(t, lo[sel], "left")
         i1 = np.maximum(i0, timeindex.search(t, hi[sel], "right"))
         lengths = i1 - i0
-        for n in sorted(set(lengths.tolist())):  # np.unique imports numpy.ma (15 ms of every report)
+        for n in sorted(set(lengths.tolist())):  # not np.unique: it imports numpy.ma, for every report
             these = np.flatnonzero(lengths == n)
             if n == 0:
                 for j in sel[these].tolist():
@@ -303,7 +303,7 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
     workers = min(THREADS, len(chunks))
     if workers > 1:
         # numpy releases the GIL in its loops over a batch; each chunk writes its own entries of `out`,
-        # and a window's numbers do not depend on the batch it is in (tests/test_stats.py)
+        # and a window's numbers do not depend on the batch it is in (tests/reports/test_stats.py)
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(workers) as pool:
@@ -366,7 +366,7 @@ def _batch(samples: Samples, spans, idx, starts, n: int, rate, total: int, out: 
 
 def window_stats_reference(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
     """One window the straightforward way (the reference `window_stats_many` is held equal to in
-    tests/test_window_batch.py): its own copy, blocking and AR(1) each from their own sums."""
+    tests/reports/test_window_batch.py): its own copy, blocking and AR(1) each from their own sums."""
     sl = samples.window(t0, t1)
     n = sl.stop - sl.start
     missing = window_missing(samples, sl, t0, t1, rate)

@@ -1,8 +1,8 @@
 """Giving back the pages of a memory-mapped sample file once the analysis has read them.
 
-samples.bin is memory-mapped (reports/analysis/samples.py), so every page the analysis touches stays in the
-process's resident set until the mapping closes: a run of 10^7 samples (480 MB) made the analysis
-~500 MiB resident although it needs one window at a time. `release_rows` tells the kernel the process
+The sample file is memory-mapped (reports/analysis/samples.py), so every page the analysis touches
+stays in the process's resident set until the mapping closes: a run of 10^7 samples (480 MB) made
+the analysis as large as the file although it needs one window at a time. `release_rows` tells the kernel the process
 no longer needs the pages of some rows (madvise MADV_DONTNEED): they leave the resident set, stay in
 the page cache, and a later read of them (a figure's series) maps them again from there without I/O.
 The data seen through the arrays does not change (the mapping is read-only and file-backed).

@@ -35,7 +35,7 @@ def run_is_simulated(run, station) -> bool | None:
 
 
 def load_run_station(run_path: Path):
-    """The run's own copy of its station (as resume loads it: runfolder.load_run_station), or None
+    """The run's own copy of its station (as resume loads it: run_folder.load_run_station), or None
     when it is missing or no longer loads."""
     from tiltlab.engine.lang.diagnostics import DiagnosticError
     from tiltlab.engine.record.run_folder import load_run_station as load

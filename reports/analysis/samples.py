@@ -7,8 +7,8 @@ are memory-mapped here at no parsing cost. A numpy user reads one with `read(pat
 `np.fromfile(path, dtype=SAMPLE_DTYPE, offset=HEADER_BYTES)`), a pandas user with
 `pd.DataFrame(read(path))`.
 
-Run folders made before samples.rec hold `samples.csv` (~700 MB for 10^7 samples; numpy's C
-`loadtxt` parses it at about 0.4 s per 10^6 rows) and often `samples.bin`: raw little-endian float64
+Run folders made before samples.rec hold `samples.csv` (~700 MB for 10^7 samples, slow to parse
+even with numpy's C `loadtxt`) and often `samples.bin`: raw little-endian float64
 records of the six CSV columns, used only when it agrees with the CSV's last row (so a stale or torn
 side file never silently replaces the data), else the CSV is parsed in chunks.
 """
@@ -78,7 +78,7 @@ class Samples:
     def __reduce_ex__(self, protocol):
         """Pickled as the file it maps where it is samples.rec memory-mapped whole (from_rec): the
         figure worker maps the same records from the page cache instead of receiving 48 bytes a sample
-        through a pipe (36 MB and ~0.1 s for the staircase). Its size and mtime go with it, so a file
+        through a pipe (36 MB for the staircase). Its size and mtime go with it, so a file
         that changed meanwhile refuses to load (the worker then fails and the parent draws the
         figures itself). Any other Samples is pickled by value."""
         mapped = _mapped_rec(self)

@@ -208,7 +208,7 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
     blocking level: (blocking sem (R,), block length (R,), AR(1) sem (R,), AR(1) n_eff (R,)).
 
     The same estimates as `blocking_sem_columns(x, rows=True)` and `ar1_sem_columns(x, rows=True)`,
-    which stay as the straightforward reference (tests/test_stats.py holds the two equal to float64
+    which stay as the straightforward reference (tests/reports/test_stats.py holds the two equal to float64
     rounding). Instead of re-centring the block means at every level, each level takes the sums
     S = Σz, Q = Σz², C = Σz_i z_{i+1} of its block sums z (the rows centred once, so these are well
     conditioned) and gives s² = (Q − S²/m)/m and γ = (C − μ(2S − z_0 − z_{m−1}) + (m−1)μ²)/m with

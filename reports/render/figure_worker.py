@@ -2,7 +2,7 @@
 scan run on the other core, then draws the report's figures (the jobs figure_jobs.py would draw) and
 sends their PNGs back — half of them on a child of its own, as figure_jobs.start_jobs does.
 
-Importing matplotlib was about half a second of a virtual-time run's wall time, spent after the run;
+Importing matplotlib was a large share of a virtual-time run's wall time, spent after the run;
 here it is spent during it, on a core the scan does not use. The worker is forked before any driver
 is opened or the run folder is made, so it holds no hardware connection, no lock and no journal; it
 dies with its parent (PR_SET_PDEATHSIG, and an end of file on its pipe), and its drawing child with
@@ -111,7 +111,7 @@ class Worker:
 
 
 def prestart() -> None:
-    """Fork the worker now: as cli.py looks `run` up (the `tiltlab` script, `python -m
+    """Fork the worker now: as main.py looks `run` up (the `tiltlab` script, `python -m
     tiltlab.engine.cli.main`, click's CliRunner); after numpy (which both need) and before `run`'s own
     modules (lark, the checker, the runtime) load. A second call while this worker is not yet taken
     forks none. On a 2-core machine the second core is idle then, and the worker's imports are done
@@ -234,9 +234,9 @@ M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt() parameters (mal
 def _keep_freed_memory(libc) -> None:
     """glibc's malloc gives every block over 128 kB its own mmap() and returns it to the system when it
     is freed, so each figure's canvas, its PNG rows and numpy's temporaries are faulted in page by page
-    again: 24,000 page faults for the 8-step's five figures, half of them avoidable. This process lives
-    for one report, so it keeps freed memory for reuse instead (its peak is the same: 114 MB either way);
-    its child inherits the setting. Nothing changes where mallopt is not glibc's."""
+    again. This process lives for one report, so it keeps freed memory for reuse instead: fewer
+    faults, the same peak (docs/performance.md, "The worker's freed memory"); its child inherits
+    the setting. Nothing changes where mallopt is not glibc's."""
     try:
         libc.mallopt(M_MMAP_THRESHOLD, 1 << 28)
         libc.mallopt(M_TRIM_THRESHOLD, 1 << 30)
@@ -246,10 +246,10 @@ def _keep_freed_memory(libc) -> None:
 
 def _skip_set_docstrings() -> None:
     """As matplotlib defines each Artist class it builds the signature and docstring of its `set()`
-    for help() and IDEs: a third of its import here (~0.1 s of the 0.3 s), spent before any figure
+    for help() and IDEs: a large share of its import, spent before any figure
     can be drawn. This process only draws and exits, so it skips them. `set()` is the same function
     without them, and nothing matplotlib draws reads them. The figures are byte for byte the parent's
-    (tests/test_figure_worker.py). A matplotlib without this hook is imported as it is."""
+    (tests/reports/test_figure_worker.py). A matplotlib without this hook is imported as it is."""
     try:
         from matplotlib.artist import (
             Artist,  # defines no subclass: every one is defined after this

@@ -28,7 +28,7 @@ from tiltlab.engine.record import events as ev
 from tiltlab.reports.analysis.measurements import AXES, fmt_g, smoothed_series
 from tiltlab.reports.render.envelope import envelope
 
-MAX_SERIES = 12  # time-series figures (repeat groups) per report (~0.3 s a panel); the rest are in the tables
+MAX_SERIES = 12  # time-series figures (repeat groups) per report, each panel drawn at a cost; the rest are in the tables
 MAX_MAPS = 4  # effective-angle maps (distinct move and axes) per report
 # Sized for a 1280 px page: the report's column is 1168 CSS px (html.py), a figure 11.5 in at 100 dpi is
 # 1150 px and is shown at that size, unscaled, so a font of F pt is F·100/72 px on screen; 8 pt is the
@@ -40,7 +40,7 @@ RC = {"font.size": 10, "axes.titlesize": 10, "axes.labelsize": 10, "xtick.labels
       "legend.fontsize": 9, "figure.dpi": DPI, "savefig.dpi": DPI}
 SERIES_COLS = 3  # repeats side by side in one time-series figure; more wrap onto further rows
 # A repeat group's figure shows its first and last SERIES_COLS repeats (two rows of panels): 100 repeats
-# drawn whole were a figure 22,000 px tall and 15 s of a report; the tables list every repeat.
+# drawn whole were a figure 22,000 px tall that took most of the report's time; the tables list every repeat.
 SERIES_MAX_REPEATS = 2 * SERIES_COLS
 COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 VERDICT_COLOURS = {"resolved": "#1e7d32", "unresolved": "#b71c1c", "inconclusive": "#8a6d00", "below-noise": "0.55"}

@@ -1,12 +1,11 @@
 """PNG files of the figures' pixels: 8-bit RGB, every row with PNG's "Up" filter, zlib at level 1.
 
 Pillow's encoder tries all five PNG filters on every row to pick one, and that search was most of the
-figures' encoding time (about 70 % of it, ~60 ms of a report's ~0.5 s of figures). A figure is mostly
-flat colour with horizontal and vertical lines, and "Up" (each byte minus the one above it) gives the
-same file size as Pillow's choice within a few per cent, three to four times faster, computed by numpy
-in one subtraction. The container is PNG's own four chunks (IHDR, pHYs for the dpi, IDAT, IEND), each
-with its CRC-32 from zlib; any PNG reader decodes it to the same pixels (tests/test_png.py reads it
-back with Pillow; docs/decisions.md, "Figures").
+figures' encoding time. A figure is mostly flat colour with horizontal and vertical lines, and "Up"
+(each byte minus the one above it) gives about the file size of Pillow's choice, computed by numpy in
+one subtraction (docs/performance.md, "PNG encoding"). The container is PNG's own four chunks
+(IHDR, pHYs for the dpi, IDAT, IEND), each with its CRC-32 from zlib; any PNG reader decodes it to
+the same pixels (tests/reports/test_png.py reads it back with Pillow; docs/decisions.md, "Figures").
 """
 
 from __future__ import annotations

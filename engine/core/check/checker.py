@@ -116,7 +116,7 @@ class CheckResult:
     # after each top-level step (1-based index): the commanded pose (rad) and the estimated clock (s)
     step_poses: dict[int, dict[str, float]] = field(default_factory=dict)
     step_times: dict[int, float] = field(default_factory=dict)
-    calibrations: list = field(default_factory=list)  # engine/calib_check.CalibrationPlan, one per `calibrate:`
+    calibrations: list = field(default_factory=list)  # calibrate_check.CalibrationPlan, one per `calibrate:`
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -188,7 +188,7 @@ class _Abort(Exception):
 
 
 class _Env(ex.Env):
-    """expr.Env that notes when a value the checker cannot know was used."""
+    """expressions.Env that notes when a value the checker cannot know was used."""
 
     def __init__(self, checker: "_Checker"):
         super().__init__(params=checker.interp.params, signals=checker.signal, known_signals=tuple(SIGNALS))
@@ -204,7 +204,7 @@ class _Env(ex.Env):
 class TrapezoidMotion:
     """The checker's timing of moves when nothing better is known of the table: each frame is in
     position when its rest-to-rest trapezoid ends (Gimbal.move_time). A simulated station's session
-    passes drivers/sim_table.SimMotion instead, which adds the servo's ringing and in-position dwell."""
+    passes drivers/sim/table.SimMotion instead, which adds the servo's ringing and in-position dwell."""
 
     def __init__(self, station):
         self.station = station

@@ -130,9 +130,9 @@ def _pow(a, b):
 
 
 def _fast(node: ir.Expr, env: ex.Env) -> Callable[[Image], object]:
-    """A closure computing the same value as expr.evaluate, on raw canonical floats and bools.
+    """A closure computing the same value as expressions.evaluate, on raw canonical floats and bools.
 
-    Dimensions are checked once: `condition()` runs expr.evaluate first, and signals never change
+    Dimensions are checked once: `condition()` runs expressions.evaluate first, and signals never change
     dimension. A variable is looked up on every call, as the interpreter does (a `set` variable
     first, else the parameter of that name), and one whose value is no longer of the kind it was
     compiled for (`set a = 1 s` where a was an angle) raises _NotFast: anything unusual falls back
@@ -543,8 +543,8 @@ class Executor:
         """Step boundaries, measurements and faults: the journal on the disk, not only in the page
         cache, so that a power cut loses no completed step. Not in virtual time: there every write
         still goes to the OS at once (a killed run loses nothing), the run folder is fsynced when
-        closed, and a simulated run that a power cut interrupts takes seconds to repeat; 20-odd
-        fsyncs of a few ms each would cost more than the rest of its scan loop (docs/decisions.md)."""
+        closed, and a simulated run that a power cut interrupts is quickly repeated, while an fsync at
+        every step would cost more than the rest of its scan loop (docs/decisions.md)."""
         if self.journal is not None and self.realtime:
             self.journal.sync()
 
@@ -881,12 +881,11 @@ class Executor:
         record and the windows get the same samples, in fewer batches: window_sums.py sums them the
         same to the bit). A skipped scan is one on which, scan by scan, no interlock, fault or
         transition could fire, no samples would be flushed and no observer would tick: what the
-        run records is the same as with every scan run (tests/test_quiet_scans.py compares them).
+        run records is the same as with every scan run (tests/core/test_quiet_scans.py compares them).
         An observer ticks on every `tick_every`-th scan once `tick_seconds` of wall time have passed
         since its last tick; while they have not (the skip itself takes microseconds), no scan ahead
         could tick, so none is run for it: the terminal's display, which asks for a tick every 0.1 s,
-        had every 32nd scan of a virtual-time run run for ticks that the clock then refused (820
-        scans of the 8-step's 26,274, ~20 ms of its ~75 ms).
+        had every 32nd scan of a virtual-time run run for ticks that the clock then refused.
         Never in real time or paced runs, nor on any driver without `horizon()` (the hardware ones).
         """
         if not self.coalesce or self.realtime or self.pace or type(self.clock) is not VirtualClock:

@@ -4,9 +4,9 @@ The scan loop hands every open window each batch the IMU delivered (`add`). Batc
 until FOLD samples have gathered, then folded, vectorised, into what the window reports: the count
 of samples inside [t0, t1], the sum of their accelerations, the first and last of them (sequence
 number and time) with their neighbours outside the window, and the running count of sequence gaps.
-That is everything `windows.lost_samples` and the mean need, so a 3 h window costs the same few
+That is everything `window_samples.lost_samples` and the mean need, so a 3 h window costs the same few
 kilobytes as a 1 s one. The result equals the one from concatenating every batch (integers exactly,
-the mean to float rounding: tests/test_window_sums.py proves it on random batch sequences).
+the mean to float rounding: tests/core/test_window_sums.py proves it on random batch sequences).
 
 The accelerations inside the window are summed in blocks of exactly FOLD samples counted from the
 window's first sample inside, whatever the batches were: the mean is then the same bit for bit
@@ -126,7 +126,7 @@ class WindowSums:
         return (self._sum + comp) / self.n
 
     def missing(self, rate: float | None) -> int:
-        """Samples lost inside the window, by `windows.lost_samples`' rule (there must be one inside)."""
+        """Samples lost inside the window, by `window_samples.lost_samples`' rule (there must be one inside)."""
         self.fold()
         return (self._gaps_at_last - self._gaps_at_first) + edge_losses(
             self.first_seq, self.last_seq, self.t_first_us, self.t_last_us, self.seq_before, self.seq_after,
