@@ -37,3 +37,22 @@ def check(proc, station, **kw) -> checker.CheckResult:
     # a station whose driver sections are wrong cannot build the simulator's model either
     motion = motion_model(station) if errors is None else checker.TrapezoidMotion(station)
     return checker.check(proc, station, motion=motion, station_errors=errors, **kw)
+
+
+def load_source(file: str, text: str | None = None):
+    """The procedure in `file`, read from disk, or from `text` given as its content (an editor's
+    buffer, engine/app/lsp): one parser, the same name rule, size limit and diagnostics."""
+    from tiltlab.engine.lang.parser import load_procedure, load_procedure_text
+
+    return load_procedure(file) if text is None else load_procedure_text(file, text)
+
+
+def check_procedure(proc, station_path: str | None = None, **kw) -> checker.CheckResult:
+    """resolve the station (`--station`, else the procedure's `station:`) → check."""
+    return check(proc, checker.resolve_station(proc, station_path), **kw)
+
+
+def check_file(file: str, station_path: str | None = None, **kw) -> checker.CheckResult:
+    """`tiltlab check FILE`: load → resolve the station → check; DiagnosticError for a file that cannot
+    be checked at all."""
+    return check_procedure(load_source(file), station_path, **kw)

@@ -61,13 +61,9 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
 
 def run_check(file: str, station_path: str | None = None, **kw):
     """load → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
-    from tiltlab.engine.app.check import check
-    from tiltlab.engine.core.check.checker import resolve_station
-    from tiltlab.engine.lang.parser import load_procedure
+    from tiltlab.engine.app.check import check_file
 
-    proc = load_procedure(file)
-    station = resolve_station(proc, station_path)
-    return check(proc, station, **kw)
+    return check_file(file, station_path, **kw)
 
 
 STATUS_MARK = {"ok": "ok", "degenerate": "DEGENERATE", "exceeds": "EXCEEDS"}

@@ -18,7 +18,7 @@ from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS  # noqa: F401  (dsl.FRAMES, dsl.AXES: the schema reads them here)
-from tiltlab.engine.lang.source_yaml import Span, YMap, YSeq, load_text, read_source
+from tiltlab.engine.lang.source_yaml import MAX_FILE_BYTES, Span, YMap, YSeq, load_text, read_source
 
 FORMAT_VERSION = 1
 STATEMENTS = ("move", "step", "home", "start imu", "stop imu", "wait", "wait until", "settle", "sample",
@@ -971,15 +971,31 @@ def load_procedure(path: str | Path) -> ir.Procedure:
     """Read and parse a procedure file; raises DiagnosticError (and nothing else) for a bad file.
     A file not named *.yaml or *.yml is not read (E100): a file given by mistake (/etc/shadow, a
     credentials file) must not have a line or a key of it echoed by a diagnostic."""
+    _procedure_name(path)
+    return _parse_file_text(read_source(path), str(path))
+
+
+def load_procedure_text(path: str | Path, text: str) -> ir.Procedure:
+    """Parse `text` as the procedure file `path` would be read (an editor's unsaved buffer, engine/app/lsp):
+    the same name rule, size limit and byte-order mark as load_procedure, without reading the file."""
+    _procedure_name(path)
+    if len(text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
+        raise _err(Loc(str(path), 1, 1), "E002", f"file is over {MAX_FILE_BYTES} bytes, the limit for tiltlab files")
+    return _parse_file_text(text.removeprefix("\ufeff"), str(path))
+
+
+def _procedure_name(path: str | Path) -> None:
     if not str(path).lower().endswith((".yaml", ".yml")):
         raise DiagnosticError(Diagnostic.at(Loc(str(path), 1, 1), "error", "E100",
                                             "not a procedure file: its name does not end in .yaml or .yml (not read)",
                                             "procedures are YAML files, e.g. procedures/paper-triaxial-8step.yaml",
                                             quote=False))
-    text = read_source(path)
+
+
+def _parse_file_text(text: str, path: str) -> ir.Procedure:
     try:
-        return parse_procedure(text, str(path))
+        return parse_procedure(text, path)
     except DiagnosticError:
         raise
     except RecursionError:
-        raise _err(Loc(str(path), 1, 1), "E116", "the file is nested too deeply") from None
+        raise _err(Loc(path, 1, 1), "E116", "the file is nested too deeply") from None

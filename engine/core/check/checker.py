@@ -187,6 +187,10 @@ class _Abort(Exception):
     """Stops the symbolic run (a loop too large to unroll)."""
 
 
+class CheckCancelled(Exception):
+    """A check whose `cancelled()` turned true: its caller wants no result (an editor's newer text)."""
+
+
 class _Env(ex.Env):
     """expr.Env that notes when a value the checker cannot know was used."""
 
@@ -244,7 +248,8 @@ class _Checker:
     symbolic = True
 
     def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None,
-                 start: int = 1, stop: int | None = None, pose=None, variables=None, imu_on: bool = False):
+                 start: int = 1, stop: int | None = None, pose=None, variables=None, imu_on: bool = False,
+                 cancelled=None):
         import numpy as np
 
         from tiltlab.engine.model import gimbal as model
@@ -269,6 +274,7 @@ class _Checker:
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
         self.executed = 0
+        self.cancelled = cancelled
         self.tainted = False
         bound = self.params.get("bound")
         self.bound_g = u.in_g(bound) if isinstance(bound, u.Quantity) and bound.dim == u.ACCELERATION else DEFAULT_BOUND_G
@@ -357,6 +363,8 @@ class _Checker:
         self.note_time()  # the clock so far is the statements' before this one
         self.current = s
         self.executed += 1
+        if self.cancelled is not None and self.cancelled():
+            raise CheckCancelled
         if self.executed > MAX_EXECUTED:
             self.add(s.loc, "error", "E404", f"the procedure executes more than {MAX_EXECUTED} statements when its loops are unrolled")
             raise _Abort
@@ -980,16 +988,18 @@ class _Checker:
 def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: float = 0.01,
           k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None,
           start: int = 1, stop: int | None = None, pose=None, variables: dict | None = None,
-          imu_on: bool = False) -> CheckResult:
+          imu_on: bool = False, cancelled=None) -> CheckResult:
     """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result.
 
     `motion` times the moves (default: TrapezoidMotion; a simulated station's session passes the
     simulator's own model); `station_errors` are the drivers' findings on the station file, which
     the caller (engine/app/session.py) gathers, so that the checker needs no driver. `start`/`stop`
     check a range of steps from a given `pose` (rad), `variables` and IMU state (tiltlab.testing).
+    `cancelled()`, asked before every statement, stops the check with CheckCancelled when true.
     """
     with gcpause.paused():  # engine/base/gcpause.py: thousands of records that all live to the end
-        c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on)
+        c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on,
+                     cancelled)
         if station_errors is not None:
             c.add_error(station_errors)
         c.run()
