@@ -35,6 +35,7 @@ COMMANDS = {
     "region": ("tiltlab.engine.cli.region", "command", "Effective-angle range of a move on a station."),
     "emulate": ("tiltlab.engine.cli.emulate", "command", "Serve an emulated turntable or IMU on loopback."),
     "schema": ("tiltlab.engine.cli.schema", "command", "Print the JSON Schema of procedure files."),
+    "lsp": ("tiltlab.engine.cli.lsp", "command", "Language server for editors (stdio): diagnostics, hover, completion."),
 }
 
 

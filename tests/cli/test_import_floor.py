@@ -14,7 +14,8 @@ NOT_FOR_CHECK = ("scipy", "allantools", "matplotlib", "aiohttp", "psycopg", "ric
                  "pandas", "tiltlab.reports", "tiltlab.engine.core.run.executor", "tiltlab.engine.record.run_folder",
                  "tiltlab.engine.record.history", "tiltlab.engine.app.console_server", "tiltlab.engine.model.calibration_fit",
                  "tiltlab.engine.model.region", "tiltlab.engine.cli.run", "tiltlab.engine.app.session",
-                 "tiltlab.drivers.sim.imu")  # the IMU's settings are checked, no IMU simulated (sim_settings.py)
+                 "tiltlab.drivers.sim.imu",  # the IMU's settings are checked, no IMU simulated (sim_settings.py)
+                 "pygls", "lsprotocol", "tiltlab.engine.app.lsp")  # the language server's only
 
 CHILD = r"""
 import json, sys

@@ -1,0 +1,1 @@
+"""`tiltlab lsp`: a Language Server Protocol server for procedure and station files (docs/editors.md)."""
