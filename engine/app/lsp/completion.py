@@ -70,7 +70,7 @@ def _params(a: Analysis, pos: lsp.Position, typed: int) -> list[lsp.CompletionIt
     out = []
     for p in a.proc.params:
         value = p.value
-        detail = f"{value} ({value.dimension()})" if hasattr(value, "dimension") else repr(value)
+        detail = f"{value} ({value.dimension})" if hasattr(value, "dimension") else repr(value)
         out.append(lsp.CompletionItem(label=f"${p.name}", kind=lsp.CompletionItemKind.Variable, detail=detail,
                                       filter_text=f"${p.name}",
                                       text_edit=lsp.TextEdit(lsp.Range(start, pos), f"${p.name}")))

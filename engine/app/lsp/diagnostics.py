@@ -19,15 +19,21 @@ def uri_of(path: str) -> str:
     return Path(path).resolve().as_uri()
 
 
-def convert(d, uri: str, lines: list[str]) -> lsp.Diagnostic:
-    """One Diagnostic; `lines` are the text of its file (for the columns in UTF-16 units)."""
-    start = to_position(lines, d.line, d.column)
+def span(d, lines: list[str]) -> tuple[int, int]:
+    """The 1-based columns [start, end) a diagnostic covers: its length, or for a place (length 1) the
+    word that begins there, so that an editor can underline it."""
     row = lines[d.line - 1] if 1 <= d.line <= len(lines) else ""
     length = d.length
-    if length <= 1:  # a place, not a span: the word that begins there, so that an editor can underline it
+    if length <= 1:
         m = _TOKEN.match(row, max(0, d.column - 1))
         length = len(m.group(0)) if m else 1
-    end = to_position(lines, d.line, min(d.column + max(1, length), len(row) + 1))
+    return d.column, min(d.column + max(1, length), len(row) + 1)
+
+
+def convert(d, uri: str, lines: list[str]) -> lsp.Diagnostic:
+    """One Diagnostic; `lines` are the text of its file (for the columns in the negotiated units)."""
+    start = to_position(lines, d.line, d.column)
+    end = to_position(lines, d.line, span(d, lines)[1])
     if (end.line, end.character) <= (start.line, start.character):
         end = lsp.Position(start.line, start.character + 1)
     rng = lsp.Range(start, end)

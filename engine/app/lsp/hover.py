@@ -15,6 +15,7 @@ from lsprotocol import types as lsp
 
 from tiltlab.engine.app.lsp import code_docs
 from tiltlab.engine.app.lsp.analysis import Analysis
+from tiltlab.engine.app.lsp.diagnostics import span
 from tiltlab.engine.app.lsp.positions import to_column, word_at
 from tiltlab.engine.lang.signals import AXES, FRAMES
 from tiltlab.engine.model import criteria
@@ -36,11 +37,11 @@ def hover(a: Analysis, pos: lsp.Position) -> lsp.Hover | None:
         if m.start() <= col <= m.end():
             parts.append(code_docs.documentation(m.group(0)))
     for d in a.diagnostics:
-        if d.file == a.path and d.line == pos.line + 1 and d.column - 1 <= col <= d.column - 1 + max(1, d.length):
+        if d.file == a.path and d.line == pos.line + 1 and span(d, a.lines)[0] <= col + 1 <= span(d, a.lines)[1]:
             doc = code_docs.documentation(d.code)
             if doc not in parts:
                 parts.append(doc)
-    if not parts and a.result is not None:
+    if not word.startswith("$") and a.result is not None:
         text = statement_text(a, pos.line + 1)
         if text:
             parts.append(text)
@@ -56,7 +57,7 @@ def param_text(a: Analysis, name: str) -> str | None:
     written = _written_value(a.lines, p)
     value = p.value
     if hasattr(value, "dimension"):
-        canonical = f"{value} ({value.dimension()})"
+        canonical = f"{value} ({value.dimension})"
         shown = f"`{written}` = {canonical}" if written else canonical
     else:
         shown = f"`{written if written else value!r}`"
