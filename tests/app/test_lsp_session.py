@@ -69,7 +69,7 @@ def test_hover_on_a_parameter_shows_its_value_with_units(session):
     client, doc, _, _ = session
     col = LINES[STEP7].index("$step") + 2
     text = ask(client, "textDocument/hover", doc, STEP7, col)["contents"]["value"]
-    assert text.startswith("**$step** = `2 arcsec`") and "(angle)" in text
+    assert text.startswith("**$step** = `2 arcsec` = 9.69627e-06 rad (angle)")
 
 
 def test_hover_on_a_diagnostic_shows_its_code_documentation(session):
@@ -141,6 +141,26 @@ def test_code_action_applies_the_hints_pose_and_the_check_then_agrees(tmp_path, 
     _, after = client.diagnostics(doc)
     assert [d["code"] for d in after if d["range"]["start"]["line"] == STEP7 + 1] != ["W451"]
     assert not any(d["code"] == "W451" and d["range"]["start"]["line"] == STEP7 + 1 for d in after)
+
+
+def test_code_action_sets_approach_where_w460_says_so(tmp_path, session):
+    client, _, _, _ = session
+    text = (f"tiltlab: 1\nprocedure: t\nstation: {ROOT / 'procedures/stations/paper.yaml'}\n"
+            "params: {step: 10 arcsec, bound: 24 ug, dwell: 20 s, settle: 5 s}\nsteps:\n  - start imu\n"
+            "  - move outer to 0 deg, inner to 0 deg, middle to 1.8315487224227387 rad\n"
+            "  - measure: step middle by $step\n    axes: [y]   # the staircase's rung\n    repeat: 3\n  - home\n")
+    doc = client.open(tmp_path / "w460.yaml", text)
+    _, diags = client.diagnostics(doc)
+    w460 = [d for d in diags if d["code"] == "W460"]
+    assert len(w460) == 1
+    actions = client.request("textDocument/codeAction", {"textDocument": {"uri": doc}, "range": w460[0]["range"],
+                                                         "context": {"diagnostics": w460}})
+    assert [a["title"] for a in actions] == ["W460: `approach: true`"]
+    fixed = apply(text, actions[0]["edit"]["changes"][doc])
+    assert "    repeat: 3\n    approach: true\n  - home\n" in fixed
+    client.change(doc, fixed, 2)
+    _, after = client.diagnostics(doc)
+    assert "W460" not in [d["code"] for d in after]
 
 
 def test_did_change_publishes_the_new_error_for_that_version(session):

@@ -17,10 +17,13 @@ from tiltlab.engine.app.lsp import code_docs
 from tiltlab.engine.app.lsp.analysis import Analysis
 from tiltlab.engine.app.lsp.diagnostics import span
 from tiltlab.engine.app.lsp.positions import to_column, word_at
+from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.signals import AXES, FRAMES
 from tiltlab.engine.model import criteria
 
 MAX_REPEATS_SHOWN = 3
+BASE_UNIT = {u.ANGLE: "rad", u.TIME: "s", u.ACCELERATION: "m/s²", u.ANGULAR_RATE: "rad/s", u.FREQUENCY: "Hz",
+             u.TEMPERATURE: "degC", u.LENGTH: "m"}  # the canonical units Quantity.value is in
 K_SIGMA = 3.0  # the check's default --k-sigma: the server checks as `tiltlab check FILE` does
 
 
@@ -57,8 +60,11 @@ def param_text(a: Analysis, name: str) -> str | None:
     written = _written_value(a.lines, p)
     value = p.value
     if hasattr(value, "dimension"):
-        canonical = f"{value} ({value.dimension})"
-        shown = f"`{written}` = {canonical}" if written else canonical
+        base = BASE_UNIT.get(value.dim)
+        canonical = f"{value.value:.6g} {base}" if base else f"{value}"
+        if value.dim == u.ACCELERATION:
+            canonical += f" = {u.in_g(value):.6g} g"
+        shown = f"`{written or value}` = {canonical} ({value.dimension})"
     else:
         shown = f"`{written if written else value!r}`"
     return f"**${name}** = {shown}; defined at line {p.loc.line}"
