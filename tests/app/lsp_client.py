@@ -64,9 +64,15 @@ class Client:
         self.next_id += 1
         rid = self.next_id
         self._send({"jsonrpc": "2.0", "id": rid, "method": method, "params": params})
+        deadline = time.monotonic() + timeout_s
         with self.lock:
-            if not self.lock.wait_for(lambda: rid in self.responses, timeout_s):
-                raise TimeoutError(f"no answer to {method} in {timeout_s} s")
+            while rid not in self.responses:
+                if self.proc.poll() is not None:  # it ended: say why, not a timeout
+                    raise RuntimeError(f"the server ended (status {self.proc.returncode}) before answering "
+                                       f"{method}: {self.proc.stderr.read().decode(errors='replace')[-2000:]}")
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"no answer to {method} in {timeout_s} s")
+                self.lock.wait(0.1)
             answer = self.responses.pop(rid)
         if "error" in answer:
             raise RuntimeError(f"{method}: {answer['error']}")

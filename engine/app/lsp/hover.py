@@ -184,4 +184,3 @@ def _clock(t: float) -> str:
         return f"{t:.3g} s"
     t = int(round(t))
     return f"{t // 3600:d}:{t % 3600 // 60:02d}:{t % 60:02d}"
-
