@@ -222,3 +222,16 @@ def test_diagnostics_arrive_soon_after_a_change(session):
     t0 = time.monotonic()
     t, _ = client.diagnostics(doc)
     assert t - t0 < 2.0
+
+
+def test_a_station_file_is_checked_as_a_station(tmp_path, session):
+    client, _, _, _ = session
+    text = (ROOT / "procedures/stations/paper.yaml").read_text(encoding="utf-8")
+    doc = client.open(tmp_path / "station.yaml", text)
+    _, diags = client.diagnostics(doc)
+    assert diags == []
+    row = text.splitlines().index("table:")
+    client.change(doc, text.replace("table:\n", "table:\n  frobnicate: 3\n", 1), 2)
+    _, diags = client.diagnostics(doc)
+    assert [(d["code"], d["range"]["start"], d["message"]) for d in diags] == [
+        ("E201", at(row + 1, 2), "station.table: unknown key 'frobnicate'")]
