@@ -13,7 +13,8 @@ from tiltlab.engine.app.lsp.positions import to_position, word_at
 _STATION = re.compile(r"^station\s*:\s*[\"']?([^\"'#]+?)[\"']?\s*(?:#.*)?$")
 
 
-def definition(a, pos: lsp.Position) -> lsp.Location | None:
+def definition(a, pos: lsp.Position, uri: str) -> lsp.Location | None:
+    """`uri`: the document's, as the client spells it."""
     line = a.lines[pos.line] if pos.line < len(a.lines) else ""
     m = _STATION.match(line)
     if m:
@@ -28,5 +29,5 @@ def definition(a, pos: lsp.Position) -> lsp.Location | None:
         if p is not None:
             start = to_position(a.lines, p.loc.line, p.loc.column)
             end = lsp.Position(start.line, start.character + len(p.name))
-            return lsp.Location(uri_of(a.path), lsp.Range(start, end))
+            return lsp.Location(uri, lsp.Range(start, end))
     return None

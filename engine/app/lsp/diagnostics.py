@@ -43,11 +43,10 @@ def convert(d, uri: str, lines: list[str]) -> lsp.Diagnostic:
                           data={"hint": d.hint} if d.hint else None)
 
 
-def by_file(diagnostics, path: str, lines: list[str]) -> dict[str, list[lsp.Diagnostic]]:
-    """uri -> the protocol diagnostics of one check of `path`, with `lines` its text. A diagnostic of
-    another file (the station of a procedure) goes to that file; one of no known file to `path`. The
-    check's order is kept within each file."""
-    own = uri_of(path)
+def by_file(diagnostics, path: str, lines: list[str], own: str) -> dict[str, list[lsp.Diagnostic]]:
+    """uri -> the protocol diagnostics of one check of `path` (the client's `own` uri), with `lines` its
+    text. A diagnostic of another file (the station of a procedure) goes to that file; one of no known
+    file to `path`. The check's order is kept within each file."""
     files: dict[str, list[str]] = {}
     out: dict[str, list[lsp.Diagnostic]] = {own: []}
     for d in diagnostics:

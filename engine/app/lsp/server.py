@@ -34,8 +34,8 @@ class TiltlabServer(LanguageServer):
         self.analyses[uri] = a
         if a.proc is not None or a.kind == "station":
             self.parsed[uri] = a
-        out = by_file(a.diagnostics, a.path, a.lines)
-        own = out.pop(next(iter(out)))
+        out = by_file(a.diagnostics, a.path, a.lines, uri)  # the client's uri: its spelling, not ours
+        own = out.pop(uri)
         stale = self.others.get(uri, set()) - set(out)
         for other in stale:  # a file the last check found wrong and this one does not
             self.text_document_publish_diagnostics(lsp.PublishDiagnosticsParams(other, []))
@@ -117,7 +117,7 @@ def on_completion(ls: TiltlabServer, params: lsp.CompletionParams) -> lsp.Comple
 @server.feature(lsp.TEXT_DOCUMENT_DEFINITION)
 def on_definition(ls: TiltlabServer, params: lsp.DefinitionParams) -> lsp.Location | None:
     a = ls.current(params.text_document.uri)
-    return definition.definition(a, params.position) if a is not None else None
+    return definition.definition(a, params.position, params.text_document.uri) if a is not None else None
 
 
 @server.feature(lsp.TEXT_DOCUMENT_CODE_ACTION,
