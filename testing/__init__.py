@@ -244,15 +244,15 @@ def _step_result(step: ir.Step, result, events: list[dict], predicted, first: in
         status, reason = "not reached", ""
     checks = [Check(e["text"], e["passed"], e["hard"], e["line"], e.get("message", "")) for e in ev.of(mine, ev.CHECK)]
     prior = predicted.step_times.get(step.index - 1, 0.0) if step.index > first else 0.0
-    preds = tuple(m for m in predicted.measurements if m.step == step.index)
-    lines = {step.loc.line} | {m.line for m in preds}
+    preds = tuple(m for m in predicted.measurements if m.planned.step == step.index)
+    lines = {step.loc.line} | {m.planned.line for m in preds}
     prediction = Prediction(
         pose_deg=_deg(predicted.step_poses[step.index]) if step.index in predicted.step_poses else {},
         duration_s=predicted.step_times.get(step.index, prior) - prior, measurements=preds,
         diagnostics=tuple(d for d in predicted.diagnostics if d.line in lines))
     measured = ev.of(mine, ev.MEASUREMENT)
     measurements = [Measurement(e["repeat"], tuple(e["axes"]), e["pose_deg"], e["move_deg"], e["expected_g"],
-                                e["observed_g"], dict(p.increments_g) if p is not None else {}, e["window_n"])
+                                e["observed_g"], dict(p.planned.expected_g) if p is not None else {}, e["window_n"])
                     for e, p in zip(measured, list(preds) + [None] * (len(measured) - len(preds)))]
     return StepResult(
         index=step.index, text=step.text, status=status, reason=reason, commands=commands, checks=checks,

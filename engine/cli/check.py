@@ -80,21 +80,22 @@ def render_text(result) -> str:
     if not result.measurements and not plans:
         lines.append("  no measurements")
     for m in result.measurements:
-        rep = f" repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else ""
-        label = f" [{m.label}]" if m.label else ""
+        p = m.planned
+        rep = f" repeat {p.repeat}/{m.repeats}" if m.repeats > 1 else ""
+        label = f" [{p.label}]" if p.label else ""
         lines.append("")
         loop = ("  (" + ", ".join(f"{k} {v}" if k == "repeat" else f"{k} = {v}" for k, v in m.loop) + ")"
                 if m.loop else "")
-        lines.append(f"step {m.step}{rep}{label}  line {m.line}: {m.text}{loop}")
-        lines.append("  pose  " + "  ".join(f"{f} {math.degrees(v):.6f}°" for f, v in m.pose.items()))
-        lines.append("  move  " + "  ".join(f"{f} {math.degrees(v) * 3600:+.4g}″" for f, v in m.move.items()))
+        lines.append(f"step {p.step}{rep}{label}  line {p.line}: {m.text}{loop}")
+        lines.append("  pose  " + "  ".join(f"{f} {v:.6f}°" for f, v in p.pose_deg.items()))
+        lines.append("  move  " + "  ".join(f"{f} {p.move_deg[f] * 3600:+.4g}″" for f in m.moved))
         lines.append(f"  bound {m.bound_g:.3g} g   floor {m.floor_g:.3g} g   σ(diff) {m.sigma_g:.3g} g"
                      f"   dwell {m.dwell_s:g} s")
         lines.append(dead_band_line(m))
         lines.append("  axis  exact increment   linearised        status")
         for a in ("x", "y", "z"):
             status = STATUS_MARK[m.status[a]] if a in m.status else "(not measured)"
-            lines.append(f"  {a:<4}  {m.increments_g[a]:+.6e} g   {m.linear_g[a]:+.6e} g   {status}")
+            lines.append(f"  {a:<4}  {p.expected_g[a]:+.6e} g   {m.linear_g[a]:+.6e} g   {status}")
     if plans:
         from tiltlab.engine.core.check.calibrate_check import render_plans
 
@@ -114,10 +115,11 @@ def summary_line(result) -> str:
 
 def dead_band_line(m) -> str:
     """The design and the dead band's history of one repeat (engine/model/deadband.py), for the table."""
-    hist = "  ".join(f"{a} {k}" for a, k in m.history.items())
-    approach = ("   approach " + ", ".join(f"{f} {math.degrees(v):.3g}°" for f, v in m.approach.items())
-                if m.approach else "")
-    return f"  design {m.design}   dead time {m.dead_s:.3g} s   dead band {hist}{approach}"
+    p = m.planned
+    hist = "  ".join(f"{a} {k}" for a, k in p.history.items())
+    approach = ("   approach " + ", ".join(f"{f} {v:.3g}°" for f, v in p.approach_deg.items())
+                if p.approach_deg else "")
+    return f"  design {p.design}   dead time {m.dead_s:.3g} s   dead band {hist}{approach}"
 
 
 def _hms(t: float) -> str:

@@ -23,7 +23,8 @@ below that evaluates its expressions with `quantity`/`duration`/`condition` and 
 primitives; a new primitive is a method on `Backend` with one implementation in each back end.
 Adding a measure option: a field on `ir.Measure` (parsed in dsl.py), read in `Interpreter.measure`,
 where the sequence of one repeat is spelt out; pass what a back end must know through `MeasureSpec`
-(the checker judges it in `_Checker.measured`, the runtime journals it in `Executor.measured`).
+(the checker judges it in `_Checker.measured`, the runtime journals it in `Executor.measured`); what
+both record of it is `MeasureSpec.planned` (engine/record/measurement.py), predicted and journalled alike.
 tests/test_equivalence.py then proves the two back ends agree: add the option to its generator.
 """
 
@@ -38,6 +39,7 @@ from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.signals import AXES, FRAMES
+from tiltlab.engine.record.measurement import PlannedMeasurement
 
 DEFAULT_DWELL_S = 60.0  # a measure's sampling window when neither it nor params.dwell give one
 DEFAULT_BOUND_G = 1e-6  # a measure's bound when params.bound gives none: the resolution class of the paper
@@ -82,7 +84,7 @@ class MeasureSpec:
     """One repeat of a measure, as the interpreter decided it."""
 
     stmt: ir.Measure
-    id: int  # 0-based over the run (continued across a resume)
+    id: int  # 1-based over the run (continued across a resume)
     repeat: int  # 1-based
     dwell: float  # s
     settle: float  # s
@@ -92,6 +94,18 @@ class MeasureSpec:
     history: dict  # measured axis -> first-step | continuation | reversal (engine/model/deadband.py)
     approach: tuple = ()  # rad per frame: the excursion made before the before window (`approach`)
     back: tuple = ()  # rad per frame: the excursion of the before-after-back design's return
+
+    def planned(self, step: int) -> PlannedMeasurement:
+        """The record both back ends give on: the checker's prediction, the runtime's journal event."""
+        s = self.stmt
+        delta = self.move.delta
+        return PlannedMeasurement(
+            id=self.id, step=step, line=s.loc.line, label=s.label, repeat=self.repeat, axes=tuple(s.axes),
+            pose_deg={f: math.degrees(float(self.pose[k])) for k, f in enumerate(FRAMES)},
+            move_deg={f: math.degrees(float(delta[k])) for k, f in enumerate(FRAMES)},
+            expected_g={a: float(self.expected_g[k]) for k, a in enumerate(AXES)},
+            design=s.design, history=dict(self.history),
+            approach_deg={FRAMES[k]: math.degrees(v) for k, v in enumerate(self.approach) if v})
 
 
 class Backend(Protocol):

@@ -65,13 +65,14 @@ def test_step4_middle_to_90_deg_takes_a_trapezoidal_profile(eight):
 
 
 def test_step5_inner_and_middle_by_2_arcsec_is_second_order_on_x_and_y(eight, paper):
-    (m,) = [m for m in eight.measurements if m.step == 5]
-    assert m.axes == ("x", "y") and m.pose == {"outer": 0.0, "middle": pytest.approx(math.pi / 2), "inner": 0.0}
-    assert m.move == {"inner": D, "middle": D}
+    (m,) = [m for m in eight.measurements if m.planned.step == 5]
+    assert m.planned.axes == ("x", "y")
+    assert m.planned.pose_deg == {"outer": 0.0, "middle": pytest.approx(90.0), "inner": 0.0}
+    assert m.moved == ("inner", "middle") and m.move_rad == pytest.approx({"inner": D, "middle": D}, rel=1e-15)
     # exact: Δx = sin(dβ)·cos(90°+dα) ≈ −dβ·dα, Δy = −(sin(90°+dα) − 1) = 1 − cos dα (gravity-vector output)
-    assert m.increments_g["x"] == pytest.approx(-math.sin(D) * math.sin(D), rel=1e-9)
-    assert m.increments_g["y"] == pytest.approx(1 - math.cos(D), rel=1e-6)
-    assert m.increments_g["z"] == pytest.approx(math.sin(D) * math.cos(D), rel=1e-9)  # unmeasured, first order
+    assert m.planned.expected_g["x"] == pytest.approx(-math.sin(D) * math.sin(D), rel=1e-9)
+    assert m.planned.expected_g["y"] == pytest.approx(1 - math.cos(D), rel=1e-6)
+    assert m.planned.expected_g["z"] == pytest.approx(math.sin(D) * math.cos(D), rel=1e-9)  # unmeasured, first order
     assert m.status == {"x": "degenerate", "y": "degenerate"}
     assert pose(eight, 5) == [0.0, pytest.approx(math.pi / 2 + D), pytest.approx(D)]
 
@@ -81,10 +82,10 @@ def test_step6_middle_back_to_0_keeps_the_inner_step(eight):
 
 
 def test_step7_middle_by_2_arcsec_is_second_order_on_z(eight):
-    (m,) = [m for m in eight.measurements if m.step == 7]
-    assert m.axes == ("z",) and m.move == {"middle": D}
-    assert m.increments_g["z"] == pytest.approx(math.cos(D) * (1 - math.cos(D)), rel=1e-6)
-    assert m.increments_g["y"] == pytest.approx(-math.sin(D), rel=1e-9)
+    (m,) = [m for m in eight.measurements if m.planned.step == 7]
+    assert m.planned.axes == ("z",) and m.moved == ("middle",) and m.move_rad == pytest.approx({"middle": D}, rel=1e-15)
+    assert m.planned.expected_g["z"] == pytest.approx(math.cos(D) * (1 - math.cos(D)), rel=1e-6)
+    assert m.planned.expected_g["y"] == pytest.approx(-math.sin(D), rel=1e-9)
     assert m.status == {"z": "degenerate"}
     assert pose(eight, 7) == [0.0, pytest.approx(D), pytest.approx(D)]
 
@@ -143,7 +144,7 @@ def test_exceeds_is_an_error_with_the_reason(paper):
     assert not r.ok and codes(r) == ["E410"]
     (m,) = r.measurements
     assert m.status == {"y": "exceeds"}
-    assert m.increments_g["y"] == pytest.approx(-(math.sin(math.pi / 4 + D) - math.sin(math.pi / 4)), rel=1e-9)
+    assert m.planned.expected_g["y"] == pytest.approx(-(math.sin(math.pi / 4 + D) - math.sin(math.pi / 4)), rel=1e-9)
     assert "first order" in r.diagnostics[0].message and "effective range" in r.diagnostics[0].message
 
 
@@ -168,7 +169,8 @@ def test_noise_sufficiency_with_the_stations_drift_says_which_dwell_would_do(pap
     assert m.dead_s > 5.0  # the 2-arcsec move and the settle of 5 s
     assert m.sigma_g == pytest.approx(noise.difference_sigma(paper.noise_model("y"), 60.0, m.dead_s))
     (w,) = r.diagnostics
-    need = criteria.dwell_for_sigma(m.increments_g["y"], lambda t: noise.difference_sigma(paper.noise_model("y"), t, m.dead_s))
+    need = criteria.dwell_for_sigma(m.planned.expected_g["y"],
+                                    lambda t: noise.difference_sigma(paper.noise_model("y"), t, m.dead_s))
     assert w.code == "W452" and "bias instability 0.12 µg" in w.message
     # the random walk makes a longer dwell worse past σ's minimum: here no dwell decides 0.34 ug
     assert need == math.inf and "no dwell suffices" in w.hint and "before-after-back" in w.hint
@@ -183,15 +185,15 @@ def test_noise_sufficiency_says_which_dwell_would_do():
     sigma = paper.noise_density / math.sqrt(60.0)
     assert m.status == {"y": "ok"} and m.sigma_g == pytest.approx(sigma)
     (w,) = r.diagnostics
-    need = (3 * paper.noise_density / (0.5 * abs(m.increments_g["y"]))) ** 2
+    need = (3 * paper.noise_density / (0.5 * abs(m.planned.expected_g["y"]))) ** 2
     assert w.code == "W452" and 20 * 60 < need < 21 * 60 and "longer than 21 min" in w.hint
 
 
 def test_measure_repeats_step_forward_unless_return(paper):
     r = run("  - start imu\n  - measure: step middle by $step\n    axes: [z]\n    repeat: 3\n", paper)
-    assert [m.pose["middle"] for m in r.measurements] == [0.0, D, 2 * D]
+    assert [m.planned.pose_deg["middle"] for m in r.measurements] == [0.0, math.degrees(D), math.degrees(2 * D)]
     r = run("  - start imu\n  - measure: step middle by $step\n    axes: [z]\n    repeat: 3\n    return: true\n", paper)
-    assert [m.pose["middle"] for m in r.measurements] == [0.0, 0.0, 0.0]
+    assert [m.planned.pose_deg["middle"] for m in r.measurements] == [0.0, 0.0, 0.0]
 
 
 # ---- limits, loops, types ----
@@ -214,7 +216,7 @@ def test_measure_needs_the_imu(paper):
 def test_loops_unroll_with_variables(paper):
     r = run("  - start imu\n  - for: a in [1 deg, 2 deg, 3 deg]\n    steps:\n      - move middle to a\n"
             "      - measure: step middle by $step\n        axes: [y]\n", paper)
-    assert [round(math.degrees(m.pose["middle"]), 9) for m in r.measurements] == [1, 2, 3]
+    assert [round(m.planned.pose_deg["middle"], 9) for m in r.measurements] == [1, 2, 3]
 
 
 def test_huge_loop_is_an_error_not_a_hang(paper):
@@ -283,7 +285,7 @@ def test_increments_agree_with_the_model_for_random_poses(paper):
                 "  - measure: step inner by $step\n    axes: [x]\n", paper, params="{step: 2 arcsec, bound: 1 g}")
         (m,) = r.measurements
         expect = model.increment(geom, [0.0, a, b], [0.0, 0.0, D])
-        assert [m.increments_g[k] for k in "xyz"] == pytest.approx(list(expect), rel=1e-12, abs=1e-20)
+        assert [m.planned.expected_g[k] for k in "xyz"] == pytest.approx(list(expect), rel=1e-12, abs=1e-20)
 
 
 def test_imu_interlocks_are_armed_only_while_the_imu_runs(paper):
@@ -301,11 +303,11 @@ def test_hints_give_a_pose_for_half_the_bound(paper):
     angle = float(re.search(r"middle to (-?[\d.]+) deg", hint).group(1))
     r2 = run(f"  - start imu\n  - move middle to {angle} deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
     (m,) = r2.measurements
-    assert m.status == {"y": "ok"} and abs(m.increments_g["y"]) == pytest.approx(0.5e-6, rel=1e-6)
+    assert m.status == {"y": "ok"} and abs(m.planned.expected_g["y"]) == pytest.approx(0.5e-6, rel=1e-6)
 
 
 def test_only_steps_5_and_7_measure(eight):
-    assert [(m.step, m.repeat) for m in eight.measurements] == [(5, 1), (7, 1)]
+    assert [(m.planned.step, m.planned.repeat) for m in eight.measurements] == [(5, 1), (7, 1)]
     assert [eight.step_times[i] for i in range(1, 9)] == sorted(eight.step_times[i] for i in range(1, 9))
 
 

@@ -165,9 +165,9 @@ def test_the_checker_predicts_what_the_simulated_run_journals(tmp_path_factory, 
     journalled = [e for e in ev if e["event"] == "measurement"]
     assert len(journalled) == len(predicted.measurements)
     for m, e in zip(predicted.measurements, journalled):
-        assert (m.step, m.repeat) == (e["step"], e["repeat"])
+        assert (m.planned.step, m.planned.repeat) == (e["step"], e["repeat"])
         for a in ("x", "y", "z"):
-            assert abs(m.increments_g[a] - e["expected_g"][a]) <= 1e-12, (a, proc_text)
+            assert abs(m.planned.expected_g[a] - e["expected_g"][a]) <= 1e-12, (a, proc_text)
 
     t_run = ev[-1]["t"] - ev[0]["t"]
     assert abs(predicted.duration_s - t_run) <= 0.01 * t_run, (predicted.duration_s, t_run, proc_text)

@@ -86,7 +86,7 @@ def test_checker_warns_exactly_when_the_report_would_say_below_noise(paper):
     for dwell in (60, 400, 1000, 1300, 3000):
         r = _one_measure(paper, dwell)
         (m,) = r.measurements
-        below = judge(m.increments_g["y"], m.increments_g["y"], m.sigma_g, Criterion())[0] == "below-noise"
+        below = judge(m.planned.expected_g["y"], m.planned.expected_g["y"], m.sigma_g, Criterion())[0] == "below-noise"
         assert ("W452" in [d.code for d in r.diagnostics]) == below, dwell
     assert below is False
 
@@ -95,7 +95,7 @@ def test_w452_names_a_dwell_that_would_suffice(paper):
     r = _one_measure(paper, 400)
     (w,) = r.diagnostics
     (m,) = r.measurements
-    need = criteria.dwell_for(m.increments_g["y"], paper.noise_density)
+    need = criteria.dwell_for(m.planned.expected_g["y"], paper.noise_density)
     assert w.code == "W452" and "below-noise" in w.message
     assert f"longer than {math.ceil(need / 60 * 10) / 10:.3g} min" in w.hint
     assert not _one_measure(paper, need * 1.001).diagnostics
@@ -112,7 +112,7 @@ def test_with_the_stations_drift_the_checker_still_warns_exactly_when_the_report
     for dwell in (20, 100, 300, 1000, 5000, 20000):
         r = checker.check(dsl.parse_procedure(text(dwell), "t.yaml"), drifting)
         (m,) = r.measurements
-        below = judge(m.increments_g["y"], m.increments_g["y"], m.sigma_g, Criterion())[0] == "below-noise"
+        below = judge(m.planned.expected_g["y"], m.planned.expected_g["y"], m.sigma_g, Criterion())[0] == "below-noise"
         assert ("W452" in [d.code for d in r.diagnostics]) == below, dwell
         seen.add(below)
     assert seen == {True, False}  # decidable in the middle, not at either end

@@ -53,7 +53,7 @@ def test_a_slew_is_a_move_whose_peak_rate_exceeds_the_breakaway_rate():
 
 def test_forward_repeats_are_continuations_and_warned():
     r = check("")
-    assert [m.history["y"] for m in r.measurements] == ["first-step", "continuation", "continuation"]
+    assert [m.planned.history["y"] for m in r.measurements] == ["first-step", "continuation", "continuation"]
     (w,) = [d for d in r.diagnostics if d.code == "W460"]
     assert "repeat 2/3" in w.message and "continuation" in w.message and "a step smaller than the resolution passes" in w.message
     assert "since the last slew (step 2)" in w.message and "approach: true" in w.hint
@@ -61,7 +61,7 @@ def test_forward_repeats_are_continuations_and_warned():
 
 def test_return_repeats_are_reversals_and_warned():
     r = check("    return: true\n")
-    assert [m.history["y"] for m in r.measurements] == ["first-step", "reversal", "reversal"]
+    assert [m.planned.history["y"] for m in r.measurements] == ["first-step", "reversal", "reversal"]
     (w,) = [d for d in r.diagnostics if d.code == "W460"]
     assert "reversal" in w.message and "up to twice the resolution fails" in w.message
 
@@ -70,7 +70,7 @@ def test_return_repeats_are_reversals_and_warned():
                                   "    approach: 0.5 deg\n", "    approach: true\n    design: before-after-back\n"])
 def test_approach_makes_every_repeat_a_first_step(keys):
     r = check(keys)
-    assert [m.history["y"] for m in r.measurements] == ["first-step"] * 3
+    assert [m.planned.history["y"] for m in r.measurements] == ["first-step"] * 3
     assert not [d for d in r.diagnostics if d.code == "W460"]
 
 
@@ -84,14 +84,14 @@ def test_approach_costs_its_excursions_in_the_duration():
     assert approached.duration_s - plain.duration_s >= 3 * per
     assert approached.measurements[0].to_json()["approach_deg"] == {"middle": pytest.approx(0.2)}
     sized = check("    approach: 0.5 deg\n")
-    assert sized.measurements[0].approach == {"middle": pytest.approx(math.radians(0.5))}
+    assert sized.measurements[0].planned.approach_deg == {"middle": pytest.approx(0.5)}
 
 
 def test_the_back_design_has_a_third_window_and_returns_to_the_start_pose():
     r = check("    approach: true\n    design: before-after-back\n")
-    assert [m.pose["middle"] for m in r.measurements] == [pytest.approx(Y125)] * 3
+    assert [m.planned.pose_deg["middle"] for m in r.measurements] == [pytest.approx(math.degrees(Y125))] * 3
     m = r.measurements[0]
-    assert m.design == "before-after-back" and m.back_dead_s > m.dead_s > 0
+    assert m.planned.design == "before-after-back" and m.back_dead_s > m.dead_s > 0
     # three windows of 20 s with weights −w1, 1, −w2: less white noise than two (0.75 vs 1, times N²/T)
     ba = check("    approach: true\n").measurements[0]
     assert m.sigma_g < ba.sigma_g

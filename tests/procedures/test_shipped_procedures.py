@@ -34,7 +34,7 @@ def test_shipped_procedure_checks_without_errors(path):
     # noise-allan is a static hold: its result is the Allan deviation, not increments; a calibration procedure
     # (docs/calibration.md) calibrates, fully identified
     assert result.measurements or result.calibrations or path.stem == "noise-allan"
-    assert all(set(m.increments_g) == {"x", "y", "z"} for m in result.measurements)
+    assert all(set(m.planned.expected_g) == {"x", "y", "z"} for m in result.measurements)
     assert all("exceeds" not in m.status.values() for m in result.measurements)
     assert all(not c.unidentified and c.rank == c.needed for c in result.calibrations)
 
@@ -81,7 +81,7 @@ def test_staircase_increments_are_the_rungs_every_repeat():
     proc = dsl.load_procedure(REPO / "procedures/resolution-staircase.yaml")
     result = checker.check(proc, PAPER)
     assert result.ok and not result.diagnostics
-    got = [m.increments_g["y"] for m in result.measurements]
+    got = [m.planned.expected_g["y"] for m in result.measurements]
     want = [r * 1e-6 for r in (2, 5, 8, 12.5, 20) for _ in range(2)]
     assert got == pytest.approx(want, rel=1e-9)
 
@@ -93,13 +93,13 @@ def test_every_staircase_rung_is_decidable_by_the_reports_rule_with_margin():
 
     result = checker.check(dsl.load_procedure(REPO / "procedures/resolution-staircase.yaml"), PAPER)
     for m in result.measurements:
-        e = m.increments_g["y"]
+        e = m.planned.expected_g["y"]
         assert criteria.decidable(e, m.sigma_g / 0.8), (e, m.dwell_s)
 
 
 def _first_repeat_poses(path):
     result = checker.check(dsl.load_procedure(path), PAPER)
-    return [(m.pose["middle"], m.pose["inner"]) for m in result.measurements if m.repeat == 1]
+    return [tuple(m.pose_rad[1:]) for m in result.measurements if m.planned.repeat == 1]  # (middle, inner)
 
 
 def _table_poses(table):
@@ -112,8 +112,9 @@ def _table_poses(table):
 
 def test_paper_experiment_poses_are_the_papers_alpha_middle_beta_inner():
     tables = json.loads(Path(REPO / "tests/data/paper_tables.json").read_text())
-    assert _first_repeat_poses(REPO / "procedures/paper-xy-resolution.yaml") == _table_poses(tables["table3_xy_experiment"])
-    assert _first_repeat_poses(REPO / "procedures/paper-z-resolution.yaml") == _table_poses(tables["table4_z_experiment"])
+    for name, table in (("paper-xy-resolution", "table3_xy_experiment"), ("paper-z-resolution", "table4_z_experiment")):
+        got, want = _first_repeat_poses(REPO / f"procedures/{name}.yaml"), _table_poses(tables[table])
+        assert len(got) == len(want) and all(g == pytest.approx(w, rel=1e-15, abs=1e-15) for g, w in zip(got, want))
 
 
 def test_the_8_step_file_cites_each_of_the_papers_steps():
@@ -133,16 +134,17 @@ def test_the_xy_files_third_pose_is_too_short_a_move_to_re_centre_the_dead_band(
     assert "breakaway_rate^2/max_accel" in text and "= 0.05 deg on this station" in text
     breakaway = ImuSimParams.from_station(PAPER).breakaway_rate
     result = checker.check(dsl.load_procedure(REPO / "procedures/paper-xy-resolution.yaml"), PAPER)
-    firsts = [m for m in result.measurements if m.repeat == 1]
-    lasts = [m for m in result.measurements if m.repeat == 3]
+    firsts = [m.planned for m in result.measurements if m.planned.repeat == 1]
+    lasts = [m.planned for m in result.measurements if m.planned.repeat == 3]
 
     def recentres(before, after):
-        return any(math.sqrt(PAPER.gimbals[k].max_accel * abs(after.pose[f] - before.pose[f] - before.move.get(f, 0.0)))
+        return any(math.sqrt(PAPER.gimbals[k].max_accel
+                             * math.radians(abs(after.pose_deg[f] - before.pose_deg[f] - before.move_deg[f])))
                    > breakaway for k, f in enumerate(("outer", "middle", "inner")))
 
     assert math.degrees(breakaway ** 2 / PAPER.gimbals[1].max_accel) == pytest.approx(0.05)
     assert recentres(lasts[0], firsts[1]) and not recentres(lasts[1], firsts[2])
-    moved = [math.degrees(abs(firsts[2].pose[f] - lasts[1].pose[f] - lasts[1].move[f])) for f in ("middle", "inner")]
+    moved = [abs(firsts[2].pose_deg[f] - lasts[1].pose_deg[f] - lasts[1].move_deg[f]) for f in ("middle", "inner")]
     assert moved == pytest.approx([0.0442, 0.0475], abs=5e-4)
 
 
@@ -165,10 +167,10 @@ def test_triaxial_poses_are_the_models_inverse_inside_the_papers_ranges():
     result = checker.check(proc, PAPER)
     assert result.ok and not result.diagnostics
     for m in result.measurements:
-        e = float(m.label.split()[-2]) * 1e-6
-        for a in m.axes:  # first order: the linearised increment is the exact one within 0.1 ug
-            assert abs(m.increments_g[a]) == pytest.approx(e, rel=0.01)
-            assert m.linear_g[a] == pytest.approx(m.increments_g[a], abs=0.1e-6)
+        e = float(m.planned.label.split()[-2]) * 1e-6
+        for a in m.planned.axes:  # first order: the linearised increment is the exact one within 0.1 ug
+            assert abs(m.planned.expected_g[a]) == pytest.approx(e, rel=0.01)
+            assert m.linear_g[a] == pytest.approx(m.planned.expected_g[a], abs=0.1e-6)
 
 
 def test_the_resolution_procedures_make_every_repeat_a_first_step_and_cancel_drift():
@@ -176,7 +178,8 @@ def test_the_resolution_procedures_make_every_repeat_a_first_step_and_cancel_dri
         result = checker.check(dsl.load_procedure(path), PAPER)
         assert result.measurements
         for m in result.measurements:
-            assert m.design == "before-after-back" and set(m.history.values()) == {"first-step"}, (path, m.step)
+            p = m.planned
+            assert p.design == "before-after-back" and set(p.history.values()) == {"first-step"}, (path, p.step)
         assert not [d for d in result.diagnostics if d.code in ("W452", "W460")]
 
 

@@ -3,7 +3,35 @@ the one the reports analyse (engine/record/measurement.py)."""
 
 from __future__ import annotations
 
+from runtime_helpers import write_procedure
+
+from tiltlab.engine.app import session
 from tiltlab.engine.record.measurement import PlannedMeasurement
+
+STEPS = """\
+  - start imu
+  - move middle to 90 deg
+  - measure: step inner by 2 arcsec, middle by 2 arcsec
+    axes: [x, y]
+    label: corner
+    repeat: 2
+    dwell: 0.5 s
+    settle: 0.2 s
+    approach: true
+  - measure: step middle by -2 arcsec
+    axes: [z]
+    dwell: 0.5 s
+    settle: 0.2 s
+    design: before-after-back
+"""
+
+
+def test_the_check_output_still_names_only_the_frames_the_move_names(tmp_path):
+    path = write_procedure(tmp_path, STEPS, params="{bound: 1 g}")
+    proc, station = session.load(str(path))
+    first = session.check(proc, station).to_json()["measurements"][0]
+    assert list(first["move_deg"]) == ["inner", "middle"]
+    assert first["increments_g"] == session.check(proc, station).measurements[0].planned.expected_g
 
 
 def test_an_older_event_reads_as_the_reports_always_read_it():

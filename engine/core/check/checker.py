@@ -41,6 +41,7 @@ from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS
 from tiltlab.engine.model import criteria, deadband, limits, noise
 from tiltlab.engine.model.station import at_setpoint
+from tiltlab.engine.record.measurement import PlannedMeasurement
 
 MAX_EXECUTED = 200_000  # statements executed after unrolling; beyond this a procedure is a mistake
 DEFAULT_BOUND_G = 1e-6  # the resolution class of the paper, in g
@@ -50,22 +51,17 @@ DEFAULT_BOUND_G = 1e-6  # the resolution class of the paper, in g
 
 @record
 class Measurement:
-    """One repeat of one `measure`: where it happens, what it moves, what the model expects."""
+    """One repeat of one `measure` as the check predicts it: the plan the run will journal
+    (engine/record/measurement.py) and the check's judgement of it."""
 
-    step: int  # top-level step (1-based)
-    line: int
-    pose: dict[str, float]  # rad, before the move
-    move: dict[str, float]  # rad, the frames moved
-    axes: tuple[str, ...]  # the measured axes
-    increments_g: dict[str, float]  # exact, every axis, in the station's output convention
+    planned: PlannedMeasurement
+    moved: tuple[str, ...]  # the frames the move names, in its order
     bound_g: float
     status: dict[str, str]  # measured axis -> ok | degenerate | exceeds
     column: int = 1
     file: str = ""
-    repeat: int = 1  # 1-based repeat of the measure
     repeats: int = 1
     text: str = ""
-    label: str | None = None
     linear_g: dict[str, float] = field(default_factory=dict)  # first-order increment, beside the exact one
     floor_g: float = 0.0  # below this a measured axis is degenerate
     sigma_g: float = 0.0  # σ of the before/after difference from the station's white noise
@@ -74,30 +70,36 @@ class Measurement:
     t_s: float = 0.0  # estimated start time in the run
     # the enclosing loops, outermost first: for-variable -> its value, "repeat" -> "i/n" of a repeat block
     loop: tuple[tuple[str, str], ...] = ()
-    # measured axis -> first-step | continuation | reversal: the input's path since the last slew
-    # (engine/model/deadband.py)
-    history: dict[str, str] = field(default_factory=dict)
-    design: str = "before-after"
-    approach: dict[str, float] = field(default_factory=dict)  # rad: the excursion per frame, when approached
     dead_s: float = 0.0  # dead time between the before and after windows (move and settle)
     back_dead_s: float = 0.0  # between the after and back windows (the excursion back and settle)
     sigma_axes_g: dict[str, float] = field(default_factory=dict)  # per measured axis, from its noise model
 
+    @property
+    def pose_rad(self) -> list[float]:
+        """The pose before the move, per frame in FRAMES' order (the model's unit)."""
+        return [math.radians(self.planned.pose_deg[f]) for f in FRAMES]
+
+    @property
+    def move_rad(self) -> dict[str, float]:
+        """The step on each frame the move names."""
+        return {f: math.radians(self.planned.move_deg[f]) for f in self.moved}
+
     def to_json(self) -> dict:
+        p = self.planned
         return {
-            "step": self.step, "line": self.line, "column": self.column, "repeat": self.repeat,
-            "label": self.label, "text": self.text, "loop": [{"name": k, "value": v} for k, v in self.loop],
-            "pose_deg": {f: math.degrees(v) for f, v in self.pose.items()},
-            "move_deg": {f: math.degrees(v) for f, v in self.move.items()},
-            "axes": list(self.axes),
-            "increments_g": dict(self.increments_g),
+            "step": p.step, "line": p.line, "column": self.column, "repeat": p.repeat,
+            "label": p.label, "text": self.text, "loop": [{"name": k, "value": v} for k, v in self.loop],
+            "pose_deg": dict(p.pose_deg),
+            "move_deg": {f: p.move_deg[f] for f in self.moved},
+            "axes": list(p.axes),
+            "increments_g": dict(p.expected_g),
             "linear_increments_g": dict(self.linear_g),
             "bound_g": self.bound_g, "floor_g": self.floor_g,
             "status": dict(self.status),
             "sigma_g": self.sigma_g, "sigma_axes_g": dict(self.sigma_axes_g), "dwell_s": self.dwell_s,
             "settle_s": self.settle_s, "dead_s": self.dead_s, "t_s": self.t_s,
-            "history": dict(self.history), "design": self.design,
-            "approach_deg": {f: math.degrees(v) for f, v in self.approach.items()},
+            "history": dict(p.history), "design": p.design,
+            "approach_deg": dict(p.approach_deg),
             "back_dead_s": self.back_dead_s,
         }
 
@@ -686,15 +688,12 @@ class _Checker:
         back_dead = (deadband.back_time(self.station, delta, spec.back) + spec.settle) if spec.back else 0.0
         sig = {a: self.sigma_of(a, spec.dwell, dead, s.design, back_dead) for a in s.axes}
         m = Measurement(
-            step=self.step.index if self.step else 0, line=s.loc.line, column=s.loc.column, file=s.loc.file,
-            pose={f: float(pose[k]) for k, f in enumerate(FRAMES)},
-            move={t.frame: float(delta[FRAMES.index(t.frame)]) for t in s.move.targets},
-            axes=s.axes, increments_g={a: float(inc[k]) for k, a in enumerate(AXES)}, bound_g=self.bound_g,
-            status=status, repeat=spec.repeat, repeats=s.repeat, text=text, label=s.label,
+            planned=spec.planned(self.step.index if self.step else 0),
+            moved=tuple(dict.fromkeys(t.frame for t in s.move.targets)), column=s.loc.column, file=s.loc.file,
+            bound_g=self.bound_g, status=status, repeats=s.repeat, text=text,
             loop=tuple(self.interp.loops), linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor,
             sigma_g=max(sig.values(), default=0.0), dwell_s=spec.dwell, settle_s=spec.settle, t_s=t_s,
-            history=dict(spec.history), design=s.design, dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
-            approach={FRAMES[k]: v for k, v in enumerate(spec.approach) if v},
+            dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
         )
         self.measurements.append(m)
         self.judge(s, m, floor)
@@ -728,13 +727,14 @@ class _Checker:
         return window(self, spec, k)
 
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
-        where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
+        p = m.planned
+        where = f"step {p.step}" + (f", repeat {p.repeat}/{m.repeats}" if m.repeats > 1 else "")
         if m.loop:  # which iteration (a loop repeats the finding; the first is the one told)
             where += " (" + ", ".join(f"{k} {v}" if k == "repeat" else f"{k} = {v}" for k, v in m.loop) + ")"
-        pose = _pose_text(m.pose)
-        over = [a for a in m.axes if m.status[a] == "exceeds"]
+        pose = _pose_text(p.pose_deg)
+        over = [a for a in p.axes if m.status[a] == "exceeds"]
         if over and not self.again(s.loc, "error", "E410"):
-            parts = ", ".join(f"|Δ{a}| = {abs(m.increments_g[a]):.3e} g" for a in over)
+            parts = ", ".join(f"|Δ{a}| = {abs(p.expected_g[a]):.3e} g" for a in over)
             self.exceeds_told += 1
             # the effective range costs a root search; a file with hundreds of these needs it only a few times
             why = self.exceeds_why(m, over) if self.exceeds_told <= 20 else ""
@@ -743,10 +743,10 @@ class _Checker:
                      f"{where}: {parts} exceeds the bound {m.bound_g:.3g} g at pose {pose}{why}",
                      self.pose_hint(m, "move to a pose inside the effective range (tiltlab region), "
                                        "or measure other axes"))
-        degenerate = [a for a in m.axes if m.status[a] == "degenerate"]
+        degenerate = [a for a in p.axes if m.status[a] == "degenerate"]
         if degenerate and not self.again(s.loc, "warning", "W451"):
-            parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in degenerate)
-            second = all(abs(m.linear_g[a]) < 0.5 * abs(m.increments_g[a]) for a in degenerate)
+            parts = ", ".join(f"{a} {p.expected_g[a]:+.2e} g" for a in degenerate)
+            second = all(abs(m.linear_g[a]) < 0.5 * abs(p.expected_g[a]) for a in degenerate)
             kind = "second-order increments (the first-order term vanishes at this pose)" if second else "increments"
             hint = self.pose_hint(m, hints.degenerate_hint(second, floor, m.bound_g))
             noise = ""
@@ -762,15 +762,15 @@ class _Checker:
                      hint)
         if m.sigma_g > 0:
             # the reports' below-noise rule (engine/model/criteria.py), so that a dwell passed here is one they can judge
-            weak = [a for a in m.axes if m.status[a] == "ok"
-                    and not criteria.decidable(m.increments_g[a], m.sigma_axes_g.get(a, m.sigma_g), self.k_sigma,
+            weak = [a for a in p.axes if m.status[a] == "ok"
+                    and not criteria.decidable(p.expected_g[a], m.sigma_axes_g.get(a, m.sigma_g), self.k_sigma,
                                                criteria.FRACTION)]
             if weak and not self.again(s.loc, "warning", "W452"):
                 need = max(self.dwell_needed(m, a) for a in weak)
-                parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in weak)
+                parts = ", ".join(f"{a} {p.expected_g[a]:+.2e} g" for a in weak)
                 share = criteria.margin(criteria.FRACTION)
                 model = self.station.noise_model(weak[0])
-                estimate = ("before/after/back estimate" if m.design == "before-after-back"
+                estimate = ("before/after/back estimate" if p.design == "before-after-back"
                             else "before/after difference")
                 fix = (f"a dwell longer than {_duration_text(need, up=True)} would suffice" if math.isfinite(need)
                        else "no dwell suffices against this noise model (the drift grows with the dwell): use a "
@@ -787,34 +787,34 @@ class _Checker:
     def dwell_needed(self, m: Measurement, axis: str) -> float:
         """The shortest dwell at which the axis' increment is decidable under the noise model."""
         model = self.station.noise_model(axis)
-        if model.white_only and m.design == "before-after":  # σ = N/√T: the closed form
-            return criteria.dwell_for(m.increments_g[axis], model.density, self.k_sigma, criteria.FRACTION)
+        design, expected = m.planned.design, m.planned.expected_g[axis]
+        if model.white_only and design == "before-after":  # σ = N/√T: the closed form
+            return criteria.dwell_for(expected, model.density, self.k_sigma, criteria.FRACTION)
         # by the model, not the axis: σ depends on nothing else, and a station's axes mostly share one
-        key = (model, round(m.dead_s, 3), m.design, round(m.back_dead_s, 3))
+        key = (model, round(m.dead_s, 3), design, round(m.back_dead_s, 3))
         # a file repeats its increments (a measure per rung, unrolled loops): each searched once
-        found = self.dwell_cache.get((key, m.increments_g[axis]))
+        found = self.dwell_cache.get((key, expected))
         if found is not None:
             return found
         grid = self.sigma_grids.get(key)
         if grid is None:  # σ over the whole grid of lengths, once per key (sigma_of's numbers, at once)
-            grid = self.sigma_grids[key] = noise.sigma_grid(model, m.design, criteria.dwell_grid(), m.dead_s,
+            grid = self.sigma_grids[key] = noise.sigma_grid(model, design, criteria.dwell_grid(), m.dead_s,
                                                             m.back_dead_s).tolist()
         cache = self.sigma_cache.setdefault(key, {})
 
         def sigma_at(t: float) -> float:  # between two lengths of the grid
             if t not in cache:
-                cache[t] = self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s)
+                cache[t] = self.sigma_of(axis, t, m.dead_s, design, m.back_dead_s)
             return cache[t]
-        found = criteria.dwell_for_sigma(m.increments_g[axis], sigma_at, self.k_sigma, criteria.FRACTION,
-                                         on_grid=grid)
-        self.dwell_cache[(key, m.increments_g[axis])] = found
+        found = criteria.dwell_for_sigma(expected, sigma_at, self.k_sigma, criteria.FRACTION, on_grid=grid)
+        self.dwell_cache[(key, expected)] = found
         return found
 
     def history_warning(self, s: ir.Measure, m: Measurement, where: str) -> None:
         """W460: a repeat whose step is not a first step after a slew does not test the resolution the
         50 % criterion names (engine/model/deadband.py): a continuation passes steps below it, a reversal fails
         steps up to twice it."""
-        bad = {a: k for a, k in m.history.items() if k != "first-step" and m.status.get(a) == "ok"}
+        bad = {a: k for a, k in m.planned.history.items() if k != "first-step" and m.status.get(a) == "ok"}
         if not bad or self.again(s.loc, "warning", "W460"):
             return
         kinds = set(bad.values())
@@ -837,16 +837,16 @@ class _Checker:
     def pose_hint(self, m: Measurement, default: str) -> str:
         """For one measured axis: the nearest angle of each moved frame at which this move gives half
         the bound (the model's inverse), so the fix is a number, not a search."""
-        if len(m.axes) != 1 or self.hints_given >= 20:
+        if len(m.planned.axes) != 1 or self.hints_given >= 20:
             return default
         self.hints_given += 1
-        axis = m.axes[0]
-        pose = [m.pose[f] for f in FRAMES]
-        move = [m.move.get(f, 0.0) for f in FRAMES]
-        sign = 1.0 if m.increments_g[axis] >= 0 else -1.0
+        axis = m.planned.axes[0]
+        pose, moved = m.pose_rad, m.move_rad
+        move = [moved.get(f, 0.0) for f in FRAMES]
+        sign = 1.0 if m.planned.expected_g[axis] >= 0 else -1.0
         target = 0.5 * m.bound_g * sign
         found = []
-        for f in m.move:
+        for f in moved:
             k = FRAMES.index(f)
             try:
                 roots = self.model.angle_for_increment(self.geom, pose, move, axis, target, f)
@@ -869,27 +869,29 @@ class _Checker:
         import dataclasses
 
         def decides(t: float) -> bool:
-            return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s),
+            return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, m.planned.design, m.back_dead_s),
                                       self.k_sigma, criteria.FRACTION)
 
         if decides(m.dwell_s):
             return None, None, None
-        at_target = dataclasses.replace(m, increments_g={**m.increments_g, axis: target})
+        at_target = dataclasses.replace(m, planned=dataclasses.replace(
+            m.planned, expected_g={**m.planned.expected_g, axis: target}))
         need = self.dwell_needed(at_target, axis)
         if math.isfinite(need):
             return hints.choose_dwell(need, decides), need, None
-        if m.design == "before-after":  # a drift no dwell averages out: the design that cancels it
-            delta = [m.move.get(f, 0.0) for f in FRAMES]
-            pose = [m.pose[f] for f in FRAMES]
-            back = deadband.excursion(self.station, delta, None, pose)
+        if m.planned.design == "before-after":  # a drift no dwell averages out: the design that cancels it
+            moved = m.move_rad
+            delta = [moved.get(f, 0.0) for f in FRAMES]
+            back = deadband.excursion(self.station, delta, None, m.pose_rad)
             back_dead = deadband.back_time(self.station, delta, back) + m.settle_s
-            bab = dataclasses.replace(at_target, design="before-after-back", back_dead_s=back_dead)
+            bab = dataclasses.replace(at_target, back_dead_s=back_dead,
+                                      planned=dataclasses.replace(at_target.planned, design="before-after-back"))
             need = self.dwell_needed(bab, axis)
             if math.isfinite(need):
                 def decides_bab(t: float) -> bool:
-                    return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, bab.design, back_dead),
+                    return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, bab.planned.design, back_dead),
                                               self.k_sigma, criteria.FRACTION)
-                return hints.choose_dwell(need, decides_bab), need, bab.design
+                return hints.choose_dwell(need, decides_bab), need, bab.planned.design
         return hints.NO_DWELL, None, None
 
     def exceeds_why(self, m: Measurement, over: list[str]) -> str:
@@ -898,12 +900,12 @@ class _Checker:
             from tiltlab.engine.model import region
         except Exception:  # advisory text only: the verdict never depends on it
             return ""
-        pose = [m.pose[f] for f in FRAMES]
-        move = [m.move.get(f, 0.0) for f in FRAMES]
+        pose, moved, axes = m.pose_rad, m.move_rad, m.planned.axes
+        move = [moved.get(f, 0.0) for f in FRAMES]
         bits = []
-        for f in m.move:
+        for f in moved:
             try:
-                iv = region.effective_intervals(self.geom, pose, move, list(m.axes), m.bound_g, f)
+                iv = region.effective_intervals(self.geom, pose, move, list(axes), m.bound_g, f)
             except Exception:  # the solver is advisory here; the verdict above stands on its own
                 continue
             if iv:
@@ -914,18 +916,20 @@ class _Checker:
         linear = ", ".join(f"{a} {m.linear_g[a]:+.3e} g" for a in over)
         text = f" (first order in the step: {linear})"
         if bits:
-            text += f"; with the other frames held, the effective range of this move for axes {','.join(m.axes)} is " + "; ".join(bits)
+            text += (f"; with the other frames held, the effective range of this move for axes {','.join(axes)} is "
+                     + "; ".join(bits))
         return text
 
     def paper_range(self, s: ir.Measure, m: Measurement) -> None:
         """On a chain built like the paper's, compare the pose with its printed eq. (17)/(18)."""
-        if self.paper_frames is None or not hints.paper_ranges_apply(m.bound_g, m.move):
+        p, moved = m.planned, m.move_rad
+        if self.paper_frames is None or not hints.paper_ranges_apply(m.bound_g, moved):
             return  # the printed ranges are for the paper's 1 µg and 2″; elsewhere the exact check judges
         alpha_k, beta_k = self.paper_frames
-        if set(m.move) - {FRAMES[alpha_k], FRAMES[beta_k]}:
+        if set(moved) - {FRAMES[alpha_k], FRAMES[beta_k]}:
             return
-        axes = tuple(sorted(m.axes))
-        pose = [m.pose[f] for f in FRAMES]
+        axes = tuple(sorted(p.axes))
+        pose = m.pose_rad
         alpha, beta = pose[alpha_k], pose[beta_k]
         if axes == ("x", "y"):
             eq, inside = "(17)", (_mod_pi_in(alpha, 1.4706, 1.6710) and _mod_pi_in(beta, -0.002, 0.002)
@@ -945,13 +949,13 @@ class _Checker:
                 origin.append(f"{FRAMES[k]} set by step {who[0]} (`{who[1]}`)")
         origin_text = f"; {', '.join(origin)}" if origin else ""
         chain = "eq. (1)'s chain (middle = α about x, inner = β about y)"
-        incs = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in m.axes)
+        incs = ", ".join(f"{a} {p.expected_g[a]:+.2e} g" for a in p.axes)
         # the pose is what to change; the naming only matters when this chain is not eq. (1)'s itself
-        moves = ",".join(f"{f}={math.degrees(v) * 3600:.6g}arcsec" for f, v in m.move.items())
-        axes_opt = " ".join(f"--axis {a}" for a in m.axes)
-        at = ",".join(f"{f}={math.degrees(v):.6g}deg" for f, v in m.pose.items())
+        moves = ",".join(f"{f}={p.move_deg[f] * 3600:.6g}arcsec" for f in m.moved)
+        axes_opt = " ".join(f"--axis {a}" for a in p.axes)
+        at = ",".join(f"{f}={v:.6g}deg" for f, v in p.pose_deg.items())
         # half the bound, or half of the most the move can give (g·Σ|Δθ|) when that is less: a target it can reach
-        reach = self.station.local_g * sum(abs(v) for v in m.move.values())
+        reach = self.station.local_g * sum(abs(v) for v in moved.values())
         target = f"{0.5 * min(m.bound_g, reach) * 1e6:.3g}ug"
         hint = (f"choose the pose: tiltlab region --station {self.station.file} --move \"{moves}\" {axes_opt} "
                 f"--at \"{at}\" --target {target} gives the angles where this move yields {target}")
@@ -959,7 +963,7 @@ class _Checker:
             hint = ("this chain is the paper's with middle and inner named the other way round: on eq. (1)'s "
                     "naming (procedures/stations/paper.yaml) the paper's ranges apply as printed; or " + hint)
         self.add(s.loc, "warning", "W458",
-                 f"step {m.step}: the pose α = {alpha:.4f} rad ({FRAMES[alpha_k]}, about x), β = {beta:.4f} rad "
+                 f"step {p.step}: the pose α = {alpha:.4f} rad ({FRAMES[alpha_k]}, about x), β = {beta:.4f} rad "
                  f"({FRAMES[beta_k]}, about y) leaves the paper's eq. {eq} ({printed}){origin_text}. The paper's "
                  f"ranges assume {chain}; on this station the exact increments are {incs}", hint)
 
@@ -1033,8 +1037,8 @@ def _arcsec(rad: float) -> str:
     return f"{math.degrees(abs(rad)) * 3600:.4g} arcsec"
 
 
-def _pose_text(pose: dict[str, float]) -> str:
-    return "(" + ", ".join(f"{f} {math.degrees(v):.6g}°" for f, v in pose.items()) + ")"
+def _pose_text(pose_deg: dict[str, float]) -> str:
+    return "(" + ", ".join(f"{f} {v:.6g}°" for f, v in pose_deg.items()) + ")"
 
 
 def _step_text(step: ir.Step | None) -> str:

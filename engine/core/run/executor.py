@@ -1224,26 +1224,21 @@ class Executor:
         return nothing()
 
     def measured(self, spec: MeasureSpec, before: "Window", after: "Window", back: "Window | None" = None):
-        m = spec.stmt
         if back is not None:  # the before-after-back design: before and back weighted to the after time
             w1, w2 = deadband_weights(before, after, back)
             observed = after.mean() - (w1 * before.mean() + w2 * back.mean())
         else:
             observed = after.mean() - before.mean()
-        rec = {"id": spec.id, "step": self.step_index, "line": m.loc.line, "label": m.label, "repeat": spec.repeat,
-               "axes": list(m.axes), "pose_deg": self.pose_deg(spec.pose), "move_deg": self.pose_deg(spec.move.delta),
-               "expected_g": {a: spec.expected_g[i] for i, a in enumerate(AXES)},
-               "before": before.span, "after": after.span,
-               "observed_g": {a: float(observed[i]) for i, a in enumerate(AXES)},
-               "window_n": {"before": before.n, "after": after.n},
-               "window_missing": {"before": before.missing, "after": after.missing},
-               "design": m.design, "history": dict(spec.history)}
+        # the plan `tiltlab check` predicted (engine/record/measurement.py), and the windows
+        rec = spec.planned(self.step_index).journal()
+        rec.update(before=before.span, after=after.span,
+                   observed_g={a: float(observed[i]) for i, a in enumerate(AXES)},
+                   window_n={"before": before.n, "after": after.n},
+                   window_missing={"before": before.missing, "after": after.missing})
         if back is not None:
             rec["back"] = back.span
             rec["window_n"]["back"] = back.n
             rec["window_missing"]["back"] = back.missing
-        if spec.approach:
-            rec["approach_deg"] = {f: math.degrees(spec.approach[k]) for k, f in enumerate(FRAMES) if spec.approach[k]}
         self.measurements.append(rec)
         # Samples first, then the event, then fsync: a run killed after any repeat has that
         # repeat's event and every sample of its windows on disk, so its report shows it.
