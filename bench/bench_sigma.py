@@ -33,7 +33,7 @@ def ratios(path: Path, seed: int, work: Path) -> tuple[list[float], list[float]]
     _, _, an, _ = analyse_run(run_dir, cache=False)
     out, cross = [], []
     for m, c in zip(an.measurements, predicted):
-        for a in m.axes:
+        for a in m.planned.axes:
             r = m.results[a]
             if r.sigma_g and c.sigma_axes_g.get(a):
                 out.append(r.sigma_g / c.sigma_axes_g[a])

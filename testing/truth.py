@@ -112,7 +112,7 @@ def truth_figures(procedure: str | Path, station: str | Path, seeds, work: str |
     try:
         twin = twin_station(station, work)
         _, _, truth, twin_st = _run(str(procedure), str(twin), work / "twin", 0)
-        true = {m.id: m.results[axis].difference_g for m in truth.measurements}
+        true = {m.planned.id: m.results[axis].difference_g for m in truth.measurements}
         r = twin_st.imu_resolution
         out = TruthFigures(str(station), r)
         for seed in seeds:
@@ -121,10 +121,10 @@ def truth_figures(procedure: str | Path, station: str | Path, seeds, work: str |
             z, zw, small_resolved = [], [], []
             for m in an.measurements:
                 a = m.results[axis]
-                if a.difference_g is not None and a.sigma_g and true.get(m.id) is not None:
-                    z.append((a.difference_g - true[m.id]) / a.sigma_g)
+                if a.difference_g is not None and a.sigma_g and true.get(m.planned.id) is not None:
+                    z.append((a.difference_g - true[m.planned.id]) / a.sigma_g)
                     if a.sigma_windows_g:
-                        zw.append((a.difference_g - true[m.id]) / a.sigma_windows_g)
+                        zw.append((a.difference_g - true[m.planned.id]) / a.sigma_windows_g)
                 if a.expected_g is not None and abs(a.expected_g) <= small * r * (1 + 1e-9) and a.verdict == "resolved":
                     small_resolved.append(abs(a.expected_g))
             out.seeds.append(SeedResult(seed, res.lower_g, res.upper_g, bool(res.brackets_true), small_resolved, z,

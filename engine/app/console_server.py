@@ -104,7 +104,7 @@ def measurement_verdicts(run_dir: Path, rec: dict, rate: float | None) -> dict:
     m = analyse_measurement(rec, samples, rate)
     return {a: {"verdict": r.verdict, "ratio": _num(r.ratio), "difference_g": _num(r.difference_g),
                 "expected_g": _num(r.expected_g), "sigma_g": _num(r.sigma_g)}
-            for a, r in m.results.items() if a in m.axes}
+            for a, r in m.results.items() if a in m.planned.axes}
 
 
 def _num(v):

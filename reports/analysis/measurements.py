@@ -53,6 +53,7 @@ from tiltlab.engine.model.window_samples import (
     expected_samples,
     lost_samples,
 )
+from tiltlab.engine.record.measurement import PlannedMeasurement
 from tiltlab.reports.analysis import timeindex
 from tiltlab.reports.analysis.journal import Run, read_run
 from tiltlab.reports.analysis.resident import release_rows
@@ -120,23 +121,14 @@ class AxisResult:
 
 @record
 class MeasurementResult:
-    id: int
-    step: int | None
-    line: int | None
-    label: str | None
-    repeat: int
-    axes: list[str]
-    pose_deg: dict
-    move_deg: dict
+    planned: PlannedMeasurement  # the journal's plan of the measurement, as `tiltlab check` predicted it
     before: WindowStats | None
     after: WindowStats | None
     results: dict[str, AxisResult]
     t_start: float | None = None  # before.t0
     t_end: float | None = None  # after.t1 (back.t1 in the before-after-back design)
     back: WindowStats | None = None
-    design: str = "before-after"
     weights: list = field(default_factory=lambda: [-1.0, 1.0])  # of before, after (, back) in the estimate
-    history: dict = field(default_factory=dict)  # axis -> first-step | continuation | reversal (the journal's)
 
     def field(self, name: str, axes=AXES) -> dict:
         return {a: getattr(self.results[a], name) for a in axes if a in self.results}
@@ -510,13 +502,16 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
     """One measurement event; `stats`: its windows' WindowStats when already computed (`analyse`
     computes those of all measurements in one `window_stats_many`)."""
     spans, weights, design = design_weights(ev)
+    planned = PlannedMeasurement.from_journal(ev)
+    if planned.design != design:
+        raise ValueError(f"design {planned.design} with the windows of {design}")
     if stats is None:
         stats = window_stats_many(samples, spans, rate)
     wb, wa = stats[0], stats[1]
     wc = stats[2] if len(stats) > 2 else None
     names = ["before", "after", "back"]
-    axes = list(ev.get("axes") or [])
-    expected = ev.get("expected_g") or {}
+    axes = planned.axes
+    expected = planned.expected_g
     wins = windows_from_spans(spans, weights)
     results = {}
     for axis in AXES:
@@ -555,7 +550,7 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
         if wc is not None and None not in means:
             # the reference the after window is compared with: before and back interpolated
             before = -(weights[0] * means[0] + weights[2] * means[2])
-        kind = (ev.get("history") or {}).get(axis)
+        kind = planned.history.get(axis)
         if measured and kind in HISTORY_NOTES:
             note = (note + "; " if note else "") + HISTORY_NOTES[kind]
         r = axis_from_means(axis, measured, before, means[1], _f(expected.get(axis)), sigma, criterion, note, dof)
@@ -563,13 +558,8 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
         r.back_g = means[2] if wc is not None else None
         r.sigma_model_g, r.sigma_windows_g, r.sigma_source = s_model, s_win, source
         results[axis] = r
-    return MeasurementResult(
-        id=int(ev.get("id", 0)), step=ev.get("step"), line=ev.get("line"), label=ev.get("label"),
-        repeat=int(ev.get("repeat", 1)), axes=axes, pose_deg=dict(ev.get("pose_deg") or {}),
-        move_deg=dict(ev.get("move_deg") or {}), before=wb, after=wa, results=results,
-        t_start=spans[0][0], t_end=spans[-1][1], back=wc, design=design, weights=weights,
-        history=dict(ev.get("history") or {}),
-    )
+    return MeasurementResult(planned=planned, before=wb, after=wa, results=results, t_start=spans[0][0],
+                             t_end=spans[-1][1], back=wc, weights=weights)
 
 
 def _f(v) -> float | None:
@@ -581,7 +571,8 @@ def _f(v) -> float | None:
 def _key(m: MeasurementResult) -> str:
     def r(d):
         return ",".join(f"{k}={float(v):.9f}" for k, v in sorted(d.items()))
-    return f"{m.step}|{m.line}|{m.label}|{r(m.move_deg)}|{','.join(m.axes)}"
+    p = m.planned
+    return f"{p.step}|{p.line}|{p.label}|{r(p.move_deg)}|{','.join(p.axes)}"
 
 
 def _mean(xs: list[float]) -> float:
@@ -606,12 +597,12 @@ def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
     members: dict[str, list[MeasurementResult]] = {}
     current = None
     for m in measurements:
-        k = _key(m)
-        if current is None or m.repeat <= 1 or not current.startswith(k + "#"):
+        k, p = _key(m), m.planned
+        if current is None or p.repeat <= 1 or not current.startswith(k + "#"):
             current = f"{k}#{len(groups)}"
-            groups[current] = Group(current, m.step, m.line, m.label, m.pose_deg, m.move_deg, list(m.axes), [], {})
+            groups[current] = Group(current, p.step, p.line, p.label, p.pose_deg, p.move_deg, list(p.axes), [], {})
             members[current] = []
-        groups[current].measurement_ids.append(m.id)
+        groups[current].measurement_ids.append(p.id)
         members[current].append(m)
     for k, g in groups.items():
         for axis in AXES:
@@ -871,7 +862,7 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"journal measurement {ev.get('id')!r}: malformed ({e})") from None
     groups = group_repeats(ms)
-    measured_axes = {a for m in ms for a in m.axes}
+    measured_axes = {a for m in ms for a in m.planned.axes}
     resolution = {a: resolution_bracket(groups, a, true_resolution_g) for a in AXES if a in measured_axes}
     incomplete = _incomplete_windows(run)
     named = [w for w in run.windows

@@ -117,11 +117,11 @@ def _window(w) -> dict | None:
 
 
 def measurement_record(m: MeasurementResult) -> dict:
-    res = m.results
-    measured = [a for a in AXES if a in m.axes]
+    res, p = m.results, m.planned
+    measured = [a for a in AXES if a in p.axes]
     return {
-        "id": m.id, "step": m.step, "line": m.line, "label": m.label, "repeat": m.repeat,
-        "axes": m.axes, "pose_deg": m.pose_deg, "move_deg": m.move_deg,
+        "id": p.id, "step": p.step, "line": p.line, "label": p.label, "repeat": p.repeat,
+        "axes": list(p.axes), "pose_deg": p.pose_deg, "move_deg": p.move_deg,
         "before_g": {a: _num(res[a].before_g) for a in AXES},
         "after_g": {a: _num(res[a].after_g) for a in AXES},
         "difference_g": {a: _num(res[a].difference_g) for a in AXES},
@@ -131,9 +131,9 @@ def measurement_record(m: MeasurementResult) -> dict:
         "sigma_model_g": {a: _num(res[a].sigma_model_g) for a in AXES},
         "sigma_windows_g": {a: _num(res[a].sigma_windows_g) for a in AXES},
         "sigma_source": {a: res[a].sigma_source for a in measured},
-        "design": m.design, "weights": m.weights,
+        "design": p.design, "weights": m.weights,
         "back_g": {a: _num(res[a].back_g) for a in AXES} if m.back is not None else None,
-        "history": m.history,
+        "history": p.history,
         "ratio_bounds": {a: [_num(res[a].ratio_low), _num(res[a].ratio_high)] for a in measured},
         "k_used": {a: _num(res[a].k_used) for a in measured},
         "verdict": {a: res[a].verdict for a in measured},
@@ -241,12 +241,12 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
 
     out += [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
     out += design_lines(an)
-    nres = sum(1 for m in an.measurements for a in m.axes if m.results[a].verdict == "resolved")
-    ntot = sum(1 for m in an.measurements for a in m.axes)
+    nres = sum(1 for m in an.measurements for a in m.planned.axes if m.results[a].verdict == "resolved")
+    ntot = sum(1 for m in an.measurements for a in m.planned.axes)
     if ntot:
         # "0 of 3 met" alone reads as three failures: say how many could not test the criterion (the
         # per-axis lines above the count say why, so it is not said twice)
-        untestable = sum(1 for m in an.measurements for a in m.axes
+        untestable = sum(1 for m in an.measurements for a in m.planned.axes
                          if m.results[a].verdict in ("degenerate", "below-noise", "no-data"))
         out.append(f"{nres} of {ntot} measured axis readings met the {an.criterion.fraction * 100:g} % criterion at the "
                    f"{an.criterion.k_sigma:g}σ confidence bound"
@@ -257,12 +257,13 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
 def design_lines(an: Analysis) -> list[str]:
     """What the estimates are and what the dead band's history made of them (from the measurements)."""
     out = []
-    back = [m for m in an.measurements if m.design == "before-after-back"]
+    back = [m for m in an.measurements if m.planned.design == "before-after-back"]
     if back:
         out.append(f"{_plural(len(back), 'measurement')} used the before-after-back design: the difference is "
                    "after − (w₁·before + w₂·back), the reference interpolated to the after window, which cancels "
                    "a linear drift; σ is that of the three windows' estimate.")
-    odd = [(m, a, m.history[a]) for m in an.measurements for a in m.axes if m.history.get(a) in ("continuation", "reversal")]
+    odd = [(m, a, m.planned.history[a]) for m in an.measurements for a in m.planned.axes
+           if m.planned.history.get(a) in ("continuation", "reversal")]
     if odd:
         kinds = sorted({k for _, _, k in odd})
         out.append(f"{_plural(len(odd), 'measured axis reading')} followed {' or '.join('a ' + k for k in kinds)} of "

@@ -137,16 +137,17 @@ def plan_figures(result: dict, run, samples, an, station) -> FigurePlan:
         # no point to draw (every reading degenerate, as in the 8-step): no figure, next to no time
         points = any(_increment_points(an, a, an.criterion.k_sigma) for a in AXES)
         jobs.append(Job("increments", increments_figure, (an,), cost=2.0 if points else 0.0))
-        by_id = {m.id: m for m in an.measurements}
+        by_id = {m.planned.id: m for m in an.measurements}
         groups = [[by_id[i] for i in g.measurement_ids] for g in an.groups]
         for ms in groups[:MAX_SERIES]:
             ms = [m for m in ms if (m.before and m.before.n) or (m.after and m.after.n)]
             if not ms:
                 continue  # no samples: the tables say no-data, an empty figure would add nothing
-            key = f"series-{ms[0].id}"
+            key = f"series-{ms[0].planned.id}"
             shown = shown_repeats(ms)
             series.append((key, ms, shown))
-            jobs.append(Job(key, series_figure, (samples, shown), cost=float(len(shown) * max(1, len(ms[0].axes)))))
+            cost = float(len(shown) * max(1, len(ms[0].planned.axes)))
+            jobs.append(Job(key, series_figure, (samples, shown), cost=cost))
     if station is not None and an.measurements:
         bound = _bound_g(run)
         for i, (move, axes, ms) in enumerate(map_cases(an)[:MAX_MAPS]):
@@ -227,7 +228,7 @@ def draw(job):
 
 
 def _ids(ms) -> str:
-    return f"#{ms[0].id}" if len(ms) == 1 else f"#{ms[0].id}–#{ms[-1].id}"
+    return f"#{ms[0].planned.id}" if len(ms) == 1 else f"#{ms[0].planned.id}–#{ms[-1].planned.id}"
 
 
 def shown_repeats(ms) -> list:
@@ -241,7 +242,7 @@ def shown_repeats(ms) -> list:
 def series_caption(ms, shown=None) -> str:
     """The one caption of a time-series figure: which measurement(s), where in the procedure, and
     which of the group's repeats are drawn when not all are."""
-    m0 = ms[0]
+    m0 = ms[0].planned
     label = f" “{m0.label}”" if m0.label else ""
     if len(ms) == 1:
         return f"Measurement #{m0.id}{label}: step {m0.step}, repeat {m0.repeat}."
@@ -249,9 +250,9 @@ def series_caption(ms, shown=None) -> str:
             "(as the paper's Fig. 4/5).")
     if shown is not None and len(shown) < len(ms):
         first, last = shown[:SERIES_COLS], shown[SERIES_COLS:]
-        text += (f" Drawn: repeats {first[0].repeat}–{first[-1].repeat} ({_ids(first)}) and "
-                 f"{last[0].repeat}–{last[-1].repeat} ({_ids(last)}); the other {len(ms) - len(shown)} are in the "
-                 "tables.")
+        text += (f" Drawn: repeats {first[0].planned.repeat}–{first[-1].planned.repeat} ({_ids(first)}) and "
+                 f"{last[0].planned.repeat}–{last[-1].planned.repeat} ({_ids(last)}); the other "
+                 f"{len(ms) - len(shown)} are in the tables.")
     return text
 
 
@@ -285,7 +286,7 @@ def series_figure(samples, ms) -> str:
     mean. One legend for the figure, above the panels (never on the data); the caption is the report's."""
     if not isinstance(ms, (list, tuple)):
         ms = [ms]
-    axes = [a for a in AXES if a in ms[0].axes] or list(AXES)
+    axes = [a for a in AXES if a in ms[0].planned.axes] or list(AXES)
     ncol = min(len(ms), SERIES_COLS)
     chunks = [ms[i:i + ncol] for i in range(0, len(ms), ncol)]
     nrow = len(axes) * len(chunks)
@@ -300,7 +301,7 @@ def series_figure(samples, ms) -> str:
                     continue
                 m = chunk[col]
                 _series_panel(ax, samples, m, axis, ylabel=(col == 0), columns=int(PAGE_IN * DPI / ncol),
-                              title_prefix=(f"#{m.id} repeat {m.repeat}, " if len(ms) > 1 else ""))
+                              title_prefix=(f"#{m.planned.id} repeat {m.planned.repeat}, " if len(ms) > 1 else ""))
     handles, labels = axs[0, 0].get_legend_handles_labels()
     if handles:
         fig.legend(handles, labels, loc="upper center", ncol=len(handles), bbox_to_anchor=(0.5, 1.0),
@@ -383,7 +384,7 @@ def _increment_points(an, axis: str, k: float) -> list[tuple]:
     pts = []
     for m in an.measurements:
         r = m.results[axis]
-        if axis not in m.axes or r.expected_g is None or r.difference_g is None or r.verdict == "degenerate":
+        if axis not in m.planned.axes or r.expected_g is None or r.difference_g is None or r.verdict == "degenerate":
             continue
         sign = math.copysign(1.0, r.expected_g)
         pts.append((abs(r.expected_g) * 1e6, r.difference_g * sign * 1e6, (r.sigma_g or 0.0) * k * 1e6, r.verdict))
@@ -395,7 +396,7 @@ def increments_figure(an) -> str | None:
     figure, a full-width panel per axis; None when no axis has a point to draw (empty axes would only
     look like a broken figure)."""
     k = an.criterion.k_sigma
-    by_axis = {a: _increment_points(an, a, k) for a in AXES if any(a in m.axes for m in an.measurements)}
+    by_axis = {a: _increment_points(an, a, k) for a in AXES if any(a in m.planned.axes for m in an.measurements)}
     axes = [a for a, pts in by_axis.items() if pts]
     if not axes:
         return None
@@ -452,14 +453,14 @@ def map_cases(an) -> list[tuple[tuple, tuple, list]]:
     measurements: one effective-angle map each."""
     cases: dict = {}
     for m in an.measurements:
-        move = tuple(round(float(m.move_deg.get(f, 0.0)), 12) for f in FRAMES)
-        cases.setdefault((move, tuple(m.axes)), []).append(m)
+        move = tuple(round(float(m.planned.move_deg.get(f, 0.0)), 12) for f in FRAMES)
+        cases.setdefault((move, tuple(m.planned.axes)), []).append(m)
     return [(move, axes, ms) for (move, axes), ms in cases.items()]
 
 
 def _map_frames(move, ms) -> tuple[str, str]:
     """The two frames to map over: the moved ones first, then the one whose angle varies most."""
-    poses = np.array([[float(m.pose_deg.get(f, 0.0)) for f in FRAMES] for m in ms])
+    poses = np.array([[float(m.planned.pose_deg.get(f, 0.0)) for f in FRAMES] for m in ms])
     spread = poses.max(axis=0) - poses.min(axis=0)
     moved = [i for i, v in enumerate(move) if v]
     order = sorted(range(3), key=lambda i: (-(i in moved), -spread[i], -i))
@@ -468,13 +469,13 @@ def _map_frames(move, ms) -> tuple[str, str]:
 
 def _pose_labels(an, ms) -> list[tuple[str, tuple[float, float, float]]]:
     """(label, pose in deg) per repeat group among `ms`: its label, else its measurement numbers."""
-    ids = {m.id for m in ms}
+    ids = {m.planned.id for m in ms}
     out = []
     for g in an.groups:
         mids = [i for i in g.measurement_ids if i in ids]
         if not mids:
             continue
-        first = next(m for m in ms if m.id == mids[0])
+        first = next(m.planned for m in ms if m.planned.id == mids[0])
         nums = f"#{mids[0]}" if len(mids) == 1 else f"#{mids[0]}–#{mids[-1]}"
         verdicts = sorted({g.per_axis[a].verdict for a in g.axes if a in g.per_axis})
         out.append((f"{first.label} ({nums})" if first.label else nums,
@@ -491,12 +492,12 @@ def region_figure(geometry, move, axes, ms, an, bound: float):
     from tiltlab.engine.model.region import region_map, wrap
 
     frames = _map_frames(move, ms)
-    pose0 = np.radians([float(ms[0].pose_deg.get(f, 0.0)) for f in FRAMES])
+    pose0 = np.radians([float(ms[0].planned.pose_deg.get(f, 0.0)) for f in FRAMES])
     mv = np.radians(np.array(move))
     rmap = region_map(geometry, pose0, mv, list(axes), bound, frames, n=361)
     moved = ", ".join(f"{f} by {v * 3600:.3g}″" for f, v in zip(FRAMES, move) if v)
     held = [f for f in FRAMES if f not in frames]
-    held_text = f"{held[0]} held at {float(ms[0].pose_deg.get(held[0], 0.0)):.6g}°" if held else ""
+    held_text = f"{held[0]} held at {float(ms[0].planned.pose_deg.get(held[0], 0.0)):.6g}°" if held else ""
     axes_text = ", ".join(axes)
     if rmap.ok.all():
         return (f"No effective-angle map for the move {moved} on {axes_text}: at every angle of {frames[0]} and "
