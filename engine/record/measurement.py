@@ -24,7 +24,8 @@ class PlannedMeasurement:
     repeat: int  # 1-based
     axes: tuple[str, ...]  # the measured axes
     pose_deg: dict[str, float]  # the commanded pose before the move, every frame
-    move_deg: dict[str, float]  # the commanded step, every frame (0 where the move names none)
+    # the commanded step, every frame, 0 where the move names none (a hand-made event may name only those it moves)
+    move_deg: dict[str, float]
     expected_g: dict[str, float]  # the model's exact increment, every axis, in the station's output convention
     design: str = "before-after"  # or before-after-back (a third window after an excursion back)
     # measured axis -> first-step | continuation | reversal: the input's path since the last slew
