@@ -91,7 +91,7 @@ def _steps_span(a: Analysis, line: int):
 def statement_text(a: Analysis, line: int) -> str | None:
     r = a.result
     step = _steps_span(a, line)
-    measures = [m for m in r.measurements if m.line == line and (m.file in ("", a.path))]
+    measures = [m for m in r.measurements if m.planned.line == line and (m.file in ("", a.path))]
     if step is None and not measures:
         return None
     out = []
@@ -113,15 +113,15 @@ def statement_text(a: Analysis, line: int) -> str | None:
 
 
 def measurement_text(a: Analysis, m) -> str:
-    rep = f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else ""
+    rep = f", repeat {m.planned.repeat}/{m.repeats}" if m.repeats > 1 else ""
     loop = (" (" + ", ".join(f"{k} {v}" if k == "repeat" else f"{k} = {v}" for k, v in m.loop) + ")") if m.loop else ""
-    move = ", ".join(f"{f} {math.degrees(v) * 3600:+.4g}″" for f, v in m.move.items())
-    lines = [f"**measure{rep}{loop}** at {_clock(m.t_s)}: pose {_pose(m.pose)}; move {move}; "
-             f"dwell {m.dwell_s:g} s, design {m.design}; bound {m.bound_g:.3g} g",
+    move = ", ".join(f"{f} {v * 3600:+.4g}″" for f, v in m.planned.move_deg.items() if f in m.moved)
+    lines = [f"**measure{rep}{loop}** at {_clock(m.t_s)}: pose {_pose(dict(zip(FRAMES, m.pose_rad)))}; move {move}; "
+             f"dwell {m.dwell_s:g} s, design {m.planned.design}; bound {m.bound_g:.3g} g",
              "", "| axis | expected increment | σ | prediction |", "|---|---|---|---|"]
     for ax in AXES:
-        sigma = m.sigma_axes_g.get(ax, m.sigma_g) if ax in m.axes else None
-        lines.append(f"| {ax} | {m.increments_g[ax]:+.3e} g | "
+        sigma = m.sigma_axes_g.get(ax, m.sigma_g) if ax in m.planned.axes else None
+        lines.append(f"| {ax} | {m.planned.expected_g[ax]:+.3e} g | "
                      f"{f'{sigma:.2e} g' if sigma else '—'} | {prediction(m, ax, sigma)} |")
     ranges = effective_ranges(a, m)
     if ranges:
@@ -132,36 +132,37 @@ def measurement_text(a: Analysis, m) -> str:
 
 def prediction(m, axis: str, sigma: float | None) -> str:
     """The verdict the check predicts: its status (E410, W451), then the reports' below-noise rule (W452)."""
-    if axis not in m.axes:
+    if axis not in m.planned.axes:
         return "not measured"
     status = m.status.get(axis)
     if status == "exceeds":
         return "exceeds the bound (E410)"
     if status == "degenerate":
         return "degenerate: below the floor (W451)"
-    if sigma and not criteria.decidable(m.increments_g[axis], sigma, K_SIGMA, criteria.FRACTION):
+    if sigma and not criteria.decidable(m.planned.expected_g[axis], sigma, K_SIGMA, criteria.FRACTION):
         return "below the noise: the report cannot judge it (W452)"
     return "decidable by the 50 % criterion"
 
 
 def effective_ranges(a: Analysis, m) -> list[str]:
     """The effective range of each moved frame at the measure's pose, the other frames held."""
-    if a.station is None or not m.move:
+    if a.station is None or not m.moved:
         return []
     from tiltlab.engine.model import region  # the range solve only when a measure is hovered
 
-    pose = [m.pose[f] for f in FRAMES]
-    move = [m.move.get(f, 0.0) for f in FRAMES]
+    pose = m.pose_rad
+    moved = m.move_rad
+    move = [moved.get(f, 0.0) for f in FRAMES]
     out = []
-    for f in m.move:
+    for f in m.moved:
         try:
-            iv = region.effective_intervals(a.station.geometry, pose, move, list(m.axes), m.bound_g, f)
+            iv = region.effective_intervals(a.station.geometry, pose, move, list(m.planned.axes), m.bound_g, f)
         except Exception:  # advisory, as the checker's own use of the solver (E410's message)
             continue
         if iv:
             shown = ", ".join(f"[{math.degrees(lo):.4f}°, {math.degrees(hi):.4f}°]" for lo, hi in iv[:4])
             more = f" and {len(iv) - 4} more" if len(iv) > 4 else ""
-            out.append(f"effective range of {f} at this pose (axes {','.join(m.axes)}, |Δf| ≤ {m.bound_g:.3g} g): "
+            out.append(f"effective range of {f} at this pose (axes {','.join(m.planned.axes)}, |Δf| ≤ {m.bound_g:.3g} g): "
                        f"{shown}{more}")
         else:
             out.append(f"effective range of {f} at this pose: none (no {f} angle keeps every measured axis "
