@@ -96,6 +96,7 @@ class EmulatedStation:
         self.faults = FaultState()
         self._rng = np.random.default_rng(seed + 1)
         self.listeners: list = []  # servers told about drops and kills
+        self.verbs: dict[str, Callable[[list[str]], str]] = {}  # fault commands a server adds
 
     def now(self) -> float:
         return self.clock.now()
@@ -147,6 +148,10 @@ class EmulatedStation:
                     if self.imu is None:
                         return "error: no IMU in this emulator"
                     self.imu.stall(on)
+            elif verb in self.verbs:  # a controller emulator's own faults (drivers/acutrol_emulator.py)
+                answer = self.verbs[verb](args)
+                if answer != "ok":
+                    return answer
             elif verb == "scpi-error":
                 f.scpi_error = (int(args[0]), " ".join(args[1:]) or "Execution error")
             else:

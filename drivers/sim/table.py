@@ -507,17 +507,27 @@ class SimTurntable:
         for cb in self._listeners:
             cb(now)
 
+    def brake(self, frame: str) -> None:
+        """Brake one frame to rest at its max_accel (a controller that stops one axis, as the
+        ACUTROL's Mode Off does); the stopping point becomes its setpoint."""
+        self._check_open()
+        self._brake(self._frame_index(frame))
+
     def _brake_all(self) -> None:
+        for i in range(len(self._frames)):
+            self._brake(i)
+
+    def _brake(self, i: int) -> None:
         now = self.clock.now()
-        for i, f in enumerate(self._frames):
-            if now < f.t_arrive:
-                # Brake the planned path; the ringing rides on top and decays by itself.
-                k = max(bisect_right(f.seg_t, now) - 1, 0)
-                dt = now - f.seg_t[k]
-                path_p = f.seg_p[k] + f.seg_v[k] * dt + 0.5 * f.seg_a[k] * dt * dt
-                path_v = f.seg_v[k] + f.seg_a[k] * dt
-                stop = path_p + path_v * abs(path_v) / (2.0 * f.g.max_accel)
-                self._plan(i, stop, f.g.max_rate)
+        f = self._frames[i]
+        if now < f.t_arrive:
+            # Brake the planned path; the ringing rides on top and decays by itself.
+            k = max(bisect_right(f.seg_t, now) - 1, 0)
+            dt = now - f.seg_t[k]
+            path_p = f.seg_p[k] + f.seg_v[k] * dt + 0.5 * f.seg_a[k] * dt * dt
+            path_v = f.seg_v[k] + f.seg_a[k] * dt
+            stop = path_p + path_v * abs(path_v) / (2.0 * f.g.max_accel)
+            self._plan(i, stop, f.g.max_rate)
 
     def _raise_fault(self, reason: str) -> None:
         if not self._fault:

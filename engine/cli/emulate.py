@@ -2,11 +2,12 @@
 
     tiltlab emulate table-modbus imu --pty --station procedures/stations/lab-modbus.yaml
     tiltlab emulate table-scpi imu --station procedures/stations/lab-scpi.yaml
+    tiltlab emulate table-acutrol --dialect act2000 --station procedures/stations/lab-acutrol.yaml
 
-Services: `table-modbus`, `table-scpi` (at most one table) and `imu`. Several services in one process
+Services: `table-modbus`, `table-scpi`, `table-acutrol` (at most one table) and `imu`. Several services in one process
 share one simulated turntable, so the IMU sees the pose the table emulator is commanded to. On
 start-up one line per service gives its address (`table-modbus 127.0.0.1:5020`,
-`table-scpi socket://127.0.0.1:5025`, `imu /dev/pts/7` or `imu socket://127.0.0.1:5030`), then
+`table-scpi socket://127.0.0.1:5025`, `table-acutrol socket://127.0.0.1:9878`, `imu /dev/pts/7` or `imu socket://127.0.0.1:5030`), then
 `control 127.0.0.1:PORT` (the fault-injection channel) and `ready`; a test reads these lines.
 Faults can also be scheduled from the command line (--fault-after, --kill-after, ...).
 """
@@ -23,7 +24,7 @@ import click
 
 from tiltlab.engine.cli.main import report_errors
 
-SERVICES = ("table-modbus", "table-scpi", "imu")
+SERVICES = ("table-modbus", "table-scpi", "table-acutrol", "imu")
 SHUTDOWN_BUDGET = 0.5  # s from SIGTERM / Ctrl-C to the servers given up on
 
 
@@ -39,7 +40,7 @@ def _default_station() -> Path | None:
 
 
 @click.command(name="emulate", help=(
-    "Serve an emulated turntable (table-modbus or table-scpi) and/or IMU (imu) on loopback, running the "
+    "Serve an emulated turntable (table-modbus, table-scpi or table-acutrol) and/or IMU (imu) on loopback, running the "
     "simulator's physics in real time; services in one process share one simulated table. Prints one "
     "line per service with its address, the control channel's address, and 'ready'.\n\n"
     "Example: tiltlab emulate table-modbus imu --pty --station procedures/stations/lab-modbus.yaml"))
@@ -48,10 +49,18 @@ def _default_station() -> Path | None:
               help="Station file: its frames, IMU model and sim sections are the physics; its register map / "
                    "SCPI axes / IMU format are what the emulators speak. Default: procedures/stations/lab-modbus.yaml.")
 @click.option("--host", default="127.0.0.1", show_default=True, help="Address to bind (loopback unless you mean it).")
-@click.option("--port", type=int, default=None, help="Table port (default 5020 Modbus, 5025 SCPI; 0 = any free port).")
+@click.option("--port", type=int, default=None,
+              help="Table port (default 5020 Modbus, 5025 SCPI, 9878 ACUTROL; 0 = any free port).")
 @click.option("--imu-port", type=int, default=5030, show_default=True, help="IMU TCP port when not on a pty (0 = any).")
 @click.option("--pty", "imu_pty", is_flag=True, help="Stream the IMU on a pty instead of a TCP port.")
-@click.option("--scpi-pty", is_flag=True, help="Serve the SCPI table on a pty instead of a TCP port.")
+@click.option("--scpi-pty", is_flag=True, help="Serve the SCPI or ACUTROL table on a pty instead of a TCP port.")
+@click.option("--dialect", type=click.Choice(["acl3000", "act2000"]), default=None,
+              help="table-acutrol: the controller's language (default: the station's table.dialect, else acl3000).")
+@click.option("--framing", type=click.Choice(["prefixed-le", "prefixed-be", "line"]), default=None,
+              help="table-acutrol: the reply framing (default: the station's table.framing, else prefixed-le).")
+@click.option("--interlock-open-after", type=float, default=None,
+              help="table-acutrol: open the hardware interlock of --interlock-axis after S seconds.")
+@click.option("--interlock-axis", type=int, default=1, show_default=True, help="The axis --interlock-open-after opens.")
 @click.option("--rtu", is_flag=True, help="Serve the Modbus table as RTU on a pty pair (prints the driver's end).")
 @click.option("--format", "fmt", type=click.Choice(["ascii", "binary"]), default=None,
               help="IMU frame format (default: the station's imu.format, else binary).")
@@ -72,7 +81,8 @@ def _default_station() -> Path | None:
               help="Serve under SCHED_FIFO at priority PRIO (1-99; 10 is plenty), every service thread; refused "
                    "with exit status 1 if the system does not allow it (docs/runtime.md).")
 @report_errors
-def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu, fmt, control_port, seed, corrupt,
+def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dialect, framing, interlock_open_after,
+            interlock_axis, rtu, fmt, control_port, seed, corrupt,
             fault_after, fault_reason, stall_after, stall_for, drop_after, drop_for, kill_after, duration, record,
             sched_fifo):
     from tiltlab.drivers.emulators import (
@@ -87,7 +97,7 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
     services = list(dict.fromkeys(services))
     tables = [s for s in services if s.startswith("table-")]
     if len(tables) > 1:
-        raise click.UsageError("one table per emulator process (table-modbus or table-scpi)")
+        raise click.UsageError("one table per emulator process (table-modbus, table-scpi or table-acutrol)")
     if station_path is None:
         default = _default_station()
         if default is None:
@@ -133,6 +143,19 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
             srv = ScpiTableServer(emu, host=host, port=5025 if port is None else port, pty=scpi_pty, axes=axes).start()
             started.append(srv)
             announce(f"table-scpi {srv.url}")
+        if "table-acutrol" in services:
+            from tiltlab.drivers.acutrol_emulator import AcutrolServer
+
+            axes = None
+            if station.table_driver == "acutrol":
+                from tiltlab.drivers.acutrol.table import AcutrolConfig
+
+                cfg = AcutrolConfig.from_settings(station.table)
+                axes, dialect, framing = cfg.axes, dialect or cfg.dialect, framing or cfg.framing
+            srv = AcutrolServer(emu, dialect or "acl3000", framing or "prefixed-le", host=host,
+                                port=9878 if port is None else port, pty=scpi_pty, axes=axes).start()
+            started.append(srv)
+            announce(f"table-acutrol {srv.url} {srv.controller.dialect}")
         if "imu" in services:
             if fmt is None:
                 fmt = "binary"
@@ -167,6 +190,8 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
         schedule.append((drop_after, f"drop table {drop_for}"))
     if kill_after is not None:
         schedule.append((kill_after, "kill table"))
+    if interlock_open_after is not None:
+        schedule.append((interlock_open_after, f"interlock open {interlock_axis}"))
     for at, cmd in schedule:
         t = threading.Timer(at, emu.apply, args=(cmd,))
         t.daemon = True

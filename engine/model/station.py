@@ -262,7 +262,7 @@ class Station:
         return self.table_driver == "sim" and self.imu_driver == "sim"
 
 
-TABLE_DRIVERS = ("sim", "modbus", "scpi")
+TABLE_DRIVERS = ("sim", "modbus", "scpi", "acutrol")
 IMU_DRIVERS = ("sim", "serial")
 
 
