@@ -1,7 +1,7 @@
 """Build a station's drivers, and check their settings without building them.
 
 Drivers are registered by name. The simulator ("sim") is built in; the hardware drivers register
-themselves when their module is imported ("modbus", "scpi" for the table, "serial" for the IMU), and
+themselves when their module is imported ("modbus", "scpi", "acutrol" for the table, "serial" for the IMU), and
 the factory imports those modules on first use, so `tiltlab check` on a simulated station never loads
 pymodbus or pyserial.
 
@@ -70,6 +70,7 @@ _IMU: dict[str, DriverEntry] = {}
 _MODULES = {
     ("table", "modbus"): "tiltlab.drivers.modbus_table",
     ("table", "scpi"): "tiltlab.drivers.scpi_table",
+    ("table", "acutrol"): "tiltlab.drivers.acutrol.table",
     ("imu", "serial"): "tiltlab.drivers.serial_imu",
 }
 
