@@ -235,3 +235,38 @@ def test_a_transcript_replays_as_a_fixture(tmp_path, rig):
         other.move_to("inner", math.radians(3))  # enable() skipped: not the recorded message
     assert "recorded" in replay.mismatch
     other.close()
+
+
+def test_the_safe_state_is_retried_until_the_link_comes_back():
+    st = station()
+    emu = EmulatedStation(st, with_imu=False)
+    server = AcutrolServer(emu, "acl3000", port=0).start()
+    try:
+        table = AcutrolTable(st, None, _config(st, server.url, retries=0, safe_retry=5.0))
+        table.connect()
+        table.enable()
+        table.move_to("outer", math.radians(60))
+        emu.apply("drop table 0.6")
+        table.stop()  # sent once the link is back
+        assert table.safe_attempts, "the first attempts met the dropped link"
+        assert {ax.mode for ax in server.controller.axes.values()} == {"Off"}
+        assert wait_for(emu.table.at_rest)
+        table.close()
+    finally:
+        server.stop()
+
+
+def test_the_safe_state_retry_is_bounded():
+    st = station()
+    emu = EmulatedStation(st, with_imu=False)
+    server = AcutrolServer(emu, "acl3000", port=0).start()
+    try:
+        table = AcutrolTable(st, None, _config(st, server.url, retries=0, safe_retry=0.5))
+        table.connect()
+        emu.apply("kill table")
+        with pytest.raises(DriverFault) as e:
+            table.stop()
+        assert "could not be sent in 0.5 s" in str(e.value) and len(table.safe_attempts) >= 2
+        table.close()
+    finally:
+        server.stop()
