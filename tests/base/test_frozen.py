@@ -12,10 +12,6 @@ from hypothesis import strategies as st
 
 from tiltlab.engine.base import frozen as records  # noqa: F401  (imports every module of `check`'s path)
 from tiltlab.engine.core import devices as protocols  # noqa: F401  (TableStatus, ImuBatch: the runtime's records)
-from tiltlab.engine.core.check import checker
-from tiltlab.engine.model import calibration_fit as calibration
-from tiltlab.reports.analysis import allan, journal, samples
-from tiltlab.reports.analysis import measurements as analysis
 from tiltlab.reports.render import tables  # noqa: F401  (the report's records)
 
 CLASSES = list(records.FROZEN)
