@@ -9,7 +9,6 @@
       timeout: 0.5 s
       retries: 1
       transcript: run.acl.jsonl   # optional: record every message and reply (drivers/acutrol/transcript.py)
-      safe_retry: 5 s             # how long the safe state is retried while the link comes back
 
 Each call is one message (commands chained with ';') and one reply, whose code is checked: a
 non-zero code raises DriverFault naming the message, the code and the controller's text, and nothing
@@ -20,9 +19,9 @@ absolute position demands in Position mode, entered only with the rate demand at
 move from an unknown setpoint is a Deltaposition (acl3000) sent once and never again on a retry, or
 on act2000 an absolute demand from the position read back. The safe state (`stop`, `hold`) is a
 rate-zero hold: Mode Off on every axis in one message (acl3000), a zero rate demand in RRate mode
-(act2000); `disable` opens the interlocks. A safe-state message whose link is down is sent again,
-reconnecting, until `safe_retry` has passed; every failed attempt is kept in `safe_attempts` and
-named in the fault when the bound runs out.
+(act2000); `disable` opens the interlocks. A message that cannot reach the controller after the
+retries raises LinkLost, and `reopen()` closes the link for the next message to open afresh: the
+engine's safe state retries its commands so, bounded and journalled (station `safe_state_retry`).
 """
 
 from __future__ import annotations
@@ -35,7 +34,7 @@ from dataclasses import dataclass
 from tiltlab.drivers.acutrol import framing as fr
 from tiltlab.drivers.acutrol import status as st
 from tiltlab.drivers.acutrol.language import DIALECTS, format_number
-from tiltlab.engine.core.devices import DriverFault, TableStatus
+from tiltlab.engine.core.devices import DriverFault, LinkLost, TableStatus
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import Settings, Station
@@ -56,7 +55,6 @@ class AcutrolConfig:
     retries: int
     axes: dict[str, int]
     transcript: str | None
-    safe_retry: float = 5.0
 
     @classmethod
     def from_settings(cls, s: Settings) -> "AcutrolConfig":
@@ -72,9 +70,7 @@ class AcutrolConfig:
         if len(set(axes.values())) != 3 or not all(1 <= n <= 6 for n in axes.values()):
             raise ax.error(None, "E206", f"{ax.where}: each frame needs its own axis number, 1 to 6")
         transcript = s.string("transcript")
-        safe_retry = s.ranged("safe_retry", u.TIME, "5 s")
-        return cls(dialect, os.environ.get(ENV_PORT) or port, framing, baud, timeout, retries, axes, transcript,
-                   safe_retry)
+        return cls(dialect, os.environ.get(ENV_PORT) or port, framing, baud, timeout, retries, axes, transcript)
 
 
 class _NoReply(Exception):
@@ -99,7 +95,6 @@ class AcutrolTable:
         self._setpoint_deg: dict[str, float | None] = dict.fromkeys(FRAMES)
         self._mode: dict[str, str | None] = dict.fromkeys(FRAMES)  # what the driver last set
         self._p_rate: dict[str, float | None] = dict.fromkeys(FRAMES)  # position-mode rate limit, deg/s
-        self.safe_attempts: list[str] = []  # failed attempts of the last safe-state message
         self._recorder = None
         if self.config.transcript:
             from tiltlab.drivers.acutrol.transcript import Recorder
@@ -184,7 +179,7 @@ class AcutrolTable:
                     raise _NoReply(f"the link was lost after sending ({err})") from None
                 if attempt < self.config.retries:
                     time.sleep(0.02)
-        raise DriverFault(f"acutrol {self.config.port} stopped answering ({message!r}; "
+        raise LinkLost(f"acutrol {self.config.port} stopped answering ({message!r}; "
                           f"{self.config.retries + 1} attempts, timeout {self.config.timeout:g} s): {err}")
 
     def _answers(self, message: str, n: int) -> list[str]:
@@ -390,25 +385,9 @@ class AcutrolTable:
         return self._chain(":Demand:Rate", [f"{a},0" for a in axes]) + ";:" + self._chain("Mode:RRate", axes)
 
     def stop(self) -> None:
-        """The rate-zero hold on every axis in one message (one controller frame), retried while the
-        link comes back, for at most `safe_retry`; a refusal by the controller is not retried."""
+        """The rate-zero hold on every axis in one message (one controller frame)."""
         self._forget()
-        self.safe_attempts = []
-        deadline = time.monotonic() + self.config.safe_retry
-        while True:
-            try:
-                self._exchange(self._safe_message())
-                break
-            except DriverFault as e:
-                if "refused: code" in str(e):
-                    raise
-                self.safe_attempts.append(str(e))
-                self._close_line()
-                if time.monotonic() >= deadline:
-                    raise DriverFault(f"acutrol {self.config.port}: the safe state could not be sent in "
-                                      f"{self.config.safe_retry:g} s ({len(self.safe_attempts)} attempts; "
-                                      f"last: {e})") from None
-                time.sleep(min(0.1, max(deadline - time.monotonic(), 0.0)))
+        self._exchange(self._safe_message())
         mode = "Off" if self.dialect == "acl3000" else "RRate"
         self._mode = dict.fromkeys(FRAMES, mode)
 
@@ -418,6 +397,10 @@ class AcutrolTable:
     def disable(self) -> None:
         self._forget()
         self._exchange(self._chain(":Interlock:Open", [str(self.config.axes[f]) for f in FRAMES]))
+
+    def reopen(self) -> None:
+        """Close the link: the next message opens it again (a socket: a new connection)."""
+        self._close_line()
 
     def close(self) -> None:
         self._close_line()

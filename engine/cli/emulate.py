@@ -155,7 +155,7 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
             srv = AcutrolServer(emu, dialect or "acl3000", framing or "prefixed-le", host=host,
                                 port=9878 if port is None else port, pty=scpi_pty, axes=axes).start()
             started.append(srv)
-            announce(f"table-acutrol {srv.url} {srv.controller.dialect}")
+            announce(f"table-acutrol {srv.url}")
         if "imu" in services:
             if fmt is None:
                 fmt = "binary"
@@ -198,7 +198,8 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
         t.start()
     announce(f"# station {station.name} ({station_path}); faults: "
              + (", ".join(f"{c} at {a:g} s" for a, c in schedule) or "none") + (f"; corrupt {corrupt:g}" if corrupt else "")
-             + (f"; SCHED_FIFO {sched_fifo}" if sched_fifo else ""))
+             + (f"; SCHED_FIFO {sched_fifo}" if sched_fifo else "")
+             + (f"; acutrol {srv.controller.dialect} {srv.framing}" if "table-acutrol" in services else ""))
     announce("ready")
 
     stop = threading.Event()

@@ -34,8 +34,6 @@ RANGES: dict[str, tuple[u.Dim, str, str]] = {
     "timeout": (u.TIME, "1 ms", "60 s"),
     "stale_after": (u.TIME, "1 ms", "60 s"),
     "reconnect_every": (u.TIME, "1 ms", "60 s"),
-    # the ACUTROL's safe state is retried this long while its link comes back; the run waits for it
-    "safe_retry": (u.TIME, "0 s", "60 s"),
 }
 
 # integer settings -> (lowest, highest)

@@ -11,7 +11,7 @@ from tiltlab.drivers.acutrol.table import AcutrolConfig, AcutrolTable
 from tiltlab.drivers.acutrol.transcript import ReplayServer, load
 from tiltlab.drivers.acutrol_emulator import AcutrolServer
 from tiltlab.drivers.emulators import EmulatedStation
-from tiltlab.engine.core.devices import DriverFault, Turntable
+from tiltlab.engine.core.devices import DriverFault, LinkLost, Turntable
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.model.station import parse_station
 
@@ -237,18 +237,22 @@ def test_a_transcript_replays_as_a_fixture(tmp_path, rig):
     other.close()
 
 
-def test_the_safe_state_is_retried_until_the_link_comes_back():
+def test_a_lost_link_is_link_lost_and_reopen_brings_it_back():
+    """The engine's safe state retries on LinkLost after reopen() (engine/core/run/executor.py)."""
     st = station()
     emu = EmulatedStation(st, with_imu=False)
     server = AcutrolServer(emu, "acl3000", port=0).start()
     try:
-        table = AcutrolTable(st, None, _config(st, server.url, retries=0, safe_retry=5.0))
+        table = AcutrolTable(st, None, _config(st, server.url, retries=0))
         table.connect()
         table.enable()
         table.move_to("outer", math.radians(60))
         emu.apply("drop table 0.6")
-        table.stop()  # sent once the link is back
-        assert table.safe_attempts, "the first attempts met the dropped link"
+        with pytest.raises(LinkLost):
+            table.stop()
+        wait_for(lambda: emu.now() > emu.faults.table_dropped_until)
+        table.reopen()
+        table.stop()
         assert {ax.mode for ax in server.controller.axes.values()} == {"Off"}
         assert wait_for(emu.table.at_rest)
         table.close()
@@ -256,17 +260,16 @@ def test_the_safe_state_is_retried_until_the_link_comes_back():
         server.stop()
 
 
-def test_the_safe_state_retry_is_bounded():
+def test_a_refusal_is_not_link_lost():
     st = station()
     emu = EmulatedStation(st, with_imu=False)
     server = AcutrolServer(emu, "acl3000", port=0).start()
     try:
-        table = AcutrolTable(st, None, _config(st, server.url, retries=0, safe_retry=0.5))
+        table = AcutrolTable(st, None, _config(st, server.url))
         table.connect()
-        emu.apply("kill table")
         with pytest.raises(DriverFault) as e:
-            table.stop()
-        assert "could not be sent in 0.5 s" in str(e.value) and len(table.safe_attempts) >= 2
+            table.move_to("outer", 0.1)  # interlocks open: refused, not a lost link
+        assert not isinstance(e.value, LinkLost)
         table.close()
     finally:
         server.stop()

@@ -121,7 +121,7 @@ class Emulator:
 def env_for(emu: Emulator):
     env = dict(os.environ)
     env["TILTLAB_IMU_PORT"] = emu.addr["imu"]
-    table = emu.addr.get("table-modbus") or emu.addr.get("table-scpi")
+    table = emu.addr.get("table-modbus") or emu.addr.get("table-scpi") or emu.addr.get("table-acutrol")
     env["TILTLAB_TABLE_PORT"] = table.rsplit(":", 1)[1] if "table-modbus" in emu.addr else table
     return env
 
@@ -463,7 +463,11 @@ LINK_SETUPS = {
     "modbus": ("lab-modbus", ("table-modbus", "imu", "--pty", "--port", 0), 1.5),
     "scpi-tcp": ("lab-scpi", ("table-scpi", "imu", "--port", 0, "--imu-port", 0), 1.5),
     "scpi-pty": ("lab-scpi", ("table-scpi", "imu", "--scpi-pty", "--imu-port", 0), 3.0),
+    "acutrol-tcp": ("lab-acutrol", ("table-acutrol", "imu", "--port", 0, "--imu-port", 0), 1.5),
 }
+
+
+LINK_LOST = r"((modbus|scpi) table|acutrol) .* stopped answering"
 
 
 def tries(run_dir):
@@ -480,7 +484,7 @@ def test_a_table_link_back_in_time_gets_the_safe_states_stop(tmp_path, setup):
     code, run_dir, output, emu = fault_run(tmp_path, station, args, lambda emu: emu.send(f"drop table {down}"),
                                            when=lambda pose: pose["middle"] > 5, procedure=SLOW_MOVE_PROCEDURE)
     assert code != 0, output
-    assert_safe_state(run_dir, "faulted", r"(modbus|scpi) table .* stopped answering")
+    assert_safe_state(run_dir, "faulted", LINK_LOST)
     middle = float(re.search(r"middle=(\S+)", emu.after)[1])
     assert "moving=0" in emu.after and middle < 80, emu.after  # stopped where the stop came, not at 90
     stop = [e for e in tries(run_dir) if e["action"] == "stop"]
@@ -490,7 +494,7 @@ def test_a_table_link_back_in_time_gets_the_safe_states_stop(tmp_path, setup):
     assert_no_sample_lost(run_dir)
 
 
-@pytest.mark.parametrize("setup", ["modbus", "scpi-pty"])
+@pytest.mark.parametrize("setup", ["modbus", "scpi-pty", "acutrol-tcp"])
 def test_a_table_link_that_never_comes_back_is_given_up_after_the_bound(tmp_path, setup):
     """The link drops for good: the stop is tried for the station's safe_state_retry (2 s here)
     and given up; the record says so, with every try, and keeps every sample to the end."""
@@ -501,7 +505,7 @@ def test_a_table_link_that_never_comes_back_is_given_up_after_the_bound(tmp_path
     code, run_dir, output, emu = fault_run(tmp_path, station, args, lambda emu: emu.send("drop table"),
                                            when=lambda pose: pose["middle"] > 5, procedure=SLOW_MOVE_PROCEDURE)
     assert code != 0, output
-    assert_safe_state(run_dir, "faulted", r"(modbus|scpi) table .* stopped answering", safe_ok=False)
+    assert_safe_state(run_dir, "faulted", LINK_LOST, safe_ok=False)
     events = journal(run_dir)
     (fault,) = [e for e in events if e.get("event") == "fault"]
     (safe,) = [e for e in events if e.get("event") == "safe_state"]
