@@ -41,7 +41,6 @@ from tiltlab.drivers.emulators import HOST, EmulatedStation, ScpiTableServer
 from tiltlab.engine.model.gimbal import FRAMES
 
 DEG = math.pi / 180.0
-FAR = 1.0e6  # rad: the target a rate demand slews toward (a continuous axis never reaches it)
 MODE_LETTERS = {"P": "Position", "R": "Rate", "A": "ARate", "O": "Off"}
 ERROR_QUEUE_MAX = 32
 
@@ -259,12 +258,7 @@ class AcutrolController:
             if abs(v) > lim * (1 + 1e-9):
                 raise AclError(E_LIMIT, f"{c.text!r}: {v:g} exceeds the rate-mode rate limit {lim:g}")
             ax.rate_demand_deg = v
-            g = self.emu.station.gimbal(ax.frame)
-            here = t.status().positions[ax.frame]
-            far = here + math.copysign(FAR, v)
-            if g.travel is not None:
-                far = g.travel[1] if v > 0 else g.travel[0]
-            t.move_to(ax.frame, far, abs(v) * DEG)
+            t.rotate(ax.frame, v * DEG)
             return None
         raise AclError(E_COMMAND, f"{c.text!r}: :Demand:{what} is not served by this emulator")
 

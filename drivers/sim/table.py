@@ -250,6 +250,9 @@ def trapezoid(t0: float, p0: float, v0: float, target: float, vmax: float, amax:
     return segs, t
 
 
+ROTATE_FAR = 1.0e6  # rad: where a continuous frame in rate mode is headed (some 4.4 years at 20 deg/s)
+
+
 class SimTurntable:
     """drivers.protocols.Turntable on simulated physics (see the module docstring).
 
@@ -506,6 +509,26 @@ class SimTurntable:
         self._rev += 1
         for cb in self._listeners:
             cb(now)
+
+    def rotate(self, frame: str, rate: float) -> None:
+        """Rate mode: the frame accelerates at its max_accel to `rate` (rad/s, signed) and keeps it
+        (a limited frame until the end of its travel); refused like a move (the fault bit) when the
+        rate exceeds max_rate or the table is disabled. A zero rate brakes the frame to rest."""
+        self._check_open()
+        i = self._frame_index(frame)
+        rate = float(rate)
+        if rate == 0.0:
+            self._brake(i)
+            return
+        g = self.station.gimbals[i]
+        now = self.clock.now()
+        here, _ = self._frames[i].eval(now)
+        if g.travel is not None:
+            target = g.travel[1] if rate > 0 else g.travel[0]
+        else:  # a target the frame never reaches: it turns at `rate` until told otherwise
+            target = here + math.copysign(ROTATE_FAR, rate)
+        self._command(i, target, abs(rate) if math.isfinite(rate) else rate,
+                      f"rotate {frame} at {rate / _DEG:.6f} deg/s")
 
     def brake(self, frame: str) -> None:
         """Brake one frame to rest at its max_accel (a controller that stops one axis, as the
