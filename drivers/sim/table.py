@@ -254,7 +254,7 @@ ROTATE_FAR = 1.0e6  # rad: where a continuous frame in rate mode is headed (some
 
 
 class SimTurntable:
-    """drivers.protocols.Turntable on simulated physics (see the module docstring).
+    """engine.core.devices.Turntable on simulated physics (see the module docstring).
 
     Commands are refused by raising the fault bit (never by an exception), as a motion controller
     would: a target beyond travel, a rate above the frame's limit, a move while disabled. A fault

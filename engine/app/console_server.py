@@ -11,7 +11,7 @@ whose `Host` is not the address or name the server was bound to is refused (421,
 a DNS-rebinding page must not read the snapshot).
 
 Each measurement's verdict is decided off the scan thread, as soon as its event arrives: the tail of
-samples.rec (flushed before the event is written) through reports/analysis.analyse_measurement, the
+samples.rec (flushed before the event is written) through reports/analysis/measurements.analyse_measurement, the
 same function the report uses, so the page shows the verdict the report will give.
 """
 
@@ -104,7 +104,7 @@ def measurement_verdicts(run_dir: Path, rec: dict, rate: float | None) -> dict:
     m = analyse_measurement(rec, samples, rate)
     return {a: {"verdict": r.verdict, "ratio": _num(r.ratio), "difference_g": _num(r.difference_g),
                 "expected_g": _num(r.expected_g), "sigma_g": _num(r.sigma_g)}
-            for a, r in m.results.items() if a in m.axes}
+            for a, r in m.results.items() if a in m.planned.axes}
 
 
 def _num(v):

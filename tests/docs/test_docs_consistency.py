@@ -268,3 +268,142 @@ def test_the_index_write_limits_docs_history_states_are_the_indexers():
     assert f"{history.WRITE_CONNECT_TIMEOUT_S:g} s to connect to PostgreSQL" in flat
     assert f"{history.WRITE_STATEMENT_TIMEOUT_S:g} s for each of its statements" in flat
     assert f"{history.WRITE_BUSY_TIMEOUT_S:g} s for a SQLite file another writer has locked" in flat
+
+
+# ------------------------------------------------------------------ the layout the docs describe
+
+PRODUCT_DIRS = ("engine", "drivers", "reports", "testing")
+MAX_MODULES_PER_FOLDER = 16
+# Paths a doc tells the reader to make (an example file, a virtual environment), not the repository's.
+MADE_BY_THE_READER = ("procedures/mine.yaml", "bench/.venv-bluesky", "test_my_procedure.py")
+
+
+def _packages() -> list[tuple[str, str]]:
+    """(folder, import name) of every folder with an __init__.py under the four product folders."""
+    found = []
+    for top in PRODUCT_DIRS:
+        for init in sorted((REPO / top).rglob("__init__.py")):
+            folder = init.parent.relative_to(REPO)
+            found.append((folder.as_posix(), "tiltlab." + ".".join(folder.parts)))
+    return found
+
+
+def _modules(folder: str) -> list[str]:
+    return sorted(p.name for p in (REPO / folder).glob("*.py") if p.name != "__init__.py")
+
+
+def _section(text: str, heading: str) -> str:
+    return text.split(f"\n## {heading}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_every_package_folder_is_listed_in_pyproject():
+    """setuptools installs only the packages pyproject.toml lists: a subpackage left out is missing from
+    an installed tiltlab (pip install -e hides it, the wheel does not)."""
+    toml = _text(REPO / "pyproject.toml")
+    table = toml.split("\n[tool.setuptools]\n", 1)[1].split("\n[", 1)[0]
+    listed = set(re.findall(r'"([\w.]+)"', re.search(r"^packages = \[(.*?)\]", table, re.M | re.S).group(1)))
+    assert listed == {name for _, name in _packages()}
+
+
+def test_no_source_folder_holds_more_than_16_modules():
+    """A folder a newcomer can take in at a glance; past that it wants cutting into subpackages."""
+    folders = {p.parent for top in PRODUCT_DIRS for p in (REPO / top).rglob("*.py")}
+    crowded = {f.relative_to(REPO).as_posix(): len(_modules(f.relative_to(REPO).as_posix())) for f in folders}
+    assert {f: n for f, n in crowded.items() if n > MAX_MODULES_PER_FOLDER} == {}
+
+
+def test_the_readme_names_every_subpackage_and_each_of_its_modules():
+    """README's "What is where" has a row per package (its folder and import name) that names every
+    module the folder holds: it listed the old flat modules after the move to subpackages."""
+    section = _section(_text(REPO / "README.md"), "What is where")
+    rows = {m.group(1): m.group(0) for m in re.finditer(r"^\| `([\w/]+)/` \|.*$", section, re.M)}
+    for folder, name in _packages():
+        assert folder in rows, f"README's What is where has no row for `{folder}/`"
+        assert f"`{name}`" in rows[folder], f"README: the row of `{folder}/` does not give `{name}`"
+        missing = [m for m in _modules(folder) if f"`{m}`" not in rows[folder]]
+        assert not missing, f"README: the row of `{folder}/` does not name {missing}"
+
+
+def test_the_architecture_doc_names_every_subpackage():
+    text = _text(REPO / "docs" / "architecture.md")
+    missing = [name for folder, name in _packages() if name not in text and f"{folder}/" not in text]
+    assert not missing, f"docs/architecture.md does not name {missing}"
+    assert "lint-imports" in text and "docs/architecture.md" in _text(REPO / "README.md")
+
+
+def _named_paths(text: str):
+    """(line, path) of every repository path a doc gives (engine/…, tests/…, bench/…)."""
+    for m in re.finditer(r"(?<![\w./-])((?:engine|drivers|reports|testing|tests|bench|procedures|docs)/[\w./*-]*[\w/])",
+                         text):
+        yield text.count("\n", 0, m.start()) + 1, m.group(1)
+
+
+def test_every_path_a_doc_names_exists():
+    """After the move to subpackages the docs named tests/test_quiet_scans.py, engine/runtime.py …"""
+    stale = []
+    for path in DOCS:
+        for line, named in _named_paths(_text(path)):
+            if named.startswith(MADE_BY_THE_READER):
+                continue
+            if not (any(REPO.glob(named)) if "*" in named else (REPO / named).exists()):
+                stale.append(f"{path.name}:{line}: {named}")
+    assert not stale, "\n".join(stale)
+
+
+def test_every_module_a_doc_names_by_its_file_name_exists():
+    """A bare `runtime.py` or `cli.py` in a doc is a module that was renamed; `file.py::test` names a
+    test that must be in a file of that name."""
+    files = {}
+    for top in PRODUCT_DIRS + ("tests", "bench"):
+        for p in (REPO / top).rglob("*"):
+            if p.suffix in (".py", ".lark"):
+                files.setdefault(p.name, []).append(p)
+    stale = []
+    for path in DOCS:
+        text = _text(path)
+        for m in re.finditer(r"(?<![\w./-])(\w+\.(?:py|lark))(?:::(\w+))?\b", text):
+            name, test = m.groups()
+            where = f"{path.name}:{text.count(chr(10), 0, m.start()) + 1}"
+            if name in MADE_BY_THE_READER:
+                continue
+            if name not in files:
+                stale.append(f"{where}: {name}")
+            elif test and not any(re.search(rf"^(?:def |class )?{test}\b", _text(p), re.M) for p in files[name]):
+                stale.append(f"{where}: {name}::{test}")
+    assert not stale, "\n".join(stale)
+
+
+def test_no_module_is_named_after_an_issue():
+    """A name says what the module does or measures (bench/bench_issue13.py timed the commands)."""
+    named = [p.relative_to(REPO).as_posix() for top in PRODUCT_DIRS + ("tests", "bench")
+             for p in (REPO / top).rglob("*.py") if re.search(r"issue_?\d", p.name)]
+    assert named == []
+
+
+@pytest.mark.parametrize("bench", sorted(p.name for p in (REPO / "bench").glob("bench_*.py")))
+def test_every_bench_answers_help_without_measuring(bench):
+    """The README's Benchmarks section runs each script; `--help` says what it takes and measures
+    nothing (bench_calibration.py died on it, bench_suite.py ran the whole suite)."""
+    r = subprocess.run([sys.executable, str(REPO / "bench" / bench), "--help"], cwd=REPO, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.startswith("usage:"), (r.stdout + r.stderr)[-2000:]
+    assert f"python bench/{bench}" in _section(_text(REPO / "README.md"), "Benchmarks"), f"README's Benchmarks does not list {bench}"
+
+
+def _anchor(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading: lower case, punctuation dropped, spaces as hyphens."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def test_every_link_to_a_heading_lands_on_one():
+    """docs/decisions.md's entries link what superseded them and docs/performance.md's measurements;
+    a renamed heading must not leave a link pointing nowhere."""
+    broken = []
+    for path in DOCS:
+        text = _text(path)
+        for m in re.finditer(r"\]\(([\w./-]*\.md)?#([^)\s]+)\)", text):
+            target = path.parent / m.group(1) if m.group(1) else path
+            heads = {_anchor(h) for h in re.findall(r"^#{1,6} (.+)$", _text(target), re.M)}
+            if m.group(2) not in heads:
+                broken.append(f"{path.name}:{text.count(chr(10), 0, m.start()) + 1}: {m.group(0)}")
+    assert not broken, "\n".join(broken)
