@@ -13,6 +13,8 @@ import time
 class VirtualClock:
     """Time that only moves when the owner says so (`advance`, `sleep_until`)."""
 
+    virtual = True
+
     def __init__(self, t0: float = 0.0):
         self._t = float(t0)
 
@@ -37,6 +39,8 @@ class VirtualClock:
 
 class RealClock:
     """Seconds on the monotonic clock since the clock was created (immune to wall-clock steps)."""
+
+    virtual = False
 
     def __init__(self) -> None:
         self._origin = time.monotonic()

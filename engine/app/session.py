@@ -225,7 +225,7 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
     try:
         if drivers is not None:
             table, imu, clock = drivers
-            realtime = realtime or not hasattr(clock, "advance")
+            realtime = realtime or not clock.virtual
         else:
             if force_sim:  # `tiltlab test`: the station's simulation, in virtual time, whatever its drivers
                 from tiltlab.drivers.clock import VirtualClock

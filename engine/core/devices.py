@@ -79,5 +79,8 @@ class Imu(Protocol):
 class Clock(Protocol):
     """Virtual for simulated stations (the scan loop advances it), real for hardware."""
 
+    # True: time moves only when the scan loop sleeps on it, so the loop may jump over quiet scans
+    virtual: bool
+
     def now(self) -> float: ...
     def sleep_until(self, t: float) -> None: ...

@@ -268,6 +268,47 @@ def test_a_resumed_segment_records_the_same(tmp_path, monkeypatch):
     assert folders[0] == folders[1]
 
 
+class OwnVirtualClock:
+    """A virtual clock that is not drivers/clock.py's: the scan loop knows it by what it says
+    (engine/core/devices.Clock.virtual), not by its type."""
+
+    virtual = True
+
+    def __init__(self):
+        self.t = 0.0
+
+    def now(self):
+        return self.t
+
+    def sleep_until(self, t):
+        self.t = max(self.t, float(t))
+
+
+def test_any_clock_that_says_it_is_virtual_has_its_quiet_scans_skipped(tmp_path, monkeypatch):
+    from tiltlab.engine.app import session
+
+    reads, read = [0], SimImu.read
+
+    def counted(self):
+        reads[0] += 1
+        return read(self)
+
+    monkeypatch.setattr(SimImu, "read", counted)
+    proc_path = write_procedure(tmp_path, "  - start imu\n  - wait 5 s\n  - sample 5 s\n")
+    proc, station = session.load(str(proc_path))
+    out = []
+    for clock in (sim_drivers(station)[2], OwnVirtualClock()):
+        reads[0] = 0
+        table = SimTurntable(station, clock)
+        imu = SimImu(station, table, clock)
+        r = session.start(str(proc_path), out=tmp_path / type(clock).__name__, reports=False, proc=proc,
+                          station=station, drivers=(table, imu, clock))
+        out.append((result_of(r), folder(r.run_dir), reads[0]))
+    (r0, f0, reads0), (r1, f1, reads1) = out
+    assert r0[0] == "completed" and r0 == r1 and f0 == f1
+    assert reads1 == reads0 < r0[8] / 10  # skipped on both (scan by scan: a read a scan)
+
+
 # -- the promises
 
 

@@ -31,7 +31,6 @@ from typing import Callable
 
 import numpy as np
 
-from tiltlab.drivers.clock import VirtualClock
 from tiltlab.engine.core.devices import DriverFault
 from tiltlab.engine.core.interpreter import (
     Interpreter,
@@ -889,7 +888,7 @@ class Executor:
         scans of the 8-step's 26,274, ~20 ms of its ~75 ms).
         Never in real time or paced runs, nor on any driver without `horizon()` (the hardware ones).
         """
-        if not self.coalesce or self.realtime or self.pace or type(self.clock) is not VirtualClock:
+        if not self.coalesce or self.realtime or self.pace or not self.clock.virtual:
             return None
         table_h, imu_h = getattr(self.table, "horizon", None), getattr(self.imu, "horizon", None)
         if table_h is None or imu_h is None:
