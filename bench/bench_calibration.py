@@ -79,7 +79,7 @@ def end_to_end(runs: int) -> None:
     from tiltlab.drivers.clock import VirtualClock
     from tiltlab.drivers.sim.imu import ImuSimParams, SimImu
     from tiltlab.drivers.sim.table import SimTurntable
-    from tiltlab.engine.cli.run import _load, start_run
+    from tiltlab.engine.app import session
     from tiltlab.reports.render.write import write_all
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-cal-"))
@@ -94,7 +94,7 @@ def end_to_end(runs: int) -> None:
     proc_path.write_text(f"tiltlab: 1\nprocedure: tumble\nstation: {tmp / 'truth.yaml'}\n"
                          "params: {dwell: 10 s, settle: 2 s}\nsteps:\n  - start imu\n  - calibrate: tumble 24\n",
                          encoding="utf-8")
-    proc, station = _load(str(proc_path), None)
+    proc, station = session.load(str(proc_path), None)
     p = ImuSimParams.from_station(station)
     m = p.misalignment
     truth = np.concatenate([p.bias, p.scale_factor, [m[0, 1], m[0, 2], m[1, 0], m[1, 2], m[2, 0], m[2, 1]], p.k2])
@@ -105,8 +105,8 @@ def end_to_end(runs: int) -> None:
         table = SimTurntable(station, clock, seed=seed)
         imu = SimImu(station, table, clock, seed=seed)
         out = tmp / f"runs-{seed}"
-        start_run(str(proc_path), out=out, reports=False, proc=proc, station=station, drivers=(table, imu, clock),
-                  seed=seed)
+        session.start(str(proc_path), out=out, reports=False, proc=proc, station=station, drivers=(table, imu, clock),
+                      seed=seed)
         c = write_all(next(out.iterdir()), formats=("json",))["calibration"]
         est.append(flat(c))
         sig.append(flat(c["sigma"]))

@@ -81,8 +81,8 @@ SCRIPT = script(REPO)  # the rows that time this tree only
 
 RUN_CHILD = r"""
 import json, sys
-from tiltlab.engine.cli.run import start_run
-r = start_run(sys.argv[1], out=sys.argv[2], reports=False)
+from tiltlab.engine.app import session
+r = session.start(sys.argv[1], out=sys.argv[2], reports=False)
 hwm = 0
 for line in open("/proc/self/status"):
     if line.startswith("VmHWM:"):
@@ -135,7 +135,7 @@ SCAN_CHILD = r"""
 import json, shutil, sys, time
 from tiltlab.engine.record import run_folder as runfolder
 from tiltlab.engine.core.run import executor as runtime
-from tiltlab.engine.cli.run import start_run
+from tiltlab.engine.app import session
 
 proc, out, runs, coalesce = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1"
 if not coalesce:
@@ -157,7 +157,7 @@ runfolder.SampleWriter.flush = timed(runfolder.SampleWriter.flush)
 rows = []
 for i in range(runs + 1):  # the first run warms up (lazy imports, numpy's first calls)
     inside[0] = 0.0
-    r = start_run(proc, out=f"{out}/{i}", reports=False)
+    r = session.start(proc, out=f"{out}/{i}", reports=False)
     assert r.status == "completed", r.reason
     shutil.rmtree(f"{out}/{i}")
     if i:

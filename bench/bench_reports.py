@@ -83,7 +83,7 @@ def child(mode: str, run_dir: Path, env: dict) -> dict:
 
 def staircase(seeds: int, out: Path) -> None:
     """The shipped staircase (B's, 60-600 s dwells) on the report tests' stations."""
-    from tiltlab.engine.cli.run import start_run
+    from tiltlab.engine.app import session
     from tiltlab.reports.analysis.run import analyse_run
 
     root = Path(__file__).resolve().parent.parent
@@ -94,8 +94,8 @@ def staircase(seeds: int, out: Path) -> None:
             d = out / f"staircase-{r_ug}ug-{seed}"
             d.mkdir(parents=True, exist_ok=True)
             t = time.perf_counter()
-            res = start_run(str(root / "procedures" / "resolution-staircase.yaml"), station_opt=str(station),
-                            out=str(d), seed=seed, reports=False)
+            res = session.start(str(root / "procedures" / "resolution-staircase.yaml"), station_opt=str(station),
+                                out=str(d), seed=seed, reports=False)
             _, _, an, _ = analyse_run(res.run_dir, cache=False)
             b = an.resolution["y"]
             ok += bool(b.brackets_true)

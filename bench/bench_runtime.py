@@ -49,12 +49,12 @@ def twenty_minute_procedure(tmp: Path) -> Path:
 
 
 def bench_8step(tmp: Path) -> None:
-    from tiltlab.engine.cli.run import start_run
+    from tiltlab.engine.app import session
 
     proc = twenty_minute_procedure(tmp)
     ratios, walls = [], []
     for i in range(3):
-        r = start_run(str(proc), out=tmp / f"runs{i}", reports=False)
+        r = session.start(str(proc), out=tmp / f"runs{i}", reports=False)
         assert r.status == "completed", r.reason
         ratios.append(r.station_time_s / r.wall_s)
         walls.append(r.wall_s)
@@ -97,19 +97,19 @@ class _Off:
 
 def bench_scan_cost(tmp: Path) -> float:
     from tiltlab.drivers.clock import VirtualClock
-    from tiltlab.engine.cli.run import _load, start_run
+    from tiltlab.engine.app import session
 
     path = tmp / "wait.yaml"
     path.write_text(f"tiltlab: 1\nprocedure: wait\ntitle: only waits\nstation: {STATION}\n"
                     "interlocks: [\"not table.fault\"]\nsteps:\n  - wait 1200 s\n", encoding="utf-8")
-    proc, station = _load(str(path), None)
+    proc, station = session.load(str(path), None)
     costs = []
     for i in range(3):
         clock = VirtualClock()
-        r = start_run(str(path), out=tmp / f"wait{i}", proc=proc, station=station, reports=False,
-                      drivers=(_PreparedTable(), _Off(), clock))
+        r = session.start(str(path), out=tmp / f"wait{i}", proc=proc, station=station, reports=False,
+                          drivers=(_PreparedTable(), _Off(), clock))
         costs.append(r.wall_s / r.scans * 1e6)
-    sim = start_run(str(path), out=tmp / "wait-sim", proc=proc, station=station, reports=False)
+    sim = session.start(str(path), out=tmp / "wait-sim", proc=proc, station=station, reports=False)
     print(f"engine's own cost per scan (procedure that only waits, {r.scans} scans): "
           f"best {min(costs):5.2f} us   median {statistics.median(costs):5.2f} us")
     print(f"  the same on the simulated table (IMU off):                          "

@@ -16,7 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from tiltlab.engine.cli.run import start_run
+from tiltlab.engine.app import session
 from tiltlab.engine.core.check import checker
 from tiltlab.engine.lang import parser as dsl
 from tiltlab.reports.analysis.run import analyse_run
@@ -28,7 +28,7 @@ def ratios(path: Path, seed: int, work: Path) -> tuple[list[float], list[float]]
     proc = dsl.load_procedure(str(path))
     station = checker.resolve_station(proc, None)
     predicted = checker.check(proc, station).measurements
-    res = start_run(str(path), out=str(work), seed=seed, reports=False)
+    res = session.start(str(path), out=str(work), seed=seed, reports=False)
     run_dir = Path(res.run_dir) if hasattr(res, "run_dir") else max(work.iterdir(), key=lambda p: p.stat().st_mtime)
     _, _, an, _ = analyse_run(run_dir, cache=False)
     out, cross = [], []

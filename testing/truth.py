@@ -35,7 +35,7 @@ def fitted_station(station_file: str | Path, out_dir: str | Path, hold: str = "4
     """A copy of the station whose noise model is measured, not given: procedures/noise-allan.yaml is
     run on it (its own simulator, `hold` long) and the copy's `imu.noise` names that run's result.json
     (`from:`), keeping only the white density that drives the simulator."""
-    from tiltlab.engine.cli.run import start_run
+    from tiltlab.engine.app import session
     from tiltlab.reports.render.write import write_all
 
     out_dir = Path(out_dir)
@@ -46,7 +46,7 @@ def fitted_station(station_file: str | Path, out_dir: str | Path, hold: str = "4
     proc.write_text(text, encoding="utf-8")
     runs = out_dir / "noise-runs"
     runs.mkdir(parents=True, exist_ok=True)
-    start_run(str(proc), station_opt=str(station_file), out=str(runs), seed=seed, reports=False)
+    session.start(str(proc), station_opt=str(station_file), out=str(runs), seed=seed, reports=False)
     run_dir = max(runs.iterdir(), key=lambda p: p.stat().st_mtime)
     write_all(run_dir, plots=False)
     (out_dir / "noise.json").write_text((run_dir / "result.json").read_text(encoding="utf-8"), encoding="utf-8")
@@ -91,11 +91,11 @@ class TruthFigures:
 
 
 def _run(procedure: str, station: str, out: Path, seed: int):
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
     from tiltlab.reports.analysis.run import analyse_run
 
     out.mkdir(parents=True, exist_ok=True)
-    res = start_run(procedure, station_opt=station, out=str(out), seed=seed, reports=False)
+    res = session.start(procedure, station_opt=station, out=str(out), seed=seed, reports=False)
     run_dir = Path(res.run_dir) if hasattr(res, "run_dir") else max(out.iterdir(), key=lambda p: p.stat().st_mtime)
     return analyse_run(run_dir, cache=False)
 

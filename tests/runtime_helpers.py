@@ -56,13 +56,12 @@ def sim_drivers(station, seed: int = 0, t0: float = 0.0):
 def run(proc_path: Path, out: Path, *, station_path: Path | None = None, observer=None, seed: int = 0,
         reports: bool = False):
     """Parse and run on the simulated station; returns (result, table, imu, clock)."""
-    from tiltlab.engine.app.session import load as _load
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
 
-    proc, station = _load(str(proc_path), str(station_path) if station_path else None)
+    proc, station = session.load(str(proc_path), str(station_path) if station_path else None)
     table, imu, clock = sim_drivers(station, seed)
-    result = start_run(str(proc_path), out=out, observer=observer, reports=reports, proc=proc, station=station,
-                       drivers=(table, imu, clock), seed=seed)
+    result = session.start(str(proc_path), out=out, observer=observer, reports=reports, proc=proc, station=station,
+                           drivers=(table, imu, clock), seed=seed)
     return result, table, imu, clock
 
 

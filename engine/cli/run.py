@@ -31,12 +31,6 @@ from tiltlab.engine.app.session import (
     run_resume,
     start,
 )
-
-# The names this module had before engine/app/session.py took the application layer: code written
-# against them (other branches' tests) keeps working; new code uses tiltlab.engine.app.session.
-from tiltlab.engine.app.session import load as _load  # noqa: E402,F401
-from tiltlab.engine.app.session import resume as continue_run
-from tiltlab.engine.app.session import start as start_run
 from tiltlab.engine.cli.main import print_diagnostics, report_errors
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.record import events as journal_events

@@ -134,10 +134,10 @@ def test_a_station_that_references_the_calibration_reads_corrected_values(calibr
     corrected.write_text(text)
     proc = write_procedure(tmp_path, STEPS.replace("tumble 24", "tumble 6"), name="again", station=corrected,
                            params="{dwell: 10 s, settle: 2 s}")
-    from tiltlab.engine.cli.run import start_run
+    from tiltlab.engine.app import session
 
     monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "0")
-    start_run(str(proc), out=tmp_path / "runs", seed=11, reports=True)  # the station's own drivers, wrapped
+    session.start(str(proc), out=tmp_path / "runs", seed=11, reports=True)  # the station's own drivers, wrapped
     again = only_run_dir(tmp_path / "runs")
     start = events(again, "run_start")[0]
     assert start["drivers"]["imu"]["calibration"] == str(run_dir / "calibration.json")

@@ -12,8 +12,9 @@ import pytest
 from rich.console import Console
 from runtime_helpers import run_cli, write_procedure
 
+from tiltlab.engine.app import session
 from tiltlab.engine.app.progress import BarDisplay, Fanout, LineProgress, fit
-from tiltlab.engine.cli.run import PlainObserver, start_run
+from tiltlab.engine.cli.run import PlainObserver
 from tiltlab.engine.lang.parser import load_procedure
 
 LONG_TEXT = ("  - start imu\n"
@@ -33,7 +34,7 @@ def test_the_bar_and_the_live_lines_fit_80_columns_with_the_eta_whole(tmp_path):
     events = PlainObserver(proc, echo=lambda s: None)  # the event lines are not the bar
     with BarDisplay(proc, 40.0, console, events) as obs:
         obs.tick_seconds = 0.0
-        result = start_run(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
+        result = session.start(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
     assert result.status == "completed"
     frames = [ANSI.sub("", line) for line in buf.getvalue().replace("\r", "\n").split("\n")]
     frames = [f for f in frames if f.strip()]
@@ -58,7 +59,7 @@ def test_off_a_terminal_the_progress_line_comes_at_each_step_and_at_a_bounded_ra
     line = LineProgress(proc, 6.5, echo=lambda s: lines.append((time.perf_counter(), s)))
     line.every_s = 0.5
     t0 = time.perf_counter()
-    result = start_run(str(proc_path), out=tmp_path / "runs", observer=Fanout(line), reports=False, pace=2.0)
+    result = session.start(str(proc_path), out=tmp_path / "runs", observer=Fanout(line), reports=False, pace=2.0)
     wall = time.perf_counter() - t0
     assert result.status == "completed"
     texts = [s for _, s in lines]

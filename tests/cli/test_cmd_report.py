@@ -102,9 +102,9 @@ DATA = Path(__file__).parents[1] / "data"
 
 def test_a_real_aborted_run_is_reported_as_such(tmp_path):
     """The runtime calls write_all at the end of every run; an assert stops this one after one measurement."""
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
 
-    res = start_run(str(DATA / "procedures" / "abort-after-one.yaml"), out=str(tmp_path), seed=2)
+    res = session.start(str(DATA / "procedures" / "abort-after-one.yaml"), out=str(tmp_path), seed=2)
     run = Path(res.run_dir)
     result = json.loads((run / "result.json").read_text())  # written by the runtime's call
     assert result["status"] == "aborted" and "forced stop for the report test" in result["reason"]
@@ -127,9 +127,9 @@ def test_a_real_aborted_run_is_reported_as_such(tmp_path):
 
 
 def test_a_killed_run_without_run_end_is_incomplete(tmp_path):
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
 
-    res = start_run(str(DATA / "procedures" / "abort-after-one.yaml"), out=str(tmp_path), seed=3, reports=False)
+    res = session.start(str(DATA / "procedures" / "abort-after-one.yaml"), out=str(tmp_path), seed=3, reports=False)
     run = Path(res.run_dir)
     lines = (run / "journal.jsonl").read_text().splitlines()
     cut = next(i for i, ln in enumerate(lines) if '"event": "check"' in ln)
@@ -146,10 +146,9 @@ def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
     """Kill a staircase inside its loop step (journal cut after two measurements), report, resume: the
     step is re-run, the cut measurements are superseded, and the samples read are all of them (the
     resumed segment appends to samples.rec)."""
-    from tiltlab.engine.app.session import resume as continue_run
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
 
-    res = start_run(str(DATA / "procedures" / "staircase-10ug.yaml"), out=str(tmp_path), seed=5, reports=False)
+    res = session.start(str(DATA / "procedures" / "staircase-10ug.yaml"), out=str(tmp_path), seed=5, reports=False)
     run = Path(res.run_dir)
     lines = (run / "journal.jsonl").read_text().splitlines()
     meas = [i for i, ln in enumerate(lines) if '"event": "measurement"' in ln]
@@ -158,7 +157,7 @@ def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
 
     cut = json.loads(tiltlab("report", run, "--format", "json", "--no-plots").stdout)
     assert cut["status"] == "incomplete" and len(cut["measurements"]) == 2
-    continue_run(run, reports=False)
+    session.resume(run, reports=False)
     p = tiltlab("report", run, "--format", "json", "--no-plots")
     result = json.loads(p.stdout)
     assert result["status"] == "completed" and result["header"]["resumed"] is True
@@ -169,9 +168,9 @@ def test_a_resumed_run_counts_the_rerun_measurements_once(tmp_path):
 
 
 def test_a_run_without_measurements_reports_its_sample_windows(tmp_path):
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
 
-    res = start_run(str(DATA / "procedures" / "sample-windows.yaml"), out=str(tmp_path), seed=1)
+    res = session.start(str(DATA / "procedures" / "sample-windows.yaml"), out=str(tmp_path), seed=1)
     run = Path(res.run_dir)
     result = json.loads((run / "result.json").read_text())  # the runtime's own call of write_all
     assert result["status"] == "completed" and result["measurements"] == [] and result["resolution_g"] == {}
@@ -185,11 +184,11 @@ def test_a_run_without_measurements_reports_its_sample_windows(tmp_path):
 
 
 def test_the_pose_timeline_follows_the_move_commands(tmp_path):
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
     from tiltlab.reports.analysis.journal import read_run
     from tiltlab.reports.render.plots import pose_timeline
 
-    res = start_run(str(DATA / "procedures" / "staircase-10ug.yaml"), out=str(tmp_path), seed=1, reports=False)
+    res = session.start(str(DATA / "procedures" / "staircase-10ug.yaml"), out=str(tmp_path), seed=1, reports=False)
     t, inner = pose_timeline(read_run(res.run_dir))["inner"]
     assert t == sorted(t)
     assert inner.count(5.0) == 4  # the four slews out of the staircase loop
@@ -200,7 +199,7 @@ def test_the_pose_timeline_follows_the_move_commands(tmp_path):
 
 def test_a_failed_expect_of_a_real_run_is_in_the_summary(tmp_path):
     """review-c1 #4: the run goes on after a failed `expect` (exit 0), and the report's Summary says so."""
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
 
     text = (DATA / "procedures" / "abort-after-one.yaml").read_text()
     text = text.replace('  - assert imu.x > 1 g, "forced stop for the report test"\n',
@@ -209,7 +208,7 @@ def test_a_failed_expect_of_a_real_run_is_in_the_summary(tmp_path):
     text = text.replace("station: ../stations/", f"station: {DATA / 'stations'}/")
     proc = tmp_path / "expects.yaml"
     proc.write_text(text)
-    res = start_run(str(proc), out=str(tmp_path / "runs"), seed=2)
+    res = session.start(str(proc), out=str(tmp_path / "runs"), seed=2)
     result = json.loads((Path(res.run_dir) / "result.json").read_text())
     assert result["status"] == "completed"
     assert "1 of 2 expectations failed: line 15, y should be positive." in result["summary"]

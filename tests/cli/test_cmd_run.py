@@ -16,7 +16,7 @@ from runtime_helpers import (
     write_procedure,
 )
 
-from tiltlab.engine.app.session import start as start_run
+from tiltlab.engine.app import session
 from tiltlab.engine.cli.run import RichObserver
 
 
@@ -75,9 +75,9 @@ def test_run_prints_plain_progress_a_summary_and_the_folder(tmp_path):
 
 def test_the_same_seed_gives_the_same_samples(tmp_path):
     proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
-    a = start_run(str(proc), out=tmp_path / "a", seed=5, reports=False)
-    b = start_run(str(proc), out=tmp_path / "b", seed=5, reports=False)
-    c = start_run(str(proc), out=tmp_path / "c", seed=6, reports=False)
+    a = session.start(str(proc), out=tmp_path / "a", seed=5, reports=False)
+    b = session.start(str(proc), out=tmp_path / "b", seed=5, reports=False)
+    c = session.start(str(proc), out=tmp_path / "c", seed=6, reports=False)
     sa, sb, sc = samples(a.run_dir), samples(b.run_dir), samples(c.run_dir)
     assert np.array_equal(sa["az"], sb["az"])
     assert not np.array_equal(sa["az"], sc["az"])
@@ -85,7 +85,7 @@ def test_the_same_seed_gives_the_same_samples(tmp_path):
 
 def test_resume_of_a_completed_run_has_nothing_to_do(tmp_path):
     proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False)
     r = run_cli(["resume", str(result.run_dir)], cwd=tmp_path)
     assert r.returncode == 0 and "already completed" in r.stdout
     assert len(events(result.run_dir, "run_start")) == 1
@@ -135,7 +135,7 @@ def test_the_terminal_display_shows_progress_and_the_live_line(tmp_path):
     console = Console(file=buf, force_terminal=True, width=160)
     with RichObserver(proc, 20.0, console) as obs:
         obs.tick_seconds = 0.0
-        result = start_run(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
+        result = session.start(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
     assert result.status == "completed"
     text = buf.getvalue()
     assert "step 3/4: measure" in text and "ETA" in text
@@ -238,7 +238,7 @@ def test_the_summary_columns_are_named_and_computed_as_in_result_json(tmp_path):
     import json
 
     proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
-    result = start_run(str(proc), out=tmp_path / "runs", seed=2)
+    result = session.start(str(proc), out=tmp_path / "runs", seed=2)
     text = _box(result, proc)
     header = next(ln for ln in text.splitlines() if "expected" in ln and "difference" in ln)
     assert "difference (after − before)" in header and "error (difference − expected)" in header
@@ -295,7 +295,7 @@ def test_the_summary_states_the_result_per_axis_in_one_line(tmp_path):
     from tiltlab.reports.analysis.axis_line import axis_lines
 
     proc = write_procedure(tmp_path, SHORT, name="short", params=PARAMS)
-    result = start_run(str(proc), out=tmp_path / "runs", seed=2)
+    result = session.start(str(proc), out=tmp_path / "runs", seed=2)
     text = _box(result, proc)
     lines = axis_lines(json.loads((result.run_dir / "result.json").read_text()))
     assert [ln.split(":")[0] for ln in lines] == ["y", "z"]
@@ -308,7 +308,7 @@ def test_the_summary_states_the_result_per_axis_in_one_line(tmp_path):
 def test_the_summary_box_counts_expects_that_all_passed(tmp_path):
     steps = EXPECTS.replace("imu.y > 0 g", "imu.y < 0 g")
     proc = write_procedure(tmp_path, steps, name="passes", params=PARAMS)
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False)
     text = _box(result, proc)
     assert "expects failed" not in text and "all 2 passed" in text
 
@@ -361,17 +361,16 @@ def test_a_window_with_less_than_half_its_samples_shows_no_data(tmp_path):
 
     from runtime_helpers import sim_drivers
 
-    from tiltlab.engine.app.session import load as _load
     from tiltlab.engine.cli.run import PlainObserver
     from tiltlab.engine.lang.parser import load_procedure
 
     steps = SHORT.replace("dwell: 2 s", "dwell: 0.6 s")
     path = write_procedure(tmp_path, steps, name="lossy", params=PARAMS)
-    proc, station = _load(str(path), None)
+    proc, station = session.load(str(path), None)
     table, imu, clock = sim_drivers(station)
     link = LossyLink(imu)
-    result = start_run(str(path), out=tmp_path / "runs", observer=LoseFirstWindow(link), proc=proc, station=station,
-                       drivers=(table, link, clock))
+    result = session.start(str(path), out=tmp_path / "runs", observer=LoseFirstWindow(link), proc=proc, station=station,
+                           drivers=(table, link, clock))
     assert result.status == "completed", result.reason
     (m,) = events(result.run_dir, "measurement")
     wins = {w["phase"]: w for w in events(result.run_dir, "window")}
@@ -402,7 +401,7 @@ def test_the_summary_prints_a_reason_with_brackets_as_written(tmp_path):
     """rich reads "[x, y]" as a markup tag and drops it: the reason is text, shown as the run wrote it."""
     steps = "  - start imu\n  - assert imu.y > 0 g, \"axes [x, y] must read [bold] values\"\n"
     proc = write_procedure(tmp_path, steps, name="brackets")
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False)
     assert result.status == "aborted"
     text = _box(result, proc)
     assert "axes [x, y] must read [bold] values" in text
@@ -418,7 +417,7 @@ def test_the_terminal_prints_emoji_codes_in_a_message_as_written(tmp_path):
     proc_path = write_procedure(tmp_path, steps, name="emoji", params=PARAMS)
     console = _console(file=io.StringIO(), force_terminal=True, width=160)  # `tiltlab run`'s, on a terminal
     with RichObserver(load_procedure(proc_path), 2.0, console) as obs:
-        result = start_run(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
+        result = session.start(str(proc_path), out=tmp_path / "runs", observer=obs, reports=False)
     assert result.status == "completed"
     text = console.file.getvalue()
     assert "log: y :warning: at :thumbs_up: [bold] pose [/x]" in text  # the event line
@@ -493,7 +492,7 @@ def test_the_summary_comes_after_result_json_and_before_the_figures_and_the_comm
     def early(result, report):  # what `tiltlab run` prints its summary from, and what is on disk then
         seen.append((report["status"], sorted(p.name for p in result.run_dir.glob("re*"))))
 
-    res = start_run(str(proc), out=str(tmp_path / "runs"), on_result=early)
+    res = session.start(str(proc), out=str(tmp_path / "runs"), on_result=early)
     assert seen == [("completed", ["report.md", "result.json"])]  # report.html (the figures) not yet
     assert (res.run_dir / "report.html").is_file() and res.report["status"] == "completed"
     # and on the terminal: the summary once, then the folder once every report is written

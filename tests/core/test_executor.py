@@ -262,10 +262,10 @@ def test_in_real_time_a_window_holds_the_samples_docs_run_folder_says(tmp_path):
     """In real time the IMU's sample grid is not aligned with the scan that opens a window, so a window
     of D s at R Hz holds D·R samples (floor(D·R) or floor(D·R) + 1 when D·R is not whole), not the
     aligned grid's D·R + 1; the window event's n is what samples.csv has in [t0, t1], both ends in."""
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
 
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 0.2 s\n  - sample 1 s as a\n  - sample 0.5025 s as b\n")
-    result = start_run(str(proc), out=tmp_path / "runs", realtime=True, reports=False)
+    result = session.start(str(proc), out=tmp_path / "runs", realtime=True, reports=False)
     assert result.status == "completed", result.reason
     s = samples(result.run_dir)
     wins = {w["phase"]: w for w in events(result.run_dir, "window")}

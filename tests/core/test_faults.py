@@ -32,7 +32,7 @@ from runtime_helpers import (
 )
 
 from tiltlab.drivers.sim.table import SimTurntable
-from tiltlab.engine.app.session import resume as continue_run
+from tiltlab.engine.app import session
 from tiltlab.engine.core.devices import DriverFault
 from tiltlab.engine.core.run import executor as runtime
 from tiltlab.engine.model.station import load_station
@@ -98,7 +98,7 @@ def record_intact(run_dir, status, source) -> list[dict]:
 def resume_and_complete(run_dir, seed=1):
     station = load_station(run_dir / "station.yaml")
     table, imu, clock = sim_drivers(station, seed)
-    result = continue_run(run_dir, drivers=(table, imu, clock), reports=False)
+    result = session.resume(run_dir, drivers=(table, imu, clock), reports=False)
     assert result.status == "completed", result.reason
     ev = events(run_dir)
     starts = [e for e in ev if e["event"] == "run_start"]
@@ -228,7 +228,7 @@ def test_an_imu_interlock_that_tripped_trips_again_on_resume_before_the_move_bac
     assert result.status == "faulted" and result.source == "interlock" and result.last_completed_step == 3
     station = load_station(result.run_dir / "station.yaml")
     table, imu, clock = sim_drivers(station, 1)  # a fresh simulated table stands at 0: imu.y = 0 g
-    again = continue_run(result.run_dir, drivers=(table, imu, clock), reports=False)
+    again = session.resume(result.run_dir, drivers=(table, imu, clock), reports=False)
     assert again.status == "faulted" and again.source == "interlock", again.reason
     ev = events(result.run_dir)
     start2 = [e for e in ev if e["event"] == "run_start"][1]
@@ -336,10 +336,8 @@ def test_sigkill_between_repeats_keeps_the_completed_repeat_for_the_report(tmp_p
 # ---------------------------------------------------------------- real time: overruns and the watchdog
 
 def test_real_time_keeps_the_scan_period(tmp_path):
-    from tiltlab.engine.app.session import start as start_run
-
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 1 s\n")
-    result = start_run(str(proc), out=tmp_path / "runs", realtime=True, reports=False)
+    result = session.start(str(proc), out=tmp_path / "runs", realtime=True, reports=False)
     assert result.status == "completed", result.reason
     assert events(result.run_dir, "run_start")[0]["realtime"] is True
     assert result.wall_s == pytest.approx(result.station_time_s, abs=0.3)
@@ -355,8 +353,6 @@ def test_the_watchdog_faults_after_consecutive_overruns(tmp_path):
     from tiltlab.drivers.clock import RealClock
     from tiltlab.drivers.sim.imu import SimImu
     from tiltlab.drivers.sim.table import SimTurntable
-    from tiltlab.engine.app.session import load as _load
-    from tiltlab.engine.app.session import start as start_run
 
     class SlowLinkTable(SimTurntable):
         def status(self):
@@ -364,12 +360,12 @@ def test_the_watchdog_faults_after_consecutive_overruns(tmp_path):
             return super().status()
 
     proc_path = write_procedure(tmp_path, "  - start imu\n  - wait 5 s\n")
-    proc, station = _load(str(proc_path), None)
+    proc, station = session.load(str(proc_path), None)
     clock = RealClock()
     table = SlowLinkTable(station, clock)
     imu = SimImu(station, table, clock)
-    result = start_run(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
-                       drivers=(table, imu, clock))
+    result = session.start(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
+                           drivers=(table, imu, clock))
     assert result.status == "faulted" and result.source == "watchdog"
     assert "10 consecutive scan overruns" in result.reason
     assert result.overruns == 10 and result.station_time_s < 1.0
@@ -401,7 +397,7 @@ def test_resume_restores_the_variables_the_earlier_steps_set(tmp_path):
     assert result.status == "aborted" and result.last_completed_step == 3
     station = load_station(result.run_dir / "station.yaml")
     table, imu, clock = sim_drivers(station)
-    again = continue_run(result.run_dir, drivers=(table, imu, clock), reports=False)
+    again = session.resume(result.run_dir, drivers=(table, imu, clock), reports=False)
     assert again.status == "completed", again.reason
     assert math.degrees(table.true_pose()[0]) == pytest.approx(6.0, abs=1 / 3600)
 
@@ -440,11 +436,9 @@ LAB_STEPS = "  - start imu\n  - move middle to 30 deg\n  - sample 0.5 s as level
 
 
 def test_a_run_on_modbus_and_serial_links_in_real_time(tmp_path, lab):
-    from tiltlab.engine.app.session import start as start_run
-
     st_path, emu = lab
     proc = write_procedure(tmp_path, LAB_STEPS, station=st_path)
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False)
     assert result.status == "completed", result.reason
     start = events(result.run_dir, "run_start")[0]
     assert start["realtime"] is True and "modbus" in start["drivers"]["table"]["name"]
@@ -463,7 +457,6 @@ def test_a_move_that_ends_away_from_its_target_faults_the_run(tmp_path, lab):
     big-endian floats. `move middle to 30 deg` reaches the controller as ~1e-41 deg, the table stays
     at 0 and reports in position; the encoders are compared with the setpoint at the end of the
     move, and the run faults there instead of completing with every sample taken at the wrong pose."""
-    from tiltlab.engine.app.session import start as start_run
 
     st_path, emu = lab
     text = st_path.read_text(encoding="utf-8")
@@ -471,7 +464,7 @@ def test_a_move_that_ends_away_from_its_target_faults_the_run(tmp_path, lab):
     wrong = tmp_path / "lab-wrong-word-order.yaml"
     wrong.write_text(text.replace("word_order: big", "word_order: little"), encoding="utf-8")
     proc = write_procedure(tmp_path, LAB_STEPS, station=wrong)
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False)
     assert result.status == "faulted" and result.source == "table", result.reason
     assert result.reason.startswith("move: the middle frame ended at 0.000000 deg, target 30.000000 deg: "
                                     "off by 1.08e+05 arcsec, outside its accuracy 1 arcsec"), result.reason
@@ -484,12 +477,10 @@ def test_a_move_that_ends_away_from_its_target_faults_the_run(tmp_path, lab):
 
 
 def test_the_controllers_fault_bit_over_modbus_mid_move(tmp_path, lab):
-    from tiltlab.engine.app.session import start as start_run
-
     st_path, emu = lab
     proc = write_procedure(tmp_path, LAB_STEPS, station=st_path)
     obs = At(lambda ex: ex.step_index == 2 and ex.img.moving, lambda ex: emu.apply("fault amplifier trip"))
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False, observer=obs)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False, observer=obs)
     assert result.status == "faulted" and result.source == "table" and "amplifier trip" in result.reason
     record_intact(result.run_dir, "faulted", "table")
     assert emu.table.at_rest() or not emu.table.status().moving
@@ -525,11 +516,10 @@ def test_home_in_the_safe_state_of_a_faulted_table_is_reported_as_not_reached(tm
 
 def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
     """samples.rec on a device that is full (/dev/full: every write fails with ENOSPC)."""
-    from tiltlab.engine.app.session import load as _load
     from tiltlab.engine.record.run_folder import Journal, SampleWriter
 
     proc_path = write_procedure(tmp_path, STEPS)
-    proc, station = _load(str(proc_path), None)
+    proc, station = session.load(str(proc_path), None)
     table, imu, clock = sim_drivers(station)
     run_dir = tmp_path / "run"
     run_dir.mkdir()
@@ -549,13 +539,12 @@ def test_a_full_disk_faults_the_run_and_the_safe_state_still_runs(tmp_path):
 def test_corrupt_imu_frames_are_counted_in_the_journal_and_show_as_sequence_gaps(tmp_path, lab):
     """A noisy serial line: the driver drops frames that fail their CRC; the journal's imu_counters
     say how many, and samples.rec's sequence numbers have exactly that many gaps."""
-    from tiltlab.engine.app.session import start as start_run
 
     st_path, emu = lab
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 0.3 s\n  - sample 1 s as noisy\n  - wait 0.3 s\n",
                            station=st_path)
     obs = At(lambda ex: ex.step_index == 3, lambda ex: emu.apply("corrupt 0.002"))
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False, observer=obs)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False, observer=obs)
     emu.apply("corrupt 0")
     assert result.status == "completed", result.reason
     counters = events(result.run_dir, "imu_counters")
@@ -574,8 +563,6 @@ def test_an_unexpected_error_puts_its_traceback_in_the_fault_event(tmp_path):
     from tiltlab.drivers.clock import VirtualClock
     from tiltlab.drivers.sim.imu import SimImu
     from tiltlab.drivers.sim.table import SimTurntable
-    from tiltlab.engine.app.session import load as _load
-    from tiltlab.engine.app.session import start as start_run
 
     class BuggyTable(SimTurntable):
         def move_to(self, frame, angle, rate=None):
@@ -587,12 +574,12 @@ def test_an_unexpected_error_puts_its_traceback_in_the_fault_event(tmp_path):
             return None
 
     proc_path = write_procedure(tmp_path, STEPS)
-    proc, station = _load(str(proc_path), None)
+    proc, station = session.load(str(proc_path), None)
     clock = VirtualClock(0.0)
     table = BuggyTable(station, clock)
     imu = SimImu(station, table, clock)
-    result = start_run(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
-                       drivers=(table, imu, clock))
+    result = session.start(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
+                           drivers=(table, imu, clock))
     assert result.status == "faulted" and result.source == "runtime"
     assert result.reason == "TypeError: unsupported operand type(s) for +: 'float' and 'NoneType'"
     (fault,) = events(result.run_dir, "fault")
@@ -637,16 +624,15 @@ def test_recording_goes_on_through_a_blocking_safe_state_and_a_read_failure_is_i
     come to rest in 60 s", 0.01 s after the fault."""
     from tiltlab.drivers.clock import VirtualClock
     from tiltlab.drivers.sim.imu import SimImu
-    from tiltlab.engine.cli.run import _load, start_run
 
     proc_path = write_procedure(tmp_path, "  - start imu\n  - wait 2 s\n  - wait 2 s\n")
-    proc, station = _load(str(proc_path), None)
+    proc, station = session.load(str(proc_path), None)
     clock = VirtualClock(0.0)
     table = LostStatusLink(station, clock)
     imu = SimImu(station, table, clock)
     obs = At(lambda ex: ex.step_index == 3, lambda ex: ex.table.lose())
-    result = start_run(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
-                       drivers=(table, imu, clock), observer=obs)
+    result = session.start(str(proc_path), out=tmp_path / "runs", proc=proc, station=station, reports=False,
+                           drivers=(table, imu, clock), observer=obs)
     assert result.status == "faulted" and result.source == "table"
     assert result.reason == "table: status read: no reply (timeout 0.25 s, 2 retries)"
     (fault,) = events(result.run_dir, "fault")
@@ -669,12 +655,11 @@ def test_recording_goes_on_while_a_muted_modbus_table_blocks_the_safe_state(tmp_
     the status read times out and faults the run, and each safe-state command then blocks for the
     driver's timeouts. The IMU's TCP stream is read after each of them: samples.csv goes on to the
     end of the run instead of stopping at the fault."""
-    from tiltlab.engine.cli.run import start_run
 
     st_path, emu = lab
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 1 s\n  - wait 10 s\n", station=st_path)
     obs = At(lambda ex: ex.step_index == 3, lambda ex: emu.apply("mute table"))
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False, observer=obs)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False, observer=obs)
     assert result.status == "faulted" and result.source == "table", result.reason
     (fault,) = events(result.run_dir, "fault")
     (safe,) = events(result.run_dir, "safe_state")

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tiltlab.engine.app.session import start as start_run
+from tiltlab.engine.app import session
 from tiltlab.reports.render.write import write_all
 
 ROOT = Path(__file__).resolve().parents[1].parent
@@ -29,7 +29,7 @@ def run(tmp_path: Path, keys: str, repeat: int = 3) -> dict:
         f"  - measure: step middle by $step\n    axes: [y]\n    repeat: {repeat}\n{keys}  - stop imu\n",
         encoding="utf-8")
     out = tmp_path / "runs"
-    start_run(str(proc), out=str(out), seed=2, reports=False)
+    session.start(str(proc), out=str(out), seed=2, reports=False)
     (run_dir,) = list(out.iterdir())
     result = write_all(run_dir, plots=False)
     events = [json.loads(line) for line in (run_dir / "journal.jsonl").read_text().splitlines()]

@@ -17,7 +17,7 @@ import pytest
 from pg_server import pg_server, pg_url  # noqa: F401  (fixtures)
 from runtime_helpers import PAPER_STATION, TILTLAB, station_variant, write_procedure
 
-from tiltlab.engine.cli.run import start_run
+from tiltlab.engine.app import session
 from tiltlab.engine.record import history as hist
 
 # one measurement whose step the 10-ug simulated triad resolves: a bracket for y
@@ -55,7 +55,7 @@ def _run(tmp_path, db_url, *, name="h", unit=None, station=PAPER_STATION, out=No
     """`tiltlab run` in-process as the CLI does it: the indexer as an observer, then `finish`."""
     proc = write_procedure(tmp_path, STEPS, name=name, params=PARAMS, station=station)
     idx = hist.Indexer(db_url)
-    res = start_run(str(proc), out=out or tmp_path / "runs", observer=idx, unit=unit, seed=seed)
+    res = session.start(str(proc), out=out or tmp_path / "runs", observer=idx, unit=unit, seed=seed)
     idx.finish(res.run_dir)
     assert idx.close(30) and not idx.failed  # its rows are written by a thread of its own: all of them
     return res
@@ -72,7 +72,7 @@ def test_a_run_is_indexed_when_it_starts_and_again_when_it_ends(tmp_path, db_url
 
     proc = write_procedure(tmp_path, STEPS, name="h", params=PARAMS)
     idx = Probe(db_url)
-    res = start_run(str(proc), out=tmp_path / "runs", observer=idx, unit="SN-7")
+    res = session.start(str(proc), out=tmp_path / "runs", observer=idx, unit="SN-7")
     assert seen and seen[0] == [("running", "SN-7")]
     idx.finish(res.run_dir)
     assert idx.close(30)
@@ -303,7 +303,7 @@ def test_resume_of_a_run_killed_after_its_run_end_indexes_it_as_what_it_ended(tm
     nothing to write again."""
     proc = write_procedure(tmp_path, STEPS, name="killed", params=PARAMS)
     idx = hist.Indexer(db_url)  # the start row, as `tiltlab run` writes it; the kill prevents `finish`
-    res = start_run(str(proc), out=tmp_path / "runs", observer=idx, reports=False)
+    res = session.start(str(proc), out=tmp_path / "runs", observer=idx, reports=False)
     assert idx.close(30)
     assert res.status == "completed" and not (Path(res.run_dir) / "result.json").exists()
     with hist.History(db_url) as h:
@@ -332,7 +332,7 @@ def test_a_refused_resume_of_a_killed_run_indexes_it_as_incomplete(tmp_path, db_
     with no `run_end`."""
     proc = write_procedure(tmp_path, STEPS, name="cut", params=PARAMS)
     idx = hist.Indexer(db_url)
-    res = start_run(str(proc), out=tmp_path / "runs", observer=idx, reports=False)
+    res = session.start(str(proc), out=tmp_path / "runs", observer=idx, reports=False)
     assert idx.close(30)
     journal = Path(res.run_dir) / "journal.jsonl"
     lines = journal.read_text().splitlines(keepends=True)

@@ -28,9 +28,8 @@ from runtime_helpers import (
     write_procedure,
 )
 
+from tiltlab.engine.app import session
 from tiltlab.engine.app.session import AlreadyCompleted
-from tiltlab.engine.app.session import resume as continue_run
-from tiltlab.engine.app.session import start as start_run
 from tiltlab.engine.core.run import executor as runtime
 
 STEPS = ("  - start imu\n"
@@ -76,7 +75,7 @@ def test_resume_of_a_completed_run_writes_the_reports_a_kill_prevented(tmp_path)
     """The state a SIGKILL between `run_end` and the reports leaves: the journal says completed and
     there is no result.json, report.md or report.html. Resume used to say "nothing to resume"."""
     proc = write_procedure(tmp_path, STEPS)
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False)
     assert result.status == "completed" and not any((result.run_dir / n).exists() for n in REPORTS)
     r = run_cli(["resume", str(result.run_dir)], cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -92,7 +91,7 @@ def test_resume_of_a_completed_run_writes_the_reports_a_kill_prevented(tmp_path)
 def test_resume_rewrites_the_aborted_result_of_a_resumed_run_killed_after_its_run_end(tmp_path):
     run_dir = aborted_run(tmp_path, reports=True)
     assert status_of(run_dir) == "aborted"
-    done = continue_run(run_dir, reports=False)  # the resumed segment ends; killed before its reports
+    done = session.resume(run_dir, reports=False)  # the resumed segment ends; killed before its reports
     assert done.status == "completed"
     assert status_of(run_dir) == "aborted"  # what the kill leaves: a result.json the journal contradicts
     r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
@@ -107,7 +106,7 @@ def test_stale_outputs_name_each_report_and_why(tmp_path):
     from tiltlab.engine.record.run_folder import read_journal, stale_outputs
 
     proc = write_procedure(tmp_path, STEPS)
-    run_dir = start_run(str(proc), out=tmp_path / "runs").run_dir
+    run_dir = session.start(str(proc), out=tmp_path / "runs").run_dir
     ev = read_journal(run_dir / "journal.jsonl")
     assert stale_outputs(run_dir, ev) == {}
     (run_dir / "report.md").unlink()
@@ -119,7 +118,7 @@ def test_stale_outputs_name_each_report_and_why(tmp_path):
     old = time.time() - 3600
     os.utime(run_dir / "report.html", (old, old))
     assert stale_outputs(run_dir, ev)["report.html"] == "older than the journal's last event"
-    assert isinstance(continue_run(run_dir), AlreadyCompleted)
+    assert isinstance(session.resume(run_dir), AlreadyCompleted)
     assert stale_outputs(run_dir, ev) == {}
 
 
@@ -377,7 +376,7 @@ def test_a_run_keeps_the_calibration_its_station_applies_and_resume_applies_that
         "k2_per_g": {"x": 0.0, "y": 0.0, "z": 0.0}}}), encoding="utf-8")
     station = station_variant(tmp_path, "cal-station", {"  rate: 200 Hz\n": "  rate: 200 Hz\n  calibration: cal/c.json\n"})
     proc = write_procedure(tmp_path, STEPS, station=station)
-    r = start_run(str(proc), out=tmp_path / "runs", observer=AbortAt(4), reports=False)  # the station's own drivers
+    r = session.start(str(proc), out=tmp_path / "runs", observer=AbortAt(4), reports=False)  # the station's own drivers
     assert r.status == "aborted"
     copy = r.run_dir / STATION_INPUTS["imu_calibration"]
     assert copy.read_bytes() == original.read_bytes()

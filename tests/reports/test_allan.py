@@ -51,7 +51,7 @@ def test_quantisation_is_fitted_where_it_shows():
 
 
 def _noise_run(tmp_path: Path, hold: str = "20 min") -> Path:
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
 
     text = (ROOT / "procedures" / "noise-allan.yaml").read_text(encoding="utf-8")
     text = text.replace("station: stations/paper.yaml", f"station: {ROOT / 'procedures' / 'stations' / 'paper.yaml'}")
@@ -59,7 +59,7 @@ def _noise_run(tmp_path: Path, hold: str = "20 min") -> Path:
     proc = tmp_path / "noise.yaml"
     proc.write_text(text, encoding="utf-8")
     out = tmp_path / "runs"
-    start_run(str(proc), out=str(out), seed=1, reports=False)
+    session.start(str(proc), out=str(out), seed=1, reports=False)
     (run_dir,) = list(out.iterdir())
     return run_dir
 
@@ -125,7 +125,7 @@ def test_inline_noise_terms_and_their_errors():
 def test_a_run_on_a_station_with_a_noise_result_reports_with_that_model(noise_result, tmp_path):
     """The run folder's station copy names `from: noise.json` relative to the original station file;
     the reports resolve it there (the journal's station_file), not beside the copy."""
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
     from tiltlab.reports.analysis.run import analyse_run
 
     station = (ROOT / "procedures" / "stations" / "paper.yaml").read_text(encoding="utf-8")
@@ -138,7 +138,7 @@ def test_a_run_on_a_station_with_a_noise_result_reports_with_that_model(noise_re
                     "  - start imu\n  - move middle to 1.9960013207406981 rad\n"
                     "  - measure: step middle by $step\n    axes: [y]\n", encoding="utf-8")
     out = tmp_path / "runs"
-    start_run(str(proc), station_opt=str(st_file), out=str(out), seed=3, reports=False)
+    session.start(str(proc), station_opt=str(st_file), out=str(out), seed=3, reports=False)
     (run_dir,) = list(out.iterdir())
     _, _, an, st = analyse_run(run_dir, cache=False)
     fit = json.loads((noise_result / "result.json").read_text())["noise"]["y"]

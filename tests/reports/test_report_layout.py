@@ -19,7 +19,7 @@ import chromium
 import numpy as np
 import pytest
 
-from tiltlab.engine.app.session import start as start_run
+from tiltlab.engine.app import session
 
 REPO = Path(__file__).resolve().parents[2]
 BORDER = (0x6A, 0x6A, 0x6B)  # img.plot's border colour in reports/render/html.py
@@ -31,7 +31,7 @@ def reports(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
     runs = {}
     for name, seed in (("paper-triaxial-8step", 0), ("resolution-staircase", 3)):
-        res = start_run(str(REPO / "procedures" / f"{name}.yaml"), out=str(out), seed=seed)
+        res = session.start(str(REPO / "procedures" / f"{name}.yaml"), out=str(out), seed=seed)
         assert res.status == "completed", res.reason
         runs[name] = Path(res.run_dir)
     return runs

@@ -87,9 +87,9 @@ def test_one_sided_results():
 
 
 def _run(procedure: Path, seed: int, out: Path) -> Path:
-    from tiltlab.engine.app.session import start as start_run
+    from tiltlab.engine.app import session
 
-    res = start_run(str(procedure), out=str(out), seed=seed, reports=False)
+    res = session.start(str(procedure), out=str(out), seed=seed, reports=False)
     return Path(res.run_dir) if hasattr(res, "run_dir") else max((p for p in out.iterdir() if p.is_dir()), key=lambda p: p.stat().st_mtime)
 
 
