@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tiltlab.engine.base.strict_json import finite
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.record import events as journal_events
 from tiltlab.engine.record import sample_file as samplefile
@@ -112,17 +113,6 @@ def _json_default(o):
     if isinstance(o, (set, tuple)):
         return list(o)
     raise TypeError(f"{type(o).__name__} is not JSON serialisable")
-
-
-def _finite(o):
-    """JSON has no NaN/inf; the journal writes them as null rather than producing invalid JSON."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _finite(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite(v) for v in o]
-    return o
 
 
 class RunFolderBusy(OSError):
@@ -230,7 +220,7 @@ class Journal(_AppendWriter):
     def write(self, event: str, t: float, **fields) -> dict:
         journal_events.check(event, fields)  # every event is one of engine/record/events.py, with its fields
         record = {"t": round(float(t), 6), "wall": wall_iso(), "event": event, **fields}
-        line = json.dumps(_finite(record), default=_json_default, ensure_ascii=False) + "\n"
+        line = json.dumps(finite(record), default=_json_default, ensure_ascii=False) + "\n"  # NaN/inf as null
         try:
             self._file.append(line.encode("utf-8"))
         except OSError as e:

@@ -9,6 +9,7 @@ import json
 import os
 from pathlib import Path
 
+from tiltlab.engine.base.strict_json import finite
 from tiltlab.reports.analysis.run import analyse_run
 
 
@@ -46,19 +47,6 @@ def _atomic_write(path: Path, data: str | bytes) -> None:
         raise
 
 
-def _clean(o):
-    """NaN and infinities → null, recursively: result.json is strict JSON for any reader."""
-    import math
-
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
-
-
 def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "html"), plots: bool | None = None,
               on_result=None) -> dict:
     """Write result.json, report.md and report.html of a run folder; return the result dict.
@@ -72,7 +60,7 @@ def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "h
         plots = os.environ.get("TILTLAB_REPORT_PLOTS", "1").strip().lower() not in ("0", "no", "false", "off")
 
     result, run, samples, an, station = build(run_dir, operator)
-    result = _clean(result)
+    result = finite(result)  # NaN and infinities → null: result.json is strict JSON for any reader
     path = Path(run_dir)
     from tiltlab.reports.render import html
 
