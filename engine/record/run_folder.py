@@ -27,6 +27,8 @@ import numpy as np
 
 from tiltlab.engine.base.strict_json import finite
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
+from tiltlab.engine.lang.source_yaml import read_source
+from tiltlab.engine.model.station import load_station, parse_station
 from tiltlab.engine.record import events as journal_events
 from tiltlab.engine.record import sample_file as samplefile
 
@@ -99,10 +101,35 @@ def run_copies(run_dir: str | Path) -> dict:
 
 def load_run_station(run_dir: str | Path):
     """The run folder's station copy, reading the files it names from the folder's copies of them
-    (STATION_INPUTS) where the run made them; a folder from before them resolves them as written."""
-    from tiltlab.engine.model.station import load_station
+    (STATION_INPUTS) where the run made them; a folder from before them resolves them as written.
+    There a relative `imu.noise.from:` names a file beside the original station, not beside the
+    copy: when the copy's own place cannot resolve it (E210), the copy is read as if it stood where
+    the run found it (run_start's `station_file`). DiagnosticError when it does not load."""
+    run_dir = Path(run_dir)
+    copies = run_copies(run_dir)
+    try:
+        return load_station(run_dir / "station.yaml", copies=copies)
+    except DiagnosticError as e:
+        if "noise_from" in copies or not any(d.code == "E210" for d in e.diagnostics):
+            raise
+        original = _original_station_file(run_dir)
+        if original is None:
+            raise
+        try:
+            return parse_station(read_source(run_dir / "station.yaml"), original, copies=copies)
+        except DiagnosticError:
+            raise e from None  # the copy's own diagnostic: the original place does not resolve it either
 
-    return load_station(Path(run_dir) / "station.yaml", copies=run_copies(run_dir))
+
+def _original_station_file(run_dir: Path) -> str | None:
+    """The station file the run read (its first run_start's `station_file`), None when unknown."""
+    try:
+        with open(run_dir / JOURNAL, encoding="utf-8") as f:
+            start = json.loads(f.readline())
+    except (OSError, ValueError):
+        return None
+    original = start.get("station_file") if isinstance(start, dict) else None
+    return str(original) if original else None
 
 
 def _json_default(o):

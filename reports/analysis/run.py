@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.record.run_folder import load_run_station
+
 
 def analyse_run(run_dir, *, criterion=None, cache: bool = True):
     """(Run, Samples, Analysis, station-or-None) of a run folder."""
@@ -13,7 +16,7 @@ def analyse_run(run_dir, *, criterion=None, cache: bool = True):
 
     run = read_run(run_dir)
     samples = load_samples(run.path, cache=cache)
-    station = load_run_station(run.path)
+    station = run_station_or_none(run.path)
     rate = station.imu_rate if station is not None else None
     true_res = None
     if station is not None and run_is_simulated(run, station) and station.imu_resolution > 0:
@@ -34,38 +37,10 @@ def run_is_simulated(run, station) -> bool | None:
     return station.simulated if station is not None else None
 
 
-def load_run_station(run_path: Path):
-    """The run's own copy of its station (as resume loads it: runfolder.load_run_station), or None
-    when it is missing or no longer loads."""
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-    from tiltlab.engine.record.run_folder import load_run_station as load
-    from tiltlab.engine.record.run_folder import run_copies
-
+def run_station_or_none(run_path: Path):
+    """The run's own copy of its station (engine/record/run_folder.load_run_station, as resume loads
+    it), or None when it is missing or no longer loads: the reports are made without it."""
     try:
-        return load(run_path)
-    except DiagnosticError as e:
-        # a folder from before the copies: its `imu.noise.from:` is named relative to the original station
-        if any(d.code == "E210" for d in e.diagnostics) and "noise_from" not in run_copies(run_path):
-            return _station_beside_original(run_path)
-        return None
-    except (OSError, ValueError):
-        return None
-
-
-def _station_beside_original(run_path: Path):
-    """The run's station copy parsed as if it stood where the run found it (the journal's
-    `station_file`), so that a relative `imu.noise.from` resolves; None when that fails too."""
-    import json
-
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-    from tiltlab.engine.lang.source_yaml import read_source
-    from tiltlab.engine.model.station import parse_station
-
-    try:
-        text = read_source(Path(run_path) / "station.yaml")
-        with open(Path(run_path) / "journal.jsonl", encoding="utf-8") as f:
-            start = json.loads(f.readline())
-        original = start.get("station_file")
-        return parse_station(text, str(original)) if original else None
-    except (OSError, ValueError, DiagnosticError, AttributeError):
+        return load_run_station(run_path)
+    except (DiagnosticError, OSError, ValueError):
         return None

@@ -330,7 +330,7 @@ def test_a_run_keeps_the_noise_result_its_station_names_and_resume_and_report_re
     the original is moved away or changed."""
     from tiltlab.engine.model.station import load_station
     from tiltlab.engine.record.run_folder import STATION_INPUTS, load_run_station
-    from tiltlab.reports.analysis.run import load_run_station as report_station
+    from tiltlab.reports.analysis.run import run_station_or_none as report_station
 
     station, result = noise_from_station(tmp_path)
     proc = write_procedure(tmp_path, STEPS, station=station)
@@ -348,6 +348,30 @@ def test_a_run_keeps_the_noise_result_its_station_names_and_resume_and_report_re
     r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert status_of(run_dir) == "completed"
+
+
+def test_a_folder_from_before_the_copies_resumes_with_the_noise_result_beside_its_original_station(tmp_path):
+    """A run folder made before noise-from.json was copied: its station copy names `from:` relative to
+    the original station, which the copy's own place does not resolve (E210). Resume loads the copy as
+    the reports do, as if it stood where the run found it (run_start's station_file)."""
+    from tiltlab.engine.model.station import load_station
+    from tiltlab.engine.record.run_folder import (
+        JOURNAL,
+        STATION_INPUTS,
+        load_run_station,
+    )
+
+    station, _ = noise_from_station(tmp_path)
+    proc = write_procedure(tmp_path, STEPS, station=station)
+    r, *_ = run(proc, tmp_path / "runs", observer=AbortAt(4))
+    (r.run_dir / STATION_INPUTS["noise_from"]).unlink()  # as such a folder is: no copy, no hash of one
+    lines = [json.loads(x) for x in (r.run_dir / JOURNAL).read_text(encoding="utf-8").splitlines()]
+    for key in ("noise_from_file", "noise_from_sha256"):
+        del lines[0][key]
+    (r.run_dir / JOURNAL).write_text("".join(json.dumps(e) + "\n" for e in lines), encoding="utf-8")
+    assert load_run_station(r.run_dir).noise_models == load_station(station).noise_models
+    done = session.resume(r.run_dir, reports=False)
+    assert done.status == "completed", done.reason
 
 
 def test_resume_refuses_an_edited_copy_of_the_noise_result(tmp_path):
