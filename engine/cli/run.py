@@ -32,6 +32,7 @@ from tiltlab.engine.app.session import (
     start,
 )
 from tiltlab.engine.cli.main import print_diagnostics, report_errors
+from tiltlab.engine.cli.summary import at_word, coverage_text, exit_code, print_summary
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.record import events as journal_events
 
@@ -87,7 +88,7 @@ class PlainObserver:
                 axes = ", ".join(f"{a}: difference {rec['observed_g'][a] * 1e6:+.3f} ug "
                                  f"(expected {rec['expected_g'][a] * 1e6:+.3f})" for a in rec["axes"])
             else:
-                axes = f"no data ({_coverage_text(rec)})"
+                axes = f"no data ({coverage_text(rec)})"
             self.echo(f"  measurement {rec['id']} (repeat {rec['repeat']}): {axes}")
         elif ev == journal_events.LOG:
             self.echo(f"  log: {rec['message']}")
@@ -102,24 +103,6 @@ def RichObserver(proc, duration_s, console):
 
     return BarDisplay(proc, duration_s, console,
                       PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False)))
-
-
-def _coverage_text(rec: dict) -> str:
-    """`after window has 50 of 101 samples`, for the windows that fail the coverage rule."""
-    from tiltlab.engine.core.run.executor import window_has_data
-
-    wn, wm = rec.get("window_n") or {}, rec.get("window_missing") or {}
-    short = [p for p in ("before", "after", "back")
-             if p in wn and p in wm and not window_has_data(int(wn[p]), int(wm[p]))]
-    return ", ".join(f"{p} window has {wn[p]} of {wn[p] + wm[p]} samples" for p in short)
-
-
-def _summary(result, console, proc) -> None:
-    from tiltlab.engine.cli.summary import (
-        print_summary,  # the closing summary has its own module
-    )
-
-    print_summary(result, console, proc)
 
 
 def _escape(text: str) -> str:
@@ -173,7 +156,7 @@ class _EarlySummary:
         result.report = report
         self.reports_start()
         self.printed = True
-        _say(lambda: (_summary(result, self.console, self.proc), self.console.file.flush()))
+        _say(lambda: (print_summary(result, self.console, self.proc), self.console.file.flush()))
         if self.then is not None:
             self.then(result)
 
@@ -209,13 +192,11 @@ def _run_display(proc, duration, fn, extra=(), then=None):
 
 
 def _finish(summary: _EarlySummary, result, proc) -> None:
-    from tiltlab.engine.cli.summary import exit_code
-
     code, _ = exit_code(result)  # 1 also when an expect or assert failed; the summary says why
 
     def say():
         if not getattr(result, "summary_printed", False):  # no report (or none written): said here
-            _summary(result, summary.console, proc)
+            print_summary(result, summary.console, proc)
             summary.console.file.flush()
         click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
         sys.stdout.flush()
@@ -462,11 +443,7 @@ def test_command(file, station_opt, seed, out):
 
 
 def _test_report(proc, result) -> int:
-    from rich.table import Table
-
-    from tiltlab.engine.cli.summary import (
-        at_word,  # wrapped or cut at a word, never mid-word
-    )
+    from rich.table import Table  # start-up: rich only where it prints (as _console)
 
     console = _console()
     by_step: dict[int, list[dict]] = {}

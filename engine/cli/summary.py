@@ -8,6 +8,10 @@ the terminal and the report cannot disagree.
 
 from __future__ import annotations
 
+from tiltlab.engine.core.run.executor import measurement_has_data
+from tiltlab.engine.core.run.scan_timing import summary_text
+from tiltlab.engine.model.criteria import window_has_data
+
 EXIT_OK, EXIT_BAD = 0, 1
 NOT_JUDGED = "not judged"
 
@@ -66,11 +70,20 @@ def verdicts_by_id(report: dict | None) -> dict[int, dict[str, str]]:
     return {int(m["id"]): dict(m.get("verdict") or {}) for m in report.get("measurements") or []}
 
 
+def coverage_text(rec: dict) -> str:
+    """`after window has 50 of 101 samples`, for the windows of a measurement record that fail the
+    coverage rule (engine/model/criteria.py)."""
+    wn, wm = rec.get("window_n") or {}, rec.get("window_missing") or {}
+    short = [p for p in ("before", "after", "back")
+             if p in wn and p in wm and not window_has_data(int(wn[p]), int(wm[p]))]
+    return ", ".join(f"{p} window has {wn[p]} of {wn[p] + wm[p]} samples" for p in short)
+
+
 def print_summary(result, console, proc) -> None:
+    # start-up: rich and the report's analysis only where a summary is printed (not `tiltlab test`)
     from rich.markup import escape
     from rich.table import Table
 
-    from tiltlab.engine.core.run.executor import measurement_has_data
     from tiltlab.reports.analysis.axis_line import axis_lines
 
     status_style = {"completed": "green", "aborted": "yellow", "faulted": "red"}.get(result.status, "")
@@ -81,8 +94,6 @@ def print_summary(result, console, proc) -> None:
     t.add_row("samples", str(result.samples))
     t.add_row("scans / overruns", f"{result.scans} / {result.overruns}")
     if getattr(result, "scan_timing", None):  # real time: the scheduler apart from the round trips
-        from tiltlab.engine.core.run.scan_timing import summary_text
-
         t.add_row("scan timing", summary_text(result.scan_timing))
     t.add_row("last completed step", f"{result.last_completed_step} of {len(proc.steps)}")
     for label, text in checks_rows(result.checks):
@@ -134,10 +145,8 @@ def print_summary(result, console, proc) -> None:
         console.print(f"{NOT_JUDGED}: an axis the measure does not name (its axes:); its change is shown "
                       "for information only", markup=False, highlight=False)
     for rec in empty:
-        from tiltlab.engine.cli.run import _coverage_text
-
-        console.print(f"no data in measurement {rec['id']}: {_coverage_text(rec)} (fewer than half)",
+        console.print(f"no data in measurement {rec['id']}: {coverage_text(rec)} (fewer than half)",
                       markup=False, highlight=False)
 
 
-__all__ = ["print_summary", "at_word", "exit_code", "checks_rows", "failed_checks", "EXIT_OK", "EXIT_BAD", "NOT_JUDGED"]
+__all__ = ["print_summary", "coverage_text", "at_word", "exit_code", "checks_rows", "failed_checks", "EXIT_OK", "EXIT_BAD", "NOT_JUDGED"]

@@ -223,11 +223,11 @@ EXPECTS = ("  - start imu\n"
 def _box(result, proc_path, width=200) -> str:
     from rich.console import Console
 
-    from tiltlab.engine.cli.run import _summary
+    from tiltlab.engine.cli.summary import print_summary
     from tiltlab.engine.lang.parser import load_procedure
 
     buf = io.StringIO()
-    _summary(result, Console(file=buf, width=width, color_system=None), load_procedure(proc_path))
+    print_summary(result, Console(file=buf, width=width, color_system=None), load_procedure(proc_path))
     return buf.getvalue()
 
 
