@@ -23,6 +23,7 @@ from pathlib import Path
 
 import click
 
+from tiltlab.drivers.calibrated_imu import calibration_path
 from tiltlab.engine import __version__
 from tiltlab.engine.app.check import check, motion_model, station_errors  # noqa: F401  (session.check, as documented)
 from tiltlab.engine.cli.main import print_diagnostics
@@ -79,11 +80,12 @@ def simulate(proc, station, *, first: int = 1, last: int | None = None, pose=Non
     from tiltlab.drivers.clock import VirtualClock
     from tiltlab.drivers.sim.imu import SimImu
     from tiltlab.drivers.sim.table import SimTurntable
-    from tiltlab.engine.core.run.executor import Executor, ResumePoint, encode_vars
+    from tiltlab.engine.core.run.executor import Executor, encode_vars
     from tiltlab.engine.record.run_folder import (
         JOURNAL,
         SAMPLES,
         Journal,
+        ResumePoint,
         SampleWriter,
         read_journal,
     )
@@ -115,11 +117,24 @@ def _sha256(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def station_inputs(station) -> dict:
+    """{role: path} of the files `station` names and reads, those it has: what a new run folder
+    copies beside station.yaml (run_folder.STATION_INPUTS). The calibration's file is the IMU
+    driver's setting (drivers/calibrated_imu.py)."""
+    out = {}
+    if station.noise_from is not None:
+        out["noise_from"] = station.noise_from
+    calibration = calibration_path(station)
+    if calibration is not None:
+        out["imu_calibration"] = str(calibration)
+    return out
+
+
 def _input_records(run_dir: Path, station) -> dict:
     """run_start's record of the folder's copies of the station's files: per copy its hash
     (`<role>_sha256`, which resume compares) and the file this segment read it from (`<role>_file`:
     the station's own at the start, the folder's copy on a resume)."""
-    from tiltlab.engine.record.run_folder import STATION_INPUTS, station_inputs
+    from tiltlab.engine.record.run_folder import STATION_INPUTS
 
     named = station_inputs(station)
     out = {}
@@ -330,11 +345,7 @@ def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operato
               on_result=None):
     """A new run: a folder under `out` with copies of the procedure and station files, then `execute`.
     `proc`/`station` may be given already loaded (and checked); `file` is then only for the record."""
-    from tiltlab.engine.record.run_folder import (
-        copy_sources,
-        new_run_dir,
-        station_inputs,
-    )
+    from tiltlab.engine.record.run_folder import copy_sources, new_run_dir
 
     if proc is None:
         proc, station = load(file, station_opt)

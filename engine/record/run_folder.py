@@ -14,6 +14,7 @@ binary twin samples.bin) is read as it is and resumed in its own format (CsvSamp
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -28,6 +29,7 @@ import numpy as np
 from tiltlab.engine.base.strict_json import finite
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.source_yaml import read_source
+from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import load_station, parse_station
 from tiltlab.engine.record import events as journal_events
 from tiltlab.engine.record import sample_file as samplefile
@@ -73,24 +75,12 @@ def new_run_dir(out: str | Path, procedure: str, now: datetime | None = None) ->
 def copy_sources(run_dir: Path, procedure_file: str | Path, station_file: str | Path,
                  inputs: dict | None = None) -> None:
     """Byte-exact copies, so a run folder says exactly what ran and on what: the procedure, the
-    station, and the files the station names ({role: path}, station_inputs), as STATION_INPUTS."""
+    station, and the files the station names ({role: path}, as the caller finds them: the session's
+    station_inputs), as STATION_INPUTS."""
     shutil.copyfile(procedure_file, run_dir / "procedure.yaml")
     shutil.copyfile(station_file, run_dir / "station.yaml")
     for role, path in (inputs or {}).items():
         shutil.copyfile(path, run_dir / STATION_INPUTS[role])
-
-
-def station_inputs(station) -> dict:
-    """{role: path} of the files `station` names and reads (STATION_INPUTS), those it has."""
-    from tiltlab.drivers.calibrated_imu import calibration_path
-
-    out = {}
-    if station.noise_from is not None:
-        out["noise_from"] = station.noise_from
-    calibration = calibration_path(station)
-    if calibration is not None:
-        out["imu_calibration"] = str(calibration)
-    return out
 
 
 def run_copies(run_dir: str | Path) -> dict:
@@ -688,8 +678,6 @@ REPORTS = ("result.json", "report.md", "report.html")
 
 
 def sha256_file(path: str | Path) -> str:
-    import hashlib
-
     h = hashlib.sha256()
     with open(path, "rb") as f:
         while chunk := f.read(1 << 20):
@@ -766,12 +754,22 @@ def stale_outputs(run_dir: str | Path, events: list[dict]) -> dict[str, str]:
 # ---------------------------------------------------------------- where a run resumes
 
 
+@dataclass(frozen=True)
+class ResumePoint:
+    """Where a resumed run starts: after `step`, at the commanded `pose` (rad), IMU on or off."""
+
+    step: int
+    pose: tuple[float, float, float] | None
+    imu_on: bool
+    next_measurement: int = 1  # measurements are numbered from 1, as steps and repeats
+    resumed_from: str | None = None
+    superseded: tuple[int, ...] = ()
+    variables: dict | None = None  # `set` variables at that step's end (the executor's encode_vars form)
+
+
 def resume_point(run_dir: Path, events: list[dict] | None = None):
     """What the journal says about an interrupted run: (ResumePoint, run_starts, last run_end, last t).
     Reads the journal unless its `events` are given (a damaged journal is a diagnostic, E504)."""
-    from tiltlab.engine.core.run.executor import ResumePoint
-    from tiltlab.engine.record.run_folder import JOURNAL
-
     path = run_dir / JOURNAL
     if events is None:
         if not path.exists():
@@ -794,8 +792,6 @@ def resume_point(run_dir: Path, events: list[dict] | None = None):
     step = int(last["step"]) if last else 0
     pose = None
     if last is not None:
-        from tiltlab.engine.model.gimbal import FRAMES
-
         pose = tuple(math.radians(last["pose_deg"][f]) for f in FRAMES)
     imu_on = bool(last.get("imu_on", True)) if last else False
     superseded = tuple(int(m["id"]) for m in measurements if int(m["step"]) > step)
@@ -813,8 +809,6 @@ def not_a_run_folder(run_dir) -> DiagnosticError:
 
 
 def read_journal_or_diagnostic(path: Path) -> list[dict]:
-    from tiltlab.engine.record.run_folder import JournalDamaged, read_journal
-
     try:
         return read_journal(path)
     except JournalDamaged as e:

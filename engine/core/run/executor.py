@@ -51,7 +51,7 @@ from tiltlab.engine.model.noise import back_weights
 from tiltlab.engine.model.station import Station, at_setpoint
 from tiltlab.engine.model.window_samples import expected_samples
 from tiltlab.engine.record import events as journal_events
-from tiltlab.engine.record.run_folder import Journal, SampleWriter
+from tiltlab.engine.record.run_folder import Journal, ResumePoint, SampleWriter
 
 IDLE, RUNNING, PAUSED, COMPLETED, ABORTED, FAULTED = "idle", "running", "paused", "completed", "aborted", "faulted"
 
@@ -353,19 +353,6 @@ class RunResult:
     report: dict | None = None
     stopped_in_step: int | None = None  # the step under way when the run faulted or was aborted
     scan_timing: dict | None = None  # real time: wake-up lateness, work, period (engine/core/run/scan_timing.py)
-
-
-@dataclass(frozen=True)
-class ResumePoint:
-    """Where a resumed run starts: after `step`, at the commanded `pose` (rad), IMU on or off."""
-
-    step: int
-    pose: tuple[float, float, float] | None
-    imu_on: bool
-    next_measurement: int = 1  # measurements are numbered from 1, as steps and repeats
-    resumed_from: str | None = None
-    superseded: tuple[int, ...] = ()
-    variables: dict | None = None  # `set` variables at that step's end (encode_vars form)
 
 
 def encode_vars(variables: dict) -> dict:
