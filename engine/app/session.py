@@ -6,10 +6,11 @@
     session.resume(run.run_dir)                     # tiltlab resume
     session.simulate(proc, station, first=4, last=5)   # steps on the simulation (tiltlab.testing)
 
-The click commands (engine/cmd_*.py) are thin wrappers around these functions, and so are
+The click commands (engine/cli/*.py) are thin wrappers around these functions, and so are
 tiltlab.testing and the tests. This is the one engine module that builds drivers (their factory and
-the simulator's models) and writes the reports: the checker and the runtime only see what is
-passed to them.
+the simulator's models) and has the reports written (engine/app/reports.py): the checker and the
+runtime only see what is passed to them. Nothing here prints but a signal's acknowledgement: what
+goes wrong is raised (DiagnosticError) or returned (ReportsNotWritten) for the CLI to say.
 """
 
 from __future__ import annotations
@@ -17,42 +18,51 @@ from __future__ import annotations
 import hashlib
 import math
 import signal
+import sys
+import tempfile
+import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import click
-
-from tiltlab.drivers.calibrated_imu import calibration_path
+from tiltlab.drivers.calibrated_imu import apply_calibration, calibration_path
+from tiltlab.drivers.clock import RealClock, VirtualClock
+from tiltlab.drivers.factory import make_drivers
 from tiltlab.engine import __version__
 from tiltlab.engine.app.check import check, motion_model, station_errors  # noqa: F401  (session.check, as documented)
-from tiltlab.engine.cli.main import print_diagnostics
 from tiltlab.engine.core.check import checker
+from tiltlab.engine.core.run.executor import Executor, encode_vars
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
-
-
-class ReportError(Exception):
-    """A run folder the reports cannot read (not a run's, or samples that cannot be read)."""
-
-
-def report(run_dir, *, operator=None, plots=None) -> dict:
-    """`tiltlab report`: (re)write result.json, report.md and report.html of a run folder; returns the
-    result dict. ReportError for a folder the reports cannot read."""
-    from tiltlab.reports.analysis.journal import RunFolderError
-    from tiltlab.reports.analysis.samples import SamplesError
-    from tiltlab.reports.render.write import write_all
-
-    try:
-        return write_all(run_dir, operator=operator, plots=plots)
-    except (RunFolderError, SamplesError) as e:
-        raise ReportError(str(e)) from None
+from tiltlab.engine.lang.parser import load_procedure
+from tiltlab.engine.record.run_folder import (
+    JOURNAL,
+    SAMPLES,
+    STATION_INPUTS,
+    Journal,
+    ResumePoint,
+    RunFolderBusy,
+    SampleWriter,
+    copy_sources,
+    describe_kept,
+    last_sample_time,
+    load_run_station,
+    new_run_dir,
+    not_a_run_folder,
+    open_sample_writer,
+    read_journal,
+    read_journal_or_diagnostic,
+    repair,
+    resume_point,
+    sample_count,
+    samples_path,
+    source_changes,
+    stale_outputs,
+)
 
 
 def load(file: str, station: str | None = None):
     """The procedure and its station (the procedure's `station:`, or the file `station`); a
     DiagnosticError with file:line:col for a bad file."""
-    from tiltlab.engine.lang.parser import load_procedure
-
     proc = load_procedure(file)
     return proc, checker.resolve_station(proc, station)
 
@@ -63,7 +73,9 @@ def check_range(proc, station, first: int, last: int | None, *, pose=None, varia
     IMU state, with the same timing of moves as `check` (tiltlab.testing)."""
     motion = motion_model(station)
     if pose is not None and station.table_driver == "sim":
-        from tiltlab.drivers.sim.table import SimMotion
+        from tiltlab.drivers.sim.table import (
+            SimMotion,  # start-up: the simulator only where one is used
+        )
 
         motion = SimMotion(station, pose)
     return checker.check(proc, station, motion=motion, start=first, stop=last, pose=pose, variables=variables,
@@ -75,20 +87,10 @@ def simulate(proc, station, *, first: int = 1, last: int | None = None, pose=Non
     """Run steps first..last on the station's simulation (virtual time, whatever its drivers), the
     table first brought to `pose` (rad) with the IMU started if `imu_on` and `variables` set; the
     record goes to a temporary folder. Returns (RunResult, the journal's events)."""
-    import tempfile
-
-    from tiltlab.drivers.clock import VirtualClock
-    from tiltlab.drivers.sim.imu import SimImu
-    from tiltlab.drivers.sim.table import SimTurntable
-    from tiltlab.engine.core.run.executor import Executor, encode_vars
-    from tiltlab.engine.record.run_folder import (
-        JOURNAL,
-        SAMPLES,
-        Journal,
-        ResumePoint,
-        SampleWriter,
-        read_journal,
+    from tiltlab.drivers.sim.imu import (
+        SimImu,  # start-up: the simulator only where one is used
     )
+    from tiltlab.drivers.sim.table import SimTurntable  # start-up: as SimImu
 
     resume = None
     if first > 1 or pose is not None or imu_on or variables:
@@ -134,8 +136,6 @@ def _input_records(run_dir: Path, station) -> dict:
     """run_start's record of the folder's copies of the station's files: per copy its hash
     (`<role>_sha256`, which resume compares) and the file this segment read it from (`<role>_file`:
     the station's own at the start, the folder's copy on a resume)."""
-    from tiltlab.engine.record.run_folder import STATION_INPUTS
-
     named = station_inputs(station)
     out = {}
     for role, name in STATION_INPUTS.items():
@@ -146,8 +146,6 @@ def _input_records(run_dir: Path, station) -> dict:
 
 
 def _make_clock(station, realtime: bool):
-    from tiltlab.drivers.clock import RealClock, VirtualClock
-
     if realtime or not station.simulated:
         return RealClock(), True
     return VirtualClock(0.0), False
@@ -155,14 +153,13 @@ def _make_clock(station, realtime: bool):
 
 def _make_drivers(station, clock, seed: int, force_sim: bool = False):
     if force_sim:
-        from tiltlab.drivers.calibrated_imu import apply_calibration
-        from tiltlab.drivers.sim.imu import SimImu
-        from tiltlab.drivers.sim.table import SimTurntable
+        from tiltlab.drivers.sim.imu import (
+            SimImu,  # start-up: the simulator only where one is used
+        )
+        from tiltlab.drivers.sim.table import SimTurntable  # start-up: as SimImu
 
         table = SimTurntable(station, clock, seed=seed)
         return table, apply_calibration(station, SimImu(station, table, clock, seed=seed))
-    from tiltlab.drivers.factory import make_drivers
-
     return make_drivers(station, clock, seed=seed)
 
 
@@ -191,8 +188,6 @@ def _signals(executor):
     first (or one that lands after `run_end`) must not kill the process before result.json exists.
     Such a signal is acknowledged on stderr and the reports are finished first.
     """
-    import threading
-
     state = _SignalState()
     if threading.current_thread() is not threading.main_thread():
         yield state
@@ -203,7 +198,8 @@ def _signals(executor):
     def abort(signum, frame):
         name = names.get(signum, f"signal {signum}")
         if state.run_over or executor.abort_requested:  # heard, and nothing changes (docs/runtime.md)
-            click.echo(f"{name}: already stopping; the safe state and the reports run to their end", err=True)
+            print(f"{name}: already stopping; the safe state and the reports run to their end", file=sys.stderr,
+                  flush=True)
             return
         executor.request_abort(name, "signal")
 
@@ -234,17 +230,12 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
     `journal` is the folder's Journal when the caller already holds it (resume takes its lock before
     it looks at the folder); `forced` lists the source changes `resume --force` overrode.
     """
-    from tiltlab.engine.core.run.executor import Executor
-    from tiltlab.engine.record.run_folder import JOURNAL, Journal, open_sample_writer
-
     try:
         if drivers is not None:
             table, imu, clock = drivers
             realtime = realtime or not clock.virtual
         else:
             if force_sim:  # `tiltlab test`: the station's simulation, in virtual time, whatever its drivers
-                from tiltlab.drivers.clock import VirtualClock
-
                 clock, realtime = VirtualClock(0.0), False
             else:
                 clock, realtime = _make_clock(station, realtime)
@@ -299,7 +290,12 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
             if hasattr(on_result, "reports_start"):
                 on_result.reports_start()  # the terminal's live display stops: the figures may fork
             early = None if on_result is None else (lambda rep: on_result(result, rep))
-            result.report = write_reports(run_dir, operator, result.record_errors, on_result=early)
+            from tiltlab.engine.app.reports import (
+                write_reports,  # start-up: `tiltlab test` writes no reports
+            )
+
+            result.report, result.reports_not_written = write_reports(run_dir, operator, result.record_errors,
+                                                                      on_result=early)
     return result
 
 
@@ -307,8 +303,6 @@ def _account_for_the_record(result, run_dir: Path, journal, samples) -> None:
     """A record that could not be written whole (a full disk) is summed up exactly: what each writer
     lost (NOT RECORDED, replacing the runtime's bare "No space left on device" lines), and what the
     folder holds, read back from the disk (KEPT)."""
-    from tiltlab.engine.record.run_folder import describe_kept
-
     losses = samples.losses() + journal.losses()
     if not losses and not result.record_errors:
         return
@@ -318,35 +312,11 @@ def _account_for_the_record(result, run_dir: Path, journal, samples) -> None:
     result.record_kept = describe_kept(run_dir)
 
 
-def write_reports(run_dir: Path, operator=None, record_errors=(), on_result=None):
-    """result.json, report.md and report.html; None (and a message saying what is on disk) when they
-    cannot be written. `record_errors` are the run's writes that failed (RunResult.record_errors);
-    `on_result(result)` is called between report.md and report.html (reports.write_all)."""
-    from tiltlab.reports.render.write import write_all
-
-    try:
-        return write_all(run_dir, operator=operator, on_result=on_result)
-    except DiagnosticError as e:
-        print_diagnostics(e.diagnostics)
-    except Exception as e:  # the raw record is on disk; `tiltlab report RUN_DIR` can retry
-        from tiltlab.engine.record.run_folder import REPORTS, samples_path
-
-        kept = [n for n in REPORTS if (Path(run_dir) / n).is_file()]
-        record = (f"the run's record (journal.jsonl, {samples_path(run_dir).name}) is complete" if not record_errors else
-                  "the run's record is NOT complete (see NOT RECORDED)")
-        click.echo(f"warning: the reports could not be written ({type(e).__name__}: {e}); {record}; "
-                   + (f"left from before: {', '.join(kept)}; " if kept else "no report files; ")
-                   + f"retry with `tiltlab report {run_dir}`", err=True)
-    return None
-
-
 def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operator=None, pace=None,
               observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None, unit=None,
               on_result=None):
     """A new run: a folder under `out` with copies of the procedure and station files, then `execute`.
     `proc`/`station` may be given already loaded (and checked); `file` is then only for the record."""
-    from tiltlab.engine.record.run_folder import copy_sources, new_run_dir
-
     if proc is None:
         proc, station = load(file, station_opt)
     run_dir = new_run_dir(out, proc.name)
@@ -362,12 +332,14 @@ def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operato
 @dataclass
 class AlreadyCompleted:
     """`tiltlab resume` of a completed run: nothing to run; the reports that were missing or stale
-    (file -> why) were written again (`report` is the result dict, None when that failed)."""
+    (file -> why) were written again (`report` is the result dict, None when that failed, and
+    `reports_not_written` then says why)."""
 
     run_dir: Path
     rewritten: dict[str, str]
     report: dict | None = None
     status: str = "completed"
+    reports_not_written: object | None = None  # engine/app/reports.py ReportsNotWritten
 
 
 @dataclass
@@ -398,23 +370,6 @@ def prepare_resume(run_dir, *, force=False, reports=True):
     run) rewrite the reports that are missing or stale and return AlreadyCompleted, or compare the
     procedure and station copies with the hashes of the last `run_start` (E505 unless `force`),
     cut the torn tails (repair) and load the sources: a ResumePlan."""
-    from tiltlab.engine.lang.parser import load_procedure
-    from tiltlab.engine.record.run_folder import (
-        JOURNAL,
-        Journal,
-        RunFolderBusy,
-        last_sample_time,
-        load_run_station,
-        not_a_run_folder,
-        read_journal_or_diagnostic,
-        repair,
-        resume_point,
-        sample_count,
-        samples_path,
-        source_changes,
-        stale_outputs,
-    )
-
     run_dir = Path(run_dir)
     path = run_dir / JOURNAL
     if not path.is_file():
@@ -432,7 +387,11 @@ def prepare_resume(run_dir, *, force=False, reports=True):
             stale = stale_outputs(run_dir, events)
             done = AlreadyCompleted(run_dir, stale)
             if stale and reports:
-                done.report = write_reports(run_dir, starts[-1].get("operator"))
+                from tiltlab.engine.app.reports import (
+                    write_reports,  # start-up: as in execute
+                )
+
+                done.report, done.reports_not_written = write_reports(run_dir, starts[-1].get("operator"))
             journal.close()
             return done
         changes = source_changes(run_dir, starts[-1])
@@ -474,8 +433,3 @@ def resume(run_dir, *, realtime=False, pace=None, observer=None, operator=None, 
         return plan
     return run_resume(plan, realtime=realtime, pace=pace, observer=observer, operator=operator,
                       reports=reports, drivers=drivers)
-
-
-# ---------------------------------------------------------------- display
-
-

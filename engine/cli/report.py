@@ -13,6 +13,9 @@ from pathlib import Path
 
 import click
 
+from tiltlab.engine.app.reports import ReportError, report
+from tiltlab.engine.base import strict_json as jsonout
+
 
 @click.command(name="report", help="Regenerate the reports of a run folder (result.json, report.md, report.html).")
 @click.argument("run_dir", type=click.Path(file_okay=True, dir_okay=True, path_type=Path))
@@ -22,9 +25,6 @@ import click
 @click.option("--operator", default=None, help="Operator's name for the header (default: the run's, else $TILTLAB_OPERATOR, else $USER).")
 @click.option("--no-plots", is_flag=True, help="Leave the figures out of report.html (faster).")
 def command(run_dir: Path, fmt: str, open_: bool, operator: str | None, no_plots: bool) -> None:
-    from tiltlab.engine.app.session import ReportError, report
-    from tiltlab.engine.base import strict_json as jsonout
-
     try:
         result = report(run_dir, operator=operator, plots=False if no_plots else None)
     except ReportError as e:

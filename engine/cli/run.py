@@ -16,6 +16,7 @@ instead of as fast as possible: tests use it to signal a run in the middle of a 
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import sys
 import tempfile
@@ -23,6 +24,8 @@ from pathlib import Path
 
 import click
 
+from tiltlab.engine.app.progress import BarDisplay, Fanout, LineProgress
+from tiltlab.engine.app.sched_fifo import Fifo, FifoRefused
 from tiltlab.engine.app.session import (
     AlreadyCompleted,
     check,
@@ -33,8 +36,10 @@ from tiltlab.engine.app.session import (
 )
 from tiltlab.engine.cli.main import print_diagnostics, report_errors
 from tiltlab.engine.cli.summary import at_word, coverage_text, exit_code, print_summary
+from tiltlab.engine.core.run.executor import measurement_has_data
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.record import events as journal_events
+from tiltlab.engine.record.run_folder import load_run_station
 
 EXIT_OK, EXIT_BAD = 0, 1
 
@@ -82,8 +87,6 @@ class PlainObserver:
         elif ev == journal_events.SAFE_STATE:
             self.echo(f"safe state: {', '.join(rec['actions'])} ({'ok' if rec['ok'] else 'FAILED'})")
         elif ev == journal_events.MEASUREMENT:
-            from tiltlab.engine.core.run.executor import measurement_has_data
-
             if measurement_has_data(rec):
                 axes = ", ".join(f"{a}: difference {rec['observed_g'][a] * 1e6:+.3f} ug "
                                  f"(expected {rec['expected_g'][a] * 1e6:+.3f})" for a in rec["axes"])
@@ -99,14 +102,14 @@ class PlainObserver:
 def RichObserver(proc, duration_s, console):
     """The terminal's display (engine/app/progress.py: a bar and live lines cut to the width) with the
     event lines of PlainObserver above it."""
-    from tiltlab.engine.app.progress import BarDisplay
-
     return BarDisplay(proc, duration_s, console,
                       PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False)))
 
 
 def _escape(text: str) -> str:
-    from rich.markup import escape
+    from rich.markup import (
+        escape,  # start-up: rich only where a terminal's table is printed (not in pipes)
+    )
 
     return escape(text)
 
@@ -122,7 +125,9 @@ def _console(**options):
     printed as written: no highlighting, and no emoji codes (rich would print ":warning:" in a
     procedure's message as a sign; it also saves loading rich's emoji table and matching every line
     against it)."""
-    from rich.console import Console
+    from rich.console import (
+        Console,  # start-up: rich only where it prints (_EarlySummary.console)
+    )
 
     return Console(highlight=False, emoji=False, **options)
 
@@ -177,8 +182,6 @@ def _run_display(proc, duration, fn, extra=(), then=None):
     """Run `fn(observer, early_summary)` with the terminal's display (engine/app/progress.py) and the
     `extra` observers; returns (the summary's printer, the result). The printer's console is made only
     where it is used; `then(result)` follows the early summary, where there is one."""
-    from tiltlab.engine.app.progress import Fanout, LineProgress
-
     if sys.stdout.isatty():
         early = _EarlySummary(proc, _console(), then)
         with RichObserver(proc, duration, early.console) as obs:
@@ -191,7 +194,18 @@ def _run_display(proc, duration, fn, extra=(), then=None):
     return early, result
 
 
+def _say_reports_not_written(failed) -> None:
+    """Why the reports were not written (engine/app/reports.py ReportsNotWritten), on stderr."""
+    if failed is None:
+        return
+    if failed.diagnostics:
+        print_diagnostics(failed.diagnostics)
+    if failed.warning:
+        click.echo(failed.warning, err=True)
+
+
 def _finish(summary: _EarlySummary, result, proc) -> None:
+    _say_reports_not_written(result.reports_not_written)
     code, _ = exit_code(result)  # 1 also when an expect or assert failed; the summary says why
 
     def say():
@@ -212,8 +226,6 @@ def _user_errors(func):
     """Outside the scan (checking, making the folder, writing the reports) a Ctrl-C or an OS error
     is still a message and exit code 1, never a traceback; inside the scan the executor's own
     handlers turn them into the safe state and an aborted/faulted run."""
-    import functools
-
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
@@ -233,6 +245,7 @@ def _serve_spec(value):
     """--serve checked before anything runs: a usage error (exit code 2), not a traceback."""
     if value is None:
         return None
+    # start-up: the live page's modules (aiohttp) only where --serve asks for it
     from tiltlab.engine.app.console_server import ServeSpecError, parse_spec
 
     try:
@@ -250,8 +263,6 @@ def _enter_fifo(priority, real_time: bool, what: str):
     """--sched-fifo before anything is sent to the station (engine/app/sched_fifo.py): a usage error in
     virtual time (a loop that never sleeps must not run under SCHED_FIFO), exit status 1 with one
     line when the system refuses."""
-    from tiltlab.engine.app.sched_fifo import Fifo, FifoRefused
-
     if priority is not None and not real_time:
         raise click.UsageError("--sched-fifo needs real time (--realtime, or a hardware station): "
                                "a virtual-time run never sleeps")
@@ -286,7 +297,9 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     expect and assert held; 1 when it did not complete or any expect or assert failed (the closing
     summary's "exit status" row says which).
     """
-    from tiltlab.reports.render import figure_worker
+    from tiltlab.reports.render import (
+        figure_worker,  # start-up: only `run` draws in a worker (main.py starts it)
+    )
 
     # virtual time only: there the figures' import is a large part of the run's wall time, and the
     # worker imports it during the check and the scan (reports/render/figure_worker.py); a real-time run is
@@ -319,16 +332,16 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
     about = f", about {_hms(duration)} of station time" if duration else ""
     click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}"
                + (f" under SCHED_FIFO {sched_fifo}" if sched_fifo else ""))
-    from tiltlab.engine.record.history import Indexer, database_url
-
     if serve:
-        from tiltlab.engine.app.console_server import serving
+        from tiltlab.engine.app.console_server import (
+            serving,  # start-up: as in _serve_spec
+        )
 
         live = serving(serve, proc, station, duration, echo=click.echo, warn=_warn)
     else:  # no page: asyncio and the server's modules are not imported (20 ms of a virtual-time run)
         live = contextlib.nullcontext(None)
     with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)
-        indexer = Indexer(database_url(out, station), warn=_warn)
+        indexer = _indexer(out, station)
         try:
             with live as page:  # docs/console.md
                 summary, result = _run_display(proc, duration, lambda obs, early: start(
@@ -345,18 +358,23 @@ def _warn(message: str) -> None:
     click.echo(message, err=True)
 
 
+def _indexer(runs_dir: Path, station):
+    """The run history's indexer of the runs under `runs_dir` (engine/record/history.py)."""
+    # start-up: sqlite3 and the history only where a run is indexed (`tiltlab test` indexes none)
+    from tiltlab.engine.record.history import Indexer, database_url
+
+    return Indexer(database_url(runs_dir, station), warn=_warn)
+
+
 def _index_as_found(run_dir: Path) -> None:
     """A resume that runs nothing still indexes the folder as it is on disk: a run killed after its
     `run_end` (or in its scan) was left `running` in the index. The database is found as for the run
     (the folder's station copy may name one)."""
-    from tiltlab.engine.record.history import Indexer, database_url
-    from tiltlab.engine.record.run_folder import load_run_station
-
     try:
         station = load_run_station(run_dir)
     except Exception:  # a folder whose station copy cannot be read: TILTLAB_DB or the runs folder's file
         station = None
-    indexer = Indexer(database_url(run_dir.parent, station), warn=_warn)
+    indexer = _indexer(run_dir.parent, station)
     try:
         indexer.finish(run_dir)
     except Exception as e:  # the folder as found cannot be read back: the resume's own message says why
@@ -394,6 +412,7 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
             click.echo(f"{run_dir}: the run is already completed; nothing to resume")
             sys.exit(EXIT_OK)
         why = ", ".join(f"{n} ({w})" for n, w in plan.rewritten.items())
+        _say_reports_not_written(plan.reports_not_written)
         if plan.report is None:
             click.echo(f"{run_dir}: the run is already completed; its reports are missing or stale ({why}) "
                        "and could not be written again", err=True)
@@ -407,10 +426,8 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
     proc = plan.proc
     fifo = _enter_fifo(sched_fifo, realtime or not plan.station.simulated, str(run_dir))
     click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}")
-    from tiltlab.engine.record.history import Indexer, database_url
-
     with fifo:
-        indexer = Indexer(database_url(run_dir.parent, plan.station), warn=_warn)
+        indexer = _indexer(run_dir.parent, plan.station)
         try:
             summary, result = _run_display(proc, None, lambda obs, early: run_resume(
                 plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo),

@@ -510,3 +510,29 @@ def test_run_of_a_file_with_an_unreadable_unit_is_a_diagnostic_not_a_traceback(t
     assert r.returncode == 1, r.stdout + r.stderr
     assert "Traceback" not in r.stderr
     assert f"{path}:7:25: error[E109]" in r.stdout + r.stderr
+
+
+class _ResultJsonTaken:
+    """An observer that puts a directory where result.json goes as soon as the run folder exists:
+    the reports then fail for a real reason (IsADirectoryError) after the run completed."""
+
+    def open_run(self, run_dir):
+        (run_dir / "result.json").mkdir()
+
+
+def test_reports_that_cannot_be_written_are_returned_by_the_session_and_said_by_the_cli(tmp_path, capsys):
+    """The application layer prints nothing (it has no CLI): it returns why the reports were not
+    written, and `tiltlab run`/`resume` say it on stderr, as the session used to itself."""
+    proc = write_procedure(tmp_path, SHORT, params=PARAMS)
+    result = session.start(str(proc), out=tmp_path / "runs", observer=_ResultJsonTaken())
+    assert result.status == "completed" and result.report is None
+    assert capsys.readouterr().err == ""
+    why = result.reports_not_written.warning
+    assert why.startswith("warning: the reports could not be written (IsADirectoryError: ")
+    assert why.endswith("; the run's record (journal.jsonl, samples.rec) is complete; no report files; "
+                        f"retry with `tiltlab report {result.run_dir}`")
+    r = run_cli(["resume", str(result.run_dir)], cwd=tmp_path)  # the same folder: its reports fail again
+    assert r.returncode == 1
+    lines = r.stderr.splitlines()
+    assert lines[0].startswith("warning: the reports could not be written (IsADirectoryError: ")
+    assert lines[1].startswith(f"{result.run_dir}: the run is already completed; its reports are missing or stale")

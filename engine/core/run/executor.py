@@ -350,7 +350,8 @@ class RunResult:
     record_errors: list[str] = field(default_factory=list)
     record_kept: list[str] = field(default_factory=list)  # what the folder holds, when errors
     step_results: dict[int, str] = field(default_factory=dict)
-    report: dict | None = None
+    report: dict | None = None  # result.json's dict, once the application layer has written the reports
+    reports_not_written: object | None = None  # ... or why it could not (engine/app/reports.py)
     stopped_in_step: int | None = None  # the step under way when the run faulted or was aborted
     scan_timing: dict | None = None  # real time: wake-up lateness, work, period (engine/core/run/scan_timing.py)
 
