@@ -70,3 +70,20 @@ def test_a_relative_step_is_the_step_written_and_the_pose_follows_it():
     t = interpreter.Target(1, 1e-5, True, ir.Num(1e-5, u.ANGLE, None))
     plan = interp._plan((t,), None, None, "move")
     assert plan.delta == (0.0, 1e-5, 0.0) and plan.new == (0.1, 0.2 + 1e-5, 0.3)
+
+
+def test_both_back_ends_have_every_primitive_and_the_calibration_uses_only_the_public_ones():
+    """A `calibrate:`'s runtime part (engine/core/run/calibrate_run.py) goes through the back end's
+    primitives (interpreter.Backend: `window`, `record`), never through the executor's own members."""
+    import ast
+    import inspect
+
+    from tiltlab.engine.core.run import calibrate_run
+
+    primitives = [n for n, v in vars(interpreter.Backend).items() if not n.startswith("_") and callable(v)]
+    assert {"window", "record", "calibration", "calibration_window"} <= set(primitives)
+    for backend in (checker._Checker, Executor):
+        assert [n for n in primitives if not callable(getattr(backend, n, None))] == [], backend
+    tree = ast.parse(inspect.getsource(calibrate_run))
+    assert sorted({a.attr for a in ast.walk(tree) if isinstance(a, ast.Attribute) and a.attr.startswith("_")}) == []
+    assert not [n for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id in ("getattr", "setattr")]

@@ -544,6 +544,10 @@ class _Checker:
             self.still_moving(s.loc, "sample" if phase == "sample" else "measure")
         if measurement is not None and phase == "before":  # the measurement's start, and who set its pose
             self.window_starts[measurement[0]] = (self.clock.t, list(self.clock.set_by))
+        return self.window(seconds)
+
+    def window(self, seconds: float):
+        """The window's time on the clock (the checker samples nothing)."""
         # complete on the scan that has latched the first sample at or after the window's end, in
         # whole microseconds as the runtime has it (the IMU samples at k/rate on the station's clock)
         end = (round(self.clock.t * 1e6) + round(seconds * 1e6) - 0.5) / 1e6
@@ -558,6 +562,9 @@ class _Checker:
             k += 1
         self.clock.t = self.first_scan(lambda x: math.floor(x * rate + 1e-9) >= k, k / rate, self.scan() + 1)
         return nothing()
+
+    def record(self, event: str, fields: dict, durable: bool = False) -> None:
+        pass  # the check keeps no record of the run
 
     def check(self, s: ir.Check, passed: bool, live: bool):
         if not passed and not live:

@@ -471,6 +471,7 @@ class Executor:
         self._safe = False  # in the safe-state sequence
         self._imu_lost: str | None = None  # why the IMU could no longer be read in the safe state
         self.stop: RunStop | None = None
+        self.calibration_id = 0  # the last `calibrate:`'s number, from 1 as measurements (calibrate_run.py)
 
     @property
     def setpoint(self) -> np.ndarray:
@@ -1188,7 +1189,7 @@ class Executor:
 
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
         self._within_limit(seconds, f"line {s.loc.line}: the {phase} window")
-        w = yield from self._window(seconds)
+        w = yield from self.window(seconds)
         mid, r = measurement if measurement is not None else (None, None)
         self._j("window", step=self.step_index, measurement=mid, repeat=r, phase=phase,
                 t0=w.span[0], t1=w.span[1], n=w.n, missing=w.missing, seq=[w.first_seq, w.last_seq])
@@ -1232,21 +1233,29 @@ class Executor:
         if spec.approach:
             rec["approach_deg"] = {f: math.degrees(spec.approach[k]) for k, f in enumerate(FRAMES) if spec.approach[k]}
         self.measurements.append(rec)
-        # Samples first, then the event, then fsync: a run killed after any repeat has that
-        # repeat's event and every sample of its windows on disk, so its report shows it.
-        self._flush_samples()
-        self._j("measurement", **rec)
-        self._fsync_journal()
+        # durable: a run killed after any repeat has that repeat's event and every sample of its
+        # windows on disk, so its report shows it
+        self.record("measurement", rec, durable=True)
         return nothing()
 
+    def record(self, event: str, fields: dict, durable: bool = False) -> None:
+        """`event` in the journal. `durable` (a measurement, a calibration position): the samples
+        before it flushed first, and the journal fsynced after it."""
+        if durable:
+            self._flush_samples()
+        self._j(event, **fields)
+        if durable:
+            self._fsync_journal()
+
     def calibration(self, spec):  # engine/core/run/calibrate_run.py: the journal's calibration events
+        # start-up: the calibration's modules (through calibrate_check) only where a procedure calibrates
         from tiltlab.engine.core.run.calibrate_run import started
 
         started(self, spec)
         return nothing()
 
     def calibration_window(self, spec, k: int):
-        from tiltlab.engine.core.run.calibrate_run import window
+        from tiltlab.engine.core.run.calibrate_run import window  # start-up: as in `calibration`
 
         return window(self, spec, k)
 
@@ -1281,8 +1290,9 @@ class Executor:
 
     # ------------------------------------------------ sampling
 
-    def _window(self, d: float):
-        """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end."""
+    def window(self, d: float):
+        """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end; the
+        Window, not journalled (`sample` journals its own)."""
         img = self.img
         if not img.imu_on:
             raise RunStop(FAULTED, "imu", f"step {self.step_index}: sampling with the IMU stopped (start imu first)")
