@@ -6,13 +6,16 @@ import the application layer of `run`/`resume` (signals, run folders, reports) a
 
 from __future__ import annotations
 
+from tiltlab.drivers.factory import validate_station
 from tiltlab.engine.core.check import checker
+from tiltlab.engine.lang.diagnostics import DiagnosticError
 
 
 def motion_model(station):
     """How the checker times the moves on `station`: the simulator's own physics for a simulated
     table, else the trapezoid of the station's limits."""
     if station.table_driver == "sim":
+        # start-up: the simulator only for a simulated table
         from tiltlab.drivers.sim.table import SimMotion
 
         return SimMotion(station)
@@ -21,9 +24,6 @@ def motion_model(station):
 
 def station_errors(station):
     """The drivers' findings on the station file's driver sections, as one DiagnosticError or None."""
-    from tiltlab.drivers.factory import validate_station
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-
     try:
         validate_station(station)
     except DiagnosticError as e:

@@ -97,6 +97,7 @@ def downsample(points, window_s: float = PLOT_WINDOW_S, n: int = PLOT_POINTS) ->
 
 def measurement_verdicts(run_dir: Path, rec: dict, rate: float | None) -> dict:
     """{axis: {verdict, ratio, difference_g, expected_g, sigma_g}} of one measurement event."""
+    # start-up: the analysis (numpy) is imported in the verdicts' worker thread, not before the run
     from tiltlab.reports.analysis.measurements import analyse_measurement
     from tiltlab.reports.analysis.samples import tail_samples
 
@@ -257,6 +258,15 @@ class LivePage:
         self.worker.shutdown(wait=True)
 
 
+def _web():
+    """aiohttp's `web`, imported by the server's own thread when it starts: a process that makes a
+    LivePage or checks --serve and serves nothing (a file that fails its check) never loads it."""
+    # start-up: aiohttp is heavy: loaded only by a server that starts
+    from aiohttp import web
+
+    return web
+
+
 class ConsoleServer:
     """aiohttp on its own thread and event loop; `start()` returns once the socket is bound."""
 
@@ -301,8 +311,7 @@ class ConsoleServer:
             self.loop.close()
 
     async def _serve(self) -> None:
-        from aiohttp import web
-
+        web = _web()
         self._stopping = asyncio.Event()
         app = web.Application(middlewares=[self._host_guard()])
         app.router.add_get("/", self._asset("console.html"))
@@ -330,8 +339,7 @@ class ConsoleServer:
 
     def _host_guard(self):
         """aiohttp middleware: a request is answered only if its Host is this server's (module docstring)."""
-        from aiohttp import web
-
+        web = _web()
         @web.middleware
         async def guard(request, handler):
             sockname = request.transport.get_extra_info("sockname") if request.transport is not None else None
@@ -343,8 +351,7 @@ class ConsoleServer:
         return guard
 
     def _asset(self, name: str):
-        from aiohttp import web
-
+        web = _web()
         body = self.assets[name]
         ctype = CONTENT_TYPES[Path(name).suffix]
 
@@ -355,14 +362,12 @@ class ConsoleServer:
         return handler
 
     async def _state(self, request):
-        from aiohttp import web
-
+        web = _web()
         _, data = self.page.snapshot()
         return web.json_response(data, headers={"Cache-Control": "no-store"})
 
     async def _events(self, request):
-        from aiohttp import web
-
+        web = _web()
         resp = web.StreamResponse(headers={"Content-Type": "text/event-stream", "Cache-Control": "no-store",
                                            "X-Accel-Buffering": "no"})
         await resp.prepare(request)
@@ -381,8 +386,7 @@ class ConsoleServer:
         return resp
 
     async def _control(self, request):
-        from aiohttp import web
-
+        web = _web()
         auth = request.headers.get("Authorization", "")
         given = auth[7:] if auth.startswith("Bearer ") else ""
         if not given or not secrets.compare_digest(given, self.page.token):

@@ -136,6 +136,7 @@ class BarDisplay:
     BAR = 16
 
     def __init__(self, proc, duration_s, console, events):
+        # start-up: rich only for a terminal's bar (output to a pipe gets LineProgress)
         from rich.console import Group
         from rich.live import Live
         from rich.progress import BarColumn, Progress, TextColumn

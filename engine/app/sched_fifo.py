@@ -20,6 +20,11 @@ from __future__ import annotations
 import os
 import sys
 
+try:
+    import resource
+except ImportError:  # pragma: no cover - not POSIX: the limit is unknown
+    resource = None
+
 FINAL_STATES = ("completed", "aborted", "faulted")
 
 
@@ -28,12 +33,12 @@ class FifoRefused(Exception):
 
 
 def _rtprio_limit() -> str:
+    if resource is None:
+        return "unknown"
     try:
-        import resource
-
         soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
         return "unlimited" if soft == resource.RLIM_INFINITY else str(soft)
-    except (ImportError, AttributeError, OSError, ValueError):
+    except (AttributeError, OSError, ValueError):
         return "unknown"
 
 

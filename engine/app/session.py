@@ -73,9 +73,8 @@ def check_range(proc, station, first: int, last: int | None, *, pose=None, varia
     IMU state, with the same timing of moves as `check` (tiltlab.testing)."""
     motion = motion_model(station)
     if pose is not None and station.table_driver == "sim":
-        from tiltlab.drivers.sim.table import (
-            SimMotion,  # start-up: the simulator only where one is used
-        )
+        # start-up: the simulator only where one is used
+        from tiltlab.drivers.sim.table import SimMotion
 
         motion = SimMotion(station, pose)
     return checker.check(proc, station, motion=motion, start=first, stop=last, pose=pose, variables=variables,
@@ -87,9 +86,8 @@ def simulate(proc, station, *, first: int = 1, last: int | None = None, pose=Non
     """Run steps first..last on the station's simulation (virtual time, whatever its drivers), the
     table first brought to `pose` (rad) with the IMU started if `imu_on` and `variables` set; the
     record goes to a temporary folder. Returns (RunResult, the journal's events)."""
-    from tiltlab.drivers.sim.imu import (
-        SimImu,  # start-up: the simulator only where one is used
-    )
+    # start-up: the simulator only where one is used
+    from tiltlab.drivers.sim.imu import SimImu
     from tiltlab.drivers.sim.table import SimTurntable  # start-up: as SimImu
 
     resume = None
@@ -153,9 +151,8 @@ def _make_clock(station, realtime: bool):
 
 def _make_drivers(station, clock, seed: int, force_sim: bool = False):
     if force_sim:
-        from tiltlab.drivers.sim.imu import (
-            SimImu,  # start-up: the simulator only where one is used
-        )
+        # start-up: the simulator only where one is used
+        from tiltlab.drivers.sim.imu import SimImu
         from tiltlab.drivers.sim.table import SimTurntable  # start-up: as SimImu
 
         table = SimTurntable(station, clock, seed=seed)
@@ -290,9 +287,8 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
             if hasattr(on_result, "reports_start"):
                 on_result.reports_start()  # the terminal's live display stops: the figures may fork
             early = None if on_result is None else (lambda rep: on_result(result, rep))
-            from tiltlab.engine.app.reports import (
-                write_reports,  # start-up: `tiltlab test` writes no reports
-            )
+            # start-up: `tiltlab test` writes no reports
+            from tiltlab.engine.app.reports import write_reports
 
             result.report, result.reports_not_written = write_reports(run_dir, operator, result.record_errors,
                                                                       on_result=early)
@@ -387,9 +383,8 @@ def prepare_resume(run_dir, *, force=False, reports=True):
             stale = stale_outputs(run_dir, events)
             done = AlreadyCompleted(run_dir, stale)
             if stale and reports:
-                from tiltlab.engine.app.reports import (
-                    write_reports,  # start-up: as in execute
-                )
+                # start-up: as in execute
+                from tiltlab.engine.app.reports import write_reports
 
                 done.report, done.reports_not_written = write_reports(run_dir, starts[-1].get("operator"))
             journal.close()

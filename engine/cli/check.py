@@ -12,7 +12,13 @@ import sys
 
 import click
 
+from tiltlab.engine.app.check import check
+from tiltlab.engine.base import strict_json as jsonout
 from tiltlab.engine.cli.main import print_diagnostics
+from tiltlab.engine.core.check.checker import resolve_station
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.lang.parser import load_procedure
+from tiltlab.engine.model.limits import duration_text
 
 
 @click.command(name="check")
@@ -28,16 +34,12 @@ from tiltlab.engine.cli.main import print_diagnostics
 def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
     """Validate a procedure without hardware: syntax, units, station limits, and the exact
     increment of every measurement on the station's geometry."""
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-
     if not (0 < floor_fraction < 1) or not (k_sigma > 0) or not math.isfinite(k_sigma):
         raise click.UsageError("--floor must be in (0, 1) and --k-sigma positive")
     try:
         result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma)
     except DiagnosticError as e:
         if fmt == "json":
-            from tiltlab.engine.base import strict_json as jsonout
-
             print(jsonout.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
                                  "measurements": [], "duration_s": 0.0}, indent=2))
         print_diagnostics(e.diagnostics)
@@ -46,10 +48,6 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
             print(f"check FAILED: {n} error{'s' if n != 1 else ''}", file=sys.stderr)
         sys.exit(1)
     if fmt == "json":
-        from tiltlab.engine.base import (
-            strict_json as jsonout,  # JSON only when asked for: `check`'s start-up (tests/test_import_floor.py)
-        )
-
         print(jsonout.dumps(result.to_json(), indent=2, ensure_ascii=False))  # strict: no Infinity
         print_diagnostics(result.diagnostics)
     else:
@@ -61,10 +59,6 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
 
 def run_check(file: str, station_path: str | None = None, **kw):
     """load → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
-    from tiltlab.engine.app.check import check
-    from tiltlab.engine.core.check.checker import resolve_station
-    from tiltlab.engine.lang.parser import load_procedure
-
     proc = load_procedure(file)
     station = resolve_station(proc, station_path)
     return check(proc, station, **kw)
@@ -96,6 +90,7 @@ def render_text(result) -> str:
             status = STATUS_MARK[m.status[a]] if a in m.status else "(not measured)"
             lines.append(f"  {a:<4}  {m.increments_g[a]:+.6e} g   {m.linear_g[a]:+.6e} g   {status}")
     if plans:
+        # start-up: the calibration's fit (numpy) only for a procedure that calibrates (test_import_floor.py)
         from tiltlab.engine.core.check.calibrate_check import render_plans
 
         lines.extend(render_plans(plans))
@@ -122,8 +117,6 @@ def dead_band_line(m) -> str:
 
 def _hms(t: float) -> str:
     if not t < 1e9:  # ~32 years, or not finite: h:mm:ss means nothing there (and E411 says so)
-        from tiltlab.engine.model.limits import duration_text
-
         return duration_text(t)
     t = int(round(t))
     return f"{t // 3600:d}:{t % 3600 // 60:02d}:{t % 60:02d}"

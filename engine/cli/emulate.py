@@ -20,8 +20,21 @@ import time
 from pathlib import Path
 
 import click
+import numpy as np
 
+from tiltlab.drivers.emulators import (
+    ControlServer,
+    EmulatedStation,
+    ImuStreamer,
+    ModbusTableServer,
+    ScpiTableServer,
+)
+from tiltlab.drivers.modbus_table import ModbusConfig
+from tiltlab.drivers.scpi_table import ScpiConfig
+from tiltlab.drivers.serial_imu import SerialImuConfig
+from tiltlab.engine.app.sched_fifo import FifoRefused, enter
 from tiltlab.engine.cli.main import report_errors
+from tiltlab.engine.model.station import load_station
 
 SERVICES = ("table-modbus", "table-scpi", "imu")
 SHUTDOWN_BUDGET = 0.5  # s from SIGTERM / Ctrl-C to the servers given up on
@@ -75,15 +88,6 @@ def _default_station() -> Path | None:
 def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu, fmt, control_port, seed, corrupt,
             fault_after, fault_reason, stall_after, stall_for, drop_after, drop_for, kill_after, duration, record,
             sched_fifo):
-    from tiltlab.drivers.emulators import (
-        ControlServer,
-        EmulatedStation,
-        ImuStreamer,
-        ModbusTableServer,
-        ScpiTableServer,
-    )
-    from tiltlab.engine.model.station import load_station
-
     services = list(dict.fromkeys(services))
     tables = [s for s in services if s.startswith("table-")]
     if len(tables) > 1:
@@ -98,8 +102,6 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
         raise click.UsageError("--corrupt is a probability between 0 and 1")
     if sched_fifo is not None:
         # before any server starts: their threads inherit the policy of this one (engine/app/sched_fifo.py)
-        from tiltlab.engine.app.sched_fifo import FifoRefused, enter
-
         try:
             enter(sched_fifo)
         except FifoRefused as e:
@@ -116,8 +118,6 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
         if "table-modbus" in services:
             rmap, device_port = None, 5020
             if station.table_driver == "modbus":
-                from tiltlab.drivers.modbus_table import ModbusConfig
-
                 cfg = ModbusConfig.from_settings(station.table)
                 rmap, device_port = cfg.registers, int(cfg.port) if cfg.transport == "tcp" else 5020
             srv = ModbusTableServer(emu, rmap, host=host, port=device_port if port is None else port,
@@ -127,8 +127,6 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
         if "table-scpi" in services:
             axes = None
             if station.table_driver == "scpi":
-                from tiltlab.drivers.scpi_table import ScpiConfig
-
                 axes = ScpiConfig.from_settings(station.table).axes
             srv = ScpiTableServer(emu, host=host, port=5025 if port is None else port, pty=scpi_pty, axes=axes).start()
             started.append(srv)
@@ -137,8 +135,6 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
             if fmt is None:
                 fmt = "binary"
                 if station.imu_driver == "serial":
-                    from tiltlab.drivers.serial_imu import SerialImuConfig
-
                     fmt = SerialImuConfig.from_settings(station.imu).format
             streamer = ImuStreamer(emu, fmt=fmt, pty=imu_pty, host=host, port=imu_port)
             if record:
@@ -195,7 +191,5 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu
     stopper.start()
     stopper.join(SHUTDOWN_BUDGET)
     if record and "imu" in services:
-        import numpy as np
-
         rec = streamer.record or [(np.empty(0, np.int64), np.empty((0, 3)))]
         np.savez(record, seq=np.concatenate([r[0] for r in rec]), accel=np.concatenate([r[1] for r in rec]))

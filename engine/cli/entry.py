@@ -5,18 +5,18 @@ atexit handlers and buffered writers all see the end, and the status is Python's
 
 from __future__ import annotations
 
+import gc
 import os
 
 
 def main() -> None:
-    import gc
-
     # no collection while the modules load (numpy's, click's, then the command's: nothing they build
     # is garbage); cli.py turns the collector back on once the command's modules are in, after moving
     # all of it out of the collector's sight (cli._freeze_once). The figure worker does the same with
     # matplotlib's (reports/render/figure_worker.py).
     gc.disable()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as cli.py says why
+    # start-up: once the collector is off (above)
     from tiltlab.engine.cli.main import main as cli_main
 
     cli_main()

@@ -8,13 +8,20 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 from datetime import datetime
 from pathlib import Path
 
 import click
 
-from tiltlab.engine.record.history import bracket, calibration_values
+from tiltlab.engine.record.history import (
+    History,
+    HistoryError,
+    bracket,
+    calibration_values,
+    database_url,
+)
 
 DB_HELP = "The run history: a postgresql:// URL or a SQLite file (default: $TILTLAB_DB, else DIR/tiltlab.sqlite)."
 
@@ -30,8 +37,6 @@ def _date(ctx, param, value):
 
 
 def _open(runs_dir, db):
-    from tiltlab.engine.record.history import History, HistoryError, database_url
-
     url = database_url(runs_dir, None, db)
     try:
         return History(url)
@@ -100,6 +105,7 @@ def runs_command(runs_dir, db, procedure, unit, station, status, since, until, l
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
 def history_command(unit, runs_dir, db, procedure, report_path, fmt):
     """A unit's figures across its runs: resolution brackets and calibration parameters, with trend plots."""
+    # start-up: the trend report (numpy, the figures' modules) only for `tiltlab history`, not `tiltlab runs`
     from tiltlab.reports.render.trend import render_history
 
     with _open(runs_dir, db) as h:
@@ -121,6 +127,4 @@ def history_command(unit, runs_dir, db, procedure, report_path, fmt):
 
 
 def _safe(name: str) -> str:
-    import re
-
     return re.sub(r"[^A-Za-z0-9._-]+", "-", name).strip("-") or "unit"

@@ -1,4 +1,4 @@
-"""The `tiltlab` command. Subcommands live in engine/cmd_*.py and are imported only when used, so
+"""The `tiltlab` command. Subcommands live in engine/cli/*.py and are imported only when used, so
 that `tiltlab check` starts fast (numpy, matplotlib and pymodbus load only where a command needs them).
 
 Exit codes: 0 ok, 1 the file or run is bad (diagnostics printed), 2 usage error. No user error ever
@@ -7,8 +7,11 @@ ends in a Python traceback: DiagnosticError is printed in compiler style by `rep
 
 from __future__ import annotations
 
+import functools
+import gc
 import importlib
 import os
+import stat
 import sys
 
 # Before anything imports numpy: its OpenBLAS starts a thread per core at import, and each spins for
@@ -21,6 +24,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import click  # noqa: E402
 
 from tiltlab.engine import __version__  # noqa: E402
+from tiltlab.engine.base import gcpause  # noqa: E402
+from tiltlab.engine.lang.diagnostics import DiagnosticError  # noqa: E402
 
 # command name -> (module, attribute, one-line help)
 COMMANDS = {
@@ -49,10 +54,6 @@ def _freeze_once() -> None:
     global _frozen
     if not _frozen:
         _frozen = True
-        import gc
-
-        from tiltlab.engine.base import gcpause
-
         gcpause.freeze_for_good()
         gc.enable()  # off while the modules loaded when the `tiltlab` script started (entry.py)
 
@@ -67,6 +68,7 @@ class LazyGroup(click.Group):
         module, attr, _ = COMMANDS[name]
         try:
             if name == "run":  # the figure worker imports on the idle core while run's modules load here
+                # start-up: only `run` starts it
                 from tiltlab.reports.render import figure_worker
 
                 figure_worker.prestart()  # numpy first: a broken one is said as the command's own import
@@ -106,9 +108,6 @@ def _source_lines(file: str) -> list[str] | None:
     """The lines of a regular file to quote (not a FIFO or device, which could block or never end),
     named *.yaml or *.yml: any other file given by mistake (/etc/shadow, ~/.aws/credentials) is
     diagnosed, never echoed."""
-    import os
-    import stat
-
     if not file.lower().endswith((".yaml", ".yml")):
         return None
     try:
@@ -122,10 +121,6 @@ def _source_lines(file: str) -> list[str] | None:
 
 def report_errors(func):
     """Decorator for command bodies: DiagnosticError -> printed diagnostics and exit code 1."""
-    import functools
-
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:

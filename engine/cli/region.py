@@ -20,21 +20,15 @@ import click
 
 from tiltlab.engine.base import strict_json as jsonout
 from tiltlab.engine.cli.main import report_errors
+from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.signals import FRAMES as FRAME_NAMES
+from tiltlab.engine.lang.units import suggest
 
 DEGENERATE_FRACTION = 0.01  # as the checker's default floor: an increment this small exercises nothing
 
 
-def _suggest(word, choices):
-    from tiltlab.engine.lang.units import suggest
-
-    return suggest(word, choices)
-
-
 def parse_frame_quantities(text: str, what: str, dimension_name: str = "angle") -> dict[str, float]:
     """`inner=2arcsec, middle=2 arcsec` -> {frame: rad}. Errors are click usage errors (exit 2)."""
-    from tiltlab.engine.lang import units as u
-
     out: dict[str, float] = {}
     for part in [p.strip() for p in text.split(",")]:
         if not part:
@@ -43,7 +37,7 @@ def parse_frame_quantities(text: str, what: str, dimension_name: str = "angle") 
             raise click.BadParameter(f"{part!r}: expected FRAME=ANGLE, e.g. inner=2arcsec", param_hint=what)
         frame, value = (x.strip() for x in part.split("=", 1))
         if frame not in FRAME_NAMES:
-            hint = _suggest(frame, FRAME_NAMES)
+            hint = suggest(frame, FRAME_NAMES)
             raise click.BadParameter(f"unknown frame {frame!r}; frames are outer, middle, inner"
                                      + (f" ({hint})" if hint else ""), param_hint=what)
         if frame in out:
@@ -56,8 +50,6 @@ def parse_frame_quantities(text: str, what: str, dimension_name: str = "angle") 
 
 
 def parse_acceleration(text: str, what: str) -> float:
-    from tiltlab.engine.lang import units as u
-
     try:
         return u.in_g(u.parse_quantity(text, u.ACCELERATION, what=what))
     except u.UnitError as e:
@@ -92,6 +84,7 @@ def _pairs_deg(intervals):
 
 def _paper_comparison(geom, station, pose, move, axes, bound, frame):
     """The paper's figures for this question, when they apply (eq. (1) chain, Δα = Δβ)."""
+    # start-up: numpy (the model's) only once the arguments are good (tests/cli/test_cmd_region.py)
     from tiltlab.engine.model import gimbal as model
     from tiltlab.engine.model import region
 
@@ -171,6 +164,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         moved = [f for f in FRAME_NAMES if move.get(f)]
         mf = moved if len(moved) == 2 else ["middle", "inner"]
 
+    # start-up: numpy (the model's, the station's) only once the arguments are good, as above
     from tiltlab.engine.model import gimbal as model
     from tiltlab.engine.model import region
     from tiltlab.engine.model.station import load_station
@@ -268,7 +262,8 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
 def _warn_driver_sections(station) -> None:
     """region needs only the geometry, but a station whose driver sections are wrong is one that check
     and run refuse: say so (stderr, exit status unchanged) rather than let the user find out later."""
-    from tiltlab.engine.app.session import station_errors
+    # start-up: the drivers' modules load numpy, which importing this command must not (as above)
+    from tiltlab.engine.app.check import station_errors
 
     e = station_errors(station)
     if e is not None:

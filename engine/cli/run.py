@@ -107,9 +107,8 @@ def RichObserver(proc, duration_s, console):
 
 
 def _escape(text: str) -> str:
-    from rich.markup import (
-        escape,  # start-up: rich only where a terminal's table is printed (not in pipes)
-    )
+    # start-up: rich only where a terminal's table is printed (not in pipes)
+    from rich.markup import escape
 
     return escape(text)
 
@@ -125,9 +124,8 @@ def _console(**options):
     printed as written: no highlighting, and no emoji codes (rich would print ":warning:" in a
     procedure's message as a sign; it also saves loading rich's emoji table and matching every line
     against it)."""
-    from rich.console import (
-        Console,  # start-up: rich only where it prints (_EarlySummary.console)
-    )
+    # start-up: rich only where it prints (_EarlySummary.console)
+    from rich.console import Console
 
     return Console(highlight=False, emoji=False, **options)
 
@@ -297,9 +295,8 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     expect and assert held; 1 when it did not complete or any expect or assert failed (the closing
     summary's "exit status" row says which).
     """
-    from tiltlab.reports.render import (
-        figure_worker,  # start-up: only `run` draws in a worker (main.py starts it)
-    )
+    # start-up: only `run` draws in a worker (main.py starts it)
+    from tiltlab.reports.render import figure_worker
 
     # virtual time only: there the figures' import is a large part of the run's wall time, and the
     # worker imports it during the check and the scan (reports/render/figure_worker.py); a real-time run is
@@ -333,9 +330,8 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
     click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}"
                + (f" under SCHED_FIFO {sched_fifo}" if sched_fifo else ""))
     if serve:
-        from tiltlab.engine.app.console_server import (
-            serving,  # start-up: as in _serve_spec
-        )
+        # start-up: as in _serve_spec
+        from tiltlab.engine.app.console_server import serving
 
         live = serving(serve, proc, station, duration, echo=click.echo, warn=_warn)
     else:  # no page: asyncio and the server's modules are not imported (20 ms of a virtual-time run)

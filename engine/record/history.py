@@ -29,8 +29,9 @@ import socket
 import sqlite3
 import threading
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
+from datetime import date, datetime, timedelta, timezone
 from pathlib import Path
+from urllib.parse import urlsplit, urlunsplit
 
 SQLITE_NAME = "tiltlab.sqlite"
 ENV = "TILTLAB_DB"
@@ -168,6 +169,7 @@ def record_at_start(run_dir: Path, start: dict) -> RunRecord | None:
 def record_from_folder(run_dir: str | Path) -> RunRecord | None:
     """The row of a run folder as it is on disk (journal and, when present, result.json); None when
     the folder has no journal with a run_start."""
+    # start-up: the run folder's readers bring numpy, which `tiltlab runs` never needs
     from tiltlab.engine.record.run_folder import is_busy, read_journal
 
     run_dir = Path(run_dir)
@@ -278,8 +280,6 @@ def is_postgres(url: str) -> bool:
 def describe(url: str) -> str:
     """The URL without its password, for messages."""
     if is_postgres(url):
-        from urllib.parse import urlsplit, urlunsplit
-
         p = urlsplit(url)
         if p.password:
             netloc = p.netloc.replace(f":{p.password}@", ":***@")
@@ -302,7 +302,7 @@ class History:
         self.pg = is_postgres(url)
         try:
             if self.pg:
-                import psycopg
+                import psycopg  # start-up: optional (PostgreSQL only), and heavy: only for a postgresql:// URL
 
                 # autocommit: each `transaction()` below is a real BEGIN/COMMIT (in psycopg's default
                 # mode a read would leave a transaction open and every later one a mere savepoint)
@@ -455,8 +455,6 @@ class History:
 def _day_after(until: str) -> str:
     """An inclusive `until`: a bare date covers that whole day."""
     if len(until) == 10:
-        from datetime import date, timedelta
-
         try:
             return (date.fromisoformat(until) + timedelta(days=1)).isoformat()
         except ValueError:

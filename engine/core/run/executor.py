@@ -26,6 +26,7 @@ import operator
 import time
 import traceback
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Callable
 
@@ -38,7 +39,9 @@ from tiltlab.engine.core.interpreter import (
     MovePlan,
     armed_interlocks,
     nothing,
+    signals_of,
 )
+from tiltlab.engine.core.run.scan_timing import ScanTiming
 from tiltlab.engine.core.run.sfc import At, Held, NextScan, Transition, Until
 from tiltlab.engine.core.run.window_sums import WindowSums
 from tiltlab.engine.lang import expressions as ex
@@ -370,8 +373,6 @@ def encode_vars(variables: dict) -> dict:
 
 
 def decode_vars(data: dict) -> dict:
-    from fractions import Fraction
-
     def dec(v):
         if isinstance(v, dict):
             return u.Quantity(float(v["value"]), tuple(Fraction(x) for x in v["dim"]), v.get("unit", ""))
@@ -853,8 +854,6 @@ class Executor:
                     self._tell("tick", self)
 
     def _timed_sleep(self):
-        from tiltlab.engine.core.run.scan_timing import ScanTiming
-
         self.timing = ScanTiming(self.clock)
         return self.timing.sleep_until
 
@@ -1255,7 +1254,8 @@ class Executor:
         return nothing()
 
     def calibration_window(self, spec, k: int):
-        from tiltlab.engine.core.run.calibrate_run import window  # start-up: as in `calibration`
+        # start-up: as in `calibration`
+        from tiltlab.engine.core.run.calibrate_run import window
 
         return window(self, spec, k)
 
@@ -1328,8 +1328,6 @@ _KIND = {"table.fault": "flags", "table.in_position": "flags", "table.outer": "p
 def _signal_kinds(node: ir.Expr) -> frozenset:
     """What a condition's value rests on: the kinds of the signals it reads (variables and
     parameters change only by statements, never between two scans of the same wait)."""
-    from tiltlab.engine.core.interpreter import signals_of
-
     return frozenset(_KIND.get(n, "now") for n in signals_of(node))
 
 
