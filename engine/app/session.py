@@ -15,7 +15,6 @@ goes wrong is raised (DiagnosticError) or returned (ReportsNotWritten) for the C
 
 from __future__ import annotations
 
-import hashlib
 import math
 import signal
 import sys
@@ -29,7 +28,7 @@ from tiltlab.drivers.calibrated_imu import apply_calibration, calibration_path
 from tiltlab.drivers.clock import RealClock, VirtualClock
 from tiltlab.drivers.factory import make_drivers
 from tiltlab.engine import __version__
-from tiltlab.engine.app.check import check, motion_model, station_errors  # noqa: F401  (session.check, as documented)
+from tiltlab.engine.app.check import check, motion_model  # noqa: F401  (session.check, as documented)
 from tiltlab.engine.core.check import checker
 from tiltlab.engine.core.run.executor import Executor, encode_vars
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
@@ -55,6 +54,7 @@ from tiltlab.engine.record.run_folder import (
     resume_point,
     sample_count,
     samples_path,
+    sha256_file,
     source_changes,
     stale_outputs,
 )
@@ -113,10 +113,6 @@ def simulate(proc, station, *, first: int = 1, last: int | None = None, pose=Non
 # ---------------------------------------------------------------- running
 
 
-def _sha256(path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def station_inputs(station) -> dict:
     """{role: path} of the files `station` names and reads, those it has: what a new run folder
     copies beside station.yaml (run_folder.STATION_INPUTS). The calibration's file is the IMU
@@ -139,7 +135,7 @@ def _input_records(run_dir: Path, station) -> dict:
     for role, name in STATION_INPUTS.items():
         if (run_dir / name).is_file():
             out[f"{role}_file"] = str(station.copies.get(role) or named.get(role))
-            out[f"{role}_sha256"] = _sha256(run_dir / name)
+            out[f"{role}_sha256"] = sha256_file(run_dir / name)
     return out
 
 
@@ -250,9 +246,9 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         raise
     run_start = {
         "procedure": proc.name, "procedure_file": str(proc.file),
-        "procedure_sha256": _sha256(run_dir / "procedure.yaml"),
+        "procedure_sha256": sha256_file(run_dir / "procedure.yaml"),
         "station": station.name, "station_file": str(station.file),
-        "station_sha256": _sha256(run_dir / "station.yaml"),
+        "station_sha256": sha256_file(run_dir / "station.yaml"),
         **_input_records(run_dir, station),
         "seed": seed, "realtime": realtime, "tiltlab_version": __version__,
         "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},

@@ -35,13 +35,18 @@ from tiltlab.engine.app.session import (
     start,
 )
 from tiltlab.engine.cli.main import print_diagnostics, report_errors
-from tiltlab.engine.cli.summary import at_word, coverage_text, exit_code, print_summary
+from tiltlab.engine.cli.summary import (
+    EXIT_BAD,
+    EXIT_OK,
+    at_word,
+    coverage_text,
+    exit_code,
+    print_summary,
+)
 from tiltlab.engine.core.run.executor import measurement_has_data
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.record import events as journal_events
 from tiltlab.engine.record.run_folder import load_run_station
-
-EXIT_OK, EXIT_BAD = 0, 1
 
 
 # ---------------------------------------------------------------- loading and checking
