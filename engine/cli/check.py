@@ -12,12 +12,9 @@ import sys
 
 import click
 
-from tiltlab.engine.app.check import check
 from tiltlab.engine.base import strict_json as jsonout
 from tiltlab.engine.cli.main import print_diagnostics
-from tiltlab.engine.core.check.checker import resolve_station
 from tiltlab.engine.lang.diagnostics import DiagnosticError
-from tiltlab.engine.lang.parser import load_procedure
 from tiltlab.engine.model.limits import duration_text
 
 
@@ -59,6 +56,11 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
 
 def run_check(file: str, station_path: str | None = None, **kw):
     """load → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
+    # start-up: the parser (lark) and the checker (numpy) load for a check, not for --help or a usage error
+    from tiltlab.engine.app.check import check
+    from tiltlab.engine.core.check.checker import resolve_station
+    from tiltlab.engine.lang.parser import load_procedure
+
     proc = load_procedure(file)
     station = resolve_station(proc, station_path)
     return check(proc, station, **kw)

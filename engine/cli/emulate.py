@@ -20,21 +20,9 @@ import time
 from pathlib import Path
 
 import click
-import numpy as np
 
-from tiltlab.drivers.emulators import (
-    ControlServer,
-    EmulatedStation,
-    ImuStreamer,
-    ModbusTableServer,
-    ScpiTableServer,
-)
-from tiltlab.drivers.modbus_table import ModbusConfig
-from tiltlab.drivers.scpi_table import ScpiConfig
-from tiltlab.drivers.serial_imu import SerialImuConfig
 from tiltlab.engine.app.sched_fifo import FifoRefused, enter
 from tiltlab.engine.cli.main import report_errors
-from tiltlab.engine.model.station import load_station
 
 SERVICES = ("table-modbus", "table-scpi", "imu")
 SHUTDOWN_BUDGET = 0.5  # s from SIGTERM / Ctrl-C to the servers given up on
@@ -88,6 +76,21 @@ def _default_station() -> Path | None:
 def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, rtu, fmt, control_port, seed, corrupt,
             fault_after, fault_reason, stall_after, stall_for, drop_after, drop_for, kill_after, duration, record,
             sched_fifo):
+    # start-up: the emulators' modules (numpy, asyncio) load once the arguments are good, not for --help
+    import numpy as np
+
+    from tiltlab.drivers.emulators import (
+        ControlServer,
+        EmulatedStation,
+        ImuStreamer,
+        ModbusTableServer,
+        ScpiTableServer,
+    )
+    from tiltlab.drivers.modbus_table import ModbusConfig
+    from tiltlab.drivers.scpi_table import ScpiConfig
+    from tiltlab.drivers.serial_imu import SerialImuConfig
+    from tiltlab.engine.model.station import load_station
+
     services = list(dict.fromkeys(services))
     tables = [s for s in services if s.startswith("table-")]
     if len(tables) > 1:

@@ -13,10 +13,6 @@ from pathlib import Path
 
 import click
 
-from tiltlab.engine.record.run_folder import JOURNAL
-from tiltlab.reports.analysis.samples import SamplesError
-from tiltlab.reports.render.export import FORMATS, csv_chunks
-
 
 def _fail(msg: str) -> None:
     click.echo(f"tiltlab export: error: {msg}", err=True)
@@ -29,6 +25,11 @@ def _fail(msg: str) -> None:
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write to FILE instead of standard output.")
 def command(run_dir: Path, fmt: str, output: Path | None) -> None:
+    # start-up: the sample readers (numpy) load when samples are exported, not for --help
+    from tiltlab.engine.record.run_folder import JOURNAL
+    from tiltlab.reports.analysis.samples import SamplesError
+    from tiltlab.reports.render.export import FORMATS, csv_chunks
+
     if fmt not in FORMATS:
         _fail(f"unknown format {fmt!r} (known: {', '.join(FORMATS)})")
     if not (run_dir / JOURNAL).is_file():

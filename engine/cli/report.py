@@ -13,7 +13,6 @@ from pathlib import Path
 
 import click
 
-from tiltlab.engine.app.reports import ReportError, report
 from tiltlab.engine.base import strict_json as jsonout
 
 
@@ -25,6 +24,9 @@ from tiltlab.engine.base import strict_json as jsonout
 @click.option("--operator", default=None, help="Operator's name for the header (default: the run's, else $TILTLAB_OPERATOR, else $USER).")
 @click.option("--no-plots", is_flag=True, help="Leave the figures out of report.html (faster).")
 def command(run_dir: Path, fmt: str, open_: bool, operator: str | None, no_plots: bool) -> None:
+    # start-up: the reports' modules (numpy) load when a report is made, not for --help
+    from tiltlab.engine.app.reports import ReportError, report
+
     try:
         result = report(run_dir, operator=operator, plots=False if no_plots else None)
     except ReportError as e:

@@ -48,7 +48,6 @@ from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.record import events as journal_events
 from tiltlab.engine.record.run_folder import load_run_station
 
-
 # ---------------------------------------------------------------- loading and checking
 
 

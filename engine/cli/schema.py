@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import click
 
-from tiltlab.engine.lang.schema import schema_json
-
 
 @click.command(name="schema")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
               help="Write to FILE instead of printing.")
 def command(output):
     """Print the JSON Schema of procedure files, for editors (yaml-language-server)."""
+    # start-up: the parser (lark) loads for the schema, not for --help
+    from tiltlab.engine.lang.schema import schema_json
+
     text = schema_json()
     if output:
         try:
