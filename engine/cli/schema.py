@@ -10,6 +10,7 @@ import click
               help="Write to FILE instead of printing.")
 def command(output):
     """Print the JSON Schema of procedure files, for editors (yaml-language-server)."""
+    # start-up: the parser (lark) loads for the schema, not for --help
     from tiltlab.engine.lang.schema import schema_json
 
     text = schema_json()

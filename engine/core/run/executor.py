@@ -26,12 +26,12 @@ import operator
 import time
 import traceback
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from tiltlab.drivers.clock import VirtualClock
 from tiltlab.engine.core.devices import DriverFault, LinkLost
 from tiltlab.engine.core.interpreter import (
     Interpreter,
@@ -39,7 +39,9 @@ from tiltlab.engine.core.interpreter import (
     MovePlan,
     armed_interlocks,
     nothing,
+    signals_of,
 )
+from tiltlab.engine.core.run.scan_timing import ScanTiming
 from tiltlab.engine.core.run.sfc import At, Held, NextScan, Transition, Until
 from tiltlab.engine.core.run.window_sums import WindowSums
 from tiltlab.engine.lang import expressions as ex
@@ -52,7 +54,7 @@ from tiltlab.engine.model.noise import back_weights
 from tiltlab.engine.model.station import Station, at_setpoint
 from tiltlab.engine.model.window_samples import expected_samples
 from tiltlab.engine.record import events as journal_events
-from tiltlab.engine.record.run_folder import Journal, SampleWriter
+from tiltlab.engine.record.run_folder import Journal, ResumePoint, SampleWriter
 
 IDLE, RUNNING, PAUSED, COMPLETED, ABORTED, FAULTED = "idle", "running", "paused", "completed", "aborted", "faulted"
 
@@ -356,22 +358,10 @@ class RunResult:
     record_errors: list[str] = field(default_factory=list)
     record_kept: list[str] = field(default_factory=list)  # what the folder holds, when errors
     step_results: dict[int, str] = field(default_factory=dict)
-    report: dict | None = None
+    report: dict | None = None  # result.json's dict, once the application layer has written the reports
+    reports_not_written: object | None = None  # ... or why it could not (engine/app/reports.py)
     stopped_in_step: int | None = None  # the step under way when the run faulted or was aborted
     scan_timing: dict | None = None  # real time: wake-up lateness, work, period (engine/core/run/scan_timing.py)
-
-
-@dataclass(frozen=True)
-class ResumePoint:
-    """Where a resumed run starts: after `step`, at the commanded `pose` (rad), IMU on or off."""
-
-    step: int
-    pose: tuple[float, float, float] | None
-    imu_on: bool
-    next_measurement: int = 1  # measurements are numbered from 1, as steps and repeats
-    resumed_from: str | None = None
-    superseded: tuple[int, ...] = ()
-    variables: dict | None = None  # `set` variables at that step's end (encode_vars form)
 
 
 def encode_vars(variables: dict) -> dict:
@@ -388,8 +378,6 @@ def encode_vars(variables: dict) -> dict:
 
 
 def decode_vars(data: dict) -> dict:
-    from fractions import Fraction
-
     def dec(v):
         if isinstance(v, dict):
             return u.Quantity(float(v["value"]), tuple(Fraction(x) for x in v["dim"]), v.get("unit", ""))
@@ -489,6 +477,7 @@ class Executor:
         self._safe = False  # in the safe-state sequence
         self._imu_lost: str | None = None  # why the IMU could no longer be read in the safe state
         self.stop: RunStop | None = None
+        self.calibration_id = 0  # the last `calibrate:`'s number, from 1 as measurements (calibrate_run.py)
 
     @property
     def setpoint(self) -> np.ndarray:
@@ -870,8 +859,6 @@ class Executor:
                     self._tell("tick", self)
 
     def _timed_sleep(self):
-        from tiltlab.engine.core.run.scan_timing import ScanTiming
-
         self.timing = ScanTiming(self.clock)
         return self.timing.sleep_until
 
@@ -893,7 +880,7 @@ class Executor:
         had every 32nd scan of a virtual-time run run for ticks that the clock then refused.
         Never in real time or paced runs, nor on any driver without `horizon()` (the hardware ones).
         """
-        if not self.coalesce or self.realtime or self.pace or type(self.clock) is not VirtualClock:
+        if not self.coalesce or self.realtime or self.pace or not self.clock.virtual:
             return None
         table_h, imu_h = getattr(self.table, "horizon", None), getattr(self.imu, "horizon", None)
         if table_h is None or imu_h is None:
@@ -1255,7 +1242,7 @@ class Executor:
 
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
         self._within_limit(seconds, f"line {s.loc.line}: the {phase} window")
-        w = yield from self._window(seconds)
+        w = yield from self.window(seconds)
         mid, r = measurement if measurement is not None else (None, None)
         self._j("window", step=self.step_index, measurement=mid, repeat=r, phase=phase,
                 t0=w.span[0], t1=w.span[1], n=w.n, missing=w.missing, seq=[w.first_seq, w.last_seq])
@@ -1294,20 +1281,29 @@ class Executor:
             rec["window_n"]["back"] = back.n
             rec["window_missing"]["back"] = back.missing
         self.measurements.append(rec)
-        # Samples first, then the event, then fsync: a run killed after any repeat has that
-        # repeat's event and every sample of its windows on disk, so its report shows it.
-        self._flush_samples()
-        self._j("measurement", **rec)
-        self._fsync_journal()
+        # durable: a run killed after any repeat has that repeat's event and every sample of its
+        # windows on disk, so its report shows it
+        self.record("measurement", rec, durable=True)
         return nothing()
 
+    def record(self, event: str, fields: dict, durable: bool = False) -> None:
+        """`event` in the journal. `durable` (a measurement, a calibration position): the samples
+        before it flushed first, and the journal fsynced after it."""
+        if durable:
+            self._flush_samples()
+        self._j(event, **fields)
+        if durable:
+            self._fsync_journal()
+
     def calibration(self, spec):  # engine/core/run/calibrate_run.py: the journal's calibration events
+        # start-up: the calibration's modules (through calibrate_check) only where a procedure calibrates
         from tiltlab.engine.core.run.calibrate_run import started
 
         started(self, spec)
         return nothing()
 
     def calibration_window(self, spec, k: int):
+        # start-up: as in `calibration`
         from tiltlab.engine.core.run.calibrate_run import window
 
         return window(self, spec, k)
@@ -1343,8 +1339,9 @@ class Executor:
 
     # ------------------------------------------------ sampling
 
-    def _window(self, d: float):
-        """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end."""
+    def window(self, d: float):
+        """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end; the
+        Window, not journalled (`sample` journals its own)."""
         img = self.img
         if not img.imu_on:
             raise RunStop(FAULTED, "imu", f"step {self.step_index}: sampling with the IMU stopped (start imu first)")
@@ -1380,8 +1377,6 @@ _KIND = {"table.fault": "flags", "table.in_position": "flags", "table.outer": "p
 def _signal_kinds(node: ir.Expr) -> frozenset:
     """What a condition's value rests on: the kinds of the signals it reads (variables and
     parameters change only by statements, never between two scans of the same wait)."""
-    from tiltlab.engine.core.interpreter import signals_of
-
     return frozenset(_KIND.get(n, "now") for n in signals_of(node))
 
 
