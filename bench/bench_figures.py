@@ -35,18 +35,18 @@ DRAW_CHILD = r"""
 import gc, json, sys, time
 import matplotlib
 from tiltlab.reports.render.write import build
-from tiltlab.reports.render import plots
+from tiltlab.reports.render import canvas, plots
 run_dir, draws = sys.argv[1], int(sys.argv[2])
 result, run, samples, an, station = build(run_dir)
 jobs = [j for j in plots.plan_figures(result, run, samples, an, station).jobs if j.cost > 0]
 for j in jobs:  # the warm-up: fonts loaded, caches filled, as after a worker's first figure
-    plots.draw(j)
+    canvas.draw(j)
 gc.freeze()
 times = {j.name: [] for j in jobs}
 for _ in range(draws):
     for j in jobs:
         t = time.perf_counter()
-        value, _, note = plots.draw(j)
+        value, _, note = canvas.draw(j)
         times[j.name].append(time.perf_counter() - t)
         if note:
             raise SystemExit(note)

@@ -13,8 +13,8 @@ def main() -> None:
 
     # no collection while the modules load (numpy's, click's, then the command's: nothing they build
     # is garbage); cli.py turns the collector back on once the command's modules are in, after moving
-    # all of it out of the collector's sight (cli._freeze_once). The figure worker does the same with
-    # matplotlib's (reports/render/figure_worker.py).
+    # all of it out of the collector's sight (cli._freeze_once). The figure pool's workers do the same
+    # with matplotlib's (reports/render/figure_pool.py).
     gc.disable()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as cli.py says why
     from tiltlab.engine.cli.main import main as cli_main

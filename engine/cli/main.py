@@ -66,10 +66,6 @@ class LazyGroup(click.Group):
             return None
         module, attr, _ = COMMANDS[name]
         try:
-            if name == "run":  # the figure worker imports on the idle core while run's modules load here
-                from tiltlab.reports.render import figure_worker
-
-                figure_worker.prestart()  # numpy first: a broken one is said as the command's own import
             command = getattr(importlib.import_module(module), attr)
         except (ImportError, AttributeError) as e:  # a command that is not built yet
             # Python deletes `e` when the except block ends: the command runs later, so it keeps

@@ -311,27 +311,25 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     expect and assert held; 1 when it did not complete or any expect or assert failed (the closing
     summary's "exit status" row says which).
     """
-    from tiltlab.reports.render import figure_worker
+    # start-up: the figures' modules for `run` only; plots is loaded before the pool forks, so that
+    # its workers inherit it
+    from tiltlab.reports.render import figure_pool, plots  # noqa: F401
 
-    # virtual time only: there the figures' import is a large part of the run's wall time, and the
-    # worker imports it during the check and the scan (reports/render/figure_worker.py); a real-time run is
-    # long, and its scan shares the machine with nothing it did not ask for
-    if realtime:
-        figure_worker.drop_early()  # forked as cli.py looked `run` up; not wanted here
-        worker = None
-    else:
-        worker = figure_worker.start()
+    # virtual time only: there matplotlib's import is a large part of the run's wall time, and the
+    # pool's workers import it during the check and the scan (reports/render/figure_pool.py); a
+    # real-time run is long, and its scan shares the machine with nothing it did not ask for
+    pool = None if realtime else figure_pool.start()
     try:
         proc, station = load(file, station_opt)
-        if worker is not None and station.simulated:
-            figure_worker.install(worker)
-        elif worker is not None:
-            worker.stop()
+        if pool is not None and station.simulated:
+            figure_pool.install(pool)
+        elif pool is not None:
+            pool.close(kill=True)
         _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve, sched_fifo, pace)
     finally:
-        figure_worker.stop_installed()  # not used (no report drawn): ended, never left behind
-        if worker is not None:
-            worker.stop()
+        figure_pool.install(None)  # not used (no report drawn): ended below, never left behind
+        if pool is not None:
+            pool.close(kill=True)
 
 
 def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve, sched_fifo, pace):

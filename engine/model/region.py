@@ -161,7 +161,7 @@ def region_map(geom: Geometry, pose, move, axes, bound_g: float, frames, n: int 
 
     Computed `rows` grid rows at a time: the increments are elementwise, so the result is the same
     bit for bit, but the whole 361×361 grid at once made ~35 MB of temporaries, and in the fresh
-    process that draws a report's map (reports/render/figure_worker.py) each new page costs a fault: 8,700
+    process that draws a report's map (reports/render/figure_pool.py) each new page costs a fault: 8,700
     faults and 35–38 ms against 1,800 and 13–15 ms in blocks of 32 rows (docs/decisions.md, "Figures")."""
     if len(frames) != 2:
         raise ValueError("a region map is over two frames")

@@ -250,7 +250,7 @@ def markdown_section(result: dict) -> list[str]:
 
 def residuals_figure(c: dict) -> str | None:
     """Residual per position and axis with ±σ of the position's mean, as a base64 PNG."""
-    from tiltlab.reports.render.plots import _png, new_figure
+    from tiltlab.reports.render.canvas import new_figure, png
 
     pos = c["positions"]
     if not pos or not fitted(c):
@@ -270,7 +270,7 @@ def residuals_figure(c: dict) -> str | None:
     # the legend above the axes, off the data; the caption is the HTML's
     ax.legend(ncol=3, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def html_section(result: dict, *, plots: bool = True) -> list[str]:

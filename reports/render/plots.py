@@ -10,34 +10,30 @@ base64 PNG strings.
   (tiltlab.engine.model.region);
 - the run's pose timeline from the journal's step boundaries, measurement windows shaded.
 
-Each figure is made independently (figure_jobs.py draws them on two processes where it can); one that
+Each figure is made independently (figure_pool.py draws them on other processes where it can); one that
 fails is replaced by a note, never by a broken report.
 """
 
 from __future__ import annotations
 
-import base64
 import math
 from dataclasses import field
 
 import numpy as np
 
 from tiltlab.engine.base.frozen import record
+from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.signals import FRAMES
+from tiltlab.engine.lang.source_yaml import load_text
+from tiltlab.engine.model.region import region_map, wrap
 from tiltlab.engine.record import events as ev
 from tiltlab.reports.analysis.measurements import AXES, fmt_g, smoothed_series
+from tiltlab.reports.render.canvas import DPI, PAGE_IN, new_figure, png
 from tiltlab.reports.render.envelope import envelope
+from tiltlab.reports.render.figure_pool import Job, start_jobs
 
 MAX_SERIES = 12  # time-series figures (repeat groups) per report (~0.3 s a panel); the rest are in the tables
 MAX_MAPS = 4  # effective-angle maps (distinct move and axes) per report
-# Sized for a 1280 px page: the report's column is 1168 CSS px (html.py), a figure 11.5 in at 100 dpi is
-# 1150 px and is shown at that size, unscaled, so a font of F pt is F·100/72 px on screen; 8 pt is the
-# smallest text (11 px: legends and labels ≥ 10 px).
-DPI = 100
-PAGE_IN = 11.5
-MIN_PT = 8.0
-RC = {"font.size": 10, "axes.titlesize": 10, "axes.labelsize": 10, "xtick.labelsize": 9, "ytick.labelsize": 9,
-      "legend.fontsize": 9, "figure.dpi": DPI, "savefig.dpi": DPI}
 SERIES_COLS = 3  # repeats side by side in one time-series figure; more wrap onto further rows
 # A repeat group's figure shows its first and last SERIES_COLS repeats (two rows of panels): 100 repeats
 # drawn whole were a figure 22,000 px tall and 15 s of a report; the tables list every repeat.
@@ -50,62 +46,20 @@ FRAME_COLOURS = {"outer": "#9467bd", "middle": "#ff7f0e", "inner": "#17becf"}
 FRAME_STYLES = {"outer": "-", "middle": (0, (6, 2)), "inner": (0, (1.5, 1.5))}
 
 
-def new_figure(figsize, *, dpi: float = DPI, layout=None):
-    """A matplotlib Figure on its own Agg canvas: the object API, never pyplot (pyplot's import alone
-    was a quarter of `tiltlab run`, and its global figure registry only keeps figures alive)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize, dpi=dpi, layout=layout)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def rc_context(rc=None):
-    """The reports' style (RC) for the figures drawn inside it; matplotlib's rc_context, without pyplot."""
-    import matplotlib
-
-    return matplotlib.rc_context(RC if rc is None else rc)
-
-
-_font_px: list[float] = []  # the smallest text of the last figure drawn, in px (for all_figures' record)
-
-
-def min_font_px(fig) -> float:
-    """The smallest visible text of a figure in pixels of its PNG (= CSS px, shown unscaled)."""
-    from matplotlib.text import Text
-
-    sizes = [t.get_fontsize() for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
-    return min(sizes) * fig.dpi / 72.0 if sizes else float("inf")
-
-
-def _png(fig) -> str:
-    """The figure as PNG: drawn on its Agg canvas, then encoded as RGB (reports/render/png.py). Every figure is
-    opaque (a white face), so the alpha channel savefig writes is 255 everywhere: without it, and with
-    one filter for every row instead of Pillow's search among five, the 8-step's figures take as many
-    bytes as savefig's RGBA at level 6, in a third of the time Pillow took at level 1; the pixels are
-    the same (docs/decisions.md, "Figures")."""
-    from tiltlab.reports.render.png import encode_rgb
-
-    fig.canvas.draw()
-    rgba = np.asarray(fig.canvas.buffer_rgba())
-    data = encode_rgb(rgba[..., :3], fig.dpi)
-    # measured after the draw: the ticks exist then (before it findobj would build them all a second time)
-    # and their labels carry their text, so they count too
-    _font_px[:] = [min_font_px(fig)]
-    return base64.b64encode(data).decode("ascii")
-
-
 def all_figures(result: dict, run, samples, an, station, *, parallel: bool = True) -> dict:
     """Every figure the report shows (and only those), as {key: base64 PNG} with the captions and notes
-    report.html prints beside them. The figures are planned first, then drawn — on two processes where
-    that is safe (figure_jobs.py) — then assembled in the planned order, so the report is the same
-    either way."""
-    return start_figures(result, run, samples, an, station, parallel=parallel).finish()
+    report.html prints beside them. The figures are planned first, then drawn — on several processes
+    where that is safe (figure_pool.py) — then assembled in the planned order, so the report is the
+    same either way."""
+    pending = start_figures(result, run, samples, an, station, parallel=parallel)
+    try:
+        return pending.finish()
+    finally:
+        pending.close()
 
 
 class PendingFigures:
-    """Figures being drawn (figure_jobs.start_jobs); `finish()` returns all_figures' dict."""
+    """Figures being drawn (figure_pool.start_jobs); `finish()` returns all_figures' dict."""
 
     def __init__(self, running, assemble):
         self.running, self.assemble = running, assemble
@@ -114,7 +68,7 @@ class PendingFigures:
         return self.assemble(self.running.finish())
 
     def close(self) -> None:
-        """Leave without the figures (the report failed elsewhere): the child is waited for."""
+        """The figure pool's workers ended (killed if the report failed before it took their figures)."""
         self.running.close()
 
 
@@ -127,10 +81,8 @@ class FigurePlan:
 
 
 def plan_figures(result: dict, run, samples, an, station) -> FigurePlan:
-    """Every figure of the report as a job (figure_jobs.Job), nothing drawn yet: what start_figures
+    """Every figure of the report as a job (figure_pool.Job), nothing drawn yet: what start_figures
     draws, and what bench/bench_figures.py times figure by figure."""
-    from tiltlab.reports.render.figure_jobs import Job
-
     plan = FigurePlan()
     jobs, series, maps = plan.jobs, plan.series, plan.maps
     if an.measurements:
@@ -161,8 +113,6 @@ def plan_figures(result: dict, run, samples, an, station) -> FigurePlan:
 
 
 def start_figures(result: dict, run, samples, an, station, *, parallel: bool = True) -> PendingFigures:
-    from tiltlab.reports.render.figure_jobs import start_jobs
-
     plan = plan_figures(result, run, samples, an, station)
     return PendingFigures(start_jobs(plan.jobs, parallel=parallel), lambda done: _assemble(done, plan, an, station))
 
@@ -214,18 +164,6 @@ def _assemble(done, plan: FigurePlan, an, station) -> dict:
     return figs
 
 
-def draw(job):
-    """One figure drawn in the reports' style: (value, smallest text in px or None, note or None); a
-    figure that fails becomes a note, never a broken report."""
-    _font_px[:] = []
-    try:
-        with rc_context():
-            out = job.fn(*job.args)
-    except Exception as e:  # noqa: BLE001 — a figure must never take the report down with it
-        return None, None, f"figure {job.name} could not be drawn: {type(e).__name__}: {e}"
-    return out, (_font_px[0] if _font_px else None), None
-
-
 def _ids(ms) -> str:
     return f"#{ms[0].id}" if len(ms) == 1 else f"#{ms[0].id}–#{ms[-1].id}"
 
@@ -275,7 +213,7 @@ def adev_figure(noise: dict) -> str:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside the data, not on it
     w, h = fig.get_figwidth(), fig.get_figheight()
     fig.subplots_adjust(left=0.9 / w, right=1 - 1.8 / w, top=1 - 0.2 / h, bottom=0.65 / h)
-    return _png(fig)
+    return png(fig)
 
 
 def series_figure(samples, ms) -> str:
@@ -309,7 +247,7 @@ def series_figure(samples, ms) -> str:
     h, w = fig.get_figheight(), fig.get_figwidth()
     fig.subplots_adjust(left=0.85 / w, right=1 - 0.2 / w, top=1 - 0.95 / h, bottom=0.85 / h,
                         hspace=0.65, wspace=0.22)
-    return _png(fig)
+    return png(fig)
 
 
 def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str, columns: int) -> None:
@@ -428,14 +366,11 @@ def increments_figure(an) -> str | None:
                frameon=False)
     w, h = fig.get_figwidth(), fig.get_figheight()
     fig.subplots_adjust(left=0.9 / w, right=1 - 2.3 / w, top=1 - 0.45 / h, bottom=0.7 / h, wspace=0.25)
-    return _png(fig)
+    return png(fig)
 
 
 def _bound_g(run) -> float:
     """params.bound of the run's procedure copy (the resolution class), default 1 µg as the checker's."""
-    from tiltlab.engine.lang import units as u
-    from tiltlab.engine.lang.source_yaml import load_text
-
     try:
         path = run.path / "procedure.yaml"
         doc = load_text(path.read_text(encoding="utf-8"), str(path))  # check's loader: no aliases
@@ -488,8 +423,6 @@ def region_figure(geometry, move, axes, ms, an, bound: float):
     less than 1 % of it (too little to test), and every measured pose with its label. Returns
     (png, caption), or a sentence saying why the map is left out: when the whole map is inside the
     bound it shows nothing the bound does not already say."""
-    from tiltlab.engine.model.region import region_map, wrap
-
     frames = _map_frames(move, ms)
     pose0 = np.radians([float(ms[0].pose_deg.get(f, 0.0)) for f in FRAMES])
     mv = np.radians(np.array(move))
@@ -546,7 +479,7 @@ def region_figure(geometry, move, axes, ms, an, bound: float):
     caption = (f"Where the move {moved} (as measured{', ' + held_text if held_text else ''}) changes "
                f"{axes_text} by no more than the bound {fmt_g(bound)} (green){dark}, over the angles of "
                f"{frames[0]} and {frames[1]}; each measured pose is circled and labelled with its verdict.")
-    return _png(fig), caption
+    return png(fig), caption
 
 
 def pose_timeline(run) -> dict[str, tuple[list[float], list[float]]]:
@@ -649,4 +582,4 @@ def timeline_figure(run, an) -> str:
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     w, h = fig.get_figwidth(), fig.get_figheight()
     fig.subplots_adjust(left=0.85 / w, right=1 - 1.9 / w, top=1 - 0.2 / h, bottom=0.65 / h)
-    return _png(fig)
+    return png(fig)

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 from datetime import datetime
 
+from tiltlab.engine.record.history import bracket, calibration_values
+from tiltlab.reports.render.canvas import new_figure, png
 from tiltlab.reports.render.html import CSP, STYLE, esc
-from tiltlab.reports.render.plots import _png, new_figure
 
 AXIS_COLOURS = {"x": "#1f77b4", "y": "#2ca02c", "z": "#d62728"}
 
@@ -58,7 +59,7 @@ def resolution_figure(records) -> str | None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncols=2)
     fig.autofmt_xdate()
-    return _png(fig)
+    return png(fig)
 
 
 def calibration_figure(records, values) -> str | None:
@@ -86,12 +87,10 @@ def calibration_figure(records, values) -> str | None:
         ax.grid(alpha=0.3)
     for ax in list(axs.flat)[len(keys):]:
         ax.set_visible(False)
-    return _png(fig)
+    return png(fig)
 
 
 def render_history(unit: str, records, *, plots: bool = True) -> str:
-    from tiltlab.engine.record.history import bracket, calibration_values
-
     p = ['<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">',
          f'<meta http-equiv="Content-Security-Policy" content="{CSP}">',
          f"<title>unit {esc(unit)}: history</title><style>{STYLE}</style></head><body>",

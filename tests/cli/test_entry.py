@@ -1,7 +1,8 @@
 """The `tiltlab` script (engine/cli/entry.py): it starts cli.py with the collector off and numpy's BLAS on
 one thread, and ends as Python does (profilers, atexit handlers and buffered writers all see the end,
-and the status is Python's); `tiltlab run` forks its figure worker once, as cli.py looks `run` up, and
-the run takes that worker; every other command starts without it."""
+and the status is Python's); `tiltlab run` starts its figure pool once click has read its arguments
+(no process at all for --help or a usage error), and leaves no process behind; every other command
+starts without it."""
 
 from __future__ import annotations
 
@@ -14,30 +15,36 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 EIGHT = REPO / "procedures" / "paper-triaxial-8step.yaml"
 
-# in a fresh process, as the script starts: every fork of a figure worker is recorded with what was
-# loaded at that moment, and printed as the process exits
+# in a fresh process, as the script starts: every fork this process makes is recorded with what was
+# loaded at that moment, and printed as the process exits, with the children it still has then (a
+# zombie counts: a child never waited for)
 SPY = r"""
 import atexit, json, os, sys
-from tiltlab.reports.render import figure_worker
 forks = []
-real = figure_worker._fork_worker
-def spy():
-    forks.append({"click": "click" in sys.modules, "cli": "tiltlab.engine.cli.main" in sys.modules,
-                  "blas": os.environ.get("OPENBLAS_NUM_THREADS")})
-    w = real()
-    print("WORKER_PID", w.pid if w else 0, flush=True)
-    return w
-figure_worker._fork_worker = spy
-atexit.register(lambda: print("FORKS " + json.dumps(forks), flush=True))
+os.register_at_fork(before=lambda: forks.append({
+    "click": "click" in sys.modules, "run": "tiltlab.engine.cli.run" in sys.modules,
+    "blas": os.environ.get("OPENBLAS_NUM_THREADS")}))
+def children():
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == os.getpid():
+                        out.append(int(d))
+            except (OSError, IndexError, ValueError):
+                pass
+    return out
+atexit.register(lambda: print("FORKS " + json.dumps(forks), "LEFT " + json.dumps(children()), flush=True))
 sys.argv = ["tiltlab", *sys.argv[1:]]
 from tiltlab.engine.cli.entry import main
 main()
 """
 
-# the same, for a command that is not `run`: does it load the figure worker at all?
+# the same, for a command that is not `run`: does it load the figure pool at all?
 PLAIN = r"""
 import atexit, gc, sys
-atexit.register(lambda: print("WORKER", "tiltlab.reports.render.figure_worker" in sys.modules, flush=True))
+atexit.register(lambda: print("WORKER", "tiltlab.reports.render.figure_pool" in sys.modules, flush=True))
 atexit.register(lambda: print("GC", gc.isenabled(), flush=True))  # the collector, as the command ran
 sys.argv = ["tiltlab", *sys.argv[1:]]
 from tiltlab.engine.cli.entry import main
@@ -51,33 +58,54 @@ def _env() -> dict:
             if k not in ("TILTLAB_REPORT_PARALLEL", "TILTLAB_REPORT_PLOTS", "OPENBLAS_NUM_THREADS")}
 
 
-def _forks(out: str) -> list:
-    return json.loads(next(line for line in out.splitlines() if line.startswith("FORKS "))[6:])
+def _spied(out: str) -> tuple[list, list]:
+    """(the forks the process made, the children it still had as it exited)."""
+    line = next(line for line in out.splitlines() if line.startswith("FORKS "))
+    forks, left = line[len("FORKS "):].split(" LEFT ")
+    return json.loads(forks), json.loads(left)
 
 
-def test_run_forks_its_worker_once_as_cli_looks_run_up_and_the_run_takes_it(tmp_path):
+def test_run_starts_its_figure_pool_once_click_has_read_its_arguments(tmp_path):
     p = subprocess.run([sys.executable, "-c", SPY, "run", str(EIGHT), "--out", str(tmp_path / "runs")],
                        capture_output=True, text=True, env=_env(), timeout=120, cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]
-    # one worker, forked by cli.py (the script forks none of its own), with numpy's BLAS on one thread
-    assert _forks(p.stdout) == [{"click": True, "cli": True, "blas": "1"}]
+    forks, left = _spied(p.stdout)
+    # one fork (the pool's worker, which forks the second drawing process itself), made by run's own
+    # code once click had read the arguments, with numpy's BLAS on one thread
+    assert forks == [{"click": True, "run": True, "blas": "1"}]
+    assert left == []  # and waited for before the process ended
     (run_dir,) = [d for d in (tmp_path / "runs").iterdir() if d.is_dir()]
     assert "data:image/png;base64," in (run_dir / "report.html").read_text(encoding="utf-8")
 
 
-def test_a_run_that_never_starts_forks_once_and_leaves_no_worker(tmp_path):
+def test_a_run_that_never_starts_starts_no_process(tmp_path):
     p = subprocess.run([sys.executable, "-c", SPY, "run", "--help"], capture_output=True, text=True, env=_env(),
                        timeout=60, cwd=tmp_path)
     assert p.returncode == 0 and "Usage:" in p.stdout, p.stderr[-2000:]
-    assert len(_forks(p.stdout)) == 1  # get_command's, as it looks `run` up: click reads --help after that
-    pid = int(next(line for line in p.stdout.splitlines() if line.startswith("WORKER_PID")).split()[1])
-    assert pid and not os.path.exists(f"/proc/{pid}")  # stopped and reaped as the script left: not a zombie
+    assert _spied(p.stdout) == ([], [])
     p = subprocess.run([sys.executable, "-c", SPY, "run"], capture_output=True, text=True, env=_env(), timeout=60,
                        cwd=tmp_path)
     assert p.returncode == 2 and "Missing argument" in p.stderr  # a usage error, still said by click
+    assert _spied(p.stdout) == ([], [])
 
 
-def test_other_commands_start_without_the_figure_worker(tmp_path):
+def test_a_run_refused_by_its_check_leaves_no_process(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(EIGHT.read_text(encoding="utf-8").replace("inner by $step", "inner by $stpe"), encoding="utf-8")
+    p = subprocess.run([sys.executable, "-c", SPY, "run", str(bad), "--out", str(tmp_path / "runs"),
+                        "--station", str(REPO / "procedures" / "stations" / "paper.yaml")],
+                       capture_output=True, text=True, env=_env(), timeout=120, cwd=tmp_path)
+    assert p.returncode == 1 and "not run" in p.stderr, p.stderr[-2000:]
+    forks, left = _spied(p.stdout)
+    assert len(forks) == 1 and left == []  # the pool was started, and ended with the command
+    p = subprocess.run([sys.executable, "-c", SPY, "run", str(bad), "--realtime", "--out", str(tmp_path / "runs"),
+                        "--station", str(REPO / "procedures" / "stations" / "paper.yaml")],
+                       capture_output=True, text=True, env=_env(), timeout=120, cwd=tmp_path)
+    assert p.returncode == 1 and "not run" in p.stderr, p.stderr[-2000:]
+    assert _spied(p.stdout) == ([], [])  # a real-time run draws its figures itself: no pool at all
+
+
+def test_other_commands_start_without_the_figure_pool(tmp_path):
     p = subprocess.run([sys.executable, "-c", PLAIN, "check", str(EIGHT)], capture_output=True, text=True,
                        env=_env(), timeout=60, cwd=tmp_path)
     assert p.returncode == 0, p.stderr[-2000:]

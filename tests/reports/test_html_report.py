@@ -248,20 +248,20 @@ def _capture_figures(monkeypatch):
     from tiltlab.reports.render import plots
 
     figs = []
-    monkeypatch.setattr(plots, "_png", lambda fig: (figs.append(fig), fig.canvas.draw(), "png")[2])
+    monkeypatch.setattr(plots, "png", lambda fig: (figs.append(fig), fig.canvas.draw(), "png")[2])
     return figs
 
 
 def test_the_pose_timeline_and_verdict_legends_sit_off_the_data(tmp_path, monkeypatch):
     from tiltlab.reports.analysis.run import analyse_run
-    from tiltlab.reports.render import plots
+    from tiltlab.reports.render import canvas, plots
 
     ms = [SynthMeasurement(expected_g={"x": e, "y": 0.0, "z": 0.0}, axes=("x",), step=2 + i)
           for i, e in enumerate([4e-6, 12e-6])]
     run_dir = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=1))
     run, samples, an, station = analyse_run(run_dir)
     figs = _capture_figures(monkeypatch)
-    with plots.rc_context():
+    with canvas.rc_context():
         plots.timeline_figure(run, an)
         plots.increments_figure(an)
     for fig in figs:
@@ -272,7 +272,7 @@ def test_the_pose_timeline_and_verdict_legends_sit_off_the_data(tmp_path, monkey
             lb = leg.get_window_extent(renderer)
             for ax in fig.axes:
                 assert not lb.overlaps(ax.get_window_extent(renderer)), "a legend on the data"
-        assert plots.min_font_px(fig) >= 10
+        assert canvas.min_font_px(fig) >= 10
 
 
 def test_every_measured_pose_is_labelled_on_its_map_and_a_map_that_says_nothing_is_left_out(tmp_path):

@@ -44,7 +44,7 @@ def test_a_png_decodes_to_the_pixels_it_was_given(rgb, dpi, level):
 @settings(max_examples=50, deadline=None)
 @given(arrays(np.uint8, st.tuples(st.integers(1, 30), st.integers(1, 30), st.just(4))))
 def test_a_strided_view_is_encoded_as_its_values(rgba):
-    rgb = rgba[..., :3]  # what plots._png passes: the canvas without its alpha, not contiguous
+    rgb = rgba[..., :3]  # what canvas.png passes: the canvas without its alpha, not contiguous
     assert np.array_equal(decoded(encode_rgb(rgb))[0], rgb)
 
 
@@ -58,15 +58,15 @@ def test_what_is_not_an_rgb_image_is_refused(bad):
 def test_a_figure_png_holds_its_canvas_pixels():
     import base64
 
-    from tiltlab.reports.render import plots
+    from tiltlab.reports.render import canvas
 
-    fig = plots.new_figure((3.0, 2.0))
+    fig = canvas.new_figure((3.0, 2.0))
     ax = fig.subplots()
     ax.plot([0, 1, 2], [0, 1, 0], label="a line")
     ax.set_title("µg, Δ, −")
     ax.legend()
-    data = base64.b64decode(plots._png(fig))
-    canvas = np.asarray(fig.canvas.buffer_rgba())
+    data = base64.b64decode(canvas.png(fig))
+    pixels = np.asarray(fig.canvas.buffer_rgba())
     px, info = decoded(data)
-    assert np.array_equal(px, canvas[..., :3]) and (canvas[..., 3] == 255).all()  # opaque: nothing dropped
-    assert px.shape[:2] == (200, 300) and round(info["dpi"][0]) == plots.DPI
+    assert np.array_equal(px, pixels[..., :3]) and (pixels[..., 3] == 255).all()  # opaque: nothing dropped
+    assert px.shape[:2] == (200, 300) and round(info["dpi"][0]) == canvas.DPI

@@ -1,5 +1,6 @@
-"""The figure worker `tiltlab run` forks at its start: it draws byte for byte what this process would,
-a worker that dies leaves its figures to this process, and it never outlives its parent."""
+"""The figure pool: the one `tiltlab run` starts early, and the worker a report without it shares its
+figures with, draw byte for byte what this process would; a worker that dies leaves its figures to
+this process; no drawing process outlives its parent; matplotlib.pyplot is never imported."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import subprocess
 import sys
 import time
 
+from tiltlab.reports.render.figure_pool import Job, run_jobs, split
 from tiltlab.testing.synthetic_runs import SynthMeasurement, SynthRun, make_run
 
 
@@ -28,29 +30,27 @@ def _run(tmp_path):
 EQUAL = r"""
 import json, os, signal, sys
 from tiltlab.reports.analysis.run import analyse_run
-from tiltlab.reports.render import figure_worker, plots
+from tiltlab.reports.render import figure_pool, plots
 from tiltlab.reports.analysis.result import build_result
-worker = figure_worker.start()  # before matplotlib is imported here, as in `tiltlab run`
+pool = figure_pool.start()  # before matplotlib is imported here, as in `tiltlab run`
+(worker,) = pool.context.processes
 run, samples, an, station = analyse_run(sys.argv[1])
 result = build_result(run, an, None)
 if sys.argv[2] == "kill":
     os.kill(worker.pid, signal.SIGKILL)
 if sys.argv[2] == "kill-after-submit":  # it dies while it draws: nothing (or half a message) comes back
-    real_collect = figure_worker.Worker.collect
-    figure_worker.Worker.collect = lambda self: (os.kill(self.pid, signal.SIGKILL), real_collect(self))[1]
-figure_worker.install(worker)
+    real_theirs = figure_pool.Drawing._theirs
+    figure_pool.Drawing._theirs = lambda self: (self.future and os.kill(worker.pid, signal.SIGKILL), real_theirs(self))[1]
+figure_pool.install(pool)
 drawn_here = []
-real_draw = plots.draw
-plots.draw = lambda job: (drawn_here.append(job.name), real_draw(job))[1]
-via_worker = plots.all_figures(result, run, samples, an, station, parallel=True)
+real_draw = figure_pool.draw
+figure_pool.draw = lambda job: (drawn_here.append(job.name), real_draw(job))[1]
+via_pool = plots.all_figures(result, run, samples, an, station, parallel=True)
 n_here = len(drawn_here)
 mpl_before = "matplotlib.figure" in sys.modules
 here = plots.all_figures(result, run, samples, an, station, parallel=False)
-answered, pid = worker.answered, worker.pid
-status = os.waitpid(pid, 0)[1] if pid else None  # what worker.stop() waits for, here with its status
-print(json.dumps({"equal": via_worker == here, "order": list(via_worker) == list(here), "drawn_here": n_here,
-                  "drawn_serial": len(drawn_here) - n_here, "answered": answered,
-                  "exit_status": os.WEXITSTATUS(status) if status is not None and os.WIFEXITED(status) else None,
+print(json.dumps({"equal": via_pool == here, "order": list(via_pool) == list(here), "drawn_here": n_here,
+                  "drawn_serial": len(drawn_here) - n_here, "exit_status": worker.exitcode,
                   "keys": sorted(here), "mpl_here_before": mpl_before}))
 """
 
@@ -63,31 +63,30 @@ def _equal(tmp_path, mode):
     return json.loads(p.stdout.splitlines()[-1])
 
 
-def test_the_worker_draws_byte_for_byte_what_this_process_draws(tmp_path):
+def test_the_pool_draws_byte_for_byte_what_this_process_draws(tmp_path):
     out = _equal(tmp_path, "use")
     assert out["equal"] and out["order"]  # the same PNGs, captions and notes, in the same order
     assert {"increments", "series-1", "timeline"} <= set(out["keys"])
-    assert out["drawn_here"] == 0 and out["drawn_serial"] > 0  # all of them came from the worker
+    assert out["drawn_here"] == 0 and out["drawn_serial"] > 0  # all of them came from the pool
     assert out["mpl_here_before"] is False  # and matplotlib was never imported in this process for them
-    # it answered, then exited on its own (status 0, not killed) once it had reaped its own child
-    assert out["answered"] is True and out["exit_status"] == 0
+    # its worker answered, then exited on its own once the report was done (status 0, not killed)
+    assert out["exit_status"] == 0
 
 
 def test_a_worker_that_died_leaves_its_figures_to_this_process(tmp_path):
     out = _equal(tmp_path, "kill")
-    assert out["equal"] and out["order"]
-    # drawn as without a worker: here, and on the child figure_jobs forks when it can
-    assert 0 < out["drawn_here"] <= out["drawn_serial"]
-    out = _equal(tmp_path / "2", "kill-after-submit")
     assert out["equal"] and out["order"] and out["drawn_here"] == out["drawn_serial"] > 0  # all drawn here
+    out = _equal(tmp_path / "2", "kill-after-submit")
+    assert out["equal"] and out["order"] and out["drawn_here"] == out["drawn_serial"] > 0
+    assert out["exit_status"] == -9  # the one this test killed
 
 
 ORPHAN = r"""
 import os, sys
-from tiltlab.reports.render import figure_worker
-w = figure_worker.start()
-print(w.pid, flush=True)
-os._exit(0)  # the parent dies without a word: no stop(), no end of file it meant to send
+from tiltlab.reports.render import figure_pool
+pool = figure_pool.start()
+print(pool.context.processes[0].pid, flush=True)
+os._exit(0)  # the parent dies without a word: no close(), no end of file it meant to send
 """
 
 
@@ -109,82 +108,21 @@ def test_the_worker_dies_with_its_parent():
     assert not _alive(pid)
 
 
-def test_no_worker_where_figures_are_off_or_drawn_on_one_process(monkeypatch):
-    from tiltlab.reports.render import figure_worker
+def test_no_pool_where_figures_are_off_or_drawn_on_one_process(monkeypatch):
+    from tiltlab.reports.render import figure_pool
 
     monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "0")
-    assert figure_worker.start() is None
+    assert figure_pool.start() is None
     monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "1")
     monkeypatch.setenv("TILTLAB_REPORT_PARALLEL", "0")
-    assert figure_worker.start() is None
-
-
-EARLY = r"""
-import json, os, signal, sys, time
-from tiltlab.reports.render import figure_worker
-lark_before = "lark" in sys.modules
-figure_worker.prestart()  # as `tiltlab run` is looked up: after numpy, before run's own modules
-early = figure_worker._early.pid
-numpy_here = "numpy" in sys.modules and not lark_before
-if sys.argv[1] == "die":
-    os.kill(early, signal.SIGKILL)
-    time.sleep(0.2)
-if sys.argv[1] == "drop":
-    figure_worker.drop_early()
-    print(json.dumps({"early": early, "left": figure_worker._early is None}))
-    sys.exit(0)
-w = figure_worker.start()
-print(json.dumps({"early": early, "handed": w.pid, "numpy_here": numpy_here, "again": figure_worker._early is None}))
-w.stop()
-"""
-
-
-def _early(mode):
-    env = _figures_on()
-    p = subprocess.run([sys.executable, "-c", EARLY, mode], capture_output=True, text=True, env=env, timeout=60)
-    assert p.returncode == 0, p.stderr[-2000:]
-    return json.loads(p.stdout.splitlines()[-1])
-
-
-def test_the_worker_forked_as_run_is_looked_up_is_the_one_the_run_takes():
-    out = _early("use")
-    assert out["handed"] == out["early"] and out["again"]
-    assert out["numpy_here"] is True  # numpy imported before the fork (the worker inherits it), nothing else of run
-
-
-def test_a_worker_forked_early_that_died_is_replaced_and_one_not_wanted_is_stopped():
-    out = _early("die")
-    assert out["handed"] != out["early"] and out["handed"] > 0
-    out = _early("drop")
-    assert out["left"] and not _alive(out["early"])
-
-
-def test_looking_up_run_forks_the_worker_and_a_real_time_run_stops_it(monkeypatch):
-    import click
-
-    from tiltlab.engine.cli import main as cli
-    from tiltlab.reports.render import figure_worker
-
-    monkeypatch.delenv("TILTLAB_REPORT_PLOTS", raising=False)
-    monkeypatch.delenv("TILTLAB_REPORT_PARALLEL", raising=False)
-    monkeypatch.setattr(figure_worker, "_early", None)
-    forked = []
-    monkeypatch.setattr(figure_worker, "_fork_worker", lambda: forked.append(1) or "worker")
-    cli.main.get_command(click.Context(cli.main), "check")
-    assert forked == []  # only `run` has figures to draw
-    cli.main.get_command(click.Context(cli.main), "run")
-    assert forked == [1] and figure_worker._early == "worker"
-    stopped = []
-    monkeypatch.setattr(figure_worker, "_early", type("W", (), {"stop": lambda self: stopped.append(1)})())
-    figure_worker.drop_early()
-    assert stopped == [1] and figure_worker._early is None
+    assert figure_pool.start() is None
 
 
 SKIP = r"""
 import json, sys
-from tiltlab.reports.render import figure_worker
+from tiltlab.reports.render import figure_pool
 if sys.argv[1] == "skip":
-    figure_worker._skip_set_docstrings()
+    figure_pool._skip_set_docstrings()
 from matplotlib.lines import Line2D
 line = Line2D([0, 1], [0, 1])
 line.set(color="r", linewidth=2.5)  # set() works the same without its generated docstring
@@ -192,7 +130,7 @@ print(json.dumps({"doc": Line2D.set.__doc__ or "", "color": line.get_color(), "l
 """
 
 
-def test_the_worker_skips_matplotlibs_set_docstrings_and_set_still_works():
+def test_a_worker_skips_matplotlibs_set_docstrings_and_set_still_works():
     outs = {}
     for mode in ("skip", "plain"):
         p = subprocess.run([sys.executable, "-c", SKIP, mode], capture_output=True, text=True, timeout=60)
@@ -203,8 +141,8 @@ def test_the_worker_skips_matplotlibs_set_docstrings_and_set_still_works():
     assert outs["skip"]["color"] == outs["plain"]["color"] == "r" and outs["skip"]["lw"] == outs["plain"]["lw"] == 2.5
 
 
-def test_the_worker_keeps_freed_memory_where_malloc_is_glibcs():
-    from tiltlab.reports.render import figure_worker
+def test_a_worker_keeps_freed_memory_where_malloc_is_glibcs():
+    from tiltlab.reports.render import figure_pool
 
     calls = []
 
@@ -213,43 +151,25 @@ def test_the_worker_keeps_freed_memory_where_malloc_is_glibcs():
             calls.append((param, value))
             return 1
 
-    figure_worker._keep_freed_memory(Libc())
+    figure_pool._keep_freed_memory(Libc())
     # no mmap() of its own below 256 MiB, no trimming below 1 GiB: a figure's buffers are reused, not refaulted
     assert calls == [(-3, 1 << 28), (-1, 1 << 30)]
-    figure_worker._keep_freed_memory(None)  # no libc handle (prctl failed): nothing, and no error
-    figure_worker._keep_freed_memory(object())  # a libc without mallopt (musl): the same
+    figure_pool._keep_freed_memory(None)  # no libc handle (prctl failed): nothing, and no error
+    figure_pool._keep_freed_memory(object())  # a libc without mallopt (musl): the same
 
 
-UNTAKEN = r"""
-import sys
-from tiltlab.reports.render import figure_worker
-figure_worker.prestart()  # `tiltlab run --help`, or a usage error: run_command never takes it
-print(figure_worker._early.pid, flush=True)
-sys.exit(2)
-"""
-
-
-def test_a_worker_forked_early_and_never_taken_is_stopped_and_waited_for_at_exit():
-    env = _figures_on()
-    p = subprocess.run([sys.executable, "-c", UNTAKEN], capture_output=True, text=True, env=env, timeout=60)
-    assert p.returncode == 2, p.stderr[-2000:]
-    pid = int(p.stdout.split()[0])
-    assert not os.path.exists(f"/proc/{pid}")  # reaped by this process itself: not even a zombie left to init
-
-
-def test_the_jobs_sent_to_the_worker_carry_no_station_and_so_no_yaml_loader(tmp_path, monkeypatch):
+def test_the_jobs_sent_to_the_pool_carry_no_station_and_so_no_yaml_loader(tmp_path, monkeypatch):
     # the worker unpickles its jobs on the run's longest chain: a Station would import its YAML loader
-    # there (~15 ms); an effective-angle map needs only the station's geometry
+    # there; an effective-angle map needs only the station's geometry
     import pickle
 
     from tiltlab.reports.analysis.result import build_result
     from tiltlab.reports.analysis.run import analyse_run
-    from tiltlab.reports.render import figure_jobs, plots
+    from tiltlab.reports.render import figure_pool, plots
 
     run, samples, an, station = analyse_run(_run(tmp_path))
     sent = []
-    monkeypatch.setattr(figure_jobs, "start_jobs",
-                        lambda jobs, parallel=True: sent.extend(jobs) or figure_jobs.Running(figure_jobs.Split(), None))
+    monkeypatch.setattr(plots, "start_jobs", lambda jobs, parallel=True: sent.extend(jobs) or figure_pool.Drawing([], []))
     plots.start_figures(build_result(run, an, None), run, samples, an, station, parallel=False)
     assert station is not None and any(j.name.startswith("region-") for j in sent)
     data = pickle.dumps(sent, protocol=pickle.HIGHEST_PROTOCOL)
@@ -258,24 +178,23 @@ def test_the_jobs_sent_to_the_worker_carry_no_station_and_so_no_yaml_loader(tmp_
 
 GC_STATE = r"""
 import gc, json
-from tiltlab.reports.render import figure_worker
-from tiltlab.reports.render.figure_jobs import Job
-gc.disable()  # as cli.py forks it under the `tiltlab` script: with the collector off (engine/cli/entry.py)
-worker = figure_worker.start()
+from tiltlab.reports.render import figure_pool
+from tiltlab.reports.render.figure_pool import Job
+gc.disable()  # as a pool forked under the `tiltlab` script while its modules load (engine/cli/entry.py)
+pool = figure_pool.start()
 gc.enable()
 # drawn by the worker, as a figure would be: the collector's state there, and matplotlib's modules frozen
-print(json.dumps({"sent": worker.submit([Job("gc", gc.isenabled), Job("frozen", gc.get_freeze_count)]),
-                  "got": worker.collect()}))
-worker.stop()
+got = pool.submit(figure_pool.draw_each, [Job("gc", gc.isenabled), Job("frozen", gc.get_freeze_count)]).result()
+print(json.dumps({"got": got}))
+pool.close()
 """
 
 
-def test_the_worker_draws_with_the_collector_on_after_loading_with_it_off():
+def test_a_worker_draws_with_the_collector_on_after_loading_with_it_off():
     p = subprocess.run([sys.executable, "-c", GC_STATE], capture_output=True, text=True, env=_figures_on(),
                        timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout.splitlines()[-1])
-    assert out["sent"] is True
     assert out["got"]["gc"][0] is True  # a report of many figures frees their cycles as it goes
     assert out["got"]["frozen"][0] > 10_000  # what matplotlib's import built (~100k objects): never walked again
 
@@ -314,8 +233,8 @@ def _cpu_s(pid: int) -> float:
 
 
 def test_a_killed_run_leaves_no_drawing_child(tmp_path):
-    """SIGKILL of `tiltlab run` while its figure worker's child draws: the kernel kills the worker
-    (PR_SET_PDEATHSIG) and the worker's death kills the drawing child the same way. The child is
+    """SIGKILL of `tiltlab run` while its figure pool's worker and that worker's own child draw: the
+    kernel kills the worker (PR_SET_PDEATHSIG) and the worker's death kills the drawing child the same way. The child is
     stopped (SIGSTOP) before the kill, so that only a signal from the kernel can end it: an orphan
     that would finish its figures and then exit is caught as well."""
     eight = os.path.join(os.path.dirname(os.path.dirname(__file__)), "..", "procedures", "paper-triaxial-8step.yaml")
@@ -325,7 +244,7 @@ def test_a_killed_run_leaves_no_drawing_child(tmp_path):
     try:
         deadline = time.monotonic() + 60
         while drawing is None and p.poll() is None and time.monotonic() < deadline:
-            # the worker is `tiltlab run`'s only child; its child exists only while it draws
+            # the pool's worker is `tiltlab run`'s only child; its child exists only while it draws
             drawing = next((c for w in _children(p.pid) for c in _children(w)), None)
             if drawing is None:
                 time.sleep(0.001)
@@ -351,3 +270,80 @@ def test_a_killed_run_leaves_no_drawing_child(tmp_path):
             p.wait()
         if drawing is not None and _alive(drawing):
             os.kill(drawing, signal.SIGKILL)
+
+
+# a report without the early pool (`tiltlab report`): this process and one worker share the figures
+def _run_of_groups(tmp_path, repeats=4):
+    ms = [SynthMeasurement(expected_g={"x": 15e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=2, repeat=r)
+          for r in range(1, repeats + 1)]
+    ms.append(SynthMeasurement(expected_g={"x": 4e-6, "y": 0.0, "z": 0.0}, axes=("x",), step=3,
+                               pose_deg={"outer": 0.0, "middle": 80.0, "inner": 0.0}))
+    return make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=2, dwell=4.0))
+
+
+SHARED = r"""
+import json, os, sys
+from tiltlab.reports.analysis.run import analyse_run
+from tiltlab.reports.render import figure_pool, plots
+from tiltlab.reports.analysis.result import build_result
+run, samples, an, station = analyse_run(sys.argv[1])
+result = build_result(run, an, None)
+pids = []
+real_draw = figure_pool.draw
+figure_pool.draw = lambda job: (pids.append(os.getpid()), real_draw(job))[1]
+serial = plots.all_figures(result, run, samples, an, station, parallel=False)
+n_serial = len(pids)
+pids.clear()
+both = plots.all_figures(result, run, samples, an, station, parallel=True)
+print(json.dumps({"equal": both == serial, "order": list(both) == list(serial), "keys": sorted(serial),
+                  "drawn_serial": n_serial, "drawn_here": len(pids)}))
+"""
+
+
+def test_figures_shared_with_a_worker_equal_those_drawn_on_one_process(tmp_path):
+    # in a fresh process: one thread, as under `tiltlab report` (a test process may hold server threads,
+    # and then the figures are rightly drawn on one process)
+    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_REPORT_PARALLEL"}
+    p = subprocess.run([sys.executable, "-c", SHARED, str(_run_of_groups(tmp_path))], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = json.loads(p.stdout.splitlines()[-1])
+    assert out["equal"] and out["order"]  # byte for byte the same PNGs, captions, notes, in the same order
+    assert {"increments", "series-1", "series-5", "timeline"} <= set(out["keys"])
+    # this process drew its share only: the rest came from the worker (whose calls are not seen here)
+    assert 0 < out["drawn_here"] < out["drawn_serial"]
+
+
+def _dies_in_a_worker(parent):
+    if os.getpid() != parent:
+        os._exit(3)
+    return "drawn here"
+
+
+def test_a_worker_that_dies_leaves_its_share_to_this_process(monkeypatch):
+    monkeypatch.delenv("TILTLAB_REPORT_PARALLEL", raising=False)
+    jobs = [Job("big", lambda: "big one", cost=2.0), Job("small", _dies_in_a_worker, (os.getpid(),), cost=1.0)]
+    assert [j.name for j in split(jobs).pool] == ["small"]
+    out = run_jobs(jobs)
+    assert out["big"].value == "big one" and out["small"].value == "drawn here" and out["small"].note is None
+
+
+def test_reports_and_region_maps_never_import_pyplot(tmp_path):
+    run_dir = _run_of_groups(tmp_path, repeats=2)
+    code = (
+        "import sys\n"
+        "from tiltlab.reports.render.write import write_all\n"
+        "from tiltlab.engine.model.region import plot_region_map, region_map\n"
+        "from tiltlab.engine.model.station import load_station\n"
+        "import numpy as np\n"
+        f"write_all({str(run_dir)!r}, plots=True)\n"
+        "st = load_station(sys.argv[1])\n"
+        "m = region_map(st.geometry, np.zeros(3), np.radians([0, 0, 2 / 3600]), ['x'], 1e-6, ('middle', 'inner'), n=41)\n"
+        f"plot_region_map(m, {str(tmp_path / 'map.png')!r})\n"
+        "print('matplotlib.figure' in sys.modules, 'matplotlib.pyplot' in sys.modules)\n")
+    station = os.path.join(os.path.dirname(os.path.dirname(__file__)), "..", "procedures", "stations", "paper.yaml")
+    env = dict(os.environ, TILTLAB_REPORT_PARALLEL="1")
+    p = subprocess.run([sys.executable, "-c", code, station], capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.split() == ["True", "False"]  # figures were drawn, and without pyplot
+    assert 'class="plot"' in (run_dir / "report.html").read_text() and (tmp_path / "map.png").stat().st_size > 1000
