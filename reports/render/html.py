@@ -12,6 +12,7 @@ import html as _html
 from tiltlab.reports.analysis.axis_line import axis_lines
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
+from tiltlab.reports.render.calibration_section import html_section
 from tiltlab.reports.render.markdown import (
     _sentence,
     header_rows,
@@ -246,8 +247,6 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                 n["white_density_g_rtHz"], n["bias_instability_g"], n["random_walk_g_rts"], n["quantisation_g_s"]))
             p.append(f"<tr><td>{esc(a)}</td>{cells}</tr>")
         p.append("</table>")
-    from tiltlab.reports.analysis.calibration import html_section
-
     p += html_section(result, plots=plots)
     if result.get("sampled_windows"):
         p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
+from tiltlab.reports.render.calibration_section import markdown_section
 from tiltlab.reports.render.tables import layout_from_result
 
 
@@ -201,8 +202,6 @@ def render(result: dict) -> str:
         out += ["", "## Checks", ""]
         out += [f"- line {c.get('line')}: {'passed' if c.get('passed') else 'FAILED'} — {_md(c.get('text'))}"
                 + (f" ({_md(c.get('message'))})" if c.get("message") else "") for c in result["checks"]]
-    from tiltlab.reports.analysis.calibration import markdown_section
-
     out += markdown_section(result)
     if result["notes"]:
         out += ["", "## Data notes", ""] + [f"- {_md(n)}" for n in result["notes"]]

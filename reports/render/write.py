@@ -6,24 +6,25 @@ writes result.json, report.md and report.html, and returns the result dict (docs
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
+from tiltlab.reports.analysis.calibration import (
+    calibration_result,
+    summary_sentence,
+    write_files,
+)
+from tiltlab.reports.analysis.result import build_result
 from tiltlab.reports.analysis.run import analyse_run
+from tiltlab.reports.render import html, markdown
 
 
 def build(run_dir, operator: str | None = None, *, criterion=None):
     """(result dict, Run, Samples, Analysis, station) without writing anything."""
-    from tiltlab.reports.analysis.result import build_result
-
     run, samples, an, station = analyse_run(run_dir, criterion=criterion)
     result = build_result(run, an, operator)
-    from tiltlab.reports.analysis.calibration import (  # a `calibrate:` run's fit (docs/calibration.md)
-        calibration_result,
-        summary_sentence,
-    )
-
-    calibration = calibration_result(run, samples, station)
+    calibration = calibration_result(run, samples, station)  # a `calibrate:` run's fit (docs/calibration.md)
     if calibration is not None:
         result["calibration"] = calibration
         result["summary"].append(summary_sentence(calibration))
@@ -48,8 +49,6 @@ def _atomic_write(path: Path, data: str | bytes) -> None:
 
 def _clean(o):
     """NaN and infinities → null, recursively: result.json is strict JSON for any reader."""
-    import math
-
     if isinstance(o, float):
         return o if math.isfinite(o) else None
     if isinstance(o, dict):
@@ -74,25 +73,19 @@ def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "h
     result, run, samples, an, station = build(run_dir, operator)
     result = _clean(result)
     path = Path(run_dir)
-    from tiltlab.reports.render import html
-
-    # the figures first: a forked child draws its share while result.json, report.md and the run's
-    # summary are written (reports/render/figure_jobs.py)
+    # the figures first: the figure pool draws them while result.json, report.md and the run's
+    # summary are written (reports/render/figure_pool.py)
     pending = html.figures(result, run, samples, an, station) if plots and "html" in formats else None
     try:
         return _write(path, result, run, samples, an, station, formats, plots, on_result, pending)
     finally:
         if pending is not None:
-            pending.close()  # a report that failed early still waits for the child it started
+            pending.close()  # the pool's workers ended, also when the report failed early
 
 
 def _write(path, result, run, samples, an, station, formats, plots, on_result, pending) -> dict:
-    from tiltlab.reports.render import html, markdown
-
     if "json" in formats:
         _atomic_write(path / "result.json", json.dumps(result, indent=2, allow_nan=False) + "\n")
-        from tiltlab.reports.analysis.calibration import write_files
-
         write_files(path, result, _atomic_write)  # calibration.json, calibration-imucal.json
     if "md" in formats:
         _atomic_write(path / "report.md", markdown.render(result))

@@ -115,7 +115,7 @@ def test_calibration_json_and_the_imucal_export(calibrated):
 
 
 def test_the_report_has_the_calibration_section(calibrated):
-    from tiltlab.reports.analysis.calibration import html_section
+    from tiltlab.reports.render.calibration_section import html_section
 
     _, _, run_dir, result = calibrated
     md = (run_dir / "report.md").read_text()
