@@ -40,8 +40,10 @@ if mode == "report":
 else:
     from tiltlab.reports.analysis.run import analyse_run
     if mode == "reference":
-        from tiltlab.reports.analysis import measurements as analysis as A
-        A.window_stats_many = lambda s, spans, rate: [A.window_stats_reference(s, a, b, rate) for a, b in spans]
+        sys.path.insert(0, sys.argv[3])  # tests/, for the reference the analysis is held equal to
+        from stats_reference import window_stats_reference
+        from tiltlab.reports.analysis import measurements as A
+        A.window_stats_many = lambda s, spans, rate: [window_stats_reference(s, a, b, rate) for a, b in spans]
     run, samples, an, station = analyse_run(run_dir, cache=False)
     n = len(samples)
     src = samples.source
@@ -75,7 +77,9 @@ def make(run_dir: Path, n_samples: int) -> None:
 
 
 def child(mode: str, run_dir: Path, env: dict) -> dict:
-    p = subprocess.run([sys.executable, "-c", CHILD, mode, str(run_dir)], capture_output=True, text=True, env=env)
+    tests = Path(__file__).resolve().parent.parent / "tests"
+    p = subprocess.run([sys.executable, "-c", CHILD, mode, str(run_dir), str(tests)], capture_output=True, text=True,
+                       env=env)
     if p.returncode != 0:
         raise SystemExit(p.stderr)
     return json.loads(p.stdout.strip().splitlines()[-1])

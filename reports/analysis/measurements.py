@@ -32,6 +32,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import field
 from pathlib import Path
 
@@ -51,18 +52,13 @@ from tiltlab.engine.model.noise import sigma as noise_sigma
 from tiltlab.engine.model.window_samples import (
     edge_losses,
     expected_samples,
-    lost_samples,
 )
 from tiltlab.reports.analysis import timeindex
+from tiltlab.reports.analysis.allan import analyse_windows
 from tiltlab.reports.analysis.journal import Run, read_run
 from tiltlab.reports.analysis.resident import release_rows
 from tiltlab.reports.analysis.samples import Samples, load_samples
-from tiltlab.reports.analysis.stats import (
-    ar1_sem_columns,
-    blocking_sem_columns,
-    exponential_smoothing,
-    window_sems,
-)
+from tiltlab.reports.analysis.stats import exponential_smoothing, window_sems
 
 # An expected increment below this cannot test any accelerometer (the paper's steps 5 and 7 give its
 # measured axes ~1e-10 g); such an axis is reported as degenerate, not judged.
@@ -221,22 +217,6 @@ def student_k(k: float, dof: float | None) -> float:
     return x + g1 / v + g2 / v ** 2 + g3 / v ** 3 + g4 / v ** 4
 
 
-def window_missing(samples: Samples, sl: slice, t0: float, t1: float, rate: float | None) -> int:
-    """Samples lost from the window [t0, t1] (the samples `sl`), by the one accounting the runtime
-    uses too (engine/model/window_samples.py lost_samples): a hardware window whose mapped sample times jitter by
-    a fraction of a period holds one sample more or fewer without a loss (docs/run-folder.md), and
-    every lost frame still shows as a seq gap."""
-    n = sl.stop - sl.start
-    t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
-    if n == 0:
-        return expected_samples((t1_us - t0_us) / 1e6, rate) if rate else 0
-    seq = samples.seq
-    return lost_samples(np.asarray(seq[sl]), int(round(float(samples.t[sl.start]) * 1e6)),
-                        int(round(float(samples.t[sl.stop - 1]) * 1e6)),
-                        int(seq[sl.start - 1]) if sl.start > 0 else None,
-                        int(seq[sl.stop]) if sl.stop < len(samples) else None, t0_us, t1_us, rate)
-
-
 # Rows of samples per chunk of consecutive windows (in time): found, batched by length, computed, and
 # their pages given back (resident.release_rows) before the next; 24 MB of samples.bin records.
 CHUNK_ROWS = 1 << 19
@@ -254,10 +234,11 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
     The windows are taken in time order, a chunk of consecutive ones at a time; in a chunk, windows of
     equal length are stacked into one (windows × 3, n) array and reduced along its rows
     (stats.window_sems: blocking and AR(1) from one pass of sums per level), so thousands of windows
-    cost a few numpy calls per chunk instead of a dozen per window. The numbers are those of
-    `window_stats_reference` up to float64 rounding (tests/test_window_batch.py). Each chunk's pages of
-    a memory-mapped samples.bin are given back when it is done (reports/analysis/resident.py), so the peak
-    memory is that of a chunk, not of the file.
+    cost a few numpy calls per chunk instead of a dozen per window. The numbers are those of the
+    reference, one window at a time (tests/stats_reference.py `window_stats_reference`), up to float64
+    rounding (tests/reports/test_window_batch.py). Each chunk's pages of a memory-mapped samples.bin
+    are given back when it is done (reports/analysis/resident.py), so the peak memory is that of a
+    chunk, not of the file.
     """
     spans = [(float(a), float(b)) for a, b in spans]
     k = len(spans)
@@ -304,8 +285,6 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
     if workers > 1:
         # numpy releases the GIL in its loops over a batch; each chunk writes its own entries of `out`,
         # and a window's numbers do not depend on the batch it is in (tests/test_stats.py)
-        from concurrent.futures import ThreadPoolExecutor
-
         with ThreadPoolExecutor(workers) as pool:
             for _ in pool.map(chunk, chunks):
                 pass
@@ -362,41 +341,6 @@ def _batch(samples: Samples, spans, idx, starts, n: int, rate, total: int, out: 
         block = dict(zip(AXES, blocks_l[j]))
         drift = dict(zip(AXES, slopes_l[j])) if good else dict.fromkeys(AXES)
         out[wi] = WindowStats(t0, t1, n, expected_n, missing, mean, sigma, block, drift)
-
-
-def window_stats_reference(samples: Samples, t0: float, t1: float, rate: float | None) -> WindowStats:
-    """One window the straightforward way (the reference `window_stats_many` is held equal to in
-    tests/test_window_batch.py): its own copy, blocking and AR(1) each from their own sums."""
-    sl = samples.window(t0, t1)
-    n = sl.stop - sl.start
-    missing = window_missing(samples, sl, t0, t1, rate)
-    expected_n = n + missing if (rate or missing) else None
-    mean, sigma, block, drift = {}, {}, {}, {}
-    if n:
-        rows = np.array(np.asarray(samples.accel[sl], dtype=np.float64).T, order="C")  # (3, n), one copy
-        t = np.asarray(samples.t[sl], dtype=np.float64)
-        tc = t - t.mean()
-        denom = float(np.dot(tc, tc))
-        means = rows.mean(axis=1)
-        rows -= means[:, None]
-        sems, blocks = blocking_sem_columns(rows, rows=True)
-        # The larger of blocking and an AR(1) fit (stats.py: blocking is optimistic in windows of few
-        # correlation times); `block` then records the AR(1)'s samples per independent one.
-        ar_sems, n_eff = ar1_sem_columns(rows, rows=True)
-        use_ar = np.nan_to_num(ar_sems, nan=0.0) > np.nan_to_num(sems, nan=0.0)
-        sems = np.where(use_ar, ar_sems, sems)
-        blocks = np.where(use_ar, np.maximum(1, np.round(n / np.maximum(n_eff, 1.0))).astype(int), blocks)
-        slopes = (rows @ tc) / denom if denom > 0 else [None] * 3
-        for k, axis in enumerate(AXES):
-            mean[axis] = float(means[k])
-            sigma[axis] = None if math.isnan(sems[k]) else float(sems[k])
-            block[axis] = int(blocks[k])
-            drift[axis] = None if slopes[k] is None else float(slopes[k])
-    else:
-        for axis in AXES:
-            mean[axis] = sigma[axis] = drift[axis] = None
-            block[axis] = 0
-    return WindowStats(t0, t1, n, expected_n, missing, mean, sigma, block, drift)
 
 
 def judge(difference: float | None, expected: float | None, sigma: float | None,
@@ -878,7 +822,6 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
              if w.get("measurement") is None and w.get("t0") is not None and w.get("t1") is not None]
     named_stats = window_stats_many(samples, [(float(w["t0"]), float(w["t1"])) for w in named], rate)
     sampled = [{"step": w.get("step"), "name": w.get("phase"), "stats": st} for w, st in zip(named, named_stats)]
-    from tiltlab.reports.analysis.allan import analyse_windows
 
     return Analysis(ms, groups, resolution, criterion, incomplete=incomplete, sampled=sampled,
                     notes=list(samples.notes) + list(run.notes), sample_rate=rate, n_samples=len(samples),

@@ -14,7 +14,7 @@ with chi^2(d-k) a 3σ interval missed zero 0.9 % of the time instead of 0.27 % o
 drifting or filtered data it moves up and the error grows as it must.
 
 Blocking needs many correlation times in a window; with fewer it stops too early and is optimistic
-(AR(1) φ = 0.9 in 800 samples: 3σ missed 3 % of the time). `ar1_sem_columns` fits the lag-1
+(AR(1) φ = 0.9 in 800 samples: 3σ missed 3 % of the time). `window_sems` also fits the lag-1
 autocorrelation and gives var(mean) of the AR(1) process with it; the analysis uses the larger of the
 two estimates (0.5 % in that case), so that short-range correlation is never under-counted. Odd lengths drop
 the last element at each level (the estimate is of the full window's mean; the dropped sample changes
@@ -40,81 +40,6 @@ def chi2_99(df: int) -> float:
     return df * (1.0 - a + _Z99 * math.sqrt(a)) ** 3
 
 
-def blocking_sem(x: np.ndarray, min_blocks: int = 8) -> tuple[float, int]:
-    """(standard error of the mean, chosen block length in samples) of a 1-D series.
-
-    `min_blocks`: the deepest level considered keeps at least this many blocks, so the error estimate
-    itself keeps a few degrees of freedom. n < 2 gives (nan, 0).
-    """
-    x = np.asarray(x, dtype=np.float64)
-    n = x.shape[0]
-    if n < 2:
-        return math.nan, 0
-    mu = float(x.mean())
-    y = x - mu
-    s2, gam, ns = [], [], []
-    while y.shape[0] >= max(2, min_blocks):
-        m = y.shape[0]
-        ym = y - y.mean()
-        tie = bool(ym.max() == ym.min())  # all block means equal: no variance (not a rounding residue)
-        s2.append(0.0 if tie else float(np.dot(ym, ym)) / m)
-        gam.append(0.0 if tie else float(np.dot(ym[:-1], ym[1:])) / m)
-        ns.append(m)
-        if m % 2:
-            y = y[:-1]
-        y = 0.5 * (y[0::2] + y[1::2])
-    if not s2:
-        ym = y - y.mean()
-        return float(math.sqrt(np.dot(ym, ym) / (n * (n - 1)))), 1
-    if s2[0] == 0.0:
-        return 0.0, 1
-    d = len(s2)
-    terms = [ns[j] * (gam[j] / s2[j]) ** 2 if s2[j] > 0 else 0.0 for j in range(d)]
-    tail = np.cumsum(terms[::-1])[::-1]
-    k = d - 1
-    for j in range(d):
-        if tail[j] < chi2_99(j + 1):
-            k = j
-            break
-    # s_k^2 / n_k with the unbiased (n-1) form so small-block levels are not optimistic.
-    sem2 = s2[k] / max(ns[k] - 1, 1)
-    return float(math.sqrt(sem2)), 2 ** k
-
-
-def blocking_sem_columns(x: np.ndarray, min_blocks: int = 8, *, rows: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """`blocking_sem` of each column of an (n, k) array at once: (sem (k,), block length (k,)).
-
-    The same levels and stopping rule per column; vectorised because a long run has thousands of
-    windows × 3 axes and the per-call overhead of the 1-D version dominated the analysis time.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    k, n = x.shape if rows else x.shape[::-1]
-    if n < 2:
-        return np.full(k, np.nan), np.zeros(k, dtype=int)
-    # Work on rows (k, n): reductions along the contiguous axis are several times faster in numpy.
-    # (`rows=True`: x is already (k, n), centred or not; it is not modified.)
-    y = np.array(x if rows else x.T, order="C")
-    y -= y.mean(axis=1, keepdims=True)
-    s2, gam, ns = [], [], []
-    while y.shape[1] >= max(2, min_blocks):
-        m = y.shape[1]
-        y -= y.mean(axis=1, keepdims=True)
-        tie = y.max(axis=1) == y.min(axis=1)
-        s2.append(np.where(tie, 0.0, np.einsum("ij,ij->i", y, y) / m))
-        gam.append(np.where(tie, 0.0, np.einsum("ij,ij->i", y[:, :-1], y[:, 1:]) / m))
-        ns.append(m)
-        if m % 2:
-            y = y[:, :-1]
-        y = 0.5 * (y[:, 0::2] + y[:, 1::2])
-    if not s2:
-        y -= y.mean(axis=1, keepdims=True)
-        return np.sqrt(np.einsum("ij,ij->i", y, y) / (n * (n - 1))), np.ones(k, dtype=int)
-    S2 = np.array(s2)  # (d, k)
-    level, sem = _blocking_level(S2, np.array(gam), np.array(ns, dtype=np.float64)[:, None])
-    sem = np.where(S2[0] == 0.0, 0.0, sem)
-    return sem, np.where(S2[0] == 0.0, 1, 2 ** level)
-
-
 def _blocking_level(S2: np.ndarray, G: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The blocking level of each column and its standard error of the mean, from every level's
     variance S2 (d, k), lag-1 autocovariance G (d, k) and block count N (d, 1): the first level from
@@ -128,28 +53,6 @@ def _blocking_level(S2: np.ndarray, G: np.ndarray, N: np.ndarray) -> tuple[np.nd
     level = np.where(below.any(axis=0), below.argmax(axis=0), d - 1)
     sem = np.sqrt(S2[level, np.arange(S2.shape[1])] / np.maximum(N[level, 0] - 1, 1))
     return level, sem
-
-
-def ar1_sem_columns(x: np.ndarray, *, rows: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Standard error of each column's mean under an AR(1) model fitted by its lag-1 autocorrelation r
-    (clipped to [0, 0.999]): var(mean) = s²/(n-1) · [(1+r)/(1-r) − 2r(1−r^n)/(n(1−r)²)].
-    Returns (sem (k,), effective number of independent samples (k,))."""
-    x = np.asarray(x, dtype=np.float64)
-    k, n = x.shape if rows else x.shape[::-1]
-    if n < 3:
-        return np.full(k, np.nan), np.zeros(k)
-    y = x - x.mean(axis=1, keepdims=True) if rows else np.array(x.T, order="C")
-    if not rows:
-        y -= y.mean(axis=1, keepdims=True)
-    c0 = np.einsum("ij,ij->i", y, y) / n
-    c1 = np.einsum("ij,ij->i", y[:, :-1], y[:, 1:]) / n
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(c0 > 0, c1 / np.where(c0 > 0, c0, 1.0), 0.0)
-    r = np.clip(r, 0.0, 0.999)
-    f = (1 + r) / (1 - r) - 2 * r * (1 - r ** n) / (n * (1 - r) ** 2)
-    f = np.maximum(f, 1.0)
-    sem = np.sqrt(c0 * n / (n - 1) * f / n)
-    return sem, n / f
 
 
 def exponential_smoothing(x: np.ndarray, alpha: float, s0: float | None = None) -> np.ndarray:
@@ -207,9 +110,9 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
     """Blocking and AR(1) standard errors of each row of an (R, n) array from one pass of sums per
     blocking level: (blocking sem (R,), block length (R,), AR(1) sem (R,), AR(1) n_eff (R,)).
 
-    The same estimates as `blocking_sem_columns(x, rows=True)` and `ar1_sem_columns(x, rows=True)`,
-    which stay as the straightforward reference (tests/test_stats.py holds the two equal to float64
-    rounding). Instead of re-centring the block means at every level, each level takes the sums
+    The same estimates as `blocking_sem_columns(x, rows=True)` and `ar1_sem_columns(x, rows=True)`
+    of tests/stats_reference.py, the straightforward reference (tests/reports/test_stats.py holds the
+    two equal to float64 rounding). Instead of re-centring the block means at every level, each level takes the sums
     S = Σz, Q = Σz², C = Σz_i z_{i+1} of its block sums z (the rows centred once, so these are well
     conditioned) and gives s² = (Q − S²/m)/m and γ = (C − μ(2S − z_0 − z_{m−1}) + (m−1)μ²)/m with
     μ = S/m, scaled by the block length² (block means are block sums / 2^k, exact in binary). The
@@ -264,7 +167,7 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
         G = np.where(tie, 0.0, G)
     const = tie[0]
     c0, c1 = V[0], G[0]
-    # AR(1) (ar1_sem_columns), from level 0's sums
+    # AR(1) (the reference's ar1_sem_columns), from level 0's sums
     if n < 3:
         ar_sem, n_eff = nan.copy(), np.zeros(R)
     else:
@@ -276,7 +179,7 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
         ar_sem = np.sqrt(c0 * n / (n - 1) * f / n)
         ar_sem = np.where(const, 0.0, ar_sem)
         n_eff = n / f
-    # blocking (blocking_sem_columns): the levels that keep at least min_blocks blocks
+    # blocking (the reference's blocking_sem_columns): the levels that keep at least min_blocks blocks
     if n < max(2, min_blocks):
         sem = np.sqrt(c0 / (n - 1))
         return np.where(const, 0.0, sem), np.ones(R, dtype=int), ar_sem, n_eff

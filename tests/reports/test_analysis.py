@@ -10,16 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from stats_reference import blocking_sem, blocking_sem_columns, window_missing
 
 from tiltlab.reports.analysis import measurements as A
 from tiltlab.reports.analysis.journal import RunFolderError, read_run
 from tiltlab.reports.analysis.samples import load_samples
-from tiltlab.reports.analysis.stats import (
-    blocking_sem,
-    blocking_sem_columns,
-    exponential_smoothing,
-    moving_average,
-)
+from tiltlab.reports.analysis.stats import exponential_smoothing, moving_average
 from tiltlab.reports.render.tables import from_means, render_text
 from tiltlab.testing.synthetic_runs import SynthMeasurement, SynthRun, make_run
 
@@ -423,8 +419,8 @@ def test_jittered_sample_times_at_a_window_edge_are_not_a_loss():
     t.sort()
     s = Samples(seq, t, np.zeros((n, 3)), np.zeros(n))
     sl = s.window(1.0, 2.0)
-    assert A.window_missing(s, sl, 1.0, 2.0, rate) == 0
+    assert window_missing(s, sl, 1.0, 2.0, rate) == 0
     keep = np.ones(n, bool)
     keep[[300, 301]] = False  # two frames lost inside
     s2 = Samples(seq[keep], t[keep], np.zeros((keep.sum(), 3)), np.zeros(keep.sum()))
-    assert A.window_missing(s2, s2.window(1.0, 2.0), 1.0, 2.0, rate) == 2
+    assert window_missing(s2, s2.window(1.0, 2.0), 1.0, 2.0, rate) == 2

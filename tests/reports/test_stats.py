@@ -2,7 +2,7 @@
 
 `window_sems` computes blocking (Flyvbjerg–Petersen levels, Jonsson's stopping rule) and the AR(1)
 standard error from one pass of sums per level over many rows at once; `blocking_sem_columns` and
-`ar1_sem_columns` are the reference: they re-centre the block means at every level and compute each
+`ar1_sem_columns` (tests/stats_reference.py) are the reference: they re-centre the block means at every level and compute each
 sum again. In exact arithmetic the two are the same function; in float64 they differ by rounding.
 
 The tolerance, and why it is not looser: both start from the same rows centred once, so what differs
@@ -26,13 +26,9 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from stats_reference import ar1_sem_columns, blocking_sem, blocking_sem_columns
 
-from tiltlab.reports.analysis.stats import (
-    ar1_sem_columns,
-    blocking_sem,
-    blocking_sem_columns,
-    window_sems,
-)
+from tiltlab.reports.analysis.stats import window_sems
 
 RTOL = 1e-9
 

@@ -1,5 +1,5 @@
-"""`analysis.window_stats_many` (windows of equal length stacked and reduced at once, blocking and
-AR(1) from one pass of sums) against `analysis.window_stats_reference` (one window at a time, each
+"""`measurements.window_stats_many` (windows of equal length stacked and reduced at once, blocking and
+AR(1) from one pass of sums) against tests/stats_reference.py `window_stats_reference` (one window at a time, each
 estimator from its own sums), on sample series with lost samples, off-grid windows, windows past the
 data and empty ones.
 
@@ -19,6 +19,7 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from stats_reference import window_stats_reference
 
 from tiltlab.reports.analysis import measurements as A
 from tiltlab.reports.analysis.samples import Samples
@@ -109,7 +110,7 @@ def test_batched_windows_equal_one_window_at_a_time(case):
     fast = A.window_stats_many(samples, spans, rate)
     assert len(fast) == len(spans)
     for (t0, t1), f in zip(spans, fast):
-        check(f, A.window_stats_reference(samples, t0, t1, rate), samples)
+        check(f, window_stats_reference(samples, t0, t1, rate), samples)
 
 
 def test_a_run_analysed_in_batches_equals_the_reference(tmp_path):
@@ -126,7 +127,7 @@ def test_a_run_analysed_in_batches_equals_the_reference(tmp_path):
     assert len(an.measurements) == 9
     for m in an.measurements:
         for w in (m.before, m.after):
-            check(w, A.window_stats_reference(samples, w.t0, w.t1, an.sample_rate), samples)
+            check(w, window_stats_reference(samples, w.t0, w.t1, an.sample_rate), samples)
     assert math.isfinite(an.measurements[0].results["x"].sigma_g)
     assert run.measurements
 
@@ -170,4 +171,4 @@ def test_chunks_and_threads_do_not_change_a_number(monkeypatch):
     many = A.window_stats_many(s, spans, 200.0)
     assert many == one
     for (t0, t1), w in zip(spans, many):
-        check(w, A.window_stats_reference(s, t0, t1, 200.0), s)
+        check(w, window_stats_reference(s, t0, t1, 200.0), s)
