@@ -10,6 +10,11 @@ import os
 from datetime import datetime, timezone
 from pathlib import Path
 
+from tiltlab.engine import __version__
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.lang.source_yaml import load_text
+from tiltlab.reports.analysis.allan import statement as noise_statement
+from tiltlab.reports.analysis.axis_line import axis_lines
 from tiltlab.reports.analysis.journal import Run
 from tiltlab.reports.analysis.measurements import (
     AXES,
@@ -17,6 +22,7 @@ from tiltlab.reports.analysis.measurements import (
     MeasurementResult,
     fmt_g,
 )
+from tiltlab.reports.analysis.run import load_run_station, run_is_simulated
 
 SCHEMA = "tiltlab-result"
 SCHEMA_VERSION = 1
@@ -42,9 +48,6 @@ def _sha256(path: Path) -> str | None:
 def _yaml_head(path: Path) -> dict:
     """Top-level scalars of a procedure or station file, without running the DSL parser (the report
     must be made even for a procedure that no longer parses)."""
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-    from tiltlab.engine.lang.source_yaml import load_text
-
     try:  # the same safe loader as check and run: no aliases, so no bomb and no cycle (docs/dsl.md)
         doc = load_text(path.read_text(encoding="utf-8", errors="replace"), str(path))
     except (OSError, DiagnosticError):
@@ -90,14 +93,10 @@ def header(run: Run, operator: str | None = None) -> dict:
 
 
 def _simulated(run: Run, start: dict, station: dict) -> bool | None:
-    from tiltlab.reports.analysis.run import load_run_station, run_is_simulated
-
     return run_is_simulated(run, load_run_station(run.path))
 
 
 def _version() -> str:
-    from tiltlab.engine import __version__
-
     return __version__
 
 
@@ -183,8 +182,6 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
     }
     # The result per axis in one line first (from the records above, as the terminal prints it); the
     # full sentence of each axis is in `resolution.<axis>.statement`, said there and not again here.
-    from tiltlab.reports.analysis.axis_line import axis_lines
-
     result["summary"] = axis_lines(result) + summary_lines(status, run, an)
     return result
 
@@ -237,8 +234,6 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
             out.append(f"{len({(w['step'], w['measurement'], w['repeat']) for w in an.incomplete})} measurement(s) "
                        "were cut off and are not evaluated.")
     out += check_lines(run.checks)
-    from tiltlab.reports.analysis.allan import statement as noise_statement
-
     out += [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
     out += design_lines(an)
     nres = sum(1 for m in an.measurements for a in m.axes if m.results[a].verdict == "resolved")

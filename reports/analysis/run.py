@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.lang.source_yaml import read_source
+from tiltlab.engine.model.station import parse_station
+from tiltlab.engine.record.run_folder import load_run_station as load
+from tiltlab.engine.record.run_folder import run_copies
+from tiltlab.reports.analysis.journal import read_run
+from tiltlab.reports.analysis.measurements import Criterion, analyse
+from tiltlab.reports.analysis.samples import load_samples
 
 
 def analyse_run(run_dir, *, criterion=None, cache: bool = True):
     """(Run, Samples, Analysis, station-or-None) of a run folder."""
-    from tiltlab.reports.analysis.journal import read_run
-    from tiltlab.reports.analysis.measurements import Criterion, analyse
-    from tiltlab.reports.analysis.samples import load_samples
-
     run = read_run(run_dir)
     samples = load_samples(run.path, cache=cache)
     station = load_run_station(run.path)
@@ -37,10 +43,6 @@ def run_is_simulated(run, station) -> bool | None:
 def load_run_station(run_path: Path):
     """The run's own copy of its station (as resume loads it: runfolder.load_run_station), or None
     when it is missing or no longer loads."""
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-    from tiltlab.engine.record.run_folder import load_run_station as load
-    from tiltlab.engine.record.run_folder import run_copies
-
     try:
         return load(run_path)
     except DiagnosticError as e:
@@ -55,12 +57,6 @@ def load_run_station(run_path: Path):
 def _station_beside_original(run_path: Path):
     """The run's station copy parsed as if it stood where the run found it (the journal's
     `station_file`), so that a relative `imu.noise.from` resolves; None when that fails too."""
-    import json
-
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-    from tiltlab.engine.lang.source_yaml import read_source
-    from tiltlab.engine.model.station import parse_station
-
     try:
         text = read_source(Path(run_path) / "station.yaml")
         with open(Path(run_path) / "journal.jsonl", encoding="utf-8") as f:

@@ -15,6 +15,7 @@ side file never silently replaces the data), else the CSV is parsed in chunks.
 
 from __future__ import annotations
 
+import io
 import os
 from dataclasses import field
 from pathlib import Path
@@ -260,8 +261,6 @@ def parse_csv(csv: Path, chunk_bytes: int = 32 << 20) -> np.ndarray:
 
 
 def _parse_block(body: bytes, csv: Path, first_line: int) -> np.ndarray:
-    import io
-
     try:
         m = np.loadtxt(io.BytesIO(body), delimiter=",", dtype=np.float64, ndmin=2, usecols=range(len(COLUMNS)))
     except ValueError as e:
