@@ -68,7 +68,7 @@ class AxisNoise:
 
 def overlapping_adev(x: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
     """(τ, ADEV) at octave-spaced τ up to a quarter of the record (allantools.oadev)."""
-    import allantools
+    import allantools  # start-up: only for a run with a noise window
 
     taus, dev, _err, _n = allantools.oadev(np.asarray(x, dtype=float), rate=rate, data_type="freq", taus="octave")
     keep = (taus <= len(x) / rate / 4.0) & np.isfinite(dev) & (dev > 0)
@@ -77,7 +77,7 @@ def overlapping_adev(x: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray
 
 def fit_terms(taus: np.ndarray, avar: np.ndarray, weights: np.ndarray, use: tuple[str, ...] = TERMS) -> dict[str, float]:
     """Non-negative least squares of σ_A² on the basis of `use`, relative residuals weighted."""
-    from scipy.optimize import nnls
+    from scipy.optimize import nnls  # start-up: scipy only for a noise fit
 
     basis = avar_basis(taus)
     a = np.column_stack([basis[k] / avar * weights for k in use])
@@ -96,7 +96,7 @@ def dominant(coef: dict[str, float], tau: float) -> str:
 
 
 def analyse_axis(axis: str, x: np.ndarray, rate: float, t0: float = 0.0, t1: float = 0.0) -> AxisNoise | None:
-    import allantools
+    import allantools  # start-up: only for a run with a noise window
 
     n = int(len(x))
     if n < MIN_SAMPLES:

@@ -267,12 +267,11 @@ def _start_worker(parent: int) -> None:
 
 
 def _import_matplotlib() -> None:
-    """Everything the figures import from matplotlib."""
-    # start-up: matplotlib only in the processes that draw (a `tiltlab run` sends its figures to the pool)
-    import matplotlib.backends.backend_agg  # noqa: F401
-    import matplotlib.contour  # noqa: F401
-    import matplotlib.figure  # noqa: F401
-    import matplotlib.patches  # noqa: F401
+    """Everything the figures import from matplotlib (`tiltlab run`'s own process never imports it)."""
+    import matplotlib.backends.backend_agg  # noqa: F401 — start-up: in the drawing processes only
+    import matplotlib.contour  # noqa: F401 — start-up: as above
+    import matplotlib.figure  # noqa: F401 — start-up: as above
+    import matplotlib.patches  # noqa: F401 — start-up: as above
 
 
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt() parameters (malloc.h)

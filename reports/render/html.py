@@ -38,25 +38,14 @@ details.stats{margin:.5em 0 1em}details.stats li{margin:.5em 0}math{font-size:1.
 """
 
 
-class _NoFigures:
-    def __init__(self, error: str):
-        self.error = error
-
-    def finish(self) -> dict:
-        return {"_error": self.error}
-
-    def close(self) -> None:
-        pass
-
-
 def figures(result, run, samples, an, station):
-    """The report's figures started (plots.start_figures): `.finish()` gives them, `.close()` drops them."""
+    """The report's figures started (plots.start_figures): `.finish()` gives them, `.close()` drops them.
+    Without matplotlib each figure is a note instead (canvas.draw), and the report is still whole."""
+    # start-up: the figures' code and pool only where report.html is drawn (trend.py uses this module too)
+    from tiltlab.reports.render import plots
+
     try:
-        from tiltlab.reports.render import plots as _plots
-    except ImportError as e:  # matplotlib missing: the report is still whole, without figures
-        return _NoFigures(f"plots unavailable: {e}")
-    try:
-        return _plots.start_figures(result, run, samples, an, station)
+        return plots.start_figures(result, run, samples, an, station)
     except Exception as e:  # noqa: BLE001 — raised where report.html is made, after result.json and report.md
         return _Failed(e)
 
@@ -125,7 +114,11 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     elif run is None or an is None:
         figs = {}
     else:
-        figs = figures(result, run, samples, an, station).finish()
+        pending = figures(result, run, samples, an, station)
+        try:
+            figs = pending.finish()
+        finally:
+            pending.close()
     captions = figs.get("_captions", {})
     px = figs.get("_font_px", {})
 
@@ -286,7 +279,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
             p.append("<h2>Log</h2><ul>")
             p += [f"<li>t = {esc(_t(e.get('t')))} s, line {esc(e.get('line'))}: {esc(e.get('message'))}</li>" for e in run.logs]
             p.append("</ul>")
-    fig_notes = list(figs.get("_notes", [])) + ([figs["_error"]] if figs.get("_error") else [])
+    fig_notes = list(figs.get("_notes", []))
     if fig_notes:
         p.append("<h2>Figures not drawn</h2><ul>" + "".join(f"<li>{esc(n)}</li>" for n in fig_notes) + "</ul>")
     if result["notes"]:

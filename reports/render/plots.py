@@ -441,7 +441,7 @@ def region_figure(geometry, move, axes, ms, an, bound: float):
     idx = [AXES.index(a) for a in axes]
     floor = 0.01 * bound
     low = np.all(np.abs(rmap.increments[..., idx]) < floor, axis=-1)
-    from matplotlib.patches import Patch
+    from matplotlib.patches import Patch  # start-up: matplotlib only to draw
 
     ax.contourf(a_deg, b_deg, rmap.ok.T.astype(float), levels=[0.5, 1.5], colors=["#2ca02c"], alpha=0.35)
     if low.any():
@@ -569,13 +569,13 @@ def timeline_figure(run, an) -> str:
     ax.set_xlabel("station time [s]")
     ax.set_ylabel("frame angle [deg]")
     ax.grid(True, alpha=0.3)
-    from matplotlib.patches import Patch
+    from matplotlib.patches import Patch  # start-up: matplotlib only to draw
 
     handles, _ = ax.get_legend_handles_labels()
     handles += [Patch(color=(0.84, 0.15, 0.16), alpha=0.3, label="before window"),
                 Patch(color=(0.12, 0.47, 0.71), alpha=0.3, label="after window")]
     if any(f.get("t") is not None for f in run.faults):
-        from matplotlib.lines import Line2D
+        from matplotlib.lines import Line2D  # start-up: matplotlib only to draw
 
         handles.append(Line2D([], [], color="#b71c1c", lw=1.5, ls="--", label="fault"))
     # beside the axes, never on the data (frames at the same angle run along the whole plot)

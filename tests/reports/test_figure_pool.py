@@ -4,6 +4,7 @@ this process; no drawing process outlives its parent; matplotlib.pyplot is never
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 import signal
@@ -347,3 +348,51 @@ def test_reports_and_region_maps_never_import_pyplot(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stdout.split() == ["True", "False"]  # figures were drawn, and without pyplot
     assert 'class="plot"' in (run_dir / "report.html").read_text() and (tmp_path / "map.png").stat().st_size > 1000
+
+
+FAILING = r"""
+import json, os, sys
+from tiltlab.reports.render import figure_pool, plots
+from tiltlab.reports.render.write import write_all
+def no_ink(*args):
+    raise RuntimeError("no ink")
+plots.timeline_figure = no_ink  # the pool's workers are forked after this: they draw it too
+if sys.argv[2] == "early":
+    figure_pool.install(figure_pool.start())
+write_all(sys.argv[1], plots=True)
+html = open(os.path.join(sys.argv[1], "report.html"), encoding="utf-8").read()
+print(json.dumps({"pngs": html.count("data:image/png;base64,"), "note": "figure timeline could not be drawn: "
+                  "RuntimeError: no ink" in html, "children": _children(os.getpid())}))
+"""
+
+
+def test_a_figure_that_fails_is_a_note_and_the_report_keeps_the_others(tmp_path):
+    source = inspect.getsource(_children)  # the same /proc reading, in the child
+    for mode in ("early", "shared"):
+        run_dir = _run(tmp_path / mode)
+        p = subprocess.run([sys.executable, "-c", source + "\n" + FAILING, str(run_dir), mode], capture_output=True,
+                           text=True, env=_figures_on(), timeout=120)
+        assert p.returncode == 0, p.stderr[-2000:]
+        out = json.loads(p.stdout.splitlines()[-1])
+        assert out["note"] and out["pngs"] >= 2, (mode, out)  # the timeline said, the other figures drawn
+        assert out["children"] == [], mode  # and the pool's workers ended with the report
+
+
+RENDERED = r"""
+import json, os, sys
+from tiltlab.reports.analysis.run import analyse_run
+from tiltlab.reports.render import html
+from tiltlab.reports.render.write import build
+result, run, samples, an, station = build(sys.argv[1])
+page = html.render(result, run, samples, an, station)  # no figures started before: it draws them itself
+print(json.dumps({"pngs": page.count("data:image/png;base64,"), "children": _children(os.getpid())}))
+"""
+
+
+def test_a_page_that_draws_its_own_figures_leaves_no_worker(tmp_path):
+    source = inspect.getsource(_children)  # the same /proc reading, in the child
+    p = subprocess.run([sys.executable, "-c", source + "\n" + RENDERED, str(_run(tmp_path))], capture_output=True,
+                       text=True, env=_figures_on(), timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = json.loads(p.stdout.splitlines()[-1])
+    assert out["pngs"] >= 2 and out["children"] == []
