@@ -41,10 +41,10 @@ def load_station_calibration(station: Station):
     path = calibration_path(station)
     if path is None:
         return None
-    from tiltlab.engine.model.calibration_fit import load_file
+    from tiltlab.engine.model import calibration_fit  # start-up: see CalibratedImu
 
     try:
-        bias, k1, k2 = load_file(path)
+        bias, k1, k2 = calibration_fit.load_file(path)
         sha = hashlib.sha256(path.read_bytes()).hexdigest()
     except (OSError, ValueError) as e:
         why = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
@@ -58,11 +58,11 @@ class CalibratedImu:
     """drivers.protocols.Imu: another IMU's readings, corrected by a calibration."""
 
     def __init__(self, inner, bias, k1, k2, path: Path, sha256: str):
-        # engine/model/calibration_fit.py (numpy, the fit) only where a calibration is applied: `tiltlab check`
-        # validates every station through this module and never needs it
-        from tiltlab.engine.model.calibration_fit import correct
+        # engine/model/calibration_fit.py (numpy, the fit) only where a calibration is read or applied:
+        # `tiltlab check` validates every station through this module and never needs it
+        from tiltlab.engine.model import calibration_fit  # start-up: as said above
 
-        self._correct = correct
+        self._correct = calibration_fit.correct
         self.calibrated_from = inner
         self.bias, self.k1, self.k2 = bias, k1, k2
         self.calibration_file = str(path)

@@ -28,8 +28,10 @@ from __future__ import annotations
 
 import asyncio
 import errno
+import logging
 import math
 import os
+import select
 import socket
 import threading
 import time
@@ -55,6 +57,8 @@ from tiltlab.drivers.modbus_table import (
     RegisterMap,
     text_to_regs,
 )
+from tiltlab.drivers.sim.imu import SimImu
+from tiltlab.drivers.sim.table import SimTurntable
 from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import Station
 
@@ -80,8 +84,6 @@ class EmulatedStation:
     """The physics every emulator of one process shares."""
 
     def __init__(self, station: Station, seed: int = 0, clock=None, with_imu: bool = True):
-        from tiltlab.drivers.sim.table import SimTurntable
-
         self.station = station
         self.clock = clock or RealClock()
         self.lock = threading.RLock()
@@ -89,8 +91,6 @@ class EmulatedStation:
         self.table.connect()
         self.imu = None
         if with_imu:
-            from tiltlab.drivers.sim.imu import SimImu
-
             self.imu = SimImu(station, self.table, self.clock, seed=seed)
             self.imu.start()
         self.faults = FaultState()
@@ -245,7 +245,7 @@ class ModbusTableServer:
                 t.stop() if cmd == FRAME_STOP else t.hold()  # the sim brakes all frames together
 
     async def _action(self, function_code, start_address, address, count, registers, set_values):
-        from pymodbus.constants import ExcCodes
+        from pymodbus.constants import ExcCodes  # start-up: Modbus emulator only
 
         self.requests += 1
         f = self.emu.faults
@@ -267,14 +267,21 @@ class ModbusTableServer:
 
     # server -----------------------------------------------------------------------------------
     def _device(self):
-        from pymodbus.simulator import DataType, SimData, SimDevice
+        from pymodbus.simulator import (  # start-up: Modbus emulator only
+            DataType,
+            SimData,
+            SimDevice,
+        )
 
         lo, count = self.map.span()
         data = SimData(0, count=lo + count + 1, values=0, datatype=DataType.REGISTERS)
         return SimDevice(0, simdata=[data], action=self._action)
 
     async def _main(self) -> None:
-        from pymodbus.server import ModbusSerialServer, ModbusTcpServer
+        from pymodbus.server import (  # start-up: Modbus emulator only
+            ModbusSerialServer,
+            ModbusTcpServer,
+        )
 
         if self.transport == "tcp":
             self._server = ModbusTcpServer(self._device(), address=(self.host, self.port))
@@ -305,8 +312,6 @@ class ModbusTableServer:
             self._loop.close()
 
     def start(self) -> "ModbusTableServer":
-        import logging
-
         log = logging.getLogger("pymodbus")
         if log.level == logging.NOTSET:
             log.setLevel(logging.CRITICAL)  # connection chatter; faults are reported by the drivers
@@ -401,8 +406,6 @@ class PtyBridge:
         self._thread.start()
 
     def _run(self) -> None:
-        import select
-
         ma, mb = self._ends[0][0], self._ends[1][0]
         peer = {ma: mb, mb: ma}
         while not self._stop.is_set():
@@ -679,8 +682,6 @@ class ScpiTableServer(_LineTransport):
         return reply.encode("ascii", "replace") + b"\n"
 
     def _serve_pty(self) -> None:
-        import select
-
         master = self._pty[0]
         errors: list[tuple[int, str]] = []
         buf = b""

@@ -18,42 +18,14 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Callable
 
+from tiltlab.drivers.calibrated_imu import apply_calibration, load_station_calibration
+from tiltlab.drivers.gather import Gather
+from tiltlab.drivers.sim.settings import ImuSimParams, TableSimParams
 from tiltlab.engine.base.frozen import frozen
-from tiltlab.engine.lang.diagnostics import DiagnosticError
-from tiltlab.engine.model.station import Settings, Station
+from tiltlab.engine.model.station import Station
 
 if TYPE_CHECKING:  # the check validates settings and builds no driver: it does not import them
     from tiltlab.engine.core.devices import Imu, Turntable
-
-
-class Gather:
-    """Collects the diagnostics of independent settings, so that one pass reports all of them.
-
-    `g(fn, fallback)` returns fn() or, when it raises a DiagnosticError, records its diagnostics and
-    returns `fallback` (a value that lets the remaining checks go on without errors of their own);
-    `g.section(s, key)` is `s.section(key)` with an empty section as fallback; `g.done()` raises
-    everything recorded as one DiagnosticError.
-    """
-
-    def __init__(self) -> None:
-        self.diagnostics: list = []
-
-    def __call__(self, fn: Callable, fallback=None):
-        try:
-            return fn()
-        except DiagnosticError as e:
-            self.diagnostics.extend(e.diagnostics)
-            return fallback
-
-    def add(self, error: DiagnosticError) -> None:
-        self.diagnostics.extend(error.diagnostics)
-
-    def section(self, s: Settings, key: str) -> Settings:
-        return self(lambda: s.section(key), Settings(None, f"{s.where}.{key}", s.file, s.loc_of(key)))
-
-    def done(self) -> None:
-        if self.diagnostics:
-            raise DiagnosticError(self.diagnostics)
 
 
 @frozen
@@ -108,8 +80,6 @@ def validate_station(station: Station) -> None:
     for kind, section in (("table", station.table), ("imu", station.imu)):
         entry = g(lambda: _entry(station, kind))
         if kind == "imu":  # `imu.calibration: FILE`, for any IMU driver (drivers/calibrated_imu.py)
-            from tiltlab.drivers.calibrated_imu import load_station_calibration
-
             g(lambda: load_station_calibration(station))
         if entry is not None and g(lambda: (entry.validator(station), True)[1], False):
             g(section.done)
@@ -121,34 +91,28 @@ def make_drivers(station: Station, clock, seed: int = 0) -> tuple[Turntable, Imu
     validate_station(station)
     table = _entry(station, "table").factory(station, clock, seed)
     imu = _entry(station, "imu").factory(station, table, clock, seed)
-    from tiltlab.drivers.calibrated_imu import apply_calibration
-
     return table, apply_calibration(station, imu)
 
 
 # -- the simulator ------------------------------------------------------------------------------
 
 def _sim_table(station: Station, clock, seed: int = 0):
-    from tiltlab.drivers.sim.table import SimTurntable
+    from tiltlab.drivers.sim.table import SimTurntable  # start-up: sim stations only
 
     return SimTurntable(station, clock, seed)
 
 
 def _sim_table_validate(station: Station) -> None:
-    from tiltlab.drivers.sim.settings import TableSimParams
-
     TableSimParams.from_station(station)
 
 
 def _sim_imu(station: Station, table, clock, seed: int = 0):
-    from tiltlab.drivers.sim.imu import SimImu
+    from tiltlab.drivers.sim.imu import SimImu  # start-up: check builds none
 
     return SimImu(station, table, clock, seed)
 
 
 def _sim_imu_validate(station: Station) -> None:
-    from tiltlab.drivers.sim.settings import ImuSimParams
-
     if station.table_driver != "sim":
         # The simulated triad reads the simulated table's true pose; it cannot sit on real hardware.
         raise station.imu.error("driver", "E205", f"station.imu.driver: the sim IMU needs the sim table "

@@ -39,12 +39,15 @@ raises DriverFault naming the controller and the last error, and the engine runs
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import struct
 import time
 from dataclasses import dataclass
 
+from tiltlab.drivers.factory import register_table_driver
+from tiltlab.drivers.sim.settings import validate_sim_section
 from tiltlab.engine.core.devices import DriverFault, TableStatus
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model import limits
@@ -250,8 +253,6 @@ class ModbusTable:
 
     # -- transport -----------------------------------------------------------------------------
     def _make_client(self):
-        import logging
-
         # pymodbus logs every failed connect and dumps frames on errors; this driver reports them
         # through DriverFault instead. Respect a level the user set.
         log = logging.getLogger("pymodbus")
@@ -259,10 +260,10 @@ class ModbusTable:
             log.setLevel(logging.CRITICAL)
         c = self.config
         if c.transport == "tcp":
-            from pymodbus.client import ModbusTcpClient
+            from pymodbus.client import ModbusTcpClient  # start-up: on connect only
 
             return ModbusTcpClient(c.host, port=int(c.port), timeout=c.timeout, retries=0)
-        from pymodbus.client import ModbusSerialClient
+        from pymodbus.client import ModbusSerialClient  # start-up: on connect only
 
         return ModbusSerialClient(c.port, baudrate=c.baud, timeout=c.timeout, retries=0)
 
@@ -272,7 +273,7 @@ class ModbusTable:
         A request that may have reached the controller (it was sent, then no reply came) is sent
         again only when `repeatable`: a second copy of it leaves the controller as one would. For
         the others `_NoReply` is raised after the first such failure, and the caller decides."""
-        from pymodbus.exceptions import ModbusException
+        from pymodbus.exceptions import ModbusException  # start-up: on connect only
 
         err = ""
         for attempt in range(self.config.retries + 1):
@@ -435,29 +436,11 @@ class ModbusTable:
 
 def _validate(station: Station) -> None:
     ModbusConfig.from_settings(station.table)
-    _validate_sim_sections(station)
-
-
-def _validate_sim_sections(station: Station) -> None:
-    """A lab station may carry `sim:` sections: the physics its emulator runs (docs/stations.md)."""
-    if station.table.has("sim"):
-        from tiltlab.drivers.sim.settings import TableSimParams
-
-        TableSimParams.from_station(station)
-    if station.imu.has("sim"):
-        from tiltlab.drivers.sim.settings import ImuSimParams
-
-        ImuSimParams.from_station(station)
+    validate_sim_section(station, "table")
 
 
 def _factory(station: Station, clock, seed: int = 0) -> ModbusTable:
     return ModbusTable(station, clock)
 
 
-def _register() -> None:
-    from tiltlab.drivers.factory import register_table_driver
-
-    register_table_driver("modbus", _factory, _validate)
-
-
-_register()
+register_table_driver("modbus", _factory, _validate)

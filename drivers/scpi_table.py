@@ -43,6 +43,8 @@ import string
 import time
 from dataclasses import dataclass
 
+from tiltlab.drivers.factory import register_table_driver
+from tiltlab.drivers.sim.settings import validate_sim_section
 from tiltlab.engine.core.devices import DriverFault, TableStatus
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import FRAMES
@@ -200,7 +202,7 @@ class ScpiTable:
         return self.config.port.startswith("socket://")
 
     def _open(self):
-        import serial
+        import serial  # start-up: pyserial only when a line opens
 
         # A short read timeout set once: changing it per read would reconfigure a tty every time.
         self._ser = serial.serial_for_url(self.config.port, baudrate=self.config.baud,
@@ -262,7 +264,7 @@ class ScpiTable:
         """Send one line and return its reply. A line with no reply yet is sent again only when
         `repeatable` (a second copy leaves the controller as one would); otherwise the driver waits
         one more timeout for the reply, which says what happened, and raises _NoReply without it."""
-        import serial
+        import serial  # start-up: pyserial only when a line opens
 
         err = ""
         for attempt in range(self.config.retries + 1):
@@ -431,20 +433,12 @@ class ScpiTable:
 
 
 def _validate(station: Station) -> None:
-    from tiltlab.drivers.modbus_table import _validate_sim_sections
-
     ScpiConfig.from_settings(station.table)
-    _validate_sim_sections(station)
+    validate_sim_section(station, "table")
 
 
 def _factory(station: Station, clock, seed: int = 0) -> ScpiTable:
     return ScpiTable(station, clock)
 
 
-def _register() -> None:
-    from tiltlab.drivers.factory import register_table_driver
-
-    register_table_driver("scpi", _factory, _validate)
-
-
-_register()
+register_table_driver("scpi", _factory, _validate)

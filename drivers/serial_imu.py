@@ -26,9 +26,11 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+from tiltlab.drivers.factory import register_imu_driver
 from tiltlab.drivers.imu_frames import FORMATS, make_parser
 from tiltlab.drivers.imu_stamps import Stamper
-from tiltlab.engine.core.devices import Clock, ImuBatch
+from tiltlab.drivers.sim.settings import validate_sim_section
+from tiltlab.engine.core.devices import Clock, DriverFault, ImuBatch
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.station import Settings, Station
 
@@ -77,7 +79,7 @@ class SerialImu:
 
     # -- the line ------------------------------------------------------------------------------
     def _open(self) -> None:
-        import serial
+        import serial  # start-up: pyserial only when a line opens
 
         try:
             self._ser = serial.serial_for_url(self.config.port, baudrate=self.config.baud, timeout=0)
@@ -100,8 +102,6 @@ class SerialImu:
 
     # -- protocol ------------------------------------------------------------------------------
     def start(self) -> None:
-        from tiltlab.engine.core.devices import DriverFault
-
         if self._ser is None:
             try:
                 self._open()
@@ -207,20 +207,11 @@ class SerialImu:
 
 def _validate(station: Station) -> None:
     SerialImuConfig.from_settings(station.imu)
-    if station.imu.has("sim"):  # the physics of the IMU's emulator (docs/stations.md)
-        from tiltlab.drivers.sim.settings import ImuSimParams
-
-        ImuSimParams.from_station(station)
+    validate_sim_section(station, "imu")
 
 
 def _factory(station: Station, table, clock, seed: int = 0) -> SerialImu:
     return SerialImu(station, clock)
 
 
-def _register() -> None:
-    from tiltlab.drivers.factory import register_imu_driver
-
-    register_imu_driver("serial", _factory, _validate)
-
-
-_register()
+register_imu_driver("serial", _factory, _validate)

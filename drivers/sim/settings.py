@@ -9,13 +9,15 @@ Keys and units: docs/stations.md, "Simulated drivers".
 from __future__ import annotations
 
 import math
+from fractions import Fraction as F
 
 import numpy as np
 
-from tiltlab.drivers.factory import Gather
+from tiltlab.drivers.gather import Gather
 from tiltlab.engine.base.frozen import frozen
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import AXES
+from tiltlab.engine.model.noise_section import KEYS as NOISE_KEYS
 from tiltlab.engine.model.station import Settings, Station
 
 G = u.STANDARD_GRAVITY
@@ -24,8 +26,6 @@ MISALIGNMENT_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
 
 
 def _dim(length=0, time=0, angle=0, temperature=0):
-    from fractions import Fraction as F
-
     return (F(length), F(time), F(angle), F(temperature))
 
 
@@ -96,11 +96,7 @@ class ImuSimParams:
         g = Gather()
         noise = g.section(station.imu, "noise")
         density = g(lambda: noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)"), 0.0) / G
-        from tiltlab.engine.model.noise_section import (
-            KEYS as NOISE_KEYS,  # the model's terms: read by the station
-        )
-
-        g(lambda: noise.done(allowed_extra=NOISE_KEYS))
+        g(lambda: noise.done(allowed_extra=NOISE_KEYS))  # the model's terms: read by the station
         s = g.section(station.imu, "sim")
         breakaway = g(lambda: s.quantity("breakaway_rate", u.ANGULAR_RATE, "1 deg/s"), math.radians(1.0))
         bias = g(lambda: _per_axis(s, "bias", u.ACCELERATION), np.zeros(3)) / G
@@ -147,6 +143,16 @@ class ImuSimParams:
                    drift_model=model, random_walk=rw, drift_sigma=sigma, drift_tau=tau,
                    temp_value=value, temp_drift=temp_drift, temp_reference=reference,
                    temp_resolution=temp_res, lsb=lsb)
+
+
+def validate_sim_section(station: Station, kind: str) -> None:
+    """A hardware station's `table.sim:` or `imu.sim:` (`kind`), the physics its emulator runs
+    (docs/stations.md), checked as the simulator reads it, by that part's driver; a section the
+    station does not have is not looked for."""
+    if kind == "table" and station.table.has("sim"):
+        TableSimParams.from_station(station)
+    if kind == "imu" and station.imu.has("sim"):
+        ImuSimParams.from_station(station)
 
 
 def _per_axis(s: Settings, key: str, dim) -> np.ndarray:

@@ -22,12 +22,14 @@ drivers"). Angles are radians, times seconds.
 
 from __future__ import annotations
 
+import copy
 import math
 from bisect import bisect_right
 from typing import Callable
 
 import numpy as np
 
+from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.sim.settings import TableSimParams
 from tiltlab.engine.core.devices import DriverFault, TableStatus
 from tiltlab.engine.model.gimbal import FRAMES
@@ -533,8 +535,6 @@ class SimMotion:
     ringing decay to the tolerance, in-position dwell), driven on a virtual clock of its own."""
 
     def __init__(self, station: Station, pose=None):
-        from tiltlab.drivers.clock import VirtualClock
-
         # a table that starts at `pose` (rad) got there long before t = 0 and is at rest
         self.clock = VirtualClock(-3600.0 if pose is not None else 0.0)
         self.table = SimTurntable(station, self.clock)
@@ -561,6 +561,4 @@ class SimMotion:
         return [pos[f] for f in FRAMES]
 
     def copy(self) -> "SimMotion":
-        import copy
-
         return copy.deepcopy(self)

@@ -200,3 +200,16 @@ def test_the_drivers_waits_and_counts_have_ranges(station, old, new, key):
     (d,) = e.value.diagnostics
     line = next(i for i, l in enumerate(src.splitlines(), 1) if l.strip().startswith(f"{key}:"))
     assert d.code == "E206" and d.line == line and f".{key}" in d.message, d
+
+
+@pytest.mark.parametrize("station", ["modbus", "scpi"])
+def test_a_mistake_in_the_emulated_imus_physics_is_said_once(station):
+    """A hardware station's `imu.sim:` (the physics its IMU emulator runs) is the IMU driver's to
+    check: the table's driver checks its own `table.sim:` only, so one mistake is one diagnostic."""
+    src = open(LAB[station], encoding="utf-8").read()
+    imu = src.index("\nimu:")
+    at = src.index("\n  sim:\n", imu) + len("\n  sim:\n")
+    src = src[:at] + "    bogus_key: 1\n" + src[at:]
+    with pytest.raises(DiagnosticError) as e:
+        validate_station(parse_station(src, "st.yaml"))
+    assert [d.message for d in e.value.diagnostics] == ["station.imu.sim: unknown key 'bogus_key'"]
