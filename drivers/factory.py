@@ -20,7 +20,11 @@ from typing import TYPE_CHECKING, Callable
 
 from tiltlab.drivers.calibrated_imu import apply_calibration, load_station_calibration
 from tiltlab.drivers.gather import Gather
-from tiltlab.drivers.sim.settings import ImuSimParams, TableSimParams
+from tiltlab.drivers.sim.settings import (
+    ImuSimParams,
+    TableSimParams,
+    validate_sim_section,
+)
 from tiltlab.engine.base.frozen import frozen
 from tiltlab.engine.model.station import Station
 
@@ -52,6 +56,23 @@ def register_table_driver(name: str, factory: Callable, validator: Callable[[Sta
 
 def register_imu_driver(name: str, factory: Callable, validator: Callable[[Station], None]) -> None:
     _IMU[name] = DriverEntry(name, factory, validator)
+
+
+def register_hardware_driver(kind: str, name: str, driver: Callable, config) -> None:
+    """A `kind` ("table" or "imu") driver for real hardware: built as `driver(station, clock)` (a
+    hardware IMU ignores the table), its settings read by `config.from_settings(section)`, and the
+    section's `sim:`, the physics of its emulator, checked as the simulator reads it."""
+    if kind == "table":
+        register_table_driver(name, lambda station, clock, seed=0: driver(station, clock),
+                              lambda station: _validate_hardware(station, "table", config))
+    else:
+        register_imu_driver(name, lambda station, table, clock, seed=0: driver(station, clock),
+                            lambda station: _validate_hardware(station, "imu", config))
+
+
+def _validate_hardware(station: Station, kind: str, config) -> None:
+    config.from_settings(station.table if kind == "table" else station.imu)
+    validate_sim_section(station, kind)
 
 
 def _entry(station: Station, kind: str) -> DriverEntry:

@@ -46,8 +46,7 @@ import struct
 import time
 from dataclasses import dataclass
 
-from tiltlab.drivers.factory import register_table_driver
-from tiltlab.drivers.sim.settings import validate_sim_section
+from tiltlab.drivers.factory import register_hardware_driver
 from tiltlab.engine.core.devices import DriverFault, TableStatus
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model import limits
@@ -434,13 +433,4 @@ class ModbusTable:
                 self._client = None
 
 
-def _validate(station: Station) -> None:
-    ModbusConfig.from_settings(station.table)
-    validate_sim_section(station, "table")
-
-
-def _factory(station: Station, clock, seed: int = 0) -> ModbusTable:
-    return ModbusTable(station, clock)
-
-
-register_table_driver("modbus", _factory, _validate)
+register_hardware_driver("table", "modbus", ModbusTable, ModbusConfig)

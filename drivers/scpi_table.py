@@ -43,8 +43,8 @@ import string
 import time
 from dataclasses import dataclass
 
-from tiltlab.drivers.factory import register_table_driver
-from tiltlab.drivers.sim.settings import validate_sim_section
+from tiltlab.drivers.factory import register_hardware_driver
+from tiltlab.drivers.serial_line import close_quietly
 from tiltlab.engine.core.devices import DriverFault, TableStatus
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import FRAMES
@@ -219,11 +219,7 @@ class ScpiTable:
         self._buf = b""
 
     def _close_line(self):
-        try:
-            if self._ser is not None:
-                self._ser.close()
-        except Exception:  # noqa: BLE001 - closing a dead line may fail in any way
-            pass
+        close_quietly(self._ser)
         self._ser = None
 
     def _readline(self, deadline: float) -> bytes:
@@ -432,13 +428,4 @@ class ScpiTable:
         self._close_line()
 
 
-def _validate(station: Station) -> None:
-    ScpiConfig.from_settings(station.table)
-    validate_sim_section(station, "table")
-
-
-def _factory(station: Station, clock, seed: int = 0) -> ScpiTable:
-    return ScpiTable(station, clock)
-
-
-register_table_driver("scpi", _factory, _validate)
+register_hardware_driver("table", "scpi", ScpiTable, ScpiConfig)

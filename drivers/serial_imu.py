@@ -26,10 +26,10 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from tiltlab.drivers.factory import register_imu_driver
+from tiltlab.drivers.factory import register_hardware_driver
 from tiltlab.drivers.imu_frames import FORMATS, make_parser
 from tiltlab.drivers.imu_stamps import Stamper
-from tiltlab.drivers.sim.settings import validate_sim_section
+from tiltlab.drivers.serial_line import close_quietly
 from tiltlab.engine.core.devices import Clock, DriverFault, ImuBatch
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.station import Settings, Station
@@ -92,11 +92,7 @@ class SerialImu:
         self.last_error = f"IMU line {self.config.port} lost: {why}"
         self._lost_why = why or "read failed"
         self._extra["lost_link"] += 1
-        try:
-            if self._ser is not None:
-                self._ser.close()
-        except Exception:  # noqa: BLE001 - closing a dead port may fail in any way
-            pass
+        close_quietly(self._ser)
         self._ser = None
         self._next_retry = self.clock.now() + self.config.reconnect_every
 
@@ -205,13 +201,4 @@ class SerialImu:
                 self._ser = None
 
 
-def _validate(station: Station) -> None:
-    SerialImuConfig.from_settings(station.imu)
-    validate_sim_section(station, "imu")
-
-
-def _factory(station: Station, table, clock, seed: int = 0) -> SerialImu:
-    return SerialImu(station, clock)
-
-
-register_imu_driver("serial", _factory, _validate)
+register_hardware_driver("imu", "serial", SerialImu, SerialImuConfig)

@@ -476,28 +476,31 @@ class SimTurntable:
             raise ValueError(f"unknown frame {frame!r}; frames are outer, middle, inner") from None
 
     def _command(self, i: int, target: float, rate: float | None, what: str) -> None:
-        g = self.station.gimbals[i]
         if self._fault:
             return  # a faulted controller ignores motion commands until the fault is cleared
-        if not self._enabled:
-            self._raise_fault(f"{what}: the table is disabled (enable it first)")
-            return
-        if not math.isfinite(target):
-            self._raise_fault(f"{what}: target is not a finite angle")
-            return
-        if not g.within_travel(target):
-            self._raise_fault(f"{what}: target beyond the {g.name} frame's travel "
-                              f"[{g.travel[0] / _DEG:g} deg, {g.travel[1] / _DEG:g} deg]")
-            return
+        g = self.station.gimbals[i]
         vmax = g.max_rate if rate is None else float(rate)
+        refused = self._refusal(g, target, vmax)
+        if refused:
+            self._raise_fault(f"{what}: {refused}")
+        else:
+            self._plan(i, target, vmax)
+
+    def _refusal(self, g, target: float, vmax: float) -> str | None:
+        """Why the controller refuses a move of frame `g` to `target` at `vmax` (None: it does not),
+        the first reason in the order a controller checks them."""
+        if not self._enabled:
+            return "the table is disabled (enable it first)"
+        if not math.isfinite(target):
+            return "target is not a finite angle"
+        if not g.within_travel(target):
+            return (f"target beyond the {g.name} frame's travel "
+                    f"[{g.travel[0] / _DEG:g} deg, {g.travel[1] / _DEG:g} deg]")
         if not vmax > 0:
-            self._raise_fault(f"{what}: rate must be positive")
-            return
+            return "rate must be positive"
         if not g.rate_allowed(vmax):
-            self._raise_fault(f"{what}: rate {vmax / _DEG:g} deg/s exceeds the {g.name} frame's "
-                              f"max_rate {g.max_rate / _DEG:g} deg/s")
-            return
-        self._plan(i, target, vmax)
+            return f"rate {vmax / _DEG:g} deg/s exceeds the {g.name} frame's max_rate {g.max_rate / _DEG:g} deg/s"
+        return None
 
     def _plan(self, i: int, target: float, vmax: float) -> None:
         now = self.clock.now()
