@@ -6,10 +6,10 @@ writes result.json, report.md and report.html, and returns the result dict (docs
 from __future__ import annotations
 
 import json
-import math
 import os
 from pathlib import Path
 
+from tiltlab.engine.base import strict_json
 from tiltlab.reports.analysis.calibration import (
     calibration_result,
     summary_sentence,
@@ -47,17 +47,6 @@ def _atomic_write(path: Path, data: str | bytes) -> None:
         raise
 
 
-def _clean(o):
-    """NaN and infinities → null, recursively: result.json is strict JSON for any reader."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
-
-
 def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "html"), plots: bool | None = None,
               on_result=None) -> dict:
     """Write result.json, report.md and report.html of a run folder; return the result dict.
@@ -71,7 +60,7 @@ def write_all(run_dir, operator: str | None = None, *, formats=("json", "md", "h
         plots = os.environ.get("TILTLAB_REPORT_PLOTS", "1").strip().lower() not in ("0", "no", "false", "off")
 
     result, run, samples, an, station = build(run_dir, operator)
-    result = _clean(result)
+    result = strict_json.finite(result)  # NaN and infinities → null: result.json is strict JSON
     path = Path(run_dir)
     # the figures first: the figure pool draws them while result.json, report.md and the run's
     # summary are written (reports/render/figure_pool.py)
