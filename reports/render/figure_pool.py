@@ -193,7 +193,10 @@ def _shared(jobs) -> Drawing:
     parts = split(jobs)
     if parts.pool and can_fork():
         _import_matplotlib()  # before the fork: the worker inherits it, and this process draws too
-        pool = FigurePool()
+        try:
+            pool = FigurePool()
+        except OSError:  # no fork or no pipe here: all drawn here by finish()
+            return Drawing(jobs, jobs)
         return Drawing(jobs, parts.here, pool.submit(draw_each, parts.pool), pool)
     return Drawing(jobs, jobs)
 
