@@ -299,8 +299,8 @@ def _skip_set_docstrings() -> None:
     matplotlib draws reads them: the figures are byte for byte the parent's
     (tests/reports/test_figure_pool.py). A matplotlib without this hook is imported as it is."""
     try:
-        # start-up: as _import_matplotlib (Artist defines no subclass: every one is defined after it)
-        from matplotlib.artist import Artist
+        # Artist defines no subclass: every one is defined after it
+        from matplotlib.artist import Artist  # start-up: drawing processes only
     except Exception:  # noqa: BLE001 — no matplotlib: the figures' own import says so, as before
         return
     if callable(getattr(Artist, "_update_set_signature_and_docstring", None)):

@@ -41,8 +41,8 @@ details.stats{margin:.5em 0 1em}details.stats li{margin:.5em 0}math{font-size:1.
 def figures(result, run, samples, an, station):
     """The report's figures started (plots.start_figures): `.finish()` gives them, `.close()` drops them.
     Without matplotlib each figure is a note instead (canvas.draw), and the report is still whole."""
-    # start-up: the figures' code and pool only where report.html is drawn (trend.py uses this module too)
-    from tiltlab.reports.render import plots
+    # the figures' code and pool only where report.html is drawn (trend.py uses this module too)
+    from tiltlab.reports.render import plots  # start-up: report.html only
 
     try:
         return plots.start_figures(result, run, samples, an, station)
