@@ -161,7 +161,7 @@ def region_map(geom: Geometry, pose, move, axes, bound_g: float, frames, n: int 
 
     Computed `rows` grid rows at a time: the increments are elementwise, so the result is the same
     bit for bit, but the whole 361×361 grid at once made tens of MB of temporaries, and in the fresh
-    process that draws a report's map (reports/render/figure_worker.py) each new page costs a fault
+    process that draws a report's map (reports/render/figure_pool.py) each new page costs a fault
     (docs/decisions.md, "Figures"; docs/performance.md has the measurements)."""
     if len(frames) != 2:
         raise ValueError("a region map is over two frames")

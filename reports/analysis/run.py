@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.record.run_folder import load_run_station
+from tiltlab.reports.analysis.journal import read_run
+from tiltlab.reports.analysis.measurements import Criterion, analyse
+from tiltlab.reports.analysis.samples import load_samples
 
 
 def analyse_run(run_dir, *, criterion=None, cache: bool = True):
     """(Run, Samples, Analysis, station-or-None) of a run folder."""
-    from tiltlab.reports.analysis.journal import read_run
-    from tiltlab.reports.analysis.measurements import Criterion, analyse
-    from tiltlab.reports.analysis.samples import load_samples
-
     run = read_run(run_dir)
     samples = load_samples(run.path, cache=cache)
     station = run_station_or_none(run.path)

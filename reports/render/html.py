@@ -12,6 +12,7 @@ import html as _html
 from tiltlab.reports.analysis.axis_line import axis_lines
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
+from tiltlab.reports.render.calibration_section import html_section
 from tiltlab.reports.render.markdown import (
     _sentence,
     header_rows,
@@ -37,25 +38,14 @@ details.stats{margin:.5em 0 1em}details.stats li{margin:.5em 0}math{font-size:1.
 """
 
 
-class _NoFigures:
-    def __init__(self, error: str):
-        self.error = error
-
-    def finish(self) -> dict:
-        return {"_error": self.error}
-
-    def close(self) -> None:
-        pass
-
-
 def figures(result, run, samples, an, station):
-    """The report's figures started (plots.start_figures): `.finish()` gives them, `.close()` drops them."""
+    """The report's figures started (plots.start_figures): `.finish()` gives them, `.close()` drops them.
+    Without matplotlib each figure is a note instead (canvas.draw), and the report is still whole."""
+    # the figures' code and pool only where report.html is drawn (trend.py uses this module too)
+    from tiltlab.reports.render import plots  # start-up: report.html only
+
     try:
-        from tiltlab.reports.render import plots as _plots
-    except ImportError as e:  # matplotlib missing: the report is still whole, without figures
-        return _NoFigures(f"plots unavailable: {e}")
-    try:
-        return _plots.start_figures(result, run, samples, an, station)
+        return plots.start_figures(result, run, samples, an, station)
     except Exception as e:  # noqa: BLE001 — raised where report.html is made, after result.json and report.md
         return _Failed(e)
 
@@ -124,7 +114,11 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     elif run is None or an is None:
         figs = {}
     else:
-        figs = figures(result, run, samples, an, station).finish()
+        pending = figures(result, run, samples, an, station)
+        try:
+            figs = pending.finish()
+        finally:
+            pending.close()
     captions = figs.get("_captions", {})
     px = figs.get("_font_px", {})
 
@@ -246,8 +240,6 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                 n["white_density_g_rtHz"], n["bias_instability_g"], n["random_walk_g_rts"], n["quantisation_g_s"]))
             p.append(f"<tr><td>{esc(a)}</td>{cells}</tr>")
         p.append("</table>")
-    from tiltlab.reports.analysis.calibration import html_section
-
     p += html_section(result, plots=plots)
     if result.get("sampled_windows"):
         p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'
@@ -287,7 +279,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
             p.append("<h2>Log</h2><ul>")
             p += [f"<li>t = {esc(_t(e.get('t')))} s, line {esc(e.get('line'))}: {esc(e.get('message'))}</li>" for e in run.logs]
             p.append("</ul>")
-    fig_notes = list(figs.get("_notes", [])) + ([figs["_error"]] if figs.get("_error") else [])
+    fig_notes = list(figs.get("_notes", []))
     if fig_notes:
         p.append("<h2>Figures not drawn</h2><ul>" + "".join(f"<li>{esc(n)}</li>" for n in fig_notes) + "</ul>")
     if result["notes"]:
