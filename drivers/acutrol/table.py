@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from tiltlab.drivers.acutrol import framing as fr
 from tiltlab.drivers.acutrol import status as st
 from tiltlab.drivers.acutrol.language import DIALECTS, format_number
+from tiltlab.drivers.factory import register_hardware_driver
 from tiltlab.engine.core.devices import DriverFault, LinkLost, TableStatus
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import FRAMES
@@ -408,21 +409,4 @@ class AcutrolTable:
             self._recorder.close()
 
 
-def _validate(station: Station) -> None:
-    from tiltlab.drivers.modbus_table import _validate_sim_sections
-
-    AcutrolConfig.from_settings(station.table)
-    _validate_sim_sections(station)
-
-
-def _factory(station: Station, clock, seed: int = 0) -> AcutrolTable:
-    return AcutrolTable(station, clock)
-
-
-def _register() -> None:
-    from tiltlab.drivers.factory import register_table_driver
-
-    register_table_driver("acutrol", _factory, _validate)
-
-
-_register()
+register_hardware_driver("table", "acutrol", AcutrolTable, AcutrolConfig)

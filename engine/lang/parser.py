@@ -18,7 +18,14 @@ from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS  # noqa: F401  (the schema reads parser.FRAMES and AXES)
-from tiltlab.engine.lang.source_yaml import MAX_FILE_BYTES, Span, YMap, YSeq, load_text, read_source
+from tiltlab.engine.lang.source_yaml import (
+    MAX_FILE_BYTES,
+    Span,
+    YMap,
+    YSeq,
+    load_text,
+    read_source,
+)
 
 FORMAT_VERSION = 1
 STATEMENTS = ("move", "step", "home", "start imu", "stop imu", "wait", "wait until", "settle", "sample",

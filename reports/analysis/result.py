@@ -22,7 +22,7 @@ from tiltlab.reports.analysis.measurements import (
     MeasurementResult,
     fmt_g,
 )
-from tiltlab.reports.analysis.run import load_run_station, run_is_simulated
+from tiltlab.reports.analysis.run import run_is_simulated, run_station_or_none
 
 SCHEMA = "tiltlab-result"
 SCHEMA_VERSION = 1
@@ -93,8 +93,6 @@ def header(run: Run, operator: str | None = None) -> dict:
 
 
 def _simulated(run: Run, start: dict, station: dict) -> bool | None:
-    from tiltlab.reports.analysis.run import run_is_simulated, run_station_or_none
-
     return run_is_simulated(run, run_station_or_none(run.path))
 
 

@@ -10,7 +10,13 @@ from lsprotocol import types as lsp
 from tiltlab.engine.app.lsp.analysis import Analysis
 from tiltlab.engine.app.lsp.positions import to_column
 from tiltlab.engine.lang import units as u
-from tiltlab.engine.lang.parser import BLOCK_KEYS, DESIGNS, MEASURE_KEYS, PARAM_DIMS, TOP_KEYS
+from tiltlab.engine.lang.parser import (
+    BLOCK_KEYS,
+    DESIGNS,
+    MEASURE_KEYS,
+    PARAM_DIMS,
+    TOP_KEYS,
+)
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS
 
 STATEMENTS = ("move", "home", "start imu", "stop imu", "wait", "wait until", "settle", "sample", "set", "log",

@@ -148,7 +148,9 @@ def effective_ranges(a: Analysis, m) -> list[str]:
     """The effective range of each moved frame at the measure's pose, the other frames held."""
     if a.station is None or not m.moved:
         return []
-    from tiltlab.engine.model import region  # the range solve only when a measure is hovered
+    from tiltlab.engine.model import (
+        region,  # the range solve only when a measure is hovered
+    )
 
     pose = m.pose_rad
     moved = m.move_rad

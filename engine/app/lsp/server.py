@@ -12,7 +12,13 @@ from pygls.lsp.server import LanguageServer
 from pygls.uris import to_fs_path
 
 from tiltlab.engine import __version__
-from tiltlab.engine.app.lsp import code_actions, completion, definition, hover, positions
+from tiltlab.engine.app.lsp import (
+    code_actions,
+    completion,
+    definition,
+    hover,
+    positions,
+)
 from tiltlab.engine.app.lsp.analysis import Analysis, analyse
 from tiltlab.engine.app.lsp.diagnostics import by_file
 from tiltlab.engine.app.lsp.scheduler import CheckScheduler
