@@ -26,11 +26,13 @@ from tiltlab.engine.lang.parser import (  # dsl.py imports this module lazily
     _yaml_kind,
 )
 from tiltlab.engine.lang.source_yaml import YSeq
-from tiltlab.engine.model.calibration_fit import GROUPS
-from tiltlab.engine.model.orientation_schemes import TUMBLES
 
 CALIBRATE_KEYS = ("calibrate", "positions", "fit", "dwell", "settle", "label", "name")
 SCHEMES = ("tumble", "dividing", "positions")
+# the words the block accepts; the model builds what they name (engine/model/orientation_schemes.py,
+# engine/model/calibration_fit.py) from these same tuples
+TUMBLES = (6, 12, 24)  # `tumble N`: the shipped tumbles
+GROUPS = ("bias", "scale_factor", "misalignment", "k2")  # `fit:`: the parameter groups a procedure may fit
 MAX_POSITIONS = 1000
 
 
@@ -48,7 +50,8 @@ def parse_calibrate(reader, m, loc) -> ir.Calibrate:
     count, frame = 0, None
     if word not in SCHEMES:
         raise _err(wloc, "E130", f"calibrate: unknown scheme {word!r}",
-                   u.suggest(word, SCHEMES) or "schemes: tumble 6|12|24, dividing FRAME N, positions", len(word))
+                   u.suggest(word, SCHEMES) or f"schemes: tumble {'|'.join(map(str, TUMBLES))}, dividing FRAME N, "
+                   "positions", len(word))
     if tree.data == "scheme_count":
         if word != "tumble":
             raise _err(wloc, "E130", f"calibrate: {word} takes no count here",

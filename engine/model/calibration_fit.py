@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from tiltlab.engine.base.frozen import frozen, record
+from tiltlab.engine.lang.calibrate_block import GROUPS  # the groups `fit:` names
+from tiltlab.engine.lang.signals import AXES
 
-AXES = ("x", "y", "z")
-GROUPS = ("bias", "scale_factor", "misalignment", "k2")  # the parameter groups a procedure may fit
 MISALIGNMENT_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
 EQUATION = "y = K0 + diag(1 + s)·(I + M)·a + K2 ∘ a²"
 # Above this condition number of the whitened per-axis design a fit loses more than ~1e-10 of its

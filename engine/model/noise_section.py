@@ -28,9 +28,9 @@ from pathlib import Path
 
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError
+from tiltlab.engine.lang.signals import AXES
 from tiltlab.engine.model.noise import NoiseModel
 
-AXES = ("x", "y", "z")
 KEYS = ("density", "bias_instability", "random_walk", "quantisation", "gauss_markov", "date", "source", "from")
 RANDOM_WALK = (Fraction(1), Fraction(-5, 2), Fraction(0), Fraction(0))  # (m/s²)/√s
 QUANTISATION = (Fraction(1), Fraction(-1), Fraction(0), Fraction(0))  # (m/s²)·s

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tiltlab.engine.lang.calibrate_block import TUMBLES  # `tumble N`, built here
 from tiltlab.engine.model.gimbal import AXES, FRAMES, Geometry, dcm, reading
 
-TUMBLES = (6, 12, 24)
 UP_TOL = 1e-9  # |up(pose) − asked| accepted as the asked direction
 _GRID = np.radians(np.arange(-135.0, 181.0, 45.0))  # first try multiples of 45°: exact, short, readable
 
