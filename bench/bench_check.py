@@ -63,9 +63,10 @@ def fresh_parse_and_check(text: str, name: str, station):
 
     from tiltlab.engine.core.check import checker
     from tiltlab.engine.lang import parser as dsl
+    from tiltlab.engine.lang import statement_parser
 
-    dsl._trees.clear()
-    dsl._quantities.clear()
+    statement_parser._trees.clear()
+    statement_parser._quantities.clear()
     gc.collect()
     t0 = time.perf_counter()
     proc = dsl.parse_procedure(text, name)

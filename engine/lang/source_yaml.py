@@ -393,3 +393,20 @@ def read_source(path: str | Path) -> str:
 
 def load_file(path: str | Path):
     return load_text(read_source(path), str(path))
+
+
+def yaml_kind(v) -> str:
+    """What a loaded YAML value is, in a diagnostic's words (`expected text, got a list`)."""
+    if v is None:
+        return "nothing"
+    if isinstance(v, bool):
+        return "true/false"
+    if isinstance(v, (int, float)):
+        return "a number"
+    if isinstance(v, str):
+        return "text"
+    if isinstance(v, dict):
+        return "a mapping"
+    if isinstance(v, list):
+        return "a list"
+    return type(v).__name__

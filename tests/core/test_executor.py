@@ -433,10 +433,11 @@ def test_the_runtime_and_the_checker_serve_every_signal_the_language_names():
     from tiltlab.engine.core.check import checker
     from tiltlab.engine.core.run import executor as runtime
     from tiltlab.engine.lang import parser as dsl
+    from tiltlab.engine.lang import statement_parser
     from tiltlab.engine.lang.signals import SIGNALS
     from tiltlab.engine.model.station import load_station
 
-    assert dsl.SIGNALS is SIGNALS and set(runtime.Image.__slots__) >= {s.attr for s in SIGNALS.values()}
+    assert statement_parser.SIGNALS is SIGNALS and set(runtime.Image.__slots__) >= {s.attr for s in SIGNALS.values()}
     proc = dsl.parse_procedure("tiltlab: 1\nprocedure: p\nsteps: [home]\n", "p.yaml")
     symbolic = checker._Checker(proc, load_station(PAPER_STATION), 0.01, 3.0)
     img = runtime.Image()

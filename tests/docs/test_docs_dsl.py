@@ -9,9 +9,9 @@ from tiltlab.engine.lang import parser as dsl
 REPO = Path(__file__).resolve().parents[2]
 DSL_MD = (REPO / "docs" / "dsl.md").read_text(encoding="utf-8")
 CHECKING_MD = (REPO / "docs" / "checking.md").read_text(encoding="utf-8")
-SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "core/interpreter.py", "core/check/checker.py",
-                                         "lang/expressions.py", "lang/source_yaml.py", "model/station.py",
-                                         "model/noise_section.py", "lang/calibrate_block.py",
+SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "lang/statement_parser.py", "core/interpreter.py",
+                                         "core/check/checker.py", "lang/expressions.py", "lang/source_yaml.py",
+                                         "model/station.py", "model/noise_section.py", "lang/calibrate_block.py",
                                          "core/check/calibrate_check.py", "model/calibration_positions.py")]
 SOURCES.append(REPO / "drivers" / "calibrated_imu.py")
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from tiltlab.engine.lang import ir
+from tiltlab.engine.lang import ir, statement_parser
 from tiltlab.engine.lang import parser as dsl
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import DiagnosticError, Loc
@@ -222,29 +222,29 @@ def test_a_list_parameter_says_where_the_list_belongs():
 
 def test_the_parser_tables_are_cached_in_the_users_cache_folder(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.setattr(dsl, "_parser", None)
-    grammar = dsl._GRAMMAR.read_text(encoding="utf-8")
-    path = dsl.parser_cache_file(grammar)
+    monkeypatch.setattr(statement_parser, "_parser", None)
+    grammar = statement_parser.GRAMMAR.read_text(encoding="utf-8")
+    path = statement_parser.parser_cache_file(grammar)
     assert Path(path).parent == tmp_path / "tiltlab" and not Path(path).exists()
-    dsl._lark()
+    statement_parser.lark_parser()
     assert (tmp_path / "tiltlab").stat().st_mode & 0o777 == 0o700 and Path(path).stat().st_size > 1000
-    monkeypatch.setattr(dsl, "_parser", None)  # as a second process: loads the file, parses the same
+    monkeypatch.setattr(statement_parser, "_parser", None)  # as a second process: loads the file, parses the same
     from lark import Lark
 
-    built = Lark(grammar, parser="lalr", start=dsl._STARTS, maybe_placeholders=True)
+    built = Lark(grammar, parser="lalr", start=statement_parser.STARTS, maybe_placeholders=True)
     for text in ("move inner by 2 arcsec", "wait until table.inner > 1 deg timeout 10 s", "log \"a {clock.t}\""):
-        assert dsl._lark().parse(text, start="statement") == built.parse(text, start="statement")
+        assert statement_parser.lark_parser().parse(text, start="statement") == built.parse(text, start="statement")
 
 
 def test_an_unwritable_cache_folder_builds_the_parser_in_memory(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))  # makedirs fails under a regular file
-    monkeypatch.setattr(dsl, "_parser", None)
-    monkeypatch.setattr(dsl, "_trees", {})
-    assert dsl.parser_cache_file("grammar") is None
+    monkeypatch.setattr(statement_parser, "_parser", None)
+    monkeypatch.setattr(statement_parser, "_trees", {})
+    assert statement_parser.parser_cache_file("grammar") is None
     assert isinstance(stmt("move inner by 2 arcsec"), ir.Move)
-    assert dsl._parser is not None
+    assert statement_parser._parser is not None
 
 
 def test_positions_in_folded_scalars_split_the_file_once_not_once_per_position(monkeypatch):
@@ -258,7 +258,7 @@ def test_positions_in_folded_scalars_split_the_file_once_not_once_per_position(m
             Counting.splits += 1
             return str.split(self, *args, **kw)
 
-    class Source:  # dsl._SOURCE, handing the walk a text that counts its splits
+    class Source:  # statement_parser._SOURCE, handing the walk a text that counts its splits
         def set(self, text):
             self.text = Counting(text)
 
@@ -268,7 +268,7 @@ def test_positions_in_folded_scalars_split_the_file_once_not_once_per_position(m
         def reset(self, token):
             pass
 
-    monkeypatch.setattr(dsl, "_SOURCE", Source())
+    monkeypatch.setattr(statement_parser, "_SOURCE", Source())
     n = 40
     text = "tiltlab: 1\nprocedure: f\nsteps:\n" + "".join(
         f"  - move inner to\n    {i} deg,\n    middle to 1 deg\n" for i in range(n))
