@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from tiltlab.engine.lang import expressions as ex
 from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.calibration_positions import plan
@@ -28,14 +27,9 @@ class CalibrationSpec:
 
 
 def calibrate(it, s: ir.Calibrate):
-    """The statement on interpreter `it` (a generator, as every statement)."""
-    from tiltlab.engine.core.interpreter import DEFAULT_DWELL_S, Target
-
+    """The statement on interpreter `it` (engine/core/interpreter.py; a generator, as every statement)."""
     it.need_imu(s, "calibrate")
-    dwell = it.time_or_param(s.dwell, "dwell", DEFAULT_DWELL_S)
-    settle = it.time_or_param(s.settle, "settle", it.settle_default)
-    if dwell <= 0:
-        raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+    dwell, settle = it.dwell_and_settle(s)
     be = it.be
 
     def angle(node):
@@ -50,8 +44,6 @@ def calibrate(it, s: ir.Calibrate):
     be.loop(s, len(positions), ())
     yield from be.calibration(spec)
     for k, p in enumerate(positions):
-        targets = tuple(Target(f, float(p.pose[f]), False, s.loc) for f in range(3) if float(p.pose[f]) != it.pose[f])
-        if targets:
-            yield from it.go(it._plan(targets, None, None, "calibration move"), True)
+        yield from it.move_to(p.pose, s.loc, "calibration move")
         yield from be.settle(settle)
         yield from be.calibration_window(spec, k)

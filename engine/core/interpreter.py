@@ -114,7 +114,7 @@ class Backend(Protocol):
     def settle(self, seconds: float) -> Gen: ...
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement: tuple[int, int] | None = None) -> Gen: ...
     def measured(self, spec: MeasureSpec, before, after, back=None) -> Gen: ...
-    def calibration(self, spec) -> Gen: ...  # a `calibrate:`'s plan (engine/calib_interp.CalibrationSpec)
+    def calibration(self, spec) -> Gen: ...  # a `calibrate:`'s plan (engine/core/calibrate.CalibrationSpec)
     def calibration_window(self, spec, k: int) -> Gen: ...  # the dwell at position k
     def check(self, s: ir.Check, passed: bool, live: bool) -> Gen: ...
     def log(self, s: ir.Log, message: str) -> Gen: ...
@@ -276,6 +276,15 @@ class Interpreter:
         p = param_default(self.params, name, u.TIME)
         return default if p is None else p
 
+    def dwell_and_settle(self, s: ir.Measure | ir.Calibrate) -> tuple[float, float]:
+        """(dwell, settle) in s of a measure or a calibration: each written on the statement, else
+        `params.dwell`/`params.settle`, else DEFAULT_DWELL_S and the station's settle time."""
+        dwell = self.time_or_param(s.dwell, "dwell", DEFAULT_DWELL_S)
+        settle = self.time_or_param(s.settle, "settle", self.settle_default)
+        if dwell <= 0:
+            raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+        return dwell, settle
+
     # ------------------------------------------------ steps and blocks
 
     def program(self, start: int = 1, stop: int | None = None) -> Gen:
@@ -374,7 +383,9 @@ class Interpreter:
             else:
                 yield from self.block(s.then if ok else s.otherwise)
         elif isinstance(s, ir.Calibrate):  # engine/core/calibrate.py: positions, moves, settles, dwells
-            from tiltlab.engine.core.calibrate import calibrate
+            from tiltlab.engine.core.calibrate import (
+                calibrate,  # start-up: loads the calibration fit, for calibrate: steps only
+            )
 
             yield from calibrate(self, s)
         else:  # pragma: no cover - the parser makes no other nodes
@@ -441,6 +452,13 @@ class Interpreter:
             new[t.frame] = new[t.frame] + t.value if t.relative else t.value
         return MovePlan(targets, rate, rate_node, tuple(self.pose), tuple(new), what)
 
+    def move_to(self, pose, loc, what: str) -> Gen:
+        """An absolute move to `pose` (rad) of the frames whose setpoint differs from it; none if all agree."""
+        targets = tuple(Target(f, float(pose[f]), False, ir.Num(float(pose[f]), u.ANGLE, loc))
+                        for f in range(3) if float(pose[f]) != self.pose[f])
+        if targets:
+            yield from self.go(self._plan(targets, None, None, what), True)
+
     def go(self, plan: MovePlan, wait: bool, track: bool = True) -> Gen:
         """The back end checks its limits, the setpoint becomes the plan's new pose, the back end moves.
         `track`: the move feeds the dead band's history (a measure's own moves feed it themselves)."""
@@ -483,10 +501,7 @@ class Interpreter:
         """Per repeat: (approach), sample before, move, settle, sample after, (back: an excursion back
         to the start pose and a third window), (return); `repeat` times."""
         self.need_imu(s, "measure")
-        dwell = self.time_or_param(s.dwell, "dwell", DEFAULT_DWELL_S)
-        settle = self.time_or_param(s.settle, "settle", self.settle_default)
-        if dwell <= 0:
-            raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+        dwell, settle = self.dwell_and_settle(s)
         size = self.approach_size(s)
         back = s.design == "before-after-back"
         self.be.loop(s, s.repeat, ())
