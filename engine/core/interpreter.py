@@ -18,13 +18,14 @@ runs). A back end supplies what a station does:
 Every statement is a generator (`yield from`), so that the runtime's back end can wait between
 scans; the checker's primitives never yield. The back-end primitives are listed in `Backend`.
 
-Adding a statement: its IR node (ir.py), its parsing (dsl.py), one branch in `Interpreter._stmt`
-below that evaluates its expressions with `quantity`/`duration`/`condition` and calls back-end
-primitives; a new primitive is a method on `Backend` with one implementation in each back end.
-Adding a measure option: a field on `ir.Measure` (parsed in dsl.py), read in `Interpreter.measure`,
-where the sequence of one repeat is spelt out; pass what a back end must know through `MeasureSpec`
-(the checker judges it in `_Checker.measured`, the runtime journals it in `Executor.measured`).
-tests/test_equivalence.py then proves the two back ends agree: add the option to its generator.
+Adding a statement: its IR node (engine/lang/ir.py), its parsing (engine/lang/statement_parser.py
+or, for a block, engine/lang/parser.py), one branch in `Interpreter._stmt` below that evaluates its
+expressions with `quantity`/`duration`/`condition` and calls back-end primitives; a new primitive is
+a method on `Backend` with one implementation in each back end. Adding a measure option: a field on
+`ir.Measure` (parsed in engine/lang/parser.py), read in `Interpreter.measure`, where the sequence of
+one repeat is spelt out; pass what a back end must know through `MeasureSpec` (the checker judges it
+in `_Checker.measured`, the runtime journals it in `Executor.measured`).
+tests/core/test_equivalence.py then proves the two back ends agree: add the option to its generator.
 """
 
 from __future__ import annotations
@@ -32,12 +33,15 @@ from __future__ import annotations
 import math
 from typing import Generator, Protocol
 
+import numpy as np
+
 from tiltlab.engine.base.frozen import frozen
 from tiltlab.engine.lang import expressions as ex
 from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.signals import AXES, FRAMES
+from tiltlab.engine.model import deadband, gimbal
 
 DEFAULT_DWELL_S = 60.0  # a measure's sampling window when neither it nor params.dwell give one
 DEFAULT_BOUND_G = 1e-6  # a measure's bound when params.bound gives none: the resolution class of the paper
@@ -208,15 +212,9 @@ class Interpreter:
 
     def __init__(self, proc: ir.Procedure, backend: Backend, station, *,
                  pose=(0.0, 0.0, 0.0), variables: dict | None = None, imu_on: bool = False,
-                 next_measurement: int = 1):  # numbered from 1, as steps and repeats
-        import numpy as np  # loaded when a procedure is executed, not when it is parsed
-
-        from tiltlab.engine.model import deadband
-        from tiltlab.engine.model import gimbal as model
-
-        self._np = np
-        self._increment = model.increment
-        self.deadband = deadband
+                 next_measurement: int = 1,  # numbered from 1, as steps and repeats
+                 increment=gimbal.increment):  # the model's exact increment (the checker's remembers it per pose)
+        self._increment = increment
         self.proc = proc
         self.be = backend
         self.station = station
@@ -472,10 +470,9 @@ class Interpreter:
         """The dead band's history along a move from the current pose (before the pose changes)."""
         if not any(delta):
             return
-        if self.deadband.is_slew(self.station, delta, rate):
+        if deadband.is_slew(self.station, delta, rate):
             self.slew()
         else:
-            np = self._np
             self.play.move(self._increment(self.geometry, np.asarray(self.pose, dtype=float),
                                            np.asarray(delta, dtype=float)))
 
@@ -510,15 +507,15 @@ class Interpreter:
             self.next_measurement += 1
             plan = self.plan_move(s.move, "measure move")
             pose, delta = plan.old, plan.delta
-            expected = tuple(float(v) for v in self._increment(self.geometry, self._np.asarray(pose),
-                                                                 self._np.asarray(delta)))
+            expected = tuple(float(v) for v in self._increment(self.geometry, np.asarray(pose),
+                                                                 np.asarray(delta)))
             sizes = ()
             if s.approach is not None and not (back and r > 1):
                 # (the last repeat's back window followed an excursion at this very pose)
-                sizes = tuple(self.deadband.excursion(self.station, delta, size, pose))
+                sizes = tuple(deadband.excursion(self.station, delta, size, pose))
                 yield from self.excursion(s, pose, sizes, (0.0, 0.0, 0.0), settle, "measure approach")
             history = {a: self.play.kind(i, expected[i]) for i, a in enumerate(AXES) if a in s.axes}
-            back_sizes = tuple(self.deadband.excursion(self.station, delta, size, pose)) if back else ()
+            back_sizes = tuple(deadband.excursion(self.station, delta, size, pose)) if back else ()
             spec = MeasureSpec(s, mid, r, dwell, settle, pose, plan, expected, history, sizes, back_sizes)
             before = yield from self.be.sample(s, dwell, "before", (mid, r))
             self.be.limits(plan)

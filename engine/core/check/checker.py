@@ -19,9 +19,12 @@ trapezoidal motion profiles and the dwells. Every code is documented in docs/che
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import field
 from pathlib import Path
+
+import numpy as np
 
 from tiltlab.engine.base import gcpause
 from tiltlab.engine.base.frozen import record
@@ -39,8 +42,8 @@ from tiltlab.engine.lang import ir, signals
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS
-from tiltlab.engine.model import criteria, deadband, limits, noise
-from tiltlab.engine.model.station import at_setpoint
+from tiltlab.engine.model import criteria, deadband, gimbal, limits, noise
+from tiltlab.engine.model.station import at_setpoint, is_station_name, load_station
 
 MAX_EXECUTED = 200_000  # statements executed after unrolling; beyond this a procedure is a mistake
 DEFAULT_BOUND_G = 1e-6  # the resolution class of the paper, in g
@@ -146,8 +149,6 @@ class CheckResult:
 def resolve_station(proc: ir.Procedure, override: str | None = None):
     """The station to check against: `override` (a path, as given on the command line), else the
     procedure's `station:`, relative to the procedure file."""
-    from tiltlab.engine.model.station import is_station_name, load_station
-
     if override is not None:
         return load_station(override)
     if not proc.station:
@@ -245,12 +246,6 @@ class _Checker:
 
     def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None,
                  start: int = 1, stop: int | None = None, pose=None, variables=None, imu_on: bool = False):
-        import numpy as np
-
-        from tiltlab.engine.model import gimbal as model
-
-        self.np = np
-        self.model = model
         self.proc = proc
         self.station = station
         self.geom = station.geometry
@@ -259,12 +254,11 @@ class _Checker:
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
-                                  variables=dict(variables or {}))
         # a procedure comes back to the same poses with the same steps (repeats, loops, a staircase's
         # rungs): the model's exact and first-order increments once per pose and move (bench_check.py)
-        self.interp._increment = _per_pose(model.increment)
-        self.linear_increment = _per_pose(model.linear_increment)
+        self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
+                                  variables=dict(variables or {}), increment=_per_pose(gimbal.increment))
+        self.linear_increment = _per_pose(gimbal.linear_increment)
         self.start, self.stop = start, stop
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
@@ -278,7 +272,7 @@ class _Checker:
         self.step_times: dict[int, float] = {}
         self.exceeds_told = 0
         self.hints_given = 0
-        self.paper_frames = _paper_like(self.geom, model)
+        self.paper_frames = _paper_like(self.geom)
         self.lines = proc.source.splitlines()
         self.current: ir.Stmt | None = None  # the statement being walked (the last one begun)
         self.over_limit: tuple[Loc, float] | None = None  # where the estimate first passed max_duration
@@ -342,7 +336,7 @@ class _Checker:
         if attr == "alive":
             return self.interp.imu_on
         if attr in ("ax", "ay", "az"):  # a perfect triad at the commanded pose, in g
-            return float(self.model.reading(self.geom, self.np.asarray(pose))["xyz".index(attr[1])])
+            return float(gimbal.reading(self.geom, np.asarray(pose))["xyz".index(attr[1])])
         return {"fault": False, "temp": 25.0, "dropped": 0}[attr]
 
     # ------------------------------------------------ the back end's evaluation and policy
@@ -667,7 +661,6 @@ class _Checker:
     # measurements
     def measured(self, spec: MeasureSpec, before, after, back=None):
         s = spec.stmt
-        np = self.np
         t_s, self.set_by_at_pose = self.window_starts.pop(spec.id)
         floor = self.floor_fraction * self.bound_g
         nested = self.step is not None and self.step.stmt is not s
@@ -717,15 +710,15 @@ class _Checker:
         return found
 
     def calibration(self, spec):  # engine/core/check/calibrate_check.py: identifiability, predicted σ (E470, W471)
-        from tiltlab.engine.core.check.calibrate_check import planned
+        from tiltlab.engine.core.check import calibrate_check  # start-up: loads the fit
 
-        planned(self, spec)
+        calibrate_check.planned(self, spec)
         return nothing()
 
     def calibration_window(self, spec, k: int):
-        from tiltlab.engine.core.check.calibrate_check import window
+        from tiltlab.engine.core.check import calibrate_check  # start-up: loads the fit
 
-        return window(self, spec, k)
+        return calibrate_check.window(self, spec, k)
 
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
         where = f"step {m.step}" + (f", repeat {m.repeat}/{m.repeats}" if m.repeats > 1 else "")
@@ -849,7 +842,7 @@ class _Checker:
         for f in m.move:
             k = FRAMES.index(f)
             try:
-                roots = self.model.angle_for_increment(self.geom, pose, move, axis, target, f)
+                roots = gimbal.angle_for_increment(self.geom, pose, move, axis, target, f)
             except Exception:  # advisory: the verdict above stands without it
                 continue
             if len(roots):
@@ -866,8 +859,6 @@ class _Checker:
         """(the `dwell:` a pose giving `target` on `axis` needs under the station's noise model, the least
         dwell the rule needs, the `design:` it needs or None), all None when this measure's dwell already
         decides it; where no dwell of the measure's design does, before-after-back is tried."""
-        import dataclasses
-
         def decides(t: float) -> bool:
             return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, m.design, m.back_dead_s),
                                       self.k_sigma, criteria.FRACTION)
@@ -895,7 +886,7 @@ class _Checker:
     def exceeds_why(self, m: Measurement, over: list[str]) -> str:
         """Why: the move is first order on the axis at this pose; and where the effective range is."""
         try:
-            from tiltlab.engine.model import region
+            from tiltlab.engine.model import region  # start-up: only to explain an E410
         except Exception:  # advisory text only: the verdict never depends on it
             return ""
         pose = [m.pose[f] for f in FRAMES]
@@ -955,7 +946,7 @@ class _Checker:
         target = f"{0.5 * min(m.bound_g, reach) * 1e6:.3g}ug"
         hint = (f"choose the pose: tiltlab region --station {self.station.file} --move \"{moves}\" {axes_opt} "
                 f"--at \"{at}\" --target {target} gives the angles where this move yields {target}")
-        if not self.model.is_paper_chain(self.geom):
+        if not gimbal.is_paper_chain(self.geom):
             hint = ("this chain is the paper's with middle and inner named the other way round: on eq. (1)'s "
                     "naming (procedures/stations/paper.yaml) the paper's ranges apply as printed; or " + hint)
         self.add(s.loc, "warning", "W458",
@@ -1071,11 +1062,9 @@ def _mod_pi_in(q: float, lo: float, hi: float) -> bool:
     return ((q - lo) % math.pi) <= (hi - lo) + 1e-12
 
 
-def _paper_like(geom, model) -> tuple[int, int] | None:
+def _paper_like(geom) -> tuple[int, int] | None:
     """(α frame, β frame) when the chain is the paper's up to the naming of middle and inner: outer
     about +z, the other two about +x and +y, the IMU unrotated. None otherwise."""
-    import numpy as np
-
     if tuple(geom.signs) != (1, 1, 1) or geom.axes[0] != 2 or sorted(geom.axes[1:]) != [0, 1]:
         return None
     if not np.allclose(geom.mounting, np.eye(3)) or not np.allclose(geom.f_n[:2], 0.0):
@@ -1087,8 +1076,6 @@ def _paper_like(geom, model) -> tuple[int, int] | None:
 def _per_pose(fn):
     """fn(geom, pose, move) of engine/model/gimbal.py remembered per (geometry, pose, move), the same float
     bits: the very array it gave the first time, made read-only so that no caller can change it."""
-    import numpy as np
-
     seen: dict = {}
 
     def remembered(geom, pose, move):
