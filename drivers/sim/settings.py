@@ -95,7 +95,7 @@ class ImuSimParams:
         """Read (and check) `imu.sim` and `imu.noise`; unknown keys are errors with file:line:col."""
         g = Gather()
         noise = g.section(station.imu, "noise")
-        density = g(lambda: noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)"), 0.0) / G
+        density = station.noise.density  # read (and checked) with the station
         from tiltlab.engine.model.noise_section import (
             KEYS as NOISE_KEYS,  # the model's terms: read by the station
         )

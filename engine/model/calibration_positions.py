@@ -93,12 +93,9 @@ def samples_per_window(dwell: float, rate: float) -> int:
 
 
 def axis_densities(station) -> np.ndarray:
-    """Each axis's white-noise density (g/√Hz): the station's per-axis noise model where it has one
-    (`Station.noise_model(axis)`), else `imu.noise.density` for all three."""
-    per_axis = getattr(station, "noise_model", None)
-    if callable(per_axis):
-        return np.array([float(getattr(per_axis(a), "density", station.noise_density)) for a in AXES])
-    return np.full(3, float(station.noise_density))
+    """Each axis's white-noise density (g/√Hz), from the station's noise model of the axis
+    (`Station.noise_models`: `imu.noise.density`, or the fit its `from:` names)."""
+    return np.array([float(station.noise_models[a].density) for a in AXES])
 
 
 def predicted_sigma(station, dwell: float) -> np.ndarray:

@@ -37,10 +37,13 @@ QUANTISATION = (Fraction(1), Fraction(-1), Fraction(0), Fraction(0))  # (m/sÂ²)Â
 G = u.STANDARD_GRAVITY
 
 
-def read_noise(noise, station_file: str, noise_from: str | None = None) -> dict[str, NoiseModel]:
-    """The model per axis from a `Settings` of `imu.noise` (marks every key it knows as used).
-    `noise_from`: the file to read for `from:` instead of the one it names (a run folder's copy)."""
-    density = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)") / G
+def read_noise(noise, station_file: str, noise_from: str | None = None) -> tuple[NoiseModel, dict[str, NoiseModel]]:
+    """(the section's own model, the model of each axis) from a `Settings` of `imu.noise` (marks every
+    key it knows as used). Each axis's model is the section's own, the very record, unless `from:`
+    gives the axis a fit. `noise_from`: the file to read for `from:` instead of the one it names (a
+    run folder's copy)."""
+    density_si = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)")
+    density = density_si / G
     bias = noise.quantity("bias_instability", u.ACCELERATION, "0 g") / G
     rw = noise.quantity("random_walk", RANDOM_WALK, "0 ug/sqrt(s)") / G
     q = noise.quantity("quantisation", QUANTISATION, "0 ug*s") / G
@@ -67,7 +70,8 @@ def read_noise(noise, station_file: str, noise_from: str | None = None) -> dict[
     ref = noise.raw("from")
     if ref is not None:
         models = _from_result(noise, str(ref), station_file, base, noise_from)
-    return models
+    noise.within("density", density_si, "noise.density")
+    return base, models
 
 
 def from_path(ref: str, station_file: str) -> Path:

@@ -27,6 +27,8 @@ from tiltlab.engine.model.gimbal import (
     Geometry,
     output_vector,
 )
+from tiltlab.engine.model.noise import NoiseModel
+from tiltlab.engine.model.noise_section import from_path, read_noise
 
 OUTPUTS = ("specific-force", "gravity-vector")
 
@@ -87,7 +89,11 @@ class Settings:
 
     def ranged(self, key: str, dim: u.Dim, default: str, name: str | None = None) -> float:
         """A quantity setting inside its physical range (engine/model/limits.py), else E206 at the value."""
-        value = self.quantity(key, dim, default)
+        return self.within(key, self.quantity(key, dim, default), name)
+
+    def within(self, key: str, value: float, name: str | None = None) -> float:
+        """`value` (SI), read from `key`, inside its physical range (engine/model/limits.py `name`, else
+        `key`), else E206 at the value."""
         where = limits.outside(name or key, value)
         if where is not None:
             raise self.error(key, "E206", f"{self.where}.{key} must be {where}", "a value a real station can have")
@@ -216,7 +222,11 @@ class Station:
     output: str  # specific-force | gravity-vector
     local_g: float  # in units of standard gravity
     imu_rate: float  # Hz
-    noise_density: float  # g/sqrt(Hz), one-sided white noise, for the checker's noise sufficiency
+    # imu.noise's own terms (engine/model/noise_section.py); its density (g/√Hz, one-sided white noise)
+    # is what the simulator generates
+    noise: NoiseModel
+    # per axis, for check's and the reports' σ: `noise` itself, or the fit `imu.noise.from:` names
+    noise_models: dict[str, NoiseModel] = field(repr=False, compare=False)
     imu_resolution: float  # g, the triad's resolution (dead band of the simulator)
     scan_period: float  # s
     settle_time: float  # s, default settling after a move
@@ -229,8 +239,6 @@ class Station:
     source: str = field(default="", repr=False, compare=False)
     # s: the longest a procedure may keep the station (check: E411; the runtime refuses longer waits)
     max_duration: float = 7 * 86400.0
-    # per axis: the noise model of imu.noise (engine/model/noise_section.py), for check's and the reports' σ
-    noise_models: dict = field(default_factory=dict, repr=False, compare=False)
     unit: str | None = None  # serial number of the unit mounted on the station (docs/history.md)
     database: str | None = None  # the run history's URL or SQLite path (docs/history.md)
     # the file `imu.noise.from:` names, None without one (a run copies it: runfolder.STATION_INPUTS)
@@ -238,12 +246,6 @@ class Station:
     # the files read instead of those the station names: {"noise_from" | "imu_calibration": path}, a
     # run folder's copies (runfolder.load_run_station)
     copies: dict = field(default_factory=dict, repr=False, compare=False)
-
-    def noise_model(self, axis: str):
-        """The station's noise model of one axis (white noise of `noise_density` when none is given)."""
-        from tiltlab.engine.model.noise import NoiseModel
-
-        return self.noise_models.get(axis) or NoiseModel(density=self.noise_density)
 
     @property
     def geometry(self) -> Geometry:
@@ -348,24 +350,17 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
     rate = imu.quantity("rate", u.FREQUENCY, "200 Hz")
     if not 0.1 <= rate <= 100_000:
         raise imu.error("rate", "E206", "imu.rate must be between 0.1 Hz and 100 kHz")
-    from tiltlab.engine.model.noise_section import (  # the noise model that check and the reports share
-        from_path,
-        read_noise,
-    )
-
     noise = imu.section("noise")
-    noise_models = read_noise(noise, file, copies.get("noise_from"))
+    noise_model, noise_models = read_noise(noise, file, copies.get("noise_from"))
     ref = noise.raw("from")
-    density = noise.ranged("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)", "noise.density") / u.STANDARD_GRAVITY
     resolution = imu.ranged("resolution", u.ACCELERATION, "0 g", "imu.resolution") / u.STANDARD_GRAVITY
     top.done(allowed_extra=())
     return Station(
         name=name, file=file, title=title, gimbals=gimbals, mounting=mounting, output=output,
-        local_g=local_g, imu_rate=rate, noise_density=density, imu_resolution=resolution,
+        local_g=local_g, imu_rate=rate, noise=noise_model, noise_models=noise_models, imu_resolution=resolution,
         scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
         table=table, imu=imu, safe_state=safe_state, watchdog_overruns=watchdog, source=text,
         max_duration=max_duration,
-        noise_models=noise_models,
         unit=unit, database=database,
         noise_from=str(from_path(str(ref), file)) if ref is not None else None, copies=copies,
     )

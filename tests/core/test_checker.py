@@ -166,9 +166,9 @@ def test_noise_sufficiency_with_the_stations_drift_says_which_dwell_would_do(pap
     r = run("  - start imu\n  - move middle to 88 deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
     (m,) = r.measurements
     assert m.dead_s > 5.0  # the 2-arcsec move and the settle of 5 s
-    assert m.sigma_g == pytest.approx(noise.difference_sigma(paper.noise_model("y"), 60.0, m.dead_s))
+    assert m.sigma_g == pytest.approx(noise.difference_sigma(paper.noise_models["y"], 60.0, m.dead_s))
     (w,) = r.diagnostics
-    need = criteria.dwell_for_sigma(m.increments_g["y"], lambda t: noise.difference_sigma(paper.noise_model("y"), t, m.dead_s))
+    need = criteria.dwell_for_sigma(m.increments_g["y"], lambda t: noise.difference_sigma(paper.noise_models["y"], t, m.dead_s))
     assert w.code == "W452" and "bias instability 0.12 µg" in w.message
     # the random walk makes a longer dwell worse past σ's minimum: here no dwell decides 0.34 ug
     assert need == math.inf and "no dwell suffices" in w.hint and "before-after-back" in w.hint
@@ -180,10 +180,10 @@ def test_noise_sufficiency_says_which_dwell_would_do():
     paper = white_only()
     r = run("  - start imu\n  - move middle to 88 deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
     (m,) = r.measurements
-    sigma = paper.noise_density / math.sqrt(60.0)
+    sigma = paper.noise.density / math.sqrt(60.0)
     assert m.status == {"y": "ok"} and m.sigma_g == pytest.approx(sigma)
     (w,) = r.diagnostics
-    need = (3 * paper.noise_density / (0.5 * abs(m.increments_g["y"]))) ** 2
+    need = (3 * paper.noise.density / (0.5 * abs(m.increments_g["y"]))) ** 2
     assert w.code == "W452" and 20 * 60 < need < 21 * 60 and "longer than 21 min" in w.hint
 
 

@@ -78,7 +78,7 @@ def test_dsl_md_warns_that_imu_conditions_see_one_sample():
     from tiltlab.engine.model.station import load_station
 
     st = load_station("procedures/stations/paper.yaml")
-    assert round(st.noise_density * (st.imu_rate / 2) ** 0.5 * 1e6) == 20 and "σ = 20 ug" in text
+    assert round(st.noise.density * (st.imu_rate / 2) ** 0.5 * 1e6) == 20 and "σ = 20 ug" in text
 
 
 def test_dsl_md_says_a_parameter_cannot_be_a_list():

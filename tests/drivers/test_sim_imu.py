@@ -118,9 +118,22 @@ def test_white_noise_sigma_follows_the_density():
     assert np.all(np.abs(lag1) < 4 / math.sqrt(n))  # white: no correlation between samples
 
 
+def test_the_simulator_generates_the_density_the_station_holds():
+    """The simulator reads the white-noise density from the station record (`Station.noise`), the
+    one place it is parsed into, not from the YAML again."""
+    from dataclasses import replace
+
+    from tiltlab.drivers.sim.settings import ImuSimParams
+
+    st = load_station(PAPER)
+    louder = replace(st, noise=replace(st.noise, density=5e-6))
+    assert ImuSimParams.from_station(st).density == st.noise.density
+    assert ImuSimParams.from_station(louder).density == 5e-6
+
+
 def test_noise_of_the_paper_station_keeps_a_60s_difference_well_below_1ug():
     st = load_station(PAPER)
-    sigma_diff = st.noise_density / math.sqrt(60.0)  # difference of two 60 s means
+    sigma_diff = st.noise.density / math.sqrt(60.0)  # difference of two 60 s means
     assert sigma_diff < 0.3 * UG
 
 
@@ -378,7 +391,7 @@ def test_a_measurement_on_the_paper_station_sees_the_step_minus_half_the_dead_ba
     assert abs(expected[axis]) > 1.5 * st.imu_resolution  # 19.4 ug at 60 deg
     observed = after - before
     # Noise (density/sqrt(60 s)) and 65 s of Gauss-Markov drift (0.5 ug, 1800 s): sigma ~0.3 ug.
-    sigma = math.hypot(st.noise_density / math.sqrt(60), 0.5 * UG * math.sqrt(2 * (1 - math.exp(-65 / 1800))))
+    sigma = math.hypot(st.noise.density / math.sqrt(60), 0.5 * UG * math.sqrt(2 * (1 - math.exp(-65 / 1800))))
     r = st.imu_resolution
     want = expected.copy()
     want[axis] -= math.copysign(r / 2, expected[axis])

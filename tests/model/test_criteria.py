@@ -95,7 +95,7 @@ def test_w452_names_a_dwell_that_would_suffice(paper):
     r = _one_measure(paper, 400)
     (w,) = r.diagnostics
     (m,) = r.measurements
-    need = criteria.dwell_for(m.increments_g["y"], paper.noise_density)
+    need = criteria.dwell_for(m.increments_g["y"], paper.noise.density)
     assert w.code == "W452" and "below-noise" in w.message
     assert f"longer than {math.ceil(need / 60 * 10) / 10:.3g} min" in w.hint
     assert not _one_measure(paper, need * 1.001).diagnostics

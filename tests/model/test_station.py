@@ -70,7 +70,7 @@ def test_paper_station_is_eq1():
     assert model.is_paper_chain(st.geometry)
     assert np.array_equal(st.geometry.f_n, model.PAPER_GEOMETRY.f_n)
     assert st.imu_resolution == pytest.approx(1e-5)
-    assert st.noise_density == pytest.approx(2e-6)
+    assert st.noise.density == pytest.approx(2e-6)
     assert st.scan_period == pytest.approx(0.01)
     assert st.gimbal("inner").resolution == pytest.approx(0.1 * math.pi / 180 / 3600)
     assert st.gimbal("middle").travel is None
@@ -172,3 +172,14 @@ def test_a_procedure_given_as_a_station_says_so():
     assert d.line == line_of(text, "procedure:") and d.column == 1
     d = error_of("tiltlab: 1\nstation: x\nsteps:\n  - home\n")
     assert d.code == "E200" and "(it has `steps:`)" in d.message and d.line == 3
+
+
+def test_the_noise_section_is_read_once_into_the_model_every_axis_shares():
+    """`imu.noise.density` is parsed once, into `Station.noise`; without `from:` every axis's model
+    is that very record (no second copy of the density), with its range checked (E206)."""
+    st = parse_station(PAPER_TEXT)
+    assert st.noise.density == pytest.approx(2e-6)
+    assert all(st.noise_models[a] is st.noise for a in "xyz")
+    d = error_of(edited("density: 2 ug/sqrt(Hz)", "density: 2 g/sqrt(Hz)"))
+    assert d.code == "E206" and "imu.noise.density must be" in d.message
+    assert d.line == line_of(PAPER_TEXT, "density: 2 ug/sqrt(Hz)")

@@ -97,21 +97,21 @@ def test_a_station_can_carry_the_fitted_model_from_a_noise_result(noise_result, 
     st = parse_station(text, str(tmp_path / "paper.yaml"))
     r = json.loads((noise_result / "result.json").read_text())
     for a in "xyz":
-        m = st.noise_model(a)
+        m = st.noise_models[a]
         assert m.density == pytest.approx(r["noise"][a]["white_density_g_rtHz"])
         assert m.random_walk == pytest.approx(r["noise"][a]["random_walk_g_rts"])
         assert m.date == "2026-12-15"  # the inline date wins over the run's
-    assert st.noise_density == pytest.approx(2e-6)  # what the simulator generates stays the inline density
+    assert st.noise.density == pytest.approx(2e-6)  # what the simulator generates stays the inline density
 
 
 def test_inline_noise_terms_and_their_errors():
     station = (ROOT / "procedures" / "stations" / "paper.yaml").read_text(encoding="utf-8")
     st = parse_station(station, str(ROOT / "procedures" / "stations" / "paper.yaml"))
-    m = st.noise_model("y")
+    m = st.noise_models["y"]
     assert (m.density, m.bias_instability, m.random_walk) == pytest.approx((2e-6, 0.12e-6, 0.015e-6))
     assert m.date == "2026-12-15" and "noise-allan" in m.source
     gm = station.replace("    random_walk: 0.015 ug/sqrt(s)\n", "    gauss_markov: {sigma: 0.5 ug, tau: 1800 s}\n")
-    m = parse_station(gm, "s.yaml").noise_model("x")
+    m = parse_station(gm, "s.yaml").noise_models["x"]
     assert (m.gm_sigma, m.gm_tau, m.random_walk) == pytest.approx((0.5e-6, 1800.0, 0.0))
     for bad, code in (("random_walk: 0.015 ug/sqrt(s)", "random_walk: 0.015 ug"),
                       ("random_walk: 0.015 ug/sqrt(s)", "random_walk: -0.015 ug/sqrt(s)"),
@@ -142,6 +142,6 @@ def test_a_run_on_a_station_with_a_noise_result_reports_with_that_model(noise_re
     (run_dir,) = list(out.iterdir())
     _, _, an, st = analyse_run(run_dir, cache=False)
     fit = json.loads((noise_result / "result.json").read_text())["noise"]["y"]
-    assert st is not None and st.noise_model("y").random_walk == pytest.approx(fit["random_walk_g_rts"])
+    assert st is not None and st.noise_models["y"].random_walk == pytest.approx(fit["random_walk_g_rts"])
     (m,) = an.measurements
     assert m.results["y"].sigma_source == "model"

@@ -696,7 +696,7 @@ class _Checker:
     def sigma_of(self, axis: str, dwell: float, dead: float, design: str, back_dead: float) -> float:
         """σ of the measurement's estimate on one axis from the station's noise model (engine/model/noise.py);
         remembered: a file's measures mostly share their dwell, dead time and design."""
-        model = self.station.noise_model(axis)
+        model = self.station.noise_models[axis]
         if model.empty:
             return 0.0
         key = (model, dwell, dead, design, back_dead)
@@ -762,7 +762,7 @@ class _Checker:
                 need = max(self.dwell_needed(m, a) for a in weak)
                 parts = ", ".join(f"{a} {m.increments_g[a]:+.2e} g" for a in weak)
                 share = criteria.margin(criteria.FRACTION)
-                model = self.station.noise_model(weak[0])
+                model = self.station.noise_models[weak[0]]
                 estimate = ("before/after/back estimate" if m.design == "before-after-back"
                             else "before/after difference")
                 fix = (f"a dwell longer than {_duration_text(need, up=True)} would suffice" if math.isfinite(need)
@@ -779,7 +779,7 @@ class _Checker:
 
     def dwell_needed(self, m: Measurement, axis: str) -> float:
         """The shortest dwell at which the axis' increment is decidable under the noise model."""
-        model = self.station.noise_model(axis)
+        model = self.station.noise_models[axis]
         if model.white_only and m.design == "before-after":  # σ = N/√T: the closed form
             return criteria.dwell_for(m.increments_g[axis], model.density, self.k_sigma, criteria.FRACTION)
         # by the model, not the axis: σ depends on nothing else, and a station's axes mostly share one
