@@ -58,7 +58,9 @@ def output_vector(output: str, local_g: float = 1.0) -> np.ndarray:
     raise ValueError(f"unknown output convention {output!r}")
 
 
-# The paper's eq. (1) as a chain: outer about z (γ), middle about x (α), inner about y (β).
+# The paper's eq. (1) as a chain: outer about z (γ), middle about x (α), inner about y (β). Tables 1 and
+# 2 and eq. (17)/(18) follow only from this naming, not from its text's (inner = α about x, middle = β
+# about y: docs/paper-notes.md, "Frame naming"); procedures/stations/paper.yaml follows it too.
 PAPER_GEOMETRY = Geometry(axes=(2, 0, 1), signs=(1, 1, 1), f_n=np.array([0.0, 0.0, -1.0]))
 
 
@@ -244,22 +246,6 @@ def pose_vector(angles: dict[str, float] | None = None, **kw: float) -> np.ndarr
     """(outer, middle, inner) from a dict or keywords; missing frames are 0."""
     src = dict(angles or {}, **kw)
     return np.array([float(src.get(f, 0.0)) for f in FRAMES])
-
-
-# --- The paper's two namings of the frames -------------------------------------------------------
-
-# Which gimbal carries which of the paper's angles. Eq. (1) is R_y(β)·R_x(α)·R_z(γ): as a chain that is
-# outer about z (γ), middle about x (α), inner about y (β); PAPER_GEOMETRY and procedures/stations/
-# paper.yaml follow it because Tables 1 and 2 and eq. (17)/(18) only follow from it. The paper's text
-# ("rotate the outer frame, inner frame and middle frame ... by γ, α and β") names inner = α about x
-# and middle = β about y; under that naming its 8-step process leaves eq. (17) (docs/paper-notes.md).
-PAPER_SYMBOLS = {"gamma": "outer", "alpha": "middle", "beta": "inner"}
-PAPER_TEXT_SYMBOLS = {"gamma": "outer", "alpha": "inner", "beta": "middle"}
-
-
-def paper_text_geometry(output: str = "gravity-vector", local_g: float = 1.0) -> Geometry:
-    """The chain as the paper's text names it: outer about z (γ), middle about y (β), inner about x (α)."""
-    return Geometry.from_names({"outer": "z", "middle": "y", "inner": "x"}, output, local_g)
 
 
 def is_paper_chain(geom: Geometry) -> bool:

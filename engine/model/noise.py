@@ -24,8 +24,8 @@ and of the station file's keys):
 
 `variance` evaluates the integral in the time domain: for a zero-sum filter σ² = −½ ΣΣ c_i c_j ⟨D⟩_ij
 with D(u) the structure function of the term (K²|u|, 2σ_b²(1 − e^{−|u|/τ_c}), 2(B²/π)·ln|u| + const),
-averaged over the two windows in closed form. `variance_psd` integrates the PSD numerically; the
-tests prove the two equal (tests/test_noise.py), and the closed forms of the table.
+averaged over the two windows in closed form. tests/model/test_noise.py integrates the PSD
+numerically (the definition) and proves the two equal, and the closed forms of the table.
 
 Pure functions on dataclasses; numpy only (scipy is not needed here).
 """
@@ -282,48 +282,3 @@ def avar_basis(tau) -> dict[str, np.ndarray]:
     tau = np.asarray(tau, dtype=float)
     return {"quantisation": 3.0 / tau ** 2, "density": 1.0 / (2.0 * tau),
             "bias_instability": np.full_like(tau, FLICKER_ADEV ** 2), "random_walk": tau / 3.0}
-
-
-# ------------------------------------------------------------------ frequency domain (the definition)
-
-def psd(model: NoiseModel, f: np.ndarray) -> np.ndarray:
-    """One-sided PSD of the output (g²/Hz) without the quantisation term."""
-    f = np.asarray(f, dtype=float)
-    s = np.full_like(f, model.density ** 2)
-    if model.bias_instability:
-        s = s + model.bias_instability ** 2 / (math.pi * f)
-    if model.random_walk:
-        s = s + model.random_walk ** 2 / (2.0 * math.pi ** 2 * f ** 2)
-    if model.gm_sigma and model.gm_tau > 0:
-        s = s + 4.0 * model.gm_sigma ** 2 * model.gm_tau / (1.0 + (2.0 * math.pi * f * model.gm_tau) ** 2)
-    return s
-
-
-def transfer2(wins: tuple[Win, ...], f: np.ndarray) -> np.ndarray:
-    """|H(f)|² of the weighted sum of window means."""
-    f = np.asarray(f, dtype=float)
-    h = np.zeros(f.shape, dtype=complex)
-    for w in wins:
-        h += w.weight * np.exp(-2j * math.pi * f * w.centre) * np.sinc(f * w.length)  # np.sinc(x) = sin(πx)/(πx)
-    return np.abs(h) ** 2
-
-
-def variance_psd(model: NoiseModel, wins: tuple[Win, ...], points_per_cycle: int = 24) -> float:
-    """∫₀^∞ S(f)|H(f)|² df by quadrature: a logarithmic grid below 1/span, a linear one above it that
-    resolves every oscillation of |H|², up to 400/τ_min, and the white tail beyond in closed form. The
-    quantisation term is added from `terms` (its PSD depends on the sample interval)."""
-    span = max(w.end for w in wins) - min(w.start for w in wins)
-    tmin = min(w.length for w in wins)
-    f_lo = 1.0 / span
-    f_hi = 400.0 / tmin
-    low = np.geomspace(f_lo * 1e-7, f_lo, 4000)
-    high = np.linspace(f_lo, f_hi, int(points_per_cycle * (f_hi - f_lo) * span) + 2)
-    total = 0.0
-    for grid in (low, high):
-        y = psd(model, grid) * transfer2(wins, grid)
-        total += float(np.trapezoid(y, grid)) if hasattr(np, "trapezoid") else float(np.trapz(y, grid))
-    # beyond f_hi only the white term matters: |H|² averages to Σc²/(2π²f²τ²)
-    total += model.density ** 2 * sum(w.weight ** 2 / (2 * math.pi ** 2 * w.length ** 2) for w in wins) / f_hi
-    if model.quantisation:
-        total += terms(replace(NoiseModel(), quantisation=model.quantisation), wins)["quantisation"]
-    return total

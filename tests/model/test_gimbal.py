@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from paper_naming import PAPER_SYMBOLS, PAPER_TEXT_SYMBOLS, paper_text_geometry
 
 from tiltlab.engine.model import gimbal as model
 from tiltlab.engine.model.gimbal import PAPER_GEOMETRY, Geometry
@@ -201,14 +202,14 @@ def test_eight_step_pose_on_text_named_chain_is_outside_eq17():
         in_band = lambda q, lo, hi: (q - lo) % math.pi <= hi - lo  # noqa: E731
         return in_band(alpha, 1.4706, 1.6710) and in_band(beta, -0.002, 0.002)
 
-    text = {sym: step4[frame] for sym, frame in model.PAPER_TEXT_SYMBOLS.items()}
-    eq1 = {sym: step4[frame] for sym, frame in model.PAPER_SYMBOLS.items()}
+    text = {sym: step4[frame] for sym, frame in PAPER_TEXT_SYMBOLS.items()}
+    eq1 = {sym: step4[frame] for sym, frame in PAPER_SYMBOLS.items()}
     assert not in_eq17(text["alpha"], text["beta"])
     assert in_eq17(eq1["alpha"], eq1["beta"])
 
 
 def test_text_named_chain_is_not_eq1():
-    text = model.paper_text_geometry()
+    text = paper_text_geometry()
     assert not model.is_paper_chain(text) and model.is_paper_chain(PAPER_GEOMETRY)
     # Its reading at (α, β) is (sin β, −sin α cos β, −cos α cos β), not eq. (3).
     alpha, beta = 0.3, -1.1

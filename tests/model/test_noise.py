@@ -16,18 +16,64 @@ from tiltlab.engine.model import noise as n
 N, K, B = 2e-6, 0.12e-6, 0.1e-6
 
 
+# ---------------------------------------------------------------- the frequency domain (the definition)
+# σ² = ∫₀^∞ S(f)|H(f)|² df, integrated numerically: what engine/model/noise.py's closed forms must equal.
+
+def psd(model: n.NoiseModel, f: np.ndarray) -> np.ndarray:
+    """One-sided PSD of the output (g²/Hz) without the quantisation term."""
+    f = np.asarray(f, dtype=float)
+    s = np.full_like(f, model.density ** 2)
+    if model.bias_instability:
+        s = s + model.bias_instability ** 2 / (math.pi * f)
+    if model.random_walk:
+        s = s + model.random_walk ** 2 / (2.0 * math.pi ** 2 * f ** 2)
+    if model.gm_sigma and model.gm_tau > 0:
+        s = s + 4.0 * model.gm_sigma ** 2 * model.gm_tau / (1.0 + (2.0 * math.pi * f * model.gm_tau) ** 2)
+    return s
+
+
+def transfer2(wins, f: np.ndarray) -> np.ndarray:
+    """|H(f)|² of the weighted sum of window means."""
+    f = np.asarray(f, dtype=float)
+    h = np.zeros(f.shape, dtype=complex)
+    for w in wins:
+        h += w.weight * np.exp(-2j * math.pi * f * w.centre) * np.sinc(f * w.length)  # np.sinc(x) = sin(πx)/(πx)
+    return np.abs(h) ** 2
+
+
+def variance_psd(model: n.NoiseModel, wins, points_per_cycle: int = 24) -> float:
+    """∫₀^∞ S(f)|H(f)|² df by quadrature: a logarithmic grid below 1/span, a linear one above it that
+    resolves every oscillation of |H|², up to 400/τ_min, and the white tail beyond in closed form. The
+    quantisation term is added from `terms` (its PSD depends on the sample interval)."""
+    span = max(w.end for w in wins) - min(w.start for w in wins)
+    tmin = min(w.length for w in wins)
+    f_lo = 1.0 / span
+    f_hi = 400.0 / tmin
+    low = np.geomspace(f_lo * 1e-7, f_lo, 4000)
+    high = np.linspace(f_lo, f_hi, int(points_per_cycle * (f_hi - f_lo) * span) + 2)
+    total = 0.0
+    for grid in (low, high):
+        y = psd(model, grid) * transfer2(wins, grid)
+        total += float(np.trapezoid(y, grid)) if hasattr(np, "trapezoid") else float(np.trapz(y, grid))
+    # beyond f_hi only the white term matters: |H|² averages to Σc²/(2π²f²τ²)
+    total += model.density ** 2 * sum(w.weight ** 2 / (2 * math.pi ** 2 * w.length ** 2) for w in wins) / f_hi
+    if model.quantisation:
+        total += n.terms(n.NoiseModel(quantisation=model.quantisation), wins)["quantisation"]
+    return total
+
+
 @pytest.mark.parametrize("tau, dead", [(10, 0), (60, 8), (120, 300)])
 def test_white_noise_gives_n2_over_tau_whatever_the_dead_time(tau, dead):
     m = n.NoiseModel(density=N)
     assert n.variance(m, n.before_after(tau, dead)) == pytest.approx(N * N / tau, rel=1e-12)
-    assert n.variance_psd(m, n.before_after(tau, dead)) == pytest.approx(N * N / tau, rel=2e-3)
+    assert variance_psd(m, n.before_after(tau, dead)) == pytest.approx(N * N / tau, rel=2e-3)
 
 
 @pytest.mark.parametrize("tau, dead", [(10, 0), (60, 8), (120, 300)])
 def test_random_walk_gives_k2_times_dead_time_plus_two_thirds_tau(tau, dead):
     m = n.NoiseModel(random_walk=K)
     assert n.variance(m, n.before_after(tau, dead)) == pytest.approx(K * K * (dead + 2 * tau / 3), rel=1e-9)
-    assert n.variance_psd(m, n.before_after(tau, dead)) == pytest.approx(K * K * (dead + 2 * tau / 3), rel=2e-3)
+    assert variance_psd(m, n.before_after(tau, dead)) == pytest.approx(K * K * (dead + 2 * tau / 3), rel=2e-3)
 
 
 @pytest.mark.parametrize("tau", [0.1, 1.0, 30.0, 1000.0])
@@ -67,7 +113,7 @@ def test_the_closed_forms_equal_the_psd_integral(model, tau, d1, d2, back):
     σ² = ∫ S(f)|H(f)|² df by quadrature."""
     wins = n.before_after_back(tau, d1, d2) if back else n.before_after(tau, d1)
     fast = n.variance(model, wins)
-    slow = n.variance_psd(model, wins)
+    slow = variance_psd(model, wins)
     assert fast == pytest.approx(slow, rel=5e-3, abs=1e-22)
 
 
@@ -87,7 +133,7 @@ def test_transfer_of_two_windows_is_the_design_formula():
     tau, dead = 7.0, 3.0
     T = tau + dead
     want = 4 * np.sin(np.pi * f * T) ** 2 * np.sinc(f * tau) ** 2
-    assert n.transfer2(n.before_after(tau, dead), f) == pytest.approx(want, rel=1e-9, abs=1e-15)
+    assert transfer2(n.before_after(tau, dead), f) == pytest.approx(want, rel=1e-9, abs=1e-15)
 
 
 all_terms = st.builds(

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from paper_naming import paper_text_geometry
 
 from tiltlab.engine.model import gimbal as model
 from tiltlab.engine.model.gimbal import PAPER_GEOMETRY
@@ -89,7 +90,7 @@ def test_tables_do_not_follow_from_the_text_naming():
     # Erratum 7: read with the text's naming (α = inner about x, β = middle about y) none of the 20
     # entries of Table 1 reproduces (its x increments become g·Δθ ≈ 9.7e-6 g, ten times the bound).
     # Table 2 does, but only because g_zA = −g cos α cos β is symmetric in α and β.
-    text = model.paper_text_geometry()
+    text = paper_text_geometry()
     matches = {"table1_xy_simulation": 0, "table2_z_simulation": 0}
     for table, _, col, alpha, beta, printed in ENTRIES:
         pose = model.pose_vector(inner=alpha, middle=beta)

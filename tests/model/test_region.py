@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from paper_naming import paper_text_geometry
 
 from tiltlab.engine.model import gimbal as model
 from tiltlab.engine.model import region
@@ -173,7 +174,7 @@ def test_printed_eq17_inside_exact_region_on_the_paper_station():
 def test_text_named_chain_has_no_eq17_region_where_eq17_says():
     # On the chain as the text names it (α = inner about x, β = middle about y), the poses of
     # eq. (17) give |Δf_x| ≈ Δθ·g ≈ 9.7e-6 g, ten times the bound.
-    text = model.paper_text_geometry()
+    text = paper_text_geometry()
     pose = model.pose_vector(inner=1.5708, middle=0.0)  # α = 1.5708, β = 0 in the text's naming
     inc = model.increment(text, pose, BOTH)
     assert abs(inc[0]) > 9 * BOUND

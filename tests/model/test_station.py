@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from paper_naming import paper_text_geometry
 
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.model import gimbal as model
@@ -80,7 +81,7 @@ def test_text_naming_station_is_not_eq1():
     st = load_station(TEXT_NAMING)
     assert [g.axis for g in st.gimbals] == ["z", "y", "x"]
     assert not model.is_paper_chain(st.geometry)
-    assert st.geometry.axes == model.paper_text_geometry().axes
+    assert st.geometry.axes == paper_text_geometry().axes
 
 
 def test_minimal_station_takes_documented_defaults():
