@@ -99,7 +99,7 @@ class Image:
 # ---------------------------------------------------------------- fast conditions
 
 _CMP = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
-_ARITH = {"+": operator.add, "-": operator.sub, "*": operator.mul, "/": operator.truediv, "^": operator.pow}
+_ARITH = {"+": operator.add, "-": operator.sub, "*": operator.mul, "/": operator.truediv}
 _FUNCS = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, "acos": math.acos,
           "atan": math.atan, "sqrt": math.sqrt, "abs": abs, "exp": math.exp, "log10": math.log10,
           "round": lambda x: float(round(x)), "floor": lambda x: float(math.floor(x)),
@@ -146,11 +146,12 @@ def _fast(node: ir.Expr, env: ex.Env) -> Callable[[Image], object]:
             attr, dim = SIGNALS[node.name].attr, SIGNALS[node.name].dim
             scale = _SCALE.get(attr)
             if dim is None:
-                getter = operator.attrgetter(attr)
-                return getter
+                return operator.attrgetter(attr)
             if scale is not None:
                 return lambda img: getattr(img, attr) * scale
-            return operator.attrgetter(attr)
+            # a float, as signals.value makes it: a counter (imu.dropped) is an int in the image, and
+            # `==` compares floats within a tolerance
+            return lambda img: float(getattr(img, attr))
         if node.kind == "param":
             value = _raw(env.params[node.name])
             if isinstance(value, list):
@@ -194,9 +195,17 @@ def _fast(node: ir.Expr, env: ex.Env) -> Callable[[Image], object]:
                     return math.isclose(x, y, rel_tol=1e-12, abs_tol=1e-300) == want
                 return (x == y) == want
             return eq
+        if op == "^":
+            return lambda img: _pow(a(img), b(img))
         if op in _ARITH:
-            f = _pow if op == "^" else _ARITH[op]
-            return lambda img: f(a(img), b(img))
+            f = _ARITH[op]
+
+            def arith(img):
+                v = f(a(img), b(img))
+                if not math.isfinite(v):  # the interpreter's E306 (a NaN or an overflow): let it say so
+                    raise _NotFast
+                return v
+            return arith
         raise _NotFast
     if isinstance(node, ir.Call) and node.func in _FUNCS:
         f = _FUNCS[node.func]
