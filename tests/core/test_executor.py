@@ -26,7 +26,6 @@ from tiltlab.engine.lang import expressions as ex
 from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Loc
-from tiltlab.engine.lang.parser import parse_expression
 from tiltlab.engine.model.gimbal import increment
 from tiltlab.engine.model.station import load_station
 
@@ -342,28 +341,7 @@ def test_pause_waits_at_the_step_boundary_and_scans_go_on(tmp_path):
     assert np.any((s["t"] > t_pause) & (s["t"] < t_go))  # the IMU is still recorded while paused
 
 
-# ---------------------------------------------------------------- conditions: fast path == interpreter
-
-_EXPRS = ["not table.fault", "imu.alive", "abs(table.outer) < 90 deg", "imu.x > 0.5 g or imu.z < -0.9 g",
-          "table.in_position and clock.t >= 2 s", "sqrt(imu.x^2 + imu.y^2 + imu.z^2) > 0.99 g",
-          "imu.temp < 30 degC and imu.dropped == 0", "max(table.inner, table.middle) - min(table.outer, 1 deg) < 2 deg",
-          "cos(table.middle) * 1 g > imu.y", "table.outer / 2 != 0 rad", "$limit > 2 * table.inner"]
-
-
-@settings(max_examples=60, deadline=None)
-@given(outer=st.floats(-4, 4), middle=st.floats(-4, 4), inner=st.floats(-4, 4), ax=st.floats(-1.2, 1.2),
-       az=st.floats(-1.2, 1.2), temp=st.floats(20, 40), t=st.floats(0, 10), fault=st.booleans(), alive=st.booleans(),
-       dropped=st.integers(0, 3))
-def test_compiled_conditions_agree_with_the_interpreter(outer, middle, inner, ax, az, temp, t, fault, alive, dropped):
-    img = runtime.Image()
-    img.outer, img.middle, img.inner, img.ax, img.ay, img.az = outer, middle, inner, ax, 0.1, az
-    img.temp, img.t, img.fault, img.alive, img.dropped, img.in_position = temp, t, fault, alive, dropped, True
-    env = ex.Env({"limit": u.Quantity(1.0, u.ANGLE)}, None, img.signal)
-    for text in _EXPRS:
-        node = parse_expression(text)
-        cond = runtime.condition(node, env, img)
-        assert cond(img) is ex.evaluate(node, env), text
-
+# ---------------------------------------------------------------- conditions
 
 def test_a_condition_that_is_not_boolean_is_an_error_at_its_place():
     img = runtime.Image()
@@ -371,7 +349,7 @@ def test_a_condition_that_is_not_boolean_is_an_error_at_its_place():
     node = ir.Binary("+", ir.Name("table.outer", "signal", Loc("p.yaml", 7, 9)), ir.Num(1.0, u.ANGLE, Loc("p.yaml", 7, 23)),
                      Loc("p.yaml", 7, 21))
     with pytest.raises(ex.EvalError) as e:
-        runtime.condition(node, env, img)
+        runtime.condition(node, env)
     assert (e.value.loc.line, e.value.loc.column) == (7, 9) or e.value.diagnostics[0].line == 7
     assert "condition" in e.value.diagnostics[0].message
 

@@ -22,7 +22,6 @@ and `station.watchdog_overruns` consecutive ones fault the run.
 from __future__ import annotations
 
 import math
-import operator
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -55,8 +54,6 @@ from tiltlab.engine.record import events as journal_events
 from tiltlab.engine.record.run_folder import Journal, SampleWriter
 
 IDLE, RUNNING, PAUSED, COMPLETED, ABORTED, FAULTED = "idle", "running", "paused", "completed", "aborted", "faulted"
-
-_SCALE = signals.SCALE
 
 # How long a started IMU may stay silent before its interlocks are armed anyway (a real device
 # needs a moment for its first frame), and how long a window waits for its last sample.
@@ -96,150 +93,19 @@ class Image:
         return signals.value(name, getattr(self, SIGNALS[name].attr))  # KeyError: unknown (E303)
 
 
-# ---------------------------------------------------------------- fast conditions
+# ---------------------------------------------------------------- conditions
 
-_CMP = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
-_ARITH = {"+": operator.add, "-": operator.sub, "*": operator.mul, "/": operator.truediv}
-_FUNCS = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, "acos": math.acos,
-          "atan": math.atan, "sqrt": math.sqrt, "abs": abs, "exp": math.exp, "log10": math.log10,
-          "round": lambda x: float(round(x)), "floor": lambda x: float(math.floor(x)),
-          "ceil": lambda x: float(math.ceil(x)), "atan2": math.atan2, "min": min, "max": max}
-
-
-class _NotFast(Exception):
-    pass
-
-
-def _raw(v):
-    return v.value if isinstance(v, u.Quantity) else v
-
-
-def _shape(v) -> tuple:
-    """What a name's value is, as far as the compiled closures rely on it: a boolean, a text, or a
-    quantity of one dimension."""
-    if isinstance(v, u.Quantity):
-        return ("q", v.dim)
-    return (type(v).__name__,)
-
-
-def _pow(a, b):
-    v = a ** b
-    if isinstance(v, complex):  # the interpreter's E306: let it say so
-        raise _NotFast
-    return v
-
-
-def _fast(node: ir.Expr, env: ex.Env) -> Callable[[Image], object]:
-    """A closure computing the same value as expr.evaluate, on raw canonical floats and bools.
-
-    Dimensions are checked once: `condition()` runs expr.evaluate first, and signals never change
-    dimension. A variable is looked up on every call, as the interpreter does (a `set` variable
-    first, else the parameter of that name), and one whose value is no longer of the kind it was
-    compiled for (`set a = 1 s` where a was an angle) raises _NotFast: anything unusual falls back
-    to the interpreter, whose answer (or error) stands.
-    """
-    if isinstance(node, (ir.Num, ir.Bool, ir.Str)):
-        value = node.value
-        return lambda img: value
-    if isinstance(node, ir.Name):
-        if node.kind == "signal":
-            attr, dim = SIGNALS[node.name].attr, SIGNALS[node.name].dim
-            scale = _SCALE.get(attr)
-            if dim is None:
-                return operator.attrgetter(attr)
-            if scale is not None:
-                return lambda img: getattr(img, attr) * scale
-            # a float, as signals.value makes it: a counter (imu.dropped) is an int in the image, and
-            # `==` compares floats within a tolerance
-            return lambda img: float(getattr(img, attr))
-        if node.kind == "param":
-            value = _raw(env.params[node.name])
-            if isinstance(value, list):
-                raise _NotFast
-            return lambda img: value
-        variables, params, name = env.variables, env.params, node.name
-        v0 = variables[name] if name in variables else params[name]  # KeyError: the interpreter's E302
-        if isinstance(v0, list):
-            raise _NotFast
-        shape = _shape(v0)
-
-        def var(img):
-            v = variables[name] if name in variables else params[name]
-            if isinstance(v, list) or _shape(v) != shape:
-                raise _NotFast
-            return _raw(v)
-        return var
-    if isinstance(node, ir.Unary):
-        f = _fast(node.operand, env)
-        if node.op == "not":
-            return lambda img: not f(img)
-        if node.op == "-":
-            return lambda img: -f(img)
-        return f
-    if isinstance(node, ir.Binary):
-        a, b = _fast(node.left, env), _fast(node.right, env)
-        op = node.op
-        if op == "and":
-            return lambda img: bool(a(img)) and bool(b(img))
-        if op == "or":
-            return lambda img: bool(a(img)) or bool(b(img))
-        if op in _CMP:
-            cmp = _CMP[op]
-            return lambda img: cmp(a(img), b(img))
-        if op in ("==", "!="):
-            want = op == "=="
-
-            def eq(img):
-                x, y = a(img), b(img)
-                if isinstance(x, float) and isinstance(y, float):
-                    return math.isclose(x, y, rel_tol=1e-12, abs_tol=1e-300) == want
-                return (x == y) == want
-            return eq
-        if op == "^":
-            return lambda img: _pow(a(img), b(img))
-        if op in _ARITH:
-            f = _ARITH[op]
-
-            def arith(img):
-                v = f(a(img), b(img))
-                if not math.isfinite(v):  # the interpreter's E306 (a NaN or an overflow): let it say so
-                    raise _NotFast
-                return v
-            return arith
-        raise _NotFast
-    if isinstance(node, ir.Call) and node.func in _FUNCS:
-        f = _FUNCS[node.func]
-        args = tuple(_fast(x, env) for x in node.args)
-        if len(args) == 1:
-            (a0,) = args
-            return lambda img: f(a0(img))
-        return lambda img: f(*(g(img) for g in args))
-    raise _NotFast
-
-
-def condition(node: ir.Expr, env: ex.Env, img: Image) -> Callable[[Image], bool]:
-    """A condition for per-scan use: checked once by the interpreter, then run as closures.
+def condition(node: ir.Expr, env: ex.Env) -> Callable[[Image], bool]:
+    """A condition for per-scan use (an interlock, a `wait until`): checked once now, then asked of
+    the interpreter on every scan, with the scan's image behind `env`'s signals and the variables as
+    they are then.
 
     Raises EvalError (a DiagnosticError with the expression's place) if it is not a condition or has
-    a unit error. The closures must agree with the interpreter on the current image, or the
-    interpreter is used on every scan; an arithmetic error at run time (a division by zero) goes back
-    to the interpreter too, so that the message is the interpreter's, with file:line:col.
+    a unit error; an error on a later scan (a division by zero, a variable set to another kind) is
+    the interpreter's too, with file:line:col.
     """
-    first = _interp_bool(node, env)
-    try:
-        fast = _fast(node, env)
-        probe = fast(img)
-    except (_NotFast, KeyError, ArithmeticError, ValueError, TypeError):
-        return lambda img: _interp_bool(node, env)
-    if not isinstance(probe, bool) or probe != first:
-        return lambda img: _interp_bool(node, env)
-
-    def cond(img: Image) -> bool:
-        try:
-            return fast(img)
-        except (_NotFast, KeyError, ArithmeticError, ValueError, TypeError):
-            return _interp_bool(node, env)
-    return cond
+    _interp_bool(node, env)
+    return lambda img: _interp_bool(node, env)
 
 
 def _interp_bool(node: ir.Expr, env: ex.Env) -> bool:
@@ -803,7 +669,7 @@ class Executor:
 
     def _compile_interlocks(self) -> None:
         for node in self.proc.interlocks:
-            self.interlocks.append((condition(node, self.env, self.img), expr_text(node)))
+            self.interlocks.append((condition(node, self.env), expr_text(node)))
             self._interlock_kinds.append(_signal_kinds(node))
         self._arm_imu(False)
 
@@ -1191,7 +1057,7 @@ class Executor:
         yield At(self.img.t + seconds)
 
     def wait_until(self, s: ir.WaitUntil, timeout: float | None):
-        cond = condition(s.condition, self.env, self.img)
+        cond = condition(s.condition, self.env)
         timeout = math.inf if timeout is None else timeout
         if cond(self.img):
             return
