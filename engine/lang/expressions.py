@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
+from fractions import Fraction
 from typing import Union
 
 from tiltlab.engine.lang import ir
@@ -164,8 +165,6 @@ def _binary(node: ir.Binary, env: Env) -> Value:
     if op == "^":
         if qb.dim != u.DIMENSIONLESS:
             raise EvalError(node.loc, "E305", f"an exponent must be a plain number, got {u.dim_name(qb.dim)}")
-        from fractions import Fraction
-
         p = Fraction(qb.value).limit_denominator(12)
         if qa.dim != u.DIMENSIONLESS and abs(float(p) - qb.value) > 1e-12:
             raise EvalError(node.loc, "E305", "a quantity with a unit can only be raised to a rational power")
@@ -212,8 +211,6 @@ def _call(node: ir.Call, env: Env) -> Value:
     if f == "sqrt":
         if qs[0].value < 0:
             raise EvalError(node.loc, "E306", "sqrt() of a negative value")
-        from fractions import Fraction
-
         return _q(math.sqrt(qs[0].value), u.dim_pow(qs[0].dim, Fraction(1, 2)))
     if f == "abs":
         return _q(abs(qs[0].value), qs[0].dim)

@@ -341,7 +341,7 @@ EXAMPLE_UNIT = {
 
 def suggest(word: str, candidates) -> str | None:
     """'did you mean' for a misspelt name: the closest candidate, if it is close."""
-    import difflib
+    import difflib  # start-up: only for an error's "did you mean"
 
     found = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
     return f"did you mean {found[0]!r}?" if found else None

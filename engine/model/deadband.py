@@ -32,6 +32,7 @@ from dataclasses import field
 import numpy as np
 
 from tiltlab.engine.base.frozen import record
+from tiltlab.engine.lang import units as u
 
 DEFAULT_BREAKAWAY = math.radians(1.0)  # rad/s: the simulator's default imu.sim.breakaway_rate
 KINDS = ("first-step", "continuation", "reversal")
@@ -52,8 +53,6 @@ def breakaway_rate(station) -> float:
 
 @functools.lru_cache(maxsize=64)
 def _parsed_rate(value) -> float:
-    from tiltlab.engine.lang import units as u
-
     try:
         return u.parse_quantity(value, u.ANGULAR_RATE).value
     except (u.UnitError, TypeError, ValueError):

@@ -82,7 +82,7 @@ def from_path(ref: str, station_file: str) -> Path:
 def _from_result(noise, ref: str, station_file: str, base: NoiseModel, noise_from: str | None = None) -> dict[str, NoiseModel]:
     path = Path(noise_from) if noise_from is not None else from_path(ref, station_file)
     try:
-        import json  # only for a station whose noise comes `from:` a result file
+        import json  # start-up: only for a station whose noise comes `from:` a result file
 
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as e:

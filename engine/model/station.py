@@ -14,11 +14,12 @@ from dataclasses import field, replace
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from tiltlab.engine.base.frozen import frozen
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
-from tiltlab.engine.lang.source_yaml import Span, YMap, YSeq, load_text
+from tiltlab.engine.lang.source_yaml import Span, YMap, YSeq, load_text, read_source
 from tiltlab.engine.model import limits
 from tiltlab.engine.model.gimbal import (
     AXES,
@@ -279,8 +280,6 @@ def is_station_name(path: str | Path) -> bool:
 
 
 def load_station(path: str | Path, *, copies: dict | None = None) -> Station:
-    from tiltlab.engine.lang.source_yaml import read_source
-
     name = str(path)
     if not is_station_name(path):
         raise DiagnosticError(Diagnostic.at(Loc(name, 1, 1), "error", "E200",
@@ -375,8 +374,6 @@ def _not_a_station(file: str, loc: Loc) -> DiagnosticError:
 
 def _starts_as_mapping(text: str) -> bool:
     """Whether the YAML document's first node is a mapping (the parser's events, up to that node)."""
-    import yaml
-
     try:
         for ev in yaml.parse(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
             if isinstance(ev, (yaml.ScalarEvent, yaml.SequenceStartEvent, yaml.AliasEvent)):
