@@ -384,7 +384,7 @@ def chi2_sf(x: float, dof: int) -> float:
     """P(χ²_dof > x), the upper tail (scipy's regularized incomplete gamma)."""
     if dof <= 0 or not math.isfinite(x):
         return math.nan
-    from scipy.special import gammaincc
+    from scipy.special import gammaincc  # start-up: scipy only for a χ² test
 
     return float(gammaincc(dof / 2.0, x / 2.0))
 

@@ -135,7 +135,7 @@ def solve_up(geom: Geometry, up, travels=(None, None, None), near=None) -> np.nd
                 best, best_cost = p, cost
     if best is not None:
         return best
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # start-up: only off the 45° grid
 
     for idx in np.argsort(err)[:8]:
         start = grid[idx]

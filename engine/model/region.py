@@ -268,7 +268,7 @@ def plot_region_map(rmap: RegionMap, path, *, station: str = "", paper: bool = F
     imported here only: `tiltlab check` and the model never pay for it.
     """
     # the object API on an Agg canvas: no pyplot, so no global figure registry and no GUI backend
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # start-up: draws
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
