@@ -300,6 +300,14 @@ class Interpreter:
         for s in stmts:
             yield from self.stmt(s)
 
+    def iteration(self, name: str, value: str, body) -> Gen:
+        """One pass of a loop's body, named (`repeat 2/3`, `a = 1 deg`) for the diagnostics inside it."""
+        self.loops.append((name, value))
+        try:
+            yield from self.block(body)
+        finally:
+            self.loops.pop()
+
     def stmt(self, s: ir.Stmt) -> Gen:
         self.be.statement(s)
         try:
@@ -353,11 +361,7 @@ class Interpreter:
             n = self.repeat_count(s)
             be.loop(s, n, s.body)
             for i in range(n):
-                self.loops.append(("repeat", f"{i + 1}/{n}"))
-                try:
-                    yield from self.block(s.body)
-                finally:
-                    self.loops.pop()
+                yield from self.iteration("repeat", f"{i + 1}/{n}", s.body)
         elif isinstance(s, ir.For):
             values, live = self.eval(s.values)
             if not isinstance(values, list):
@@ -369,11 +373,7 @@ class Interpreter:
             for v in values:
                 self.variables[s.var] = v
                 self.live_vars.discard(s.var)
-                self.loops.append((s.var, value_text(v)))
-                try:
-                    yield from self.block(s.body)
-                finally:
-                    self.loops.pop()
+                yield from self.iteration(s.var, value_text(v), s.body)
         elif isinstance(s, ir.If):
             ok, live = self.condition(s.condition, "if")
             if live and be.symbolic:

@@ -264,24 +264,23 @@ GRID = 2048  # samples of a full turn before refinement; increments are smooth (
 ROOT_TOL = 1e-12  # rad, bracket width at which refinement stops
 
 
+def _index(value: str | int, index: dict[str, int], what: str, plural: str) -> int:
+    """0, 1 or 2 for a name of `index` or an index already (ValueError for anything else)."""
+    if isinstance(value, (int, np.integer)):
+        if not 0 <= int(value) < 3:
+            raise ValueError(f"{what} index {value} is not 0, 1 or 2")
+        return int(value)
+    if value not in index:
+        raise ValueError(f"unknown {what} {value!r}; {plural} are {', '.join(index)}")
+    return index[value]
+
+
 def frame_index(frame: str | int) -> int:
-    if isinstance(frame, (int, np.integer)):
-        if not 0 <= int(frame) < 3:
-            raise ValueError(f"frame index {frame} is not 0, 1 or 2")
-        return int(frame)
-    if frame not in FRAME_INDEX:
-        raise ValueError(f"unknown frame {frame!r}; frames are outer, middle, inner")
-    return FRAME_INDEX[frame]
+    return _index(frame, FRAME_INDEX, "frame", "frames")
 
 
 def axis_index(axis: str | int) -> int:
-    if isinstance(axis, (int, np.integer)):
-        if not 0 <= int(axis) < 3:
-            raise ValueError(f"axis index {axis} is not 0, 1 or 2")
-        return int(axis)
-    if axis not in AXIS_INDEX:
-        raise ValueError(f"unknown axis {axis!r}; axes are x, y, z")
-    return AXIS_INDEX[axis]
+    return _index(axis, AXIS_INDEX, "axis", "axes")
 
 
 def as_pose(pose) -> np.ndarray:

@@ -581,12 +581,14 @@ class _Checker:
         # known false now: only time can change it
         horizon = timeout if timeout is not None else 1e9
         t0 = c.t
-        c.t = t0 + horizon
-        try:
-            later, _ = self.interp.condition(s.condition, "wait until")
-        finally:
-            c.t = t0
-        if not later:
+
+        def holds(x: float) -> bool:  # the condition on the scan at x, as the runtime latches it
+            c.t = x
+            try:
+                return self.interp.condition(s.condition, "wait until")[0]
+            finally:
+                c.t = t0
+        if not holds(t0 + horizon):
             if timeout is None:
                 self.add(start_loc(s.condition), "error", "E405", "`wait until` is false here and nothing the procedure does "
                          "can make it true: the run would wait forever", "check the condition, and give a timeout")
@@ -597,19 +599,7 @@ class _Checker:
         lo, hi = 0.0, horizon
         for _ in range(60):
             mid = 0.5 * (lo + hi)
-            c.t = t0 + mid
-            try:
-                good, _ = self.interp.condition(s.condition, "wait until")
-            finally:
-                c.t = t0
-            lo, hi = (lo, mid) if good else (mid, hi)
-
-        def holds(x: float) -> bool:  # the condition on the scan at x, as the runtime latches it
-            c.t = x
-            try:
-                return self.interp.condition(s.condition, "wait until")[0]
-            finally:
-                c.t = t0
+            lo, hi = (lo, mid) if holds(t0 + mid) else (mid, hi)
         c.t = self.first_scan(holds, t0 + hi, self.scan() + 1)
         return nothing()
 
