@@ -18,12 +18,13 @@ runs). A back end supplies what a station does:
 Every statement is a generator (`yield from`), so that the runtime's back end can wait between
 scans; the checker's primitives never yield. The back-end primitives are listed in `Backend`.
 
-Adding a statement: its IR node (engine/lang/ir.py), its parsing (engine/lang/parser.py), one
-branch in `Interpreter._stmt` below that evaluates its expressions with `quantity`/`duration`/`condition` and calls back-end
-primitives; a new primitive is a method on `Backend` with one implementation in each back end.
-Adding a measure option: a field on `ir.Measure` (parsed in parser.py), read in `Interpreter.measure`,
-where the sequence of one repeat is spelt out; pass what a back end must know through `MeasureSpec`
-(the checker judges it in `_Checker.measured`, the runtime journals it in `Executor.measured`); what
+Adding a statement: its IR node (engine/lang/ir.py), its parsing (engine/lang/statement_parser.py
+or, for a block, engine/lang/parser.py), one branch in `Interpreter._stmt` below that evaluates its
+expressions with `quantity`/`duration`/`condition` and calls back-end primitives; a new primitive is
+a method on `Backend` with one implementation in each back end. Adding a measure option: a field on
+`ir.Measure` (parsed in engine/lang/parser.py), read in `Interpreter.measure`, where the sequence of
+one repeat is spelt out; pass what a back end must know through `MeasureSpec` (the checker judges it
+in `_Checker.measured`, the runtime journals it in `Executor.measured`); what
 both record of it is `MeasureSpec.planned` (engine/record/measurement.py), predicted and journalled alike.
 tests/core/test_equivalence.py then proves the two back ends agree: add the option to its generator.
 """
@@ -33,12 +34,15 @@ from __future__ import annotations
 import math
 from typing import Generator, Protocol
 
+import numpy as np
+
 from tiltlab.engine.base.frozen import frozen
 from tiltlab.engine.lang import expressions as ex
 from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.signals import AXES, FRAMES
+from tiltlab.engine.model import deadband, gimbal
 from tiltlab.engine.record.measurement import PlannedMeasurement
 
 DEFAULT_DWELL_S = 60.0  # a measure's sampling window when neither it nor params.dwell give one
@@ -224,15 +228,9 @@ class Interpreter:
 
     def __init__(self, proc: ir.Procedure, backend: Backend, station, *,
                  pose=(0.0, 0.0, 0.0), variables: dict | None = None, imu_on: bool = False,
-                 next_measurement: int = 1):  # numbered from 1, as steps and repeats
-        import numpy as np  # loaded when a procedure is executed, not when it is parsed
-
-        from tiltlab.engine.model import deadband
-        from tiltlab.engine.model import gimbal as model
-
-        self._np = np
-        self._increment = model.increment
-        self.deadband = deadband
+                 next_measurement: int = 1,  # numbered from 1, as steps and repeats
+                 increment=gimbal.increment):  # the model's exact increment (the checker's remembers it per pose)
+        self._increment = increment
         self.proc = proc
         self.be = backend
         self.station = station
@@ -292,6 +290,15 @@ class Interpreter:
         p = param_default(self.params, name, u.TIME)
         return default if p is None else p
 
+    def dwell_and_settle(self, s: ir.Measure | ir.Calibrate) -> tuple[float, float]:
+        """(dwell, settle) in s of a measure or a calibration: each written on the statement, else
+        `params.dwell`/`params.settle`, else DEFAULT_DWELL_S and the station's settle time."""
+        dwell = self.time_or_param(s.dwell, "dwell", DEFAULT_DWELL_S)
+        settle = self.time_or_param(s.settle, "settle", self.settle_default)
+        if dwell <= 0:
+            raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+        return dwell, settle
+
     # ------------------------------------------------ steps and blocks
 
     def program(self, start: int = 1, stop: int | None = None) -> Gen:
@@ -308,6 +315,14 @@ class Interpreter:
     def block(self, stmts) -> Gen:
         for s in stmts:
             yield from self.stmt(s)
+
+    def iteration(self, name: str, value: str, body) -> Gen:
+        """One pass of a loop's body, named (`repeat 2/3`, `a = 1 deg`) for the diagnostics inside it."""
+        self.loops.append((name, value))
+        try:
+            yield from self.block(body)
+        finally:
+            self.loops.pop()
 
     def stmt(self, s: ir.Stmt) -> Gen:
         self.be.statement(s)
@@ -362,11 +377,7 @@ class Interpreter:
             n = self.repeat_count(s)
             be.loop(s, n, s.body)
             for i in range(n):
-                self.loops.append(("repeat", f"{i + 1}/{n}"))
-                try:
-                    yield from self.block(s.body)
-                finally:
-                    self.loops.pop()
+                yield from self.iteration("repeat", f"{i + 1}/{n}", s.body)
         elif isinstance(s, ir.For):
             values, live = self.eval(s.values)
             if not isinstance(values, list):
@@ -378,11 +389,7 @@ class Interpreter:
             for v in values:
                 self.variables[s.var] = v
                 self.live_vars.discard(s.var)
-                self.loops.append((s.var, value_text(v)))
-                try:
-                    yield from self.block(s.body)
-                finally:
-                    self.loops.pop()
+                yield from self.iteration(s.var, value_text(v), s.body)
         elif isinstance(s, ir.If):
             ok, live = self.condition(s.condition, "if")
             if live and be.symbolic:
@@ -390,7 +397,9 @@ class Interpreter:
             else:
                 yield from self.block(s.then if ok else s.otherwise)
         elif isinstance(s, ir.Calibrate):  # engine/core/calibrate.py: positions, moves, settles, dwells
-            from tiltlab.engine.core.calibrate import calibrate
+            from tiltlab.engine.core.calibrate import (
+                calibrate,  # start-up: loads the calibration fit, for calibrate: steps only
+            )
 
             yield from calibrate(self, s)
         else:  # pragma: no cover - the parser makes no other nodes
@@ -457,6 +466,13 @@ class Interpreter:
             new[t.frame] = new[t.frame] + t.value if t.relative else t.value
         return MovePlan(targets, rate, rate_node, tuple(self.pose), tuple(new), what)
 
+    def move_to(self, pose, loc, what: str) -> Gen:
+        """An absolute move to `pose` (rad) of the frames whose setpoint differs from it; none if all agree."""
+        targets = tuple(Target(f, float(pose[f]), False, ir.Num(float(pose[f]), u.ANGLE, loc))
+                        for f in range(3) if float(pose[f]) != self.pose[f])
+        if targets:
+            yield from self.go(self._plan(targets, None, None, what), True)
+
     def go(self, plan: MovePlan, wait: bool, track: bool = True) -> Gen:
         """The back end checks its limits, the setpoint becomes the plan's new pose, the back end moves.
         `track`: the move feeds the dead band's history (a measure's own moves feed it themselves)."""
@@ -470,10 +486,9 @@ class Interpreter:
         """The dead band's history along a move from the current pose (before the pose changes)."""
         if not any(delta):
             return
-        if self.deadband.is_slew(self.station, delta, rate):
+        if deadband.is_slew(self.station, delta, rate):
             self.slew()
         else:
-            np = self._np
             self.play.move(self._increment(self.geometry, np.asarray(self.pose, dtype=float),
                                            np.asarray(delta, dtype=float)))
 
@@ -499,10 +514,7 @@ class Interpreter:
         """Per repeat: (approach), sample before, move, settle, sample after, (back: an excursion back
         to the start pose and a third window), (return); `repeat` times."""
         self.need_imu(s, "measure")
-        dwell = self.time_or_param(s.dwell, "dwell", DEFAULT_DWELL_S)
-        settle = self.time_or_param(s.settle, "settle", self.settle_default)
-        if dwell <= 0:
-            raise ex.EvalError(s.dwell.loc if s.dwell is not None else s.loc, "E119", "dwell must be positive")
+        dwell, settle = self.dwell_and_settle(s)
         size = self.approach_size(s)
         back = s.design == "before-after-back"
         self.be.loop(s, s.repeat, ())
@@ -511,15 +523,15 @@ class Interpreter:
             self.next_measurement += 1
             plan = self.plan_move(s.move, "measure move")
             pose, delta = plan.old, plan.delta
-            expected = tuple(float(v) for v in self._increment(self.geometry, self._np.asarray(pose),
-                                                                 self._np.asarray(delta)))
+            expected = tuple(float(v) for v in self._increment(self.geometry, np.asarray(pose),
+                                                                 np.asarray(delta)))
             sizes = ()
             if s.approach is not None and not (back and r > 1):
                 # (the last repeat's back window followed an excursion at this very pose)
-                sizes = tuple(self.deadband.excursion(self.station, delta, size, pose))
+                sizes = tuple(deadband.excursion(self.station, delta, size, pose))
                 yield from self.excursion(s, pose, sizes, (0.0, 0.0, 0.0), settle, "measure approach")
             history = {a: self.play.kind(i, expected[i]) for i, a in enumerate(AXES) if a in s.axes}
-            back_sizes = tuple(self.deadband.excursion(self.station, delta, size, pose)) if back else ()
+            back_sizes = tuple(deadband.excursion(self.station, delta, size, pose)) if back else ()
             spec = MeasureSpec(s, mid, r, dwell, settle, pose, plan, expected, history, sizes, back_sizes)
             before = yield from self.be.sample(s, dwell, "before", (mid, r))
             self.be.limits(plan)

@@ -28,19 +28,22 @@ from pathlib import Path
 
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError
+from tiltlab.engine.lang.signals import AXES
 from tiltlab.engine.model.noise import NoiseModel
 
-AXES = ("x", "y", "z")
 KEYS = ("density", "bias_instability", "random_walk", "quantisation", "gauss_markov", "date", "source", "from")
 RANDOM_WALK = (Fraction(1), Fraction(-5, 2), Fraction(0), Fraction(0))  # (m/s²)/√s
 QUANTISATION = (Fraction(1), Fraction(-1), Fraction(0), Fraction(0))  # (m/s²)·s
 G = u.STANDARD_GRAVITY
 
 
-def read_noise(noise, station_file: str, noise_from: str | None = None) -> dict[str, NoiseModel]:
-    """The model per axis from a `Settings` of `imu.noise` (marks every key it knows as used).
-    `noise_from`: the file to read for `from:` instead of the one it names (a run folder's copy)."""
-    density = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)") / G
+def read_noise(noise, station_file: str, noise_from: str | None = None) -> tuple[NoiseModel, dict[str, NoiseModel]]:
+    """(the section's own model, the model of each axis) from a `Settings` of `imu.noise` (marks every
+    key it knows as used). Each axis's model is the section's own, the very record, unless `from:`
+    gives the axis a fit. `noise_from`: the file to read for `from:` instead of the one it names (a
+    run folder's copy)."""
+    density_si = noise.quantity("density", u.ACCEL_DENSITY, "0 ug/sqrt(Hz)")
+    density = density_si / G
     bias = noise.quantity("bias_instability", u.ACCELERATION, "0 g") / G
     rw = noise.quantity("random_walk", RANDOM_WALK, "0 ug/sqrt(s)") / G
     q = noise.quantity("quantisation", QUANTISATION, "0 ug*s") / G
@@ -67,7 +70,8 @@ def read_noise(noise, station_file: str, noise_from: str | None = None) -> dict[
     ref = noise.raw("from")
     if ref is not None:
         models = _from_result(noise, str(ref), station_file, base, noise_from)
-    return models
+    noise.within("density", density_si, "noise.density")
+    return base, models
 
 
 def from_path(ref: str, station_file: str) -> Path:
@@ -78,7 +82,7 @@ def from_path(ref: str, station_file: str) -> Path:
 def _from_result(noise, ref: str, station_file: str, base: NoiseModel, noise_from: str | None = None) -> dict[str, NoiseModel]:
     path = Path(noise_from) if noise_from is not None else from_path(ref, station_file)
     try:
-        import json  # only for a station whose noise comes `from:` a result file
+        import json  # start-up: only for a station whose noise comes `from:` a result file
 
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as e:

@@ -2,7 +2,6 @@
 completion, definition, codeAction, shutdown and exit, on the shipped 8-step procedure."""
 
 import time
-from pathlib import Path
 
 import pytest
 from lsp_client import ROOT, Client, uri

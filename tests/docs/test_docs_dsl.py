@@ -9,9 +9,9 @@ from tiltlab.engine.lang import parser as dsl
 REPO = Path(__file__).resolve().parents[2]
 DSL_MD = (REPO / "docs" / "dsl.md").read_text(encoding="utf-8")
 CHECKING_MD = (REPO / "docs" / "checking.md").read_text(encoding="utf-8")
-SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "core/interpreter.py", "core/check/checker.py",
-                                         "lang/expressions.py", "lang/source_yaml.py", "model/station.py",
-                                         "model/noise_section.py", "lang/calibrate_block.py",
+SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "lang/statement_parser.py", "core/interpreter.py",
+                                         "core/check/checker.py", "lang/expressions.py", "lang/source_yaml.py",
+                                         "model/station.py", "model/noise_section.py", "lang/calibrate_block.py",
                                          "core/check/calibrate_check.py", "model/calibration_positions.py")]
 SOURCES.append(REPO / "drivers" / "calibrated_imu.py")
 
@@ -78,7 +78,7 @@ def test_dsl_md_warns_that_imu_conditions_see_one_sample():
     from tiltlab.engine.model.station import load_station
 
     st = load_station("procedures/stations/paper.yaml")
-    assert round(st.noise_density * (st.imu_rate / 2) ** 0.5 * 1e6) == 20 and "σ = 20 ug" in text
+    assert round(st.noise.density * (st.imu_rate / 2) ** 0.5 * 1e6) == 20 and "σ = 20 ug" in text
 
 
 def test_dsl_md_says_a_parameter_cannot_be_a_list():

@@ -19,9 +19,12 @@ trapezoidal motion profiles and the dwells. Every code is documented in docs/che
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import field
 from pathlib import Path
+
+import numpy as np
 
 from tiltlab.engine.base import gcpause
 from tiltlab.engine.base.frozen import record
@@ -39,8 +42,8 @@ from tiltlab.engine.lang import ir, signals
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS
-from tiltlab.engine.model import criteria, deadband, limits, noise
-from tiltlab.engine.model.station import at_setpoint
+from tiltlab.engine.model import criteria, deadband, gimbal, limits, noise
+from tiltlab.engine.model.station import at_setpoint, is_station_name, load_station
 from tiltlab.engine.record.measurement import PlannedMeasurement
 
 MAX_EXECUTED = 200_000  # statements executed after unrolling; beyond this a procedure is a mistake
@@ -148,8 +151,6 @@ class CheckResult:
 def resolve_station(proc: ir.Procedure, override: str | None = None):
     """The station to check against: `override` (a path, as given on the command line), else the
     procedure's `station:`, relative to the procedure file."""
-    from tiltlab.engine.model.station import is_station_name, load_station
-
     if override is not None:
         return load_station(override)
     if not proc.station:
@@ -252,12 +253,6 @@ class _Checker:
     def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None,
                  start: int = 1, stop: int | None = None, pose=None, variables=None, imu_on: bool = False,
                  cancelled=None):
-        import numpy as np
-
-        from tiltlab.engine.model import gimbal as model
-
-        self.np = np
-        self.model = model
         self.proc = proc
         self.station = station
         self.geom = station.geometry
@@ -266,12 +261,11 @@ class _Checker:
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
-                                  variables=dict(variables or {}))
         # a procedure comes back to the same poses with the same steps (repeats, loops, a staircase's
         # rungs): the model's exact and first-order increments once per pose and move (bench_check.py)
-        self.interp._increment = _per_pose(model.increment)
-        self.linear_increment = _per_pose(model.linear_increment)
+        self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
+                                  variables=dict(variables or {}), increment=_per_pose(gimbal.increment))
+        self.linear_increment = _per_pose(gimbal.linear_increment)
         self.start, self.stop = start, stop
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
@@ -286,7 +280,7 @@ class _Checker:
         self.step_times: dict[int, float] = {}
         self.exceeds_told = 0
         self.hints_given = 0
-        self.paper_frames = _paper_like(self.geom, model)
+        self.paper_frames = _paper_like(self.geom)
         self.lines = proc.source.splitlines()
         self.current: ir.Stmt | None = None  # the statement being walked (the last one begun)
         self.over_limit: tuple[Loc, float] | None = None  # where the estimate first passed max_duration
@@ -350,7 +344,7 @@ class _Checker:
         if attr == "alive":
             return self.interp.imu_on
         if attr in ("ax", "ay", "az"):  # a perfect triad at the commanded pose, in g
-            return float(self.model.reading(self.geom, self.np.asarray(pose))["xyz".index(attr[1])])
+            return float(gimbal.reading(self.geom, np.asarray(pose))["xyz".index(attr[1])])
         return {"fault": False, "temp": 25.0, "dropped": 0}[attr]
 
     # ------------------------------------------------ the back end's evaluation and policy
@@ -604,12 +598,14 @@ class _Checker:
         # known false now: only time can change it
         horizon = timeout if timeout is not None else 1e9
         t0 = c.t
-        c.t = t0 + horizon
-        try:
-            later, _ = self.interp.condition(s.condition, "wait until")
-        finally:
-            c.t = t0
-        if not later:
+
+        def holds(x: float) -> bool:  # the condition on the scan at x, as the runtime latches it
+            c.t = x
+            try:
+                return self.interp.condition(s.condition, "wait until")[0]
+            finally:
+                c.t = t0
+        if not holds(t0 + horizon):
             if timeout is None:
                 self.add(start_loc(s.condition), "error", "E405", "`wait until` is false here and nothing the procedure does "
                          "can make it true: the run would wait forever", "check the condition, and give a timeout")
@@ -620,19 +616,7 @@ class _Checker:
         lo, hi = 0.0, horizon
         for _ in range(60):
             mid = 0.5 * (lo + hi)
-            c.t = t0 + mid
-            try:
-                good, _ = self.interp.condition(s.condition, "wait until")
-            finally:
-                c.t = t0
-            lo, hi = (lo, mid) if good else (mid, hi)
-
-        def holds(x: float) -> bool:  # the condition on the scan at x, as the runtime latches it
-            c.t = x
-            try:
-                return self.interp.condition(s.condition, "wait until")[0]
-            finally:
-                c.t = t0
+            lo, hi = (lo, mid) if holds(t0 + mid) else (mid, hi)
         c.t = self.first_scan(holds, t0 + hi, self.scan() + 1)
         return nothing()
 
@@ -684,7 +668,6 @@ class _Checker:
     # measurements
     def measured(self, spec: MeasureSpec, before, after, back=None):
         s = spec.stmt
-        np = self.np
         t_s, self.set_by_at_pose = self.window_starts.pop(spec.id)
         floor = self.floor_fraction * self.bound_g
         nested = self.step is not None and self.step.stmt is not s
@@ -717,7 +700,7 @@ class _Checker:
     def sigma_of(self, axis: str, dwell: float, dead: float, design: str, back_dead: float) -> float:
         """σ of the measurement's estimate on one axis from the station's noise model (engine/model/noise.py);
         remembered: a file's measures mostly share their dwell, dead time and design."""
-        model = self.station.noise_model(axis)
+        model = self.station.noise_models[axis]
         if model.empty:
             return 0.0
         key = (model, dwell, dead, design, back_dead)
@@ -731,15 +714,15 @@ class _Checker:
         return found
 
     def calibration(self, spec):  # engine/core/check/calibrate_check.py: identifiability, predicted σ (E470, W471)
-        from tiltlab.engine.core.check.calibrate_check import planned
+        from tiltlab.engine.core.check import calibrate_check  # start-up: loads the fit
 
-        planned(self, spec)
+        calibrate_check.planned(self, spec)
         return nothing()
 
     def calibration_window(self, spec, k: int):
-        from tiltlab.engine.core.check.calibrate_check import window
+        from tiltlab.engine.core.check import calibrate_check  # start-up: loads the fit
 
-        return window(self, spec, k)
+        return calibrate_check.window(self, spec, k)
 
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
         p = m.planned
@@ -784,7 +767,7 @@ class _Checker:
                 need = max(self.dwell_needed(m, a) for a in weak)
                 parts = ", ".join(f"{a} {p.expected_g[a]:+.2e} g" for a in weak)
                 share = criteria.margin(criteria.FRACTION)
-                model = self.station.noise_model(weak[0])
+                model = self.station.noise_models[weak[0]]
                 estimate = ("before/after/back estimate" if p.design == "before-after-back"
                             else "before/after difference")
                 fix = (f"a dwell longer than {_duration_text(need, up=True)} would suffice" if math.isfinite(need)
@@ -801,7 +784,7 @@ class _Checker:
 
     def dwell_needed(self, m: Measurement, axis: str) -> float:
         """The shortest dwell at which the axis' increment is decidable under the noise model."""
-        model = self.station.noise_model(axis)
+        model = self.station.noise_models[axis]
         design, expected = m.planned.design, m.planned.expected_g[axis]
         if model.white_only and design == "before-after":  # σ = N/√T: the closed form
             return criteria.dwell_for(expected, model.density, self.k_sigma, criteria.FRACTION)
@@ -864,7 +847,7 @@ class _Checker:
         for f in moved:
             k = FRAMES.index(f)
             try:
-                roots = self.model.angle_for_increment(self.geom, pose, move, axis, target, f)
+                roots = gimbal.angle_for_increment(self.geom, pose, move, axis, target, f)
             except Exception:  # advisory: the verdict above stands without it
                 continue
             if len(roots):
@@ -881,8 +864,6 @@ class _Checker:
         """(the `dwell:` a pose giving `target` on `axis` needs under the station's noise model, the least
         dwell the rule needs, the `design:` it needs or None), all None when this measure's dwell already
         decides it; where no dwell of the measure's design does, before-after-back is tried."""
-        import dataclasses
-
         def decides(t: float) -> bool:
             return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, m.planned.design, m.back_dead_s),
                                       self.k_sigma, criteria.FRACTION)
@@ -912,7 +893,7 @@ class _Checker:
     def exceeds_why(self, m: Measurement, over: list[str]) -> str:
         """Why: the move is first order on the axis at this pose; and where the effective range is."""
         try:
-            from tiltlab.engine.model import region
+            from tiltlab.engine.model import region  # start-up: only to explain an E410
         except Exception:  # advisory text only: the verdict never depends on it
             return ""
         pose, moved, axes = m.pose_rad, m.move_rad, m.planned.axes
@@ -974,7 +955,7 @@ class _Checker:
         target = f"{0.5 * min(m.bound_g, reach) * 1e6:.3g}ug"
         hint = (f"choose the pose: tiltlab region --station {self.station.file} --move \"{moves}\" {axes_opt} "
                 f"--at \"{at}\" --target {target} gives the angles where this move yields {target}")
-        if not self.model.is_paper_chain(self.geom):
+        if not gimbal.is_paper_chain(self.geom):
             hint = ("this chain is the paper's with middle and inner named the other way round: on eq. (1)'s "
                     "naming (procedures/stations/paper.yaml) the paper's ranges apply as printed; or " + hint)
         self.add(s.loc, "warning", "W458",
@@ -1092,11 +1073,9 @@ def _mod_pi_in(q: float, lo: float, hi: float) -> bool:
     return ((q - lo) % math.pi) <= (hi - lo) + 1e-12
 
 
-def _paper_like(geom, model) -> tuple[int, int] | None:
+def _paper_like(geom) -> tuple[int, int] | None:
     """(α frame, β frame) when the chain is the paper's up to the naming of middle and inner: outer
     about +z, the other two about +x and +y, the IMU unrotated. None otherwise."""
-    import numpy as np
-
     if tuple(geom.signs) != (1, 1, 1) or geom.axes[0] != 2 or sorted(geom.axes[1:]) != [0, 1]:
         return None
     if not np.allclose(geom.mounting, np.eye(3)) or not np.allclose(geom.f_n[:2], 0.0):
@@ -1108,8 +1087,6 @@ def _paper_like(geom, model) -> tuple[int, int] | None:
 def _per_pose(fn):
     """fn(geom, pose, move) of engine/model/gimbal.py remembered per (geometry, pose, move), the same float
     bits: the very array it gave the first time, made read-only so that no caller can change it."""
-    import numpy as np
-
     seen: dict = {}
 
     def remembered(geom, pose, move):
