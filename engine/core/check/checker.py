@@ -33,6 +33,7 @@ from tiltlab.engine.core.interpreter import (
     armed_interlocks,
     drain,
     nothing,
+    uses_imu,
 )
 from tiltlab.engine.lang import expressions as ex
 from tiltlab.engine.lang import ir, signals
@@ -117,6 +118,9 @@ class CheckResult:
     step_poses: dict[int, dict[str, float]] = field(default_factory=dict)
     step_times: dict[int, float] = field(default_factory=dict)
     calibrations: list = field(default_factory=list)  # calibrate_check.CalibrationPlan, one per `calibrate:`
+    # (step, {"command": ..., args}) in the order the run would send them, as journal.jsonl records them
+    commands: list = field(default_factory=list)
+    branched_steps: set = field(default_factory=set)  # steps with an `if` on a live value: both branches walked
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -289,6 +293,8 @@ class _Checker:
         self.sigma_grids: dict = {}  # that key -> σ at criteria.dwell_grid()'s lengths
         self.dwell_cache: dict = {}  # (that key, increment) -> the shortest deciding dwell
         self.sigmas: dict = {}  # (noise model, dwell, dead time, design, back dead time) -> σ
+        self.commands: list = []  # (step, command dict), for tiltlab.testing's comparison with the run
+        self.branched_steps: set = set()
 
     @property
     def step(self) -> ir.Step | None:
@@ -405,7 +411,11 @@ class _Checker:
     def restore(self, state: _Clock) -> None:
         self.clock = state.copy()
 
+    def branch(self, s: ir.If, taken: str) -> None:
+        pass  # a condition known before the run: nothing to warn of
+
     def join(self, s: ir.If, else_state: _Clock, poses_differ: bool) -> None:
+        self.branched_steps.add(self.step.index if self.step else 0)
         if poses_differ:
             self.add(s.loc, "warning", "W457", "the pose after this `if` depends on a live signal; "
                      "the check continues from the pose of its `then` branch")
@@ -498,6 +508,7 @@ class _Checker:
                                    f"station {self.station.name} ({self.station.file})")
 
     def move(self, plan: MovePlan, wait: bool):
+        self._command_of(plan)
         c = self.clock
         delta = plan.delta
         for k in range(3):
@@ -523,6 +534,7 @@ class _Checker:
             self.add(s.loc, "warning", "W455", "the IMU is already started")
         if not on and not self.interp.imu_on:
             self.add(s.loc, "warning", "W455", "the IMU is not running here")
+        self.commands.append((self.step.index if self.step else 0, {"command": "imu_start" if on else "imu_stop"}))
         self.next_scan()
         return nothing()
 
@@ -559,7 +571,23 @@ class _Checker:
         self.clock.t = self.first_scan(lambda x: math.floor(x * rate + 1e-9) >= k, k / rate, self.scan() + 1)
         return nothing()
 
+    def _command_of(self, plan: MovePlan) -> None:
+        """The commands a move sends, as the runtime writes them (engine/core/run/executor.py)."""
+        rate = {"rate_deg_s": math.degrees(plan.rate)} if plan.rate is not None else {}
+        step = self.step.index if self.step else 0
+        for t in plan.targets:
+            frame = FRAMES[t.frame]
+            if t.relative:
+                self.commands.append((step, {"command": "move_by", "frame": frame, "delta_deg": math.degrees(t.value), **rate}))
+            else:
+                self.commands.append((step, {"command": "move_to", "frame": frame, "angle_deg": math.degrees(t.value), **rate}))
+
     def check(self, s: ir.Check, passed: bool, live: bool):
+        if not self.interp.imu_on and uses_imu(s.condition):
+            # the IMU gives no samples: the run's check sees no reading, and an expect fails without a word
+            self.add(start_loc(s.condition), "warning", "W461",
+                     f"{'assert' if s.hard else 'expect'} on an IMU signal while the IMU is not running",
+                     "add `start imu` before it")
         if not passed and not live:
             why = f": {s.message}" if s.message else ""
             if s.hard:
@@ -998,7 +1026,8 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
-                       calibrations=getattr(c, "calibrations", []))
+                       calibrations=getattr(c, "calibrations", []), commands=c.commands,
+                       branched_steps=c.branched_steps)
 
 
 # ---------------------------------------------------------------- helpers
