@@ -121,6 +121,7 @@ class Backend(Protocol):
     def fork(self) -> object: ...  # a copy of the back end's own state, for an `if` explored both ways
     def restore(self, state: object) -> None: ...
     def join(self, s: ir.If, else_state: object, poses_differ: bool) -> None: ...  # on the `then` state
+    def branch(self, s: ir.If, taken: str) -> None: ...  # an `if` decided: "then" or "else"
 
 
 def nothing() -> Gen:
@@ -372,6 +373,7 @@ class Interpreter:
             if live and be.symbolic:
                 yield from self.both_branches(s)
             else:
+                self.be.branch(s, "then" if ok else "else")
                 yield from self.block(s.then if ok else s.otherwise)
         elif isinstance(s, ir.Calibrate):  # engine/core/calibrate.py: positions, moves, settles, dwells
             from tiltlab.engine.core.calibrate import calibrate

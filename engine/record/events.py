@@ -42,6 +42,7 @@ CALIBRATION_POSITION = Event("calibration_position", ("calibration", "index", "l
 CALIBRATION_END = Event("calibration_end", ("id", "step", "positions"))
 CHECK = Event("check", ("step", "line", "hard", "passed", "text", "message"))
 LOG = Event("log", ("step", "line", "message"))
+BRANCH = Event("branch", ("step", "line", "taken"))
 IMU_COUNTERS = Event("imu_counters", ())
 FAULT = Event("fault", ("step", "reason", "source"))
 SAFE_STATE_TRY = Event("safe_state_try", ("action", "try", "ok"))
@@ -50,7 +51,7 @@ RUN_END = Event("run_end", ("status", "reason", "samples", "last_completed_step"
 
 EVENTS: dict[str, Event] = {e: e for e in (RUN_START, STATE, STEP_START, STEP_END, COMMAND, WINDOW, MEASUREMENT,
                                            CALIBRATION_START, CALIBRATION_POSITION, CALIBRATION_END,
-                                           CHECK, LOG, IMU_COUNTERS, FAULT, SAFE_STATE_TRY, SAFE_STATE, RUN_END)}
+                                           CHECK, LOG, BRANCH, IMU_COUNTERS, FAULT, SAFE_STATE_TRY, SAFE_STATE, RUN_END)}
 
 
 def check(event: str, fields: dict) -> None:

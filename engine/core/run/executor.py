@@ -1273,6 +1273,9 @@ class Executor:
                                                  f"{s.message or expr_text(s.condition)}")
         return nothing()
 
+    def branch(self, s: ir.If, taken: str) -> None:
+        self._j("branch", step=self.step_index, line=s.loc.line, taken=taken)
+
     def log(self, s: ir.Log, message: str):
         self._j("log", step=self.step_index, line=s.loc.line, message=message)
         return nothing()
