@@ -11,10 +11,11 @@ REPO = Path(__file__).resolve().parents[2]
 EIGHT = REPO / "procedures" / "paper-triaxial-8step.yaml"
 
 
-def test_docs_testing_md_shows_the_test_file_ci_runs():
+@pytest.mark.parametrize("example", ["tests/procedures/test_paper_triaxial_8step.py",
+                                     "tests/testing/test_example_non_trivial_angle.py"])
+def test_docs_testing_md_shows_the_test_files_ci_runs(example):
     doc = (REPO / "docs" / "testing.md").read_text(encoding="utf-8")
-    example = (REPO / "tests" / "procedures" / "test_paper_triaxial_8step.py").read_text(encoding="utf-8")
-    assert "```python\n" + example + "```" in doc
+    assert "```python\n" + (REPO / example).read_text(encoding="utf-8") + "```" in doc, example
 
 
 def test_a_range_runs_from_where_the_earlier_steps_leave_the_table():
