@@ -38,7 +38,9 @@ def test_step_3_measures_x_and_y_three_times_within_the_noise():
         assert m.move_deg == pytest.approx({"outer": 0.0, "middle": 2 / 3600, "inner": 2 / 3600})
         # near the centre of eq. (17) x and y see almost nothing of 2 arcsec (W451), z sees it in full
         assert abs(m.expected_g["x"]) < 1e-8 and m.expected_g["z"] == pytest.approx(9.696e-6, rel=1e-3)
-        for axis in m.axes:  # what the IMU gave is the model's increment within 4 σ of the noise
+        # what the IMU gave is the model's increment within 4 σ of the noise (here the increments are
+        # far below the IMU's 10 ug dead band, so the output does not follow them: both are about 0)
+        for axis in m.axes:
             assert abs(m.observed_g[axis] - m.expected_g[axis]) < 4 * m.sigma_g[axis]
     assert [d.code for d in step.predicted.diagnostics] == ["W451"]
     assert step.predicted.measurements[0].status == {"x": "degenerate", "y": "degenerate"}
