@@ -299,16 +299,17 @@ def _deg(pose) -> dict[str, float]:
 
 
 def _predicted_measurement(number: int, m) -> PredictedMeasurement:
+    p = m.planned  # engine/record/measurement.py: the record the run journals
     return PredictedMeasurement(
-        repeat=number, line=m.line, axes=tuple(m.axes), pose_deg=_deg(m.pose),
-        move_deg={f: math.degrees(v) for f, v in m.move.items()}, increments_g=dict(m.increments_g),
+        repeat=number, line=p.line, axes=tuple(p.axes), pose_deg=dict(p.pose_deg),
+        move_deg=dict(p.move_deg), increments_g=dict(p.expected_g),
         linear_g=dict(m.linear_g), sigma_g=_sigmas(m), bound_g=m.bound_g, floor_g=m.floor_g,
         status=dict(m.status), dwell_s=m.dwell_s, settle_s=m.settle_s)
 
 
 def _sigmas(m) -> dict[str, float]:
     """σ per measured axis: its own noise model's, else the station's white noise."""
-    return {a: m.sigma_axes_g.get(a, m.sigma_g) for a in m.axes}
+    return {a: m.sigma_axes_g.get(a, m.sigma_g) for a in m.planned.axes}
 
 
 def _step_lines(proc: ir.Procedure, step: ir.Step) -> range:
@@ -339,7 +340,7 @@ def _step_result(proc: ir.Procedure, step: ir.Step, result, events: list[dict], 
     checks = [Check(e["text"], e["passed"], e["hard"], e["line"], e.get("message", "")) for e in ev.of(mine, ev.CHECK)]
     prior = predicted.step_times.get(step.index - 1, 0.0) if step.index > first else 0.0
     preds = tuple(_predicted_measurement(k, m) for k, m in
-                  enumerate((m for m in predicted.measurements if m.step == step.index), start=1))
+                  enumerate((m for m in predicted.measurements if m.planned.step == step.index), start=1))
     lines = _step_lines(proc, step)
     prediction = Prediction(
         pose_deg=_deg(predicted.step_poses[step.index]) if step.index in predicted.step_poses else {},
