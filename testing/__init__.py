@@ -13,8 +13,10 @@
 steps on the station's simulation (virtual time, whatever drivers the station names), from the pose,
 variables and IMU state the procedure's earlier steps leave (as `tiltlab check` predicts them), or
 from the ones given. Each step's result has the commands sent to each driver, the `expect`/`assert`
-checks and their outcomes, the measurements with their expected and observed increments, and the
-checker's prediction for the same step: its pose, duration and measurements.
+checks and their outcomes, the measurements with their expected and observed increments and σ, the
+logs and the branches its `if`s took, and the checker's prediction for the same step: its commands,
+pose, duration, measurements and diagnostics. Angles are degrees throughout; `assert_commands` and
+`assert_pose` compare them with a tolerance, as exact equality fails for most angles.
 """
 
 from __future__ import annotations
