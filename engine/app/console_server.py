@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import errno
 import json
 import math
 import secrets
@@ -279,6 +280,12 @@ class ConsoleServer:
         self.thread = threading.Thread(target=self._main, name="tiltlab-console", daemon=True)
         self.thread.start()
         self._ready.wait(30)
+        if isinstance(self._error, OSError) and self._error.errno in (errno.EADDRINUSE, errno.EACCES):
+            # aiohttp's own text ("error while attempting to bind on address …") reads as an error in tiltlab
+            why = "is in use (another program listens there)" if self._error.errno == errno.EADDRINUSE \
+                else "may not be used by this user"
+            raise OSError(self._error.errno, f"--serve: port {self.port} on {self.host} {why}; "
+                          "give another port, or --serve 0 for a free one") from None
         if self._error is not None:
             raise self._error
         if not self._ready.is_set():

@@ -218,7 +218,7 @@ def test_a_port_in_use_is_a_message_and_nothing_runs(tmp_path):
         port = s.getsockname()[1]
         r = subprocess.run(TILTLAB + ["run", str(proc_path), "--serve", str(port), "--out", "runs"], cwd=tmp_path,
                            capture_output=True, text=True, timeout=60)
-    assert r.returncode == 1 and "address already in use" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 1 and "is in use" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "runs").exists()
 
 
