@@ -1,8 +1,8 @@
 """`tiltlab runs` and `tiltlab history`: the run history (docs/history.md).
 
-    tiltlab runs [--runs DIR] [--db URL] [--procedure P] [--unit SN] [--station S] [--status ST]
+    tiltlab runs [--out DIR] [--db URL] [--procedure P] [--unit SN] [--station S] [--status ST]
                  [--since DATE] [--until DATE] [--limit N] [--format table|json] [--rebuild]
-    tiltlab history --unit SN [--runs DIR] [--db URL] [--procedure P] [--report FILE] [--format table|json]
+    tiltlab history --unit SN [--out DIR] [--db URL] [--procedure P] [--report FILE] [--format table|json]
 """
 
 from __future__ import annotations
@@ -17,6 +17,27 @@ import click
 from tiltlab.engine.record.history import bracket, calibration_values
 
 DB_HELP = "The run history: a postgresql:// URL or a SQLite file (default: $TILTLAB_DB, else DIR/tiltlab.sqlite)."
+
+
+def _old_runs_option(ctx, param, value):
+    """`--runs DIR`, the name these commands had before `--out` (what `tiltlab run` calls the same
+    folder): still read, with a warning, so that scripts keep working."""
+    if value is not None:
+        click.echo("warning: --runs is deprecated; use --out DIR (the name `tiltlab run` gives the runs folder)",
+                   err=True)
+    return value
+
+
+def _runs_folder(out, old):
+    return old if old is not None and out is None else (out or "runs")
+
+
+def out_options(help_):
+    """--out DIR (the runs folder, as on `tiltlab run`) and its hidden old name --runs."""
+    def wrap(f):
+        f = click.option("--runs", "old_runs_dir", hidden=True, expose_value=True, callback=_old_runs_option)(f)
+        return click.option("--out", "runs_dir", metavar="DIR", help=help_ + "  [default: runs]")(f)
+    return wrap
 
 
 def _date(ctx, param, value):
@@ -61,7 +82,7 @@ def _print_table(title: str, records, extra_cols=()) -> None:
 
 
 @click.command("runs")
-@click.option("--runs", "runs_dir", default="runs", show_default=True, metavar="DIR", help="The runs folder (its SQLite file; --rebuild reads its run folders).")
+@out_options("The runs folder (its SQLite file; --rebuild reads its run folders).")
 @click.option("--db", metavar="URL", help=DB_HELP)
 @click.option("--procedure", metavar="NAME", help="Only runs of this procedure.")
 @click.option("--unit", metavar="SN", help="Only runs of this unit.")
@@ -72,8 +93,9 @@ def _print_table(title: str, records, extra_cols=()) -> None:
 @click.option("--limit", type=click.IntRange(min=1), metavar="N", help="Only the N most recent.")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
 @click.option("--rebuild", is_flag=True, help="Index every run folder under DIR again first (the folders are the record).")
-def runs_command(runs_dir, db, procedure, unit, station, status, since, until, limit, fmt, rebuild):
+def runs_command(runs_dir, old_runs_dir, db, procedure, unit, station, status, since, until, limit, fmt, rebuild):
     """List the indexed runs, oldest first, filtered."""
+    runs_dir = _runs_folder(runs_dir, old_runs_dir)
     with _open(runs_dir, db) as h:
         if rebuild:
             done = h.rebuild(runs_dir)
@@ -85,22 +107,24 @@ def runs_command(runs_dir, db, procedure, unit, station, status, since, until, l
         return
     if not records:
         click.echo("no runs match" if any((procedure, unit, station, status, since, until)) else
-                   f"no runs indexed yet (tiltlab runs --rebuild --runs {runs_dir} indexes existing folders)")
+                   f"no runs indexed yet (tiltlab runs --rebuild --out {runs_dir} indexes existing folders)")
         return
     _print_table(f"{len(records)} run(s)", records)
 
 
 @click.command("history")
 @click.option("--unit", required=True, metavar="SN", help="The unit's serial number.")
-@click.option("--runs", "runs_dir", default="runs", show_default=True, metavar="DIR", help="The runs folder (its SQLite file; the report's default place).")
+@out_options("The runs folder (its SQLite file; the report's default place).")
 @click.option("--db", metavar="URL", help=DB_HELP)
 @click.option("--procedure", metavar="NAME", help="Only runs of this procedure.")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
               help="Where to write the HTML report with the trend plots (default: DIR/history-<SN>.html).")
 @click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True)
-def history_command(unit, runs_dir, db, procedure, report_path, fmt):
+def history_command(unit, runs_dir, old_runs_dir, db, procedure, report_path, fmt):
     """A unit's figures across its runs: resolution brackets and calibration parameters, with trend plots."""
     from tiltlab.reports.render.trend import render_history
+
+    runs_dir = _runs_folder(runs_dir, old_runs_dir)
 
     with _open(runs_dir, db) as h:
         records = h.runs(unit=unit, procedure=procedure)

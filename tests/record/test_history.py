@@ -397,7 +397,7 @@ def test_a_database_that_never_answers_delays_tiltlab_run_by_less_than_a_second(
     assert wall_s < baseline_s + 1.0, f"{wall_s:.2f} s against {baseline_s:.2f} s with a database that answers"
     assert f"run history {url} not updated" in r.stderr and "tiltlab runs --rebuild" in r.stderr
     assert "Traceback" not in r.stderr
-    rebuilt = cli(["runs", "--rebuild", "--runs", "held", "--db", db_url, "--format", "json"], tmp_path)
+    rebuilt = cli(["runs", "--rebuild", "--out", "held", "--db", db_url, "--format", "json"], tmp_path)
     assert rebuilt.returncode == 0, rebuilt.stderr
     held = [x for x in json.loads(rebuilt.stdout) if "/held/" in x["run_dir"]]
     assert [(x["procedure"], x["status"], [a["axis"] for a in x["axes"]]) for x in held] == [("hole", "completed", ["y"])]
