@@ -52,7 +52,9 @@ def check_procedure(proc, station_path: str | None = None, **kw) -> checker.Chec
     return check(proc, checker.resolve_station(proc, station_path), **kw)
 
 
-def check_file(file: str, station_path: str | None = None, **kw) -> checker.CheckResult:
-    """`tiltlab check FILE`: load → resolve the station → check; DiagnosticError for a file that cannot
-    be checked at all."""
-    return check_procedure(load_source(file), station_path, **kw)
+def check_file(file: str, station_path: str | None = None, params=None, **kw) -> checker.CheckResult:
+    """`tiltlab check FILE`: load → `--param` values (`params`, NAME -> text) → resolve the station →
+    check; DiagnosticError for a file that cannot be checked at all."""
+    from tiltlab.engine.lang import param_override
+
+    return check_procedure(param_override.apply(load_source(file), params or {}), station_path, **kw)

@@ -47,12 +47,13 @@ def report(run_dir, *, operator=None, plots=None) -> dict:
         raise ReportError(str(e)) from None
 
 
-def load(file: str, station: str | None = None):
-    """The procedure and its station (the procedure's `station:`, or the file `station`); a
-    DiagnosticError with file:line:col for a bad file."""
+def load(file: str, station: str | None = None, params=None):
+    """The procedure, its parameters replaced by `params` (--param: NAME -> text), and its station (the
+    procedure's `station:`, or the file `station`); a DiagnosticError with file:line:col for a bad file."""
+    from tiltlab.engine.lang import param_override
     from tiltlab.engine.lang.parser import load_procedure
 
-    proc = load_procedure(file)
+    proc = param_override.apply(load_procedure(file), params or {})
     return proc, checker.resolve_station(proc, station)
 
 
@@ -255,6 +256,7 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},
         "operator": operator, "unit": unit or station.unit, "resumed_from": resumed_from,
         "scan_period_s": station.scan_period,
+        **({"params_given": dict(proc.params_given)} if proc.params_given else {}),
         "_samples_before": samples_before,
     }
     if resume is not None:
@@ -387,6 +389,7 @@ def prepare_resume(run_dir, *, force=False, reports=True):
     run) rewrite the reports that are missing or stale and return AlreadyCompleted, or compare the
     procedure and station copies with the hashes of the last `run_start` (E505 unless `force`),
     cut the torn tails (repair) and load the sources: a ResumePlan."""
+    from tiltlab.engine.lang import param_override
     from tiltlab.engine.lang.parser import load_procedure
     from tiltlab.engine.record.run_folder import (
         JOURNAL,
@@ -432,7 +435,8 @@ def prepare_resume(run_dir, *, force=False, reports=True):
                 "restore the file, start a new run with the edited file, or resume with --force "
                 "(the override is journalled)") for c in changes])
         repaired = repair(run_dir)
-        proc = load_procedure(run_dir / "procedure.yaml")
+        # the run's --param values, applied again to the folder's copy (engine/lang/param_override.py)
+        proc = param_override.apply(load_procedure(run_dir / "procedure.yaml"), starts[0].get("params_given") or {})
         station = load_run_station(run_dir)
         t_samples = last_sample_time(samples_path(run_dir)) or 0.0
         # the resumed segment's clock starts after everything already recorded, on a whole second

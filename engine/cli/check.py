@@ -1,4 +1,4 @@
-"""`tiltlab check FILE [--station S] [--format text|json] [--strict]`: the dry run.
+"""`tiltlab check FILE [--station S] [--format text|json] [--strict] [--param NAME=VALUE …]`: the dry run.
 
 Exit codes: 0 the procedure is fine (warnings allowed unless --strict), 1 it has errors (diagnostics
 printed), 2 usage error (click). Diagnostics go to stderr in compiler style; the measurement table
@@ -21,11 +21,13 @@ from tiltlab.engine.cli.main import print_diagnostics
               help="Station file to check against (default: the procedure's `station:`).")
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 @click.option("--strict", is_flag=True, help="Treat warnings as errors.")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Replace a procedure parameter, the value as in params: (e.g. 'step=40 arcsec'); repeatable.")
 @click.option("--floor", "floor_fraction", type=float, default=0.01, show_default=True,
               help="Degenerate floor as a fraction of the bound.")
 @click.option("--k-sigma", type=float, default=3.0, show_default=True,
               help="Noise sufficiency: warn when k·σ is not below half the increment (the reports' below-noise rule).")
-def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
+def command(file, station_path, fmt, strict, params, floor_fraction, k_sigma):
     """Validate a procedure without hardware: syntax, units, station limits, and the exact
     increment of every measurement on the station's geometry."""
     from tiltlab.engine.lang.diagnostics import DiagnosticError
@@ -33,7 +35,10 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
     if not (0 < floor_fraction < 1) or not (k_sigma > 0) or not math.isfinite(k_sigma):
         raise click.UsageError("--floor must be in (0, 1) and --k-sigma positive")
     try:
-        result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma)
+        from tiltlab.engine.lang.param_override import split
+
+        result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma,
+                           params=split(params))
     except DiagnosticError as e:
         if fmt == "json":
             from tiltlab.engine.base import strict_json as jsonout
@@ -60,7 +65,7 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
 
 
 def run_check(file: str, station_path: str | None = None, **kw):
-    """load → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
+    """load → `--param` → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
     from tiltlab.engine.app.check import check_file
 
     return check_file(file, station_path, **kw)

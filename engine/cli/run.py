@@ -1,8 +1,9 @@
 """`tiltlab run`, `tiltlab resume` and `tiltlab test`: a procedure on its station, through the scan engine.
 
     tiltlab run FILE [--station S] [--out DIR] [--realtime [--sched-fifo PRIO]] [--seed N] [--operator NAME]
+                [--unit SN] [--serve [HOST:]PORT] [--param NAME=VALUE …]
     tiltlab resume RUN_DIR [--realtime] [--sched-fifo PRIO]
-    tiltlab test FILE [--station S] [--seed N]
+    tiltlab test FILE [--station S] [--seed N] [--out DIR] [--param NAME=VALUE …]
 
 `run` checks the file first and sends nothing to any driver when it has errors. On a simulated
 station the run goes in virtual time (an hour of procedure in seconds) unless `--realtime`; hardware
@@ -254,6 +255,12 @@ def _user_errors(func):
 
 
 
+def _params(texts) -> dict[str, str]:
+    from tiltlab.engine.lang.param_override import split
+
+    return split(texts)
+
+
 def _serve_spec(value):
     """--serve checked before anything runs: a usage error (exit code 2), not a traceback."""
     if value is None:
@@ -298,11 +305,13 @@ def _enter_fifo(priority, real_time: bool, what: str):
 @click.option("--unit", metavar="SN", help="Serial number of the unit under test (default: the station's unit:).")
 @click.option("--serve", metavar="[HOST:]PORT", callback=lambda c, p, v: _serve_spec(v),
               help="Serve the live station page on PORT (0: a free one), on 127.0.0.1 unless HOST is given.")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Replace a procedure parameter, the value as in params: (e.g. 'step=40 arcsec'); repeatable; journalled.")
 @click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
 @click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
 @report_errors
 @_user_errors
-def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, sched_fifo, pace):
+def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, params, sched_fifo, pace):
     """Run a procedure on its station; the record goes to a new folder under --out.
 
     The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
@@ -322,7 +331,7 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     else:
         worker = figure_worker.start()
     try:
-        proc, station = load(file, station_opt)
+        proc, station = load(file, station_opt, _params(params))
         if worker is not None and station.simulated:
             figure_worker.install(worker)
         elif worker is not None:
@@ -451,11 +460,13 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
 @click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--out", metavar="DIR", help="Keep the run folder here (default: a temporary folder, removed).")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Replace a procedure parameter, the value as in params: (e.g. 'step=40 arcsec'); repeatable; journalled.")
 @report_errors
 @_user_errors
-def test_command(file, station_opt, seed, out):
+def test_command(file, station_opt, seed, out, params):
     """Run the procedure in simulation and report its expect/assert clauses per step."""
-    proc, station = load(file, station_opt)
+    proc, station = load(file, station_opt, _params(params))
     ok, _ = _check(proc, station)
     if not ok:
         click.echo(f"{file}: not tested: the file has errors", err=True)

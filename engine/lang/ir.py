@@ -323,6 +323,7 @@ class Procedure(_Node):
     steps: tuple[Step, ...]
     source: str = field(default="", repr=False, compare=False)
     description: str = ""
+    params_given: tuple[tuple[str, str], ...] = ()  # --param NAME=VALUE, as given (engine/lang/param_override.py)
 
     def param(self, name: str) -> Param | None:
         return next((p for p in self.params if p.name == name), None)

@@ -968,6 +968,16 @@ def _parse_procedure(text: str, file: str) -> ir.Procedure:
                         description=strings["description"] or "")
 
 
+def parse_param_value(name: str, text: str, file: str) -> ir.Param:
+    """One parameter's value written as in `params:` (`40 arcsec`), checked by the same rules; the
+    diagnostics name `file` (`--param`: engine/lang/param_override.py)."""
+    source = f"{name}: {text}\n"
+    doc = load_text(source, file)
+    if not isinstance(doc, YMap) or name not in doc:
+        raise _err(Loc(file, 1, 1), "E123", f"--param {name}={text}: expected NAME=VALUE with one value")
+    return _Reader(file, source).param(name, doc[name], doc.value_span(name), doc.key_loc(name))
+
+
 def load_procedure(path: str | Path) -> ir.Procedure:
     """Read and parse a procedure file; raises DiagnosticError (and nothing else) for a bad file.
     A file not named *.yaml or *.yml is not read (E100): a file given by mistake (/etc/shadow, a

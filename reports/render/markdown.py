@@ -73,6 +73,9 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
     else:
         dtext = str(drivers)
     rows = [
+        # whose unit and who ran it first: what a report is filed under
+        ("Unit", h.get("unit") or "not recorded"),
+        ("Operator", h.get("operator") or "not recorded"),
         ("Procedure", f"{h.get('procedure') or '?'}" + (f" — {h['title']}" if h.get("title") else "")),
         ("Procedure file", f"{h.get('procedure_file') or 'procedure.yaml'}"),
         ("Procedure SHA-256", f"{h.get('procedure_sha256') or '?'}"
@@ -91,8 +94,11 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
         ("End", f"{h.get('end_wall') or '?'}"
          + (f" ({(h['end_t'] - h['start_t']):.1f} s of station time)" if h.get("end_t") is not None and h.get("start_t") is not None else "")),
         ("Status", status_text(status, h.get("resumed"))),
-        ("Operator", h.get("operator") or "not recorded"),
     ]
+    if h.get("params_given"):
+        from tiltlab.engine.lang.param_override import given_text
+
+        rows.insert(3, ("Parameters given", given_text(h["params_given"])))
     return rows
 
 

@@ -392,3 +392,22 @@ def test_a_run_keeps_the_calibration_its_station_applies_and_resume_applies_that
     # the IMU driver of both segments was corrected by the same calibration, by its hash
     assert starts[-1]["drivers"]["imu"]["calibration_sha256"] == starts[0]["drivers"]["imu"]["calibration_sha256"] \
         == start["imu_calibration_sha256"]
+
+
+def test_resume_applies_the_runs_param_values_again(tmp_path):
+    """--param values are the run's: the resumed segment runs them too, not the copy's own values."""
+    from tiltlab.engine.app.session import execute, load, prepare_resume
+    from tiltlab.engine.record.run_folder import copy_sources, new_run_dir, station_inputs
+
+    path = write_procedure(tmp_path, STEPS.replace("60 deg", "$step"), params="{step: 60 deg, dwell: 5 s}")
+    proc, station = load(str(path), None, {"step": "50 deg"})
+    run_dir = new_run_dir(tmp_path / "runs", proc.name)
+    copy_sources(run_dir, proc.file, station.file, station_inputs(station))
+    first = execute(proc, station, run_dir, observer=AbortAt(4), reports=False)
+    assert first.status == "aborted"
+    plan = prepare_resume(run_dir, reports=False)
+    try:
+        assert plan.proc.param("step").value.value == pytest.approx(np.radians(50))
+        assert dict(plan.proc.params_given) == {"step": "50 deg"}
+    finally:
+        plan.close()
