@@ -47,13 +47,21 @@ def test_param_replaces_a_procedure_parameter_and_is_recorded(tmp_path):
     assert checked.returncode == 0, checked.stderr
     (m,) = json.loads(checked.stdout)["measurements"]
     assert abs(m["move_deg"]["middle"] * 3600 - 10) < 1e-9
-    ran = cli(["run", str(proc), "--out", "runs", "--param", "step=10 arcsec", "--param", "dwell=3 s"], tmp_path)
+    ran = cli(["run", str(proc), "--out", "runs", "--param", "step=10 arcsec", "--param", "dwell=3 s",
+               "--unit", "SN-77", "--operator", "A. Lee"], tmp_path)
     assert ran.returncode == 0, ran.stdout + ran.stderr
     (run_dir,) = (p.parent for p in (tmp_path / "runs").glob("*/journal.jsonl"))
     start = json.loads((run_dir / "journal.jsonl").read_text(encoding="utf-8").splitlines()[0])
     assert start["params_given"] == {"step": "10 arcsec", "dwell": "3 s"}
     report = (run_dir / "report.md").read_text(encoding="utf-8")
     assert "--param step=10 arcsec" in report and "--param dwell=3 s" in report
+    # the unit and the operator open the header (issue 27 item 1), in result.json too
+    rows = [line for line in report.splitlines() if line.startswith("| ") and not line.startswith("| |")]
+    assert rows[0] == "| Unit | SN-77 |" and rows[1] == "| Operator | A. Lee |"
+    header = json.loads((run_dir / "result.json").read_text(encoding="utf-8"))["header"]
+    assert header["unit"] == "SN-77" and header["operator"] == "A. Lee"
+    html = (run_dir / "report.html").read_text(encoding="utf-8")
+    assert html.index("SN-77") < html.index("Procedure SHA-256")
 
 
 def test_a_bad_param_is_a_clear_error(tmp_path):
