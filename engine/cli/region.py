@@ -124,7 +124,7 @@ def _paper_comparison(geom, station, pose, move, axes, bound, frame):
 @click.option("--over", "over", multiple=True, type=click.Choice(list(FRAME_NAMES)),
               help="Frame whose angle is scanned over a full turn (repeatable; default all three).")
 @click.option("--at", "at_text", default="", help='Pose of the frames held, e.g. "outer=0deg,middle=90deg" (default 0).')
-@click.option("--target", "target_text", default=None, help="Instead of ranges: angles where the move yields this increment, e.g. 0.5ug.")
+@click.option("--target", "target_text", default=None, help="Instead of ranges: angles in [-180°, 180°) where the move yields this increment, e.g. 0.5ug.")
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 @click.option("--plot", "plot_path", default=None, type=click.Path(dir_okay=False),
               help="Write the 2-D map over two frames (.svg or .png).")
@@ -193,8 +193,8 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         results = []
         for frame in frames:
             for axis in axes:
-                angles = model.angle_for_increment(geom, pose, mv, axis, target, frame)
-                results.append({"frame": frame, "axis": axis, "angles_rad": [float(a) for a in angles],
+                angles = region.target_angles(geom, pose, mv, axis, target, frame)  # in [-π, π)
+                results.append({"frame": frame, "axis": axis, "angles_rad": angles,
                                 "angles_deg": [_deg(a) for a in angles]})
         if fmt == "json":
             print(jsonout.dumps(dict(head, target_g=target, solutions=results), indent=2))
@@ -224,7 +224,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         rmap = region.region_map(geom, pose, mv, axes, bound, mf, grid)
         try:
             region.plot_region_map(rmap, plot_path, station=station.name, paper=model.is_paper_chain(geom), pose=pose,
-                                   move=move)
+                                   move=move, travel={f: station.gimbal(f).travel for f in mf})
         except OSError as e:
             raise click.ClickException(f"cannot write the plot {plot_path}: {e.strerror or e}") from None
         plot_info = {"file": plot_path, "frames": mf, "grid": grid}

@@ -258,9 +258,16 @@ def paper_intervals(conditions, over, pose) -> list[tuple[float, float]] | None:
 AXIS_COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 
 
+def target_angles(geom: Geometry, pose, move, axis, target_g: float, frame) -> list[float]:
+    """The angles of `frame` (rad, in [-π, π), sorted) at which the move's exact increment on `axis`
+    is `target_g`: gimbal.angle_for_increment's roots on the turn the ranges are given on."""
+    return sorted(float(a) for a in wrap(model.angle_for_increment(geom, pose, move, axis, target_g, frame)))
+
+
 def plot_region_map(rmap: RegionMap, path, *, station: str = "", paper: bool = False, pose=None,
-                    move: dict | None = None, points=None) -> None:
-    """Draw where x, y and z stay within the bound over the map's two frames (SVG or PNG by suffix).
+                    move: dict | None = None, points=None, travel: dict | None = None) -> None:
+    """Draw where the map's axes (those asked for) stay within the bound over its two frames (SVG or
+    PNG by suffix); `travel` (frame -> (lo, hi) rad) draws a limited frame's travel limits.
 
     With `paper` (eq. (1)'s chain, map over middle = α and inner = β) the printed eq. (17) and (18)
     are drawn over it, so the gap between them and the exact region is visible. `points` are extra
@@ -279,6 +286,8 @@ def plot_region_map(rmap: RegionMap, path, *, station: str = "", paper: bool = F
     ax = fig.subplots()
     handles = []
     for k, name in enumerate(model.AXES):
+        if name not in rmap.axes:  # an axis not asked for is no part of the question
+            continue
         mask = rmap.within[..., k].T.astype(float)
         if mask.any():
             ax.contourf(a_deg, b_deg, mask, levels=[0.5, 1.5], colors=[AXIS_COLOURS[name]], alpha=0.28)
@@ -299,6 +308,13 @@ def plot_region_map(rmap: RegionMap, path, *, station: str = "", paper: bool = F
         i, j = model.FRAME_INDEX[rmap.first], model.FRAME_INDEX[rmap.second]
         ax.plot(np.degrees(wrap(pts[:, i])), np.degrees(wrap(pts[:, j])), "o", mfc="none", mec="k")
         handles.append(Line2D([], [], marker="o", mfc="none", mec="k", ls="none", label="measured poses"))
+    for frame, limits in (travel or {}).items():
+        if limits is None or frame not in (rmap.first, rmap.second):
+            continue
+        draw = ax.axvline if frame == rmap.first else ax.axhline
+        for edge in limits:
+            draw(np.degrees(wrap(edge)), color="0.25", ls="--", lw=1.4)
+        handles.append(Line2D([], [], color="0.25", ls="--", lw=1.4, label=f"travel of {frame}"))
     ax.set_xlim(-180, 180)
     ax.set_ylim(-180, 180)
     ax.set_xticks(range(-180, 181, 45))

@@ -187,3 +187,30 @@ def test_a_station_with_broken_driver_sections_still_gives_ranges_with_a_warning
 def test_a_sound_station_gives_no_warning():
     r = CliRunner().invoke(main, ["region", "--station", PAPER, "--move", MOVE, "--axis", "x", "--over", "middle"])
     assert r.exit_code == 0 and "warning:" not in r.output
+
+
+def test_target_angles_are_in_the_half_open_turn_the_help_promises():
+    """--target's angles in [-180°, 180°), as the intervals are (it printed 271.18°)."""
+    r = run("--station", PAPER, "--move", "middle=2arcsec", "--axis", "y", "--over", "middle",
+            "--target", "5ug", "--format", "json")
+    assert r.exit_code == 0, r.output
+    (sol,) = json.loads(r.output)["solutions"]
+    assert sol["angles_deg"] and all(-180 <= d < 180 for d in sol["angles_deg"])
+    assert sol["angles_deg"] == sorted(sol["angles_deg"])
+    assert any(d < 0 for d in sol["angles_deg"])  # the ones past 180° come back as negative angles
+    text = run("--station", PAPER, "--move", "middle=2arcsec", "--axis", "y", "--over", "middle", "--target", "5ug")
+    degs = [float(w.rstrip("°,")) for w in text.output.split() if w.endswith(("°", "°,")) and w[0] in "-0123456789"]
+    assert degs and all(-180 <= d < 180 for d in degs if abs(d) != 0.0), text.output
+
+
+def test_the_plot_draws_only_the_axes_asked_for_and_the_travel_limits(tmp_path):
+    limited = tmp_path / "limited.yaml"
+    limited.write_text(Path(PAPER).read_text().replace("    middle: {axis: x, travel: continuous,",
+                                                       "    middle: {axis: x, travel: [-90 deg, 120 deg],", 1))
+    path = tmp_path / "map.svg"
+    r = run("--station", str(limited), "--move", MOVE, "--axis", "y", "--over", "middle", "--plot", str(path),
+            "--grid", "61")
+    assert r.exit_code == 0, r.output
+    svg = path.read_text(encoding="utf-8")
+    assert "f_y|" in svg and "f_x|" not in svg and "f_z|" not in svg
+    assert "travel of middle" in svg
