@@ -377,6 +377,7 @@ class ResumePlan:
     operator: str | None
     forced: list = field(default_factory=list)
     repaired: dict = field(default_factory=dict)
+    realtime: bool = False  # how the run's first part ran: a resume keeps it (docs/runtime.md)
 
     def close(self) -> None:
         self.journal.close()
@@ -444,7 +445,7 @@ def prepare_resume(run_dir, *, force=False, reports=True):
         seed = int(starts[0].get("seed", 0)) + len(starts)  # fresh noise, still reproducible
         samples_before = sample_count(samples_path(run_dir))
         return ResumePlan(run_dir, journal, proc, station, point, seed, t_offset, samples_before,
-                          starts[-1].get("operator"), changes, repaired)
+                          starts[-1].get("operator"), changes, repaired, realtime=bool(starts[0].get("realtime")))
     except BaseException:
         journal.close()
         raise
@@ -452,8 +453,9 @@ def prepare_resume(run_dir, *, force=False, reports=True):
 
 def run_resume(plan: ResumePlan, *, realtime=False, pace=None, observer=None, operator=None, reports=True,
                drivers=None, on_result=None):
-    """Execute a ResumePlan: append to its folder from the step after its last completed one."""
-    return execute(plan.proc, plan.station, plan.run_dir, realtime=realtime, seed=plan.seed,
+    """Execute a ResumePlan: append to its folder from the step after its last completed one, in the
+    run's own time (a real-time run resumes in real time without being told)."""
+    return execute(plan.proc, plan.station, plan.run_dir, realtime=realtime or plan.realtime, seed=plan.seed,
                    operator=operator or plan.operator, pace=pace, observer=observer, resume=plan.point,
                    resumed_from=str(plan.run_dir), t_offset=plan.t_offset, samples_before=plan.samples_before,
                    reports=reports, drivers=drivers, journal=plan.journal, forced=plan.forced, on_result=on_result)

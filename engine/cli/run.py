@@ -400,7 +400,8 @@ def _index_as_found(run_dir: Path) -> None:
 
 @click.command("resume")
 @click.argument("run_dir", type=click.Path(file_okay=False, exists=True))
-@click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
+@click.option("--realtime", is_flag=True,
+              help="Accepted for a run that ran in real time (a resume keeps the run's time; refused otherwise).")
 @click.option("--force", is_flag=True,
               help="Resume although the folder's copies (procedure.yaml, station.yaml, noise-from.json, imu-calibration.json) differ from what ran (journalled).")
 @click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
@@ -439,6 +440,11 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
         click.echo(f"warning: --force: {c.describe()}; resuming with it (journalled in run_start.forced)",
                    err=True)
     proc = plan.proc
+    if realtime and not plan.realtime and plan.station.simulated:
+        plan.close()  # one record, one time base: a part in real time would not compare with the rest
+        raise click.UsageError(f"{run_dir} ran in virtual time; a resume keeps the run's time "
+                               "(leave out --realtime, or start a new run with --realtime)")
+    realtime = realtime or plan.realtime
     fifo = _enter_fifo(sched_fifo, realtime or not plan.station.simulated, str(run_dir))
     click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}")
     from tiltlab.engine.record.history import Indexer, database_url

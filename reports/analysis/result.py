@@ -85,6 +85,7 @@ def header(run: Run, operator: str | None = None) -> dict:
         "end_t": last.get("t"),
         "operator": operator_name(operator, run),
         "unit": s.get("unit"),
+        "timing_parts": ["real time" if p.get("realtime") else "virtual time" for p in run.starts],
         "params_given": run.starts[0].get("params_given") or {},
         "resumed": len(run.starts) > 1 or bool(s.get("resumed_from")),
         "report_generated": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),

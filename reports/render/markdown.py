@@ -63,6 +63,16 @@ def report_title(result: dict) -> str:
     return f"{what[0].upper()}{what[1:]} report: {name}"
 
 
+def timing_text(parts: list[str]) -> str:
+    """How each part of the run ran: `virtual time`, or per part when it was resumed."""
+    if len(parts) == 1:
+        return parts[0]
+    if len(set(parts)) == 1:
+        which = "both parts: the run and its resume" if len(parts) == 2 else f"all {len(parts)} parts: the run and its resumes"
+        return f"{parts[0]} ({which})"
+    return ", ".join(f"part {i} {p}" for i, p in enumerate(parts, 1))
+
+
 def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
     drivers = h.get("drivers") or {}
     if isinstance(drivers, dict):
@@ -95,6 +105,8 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
          + (f" ({(h['end_t'] - h['start_t']):.1f} s of station time)" if h.get("end_t") is not None and h.get("start_t") is not None else "")),
         ("Status", status_text(status, h.get("resumed"))),
     ]
+    if h.get("timing_parts"):
+        rows.append(("Timing", timing_text(h["timing_parts"])))
     if h.get("params_given"):
         from tiltlab.engine.lang.param_override import given_text
 

@@ -411,3 +411,38 @@ def test_resume_applies_the_runs_param_values_again(tmp_path):
         assert dict(plan.proc.params_given) == {"step": "50 deg"}
     finally:
         plan.close()
+
+
+REALTIME_STEPS = ("  - start imu\n"
+                  "  - sample 0.2 s as first\n"
+                  "  - sample 0.2 s as second\n"
+                  "  - sample 0.2 s as third\n")
+
+
+def test_a_real_time_run_resumes_in_real_time_without_being_told(tmp_path):
+    from tiltlab.engine.app.session import execute, load, prepare_resume, run_resume
+    from tiltlab.engine.record.run_folder import copy_sources, new_run_dir, station_inputs
+
+    path = write_procedure(tmp_path, REALTIME_STEPS)
+    proc, station = load(str(path))
+    run_dir = new_run_dir(tmp_path / "runs", proc.name)
+    copy_sources(run_dir, proc.file, station.file, station_inputs(station))
+    first = execute(proc, station, run_dir, realtime=True, observer=AbortAt(3), reports=False)
+    assert first.status == "aborted"
+    plan = prepare_resume(run_dir, reports=False)
+    assert plan.realtime is True
+    second = run_resume(plan, reports=False)  # no realtime=True given: the run's own mode
+    assert second.status == "completed"
+    assert [s["realtime"] for s in events(run_dir, "run_start")] == [True, True]
+
+
+def test_resume_refuses_realtime_for_a_virtual_time_run_and_the_report_says_each_part(tmp_path):
+    run_dir = aborted_run(tmp_path)
+    r = run_cli(["resume", str(run_dir), "--realtime"], tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "ran in virtual time" in r.stderr and "Traceback" not in r.stderr
+    assert len(events(run_dir, "run_start")) == 1  # refused before anything was appended
+    done = run_cli(["resume", str(run_dir)], tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = (run_dir / "report.md").read_text(encoding="utf-8")
+    assert "| Timing | virtual time (both parts: the run and its resume) |" in report
