@@ -45,6 +45,7 @@ class Estimate:
         self.wall0: float | None = None
         self.t = 0.0
         self.step = 0
+        self.finished = False  # the run completed: 100 %, whatever the estimate said
 
     def seen(self, t: float) -> None:
         if self.t0 is None:
@@ -57,12 +58,16 @@ class Estimate:
 
     @property
     def fraction(self) -> float:
+        if self.finished:
+            return 1.0
         if self.duration:
             return min(1.0, self.elapsed / self.duration)
         return min(1.0, max(self.step - 1, 0) / max(self.n, 1))
 
     def eta_wall(self) -> float | None:
         """Wall seconds left, at the pace seen so far; None before there is a pace to go by."""
+        if self.finished:
+            return 0.0
         if self.wall0 is None:
             return None
         wall = time.perf_counter() - self.wall0
@@ -113,9 +118,18 @@ class LineProgress:
         self._last = time.perf_counter()
         self.echo(self.line())
 
-    def state(self, old, new, reason) -> None: ...
+    def state(self, old, new, reason) -> None:
+        if new == "completed":  # the last line of a completed run says so, not the estimate's 80 %
+            self.est.finished, self.est.step, self.text = True, self.est.n, "completed"
+            self._say()
+
     def step_end(self, step) -> None: ...
-    def event(self, rec) -> None: ...
+
+    def event(self, rec) -> None:
+        # every journal record carries the station time: a step's line has its own start time even
+        # when no tick came between (a virtual-time run is over before the first 0.1 s of wall time)
+        if isinstance(rec.get("t"), (int, float)):
+            self.est.seen(float(rec["t"]))
 
     def step_start(self, step) -> None:
         self.est.step, self.text = step.index, step.text
@@ -177,9 +191,14 @@ class BarDisplay:
 
     def state(self, old, new, reason) -> None:
         self.events.state(old, new, reason)
+        if new == "completed":
+            self.est.finished, self.est.step = True, self.est.n
+            self._refresh()
 
     def event(self, rec) -> None:
         self.events.event(rec)
+        if isinstance(rec.get("t"), (int, float)):
+            self.est.seen(float(rec["t"]))
 
     def step_start(self, step) -> None:
         self.events.step_start(step)

@@ -148,6 +148,10 @@ def _console(**options):
     against it)."""
     from rich.console import Console
 
+    if "width" not in options and "file" not in options and not sys.stdout.isatty() and not os.environ.get("COLUMNS"):
+        # a pipe or a log has no width: rich's 80 columns cut the tables' cells ("inconclusi…"), so
+        # the rows are printed whole (a table is as wide as its content, never padded to this)
+        options["width"] = 400
     return Console(highlight=False, emoji=False, **options)
 
 
@@ -157,7 +161,7 @@ class _EarlySummary:
     made; `run folder:` follows once every report is on disk. The bar's display stops first."""
 
     def __init__(self, proc, console=None, then=None):
-        self.proc, self.display, self.printed = proc, None, False
+        self.proc, self.display, self.printed, self.announced = proc, None, False, False
         self._console = console
         self.then = then  # then(result) once the summary is out: the history's row (run_command)
 
@@ -175,6 +179,9 @@ class _EarlySummary:
         and with it the display's refresh thread, so the report's figures may use a second process."""
         if self.display is not None:
             self.display.__exit__(None, None, None)
+        if not self.announced:  # the figures take a while: the operator knows what is going on
+            self.announced = True
+            _say(lambda: click.echo("writing reports…"))
 
     def __call__(self, result, report) -> None:
         result.report = report
@@ -224,7 +231,11 @@ def _finish(summary: _EarlySummary, result, proc) -> None:
         if not getattr(result, "summary_printed", False):  # no report (or none written): said here
             _summary(result, summary.console, proc)
             summary.console.file.flush()
-        click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
+        if result.status != "completed":  # the exact command, to be copied (a folder name may need quotes)
+            import shlex
+
+            click.echo(f"to continue it: tiltlab resume {shlex.quote(str(result.run_dir))}")
+        click.echo(f"run folder: {result.run_dir}")  # never wrapped, and last: it is there to be copied
         sys.stdout.flush()
 
     _say(say)

@@ -74,6 +74,9 @@ def print_summary(result, console, proc) -> None:
     from tiltlab.reports.analysis.axis_line import axis_lines
 
     status_style = {"completed": "green", "aborted": "yellow", "faulted": "red"}.get(result.status, "")
+    if result.status != "completed":  # said first, before any figure: these are a partial run's
+        console.print(f"the run did not complete ({result.status}): {result.reason}; the figures below are "
+                      f"of the measurements finished before it stopped", markup=False, highlight=False, soft_wrap=True)
     t = Table(title=f"{proc.name}: [{status_style}]{result.status}[/]", show_header=False)
     t.add_row("reason", escape(result.reason))  # a reason quoting "[x, y]" is text, not markup
     t.add_row("station time", f"{result.station_time_s:.1f} s")

@@ -69,7 +69,8 @@ def test_off_a_terminal_the_progress_line_comes_at_each_step_and_at_a_bounded_ra
     assert min(gaps) >= 0.5 - 0.05  # ... nor chatty
     assert len(lines) <= 3 + wall / 0.5 + 1
     assert all(len(s) <= 80 for s in texts)
-    assert re.match(r"progress: \d+% step 2/3 \d:\d\d:\d\d/0:00:06 ETA (\d:\d\d:\d\d|-:--:--): wait 6 s$", texts[-2])
+    assert re.match(r"progress: \d+% step 2/3 \d:\d\d:\d\d/0:00:06 ETA (\d:\d\d:\d\d|-:--:--): wait 6 s$", texts[-3])
+    assert re.match(r"progress: 100% step 3/3 .* ETA 0:00:00: completed$", texts[-1])  # the run's end, not the estimate
 
 
 @pytest.mark.clock
