@@ -136,6 +136,8 @@ def print_summary(result, console, proc) -> None:
     if unjudged:
         console.print(f"{NOT_JUDGED}: an axis the measure does not name (its axes:); its change is shown "
                       "for information only", markup=False, highlight=False)
+    for gone in (report or {}).get("superseded_measurements") or []:  # why the numbers skip
+        console.print(gone["note"], markup=False, highlight=False, soft_wrap=True)
     for rec in empty:
         from tiltlab.engine.cli.run import _coverage_text
 

@@ -182,7 +182,8 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
         "noise": {a: n.to_json() for a, n in an.noise.items()},
         "faults": [{k: v for k, v in f.items() if k != "event"} for f in run.faults],
         "checks": [{k: v for k, v in c.items() if k != "event"} for c in run.checks],
-        "notes": an.notes + _counter_notes(run.counters),
+        "superseded_measurements": superseded_measurements(run),
+        "notes": an.notes + _counter_notes(run.counters) + [m["note"] for m in superseded_measurements(run)],
     }
     # The result per axis in one line first (from the records above, as the terminal prints it); the
     # full sentence of each axis is in `resolution.<axis>.statement`, said there and not again here.
@@ -190,6 +191,20 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
 
     result["summary"] = axis_lines(result) + summary_lines(status, run, an)
     return result
+
+
+def superseded_measurements(run: Run) -> list[dict]:
+    """The measurements discarded with a step a resume ran again (their numbers are skipped): id,
+    step and the sentence that says so, for the terminal and both reports."""
+    ids = {int(i) for st in run.starts for i in (st.get("superseded_measurements") or [])}
+    out = []
+    for ev in run.measurements:
+        if ev.get("id") is not None and int(ev["id"]) in ids:
+            i, step = int(ev["id"]), ev.get("step")
+            out.append({"id": i, "step": step,
+                        "note": f"measurement #{i} (step {step}) was discarded with its step, which the interruption "
+                                f"cut short; the resume ran step {step} again, so #{i} is not among the measurements"})
+    return out
 
 
 def _counter_notes(counters: dict | None) -> list[str]:

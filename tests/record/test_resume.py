@@ -446,3 +446,39 @@ def test_resume_refuses_realtime_for_a_virtual_time_run_and_the_report_says_each
     assert done.returncode == 0, done.stdout + done.stderr
     report = (run_dir / "report.md").read_text(encoding="utf-8")
     assert "| Timing | virtual time (both parts: the run and its resume) |" in report
+
+
+MEASURE_STEPS = ("  - start imu\n"
+                 "  - move middle to 45 deg\n"
+                 "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n"
+                 "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n    repeat: 2\n"
+                 "  - home\n")
+
+
+class AbortInSecondRepeat(runtime.Observer):
+    """Stops the run in step 4 once its first repeat's measurement is journalled."""
+    tick_every, tick_seconds = 1, 0.0
+
+    def __init__(self):
+        self.seen = 0
+
+    def event(self, rec):
+        if rec.get("event") == "measurement" and rec.get("step") == 4:
+            self.seen += 1
+
+    def tick(self, ex):
+        if self.seen:
+            ex.request_abort("operator stop", "signal")
+
+
+def test_resume_says_which_measurement_was_discarded_with_the_interrupted_step(tmp_path):
+    proc = write_procedure(tmp_path, MEASURE_STEPS, params="{step: 20 arcsec, settle: 1 s, bound: 100 ug}")
+    result, *_ = run(proc, tmp_path / "runs", observer=AbortInSecondRepeat())
+    assert result.status == "aborted"
+    r = run_cli(["resume", str(result.run_dir)], tmp_path, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    doc = json.loads((result.run_dir / "result.json").read_text())
+    assert [(m["id"], m["step"]) for m in doc["superseded_measurements"]] == [(2, 4)]
+    assert [m["id"] for m in doc["measurements"]] == [1, 3, 4]
+    said = "measurement #2 (step 4) was discarded with its step"
+    assert said in r.stdout and said in (result.run_dir / "report.md").read_text(encoding="utf-8")
