@@ -407,3 +407,51 @@ def test_every_link_to_a_heading_lands_on_one():
             if m.group(2) not in heads:
                 broken.append(f"{path.name}:{text.count(chr(10), 0, m.start()) + 1}: {m.group(0)}")
     assert not broken, "\n".join(broken)
+
+
+# ---------------------------------------------------------------- issue 27 item 18: the classes of mismatch
+
+
+def _help(*command: str) -> str:
+    r = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli.entry", *command, "--help"], capture_output=True,
+                       text=True, timeout=60, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def _options(help_text: str) -> set[str]:
+    return set(re.findall(r"^\s+(--[a-z][a-z-]*)", help_text, re.M)) - {"--help"}
+
+
+def test_the_readme_table_of_shipped_procedures_names_every_shipped_procedure():
+    table = [line for line in _text(REPO / "README.md").splitlines() if line.startswith("| `") and ".yaml`" in line]
+    named = {name for line in table for name in re.findall(r"`([\w.-]+\.yaml)`", line.split("|")[1])}
+    shipped = {p.name for p in (REPO / "procedures").glob("*.yaml")}
+    assert shipped <= named, f"README's table of procedures lacks {sorted(shipped - named)}"
+
+
+def test_results_md_names_every_key_of_the_resolution_records():
+    """result.json's `resolution.<axis>` records and the criterion: k_widening and k_used were missing."""
+    from tiltlab.reports.analysis import result as res
+
+    source = Path(res.__file__).read_text(encoding="utf-8")
+    keys = set(re.findall(r'^\s+"([a-z_]+)": ', source, re.M))
+    doc = _text(REPO / "docs" / "results.md")
+    missing = sorted(k for k in keys if not re.search(rf"`{k}(`|\[\]|\.|\.<)", doc))
+    assert not missing, f"docs/results.md does not name {missing}"
+
+
+@pytest.mark.parametrize("command, doc", [(("region",), "docs/paper-notes.md"), (("run",), "docs/runtime.md"),
+                                          (("test",), "docs/runtime.md"), (("resume",), "docs/runtime.md"),
+                                          (("check",), "docs/checking.md"), (("runs",), "docs/history.md"),
+                                          (("history",), "docs/history.md")])
+def test_every_option_of_a_command_is_documented(command, doc):
+    """region's --bound, --map-frames, --grid and --format, and run's --unit and --serve, were in
+    `--help` and in no doc."""
+    text = _text(REPO / doc)
+    missing = sorted(o for o in _options(_help(*command)) if not re.search(re.escape(o) + r"(?![a-z-])", text))
+    assert not missing, f"{doc} does not name {missing} of `tiltlab {' '.join(command)}`"
+
+
+def test_the_version_option_is_documented():
+    assert "tiltlab --version" in _text(REPO / "README.md")
