@@ -16,6 +16,8 @@ import math
 import sys
 import time
 
+from tiltlab.engine.app.step_text import step_text
+
 FRAMES = ("outer", "middle", "inner")
 
 
@@ -100,6 +102,7 @@ class LineProgress:
 
     def __init__(self, proc, duration_s, echo=None, width: int = 80):
         self.est = Estimate(proc, duration_s)
+        self.proc = proc
         self.echo = echo or (lambda s: print(s, flush=True))
         self.width = width
         self.text = ""
@@ -132,7 +135,7 @@ class LineProgress:
             self.est.seen(float(rec["t"]))
 
     def step_start(self, step) -> None:
-        self.est.step, self.text = step.index, step.text
+        self.est.step, self.text = step.index, step_text(step.text, self.proc)
         self._say()
 
     def tick(self, ex) -> None:
@@ -157,6 +160,7 @@ class BarDisplay:
 
         self.console = console
         self.events = events
+        self.proc = proc
         self.est = Estimate(proc, duration_s)
         # the step's text as written: rich's markup would print "[bold]" in it as a style, drop "[x, y]"
         # and raise on "[/x]"
@@ -202,7 +206,7 @@ class BarDisplay:
 
     def step_start(self, step) -> None:
         self.events.step_start(step)
-        self.est.step, self.step_text = step.index, step.text
+        self.est.step, self.step_text = step.index, step_text(step.text, self.proc)
         self._refresh()
 
     def step_end(self, step) -> None:

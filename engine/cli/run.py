@@ -65,13 +65,16 @@ class PlainObserver:
     def __init__(self, proc, echo=click.echo):
         self.n = len(proc.steps)
         self.echo = echo
+        self.proc = proc
 
     def state(self, old, new, reason):
         if new in ("paused", "completed", "aborted", "faulted") or old == "paused":
             self.echo(f"state: {old} -> {new}" + (f" ({reason})" if reason else ""))
 
     def step_start(self, step):
-        self.echo(f"step {step.index}/{self.n}: {step.text}")
+        from tiltlab.engine.app.step_text import step_text
+
+        self.echo(f"step {step.index}/{self.n}: {step_text(step.text, self.proc)}")
 
     def step_end(self, step):
         pass

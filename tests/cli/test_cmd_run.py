@@ -65,7 +65,7 @@ def test_run_prints_plain_progress_a_summary_and_the_folder(tmp_path):
     assert r.returncode == 0, r.stderr
     run_dir = only_run_dir(tmp_path / "runs")
     assert [ln for ln in r.stdout.splitlines() if ln.startswith("step ")] == [
-        "step 1/4: start imu", "step 2/4: move middle to 45 deg", "step 3/4: measure: step middle by $step",
+        "step 1/4: start imu", "step 2/4: move middle to 45 deg", "step 3/4: measure: step middle by $step (2 arcsec)",
         "step 4/4: home"]
     assert "measurement 1 (repeat 1): y:" in r.stdout
     assert r.stdout.rstrip().endswith(f"run folder: {run_dir}")

@@ -57,3 +57,16 @@ def test_an_aborted_run_says_so_first_and_prints_the_resume_command(tmp_path):
     first = next(line for line in after.splitlines()[1:] if line.strip() and not line.startswith(("safe state", "  ", "writing reports")))
     assert first.startswith("the run did not complete (aborted)"), after
     assert f"to continue it: tiltlab resume {shlex.quote(str(run_dir))}" in stdout
+
+
+def test_steps_are_printed_with_their_parameters_values_and_angles_in_degrees(tmp_path):
+    steps = ("  - start imu\n"
+             "  - move middle to 1.587840463127 rad\n"
+             "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n"
+             "  - home\n")
+    proc = write_procedure(tmp_path, steps, name="p", params=PARAMS)
+    r = subprocess.run(TILTLAB + ["run", str(proc), "--out", "runs"], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=180, env=_env())
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "step 2/4: move middle to 1.587840463127 rad (90.976557°)" in r.stdout
+    assert "step 3/4: measure: step middle by $step (20 arcsec)" in r.stdout
