@@ -31,6 +31,7 @@ from tiltlab.engine import __version__
 from tiltlab.engine.app.check import check, motion_model  # noqa: F401  (session.check, as documented)
 from tiltlab.engine.core.check import checker
 from tiltlab.engine.core.run.executor import Executor, encode_vars
+from tiltlab.engine.lang import param_override
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.parser import load_procedure
 from tiltlab.engine.record.run_folder import (
@@ -60,10 +61,10 @@ from tiltlab.engine.record.run_folder import (
 )
 
 
-def load(file: str, station: str | None = None):
-    """The procedure and its station (the procedure's `station:`, or the file `station`); a
-    DiagnosticError with file:line:col for a bad file."""
-    proc = load_procedure(file)
+def load(file: str, station: str | None = None, params=None):
+    """The procedure, its parameters replaced by `params` (--param: NAME -> text), and its station (the
+    procedure's `station:`, or the file `station`); a DiagnosticError with file:line:col for a bad file."""
+    proc = param_override.apply(load_procedure(file), params or {})
     return proc, checker.resolve_station(proc, station)
 
 
@@ -254,6 +255,7 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},
         "operator": operator, "unit": unit or station.unit, "resumed_from": resumed_from,
         "scan_period_s": station.scan_period,
+        **({"params_given": dict(proc.params_given)} if proc.params_given else {}),
         "_samples_before": samples_before,
     }
     if resume is not None:
@@ -350,6 +352,7 @@ class ResumePlan:
     operator: str | None
     forced: list = field(default_factory=list)
     repaired: dict = field(default_factory=dict)
+    realtime: bool = False  # how the run's first part ran: a resume keeps it (docs/runtime.md)
 
     def close(self) -> None:
         self.journal.close()
@@ -393,7 +396,8 @@ def prepare_resume(run_dir, *, force=False, reports=True):
                 "restore the file, start a new run with the edited file, or resume with --force "
                 "(the override is journalled)") for c in changes])
         repaired = repair(run_dir)
-        proc = load_procedure(run_dir / "procedure.yaml")
+        # the run's --param values, applied again to the folder's copy (engine/lang/param_override.py)
+        proc = param_override.apply(load_procedure(run_dir / "procedure.yaml"), starts[0].get("params_given") or {})
         station = load_run_station(run_dir)
         t_samples = last_sample_time(samples_path(run_dir)) or 0.0
         # the resumed segment's clock starts after everything already recorded, on a whole second
@@ -401,7 +405,7 @@ def prepare_resume(run_dir, *, force=False, reports=True):
         seed = int(starts[0].get("seed", 0)) + len(starts)  # fresh noise, still reproducible
         samples_before = sample_count(samples_path(run_dir))
         return ResumePlan(run_dir, journal, proc, station, point, seed, t_offset, samples_before,
-                          starts[-1].get("operator"), changes, repaired)
+                          starts[-1].get("operator"), changes, repaired, realtime=bool(starts[0].get("realtime")))
     except BaseException:
         journal.close()
         raise
@@ -409,8 +413,9 @@ def prepare_resume(run_dir, *, force=False, reports=True):
 
 def run_resume(plan: ResumePlan, *, realtime=False, pace=None, observer=None, operator=None, reports=True,
                drivers=None, on_result=None):
-    """Execute a ResumePlan: append to its folder from the step after its last completed one."""
-    return execute(plan.proc, plan.station, plan.run_dir, realtime=realtime, seed=plan.seed,
+    """Execute a ResumePlan: append to its folder from the step after its last completed one, in the
+    run's own time (a real-time run resumes in real time without being told)."""
+    return execute(plan.proc, plan.station, plan.run_dir, realtime=realtime or plan.realtime, seed=plan.seed,
                    operator=operator or plan.operator, pace=pace, observer=observer, resume=plan.point,
                    resumed_from=str(plan.run_dir), t_offset=plan.t_offset, samples_before=plan.samples_before,
                    reports=reports, drivers=drivers, journal=plan.journal, forced=plan.forced, on_result=on_result)

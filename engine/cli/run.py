@@ -1,8 +1,9 @@
 """`tiltlab run`, `tiltlab resume` and `tiltlab test`: a procedure on its station, through the scan engine.
 
     tiltlab run FILE [--station S] [--out DIR] [--realtime [--sched-fifo PRIO]] [--seed N] [--operator NAME]
+                [--unit SN] [--serve [HOST:]PORT] [--param NAME=VALUE …]
     tiltlab resume RUN_DIR [--realtime] [--sched-fifo PRIO]
-    tiltlab test FILE [--station S] [--seed N]
+    tiltlab test FILE [--station S] [--seed N] [--out DIR] [--param NAME=VALUE …]
 
 `run` checks the file first and sends nothing to any driver when it has errors. On a simulated
 station the run goes in virtual time (an hour of procedure in seconds) unless `--realtime`; hardware
@@ -68,13 +69,16 @@ class PlainObserver:
     def __init__(self, proc, echo=click.echo):
         self.n = len(proc.steps)
         self.echo = echo
+        self.proc = proc
 
     def state(self, old, new, reason):
         if new in ("paused", "completed", "aborted", "faulted") or old == "paused":
             self.echo(f"state: {old} -> {new}" + (f" ({reason})" if reason else ""))
 
     def step_start(self, step):
-        self.echo(f"step {step.index}/{self.n}: {step.text}")
+        from tiltlab.engine.app.step_text import step_text
+
+        self.echo(f"step {step.index}/{self.n}: {step_text(step.text, self.proc)}")
 
     def step_end(self, step):
         pass
@@ -131,6 +135,10 @@ def _console(**options):
     # start-up: rich only where it prints (_EarlySummary.console)
     from rich.console import Console
 
+    if "width" not in options and "file" not in options and not sys.stdout.isatty() and not os.environ.get("COLUMNS"):
+        # a pipe or a log has no width: rich's 80 columns cut the tables' cells ("inconclusi…"), so
+        # the rows are printed whole (a table is as wide as its content, never padded to this)
+        options["width"] = 400
     return Console(highlight=False, emoji=False, **options)
 
 
@@ -140,7 +148,7 @@ class _EarlySummary:
     made; `run folder:` follows once every report is on disk. The bar's display stops first."""
 
     def __init__(self, proc, console=None, then=None):
-        self.proc, self.display, self.printed = proc, None, False
+        self.proc, self.display, self.printed, self.announced = proc, None, False, False
         self._console = console
         self.then = then  # then(result) once the summary is out: the history's row (run_command)
 
@@ -158,6 +166,9 @@ class _EarlySummary:
         and with it the display's refresh thread, so the report's figures may use a second process."""
         if self.display is not None:
             self.display.__exit__(None, None, None)
+        if not self.announced:  # the figures take a while: the operator knows what is going on
+            self.announced = True
+            _say(lambda: click.echo("writing reports…"))
 
     def __call__(self, result, report) -> None:
         result.report = report
@@ -214,7 +225,11 @@ def _finish(summary: _EarlySummary, result, proc) -> None:
         if not getattr(result, "summary_printed", False):  # no report (or none written): said here
             print_summary(result, summary.console, proc)
             summary.console.file.flush()
-        click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
+        if result.status != "completed":  # the exact command, to be copied (a folder name may need quotes)
+            import shlex
+
+            click.echo(f"to continue it: tiltlab resume {shlex.quote(str(result.run_dir))}")
+        click.echo(f"run folder: {result.run_dir}")  # never wrapped, and last: it is there to be copied
         sys.stdout.flush()
 
     _say(say)
@@ -241,6 +256,12 @@ def _user_errors(func):
             sys.exit(EXIT_BAD)
     return wrapper
 
+
+
+def _params(texts) -> dict[str, str]:
+    from tiltlab.engine.lang.param_override import split
+
+    return split(texts)
 
 
 def _serve_spec(value):
@@ -286,11 +307,13 @@ def _enter_fifo(priority, real_time: bool, what: str):
 @click.option("--unit", metavar="SN", help="Serial number of the unit under test (default: the station's unit:).")
 @click.option("--serve", metavar="[HOST:]PORT", callback=lambda c, p, v: _serve_spec(v),
               help="Serve the live station page on PORT (0: a free one), on 127.0.0.1 unless HOST is given.")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Replace a procedure parameter, the value as in params: (e.g. 'step=40 arcsec'); repeatable; journalled.")
 @click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
 @click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
 @report_errors
 @_user_errors
-def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, sched_fifo, pace):
+def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, params, sched_fifo, pace):
     """Run a procedure on its station; the record goes to a new folder under --out.
 
     The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
@@ -308,7 +331,7 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     # real-time run is long, and its scan shares the machine with nothing it did not ask for
     pool = None if realtime else figure_pool.start()
     try:
-        proc, station = load(file, station_opt)
+        proc, station = load(file, station_opt, _params(params))
         if pool is not None and station.simulated:
             figure_pool.install(pool)
         elif pool is not None:
@@ -381,7 +404,8 @@ def _index_as_found(run_dir: Path) -> None:
 
 @click.command("resume")
 @click.argument("run_dir", type=click.Path(file_okay=False, exists=True))
-@click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
+@click.option("--realtime", is_flag=True,
+              help="Accepted for a run that ran in real time (a resume keeps the run's time; refused otherwise).")
 @click.option("--force", is_flag=True,
               help="Resume although the folder's copies (procedure.yaml, station.yaml, noise-from.json, imu-calibration.json) differ from what ran (journalled).")
 @click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
@@ -421,6 +445,11 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
         click.echo(f"warning: --force: {c.describe()}; resuming with it (journalled in run_start.forced)",
                    err=True)
     proc = plan.proc
+    if realtime and not plan.realtime and plan.station.simulated:
+        plan.close()  # one record, one time base: a part in real time would not compare with the rest
+        raise click.UsageError(f"{run_dir} ran in virtual time; a resume keeps the run's time "
+                               "(leave out --realtime, or start a new run with --realtime)")
+    realtime = realtime or plan.realtime
     fifo = _enter_fifo(sched_fifo, realtime or not plan.station.simulated, str(run_dir))
     click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}")
     with fifo:
@@ -440,11 +469,13 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
 @click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--out", metavar="DIR", help="Keep the run folder here (default: a temporary folder, removed).")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Replace a procedure parameter, the value as in params: (e.g. 'step=40 arcsec'); repeatable; journalled.")
 @report_errors
 @_user_errors
-def test_command(file, station_opt, seed, out):
+def test_command(file, station_opt, seed, out, params):
     """Run the procedure in simulation and report its expect/assert clauses per step."""
-    proc, station = load(file, station_opt)
+    proc, station = load(file, station_opt, _params(params))
     ok, _ = _check(proc, station)
     if not ok:
         click.echo(f"{file}: not tested: the file has errors", err=True)

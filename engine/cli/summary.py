@@ -87,6 +87,9 @@ def print_summary(result, console, proc) -> None:
     from tiltlab.reports.analysis.axis_line import axis_lines
 
     status_style = {"completed": "green", "aborted": "yellow", "faulted": "red"}.get(result.status, "")
+    if result.status != "completed":  # said first, before any figure: these are a partial run's
+        console.print(f"the run did not complete ({result.status}): {result.reason}; the figures below are "
+                      f"of the measurements finished before it stopped", markup=False, highlight=False, soft_wrap=True)
     t = Table(title=f"{proc.name}: [{status_style}]{result.status}[/]", show_header=False)
     t.add_row("reason", escape(result.reason))  # a reason quoting "[x, y]" is text, not markup
     t.add_row("station time", f"{result.station_time_s:.1f} s")
@@ -144,6 +147,8 @@ def print_summary(result, console, proc) -> None:
     if unjudged:
         console.print(f"{NOT_JUDGED}: an axis the measure does not name (its axes:); its change is shown "
                       "for information only", markup=False, highlight=False)
+    for gone in (report or {}).get("superseded_measurements") or []:  # why the numbers skip
+        console.print(gone["note"], markup=False, highlight=False, soft_wrap=True)
     for rec in empty:
         console.print(f"no data in measurement {rec['id']}: {coverage_text(rec)} (fewer than half)",
                       markup=False, highlight=False)

@@ -64,6 +64,16 @@ def report_title(result: dict) -> str:
     return f"{what[0].upper()}{what[1:]} report: {name}"
 
 
+def timing_text(parts: list[str]) -> str:
+    """How each part of the run ran: `virtual time`, or per part when it was resumed."""
+    if len(parts) == 1:
+        return parts[0]
+    if len(set(parts)) == 1:
+        which = "both parts: the run and its resume" if len(parts) == 2 else f"all {len(parts)} parts: the run and its resumes"
+        return f"{parts[0]} ({which})"
+    return ", ".join(f"part {i} {p}" for i, p in enumerate(parts, 1))
+
+
 def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
     drivers = h.get("drivers") or {}
     if isinstance(drivers, dict):
@@ -74,6 +84,9 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
     else:
         dtext = str(drivers)
     rows = [
+        # whose unit and who ran it first: what a report is filed under
+        ("Unit", h.get("unit") or "not recorded"),
+        ("Operator", h.get("operator") or "not recorded"),
         ("Procedure", f"{h.get('procedure') or '?'}" + (f" — {h['title']}" if h.get("title") else "")),
         ("Procedure file", f"{h.get('procedure_file') or 'procedure.yaml'}"),
         ("Procedure SHA-256", f"{h.get('procedure_sha256') or '?'}"
@@ -92,8 +105,13 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
         ("End", f"{h.get('end_wall') or '?'}"
          + (f" ({(h['end_t'] - h['start_t']):.1f} s of station time)" if h.get("end_t") is not None and h.get("start_t") is not None else "")),
         ("Status", status_text(status, h.get("resumed"))),
-        ("Operator", h.get("operator") or "not recorded"),
     ]
+    if h.get("timing_parts"):
+        rows.append(("Timing", timing_text(h["timing_parts"])))
+    if h.get("params_given"):
+        from tiltlab.engine.lang.param_override import given_text
+
+        rows.insert(3, ("Parameters given", given_text(h["params_given"])))
     return rows
 
 

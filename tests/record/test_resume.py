@@ -415,3 +415,99 @@ def test_a_run_keeps_the_calibration_its_station_applies_and_resume_applies_that
     # the IMU driver of both segments was corrected by the same calibration, by its hash
     assert starts[-1]["drivers"]["imu"]["calibration_sha256"] == starts[0]["drivers"]["imu"]["calibration_sha256"] \
         == start["imu_calibration_sha256"]
+
+
+def test_resume_applies_the_runs_param_values_again(tmp_path):
+    """--param values are the run's: the resumed segment runs them too, not the copy's own values."""
+    from tiltlab.engine.app.session import execute, load, prepare_resume, station_inputs
+    from tiltlab.engine.record.run_folder import copy_sources, new_run_dir
+
+    path = write_procedure(tmp_path, STEPS.replace("60 deg", "$step"), params="{step: 60 deg, dwell: 5 s}")
+    proc, station = load(str(path), None, {"step": "50 deg"})
+    run_dir = new_run_dir(tmp_path / "runs", proc.name)
+    copy_sources(run_dir, proc.file, station.file, station_inputs(station))
+    first = execute(proc, station, run_dir, observer=AbortAt(4), reports=False)
+    assert first.status == "aborted"
+    plan = prepare_resume(run_dir, reports=False)
+    try:
+        assert plan.proc.param("step").value.value == pytest.approx(np.radians(50))
+        assert dict(plan.proc.params_given) == {"step": "50 deg"}
+    finally:
+        plan.close()
+
+
+REALTIME_STEPS = ("  - start imu\n"
+                  "  - sample 0.2 s as first\n"
+                  "  - sample 0.2 s as second\n"
+                  "  - sample 0.2 s as third\n")
+
+
+def test_a_real_time_run_resumes_in_real_time_without_being_told(tmp_path):
+    from tiltlab.engine.app.session import (
+        execute,
+        load,
+        prepare_resume,
+        run_resume,
+        station_inputs,
+    )
+    from tiltlab.engine.record.run_folder import copy_sources, new_run_dir
+
+    path = write_procedure(tmp_path, REALTIME_STEPS)
+    proc, station = load(str(path))
+    run_dir = new_run_dir(tmp_path / "runs", proc.name)
+    copy_sources(run_dir, proc.file, station.file, station_inputs(station))
+    first = execute(proc, station, run_dir, realtime=True, observer=AbortAt(3), reports=False)
+    assert first.status == "aborted"
+    plan = prepare_resume(run_dir, reports=False)
+    assert plan.realtime is True
+    second = run_resume(plan, reports=False)  # no realtime=True given: the run's own mode
+    assert second.status == "completed"
+    assert [s["realtime"] for s in events(run_dir, "run_start")] == [True, True]
+
+
+def test_resume_refuses_realtime_for_a_virtual_time_run_and_the_report_says_each_part(tmp_path):
+    run_dir = aborted_run(tmp_path)
+    r = run_cli(["resume", str(run_dir), "--realtime"], tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "ran in virtual time" in r.stderr and "Traceback" not in r.stderr
+    assert len(events(run_dir, "run_start")) == 1  # refused before anything was appended
+    done = run_cli(["resume", str(run_dir)], tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = (run_dir / "report.md").read_text(encoding="utf-8")
+    assert "| Timing | virtual time (both parts: the run and its resume) |" in report
+
+
+MEASURE_STEPS = ("  - start imu\n"
+                 "  - move middle to 45 deg\n"
+                 "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n"
+                 "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n    repeat: 2\n"
+                 "  - home\n")
+
+
+class AbortInSecondRepeat(runtime.Observer):
+    """Stops the run in step 4 once its first repeat's measurement is journalled."""
+    tick_every, tick_seconds = 1, 0.0
+
+    def __init__(self):
+        self.seen = 0
+
+    def event(self, rec):
+        if rec.get("event") == "measurement" and rec.get("step") == 4:
+            self.seen += 1
+
+    def tick(self, ex):
+        if self.seen:
+            ex.request_abort("operator stop", "signal")
+
+
+def test_resume_says_which_measurement_was_discarded_with_the_interrupted_step(tmp_path):
+    proc = write_procedure(tmp_path, MEASURE_STEPS, params="{step: 20 arcsec, settle: 1 s, bound: 100 ug}")
+    result, *_ = run(proc, tmp_path / "runs", observer=AbortInSecondRepeat())
+    assert result.status == "aborted"
+    r = run_cli(["resume", str(result.run_dir)], tmp_path, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    doc = json.loads((result.run_dir / "result.json").read_text())
+    assert [(m["id"], m["step"]) for m in doc["superseded_measurements"]] == [(2, 4)]
+    assert [m["id"] for m in doc["measurements"]] == [1, 3, 4]
+    said = "measurement #2 (step 4) was discarded with its step"
+    assert said in r.stdout and said in (result.run_dir / "report.md").read_text(encoding="utf-8")
