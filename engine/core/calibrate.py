@@ -47,3 +47,12 @@ def calibrate(it, s: ir.Calibrate):
         yield from it.move_to(p.pose, s.loc, "calibration move")
         yield from be.settle(settle)
         yield from be.calibration_window(spec, k)
+
+
+def scheme_text(s: ir.Calibrate) -> str:
+    """A calibration's scheme as the check's table and the journal name it."""
+    if s.scheme == "tumble":
+        return f"tumble {s.count}"
+    if s.scheme == "dividing":
+        return f"dividing {s.frame} {s.count}"
+    return f"positions ({len(s.positions)})"

@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tiltlab.engine.core.calibrate import scheme_text
 from tiltlab.engine.lang import expressions as ex
-from tiltlab.engine.lang import ir
 from tiltlab.engine.model.calibration_fit import POOR_CONDITION, identify
 from tiltlab.engine.model.calibration_positions import predicted_sigma
 from tiltlab.engine.model.gimbal import FRAMES
@@ -56,14 +56,6 @@ class CalibrationPlan:
                 "condition": [c if math.isfinite(c) else None for c in self.condition],
                 "unidentified": list(self.unidentified), "predicted_sigma": self.predicted_sigma, "dof": self.dof,
                 "t_s": self.t_s, "duration_s": self.duration_s}
-
-
-def scheme_text(s: ir.Calibrate) -> str:
-    if s.scheme == "tumble":
-        return f"tumble {s.count}"
-    if s.scheme == "dividing":
-        return f"dividing {s.frame} {s.count}"
-    return f"positions ({len(s.positions)})"
 
 
 def planned(c, spec) -> None:

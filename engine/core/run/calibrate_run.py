@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from tiltlab.engine.core.check.calibrate_check import scheme_text
+from tiltlab.engine.core.calibrate import scheme_text
 from tiltlab.engine.model.gimbal import AXES, FRAMES, reading
 
 
