@@ -56,7 +56,7 @@ class _Frame:
         self.osc_t: list[float] = []
         self.osc_a: list[float] = []
         self.osc_end: list[float] = []
-        self.live_from = 0  # terms before this index have all ended (by the latest scalar query)
+        self.live_from = 0  # terms before this index have all ended (by the latest query or command)
         self.quiet_after = t0  # no ringing term is non-zero after this time
         # Moves (start, release): release = when the move is in position and has stopped ringing, or
         # when the next move started, whichever came first; the IMU's stiction latch ends there.
@@ -83,8 +83,7 @@ class _Frame:
         v = v0 + a * dt
         n = len(self.osc_t)
         if self.live_from < n:
-            while self.live_from < n and self.osc_end[self.live_from] <= t:
-                self.live_from += 1
+            self._retire(t)
             for i in range(self.live_from, n):
                 ta = self.osc_t[i]
                 if ta < t < self.osc_end[i]:
@@ -95,6 +94,13 @@ class _Frame:
                     p += env * s * (1.0 - q)
                     v += env * ((w * c - s / self.tau) * (1.0 - q) + s * w * q)
         return p, v
+
+    def _retire(self, t: float) -> None:
+        """Move live_from past the leading terms that have ended by t (times only go forward here:
+        the clock's now at a status query or a command)."""
+        n, end = len(self.osc_t), self.osc_end
+        while self.live_from < n and end[self.live_from] <= t:
+            self.live_from += 1
 
     def _np(self):
         if self._arrays is None:
@@ -164,6 +170,9 @@ class _Frame:
         keep = bisect_right(self.osc_t, t0)
         del self.osc_t[keep:], self.osc_a[keep:], self.osc_end[keep:]
         self.live_from = min(self.live_from, len(self.osc_t))
+        # A dry run commands moves without polling between them: without this the planning below
+        # would walk every term since the start of the file, the run's scan loop having no part in it.
+        self._retire(t0)
         if self.mv_release[-1] > t0:
             self.mv_release[-1] = t0
 
