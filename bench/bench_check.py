@@ -1,4 +1,4 @@
-"""Speed of `tiltlab check` (issue 3 targets): a generated procedure of 10,000 statements checked in
+"""Speed of `tiltlab check`: a generated procedure of 10,000 statements checked in
 under 2 s; `tiltlab check` of the shipped 8-step file under 0.3 s wall, start-up included.
 
     python bench/bench_check.py [--statements 10000] [--runs 7]
@@ -56,13 +56,18 @@ def generate(n: int, pattern=PATTERN) -> str:
 
 
 def fresh_parse_and_check(text: str, name: str, station):
-    """(procedure, check result, parse s, check s), with the parse caches emptied and the garbage of
+    """(procedure, check result, parse s, check s) of `tiltlab check`'s own check (engine/app/check.py),
+    with the parse caches emptied and the garbage of
     earlier rounds collected first: no help from, and no cost of, an earlier round or text, as in a
     fresh process."""
     import gc
 
-    from tiltlab.engine.core.check import checker
     from tiltlab.engine.lang import parser as dsl
+
+    try:  # the command's own path: the station's motion model (the simulator's, on a simulated table)
+        from tiltlab.engine.app.check import check
+    except ImportError:  # a revision before the layer subpackages (66b4388 and earlier)
+        from tiltlab.engine.check_run import check
 
     dsl._trees.clear()
     dsl._quantities.clear()
@@ -70,7 +75,7 @@ def fresh_parse_and_check(text: str, name: str, station):
     t0 = time.perf_counter()
     proc = dsl.parse_procedure(text, name)
     t1 = time.perf_counter()
-    result = checker.check(proc, station)
+    result = check(proc, station)
     t2 = time.perf_counter()
     return proc, result, t1 - t0, t2 - t1
 
@@ -121,9 +126,11 @@ def main() -> None:
     print(f"`{' '.join(Path(c).name if i == 0 else c for i, c in enumerate(cmd))}`: exit {p.returncode}, "
           f"median {statistics.median(walls):.3f} s, min {min(walls):.3f} s wall over {args.runs} runs (target < 0.3 s)")
     floor = []
+    # the floor in the command's own environment: engine/cli/entry.py puts OpenBLAS on one thread
+    floor_env = dict(os.environ, OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1"))
     for _ in range(args.runs):  # what the imports alone cost on this machine right now
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import numpy, yaml, lark, click"], capture_output=True)
+        subprocess.run([sys.executable, "-c", "import numpy, yaml, lark, click"], capture_output=True, env=floor_env)
         floor.append(time.perf_counter() - t0)
     print(f"  for scale: `python -c 'import numpy, yaml, lark, click'` median {statistics.median(floor):.3f} s, "
           f"min {min(floor):.3f} s; load average {os.getloadavg()[0]:.2f}")

@@ -36,10 +36,12 @@ then, median of --runs unless said otherwise:
              `python -c "import numpy, yaml, lark, click"` (runs interleaved, medians), with the
              bytecode caches written (and, when PYTHONDONTWRITEBYTECODE is set, also without them).
                                                                           target <= 1.15
-  check10k   parse + check of a generated procedure of 10,000 statements (bench_check.py's
-             generator, caches emptied), and of 100,000 to show (non)linearity.  target < 0.6 s
-             With --check-against REF, the same 10,000 in fresh processes of this code and of git
-             revision REF taking turns (the machine's speed drifts; both see the drift alike).
+  checksize  `tiltlab check` of generated procedures of 10,000, 40,000 and 100,000 statements
+             (bench_check.py's generator, the simulated station) and of the 8-step, whole processes
+             taking turns (bench_check_size.py): 40k within 4.8 x the 10k, 100k within 12 x, 10k
+             within 1.5 x the 8-step + 1 s.
+             With --check-against REF, parse + check of 10,000 in fresh processes of this code and of
+             git revision REF taking turns (the machine's speed drifts; both see the drift alike).
   analysis   analysis of 10^7 samples (bench_reports.py's synthetic run folder, made once under
              bench/out/reports, and its twin in a run's own layout, samples.rec, which is what is
              timed), wall and peak RSS of a fresh process.              target < 0.7 s, < 500 MiB
@@ -363,33 +365,25 @@ def bench_check(runs: int) -> None:
         variants.append((" without bytecode caches (PYTHONDONTWRITEBYTECODE)", dict(os.environ)))
     for what, env in variants:
         fl, ch = [], []
+        # the floor in the command's own environment: engine/cli/entry.py puts OpenBLAS on one thread
+        floor_env = dict(env, OPENBLAS_NUM_THREADS=env.get("OPENBLAS_NUM_THREADS", "1"))
         for _ in range(max(runs, 5)):  # interleaved: both sides see the same load
-            fl.append(wall(floor, env=env))
+            fl.append(wall(floor, env=floor_env))
             ch.append(wall(check, cwd=REPO, env=env))
         f, c = statistics.median(fl), statistics.median(ch)
         print(f"check     `tiltlab check` 8-step wall / import floor{what}: {c / f:.2f} ({c * 1e3:.0f} ms / "
               f"{f * 1e3:.0f} ms)   target <= 1.15")
 
 
-def bench_check10k(runs: int) -> None:
+def bench_checksize(runs: int) -> None:
+    """`tiltlab check` of 10,000, 40,000 and 100,000 generated statements and of the 8-step, whole
+    processes taking turns (bench_check_size.py)."""
     sys.path.insert(0, str(REPO / "bench"))
-    import bench_check as bc
+    import bench_check_size as bcs
 
-    from tiltlab.engine.model.station import load_station
-
-    station = load_station(STATION)
-    out = []
-    for n in (10_000, 100_000):
-        text = bc.generate(n)
-        times = []
-        for _ in range(runs if n == 10_000 else 1):
-            _, result, tp, tc = bc.fresh_parse_and_check(text, "bench.yaml", station)
-            times.append(tp + tc)
-        out.append((n, statistics.median(times), times))
-    (n1, t1, each), (n2, t2, _) = out
-    print(f"check10k  check of 10,000 statements: median {t1:.2f} s (runs {', '.join(f'{t:.2f}' for t in each)});  "
-          f"100,000: {t2:.2f} s "
-          f"({t2 / t1:.1f} x for 10 x the statements)   target < 0.6 s, linear")
+    sizes = [10_000, 40_000, 100_000]
+    with tempfile.TemporaryDirectory() as tmp:
+        bcs.report(bcs.measure(sizes, max(runs, 3), Path(tmp)), sizes)
 
 
 CHECK10K_CHILD = r"""
@@ -525,7 +519,7 @@ def main() -> None:
     ap.add_argument("--check-against", metavar="REF",
                     help="also time the check of 10,000 statements of git revision REF, in turns with this code")
     ap.add_argument("--skip", nargs="*", default=[],
-                    choices=["scan", "run", "rss", "folder", "export", "check", "check10k", "analysis", "jitter", "report100"])
+                    choices=["scan", "run", "rss", "folder", "export", "check", "checksize", "analysis", "jitter", "report100"])
     a = ap.parse_args()
     from importlib.metadata import version
 
@@ -549,8 +543,8 @@ def main() -> None:
                 bench_export(tmp, folder, a.runs)
         if "check" not in a.skip:
             bench_check(a.runs)
-        if "check10k" not in a.skip:
-            bench_check10k(a.runs)
+        if "checksize" not in a.skip:
+            bench_checksize(a.runs)
             if a.check_against:
                 check10k_against(tmp, a.check_against, a.runs)
         if "analysis" not in a.skip:
