@@ -4,10 +4,12 @@ and its child) of the 8-step with 1 min dwells and with longer ones, taking turn
     python bench/bench_run_memory.py [--rounds 2] [--dwell 3600] [--interval 0.01]
 
 Each run is a fresh process of the `tiltlab` script's own path (engine/cli/entry.py). While it runs,
-the bench reads VmRSS of the command and of each of its descendants from /proc every --interval
-seconds; "all" is the largest sum over the tree seen at one reading, "largest" the largest single
-process's VmHWM (the kernel's own high-water mark, read at each poll so a child that ends is counted).
-Target: with 1 h dwells "all" at most 1.5 x that with 1 min dwells, and at most 150 MB.
+the bench reads the command's and each descendant's memory from /proc every --interval seconds:
+"largest process" is the largest VmHWM among them (the kernel's own high-water mark of one process,
+read at each poll so that a child that ends is counted), "all processes" the largest sum of their
+Pss seen at one reading (the figure worker is forked: summing RSS would count the pages it shares
+with the command twice; Pss shares them out).
+Target: with 1 h dwells at most 1.5 x that with 1 min dwells, and at most 150 MB.
 """
 
 from __future__ import annotations
@@ -62,9 +64,9 @@ def _tree(root: int) -> list[int]:
     return out
 
 
-def _kb(pid: int, key: str) -> int:
+def _kb(pid: int, key: str, file: str = "status") -> int:
     try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        for line in Path(f"/proc/{pid}/{file}").read_text().splitlines():
             if line.startswith(key):
                 return int(line.split()[1])
     except OSError:
@@ -73,13 +75,13 @@ def _kb(pid: int, key: str) -> int:
 
 
 def peak_of(cmd: list[str], interval: float) -> tuple[float, float, float]:
-    """(wall s, peak MB summed over the process tree, peak MB of its largest process) of one run."""
+    """(wall s, peak MB of Pss summed over the process tree, peak MB of its largest process) of one run."""
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO)
     total = largest = 0
     while p.poll() is None:
         pids = _tree(p.pid)
-        total = max(total, sum(_kb(q, "VmRSS:") for q in pids))
+        total = max(total, sum(_kb(q, "Pss:", "smaps_rollup") for q in pids))
         largest = max([largest] + [_kb(q, "VmHWM:") for q in pids])
         time.sleep(interval)
     w = time.perf_counter() - t0
@@ -104,13 +106,14 @@ def main() -> None:
                 rows[d].append(peak_of(SCRIPT + ["run", str(eight_step(tmp, d)), "--out", str(out)], a.interval))
                 shutil.rmtree(out)
     for d, rs in rows.items():
-        print(f"runmemory `tiltlab run` 8-step, {d:g} s dwells: peak over all its processes median "
-              f"{statistics.median(r[1] for r in rs):.0f} MB, largest process {statistics.median(r[2] for r in rs):.0f} MB, "
+        print(f"runmemory `tiltlab run` 8-step, {d:g} s dwells: peak Pss over all its processes median "
+              f"{statistics.median(r[1] for r in rs):.0f} MB, largest process peak {statistics.median(r[2] for r in rs):.0f} MB, "
               f"wall {statistics.median(r[0] for r in rs):.1f} s (runs "
               + ", ".join(f"{r[1]:.0f}" for r in rs) + " MB)")
-    ratio = statistics.median(b[1] / s[1] for s, b in zip(rows[60.0], rows[a.dwell]))
-    print(f"runmemory {a.dwell:g} s / 60 s dwells, peak over all processes, same rounds: {ratio:.2f} x"
-          "   target <= 1.5 x and <= 150 MB")
+    for i, what in ((1, "Pss over all processes"), (2, "largest process")):
+        ratio = statistics.median(b[i] / s[i] for s, b in zip(rows[60.0], rows[a.dwell]))
+        print(f"runmemory {a.dwell:g} s / 60 s dwells, peak {what}, same rounds: {ratio:.2f} x"
+              "   target <= 1.5 x and <= 150 MB")
     print(f"load average after: {load()}")
 
 
