@@ -181,7 +181,7 @@ procedure: slow
 station: {station}
 steps:
   - start imu
-  - repeat: 4000
+  - repeat: 40000
     steps:
       - move inner by 1 arcsec
       - move inner by -1 arcsec
@@ -201,7 +201,7 @@ def test_a_change_cancels_the_check_that_runs(tmp_path, session):
     assert slow_s > 1.0  # long enough that a check which is not cancelled shows
     doc = client.open(tmp_path / "typing.yaml", slow, version=1)
     time.sleep(0.3)  # its check has begun (didOpen checks at once)
-    fast = slow.replace("repeat: 4000", "repeat: 2")
+    fast = slow.replace("repeat: 40000", "repeat: 2")
     t_change = time.monotonic()
     client.change(doc, fast, 2)
     t_pub, diags = client.diagnostics(doc)
