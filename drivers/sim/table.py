@@ -22,6 +22,7 @@ drivers"). Angles are radians, times seconds.
 
 from __future__ import annotations
 
+import copy
 import math
 from bisect import bisect_right
 from typing import Callable
@@ -101,6 +102,21 @@ class _Frame:
         n, end = len(self.osc_t), self.osc_end
         while self.live_from < n and end[self.live_from] <= t:
             self.live_from += 1
+
+    def present(self, t: float) -> "_Frame":
+        """A copy holding what planning and evaluation at t or later read: the segment before the one
+        under way at t (planning cuts at its command's time), what follows, the terms still ringing
+        and the last move. Earlier history stays with this frame."""
+        self._retire(t)
+        c = copy.copy(self)
+        k = max(bisect_right(self.seg_t, t) - 2, 0)
+        c.seg_t, c.seg_p, c.seg_v, c.seg_a = (x[k:] for x in (self.seg_t, self.seg_p, self.seg_v, self.seg_a))
+        j = self.live_from
+        c.osc_t, c.osc_a, c.osc_end = (x[j:] for x in (self.osc_t, self.osc_a, self.osc_end))
+        c.live_from = 0
+        c.mv_t, c.mv_release = self.mv_t[-1:], self.mv_release[-1:]
+        c._arrays = None
+        return c
 
     def _np(self):
         if self._arrays is None:
@@ -603,6 +619,14 @@ class SimMotion:
         return [pos[f] for f in FRAMES]
 
     def copy(self) -> "SimMotion":
-        import copy
-
-        return copy.deepcopy(self)
+        """An independent model from the present on (the checker's fork at an `if`): the frames' history
+        before now is left out, so a copy costs the same late in a file as early."""
+        c = copy.copy(self)
+        c.clock = copy.deepcopy(self.clock)
+        t = c.clock.now()
+        c.table = copy.copy(self.table)
+        c.table.clock = c.clock
+        c.table._frames = [f.present(t) for f in self.table._frames]
+        c.table._listeners = list(self.table._listeners)
+        c.table._cache = None
+        return c

@@ -95,3 +95,41 @@ def test_the_dry_runs_motion_times_moves_as_the_run_does(moves):
         table.move_to("middle", deg * DEG)
         assert t_dry == max(f.t_inpos for f in table._frames)
         assert _state(dry.table._frames[1]) == _state(table._frames[1])
+
+
+def test_a_copy_of_the_dry_runs_motion_holds_the_present_not_the_history():
+    """The checker copies the motion model at every `if` (both branches start from one state): a copy
+    that carried every move since the start made a file of many `if`s quadratic."""
+    motion = SimMotion(station())
+    t = 0.0
+    for i in range(300):
+        t = motion.command(t, _move((i % 2) * 3 * ARCSEC)) + 60.0
+    c = motion.copy()
+    f = c.table._frames[1]
+    assert len(f.seg_t) <= 8 and len(f.osc_t) <= 2 and len(f.mv_t) <= 2
+
+
+@settings(max_examples=80, deadline=None)
+@given(before=moves, after=moves)
+def test_a_copy_plans_what_the_original_plans(before, after):
+    """Commands on a copy of the dry run's motion model, and the same on a deep copy of it (the slow
+    path the copy replaces), plan the same trajectory from then on and answer the same times and
+    encoders; the original is left as it was."""
+    import copy
+
+    motion = SimMotion(station())
+    t = 0.0
+    for gap, deg in before:
+        t = motion.command(t + gap, _move(deg * DEG))
+    reference, c = copy.deepcopy(motion), motion.copy()
+    untouched = _state(motion.table._frames[1])
+    for gap, deg in after:
+        t += gap
+        assert c.command(t, _move(deg * DEG)) == reference.command(t, _move(deg * DEG))
+        assert c.position(t + gap / 2) == reference.position(t + gap / 2)
+        t += gap / 2
+    for fc, fr in zip(c.table._frames, reference.table._frames):
+        assert (fc.target, fc.t_arrive, fc.t_inpos) == (fr.target, fr.t_arrive, fr.t_inpos)
+        ts = np.linspace(t, t + 30.0, 61)
+        assert all(np.array_equal(a, b) for a, b in zip(fc.eval_many(ts, True), fr.eval_many(ts, True)))
+    assert _state(motion.table._frames[1]) == untouched
