@@ -1,7 +1,8 @@
 """The documentation of a diagnostic code, from docs/checking.md (one entry per code, `**E410 — …**`).
 
-The reference is read where the source tree has it; an installed copy without docs/ says where the
-reference lives instead of quoting it."""
+The package carries the reference as checking.md beside this module: in the repository a link to
+docs/checking.md (one text to keep true), in an installed copy the file itself, which the wheel's
+build copies from the link; a copy without it says where the reference lives instead of quoting it."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import functools
 import re
 from pathlib import Path
 
-CHECKING_MD = Path(__file__).resolve().parents[3] / "docs" / "checking.md"
+CHECKING_MD = Path(__file__).with_name("checking.md")
 CODE = re.compile(r"\b[EW]\d{3}\b")
 _ENTRY = re.compile(r"^\*\*([EW]\d{3})(?:[^*]*)\*\*")
 
