@@ -19,6 +19,7 @@ Its own fault commands (the control channel of `tiltlab emulate`):
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 from tiltlab.drivers.acutrol import framing as fr
@@ -377,13 +378,7 @@ class AcutrolServer(ScpiTableServer):
         self.transcript: list[tuple[str, int, str]] = []  # every message and its reply (for tests)
 
     def _reply(self, line: bytes, errors) -> bytes | None:
-        import time
-
-        f = self.emu.faults
-        while self.emu.now() < f.table_muted_until and not self._stop.is_set():
-            time.sleep(0.02)
-        if f.table_killed:
-            raise OSError("killed")
+        self._answerable()
         text = line.decode("ascii", "replace").rstrip("\r")
         if not text.strip():
             return None  # an empty line is no message

@@ -671,12 +671,16 @@ class ScpiTableServer(_LineTransport):
             if conn in self._conns:
                 self._conns.remove(conn)
 
-    def _reply(self, line: bytes, errors) -> bytes | None:
+    def _answerable(self) -> None:
+        """Waits out a muted table; a killed one drops the line (OSError), as the injected faults say."""
         f = self.emu.faults
         while self.emu.now() < f.table_muted_until and not self._stop.is_set():
             time.sleep(0.02)
         if f.table_killed:
             raise OSError("killed")
+
+    def _reply(self, line: bytes, errors) -> bytes | None:
+        self._answerable()
         text = line.decode("ascii", "replace")
         reply = self.handle_line(text, errors)
         if reply is None:

@@ -8,22 +8,8 @@ from __future__ import annotations
 import math
 import re
 
-from tiltlab.engine.lang import units as u
-
 _PARAM = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
 _RAD = re.compile(r"(?<![\w.])([-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?)\s*rad\b(?!/)")
-
-
-def value_text(value) -> str:
-    """A parameter's value as written (`60 arcsec`), or its number, text or truth value."""
-    if isinstance(value, u.Quantity):
-        if value.unit:
-            try:
-                return f"{value.to(value.unit):.6g} {value.unit}"
-            except u.UnitError:
-                pass
-        return f"{value.value:.6g}"
-    return str(value)
 
 
 def step_text(text: str, proc) -> str:
@@ -33,7 +19,7 @@ def step_text(text: str, proc) -> str:
 
     def param(m):
         p = params.get(m.group(1))
-        return m.group(0) if p is None else f"{m.group(0)} ({value_text(p.value)})"
+        return m.group(0) if p is None else f"{m.group(0)} ({p.value})"
 
     def rad(m):
         return f"{m.group(0)} ({math.degrees(float(m.group(1))):.6f}°)"

@@ -150,8 +150,12 @@ class Quantity:
         return dim_name(self.dim)
 
     def __str__(self) -> str:
+        """As written (`60 arcsec`), else in base units' number."""
         if self.unit:
-            return f"{self.to(self.unit):g} {self.unit}"
+            try:
+                return f"{self.to(self.unit):g} {self.unit}"
+            except UnitError:
+                pass
         return f"{self.value:g}"
 
 

@@ -125,12 +125,7 @@ def _loc(node):
 def expr_text(node: ir.Expr) -> str:
     """The expression back as text, for journal messages (`not table.fault`)."""
     if isinstance(node, ir.Num):
-        if node.unit:
-            try:
-                return f"{u.Quantity(node.value, node.dim, node.unit).to(node.unit):g} {node.unit}"
-            except u.UnitError:
-                pass
-        return f"{node.value:g}"
+        return str(u.Quantity(node.value, node.dim, node.unit))
     if isinstance(node, ir.Bool):
         return "true" if node.value else "false"
     if isinstance(node, ir.Str):
