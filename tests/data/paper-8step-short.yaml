@@ -1,5 +1,5 @@
 # The paper's 8-step process (procedures/paper-triaxial-8step.yaml) with short dwells, for the
-# end-to-end tests of the hardware drivers against the emulators (tests/test_emulators_e2e.py).
+# end-to-end tests of the hardware drivers against the emulators (tests/drivers/test_emulators_e2e.py).
 tiltlab: 1
 procedure: paper-triaxial-8step-short
 title: Tri-axial resolution, 8-step process, short dwells (test variant)

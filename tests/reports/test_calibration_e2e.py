@@ -5,7 +5,7 @@ noise of both (the emulators run the simulator's physics behind the protocols)."
 import json
 
 import numpy as np
-from test_emulators_e2e import Emulator, env_for, fast_station, folder, run, sim_twin
+from emulator_runs import Emulator, env_for, fast_station, folder, run, sim_twin
 
 PROCEDURE = """\
 tiltlab: 1
