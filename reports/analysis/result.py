@@ -171,6 +171,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
         },
         "samples": {"count": an.n_samples, "rate_hz": an.sample_rate, "source": an.samples_source,
                     "journal_count": (end or {}).get("samples") if end else None,
+                    "not_written": int((end or {}).get("samples_not_written") or 0) if end else None,
                     "imu_counters": run.counters},
         "measurements": [measurement_record(m) for m in an.measurements],
         "groups": [_group(g) for g in an.groups],
@@ -251,6 +252,10 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
         if an.incomplete:
             out.append(f"{len({(w['step'], w['measurement'], w['repeat']) for w in an.incomplete})} measurement(s) "
                        "were cut off and are not evaluated.")
+    lost = int((run.end or {}).get("samples_not_written") or 0)
+    if lost:  # the figures are of what is on disk: say the record is short of what was received
+        out.append(f"The run's record is NOT complete: {lost} sample(s) received were NOT written "
+                   "(the sample file refused them; see Faults).")
     out += check_lines(run.checks)
     out += [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
     out += design_lines(an)

@@ -300,7 +300,9 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
             p.append(f"<h2>Procedure file</h2><pre id=\"procedure-source\">{esc(text)}</pre>")
     s = result["samples"]
     p.append(f"<p>Samples: {s['count']} read from {esc(s['source'] or 'nowhere')}"
-             + (f" at {s['rate_hz']:.4g} Hz" if s.get("rate_hz") else "") + f". Report generated {esc(h.get('report_generated'))} "
+             + (f" at {s['rate_hz']:.4g} Hz" if s.get("rate_hz") else "") + "."
+             + (f" <strong>{s['not_written']} sample(s) received were NOT written.</strong>" if s.get("not_written") else "")
+             + f" Report generated {esc(h.get('report_generated'))} "
              f"by tiltlab {esc(h.get('report_tiltlab_version'))}; result schema {esc(result['schema'])}/{result['schema_version']}.</p>")
     p.append("</body></html>")
     return "\n".join(p)

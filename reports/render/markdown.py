@@ -225,5 +225,6 @@ def render(result: dict) -> str:
         out += ["", "## Data notes", ""] + [f"- {_md(n)}" for n in result["notes"]]
     s = result["samples"]
     out += ["", f"Samples: {s['count']} read from {s['source'] or 'nowhere'}"
-            + (f" at {s['rate_hz']:.4g} Hz" if s.get("rate_hz") else "") + ".", ""]
+            + (f" at {s['rate_hz']:.4g} Hz" if s.get("rate_hz") else "") + "."
+            + (f" {s['not_written']} sample(s) received were NOT written." if s.get("not_written") else ""), ""]
     return "\n".join(out)

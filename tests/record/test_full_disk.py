@@ -54,8 +54,11 @@ def test_a_run_that_fills_the_disk_says_exactly_what_it_kept(tmp_path, small_dis
 
     proc = write_procedure(tmp_path, "  - start imu\n  - wait 30 s\n  - home\n", name="full")
     keep = tmp_path / "kept"
-    in_small_disk(small_disk, f"{sys.executable} -m tiltlab.engine.cli.entry run {proc} --out {small_disk}/runs "
-                              f"> {tmp_path}/stdout 2> {tmp_path}/stderr; echo $? > {tmp_path}/rc", keep)
+    # the history database lives off the small disk: its writer thread would otherwise take and give
+    # back pages while the samples fill the disk, and the room left for the reports would vary by run
+    in_small_disk(small_disk, f"TILTLAB_DB={tmp_path}/history.sqlite {sys.executable} -m tiltlab.engine.cli.entry "
+                              f"run {proc} --out {small_disk}/runs > {tmp_path}/stdout 2> {tmp_path}/stderr; "
+                              f"echo $? > {tmp_path}/rc", keep)
     out, err = (tmp_path / "stdout").read_text(), (tmp_path / "stderr").read_text()
     assert (tmp_path / "rc").read_text().strip() == "1", out + err
     assert "Traceback" not in err

@@ -293,3 +293,27 @@ def test_the_live_pages_tail_is_the_same_samples_in_both_formats(tmp_path):
         assert len(tail) - i == len(rec) - j > 1000
         assert np.array_equal(np.asarray(tail.seq[i:]), np.asarray(rec.seq[j:]))
         assert np.allclose(np.asarray(tail.accel[i:]), np.asarray(rec.accel[j:]), rtol=1e-9, atol=0)
+
+
+def test_a_run_whose_disk_refused_samples_says_so_in_every_report(tmp_path):
+    """The run's own summary lists what a full disk refused; the reports, written after it when
+    space came back, say it too: a report that counts only the samples on disk reads as complete."""
+    run = make_run(tmp_path / "run", staircase(seed=3))
+    journal = run / "journal.jsonl"
+    lines = journal.read_text().splitlines()
+    end = json.loads(lines[-1])
+    assert end["event"] == "run_end"
+    end["samples_not_written"] = 200
+    journal.write_text("\n".join(lines[:-1] + [json.dumps(end)]) + "\n")
+    result = write_all(run, plots=False)
+    assert result["samples"]["not_written"] == 200
+    assert any("NOT complete" in line and "200 sample(s)" in line for line in result["summary"])
+    md = (run / "report.md").read_text()
+    assert "200 sample(s) received were NOT written" in md
+    assert "200 sample(s) received were NOT written" in (run / "report.html").read_text()
+
+
+def test_a_complete_record_reports_no_sample_as_not_written(tmp_path):
+    result = write_all(make_run(tmp_path / "run", staircase(seed=3)), plots=False)
+    assert result["samples"]["not_written"] == 0
+    assert not any("NOT complete" in line for line in result["summary"])
