@@ -614,6 +614,21 @@ class SimMotion:
                 self.table.move_to(frame, tg.value, plan.rate)
         return max(f.t_inpos for f in self.table._frames)
 
+    def rotate(self, t: float, k: int, spin) -> None:
+        """Rate mode from `t` at the segment's rate (engine/core/check/rate_check.Spin), as the table turns."""
+        self.clock.sleep_until(t)
+        self.table.rotate(FRAMES[k], spin.v1_rad_s)
+
+    def brake(self, t: float, k: int) -> float:
+        """Brakes frame k at `t`; returns when it is in position again."""
+        self.clock.sleep_until(t)
+        self.table.brake(FRAMES[k])
+        return self.table._frames[k].t_inpos
+
+    def rest_angle(self, t: float, k: int) -> float:
+        """Frame k's encoder at `t`, where the run reads the angle a rate segment left it at."""
+        return self.position(t)[k]
+
     def position(self, t: float) -> list[float]:
         """The encoders at `t` (not before the last command)."""
         self.clock.sleep_until(t)

@@ -84,6 +84,25 @@ class MovePlan:
 
 
 @frozen
+class RotationPlan:
+    """A rate segment's start (`rotate`) or end (`stop`), evaluated. The ramp is the frame's own
+    acceleration limit (max_accel) from the rate before to the new one; the segment's time at its
+    rate is `duration_s` (None: until `stop FRAME`). A `stop` is a plan of rate 0, no duration."""
+
+    frame: int  # index into FRAMES
+    rate: float  # rad/s, signed: the direction
+    from_rate: float  # rad/s: the frame's rate before (0 unless it was already rotating)
+    ramp_s: float  # |rate - from_rate| / max_accel
+    duration_s: float | None
+    angle: float  # rad: the frame's angle when its rate segment began (the interpreter's setpoint)
+    stmt: "ir.Rotate | ir.StopFrame"
+
+    @property
+    def what(self) -> str:
+        return f"rotate {FRAMES[self.frame]}" if isinstance(self.stmt, ir.Rotate) else f"stop {FRAMES[self.frame]}"
+
+
+@frozen
 class MeasureSpec:
     """One repeat of a measure, as the interpreter decided it."""
 
@@ -125,6 +144,11 @@ class Backend(Protocol):
     def step_end(self, step: ir.Step) -> Gen: ...
     def limits(self, plan: MovePlan) -> None: ...  # raises before anything is commanded
     def move(self, plan: MovePlan, wait: bool) -> Gen: ...
+    def rotation_limits(self, plan: RotationPlan) -> None: ...  # raises before the rate is commanded
+    # `rotate`: the rate commanded, the ramp waited; with a duration, the time at the rate, the brake and
+    # the rest: returns the angle the frame came to rest at (rad); without, returns None
+    def rotate(self, plan: RotationPlan) -> Gen: ...
+    def stop_rotation(self, plan: RotationPlan) -> Gen: ...  # `stop`: the brake and the rest; the rest angle
     def imu_power(self, s: ir.Stmt, on: bool) -> Gen: ...
     def no_imu(self, s: ir.Stmt, what: str) -> None: ...  # raises: sampling with the IMU stopped
     def wait(self, seconds: float) -> Gen: ...
@@ -251,6 +275,11 @@ class Interpreter:
         self.next_measurement = next_measurement
         self.step: ir.Step | None = None
         self.loops: list[tuple[str, str]] = []  # enclosing loop iterations, outermost first
+        # rate mode: frame index -> (rate in rad/s, the `rotate` that started it) while a rate segment
+        # without `for` runs; and the frames whose angle a rate segment left where the run finds it
+        # (known to the run only: an absolute move or `home` places them again), -> that statement
+        self.rotating: dict[int, tuple[float, ir.Rotate]] = {}
+        self.unplaced: dict[int, ir.Stmt] = {}
 
     # ------------------------------------------------ expressions, typed
 
@@ -312,6 +341,18 @@ class Interpreter:
             yield from self.stmt(step.stmt)
             yield from self.be.step_end(step)
         self.step = None
+        last = self.proc.steps[-1].index if self.proc.steps else 0
+        if self.rotating and (stop is None or stop >= last):
+            self.left_rotating()
+
+    def left_rotating(self) -> None:
+        """E417 at the end of the procedure: a rate segment that no `stop` ended."""
+        k, (_, s) = next(iter(self.rotating.items()))
+        e = ex.EvalError(s.loc, "E417", f"the procedure ends with the {FRAMES[k]} frame still rotating "
+                         f"(`rotate` at line {s.loc.line} has no `for` and no `stop {FRAMES[k]}` follows)",
+                         f"add `stop {FRAMES[k]}`, or give the segment a duration: `… for 10 s`")
+        if not self.be.recover(s, e):
+            raise e
 
     def block(self, stmts) -> Gen:
         for s in stmts:
@@ -340,11 +381,17 @@ class Interpreter:
     def _stmt(self, s: ir.Stmt) -> Gen:
         be = self.be
         if isinstance(s, ir.Move):
+            self.not_rotating(s, "move")
             plan = self.plan_move(s, "move")
-            yield from self.go(plan, s.wait)
+            yield from self.go(plan, s.wait, track=self.placed(s, plan.targets))
         elif isinstance(s, ir.Home):
+            self.not_rotating(s, "home")
             targets = tuple(Target(k, 0.0, False, ir.Num(0.0, u.ANGLE, s.loc)) for k in range(3))
-            yield from self.go(self._plan(targets, None, None, "home"), True)
+            yield from self.go(self._plan(targets, None, None, "home"), True, track=self.placed(s, targets))
+        elif isinstance(s, ir.Rotate):
+            yield from self.rotate(s)
+        elif isinstance(s, ir.StopFrame):
+            yield from self.stop_frame(s)
         elif isinstance(s, ir.StartImu):
             yield from be.imu_power(s, True)
             self.imu_on = True
@@ -357,6 +404,7 @@ class Interpreter:
             timeout = self.duration(s.timeout, "timeout") if s.timeout is not None else None
             yield from be.wait_until(s, timeout)
         elif isinstance(s, ir.Settle):
+            self.not_rotating(s, "settle")
             yield from be.settle(self.duration(s.duration, "settle"))
         elif isinstance(s, ir.Sample):
             d = self.duration(s.duration, "sample")
@@ -399,6 +447,8 @@ class Interpreter:
                 self.be.branch(s, "then" if ok else "else")
                 yield from self.block(s.then if ok else s.otherwise)
         elif isinstance(s, ir.Calibrate):  # engine/core/calibrate.py: positions, moves, settles, dwells
+            self.not_rotating(s, "calibrate")
+            self.need_placed(s, range(3), "calibrate")
             from tiltlab.engine.core.calibrate import (
                 calibrate,  # start-up: loads the calibration fit, for calibrate: steps only
             )
@@ -434,10 +484,12 @@ class Interpreter:
         self.be.join(s, else_state, any(abs(a - b) > 1e-12 for a, b in zip(self.pose, else_pose)))
 
     def _snapshot(self):
-        return list(self.pose), dict(self.variables), set(self.live_vars), self.imu_on, self.be.fork()
+        return (list(self.pose), dict(self.variables), set(self.live_vars), self.imu_on, dict(self.rotating),
+                dict(self.unplaced), self.be.fork())
 
     def _restore(self, snap) -> None:
-        pose, variables, live, self.imu_on, state = snap
+        pose, variables, live, self.imu_on, rotating, unplaced, state = snap
+        self.rotating, self.unplaced = dict(rotating), dict(unplaced)
         self.pose = list(pose)
         self.variables.clear()  # the same dict: the back ends' expression environments hold it
         self.variables.update(variables)
@@ -449,6 +501,83 @@ class Interpreter:
         checker's E413 at the statement; the runtime's IMU fault, as a window cannot fill)."""
         if not self.imu_on:
             self.be.no_imu(s, what)
+
+    # ------------------------------------------------ rate mode
+
+    def rotate(self, s: ir.Rotate) -> Gen:
+        """`rotate FRAME at RATE [for DURATION]`: the ramp at the frame's max_accel, then the rate; with
+        `for`, DURATION at the rate, the brake and the rest, and the frame's angle is where it stopped."""
+        k = FRAMES.index(s.frame)
+        rate, _ = self.quantity(s.rate, u.ANGULAR_RATE, f"rotate {s.frame} at")
+        if rate == 0.0:
+            raise ex.EvalError(s.rate.loc, "E403", f"rotate {s.frame} at 0 deg/s: a rate segment needs a non-zero rate",
+                               f"`stop {s.frame}` brings a rotating frame to rest")
+        duration = self.duration(s.duration, f"rotate {s.frame} for") if s.duration is not None else None
+        before = self.rotating.get(k, (0.0, s))[0]
+        g = self.station.gimbals[k]
+        angle = self.pose[k]
+        plan = RotationPlan(k, rate, before, abs(rate - before) / g.max_accel, duration, angle, s)
+        self.be.rotation_limits(plan)
+        self.slew()  # a rate segment takes up the dead band's play as a slew does
+        if duration is None:
+            self.rotating[k] = (rate, s)
+            yield from self.be.rotate(plan)
+            return
+        self.rotating.pop(k, None)
+        rest = yield from self.be.rotate(plan)
+        self.rested(k, rest, s)
+
+    def stop_frame(self, s: ir.StopFrame) -> Gen:
+        """`stop FRAME`: its rate to zero at max_accel; the statement ends with the frame at rest."""
+        k = FRAMES.index(s.frame)
+        if k not in self.rotating:
+            raise ex.EvalError(s.loc, "E417", f"stop {s.frame}: the {s.frame} frame is not rotating here",
+                               f"`stop {s.frame}` ends a `rotate {s.frame} at RATE` without `for`; "
+                               "`stop imu` stops the IMU")
+        rate, _ = self.rotating.pop(k)
+        g = self.station.gimbals[k]
+        plan = RotationPlan(k, 0.0, rate, abs(rate) / g.max_accel, None, self.pose[k], s)
+        rest = yield from self.be.stop_rotation(plan)
+        self.rested(k, rest, s)
+
+    def rested(self, k: int, angle, s: ir.Stmt) -> None:
+        """A rate segment is over: the frame's setpoint is where it came to rest (the back end's
+        angle: the run's encoders, the check's prediction), known to the run only."""
+        self.pose[k] = float(angle)
+        self.unplaced[k] = s
+
+    def not_rotating(self, s: ir.Stmt, what: str) -> None:
+        """E415: no motion but rate mode while a frame rotates (a move, home, settle, measure or
+        calibrate needs every frame in position; the model's increments need every frame's angle)."""
+        if not self.rotating:
+            return
+        k, (_, r) = next(iter(self.rotating.items()))
+        f = FRAMES[k]
+        raise ex.EvalError(s.loc, "E415", f"{what} while the {f} frame rotates (`rotate {f}` at line {r.loc.line} "
+                           "has no `for`)", f"stop it first: `stop {f}`")
+
+    def need_placed(self, s: ir.Stmt, frames, what: str) -> None:
+        """E416: a frame a rate segment left where it stopped has no angle the check can know; a step
+        from it (`by`), a measure or a calibration needs one: an absolute move first."""
+        for k in frames:
+            if k in self.unplaced:
+                f = FRAMES[k]
+                line = self.unplaced[k].loc.line
+                raise ex.EvalError(s.loc, "E416", f"{what}: the {f} frame's angle after the rate segment ending at "
+                                   f"line {line} is known to the run only",
+                                   f"place it first with an absolute move: `move {f} to 0 deg` (or `home`)")
+
+    def placed(self, s: ir.Stmt, targets) -> bool:
+        """A move's absolute targets place their frames again; a step (`by`) needs a placed frame (E416).
+        False when a frame was unplaced: the move from where the run found it is a slew for the dead
+        band's history (so that the check and the run, which know that angle differently, agree)."""
+        self.need_placed(s, [t.frame for t in targets if t.relative], "move … by")
+        was = any(t.frame in self.unplaced for t in targets)
+        for t in targets:
+            self.unplaced.pop(t.frame, None)
+        if was:
+            self.slew()
+        return not was
 
     # ------------------------------------------------ motion
 
@@ -516,6 +645,8 @@ class Interpreter:
         """Per repeat: (approach), sample before, move, settle, sample after, (back: an excursion back
         to the start pose and a third window), (return); `repeat` times."""
         self.need_imu(s, "measure")
+        self.not_rotating(s, "measure")
+        self.need_placed(s, range(3), "measure")
         dwell, settle = self.dwell_and_settle(s)
         size = self.approach_size(s)
         back = s.design == "before-after-back"
@@ -561,6 +692,7 @@ class Interpreter:
         return size
 
 
-__all__ = ["AXES", "FRAMES", "DEFAULT_BOUND_G", "DEFAULT_DWELL_S", "Backend", "Interpreter", "MeasureSpec", "MovePlan", "Target",
+__all__ = ["AXES", "FRAMES", "DEFAULT_BOUND_G", "DEFAULT_DWELL_S", "Backend", "Interpreter", "MeasureSpec", "MovePlan", "RotationPlan",
+           "Target",
            "armed_interlocks", "drain", "format_value", "nothing", "param_default", "signals_of", "uses_imu",
            "value_text"]

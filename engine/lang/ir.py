@@ -150,6 +150,27 @@ class StopImu(_Node):
 
 
 @_node
+class Rotate(_Node):
+    """`rotate inner at 10 deg/s for 30 s`: rate mode. With `for`, the frame accelerates to the rate,
+    holds it for the duration and brakes to rest; without, it keeps turning until `stop inner`."""
+
+    frame: str  # outer | middle | inner
+    rate: Expr  # an angular rate, signed: its sign is the direction
+    duration: Expr | None  # the time at the rate; None: until `stop FRAME`
+    loc: Loc
+    frame_loc: Loc | None = None
+
+
+@_node
+class StopFrame(_Node):
+    """`stop inner`: the frame's rate brought to zero; the statement ends with the frame at rest."""
+
+    frame: str
+    loc: Loc
+    frame_loc: Loc | None = None
+
+
+@_node
 class Wait(_Node):
     """`wait 5 s`."""
 
@@ -290,7 +311,7 @@ class If(_Node):
     loc: Loc
 
 
-Stmt = (Move | Home | StartImu | StopImu | Wait | WaitUntil | Settle | Sample | Measure | SetVar | Log
+Stmt = (Move | Home | StartImu | StopImu | Rotate | StopFrame | Wait | WaitUntil | Settle | Sample | Measure | SetVar | Log
         | Check | Repeat | For | If | Calibrate)
 
 

@@ -15,7 +15,7 @@ from tiltlab.engine.lang import parser as dsl
 SCHEMA_FILE = "tiltlab.schema.json"  # beside the shipped procedures
 
 _QUANTITY = r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*\S.*$"
-_STATEMENT_WORDS = ("move", "step", "home", "start imu", "stop imu", "wait", "settle", "sample", "set",
+_STATEMENT_WORDS = ("move", "step", "home", "start imu", "stop imu", "rotate", "stop", "wait", "settle", "sample", "set",
                     "log", "assert", "expect")
 
 
@@ -33,11 +33,11 @@ def procedure_schema() -> dict:
         "type": "string",
         "pattern": rf"^\s*({words})(\s|$)",
         "description": "A statement: move/step FRAME to|by ANGLE[, …] [at RATE] [nowait]; home; start imu; "
-                       "stop imu; wait T; wait until COND [timeout T]; settle T; sample T [as NAME]; "
+                       "stop imu; rotate FRAME at RATE [for T]; stop FRAME; wait T; wait until COND [timeout T]; settle T; sample T [as NAME]; "
                        "set NAME = EXPR; log \"text {expr}\"; assert COND[, \"why\"]; expect COND[, \"why\"]. "
                        "See docs/dsl.md.",
         "examples": ["move middle to 90 deg", "move inner by 2 arcsec, middle by 2 arcsec", "start imu",
-                     "wait 5 s", "wait until table.in_position timeout 30 s", "sample 60 s as before",
+                     "rotate outer at 10 deg/s for 30 s", "wait 5 s", "wait until table.in_position timeout 30 s", "sample 60 s as before",
                      "set a = 2 * $step", "log \"middle at {table.middle}\"", "assert imu.alive"],
     }
     steps_ref = {"$ref": "#/definitions/steps"}

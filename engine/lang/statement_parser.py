@@ -25,7 +25,7 @@ from tiltlab.engine.lang.expressions import FUNCTIONS
 from tiltlab.engine.lang.signals import FRAMES, SIGNALS
 from tiltlab.engine.lang.source_yaml import Span
 
-STATEMENTS = ("move", "step", "home", "start imu", "stop imu", "wait", "wait until", "settle", "sample",
+STATEMENTS = ("move", "step", "home", "start imu", "stop imu", "rotate", "stop", "wait", "wait until", "settle", "sample",
               "set", "log", "assert", "expect", "measure", "repeat", "for", "if", "calibrate")
 MAX_STATEMENT_CHARS = 10_000
 GRAMMAR = Path(__file__).with_name("procedure.lark")
@@ -247,6 +247,14 @@ class TreeBuilder:
             out.append(ir.FrameTarget(frame, expr, str(direction) == "by", loc))
         return tuple(out)
 
+    def frame(self, tok) -> str:
+        """The frame a rate statement names (`rotate inner …`, `stop inner`): E106 for any other name."""
+        frame = str(tok)
+        if frame not in FRAMES:
+            raise error(self.loc(tok), "E106", f"unknown frame {frame!r}; frames are outer, middle, inner",
+                        u.suggest(frame, FRAMES), len(frame))
+        return frame
+
     def move(self, t, loc: Loc) -> ir.Move:
         rate = None
         wait = True
@@ -277,6 +285,16 @@ class TreeBuilder:
             return ir.StartImu(loc)
         if kind == "stop_imu":
             return ir.StopImu(loc)
+        if kind == "stop_frame":
+            return ir.StopFrame(self.frame(c[1]), loc, self.loc(c[1]))
+        if kind == "rotate":
+            frame = self.frame(c[1])
+            rate = self.expr(c[3], u.ANGULAR_RATE)
+            expect_literal(rate, u.ANGULAR_RATE, f"rotate {frame} at")
+            duration = self.expr(c[5], u.TIME) if len(c) > 5 and c[5] is not None else None
+            if duration is not None:
+                expect_literal(duration, u.TIME, f"rotate {frame} for")
+            return ir.Rotate(frame, rate, duration, loc, self.loc(c[1]))
         if kind == "wait":
             d = self.expr(c[1], u.TIME)
             expect_literal(d, u.TIME, "wait")
@@ -399,7 +417,7 @@ _TOKEN_WORDS = {
     "QUANTITY": "a number", "NAME": "a name", "PARAM": "a $parameter", "SIGNAL": "a signal",
     "STRING": "a \"text\"", "ADDOP": "'+' or '-'", "MULOP": "'*' or '/'", "POW": "'^'",
     "COMPARE": "a comparison", "TO": "'to'", "BY": "'by'", "AT": "'at'", "AS": "'as'", "IN": "'in'",
-    "TIMEOUT": "'timeout'", "UNTIL": "'until'", "IMU": "'imu'", "NOWAIT": "'nowait'", "AND": "'and'",
+    "TIMEOUT": "'timeout'", "UNTIL": "'until'", "IMU": "'imu'", "NOWAIT": "'nowait'", "FOR": "'for'", "ROTATE": "'rotate'", "AND": "'and'",
     "OR": "'or'", "NOT": "'not'", "TRUE": "true", "FALSE": "false", "$END": "the end of the statement",
     "<end-of-file>": "the end of the statement",
 }
@@ -492,7 +510,8 @@ def _unknown_statement(text: str, where: Where) -> DiagnosticError:
     if head in ("measure", "calibrate", "repeat", "for", "if"):
         hint = f"'{head}' is a block: write it as a YAML mapping, `- {head}: …` (see docs/dsl.md)"
     if hint is None:
-        hint = "statements: move, step, home, start imu, stop imu, wait, settle, sample, set, log, assert, expect"
+        hint = ("statements: move, step, home, start imu, stop imu, rotate, stop, wait, settle, sample, set, log, "
+                "assert, expect")
     return error(where(pos), "E105", f"unknown statement {head!r}", hint, max(1, len(head)))
 
 

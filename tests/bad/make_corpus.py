@@ -51,7 +51,7 @@ CASES = {
     "missing-steps": (HEAD + PARAMS, "E103", 1, "tiltlab"),
     "empty-steps": (HEAD + "steps: []\n", "E108", 4, "[]"),
     "version-2": ("tiltlab: 2\nprocedure: bad\nsteps: [home]\n", "E104", 1, "2"),
-    "unknown-statement": (steps("- rotate inner to 5 deg"), "E105", 6, "rotate"),
+    "unknown-statement": (steps("- spin inner to 5 deg"), "E105", 6, "spin"),
     "misspelt-statement": (steps("- start imu", "- wiat 5 s"), "E105", 7, "wiat"),
     "block-as-string": (steps("- repeat 3"), "E105", 6, "repeat"),
     "unknown-block-key": (steps("- loop: 3", "  steps: [home]"), "E105", 6, "loop"),

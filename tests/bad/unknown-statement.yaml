@@ -4,4 +4,4 @@ procedure: bad
 station: ../../procedures/stations/paper.yaml
 params: {step: 2 arcsec, bound: 1 ug, dwell: 60 s, settle: 5 s}
 steps:
-  - rotate inner to 5 deg
+  - spin inner to 5 deg

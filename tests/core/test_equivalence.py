@@ -1,7 +1,7 @@
 """One meaning for a procedure: what `tiltlab check` predicts is what the simulated run journals.
 
-Hypothesis writes procedures (moves, measures with their options, repeats, fors, ifs, sets, waits,
-settles) for random
+Hypothesis writes procedures (moves, measures with their options, rate segments, repeats, fors, ifs,
+sets, waits, settles) for random
 simulated stations (chains, rates, accelerations, servo ringing, IMU and scan rates). Each is checked
 and run; per step the checker's commanded pose equals the journal's step_end pose (1e-9 deg), per
 measurement its expected increment equals the runtime's (1e-12 g), and its estimated duration is
@@ -75,6 +75,7 @@ frame = st.sampled_from(FRAMES)
 angle = st.sampled_from([0, 1.5, -30, 45, 90, 120, -90.25, 180])
 arcsec = st.sampled_from([1, 2, 5, -3, 10, 3600])
 seconds = st.sampled_from([0, 0.01, 0.25, 0.5, 1, 1.5])
+rates = st.sampled_from([-5, 2.5, 8])  # deg/s, within every drawn station's max_rate
 
 
 def line(text: str) -> list[str]:
@@ -96,6 +97,13 @@ def simple():
         st.builds(lambda f: line(f"move {f} to v"), frame),
         st.builds(lambda d: line(f"sample {d} s"), st.sampled_from([0.1, 0.5])),
         st.just(line("home")),
+        # rate segments, each ended by an absolute move that places the frame again
+        st.builds(lambda f, r, d, a: [f"repeat: 1", "steps:"] + block([line(f"rotate {f} at {r} deg/s for {d} s"),
+                                                                      line(f"move {f} to {a} deg")]),
+                  frame, rates, st.sampled_from([0, 0.3, 1]), angle),
+        st.builds(lambda f, r, w, a: [f"repeat: 1", "steps:"] + block([line(f"rotate {f} at {r} deg/s"), line(w),
+                                                                      line(f"stop {f}"), line(f"move {f} to {a} deg")]),
+                  frame, rates, st.sampled_from(["wait 0.5 s", "sample 0.1 s", "log \"turning\""]), angle),
         st.builds(measure, st.lists(st.tuples(frame, arcsec), min_size=1, max_size=2, unique_by=lambda t: t[0]),
                   st.sampled_from([1, 2]), st.sampled_from([0.1, 0.5]), st.sampled_from([0, 0.2]), st.booleans(),
                   st.sampled_from([None, "true", "0.5 deg"]), st.sampled_from(["before-after", "before-after-back"])),

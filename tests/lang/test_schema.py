@@ -81,7 +81,7 @@ def test_typical_mistakes_are_flagged_by_the_schema():
     bad_axis = json.loads(json.dumps(base))
     bad_axis["steps"][4]["axes"] = ["w"]
     assert validate(bad_axis, SCHEMA, SCHEMA)
-    bad_statement = dict(base, steps=["rotate inner to 5 deg"])
+    bad_statement = dict(base, steps=["spin inner to 5 deg"])
     assert validate(bad_statement, SCHEMA, SCHEMA)
     assert validate(dict(base, tiltlab=2), SCHEMA, SCHEMA)
 

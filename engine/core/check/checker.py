@@ -28,11 +28,12 @@ import numpy as np
 
 from tiltlab.engine.base import gcpause
 from tiltlab.engine.base.frozen import record
-from tiltlab.engine.core.check import hints
+from tiltlab.engine.core.check import hints, rate_check
 from tiltlab.engine.core.interpreter import (
     Interpreter,
     MeasureSpec,
     MovePlan,
+    RotationPlan,
     armed_interlocks,
     drain,
     nothing,
@@ -220,6 +221,8 @@ class TrapezoidMotion:
     def __init__(self, station):
         self.station = station
         self.busy = [0.0, 0.0, 0.0]  # when each frame is in position again
+        self.spins: dict = {}  # frame -> its rate segment (rate_check.Spin)
+        self.rests: dict = {}  # frame -> the angle its last rate segment came to rest at (rad)
 
     def command(self, t: float, plan: MovePlan) -> float:
         """Commands `plan` at `t`; returns when every frame is in position."""
@@ -228,9 +231,25 @@ class TrapezoidMotion:
             self.busy[k] = t + self.station.gimbals[k].move_time(delta[k], plan.rate)
         return max(self.busy)
 
+    def rotate(self, t: float, k: int, spin) -> None:
+        """Rate mode from `t` (engine/core/check/rate_check.Spin): the frame is never in position."""
+        self.spins[k] = spin
+        self.busy[k] = t
+
+    def brake(self, t: float, k: int) -> float:
+        """Brakes frame k at `t`; returns when it is at rest (its ramp down at max_accel)."""
+        spin = self.spins.pop(k)
+        self.rests[k] = spin.rest(t)
+        self.busy[k] = t + abs(spin.at(t)[1]) / self.station.gimbals[k].max_accel
+        return self.busy[k]
+
+    def rest_angle(self, t: float, k: int) -> float:
+        return self.rests[k]
+
     def copy(self) -> "TrapezoidMotion":
         other = TrapezoidMotion(self.station)
         other.busy = list(self.busy)
+        other.spins, other.rests = dict(self.spins), dict(self.rests)
         return other
 
 
@@ -243,9 +262,11 @@ class _Clock:
     set_by: list = field(default_factory=lambda: [None, None, None])  # (step, text) that last moved each frame
     motion: object = None
     step_scan: float = 0.0  # the scan a step began on
+    spins: dict = field(default_factory=dict)  # frame -> its rate segment (rate_check.Spin)
 
     def copy(self) -> "_Clock":
-        return _Clock(self.t, self.moving_until, list(self.set_by), self.motion.copy(), self.step_scan)
+        return _Clock(self.t, self.moving_until, list(self.set_by), self.motion.copy(), self.step_scan,
+                      dict(self.spins))
 
 
 class _Checker:
@@ -343,8 +364,8 @@ class _Checker:
         pose, c = self.interp.pose, self.clock
         if attr in FRAMES:
             return pose[FRAMES.index(attr)]
-        if attr == "in_position":
-            return c.t >= c.moving_until  # on the estimated clock, so `wait until` can find the moment
+        if attr == "in_position":  # on the estimated clock, so `wait until` can find the moment
+            return c.t >= c.moving_until and not self.interp.rotating
         if attr == "t":
             return c.t
         if attr == "alive":
@@ -532,6 +553,17 @@ class _Checker:
                 while c.t - t_cmd < 0.5 and not at_setpoint(c.motion.position(c.t), plan.new, tol):
                     self.next_scan()
         return nothing()
+
+    def rotation_limits(self, plan: RotationPlan) -> None:
+        rate_check.limits(self, plan)  # E403 rate, E414 travel
+
+    def rotate(self, plan: RotationPlan):
+        return rate_check.rotate(self, plan)
+        yield  # pragma: no cover - makes this a generator
+
+    def stop_rotation(self, plan: RotationPlan):
+        return rate_check.stop(self, plan)
+        yield  # pragma: no cover - makes this a generator
 
     def imu_power(self, s: ir.Stmt, on: bool):
         if on and self.interp.imu_on:

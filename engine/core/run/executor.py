@@ -36,6 +36,7 @@ from tiltlab.engine.core.interpreter import (
     Interpreter,
     MeasureSpec,
     MovePlan,
+    RotationPlan,
     armed_interlocks,
     nothing,
     signals_of,
@@ -69,7 +70,8 @@ class Image:
     """The process image: the inputs of one scan, latched at its start. Mutated in place every scan."""
 
     __slots__ = ("t", "scan", "outer", "middle", "inner", "fault", "fault_reason", "in_position", "moving",
-                 "enabled", "ax", "ay", "az", "temp", "alive", "dropped", "samples", "last_t", "imu_on")
+                 "enabled", "ax", "ay", "az", "temp", "alive", "dropped", "samples", "last_t", "imu_on",
+                 "frames_in_position")
 
     def __init__(self) -> None:
         self.t = 0.0
@@ -78,6 +80,7 @@ class Image:
         self.fault = False
         self.fault_reason = ""
         self.in_position = True
+        self.frames_in_position = (True, True, True)  # per frame, in FRAMES' order (rate mode waits on one)
         self.moving = False
         self.enabled = False
         self.ax = self.ay = self.az = math.nan
@@ -452,7 +455,8 @@ class Executor:
         pos = st.positions
         # plain floats and bools: the compiled conditions compare them without numpy scalars
         img.outer, img.middle, img.inner = float(pos["outer"]), float(pos["middle"]), float(pos["inner"])
-        img.in_position = all(st.in_position.values())
+        img.frames_in_position = tuple(bool(st.in_position[f]) for f in FRAMES)
+        img.in_position = all(img.frames_in_position)
         img.fault = bool(st.fault)
         img.fault_reason = st.fault_reason
         img.moving = bool(st.moving)
@@ -583,6 +587,10 @@ class Executor:
             self.table.move_to(args["frame"], math.radians(args["angle_deg"]), _rate(args))
         elif cmd == "move_by":
             self.table.move_by(args["frame"], math.radians(args["delta_deg"]), _rate(args))
+        elif cmd == "rotate":
+            self.table.rotate(args["frame"], math.radians(args["rate_deg_s"]))
+        elif cmd == "brake":
+            self.table.brake(args["frame"])
         elif cmd == "enable":
             self.table.enable()
         elif cmd == "stop":
@@ -1080,6 +1088,51 @@ class Executor:
         yield NextScan()
         if wait:
             yield self._motion_complete(np.array(plan.old), plan.what, plan.rate)
+
+    def rotation_limits(self, plan: RotationPlan) -> None:
+        # the table refuses a rate beyond its limit (a fault); a timed segment longer than max_duration
+        # is refused here, before it starts (as a move)
+        if plan.duration_s is not None:
+            self._within_limit(plan.ramp_s + plan.duration_s, f"step {self.step_index}: {plan.what}")
+
+    def rotate(self, plan: RotationPlan):
+        """The rate on this scan's outputs, then the ramp at max_accel; with a duration, the time at the
+        rate and the brake: returns the encoder angle the frame came to rest at."""
+        t_cmd = self.img.t
+        self._out("rotate", {"frame": FRAMES[plan.frame], "rate_deg_s": math.degrees(plan.rate)})
+        yield NextScan()
+        yield At(t_cmd + plan.ramp_s + (plan.duration_s or 0.0), plan.what)
+        if plan.duration_s is None:
+            return None
+        return (yield from self._brake(plan))
+
+    def stop_rotation(self, plan: RotationPlan):
+        return (yield from self._brake(plan))
+
+    def _brake(self, plan: RotationPlan):
+        """The frame's rate to zero; until it is in position (seen out of it, or given 0.5 s, as after a
+        move); its encoder then is where the segment left it."""
+        k = plan.frame
+        frame = FRAMES[k]
+        t_cmd = self.img.t
+        self._out("brake", {"frame": frame})
+        yield NextScan()
+        seen = [False]
+
+        def at_rest(img: Image) -> bool:
+            if not img.frames_in_position[k]:
+                seen[0] = True
+                return False
+            return seen[0] or img.t - t_cmd >= 0.5
+
+        g = self.station.gimbals[k]
+        timeout = 2 * max(abs(plan.rate), abs(plan.from_rate)) / g.max_accel + 30.0
+        w = Until(at_rest, t_cmd + timeout, f"{plan.what}: at rest")
+        yield w
+        if w.timed_out:
+            raise RunStop(FAULTED, "timeout", f"{plan.what}: the {frame} frame did not come to rest "
+                                              f"within {timeout:g} s of its brake")
+        return float(self.img.pose()[k])
 
     def imu_power(self, s: ir.Stmt, on: bool):
         self._out("imu_start" if on else "imu_stop", {})
