@@ -48,6 +48,7 @@ from tiltlab.drivers.modbus_table import (
     FRAME_HOLD,
     FRAME_MOVE_BY,
     FRAME_MOVE_TO,
+    FRAME_RATE,
     FRAME_STOP,
     GLOBAL_CLEAR,
     GLOBAL_DISABLE,
@@ -226,7 +227,9 @@ class ModbusTableServer:
         put(m.fault_code, [1 if st.fault else 0])
         put(m.fault_text, text_to_regs(st.fault_reason if st.fault else "", FAULT_TEXT_REGISTERS))
 
-    def _written(self, regs: list[int], start: int, address: int, values: list[int]) -> None:
+    def _written(self, regs: list[int], start: int, address: int, values: list[int]) -> bool:
+        """Carries out a write; False when the controller refuses a value (exception 3, illegal data
+        value): a rate-mode command whose rate is 0 or not a number."""
         m = self.map
         regs[address - start: address - start + len(values)] = values
         touched = range(address, address + len(values))
@@ -240,14 +243,19 @@ class ModbusTableServer:
                 continue
             cmd = regs[f["command"] - start]
             sp = m.regs_to_float(regs[f["setpoint"] - start: f["setpoint"] - start + 2])
-            rate = m.regs_to_float(regs[f["rate"] - start: f["rate"] - start + 2])
-            rate = rate * DEG if rate > 0 else None
+            signed = m.regs_to_float(regs[f["rate"] - start: f["rate"] - start + 2])
+            rate = signed * DEG if signed > 0 else None
             if cmd == FRAME_MOVE_TO:
                 t.move_to(name, sp * DEG, rate)
             elif cmd == FRAME_MOVE_BY:
                 t.move_by(name, sp * DEG, rate)
             elif cmd in (FRAME_STOP, FRAME_HOLD):
-                t.stop() if cmd == FRAME_STOP else t.hold()  # the sim brakes all frames together
+                t.brake(name)  # this frame only: to rest at its max_accel, held there
+            elif cmd == FRAME_RATE:
+                if signed == 0.0 or not math.isfinite(signed):
+                    return False  # a rate mode with no rate: stop is command 3
+                t.rotate(name, signed * DEG)  # beyond max_rate or disabled: the fault bit, as for a move
+        return True
 
     async def _action(self, function_code, start_address, address, count, registers, set_values):
         from pymodbus.constants import ExcCodes  # start-up: Modbus emulator only
@@ -263,8 +271,8 @@ class ModbusTableServer:
         with self.emu.lock:
             if set_values is None:
                 self._refresh(registers, start_address)
-            else:
-                self._written(registers, start_address, address, list(set_values))
+            elif not self._written(registers, start_address, address, list(set_values)):
+                return ExcCodes.ILLEGAL_VALUE
             late = self.emu.take_delay()
         if late > 0:
             await asyncio.sleep(late)  # carried out at once, answered late
@@ -524,6 +532,8 @@ class ScpiTableServer(_LineTransport):
         self.axes = axes or {"outer": 1, "middle": 2, "inner": 3}
         self._by_number = {v: k for k, v in self.axes.items()}
         self._rate: dict[str, float | None] = {k: None for k in FRAMES}
+        self._mode: dict[str, str] = dict.fromkeys(FRAMES, "P")  # P position | R rate, per axis
+        self._rate_demand: dict[str, float] = dict.fromkeys(FRAMES, 0.0)  # deg/s, in rate mode
         self._listener: _TcpListener | None = None
         self._pty = None
         self._stop = threading.Event()
@@ -596,13 +606,44 @@ class ScpiTableServer(_LineTransport):
                 return '"' + (st.fault_reason.replace('"', "'") if st.fault else "") + '"'
             if query:
                 raise _ScpiError(-113, f"unknown query {header}")
-            if header == ":M:P":
-                self._axis(_need(args, 1)[0])
+            if header in (":M:P", ":M:R"):
+                a = _need(args, 1)[0]
+                frame = self._axis(a)
+                mode = header[-1]
+                if mode == "P" and self._mode[frame] == "R" and self._rate_demand[frame] != 0.0:
+                    raise _ScpiError(-221, f"axis {a}: leaving rate mode with a rate demand of "
+                                           f"{self._rate_demand[frame]:g} deg/s (:D:R {a},0 first)")
+                if mode != self._mode[frame]:
+                    t.brake(frame)  # a change of mode starts from rest (position: the demand is where it stops)
+                    self._rate_demand[frame] = 0.0
+                self._mode[frame] = mode
+                return None
+            if header == ":D:R":
+                a, value = _need(args, 2)
+                frame = self._axis(a)
+                rate = _number(value)
+                if rate == 0.0:  # a zero rate demand is taken in any mode: it moves nothing
+                    self._rate_demand[frame] = 0.0
+                    if self._mode[frame] == "R":
+                        t.brake(frame)
+                    return None
+                if self._mode[frame] != "R":
+                    raise _ScpiError(-221, f"axis {a}: a rate demand in position mode (:M:R {a} first)")
+                if t.fault:
+                    raise _ScpiError(-221, f"axis {a}: the controller is faulted ({t.fault_reason})")
+                if not t.enabled:
+                    raise _ScpiError(-221, f"axis {a}: interlock open (drive disabled)")
+                if not self.emu.station.gimbal(frame).rate_allowed(abs(rate) * DEG):
+                    raise _ScpiError(-222, f"axis {a}: rate {rate} deg/s is beyond the frame's max_rate")
+                self._rate_demand[frame] = rate
+                t.rotate(frame, rate * DEG)
                 return None
             if header in (":D:P", ":D:I"):
                 a, value = _need(args, 2)
                 frame = self._axis(a)
                 deg = _number(value)
+                if self._mode[frame] == "R":
+                    raise _ScpiError(-221, f"axis {a}: a position demand in rate mode (:M:P {a} first)")
                 if t.fault:
                     raise _ScpiError(-221, f"axis {a}: the controller is faulted ({t.fault_reason})")
                 if not t.enabled:
@@ -624,6 +665,9 @@ class ScpiTableServer(_LineTransport):
                 return None
             if header in (":I:C", ":I:O", ":A", ":H", ":C:F"):
                 {":I:C": t.enable, ":I:O": t.disable, ":A": t.stop, ":H": t.hold, ":C:F": t.clear_fault}[header]()
+                if header in (":I:O", ":A", ":H"):  # every axis brakes and holds in position mode
+                    self._mode = dict.fromkeys(FRAMES, "P")
+                    self._rate_demand = dict.fromkeys(FRAMES, 0.0)
                 return None
         raise _ScpiError(-113, f"unknown command {header}")
 

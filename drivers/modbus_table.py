@@ -24,8 +24,10 @@ Station settings (`table:` section; docs/stations.md, "Hardware drivers", has th
           inner:  {setpoint: 30, rate: 32, command: 34, position: 36, status: 38}
 
 All registers are holding registers (function codes 3, 6, 16). Setpoint, rate and position are
-float32 in degrees and deg/s (rate 0 = the frame's max_rate); per-frame commands are 1 move to the
-setpoint, 2 move by the setpoint, 3 stop, 4 hold. The driver writes a frame's setpoint, rate and
+float32 in degrees and deg/s (for a move, rate 0 = the frame's max_rate); per-frame commands are 1
+move to the setpoint, 2 move by the setpoint, 3 stop (the frame brakes to rest at its max_accel), 4
+hold, 5 rate mode (the frame turns at the rate register's value, signed, until another command; a
+rate of 0 or beyond max_rate is refused). The driver writes a frame's setpoint, rate and
 command in one request when they are contiguous, so a move is one round trip, and reads only mapped
 registers: one request per run of consecutive mapped registers holding the status fields (four with
 the default map); the fault code and text only when a fault bit (global or any frame's) is set.
@@ -58,7 +60,7 @@ ENV_PORT = "TILTLAB_TABLE_PORT"
 DEG = math.pi / 180.0
 
 GLOBAL_ENABLE, GLOBAL_DISABLE, GLOBAL_STOP, GLOBAL_HOLD, GLOBAL_CLEAR = 1, 2, 3, 4, 5
-FRAME_MOVE_TO, FRAME_MOVE_BY, FRAME_STOP, FRAME_HOLD = 1, 2, 3, 4
+FRAME_MOVE_TO, FRAME_MOVE_BY, FRAME_STOP, FRAME_HOLD, FRAME_RATE = 1, 2, 3, 4, 5
 FAULT_TEXT_REGISTERS = 16
 BIT_NAMES = ("enabled", "in_position", "fault", "moving")
 FRAME_FIELDS = ("setpoint", "rate", "command", "position", "status")
@@ -400,6 +402,28 @@ class ModbusTable:
             self._write(what, f["setpoint"], sp)
             self._write(what, f["rate"], rt)
             self._write(what, f["command"], [cmd], repeatable)
+
+    def rotate(self, frame: str, rate: float) -> None:
+        """Rate mode: the rate register (signed deg/s) and command 5. Safe to send twice (the same
+        demand); the frame's setpoint is unknown from here on."""
+        if frame not in self.map.frames:
+            raise ValueError(f"unknown frame {frame!r}")
+        f = self.map.frames[frame]
+        self._setpoint_deg[frame] = None
+        rt = self.map.float_to_regs(rate / DEG)
+        what = f"rotate {frame} at {rate / DEG:.6f} deg/s"
+        if f["command"] == f["rate"] + 2:
+            self._write(what, f["rate"], rt + [FRAME_RATE])
+        else:
+            self._write(what, f["rate"], rt)
+            self._write(what, f["command"], [FRAME_RATE])
+
+    def brake(self, frame: str) -> None:
+        """The frame's stop command (3): it brakes to rest where it is."""
+        if frame not in self.map.frames:
+            raise ValueError(f"unknown frame {frame!r}")
+        self._setpoint_deg[frame] = None
+        self._write(f"brake {frame}", self.map.frames[frame]["command"], [FRAME_STOP])
 
     def status(self) -> TableStatus:
         m = self.map

@@ -14,6 +14,8 @@ Station settings (`table:` section; the templates are documented in docs/station
         move_to: ":D:P {axis},{deg:.7f}"
         move_by: ":D:I {axis},{deg:.7f}"
         rate: ":L:R {axis},{rate:.6f}"     # 0 = the frame's max_rate
+        mode_rate: ":M:R {axis}"            # rate mode (`rotate`)
+        rate_demand: ":D:R {axis},{rate:.6f}"  # deg/s, signed; 0 brakes the axis to rest
         position: ":R:P? {axis}"            # reply: degrees
         status: ":R:S? {axis}"              # reply: an integer of status bits
         interlock: ":R:I?"                  # reply: 1 closed (ok), 0 open
@@ -58,6 +60,8 @@ DEFAULT_COMMANDS = {
     "move_to": ":D:P {axis},{deg:.7f}",
     "move_by": ":D:I {axis},{deg:.7f}",
     "rate": ":L:R {axis},{rate:.6f}",
+    "mode_rate": ":M:R {axis}",
+    "rate_demand": ":D:R {axis},{rate:.6f}",
     "position": ":R:P? {axis}",
     "status": ":R:S? {axis}",
     "interlock": ":R:I?",
@@ -70,7 +74,8 @@ DEFAULT_COMMANDS = {
     "error": ":SYST:ERR?",
 }
 FIELDS = {k: {"axis"} for k in DEFAULT_COMMANDS}
-FIELDS.update(move_to={"axis", "deg"}, move_by={"axis", "deg"}, rate={"axis", "rate"}, interlock=set(),
+FIELDS.update(move_to={"axis", "deg"}, move_by={"axis", "deg"}, rate={"axis", "rate"},
+              rate_demand={"axis", "rate"}, interlock=set(),
               fault_reason=set(), clear_fault=set(), error=set())
 BIT_NAMES = ("enabled", "in_position", "fault", "moving")
 
@@ -395,6 +400,19 @@ class ScpiTable:
             return
         self._set([rate_cmd, self._cmd("mode_position", axis=a), self._cmd("move_by", axis=a, deg=value / DEG)],
                   repeatable=False)
+
+    def rotate(self, frame: str, rate: float) -> None:
+        """Rate mode, then the rate demand (deg/s, signed); both safe to send twice."""
+        a = self._axis(frame)
+        self._setpoint_deg[frame] = None
+        self._set([self._cmd("mode_rate", axis=a), self._cmd("rate_demand", axis=a, rate=rate / DEG)])
+
+    def brake(self, frame: str) -> None:
+        """The rate demand to zero: the axis brakes to rest and holds there (still in rate mode; the
+        next move puts it in position mode)."""
+        a = self._axis(frame)
+        self._setpoint_deg[frame] = None
+        self._set([self._cmd("rate_demand", axis=a, rate=0.0)])
 
     def _forget_setpoints(self) -> None:
         self._setpoint_deg = dict.fromkeys(FRAMES)

@@ -332,6 +332,14 @@ class AcutrolTable:
         self._exchange(";".join(cmds + [f":Demand:Rate {a},{rate / DEG:.6f}"]))
         self._mode[frame] = self._rate_mode()
 
+    def brake(self, frame: str) -> None:
+        """The rate demand to zero: the rate-zero hold. The axis stays in its rate mode (Rate, on
+        act2000 RRate) and its rate profile completes at rest; the next move takes it to Position mode
+        (`_to_position_mode`: the rate is zero already, the axis at rest, then :Mode:Position)."""
+        a = self._ax(frame)
+        self._setpoint_deg[frame] = None
+        self._exchange(f":Demand:Rate {a},0")
+
     def status(self) -> TableStatus:
         axes = [str(self.config.axes[f]) for f in FRAMES]
         if self.dialect == "acl3000":
@@ -382,7 +390,9 @@ class AcutrolTable:
     def _safe_message(self) -> str:
         axes = [str(self.config.axes[f]) for f in FRAMES]
         if self.dialect == "acl3000":
-            return self._chain(":Mode:Off", axes)
+            # the rate demands to zero first: the controller refuses to leave a rate mode with a rate
+            # demanded (an axis turning in a rate segment), and a zero demand is taken in any mode
+            return self._chain(":Demand:Rate", [f"{a},0" for a in axes]) + ";" + self._chain(":Mode:Off", axes)
         return self._chain(":Demand:Rate", [f"{a},0" for a in axes]) + ";:" + self._chain("Mode:RRate", axes)
 
     def stop(self) -> None:

@@ -273,3 +273,21 @@ def test_a_refusal_is_not_link_lost():
         table.close()
     finally:
         server.stop()
+
+
+def test_a_rate_segment_ends_in_the_rate_zero_hold_and_the_safe_state_stops_a_turning_axis(rig):
+    emu, server, table = rig
+    table.connect()
+    table.enable()
+    table.rotate("inner", -4 * DEG)
+    assert wait_for(lambda: abs(emu.table.rate()[2] + 4 * DEG) < 1e-6)
+    table.brake("inner")
+    assert wait_for(lambda: table.status().in_position["inner"])
+    assert abs(emu.table.rate()[2]) < 1e-4 and server.controller.axes[3].rate_demand_deg == 0.0  # ringing only
+    table.move_to("inner", 0.0)  # from the rate-zero hold back to Position mode
+    assert wait_for(lambda: table.status().in_position["inner"])
+    table.rotate("outer", 5 * DEG)
+    assert wait_for(lambda: abs(emu.table.rate()[0] - 5 * DEG) < 1e-6)
+    table.stop()  # the safe state while the axis turns: its rate demand is brought to zero first
+    assert wait_for(emu.table.at_rest)
+    assert not table.status().fault and not server.controller.errors

@@ -376,3 +376,28 @@ def test_a_dropped_link_refuses_new_connections_for_its_time(rig):
         table.status()
     time.sleep(1.6)
     assert not table.status().fault  # after S seconds it accepts again
+
+
+def test_rate_mode_is_command_5_and_its_end_the_frame_stop(rig):
+    emu, server, table = rig
+    table.connect()
+    table.enable()
+    table.rotate("middle", -5 * math.pi / 180)
+    assert wait_for(lambda: abs(emu.table.rate()[1] + 5 * math.pi / 180) < 1e-6)
+    assert emu.table.rate()[0] == 0.0  # the other frames are left alone
+    table.brake("middle")
+    assert wait_for(lambda: table.status().in_position["middle"])
+    assert abs(emu.table.rate()[1]) < 1e-4  # the servo's ringing inside the in-position window only
+    table.move_to("middle", 0.0)
+    assert wait_for(lambda: table.status().in_position["middle"])
+
+
+def test_a_rate_mode_command_without_a_rate_is_refused(rig):
+    emu, server, table = rig
+    table.connect()
+    table.enable()
+    with pytest.raises(DriverFault, match="refused"):
+        table.rotate("inner", 0.0)
+    table.rotate("inner", 1000 * math.pi / 180)  # beyond max_rate: the fault bit, as for a move
+    assert wait_for(lambda: table.status().fault)
+    assert table.status().fault_reason.startswith("rotate inner at 1000")  # the 32-character fault text

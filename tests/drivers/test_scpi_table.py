@@ -168,3 +168,35 @@ def test_a_step_from_an_unknown_setpoint_waits_for_its_late_reply(rig):
     assert not st.fault and table.late_replies == 1
     assert abs((emu.table.setpoints()["middle"] - before) / ARCSEC - 10) < 1e-3  # once, not twice
 
+
+
+def test_rate_mode_and_its_end(rig):
+    emu, server, table = rig
+    table.connect()
+    table.enable()
+    table.rotate("middle", -5 * math.pi / 180)
+    assert wait_for(lambda: abs(emu.table.rate()[1] + 5 * math.pi / 180) < 1e-6)
+    assert not table.status().in_position["middle"]
+    table.brake("middle")
+    assert wait_for(lambda: table.status().in_position["middle"])
+    assert abs(emu.table.rate()[1]) < 1e-4  # the servo's ringing inside the in-position window only
+    table.move_to("middle", 0.0)  # :M:P takes the axis back to position mode
+    assert wait_for(lambda: table.status().in_position["middle"])
+    assert abs(table.status().positions["middle"]) < 1 * ARCSEC
+
+
+def test_the_emulator_refuses_what_the_axis_mode_does_not_take(rig):
+    emu, server, table = rig
+    table.connect()
+    table.enable()
+    with pytest.raises(DriverFault, match=r"':D:R 1,3.000000' failed: -221,.*position mode"):
+        table._set([":D:R 1,3.000000"])
+    table.rotate("outer", 3 * math.pi / 180)
+    with pytest.raises(DriverFault, match=r"':D:P 1,10.0000000' failed: -221,.*rate mode"):
+        table._set([":D:P 1,10.0000000"])
+    with pytest.raises(DriverFault, match=r"':M:P 1' failed: -221,.*rate demand of 3"):
+        table._set([":M:P 1"])
+    with pytest.raises(DriverFault, match=r"-222,.*max_rate"):
+        table.rotate("outer", 500 * math.pi / 180)
+    table.stop()
+    assert wait_for(emu.table.at_rest)
