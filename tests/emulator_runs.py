@@ -33,6 +33,30 @@ steps:
   - wait 0.5 s
 """
 
+RATE_PROCEDURE = """\
+tiltlab: 1
+procedure: hw-rate
+title: moves of every frame, 2-arcsec steps, a timed and an open rate segment over real links
+station: {station}
+params: {{step: 2 arcsec, bound: 1 ug, dwell: 0.4 s, settle: 0.3 s}}
+interlocks: ["not table.fault"]
+steps:
+  - start imu
+  - move outer to 10 deg
+  - move inner to 5 deg
+  - move middle to 90 deg
+  - measure: step inner by $step, middle by $step
+    axes: [x, y]
+  - rotate outer at 30 deg/s for 1 s
+  - move outer to 0 deg
+  - rotate inner at -20 deg/s
+  - sample 0.5 s
+  - stop inner
+  - move inner to 0 deg
+  - move middle to 0 deg
+  - stop imu
+"""
+
 
 def fast_station(tmp_path, name):
     # Ringing that dies out within 0.3 s rather than 0.5 s after each move: the sim twin has the same

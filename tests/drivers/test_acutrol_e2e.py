@@ -21,7 +21,7 @@ TILTLAB = [sys.executable, "-m", "tiltlab.engine.cli.entry"]
 PROCEDURE = """\
 tiltlab: 1
 procedure: acutrol-e2e
-title: moves of every frame and 2-arcsec steps on an ACUTROL controller
+title: moves of every frame, 2-arcsec steps and rate segments on an ACUTROL controller
 station: {station}
 params: {{step: 2 arcsec, bound: 1 ug, dwell: 0.4 s, settle: 0.3 s}}
 interlocks: ["not table.fault"]
@@ -34,8 +34,28 @@ steps:
   - move middle to 90 deg
   - measure: step inner by $step, middle by $step
     axes: [x, y]
+  - rotate outer at 30 deg/s for 1 s
+  - move outer to 0 deg
+  - rotate inner at -20 deg/s
+  - sample 0.5 s
+  - stop inner
+  - move inner to 0 deg
   - move middle to 0 deg
   - wait 0.5 s
+  - stop imu
+"""
+
+TURNING = """\
+tiltlab: 1
+procedure: acutrol-turning
+title: a rate segment that an interlock cuts short
+station: {station}
+interlocks: ["not table.fault"]
+steps:
+  - start imu
+  - rotate outer at 30 deg/s
+  - wait 20 s
+  - stop outer
   - stop imu
 """
 
@@ -84,9 +104,9 @@ def _station(tmp_path, dialect):
     return path
 
 
-def _run(tmp_path, station, emu, background=False):
+def _run(tmp_path, station, emu, background=False, text=PROCEDURE):
     proc = tmp_path / "acutrol-e2e.yaml"
-    proc.write_text(PROCEDURE.format(station=station))
+    proc.write_text(text.format(station=station))
     env = dict(os.environ, TILTLAB_REPORT_PLOTS="0", TILTLAB_IMU_PORT=emu.addr["imu"],
                TILTLAB_TABLE_PORT=emu.addr["table-acutrol"])
     p = subprocess.Popen(TILTLAB + ["run", str(proc), "--station", str(station), "--out", str(tmp_path / "runs"),
@@ -120,6 +140,15 @@ def test_a_procedure_runs_end_to_end(tmp_path, dialect, transport):
     _, result = _result(tmp_path)
     assert result["status"] == "completed", result["reason"]
     assert len(result["measurements"]) == 1
+    run_dir, _ = _result(tmp_path)
+    ev = [json.loads(x) for x in (run_dir / "journal.jsonl").read_text().splitlines()]
+    sent = [(e["command"], {k: round(v, 9) if isinstance(v, float) else v for k, v in e["args"].items()})
+            for e in ev if e["event"] == "command" and e["command"] in ("rotate", "brake")]
+    assert sent == [("rotate", {"frame": "outer", "rate_deg_s": 30.0}), ("brake", {"frame": "outer"}),
+                    ("rotate", {"frame": "inner", "rate_deg_s": -20.0}), ("brake", {"frame": "inner"})]
+    # the timed segment: 30 deg/s for 1 s plus its ramps at 720 deg/s^2, from 0 deg
+    rested = next(e["pose_deg"] for e in ev if e["event"] == "step_end" and e["step"] == 8)
+    assert abs(rested["outer"] - 30 * (1 + 30 / 720)) < 0.5, rested
 
 
 def test_an_interlock_that_opens_mid_run_faults_naming_it(tmp_path):
@@ -143,5 +172,35 @@ def test_an_interlock_that_opens_mid_run_faults_naming_it(tmp_path):
     assert re.search(r"middle axis \(2\): .*INTLK1", result["reason"]), result["reason"]
     safe = [json.loads(x) for x in (run_dir / "journal.jsonl").read_text().splitlines()
             if '"safe_state"' in x]
+    assert len(safe) == 1 and safe[0]["ok"] is True, safe
+    assert "moving=0" in after, after
+
+
+def test_an_interlock_that_opens_mid_segment_brings_the_turning_axis_to_rest(tmp_path):
+    """The safe state during a rate segment: every rate demand to zero before Mode Off, so the turning
+    outer axis stops although another axis's interlock opened."""
+    station = _station(tmp_path, "acl3000")
+    emu = Emulator("table-acutrol", "imu", "--port", 0, "--imu-port", 0, "--station", station)
+    try:
+        p = _run(tmp_path, station, emu, background=True, text=TURNING)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end and p.poll() is None:
+            m = re.search(r"outer=(\S+)", emu.send("status"))
+            if m and float(m.group(1)) > 60:  # two seconds into the segment
+                emu.send("interlock open 2")
+                break
+            time.sleep(0.05)
+        out, err = p.communicate(timeout=60)
+        time.sleep(0.3)
+        after = emu.send("status")
+    finally:
+        emu.stop()
+    assert p.returncode != 0, out + err
+    run_dir, result = _result(tmp_path)
+    assert result["status"] == "faulted"
+    fault = [json.loads(x) for x in (run_dir / "journal.jsonl").read_text().splitlines() if '"fault"' in x]
+    assert [e["step"] for e in fault if e["event"] == "fault"] == [3], fault  # mid-segment: the wait
+    assert re.search(r"middle axis \(2\): .*INTLK1", result["reason"]), result["reason"]
+    safe = [json.loads(x) for x in (run_dir / "journal.jsonl").read_text().splitlines() if '"safe_state"' in x]
     assert len(safe) == 1 and safe[0]["ok"] is True, safe
     assert "moving=0" in after, after

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from emulator_runs import (
     FAULT_PROCEDURE,
+    RATE_PROCEDURE,
     SHORT_8STEP,
     Emulator,
     env_for,
@@ -401,3 +402,34 @@ def test_a_table_link_that_never_comes_back_is_given_up_after_the_bound(tmp_path
     from tiltlab.reports.analysis.samples import read
 
     assert read(run_dir / "samples.rec")["t_s"][-1] >= safe["t"] - 0.2  # recorded through the tries
+
+
+@pytest.mark.parametrize("setup", ["sim", "modbus", "scpi"])
+def test_rate_segments_run_end_to_end(tmp_path, setup):
+    """A timed and an open rate segment among moves and a 2-arcsec measure, on the sim drivers and over
+    Modbus TCP and SCPI: each segment's brake leaves the frame where the ramps and the rate put it."""
+    name = "lab-scpi" if setup == "scpi" else "lab-modbus"
+    station = fast_station(tmp_path, name)
+    if setup == "sim":
+        station = sim_twin(station)
+    proc = tmp_path / "rate.yaml"
+    proc.write_text(RATE_PROCEDURE.format(station=station))
+    emu = None
+    if setup != "sim":
+        emu = Emulator(f"table-{setup}", "imu", "--port", 0, "--imu-port", 0, "--station", station)
+    try:
+        code, run_dir, output = run(proc, station, tmp_path / "runs", env_for(emu) if emu else None,
+                                    realtime=setup != "sim")
+    finally:
+        if emu is not None:
+            emu.stop()
+    assert code == 0, output
+    result = json.loads((run_dir / "result.json").read_text())
+    assert result["status"] == "completed", result["reason"]
+    ev = journal(run_dir)
+    sent = [e["command"] for e in ev if e.get("event") == "command" and e["command"] in ("rotate", "brake")]
+    assert sent == ["rotate", "brake", "rotate", "brake"]
+    ends = {e["step"]: e["pose_deg"] for e in ev if e.get("event") == "step_end"}
+    assert abs(ends[6]["outer"] - (10 + 30 * (1 + 30 / 720))) < 0.5, ends[6]  # 1 s at 30 deg/s and the ramps
+    assert ends[10]["inner"] < 5 - 20 * 0.5  # turned back past the start during its 0.5 s sample
+    assert all(abs(v) < 1e-3 for v in ends[12].values()), ends[12]
