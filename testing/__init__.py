@@ -218,6 +218,11 @@ class Procedure:
             else:
                 c = checker._Checker(proc, self.station, 0.01, 3.0, stop=first - 1)
                 c.run()
+                if c.interp.rotating:  # a range starts with every frame at rest (docs/testing.md)
+                    k, (_, s) = next(iter(c.interp.rotating.items()))
+                    raise ValueError(f"step {first} begins with the {FRAMES[k]} frame turning (the `rotate` without "
+                                     f"`for` at line {s.loc.line}): start the range at that rotate's step, or put "
+                                     "the segment and its stop in one step")
                 self._before[key] = (tuple(c.interp.pose), dict(c.interp.variables), c.interp.imu_on)
         return self._before[key]
 

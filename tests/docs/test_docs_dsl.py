@@ -12,7 +12,8 @@ CHECKING_MD = (REPO / "docs" / "checking.md").read_text(encoding="utf-8")
 SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "lang/statement_parser.py", "core/interpreter.py",
                                          "core/check/checker.py", "lang/expressions.py", "lang/source_yaml.py",
                                          "model/station.py", "model/noise_section.py", "lang/calibrate_block.py",
-                                         "core/check/calibrate_check.py", "model/calibration_positions.py")]
+                                         "core/check/calibrate_check.py", "model/calibration_positions.py",
+                                         "core/check/rate_check.py")]
 SOURCES.append(REPO / "drivers" / "calibrated_imu.py")
 
 
