@@ -399,6 +399,7 @@ def prepare_resume(run_dir, *, force=False, reports=True):
         # the run's --param values, applied again to the folder's copy (engine/lang/param_override.py)
         proc = param_override.apply(load_procedure(run_dir / "procedure.yaml"), starts[0].get("params_given") or {})
         station = load_run_station(run_dir)
+        turning_at_resume(run_dir, proc, station, point.step)
         t_samples = last_sample_time(samples_path(run_dir)) or 0.0
         # the resumed segment's clock starts after everything already recorded, on a whole second
         t_offset = float(math.ceil(max(t_last, t_samples)) + 1)
@@ -409,6 +410,25 @@ def prepare_resume(run_dir, *, force=False, reports=True):
     except BaseException:
         journal.close()
         raise
+
+
+def turning_at_resume(run_dir, proc, station, step: int) -> None:
+    """E507: a run that stopped inside a rate segment (a `rotate` without `for` before the resume
+    point, its `stop` after it) is not resumed: the safe state brought the frame to rest, and the
+    steps after the point would run as if it still turned. Nothing is written or moved."""
+    if step < 1:
+        return
+    c = checker._Checker(proc, station, 0.01, 3.0, stop=step)
+    c.run()
+    if c.interp.rotating:
+        k, (_, s) = next(iter(c.interp.rotating.items()))
+        frame = ("outer", "middle", "inner")[k]
+        raise DiagnosticError(Diagnostic.at(
+            Loc(str(Path(run_dir) / "procedure.yaml"), s.loc.line, s.loc.column), "error", "E507",
+            f"the run stopped inside a rate segment: step {step + 1}, where it would resume, begins with the "
+            f"{frame} frame turning (this `rotate` has no `for`), but the safe state brought it to rest",
+            "start a new run; a procedure whose open segment and its stop are one step (a `repeat: 1` "
+            "block) resumes at that step"))
 
 
 def run_resume(plan: ResumePlan, *, realtime=False, pace=None, observer=None, operator=None, reports=True,

@@ -135,3 +135,18 @@ def test_an_interlock_that_trips_mid_segment_brings_the_rate_to_zero(tmp_path):
     p = table.true_pose()[0]
     clock.advance(10.0)
     assert table.true_pose()[0] == pytest.approx(p, abs=1e-5)  # held, not turning on
+
+
+def test_a_run_that_stopped_inside_an_open_segment_is_not_resumed(tmp_path):
+    from tiltlab.engine.lang.diagnostics import DiagnosticError
+
+    proc = write_procedure(tmp_path, "  - start imu\n  - rotate outer at 15 deg/s\n  - wait 5 s\n  - stop outer\n",
+                           interlocks='["not table.fault", "clock.t < 2 s"]')
+    result, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "faulted" and result.last_completed_step == 2
+    with pytest.raises(DiagnosticError) as e:
+        session.prepare_resume(result.run_dir)
+    d = e.value.diagnostics[0]
+    assert (d.code, d.line, d.column) == ("E507", 9, 5)
+    assert "step 3, where it would resume, begins with the outer frame turning" in d.message
+    assert events(result.run_dir)[-1]["event"] == "run_end"  # nothing written
