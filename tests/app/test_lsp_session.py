@@ -81,7 +81,8 @@ def test_hover_on_a_diagnostic_shows_its_code_documentation(session):
 def test_completion_of_statements_frames_params_units_and_measure_options(tmp_path, session):
     client, _, _, _ = session
     lines = [*LINES[:STEP7 + 2], "  - ", "  - move ", "  - move inner by $", "  - move inner by 2 ",
-             "  - wait 3 ", "  - measure: step inner by $step", "    axes: [", "    ", "    design: "]
+             "  - wait 3 ", "  - measure: step inner by $step", "    axes: [", "    ", "    design: ",
+             "  - rotate ", "  - rotate inner at 5 ", "  - rotate inner at 5 deg/s for 3 ", "  - stop "]
     doc = client.open(tmp_path / "typing.yaml", TEXT)  # a file that parses, then the typing goes on
     client.diagnostics(doc)
     client.change(doc, "\n".join(lines) + "\n", 2)  # that does not parse: the names come from the last parse
@@ -99,6 +100,11 @@ def test_completion_of_statements_frames_params_units_and_measure_options(tmp_pa
     assert got(6) == ["x", "y", "z"]
     assert {"axes:", "dwell:", "repeat:", "design:", "approach:"} <= set(got(7)) and "measure:" not in got(7)
     assert got(8) == ["before-after", "before-after-back"]
+    assert {"rotate", "stop"} <= set(got(0))
+    assert got(9) == ["outer", "middle", "inner"]
+    assert got(10) == ["deg/s", "rad/s", "arcmin/s", "arcsec/s"]
+    assert got(11) == ["s", "ms", "us", "min", "h"]
+    assert got(12) == ["outer", "middle", "inner", "imu"]
 
 
 def test_definition_from_a_parameter_and_from_station(session):

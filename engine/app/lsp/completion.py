@@ -19,8 +19,8 @@ from tiltlab.engine.lang.parser import (
 )
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS
 
-STATEMENTS = ("move", "home", "start imu", "stop imu", "wait", "wait until", "settle", "sample", "set", "log",
-              "assert", "expect")
+STATEMENTS = ("move", "home", "start imu", "stop imu", "rotate", "stop", "wait", "wait until", "settle", "sample",
+              "set", "log", "assert", "expect")
 STEP_KEYS = ("measure:", *(f"{k}:" for k in BLOCK_KEYS), "calibrate:")
 RATE_UNITS = ("deg/s", "rad/s", "arcmin/s", "arcsec/s")
 
@@ -47,8 +47,11 @@ def complete(a: Analysis, pos: lsp.Position) -> list[lsp.CompletionItem]:
         return [_item(d, lsp.CompletionItemKind.EnumMember, "measure design") for d in DESIGNS]
     if re.search(r"approach:\s*\w*$", before):
         return [_item(v, lsp.CompletionItemKind.Value, "approach") for v in ("true", "false")]
-    if re.search(r"\b(?:move|step)\s+\w*$", before) or re.search(r"\b(?:move|step)\b.*,\s*\w*$", before):
+    if re.search(r"\b(?:move|step|rotate)\s+\w*$", before) or re.search(r"\b(?:move|step)\b.*,\s*\w*$", before):
         return [_item(f, lsp.CompletionItemKind.EnumMember, "table frame") for f in FRAMES]
+    if re.search(r"\bstop\s+\w*$", before):  # a frame's rate segment, or the IMU
+        return ([_item(f, lsp.CompletionItemKind.EnumMember, "table frame") for f in FRAMES]
+                + [_item("imu", lsp.CompletionItemKind.Keyword, "the IMU")])
     if re.fullmatch(r"\s*-\s+[\"']?\w*", before):
         return ([_item(s, lsp.CompletionItemKind.Keyword, "statement") for s in STATEMENTS]
                 + [_item(k, lsp.CompletionItemKind.Property, "step block") for k in STEP_KEYS])
@@ -89,7 +92,7 @@ def _expected_dim(before: str):
         return u.ANGLE
     if re.search(r"\bat\s*$", before):
         return u.ANGULAR_RATE
-    if re.search(r"\b(?:wait|settle|timeout)\s*$", before):
+    if re.search(r"\b(?:wait|settle|timeout|sample|for)\s*$", before):
         return u.TIME
     m = re.search(r"(\w+):\s*$", before)
     if m:
