@@ -214,3 +214,21 @@ def test_the_rate_mode_turns_at_the_demanded_rate(link):
         assert time.monotonic() < t_end, "the axis did not reach its rate demand"
         time.sleep(0.05)
     link.ok(":Demand:Rate 1,0")
+
+
+@motion
+def test_the_safe_state_message_stops_an_axis_turning_in_rate_mode(link):
+    """docs/stations.md's stop (safe state): the rate demands to zero and the mode change in one
+    message, taken while an axis turns; the mode change alone is not."""
+    _close(link, 1)
+    rate_mode = "Rate" if link.dialect == "acl3000" else "RRate"
+    link.ok(f":Mode:{rate_mode} 1;:Demand:Rate 1,5")
+    if link.dialect == "acl3000":
+        refused(link, ":Mode:Off 1;Off 2;Off 3")
+        link.ok(":Demand:Rate 1,0;Rate 2,0;Rate 3,0;:Mode:Off 1;Off 2;Off 3")
+    else:
+        link.ok(":Demand:Rate 1,0;Rate 2,0;Rate 3,0;:Mode:RRate 1;RRate 2;RRate 3")
+    t_end = time.monotonic() + 10
+    while abs(float(link.ok(_read(link.dialect, "Rate", 1)))) > 1e-3:
+        assert time.monotonic() < t_end, "the axis did not come to rest"
+        time.sleep(0.05)
