@@ -517,10 +517,11 @@ class Interpreter:
         g = self.station.gimbals[k]
         angle = self.pose[k]
         plan = RotationPlan(k, rate, before, abs(rate - before) / g.max_accel, duration, angle, s)
+        if duration is None:  # turning from here on, even if refused below: its `stop` is no second error
+            self.rotating[k] = (rate, s)
         self.be.rotation_limits(plan)
         self.slew()  # a rate segment takes up the dead band's play as a slew does
         if duration is None:
-            self.rotating[k] = (rate, s)
             yield from self.be.rotate(plan)
             return
         self.rotating.pop(k, None)

@@ -49,6 +49,11 @@ def test_a_rate_above_max_rate_and_a_zero_rate_are_e403(paper):
     assert "max_rate 20 deg/s" in r.diagnostics[0].message
 
 
+def test_a_refused_open_segment_is_one_error_not_a_second_at_its_stop(paper):
+    r = check("  - rotate outer at -30 deg/s\n  - wait 1 s\n  - stop outer\n  - move outer to 0 deg\n", paper)
+    assert errors(r) == [("E403", 5)]
+
+
 def test_a_rate_segment_beyond_a_limited_travel_is_e414(tmp_path):
     st = load_station(station_variant(tmp_path, "limited", {
         "middle: {axis: x, travel: continuous": "middle: {axis: x, travel: [-90 deg, 90 deg]"}))

@@ -102,11 +102,12 @@ def rotate(ck, plan: RotationPlan):
 def stop(ck, plan: RotationPlan):
     """`stop FRAME`: E414 if the segment comes to rest beyond travel; the brake; the rest angle."""
     spin = ck.clock.spins.get(plan.frame)
-    if spin is not None:
-        try:
-            travel_check(ck, plan, spin.rest(ck.clock.t), plan.stmt.loc)
-        except ex.EvalError as e:
-            ck.add_error(e)  # noted; the walk goes on from where the frame stops
+    if spin is None:  # its `rotate` was refused (E403, told there): nothing turns, nothing to brake
+        return plan.angle
+    try:
+        travel_check(ck, plan, spin.rest(ck.clock.t), plan.stmt.loc)
+    except ex.EvalError as e:
+        ck.add_error(e)  # noted; the walk goes on from where the frame stops
     return brake(ck, plan)
 
 
