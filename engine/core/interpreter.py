@@ -480,8 +480,17 @@ class Interpreter:
         self._restore(before)
         yield from self.block(s.otherwise)
         else_pose, else_state = list(self.pose), self.be.fork()
+        else_rotating, else_unplaced = dict(self.rotating), dict(self.unplaced)
         self._restore(after_then)
         self.be.join(s, else_state, any(abs(a - b) > 1e-12 for a, b in zip(self.pose, else_pose)))
+        # a frame either branch left where a rate segment stopped it stays unplaced after the `if`
+        self.unplaced = {**else_unplaced, **self.unplaced}
+        if set(else_rotating) != set(self.rotating):
+            k = next(iter(set(else_rotating) ^ set(self.rotating)))
+            self.rotating = {**else_rotating, **self.rotating}
+            raise ex.EvalError(s.loc, "E417", f"the {FRAMES[k]} frame turns after this `if` in one branch only: "
+                               "whether a rate segment runs on would depend on a live signal",
+                               f"start and stop the segment within each branch, or outside the `if`")
 
     def _snapshot(self):
         return (list(self.pose), dict(self.variables), set(self.live_vars), self.imu_on, dict(self.rotating),

@@ -84,6 +84,17 @@ def test_stop_of_a_frame_that_is_not_rotating_and_a_segment_never_stopped(paper)
     assert errors(r) == [("E417", 5), ("E417", 6)]
 
 
+def test_rate_state_after_an_if_on_a_live_signal(paper):
+    # a segment left open in one branch only: E417 at the `if`; a frame one branch left unplaced
+    # stays so after it (E416 at the measure)
+    r = check("  - start imu\n  - if: imu.x > 0 g\n    then:\n      - wait 1 s\n    else:\n"
+              "      - rotate inner at 3 deg/s\n  - move outer to 0 deg\n", paper)
+    assert ("E417", 6) in errors(r)
+    r = check("  - start imu\n  - if: imu.x > 0 g\n    then:\n      - wait 1 s\n    else:\n"
+              "      - rotate middle at 3 deg/s for 1 s\n  - measure: step inner by $step\n    axes: [x]\n", paper)
+    assert errors(r) == [("E416", 11)]
+
+
 def test_a_negative_duration_is_e119(paper):
     r = check("  - rotate outer at 5 deg/s for -1 s\n", paper)
     d = r.diagnostics[0]

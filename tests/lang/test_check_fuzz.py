@@ -22,7 +22,7 @@ PIECES = ["move", "step", "inner", "middle", "outer", " to ", " by ", "deg", "ar
           "repeat: 3", "steps:", "measure:", "axes: [x]", "if:", "then:", "for: a in [1 deg]", "-", "  ", "\n",
           "(", ")", "[", "]", "{", "}", ",", ":", "'", '"', "#", "*", "/", "^", "1e308", "0", "-1", "wait until",
           "timeout", "table.inner", "imu.x", "clock.t", "and", "or", "not", "\t", "\x00", "é", "1/0", ".inf",
-          "9" * 400, "repeat: 99999999999", "\u202e"]
+          "9" * 400, "repeat: 99999999999", "\u202e", "rotate ", "stop ", " at ", "deg/s", " for "]
 
 
 def check_text(text: str, name: str = "fuzz.yaml") -> None:
