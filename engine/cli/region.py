@@ -168,6 +168,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
     from tiltlab.engine.model import gimbal as model
     from tiltlab.engine.model import region
     from tiltlab.engine.model.station import load_station
+    from tiltlab.reports.render import region_plot
 
     station = load_station(station_path)
     _warn_driver_sections(station)
@@ -217,7 +218,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
     if plot_path is not None:
         rmap = region.region_map(geom, pose, mv, axes, bound, mf, grid)
         try:
-            region.plot_region_map(rmap, plot_path, station=station.name, paper=model.is_paper_chain(geom), pose=pose,
+            region_plot.plot_region_map(rmap, plot_path, station=station.name, paper=model.is_paper_chain(geom), pose=pose,
                                    move=move, travel={f: station.gimbal(f).travel for f in mf})
         except OSError as e:
             raise click.ClickException(f"cannot write the plot {plot_path}: {e.strerror or e}") from None

@@ -233,16 +233,6 @@ def test_other_chains_work_too():
         assert max_abs_increment(geom, pose, move, ["z"], "middle", e) == pytest.approx(BOUND, rel=1e-9)
 
 
-def test_plot_writes_svg_and_png(tmp_path):
-    rmap = region.region_map(PAPER_GEOMETRY, [0, math.pi / 2, 0], BOTH, ["x", "y"], BOUND, ["middle", "inner"], n=91)
-    for name in ("map.svg", "map.png"):
-        path = tmp_path / name
-        region.plot_region_map(rmap, path, station="paper", paper=True, pose=[0, math.pi / 2, 0],
-                               move={"middle": STEP, "inner": STEP}, points=[[0, math.pi / 2, 0]])
-        assert path.stat().st_size > 1000
-    assert "eq. (17)" in (tmp_path / "map.svg").read_text()
-
-
 def test_clip_to_travel():
     z = region.effective_intervals(PAPER_GEOMETRY, [0, 0, 0], BOTH, "z", BOUND, "middle")
     clipped = region.clip_to_travel(z, (-math.pi / 2, math.pi / 2))

@@ -334,7 +334,8 @@ def test_reports_and_region_maps_never_import_pyplot(tmp_path):
     code = (
         "import sys\n"
         "from tiltlab.reports.render.write import write_all\n"
-        "from tiltlab.engine.model.region import plot_region_map, region_map\n"
+        "from tiltlab.engine.model.region import region_map\n"
+        "from tiltlab.reports.render.region_plot import plot_region_map\n"
         "from tiltlab.engine.model.station import load_station\n"
         "import numpy as np\n"
         f"write_all({str(run_dir)!r}, plots=True)\n"
