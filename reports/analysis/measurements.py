@@ -54,7 +54,7 @@ from tiltlab.engine.model.window_samples import (
     expected_samples,
 )
 from tiltlab.engine.record.measurement import PlannedMeasurement
-from tiltlab.reports.analysis import timeindex
+from tiltlab.reports.analysis import timeindex, window_blocks
 from tiltlab.reports.analysis.allan import analyse_windows
 from tiltlab.reports.analysis.journal import Run, read_run
 from tiltlab.reports.analysis.resident import release_rows
@@ -230,7 +230,8 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
     reference, one window at a time (tests/stats_reference.py `window_stats_reference`), up to float64
     rounding (tests/reports/test_window_batch.py). Each chunk's pages of a memory-mapped samples.bin
     are given back when it is done (reports/analysis/resident.py), so the peak memory is that of a
-    chunk, not of the file.
+    chunk, not of the file. A window longer than window_blocks.LONG_ROWS is not stacked: it is read in
+    blocks of its rows (reports/analysis/window_blocks.py), so no window's length sets the peak either.
     """
     spans = [(float(a), float(b)) for a, b in spans]
     k = len(spans)
@@ -266,6 +267,10 @@ def window_stats_many(samples: Samples, spans, rate: float | None) -> list[Windo
                     missing = expected_samples((t1_us - t0_us) / 1e6, rate) if rate else 0
                     out[j] = WindowStats(t0, t1, 0, missing if (rate or missing) else None, missing, dict(empty),
                                          dict(empty), {a: 0 for a in AXES}, dict(empty))
+                continue
+            if n > window_blocks.LONG_ROWS:  # read in blocks, not stacked whole: flat memory for any length
+                for j, i in zip(sel[these].tolist(), i0[these].tolist()):
+                    _long(samples, spans, j, i, n, rate, total, out)
                 continue
             per = max(1, BATCH_ELEMENTS // (3 * n))
             for b0 in range(0, these.size, per):
@@ -319,12 +324,35 @@ def _batch(samples: Samples, spans, idx, starts, n: int, rate, total: int, out: 
     use_ar = np.nan_to_num(ar_sems, nan=0.0) > np.nan_to_num(sems, nan=0.0)
     sems = np.where(use_ar, ar_sems, sems).reshape(w, 3)
     blocks = np.where(use_ar, np.maximum(1, np.round(n / np.maximum(n_eff, 1.0))).astype(int), blocks).reshape(w, 3)
+    _store(samples, spans, idx, starts, n, rate, total, out, means, sems, blocks, slopes, denom, inner,
+           Q[:, 0], Q[:, -1])
+
+
+def _long(samples: Samples, spans, wi: int, i: int, n: int, rate, total: int, out: list) -> None:
+    """Window `wi` of n samples starting at row i, longer than window_blocks.LONG_ROWS: read in blocks
+    (reports/analysis/window_blocks.py) instead of stacked whole, into out[wi] as `_batch` would."""
+    t, seq, accel = (np.asarray(a) for a in (samples.t, samples.seq, samples.accel))  # plain views
+    r = window_blocks.long_window(t, seq, accel, i, n)
+    sems, blocks = r["sems"], r["blocks"]
+    use_ar = np.nan_to_num(r["ar_sems"], nan=0.0) > np.nan_to_num(sems, nan=0.0)
+    sems = np.where(use_ar, r["ar_sems"], sems)
+    blocks = np.where(use_ar, np.maximum(1, np.round(n / np.maximum(r["n_eff"], 1.0))).astype(int), blocks)
+    _store(samples, spans, np.array([wi]), np.array([i]), n, rate, total, out, r["means"][None], sems[None],
+           blocks[None], r["slopes"][None], np.array([r["denom"]]), np.array([r["inner"]]),
+           np.array([r["q_first"]]), np.array([r["q_last"]]))
+
+
+def _store(samples: Samples, spans, idx, starts, n: int, rate, total: int, out: list, means, sems, blocks, slopes,
+           denom, inner, q_first, q_last) -> None:
+    """The WindowStats of windows `idx` (n samples each, from rows `starts`) from their reductions
+    (w, 3) and (w,), into out[idx]."""
+    t, seq = np.asarray(samples.t), np.asarray(samples.seq)
     sems_l, blocks_l, means_l, slopes_l = sems.tolist(), blocks.tolist(), means.tolist(), slopes.tolist()
     for j, (wi, i) in enumerate(zip(idx.tolist(), starts.tolist())):
         t0, t1 = spans[wi]
         t0_us, t1_us = int(round(t0 * 1e6)), int(round(t1 * 1e6))
         missing = int(inner[j]) + edge_losses(
-            int(Q[j, 0]), int(Q[j, -1]), int(round(float(t[i]) * 1e6)), int(round(float(t[i + n - 1]) * 1e6)),
+            int(q_first[j]), int(q_last[j]), int(round(float(t[i]) * 1e6)), int(round(float(t[i + n - 1]) * 1e6)),
             int(seq[i - 1]) if i > 0 else None, int(seq[i + n]) if i + n < total else None, t0_us, t1_us, rate)
         expected_n = n + missing if (rate or missing) else None
         good = denom[j] > 0

@@ -144,6 +144,31 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
             break
         z = z[:, 0::2] + z[:, 1::2]
     S, Q, C, ends = (np.array(a) for a in zip(*sums))  # (d, R) each
+    return sems_from_level_sums(S, Q, C, ends, ns, n, lambda k, row: _flat(levels[k][row]), min_blocks)
+
+
+def _flat(z: np.ndarray) -> bool:
+    return bool(z.max() == z.min())
+
+
+def level_lengths(n: int, min_blocks: int = 8) -> list[int]:
+    """The number of block sums at each blocking level `window_sems` takes of n samples: n >> k, down
+    to the last level that keeps at least max(2, min_blocks) of them (level 0 always)."""
+    out = [n]
+    while (out[-1] >> 1) >= max(2, min_blocks):
+        out.append(out[-1] >> 1)
+    return out
+
+
+def sems_from_level_sums(S, Q, C, ends, ns, n: int, flat, min_blocks: int = 8
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`window_sems`' estimates from the sums of each blocking level's block sums z of the centred
+    rows: S = Σz, Q = Σz², C = Σz_i z_{i+1}, ends = z_0 + z_{m−1} (each (d, R)), ns the levels' lengths,
+    n the samples per row; flat(k, row): whether level k's block sums of that row are all equal. The
+    sums may come from the whole rows at once (window_sems) or from blocks of them read one after the
+    other (reports/analysis/window_blocks.py, a window too long to hold)."""
+    R = S.shape[1]
+    nan = np.full(R, np.nan)
     M = np.array(ns, dtype=np.float64)[:, None]
     inv = 1.0 / (M * 4.0 ** np.arange(len(ns))[:, None])  # 1/(m·B²), B = 2^k samples per block
     mu = S / M
@@ -157,11 +182,10 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
     cand = np.empty(V.shape, dtype=bool)
     cand[0] = V[0] <= 1e-9 * Q[0] * inv[0]
     for k in np.flatnonzero(cand[0]).tolist():
-        tie[0, k] = levels[0][k].max() == levels[0][k].min()
+        tie[0, k] = flat(0, k)
     cand[1:] = V[1:] <= 1e-6 * np.where(tie[0], 0.0, V[0])
     for lev, row in zip(*np.nonzero(cand[1:])):
-        zl = levels[lev + 1][row]
-        tie[lev + 1, row] = zl.max() == zl.min()
+        tie[lev + 1, row] = flat(int(lev) + 1, int(row))
     if tie.any():
         V = np.where(tie, 0.0, V)
         G = np.where(tie, 0.0, G)
