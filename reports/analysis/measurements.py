@@ -864,17 +864,27 @@ def smoothed_series(samples: Samples, m: MeasurementResult, axis: str, tau_s: fl
     window means. τ defaults to 1/20 of the sampling window (at least 5 samples), long enough to show the
     step through the noise and short against the window so the step stays visible.
     """
+    sl, tau_s, alpha, k = smoothing_of(samples, m, tau_s, margin_s)
+    t = np.asarray(samples.t[sl], dtype=np.float64)
+    x = np.asarray(samples.accel[sl, AXES.index(axis)], dtype=np.float64)
+    s0 = float(x[:k].mean()) if x.shape[0] else None
+    return t, x, exponential_smoothing(x, alpha, s0=s0), tau_s
+
+
+def smoothing_of(samples: Samples, m: MeasurementResult, tau_s: float | None = None, margin_s: float = 0.0
+                 ) -> tuple[slice, float, float, int]:
+    """(rows, τ, α, k) of `smoothed_series`: the measurement's span as rows of the samples, the
+    smoothing's time constant and factor, and the first k samples whose mean starts it — shared with
+    the figures, which read the span in blocks (reports/render/series_stream.py)."""
     t0 = (m.t_start or 0.0) - margin_s
     t1 = (m.t_end or 0.0) + margin_s
     sl = samples.window(t0, t1)
-    t = np.asarray(samples.t[sl], dtype=np.float64)
-    x = np.asarray(samples.accel[sl, AXES.index(axis)], dtype=np.float64)
+    n = sl.stop - sl.start
     rate = samples.rate() or 1.0
     if tau_s is None:
         w = m.before.t1 - m.before.t0 if m.before else 1.0
         tau_s = max(w / 20.0, 5.0 / rate)
     alpha = 1.0 - math.exp(-1.0 / (rate * tau_s))
     # Start from the mean of the first τ, not from one noisy sample, so the curve has no start-up tail.
-    k = max(1, min(x.shape[0], int(round(tau_s * rate))))
-    s0 = float(x[:k].mean()) if x.shape[0] else None
-    return t, x, exponential_smoothing(x, alpha, s0=s0), tau_s
+    k = max(1, min(n, int(round(tau_s * rate))))
+    return sl, tau_s, alpha, k

@@ -89,6 +89,56 @@ def exponential_smoothing(x: np.ndarray, alpha: float, s0: float | None = None) 
     return out
 
 
+class SmoothingStream:
+    """`exponential_smoothing` of a series fed in pieces of any lengths, one after the other: the
+    same numbers, bit for bit (tests/reports/test_series_stream.py). A piece is cut at the chunk
+    boundaries exponential_smoothing uses for the whole series (multiples of L from its start, L from
+    its length n), and the cumulative sum of a chunk cut by a piece goes on from where the piece before
+    left it: numpy's cumsum adds in order, so starting it from that value adds the same numbers in the
+    same order. A figure reads a long series in blocks this way (reports/render/series_stream.py)."""
+
+    def __init__(self, n: int, alpha: float, s0: float | None = None):
+        if not 0.0 < alpha <= 1.0:
+            raise ValueError(f"smoothing factor must be in (0, 1], got {alpha}")
+        self.n, self.alpha, self.s0, self.at = int(n), float(alpha), s0, 0
+        self.prev = None if s0 is None else float(s0)
+        if alpha < 1.0:
+            self.w = 1.0 - alpha
+            self.lw = -math.log(self.w)
+            self.L = int(max(1, min(max(self.n, 1), math.floor(40.0 / self.lw))))
+        self.acc = 0.0  # the cumulative sum of the current chunk so far
+
+    def feed(self, x: np.ndarray) -> np.ndarray:
+        """The smoothed values of the next len(x) samples."""
+        x = np.asarray(x, dtype=np.float64)
+        out = np.empty(x.shape[0])
+        if x.shape[0] == 0:
+            return out
+        if self.prev is None:
+            self.prev = float(x[0])
+        if self.alpha == 1.0:
+            out[:] = x
+            self.at += x.shape[0]
+            return out
+        pos = 0
+        while pos < x.shape[0]:
+            c = self.at % self.L  # where in its chunk this sample is
+            m = min(x.shape[0] - pos, self.L - c, self.n - self.at if self.n > self.at else x.shape[0] - pos)
+            j = np.arange(c, c + m, dtype=np.float64)
+            seg = x[pos : pos + m] * np.exp(j * self.lw)
+            if c:
+                acc = np.cumsum(np.concatenate(([self.acc], seg)))[1:]
+            else:
+                acc = np.cumsum(seg)
+            self.acc = float(acc[-1])
+            out[pos : pos + m] = np.exp(-(j + 1.0) * self.lw) * (self.prev + acc * self.alpha / self.w)
+            pos += m
+            self.at += m
+            if self.at % self.L == 0 or self.at == self.n:
+                self.prev = float(out[pos - 1])
+        return out
+
+
 def moving_average(x: np.ndarray, width: int) -> np.ndarray:
     """Centred moving average of `width` samples (shrinking at the ends), via a cumulative sum."""
     x = np.asarray(x, dtype=np.float64)

@@ -33,3 +33,76 @@ def envelope(t, x, columns: int) -> tuple[np.ndarray, np.ndarray]:
     picks = np.concatenate([[0, n - 1], base + blocks.argmin(axis=1), base + blocks.argmax(axis=1)])
     idx = np.unique(np.minimum(picks, n - 1))  # sorted: each block's two extremes in time order
     return t[idx], x[idx]
+
+
+
+class EnvelopeStream:
+    """`envelope(t, x, columns)` of a series of n samples fed in pieces of any lengths, one after the
+    other (`feed`, then `result`): the same samples picked (tests/reports/test_series_stream.py). The
+    blocks are those of the whole series (b samples each from its start, b from n); a block cut by a
+    piece keeps the first sample of its lowest and of its highest value so far, as argmin and argmax
+    do over the whole block. The last block is not padded: its padding repeats its own last sample,
+    which can never be an extreme's first occurrence. (NaN, which argmin would pick, is not a sample
+    value.)"""
+
+    def __init__(self, n: int, columns: int):
+        self.n = int(n)
+        columns = max(1, int(columns))
+        self.whole = self.n <= 2 * columns
+        self.b = max(1, -(-self.n // columns))
+        self.at = 0
+        self.picks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (index, t, x) of kept samples
+        self.cur: list | None = None  # [min x, its index, its t, max x, its index, its t] of the open block
+
+    def feed(self, t, x) -> None:
+        t = np.asarray(t, dtype=float)
+        x = np.asarray(x, dtype=float)
+        m = x.shape[0]
+        if m == 0:
+            return
+        if self.whole or self.at == 0 or self.at + m == self.n:  # every sample, or the first and last
+            keep = np.arange(m) if self.whole else np.array([0] * (self.at == 0) + [m - 1] * (self.at + m == self.n))
+            if keep.size:
+                self.picks.append((self.at + keep, t[keep], x[keep]))
+            if self.whole:
+                self.at += m
+                return
+        b, pos = self.b, 0
+        while pos < m:
+            c = self.at % b
+            if c == 0 and m - pos >= b:  # whole blocks at once
+                k = (m - pos) // b
+                blocks = x[pos : pos + k * b].reshape(k, b)
+                base = pos + np.arange(k) * b
+                for arg in (blocks.argmin(axis=1), blocks.argmax(axis=1)):
+                    local = base + arg
+                    self.picks.append((self.at - pos + local, t[local], x[local]))
+                pos += k * b
+                self.at += k * b
+                continue
+            e = pos + min(m - pos, b - c)
+            lo, hi = pos + int(np.argmin(x[pos:e])), pos + int(np.argmax(x[pos:e]))
+            g = self.at - pos  # global index of local 0
+            if self.cur is None:
+                self.cur = [x[lo], g + lo, t[lo], x[hi], g + hi, t[hi]]
+            else:
+                if x[lo] < self.cur[0]:
+                    self.cur[0:3] = [x[lo], g + lo, t[lo]]
+                if x[hi] > self.cur[3]:
+                    self.cur[3:6] = [x[hi], g + hi, t[hi]]
+            self.at += e - pos
+            pos = e
+            if self.at % b == 0 or self.at == self.n:
+                v0, i0, t0, v1, i1, t1 = self.cur
+                self.picks.append((np.array([i0, i1]), np.array([t0, t1]), np.array([v0, v1])))
+                self.cur = None
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """(t, x) as `envelope` returns them for the whole series."""
+        if not self.picks:
+            return np.empty(0), np.empty(0)
+        i = np.concatenate([p[0] for p in self.picks])
+        t = np.concatenate([p[1] for p in self.picks])
+        x = np.concatenate([p[2] for p in self.picks])
+        idx, first = np.unique(i, return_index=True)  # sorted, each sample once
+        return t[first], x[first]

@@ -27,10 +27,10 @@ from tiltlab.engine.lang.signals import FRAMES
 from tiltlab.engine.lang.source_yaml import load_text
 from tiltlab.engine.model.region import region_map, wrap
 from tiltlab.engine.record import events as ev
-from tiltlab.reports.analysis.measurements import AXES, fmt_g, smoothed_series
+from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render.canvas import DPI, PAGE_IN, new_figure, png
-from tiltlab.reports.render.envelope import envelope
 from tiltlab.reports.render.figure_pool import Job, start_jobs
+from tiltlab.reports.render.series_stream import PERCENTILES, panel_series
 
 MAX_SERIES = 12  # time-series figures (repeat groups) per report, each panel drawn at a cost; the rest are in the tables
 MAX_MAPS = 4  # effective-angle maps (distinct move and axes) per report
@@ -254,16 +254,17 @@ def series_figure(samples, ms) -> str:
 def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str, columns: int) -> None:
     """One panel; `columns` is (at least) its width in pixels, what its lines are reduced to."""
     ax.set_xlabel("time from the before window [s]")
-    t, x, s, tau = smoothed_series(samples, m, axis)
-    if t.size == 0:
+    r = m.results[axis]
+    scale = 1e6  # µg relative to the before mean
+    # the span read in blocks, every line reduced as it is read (series_stream.py): every spike kept at
+    # its height (envelope.py), and no copy of a long dwell
+    p = panel_series(samples, m, axis, columns, r.before_g, scale)
+    if p.n == 0:
         ax.text(0.5, 0.5, "no samples", transform=ax.transAxes, ha="center")
         return
-    t0 = m.t_start or float(t[0])
-    r = m.results[axis]
-    ref = r.before_g if r.before_g is not None else float(np.mean(x))
-    scale = 1e6  # µg relative to the before mean
-    tb, xb = envelope(t, x, columns)  # every spike kept at its height (reports/render/envelope.py)
-    ts, sb = envelope(t, s, columns)
+    t0 = m.t_start or p.t_first
+    ref, tau = p.ref, p.tau_s
+    (tb, xb), (ts, sb) = p.raw, p.smooth
     raw_line = ax.plot(tb - t0, (xb - ref) * scale, color="0.6", lw=0.6, label="output")[0]
     ax.plot(ts - t0, (sb - ref) * scale, color="#2ca02c", lw=1.4, ls="--", label=f"primary smoothing (τ = {tau:.3g} s)")
     for w, mean, name in ((m.before, r.before_g, "before"), (m.after, r.after_g, "after")):
@@ -277,13 +278,8 @@ def _series_panel(ax, samples, m, axis, *, ylabel: bool, title_prefix: str, colu
     if ylabel:
         ax.set_ylabel(f"{axis} − before [µg]")
     # Scale to the windows' data: the settling transient between them may ring far beyond the step.
-    inwin = np.zeros(t.shape, bool)
-    for w in (m.before, m.after):
-        if w is not None:
-            inwin |= (t >= w.t0) & (t <= w.t1)
     marks = [0.0, (r.difference_g or 0) * scale, (r.expected_g or 0) * scale]
-    lo, hi, raw = series_limits(((x[inwin] if inwin.any() else x) - ref) * scale,
-                                ((s[inwin] if inwin.any() else s) - ref) * scale, marks)
+    lo, hi, raw = limits(p.raw_lo, p.raw_hi, p.raw_size, p.smooth_lo, p.smooth_hi, marks)
     if raw is not None:
         # drawn at this scale the raw output would be a solid grey block hiding everything else
         raw_line.remove()
@@ -310,10 +306,16 @@ def series_limits(raw, smooth, marks) -> tuple[float, float, tuple[float, float]
     ±50 µg of 200 Hz samples) would be a flat line in a band of noise, so then the scale follows the
     smoothing sequence and the marks, and the raw range is returned for the panel to name instead."""
     raw, smooth = np.asarray(raw, float), np.asarray(smooth, float)
-    lo, hi = (np.percentile(raw, [0.5, 99.5]) if raw.size > 10 else (raw.min(), raw.max()))
-    lo, hi = float(lo), float(hi)
-    slo, shi = min([float(smooth.min())] + marks), max([float(smooth.max())] + marks)
-    if raw.size > 10 and (hi - lo) > 6.0 * (shi - slo or 1e-12):
+    lo, hi = (np.percentile(raw, PERCENTILES) if raw.size > 10 else (raw.min(), raw.max()))
+    return limits(float(lo), float(hi), raw.size, float(smooth.min()), float(smooth.max()), marks)
+
+
+def limits(lo: float, hi: float, size: int, smooth_lo: float, smooth_hi: float, marks
+           ) -> tuple[float, float, tuple[float, float] | None]:
+    """`series_limits` from what it takes of its arrays: the raw output's percentiles (its min and max
+    when it has 10 values or fewer) and count, the smoothing's min and max."""
+    slo, shi = min([smooth_lo] + marks), max([smooth_hi] + marks)
+    if size > 10 and (hi - lo) > 6.0 * (shi - slo or 1e-12):
         return slo, shi, (lo, hi)
     return min([lo] + marks), max([hi] + marks), None
 
