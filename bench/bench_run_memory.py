@@ -15,6 +15,7 @@ Target: with 1 h dwells at most 1.5 x that with 1 min dwells, and at most 150 MB
 from __future__ import annotations
 
 import argparse
+import resource
 import shutil
 import statistics
 import subprocess
@@ -74,9 +75,11 @@ def _kb(pid: int, key: str, file: str = "status") -> int:
     return 0
 
 
-def peak_of(cmd: list[str], interval: float) -> tuple[float, float, float]:
-    """(wall s, peak MB of Pss summed over the process tree, peak MB of its largest process) of one run."""
+def peak_of(cmd: list[str], interval: float) -> tuple[float, float, float, float]:
+    """(wall s, peak MB of Pss summed over the process tree, peak MB of its largest process, CPU s of
+    the tree: user + system of the command and every child it waited for) of one run."""
     t0 = time.perf_counter()
+    c0 = _children_cpu()
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO)
     total = largest = 0
     while p.poll() is None:
@@ -87,7 +90,12 @@ def peak_of(cmd: list[str], interval: float) -> tuple[float, float, float]:
     w = time.perf_counter() - t0
     if p.returncode:
         raise RuntimeError(f"{' '.join(cmd)}: exit {p.returncode}")
-    return w, total / 1e3, largest / 1e3
+    return w, total / 1e3, largest / 1e3, _children_cpu() - c0
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def main() -> None:

@@ -35,10 +35,10 @@ LONG_ROWS = 1 << 18  # a window of more samples is read in blocks; shorter ones 
 MIN_BLOCKS = 8  # stats.window_sems' default
 
 
-def _rows(accel, t, seq, r0: int, r1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rows r0 … r1-1 copied out: accelerations (3, L) C-ordered, times and sequence numbers."""
-    return (np.array(np.asarray(accel[r0:r1], dtype=np.float64).T, order="C"),
-            np.array(t[r0:r1], dtype=np.float64), np.array(seq[r0:r1]).astype(np.int64))
+def _centred(accel, r0: int, r1: int, about: np.ndarray) -> np.ndarray:
+    """Rows r0 … r1-1 of the accelerations less `about` (3,), as a C-ordered (3, L) array: one pass
+    over the records, the subtraction writing the transposed copy."""
+    return np.subtract(np.asarray(accel[r0:r1], dtype=np.float64).T, about[:, None], order="C")
 
 
 def long_window(t, seq, accel, i: int, n: int, *, block_rows: int | None = None,
@@ -59,8 +59,8 @@ def long_window(t, seq, accel, i: int, n: int, *, block_rows: int | None = None,
     rising, gaps, prev_q = True, 0, None
     for r in range(i, i + n, B):
         e = min(r + B, i + n)
-        xb, tb, qb = _rows(accel, t, seq, r, e)
-        dx.append((xb - x0[:, None]).sum(axis=1))
+        tb, qb = np.asarray(t[r:e], dtype=np.float64), np.asarray(seq[r:e]).astype(np.int64)
+        dx.append(_centred(accel, r, e, x0).sum(axis=1))
         dt.append(float((tb - tt0).sum()))
         steps = np.diff(qb) if prev_q is None else np.diff(np.concatenate(([prev_q], qb)))
         rising = rising and bool((steps > 0).all())
@@ -85,9 +85,8 @@ def long_window(t, seq, accel, i: int, n: int, *, block_rows: int | None = None,
     num, den = [], []
     for r in range(i, i + n, B):
         e = min(r + B, i + n)
-        xb, tb, _ = _rows(accel, t, seq, r, e)
-        z = xb - mean[:, None]
-        tc = tb - tmean
+        z = _centred(accel, r, e, mean)
+        tc = np.asarray(t[r:e], dtype=np.float64) - tmean
         num.append(np.einsum("an,n->a", z, tc))
         den.append(float(np.dot(tc, tc)))
         for k in near:
