@@ -116,7 +116,7 @@ def main() -> None:
     for d, rs in rows.items():
         print(f"runmemory `tiltlab run` 8-step, {d:g} s dwells: peak Pss over all its processes median "
               f"{statistics.median(r[1] for r in rs):.0f} MB, largest process peak {statistics.median(r[2] for r in rs):.0f} MB, "
-              f"wall {statistics.median(r[0] for r in rs):.1f} s (runs "
+              f"wall {statistics.median(r[0] for r in rs):.1f} s, CPU {statistics.median(r[3] for r in rs):.1f} s (runs "
               + ", ".join(f"{r[1]:.0f}" for r in rs) + " MB)")
     for i, what in ((1, "Pss over all processes"), (2, "largest process")):
         ratio = statistics.median(b[i] / s[i] for s, b in zip(rows[60.0], rows[a.dwell]))
