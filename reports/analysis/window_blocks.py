@@ -8,7 +8,9 @@ back once read (resident.release_rows), in two passes:
 1. the means of the accelerations and of the times (each as the first sample plus the exact sum,
    math.fsum, of the blocks' sums of the deviations from it), and the sequence numbers' gaps;
 2. the rows centred on those means: the drift's sums, and the sums of every blocking level's block
-   sums that stats.window_sems takes (S, Q, C, the ends, and whether a level is flat). BLOCK_ROWS is a
+   sums that stats.window_sems takes (S, Q, C and the ends; whether a level's block sums are all
+   equal, which window_sems asks only of a level whose variance is near none, by one more pass
+   then). BLOCK_ROWS is a
    power of two, 2^p, and the blocks start at multiples of it from the window's start, so every
    block sum of a level up to p lies inside one block and is the same sum of the same numbers as
    window_sems makes of the whole row; C carries each level's last block sum into the next block.
@@ -77,8 +79,6 @@ def long_window(t, seq, accel, i: int, n: int, *, block_rows: int | None = None,
     S = [[] for _ in near]
     Q = [[] for _ in near]
     C = [[] for _ in near]
-    lo = [np.full(3, np.inf) for _ in near]
-    hi = [np.full(3, -np.inf) for _ in near]
     first = [None for _ in near]
     last = [None for _ in near]
     deep = []  # level p's block sums, one per whole block
@@ -101,8 +101,6 @@ def long_window(t, seq, accel, i: int, n: int, *, block_rows: int | None = None,
             else:
                 first[k] = z[:, 0].copy()
             last[k] = z[:, m - 1].copy()
-            np.minimum(lo[k], z.min(axis=1), out=lo[k])
-            np.maximum(hi[k], z.max(axis=1), out=hi[k])
             if k + 1 == len(ns):
                 break
             if m % 2:
@@ -117,7 +115,7 @@ def long_window(t, seq, accel, i: int, n: int, *, block_rows: int | None = None,
         return np.array([math.fsum(v[a] for v in parts) for a in range(3)])
 
     sums = [(total(S[k]), total(Q[k]), total(C[k]), first[k] + last[k]) for k in near]
-    flats = [lo[k] == hi[k] for k in near]
+    flats: list = [None] * len(near)  # a level inside the blocks is looked at only where asked (rare)
     if len(ns) > len(near):  # levels p and deeper, from level p's block sums in one piece
         z = np.concatenate(deep, axis=1)
         for k in range(len(near), len(ns)):
@@ -130,10 +128,33 @@ def long_window(t, seq, accel, i: int, n: int, *, block_rows: int | None = None,
                 z = z[:, :-1]
             z = z[:, 0::2] + z[:, 1::2]
     S_, Q_, C_, E_ = (np.array(a) for a in zip(*sums))
-    sems, blocks, ar_sems, n_eff = sems_from_level_sums(S_, Q_, C_, E_, ns, n,
-                                                        lambda k, row: bool(flats[k][row]), min_blocks)
+
+    def flat(k: int, row: int) -> bool:
+        if flats[k] is None:
+            flats[k] = _flat_level(accel, arrays, i, n, B, k, mean)
+        return bool(flats[k][row])
+
+    sems, blocks, ar_sems, n_eff = sems_from_level_sums(S_, Q_, C_, E_, ns, n, flat, min_blocks)
     denom = math.fsum(den)
     with np.errstate(divide="ignore", invalid="ignore"):
         slopes = total(num) / denom
     return {"means": mean, "slopes": slopes, "denom": denom, "sems": sems, "blocks": blocks, "ar_sems": ar_sems,
             "n_eff": n_eff, "q_first": q_first, "q_last": q_last, "inner": inner}
+
+
+def _flat_level(accel, arrays, i: int, n: int, B: int, k: int, mean: np.ndarray) -> np.ndarray:
+    """Per axis, whether level k's block sums (k below the block's power of two) are all equal: one
+    more pass, made only for a level whose variance the sums leave in doubt (stats.py says when)."""
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for r in range(i, i + n, B):
+        e = min(r + B, i + n)
+        z = _centred(accel, r, e, mean)
+        for _ in range(k):
+            if z.shape[1] % 2:
+                z = z[:, :-1]
+            z = z[:, 0::2] + z[:, 1::2]
+        if z.shape[1]:
+            np.minimum(lo, z.min(axis=1), out=lo)
+            np.maximum(hi, z.max(axis=1), out=hi)
+        release_rows(arrays, r, e)
+    return lo == hi

@@ -75,3 +75,33 @@ def test_a_long_window_takes_memory_of_a_block_not_of_the_window(tmp_path, monke
     monkeypatch.setattr(A, "THREADS", 1)
     peak = _peak_bytes(s, [(1.0, 1.0 + (n - 1) / 200.0)])
     assert peak < 8e6, f"{peak / 1e6:.1f} MB"
+
+
+
+def _level(z: np.ndarray, k: int) -> np.ndarray:
+    """Level k's block sums of the whole rows, as stats.window_sems makes them."""
+    for _ in range(k):
+        if z.shape[1] % 2:
+            z = z[:, :-1]
+        z = z[:, 0::2] + z[:, 1::2]
+    return z
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(2, 3000), st.integers(0, 2 ** 31), st.sampled_from([2, 4, 8]), st.integers(0, 5),
+       st.sampled_from([8, 64]))
+def test_a_level_is_found_flat_in_blocks_where_it_is_flat_whole(n, seed, period, k, block_rows):
+    """Counts repeating with a period: every block sum of a level at or above the period is the
+    same number, which the blocks must find as the whole rows do (stats.py then takes the level's
+    variance as none, not as its rounding residue)."""
+    rng = np.random.default_rng(seed)
+    a = float(rng.uniform(-1, 1))
+    pattern = rng.choice([a, a + float(10 ** rng.uniform(-7, -2))], size=period)
+    x = np.tile(pattern, n // period + 1)[:n]
+    accel = np.column_stack([x, x * 3.0, rng.normal(size=n)])
+    mean = accel.mean(axis=0)
+    z = _level(np.ascontiguousarray((accel - mean).T), k)
+    if z.shape[1] == 0 or k >= block_rows.bit_length() - 1:
+        return
+    got = window_blocks._flat_level(accel, (), 0, n, block_rows, k, mean)
+    assert got.tolist() == (z.max(axis=1) == z.min(axis=1)).tolist()
