@@ -15,6 +15,7 @@ Target: with 1 h dwells at most 1.5 x that with 1 min dwells, and at most 150 MB
 from __future__ import annotations
 
 import argparse
+import resource
 import shutil
 import statistics
 import subprocess
@@ -74,9 +75,11 @@ def _kb(pid: int, key: str, file: str = "status") -> int:
     return 0
 
 
-def peak_of(cmd: list[str], interval: float) -> tuple[float, float, float]:
-    """(wall s, peak MB of Pss summed over the process tree, peak MB of its largest process) of one run."""
+def peak_of(cmd: list[str], interval: float) -> tuple[float, float, float, float]:
+    """(wall s, peak MB of Pss summed over the process tree, peak MB of its largest process, CPU s of
+    the tree: user + system of the command and every child it waited for) of one run."""
     t0 = time.perf_counter()
+    c0 = _children_cpu()
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO)
     total = largest = 0
     while p.poll() is None:
@@ -87,7 +90,12 @@ def peak_of(cmd: list[str], interval: float) -> tuple[float, float, float]:
     w = time.perf_counter() - t0
     if p.returncode:
         raise RuntimeError(f"{' '.join(cmd)}: exit {p.returncode}")
-    return w, total / 1e3, largest / 1e3
+    return w, total / 1e3, largest / 1e3, _children_cpu() - c0
+
+
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def main() -> None:
@@ -108,7 +116,7 @@ def main() -> None:
     for d, rs in rows.items():
         print(f"runmemory `tiltlab run` 8-step, {d:g} s dwells: peak Pss over all its processes median "
               f"{statistics.median(r[1] for r in rs):.0f} MB, largest process peak {statistics.median(r[2] for r in rs):.0f} MB, "
-              f"wall {statistics.median(r[0] for r in rs):.1f} s (runs "
+              f"wall {statistics.median(r[0] for r in rs):.1f} s, CPU {statistics.median(r[3] for r in rs):.1f} s (runs "
               + ", ".join(f"{r[1]:.0f}" for r in rs) + " MB)")
     for i, what in ((1, "Pss over all processes"), (2, "largest process")):
         ratio = statistics.median(b[i] / s[i] for s, b in zip(rows[60.0], rows[a.dwell]))

@@ -89,6 +89,56 @@ def exponential_smoothing(x: np.ndarray, alpha: float, s0: float | None = None) 
     return out
 
 
+class SmoothingStream:
+    """`exponential_smoothing` of a series fed in pieces of any lengths, one after the other: the
+    same numbers, bit for bit (tests/reports/test_series_stream.py). A piece is cut at the chunk
+    boundaries exponential_smoothing uses for the whole series (multiples of L from its start, L from
+    its length n), and the cumulative sum of a chunk cut by a piece goes on from where the piece before
+    left it: numpy's cumsum adds in order, so starting it from that value adds the same numbers in the
+    same order. A figure reads a long series in blocks this way (reports/render/series_stream.py)."""
+
+    def __init__(self, n: int, alpha: float, s0: float | None = None):
+        if not 0.0 < alpha <= 1.0:
+            raise ValueError(f"smoothing factor must be in (0, 1], got {alpha}")
+        self.n, self.alpha, self.s0, self.at = int(n), float(alpha), s0, 0
+        self.prev = None if s0 is None else float(s0)
+        if alpha < 1.0:
+            self.w = 1.0 - alpha
+            self.lw = -math.log(self.w)
+            self.L = int(max(1, min(max(self.n, 1), math.floor(40.0 / self.lw))))
+        self.acc = 0.0  # the cumulative sum of the current chunk so far
+
+    def feed(self, x: np.ndarray) -> np.ndarray:
+        """The smoothed values of the next len(x) samples."""
+        x = np.asarray(x, dtype=np.float64)
+        out = np.empty(x.shape[0])
+        if x.shape[0] == 0:
+            return out
+        if self.prev is None:
+            self.prev = float(x[0])
+        if self.alpha == 1.0:
+            out[:] = x
+            self.at += x.shape[0]
+            return out
+        pos = 0
+        while pos < x.shape[0]:
+            c = self.at % self.L  # where in its chunk this sample is
+            m = min(x.shape[0] - pos, self.L - c, self.n - self.at if self.n > self.at else x.shape[0] - pos)
+            j = np.arange(c, c + m, dtype=np.float64)
+            seg = x[pos : pos + m] * np.exp(j * self.lw)
+            if c:
+                acc = np.cumsum(np.concatenate(([self.acc], seg)))[1:]
+            else:
+                acc = np.cumsum(seg)
+            self.acc = float(acc[-1])
+            out[pos : pos + m] = np.exp(-(j + 1.0) * self.lw) * (self.prev + acc * self.alpha / self.w)
+            pos += m
+            self.at += m
+            if self.at % self.L == 0 or self.at == self.n:
+                self.prev = float(out[pos - 1])
+        return out
+
+
 def moving_average(x: np.ndarray, width: int) -> np.ndarray:
     """Centred moving average of `width` samples (shrinking at the ends), via a cumulative sum."""
     x = np.asarray(x, dtype=np.float64)
@@ -144,6 +194,31 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
             break
         z = z[:, 0::2] + z[:, 1::2]
     S, Q, C, ends = (np.array(a) for a in zip(*sums))  # (d, R) each
+    return sems_from_level_sums(S, Q, C, ends, ns, n, lambda k, row: _flat(levels[k][row]), min_blocks)
+
+
+def _flat(z: np.ndarray) -> bool:
+    return bool(z.max() == z.min())
+
+
+def level_lengths(n: int, min_blocks: int = 8) -> list[int]:
+    """The number of block sums at each blocking level `window_sems` takes of n samples: n >> k, down
+    to the last level that keeps at least max(2, min_blocks) of them (level 0 always)."""
+    out = [n]
+    while (out[-1] >> 1) >= max(2, min_blocks):
+        out.append(out[-1] >> 1)
+    return out
+
+
+def sems_from_level_sums(S, Q, C, ends, ns, n: int, flat, min_blocks: int = 8
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`window_sems`' estimates from the sums of each blocking level's block sums z of the centred
+    rows: S = Σz, Q = Σz², C = Σz_i z_{i+1}, ends = z_0 + z_{m−1} (each (d, R)), ns the levels' lengths,
+    n the samples per row; flat(k, row): whether level k's block sums of that row are all equal. The
+    sums may come from the whole rows at once (window_sems) or from blocks of them read one after the
+    other (reports/analysis/window_blocks.py, a window too long to hold)."""
+    R = S.shape[1]
+    nan = np.full(R, np.nan)
     M = np.array(ns, dtype=np.float64)[:, None]
     inv = 1.0 / (M * 4.0 ** np.arange(len(ns))[:, None])  # 1/(m·B²), B = 2^k samples per block
     mu = S / M
@@ -157,11 +232,10 @@ def window_sems(x: np.ndarray, min_blocks: int = 8, *, centred: bool = False
     cand = np.empty(V.shape, dtype=bool)
     cand[0] = V[0] <= 1e-9 * Q[0] * inv[0]
     for k in np.flatnonzero(cand[0]).tolist():
-        tie[0, k] = levels[0][k].max() == levels[0][k].min()
+        tie[0, k] = flat(0, k)
     cand[1:] = V[1:] <= 1e-6 * np.where(tie[0], 0.0, V[0])
     for lev, row in zip(*np.nonzero(cand[1:])):
-        zl = levels[lev + 1][row]
-        tie[lev + 1, row] = zl.max() == zl.min()
+        tie[lev + 1, row] = flat(int(lev) + 1, int(row))
     if tie.any():
         V = np.where(tie, 0.0, V)
         G = np.where(tie, 0.0, G)
