@@ -19,12 +19,16 @@ import yaml
 
 
 def twin_station(station_file: str | Path, out_dir: str | Path) -> Path:
-    """A copy of the station without white noise and without drift (its noise model too, so that its
-    own report is not asked to judge noise it does not have)."""
+    """A copy of the station without white noise, without drift and without a temperature ramp (its
+    noise model too, so that its own report is not asked to judge noise it does not have): its output
+    changes are the input's through the dead band, scale factor and misalignment alone."""
     data = yaml.safe_load(Path(station_file).read_text(encoding="utf-8"))
     imu = data["imu"]
     imu["noise"] = {"density": "0 ug/sqrt(Hz)"}
-    (imu.get("sim") or {}).pop("drift", None)
+    sim = imu.get("sim") or {}
+    sim.pop("drift", None)
+    if isinstance(sim.get("temperature"), dict):
+        sim["temperature"].pop("drift", None)
     data["station"] = f"{data['station']}-twin"
     path = Path(out_dir) / f"{Path(station_file).stem}-twin.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False, allow_unicode=True), encoding="utf-8")
@@ -68,6 +72,8 @@ class SeedResult:
     z: list[float]  # (observed − true)/σ per measurement and measured axis
     statement: str = ""
     z_windows: list[float] = field(default_factory=list)  # the same with the windows' σ alone
+    sigma_rejected: bool = False  # the repeats' scatter rejected σ (reports/analysis/repeat_sigma.py)
+    ramp_found: bool = False  # a linear drift of the run was found (reports/analysis/ramp.py)
 
 
 @dataclass
@@ -127,8 +133,9 @@ def truth_figures(procedure: str | Path, station: str | Path, seeds, work: str |
                         zw.append((a.difference_g - true[m.id]) / a.sigma_windows_g)
                 if a.expected_g is not None and abs(a.expected_g) <= small * r * (1 + 1e-9) and a.verdict == "resolved":
                     small_resolved.append(abs(a.expected_g))
+            sc, rc = an.sigma_checks.get(axis), an.ramp_checks.get(axis)
             out.seeds.append(SeedResult(seed, res.lower_g, res.upper_g, bool(res.brackets_true), small_resolved, z,
-                                        res.statement, zw))
+                                        res.statement, zw, bool(sc and sc.rejected), bool(rc and rc.detected)))
         return out
     finally:
         if tmp is not None:

@@ -55,6 +55,9 @@ from tiltlab.engine.model.window_samples import (
 )
 from tiltlab.reports.analysis import timeindex
 from tiltlab.reports.analysis.journal import Run, read_run
+from tiltlab.reports.analysis.quantised import quant_check
+from tiltlab.reports.analysis.ramp import ramp_check
+from tiltlab.reports.analysis.repeat_sigma import scatter_check
 from tiltlab.reports.analysis.resident import release_rows
 from tiltlab.reports.analysis.samples import Samples, load_samples
 from tiltlab.reports.analysis.stats import (
@@ -108,14 +111,14 @@ class AxisResult:
     sigma_g: float | None  # standard error of the difference
     ratio_low: float | None  # (d - kσ)/|e| with d projected on sign(e)
     ratio_high: float | None
-    verdict: str  # resolved | unresolved | inconclusive | below-noise | degenerate | no-data | not-measured
+    verdict: str  # resolved | unresolved | inconclusive | below-noise | quantised | degenerate | no-data | not-measured
     resolved: bool
     note: str = ""
     k_used: float | None = None  # the k of the bounds: k_sigma, widened for σ of few degrees of freedom
     back_g: float | None = None  # the back window's mean (design before-after-back)
     sigma_model_g: float | None = None  # σ of the estimate from the station's noise model (engine/model/noise.py)
     sigma_windows_g: float | None = None  # σ of the estimate from the windows (blocking, AR(1) floor)
-    sigma_source: str = "windows"  # which of the two sigma_g is: model | windows
+    sigma_source: str = "windows"  # what sigma_g is: model | windows | repeats (scaled by the repeats' scatter)
 
 
 @record
@@ -185,6 +188,8 @@ class AxisResolution:
     untestable_g: list[float] = field(default_factory=list)  # below-noise, degenerate or no-data steps
     degenerate_g: list[float] = field(default_factory=list)  # the second-order ones among them
     mixed_g: list[float] = field(default_factory=list)  # repeats disagreed: counted as failed
+    quantised_g: list[float] = field(default_factory=list)  # judged `quantised`: not used
+    lsb_g: float | None = None  # the output step found, when the output is quantised
 
 
 @record
@@ -200,6 +205,9 @@ class Analysis:
     n_samples: int = 0
     samples_source: str = ""
     noise: dict = field(default_factory=dict)  # axis -> allan.AxisNoise of a `sample … as noise` hold
+    sigma_checks: dict = field(default_factory=dict)  # axis -> repeat_sigma.ScatterCheck of the run
+    ramp_checks: dict = field(default_factory=dict)  # axis -> ramp.RampCheck of the run
+    quant_checks: dict = field(default_factory=dict)  # axis -> quantised.QuantCheck of the run
 
 
 # ------------------------------------------------------------------ windows and verdicts
@@ -461,6 +469,9 @@ def axis_from_means(axis: str, measured: bool, before: float | None, after: floa
                       student_k(criterion.k_sigma, dof) if sigma else None)
 
 
+# The verdicts an undithered quantised output can make false (reports/analysis/quantised.py).
+JUDGED = ("resolved", "unresolved", "inconclusive", "below-noise")
+
 # The cross-check of the model by the windows: a window σ (blocking) this much above the model's σ of
 # the same estimate says the run was noisier than the station's noise model, and σ is taken from the
 # windows instead (with a note). Blocking scatters by ~10 % on windows of a minute, hence the margin.
@@ -506,9 +517,14 @@ def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], st
 
 def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
                         criterion: Criterion = Criterion(), noise_models: dict | None = None,
-                        stats: list[WindowStats] | None = None) -> MeasurementResult:
+                        stats: list[WindowStats] | None = None, data_sigma: dict | None = None,
+                        ramps: dict | None = None, quantised: dict | None = None) -> MeasurementResult:
     """One measurement event; `stats`: its windows' WindowStats when already computed (`analyse`
-    computes those of all measurements in one `window_stats_many`)."""
+    computes those of all measurements in one `window_stats_many`); `data_sigma`: axis -> the
+    repeat_sigma.ScatterCheck that rejected the σ of that axis (σ then scaled by its ratio, k by its
+    degrees of freedom); `ramps`: axis -> the ramp.RampCheck that found a linear drift of the run (the
+    estimate corrected for it, its uncertainty added to σ); `quantised`: axis -> the
+    quantised.QuantCheck of an output found quantised (a verdict it can move becomes `quantised`)."""
     spans, weights, design = design_weights(ev)
     if stats is None:
         stats = window_stats_many(samples, spans, rate)
@@ -550,15 +566,32 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
                     f"{model.describe()}) by {s_win / s_model:.2g}×: noise or drift beyond the model; σ is the windows'")
             else:
                 sigma, source, dof = s_model, "model", None
+        ramp = (ramps or {}).get(axis)
+        gain = ramp.gain_s(spans, weights) if ramp is not None and measured else 0.0
+        if gain and sigma:
+            sigma = math.sqrt(sigma ** 2 + (gain * ramp.se_g_per_s) ** 2)
+            note = (note + "; " if note else "") + ramp.sentence()
+        check = (data_sigma or {}).get(axis)
+        if check is not None and measured and sigma:
+            sigma, source, dof = sigma * check.ratio, "repeats", check.dof
+            note = (note + "; " if note else "") + check.sentence()
         means = [w.mean_g[axis] for w in stats]
         before = means[0]
         if wc is not None and None not in means:
             # the reference the after window is compared with: before and back interpolated
             before = -(weights[0] * means[0] + weights[2] * means[2])
+        if gain and before is not None:
+            before = before + ramp.slope_g_per_s * gain  # after − before is then corrected by −ŝ·G
         kind = (ev.get("history") or {}).get(axis)
         if measured and kind in HISTORY_NOTES:
             note = (note + "; " if note else "") + HISTORY_NOTES[kind]
         r = axis_from_means(axis, measured, before, means[1], _f(expected.get(axis)), sigma, criterion, note, dof)
+        qc = (quantised or {}).get(axis)
+        if qc is not None and measured and r.verdict in JUDGED:
+            bound = qc.bias_g * sum(abs(c) for c in weights)  # each window's mean off by up to β
+            if bound > (sigma or 0.0):
+                r.verdict, r.resolved = "quantised", False
+                r.note = "; ".join(x for x in (r.note, qc.sentence(bound)) if x)
         r.before_g = means[0]
         r.back_g = means[2] if wc is not None else None
         r.sigma_model_g, r.sigma_windows_g, r.sigma_source = s_model, s_win, source
@@ -644,11 +677,14 @@ def group_verdict(verdicts: list[str]) -> str:
     - `unresolved` when every repeat that decided was unresolved (inconclusive ones do not save it);
     - `mixed` when resolved and unresolved repeats conflict (counted as not resolved in the bracket,
       and said so in the statement: the dead band's history often is why, docs/results.md);
+    - `quantised` when a repeat is (an undithered output: one pose cannot decide);
     - `inconclusive` when a repeat is inconclusive (or untestable) and none failed;
     - otherwise the common untestable verdict (below-noise, degenerate, no-data)."""
     vs = set(verdicts)
     if not vs:
         return "no-data"
+    if "quantised" in vs:  # the repeats at one pose share the rounding's error: none of them decides
+        return "quantised"
     if "unresolved" in vs:
         return "mixed" if "resolved" in vs else "unresolved"
     if vs == {"resolved"}:
@@ -658,12 +694,13 @@ def group_verdict(verdicts: list[str]) -> str:
     return "inconclusive"
 
 
-def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = None) -> AxisResolution:
+def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = None,
+                       lsb_g: float | None = None) -> AxisResolution:
     """The IEEE 1293 resolution of an axis: the largest, over the input range, of the minimum input
     change that gives at least 50 % of the expected output change. A failed step (unresolved, or mixed:
     the worst repeat decides) anywhere in the range puts the resolution above it; so the bracket is
     `lower` = the largest failed step, `upper` = the smallest resolved step above it."""
-    res, unres, mixed, inc, untestable, degenerate = [], [], [], [], [], []
+    res, unres, mixed, inc, untestable, degenerate, quant = [], [], [], [], [], [], []
     for g in groups:
         if axis not in g.axes:
             continue
@@ -679,6 +716,8 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
             mixed.append(e)
         elif ga.verdict == "inconclusive":
             inc.append(e)
+        elif ga.verdict == "quantised":
+            quant.append(e)
         elif ga.verdict in ("below-noise", "degenerate", "no-data"):
             untestable.append(e)
             if ga.verdict == "degenerate":
@@ -691,7 +730,7 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
     lower = top_fail
     monotone = not (res and failed and min(res) < max(failed))
     out = AxisResolution(axis, lower, upper, res, unres, inc, monotone, "", untestable_g=sorted(untestable),
-                         degenerate_g=sorted(degenerate), mixed_g=mixed)
+                         degenerate_g=sorted(degenerate), mixed_g=mixed, quantised_g=sorted(quant), lsb_g=lsb_g)
     if true_g is not None and true_g > 0:
         out.true_g = true_g
         if upper is not None and lower is not None:
@@ -738,7 +777,7 @@ def statement(r: AxisResolution) -> str:
     lists result.json gives as resolution.<axis>), so the sentence cannot say more than the tables."""
     ax = f"{r.axis} axis"
     failed = sorted(r.unresolved_g + r.mixed_g)
-    tested = sorted(r.resolved_g + failed + r.inconclusive_g + r.untestable_g)
+    tested = sorted(r.resolved_g + failed + r.inconclusive_g + r.untestable_g + r.quantised_g)
     if not tested:
         return f"The {ax} was not measured."
     parts = []
@@ -784,6 +823,12 @@ def statement(r: AxisResolution) -> str:
         parts.append(f"{_steps(n)} ({_list(r.inconclusive_g)}) {'was' if n == 1 else 'were'} inconclusive (the "
                      f"confidence interval of at least one repeat straddles the 50 % line) and "
                      f"{'is' if n == 1 else 'are'} not used.")
+    if r.quantised_g:
+        n = len(r.quantised_g)
+        parts.append(f"{_steps(n)} ({_list(r.quantised_g)}) {'was' if n == 1 else 'were'} quantised: the output "
+                     f"moves in steps of {fmt_g(r.lsb_g)} with too little noise to dither them, so where the input "
+                     "sits on that grid can move a mean by more than its σ, the same in every repeat; one pose cannot "
+                     "judge such a step (spread the starting points over one LSB, or use steps much larger than it).")
     noisy = [e for e in r.untestable_g if e not in r.degenerate_g]
     if noisy:
         parts.append(f"{_steps(len(noisy))} ({_list(noisy)}) {'was' if len(noisy) == 1 else 'were'} below the "
@@ -822,7 +867,8 @@ def short_statement(axis: str, r: dict) -> str | None:
     bracket at all (the caller then says why, per group)."""
     lo, hi = r.get("lower_g"), r.get("upper_g")
     tested = sorted(set((r.get("resolved_g") or []) + (r.get("unresolved_g") or []) + (r.get("mixed_g") or [])
-                        + (r.get("inconclusive_g") or []) + (r.get("untestable_g") or [])))
+                        + (r.get("inconclusive_g") or []) + (r.get("untestable_g") or [])
+                        + (r.get("quantised_g") or [])))
     if lo is not None and hi is not None:
         return f"{axis}: {fmt_g(lo)} < resolution ≤ {fmt_g(hi)}"
     if hi is not None:
@@ -859,20 +905,43 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
         except (KeyError, TypeError, ValueError):
             break
     flat = window_stats_many(samples, [sp for s in spans for sp in s], rate)
-    ms = []
-    at = 0
-    for i, ev in enumerate(events):
-        try:
-            if i < len(spans):
-                stats, at = flat[at : at + len(spans[i])], at + len(spans[i])
-            else:
-                stats = None
-            ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models, stats))
-        except (KeyError, TypeError, ValueError) as e:
-            raise ValueError(f"journal measurement {ev.get('id')!r}: malformed ({e})") from None
-    groups = group_repeats(ms)
+    def measurements(data_sigma: dict | None, ramps: dict | None = None,
+                     quantised: dict | None = None) -> list[MeasurementResult]:
+        ms = []
+        at = 0
+        for i, ev in enumerate(events):
+            try:
+                if i < len(spans):
+                    stats, at = flat[at : at + len(spans[i])], at + len(spans[i])
+                else:
+                    stats = None
+                ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models, stats, data_sigma, ramps,
+                                              quantised))
+            except (KeyError, TypeError, ValueError) as e:
+                raise ValueError(f"journal measurement {ev.get('id')!r}: malformed ({e})") from None
+        return ms
+
+    ms = measurements(None)
     measured_axes = {a for m in ms for a in m.axes}
-    resolution = {a: resolution_bracket(groups, a, true_resolution_g) for a in AXES if a in measured_axes}
+    # a linear drift of the whole run (a thermal ramp) from the windows' slopes (reports/analysis/ramp.py):
+    # a bias the same in every repeat, which their scatter cannot see, so it is corrected first
+    ramp_checks = {a: ramp_check(ms, a, criterion.k_sigma, student_k) for a in AXES if a in measured_axes}
+    ramps = {a: c for a, c in ramp_checks.items() if c.detected}
+    if ramps:
+        ms = measurements(None, ramps)
+    # σ at the measurement's own time scale: the scatter of first-step repeats tests the σ judged with
+    # (reports/analysis/repeat_sigma.py); where it rejects it, every measurement of that axis is judged
+    # again with the data's σ and a Student-t k (the windows' statistics are reused)
+    checks = {a: scatter_check(ms, a) for a in AXES if a in measured_axes}
+    rejected = {a: c for a, c in checks.items() if c.rejected}
+    # an undithered quantised output, from the data (reports/analysis/quantised.py)
+    quant_checks = {a: quant_check(ms, samples, a, (noise_models or {}).get(a), rate) for a in AXES if a in measured_axes}
+    quantised = {a: c for a, c in quant_checks.items() if c.quantised}
+    if rejected or quantised:
+        ms = measurements(rejected, ramps, quantised)
+    groups = group_repeats(ms)
+    resolution = {a: resolution_bracket(groups, a, true_resolution_g, quant_checks[a].lsb_g)
+                  for a in AXES if a in measured_axes}
     incomplete = _incomplete_windows(run)
     named = [w for w in run.windows
              if w.get("measurement") is None and w.get("t0") is not None and w.get("t1") is not None]
@@ -882,7 +951,8 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
 
     return Analysis(ms, groups, resolution, criterion, incomplete=incomplete, sampled=sampled,
                     notes=list(samples.notes) + list(run.notes), sample_rate=rate, n_samples=len(samples),
-                    samples_source=samples.source, noise=analyse_windows(samples, run.windows, rate))
+                    samples_source=samples.source, noise=analyse_windows(samples, run.windows, rate),
+                    sigma_checks=checks, ramp_checks=ramp_checks, quant_checks=quant_checks)
 
 
 def _incomplete_windows(run: Run) -> list[dict]:

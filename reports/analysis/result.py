@@ -116,6 +116,12 @@ def _window(w) -> dict | None:
             "mean_g": w.mean_g, "sigma_g": w.sigma_g, "block": w.block, "drift_g_per_s": w.drift_g_per_s}
 
 
+def _sigma_check(c) -> dict:
+    """repeat_sigma.ScatterCheck: the test of σ by the scatter of first-step repeats."""
+    return {"dof": c.dof, "groups": c.groups, "chi2": _num(c.chi2), "p_value": _num(c.p_value),
+            "ratio": _num(c.ratio), "rejected": c.rejected}
+
+
 def measurement_record(m: MeasurementResult) -> dict:
     res = m.results
     measured = [a for a in AXES if a in m.axes]
@@ -162,8 +168,11 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
                     "else inconclusive; d = difference projected on the sign of expected",
             "sigma_method": "the station's noise model (imu.noise): sigma^2 = integral of S(f)|H(f)|^2 over the estimate's windows (engine/model/noise.py); "
                             "cross-checked by the windows (automated blocking, Flyvbjerg-Petersen 1989, Jonsson 2018, floored by an AR(1) fit), "
-                            "whose sigma is used instead when it exceeds the model's by more than 1.5x (noted), or when the station has no noise model",
-            "k_widening": "k_sigma becomes the Student-t quantile of the same one-sided confidence for the blocks' degrees of freedom (Welch-Satterthwaite over the two windows)",
+                            "whose sigma is used instead when it exceeds the model's by more than 1.5x (noted), or when the station has no noise model; "
+                            "a linear drift of the run found from the windows' slopes is corrected for (ramp); "
+                            "the scatter of first-step repeats tests sigma by chi^2 and, where it rejects it, scales it (sigma_check, sigma_source = repeats)",
+            "k_widening": "k_sigma becomes the Student-t quantile of the same one-sided confidence for the blocks' degrees of freedom (Welch-Satterthwaite over the two windows), "
+                          "or for the repeats' pooled degrees of freedom where they set sigma",
             "degenerate_g": an.criterion.degenerate_g,
             "min_coverage": an.criterion.min_coverage,
         },
@@ -177,6 +186,11 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
         "incomplete_measurements": an.incomplete,
         "sampled_windows": [{"step": w["step"], "name": w["name"], **_window(w["stats"])} for w in an.sampled],
         "noise": {a: n.to_json() for a, n in an.noise.items()},
+        "sigma_check": {a: _sigma_check(c) for a, c in an.sigma_checks.items()},
+        "quantised": {a: {"lsb_g": _num(c.lsb_g), "levels": c.levels, "noise_g": _num(c.noise_g), "bias_g": _num(c.bias_g)}
+                      for a, c in an.quant_checks.items()},
+        "ramp": {a: {"windows": c.windows, "slope_g_per_s": _num(c.slope_g_per_s), "se_g_per_s": _num(c.se_g_per_s),
+                     "k": _num(c.k), "detected": c.detected} for a, c in an.ramp_checks.items()},
         "faults": [{k: v for k, v in f.items() if k != "event"} for f in run.faults],
         "checks": [{k: v for k, v in c.items() if k != "event"} for c in run.checks],
         "notes": an.notes + _counter_notes(run.counters),
@@ -218,7 +232,8 @@ def _group(g) -> dict:
 
 def _resolution(r) -> dict:
     return {"lower_g": _num(r.lower_g), "upper_g": _num(r.upper_g), "resolved_g": r.resolved_g,
-            "unresolved_g": r.unresolved_g, "inconclusive_g": r.inconclusive_g, "mixed_g": r.mixed_g, "untestable_g": r.untestable_g, "monotone": r.monotone,
+            "unresolved_g": r.unresolved_g, "inconclusive_g": r.inconclusive_g, "mixed_g": r.mixed_g, "untestable_g": r.untestable_g,
+            "quantised_g": r.quantised_g, "lsb_g": _num(r.lsb_g), "monotone": r.monotone,
             "configured_g": r.true_g, "brackets_configured": r.brackets_true, "statement": r.statement}
 
 

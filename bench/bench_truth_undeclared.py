@@ -1,0 +1,103 @@
+"""Truth when the station's noise model is incomplete: 20 seeds per case on 10 ug triads.
+
+The stations declare only their white density (tests/data/stations/*-white.yaml) while the sensor
+has a Gauss–Markov drift (2 ug, 600 s), a random walk (0.12 ug/sqrt(s)) or a thermal ramp (5 ug/degC
+at 10 degC/h); drift-gm declares its drift (the model complete, as a check that nothing changed
+there). Each case runs the staircase of 0.5, 0.8, 1.25 and 2 r with five first-step repeats
+(`approach: true`): in the default before-after design with 60 s dwells, and in before-after-back with
+20 s dwells. Prints per case how many steps of 0.8 r or less were called resolved (must be 0), in how
+many seeds the bracket contains r (must be >= 19 of 20 wherever a bracket forms; a seed without one is
+counted apart), how many brackets exclude r (must be 0), the RMS of (observed − true)/sigma (must be
+<= 1.5), how often the repeats' scatter rejected sigma (reports/analysis/repeat_sigma.py) and the ramp
+was found (reports/analysis/ramp.py). Then the undithered quantised output (tests/data/stations/
+quantised.yaml: LSB 5 ug, 1 ug of noise per sample, r = 7 ug): one seed per starting pose, the poses
+spread over one LSB; no bracket may exclude r. The truth is the noise-free twin run (testing/truth.py).
+
+    python bench/bench_truth_undeclared.py [--seeds 20] [--case NAME ...] [--no-quantised]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from tiltlab.testing.truth import truth_figures
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "tests" / "data"
+
+CASES = {  # name: (procedure, station)
+    "gm-white-before-after": ("truth-repeats-before-after", "drift-gm-white"),
+    "rw-white-before-after": ("truth-repeats-before-after", "drift-rw-white"),
+    "thermal-white-before-after": ("truth-repeats-before-after", "thermal-white"),
+    "gm-declared-before-after": ("truth-repeats-before-after", "drift-gm"),
+    "gm-white-back": ("truth-repeats-back", "drift-gm-white"),
+    "rw-white-back": ("truth-repeats-back", "drift-rw-white"),
+    "thermal-white-back": ("truth-repeats-back", "thermal-white"),
+    "gm-declared-back": ("truth-repeats-back", "drift-gm"),
+}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--case", action="append", choices=sorted(CASES), help="only these cases (default: all)")
+    ap.add_argument("--no-quantised", action="store_true", help="skip the quantised-output case")
+    args = ap.parse_args()
+    ok = True
+    for name in args.case or list(CASES):
+        procedure, station = CASES[name]
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory() as work:
+            f = truth_figures(DATA / "procedures" / f"{procedure}.yaml", DATA / "stations" / f"{station}.yaml",
+                              range(args.seeds), work)
+        n = len(f.seeds)
+        formed = [s for s in f.seeds if s.lower_g is not None and s.upper_g is not None]
+        excluded = [s for s in formed if not s.brackets]
+        print(f"{name} ({procedure} on {station}): {n} seeds, {time.perf_counter() - t0:.0f} s wall")
+        print(f"  steps <= 0.8 r called resolved: {f.resolved_small} (must be 0)")
+        print(f"  bracket contains r = {f.r_g * 1e6:g} ug: {f.bracketed} of {n}; no bracket formed: {n - len(formed)}; "
+              f"bracket excludes r: {len(excluded)} (must be 0)")
+        print(f"  RMS of (observed - true)/sigma: {f.rms_z:.2f} (must be <= 1.5)")
+        zw = [z for s in f.seeds for z in s.z_windows]
+        if zw:
+            print(f"  the same with the windows' sigma alone: {math.sqrt(sum(z * z for z in zw) / len(zw)):.2f}")
+        print(f"  the repeats' scatter rejected sigma in {sum(s.sigma_rejected for s in f.seeds)} of {n} seeds; "
+              f"a linear drift was found in {sum(s.ramp_found for s in f.seeds)}")
+        lows = sorted({round(s.lower_g * 1e6, 3) for s in f.seeds if s.lower_g})
+        ups = sorted({round(s.upper_g * 1e6, 3) for s in f.seeds if s.upper_g})
+        print(f"  brackets: lower in {lows} ug, upper in {ups} ug")
+        ok &= f.resolved_small == 0 and not excluded and f.rms_z <= 1.5
+    if not args.no_quantised:
+        ok &= quantised(args.seeds)
+    return 0 if ok else 1
+
+
+def quantised(n: int) -> bool:
+    """One seed per starting pose, the poses spread over one 5 ug LSB (1 urad of inner moves x by 1 ug)."""
+    t0 = time.perf_counter()
+    station = DATA / "stations" / "quantised.yaml"
+    text = (DATA / "procedures" / "truth-quantised.yaml").read_text(encoding="utf-8")
+    excluded, formed = 0, 0
+    with tempfile.TemporaryDirectory() as work:
+        for seed in range(n):
+            start = 5.0 * seed / n
+            proc = Path(work) / f"q{seed}.yaml"
+            proc.write_text(text.replace("start: 0 urad", f"start: {start:g} urad").replace(
+                "station: ../stations/quantised.yaml", f"station: {station}"), encoding="utf-8")
+            f = truth_figures(proc, station, [seed], Path(work) / f"w{seed}")
+            s = f.seeds[0]
+            if s.lower_g is not None and s.upper_g is not None:
+                formed += 1
+                excluded += not s.brackets
+    print(f"quantised (truth-quantised on quantised, starts over one LSB): {n} seeds, {time.perf_counter() - t0:.0f} s wall")
+    print(f"  brackets formed: {formed}; bracket excludes r = 7 ug: {excluded} (must be 0)")
+    return excluded == 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

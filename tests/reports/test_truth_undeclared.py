@@ -1,0 +1,57 @@
+"""Truth when the station's noise model is incomplete: the station declares only its white density
+while the sensor drifts (a Gauss–Markov drift of 2 µg over 600 s, or a random walk of 0.12 µg/√s).
+The five first-step repeats of each step measure the σ of a difference at its own dwell and dead time
+(reports/analysis/repeat_sigma.py); where their scatter rejects the model, σ is the data's with a
+Student-t k. Then (observed − true)/σ has an RMS of at most 1.5, no step of 0.8 r or less is called
+resolved, and no bracket excludes r. The truth is the noise-free twin run (testing/truth.py);
+bench/bench_truth_undeclared.py prints the same figures over 20 seeds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tiltlab.testing.truth import truth_figures
+
+DATA = Path(__file__).parents[1] / "data"
+
+
+def _figures(tmp_path, procedure: str, station: str, seeds):
+    return truth_figures(DATA / "procedures" / f"{procedure}.yaml", DATA / "stations" / f"{station}.yaml",
+                         seeds, tmp_path)
+
+
+@pytest.mark.parametrize("station, seeds", [("drift-gm-white", range(3)), ("drift-rw-white", range(100, 102)),
+                                           ("thermal-white", range(200, 202))])
+def test_undeclared_drift_default_design_sigma_from_the_repeats(tmp_path, station, seeds):
+    f = _figures(tmp_path, "truth-repeats-before-after", station, seeds)
+    assert f.resolved_small == 0, [s.resolved_small for s in f.seeds]
+    assert not [s.statement for s in f.seeds if s.lower_g is not None and s.upper_g is not None and not s.brackets]
+    assert len([z for s in f.seeds for z in s.z]) == 20 * len(f.seeds)
+    assert f.rms_z <= 1.5, f.rms_z
+
+
+
+def quantised_at(tmp_path, start_urad: float) -> Path:
+    """truth-quantised.yaml from another starting pose (its `start` parameter), beside the original so
+    that its relative station path holds."""
+    text = (DATA / "procedures" / "truth-quantised.yaml").read_text(encoding="utf-8")
+    text = text.replace("start: 0 urad", f"start: {start_urad:g} urad").replace(
+        "station: ../stations/quantised.yaml", f"station: {DATA / 'stations' / 'quantised.yaml'}")
+    path = tmp_path / f"truth-quantised-{start_urad:g}.yaml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+
+def test_undithered_quantised_output_is_judged_quantised_with_its_lsb(tmp_path):
+    from tiltlab.testing.truth import _run
+
+    _, _, an, _ = _run(str(quantised_at(tmp_path, 1.25)), str(DATA / "stations" / "quantised.yaml"), tmp_path / "q", 0)
+    assert an.quant_checks["x"].lsb_g == pytest.approx(5e-6, rel=1e-6)
+    verdicts = {m.results["x"].verdict for m in an.measurements}
+    assert verdicts == {"quantised"}, verdicts
+    res = an.resolution["x"]
+    assert res.lower_g is None and res.upper_g is None and len(res.quantised_g) == 4
+    assert "quantised: the output moves in steps of 5 µg" in res.statement
