@@ -25,15 +25,20 @@ from tiltlab.engine.cli.main import print_diagnostics
               help="Degenerate floor as a fraction of the bound.")
 @click.option("--k-sigma", type=float, default=3.0, show_default=True,
               help="Noise sufficiency: warn when k·σ is not below half the increment (the reports' below-noise rule).")
-def command(file, station_path, fmt, strict, floor_fraction, k_sigma):
+@click.option("--noise-age", "noise_age_days", type=float, default=None, metavar="DAYS",
+              help="W461: a noise model older than this many days cannot vouch for the station's drift (default: no limit).")
+def command(file, station_path, fmt, strict, floor_fraction, k_sigma, noise_age_days):
     """Validate a procedure without hardware: syntax, units, station limits, and the exact
     increment of every measurement on the station's geometry."""
     from tiltlab.engine.lang.diagnostics import DiagnosticError
 
     if not (0 < floor_fraction < 1) or not (k_sigma > 0) or not math.isfinite(k_sigma):
         raise click.UsageError("--floor must be in (0, 1) and --k-sigma positive")
+    if noise_age_days is not None and (not (noise_age_days >= 0) or not math.isfinite(noise_age_days)):
+        raise click.UsageError("--noise-age must be a number of days, 0 or more")
     try:
-        result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma)
+        result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma,
+                           noise_max_age_days=noise_age_days)
     except DiagnosticError as e:
         if fmt == "json":
             from tiltlab.engine.base import strict_json as jsonout

@@ -19,13 +19,14 @@ trapezoidal motion profiles and the dwells. Every code is documented in docs/che
 
 from __future__ import annotations
 
+import datetime as dt
 import math
 from dataclasses import field
 from pathlib import Path
 
 from tiltlab.engine.base import gcpause
 from tiltlab.engine.base.frozen import record
-from tiltlab.engine.core.check import hints
+from tiltlab.engine.core.check import hints, noise_trust
 from tiltlab.engine.core.interpreter import (
     Interpreter,
     MeasureSpec,
@@ -775,6 +776,12 @@ class _Checker:
                 fix = (f"a dwell longer than {_duration_text(need, up=True)} would suffice" if math.isfinite(need)
                        else "no dwell suffices against this noise model (the drift grows with the dwell): use a "
                             "larger step, or `design: before-after-back`, which cancels a linear drift")
+                if math.isfinite(need) and model.white_only:
+                    # the closed form N/√T sees no drift: promise only what the model can (W461)
+                    fix = (f"against the declared white noise alone a dwell longer than {_duration_text(need, up=True)} "
+                           "would suffice; a drift the model does not declare grows with the dwell and could make "
+                           "every dwell too short: first-step repeats (`approach: true`, `repeat: 5`) let the report "
+                           "test that")
                 self.add(s.loc, "warning", "W452",
                          f"{where}: increments {parts} are too small for the {criteria.FRACTION:.0%} criterion "
                          f"against the noise: {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g of the {estimate} "
@@ -963,6 +970,18 @@ class _Checker:
                  f"({FRAMES[beta_k]}, about y) leaves the paper's eq. {eq} ({printed}){origin_text}. The paper's "
                  f"ranges assume {chain}; on this station the exact increments are {incs}", hint)
 
+    def noise_trust(self, today, max_age_days: float | None) -> None:
+        """W461 at the first measure (engine/core/check/noise_trust.py): a model that cannot vouch for a
+        drift, in a procedure that does not test σ itself."""
+        if not self.measurements:
+            return
+        axes = {a for m in self.measurements for a in m.axes}
+        found = noise_trust.warning({a: self.station.noise_model(a) for a in axes}, self.measurements, today,
+                                    max_age_days)
+        if found is not None:
+            first = self.measurements[0]
+            self.add(Loc(first.file, first.line, first.column), "warning", "W461", *found)
+
     def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
         out = []
         for d, count in self.diags.values():
@@ -980,13 +999,16 @@ class _Checker:
 def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: float = 0.01,
           k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None,
           start: int = 1, stop: int | None = None, pose=None, variables: dict | None = None,
-          imu_on: bool = False) -> CheckResult:
+          imu_on: bool = False, today: dt.date | None = None,
+          noise_max_age_days: float | None = noise_trust.MAX_AGE_DAYS) -> CheckResult:
     """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result.
 
     `motion` times the moves (default: TrapezoidMotion; a simulated station's session passes the
     simulator's own model); `station_errors` are the drivers' findings on the station file, which
     the caller (engine/app/session.py) gathers, so that the checker needs no driver. `start`/`stop`
     check a range of steps from a given `pose` (rad), `variables` and IMU state (tiltlab.testing).
+    `noise_max_age_days` (None: no limit) and `today` (default: the UTC date) judge the noise model's
+    age (W461).
     """
     with gcpause.paused():  # engine/base/gcpause.py: thousands of records that all live to the end
         c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on)
@@ -994,6 +1016,7 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
             c.add_error(station_errors)
         c.run()
         c.time_limit()
+        c.noise_trust(today or dt.datetime.now(dt.timezone.utc).date(), noise_max_age_days)
         diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,

@@ -1,0 +1,67 @@
+"""W461: the dry run warns when the station's noise model cannot vouch for a drift (white term only,
+undated, or older than `--noise-age`) and no measure has first-step repeats whose scatter would test σ;
+its hint prices the repeats in station time, and W452's dwell hint promises nothing a drift it cannot
+see would break (engine/core/check/noise_trust.py)."""
+
+import datetime as dt
+
+import pytest
+
+from tiltlab.engine.core.check import checker
+from tiltlab.engine.lang import parser as dsl
+from tiltlab.engine.model.station import load_station
+
+WHITE = "tests/data/stations/drift-gm-white.yaml"
+DECLARED = "tests/data/stations/drift-gm.yaml"  # dated 2026-12-15, Gauss–Markov declared
+TODAY = dt.date(2026, 12, 24)
+
+STAIR = """  - start imu
+  - move outer to 0 deg, middle to 0 deg, inner to 0 deg
+  - for: k in [0.5, 0.8, 1.25, 2.0]
+    steps:
+      - measure: step inner by k * 10 urad
+        axes: [x]
+{extra}"""
+
+
+def run(extra: str, station: str, **kw):
+    text = ("tiltlab: 1\nprocedure: t\nparams: {dwell: 60 s, settle: 2 s, bound: 30 ug}\nsteps:\n"
+            + STAIR.format(extra=extra))
+    return checker.check(dsl.parse_procedure(text, "t.yaml"), load_station(station), today=TODAY, **kw)
+
+
+def w461(result):
+    return [d for d in result.diagnostics if d.code == "W461"]
+
+
+def test_white_only_model_without_repeats_is_warned_with_the_cost_of_the_fix():
+    r = run("", WHITE)
+    [d] = w461(r)
+    assert "white term only" in d.message and "undated" in d.message and (d.line, d.column) == (9, 9)
+    assert "`repeat: 5` and `approach: true`" in d.hint
+    # the cost named is what the fixed file's own check says it adds
+    fixed = run("        repeat: 5\n        approach: true\n", WHITE)
+    assert not w461(fixed)
+    extra_min = (fixed.duration_s - r.duration_s) / 60
+    named = float(d.hint.split("about ")[1].split(" min")[0])
+    assert named == pytest.approx(extra_min, rel=0.1), (named, extra_min)
+
+
+def test_repeats_that_are_not_first_steps_do_not_test_sigma():
+    # repeats without approach are continuations on the dead band: their scatter is not the noise's alone
+    assert w461(run("        repeat: 5\n", WHITE))
+
+
+def test_a_dated_model_with_a_drift_is_trusted_unless_older_than_asked():
+    assert not w461(run("", DECLARED))
+    assert not w461(run("", DECLARED, noise_max_age_days=30))
+    [d] = w461(run("", DECLARED, noise_max_age_days=5))
+    assert "9 days old (more than 5)" in d.message
+
+
+def test_w452_dwell_hint_on_a_white_only_model_promises_nothing_about_drift():
+    text = ("tiltlab: 1\nprocedure: t\nparams: {dwell: 1 s, settle: 2 s, bound: 30 ug}\nsteps:\n"
+            "  - start imu\n  - measure: step inner by 3 urad\n    axes: [x]\n")
+    r = checker.check(dsl.parse_procedure(text, "t.yaml"), load_station(WHITE), today=TODAY)
+    [d] = [d for d in r.diagnostics if d.code == "W452"]
+    assert "against the declared white noise alone" in d.hint and "could make every dwell too short" in d.hint
