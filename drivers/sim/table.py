@@ -250,6 +250,9 @@ def trapezoid(t0: float, p0: float, v0: float, target: float, vmax: float, amax:
     return segs, t
 
 
+ROTATE_FAR = 1.0e6  # rad: where a continuous frame in rate mode is headed (some 4.4 years at 20 deg/s)
+
+
 class SimTurntable:
     """engine.core.devices.Turntable on simulated physics (see the module docstring).
 
@@ -507,17 +510,47 @@ class SimTurntable:
         for cb in self._listeners:
             cb(now)
 
-    def _brake_all(self) -> None:
+    def rotate(self, frame: str, rate: float) -> None:
+        """Rate mode: the frame accelerates at its max_accel to `rate` (rad/s, signed) and keeps it
+        (a limited frame until the end of its travel); refused like a move (the fault bit) when the
+        rate exceeds max_rate or the table is disabled. A zero rate brakes the frame to rest."""
+        self._check_open()
+        i = self._frame_index(frame)
+        rate = float(rate)
+        if rate == 0.0:
+            self._brake(i)
+            return
+        g = self.station.gimbals[i]
         now = self.clock.now()
-        for i, f in enumerate(self._frames):
-            if now < f.t_arrive:
-                # Brake the planned path; the ringing rides on top and decays by itself.
-                k = max(bisect_right(f.seg_t, now) - 1, 0)
-                dt = now - f.seg_t[k]
-                path_p = f.seg_p[k] + f.seg_v[k] * dt + 0.5 * f.seg_a[k] * dt * dt
-                path_v = f.seg_v[k] + f.seg_a[k] * dt
-                stop = path_p + path_v * abs(path_v) / (2.0 * f.g.max_accel)
-                self._plan(i, stop, f.g.max_rate)
+        here, _ = self._frames[i].eval(now)
+        if g.travel is not None:
+            target = g.travel[1] if rate > 0 else g.travel[0]
+        else:  # a target the frame never reaches: it turns at `rate` until told otherwise
+            target = here + math.copysign(ROTATE_FAR, rate)
+        self._command(i, target, abs(rate) if math.isfinite(rate) else rate,
+                      f"rotate {frame} at {rate / _DEG:.6f} deg/s")
+
+    def brake(self, frame: str) -> None:
+        """Brake one frame to rest at its max_accel (a controller that stops one axis, as the
+        ACUTROL's Mode Off does); the stopping point becomes its setpoint."""
+        self._check_open()
+        self._brake(self._frame_index(frame))
+
+    def _brake_all(self) -> None:
+        for i in range(len(self._frames)):
+            self._brake(i)
+
+    def _brake(self, i: int) -> None:
+        now = self.clock.now()
+        f = self._frames[i]
+        if now < f.t_arrive:
+            # Brake the planned path; the ringing rides on top and decays by itself.
+            k = max(bisect_right(f.seg_t, now) - 1, 0)
+            dt = now - f.seg_t[k]
+            path_p = f.seg_p[k] + f.seg_v[k] * dt + 0.5 * f.seg_a[k] * dt * dt
+            path_v = f.seg_v[k] + f.seg_a[k] * dt
+            stop = path_p + path_v * abs(path_v) / (2.0 * f.g.max_accel)
+            self._plan(i, stop, f.g.max_rate)
 
     def _raise_fault(self, reason: str) -> None:
         if not self._fault:

@@ -70,7 +70,7 @@ def quant_check(measurements, samples, axis: str, model=None, rate: float | None
     col = AXES.index(axis)
     per_window, values, var = [], [], []
     for m in measurements:
-        if axis not in m.axes:
+        if axis not in m.planned.axes:
             continue
         for w in (m.before, m.after, m.back):
             if w is None or w.n < 3:

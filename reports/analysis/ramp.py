@@ -41,7 +41,7 @@ def ramp_check(measurements, axis: str, k_sigma: float, student_k) -> RampCheck:
     """The pooled slope of `axis` over the windows of the measurements that measure it."""
     slopes = []
     for m in measurements:
-        if axis not in m.axes:
+        if axis not in m.planned.axes:
             continue
         for w in (m.before, m.after, m.back):
             if w is not None and w.drift_g_per_s.get(axis) is not None and w.n >= 3:

@@ -52,8 +52,9 @@ def first_step_groups(measurements, axis: str) -> list[list]:
     and each has a difference and a σ; groups of one are left out (they hold no scatter)."""
     groups, cur, key = [], [], None
     for m in measurements:
-        k = (m.step, m.line, m.label, tuple(sorted(m.move_deg.items())), tuple(m.axes))
-        if m.repeat <= 1 or k != key:
+        p = m.planned
+        k = (p.step, p.line, p.label, tuple(sorted(p.move_deg.items())), tuple(p.axes))
+        if p.repeat <= 1 or k != key:
             if cur:
                 groups.append(cur)
             cur, key = [], k
@@ -63,7 +64,7 @@ def first_step_groups(measurements, axis: str) -> list[list]:
     out = []
     for g in groups:
         rs = [m.results.get(axis) for m in g]
-        if (len(g) >= 2 and all(axis in m.axes and m.history.get(axis) == "first-step" for m in g)
+        if (len(g) >= 2 and all(axis in m.planned.axes and m.planned.history.get(axis) == "first-step" for m in g)
                 and all(r is not None and r.difference_g is not None and r.sigma_g for r in rs)):
             out.append(rs)
     return out

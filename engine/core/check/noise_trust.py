@@ -49,9 +49,10 @@ def measures_own_noise(measurements) -> bool:
     every axis it measures: then the run tests σ by their scatter."""
     groups: dict[tuple, list] = {}
     for m in measurements:
-        groups.setdefault((m.file, m.line, m.column, m.loop), []).append(m)
+        groups.setdefault((m.file, m.planned.line, m.column, m.loop), []).append(m)
     for ms in groups.values():
-        firsts = [m for m in ms if all(m.history.get(a, "first-step") == "first-step" for a in m.axes)]
+        firsts = [m for m in ms
+                  if all(m.planned.history.get(a, "first-step") == "first-step" for a in m.planned.axes)]
         if len(firsts) >= 2 and max(m.repeats for m in ms) >= 2:
             return True
     return False
@@ -63,11 +64,11 @@ def repeats_cost_s(measurements, repeats: int = REPEATS_FOR_SIGMA) -> float:
     measure has none yet); the measure then has max(repeats, its own) repeats."""
     extra = 0.0
     for m in measurements:
-        if m.repeat != 1:
+        if m.planned.repeat != 1:
             continue
-        windows = 3 if m.design == "before-after-back" else 2
+        windows = 3 if m.planned.design == "before-after-back" else 2
         one = windows * m.dwell_s + m.dead_s + m.back_dead_s
-        excursion = 0.0 if m.approach else 2.0 * m.dead_s
+        excursion = 0.0 if m.planned.approach_deg else 2.0 * m.dead_s
         n = max(repeats, m.repeats)
         extra += n * (one + excursion) - m.repeats * one
     return extra
@@ -75,7 +76,7 @@ def repeats_cost_s(measurements, repeats: int = REPEATS_FOR_SIGMA) -> float:
 
 def warning(models: dict, measurements, today: dt.date | None, max_age_days: float | None = MAX_AGE_DAYS):
     """(message, hint) of W461, or None when the model vouches for itself or the run tests it."""
-    measured = sorted({a for m in measurements for a in m.axes})
+    measured = sorted({a for m in measurements for a in m.planned.axes})
     if not measured or measures_own_noise(measurements):
         return None
     doubts = {}
