@@ -26,9 +26,11 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
+from tiltlab.drivers.factory import register_hardware_driver
 from tiltlab.drivers.imu_frames import FORMATS, make_parser
 from tiltlab.drivers.imu_stamps import Stamper
-from tiltlab.engine.core.devices import Clock, ImuBatch
+from tiltlab.drivers.serial_line import close_quietly
+from tiltlab.engine.core.devices import Clock, DriverFault, ImuBatch
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.station import Settings, Station
 
@@ -77,7 +79,7 @@ class SerialImu:
 
     # -- the line ------------------------------------------------------------------------------
     def _open(self) -> None:
-        import serial
+        import serial  # start-up: pyserial only when a line opens
 
         try:
             self._ser = serial.serial_for_url(self.config.port, baudrate=self.config.baud, timeout=0)
@@ -90,18 +92,12 @@ class SerialImu:
         self.last_error = f"IMU line {self.config.port} lost: {why}"
         self._lost_why = why or "read failed"
         self._extra["lost_link"] += 1
-        try:
-            if self._ser is not None:
-                self._ser.close()
-        except Exception:  # noqa: BLE001 - closing a dead port may fail in any way
-            pass
+        close_quietly(self._ser)
         self._ser = None
         self._next_retry = self.clock.now() + self.config.reconnect_every
 
     # -- protocol ------------------------------------------------------------------------------
     def start(self) -> None:
-        from tiltlab.engine.core.devices import DriverFault
-
         if self._ser is None:
             try:
                 self._open()
@@ -205,22 +201,4 @@ class SerialImu:
                 self._ser = None
 
 
-def _validate(station: Station) -> None:
-    SerialImuConfig.from_settings(station.imu)
-    if station.imu.has("sim"):  # the physics of the IMU's emulator (docs/stations.md)
-        from tiltlab.drivers.sim.settings import ImuSimParams
-
-        ImuSimParams.from_station(station)
-
-
-def _factory(station: Station, table, clock, seed: int = 0) -> SerialImu:
-    return SerialImu(station, clock)
-
-
-def _register() -> None:
-    from tiltlab.drivers.factory import register_imu_driver
-
-    register_imu_driver("serial", _factory, _validate)
-
-
-_register()
+register_hardware_driver("imu", "serial", SerialImu, SerialImuConfig)

@@ -22,12 +22,14 @@ drivers"). Angles are radians, times seconds.
 
 from __future__ import annotations
 
+import copy
 import math
 from bisect import bisect_right
 from typing import Callable
 
 import numpy as np
 
+from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.sim.settings import TableSimParams
 from tiltlab.engine.core.devices import DriverFault, TableStatus
 from tiltlab.engine.model.gimbal import FRAMES
@@ -56,7 +58,7 @@ class _Frame:
         self.osc_t: list[float] = []
         self.osc_a: list[float] = []
         self.osc_end: list[float] = []
-        self.live_from = 0  # terms before this index have all ended (by the latest scalar query)
+        self.live_from = 0  # terms before this index have all ended (by the latest query or command)
         self.quiet_after = t0  # no ringing term is non-zero after this time
         # Moves (start, release): release = when the move is in position and has stopped ringing, or
         # when the next move started, whichever came first; the IMU's stiction latch ends there.
@@ -83,8 +85,7 @@ class _Frame:
         v = v0 + a * dt
         n = len(self.osc_t)
         if self.live_from < n:
-            while self.live_from < n and self.osc_end[self.live_from] <= t:
-                self.live_from += 1
+            self._retire(t)
             for i in range(self.live_from, n):
                 ta = self.osc_t[i]
                 if ta < t < self.osc_end[i]:
@@ -95,6 +96,28 @@ class _Frame:
                     p += env * s * (1.0 - q)
                     v += env * ((w * c - s / self.tau) * (1.0 - q) + s * w * q)
         return p, v
+
+    def _retire(self, t: float) -> None:
+        """Move live_from past the leading terms that have ended by t (times only go forward here:
+        the clock's now at a status query or a command)."""
+        n, end = len(self.osc_t), self.osc_end
+        while self.live_from < n and end[self.live_from] <= t:
+            self.live_from += 1
+
+    def present(self, t: float) -> "_Frame":
+        """A copy holding what planning and evaluation at t or later read: the segment before the one
+        under way at t (planning cuts at its command's time), what follows, the terms still ringing
+        and the last move. Earlier history stays with this frame."""
+        self._retire(t)
+        c = copy.copy(self)
+        k = max(bisect_right(self.seg_t, t) - 2, 0)
+        c.seg_t, c.seg_p, c.seg_v, c.seg_a = (x[k:] for x in (self.seg_t, self.seg_p, self.seg_v, self.seg_a))
+        j = self.live_from
+        c.osc_t, c.osc_a, c.osc_end = (x[j:] for x in (self.osc_t, self.osc_a, self.osc_end))
+        c.live_from = 0
+        c.mv_t, c.mv_release = self.mv_t[-1:], self.mv_release[-1:]
+        c._arrays = None
+        return c
 
     def _np(self):
         if self._arrays is None:
@@ -164,6 +187,9 @@ class _Frame:
         keep = bisect_right(self.osc_t, t0)
         del self.osc_t[keep:], self.osc_a[keep:], self.osc_end[keep:]
         self.live_from = min(self.live_from, len(self.osc_t))
+        # A dry run commands moves without polling between them: without this the planning below
+        # would walk every term since the start of the file, the run's scan loop having no part in it.
+        self._retire(t0)
         if self.mv_release[-1] > t0:
             self.mv_release[-1] = t0
 
@@ -477,28 +503,31 @@ class SimTurntable:
             raise ValueError(f"unknown frame {frame!r}; frames are outer, middle, inner") from None
 
     def _command(self, i: int, target: float, rate: float | None, what: str) -> None:
-        g = self.station.gimbals[i]
         if self._fault:
             return  # a faulted controller ignores motion commands until the fault is cleared
-        if not self._enabled:
-            self._raise_fault(f"{what}: the table is disabled (enable it first)")
-            return
-        if not math.isfinite(target):
-            self._raise_fault(f"{what}: target is not a finite angle")
-            return
-        if not g.within_travel(target):
-            self._raise_fault(f"{what}: target beyond the {g.name} frame's travel "
-                              f"[{g.travel[0] / _DEG:g} deg, {g.travel[1] / _DEG:g} deg]")
-            return
+        g = self.station.gimbals[i]
         vmax = g.max_rate if rate is None else float(rate)
+        refused = self._refusal(g, target, vmax)
+        if refused:
+            self._raise_fault(f"{what}: {refused}")
+        else:
+            self._plan(i, target, vmax)
+
+    def _refusal(self, g, target: float, vmax: float) -> str | None:
+        """Why the controller refuses a move of frame `g` to `target` at `vmax` (None: it does not),
+        the first reason in the order a controller checks them."""
+        if not self._enabled:
+            return "the table is disabled (enable it first)"
+        if not math.isfinite(target):
+            return "target is not a finite angle"
+        if not g.within_travel(target):
+            return (f"target beyond the {g.name} frame's travel "
+                    f"[{g.travel[0] / _DEG:g} deg, {g.travel[1] / _DEG:g} deg]")
         if not vmax > 0:
-            self._raise_fault(f"{what}: rate must be positive")
-            return
+            return "rate must be positive"
         if not g.rate_allowed(vmax):
-            self._raise_fault(f"{what}: rate {vmax / _DEG:g} deg/s exceeds the {g.name} frame's "
-                              f"max_rate {g.max_rate / _DEG:g} deg/s")
-            return
-        self._plan(i, target, vmax)
+            return f"rate {vmax / _DEG:g} deg/s exceeds the {g.name} frame's max_rate {g.max_rate / _DEG:g} deg/s"
+        return None
 
     def _plan(self, i: int, target: float, vmax: float) -> None:
         now = self.clock.now()
@@ -566,8 +595,6 @@ class SimMotion:
     ringing decay to the tolerance, in-position dwell), driven on a virtual clock of its own."""
 
     def __init__(self, station: Station, pose=None):
-        from tiltlab.drivers.clock import VirtualClock
-
         # a table that starts at `pose` (rad) got there long before t = 0 and is at rest
         self.clock = VirtualClock(-3600.0 if pose is not None else 0.0)
         self.table = SimTurntable(station, self.clock)
@@ -594,6 +621,14 @@ class SimMotion:
         return [pos[f] for f in FRAMES]
 
     def copy(self) -> "SimMotion":
-        import copy
-
-        return copy.deepcopy(self)
+        """An independent model from the present on (the checker's fork at an `if`): the frames' history
+        before now is left out, so a copy costs the same late in a file as early."""
+        c = copy.copy(self)
+        c.clock = copy.deepcopy(self.clock)
+        t = c.clock.now()
+        c.table = copy.copy(self.table)
+        c.table.clock = c.clock
+        c.table._frames = [f.present(t) for f in self.table._frames]
+        c.table._listeners = list(self.table._listeners)
+        c.table._cache = None
+        return c

@@ -8,51 +8,63 @@
 
 The click commands (engine/cli/) are thin wrappers around these functions, and so are
 tiltlab.testing and the tests. This is the one engine module that builds drivers (their factory and
-the simulator's models) and writes the reports: the checker and the runtime only see what is
-passed to them.
+the simulator's models) and has the reports written (engine/app/reports.py): the checker and the
+runtime only see what is passed to them. Nothing here prints but a signal's acknowledgement: what
+goes wrong is raised (DiagnosticError) or returned (ReportsNotWritten) for the CLI to say.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 import signal
+import sys
+import tempfile
+import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import click
-
+from tiltlab.drivers.calibrated_imu import apply_calibration, calibration_path
+from tiltlab.drivers.clock import RealClock, VirtualClock
+from tiltlab.drivers.factory import make_drivers
 from tiltlab.engine import __version__
-from tiltlab.engine.app.check import check, motion_model, station_errors  # noqa: F401  (session.check, as documented)
-from tiltlab.engine.cli.main import print_diagnostics
+from tiltlab.engine.app.check import check, motion_model  # noqa: F401  (session.check, as documented)
 from tiltlab.engine.core.check import checker
+from tiltlab.engine.core.run.executor import Executor, encode_vars
+from tiltlab.engine.lang import param_override
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
+from tiltlab.engine.lang.parser import load_procedure
+from tiltlab.engine.record.run_folder import (
+    JOURNAL,
+    SAMPLES,
+    STATION_INPUTS,
+    Journal,
+    ResumePoint,
+    RunFolderBusy,
+    SampleWriter,
+    copy_sources,
+    describe_kept,
+    last_sample_time,
+    load_run_station,
+    new_run_dir,
+    not_a_run_folder,
+    open_sample_writer,
+    read_journal,
+    read_journal_or_diagnostic,
+    repair,
+    resume_point,
+    sample_count,
+    samples_path,
+    sha256_file,
+    source_changes,
+    stale_outputs,
+)
 
 
-class ReportError(Exception):
-    """A run folder the reports cannot read (not a run's, or samples that cannot be read)."""
-
-
-def report(run_dir, *, operator=None, plots=None) -> dict:
-    """`tiltlab report`: (re)write result.json, report.md and report.html of a run folder; returns the
-    result dict. ReportError for a folder the reports cannot read."""
-    from tiltlab.reports.analysis.journal import RunFolderError
-    from tiltlab.reports.analysis.samples import SamplesError
-    from tiltlab.reports.render.write import write_all
-
-    try:
-        return write_all(run_dir, operator=operator, plots=plots)
-    except (RunFolderError, SamplesError) as e:
-        raise ReportError(str(e)) from None
-
-
-def load(file: str, station: str | None = None):
-    """The procedure and its station (the procedure's `station:`, or the file `station`); a
-    DiagnosticError with file:line:col for a bad file."""
-    from tiltlab.engine.lang.parser import load_procedure
-
-    proc = load_procedure(file)
+def load(file: str, station: str | None = None, params=None):
+    """The procedure, its parameters replaced by `params` (--param: NAME -> text), and its station (the
+    procedure's `station:`, or the file `station`); a DiagnosticError with file:line:col for a bad file."""
+    proc = param_override.apply(load_procedure(file), params or {})
     return proc, checker.resolve_station(proc, station)
 
 
@@ -62,6 +74,7 @@ def check_range(proc, station, first: int, last: int | None, *, pose=None, varia
     IMU state, with the same timing of moves as `check` (tiltlab.testing)."""
     motion = motion_model(station)
     if pose is not None and station.table_driver == "sim":
+        # start-up: the simulator only where one is used
         from tiltlab.drivers.sim.table import SimMotion
 
         motion = SimMotion(station, pose)
@@ -74,19 +87,9 @@ def simulate(proc, station, *, first: int = 1, last: int | None = None, pose=Non
     """Run steps first..last on the station's simulation (virtual time, whatever its drivers), the
     table first brought to `pose` (rad) with the IMU started if `imu_on` and `variables` set; the
     record goes to a temporary folder. Returns (RunResult, the journal's events)."""
-    import tempfile
-
-    from tiltlab.drivers.clock import VirtualClock
+    # start-up: the simulator only where one is used
     from tiltlab.drivers.sim.imu import SimImu
-    from tiltlab.drivers.sim.table import SimTurntable
-    from tiltlab.engine.core.run.executor import Executor, ResumePoint, encode_vars
-    from tiltlab.engine.record.run_folder import (
-        JOURNAL,
-        SAMPLES,
-        Journal,
-        SampleWriter,
-        read_journal,
-    )
+    from tiltlab.drivers.sim.table import SimTurntable  # start-up: as SimImu
 
     resume = None
     if first > 1 or pose is not None or imu_on or variables:
@@ -111,28 +114,33 @@ def simulate(proc, station, *, first: int = 1, last: int | None = None, pose=Non
 # ---------------------------------------------------------------- running
 
 
-def _sha256(path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+def station_inputs(station) -> dict:
+    """{role: path} of the files `station` names and reads, those it has: what a new run folder
+    copies beside station.yaml (run_folder.STATION_INPUTS). The calibration's file is the IMU
+    driver's setting (drivers/calibrated_imu.py)."""
+    out = {}
+    if station.noise_from is not None:
+        out["noise_from"] = station.noise_from
+    calibration = calibration_path(station)
+    if calibration is not None:
+        out["imu_calibration"] = str(calibration)
+    return out
 
 
 def _input_records(run_dir: Path, station) -> dict:
     """run_start's record of the folder's copies of the station's files: per copy its hash
     (`<role>_sha256`, which resume compares) and the file this segment read it from (`<role>_file`:
     the station's own at the start, the folder's copy on a resume)."""
-    from tiltlab.engine.record.run_folder import STATION_INPUTS, station_inputs
-
     named = station_inputs(station)
     out = {}
     for role, name in STATION_INPUTS.items():
         if (run_dir / name).is_file():
             out[f"{role}_file"] = str(station.copies.get(role) or named.get(role))
-            out[f"{role}_sha256"] = _sha256(run_dir / name)
+            out[f"{role}_sha256"] = sha256_file(run_dir / name)
     return out
 
 
 def _make_clock(station, realtime: bool):
-    from tiltlab.drivers.clock import RealClock, VirtualClock
-
     if realtime or not station.simulated:
         return RealClock(), True
     return VirtualClock(0.0), False
@@ -140,14 +148,12 @@ def _make_clock(station, realtime: bool):
 
 def _make_drivers(station, clock, seed: int, force_sim: bool = False):
     if force_sim:
-        from tiltlab.drivers.calibrated_imu import apply_calibration
+        # start-up: the simulator only where one is used
         from tiltlab.drivers.sim.imu import SimImu
-        from tiltlab.drivers.sim.table import SimTurntable
+        from tiltlab.drivers.sim.table import SimTurntable  # start-up: as SimImu
 
         table = SimTurntable(station, clock, seed=seed)
         return table, apply_calibration(station, SimImu(station, table, clock, seed=seed))
-    from tiltlab.drivers.factory import make_drivers
-
     return make_drivers(station, clock, seed=seed)
 
 
@@ -176,8 +182,6 @@ def _signals(executor):
     first (or one that lands after `run_end`) must not kill the process before result.json exists.
     Such a signal is acknowledged on stderr and the reports are finished first.
     """
-    import threading
-
     state = _SignalState()
     if threading.current_thread() is not threading.main_thread():
         yield state
@@ -188,7 +192,8 @@ def _signals(executor):
     def abort(signum, frame):
         name = names.get(signum, f"signal {signum}")
         if state.run_over or executor.abort_requested:  # heard, and nothing changes (docs/runtime.md)
-            click.echo(f"{name}: already stopping; the safe state and the reports run to their end", err=True)
+            print(f"{name}: already stopping; the safe state and the reports run to their end", file=sys.stderr,
+                  flush=True)
             return
         executor.request_abort(name, "signal")
 
@@ -219,17 +224,12 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
     `journal` is the folder's Journal when the caller already holds it (resume takes its lock before
     it looks at the folder); `forced` lists the source changes `resume --force` overrode.
     """
-    from tiltlab.engine.core.run.executor import Executor
-    from tiltlab.engine.record.run_folder import JOURNAL, Journal, open_sample_writer
-
     try:
         if drivers is not None:
             table, imu, clock = drivers
-            realtime = realtime or not hasattr(clock, "advance")
+            realtime = realtime or not clock.virtual
         else:
             if force_sim:  # `tiltlab test`: the station's simulation, in virtual time, whatever its drivers
-                from tiltlab.drivers.clock import VirtualClock
-
                 clock, realtime = VirtualClock(0.0), False
             else:
                 clock, realtime = _make_clock(station, realtime)
@@ -247,14 +247,15 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         raise
     run_start = {
         "procedure": proc.name, "procedure_file": str(proc.file),
-        "procedure_sha256": _sha256(run_dir / "procedure.yaml"),
+        "procedure_sha256": sha256_file(run_dir / "procedure.yaml"),
         "station": station.name, "station_file": str(station.file),
-        "station_sha256": _sha256(run_dir / "station.yaml"),
+        "station_sha256": sha256_file(run_dir / "station.yaml"),
         **_input_records(run_dir, station),
         "seed": seed, "realtime": realtime, "tiltlab_version": __version__,
         "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},
         "operator": operator, "unit": unit or station.unit, "resumed_from": resumed_from,
         "scan_period_s": station.scan_period,
+        **({"params_given": dict(proc.params_given)} if proc.params_given else {}),
         "_samples_before": samples_before,
     }
     if resume is not None:
@@ -284,7 +285,11 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
             if hasattr(on_result, "reports_start"):
                 on_result.reports_start()  # the terminal's live display stops: the figures may fork
             early = None if on_result is None else (lambda rep: on_result(result, rep))
-            result.report = write_reports(run_dir, operator, result.record_errors, on_result=early)
+            # start-up: `tiltlab test` writes no reports
+            from tiltlab.engine.app.reports import write_reports
+
+            result.report, result.reports_not_written = write_reports(run_dir, operator, result.record_errors,
+                                                                      on_result=early)
     return result
 
 
@@ -292,8 +297,6 @@ def _account_for_the_record(result, run_dir: Path, journal, samples) -> None:
     """A record that could not be written whole (a full disk) is summed up exactly: what each writer
     lost (NOT RECORDED, replacing the runtime's bare "No space left on device" lines), and what the
     folder holds, read back from the disk (KEPT)."""
-    from tiltlab.engine.record.run_folder import describe_kept
-
     losses = samples.losses() + journal.losses()
     if not losses and not result.record_errors:
         return
@@ -303,39 +306,11 @@ def _account_for_the_record(result, run_dir: Path, journal, samples) -> None:
     result.record_kept = describe_kept(run_dir)
 
 
-def write_reports(run_dir: Path, operator=None, record_errors=(), on_result=None):
-    """result.json, report.md and report.html; None (and a message saying what is on disk) when they
-    cannot be written. `record_errors` are the run's writes that failed (RunResult.record_errors);
-    `on_result(result)` is called between report.md and report.html (reports.write_all)."""
-    from tiltlab.reports.render.write import write_all
-
-    try:
-        return write_all(run_dir, operator=operator, on_result=on_result)
-    except DiagnosticError as e:
-        print_diagnostics(e.diagnostics)
-    except Exception as e:  # the raw record is on disk; `tiltlab report RUN_DIR` can retry
-        from tiltlab.engine.record.run_folder import REPORTS, samples_path
-
-        kept = [n for n in REPORTS if (Path(run_dir) / n).is_file()]
-        record = (f"the run's record (journal.jsonl, {samples_path(run_dir).name}) is complete" if not record_errors else
-                  "the run's record is NOT complete (see NOT RECORDED)")
-        click.echo(f"warning: the reports could not be written ({type(e).__name__}: {e}); {record}; "
-                   + (f"left from before: {', '.join(kept)}; " if kept else "no report files; ")
-                   + f"retry with `tiltlab report {run_dir}`", err=True)
-    return None
-
-
 def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operator=None, pace=None,
               observer=None, force_sim=False, reports=True, proc=None, station=None, drivers=None, unit=None,
               on_result=None):
     """A new run: a folder under `out` with copies of the procedure and station files, then `execute`.
     `proc`/`station` may be given already loaded (and checked); `file` is then only for the record."""
-    from tiltlab.engine.record.run_folder import (
-        copy_sources,
-        new_run_dir,
-        station_inputs,
-    )
-
     if proc is None:
         proc, station = load(file, station_opt)
     run_dir = new_run_dir(out, proc.name)
@@ -351,12 +326,14 @@ def start(file, *, station_opt=None, out="runs", realtime=False, seed=0, operato
 @dataclass
 class AlreadyCompleted:
     """`tiltlab resume` of a completed run: nothing to run; the reports that were missing or stale
-    (file -> why) were written again (`report` is the result dict, None when that failed)."""
+    (file -> why) were written again (`report` is the result dict, None when that failed, and
+    `reports_not_written` then says why)."""
 
     run_dir: Path
     rewritten: dict[str, str]
     report: dict | None = None
     status: str = "completed"
+    reports_not_written: object | None = None  # engine/app/reports.py ReportsNotWritten
 
 
 @dataclass
@@ -375,6 +352,7 @@ class ResumePlan:
     operator: str | None
     forced: list = field(default_factory=list)
     repaired: dict = field(default_factory=dict)
+    realtime: bool = False  # how the run's first part ran: a resume keeps it (docs/runtime.md)
 
     def close(self) -> None:
         self.journal.close()
@@ -387,23 +365,6 @@ def prepare_resume(run_dir, *, force=False, reports=True):
     run) rewrite the reports that are missing or stale and return AlreadyCompleted, or compare the
     procedure and station copies with the hashes of the last `run_start` (E505 unless `force`),
     cut the torn tails (repair) and load the sources: a ResumePlan."""
-    from tiltlab.engine.lang.parser import load_procedure
-    from tiltlab.engine.record.run_folder import (
-        JOURNAL,
-        Journal,
-        RunFolderBusy,
-        last_sample_time,
-        load_run_station,
-        not_a_run_folder,
-        read_journal_or_diagnostic,
-        repair,
-        resume_point,
-        sample_count,
-        samples_path,
-        source_changes,
-        stale_outputs,
-    )
-
     run_dir = Path(run_dir)
     path = run_dir / JOURNAL
     if not path.is_file():
@@ -421,7 +382,10 @@ def prepare_resume(run_dir, *, force=False, reports=True):
             stale = stale_outputs(run_dir, events)
             done = AlreadyCompleted(run_dir, stale)
             if stale and reports:
-                done.report = write_reports(run_dir, starts[-1].get("operator"))
+                # start-up: as in execute
+                from tiltlab.engine.app.reports import write_reports
+
+                done.report, done.reports_not_written = write_reports(run_dir, starts[-1].get("operator"))
             journal.close()
             return done
         changes = source_changes(run_dir, starts[-1])
@@ -432,7 +396,8 @@ def prepare_resume(run_dir, *, force=False, reports=True):
                 "restore the file, start a new run with the edited file, or resume with --force "
                 "(the override is journalled)") for c in changes])
         repaired = repair(run_dir)
-        proc = load_procedure(run_dir / "procedure.yaml")
+        # the run's --param values, applied again to the folder's copy (engine/lang/param_override.py)
+        proc = param_override.apply(load_procedure(run_dir / "procedure.yaml"), starts[0].get("params_given") or {})
         station = load_run_station(run_dir)
         t_samples = last_sample_time(samples_path(run_dir)) or 0.0
         # the resumed segment's clock starts after everything already recorded, on a whole second
@@ -440,7 +405,7 @@ def prepare_resume(run_dir, *, force=False, reports=True):
         seed = int(starts[0].get("seed", 0)) + len(starts)  # fresh noise, still reproducible
         samples_before = sample_count(samples_path(run_dir))
         return ResumePlan(run_dir, journal, proc, station, point, seed, t_offset, samples_before,
-                          starts[-1].get("operator"), changes, repaired)
+                          starts[-1].get("operator"), changes, repaired, realtime=bool(starts[0].get("realtime")))
     except BaseException:
         journal.close()
         raise
@@ -448,8 +413,9 @@ def prepare_resume(run_dir, *, force=False, reports=True):
 
 def run_resume(plan: ResumePlan, *, realtime=False, pace=None, observer=None, operator=None, reports=True,
                drivers=None, on_result=None):
-    """Execute a ResumePlan: append to its folder from the step after its last completed one."""
-    return execute(plan.proc, plan.station, plan.run_dir, realtime=realtime, seed=plan.seed,
+    """Execute a ResumePlan: append to its folder from the step after its last completed one, in the
+    run's own time (a real-time run resumes in real time without being told)."""
+    return execute(plan.proc, plan.station, plan.run_dir, realtime=realtime or plan.realtime, seed=plan.seed,
                    operator=operator or plan.operator, pace=pace, observer=observer, resume=plan.point,
                    resumed_from=str(plan.run_dir), t_offset=plan.t_offset, samples_before=plan.samples_before,
                    reports=reports, drivers=drivers, journal=plan.journal, forced=plan.forced, on_result=on_result)
@@ -463,8 +429,3 @@ def resume(run_dir, *, realtime=False, pace=None, observer=None, operator=None, 
         return plan
     return run_resume(plan, realtime=realtime, pace=pace, observer=observer, operator=operator,
                       reports=reports, drivers=drivers)
-
-
-# ---------------------------------------------------------------- display
-
-

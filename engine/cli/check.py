@@ -1,4 +1,4 @@
-"""`tiltlab check FILE [--station S] [--format text|json] [--strict]`: the dry run.
+"""`tiltlab check FILE [--station S] [--format text|json] [--strict] [--param NAME=VALUE …]`: the dry run.
 
 Exit codes: 0 the procedure is fine (warnings allowed unless --strict), 1 it has errors (diagnostics
 printed), 2 usage error (click). Diagnostics go to stderr in compiler style; the measurement table
@@ -12,7 +12,10 @@ import sys
 
 import click
 
+from tiltlab.engine.base import strict_json as jsonout
 from tiltlab.engine.cli.main import print_diagnostics
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.model.limits import duration_text
 
 
 @click.command(name="check")
@@ -21,28 +24,28 @@ from tiltlab.engine.cli.main import print_diagnostics
               help="Station file to check against (default: the procedure's `station:`).")
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 @click.option("--strict", is_flag=True, help="Treat warnings as errors.")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Replace a procedure parameter, the value as in params: (e.g. 'step=40 arcsec'); repeatable.")
 @click.option("--floor", "floor_fraction", type=float, default=0.01, show_default=True,
               help="Degenerate floor as a fraction of the bound.")
 @click.option("--k-sigma", type=float, default=3.0, show_default=True,
               help="Noise sufficiency: warn when k·σ is not below half the increment (the reports' below-noise rule).")
 @click.option("--noise-age", "noise_age_days", type=float, default=None, metavar="DAYS",
-              help="W461: a noise model older than this many days cannot vouch for the station's drift (default: no limit).")
-def command(file, station_path, fmt, strict, floor_fraction, k_sigma, noise_age_days):
+              help="W462: a noise model older than this many days cannot vouch for the station's drift (default: no limit).")
+def command(file, station_path, fmt, strict, params, floor_fraction, k_sigma, noise_age_days):
     """Validate a procedure without hardware: syntax, units, station limits, and the exact
     increment of every measurement on the station's geometry."""
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-
     if not (0 < floor_fraction < 1) or not (k_sigma > 0) or not math.isfinite(k_sigma):
         raise click.UsageError("--floor must be in (0, 1) and --k-sigma positive")
     if noise_age_days is not None and (not (noise_age_days >= 0) or not math.isfinite(noise_age_days)):
         raise click.UsageError("--noise-age must be a number of days, 0 or more")
     try:
+        from tiltlab.engine.lang.param_override import split
+
         result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma,
-                           noise_max_age_days=noise_age_days)
+                           params=split(params), noise_max_age_days=noise_age_days)
     except DiagnosticError as e:
         if fmt == "json":
-            from tiltlab.engine.base import strict_json as jsonout
-
             print(jsonout.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
                                  "measurements": [], "duration_s": 0.0}, indent=2))
         print_diagnostics(e.diagnostics)
@@ -51,10 +54,6 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma, noise_age_
             print(f"check FAILED: {n} error{'s' if n != 1 else ''}", file=sys.stderr)
         sys.exit(1)
     if fmt == "json":
-        from tiltlab.engine.base import (
-            strict_json as jsonout,  # JSON only when asked for: `check`'s start-up (tests/cli/test_import_floor.py)
-        )
-
         print(jsonout.dumps(result.to_json(), indent=2, ensure_ascii=False))  # strict: no Infinity
         print_diagnostics(result.diagnostics)
     else:
@@ -65,7 +64,8 @@ def command(file, station_path, fmt, strict, floor_fraction, k_sigma, noise_age_
 
 
 def run_check(file: str, station_path: str | None = None, **kw):
-    """load → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
+    """load → `--param` → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
+    # start-up: the parser (lark) and the checker (numpy) load for a check, not for --help or a usage error
     from tiltlab.engine.app.check import check_file
 
     return check_file(file, station_path, **kw)
@@ -98,6 +98,7 @@ def render_text(result) -> str:
             status = STATUS_MARK[m.status[a]] if a in m.status else "(not measured)"
             lines.append(f"  {a:<4}  {p.expected_g[a]:+.6e} g   {m.linear_g[a]:+.6e} g   {status}")
     if plans:
+        # start-up: the calibration's fit (numpy) only for a procedure that calibrates (test_import_floor.py)
         from tiltlab.engine.core.check.calibrate_check import render_plans
 
         lines.extend(render_plans(plans))
@@ -125,8 +126,6 @@ def dead_band_line(m) -> str:
 
 def _hms(t: float) -> str:
     if not t < 1e9:  # ~32 years, or not finite: h:mm:ss means nothing there (and E411 says so)
-        from tiltlab.engine.model.limits import duration_text
-
         return duration_text(t)
     t = int(round(t))
     return f"{t // 3600:d}:{t % 3600 // 60:02d}:{t % 60:02d}"

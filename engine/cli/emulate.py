@@ -22,6 +22,7 @@ from pathlib import Path
 
 import click
 
+from tiltlab.engine.app.sched_fifo import FifoRefused, enter
 from tiltlab.engine.cli.main import report_errors
 
 SERVICES = ("table-modbus", "table-scpi", "table-acutrol", "imu")
@@ -85,6 +86,9 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
             interlock_axis, rtu, fmt, control_port, seed, corrupt,
             fault_after, fault_reason, stall_after, stall_for, drop_after, drop_for, kill_after, duration, record,
             sched_fifo):
+    # start-up: the emulators' modules (numpy, asyncio) load once the arguments are good, not for --help
+    import numpy as np
+
     from tiltlab.drivers.emulators import (
         ControlServer,
         EmulatedStation,
@@ -92,6 +96,9 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
         ModbusTableServer,
         ScpiTableServer,
     )
+    from tiltlab.drivers.modbus_table import ModbusConfig
+    from tiltlab.drivers.scpi_table import ScpiConfig
+    from tiltlab.drivers.serial_imu import SerialImuConfig
     from tiltlab.engine.model.station import load_station
 
     services = list(dict.fromkeys(services))
@@ -108,8 +115,6 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
         raise click.UsageError("--corrupt is a probability between 0 and 1")
     if sched_fifo is not None:
         # before any server starts: their threads inherit the policy of this one (engine/app/sched_fifo.py)
-        from tiltlab.engine.app.sched_fifo import FifoRefused, enter
-
         try:
             enter(sched_fifo)
         except FifoRefused as e:
@@ -126,8 +131,6 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
         if "table-modbus" in services:
             rmap, device_port = None, 5020
             if station.table_driver == "modbus":
-                from tiltlab.drivers.modbus_table import ModbusConfig
-
                 cfg = ModbusConfig.from_settings(station.table)
                 rmap, device_port = cfg.registers, int(cfg.port) if cfg.transport == "tcp" else 5020
             srv = ModbusTableServer(emu, rmap, host=host, port=device_port if port is None else port,
@@ -137,8 +140,6 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
         if "table-scpi" in services:
             axes = None
             if station.table_driver == "scpi":
-                from tiltlab.drivers.scpi_table import ScpiConfig
-
                 axes = ScpiConfig.from_settings(station.table).axes
             srv = ScpiTableServer(emu, host=host, port=5025 if port is None else port, pty=scpi_pty, axes=axes).start()
             started.append(srv)
@@ -160,8 +161,6 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
             if fmt is None:
                 fmt = "binary"
                 if station.imu_driver == "serial":
-                    from tiltlab.drivers.serial_imu import SerialImuConfig
-
                     fmt = SerialImuConfig.from_settings(station.imu).format
             streamer = ImuStreamer(emu, fmt=fmt, pty=imu_pty, host=host, port=imu_port)
             if record:
@@ -221,7 +220,5 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
     stopper.start()
     stopper.join(SHUTDOWN_BUDGET)
     if record and "imu" in services:
-        import numpy as np
-
         rec = streamer.record or [(np.empty(0, np.int64), np.empty((0, 3)))]
         np.savez(record, seq=np.concatenate([r[0] for r in rec]), accel=np.concatenate([r[1] for r in rec]))

@@ -25,6 +25,7 @@ def _fail(msg: str) -> None:
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write to FILE instead of standard output.")
 def command(run_dir: Path, fmt: str, output: Path | None) -> None:
+    # start-up: the sample readers (numpy) load when samples are exported, not for --help
     from tiltlab.engine.record.run_folder import JOURNAL
     from tiltlab.reports.analysis.samples import SamplesError
     from tiltlab.reports.render.export import FORMATS, csv_chunks

@@ -20,21 +20,15 @@ import click
 
 from tiltlab.engine.base import strict_json as jsonout
 from tiltlab.engine.cli.main import report_errors
+from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.signals import FRAMES as FRAME_NAMES
+from tiltlab.engine.lang.units import suggest
 
 DEGENERATE_FRACTION = 0.01  # as the checker's default floor: an increment this small exercises nothing
 
 
-def _suggest(word, choices):
-    from tiltlab.engine.lang.units import suggest
-
-    return suggest(word, choices)
-
-
 def parse_frame_quantities(text: str, what: str, dimension_name: str = "angle") -> dict[str, float]:
     """`inner=2arcsec, middle=2 arcsec` -> {frame: rad}. Errors are click usage errors (exit 2)."""
-    from tiltlab.engine.lang import units as u
-
     out: dict[str, float] = {}
     for part in [p.strip() for p in text.split(",")]:
         if not part:
@@ -43,7 +37,7 @@ def parse_frame_quantities(text: str, what: str, dimension_name: str = "angle") 
             raise click.BadParameter(f"{part!r}: expected FRAME=ANGLE, e.g. inner=2arcsec", param_hint=what)
         frame, value = (x.strip() for x in part.split("=", 1))
         if frame not in FRAME_NAMES:
-            hint = _suggest(frame, FRAME_NAMES)
+            hint = suggest(frame, FRAME_NAMES)
             raise click.BadParameter(f"unknown frame {frame!r}; frames are outer, middle, inner"
                                      + (f" ({hint})" if hint else ""), param_hint=what)
         if frame in out:
@@ -56,8 +50,6 @@ def parse_frame_quantities(text: str, what: str, dimension_name: str = "angle") 
 
 
 def parse_acceleration(text: str, what: str) -> float:
-    from tiltlab.engine.lang import units as u
-
     try:
         return u.in_g(u.parse_quantity(text, u.ACCELERATION, what=what))
     except u.UnitError as e:
@@ -92,6 +84,7 @@ def _pairs_deg(intervals):
 
 def _paper_comparison(geom, station, pose, move, axes, bound, frame):
     """The paper's figures for this question, when they apply (eq. (1) chain, Δα = Δβ)."""
+    # start-up: numpy (the model's) only once the arguments are good (tests/cli/test_cmd_region.py)
     from tiltlab.engine.model import gimbal as model
     from tiltlab.engine.model import region
 
@@ -124,7 +117,7 @@ def _paper_comparison(geom, station, pose, move, axes, bound, frame):
 @click.option("--over", "over", multiple=True, type=click.Choice(list(FRAME_NAMES)),
               help="Frame whose angle is scanned over a full turn (repeatable; default all three).")
 @click.option("--at", "at_text", default="", help='Pose of the frames held, e.g. "outer=0deg,middle=90deg" (default 0).')
-@click.option("--target", "target_text", default=None, help="Instead of ranges: angles where the move yields this increment, e.g. 0.5ug.")
+@click.option("--target", "target_text", default=None, help="Instead of ranges: angles in [-180°, 180°) where the move yields this increment, e.g. 0.5ug.")
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 @click.option("--plot", "plot_path", default=None, type=click.Path(dir_okay=False),
               help="Write the 2-D map over two frames (.svg or .png).")
@@ -171,6 +164,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         moved = [f for f in FRAME_NAMES if move.get(f)]
         mf = moved if len(moved) == 2 else ["middle", "inner"]
 
+    # start-up: numpy (the model's, the station's) only once the arguments are good, as above
     from tiltlab.engine.model import gimbal as model
     from tiltlab.engine.model import region
     from tiltlab.engine.model.station import load_station
@@ -193,8 +187,8 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         results = []
         for frame in frames:
             for axis in axes:
-                angles = model.angle_for_increment(geom, pose, mv, axis, target, frame)
-                results.append({"frame": frame, "axis": axis, "angles_rad": [float(a) for a in angles],
+                angles = region.target_angles(geom, pose, mv, axis, target, frame)  # in [-π, π)
+                results.append({"frame": frame, "axis": axis, "angles_rad": angles,
                                 "angles_deg": [_deg(a) for a in angles]})
         if fmt == "json":
             print(jsonout.dumps(dict(head, target_g=target, solutions=results), indent=2))
@@ -224,7 +218,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         rmap = region.region_map(geom, pose, mv, axes, bound, mf, grid)
         try:
             region.plot_region_map(rmap, plot_path, station=station.name, paper=model.is_paper_chain(geom), pose=pose,
-                                   move=move)
+                                   move=move, travel={f: station.gimbal(f).travel for f in mf})
         except OSError as e:
             raise click.ClickException(f"cannot write the plot {plot_path}: {e.strerror or e}") from None
         plot_info = {"file": plot_path, "frames": mf, "grid": grid}
@@ -268,7 +262,8 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
 def _warn_driver_sections(station) -> None:
     """region needs only the geometry, but a station whose driver sections are wrong is one that check
     and run refuse: say so (stderr, exit status unchanged) rather than let the user find out later."""
-    from tiltlab.engine.app.session import station_errors
+    # start-up: the drivers' modules load numpy, which importing this command must not (as above)
+    from tiltlab.engine.app.check import station_errors
 
     e = station_errors(station)
     if e is not None:

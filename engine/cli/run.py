@@ -1,8 +1,9 @@
 """`tiltlab run`, `tiltlab resume` and `tiltlab test`: a procedure on its station, through the scan engine.
 
     tiltlab run FILE [--station S] [--out DIR] [--realtime [--sched-fifo PRIO]] [--seed N] [--operator NAME]
+                [--unit SN] [--serve [HOST:]PORT] [--param NAME=VALUE …]
     tiltlab resume RUN_DIR [--realtime] [--sched-fifo PRIO]
-    tiltlab test FILE [--station S] [--seed N]
+    tiltlab test FILE [--station S] [--seed N] [--out DIR] [--param NAME=VALUE …]
 
 `run` checks the file first and sends nothing to any driver when it has errors. On a simulated
 station the run goes in virtual time (an hour of procedure in seconds) unless `--realtime`; hardware
@@ -16,6 +17,7 @@ instead of as fast as possible: tests use it to signal a run in the middle of a 
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import sys
 import tempfile
@@ -23,6 +25,8 @@ from pathlib import Path
 
 import click
 
+from tiltlab.engine.app.progress import BarDisplay, Fanout, LineProgress
+from tiltlab.engine.app.sched_fifo import Fifo, FifoRefused
 from tiltlab.engine.app.session import (
     AlreadyCompleted,
     check,
@@ -31,18 +35,19 @@ from tiltlab.engine.app.session import (
     run_resume,
     start,
 )
-
-# The names this module had before engine/app/session.py took the application layer: code written
-# against them (other branches' tests) keeps working; new code uses tiltlab.engine.app.session.
-from tiltlab.engine.app.session import load as _load  # noqa: E402,F401
-from tiltlab.engine.app.session import resume as continue_run
-from tiltlab.engine.app.session import start as start_run
 from tiltlab.engine.cli.main import print_diagnostics, report_errors
+from tiltlab.engine.cli.summary import (
+    EXIT_BAD,
+    EXIT_OK,
+    at_word,
+    coverage_text,
+    exit_code,
+    print_summary,
+)
+from tiltlab.engine.core.run.executor import measurement_has_data
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.record import events as journal_events
-
-EXIT_OK, EXIT_BAD = 0, 1
-
+from tiltlab.engine.record.run_folder import load_run_station
 
 # ---------------------------------------------------------------- loading and checking
 
@@ -64,13 +69,16 @@ class PlainObserver:
     def __init__(self, proc, echo=click.echo):
         self.n = len(proc.steps)
         self.echo = echo
+        self.proc = proc
 
     def state(self, old, new, reason):
         if new in ("paused", "completed", "aborted", "faulted") or old == "paused":
             self.echo(f"state: {old} -> {new}" + (f" ({reason})" if reason else ""))
 
     def step_start(self, step):
-        self.echo(f"step {step.index}/{self.n}: {step.text}")
+        from tiltlab.engine.app.step_text import step_text
+
+        self.echo(f"step {step.index}/{self.n}: {step_text(step.text, self.proc)}")
 
     def step_end(self, step):
         pass
@@ -87,13 +95,11 @@ class PlainObserver:
         elif ev == journal_events.SAFE_STATE:
             self.echo(f"safe state: {', '.join(rec['actions'])} ({'ok' if rec['ok'] else 'FAILED'})")
         elif ev == journal_events.MEASUREMENT:
-            from tiltlab.engine.core.run.executor import measurement_has_data
-
             if measurement_has_data(rec):
                 axes = ", ".join(f"{a}: difference {rec['observed_g'][a] * 1e6:+.3f} ug "
                                  f"(expected {rec['expected_g'][a] * 1e6:+.3f})" for a in rec["axes"])
             else:
-                axes = f"no data ({_coverage_text(rec)})"
+                axes = f"no data ({coverage_text(rec)})"
             self.echo(f"  measurement {rec['id']} (repeat {rec['repeat']}): {axes}")
         elif ev == journal_events.LOG:
             self.echo(f"  log: {rec['message']}")
@@ -104,31 +110,12 @@ class PlainObserver:
 def RichObserver(proc, duration_s, console):
     """The terminal's display (engine/app/progress.py: a bar and live lines cut to the width) with the
     event lines of PlainObserver above it."""
-    from tiltlab.engine.app.progress import BarDisplay
-
     return BarDisplay(proc, duration_s, console,
                       PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False)))
 
 
-def _coverage_text(rec: dict) -> str:
-    """`after window has 50 of 101 samples`, for the windows that fail the coverage rule."""
-    from tiltlab.engine.core.run.executor import window_has_data
-
-    wn, wm = rec.get("window_n") or {}, rec.get("window_missing") or {}
-    short = [p for p in ("before", "after", "back")
-             if p in wn and p in wm and not window_has_data(int(wn[p]), int(wm[p]))]
-    return ", ".join(f"{p} window has {wn[p]} of {wn[p] + wm[p]} samples" for p in short)
-
-
-def _summary(result, console, proc) -> None:
-    from tiltlab.engine.cli.summary import (
-        print_summary,  # the closing summary has its own module
-    )
-
-    print_summary(result, console, proc)
-
-
 def _escape(text: str) -> str:
+    # start-up: rich only where a terminal's table is printed (not in pipes)
     from rich.markup import escape
 
     return escape(text)
@@ -145,8 +132,13 @@ def _console(**options):
     printed as written: no highlighting, and no emoji codes (rich would print ":warning:" in a
     procedure's message as a sign; it also saves loading rich's emoji table and matching every line
     against it)."""
+    # start-up: rich only where it prints (_EarlySummary.console)
     from rich.console import Console
 
+    if "width" not in options and "file" not in options and not sys.stdout.isatty() and not os.environ.get("COLUMNS"):
+        # a pipe or a log has no width: rich's 80 columns cut the tables' cells ("inconclusi…"), so
+        # the rows are printed whole (a table is as wide as its content, never padded to this)
+        options["width"] = 400
     return Console(highlight=False, emoji=False, **options)
 
 
@@ -156,7 +148,7 @@ class _EarlySummary:
     made; `run folder:` follows once every report is on disk. The bar's display stops first."""
 
     def __init__(self, proc, console=None, then=None):
-        self.proc, self.display, self.printed = proc, None, False
+        self.proc, self.display, self.printed, self.announced = proc, None, False, False
         self._console = console
         self.then = then  # then(result) once the summary is out: the history's row (run_command)
 
@@ -174,12 +166,15 @@ class _EarlySummary:
         and with it the display's refresh thread, so the report's figures may use a second process."""
         if self.display is not None:
             self.display.__exit__(None, None, None)
+        if not self.announced:  # the figures take a while: the operator knows what is going on
+            self.announced = True
+            _say(lambda: click.echo("writing reports…"))
 
     def __call__(self, result, report) -> None:
         result.report = report
         self.reports_start()
         self.printed = True
-        _say(lambda: (_summary(result, self.console, self.proc), self.console.file.flush()))
+        _say(lambda: (print_summary(result, self.console, self.proc), self.console.file.flush()))
         if self.then is not None:
             self.then(result)
 
@@ -200,8 +195,6 @@ def _run_display(proc, duration, fn, extra=(), then=None):
     """Run `fn(observer, early_summary)` with the terminal's display (engine/app/progress.py) and the
     `extra` observers; returns (the summary's printer, the result). The printer's console is made only
     where it is used; `then(result)` follows the early summary, where there is one."""
-    from tiltlab.engine.app.progress import Fanout, LineProgress
-
     if sys.stdout.isatty():
         early = _EarlySummary(proc, _console(), then)
         with RichObserver(proc, duration, early.console) as obs:
@@ -214,16 +207,29 @@ def _run_display(proc, duration, fn, extra=(), then=None):
     return early, result
 
 
-def _finish(summary: _EarlySummary, result, proc) -> None:
-    from tiltlab.engine.cli.summary import exit_code
+def _say_reports_not_written(failed) -> None:
+    """Why the reports were not written (engine/app/reports.py ReportsNotWritten), on stderr."""
+    if failed is None:
+        return
+    if failed.diagnostics:
+        print_diagnostics(failed.diagnostics)
+    if failed.warning:
+        click.echo(failed.warning, err=True)
 
+
+def _finish(summary: _EarlySummary, result, proc) -> None:
+    _say_reports_not_written(result.reports_not_written)
     code, _ = exit_code(result)  # 1 also when an expect or assert failed; the summary says why
 
     def say():
         if not getattr(result, "summary_printed", False):  # no report (or none written): said here
-            _summary(result, summary.console, proc)
+            print_summary(result, summary.console, proc)
             summary.console.file.flush()
-        click.echo(f"run folder: {result.run_dir}")  # never wrapped: it is there to be copied
+        if result.status != "completed":  # the exact command, to be copied (a folder name may need quotes)
+            import shlex
+
+            click.echo(f"to continue it: tiltlab resume {shlex.quote(str(result.run_dir))}")
+        click.echo(f"run folder: {result.run_dir}")  # never wrapped, and last: it is there to be copied
         sys.stdout.flush()
 
     _say(say)
@@ -237,8 +243,6 @@ def _user_errors(func):
     """Outside the scan (checking, making the folder, writing the reports) a Ctrl-C or an OS error
     is still a message and exit code 1, never a traceback; inside the scan the executor's own
     handlers turn them into the safe state and an aborted/faulted run."""
-    import functools
-
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
@@ -254,10 +258,17 @@ def _user_errors(func):
 
 
 
+def _params(texts) -> dict[str, str]:
+    from tiltlab.engine.lang.param_override import split
+
+    return split(texts)
+
+
 def _serve_spec(value):
     """--serve checked before anything runs: a usage error (exit code 2), not a traceback."""
     if value is None:
         return None
+    # start-up: the live page's modules (aiohttp) only where --serve asks for it
     from tiltlab.engine.app.console_server import ServeSpecError, parse_spec
 
     try:
@@ -275,8 +286,6 @@ def _enter_fifo(priority, real_time: bool, what: str):
     """--sched-fifo before anything is sent to the station (engine/app/sched_fifo.py): a usage error in
     virtual time (a loop that never sleeps must not run under SCHED_FIFO), exit status 1 with one
     line when the system refuses."""
-    from tiltlab.engine.app.sched_fifo import Fifo, FifoRefused
-
     if priority is not None and not real_time:
         raise click.UsageError("--sched-fifo needs real time (--realtime, or a hardware station): "
                                "a virtual-time run never sleeps")
@@ -298,11 +307,13 @@ def _enter_fifo(priority, real_time: bool, what: str):
 @click.option("--unit", metavar="SN", help="Serial number of the unit under test (default: the station's unit:).")
 @click.option("--serve", metavar="[HOST:]PORT", callback=lambda c, p, v: _serve_spec(v),
               help="Serve the live station page on PORT (0: a free one), on 127.0.0.1 unless HOST is given.")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Replace a procedure parameter, the value as in params: (e.g. 'step=40 arcsec'); repeatable; journalled.")
 @click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
 @click.option("--pace", type=float, hidden=True, help="Virtual time at F times wall time (tests).")
 @report_errors
 @_user_errors
-def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, sched_fifo, pace):
+def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, params, sched_fifo, pace):
     """Run a procedure on its station; the record goes to a new folder under --out.
 
     The file is checked first and refused if it has errors. Ctrl-C or SIGTERM stops the run through
@@ -311,27 +322,25 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, s
     expect and assert held; 1 when it did not complete or any expect or assert failed (the closing
     summary's "exit status" row says which).
     """
-    from tiltlab.reports.render import figure_worker
+    # start-up: the figures' modules for `run` only; plots is loaded before the pool forks, so that
+    # its workers inherit it
+    from tiltlab.reports.render import figure_pool, plots  # noqa: F401
 
-    # virtual time only: there the figures' import is a large part of the run's wall time, and the
-    # worker imports it during the check and the scan (reports/render/figure_worker.py); a real-time run is
-    # long, and its scan shares the machine with nothing it did not ask for
-    if realtime:
-        figure_worker.drop_early()  # forked as main.py looked `run` up; not wanted here
-        worker = None
-    else:
-        worker = figure_worker.start()
+    # virtual time only: there matplotlib's import is a large part of the run's wall time, and the
+    # pool's workers import it during the check and the scan (reports/render/figure_pool.py); a
+    # real-time run is long, and its scan shares the machine with nothing it did not ask for
+    pool = None if realtime else figure_pool.start()
     try:
-        proc, station = load(file, station_opt)
-        if worker is not None and station.simulated:
-            figure_worker.install(worker)
-        elif worker is not None:
-            worker.stop()
+        proc, station = load(file, station_opt, _params(params))
+        if pool is not None and station.simulated:
+            figure_pool.install(pool)
+        elif pool is not None:
+            pool.close(kill=True)
         _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve, sched_fifo, pace)
     finally:
-        figure_worker.stop_installed()  # not used (no report drawn): ended, never left behind
-        if worker is not None:
-            worker.stop()
+        figure_pool.install(None)  # not used (no report drawn): ended below, never left behind
+        if pool is not None:
+            pool.close(kill=True)
 
 
 def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve, sched_fifo, pace):
@@ -344,16 +353,15 @@ def _run_checked(file, proc, station, out, realtime, seed, operator, unit, serve
     about = f", about {_hms(duration)} of station time" if duration else ""
     click.echo(f"{proc.name} on station {station.name}: {len(proc.steps)} steps{about}, in {timing}"
                + (f" under SCHED_FIFO {sched_fifo}" if sched_fifo else ""))
-    from tiltlab.engine.record.history import Indexer, database_url
-
     if serve:
+        # start-up: as in _serve_spec
         from tiltlab.engine.app.console_server import serving
 
         live = serving(serve, proc, station, duration, echo=click.echo, warn=_warn)
     else:  # no page: asyncio and the server's modules are not imported (a virtual-time run is short)
         live = contextlib.nullcontext(None)
     with fifo:  # back to the normal policy at the run's end state, before the reports (sched_fifo.py)
-        indexer = Indexer(database_url(out, station), warn=_warn)
+        indexer = _indexer(out, station)
         try:
             with live as page:  # docs/console.md
                 summary, result = _run_display(proc, duration, lambda obs, early: start(
@@ -370,18 +378,23 @@ def _warn(message: str) -> None:
     click.echo(message, err=True)
 
 
+def _indexer(runs_dir: Path, station):
+    """The run history's indexer of the runs under `runs_dir` (engine/record/history.py)."""
+    # start-up: sqlite3 and the history only where a run is indexed (`tiltlab test` indexes none)
+    from tiltlab.engine.record.history import Indexer, database_url
+
+    return Indexer(database_url(runs_dir, station), warn=_warn)
+
+
 def _index_as_found(run_dir: Path) -> None:
     """A resume that runs nothing still indexes the folder as it is on disk: a run killed after its
     `run_end` (or in its scan) was left `running` in the index. The database is found as for the run
     (the folder's station copy may name one)."""
-    from tiltlab.engine.record.history import Indexer, database_url
-    from tiltlab.engine.record.run_folder import load_run_station
-
     try:
         station = load_run_station(run_dir)
     except Exception:  # a folder whose station copy cannot be read: TILTLAB_DB or the runs folder's file
         station = None
-    indexer = Indexer(database_url(run_dir.parent, station), warn=_warn)
+    indexer = _indexer(run_dir.parent, station)
     try:
         indexer.finish(run_dir)
     except Exception as e:  # the folder as found cannot be read back: the resume's own message says why
@@ -391,7 +404,8 @@ def _index_as_found(run_dir: Path) -> None:
 
 @click.command("resume")
 @click.argument("run_dir", type=click.Path(file_okay=False, exists=True))
-@click.option("--realtime", is_flag=True, help="Real time on a simulated station (hardware always is).")
+@click.option("--realtime", is_flag=True,
+              help="Accepted for a run that ran in real time (a resume keeps the run's time; refused otherwise).")
 @click.option("--force", is_flag=True,
               help="Resume although the folder's copies (procedure.yaml, station.yaml, noise-from.json, imu-calibration.json) differ from what ran (journalled).")
 @click.option("--sched-fifo", type=click.IntRange(1, 99), metavar="PRIO", help=_SCHED_FIFO_HELP)
@@ -419,6 +433,7 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
             click.echo(f"{run_dir}: the run is already completed; nothing to resume")
             sys.exit(EXIT_OK)
         why = ", ".join(f"{n} ({w})" for n, w in plan.rewritten.items())
+        _say_reports_not_written(plan.reports_not_written)
         if plan.report is None:
             click.echo(f"{run_dir}: the run is already completed; its reports are missing or stale ({why}) "
                        "and could not be written again", err=True)
@@ -430,12 +445,15 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
         click.echo(f"warning: --force: {c.describe()}; resuming with it (journalled in run_start.forced)",
                    err=True)
     proc = plan.proc
+    if realtime and not plan.realtime and plan.station.simulated:
+        plan.close()  # one record, one time base: a part in real time would not compare with the rest
+        raise click.UsageError(f"{run_dir} ran in virtual time; a resume keeps the run's time "
+                               "(leave out --realtime, or start a new run with --realtime)")
+    realtime = realtime or plan.realtime
     fifo = _enter_fifo(sched_fifo, realtime or not plan.station.simulated, str(run_dir))
     click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}")
-    from tiltlab.engine.record.history import Indexer, database_url
-
     with fifo:
-        indexer = Indexer(database_url(run_dir.parent, plan.station), warn=_warn)
+        indexer = _indexer(run_dir.parent, plan.station)
         try:
             summary, result = _run_display(proc, None, lambda obs, early: run_resume(
                 plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo),
@@ -451,11 +469,13 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
 @click.option("--station", "station_opt", metavar="S", help="Station file (default: the procedure's station:).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--out", metavar="DIR", help="Keep the run folder here (default: a temporary folder, removed).")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Replace a procedure parameter, the value as in params: (e.g. 'step=40 arcsec'); repeatable; journalled.")
 @report_errors
 @_user_errors
-def test_command(file, station_opt, seed, out):
+def test_command(file, station_opt, seed, out, params):
     """Run the procedure in simulation and report its expect/assert clauses per step."""
-    proc, station = load(file, station_opt)
+    proc, station = load(file, station_opt, _params(params))
     ok, _ = _check(proc, station)
     if not ok:
         click.echo(f"{file}: not tested: the file has errors", err=True)
@@ -468,11 +488,7 @@ def test_command(file, station_opt, seed, out):
 
 
 def _test_report(proc, result) -> int:
-    from rich.table import Table
-
-    from tiltlab.engine.cli.summary import (
-        at_word,  # wrapped or cut at a word, never mid-word
-    )
+    from rich.table import Table  # start-up: rich only where it prints (as _console)
 
     console = _console()
     by_step: dict[int, list[dict]] = {}

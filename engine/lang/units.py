@@ -150,8 +150,12 @@ class Quantity:
         return dim_name(self.dim)
 
     def __str__(self) -> str:
+        """As written (`60 arcsec`), else in base units' number."""
         if self.unit:
-            return f"{self.to(self.unit):g} {self.unit}"
+            try:
+                return f"{self.to(self.unit):g} {self.unit}"
+            except UnitError:
+                pass
         return f"{self.value:g}"
 
 
@@ -341,7 +345,7 @@ EXAMPLE_UNIT = {
 
 def suggest(word: str, candidates) -> str | None:
     """'did you mean' for a misspelt name: the closest candidate, if it is close."""
-    import difflib
+    import difflib  # start-up: only for an error's "did you mean"
 
     found = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
     return f"did you mean {found[0]!r}?" if found else None

@@ -58,7 +58,9 @@ def output_vector(output: str, local_g: float = 1.0) -> np.ndarray:
     raise ValueError(f"unknown output convention {output!r}")
 
 
-# The paper's eq. (1) as a chain: outer about z (γ), middle about x (α), inner about y (β).
+# The paper's eq. (1) as a chain: outer about z (γ), middle about x (α), inner about y (β). Tables 1 and
+# 2 and eq. (17)/(18) follow only from this naming, not from its text's (inner = α about x, middle = β
+# about y: docs/paper-notes.md, "Frame naming"); procedures/stations/paper.yaml follows it too.
 PAPER_GEOMETRY = Geometry(axes=(2, 0, 1), signs=(1, 1, 1), f_n=np.array([0.0, 0.0, -1.0]))
 
 
@@ -246,22 +248,6 @@ def pose_vector(angles: dict[str, float] | None = None, **kw: float) -> np.ndarr
     return np.array([float(src.get(f, 0.0)) for f in FRAMES])
 
 
-# --- The paper's two namings of the frames -------------------------------------------------------
-
-# Which gimbal carries which of the paper's angles. Eq. (1) is R_y(β)·R_x(α)·R_z(γ): as a chain that is
-# outer about z (γ), middle about x (α), inner about y (β); PAPER_GEOMETRY and procedures/stations/
-# paper.yaml follow it because Tables 1 and 2 and eq. (17)/(18) only follow from it. The paper's text
-# ("rotate the outer frame, inner frame and middle frame ... by γ, α and β") names inner = α about x
-# and middle = β about y; under that naming its 8-step process leaves eq. (17) (docs/paper-notes.md).
-PAPER_SYMBOLS = {"gamma": "outer", "alpha": "middle", "beta": "inner"}
-PAPER_TEXT_SYMBOLS = {"gamma": "outer", "alpha": "inner", "beta": "middle"}
-
-
-def paper_text_geometry(output: str = "gravity-vector", local_g: float = 1.0) -> Geometry:
-    """The chain as the paper's text names it: outer about z (γ), middle about y (β), inner about x (α)."""
-    return Geometry.from_names({"outer": "z", "middle": "y", "inner": "x"}, output, local_g)
-
-
 def is_paper_chain(geom: Geometry) -> bool:
     """True when `geom` is eq. (1)'s chain (outer z, middle x, inner y, all positive, IMU unrotated).
 
@@ -278,24 +264,23 @@ GRID = 2048  # samples of a full turn before refinement; increments are smooth (
 ROOT_TOL = 1e-12  # rad, bracket width at which refinement stops
 
 
+def _index(value: str | int, index: dict[str, int], what: str, plural: str) -> int:
+    """0, 1 or 2 for a name of `index` or an index already (ValueError for anything else)."""
+    if isinstance(value, (int, np.integer)):
+        if not 0 <= int(value) < 3:
+            raise ValueError(f"{what} index {value} is not 0, 1 or 2")
+        return int(value)
+    if value not in index:
+        raise ValueError(f"unknown {what} {value!r}; {plural} are {', '.join(index)}")
+    return index[value]
+
+
 def frame_index(frame: str | int) -> int:
-    if isinstance(frame, (int, np.integer)):
-        if not 0 <= int(frame) < 3:
-            raise ValueError(f"frame index {frame} is not 0, 1 or 2")
-        return int(frame)
-    if frame not in FRAME_INDEX:
-        raise ValueError(f"unknown frame {frame!r}; frames are outer, middle, inner")
-    return FRAME_INDEX[frame]
+    return _index(frame, FRAME_INDEX, "frame", "frames")
 
 
 def axis_index(axis: str | int) -> int:
-    if isinstance(axis, (int, np.integer)):
-        if not 0 <= int(axis) < 3:
-            raise ValueError(f"axis index {axis} is not 0, 1 or 2")
-        return int(axis)
-    if axis not in AXIS_INDEX:
-        raise ValueError(f"unknown axis {axis!r}; axes are x, y, z")
-    return AXIS_INDEX[axis]
+    return _index(axis, AXIS_INDEX, "axis", "axes")
 
 
 def as_pose(pose) -> np.ndarray:

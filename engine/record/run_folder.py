@@ -14,6 +14,7 @@ binary twin samples.bin) is read as it is and resumed in its own format (CsvSamp
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -25,7 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from tiltlab.engine.base.strict_json import finite
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
+from tiltlab.engine.lang.source_yaml import read_source
+from tiltlab.engine.model.gimbal import FRAMES
+from tiltlab.engine.model.station import load_station, parse_station
 from tiltlab.engine.record import events as journal_events
 from tiltlab.engine.record import sample_file as samplefile
 
@@ -70,24 +75,12 @@ def new_run_dir(out: str | Path, procedure: str, now: datetime | None = None) ->
 def copy_sources(run_dir: Path, procedure_file: str | Path, station_file: str | Path,
                  inputs: dict | None = None) -> None:
     """Byte-exact copies, so a run folder says exactly what ran and on what: the procedure, the
-    station, and the files the station names ({role: path}, station_inputs), as STATION_INPUTS."""
+    station, and the files the station names ({role: path}, as the caller finds them: the session's
+    station_inputs), as STATION_INPUTS."""
     shutil.copyfile(procedure_file, run_dir / "procedure.yaml")
     shutil.copyfile(station_file, run_dir / "station.yaml")
     for role, path in (inputs or {}).items():
         shutil.copyfile(path, run_dir / STATION_INPUTS[role])
-
-
-def station_inputs(station) -> dict:
-    """{role: path} of the files `station` names and reads (STATION_INPUTS), those it has."""
-    from tiltlab.drivers.calibrated_imu import calibration_path
-
-    out = {}
-    if station.noise_from is not None:
-        out["noise_from"] = station.noise_from
-    calibration = calibration_path(station)
-    if calibration is not None:
-        out["imu_calibration"] = str(calibration)
-    return out
 
 
 def run_copies(run_dir: str | Path) -> dict:
@@ -98,10 +91,35 @@ def run_copies(run_dir: str | Path) -> dict:
 
 def load_run_station(run_dir: str | Path):
     """The run folder's station copy, reading the files it names from the folder's copies of them
-    (STATION_INPUTS) where the run made them; a folder from before them resolves them as written."""
-    from tiltlab.engine.model.station import load_station
+    (STATION_INPUTS) where the run made them; a folder from before them resolves them as written.
+    There a relative `imu.noise.from:` names a file beside the original station, not beside the
+    copy: when the copy's own place cannot resolve it (E210), the copy is read as if it stood where
+    the run found it (run_start's `station_file`). DiagnosticError when it does not load."""
+    run_dir = Path(run_dir)
+    copies = run_copies(run_dir)
+    try:
+        return load_station(run_dir / "station.yaml", copies=copies)
+    except DiagnosticError as e:
+        if "noise_from" in copies or not any(d.code == "E210" for d in e.diagnostics):
+            raise
+        original = _original_station_file(run_dir)
+        if original is None:
+            raise
+        try:
+            return parse_station(read_source(run_dir / "station.yaml"), original, copies=copies)
+        except DiagnosticError:
+            raise e from None  # the copy's own diagnostic: the original place does not resolve it either
 
-    return load_station(Path(run_dir) / "station.yaml", copies=run_copies(run_dir))
+
+def _original_station_file(run_dir: Path) -> str | None:
+    """The station file the run read (its first run_start's `station_file`), None when unknown."""
+    try:
+        with open(run_dir / JOURNAL, encoding="utf-8") as f:
+            start = json.loads(f.readline())
+    except (OSError, ValueError):
+        return None
+    original = start.get("station_file") if isinstance(start, dict) else None
+    return str(original) if original else None
 
 
 def _json_default(o):
@@ -112,17 +130,6 @@ def _json_default(o):
     if isinstance(o, (set, tuple)):
         return list(o)
     raise TypeError(f"{type(o).__name__} is not JSON serialisable")
-
-
-def _finite(o):
-    """JSON has no NaN/inf; the journal writes them as null rather than producing invalid JSON."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _finite(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite(v) for v in o]
-    return o
 
 
 class RunFolderBusy(OSError):
@@ -230,7 +237,7 @@ class Journal(_AppendWriter):
     def write(self, event: str, t: float, **fields) -> dict:
         journal_events.check(event, fields)  # every event is one of engine/record/events.py, with its fields
         record = {"t": round(float(t), 6), "wall": wall_iso(), "event": event, **fields}
-        line = json.dumps(_finite(record), default=_json_default, ensure_ascii=False) + "\n"
+        line = json.dumps(finite(record), default=_json_default, ensure_ascii=False) + "\n"  # NaN/inf as null
         try:
             self._file.append(line.encode("utf-8"))
         except OSError as e:
@@ -671,8 +678,6 @@ REPORTS = ("result.json", "report.md", "report.html")
 
 
 def sha256_file(path: str | Path) -> str:
-    import hashlib
-
     h = hashlib.sha256()
     with open(path, "rb") as f:
         while chunk := f.read(1 << 20):
@@ -749,12 +754,22 @@ def stale_outputs(run_dir: str | Path, events: list[dict]) -> dict[str, str]:
 # ---------------------------------------------------------------- where a run resumes
 
 
+@dataclass(frozen=True)
+class ResumePoint:
+    """Where a resumed run starts: after `step`, at the commanded `pose` (rad), IMU on or off."""
+
+    step: int
+    pose: tuple[float, float, float] | None
+    imu_on: bool
+    next_measurement: int = 1  # measurements are numbered from 1, as steps and repeats
+    resumed_from: str | None = None
+    superseded: tuple[int, ...] = ()
+    variables: dict | None = None  # `set` variables at that step's end (the executor's encode_vars form)
+
+
 def resume_point(run_dir: Path, events: list[dict] | None = None):
     """What the journal says about an interrupted run: (ResumePoint, run_starts, last run_end, last t).
     Reads the journal unless its `events` are given (a damaged journal is a diagnostic, E504)."""
-    from tiltlab.engine.core.run.executor import ResumePoint
-    from tiltlab.engine.record.run_folder import JOURNAL
-
     path = run_dir / JOURNAL
     if events is None:
         if not path.exists():
@@ -777,8 +792,6 @@ def resume_point(run_dir: Path, events: list[dict] | None = None):
     step = int(last["step"]) if last else 0
     pose = None
     if last is not None:
-        from tiltlab.engine.model.gimbal import FRAMES
-
         pose = tuple(math.radians(last["pose_deg"][f]) for f in FRAMES)
     imu_on = bool(last.get("imu_on", True)) if last else False
     superseded = tuple(int(m["id"]) for m in measurements if int(m["step"]) > step)
@@ -796,8 +809,6 @@ def not_a_run_folder(run_dir) -> DiagnosticError:
 
 
 def read_journal_or_diagnostic(path: Path) -> list[dict]:
-    from tiltlab.engine.record.run_folder import JournalDamaged, read_journal
-
     try:
         return read_journal(path)
     except JournalDamaged as e:

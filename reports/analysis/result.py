@@ -10,6 +10,11 @@ import os
 from datetime import datetime, timezone
 from pathlib import Path
 
+from tiltlab.engine import __version__
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.lang.source_yaml import load_text
+from tiltlab.reports.analysis.allan import statement as noise_statement
+from tiltlab.reports.analysis.axis_line import axis_lines
 from tiltlab.reports.analysis.journal import Run
 from tiltlab.reports.analysis.measurements import (
     AXES,
@@ -17,6 +22,7 @@ from tiltlab.reports.analysis.measurements import (
     MeasurementResult,
     fmt_g,
 )
+from tiltlab.reports.analysis.run import run_is_simulated, run_station_or_none
 
 SCHEMA = "tiltlab-result"
 SCHEMA_VERSION = 1
@@ -42,9 +48,6 @@ def _sha256(path: Path) -> str | None:
 def _yaml_head(path: Path) -> dict:
     """Top-level scalars of a procedure or station file, without running the DSL parser (the report
     must be made even for a procedure that no longer parses)."""
-    from tiltlab.engine.lang.diagnostics import DiagnosticError
-    from tiltlab.engine.lang.source_yaml import load_text
-
     try:  # the same safe loader as check and run: no aliases, so no bomb and no cycle (docs/dsl.md)
         doc = load_text(path.read_text(encoding="utf-8", errors="replace"), str(path))
     except (OSError, DiagnosticError):
@@ -84,20 +87,19 @@ def header(run: Run, operator: str | None = None) -> dict:
         "start_t": first.get("t"),
         "end_t": last.get("t"),
         "operator": operator_name(operator, run),
+        "unit": s.get("unit"),
+        "timing_parts": ["real time" if p.get("realtime") else "virtual time" for p in run.starts],
+        "params_given": run.starts[0].get("params_given") or {},
         "resumed": len(run.starts) > 1 or bool(s.get("resumed_from")),
         "report_generated": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
     }
 
 
 def _simulated(run: Run, start: dict, station: dict) -> bool | None:
-    from tiltlab.reports.analysis.run import load_run_station, run_is_simulated
-
-    return run_is_simulated(run, load_run_station(run.path))
+    return run_is_simulated(run, run_station_or_none(run.path))
 
 
 def _version() -> str:
-    from tiltlab.engine import __version__
-
     return __version__
 
 
@@ -178,6 +180,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
         },
         "samples": {"count": an.n_samples, "rate_hz": an.sample_rate, "source": an.samples_source,
                     "journal_count": (end or {}).get("samples") if end else None,
+                    "not_written": int((end or {}).get("samples_not_written") or 0) if end else None,
                     "imu_counters": run.counters},
         "measurements": [measurement_record(m) for m in an.measurements],
         "groups": [_group(g) for g in an.groups],
@@ -193,14 +196,27 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
                      "k": _num(c.k), "detected": c.detected} for a, c in an.ramp_checks.items()},
         "faults": [{k: v for k, v in f.items() if k != "event"} for f in run.faults],
         "checks": [{k: v for k, v in c.items() if k != "event"} for c in run.checks],
-        "notes": an.notes + _counter_notes(run.counters),
+        "superseded_measurements": superseded_measurements(run),
+        "notes": an.notes + _counter_notes(run.counters) + [m["note"] for m in superseded_measurements(run)],
     }
     # The result per axis in one line first (from the records above, as the terminal prints it); the
     # full sentence of each axis is in `resolution.<axis>.statement`, said there and not again here.
-    from tiltlab.reports.analysis.axis_line import axis_lines
-
     result["summary"] = axis_lines(result) + summary_lines(status, run, an)
     return result
+
+
+def superseded_measurements(run: Run) -> list[dict]:
+    """The measurements discarded with a step a resume ran again (their numbers are skipped): id,
+    step and the sentence that says so, for the terminal and both reports."""
+    ids = {int(i) for st in run.starts for i in (st.get("superseded_measurements") or [])}
+    out = []
+    for ev in run.measurements:
+        if ev.get("id") is not None and int(ev["id"]) in ids:
+            i, step = int(ev["id"]), ev.get("step")
+            out.append({"id": i, "step": step,
+                        "note": f"measurement #{i} (step {step}) was discarded with its step, which the interruption "
+                                f"cut short; the resume ran step {step} again, so #{i} is not among the measurements"})
+    return out
 
 
 def _counter_notes(counters: dict | None) -> list[str]:
@@ -251,9 +267,11 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
         if an.incomplete:
             out.append(f"{len({(w['step'], w['measurement'], w['repeat']) for w in an.incomplete})} measurement(s) "
                        "were cut off and are not evaluated.")
+    lost = int((run.end or {}).get("samples_not_written") or 0)
+    if lost:  # the figures are of what is on disk: say the record is short of what was received
+        out.append(f"The run's record is NOT complete: {lost} sample(s) received were NOT written "
+                   "(the sample file refused them; see Faults).")
     out += check_lines(run.checks)
-    from tiltlab.reports.analysis.allan import statement as noise_statement
-
     out += [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
     out += design_lines(an)
     nres = sum(1 for m in an.measurements for a in m.planned.axes if m.results[a].verdict == "resolved")

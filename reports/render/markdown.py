@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
+from tiltlab.reports.render.calibration_section import markdown_section
 from tiltlab.reports.render.tables import layout_from_result
 
 
@@ -63,6 +64,16 @@ def report_title(result: dict) -> str:
     return f"{what[0].upper()}{what[1:]} report: {name}"
 
 
+def timing_text(parts: list[str]) -> str:
+    """How each part of the run ran: `virtual time`, or per part when it was resumed."""
+    if len(parts) == 1:
+        return parts[0]
+    if len(set(parts)) == 1:
+        which = "both parts: the run and its resume" if len(parts) == 2 else f"all {len(parts)} parts: the run and its resumes"
+        return f"{parts[0]} ({which})"
+    return ", ".join(f"part {i} {p}" for i, p in enumerate(parts, 1))
+
+
 def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
     drivers = h.get("drivers") or {}
     if isinstance(drivers, dict):
@@ -73,6 +84,9 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
     else:
         dtext = str(drivers)
     rows = [
+        # whose unit and who ran it first: what a report is filed under
+        ("Unit", h.get("unit") or "not recorded"),
+        ("Operator", h.get("operator") or "not recorded"),
         ("Procedure", f"{h.get('procedure') or '?'}" + (f" — {h['title']}" if h.get("title") else "")),
         ("Procedure file", f"{h.get('procedure_file') or 'procedure.yaml'}"),
         ("Procedure SHA-256", f"{h.get('procedure_sha256') or '?'}"
@@ -91,8 +105,13 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
         ("End", f"{h.get('end_wall') or '?'}"
          + (f" ({(h['end_t'] - h['start_t']):.1f} s of station time)" if h.get("end_t") is not None and h.get("start_t") is not None else "")),
         ("Status", status_text(status, h.get("resumed"))),
-        ("Operator", h.get("operator") or "not recorded"),
     ]
+    if h.get("timing_parts"):
+        rows.append(("Timing", timing_text(h["timing_parts"])))
+    if h.get("params_given"):
+        from tiltlab.engine.lang.param_override import given_text
+
+        rows.insert(3, ("Parameters given", given_text(h["params_given"])))
     return rows
 
 
@@ -201,12 +220,11 @@ def render(result: dict) -> str:
         out += ["", "## Checks", ""]
         out += [f"- line {c.get('line')}: {'passed' if c.get('passed') else 'FAILED'} — {_md(c.get('text'))}"
                 + (f" ({_md(c.get('message'))})" if c.get("message") else "") for c in result["checks"]]
-    from tiltlab.reports.analysis.calibration import markdown_section
-
     out += markdown_section(result)
     if result["notes"]:
         out += ["", "## Data notes", ""] + [f"- {_md(n)}" for n in result["notes"]]
     s = result["samples"]
     out += ["", f"Samples: {s['count']} read from {s['source'] or 'nowhere'}"
-            + (f" at {s['rate_hz']:.4g} Hz" if s.get("rate_hz") else "") + ".", ""]
+            + (f" at {s['rate_hz']:.4g} Hz" if s.get("rate_hz") else "") + "."
+            + (f" {s['not_written']} sample(s) received were NOT written." if s.get("not_written") else ""), ""]
     return "\n".join(out)

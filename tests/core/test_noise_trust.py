@@ -1,4 +1,4 @@
-"""W461: the dry run warns when the station's noise model cannot vouch for a drift (white term only,
+"""W462: the dry run warns when the station's noise model cannot vouch for a drift (white term only,
 undated, or older than `--noise-age`) and no measure has first-step repeats whose scatter would test σ;
 its hint prices the repeats in station time, and W452's dwell hint promises nothing a drift it cannot
 see would break (engine/core/check/noise_trust.py)."""
@@ -31,7 +31,7 @@ def run(extra: str, station: str, **kw):
 
 
 def w461(result):
-    return [d for d in result.diagnostics if d.code == "W461"]
+    return [d for d in result.diagnostics if d.code == "W462"]
 
 
 def test_white_only_model_without_repeats_is_warned_with_the_cost_of_the_fix():

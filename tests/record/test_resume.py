@@ -28,9 +28,8 @@ from runtime_helpers import (
     write_procedure,
 )
 
+from tiltlab.engine.app import session
 from tiltlab.engine.app.session import AlreadyCompleted
-from tiltlab.engine.app.session import resume as continue_run
-from tiltlab.engine.app.session import start as start_run
 from tiltlab.engine.core.run import executor as runtime
 
 STEPS = ("  - start imu\n"
@@ -76,7 +75,7 @@ def test_resume_of_a_completed_run_writes_the_reports_a_kill_prevented(tmp_path)
     """The state a SIGKILL between `run_end` and the reports leaves: the journal says completed and
     there is no result.json, report.md or report.html. Resume used to say "nothing to resume"."""
     proc = write_procedure(tmp_path, STEPS)
-    result = start_run(str(proc), out=tmp_path / "runs", reports=False)
+    result = session.start(str(proc), out=tmp_path / "runs", reports=False)
     assert result.status == "completed" and not any((result.run_dir / n).exists() for n in REPORTS)
     r = run_cli(["resume", str(result.run_dir)], cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -92,7 +91,7 @@ def test_resume_of_a_completed_run_writes_the_reports_a_kill_prevented(tmp_path)
 def test_resume_rewrites_the_aborted_result_of_a_resumed_run_killed_after_its_run_end(tmp_path):
     run_dir = aborted_run(tmp_path, reports=True)
     assert status_of(run_dir) == "aborted"
-    done = continue_run(run_dir, reports=False)  # the resumed segment ends; killed before its reports
+    done = session.resume(run_dir, reports=False)  # the resumed segment ends; killed before its reports
     assert done.status == "completed"
     assert status_of(run_dir) == "aborted"  # what the kill leaves: a result.json the journal contradicts
     r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
@@ -107,7 +106,7 @@ def test_stale_outputs_name_each_report_and_why(tmp_path):
     from tiltlab.engine.record.run_folder import read_journal, stale_outputs
 
     proc = write_procedure(tmp_path, STEPS)
-    run_dir = start_run(str(proc), out=tmp_path / "runs").run_dir
+    run_dir = session.start(str(proc), out=tmp_path / "runs").run_dir
     ev = read_journal(run_dir / "journal.jsonl")
     assert stale_outputs(run_dir, ev) == {}
     (run_dir / "report.md").unlink()
@@ -119,7 +118,7 @@ def test_stale_outputs_name_each_report_and_why(tmp_path):
     old = time.time() - 3600
     os.utime(run_dir / "report.html", (old, old))
     assert stale_outputs(run_dir, ev)["report.html"] == "older than the journal's last event"
-    assert isinstance(continue_run(run_dir), AlreadyCompleted)
+    assert isinstance(session.resume(run_dir), AlreadyCompleted)
     assert stale_outputs(run_dir, ev) == {}
 
 
@@ -331,7 +330,7 @@ def test_a_run_keeps_the_noise_result_its_station_names_and_resume_and_report_re
     the original is moved away or changed."""
     from tiltlab.engine.model.station import load_station
     from tiltlab.engine.record.run_folder import STATION_INPUTS, load_run_station
-    from tiltlab.reports.analysis.run import load_run_station as report_station
+    from tiltlab.reports.analysis.run import run_station_or_none as report_station
 
     station, result = noise_from_station(tmp_path)
     proc = write_procedure(tmp_path, STEPS, station=station)
@@ -349,6 +348,30 @@ def test_a_run_keeps_the_noise_result_its_station_names_and_resume_and_report_re
     r = run_cli(["resume", str(run_dir)], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert status_of(run_dir) == "completed"
+
+
+def test_a_folder_from_before_the_copies_resumes_with_the_noise_result_beside_its_original_station(tmp_path):
+    """A run folder made before noise-from.json was copied: its station copy names `from:` relative to
+    the original station, which the copy's own place does not resolve (E210). Resume loads the copy as
+    the reports do, as if it stood where the run found it (run_start's station_file)."""
+    from tiltlab.engine.model.station import load_station
+    from tiltlab.engine.record.run_folder import (
+        JOURNAL,
+        STATION_INPUTS,
+        load_run_station,
+    )
+
+    station, _ = noise_from_station(tmp_path)
+    proc = write_procedure(tmp_path, STEPS, station=station)
+    r, *_ = run(proc, tmp_path / "runs", observer=AbortAt(4))
+    (r.run_dir / STATION_INPUTS["noise_from"]).unlink()  # as such a folder is: no copy, no hash of one
+    lines = [json.loads(x) for x in (r.run_dir / JOURNAL).read_text(encoding="utf-8").splitlines()]
+    for key in ("noise_from_file", "noise_from_sha256"):
+        del lines[0][key]
+    (r.run_dir / JOURNAL).write_text("".join(json.dumps(e) + "\n" for e in lines), encoding="utf-8")
+    assert load_run_station(r.run_dir).noise_models == load_station(station).noise_models
+    done = session.resume(r.run_dir, reports=False)
+    assert done.status == "completed", done.reason
 
 
 def test_resume_refuses_an_edited_copy_of_the_noise_result(tmp_path):
@@ -377,7 +400,7 @@ def test_a_run_keeps_the_calibration_its_station_applies_and_resume_applies_that
         "k2_per_g": {"x": 0.0, "y": 0.0, "z": 0.0}}}), encoding="utf-8")
     station = station_variant(tmp_path, "cal-station", {"  rate: 200 Hz\n": "  rate: 200 Hz\n  calibration: cal/c.json\n"})
     proc = write_procedure(tmp_path, STEPS, station=station)
-    r = start_run(str(proc), out=tmp_path / "runs", observer=AbortAt(4), reports=False)  # the station's own drivers
+    r = session.start(str(proc), out=tmp_path / "runs", observer=AbortAt(4), reports=False)  # the station's own drivers
     assert r.status == "aborted"
     copy = r.run_dir / STATION_INPUTS["imu_calibration"]
     assert copy.read_bytes() == original.read_bytes()
@@ -392,3 +415,99 @@ def test_a_run_keeps_the_calibration_its_station_applies_and_resume_applies_that
     # the IMU driver of both segments was corrected by the same calibration, by its hash
     assert starts[-1]["drivers"]["imu"]["calibration_sha256"] == starts[0]["drivers"]["imu"]["calibration_sha256"] \
         == start["imu_calibration_sha256"]
+
+
+def test_resume_applies_the_runs_param_values_again(tmp_path):
+    """--param values are the run's: the resumed segment runs them too, not the copy's own values."""
+    from tiltlab.engine.app.session import execute, load, prepare_resume, station_inputs
+    from tiltlab.engine.record.run_folder import copy_sources, new_run_dir
+
+    path = write_procedure(tmp_path, STEPS.replace("60 deg", "$step"), params="{step: 60 deg, dwell: 5 s}")
+    proc, station = load(str(path), None, {"step": "50 deg"})
+    run_dir = new_run_dir(tmp_path / "runs", proc.name)
+    copy_sources(run_dir, proc.file, station.file, station_inputs(station))
+    first = execute(proc, station, run_dir, observer=AbortAt(4), reports=False)
+    assert first.status == "aborted"
+    plan = prepare_resume(run_dir, reports=False)
+    try:
+        assert plan.proc.param("step").value.value == pytest.approx(np.radians(50))
+        assert dict(plan.proc.params_given) == {"step": "50 deg"}
+    finally:
+        plan.close()
+
+
+REALTIME_STEPS = ("  - start imu\n"
+                  "  - sample 0.2 s as first\n"
+                  "  - sample 0.2 s as second\n"
+                  "  - sample 0.2 s as third\n")
+
+
+def test_a_real_time_run_resumes_in_real_time_without_being_told(tmp_path):
+    from tiltlab.engine.app.session import (
+        execute,
+        load,
+        prepare_resume,
+        run_resume,
+        station_inputs,
+    )
+    from tiltlab.engine.record.run_folder import copy_sources, new_run_dir
+
+    path = write_procedure(tmp_path, REALTIME_STEPS)
+    proc, station = load(str(path))
+    run_dir = new_run_dir(tmp_path / "runs", proc.name)
+    copy_sources(run_dir, proc.file, station.file, station_inputs(station))
+    first = execute(proc, station, run_dir, realtime=True, observer=AbortAt(3), reports=False)
+    assert first.status == "aborted"
+    plan = prepare_resume(run_dir, reports=False)
+    assert plan.realtime is True
+    second = run_resume(plan, reports=False)  # no realtime=True given: the run's own mode
+    assert second.status == "completed"
+    assert [s["realtime"] for s in events(run_dir, "run_start")] == [True, True]
+
+
+def test_resume_refuses_realtime_for_a_virtual_time_run_and_the_report_says_each_part(tmp_path):
+    run_dir = aborted_run(tmp_path)
+    r = run_cli(["resume", str(run_dir), "--realtime"], tmp_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "ran in virtual time" in r.stderr and "Traceback" not in r.stderr
+    assert len(events(run_dir, "run_start")) == 1  # refused before anything was appended
+    done = run_cli(["resume", str(run_dir)], tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = (run_dir / "report.md").read_text(encoding="utf-8")
+    assert "| Timing | virtual time (both parts: the run and its resume) |" in report
+
+
+MEASURE_STEPS = ("  - start imu\n"
+                 "  - move middle to 45 deg\n"
+                 "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n"
+                 "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n    repeat: 2\n"
+                 "  - home\n")
+
+
+class AbortInSecondRepeat(runtime.Observer):
+    """Stops the run in step 4 once its first repeat's measurement is journalled."""
+    tick_every, tick_seconds = 1, 0.0
+
+    def __init__(self):
+        self.seen = 0
+
+    def event(self, rec):
+        if rec.get("event") == "measurement" and rec.get("step") == 4:
+            self.seen += 1
+
+    def tick(self, ex):
+        if self.seen:
+            ex.request_abort("operator stop", "signal")
+
+
+def test_resume_says_which_measurement_was_discarded_with_the_interrupted_step(tmp_path):
+    proc = write_procedure(tmp_path, MEASURE_STEPS, params="{step: 20 arcsec, settle: 1 s, bound: 100 ug}")
+    result, *_ = run(proc, tmp_path / "runs", observer=AbortInSecondRepeat())
+    assert result.status == "aborted"
+    r = run_cli(["resume", str(result.run_dir)], tmp_path, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    doc = json.loads((result.run_dir / "result.json").read_text())
+    assert [(m["id"], m["step"]) for m in doc["superseded_measurements"]] == [(2, 4)]
+    assert [m["id"] for m in doc["measurements"]] == [1, 3, 4]
+    said = "measurement #2 (step 4) was discarded with its step"
+    assert said in r.stdout and said in (result.run_dir / "report.md").read_text(encoding="utf-8")

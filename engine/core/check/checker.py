@@ -19,10 +19,13 @@ trapezoidal motion profiles and the dwells. Every code is documented in docs/che
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import math
 from dataclasses import field
 from pathlib import Path
+
+import numpy as np
 
 from tiltlab.engine.base import gcpause
 from tiltlab.engine.base.frozen import record
@@ -34,14 +37,15 @@ from tiltlab.engine.core.interpreter import (
     armed_interlocks,
     drain,
     nothing,
+    uses_imu,
 )
 from tiltlab.engine.lang import expressions as ex
 from tiltlab.engine.lang import ir, signals
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS
-from tiltlab.engine.model import criteria, deadband, limits, noise
-from tiltlab.engine.model.station import at_setpoint
+from tiltlab.engine.model import criteria, deadband, gimbal, limits, noise
+from tiltlab.engine.model.station import at_setpoint, is_station_name, load_station
 from tiltlab.engine.record.measurement import PlannedMeasurement
 
 MAX_EXECUTED = 200_000  # statements executed after unrolling; beyond this a procedure is a mistake
@@ -120,6 +124,9 @@ class CheckResult:
     step_poses: dict[int, dict[str, float]] = field(default_factory=dict)
     step_times: dict[int, float] = field(default_factory=dict)
     calibrations: list = field(default_factory=list)  # calibrate_check.CalibrationPlan, one per `calibrate:`
+    # (step, {"command": ..., args}) in the order the run would send them, as journal.jsonl records them
+    commands: list = field(default_factory=list)
+    branched_steps: set = field(default_factory=set)  # steps with an `if` on a live value: both branches walked
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -149,8 +156,6 @@ class CheckResult:
 def resolve_station(proc: ir.Procedure, override: str | None = None):
     """The station to check against: `override` (a path, as given on the command line), else the
     procedure's `station:`, relative to the procedure file."""
-    from tiltlab.engine.model.station import is_station_name, load_station
-
     if override is not None:
         return load_station(override)
     if not proc.station:
@@ -253,12 +258,6 @@ class _Checker:
     def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None,
                  start: int = 1, stop: int | None = None, pose=None, variables=None, imu_on: bool = False,
                  cancelled=None):
-        import numpy as np
-
-        from tiltlab.engine.model import gimbal as model
-
-        self.np = np
-        self.model = model
         self.proc = proc
         self.station = station
         self.geom = station.geometry
@@ -267,12 +266,11 @@ class _Checker:
         self.k_sigma = k_sigma
         self.diags: dict[tuple, list] = {}  # (severity, code, line, column) -> [Diagnostic, count]
         self.measurements: list[Measurement] = []
-        self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
-                                  variables=dict(variables or {}))
         # a procedure comes back to the same poses with the same steps (repeats, loops, a staircase's
         # rungs): the model's exact and first-order increments once per pose and move (bench_check.py)
-        self.interp._increment = _per_pose(model.increment)
-        self.linear_increment = _per_pose(model.linear_increment)
+        self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
+                                  variables=dict(variables or {}), increment=_per_pose(gimbal.increment))
+        self.linear_increment = _per_pose(gimbal.linear_increment)
         self.start, self.stop = start, stop
         self.params = self.interp.params
         self.clock = _Clock(motion=motion if motion is not None else TrapezoidMotion(station))
@@ -287,7 +285,7 @@ class _Checker:
         self.step_times: dict[int, float] = {}
         self.exceeds_told = 0
         self.hints_given = 0
-        self.paper_frames = _paper_like(self.geom, model)
+        self.paper_frames = _paper_like(self.geom)
         self.lines = proc.source.splitlines()
         self.current: ir.Stmt | None = None  # the statement being walked (the last one begun)
         self.over_limit: tuple[Loc, float] | None = None  # where the estimate first passed max_duration
@@ -298,6 +296,8 @@ class _Checker:
         self.sigma_grids: dict = {}  # that key -> σ at criteria.dwell_grid()'s lengths
         self.dwell_cache: dict = {}  # (that key, increment) -> the shortest deciding dwell
         self.sigmas: dict = {}  # (noise model, dwell, dead time, design, back dead time) -> σ
+        self.commands: list = []  # (step, command dict), for tiltlab.testing's comparison with the run
+        self.branched_steps: set = set()
 
     @property
     def step(self) -> ir.Step | None:
@@ -351,7 +351,7 @@ class _Checker:
         if attr == "alive":
             return self.interp.imu_on
         if attr in ("ax", "ay", "az"):  # a perfect triad at the commanded pose, in g
-            return float(self.model.reading(self.geom, self.np.asarray(pose))["xyz".index(attr[1])])
+            return float(gimbal.reading(self.geom, np.asarray(pose))["xyz".index(attr[1])])
         return {"fault": False, "temp": 25.0, "dropped": 0}[attr]
 
     # ------------------------------------------------ the back end's evaluation and policy
@@ -416,7 +416,11 @@ class _Checker:
     def restore(self, state: _Clock) -> None:
         self.clock = state.copy()
 
+    def branch(self, s: ir.If, taken: str) -> None:
+        pass  # a condition known before the run: nothing to warn of
+
     def join(self, s: ir.If, else_state: _Clock, poses_differ: bool) -> None:
+        self.branched_steps.add(self.step.index if self.step else 0)
         if poses_differ:
             self.add(s.loc, "warning", "W457", "the pose after this `if` depends on a live signal; "
                      "the check continues from the pose of its `then` branch")
@@ -509,6 +513,7 @@ class _Checker:
                                    f"station {self.station.name} ({self.station.file})")
 
     def move(self, plan: MovePlan, wait: bool):
+        self._command_of(plan)
         c = self.clock
         delta = plan.delta
         for k in range(3):
@@ -534,6 +539,7 @@ class _Checker:
             self.add(s.loc, "warning", "W455", "the IMU is already started")
         if not on and not self.interp.imu_on:
             self.add(s.loc, "warning", "W455", "the IMU is not running here")
+        self.commands.append((self.step.index if self.step else 0, {"command": "imu_start" if on else "imu_stop"}))
         self.next_scan()
         return nothing()
 
@@ -555,6 +561,10 @@ class _Checker:
             self.still_moving(s.loc, "sample" if phase == "sample" else "measure")
         if measurement is not None and phase == "before":  # the measurement's start, and who set its pose
             self.window_starts[measurement[0]] = (self.clock.t, list(self.clock.set_by))
+        return self.window(seconds)
+
+    def window(self, seconds: float):
+        """The window's time on the clock (the checker samples nothing)."""
         # complete on the scan that has latched the first sample at or after the window's end, in
         # whole microseconds as the runtime has it (the IMU samples at k/rate on the station's clock)
         end = (round(self.clock.t * 1e6) + round(seconds * 1e6) - 0.5) / 1e6
@@ -570,7 +580,26 @@ class _Checker:
         self.clock.t = self.first_scan(lambda x: math.floor(x * rate + 1e-9) >= k, k / rate, self.scan() + 1)
         return nothing()
 
+    def record(self, event: str, fields: dict, durable: bool = False) -> None:
+        pass  # the check keeps no record of the run
+
+    def _command_of(self, plan: MovePlan) -> None:
+        """The commands a move sends, as the runtime writes them (engine/core/run/executor.py)."""
+        rate = {"rate_deg_s": math.degrees(plan.rate)} if plan.rate is not None else {}
+        step = self.step.index if self.step else 0
+        for t in plan.targets:
+            frame = FRAMES[t.frame]
+            if t.relative:
+                self.commands.append((step, {"command": "move_by", "frame": frame, "delta_deg": math.degrees(t.value), **rate}))
+            else:
+                self.commands.append((step, {"command": "move_to", "frame": frame, "angle_deg": math.degrees(t.value), **rate}))
+
     def check(self, s: ir.Check, passed: bool, live: bool):
+        if not self.interp.imu_on and uses_imu(s.condition):
+            # the IMU gives no samples: the run's check sees no reading, and an expect fails without a word
+            self.add(start_loc(s.condition), "warning", "W461",
+                     f"{'assert' if s.hard else 'expect'} on an IMU signal while the IMU is not running",
+                     "add `start imu` before it")
         if not passed and not live:
             why = f": {s.message}" if s.message else ""
             if s.hard:
@@ -598,12 +627,14 @@ class _Checker:
         # known false now: only time can change it
         horizon = timeout if timeout is not None else 1e9
         t0 = c.t
-        c.t = t0 + horizon
-        try:
-            later, _ = self.interp.condition(s.condition, "wait until")
-        finally:
-            c.t = t0
-        if not later:
+
+        def holds(x: float) -> bool:  # the condition on the scan at x, as the runtime latches it
+            c.t = x
+            try:
+                return self.interp.condition(s.condition, "wait until")[0]
+            finally:
+                c.t = t0
+        if not holds(t0 + horizon):
             if timeout is None:
                 self.add(start_loc(s.condition), "error", "E405", "`wait until` is false here and nothing the procedure does "
                          "can make it true: the run would wait forever", "check the condition, and give a timeout")
@@ -614,19 +645,7 @@ class _Checker:
         lo, hi = 0.0, horizon
         for _ in range(60):
             mid = 0.5 * (lo + hi)
-            c.t = t0 + mid
-            try:
-                good, _ = self.interp.condition(s.condition, "wait until")
-            finally:
-                c.t = t0
-            lo, hi = (lo, mid) if good else (mid, hi)
-
-        def holds(x: float) -> bool:  # the condition on the scan at x, as the runtime latches it
-            c.t = x
-            try:
-                return self.interp.condition(s.condition, "wait until")[0]
-            finally:
-                c.t = t0
+            lo, hi = (lo, mid) if holds(t0 + mid) else (mid, hi)
         c.t = self.first_scan(holds, t0 + hi, self.scan() + 1)
         return nothing()
 
@@ -678,7 +697,6 @@ class _Checker:
     # measurements
     def measured(self, spec: MeasureSpec, before, after, back=None):
         s = spec.stmt
-        np = self.np
         t_s, self.set_by_at_pose = self.window_starts.pop(spec.id)
         floor = self.floor_fraction * self.bound_g
         nested = self.step is not None and self.step.stmt is not s
@@ -711,7 +729,7 @@ class _Checker:
     def sigma_of(self, axis: str, dwell: float, dead: float, design: str, back_dead: float) -> float:
         """σ of the measurement's estimate on one axis from the station's noise model (engine/model/noise.py);
         remembered: a file's measures mostly share their dwell, dead time and design."""
-        model = self.station.noise_model(axis)
+        model = self.station.noise_models[axis]
         if model.empty:
             return 0.0
         key = (model, dwell, dead, design, back_dead)
@@ -725,15 +743,15 @@ class _Checker:
         return found
 
     def calibration(self, spec):  # engine/core/check/calibrate_check.py: identifiability, predicted σ (E470, W471)
-        from tiltlab.engine.core.check.calibrate_check import planned
+        from tiltlab.engine.core.check import calibrate_check  # start-up: loads the fit
 
-        planned(self, spec)
+        calibrate_check.planned(self, spec)
         return nothing()
 
     def calibration_window(self, spec, k: int):
-        from tiltlab.engine.core.check.calibrate_check import window
+        from tiltlab.engine.core.check import calibrate_check  # start-up: loads the fit
 
-        return window(self, spec, k)
+        return calibrate_check.window(self, spec, k)
 
     def judge(self, s: ir.Measure, m: Measurement, floor: float) -> None:
         p = m.planned
@@ -778,14 +796,14 @@ class _Checker:
                 need = max(self.dwell_needed(m, a) for a in weak)
                 parts = ", ".join(f"{a} {p.expected_g[a]:+.2e} g" for a in weak)
                 share = criteria.margin(criteria.FRACTION)
-                model = self.station.noise_model(weak[0])
+                model = self.station.noise_models[weak[0]]
                 estimate = ("before/after/back estimate" if p.design == "before-after-back"
                             else "before/after difference")
                 fix = (f"a dwell longer than {_duration_text(need, up=True)} would suffice" if math.isfinite(need)
                        else "no dwell suffices against this noise model (the drift grows with the dwell): use a "
                             "larger step, or `design: before-after-back`, which cancels a linear drift")
                 if math.isfinite(need) and model.white_only:
-                    # the closed form N/√T sees no drift: promise only what the model can (W461)
+                    # the closed form N/√T sees no drift: promise only what the model can (W462)
                     fix = (f"against the declared white noise alone a dwell longer than {_duration_text(need, up=True)} "
                            "would suffice; a drift the model does not declare grows with the dwell and could make "
                            "every dwell too short: first-step repeats (`approach: true`, `repeat: 5`) let the report "
@@ -801,7 +819,7 @@ class _Checker:
 
     def dwell_needed(self, m: Measurement, axis: str) -> float:
         """The shortest dwell at which the axis' increment is decidable under the noise model."""
-        model = self.station.noise_model(axis)
+        model = self.station.noise_models[axis]
         design, expected = m.planned.design, m.planned.expected_g[axis]
         if model.white_only and design == "before-after":  # σ = N/√T: the closed form
             return criteria.dwell_for(expected, model.density, self.k_sigma, criteria.FRACTION)
@@ -864,7 +882,7 @@ class _Checker:
         for f in moved:
             k = FRAMES.index(f)
             try:
-                roots = self.model.angle_for_increment(self.geom, pose, move, axis, target, f)
+                roots = gimbal.angle_for_increment(self.geom, pose, move, axis, target, f)
             except Exception:  # advisory: the verdict above stands without it
                 continue
             if len(roots):
@@ -881,8 +899,6 @@ class _Checker:
         """(the `dwell:` a pose giving `target` on `axis` needs under the station's noise model, the least
         dwell the rule needs, the `design:` it needs or None), all None when this measure's dwell already
         decides it; where no dwell of the measure's design does, before-after-back is tried."""
-        import dataclasses
-
         def decides(t: float) -> bool:
             return criteria.decidable(target, self.sigma_of(axis, t, m.dead_s, m.planned.design, m.back_dead_s),
                                       self.k_sigma, criteria.FRACTION)
@@ -912,7 +928,7 @@ class _Checker:
     def exceeds_why(self, m: Measurement, over: list[str]) -> str:
         """Why: the move is first order on the axis at this pose; and where the effective range is."""
         try:
-            from tiltlab.engine.model import region
+            from tiltlab.engine.model import region  # start-up: only to explain an E410
         except Exception:  # advisory text only: the verdict never depends on it
             return ""
         pose, moved, axes = m.pose_rad, m.move_rad, m.planned.axes
@@ -974,7 +990,7 @@ class _Checker:
         target = f"{0.5 * min(m.bound_g, reach) * 1e6:.3g}ug"
         hint = (f"choose the pose: tiltlab region --station {self.station.file} --move \"{moves}\" {axes_opt} "
                 f"--at \"{at}\" --target {target} gives the angles where this move yields {target}")
-        if not self.model.is_paper_chain(self.geom):
+        if not gimbal.is_paper_chain(self.geom):
             hint = ("this chain is the paper's with middle and inner named the other way round: on eq. (1)'s "
                     "naming (procedures/stations/paper.yaml) the paper's ranges apply as printed; or " + hint)
         self.add(s.loc, "warning", "W458",
@@ -983,16 +999,16 @@ class _Checker:
                  f"ranges assume {chain}; on this station the exact increments are {incs}", hint)
 
     def noise_trust(self, today, max_age_days: float | None) -> None:
-        """W461 at the first measure (engine/core/check/noise_trust.py): a model that cannot vouch for a
+        """W462 at the first measure (engine/core/check/noise_trust.py): a model that cannot vouch for a
         drift, in a procedure that does not test σ itself."""
         if not self.measurements:
             return
         axes = {a for m in self.measurements for a in m.planned.axes}
-        found = noise_trust.warning({a: self.station.noise_model(a) for a in axes}, self.measurements, today,
+        found = noise_trust.warning({a: self.station.noise_models[a] for a in axes}, self.measurements, today,
                                     max_age_days)
         if found is not None:
             first = self.measurements[0]
-            self.add(Loc(first.file, first.planned.line, first.column), "warning", "W461", *found)
+            self.add(Loc(first.file, first.planned.line, first.column), "warning", "W462", *found)
 
     def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
         out = []
@@ -1021,7 +1037,7 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     check a range of steps from a given `pose` (rad), `variables` and IMU state (tiltlab.testing).
     `cancelled()`, asked before every statement, stops the check with CheckCancelled when true.
     `noise_max_age_days` (None: no limit) and `today` (default: the UTC date) judge the noise model's
-    age (W461).
+    age (W462).
     """
     with gcpause.paused():  # engine/base/gcpause.py: thousands of records that all live to the end
         c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on,
@@ -1035,7 +1051,8 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
-                       calibrations=getattr(c, "calibrations", []))
+                       calibrations=getattr(c, "calibrations", []), commands=c.commands,
+                       branched_steps=c.branched_steps)
 
 
 # ---------------------------------------------------------------- helpers
@@ -1108,11 +1125,9 @@ def _mod_pi_in(q: float, lo: float, hi: float) -> bool:
     return ((q - lo) % math.pi) <= (hi - lo) + 1e-12
 
 
-def _paper_like(geom, model) -> tuple[int, int] | None:
+def _paper_like(geom) -> tuple[int, int] | None:
     """(α frame, β frame) when the chain is the paper's up to the naming of middle and inner: outer
     about +z, the other two about +x and +y, the IMU unrotated. None otherwise."""
-    import numpy as np
-
     if tuple(geom.signs) != (1, 1, 1) or geom.axes[0] != 2 or sorted(geom.axes[1:]) != [0, 1]:
         return None
     if not np.allclose(geom.mounting, np.eye(3)) or not np.allclose(geom.f_n[:2], 0.0):
@@ -1124,8 +1139,6 @@ def _paper_like(geom, model) -> tuple[int, int] | None:
 def _per_pose(fn):
     """fn(geom, pose, move) of engine/model/gimbal.py remembered per (geometry, pose, move), the same float
     bits: the very array it gave the first time, made read-only so that no caller can change it."""
-    import numpy as np
-
     seen: dict = {}
 
     def remembered(geom, pose, move):

@@ -1,10 +1,10 @@
-"""Whether a procedure's σ can be trusted before the run: the checker's W461 and what its fix costs.
+"""Whether a procedure's σ can be trusted before the run: the checker's W462 and what its fix costs.
 
 The report's σ comes from the station's noise model unless the run's own data test it
 (reports/analysis/repeat_sigma.py: the scatter of first-step repeats). A model with only a white term,
 undated, or older than `max_age_days` (when one is given) says nothing about a drift the station may have; if then no
 measure has first-step repeats, nothing in the run can catch it, and the figures may be false with
-nothing saying so. W461 says so and prices the fix: enough first-step repeats (`approach: true`,
+nothing saying so. W462 says so and prices the fix: enough first-step repeats (`approach: true`,
 `repeat: REPEATS_FOR_SIGMA`) on every measure, in station time from the check's own timeline.
 Pure functions on the checker's Measurement records; engine/core/check/checker.py calls them.
 """
@@ -75,7 +75,7 @@ def repeats_cost_s(measurements, repeats: int = REPEATS_FOR_SIGMA) -> float:
 
 
 def warning(models: dict, measurements, today: dt.date | None, max_age_days: float | None = MAX_AGE_DAYS):
-    """(message, hint) of W461, or None when the model vouches for itself or the run tests it."""
+    """(message, hint) of W462, or None when the model vouches for itself or the run tests it."""
     measured = sorted({a for m in measurements for a in m.planned.axes})
     if not measured or measures_own_noise(measurements):
         return None

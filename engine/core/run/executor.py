@@ -22,16 +22,15 @@ and `station.watchdog_overruns` consecutive ones fault the run.
 from __future__ import annotations
 
 import math
-import operator
 import time
 import traceback
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from tiltlab.drivers.clock import VirtualClock
 from tiltlab.engine.core.devices import DriverFault, LinkLost
 from tiltlab.engine.core.interpreter import (
     Interpreter,
@@ -39,7 +38,9 @@ from tiltlab.engine.core.interpreter import (
     MovePlan,
     armed_interlocks,
     nothing,
+    signals_of,
 )
+from tiltlab.engine.core.run.scan_timing import ScanTiming
 from tiltlab.engine.core.run.sfc import At, Held, NextScan, Transition, Until
 from tiltlab.engine.core.run.window_sums import WindowSums
 from tiltlab.engine.lang import expressions as ex
@@ -52,11 +53,9 @@ from tiltlab.engine.model.noise import back_weights
 from tiltlab.engine.model.station import Station, at_setpoint
 from tiltlab.engine.model.window_samples import expected_samples
 from tiltlab.engine.record import events as journal_events
-from tiltlab.engine.record.run_folder import Journal, SampleWriter
+from tiltlab.engine.record.run_folder import Journal, ResumePoint, SampleWriter
 
 IDLE, RUNNING, PAUSED, COMPLETED, ABORTED, FAULTED = "idle", "running", "paused", "completed", "aborted", "faulted"
-
-_SCALE = signals.SCALE
 
 # How long a started IMU may stay silent before its interlocks are armed anyway (a real device
 # needs a moment for its first frame), and how long a window waits for its last sample.
@@ -97,141 +96,19 @@ class Image:
         return signals.value(name, getattr(self, SIGNALS[name].attr))  # KeyError: unknown (E303)
 
 
-# ---------------------------------------------------------------- fast conditions
+# ---------------------------------------------------------------- conditions
 
-_CMP = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
-_ARITH = {"+": operator.add, "-": operator.sub, "*": operator.mul, "/": operator.truediv, "^": operator.pow}
-_FUNCS = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, "acos": math.acos,
-          "atan": math.atan, "sqrt": math.sqrt, "abs": abs, "exp": math.exp, "log10": math.log10,
-          "round": lambda x: float(round(x)), "floor": lambda x: float(math.floor(x)),
-          "ceil": lambda x: float(math.ceil(x)), "atan2": math.atan2, "min": min, "max": max}
-
-
-class _NotFast(Exception):
-    pass
-
-
-def _raw(v):
-    return v.value if isinstance(v, u.Quantity) else v
-
-
-def _shape(v) -> tuple:
-    """What a name's value is, as far as the compiled closures rely on it: a boolean, a text, or a
-    quantity of one dimension."""
-    if isinstance(v, u.Quantity):
-        return ("q", v.dim)
-    return (type(v).__name__,)
-
-
-def _pow(a, b):
-    v = a ** b
-    if isinstance(v, complex):  # the interpreter's E306: let it say so
-        raise _NotFast
-    return v
-
-
-def _fast(node: ir.Expr, env: ex.Env) -> Callable[[Image], object]:
-    """A closure computing the same value as expressions.evaluate, on raw canonical floats and bools.
-
-    Dimensions are checked once: `condition()` runs expressions.evaluate first, and signals never change
-    dimension. A variable is looked up on every call, as the interpreter does (a `set` variable
-    first, else the parameter of that name), and one whose value is no longer of the kind it was
-    compiled for (`set a = 1 s` where a was an angle) raises _NotFast: anything unusual falls back
-    to the interpreter, whose answer (or error) stands.
-    """
-    if isinstance(node, (ir.Num, ir.Bool, ir.Str)):
-        value = node.value
-        return lambda img: value
-    if isinstance(node, ir.Name):
-        if node.kind == "signal":
-            attr, dim = SIGNALS[node.name].attr, SIGNALS[node.name].dim
-            scale = _SCALE.get(attr)
-            if dim is None:
-                getter = operator.attrgetter(attr)
-                return getter
-            if scale is not None:
-                return lambda img: getattr(img, attr) * scale
-            return operator.attrgetter(attr)
-        if node.kind == "param":
-            value = _raw(env.params[node.name])
-            if isinstance(value, list):
-                raise _NotFast
-            return lambda img: value
-        variables, params, name = env.variables, env.params, node.name
-        v0 = variables[name] if name in variables else params[name]  # KeyError: the interpreter's E302
-        if isinstance(v0, list):
-            raise _NotFast
-        shape = _shape(v0)
-
-        def var(img):
-            v = variables[name] if name in variables else params[name]
-            if isinstance(v, list) or _shape(v) != shape:
-                raise _NotFast
-            return _raw(v)
-        return var
-    if isinstance(node, ir.Unary):
-        f = _fast(node.operand, env)
-        if node.op == "not":
-            return lambda img: not f(img)
-        if node.op == "-":
-            return lambda img: -f(img)
-        return f
-    if isinstance(node, ir.Binary):
-        a, b = _fast(node.left, env), _fast(node.right, env)
-        op = node.op
-        if op == "and":
-            return lambda img: bool(a(img)) and bool(b(img))
-        if op == "or":
-            return lambda img: bool(a(img)) or bool(b(img))
-        if op in _CMP:
-            cmp = _CMP[op]
-            return lambda img: cmp(a(img), b(img))
-        if op in ("==", "!="):
-            want = op == "=="
-
-            def eq(img):
-                x, y = a(img), b(img)
-                if isinstance(x, float) and isinstance(y, float):
-                    return math.isclose(x, y, rel_tol=1e-12, abs_tol=1e-300) == want
-                return (x == y) == want
-            return eq
-        if op in _ARITH:
-            f = _pow if op == "^" else _ARITH[op]
-            return lambda img: f(a(img), b(img))
-        raise _NotFast
-    if isinstance(node, ir.Call) and node.func in _FUNCS:
-        f = _FUNCS[node.func]
-        args = tuple(_fast(x, env) for x in node.args)
-        if len(args) == 1:
-            (a0,) = args
-            return lambda img: f(a0(img))
-        return lambda img: f(*(g(img) for g in args))
-    raise _NotFast
-
-
-def condition(node: ir.Expr, env: ex.Env, img: Image) -> Callable[[Image], bool]:
-    """A condition for per-scan use: checked once by the interpreter, then run as closures.
+def condition(node: ir.Expr, env: ex.Env) -> Callable[[Image], bool]:
+    """A condition for per-scan use (an interlock, a `wait until`): checked once now, then asked of
+    the interpreter on every scan, with the scan's image behind `env`'s signals and the variables as
+    they are then.
 
     Raises EvalError (a DiagnosticError with the expression's place) if it is not a condition or has
-    a unit error. The closures must agree with the interpreter on the current image, or the
-    interpreter is used on every scan; an arithmetic error at run time (a division by zero) goes back
-    to the interpreter too, so that the message is the interpreter's, with file:line:col.
+    a unit error; an error on a later scan (a division by zero, a variable set to another kind) is
+    the interpreter's too, with file:line:col.
     """
-    first = _interp_bool(node, env)
-    try:
-        fast = _fast(node, env)
-        probe = fast(img)
-    except (_NotFast, KeyError, ArithmeticError, ValueError, TypeError):
-        return lambda img: _interp_bool(node, env)
-    if not isinstance(probe, bool) or probe != first:
-        return lambda img: _interp_bool(node, env)
-
-    def cond(img: Image) -> bool:
-        try:
-            return fast(img)
-        except (_NotFast, KeyError, ArithmeticError, ValueError, TypeError):
-            return _interp_bool(node, env)
-    return cond
+    _interp_bool(node, env)
+    return lambda img: _interp_bool(node, env)
 
 
 def _interp_bool(node: ir.Expr, env: ex.Env) -> bool:
@@ -248,12 +125,7 @@ def _loc(node):
 def expr_text(node: ir.Expr) -> str:
     """The expression back as text, for journal messages (`not table.fault`)."""
     if isinstance(node, ir.Num):
-        if node.unit:
-            try:
-                return f"{u.Quantity(node.value, node.dim, node.unit).to(node.unit):g} {node.unit}"
-            except u.UnitError:
-                pass
-        return f"{node.value:g}"
+        return str(u.Quantity(node.value, node.dim, node.unit))
     if isinstance(node, ir.Bool):
         return "true" if node.value else "false"
     if isinstance(node, ir.Str):
@@ -356,22 +228,10 @@ class RunResult:
     record_errors: list[str] = field(default_factory=list)
     record_kept: list[str] = field(default_factory=list)  # what the folder holds, when errors
     step_results: dict[int, str] = field(default_factory=dict)
-    report: dict | None = None
+    report: dict | None = None  # result.json's dict, once the application layer has written the reports
+    reports_not_written: object | None = None  # ... or why it could not (engine/app/reports.py)
     stopped_in_step: int | None = None  # the step under way when the run faulted or was aborted
     scan_timing: dict | None = None  # real time: wake-up lateness, work, period (engine/core/run/scan_timing.py)
-
-
-@dataclass(frozen=True)
-class ResumePoint:
-    """Where a resumed run starts: after `step`, at the commanded `pose` (rad), IMU on or off."""
-
-    step: int
-    pose: tuple[float, float, float] | None
-    imu_on: bool
-    next_measurement: int = 1  # measurements are numbered from 1, as steps and repeats
-    resumed_from: str | None = None
-    superseded: tuple[int, ...] = ()
-    variables: dict | None = None  # `set` variables at that step's end (encode_vars form)
 
 
 def encode_vars(variables: dict) -> dict:
@@ -388,8 +248,6 @@ def encode_vars(variables: dict) -> dict:
 
 
 def decode_vars(data: dict) -> dict:
-    from fractions import Fraction
-
     def dec(v):
         if isinstance(v, dict):
             return u.Quantity(float(v["value"]), tuple(Fraction(x) for x in v["dim"]), v.get("unit", ""))
@@ -489,6 +347,7 @@ class Executor:
         self._safe = False  # in the safe-state sequence
         self._imu_lost: str | None = None  # why the IMU could no longer be read in the safe state
         self.stop: RunStop | None = None
+        self.calibration_id = 0  # the last `calibrate:`'s number, from 1 as measurements (calibrate_run.py)
 
     @property
     def setpoint(self) -> np.ndarray:
@@ -799,7 +658,7 @@ class Executor:
 
     def _compile_interlocks(self) -> None:
         for node in self.proc.interlocks:
-            self.interlocks.append((condition(node, self.env, self.img), expr_text(node)))
+            self.interlocks.append((condition(node, self.env), expr_text(node)))
             self._interlock_kinds.append(_signal_kinds(node))
         self._arm_imu(False)
 
@@ -870,8 +729,6 @@ class Executor:
                     self._tell("tick", self)
 
     def _timed_sleep(self):
-        from tiltlab.engine.core.run.scan_timing import ScanTiming
-
         self.timing = ScanTiming(self.clock)
         return self.timing.sleep_until
 
@@ -893,7 +750,7 @@ class Executor:
         had every 32nd scan of a virtual-time run run for ticks that the clock then refused.
         Never in real time or paced runs, nor on any driver without `horizon()` (the hardware ones).
         """
-        if not self.coalesce or self.realtime or self.pace or type(self.clock) is not VirtualClock:
+        if not self.coalesce or self.realtime or self.pace or not self.clock.virtual:
             return None
         table_h, imu_h = getattr(self.table, "horizon", None), getattr(self.imu, "horizon", None)
         if table_h is None or imu_h is None:
@@ -1236,7 +1093,7 @@ class Executor:
         yield At(self.img.t + seconds)
 
     def wait_until(self, s: ir.WaitUntil, timeout: float | None):
-        cond = condition(s.condition, self.env, self.img)
+        cond = condition(s.condition, self.env)
         timeout = math.inf if timeout is None else timeout
         if cond(self.img):
             return
@@ -1255,7 +1112,7 @@ class Executor:
 
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
         self._within_limit(seconds, f"line {s.loc.line}: the {phase} window")
-        w = yield from self._window(seconds)
+        w = yield from self.window(seconds)
         mid, r = measurement if measurement is not None else (None, None)
         self._j("window", step=self.step_index, measurement=mid, repeat=r, phase=phase,
                 t0=w.span[0], t1=w.span[1], n=w.n, missing=w.missing, seq=[w.first_seq, w.last_seq])
@@ -1272,6 +1129,9 @@ class Executor:
                 raise RunStop(ABORTED, "assert", f"line {s.loc.line}: assert failed: "
                                                  f"{s.message or expr_text(s.condition)}")
         return nothing()
+
+    def branch(self, s: ir.If, taken: str) -> None:
+        self._j("branch", step=self.step_index, line=s.loc.line, taken=taken)
 
     def log(self, s: ir.Log, message: str):
         self._j("log", step=self.step_index, line=s.loc.line, message=message)
@@ -1294,20 +1154,29 @@ class Executor:
             rec["window_n"]["back"] = back.n
             rec["window_missing"]["back"] = back.missing
         self.measurements.append(rec)
-        # Samples first, then the event, then fsync: a run killed after any repeat has that
-        # repeat's event and every sample of its windows on disk, so its report shows it.
-        self._flush_samples()
-        self._j("measurement", **rec)
-        self._fsync_journal()
+        # durable: a run killed after any repeat has that repeat's event and every sample of its
+        # windows on disk, so its report shows it
+        self.record("measurement", rec, durable=True)
         return nothing()
 
+    def record(self, event: str, fields: dict, durable: bool = False) -> None:
+        """`event` in the journal. `durable` (a measurement, a calibration position): the samples
+        before it flushed first, and the journal fsynced after it."""
+        if durable:
+            self._flush_samples()
+        self._j(event, **fields)
+        if durable:
+            self._fsync_journal()
+
     def calibration(self, spec):  # engine/core/run/calibrate_run.py: the journal's calibration events
+        # start-up: the calibration's modules (through calibrate_check) only where a procedure calibrates
         from tiltlab.engine.core.run.calibrate_run import started
 
         started(self, spec)
         return nothing()
 
     def calibration_window(self, spec, k: int):
+        # start-up: as in `calibration`
         from tiltlab.engine.core.run.calibrate_run import window
 
         return window(self, spec, k)
@@ -1343,8 +1212,9 @@ class Executor:
 
     # ------------------------------------------------ sampling
 
-    def _window(self, d: float):
-        """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end."""
+    def window(self, d: float):
+        """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end; the
+        Window, not journalled (`sample` journals its own)."""
         img = self.img
         if not img.imu_on:
             raise RunStop(FAULTED, "imu", f"step {self.step_index}: sampling with the IMU stopped (start imu first)")
@@ -1380,8 +1250,6 @@ _KIND = {"table.fault": "flags", "table.in_position": "flags", "table.outer": "p
 def _signal_kinds(node: ir.Expr) -> frozenset:
     """What a condition's value rests on: the kinds of the signals it reads (variables and
     parameters change only by statements, never between two scans of the same wait)."""
-    from tiltlab.engine.core.interpreter import signals_of
-
     return frozenset(_KIND.get(n, "now") for n in signals_of(node))
 
 
