@@ -9,7 +9,7 @@ there). Each case runs the staircase of 0.5, 0.8, 1.25 and 2 r with five first-s
 many seeds the bracket contains r (must be >= 19 of 20 wherever a bracket forms; a seed without one is
 counted apart), how many brackets exclude r (must be 0), the RMS of (observed − true)/sigma (must be
 <= 1.5), how often the repeats' scatter rejected sigma (reports/analysis/repeat_sigma.py) and the ramp
-was found (reports/analysis/ramp.py). Then the undithered quantised output (tests/data/stations/
+was found (reports/analysis/ramp.py), and which of W462/W463 the dry run gives the case. Then the undithered quantised output (tests/data/stations/
 quantised.yaml: LSB 5 ug, 1 ug of noise per sample, r = 7 ug): one seed per starting pose, the poses
 spread over one LSB; no bracket may exclude r. The truth is the noise-free twin run (testing/truth.py).
 
@@ -25,6 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from tiltlab.engine.app.check import check_file
 from tiltlab.testing.truth import truth_figures
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -71,6 +72,9 @@ def main() -> int:
         lows = sorted({round(s.lower_g * 1e6, 3) for s in f.seeds if s.lower_g})
         ups = sorted({round(s.upper_g * 1e6, 3) for s in f.seeds if s.upper_g})
         print(f"  brackets: lower in {lows} ug, upper in {ups} ug")
+        checked = check_file(str(DATA / "procedures" / f"{procedure}.yaml"), str(DATA / "stations" / f"{station}.yaml"))
+        warned = sorted({d.code for d in checked.diagnostics if d.code in ("W462", "W463")})
+        print(f"  the dry run warns: {', '.join(warned) or 'neither W462 nor W463'}")
         ok &= f.resolved_small == 0 and not excluded and f.rms_z <= 1.5
     if not args.no_quantised:
         ok &= quantised(args.seeds)

@@ -184,8 +184,9 @@ def test_noise_sufficiency_says_which_dwell_would_do():
     (m,) = r.measurements
     sigma = paper.noise.density / math.sqrt(60.0)
     assert m.status == {"y": "ok"} and m.sigma_g == pytest.approx(sigma)
-    # a white-only model without first-step repeats also gets W462 (tests/core/test_noise_trust.py)
-    assert codes(r) == ["W452", "W462"]
+    # a white-only model without first-step repeats also gets W462, and its before-after design W463
+    # (tests/core/test_noise_trust.py)
+    assert codes(r) == ["W452", "W462", "W463"]
     w = r.diagnostics[0]
     need = (3 * paper.noise.density / (0.5 * abs(m.planned.expected_g["y"]))) ** 2
     assert w.code == "W452" and 20 * 60 < need < 21 * 60 and "longer than 21 min" in w.hint

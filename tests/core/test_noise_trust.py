@@ -30,18 +30,18 @@ def run(extra: str, station: str, **kw):
     return checker.check(dsl.parse_procedure(text, "t.yaml"), load_station(station), today=TODAY, **kw)
 
 
-def w461(result):
+def w462(result):
     return [d for d in result.diagnostics if d.code == "W462"]
 
 
 def test_white_only_model_without_repeats_is_warned_with_the_cost_of_the_fix():
     r = run("", WHITE)
-    [d] = w461(r)
+    [d] = w462(r)
     assert "white term only" in d.message and "undated" in d.message and (d.line, d.column) == (9, 9)
     assert "`repeat: 5` and `approach: true`" in d.hint
     # the cost named is what the fixed file's own check says it adds
     fixed = run("        repeat: 5\n        approach: true\n", WHITE)
-    assert not w461(fixed)
+    assert not w462(fixed)
     extra_min = (fixed.duration_s - r.duration_s) / 60
     named = float(d.hint.split("about ")[1].split(" min")[0])
     assert named == pytest.approx(extra_min, rel=0.1), (named, extra_min)
@@ -49,13 +49,13 @@ def test_white_only_model_without_repeats_is_warned_with_the_cost_of_the_fix():
 
 def test_repeats_that_are_not_first_steps_do_not_test_sigma():
     # repeats without approach are continuations on the dead band: their scatter is not the noise's alone
-    assert w461(run("        repeat: 5\n", WHITE))
+    assert w462(run("        repeat: 5\n", WHITE))
 
 
 def test_a_dated_model_with_a_drift_is_trusted_unless_older_than_asked():
-    assert not w461(run("", DECLARED))
-    assert not w461(run("", DECLARED, noise_max_age_days=30))
-    [d] = w461(run("", DECLARED, noise_max_age_days=5))
+    assert not w462(run("", DECLARED))
+    assert not w462(run("", DECLARED, noise_max_age_days=30))
+    [d] = w462(run("", DECLARED, noise_max_age_days=5))
     assert "9 days old (more than 5)" in d.message
 
 
@@ -65,3 +65,35 @@ def test_w452_dwell_hint_on_a_white_only_model_promises_nothing_about_drift():
     r = checker.check(dsl.parse_procedure(text, "t.yaml"), load_station(WHITE), today=TODAY)
     [d] = [d for d in r.diagnostics if d.code == "W452"]
     assert "against the declared white noise alone" in d.hint and "could make every dwell too short" in d.hint
+
+
+def w463(result):
+    return [d for d in result.diagnostics if d.code == "W463"]
+
+
+REPEATS = "        repeat: 5\n        approach: true\n"
+
+
+def test_the_default_design_on_a_station_that_declares_no_drift_is_warned_even_with_repeats():
+    # the truth bench (bench/bench_truth_undeclared.py): σ from the repeats keeps before-after's figures
+    # true, but its drift-inflated σ leaves most seeds without a bracket; before-after-back does not
+    r = run(REPEATS, WHITE)
+    assert not w462(r)
+    [d] = w463(r)
+    assert (d.line, d.column) == (9, 9) and "declares no drift" in d.message and "before-after" in d.message
+    assert "`design: before-after-back`" in d.hint
+    # not before-after-back, nor a station that declares its drift
+    assert not w463(run(REPEATS + "        design: before-after-back\n", WHITE))
+    assert not w463(run(REPEATS, DECLARED))
+    assert not w463(run("", DECLARED))
+
+
+def test_the_truth_benchs_two_designs_are_told_apart_by_the_dry_run():
+    from pathlib import Path
+
+    root = Path("tests/data/procedures")
+    for name, warned in (("truth-repeats-before-after", True), ("truth-repeats-back", False)):
+        proc = dsl.parse_procedure((root / f"{name}.yaml").read_text(encoding="utf-8"), f"{name}.yaml")
+        r = checker.check(proc, load_station(WHITE), today=TODAY)
+        assert bool(w463(r)) == warned, name
+        assert not w462(r), name  # both test σ by their first-step repeats

@@ -92,14 +92,15 @@ def test_checker_warns_exactly_when_the_report_would_say_below_noise(paper):
 
 
 def test_w452_names_a_dwell_that_would_suffice(paper):
-    # the white-only station also gets W462 (no first-step repeats test σ: tests/core/test_noise_trust.py)
+    # the white-only station also gets W462 (no first-step repeats test σ) and W463 (the before-after
+    # design without a declared drift): tests/core/test_noise_trust.py
     r = _one_measure(paper, 400)
-    (w,) = [d for d in r.diagnostics if d.code != "W462"]
+    (w,) = [d for d in r.diagnostics if d.code not in ("W462", "W463")]
     (m,) = r.measurements
     need = criteria.dwell_for(m.planned.expected_g["y"], paper.noise.density)
     assert w.code == "W452" and "below-noise" in w.message
     assert f"longer than {math.ceil(need / 60 * 10) / 10:.3g} min" in w.hint
-    assert [d.code for d in _one_measure(paper, need * 1.001).diagnostics] == ["W462"]
+    assert [d.code for d in _one_measure(paper, need * 1.001).diagnostics] == ["W462", "W463"]
 
 
 def test_with_the_stations_drift_the_checker_still_warns_exactly_when_the_report_would(drifting):

@@ -1000,7 +1000,8 @@ class _Checker:
 
     def noise_trust(self, today, max_age_days: float | None) -> None:
         """W462 at the first measure (engine/core/check/noise_trust.py): a model that cannot vouch for a
-        drift, in a procedure that does not test σ itself."""
+        drift, in a procedure that does not test σ itself; W463 at the first before-after measure on an
+        axis whose model declares no drift."""
         if not self.measurements:
             return
         axes = {a for m in self.measurements for a in m.planned.axes}
@@ -1009,6 +1010,10 @@ class _Checker:
         if found is not None:
             first = self.measurements[0]
             self.add(Loc(first.file, first.planned.line, first.column), "warning", "W462", *found)
+        design = noise_trust.design_warning({a: self.station.noise_models[a] for a in axes}, self.measurements)
+        if design is not None:
+            m, message, hint = design
+            self.add(Loc(m.file, m.planned.line, m.column), "warning", "W463", message, hint)
 
     def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
         out = []

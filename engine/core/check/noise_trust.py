@@ -1,4 +1,5 @@
-"""Whether a procedure's σ can be trusted before the run: the checker's W462 and what its fix costs.
+"""Whether a procedure's σ can be trusted before the run: the checker's W462 and what its fix costs,
+and W463, the default design on a station that declares no drift.
 
 The report's σ comes from the station's noise model unless the run's own data test it
 (reports/analysis/repeat_sigma.py: the scatter of first-step repeats). A model with only a white term,
@@ -6,6 +7,12 @@ undated, or older than `max_age_days` (when one is given) says nothing about a d
 measure has first-step repeats, nothing in the run can catch it, and the figures may be false with
 nothing saying so. W462 says so and prices the fix: enough first-step repeats (`approach: true`,
 `repeat: REPEATS_FOR_SIGMA`) on every measure, in station time from the check's own timeline.
+W463: with first-step repeats the report's σ is true whatever the drift, but the default before-after
+design lets a drift the model does not declare act over two whole windows and the dead time between
+them, so the repeats' σ is large and most steps inconclusive (the truth bench,
+bench/bench_truth_undeclared.py: a bracket in 5-6 of 20 seeds against 20 of 20 with before-after-back
+at a third of the dwell; docs/decisions.md). The design stays the language's default (the paper's);
+W463 names the one that works without a drift model.
 Pure functions on the checker's Measurement records; engine/core/check/checker.py calls them.
 """
 
@@ -96,6 +103,26 @@ def warning(models: dict, measurements, today: dt.date | None, max_age_days: flo
     return message, hint
 
 
+def design_warning(models: dict, measurements):
+    """(measurement, message, hint) of W463 at the first before-after measurement of an axis whose
+    model declares no drift, or None."""
+    for m in measurements:
+        if m.planned.design != "before-after":
+            continue
+        bare = [a for a in m.planned.axes if models[a].white_only and not models[a].empty]
+        if not bare:
+            continue
+        message = (f"the default before-after design on a station whose noise model declares no drift "
+                   f"({', '.join(bare)}): a drift it does not declare acts over both windows and the dead time "
+                   "between them, so σ (measured by first-step repeats, or false without them) grows with the dwell "
+                   "and steps near the resolution may come out inconclusive")
+        hint = ("`design: before-after-back` on the measures: its weights cancel a linear drift and its windows "
+                "can be shorter, which leaves a slower drift less time; or declare the drift measured on this "
+                "station (procedures/noise-allan.yaml, `imu.noise.from`)")
+        return m, message, hint
+    return None
+
+
 def _duration(s: float) -> str:
     if s < 120:
         return f"{s:.0f} s"
@@ -104,4 +131,4 @@ def _duration(s: float) -> str:
     return f"{s / 3600:.1f} h"
 
 
-__all__ = ["MAX_AGE_DAYS", "REPEATS_FOR_SIGMA", "model_doubts", "measures_own_noise", "repeats_cost_s", "warning"]
+__all__ = ["MAX_AGE_DAYS", "REPEATS_FOR_SIGMA", "model_doubts", "measures_own_noise", "repeats_cost_s", "warning", "design_warning"]
