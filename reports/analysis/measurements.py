@@ -864,10 +864,11 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
     ramps = {a: c for a, c in ramp_checks.items() if c.detected}
     if ramps:
         ms = measurements(None, ramps)
-    # σ at the measurement's own time scale: the scatter of first-step repeats tests the σ judged with
+    # σ at the measurement's own time scale: the scatter of first-step repeats and the null differences
+    # test the σ judged with
     # (reports/analysis/repeat_sigma.py); where it rejects it, every measurement of that axis is judged
     # again with the data's σ and a Student-t k (the windows' statistics are reused)
-    checks = {a: scatter_check(ms, a) for a in AXES if a in measured_axes}
+    checks = {a: scatter_check(ms, a, ramps.get(a)) for a in AXES if a in measured_axes}
     rejected = {a: c for a, c in checks.items() if c.rejected}
     # an undithered quantised output, from the data (reports/analysis/quantised.py)
     quant_checks = {a: quant_check(ms, samples, a, (noise_models or {}).get(a), rate) for a in AXES if a in measured_axes}

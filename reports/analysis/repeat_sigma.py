@@ -10,7 +10,12 @@ all. Per axis, over every such group g of n_g ≥ 2 repeats,
 
     X = Σ_g Σ_i (d_gi − d̄_g)² / σ_gi²   (d̄_g weighted by 1/σ_gi²),   ν = Σ_g (n_g − 1),
 
-with σ_gi the σ each measurement was judged with. If σ is right, X ~ χ²_ν; the model is rejected
+with σ_gi the σ each measurement was judged with. Null differences join them: where a measurement's
+before window follows the previous one's after window at the same commanded pose, with no move, no
+approach and no longer gap than that measurement's dead time between them, the two windows differ by
+noise alone, at this dwell, drift included, in time the procedure spends anyway; each adds
+(d_j/σ_j)² to X and one degree of freedom (σ_j the earlier measurement's, d_j corrected for a linear
+drift the run found). If σ is right, X ~ χ²_ν; the model is rejected
 when X exceeds its upper χ² quantile at REJECT_P. Then σ comes from the data: each σ_gi is scaled by
 ρ = √(X/ν), and k is widened to the Student-t quantile for ν degrees of freedom. Only an excess
 rejects: a scatter below the model keeps the model's σ (the cautious side).
@@ -38,12 +43,18 @@ class ScatterCheck:
     p_value: float | None  # P(χ²_ν ≥ X)
     ratio: float | None  # ρ = √(X/ν): the data's σ over the σ judged with
     rejected: bool
+    null_pairs: int = 0  # null differences among the ν degrees of freedom
 
     def sentence(self) -> str:
         """The one sentence the verdict and the report give when the data reject σ."""
-        return (f"the scatter of repeats ({self.dof} degrees of freedom over {self.groups} steps) rejects the "
-                f"station's σ (χ² p = {self.p_value:.2g}): σ is taken from the data, {self.ratio:.2f}× the "
-                f"model's, with a Student-t factor for {self.dof} degrees of freedom")
+        if self.null_pairs:
+            parts = ([f"the scatter of repeats over {self.groups} steps"] if self.groups else []) + [
+                f"{self.null_pairs} null differences (consecutive windows with no move between them)"]
+            what = f"{' and '.join(parts)} ({self.dof} degrees of freedom) reject"
+        else:
+            what = f"the scatter of repeats ({self.dof} degrees of freedom over {self.groups} steps) rejects"
+        return (f"{what} the station's σ (χ² p = {self.p_value:.2g}): σ is taken from the data, {self.ratio:.2f}× "
+                f"the model's, with a Student-t factor for {self.dof} degrees of freedom")
 
 
 def first_step_groups(measurements, axis: str) -> list[list]:
@@ -70,19 +81,59 @@ def first_step_groups(measurements, axis: str) -> list[list]:
     return out
 
 
-def scatter_check(measurements, axis: str) -> ScatterCheck:
+# Two windows are of one dwell when their lengths agree this closely (the scan quantises a window's
+# ends to its period).
+SAME_DWELL = 0.01
+
+
+def _span(w) -> float:
+    return w.t1 - w.t0
+
+
+def null_pairs(measurements, axis: str, ramp=None) -> list[tuple[float, float]]:
+    """(d, σ) of every null difference of `axis`: the previous measurement's after window and this
+    one's before window, where nothing moved between them (module docstring); `ramp`: a
+    ramp.RampCheck that found a linear drift, which each d is corrected for."""
+    out = []
+    for m0, m1 in zip(measurements, measurements[1:]):
+        p0, p1 = m0.planned, m1.planned
+        if not (p0.design == p1.design == "before-after" and axis in p0.axes and axis in p1.axes):
+            continue
+        if any(p1.approach_deg.values()) or None in (m0.before, m0.after, m1.before):
+            continue
+        a, b = m0.after, m1.before
+        if a.mean_g.get(axis) is None or b.mean_g.get(axis) is None:
+            continue
+        frames = set(p0.pose_deg) | set(p1.pose_deg)
+        if any(abs(p0.pose_deg.get(k, 0.0) + p0.move_deg.get(k, 0.0) - p1.pose_deg.get(k, 0.0)) > 1e-9 for k in frames):
+            continue
+        gap, dead = b.t0 - a.t1, a.t0 - m0.before.t1
+        if not (0.0 <= gap <= dead + 1e-6) or abs(_span(a) - _span(b)) > SAME_DWELL * _span(a):
+            continue
+        r0 = m0.results.get(axis)
+        if r0 is None or not r0.sigma_g:
+            continue
+        d = b.mean_g[axis] - a.mean_g[axis]
+        if ramp is not None and ramp.detected:
+            d -= ramp.slope_g_per_s * 0.5 * ((b.t0 + b.t1) - (a.t0 + a.t1))
+        out.append((d, r0.sigma_g))
+    return out
+
+
+def scatter_check(measurements, axis: str, ramp=None) -> ScatterCheck:
     groups = first_step_groups(measurements, axis)
-    dof = sum(len(g) - 1 for g in groups)
+    nulls = null_pairs(measurements, axis, ramp)
+    dof = sum(len(g) - 1 for g in groups) + len(nulls)
     if dof == 0:
         return ScatterCheck(axis, 0, 0, None, None, None, False)
-    x = 0.0
+    x = sum((d / sigma) ** 2 for d, sigma in nulls)
     for g in groups:
         # the inverse-variance weighted mean: then X is χ²_{n−1} per group also where σ differs in it
         w = [1.0 / r.sigma_g ** 2 for r in g]
         mean = sum(wi * r.difference_g for wi, r in zip(w, g)) / sum(w)
         x += sum(((r.difference_g - mean) / r.sigma_g) ** 2 for r in g)
     p = float(chi2.sf(x, dof))
-    return ScatterCheck(axis, dof, len(groups), x, p, math.sqrt(x / dof), p < REJECT_P)
+    return ScatterCheck(axis, dof, len(groups), x, p, math.sqrt(x / dof), p < REJECT_P, len(nulls))
 
 
-__all__ = ["REJECT_P", "ScatterCheck", "first_step_groups", "scatter_check"]
+__all__ = ["REJECT_P", "SAME_DWELL", "ScatterCheck", "first_step_groups", "null_pairs", "scatter_check"]

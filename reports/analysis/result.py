@@ -119,9 +119,9 @@ def _window(w) -> dict | None:
 
 
 def _sigma_check(c) -> dict:
-    """repeat_sigma.ScatterCheck: the test of σ by the scatter of first-step repeats."""
+    """repeat_sigma.ScatterCheck: the test of σ by the scatter of first-step repeats and null differences."""
     return {"dof": c.dof, "groups": c.groups, "chi2": _num(c.chi2), "p_value": _num(c.p_value),
-            "ratio": _num(c.ratio), "rejected": c.rejected}
+            "ratio": _num(c.ratio), "rejected": c.rejected, "null_pairs": c.null_pairs}
 
 
 def measurement_record(m: MeasurementResult) -> dict:
@@ -172,7 +172,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
                             "cross-checked by the windows (automated blocking, Flyvbjerg-Petersen 1989, Jonsson 2018, floored by an AR(1) fit), "
                             "whose sigma is used instead when it exceeds the model's by more than 1.5x (noted), or when the station has no noise model; "
                             "a linear drift of the run found from the windows' slopes is corrected for (ramp); "
-                            "the scatter of first-step repeats tests sigma by chi^2 and, where it rejects it, scales it (sigma_check, sigma_source = repeats)",
+                            "the scatter of first-step repeats and the null differences (consecutive windows with no move between them) test sigma by chi^2 and, where they reject it, scale it (sigma_check, sigma_source = repeats)",
             "k_widening": "k_sigma becomes the Student-t quantile of the same one-sided confidence for the blocks' degrees of freedom (Welch-Satterthwaite over the two windows), "
                           "or for the repeats' pooled degrees of freedom where they set sigma",
             "degenerate_g": an.criterion.degenerate_g,

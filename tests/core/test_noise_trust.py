@@ -47,9 +47,35 @@ def test_white_only_model_without_repeats_is_warned_with_the_cost_of_the_fix():
     assert named == pytest.approx(extra_min, rel=0.1), (named, extra_min)
 
 
-def test_repeats_that_are_not_first_steps_do_not_test_sigma():
-    # repeats without approach are continuations on the dead band: their scatter is not the noise's alone
-    assert w462(run("        repeat: 5\n", WHITE))
+def test_repeats_that_are_not_first_steps_test_sigma_by_their_null_differences_alone():
+    # repeats without approach are continuations on the dead band: their scatter is not the noise's
+    # alone, but each repeat's before window follows the last after window with nothing moved between
+    # them, a null difference the report pools (reports/analysis/repeat_sigma.py): 4·5 − 1 of them
+    r = run("        repeat: 5\n", WHITE)
+    assert (r.in_run_sigma.repeats_dof, r.in_run_sigma.null_pairs, r.in_run_sigma.dof) == (0, 19, 19)
+    assert r.in_run_sigma.cost_s == 0.0 and not w462(r)
+
+
+def test_a_staircase_of_single_measures_has_too_few_null_differences_to_test_sigma():
+    r = run("", WHITE)
+    assert (r.in_run_sigma.null_pairs, r.in_run_sigma.dof) == (3, 3)
+    [d] = w462(r)
+    assert "3 degrees of freedom" in d.message
+
+
+def test_the_check_prints_what_the_in_run_test_of_sigma_costs_in_station_time():
+    from tiltlab.engine.cli.check import render_text
+
+    once = run("        approach: true\n", WHITE)
+    r = run(REPEATS, WHITE)
+    assert (r.in_run_sigma.repeats_dof, r.in_run_sigma.null_pairs) == (16, 0)
+    # the repeats beyond each measure's first, as the check's own timeline has them
+    assert r.in_run_sigma.cost_s == pytest.approx(r.duration_s - once.duration_s, rel=0.02)
+    text = render_text(r)
+    assert f"in-run test of σ: ν = 16 (16 from first-step repeats, 0 null differences)" in text
+    assert f"about {r.in_run_sigma.cost_s / 60:.0f} min of station time" in text
+    assert r.to_json()["in_run_sigma"] == {"dof": 16, "repeats_dof": 16, "null_pairs": 0,
+                                           "cost_s": pytest.approx(r.in_run_sigma.cost_s)}
 
 
 def test_a_dated_model_with_a_drift_is_trusted_unless_older_than_asked():

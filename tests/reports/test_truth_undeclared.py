@@ -32,6 +32,24 @@ def test_undeclared_drift_default_design_sigma_from_the_repeats(tmp_path, statio
     assert f.rms_z <= 1.5, f.rms_z
 
 
+def test_null_differences_test_sigma_where_no_repeat_is_a_first_step(tmp_path):
+    # consecutive windows at one pose with no move between them (after of one repeat, before of the
+    # next) are null differences; on a white-only station with an undeclared Gauss–Markov drift they
+    # reject the model's σ, which alone gives an RMS of (observed − true)/σ near 3
+    from tiltlab.testing.truth import _run
+
+    _, _, an, _ = _run(str(DATA / "procedures" / "truth-null-pairs.yaml"), str(DATA / "stations" / "drift-gm-white.yaml"),
+                       tmp_path / "one", 0)
+    c = an.sigma_checks["x"]
+    assert (c.dof, c.null_pairs, c.groups) == (19, 19, 0) and c.rejected and c.ratio > 2
+    assert {m.results["x"].sigma_source for m in an.measurements} == {"repeats"}
+    assert "null differences" in an.measurements[0].results["x"].note
+    # (the repeats are continuations on the dead band, so small steps are really resolved here: only σ's
+    # truth is asked of this file)
+    f = _figures(tmp_path / "f", "truth-null-pairs", "drift-gm-white", range(2))
+    assert f.rms_z <= 1.5, f.rms_z
+
+
 
 def quantised_at(tmp_path, start_urad: float) -> Path:
     """truth-quantised.yaml from another starting pose (its `start` parameter), beside the original so

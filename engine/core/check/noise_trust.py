@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import datetime as dt
 
+from tiltlab.engine.base.frozen import frozen
+
 # No age limit unless one is asked for (`tiltlab check --noise-age DAYS`): a default limit would turn
 # every check of a file against a dated station into a different one as the calendar moves on, with
 # nothing in the files changed (docs/decisions.md).
@@ -28,6 +30,10 @@ MAX_AGE_DAYS = None
 # Repeats per measure the fix proposes: four steps of five give ν = 16 degrees of freedom, which
 # widens k = 3 to 3.54 (docs/results.md); fewer leave the Student-t factor large.
 REPEATS_FOR_SIGMA = 5
+
+# The in-run test of σ W462 asks for: with ν = 8 the χ² test at the report's 1 % rejects a σ three times
+# too small (the issue's undeclared drift) with probability 0.97; with ν = 3 only 0.74.
+MIN_DOF = 8
 
 
 def model_doubts(model, today: dt.date | None, max_age_days: float | None = MAX_AGE_DAYS) -> list[str]:
@@ -51,18 +57,69 @@ def model_doubts(model, today: dt.date | None, max_age_days: float | None = MAX_
     return out
 
 
-def measures_own_noise(measurements) -> bool:
-    """Whether some measure has two or more repeats that are all first steps on the dead band on
-    every axis it measures: then the run tests σ by their scatter."""
+@frozen
+class InRunSigma:
+    """The run's own test of σ as the check predicts it, for the axis with the fewest degrees of
+    freedom: the first-step repeats' ν, the null differences (reports/analysis/repeat_sigma.py) and the
+    station time the repeats beyond each measure's first take (null differences take none)."""
+
+    repeats_dof: int = 0
+    null_pairs: int = 0
+    cost_s: float = 0.0
+
+    @property
+    def dof(self) -> int:
+        return self.repeats_dof + self.null_pairs
+
+    def to_json(self) -> dict:
+        return {"dof": self.dof, "repeats_dof": self.repeats_dof, "null_pairs": self.null_pairs, "cost_s": self.cost_s}
+
+    def text(self) -> str:
+        """The check's line for it (engine/cli/check.py)."""
+        if not self.dof:
+            return "in-run test of σ: none (no first-step repeats, no null differences): σ is the model's or the windows' alone"
+        cost = (f"about {_duration(self.cost_s)} of station time (the repeats beyond each measure's first)"
+                if self.cost_s > 0 else "no station time (null differences use windows the run takes anyway)")
+        return (f"in-run test of σ: ν = {self.dof} ({self.repeats_dof} from first-step repeats, {self.null_pairs} null "
+                f"differences); it costs {cost}")
+
+
+def _repeat_groups(measurements) -> list[list]:
+    """The repeats of each measure (and loop iteration), in run order."""
     groups: dict[tuple, list] = {}
     for m in measurements:
         groups.setdefault((m.file, m.planned.line, m.column, m.loop), []).append(m)
-    for ms in groups.values():
-        firsts = [m for m in ms
-                  if all(m.planned.history.get(a, "first-step") == "first-step" for a in m.planned.axes)]
-        if len(firsts) >= 2 and max(m.repeats for m in ms) >= 2:
-            return True
-    return False
+    return list(groups.values())
+
+
+def _null_pair(m0, m1, axis: str) -> bool:
+    """Whether m0's after window and m1's before window are a null difference of `axis`: the report's
+    rule (reports/analysis/repeat_sigma.py `null_pairs`) on the check's timeline."""
+    p0, p1 = m0.planned, m1.planned
+    if not (p0.design == p1.design == "before-after" and axis in p0.axes and axis in p1.axes):
+        return False
+    if any(p1.approach_deg.values()) or abs(m0.dwell_s - m1.dwell_s) > 0.01 * m0.dwell_s:
+        return False
+    frames = set(p0.pose_deg) | set(p1.pose_deg)
+    if any(abs(p0.pose_deg.get(k, 0.0) + p0.move_deg.get(k, 0.0) - p1.pose_deg.get(k, 0.0)) > 1e-9 for k in frames):
+        return False
+    gap = m1.t_s - (m0.t_s + 2.0 * m0.dwell_s + m0.dead_s)
+    return -1e-6 <= gap <= m0.dead_s + 1e-6
+
+
+def in_run_sigma(measurements) -> InRunSigma:
+    """The run's own test of σ (the report's, reports/analysis/repeat_sigma.py) on the axis where it
+    has the fewest degrees of freedom."""
+    found = []
+    for a in sorted({a for m in measurements for a in m.planned.axes}):
+        dof, cost = 0, 0.0
+        for g in _repeat_groups(measurements):
+            if len(g) >= 2 and all(a in m.planned.axes and m.planned.history.get(a) == "first-step" for m in g):
+                dof += len(g) - 1
+                cost += g[-1].t_s - g[0].t_s  # (n − 1) repeats, each with its approach
+        nulls = sum(_null_pair(m0, m1, a) for m0, m1 in zip(measurements, measurements[1:]))
+        found.append(InRunSigma(dof, nulls, cost))
+    return min(found, key=lambda f: f.dof) if found else InRunSigma()
 
 
 def repeats_cost_s(measurements, repeats: int = REPEATS_FOR_SIGMA) -> float:
@@ -84,7 +141,8 @@ def repeats_cost_s(measurements, repeats: int = REPEATS_FOR_SIGMA) -> float:
 def warning(models: dict, measurements, today: dt.date | None, max_age_days: float | None = MAX_AGE_DAYS):
     """(message, hint) of W462, or None when the model vouches for itself or the run tests it."""
     measured = sorted({a for m in measurements for a in m.planned.axes})
-    if not measured or measures_own_noise(measurements):
+    own = in_run_sigma(measurements)
+    if not measured or own.dof >= MIN_DOF:
         return None
     doubts = {}
     for a in measured:
@@ -94,9 +152,10 @@ def warning(models: dict, measurements, today: dt.date | None, max_age_days: flo
         return None
     why = "; ".join(f"{text} ({', '.join(axes)})" for text, axes in doubts.items())
     cost = repeats_cost_s(measurements)
-    message = ("the station's noise model cannot vouch for a drift: " + why + "; and no measure has first-step "
-               "repeats whose scatter would test σ, so a drift it does not declare would make the report's σ too "
-               "small and its verdicts false, with nothing saying so")
+    tested = ("no measure has first-step repeats whose scatter would test σ, nor null differences" if not own.dof else
+              f"the run's own test of σ has only {own.dof} degrees of freedom (fewer than {MIN_DOF})")
+    message = ("the station's noise model cannot vouch for a drift: " + why + "; and " + tested + ", so a drift it "
+               "does not declare would make the report's σ too small and its verdicts false, with nothing saying so")
     hint = (f"measure the noise: `repeat: {REPEATS_FOR_SIGMA}` and `approach: true` on the measures (the repeats' "
             f"scatter then tests σ at the measurement's own dwell; about {_duration(cost)} more station time), "
             "or a dated model measured on this station (procedures/noise-allan.yaml, `imu.noise.from`)")
@@ -114,8 +173,8 @@ def design_warning(models: dict, measurements):
             continue
         message = (f"the default before-after design on a station whose noise model declares no drift "
                    f"({', '.join(bare)}): a drift it does not declare acts over both windows and the dead time "
-                   "between them, so σ (measured by first-step repeats, or false without them) grows with the dwell "
-                   "and steps near the resolution may come out inconclusive")
+                   "between them, so σ (measured by the run's repeats or null differences, or false without them) grows "
+                   "with the dwell and steps near the resolution may come out inconclusive")
         hint = ("`design: before-after-back` on the measures: its weights cancel a linear drift and its windows "
                 "can be shorter, which leaves a slower drift less time; or declare the drift measured on this "
                 "station (procedures/noise-allan.yaml, `imu.noise.from`)")
@@ -131,4 +190,5 @@ def _duration(s: float) -> str:
     return f"{s / 3600:.1f} h"
 
 
-__all__ = ["MAX_AGE_DAYS", "REPEATS_FOR_SIGMA", "model_doubts", "measures_own_noise", "repeats_cost_s", "warning", "design_warning"]
+__all__ = ["MAX_AGE_DAYS", "MIN_DOF", "REPEATS_FOR_SIGMA", "InRunSigma", "model_doubts", "in_run_sigma",
+           "repeats_cost_s", "warning", "design_warning"]
