@@ -14,7 +14,7 @@ imu:
 ```
 
 `from:` (relative to the station file) reads `noise.<axis>` of a result.json (docs/results.md) and
-takes its fitted density, bias instability, random walk and quantisation per axis; its run's start
+takes its fitted density, bias instability, random walk, quantisation and Gauss–Markov drift per axis; its run's start
 date dates the model unless `date:` is given. Inline terms apply to every axis and are replaced by
 the file's where it has them. Only `density` drives the simulator; the other terms describe the
 sensor for the σ of a difference (the simulator's own drift is `imu.sim.drift`).
@@ -109,6 +109,7 @@ def _from_result(noise, ref: str, station_file: str, base: NoiseModel, noise_fro
                                bias_instability=val("bias_instability_g", base.bias_instability),
                                random_walk=val("random_walk_g_rts", base.random_walk),
                                quantisation=val("quantisation_g_s", base.quantisation),
-                               gm_sigma=base.gm_sigma, gm_tau=base.gm_tau, date=date,
+                               gm_sigma=val("gauss_markov_sigma_g", base.gm_sigma),
+                               gm_tau=val("gauss_markov_tau_s", base.gm_tau), date=date,
                                source=base.source or str(ref))
     return models

@@ -10,7 +10,17 @@ A `sample T as noise` window (procedures/noise-allan.yaml) is analysed per axis:
   relative residuals, weighted by the degrees of freedom: the white density N (one-sided, as
   `imu.noise.density`), bias instability B, random walk K (as `sim.drift.random_walk`) and the
   quantisation Q, which is kept only where it shows (it carries at least 10 % of σ_A² at the shortest
-  τ; otherwise the fit is redone without it and Q is null).
+  τ; otherwise the fit is redone without it and Q is null);
+- a first-order Gauss–Markov term (σ_GM, its correlation time T), fitted with the others for each T of
+  a log grid and kept where the information criterion favours it: AIC = Σ r² + 2k over the weighted
+  relative residuals r (each ~N(0, 1) by its degrees of freedom) and the k non-zero parameters (T
+  counts as one), the GM model taken only when its AIC is lower. A GM drift bends the ADEV down again
+  past T, which white noise, bias instability and a random walk cannot follow: without it the fit
+  under-predicts σ at minute-long dwells;
+- a 68.3 % confidence interval for every fitted parameter, by a parametric bootstrap of the ADEV: each
+  point drawn from the fitted model's σ_A² times χ²_edf/edf (its own degrees of freedom, the points
+  taken as independent), the same model refitted, BOOTSTRAP draws from a fixed seed (the interval is
+  reproducible), and the 15.9 and 84.1 % points of each parameter.
 
 The fitted terms are those of engine/noise.NoiseModel, whose σ of a window difference the checker
 and the reports use, so a station can carry the fit as its `imu.noise` (docs/stations.md).
@@ -19,6 +29,7 @@ and the reports use, so a station can carry the fit as its `imu.noise` (docs/sta
 from __future__ import annotations
 
 import math
+from dataclasses import field
 
 import numpy as np
 
@@ -32,6 +43,15 @@ CI = 0.682689492137  # 1σ two-sided
 MIN_SAMPLES = 64
 TERMS = ("quantisation", "density", "bias_instability", "random_walk")
 ALPHA = {"quantisation": 2, "density": 0, "bias_instability": -1, "random_walk": -2}  # of frequency data
+# The correlation times the Gauss–Markov term is tried at: from the shortest τ to twice the longest,
+# where the ADEV still shows its bend.
+GM_GRID = 40
+REFINE = 0  # passes of the final fits relative to the model (`_nnls`)
+BOOTSTRAP = 200
+BOOTSTRAP_SEED = 0
+# result.json's fitted parameters, each with `<name>_lo` and `<name>_hi`
+PARAMS = ("white_density_g_rtHz", "bias_instability_g", "random_walk_g_rts", "quantisation_g_s",
+          "gauss_markov_sigma_g", "gauss_markov_tau_s")
 
 
 @record
@@ -51,19 +71,29 @@ class AxisNoise:
     rate_hz: float
     t0: float
     t1: float
+    gauss_markov_sigma_g: float | None = None  # None: the information criterion did not favour the term
+    gauss_markov_tau_s: float | None = None
+    aic: dict = field(default_factory=dict)  # without_gauss_markov, with_gauss_markov
+    interval: dict = field(default_factory=dict)  # PARAMS name -> (lo, hi), 68.3 %; absent: null
 
     @property
     def model(self) -> NoiseModel:
         return NoiseModel(density=self.white_density_g_rtHz or 0.0, bias_instability=self.bias_instability_g or 0.0,
-                          random_walk=self.random_walk_g_rts or 0.0, quantisation=self.quantisation_g_s or 0.0)
+                          random_walk=self.random_walk_g_rts or 0.0, quantisation=self.quantisation_g_s or 0.0,
+                          gm_sigma=self.gauss_markov_sigma_g or 0.0, gm_tau=self.gauss_markov_tau_s or 0.0)
 
     def to_json(self) -> dict:
-        return {"tau_s": self.tau_s, "adev_g": self.adev_g, "adev_lo_g": self.adev_lo_g,
-                "adev_hi_g": self.adev_hi_g, "edf": self.edf,
-                "white_density_g_rtHz": self.white_density_g_rtHz, "bias_instability_g": self.bias_instability_g,
-                "random_walk_g_rts": self.random_walk_g_rts, "quantisation_g_s": self.quantisation_g_s,
-                "fit_adev_g": self.fit_adev_g, "n_samples": self.n_samples, "rate_hz": self.rate_hz,
-                "window": {"t0": self.t0, "t1": self.t1}}
+        out = {"tau_s": self.tau_s, "adev_g": self.adev_g, "adev_lo_g": self.adev_lo_g,
+               "adev_hi_g": self.adev_hi_g, "edf": self.edf,
+               "white_density_g_rtHz": self.white_density_g_rtHz, "bias_instability_g": self.bias_instability_g,
+               "random_walk_g_rts": self.random_walk_g_rts, "quantisation_g_s": self.quantisation_g_s,
+               "gauss_markov_sigma_g": self.gauss_markov_sigma_g, "gauss_markov_tau_s": self.gauss_markov_tau_s}
+        for name in PARAMS:
+            lo, hi = self.interval.get(name, (None, None))
+            out[f"{name}_lo"], out[f"{name}_hi"] = lo, hi
+        out.update({"aic": dict(self.aic), "fit_adev_g": self.fit_adev_g, "n_samples": self.n_samples,
+                    "rate_hz": self.rate_hz, "window": {"t0": self.t0, "t1": self.t1}})
+        return out
 
 
 def overlapping_adev(x: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
@@ -77,22 +107,86 @@ def overlapping_adev(x: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray
 
 def fit_terms(taus: np.ndarray, avar: np.ndarray, weights: np.ndarray, use: tuple[str, ...] = TERMS) -> dict[str, float]:
     """Non-negative least squares of σ_A² on the basis of `use`, relative residuals weighted."""
+    return _nnls(avar_basis(taus), avar, weights, use)[0]
+
+
+def _nnls(basis: dict, avar: np.ndarray, weights: np.ndarray, use, refine: int = 0) -> tuple[dict[str, float], float]:
+    """(coefficients, Σ r²) of the weighted relative fit; a coefficient is √ of the basis' factor.
+    `refine` passes then take the residuals relative to the fitted model instead of the measured σ_A²:
+    relative to a noisy point, the points that came out low weigh most and pull the fit down (with
+    few degrees of freedom at long τ, most points come out low)."""
     from scipy.optimize import nnls  # start-up: scipy only for a noise fit
 
+    denom = avar
+    for _ in range(refine + 1):
+        a = np.column_stack([basis[k] / denom * weights for k in use])
+        p, res = nnls(a, avar / denom * weights)
+        fitted = a @ p * denom / weights
+        if not np.all(fitted > 0):
+            break
+        denom = fitted
+    return {k: math.sqrt(max(v, 0.0)) for k, v in zip(use, p)}, float(res) ** 2
+
+
+def gm_basis(taus: np.ndarray, tau_c: float) -> np.ndarray:
+    """σ_A²(τ) of a unit Gauss–Markov drift of correlation time T: the engine's own model
+    (engine/model/noise.py), so that the fit predicts the σ the checker and the reports compute."""
+    return model_adev(NoiseModel(gm_sigma=1.0, gm_tau=tau_c), taus) ** 2
+
+
+def _gm_grid(taus: np.ndarray) -> list[tuple[float, np.ndarray]]:
+    return [(float(t), gm_basis(taus, float(t))) for t in np.geomspace(taus[0], 2.0 * taus[-1], GM_GRID)]
+
+
+def _aic(coef: dict[str, float], ssr: float, extra: int = 0) -> float:
+    return ssr + 2.0 * (sum(1 for v in coef.values() if v > 0) + extra)
+
+
+def fit_with_gm(taus, avar, weights, use, grid) -> tuple[dict[str, float], float, float]:
+    """(coefficients with `gauss_markov`, T, Σ r²): the best T of the grid."""
     basis = avar_basis(taus)
-    a = np.column_stack([basis[k] / avar * weights for k in use])
-    p, _ = nnls(a, weights)
-    return {k: math.sqrt(max(v, 0.0)) for k, v in zip(use, p)}
+    # a Gauss–Markov bump and the flicker floor B trade against each other on a few long-τ points; the
+    # GM model replaces B (its information criterion against the model with B decides)
+    use = tuple(k for k in use if k != "bias_instability")
+    best = None
+    for tau_c, b in grid:
+        coef, ssr = _nnls({**basis, "gauss_markov": b}, avar, weights, (*use, "gauss_markov"), REFINE)
+        coef["bias_instability"] = 0.0
+        if best is None or ssr < best[2]:
+            best = (coef, tau_c, ssr)
+    return best
 
 
-def _model(coef: dict[str, float]) -> NoiseModel:
+def _fit(taus, avar, weights, use, gm: bool, grid) -> dict[str, float]:
+    """The parameters of one model structure, by name (PARAMS), for the bootstrap."""
+    if gm:
+        coef, tau_c, _ = fit_with_gm(taus, avar, weights, use, grid)
+    else:
+        coef, tau_c = _nnls(avar_basis(taus), avar, weights, use, REFINE)[0], 0.0
+    out = {"white_density_g_rtHz": coef.get("density", 0.0), "bias_instability_g": coef.get("bias_instability", 0.0),
+           "random_walk_g_rts": coef.get("random_walk", 0.0), "quantisation_g_s": coef.get("quantisation", 0.0)}
+    if gm:
+        out["gauss_markov_sigma_g"] = coef.get("gauss_markov", 0.0)
+        out["gauss_markov_tau_s"] = tau_c
+    return out
+
+
+def _model(coef: dict[str, float], tau_c: float = 0.0) -> NoiseModel:
     return NoiseModel(density=coef.get("density", 0.0), bias_instability=coef.get("bias_instability", 0.0),
-                      random_walk=coef.get("random_walk", 0.0), quantisation=coef.get("quantisation", 0.0))
+                      random_walk=coef.get("random_walk", 0.0), quantisation=coef.get("quantisation", 0.0),
+                      gm_sigma=coef.get("gauss_markov", 0.0), gm_tau=tau_c if coef.get("gauss_markov") else 0.0)
 
 
-def dominant(coef: dict[str, float], tau: float) -> str:
+def dominant(coef: dict[str, float], tau: float, tau_c: float = 0.0) -> str:
+    """The term carrying most of σ_A² at τ; a Gauss–Markov drift reads as a random walk below its T
+    and as white noise above it (for Greenhall's degrees of freedom)."""
     basis = avar_basis(np.array([tau]))
-    return max(coef, key=lambda k: coef[k] ** 2 * float(basis[k][0]))
+    if coef.get("gauss_markov"):
+        basis["gauss_markov"] = gm_basis(np.array([tau]), tau_c)
+    k = max(coef, key=lambda k: coef[k] ** 2 * float(basis[k][0]))
+    if k == "gauss_markov":
+        return "random_walk" if tau < tau_c else "density"
+    return k
 
 
 def analyse_axis(axis: str, x: np.ndarray, rate: float, t0: float = 0.0, t1: float = 0.0) -> AxisNoise | None:
@@ -111,22 +205,61 @@ def analyse_axis(axis: str, x: np.ndarray, rate: float, t0: float = 0.0, t1: flo
         edf = np.array([_edf(allantools, ALPHA[dominant(coef, t)], t, rate, n) for t in taus])
         coef = fit_terms(taus, avar, np.sqrt(edf / 2.0))
     q_share = coef["quantisation"] ** 2 * float(avar_basis(taus[:1])["quantisation"][0]) / avar[0]
-    if q_share < 0.10:
-        coef = fit_terms(taus, avar, np.sqrt(edf / 2.0), use=TERMS[1:])
-        coef["quantisation"] = 0.0
-        quant = None
-    else:
-        quant = coef["quantisation"]
-    edf = np.array([_edf(allantools, ALPHA[dominant(coef, t)], t, rate, n) for t in taus])
+    use = TERMS if q_share >= 0.10 else TERMS[1:]
+    weights = np.sqrt(edf / 2.0)
+    coef, ssr = _nnls(avar_basis(taus), avar, weights, use, REFINE)
+    aic = {"without_gauss_markov": _aic(coef, ssr)}
+    tau_c = 0.0
+    grid = _gm_grid(taus)
+    if len(taus) > len(use) + 2:  # the grid's T and σ_GM need points beyond the other terms'
+        gm_coef, gm_tau, gm_ssr = fit_with_gm(taus, avar, weights, use, grid)
+        aic["with_gauss_markov"] = _aic(gm_coef, gm_ssr, 1 if gm_coef["gauss_markov"] > 0 else 0)
+        # a T at an end of the grid is no bend the data show: there a GM drift is a random walk (or white
+        # noise) by another name
+        inside = grid[0][0] < gm_tau < grid[-1][0]
+        if gm_coef["gauss_markov"] > 0 and inside and aic["with_gauss_markov"] < aic["without_gauss_markov"]:
+            coef, tau_c = gm_coef, gm_tau
+    gm = bool(coef.get("gauss_markov"))
+    quant = coef["quantisation"] if "quantisation" in use else None
+    coef.setdefault("quantisation", 0.0)
+    edf = np.array([_edf(allantools, ALPHA[dominant(coef, t, tau_c)], t, rate, n) for t in taus])
     lo, hi = [], []
     for d, e in zip(dev, edf):
         a, b = allantools.confidence_interval(float(d), float(e), ci=CI)
         lo.append(float(a))
         hi.append(float(b))
-    fit = model_adev(_model(coef), taus)
+    model = _model(coef, tau_c)
+    fit = model_adev(model, taus)
+    estimate = {"white_density_g_rtHz": coef["density"], "bias_instability_g": coef["bias_instability"],
+                "random_walk_g_rts": coef["random_walk"], "quantisation_g_s": coef["quantisation"],
+                "gauss_markov_sigma_g": coef.get("gauss_markov", 0.0), "gauss_markov_tau_s": tau_c}
+    interval = _bootstrap(taus, fit ** 2, edf, weights, use, gm, estimate)
+    if quant is None:
+        interval.pop("quantisation_g_s", None)
+    if gm:  # the GM model has no flicker floor (fit_with_gm): B is not fitted, null
+        interval.pop("bias_instability_g", None)
     return AxisNoise(axis, [float(t) for t in taus], [float(d) for d in dev], lo, hi, [float(e) for e in edf],
-                     coef["density"], coef["bias_instability"], coef["random_walk"], quant,
-                     [float(v) for v in fit], n, float(rate), float(t0), float(t1))
+                     coef["density"], None if gm else coef["bias_instability"], coef["random_walk"], quant,
+                     [float(v) for v in fit], n, float(rate), float(t0), float(t1),
+                     coef["gauss_markov"] if gm else None, tau_c if gm else None, aic, interval)
+
+
+def _bootstrap(taus, avar_fit, edf, weights, use, gm: bool, estimate: dict) -> dict[str, tuple[float, float]]:
+    """68.3 % intervals of the parameters of the chosen model structure (module docstring): the
+    estimate less and plus the draws' distances from their median to their 15.9 and 84.1 % points (the
+    draws' own bias is not the estimate's), a lower end clipped at 0."""
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    grid = _gm_grid(taus)
+    draws: dict[str, list[float]] = {}
+    for _ in range(BOOTSTRAP):
+        avar = avar_fit * rng.chisquare(edf) / edf
+        for k, v in _fit(taus, avar, weights, use, gm, grid).items():
+            draws.setdefault(k, []).append(v)
+    out = {}
+    for k, v in draws.items():
+        lo, mid, hi = np.percentile(v, [50.0 * (1.0 - CI), 50.0, 50.0 * (1.0 + CI)])
+        out[k] = (max(0.0, float(estimate[k] - (mid - lo))), float(estimate[k] + (hi - mid)))
+    return out
 
 
 def _edf(allantools, alpha: int, tau: float, rate: float, n: int) -> float:
@@ -160,7 +293,9 @@ def statement(a: AxisNoise) -> str:
     parts = [f"white noise {a.white_density_g_rtHz * 1e6:.3g} µg/√Hz" if a.white_density_g_rtHz is not None else None,
              f"bias instability {a.bias_instability_g * 1e6:.3g} µg" if a.bias_instability_g is not None else None,
              f"random walk {a.random_walk_g_rts * 1e6:.3g} µg/√s" if a.random_walk_g_rts is not None else None,
-             f"quantisation {a.quantisation_g_s * 1e6:.3g} µg·s" if a.quantisation_g_s is not None else None]
+             f"quantisation {a.quantisation_g_s * 1e6:.3g} µg·s" if a.quantisation_g_s is not None else None,
+             (f"Gauss–Markov drift {a.gauss_markov_sigma_g * 1e6:.3g} µg with correlation time {a.gauss_markov_tau_s:.3g} s"
+              if a.gauss_markov_sigma_g is not None else None)]
     low = a.adev_g.index(min(a.adev_g))
     return (f"Noise of the {a.axis} axis (Allan deviation over {a.tau_s[0]:.3g}–{a.tau_s[-1]:.3g} s, "
             f"{a.n_samples} samples): " + ", ".join(p for p in parts if p)

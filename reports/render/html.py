@@ -231,13 +231,18 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append("<h2>Noise (overlapping Allan deviation)</h2>")
         if "adev" in figs:
             p.append(_img(figs["adev"], "Allan deviation", "Overlapping ADEV of the `noise` hold per axis with its "
-                          "68 % intervals, and the fitted model (white, bias instability, random walk).", "plot-adev",
+                          "68 % intervals, and the fitted model (white, bias instability, random walk, a Gauss–Markov "
+                          "drift where fitted).", "plot-adev",
                           px.get("adev")))
         p.append('<table id="noise"><tr><th>axis</th><th>white density (µg/√Hz)</th><th>bias instability (µg)</th>'
-                 "<th>random walk (µg/√s)</th><th>quantisation (µg·s)</th></tr>")
+                 "<th>random walk (µg/√s)</th><th>quantisation (µg·s)</th><th>Gauss–Markov (µg)</th>"
+                 "<th>its T (s)</th></tr>")
         for a, n in result["noise"].items():
             cells = "".join("<td>—</td>" if v is None else f"<td>{v * 1e6:.3g}</td>" for v in (
-                n["white_density_g_rtHz"], n["bias_instability_g"], n["random_walk_g_rts"], n["quantisation_g_s"]))
+                n["white_density_g_rtHz"], n["bias_instability_g"], n["random_walk_g_rts"], n["quantisation_g_s"],
+                n.get("gauss_markov_sigma_g")))
+            tau = n.get("gauss_markov_tau_s")
+            cells += "<td>—</td>" if tau is None else f"<td>{tau:.3g}</td>"
             p.append(f"<tr><td>{esc(a)}</td>{cells}</tr>")
         p.append("</table>")
     p += html_section(result, plots=plots)

@@ -121,13 +121,15 @@ def noise_section(result: dict) -> list[str]:
     if not noise:
         return []
     out = ["", "## Noise (overlapping Allan deviation of the `noise` hold)", "",
-           "| axis | white density (µg/√Hz) | bias instability (µg) | random walk (µg/√s) | quantisation (µg·s) | τ (s) |",
-           "|---|---|---|---|---|---|"]
+           "| axis | white density (µg/√Hz) | bias instability (µg) | random walk (µg/√s) | quantisation (µg·s) "
+           "| Gauss–Markov (µg; T s) | τ (s) |",
+           "|---|---|---|---|---|---|---|"]
     def u(v, scale=1e6):
         return "—" if v is None else f"{v * scale:.3g}"
     for a, n in noise.items():
         out.append(f"| {a} | {u(n['white_density_g_rtHz'])} | {u(n['bias_instability_g'])} | "
-                   f"{u(n['random_walk_g_rts'])} | {u(n['quantisation_g_s'])} | {n['tau_s'][0]:.3g}–{n['tau_s'][-1]:.3g} |")
+                   f"{u(n['random_walk_g_rts'])} | {u(n['quantisation_g_s'])} | {_gm_cell(n)} "
+                   f"| {n['tau_s'][0]:.3g}–{n['tau_s'][-1]:.3g} |")
     out += ["", "ADEV per τ (µg; 68 % interval):", ""]
     for a, n in noise.items():
         cells = ", ".join(f"{t:.3g} s: {d * 1e6:.3g} [{lo * 1e6:.3g}, {hi * 1e6:.3g}]"
@@ -228,3 +230,9 @@ def render(result: dict) -> str:
             + (f" at {s['rate_hz']:.4g} Hz" if s.get("rate_hz") else "") + "."
             + (f" {s['not_written']} sample(s) received were NOT written." if s.get("not_written") else ""), ""]
     return "\n".join(out)
+
+
+def _gm_cell(n: dict) -> str:
+    """The Gauss–Markov term of a noise fit (docs/results.md): σ and T, or — where it was not favoured."""
+    sigma, tau = n.get("gauss_markov_sigma_g"), n.get("gauss_markov_tau_s")
+    return "—" if sigma is None or tau is None else f"{sigma * 1e6:.3g}; {tau:.3g}"

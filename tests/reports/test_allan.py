@@ -50,6 +50,54 @@ def test_quantisation_is_fitted_where_it_shows():
     assert a.quantisation_g_s == pytest.approx(q / math.sqrt(6), rel=0.2)
 
 
+def _gm(rng, n: int, rate: float, sigma: float, tau: float) -> np.ndarray:
+    """A first-order Gauss–Markov process sampled at `rate`, started in its steady state."""
+    from scipy.signal import lfilter
+
+    phi = math.exp(-1.0 / (rate * tau))
+    e = sigma * math.sqrt(1.0 - phi * phi) * rng.standard_normal(n)
+    e[0] = sigma * rng.standard_normal()
+    return lfilter([1.0], [1.0, -phi], e)
+
+
+def _sigma_at_shipped_dwells(fitted: NoiseModel, true: NoiseModel) -> list[float]:
+    from tiltlab.engine.model.noise import difference_sigma
+
+    return [difference_sigma(fitted, t, 2.0) / difference_sigma(true, t, 2.0) for t in (20.0, 60.0)]
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_a_gauss_markov_drift_is_fitted_where_the_information_criterion_favours_it(seed):
+    rate, n = 20.0, 20 * 3600 * 4
+    rng = np.random.default_rng(seed)
+    density, gm_sigma, gm_tau = 2e-6, 2e-6, 600.0
+    x = density * math.sqrt(rate / 2) * rng.standard_normal(n) + _gm(rng, n, rate, gm_sigma, gm_tau)
+    a = analyse_axis("x", x, rate)
+    assert a.gauss_markov_sigma_g is not None and a.aic["with_gauss_markov"] < a.aic["without_gauss_markov"]
+    true = NoiseModel(density=density, gm_sigma=gm_sigma, gm_tau=gm_tau)
+    # the fitted model predicts σ of a difference at the shipped dwells within 10 %
+    assert all(abs(r - 1) <= 0.10 for r in _sigma_at_shipped_dwells(a.model, true)), _sigma_at_shipped_dwells(a.model, true)
+    j = a.to_json()
+    for key in ("white_density_g_rtHz", "gauss_markov_sigma_g", "gauss_markov_tau_s"):
+        assert j[f"{key}_lo"] <= j[key] <= j[f"{key}_hi"] and j[f"{key}_lo"] < j[f"{key}_hi"], key
+    # not fitted, null: the GM model has no flicker floor, and quantisation does not show
+    assert j["bias_instability_g"] is j["bias_instability_g_lo"] is j["quantisation_g_s_hi"] is None
+
+
+def test_a_random_walk_fit_predicts_sigma_at_the_shipped_dwells_with_an_interval_per_parameter():
+    rate, n = 20.0, 20 * 3600 * 4
+    rng = np.random.default_rng(3)
+    density, k = 2e-6, 0.12e-6
+    x = density * math.sqrt(rate / 2) * rng.standard_normal(n) + np.cumsum(k / math.sqrt(rate) * rng.standard_normal(n))
+    a = analyse_axis("x", x, rate)
+    assert all(abs(r - 1) <= 0.10 for r in _sigma_at_shipped_dwells(a.model, NoiseModel(density=density, random_walk=k)))
+    j = a.to_json()
+    assert set(j["aic"]) == {"without_gauss_markov", "with_gauss_markov"}
+    for key in ("white_density_g_rtHz", "random_walk_g_rts"):
+        assert j[f"{key}_lo"] <= j[key] <= j[f"{key}_hi"] and j[f"{key}_lo"] < j[f"{key}_hi"], key
+    assert j["white_density_g_rtHz_lo"] < density < j["white_density_g_rtHz_hi"]
+
+
 def _noise_run(tmp_path: Path, hold: str = "20 min") -> Path:
     from tiltlab.engine.app import session
 
@@ -102,6 +150,21 @@ def test_a_station_can_carry_the_fitted_model_from_a_noise_result(noise_result, 
         assert m.random_walk == pytest.approx(r["noise"][a]["random_walk_g_rts"])
         assert m.date == "2026-12-15"  # the inline date wins over the run's
     assert st.noise.density == pytest.approx(2e-6)  # what the simulator generates stays the inline density
+
+
+def test_a_station_from_a_noise_result_carries_its_gauss_markov_term(noise_result, tmp_path):
+    from tiltlab.engine.model.noise import difference_sigma
+
+    station = (ROOT / "procedures" / "stations" / "paper.yaml").read_text(encoding="utf-8")
+    r = json.loads((noise_result / "result.json").read_text())
+    r["noise"]["x"].update(gauss_markov_sigma_g=2e-6, gauss_markov_tau_s=600.0, bias_instability_g=None)
+    (tmp_path / "noise.json").write_text(json.dumps(r))
+    text = station.replace("    density: 2 ug/sqrt(Hz)      # white noise (the simulator generates this)",
+                           "    from: noise.json\n    density: 2 ug/sqrt(Hz)")
+    st = parse_station(text, str(tmp_path / "paper.yaml"))
+    m = st.noise_models["x"]
+    assert (m.gm_sigma, m.gm_tau) == (2e-6, 600.0) and not m.white_only
+    assert difference_sigma(m, 60.0, 2.0) > 2 * difference_sigma(st.noise_models["y"], 60.0, 2.0)
 
 
 def test_inline_noise_terms_and_their_errors():

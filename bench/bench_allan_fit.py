@@ -1,0 +1,74 @@
+"""The Allan fit on simulated holds: σ of a difference at the shipped dwells, the Gauss–Markov term,
+the parameters' intervals (reports/analysis/allan.py; docs/results.md, "Noise").
+
+Per seed, a 4 h hold at 20 Hz of white noise 2 µg/√Hz plus a Gauss–Markov drift (2 µg, 600 s) or a
+random walk (0.12 µg/√s) is fitted; the fitted model's σ of a difference (dead time 2 s) at 20 and 60 s
+is compared with the true model's (item 5 of issue 25 asks for 10 %). Prints per sensor the largest
+|ratio − 1|, how often the information criterion took the Gauss–Markov term, and how often each 68.3 %
+interval held the true value.
+
+    python bench/bench_allan_fit.py [--seeds 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+from scipy.signal import lfilter
+
+from tiltlab.engine.model.noise import NoiseModel, difference_sigma
+from tiltlab.reports.analysis.allan import analyse_axis
+
+RATE, HOURS = 20.0, 4.0
+DWELLS_S, DEAD_S = (20.0, 60.0), 2.0
+
+
+def gauss_markov(rng, n: int, sigma: float, tau: float) -> np.ndarray:
+    phi = math.exp(-1.0 / (RATE * tau))
+    e = sigma * math.sqrt(1.0 - phi * phi) * rng.standard_normal(n)
+    e[0] = sigma * rng.standard_normal()
+    return lfilter([1.0], [1.0, -phi], e)
+
+
+SENSORS = {  # name: (true model, drift generator, {result.json key: true value})
+    "gauss-markov": (NoiseModel(density=2e-6, gm_sigma=2e-6, gm_tau=600.0),
+                     lambda rng, n: gauss_markov(rng, n, 2e-6, 600.0),
+                     {"white_density_g_rtHz": 2e-6, "gauss_markov_sigma_g": 2e-6, "gauss_markov_tau_s": 600.0}),
+    "random-walk": (NoiseModel(density=2e-6, random_walk=0.12e-6),
+                    lambda rng, n: np.cumsum(0.12e-6 / math.sqrt(RATE) * rng.standard_normal(n)),
+                    {"white_density_g_rtHz": 2e-6, "random_walk_g_rts": 0.12e-6}),
+}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    args = ap.parse_args()
+    n = int(RATE * 3600 * HOURS)
+    ok = True
+    for name, (true, drift, truth) in SENSORS.items():
+        worst, chosen, held = 0.0, 0, {k: 0 for k in truth}
+        for seed in range(100, 100 + args.seeds):
+            rng = np.random.default_rng(seed)
+            x = 2e-6 * math.sqrt(RATE / 2) * rng.standard_normal(n) + drift(rng, n)
+            a = analyse_axis("x", x, RATE)
+            j = a.to_json()
+            for t in DWELLS_S:
+                worst = max(worst, abs(difference_sigma(a.model, t, DEAD_S) / difference_sigma(true, t, DEAD_S) - 1))
+            chosen += a.gauss_markov_sigma_g is not None
+            for k, v in truth.items():
+                held[k] += j[f"{k}_lo"] is not None and j[f"{k}_lo"] <= v <= j[f"{k}_hi"]
+        print(f"{name}: {args.seeds} holds of {HOURS:g} h at {RATE:g} Hz")
+        print(f"  σ of a difference at {', '.join(f'{t:g}' for t in DWELLS_S)} s: largest |fitted/true − 1| "
+              f"{worst:.3f} (asked: <= 0.10)")
+        print(f"  Gauss–Markov term taken in {chosen} of {args.seeds}")
+        print("  68.3 % interval held the truth: " + ", ".join(f"{k} {v} of {args.seeds}" for k, v in held.items()))
+        ok &= worst <= 0.10
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
