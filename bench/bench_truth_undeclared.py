@@ -11,7 +11,8 @@ counted apart), how many brackets exclude r (must be 0), the RMS of (observed �
 <= 1.5), how often the repeats' scatter rejected sigma (reports/analysis/repeat_sigma.py) and the ramp
 was found (reports/analysis/ramp.py), and which of W462/W463 the dry run gives the case. Then the undithered quantised output (tests/data/stations/
 quantised.yaml: LSB 5 ug, 1 ug of noise per sample, r = 7 ug): one seed per starting pose, the poses
-spread over one LSB; no bracket may exclude r. The truth is the noise-free twin run (testing/truth.py).
+spread over one LSB; no bracket may exclude r. Between them, σ tested by null differences alone
+(truth-null-pairs.yaml). The truth is the noise-free twin run (testing/truth.py).
 
     python bench/bench_truth_undeclared.py [--seeds 20] [--case NAME ...] [--no-quantised]
 """
@@ -76,9 +77,30 @@ def main() -> int:
         warned = sorted({d.code for d in checked.diagnostics if d.code in ("W462", "W463")})
         print(f"  the dry run warns: {', '.join(warned) or 'neither W462 nor W463'}")
         ok &= f.resolved_small == 0 and not excluded and f.rms_z <= 1.5
+    if not args.case:
+        ok &= null_differences(args.seeds)
     if not args.no_quantised:
         ok &= quantised(args.seeds)
     return 0 if ok else 1
+
+
+def null_differences(n: int) -> bool:
+    """truth-null-pairs.yaml: repeats without `approach`, so σ is tested by null differences alone
+    (19, reports/analysis/repeat_sigma.py). Its repeats are continuations on the dead band, which really
+    pass small steps: only σ's truth is asked of it (RMS of z <= 1.5)."""
+    ok = True
+    for station in ("drift-gm-white", "drift-rw-white", "thermal-white", "drift-gm"):
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory() as work:
+            f = truth_figures(DATA / "procedures" / "truth-null-pairs.yaml", DATA / "stations" / f"{station}.yaml",
+                              range(n), work)
+        zw = [z for s in f.seeds for z in s.z_windows]
+        rms_w = math.sqrt(sum(z * z for z in zw) / len(zw)) if zw else float("nan")
+        print(f"null differences (truth-null-pairs on {station}): {n} seeds, {time.perf_counter() - t0:.0f} s wall")
+        print(f"  RMS of (observed - true)/sigma: {f.rms_z:.2f} (must be <= 1.5); with the windows' sigma alone "
+              f"{rms_w:.2f}; sigma rejected in {sum(s.sigma_rejected for s in f.seeds)} of {n} seeds")
+        ok &= f.rms_z <= 1.5
+    return ok
 
 
 def quantised(n: int) -> bool:
