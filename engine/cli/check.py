@@ -30,16 +30,20 @@ from tiltlab.engine.model.limits import duration_text
               help="Degenerate floor as a fraction of the bound.")
 @click.option("--k-sigma", type=float, default=3.0, show_default=True,
               help="Noise sufficiency: warn when k·σ is not below half the increment (the reports' below-noise rule).")
-def command(file, station_path, fmt, strict, params, floor_fraction, k_sigma):
+@click.option("--noise-age", "noise_age_days", type=float, default=None, metavar="DAYS",
+              help="W462: a noise model older than this many days cannot vouch for the station's drift (default: no limit).")
+def command(file, station_path, fmt, strict, params, floor_fraction, k_sigma, noise_age_days):
     """Validate a procedure without hardware: syntax, units, station limits, and the exact
     increment of every measurement on the station's geometry."""
     if not (0 < floor_fraction < 1) or not (k_sigma > 0) or not math.isfinite(k_sigma):
         raise click.UsageError("--floor must be in (0, 1) and --k-sigma positive")
+    if noise_age_days is not None and (not (noise_age_days >= 0) or not math.isfinite(noise_age_days)):
+        raise click.UsageError("--noise-age must be a number of days, 0 or more")
     try:
         from tiltlab.engine.lang.param_override import split
 
         result = run_check(file, station_path, strict=strict, floor_fraction=floor_fraction, k_sigma=k_sigma,
-                           params=split(params))
+                           params=split(params), noise_max_age_days=noise_age_days)
     except DiagnosticError as e:
         if fmt == "json":
             print(jsonout.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
@@ -102,6 +106,8 @@ def render_text(result) -> str:
     seconds = f"{result.duration_s:.1f}" if result.duration_s < 1e9 else f"{result.duration_s:.3g}"
     lines.append(f"estimated duration {_hms(result.duration_s)} ({seconds} s), "
                  f"{len(result.measurements)} measurement{'s' if len(result.measurements) != 1 else ''}")
+    if result.measurements:
+        lines.append(result.in_run_sigma.text())
     return "\n".join(lines)
 
 

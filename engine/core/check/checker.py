@@ -20,6 +20,7 @@ trapezoidal motion profiles and the dwells. Every code is documented in docs/che
 from __future__ import annotations
 
 import dataclasses
+import datetime as dt
 import math
 from dataclasses import field
 from pathlib import Path
@@ -28,7 +29,7 @@ import numpy as np
 
 from tiltlab.engine.base import gcpause
 from tiltlab.engine.base.frozen import record
-from tiltlab.engine.core.check import hints, rate_check
+from tiltlab.engine.core.check import hints, noise_trust, rate_check
 from tiltlab.engine.core.interpreter import (
     Interpreter,
     MeasureSpec,
@@ -127,6 +128,8 @@ class CheckResult:
     # (step, {"command": ..., args}) in the order the run would send them, as journal.jsonl records them
     commands: list = field(default_factory=list)
     branched_steps: set = field(default_factory=set)  # steps with an `if` on a live value: both branches walked
+    # the run's own test of σ and its station time (engine/core/check/noise_trust.py)
+    in_run_sigma: noise_trust.InRunSigma = field(default_factory=noise_trust.InRunSigma)
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -148,6 +151,7 @@ class CheckResult:
             "steps": [{"step": i, "pose_deg": {f: math.degrees(v) for f, v in pose.items()},
                        "t_s": self.step_times.get(i, 0.0)} for i, pose in sorted(self.step_poses.items())],
             "calibrations": [p.to_json() for p in self.calibrations],
+            "in_run_sigma": self.in_run_sigma.to_json(),
         }
 
 
@@ -833,6 +837,12 @@ class _Checker:
                 fix = (f"a dwell longer than {_duration_text(need, up=True)} would suffice" if math.isfinite(need)
                        else "no dwell suffices against this noise model (the drift grows with the dwell): use a "
                             "larger step, or `design: before-after-back`, which cancels a linear drift")
+                if math.isfinite(need) and model.white_only:
+                    # the closed form N/√T sees no drift: promise only what the model can (W462)
+                    fix = (f"against the declared white noise alone a dwell longer than {_duration_text(need, up=True)} "
+                           "would suffice; a drift the model does not declare grows with the dwell and could make "
+                           "every dwell too short: first-step repeats (`approach: true`, `repeat: 5`) let the report "
+                           "test that")
                 self.add(s.loc, "warning", "W452",
                          f"{where}: increments {parts} are too small for the {criteria.FRACTION:.0%} criterion "
                          f"against the noise: {self.k_sigma:g}σ = {self.k_sigma * m.sigma_g:.2e} g of the {estimate} "
@@ -1023,6 +1033,23 @@ class _Checker:
                  f"({FRAMES[beta_k]}, about y) leaves the paper's eq. {eq} ({printed}){origin_text}. The paper's "
                  f"ranges assume {chain}; on this station the exact increments are {incs}", hint)
 
+    def noise_trust(self, today, max_age_days: float | None) -> None:
+        """W462 at the first measure (engine/core/check/noise_trust.py): a model that cannot vouch for a
+        drift, in a procedure that does not test σ itself; W463 at the first before-after measure on an
+        axis whose model declares no drift."""
+        if not self.measurements:
+            return
+        axes = {a for m in self.measurements for a in m.planned.axes}
+        found = noise_trust.warning({a: self.station.noise_models[a] for a in axes}, self.measurements, today,
+                                    max_age_days)
+        if found is not None:
+            first = self.measurements[0]
+            self.add(Loc(first.file, first.planned.line, first.column), "warning", "W462", *found)
+        design = noise_trust.design_warning({a: self.station.noise_models[a] for a in axes}, self.measurements)
+        if design is not None:
+            m, message, hint = design
+            self.add(Loc(m.file, m.planned.line, m.column), "warning", "W463", message, hint)
+
     def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
         out = []
         for d, count in self.diags.values():
@@ -1040,7 +1067,8 @@ class _Checker:
 def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: float = 0.01,
           k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None,
           start: int = 1, stop: int | None = None, pose=None, variables: dict | None = None,
-          imu_on: bool = False, cancelled=None) -> CheckResult:
+          imu_on: bool = False, cancelled=None, today: dt.date | None = None,
+          noise_max_age_days: float | None = noise_trust.MAX_AGE_DAYS) -> CheckResult:
     """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result.
 
     `motion` times the moves (default: TrapezoidMotion; a simulated station's session passes the
@@ -1048,6 +1076,8 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     the caller (engine/app/session.py) gathers, so that the checker needs no driver. `start`/`stop`
     check a range of steps from a given `pose` (rad), `variables` and IMU state (tiltlab.testing).
     `cancelled()`, asked before every statement, stops the check with CheckCancelled when true.
+    `noise_max_age_days` (None: no limit) and `today` (default: the UTC date) judge the noise model's
+    age (W462).
     """
     with gcpause.paused():  # engine/base/gcpause.py: thousands of records that all live to the end
         c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on,
@@ -1056,12 +1086,13 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
             c.add_error(station_errors)
         c.run()
         c.time_limit()
+        c.noise_trust(today or dt.datetime.now(dt.timezone.utc).date(), noise_max_age_days)
         diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
                        calibrations=getattr(c, "calibrations", []), commands=c.commands,
-                       branched_steps=c.branched_steps)
+                       branched_steps=c.branched_steps, in_run_sigma=noise_trust.in_run_sigma(c.measurements))
 
 
 # ---------------------------------------------------------------- helpers
