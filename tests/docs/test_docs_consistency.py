@@ -5,6 +5,7 @@ tolerance, what .ci/run says of a missing browser, the README's test time) are t
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 import subprocess
@@ -85,8 +86,11 @@ def _same_up_to_wrapping(piece: str, actual: str) -> bool:
 def test_diagnostics_quoted_in_the_docs_are_what_tiltlab_check_prints():
     found = 0
     for path in DOCS:
+        shown = _file_examples(_text(path))  # run by the next test, where the file is written
         for cmd, quoted in _quoted_runs(_text(path)):
             args = shlex.split(cmd)[1:]
+            if args[1] in shown:
+                continue
             r = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli.entry", *args], cwd=REPO, capture_output=True,
                                text=True, timeout=120)
             printed = [ln for ln in (r.stdout + r.stderr).splitlines() if DIAG.match(ln)]
@@ -455,3 +459,182 @@ def test_every_option_of_a_command_is_documented(command, doc):
 
 def test_the_version_option_is_documented():
     assert "tiltlab --version" in _text(REPO / "README.md")
+
+
+# ------------------------------------------------- quoted carets, check tables, region and emulator output
+
+
+CARET_SOURCE = re.compile(r"^\s*(\d+) \| (.*)$")
+CARET_MARK = re.compile(r"^(\s*)\| ( *)\^")
+
+
+def test_a_quoted_caret_stands_under_the_column_its_diagnostic_names():
+    """docs/dsl.md quoted `mine.yaml:9:12` above a caret under column 10 (the tool says 9:10)."""
+    wrong, found = [], 0
+    for path in DOCS:
+        for block in re.findall(r"```\w*\n(.*?)```", _text(path), re.S):
+            head = None
+            for ln in block.splitlines():
+                m = DIAG.match(ln)
+                if m:
+                    head = m
+                    continue
+                mark = CARET_MARK.match(ln)
+                if head and mark:
+                    found += 1
+                    if len(mark.group(2)) + 1 != int(head.group("col")):
+                        wrong.append(f"{path.name}: {head.group(0)[:60]} has its caret at column {len(mark.group(2)) + 1}")
+                    head = None
+    assert found >= 2 and not wrong, "\n".join(wrong)
+
+
+def _run_tiltlab(args, cwd=REPO):
+    r = subprocess.run([sys.executable, "-m", "tiltlab.engine.cli.entry", *args], cwd=cwd, capture_output=True,
+                       text=True, timeout=120)
+    return r
+
+
+def test_the_check_table_quoted_in_docs_checking_is_what_it_prints():
+    """docs/checking.md quoted `dead time 5.1 s` where the check prints 5.01 s; its JSON example gave
+    `"dead_s": 5.1`."""
+    text = _text(REPO / "docs" / "checking.md")
+    block = re.search(r"```\n\$ (tiltlab check [^\n]+)\n(.*?)```", text, re.S)
+    printed = _run_tiltlab(shlex.split(block.group(1))[1:]).stdout
+    squash = lambda s: " ".join(s.split())  # noqa: E731
+    lines = [squash(ln) for ln in printed.splitlines()]
+    quoted = []
+    for ln in block.group(2).splitlines():
+        if ln.strip() in ("...", "…") or DIAG.match(ln):
+            break
+        quoted.append(squash(ln))
+    assert len(quoted) >= 5
+    assert [q for q in quoted if q not in lines] == []
+    example = text.split("JSON (`--format json`): one object", 1)[1].split("```", 2)[1]
+    actual = json.loads(_run_tiltlab([*shlex.split(block.group(1))[1:], "--format", "json"]).stdout)
+    m0 = actual["measurements"][0]
+    numbers = re.findall(r'"(\w+)": (-?\d[\d.e+-]*)[,}\]]', example.split('"measurements"', 1)[1].split('"duration_s"')[0])
+    compared = 0
+    for key, shown in numbers:
+        if key in m0 and isinstance(m0[key], (int, float)):
+            digits = len(shown.split("e")[0].replace("-", "").replace(".", "").lstrip("0")) or 1
+            assert float(f"{m0[key]:.{digits}g}") == float(shown), f"checking.md's JSON gives {key} {shown}, the check {m0[key]}"
+            compared += 1
+    assert compared >= 6
+
+
+def test_the_w452_example_docs_checking_quotes_is_what_the_check_says(tmp_path):
+    """The W452 example said `dead time 5.1 s` and `y +3.4e-07 g` (the check: 5.01 s, −3.38e-07 g)."""
+    flat = " ".join(_text(REPO / "docs" / "checking.md").split())
+    m = re.search(r"`measure: step middle by 2 arcsec` at middle 88° \(y ([^)]+)\) gets \"(.*?)\" and the hint \"(.*?) …\"",
+                  flat)
+    assert m, "checking.md's W452 example is not where this test looks"
+    (tmp_path / "t.yaml").write_text(
+        "tiltlab: 1\nprocedure: t\nparams: {bound: 1 ug, dwell: 60 s, settle: 5 s}\nsteps:\n  - start imu\n"
+        "  - move outer to 0 deg, inner to 0 deg, middle to 88 deg\n  - measure: step middle by 2 arcsec\n"
+        "    axes: [y]\n", encoding="utf-8")
+    r = _run_tiltlab(["check", str(tmp_path / "t.yaml"), "--station", str(REPO / "procedures/stations/paper.yaml")])
+    (w,) = [ln for ln in r.stderr.splitlines() if "warning[W452]" in ln]
+    assert f"increments y {m.group(1)}" in w and m.group(2) in w
+    assert m.group(3) in r.stderr
+
+
+def _file_examples(text: str) -> dict[str, str]:
+    """The files a doc shows whole: a ```yaml block whose first line is `# NAME.yaml`."""
+    return {m.group(1): m.group(0)[len("```yaml\n"):-3] for m in re.finditer(r"```yaml\n# ([\w.-]+\.yaml)\n.*?```", text, re.S)}
+
+
+def test_diagnostics_quoted_for_a_file_a_doc_shows_are_what_the_check_prints(tmp_path):
+    """docs/checking.md's W460 example quoted a message without its `(and 1 more time here)` for a
+    file it gave only in part: the doc shows the file whole and this runs it."""
+    (tmp_path / "procedures").symlink_to(REPO / "procedures")
+    found = 0
+    for path in DOCS:
+        text = _text(path)
+        files = _file_examples(text)
+        for cmd, quoted in _quoted_runs(text):
+            args = shlex.split(cmd)[1:]
+            if args[1] not in files:
+                continue
+            (tmp_path / args[1]).write_text(files[args[1]], encoding="utf-8")
+            r = _run_tiltlab(args, cwd=tmp_path)
+            printed = [ln for ln in (r.stdout + r.stderr).splitlines() if DIAG.match(ln)]
+            for q in quoted:
+                assert any(_same_up_to_wrapping(q, a) for a in printed), f"{path.name}: quoted {q!r}, printed {printed}"
+                found += 1
+    assert found >= 1
+
+
+def _region_examples(text: str):
+    """(command, quoted output) for each ```sh block that starts with `tiltlab region` and is followed,
+    after at most a line of prose, by a plain block."""
+    for m in re.finditer(r"```sh\n(tiltlab region (?:(?!```).)*?)```\n\n(?:[^\n`]{0,80}\n\n)?```\n(.*?)```", text, re.S):
+        first = re.split(r"(?<!\\)\n", m.group(1))[0].replace("\\\n", " ")
+        yield first, m.group(2)
+
+
+def test_region_output_quoted_in_the_docs_is_what_it_prints():
+    """docs/paper-notes.md's region output lacked the `note` line the tool prints between `at the pose`
+    and the paper's ranges. A quoted run of lines is a run of the printed ones; `...` skips lines and
+    `(...)` stands for a part of a line."""
+    found = 0
+    for path in DOCS:
+        for cmd, quoted in _region_examples(_text(path)):
+            args = shlex.split(cmd)[1:]
+            if "--plot" in args:
+                i = args.index("--plot")
+                del args[i:i + 2]
+            printed = _run_tiltlab(args).stdout.splitlines()
+            runs = [[]]
+            for ln in quoted.splitlines():
+                if ln.strip() in ("...", "…"):
+                    runs.append([])
+                else:
+                    runs[-1].append(re.compile(".*".join(re.escape(p) for p in ln.split("(...)")) + "$"))
+            at = 0
+            for run in filter(None, runs):
+                starts = [i for i in range(at, len(printed) - len(run) + 1)
+                          if all(rx.match(printed[i + k]) for k, rx in enumerate(run))]
+                assert starts, f"{path.name}: `{cmd}` does not print the quoted lines {[rx.pattern for rx in run]} together:\n" \
+                    + "\n".join(printed)
+                at = starts[0] + len(run)
+                found += 1
+    assert found >= 3
+
+
+def test_every_import_a_docs_python_example_makes_is_installed_with_tiltlab():
+    """docs/run-folder.md's example imported pandas, which is not a dependency."""
+    import importlib
+
+    stdlib = set(sys.stdlib_module_names)
+    deps = re.search(r"^dependencies = \[(.*?)^\]", _text(REPO / "pyproject.toml"), re.M | re.S).group(1)
+    tests = re.search(r'^test = \[(.*?)\]', _text(REPO / "pyproject.toml"), re.M).group(1)
+    distributions = {re.split(r"[\[<>=!]", d)[0].lower() for d in re.findall(r'"([^"]+)"', deps + "," + tests)}
+    import_names = {"pyyaml": "yaml", "pyserial": "serial", "import-linter": "importlinter"}
+    allowed = stdlib | {"tiltlab"} | {import_names.get(d, d) for d in distributions}
+    found = []
+    for path in DOCS:
+        for block in re.findall(r"```python\n(.*?)```", _text(path), re.S):
+            for m in re.finditer(r"^(?:from ([\w.]+) import ([\w, ]+)|import ([\w., ]+?)(?: as \w+)?)$", block, re.M):
+                if m.group(1):
+                    module, names = m.group(1), [n.strip() for n in m.group(2).split(",")]
+                    mod = importlib.import_module(module) if module.split(".")[0] == "tiltlab" else None
+                    if mod is not None:
+                        assert all(hasattr(mod, n) for n in names), f"{path.name}: from {module} import {names}"
+                    found.append((path.name, module))
+                else:
+                    found += [(path.name, part.split(" as ")[0].strip()) for part in m.group(3).split(",")]
+    foreign = sorted({f"{doc}: {mod}" for doc, mod in found if mod.split(".")[0] not in allowed})
+    assert len(found) >= 5 and foreign == [], foreign
+
+
+def test_the_emulator_synopsis_and_start_up_lines_are_the_tools():
+    """docs/stations.md's synopsis lacked `--host` and its start-up example the comment line the
+    emulator prints before `ready`."""
+    text = _text(REPO / "docs" / "stations.md")
+    synopsis = re.search(r"```sh\n(tiltlab emulate table-modbus\|.*?)```", text, re.S).group(1)
+    assert sorted(o for o in _options(_help("emulate")) if o not in re.findall(r"--[a-z][a-z-]*", synopsis)) == []
+    example = re.search(r"```sh\n(tiltlab emulate [^\n]+)\n((?:#   [^\n]*\n)+)", text)
+    args = shlex.split(example.group(1))[1:] + ["--port", "0", "--duration", "1"]
+    printed = _run_tiltlab(args).stdout.splitlines()
+    shape = lambda s: re.sub(r"/dev/pts/\d+", "/dev/pts/N", re.sub(r":\d+\b", ":N", s.strip()))  # noqa: E731
+    assert [shape(ln[4:]) for ln in example.group(2).splitlines()] == [shape(ln) for ln in printed]
