@@ -90,6 +90,10 @@ def print_summary(result, console, proc) -> None:
     if result.status != "completed":  # said first, before any figure: these are a partial run's
         console.print(f"the run did not complete ({result.status}): {result.reason}; the figures below are "
                       f"of the measurements finished before it stopped", markup=False, highlight=False, soft_wrap=True)
+    report = getattr(result, "report", None)
+    verdict = next((ln for ln in (report or {}).get("summary", []) if ln.startswith("spec: ")), None)
+    if verdict:  # the specification's verdict, before any figure
+        console.print(verdict, markup=False, highlight=False, soft_wrap=True)
     t = Table(title=f"{proc.name}: [{status_style}]{result.status}[/]", show_header=False)
     t.add_row("reason", escape(result.reason))  # a reason quoting "[x, y]" is text, not markup
     t.add_row("station time", f"{result.station_time_s:.1f} s")
@@ -107,7 +111,6 @@ def print_summary(result, console, proc) -> None:
         t.add_row("NOT RECORDED", escape(err))
     for kept in getattr(result, "record_kept", ()):  # read back from the disk: exactly what is there
         t.add_row("KEPT", escape(kept))
-    report = getattr(result, "report", None)
     code, why = exit_code(result)
     t.add_row("exit status", f"{code} ({escape(why)})" if code == EXIT_OK else f"[red]{code} ({escape(why)})[/]")
     console.print(t)

@@ -324,6 +324,7 @@ class Procedure(_Node):
     source: str = field(default="", repr=False, compare=False)
     description: str = ""
     params_given: tuple[tuple[str, str], ...] = ()  # --param NAME=VALUE, as given (engine/lang/param_override.py)
+    spec_resolution_g: tuple[tuple[str, float], ...] = ()  # spec.resolution: (axis or "*", limit), engine/lang/spec.py
 
     def param(self, name: str) -> Param | None:
         return next((p for p in self.params if p.name == name), None)

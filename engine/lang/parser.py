@@ -21,6 +21,7 @@ from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.calibrate_block import CALIBRATE_KEYS, parse_calibrate
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc, error
 from tiltlab.engine.lang.signals import AXES, FRAMES
+from tiltlab.engine.lang.spec import read_spec
 from tiltlab.engine.lang.source_yaml import (
     MAX_FILE_BYTES,
     Span,
@@ -42,7 +43,7 @@ from tiltlab.engine.lang.statement_parser import (
 )
 
 FORMAT_VERSION = 1
-TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "interlocks", "steps")
+TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "spec", "interlocks", "steps")
 MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name", "approach", "design")
 DESIGNS = ("before-after", "before-after-back")
 BLOCK_KEYS = {"repeat": ("repeat", "steps", "name"), "for": ("for", "steps", "name"),
@@ -420,6 +421,7 @@ def _parse_procedure(text: str, file: str) -> ir.Procedure:
         strings[key] = v
     params = r.collect(r.params, doc.get("params"), doc.value_span("params")) or ()
     interlocks = r.collect(r.interlocks, doc.get("interlocks"), doc.value_span("interlocks")) or ()
+    spec_g = r.collect(read_spec, doc.get("spec"), doc.value_span("spec")) or ()
     steps: list[ir.Step] = []
     if "steps" not in doc:
         r.errors.append(Diagnostic.at(top, "error", "E103", "missing 'steps:' (the list of steps)"))
@@ -441,7 +443,7 @@ def _parse_procedure(text: str, file: str) -> ir.Procedure:
         raise DiagnosticError(r.errors)
     return ir.Procedure(name=name, title=strings["title"] or name, file=file, station=strings["station"],
                         params=tuple(params), interlocks=tuple(interlocks), steps=tuple(steps), source=text,
-                        description=strings["description"] or "")
+                        description=strings["description"] or "", spec_resolution_g=spec_g)
 
 
 def parse_param_value(name: str, text: str, file: str) -> ir.Param:

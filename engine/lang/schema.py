@@ -133,6 +133,12 @@ def procedure_schema() -> dict:
             "station": {"type": "string", "description": "Station file, relative to this file.",
                         "examples": ["stations/paper.yaml"]},
             "params": params,
+            "spec": {"type": "object", "additionalProperties": False,
+                     "description": "The resolution the unit must meet: PASS / FAIL / UNDECIDED per axis in the reports.",
+                     "properties": {"resolution": {"anyOf": [
+                         _quantity("One limit for every measured axis.", "12.5 ug"),
+                         {"type": "object", "additionalProperties": False, "minProperties": 1,
+                          "properties": {a: _quantity(f"The limit of axis {a}.", "12.5 ug") for a in ("x", "y", "z")}}]}}},
             "interlocks": {"type": "array", "items": {"type": "string"},
                            "description": "Conditions that must hold in every step, e.g. \"not table.fault\"."},
             "steps": steps_ref,

@@ -23,6 +23,7 @@ from tiltlab.reports.analysis.measurements import (
     fmt_g,
 )
 from tiltlab.reports.analysis.run import run_is_simulated, run_station_or_none
+from tiltlab.reports.analysis.spec_verdict import spec_limits, spec_line, spec_records
 
 SCHEMA = "tiltlab-result"
 SCHEMA_VERSION = 1
@@ -187,7 +188,12 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
     }
     # The result per axis in one line first (from the records above, as the terminal prints it); the
     # full sentence of each axis is in `resolution.<axis>.statement`, said there and not again here.
-    result["summary"] = axis_lines(result) + summary_lines(status, run, an)
+    result["spec"] = spec_records(spec_limits(run.path / "procedure.yaml", measured_axes), result["resolution"])
+    summary = axis_lines(result) + summary_lines(status, run, an)
+    said = spec_line(result["spec"], result["resolution"])  # the verdict first; a partial run's after its warning
+    if said:
+        summary.insert(0 if status == "completed" else len(axis_lines(result)) + 1, said)
+    result["summary"] = summary
     return result
 
 

@@ -125,6 +125,10 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     # The result per axis first, in one line each; then the rest of the summary, each sentence once.
     p.append('<h2>Summary</h2><div id="summary">')
     lines = list(result["summary"])
+    verdict = [ln for ln in lines[:1] if ln.startswith("spec: ")]  # the specification's verdict above all
+    if verdict:
+        p.append('<ul class="axis-results" id="spec-verdict">' + f"<li>{esc(verdict[0])}</li></ul>")
+    lines = lines[len(verdict):]
     per_axis = [ln for ln in axis_lines(result) if ln in lines]
     if per_axis:
         p.append('<ul class="axis-results" id="axis-results">' + "".join(f"<li>{esc(ln)}</li>" for ln in per_axis)

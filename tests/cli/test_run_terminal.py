@@ -70,3 +70,16 @@ def test_steps_are_printed_with_their_parameters_values_and_angles_in_degrees(tm
     assert r.returncode == 0, r.stdout + r.stderr
     assert "step 2/4: move middle to 1.587840463127 rad (90.976557°)" in r.stdout
     assert "step 3/4: measure: step middle by $step (20 arcsec)" in r.stdout
+
+
+def test_a_procedures_spec_verdict_is_the_first_line_of_the_summary(tmp_path):
+    """`spec: {resolution: …}`: the terminal says PASS / FAIL / UNDECIDED per axis before any figure."""
+    proc = write_procedure(tmp_path, STEPS, name="p", params=PARAMS)
+    proc.write_text(proc.read_text(encoding="utf-8").replace("params:", "spec: {resolution: 1 mg}\nparams:", 1),
+                    encoding="utf-8")
+    r = subprocess.run(TILTLAB + ["run", str(proc), "--out", "runs"], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=180, env=_env())
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = r.stdout.splitlines()
+    first = lines[lines.index("writing reports…") + 1]
+    assert first.startswith("spec: y PASS (resolution ≤ ") and first.endswith(", limit 1 mg)"), r.stdout

@@ -12,7 +12,8 @@ CHECKING_MD = (REPO / "docs" / "checking.md").read_text(encoding="utf-8")
 SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "lang/statement_parser.py", "core/interpreter.py",
                                          "core/check/checker.py", "lang/expressions.py", "lang/source_yaml.py",
                                          "model/station.py", "model/noise_section.py", "lang/calibrate_block.py",
-                                         "core/check/calibrate_check.py", "model/calibration_positions.py")]
+                                         "core/check/calibrate_check.py", "model/calibration_positions.py",
+                                         "lang/spec.py")]
 SOURCES.append(REPO / "drivers" / "calibrated_imu.py")
 
 
@@ -23,7 +24,7 @@ def test_every_yaml_example_of_the_language_reference_parses():
         first = block.lstrip()
         if first.startswith(("# yaml", "tiltlab")):
             text = block
-        elif first.startswith(("params", "interlocks")):
+        elif first.startswith(("params", "interlocks", "spec")):
             text = "tiltlab: 1\nprocedure: doc\n" + block + "steps: [home]\n"
         elif first.startswith("steps:"):
             text = "tiltlab: 1\nprocedure: doc\nparams: {step: 2 arcsec}\n" + block

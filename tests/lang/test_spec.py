@@ -1,0 +1,48 @@
+"""A procedure's `spec:` (docs/dsl.md, "Specification"): the resolution it must meet, for every measured
+axis or per axis, read with the parser's units and located like every other error."""
+
+from __future__ import annotations
+
+import pytest
+
+from tiltlab.engine.lang import parser as dsl
+from tiltlab.engine.lang.diagnostics import DiagnosticError
+
+HEAD = "tiltlab: 1\nprocedure: t\n"
+STEPS = "steps:\n  - start imu\n"
+
+
+def parse(spec_lines: str):
+    return dsl.parse_procedure(HEAD + spec_lines + STEPS, "t.yaml")
+
+
+def test_one_limit_for_every_measured_axis():
+    p = parse("spec: {resolution: 12.5 ug}\n")
+    assert p.spec_resolution_g == (("*", pytest.approx(12.5e-6)),)
+
+
+def test_a_limit_per_axis():
+    p = parse("spec:\n  resolution: {x: 10 ug, y: 0.02 mg}\n")
+    assert dict(p.spec_resolution_g) == {"x": pytest.approx(10e-6), "y": pytest.approx(20e-6)}
+
+
+def test_no_spec_is_no_limit():
+    assert parse("").spec_resolution_g == ()
+
+
+@pytest.mark.parametrize("spec, line, col, words", [
+    ("spec: 12.5 ug\n", 3, 7, "spec: expected a mapping such as {resolution: 12.5 ug}"),
+    ("spec: {resolutoin: 12.5 ug}\n", 3, 8, "spec: unknown key 'resolutoin'"),
+    ("spec: {resolution: 12.5 arcsec}\n", 3, 20, "spec.resolution: expected acceleration, got angle"),
+    ("spec: {resolution: 12.5}\n", 3, 20, "spec.resolution: missing unit"),
+    ("spec: {resolution: -1 ug}\n", 3, 20, "spec.resolution must be positive"),
+    ("spec: {resolution: {w: 1 ug}}\n", 3, 21, "spec.resolution: unknown axis 'w'"),
+    ("spec: {resolution: {x: 1 ugg}}\n", 3, 26, "unknown unit"),
+    ("spec: {resolution: {}}\n", 3, 20, "spec.resolution: no axis given"),
+])
+def test_a_bad_spec_is_e124_at_its_place(spec, line, col, words):
+    with pytest.raises(DiagnosticError) as e:
+        parse(spec)
+    (d,) = e.value.diagnostics
+    assert (d.code, d.line, d.column) == ("E124", line, col), d
+    assert words in d.message, d.message
