@@ -11,6 +11,7 @@ from __future__ import annotations
 from tiltlab.engine.core.run.executor import measurement_has_data
 from tiltlab.engine.core.run.scan_timing import summary_text
 from tiltlab.engine.model.criteria import window_has_data
+from tiltlab.reports.analysis import difference
 
 EXIT_OK, EXIT_BAD = 0, 1
 NOT_JUDGED = "not judged"
@@ -123,10 +124,11 @@ def print_summary(result, console, proc) -> None:
     if not result.measurements:
         return
     verdicts = verdicts_by_id(report)
-    # The names are result.json's: "difference" is after − before (difference_g there), and what it
-    # misses the model by is the "error". An axis the measure does not name is shown, not judged.
+    # The names are result.json's: "difference" is difference_g there (after − before, or its back
+    # design's weighted form: reports/analysis/difference.py), and what it misses the model by is the
+    # "error". An axis the measure does not name is shown, not judged.
     m = Table(title="measurements (µg)")
-    for col in ("#", "step", "rep", "axis", "expected", "difference (after − before)",
+    for col in ("#", "step", "rep", "axis", "expected", difference.label(result.measurements),
                 "error (difference − expected)", "verdict"):
         m.add_column(col, justify="left" if col == "verdict" else "right")
     empty, unjudged = [], False

@@ -15,6 +15,7 @@ from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.source_yaml import load_text
 from tiltlab.reports.analysis.allan import statement as noise_statement
 from tiltlab.reports.analysis.axis_line import axis_lines
+from tiltlab.reports.analysis.difference import WITH_BACK
 from tiltlab.reports.analysis.journal import Run
 from tiltlab.reports.analysis.measurements import (
     AXES,
@@ -284,7 +285,7 @@ def design_lines(an: Analysis) -> list[str]:
     back = [m for m in an.measurements if m.planned.design == "before-after-back"]
     if back:
         out.append(f"{_plural(len(back), 'measurement')} used the before-after-back design: the difference is "
-                   "after − (w₁·before + w₂·back), the reference interpolated to the after window, which cancels "
+                   f"{WITH_BACK}, the reference interpolated to the after window, which cancels "
                    "a linear drift; σ is that of the three windows' estimate.")
     odd = [(m, a, m.planned.history[a]) for m in an.measurements for a in m.planned.axes
            if m.planned.history.get(a) in ("continuation", "reversal")]

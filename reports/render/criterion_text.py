@@ -8,6 +8,7 @@ engine/model/criteria.py; the numbers are the run's.
 
 from __future__ import annotations
 
+from tiltlab.reports.analysis.difference import DEFINITION
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 
 
@@ -67,8 +68,7 @@ def plain(result: dict) -> list[str]:
 FORMULAS = [
     ("<mi>d</mi><mo>=</mo><mi>Δ</mi><mo>·</mo><mi>sgn</mi><mo>(</mo><mi>e</mi><mo>)</mo>",
      "d = Δ · sgn(e)",
-     "the observed change Δ (after − before of the window means; after − (before + back)/2 in the "
-     "before-after-back design), projected on the sign of the expected increment e"),
+     f"the observed change Δ ({DEFINITION}), projected on the sign of the expected increment e"),
     ("<mi>d</mi><mo>−</mo><mi>k</mi><mi>σ</mi><mo>≥</mo><mi>f</mi><mo>·</mo><mo>|</mo><mi>e</mi><mo>|</mo>",
      "d − kσ ≥ f·|e|",
      "resolved; unresolved when d + kσ < f·|e|; inconclusive otherwise"),

@@ -10,6 +10,7 @@ from __future__ import annotations
 import html as _html
 
 from tiltlab.reports.analysis.axis_line import axis_lines
+from tiltlab.reports.analysis import difference
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
 from tiltlab.reports.render.calibration_section import html_section
@@ -168,8 +169,11 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
 
     if result["measurements"]:
         p.append("<h2>Measurements</h2>")
+        back = difference.any_back(result["measurements"])  # the back window's column where a measure has one
         p.append('<table id="measurements"><tr><th>#</th><th>step</th><th>rep</th><th>axis</th><th>before (g)</th>'
-                 "<th>after (g)</th><th>difference (g)</th><th>expected (g)</th><th>ratio</th><th>σ (g)</th><th>verdict</th></tr>")
+                 "<th>after (g)</th>" + ("<th>back (g)</th>" if back else "")
+                 + f"<th>{esc(difference.label(result['measurements']))} (g)</th><th>expected (g)</th><th>ratio</th>"
+                 "<th>σ (g)</th><th>verdict</th></tr>")
         for m in result["measurements"]:
             for a in AXES:
                 if a not in m["axes"]:
@@ -177,7 +181,9 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                 ratio = m["ratio"].get(a)
                 sig = m["sigma_g"][a]
                 p.append(f"<tr><td>{m['id']}</td><td>{esc(m['step'])}</td><td>{m['repeat']}</td><td>{a}</td>"
-                         f"<td>{_m(m['before_g'][a])}</td><td>{_m(m['after_g'][a])}</td><td>{_e(m['difference_g'][a])}</td>"
+                         f"<td>{_m(m['before_g'][a])}</td><td>{_m(m['after_g'][a])}</td>"
+                         + (f"<td>{_m((m.get('back_g') or {}).get(a))}</td>" if back else "")
+                         + f"<td>{_e(m['difference_g'][a])}</td>"
                          f"<td>{_e(m['expected_g'][a])}</td><td>{'—' if ratio is None else f'{ratio:.3f}'}</td>"
                          f"<td>{'—' if sig is None else f'{sig:.2e}'}</td><td>{_verdict(m['verdict'][a])}</td></tr>")
         p.append("</table>")
@@ -200,12 +206,13 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
 
     layout = layout_from_result(result)
     if layout:
+        paper = difference.paper_label(result["measurements"])
         p.append("<h2>In the paper's layout</h2><p>As the paper's Tables 3–5: per pose the repeats. The paper "
-                 "prints the difference as before − after, the opposite sign of the tables above (after − before); "
+                 f"prints the difference with the opposite sign of the tables above, as {esc(paper[len('difference '):])}; "
                  "its columns say so.</p>")
         for cap, axes, rows in layout:
             p.append(f'<table class="paper"><tr><th class="l" colspan="{1 + 3 * len(axes)}">{esc(cap)}</th></tr><tr><th>serial</th>'
-                     + "".join(f"<th>g_{a} before</th><th>g_{a} after</th><th>g_{a} difference (before − after)</th>"
+                     + "".join(f"<th>g_{a} before</th><th>g_{a} after</th><th>g_{a} {esc(paper)}</th>"
                                for a in axes) + "</tr>")
             for serial, cells in rows:
                 p.append(f"<tr><td>{serial}</td>" + "".join("".join(f"<td>{_m(v)}</td>" for v in cells[a]) for a in axes) + "</tr>")

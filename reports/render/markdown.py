@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from tiltlab.reports.analysis import difference
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
 from tiltlab.reports.render.calibration_section import markdown_section
@@ -161,18 +162,21 @@ def render(result: dict) -> str:
             out.append(f"| {a} | {fmt_g(r['lower_g'])} | {fmt_g(r['upper_g'])} | {len(r['resolved_g'])} | "
                        f"{len(r['unresolved_g'])} | {len(r['inconclusive_g'])} | {len(r['untestable_g'])} |")
         out += [""] + [f"- {a}: {_md(r['statement'])}" for a, r in result["resolution"].items()]
+    back = difference.any_back(result["measurements"])  # the back window's column where a measure has one
     if result["measurements"]:
         out += ["", "## Measurements", "",
-                "| # | step | rep | axis | before (g) | after (g) | difference (g) | expected (g) | ratio | σ (g) | verdict |",
-                "|---|---|---|---|---|---|---|---|---|---|---|"]
+                "| # | step | rep | axis | before (g) | after (g) | " + ("back (g) | " if back else "")
+                + f"{difference.label(result['measurements'])} (g) | expected (g) | ratio | σ (g) | verdict |",
+                "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if back else "")]
     for m in result["measurements"]:
         for a in AXES:
             if a not in m["axes"]:
                 continue
             ratio = m["ratio"].get(a)
+            back_cell = f"{_m((m.get('back_g') or {}).get(a))} | " if back else ""
             out.append(
                 f"| {m['id']} | {m['step']} | {m['repeat']} | {a} | {_m(m['before_g'][a])} | {_m(m['after_g'][a])} | "
-                f"{_e(m['difference_g'][a])} | {_e(m['expected_g'][a])} | {'—' if ratio is None else f'{ratio:.3f}'} | "
+                f"{back_cell}{_e(m['difference_g'][a])} | {_e(m['expected_g'][a])} | {'—' if ratio is None else f'{ratio:.3f}'} | "
                 f"{_sig(m['sigma_g'][a])} | {m['verdict'][a]} |")
     if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
         out += ["", "## Repeats", "", "| step | axis | n | expected | mean difference | spread (1σ) | ratio (lowest to highest) | verdict |",
@@ -185,11 +189,12 @@ def render(result: dict) -> str:
     layout = layout_from_result(result)
     if layout:
         out += ["", "## In the paper's layout (Tables 3–5)", "",
-                "The paper prints the difference as before − after, the opposite sign of the tables above; its "
-                "columns say so.", ""]
+                f"The paper prints the difference with the opposite sign of the tables above, as "
+                f"{difference.paper_label(result['measurements'])[len('difference '):]}; its columns say so.", ""]
+        paper = difference.paper_label(result["measurements"])
         for cap, axes, rows in layout:
             out += [f"**{_md(cap)}**", "",
-                    "| serial | " + " | ".join(f"g_{a} before | g_{a} after | g_{a} difference (before − after)"
+                    "| serial | " + " | ".join(f"g_{a} before | g_{a} after | g_{a} {paper}"
                                                for a in axes) + " |",
                     "|---|" + "---|---|---|" * len(axes)]
             for serial, cells in rows:

@@ -80,8 +80,9 @@ def _f(v, digits: int) -> str:
 
 def layout_from_result(result: dict) -> list[tuple[str, list[str], list[tuple[int, dict]]]]:
     """The paper's layout from a result.json dict, for report.md and report.html: one block per repeat
-    group with repeats — (caption, axes, [(serial, {axis: (before, after, before − after)})]). The
-    difference column carries the paper's sign (before − after); result.json keeps after − before."""
+    group with repeats — (caption, axes, [(serial, {axis: (before, after, −difference)})]). The
+    difference column is result.json's `difference_g` with the paper's sign (before − after, or in the
+    before-after-back design (w₁·before + w₂·back) − after: reports/analysis/difference.py)."""
     by_id = {m["id"]: m for m in result["measurements"]}
     out = []
     for g in result["groups"]:
@@ -96,8 +97,8 @@ def layout_from_result(result: dict) -> list[tuple[str, list[str], list[tuple[in
             m = by_id[i]
             cells = {}
             for a in axes:
-                b, af = m["before_g"][a], m["after_g"][a]
-                cells[a] = (b, af, None if b is None or af is None else b - af)
+                d = m["difference_g"][a]
+                cells[a] = (m["before_g"][a], m["after_g"][a], None if d is None else -d)
             rows.append((m["repeat"], cells))
         out.append((cap, axes, rows))
     return out
