@@ -121,6 +121,13 @@ def print_summary(result, console, proc) -> None:
         console.print("result per axis:", markup=False, highlight=False)
         for line in lines:
             console.print(line, markup=False, highlight=False, soft_wrap=True)
+    said = (report or {}).get("summary") or []
+    for title, prefix in (("calibration:", "Calibration"), ("noise per axis:", "Noise of the ")):
+        figures = [ln for ln in said if ln.startswith(prefix)]  # the report's own lines, so both agree
+        if figures:
+            console.print(title, markup=False, highlight=False)
+            for line in figures:
+                console.print(line, markup=False, highlight=False, soft_wrap=True)
     if not result.measurements:
         return
     verdicts = verdicts_by_id(report)

@@ -174,6 +174,30 @@ def write_files(run_dir, result: dict, write) -> None:
 
 # ---------------------------------------------------------------- the result's summary
 
+# Each group of parameters as the reports show it: (result.json's key, name, unit, scale from SI/g).
+PARAMETER_UNITS = (("bias_g", "bias K0", "µg", 1e6), ("scale_factor", "scale factor s", "ppm", 1e6),
+                   ("misalignment_rad", "misalignment M", "arcsec", 180.0 / math.pi * 3600.0),
+                   ("k2_per_g", "second order K2", "µg/g²", 1e6))
+
+
+def parameter_lines(c: dict) -> list[str]:
+    """The fitted parameters with their σ, one line per group, in the units and digits of the
+    report's table: `Calibration bias K0 (µg): x +35.0038 ± 0.0821, y …`; [] without a fit."""
+    if c.get("chi2") is None:
+        return []
+    out = []
+    for key, name, unit, scale in PARAMETER_UNITS:
+        cells = []
+        for k, v in c[key].items():
+            if v is None:
+                continue
+            s = c["sigma"][key].get(k)
+            cells.append(f"{k} {v * scale:+.4f}" + (" (not fitted)" if s is None else f" ± {s * scale:.4f}"))
+        if cells:
+            out.append(f"Calibration {name} ({unit}): " + ", ".join(cells))
+    return out
+
+
 def summary_sentence(c: dict) -> str:
     """The report summary's sentence on the calibration."""
     m = c["model"]

@@ -148,7 +148,9 @@ def measurement_record(m: MeasurementResult) -> dict:
     }
 
 
-def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
+def build_result(run: Run, an: Analysis, operator: str | None = None, lead: list[str] = ()) -> dict:
+    """result.json's record. `lead`: the figures of a `calibrate:` (reports/analysis/calibration.py),
+    which open the summary as a noise hold's do when the run measured no step."""
     hdr = header(run, operator)
     status = run.status
     end = run.end
@@ -190,11 +192,15 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
     # The result per axis in one line first (from the records above, as the terminal prints it); the
     # full sentence of each axis is in `resolution.<axis>.statement`, said there and not again here.
     result["spec"] = spec_records(spec_limits(run.path / "procedure.yaml", measured_axes), result["resolution"])
-    summary = axis_lines(result) + summary_lines(status, run, an)
-    said = spec_line(result["spec"], result["resolution"])  # the verdict first; a partial run's after its warning
-    if said:
-        summary.insert(0 if status == "completed" else len(axis_lines(result)) + 1, said)
-    result["summary"] = summary
+    noise = [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
+    said = spec_line(result["spec"], result["resolution"])
+    # What the run measured first: the spec's verdict and the resolution per axis, or, where no step
+    # was measured, the calibration's and the noise hold's own figures; a partial run says so first.
+    figures = ([said] if said else []) + axis_lines(result) + (list(lead) + noise if not an.measurements else [])
+    rest = summary_lines(status, run, an, bool(lead or noise))
+    rest += [ln for ln in list(lead) + noise if ln not in figures]
+    result["summary"] = figures + rest if status == "completed" else rest[:1] + figures + rest[1:]
+    return result
     return result
 
 
@@ -245,11 +251,18 @@ def _resolution(r) -> dict:
             "configured_g": r.true_g, "brackets_configured": r.brackets_true, "statement": r.statement}
 
 
-def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
+def summary_lines(status: str, run: Run, an: Analysis, figures: bool = False) -> list[str]:
+    """The summary after the figures. `figures`: the run has a calibration's or a noise hold's, which
+    are its result where it measured no step (no "0 measurements" for it)."""
     out = []
     if status == "completed":
-        out.append(f"The run completed: {len(an.measurements)} measurement(s) analysed."
-                   + ("" if an.measurements else " The procedure has no measure step, so no resolution is given."))
+        if an.measurements:
+            out.append(f"The run completed: {len(an.measurements)} measurement(s) analysed.")
+        elif figures:
+            out.append("The run completed; it has no measure step, so its result is the figures above.")
+        else:
+            out.append("The run completed: 0 measurement(s) analysed. The procedure has no measure step, "
+                       "so no resolution is given.")
     else:
         why = (run.end or {}).get("reason") or (run.faults[-1].get("reason") if run.faults else None)
         last = (run.end or {}).get("last_completed_step") if run.end else _last_completed(run)
@@ -264,7 +277,6 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
         out.append(f"The run's record is NOT complete: {lost} sample(s) received were NOT written "
                    "(the sample file refused them; see Faults).")
     out += check_lines(run.checks)
-    out += [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
     out += design_lines(an)
     nres = sum(1 for m in an.measurements for a in m.planned.axes if m.results[a].verdict == "resolved")
     ntot = sum(1 for m in an.measurements for a in m.planned.axes)

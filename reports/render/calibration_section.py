@@ -10,18 +10,14 @@ from html import escape as esc
 
 import numpy as np
 
-from tiltlab.reports.analysis.calibration import AXES, FILE, IMUCAL_FILE, fitted
+from tiltlab.reports.analysis.calibration import AXES, FILE, IMUCAL_FILE, PARAMETER_UNITS, fitted
 from tiltlab.reports.render.canvas import new_figure, png
-
-_UNITS = (("bias_g", "bias K0", "µg", 1e6), ("scale_factor", "scale factor s", "ppm", 1e6),
-          ("misalignment_rad", "misalignment M", "arcsec", 180.0 / math.pi * 3600.0),
-          ("k2_per_g", "second order K2", "µg/g²", 1e6))
 
 
 def parameter_rows(c: dict) -> list[tuple[str, str, str, str, str]]:
     """(group, key, value, σ, unit) for the tables of both report formats."""
     rows = []
-    for key, name, unit, scale in _UNITS:
+    for key, name, unit, scale in PARAMETER_UNITS:
         for k, v in c[key].items():
             s = c["sigma"][key].get(k)
             rows.append((name, k, "—" if v is None else f"{v * scale:+.4f}",

@@ -12,6 +12,7 @@ from pathlib import Path
 from tiltlab.engine.base import strict_json
 from tiltlab.reports.analysis.calibration import (
     calibration_result,
+    parameter_lines,
     summary_sentence,
     write_files,
 )
@@ -23,11 +24,11 @@ from tiltlab.reports.render import html, markdown
 def build(run_dir, operator: str | None = None, *, criterion=None):
     """(result dict, Run, Samples, Analysis, station) without writing anything."""
     run, samples, an, station = analyse_run(run_dir, criterion=criterion)
-    result = build_result(run, an, operator)
     calibration = calibration_result(run, samples, station)  # a `calibrate:` run's fit (docs/calibration.md)
+    figures = parameter_lines(calibration) + [summary_sentence(calibration)] if calibration is not None else []
+    result = build_result(run, an, operator, lead=figures)
     if calibration is not None:
         result["calibration"] = calibration
-        result["summary"].append(summary_sentence(calibration))
     return result, run, samples, an, station
 
 
