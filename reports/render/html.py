@@ -15,9 +15,11 @@ from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
 from tiltlab.reports.render.calibration_section import html_section
 from tiltlab.reports.render.markdown import (
+    REPEAT_COLUMNS,
     _sentence,
     header_rows,
     ratio_range,
+    repeat_units,
     report_title,
 )
 from tiltlab.reports.render.tables import layout_from_result
@@ -194,14 +196,16 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
 
     if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
         p.append("<h2>Repeats</h2>")
-        p.append('<table id="repeats"><tr><th>step</th><th>axis</th><th>n</th><th>expected</th><th>mean difference</th>'
-                 "<th>spread (1σ)</th><th>ratio (lowest to highest)</th><th>verdict</th></tr>")
+        units = repeat_units(result["groups"])
+        p.append('<table id="repeats"><tr><th>step</th><th>axis</th><th>n</th>'
+                 + "".join(f"<th>{esc(name)} ({units[k].unit})</th>" for k, name in REPEAT_COLUMNS)
+                 + "<th>ratio (lowest to highest)</th><th>verdict</th></tr>")
         for g in result["groups"]:
             for a, ga in g["per_axis"].items():
                 rr = ratio_range(ga["min_ratio"], ga["max_ratio"])
-                p.append(f"<tr><td>{esc(g['step'])}</td><td>{esc(a)}</td><td>{ga['n']}</td><td>{esc(fmt_g(ga['expected_g']))}</td>"
-                         f"<td>{esc(fmt_g(ga['mean_difference_g']))}</td><td>{esc(fmt_g(ga['spread_g']))}</td>"
-                         f"<td>{rr}</td><td>{_verdict(ga['verdict'])}</td></tr>")
+                p.append(f"<tr><td>{esc(g['step'])}</td><td>{esc(a)}</td><td>{ga['n']}</td>"
+                         + "".join(f"<td>{units[k].cell(ga[k])}</td>" for k, _ in REPEAT_COLUMNS)
+                         + f"<td>{rr}</td><td>{_verdict(ga['verdict'])}</td></tr>")
         p.append("</table>")
 
     layout = layout_from_result(result)

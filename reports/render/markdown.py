@@ -6,6 +6,7 @@ from tiltlab.reports.analysis import difference
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
 from tiltlab.reports.render.calibration_section import markdown_section
+from tiltlab.reports.render.columns import column_unit
 from tiltlab.reports.render.tables import layout_from_result
 
 
@@ -33,6 +34,15 @@ def _sentence(text) -> str:
 def _m(v) -> str:
     """A window mean in g to 1 ng, so a µg step is visible in the before/after columns."""
     return "—" if v is None else f"{v:+.9f}"
+
+
+# The Repeats table's columns in g: (the group's key, the header's name); one unit each.
+REPEAT_COLUMNS = (("expected_g", "expected"), ("mean_difference_g", "mean difference"), ("spread_g", "spread (1σ)"))
+
+
+def repeat_units(groups) -> dict:
+    """The unit of each Repeats column, from every group's value in it (reports/render/columns.py)."""
+    return {k: column_unit([ga[k] for g in groups for ga in g["per_axis"].values()]) for k, _ in REPEAT_COLUMNS}
 
 
 def ratio_range(lo, hi) -> str:
@@ -179,13 +189,14 @@ def render(result: dict) -> str:
                 f"{back_cell}{_e(m['difference_g'][a])} | {_e(m['expected_g'][a])} | {'—' if ratio is None else f'{ratio:.3f}'} | "
                 f"{_sig(m['sigma_g'][a])} | {m['verdict'][a]} |")
     if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
-        out += ["", "## Repeats", "", "| step | axis | n | expected | mean difference | spread (1σ) | ratio (lowest to highest) | verdict |",
-                "|---|---|---|---|---|---|---|---|"]
+        units = repeat_units(result["groups"])
+        out += ["", "## Repeats", "", "| step | axis | n | " + " | ".join(f"{name} ({units[k].unit})" for k, name in REPEAT_COLUMNS)
+                + " | ratio (lowest to highest) | verdict |", "|---|---|---|---|---|---|---|---|"]
         for g in result["groups"]:
             for a, ga in g["per_axis"].items():
                 rr = ratio_range(ga["min_ratio"], ga["max_ratio"])
-                out.append(f"| {g['step']} | {a} | {ga['n']} | {fmt_g(ga['expected_g'])} | {fmt_g(ga['mean_difference_g'])} | "
-                           f"{fmt_g(ga['spread_g'])} | {rr} | {ga['verdict']} |")
+                out.append(f"| {g['step']} | {a} | {ga['n']} | " + " | ".join(units[k].cell(ga[k]) for k, _ in REPEAT_COLUMNS)
+                           + f" | {rr} | {ga['verdict']} |")
     layout = layout_from_result(result)
     if layout:
         out += ["", "## In the paper's layout (Tables 3–5)", "",
