@@ -40,17 +40,21 @@ class Estimate:
     """Progress and ETA of a run from the checker's duration estimate (station time) and the pace
     seen so far (station seconds per wall second: 1 in real time, thousands in virtual time)."""
 
-    def __init__(self, proc, duration_s: float | None):
+    def __init__(self, proc, duration_s: float | None, first_step: int = 1):
+        """`duration_s`: the estimate of the steps from `first_step` on (a resume: those it has left).
+        Station time counts from the first record seen, or in a resume from its first step's start:
+        the move back to that step's pose comes before it, and is in no estimate."""
         self.n = len(proc.steps)
         self.duration = duration_s if duration_s and duration_s > 0 else None
         self.t0: float | None = None
         self.wall0: float | None = None
         self.t = 0.0
-        self.step = 0
+        self.step = first_step if first_step > 1 else 0  # a resume's move back belongs to its first step
+        self.waiting = first_step > 1  # a resume's clock starts with its first step
         self.finished = False  # the run completed: 100 %, whatever the estimate said
 
     def seen(self, t: float) -> None:
-        if self.t0 is None:
+        if self.t0 is None and not self.waiting:
             self.t0, self.wall0 = t, time.perf_counter()
         self.t = t
 
@@ -100,8 +104,8 @@ class LineProgress:
     tick_every = 32
     tick_seconds = 0.1  # only a clock check: the lines themselves come every `every_s`
 
-    def __init__(self, proc, duration_s, echo=None, width: int = 80):
-        self.est = Estimate(proc, duration_s)
+    def __init__(self, proc, duration_s, echo=None, width: int = 80, first_step: int = 1):
+        self.est = Estimate(proc, duration_s, first_step)
         self.proc = proc
         self.echo = echo or (lambda s: print(s, flush=True))
         self.width = width
@@ -135,7 +139,7 @@ class LineProgress:
             self.est.seen(float(rec["t"]))
 
     def step_start(self, step) -> None:
-        self.est.step, self.text = step.index, step_text(step.text, self.proc)
+        self.est.step, self.est.waiting, self.text = step.index, False, step_text(step.text, self.proc)
         self._say()
 
     def tick(self, ex) -> None:
@@ -152,7 +156,7 @@ class BarDisplay:
     tick_seconds = 0.1
     BAR = 16
 
-    def __init__(self, proc, duration_s, console, events):
+    def __init__(self, proc, duration_s, console, events, first_step: int = 1):
         # start-up: rich only for a terminal's bar (output to a pipe gets LineProgress)
         from rich.console import Group
         from rich.live import Live
@@ -162,7 +166,7 @@ class BarDisplay:
         self.console = console
         self.events = events
         self.proc = proc
-        self.est = Estimate(proc, duration_s)
+        self.est = Estimate(proc, duration_s, first_step)
         # the step's text as written: rich's markup would print "[bold]" in it as a style, drop "[x, y]"
         # and raise on "[/x]"
         self.progress = Progress(TextColumn("{task.description}", markup=False), BarColumn(bar_width=self.BAR),
@@ -207,7 +211,7 @@ class BarDisplay:
 
     def step_start(self, step) -> None:
         self.events.step_start(step)
-        self.est.step, self.step_text = step.index, step_text(step.text, self.proc)
+        self.est.step, self.est.waiting, self.step_text = step.index, False, step_text(step.text, self.proc)
         self._refresh()
 
     def step_end(self, step) -> None:

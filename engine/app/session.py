@@ -30,7 +30,7 @@ from tiltlab.drivers.factory import make_drivers
 from tiltlab.engine import __version__
 from tiltlab.engine.app.check import check, motion_model  # noqa: F401  (session.check, as documented)
 from tiltlab.engine.core.check import checker
-from tiltlab.engine.core.run.executor import Executor, encode_vars
+from tiltlab.engine.core.run.executor import Executor, decode_vars, encode_vars
 from tiltlab.engine.lang import param_override
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.parser import load_procedure
@@ -80,6 +80,19 @@ def check_range(proc, station, first: int, last: int | None, *, pose=None, varia
         motion = SimMotion(station, pose)
     return checker.check(proc, station, motion=motion, start=first, stop=last, pose=pose, variables=variables,
                          imu_on=imu_on)
+
+
+def resume_estimate(plan: "ResumePlan") -> float | None:
+    """The check's station time for the steps a resume has left, from the pose, IMU state and
+    variables of the last completed step (its progress runs on this segment's clock); None where
+    the check cannot say (a procedure it no longer accepts runs all the same: the run decides)."""
+    point = plan.point
+    try:
+        result = check_range(plan.proc, plan.station, point.step + 1, None, pose=point.pose,
+                             variables=decode_vars(point.variables or {}), imu_on=point.imu_on)
+    except DiagnosticError:
+        return None
+    return result.duration_s if result.ok and math.isfinite(result.duration_s) else None
 
 
 def simulate(proc, station, *, first: int = 1, last: int | None = None, pose=None, variables=None,

@@ -32,6 +32,7 @@ from tiltlab.engine.app.session import (
     check,
     load,
     prepare_resume,
+    resume_estimate,
     run_resume,
     start,
 )
@@ -107,11 +108,12 @@ class PlainObserver:
             self.echo(f"  {'assert' if rec['hard'] else 'expect'} failed (line {rec['line']}): {rec['text']}")
 
 
-def RichObserver(proc, duration_s, console):
+def RichObserver(proc, duration_s, console, first_step: int = 1):
     """The terminal's display (engine/app/progress.py: a bar and live lines cut to the width) with the
     event lines of PlainObserver above it."""
     return BarDisplay(proc, duration_s, console,
-                      PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False)))
+                      PlainObserver(proc, echo=lambda s: console.print(s, markup=False, highlight=False)),
+                      first_step)
 
 
 def _escape(text: str) -> str:
@@ -191,18 +193,18 @@ def _say(fn) -> None:
             pass
 
 
-def _run_display(proc, duration, fn, extra=(), then=None):
+def _run_display(proc, duration, fn, extra=(), then=None, first_step: int = 1):
     """Run `fn(observer, early_summary)` with the terminal's display (engine/app/progress.py) and the
     `extra` observers; returns (the summary's printer, the result). The printer's console is made only
     where it is used; `then(result)` follows the early summary, where there is one."""
     if sys.stdout.isatty():
         early = _EarlySummary(proc, _console(), then)
-        with RichObserver(proc, duration, early.console) as obs:
+        with RichObserver(proc, duration, early.console, first_step) as obs:
             early.display = obs
             result = fn(Fanout(obs, *extra), early)
     else:
         early = _EarlySummary(proc, then=then)
-        result = fn(Fanout(PlainObserver(proc), LineProgress(proc, duration), *extra), early)
+        result = fn(Fanout(PlainObserver(proc), LineProgress(proc, duration, first_step=first_step), *extra), early)
     result.summary_printed = early.printed
     return early, result
 
@@ -451,13 +453,15 @@ def resume_command(run_dir, realtime, force, sched_fifo, pace):
                                "(leave out --realtime, or start a new run with --realtime)")
     realtime = realtime or plan.realtime
     fifo = _enter_fifo(sched_fifo, realtime or not plan.station.simulated, str(run_dir))
-    click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}")
+    left = resume_estimate(plan)  # the progress of this segment, on its own clock
+    click.echo(f"resuming {run_dir} after step {plan.point.step} of {len(proc.steps)}"
+               + (f", about {_hms(left)} of station time left" if left else ""))
     with fifo:
         indexer = _indexer(run_dir.parent, plan.station)
         try:
-            summary, result = _run_display(proc, None, lambda obs, early: run_resume(
+            summary, result = _run_display(proc, left, lambda obs, early: run_resume(
                 plan, realtime=realtime, pace=pace, observer=obs, on_result=early), extra=(indexer, fifo),
-                then=lambda r: indexer.finish(run_dir))
+                then=lambda r: indexer.finish(run_dir), first_step=plan.point.step + 1)
             indexer.finish(run_dir)
         finally:
             indexer.close()

@@ -92,8 +92,9 @@ def test_the_check_predicted_the_run(calibrated):
     assert v_fit == pytest.approx(v_pred, rel=1e-3)  # the fit's σ at its K1 against the nominal K1 = I
     t_run = events(run_dir, "run_end")[0]["t"]
     assert abs(predicted.duration_s - t_run) <= 0.01 * t_run, (predicted.duration_s, t_run)
-    assert "Calibration (tumble 24, 24 positions): fitted bias, scale_factor, misalignment, k2" in result["summary"][-1]
-    assert "agree with the noise model" in result["summary"][-1]
+    fit = next(ln for ln in result["summary"] if ln.startswith("Calibration (tumble"))  # after the parameters
+    assert "Calibration (tumble 24, 24 positions): fitted bias, scale_factor, misalignment, k2" in fit
+    assert "agree with the noise model" in fit
 
 
 def test_calibration_json_and_the_imucal_export(calibrated):

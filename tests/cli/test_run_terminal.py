@@ -83,3 +83,36 @@ def test_a_procedures_spec_verdict_is_the_first_line_of_the_summary(tmp_path):
     lines = r.stdout.splitlines()
     first = lines[lines.index("writing reports…") + 1]
     assert first.startswith("spec: y PASS (resolution ≤ ") and first.endswith(", limit 1 mg)"), r.stdout
+
+
+def test_a_resumes_progress_runs_on_that_segments_own_clock_and_estimate(tmp_path):
+    """The resumed part's progress lines count its own station time against the check's estimate of
+    the steps it has left, from the step it starts with (they said `step 0/4` and had no total)."""
+    from tiltlab.engine.app.progress import hms
+    from tiltlab.engine.app.session import prepare_resume, resume_estimate
+
+    proc = write_procedure(tmp_path, STEPS.replace("dwell: 2 s", "dwell: 6 s"), name="p", params=PARAMS)
+    out = tmp_path / "runs"
+    p = subprocess.Popen(TILTLAB + ["run", str(proc), "--out", str(out), "--pace", "8"], cwd=tmp_path,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    try:
+        run_dir = wait_for_run_folder(out)
+        wait_for(lambda: any(e["event"] == "window" for e in journal_lines(run_dir)), what="the first window")
+        p.send_signal(signal.SIGINT)
+        p.communicate(timeout=120)
+    finally:
+        p.kill()
+    plan = prepare_resume(run_dir)
+    try:
+        first, left = plan.point.step + 1, resume_estimate(plan)
+    finally:
+        plan.close()
+    assert first == 3 and left is not None and 0 < left < 60
+    r = subprocess.run(TILTLAB + ["resume", str(run_dir)], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=180, env=_env())
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"resuming {run_dir} after step 2 of 4, about {hms(left)} of station time left" in r.stdout
+    progress = [line for line in r.stdout.splitlines() if line.startswith("progress:")]
+    assert progress[0].startswith(f"progress: 0% step 3/4 0:00:00/{hms(left)} "), progress
+    assert all(f"/{hms(left)} " in line for line in progress), progress
+    assert progress[-1].startswith("progress: 100% step 4/4 ") and progress[-1].endswith(": completed")
