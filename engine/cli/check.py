@@ -73,6 +73,7 @@ STATUS_MARK = {"ok": "ok", "degenerate": "DEGENERATE", "exceeds": "EXCEEDS"}
 def render_text(result) -> str:
     """One table per measurement: where, pose, move, the exact increment per axis and its status."""
     lines = [f"{result.procedure} ({result.file}) on station {result.station} ({result.station_file})"]
+    lines += [p.text() for p in getattr(result, "pose_targets", ())]  # the angles the run will use
     plans = getattr(result, "calibrations", [])
     if not result.measurements and not plans:
         lines.append("  no measurements")

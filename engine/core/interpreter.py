@@ -43,6 +43,7 @@ from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.signals import AXES, FRAMES
 from tiltlab.engine.model import deadband, gimbal
+from tiltlab.engine.model.pose_target import solve_params
 from tiltlab.engine.record.measurement import PlannedMeasurement
 
 DEFAULT_DWELL_S = 60.0  # a measure's sampling window when neither it nor params.dwell give one
@@ -237,7 +238,8 @@ class Interpreter:
         self.station = station
         self.geometry = station.geometry
         self.settle_default = station.settle_time
-        self.params: dict = {p.name: p.value for p in proc.params}
+        # a pose target becomes its angle on this station's chain (engine/model/pose_target.py)
+        self.params, self.poses_solved = solve_params({p.name: p.value for p in proc.params}, station.geometry)
         bound = param_default(self.params, "bound", u.ACCELERATION)
         # the dead band's state along the commanded path (engine/model/deadband.py); a station without a
         # resolution uses half the bound

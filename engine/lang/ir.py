@@ -306,9 +306,24 @@ class Step(_Node):
 
 
 @_node
+class PoseTarget(_Node):
+    """A parameter given by what it must produce (docs/dsl.md, "Poses by target"): the angle of `frame`
+    at which the small `move` gives `target_g` on `axis`, the other frames at `at_rad`; of the angles
+    that do, the one nearest `near_rad`. A move's angle is rad, or `$name` of an angle parameter.
+    Solved on the station's chain when a check or a run starts (engine/model/pose_target.py)."""
+    frame: str
+    move: tuple[tuple[str, float | str], ...]
+    axis: str
+    target_g: float
+    at_rad: tuple[tuple[str, float], ...]
+    near_rad: float
+    loc: Loc
+
+
+@_node
 class Param(_Node):
     name: str
-    value: Quantity | bool | str
+    value: Quantity | bool | str | PoseTarget
     loc: Loc
 
 

@@ -20,6 +20,7 @@ from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.calibrate_block import CALIBRATE_KEYS, parse_calibrate
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc, error
+from tiltlab.engine.lang.pose_target import read_pose_target
 from tiltlab.engine.lang.signals import AXES, FRAMES
 from tiltlab.engine.lang.spec import read_spec
 from tiltlab.engine.lang.source_yaml import (
@@ -316,6 +317,8 @@ class _Reader:
                 raise error(vspan.at_offset(e.offset, value), "E109", str(e), e.hint or
                             "a parameter is a quantity such as 2 arcsec; quote it to make it text",
                             e.length or 1) from None
+        elif isinstance(value, YMap) and key not in PARAM_DIMS:  # a pose by what it must produce
+            return ir.Param(key, read_pose_target(key, value, vspan), kloc)
         elif isinstance(value, YSeq):  # a staircase is the obvious wish; the list belongs in the loop
             raise error(vspan.loc, "E108", f"params.{key}: a parameter cannot be a list; write the list in the "
                         f"`for:` itself", "e.g. `for: s in [1 arcsec, 3 arcsec]` (a parameter is a quantity, "

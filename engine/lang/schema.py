@@ -110,7 +110,17 @@ def procedure_schema() -> dict:
         "type": "object",
         "description": "Named values, used as $name. Quantities carry units; quoted values are text.",
         "propertyNames": {"pattern": r"^[A-Za-z_][A-Za-z0-9_]*$"},
-        "additionalProperties": {"type": ["string", "number", "boolean"]},
+        "additionalProperties": {"anyOf": [
+            {"type": ["string", "number", "boolean"]},
+            {"type": "object", "required": ["solve", "move", "axis", "target"], "additionalProperties": False,
+             "description": "A pose by what it must produce: the angle of `solve` at which `move` gives `target` "
+                            "on `axis` (docs/dsl.md, \"Poses by target\").",
+             "properties": {"solve": {"enum": ["outer", "middle", "inner"]},
+                            "move": {"type": "object", "additionalProperties": {"type": "string"}},
+                            "axis": {"enum": ["x", "y", "z"]},
+                            "target": _quantity("The increment the move must give.", "5 ug"),
+                            "at": {"type": "object", "additionalProperties": {"type": "string"}},
+                            "near": _quantity("Of the angles that give it, the one nearest this.", "91 deg")}}]},
         "properties": {
             "step": _quantity("The measuring step (an angle).", "2 arcsec"),
             "bound": _quantity("The resolution class the checker judges against (default 1 ug).", "1 ug"),

@@ -13,7 +13,7 @@ SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "lang/statement_parse
                                          "core/check/checker.py", "lang/expressions.py", "lang/source_yaml.py",
                                          "model/station.py", "model/noise_section.py", "lang/calibrate_block.py",
                                          "core/check/calibrate_check.py", "model/calibration_positions.py",
-                                         "lang/spec.py")]
+                                         "lang/spec.py", "lang/pose_target.py", "model/pose_target.py")]
 SOURCES.append(REPO / "drivers" / "calibrated_imu.py")
 
 

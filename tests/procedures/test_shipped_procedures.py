@@ -13,6 +13,7 @@ from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import parser as dsl
 from tiltlab.engine.lang.schema import schema_json
 from tiltlab.engine.model import gimbal as model
+from tiltlab.engine.model.pose_target import solve_params
 from tiltlab.engine.model.station import load_station
 
 REPO = Path(__file__).resolve().parents[2]
@@ -51,14 +52,16 @@ def test_the_shipped_schema_file_is_what_tiltlab_schema_prints():
 
 
 def _poses_and_rungs(proc):
-    """(middle angle, rung label) for each measure, the pose from the move just before it."""
+    """(middle angle, rung label) for each measure, the pose from the move just before it (a pose
+    target's angle as the check and the run solve it: engine/model/pose_target.py)."""
     out, middle = [], None
+    solved, _ = solve_params({p.name: p.value for p in proc.params}, PAPER.geometry)
     for step in proc.steps:
         s = step.stmt
         if isinstance(s, ir.Move):
             for t in s.targets:
                 if t.frame == "middle" and not t.relative:
-                    middle = t.value.value
+                    middle = solved[t.value.name].value if isinstance(t.value, ir.Name) else t.value.value
         if isinstance(s, ir.Measure):
             out.append((middle, s.label, s))
     return out

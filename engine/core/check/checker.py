@@ -126,6 +126,7 @@ class CheckResult:
     # (step, {"command": ..., args}) in the order the run would send them, as journal.jsonl records them
     commands: list = field(default_factory=list)
     branched_steps: set = field(default_factory=set)  # steps with an `if` on a live value: both branches walked
+    pose_targets: list = field(default_factory=list)  # engine/model/pose_target.py SolvedPose, per target parameter
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -147,6 +148,7 @@ class CheckResult:
             "steps": [{"step": i, "pose_deg": {f: math.degrees(v) for f, v in pose.items()},
                        "t_s": self.step_times.get(i, 0.0)} for i, pose in sorted(self.step_poses.items())],
             "calibrations": [p.to_json() for p in self.calibrations],
+            "pose_targets": [p.to_json() for p in self.pose_targets],
         }
 
 
@@ -1029,7 +1031,7 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
                        calibrations=getattr(c, "calibrations", []), commands=c.commands,
-                       branched_steps=c.branched_steps)
+                       branched_steps=c.branched_steps, pose_targets=c.interp.poses_solved)
 
 
 # ---------------------------------------------------------------- helpers
