@@ -8,6 +8,7 @@ Content-Security-Policy that forbids scripts and remote loads, so even a missed 
 from __future__ import annotations
 
 import html as _html
+import re
 
 from tiltlab.reports.analysis.axis_line import axis_lines
 from tiltlab.reports.analysis import difference
@@ -87,7 +88,12 @@ def _img(fig_b64: str, alt: str, caption: str, ident: str, text_px: float | None
     page shows unscaled on a 1280 px screen) is kept as data-min-text-px for the layout test."""
     size = f' data-min-text-px="{text_px:.1f}"' if text_px is not None else ""
     return (f'<figure id="{esc(ident)}"><img class="plot" alt="{esc(alt)}"{size} src="data:image/png;base64,{fig_b64}">'
-            f"<figcaption>{esc(caption)}</figcaption></figure>")
+            f"<figcaption>{code_spans(esc(caption))}</figcaption></figure>")
+
+
+def code_spans(escaped: str) -> str:
+    """`name` of a caption's (escaped) text as <code>name</code>: the page shows no Markdown backticks."""
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", escaped)
 
 
 def render(result: dict, run=None, samples=None, an=None, station=None, *, plots: bool = True, figs=None) -> str:
@@ -239,7 +245,8 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     if "timeline" in figs:
         p.append("<h2>Pose timeline</h2>")
         p.append(_img(figs["timeline"], "pose timeline", "The angle commanded to each frame over the run (from the "
-                      "journal's move commands), with the before windows shaded red and the after windows blue.",
+                      "journal's move commands)" + (", with the before windows shaded red and the after windows blue."
+                                                   if result["measurements"] else "."),
                       "plot-timeline", px.get("timeline")))
 
     if result.get("noise"):

@@ -208,6 +208,13 @@ def adev_figure(noise: dict) -> str:
                 label=f"{axis} fit")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # start-up: matplotlib only to draw
+
+    # labels at 1, 2 and 5 of every decade: a floor of 0.18 µg is read off the axis, not guessed between
+    # 10⁻¹ and 10⁰ (a decade's only labels)
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("τ (s)")
     ax.set_ylabel("Allan deviation (µg)")
     ax.grid(True, which="both", alpha=0.3)
@@ -304,16 +311,21 @@ def signed_g(v: float | None) -> str:
     return ("+" if v >= 0 else "") + fmt_g(v)
 
 
+RAW_BAND_MAX = 2.0  # the raw output is drawn where its central 99 % spans at most this many steps
+
+
 def series_limits(raw, smooth, marks) -> tuple[float, float, tuple[float, float] | None]:
     """(low, high, raw_range_or_None) of a time-series panel: the raw output's central 99 % and the marks
     (0, the difference, the expected step); but a step far below the raw noise (a 0.25 µg rung under
     ±50 µg of 200 Hz samples) would be a flat line in a band of noise, so then the scale follows the
-    smoothing sequence and the marks, and the raw range is returned for the panel to name instead."""
+    smoothing sequence and the marks, and the raw range is returned for the panel to name instead. So
+    too where the raw band is more than twice the marks' span: a 20 µg rung under ±60 µg is a sliver in
+    the band, read off neither the step nor the noise."""
     raw, smooth = np.asarray(raw, float), np.asarray(smooth, float)
     lo, hi = (np.percentile(raw, [0.5, 99.5]) if raw.size > 10 else (raw.min(), raw.max()))
     lo, hi = float(lo), float(hi)
     slo, shi = min([float(smooth.min())] + marks), max([float(smooth.max())] + marks)
-    if raw.size > 10 and (hi - lo) > 6.0 * (shi - slo or 1e-12):
+    if raw.size > 10 and (hi - lo) > RAW_BAND_MAX * (shi - slo or 1e-12):
         return slo, shi, (lo, hi)
     return min([lo] + marks), max([hi] + marks), None
 
@@ -573,8 +585,9 @@ def timeline_figure(run, an) -> str:
     from matplotlib.patches import Patch  # start-up: matplotlib only to draw
 
     handles, _ = ax.get_legend_handles_labels()
-    handles += [Patch(color=(0.84, 0.15, 0.16), alpha=0.3, label="before window"),
-                Patch(color=(0.12, 0.47, 0.71), alpha=0.3, label="after window")]
+    if t_all:  # the windows' key only where the run has windows (a noise hold or a calibration has none)
+        handles += [Patch(color=(0.84, 0.15, 0.16), alpha=0.3, label="before window"),
+                    Patch(color=(0.12, 0.47, 0.71), alpha=0.3, label="after window")]
     if any(f.get("t") is not None for f in run.faults):
         from matplotlib.lines import Line2D  # start-up: matplotlib only to draw
 
