@@ -96,6 +96,23 @@ def downsample(points, window_s: float = PLOT_WINDOW_S, n: int = PLOT_POINTS) ->
     return out
 
 
+def relative_plot(points, reference: dict | None) -> dict:
+    """The plot's data: during a measurement, its points from the start of its before window in µg
+    relative to that window's mean (so far, while it is recorded), so a µg step shows at its size;
+    otherwise the last minutes in g. `unit` and `reference` say which."""
+    if reference is None:
+        return {**downsample(points), "unit": "g", "reference": None}
+    t0 = reference["t0"]
+    pts = [p for p in points if p[0] >= t0 and all(math.isfinite(v) for v in p)]
+    mean = reference.get("mean_g")
+    if mean is None:  # the before window is being recorded: its mean so far
+        mean = [sum(p[i] for p in pts) / len(pts) for i in (1, 2, 3)] if pts else [0.0, 0.0, 0.0]
+    plot = downsample(pts)
+    for i, a in enumerate(("x", "y", "z")):
+        plot[a] = [(v - mean[i]) * 1e6 for v in plot[a]]
+    return {**plot, "unit": "µg", "reference": f"measurement #{reference['measurement']}'s before window mean"}
+
+
 def measurement_verdicts(run_dir: Path, rec: dict, rate: float | None) -> dict:
     """{axis: {verdict, ratio, difference_g, expected_g, sigma_g}} of one measurement event."""
     # start-up: the analysis (numpy) is imported in the verdicts' worker thread, not before the run
@@ -138,8 +155,9 @@ class LivePage:
         self.live = {
             "state": "idle", "step": None, "done_steps": [], "t": None, "fraction": 0.0, "eta_s": None,
             "pose_deg": None, "imu": None, "interlocks": [], "faults": [], "measurements": [],
-            "logs": [], "ended": None, "run_dir": None, "control_ready": False,
+            "logs": [], "ended": None, "run_dir": None, "control_ready": False, "recording": None,
         }
+        self.reference: dict | None = None  # the current measurement's before window (the executor's)
 
     # ---- Observer
 
@@ -193,6 +211,10 @@ class LivePage:
             self.live["imu"] = {"on": img.imu_on, "alive": img.alive, "samples": img.samples,
                                 "x": _num(img.ax), "y": _num(img.ay), "z": _num(img.az), "temp": _num(img.temp)}
             self.live["interlocks"] = interlocks
+            rec = getattr(ex, "recording", None)
+            self.live["recording"] = dict(rec) if rec else None
+            ref = getattr(ex, "reference", None)
+            self.reference = dict(ref) if ref else None
             if not self.static["interlocks"]:
                 self.static["interlocks"] = [i["text"] for i in interlocks]
             if img.imu_on and img.samples:
@@ -233,7 +255,7 @@ class LivePage:
     def snapshot(self) -> tuple[int, dict]:
         with self.lock:
             data = {"static": self.static, "live": json.loads(json.dumps(self.live)),
-                    "plot": downsample(list(self.points))}
+                    "plot": relative_plot(list(self.points), self.reference)}
             return self.version, data
 
     def control(self, action: str) -> tuple[int, str]:

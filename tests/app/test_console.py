@@ -328,3 +328,68 @@ def test_a_page_other_machines_can_reach_is_warned_about_on_stderr(tmp_path):
     assert "the control token travels in clear" in wide.stderr
     for spec in ("0", "localhost:0"):  # loopback only: nothing to warn about
         assert "reachable from other machines" not in served(spec).stderr
+
+
+MEASURE_STEPS = ("  - start imu\n"
+                 "  - move middle to 45 deg\n"
+                 "  - measure: step middle by $step\n    axes: [y]\n    dwell: 8 s\n    repeat: 2\n"
+                 "    design: before-after-back\n    label: rung 68 ug\n"
+                 "  - home\n")
+
+
+def _state(view: str) -> dict:
+    with urllib.request.urlopen(view + "api/state", timeout=10) as r:
+        return json.load(r)
+
+
+def test_during_a_measure_the_page_says_which_window_and_plots_micro_g_from_its_reference(tmp_path):
+    """Which repeat and which window is being recorded, its seconds left and the rung's label; the plot
+    in µg relative to the measurement's before window (it drew raw g, scaled by the slew, so a step of a
+    few µg was invisible); and the view-only page's disabled Abort is not red."""
+    exe = chromium_or_skip()
+    proc_path = write_procedure(tmp_path, MEASURE_STEPS, name="live", params=PARAMS)
+    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_DB"}
+    env.update(PYTHONUNBUFFERED="1", TILTLAB_REPORT_PLOTS="0")
+    p = subprocess.Popen(TILTLAB + ["run", str(proc_path), "--serve", "0", "--pace", "4", "--out", "runs"],
+                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    view = None
+    t_end = time.monotonic() + 60
+    while time.monotonic() < t_end and view is None:
+        line = p.stdout.readline()
+        if line.startswith("live page: "):
+            view = line.split()[2]
+    assert view, p.stderr.read() if p.poll() is not None else "no URL printed"
+    phases = set()
+
+    async def drive():
+        async with Browser(exe, str(tmp_path / "profile-viewer"), view) as page:
+            text = await page.wait_js("(() => { const e = document.getElementById('recording');"
+                                      " return !e.hidden && e.textContent; })()", 60, "a window being recorded")
+            assert re.search(r"measurement #1, repeat 1/2 \(rung 68 ug\): before window, \d+\.\d s left", text), text
+            # the disabled Abort of a view-only page is grey, not the red of a live button
+            bg = await page.js("getComputedStyle(document.getElementById('abort')).backgroundColor")
+            r, g, b = (int(v) for v in re.findall(r"\d+", bg)[:3])
+            assert await page.js("document.getElementById('abort').disabled")
+            assert not (r > g + 40 and r > b + 40), bg
+            for phase in ("after", "back"):
+                text = await page.wait_js(f"(() => {{ const t = document.getElementById('recording').textContent;"
+                                          f" return t.includes('{phase} window') && t; }})()", 60, f"the {phase} window")
+                phases.add(phase)
+                state = _state(view)
+                plot = state["plot"]
+                assert plot["unit"] == "µg" and plot["reference"] == "measurement #1's before window mean"
+                assert "before window mean" in await page.js("document.getElementById('plot-reference').textContent")
+                ys = plot["y"]
+                if phase == "after":  # (the back window follows an excursion of 0.2°: thousands of µg)
+                    # 20 arcsec at 45°: y steps by −68.6 µg; raw g would be near −0.7 g, i.e. −7e5 µg
+                    assert ys and max(abs(v) for v in ys) < 500 and min(ys) < -40, ys[-5:]
+            await page.wait_js("document.getElementById('recording').textContent.includes('repeat 2/2')", 60, "repeat 2")
+
+    try:
+        asyncio.run(drive())
+        p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert phases == {"after", "back"} and p.returncode == 0

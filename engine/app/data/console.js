@@ -80,6 +80,15 @@ function render(data) {
     ended.textContent = `The run ${lv.ended.status}: ${lv.ended.reason}. Run folder: ${lv.run_dir}`;
     $("abort-confirm").hidden = true;
   }
+  const rec = $("recording");
+  if (lv.recording && !lv.ended) {
+    const r = lv.recording, left = Math.max(0, r.t1 - (lv.t ?? r.t0));
+    rec.hidden = false;
+    rec.textContent = `recording: measurement #${r.measurement}, repeat ${r.repeat}/${r.repeats}` +
+      (r.label ? ` (${r.label})` : "") + `: ${r.phase} window, ${left.toFixed(1)} s left`;
+  } else {
+    rec.hidden = true;
+  }
   const canControl = !!token && lv.control_ready && !lv.ended;
   $("pause").disabled = !canControl || lv.state !== "running";
   $("resume").disabled = !canControl || lv.state !== "paused";
@@ -115,6 +124,9 @@ function drawPlot(p) {
   ctx.clearRect(0, 0, W, H);
   ctx.font = "11px sans-serif";
   $("plot-points").textContent = p.t.length;
+  const micro = p.unit === "µg";
+  $("plot-reference").textContent = micro ? `In µg relative to ${p.reference}, from its start`
+                                          : "The last 10 minutes of station time in g";
   const colours = {x: "#1f77b4", y: "#2ca02c", z: "#d62728"};
   const t0 = p.t.length ? p.t[0] : 0, t1 = p.t.length ? p.t[p.t.length - 1] : 1;
   const span = Math.max(t1 - t0, 1e-9);
@@ -125,11 +137,12 @@ function drawPlot(p) {
     ctx.fillStyle = colours[a];
     ctx.fillText(a, 6, top + 12);
     if (!ys.length) return;
-    let lo = Math.min(...ys), hi = Math.max(...ys);
-    if (hi - lo < 1e-9) { lo -= 5e-7; hi += 5e-7; }
+    let lo = Math.min(...ys, micro ? 0 : Infinity), hi = Math.max(...ys, micro ? 0 : -Infinity);
+    const least = micro ? 1 : 1e-9;  // µg: at least ±0.5 µg shown; g: as before
+    if (hi - lo < least) { lo -= least / 2; hi += least / 2; }
     ctx.fillStyle = "#555";
-    ctx.fillText(`${hi.toFixed(6)}`, 14, top + 10);
-    ctx.fillText(`${lo.toFixed(6)}`, 14, top + h);
+    ctx.fillText(micro ? `${hi.toFixed(2)} µg` : `${hi.toFixed(6)}`, 8, top + 10);
+    ctx.fillText(micro ? `${lo.toFixed(2)} µg` : `${lo.toFixed(6)}`, 8, top + h);
     ctx.strokeStyle = colours[a];
     ctx.beginPath();
     ys.forEach((y, i) => {

@@ -321,6 +321,11 @@ class Executor:
         self.checks: list[dict] = []
         self.step_results: dict[int, str] = {}
         self.windows: list[Window] = []
+        # What the live page shows of a measure (engine/app/console_server.py): the window being recorded
+        # ({measurement, repeat, repeats, label, phase, t0, t1}) and the measurement's before window
+        # ({measurement, t0, mean_g}), the reference its plot is drawn from.
+        self.recording: dict | None = None
+        self.reference: dict | None = None
         self.interlocks: list[tuple[Callable[[Image], bool], str]] = []
         self._active: list[tuple[Callable[[Image], bool], str]] = []  # the armed ones
         self._interlock_kinds: list[frozenset] = []  # what each interlock reads (_signal_kinds)
@@ -1112,8 +1117,19 @@ class Executor:
 
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
         self._within_limit(seconds, f"line {s.loc.line}: the {phase} window")
-        w = yield from self.window(seconds)
         mid, r = measurement if measurement is not None else (None, None)
+        if measurement is not None:
+            self.recording = {"measurement": mid, "repeat": r, "repeats": getattr(s, "repeat", 1),
+                              "label": getattr(s, "label", None), "phase": phase, "t0": self.img.t,
+                              "t1": self.img.t + seconds}
+            if phase == "before":
+                self.reference = {"measurement": mid, "t0": self.img.t, "mean_g": None}
+        try:
+            w = yield from self.window(seconds)
+        finally:
+            self.recording = None
+        if phase == "before" and self.reference is not None and self.reference["measurement"] == mid:
+            self.reference = dict(self.reference, mean_g=[float(v) for v in w.mean()])
         self._j("window", step=self.step_index, measurement=mid, repeat=r, phase=phase,
                 t0=w.span[0], t1=w.span[1], n=w.n, missing=w.missing, seq=[w.first_seq, w.last_seq])
         return w
