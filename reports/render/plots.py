@@ -25,6 +25,7 @@ from tiltlab.engine.base.frozen import record
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.signals import FRAMES
 from tiltlab.engine.lang.source_yaml import load_text
+from tiltlab.engine.model import gimbal
 from tiltlab.engine.model.region import region_map, wrap
 from tiltlab.engine.record import events as ev
 from tiltlab.reports.analysis.measurements import AXES, fmt_g, smoothed_series
@@ -448,7 +449,12 @@ def region_figure(geometry, move, axes, ms, an, bound: float):
         return (f"No effective-angle map for the move {moved} on {axes_text}: at every angle of {frames[0]} and "
                 f"{frames[1]} it changes {axes_text} by at most the bound {fmt_g(bound)}, so the map would be "
                 "shaded all over.")
-    fig = new_figure((PAGE_IN, 7.0))
+    i, j = FRAMES.index(frames[0]), FRAMES.index(frames[1])
+    labels = _pose_labels(an, ms)
+    xs = [float(np.degrees(wrap(math.radians(p[i])))) for _, p, _ in labels]
+    ys = [float(np.degrees(wrap(math.radians(p[j])))) for _, p, _ in labels]
+    window = zoom_window(xs, ys)
+    fig = new_figure((PAGE_IN, 7.0 + (ZOOM_IN if window else 0.0)))
     ax = fig.subplots()
     a_deg, b_deg = np.degrees(rmap.a), np.degrees(rmap.b)
     idx = [AXES.index(a) for a in axes]
@@ -459,10 +465,6 @@ def region_figure(geometry, move, axes, ms, an, bound: float):
     ax.contourf(a_deg, b_deg, rmap.ok.T.astype(float), levels=[0.5, 1.5], colors=["#2ca02c"], alpha=0.35)
     if low.any():
         ax.contourf(a_deg, b_deg, low.T.astype(float), levels=[0.5, 1.5], colors=["0.25"], alpha=0.6)
-    i, j = FRAMES.index(frames[0]), FRAMES.index(frames[1])
-    labels = _pose_labels(an, ms)
-    xs = [float(np.degrees(wrap(math.radians(p[i])))) for _, p, _ in labels]
-    ys = [float(np.degrees(wrap(math.radians(p[j])))) for _, p, _ in labels]
     ax.plot(xs, ys, "o", ms=8, mfc="none", mec="k", mew=1.6, zorder=5)
     # labels in a column beside the map, each joined to its pose: poses a fraction of a degree apart
     # (a staircase's rungs) would otherwise print their labels over each other
@@ -487,12 +489,61 @@ def region_figure(geometry, move, axes, ms, an, bound: float):
         handles.append(Patch(color="0.25", alpha=0.7, label=f"< 1 % of the bound ({fmt_g(floor)}): too little to test"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, frameon=False)
     w, h = fig.get_figwidth(), fig.get_figheight()
-    fig.subplots_adjust(left=0.8 / w, right=1 - 4.6 / w, top=1 - 0.2 / h, bottom=1.0 / h)
+    below = (ZOOM_IN if window else 0.0)
+    fig.subplots_adjust(left=0.8 / w, right=1 - 4.6 / w, top=1 - 0.2 / h, bottom=(1.0 + below) / h)
+    if window:
+        z = fig.add_axes((0.8 / w, 0.55 / h, (w - 0.8 - 4.6) / w, (ZOOM_IN - 1.0) / h), label="zoom")
+        _zoom_panel(z, geometry, pose0, mv, idx, bound, (i, j), window, xs, ys, frames)
     dark = " and by less than 1 % of it, too little to test a resolution (dark)" if low.any() else ""
     caption = (f"Where the move {moved} (as measured{', ' + held_text if held_text else ''}) changes "
                f"{axes_text} by no more than the bound {fmt_g(bound)} (green){dark}, over the angles of "
-               f"{frames[0]} and {frames[1]}; each measured pose is circled and labelled with its verdict.")
+               f"{frames[0]} and {frames[1]}; each measured pose is circled and labelled with its verdict"
+               + ("; the poses' neighbourhood enlarged below." if window else "."))
     return png(fig), caption
+
+
+ZOOM_IN = 4.6  # the height (in) a map's zoom on its poses adds below it
+ZOOM_SPAN_MAX = 30.0  # deg: poses within this of each other are shown again in a zoom
+ZOOM_APART = 4.0  # deg: ... when two of them are closer than this (a few pixels on the 360° map)
+
+
+def zoom_window(xs, ys) -> tuple[float, float, float, float] | None:
+    """(x0, x1, y0, y1) in deg of a zoom on the measured poses, or None when the map tells them apart
+    already: on a 360° map poses a degree apart (a staircase's rungs) are one dot."""
+    pts = sorted(set(zip(xs, ys)))
+    if len(pts) < 2:
+        return None
+    span_x, span_y = max(xs) - min(xs), max(ys) - min(ys)
+    if max(span_x, span_y) > ZOOM_SPAN_MAX:
+        return None
+    closest = min(math.hypot(a[0] - b[0], a[1] - b[1]) for k, a in enumerate(pts) for b in pts[k + 1:])
+    if closest >= ZOOM_APART:
+        return None
+    half = 0.5 * max(span_x, span_y) * 1.3 + 0.5  # a square window with a margin around the poses
+    cx, cy = 0.5 * (max(xs) + min(xs)), 0.5 * (max(ys) + min(ys))
+    return (cx - half, cx + half, cy - half, cy + half)
+
+
+def _zoom_panel(z, geometry, pose0, mv, idx, bound, ij, window, xs, ys, frames, n: int = 121) -> None:
+    """The zoom: the bound's region recomputed on a fine grid over the window, the poses as dots."""
+    i, j = ij
+    x0, x1, y0, y1 = window
+    a, b = np.linspace(x0, x1, n), np.linspace(y0, y1, n)
+    poses = np.empty((n, n, 3))
+    poses[...] = pose0
+    poses[:, :, i] = np.radians(a)[:, None]
+    poses[:, :, j] = np.radians(b)[None, :]
+    inc = gimbal.increment(geometry, poses, mv)
+    ok = np.all(np.abs(inc[..., idx]) <= bound, axis=-1)
+    if ok.any():
+        z.contourf(a, b, ok.T.astype(float), levels=[0.5, 1.5], colors=["#2ca02c"], alpha=0.35)
+    z.plot(xs, ys, "o", ms=8, mfc="none", mec="k", mew=1.6, zorder=5)
+    z.set_xlim(x0, x1)
+    z.set_ylim(y0, y1)
+    z.set_aspect("equal")
+    z.grid(True, alpha=0.3)
+    z.set_xlabel(f"{frames[0]} [deg] (enlarged)")
+    z.set_ylabel(f"{frames[1]} [deg]")
 
 
 def pose_timeline(run) -> dict[str, tuple[list[float], list[float]]]:

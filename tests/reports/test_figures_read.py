@@ -92,3 +92,31 @@ def test_a_20_ug_step_under_60_ug_of_raw_noise_is_drawn_at_the_steps_scale():
     lo, hi, cut = series_limits(raw, smooth, [0.0, 19.8, 20.0])
     assert cut is not None and cut[0] < -50 and cut[1] > 50
     assert (hi - lo) < 30  # the step fills most of the axis
+
+
+def test_poses_a_few_degrees_apart_are_told_apart_in_a_zoom_of_the_map(tmp_path, monkeypatch):
+    """The triaxial staircase's four x, y rungs (middle 91° to 94°) were one dot on a 360° map."""
+    import numpy as np
+
+    middles = [90.976557, 91.567612, 92.454530, 93.934145]
+    ms = [SynthMeasurement(expected_g={"x": -e, "y": e, "z": 0.0}, axes=("x", "y"), step=3 + 2 * k,
+                           pose_deg={"outer": 0.0, "middle": mid, "inner": 0.0},
+                           move_deg={"inner": 60 / 3600, "middle": 60 / 3600}, label=f"rung {k}")
+          for k, (mid, e) in enumerate(zip(middles, [5e-6, 8e-6, 12.5e-6, 20e-6]))]
+    run_dir = make_run(tmp_path / "run", SynthRun(ms, noise_density=0.3e-6, seed=1))
+    run, samples, an, station = analyse_run(run_dir)
+    ((move, axes, group),) = plots.map_cases(an)
+    figs = _capture(monkeypatch)
+    with canvas.rc_context():
+        _png, caption = plots.region_figure(station.geometry, move, axes, group, an, 24e-6)
+    (fig,) = figs
+    renderer = fig.canvas.get_renderer()
+    zoom = [ax for ax in fig.axes if ax.get_label() == "zoom"]
+    assert len(zoom) == 1 and "the poses' neighbourhood enlarged below" in caption
+    (z,) = zoom
+    dots = [line for line in z.get_lines() if line.get_marker() == "o"]
+    px = z.transData.transform(np.column_stack([dots[0].get_xdata(), dots[0].get_ydata()]))
+    gaps = [float(np.hypot(*(px[k + 1] - px[k]))) for k in range(len(px) - 1)]
+    assert len(px) == 4 and min(gaps) >= 12, gaps  # four dots, each clear of the next
+    main = next(ax for ax in fig.axes if ax.get_label() != "zoom")
+    assert not z.get_window_extent(renderer).overlaps(main.get_window_extent(renderer))
