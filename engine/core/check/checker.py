@@ -43,6 +43,7 @@ from tiltlab.engine.lang import ir, signals
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS
+from tiltlab.engine.lang.spec import ALL_AXES
 from tiltlab.engine.model import criteria, deadband, gimbal, limits, noise
 from tiltlab.engine.model.station import at_setpoint, is_station_name, load_station
 from tiltlab.engine.record.measurement import PlannedMeasurement
@@ -399,6 +400,25 @@ class _Checker:
         if self.over_limit is None and self.current is not None and \
                 limits.too_long(self.clock.t, self.station.max_duration):
             self.over_limit = (self.current.loc, self.clock.t)
+
+    def spec_axes(self) -> None:
+        """W462: an axis the `spec:` limits that no measure judges can only be UNDECIDED in the reports
+        (reports/analysis/spec_verdict.py)."""
+        spec = self.proc.spec_resolution_g
+        if not spec or self.start != 1 or self.stop is not None:  # (a range of steps judges only some axes)
+            return
+        judged = {a for m in self.measurements for a in m.planned.axes}
+        loc = next((Loc(self.proc.file, i, 1) for i, line in enumerate(self.proc.source.splitlines(), 1)
+                    if line.startswith("spec:")), Loc(self.proc.file, 1, 1))
+        if not judged:
+            self.add(loc, "warning", "W462", "spec: no measure judges any axis, so every verdict would be UNDECIDED",
+                     "add a measure, or leave out spec:")
+            return
+        missed = [a for a, _ in spec if a != ALL_AXES and a not in judged]
+        if missed:
+            self.add(loc, "warning", "W462", f"spec.resolution limits {', '.join(missed)}, which no measure judges "
+                     f"(they judge {', '.join(a for a in AXES if a in judged)}): its verdict would be UNDECIDED",
+                     "limit the axes the measures judge, or add a measure of it", 5)
 
     def time_limit(self) -> None:
         """E411: the estimated station time is above the station's max_duration (engine/model/limits.py)."""
@@ -1026,6 +1046,7 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
             c.add_error(station_errors)
         c.run()
         c.time_limit()
+        c.spec_axes()
         diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
