@@ -1,7 +1,7 @@
 """Pose targets solved on a station's chain: each parameter given as an ir.PoseTarget becomes the angle
-(rad) of its frame at which its move gives its target, the root of `tiltlab region --target` nearest
-its `near` (engine/model/region.py). The check and the run both start from these values, so the dry
-run's pose is the run's."""
+(rad) of its frame at which its move gives its target, the root `tiltlab region --target` prints
+(gimbal.angle_for_increment, as engine/model/region.py's target_angles) nearest its `near`. The check
+and the run both start from these values, so the dry run's pose is the run's."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import DiagnosticError, error
 from tiltlab.engine.lang.signals import FRAMES
-from tiltlab.engine.model import region
+from tiltlab.engine.model import gimbal
 
 
 @record
@@ -34,6 +34,11 @@ class SolvedPose:
         move = ", ".join(f"{f} {math.degrees(v) * 3600:+.4g}″" for f, v in self.move_rad.items())
         return (f"pose ${self.name}: {t.frame} {math.degrees(self.angle_rad):.6f}° ({self.angle_rad:.12f} rad) "
                 f"gives {t.axis} {_g_text(t.target_g)} with {move}")
+
+
+def _wrap(angle: float) -> float:
+    """An angle in [-π, π), as `tiltlab region` gives its angles."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def _g_text(v: float) -> str:
@@ -71,12 +76,14 @@ def _solve(name: str, t: ir.PoseTarget, params: dict, geom) -> SolvedPose:
         move[frame] = float(v)
     at = dict(t.at_rad)
     pose = [at.get(f, 0.0) for f in FRAMES]
-    roots = region.target_angles(geom, pose, [move.get(f, 0.0) for f in FRAMES], t.axis, t.target_g, t.frame)
+    # (region.py is not imported: a check that solves nothing would load it for nothing, test_import_floor.py)
+    roots = [_wrap(float(r)) for r in gimbal.angle_for_increment(geom, pose, [move.get(f, 0.0) for f in FRAMES],
+                                                                 t.axis, t.target_g, t.frame)]
     if not roots:
         raise error(t.loc, "E126", f"params.{name}: no {t.frame} angle gives {t.axis} {_g_text(t.target_g)} "
                     f"with this move on this station", "a smaller target or a larger move; `tiltlab region` maps "
                     "what the move gives")
-    best = min(roots, key=lambda r: abs(region.wrap(r - t.near_rad)))
+    best = min(roots, key=lambda r: abs(_wrap(r - t.near_rad)))
     return SolvedPose(name, t, float(best), move)
 
 
