@@ -49,7 +49,7 @@ def test_a_bad_spec_is_e124_at_its_place(spec, line, col, words):
 
 
 def test_the_check_warns_of_a_spec_axis_no_measure_judges():
-    """W462: a limit on z where the measures judge y only (or a spec with no measure at all) can only
+    """W464: a limit on z where the measures judge y only (or a spec with no measure at all) can only
     be UNDECIDED; the check says so at the `spec:` line."""
     from tiltlab.engine.core.check import checker
     from tiltlab.engine.model.station import load_station
@@ -57,10 +57,10 @@ def test_the_check_warns_of_a_spec_axis_no_measure_judges():
     paper = load_station("procedures/stations/paper.yaml")
     measure = "  - move middle to 45 deg\n  - measure: step middle by 20 arcsec\n    axes: [y]\n"
     text = HEAD + "spec:\n  resolution: {y: 100 ug, z: 10 ug}\nparams: {bound: 100 ug, dwell: 2 s}\n" + STEPS + measure
-    (w,) = [d for d in checker.check(dsl.parse_procedure(text, "t.yaml"), paper).diagnostics if d.code == "W462"]
+    (w,) = [d for d in checker.check(dsl.parse_procedure(text, "t.yaml"), paper).diagnostics if d.code == "W464"]
     assert (w.line, w.column) == (3, 1) and "z" in w.message and "UNDECIDED" in w.message
     ok = HEAD + "spec: {resolution: 100 ug}\nparams: {bound: 100 ug, dwell: 2 s}\n" + STEPS + measure
-    assert not [d for d in checker.check(dsl.parse_procedure(ok, "t.yaml"), paper).diagnostics if d.code == "W462"]
+    assert not [d for d in checker.check(dsl.parse_procedure(ok, "t.yaml"), paper).diagnostics if d.code == "W464"]
     none = HEAD + "spec: {resolution: 100 ug}\n" + STEPS
-    (w,) = [d for d in checker.check(dsl.parse_procedure(none, "t.yaml"), paper).diagnostics if d.code == "W462"]
+    (w,) = [d for d in checker.check(dsl.parse_procedure(none, "t.yaml"), paper).diagnostics if d.code == "W464"]
     assert "no measure" in w.message

@@ -402,7 +402,7 @@ class _Checker:
             self.over_limit = (self.current.loc, self.clock.t)
 
     def spec_axes(self) -> None:
-        """W462: an axis the `spec:` limits that no measure judges can only be UNDECIDED in the reports
+        """W464: an axis the `spec:` limits that no measure judges can only be UNDECIDED in the reports
         (reports/analysis/spec_verdict.py)."""
         spec = self.proc.spec_resolution_g
         if not spec or self.start != 1 or self.stop is not None:  # (a range of steps judges only some axes)
@@ -411,12 +411,12 @@ class _Checker:
         loc = next((Loc(self.proc.file, i, 1) for i, line in enumerate(self.proc.source.splitlines(), 1)
                     if line.startswith("spec:")), Loc(self.proc.file, 1, 1))
         if not judged:
-            self.add(loc, "warning", "W462", "spec: no measure judges any axis, so every verdict would be UNDECIDED",
+            self.add(loc, "warning", "W464", "spec: no measure judges any axis, so every verdict would be UNDECIDED",
                      "add a measure, or leave out spec:")
             return
         missed = [a for a, _ in spec if a != ALL_AXES and a not in judged]
         if missed:
-            self.add(loc, "warning", "W462", f"spec.resolution limits {', '.join(missed)}, which no measure judges "
+            self.add(loc, "warning", "W464", f"spec.resolution limits {', '.join(missed)}, which no measure judges "
                      f"(they judge {', '.join(a for a in AXES if a in judged)}): its verdict would be UNDECIDED",
                      "limit the axes the measures judge, or add a measure of it", 5)
 
