@@ -11,6 +11,7 @@ from __future__ import annotations
 from tiltlab.engine.core.run.executor import measurement_has_data
 from tiltlab.engine.core.run.scan_timing import summary_text
 from tiltlab.engine.model.criteria import window_has_data
+from tiltlab.reports.analysis import difference
 
 EXIT_OK, EXIT_BAD = 0, 1
 NOT_JUDGED = "not judged"
@@ -90,6 +91,10 @@ def print_summary(result, console, proc) -> None:
     if result.status != "completed":  # said first, before any figure: these are a partial run's
         console.print(f"the run did not complete ({result.status}): {result.reason}; the figures below are "
                       f"of the measurements finished before it stopped", markup=False, highlight=False, soft_wrap=True)
+    report = getattr(result, "report", None)
+    verdict = next((ln for ln in (report or {}).get("summary", []) if ln.startswith("spec: ")), None)
+    if verdict:  # the specification's verdict, before any figure
+        console.print(verdict, markup=False, highlight=False, soft_wrap=True)
     t = Table(title=f"{proc.name}: [{status_style}]{result.status}[/]", show_header=False)
     t.add_row("reason", escape(result.reason))  # a reason quoting "[x, y]" is text, not markup
     t.add_row("station time", f"{result.station_time_s:.1f} s")
@@ -107,7 +112,6 @@ def print_summary(result, console, proc) -> None:
         t.add_row("NOT RECORDED", escape(err))
     for kept in getattr(result, "record_kept", ()):  # read back from the disk: exactly what is there
         t.add_row("KEPT", escape(kept))
-    report = getattr(result, "report", None)
     code, why = exit_code(result)
     t.add_row("exit status", f"{code} ({escape(why)})" if code == EXIT_OK else f"[red]{code} ({escape(why)})[/]")
     console.print(t)
@@ -117,13 +121,21 @@ def print_summary(result, console, proc) -> None:
         console.print("result per axis:", markup=False, highlight=False)
         for line in lines:
             console.print(line, markup=False, highlight=False, soft_wrap=True)
+    said = (report or {}).get("summary") or []
+    for title, prefix in (("calibration:", "Calibration"), ("noise per axis:", "Noise of the ")):
+        figures = [ln for ln in said if ln.startswith(prefix)]  # the report's own lines, so both agree
+        if figures:
+            console.print(title, markup=False, highlight=False)
+            for line in figures:
+                console.print(line, markup=False, highlight=False, soft_wrap=True)
     if not result.measurements:
         return
     verdicts = verdicts_by_id(report)
-    # The names are result.json's: "difference" is after − before (difference_g there), and what it
-    # misses the model by is the "error". An axis the measure does not name is shown, not judged.
+    # The names are result.json's: "difference" is difference_g there (after − before, or its back
+    # design's weighted form: reports/analysis/difference.py), and what it misses the model by is the
+    # "error". An axis the measure does not name is shown, not judged.
     m = Table(title="measurements (µg)")
-    for col in ("#", "step", "rep", "axis", "expected", "difference (after − before)",
+    for col in ("#", "step", "rep", "axis", "expected", difference.label(result.measurements),
                 "error (difference − expected)", "verdict"):
         m.add_column(col, justify="left" if col == "verdict" else "right")
     empty, unjudged = [], False

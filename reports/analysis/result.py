@@ -15,6 +15,7 @@ from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.source_yaml import load_text
 from tiltlab.reports.analysis.allan import statement as noise_statement
 from tiltlab.reports.analysis.axis_line import axis_lines
+from tiltlab.reports.analysis.difference import WITH_BACK
 from tiltlab.reports.analysis.journal import Run
 from tiltlab.reports.analysis.measurements import (
     AXES,
@@ -23,6 +24,7 @@ from tiltlab.reports.analysis.measurements import (
     fmt_g,
 )
 from tiltlab.reports.analysis.run import run_is_simulated, run_station_or_none
+from tiltlab.reports.analysis.spec_verdict import spec_limits, spec_line, spec_records
 
 SCHEMA = "tiltlab-result"
 SCHEMA_VERSION = 1
@@ -152,7 +154,9 @@ def measurement_record(m: MeasurementResult) -> dict:
     }
 
 
-def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
+def build_result(run: Run, an: Analysis, operator: str | None = None, lead: list[str] = ()) -> dict:
+    """result.json's record. `lead`: the figures of a `calibrate:` (reports/analysis/calibration.py),
+    which open the summary as a noise hold's do when the run measured no step."""
     hdr = header(run, operator)
     status = run.status
     end = run.end
@@ -201,7 +205,16 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
     }
     # The result per axis in one line first (from the records above, as the terminal prints it); the
     # full sentence of each axis is in `resolution.<axis>.statement`, said there and not again here.
-    result["summary"] = axis_lines(result) + summary_lines(status, run, an)
+    result["spec"] = spec_records(spec_limits(run.path / "procedure.yaml", measured_axes), result["resolution"])
+    noise = [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
+    said = spec_line(result["spec"], result["resolution"])
+    # What the run measured first: the spec's verdict and the resolution per axis, or, where no step
+    # was measured, the calibration's and the noise hold's own figures; a partial run says so first.
+    figures = ([said] if said else []) + axis_lines(result) + (list(lead) + noise if not an.measurements else [])
+    rest = summary_lines(status, run, an, bool(lead or noise))
+    rest += [ln for ln in list(lead) + noise if ln not in figures]
+    result["summary"] = figures + rest if status == "completed" else rest[:1] + figures + rest[1:]
+    return result
     return result
 
 
@@ -253,11 +266,18 @@ def _resolution(r) -> dict:
             "configured_g": r.true_g, "brackets_configured": r.brackets_true, "statement": r.statement}
 
 
-def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
+def summary_lines(status: str, run: Run, an: Analysis, figures: bool = False) -> list[str]:
+    """The summary after the figures. `figures`: the run has a calibration's or a noise hold's, which
+    are its result where it measured no step (no "0 measurements" for it)."""
     out = []
     if status == "completed":
-        out.append(f"The run completed: {len(an.measurements)} measurement(s) analysed."
-                   + ("" if an.measurements else " The procedure has no measure step, so no resolution is given."))
+        if an.measurements:
+            out.append(f"The run completed: {len(an.measurements)} measurement(s) analysed.")
+        elif figures:
+            out.append("The run completed; it has no measure step, so its result is the figures above.")
+        else:
+            out.append("The run completed: 0 measurement(s) analysed. The procedure has no measure step, "
+                       "so no resolution is given.")
     else:
         why = (run.end or {}).get("reason") or (run.faults[-1].get("reason") if run.faults else None)
         last = (run.end or {}).get("last_completed_step") if run.end else _last_completed(run)
@@ -272,7 +292,6 @@ def summary_lines(status: str, run: Run, an: Analysis) -> list[str]:
         out.append(f"The run's record is NOT complete: {lost} sample(s) received were NOT written "
                    "(the sample file refused them; see Faults).")
     out += check_lines(run.checks)
-    out += [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
     out += design_lines(an)
     nres = sum(1 for m in an.measurements for a in m.planned.axes if m.results[a].verdict == "resolved")
     ntot = sum(1 for m in an.measurements for a in m.planned.axes)
@@ -293,7 +312,7 @@ def design_lines(an: Analysis) -> list[str]:
     back = [m for m in an.measurements if m.planned.design == "before-after-back"]
     if back:
         out.append(f"{_plural(len(back), 'measurement')} used the before-after-back design: the difference is "
-                   "after − (w₁·before + w₂·back), the reference interpolated to the after window, which cancels "
+                   f"{WITH_BACK}, the reference interpolated to the after window, which cancels "
                    "a linear drift; σ is that of the three windows' estimate.")
     odd = [(m, a, m.planned.history[a]) for m in an.measurements for a in m.planned.axes
            if m.planned.history.get(a) in ("continuation", "reversal")]

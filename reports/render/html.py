@@ -8,15 +8,19 @@ Content-Security-Policy that forbids scripts and remote loads, so even a missed 
 from __future__ import annotations
 
 import html as _html
+import re
 
 from tiltlab.reports.analysis.axis_line import axis_lines
+from tiltlab.reports.analysis import difference
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
 from tiltlab.reports.render.calibration_section import html_section
 from tiltlab.reports.render.markdown import (
+    REPEAT_COLUMNS,
     _sentence,
     header_rows,
     ratio_range,
+    repeat_units,
     report_title,
 )
 from tiltlab.reports.render.tables import layout_from_result
@@ -84,7 +88,12 @@ def _img(fig_b64: str, alt: str, caption: str, ident: str, text_px: float | None
     page shows unscaled on a 1280 px screen) is kept as data-min-text-px for the layout test."""
     size = f' data-min-text-px="{text_px:.1f}"' if text_px is not None else ""
     return (f'<figure id="{esc(ident)}"><img class="plot" alt="{esc(alt)}"{size} src="data:image/png;base64,{fig_b64}">'
-            f"<figcaption>{esc(caption)}</figcaption></figure>")
+            f"<figcaption>{code_spans(esc(caption))}</figcaption></figure>")
+
+
+def code_spans(escaped: str) -> str:
+    """`name` of a caption's (escaped) text as <code>name</code>: the page shows no Markdown backticks."""
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", escaped)
 
 
 def render(result: dict, run=None, samples=None, an=None, station=None, *, plots: bool = True, figs=None) -> str:
@@ -125,6 +134,10 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     # The result per axis first, in one line each; then the rest of the summary, each sentence once.
     p.append('<h2>Summary</h2><div id="summary">')
     lines = list(result["summary"])
+    verdict = [ln for ln in lines[:1] if ln.startswith("spec: ")]  # the specification's verdict above all
+    if verdict:
+        p.append('<ul class="axis-results" id="spec-verdict">' + f"<li>{esc(verdict[0])}</li></ul>")
+    lines = lines[len(verdict):]
     per_axis = [ln for ln in axis_lines(result) if ln in lines]
     if per_axis:
         p.append('<ul class="axis-results" id="axis-results">' + "".join(f"<li>{esc(ln)}</li>" for ln in per_axis)
@@ -164,8 +177,11 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
 
     if result["measurements"]:
         p.append("<h2>Measurements</h2>")
+        back = difference.any_back(result["measurements"])  # the back window's column where a measure has one
         p.append('<table id="measurements"><tr><th>#</th><th>step</th><th>rep</th><th>axis</th><th>before (g)</th>'
-                 "<th>after (g)</th><th>difference (g)</th><th>expected (g)</th><th>ratio</th><th>σ (g)</th><th>verdict</th></tr>")
+                 "<th>after (g)</th>" + ("<th>back (g)</th>" if back else "")
+                 + f"<th>{esc(difference.label(result['measurements']))} (g)</th><th>expected (g)</th><th>ratio</th>"
+                 "<th>σ (g)</th><th>verdict</th></tr>")
         for m in result["measurements"]:
             for a in AXES:
                 if a not in m["axes"]:
@@ -173,7 +189,9 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                 ratio = m["ratio"].get(a)
                 sig = m["sigma_g"][a]
                 p.append(f"<tr><td>{m['id']}</td><td>{esc(m['step'])}</td><td>{m['repeat']}</td><td>{a}</td>"
-                         f"<td>{_m(m['before_g'][a])}</td><td>{_m(m['after_g'][a])}</td><td>{_e(m['difference_g'][a])}</td>"
+                         f"<td>{_m(m['before_g'][a])}</td><td>{_m(m['after_g'][a])}</td>"
+                         + (f"<td>{_m((m.get('back_g') or {}).get(a))}</td>" if back else "")
+                         + f"<td>{_e(m['difference_g'][a])}</td>"
                          f"<td>{_e(m['expected_g'][a])}</td><td>{'—' if ratio is None else f'{ratio:.3f}'}</td>"
                          f"<td>{'—' if sig is None else f'{sig:.2e}'}</td><td>{_verdict(m['verdict'][a])}</td></tr>")
         p.append("</table>")
@@ -184,24 +202,27 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
 
     if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
         p.append("<h2>Repeats</h2>")
-        p.append('<table id="repeats"><tr><th>step</th><th>axis</th><th>n</th><th>expected</th><th>mean difference</th>'
-                 "<th>spread (1σ)</th><th>ratio (lowest to highest)</th><th>verdict</th></tr>")
+        units = repeat_units(result["groups"])
+        p.append('<table id="repeats"><tr><th>step</th><th>axis</th><th>n</th>'
+                 + "".join(f"<th>{esc(name)} ({units[k].unit})</th>" for k, name in REPEAT_COLUMNS)
+                 + "<th>ratio (lowest to highest)</th><th>verdict</th></tr>")
         for g in result["groups"]:
             for a, ga in g["per_axis"].items():
                 rr = ratio_range(ga["min_ratio"], ga["max_ratio"])
-                p.append(f"<tr><td>{esc(g['step'])}</td><td>{esc(a)}</td><td>{ga['n']}</td><td>{esc(fmt_g(ga['expected_g']))}</td>"
-                         f"<td>{esc(fmt_g(ga['mean_difference_g']))}</td><td>{esc(fmt_g(ga['spread_g']))}</td>"
-                         f"<td>{rr}</td><td>{_verdict(ga['verdict'])}</td></tr>")
+                p.append(f"<tr><td>{esc(g['step'])}</td><td>{esc(a)}</td><td>{ga['n']}</td>"
+                         + "".join(f"<td>{units[k].cell(ga[k])}</td>" for k, _ in REPEAT_COLUMNS)
+                         + f"<td>{rr}</td><td>{_verdict(ga['verdict'])}</td></tr>")
         p.append("</table>")
 
     layout = layout_from_result(result)
     if layout:
+        paper = difference.paper_label(result["measurements"])
         p.append("<h2>In the paper's layout</h2><p>As the paper's Tables 3–5: per pose the repeats. The paper "
-                 "prints the difference as before − after, the opposite sign of the tables above (after − before); "
+                 f"prints the difference with the opposite sign of the tables above, as {esc(paper[len('difference '):])}; "
                  "its columns say so.</p>")
         for cap, axes, rows in layout:
             p.append(f'<table class="paper"><tr><th class="l" colspan="{1 + 3 * len(axes)}">{esc(cap)}</th></tr><tr><th>serial</th>'
-                     + "".join(f"<th>g_{a} before</th><th>g_{a} after</th><th>g_{a} difference (before − after)</th>"
+                     + "".join(f"<th>g_{a} before</th><th>g_{a} after</th><th>g_{a} {esc(paper)}</th>"
                                for a in axes) + "</tr>")
             for serial, cells in rows:
                 p.append(f"<tr><td>{serial}</td>" + "".join("".join(f"<td>{_m(v)}</td>" for v in cells[a]) for a in axes) + "</tr>")
@@ -224,7 +245,8 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
     if "timeline" in figs:
         p.append("<h2>Pose timeline</h2>")
         p.append(_img(figs["timeline"], "pose timeline", "The angle commanded to each frame over the run (from the "
-                      "journal's move commands), with the before windows shaded red and the after windows blue.",
+                      "journal's move commands)" + (", with the before windows shaded red and the after windows blue."
+                                                   if result["measurements"] else "."),
                       "plot-timeline", px.get("timeline")))
 
     if result.get("noise"):

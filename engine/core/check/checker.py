@@ -45,6 +45,7 @@ from tiltlab.engine.lang import ir, signals
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS
+from tiltlab.engine.lang.spec import ALL_AXES
 from tiltlab.engine.model import criteria, deadband, gimbal, limits, noise
 from tiltlab.engine.model.station import at_setpoint, is_station_name, load_station
 from tiltlab.engine.record.measurement import PlannedMeasurement
@@ -130,6 +131,7 @@ class CheckResult:
     branched_steps: set = field(default_factory=set)  # steps with an `if` on a live value: both branches walked
     # the run's own test of σ and its station time (engine/core/check/noise_trust.py)
     in_run_sigma: noise_trust.InRunSigma = field(default_factory=noise_trust.InRunSigma)
+    pose_targets: list = field(default_factory=list)  # engine/model/pose_target.py SolvedPose, per target parameter
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -152,6 +154,7 @@ class CheckResult:
                        "t_s": self.step_times.get(i, 0.0)} for i, pose in sorted(self.step_poses.items())],
             "calibrations": [p.to_json() for p in self.calibrations],
             "in_run_sigma": self.in_run_sigma.to_json(),
+            "pose_targets": [p.to_json() for p in self.pose_targets],
         }
 
 
@@ -422,6 +425,25 @@ class _Checker:
         if self.over_limit is None and self.current is not None and \
                 limits.too_long(self.clock.t, self.station.max_duration):
             self.over_limit = (self.current.loc, self.clock.t)
+
+    def spec_axes(self) -> None:
+        """W464: an axis the `spec:` limits that no measure judges can only be UNDECIDED in the reports
+        (reports/analysis/spec_verdict.py)."""
+        spec = self.proc.spec_resolution_g
+        if not spec or self.start != 1 or self.stop is not None:  # (a range of steps judges only some axes)
+            return
+        judged = {a for m in self.measurements for a in m.planned.axes}
+        loc = next((Loc(self.proc.file, i, 1) for i, line in enumerate(self.proc.source.splitlines(), 1)
+                    if line.startswith("spec:")), Loc(self.proc.file, 1, 1))
+        if not judged:
+            self.add(loc, "warning", "W464", "spec: no measure judges any axis, so every verdict would be UNDECIDED",
+                     "add a measure, or leave out spec:")
+            return
+        missed = [a for a, _ in spec if a != ALL_AXES and a not in judged]
+        if missed:
+            self.add(loc, "warning", "W464", f"spec.resolution limits {', '.join(missed)}, which no measure judges "
+                     f"(they judge {', '.join(a for a in AXES if a in judged)}): its verdict would be UNDECIDED",
+                     "limit the axes the measures judge, or add a measure of it", 5)
 
     def time_limit(self) -> None:
         """E411: the estimated station time is above the station's max_duration (engine/model/limits.py)."""
@@ -1087,12 +1109,14 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
         c.run()
         c.time_limit()
         c.noise_trust(today or dt.datetime.now(dt.timezone.utc).date(), noise_max_age_days)
+        c.spec_axes()
         diags, ok = c.result(strict)
     return CheckResult(ok=ok, diagnostics=diags, measurements=c.measurements, duration_s=c.clock.t,
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
                        calibrations=getattr(c, "calibrations", []), commands=c.commands,
-                       branched_steps=c.branched_steps, in_run_sigma=noise_trust.in_run_sigma(c.measurements))
+                       branched_steps=c.branched_steps, in_run_sigma=noise_trust.in_run_sigma(c.measurements),
+                       pose_targets=c.interp.poses_solved)
 
 
 # ---------------------------------------------------------------- helpers
