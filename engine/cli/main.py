@@ -38,6 +38,7 @@ COMMANDS = {
     "runs": ("tiltlab.engine.cli.history", "runs_command", "List and filter the run history."),
     "history": ("tiltlab.engine.cli.history", "history_command", "A unit's figures across runs, with trend plots."),
     "region": ("tiltlab.engine.cli.region", "command", "Effective-angle range of a move on a station."),
+    "plan": ("tiltlab.engine.cli.plan", "command", "Write a resolution procedure from the question, with its error rates."),
     "emulate": ("tiltlab.engine.cli.emulate", "command", "Serve an emulated turntable or IMU on loopback."),
     "schema": ("tiltlab.engine.cli.schema", "command", "Print the JSON Schema of procedure files."),
     "lsp": ("tiltlab.engine.cli.lsp", "command", "Language server for editors (stdio): diagnostics, hover, completion."),
