@@ -444,7 +444,7 @@ def test_results_md_names_every_key_of_the_resolution_records():
 @pytest.mark.parametrize("command, doc", [(("region",), "docs/paper-notes.md"), (("run",), "docs/runtime.md"),
                                           (("test",), "docs/runtime.md"), (("resume",), "docs/runtime.md"),
                                           (("check",), "docs/checking.md"), (("runs",), "docs/history.md"),
-                                          (("history",), "docs/history.md")])
+                                          (("history",), "docs/history.md"), (("plan",), "docs/planning.md")])
 def test_every_option_of_a_command_is_documented(command, doc):
     """region's --bound, --map-frames, --grid and --format, and run's --unit and --serve, were in
     `--help` and in no doc."""
