@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 
 from tiltlab.engine.model import noise
-from tiltlab.engine.model.criteria import FRACTION, K_SIGMA
+from tiltlab.engine.model.criteria import FRACTION, K_SIGMA, margin
 from tiltlab.engine.model.plan_oc import group_probabilities, measurement_probabilities, right_verdict
 
 DWELLS = tuple(range(2, 1801))  # s: whole seconds, for a file a person reads
@@ -93,9 +93,14 @@ def choose(questions: list[RungQuestion], design: str, truth_g: float, confidenc
     budget = -math.log(confidence)
     opts = []
     for q in questions:
-        o = [c for c in options(q, design, truth_g, k, fraction, dwells) if c.p_right > 0]
+        every = options(q, design, truth_g, k, fraction, dwells)
+        o = [c for c in every if c.p_right > 0]
         if not o:
-            raise Unreachable("a rung can never give its verdict (below the noise at every dwell)")
+            least = min(every, key=lambda c: max(c.sigma_g.values()))
+            e = min(abs(v) for v in q.expected_g.values())
+            raise Unreachable(f"the {e * 1e6:.4g} µg rung cannot be judged at any dwell: the noise model's least σ "
+                              f"is {max(least.sigma_g.values()) * 1e6:.3g} µg (at {least.dwell_s} s), and the "
+                              f"criterion needs {k:g}σ below {margin(fraction):g} of the rung")
         opts.append(o)
     best = [min(o, key=_cost) for o in opts]
     if sum(_cost(c) for c in best) > budget:

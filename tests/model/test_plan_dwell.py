@@ -50,3 +50,8 @@ def test_repeats_are_worth_it_only_for_a_rung_that_must_fail():
 def test_an_unreachable_confidence_says_so():
     with pytest.raises(plan_dwell.Unreachable, match="at most"):
         plan_dwell.choose([_q(9.9 * UG)], "before-after", 10 * UG, 0.95, dwells=(2, 10, 60))
+
+
+def test_a_rung_below_the_noise_at_every_dwell_says_which_and_why():
+    with pytest.raises(plan_dwell.Unreachable, match=r"the 0\.2 µg rung cannot be judged at any dwell: .* least σ"):
+        plan_dwell.choose([_q(0.2 * UG), _q(12.5 * UG)], "before-after", 10 * UG, 0.95, dwells=(2, 60, 600))
