@@ -96,6 +96,14 @@ def _bad_station(tmp_path):
     return str(path)
 
 
+def _station_without_noise(tmp_path):
+    text = Path(PAPER).read_text(encoding="utf-8")
+    start = text.index("  noise:")
+    path = tmp_path / "no-noise.yaml"
+    path.write_text(text[:start] + text[text.index("  sim:", start):], encoding="utf-8")
+    return str(path)
+
+
 @pytest.mark.parametrize("args, says", [
     (["--axes", "x,w"], "unknown axis 'w'"),
     (["--resolution", "10"], "missing unit"),
@@ -103,14 +111,17 @@ def _bad_station(tmp_path):
     (["--confidence", "1.2"], "between 0 and 1"),
     (["--station", "does-not-exist.yaml"], "file not found"),
     (["--station", "BAD"], "bad-station.yaml:"),
+    (["--station", "NONOISE"], "imu.noise gives no noise model for x, y, z"),
+    (["-o", "plan.txt"], "a procedure file is named *.yaml"),
 ])
 def test_bad_input_is_one_clear_error_and_exit_1(tmp_path, args, says):
-    args = [_bad_station(tmp_path) if a == "BAD" else a for a in args]
-    base = {"--station": PAPER, "--resolution": "10ug"}
+    args = [_bad_station(tmp_path) if a == "BAD" else _station_without_noise(tmp_path) if a == "NONOISE"
+            else str(tmp_path / a) if a == "plan.txt" else a for a in args]
+    base = {"--station": PAPER, "--resolution": "10ug", "-o": str(tmp_path / "p.yaml")}
     for k in list(base):
         if k in args:
             del base[k]
-    r = tiltlab("plan", *[x for kv in base.items() for x in kv], *args, "-o", str(tmp_path / "p.yaml"))
+    r = tiltlab("plan", *[x for kv in base.items() for x in kv], *args)
     assert r.returncode == 1, (r.stdout, r.stderr)
     assert says in r.stderr
-    assert not (tmp_path / "p.yaml").exists()
+    assert not (tmp_path / "p.yaml").exists() and not (tmp_path / "plan.txt").exists()
