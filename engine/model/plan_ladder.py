@@ -11,9 +11,11 @@ a frame scanned over a full turn with the others at 0, the angle at which the mo
 on a lead axis equals the rung. An axis group is the set of asked axes that get a first-order
 increment of the rung's size there (within TOLERANCE of it) at every rung: on the paper's chain the
 inner and middle frames stepped together give x and y together near middle = 90°, and the middle
-frame alone gives z near 0° (the paper's x-and-y-then-z structure). Groups are taken largest first,
-then by fewer moved frames. A rung below VALUE is placed so that the smaller of the group's
-increments equals it, one above so that the larger does: no axis' bracket is wider than the ladder's.
+frame alone gives z near 0° (the paper's x-and-y-then-z structure). Each group takes the smallest
+step (a multiple of 10 arcsec) whose top rung lies within 5° of the angle where the increment
+vanishes; at that step groups are taken largest first, then by fewer moved frames. A rung below
+VALUE is placed so that the smaller of the group's increments equals it, one above so that the larger
+does: no axis' bracket is wider than the ladder's.
 Every pose is checked to lie inside the effective range of the move (`effective_intervals`, the
 bound 20 % above the top rung) and inside the frame's travel.
 

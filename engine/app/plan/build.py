@@ -119,8 +119,11 @@ def _plan_text(req: Request, station, design: str, groups: list, header: list) -
     for gp in groups:
         g = gp.group
         moved = tuple(f for f in ("inner", "middle", "outer") if f in g.move_rad)
+        # each group takes the smallest step that serves it (plan_ladder): the first one's is $step
+        own = math.isclose(g.step_rad, step, rel_tol=1e-12)
+        step_text = "$step" if own else f"{round(_arcsec(g.step_rad), 6):g} arcsec"
         lo, hi = math.degrees(g.rungs[0].angle_rad), math.degrees(g.rungs[-1].angle_rad)
-        notes = [f"{', '.join(g.axes)}: {' and '.join(moved)} stepped by $step, {g.frame} from {lo:.4f}° to {hi:.4f}°, "
+        notes = [f"{', '.join(g.axes)}: {' and '.join(moved)} stepped by {step_text}, {g.frame} from {lo:.4f}° to {hi:.4f}°, "
                  f"where the exact increment of the step on {'each of ' if len(g.axes) > 1 else ''}"
                  f"{', '.join(g.axes)} is the rung (tiltlab region --target);",
                  f"the increment vanishes at {g.frame} = {math.degrees(g.zero_rad):.4f}°, the centre of the effective "
@@ -135,7 +138,7 @@ def _plan_text(req: Request, station, design: str, groups: list, header: list) -
                 pose={f: r.pose_rad[f] for f in ("outer", "middle", "inner")},
                 pose_note=f"{', '.join(g.axes)} {r.target_g * 1e6:.4g} ug (µg: {incs})", moved=moved, axes=g.axes,
                 repeats=r.repeats, dwell_s=r.dwell_s, design=design, label=_label(g.axes, r.target_g),
-                dwell_note=note))
+                dwell_note=note, step=step_text))
         gtexts.append((notes, measures))
     name = f"plan-{req.resolution_g * 1e6:.4g}ug-{''.join(a for g in groups for a in g.group.axes)}".replace(".", "_")
     title = (f"Is the resolution better than {req.resolution_g * 1e6:.4g} ug, and what is it: "

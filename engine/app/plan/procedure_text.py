@@ -22,6 +22,7 @@ class MeasureText:
     label: str
     notes: list = field(default_factory=list)  # comment lines above the measure
     dwell_note: str = ""
+    step: str = "$step"  # the step's text: the parameter, or a group's own when it needs another
 
 
 @dataclass
@@ -64,7 +65,7 @@ def render(p: PlanText) -> str:
             deg = ", ".join(f"{math.degrees(a):.6f}" for a in m.pose.values() if a)
             out.append(f"  - move {where}    # {deg} deg: {m.pose_note}")
             out += [f"  # {line}".rstrip() for line in m.notes]
-            out.append("  - measure: step " + ", ".join(f"{f} by $step" for f in m.moved))
+            out.append("  - measure: step " + ", ".join(f"{f} by {m.step}" for f in m.moved))
             out.append(f"    axes: [{', '.join(m.axes)}]")
             out.append(f"    repeat: {m.repeats}")
             out.append(f"    dwell: {m.dwell_s} s" + (f"    # {m.dwell_note}" if m.dwell_note else ""))
