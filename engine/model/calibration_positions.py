@@ -35,7 +35,10 @@ def _unreachable(loc, what: str, station) -> DiagnosticError:
 
 
 def plan(stmt: ir.Calibrate, station, start, angle) -> list[Position]:
-    geom = station.geometry
+    # The positions are the nominal directions of the ideal chain: the table's declared errors
+    # (table.errors) move each by arcseconds, which the input the fit takes at the pose holds
+    # (engine/core/run/calibrate_run.py reads it through the chain with the errors).
+    geom = getattr(station, "ideal_geometry", station.geometry)
     travels = tuple(g.travel for g in station.gimbals)
     start = np.asarray(start, dtype=float)
     out: list[Position] = []

@@ -17,6 +17,7 @@ import numpy as np
 
 from tiltlab.engine.base.frozen import frozen
 from tiltlab.engine.lang.signals import AXES, FRAMES
+from tiltlab.engine.model.table_errors import TableErrors, third_axis
 
 FRAME_INDEX = {name: i for i, name in enumerate(FRAMES)}
 AXIS_INDEX = {name: i for i, name in enumerate(AXES)}
@@ -28,13 +29,16 @@ class Geometry:
 
     `axes[k]` is the body-axis index (0=x, 1=y, 2=z) frame k turns about, `signs[k]` its sense (+1/-1),
     `mounting` the 3x3 matrix taking inner-frame coordinates to IMU body coordinates, `f_n` the
-    specific force (or gravity vector) in the navigation frame, in g.
+    specific force (or gravity vector) in the navigation frame, in g. `errors`: the table's own errors
+    (engine/model/table_errors.py) the kinematics compose exactly; None, or a record without kinematic
+    terms, is the ideal chain.
     """
 
     axes: tuple[int, int, int]
     signs: tuple[int, int, int] = (1, 1, 1)
     mounting: np.ndarray = field(default_factory=lambda: np.eye(3))
     f_n: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    errors: TableErrors | None = None
 
     @classmethod
     def from_names(cls, chain: dict[str, str], output: str = "specific-force", local_g: float = 1.0,
@@ -83,6 +87,8 @@ def elementary(axis: int, angle) -> np.ndarray:
 def dcm(geom: Geometry, pose) -> np.ndarray:
     """C_n^b for poses of shape (..., 3): shape (..., 3, 3)."""
     pose = np.asarray(pose, dtype=float)
+    if _with_errors(geom):
+        return _dcm_errors(geom, pose)
     r_outer = elementary(geom.axes[0], geom.signs[0] * pose[..., 0])
     r_middle = elementary(geom.axes[1], geom.signs[1] * pose[..., 1])
     r_inner = elementary(geom.axes[2], geom.signs[2] * pose[..., 2])
@@ -96,6 +102,8 @@ def reading(geom: Geometry, pose) -> np.ndarray:
     building 3x3 matrices: the simulator calls this for every IMU sample.
     """
     pose = np.asarray(pose, dtype=float)
+    if _with_errors(geom):
+        return _apply(_dcm_errors(geom, pose), geom.f_n)
     v = tuple(float(x) for x in geom.f_n)
     for k in range(3):  # outer first: f = M R_i R_m R_o f_n
         a = geom.signs[k] * pose[..., k]
@@ -116,6 +124,8 @@ def increment(geom: Geometry, pose, move) -> np.ndarray:
     """
     pose = np.asarray(pose, dtype=float)
     move = np.asarray(move, dtype=float)
+    if _with_errors(geom):
+        return increment_true(geom, pose, move)
     shape = np.broadcast_shapes(pose.shape, move.shape)
     rot, diff = [], []
     for k in range(3):
@@ -213,6 +223,8 @@ def _mount(m: np.ndarray, v, shape) -> np.ndarray:
 def jacobian(geom: Geometry, pose) -> np.ndarray:
     """∂f_b/∂θ at each pose: shape (..., 3 axes, 3 frames)."""
     pose = np.asarray(pose, dtype=float)
+    if _with_errors(geom):
+        return _jacobian_errors(geom, pose)
     r = [elementary(geom.axes[k], geom.signs[k] * pose[..., k]) for k in range(3)]
     d = [geom.signs[k] * _elementary_derivative(geom.axes[k], geom.signs[k] * pose[..., k]) for k in range(3)]
     m = geom.mounting
@@ -235,6 +247,119 @@ def _elementary_derivative(axis: int, angle) -> np.ndarray:
     else:
         rows = [[-s, c, zero], [-c, -s, zero], [zero, zero, zero]]
     return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+# --- The table's errors composed exactly (engine/model/table_errors.py, docs/model.md) -----------
+
+def _with_errors(geom: Geometry) -> bool:
+    e = geom.errors
+    return e is not None and e.kinematic
+
+
+def _apply(m: np.ndarray, v) -> np.ndarray:
+    """m (..., 3, 3) applied to v (..., 3)."""
+    return (m @ np.asarray(v, dtype=float)[..., None])[..., 0]
+
+
+def _chain_parts(geom: Geometry):
+    """(N_om, N_mi, T·f_n): the non-orthogonality rotations and the tilted specific force."""
+    e = geom.errors
+    n = []
+    for k, delta in enumerate(e.non_orthogonality_rad):
+        third = third_axis(geom.axes[k], geom.axes[k + 1])
+        if delta and third is None:
+            raise ValueError("non-orthogonality between two frames about the same axis")
+        n.append(np.eye(3) if not delta else elementary(third, delta))
+    tx, ty = e.tilt_rad
+    v = elementary(0, tx) @ elementary(1, ty) @ np.asarray(geom.f_n, dtype=float)
+    return n[0], n[1], v
+
+
+def _true_angles(geom: Geometry, pose: np.ndarray, eps=None) -> list:
+    """a_k = s_k·(θ_k + e_k(θ_k) + ε_k) per frame."""
+    e = geom.errors
+    out = []
+    for k in range(3):
+        th = pose[..., k]
+        a = th + e.angle(k, th)
+        if eps is not None:
+            a = a + eps[..., k]
+        out.append(geom.signs[k] * a)
+    return out
+
+
+def _dcm_errors(geom: Geometry, pose: np.ndarray) -> np.ndarray:
+    n_om, n_mi, _ = _chain_parts(geom)
+    a = _true_angles(geom, pose)
+    r = [elementary(geom.axes[k], a[k]) for k in range(3)]
+    e = geom.errors
+    tilt = elementary(0, e.tilt_rad[0]) @ elementary(1, e.tilt_rad[1])
+    return geom.mounting @ r[2] @ n_mi @ r[1] @ n_om @ r[0] @ tilt
+
+
+def _elementary_difference(axis: int, a, d) -> np.ndarray:
+    """R(a + d) − R(a) to full relative precision (the half-angle forms of `increment`)."""
+    sd = np.sin(0.5 * d)
+    half = a + 0.5 * d
+    dc, ds = -2.0 * np.sin(half) * sd, 2.0 * np.cos(half) * sd
+    zero = np.zeros_like(dc)
+    if axis == 0:
+        rows = [[zero, zero, zero], [zero, dc, ds], [zero, -ds, dc]]
+    elif axis == 1:
+        rows = [[dc, zero, -ds], [zero, zero, zero], [ds, zero, dc]]
+    else:
+        rows = [[dc, ds, zero], [-ds, dc, zero], [zero, zero, zero]]
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def increment_true(geom: Geometry, pose, move, eps_before=None, eps_after=None) -> np.ndarray:
+    """The exact increment of `move` at `pose` on the table `geom.errors` describes, in g: the frames'
+    true angles include their angle errors and, when given, offsets ε (rad, (..., 3), per frame) of
+    where the move started (`eps_before`) and ended (`eps_after`, default the same): the step
+    repeatability's draws. The product rule for differences of `increment`, with N and the tilt
+    between the frames: C'f − Cf = M·[ΔR_i N R_m' N R_o' + R_i N ΔR_m N R_o' + R_i N R_m N ΔR_o]·T·f_n."""
+    pose = np.asarray(pose, dtype=float)
+    move = np.asarray(move, dtype=float)
+    shape = np.broadcast_shapes(pose.shape, move.shape)
+    pose, move = np.broadcast_to(pose, shape), np.broadcast_to(move, shape)
+    e = geom.errors if geom.errors is not None else TableErrors()
+    n_om, n_mi, v = _chain_parts(Geometry(geom.axes, geom.signs, geom.mounting, geom.f_n, e))
+    r, dr = [], []
+    for k in range(3):
+        th, dk = pose[..., k], move[..., k]
+        a = th + e.angle(k, th)
+        d = dk + e.angle_difference(k, th, dk)
+        if eps_before is not None:
+            a = a + np.asarray(eps_before, dtype=float)[..., k]
+            d = d - np.asarray(eps_before, dtype=float)[..., k]
+            d = d + np.asarray(eps_after if eps_after is not None else eps_before, dtype=float)[..., k]
+        elif eps_after is not None:
+            d = d + np.asarray(eps_after, dtype=float)[..., k]
+        s = geom.signs[k]
+        r.append(elementary(geom.axes[k], s * a))
+        dr.append(_elementary_difference(geom.axes[k], s * a, s * d))
+    r1 = [r[k] + dr[k] for k in range(3)]
+    u1 = _apply(n_om @ r1[0], v)  # N R_o' T f_n
+    total = _apply(dr[2] @ n_mi @ r1[1], u1)
+    total = total + _apply(r[2] @ n_mi @ dr[1], u1)
+    total = total + _apply(r[2] @ n_mi @ r[1] @ n_om @ dr[0], v)
+    return (geom.mounting @ total[..., None])[..., 0]
+
+
+def _jacobian_errors(geom: Geometry, pose: np.ndarray) -> np.ndarray:
+    e = geom.errors
+    n_om, n_mi, v = _chain_parts(geom)
+    a = _true_angles(geom, pose)
+    r = [elementary(geom.axes[k], a[k]) for k in range(3)]
+    d = [geom.signs[k] * _elementary_derivative(geom.axes[k], a[k])
+         * (1.0 + np.asarray(e.angle_slope(k, pose[..., k])))[..., None, None] for k in range(3)]
+    m = geom.mounting
+    cols = [
+        _apply(m @ r[2] @ n_mi @ r[1] @ n_om @ d[0], v),
+        _apply(m @ r[2] @ n_mi @ d[1] @ n_om @ r[0], v),
+        _apply(m @ d[2] @ n_mi @ r[1] @ n_om @ r[0], v),
+    ]
+    return np.stack(cols, axis=-1)
 
 
 def linear_increment(geom: Geometry, pose, move) -> np.ndarray:

@@ -34,6 +34,10 @@ RANGES: dict[str, tuple[u.Dim, str, str]] = {
     "timeout": (u.TIME, "1 ms", "60 s"),
     "stale_after": (u.TIME, "1 ms", "60 s"),
     "reconnect_every": (u.TIME, "1 ms", "60 s"),
+    # the table's own errors (table.errors, table.sim.errors): small angles, the model is exact for any
+    "table_errors.angle": (u.ANGLE, "-1 deg", "1 deg"),
+    "table_errors.u": (u.ANGLE, "0 arcsec", "1 deg"),
+    "table_errors.local_g_uncertainty": (u.ACCELERATION, "0 g", "0.01 g"),
 }
 
 # integer settings -> (lowest, highest)
@@ -41,6 +45,7 @@ INTEGER_RANGES: dict[str, tuple[int, int]] = {
     "retries": (0, 10),  # each retry may wait a whole timeout: more would hold a dead link for minutes
     "baud": (50, 10_000_000),
     "tcp_port": (1, 65535),
+    "harmonic": (1, 360),  # of a frame's angle error (table.errors.angle_error)
 }
 
 

@@ -30,6 +30,8 @@ from tiltlab.engine.model.gimbal import (
 )
 from tiltlab.engine.model.noise import NoiseModel
 from tiltlab.engine.model.noise_section import from_path, read_noise
+from tiltlab.engine.model.table_errors import TableErrors
+from tiltlab.engine.model.table_errors_section import read_table_errors
 
 OUTPUTS = ("specific-force", "gravity-vector")
 
@@ -249,15 +251,25 @@ class Station:
     # the files read instead of those the station names: {"noise_from" | "imu_calibration": path}, a
     # run folder's copies (run_folder.load_run_station)
     copies: dict = field(default_factory=dict, repr=False, compare=False)
+    # `table.errors`: the table's own errors as the lab believes them (engine/model/table_errors.py);
+    # None when the station declares none
+    table_errors: TableErrors | None = None
 
     @property
     def geometry(self) -> Geometry:
+        """The chain the model computes with: the declared table errors composed in."""
         return Geometry(
             axes=tuple(AXIS_INDEX[g.axis] for g in self.gimbals),
             signs=tuple(g.sign for g in self.gimbals),
             mounting=self.mounting,
             f_n=output_vector(self.output, self.local_g),
+            errors=self.table_errors,
         )
+
+    @property
+    def ideal_geometry(self) -> Geometry:
+        """The chain without the declared errors (a simulator composes its own truth into it)."""
+        return replace(self.geometry, errors=None)
 
     def gimbal(self, name: str) -> Gimbal:
         return self.gimbals[FRAMES.index(name)]
@@ -356,6 +368,10 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
     noise_model, noise_models = read_noise(noise, file, copies.get("noise_from"))
     ref = noise.raw("from")
     resolution = imu.ranged("resolution", u.ACCELERATION, "0 g", "imu.resolution") / u.STANDARD_GRAVITY
+    table_errors = None
+    if table.has("errors"):
+        declared = read_table_errors(table.section("errors"), tuple(AXIS_INDEX[g.axis] for g in gimbals), local_g)
+        table_errors = declared if declared.declared else None
     top.done(allowed_extra=())
     return Station(
         name=name, file=file, title=title, gimbals=gimbals, mounting=mounting, output=output,
@@ -366,6 +382,7 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
         max_duration=max_duration,
         unit=unit, database=database,
         noise_from=str(from_path(str(ref), file)) if ref is not None else None, copies=copies,
+        table_errors=table_errors,
     )
 
 
