@@ -2,8 +2,9 @@
 
 Sample k is taken at t = k / rate on the clock's time grid. For each sample, in this order:
 
-1. the true input: `gimbal.reading(station.geometry, pose)` at the table's true (unquantised) pose at
-   that sample's time, from the station's chain, mounting, output convention and local g;
+1. the true input: `gimbal.reading(table.true_geometry, pose)` at the table's true (unquantised) pose at
+   that sample's time, from the station's chain, mounting, output convention and local g, with the
+   simulated table's own tilt and non-orthogonality (`table.sim.errors`, never the declared ones);
 2. the resolution dead band: per axis a play (backlash) operator of width r = `imu.resolution` on
    the noise-free input; the output stays where it was until the input leaves the band
    [y - r/2, y + r/2], then it is dragged along. While the table turns faster than
@@ -124,7 +125,8 @@ class SimImu:
         self.clock = clock
         self.seed = seed
         self.params = p = ImuSimParams.from_station(station)
-        self.geometry = station.geometry
+        # the table's truth (its tilt and non-orthogonality: table.sim.errors), not the declared errors
+        self.geometry = getattr(table, "true_geometry", station.ideal_geometry)
         self.dt = 1.0 / p.rate
         self._rate = p.rate
         self._sigma = p.density * math.sqrt(p.rate / 2.0)

@@ -18,7 +18,9 @@ from tiltlab.engine.base.frozen import frozen
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import AXES
 from tiltlab.engine.model.noise_section import KEYS as NOISE_KEYS
-from tiltlab.engine.model.station import Settings, Station
+from tiltlab.engine.model.station import AXIS_INDEX, Settings, Station
+from tiltlab.engine.model.table_errors import TableErrors
+from tiltlab.engine.model.table_errors_section import read_table_errors
 
 G = u.STANDARD_GRAVITY
 DRIFT_MODELS = ("none", "random-walk", "gauss-markov")
@@ -43,6 +45,8 @@ class TableSimParams:
     tolerance: float  # rad, in-position window
     dwell: float  # s, time inside the window before in_position is reported
     position_error: bool = False  # simulate each frame's angle-dependent error within its accuracy
+    # `table.sim.errors`: the simulated table's own errors, its truth (engine/model/table_errors.py)
+    errors: TableErrors = TableErrors()
 
     @classmethod
     def from_station(cls, station: Station) -> "TableSimParams":
@@ -64,9 +68,13 @@ class TableSimParams:
             if values[key] < 0:
                 g.add(s.error(key, "E206", f"{s.where}.{key} must not be negative"))
         position_error = g(lambda: s.boolean("position_error", False), False)
+        errors = TableErrors()
+        if s.has("errors"):
+            axes = tuple(AXIS_INDEX[gb.axis] for gb in station.gimbals)
+            errors = g(lambda: read_table_errors(s.section("errors"), axes, stated=False), errors)
         g(s.done)
         g.done()
-        return cls(position_error=position_error, **values)
+        return cls(position_error=position_error, errors=errors, **values)
 
 
 @frozen

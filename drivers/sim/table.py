@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import math
 from bisect import bisect_right
+from dataclasses import replace
 from typing import Callable
 
 import numpy as np
@@ -67,7 +68,18 @@ class _Frame:
         self.target = 0.0
         self.t_arrive = t0
         self.t_inpos = t0
+        # Step repeatability (table.sim.errors): the offset of the true angle drawn at each command
+        # from that command's time on (rad).
+        self.rep_t: list[float] = []
+        self.rep_e: list[float] = []
         self._arrays = None
+
+    def repeat_offset(self, t: np.ndarray) -> np.ndarray:
+        """The step repeatability's offset of the true angle at the sorted times t (0 before any draw)."""
+        if not self.rep_t:
+            return np.zeros(t.shape)
+        k = np.searchsorted(np.asarray(self.rep_t), t, side="right") - 1
+        return np.where(k >= 0, np.asarray(self.rep_e)[np.maximum(k, 0)], 0.0)
 
     # -- evaluation ---------------------------------------------------------------------------
 
@@ -116,6 +128,7 @@ class _Frame:
         c.osc_t, c.osc_a, c.osc_end = (x[j:] for x in (self.osc_t, self.osc_a, self.osc_end))
         c.live_from = 0
         c.mv_t, c.mv_release = self.mv_t[-1:], self.mv_release[-1:]
+        c.rep_t, c.rep_e = self.rep_t[-1:], self.rep_e[-1:]
         c._arrays = None
         return c
 
@@ -224,13 +237,33 @@ def _position_error(station: Station, seed: int, harmonics: int = 4):
 
     Encoder eccentricity and graduation errors are periodic in the angle; their low harmonics
     dominate. Amplitudes and phases are drawn from the seed, so a station's "unit" is reproducible.
+    Returns (amplitudes, phases, orders), each (3, harmonics).
     """
     rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, 0x7AB1E])))
     w = rng.uniform(0.0, 1.0, (3, harmonics))
     w /= w.sum(axis=1, keepdims=True)
     amp = w * np.array([g.accuracy for g in station.gimbals])[:, None]
     phase = rng.uniform(0.0, 2.0 * math.pi, (3, harmonics))
-    return amp, phase
+    return amp, phase, np.tile(np.arange(1.0, harmonics + 1), (3, 1))
+
+
+def _angle_error(errors) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """`table.sim.errors.angle_error` as (amplitudes, phases, orders), (3, H): S sin hθ + C cos hθ
+    = a sin(hθ + φ) with a = √(S² + C²), φ = atan2(C, S); None without any."""
+    n = max(len(hs) for hs in errors.angle_error)
+    if not n:
+        return None
+    amp, phase, order = np.zeros((3, n)), np.zeros((3, n)), np.ones((3, n))
+    for k, hs in enumerate(errors.angle_error):
+        for j, h in enumerate(hs):
+            amp[k, j], phase[k, j], order[k, j] = math.hypot(h.sin_rad, h.cos_rad), math.atan2(h.cos_rad, h.sin_rad), h.order
+    return amp, phase, order
+
+
+def _joined(a, b):
+    if a is None or b is None:
+        return a if b is None else b
+    return tuple(np.concatenate((x, y), axis=1) for x, y in zip(a, b))
 
 
 def trapezoid(t0: float, p0: float, v0: float, target: float, vmax: float, amax: float):
@@ -306,7 +339,14 @@ class SimTurntable:
         self._closed = False
         self._listeners: list[Callable[[float], None]] = []
         self.commands = 0  # trajectory changes so far (for tests and emulators)
-        self._err = _position_error(station, seed) if self.params.position_error else None
+        err = _joined(_position_error(station, seed) if self.params.position_error else None,
+                      _angle_error(self.params.errors))
+        # (amplitudes, phases) of the true angle's error terms and their orders h: each (3, H)
+        self._err, self._err_h = (None, None) if err is None else (err[:2], err[2])
+        # the step repeatability's draws (table.sim.errors), one per command, in command order
+        self._rep_sigma = self.params.errors.step_repeatability_rad
+        self._rep_rng = (np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, 0x5EED])))
+                         if any(self._rep_sigma) else None)
         self._rev = 0  # bumped by every change of state; keys the status cache
         self._cache = None
 
@@ -432,7 +472,7 @@ class SimTurntable:
         stiction latch ends there.
         """
         t = np.asarray(t, dtype=float)
-        if self._err is None and t.size and all(t[0] >= f.seg_t[-1] and t[0] >= f.quiet_after and t[0] >= f.mv_t[-1]
+        if self._err is None and self._rep_rng is None and t.size and all(t[0] >= f.seg_t[-1] and t[0] >= f.quiet_after and t[0] >= f.mv_t[-1]
                                                 for f in self._frames):
             # Every frame at rest on its final segment, no ringing, its last move's release known:
             # the values eval_many and release_many give in that case, without their per-frame arrays.
@@ -447,11 +487,12 @@ class SimTurntable:
         release = np.stack([f.release_many(t) for f in self._frames], axis=-1)
         if self._err is not None:
             # The servo puts the encoder on the trajectory; the frame's true angle is off by e(θ).
-            amp, phase = self._err
-            h = np.arange(1, amp.shape[1] + 1)
+            (amp, phase), h = self._err, self._err_h
             arg = pose[..., None] * h + phase
             rate = rate * (1.0 + (amp * h * np.cos(arg)).sum(axis=-1))
             pose = pose + (amp * np.sin(arg)).sum(axis=-1)
+        if self._rep_rng is not None:
+            pose = pose + np.stack([f.repeat_offset(t) for f in self._frames], axis=-1)
         return pose, rate, release
 
     def position_error(self, angles) -> np.ndarray:
@@ -459,9 +500,17 @@ class SimTurntable:
         angles = np.asarray(angles, dtype=float)
         if self._err is None:
             return np.zeros_like(angles)
-        amp, phase = self._err
-        h = np.arange(1, amp.shape[1] + 1)
+        (amp, phase), h = self._err, self._err_h
         return (amp * np.sin(angles[..., None] * h + phase)).sum(axis=-1)
+
+    @property
+    def true_geometry(self):
+        """The chain the simulated IMU reads through: the station's ideal chain with this table's true
+        tilt and non-orthogonality (`table.sim.errors`; its angle error and step repeatability are in
+        the true pose, `motion_at`)."""
+        e = self.params.errors
+        geom = self.station.ideal_geometry
+        return replace(geom, errors=e.geometric_only()) if e.kinematic else geom
 
     def setpoints(self) -> dict[str, float]:
         return {name: f.target for name, f in zip(FRAMES, self._frames)}
@@ -511,6 +560,11 @@ class SimTurntable:
         if refused:
             self._raise_fault(f"{what}: {refused}")
         else:
+            if self._rep_rng is not None and self._rep_sigma[i] > 0:
+                # where this move will land: the servo's repeatability, from the command on
+                f = self._frames[i]
+                f.rep_t.append(self.clock.now())
+                f.rep_e.append(float(self._rep_rng.normal(0.0, self._rep_sigma[i])))
             self._plan(i, target, vmax)
 
     def _refusal(self, g, target: float, vmax: float) -> str | None:
