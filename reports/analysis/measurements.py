@@ -39,7 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from tiltlab.engine.base.frozen import record
-from tiltlab.engine.lang.signals import AXES
+from tiltlab.engine.lang.signals import AXES, FRAMES
+from tiltlab.engine.model.budget import budget as table_budget
 from tiltlab.engine.model.criteria import (
     FRACTION,
     K_SIGMA,
@@ -113,6 +114,9 @@ class AxisResult:
     sigma_model_g: float | None = None  # σ of the estimate from the station's noise model (engine/model/noise.py)
     sigma_windows_g: float | None = None  # σ of the estimate from the windows (blocking, AR(1) floor)
     sigma_source: str = "windows"  # which of the two sigma_g is: model | windows
+    # u(e): the expected increment's standard uncertainty from the declared table errors (engine/model/
+    # budget.py); None when the station declares none
+    expected_sigma_g: float | None = None
 
 
 @record
@@ -125,6 +129,9 @@ class MeasurementResult:
     t_end: float | None = None  # after.t1 (back.t1 in the before-after-back design)
     back: WindowStats | None = None
     weights: list = field(default_factory=lambda: [-1.0, 1.0])  # of before, after (, back) in the estimate
+    # the expected increments' budget (engine/model/budget.py): {"terms_g": {kind: {axis: σ}},
+    # "second_order_g": {axis}, "combined_g": {axis}, "dominant": {axis: kind}}; None without table.errors
+    budget: dict | None = None
 
     def field(self, name: str, axes=AXES) -> dict:
         return {a: getattr(self.results[a], name) for a in axes if a in self.results}
@@ -336,10 +343,14 @@ def _batch(samples: Samples, spans, idx, starts, n: int, rate, total: int, out: 
 
 
 def judge(difference: float | None, expected: float | None, sigma: float | None,
-          criterion: Criterion = Criterion(), dof: float | None = None
+          criterion: Criterion = Criterion(), dof: float | None = None,
+          expected_sigma: float | None = None, dominant: str | None = None
           ) -> tuple[str, float | None, float | None, float | None, str]:
     """(verdict, ratio, ratio_low, ratio_high, note) of one axis of one measurement; `dof` is the
-    degrees of freedom of σ (None: known well enough, k is used as it is)."""
+    degrees of freedom of σ (None: known well enough, k is used as it is). `expected_sigma`: u(e),
+    the expected increment's uncertainty from the table's declared errors, `dominant` its largest
+    term: the bounds then use the combined uncertainty of the ratio, u(r)·|e| = √(σ² + (r·u(e))²)
+    (GUM), and an undecided step whose u(e) outweighs σ says so, naming the term."""
     if expected is None:
         return "no-data", None, None, None, "the journal gives no expected increment for this axis"
     if difference is None:
@@ -358,8 +369,14 @@ def judge(difference: float | None, expected: float | None, sigma: float | None,
         note = (note + "; " if note else "") + (
             f"σ rests on {dof:.0f} degrees of freedom (correlated noise, few blocks): k widened to {k:.2f}")
     ks = k * sigma
-    lo = (d - ks) / abs(expected)
-    hi = (d + ks) / abs(expected)
+    table_part = abs(d) * expected_sigma / abs(expected) if expected_sigma else 0.0
+    if table_part:
+        kc = k * math.sqrt(sigma * sigma + table_part * table_part)
+        lo = (d - kc) / abs(expected)
+        hi = (d + kc) / abs(expected)
+    else:
+        lo = (d - ks) / abs(expected)
+        hi = (d + ks) / abs(expected)
     f = criterion.fraction
     # engine/model/criteria.py's rule, the one `tiltlab check` applies before the run (W452)
     if ks > 0 and not decidable(expected, sigma, k, f):
@@ -372,6 +389,13 @@ def judge(difference: float | None, expected: float | None, sigma: float | None,
         verdict = "resolved"
     elif hi < criterion.fraction:
         verdict = "unresolved"
+    elif table_part > sigma:
+        verdict = "inconclusive"
+        note = (note + "; " if note else "") + (
+            f"the expected increment is too uncertain to decide: u(e) = {expected_sigma:.2g} g "
+            f"({100 * expected_sigma / abs(expected):.2g} % of it) outweighs the noise σ = {sigma:.2g} g, and the "
+            f"{k:.3g}u interval of the ratio [{lo:.3f}, {hi:.3f}] straddles {criterion.fraction:g}; dominant term: "
+            f"{dominant or 'the table'} (table.errors); a larger step or a better-known table would decide it")
     else:
         verdict = "inconclusive"
         need = k * sigma / abs(d - criterion.fraction * abs(expected)) if d != criterion.fraction * abs(expected) else math.inf
@@ -383,7 +407,8 @@ def judge(difference: float | None, expected: float | None, sigma: float | None,
 
 def axis_from_means(axis: str, measured: bool, before: float | None, after: float | None,
                     expected: float | None, sigma: float | None, criterion: Criterion = Criterion(),
-                    note: str = "", dof: float | None = None) -> AxisResult:
+                    note: str = "", dof: float | None = None, expected_sigma: float | None = None,
+                    dominant: str | None = None) -> AxisResult:
     """One axis of one measurement from its two means — the step shared by run folders and by the
     paper's tables (which give only the means)."""
     diff = after - before if before is not None and after is not None else None
@@ -391,10 +416,10 @@ def axis_from_means(axis: str, measured: bool, before: float | None, after: floa
         ratio = diff / expected if diff is not None and expected and abs(expected) >= criterion.degenerate_g else None
         return AxisResult(axis, False, before, after, diff, expected, ratio, sigma, None, None,
                           "not-measured", False, note)
-    verdict, ratio, lo, hi, why = judge(diff, expected, sigma, criterion, dof)
+    verdict, ratio, lo, hi, why = judge(diff, expected, sigma, criterion, dof, expected_sigma, dominant)
     return AxisResult(axis, True, before, after, diff, expected, ratio, sigma, lo, hi, verdict,
                       verdict == "resolved", "; ".join(x for x in (note, why) if x),
-                      student_k(criterion.k_sigma, dof) if sigma else None)
+                      student_k(criterion.k_sigma, dof) if sigma else None, expected_sigma_g=expected_sigma)
 
 
 # The cross-check of the model by the windows: a window σ (blocking) this much above the model's σ of
@@ -442,9 +467,10 @@ def design_weights(ev: dict) -> tuple[list[tuple[float, float]], list[float], st
 
 def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
                         criterion: Criterion = Criterion(), noise_models: dict | None = None,
-                        stats: list[WindowStats] | None = None) -> MeasurementResult:
+                        stats: list[WindowStats] | None = None, budget: dict | None = None) -> MeasurementResult:
     """One measurement event; `stats`: its windows' WindowStats when already computed (`analyse`
-    computes those of all measurements in one `window_stats_many`)."""
+    computes those of all measurements in one `window_stats_many`); `budget`: its expected
+    increments' budget (`budgets`), None without declared table errors."""
     spans, weights, design = design_weights(ev)
     planned = PlannedMeasurement.from_journal(ev)
     if planned.design != design:
@@ -497,13 +523,16 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
         kind = planned.history.get(axis)
         if measured and kind in HISTORY_NOTES:
             note = (note + "; " if note else "") + HISTORY_NOTES[kind]
-        r = axis_from_means(axis, measured, before, means[1], _f(expected.get(axis)), sigma, criterion, note, dof)
+        u_e = budget["combined_g"][axis] if budget else None
+        r = axis_from_means(axis, measured, before, means[1], _f(expected.get(axis)), sigma, criterion, note, dof,
+                            u_e, budget["dominant"][axis] if budget else None)
+        r.expected_sigma_g = u_e
         r.before_g = means[0]
         r.back_g = means[2] if wc is not None else None
         r.sigma_model_g, r.sigma_windows_g, r.sigma_source = s_model, s_win, source
         results[axis] = r
     return MeasurementResult(planned=planned, before=wb, after=wa, results=results, t_start=spans[0][0],
-                             t_end=spans[-1][1], back=wc, weights=weights)
+                             t_end=spans[-1][1], back=wc, weights=weights, budget=budget)
 
 
 def _f(v) -> float | None:
@@ -776,7 +805,9 @@ def short_statement(axis: str, r: dict) -> str | None:
 
 def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion: Criterion = Criterion(),
             station_rate: float | None = None, true_resolution_g: float | None = None,
-            noise_models: dict | None = None) -> Analysis:
+            noise_models: dict | None = None, geometry=None) -> Analysis:
+    """`geometry`: the station's chain with its declared table errors (Station.geometry), for the
+    expected increments' budget; None, or a chain without declared errors: no budget."""
     if not isinstance(run, Run):
         run = read_run(run)
     if samples is None:
@@ -794,6 +825,7 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
         except (KeyError, TypeError, ValueError):
             break
     flat = window_stats_many(samples, [sp for s in spans for sp in s], rate)
+    rows = budgets(geometry, events[:len(spans)])
     ms = []
     at = 0
     for i, ev in enumerate(events):
@@ -802,7 +834,8 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
                 stats, at = flat[at : at + len(spans[i])], at + len(spans[i])
             else:
                 stats = None
-            ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models, stats))
+            ms.append(analyse_measurement(ev, samples, rate, criterion, noise_models, stats,
+                                          rows[i] if i < len(rows) else None))
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"journal measurement {ev.get('id')!r}: malformed ({e})") from None
     groups = group_repeats(ms)
@@ -817,6 +850,30 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
     return Analysis(ms, groups, resolution, criterion, incomplete=incomplete, sampled=sampled,
                     notes=list(samples.notes) + list(run.notes), sample_rate=rate, n_samples=len(samples),
                     samples_source=samples.source, noise=analyse_windows(samples, run.windows, rate))
+
+
+def budgets(geometry, events: list[dict]) -> list[dict | None]:
+    """Per measurement event, its expected increments' budget as result.json gives it
+    (engine/model/budget.py), all in one evaluation of the model; Nones without declared errors."""
+    if geometry is None or geometry.errors is None or not geometry.errors.declared or not events:
+        return [None] * len(events)
+    def rad(ev, key):
+        src = ev.get(key) or {}
+        return [math.radians(float(src.get(f, 0.0))) for f in FRAMES]
+    scale = []
+    for ev in events:  # the reference's share of one draw of the start pose (budget.budget)
+        w = design_weights(ev)[1]
+        scale.append(math.hypot(w[0], w[2]) if len(w) > 2 else 1.0)
+    b = table_budget(geometry, np.array([rad(ev, "pose_deg") for ev in events]),
+                     np.array([rad(ev, "move_deg") for ev in events]), np.array(scale))
+    out = []
+    for i in range(len(events)):
+        def per_axis(arr):
+            return {a: float(arr[i, j]) for j, a in enumerate(AXES)}
+        out.append({"terms_g": {k: per_axis(v) for k, v in b.terms_g.items()},
+                    "second_order_g": per_axis(b.second_order_g), "combined_g": per_axis(b.combined_g),
+                    "dominant": {a: b.dominant(i, j) for j, a in enumerate(AXES)}})
+    return out
 
 
 def _incomplete_windows(run: Run) -> list[dict]:

@@ -128,6 +128,8 @@ def measurement_record(m: MeasurementResult) -> dict:
         "after_g": {a: _num(res[a].after_g) for a in AXES},
         "difference_g": {a: _num(res[a].difference_g) for a in AXES},
         "expected_g": {a: _num(res[a].expected_g) for a in AXES},
+        "expected_sigma_g": {a: _num(res[a].expected_sigma_g) for a in AXES},
+        "budget": m.budget,
         "ratio": {a: _num(res[a].ratio) for a in AXES},
         "sigma_g": {a: _num(res[a].sigma_g) for a in AXES},
         "sigma_model_g": {a: _num(res[a].sigma_model_g) for a in AXES},

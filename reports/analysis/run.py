@@ -21,7 +21,8 @@ def analyse_run(run_dir, *, criterion=None, cache: bool = True):
     if station is not None and run_is_simulated(run, station) and station.imu_resolution > 0:
         true_res = station.imu_resolution
     an = analyse(run, samples, criterion=criterion or Criterion(), station_rate=rate, true_resolution_g=true_res,
-                 noise_models=station.noise_models if station is not None else None)
+                 noise_models=station.noise_models if station is not None else None,
+                 geometry=station.geometry if station is not None else None)
     return run, samples, an, station
 
 

@@ -11,7 +11,7 @@ import html as _html
 
 from tiltlab.reports.analysis.axis_line import axis_lines
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
-from tiltlab.reports.render import criterion_text
+from tiltlab.reports.render import budget_table, criterion_text
 from tiltlab.reports.render.calibration_section import html_section
 from tiltlab.reports.render.markdown import (
     _sentence,
@@ -177,6 +177,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
                          f"<td>{_e(m['expected_g'][a])}</td><td>{'—' if ratio is None else f'{ratio:.3f}'}</td>"
                          f"<td>{'—' if sig is None else f'{sig:.2e}'}</td><td>{_verdict(m['verdict'][a])}</td></tr>")
         p.append("</table>")
+        p += budget_table.html_parts(result)
     notes = [(m["id"], a, n) for m in result["measurements"] for a, n in m["notes"].items()]
     if notes:
         p.append(f"<details><summary>Notes on {len(notes)} measured axis reading(s)</summary><ul>"

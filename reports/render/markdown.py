@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
-from tiltlab.reports.render import criterion_text
+from tiltlab.reports.render import budget_table, criterion_text
 from tiltlab.reports.render.calibration_section import markdown_section
 from tiltlab.reports.render.tables import layout_from_result
 
@@ -174,6 +174,7 @@ def render(result: dict) -> str:
                 f"| {m['id']} | {m['step']} | {m['repeat']} | {a} | {_m(m['before_g'][a])} | {_m(m['after_g'][a])} | "
                 f"{_e(m['difference_g'][a])} | {_e(m['expected_g'][a])} | {'—' if ratio is None else f'{ratio:.3f}'} | "
                 f"{_sig(m['sigma_g'][a])} | {m['verdict'][a]} |")
+    out += budget_table.markdown_lines(result)
     if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
         out += ["", "## Repeats", "", "| step | axis | n | expected | mean difference | spread (1σ) | ratio (lowest to highest) | verdict |",
                 "|---|---|---|---|---|---|---|---|"]
