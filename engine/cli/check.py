@@ -93,6 +93,9 @@ def render_text(result) -> str:
         for a in ("x", "y", "z"):
             status = STATUS_MARK[m.status[a]] if a in m.status else "(not measured)"
             lines.append(f"  {a:<4}  {p.expected_g[a]:+.6e} g   {m.linear_g[a]:+.6e} g   {status}")
+        if getattr(m, "expected_sigma_g", None):  # the table's declared errors (table_budget_check.py)
+            lines.append("  budget u(e) " + "   ".join(f"{a} {u:.3g} g ({m.budget_dominant.get(a) or '—'})"
+                                                   for a, u in m.expected_sigma_g.items()))
     if plans:
         # start-up: the calibration's fit (numpy) only for a procedure that calibrates (test_import_floor.py)
         from tiltlab.engine.core.check.calibrate_check import render_plans

@@ -14,6 +14,7 @@ SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "lang/statement_parse
                                          "model/station.py", "model/noise_section.py", "lang/calibrate_block.py",
                                          "core/check/calibrate_check.py", "model/calibration_positions.py")]
 SOURCES.append(REPO / "drivers" / "calibrated_imu.py")
+SOURCES += [REPO / "engine" / f for f in ("model/table_errors_section.py", "core/check/table_budget_check.py")]
 
 
 def test_every_yaml_example_of_the_language_reference_parses():

@@ -28,7 +28,7 @@ import numpy as np
 
 from tiltlab.engine.base import gcpause
 from tiltlab.engine.base.frozen import record
-from tiltlab.engine.core.check import hints
+from tiltlab.engine.core.check import hints, table_budget_check
 from tiltlab.engine.core.interpreter import (
     Interpreter,
     MeasureSpec,
@@ -77,6 +77,10 @@ class Measurement:
     dead_s: float = 0.0  # dead time between the before and after windows (move and settle)
     back_dead_s: float = 0.0  # between the after and back windows (the excursion back and settle)
     sigma_axes_g: dict[str, float] = field(default_factory=dict)  # per measured axis, from its noise model
+    # per measured axis, u(e) from the station's declared table errors and its dominant term (the budget,
+    # engine/core/check/table_budget_check.py); empty without table.errors
+    expected_sigma_g: dict[str, float] = field(default_factory=dict)
+    budget_dominant: dict[str, str] = field(default_factory=dict)
 
     @property
     def pose_rad(self) -> list[float]:
@@ -105,6 +109,8 @@ class Measurement:
             "history": dict(p.history), "design": p.design,
             "approach_deg": dict(p.approach_deg),
             "back_dead_s": self.back_dead_s,
+            **({"expected_sigma_g": dict(self.expected_sigma_g), "budget_dominant": dict(self.budget_dominant)}
+               if self.expected_sigma_g else {}),
         }
 
 
@@ -721,6 +727,7 @@ class _Checker:
             sigma_g=max(sig.values(), default=0.0), dwell_s=spec.dwell, settle_s=spec.settle, t_s=t_s,
             dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
         )
+        table_budget_check.predict(self, m)
         self.measurements.append(m)
         self.judge(s, m, floor)
         return nothing()
@@ -807,6 +814,7 @@ class _Checker:
                          f"is not below {share:.0%} of |Δf| (σ from the station's noise model: {model.describe()}; "
                          f"T = {m.dwell_s:g} s, dead time {m.dead_s:.3g} s); the report would call "
                          f"{'them' if len(weak) > 1 else 'it'} below-noise", fix)
+        table_budget_check.warn(self, s, m, where)
         self.history_warning(s, m, where)
         self.paper_range(s, m)
 
