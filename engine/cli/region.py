@@ -214,6 +214,10 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
                         "pose_inside": bool(region.contains(intervals, pose[model.FRAME_INDEX[frame]])),
                         "increments_at_pose_g": dict(zip(model.AXES, map(float, model.increment(geom, pose, mv)))),
                         "paper": _paper_comparison(geom, station, pose, move, axes, bound, frame)})
+        if station.table_errors is not None:  # the table's declared errors: the range kept at 3σ (docs/model.md)
+            confident = region.confident_intervals(geom, pose, mv, axes, bound, frame)
+            results[-1]["confident_intervals_rad"] = _pairs(confident)
+            results[-1]["confident_intervals_deg"] = _pairs_deg(confident)
     plot_info = None
     if plot_path is not None:
         rmap = region.region_map(geom, pose, mv, axes, bound, mf, grid)
@@ -233,6 +237,8 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         print(f"\n{r['frame']} (others held):")
         print(f"  exact          deg: {_fmt_intervals(iv)}")
         print(f"                 rad: {_fmt_intervals(iv, 'rad')}")
+        if "confident_intervals_rad" in r:
+            print(f"  at 3σ (table)  deg: {_fmt_intervals(_tuples(r['confident_intervals_rad']))}")
         if r["travel_rad"] is not None:
             lo, hi = r["travel_rad"]
             print(f"  within travel  deg: {_fmt_intervals(_tuples(r['reachable_rad']))}"

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tiltlab.engine.model import gimbal as model
+from tiltlab.engine.model.budget import budget
 from tiltlab.engine.model.gimbal import Geometry
 
 TWO_PI = 2.0 * math.pi
@@ -70,6 +71,39 @@ def effective_intervals(geom: Geometry, pose, move, axes, bound_g: float, frame)
         return np.all(np.abs(f(np.atleast_1d(t))[:, ax]) <= bound, axis=1)
 
     return assemble(edges, feasible)
+
+
+def confident_intervals(geom: Geometry, pose, move, axes, bound_g: float, frame,
+                        k: float = 3.0) -> list[tuple[float, float]]:
+    """`effective_intervals` with the table's declared errors (geom.errors): where every
+    |Δf_a| + k·u_a <= bound_g, u_a the expected increment's standard uncertainty at that angle
+    (engine/model/budget.py), so that the increment stays under the bound with the confidence of k
+    (one-sided). Without declared errors it is `effective_intervals` itself."""
+    if geom.errors is None or not geom.errors.declared:
+        return effective_intervals(geom, pose, move, axes, bound_g, frame)
+    if not bound_g > 0:
+        raise ValueError("the bound must be positive")
+    kf = model.frame_index(frame)
+    ax = _axes(axes)
+    p, mv = model.as_pose(pose), model.as_move(move)
+    bound = float(bound_g)
+
+    def worst(t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        poses = np.empty(t.shape + (3,))
+        poses[...] = p
+        poses[..., kf] = t
+        b = budget(geom, poses, np.broadcast_to(mv, poses.shape))
+        return np.abs(b.expected_g[:, ax]) + k * b.combined_g[:, ax]
+
+    def h(t):
+        return worst(t) - bound
+
+    columns = model.periodic_roots(h, -math.pi, model.constant_tolerance(geom, mv))
+    edges = np.sort(np.concatenate(columns)) if columns else np.empty(0)
+    if edges.size > 1:
+        edges = edges[np.concatenate([[True], np.diff(edges) > 1e-11])]
+    return assemble(edges, lambda t: np.all(worst(t) <= bound, axis=1))
 
 
 def assemble(edges: np.ndarray, feasible) -> list[tuple[float, float]]:

@@ -214,3 +214,13 @@ def test_the_plot_draws_only_the_axes_asked_for_and_the_travel_limits(tmp_path):
     svg = path.read_text(encoding="utf-8")
     assert "f_y|" in svg and "f_x|" not in svg and "f_z|" not in svg
     assert "travel of middle" in svg
+
+
+def test_a_station_with_declared_table_errors_also_gives_the_range_at_three_sigma():
+    errors = str(Path(__file__).parents[1] / "data" / "stations" / "table-errors.yaml")
+    args = ("--move", "inner=2arcsec", "--axis", "x", "--over", "inner", "--bound", "5ug", "--format", "json")
+    frame = json.loads(run("--station", errors, *args).output)["frames"][0]
+    sure, exact = frame["confident_intervals_rad"], frame["intervals_rad"]
+    assert len(sure) == len(exact) == 2 and all(e[0] < s[0] < s[1] < e[1] for s, e in zip(sure, exact))
+    assert "confident_intervals_rad" not in json.loads(run("--station", PAPER, *args).output)["frames"][0]
+    assert "at 3σ (table)  deg:" in run("--station", errors, *args[:-2]).output

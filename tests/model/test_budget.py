@@ -84,3 +84,21 @@ def test_the_reference_of_a_before_after_back_estimate_holds_two_draws():
     both = budget(g, pose, move, reference_scale=[math.hypot(0.5, 0.5)]).combined_g[0, 0]
     assert one == pytest.approx(math.sqrt(2) * 0.3 * AS, rel=1e-6)  # g·Δθ per rad on x: two draws
     assert both == pytest.approx(math.sqrt(1.5) * 0.3 * AS, rel=1e-6)  # the landing's and half of two
+
+
+def test_the_range_with_the_tables_errors_keeps_the_bound_at_three_sigma():
+    from tiltlab.engine.model import region
+
+    g = model.Geometry(GEOM.axes, GEOM.signs, GEOM.mounting, GEOM.f_n, DECLARED)
+    move, bound = np.array([0.0, 0.0, 2 * AS]), 5e-6
+    plain = region.effective_intervals(g, np.zeros(3), move, "x", bound, "inner")
+    sure = region.confident_intervals(g, np.zeros(3), move, "x", bound, "inner")
+    assert len(sure) == len(plain) == 2
+    for (lo, hi), (plo, phi) in zip(sure, plain):
+        assert plo < lo < hi < phi  # narrower, inside
+        for edge in (lo, hi):
+            b = budget(g, [0.0, 0.0, edge], move)
+            assert abs(b.expected_g[0, 0]) + 3 * b.combined_g[0, 0] == pytest.approx(bound, rel=1e-9)
+    # nothing declared: the exact range itself
+    assert region.confident_intervals(GEOM, np.zeros(3), move, "x", bound, "inner") == \
+        region.effective_intervals(GEOM, np.zeros(3), move, "x", bound, "inner")
