@@ -1,4 +1,4 @@
-"""The dry run's budget of the table's declared errors and W462 (engine/core/check/table_budget_check.py)."""
+"""The dry run's budget of the table's declared errors and W465 (engine/core/check/table_budget_check.py)."""
 
 import math
 
@@ -38,12 +38,12 @@ def test_the_check_predicts_the_budget_the_report_gives():
 
 def test_w462_when_the_tables_terms_dominate_the_noise():
     steps = "  - measure: step inner by 2 arcsec\n    axes: [x]\n"
-    told = [d for d in run(steps, repeatability(0.4)).diagnostics if d.code == "W462"]
+    told = [d for d in run(steps, repeatability(0.4)).diagnostics if d.code == "W465"]
     assert len(told) == 1
     assert "dominant term step_repeatability" in told[0].message and "5× its step repeatability" in told[0].message
     assert "ten times the step repeatability" in told[0].hint
     # the same step on a table ten times better: the noise dominates, no warning
-    assert "W462" not in [d.code for d in run(steps, repeatability(0.01)).diagnostics]
+    assert "W465" not in [d.code for d in run(steps, repeatability(0.01)).diagnostics]
 
 
 def test_no_budget_and_no_w462_without_declared_errors():
@@ -51,5 +51,5 @@ def test_no_budget_and_no_w462_without_declared_errors():
     del data["table"]["errors"]
     st = parse_station(yaml.safe_dump(data, sort_keys=False), STATION)
     res = run("  - measure: step inner by 2 arcsec\n    axes: [x]\n", st)
-    assert "W462" not in [d.code for d in res.diagnostics]
+    assert "W465" not in [d.code for d in res.diagnostics]
     assert res.measurements[0].expected_sigma_g == {} and "expected_sigma_g" not in res.measurements[0].to_json()

@@ -1,11 +1,11 @@
-"""The dry run's budget of the table's errors (W462): for each measurement on a station that declares
+"""The dry run's budget of the table's errors (W465): for each measurement on a station that declares
 `table.errors`, the expected increment's standard uncertainty u(e) per measured axis (engine/model/
 budget.py, the numbers the report will give), and a warning when the table's terms dominate the noise.
 
-W462 is given for a measured axis when u(e) is above the noise σ of the estimate (the table, not the
+W465 is given for a measured axis when u(e) is above the noise σ of the estimate (the table, not the
 sensor, then sets how well the step is known: below ten times the step repeatability a step's increment
 is uncertain by more than 14 % of itself), or when k·u(e) reaches half of |e| (the report's verdict
-could not call the step resolved even for a perfect sensor). docs/checking.md, W462.
+could not call the step resolved even for a perfect sensor). docs/checking.md, W465.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def predict(checker, m) -> None:
 
 
 def warn(checker, s, m, where: str) -> None:
-    """W462 for the measured axes whose expected increment the table's errors make too uncertain."""
+    """W465 for the measured axes whose expected increment the table's errors make too uncertain."""
     if not m.expected_sigma_g:
         return
     k = checker.k_sigma
@@ -49,7 +49,7 @@ def warn(checker, s, m, where: str) -> None:
         sigma = m.sigma_axes_g.get(a, m.sigma_g)
         if u > sigma or k * u >= share * e:
             weak.append((a, u, e, sigma))
-    if not weak or checker.again(s.loc, "warning", "W462"):
+    if not weak or checker.again(s.loc, "warning", "W465"):
         return
     parts = "; ".join(f"{a}: u(e) = {u:.2e} g ({100 * u / e:.2g} % of |e| = {e:.2e} g) against the noise σ = "
                       f"{sigma:.2e} g, dominant term {m.budget_dominant.get(a) or 'the table'}"
@@ -58,7 +58,7 @@ def warn(checker, s, m, where: str) -> None:
     steps = [(f, abs(math.radians(m.planned.move_deg.get(f, 0.0))), rep[i]) for i, f in enumerate(FRAMES)]
     small = [f"the {f} step of {d / ARCSEC:.3g}″ is {d / r:.3g}× its step repeatability {r / ARCSEC:.3g}″"
              for f, d, r in steps if d and r and d < 10 * r]
-    checker.add(s.loc, "warning", "W462",
+    checker.add(s.loc, "warning", "W465",
                 f"{where}: the table's declared errors dominate the expected increment's uncertainty: {parts}"
                 + (f" ({', '.join(small)}, below ten times)" if small else ""),
                 "a larger step (at least ten times the step repeatability), a pose where the dominant term "
