@@ -16,6 +16,7 @@ SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "lang/statement_parse
                                          "core/check/rate_check.py",
                                          "lang/spec.py", "lang/pose_target.py", "model/pose_target.py")]
 SOURCES.append(REPO / "drivers" / "calibrated_imu.py")
+SOURCES += [REPO / "engine" / f for f in ("model/table_errors_section.py", "core/check/table_budget_check.py")]
 
 
 def test_every_yaml_example_of_the_language_reference_parses():
