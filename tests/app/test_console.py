@@ -28,7 +28,9 @@ from tiltlab.engine.app.console_server import (
 STEPS = ("  - start imu\n"
          "  - move middle to 45 deg\n"
          "  - measure: step middle by $step\n    axes: [y]\n    dwell: 2 s\n"
-         "  - wait 20 s\n"  # 4 s at --pace 5: the page is read and paused within it, ends it paused
+         # 20 s at --pace 5: the page is read and paused within it (with room for a loaded machine's
+         # slow browser), and it ends paused
+         "  - wait 100 s\n"
          "  - wait 40 s\n"  # aborted from the page, never waited out
          "  - home\n")
 PARAMS = "{step: 20 arcsec, dwell: 2 s, settle: 1 s, bound: 100 ug}"
@@ -330,9 +332,10 @@ def test_a_page_other_machines_can_reach_is_warned_about_on_stderr(tmp_path):
         assert "reachable from other machines" not in served(spec).stderr
 
 
+# each window lasts 5 s at --pace 4: long enough for the page to be polled in it on a loaded machine
 MEASURE_STEPS = ("  - start imu\n"
                  "  - move middle to 45 deg\n"
-                 "  - measure: step middle by $step\n    axes: [y]\n    dwell: 8 s\n    repeat: 2\n"
+                 "  - measure: step middle by $step\n    axes: [y]\n    dwell: 20 s\n    repeat: 2\n"
                  "    design: before-after-back\n    label: rung 68 ug\n"
                  "  - home\n")
 
