@@ -10,7 +10,10 @@ all. Per axis, over every such group g of n_g ≥ 2 repeats,
 
     X = Σ_g Σ_i (d_gi − d̄_g)² / σ_gi²   (d̄_g weighted by 1/σ_gi²),   ν = Σ_g (n_g − 1),
 
-with σ_gi the σ each measurement was judged with. Null differences join them: where a measurement's
+with σ_gi the σ each measurement was judged with, and, on a table that declares its step
+repeatability (`table.errors`), that term of the measurement's budget added in quadrature: each
+repeat's true increment differs by it, so the scatter holds it besides the noise (the budget's other
+terms are the same for every repeat of one pose and leave the scatter alone). Null differences join them: where a measurement's
 before window follows the previous one's after window at the same commanded pose, with no move, no
 approach and no longer gap than that measurement's dead time between them, the two windows differ by
 noise alone, at this dwell, drift included, in time the procedure spends anyway; each adds
@@ -57,10 +60,18 @@ class ScatterCheck:
                 f"the model's, with a Student-t factor for {self.dof} degrees of freedom")
 
 
+def repeatability_g(m, axis: str) -> float:
+    """The measurement's step-repeatability term of its budget on `axis` (0 without one): the part of
+    its expected increment that differs from repeat to repeat."""
+    terms = (getattr(m, "budget", None) or {}).get("terms_g") or {}
+    return float((terms.get("step_repeatability") or {}).get(axis) or 0.0)
+
+
 def first_step_groups(measurements, axis: str) -> list[list]:
     """The repeat groups (consecutive repeats of one measure, as `group_repeats` forms them) of the
     AxisResults of `axis` where the axis is measured in every repeat, every repeat is a first step,
-    and each has a difference and a σ; groups of one are left out (they hold no scatter)."""
+    and each has a difference and a σ; groups of one are left out (they hold no scatter). Each entry
+    is (AxisResult, the σ of its difference's scatter: σ and the step repeatability in quadrature)."""
     groups, cur, key = [], [], None
     for m in measurements:
         p = m.planned
@@ -77,7 +88,7 @@ def first_step_groups(measurements, axis: str) -> list[list]:
         rs = [m.results.get(axis) for m in g]
         if (len(g) >= 2 and all(axis in m.planned.axes and m.planned.history.get(axis) == "first-step" for m in g)
                 and all(r is not None and r.difference_g is not None and r.sigma_g for r in rs)):
-            out.append(rs)
+            out.append([(r, math.hypot(r.sigma_g, repeatability_g(m, axis))) for m, r in zip(g, rs)])
     return out
 
 
@@ -129,11 +140,11 @@ def scatter_check(measurements, axis: str, ramp=None) -> ScatterCheck:
     x = sum((d / sigma) ** 2 for d, sigma in nulls)
     for g in groups:
         # the inverse-variance weighted mean: then X is χ²_{n−1} per group also where σ differs in it
-        w = [1.0 / r.sigma_g ** 2 for r in g]
-        mean = sum(wi * r.difference_g for wi, r in zip(w, g)) / sum(w)
-        x += sum(((r.difference_g - mean) / r.sigma_g) ** 2 for r in g)
+        w = [1.0 / sd ** 2 for _, sd in g]
+        mean = sum(wi * r.difference_g for wi, (r, _) in zip(w, g)) / sum(w)
+        x += sum(((r.difference_g - mean) / sd) ** 2 for r, sd in g)
     p = float(chi2.sf(x, dof))
     return ScatterCheck(axis, dof, len(groups), x, p, math.sqrt(x / dof), p < REJECT_P, len(nulls))
 
 
-__all__ = ["REJECT_P", "SAME_DWELL", "ScatterCheck", "first_step_groups", "null_pairs", "scatter_check"]
+__all__ = ["REJECT_P", "SAME_DWELL", "ScatterCheck", "first_step_groups", "null_pairs", "repeatability_g", "scatter_check"]
