@@ -8,8 +8,8 @@ there). Each case runs the staircase of 0.5, 0.8, 1.25 and 2 r with five first-s
 20 s dwells. Prints per case how many steps of 0.8 r or less were called resolved (must be 0), in how
 many seeds the bracket contains r (must be >= 19 of 20 wherever a bracket forms; a seed without one is
 counted apart), how many brackets exclude r (must be 0), the RMS of (observed − true)/sigma (must be
-<= 1.5), how often the repeats' scatter rejected sigma (reports/analysis/repeat_sigma.py) and the ramp
-was found (reports/analysis/ramp.py), and which of W462/W463 the dry run gives the case. Then the undithered quantised output (tests/data/stations/
+<= 1.5), how often the repeats' scatter rejected sigma (reports/analysis/sigma/repeats.py) and the ramp
+was found (reports/analysis/sigma/ramp.py), and which of W462/W463 the dry run gives the case. Then the undithered quantised output (tests/data/stations/
 quantised.yaml: LSB 5 ug, 1 ug of noise per sample, r = 7 ug): one seed per starting pose, the poses
 spread over one LSB; no bracket may exclude r. Between them, σ tested by null differences alone
 (truth-null-pairs.yaml). The truth is the noise-free twin run (testing/truth.py).
@@ -86,7 +86,7 @@ def main() -> int:
 
 def null_differences(n: int) -> bool:
     """truth-null-pairs.yaml: repeats without `approach`, so σ is tested by null differences alone
-    (19, reports/analysis/repeat_sigma.py). Its repeats are continuations on the dead band, which really
+    (19, reports/analysis/sigma/repeats.py). Its repeats are continuations on the dead band, which really
     pass small steps: only σ's truth is asked of it (RMS of z <= 1.5)."""
     ok = True
     for station in ("drift-gm-white", "drift-rw-white", "thermal-white", "drift-gm"):

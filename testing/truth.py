@@ -72,8 +72,8 @@ class SeedResult:
     z: list[float]  # (observed − true)/σ per measurement and measured axis
     statement: str = ""
     z_windows: list[float] = field(default_factory=list)  # the same with the windows' σ alone
-    sigma_rejected: bool = False  # the repeats' scatter rejected σ (reports/analysis/repeat_sigma.py)
-    ramp_found: bool = False  # a linear drift of the run was found (reports/analysis/ramp.py)
+    sigma_rejected: bool = False  # the repeats' scatter rejected σ (reports/analysis/sigma/repeats.py)
+    ramp_found: bool = False  # a linear drift of the run was found (reports/analysis/sigma/ramp.py)
 
 
 @dataclass

@@ -19,8 +19,8 @@ from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import AXES
 from tiltlab.engine.model.noise_section import KEYS as NOISE_KEYS
 from tiltlab.engine.model.station import AXIS_INDEX, Settings, Station
-from tiltlab.engine.model.table_errors import TableErrors
-from tiltlab.engine.model.table_errors_section import read_table_errors
+from tiltlab.engine.model.table_errors.model import TableErrors
+from tiltlab.engine.model.table_errors.section import read_table_errors
 
 G = u.STANDARD_GRAVITY
 DRIFT_MODELS = ("none", "random-walk", "gauss-markov")
@@ -45,7 +45,7 @@ class TableSimParams:
     tolerance: float  # rad, in-position window
     dwell: float  # s, time inside the window before in_position is reported
     position_error: bool = False  # simulate each frame's angle-dependent error within its accuracy
-    # `table.sim.errors`: the simulated table's own errors, its truth (engine/model/table_errors.py)
+    # `table.sim.errors`: the simulated table's own errors, its truth (engine/model/table_errors/model.py)
     errors: TableErrors = TableErrors()
 
     @classmethod

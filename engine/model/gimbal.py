@@ -17,7 +17,7 @@ import numpy as np
 
 from tiltlab.engine.base.frozen import frozen
 from tiltlab.engine.lang.signals import AXES, FRAMES
-from tiltlab.engine.model.table_errors import TableErrors, third_axis
+from tiltlab.engine.model.table_errors.model import TableErrors, third_axis
 
 FRAME_INDEX = {name: i for i, name in enumerate(FRAMES)}
 AXIS_INDEX = {name: i for i, name in enumerate(AXES)}
@@ -30,7 +30,7 @@ class Geometry:
     `axes[k]` is the body-axis index (0=x, 1=y, 2=z) frame k turns about, `signs[k]` its sense (+1/-1),
     `mounting` the 3x3 matrix taking inner-frame coordinates to IMU body coordinates, `f_n` the
     specific force (or gravity vector) in the navigation frame, in g. `errors`: the table's own errors
-    (engine/model/table_errors.py) the kinematics compose exactly; None, or a record without kinematic
+    (engine/model/table_errors/model.py) the kinematics compose exactly; None, or a record without kinematic
     terms, is the ideal chain.
     """
 
@@ -249,7 +249,7 @@ def _elementary_derivative(axis: int, angle) -> np.ndarray:
     return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-# --- The table's errors composed exactly (engine/model/table_errors.py, docs/model.md) -----------
+# --- The table's errors composed exactly (engine/model/table_errors/model.py, docs/model.md) -----------
 
 def _with_errors(geom: Geometry) -> bool:
     e = geom.errors

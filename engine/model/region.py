@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tiltlab.engine.model import gimbal as model
-from tiltlab.engine.model.budget import budget
+from tiltlab.engine.model.table_errors.budget import budget
 from tiltlab.engine.model.gimbal import Geometry
 
 TWO_PI = 2.0 * math.pi
@@ -77,7 +77,7 @@ def confident_intervals(geom: Geometry, pose, move, axes, bound_g: float, frame,
                         k: float = 3.0) -> list[tuple[float, float]]:
     """`effective_intervals` with the table's declared errors (geom.errors): where every
     |Δf_a| + k·u_a <= bound_g, u_a the expected increment's standard uncertainty at that angle
-    (engine/model/budget.py), so that the increment stays under the bound with the confidence of k
+    (engine/model/table_errors/budget.py), so that the increment stays under the bound with the confidence of k
     (one-sided). Without declared errors it is `effective_intervals` itself."""
     if geom.errors is None or not geom.errors.declared:
         return effective_intervals(geom, pose, move, axes, bound_g, frame)

@@ -30,8 +30,8 @@ from tiltlab.engine.model.gimbal import (
 )
 from tiltlab.engine.model.noise import NoiseModel
 from tiltlab.engine.model.noise_section import from_path, read_noise
-from tiltlab.engine.model.table_errors import TableErrors
-from tiltlab.engine.model.table_errors_section import read_table_errors
+from tiltlab.engine.model.table_errors.model import TableErrors
+from tiltlab.engine.model.table_errors.section import read_table_errors
 
 OUTPUTS = ("specific-force", "gravity-vector")
 
@@ -251,7 +251,7 @@ class Station:
     # the files read instead of those the station names: {"noise_from" | "imu_calibration": path}, a
     # run folder's copies (run_folder.load_run_station)
     copies: dict = field(default_factory=dict, repr=False, compare=False)
-    # `table.errors`: the table's own errors as the lab believes them (engine/model/table_errors.py);
+    # `table.errors`: the table's own errors as the lab believes them (engine/model/table_errors/model.py);
     # None when the station declares none
     table_errors: TableErrors | None = None
 

@@ -40,7 +40,7 @@ import numpy as np
 
 from tiltlab.engine.base.frozen import record
 from tiltlab.engine.lang.signals import AXES, FRAMES
-from tiltlab.engine.model.budget import budget as table_budget
+from tiltlab.engine.model.table_errors.budget import budget as table_budget
 from tiltlab.engine.model.criteria import (
     FRACTION,
     K_SIGMA,
@@ -58,9 +58,9 @@ from tiltlab.engine.record.measurement import PlannedMeasurement
 from tiltlab.reports.analysis import timeindex, window_blocks
 from tiltlab.reports.analysis.allan import analyse_windows
 from tiltlab.reports.analysis.journal import Run, read_run
-from tiltlab.reports.analysis.quantised import quant_check
-from tiltlab.reports.analysis.ramp import ramp_check
-from tiltlab.reports.analysis.repeat_sigma import scatter_check
+from tiltlab.reports.analysis.sigma.quantised import quant_check
+from tiltlab.reports.analysis.sigma.ramp import ramp_check
+from tiltlab.reports.analysis.sigma.repeats import scatter_check
 from tiltlab.reports.analysis.resident import release_rows
 from tiltlab.reports.analysis.samples import Samples, load_samples
 from tiltlab.reports.analysis.stats import exponential_smoothing, window_sems
@@ -132,7 +132,7 @@ class MeasurementResult:
     t_end: float | None = None  # after.t1 (back.t1 in the before-after-back design)
     back: WindowStats | None = None
     weights: list = field(default_factory=lambda: [-1.0, 1.0])  # of before, after (, back) in the estimate
-    # the expected increments' budget (engine/model/budget.py): {"terms_g": {kind: {axis: σ}},
+    # the expected increments' budget (engine/model/table_errors/budget.py): {"terms_g": {kind: {axis: σ}},
     # "second_order_g": {axis}, "combined_g": {axis}, "dominant": {axis: kind}}; None without table.errors
     budget: dict | None = None
 
@@ -458,7 +458,7 @@ def axis_from_means(axis: str, measured: bool, before: float | None, after: floa
                       student_k(criterion.k_sigma, dof) if sigma else None, expected_sigma_g=expected_sigma)
 
 
-# The verdicts an undithered quantised output can make false (reports/analysis/quantised.py).
+# The verdicts an undithered quantised output can make false (reports/analysis/sigma/quantised.py).
 JUDGED = ("resolved", "unresolved", "inconclusive", "below-noise")
 
 # The cross-check of the model by the windows: a window σ (blocking) this much above the model's σ of
@@ -920,7 +920,7 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
 
     ms = measurements(None)
     measured_axes = {a for m in ms for a in m.planned.axes}
-    # a linear drift of the whole run (a thermal ramp) from the windows' slopes (reports/analysis/ramp.py):
+    # a linear drift of the whole run (a thermal ramp) from the windows' slopes (reports/analysis/sigma/ramp.py):
     # a bias the same in every repeat, which their scatter cannot see, so it is corrected first
     ramp_checks = {a: ramp_check(ms, a, criterion.k_sigma, student_k) for a in AXES if a in measured_axes}
     ramps = {a: c for a, c in ramp_checks.items() if c.detected}
@@ -928,11 +928,11 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
         ms = measurements(None, ramps)
     # σ at the measurement's own time scale: the scatter of first-step repeats and the null differences
     # test the σ judged with
-    # (reports/analysis/repeat_sigma.py); where it rejects it, every measurement of that axis is judged
+    # (reports/analysis/sigma/repeats.py); where it rejects it, every measurement of that axis is judged
     # again with the data's σ and a Student-t k (the windows' statistics are reused)
     checks = {a: scatter_check(ms, a, ramps.get(a)) for a in AXES if a in measured_axes}
     rejected = {a: c for a, c in checks.items() if c.rejected}
-    # an undithered quantised output, from the data (reports/analysis/quantised.py)
+    # an undithered quantised output, from the data (reports/analysis/sigma/quantised.py)
     quant_checks = {a: quant_check(ms, samples, a, (noise_models or {}).get(a), rate) for a in AXES if a in measured_axes}
     quantised = {a: c for a, c in quant_checks.items() if c.quantised}
     if rejected or quantised:
@@ -954,7 +954,7 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
 
 def budgets(geometry, events: list[dict]) -> list[dict | None]:
     """Per measurement event, its expected increments' budget as result.json gives it
-    (engine/model/budget.py), all in one evaluation of the model; Nones without declared errors."""
+    (engine/model/table_errors/budget.py), all in one evaluation of the model; Nones without declared errors."""
     if geometry is None or geometry.errors is None or not geometry.errors.declared or not events:
         return [None] * len(events)
     def rad(ev, key):
@@ -1004,7 +1004,7 @@ def smoothing_of(samples: Samples, m: MeasurementResult, tau_s: float | None = N
                  ) -> tuple[slice, float, float, int]:
     """(rows, τ, α, k) of `smoothed_series`: the measurement's span as rows of the samples, the
     smoothing's time constant and factor, and the first k samples whose mean starts it — shared with
-    the figures, which read the span in blocks (reports/render/series_stream.py)."""
+    the figures, which read the span in blocks (reports/render/series/stream.py)."""
     t0 = (m.t_start or 0.0) - margin_s
     t1 = (m.t_end or 0.0) + margin_s
     sl = samples.window(t0, t1)

@@ -95,7 +95,7 @@ class SmoothingStream:
     boundaries exponential_smoothing uses for the whole series (multiples of L from its start, L from
     its length n), and the cumulative sum of a chunk cut by a piece goes on from where the piece before
     left it: numpy's cumsum adds in order, so starting it from that value adds the same numbers in the
-    same order. A figure reads a long series in blocks this way (reports/render/series_stream.py)."""
+    same order. A figure reads a long series in blocks this way (reports/render/series/stream.py)."""
 
     def __init__(self, n: int, alpha: float, s0: float | None = None):
         if not 0.0 < alpha <= 1.0:

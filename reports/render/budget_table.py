@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import html as _html
 
-from tiltlab.engine.model.budget import TERMS
+from tiltlab.engine.model.table_errors.budget import TERMS
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 
 HEAD = ("#", "axis", "expected", "u(e)", "u(e) / |e|") + TERMS + ("second order", "dominant")

@@ -31,7 +31,7 @@ from tiltlab.engine.record import events as ev
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render.canvas import DPI, PAGE_IN, new_figure, png
 from tiltlab.reports.render.figure_pool import Job, start_jobs
-from tiltlab.reports.render.series_stream import PERCENTILES, panel_series
+from tiltlab.reports.render.series.stream import PERCENTILES, panel_series
 
 MAX_SERIES = 12  # time-series figures (repeat groups) per report, each panel drawn at a cost; the rest are in the tables
 MAX_MAPS = 4  # effective-angle maps (distinct move and axes) per report

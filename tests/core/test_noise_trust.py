@@ -50,7 +50,7 @@ def test_white_only_model_without_repeats_is_warned_with_the_cost_of_the_fix():
 def test_repeats_that_are_not_first_steps_test_sigma_by_their_null_differences_alone():
     # repeats without approach are continuations on the dead band: their scatter is not the noise's
     # alone, but each repeat's before window follows the last after window with nothing moved between
-    # them, a null difference the report pools (reports/analysis/repeat_sigma.py): 4·5 − 1 of them
+    # them, a null difference the report pools (reports/analysis/sigma/repeats.py): 4·5 − 1 of them
     r = run("        repeat: 5\n", WHITE)
     assert (r.in_run_sigma.repeats_dof, r.in_run_sigma.null_pairs, r.in_run_sigma.dof) == (0, 19, 19)
     assert r.in_run_sigma.cost_s == 0.0 and not w462(r)

@@ -7,7 +7,7 @@ import yaml
 
 from tiltlab.engine.core.check import checker
 from tiltlab.engine.lang import parser as dsl
-from tiltlab.engine.model.budget import budget
+from tiltlab.engine.model.table_errors.budget import budget
 from tiltlab.engine.model.station import load_station, parse_station
 
 STATION = "tests/data/stations/table-errors.yaml"

@@ -9,14 +9,8 @@ from tiltlab.engine.lang import parser as dsl
 REPO = Path(__file__).resolve().parents[2]
 DSL_MD = (REPO / "docs" / "dsl.md").read_text(encoding="utf-8")
 CHECKING_MD = (REPO / "docs" / "checking.md").read_text(encoding="utf-8")
-SOURCES = [REPO / "engine" / f for f in ("lang/parser.py", "lang/statement_parser.py", "core/interpreter.py",
-                                         "core/check/checker.py", "lang/expressions.py", "lang/source_yaml.py",
-                                         "model/station.py", "model/noise_section.py", "lang/calibrate_block.py",
-                                         "core/check/calibrate_check.py", "model/calibration_positions.py",
-                                         "core/check/rate_check.py",
-                                         "lang/spec.py", "lang/pose_target.py", "model/pose_target.py")]
-SOURCES.append(REPO / "drivers" / "calibrated_imu.py")
-SOURCES += [REPO / "engine" / f for f in ("model/table_errors_section.py", "core/check/table_budget_check.py")]
+# every product module: a code is a string literal "E123" / "W456" wherever it is raised
+SOURCES = sorted(p for top in ("engine", "drivers", "reports") for p in (REPO / top).rglob("*.py"))
 
 
 def test_every_yaml_example_of_the_language_reference_parses():
@@ -42,8 +36,14 @@ def emitted_codes():
     return codes
 
 
+RUNTIME_MD = (REPO / "docs" / "runtime.md").read_text(encoding="utf-8")
+
+
 def test_every_code_is_documented_with_its_meaning():
+    """Every code the product emits has its entry: the dry run's in docs/checking.md, resume's in
+    docs/runtime.md's table of them."""
     documented = set(re.findall(r"\*\*([EW]\d{3}) —", CHECKING_MD)) | set(re.findall(r"\*\*(E2\d\d)\*\*", CHECKING_MD))
+    documented |= set(re.findall(r"(?m)^\| (E5\d\d) \|", RUNTIME_MD))
     missing = emitted_codes() - documented
     assert not missing, f"codes without an entry in docs/checking.md: {sorted(missing)}"
 

@@ -13,7 +13,7 @@ from tiltlab.drivers.sim.table import SimTurntable
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.model import gimbal as model
 from tiltlab.engine.model.station import parse_station
-from tiltlab.engine.model.table_errors import Harmonic, TableErrors
+from tiltlab.engine.model.table_errors.model import Harmonic, TableErrors
 
 DEG = math.pi / 180
 ARCSEC = DEG / 3600

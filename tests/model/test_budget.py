@@ -1,4 +1,4 @@
-"""The uncertainty budget of an expected increment (engine/model/budget.py): the GUM's first order with
+"""The uncertainty budget of an expected increment (engine/model/table_errors/budget.py): the GUM's first order with
 the second order added, against a Monte Carlo of the exact kinematics."""
 
 import math
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from tiltlab.engine.model import gimbal as model
-from tiltlab.engine.model.budget import TERMS, budget
-from tiltlab.engine.model.table_errors import Harmonic, TableErrors
+from tiltlab.engine.model.table_errors.budget import TERMS, budget
+from tiltlab.engine.model.table_errors.model import Harmonic, TableErrors
 
 AS = math.pi / 180 / 3600
 GEOM = model.Geometry.from_names({"outer": "+z", "middle": "+x", "inner": "+y"}, "gravity-vector")

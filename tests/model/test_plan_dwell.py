@@ -1,4 +1,4 @@
-"""The dwells and repeats of a plan (engine/model/plan_dwell.py): the choice meets the asked probability
+"""The dwells and repeats of a plan (engine/model/plan/dwell.py): the choice meets the asked probability
 and costs no more station time than the best of every combination of options, found by brute force."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from tiltlab.engine.model import plan_dwell
+from tiltlab.engine.model.plan import dwell as plan_dwell
 from tiltlab.engine.model.noise import NoiseModel
 
 UG = 1e-6

@@ -1,4 +1,4 @@
-"""Where a plan measures (engine/model/plan_ladder.py): on the paper station, the paper's structure (x and
+"""Where a plan measures (engine/model/plan/ladder.py): on the paper station, the paper's structure (x and
 y together, then z), each rung's pose giving its axes the rung as an exact first-order increment, inside
 the effective range and the travel, on one branch near the centre."""
 
@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from tiltlab.engine.model import gimbal as model
-from tiltlab.engine.model import plan_ladder, region
+from tiltlab.engine.model import region
+from tiltlab.engine.model.plan import ladder as plan_ladder
 from tiltlab.engine.model.station import load_station
 
 REPO = Path(__file__).resolve().parents[2]

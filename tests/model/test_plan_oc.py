@@ -1,4 +1,4 @@
-"""The operating characteristic (engine/model/plan_oc.py) against the reports' own rules: draws of the
+"""The operating characteristic (engine/model/plan/oc.py) against the reports' own rules: draws of the
 estimate judged by reports/analysis/measurements.py (`judge`, `group_verdict`, `resolution_bracket`)
 must give the frequencies the characteristic predicts."""
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from tiltlab.drivers.sim.imu import play
-from tiltlab.engine.model import plan_oc
+from tiltlab.engine.model.plan import oc as plan_oc
 from tiltlab.reports.analysis.measurements import Group, GroupAxis, group_verdict, judge, resolution_bracket
 
 UG = 1e-6

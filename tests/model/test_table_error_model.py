@@ -1,4 +1,4 @@
-"""The table's own errors in the model (engine/model/table_errors.py, gimbal.py): composed exactly as
+"""The table's own errors in the model (engine/model/table_errors/model.py, gimbal.py): composed exactly as
 docs/model.md writes the chain, zero errors the ideal chain bit for bit, and the station's
 `table.errors` read with file:line:col diagnostics."""
 
@@ -10,7 +10,7 @@ import pytest
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.model import gimbal as model
 from tiltlab.engine.model.station import parse_station
-from tiltlab.engine.model.table_errors import Harmonic, TableErrors
+from tiltlab.engine.model.table_errors.model import Harmonic, TableErrors
 
 AS = math.pi / 180 / 3600
 CHAINS = [({"outer": "+z", "middle": "+x", "inner": "+y"}, "gravity-vector"),

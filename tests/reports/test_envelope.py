@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tiltlab.reports.render.envelope import envelope
+from tiltlab.reports.render.series.envelope import envelope
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 

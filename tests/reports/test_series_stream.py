@@ -1,4 +1,4 @@
-"""A series panel read in blocks (reports/render/series_stream.py) against the span read whole: the
+"""A series panel read in blocks (reports/render/series/stream.py) against the span read whole: the
 smoothing, the envelopes and the scale bit for bit, each part fed in pieces of random lengths; and
 the memory of a long panel, which must not grow with the span."""
 
@@ -12,8 +12,10 @@ from hypothesis import strategies as st
 
 from tiltlab.reports.analysis import measurements as A
 from tiltlab.reports.analysis.stats import SmoothingStream, exponential_smoothing
-from tiltlab.reports.render import plots, series_stream, stream_percentile
-from tiltlab.reports.render.envelope import EnvelopeStream, envelope
+from tiltlab.reports.render import plots
+from tiltlab.reports.render.series import stream as series_stream
+from tiltlab.reports.render.series import percentile as stream_percentile
+from tiltlab.reports.render.series.envelope import EnvelopeStream, envelope
 from tiltlab.testing.synthetic_runs import SynthMeasurement, SynthRun, make_run
 
 

@@ -152,7 +152,7 @@ def test_undeclared_table_errors_are_flagged_by_the_calibrations_chi2(tmp_path):
 
 def test_the_scatter_of_repeats_is_tested_with_the_tables_step_repeatability(tmp_path):
     """A table's step repeatability moves each repeat's true increment, so the scatter of first-step
-    repeats holds it besides the noise: the test of σ (reports/analysis/repeat_sigma.py) counts it, and
+    repeats holds it besides the noise: the test of σ (reports/analysis/sigma/repeats.py) counts it, and
     on a table that declares it and a sensor whose noise is the model's, σ is not taken from the data
     (at the test's 1 % level, 10 runs reject by chance at most once)."""
     from_data = [seed for seed, _, an in _runs(STATION, range(10), tmp_path)

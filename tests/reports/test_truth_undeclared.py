@@ -1,7 +1,7 @@
 """Truth when the station's noise model is incomplete: the station declares only its white density
 while the sensor drifts (a Gauss–Markov drift of 2 µg over 600 s, or a random walk of 0.12 µg/√s).
 The five first-step repeats of each step measure the σ of a difference at its own dwell and dead time
-(reports/analysis/repeat_sigma.py); where their scatter rejects the model, σ is the data's with a
+(reports/analysis/sigma/repeats.py); where their scatter rejects the model, σ is the data's with a
 Student-t k. Then (observed − true)/σ has an RMS of at most 1.5, no step of 0.8 r or less is called
 resolved, and no bracket excludes r. The truth is the noise-free twin run (testing/truth.py);
 bench/bench_truth_undeclared.py prints the same figures over 20 seeds."""

@@ -1,6 +1,6 @@
-"""A resolution plan made: the ladder's poses (engine/model/plan_ladder.py), the moves timed by the checker,
-the dwells and repeats chosen (engine/model/plan_dwell.py), the file written and checked, and its
-operating characteristic (engine/model/plan_oc.py). docs/planning.md says what each step assumes."""
+"""A resolution plan made: the ladder's poses (engine/model/plan/ladder.py), the moves timed by the checker,
+the dwells and repeats chosen (engine/model/plan/dwell.py), the file written and checked, and its
+operating characteristic (engine/model/plan/oc.py). docs/planning.md says what each step assumes."""
 
 from __future__ import annotations
 
@@ -14,9 +14,10 @@ from tiltlab.engine.app.check import check, station_errors
 from tiltlab.engine.app.plan.procedure_text import MeasureText, PlanText, render
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.parser import load_procedure_text
-from tiltlab.engine.model import plan_dwell, plan_ladder
+from tiltlab.engine.model.plan import dwell as plan_dwell
+from tiltlab.engine.model.plan import ladder as plan_ladder
 from tiltlab.engine.model.criteria import FRACTION, K_SIGMA
-from tiltlab.engine.model.plan_oc import bracket_probability, group_probabilities, measurement_probabilities
+from tiltlab.engine.model.plan.oc import bracket_probability, group_probabilities, measurement_probabilities
 from tiltlab.engine.model.station import load_station
 
 DESIGNS = ("before-after", "before-after-back")

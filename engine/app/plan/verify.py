@@ -12,7 +12,7 @@ from pathlib import Path
 
 from tiltlab.engine.app import session
 from tiltlab.engine.app.plan.build import Plan, characteristic
-from tiltlab.engine.model.plan_oc import group_probabilities, measurement_probabilities
+from tiltlab.engine.model.plan.oc import group_probabilities, measurement_probabilities
 from tiltlab.reports.analysis.run import analyse_run
 
 SMALL = 0.8  # a step of at most 0.8 r called resolved is a false claim (bench/bench_truth.py's rule)

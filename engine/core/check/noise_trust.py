@@ -2,7 +2,7 @@
 and W463, the default design on a station that declares no drift.
 
 The report's σ comes from the station's noise model unless the run's own data test it
-(reports/analysis/repeat_sigma.py: the scatter of first-step repeats). A model with only a white term,
+(reports/analysis/sigma/repeats.py: the scatter of first-step repeats). A model with only a white term,
 undated, or older than `max_age_days` (when one is given) says nothing about a drift the station may have; if then no
 measure has first-step repeats, nothing in the run can catch it, and the figures may be false with
 nothing saying so. W462 says so and prices the fix: enough first-step repeats (`approach: true`,
@@ -60,7 +60,7 @@ def model_doubts(model, today: dt.date | None, max_age_days: float | None = MAX_
 @frozen
 class InRunSigma:
     """The run's own test of σ as the check predicts it, for the axis with the fewest degrees of
-    freedom: the first-step repeats' ν, the null differences (reports/analysis/repeat_sigma.py) and the
+    freedom: the first-step repeats' ν, the null differences (reports/analysis/sigma/repeats.py) and the
     station time the repeats beyond each measure's first take (null differences take none)."""
 
     repeats_dof: int = 0
@@ -94,7 +94,7 @@ def _repeat_groups(measurements) -> list[list]:
 
 def _null_pair(m0, m1, axis: str) -> bool:
     """Whether m0's after window and m1's before window are a null difference of `axis`: the report's
-    rule (reports/analysis/repeat_sigma.py `null_pairs`) on the check's timeline."""
+    rule (reports/analysis/sigma/repeats.py `null_pairs`) on the check's timeline."""
     p0, p1 = m0.planned, m1.planned
     if not (p0.design == p1.design == "before-after" and axis in p0.axes and axis in p1.axes):
         return False
@@ -108,7 +108,7 @@ def _null_pair(m0, m1, axis: str) -> bool:
 
 
 def in_run_sigma(measurements) -> InRunSigma:
-    """The run's own test of σ (the report's, reports/analysis/repeat_sigma.py) on the axis where it
+    """The run's own test of σ (the report's, reports/analysis/sigma/repeats.py) on the axis where it
     has the fewest degrees of freedom."""
     found = []
     for a in sorted({a for m in measurements for a in m.planned.axes}):

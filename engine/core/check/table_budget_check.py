@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from tiltlab.engine.model import criteria
-from tiltlab.engine.model.budget import budget
+from tiltlab.engine.model.table_errors.budget import budget
 from tiltlab.engine.model.gimbal import AXES, FRAMES
 
 ARCSEC = math.pi / 180.0 / 3600.0

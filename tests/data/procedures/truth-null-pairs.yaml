@@ -2,7 +2,7 @@
 # truth-staircase.yaml (steps of 0.5, 0.8, 1.25 and 2 r on x), each repeated five times without
 # `approach`, in the default before-after design with 60 s dwells. A repeat's before window follows the
 # previous measurement's after window at the same commanded pose with no move between: each such pair is a
-# null difference with this dwell (reports/analysis/repeat_sigma.py), 19 of them, in time the procedure
+# null difference with this dwell (reports/analysis/sigma/repeats.py), 19 of them, in time the procedure
 # spends anyway. The repeats are continuations on the dead band, so their own scatter tests nothing.
 tiltlab: 1
 procedure: truth-null-pairs

@@ -3,7 +3,7 @@
 # on x), each repeated five times with `approach: true` and `design: before-after-back` (a linear drift
 # cancels), 20 s dwells. The
 # repeats' scatter measures the σ of a difference at this dwell and dead time, drift included
-# (reports/analysis/repeat_sigma.py): 4 steps x 4 = 16 degrees of freedom.
+# (reports/analysis/sigma/repeats.py): 4 steps x 4 = 16 degrees of freedom.
 tiltlab: 1
 procedure: truth-repeats-back
 title: x-axis staircase around 10 ug, five first-step repeats, before-after-back, 20 s (truth test)

@@ -2,7 +2,7 @@
 # bench/bench_truth_undeclared.py): the staircase of truth-staircase.yaml (steps of 0.5, 0.8, 1.25 and 2 r
 # on x), each repeated five times with `approach: true` in the default before-after design, 60 s dwells. The
 # repeats' scatter measures the σ of a difference at this dwell and dead time, drift included
-# (reports/analysis/repeat_sigma.py): 4 steps x 4 = 16 degrees of freedom.
+# (reports/analysis/sigma/repeats.py): 4 steps x 4 = 16 degrees of freedom.
 tiltlab: 1
 procedure: truth-repeats-before-after
 title: x-axis staircase around 10 ug, five first-step repeats, default design, 60 s (truth test)

@@ -1,5 +1,5 @@
 """A station's `table.errors` (what the lab believes, with stated uncertainties) and `table.sim.errors`
-(the simulator's truth, no uncertainties): read into engine/model/table_errors.py's record.
+(the simulator's truth, no uncertainties): read into engine/model/table_errors/model.py's record.
 
 ```yaml
 table:
@@ -25,7 +25,7 @@ import math
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError
 from tiltlab.engine.lang.source_yaml import YMap, YSeq
-from tiltlab.engine.model.table_errors import Harmonic, TableErrors, third_axis
+from tiltlab.engine.model.table_errors.model import Harmonic, TableErrors, third_axis
 
 FRAMES = ("outer", "middle", "inner")
 PAIRS = ("outer_middle", "middle_inner")

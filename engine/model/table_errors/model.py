@@ -3,7 +3,7 @@ as harmonics of each frame's angle, step repeatability and the uncertainty of lo
 
 One record serves both sides of a station (docs/stations.md, "The table's errors"): `table.errors`,
 what the lab believes, each term with its stated 1σ uncertainty (the expected increments and their
-budget, engine/model/budget.py), and `table.sim.errors`, the simulator's truth (the same terms, no
+budget, engine/model/table_errors/budget.py), and `table.sim.errors`, the simulator's truth (the same terms, no
 uncertainties). The gimbal kinematics compose them exactly (engine/model/gimbal.py, docs/model.md):
 
     C_n^b = M · R_inner(ai) · N_mi · R_middle(am) · N_om · R_outer(ao) · R_x(tilt_x) · R_y(tilt_y)

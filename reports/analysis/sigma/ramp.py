@@ -1,7 +1,7 @@
 """A linear drift of the whole run (a thermal ramp) found from the windows' own slopes.
 
 A ramp of the bias at s g/s shifts every before/after difference by s·(m_after − m_before), the same
-in every repeat: neither the scatter of repeats (reports/analysis/repeat_sigma.py) nor a window's σ
+in every repeat: neither the scatter of repeats (reports/analysis/sigma/repeats.py) nor a window's σ
 sees a bias that does not scatter. Each static window's least-squares slope sees it, though, and a run
 holds many windows: per axis the mean slope ŝ of all of them, with its standard error from their
 scatter (se = sd/√n, which includes whatever noise and slower drift moves a window's slope), is

@@ -4,7 +4,7 @@ rung gives the verdict the asked resolution implies, with the asked probability 
 For a truth r equal to the asked resolution, a rung |e| ≥ r must be resolved and one below must fail.
 Rung i with dwell τ (each window) and n repeats takes t_i = n·W·τ + o_i(n) of station time (W windows
 per repeat, o_i the moves, settles and approach excursions the checker times) and gives its right
-verdict with probability P_i(τ, n) (engine/model/plan_oc.py, with the σ of the station's noise model
+verdict with probability P_i(τ, n) (engine/model/plan/oc.py, with the σ of the station's noise model
 for the design's windows at τ, every term of the model). The rungs are independent, so the plan asks
 
     minimise Σ t_i   subject to   Σ −ln P_i ≤ −ln P   (every rung right: P_all = Π P_i ≥ P),
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 from tiltlab.engine.model import noise
 from tiltlab.engine.model.criteria import FRACTION, K_SIGMA, margin
-from tiltlab.engine.model.plan_oc import group_probabilities, measurement_probabilities, right_verdict
+from tiltlab.engine.model.plan.oc import group_probabilities, measurement_probabilities, right_verdict
 
 DWELLS = tuple(range(2, 1801))  # s: whole seconds, for a file a person reads
 MAX_REPEATS = 3

@@ -24,8 +24,8 @@ from tiltlab.engine.lang.signals import AXES
 from tiltlab.reports.analysis.measurements import smoothing_of
 from tiltlab.reports.analysis.resident import release_rows
 from tiltlab.reports.analysis.stats import SmoothingStream
-from tiltlab.reports.render import stream_percentile
-from tiltlab.reports.render.envelope import EnvelopeStream
+from tiltlab.reports.render.series import percentile as stream_percentile
+from tiltlab.reports.render.series.envelope import EnvelopeStream
 
 BLOCK_ROWS = 1 << 16  # rows of the span read at a time: 0.5 MB of each array
 PERCENTILES = (0.5, 99.5)  # of the raw output in the windows: the panel's scale (plots.series_limits)
