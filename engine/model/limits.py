@@ -29,6 +29,7 @@ RANGES: dict[str, tuple[u.Dim, str, str]] = {
     "safe_state_retry": (u.TIME, "0 s", "1 h"),
     "noise.density": (u.ACCEL_DENSITY, "0 ug/sqrt(Hz)", "1 g/sqrt(Hz)"),
     "imu.resolution": (u.ACCELERATION, "0 g", "1 g"),
+    "imu.lsb": (u.ACCELERATION, "0 g", "1 g"),
     # the drivers' waits: a request's timeout, a serial IMU's silence and reconnect period; longer
     # would leave the scan (and the safe state) waiting on a dead link for minutes
     "timeout": (u.TIME, "1 ms", "60 s"),

@@ -242,6 +242,7 @@ class Station:
     source: str = field(default="", repr=False, compare=False)
     # s: the longest a procedure may keep the station (check: E411; the runtime refuses longer waits)
     max_duration: float = 7 * 86400.0
+    imu_lsb: float = 0.0  # g, the output's step (LSB) as declared by `imu.lsb`; 0: not quantised
     unit: str | None = None  # serial number of the unit mounted on the station (docs/history.md)
     database: str | None = None  # the run history's URL or SQLite path (docs/history.md)
     # the file `imu.noise.from:` names, None without one (a run copies it: run_folder.STATION_INPUTS)
@@ -356,10 +357,12 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
     noise_model, noise_models = read_noise(noise, file, copies.get("noise_from"))
     ref = noise.raw("from")
     resolution = imu.ranged("resolution", u.ACCELERATION, "0 g", "imu.resolution") / u.STANDARD_GRAVITY
+    # the output's step as the lab declares it (not imu.noise.quantisation, the Allan Q term)
+    lsb = imu.ranged("lsb", u.ACCELERATION, "0 g", "imu.lsb") / u.STANDARD_GRAVITY
     top.done(allowed_extra=())
     return Station(
         name=name, file=file, title=title, gimbals=gimbals, mounting=mounting, output=output,
-        local_g=local_g, imu_rate=rate, noise=noise_model, noise_models=noise_models, imu_resolution=resolution,
+        local_g=local_g, imu_rate=rate, noise=noise_model, noise_models=noise_models, imu_resolution=resolution, imu_lsb=lsb,
         scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
         table=table, imu=imu, safe_state=safe_state, safe_state_retry_s=safe_state_retry,
         watchdog_overruns=watchdog, source=text,

@@ -189,3 +189,14 @@ def test_the_noise_section_is_read_once_into_the_model_every_axis_shares():
     d = error_of(edited("density: 2 ug/sqrt(Hz)", "density: 2 g/sqrt(Hz)"))
     assert d.code == "E206" and "imu.noise.density must be" in d.message
     assert d.line == line_of(PAPER_TEXT, "density: 2 ug/sqrt(Hz)")
+
+
+def test_the_declared_lsb_is_read_apart_from_the_allan_quantisation_term():
+    # imu.lsb is the output's step as the lab declares it (the checker's W464); imu.noise.quantisation
+    # is the Allan Q term, another thing
+    st = parse_station(edited("  resolution: 10 ug", "  resolution: 10 ug\n  lsb: 5 ug"), "s.yaml")
+    assert st.imu_lsb == pytest.approx(5e-6)
+    assert parse_station(PAPER_TEXT, "s.yaml").imu_lsb == 0.0
+    text = edited("  resolution: 10 ug", "  resolution: 10 ug\n  lsb: -5 ug")
+    d = error_of(text)
+    assert d.code == "E206" and "imu.lsb" in d.message and d.line == line_of(text, "lsb:")
