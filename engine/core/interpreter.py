@@ -117,6 +117,7 @@ class MeasureSpec:
     history: dict  # measured axis -> first-step | continuation | reversal (engine/model/deadband.py)
     approach: tuple = ()  # rad per frame: the excursion made before the before window (`approach`)
     back: tuple = ()  # rad per frame: the excursion of the before-after-back design's return
+    spread: float | None = None  # rad: the measure's `spread`, when it has one
 
     def planned(self, step: int) -> PlannedMeasurement:
         """The record both back ends give on: the checker's prediction, the runtime's journal event."""
@@ -128,7 +129,8 @@ class MeasureSpec:
             move_deg={f: math.degrees(float(delta[k])) for k, f in enumerate(FRAMES)},
             expected_g={a: float(self.expected_g[k]) for k, a in enumerate(AXES)},
             design=s.design, history=dict(self.history),
-            approach_deg={FRAMES[k]: math.degrees(v) for k, v in enumerate(self.approach) if v})
+            approach_deg={FRAMES[k]: math.degrees(v) for k, v in enumerate(self.approach) if v},
+            spread_deg=math.degrees(self.spread) if self.spread is not None else None)
 
 
 class Backend(Protocol):
@@ -659,12 +661,24 @@ class Interpreter:
         self.need_placed(s, range(3), "measure")
         dwell, settle = self.dwell_and_settle(s)
         size = self.approach_size(s)
+        spread = self.spread_size(s)
         back = s.design == "before-after-back"
         self.be.loop(s, s.repeat, ())
+        first, step = tuple(self.pose), None
         for r in range(1, s.repeat + 1):
             mid = self.next_measurement
             self.next_measurement += 1
+            if spread is not None and r > 1:
+                # repeat r starts (r − 1)/n of the spread past the first's pose, along the step
+                frac = spread * (r - 1) / s.repeat / max(abs(d) for d in step)
+                yield from self.move_to([p + frac * d for p, d in zip(first, step)], s.loc, "measure spread")
+                if s.approach is None:
+                    yield from self.be.settle(settle)
             plan = self.plan_move(s.move, "measure move")
+            if spread is not None and step is None:
+                step = plan.delta
+                if not any(step):
+                    raise ex.EvalError(s.spread.loc, "E119", "spread: the measure's step moves no frame to spread along")
             pose, delta = plan.old, plan.delta
             expected = tuple(float(v) for v in self._increment(self.geometry, np.asarray(pose),
                                                                  np.asarray(delta)))
@@ -675,7 +689,7 @@ class Interpreter:
                 yield from self.excursion(s, pose, sizes, (0.0, 0.0, 0.0), settle, "measure approach")
             history = {a: self.play.kind(i, expected[i]) for i, a in enumerate(AXES) if a in s.axes}
             back_sizes = tuple(deadband.excursion(self.station, delta, size, pose)) if back else ()
-            spec = MeasureSpec(s, mid, r, dwell, settle, pose, plan, expected, history, sizes, back_sizes)
+            spec = MeasureSpec(s, mid, r, dwell, settle, pose, plan, expected, history, sizes, back_sizes, spread)
             before = yield from self.be.sample(s, dwell, "before", (mid, r))
             self.be.limits(plan)
             self.play.move(expected)
@@ -691,6 +705,15 @@ class Interpreter:
                 ret = tuple(Target(k, -d, True, s.move.loc) for k, d in enumerate(delta) if d != 0.0)
                 yield from self.go(MovePlan(ret, None, None, tuple(self.pose), pose, "measure return"), True)
                 yield from self.be.settle(settle)
+
+    def spread_size(self, s: ir.Measure) -> float | None:
+        """The `spread: ANGLE` (rad); None without one."""
+        if s.spread is None:
+            return None
+        size, _ = self.quantity(s.spread, u.ANGLE, "spread")
+        if size <= 0:
+            raise ex.EvalError(s.spread.loc, "E119", "spread: the starting points must spread over a positive angle")
+        return size
 
     def approach_size(self, s: ir.Measure) -> float | None:
         """The `approach: ANGLE` size (rad); None for `approach: true` (the station's) or no approach."""

@@ -225,6 +225,9 @@ class Measure(_Node):
     # None = none, True = size and rate from the station, an Expr = the excursion's size (an angle)
     approach: "Expr | bool | None" = None
     design: str = "before-after"  # | before-after-back (the drift-cancelling design, docs/dsl.md)
+    # an angle over which the repeats' starting points are spread along the step (repeat i of n starts
+    # (i − 1)/n of it past the first's pose): on a quantised output the mean difference is then unbiased
+    spread: "Expr | None" = None
 
 
 @_node

@@ -43,7 +43,8 @@ from tiltlab.engine.lang.statement_parser import (
 
 FORMAT_VERSION = 1
 TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "interlocks", "steps")
-MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name", "approach", "design")
+MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name", "approach", "design",
+              "spread")
 DESIGNS = ("before-after", "before-after-back")
 BLOCK_KEYS = {"repeat": ("repeat", "steps", "name"), "for": ("for", "steps", "name"),
               "if": ("if", "then", "else", "name"), "do": ("do", "name")}
@@ -251,8 +252,25 @@ class _Reader:
             if design == "before-after-back" and return_after:
                 raise error(m.value_loc("return"), "E121", "return: the before-after-back design already ends at "
                             "the pose it started from", "leave out `return: true`")
+        spread = self._spread(m, repeat, design)
         return ir.Measure(move, tuple(axes), repeat, dwell, settle, loc, return_after, label, axes_span.loc,
-                          approach, design)
+                          approach, design, spread)
+
+    def _spread(self, m: YMap, repeat: int, design: str):
+        """`spread: ANGLE`: the repeats' starting points spread over it (docs/dsl.md); it needs repeats
+        to spread, and the before-after-back design's repeats start where the last one's back window was."""
+        if "spread" not in m:
+            return None
+        loc = m.value_loc("spread")
+        if repeat < 2:
+            raise error(loc, "E124", "spread needs repeats: with one repeat there is no starting point to spread",
+                        "`repeat: 5` (or more) with the spread")
+        if design == "before-after-back":
+            raise error(loc, "E124", "spread: the before-after-back design starts each repeat where the last one's "
+                        "back window was", "leave out the spread, or use the default before-after design")
+        expr = self.expr_value(m["spread"], m.value_span("spread"), "spread", u.ANGLE)
+        expect_literal(expr, u.ANGLE, "spread")
+        return expr
 
     def _approach(self, m: YMap):
         """`approach: true|false` or `approach: ANGLE` (the excursion's size)."""

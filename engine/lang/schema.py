@@ -61,6 +61,9 @@ def procedure_schema() -> dict:
                          "description": "Before each repeat, an excursion that re-centres the dead band's play, so "
                                         "every repeat is a first step: true (size and rate from the station) or its size.",
                          "examples": [True, "0.5 deg"]},
+            "spread": _quantity("An angle over which the repeats' starting points are spread along the step "
+                                "(repeat i of n starts (i − 1)/n of it past the first's pose): one LSB of a "
+                                "quantised output makes the mean difference unbiased.", "5 urad"),
             "design": {"enum": list(dsl.DESIGNS),
                        "description": "before-after (default), or before-after-back: a third window after an "
                                       "excursion back to the start pose; the estimate cancels a linear drift."},

@@ -32,6 +32,8 @@ class PlannedMeasurement:
     # (engine/model/deadband.py)
     history: dict[str, str] = field(default_factory=dict)
     approach_deg: dict[str, float] = field(default_factory=dict)  # the excursion before the before window, per frame
+    # the measure's `spread` (deg along the step): its repeats' starting points cover it evenly; None: none
+    spread_deg: float | None = None
 
     def journal(self) -> dict:
         """The `measurement` event's fields of the plan (the runtime adds its windows')."""
@@ -40,17 +42,21 @@ class PlannedMeasurement:
                "expected_g": dict(self.expected_g), "design": self.design, "history": dict(self.history)}
         if self.approach_deg:
             out["approach_deg"] = dict(self.approach_deg)
+        if self.spread_deg is not None:
+            out["spread_deg"] = self.spread_deg
         return out
 
     @classmethod
     def from_journal(cls, event: dict) -> PlannedMeasurement:
         """The plan of a `measurement` event, of any run folder: a missing `design` is the one its
-        windows show (a `back` window: before-after-back), a missing `history` or `approach_deg` empty."""
+        windows show (a `back` window: before-after-back), a missing `history` or `approach_deg` empty, a
+        missing `spread_deg` none."""
         return cls(
             id=int(event.get("id", 0)), step=event.get("step"), line=event.get("line"), label=event.get("label"),
             repeat=int(event.get("repeat", 1)), axes=tuple(event.get("axes") or ()),
             pose_deg=dict(event.get("pose_deg") or {}), move_deg=dict(event.get("move_deg") or {}),
             expected_g=dict(event.get("expected_g") or {}),
             design=str(event.get("design") or ("before-after-back" if event.get("back") else "before-after")),
-            history=dict(event.get("history") or {}), approach_deg=dict(event.get("approach_deg") or {}))
+            history=dict(event.get("history") or {}), approach_deg=dict(event.get("approach_deg") or {}),
+            spread_deg=float(event["spread_deg"]) if event.get("spread_deg") is not None else None)
 

@@ -77,3 +77,15 @@ def test_the_back_design_journals_a_third_window_and_cancels_the_reference(tmp_p
     assert "approach_deg" in ev[0] and "approach_deg" not in ev[1]
     assert all(m["sigma_source"]["y"] == "model" for m in ms)
     assert "2 measurements used the before-after-back design" in " ".join(r["result"]["summary"])
+
+
+def test_spread_starts_each_repeat_at_its_own_offset_over_the_spread(tmp_path):
+    # `spread: A` with `repeat: n`: repeat i starts at the first repeat's pose plus (i − 1)/n · A along
+    # the step, so the starts cover A evenly (an undithered output's bias averages out, docs/dsl.md)
+    r = run(tmp_path, "    approach: true\n    spread: 6 arcsec\n", repeat=3)
+    ev = [e for e in r["events"] if e["event"] == "measurement"]
+    middles = [e["pose_deg"]["middle"] for e in ev]
+    assert [3600 * (m - middles[0]) for m in middles] == pytest.approx([0.0, 2.0, 4.0], abs=1e-6)
+    assert all(e["spread_deg"] == pytest.approx(6 / 3600) for e in ev)
+    assert {m["history"]["y"] for m in r["result"]["measurements"]} == {"first-step"}
+    assert all(v == pytest.approx(7.5, abs=1.5) for v in diffs(r))
