@@ -145,7 +145,12 @@ class GroupAxis:
     min_ratio: float | None
     max_ratio: float | None
     verdicts: list[str]
-    verdict: str  # the common verdict of all repeats, or `mixed`
+    verdict: str  # the common verdict of all repeats, or `mixed`; or the pooled estimate's (below)
+    # a quantised output's repeats spread over one LSB (`spread`): the verdict is that of their mean
+    # difference, with σ = their scatter / √n and a Student-t k for n − 1 degrees of freedom
+    pooled_dof: int | None = None
+    pooled_sigma_g: float | None = None
+    note: str = ""
 
 
 @record
@@ -177,6 +182,7 @@ class AxisResolution:
     degenerate_g: list[float] = field(default_factory=list)  # the second-order ones among them
     mixed_g: list[float] = field(default_factory=list)  # repeats disagreed: counted as failed
     quantised_g: list[float] = field(default_factory=list)  # judged `quantised`: not used
+    pooled_g: list[float] = field(default_factory=list)  # judged on the mean over starts spread over one LSB
     lsb_g: float | None = None  # the output step found, when the output is quantised
 
 
@@ -595,9 +601,56 @@ def _std1(xs: list[float]) -> float:
     return math.sqrt(sum((v - m) * (v - m) for v in xs) / (n - 1))
 
 
-def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
+# How close a `spread` must come to a whole number m of LSBs (m prime to the repeats n, so that the n
+# starting points fall evenly on one LSB) for the mean over them to be unbiased: the residual bias is
+# about this fraction of the rounding's amplitude.
+SPREAD_TOLERANCE = 0.05
+
+
+def spread_pooled(members: list[MeasurementResult], axis: str, lsb_g: float,
+                  criterion: Criterion) -> tuple[str, float | None, int, str] | None:
+    """(verdict, σ, ν, note) of a repeat group of a quantised axis judged on its mean difference, where
+    its repeats are first steps whose starting points a `spread` put evenly over one LSB (docs/results.md,
+    "A quantised output"); None where it is not such a group (then its repeats' verdicts stand).
+
+    The output's mean error is a periodic function of where the input sits on the LSB grid; over n
+    starting points evenly spread over one period its mean vanishes (up to the n-th harmonic, which the
+    noise damps by exp(−2π²n²σ_n²/q²)), so the mean difference is the true output change; its σ is the
+    scatter of the differences over √n (the rounding's pose dependence and the noise, both), judged with
+    the Student-t quantile for n − 1 degrees of freedom, floored by the noise's σ of a mean."""
+    n = len(members)
+    ps = [m.planned for m in members]
+    rs = [m.results.get(axis) for m in members]
+    if n < 2 or any(p.spread_deg is None or axis not in p.axes for p in ps) or any(
+            r is None or r.difference_g is None or r.expected_g is None for r in rs):
+        return None
+    if any(p.history.get(axis) not in (None, "first-step") for p in ps):
+        return None
+    move = max(abs(v) for v in ps[0].move_deg.values())
+    e = _mean([r.expected_g for r in rs])
+    cover = ps[0].spread_deg / move * abs(e) / lsb_g if move else 0.0  # the spread in LSBs of the output
+    m = round(cover)
+    if m < 1 or abs(cover - m) > SPREAD_TOLERANCE * m or math.gcd(m, n) != 1:
+        return None
+    d = [r.difference_g for r in rs]
+    # the noise's own σ (the model's, else the windows'), not σ as a scatter check scaled it: that
+    # scatter is this very pose dependence, which the mean over the spread cancels
+    sig = [r.sigma_model_g or r.sigma_windows_g for r in rs]
+    floor = math.sqrt(sum(x * x for x in sig)) / n if all(sig) else 0.0
+    sigma = max(_std1(d) / math.sqrt(n), floor)
+    verdict, ratio, lo, hi, why = judge(_mean(d), e, sigma, criterion, n - 1)
+    note = (f"judged on the mean of {n} first steps whose starts spread over {m} LSB ({fmt_g(lsb_g)}): "
+            f"ratio {ratio:.3f} in [{lo:.3f}, {hi:.3f}], σ {fmt_g(sigma)} from their scatter "
+            f"(Student-t, {n - 1} degrees of freedom)" if ratio is not None and lo is not None else why)
+    return verdict, sigma, n - 1, note
+
+
+def group_repeats(measurements: list[MeasurementResult], quantised: dict | None = None,
+                  criterion: Criterion = Criterion()) -> list[Group]:
     """The repeats of one `measure` (repeat 1, 2, … in a row, same step, line and move) form a group;
-    its pose is that of repeat 1 (a measure without `return` steps on from where the last one ended)."""
+    its pose is that of repeat 1 (a measure without `return` steps on from where the last one ended).
+    `quantised`: axis -> the QuantCheck of an output found quantised, whose `spread` groups are judged
+    on their pooled mean (`spread_pooled`)."""
     groups: dict[str, Group] = {}
     members: dict[str, list[MeasurementResult]] = {}
     current = None
@@ -629,6 +682,11 @@ def group_repeats(measurements: list[MeasurementResult]) -> list[Group]:
                 verdicts=verdicts,
                 verdict=group_verdict(verdicts),
             )
+            qc = (quantised or {}).get(axis)
+            pooled = spread_pooled(members[k], axis, qc.lsb_g, criterion) if qc is not None else None
+            if pooled is not None:
+                ga = g.per_axis[axis]
+                ga.verdict, ga.pooled_sigma_g, ga.pooled_dof, ga.note = pooled
     return list(groups.values())
 
 
@@ -663,7 +721,7 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
     change that gives at least 50 % of the expected output change. A failed step (unresolved, or mixed:
     the worst repeat decides) anywhere in the range puts the resolution above it; so the bracket is
     `lower` = the largest failed step, `upper` = the smallest resolved step above it."""
-    res, unres, mixed, inc, untestable, degenerate, quant = [], [], [], [], [], [], []
+    res, unres, mixed, inc, untestable, degenerate, quant, pooled = [], [], [], [], [], [], [], []
     for g in groups:
         if axis not in g.axes:
             continue
@@ -671,6 +729,8 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
         if ga.expected_g is None:
             continue
         e = abs(ga.expected_g)
+        if ga.pooled_dof is not None:
+            pooled.append(e)
         if ga.verdict == "resolved":
             res.append(e)
         elif ga.verdict == "unresolved":
@@ -693,7 +753,8 @@ def resolution_bracket(groups: list[Group], axis: str, true_g: float | None = No
     lower = top_fail
     monotone = not (res and failed and min(res) < max(failed))
     out = AxisResolution(axis, lower, upper, res, unres, inc, monotone, "", untestable_g=sorted(untestable),
-                         degenerate_g=sorted(degenerate), mixed_g=mixed, quantised_g=sorted(quant), lsb_g=lsb_g)
+                         degenerate_g=sorted(degenerate), mixed_g=mixed, quantised_g=sorted(quant), lsb_g=lsb_g,
+                         pooled_g=sorted(pooled))
     if true_g is not None and true_g > 0:
         out.true_g = true_g
         if upper is not None and lower is not None:
@@ -792,6 +853,12 @@ def statement(r: AxisResolution) -> str:
                      f"moves in steps of {fmt_g(r.lsb_g)} with too little noise to dither them, so where the input "
                      "sits on that grid can move a mean by more than its σ, the same in every repeat; one pose cannot "
                      "judge such a step (spread the starting points over one LSB, or use steps much larger than it).")
+    if r.pooled_g:
+        n = len(r.pooled_g)
+        parts.append(f"{_steps(n)} ({_list(r.pooled_g)}) {'was' if n == 1 else 'were'} judged on the mean "
+                     f"difference of {'its' if n == 1 else 'their'} repeats, whose starting points spread over one "
+                     f"LSB of {fmt_g(r.lsb_g)} (`spread`): that mean is free of the rounding's pose-dependent error, "
+                     "and its σ is the repeats' scatter with a Student-t factor.")
     noisy = [e for e in r.untestable_g if e not in r.degenerate_g]
     if noisy:
         parts.append(f"{_steps(len(noisy))} ({_list(noisy)}) {'was' if len(noisy) == 1 else 'were'} below the "
@@ -903,7 +970,7 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
     quantised = {a: c for a, c in quant_checks.items() if c.quantised}
     if rejected or quantised:
         ms = measurements(rejected, ramps, quantised)
-    groups = group_repeats(ms)
+    groups = group_repeats(ms, quantised, criterion)
     resolution = {a: resolution_bracket(groups, a, true_resolution_g, quant_checks[a].lsb_g)
                   for a in AXES if a in measured_axes}
     incomplete = _incomplete_windows(run)

@@ -241,7 +241,9 @@ def _group(g) -> dict:
         "per_axis": {a: {"n": ga.n, "expected_g": _num(ga.expected_g), "mean_difference_g": _num(ga.mean_difference_g),
                          "spread_g": _num(ga.spread_g), "sigma_mean_g": _num(ga.sigma_mean_g),
                          "mean_ratio": _num(ga.mean_ratio), "min_ratio": _num(ga.min_ratio),
-                         "max_ratio": _num(ga.max_ratio), "verdict": ga.verdict}
+                         "max_ratio": _num(ga.max_ratio), "verdict": ga.verdict,
+                         **({"pooled": {"sigma_g": _num(ga.pooled_sigma_g), "dof": ga.pooled_dof, "note": ga.note}}
+                            if ga.pooled_dof is not None else {})}
                      for a, ga in g.per_axis.items() if a in g.axes},
     }
 
@@ -249,7 +251,7 @@ def _group(g) -> dict:
 def _resolution(r) -> dict:
     return {"lower_g": _num(r.lower_g), "upper_g": _num(r.upper_g), "resolved_g": r.resolved_g,
             "unresolved_g": r.unresolved_g, "inconclusive_g": r.inconclusive_g, "mixed_g": r.mixed_g, "untestable_g": r.untestable_g,
-            "quantised_g": r.quantised_g, "lsb_g": _num(r.lsb_g), "monotone": r.monotone,
+            "quantised_g": r.quantised_g, "lsb_g": _num(r.lsb_g), "pooled_g": r.pooled_g, "monotone": r.monotone,
             "configured_g": r.true_g, "brackets_configured": r.brackets_true, "statement": r.statement}
 
 

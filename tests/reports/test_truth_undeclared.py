@@ -51,13 +51,13 @@ def test_null_differences_test_sigma_where_no_repeat_is_a_first_step(tmp_path):
 
 
 
-def quantised_at(tmp_path, start_urad: float) -> Path:
-    """truth-quantised.yaml from another starting pose (its `start` parameter), beside the original so
-    that its relative station path holds."""
-    text = (DATA / "procedures" / "truth-quantised.yaml").read_text(encoding="utf-8")
+def quantised_at(tmp_path, start_urad: float, name: str = "truth-quantised") -> Path:
+    """truth-quantised.yaml (or `name`) from another starting pose (its `start` parameter), with the
+    station's path made absolute."""
+    text = (DATA / "procedures" / f"{name}.yaml").read_text(encoding="utf-8")
     text = text.replace("start: 0 urad", f"start: {start_urad:g} urad").replace(
         "station: ../stations/quantised.yaml", f"station: {DATA / 'stations' / 'quantised.yaml'}")
-    path = tmp_path / f"truth-quantised-{start_urad:g}.yaml"
+    path = tmp_path / f"{name}-{start_urad:g}.yaml"
     path.write_text(text, encoding="utf-8")
     return path
 
@@ -73,3 +73,23 @@ def test_undithered_quantised_output_is_judged_quantised_with_its_lsb(tmp_path):
     res = an.resolution["x"]
     assert res.lower_g is None and res.upper_g is None and len(res.quantised_g) == 4
     assert "quantised: the output moves in steps of 5 µg" in res.statement
+
+
+@pytest.mark.parametrize("start_urad, seed", [(0.0, 0), (1.25, 1), (3.7, 2)])
+def test_starts_spread_over_one_lsb_decide_on_a_quantised_output(tmp_path, start_urad, seed):
+    # the design W464 proposes: the five first-step repeats of each step start at points spread over one
+    # LSB (`spread: 5 urad`), so the mean of their differences is the true output change and its σ is
+    # their scatter's (Student-t, 4 degrees of freedom); the bracket then holds r = 7 µg from any pose
+    from tiltlab.testing.truth import _run
+
+    _, _, an, _ = _run(str(quantised_at(tmp_path, start_urad, "truth-quantised-spread")),
+                       str(DATA / "stations" / "quantised.yaml"), tmp_path / "q", seed)
+    assert an.quant_checks["x"].lsb_g == pytest.approx(5e-6, rel=1e-6)
+    assert {m.results["x"].verdict for m in an.measurements} == {"quantised"}  # one start alone cannot decide
+    groups = [g.per_axis["x"] for g in an.groups if "x" in g.axes]
+    assert [g.pooled_dof for g in groups] == [4, 4, 4, 4]
+    res = an.resolution["x"]
+    assert res.lower_g is not None and res.upper_g is not None, res.statement
+    assert res.lower_g < 7e-6 <= res.upper_g, res.statement
+    assert groups[0].verdict == "unresolved" and groups[-1].verdict == "resolved"
+
