@@ -2,12 +2,12 @@
 
 An output rounded to a step q (the LSB) with too little noise to dither it has a window mean that is
 off from the input's by an amount set by where the input sits on the LSB grid: with Gaussian noise of
-σ_n per sample, E[Q(x + n)] − x = Σ_k (q/(πk))·(−1)^k·exp(−2π²k²σ_n²/q²)·sin(2πk x/q), whose first
-terms' magnitudes add up to a bound β = min(q/2, Σ_k (q/(πk))·exp(−2π²k²σ_n²/q²)) (for σ_n ≥ q/2
-below 0.3 % of q: the noise dithers it away; for σ_n → 0 the rounding's own q/2). The error does not average down with
-the dwell and is the same in every repeat at one pose, so neither σ nor the scatter of repeats can
-cover it: a measurement whose windows can be off by more than its σ is judged `quantised`
-(inconclusive), never resolved or unresolved from one pose.
+σ_n per sample, E[Q(x + n)] − x, a periodic function of x bounded by β (engine/model/rounding.py).
+The error does not average down with the dwell and is the same in every repeat at one pose, so
+neither σ nor the scatter of repeats at one pose can cover it: a measurement whose windows can be off
+by more than its σ is judged `quantised` (inconclusive), never resolved or unresolved from one pose.
+Repeats whose starting points a `spread` put evenly over one LSB are judged on their mean instead
+(measurements.spread_pooled), over which the error averages out.
 
 The step q is found from the data: the distinct values of the first windows of the axis lie on one
 grid (their gaps integer multiples of the smallest) with few values per window. σ_n is the station's
@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from tiltlab.engine.base.frozen import record
+from tiltlab.engine.model.rounding import rounding_bound
 
 # Distinct values per window (median over the windows looked at) up to which an output counts as
 # quantised: a dithered or continuous output has hundreds or thousands in a window of seconds.
@@ -96,9 +97,7 @@ def quant_check(measurements, samples, axis: str, model=None, rate: float | None
         noise = model.density * math.sqrt(rate / 2.0)
     else:
         noise = math.sqrt(max(float(np.median(var)) - q * q / 12.0, 0.0))
-    a = 2.0 * math.pi ** 2 * noise ** 2 / (q * q)
-    beta = min(0.5 * q, sum(q / (math.pi * k) * math.exp(-a * k * k) for k in range(1, 201)))
-    return QuantCheck(axis, q, levels, noise, beta)
+    return QuantCheck(axis, q, levels, noise, rounding_bound(q, noise))
 
 
 __all__ = ["FEW_LEVELS", "QuantCheck", "grid_step", "quant_check"]

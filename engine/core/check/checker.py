@@ -29,7 +29,7 @@ import numpy as np
 
 from tiltlab.engine.base import gcpause
 from tiltlab.engine.base.frozen import record
-from tiltlab.engine.core.check import hints, noise_trust, rate_check
+from tiltlab.engine.core.check import hints, noise_trust, quantised_check, rate_check
 from tiltlab.engine.core.interpreter import (
     Interpreter,
     MeasureSpec,
@@ -1036,7 +1036,8 @@ class _Checker:
     def noise_trust(self, today, max_age_days: float | None) -> None:
         """W462 at the first measure (engine/core/check/noise_trust.py): a model that cannot vouch for a
         drift, in a procedure that does not test σ itself; W463 at the first before-after measure on an
-        axis whose model declares no drift."""
+        axis whose model declares no drift; W464 at the first measure a declared LSB leaves undecidable
+        (engine/core/check/quantised_check.py)."""
         if not self.measurements:
             return
         axes = {a for m in self.measurements for a in m.planned.axes}
@@ -1049,6 +1050,10 @@ class _Checker:
         if design is not None:
             m, message, hint = design
             self.add(Loc(m.file, m.planned.line, m.column), "warning", "W463", message, hint)
+        lsb = quantised_check.warning(self.station, self.measurements)
+        if lsb is not None:
+            m, message, hint = lsb
+            self.add(Loc(m.file, m.planned.line, m.column), "warning", "W464", message, hint)
 
     def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
         out = []
