@@ -11,7 +11,8 @@ counted apart), how many brackets exclude r (must be 0), the RMS of (observed �
 <= 1.5), how often the repeats' scatter rejected sigma (reports/analysis/repeat_sigma.py) and the ramp
 was found (reports/analysis/ramp.py), and which of W462/W463 the dry run gives the case. Then the undithered quantised output (tests/data/stations/
 quantised.yaml: LSB 5 ug, 1 ug of noise per sample, r = 7 ug): one seed per starting pose, the poses
-spread over one LSB; no bracket may exclude r. Between them, σ tested by null differences alone
+spread over one LSB; no bracket may exclude r; and the design W464 proposes, the repeats' starts spread
+over one LSB (truth-quantised-spread.yaml): the bracket contains r in at least 19 of 20 seeds. Between them, σ tested by null differences alone
 (truth-null-pairs.yaml). The truth is the noise-free twin run (testing/truth.py).
 
     python bench/bench_truth_undeclared.py [--seeds 20] [--case NAME ...] [--no-quantised]
@@ -104,25 +105,38 @@ def null_differences(n: int) -> bool:
 
 
 def quantised(n: int) -> bool:
-    """One seed per starting pose, the poses spread over one 5 ug LSB (1 urad of inner moves x by 1 ug)."""
-    t0 = time.perf_counter()
+    """One seed per starting pose, the poses spread over one 5 ug LSB (1 urad of inner moves x by 1 ug):
+    the plain staircase (truth-quantised.yaml: every step `quantised`, no bracket may exclude r), then
+    the design W464 proposes (truth-quantised-spread.yaml: each step's five first-step repeats start
+    at points spread over one LSB and are judged on their mean; the bracket must contain r in at least
+    19 of 20 seeds and never exclude it)."""
+    ok = True
     station = DATA / "stations" / "quantised.yaml"
-    text = (DATA / "procedures" / "truth-quantised.yaml").read_text(encoding="utf-8")
-    excluded, formed = 0, 0
-    with tempfile.TemporaryDirectory() as work:
-        for seed in range(n):
-            start = 5.0 * seed / n
-            proc = Path(work) / f"q{seed}.yaml"
-            proc.write_text(text.replace("start: 0 urad", f"start: {start:g} urad").replace(
-                "station: ../stations/quantised.yaml", f"station: {station}"), encoding="utf-8")
-            f = truth_figures(proc, station, [seed], Path(work) / f"w{seed}")
-            s = f.seeds[0]
-            if s.lower_g is not None and s.upper_g is not None:
-                formed += 1
-                excluded += not s.brackets
-    print(f"quantised (truth-quantised on quantised, starts over one LSB): {n} seeds, {time.perf_counter() - t0:.0f} s wall")
-    print(f"  brackets formed: {formed}; bracket excludes r = 7 ug: {excluded} (must be 0)")
-    return excluded == 0
+    for name in ("truth-quantised", "truth-quantised-spread"):
+        t0 = time.perf_counter()
+        text = (DATA / "procedures" / f"{name}.yaml").read_text(encoding="utf-8")
+        excluded, formed, contains, brackets = 0, 0, 0, set()
+        with tempfile.TemporaryDirectory() as work:
+            for seed in range(n):
+                start = 5.0 * seed / n
+                proc = Path(work) / f"q{seed}.yaml"
+                proc.write_text(text.replace("start: 0 urad", f"start: {start:g} urad").replace(
+                    "station: ../stations/quantised.yaml", f"station: {station}"), encoding="utf-8")
+                f = truth_figures(proc, station, [seed], Path(work) / f"w{seed}")
+                s = f.seeds[0]
+                if s.lower_g is not None and s.upper_g is not None:
+                    formed += 1
+                    excluded += not s.brackets
+                    contains += s.brackets
+                    brackets.add((round(s.lower_g * 1e6, 3), round(s.upper_g * 1e6, 3)))
+        print(f"quantised ({name} on quantised, starts over one LSB): {n} seeds, {time.perf_counter() - t0:.0f} s wall")
+        print(f"  brackets formed: {formed}; contain r = 7 ug: {contains}; exclude r: {excluded} (must be 0); "
+              f"brackets (ug): {sorted(brackets)}")
+        ok &= excluded == 0
+        if name.endswith("spread"):
+            print(f"  the spread design brackets r in {contains} of {n} seeds (must be >= {n - n // 20})")
+            ok &= contains >= n - n // 20
+    return ok
 
 
 if __name__ == "__main__":
