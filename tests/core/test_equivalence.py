@@ -106,16 +106,19 @@ def simple():
                   frame, rates, st.sampled_from(["wait 0.5 s", "sample 0.1 s", "log \"turning\""]), angle),
         st.builds(measure, st.lists(st.tuples(frame, arcsec), min_size=1, max_size=2, unique_by=lambda t: t[0]),
                   st.sampled_from([1, 2]), st.sampled_from([0.1, 0.5]), st.sampled_from([0, 0.2]), st.booleans(),
-                  st.sampled_from([None, "true", "0.5 deg"]), st.sampled_from(["before-after", "before-after-back"])),
+                  st.sampled_from([None, "true", "0.5 deg"]), st.sampled_from(["before-after", "before-after-back"]),
+                  st.sampled_from([None, "3 arcsec"])),
     )
 
 
-def measure(moves, repeat, dwell, settle, back, approach, design):
+def measure(moves, repeat, dwell, settle, back, approach, design, spread=None):
     what = ", ".join(f"{f} by {a} arcsec" for f, a in moves)
     return ([f"measure: step {what}", "axes: [x, y, z]", f"repeat: {repeat}", f"dwell: {dwell} s",
              f"settle: {settle} s", f"design: {design}"]
             + ([f"return: {'true' if back else 'false'}"] if design == "before-after" else [])
-            + ([f"approach: {approach}"] if approach else []))
+            + ([f"approach: {approach}"] if approach else [])
+            # the repeats' starting points spread along the step (E124 with one repeat or the back design)
+            + ([f"spread: {spread}"] if spread and repeat > 1 and design == "before-after" else []))
 
 
 def block(lines: list[list[str]]) -> list[str]:
@@ -176,6 +179,9 @@ def test_the_checker_predicts_what_the_simulated_run_journals(tmp_path_factory, 
         assert (m.planned.step, m.planned.repeat) == (e["step"], e["repeat"])
         for a in ("x", "y", "z"):
             assert abs(m.planned.expected_g[a] - e["expected_g"][a]) <= 1e-12, (a, proc_text)
+        for f in FRAMES:  # where each repeat starts (a `spread` moves it)
+            assert abs(m.planned.pose_deg[f] - e["pose_deg"][f]) <= 1e-9, (f, proc_text)
+        assert m.planned.spread_deg == e.get("spread_deg"), proc_text
 
     t_run = ev[-1]["t"] - ev[0]["t"]
     assert abs(predicted.duration_s - t_run) <= 0.01 * t_run, (predicted.duration_s, t_run, proc_text)
