@@ -11,7 +11,7 @@ counted apart), how many brackets exclude r (must be 0), the RMS of (observed âˆ
 <= 1.5), how often the repeats' scatter rejected sigma (reports/analysis/repeat_sigma.py) and the ramp
 was found (reports/analysis/ramp.py), and which of W462/W463 the dry run gives the case. Then the undithered quantised output (tests/data/stations/
 quantised.yaml: LSB 5 ug, 1 ug of noise per sample, r = 7 ug): one seed per starting pose, the poses
-spread over one LSB; no bracket may exclude r; and the design W464 proposes, the repeats' starts spread
+spread over one LSB; no bracket may exclude r; and the design W466 proposes, the repeats' starts spread
 over one LSB (truth-quantised-spread.yaml): the bracket contains r in at least 19 of 20 seeds. Between them, Ïƒ tested by null differences alone
 (truth-null-pairs.yaml). The truth is the noise-free twin run (testing/truth.py).
 
@@ -107,7 +107,7 @@ def null_differences(n: int) -> bool:
 def quantised(n: int) -> bool:
     """One seed per starting pose, the poses spread over one 5 ug LSB (1 urad of inner moves x by 1 ug):
     the plain staircase (truth-quantised.yaml: every step `quantised`, no bracket may exclude r), then
-    the design W464 proposes (truth-quantised-spread.yaml: each step's five first-step repeats start
+    the design W466 proposes (truth-quantised-spread.yaml: each step's five first-step repeats start
     at points spread over one LSB and are judged on their mean; the bracket must contain r in at least
     19 of 20 seeds and never exclude it)."""
     ok = True

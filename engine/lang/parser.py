@@ -263,10 +263,10 @@ class _Reader:
             return None
         loc = m.value_loc("spread")
         if repeat < 2:
-            raise error(loc, "E124", "spread needs repeats: with one repeat there is no starting point to spread",
+            raise error(loc, "E127", "spread needs repeats: with one repeat there is no starting point to spread",
                         "`repeat: 5` (or more) with the spread")
         if design == "before-after-back":
-            raise error(loc, "E124", "spread: the before-after-back design starts each repeat where the last one's "
+            raise error(loc, "E127", "spread: the before-after-back design starts each repeat where the last one's "
                         "back window was", "leave out the spread, or use the default before-after design")
         expr = self.expr_value(m["spread"], m.value_span("spread"), "spread", u.ANGLE)
         expect_literal(expr, u.ANGLE, "spread")

@@ -5,7 +5,7 @@ a periodic function of where the input x sits on the LSB grid. Its terms' magnit
 β = min(q/2, Σ_k (q/(πk))·exp(−2π²k²σ_n²/q²)): for σ_n ≥ q/2 below 0.3 % of q (the noise dithers it
 away), for σ_n → 0 the rounding's own q/2. The error does not average down with the dwell and is the
 same in every repeat at one pose; averaged over starting points spread evenly over one LSB it vanishes.
-Shared by the checker (W464, from the station's declared `imu.lsb`) and the reports (from the data).
+Shared by the checker (W466, from the station's declared `imu.lsb`) and the reports (from the data).
 """
 
 from __future__ import annotations

@@ -117,7 +117,7 @@ def measure(moves, repeat, dwell, settle, back, approach, design, spread=None):
              f"settle: {settle} s", f"design: {design}"]
             + ([f"return: {'true' if back else 'false'}"] if design == "before-after" else [])
             + ([f"approach: {approach}"] if approach else [])
-            # the repeats' starting points spread along the step (E124 with one repeat or the back design)
+            # the repeats' starting points spread along the step (E127 with one repeat or the back design)
             + ([f"spread: {spread}"] if spread and repeat > 1 and design == "before-after" else []))
 
 

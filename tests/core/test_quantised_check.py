@@ -1,4 +1,4 @@
-"""W464: the station declares an output step (`imu.lsb`) large against its noise, so a window mean is
+"""W466: the station declares an output step (`imu.lsb`) large against its noise, so a window mean is
 off by a fraction of the LSB that depends on the pose and no plain repeat can decide a step; the
 checker proposes starting points spread over one LSB (`spread:`) and prices it in station time
 (engine/core/check/quantised_check.py)."""
@@ -24,7 +24,7 @@ def check(name: str, station=STATION, edit=None):
 
 
 def w464(result):
-    return [d for d in result.diagnostics if d.code == "W464"]
+    return [d for d in result.diagnostics if d.code == "W466"]
 
 
 def test_a_declared_lsb_above_the_noise_is_warned_with_the_spread_that_works_and_its_cost():

@@ -16,9 +16,9 @@ def test_spread_is_an_angle_on_the_measure():
 
 
 @pytest.mark.parametrize("extra, code, words", [
-    ("    spread: 5 urad\n", "E124", "spread needs repeats"),
+    ("    spread: 5 urad\n", "E127", "spread needs repeats"),
     ("    repeat: 5\n    spread: 5 s\n", "E111", "spread"),
-    ("    repeat: 5\n    spread: 5 urad\n    design: before-after-back\n", "E124", "before-after-back"),
+    ("    repeat: 5\n    spread: 5 urad\n    design: before-after-back\n", "E127", "before-after-back"),
 ])
 def test_bad_spread_points_at_it(extra, code, words):
     with pytest.raises(DiagnosticError) as e:

@@ -192,7 +192,7 @@ def test_the_noise_section_is_read_once_into_the_model_every_axis_shares():
 
 
 def test_the_declared_lsb_is_read_apart_from_the_allan_quantisation_term():
-    # imu.lsb is the output's step as the lab declares it (the checker's W464); imu.noise.quantisation
+    # imu.lsb is the output's step as the lab declares it (the checker's W466); imu.noise.quantisation
     # is the Allan Q term, another thing
     st = parse_station(edited("  resolution: 10 ug", "  resolution: 10 ug\n  lsb: 5 ug"), "s.yaml")
     assert st.imu_lsb == pytest.approx(5e-6)

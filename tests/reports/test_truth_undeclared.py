@@ -77,7 +77,7 @@ def test_undithered_quantised_output_is_judged_quantised_with_its_lsb(tmp_path):
 
 @pytest.mark.parametrize("start_urad, seed", [(0.0, 0), (1.25, 1), (3.7, 2)])
 def test_starts_spread_over_one_lsb_decide_on_a_quantised_output(tmp_path, start_urad, seed):
-    # the design W464 proposes: the five first-step repeats of each step start at points spread over one
+    # the design W466 proposes: the five first-step repeats of each step start at points spread over one
     # LSB (`spread: 5 urad`), so the mean of their differences is the true output change and its σ is
     # their scatter's (Student-t, 4 degrees of freedom); the bracket then holds r = 7 µg from any pose
     from tiltlab.testing.truth import _run

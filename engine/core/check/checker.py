@@ -1036,7 +1036,7 @@ class _Checker:
     def noise_trust(self, today, max_age_days: float | None) -> None:
         """W462 at the first measure (engine/core/check/noise_trust.py): a model that cannot vouch for a
         drift, in a procedure that does not test σ itself; W463 at the first before-after measure on an
-        axis whose model declares no drift; W464 at the first measure a declared LSB leaves undecidable
+        axis whose model declares no drift; W466 at the first measure a declared LSB leaves undecidable
         (engine/core/check/quantised_check.py)."""
         if not self.measurements:
             return
@@ -1053,7 +1053,7 @@ class _Checker:
         lsb = quantised_check.warning(self.station, self.measurements)
         if lsb is not None:
             m, message, hint = lsb
-            self.add(Loc(m.file, m.planned.line, m.column), "warning", "W464", message, hint)
+            self.add(Loc(m.file, m.planned.line, m.column), "warning", "W466", message, hint)
 
     def result(self, strict: bool) -> tuple[list[Diagnostic], bool]:
         out = []

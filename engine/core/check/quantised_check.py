@@ -1,4 +1,4 @@
-"""W464: the station declares an output step (`imu.lsb`) that its noise cannot dither, and a measure
+"""W466: the station declares an output step (`imu.lsb`) that its noise cannot dither, and a measure
 cannot decide a step on it.
 
 A window mean of an output rounded to q is off by up to β (engine/model/rounding.py, from q and the
@@ -48,7 +48,7 @@ def spread_angle_rad(m, lsb: float) -> float | None:
 
 
 def warning(station, measurements):
-    """(measurement, message, hint) of W464 at the first measure a declared LSB leaves undecidable, or None."""
+    """(measurement, message, hint) of W466 at the first measure a declared LSB leaves undecidable, or None."""
     lsb = station.imu_lsb
     if not lsb or not measurements:
         return None

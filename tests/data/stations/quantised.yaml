@@ -29,7 +29,7 @@ imu:
   local_g: 9.80665 m/s^2
   rate: 200 Hz
   resolution: 7 ug
-  lsb: 5 ug                     # the output step as the lab declares it (the checker's W464)
+  lsb: 5 ug                     # the output step as the lab declares it (the checker's W466)
   noise:                        # white only: the lab never measured its drift
     density: 0.1 ug/sqrt(Hz)
     date: 2026-12-15
