@@ -20,8 +20,12 @@ Sample k is taken at t = k / rate on the clock's time grid. For each sample, in 
    Gauss–Markov), white noise of one-sided density N (per-sample σ = N·√(rate/2));
 5. output quantisation to the LSB.
 
-The batch's `gyro` is the true angular rate of the body (a perfect gyro, no Earth rate), for frame
-formats that carry one.
+The batch's `gyro`: where the unit has a gyro triad (station `imu.gyro`), its output in rad/s: the
+body's inertial rate ω (the table's frame rates through the chain, `body_rate`, plus the earth's rate
+at the station's latitude, engine/model/earth.py) in IMU axes, through `imu.sim.gyro`'s errors:
+`diag(1 + s)·(I + M)·ω + K2∘ω² + b + G∘f + noise`, f the specific force in g on each axis, the white
+noise of angle random walk N per-sample σ = N·√rate (docs/gyro.md). Without a gyro triad it is the
+table's rate alone (a perfect gyro, no earth rate), for frame formats that carry one.
 
 Everything the input does not depend on (noise, drift increments) is drawn from a seeded numpy
 Generator in fixed blocks indexed by the sample number, so a run is reproducible bit for bit given the
@@ -40,7 +44,8 @@ import numpy as np
 from tiltlab.drivers.sim.settings import ImuSimParams
 from tiltlab.engine.core.devices import DriverFault, ImuBatch
 from tiltlab.engine.lang import units as u
-from tiltlab.engine.model.gimbal import Geometry, elementary, reading
+from tiltlab.engine.model.earth import earth_rate_nav
+from tiltlab.engine.model.gimbal import Geometry, elementary, output_vector, reading
 from tiltlab.engine.model.station import Station
 
 G = u.STANDARD_GRAVITY
@@ -101,7 +106,7 @@ def body_rate(geom: Geometry, pose: np.ndarray, rate: np.ndarray) -> np.ndarray:
     """Angular rate of the IMU body w.r.t. the navigation frame, in IMU axes (rad/s): (..., 3).
 
     With C = M·R_i·R_m·R_o (passive), ω = M·(s_i θ̇_i e_i + R_i·(s_m θ̇_m e_m + R_m·s_o θ̇_o e_o)), so
-    that dC/dt = −[ω×]·C. Earth rate is not simulated.
+    that dC/dt = −[ω×]·C. The earth's rate is the caller's to add.
     """
     e = np.eye(3)
     ax, sg = geom.axes, geom.signs
@@ -110,6 +115,60 @@ def body_rate(geom: Geometry, pose: np.ndarray, rate: np.ndarray) -> np.ndarray:
     w = sg[1] * rate[..., 1, None] * e[ax[1]] + (r_m @ (sg[0] * rate[..., 0, None] * e[ax[0]])[..., None])[..., 0]
     w = sg[2] * rate[..., 2, None] * e[ax[2]] + (r_i @ w[..., None])[..., 0]
     return w @ geom.mounting.T
+
+
+class _Rows:
+    """Standard normals by sample number: rows [base, base + len(z)) of one endless seeded stream,
+    drawn in fixed blocks, so row r is the same whatever the chunking."""
+
+    def __init__(self, rng: np.random.Generator, width: int):
+        self.rng, self.width = rng, width
+        self.z = np.empty((0, width))
+        self.base = 0
+        self.drawn = 0
+
+    def rows(self, r0: int, r1: int, floor: int) -> np.ndarray:
+        """Rows [r0, r1); rows before `floor` (the oldest undelivered sample's) are dropped: they are
+        never recomputed."""
+        while self.drawn < r1:
+            block = self.rng.standard_normal((_BLOCK, self.width))
+            lo = min(max(0, floor - self.base), self.z.shape[0])
+            self.z = np.concatenate((self.z[lo:], block))
+            self.base += lo
+            self.drawn += _BLOCK
+        i0 = r0 - self.base
+        if i0 < 0:
+            raise RuntimeError("sim imu: random rows were discarded before use")
+        return self.z[i0:i0 + (r1 - r0)]
+
+
+class _Gyro:
+    """The simulated gyro triad's part of a chunk (module docstring)."""
+
+    def __init__(self, station: Station, rng: np.random.Generator, params, rate: float):
+        self.p = params
+        geom = station.geometry
+        # C·Ω_n and C·f_n through reading(): the same closed-form rotation as the accelerometers'
+        self._earth = Geometry(geom.axes, geom.signs, geom.mounting, earth_rate_nav(station.latitude))
+        self._force = Geometry(geom.axes, geom.signs, geom.mounting, output_vector("specific-force", station.local_g))
+        k = np.diag(1.0 + params.scale_factor) @ (np.eye(3) + params.misalignment)
+        self._gain = None if np.array_equal(k, np.eye(3)) else k
+        self._sigma = params.noise * math.sqrt(rate)
+        self._rows = _Rows(rng, 3) if self._sigma > 0 else None
+
+    def output(self, pose: np.ndarray, table_rate: np.ndarray, r0: int, r1: int, floor: int) -> np.ndarray:
+        p = self.p
+        w = table_rate + reading(self._earth, pose)
+        out = w if self._gain is None else w @ self._gain.T
+        if p.k2.any():
+            out = out + p.k2 * w * w
+        if p.bias.any():
+            out = out + p.bias
+        if p.g_sensitivity.any():
+            out = out + p.g_sensitivity * reading(self._force, pose)
+        if self._rows is not None:
+            out = out + self._sigma * self._rows.rows(r0, r1, floor)
+        return out
 
 
 class SimImu:
@@ -133,16 +192,16 @@ class SimImu:
         self._gain = None if np.array_equal(k, np.eye(3)) else k
         self._silence = max(SILENCE, 3.0 * self.dt)
         ss = np.random.SeedSequence(seed)
-        noise_seq, init_seq = ss.spawn(2)
-        self._rng = np.random.Generator(np.random.PCG64(noise_seq))
+        # The gyro's stream is a third child: spawn(3)'s first two are spawn(2)'s, so a gyro leaves the
+        # accelerometers' numbers as they were.
+        noise_seq, init_seq, gyro_seq = ss.spawn(3)
+        self._rows = _Rows(np.random.Generator(np.random.PCG64(noise_seq)), 6)
         init = np.random.Generator(np.random.PCG64(init_seq))
+        self._gyro_model = (None if p.gyro is None else
+                            _Gyro(station, np.random.Generator(np.random.PCG64(gyro_seq)), p.gyro, p.rate))
         self._drift0 = (init.standard_normal(3) * p.drift_sigma if p.drift_model == "gauss-markov"
                         else np.zeros(3))
         self._phi = math.exp(-self.dt / p.drift_tau)
-        # Random numbers by sample number: rows [z_base, z_base + len(z)) of one endless stream.
-        self._z = np.empty((0, 6))
-        self._z_base = 0
-        self._z_drawn = 0
         # Computed samples k in [kb, ke): times, outputs and the state needed to continue from them.
         self._started_once = False
         self._k_origin = 0  # grid index of the first sample ever (random row 0)
@@ -330,22 +389,8 @@ class SimImu:
         self._kb += n
 
     def _normals(self, r0: int, r1: int) -> np.ndarray:
-        """Standard normals of random rows [r0, r1) (row = sample number since the first start).
-
-        Rows are drawn in fixed blocks from one stream, so row r is the same whatever the chunking;
-        rows before the oldest undelivered sample are dropped (they are never recomputed).
-        """
-        floor = self._kd - self._k_origin
-        while self._z_drawn < r1:
-            block = self._rng.standard_normal((_BLOCK, 6))
-            lo = min(max(0, floor - self._z_base), self._z.shape[0])
-            self._z = np.concatenate((self._z[lo:], block))
-            self._z_base += lo
-            self._z_drawn += _BLOCK
-        i0 = r0 - self._z_base
-        if i0 < 0:
-            raise RuntimeError("sim imu: random rows were discarded before use")
-        return self._z[i0:i0 + (r1 - r0)]
+        """Standard normals of random rows [r0, r1) (row = sample number since the first start)."""
+        return self._rows.rows(r0, r1, self._kd - self._k_origin)
 
     def _compute(self, k1: int) -> None:
         p = self.params
@@ -364,6 +409,9 @@ class SimImu:
         else:
             x = reading(self.geometry, pose)
             gyro = body_rate(self.geometry, pose, rate)
+        if self._gyro_model is not None:
+            gyro = self._gyro_model.output(pose, gyro, k0 - self._k_origin, k1 - self._k_origin,
+                                           self._kd - self._k_origin)
 
         # Stiction latch: broken from a sample where a frame turns faster than breakaway_rate until
         # that move's release time; a later command (latch_cap) ends it.

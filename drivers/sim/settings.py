@@ -35,6 +35,33 @@ RANDOM_WALK_DIM = _dim(length=1, time=-2.5)
 
 
 @frozen
+class GyroSimParams:
+    """`imu.sim.gyro`: the simulated gyro triad's errors, output = (1 + s)·(I + M)·ω + K2∘ω² + b + G∘f
+    + white noise, ω the body's inertial rate in IMU axes and f the specific force (docs/gyro.md)."""
+
+    bias: np.ndarray  # (3,) rad/s
+    scale_factor: np.ndarray  # (3,) dimensionless error
+    misalignment: np.ndarray  # (3, 3) rad, zero diagonal (M[i, j]: axis i's sensitivity to rate along j)
+    k2: np.ndarray  # (3,) s/rad, second-order coefficient on each axis's own input rate
+    noise: float  # rad/√s, angle random walk (per-sample σ = noise·√rate)
+    g_sensitivity: np.ndarray  # (3,) rad/s per g of specific force along the axis itself
+
+    @classmethod
+    def read(cls, g: Gather, s: Settings) -> "GyroSimParams":
+        bias = g(lambda: _per_axis(s, "bias", u.ANGULAR_RATE), np.zeros(3))
+        sf = g(lambda: _per_axis(s, "scale_factor", u.DIMENSIONLESS), np.zeros(3))
+        mis = _misalignment(g, s)
+        k2 = g(lambda: _per_axis(s, "k2", u.PER_ANGULAR_RATE), np.zeros(3))
+        noise = g(lambda: s.quantity("noise", u.ANGLE_RANDOM_WALK, "0 deg/sqrt(h)"), 0.0)
+        if noise < 0:
+            g.add(s.error("noise", "E206", f"{s.where}.noise must not be negative"))
+            noise = 0.0
+        gs = g(lambda: _per_axis(s, "g_sensitivity", u.RATE_PER_ACCELERATION), np.zeros(3)) * G
+        g(s.done)
+        return cls(bias=bias, scale_factor=sf, misalignment=mis, k2=k2, noise=noise, g_sensitivity=gs)
+
+
+@frozen
 class TableSimParams:
     settle_tau: float  # s, time constant of the decaying oscillation after arrival
     settle_freq: float  # Hz, frequency of that oscillation
@@ -89,6 +116,9 @@ class ImuSimParams:
     temp_reference: float  # degC, where the temperature coefficient is zero
     temp_resolution: float  # degC, quantum of the reported temperature
     lsb: float  # g, output quantum (0 = none)
+    # the gyro triad's errors where the unit has one (station `imu.gyro`), else None: the batch's
+    # gyro is then the table's rate alone, a perfect gyro with no earth rate
+    gyro: GyroSimParams | None = None
 
     @classmethod
     def from_station(cls, station: Station) -> "ImuSimParams":
@@ -102,11 +132,7 @@ class ImuSimParams:
         bias = g(lambda: _per_axis(s, "bias", u.ACCELERATION), np.zeros(3)) / G
         sf = g(lambda: _per_axis(s, "scale_factor", u.DIMENSIONLESS), np.zeros(3))
         tc = g(lambda: _per_axis(s, "bias_tc", u.ACCEL_PER_TEMPERATURE), np.zeros(3)) / G
-        mis = np.zeros((3, 3))
-        m = g.section(s, "misalignment")
-        for key in MISALIGNMENT_KEYS:
-            mis[AXES.index(key[0]), AXES.index(key[1])] = g(lambda: m.quantity(key, u.ANGLE, "0 rad"), 0.0)
-        g(m.done)
+        mis = _misalignment(g, s)
         k2 = g(lambda: _per_axis(s, "k2", PER_ACCELERATION), np.zeros(3)) * G
         d = g.section(s, "drift")
         model = g(lambda: d.string("model", "none", choices=DRIFT_MODELS), "none")
@@ -136,13 +162,24 @@ class ImuSimParams:
             g.add(s.error("lsb", "E206", f"{s.where}.lsb must not be negative"))
         if breakaway <= 0:
             g.add(s.error("breakaway_rate", "E206", f"{s.where}.breakaway_rate must be positive"))
+        gyro = None
+        if s.has("gyro"):
+            gs = g.section(s, "gyro")
+            if station.gyro is None:
+                g.add(gs.error(None, "E202", f"{gs.where}: the unit has no gyro triad; declare it with imu.gyro "
+                                             "(its noise, e.g. gyro: {arw: 0.005 deg/sqrt(h)})"))
+            else:
+                gyro = GyroSimParams.read(g, gs)
+        elif station.gyro is not None:
+            gyro = GyroSimParams(bias=np.zeros(3), scale_factor=np.zeros(3), misalignment=np.zeros((3, 3)),
+                                 k2=np.zeros(3), noise=0.0, g_sensitivity=np.zeros(3))
         g(s.done)
         g.done()
         return cls(rate=station.imu_rate, resolution=station.imu_resolution, density=density,
                    breakaway_rate=breakaway, bias=bias, scale_factor=sf, misalignment=mis, k2=k2, bias_tc=tc,
                    drift_model=model, random_walk=rw, drift_sigma=sigma, drift_tau=tau,
                    temp_value=value, temp_drift=temp_drift, temp_reference=reference,
-                   temp_resolution=temp_res, lsb=lsb)
+                   temp_resolution=temp_res, lsb=lsb, gyro=gyro)
 
 
 def validate_sim_section(station: Station, kind: str) -> None:
@@ -155,6 +192,16 @@ def validate_sim_section(station: Station, kind: str) -> None:
         ImuSimParams.from_station(station)
 
 
+def _misalignment(g: Gather, s: Settings) -> np.ndarray:
+    """`misalignment: {xy: 50 urad, …}` (MISALIGNMENT_KEYS, missing ones 0) as M, rad."""
+    mis = np.zeros((3, 3))
+    m = g.section(s, "misalignment")
+    for key in MISALIGNMENT_KEYS:
+        mis[AXES.index(key[0]), AXES.index(key[1])] = g(lambda: m.quantity(key, u.ANGLE, "0 rad"), 0.0)
+    g(m.done)
+    return mis
+
+
 def _per_axis(s: Settings, key: str, dim) -> np.ndarray:
     """`key: 5 ug` (all axes) or `key: {x: 5 ug, y: -3 ug}` (missing axes 0), canonical SI."""
     if not s.has(key):
@@ -162,7 +209,9 @@ def _per_axis(s: Settings, key: str, dim) -> np.ndarray:
         return np.zeros(3)
     if isinstance(s.data[key], dict):
         sub = s.section(key)
-        zero = {u.ACCELERATION: "0 g", u.ACCEL_PER_TEMPERATURE: "0 g/degC", PER_ACCELERATION: "0 1/g"}.get(dim, "0")
+        zero = {u.ACCELERATION: "0 g", u.ACCEL_PER_TEMPERATURE: "0 g/degC", PER_ACCELERATION: "0 1/g",
+                u.ANGULAR_RATE: "0 rad/s", u.PER_ANGULAR_RATE: "0 s/rad",
+                u.RATE_PER_ACCELERATION: "0 rad/s/g"}.get(dim, "0")
         out = np.array([sub.quantity(a, dim, zero) for a in AXES])
         sub.done()
         return out

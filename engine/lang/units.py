@@ -35,6 +35,9 @@ ACCEL_DENSITY = _dim(length=1, time=Fraction(-3, 2))  # (m/s^2)/sqrt(Hz)
 TEMPERATURE = _dim(temperature=1)
 LENGTH = _dim(length=1)
 ACCEL_PER_TEMPERATURE = _dim(length=1, time=-2, temperature=-1)
+ANGLE_RANDOM_WALK = _dim(angle=1, time=Fraction(-1, 2))  # a gyro's white-noise density, deg/sqrt(h)
+RATE_PER_ACCELERATION = _dim(angle=1, time=1, length=-1)  # a gyro's g-sensitivity, deg/h/g
+PER_ANGULAR_RATE = _dim(angle=-1, time=1)  # a gyro's second-order coefficient, ppm/(deg/s)
 
 DIM_NAMES: dict[Dim, str] = {
     DIMENSIONLESS: "dimensionless",
@@ -48,6 +51,9 @@ DIM_NAMES: dict[Dim, str] = {
     TEMPERATURE: "temperature",
     LENGTH: "length",
     ACCEL_PER_TEMPERATURE: "acceleration per temperature",
+    ANGLE_RANDOM_WALK: "angle random walk",
+    RATE_PER_ACCELERATION: "angular rate per acceleration",
+    PER_ANGULAR_RATE: "inverse angular rate",
 }
 
 # name -> (factor to the canonical unit, dimension). Temperatures are degC only: offsets between
@@ -340,6 +346,7 @@ EXAMPLE_UNIT = {
     ANGLE: "2 arcsec", TIME: "60 s", FREQUENCY: "200 Hz", ACCELERATION: "1 ug",
     ANGULAR_RATE: "10 deg/s", ANGULAR_ACCELERATION: "20 deg/s^2", ACCEL_DENSITY: "5 ug/sqrt(Hz)",
     TEMPERATURE: "25 degC", LENGTH: "1 m", ACCEL_PER_TEMPERATURE: "1 ug/degC",
+    ANGLE_RANDOM_WALK: "0.005 deg/sqrt(h)", RATE_PER_ACCELERATION: "1 deg/h/g", PER_ANGULAR_RATE: "10 ppm/(deg/s)",
 }
 
 

@@ -29,6 +29,10 @@ RANGES: dict[str, tuple[u.Dim, str, str]] = {
     "safe_state_retry": (u.TIME, "0 s", "1 h"),
     "noise.density": (u.ACCEL_DENSITY, "0 ug/sqrt(Hz)", "1 g/sqrt(Hz)"),
     "imu.resolution": (u.ACCELERATION, "0 g", "1 g"),
+    "latitude": (u.ANGLE, "-90 deg", "90 deg"),
+    # a gyro triad's declared noise (imu.gyro): from navigation grade to the coarsest MEMS part
+    "gyro.arw": (u.ANGLE_RANDOM_WALK, "0 deg/sqrt(h)", "100 deg/sqrt(h)"),
+    "gyro.bias_instability": (u.ANGULAR_RATE, "0 deg/h", "1e4 deg/h"),
     # the drivers' waits: a request's timeout, a serial IMU's silence and reconnect period; longer
     # would leave the scan (and the safe state) waiting on a dead link for minutes
     "timeout": (u.TIME, "1 ms", "60 s"),

@@ -214,6 +214,15 @@ class Gimbal:
 
 
 @frozen
+class GyroNoise:
+    """A gyro triad's declared noise (`imu.gyro`, docs/gyro.md): what check and the reports take its
+    σ from, as `imu.noise` is for the accelerometers."""
+
+    arw: float  # rad/√s, angle random walk: the white rate noise's density (σ of a T-second mean: arw/√T)
+    bias_instability: float | None = None  # rad/s, the flicker floor of the Allan deviation
+
+
+@frozen
 class Station:
     name: str
     file: str
@@ -249,6 +258,8 @@ class Station:
     # the files read instead of those the station names: {"noise_from" | "imu_calibration": path}, a
     # run folder's copies (run_folder.load_run_station)
     copies: dict = field(default_factory=dict, repr=False, compare=False)
+    latitude: float | None = None  # rad, north positive: the earth's rate seen on the table (docs/gyro.md)
+    gyro: GyroNoise | None = None  # the unit's gyro triad (`imu.gyro`); None: an accelerometer-only unit
 
     @property
     def geometry(self) -> Geometry:
@@ -334,6 +345,7 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
     safe_state_retry = top.ranged("safe_state_retry", u.TIME, "10 s")
     unit = top.string("unit")
     database = top.string("database")
+    latitude = top.ranged("latitude", u.ANGLE, "0 deg") if top.has("latitude") else None
 
     table = top.section("table")
     if not table.has("frames"):
@@ -356,6 +368,7 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
     noise_model, noise_models = read_noise(noise, file, copies.get("noise_from"))
     ref = noise.raw("from")
     resolution = imu.ranged("resolution", u.ACCELERATION, "0 g", "imu.resolution") / u.STANDARD_GRAVITY
+    gyro = _gyro(imu, latitude)
     top.done(allowed_extra=())
     return Station(
         name=name, file=file, title=title, gimbals=gimbals, mounting=mounting, output=output,
@@ -366,7 +379,25 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
         max_duration=max_duration,
         unit=unit, database=database,
         noise_from=str(from_path(str(ref), file)) if ref is not None else None, copies=copies,
+        latitude=latitude, gyro=gyro,
     )
+
+
+def _gyro(imu: Settings, latitude: float | None) -> GyroNoise | None:
+    """`imu.gyro: {arw: 0.005 deg/sqrt(h), bias_instability: 0.01 deg/h}`, None where the unit has no
+    gyro. A gyro on a table always sees the earth's rate, so its station must say where it is."""
+    if not imu.has("gyro"):
+        return None
+    s = imu.section("gyro")
+    if latitude is None:
+        raise s.error(None, "E202", "station: a unit with a gyro (imu.gyro) needs the station's 'latitude' "
+                                    "(the earth's rate it sees), e.g. latitude: 48.1 deg")
+    arw = s.within("arw", s.quantity("arw", u.ANGLE_RANDOM_WALK, required=True), "gyro.arw")
+    bi = s.quantity("bias_instability", u.ANGULAR_RATE)
+    if bi is not None:
+        s.within("bias_instability", bi, "gyro.bias_instability")
+    s.done()
+    return GyroNoise(arw=arw, bias_instability=bi)
 
 
 def _not_a_station(file: str, loc: Loc) -> DiagnosticError:
