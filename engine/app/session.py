@@ -99,7 +99,7 @@ def simulate(proc, station, *, first: int = 1, last: int | None = None, pose=Non
     table = SimTurntable(station, clock, seed=seed)
     imu = SimImu(station, table, clock, seed=seed)
     with tempfile.TemporaryDirectory(prefix="tiltlab-simulate-") as tmp:
-        journal, samples = Journal(Path(tmp) / JOURNAL), SampleWriter(Path(tmp) / SAMPLES)
+        journal, samples = Journal(Path(tmp) / JOURNAL), SampleWriter(Path(tmp) / SAMPLES, gyro=station.gyro is not None)
         ex = Executor(proc, station, table, imu, clock, journal=journal, samples=samples, observer=observer,
                       resume=resume, stop_after=last, run_start={"procedure": proc.name, "seed": seed})
         try:
@@ -241,7 +241,8 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
     if journal is None:
         journal = Journal(run_dir / JOURNAL)
     try:
-        samples = open_sample_writer(run_dir)  # samples.rec; an older folder resumed: its samples.csv
+        # samples.rec (with gyro fields for a unit with a gyro); an older folder resumed: its samples.csv
+        samples = open_sample_writer(run_dir, gyro=station.gyro is not None)
     except BaseException:  # (a full disk before the first sample): the lock is not kept
         journal.close()
         raise

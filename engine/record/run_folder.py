@@ -270,11 +270,13 @@ class _SampleBlocks(_AppendWriter):
         self.lost_span: list[float] | None = None  # [first, last] t_s of the lost samples
         self.error: str | None = None
 
-    def add(self, seq: np.ndarray, t: np.ndarray, accel: np.ndarray, temp: np.ndarray) -> None:
+    def add(self, seq: np.ndarray, t: np.ndarray, accel: np.ndarray, temp: np.ndarray,
+            gyro: np.ndarray | None = None) -> None:
+        """One batch; `gyro` (rad/s) is recorded where the file's layout has gyro fields."""
         n = seq.shape[0]
         if n:
             # references only: the arrays are new per batch, and the block is built at flush time
-            self._pending.append((seq, t, accel, temp))
+            self._pending.append((seq, t, accel, temp, gyro))
             self.count += n
 
     def _append(self, data: bytes, n: int, t_first: float, t_last: float) -> None:
@@ -307,26 +309,40 @@ class SampleWriter(_SampleBlocks):
     A block is written whole or not at all (a full disk): its samples are counted in `lost` (with
     their time span), the file is cut back to its last whole record, and flush raises OSError."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, gyro: bool = False):
+        """`gyro`: a new file gets the gyro fields (v2, a station with a gyro triad); an existing one
+        keeps its own layout, so a resumed run appends records like those before."""
         super().__init__(path)
+        self.layout = samplefile.V2 if gyro else samplefile.V1
         new = not self.path.exists() or self.path.stat().st_size == 0
         if not new:
             # appending after a torn record would shift every later one: cut it (resume's repair()
             # already has; this keeps any other caller from misaligning the file)
             _cut_torn_record(self.path)
+            layout, n = samplefile.layout_and_count(self.path)
+            if n == 0:  # no record yet (a kill in the first write): the header is this writer's
+                with open(self.path, "rb+") as f:
+                    f.write(self.layout.header)
+                    f.truncate(samplefile.HEADER_BYTES)
+            else:
+                self.layout = layout
         self._file = _AppendFile(self.path)
         if new:
-            self._file.append(samplefile.HEADER)
+            self._file.append(self.layout.header)
 
     def flush(self) -> None:
         if not self._pending:
             return
         p, self._pending = self._pending, []
+        gyro = None
         if len(p) == 1:
-            seq, t, accel, temp = p[0]
+            seq, t, accel, temp, gyro = p[0]
         else:
             seq, t, accel, temp = (np.concatenate([x[k] for x in p]) for k in range(4))
-        self._append(samplefile.pack(seq, t, accel, temp), seq.shape[0],
+            if self.layout.gyro and any(x[4] is not None for x in p):
+                # a batch without gyro readings (a link that sent none) is recorded as NaN
+                gyro = np.concatenate([x[4] if x[4] is not None else np.full((x[0].shape[0], 3), np.nan) for x in p])
+        self._append(samplefile.pack(seq, t, accel, temp, gyro, self.layout), seq.shape[0],
                      round(float(t[0]), 6), round(float(t[-1]), 6))
 
 
@@ -390,11 +406,12 @@ def samples_path(run_dir: str | Path) -> Path:
     return csv if csv.exists() and not rec.exists() else rec
 
 
-def open_sample_writer(run_dir: str | Path):
-    """The writer that appends to the folder's samples in its own format: samples.rec, or (a folder
-    made before it, resumed) samples.csv and its twin (docs/decisions.md)."""
+def open_sample_writer(run_dir: str | Path, gyro: bool = False):
+    """The writer that appends to the folder's samples in its own format: samples.rec (with gyro
+    fields for a station with a gyro triad, `gyro`, when the folder has none yet), or (a folder made
+    before it, resumed) samples.csv and its twin (docs/decisions.md), which have no gyro fields."""
     path = samples_path(run_dir)
-    return CsvSampleWriter(path) if path.name == SAMPLES_CSV else SampleWriter(path)
+    return CsvSampleWriter(path) if path.name == SAMPLES_CSV else SampleWriter(path, gyro=gyro)
 
 
 def _is_csv(path: Path) -> bool:
@@ -508,16 +525,20 @@ def read_journal(path: str | Path) -> list[dict]:
 
 
 def read_samples(path: str | Path) -> dict[str, np.ndarray]:
-    """A sample file as arrays: seq (int64), t, ax, ay, az, temp. samples.rec: its whole records (a
-    torn last one is ignored); samples.csv (older folders): its rows, a cut last line ignored.
-    A run folder for `path` reads the folder's sample file (samples_path)."""
+    """A sample file as arrays: seq (int64), t, ax, ay, az, temp, and gx, gy, gz (deg/s) from a
+    samples.rec with gyro fields. samples.rec: its whole records (a torn last one is ignored);
+    samples.csv (older folders): its rows, a cut last line ignored. A run folder for `path` reads the
+    folder's sample file (samples_path)."""
     path = Path(path)
     if path.is_dir():
         path = samples_path(path)
     if not _is_csv(path):
         r = samplefile.read(path)
-        return {"seq": r["seq"], "t": r["t_s"], "ax": r["ax_g"], "ay": r["ay_g"], "az": r["az_g"],
-                "temp": r["temp_degC"]}
+        out = {"seq": r["seq"], "t": r["t_s"], "ax": r["ax_g"], "ay": r["ay_g"], "az": r["az_g"],
+               "temp": r["temp_degC"]}
+        if "gx_dps" in r.dtype.names:
+            out.update(gx=r["gx_dps"], gy=r["gy_dps"], gz=r["gz_dps"])
+        return out
     with open(path, encoding="ascii") as f:
         header = f.readline()
         if header != SAMPLES_HEADER:
@@ -574,7 +595,11 @@ def repair(run_dir: str | Path) -> dict[str, int]:
 def _torn_bytes(path: Path) -> int:
     """Bytes after the last whole record of samples.rec (a write a kill cut)."""
     size = path.stat().st_size
-    return 0 if size <= samplefile.HEADER_BYTES else size - samplefile.whole_end(size)
+    if size <= samplefile.HEADER_BYTES:
+        return 0
+    with open(path, "rb") as f:
+        layout = samplefile.check_header(path, f.read(samplefile.HEADER_BYTES))
+    return size - samplefile.whole_end(size, layout)
 
 
 def _cut_torn_record(path: Path) -> int:
@@ -583,12 +608,12 @@ def _cut_torn_record(path: Path) -> int:
         return 0
     size = path.stat().st_size
     with open(path, "rb+") as f:
-        samplefile.check_header(path, f.read(samplefile.HEADER_BYTES))
+        layout = samplefile.check_header(path, f.read(samplefile.HEADER_BYTES))
         if size < samplefile.HEADER_BYTES:
             f.seek(0)
-            f.write(samplefile.HEADER)
+            f.write(layout.header)
             return 0
-        keep = samplefile.whole_end(size)
+        keep = samplefile.whole_end(size, layout)
         if keep != size:
             f.truncate(keep)
     return size - keep
@@ -643,12 +668,12 @@ def last_sample_time(path: str | Path) -> float | None:
     if not path.exists():
         return None
     if not _is_csv(path):
-        n = samplefile.count(path)
+        layout, n = samplefile.layout_and_count(path)
         if n == 0:
             return None
         with open(path, "rb") as f:
-            f.seek(samplefile.HEADER_BYTES + (n - 1) * samplefile.RECORD_BYTES)
-            rec = np.frombuffer(f.read(samplefile.RECORD_BYTES), dtype=samplefile.SAMPLE_DTYPE)
+            f.seek(samplefile.HEADER_BYTES + (n - 1) * layout.record_bytes)
+            rec = np.frombuffer(f.read(layout.record_bytes), dtype=layout.dtype)
         return float(rec["t_s"][0])
     with open(path, "rb") as f:
         size = f.seek(0, os.SEEK_END)

@@ -54,6 +54,7 @@ class Samples:
     temp: np.ndarray
     source: str = ""  # "samples.rec" | "samples.bin" | "samples.csv" | "" (no samples)
     notes: list[str] = field(default_factory=list)
+    gyro: np.ndarray | None = None  # (n, 3) deg/s from a samples.rec with gyro fields, else None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -70,7 +71,7 @@ class Samples:
             m, seq = samplefile.matrix(path)
         except SampleFileError as e:
             raise SamplesError(str(e)) from None
-        return cls(seq, m[:, 1], m[:, 2:5], m[:, 5], REC_NAME, [])
+        return cls(seq, m[:, 1], m[:, 2:5], m[:, 5], REC_NAME, [], m[:, 6:9] if m.shape[1] == 9 else None)
 
     @classmethod
     def from_matrix(cls, m: np.ndarray, source: str, notes=None) -> "Samples":
@@ -112,7 +113,7 @@ def _mapped_rec(s: Samples) -> tuple[str, int] | None:
     m = getattr(s.t, "base", None)
     if s.source != REC_NAME or not isinstance(m, np.memmap) or m.mode != "r" or not m.filename:
         return None
-    if m.offset != HEADER_BYTES or m.ndim != 2 or m.shape[1] != len(COLUMNS) or m.dtype != RECORD:
+    if m.offset != HEADER_BYTES or m.ndim != 2 or m.shape[1] not in (6, 9) or m.dtype != RECORD:
         return None
     expected = (m[:, 0].view("<i8"), m[:, 1], m[:, 2:5], m[:, 5])
     for a, e in zip((s.seq, s.t, s.accel, s.temp), expected):

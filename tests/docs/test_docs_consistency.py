@@ -238,9 +238,12 @@ def test_the_sample_file_is_laid_out_as_docs_run_folder_says():
     first, second = samplefile.HEADER.decode("ascii").split("\n")[:2]
     assert f"Its first line is `{first}`" in flat and f"`{second.rstrip()}`" in flat
     rows = re.findall(r"^\| (\d+)–(\d+) \| `(\w+)` \| (\w+)", text, re.M)
-    assert [r[2] for r in rows] == list(samplefile.SAMPLE_DTYPE.names)
+    # v1's table, then v2's gyro fields after them (the layout of a station with a gyro triad)
+    assert [r[2] for r in rows] == list(samplefile.GYRO_DTYPE.names)
+    magic, descr = samplefile.V2.header.decode("ascii").split("\n")[:2]
+    assert f"header `{magic}`, then `{descr.rstrip()}`" in flat
     for lo, hi, name, kind in rows:
-        dt, off = samplefile.SAMPLE_DTYPE.fields[name]
+        dt, off = samplefile.GYRO_DTYPE.fields[name]
         assert (int(lo), int(hi) + 1 - int(lo)) == (off, dt.itemsize) and dt.byteorder in "<="
         assert kind == {"i": "int64", "f": "float64"}[dt.kind]
     assert samplefile.HEADER_BYTES == 128 and "offset=128" in text and "Bytes 0–127: the header" in flat

@@ -479,7 +479,7 @@ class Executor:
             img.samples += n
             img.last_t = float(t[-1])
             if self.samples is not None:
-                self.samples.add(seq, t, accel, batch.temp)
+                self.samples.add(seq, t, accel, batch.temp, batch.gyro)
             self._batch = chunk = (t, seq, accel)
             # Open windows hold the arrays until a few thousand samples have gathered, then fold them.
             for w in self.windows:
