@@ -32,6 +32,7 @@ tests/core/test_equivalence.py then proves the two back ends agree: add the opti
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Generator, Protocol
 
 import numpy as np
@@ -280,6 +281,9 @@ class Interpreter:
         # (known to the run only: an absolute move or `home` places them again), -> that statement
         self.rotating: dict[int, tuple[float, ir.Rotate]] = {}
         self.unplaced: dict[int, ir.Stmt] = {}
+        # measured rate segments (`rotate … for T as NAME`) as walked: step, line, name, frame,
+        # rate_dps, revolutions, window_s (the dry run's list of them, CheckResult.rate_windows)
+        self.rate_windows: list[dict] = []
 
     # ------------------------------------------------ expressions, typed
 
@@ -534,8 +538,44 @@ class Interpreter:
             yield from self.be.rotate(plan)
             return
         self.rotating.pop(k, None)
-        rest = yield from self.be.rotate(plan)
+        if s.name is not None:
+            rest = yield from self.measured_rotation(s, plan)
+        else:
+            rest = yield from self.be.rotate(plan)
         self.rested(k, rest, s)
+
+    def measured_rotation(self, s: ir.Rotate, plan: RotationPlan) -> Gen:
+        """`rotate FRAME at RATE for T as NAME`: the same segment as without `as` (ramp, T at the rate,
+        brake), with the IMU sampled as NAME over the whole revolutions that fit in T after a guard of
+        two scans (the ramp's end is seen on the scan after it): averaged over whole turns, what the
+        frame's turning modulates (the earth's rate across its axis, a g-sensitivity) averages out."""
+        if self.station.gyro is None:
+            raise ex.EvalError(s.loc, "E418", f"rotate {s.frame} … as {s.name}: a measured rate segment samples the "
+                               "gyros, and the station's unit has none", "declare the gyro triad: imu.gyro "
+                               "(docs/gyro.md), or leave out `as NAME`")
+        guard = 2.0 * self.station.scan_period
+        turn = 2.0 * math.pi / abs(plan.rate)
+        revolutions = math.floor((plan.duration_s - guard) / turn + 1e-9)
+        if revolutions < 1:
+            raise ex.EvalError(s.loc, "E419", f"rotate {s.frame} … as {s.name}: {plan.duration_s:g} s at "
+                               f"{math.degrees(abs(plan.rate)):g} deg/s is {max(0.0, plan.duration_s - guard) / turn:.2f} "
+                               "of a revolution; a measured rate segment averages over whole ones",
+                               f"at least {turn + guard:.4g} s at this rate")
+        self.need_imu(s, f"rotate {s.frame} … as {s.name}")
+        window = revolutions * turn
+        self.rate_windows.append({"step": self.step.index if self.step else 0, "line": s.loc.line, "name": s.name,
+                                  "frame": s.frame, "rate_dps": math.degrees(plan.rate), "revolutions": revolutions,
+                                  "window_s": window})
+        k = plan.frame
+        yield from self.be.rotate(replace(plan, duration_s=None))  # to the rate: the ramp
+        yield from self.be.wait(guard)
+        yield from self.be.sample(s, window, s.name)
+        left = plan.duration_s - guard - window
+        if left > 0:
+            yield from self.be.wait(left)
+        g = self.station.gimbals[k]
+        stop = RotationPlan(k, 0.0, plan.rate, abs(plan.rate) / g.max_accel, None, plan.angle, s)
+        return (yield from self.be.stop_rotation(stop))
 
     def stop_frame(self, s: ir.StopFrame) -> Gen:
         """`stop FRAME`: its rate to zero at max_accel; the statement ends with the frame at rest."""

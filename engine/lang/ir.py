@@ -159,6 +159,8 @@ class Rotate(_Node):
     duration: Expr | None  # the time at the rate; None: until `stop FRAME`
     loc: Loc
     frame_loc: Loc | None = None
+    # `… for 10 s as NAME`: a measured segment, its whole revolutions at the rate sampled as NAME
+    name: str | None = None
 
 
 @_node

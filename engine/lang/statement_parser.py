@@ -294,7 +294,8 @@ class TreeBuilder:
             duration = self.expr(c[5], u.TIME) if len(c) > 5 and c[5] is not None else None
             if duration is not None:
                 expect_literal(duration, u.TIME, f"rotate {frame} for")
-            return ir.Rotate(frame, rate, duration, loc, self.loc(c[1]))
+            name = str(c[7]) if len(c) > 7 and c[7] is not None else None
+            return ir.Rotate(frame, rate, duration, loc, self.loc(c[1]), name)
         if kind == "wait":
             d = self.expr(c[1], u.TIME)
             expect_literal(d, u.TIME, "wait")

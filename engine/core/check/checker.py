@@ -130,6 +130,9 @@ class CheckResult:
     branched_steps: set = field(default_factory=set)  # steps with an `if` on a live value: both branches walked
     # the run's own test of σ and its station time (engine/core/check/noise_trust.py)
     in_run_sigma: noise_trust.InRunSigma = field(default_factory=noise_trust.InRunSigma)
+    # measured rate segments (`rotate … for T as NAME`): step, line, name, frame, rate_dps, the whole
+    # revolutions sampled and the window's seconds (engine/core/interpreter.py measured_rotation)
+    rate_windows: list = field(default_factory=list)
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -152,6 +155,7 @@ class CheckResult:
                        "t_s": self.step_times.get(i, 0.0)} for i, pose in sorted(self.step_poses.items())],
             "calibrations": [p.to_json() for p in self.calibrations],
             "in_run_sigma": self.in_run_sigma.to_json(),
+            "rate_windows": list(self.rate_windows),
         }
 
 
@@ -1092,7 +1096,8 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
                        procedure=proc.name, file=proc.file, station=station.name, station_file=station.file,
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
                        calibrations=getattr(c, "calibrations", []), commands=c.commands,
-                       branched_steps=c.branched_steps, in_run_sigma=noise_trust.in_run_sigma(c.measurements))
+                       branched_steps=c.branched_steps, in_run_sigma=noise_trust.in_run_sigma(c.measurements),
+                       rate_windows=list(c.interp.rate_windows))
 
 
 # ---------------------------------------------------------------- helpers
