@@ -102,6 +102,13 @@ class RotationPlan:
     def what(self) -> str:
         return f"rotate {FRAMES[self.frame]}" if isinstance(self.stmt, ir.Rotate) else f"stop {FRAMES[self.frame]}"
 
+    @property
+    def sampled_as(self) -> dict:
+        """`{"sampled_as": NAME}` for the `rotate` command of a measured segment (`… as NAME`), else {}:
+        the journal's mark of which window is whose (reports/analysis/gyro.py)."""
+        name = getattr(self.stmt, "name", None) if isinstance(self.stmt, ir.Rotate) else None
+        return {"sampled_as": name} if name else {}
+
 
 @frozen
 class MeasureSpec:

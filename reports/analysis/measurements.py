@@ -196,6 +196,7 @@ class Analysis:
     sigma_checks: dict = field(default_factory=dict)  # axis -> repeat_sigma.ScatterCheck of the run
     ramp_checks: dict = field(default_factory=dict)  # axis -> ramp.RampCheck of the run
     quant_checks: dict = field(default_factory=dict)  # axis -> quantised.QuantCheck of the run
+    gyro: dict = field(default_factory=dict)  # axis -> gyro.GyroAxis of the measured rate segments
 
 
 # ------------------------------------------------------------------ windows and verdicts

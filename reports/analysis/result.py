@@ -189,6 +189,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None) -> dict:
         "incomplete_measurements": an.incomplete,
         "sampled_windows": [{"step": w["step"], "name": w["name"], **_window(w["stats"])} for w in an.sampled],
         "noise": {a: n.to_json() for a, n in an.noise.items()},
+        "gyro": {a: g.to_json() for a, g in an.gyro.items()},
         "sigma_check": {a: _sigma_check(c) for a, c in an.sigma_checks.items()},
         "quantised": {a: {"lsb_g": _num(c.lsb_g), "levels": c.levels, "noise_g": _num(c.noise_g), "bias_g": _num(c.bias_g)}
                       for a, c in an.quant_checks.items()},

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.record.run_folder import load_run_station
+from tiltlab.reports.analysis.gyro import analyse_gyro
 from tiltlab.reports.analysis.journal import read_run
 from tiltlab.reports.analysis.measurements import Criterion, analyse
 from tiltlab.reports.analysis.samples import load_samples
@@ -22,6 +23,7 @@ def analyse_run(run_dir, *, criterion=None, cache: bool = True):
         true_res = station.imu_resolution
     an = analyse(run, samples, criterion=criterion or Criterion(), station_rate=rate, true_resolution_g=true_res,
                  noise_models=station.noise_models if station is not None else None)
+    an.gyro = analyse_gyro(run, samples, station)  # needs the station's chain and latitude
     return run, samples, an, station
 
 

@@ -89,7 +89,8 @@ def rotate(ck, plan: RotationPlan):
     spin = _spin(ck, plan)
     c.spins[k] = spin
     ck.commands.append((ck.step.index if ck.step else 0,
-                        {"command": "rotate", "frame": FRAMES[k], "rate_deg_s": math.degrees(plan.rate)}))
+                        {"command": "rotate", "frame": FRAMES[k], "rate_deg_s": math.degrees(plan.rate),
+                         **plan.sampled_as}))
     c.motion.rotate(t_cmd, k, spin)
     c.set_by[k] = (ck.step.index if ck.step else 0, ck.step.text if ck.step else "")
     ck.next_scan()  # the command goes out on this scan

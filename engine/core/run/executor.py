@@ -1099,7 +1099,7 @@ class Executor:
         """The rate on this scan's outputs, then the ramp at max_accel; with a duration, the time at the
         rate and the brake: returns the encoder angle the frame came to rest at."""
         t_cmd = self.img.t
-        self._out("rotate", {"frame": FRAMES[plan.frame], "rate_deg_s": math.degrees(plan.rate)})
+        self._out("rotate", {"frame": FRAMES[plan.frame], "rate_deg_s": math.degrees(plan.rate), **plan.sampled_as})
         yield NextScan()
         yield At(t_cmd + plan.ramp_s + (plan.duration_s or 0.0), plan.what)
         if plan.duration_s is None:
