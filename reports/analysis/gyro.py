@@ -14,6 +14,11 @@ it, and the g-sensitivity to the turning gravity, average out over the whole tur
   and a shared bias, where both signs have points.
 
 σ: the covariance of each fit; a residual's σ for the nonlinearity (docs/gyro.md, docs/results.md).
+
+An axis without two rate points but with static ones (`sample T as bias` windows at rest, the
+tumble of procedures/gyro-bias-tumble.yaml) gets its bias alone: the weighted mean of output − input,
+the input the earth's rate along the axis at the window's pose; its scale factor, nonlinearity and
+asymmetry are null (the earth's rate is too small an input to give them).
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from tiltlab.engine.model.earth import earth_rate_nav
 from tiltlab.engine.model.gimbal import dcm
 
 ALONG = 0.99  # |cos| between a gyro axis and the turning frame's axis for the axis to be measured
+STATIC = "bias"  # the name of the static windows of a bias tumble (`sample 60 s as bias`)
 
 
 @record
@@ -45,8 +51,8 @@ class RatePoint:
 class GyroAxis:
     axis: str
     bias_dph: float
-    scale_factor_ppm: float
-    nonlinearity_ppm: float
+    scale_factor_ppm: float | None  # None (and the next two): a bias from static windows alone
+    nonlinearity_ppm: float | None
     asymmetry_ppm: float | None
     sigma: dict  # the same keys, their σ
     points: list = field(default_factory=list)  # RatePoint, in run order
@@ -95,6 +101,20 @@ def _rate_segments(run) -> list[dict]:
     return out
 
 
+def _static_windows(run) -> list[dict]:
+    """`sample … as bias` windows with the pose their step ended at (where the table sampled)."""
+    pose_of = {ev.get("step"): ev.get("pose_deg") or {} for ev in run.events if ev.get("event") == "step_end"}
+    out = []
+    for w in run.windows:
+        if w.get("phase") != STATIC or w.get("measurement") is not None or w.get("t0") is None or w.get("t1") is None:
+            continue
+        pose = pose_of.get(w.get("step"))
+        if pose is None:
+            continue
+        out.append({"window": w, "pose": np.radians([float(pose.get(f, 0.0)) for f in FRAMES])})
+    return out
+
+
 def _wls(a: np.ndarray, y: np.ndarray, s: np.ndarray):
     """Weighted least squares: (coefficients, covariance, residuals)."""
     aw = a / s[:, None]
@@ -129,7 +149,35 @@ def analyse_gyro(run, samples, station) -> dict[str, GyroAxis]:
             x = math.degrees(seg["rate"] * d[i] + e[i])
             per_axis.setdefault(i, []).append(RatePoint(x, float(col.mean()), sigma, name=str(w.get("phase", "")),
                                                         revolutions=abs(seg["rate"]) * duration / (2 * math.pi)))
-    return {AXES[i]: fit_axis(AXES[i], pts) for i, pts in sorted(per_axis.items()) if len(pts) >= 2}
+    static: dict[int, list[RatePoint]] = {}
+    for seg in _static_windows(run):
+        w = seg["window"]
+        t0, t1 = float(w["t0"]), float(w["t1"])
+        g = np.asarray(samples.gyro[samples.window(t0, t1)], dtype=float)
+        if g.shape[0] < 2:
+            continue
+        e = dcm(geom, seg["pose"]) @ earth
+        for i in range(3):
+            col = g[:, i]
+            sigma = arw_dps / math.sqrt(t1 - t0) if arw_dps > 0 else float(col.std(ddof=1) / math.sqrt(col.shape[0]))
+            static.setdefault(i, []).append(RatePoint(math.degrees(e[i]), float(col.mean()), sigma, name=STATIC))
+    out = {AXES[i]: fit_axis(AXES[i], pts) for i, pts in sorted(per_axis.items()) if len(pts) >= 2}
+    for i, pts in sorted(static.items()):
+        if AXES[i] not in out:
+            out[AXES[i]] = fit_bias(AXES[i], pts)
+    return dict(sorted(out.items()))
+
+
+def fit_bias(axis: str, points: list[RatePoint]) -> GyroAxis:
+    """The bias alone from static points: the weighted mean of output − input (module docstring)."""
+    d = np.array([p.output_dps - p.rate_dps for p in points])
+    wt = 1.0 / np.array([p.sigma_dps for p in points]) ** 2
+    b = float((wt * d).sum() / wt.sum())
+    for p, r in zip(points, d - b):
+        p.residual_dps = float(r)
+    sigma = {"bias_dph": float(math.sqrt(1.0 / wt.sum()) * 3600), "scale_factor_ppm": None,
+             "nonlinearity_ppm": None, "asymmetry_ppm": None}
+    return GyroAxis(axis, b * 3600, None, None, None, sigma, list(points))
 
 
 def fit_axis(axis: str, points: list[RatePoint]) -> GyroAxis:

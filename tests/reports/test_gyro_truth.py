@@ -89,3 +89,48 @@ def test_a_run_without_measured_rate_segments_has_an_empty_gyro_section(tmp_path
                     "      - sample 3 s as turning\n      - stop outer\n  - stop imu\n")
     result = session.start(str(proc), out=tmp_path / "r", seed=0, reports=True)
     assert json.loads((Path(result.run_dir) / "result.json").read_text())["gyro"] == {}
+
+
+TUMBLE = ROOT / "procedures/gyro-bias-tumble.yaml"
+
+
+def tumble_truth(run_dir) -> dict:
+    """The bias estimate on the simulator's noise-free output at the tumble's poses: per pose
+    (1 + s)·(I + M)·e + K2∘e² + b + G∘f, e = C·Ω_n and f = C·(0, 0, 1 g), less the earth's e_i."""
+    from tiltlab.engine.model.earth import earth_rate_nav
+    from tiltlab.engine.model.gimbal import dcm
+    from tiltlab.reports.analysis.journal import read_run
+
+    st = load_station(STATION)
+    p = ImuSimParams.from_station(st).gyro
+    run = read_run(run_dir)
+    steps = {e["step"]: e["pose_deg"] for e in run.events if e["event"] == "step_end"}
+    d = []
+    for w in run.windows:
+        if w["phase"] != "bias":
+            continue
+        c = dcm(st.geometry, np.radians([steps[w["step"]][f] for f in ("outer", "middle", "inner")]))
+        e = c @ earth_rate_nav(st.latitude)
+        f = c @ np.array([0.0, 0.0, 1.0])
+        out = (1 + p.scale_factor) * ((np.eye(3) + p.misalignment) @ e) + p.k2 * e * e + p.bias + p.g_sensitivity * f
+        d.append((out - e) * 180 / math.pi * 3600)
+    return dict(zip(AXES, np.mean(d, axis=0)))  # equal dwells: equal weights
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_tumble_bias_is_within_4_sigma_of_the_truth(tmp_path, seed):
+    result = session.start(str(TUMBLE), out=tmp_path / f"t{seed}", seed=seed, reports=False)
+    gyro = analyse_run(result.run_dir)[2].gyro
+    truth_b = tumble_truth(result.run_dir)
+    for a in AXES:
+        g = gyro[a]
+        assert len(g.points) == 8 and g.scale_factor_ppm is None and g.sigma["scale_factor_ppm"] is None
+        assert abs(g.bias_dph - truth_b[a]) <= 4 * g.sigma["bias_dph"], (a, g.bias_dph, truth_b[a])
+
+
+def test_the_tumble_subtracts_the_earth_rate_at_each_pose(tmp_path):
+    result = session.start(str(TUMBLE), out=tmp_path / "t", seed=0, reports=False)
+    z = analyse_run(result.run_dir)[2].gyro["z"]
+    up = 15.041 * math.sin(math.radians(48.1)) / 3600
+    # z up at the first two poses, down at the next two, horizontal north/south, then west/east
+    np.testing.assert_allclose([q.rate_dps for q in z.points[:4]], [up, up, -up, -up], rtol=1e-4)
