@@ -14,7 +14,13 @@ from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import criterion_text
 from tiltlab.reports.render.calibration_section import html_section
 from tiltlab.reports.render.markdown import (
+    GYRO_HEAD,
+    GYRO_NOTE,
+    GYRO_POINT_HEAD,
+    GYRO_TITLE,
     _sentence,
+    gyro_point_rows,
+    gyro_rows,
     header_rows,
     ratio_range,
     report_title,
@@ -246,6 +252,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
             p.append(f"<tr><td>{esc(a)}</td>{cells}</tr>")
         p.append("</table>")
     p += html_section(result, plots=plots)
+    p += gyro_html_section(result)
     if result.get("sampled_windows"):
         p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'
                  "<th>t1 (s)</th><th>n</th><th>x mean (g)</th><th>y mean (g)</th><th>z mean (g)</th><th>σ x, y, z (g)</th></tr>")
@@ -315,3 +322,19 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
 
 def _t(v) -> str:
     return "—" if v is None else f"{float(v):.2f}"
+
+
+def gyro_html_section(result: dict) -> list[str]:
+    gyro = result.get("gyro") or {}
+    if not gyro:
+        return []
+    p = [f'<h2 id="gyro">{GYRO_TITLE}</h2>', f"<p>{esc(GYRO_NOTE)}</p>",
+         '<table id="gyro-estimates"><tr>' + "".join(f"<th>{esc(h)}</th>" for h in GYRO_HEAD) + "</tr>"]
+    p += ["<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in gyro_rows(result)]
+    p.append("</table>")
+    for a, g in gyro.items():
+        p.append(f'<table id="gyro-points-{esc(a)}"><caption>Points, gyro {esc(a)}</caption><tr>'
+                 + "".join(f"<th>{esc(h)}</th>" for h in GYRO_POINT_HEAD) + "</tr>")
+        p += ["<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in gyro_point_rows(g)]
+        p.append("</table>")
+    return p

@@ -58,7 +58,8 @@ def report_title(result: dict) -> str:
     calibration, a noise run (Allan deviation), or a combination; a run with none of them is a run."""
     kinds = [k for k, present in (("resolution test", result.get("measurements")),
                                   ("calibration", result.get("calibration")),
-                                  ("noise (Allan deviation)", result.get("noise"))) if present]
+                                  ("noise (Allan deviation)", result.get("noise")),
+                                  ("gyro", result.get("gyro"))) if present]
     what = " and ".join([", ".join(kinds[:-1]), kinds[-1]] if len(kinds) > 2 else kinds) if kinds else "run"
     name = (result.get("header") or {}).get("procedure") or "run"
     return f"{what[0].upper()}{what[1:]} report: {name}"
@@ -138,6 +139,52 @@ def noise_section(result: dict) -> list[str]:
     return out
 
 
+# -- the gyro (result.json gyro.<axis>, docs/results.md "Gyro rate transfer"); report.html uses the same rows
+GYRO_TITLE = "Gyro rate transfer"
+GYRO_KEYS = (("bias_dph", "bias", "deg/h", "{:.4g}"), ("scale_factor_ppm", "scale factor error", "ppm", "{:.4g}"),
+             ("nonlinearity_ppm", "nonlinearity (of full scale)", "ppm", "{:.3g}"),
+             ("asymmetry_ppm", "asymmetry", "ppm", "{:.3g}"))
+
+
+def _gyro_v(fmt: str, v) -> str:
+    return "—" if v is None else fmt.format(v)
+
+
+def gyro_rows(result: dict) -> list[list[str]]:
+    """[axis, then value ± σ per estimate] for each axis."""
+    out = []
+    for a, g in (result.get("gyro") or {}).items():
+        s = g.get("sigma") or {}
+        out.append([a] + [f"{_gyro_v(f, g.get(k))} ± {_gyro_v(f, s.get(k))}" if g.get(k) is not None else "—"
+                          for k, _, _, f in GYRO_KEYS])
+    return out
+
+
+def gyro_point_rows(g: dict) -> list[list[str]]:
+    return [[f"{p['rate_dps']:.4f}", f"{p['output_dps']:.6f}", f"{p['residual_dps'] * 3600:.3f}"]
+            for p in g.get("points") or []]
+
+
+GYRO_HEAD = ["axis"] + [f"{name} ({unit})" for _, name, unit, _ in GYRO_KEYS]
+GYRO_POINT_HEAD = ["input (deg/s)", "output (deg/s)", "residual (deg/h)"]
+GYRO_NOTE = ("Each point is a measured rate segment's mean over its whole revolutions (or a static `bias` window); "
+             "its input is the table's rate along the axis plus the earth's rate along it (docs/gyro.md).")
+
+
+def gyro_section(result: dict) -> list[str]:
+    """The rate transfer's (or bias tumble's) estimates with their σ, then each axis's points."""
+    gyro = result.get("gyro") or {}
+    if not gyro:
+        return []
+    out = ["", f"## {GYRO_TITLE}", "", GYRO_NOTE, "",
+           "| " + " | ".join(GYRO_HEAD) + " |", "|" + "---|" * len(GYRO_HEAD)]
+    out += ["| " + " | ".join(r) + " |" for r in gyro_rows(result)]
+    for a, g in gyro.items():
+        out += ["", f"Points, gyro {a}:", "", "| " + " | ".join(GYRO_POINT_HEAD) + " |", "|---|---|---|"]
+        out += ["| " + " | ".join(r) + " |" for r in gyro_point_rows(g)]
+    return out
+
+
 def render(result: dict) -> str:
     h = result["header"]
     out = [f"# {_md(report_title(result))}", ""]
@@ -210,6 +257,7 @@ def render(result: dict) -> str:
             out.append(f"| {w['step']} | {_md(w['name'])} | {w['t0']:.3f} | {w['t1']:.3f} | {w['n']} | "
                        + " | ".join(_m(w["mean_g"].get(a)) for a in AXES) + f" | {sg} |")
     out += noise_section(result)
+    out += gyro_section(result)
     if result["incomplete_measurements"]:
         out += ["", "## Cut off", ""]
         out += [f"- step {w['step']}, measurement {w['measurement']}, repeat {w['repeat']}: {w['phase']} window "

@@ -134,3 +134,15 @@ def test_the_tumble_subtracts_the_earth_rate_at_each_pose(tmp_path):
     up = 15.041 * math.sin(math.radians(48.1)) / 3600
     # z up at the first two poses, down at the next two, horizontal north/south, then west/east
     np.testing.assert_allclose([q.rate_dps for q in z.points[:4]], [up, up, -up, -up], rtol=1e-4)
+
+
+def test_both_reports_have_a_gyro_section_with_each_axis(tmp_path):
+    result = session.start(str(PROC), out=tmp_path / "r", seed=5, reports=True)
+    run = Path(result.run_dir)
+    md = (run / "report.md").read_text()
+    html = (run / "report.html").read_text()
+    assert "## Gyro rate transfer" in md and 'id="gyro"' in html
+    for a in AXES:
+        assert f"| {a} | " in md
+    assert md.count("| 30.00") + md.count("| -30.00") >= 6  # the points of the three axes, ± 30 deg/s
+    assert "Gyro" in md.splitlines()[0]  # the title says what the report is of
