@@ -14,29 +14,45 @@ params: {dwell: 120 s, settle: 5 s}
 interlocks: ["not table.fault"]
 steps:
   - start imu
-  - move outer to 0 deg, middle to 0 deg, inner to 0 deg   # x north, y west, z up
-  - settle $settle
-  - sample $dwell as bias
-  - move outer to 180 deg, middle to 0 deg, inner to 0 deg   # x south, z up
-  - settle $settle
-  - sample $dwell as bias
-  - move outer to 0 deg, middle to 180 deg, inner to 0 deg   # x north, z down
-  - settle $settle
-  - sample $dwell as bias
-  - move outer to 180 deg, middle to 180 deg, inner to 0 deg   # x south, z down
-  - settle $settle
-  - sample $dwell as bias
-  - move outer to 0 deg, middle to 0 deg, inner to 90 deg   # x up (inner +90)
-  - settle $settle
-  - sample $dwell as bias
-  - move outer to 0 deg, middle to 0 deg, inner to -90 deg   # x down
-  - settle $settle
-  - sample $dwell as bias
-  - move outer to 0 deg, middle to 90 deg, inner to 0 deg   # y up or down (middle +90)
-  - settle $settle
-  - sample $dwell as bias
-  - move outer to 0 deg, middle to -90 deg, inner to 0 deg   # the other
-  - settle $settle
-  - sample $dwell as bias
+  - repeat: 1                     # one step per pose: placed, settled, sampled
+    steps:
+      - move outer to 0 deg, middle to 0 deg, inner to 0 deg   # x north, y west, z up
+      - settle $settle
+      - sample $dwell as bias
+  - repeat: 1                     # one step per pose: placed, settled, sampled
+    steps:
+      - move outer to 180 deg, middle to 0 deg, inner to 0 deg   # x south, z up
+      - settle $settle
+      - sample $dwell as bias
+  - repeat: 1                     # one step per pose: placed, settled, sampled
+    steps:
+      - move outer to 0 deg, middle to 180 deg, inner to 0 deg   # x north, z down
+      - settle $settle
+      - sample $dwell as bias
+  - repeat: 1                     # one step per pose: placed, settled, sampled
+    steps:
+      - move outer to 180 deg, middle to 180 deg, inner to 0 deg   # x south, z down
+      - settle $settle
+      - sample $dwell as bias
+  - repeat: 1                     # one step per pose: placed, settled, sampled
+    steps:
+      - move outer to 0 deg, middle to 0 deg, inner to 90 deg   # x down (inner +90)
+      - settle $settle
+      - sample $dwell as bias
+  - repeat: 1                     # one step per pose: placed, settled, sampled
+    steps:
+      - move outer to 0 deg, middle to 0 deg, inner to -90 deg   # x up
+      - settle $settle
+      - sample $dwell as bias
+  - repeat: 1                     # one step per pose: placed, settled, sampled
+    steps:
+      - move outer to 0 deg, middle to 90 deg, inner to 0 deg   # y up (middle +90)
+      - settle $settle
+      - sample $dwell as bias
+  - repeat: 1                     # one step per pose: placed, settled, sampled
+    steps:
+      - move outer to 0 deg, middle to -90 deg, inner to 0 deg   # y down
+      - settle $settle
+      - sample $dwell as bias
   - home
   - stop imu

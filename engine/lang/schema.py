@@ -33,7 +33,7 @@ def procedure_schema() -> dict:
         "type": "string",
         "pattern": rf"^\s*({words})(\s|$)",
         "description": "A statement: move/step FRAME to|by ANGLE[, …] [at RATE] [nowait]; home; start imu; "
-                       "stop imu; rotate FRAME at RATE [for T]; stop FRAME; wait T; wait until COND [timeout T]; settle T; sample T [as NAME]; "
+                       "stop imu; rotate FRAME at RATE [for T [as NAME]]; stop FRAME; wait T; wait until COND [timeout T]; settle T; sample T [as NAME]; "
                        "set NAME = EXPR; log \"text {expr}\"; assert COND[, \"why\"]; expect COND[, \"why\"]. "
                        "See docs/dsl.md.",
         "examples": ["move middle to 90 deg", "move inner by 2 arcsec, middle by 2 arcsec", "start imu",

@@ -80,7 +80,7 @@ def test_corrupt_samples_are_a_clear_error(tmp_path):
     (run / "samples.rec").write_bytes(b"TILTLAB SAMPLES v9\n" + (run / "samples.rec").read_bytes()[19:])
     p = tiltlab("report", run)
     assert p.returncode == 1 and "Traceback" not in p.stderr
-    assert "samples.rec: 'TILTLAB SAMPLES v9' is a newer sample format than this tiltlab reads (v1)" in p.stderr
+    assert "samples.rec: 'TILTLAB SAMPLES v9' is a newer sample format than this tiltlab reads (v1, v2)" in p.stderr
     # an older folder's samples.csv: the bad line is named
     run = make_run(tmp_path / "old", SynthRun(ms, seed=5, sample_format="csv"))
     lines = (run / "samples.csv").read_text().splitlines()

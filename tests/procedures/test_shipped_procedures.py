@@ -33,7 +33,9 @@ def test_shipped_procedure_checks_without_errors(path):
     assert result.ok, [d.message for d in result.errors]
     # noise-allan is a static hold: its result is the Allan deviation, not increments; a calibration procedure
     # (docs/calibration.md) calibrates, fully identified
-    assert result.measurements or result.calibrations or path.stem == "noise-allan"
+    # the gyro procedures measure rates (measured rate segments) or sample a bias at rest
+    assert (result.measurements or result.calibrations or result.rate_windows
+            or path.stem in ("noise-allan", "gyro-bias-tumble"))
     assert all(set(m.planned.expected_g) == {"x", "y", "z"} for m in result.measurements)
     assert all("exceeds" not in m.status.values() for m in result.measurements)
     assert all(not c.unidentified and c.rank == c.needed for c in result.calibrations)

@@ -132,7 +132,7 @@ def test_the_tumble_subtracts_the_earth_rate_at_each_pose(tmp_path):
     result = session.start(str(TUMBLE), out=tmp_path / "t", seed=0, reports=False)
     z = analyse_run(result.run_dir)[2].gyro["z"]
     up = 15.041 * math.sin(math.radians(48.1)) / 3600
-    # z up at the first two poses, down at the next two, horizontal north/south, then west/east
+    # z up at the first two poses, down at the next two
     np.testing.assert_allclose([q.rate_dps for q in z.points[:4]], [up, up, -up, -up], rtol=1e-4)
 
 
