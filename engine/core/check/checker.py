@@ -138,6 +138,9 @@ class CheckResult:
     # the run's own test of σ and its station time (engine/core/check/noise_trust.py)
     in_run_sigma: noise_trust.InRunSigma = field(default_factory=noise_trust.InRunSigma)
     pose_targets: list = field(default_factory=list)  # engine/model/pose_target.py SolvedPose, per target parameter
+    # measured rate segments (`rotate … for T as NAME`): step, line, name, frame, rate_dps, the whole
+    # revolutions sampled and the window's seconds (engine/core/interpreter.py measured_rotation)
+    rate_windows: list = field(default_factory=list)
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -161,6 +164,7 @@ class CheckResult:
             "calibrations": [p.to_json() for p in self.calibrations],
             "in_run_sigma": self.in_run_sigma.to_json(),
             "pose_targets": [p.to_json() for p in self.pose_targets],
+            "rate_windows": list(self.rate_windows),
         }
 
 
@@ -1129,7 +1133,8 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
                        statements_executed=c.executed, step_poses=c.step_poses, step_times=c.step_times,
                        calibrations=getattr(c, "calibrations", []), commands=c.commands,
                        branched_steps=c.branched_steps, in_run_sigma=noise_trust.in_run_sigma(c.measurements),
-                       pose_targets=c.interp.poses_solved)
+                       pose_targets=c.interp.poses_solved,
+                       rate_windows=list(c.interp.rate_windows))
 
 
 # ---------------------------------------------------------------- helpers
