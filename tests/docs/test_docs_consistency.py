@@ -264,6 +264,15 @@ def test_ci_runs_the_clock_tests_near_zero_as_the_readme_says():
     assert "test_quiet_scans.py" in marked and "`.ci/run` runs the marked tests" in " ".join(_text(REPO / "README.md").split())
 
 
+def test_ci_runs_the_slow_tests_the_suite_leaves_out():
+    """Tests marked `slow` are skipped by the README's test command (tests/conftest.py); .ci/run runs
+    them after the suite, and the README says both."""
+    ci = _text(REPO / ".ci/run")
+    assert "pytest -q -m slow" in ci
+    marked = [p.name for p in (REPO / "tests").rglob("test_*.py") if "@pytest.mark.slow" in _text(p)]
+    assert marked and "`.ci/run` does after the suite" in " ".join(_text(REPO / "README.md").split())
+
+
 def test_the_index_write_limits_docs_history_states_are_the_indexers():
     """docs/history.md gives the run's wait for its rows and each write's timeouts as figures."""
     from tiltlab.engine.record import history
