@@ -2,7 +2,8 @@
 
 A `sample T as noise` window (procedures/noise-allan.yaml) is analysed per axis:
 
-- the overlapping ADEV at octave-spaced τ (allantools.oadev on the output as frequency data);
+- the overlapping ADEV at octave-spaced τ (allantools.oadev's on the output as frequency data, read
+  in blocks from the sample file: adev_stream.py);
 - its confidence interval at each τ: allantools' Greenhall equivalent degrees of freedom for the
   noise type that dominates the fitted model at that τ, and the χ² interval of that many degrees of
   freedom (allantools.confidence_interval, 68.3 %);
@@ -36,6 +37,7 @@ import numpy as np
 from tiltlab.engine.base.frozen import record
 from tiltlab.engine.model.noise import FLICKER_ADEV, NoiseModel, avar_basis
 from tiltlab.engine.model.noise import adev as model_adev
+from tiltlab.reports.analysis.adev_stream import oadev_octave
 
 AXES = ("x", "y", "z")
 NAME = "noise"  # `sample T as noise` windows are analysed
@@ -97,11 +99,15 @@ class AxisNoise:
 
 
 def overlapping_adev(x: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
-    """(τ, ADEV) at octave-spaced τ up to a quarter of the record (allantools.oadev)."""
-    import allantools  # start-up: only for a run with a noise window
+    """(τ, ADEV) at octave-spaced τ up to a quarter of the record: allantools.oadev's, read in blocks
+    (adev_stream.py)."""
+    x = np.asarray(x, dtype=float)
+    taus, dev, _n = oadev_octave(x[:, None], 0, len(x), rate)[0]
+    return _kept(taus, dev)
 
-    taus, dev, _err, _n = allantools.oadev(np.asarray(x, dtype=float), rate=rate, data_type="freq", taus="octave")
-    keep = (taus <= len(x) / rate / 4.0) & np.isfinite(dev) & (dev > 0)
+
+def _kept(taus: np.ndarray, dev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    keep = np.isfinite(dev) & (dev > 0)
     return np.asarray(taus[keep], float), np.asarray(dev[keep], float)
 
 
@@ -190,13 +196,18 @@ def dominant(coef: dict[str, float], tau: float, tau_c: float = 0.0) -> str:
 
 
 def analyse_axis(axis: str, x: np.ndarray, rate: float, t0: float = 0.0, t1: float = 0.0) -> AxisNoise | None:
-    import allantools  # start-up: only for a run with a noise window
-
     n = int(len(x))
     if n < MIN_SAMPLES:
         return None
-    taus, dev = overlapping_adev(x, rate)
-    if len(taus) < 3:
+    return analyse_adev(axis, *overlapping_adev(x, rate), n, rate, t0, t1)
+
+
+def analyse_adev(axis: str, taus: np.ndarray, dev: np.ndarray, n: int, rate: float, t0: float = 0.0,
+                 t1: float = 0.0) -> AxisNoise | None:
+    """The analysis of one axis from its ADEV (τ, ADEV) of n samples: intervals, fit, bootstrap."""
+    import allantools  # start-up: only for a run with a noise window
+
+    if n < MIN_SAMPLES or len(taus) < 3:
         return None
     avar = dev ** 2
     # first pass without degrees of freedom, then weight by them for the noise each τ shows
@@ -279,10 +290,14 @@ def analyse_windows(samples, windows: list[dict], rate: float | None) -> dict[st
         return {}
     w = max(cands, key=lambda w: float(w["t1"]) - float(w["t0"]))
     sl = samples.window(float(w["t0"]), float(w["t1"]))
+    n = sl.stop - sl.start
+    if n < MIN_SAMPLES:
+        return {}
+    # the three axes in one reading of the hold, in blocks: memory of a few blocks, not of the hold
+    adevs = oadev_octave(samples.accel, sl.start, sl.stop, rate)
     out = {}
-    for k, axis in enumerate(AXES):
-        x = np.asarray(samples.accel[sl, k], dtype=np.float64)
-        r = analyse_axis(axis, x, rate, float(w["t0"]), float(w["t1"]))
+    for axis, (taus, dev, _n) in zip(AXES, adevs):
+        r = analyse_adev(axis, *_kept(taus, dev), n, rate, float(w["t0"]), float(w["t1"]))
         if r is not None:
             out[axis] = r
     return out
