@@ -3,7 +3,7 @@
 A `sample T as noise` window (procedures/noise-allan.yaml) is analysed per axis:
 
 - the overlapping ADEV at octave-spaced τ (allantools.oadev's on the output as frequency data, read
-  in blocks from the sample file: adev_stream.py);
+  in blocks from the sample file: adev/stream.py);
 - its confidence interval at each τ: allantools' Greenhall equivalent degrees of freedom for the
   noise type that dominates the fitted model at that τ, and the χ² interval of that many degrees of
   freedom (allantools.confidence_interval, 68.3 %);
@@ -18,10 +18,12 @@ A `sample T as noise` window (procedures/noise-allan.yaml) is analysed per axis:
   counts as one), the GM model taken only when its AIC is lower. A GM drift bends the ADEV down again
   past T, which white noise, bias instability and a random walk cannot follow: without it the fit
   under-predicts σ at minute-long dwells;
-- a 68.3 % confidence interval for every fitted parameter, by a parametric bootstrap of the ADEV: each
-  point drawn from the fitted model's σ_A² times χ²_edf/edf (its own degrees of freedom, the points
-  taken as independent), the same model refitted, BOOTSTRAP draws from a fixed seed (the interval is
-  reproducible), and the 15.9 and 84.1 % points of each parameter.
+- a 68.3 % confidence interval for every fitted parameter, by a parametric bootstrap of the hold
+  itself: series drawn from the fitted model (adev/draw.py), their overlapping ADEV taken as the
+  hold's was, so that the draws carry the correlation between neighbouring τ (overlapping estimates
+  share data), scaled to the fitted σ_A², the same model refitted to each; the fit's bias measured by
+  PILOT draws first and taken out of the model the BOOTSTRAP draws are made from, and the interval
+  turned back about the estimate (`_bootstrap`); a fixed seed, so that the interval is reproducible.
 
 The fitted terms are those of engine/noise.NoiseModel, whose σ of a window difference the checker
 and the reports use, so a station can carry the fit as its `imu.noise` (docs/stations.md).
@@ -37,7 +39,8 @@ import numpy as np
 from tiltlab.engine.base.frozen import record
 from tiltlab.engine.model.noise import FLICKER_ADEV, NoiseModel, avar_basis
 from tiltlab.engine.model.noise import adev as model_adev
-from tiltlab.reports.analysis.adev_stream import oadev_octave
+from tiltlab.reports.analysis.adev.stream import oadev_octave
+from tiltlab.reports.analysis.adev.draw import series
 
 AXES = ("x", "y", "z")
 NAME = "noise"  # `sample T as noise` windows are analysed
@@ -50,7 +53,11 @@ ALPHA = {"quantisation": 2, "density": 0, "bias_instability": -1, "random_walk":
 GM_GRID = 40
 REFINE = 0  # passes of the final fits relative to the model (`_nnls`)
 BOOTSTRAP = 200
+PILOT_ROUNDS = 1  # passes of the bias correction (a second moved no interval on the bench)
+PILOT = 50  # draws that measure the fit's bias before the bootstrap's own (`_bootstrap`)
 BOOTSTRAP_SEED = 0
+SIM_ROWS = 1 << 13  # samples of each bootstrap series (a longer hold is drawn at a coarser rate)
+DRAW_CHUNK = 50  # bootstrap series drawn and analysed together (3.3 MB of them)
 # result.json's fitted parameters, each with `<name>_lo` and `<name>_hi`
 PARAMS = ("white_density_g_rtHz", "bias_instability_g", "random_walk_g_rts", "quantisation_g_s",
           "gauss_markov_sigma_g", "gauss_markov_tau_s")
@@ -100,7 +107,7 @@ class AxisNoise:
 
 def overlapping_adev(x: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
     """(τ, ADEV) at octave-spaced τ up to a quarter of the record: allantools.oadev's, read in blocks
-    (adev_stream.py)."""
+    (adev/stream.py)."""
     x = np.asarray(x, dtype=float)
     taus, dev, _n = oadev_octave(x[:, None], 0, len(x), rate)[0]
     return _kept(taus, dev)
@@ -244,7 +251,7 @@ def analyse_adev(axis: str, taus: np.ndarray, dev: np.ndarray, n: int, rate: flo
     estimate = {"white_density_g_rtHz": coef["density"], "bias_instability_g": coef["bias_instability"],
                 "random_walk_g_rts": coef["random_walk"], "quantisation_g_s": coef["quantisation"],
                 "gauss_markov_sigma_g": coef.get("gauss_markov", 0.0), "gauss_markov_tau_s": tau_c}
-    interval = _bootstrap(taus, fit ** 2, edf, weights, use, gm, estimate)
+    interval = _bootstrap(taus, model, n, rate, edf, weights, use, gm, estimate)
     if quant is None:
         interval.pop("quantisation_g_s", None)
     if gm:  # the GM model has no flicker floor (fit_with_gm): B is not fitted, null
@@ -255,21 +262,79 @@ def analyse_adev(axis: str, taus: np.ndarray, dev: np.ndarray, n: int, rate: flo
                      coef["gauss_markov"] if gm else None, tau_c if gm else None, aic, interval)
 
 
-def _bootstrap(taus, avar_fit, edf, weights, use, gm: bool, estimate: dict) -> dict[str, tuple[float, float]]:
-    """68.3 % intervals of the parameters of the chosen model structure (module docstring): the
-    estimate less and plus the draws' distances from their median to their 15.9 and 84.1 % points (the
-    draws' own bias is not the estimate's), a lower end clipped at 0."""
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
+def _bootstrap(taus, model: NoiseModel, n: int, rate: float, edf, weights, use, gm: bool,
+               estimate: dict) -> dict[str, tuple[float, float]]:
+    """68.3 % intervals of the parameters of the chosen model structure (module docstring). The fit is
+    biased (a Gauss–Markov T comes out short on a few hours' hold), and more so the further its truth
+    lies: so the draws are made twice, first PILOT of them from the fitted model, whose medians
+    against the estimate give each parameter's bias there, then BOOTSTRAP from the model with that
+    bias taken out (θ_c = θ̂²/median on a log scale); the interval is the set of values whose draws
+    would hold θ̂ between their 15.9 and 84.1 % points q, taking those to scale with the value:
+    (θ_c·θ̂/q₈₄, θ_c·θ̂/q₁₆), or shifted, θ̂ + θ_c − q, where a point is 0."""
     grid = _gm_grid(taus)
-    draws: dict[str, list[float]] = {}
-    for _ in range(BOOTSTRAP):
-        avar = avar_fit * rng.chisquare(edf) / edf
-        for k, v in _fit(taus, avar, weights, use, gm, grid).items():
-            draws.setdefault(k, []).append(v)
+
+    def fits(m: NoiseModel, count: int) -> dict[str, np.ndarray]:
+        out: dict[str, list[float]] = {}
+        for avar in _draws(taus, m, n, rate, edf, model_adev(m, taus) ** 2, count):
+            for k, v in _fit(taus, avar, weights, use, gm, grid).items():
+                out.setdefault(k, []).append(v)
+        return {k: np.asarray(v) for k, v in out.items()}
+
+    centre = dict(estimate)
+    for _ in range(PILOT_ROUNDS):
+        pilot = fits(_from_params(centre), PILOT)
+        for k, v in pilot.items():
+            e, mid = float(estimate[k]), float(np.median(v))
+            centre[k] = centre[k] * e / mid if e > 0 and mid > 0 else centre[k]
+    drawn = fits(_from_params(centre), BOOTSTRAP)
     out = {}
-    for k, v in draws.items():
-        lo, mid, hi = np.percentile(v, [50.0 * (1.0 - CI), 50.0, 50.0 * (1.0 + CI)])
-        out[k] = (max(0.0, float(estimate[k] - (mid - lo))), float(estimate[k] + (hi - mid)))
+    for k, v in drawn.items():
+        lo, hi = (float(q) for q in np.percentile(v, [50.0 * (1.0 - CI), 50.0 * (1.0 + CI)]))
+        e, c = float(estimate[k]), centre[k]
+        if e > 0 and lo > 0:
+            out[k] = (c * e / hi, c * e / lo)
+        else:
+            out[k] = (max(0.0, e + c - hi), e + c - lo)
+    return out
+
+
+def _from_params(p: dict[str, float]) -> NoiseModel:
+    return NoiseModel(density=p.get("white_density_g_rtHz", 0.0), bias_instability=p.get("bias_instability_g", 0.0),
+                      random_walk=p.get("random_walk_g_rts", 0.0), quantisation=p.get("quantisation_g_s", 0.0),
+                      gm_sigma=p.get("gauss_markov_sigma_g", 0.0), gm_tau=p.get("gauss_markov_tau_s", 0.0))
+
+
+def _draws(taus, model: NoiseModel, n: int, rate: float, edf, avar_fit, count: int) -> np.ndarray:
+    """`count` draws of σ_A² at `taus` (count, len(taus)): the relative scatter of the ADEV of
+    series drawn from the fitted model (adev/draw.py), which holds the correlation of the
+    overlapping estimates between τ, scaled to the fitted σ_A². A hold of more than SIM_ROWS samples
+    is drawn twice per draw: at its rate divided by a power of two D (SIM_ROWS samples over the same
+    length of time), whose ADEV at τ ≥ D/rate is that of the same noise; and at its own rate for
+    SIM_ROWS samples, for the τ below D/rate, whose relative scatter about the mean is shrunk by
+    √(SIM_ROWS/n) (at these τ the estimates rest on thousands of degrees of freedom, where the scatter
+    goes as 1/√n). A τ neither draw reaches keeps a χ²_edf/edf draw of its own."""
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    d = 1
+    while n // d > SIM_ROWS:
+        d *= 2
+    m = np.rint(np.asarray(taus) * rate).astype(np.int64)
+    out = avar_fit * rng.chisquare(np.broadcast_to(edf, (count, len(edf)))) / edf
+    parts = [(m >= d, n // d, rate / d, 1.0)]
+    if d > 1:
+        parts.append((m < d, SIM_ROWS, rate, math.sqrt(SIM_ROWS / n)))
+    sims = [np.full((count, int(sel.sum())), np.nan) for sel, *_ in parts]
+    for i in range(0, count, DRAW_CHUNK):  # DRAW_CHUNK series side by side: one ADEV pass for them
+        c = min(DRAW_CHUNK, count - i)
+        for (sel, n_sim, rate_sim, _), sim in zip(parts, sims):
+            y = series(model, n_sim, rate_sim, rng, c)
+            for j, (t_s, dev_s, _) in enumerate(oadev_octave(y, 0, n_sim, rate_sim)):
+                at = {int(round(t * rate)): v for t, v in zip(t_s, dev_s)}
+                sim[i + j] = [at.get(int(k), np.nan) ** 2 for k in m[sel]]
+    for (sel, _, _, shrink), sim in zip(parts, sims):
+        scale = np.nanmean(sim, axis=0) if len(sim) else np.empty(0)
+        ok = np.isfinite(scale) & (scale > 0) & np.all(np.isfinite(sim), axis=0)
+        cols = np.flatnonzero(sel)[ok]
+        out[:, cols] = avar_fit[cols] * (1.0 + (sim[:, ok] / scale[ok] - 1.0) * shrink)
     return out
 
 

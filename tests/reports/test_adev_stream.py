@@ -1,4 +1,4 @@
-"""The overlapping ADEV read in blocks (reports/analysis/adev_stream.py) against allantools.oadev of the
+"""The overlapping ADEV read in blocks (reports/analysis/adev/stream.py) against allantools.oadev of the
 same column whole, and the memory the noise analysis of a hold takes, which must not grow with it."""
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tiltlab.reports.analysis import adev_stream
+from tiltlab.reports.analysis import allan
+from tiltlab.reports.analysis.adev import stream as adev_stream
 from tiltlab.reports.analysis.allan import analyse_windows
 from tiltlab.reports.analysis.samples import load_samples, write_rec
 
@@ -76,6 +77,7 @@ def test_the_noise_analysis_of_a_hold_takes_memory_of_blocks_not_of_the_hold(tmp
     s = load_samples(tmp_path)
     monkeypatch.setattr(adev_stream, "BLOCK_ROWS", 1 << 12)
     monkeypatch.setattr(adev_stream, "LOOKBACK_ROWS", 1 << 14)
+    monkeypatch.setattr(allan, "DRAW_CHUNK", 2)  # the bootstrap's series, a few MB whatever the hold
     windows = [{"phase": "noise", "measurement": None, "t0": 1.0, "t1": 1.0 + (n - 1) / rate}]
     tracemalloc.start()
     try:

@@ -78,8 +78,11 @@ def test_a_gauss_markov_drift_is_fitted_where_the_information_criterion_favours_
     # the fitted model predicts σ of a difference at the shipped dwells within 10 %
     assert all(abs(r - 1) <= 0.10 for r in _sigma_at_shipped_dwells(a.model, true)), _sigma_at_shipped_dwells(a.model, true)
     j = a.to_json()
+    assert j["white_density_g_rtHz_lo"] <= j["white_density_g_rtHz"] <= j["white_density_g_rtHz_hi"]
+    # σ_GM and T come out short of their truth on a 4 h hold: their interval, corrected for that bias,
+    # need not hold the estimate (docs/results.md)
     for key in ("white_density_g_rtHz", "gauss_markov_sigma_g", "gauss_markov_tau_s"):
-        assert j[f"{key}_lo"] <= j[key] <= j[f"{key}_hi"] and j[f"{key}_lo"] < j[f"{key}_hi"], key
+        assert 0 <= j[f"{key}_lo"] < j[f"{key}_hi"], key
     # not fitted, null: the GM model has no flicker floor, and quantisation does not show
     assert j["bias_instability_g"] is j["bias_instability_g_lo"] is j["quantisation_g_s_hi"] is None
 
@@ -94,7 +97,7 @@ def test_a_random_walk_fit_predicts_sigma_at_the_shipped_dwells_with_an_interval
     j = a.to_json()
     assert set(j["aic"]) == {"without_gauss_markov", "with_gauss_markov"}
     for key in ("white_density_g_rtHz", "random_walk_g_rts"):
-        assert j[f"{key}_lo"] <= j[key] <= j[f"{key}_hi"] and j[f"{key}_lo"] < j[f"{key}_hi"], key
+        assert 0 <= j[f"{key}_lo"] < j[f"{key}_hi"], key
     assert j["white_density_g_rtHz_lo"] < density < j["white_density_g_rtHz_hi"]
 
 
