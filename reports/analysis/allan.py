@@ -54,10 +54,10 @@ GM_GRID = 40
 REFINE = 0  # passes of the final fits relative to the model (`_nnls`)
 BOOTSTRAP = 200
 PILOT_ROUNDS = 1  # passes of the bias correction (a second moved no interval on the bench)
-PILOT = 50  # draws that measure the fit's bias before the bootstrap's own (`_bootstrap`)
+PILOT = 30  # draws that measure the fit's bias before the bootstrap's own (`_bootstrap`)
 BOOTSTRAP_SEED = 0
-SIM_ROWS = 1 << 13  # samples of each bootstrap series (a longer hold is drawn at a coarser rate)
-DRAW_CHUNK = 50  # bootstrap series drawn and analysed together (3.3 MB of them)
+SIM_ROWS = 1 << 12  # samples of each bootstrap series (a longer hold is drawn at a coarser rate)
+DRAW_CHUNK = 50  # bootstrap series drawn and analysed together (1.6 MB of them)
 # result.json's fitted parameters, each with `<name>_lo` and `<name>_hi`
 PARAMS = ("white_density_g_rtHz", "bias_instability_g", "random_walk_g_rts", "quantisation_g_s",
           "gauss_markov_sigma_g", "gauss_markov_tau_s")
@@ -331,8 +331,9 @@ def _draws(taus, model: NoiseModel, n: int, rate: float, edf, avar_fit, count: i
                 at = {int(round(t * rate)): v for t, v in zip(t_s, dev_s)}
                 sim[i + j] = [at.get(int(k), np.nan) ** 2 for k in m[sel]]
     for (sel, _, _, shrink), sim in zip(parts, sims):
-        scale = np.nanmean(sim, axis=0) if len(sim) else np.empty(0)
-        ok = np.isfinite(scale) & (scale > 0) & np.all(np.isfinite(sim), axis=0)
+        ok = np.all(np.isfinite(sim), axis=0)
+        scale = np.where(ok, np.mean(np.where(ok, sim, 1.0), axis=0), 0.0)
+        ok &= scale > 0
         cols = np.flatnonzero(sel)[ok]
         out[:, cols] = avar_fit[cols] * (1.0 + (sim[:, ok] / scale[ok] - 1.0) * shrink)
     return out

@@ -39,8 +39,14 @@ def test_bootstrap_draws_are_correlated_between_neighbouring_tau_and_scatter_as_
     r = np.corrcoef(np.log(d[:, 4:8]).T)
     assert min(r[i, i + 1] for i in range(3)) > 0.3  # overlapping estimates at τ and 2τ share data
     # the relative scatter of each point is that its degrees of freedom give (within the draws' own
-    # scatter), never less; the hold of 72,000 samples is drawn at a sixteenth of its rate (SIM_ROWS),
-    # whose first octaves (τ = 16 and 32 samples) are estimated from fewer overlaps, so drawn wider
+    # scatter), never less; the hold is drawn at its rate divided by D (allan.SIM_ROWS samples), and the
+    # first two octaves at or past D are estimated from fewer overlaps there, so drawn wider
     sd, want = d.std(axis=0)[:8], np.sqrt(2.0 / edf[:8])
+    d_ = 1
+    while n // d_ > allan.SIM_ROWS:
+        d_ *= 2
+    m = np.rint(taus[:8] * rate)
+    exact = (m < d_) | (m >= 4 * d_)
+    assert 1 < d_ and exact.sum() >= 5
     assert np.all(sd > 0.85 * want), sd / want
-    assert np.allclose(sd[2:], want[2:], rtol=0.3), sd / want
+    assert np.allclose(sd[exact], want[exact], rtol=0.3), sd / want
