@@ -31,6 +31,7 @@ import numpy as np
 from tiltlab.engine.base.frozen import frozen, record
 from tiltlab.engine.lang.calibrate_block import GROUPS  # the groups `fit:` names
 from tiltlab.engine.lang.signals import AXES
+from tiltlab.engine.model.chi2 import chi2_sf
 
 MISALIGNMENT_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
 EQUATION = "y = K0 + diag(1 + s)·(I + M)·a + K2 ∘ a²"
@@ -378,26 +379,6 @@ def mean_sigma(density: float, rate: float, n: int) -> float:
     Per-sample σ = N·√(rate/2) (docs/stations.md), so the mean has N·√(rate/2)/√n ≈ N/√(2T).
     """
     return density * math.sqrt(rate / 2.0) / math.sqrt(max(n, 1))
-
-
-def chi2_sf(x: float, dof: int) -> float:
-    """P(χ²_dof > x), the upper tail, for a whole number of degrees of freedom.
-
-    For integer dof the regularized upper incomplete gamma Q(dof/2, x/2) is a finite sum (plus erfc
-    for odd dof), so the model needs no scipy; each term is formed in logs, so neither a large x nor
-    a large dof overflows. tests/model hold it to scipy's gammaincc.
-    """
-    if dof <= 0 or not math.isfinite(x):
-        return math.nan
-    if x <= 0.0:
-        return 1.0
-    h = x / 2.0
-    if dof % 2 == 0:  # Q(m, h) = e^-h Σ_{i<m} h^i / i!
-        terms = (-h + i * math.log(h) - math.lgamma(i + 1.0) for i in range(dof // 2))
-        return min(1.0, math.fsum(math.exp(t) for t in terms))
-    # Q(m + 1/2, h) = erfc(√h) + e^-h Σ_{1<=i<=m} h^(i-1/2) / Γ(i + 1/2)
-    terms = (-h + (i - 0.5) * math.log(h) - math.lgamma(i + 0.5) for i in range(1, (dof - 1) // 2 + 1))
-    return min(1.0, math.erfc(math.sqrt(h)) + math.fsum(math.exp(t) for t in terms))
 
 
 # ---------------------------------------------------------------- applying a calibration

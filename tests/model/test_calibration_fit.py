@@ -3,8 +3,6 @@ the noise model: the truth is recovered within 4σ, the reported σ is the sprea
 six-position case is the Ferraris closed form, and identifiability is known before any data."""
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -218,36 +216,3 @@ def test_groups_left_out_are_zero_with_no_sigma():
     assert f.sigma["k2_per_g"] == {"x": None, "y": None, "z": None}
     assert all(v is None for v in f.sigma["misalignment_rad"].values())
     assert f.scale == pytest.approx(TRUE_SCALE, abs=1e-14)
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.integers(1, 4000), st.floats(0.0, 20.0), st.floats(-1.0, 1.0))
-def test_the_chi2_tail_is_scipys_without_scipy(dof, spread, where):
-    """The fit's χ² tail is written with math alone (the model imports no scipy); it is the
-    regularized upper incomplete gamma of scipy to a few ulps of the sum, from the bulk of the
-    distribution out to tails far below any rejection level."""
-    from scipy.special import gammaincc
-
-    x = max(0.0, dof + where * spread * math.sqrt(2.0 * dof) + where * spread ** 2 * 4)
-    ref = float(gammaincc(dof / 2.0, x / 2.0))
-    got = cal.chi2_sf(x, dof)
-    if ref > 1e-280:
-        assert got == pytest.approx(ref, rel=1e-10, abs=0.0)
-    else:
-        assert got < 1e-270
-
-
-def test_the_chi2_tail_at_its_edges():
-    assert cal.chi2_sf(0.0, 3) == 1.0
-    assert cal.chi2_sf(2.0, 2) == pytest.approx(math.exp(-1.0), rel=1e-15)
-    assert math.isnan(cal.chi2_sf(1.0, 0)) and math.isnan(cal.chi2_sf(math.inf, 3))
-
-
-def test_the_model_never_imports_scipy_for_a_fit():
-    code = ("import sys, numpy as np\n"
-            "from tiltlab.engine.model import calibration_fit as cal\n"
-            "cal.chi2_sf(12.5, 7)\n"
-            "print('scipy' in sys.modules)\n")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert p.returncode == 0, p.stderr[-2000:]
-    assert p.stdout.strip() == "False"

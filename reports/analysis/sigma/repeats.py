@@ -28,9 +28,8 @@ from __future__ import annotations
 
 import math
 
-from scipy.stats import chi2
-
 from tiltlab.engine.base.frozen import record
+from tiltlab.engine.model.chi2 import chi2_sf
 
 # The upper-tail probability at which the scatter of repeats rejects the σ the run was judged with: 1 %
 # (a test per axis and run; a false rejection costs only a wider interval, never a false verdict).
@@ -143,7 +142,7 @@ def scatter_check(measurements, axis: str, ramp=None) -> ScatterCheck:
         w = [1.0 / sd ** 2 for _, sd in g]
         mean = sum(wi * r.difference_g for wi, (r, _) in zip(w, g)) / sum(w)
         x += sum(((r.difference_g - mean) / sd) ** 2 for r, sd in g)
-    p = float(chi2.sf(x, dof))
+    p = chi2_sf(x, dof)
     return ScatterCheck(axis, dof, len(groups), x, p, math.sqrt(x / dof), p < REJECT_P, len(nulls))
 
 
