@@ -46,6 +46,17 @@ MODE_LETTERS = {"P": "Position", "R": "Rate", "A": "ARate", "O": "Off"}
 ERROR_QUEUE_MAX = 32
 
 
+def _argument(c: Command, i: int, parse, missing: str, bad: str):
+    """The command's argument i parsed; a refusal the controller queues when it is absent (`missing`)
+    or does not parse (`bad`, formatted with the argument)."""
+    if len(c.args) <= i:
+        raise AclError(E_MISSING, f"{c.text!r}: {missing}")
+    try:
+        return parse(c.args[i])
+    except ValueError:
+        raise AclError(E_RANGE, f"{c.text!r}: {bad.format(c.args[i])}") from None
+
+
 @dataclass
 class Axis:
     frame: str
@@ -103,23 +114,13 @@ class AcutrolController:
         return 0, ";".join(answers) if answers else "OK"
 
     def _axis(self, c: Command, i: int = 0) -> Axis:
-        if len(c.args) <= i:
-            raise AclError(E_MISSING, f"{c.text!r}: no axis")
-        try:
-            n = int(c.args[i])
-        except ValueError:
-            raise AclError(E_RANGE, f"{c.text!r}: axis {c.args[i]!r}") from None
+        n = _argument(c, i, int, "no axis", "axis {!r}")
         if n not in self.axes:
             raise AclError(E_RANGE, f"{c.text!r}: no axis {n}")
         return self.axes[n]
 
     def _value(self, c: Command, i: int) -> float:
-        if len(c.args) <= i:
-            raise AclError(E_MISSING, f"{c.text!r}: {i + 1} arguments needed")
-        try:
-            v = float(c.args[i])
-        except ValueError:
-            raise AclError(E_RANGE, f"{c.text!r}: {c.args[i]!r} is not a number") from None
+        v = _argument(c, i, float, f"{i + 1} arguments needed", "{!r} is not a number")
         if not math.isfinite(v):
             raise AclError(E_RANGE, f"{c.text!r}: {c.args[i]!r}")
         return v

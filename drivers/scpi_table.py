@@ -46,9 +46,8 @@ import time
 from dataclasses import dataclass
 
 from tiltlab.drivers.factory import register_hardware_driver
-from tiltlab.drivers.serial_line import close_quietly
+from tiltlab.drivers.serial_line import axis_numbers, close_quietly, line_settings
 from tiltlab.engine.core.devices import DriverFault, LinkLost, TableStatus
-from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import Settings, Station
 
@@ -93,14 +92,8 @@ class ScpiConfig:
     @classmethod
     def from_settings(cls, s: Settings) -> "ScpiConfig":
         port = s.string("port", "socket://127.0.0.1:5025")
-        baud = s.whole("baud", 115200)
-        timeout = s.ranged("timeout", u.TIME, "0.5 s")
-        retries = s.whole("retries", 1)
-        ax = s.section("axes")
-        axes = {name: ax.number(name, i + 1, integer=True) for i, name in enumerate(FRAMES)}
-        ax.done()
-        if len(set(axes.values())) != 3:
-            raise ax.error(None, "E206", f"{ax.where}: each frame needs its own axis number")
+        baud, timeout, retries = line_settings(s)
+        axes = axis_numbers(s)
         cs = s.section("commands")
         commands = {}
         for key, default in DEFAULT_COMMANDS.items():

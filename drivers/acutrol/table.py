@@ -35,8 +35,8 @@ from tiltlab.drivers.acutrol import framing as fr
 from tiltlab.drivers.acutrol import status as st
 from tiltlab.drivers.acutrol.language import DIALECTS, format_number
 from tiltlab.drivers.factory import register_hardware_driver
+from tiltlab.drivers.serial_line import axis_numbers, line_settings
 from tiltlab.engine.core.devices import DriverFault, LinkLost, TableStatus
-from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import Settings, Station
 
@@ -62,14 +62,8 @@ class AcutrolConfig:
         dialect = s.string("dialect", required=True, choices=DIALECTS)
         port = s.string("port", "socket://127.0.0.1:9878")
         framing = s.string("framing", "prefixed-le", choices=fr.FRAMINGS)
-        baud = s.whole("baud", 115200)
-        timeout = s.ranged("timeout", u.TIME, "0.5 s")
-        retries = s.whole("retries", 1)
-        ax = s.section("axes")
-        axes = {name: ax.number(name, i + 1, integer=True) for i, name in enumerate(FRAMES)}
-        ax.done()
-        if len(set(axes.values())) != 3 or not all(1 <= n <= 6 for n in axes.values()):
-            raise ax.error(None, "E206", f"{ax.where}: each frame needs its own axis number, 1 to 6")
+        baud, timeout, retries = line_settings(s)
+        axes = axis_numbers(s, highest=6)
         transcript = s.string("transcript")
         return cls(dialect, os.environ.get(ENV_PORT) or port, framing, baud, timeout, retries, axes, transcript)
 
