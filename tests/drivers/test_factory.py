@@ -213,3 +213,20 @@ def test_a_mistake_in_the_emulated_imus_physics_is_said_once(station):
     with pytest.raises(DiagnosticError) as e:
         validate_station(parse_station(src, "st.yaml"))
     assert [d.message for d in e.value.diagnostics] == ["station.imu.sim: unknown key 'bogus_key'"]
+
+
+@pytest.mark.parametrize("path, axes, message", [
+    ("procedures/stations/lab-scpi.yaml", "{outer: 1, middle: 1, inner: 3}", "each frame needs its own axis number"),
+    ("procedures/stations/lab-acutrol.yaml", "{outer: 1, middle: 1, inner: 3}",
+     "each frame needs its own axis number, 1 to 6"),
+    ("procedures/stations/lab-acutrol.yaml", "{outer: 1, middle: 2, inner: 7}",
+     "each frame needs its own axis number, 1 to 6"),  # an ACUTROL has six axes at the most
+])
+def test_a_controller_axis_given_twice_or_past_the_last_is_an_error_at_the_axes(path, axes, message):
+    src = (PAPER.parents[2] / path).read_text(encoding="utf-8").replace("axes: {outer: 1, middle: 2, inner: 3}",
+                                                                    f"axes: {axes}")
+    with pytest.raises(DiagnosticError) as e:
+        validate_station(parse_station(src, "st.yaml"))
+    (d,) = e.value.diagnostics
+    assert d.code == "E206" and d.message.endswith(message), d
+    assert d.line == next(i for i, line in enumerate(src.splitlines(), 1) if line.strip().startswith("axes:"))
