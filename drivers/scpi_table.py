@@ -46,7 +46,7 @@ import time
 from dataclasses import dataclass
 
 from tiltlab.drivers.factory import register_hardware_driver
-from tiltlab.drivers.serial_line import axis_numbers, close_quietly, line_settings
+from tiltlab.drivers.serial_line import LineTable, axis_numbers, line_settings
 from tiltlab.engine.core.devices import DriverFault, LinkLost, TableStatus
 from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import Settings, Station
@@ -171,25 +171,19 @@ def split_reply(line: str) -> list[str]:
     return out
 
 
-class ScpiTable:
+class ScpiTable(LineTable):
     """engine.core.devices.Turntable on an ASCII command line (see the module docstring)."""
 
     name = "scpi"
+    config_type = ScpiConfig
 
     def __init__(self, station: Station, clock=None, config: ScpiConfig | None = None):
-        self.station = station
-        self.clock = clock
-        self.config = config or ScpiConfig.from_settings(station.table)
-        self._ser = None
-        self._buf = b""
+        super().__init__(station, clock, config)
         self._owed: list[float] = []  # deadlines of replies still to come for lines that timed out
-        self.round_trips = 0
         self.reconnects = 0  # openings of the line after the first
         self._opened = False
-        self.late_replies = 0  # owed replies that came and were discarded
         self.stray_bytes = 0  # bytes of replies that matched no request
         self.last_error = ""
-        self._setpoint_deg: dict[str, float | None] = dict.fromkeys(FRAMES)  # None: unknown
 
     # -- line ----------------------------------------------------------------------------------
     # The controller answers the lines in the order they came, one reply line per line with a
@@ -219,10 +213,6 @@ class ScpiTable:
         except Exception:  # noqa: BLE001 - not every pyserial backend can
             pass
         self._buf = b""
-
-    def _close_line(self):
-        close_quietly(self._ser)
-        self._ser = None
 
     def _readline(self, deadline: float) -> bytes:
         while b"\n" not in self._buf:
@@ -340,11 +330,6 @@ class ScpiTable:
             if reply.startswith("0"):
                 return
 
-    def _axis(self, frame: str) -> int:
-        if frame not in self.config.axes:
-            raise ValueError(f"unknown frame {frame!r}")
-        return self.config.axes[frame]
-
     # -- protocol ------------------------------------------------------------------------------
     def connect(self) -> None:
         self.status()
@@ -382,7 +367,7 @@ class ScpiTable:
         target since connecting; no stop, hold, disable, clear or fault since) is sent as the
         absolute target, which is safe to send twice; from an unknown setpoint as the increment
         (`move_by`), which is never sent twice."""
-        a = self._axis(frame)
+        a = self._axis_of(frame)
         base = self._setpoint_deg[frame]
         self._setpoint_deg[frame] = None  # unknown until this command is confirmed
         rate_cmd = self._cmd("rate", axis=a, rate=0.0 if rate is None else rate / DEG)
@@ -396,14 +381,14 @@ class ScpiTable:
 
     def rotate(self, frame: str, rate: float) -> None:
         """Rate mode, then the rate demand (deg/s, signed); both safe to send twice."""
-        a = self._axis(frame)
+        a = self._axis_of(frame)
         self._setpoint_deg[frame] = None
         self._set([self._cmd("mode_rate", axis=a), self._cmd("rate_demand", axis=a, rate=rate / DEG)])
 
     def brake(self, frame: str) -> None:
         """The rate demand to zero: the axis brakes to rest and holds there (still in rate mode; the
         next move puts it in position mode)."""
-        a = self._axis(frame)
+        a = self._axis_of(frame)
         self._setpoint_deg[frame] = None
         self._set([self._cmd("rate_demand", axis=a, rate=0.0)])
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import FRAMES
-from tiltlab.engine.model.station import Settings
+from tiltlab.engine.model.station import Settings, Station
 
 
 def line_settings(s: Settings) -> tuple[int, float, int]:
@@ -34,3 +34,32 @@ def close_quietly(line) -> None:
             line.close()
     except Exception:  # noqa: BLE001 - any failure of a line being given up
         pass
+
+
+class LineTable:
+    """What a turntable driver on a command line keeps, whatever its controller's language: the
+    station, the scan's clock, its settings (`config_type.from_settings` of `table:`), the line and
+    the bytes read from it not yet taken as a reply, the round trips and the late replies discarded,
+    and the setpoint of each frame (None: unknown, so a relative move is not sent blind)."""
+
+    config_type: type  # the driver's settings, with a `from_settings(Settings)` classmethod
+
+    def __init__(self, station: Station, clock=None, config=None):
+        self.station = station
+        self.clock = clock
+        self.config = config or self.config_type.from_settings(station.table)
+        self._ser = None
+        self._buf = b""
+        self.round_trips = 0
+        self.late_replies = 0  # owed replies that came and were discarded
+        self._setpoint_deg: dict[str, float | None] = dict.fromkeys(FRAMES)
+
+    def _close_line(self) -> None:
+        close_quietly(self._ser)
+        self._ser = None
+
+    def _axis_of(self, frame: str) -> int:
+        """The controller's axis number of `frame`."""
+        if frame not in self.config.axes:
+            raise ValueError(f"unknown frame {frame!r}")
+        return self.config.axes[frame]

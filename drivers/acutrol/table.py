@@ -35,7 +35,7 @@ from tiltlab.drivers.acutrol import framing as fr
 from tiltlab.drivers.acutrol import status as st
 from tiltlab.drivers.acutrol.language import DIALECTS, format_number
 from tiltlab.drivers.factory import register_hardware_driver
-from tiltlab.drivers.serial_line import axis_numbers, line_settings
+from tiltlab.drivers.serial_line import LineTable, axis_numbers, line_settings
 from tiltlab.engine.core.devices import DriverFault, LinkLost, TableStatus
 from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import Settings, Station
@@ -72,22 +72,16 @@ class _NoReply(Exception):
     """A message not safe to repeat was sent and its reply did not come."""
 
 
-class AcutrolTable:
+class AcutrolTable(LineTable):
     """engine.core.devices.Turntable on an ACUTROL controller (see the module docstring)."""
 
     name = "acutrol"
+    config_type = AcutrolConfig
 
     def __init__(self, station: Station, clock=None, config: AcutrolConfig | None = None):
-        self.station = station
-        self.clock = clock
-        self.config = config or AcutrolConfig.from_settings(station.table)
+        super().__init__(station, clock, config)
         self.dialect = self.config.dialect
-        self._ser = None
-        self._buf = b""
         self._owed = 0  # replies of messages that timed out, still to come and to be discarded
-        self.round_trips = 0
-        self.late_replies = 0
-        self._setpoint_deg: dict[str, float | None] = dict.fromkeys(FRAMES)
         self._mode: dict[str, str | None] = dict.fromkeys(FRAMES)  # what the driver last set
         self._p_rate: dict[str, float | None] = dict.fromkeys(FRAMES)  # position-mode rate limit, deg/s
         self._recorder = None
@@ -105,14 +99,6 @@ class AcutrolTable:
         self._buf = b""
         if self.config.port.startswith("socket://"):
             self._owed = 0  # a new connection carries no reply of the old one
-
-    def _close_line(self) -> None:
-        try:
-            if self._ser is not None:
-                self._ser.close()
-        except Exception:  # noqa: BLE001 - closing a dead line may fail in any way
-            pass
-        self._ser = None
 
     def _read_reply(self, deadline: float) -> tuple[int, str]:
         while True:
@@ -190,11 +176,6 @@ class AcutrolTable:
         except ValueError:
             raise DriverFault(f"acutrol {self.config.port}: unreadable {what} {text!r}") from None
 
-    def _ax(self, frame: str) -> int:
-        if frame not in self.config.axes:
-            raise ValueError(f"unknown frame {frame!r}")
-        return self.config.axes[frame]
-
     def _chain(self, header: str, args: list[str]) -> str:
         """`:Sub:Cmd a1;Cmd a2;...`: one header, repeated in its subsystem (one controller frame)."""
         leaf = header.rsplit(":", 1)[1]
@@ -265,7 +246,7 @@ class AcutrolTable:
 
     def _to_position_mode(self, frame: str) -> list[str]:
         """Commands that put the axis in Position mode with its rate demand at zero first."""
-        a = self._ax(frame)
+        a = self._axis_of(frame)
         if self._mode[frame] == "Position":
             return []
         if self._mode[frame] in ("Rate", "RRate"):
@@ -274,7 +255,7 @@ class AcutrolTable:
         return [f":Mode:Position {a}"]
 
     def _wait_rest(self, frame: str) -> None:
-        a = self._ax(frame)
+        a = self._axis_of(frame)
         g = self.station.gimbal(frame)
         deadline = time.monotonic() + g.max_rate / g.max_accel + 2 * self.config.timeout + 1.0
         read = f":Read:Rate? {a}" if self.dialect == "acl3000" else f":Read:Rate {a}"
@@ -291,7 +272,7 @@ class AcutrolTable:
         self._move(frame, delta / DEG, rate, relative=True)
 
     def _move(self, frame: str, value_deg: float, rate: float | None, relative: bool) -> None:
-        a = self._ax(frame)
+        a = self._axis_of(frame)
         g = self.station.gimbal(frame)
         cmds = self._to_position_mode(frame)
         want_rate = g.max_rate / DEG if rate is None else rate / DEG
@@ -320,7 +301,7 @@ class AcutrolTable:
 
     def rotate(self, frame: str, rate: float) -> None:
         """Rate mode: the axis turns at `rate` (rad/s) until told otherwise (stop or a move)."""
-        a = self._ax(frame)
+        a = self._axis_of(frame)
         cmds = [] if self._mode[frame] == self._rate_mode() else [f":Mode:{self._rate_mode()} {a}"]
         self._setpoint_deg[frame] = None
         self._exchange(";".join(cmds + [f":Demand:Rate {a},{rate / DEG:.6f}"]))
@@ -330,7 +311,7 @@ class AcutrolTable:
         """The rate demand to zero: the rate-zero hold. The axis stays in its rate mode (Rate, on
         act2000 RRate) and its rate profile completes at rest; the next move takes it to Position mode
         (`_to_position_mode`: the rate is zero already, the axis at rest, then :Mode:Position)."""
-        a = self._ax(frame)
+        a = self._axis_of(frame)
         self._setpoint_deg[frame] = None
         self._exchange(f":Demand:Rate {a},0")
 
