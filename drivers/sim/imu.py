@@ -118,6 +118,17 @@ def body_rate(geom: Geometry, pose: np.ndarray, rate: np.ndarray) -> np.ndarray:
     return w @ geom.mounting.T
 
 
+
+def triad_errors(x: np.ndarray, gain: np.ndarray | None, k2: np.ndarray, bias: np.ndarray) -> np.ndarray:
+    """A triad's output for its input x (n, 3): the gain (1 + scale factor) times (I + misalignment),
+    the second-order term k2·x², and the bias, as both the accelerometers and the gyros have them."""
+    out = x if gain is None else x @ gain.T
+    if k2.any():
+        out = out + k2 * x * x
+    if bias.any():
+        out = out + bias
+    return out
+
 class _Rows:
     """Standard normals by sample number: rows [base, base + len(z)) of one endless seeded stream,
     drawn in fixed blocks, so row r is the same whatever the chunking."""
@@ -160,11 +171,7 @@ class _Gyro:
     def output(self, pose: np.ndarray, table_rate: np.ndarray, r0: int, r1: int, floor: int) -> np.ndarray:
         p = self.p
         w = table_rate + reading(self._earth, pose)
-        out = w if self._gain is None else w @ self._gain.T
-        if p.k2.any():
-            out = out + p.k2 * w * w
-        if p.bias.any():
-            out = out + p.bias
+        out = triad_errors(w, self._gain, p.k2, p.bias)
         if p.g_sensitivity.any():
             out = out + p.g_sensitivity * reading(self._force, pose)
         if self._rows is not None:
@@ -434,11 +441,7 @@ class SimImu:
         z = self._normals(k0 - self._k_origin, k1 - self._k_origin)
         drift = self._drift_chunk(carry_drift, z[:, 3:6])
         temp = p.temp_value + p.temp_drift * (t - self._k_origin * self.dt)
-        out = y if self._gain is None else y @ self._gain.T
-        if p.k2.any():
-            out = out + p.k2 * y * y
-        if p.bias.any():
-            out = out + p.bias
+        out = triad_errors(y, self._gain, p.k2, p.bias)
         if p.bias_tc.any():
             out = out + (temp - p.temp_reference)[:, None] * p.bias_tc
         if p.drift_model != "none":
