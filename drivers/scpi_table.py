@@ -46,7 +46,7 @@ import time
 from dataclasses import dataclass
 
 from tiltlab.drivers.factory import register_hardware_driver
-from tiltlab.drivers.serial_line import LineTable, axis_numbers, line_settings
+from tiltlab.drivers.serial_line import LineTable, NoReply, axis_numbers, line_settings
 from tiltlab.engine.core.devices import DriverFault, LinkLost, TableStatus
 from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import Settings, Station
@@ -152,10 +152,6 @@ def _check_template(s: Settings, key: str, template: str) -> None:
         raise s.error(key, "E206", f"{s.where}.{key}: bad template {template!r}: {e}") from None
 
 
-class _NoReply(Exception):
-    """A line that is not safe to repeat was sent and its reply did not come: it may have been carried out."""
-
-
 def split_reply(line: str) -> list[str]:
     """Split a compound reply at ';' outside double quotes."""
     out, cur, quoted = [], [], False
@@ -251,7 +247,7 @@ class ScpiTable(LineTable):
     def _exchange(self, line: str, n_replies: int, repeatable: bool = True) -> list[str]:
         """Send one line and return its reply. A line with no reply yet is sent again only when
         `repeatable` (a second copy leaves the controller as one would); otherwise the driver waits
-        one more timeout for the reply, which says what happened, and raises _NoReply without it."""
+        one more timeout for the reply, which says what happened, and raises NoReply without it."""
         import serial  # start-up: pyserial only when a line opens
 
         err = ""
@@ -276,8 +272,8 @@ class ScpiTable(LineTable):
                         return self._reply(n_replies, time.monotonic() + self.config.timeout)
                     except TimeoutError:
                         self._owed.append(time.monotonic() + self.config.timeout)
-                        raise _NoReply(f"no reply within {2 * self.config.timeout:g} s") from None
-            except (_NoReply, DriverFault):
+                        raise NoReply(f"no reply within {2 * self.config.timeout:g} s") from None
+            except (NoReply, DriverFault):
                 raise
             except TimeoutError as e:
                 # The line stays open: the late reply, if it comes, is this line's and is owed.
@@ -285,13 +281,8 @@ class ScpiTable(LineTable):
                 self.last_error = err
                 self._owed.append(time.monotonic() + self.config.timeout)
             except (serial.SerialException, OSError, ValueError) as e:
-                err = f"{type(e).__name__}: {e}"
-                self.last_error = err
-                self._close_line()
-                if sent and not repeatable:
-                    raise _NoReply(f"the line was lost after sending ({err})") from None
-                if attempt < self.config.retries:
-                    time.sleep(0.02)
+                self.last_error = f"{type(e).__name__}: {e}"
+                err = self._line_lost(e, sent, repeatable, attempt)
         raise LinkLost(f"scpi table {self.config.port} stopped answering ({line!r}; "
                        f"{self.config.retries + 1} attempts, timeout {self.config.timeout:g} s): {err}")
 
@@ -307,7 +298,7 @@ class ScpiTable(LineTable):
             once = not repeatable and i == len(commands) - 1
             try:
                 reply = self._exchange(f"{cmd};{err_q}", 1, repeatable=not once)[0]
-            except _NoReply as e:
+            except NoReply as e:
                 raise DriverFault(
                     f"scpi table {self.config.port}: {cmd!r}: {e}; not re-sent: the controller may have "
                     "carried it out, and with its setpoint unknown the step cannot be sent as an "

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import Settings, Station
@@ -36,6 +38,11 @@ def close_quietly(line) -> None:
         pass
 
 
+class NoReply(Exception):
+    """A message not safe to repeat was sent and its reply did not come: it may have been carried out,
+    so it is not sent again."""
+
+
 class LineTable:
     """What a turntable driver on a command line keeps, whatever its controller's language: the
     station, the scan's clock, its settings (`config_type.from_settings` of `table:`), the line and
@@ -63,3 +70,15 @@ class LineTable:
         if frame not in self.config.axes:
             raise ValueError(f"unknown frame {frame!r}")
         return self.config.axes[frame]
+
+    def _line_lost(self, e: Exception, sent: bool, repeatable: bool, attempt: int) -> str:
+        """The line failed in an attempt of a round trip: it is closed (the next attempt opens it
+        again), and a message not safe to repeat that was already sent is NoReply; otherwise a short
+        pause before the next attempt. Returns the failure's text."""
+        err = f"{type(e).__name__}: {e}"
+        self._close_line()
+        if sent and not repeatable:
+            raise NoReply(f"the link was lost after sending ({err})") from None
+        if attempt < self.config.retries:
+            time.sleep(0.02)
+        return err

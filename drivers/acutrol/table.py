@@ -35,7 +35,7 @@ from tiltlab.drivers.acutrol import framing as fr
 from tiltlab.drivers.acutrol import status as st
 from tiltlab.drivers.acutrol.language import DIALECTS, format_number
 from tiltlab.drivers.factory import register_hardware_driver
-from tiltlab.drivers.serial_line import LineTable, axis_numbers, line_settings
+from tiltlab.drivers.serial_line import LineTable, NoReply, axis_numbers, line_settings
 from tiltlab.engine.core.devices import DriverFault, LinkLost, TableStatus
 from tiltlab.engine.model.gimbal import FRAMES
 from tiltlab.engine.model.station import Settings, Station
@@ -66,10 +66,6 @@ class AcutrolConfig:
         axes = axis_numbers(s, highest=6)
         transcript = s.string("transcript")
         return cls(dialect, os.environ.get(ENV_PORT) or port, framing, baud, timeout, retries, axes, transcript)
-
-
-class _NoReply(Exception):
-    """A message not safe to repeat was sent and its reply did not come."""
 
 
 class AcutrolTable(LineTable):
@@ -140,13 +136,13 @@ class AcutrolTable(LineTable):
                         code, text = self._read_reply(time.monotonic() + self.config.timeout)
                     except TimeoutError:
                         self._owed += 1
-                        raise _NoReply(f"no reply within {2 * self.config.timeout:g} s") from None
+                        raise NoReply(f"no reply within {2 * self.config.timeout:g} s") from None
                 if self._recorder is not None:
                     self._recorder.add(message, code, text)
                 if code != 0:
                     raise DriverFault(f"acutrol {self.config.port}: {message!r} refused: code {code}: {text}")
                 return text
-            except (_NoReply, DriverFault, fr.FramingError) as e:
+            except (NoReply, DriverFault, fr.FramingError) as e:
                 if isinstance(e, fr.FramingError):
                     raise DriverFault(f"acutrol {self.config.port}: {message!r}: {e}") from None
                 raise
@@ -154,12 +150,7 @@ class AcutrolTable(LineTable):
                 err = f"TimeoutError: {e}"
                 self._owed += 1
             except (serial.SerialException, OSError, ValueError) as e:
-                err = f"{type(e).__name__}: {e}"
-                self._close_line()
-                if sent and not repeatable:
-                    raise _NoReply(f"the link was lost after sending ({err})") from None
-                if attempt < self.config.retries:
-                    time.sleep(0.02)
+                err = self._line_lost(e, sent, repeatable, attempt)
         raise LinkLost(f"acutrol {self.config.port} stopped answering ({message!r}; "
                           f"{self.config.retries + 1} attempts, timeout {self.config.timeout:g} s): {err}")
 
@@ -285,7 +276,7 @@ class AcutrolTable(LineTable):
             try:
                 self._exchange(";".join(cmds + [f":Demand:Deltaposition {a},{format_number(value_deg)}"]),
                                repeatable=False)
-            except _NoReply as e:
+            except NoReply as e:
                 raise DriverFault(f"acutrol {self.config.port}: the relative move of the {frame} axis ({a}): {e}; "
                                   "not re-sent: the controller may have carried it out") from None
             self._mode[frame], self._p_rate[frame] = "Position", want_rate
