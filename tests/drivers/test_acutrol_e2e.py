@@ -34,7 +34,7 @@ steps:
   - move middle to 90 deg
   - measure: step inner by $step, middle by $step
     axes: [x, y]
-  - rotate outer at 30 deg/s for 1 s
+  - rotate outer at 5 deg/s for 1 s
   - move outer to 0 deg
   - rotate inner at -20 deg/s
   - sample 0.5 s
@@ -144,11 +144,16 @@ def test_a_procedure_runs_end_to_end(tmp_path, dialect, transport):
     ev = [json.loads(x) for x in (run_dir / "journal.jsonl").read_text().splitlines()]
     sent = [(e["command"], {k: round(v, 9) if isinstance(v, float) else v for k, v in e["args"].items()})
             for e in ev if e["event"] == "command" and e["command"] in ("rotate", "brake")]
-    assert sent == [("rotate", {"frame": "outer", "rate_deg_s": 30.0}), ("brake", {"frame": "outer"}),
+    assert sent == [("rotate", {"frame": "outer", "rate_deg_s": 5.0}), ("brake", {"frame": "outer"}),
                     ("rotate", {"frame": "inner", "rate_deg_s": -20.0}), ("brake", {"frame": "inner"})]
-    # the timed segment: 30 deg/s for 1 s plus its ramps at 720 deg/s^2, from 0 deg
+    # the timed segment: 5 deg/s for 1 s plus its ramp at 720 deg/s^2: the engine never brakes before
+    # that time (by its own clock), and the controller's frame comes to rest where that rate for that
+    # time puts it. The rate is low so that what the real-time link's latency does to the two commands
+    # (tens of ms on a loaded machine) stays a small part of the 0.5 deg allowed.
+    t_rotate, t_brake = [e["t"] for e in ev if e["event"] == "command" and e["command"] in ("rotate", "brake")][:2]
+    assert t_brake - t_rotate >= 1 + 5 / 720 - 1e-3
     rested = next(e["pose_deg"] for e in ev if e["event"] == "step_end" and e["step"] == 8)
-    assert abs(rested["outer"] - 30 * (1 + 30 / 720)) < 0.5, rested
+    assert abs(rested["outer"] - 5 * (1 + 5 / 720)) < 0.5, rested
 
 
 def test_an_interlock_that_opens_mid_run_faults_naming_it(tmp_path):
