@@ -348,8 +348,9 @@ def _edf(allantools, alpha: int, tau: float, rate: float, n: int) -> float:
     return max(e, 1.0) if math.isfinite(e) else 1.0
 
 
-def analyse_windows(samples, windows: list[dict], rate: float | None) -> dict[str, AxisNoise]:
-    """The ADEV analysis of the run's `sample … as noise` windows (the longest one, per axis)."""
+def analyse_windows(samples, windows: list[dict], rate: float | None, columns=None) -> dict[str, AxisNoise]:
+    """The ADEV analysis of the run's `sample … as noise` windows (the longest one, per axis) of the
+    accelerations, or of `columns` (an (n, 3) array of the same rows: the gyro's, adev/gyro_noise.py)."""
     cands = [w for w in windows if w.get("phase") == NAME and w.get("measurement") is None
              and w.get("t0") is not None and w.get("t1") is not None]
     if not cands or not rate:
@@ -360,7 +361,7 @@ def analyse_windows(samples, windows: list[dict], rate: float | None) -> dict[st
     if n < MIN_SAMPLES:
         return {}
     # the three axes in one reading of the hold, in blocks: memory of a few blocks, not of the hold
-    adevs = oadev_octave(samples.accel, sl.start, sl.stop, rate)
+    adevs = oadev_octave(samples.accel if columns is None else columns, sl.start, sl.stop, rate)
     out = {}
     for axis, (taus, dev, _n) in zip(AXES, adevs):
         r = analyse_adev(axis, *_kept(taus, dev), n, rate, float(w["t0"]), float(w["t1"]))

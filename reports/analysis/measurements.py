@@ -56,6 +56,7 @@ from tiltlab.engine.model.window_samples import (
 )
 from tiltlab.engine.record.measurement import PlannedMeasurement
 from tiltlab.reports.analysis import timeindex, window_blocks
+from tiltlab.reports.analysis.adev.gyro_noise import analyse_gyro_noise
 from tiltlab.reports.analysis.allan import analyse_windows
 from tiltlab.reports.analysis.journal import Run, read_run
 from tiltlab.reports.analysis.sigma.quantised import quant_check
@@ -210,6 +211,7 @@ class Analysis:
     ramp_checks: dict = field(default_factory=dict)  # axis -> ramp.RampCheck of the run
     quant_checks: dict = field(default_factory=dict)  # axis -> quantised.QuantCheck of the run
     gyro: dict = field(default_factory=dict)  # axis -> gyro.GyroAxis of the measured rate segments
+    gyro_noise: dict = field(default_factory=dict)  # axis -> adev.gyro_noise.GyroNoise of the noise hold
 
 
 # ------------------------------------------------------------------ windows and verdicts
@@ -1017,6 +1019,7 @@ def analyse(run: Run | str | Path, samples: Samples | None = None, *, criterion:
     return Analysis(ms, groups, resolution, criterion, incomplete=incomplete, sampled=sampled,
                     notes=list(samples.notes) + list(run.notes), sample_rate=rate, n_samples=len(samples),
                     samples_source=samples.source, noise=analyse_windows(samples, run.windows, rate),
+                    gyro_noise=analyse_gyro_noise(samples, run.windows, rate),
                     sigma_checks=checks, ramp_checks=ramp_checks, quant_checks=quant_checks)
 
 

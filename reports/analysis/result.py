@@ -13,6 +13,7 @@ from pathlib import Path
 from tiltlab.engine import __version__
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.source_yaml import load_text
+from tiltlab.reports.analysis.adev.gyro_noise import statement as gyro_noise_statement
 from tiltlab.reports.analysis.allan import statement as noise_statement
 from tiltlab.reports.analysis.axis_line import axis_lines
 from tiltlab.reports.analysis.difference import WITH_BACK
@@ -196,6 +197,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None, lead: list
         "sampled_windows": [{"step": w["step"], "name": w["name"], **_window(w["stats"])} for w in an.sampled],
         "noise": {a: n.to_json() for a, n in an.noise.items()},
         "gyro": {a: g.to_json() for a, g in an.gyro.items()},
+        "gyro_noise": {a: g.to_json() for a, g in an.gyro_noise.items()},
         "sigma_check": {a: _sigma_check(c) for a, c in an.sigma_checks.items()},
         "quantised": {a: {"lsb_g": _num(c.lsb_g), "levels": c.levels, "noise_g": _num(c.noise_g), "bias_g": _num(c.bias_g)}
                       for a, c in an.quant_checks.items()},
@@ -210,6 +212,7 @@ def build_result(run: Run, an: Analysis, operator: str | None = None, lead: list
     # full sentence of each axis is in `resolution.<axis>.statement`, said there and not again here.
     result["spec"] = spec_records(spec_limits(run.path / "procedure.yaml", measured_axes), result["resolution"])
     noise = [noise_statement(an.noise[a]) for a in AXES if a in an.noise]
+    noise += [gyro_noise_statement(an.gyro_noise[a]) for a in AXES if a in an.gyro_noise]
     said = spec_line(result["spec"], result["resolution"])
     # What the run measured first: the spec's verdict and the resolution per axis, or, where no step
     # was measured, the calibration's and the noise hold's own figures; a partial run says so first.
