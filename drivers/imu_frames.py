@@ -1,11 +1,13 @@
 """Serial IMU frame formats: encoders and bulk parsers that resynchronise after corrupt bytes.
 
-Two formats (byte-by-byte definitions in docs/stations.md, "Hardware drivers"):
+Three formats (byte-by-byte definitions in docs/stations.md, "Hardware drivers"):
 
 - ``ascii``: one NMEA-like line per sample,
   ``$IMU,<seq>,<t>,<ax>,<ay>,<az>,<temp>*<CS>\\r\\n``, where CS is two hex digits of the XOR of every
   byte between ``$`` and ``*`` (both excluded). Accelerations in g, t in seconds of device time,
   temp in degC.
+- ``ascii-gyro``: the same line with the talker ``IMG`` and the gyro's rates (rad/s) after the
+  accelerations: ``$IMG,<seq>,<t>,<ax>,<ay>,<az>,<gx>,<gy>,<gz>,<temp>*<CS>\\r\\n``.
 - ``binary``: a 40-byte KVH-1750-like frame: header FE 81 FF 55, gyro x/y/z and accel x/y/z as
   big-endian float32, status, reserved byte, temperature int16 (0.01 degC), sequence uint32, CRC32
   (zlib polynomial) of bytes 0..35, all big-endian. Device time is sequence / rate.
@@ -35,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-FORMATS = ("ascii", "binary")
+FORMATS = ("ascii", "ascii-gyro", "binary")
 
 # ---------------------------------------------------------------------------------------------
 # CRC32 (the zlib / IEEE 802.3 polynomial, reflected), table-driven and vectorised over frames.
@@ -329,8 +331,8 @@ class BinaryParser(_Parser):
 
 ASCII_TALKER = b"IMU"
 ASCII_MAX_LINE = 160  # bytes from '$' to '\n'; a longer "line" is garbage
-_TALKER = np.frombuffer(ASCII_TALKER + b",", np.uint8)
-_TALKER_OFFSETS = np.arange(1, len(ASCII_TALKER) + 2)
+ASCII_GYRO_TALKER = b"IMG"  # the variant with the gyro's fields: another talker, so a line says which it is
+_TALKER_OFFSETS = np.arange(1, len(ASCII_TALKER) + 2)  # both talkers are 3 letters
 _DOLLAR, _STAR, _CR, _LF, _COMMA = 0x24, 0x2A, 0x0D, 0x0A, 0x2C
 _HEX = np.full(256, -1, dtype=np.int16)
 for _k, _ch in enumerate(b"0123456789ABCDEF"):
@@ -349,15 +351,23 @@ def _xor_checksum(payload: bytes) -> int:
     return int(np.bitwise_xor.reduce(np.frombuffer(payload, np.uint8))) if payload else 0
 
 
-def encode_ascii(seq, t, accel, temp) -> bytes:
-    """ASCII lines for n samples. Accelerations get 9 decimals (1 ng), t 6 (1 us), temp 2."""
+def encode_ascii(seq, t, accel, temp, gyro=None) -> bytes:
+    """ASCII lines for n samples. Accelerations get 9 decimals (1 ng), t 6 (1 us), temp 2; with `gyro`
+    ((n, 3) rad/s) the `$IMG` variant, its rates with 9 decimals (1 nrad/s, 2e-4 deg/h)."""
     seq = np.asarray(seq, dtype=np.int64).reshape(-1)
     t = np.asarray(t, dtype=float).reshape(-1)
     accel = np.asarray(accel, dtype=float).reshape(-1, 3)
     temp = np.asarray(temp, dtype=float).reshape(-1)
     out = []
+    if gyro is None:
+        for i in range(seq.shape[0]):
+            body = b"IMU,%d,%.6f,%.9f,%.9f,%.9f,%.2f" % (seq[i], t[i], accel[i, 0], accel[i, 1], accel[i, 2], temp[i])
+            out.append(b"$%s*%02X\r\n" % (body, _xor_checksum(body)))
+        return b"".join(out)
+    gyro = np.asarray(gyro, dtype=float).reshape(-1, 3)
     for i in range(seq.shape[0]):
-        body = b"IMU,%d,%.6f,%.9f,%.9f,%.9f,%.2f" % (seq[i], t[i], accel[i, 0], accel[i, 1], accel[i, 2], temp[i])
+        body = b"IMG,%d,%.6f,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f,%.2f" % (
+            seq[i], t[i], accel[i, 0], accel[i, 1], accel[i, 2], gyro[i, 0], gyro[i, 1], gyro[i, 2], temp[i])
         out.append(b"$%s*%02X\r\n" % (body, _xor_checksum(body)))
     return b"".join(out)
 
@@ -365,8 +375,13 @@ def encode_ascii(seq, t, accel, temp) -> bytes:
 # One clean line, strictly: the talker, an unsigned integer, five fields of number characters, two hex
 # digits, CR LF. Every match is a line the general path would also frame and check (no '$' or '*'
 # can occur inside it).
-_CLEAN_LINE = re.compile(rb"\$IMU,(([0-9]{1,19}),[0-9+\-.eE]*(?:,[0-9+\-.eE]*){4})\*([0-9A-Fa-f]{2})\r\n")
-_TALKER_XOR = _xor_checksum(ASCII_TALKER + b",") ^ _COMMA  # the talker, and the comma _fast appends
+
+
+def _clean_line(talker: bytes, fields: int) -> re.Pattern:
+    return re.compile(rb"\$" + talker + rb",(([0-9]{1,19}),[0-9+\-.eE]*(?:,[0-9+\-.eE]*){%d})\*([0-9A-Fa-f]{2})\r\n"
+                      % (fields - 2))
+
+
 SEQ_MAX = (1 << 63) - 1  # ascii sequence numbers: 1 to 19 decimal digits, 0 ... 2^63 - 1
 _SEQ_MAX_TEXT = b"%d" % SEQ_MAX
 _DIGIT = np.zeros(256, dtype=np.int8)
@@ -385,6 +400,14 @@ def _seq_values(texts: list[bytes]) -> np.ndarray | None:
 class AsciiParser(_Parser):
     format = "ascii"
     fast = True  # tests switch it off to hold the fast path to the general one
+    talker = ASCII_TALKER
+    fields = 6  # seq, t, ax, ay, az, temp
+    _talker = np.frombuffer(ASCII_TALKER + b",", np.uint8)
+    _clean = _clean_line(ASCII_TALKER, 6)
+    _talker_xor = _xor_checksum(ASCII_TALKER + b",") ^ _COMMA  # the talker, and the comma _fast appends
+
+    def _empty(self) -> Frames:
+        return Frames.empty()
 
     def _parse(self, buf: bytes) -> tuple[Frames, int]:
         if self.fast:
@@ -408,8 +431,8 @@ class AsciiParser(_Parser):
                     or (star >= 0 and len(tail) - star > 4)):
                 return None
         if tail_start == 0:
-            return Frames.empty(), 0
-        lines = _CLEAN_LINE.findall(buf, 0, tail_start)
+            return self._empty(), 0
+        lines = self._clean.findall(buf, 0, tail_start)
         m = len(lines)
         if m == 0:
             return None
@@ -420,7 +443,7 @@ class AsciiParser(_Parser):
             return None
         joined = b",".join(bodies) + b","
         lens = np.fromiter(map(len, bodies), np.int64, m) + 1
-        xor = np.bitwise_xor.reduceat(np.frombuffer(joined, np.uint8), np.cumsum(lens) - lens) ^ _TALKER_XOR
+        xor = np.bitwise_xor.reduceat(np.frombuffer(joined, np.uint8), np.cumsum(lens) - lens) ^ self._talker_xor
         sent = np.frombuffer(bytes.fromhex(b"".join(c for _, _, c in lines).decode()), np.uint8)
         if not np.array_equal(xor, sent):
             return None
@@ -428,9 +451,9 @@ class AsciiParser(_Parser):
             values = np.fromstring(joined[:-1], sep=",")  # C parser; strict: raises on a bad token
         except ValueError:
             return None
-        if values.size != 6 * m:
+        if values.size != self.fields * m:
             return None
-        values = values.reshape(m, 6)
+        values = values.reshape(m, self.fields)
         if not np.isfinite(values[:, 1:]).all():
             return None
         if values[:, 0].max() < _EXACT:  # every sequence number exact as parsed
@@ -445,7 +468,7 @@ class AsciiParser(_Parser):
         return frames, tail_start
 
     def _frames(self, seq: np.ndarray, values: np.ndarray) -> tuple[Frames, np.ndarray | None]:
-        """Frames from the sequence numbers and the (n, 5) other fields, duplicates left out; and
+        """Frames from the sequence numbers and the (n, fields - 1) other fields, duplicates left out; and
         which rows were kept (None: all)."""
         keep, _ = self._seq.update(seq, self.counters)
         if keep is not None:
@@ -458,7 +481,7 @@ class AsciiParser(_Parser):
         dollars = np.flatnonzero(a == _DOLLAR)
         if dollars.size == 0:
             self.counters.skipped_bytes += n
-            return Frames.empty(), n
+            return self._empty(), n
         stars = np.append(np.flatnonzero(a == _STAR), n)  # n: "no '*' yet"
         # For each '$': the next '*' and the next '$'. A line is "$ ... * h h \r \n" with no '$'
         # inside; a '$' followed by another '$' before its '*' began a line that was cut off.
@@ -492,15 +515,15 @@ class AsciiParser(_Parser):
 
     def _decode(self, buf: bytes, a: np.ndarray, s: np.ndarray, e: np.ndarray) -> tuple[Frames, int]:
         if s.size == 0:
-            return Frames.empty(), 0
+            return self._empty(), 0
         # Strict syntax, vectorised: the talker, then only numeric characters and exactly 5 commas,
         # and the first field (the sequence number) 1 to 19 digits.
-        talker_ok = (a[s[:, None] + _TALKER_OFFSETS] == _TALKER).all(axis=1)
-        body_start = s + 1 + len(ASCII_TALKER) + 1
+        talker_ok = (a[s[:, None] + _TALKER_OFFSETS] == self._talker).all(axis=1)
+        body_start = s + 1 + len(self.talker) + 1
         talker_ok &= body_start < e
         csum = np.zeros(a.shape[0] + 1, np.int64)
         np.cumsum(_WEIGHT[a], out=csum[1:])
-        syntax_ok = talker_ok & ((csum[e] - csum[np.minimum(body_start, e)]) == 5)
+        syntax_ok = talker_ok & ((csum[e] - csum[np.minimum(body_start, e)]) == self.fields - 1)
         # The sequence field: its first 21 bytes at most, gathered per line (not a pass over the buffer).
         head = a[np.minimum(body_start[:, None] + _SEQ_OFFSETS, a.shape[0] - 1)]
         leading_digits = np.cumprod(_DIGIT[head], axis=1).sum(axis=1)
@@ -508,17 +531,17 @@ class AsciiParser(_Parser):
         ends_in_comma = head[np.arange(head.shape[0]), np.minimum(seq_len, 20)] == _COMMA
         syntax_ok &= (seq_len >= 1) & (seq_len <= 19) & ends_in_comma
         idx = np.flatnonzero(syntax_ok)
-        values = np.empty((0, 6))
+        values = np.empty((0, self.fields))
         if idx.size:
             joined = b",".join(buf[b:x] for b, x in zip(body_start[idx].tolist(), e[idx].tolist()))
             try:
                 values = np.fromstring(joined, sep=",")  # C parser; strict: raises on a bad token
             except ValueError:
                 values = None
-            if values is None or values.size != 6 * idx.size:
+            if values is None or values.size != self.fields * idx.size:
                 values, idx = self._decode_slowly(buf, body_start, e, idx)
             else:
-                values = values.reshape(-1, 6)
+                values = values.reshape(-1, self.fields)
         # Sequence numbers below 2^53 are exact as parsed; the others again from their digits.
         exact = values[:, 0] < _EXACT
         seq = np.where(exact, values[:, 0], 0.0).astype(np.int64)
@@ -537,13 +560,12 @@ class AsciiParser(_Parser):
         self.counters.non_finite += int((~finite).sum())
         idx, seq, values = idx[finite], seq[finite], values[finite, 1:]
         if idx.size == 0:
-            return Frames.empty(), 0
+            return self._empty(), 0
         frames, keep = self._frames(seq, values)
         lens = e[idx] + 5 - s[idx]
         return frames, int(lens.sum() if keep is None else lens[keep].sum())  # bytes of returned lines
 
-    @staticmethod
-    def _decode_slowly(buf, body_start, e, idx):
+    def _decode_slowly(self, buf, body_start, e, idx):
         """One bad token spoilt the bulk parse: parse line by line and drop the lines that fail."""
         rows, keep = [], []
         for i in idx.tolist():
@@ -551,15 +573,38 @@ class AsciiParser(_Parser):
                 row = [float(x) for x in buf[body_start[i]:e[i]].split(b",")]
             except ValueError:
                 continue
-            if len(row) == 6:
+            if len(row) == self.fields:
                 rows.append(row)
                 keep.append(i)
-        return (np.array(rows, dtype=float).reshape(-1, 6), np.array(keep, dtype=np.int64))
+        return (np.array(rows, dtype=float).reshape(-1, self.fields), np.array(keep, dtype=np.int64))
+
+
+class AsciiGyroParser(AsciiParser):
+    """The `$IMG` variant: seq, t, ax, ay, az, gx, gy, gz (rad/s), temp."""
+
+    format = "ascii-gyro"
+    talker = ASCII_GYRO_TALKER
+    fields = 9
+    _talker = np.frombuffer(ASCII_GYRO_TALKER + b",", np.uint8)
+    _clean = _clean_line(ASCII_GYRO_TALKER, 9)
+    _talker_xor = _xor_checksum(ASCII_GYRO_TALKER + b",") ^ _COMMA
+
+    def _empty(self) -> Frames:
+        return Frames(np.empty(0, np.int64), np.empty(0), np.empty((0, 3)), np.empty(0), np.empty((0, 3)))
+
+    def _frames(self, seq: np.ndarray, values: np.ndarray) -> tuple[Frames, np.ndarray | None]:
+        keep, _ = self._seq.update(seq, self.counters)
+        if keep is not None:
+            seq, values = seq[keep], values[keep]
+        return Frames(seq=seq, t=values[:, 0].copy(), accel=values[:, 1:4].copy(), temp=values[:, 7].copy(),
+                      gyro=values[:, 4:7].copy()), keep
 
 
 def make_parser(fmt: str, rate: float) -> _Parser:
     if fmt == "ascii":
         return AsciiParser()
+    if fmt == "ascii-gyro":
+        return AsciiGyroParser()
     if fmt == "binary":
         return BinaryParser(rate)
     raise ValueError(f"unknown IMU frame format {fmt!r}; one of {', '.join(FORMATS)}")
@@ -568,6 +613,8 @@ def make_parser(fmt: str, rate: float) -> _Parser:
 def encode(fmt: str, seq, t, accel, temp, gyro=None) -> bytes:
     if fmt == "ascii":
         return encode_ascii(seq, t, accel, temp)
+    if fmt == "ascii-gyro":
+        return encode_ascii(seq, t, accel, temp, np.zeros((len(np.atleast_1d(seq)), 3)) if gyro is None else gyro)
     if fmt == "binary":
         return encode_binary(seq, accel, temp, gyro)
     raise ValueError(f"unknown IMU frame format {fmt!r}; one of {', '.join(FORMATS)}")

@@ -27,8 +27,9 @@ class Stamper:
 
     def __init__(self, rate: float, fmt: str):
         self.rate = rate
-        # ascii: an outlier time field is replaced by the time its sequence number gives (imu_time.py)
-        self.device_time = DeviceTime(rate) if fmt == "ascii" else None
+        # ascii (and its gyro variant, whose lines carry the same time field): an outlier time field is
+        # replaced by the time its sequence number gives (imu_time.py)
+        self.device_time = DeviceTime(rate) if fmt in ("ascii", "ascii-gyro") else None
         self.offset: float | None = None
         self.last_t = -np.inf
         self.last_dev = -np.inf  # device time of the last frame (binary: where a restart shows)

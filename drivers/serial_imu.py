@@ -6,7 +6,7 @@ Station settings (the `imu:` section, besides what every station has):
       driver: serial
       port: socket://127.0.0.1:5030   # pyserial URL or device path; env TILTLAB_IMU_PORT overrides it
       baud: 921600                    # ignored by socket:// and ptys
-      format: binary                  # ascii | binary (docs/stations.md, "Hardware drivers")
+      format: binary                  # ascii | ascii-gyro | binary (docs/stations.md, "Hardware drivers")
       stale_after: 0.5 s              # no valid frame for this long: imu.alive turns false
       reconnect_every: 0.5 s          # after the line is lost, how often to try to reopen it
 

@@ -63,7 +63,7 @@ def _default_station() -> Path | None:
               help="table-acutrol: open the hardware interlock of --interlock-axis after S seconds.")
 @click.option("--interlock-axis", type=int, default=1, show_default=True, help="The axis --interlock-open-after opens.")
 @click.option("--rtu", is_flag=True, help="Serve the Modbus table as RTU on a pty pair (prints the driver's end).")
-@click.option("--format", "fmt", type=click.Choice(["ascii", "binary"]), default=None,
+@click.option("--format", "fmt", type=click.Choice(["ascii", "ascii-gyro", "binary"]), default=None,
               help="IMU frame format (default: the station's imu.format, else binary).")
 @click.option("--control-port", type=int, default=0, show_default=True, help="Fault-injection channel port (0 = any).")
 @click.option("--seed", type=int, default=0, show_default=True)

@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+import pytest
 from emulator_runs import Emulator, env_for, run
 
 from tiltlab.drivers.sim.settings import ImuSimParams
@@ -21,10 +22,14 @@ STATION = ROOT / "tests/data/stations/rate-table-modbus.yaml"
 KEYS = ("bias_dph", "scale_factor_ppm", "nonlinearity_ppm", "asymmetry_ppm")
 
 
-def test_the_rate_transfer_runs_over_the_modbus_emulator_in_rate_mode(tmp_path):
-    emu = Emulator("table-modbus", "imu", "--port", 0, "--imu-port", 0, "--station", STATION)
+@pytest.mark.parametrize("fmt", ["binary", "ascii-gyro"])
+def test_the_rate_transfer_runs_over_the_modbus_emulator_in_rate_mode(tmp_path, fmt):
+    """Both serial formats with gyro fields: the binary frame and the `$IMG` line (docs/stations.md)."""
+    station = tmp_path / "rate-table-modbus.yaml"
+    station.write_text(STATION.read_text().replace("format: binary", f"format: {fmt}"))
+    emu = Emulator("table-modbus", "imu", "--port", 0, "--imu-port", 0, "--station", station)
     try:
-        code, run_dir, output = run(PROC, STATION, tmp_path / "runs", env_for(emu), realtime=True)
+        code, run_dir, output = run(PROC, station, tmp_path / "runs", env_for(emu), realtime=True)
     finally:
         emu.stop()
     assert code == 0, output

@@ -188,7 +188,7 @@ def test_a_line_with_a_non_numeric_field_and_a_right_checksum_is_malformed():
 
 
 def test_unknown_format_is_refused():
-    with pytest.raises(ValueError, match="ascii, binary"):
+    with pytest.raises(ValueError, match="ascii, ascii-gyro, binary"):
         fr.make_parser("nmea", 200)
 
 
@@ -398,3 +398,41 @@ def test_binary_zlib_and_vectorised_crc_paths_decide_alike_on_status_bits_and_no
     c = results[0][2]
     assert c["accel_invalid"] == int((~accel_ok).sum()) and c["non_finite"] == int((accel_ok & ~finite).sum())
     assert results[0][0] == np.flatnonzero(accel_ok & finite).tolist()
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_the_ascii_gyro_variant_carries_the_gyro_readings(fast):
+    """`ascii-gyro` (docs/stations.md): `$IMG,<seq>,<t>,<ax>,<ay>,<az>,<gx>,<gy>,<gz>,<temp>*CS`, gyro in
+    rad/s with 9 decimals, decoded alike on the fast and the general path."""
+    seq, t, accel, temp, gyro = samples(25, seed=4)
+    data = fr.encode("ascii-gyro", seq, t, accel, temp, gyro)
+    assert data.startswith(b"$IMG,0,0.000000,") and data.count(b"\r\n") == 25
+    assert data.split(b"\r\n")[0].split(b"*")[0].count(b",") == 9
+    p = fr.make_parser("ascii-gyro", 200.0)
+    p.fast = fast
+    got = p.feed(data)
+    assert list(got.seq) == list(seq)
+    np.testing.assert_allclose(got.t, t, atol=1e-6)
+    np.testing.assert_allclose(got.accel, accel, atol=1e-9)
+    np.testing.assert_allclose(got.gyro, gyro, atol=1e-9)
+    np.testing.assert_allclose(got.temp, temp, atol=0.006)
+    assert p.counters.frames == 25 and p.counters.skipped_bytes == 0
+
+
+def test_the_documented_ascii_gyro_line_parses_and_the_plain_line_is_not_one():
+    line = b"$IMG,1234,6.170000,0.000012345,-0.000021000,-0.999987654,0.000072921,-0.000001000,0.523598776,25.03*"
+    body = line[1:-1]
+    cs = 0
+    for b in body:
+        cs ^= b
+    p = fr.make_parser("ascii-gyro", 200.0)
+    got = p.feed(line + b"%02X\r\n" % cs)
+    assert list(got.seq) == [1234]
+    np.testing.assert_allclose(got.gyro, [[0.000072921, -0.000001, 0.523598776]])
+    np.testing.assert_allclose(got.accel, [[0.000012345, -0.000021, -0.999987654]])
+    # an accelerometer-only line on a gyro stream (and a gyro line on a plain one) is no sample
+    plain = fr.encode("ascii", [1235], [6.175], [[0.0, 0.0, -1.0]], [25.0])
+    assert len(p.feed(plain)) == 0 and p.counters.malformed == 1
+    q = fr.make_parser("ascii", 200.0)
+    assert len(q.feed(fr.encode("ascii-gyro", [1], [0.005], [[0.0, 0.0, -1.0]], [25.0], [[0.1, 0.2, 0.3]]))) == 0
+    assert q.counters.malformed == 1

@@ -7,6 +7,7 @@ is read by the first read at or after A_k. The stamp the driver should give is S
 cannot know more: every frame was sampled before it arrived)."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -156,7 +157,8 @@ def test_stamps_strictly_increase_whatever_the_device_sends(stream):
     assert np.all(d >= MIN_SPACING / rate - 1e-9), (np.flatnonzero(d < MIN_SPACING / rate - 1e-9)[:5], d.min())
 
 
-def test_two_frames_whose_t_lags_a_period_are_outliers_not_a_clock_step():
+@pytest.mark.parametrize("fmt", ["ascii", "ascii-gyro"])
+def test_two_frames_whose_t_lags_a_period_are_outliers_not_a_clock_step(fmt):
     """Issue 23, item 12: frames 2806 and 2807 came with t one period behind, in one read; 2807 got
     2806's stamp. Both are outliers (the frames on either side agree with each other): each is
     stamped from its sequence number, 5 ms after the one before."""
@@ -164,7 +166,7 @@ def test_two_frames_whose_t_lags_a_period_are_outliers_not_a_clock_step():
     seq = np.arange(2790, 2830)
     t = seq * p
     t[(seq == 2806) | (seq == 2807)] -= p
-    stamper = Stamper(200.0, "ascii")
+    stamper = Stamper(200.0, fmt)  # the gyro variant's lines carry the same time field
     stamps = np.concatenate([stamper.stamp(seq[i:i + 4], t[i:i + 4], 100.0 + (i + 4) * p)
                              for i in range(0, len(seq), 4)])
     np.testing.assert_allclose(np.diff(stamps), p, atol=1e-9)

@@ -164,7 +164,7 @@ def test_settings_are_checked_where_they_are_written(monkeypatch):
     text = LAB.read_text().replace("format: binary", "format: nmea")
     with pytest.raises(DiagnosticError) as e:
         SerialImuConfig.from_settings(parse_station(text, "bad.yaml").imu)
-    assert "'nmea' is not one of ascii, binary" in e.value.diagnostics[0].message
+    assert "'nmea' is not one of ascii, ascii-gyro, binary" in e.value.diagnostics[0].message
     monkeypatch.setenv("TILTLAB_IMU_PORT", "/dev/pts/99")
     assert SerialImuConfig.from_settings(load_station(LAB).imu).port == "/dev/pts/99"
 
