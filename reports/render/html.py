@@ -275,7 +275,7 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
             p.append(f"<tr><td>{esc(a)}</td>{cells}</tr>")
         p.append("</table>")
     p += html_section(result, plots=plots)
-    p += gyro_html_section(result)
+    p += gyro_html_section(result, figs)
     if result.get("sampled_windows"):
         p.append('<h2>Sampled windows</h2><table id="sampled"><tr><th>step</th><th class="l">name</th><th>t0 (s)</th>'
                  "<th>t1 (s)</th><th>n</th><th>x mean (g)</th><th>y mean (g)</th><th>z mean (g)</th><th>σ x, y, z (g)</th></tr>")
@@ -347,12 +347,18 @@ def _t(v) -> str:
     return "—" if v is None else f"{float(v):.2f}"
 
 
-def gyro_html_section(result: dict) -> list[str]:
+def gyro_html_section(result: dict, figs: dict | None = None) -> list[str]:
     gyro = result.get("gyro") or {}
     if not gyro:
         return []
-    p = [f'<h2 id="gyro">{GYRO_TITLE}</h2>', f"<p>{esc(GYRO_NOTE)}</p>",
-         '<table id="gyro-estimates"><tr>' + "".join(f"<th>{esc(h)}</th>" for h in GYRO_HEAD) + "</tr>"]
+    p = [f'<h2 id="gyro">{GYRO_TITLE}</h2>', f"<p>{esc(GYRO_NOTE)}</p>"]
+    figs = figs or {}
+    if "gyro" in figs:
+        p.append(_img(figs["gyro"], "Gyro rate-transfer residuals", "Residual of each rate point from its axis's "
+                      "fitted line (`residual_dps`, drawn in deg/h) against the input rate: the line's bias and scale "
+                      "factor taken out, what is left is the nonlinearity and the asymmetry.", "plot-gyro",
+                      (figs.get("_font_px") or {}).get("gyro")))
+    p.append('<table id="gyro-estimates"><tr>' + "".join(f"<th>{esc(h)}</th>" for h in GYRO_HEAD) + "</tr>")
     p += ["<tr>" + "".join(f"<td>{esc(c)}</td>" for c in r) + "</tr>" for r in gyro_rows(result)]
     p.append("</table>")
     for a, g in gyro.items():

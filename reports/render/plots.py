@@ -109,6 +109,8 @@ def plan_figures(result: dict, run, samples, an, station) -> FigurePlan:
             jobs.append(Job(maps[-1], region_figure, (station.geometry, move, axes, ms, an, bound), cost=2.0))
     if result.get("noise"):
         jobs.append(Job("adev", adev_figure, (result["noise"],), cost=1.0))
+    if result.get("gyro"):
+        jobs.append(Job("gyro", gyro_figure, (result["gyro"],), cost=1.0))
     if run.steps:
         jobs.append(Job("timeline", timeline_figure, (run, an), cost=1.0))
     return plan
@@ -156,7 +158,7 @@ def _assemble(done, plan: FigurePlan, an, station) -> dict:
             figs.setdefault("_region_notes", []).append(v)
     if station is None and an.measurements:
         figs["_region_notes"] = ["The station file of the run does not load, so no effective-angle map is drawn."]
-    for key in ("adev", "timeline"):
+    for key in ("adev", "gyro", "timeline"):
         if key in done:
             v = value(key)
             if v:
@@ -222,6 +224,28 @@ def adev_figure(noise: dict) -> str:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside the data, not on it
     w, h = fig.get_figwidth(), fig.get_figheight()
     fig.subplots_adjust(left=0.9 / w, right=1 - 1.8 / w, top=1 - 0.2 / h, bottom=0.65 / h)
+    return png(fig)
+
+
+def gyro_figure(gyro: dict) -> str:
+    """The rate transfer's residuals from each axis's fitted line against the input rate, one panel per
+    gyro axis side by side (result.json gyro.<axis>.points), in deg/h: what the line leaves is K2's bend
+    and the asymmetry, which a plot of output against rate would hide under the scale."""
+    axes = list(gyro)
+    fig = new_figure((PAGE_IN, 3.6))
+    panels = fig.subplots(1, len(axes), squeeze=False)[0]
+    for ax, axis in zip(panels, axes):
+        pts = gyro[axis]["points"]
+        x = np.array([q["rate_dps"] for q in pts], dtype=float)
+        y = np.array([q["residual_dps"] for q in pts], dtype=float) * 3600.0
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.plot(x, y, "o", ms=5, color=f"C{AXES.index(axis) if axis in AXES else 0}")
+        ax.set_title(f"gyro {axis}", fontsize=11)
+        ax.set_xlabel("input rate (deg/s)")
+        ax.grid(True, alpha=0.3)
+    panels[0].set_ylabel("residual (deg/h)")
+    w, h = fig.get_figwidth(), fig.get_figheight()
+    fig.subplots_adjust(left=0.9 / w, right=1 - 0.2 / w, top=1 - 0.35 / h, bottom=0.65 / h, wspace=0.3)
     return png(fig)
 
 
