@@ -22,6 +22,7 @@ STATION = ROOT / "tests/data/stations/rate-table-modbus.yaml"
 KEYS = ("bias_dph", "scale_factor_ppm", "nonlinearity_ppm", "asymmetry_ppm")
 
 
+@pytest.mark.slow  # real time over the emulators, about 45 s a format: CI runs it (.ci/run)
 @pytest.mark.parametrize("fmt", ["binary", "ascii-gyro"])
 def test_the_rate_transfer_runs_over_the_modbus_emulator_in_rate_mode(tmp_path, fmt):
     """Both serial formats with gyro fields: the binary frame and the `$IMG` line (docs/stations.md)."""
