@@ -43,7 +43,7 @@ from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.signals import AXES, FRAMES
-from tiltlab.engine.model import deadband, gimbal
+from tiltlab.engine.model import deadband, gimbal, sequential
 from tiltlab.engine.model.pose_target import solve_params
 from tiltlab.engine.record.measurement import PlannedMeasurement
 
@@ -127,6 +127,7 @@ class MeasureSpec:
     approach: tuple = ()  # rad per frame: the excursion made before the before window (`approach`)
     back: tuple = ()  # rad per frame: the excursion of the before-after-back design's return
     spread: float | None = None  # rad: the measure's `spread`, when it has one
+    sequential: "sequential.SequentialPlan | None" = None  # `stop_when_decided`: the after window's test
 
     def planned(self, step: int) -> PlannedMeasurement:
         """The record both back ends give on: the checker's prediction, the runtime's journal event."""
@@ -165,7 +166,10 @@ class Backend(Protocol):
     def wait(self, seconds: float) -> Gen: ...
     def wait_until(self, s: ir.WaitUntil, timeout: float | None) -> Gen: ...
     def settle(self, seconds: float) -> Gen: ...
-    def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement: tuple[int, int] | None = None) -> Gen: ...
+    # `stop`: a measure's after window with a sequential test (engine/model/sequential.py): the runtime
+    # ends it at the first look that decides; the checker takes the whole window (the longest)
+    def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement: tuple[int, int] | None = None,
+               stop: "sequential.SequentialPlan | None" = None) -> Gen: ...
     def measured(self, spec: MeasureSpec, before, after, back=None) -> Gen: ...
     def calibration(self, spec) -> Gen: ...  # a `calibrate:`'s plan (engine/core/calibrate.CalibrationSpec)
     def calibration_window(self, spec, k: int) -> Gen: ...  # the dwell at position k
@@ -738,13 +742,14 @@ class Interpreter:
                 yield from self.excursion(s, pose, sizes, (0.0, 0.0, 0.0), settle, "measure approach")
             history = {a: self.play.kind(i, expected[i]) for i, a in enumerate(AXES) if a in s.axes}
             back_sizes = tuple(deadband.excursion(self.station, delta, size, pose)) if back else ()
-            spec = MeasureSpec(s, mid, r, dwell, settle, pose, plan, expected, history, sizes, back_sizes, spread)
+            spec = MeasureSpec(s, mid, r, dwell, settle, pose, plan, expected, history, sizes, back_sizes, spread,
+                               self.sequential_plan(s, dwell, expected))
             before = yield from self.be.sample(s, dwell, "before", (mid, r))
             self.be.limits(plan)
             self.play.move(expected)
             yield from self.go(plan, True, track=False)
             yield from self.be.settle(settle)
-            after = yield from self.be.sample(s, dwell, "after", (mid, r))
+            after = yield from self.be.sample(s, dwell, "after", (mid, r), spec.sequential)
             third = None
             if back:
                 yield from self.excursion(s, pose, back_sizes, delta, settle, "measure back")
@@ -754,6 +759,14 @@ class Interpreter:
                 ret = tuple(Target(k, -d, True, s.move.loc) for k, d in enumerate(delta) if d != 0.0)
                 yield from self.go(MovePlan(ret, None, None, tuple(self.pose), pose, "measure return"), True)
                 yield from self.be.settle(settle)
+
+    def sequential_plan(self, s: ir.Measure, dwell: float, expected) -> sequential.SequentialPlan | None:
+        """`stop_when_decided: P`: the after window's looks and the test's z (engine/model/sequential.py);
+        the runtime's back end ends the window at the first look that decides every measured axis, the
+        checker's takes the whole dwell as the longest and predicts the expected length."""
+        if s.stop_confidence is None:
+            return None
+        return sequential.plan(s.stop_confidence, dwell, {a: expected[AXES.index(a)] for a in s.axes})
 
     def spread_size(self, s: ir.Measure) -> float | None:
         """The `spread: ANGLE` (rad); None without one."""

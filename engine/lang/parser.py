@@ -46,7 +46,7 @@ from tiltlab.engine.lang.statement_parser import (
 FORMAT_VERSION = 1
 TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "spec", "interlocks", "steps")
 MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name", "approach", "design",
-              "spread")
+              "spread", "stop_when_decided")
 DESIGNS = ("before-after", "before-after-back")
 BLOCK_KEYS = {"repeat": ("repeat", "steps", "name"), "for": ("for", "steps", "name"),
               "if": ("if", "then", "else", "name"), "do": ("do", "name")}
@@ -256,7 +256,22 @@ class _Reader:
                             "the pose it started from", "leave out `return: true`")
         spread = self._spread(m, repeat, design)
         return ir.Measure(move, tuple(axes), repeat, dwell, settle, loc, return_after, label, axes_span.loc,
-                          approach, design, spread)
+                          approach, design, spread, self._stop_confidence(m, design))
+
+    def _stop_confidence(self, m: YMap, design: str) -> float | None:
+        """`stop_when_decided: P`, a confidence in [0.5, 1) (docs/dsl.md); the sequential test looks into
+        the after window, so the before-after-back design (whose back window weighs on the estimate) has none."""
+        if "stop_when_decided" not in m:
+            return None
+        loc = m.value_loc("stop_when_decided")
+        v = m["stop_when_decided"]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0.5 <= v < 1.0):
+            raise error(loc, "E128", f"stop_when_decided: expected a confidence between 0.5 and 1, got {v!r}",
+                        "e.g. `stop_when_decided: 0.999`: each wrong verdict then has a probability of at most 0.001")
+        if design == "before-after-back":
+            raise error(loc, "E128", "stop_when_decided: the before-after-back design's back window follows the "
+                        "after window, which cannot end early", "leave it out, or use the before-after design")
+        return float(v)
 
     def _spread(self, m: YMap, repeat: int, design: str):
         """`spread: ANGLE`: the repeats' starting points spread over it (docs/dsl.md); it needs repeats

@@ -33,7 +33,7 @@ import functools
 import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import field
+from dataclasses import field, replace
 from pathlib import Path
 
 import numpy as np
@@ -535,6 +535,9 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
     axes = planned.axes
     expected = planned.expected_g
     wins = windows_from_spans(spans, weights)
+    seq = ev.get("sequential")
+    if seq:  # the sequential test's verdict: its z at the window's actual length (engine/model/sequential.py)
+        criterion = replace(criterion, k_sigma=float(seq["z"]))
     results = {}
     for axis in AXES:
         measured = axis in axes
@@ -583,6 +586,8 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
             before = -(weights[0] * means[0] + weights[2] * means[2])
         if gain and before is not None:
             before = before + ramp.slope_g_per_s * gain  # after − before is then corrected by −ŝ·G
+        if seq and measured:
+            note = (note + "; " if note else "") + sequential_note(seq, spans[1])
         kind = planned.history.get(axis)
         if measured and kind in HISTORY_NOTES:
             note = (note + "; " if note else "") + HISTORY_NOTES[kind]
@@ -602,6 +607,15 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
         results[axis] = r
     return MeasurementResult(planned=planned, before=wb, after=wa, results=results, t_start=spans[0][0],
                              t_end=spans[-1][1], back=wc, weights=weights, budget=budget)
+
+
+def sequential_note(seq: dict, after_span) -> str:
+    """The verdict note of a window with `stop_when_decided` (docs/results.md)."""
+    length = float(after_span[1]) - float(after_span[0])
+    return (f"sequential: the after window ended at look {seq['look']} of {seq['looks']} ({length:.4g} s of "
+            f"{float(seq['dwell_s']):.4g} s), judged at z = {float(seq['z']):.3g}; each wrong verdict has a "
+            f"probability of at most {float(seq['error_rate']):.3g} (confidence {float(seq['confidence']):g}, "
+            "its error shared equally by the looks)")
 
 
 def _f(v) -> float | None:

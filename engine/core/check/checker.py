@@ -29,7 +29,14 @@ import numpy as np
 
 from tiltlab.engine.base import gcpause
 from tiltlab.engine.base.frozen import record
-from tiltlab.engine.core.check import hints, noise_trust, quantised_check, rate_check, table_budget_check
+from tiltlab.engine.core.check import (
+    hints,
+    noise_trust,
+    quantised_check,
+    rate_check,
+    sequential_check,
+    table_budget_check,
+)
 from tiltlab.engine.core.interpreter import (
     Interpreter,
     MeasureSpec,
@@ -84,6 +91,9 @@ class Measurement:
     # engine/core/check/table_budget_check.py); empty without table.errors
     expected_sigma_g: dict[str, float] = field(default_factory=dict)
     budget_dominant: dict[str, str] = field(default_factory=dict)
+    # `stop_when_decided`: the looks' stop probabilities and the after window's expected length
+    # (engine/core/check/sequential_check.py); None without it
+    sequential: dict | None = None
 
     @property
     def pose_rad(self) -> list[float]:
@@ -114,6 +124,7 @@ class Measurement:
             "back_dead_s": self.back_dead_s,
             **({"expected_sigma_g": dict(self.expected_sigma_g), "budget_dominant": dict(self.budget_dominant)}
                if self.expected_sigma_g else {}),
+            **({"sequential": dict(self.sequential)} if self.sequential else {}),
         }
 
 
@@ -150,6 +161,14 @@ class CheckResult:
     def warnings(self) -> list[Diagnostic]:
         return [d for d in self.diagnostics if d.severity == "warning"]
 
+    @property
+    def expected_duration_s(self) -> float:
+        """The station time expected: the longest (`duration_s`, every after window its whole dwell)
+        less what the sequential tests are expected to save (`stop_when_decided`)."""
+        saved = sum(m.sequential["dwell_s"] - m.sequential["expected_after_s"] for m in self.measurements
+                    if m.sequential)
+        return self.duration_s - saved
+
     def to_json(self) -> dict:
         """docs/checking.md's JSON: ok, diagnostics, measurements, duration_s (and a few more fields)."""
         return {
@@ -157,6 +176,7 @@ class CheckResult:
             "diagnostics": [d.to_json() for d in self.diagnostics],
             "measurements": [m.to_json() for m in self.measurements],
             "duration_s": self.duration_s,
+            "expected_duration_s": self.expected_duration_s,
             "procedure": self.procedure, "file": self.file,
             "station": self.station, "station_file": self.station_file,
             "steps": [{"step": i, "pose_deg": {f: math.degrees(v) for f, v in pose.items()},
@@ -623,7 +643,8 @@ class _Checker:
         c.t = self.first_scan(lambda x: x - start >= seconds - 1e-9, start + seconds, round(start / self.period))
         return nothing()
 
-    def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
+    def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None, stop=None):
+        # a sequential after window (`stop`) takes its whole dwell here: the longest station time
         if phase == "sample" or (phase == "before" and measurement[1] == 1):
             self.still_moving(s.loc, "sample" if phase == "sample" else "measure")
         if measurement is not None and phase == "before":  # the measurement's start, and who set its pose
@@ -788,6 +809,7 @@ class _Checker:
             loop=tuple(self.interp.loops), linear_g={a: float(lin[k]) for k, a in enumerate(AXES)}, floor_g=floor,
             sigma_g=max(sig.values(), default=0.0), dwell_s=spec.dwell, settle_s=spec.settle, t_s=t_s,
             dead_s=dead, back_dead_s=back_dead, sigma_axes_g=sig,
+            sequential=sequential_check.predict(self.station, spec, dead) if spec.sequential is not None else None,
         )
         table_budget_check.predict(self, m)
         self.measurements.append(m)

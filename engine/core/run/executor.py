@@ -21,6 +21,7 @@ and `station.watchdog_overruns` consecutive ones fault the run.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 import traceback
@@ -43,6 +44,7 @@ from tiltlab.engine.core.interpreter import (
 )
 from tiltlab.engine.core.run.scan_timing import ScanTiming
 from tiltlab.engine.core.run.sfc import At, Held, NextScan, Transition, Until
+from tiltlab.engine.core.run.sequential_looks import journal_fields, verdicts
 from tiltlab.engine.core.run.window_sums import WindowSums
 from tiltlab.engine.lang import expressions as ex
 from tiltlab.engine.lang import ir, signals
@@ -170,7 +172,8 @@ class Window:
     simulator's aligned grid (12 000 on a grid not aligned with t0: docs/run-folder.md). Times are
     compared in integer microseconds, the resolution samples.rec records them with."""
 
-    __slots__ = ("t0_us", "t1_us", "rate", "sums", "n", "missing", "mean_g", "first_seq", "last_seq")
+    __slots__ = ("t0_us", "t1_us", "rate", "sums", "n", "missing", "mean_g", "first_seq", "last_seq", "look",
+                 "decided")
 
     def __init__(self, t0_us: int, t1_us: int, rate: float = 0.0):
         self.t0_us, self.t1_us, self.rate = t0_us, t1_us, rate
@@ -181,9 +184,19 @@ class Window:
         self.mean_g = np.full(3, np.nan)
         self.first_seq: int | None = None
         self.last_seq: int | None = None
+        self.look = 0  # a sequential window: the look it ended at (0: none)
+        self.decided: dict = {}  # and each measured axis's verdict there (None: not decided)
 
     def add(self, chunk: tuple) -> None:
         self.sums.add(chunk)
+
+    def extend(self, t1_us: int) -> None:
+        """A sequential window not decided at a look goes on to the next one."""
+        self.t1_us = self.sums.t1_us = t1_us
+
+    def running_mean(self) -> np.ndarray:
+        """The mean so far, the window left as it is (a copy of its sums is folded)."""
+        return copy.deepcopy(self.sums).mean()
 
     def finish(self) -> "Window":
         s = self.sums
@@ -329,6 +342,7 @@ class Executor:
         # ({measurement, t0, mean_g}), the reference its plot is drawn from.
         self.recording: dict | None = None
         self.reference: dict | None = None
+        self.before: Window | None = None  # the last before window (a sequential after window's reference)
         self.interlocks: list[tuple[Callable[[Image], bool], str]] = []
         self._active: list[tuple[Callable[[Image], bool], str]] = []  # the armed ones
         self._interlock_kinds: list[frozenset] = []  # what each interlock reads (_signal_kinds)
@@ -1168,7 +1182,7 @@ class Executor:
         if w.timed_out:
             raise RunStop(FAULTED, "timeout", f"the table did not stay in position for {d:g} s within 600 s")
 
-    def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None):
+    def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement=None, stop=None):
         self._within_limit(seconds, f"line {s.loc.line}: the {phase} window")
         mid, r = measurement if measurement is not None else (None, None)
         if measurement is not None:
@@ -1178,11 +1192,13 @@ class Executor:
             if phase == "before":
                 self.reference = {"measurement": mid, "t0": self.img.t, "mean_g": None}
         try:
-            w = yield from self.window(seconds)
+            w = yield from self.window(seconds, stop)
         finally:
             self.recording = None
         if phase == "before" and self.reference is not None and self.reference["measurement"] == mid:
             self.reference = dict(self.reference, mean_g=[float(v) for v in w.mean()])
+        if phase == "before":
+            self.before = w  # what a sequential after window is judged against
         self._j("window", step=self.step_index, measurement=mid, repeat=r, phase=phase,
                 t0=w.span[0], t1=w.span[1], n=w.n, missing=w.missing, seq=[w.first_seq, w.last_seq])
         return w
@@ -1222,6 +1238,8 @@ class Executor:
             rec["back"] = back.span
             rec["window_n"]["back"] = back.n
             rec["window_missing"]["back"] = back.missing
+        if spec.sequential is not None and after.look:
+            rec["sequential"] = journal_fields(spec.sequential, spec.dwell, after.look, after.decided)
         self.measurements.append(rec)
         # durable: a run killed after any repeat has that repeat's event and every sample of its
         # windows on disk, so its report shows it
@@ -1281,20 +1299,33 @@ class Executor:
 
     # ------------------------------------------------ sampling
 
-    def window(self, d: float):
+    def window(self, d: float, stop=None):
         """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end; the
-        Window, not journalled (`sample` journals its own)."""
+        Window, not journalled (`sample` journals its own). `stop` (a measure's after window with
+        `stop_when_decided`, engine/model/sequential.py): the window ends at the first of its looks at
+        which every measured axis is decided, against the before window (`self.before`)."""
         img = self.img
         if not img.imu_on:
             raise RunStop(FAULTED, "imu", f"step {self.step_index}: sampling with the IMU stopped (start imu first)")
         t0 = int(round(img.t * 1e6))
-        w = Window(t0, t0 + int(round(d * 1e6)), self.station.imu_rate)
+        ends = [t0 + int(round(tau * 1e6)) for tau in stop.looks_s[:-1]] if stop is not None else []
+        ends.append(t0 + int(round(d * 1e6)))  # the last look: the whole dwell, as without a test
+        w = Window(t0, ends[0], self.station.imu_rate)
         if self._batch is not None:  # this scan's samples were latched before the window opened
             w.add(self._batch)
         self.windows.append(w)
-        t_end = (w.t1_us - 0.5) / 1e6
-        end = _WindowEnd(t_end, w.t1_us / 1e6 + WINDOW_LATENCY_S)
-        yield end
+        for k, t1 in enumerate(ends, 1):
+            w.extend(t1)
+            t_end = (w.t1_us - 0.5) / 1e6
+            end = _WindowEnd(t_end, w.t1_us / 1e6 + WINDOW_LATENCY_S)
+            yield end
+            if end.timed_out or stop is None:
+                break
+            before = self.before
+            w.look, w.decided = k, verdicts(self.station.noise_models, stop, before.span, before.mean(), w.span,
+                                            w.running_mean())
+            if all(v is not None for v in w.decided.values()):
+                break
         self.windows.remove(w)
         w.finish()
         if end.timed_out:

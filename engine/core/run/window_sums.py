@@ -53,7 +53,9 @@ class WindowSums:
         """One batch `(t [s], seq, accel [n×3])`, in the order received."""
         self.pending.append(chunk)
         self.pending_n += len(chunk[1])
-        if self.pending_n >= FOLD:
+        # a batch reaching past t1 is held unfolded: a sequential window may still be extended past it
+        # (engine/core/run/executor.py, Window.extend), and its samples beyond t1 would then be inside
+        if self.pending_n >= FOLD and not (len(chunk[0]) and round(float(chunk[0][-1]) * 1e6) > self.t1_us):
             self.fold()
 
     def fold(self) -> None:
