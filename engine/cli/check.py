@@ -110,6 +110,9 @@ def render_text(result) -> str:
     seconds = f"{result.duration_s:.1f}" if result.duration_s < 1e9 else f"{result.duration_s:.3g}"
     lines.append(f"estimated duration {_hms(result.duration_s)} ({seconds} s), "
                  f"{len(result.measurements)} measurement{'s' if len(result.measurements) != 1 else ''}")
+    if any(m.sequential for m in result.measurements):
+        lines.append(f"  the longest; expected {result.expected_duration_s:.1f} s with the sequential tests "
+                     "(stop_when_decided)")
     if result.measurements:
         lines.append(result.in_run_sigma.text())
     return "\n".join(lines)

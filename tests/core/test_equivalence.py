@@ -107,18 +107,20 @@ def simple():
         st.builds(measure, st.lists(st.tuples(frame, arcsec), min_size=1, max_size=2, unique_by=lambda t: t[0]),
                   st.sampled_from([1, 2]), st.sampled_from([0.1, 0.5]), st.sampled_from([0, 0.2]), st.booleans(),
                   st.sampled_from([None, "true", "0.5 deg"]), st.sampled_from(["before-after", "before-after-back"]),
-                  st.sampled_from([None, "3 arcsec"])),
+                  st.sampled_from([None, "3 arcsec"]), st.sampled_from([None, 0.9])),
     )
 
 
-def measure(moves, repeat, dwell, settle, back, approach, design, spread=None):
+def measure(moves, repeat, dwell, settle, back, approach, design, spread=None, stop=None):
     what = ", ".join(f"{f} by {a} arcsec" for f, a in moves)
     return ([f"measure: step {what}", "axes: [x, y, z]", f"repeat: {repeat}", f"dwell: {dwell} s",
              f"settle: {settle} s", f"design: {design}"]
             + ([f"return: {'true' if back else 'false'}"] if design == "before-after" else [])
             + ([f"approach: {approach}"] if approach else [])
             # the repeats' starting points spread along the step (E127 with one repeat or the back design)
-            + ([f"spread: {spread}"] if spread and repeat > 1 and design == "before-after" else []))
+            + ([f"spread: {spread}"] if spread and repeat > 1 and design == "before-after" else [])
+            # a sequential after window (E128 with the back design): the run may end it at a look
+            + ([f"stop_when_decided: {stop}"] if stop and design == "before-after" else []))
 
 
 def block(lines: list[list[str]]) -> list[str]:
@@ -182,9 +184,13 @@ def test_the_checker_predicts_what_the_simulated_run_journals(tmp_path_factory, 
         for f in FRAMES:  # where each repeat starts (a `spread` moves it)
             assert abs(m.planned.pose_deg[f] - e["pose_deg"][f]) <= 1e-9, (f, proc_text)
         assert m.planned.spread_deg == e.get("spread_deg"), proc_text
+        assert (m.sequential is None) == ("sequential" not in e), proc_text
 
+    # the check walks a sequential after window whole (the longest); the run's ended at a look
+    saved = sum(e["sequential"]["dwell_s"] - (e["after"][1] - e["after"][0]) for e in journalled if "sequential" in e)
+    assert saved >= -1e-6
     t_run = ev[-1]["t"] - ev[0]["t"]
-    assert abs(predicted.duration_s - t_run) <= 0.01 * t_run, (predicted.duration_s, t_run, proc_text)
+    assert abs(predicted.duration_s - saved - t_run) <= 0.01 * t_run, (predicted.duration_s, saved, t_run, proc_text)
 
 
 def test_the_8_step_estimate_includes_the_time_the_table_takes_to_come_into_position(tmp_path):

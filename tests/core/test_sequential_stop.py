@@ -116,3 +116,13 @@ def test_error_rate_and_expected_time_few_seeds(tmp_path):
 @pytest.mark.slow
 def test_error_rate_and_expected_time_many_seeds(tmp_path):
     stated_rate_and_time_hold(*below_runs(tmp_path, seeds=range(1, 25), repeat=10), alpha=0.2)
+
+
+def test_check_text_prints_the_expected_beside_the_longest(tmp_path):
+    from tiltlab.engine.cli.check import render_text
+
+    seq = check_file(str(procedure(tmp_path / "a", "10 arcsec", "40 s", "    stop_when_decided: 0.999\n", 2)))
+    text = render_text(seq)
+    assert f"expected {seq.expected_duration_s:.1f} s with the sequential tests (stop_when_decided)" in text
+    plain = check_file(str(procedure(tmp_path / "b", "10 arcsec", "40 s", "", 2)))
+    assert "sequential tests" not in render_text(plain)
