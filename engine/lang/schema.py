@@ -64,6 +64,11 @@ def procedure_schema() -> dict:
             "spread": _quantity("An angle over which the repeats' starting points are spread along the step "
                                 "(repeat i of n starts (i − 1)/n of it past the first's pose): one LSB of a "
                                 "quantised output makes the mean difference unbiased.", "5 urad"),
+            "stop_when_decided": {"type": "number", "minimum": 0.5, "exclusiveMaximum": 1,
+                                  "description": "End the after window at the first of four looks at which the "
+                                                 "verdict is decided at this confidence P (a group-sequential test: "
+                                                 "each wrong verdict at most 1 − P).",
+                                  "examples": [0.999]},
             "design": {"enum": list(dsl.DESIGNS),
                        "description": "before-after (default), or before-after-back: a third window after an "
                                       "excursion back to the start pose; the estimate cancels a linear drift."},
