@@ -126,3 +126,15 @@ def test_check_text_prints_the_expected_beside_the_longest(tmp_path):
     assert f"expected {seq.expected_duration_s:.1f} s with the sequential tests (stop_when_decided)" in text
     plain = check_file(str(procedure(tmp_path / "b", "10 arcsec", "40 s", "", 2)))
     assert "sequential tests" not in render_text(plain)
+
+
+def test_check_warns_a_sequential_test_without_a_noise_model(tmp_path):
+    station = (ROOT / "procedures" / "stations" / "paper.yaml").read_text(encoding="utf-8")
+    lines = station.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("  noise:"))
+    end = next(i for i in range(start + 1, len(lines)) if not lines[i].startswith("    "))
+    (tmp_path / "quiet.yaml").write_text("\n".join(lines[:start] + lines[end:]) + "\n", encoding="utf-8")
+    proc = procedure(tmp_path, "10 arcsec", "40 s", "    stop_when_decided: 0.999\n", 1)
+    res = check_file(str(proc), str(tmp_path / "quiet.yaml"))
+    assert [d.code for d in res.warnings].count("W467") == 1
+    assert not [d for d in check_file(str(proc)).warnings if d.code == "W467"]

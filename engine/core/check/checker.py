@@ -812,6 +812,11 @@ class _Checker:
             sequential=sequential_check.predict(self.station, spec, dead) if spec.sequential is not None else None,
         )
         table_budget_check.predict(self, m)
+        bare = [a for a in s.axes if self.station.noise_models[a].empty]
+        if spec.sequential is not None and bare:
+            self.add(s.loc, "warning", "W467", f"stop_when_decided: the station's noise model gives no σ on "
+                     f"{', '.join(bare)}, so the sequential test decides on the first look's point estimate and "
+                     "its error rates do not hold", "declare imu.noise (docs/stations.md), or leave the option out")
         self.measurements.append(m)
         self.judge(s, m, floor)
         return nothing()
