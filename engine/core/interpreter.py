@@ -43,7 +43,8 @@ from tiltlab.engine.lang import ir
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.lang.signals import AXES, FRAMES
-from tiltlab.engine.model import deadband, gimbal, sequential
+from tiltlab.engine.model import deadband, gimbal
+from tiltlab.engine.model.statistics import sequential
 from tiltlab.engine.model.pose_target import solve_params
 from tiltlab.engine.record.measurement import PlannedMeasurement
 
@@ -166,7 +167,7 @@ class Backend(Protocol):
     def wait(self, seconds: float) -> Gen: ...
     def wait_until(self, s: ir.WaitUntil, timeout: float | None) -> Gen: ...
     def settle(self, seconds: float) -> Gen: ...
-    # `stop`: a measure's after window with a sequential test (engine/model/sequential.py): the runtime
+    # `stop`: a measure's after window with a sequential test (engine/model/statistics/sequential.py): the runtime
     # ends it at the first look that decides; the checker takes the whole window (the longest)
     def sample(self, s: ir.Stmt, seconds: float, phase: str, measurement: tuple[int, int] | None = None,
                stop: "sequential.SequentialPlan | None" = None) -> Gen: ...
@@ -761,7 +762,7 @@ class Interpreter:
                 yield from self.be.settle(settle)
 
     def sequential_plan(self, s: ir.Measure, dwell: float, expected) -> sequential.SequentialPlan | None:
-        """`stop_when_decided: P`: the after window's looks and the test's z (engine/model/sequential.py);
+        """`stop_when_decided: P`: the after window's looks and the test's z (engine/model/statistics/sequential.py);
         the runtime's back end ends the window at the first look that decides every measured axis, the
         checker's takes the whole dwell as the longest and predicts the expected length."""
         if s.stop_confidence is None:

@@ -231,7 +231,7 @@ class Measure(_Node):
     # (i − 1)/n of it past the first's pose): on a quantised output the mean difference is then unbiased
     spread: "Expr | None" = None
     # `stop_when_decided: P`: the after window ends at the first of its looks whose verdict is decided at
-    # confidence P (the sequential test of engine/model/sequential.py); None: the whole dwell
+    # confidence P (the sequential test of engine/model/statistics/sequential.py); None: the whole dwell
     stop_confidence: float | None = None
 
 

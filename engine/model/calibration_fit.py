@@ -31,7 +31,7 @@ import numpy as np
 from tiltlab.engine.base.frozen import frozen, record
 from tiltlab.engine.lang.calibrate_block import GROUPS  # the groups `fit:` names
 from tiltlab.engine.lang.signals import AXES
-from tiltlab.engine.model.chi2 import chi2_sf
+from tiltlab.engine.model.statistics.chi2 import chi2_sf
 
 MISALIGNMENT_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
 EQUATION = "y = K0 + diag(1 + s)·(I + M)·a + K2 ∘ a²"

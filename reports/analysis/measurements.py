@@ -538,7 +538,7 @@ def analyse_measurement(ev: dict, samples: Samples, rate: float | None,
     expected = planned.expected_g
     wins = windows_from_spans(spans, weights)
     seq = ev.get("sequential")
-    if seq:  # the sequential test's verdict: its z at the window's actual length (engine/model/sequential.py)
+    if seq:  # the sequential test's verdict: its z at the window's actual length (engine/model/statistics/sequential.py)
         criterion = replace(criterion, k_sigma=float(seq["z"]))
     results = {}
     for axis in AXES:

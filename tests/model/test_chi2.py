@@ -1,4 +1,4 @@
-"""The χ² upper tail written with math alone (engine/model/chi2.py), held to scipy's."""
+"""The χ² upper tail written with math alone (engine/model/statistics/chi2.py), held to scipy's."""
 
 import math
 import subprocess
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tiltlab.engine.model.chi2 import chi2_sf
+from tiltlab.engine.model.statistics.chi2 import chi2_sf
 
 
 @settings(max_examples=300, deadline=None)

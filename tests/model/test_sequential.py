@@ -1,4 +1,4 @@
-"""The sequential test's stated error rates (engine/model/sequential.py), measured by simulating the
+"""The sequential test's stated error rates (engine/model/statistics/sequential.py), measured by simulating the
 difference at its looks: at a true change exactly at the criterion both wrong verdicts are each at
 most 1 − P (the union bound over the looks); the spending per look is what keeps them there."""
 
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from tiltlab.engine.model import sequential
+from tiltlab.engine.model.statistics import sequential
 
 
 def sigmas(sigma_full: float, looks: int = sequential.LOOKS) -> list[float]:

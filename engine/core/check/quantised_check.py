@@ -1,7 +1,7 @@
 """W466: the station declares an output step (`imu.lsb`) that its noise cannot dither, and a measure
 cannot decide a step on it.
 
-A window mean of an output rounded to q is off by up to β (engine/model/rounding.py, from q and the
+A window mean of an output rounded to q is off by up to β (engine/model/statistics/rounding.py, from q and the
 white noise per sample N·√(rate/2)) depending on where the input sits on the LSB grid; a difference of
 two windows by up to 2β, the same in every repeat at one pose. Where 2β exceeds the σ of the
 difference, the report calls each such measurement `quantised` (reports/analysis/sigma/quantised.py) and no
@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 from tiltlab.engine.core.check.noise_trust import REPEATS_FOR_SIGMA, _duration, _repeat_groups, repeats_cost_s
-from tiltlab.engine.model.rounding import rounding_bound
+from tiltlab.engine.model.statistics.rounding import rounding_bound
 
 # How close a spread must come to one LSB of the output along the step (the reports' tolerance,
 # reports/analysis/measurements.py SPREAD_TOLERANCE, which the engine cannot import).

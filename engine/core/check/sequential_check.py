@@ -1,4 +1,4 @@
-"""The check's prediction of a measure with `stop_when_decided` (engine/model/sequential.py): the
+"""The check's prediction of a measure with `stop_when_decided` (engine/model/statistics/sequential.py): the
 longest station time is the whole after window (the clock takes it), the expected one the window's
 mean length under the noise model, for a sensor whose output changes by what the station's dead band
 leaves of the step (engine/model/deadband.py: a first step |e| − r/2, a continuation |e|, a reversal
@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tiltlab.engine.model import noise, sequential
+from tiltlab.engine.model import noise
+from tiltlab.engine.model.statistics import sequential
 from tiltlab.engine.model.noise import Win
 
 _LOSS = {"first-step": 0.5, "continuation": 0.0, "reversal": 1.0}  # of r, by the step's dead-band history

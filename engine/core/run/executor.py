@@ -1302,7 +1302,7 @@ class Executor:
     def window(self, d: float, stop=None):
         """Sample [t, t + d]: yields until the IMU has delivered a sample at or after the end; the
         Window, not journalled (`sample` journals its own). `stop` (a measure's after window with
-        `stop_when_decided`, engine/model/sequential.py): the window ends at the first of its looks at
+        `stop_when_decided`, engine/model/statistics/sequential.py): the window ends at the first of its looks at
         which every measured axis is decided, against the before window (`self.before`)."""
         img = self.img
         if not img.imu_on:

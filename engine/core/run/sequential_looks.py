@@ -1,11 +1,12 @@
-"""The runtime's look into an after window with a sequential test (engine/model/sequential.py): at
+"""The runtime's look into an after window with a sequential test (engine/model/statistics/sequential.py): at
 each look the difference of the window's running mean from the before window's mean, against the
 noise model's σ of that difference for the windows as long as they are at the look."""
 
 from __future__ import annotations
 
 from tiltlab.engine.lang.signals import AXES
-from tiltlab.engine.model import noise, sequential
+from tiltlab.engine.model import noise
+from tiltlab.engine.model.statistics import sequential
 
 
 def verdicts(noise_models: dict, plan: sequential.SequentialPlan, before_span, before_mean,

@@ -2,7 +2,7 @@
 
 An output rounded to a step q (the LSB) with too little noise to dither it has a window mean that is
 off from the input's by an amount set by where the input sits on the LSB grid: with Gaussian noise of
-σ_n per sample, E[Q(x + n)] − x, a periodic function of x bounded by β (engine/model/rounding.py).
+σ_n per sample, E[Q(x + n)] − x, a periodic function of x bounded by β (engine/model/statistics/rounding.py).
 The error does not average down with the dwell and is the same in every repeat at one pose, so
 neither σ nor the scatter of repeats at one pose can cover it: a measurement whose windows can be off
 by more than its σ is judged `quantised` (inconclusive), never resolved or unresolved from one pose.
@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from tiltlab.engine.base.frozen import record
-from tiltlab.engine.model.rounding import rounding_bound
+from tiltlab.engine.model.statistics.rounding import rounding_bound
 
 # Distinct values per window (median over the windows looked at) up to which an output counts as
 # quantised: a dithered or continuous output has hundreds or thousands in a window of seconds.

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 
 from tiltlab.engine.base.frozen import record
-from tiltlab.engine.model.chi2 import chi2_sf
+from tiltlab.engine.model.statistics.chi2 import chi2_sf
 
 # The upper-tail probability at which the scatter of repeats rejects the σ the run was judged with: 1 %
 # (a test per axis and run; a false rejection costs only a wider interval, never a false verdict).
