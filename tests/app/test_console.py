@@ -68,6 +68,7 @@ def _start(tmp_path):
     return p, view, control
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_the_page_follows_a_run_and_its_buttons_pause_resume_and_abort_it(tmp_path):
     exe = chromium_or_skip()
     p, view, control = _start(tmp_path)
@@ -345,6 +346,7 @@ def _state(view: str) -> dict:
         return json.load(r)
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_during_a_measure_the_page_says_which_window_and_plots_micro_g_from_its_reference(tmp_path):
     """Which repeat and which window is being recorded, its seconds left and the rung's label; the plot
     in µg relative to the measurement's before window (it drew raw g, scaled by the slew, so a step of a

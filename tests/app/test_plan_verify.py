@@ -46,6 +46,7 @@ def test_the_binomial_tail_rejects_what_it_should():
     assert binomial_tail(12, 20, 0.98) < 1e-3  # 12 of 20 where 0.98 was predicted: rejected
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_observed_verdicts_hold_to_the_prediction(tmp_path):
     plan, out = _written(tmp_path)
     _hold_within_binomial_error(verify(plan, str(out), 16))
@@ -58,6 +59,7 @@ def test_observed_verdicts_hold_to_the_prediction_over_many_seeds(tmp_path, desi
     _hold_within_binomial_error(verify(plan, str(out), 300))
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_the_paper_station_at_10ug_meets_the_issues_figures(tmp_path):
     """Station time at most the shipped triaxial-resolution.yaml's, brackets no wider than (8, 12.5] µg,
     predicted p_bracket ≥ 0.95 per axis, observed within 0.15 of it over a dozen seeds, and no step of

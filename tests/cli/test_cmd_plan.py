@@ -82,6 +82,7 @@ def test_a_forced_design_is_the_design_of_every_measure(tmp_path):
     assert tiltlab("check", str(out)).returncode == 0
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_over_the_budget_is_an_error_and_within_it_is_not(tmp_path):
     r = tiltlab("plan", "--station", PAPER, "--resolution", "10ug", "--budget", "10 min", "-o", str(tmp_path / "a.yaml"))
     assert r.returncode == 1 and "over the budget" in r.stderr

@@ -742,6 +742,7 @@ def test_a_link_that_stays_down_is_given_up_after_safe_state_retry(tmp_path):
     assert s["t"][-1] >= safe["t"] - 0.01
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_recording_goes_on_while_a_muted_modbus_table_blocks_the_safe_state(tmp_path, lab):
     """The same on real links, in real time: the Modbus controller stops answering (`mute table`);
     the status read times out and faults the run, and each safe-state command then blocks for the

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -90,6 +91,7 @@ def one_per_batch(times_us, seqs):
     return [(np.array([t / 1e6]), np.array([q]), np.full((1, 3), 0.5)) for t, q in zip(times_us, seqs)]
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 @settings(max_examples=300, deadline=None)
 @given(streams(), st.sampled_from([1, 2, 3, 7, 4096]))
 # The window opens in a time gap with no seq gap (no loss at the lead), the sample before it in an

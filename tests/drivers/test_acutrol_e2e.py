@@ -124,6 +124,7 @@ def _result(tmp_path):
     return runs[0], json.loads((runs[0] / "result.json").read_text())
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 @pytest.mark.parametrize("dialect,transport", [("acl3000", "tcp"), ("act2000", "pty")])
 def test_a_procedure_runs_end_to_end(tmp_path, dialect, transport):
     station = _station(tmp_path, dialect)
@@ -181,6 +182,7 @@ def test_an_interlock_that_opens_mid_run_faults_naming_it(tmp_path):
     assert "moving=0" in after, after
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_an_interlock_that_opens_mid_segment_brings_the_turning_axis_to_rest(tmp_path):
     """The safe state during a rate segment: every rate demand to zero before Mode Off, so the turning
     outer axis stops although another axis's interlock opened."""

@@ -355,6 +355,7 @@ def tries(run_dir):
     return [e for e in journal(run_dir) if e.get("event") == "safe_state_try"]
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 @pytest.mark.parametrize("setup", list(LINK_SETUPS))
 def test_a_table_link_back_in_time_gets_the_safe_states_stop(tmp_path, setup):
     """Issue 23, item 11: the link drops mid-move, so the run faults and its stop cannot be sent;
@@ -375,6 +376,7 @@ def test_a_table_link_back_in_time_gets_the_safe_states_stop(tmp_path, setup):
     assert_no_sample_lost(run_dir)
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 @pytest.mark.parametrize("setup", ["modbus", "scpi-pty", "acutrol-tcp"])
 def test_a_table_link_that_never_comes_back_is_given_up_after_the_bound(tmp_path, setup):
     """The link drops for good: the stop is tried for the station's safe_state_retry (2 s here)
@@ -404,6 +406,7 @@ def test_a_table_link_that_never_comes_back_is_given_up_after_the_bound(tmp_path
     assert read(run_dir / "samples.rec")["t_s"][-1] >= safe["t"] - 0.2  # recorded through the tries
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 @pytest.mark.parametrize("setup", ["sim", "modbus", "scpi"])
 def test_rate_segments_run_end_to_end(tmp_path, setup):
     """A timed and an open rate segment among moves and a 2-arcsec measure, on the sim drivers and over

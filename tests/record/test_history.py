@@ -375,6 +375,7 @@ class BlackHole:
         self.thread.join(5)
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_a_database_that_never_answers_delays_tiltlab_run_by_less_than_a_second(tmp_path, db_url):
     """The index's writes leave the run's path: a database that accepts the connection and never
     answers costs the run at most a second (it cost two connection timeouts, 20 s), a warning, and a

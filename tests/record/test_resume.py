@@ -247,6 +247,7 @@ def test_resume_touches_nothing_while_another_process_holds_the_lock(tmp_path):
     assert {p.name: p.read_bytes() for p in run_dir.iterdir()} == snapshot
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_concurrent_resumes_one_runs_the_others_refuse_before_touching_the_folder(tmp_path):
     """Three `tiltlab resume` started together: the one that takes the journal's lock first resumes;
     the others are refused (E503) and never get as far as announcing a resume. They used to pass the

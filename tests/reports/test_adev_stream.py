@@ -7,6 +7,7 @@ import tracemalloc
 
 import allantools
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -35,6 +36,7 @@ def holds(draw):
     return y
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 @settings(max_examples=200, deadline=None)
 @given(holds(), st.sampled_from([1, 2, 4, 8, 64]), st.sampled_from([1, 2, 8, 32, 1024]), st.floats(1.0, 1000.0),
        st.integers(0, 7))

@@ -5,6 +5,7 @@ noise of both (the emulators run the simulator's physics behind the protocols)."
 import json
 
 import numpy as np
+import pytest
 from emulator_runs import Emulator, env_for, fast_station, folder, run, sim_twin
 
 PROCEDURE = """\
@@ -27,6 +28,7 @@ def flat(c):
             np.array([c["sigma"][g][k] for g in groups for k in c["sigma"][g]], dtype=float))
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_a_tumble_over_modbus_and_a_pty_agrees_with_the_simulator(tmp_path):
     # Twice the fast frames' rate and four times their acceleration: the six poses' moves are most
     # of the wall time, and the fit compared here does not depend on how fast the table got there.
