@@ -37,7 +37,8 @@ def _run(tmp_path: Path, proc: Path):
     r = subprocess.run(TILTLAB + ["run", str(proc), "--out", "runs"], cwd=tmp_path, capture_output=True,
                        text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
-    run_dir = next((tmp_path / "runs").iterdir())
+    # runs/ holds the run history (tiltlab.sqlite) beside the run folder, in no set order
+    run_dir = next(p for p in (tmp_path / "runs").iterdir() if p.is_dir())
     return r.stdout, run_dir, write_all(run_dir, plots=False)
 
 

@@ -30,7 +30,8 @@ def _noise_run(tmp_path: Path) -> Path:
     proc = tmp_path / "noise.yaml"
     proc.write_text(text.replace("hold: 4 h", "hold: 10 min"), encoding="utf-8")
     session.start(str(proc), out=str(tmp_path / "runs"), seed=1, reports=False)
-    return next((tmp_path / "runs").iterdir())
+    # runs/ holds the run history (tiltlab.sqlite) beside the run folder, in no set order
+    return next(p for p in (tmp_path / "runs").iterdir() if p.is_dir())
 
 
 def test_the_allan_axis_is_labelled_between_its_decades(tmp_path, monkeypatch):
