@@ -40,7 +40,6 @@ import numpy as np
 
 from tiltlab.engine.base.frozen import record
 from tiltlab.engine.lang.signals import AXES, FRAMES
-from tiltlab.engine.model.table_errors.budget import budget as table_budget
 from tiltlab.engine.model.criteria import (
     FRACTION,
     K_SIGMA,
@@ -50,6 +49,8 @@ from tiltlab.engine.model.criteria import (
 )
 from tiltlab.engine.model.noise import Win, back_weights, windows_from_spans
 from tiltlab.engine.model.noise import sigma as noise_sigma
+from tiltlab.engine.model.statistics.rounding import spread_lsbs
+from tiltlab.engine.model.table_errors.budget import budget as table_budget
 from tiltlab.engine.model.window_samples import (
     edge_losses,
     expected_samples,
@@ -59,11 +60,11 @@ from tiltlab.reports.analysis import timeindex, window_blocks
 from tiltlab.reports.analysis.adev.gyro_noise import analyse_gyro_noise
 from tiltlab.reports.analysis.allan import analyse_windows
 from tiltlab.reports.analysis.journal import Run, read_run
+from tiltlab.reports.analysis.resident import release_rows
+from tiltlab.reports.analysis.samples import Samples, load_samples
 from tiltlab.reports.analysis.sigma.quantised import quant_check
 from tiltlab.reports.analysis.sigma.ramp import ramp_check
 from tiltlab.reports.analysis.sigma.repeats import scatter_check
-from tiltlab.reports.analysis.resident import release_rows
-from tiltlab.reports.analysis.samples import Samples, load_samples
 from tiltlab.reports.analysis.stats import exponential_smoothing, window_sems
 
 # An expected increment below this cannot test any accelerometer (the paper's steps 5 and 7 give its
@@ -648,12 +649,6 @@ def _std1(xs: list[float]) -> float:
     return math.sqrt(sum((v - m) * (v - m) for v in xs) / (n - 1))
 
 
-# How close a `spread` must come to a whole number m of LSBs (m prime to the repeats n, so that the n
-# starting points fall evenly on one LSB) for the mean over them to be unbiased: the residual bias is
-# about this fraction of the rounding's amplitude.
-SPREAD_TOLERANCE = 0.05
-
-
 def spread_pooled(members: list[MeasurementResult], axis: str, lsb_g: float,
                   criterion: Criterion) -> tuple[str, float | None, int, str] | None:
     """(verdict, σ, ν, note) of a repeat group of a quantised axis judged on its mean difference, where
@@ -675,9 +670,8 @@ def spread_pooled(members: list[MeasurementResult], axis: str, lsb_g: float,
         return None
     move = max(abs(v) for v in ps[0].move_deg.values())
     e = _mean([r.expected_g for r in rs])
-    cover = ps[0].spread_deg / move * abs(e) / lsb_g if move else 0.0  # the spread in LSBs of the output
-    m = round(cover)
-    if m < 1 or abs(cover - m) > SPREAD_TOLERANCE * m or math.gcd(m, n) != 1:
+    m = spread_lsbs(ps[0].spread_deg, move, e, lsb_g, n)  # the spread in LSBs of the output
+    if m is None:
         return None
     d = [r.difference_g for r in rs]
     # the noise's own σ (the model's, else the windows'), not σ as a scatter check scaled it: that

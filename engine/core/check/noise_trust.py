@@ -78,13 +78,13 @@ class InRunSigma:
         """The check's line for it (engine/cli/check.py)."""
         if not self.dof:
             return "in-run test of σ: none (no first-step repeats, no null differences): σ is the model's or the windows' alone"
-        cost = (f"about {_duration(self.cost_s)} of station time (the repeats beyond each measure's first)"
+        cost = (f"about {duration_words(self.cost_s)} of station time (the repeats beyond each measure's first)"
                 if self.cost_s > 0 else "no station time (null differences use windows the run takes anyway)")
         return (f"in-run test of σ: ν = {self.dof} ({self.repeats_dof} from first-step repeats, {self.null_pairs} null "
                 f"differences); it costs {cost}")
 
 
-def _repeat_groups(measurements) -> list[list]:
+def repeat_groups(measurements) -> list[list]:
     """The repeats of each measure (and loop iteration), in run order."""
     groups: dict[tuple, list] = {}
     for m in measurements:
@@ -113,7 +113,7 @@ def in_run_sigma(measurements) -> InRunSigma:
     found = []
     for a in sorted({a for m in measurements for a in m.planned.axes}):
         dof, cost = 0, 0.0
-        for g in _repeat_groups(measurements):
+        for g in repeat_groups(measurements):
             if len(g) >= 2 and all(a in m.planned.axes and m.planned.history.get(a) == "first-step" for m in g):
                 dof += len(g) - 1
                 cost += g[-1].t_s - g[0].t_s  # (n − 1) repeats, each with its approach
@@ -157,7 +157,7 @@ def warning(models: dict, measurements, today: dt.date | None, max_age_days: flo
     message = ("the station's noise model cannot vouch for a drift: " + why + "; and " + tested + ", so a drift it "
                "does not declare would make the report's σ too small and its verdicts false, with nothing saying so")
     hint = (f"measure the noise: `repeat: {REPEATS_FOR_SIGMA}` and `approach: true` on the measures (the repeats' "
-            f"scatter then tests σ at the measurement's own dwell; about {_duration(cost)} more station time), "
+            f"scatter then tests σ at the measurement's own dwell; about {duration_words(cost)} more station time), "
             "or a dated model measured on this station (procedures/noise-allan.yaml, `imu.noise.from`)")
     return message, hint
 
@@ -182,7 +182,8 @@ def design_warning(models: dict, measurements):
     return None
 
 
-def _duration(s: float) -> str:
+def duration_words(s: float) -> str:
+    """A station time as the hints name it: whole seconds, minutes, or hours to a tenth."""
     if s < 120:
         return f"{s:.0f} s"
     if s < 7200:
@@ -190,5 +191,5 @@ def _duration(s: float) -> str:
     return f"{s / 3600:.1f} h"
 
 
-__all__ = ["MAX_AGE_DAYS", "MIN_DOF", "REPEATS_FOR_SIGMA", "InRunSigma", "model_doubts", "in_run_sigma",
-           "repeats_cost_s", "warning", "design_warning"]
+__all__ = ["MAX_AGE_DAYS", "MIN_DOF", "REPEATS_FOR_SIGMA", "InRunSigma", "duration_words", "model_doubts",
+           "in_run_sigma", "repeat_groups", "repeats_cost_s", "warning", "design_warning"]

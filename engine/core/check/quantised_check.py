@@ -16,26 +16,24 @@ from __future__ import annotations
 
 import math
 
-from tiltlab.engine.core.check.noise_trust import REPEATS_FOR_SIGMA, _duration, _repeat_groups, repeats_cost_s
-from tiltlab.engine.model.statistics.rounding import rounding_bound
-
-# How close a spread must come to one LSB of the output along the step (the reports' tolerance,
-# reports/analysis/measurements.py SPREAD_TOLERANCE, which the engine cannot import).
-SPREAD_TOLERANCE = 0.05
+from tiltlab.engine.core.check.noise_trust import (
+    REPEATS_FOR_SIGMA,
+    duration_words,
+    repeat_groups,
+    repeats_cost_s,
+)
+from tiltlab.engine.model.statistics.rounding import rounding_bound, spread_lsbs
 
 
 def _spread_works(group, axis: str, lsb: float) -> bool:
-    """Whether the group's repeats are the design that decides: first steps, a `spread` within the
-    tolerance of a whole number m of LSBs, m prime to the repeats."""
+    """Whether the group's repeats are the design that decides: first steps, a `spread` that puts
+    their starts evenly over one LSB (rounding.spread_lsbs, the reports' rule)."""
     p = group[0].planned
     n = len(group)
     if n < 2 or p.spread_deg is None or any(m.planned.history.get(axis) != "first-step" for m in group):
         return False
     move = max(abs(v) for v in p.move_deg.values())
-    e = abs(p.expected_g.get(axis, 0.0))
-    cover = p.spread_deg / move * e / lsb if move else 0.0
-    m = round(cover)
-    return m >= 1 and abs(cover - m) <= SPREAD_TOLERANCE * m and math.gcd(m, n) == 1
+    return spread_lsbs(p.spread_deg, move, p.expected_g.get(axis, 0.0), lsb, n) is not None
 
 
 def spread_angle_rad(m, lsb: float) -> float | None:
@@ -53,7 +51,7 @@ def warning(station, measurements):
     if not lsb or not measurements:
         return None
     needs, first, worst = [], None, None
-    for g in _repeat_groups(measurements):
+    for g in repeat_groups(measurements):
         m = g[0]
         for a in m.planned.axes:
             noise = station.noise_models[a].density * math.sqrt(station.imu_rate / 2.0)
@@ -79,9 +77,9 @@ def warning(station, measurements):
                f"measure{'s' if len(needs) != 1 else ''} cannot decide one")
     hint = (f"spread the starting points over one LSB: `repeat: {n}`, `approach: true` and {spread} on the measure "
             f"(one LSB along its step; the report then judges the mean of the repeats, σ from their scatter; about "
-            f"{_duration(cost)} more station time), or steps much larger than the LSB, where {2 * beta * 1e6:.2g} µg "
+            f"{duration_words(cost)} more station time), or steps much larger than the LSB, where {2 * beta * 1e6:.2g} µg "
             "is a small part of the step")
     return first, message, hint
 
 
-__all__ = ["SPREAD_TOLERANCE", "spread_angle_rad", "warning"]
+__all__ = ["spread_angle_rad", "warning"]
