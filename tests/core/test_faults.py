@@ -476,6 +476,44 @@ def test_a_move_that_ends_away_from_its_target_faults_the_run(tmp_path, lab):
     assert events(result.run_dir, "safe_state")[0]["ok"] is True
 
 
+ONE_COUNT_STATION = """tiltlab: 1
+station: one-count
+title: a table whose in-position window is as wide as its accuracy
+scan_period: 5 ms
+table:
+  driver: sim
+  settle: 0.5 s
+  sim: {settle_tau: 0.2 s, settle_freq: 4 Hz, overshoot: 0.1 %, max_overshoot: 5 arcsec, tolerance: 1 arcsec, dwell: 0 s}
+  frames:
+    outer:  {axis: x, travel: continuous, max_rate: 10 deg/s, max_accel: 10 deg/s^2, resolution: 0.1 arcsec, accuracy: 1 arcsec}
+    middle: {axis: y, travel: continuous, max_rate: 10 deg/s, max_accel: 10 deg/s^2, resolution: 0.1 arcsec, accuracy: 1 arcsec}
+    inner:  {axis: z, travel: continuous, max_rate: 10 deg/s, max_accel: 10 deg/s^2, resolution: 0.1 arcsec, accuracy: 1 arcsec}
+imu:
+  driver: sim
+  mounting: {x: +x, y: +y, z: +z}
+  output: gravity-vector
+  local_g: 9.80665 m/s^2
+  rate: 100 Hz
+  resolution: 1 ug
+  noise: {density: 2 ug/sqrt(Hz)}
+"""
+
+
+def test_a_move_that_reads_one_encoder_count_rounded_onto_its_accuracy_is_made(tmp_path):
+    """The encoders read in whole counts: a frame within its accuracy of the target reads up to half
+    a count further. Found by the check = run property: this table reports in position inside its
+    1 arcsec window while it still rings, its 0.1 arcsec encoder rounds that to exactly 1 arcsec off,
+    and the arrival check faulted a move that had been made."""
+    st = tmp_path / "station.yaml"
+    st.write_text(ONE_COUNT_STATION, encoding="utf-8")
+    proc = write_procedure(tmp_path, "  - start imu\n  - rotate outer at 2.5 deg/s for 0 s\n  - move outer to -30 deg\n",
+                           station=st)
+    result, *_ = run(proc, tmp_path / "runs")
+    assert result.status == "completed", result.reason
+    (end,) = [e for e in events(result.run_dir, "step_end") if e["step"] == 3]
+    assert abs(end["measured_deg"]["outer"] + 30.0) * 3600 <= 1.0 + 0.05 + 1e-9
+
+
 def test_the_controllers_fault_bit_over_modbus_mid_move(tmp_path, lab):
     st_path, emu = lab
     proc = write_procedure(tmp_path, LAB_STEPS, station=st_path)

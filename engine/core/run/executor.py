@@ -1436,7 +1436,9 @@ class _Motion(Transition):
         gimbals = self.ex.station.gimbals
         for k, f in enumerate(FRAMES):
             acc = gimbals[k].accuracy
-            if abs(err[k]) > acc:
+            # the encoders read in whole counts: a frame within its accuracy reads up to half a count
+            # further off
+            if abs(err[k]) > acc + 0.5 * gimbals[k].resolution:
                 raise RunStop(FAULTED, "table",
                               f"{self.what}: the {f} frame ended at {math.degrees(img.pose()[k]):.6f} deg, "
                               f"target {math.degrees(self.target[k]):.6f} deg: off by "
