@@ -199,6 +199,9 @@ class Fit:
     inputs: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
     means: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
     mean_sigma: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
+    # result.json's `calibration.table` when the fit estimated the table's errors too
+    # (engine/model/calibration_table.py), else None
+    table: dict | None = None
 
     @property
     def k1(self) -> np.ndarray:
@@ -239,9 +242,6 @@ def fit(a: np.ndarray, y: np.ndarray, sigma: np.ndarray, groups=GROUPS) -> Fit:
     n = a.shape[0]
     sigma = _per_position(sigma, n)
     groups = tuple(g for g in GROUPS if g in set(groups))
-    bias, scale, k2 = np.zeros(3), np.zeros(3), np.zeros(3)
-    mis = np.zeros((3, 3))
-    sig: dict = {"bias_g": {}, "scale_factor": {}, "misalignment_rad": {}, "k2_per_g": {}}
     residuals = np.zeros((n, 3))
     chi2, params = 0.0, 0
     ranks, conds = [], []
@@ -261,14 +261,25 @@ def fit(a: np.ndarray, y: np.ndarray, sigma: np.ndarray, groups=GROUPS) -> Fit:
     dof = 3 * n - params
     scaled = dof > 0 and chi2_sf(chi2, dof) < CHI2_REJECT_P
     factor = math.sqrt(chi2 / dof) if scaled else 1.0
-    for i, (sol, cols) in enumerate(sols):
-        values, s = _axis_parameters(i, cols, sol.theta, sol.cov)
+    bias, scale, mis, k2, sig = unit_parameters([(cols, sol.theta, sol.cov) for sol, cols in sols], factor)
+    return Fit(groups, bias, scale, mis, k2, sig, residuals, chi2, dof, scaled, tuple(ranks), tuple(conds),
+               a, y, np.array(sigma))
+
+
+def unit_parameters(axes, factor: float = 1.0):
+    """(bias, scale, misalignment, k2, sigma) of the triad from each axis's (Columns, linear unknowns,
+    their covariance), σ multiplied by `factor` (√(χ²/dof) when χ² rejected the noise model)."""
+    bias, scale, k2 = np.zeros(3), np.zeros(3), np.zeros(3)
+    mis = np.zeros((3, 3))
+    sig: dict = {"bias_g": {}, "scale_factor": {}, "misalignment_rad": {}, "k2_per_g": {}}
+
+    def sc(v):
+        return None if v is None else v * factor
+
+    for i, (cols, theta, cov) in enumerate(axes):
+        values, s = _axis_parameters(i, cols, theta, cov)
         bias[i], scale[i], k2[i] = values["bias"], values["scale"], values["k2"]
         ax = AXES[i]
-
-        def sc(v):
-            return None if v is None else v * factor
-
         sig["bias_g"][ax] = sc(s["bias"])
         sig["scale_factor"][ax] = sc(s["scale"])
         sig["k2_per_g"][ax] = sc(s["k2"])
@@ -278,8 +289,7 @@ def fit(a: np.ndarray, y: np.ndarray, sigma: np.ndarray, groups=GROUPS) -> Fit:
                 mis[i, j] = values[key]
                 sig["misalignment_rad"][key] = sc(s[key])
     sig["misalignment_rad"] = {k: sig["misalignment_rad"][k] for k in MISALIGNMENT_KEYS}
-    return Fit(groups, bias, scale, mis, k2, sig, residuals, chi2, dof, scaled, tuple(ranks), tuple(conds),
-               a, y, np.array(sigma))
+    return bias, scale, mis, k2, sig
 
 
 # ---------------------------------------------------------------- before the run
