@@ -2,7 +2,8 @@
 
     - calibrate: tumble 24            # or tumble 6 | tumble 12 | dividing inner 8 | positions
       positions: ["+x up", "x down", "middle to 90 deg, inner to 45 deg"]   # with `positions`
-      fit: [bias, scale_factor, misalignment, k2]                           # default: all four
+      fit: [bias, scale_factor, misalignment, k2]                           # default: these four
+                                      # and the table's: table_tilt, table_non_orthogonality
       dwell: 60 s                     # per position; default params.dwell, else 60 s
       settle: 5 s                     # after each move; default params.settle, else the station's
 
@@ -26,7 +27,11 @@ SCHEMES = ("tumble", "dividing", "positions")
 # the words the block accepts; the model builds what they name (engine/model/orientation_schemes.py,
 # engine/model/calibration_fit.py) from these same tuples
 TUMBLES = (6, 12, 24)  # `tumble N`: the shipped tumbles
-GROUPS = ("bias", "scale_factor", "misalignment", "k2")  # `fit:`: the parameter groups a procedure may fit
+GROUPS = ("bias", "scale_factor", "misalignment", "k2")  # `fit:`: the unit's parameter groups (the default)
+# the table's own errors a fit may estimate with the unit's (engine/model/calibration_table.py), named as
+# the station's `table.errors` names them: tilt {x, y}, non_orthogonality {outer_middle, middle_inner}
+TABLE_GROUPS = ("table_tilt", "table_non_orthogonality")
+FIT_GROUPS = GROUPS + TABLE_GROUPS
 MAX_POSITIONS = 1000
 
 
@@ -104,13 +109,13 @@ def parse_calibrate(reader, m, loc) -> ir.Calibrate:
         chosen = []
         for i, g in enumerate(items):
             gl = raw.item_loc(i) if isinstance(raw, YSeq) else fit_loc
-            if not isinstance(g, str) or g not in GROUPS:
+            if not isinstance(g, str) or g not in FIT_GROUPS:
                 raise error(gl, "E132", f"fit: unknown parameter group {g!r}",
-                            u.suggest(str(g), GROUPS) or "groups: " + ", ".join(GROUPS))
+                            u.suggest(str(g), FIT_GROUPS) or "groups: " + ", ".join(FIT_GROUPS))
             if g in chosen:
                 raise error(gl, "E132", f"fit: {g} is listed twice")
             chosen.append(g)
-        fit = tuple(g for g in GROUPS if g in chosen)
+        fit = tuple(g for g in FIT_GROUPS if g in chosen)
     dwell = reader.time_key(m, "dwell")
     settle = reader.time_key(m, "settle")
     label = reader.label(m)
