@@ -182,15 +182,25 @@ def _analyse(dw: np.ndarray, names: list[str], table: set[str]) -> Design:
         a, b = names[i], names[k]
         if a not in table and b not in table:
             return  # the unit's own: E470's
-        first, second = (a, b) if a in table else (b, a)
+        if a in table and b in table:  # two of the table's: in column order, once
+            first, second = (a, b) if i < k else (b, a)
+        else:
+            first, second = (a, b) if a in table else (b, a)
         pairs.setdefault((first, second), rho)
 
     if rank < p:
-        for v in vt[s_pad <= cal.RANK_TOL * top]:
-            big = np.flatnonzero(np.abs(v) > NULL_SHARE * np.max(np.abs(v)))
-            for x in range(len(big)):
-                for y in range(x + 1, len(big)):
-                    add(int(big[x]), int(big[y]), None)
+        null = vt[s_pad <= cal.RANK_TOL * top]  # an orthonormal basis of the null space (its rows)
+        for t, name in enumerate(names):
+            if name not in table:
+                continue
+            # the null direction nearest to this parameter alone (the basis's own rows mix at will):
+            # the others it holds are what the positions cannot tell this one from
+            v = null.T @ null[:, t]
+            if np.linalg.norm(v) <= NULL_SHARE:
+                continue
+            for k in np.flatnonzero(np.abs(v) > NULL_SHARE * np.max(np.abs(v))):
+                if k != t:
+                    add(t, int(k), None)
         cond = math.inf
     else:
         sd = np.sqrt(np.diag(cov))
