@@ -198,6 +198,66 @@ def test_unreachable_positions_are_errors(tmp_path):
     assert [d.code for d in result.errors] == ["E401"]
 
 
+ALL_WITH_TABLE = "    fit: [bias, scale_factor, misalignment, k2, table_tilt, table_non_orthogonality]\n"
+
+
+def frame_positions(poses) -> str:
+    items = ", ".join(f'"outer to {o:.6f} deg, middle to {m:.6f} deg, inner to {i:.6f} deg"'
+                      for o, m, i in np.degrees(poses))
+    return f"  - calibrate: positions\n    positions: [{items}]\n" + ALL_WITH_TABLE
+
+
+def tumble_poses(count=24):
+    out, near = [], None
+    for d in schemes.tumble_directions(count):
+        near = schemes.solve_up(PAPER.geometry, d, near=near)
+        out.append(near)
+    return np.array(out)
+
+
+def test_the_tables_groups_are_fit_groups():
+    c = dsl.parse_procedure(proc_text("  - calibrate: tumble 6\n    fit: [table_tilt, bias]\n"), "cal.yaml").steps[1].stmt
+    assert c.fit == ("bias", "table_tilt")
+    d = first_error("  - calibrate: tumble 6\n    fit: [table_tlit]\n")
+    assert d.code == "E132" and "table_tilt" in (d.hint or "")
+
+
+def test_a_tumble_that_never_turns_the_outer_frame_cannot_separate_tilt_from_non_orthogonality():
+    result = check("  - calibrate: tumble 24\n" + ALL_WITH_TABLE)
+    (d,) = result.errors
+    assert d.code == "E472" and (d.line, d.column) == (7, 16)
+    assert "tilt_rad.y" in d.message and "non_orthogonality_rad.outer_middle" in d.message
+    assert "outer frame turned 90°" in d.hint and "table_tilt" in d.hint
+    t = result.calibrations[0].to_json()["table"]
+    assert t["rank"] == 18 and t["parameters"] == 19 and t["aliases"][0]["correlation"] is None
+
+
+def test_the_tumble_and_its_outer_turned_twin_identify_the_table_and_predict_its_sigma():
+    poses = tumble_poses()
+    twin = poses.copy()
+    twin[:, 0] += np.radians(90)
+    result = check(frame_positions(np.vstack([poses, twin])))
+    assert result.ok and not result.warnings, result.diagnostics
+    t = result.calibrations[0].to_json()["table"]
+    assert t["rank"] == t["parameters"] == 19 and t["aliases"] == []
+    assert t["predicted_sigma"]["tilt_rad"]["y"] > 0 and t["predicted_sigma"]["non_orthogonality_rad"]["middle_inner"] > 0
+    # the unit's σ come from the joint design: a little wider than without the table's terms
+    plain = check(frame_positions(np.vstack([poses, twin])).replace(ALL_WITH_TABLE, "")).calibrations[0]
+    joint = result.calibrations[0]
+    assert joint.predicted_sigma["misalignment_rad"]["xy"] > plain.predicted_sigma["misalignment_rad"]["xy"]
+
+
+def test_a_small_turn_of_the_outer_frame_separates_them_barely_and_is_warned():
+    poses = tumble_poses()
+    twin = poses.copy()
+    twin[:, 0] += np.radians(2)
+    result = check(frame_positions(np.vstack([poses, twin])))
+    assert result.ok and [d.code for d in result.warnings] == ["W473"], result.diagnostics
+    (w,) = result.warnings
+    assert "tilt_rad.y" in w.message and "non_orthogonality_rad.outer_middle" in w.message and "-0.99" in w.message
+    assert "outer frame turned 90°" in w.hint
+
+
 def test_cli_text_and_json(tmp_path):
     p = write_procedure(tmp_path, "  - start imu\n  - calibrate: tumble 12\n    dwell: 30 s\n", name="c12")
     out = subprocess.run(TILTLAB + ["check", str(p)], capture_output=True, text=True)
