@@ -21,6 +21,8 @@ from tiltlab.engine.lang import units as u
 from tiltlab.engine.model import calibration_fit as cal
 from tiltlab.engine.model.calibration_fit import parameters
 from tiltlab.engine.model.calibration_positions import axis_densities
+from tiltlab.engine.model.calibration_table import TABLE_GROUPS, fit_with_table
+from tiltlab.engine.model.gimbal import FRAMES
 
 AXES = cal.AXES
 FILE = "calibration.json"
@@ -83,16 +85,25 @@ def calibration_result(run, samples, station) -> dict | None:
            "misalignment_rad": {k: None for k in cal.MISALIGNMENT_KEYS}, "k2_per_g": {a: None for a in AXES},
            "sigma": {"bias_g": {a: None for a in AXES}, "scale_factor": {a: None for a in AXES},
                      "misalignment_rad": {k: None for k in cal.MISALIGNMENT_KEYS}, "k2_per_g": {a: None for a in AXES}},
-           "residual_rms_g": None, "chi2": None, "dof": None, "positions": []}
+           "residual_rms_g": None, "chi2": None, "dof": None, "table": None, "positions": []}
     a = np.array([[float(p["input_g"][x]) for x in AXES] for p in positions]).reshape(-1, 3)
     y, s, counts = position_means(samples, positions, station, samples.rate())
     ok = np.all(np.isfinite(y), axis=1) & np.all(np.isfinite(s) & (s > 0), axis=1)
     residuals = np.full_like(y, np.nan)
     if len(positions) < (start.get("positions") or 0):
         model["error"] = f"{len(positions)} of {start.get('positions')} positions were measured (the run stopped)"
+    with_table = any(g in TABLE_GROUPS for g in fit_groups)
     if ok.any():
         try:
-            f = cal.fit(a[ok], y[ok], s[ok], fit_groups)
+            if with_table:
+                if station is None:
+                    raise ValueError("the table's errors are fitted on the station's chain, and the run folder "
+                                     "has no station")
+                # the commanded poses: the inputs then follow the table's estimate, not the declared one
+                poses = np.radians([[float(p["pose_deg"][fr]) for fr in FRAMES] for p in positions]).reshape(-1, 3)
+                f = fit_with_table(station.geometry, poses[ok], y[ok], s[ok], fit_groups)
+            else:
+                f = cal.fit(a[ok], y[ok], s[ok], fit_groups)
         except ValueError as e:
             model["error"] = (model["error"] + "; " if model["error"] else "") + f"no fit: {e}"
         else:
@@ -103,13 +114,17 @@ def calibration_result(run, samples, station) -> dict | None:
             out["dof"] = f.dof
             model["sigma_scaled"] = f.scaled
             model["p_value"] = f.p_value
+            out["table"] = f.table
             residuals[ok] = f.residuals
+            if f.table is not None:  # the inputs on the table as estimated (where unmeasured: as declared)
+                a[ok] = f.inputs
     elif positions:
         model["error"] = "no position has samples"
     for k, p in enumerate(positions):
         out["positions"].append({
             "index": p.get("index", k + 1), "label": p.get("label"), "pose_deg": p.get("pose_deg"),
-            "input_g": p.get("input_g"), "window": p.get("window"), "n": counts[k], "missing": p.get("missing"),
+            "input_g": p.get("input_g") if out["table"] is None else {x: _num(a[k, i]) for i, x in enumerate(AXES)},
+            "window": p.get("window"), "n": counts[k], "missing": p.get("missing"),
             "mean_g": {x: _num(y[k, i]) for i, x in enumerate(AXES)},
             "sigma_g": {x: _num(s[k, i]) for i, x in enumerate(AXES)},
             "residual_g": {x: _num(residuals[k, i]) for i, x in enumerate(AXES)},
@@ -180,6 +195,27 @@ PARAMETER_UNITS = (("bias_g", "bias K0", "µg", 1e6), ("scale_factor", "scale fa
                    ("k2_per_g", "second order K2", "µg/g²", 1e6))
 
 
+# The table's estimates (`calibration.table`, when `fit:` names the table's groups), as the reports show them.
+TABLE_UNITS = (("tilt_rad", "table tilt", "arcsec", 180.0 / math.pi * 3600.0),
+               ("non_orthogonality_rad", "table non-orthogonality", "arcsec", 180.0 / math.pi * 3600.0))
+
+
+def table_groups(c: dict):
+    """(key, name, unit, scale, values, sigma) of each table group the fit estimated."""
+    t = c.get("table") or {}
+    return [(key, name, unit, scale, t[key], t["sigma"][key]) for key, name, unit, scale in TABLE_UNITS if key in t]
+
+
+def alias_sentence(c: dict) -> str | None:
+    """The estimates the positions barely separate (correlation above the threshold), or None."""
+    t = c.get("table") or {}
+    pairs = [f"{a['first']} and {a['second']} (correlation {a['correlation']:+.4f})" for a in t.get("aliases") or []]
+    if not pairs:
+        return None
+    return ("The positions barely separate " + "; ".join(pairs) + ": these estimates trade against each other, "
+            "each σ widened by it (tiltlab check's W473 names the positions that would separate them).")
+
+
 def parameter_lines(c: dict) -> list[str]:
     """The fitted parameters with their σ, one line per group, in the units and digits of the
     report's table: `Calibration bias K0 (µg): x +35.0038 ± 0.0821, y …`; [] without a fit."""
@@ -195,6 +231,13 @@ def parameter_lines(c: dict) -> list[str]:
             cells.append(f"{k} {v * scale:+.4f}" + (" (not fitted)" if s is None else f" ± {s * scale:.4f}"))
         if cells:
             out.append(f"Calibration {name} ({unit}): " + ", ".join(cells))
+    for key, name, unit, scale, values, sigma in table_groups(c):
+        cells = [f"{k} {v * scale:+.4f}" + (" (not a parameter of this chain)" if sigma.get(k) is None
+                                            else f" ± {sigma[k] * scale:.4f}") for k, v in values.items()]
+        out.append(f"Calibration {name} ({unit}): " + ", ".join(cells))
+    alias = alias_sentence(c)
+    if alias:
+        out.append(alias)
     return out
 
 

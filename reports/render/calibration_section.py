@@ -10,7 +10,15 @@ from html import escape as esc
 
 import numpy as np
 
-from tiltlab.reports.analysis.calibration import AXES, FILE, IMUCAL_FILE, PARAMETER_UNITS, fitted
+from tiltlab.reports.analysis.calibration import (
+    AXES,
+    FILE,
+    IMUCAL_FILE,
+    PARAMETER_UNITS,
+    alias_sentence,
+    fitted,
+    table_groups,
+)
 from tiltlab.reports.render.canvas import new_figure, png
 
 
@@ -23,6 +31,10 @@ def parameter_rows(c: dict) -> list[tuple[str, str, str, str, str]]:
             rows.append((name, k, "—" if v is None else f"{v * scale:+.4f}",
                          "(not fitted)" if s is None and v is not None else ("—" if s is None else f"{s * scale:.4f}"),
                          unit))
+    for _, name, unit, scale, values, sigma in table_groups(c):
+        for k, v in values.items():
+            s = sigma.get(k)
+            rows.append((name, k, f"{v * scale:+.4f}", "(not a parameter)" if s is None else f"{s * scale:.4f}", unit))
     return rows
 
 
@@ -40,7 +52,8 @@ def _fit_line(c: dict) -> str:
                  "is widened by √(χ²/dof)")
     if m.get("error"):
         line += f"; {m['error']}"
-    return line + "."
+    alias = alias_sentence(c)
+    return line + "." + (f" {alias}" if alias else "")
 
 
 def markdown_section(result: dict) -> list[str]:

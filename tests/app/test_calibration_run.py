@@ -25,7 +25,7 @@ TRUTH_STATION = {
 }
 STEPS = ("  - start imu\n  - home\n  - calibrate: tumble 24\n    fit: [bias, scale_factor, misalignment, k2]\n"
          "  - home\n")
-KEYS = {"model", "bias_g", "scale_factor", "misalignment_rad", "k2_per_g", "sigma", "residual_rms_g", "chi2",
+KEYS = {"model", "bias_g", "scale_factor", "misalignment_rad", "k2_per_g", "sigma", "residual_rms_g", "chi2", "table",
         "dof", "positions"}
 
 

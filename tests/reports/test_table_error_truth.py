@@ -158,3 +158,100 @@ def test_the_scatter_of_repeats_is_tested_with_the_tables_step_repeatability(tmp
     from_data = [seed for seed, _, an in _runs(STATION, range(10), tmp_path)
                  if any(m.results["x"].sigma_source == "repeats" for m in an.measurements)]
     assert len(from_data) <= 1, from_data
+
+
+ARCSEC = math.pi / 180 / 3600
+TABLE_TRUTH = {"tilt_rad": {"x": 20 * ARCSEC, "y": -10 * ARCSEC},
+               "non_orthogonality_rad": {"outer_middle": 15 * ARCSEC, "middle_inner": -8 * ARCSEC}}
+UNIT = ("bias_g", "scale_factor", "misalignment_rad", "k2_per_g")
+
+
+def _table_station(tmp_path: Path) -> Path:
+    """The station's table with its tilt and non-orthogonality alone as the simulator's truth, which the lab
+    does not declare (the fit starts from zero), and a triad of white noise and its own errors only (no dead
+    band, no temperature coefficient): what the joint fit's model holds, nothing outside it."""
+    data = yaml.safe_load(STATION.read_text())
+    del data["table"]["errors"]
+    data["table"]["sim"]["errors"] = {"tilt": {"x": "20 arcsec", "y": "-10 arcsec"},
+                                      "non_orthogonality": {"outer_middle": "15 arcsec", "middle_inner": "-8 arcsec"}}
+    data["imu"]["resolution"] = "0 ug"
+    del data["imu"]["sim"]["bias_tc"]
+    path = tmp_path / "table-truth.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _table_procedure(tmp_path: Path, station: Path, outer_twin: bool) -> Path:
+    """`tumble 12` as frame angles on the station's chain, and (`outer_twin`) the same 12 again with the outer
+    frame turned 90°: the tumble alone never turns the outer frame, so its tilt and non-orthogonality alias."""
+    from tiltlab.engine.model import orientation_schemes as schemes
+    from tiltlab.engine.model.station import load_station
+
+    geom = load_station(str(station)).geometry
+    poses, near = [], None
+    for d in schemes.tumble_directions(12):
+        near = schemes.solve_up(geom, d, near=near)
+        poses.append(np.degrees(near))
+    if outer_twin:
+        poses += [p + (90.0, 0.0, 0.0) for p in poses]
+    items = ", ".join(f'"outer to {o:.6f} deg, middle to {m:.6f} deg, inner to {i:.6f} deg"' for o, m, i in poses)
+    path = tmp_path / f"table-fit-{outer_twin}.yaml"
+    path.write_text(CALIBRATION.replace("title: a 24-position tumble on a table with errors",
+                                        "title: the unit's and the table's errors together")
+                    .replace("params: {dwell: 10 s, settle: 2 s}", "params: {dwell: 5 s, settle: 2 s}")
+                    .replace("  - calibrate: tumble 24\n    fit: [bias, scale_factor, misalignment, k2]\n",
+                             f"  - calibrate: positions\n    positions: [{items}]\n"
+                             "    fit: [bias, scale_factor, misalignment, k2, table_tilt, table_non_orthogonality]\n"))
+    return path
+
+
+def test_the_calibration_with_the_table_terms_recovers_the_units_and_the_tables_errors_over_10_seeds(tmp_path):
+    """Item 4's truth: on a simulated table with a known tilt and non-orthogonality the joint fit holds the
+    unit's errors and the table's within 4σ at every seed, its σ the spread over the seeds."""
+    from tiltlab.drivers.sim.imu import ImuSimParams
+    from tiltlab.engine.model.station import load_station
+
+    station = _table_station(tmp_path)
+    proc = _table_procedure(tmp_path, station, outer_twin=True)
+    p = ImuSimParams.from_station(load_station(str(station)))
+    m = p.misalignment
+    unit_truth = np.concatenate([p.bias, p.scale_factor, [m[0, 1], m[0, 2], m[1, 0], m[1, 2], m[2, 0], m[2, 1]], p.k2])
+    z = []
+    for seed in range(10):
+        session.start(str(proc), station_opt=str(station), out=str(tmp_path / f"s{seed}"), seed=seed, reports=False)
+        run_dir = next((tmp_path / f"s{seed}").iterdir())
+        result = write_all(run_dir, formats=("json", "md"), plots=False)
+        c = result["calibration"]
+        assert c["model"]["error"] is None and c["dof"] == 3 * 24 - 19, c["model"]
+        t = c["table"]
+        assert t["aliases"] == [] and t["rank"] == 19
+        v = np.concatenate([[c[g][k] for g in UNIT for k in c[g]],
+                            [t[g][k] for g in TABLE_TRUTH for k in TABLE_TRUTH[g]]])
+        s = np.array([c["sigma"][g][k] for g in UNIT for k in c[g]] +
+                     [t["sigma"][g][k] for g in TABLE_TRUTH for k in TABLE_TRUTH[g]], dtype=float)
+        truth = np.concatenate([unit_truth, [TABLE_TRUTH[g][k] for g in TABLE_TRUTH for k in TABLE_TRUTH[g]]])
+        z.append((v - truth) / s)
+        if seed == 0:  # result.json keeps it, and the report shows the table's estimates
+            saved = json.loads((run_dir / "result.json").read_text())["calibration"]["table"]
+            assert saved["tilt_rad"] == pytest.approx(t["tilt_rad"]) and saved["groups"] == [
+                "table_tilt", "table_non_orthogonality"]
+            md = (run_dir / "report.md").read_text()
+            assert "| table tilt | y |" in md and "| table non-orthogonality | outer_middle |" in md
+    z = np.array(z)
+    assert np.max(np.abs(z)) < 4.0, np.abs(z).max(axis=0)
+    assert 0.7 < math.sqrt(np.mean(z ** 2)) < 1.3  # 190 values: the σ is the spread
+
+
+def test_without_the_outer_twin_the_check_says_the_tables_terms_alias(tmp_path):
+    from tiltlab.engine.core.check import checker
+    from tiltlab.engine.lang import parser as dsl
+    from tiltlab.engine.model.station import load_station
+
+    station = _table_station(tmp_path)
+    result = checker.check(dsl.load_procedure(str(_table_procedure(tmp_path, station, outer_twin=False))),
+                           load_station(str(station)))
+    assert [d.code for d in result.errors] == ["E472"], result.diagnostics
+    assert "tilt_rad.y from non_orthogonality_rad.outer_middle" in result.errors[0].message
+    twin = checker.check(dsl.load_procedure(str(_table_procedure(tmp_path, station, outer_twin=True))),
+                         load_station(str(station)))
+    assert twin.ok and not twin.warnings, twin.diagnostics
