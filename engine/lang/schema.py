@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 
 from tiltlab.engine.lang import parser as dsl
+from tiltlab.engine.lang.calibrate_block import FIT_GROUPS
 
 SCHEMA_FILE = "tiltlab.schema.json"  # beside the shipped procedures
 
@@ -106,8 +107,9 @@ def procedure_schema() -> dict:
                           "description": "Orientations: `+x up`, `z down`, or frame angles `middle to 90 deg, inner to 45 deg`.",
                           "examples": [["+x up", "x down", "middle to 90 deg, inner to 45 deg"]]},
             "fit": {"type": "array", "minItems": 1, "uniqueItems": True,
-                    "items": {"enum": ["bias", "scale_factor", "misalignment", "k2"]},
-                    "description": "Parameter groups to fit (default all four)."},
+                    "items": {"enum": list(FIT_GROUPS)},
+                    "description": "Parameter groups to fit (default bias, scale_factor, misalignment, k2); "
+                                   "table_tilt and table_non_orthogonality estimate the table's own errors too."},
             "dwell": _quantity("Averaging window at each position (default params.dwell, else 60 s).", "60 s"),
             "settle": _quantity("Settling after each move (default params.settle, else the station's).", "5 s"),
             "label": {"type": "string", "description": "A label for reports."},

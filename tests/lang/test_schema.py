@@ -99,3 +99,11 @@ def test_schema_to_an_unwritable_place_is_one_line_naming_it_not_a_traceback(tmp
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and str(target) in lines[0] and "No such file or directory" in lines[0]
     assert "Traceback" not in result.output
+
+
+def test_the_calibrate_blocks_fit_groups_are_the_parsers():
+    from tiltlab.engine.lang.calibrate_block import FIT_GROUPS
+
+    calibrate = next(s for s in SCHEMA["definitions"].values() if isinstance(s, dict) and "calibrate" in
+                     s.get("properties", {}))
+    assert calibrate["properties"]["fit"]["items"]["enum"] == list(FIT_GROUPS)
