@@ -181,9 +181,10 @@ def _table_station(tmp_path: Path) -> Path:
     return path
 
 
-def _table_procedure(tmp_path: Path, station: Path, outer_twin: bool) -> Path:
+def _table_procedure(tmp_path: Path, station: Path, outer_twin: bool, turn_deg: float = 90.0) -> Path:
     """`tumble 12` as frame angles on the station's chain, and (`outer_twin`) the same 12 again with the outer
-    frame turned 90°: the tumble alone never turns the outer frame, so its tilt and non-orthogonality alias."""
+    frame turned `turn_deg`: the tumble alone never turns the outer frame, so its tilt and non-orthogonality
+    alias."""
     from tiltlab.engine.model import orientation_schemes as schemes
     from tiltlab.engine.model.station import load_station
 
@@ -193,9 +194,9 @@ def _table_procedure(tmp_path: Path, station: Path, outer_twin: bool) -> Path:
         near = schemes.solve_up(geom, d, near=near)
         poses.append(np.degrees(near))
     if outer_twin:
-        poses += [p + (90.0, 0.0, 0.0) for p in poses]
+        poses += [p + (turn_deg, 0.0, 0.0) for p in poses]
     items = ", ".join(f'"outer to {o:.6f} deg, middle to {m:.6f} deg, inner to {i:.6f} deg"' for o, m, i in poses)
-    path = tmp_path / f"table-fit-{outer_twin}.yaml"
+    path = tmp_path / f"table-fit-{outer_twin}-{turn_deg:g}.yaml"
     path.write_text(CALIBRATION.replace("title: a 24-position tumble on a table with errors",
                                         "title: the unit's and the table's errors together")
                     .replace("params: {dwell: 10 s, settle: 2 s}", "params: {dwell: 5 s, settle: 2 s}")
@@ -255,3 +256,28 @@ def test_without_the_outer_twin_the_check_says_the_tables_terms_alias(tmp_path):
     twin = checker.check(dsl.load_procedure(str(_table_procedure(tmp_path, station, outer_twin=True))),
                          load_station(str(station)))
     assert twin.ok and not twin.warnings, twin.diagnostics
+
+
+def test_a_barely_separating_scheme_is_warned_and_its_run_says_the_estimates_alias(tmp_path):
+    from tiltlab.engine.core.check import checker
+    from tiltlab.engine.lang import parser as dsl
+    from tiltlab.engine.model.station import load_station
+
+    station = _table_station(tmp_path)
+    proc = _table_procedure(tmp_path, station, outer_twin=True, turn_deg=2.0)
+    result = checker.check(dsl.load_procedure(str(proc)), load_station(str(station)))
+    assert result.ok and [d.code for d in result.warnings] == ["W473"], result.diagnostics
+    session.start(str(proc), station_opt=str(station), out=str(tmp_path / "runs"), seed=2, reports=False)
+    run_dir = next((tmp_path / "runs").iterdir())
+    c = write_all(run_dir, formats=("json", "md"), plots=False)["calibration"]
+    (alias,) = c["table"]["aliases"]
+    assert (alias["first"], alias["second"]) == ("tilt_rad.y", "non_orthogonality_rad.outer_middle")
+    assert alias["correlation"] < -0.995
+    # the σ hold the correlation: the estimates are still within 4σ, only wide
+    t = c["table"]
+    for g in TABLE_TRUTH:
+        for k, v in TABLE_TRUTH[g].items():
+            assert abs(t[g][k] - v) < 4 * t["sigma"][g][k], (g, k)
+    assert t["sigma"]["tilt_rad"]["y"] > 10 * t["sigma"]["tilt_rad"]["x"]
+    assert "The positions barely separate tilt_rad.y and non_orthogonality_rad.outer_middle" in (
+        run_dir / "report.md").read_text()
