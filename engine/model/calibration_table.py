@@ -375,7 +375,7 @@ def fit_with_table(geom: Geometry, poses, y, sigma, groups) -> cal.Fit:
         x = np.linalg.lstsq(dw, (y_rows - fixed) * w, rcond=None)[0]
         step = x[t0:]
         values = values + step
-        k0_, k1, k2 = _unit_matrices(unit, x[:t0])
+        _, k1, k2 = _unit_matrices(unit, x[:t0])
         if np.max(np.abs(step)) < CONVERGED_RAD:
             break
     # the final design at the estimate: its covariance, residuals and correlations
