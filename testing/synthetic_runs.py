@@ -144,7 +144,8 @@ def make_run(path: str | Path, spec: SynthRun) -> Path:
         a = np.tile(base, (tt.size, 1))
         after = tt >= t_move
         # A settling transient: a damped ringing of 20x the step, over the settle time.
-        ring = np.where(after, np.exp(-(tt - t_move) / (0.1 * spec.settle)) * np.cos(2 * math.pi * (tt - t_move) / (0.2 * spec.settle)), 0.0)
+        since = np.maximum(tt - t_move, 0.0)  # before the move the ringing is not evaluated (no overflow)
+        ring = np.where(after, np.exp(-since / (0.1 * spec.settle)) * np.cos(2 * math.pi * since / (0.2 * spec.settle)), 0.0)
         a += after[:, None] * delta + ring[:, None] * 20.0 * np.maximum(np.abs(delta), 1e-6)
         segs_t.append(tt)
         segs_a.append(a)
