@@ -13,17 +13,19 @@ A `sample T as noise` window (procedures/noise-allan.yaml) is analysed per axis:
   quantisation Q, which is kept only where it shows (it carries at least 10 % of σ_A² at the shortest
   τ; otherwise the fit is redone without it and Q is null);
 - a first-order Gauss–Markov term (σ_GM, its correlation time T), fitted with the others for each T of
-  a log grid and kept where the information criterion favours it: AIC = Σ r² + 2k over the weighted
-  relative residuals r (each ~N(0, 1) by its degrees of freedom) and the k non-zero parameters (T
-  counts as one), the GM model taken only when its AIC is lower. A GM drift bends the ADEV down again
-  past T, which white noise, bias instability and a random walk cannot follow: without it the fit
-  under-predicts σ at minute-long dwells;
+  a log grid, then for T between the best grid value's neighbours continuously, and kept where the
+  information criterion favours it: AIC = Σ r² + 2k over the weighted relative residuals r (each
+  ~N(0, 1) by its degrees of freedom) and the k non-zero parameters (T counts as one), the GM model
+  taken only when its AIC is lower. A GM drift bends the ADEV down again past T, which white noise,
+  bias instability and a random walk cannot follow: without it the fit under-predicts σ at
+  minute-long dwells;
 - a 68.3 % confidence interval for every fitted parameter, by a parametric bootstrap of the hold
   itself: series drawn from the fitted model (adev/draw.py), their overlapping ADEV taken as the
   hold's was, so that the draws carry the correlation between neighbouring τ (overlapping estimates
   share data), scaled to the fitted σ_A², the same model refitted to each; the fit's bias measured by
-  PILOT draws first and taken out of the model the BOOTSTRAP draws are made from, and the interval
-  turned back about the estimate (`_bootstrap`); a fixed seed, so that the interval is reproducible.
+  PILOT draws first and taken out of the model the BOOTSTRAP draws are made from, the interval
+  turned back about the estimate, then each end moved by a step of a test inversion, from INVERT draws
+  made with the parameter at that end (`_bootstrap`); a fixed seed, so that the interval is reproducible.
 
 The fitted terms are those of engine/noise.NoiseModel, whose σ of a window difference the checker
 and the reports use, so a station can carry the fit as its `imu.noise` (docs/stations.md).
@@ -50,12 +52,16 @@ TERMS = ("quantisation", "density", "bias_instability", "random_walk")
 ALPHA = {"quantisation": 2, "density": 0, "bias_instability": -1, "random_walk": -2}  # of frequency data
 # The correlation times the Gauss–Markov term is tried at: from the shortest τ to twice the longest,
 # where the ADEV still shows its bend.
-GM_GRID = 40
+GM_GRID = 20
+GM_XTOL = 0.01  # of ln T: the refinement between grid points stops at 1 % of T
 REFINE = 0  # passes of the final fits relative to the model (`_nnls`)
-BOOTSTRAP = 200
+BOOTSTRAP = 100
 PILOT_ROUNDS = 1  # passes of the bias correction (a second moved no interval on the bench)
 PILOT = 30  # draws that measure the fit's bias before the bootstrap's own (`_bootstrap`)
 BOOTSTRAP_SEED = 0
+INVERT = 60  # draws at each end of an interval per pass of its inversion (`_inverted`)
+INVERT_ROUNDS = 1  # a second held the truth in 2 more of 20 bench holds for σ_GM and T, at 1.6 × the cost
+GM_PAIR = ("gauss_markov_sigma_g", "gauss_markov_tau_s")
 SIM_ROWS = 1 << 12  # samples of each bootstrap series (a longer hold is drawn at a coarser rate)
 DRAW_CHUNK = 50  # bootstrap series drawn and analysed together (1.6 MB of them)
 # result.json's fitted parameters, each with `<name>_lo` and `<name>_hi`
@@ -143,8 +149,17 @@ def _nnls(basis: dict, avar: np.ndarray, weights: np.ndarray, use, refine: int =
 
 def gm_basis(taus: np.ndarray, tau_c: float) -> np.ndarray:
     """σ_A²(τ) of a unit Gauss–Markov drift of correlation time T: the engine's own model
-    (engine/model/noise.py), so that the fit predicts the σ the checker and the reports compute."""
-    return model_adev(NoiseModel(gm_sigma=1.0, gm_tau=tau_c), taus) ** 2
+    (engine/model/noise.py: −σ²·Σ c_i c_j ⟨G⟩ over the two windows, G(u) = T²(a²/2 − (e^{−a} − 1 + a)),
+    a = |u|/T), so that the fit predicts the σ the checker and the reports compute; taken here for all
+    τ at once, the same expression as the engine's per-window sum for windows [0, τ] and [τ, 2τ],
+    which reduces to (G(2τ) − 4·G(τ))/τ² (the fit evaluates it for every T it tries)."""
+    taus = np.asarray(taus, dtype=float)
+
+    def g(u: np.ndarray) -> np.ndarray:
+        a = u / tau_c
+        return tau_c * tau_c * (0.5 * a * a - (np.expm1(-a) + a))
+
+    return np.maximum((g(2.0 * taus) - 4.0 * g(taus)) / taus ** 2, 0.0)
 
 
 def _gm_grid(taus: np.ndarray) -> list[tuple[float, np.ndarray]]:
@@ -161,13 +176,25 @@ def fit_with_gm(taus, avar, weights, use, grid) -> tuple[dict[str, float], float
     # a Gauss–Markov bump and the flicker floor B trade against each other on a few long-τ points; the
     # GM model replaces B (its information criterion against the model with B decides)
     use = tuple(k for k in use if k != "bias_instability")
-    best = None
-    for tau_c, b in grid:
+
+    def at(tau_c: float, b: np.ndarray) -> tuple[dict[str, float], float, float]:
         coef, ssr = _nnls({**basis, "gauss_markov": b}, avar, weights, (*use, "gauss_markov"), REFINE)
         coef["bias_instability"] = 0.0
-        if best is None or ssr < best[2]:
-            best = (coef, tau_c, ssr)
-    return best
+        return coef, tau_c, ssr
+
+    fits = [at(tau_c, b) for tau_c, b in grid]
+    i = min(range(len(fits)), key=lambda j: fits[j][2])
+    if not 0 < i < len(fits) - 1:
+        return fits[i]
+    # T between the best grid point's neighbours, continuously: on the grid alone (steps of a third) the
+    # bootstrap's refits fall on the same few values, and their percentiles make T's interval too narrow
+    from scipy.optimize import minimize_scalar  # start-up: scipy only for a noise fit
+
+    lo, hi = math.log(grid[i - 1][0]), math.log(grid[i + 1][0])
+    found = minimize_scalar(lambda u: at(math.exp(u), gm_basis(taus, math.exp(u)))[2], bounds=(lo, hi),
+                            method="bounded", options={"xatol": GM_XTOL})
+    best = at(math.exp(found.x), gm_basis(taus, math.exp(found.x)))
+    return best if best[2] <= fits[i][2] else fits[i]
 
 
 def _fit(taus, avar, weights, use, gm: bool, grid) -> dict[str, float]:
@@ -269,8 +296,9 @@ def _bootstrap(taus, model: NoiseModel, n: int, rate: float, edf, weights, use, 
     lies: so the draws are made twice, first PILOT of them from the fitted model, whose medians
     against the estimate give each parameter's bias there, then BOOTSTRAP from the model with that
     bias taken out (θ_c = θ̂²/median on a log scale); the interval is the set of values whose draws
-    would hold θ̂ between their 15.9 and 84.1 % points q, taking those to scale with the value:
-    (θ_c·θ̂/q₈₄, θ_c·θ̂/q₁₆), or shifted, θ̂ + θ_c − q, where a point is 0."""
+    would hold θ̂ between their 15.9 and 84.1 % points q: first taking those to scale with the value,
+    (θ_c·θ̂/q₈₄, θ_c·θ̂/q₁₆), or shifted, θ̂ + θ_c − q, where a point is 0; then, as they do not (their
+    spread grows with the value), each end moved by INVERT_ROUNDS steps of `_inverted`."""
     grid = _gm_grid(taus)
 
     def fits(m: NoiseModel, count: int) -> dict[str, np.ndarray]:
@@ -287,15 +315,45 @@ def _bootstrap(taus, model: NoiseModel, n: int, rate: float, edf, weights, use, 
             e, mid = float(estimate[k]), float(np.median(v))
             centre[k] = centre[k] * e / mid if e > 0 and mid > 0 else centre[k]
     drawn = fits(_from_params(centre), BOOTSTRAP)
-    out = {}
-    for k, v in drawn.items():
-        lo, hi = (float(q) for q in np.percentile(v, [50.0 * (1.0 - CI), 50.0 * (1.0 + CI)]))
-        e, c = float(estimate[k]), centre[k]
-        if e > 0 and lo > 0:
-            out[k] = (c * e / hi, c * e / lo)
-        else:
-            out[k] = (max(0.0, e + c - hi), e + c - lo)
+    ends = {k: _ends(v, float(estimate[k]), centre[k]) for k, v in drawn.items()}
+    # σ_GM and T come out short together (a shorter T leaves less of σ_GM within the hold): their ends are
+    # drawn together, so that the draws at an end have the bias the estimate had
+    groups = [tuple(k for k in GM_PAIR if k in ends)] + [(k,) for k in ends if k not in GM_PAIR]
+    for _ in range(INVERT_ROUNDS):
+        for group in (g for g in groups if g):
+            for side in (0, 1):
+                moved = {k: ends[k][side] for k in group if ends[k][side] > 0}
+                if not moved:
+                    continue
+                v = fits(_from_params({**centre, **moved}), INVERT)
+                for k in moved:
+                    new = _inverted(v[k], ends[k][side], side, float(estimate[k]))
+                    ends[k] = (new, ends[k][1]) if side == 0 else (ends[k][0], new)
+    out = {k: (max(0.0, lo), hi) for k, (lo, hi) in ends.items()}
+    if "gauss_markov_tau_s" in out:  # past the grid no bend shows: T is bounded by the hold, not above it
+        lo, hi = out["gauss_markov_tau_s"]
+        out["gauss_markov_tau_s"] = (min(lo, grid[-1][0]), min(hi, grid[-1][0]))
     return out
+
+
+def _ends(v: np.ndarray, e: float, c: float) -> tuple[float, float]:
+    """The interval from draws v at the value c, taking their percentiles to scale with the value."""
+    lo, hi = (float(q) for q in np.percentile(v, [50.0 * (1.0 - CI), 50.0 * (1.0 + CI)]))
+    if e > 0 and lo > 0:
+        return c * e / hi, c * e / lo
+    return max(0.0, e + c - hi), e + c - lo
+
+
+def _inverted(v: np.ndarray, end: float, side: int, e: float) -> float:
+    """One step of the test inversion at an end of an interval, from refits v of draws made with the
+    parameter at that end: the end moved so that the estimate e would sit at their 84.1 % point (lower
+    end, side 0) or 15.9 % point (upper end, side 1). The draws' spread grows with the value (a longer T
+    is seen over fewer of its own lengths), so the end found by scaling the centre's spread lies too
+    close to the estimate, and the truth beyond it."""
+    q = float(np.percentile(v, 50.0 * (1.0 + CI) if side == 0 else 50.0 * (1.0 - CI)))
+    if e > 0 and q > 0:
+        return end * e / q
+    return end + e - q
 
 
 def _from_params(p: dict[str, float]) -> NoiseModel:
