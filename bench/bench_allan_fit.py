@@ -3,9 +3,11 @@ the parameters' intervals (reports/analysis/allan.py; docs/results.md, "Noise").
 
 Per seed, a 4 h hold at 20 Hz of white noise 2 µg/√Hz plus a Gauss–Markov drift (2 µg, 600 s) or a
 random walk (0.12 µg/√s) is fitted; the fitted model's σ of a difference (dead time 2 s) at 20 and 60 s
-is compared with the true model's (item 5 of issue 25 asks for 10 %). Prints per sensor the largest
-|ratio − 1|, how often the information criterion took the Gauss–Markov term, and how often each 68.3 %
-interval held the true value.
+is compared with the true model's (item 5 of issue 25 asks for 10 %) and with the hold's own: the RMS
+of after − before differences of window means taken along the hold itself (windows overlapping by three
+quarters), which scatters about the true model's by a few per cent on a 4 h hold. Prints per sensor the
+largest |ratio − 1| against each, the seeds past 10 % against the true model with their hold's own
+ratio, how often the term was taken, and how often each 68.3 % interval held the true value.
 
     python bench/bench_allan_fit.py [--seeds 20]
 """
@@ -43,6 +45,16 @@ SENSORS = {  # name: (true model, drift generator, {result.json key: true value}
 }
 
 
+def own_sigma(x: np.ndarray, dwell_s: float, dead_s: float) -> float:
+    """σ of after − before the hold itself shows: windows of dwell_s, dead_s apart, started every
+    quarter dwell along it."""
+    m, g = int(dwell_s * RATE), int(dead_s * RATE)
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    s = np.arange(0, len(x) - (2 * m + g), max(1, m // 4))
+    d = (c[s + 2 * m + g] - c[s + m + g]) / m - (c[s + m] - c[s]) / m
+    return float(np.sqrt(np.mean(d * d)))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -50,20 +62,27 @@ def main() -> int:
     n = int(RATE * 3600 * HOURS)
     ok = True
     for name, (true, drift, truth) in SENSORS.items():
-        worst, chosen, held = 0.0, 0, {k: 0 for k in truth}
+        worst, worst_own, past, chosen, held = 0.0, 0.0, [], 0, {k: 0 for k in truth}
         for seed in range(100, 100 + args.seeds):
             rng = np.random.default_rng(seed)
             x = 2e-6 * math.sqrt(RATE / 2) * rng.standard_normal(n) + drift(rng, n)
             a = analyse_axis("x", x, RATE)
             j = a.to_json()
             for t in DWELLS_S:
-                worst = max(worst, abs(difference_sigma(a.model, t, DEAD_S) / difference_sigma(true, t, DEAD_S) - 1))
+                fitted, own = difference_sigma(a.model, t, DEAD_S), own_sigma(x, t, DEAD_S)
+                r = fitted / difference_sigma(true, t, DEAD_S)
+                worst, worst_own = max(worst, abs(r - 1)), max(worst_own, abs(fitted / own - 1))
+                if abs(r - 1) > 0.10:
+                    past.append(f"seed {seed} at {t:g} s: fitted/true {r:.3f}, the hold's own/true "
+                                f"{own / difference_sigma(true, t, DEAD_S):.3f}")
             chosen += a.gauss_markov_sigma_g is not None
             for k, v in truth.items():
                 held[k] += j[f"{k}_lo"] is not None and j[f"{k}_lo"] <= v <= j[f"{k}_hi"]
         print(f"{name}: {args.seeds} holds of {HOURS:g} h at {RATE:g} Hz")
         print(f"  σ of a difference at {', '.join(f'{t:g}' for t in DWELLS_S)} s: largest |fitted/true − 1| "
-              f"{worst:.3f} (asked: <= 0.10)")
+              f"{worst:.3f} (asked: <= 0.10); largest |fitted/the hold's own − 1| {worst_own:.3f}")
+        for line in past:
+            print(f"    past 10 %: {line}")
         print(f"  Gauss–Markov term taken in {chosen} of {args.seeds}")
         print("  68.3 % interval held the truth: " + ", ".join(f"{k} {v} of {args.seeds}" for k, v in held.items()))
         ok &= worst <= 0.10

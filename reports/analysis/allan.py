@@ -8,7 +8,8 @@ A `sample T as noise` window (procedures/noise-allan.yaml) is analysed per axis:
   noise type that dominates the fitted model at that τ, and the χ² interval of that many degrees of
   freedom (allantools.confidence_interval, 68.3 %);
 - a fit of σ_A²(τ) = 3Q²/τ² + N²/(2τ) + (0.664·B)² + K²·τ/3 by non-negative least squares on the
-  relative residuals, weighted by the degrees of freedom: the white density N (one-sided, as
+  relative residuals, weighted by the degrees of freedom, relative to the measured σ_A² and then
+  REFINE times to the fitted model's (`_nnls`): the white density N (one-sided, as
   `imu.noise.density`), bias instability B, random walk K (as `sim.drift.random_walk`) and the
   quantisation Q, which is kept only where it shows (it carries at least 10 % of σ_A² at the shortest
   τ; otherwise the fit is redone without it and Q is null);
@@ -16,9 +17,10 @@ A `sample T as noise` window (procedures/noise-allan.yaml) is analysed per axis:
   a log grid, then for T between the best grid value's neighbours continuously, and kept where the
   information criterion favours it: AIC = Σ r² + 2k over the weighted relative residuals r (each
   ~N(0, 1) by its degrees of freedom) and the k non-zero parameters (T counts as one), the GM model
-  taken only when its AIC is lower. A GM drift bends the ADEV down again past T, which white noise,
-  bias instability and a random walk cannot follow: without it the fit under-predicts σ at
-  minute-long dwells;
+  taken only when its AIC gain beats what holds drawn without it gain (`_critical_difference`: the
+  residuals at neighbouring τ are not independent, as the AIC takes them). A GM drift bends the ADEV
+  down again past T, which white noise, bias instability and a random walk cannot follow: without it
+  the fit under-predicts σ at minute-long dwells;
 - a 68.3 % confidence interval for every fitted parameter, by a parametric bootstrap of the hold
   itself: series drawn from the fitted model (adev/draw.py), their overlapping ADEV taken as the
   hold's was, so that the draws carry the correlation between neighbouring τ (overlapping estimates
@@ -53,13 +55,17 @@ ALPHA = {"quantisation": 2, "density": 0, "bias_instability": -1, "random_walk":
 # The correlation times the Gauss–Markov term is tried at: from the shortest τ to twice the longest,
 # where the ADEV still shows its bend.
 GM_GRID = 20
-GM_XTOL = 0.01  # of ln T: the refinement between grid points stops at 1 % of T
-REFINE = 0  # passes of the final fits relative to the model (`_nnls`)
+GM_XTOL = 0.02  # of ln T: the refinement between grid points stops at 2 % of T
+REFINE = 1  # passes of the fits relative to the model (`_nnls`; a second moved σ_GM's and T's coverage down)
+# Draws that price the Gauss–Markov term (`_critical_difference`), and the share of them it must beat
+SELECT = 40
+SELECT_QUANTILE = 0.95
 BOOTSTRAP = 100
 PILOT_ROUNDS = 1  # passes of the bias correction (a second moved no interval on the bench)
 PILOT = 30  # draws that measure the fit's bias before the bootstrap's own (`_bootstrap`)
 BOOTSTRAP_SEED = 0
 INVERT = 60  # draws at each end of an interval per pass of its inversion (`_inverted`)
+WIDE = 1.5  # an interval's hi/lo past which its ends are inverted
 INVERT_ROUNDS = 1  # a second held the truth in 2 more of 20 bench holds for σ_GM and T, at 1.6 × the cost
 GM_PAIR = ("gauss_markov_sigma_g", "gauss_markov_tau_s")
 SIM_ROWS = 1 << 12  # samples of each bootstrap series (a longer hold is drawn at a coarser rate)
@@ -136,14 +142,14 @@ def _nnls(basis: dict, avar: np.ndarray, weights: np.ndarray, use, refine: int =
     few degrees of freedom at long τ, most points come out low)."""
     from scipy.optimize import nnls  # start-up: scipy only for a noise fit
 
-    denom = avar
+    m = np.array([basis[k] for k in use]).T
+    scale = weights / avar
     for _ in range(refine + 1):
-        a = np.column_stack([basis[k] / denom * weights for k in use])
-        p, res = nnls(a, avar / denom * weights)
-        fitted = a @ p * denom / weights
+        p, res = nnls(m * scale[:, None], avar * scale)
+        fitted = m @ p
         if not np.all(fitted > 0):
             break
-        denom = fitted
+        scale = weights / fitted
     return {k: math.sqrt(max(v, 0.0)) for k, v in zip(use, p)}, float(res) ** 2
 
 
@@ -170,8 +176,9 @@ def _aic(coef: dict[str, float], ssr: float, extra: int = 0) -> float:
     return ssr + 2.0 * (sum(1 for v in coef.values() if v > 0) + extra)
 
 
-def fit_with_gm(taus, avar, weights, use, grid) -> tuple[dict[str, float], float, float]:
-    """(coefficients with `gauss_markov`, T, Σ r²): the best T of the grid."""
+def fit_with_gm(taus, avar, weights, use, grid, refine: bool = True) -> tuple[dict[str, float], float, float]:
+    """(coefficients with `gauss_markov`, T, Σ r²): the best T of the grid, then (`refine`) between its
+    neighbours."""
     basis = avar_basis(taus)
     # a Gauss–Markov bump and the flicker floor B trade against each other on a few long-τ points; the
     # GM model replaces B (its information criterion against the model with B decides)
@@ -184,7 +191,7 @@ def fit_with_gm(taus, avar, weights, use, grid) -> tuple[dict[str, float], float
 
     fits = [at(tau_c, b) for tau_c, b in grid]
     i = min(range(len(fits)), key=lambda j: fits[j][2])
-    if not 0 < i < len(fits) - 1:
+    if not refine or not 0 < i < len(fits) - 1:
         return fits[i]
     # T between the best grid point's neighbours, continuously: on the grid alone (steps of a third) the
     # bootstrap's refits fall on the same few values, and their percentiles make T's interval too narrow
@@ -263,7 +270,12 @@ def analyse_adev(axis: str, taus: np.ndarray, dev: np.ndarray, n: int, rate: flo
         # noise) by another name
         inside = grid[0][0] < gm_tau < grid[-1][0]
         if gm_coef["gauss_markov"] > 0 and inside and aic["with_gauss_markov"] < aic["without_gauss_markov"]:
-            coef, tau_c = gm_coef, gm_tau
+            # the test on the grid's T alone, for the hold as for its draws: the refinement only moves T
+            on_grid = fit_with_gm(taus, avar, weights, use, grid, refine=False)
+            gain = aic["without_gauss_markov"] - _aic(on_grid[0], on_grid[2], 1)
+            aic["critical_difference"] = _critical_difference(taus, _model(coef), n, rate, edf, weights, use, grid)
+            if gain > aic["critical_difference"]:
+                coef, tau_c = gm_coef, gm_tau
     gm = bool(coef.get("gauss_markov"))
     quant = coef["quantisation"] if "quantisation" in use else None
     coef.setdefault("quantisation", 0.0)
@@ -287,6 +299,21 @@ def analyse_adev(axis: str, taus: np.ndarray, dev: np.ndarray, n: int, rate: flo
                      coef["density"], None if gm else coef["bias_instability"], coef["random_walk"], quant,
                      [float(v) for v in fit], n, float(rate), float(t0), float(t1),
                      coef["gauss_markov"] if gm else None, tau_c if gm else None, aic, interval)
+
+
+def _critical_difference(taus, null: NoiseModel, n: int, rate: float, edf, weights, use, grid) -> float:
+    """What the Gauss–Markov term gains in the criterion on holds without one: the SELECT_QUANTILE point
+    of AIC(without) − AIC(with) over SELECT draws from the model fitted without it (`_draws`, which
+    carry the correlation of neighbouring τ). The AIC takes the residuals as independent, and they are
+    not (overlapping estimates share data): a walk's few long-τ points come out low or high together,
+    and a bend at T follows them; taken wherever the AIC is lower, the term was in 12 of 20 bench holds of
+    a random walk."""
+    gains = []
+    for avar in _draws(taus, null, n, rate, edf, model_adev(null, taus) ** 2, SELECT):
+        c0, s0 = _nnls(avar_basis(taus), avar, weights, use, REFINE)
+        c1, _t, s1 = fit_with_gm(taus, avar, weights, use, grid, refine=False)
+        gains.append(_aic(c0, s0) - _aic(c1, s1, 1 if c1["gauss_markov"] > 0 else 0))
+    return float(np.quantile(gains, SELECT_QUANTILE))
 
 
 def _bootstrap(taus, model: NoiseModel, n: int, rate: float, edf, weights, use, gm: bool,
@@ -322,7 +349,8 @@ def _bootstrap(taus, model: NoiseModel, n: int, rate: float, edf, weights, use, 
     for _ in range(INVERT_ROUNDS):
         for group in (g for g in groups if g):
             for side in (0, 1):
-                moved = {k: ends[k][side] for k in group if ends[k][side] > 0}
+                # an interval narrower than WIDE: the spread does not change across it (the white density's)
+                moved = {k: ends[k][side] for k in group if ends[k][side] > 0 and ends[k][1] > WIDE * ends[k][0]}
                 if not moved:
                     continue
                 v = fits(_from_params({**centre, **moved}), INVERT)

@@ -101,6 +101,37 @@ def test_a_random_walk_fit_predicts_sigma_at_the_shipped_dwells_with_an_interval
     assert j["white_density_g_rtHz_lo"] < density < j["white_density_g_rtHz_hi"]
 
 
+def _walk(seed: int) -> tuple[np.ndarray, NoiseModel]:
+    """4 h at 20 Hz of white noise and a random walk, as bench/bench_allan_fit.py draws them."""
+    rate, n = 20.0, 20 * 3600 * 4
+    rng = np.random.default_rng(seed)
+    density, k = 2e-6, 0.12e-6
+    x = density * math.sqrt(rate / 2) * rng.standard_normal(n) + np.cumsum(k / math.sqrt(rate) * rng.standard_normal(n))
+    return x, NoiseModel(density=density, random_walk=k)
+
+
+def test_a_gauss_markov_term_the_aic_favours_is_not_taken_where_holds_without_one_gain_as_much():
+    """Holds drawn from the model without the term often gain as much in the AIC from one (neighbouring
+    τ share data, so the residuals are not independent, as the AIC takes them): the term is taken only
+    past what 95 % of them gain. This random walk (the bench's seed 104) took T = 8.5 s before."""
+    x, _true = _walk(104)
+    a = analyse_axis("x", x, 20.0)
+    gain = a.aic["without_gauss_markov"] - a.aic["with_gauss_markov"]
+    assert gain > 0 and a.gauss_markov_sigma_g is None, a.aic
+    assert gain < a.aic["critical_difference"]
+
+
+def test_a_random_walk_fit_relative_to_its_model_predicts_sigma_without_a_gauss_markov_term():
+    """Relative to the measured σ_A², the points that came out low weigh most: this walk's fit without
+    the term (the bench's seed 111) came out 14 % short at 60 s, and a Gauss–Markov term of T = 791 s
+    made up for it. Fitted relative to the model (REFINE passes), it needs none."""
+    x, true = _walk(111)
+    a = analyse_axis("x", x, 20.0)
+    assert a.gauss_markov_sigma_g is None, a.aic
+    ratios = _sigma_at_shipped_dwells(a.model, true)
+    assert all(abs(r - 1) <= 0.10 for r in ratios), ratios
+
+
 def _noise_run(tmp_path: Path, hold: str = "20 min") -> Path:
     from tiltlab.engine.app import session
 
