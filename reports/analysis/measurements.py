@@ -13,7 +13,7 @@ increment and σ the standard error of the difference,
 - inconclusive  otherwise (the measurement cannot tell; more dwell would),
 
 with f = 0.5 and k = 3 by default (widened to the Student-t quantile of the same confidence when σ
-rests on few blocks, see `student_k`). `resolved` in result.json is true only for the first. σ is that of
+rests on few blocks, engine/model/statistics/student.py). `resolved` in result.json is true only for the first. σ is that of
 the difference of two window means, σ² = σ_b² + σ_a², each from automated blocking (stats.py), so
 correlated noise widens it (floored by an AR(1) fit where blocking has too few correlation times to
 work with); the windows are treated as independent of each other (they are separated
@@ -50,6 +50,7 @@ from tiltlab.engine.model.criteria import (
 from tiltlab.engine.model.noise import Win, back_weights, windows_from_spans
 from tiltlab.engine.model.noise import sigma as noise_sigma
 from tiltlab.engine.model.statistics.rounding import spread_lsbs
+from tiltlab.engine.model.statistics.student import student_k
 from tiltlab.engine.model.table_errors.budget import budget as table_budget
 from tiltlab.engine.model.window_samples import (
     edge_losses,
@@ -216,22 +217,6 @@ class Analysis:
 
 
 # ------------------------------------------------------------------ windows and verdicts
-
-def student_k(k: float, dof: float | None) -> float:
-    """The Student-t quantile with the one-sided confidence of a normal k (k = 3: 99.865 %) for `dof`
-    degrees of freedom (Abramowitz & Stegun 26.7.5, to 4th order; within ~1 % for dof >= 7).
-
-    A window whose noise is correlated over long stretches leaves blocking few blocks, so its σ is itself
-    uncertain; widening k by the t quantile keeps the verdict's confidence what it claims."""
-    if dof is None or not math.isfinite(dof) or dof > 1e6:
-        return k
-    v = max(float(dof), 1.0)
-    x = k
-    g1 = (x ** 3 + x) / 4
-    g2 = (5 * x ** 5 + 16 * x ** 3 + 3 * x) / 96
-    g3 = (3 * x ** 7 + 19 * x ** 5 + 17 * x ** 3 - 15 * x) / 384
-    g4 = (79 * x ** 9 + 776 * x ** 7 + 1482 * x ** 5 - 1920 * x ** 3 - 945 * x) / 92160
-    return x + g1 / v + g2 / v ** 2 + g3 / v ** 3 + g4 / v ** 4
 
 
 # Rows of samples per chunk of consecutive windows (in time): found, batched by length, computed, and

@@ -25,3 +25,21 @@ def chi2_sf(x: float, dof: int) -> float:
     # Q(m + 1/2, h) = erfc(√h) + e^-h Σ_{1<=i<=m} h^(i-1/2) / Γ(i + 1/2)
     terms = (-h + (i - 0.5) * math.log(h) - math.lgamma(i + 0.5) for i in range(1, (dof - 1) // 2 + 1))
     return min(1.0, math.erfc(math.sqrt(h)) + math.fsum(math.exp(t) for t in terms))
+
+
+def chi2_isf(p: float, dof: int) -> float:
+    """The x with P(χ²_dof > x) = p, 0 < p < 1: chi2_sf inverted by bisection (it is monotone in x)."""
+    if not (0.0 < p < 1.0) or dof <= 0:
+        raise ValueError(f"chi2_isf needs 0 < p < 1 and dof ≥ 1, not p = {p}, dof = {dof}")
+    lo, hi = 0.0, float(dof) + 10.0
+    while chi2_sf(hi, dof) > p:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if chi2_sf(mid, dof) > p:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-13 * hi:
+            break
+    return 0.5 * (lo + hi)

@@ -30,10 +30,8 @@ import math
 
 from tiltlab.engine.base.frozen import record
 from tiltlab.engine.model.statistics.chi2 import chi2_sf
-
-# The upper-tail probability at which the scatter of repeats rejects the σ the run was judged with: 1 %
-# (a test per axis and run; a false rejection costs only a wider interval, never a false verdict).
-REJECT_P = 0.01
+# the rejection level, in the model: the plan's characteristic counts this test's false rejections
+from tiltlab.engine.model.statistics.scatter_test import REJECT_P
 
 
 @record
