@@ -10,6 +10,7 @@ import pytest
 
 from tiltlab.engine.model.plan import dwell as plan_dwell
 from tiltlab.engine.model.noise import NoiseModel
+from tiltlab.engine.model.statistics.scatter_test import REJECT_P
 
 UG = 1e-6
 MODEL = NoiseModel(density=2 * UG, bias_instability=0.12 * UG, random_walk=0.015 * UG)
@@ -24,16 +25,21 @@ def _pareto(options):
                                           or o.time_s < c.time_s and o.p_right >= c.p_right for o in options)]
 
 
+def _p_all(combo) -> float:
+    """P(every rung right), a false rejection by the reports' test of σ counted as lost: repeats give
+    the test degrees of freedom, so a choice with any has the factor 1 − REJECT_P."""
+    return math.prod(c.p_right for c in combo) * ((1 - REJECT_P) if any(c.repeats > 1 for c in combo) else 1.0)
+
+
 @pytest.mark.parametrize("design", ["before-after", "before-after-back"])
 def test_the_choice_is_the_least_time_that_reaches_the_confidence(design):
     questions = [_q(8 * UG), _q(12.5 * UG), _q(19.5 * UG)]
     dwells = tuple(range(2, 301, 3))
     chosen = plan_dwell.choose(questions, design, 10 * UG, 0.95, dwells=dwells)
-    assert math.prod(c.p_right for c in chosen) >= 0.95
+    assert _p_all(chosen) >= 0.95
     # brute force over every rung's undominated options (a dominated one is never in the optimum)
     opts = [_pareto(plan_dwell.options(q, design, 10 * UG, dwells=dwells)) for q in questions]
-    best = min(sum(c.time_s for c in combo) for combo in itertools.product(*opts)
-               if math.prod(c.p_right for c in combo) >= 0.95)
+    best = min(sum(c.time_s for c in combo) for combo in itertools.product(*opts) if _p_all(combo) >= 0.95)
     assert sum(c.time_s for c in chosen) <= best * 1.005
 
 

@@ -12,7 +12,9 @@ import pytest
 
 from tiltlab.drivers.sim.imu import play
 from tiltlab.engine.model.plan import oc as plan_oc
+from tiltlab.engine.model.statistics.chi2 import chi2_sf
 from tiltlab.reports.analysis.measurements import Group, GroupAxis, group_verdict, judge, resolution_bracket
+from tiltlab.reports.analysis.sigma.repeats import REJECT_P
 
 UG = 1e-6
 
@@ -110,3 +112,50 @@ def test_the_assumed_output_change_is_the_simulators_dead_band(e):
     x[100:, :] = e
     y = play(x, np.zeros(200, dtype=bool), None, r / 2)
     assert math.isclose(y[-1, 0] - y[0, 0], plan_oc.true_change(e, r), abs_tol=1e-15)
+
+
+def _axis_draw(rungs, r, rng, reject_p):
+    """One run of an axis as the reports judge it: the repeats' differences, the scatter test of σ
+    (repeats.scatter_check's X and ν for first-step repeats), a rejection re-judging every rung with
+    σ·ρ and the Student-t k, then the group verdicts and the bracket."""
+    ds = [[rng.gauss(plan_oc.true_change(e, r), s) for _ in range(n)] for e, s, n in rungs]
+    nu = sum(n - 1 for _, _, n in rungs)
+    rho, dof = 1.0, None
+    if nu:
+        x = sum(sum((d - sum(g) / len(g)) ** 2 for d in g) / s ** 2 for g, (_, s, _) in zip(ds, rungs))
+        if chi2_sf(x, nu) < reject_p:
+            rho, dof = math.sqrt(x / nu), nu
+    groups = [_group(e, group_verdict([judge(d, e, s * rho, dof=dof)[0] for d in g]), i)
+              for i, (g, (e, s, _)) in enumerate(zip(ds, rungs))]
+    return resolution_bracket(groups, "y", r), [gr.per_axis["y"].verdict for gr in groups]
+
+
+@pytest.mark.parametrize("reject_p", [REJECT_P, 0.3])
+def test_the_axis_characteristic_counts_the_reports_test_of_sigma(reject_p):
+    """Repeats give the reports' χ² test of σ degrees of freedom; a false rejection re-judges the axis with
+    the data's σ and a Student-t k. The characteristic must give the frequencies the reports' code does
+    (a test level of 0.3 makes the rejected branch large enough to be seen in the draws)."""
+    rng = random.Random(11)
+    r = 10 * UG
+    rungs = [(5.12 * UG, 0.12 * UG, 1), (8 * UG, 0.1 * UG, 3), (12.5 * UG, 0.1 * UG, 2), (19.5 * UG, 0.2 * UG, 1)]
+    n = 6000
+    inside = 0
+    seen = [{"resolved": 0, "failed": 0} for _ in rungs]
+    for _ in range(n):
+        b, verdicts = _axis_draw(rungs, r, rng, reject_p)
+        inside += b.lower_g is not None and b.upper_g is not None and b.lower_g < r <= b.upper_g
+        for c, v in zip(seen, verdicts):
+            c["resolved"] += v == "resolved"
+            c["failed"] += v in ("unresolved", "mixed")
+    oc = plan_oc.axis_characteristic(rungs, r, reject_p=reject_p)
+    assert abs(inside / n - oc.p_bracket) < _tol(oc.p_bracket, n), (inside / n, oc.p_bracket)
+    for c, g in zip(seen, oc.groups):
+        for k in c:
+            assert abs(c[k] / n - g[k]) < _tol(g[k], n), (k, c[k] / n, g[k])
+
+
+def test_without_repeats_there_is_no_test_of_sigma_and_nothing_changes():
+    r = 10 * UG
+    rungs = [(5.12 * UG, 0.4 * UG, 1), (8 * UG, 0.27 * UG, 1), (12.5 * UG, 0.25 * UG, 1), (19.5 * UG, 0.7 * UG, 1)]
+    probs = [(e, plan_oc.group_probabilities(plan_oc.measurement_probabilities(e, s, r), n)) for e, s, n in rungs]
+    assert plan_oc.axis_characteristic(rungs, r).p_bracket == plan_oc.bracket_probability(probs, r)[0]

@@ -17,7 +17,7 @@ from tiltlab.engine.lang.parser import load_procedure_text
 from tiltlab.engine.model.plan import dwell as plan_dwell
 from tiltlab.engine.model.plan import ladder as plan_ladder
 from tiltlab.engine.model.criteria import FRACTION, K_SIGMA
-from tiltlab.engine.model.plan.oc import bracket_probability, group_probabilities, measurement_probabilities
+from tiltlab.engine.model.plan.oc import axis_characteristic
 from tiltlab.engine.model.station import load_station
 
 DESIGNS = ("before-after", "before-after-back")
@@ -218,17 +218,14 @@ def _choose(req: Request, station, groups, design: str) -> tuple[list, float]:
 
 
 def characteristic(groups: list, axis: str, truths, k: float = K_SIGMA, fraction: float = FRACTION) -> list[OCPoint]:
-    """Per true resolution: P(bracket contains it), P(the bracket is the narrowest), P(resolved) per rung."""
+    """Per true resolution: P(bracket contains it), P(the bracket is the narrowest), P(resolved) per rung,
+    the reports' test of σ counted (engine/model/plan/oc.py `axis_characteristic`)."""
     gp = next(g for g in groups if axis in g.group.axes)
+    rungs = [(r.increments_g[axis], r.sigma_g[axis], r.repeats) for r in gp.rungs]
     out = []
     for r_true in truths:
-        rungs = []
-        for r in gp.rungs:
-            e = r.increments_g[axis]
-            p = measurement_probabilities(e, r.sigma_g[axis], r_true, k, fraction)
-            rungs.append((abs(e), group_probabilities(p, r.repeats)))
-        p_in, p_tight = bracket_probability(rungs, r_true)
-        out.append(OCPoint(r_true, p_in, p_tight, [g["resolved"] for _, g in rungs]))
+        a = axis_characteristic(rungs, r_true, k, fraction)
+        out.append(OCPoint(r_true, a.p_bracket, a.p_tight, [g["resolved"] for g in a.groups]))
     return out
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from tiltlab.engine.app import session
 from tiltlab.engine.app.plan.build import Plan, characteristic
-from tiltlab.engine.model.plan.oc import group_probabilities, measurement_probabilities
+from tiltlab.engine.model.plan.oc import axis_characteristic
 from tiltlab.reports.analysis.run import analyse_run
 
 SMALL = 0.8  # a step of at most 0.8 r called resolved is a false claim (bench/bench_truth.py's rule)
@@ -48,12 +48,8 @@ class Verification:
 
 def _predicted(plan: Plan, axis: str, true_g: float):
     gp, rungs = plan.axis_rungs(axis)
-    out = []
-    for r in rungs:
-        e = r.increments_g[axis]
-        g = group_probabilities(measurement_probabilities(e, r.sigma_g[axis], true_g), r.repeats)
-        out.append(RungCount(abs(e), g["resolved"], g["failed"]))
-    return out
+    oc = axis_characteristic([(r.increments_g[axis], r.sigma_g[axis], r.repeats) for r in rungs], true_g)
+    return [RungCount(abs(r.increments_g[axis]), g["resolved"], g["failed"]) for r, g in zip(rungs, oc.groups)]
 
 
 def verify(plan: Plan, procedure_file: str, runs: int, work: str | None = None, progress=None) -> Verification:

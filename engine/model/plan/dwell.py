@@ -9,6 +9,8 @@ for the design's windows at τ, every term of the model). The rungs are independ
 
     minimise Σ t_i   subject to   Σ −ln P_i ≤ −ln P   (every rung right: P_all = Π P_i ≥ P),
 
+less −ln(1 − REJECT_P) on the right when any rung repeats (the reports' test of σ, `choose`),
+
 and P_all ≥ P makes the reports' bracket the narrowest one the ladder gives, around r, at least that
 often. The objective and the constraint separate over rungs: for a multiplier λ each rung takes the
 option of least t_i − λ·ln P_i, and λ is bisected to the smallest value that meets the constraint (a
@@ -27,6 +29,7 @@ from dataclasses import dataclass
 from tiltlab.engine.model import noise
 from tiltlab.engine.model.criteria import FRACTION, K_SIGMA, margin
 from tiltlab.engine.model.plan.oc import group_probabilities, measurement_probabilities, right_verdict
+from tiltlab.engine.model.statistics.scatter_test import REJECT_P
 
 DWELLS = tuple(range(2, 1801))  # s: whole seconds, for a file a person reads
 MAX_REPEATS = 3
@@ -89,7 +92,11 @@ def _cost(c: RungChoice) -> float:
 
 def choose(questions: list[RungQuestion], design: str, truth_g: float, confidence: float,
            k: float = K_SIGMA, fraction: float = FRACTION, dwells=DWELLS) -> list[RungChoice]:
-    """The least-time choice of every rung with Π P_i ≥ confidence; Unreachable when none has it."""
+    """The least-time choice of every rung with P(every rung right) ≥ confidence; Unreachable when none has it.
+
+    Repeats give the reports' in-run test of σ degrees of freedom (engine/model/plan/oc.py, assumption 5),
+    and its false rejections (REJECT_P) re-judge the axis with a wider k: a choice with repeats counts
+    them as lost, P ≥ (1 − REJECT_P)·Π P_i, one without has none. Both are tried and the shorter kept."""
     budget = -math.log(confidence)
     opts = []
     for q in questions:
@@ -102,11 +109,25 @@ def choose(questions: list[RungQuestion], design: str, truth_g: float, confidenc
                               f"is {max(least.sigma_g.values()) * 1e6:.3g} µg (at {least.dwell_s} s), and the "
                               f"criterion needs {k:g}σ below {margin(fraction):g} of the rung")
         opts.append(o)
-    best = [min(o, key=_cost) for o in opts]
-    if sum(_cost(c) for c in best) > budget:
+    single = [[c for c in o if c.repeats == 1] for o in opts]
+    tried = []
+    if all(single):
+        tried.append(_choose_within(single, budget))
+    tried.append(_choose_within(opts, budget + math.log1p(-REJECT_P)))
+    found = [c for c in tried if c is not None]
+    if not found:
+        best = [min(o, key=_cost) for o in opts]
         p = math.exp(-sum(_cost(c) for c in best))
         raise Unreachable(f"at most {p:.3g} of the plans' runs could give every rung its verdict "
                           f"(the longest dwell, {dwells[-1]} s, with the best number of repeats)")
+    return min(found, key=lambda cs: sum(c.time_s for c in cs))
+
+
+def _choose_within(opts: list[list[RungChoice]], budget: float) -> list[RungChoice] | None:
+    """The least-time choice, one option per rung, with Σ −ln P_i ≤ budget; None when none has it."""
+    best = [min(o, key=_cost) for o in opts]
+    if budget <= 0 or sum(_cost(c) for c in best) > budget:
+        return None
 
     def pick(lam: float) -> list[RungChoice]:
         return [min(o, key=lambda c: (c.time_s + lam * _cost(c), _cost(c))) for o in opts]

@@ -21,7 +21,15 @@ What it assumes (docs/planning.md says it in words):
    only when every repeat is; failed (unresolved, or mixed) when any repeat is unresolved;
 4. rungs are independent of each other, and the bracket is the reports' (`resolution_bracket`): lower
    the largest failed rung, upper the smallest resolved rung above it; it contains r when
-   lower < r ≤ upper.
+   lower < r ≤ upper;
+5. the reports' in-run test of σ (reports/analysis/sigma/repeats.py): a plan's repeats are first steps
+   (`approach: true`, so no null differences), ν = Σ (n_i − 1) over the axis' rungs; with σ right the
+   test rejects with probability REJECT_P, and then every rung of the axis is judged again with σ·ρ,
+   ρ = √(X/ν) for X in χ²_ν's rejected tail, and the Student-t k for ν (`axis_characteristic`: the
+   rungs share that ρ, so the bracket is the mixture of the two branches). The rejection is taken as
+   independent of the rungs' own verdicts: exact for a rung of one repeat (its difference is not in X);
+   for a rung of n ≥ 2 any event's probability errs by less than REJECT_P (the rejected branch's weight),
+   and tests/model/test_plan_oc.py holds the result to the reports' code.
 
 Pure functions on floats; math only.
 """
@@ -30,8 +38,11 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import dataclass
 
 from tiltlab.engine.model.criteria import FRACTION, K_SIGMA, decidable
+from tiltlab.engine.model.statistics.scatter_test import REJECT_P, rejection_nodes
+from tiltlab.engine.model.statistics.student import student_k
 
 VERDICTS = ("resolved", "unresolved", "inconclusive", "below-noise")
 
@@ -104,3 +115,40 @@ def bracket_probability(rungs: list[tuple[float, dict[str, float]]], true_resolu
             if (lower, upper) == tight:
                 p_tight += p
     return p_in, p_tight
+
+
+def sigma_test_dof(repeats) -> int:
+    """ν of the reports' scatter test on one axis of a plan: Σ (n − 1) over its rungs' repeats."""
+    return sum(int(n) - 1 for n in repeats)
+
+
+@dataclass(frozen=True)
+class AxisCharacteristic:
+    p_bracket: float  # P(the reports' bracket contains r)
+    p_tight: float  # P(it is the ladder's narrowest around r)
+    groups: tuple  # per rung: {resolved, failed, other}, the test of σ counted
+    p_sigma_rejected: float  # P(the scatter test rejects σ): REJECT_P with ν ≥ 1, else 0
+
+
+def axis_characteristic(rungs, true_resolution_g: float, k: float = K_SIGMA, fraction: float = FRACTION,
+                        reject_p: float = REJECT_P) -> AxisCharacteristic:
+    """The characteristic of one axis of rungs [(expected_g, σ_g of one repeat, repeats)] at a true r,
+    with the reports' test of σ (assumption 5): the branch where σ stands, weight 1 − reject_p, and the
+    rejected one, σ·ρ over χ²_ν's tail (engine/model/statistics/scatter_test.py) with the t-widened k."""
+    nu = sigma_test_dof(n for _, _, n in rungs) if reject_p > 0 else 0
+    branches = [(1.0 - reject_p if nu else 1.0, 1.0, k)]
+    if nu:
+        k_t = student_k(k, nu)
+        branches += [(w, rho, k_t) for w, rho in rejection_nodes(nu, reject_p)]
+    p_in = p_tight = 0.0
+    groups = [{"resolved": 0.0, "failed": 0.0, "other": 0.0} for _ in rungs]
+    for w, rho, kb in branches:
+        probs = [(abs(e), group_probabilities(measurement_probabilities(e, s * rho, true_resolution_g, kb, fraction), n))
+                 for e, s, n in rungs]
+        a, b = bracket_probability(probs, true_resolution_g)
+        p_in += w * a
+        p_tight += w * b
+        for acc, (_, g) in zip(groups, probs):
+            for key in acc:
+                acc[key] += w * g[key]
+    return AxisCharacteristic(p_in, p_tight, tuple(groups), reject_p if nu else 0.0)
