@@ -52,15 +52,10 @@ def test_observed_verdicts_hold_to_the_prediction(tmp_path):
     _hold_within_binomial_error(verify(plan, str(out), 16))
 
 
-# Over 300 seeds the before-after plan bracketed x in 298 runs against a predicted 0.99998: the plan's
-# characteristic is too confident there. The likely cause, not yet shown, is that it leaves out the
-# reports' in-run test of σ (a 1 % false rejection per axis widens a bracket). Known and open; the
-# before-after-back plan holds.
-KNOWN_GAP = pytest.mark.xfail(reason="the before-after plan's characteristic is too confident (298/300)", strict=False)
-
-
+# Over 300 seeds the reports' test of σ rejects about 1 % of the axes whose rungs repeat; the
+# characteristic counts it (engine/model/plan/oc.py, assumption 5).
 @pytest.mark.slow
-@pytest.mark.parametrize("design", ["before-after-back", pytest.param("before-after", marks=KNOWN_GAP)])
+@pytest.mark.parametrize("design", ["before-after-back", "before-after"])
 def test_observed_verdicts_hold_to_the_prediction_over_many_seeds(tmp_path, design):
     plan, out = _written(tmp_path, design=design)
     _hold_within_binomial_error(verify(plan, str(out), 300))
