@@ -208,9 +208,11 @@ def _square(v: float) -> float:
     return v ** 2
 
 
-def sigma_grid(model: NoiseModel, design: str, taus, dead: float, back_dead: float = 0.0) -> np.ndarray:
+def sigma_grid(model: NoiseModel, design: str, taus, dead: float, back_dead: float = 0.0,
+               after_fraction: float = 1.0) -> np.ndarray:
     """σ of a design's estimate (before-after, or before-after-back with D₂ = `back_dead`) at every
-    window length of `taus` (s) at once: terms() over the design's windows with arrays of lengths in
+    window length of `taus` (s) at once; `after_fraction`: a before-after estimate whose after window is
+    that fraction of τ long (a look of the sequential test, engine/model/statistics/sequential.py): terms() over the design's windows with arrays of lengths in
     them, the same operations in the same order (_box_mean_pairs itself; math's own functions, element
     by element, for the logarithms and powers), so the same numbers. The checker's dwell search asks
     for its whole grid of lengths per noise model and dead time, and 121 calls of sigma() were most
@@ -218,8 +220,10 @@ def sigma_grid(model: NoiseModel, design: str, taus, dead: float, back_dead: flo
     tau = np.asarray(taus, dtype=float).ravel()
     if model.empty:
         return np.zeros_like(tau)
+    if after_fraction != 1.0 and design != "before-after":
+        raise ValueError("an after window shorter than the dwell is the sequential test's, before-after only")
     if design == "before-after":
-        wins = before_after(tau, dead)
+        wins = (Win(0.0, tau, -1.0), Win(tau + dead, after_fraction * tau, 1.0))
     elif design == "before-after-back":  # before_after_back's windows and weights, over the arrays
         c1, c2, c3 = 0.0 + 0.5 * tau, (tau + dead) + 0.5 * tau, (2 * tau + dead + back_dead) + 0.5 * tau
         w2 = (c2 - c1) / (c3 - c1)  # back_weights: the span is positive for τ > 0
@@ -249,8 +253,8 @@ def sigma_grid(model: NoiseModel, design: str, taus, dead: float, back_dead: flo
         parts.append(-0.5 * 2.0 * model.gm_sigma ** 2 * _box_mean_pairs(wins, gm))
     if model.quantisation:  # distinct window ends (rounded, as _endpoint_sum): one length at a time
         parts.append(model.quantisation ** 2 * np.array([_endpoint_sum(
-            before_after(t, dead) if design == "before-after" else before_after_back(t, dead, back_dead))
-            for t in tau.tolist()]))
+            (Win(0.0, t, -1.0), Win(t + dead, after_fraction * t, 1.0)) if design == "before-after"
+            else before_after_back(t, dead, back_dead)) for t in tau.tolist()]))
     var = np.zeros_like(tau)
     for p in parts:  # terms() clips each at zero, variance() sums them in this order
         var = var + np.maximum(p, 0.0)
