@@ -61,3 +61,34 @@ def test_an_unreachable_confidence_says_so():
 def test_a_rung_below_the_noise_at_every_dwell_says_which_and_why():
     with pytest.raises(plan_dwell.Unreachable, match=r"the 0\.2 µg rung cannot be judged at any dwell: .* least σ"):
         plan_dwell.choose([_q(0.2 * UG), _q(12.5 * UG)], "before-after", 10 * UG, 0.95, dwells=(2, 60, 600))
+
+
+def _pareto_expected(options):
+    return [c for c in options if not any(o.expected_time_s <= c.expected_time_s and o.p_right > c.p_right
+                                          or o.expected_time_s < c.expected_time_s and o.p_right >= c.p_right
+                                          for o in options)]
+
+
+def test_a_sequential_test_is_chosen_where_its_expected_time_is_less():
+    """With sequential options (before-after) the choice is the least expected station time that reaches the
+    confidence over fixed and sequential options alike (brute force), and no more than the fixed-only one."""
+    questions = [_q(8 * UG), _q(12.5 * UG), _q(19.5 * UG)]
+    dwells = tuple(range(2, 301, 3))
+    chosen = plan_dwell.choose(questions, "before-after", 10 * UG, 0.95, dwells=dwells, sequential=True)
+    fixed = plan_dwell.choose(questions, "before-after", 10 * UG, 0.95, dwells=dwells)
+    assert _p_all(chosen) >= 0.95
+    assert any(c.stop_when_decided == plan_dwell.SEQ_CONFIDENCE for c in chosen)
+    assert sum(c.expected_time_s for c in chosen) < sum(c.expected_time_s for c in fixed)
+    for c in chosen:
+        if c.stop_when_decided is not None:
+            assert c.expected_time_s < c.time_s and c.fixed_time_s > c.expected_time_s
+    opts = [_pareto_expected(plan_dwell.options(q, "before-after", 10 * UG, dwells=dwells, sequential=True))
+            for q in questions]
+    best = min(sum(c.expected_time_s for c in combo) for combo in itertools.product(*opts) if _p_all(combo) >= 0.95)
+    assert sum(c.expected_time_s for c in chosen) <= best * 1.005
+
+
+def test_before_after_back_has_no_sequential_option():
+    """E128: its back window follows the after window, which cannot end early."""
+    opts = plan_dwell.options(_q(12.5 * UG), "before-after-back", 10 * UG, dwells=(60, 120), sequential=True)
+    assert opts and all(c.stop_when_decided is None for c in opts)

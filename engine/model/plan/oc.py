@@ -131,23 +131,35 @@ class AxisCharacteristic:
 
 
 def axis_characteristic(rungs, true_resolution_g: float, k: float = K_SIGMA, fraction: float = FRACTION,
-                        reject_p: float = REJECT_P) -> AxisCharacteristic:
-    """The characteristic of one axis of rungs [(expected_g, σ_g of one repeat, repeats)] at a true r,
-    with the reports' test of σ (assumption 5): the branch where σ stands, weight 1 − reject_p, and the
-    rejected one, σ·ρ over χ²_ν's tail (engine/model/statistics/scatter_test.py) with the t-widened k."""
-    nu = sigma_test_dof(n for _, _, n in rungs) if reject_p > 0 else 0
-    branches = [(1.0 - reject_p if nu else 1.0, 1.0, k)]
+                        reject_p: float = REJECT_P, nodes: int | None = None) -> AxisCharacteristic:
+    """The characteristic of one axis of rungs at a true r, with the reports' test of σ (assumption 5):
+    the branch where σ stands, weight 1 − reject_p, and the rejected one, σ·ρ over χ²_ν's tail
+    (engine/model/statistics/scatter_test.py, `nodes` points) with the t-widened k.
+
+    A rung is (expected_g, σ_g of one repeat, repeats), judged by `measurement_probabilities`, or
+    (expected_g, σ_g, repeats, verdicts) with verdicts(true_g, [(ρ, ν or None)]) giving one repeat's
+    verdict probabilities per branch (a sequential measure: engine/model/plan/sequential_oc.py `rung_verdicts`)."""
+    nu = sigma_test_dof(r[2] for r in rungs) if reject_p > 0 else 0
+    branches = [(1.0 - reject_p if nu else 1.0, 1.0, None)]
     if nu:
-        k_t = student_k(k, nu)
-        branches += [(w, rho, k_t) for w, rho in rejection_nodes(nu, reject_p)]
+        tail = rejection_nodes(nu, reject_p) if nodes is None else rejection_nodes(nu, reject_p, nodes)
+        branches += [(w, rho, nu) for w, rho in tail]
+    per_rung = []
+    for r in rungs:
+        e, s, n = r[0], r[1], r[2]
+        if len(r) > 3 and r[3] is not None:
+            ps = r[3](true_resolution_g, [(rho, dof) for _, rho, dof in branches])
+        else:
+            ps = [measurement_probabilities(e, s * rho, true_resolution_g, student_k(k, dof), fraction)
+                  for _, rho, dof in branches]
+        per_rung.append([group_probabilities(p, n) for p in ps])
     p_in = p_tight = 0.0
     groups = [{"resolved": 0.0, "failed": 0.0, "other": 0.0} for _ in rungs]
-    for w, rho, kb in branches:
-        probs = [(abs(e), group_probabilities(measurement_probabilities(e, s * rho, true_resolution_g, kb, fraction), n))
-                 for e, s, n in rungs]
-        a, b = bracket_probability(probs, true_resolution_g)
+    for b, (w, _, _) in enumerate(branches):
+        probs = [(abs(r[0]), per_rung[i][b]) for i, r in enumerate(rungs)]
+        a, t = bracket_probability(probs, true_resolution_g)
         p_in += w * a
-        p_tight += w * b
+        p_tight += w * t
         for acc, (_, g) in zip(groups, probs):
             for key in acc:
                 acc[key] += w * g[key]

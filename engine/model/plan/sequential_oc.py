@@ -34,6 +34,7 @@ import numpy as np
 
 from tiltlab.engine.model.criteria import FRACTION, decidable
 from tiltlab.engine.model.plan.oc import true_change
+from tiltlab.engine.model.statistics.student import student_k
 
 NODES = 20  # Gauss–Legendre points per look of the continuation box
 
@@ -182,7 +183,10 @@ def _axis_tables(ax: SequentialAxis, r_g: float, z: float, branches, fraction: f
         per = []
         for j in range(K):
             regs = _regions(e, rho * s[j], k_judge, fraction)
-            per.append({u: {v: decided_at(u, j, lo, hi) for v, (lo, hi) in regs.items()} for u in _patterns(j)})
+            if "below-noise" in regs:  # the whole line: the stopping table itself
+                per.append({u: {"below-noise": stop[j][u]} for u in _patterns(j)})
+            else:
+                per.append({u: {v: decided_at(u, j, lo, hi) for v, (lo, hi) in regs.items()} for u in _patterns(j)})
         judged.append(per)
     return stop, judged
 
@@ -216,23 +220,28 @@ def measure_branches(axes: dict, true_resolution_g: float, z: float, branches, f
     def valid(js: int, combo) -> bool:
         return all(any(i in u[0] for u in combo) for i in range(js))
 
-    p_stop = []
+    # per axis, look and split of its earlier looks: the probability that the other axes let the measure
+    # stop there (their splits such that every earlier look left some axis undecided, all decided at j)
+    weight = {a: [dict.fromkeys(_patterns(j), 0.0) for j in range(K)] for a in names}
+    p_stop = [0.0] * K
     for j in range(K):
-        p_stop.append(sum(math.prod(tables[a][0][j][u] for a, u in zip(names, combo))
-                          for combo in itertools.product(list(_patterns(j)), repeat=len(names)) if valid(j, combo)))
+        for combo in itertools.product(list(_patterns(j)), repeat=len(names)):
+            if not valid(j, combo):
+                continue
+            stops = [tables[a][0][j][u] for a, u in zip(names, combo)]
+            p_stop[j] += math.prod(stops)
+            for ia, a in enumerate(names):
+                weight[a][j][combo[ia]] += math.prod(p for ib, p in enumerate(stops) if ib != ia)
     out = []
     for n in range(len(branches)):
         verdicts = {}
-        for ia, a in enumerate(names):
+        for a in names:
             probs = {"resolved": 0.0, "unresolved": 0.0, "inconclusive": 0.0, "below-noise": 0.0}
             judged = tables[a][1][n]
             for j in range(K):
-                for combo in itertools.product(list(_patterns(j)), repeat=len(names)):
-                    if not valid(j, combo):
-                        continue
-                    rest = math.prod(tables[b][0][j][u] for ib, (b, u) in enumerate(zip(names, combo)) if ib != ia)
-                    for v, p in judged[j][combo[ia]].items():
-                        probs[v] += p * rest
+                for u, w in weight[a][j].items():
+                    for v, p in judged[j][u].items():
+                        probs[v] += p * w
             verdicts[a] = {v: min(1.0, max(0.0, p)) for v, p in probs.items()}
         out.append(SequentialOC(verdicts, tuple(p_stop)))
     return out
@@ -244,3 +253,15 @@ def measure_characteristic(axes: dict, true_resolution_g: float, z: float, rho: 
     for a triad of resolution r. `rho`, `k_judge`: the reports' judgement after a rejection of σ (σ·ρ,
     the t-widened k; the stopping rule is the runtime's, at the model's σ and z)."""
     return measure_branches(axes, true_resolution_g, z, [(rho, z if k_judge is None else k_judge)], fraction, m)[0]
+
+
+def rung_verdicts(axes: dict, z: float, fraction: float = FRACTION) -> dict:
+    """axis -> the `verdicts` of one sequential measure's rung for oc.axis_characteristic: one repeat's
+    verdict probabilities on the axis per branch (ρ, ν or None), the reports' k being z, or its
+    Student-t widening for ν after a rejection of σ. The axes share one integration per (r, branches)."""
+    @functools.lru_cache(maxsize=64)
+    def every(true_g: float, branches: tuple) -> dict:
+        ocs = measure_branches(axes, true_g, z, [(rho, student_k(z, dof)) for rho, dof in branches], fraction)
+        return {a: [oc.verdicts[a] for oc in ocs] for a in axes}
+
+    return {a: (lambda true_g, branches, a=a: every(true_g, tuple(branches))[a]) for a in axes}
