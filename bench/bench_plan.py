@@ -1,9 +1,10 @@
 """`tiltlab plan` on the paper station at 10 µg (issue 30, item 5): the plan's station time against the
-shipped procedures/triaxial-resolution.yaml's (3122 s, tiltlab check's estimate), the bracket its ladder
-gives around 10 µg against (8, 12.5] µg, the predicted p_bracket (the reports' bracket contains the
-truth) and p_tight (it is that narrowest bracket) per axis, the observed frequencies of both over a
-dozen seeds of the station's simulation (must lie within 0.15 of the predictions), and the steps of
-0.8 r or less called resolved (must be 0). Also the wall time of the planning and of the runs.
+shipped procedures/triaxial-resolution.yaml's (3122 s, tiltlab check's estimate) and its expected one
+(a sequential test's window at its mean length), the bracket its ladder gives around 10 µg against
+(8, 12.5] µg, the predicted p_bracket (the reports' bracket contains the truth) and p_tight (it is that
+narrowest bracket) per axis, the observed frequencies of both over a dozen seeds of the station's
+simulation (must lie within 0.15 of the predictions), and the steps of 0.8 r or less called resolved
+(must be 0). Also the wall time of the planning and of the runs.
 
     python bench/bench_plan.py [--seeds 12] [--resolution 10ug] [--design auto]
 """
@@ -45,7 +46,8 @@ def main() -> int:
         checked = check_file(str(out))
         print(f"tiltlab plan --station procedures/stations/paper.yaml --resolution {args.resolution}: "
               f"planned in {t_plan:.1f} s wall, {plan.design}")
-        print(f"  station time {checked.duration_s:.0f} s (shipped triaxial-resolution.yaml: {shipped:.0f} s; must be <=)"
+        print(f"  station time {checked.duration_s:.0f} s at most (shipped triaxial-resolution.yaml: {shipped:.0f} s; must be <=),"
+              f" {checked.expected_duration_s:.0f} s expected (the sequential tests' windows at their mean)"
               f"; tiltlab check: {len(checked.errors)} errors, {len(checked.warnings)} warnings")
         ok &= checked.ok and checked.duration_s <= shipped
         t0 = time.perf_counter()

@@ -58,7 +58,7 @@ def _quantity(text: str, dim, what: str, example: str):
               help="Per axis: the probability that every rung gives the verdict the asked resolution implies.")
 @click.option("--budget", "budget_text", default=None, help="The longest station time allowed, e.g. 1h (default: none).")
 @click.option("--design", type=click.Choice(["auto", "before-after", "before-after-back"]), default="auto",
-              show_default=True, help="The measurements' design; auto takes the one of less station time.")
+              show_default=True, help="The measurements' design; auto takes the one of less expected station time.")
 @click.option("-o", "--output", "out_path", required=True, type=click.Path(dir_okay=False), help="The procedure file to write.")
 @click.option("--format", "fmt", type=click.Choice(["text", "json"]), default="text", show_default=True)
 @click.option("--verify", "verify_runs", type=click.IntRange(0, 10000), default=0,
@@ -120,12 +120,14 @@ def command(station_path, resolution_text, axes_text, confidence, budget_text, d
         print(jsonout.dumps(out, indent=2, ensure_ascii=False))
         return
     n = sum(r.repeats for g in plan.groups for r in g.rungs)
-    print(f"wrote {out_path}: {n} measurements, {plan.design}, station time {plan.station_time_s:.0f} s "
-          f"(tiltlab check's estimate)")
+    print(f"wrote {out_path}: {n} measurements, {plan.design}, station time {plan.station_time_s:.0f} s at most, "
+          f"{plan.expected_station_time_s:.0f} s expected (tiltlab check's estimates)")
     for a in plan.request.axes:
         gp, rungs = plan.axis_rungs(a)
+        seq = (f", stop_when_decided {', '.join('-' if r.stop_when_decided is None else f'{r.stop_when_decided:g}' for r in rungs)}"
+               if any(r.stop_when_decided is not None for r in rungs) else "")
         print(f"  {a}: rungs {', '.join(f'{abs(r.increments_g[a]) * 1e6:.4g}' for r in rungs)} µg, dwells "
-              f"{', '.join(f'{r.dwell_s}' for r in rungs)} s, repeats {', '.join(str(r.repeats) for r in rungs)}; "
+              f"{', '.join(f'{r.dwell_s}' for r in rungs)} s, repeats {', '.join(str(r.repeats) for r in rungs)}{seq}; "
               f"p_bracket {plan.p_bracket(a):.4f}, p_tight {plan.p_tight(a):.4f}")
     for w in plan.warnings:
         print(f"  check: {w.render(None)}")

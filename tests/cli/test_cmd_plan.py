@@ -40,13 +40,15 @@ def test_the_written_plan_passes_check_without_a_warning(planned):
 
 def test_the_json_has_the_issues_keys_and_the_checks_station_time(planned):
     out, j = planned
-    assert set(j) == {"procedure", "station_time_s", "axes"}
+    assert set(j) == {"procedure", "station_time_s", "expected_station_time_s", "axes"}
     assert j["procedure"] == str(out)
     assert list(j["axes"]) == ["x", "y", "z"]
     check = json.loads(tiltlab("check", str(out), "--format", "json").stdout)
     assert math.isclose(j["station_time_s"], check["duration_s"])
+    assert math.isclose(j["expected_station_time_s"], check["expected_duration_s"])
     for axis, a in j["axes"].items():
-        assert set(a) == {"p_bracket", "rungs_g", "poses_deg", "dwell_s", "repeats", "oc"}
+        assert set(a) == {"p_bracket", "rungs_g", "poses_deg", "dwell_s", "repeats", "stop_when_decided", "oc"}
+        assert len(a["stop_when_decided"]) == 4
         assert a["rungs_g"] == sorted(a["rungs_g"]) and len(a["rungs_g"]) == 4
         assert len(a["poses_deg"]) == len(a["dwell_s"]) == len(a["repeats"]) == 4
         for p in a["oc"]:

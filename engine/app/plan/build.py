@@ -18,7 +18,9 @@ from tiltlab.engine.model.plan import dwell as plan_dwell
 from tiltlab.engine.model.plan import ladder as plan_ladder
 from tiltlab.engine.model.criteria import FRACTION, K_SIGMA
 from tiltlab.engine.model.plan.oc import axis_characteristic
+from tiltlab.engine.model.plan.sequential_oc import SequentialAxis, rung_verdicts
 from tiltlab.engine.model.station import load_station
+from tiltlab.engine.model.statistics.sequential import z_bound
 
 DESIGNS = ("before-after", "before-after-back")
 TRIAL_DWELL_S = 60  # the dwell of the trial plans the checker times (the overheads do not depend on it)
@@ -50,12 +52,35 @@ class RungPlan:
     repeats: int
     sigma_g: dict  # measured axis -> σ of one repeat's estimate
     p_right: float
+    stop_when_decided: float | None = None  # the sequential test's P, or None: fixed windows
+    looks_sigma_g: dict | None = None  # measured axis -> σ at each look (sequential only)
+    time_s: float = 0.0  # the rung's longest station time (s), as the plan predicts it
+    expected_time_s: float = 0.0  # and its mean: below time_s for a sequential rung
+    fixed_time_s: float | None = None  # sequential: the least time of fixed windows as likely right
+
+    def oc_rung(self, axis: str, verdicts=None) -> tuple:
+        """The rung as oc.axis_characteristic takes it; `verdicts`: its sequential rung_verdicts on axis."""
+        return (self.increments_g[axis], self.sigma_g[axis], self.repeats, verdicts)
 
 
 @dataclass
 class GroupPlan:
     group: plan_ladder.AxisGroup
     rungs: list
+    _verdicts: dict = field(default_factory=dict, repr=False)  # rung index -> sequential rung_verdicts
+
+    def oc_rungs(self, axis: str) -> list:
+        """The axis' rungs for oc.axis_characteristic, a sequential one with its integrated verdicts."""
+        out = []
+        for i, r in enumerate(self.rungs):
+            fn = None
+            if r.stop_when_decided is not None:
+                if i not in self._verdicts:
+                    axes = {a: SequentialAxis(r.increments_g[a], r.looks_sigma_g[a]) for a in self.group.axes}
+                    self._verdicts[i] = rung_verdicts(axes, z_bound(r.stop_when_decided))
+                fn = self._verdicts[i][axis]
+            out.append(r.oc_rung(axis, fn))
+        return out
 
 
 @dataclass
@@ -73,8 +98,10 @@ class Plan:
     design: str
     groups: list  # GroupPlan
     text: str
-    station_time_s: float
-    times_s: dict  # design -> station time, of those tried
+    station_time_s: float  # the checker's longest: every window its whole dwell
+    times_s: dict  # design -> expected station time, of those tried (the optimisation's prediction)
+    expected_station_time_s: float = 0.0  # the checker's expected: sequential windows at their mean
+    longest_times_s: dict = field(default_factory=dict)  # design -> the longest, as predicted
     oc: dict = field(default_factory=dict)  # axis -> [OCPoint]
     warnings: list = field(default_factory=list)
 
@@ -135,11 +162,17 @@ def _plan_text(req: Request, station, design: str, groups: list, header: list) -
             side = "fail (below)" if r.target_g < req.resolution_g else "be resolved (at or above)"
             note = (f"σ {', '.join(f'{a} {_ug(s)}' for a, s in r.sigma_g.items())} per repeat; at a true "
                     f"{_ug(req.resolution_g)} this rung must {side}: P {r.p_right:.4f}")
+            stop_note = ""
+            if r.stop_when_decided is not None:
+                fixed = ("no fixed windows are" if not math.isfinite(r.fixed_time_s or math.inf)
+                         else f"fixed windows need {r.fixed_time_s:.0f} s to be")
+                stop_note = (f"the after window ends at the first of 4 looks that decides (z {z_bound(r.stop_when_decided):.2f}): "
+                             f"{r.expected_time_s:.0f} s expected, {r.time_s:.0f} s at most, here; {fixed} as likely right")
             measures.append(MeasureText(
                 pose={f: r.pose_rad[f] for f in ("outer", "middle", "inner")},
                 pose_note=f"{', '.join(g.axes)} {r.target_g * 1e6:.4g} ug (µg: {incs})", moved=moved, axes=g.axes,
                 repeats=r.repeats, dwell_s=r.dwell_s, design=design, label=_label(g.axes, r.target_g),
-                dwell_note=note, step=step_text))
+                dwell_note=note, step=step_text, stop_when_decided=r.stop_when_decided, stop_note=stop_note))
         gtexts.append((notes, measures))
     name = f"plan-{req.resolution_g * 1e6:.4g}ug-{''.join(a for g in groups for a in g.group.axes)}".replace(".", "_")
     title = (f"Is the resolution better than {req.resolution_g * 1e6:.4g} ug, and what is it: "
@@ -193,10 +226,11 @@ def _timing(req: Request, station, groups, design: str):
     return overhead, dead, back, fixed
 
 
-def _choose(req: Request, station, groups, design: str) -> tuple[list, float]:
-    """The GroupPlans of a design with their dwells and repeats, and the predicted station time."""
+def _choose(req: Request, station, groups, design: str) -> tuple[list, float, float]:
+    """The GroupPlans of a design with their dwells, repeats and (before-after) sequential tests, and the
+    predicted station times: expected (a sequential window at its mean length) and longest."""
     overhead, dead, back, fixed = _timing(req, station, groups, design)
-    out, j, total = [], 0, fixed
+    out, j, total, longest = [], 0, fixed, fixed
     for g in groups:
         questions = []
         for r in g.rungs:
@@ -205,13 +239,16 @@ def _choose(req: Request, station, groups, design: str) -> tuple[list, float]:
                 dead[j], back[j], overhead[j]))
             j += 1
         try:
-            chosen = plan_dwell.choose(questions, design, req.resolution_g, req.confidence)
+            chosen = plan_dwell.choose(questions, design, req.resolution_g, req.confidence,
+                                       sequential=design == "before-after")
         except plan_dwell.Unreachable as e:
             raise PlanFailed(f"{design}, axes {', '.join(g.axes)}: {e}") from None
-        total += sum(c.time_s for c in chosen)
+        total += sum(c.expected_time_s for c in chosen)
+        longest += sum(c.time_s for c in chosen)
         out.append(GroupPlan(g, [RungPlan(r.target_g, g.pose(r), r.increments_g, c.dwell_s, c.repeats, c.sigma_g,
-                                          c.p_right) for r, c in zip(g.rungs, chosen)]))
-    return out, total
+                                          c.p_right, c.stop_when_decided, c.looks_sigma_g, c.time_s,
+                                          c.expected_time_s, c.fixed_time_s) for r, c in zip(g.rungs, chosen)]))
+    return out, total, longest
 
 
 # ------------------------------------------------------------------ the characteristic
@@ -219,9 +256,10 @@ def _choose(req: Request, station, groups, design: str) -> tuple[list, float]:
 
 def characteristic(groups: list, axis: str, truths, k: float = K_SIGMA, fraction: float = FRACTION) -> list[OCPoint]:
     """Per true resolution: P(bracket contains it), P(the bracket is the narrowest), P(resolved) per rung,
-    the reports' test of σ counted (engine/model/plan/oc.py `axis_characteristic`)."""
+    the reports' test of σ counted and a sequential rung's verdicts integrated (engine/model/plan/oc.py
+    `axis_characteristic`, engine/model/plan/sequential_oc.py)."""
     gp = next(g for g in groups if axis in g.group.axes)
-    rungs = [(r.increments_g[axis], r.sigma_g[axis], r.repeats) for r in gp.rungs]
+    rungs = gp.oc_rungs(axis)
     out = []
     for r_true in truths:
         a = axis_characteristic(rungs, r_true, k, fraction)
@@ -274,18 +312,24 @@ def _header(req: Request, station, design: str, times: dict, time_s: float, plan
          ]
     if len(times) > 1:
         other = ", ".join(f"{d} {t:.0f} s" for d, t in times.items() if d != design)
-        h.append(f"The design: {design}, the shorter of the two at the asked confidence ({design} {times[design]:.0f} s, {other}).")
+        h.append(f"The design: {design}, the shorter of the two at the asked confidence (expected station time: "
+                 f"{design} {times[design]:.0f} s, {other}).")
     else:
         h.append(f"The design: {design}, as asked.")
     for a in req.axes:
         h.append(f"Noise model of {a} (the station's imu.noise, all its terms): {station.noise_models[a].describe()}.")
     h.append(f"The dwells and repeats: the least station time at which every rung gives the verdict a triad of exactly")
     h.append(f"{_ug(req.resolution_g)} implies with probability at least {req.confidence:g} per axis; then the bracket is the narrowest one.")
-    h.append(f"Station time: {time_s:.0f} s (tiltlab check's estimate)"
+    if any(r.stop_when_decided is not None for g in plan.groups for r in g.rungs):
+        h.append("A measure with stop_when_decided (a sequential test of its after window) is used where its expected")
+        h.append("station time is below that of fixed windows right as often; its comment gives both.")
+    h.append(f"Station time: {time_s:.0f} s at most, {plan.expected_station_time_s:.0f} s expected (tiltlab check's estimates)"
              + (f", within the budget of {req.budget_s:.0f} s." if req.budget_s is not None else "."))
     h.append("")
     h.append(f"The operating characteristic: resolved if d - {K_SIGMA:g}σ >= {FRACTION:g}|e|, unresolved if d + {K_SIGMA:g}σ < "
              f"{FRACTION:g}|e| (each repeat);")
+    if any(r.stop_when_decided is not None for g in plan.groups for r in g.rungs):
+        h.append("(a measure with stop_when_decided: z in place of 3, at the look its after window ended);")
     h.append("a rung is resolved when every repeat is, failed when any is unresolved; p_bracket: the reports' bracket")
     h.append("contains the true r; p_tight: it is the ladder's narrowest one around r.")
     for a in req.axes:
@@ -316,7 +360,8 @@ def make_plan(req: Request) -> Plan:
     # the predicted times pick the design; the checker's estimate of the written file is the one reported
     design = min(tried, key=lambda d: tried[d][1])
     groups = tried[design][0]
-    plan = Plan(req, station, design, groups, "", 0.0, {d: t for d, (_, t) in tried.items()})
+    plan = Plan(req, station, design, groups, "", 0.0, {d: t for d, (_, t, _) in tried.items()},
+                longest_times_s={d: t for d, (_, _, t) in tried.items()})
     axes = [a for a in ("x", "y", "z") if a in req.axes]
     plan.request = Request(req.station_path, req.resolution_g, tuple(axes), req.confidence, req.budget_s,
                            req.design, req.out_path, req.command)
@@ -326,6 +371,7 @@ def make_plan(req: Request) -> Plan:
     if not res.ok:
         raise DiagnosticError(res.errors)
     plan.station_time_s = res.duration_s
+    plan.expected_station_time_s = res.expected_duration_s
     plan.text = _plan_text(plan.request, station, design, groups,
                            _header(plan.request, station, design, plan.times_s, res.duration_s, plan))
     final = _check_text(plan.request, station, plan.text)
@@ -339,8 +385,9 @@ def make_plan(req: Request) -> Plan:
 
 
 def plan_json(plan: Plan) -> dict:
-    """The issue's keys: procedure, station_time_s, axes.<axis>: p_bracket, rungs_g, poses_deg, dwell_s,
-    repeats (one per rung, smallest first) and oc [{true_g, p_bracket, p_resolved}]."""
+    """The issue's keys: procedure, station_time_s (the longest), expected_station_time_s, axes.<axis>:
+    p_bracket, rungs_g, poses_deg, dwell_s, repeats, stop_when_decided (one per rung, smallest first; null:
+    fixed windows) and oc [{true_g, p_bracket, p_resolved}]."""
     axes = {}
     for a in plan.request.axes:
         gp, rungs = plan.axis_rungs(a)
@@ -350,6 +397,8 @@ def plan_json(plan: Plan) -> dict:
             "poses_deg": [{f: math.degrees(v) for f, v in r.pose_rad.items()} for r in rungs],
             "dwell_s": [r.dwell_s for r in rungs],
             "repeats": [r.repeats for r in rungs],
+            "stop_when_decided": [r.stop_when_decided for r in rungs],
             "oc": [{"true_g": p.true_g, "p_bracket": p.p_bracket, "p_resolved": list(p.p_resolved)} for p in plan.oc[a]],
         }
-    return {"procedure": plan.request.out_path, "station_time_s": plan.station_time_s, "axes": axes}
+    return {"procedure": plan.request.out_path, "station_time_s": plan.station_time_s,
+            "expected_station_time_s": plan.expected_station_time_s, "axes": axes}

@@ -23,6 +23,8 @@ class MeasureText:
     notes: list = field(default_factory=list)  # comment lines above the measure
     dwell_note: str = ""
     step: str = "$step"  # the step's text: the parameter, or a group's own when it needs another
+    stop_when_decided: float | None = None  # the sequential test's P
+    stop_note: str = ""
 
 
 @dataclass
@@ -69,6 +71,8 @@ def render(p: PlanText) -> str:
             out.append(f"    axes: [{', '.join(m.axes)}]")
             out.append(f"    repeat: {m.repeats}")
             out.append(f"    dwell: {m.dwell_s} s" + (f"    # {m.dwell_note}" if m.dwell_note else ""))
+            if m.stop_when_decided is not None:
+                out.append(f"    stop_when_decided: {m.stop_when_decided:g}" + (f"    # {m.stop_note}" if m.stop_note else ""))
             out.append("    approach: true")
             out.append(f"    design: {m.design}")
             if m.design == "before-after" and m.repeats > 1:

@@ -48,7 +48,7 @@ class Verification:
 
 def _predicted(plan: Plan, axis: str, true_g: float):
     gp, rungs = plan.axis_rungs(axis)
-    oc = axis_characteristic([(r.increments_g[axis], r.sigma_g[axis], r.repeats) for r in rungs], true_g)
+    oc = axis_characteristic(gp.oc_rungs(axis), true_g)
     return [RungCount(abs(r.increments_g[axis]), g["resolved"], g["failed"]) for r, g in zip(rungs, oc.groups)]
 
 
