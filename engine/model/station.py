@@ -10,6 +10,7 @@ through `Settings`.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import field, replace
 from pathlib import Path
 
@@ -266,6 +267,11 @@ class Station:
     table_errors: TableErrors | None = None
     latitude: float | None = None  # rad, north positive: the earth's rate seen on the table (docs/gyro.md)
     gyro: GyroNoise | None = None  # the unit's gyro triad (`imu.gyro`); None: an accelerometer-only unit
+    # `imus:` (several units on the table): each unit's view, the station with that unit as its `imu:`
+    # and its serial as `unit` (the checker, the analysis and the reports run on a view unchanged). The
+    # station's own imu fields are its first unit's. Empty on a station with one `imu:`.
+    units: tuple = field(default=(), repr=False, compare=False)
+    unit_name: str | None = None  # the unit's key under `imus:` in a view; None otherwise
 
     @property
     def geometry(self) -> Geometry:
@@ -282,6 +288,17 @@ class Station:
     def ideal_geometry(self) -> Geometry:
         """The chain without the declared errors (a simulator composes its own truth into it)."""
         return replace(self.geometry, errors=None)
+
+    @property
+    def multi_unit(self) -> bool:
+        return bool(self.units)
+
+    def view(self, unit_name: str) -> "Station":
+        """The view of one unit of an `imus:` station (KeyError for a name it does not have)."""
+        for v in self.units:
+            if v.unit_name == unit_name:
+                return v
+        raise KeyError(unit_name)
 
     def gimbal(self, name: str) -> Gimbal:
         return self.gimbals[FRAMES.index(name)]
@@ -367,7 +384,78 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
     gimbals = _gimbals(table.section("frames"))
     settle_time = table.ranged("settle", u.TIME, "2 s")
 
-    imu = top.section("imu")
+    if top.has("imu") and top.has("imus"):
+        raise DiagnosticError(Diagnostic.at(doc.key_loc("imus"), "error", "E213",
+                                            "station: `imu:` and `imus:` together; a station has one unit "
+                                            "(`imu:`) or several (`imus:`)",
+                                            "move the `imu:` section under `imus:` as one more unit", 4))
+    first_section = None
+    unit_sections: list[tuple[str, Settings]] = []
+    if top.has("imus"):
+        unit_sections = _unit_sections(top)
+        first_section = unit_sections[0][1]
+    imu = first_section if first_section is not None else top.section("imu")
+    # a unit of `imus:` reads its own files (the run folder's copies are those of a single `imu:`)
+    fields = _imu_fields(imu, file, {} if unit_sections else copies, latitude)
+    serial = fields.pop("unit_serial", None)
+    table_errors = None
+    if table.has("errors"):
+        declared = read_table_errors(table.section("errors"), tuple(AXIS_INDEX[g.axis] for g in gimbals),
+                                     fields["local_g"])
+        table_errors = declared if declared.declared else None
+    top.done(allowed_extra=())
+    station = Station(
+        name=name, file=file, title=title, gimbals=gimbals,
+        scan_period=scan_period, settle_time=settle_time, table_driver=table_driver,
+        table=table, imu=imu, safe_state=safe_state, safe_state_retry_s=safe_state_retry,
+        watchdog_overruns=watchdog, source=text,
+        max_duration=max_duration,
+        unit=unit, database=database, copies=copies,
+        table_errors=table_errors,
+        latitude=latitude, **fields,
+    )
+    if not unit_sections:
+        return station
+    views = [replace(station, unit=serial, unit_name=unit_sections[0][0])]
+    for unit_name, section in unit_sections[1:]:
+        unit_fields = _imu_fields(section, file, {}, latitude)
+        views.append(replace(station, imu=section, unit=unit_fields.pop("unit_serial"), unit_name=unit_name,
+                             **unit_fields))
+    return replace(station, units=tuple(views))
+
+
+UNIT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
+def _unit_sections(top: Settings) -> list[tuple[str, Settings]]:
+    """`imus: {NAME: {unit: SERIAL, ...an imu section}}`: each unit's name (a folder name: it names
+    the unit's samples in the run folder) and section, in the file's order; two units with one serial
+    are an error at the second."""
+    raw = top.raw("imus")
+    if not isinstance(raw, YMap) or not raw:
+        raise top.error("imus", "E204", "station.imus: expected a mapping of units, NAME: {unit: SERIAL, ...}")
+    out, serials = [], {}
+    for key in raw:
+        if not isinstance(key, str) or not UNIT_NAME.fullmatch(key):
+            raise DiagnosticError(Diagnostic.at(raw.key_loc(key), "error", "E205",
+                                                f"station.imus: {key!r} is not a unit name",
+                                                "letters, digits, '_', '-' and '.', starting with a letter or "
+                                                "a digit (it names the unit's folder in the run folder)"))
+        if not isinstance(raw[key], YMap):
+            raise DiagnosticError(Diagnostic.at(raw.value_loc(key), "error", "E204",
+                                                f"station.imus.{key}: expected an imu section with its `unit:`"))
+        s = Settings(raw[key], f"station.imus.{key}", top.file, raw.key_loc(key))
+        serial = s.string("unit", required=True)
+        if serial in serials:
+            raise s.error("unit", "E213", f"station.imus.{key}: unit {serial} is also unit {serials[serial]!r}",
+                          "each unit on the table has its own serial number")
+        serials[serial] = key
+        out.append((key, s))
+    return out
+
+
+def _imu_fields(imu: Settings, file: str, copies: dict, latitude: float | None) -> dict:
+    """The Station fields one imu section gives (`imu:`, or one unit of `imus:`)."""
     imu_driver = imu.string("driver", "sim", choices=IMU_DRIVERS)
     mounting = _mounting(imu, "mounting")
     output = imu.string("output", "specific-force", choices=OUTPUTS)
@@ -376,31 +464,20 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
         raise imu.error("local_g", "E206", f"local_g of {local_g:.4f} g is not a value of gravity on Earth")
     rate = imu.quantity("rate", u.FREQUENCY, "200 Hz")
     if not 0.1 <= rate <= 100_000:
-        raise imu.error("rate", "E206", "imu.rate must be between 0.1 Hz and 100 kHz")
+        raise imu.error("rate", "E206", f"{imu.where.removeprefix('station.')}.rate must be between 0.1 Hz and 100 kHz")
     noise = imu.section("noise")
     noise_model, noise_models = read_noise(noise, file, copies.get("noise_from"))
     ref = noise.raw("from")
     resolution = imu.ranged("resolution", u.ACCELERATION, "0 g", "imu.resolution") / u.STANDARD_GRAVITY
-    table_errors = None
-    if table.has("errors"):
-        declared = read_table_errors(table.section("errors"), tuple(AXIS_INDEX[g.axis] for g in gimbals), local_g)
-        table_errors = declared if declared.declared else None
     # the output's step as the lab declares it (not imu.noise.quantisation, the Allan Q term)
     lsb = imu.ranged("lsb", u.ACCELERATION, "0 g", "imu.lsb") / u.STANDARD_GRAVITY
     gyro = _gyro(imu, latitude)
-    top.done(allowed_extra=())
-    return Station(
-        name=name, file=file, title=title, gimbals=gimbals, mounting=mounting, output=output,
-        local_g=local_g, imu_rate=rate, noise=noise_model, noise_models=noise_models, imu_resolution=resolution, imu_lsb=lsb,
-        scan_period=scan_period, settle_time=settle_time, table_driver=table_driver, imu_driver=imu_driver,
-        table=table, imu=imu, safe_state=safe_state, safe_state_retry_s=safe_state_retry,
-        watchdog_overruns=watchdog, source=text,
-        max_duration=max_duration,
-        unit=unit, database=database,
-        noise_from=str(from_path(str(ref), file)) if ref is not None else None, copies=copies,
-        table_errors=table_errors,
-        latitude=latitude, gyro=gyro,
-    )
+    out = dict(imu_driver=imu_driver, mounting=mounting, output=output, local_g=local_g, imu_rate=rate,
+               noise=noise_model, noise_models=noise_models, imu_resolution=resolution, imu_lsb=lsb,
+               noise_from=str(from_path(str(ref), file)) if ref is not None else None, gyro=gyro)
+    if imu.where.startswith("station.imus."):  # read (and checked) by _unit_sections
+        out["unit_serial"] = imu.string("unit")
+    return out
 
 
 def _gyro(imu: Settings, latitude: float | None) -> GyroNoise | None:
