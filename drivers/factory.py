@@ -105,6 +105,11 @@ def validate_station(station: Station) -> None:
             g(lambda: load_station_calibration(station))
         if entry is not None and g(lambda: (entry.validator(station), True)[1], False):
             g(section.done)
+    for view in station.units[1:]:  # the first unit is the station's own `imu` section, checked above
+        entry = g(lambda: _entry(view, "imu"))
+        g(lambda: load_station_calibration(view))
+        if entry is not None and g(lambda: (entry.validator(view), True)[1], False):
+            g(view.imu.done)
     g.done()
 
 
@@ -114,6 +119,20 @@ def make_drivers(station: Station, clock, seed: int = 0) -> tuple[Turntable, Imu
     table = _entry(station, "table").factory(station, clock, seed)
     imu = _entry(station, "imu").factory(station, table, clock, seed)
     return table, apply_calibration(station, imu)
+
+
+def make_unit_imus(station: Station, table, clock, seed: int = 0) -> dict[str, Imu]:
+    """Every unit's IMU of an `imus:` station, by unit name, unconnected and unstarted: each built by
+    its own driver from its unit's view of the station (a simulated unit from its own seed stream,
+    drivers/sim/imu.py `unit_stream`)."""
+    out = {}
+    for k, view in enumerate(station.units):
+        validate_station(view)
+        factory = _entry(view, "imu").factory
+        imu = (factory(view, table, clock, seed, unit_stream=k) if view.imu_driver == "sim"
+               else factory(view, table, clock, seed))
+        out[view.unit_name] = apply_calibration(view, imu)
+    return out
 
 
 # -- the simulator ------------------------------------------------------------------------------
@@ -128,10 +147,10 @@ def _sim_table_validate(station: Station) -> None:
     TableSimParams.from_station(station)
 
 
-def _sim_imu(station: Station, table, clock, seed: int = 0):
+def _sim_imu(station: Station, table, clock, seed: int = 0, unit_stream: int | None = None):
     from tiltlab.drivers.sim.imu import SimImu  # start-up: check builds none
 
-    return SimImu(station, table, clock, seed)
+    return SimImu(station, table, clock, seed, unit_stream=unit_stream)
 
 
 def _sim_imu_validate(station: Station) -> None:

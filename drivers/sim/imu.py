@@ -39,6 +39,7 @@ computed.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -56,6 +57,9 @@ _CHUNK = 2.0  # s of samples computed ahead per chunk (a command recomputes from
 _MIN_CHUNK = 256  # samples: at low rates the per-chunk overhead, not the samples, would dominate
 _KEEP = 512  # delivered rows kept before trimming (the buffer is copied on every chunk)
 _EPS = 1e-9  # slack on the time grid: k/rate vs. a clock that accumulated rounding
+# The first word of a unit's spawn key (SimImu's unit_stream): no child that SeedSequence(seed).spawn()
+# makes for the single unit's streams has a key that starts with it.
+UNIT_STREAMS = 0x0417
 
 
 def play(x: np.ndarray, reset: np.ndarray, y0: np.ndarray | None, half: float) -> np.ndarray:
@@ -185,7 +189,10 @@ class SimImu:
     name = "sim"
     version = "1"
 
-    def __init__(self, station: Station, table, clock, seed: int = 0):
+    def __init__(self, station: Station, table, clock, seed: int = 0, unit_stream: int | None = None):
+        """`unit_stream`: the unit's index k on an `imus:` station (None: the station's one `imu:`);
+        unit k draws from its own seed stream, (seed, UNIT_STREAMS, k), so that no unit's settings or
+        reads change another's samples, and a single unit's stream is (seed) as it always was."""
         self.station = station
         self.table = table
         self.clock = clock
@@ -193,6 +200,9 @@ class SimImu:
         self.params = p = ImuSimParams.from_station(station)
         # the table's truth (its tilt and non-orthogonality: table.sim.errors), not the declared errors
         self.geometry = getattr(table, "true_geometry", station.ideal_geometry)
+        if unit_stream is not None:  # the table was built from the station, whose mounting is its first unit's
+            self.geometry = replace(self.geometry, mounting=station.mounting,
+                                    f_n=output_vector(station.output, station.local_g))
         self.dt = 1.0 / p.rate
         self._rate = p.rate
         self._sigma = p.density * math.sqrt(p.rate / 2.0)
@@ -200,7 +210,8 @@ class SimImu:
         k = np.diag(1.0 + p.scale_factor) @ (np.eye(3) + p.misalignment)
         self._gain = None if np.array_equal(k, np.eye(3)) else k
         self._silence = max(SILENCE, 3.0 * self.dt)
-        ss = np.random.SeedSequence(seed)
+        ss = (np.random.SeedSequence(seed) if unit_stream is None else
+              np.random.SeedSequence(seed, spawn_key=(UNIT_STREAMS, unit_stream)))
         # The gyro's stream is a third child: spawn(3)'s first two are spawn(2)'s, so a gyro leaves the
         # accelerometers' numbers as they were.
         noise_seq, init_seq, gyro_seq = ss.spawn(3)
