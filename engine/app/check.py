@@ -7,7 +7,7 @@ import the application layer of `run`/`resume` (signals, run folders, reports) a
 from __future__ import annotations
 
 from tiltlab.drivers.factory import validate_station
-from tiltlab.engine.core.check import checker
+from tiltlab.engine.core.check import checker, units_check
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 
 
@@ -34,9 +34,13 @@ def station_errors(station):
 def check(proc, station, **kw) -> checker.CheckResult:
     """`tiltlab check` of a parsed procedure on a loaded station (keywords as checker.check)."""
     errors = station_errors(station)
-    # a station whose driver sections are wrong cannot build the simulator's model either
-    motion = motion_model(station) if errors is None else checker.TrapezoidMotion(station)
-    return checker.check(proc, station, motion=motion, station_errors=errors, **kw)
+
+    def motion_of(st):  # a station whose driver sections are wrong cannot build the simulator's model either
+        return motion_model(st) if errors is None else checker.TrapezoidMotion(st)
+
+    if station.multi_unit:  # several units on the table: each checked through its own view
+        return units_check.check_units(proc, station, motion_of, errors, **kw)
+    return checker.check(proc, station, motion=motion_of(station), station_errors=errors, **kw)
 
 
 def load_source(file: str, text: str | None = None):

@@ -81,7 +81,33 @@ def render_text(result) -> str:
     plans = getattr(result, "calibrations", [])
     if not result.measurements and not plans:
         lines.append("  no measurements")
-    for m in result.measurements:
+    if result.units:  # several units on the table (`imus:`): each unit's increments under its name
+        for name, unit in result.units.items():
+            lines += ["", f"unit {name} ({unit.unit_serial})"]
+            lines += [f"  {line}" if line else line for line in _measurement_lines(unit.measurements)]
+    else:
+        lines += _measurement_lines(result.measurements)
+    if plans:
+        # start-up: the calibration's fit (numpy) only for a procedure that calibrates (test_import_floor.py)
+        from tiltlab.engine.core.check.calibrate_check import render_plans
+
+        lines.extend(render_plans(plans))
+    lines.append("")
+    seconds = f"{result.duration_s:.1f}" if result.duration_s < 1e9 else f"{result.duration_s:.3g}"
+    lines.append(f"estimated duration {_hms(result.duration_s)} ({seconds} s), "
+                 f"{len(result.measurements)} measurement{'s' if len(result.measurements) != 1 else ''}")
+    if any(m.sequential for m in result.measurements):
+        lines.append(f"  the longest; expected {result.expected_duration_s:.1f} s with the sequential tests "
+                     "(stop_when_decided)")
+    if result.measurements:
+        lines.append(result.in_run_sigma.text())
+    return "\n".join(lines)
+
+
+def _measurement_lines(measurements) -> list[str]:
+    """One table per measurement: where, pose, move, the exact increment per axis and its status."""
+    lines = []
+    for m in measurements:
         p = m.planned
         rep = f" repeat {p.repeat}/{m.repeats}" if m.repeats > 1 else ""
         label = f" [{p.label}]" if p.label else ""
@@ -101,21 +127,7 @@ def render_text(result) -> str:
         if getattr(m, "expected_sigma_g", None):  # the table's declared errors (table_budget_check.py)
             lines.append("  budget u(e) " + "   ".join(f"{a} {u:.3g} g ({m.budget_dominant.get(a) or '—'})"
                                                    for a, u in m.expected_sigma_g.items()))
-    if plans:
-        # start-up: the calibration's fit (numpy) only for a procedure that calibrates (test_import_floor.py)
-        from tiltlab.engine.core.check.calibrate_check import render_plans
-
-        lines.extend(render_plans(plans))
-    lines.append("")
-    seconds = f"{result.duration_s:.1f}" if result.duration_s < 1e9 else f"{result.duration_s:.3g}"
-    lines.append(f"estimated duration {_hms(result.duration_s)} ({seconds} s), "
-                 f"{len(result.measurements)} measurement{'s' if len(result.measurements) != 1 else ''}")
-    if any(m.sequential for m in result.measurements):
-        lines.append(f"  the longest; expected {result.expected_duration_s:.1f} s with the sequential tests "
-                     "(stop_when_decided)")
-    if result.measurements:
-        lines.append(result.in_run_sigma.text())
-    return "\n".join(lines)
+    return lines
 
 
 def summary_line(result) -> str:

@@ -152,6 +152,10 @@ class CheckResult:
     # measured rate segments (`rotate … for T as NAME`): step, line, name, frame, rate_dps, the whole
     # revolutions sampled and the window's seconds (engine/core/interpreter.py measured_rotation)
     rate_windows: list = field(default_factory=list)
+    # an `imus:` station's units, name -> that unit's own CheckResult (engine/core/check/units_check.py);
+    # empty for a station with one `imu:`
+    units: dict = field(default_factory=dict)
+    unit_serial: str | None = None  # in a unit's own result: its serial
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -185,6 +189,9 @@ class CheckResult:
             "in_run_sigma": self.in_run_sigma.to_json(),
             "pose_targets": [p.to_json() for p in self.pose_targets],
             "rate_windows": list(self.rate_windows),
+            **({"units": {name: {"unit": r.unit_serial, "ok": r.ok,
+                                 "measurements": [m.to_json() for m in r.measurements]}
+                          for name, r in self.units.items()}} if self.units else {}),
         }
 
 
