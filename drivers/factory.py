@@ -121,6 +121,13 @@ def make_drivers(station: Station, clock, seed: int = 0) -> tuple[Turntable, Imu
     return table, apply_calibration(station, imu)
 
 
+def make_table(station: Station, clock, seed: int = 0) -> Turntable:
+    """The station's turntable alone, unconnected (for a station with several units, whose IMUs
+    make_unit_imus builds)."""
+    validate_station(station)
+    return _entry(station, "table").factory(station, clock, seed)
+
+
 def make_unit_imus(station: Station, table, clock, seed: int = 0) -> dict[str, Imu]:
     """Every unit's IMU of an `imus:` station, by unit name, unconnected and unstarted: each built by
     its own driver from its unit's view of the station (a simulated unit from its own seed stream,

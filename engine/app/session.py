@@ -26,11 +26,12 @@ from pathlib import Path
 
 from tiltlab.drivers.calibrated_imu import apply_calibration, calibration_path
 from tiltlab.drivers.clock import RealClock, VirtualClock
-from tiltlab.drivers.factory import make_drivers
+from tiltlab.drivers.factory import make_drivers, make_table, make_unit_imus
 from tiltlab.engine import __version__
 from tiltlab.engine.app.check import check, motion_model  # noqa: F401  (session.check, as documented)
 from tiltlab.engine.core.check import checker
 from tiltlab.engine.core.run.executor import Executor, decode_vars, encode_vars
+from tiltlab.engine.core.run.other_units import OtherUnits, Unit
 from tiltlab.engine.lang import param_override
 from tiltlab.engine.lang.diagnostics import Diagnostic, DiagnosticError, Loc
 from tiltlab.engine.lang.parser import load_procedure
@@ -38,6 +39,7 @@ from tiltlab.engine.record.run_folder import (
     JOURNAL,
     SAMPLES,
     STATION_INPUTS,
+    UNITS_DIR,
     Journal,
     ResumePoint,
     RunFolderBusy,
@@ -160,6 +162,25 @@ def _make_clock(station, realtime: bool):
 
 
 def _make_drivers(station, clock, seed: int, force_sim: bool = False):
+    """(table, the station's IMU, {unit name: IMU} of an `imus:` station's other units, else {})."""
+    if station.multi_unit:
+        if force_sim:
+            # start-up: the simulator only where one is used
+            from tiltlab.drivers.sim.imu import SimImu
+            from tiltlab.drivers.sim.table import SimTurntable  # start-up: as SimImu
+
+            table = SimTurntable(station, clock, seed=seed)
+            imus = {v.unit_name: apply_calibration(v, SimImu(v, table, clock, seed=seed, unit_stream=k))
+                    for k, v in enumerate(station.units)}
+        else:
+            table = make_table(station, clock, seed)
+            imus = make_unit_imus(station, table, clock, seed)
+        first = station.units[0].unit_name
+        return table, imus.pop(first), imus
+    return (*_make_drivers_one(station, clock, seed, force_sim), {})
+
+
+def _make_drivers_one(station, clock, seed: int, force_sim: bool = False):
     if force_sim:
         # start-up: the simulator only where one is used
         from tiltlab.drivers.sim.imu import SimImu
@@ -237,22 +258,35 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
     `journal` is the folder's Journal when the caller already holds it (resume takes its lock before
     it looks at the folder); `forced` lists the source changes `resume --force` overrode.
     """
+    others = {}
     try:
         if drivers is not None:
-            table, imu, clock = drivers
+            table, imu, clock, *rest = drivers  # (table, imu, clock[, {unit name: IMU}])
+            others = rest[0] if rest else {}
             realtime = realtime or not clock.virtual
         else:
             if force_sim:  # `tiltlab test`: the station's simulation, in virtual time, whatever its drivers
                 clock, realtime = VirtualClock(0.0), False
             else:
                 clock, realtime = _make_clock(station, realtime)
-            table, imu = _make_drivers(station, clock, seed, force_sim)
+            table, imu, others = _make_drivers(station, clock, seed, force_sim)
     except BaseException:
         if journal is not None:
             journal.close()
         raise
     if journal is None:
         journal = Journal(run_dir / JOURNAL)
+    other_units = None
+    if station.multi_unit:
+        # the first unit's samples are the folder's samples.rec; every other unit's its own file
+        # (docs/run-folder.md)
+        units = []
+        for view in station.units[1:]:
+            folder = run_dir / UNITS_DIR / view.unit_name
+            folder.mkdir(parents=True, exist_ok=True)
+            units.append(Unit(view.unit_name, view.unit, others[view.unit_name],
+                              open_sample_writer(folder, gyro=view.gyro is not None)))
+        other_units = OtherUnits(units, proc.on_unit_fault)
     try:
         # samples.rec (with gyro fields for a unit with a gyro); an older folder resumed: its samples.csv
         samples = open_sample_writer(run_dir, gyro=station.gyro is not None)
@@ -267,6 +301,8 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         **_input_records(run_dir, station),
         "seed": seed, "realtime": realtime, "tiltlab_version": __version__,
         "drivers": {"table": _driver_info(table), "imu": _driver_info(imu)},
+        **({"units": {v.unit_name: {"unit": v.unit, "imu": _driver_info(imu if k == 0 else others[v.unit_name])}
+                      for k, v in enumerate(station.units)}} if station.multi_unit else {}),
         "operator": operator, "unit": unit or station.unit, "resumed_from": resumed_from,
         "scan_period_s": station.scan_period,
         **({"params_given": dict(proc.params_given)} if proc.params_given else {}),
@@ -282,13 +318,15 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
         observer.open_run(run_dir)
     ex = Executor(proc, station, table, imu, clock, journal=journal, samples=samples, run_dir=run_dir,
                   realtime=realtime, t_offset=t_offset, pace=pace if not realtime else None,
-                  observer=observer, resume=resume, run_start=run_start)
+                  observer=observer, resume=resume, run_start=run_start, other_units=other_units)
     with _signals(ex) as signals:
         try:
             result = ex.run()
         finally:
             signals.run_over = True
-            for closer in (samples.close, journal.close, table.close, imu.close):
+            closers = (samples.close, journal.close, table.close, imu.close,
+                       *((other_units.close,) if other_units is not None else ()))
+            for closer in closers:
                 try:
                     closer()
                 except Exception:  # closing a lost link must not hide the run's own outcome

@@ -369,6 +369,7 @@ class Procedure(_Node):
     description: str = ""
     params_given: tuple[tuple[str, str], ...] = ()  # --param NAME=VALUE, as given (engine/lang/param_override.py)
     spec_resolution_g: tuple[tuple[str, float], ...] = ()  # spec.resolution: (axis or "*", limit), engine/lang/spec.py
+    on_unit_fault: str = "stop"  # stop | continue: a failing unit of an `imus:` station (engine/core/run/other_units.py)
 
     def param(self, name: str) -> Param | None:
         return next((p for p in self.params if p.name == name), None)

@@ -44,7 +44,11 @@ from tiltlab.engine.lang.statement_parser import (
 )
 
 FORMAT_VERSION = 1
-TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "spec", "interlocks", "steps")
+TOP_KEYS = ("tiltlab", "procedure", "title", "description", "station", "params", "spec", "interlocks",
+            "on_unit_fault", "steps")
+# what a run does when one unit of a station with several (`imus:`) fails: the run stops and goes to
+# the safe state (`stop`, as on a single-unit station), or only that unit's record ends (`continue`)
+UNIT_FAULT_CHOICES = ("stop", "continue")
 MEASURE_KEYS = ("measure", "axes", "repeat", "dwell", "settle", "return", "label", "name", "approach", "design",
               "spread", "stop_when_decided")
 DESIGNS = ("before-after", "before-after-back")
@@ -458,6 +462,12 @@ def _parse_procedure(text: str, file: str) -> ir.Procedure:
     params = r.collect(r.params, doc.get("params"), doc.value_span("params")) or ()
     interlocks = r.collect(r.interlocks, doc.get("interlocks"), doc.value_span("interlocks")) or ()
     spec_g = r.collect(read_spec, doc.get("spec"), doc.value_span("spec")) or ()
+    on_unit_fault = doc.get("on_unit_fault", "stop")
+    if on_unit_fault not in UNIT_FAULT_CHOICES:
+        r.errors.append(Diagnostic.at(doc.value_loc("on_unit_fault"), "error", "E108",
+                                      f"on_unit_fault: expected stop or continue, got {on_unit_fault!r}",
+                                      "`continue`: a unit that fails ends only its own record (a station with imus:)"))
+        on_unit_fault = "stop"
     steps: list[ir.Step] = []
     if "steps" not in doc:
         r.errors.append(Diagnostic.at(top, "error", "E103", "missing 'steps:' (the list of steps)"))
@@ -479,7 +489,8 @@ def _parse_procedure(text: str, file: str) -> ir.Procedure:
         raise DiagnosticError(r.errors)
     return ir.Procedure(name=name, title=strings["title"] or name, file=file, station=strings["station"],
                         params=tuple(params), interlocks=tuple(interlocks), steps=tuple(steps), source=text,
-                        description=strings["description"] or "", spec_resolution_g=spec_g)
+                        description=strings["description"] or "", spec_resolution_g=spec_g,
+                        on_unit_fault=on_unit_fault)
 
 
 def parse_param_value(name: str, text: str, file: str) -> ir.Param:

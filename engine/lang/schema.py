@@ -159,6 +159,9 @@ def procedure_schema() -> dict:
                           "properties": {a: _quantity(f"The limit of axis {a}.", "12.5 ug") for a in ("x", "y", "z")}}]}}},
             "interlocks": {"type": "array", "items": {"type": "string"},
                            "description": "Conditions that must hold in every step, e.g. \"not table.fault\"."},
+            "on_unit_fault": {"enum": ["stop", "continue"], "default": "stop",
+                              "description": "On a station with several units (imus:): a unit that fails stops the "
+                                             "run (stop) or only its own record (continue)."},
             "steps": steps_ref,
         },
         "definitions": {

@@ -45,13 +45,15 @@ LOG = Event("log", ("step", "line", "message"))
 BRANCH = Event("branch", ("step", "line", "taken"))
 IMU_COUNTERS = Event("imu_counters", ())
 FAULT = Event("fault", ("step", "reason", "source"))
+# a unit of an `imus:` station failed and the procedure said `on_unit_fault: continue`: its record ends
+UNIT_FAULT = Event("unit_fault", ("unit", "serial", "reason"))
 SAFE_STATE_TRY = Event("safe_state_try", ("action", "try", "ok"))
 SAFE_STATE = Event("safe_state", ("actions", "ok"))
 RUN_END = Event("run_end", ("status", "reason", "samples", "last_completed_step"))
 
 EVENTS: dict[str, Event] = {e: e for e in (RUN_START, STATE, STEP_START, STEP_END, COMMAND, WINDOW, MEASUREMENT,
                                            CALIBRATION_START, CALIBRATION_POSITION, CALIBRATION_END,
-                                           CHECK, LOG, BRANCH, IMU_COUNTERS, FAULT, SAFE_STATE_TRY, SAFE_STATE, RUN_END)}
+                                           CHECK, LOG, BRANCH, IMU_COUNTERS, FAULT, UNIT_FAULT, SAFE_STATE_TRY, SAFE_STATE, RUN_END)}
 
 
 def check(event: str, fields: dict) -> None:

@@ -41,6 +41,8 @@ except ImportError:  # pragma: no cover - not POSIX: no lock, the rest works
 
 JOURNAL = "journal.jsonl"
 SAMPLES = samplefile.NAME  # samples.rec: the sample file a run writes (docs/run-folder.md)
+# a station with several units (`imus:`): units/<name>/samples.rec holds each unit's after the first
+UNITS_DIR = "units"
 # Run folders made before samples.rec: the CSV was the record, samples.bin its headerless twin
 SAMPLES_CSV = "samples.csv"
 SAMPLES_BIN = "samples.bin"

@@ -50,7 +50,8 @@ from tiltlab.engine.lang import expressions as ex
 from tiltlab.engine.lang import ir, signals
 from tiltlab.engine.lang import units as u
 from tiltlab.engine.lang.signals import AXES, FRAMES, SIGNALS
-from tiltlab.engine.model import limits
+from tiltlab.engine.core.run.other_units import OtherUnits, UnitFault
+from tiltlab.engine.model import gimbal, limits
 from tiltlab.engine.model.criteria import window_has_data
 from tiltlab.engine.model.noise import back_weights
 from tiltlab.engine.model.station import Station, at_setpoint
@@ -305,8 +306,13 @@ class Executor:
                  journal: Journal | None = None, samples: SampleWriter | None = None,
                  run_dir: Path | None = None, realtime: bool = False, t_offset: float = 0.0,
                  pace: float | None = None, observer: Observer | None = None, resume: ResumePoint | None = None,
-                 run_start: dict | None = None, stop_after: int | None = None):
+                 run_start: dict | None = None, stop_after: int | None = None,
+                 other_units: OtherUnits | None = None):
         self.proc, self.station = proc, station
+        # an `imus:` station's units after the first (engine/core/run/other_units.py); None: one unit
+        self.other_units = other_units
+        if other_units is not None:
+            other_units.bind(self._j)
         self.table, self.imu, self.clock = table, imu, clock
         self.journal, self.samples, self.run_dir = journal, samples, run_dir
         self.realtime = realtime
@@ -463,6 +469,11 @@ class Executor:
         self._latch_table()
         if img.imu_on:
             self._latch_imu()
+            if self.other_units is not None:
+                try:
+                    self.other_units.latch(img.t, self.t_offset)
+                except UnitFault as e:
+                    raise RunStop(FAULTED, "imu", str(e)) from None
         self._flush_every_second()
 
     def _latch_table(self) -> None:
@@ -544,6 +555,11 @@ class Executor:
         A read that fails is noted once (in the safe state's errors) and the IMU is not read again."""
         if not self.img.imu_on or self._imu_lost is not None:
             return
+        if self.other_units is not None:  # every unit's record goes on through the safe state
+            try:
+                self.other_units.latch(self.img.t, self.t_offset)
+            except Exception:  # that unit's record ends here; the others' go on
+                pass
         try:
             self._latch_imu()
         except RunStop as e:
@@ -555,6 +571,8 @@ class Executor:
         if self.samples is None:
             return
         try:
+            if self.other_units is not None:
+                self.other_units.flush()
             self.samples.flush()
         except OSError as e:
             if self._safe:  # the sequence goes on; the writer counts what it lost
@@ -618,11 +636,15 @@ class Executor:
             self.table.hold()
         elif cmd == "imu_start":
             self.imu.start()
+            if self.other_units is not None:
+                self.other_units.start(self.img.t)
             self.img.imu_on = True
             self._imu_started_at = self.img.t
             self._arm_imu(False)
         elif cmd == "imu_stop":
             self.imu.stop()
+            if self.other_units is not None:
+                self.other_units.stop(self.img.t)
             self.img.imu_on = False
             self.img.alive = False
             self._arm_imu(False)
@@ -922,6 +944,8 @@ class Executor:
                     if self.img.imu_on:
                         self._record_imu()
                         self.imu.stop()
+                        if self.other_units is not None:
+                            self.other_units.stop(self.img.t)
                         self.img.imu_on = False
                 actions.append(action)
             except _GaveUp as e:
@@ -1240,11 +1264,25 @@ class Executor:
             rec["window_missing"]["back"] = back.missing
         if spec.sequential is not None and after.look:
             rec["sequential"] = journal_fields(spec.sequential, spec.dwell, after.look, after.decided)
+        if self.station.units:
+            rec["units"] = self._units_record(spec)
         self.measurements.append(rec)
         # durable: a run killed after any repeat has that repeat's event and every sample of its
         # windows on disk, so its report shows it
         self.record("measurement", rec, durable=True)
         return nothing()
+
+    def _units_record(self, spec: MeasureSpec) -> dict:
+        """Each unit's own increment of the measure's move (its mounting and output convention), and
+        whether it was still recorded: what the report judges per unit (reports/analysis/units.py)."""
+        lost = set(self.other_units.names_lost()) if self.other_units is not None else set()
+        pose, delta = np.asarray(spec.pose, dtype=float), np.asarray(spec.move.delta, dtype=float)
+        out = {}
+        for view in self.station.units:
+            inc = gimbal.increment(view.geometry, pose, delta)
+            out[view.unit_name] = {"unit": view.unit, "expected_g": {a: float(inc[k]) for k, a in enumerate(AXES)},
+                                   **({"lost": True} if view.unit_name in lost else {})}
+        return out
 
     def record(self, event: str, fields: dict, durable: bool = False) -> None:
         """`event` in the journal. `durable` (a measurement, a calibration position): the samples

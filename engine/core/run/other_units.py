@@ -1,0 +1,121 @@
+"""The other units of a station with several units on its table (`imus:`, docs/stations.md).
+
+The executor's own IMU is the station's first unit: its samples drive the windows, the interlocks on
+`imu.*` and the live values, as on a single-unit station. Every other unit is read on the same scans
+(a table move serves every unit; the windows are the same times for all), its samples appended to its
+own sample file (`units/<name>/samples.rec`, docs/run-folder.md), and started and stopped with the
+first. A unit whose driver fails or stops sending either stops the run, which goes to the safe state
+(the default), or, under the procedure's `on_unit_fault: continue`, stops only its own record: the
+journal gets a `unit_fault` event and the run goes on without it.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from tiltlab.engine.base.frozen import record
+from tiltlab.engine.core.devices import DriverFault
+
+GRACE_S = 2.0  # s after a start before a silent unit counts as failed (as the executor's own IMU_GRACE_S)
+
+
+@record
+class Unit:
+    name: str
+    serial: str | None
+    imu: object  # engine.core.devices.Imu
+    writer: object  # the unit's SampleWriter, or None
+    running: bool = False
+    started_at: float = 0.0
+    sent: bool = False  # a sample since the start
+    lost: str | None = None  # why it is no longer read (on_unit_fault: continue)
+    samples: int = 0
+
+
+class UnitFault(Exception):
+    """A unit failed and the procedure did not say to continue without it."""
+
+    def __init__(self, unit: str, reason: str):
+        super().__init__(f"unit {unit}: {reason}")
+        self.unit, self.reason = unit, reason
+
+
+class OtherUnits:
+    def __init__(self, units: list[Unit], on_fault: str):
+        self.units = units
+        self.on_fault = on_fault  # "stop" | "continue"
+        self._journal: Callable[..., None] = lambda event, **fields: None  # the executor's journal (bind)
+
+    def bind(self, journal: Callable[..., None]) -> None:
+        """The executor's journal: `unit_fault` events go where its own do, at its scan's time."""
+        self._journal = journal
+
+    def names_lost(self) -> list[str]:
+        return [u.name for u in self.units if u.lost is not None]
+
+    def start(self, t: float) -> None:
+        for u in self.units:
+            if u.lost is None and not u.running:
+                self._guarded(u, t, lambda u=u: u.imu.start())
+                if u.lost is None:
+                    u.running, u.started_at, u.sent = True, t, False
+
+    def stop(self, t: float) -> None:
+        for u in self.units:
+            if u.lost is None and u.running:
+                u.running = False
+                self._guarded(u, t, lambda u=u: u.imu.stop())
+
+    def latch(self, t: float, t_offset: float) -> None:
+        """Read every running unit once; its samples to its file. Raises UnitFault (default) or
+        drops the unit (`on_unit_fault: continue`)."""
+        for u in self.units:
+            if u.lost is not None or not u.running:
+                continue
+            try:
+                batch = u.imu.read()
+                alive = u.imu.alive()
+            except DriverFault as e:
+                self._failed(u, t, f"IMU: {e}")
+                continue
+            n = batch.seq.shape[0]
+            if n:
+                u.sent = True
+                u.samples += n
+                if u.writer is not None:
+                    u.writer.add(batch.seq, batch.t + t_offset if t_offset else batch.t, batch.accel, batch.temp,
+                                 batch.gyro)
+            if not alive and (u.sent or t - u.started_at >= GRACE_S):
+                why = getattr(u.imu, "stale_reason", None)
+                self._failed(u, t, (why() if why else "") or "the IMU stopped sending samples")
+
+    def flush(self) -> None:
+        for u in self.units:
+            if u.writer is not None:
+                u.writer.flush()
+
+    def close(self) -> None:
+        for u in self.units:
+            for closer in ((u.writer.close if u.writer is not None else None), u.imu.close):
+                if closer is None:
+                    continue
+                try:
+                    closer()
+                except Exception:  # closing a lost link must not hide the run's own outcome
+                    pass
+
+    def _guarded(self, u: Unit, t: float, action) -> None:
+        try:
+            action()
+        except DriverFault as e:
+            self._failed(u, t, f"IMU: {e}")
+
+    def _failed(self, u: Unit, t: float, reason: str) -> None:
+        if self.on_fault != "continue":
+            raise UnitFault(u.name, reason)
+        u.lost, u.running = reason, False
+        self._journal("unit_fault", unit=u.name, serial=u.serial, reason=reason)
+        try:
+            u.imu.stop()
+        except Exception:  # it failed already: its stop is a courtesy
+            pass

@@ -1,0 +1,125 @@
+"""A run on a station with several units: one table move serves every unit, each unit's samples in
+its own file, and `on_unit_fault` decides what a failing unit stops."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tiltlab.drivers.clock import VirtualClock
+from tiltlab.drivers.sim.imu import SimImu
+from tiltlab.drivers.sim.table import SimTurntable
+from tiltlab.engine.app import session
+from tiltlab.engine.core.devices import DriverFault
+from tiltlab.engine.lang.parser import parse_procedure
+from tiltlab.engine.model.station import load_station
+from tiltlab.engine.record import run_folder as rf
+
+ROOT = Path(__file__).resolve().parents[2]
+STATION = ROOT / "tests/data/stations/two-units.yaml"
+
+PROCEDURE = """\
+tiltlab: 1
+procedure: two-units
+station: {station}
+{extra}params: {{step: 10 arcsec, bound: 24 ug, dwell: 20 s, settle: 5 s}}
+steps:
+  - start imu
+  - move outer to 0 deg, inner to 0 deg
+  - move middle to 1.736542107055 rad
+  - measure: step middle by $step
+    axes: [y]
+    approach: true
+  - measure: step middle by $step
+    axes: [y]
+    approach: true
+  - stop imu
+"""
+
+
+def write(tmp_path, extra=""):
+    path = tmp_path / "two.yaml"
+    path.write_text(PROCEDURE.format(station=STATION, extra=extra))
+    return path
+
+
+def test_every_unit_is_recorded_in_its_own_file_on_the_same_moves(tmp_path):
+    result = session.start(str(write(tmp_path)), out=tmp_path / "runs", seed=2, reports=False)
+    assert result.status == "completed", result.reason
+    run = Path(result.run_dir)
+    left = rf.read_samples(run / "samples.rec")
+    right = rf.read_samples(run / "units" / "right" / "samples.rec")
+    assert not (run / "units" / "left").exists()  # the first unit's are the folder's own
+    # 200 Hz and 100 Hz over the same station time
+    assert abs(left["t"].shape[0] - 2 * right["t"].shape[0]) < 10
+    assert abs(left["t"][-1] - right["t"][-1]) < 0.02
+    events = rf.read_journal(run / "journal.jsonl")
+    start = next(e for e in events if e["event"] == "run_start")
+    assert start["units"]["right"]["unit"] == "SN-R2" and start["units"]["left"]["imu"]["name"].startswith("sim")
+    ms = [e for e in events if e["event"] == "measurement"]
+    assert len(ms) == 2
+    for m in ms:
+        assert m["units"]["left"]["expected_g"]["y"] == pytest.approx(8e-6, rel=1e-3)
+        assert m["units"]["right"]["expected_g"]["y"] == pytest.approx(-8e-6, rel=1e-3)
+        assert m["expected_g"] == m["units"]["left"]["expected_g"]
+    # right's y sees the step reversed, in its own samples: its after window minus its before window
+    m = ms[0]
+    t, y = right["t"], right["ay"]
+    before = y[(t >= m["before"][0]) & (t <= m["before"][1])].mean()
+    after = y[(t >= m["after"][0]) & (t <= m["after"][1])].mean()
+    assert after - before < -1e-6  # 8 ug reversed, less right's 2.5 ug half dead band
+
+
+class FailingImu(SimImu):
+    """A simulated unit whose driver fails from a station time on (a cable pulled)."""
+
+    fail_at = 70.0  # s: after the first measurement, in the second one's before window
+
+    def read(self):
+        if self.clock.now() >= self.fail_at:
+            raise DriverFault("sim imu: link lost (test)")
+        return super().read()
+
+
+def drivers_with_failing_right(path):
+    st = load_station(STATION)
+    clock = VirtualClock(0.0)
+    table = SimTurntable(st, clock, seed=0)
+    left = SimImu(st.view("left"), table, clock, seed=0, unit_stream=0)
+    right = FailingImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    proc = parse_procedure(path.read_text(), str(path))
+    return proc, st, (table, left, clock, {"right": right})
+
+
+def run_dir(tmp_path):
+    d = tmp_path / "run"
+    d.mkdir()
+    return d
+
+
+def test_a_failing_unit_stops_the_run_by_default(tmp_path):
+    proc, st, drivers = drivers_with_failing_right(write(tmp_path))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    result = session.execute(proc, st, d, drivers=drivers, reports=False)
+    assert result.status == "faulted" and "unit right" in result.reason and "link lost" in result.reason
+    events = rf.read_journal(d / "journal.jsonl")
+    assert any(e["event"] == "safe_state" for e in events)
+
+
+def test_on_unit_fault_continue_stops_only_that_units_record(tmp_path):
+    proc, st, drivers = drivers_with_failing_right(write(tmp_path, "on_unit_fault: continue\n"))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    result = session.execute(proc, st, d, drivers=drivers, reports=False)
+    assert result.status == "completed", result.reason
+    events = rf.read_journal(d / "journal.jsonl")
+    faults = [e for e in events if e["event"] == "unit_fault"]
+    assert len(faults) == 1 and faults[0]["unit"] == "right" and faults[0]["serial"] == "SN-R2"
+    ms = [e for e in events if e["event"] == "measurement"]
+    assert [m["units"]["right"].get("lost", False) for m in ms] == [False, True]
+    right = rf.read_samples(d / "units" / "right" / "samples.rec")
+    assert right["t"][-1] < FailingImu.fail_at
+    left = rf.read_samples(d / "samples.rec")
+    assert left["t"][-1] >= ms[-1]["after"][1]  # the first unit recorded to the end
+    assert np.all(np.diff(right["t"]) > 0)
