@@ -17,7 +17,8 @@ from tiltlab.reports.analysis.calibration import (
     write_files,
 )
 from tiltlab.reports.analysis.result import build_result
-from tiltlab.reports.analysis.run import analyse_run
+from tiltlab.reports.analysis.run import analyse_run, run_is_simulated
+from tiltlab.reports.analysis.units import analyse_units, duts
 from tiltlab.reports.render import html, markdown
 
 
@@ -29,6 +30,11 @@ def build(run_dir, operator: str | None = None, *, criterion=None):
     result = build_result(run, an, operator, lead=figures)
     if calibration is not None:
         result["calibration"] = calibration
+    if station is not None and station.multi_unit:
+        # several units on the table: each unit's own record (the top level is the first unit's)
+        units = analyse_units(run, station, run_is_simulated(run, station), criterion)
+        # a `calibrate:` journals its positions' inputs for the first unit's mounting: its fit is the first's
+        result["duts"] = duts(units, operator, {station.units[0].unit_name: calibration})
     return result, run, samples, an, station
 
 
