@@ -102,6 +102,58 @@ def code_spans(escaped: str) -> str:
     return re.sub(r"`([^`]+)`", r"<code>\1</code>", escaped)
 
 
+def resolution_table(resolution: dict, ident: str) -> str:
+    p = [f'<table id="{esc(ident)}"><tr><th>axis</th><th>lower (not resolved)</th><th>upper (resolved)</th>'
+         '<th>resolved</th><th>unresolved</th><th>inconclusive</th><th>untestable</th><th class="l">why</th></tr>']
+    for a, r in resolution.items():
+        p.append(f"<tr><td>{esc(a)}</td><td>{esc(fmt_g(r['lower_g']))}</td><td>{esc(fmt_g(r['upper_g']))}</td>"
+                 f"<td>{len(r['resolved_g'])}</td><td>{len(r['unresolved_g'])}</td><td>{len(r['inconclusive_g'])}</td>"
+                 f"<td>{len(r['untestable_g'])}</td>"
+                 f'<td class="l">{esc(r["statement"])}</td></tr>')
+    return "".join(p) + "</table>"
+
+
+def measurement_table(measurements: list, ident: str) -> str:
+    back = difference.any_back(measurements)  # the back window's column where a measure has one
+    p = [f'<table id="{esc(ident)}"><tr><th>#</th><th>step</th><th>rep</th><th>axis</th><th>before (g)</th>'
+         "<th>after (g)</th>" + ("<th>back (g)</th>" if back else "")
+         + f"<th>{esc(difference.label(measurements))} (g)</th><th>expected (g)</th><th>ratio</th>"
+         "<th>σ (g)</th><th>verdict</th></tr>"]
+    for m in measurements:
+        for a in AXES:
+            if a not in m["axes"]:
+                continue
+            ratio = m["ratio"].get(a)
+            sig = m["sigma_g"][a]
+            p.append(f"<tr><td>{m['id']}</td><td>{esc(m['step'])}</td><td>{m['repeat']}</td><td>{a}</td>"
+                     f"<td>{_m(m['before_g'][a])}</td><td>{_m(m['after_g'][a])}</td>"
+                     + (f"<td>{_m((m.get('back_g') or {}).get(a))}</td>" if back else "")
+                     + f"<td>{_e(m['difference_g'][a])}</td>"
+                     f"<td>{_e(m['expected_g'][a])}</td><td>{'—' if ratio is None else f'{ratio:.3f}'}</td>"
+                     f"<td>{'—' if sig is None else f'{sig:.2e}'}</td><td>{_verdict(m['verdict'][a])}</td></tr>")
+    return "".join(p) + "</table>"
+
+
+def units_html_section(result: dict) -> list[str]:
+    """A run on a station with several units (result.json `duts`): a section per unit (as report.md's)."""
+    duts = result.get("duts") or {}
+    if not duts:
+        return []
+    p = ['<h2 id="units">Units on the table</h2>',
+         f"<p>{len(duts)} units were measured on the same moves; each is judged on its own samples, through its "
+         "own mounting, dead band and noise. The sections after this one are the first unit's.</p>"]
+    for name, d in duts.items():
+        ident = f"unit-{name}"
+        p.append(f'<h3 id="{esc(ident)}">Unit {esc(name)} ({esc(d["unit"])})</h3>')
+        if d["summary"]:
+            p.append('<ul class="summary">' + "".join(f"<li>{esc(ln)}</li>" for ln in d["summary"]) + "</ul>")
+        if d["resolution"]:
+            p.append(resolution_table(d["resolution"], f"{ident}-resolution"))
+        if d["measurements"]:
+            p.append(measurement_table(d["measurements"], f"{ident}-measurements"))
+    return p
+
+
 def render(result: dict, run=None, samples=None, an=None, station=None, *, plots: bool = True, figs=None) -> str:
     """report.html; `figs` are plots.all_figures' (write_all starts drawing them before result.json),
     else they are drawn here."""
@@ -153,6 +205,8 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
         p.append('<ul class="summary">' + "".join(f"<li>{esc(ln)}</li>" for ln in rest) + "</ul>")
     p.append("</div>")
 
+    p += units_html_section(result)
+
     # the figure that carries the verdict: first, full width
     if "increments" in figs:
         p.append(_img(figs["increments"], "expected against observed increments",
@@ -172,35 +226,11 @@ def render(result: dict, run=None, samples=None, an=None, station=None, *, plots
 
     if result["resolution"]:
         p.append("<h2>Resolution per axis</h2>")
-        p.append('<table id="resolution"><tr><th>axis</th><th>lower (not resolved)</th><th>upper (resolved)</th>'
-                 '<th>resolved</th><th>unresolved</th><th>inconclusive</th><th>untestable</th><th class="l">why</th></tr>')
-        for a, r in result["resolution"].items():
-            p.append(f"<tr><td>{esc(a)}</td><td>{esc(fmt_g(r['lower_g']))}</td><td>{esc(fmt_g(r['upper_g']))}</td>"
-                     f"<td>{len(r['resolved_g'])}</td><td>{len(r['unresolved_g'])}</td><td>{len(r['inconclusive_g'])}</td>"
-                     f"<td>{len(r['untestable_g'])}</td>"
-                     f'<td class="l">{esc(r["statement"])}</td></tr>')
-        p.append("</table>")
+        p.append(resolution_table(result["resolution"], "resolution"))
 
     if result["measurements"]:
         p.append("<h2>Measurements</h2>")
-        back = difference.any_back(result["measurements"])  # the back window's column where a measure has one
-        p.append('<table id="measurements"><tr><th>#</th><th>step</th><th>rep</th><th>axis</th><th>before (g)</th>'
-                 "<th>after (g)</th>" + ("<th>back (g)</th>" if back else "")
-                 + f"<th>{esc(difference.label(result['measurements']))} (g)</th><th>expected (g)</th><th>ratio</th>"
-                 "<th>σ (g)</th><th>verdict</th></tr>")
-        for m in result["measurements"]:
-            for a in AXES:
-                if a not in m["axes"]:
-                    continue
-                ratio = m["ratio"].get(a)
-                sig = m["sigma_g"][a]
-                p.append(f"<tr><td>{m['id']}</td><td>{esc(m['step'])}</td><td>{m['repeat']}</td><td>{a}</td>"
-                         f"<td>{_m(m['before_g'][a])}</td><td>{_m(m['after_g'][a])}</td>"
-                         + (f"<td>{_m((m.get('back_g') or {}).get(a))}</td>" if back else "")
-                         + f"<td>{_e(m['difference_g'][a])}</td>"
-                         f"<td>{_e(m['expected_g'][a])}</td><td>{'—' if ratio is None else f'{ratio:.3f}'}</td>"
-                         f"<td>{'—' if sig is None else f'{sig:.2e}'}</td><td>{_verdict(m['verdict'][a])}</td></tr>")
-        p.append("</table>")
+        p.append(measurement_table(result["measurements"], "measurements"))
         p += budget_table.html_parts(result)
     notes = [(m["id"], a, n) for m in result["measurements"] for a, n in m["notes"].items()]
     if notes:

@@ -196,6 +196,54 @@ def gyro_section(result: dict) -> list[str]:
     return out
 
 
+def resolution_lines(resolution: dict) -> list[str]:
+    """The bracket per axis, a table and each axis's statement."""
+    out = ["| axis | lower (not resolved) | upper (resolved) | resolved steps | unresolved steps | inconclusive | untestable |",
+           "|---|---|---|---|---|---|---|"]
+    for a, r in resolution.items():
+        out.append(f"| {a} | {fmt_g(r['lower_g'])} | {fmt_g(r['upper_g'])} | {len(r['resolved_g'])} | "
+                   f"{len(r['unresolved_g'])} | {len(r['inconclusive_g'])} | {len(r['untestable_g'])} |")
+    return out + [""] + [f"- {a}: {_md(r['statement'])}" for a, r in resolution.items()]
+
+
+def measurement_lines(measurements: list) -> list[str]:
+    """One row per measurement and measured axis."""
+    back = difference.any_back(measurements)  # the back window's column where a measure has one
+    out = ["| # | step | rep | axis | before (g) | after (g) | " + ("back (g) | " if back else "")
+           + f"{difference.label(measurements)} (g) | expected (g) | ratio | σ (g) | verdict |",
+           "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if back else "")]
+    for m in measurements:
+        for a in AXES:
+            if a not in m["axes"]:
+                continue
+            ratio = m["ratio"].get(a)
+            back_cell = f"{_m((m.get('back_g') or {}).get(a))} | " if back else ""
+            out.append(
+                f"| {m['id']} | {m['step']} | {m['repeat']} | {a} | {_m(m['before_g'][a])} | {_m(m['after_g'][a])} | "
+                f"{back_cell}{_e(m['difference_g'][a])} | {_e(m['expected_g'][a])} | {'—' if ratio is None else f'{ratio:.3f}'} | "
+                f"{_sig(m['sigma_g'][a])} | {m['verdict'][a]} |")
+    return out
+
+
+def units_section(result: dict) -> list[str]:
+    """A run on a station with several units (result.json `duts`): a section per unit, its summary,
+    its bracket per axis and its measurements, each judged on its own samples and increments."""
+    duts = result.get("duts") or {}
+    if not duts:
+        return []
+    out = ["", "## Units on the table", "",
+           f"{len(duts)} units were measured on the same moves; each is judged on its own samples, through "
+           "its own mounting, dead band and noise. The sections after this one are the first unit's."]
+    for name, d in duts.items():
+        out += ["", f"### Unit {_md(name)} ({_md(d['unit'])})", ""]
+        out += [f"- {_md(s)}" for s in d["summary"]]
+        if d["resolution"]:
+            out += [""] + resolution_lines(d["resolution"])
+        if d["measurements"]:
+            out += [""] + measurement_lines(d["measurements"])
+    return out
+
+
 def render(result: dict) -> str:
     h = result["header"]
     out = [f"# {_md(report_title(result))}", ""]
@@ -206,6 +254,7 @@ def render(result: dict) -> str:
     out += [f"| {k} | {_md(v)} |" for k, v in header_rows(h, result["status"])]
     out += ["", "## Summary", ""]
     out += [f"- {_md(s)}" for s in result["summary"]]
+    out += units_section(result)
     if result["measurements"]:
         out += ["", "## The criterion"]
         for t in criterion_text.plain(result):  # a paragraph each
@@ -214,29 +263,9 @@ def render(result: dict) -> str:
         out += [f"- {f}: {_md(what)}" for _, f, what in criterion_text.FORMULAS]
         out += ["", _md(criterion_text.constants(result))]
     if result["resolution"]:
-        out += ["", "## Resolution per axis", "",
-                "| axis | lower (not resolved) | upper (resolved) | resolved steps | unresolved steps | inconclusive | untestable |",
-                "|---|---|---|---|---|---|---|"]
-        for a, r in result["resolution"].items():
-            out.append(f"| {a} | {fmt_g(r['lower_g'])} | {fmt_g(r['upper_g'])} | {len(r['resolved_g'])} | "
-                       f"{len(r['unresolved_g'])} | {len(r['inconclusive_g'])} | {len(r['untestable_g'])} |")
-        out += [""] + [f"- {a}: {_md(r['statement'])}" for a, r in result["resolution"].items()]
-    back = difference.any_back(result["measurements"])  # the back window's column where a measure has one
+        out += ["", "## Resolution per axis", ""] + resolution_lines(result["resolution"])
     if result["measurements"]:
-        out += ["", "## Measurements", "",
-                "| # | step | rep | axis | before (g) | after (g) | " + ("back (g) | " if back else "")
-                + f"{difference.label(result['measurements'])} (g) | expected (g) | ratio | σ (g) | verdict |",
-                "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if back else "")]
-    for m in result["measurements"]:
-        for a in AXES:
-            if a not in m["axes"]:
-                continue
-            ratio = m["ratio"].get(a)
-            back_cell = f"{_m((m.get('back_g') or {}).get(a))} | " if back else ""
-            out.append(
-                f"| {m['id']} | {m['step']} | {m['repeat']} | {a} | {_m(m['before_g'][a])} | {_m(m['after_g'][a])} | "
-                f"{back_cell}{_e(m['difference_g'][a])} | {_e(m['expected_g'][a])} | {'—' if ratio is None else f'{ratio:.3f}'} | "
-                f"{_sig(m['sigma_g'][a])} | {m['verdict'][a]} |")
+        out += ["", "## Measurements", ""] + measurement_lines(result["measurements"])
     out += budget_table.markdown_lines(result)
     if result["groups"] and any(len(g["measurements"]) > 1 for g in result["groups"]):
         units = repeat_units(result["groups"])

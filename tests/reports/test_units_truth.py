@@ -69,3 +69,17 @@ def test_each_unit_brackets_its_own_dead_band(tmp_path, seed, monkeypatch):
     assert duts["right"]["resolution"]["y"]["upper_g"] == pytest.approx(8e-6, rel=1e-3)
     # the run's own top level is the first unit's, as on a single-unit station
     assert res["resolution"]["y"]["upper_g"] == duts["left"]["resolution"]["y"]["upper_g"]
+
+
+def test_the_reports_have_a_section_per_unit(tmp_path, monkeypatch):
+    monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "0")
+    result = session.start(str(procedure(tmp_path)), out=tmp_path / "runs", seed=0)
+    run = Path(result.run_dir)
+    md = (run / "report.md").read_text()
+    assert "## Units on the table" in md
+    left, right = md.index("### Unit left (SN-L1)"), md.index("### Unit right (SN-R2)")
+    assert left < right
+    assert "lies between 3 µg and 8 µg" in md[right:md.index("## ", right + 4)]
+    html = (run / "report.html").read_text()
+    assert 'id="unit-left-resolution"' in html and 'id="unit-right-measurements"' in html
+    assert html.count('id="resolution"') == 1  # the first unit's own table, once
