@@ -28,7 +28,7 @@ import os
 import socket
 import sqlite3
 import threading
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from datetime import date, datetime, timedelta, timezone
 from pathlib import Path
 from urllib.parse import urlsplit, urlunsplit
@@ -129,9 +129,12 @@ class RunRecord:
 # ------------------------------------------------------------------ records from run folders
 
 
-def run_key(first_start: dict) -> str:
-    """The run's identity from its first run_start record (module docstring)."""
+def run_key(first_start: dict, unit_name: str | None = None) -> str:
+    """The run's identity from its first run_start record (module docstring); on a station with several
+    units (`imus:`) one per unit, its name under `imus:` joined to the rest."""
     parts = [str(first_start.get(k) or "") for k in ("wall", "station", "procedure", "procedure_sha256")]
+    if unit_name is not None:
+        parts.append(unit_name)
     return hashlib.sha256("\x1f".join(parts).encode("utf-8")).hexdigest()[:32]
 
 
@@ -164,6 +167,42 @@ def record_at_start(run_dir: Path, start: dict) -> RunRecord | None:
         procedure_sha256=start.get("procedure_sha256"), station=start.get("station"), unit=start.get("unit") or first.get("unit"),
         operator=start.get("operator"), status="running", started_at=first.get("wall"), seed=start.get("seed"),
         tiltlab_version=start.get("tiltlab_version"), host=socket.gethostname(), indexed_at=_now())
+
+
+def per_unit(rec: RunRecord | None, first: dict, result: dict | None = None) -> list[RunRecord]:
+    """The rows of a run: one, or on a station with several units (run_start's `units`) one per unit,
+    each keyed by its unit's name, with its serial, its own bracket per axis and calibration (result.json
+    `duts.<name>`)."""
+    if rec is None:
+        return []
+    units = first.get("units")
+    if not isinstance(units, dict) or not units:
+        return [rec]
+    duts = (result or {}).get("duts") or {}
+    out = []
+    for name, info in units.items():
+        dut = duts.get(name) if isinstance(duts.get(name), dict) else {}
+        axes = [AxisFigure(a, r.get("lower_g"), r.get("upper_g"), r.get("monotone"), r.get("statement"))
+                for a, r in (dut.get("resolution") or {}).items() if isinstance(r, dict)]
+        cal = dut.get("calibration")
+        out.append(replace(rec, run_key=run_key(first, name), unit=(info or {}).get("unit"), axes=axes,
+                           calibration=cal if isinstance(cal, dict) and cal else None))
+    return out
+
+
+def records_at_start(run_dir: Path, start: dict) -> list[RunRecord]:
+    """record_at_start's row, or one per unit (per_unit)."""
+    first = _first_start(Path(run_dir) / "journal.jsonl") or start
+    return per_unit(record_at_start(run_dir, start), first)
+
+
+def records_from_folder(run_dir: str | Path) -> list[RunRecord]:
+    """record_from_folder's row, or one per unit (per_unit)."""
+    rec = record_from_folder(run_dir)
+    if rec is None:
+        return []
+    first = _first_start(Path(run_dir) / "journal.jsonl") or {}
+    return per_unit(rec, first, _read_result(Path(run_dir)))
 
 
 def record_from_folder(run_dir: str | Path) -> RunRecord | None:
@@ -399,8 +438,7 @@ class History:
         """Index every run folder under `root` again from what is on disk."""
         done = []
         for folder in run_folders(root):
-            rec = record_from_folder(folder)
-            if rec is not None:
+            for rec in records_from_folder(folder):
                 self.upsert(rec)
                 done.append(rec)
         return done
@@ -520,7 +558,8 @@ class Indexer:
 
     def event(self, rec: dict) -> None:
         if rec.get("event") == "run_start" and self.run_dir is not None:
-            self._write(record_at_start(self.run_dir, rec), final=False)
+            for row in records_at_start(self.run_dir, rec):
+                self._write(row, final=False)
 
     def finish(self, run_dir=None) -> None:
         """The run's final row, from its journal and result.json (nothing of it is in report.html), once
@@ -530,8 +569,7 @@ class Indexer:
         folder = Path(run_dir) if run_dir is not None else self.run_dir
         if folder is not None and folder != self.finished:
             self.finished = folder
-            rec = record_from_folder(folder)
-            if rec is not None:
+            for rec in records_from_folder(folder):
                 self._write(rec, final=True)
 
     def _write(self, rec: RunRecord | None, final: bool) -> None:
