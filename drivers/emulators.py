@@ -91,7 +91,15 @@ class EmulatedStation:
         self.table = SimTurntable(station, self.clock, seed=seed)
         self.table.connect()
         self.imu = None
-        if with_imu:
+        # a station with several units (`imus:`): each unit's triad, by name, on the one table, from
+        # its own seed stream as in a simulated run (drivers/sim/imu.py); `imu` is the first
+        self.imus: dict[str, SimImu] = {}
+        if with_imu and station.multi_unit:
+            for k, view in enumerate(station.units):
+                self.imus[view.unit_name] = SimImu(view, self.table, self.clock, seed=seed, unit_stream=k)
+                self.imus[view.unit_name].start()
+            self.imu = self.imus[station.units[0].unit_name]
+        elif with_imu:
             self.imu = SimImu(station, self.table, self.clock, seed=seed)
             self.imu.start()
         self.faults = FaultState()
@@ -819,10 +827,12 @@ class ImuStreamer(_LineTransport):
     """
 
     def __init__(self, emu: EmulatedStation, fmt: str = "binary", pty: bool = True, host: str = HOST, port: int = 5030,
-                 period: float = 0.005):
+                 period: float = 0.005, unit: str | None = None):
+        """`unit`: which unit of a station with several (`imus:`) this streams; None: the station's IMU."""
         if emu.imu is None:
             raise ValueError("the emulated station has no IMU")
         self.emu = emu
+        self.imu = emu.imus[unit] if unit is not None else emu.imu
         self.fmt = fmt
         self.use_pty = pty
         self.host, self.port = host, port
@@ -856,7 +866,7 @@ class ImuStreamer(_LineTransport):
         while not self._stop.is_set():
             next_t += self.period
             with self.emu.lock:
-                batch = self.emu.imu.read()
+                batch = self.imu.read()
             if len(batch):
                 data = encode(self.fmt, batch.seq, batch.t, batch.accel, batch.temp, batch.gyro)
                 if self.record is not None:

@@ -35,6 +35,17 @@ from tiltlab.engine.lang import units as u
 from tiltlab.engine.model.station import Settings, Station
 
 ENV_PORT = "TILTLAB_IMU_PORT"
+UNIT_PREFIX = "station.imus."
+
+
+def env_port(s: Settings) -> str:
+    """The variable that overrides the section's `port`: TILTLAB_IMU_PORT for the station's one `imu:`;
+    for a unit of `imus:` its own, TILTLAB_IMU_PORT_<NAME> (upper case, '-' and '.' as '_'), so that one
+    variable never points two units at one port."""
+    if not s.where.startswith(UNIT_PREFIX):
+        return ENV_PORT
+    name = s.where[len(UNIT_PREFIX):]
+    return f"{ENV_PORT}_{name.upper().replace('-', '_').replace('.', '_')}"
 
 
 @dataclass(frozen=True)
@@ -53,7 +64,7 @@ class SerialImuConfig:
         fmt = s.string("format", "binary", choices=FORMATS)
         stale = s.ranged("stale_after", u.TIME, "0.5 s")
         every = s.ranged("reconnect_every", u.TIME, "0.5 s")
-        return cls(port=os.environ.get(ENV_PORT) or port, baud=baud, format=fmt, stale_after=stale,
+        return cls(port=os.environ.get(env_port(s)) or port, baud=baud, format=fmt, stale_after=stale,
                    reconnect_every=every)
 
 

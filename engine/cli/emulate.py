@@ -111,6 +111,8 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
             raise click.UsageError("no default station found; give --station FILE")
         station_path = str(default)
     station = load_station(station_path)
+    if record and station.multi_unit:
+        raise click.UsageError("--record keeps one IMU's frames: not for a station with several units (imus:)")
     if not 0 <= corrupt <= 1:
         raise click.UsageError("--corrupt is a probability between 0 and 1")
     if sched_fifo is not None:
@@ -157,7 +159,17 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
                                 port=9878 if port is None else port, pty=scpi_pty, axes=axes).start()
             started.append(srv)
             announce(f"table-acutrol {srv.url}")
-        if "imu" in services:
+        if "imu" in services and station.multi_unit:
+            # a station with several units: a stream per unit, each on its own port (--imu-port + k,
+            # or any free one with --imu-port 0), announced as `imu-NAME URL`
+            for k, view in enumerate(station.units):
+                unit_fmt = fmt or (SerialImuConfig.from_settings(view.imu).format if view.imu_driver == "serial"
+                                   else "binary")
+                unit_streamer = ImuStreamer(emu, fmt=unit_fmt, pty=imu_pty, host=host,
+                                            port=imu_port + k if imu_port else 0, unit=view.unit_name).start()
+                started.append(unit_streamer)
+                announce(f"imu-{view.unit_name} {unit_streamer.url}")
+        elif "imu" in services:
             if fmt is None:
                 fmt = "binary"
                 if station.imu_driver == "serial":
@@ -219,6 +231,6 @@ def command(services, station_path, host, port, imu_port, imu_pty, scpi_pty, dia
     stopper = threading.Thread(target=lambda: [s.stop() for s in reversed(started)], name="emulate-stop", daemon=True)
     stopper.start()
     stopper.join(SHUTDOWN_BUDGET)
-    if record and "imu" in services:
+    if record and "imu" in services and not station.multi_unit:
         rec = streamer.record or [(np.empty(0, np.int64), np.empty((0, 3)))]
         np.savez(record, seq=np.concatenate([r[0] for r in rec]), accel=np.concatenate([r[1] for r in rec]))
