@@ -114,7 +114,8 @@ def relative_plot(points, reference: dict | None) -> dict:
 
 
 def measurement_verdicts(run_dir: Path, rec: dict, rate: float | None) -> dict:
-    """{axis: {verdict, ratio, difference_g, expected_g, sigma_g}} of one measurement event."""
+    """{axis: {verdict, ratio, difference_g, expected_g, sigma_g}} of one measurement event (`run_dir`:
+    the folder of the samples.rec to judge it on: a unit's own, on a station with several)."""
     # start-up: the analysis (numpy) is imported in the verdicts' worker thread, not before the run
     from tiltlab.reports.analysis.measurements import analyse_measurement
     from tiltlab.reports.analysis.samples import tail_samples
@@ -152,11 +153,19 @@ class LivePage:
             "steps": [{"index": s.index, "line": s.loc.line, "text": s.text} for s in proc.steps],
             "interlocks": [],
         }
+        # a station with several units (`imus:`): a column per unit, each judged on its own samples
+        # (the first unit's are the run folder's samples.rec, the others' units/<name>/)
+        self.units = [(v.unit_name, v.unit, v.imu_rate, "." if k == 0 else f"units/{v.unit_name}")
+                      for k, v in enumerate(station.units)]
+        if self.units:
+            self.static["units"] = [{"name": n, "unit": sn} for n, sn, _, _ in self.units]
         self.live = {
             "state": "idle", "step": None, "done_steps": [], "t": None, "fraction": 0.0, "eta_s": None,
             "pose_deg": None, "imu": None, "interlocks": [], "faults": [], "measurements": [],
             "logs": [], "ended": None, "run_dir": None, "control_ready": False, "recording": None,
         }
+        if self.units:
+            self.live["units"] = []
         self.reference: dict | None = None  # the current measurement's before window (the executor's)
 
     # ---- Observer
@@ -211,6 +220,8 @@ class LivePage:
             self.live["imu"] = {"on": img.imu_on, "alive": img.alive, "samples": img.samples,
                                 "x": _num(img.ax), "y": _num(img.ay), "z": _num(img.az), "temp": _num(img.temp)}
             self.live["interlocks"] = interlocks
+            if self.units:
+                self.live["units"] = self._unit_readings(ex)
             rec = getattr(ex, "recording", None)
             self.live["recording"] = dict(rec) if rec else None
             ref = getattr(ex, "reference", None)
@@ -220,6 +231,18 @@ class LivePage:
             if img.imu_on and img.samples:
                 self.points.append((img.t, img.ax, img.ay, img.az))
             self._changed()
+
+    def _unit_readings(self, ex) -> list[dict]:
+        """Each unit's column: the first is the executor's own IMU, the others its other_units."""
+        img = ex.img
+        first = self.units[0]
+        out = [{"name": first[0], "unit": first[1], "on": img.imu_on, "alive": img.alive, "samples": img.samples,
+                "lost": None, "x": _num(img.ax), "y": _num(img.ay), "z": _num(img.az)}]
+        others = getattr(ex, "other_units", None)
+        for u in (others.units if others is not None else ()):
+            out.append({"name": u.name, "unit": u.serial, "on": u.running, "alive": u.alive, "samples": u.samples,
+                        "lost": u.lost, **{a: _num(v) for a, v in zip("xyz", u.last_g)}})
+        return out
 
     def event(self, rec) -> None:
         ev = rec.get("event")
@@ -235,17 +258,35 @@ class LivePage:
             entry = {"id": rec["id"], "step": rec["step"], "repeat": rec["repeat"], "label": rec.get("label"),
                      "axes": list(rec["axes"]), "expected_g": {a: rec["expected_g"][a] for a in rec["axes"]},
                      "verdict": None}
+            own = rec.get("units") or {}
+            if self.units:
+                entry["units"] = {name: {"expected_g": {a: own[name]["expected_g"][a] for a in rec["axes"]},
+                                         "lost": bool(own[name].get("lost")), "verdict": None}
+                                  for name, *_ in self.units if name in own}
             with self.lock:
                 self.live["measurements"].append(entry)
                 self._changed()
             if self.run_dir is not None:
                 self.worker.submit(self._decide, entry, dict(rec))
+                for name, _, rate, folder in self.units:
+                    if name in entry.get("units", {}) and not entry["units"][name]["lost"]:
+                        unit_rec = {**rec, "expected_g": dict(own[name]["expected_g"])}
+                        self.worker.submit(self._decide_unit, entry["units"][name], unit_rec, folder, rate)
 
     def _decide(self, entry: dict, rec: dict) -> None:
         try:
             verdict = measurement_verdicts(self.run_dir, rec, self.rate)
         except Exception as e:  # the report decides it anyway; the page says why it could not
             verdict = {a: {"verdict": f"not decided here ({type(e).__name__})"} for a in entry["axes"]}
+        with self.lock:
+            entry["verdict"] = verdict
+            self._changed()
+
+    def _decide_unit(self, entry: dict, rec: dict, folder: str, rate: float) -> None:
+        try:
+            verdict = measurement_verdicts(self.run_dir / folder, rec, rate)
+        except Exception as e:  # the report decides it anyway; the page says why it could not
+            verdict = {a: {"verdict": f"not decided here ({type(e).__name__})"} for a in rec["axes"]}
         with self.lock:
             entry["verdict"] = verdict
             self._changed()

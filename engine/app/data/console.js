@@ -59,7 +59,8 @@ function render(data) {
   for (const a of ["x", "y", "z"]) $(`imu-${a}`).textContent = gval(imu[a]);
   $("imu-state").textContent = imu.on ? `${imu.alive ? "alive" : "silent"}, ${imu.samples} samples` : "off";
   $("imu-temp").textContent = imu.temp === null || imu.temp === undefined ? "—" : `${imu.temp.toFixed(2)} °C`;
-  renderMeasurements(lv.measurements);
+  if (st.units) renderUnits(st.units, lv.units || []);
+  renderMeasurements(lv.measurements, st.units);
   const il = $("interlocks");
   il.textContent = "";
   for (const i of lv.interlocks) {
@@ -96,19 +97,92 @@ function render(data) {
   drawPlot(data.plot);
 }
 
-function renderMeasurements(list) {
+// A station with several units: a column per unit, its serial, state and latest reading.
+function renderUnits(units, readings) {
+  $("units").hidden = false;
+  const head = $("units-head");
+  if (head.children.length !== units.length + 1) {
+    head.textContent = "";
+    const th = document.createElement("th");
+    th.textContent = "unit";
+    head.appendChild(th);
+    for (const u of units) {
+      const c = document.createElement("th");
+      c.textContent = `${u.name} (${u.unit})`;
+      head.appendChild(c);
+    }
+  }
+  const by = {};
+  for (const r of readings) by[r.name] = r;
+  const rows = [
+    ["state", (r) => r.lost ? `lost: ${r.lost}` : (r.on ? `${r.alive ? "alive" : "silent"}, ${r.samples} samples` : "off")],
+    ["x", (r) => gval(r.x)], ["y", (r) => gval(r.y)], ["z", (r) => gval(r.z)],
+  ];
+  const body = $("units-body");
+  body.textContent = "";
+  for (const [label, cell] of rows) {
+    const tr = document.createElement("tr");
+    const th = document.createElement("th");
+    th.textContent = label;
+    tr.appendChild(th);
+    for (const u of units) {
+      const td = document.createElement("td");
+      td.textContent = by[u.name] ? cell(by[u.name]) : "—";
+      tr.appendChild(td);
+    }
+    body.appendChild(tr);
+  }
+}
+
+function verdictClass(v, verdict) {
+  return !v ? "v-pending" : ({resolved: "v-resolved", unresolved: "v-unresolved"}[verdict] || "v-other");
+}
+
+function renderMeasurements(list, units) {
   const body = document.querySelector("#measurements tbody");
   body.textContent = "";
+  if (units) {  // a column per unit: its own expected increment, difference and verdict
+    const head = document.querySelector("#measurements thead tr");
+    if (!head.dataset.units) {
+      head.dataset.units = "1";
+      head.textContent = "";
+      for (const t of ["id", "step", "rep", "axis", ...units.map((u) => `${u.name} (${u.unit})`)]) {
+        const th = document.createElement("th");
+        th.textContent = t;
+        head.appendChild(th);
+      }
+    }
+  }
   for (const m of list) {
     for (const a of m.axes) {
       const tr = document.createElement("tr");
+      if (units) {
+        for (const c of [m.id, m.step, m.repeat, a]) {
+          const td = document.createElement("td");
+          td.textContent = String(c);
+          tr.appendChild(td);
+        }
+        for (const u of units) {
+          const own = (m.units || {})[u.name];
+          const v = own && own.verdict ? own.verdict[a] : null;
+          const verdict = !own ? "—" : (own.lost ? "lost" : (v ? v.verdict : "deciding…"));
+          const td = document.createElement("td");
+          td.textContent = own ? `${verdict}: ${v ? ug(v.difference_g) : "—"} of ${ug(own.expected_g[a])} µg` : "—";
+          td.className = own && own.lost ? "v-other" : verdictClass(v, verdict);
+          tr.appendChild(td);
+        }
+        tr.dataset.measurement = m.id;
+        tr.dataset.axis = a;
+        body.appendChild(tr);
+        continue;
+      }
       const v = m.verdict ? m.verdict[a] : null;
       const verdict = v ? v.verdict : "deciding…";
       const cells = [m.id, m.step, m.repeat, a, ug(m.expected_g[a]), v ? ug(v.difference_g) : "—", verdict];
       cells.forEach((c, i) => {
         const td = document.createElement("td");
         td.textContent = String(c);
-        if (i === 6) td.className = !v ? "v-pending" : ({resolved: "v-resolved", unresolved: "v-unresolved"}[verdict] || "v-other");
+        if (i === 6) td.className = verdictClass(v, verdict);
         tr.appendChild(td);
       });
       tr.dataset.measurement = m.id;

@@ -11,6 +11,7 @@ journal gets a `unit_fault` event and the run goes on without it.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 from tiltlab.engine.base.frozen import record
@@ -30,6 +31,8 @@ class Unit:
     sent: bool = False  # a sample since the start
     lost: str | None = None  # why it is no longer read (on_unit_fault: continue)
     samples: int = 0
+    last_g: tuple = (math.nan, math.nan, math.nan)  # its latest reading, x, y, z (the live page)
+    alive: bool = False
 
 
 class UnitFault(Exception):
@@ -79,9 +82,11 @@ class OtherUnits:
                 self._failed(u, t, f"IMU: {e}")
                 continue
             n = batch.seq.shape[0]
+            u.alive = bool(alive)
             if n:
                 u.sent = True
                 u.samples += n
+                u.last_g = tuple(batch.accel[-1].tolist())
                 if u.writer is not None:
                     u.writer.add(batch.seq, batch.t + t_offset if t_offset else batch.t, batch.accel, batch.temp,
                                  batch.gyro)
@@ -113,7 +118,7 @@ class OtherUnits:
     def _failed(self, u: Unit, t: float, reason: str) -> None:
         if self.on_fault != "continue":
             raise UnitFault(u.name, reason)
-        u.lost, u.running = reason, False
+        u.lost, u.running, u.alive = reason, False, False
         self._journal("unit_fault", unit=u.name, serial=u.serial, reason=reason)
         try:
             u.imu.stop()
