@@ -296,3 +296,13 @@ def test_a_misspelt_unit_in_a_parameter_of_known_dimension_gets_a_unit_of_it():
     (d,) = error(dsl.parse_procedure, "tiltlab: 1\nprocedure: t\nsteps:\n  - start imu\n  - measure: step inner by 1 arcsec\n"
                  "    axes: [x]\n    dwell: 5 secnds\n", "f.yaml")
     assert (d.code, d.hint) == ("E109", "did you mean 'seconds'?")
+
+
+def test_on_unit_fault_is_stop_or_continue():
+    base = "tiltlab: 1\nprocedure: p\n{extra}steps:\n  - start imu\n"
+    assert dsl.parse_procedure(base.format(extra=""), "p.yaml").on_unit_fault == "stop"
+    assert dsl.parse_procedure(base.format(extra="on_unit_fault: continue\n"), "p.yaml").on_unit_fault == "continue"
+    with pytest.raises(DiagnosticError) as e:
+        dsl.parse_procedure(base.format(extra="on_unit_fault: maybe\n"), "p.yaml")
+    (d,) = e.value.diagnostics
+    assert (d.code, d.line, d.column) == ("E108", 3, 16) and "stop or continue" in d.message
