@@ -91,6 +91,9 @@ def header(run: Run, operator: str | None = None) -> dict:
         "end_t": last.get("t"),
         "operator": operator_name(operator, run),
         "unit": s.get("unit"),
+        # a station with several units (run_start's `units`): each unit's serial by its name
+        **({"units": {n: (u or {}).get("unit") for n, u in s["units"].items()}}
+           if isinstance(s.get("units"), dict) else {}),
         "timing_parts": ["real time" if p.get("realtime") else "virtual time" for p in run.starts],
         "params_given": run.starts[0].get("params_given") or {},
         "resumed": len(run.starts) > 1 or bool(s.get("resumed_from")),

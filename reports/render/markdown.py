@@ -97,7 +97,8 @@ def header_rows(h: dict, status: str) -> list[tuple[str, str]]:
         dtext = str(drivers)
     rows = [
         # whose unit and who ran it first: what a report is filed under
-        ("Unit", h.get("unit") or "not recorded"),
+        ("Unit", h.get("unit") or (", ".join(f"{n}: {sn}" for n, sn in h["units"].items()) if h.get("units")
+                                   else "not recorded")),
         ("Operator", h.get("operator") or "not recorded"),
         ("Procedure", f"{h.get('procedure') or '?'}" + (f" — {h['title']}" if h.get("title") else "")),
         ("Procedure file", f"{h.get('procedure_file') or 'procedure.yaml'}"),

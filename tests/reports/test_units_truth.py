@@ -83,3 +83,12 @@ def test_the_reports_have_a_section_per_unit(tmp_path, monkeypatch):
     html = (run / "report.html").read_text()
     assert 'id="unit-left-resolution"' in html and 'id="unit-right-measurements"' in html
     assert html.count('id="resolution"') == 1  # the first unit's own table, once
+
+
+def test_the_report_header_names_every_unit(tmp_path, monkeypatch):
+    monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "0")
+    result = session.start(str(procedure(tmp_path)), out=tmp_path / "runs", seed=0)
+    run = Path(result.run_dir)
+    res = json.loads((run / "result.json").read_text())
+    assert res["header"]["units"] == {"left": "SN-L1", "right": "SN-R2"} and res["header"]["unit"] is None
+    assert "| Unit | left: SN-L1, right: SN-R2 |" in (run / "report.md").read_text()
