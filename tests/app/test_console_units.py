@@ -12,7 +12,7 @@ from tiltlab.engine.app import session
 from tiltlab.engine.app.console_server import LivePage
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "reports"))
-from test_units_truth import procedure  # noqa: E402  (the two-unit staircase: left 10 ug, right 5 ug)
+from test_units_truth import procedure  # (the two-unit staircase: left 10 ug, right 5 ug)
 
 
 def test_the_page_has_a_column_per_unit_with_its_own_verdicts(tmp_path, monkeypatch):

@@ -13,7 +13,7 @@ from tiltlab.engine.app import session
 from tiltlab.engine.record import history as hist
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "reports"))
-from test_units_truth import procedure  # noqa: E402  (the two-unit staircase)
+from test_units_truth import procedure  # (the two-unit staircase)
 
 
 def test_each_unit_has_its_own_row_with_its_own_bracket(tmp_path, monkeypatch):
