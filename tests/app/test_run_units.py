@@ -1,6 +1,7 @@
 """A run on a station with several units: one table move serves every unit, each unit's samples in
 its own file, and `on_unit_fault` decides what a failing unit stops."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -123,3 +124,18 @@ def test_on_unit_fault_continue_stops_only_that_units_record(tmp_path):
     left = rf.read_samples(d / "samples.rec")
     assert left["t"][-1] >= ms[-1]["after"][1]  # the first unit recorded to the end
     assert np.all(np.diff(right["t"]) > 0)
+
+
+def test_a_run_a_unit_stopped_is_resumed_with_every_unit(tmp_path):
+    proc, st, drivers = drivers_with_failing_right(write(tmp_path))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    first = session.execute(proc, st, d, drivers=drivers, reports=False)
+    assert first.status == "faulted" and first.last_completed_step == 4
+    again = session.resume(d, reports=True)  # the station's own drivers: both units simulated afresh
+    assert again.status == "completed", again.reason
+    right = rf.read_samples(d / "units" / "right" / "samples.rec")
+    assert right["t"][-1] > FailingImu.fail_at and np.all(np.diff(right["t"]) > 0)  # appended, in order
+    res = json.loads((d / "result.json").read_text())
+    for name in ("left", "right"):  # the re-run step 5 counts for each unit, the faulted one not
+        assert [m["step"] for m in res["duts"][name]["measurements"]] == [4, 5]
