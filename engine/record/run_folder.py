@@ -580,7 +580,8 @@ def _cut_partial_line(path: Path) -> int:
 
 def repair(run_dir: str | Path) -> dict[str, int]:
     """Before appending to an interrupted run: drop the half-written last line of the journal and
-    the torn last record of samples.rec ({file: bytes removed}). An older folder's samples.csv loses
+    the torn last record of samples.rec and of each unit's units/<name>/samples.rec ({file: bytes
+    removed}). An older folder's samples.csv loses
     its half-written last line, and its samples.bin is brought back to exactly the CSV's rows (a
     kill may leave it a block behind or a torn record ahead)."""
     run_dir = Path(run_dir)
@@ -591,6 +592,9 @@ def repair(run_dir: str | Path) -> dict[str, int]:
         _repair_bin(run_dir)
     else:
         out[SAMPLES] = _cut_torn_record(spath)
+    # a station with several units: each unit's own samples.rec after the first (docs/run-folder.md)
+    for path in sorted((run_dir / UNITS_DIR).glob(f"*/{SAMPLES}")):
+        out[f"{UNITS_DIR}/{path.parent.name}/{SAMPLES}"] = _cut_torn_record(path)
     return out
 
 

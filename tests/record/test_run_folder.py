@@ -250,3 +250,20 @@ def test_repair_brings_the_binary_twin_back_to_the_csv(tmp_path):
     (tmp_path / "samples.bin").write_bytes(full + b"\0" * 20)  # a torn record ahead
     rf.repair(tmp_path)
     assert (tmp_path / "samples.bin").read_bytes() == full
+
+
+def test_repair_cuts_each_units_torn_last_record_too(tmp_path):
+    """A station with several units: a kill may tear the last record of any unit's samples.rec."""
+    w = rf.SampleWriter(tmp_path / "samples.rec")
+    w.add(np.arange(2), np.array([0.0, 0.005]), np.zeros((2, 3)), np.zeros(2))
+    w.close()
+    unit = tmp_path / "units" / "right"
+    unit.mkdir(parents=True)
+    w = rf.SampleWriter(unit / "samples.rec")
+    w.add(np.arange(3), np.array([0.0, 0.01, 0.02]), np.zeros((3, 3)), np.zeros(3))
+    w.close()
+    with open(unit / "samples.rec", "ab") as f:
+        f.write(b"\0" * 17)  # a record a kill cut
+    (tmp_path / "journal.jsonl").write_text("")
+    assert rf.repair(tmp_path) == {"journal.jsonl": 0, "samples.rec": 0, "units/right/samples.rec": 17}
+    assert rf.sample_count(unit / "samples.rec") == 3
