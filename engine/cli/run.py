@@ -334,6 +334,9 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, p
     pool = None if realtime else figure_pool.start()
     try:
         proc, station = load(file, station_opt, _params(params))
+        if unit is not None and station.multi_unit:
+            raise click.UsageError("--unit names the one unit of a station; a station with several units (imus:) "
+                                   "gives each unit's serial as its `unit:` (docs/stations.md)")
         if pool is not None and station.simulated:
             figure_pool.install(pool)
         elif pool is not None:

@@ -6,11 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
 from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.sim.imu import SimImu
 from tiltlab.drivers.sim.table import SimTurntable
 from tiltlab.engine.app import session
+from tiltlab.engine.cli.main import main
 from tiltlab.engine.core.devices import DriverFault
 from tiltlab.engine.lang.parser import parse_procedure
 from tiltlab.engine.model.station import load_station
@@ -139,3 +141,9 @@ def test_a_run_a_unit_stopped_is_resumed_with_every_unit(tmp_path):
     res = json.loads((d / "result.json").read_text())
     for name in ("left", "right"):  # the re-run step 5 counts for each unit, the faulted one not
         assert [m["step"] for m in res["duts"][name]["measurements"]] == [4, 5]
+
+
+def test_unit_option_is_refused_on_a_station_with_several_units(tmp_path):
+    r = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--unit", "SN-X", "--out", str(tmp_path / "runs")])
+    assert r.exit_code == 2 and "imus:" in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "runs").exists()  # nothing ran
