@@ -30,6 +30,7 @@ from tiltlab.engine.record.sample_file import (  # noqa: F401 (the API)
     SampleFileError,
     read,
 )
+from tiltlab.reports.analysis import timeindex
 
 COLUMNS = samplefile.COLUMNS
 REC_NAME = samplefile.NAME
@@ -92,8 +93,9 @@ class Samples:
 
     def window(self, t0: float, t1: float) -> slice:
         """Index range of the samples with t0 <= t <= t1 (t is non-decreasing in arrival order)."""
-        i0 = int(np.searchsorted(self.t, t0, side="left"))
-        i1 = int(np.searchsorted(self.t, t1, side="right"))
+        # a few pages of a long memory-mapped column, not a binary search's (timeindex.py)
+        i0 = int(timeindex.search(self.t, np.array([t0]), "left")[0])
+        i1 = int(timeindex.search(self.t, np.array([t1]), "right")[0])
         return slice(i0, max(i0, i1))
 
     def rate(self) -> float | None:

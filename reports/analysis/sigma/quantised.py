@@ -23,6 +23,7 @@ import numpy as np
 
 from tiltlab.engine.base.frozen import record
 from tiltlab.engine.model.statistics.rounding import rounding_bound
+from tiltlab.reports.analysis.resident import release_rows
 
 # Distinct values per window (median over the windows looked at) up to which an output counts as
 # quantised: a dithered or continuous output has hundreds or thousands in a window of seconds.
@@ -31,6 +32,11 @@ FEW_LEVELS = 16
 WINDOWS_LOOKED_AT = 8
 # Gaps between levels within this fraction of an integer multiple of the smallest count as on one grid.
 GRID_TOLERANCE = 1e-3
+# Rows of a window read at a time (the sample file's records of 2^16 rows are 3 MB).
+BLOCK_ROWS = 1 << 16
+# Distinct values of one window kept for the grid while the windows are read: more and the output is
+# near continuous, its values read again only where the windows' median count still says "few".
+KEEP_LEVELS = 4096
 
 
 @record
@@ -64,38 +70,70 @@ def grid_step(levels: np.ndarray) -> float | None:
     return q if bool(np.all(np.abs(m - np.round(m)) <= GRID_TOLERANCE * np.maximum(1.0, m))) else None
 
 
+def _window_levels(samples, w, col: int, keep: bool):
+    """(distinct values of the window's column `col` in BLOCK_ROWS rows at a time, or None unless
+    `keep`; how many there are). Each block's pages of the memory-mapped file are given back once read
+    (resident.release_rows): read whole, every window looked at stayed resident, its records six times
+    the column (a run of hour-long dwells: 35 MB a window). The distinct values are those of the window
+    read whole, whatever the blocks."""
+    sl = samples.window(w.t0, w.t1)
+    arrays = (samples.seq, samples.t, samples.accel, samples.temp)
+    parts = []
+    for r in range(sl.start, sl.stop, BLOCK_ROWS):
+        e = min(r + BLOCK_ROWS, sl.stop)
+        parts.append(np.unique(np.asarray(samples.accel[r:e, col], dtype=np.float64)))
+        release_rows(arrays, r, e)
+    u = np.unique(np.concatenate(parts)) if len(parts) > 1 else parts[0]
+    return (u if keep else None), int(u.size)
+
+
+def _window_var(samples, w, col: int) -> float:
+    """The window's variance, from the window read whole as numpy sums it; its pages given back."""
+    sl = samples.window(w.t0, w.t1)
+    v = float(np.asarray(samples.accel[sl, col], dtype=np.float64).var())
+    release_rows((samples.seq, samples.t, samples.accel, samples.temp), sl.start, sl.stop)
+    return v
+
+
 def quant_check(measurements, samples, axis: str, model=None, rate: float | None = None) -> QuantCheck:
     """Whether `axis`' output is quantised, from the first windows of the measurements of it."""
     from tiltlab.engine.lang.signals import AXES
 
     col = AXES.index(axis)
-    per_window, values, var = [], [], []
+    windows = []
     for m in measurements:
         if axis not in m.planned.axes:
             continue
         for w in (m.before, m.after, m.back):
             if w is None or w.n < 3:
                 continue
-            x = np.asarray(samples.accel[samples.window(w.t0, w.t1), col], dtype=np.float64)
-            u = np.unique(x)
-            per_window.append(u.size)
-            values.append(u)
-            var.append(float(x.var()))
-            if len(per_window) >= WINDOWS_LOOKED_AT:
+            windows.append(w)
+            if len(windows) >= WINDOWS_LOOKED_AT:
                 break
-        if len(per_window) >= WINDOWS_LOOKED_AT:
+        if len(windows) >= WINDOWS_LOOKED_AT:
             break
-    if not per_window:
+    if not windows:
         return QuantCheck(axis, None, 0.0, None, None)
+    # a window's distinct values are kept only while there are few: a continuous output has as many as
+    # samples, and is then judged by the counts alone (its values are read again only if they decide)
+    per_window, values = [], []
+    for w in windows:
+        u, count = _window_levels(samples, w, col, keep=values is not None)
+        per_window.append(count)
+        if values is not None:
+            values = values + [u] if count <= KEEP_LEVELS else None
     levels = float(np.median(per_window))
     if levels > FEW_LEVELS:
         return QuantCheck(axis, None, levels, None, None)
+    if values is None:
+        values = [_window_levels(samples, w, col, keep=True)[0] for w in windows]
     q = grid_step(np.unique(np.concatenate(values)))
     if q is None:
         return QuantCheck(axis, None, levels, None, None)
     if model is not None and model.density and rate:
         noise = model.density * math.sqrt(rate / 2.0)
     else:
+        var = [_window_var(samples, w, col) for w in windows]
         noise = math.sqrt(max(float(np.median(var)) - q * q / 12.0, 0.0))
     return QuantCheck(axis, q, levels, noise, rounding_bound(q, noise))
 
