@@ -29,6 +29,7 @@ from tiltlab.drivers.clock import RealClock, VirtualClock
 from tiltlab.drivers.factory import make_drivers
 from tiltlab.engine import __version__
 from tiltlab.engine.app.check import check, motion_model  # noqa: F401  (session.check, as documented)
+from tiltlab.engine.base import gcpause
 from tiltlab.engine.core.check import checker
 from tiltlab.engine.core.run.executor import Executor, decode_vars, encode_vars
 from tiltlab.engine.lang import param_override
@@ -167,7 +168,8 @@ def _make_drivers(station, clock, seed: int, force_sim: bool = False):
 
         table = SimTurntable(station, clock, seed=seed)
         return table, apply_calibration(station, SimImu(station, table, clock, seed=seed))
-    return make_drivers(station, clock, seed=seed)
+    with gcpause.loading():  # the drivers' modules load here (the simulator's, numpy.random)
+        return make_drivers(station, clock, seed=seed)
 
 
 def _driver_info(obj) -> dict:
@@ -300,7 +302,8 @@ def execute(proc, station, run_dir: Path, *, realtime=False, seed=0, operator=No
                 on_result.reports_start()  # the terminal's live display stops: the figures may fork
             early = None if on_result is None else (lambda rep: on_result(result, rep))
             # start-up: `tiltlab test` writes no reports
-            from tiltlab.engine.app.reports import write_reports
+            with gcpause.loading():  # engine/base/gcpause.py
+                from tiltlab.engine.app.reports import write_reports
 
             result.report, result.reports_not_written = write_reports(run_dir, operator, result.record_errors,
                                                                       on_result=early)

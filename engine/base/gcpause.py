@@ -20,6 +20,7 @@ block ends by re-enabling only, as before.
 from __future__ import annotations
 
 import gc
+import sys
 from contextlib import contextmanager
 
 _frozen = False  # freeze_for_good() was called: get_freeze_count() need not count them (it walks them all)
@@ -47,4 +48,24 @@ def paused():
         if not _frozen and gc.get_freeze_count() == 0:  # counting is a walk of the frozen: asked only here
             gc.freeze()  # every tracked object to the permanent generation, the counter to 0…
             gc.unfreeze()  # …and from there to the oldest generation: promoted, never walked
+        gc.enable()
+
+
+@contextmanager
+def loading():
+    """Modules imported inside the block (a command's own, loaded when it runs: the checker's numpy and
+    lark): no collection while they load, none of what they build is garbage; in a process that froze
+    its modules for good (freeze_for_good: the CLI), what they built is frozen with them, so that no
+    later collection walks it. A block that loaded nothing new only re-enables (a test process that
+    runs many commands freezes nothing of theirs)."""
+    if not gc.isenabled():
+        yield
+        return
+    loaded = len(sys.modules)
+    gc.disable()
+    try:
+        yield
+    finally:
+        if _frozen and len(sys.modules) > loaded:
+            gc.freeze()
         gc.enable()

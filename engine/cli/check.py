@@ -12,6 +12,7 @@ import sys
 
 import click
 
+from tiltlab.engine.base import gcpause
 from tiltlab.engine.base import strict_json as jsonout
 from tiltlab.engine.cli.main import print_diagnostics
 from tiltlab.engine.lang.diagnostics import DiagnosticError
@@ -66,7 +67,8 @@ def command(file, station_path, fmt, strict, params, floor_fraction, k_sigma, no
 def run_check(file: str, station_path: str | None = None, **kw):
     """load → `--param` → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
     # start-up: the parser (lark) and the checker (numpy) load for a check, not for --help or a usage error
-    from tiltlab.engine.app.check import check_file
+    with gcpause.loading():  # engine/base/gcpause.py
+        from tiltlab.engine.app.check import check_file
 
     return check_file(file, station_path, **kw)
 

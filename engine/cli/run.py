@@ -36,6 +36,7 @@ from tiltlab.engine.app.session import (
     run_resume,
     start,
 )
+from tiltlab.engine.base import gcpause
 from tiltlab.engine.cli.main import print_diagnostics, report_errors
 from tiltlab.engine.cli.summary import (
     EXIT_BAD,
@@ -325,8 +326,9 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, p
     summary's "exit status" row says which).
     """
     # start-up: the figures' modules for `run` only; plots is loaded before the pool forks, so that
-    # its workers inherit it
-    from tiltlab.reports.render import figure_pool, plots  # noqa: F401
+    # its workers inherit it (frozen with the command's modules: engine/base/gcpause.py)
+    with gcpause.loading():
+        from tiltlab.reports.render import figure_pool, plots  # noqa: F401
 
     # virtual time only: there matplotlib's import is a large part of the run's wall time, and the
     # pool's workers import it during the check and the scan (reports/render/figure_pool.py); a
@@ -383,7 +385,8 @@ def _warn(message: str) -> None:
 def _indexer(runs_dir: Path, station):
     """The run history's indexer of the runs under `runs_dir` (engine/record/history.py)."""
     # start-up: sqlite3 and the history only where a run is indexed (`tiltlab test` indexes none)
-    from tiltlab.engine.record.history import Indexer, database_url
+    with gcpause.loading():  # engine/base/gcpause.py
+        from tiltlab.engine.record.history import Indexer, database_url
 
     return Indexer(database_url(runs_dir, station), warn=_warn)
 

@@ -4,6 +4,7 @@ by a collection just after it (it was: the counter kept counting while the colle
 from __future__ import annotations
 
 import gc
+import sys
 
 import pytest
 
@@ -95,3 +96,53 @@ def test_after_freeze_for_good_a_pause_leaves_the_frozen_alone_without_counting_
     monkeypatch.setattr(gc, "get_freeze_count", count)
     assert gc.get_freeze_count() > frozen // 2  # still frozen (a frozen object freed meanwhile leaves the count)
     assert gc.isenabled() and len(kept) == 1_000
+
+
+def _module(tmp_path, monkeypatch, name: str) -> None:
+    (tmp_path / f"{name}.py").write_text("TABLE = [[i] for i in range(5_000)]\n", encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+
+def test_modules_loaded_after_freeze_for_good_are_frozen_with_the_rest(unfrozen, tmp_path, monkeypatch):
+    # a command's own modules load when it runs (the checker's numpy and lark): no collection while
+    # they load, and then they join what the CLI froze, so no later collection walks them
+    _module(tmp_path, monkeypatch, "gcpause_loaded_a")
+    gcpause.freeze_for_good()
+    started = []
+
+    def note(phase, info):
+        if phase == "start":
+            started.append(info["generation"])
+
+    gc.callbacks.append(note)
+    try:
+        with gcpause.loading():
+            assert not gc.isenabled()
+            import gcpause_loaded_a  # noqa: F401 — the module loaded inside the block
+        assert gc.isenabled()
+    finally:
+        gc.callbacks.remove(note)
+        sys.modules.pop("gcpause_loaded_a", None)
+    assert started == []
+    table = gcpause_loaded_a.TABLE
+    assert not any(o is table[0] for o in gc.get_objects(generation=2))  # frozen: in no generation
+    assert gc.get_freeze_count() > len(table)
+
+
+def test_a_load_block_that_loads_nothing_freezes_nothing(unfrozen):
+    gcpause.freeze_for_good()
+    frozen = gc.get_freeze_count()
+    with gcpause.loading():
+        garbage = [[i] for i in range(1_000)]  # a test's own objects: never frozen for good
+    assert gc.get_freeze_count() == frozen and gc.isenabled()
+    assert any(o is garbage[0] for o in gc.get_objects())
+
+
+def test_a_load_block_before_freeze_for_good_only_pauses(unfrozen, tmp_path, monkeypatch):
+    _module(tmp_path, monkeypatch, "gcpause_loaded_b")
+    try:
+        with gcpause.loading():
+            import gcpause_loaded_b  # noqa: F401
+    finally:
+        sys.modules.pop("gcpause_loaded_b", None)
+    assert gc.get_freeze_count() == 0 and gc.isenabled()
