@@ -9,6 +9,7 @@ figure pool (figure_pool.py), never loads it.
 from __future__ import annotations
 
 import base64
+import gc
 
 import numpy as np
 
@@ -77,4 +78,8 @@ def draw(job):
             out = job.fn(*job.args)
     except Exception as e:  # noqa: BLE001 — a figure must never take the report down with it
         return None, None, f"figure {job.name} could not be drawn: {type(e).__name__}: {e}"
+    finally:
+        # a figure is a web of cycles (figure, axes, artists, canvas) that only a full collection frees:
+        # freed now, the next figure reuses its memory instead of the process growing by each one
+        gc.collect()
     return out, (_font_px[0] if _font_px else None), None
