@@ -278,15 +278,19 @@ def _import_matplotlib() -> None:
 
 
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt() parameters (malloc.h)
+# Blocks up to this size are kept for reuse when freed; larger ones (a figure's canvas, matplotlib's
+# resampled images) are still unmapped: kept, each of the two drawing processes held its largest
+# figure's temporaries to the end, when both draw at once and the run's memory peaks.
+KEPT_BLOCK_BYTES = 1 << 21
 
 
 def _keep_freed_memory(libc) -> None:
     """glibc's malloc gives every block over 128 kB its own mmap() and returns it to the system when it
     is freed, so each figure's canvas, its PNG rows and numpy's temporaries are faulted in page by page
-    again, about half of a worker's page faults. A worker lives for one report, so it keeps freed memory
-    for reuse instead (its peak is the same). Nothing changes where mallopt is not glibc's."""
+    again, about half of a worker's page faults. A worker lives for one report, so it keeps freed blocks
+    up to KEPT_BLOCK_BYTES for reuse instead. Nothing changes where mallopt is not glibc's."""
     try:
-        libc.mallopt(M_MMAP_THRESHOLD, 1 << 28)
+        libc.mallopt(M_MMAP_THRESHOLD, KEPT_BLOCK_BYTES)
         libc.mallopt(M_TRIM_THRESHOLD, 1 << 30)
     except Exception:  # noqa: BLE001 — no glibc (musl, no libc handle): malloc as it is
         pass

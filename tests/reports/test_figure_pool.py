@@ -153,8 +153,9 @@ def test_a_worker_keeps_freed_memory_where_malloc_is_glibcs():
             return 1
 
     figure_pool._keep_freed_memory(Libc())
-    # no mmap() of its own below 256 MiB, no trimming below 1 GiB: a figure's buffers are reused, not refaulted
-    assert calls == [(-3, 1 << 28), (-1, 1 << 30)]
+    # no mmap() of its own up to 2 MiB, no trimming below 1 GiB: a figure's buffers are reused, not
+    # refaulted; larger blocks are given back once freed (both drawing processes peak at the same time)
+    assert calls == [(-3, 1 << 21), (-1, 1 << 30)]
     figure_pool._keep_freed_memory(None)  # no libc handle (prctl failed): nothing, and no error
     figure_pool._keep_freed_memory(object())  # a libc without mallopt (musl): the same
 
