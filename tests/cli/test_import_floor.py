@@ -50,3 +50,18 @@ def test_check_with_json_output_loads_none_either():
     code, modules = loaded_by("check", "procedures/paper-xy-resolution.yaml", "--format", "json")
     assert code == 0
     assert heavy(modules) == []
+
+
+def test_a_run_of_the_8_step_loads_no_module_only_a_feature_needs(tmp_path):
+    # numpy.ma (which np.unique asks whether its array is masked) and statistics (the sequential test's
+    # NormalDist, for `stop_when_decided`) cost more to import than the 8-step's use of them
+    import os
+
+    env = dict(os.environ, TILTLAB_REPORT_PLOTS="0")
+    p = subprocess.run([sys.executable, "-c", CHILD, "run", "procedures/paper-triaxial-8step.yaml", "--out",
+                        str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)
+    report = json.loads(p.stderr.strip().splitlines()[-1])
+    assert report["code"] == 0
+    modules = set(report["modules"])
+    assert "tiltlab.reports.analysis.sigma.quantised" in modules  # the analysis ran its check
+    assert sorted(m for m in modules if m in ("numpy.ma", "statistics")) == []

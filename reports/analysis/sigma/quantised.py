@@ -70,6 +70,24 @@ def grid_step(levels: np.ndarray) -> float | None:
     return q if bool(np.all(np.abs(m - np.round(m)) <= GRID_TOLERANCE * np.maximum(1.0, m))) else None
 
 
+def distinct(x: np.ndarray) -> np.ndarray:
+    """np.unique(x) for a 1-D float array, by its sorting method: the sorted distinct values, NaNs as
+    one. np.unique first asks numpy.ma whether x is masked, and importing numpy.ma costs more than the
+    8-step's whole check of its windows; the two differ at most in the sign of a zero (-0.0 and 0.0
+    are one value to both), which no gap between levels can see."""
+    s = np.sort(x)
+    if s.size == 0:
+        return s
+    keep = np.empty(s.shape, dtype=bool)
+    keep[0] = True
+    np.not_equal(s[1:], s[:-1], out=keep[1:])
+    if np.isnan(s[-1]):  # NaNs sort last: the first one stands for them all, as np.unique's equal_nan
+        first = int(np.searchsorted(s, s[-1], side="left"))
+        keep[first] = True
+        keep[first + 1:] = False
+    return s[keep]
+
+
 def _window_levels(samples, w, col: int, keep: bool):
     """(distinct values of the window's column `col` in BLOCK_ROWS rows at a time, or None unless
     `keep`; how many there are). Each block's pages of the memory-mapped file are given back once read
@@ -81,9 +99,9 @@ def _window_levels(samples, w, col: int, keep: bool):
     parts = []
     for r in range(sl.start, sl.stop, BLOCK_ROWS):
         e = min(r + BLOCK_ROWS, sl.stop)
-        parts.append(np.unique(np.asarray(samples.accel[r:e, col], dtype=np.float64)))
+        parts.append(distinct(np.asarray(samples.accel[r:e, col], dtype=np.float64)))
         release_rows(arrays, r, e)
-    u = np.unique(np.concatenate(parts)) if len(parts) > 1 else parts[0]
+    u = distinct(np.concatenate(parts)) if len(parts) > 1 else parts[0]
     return (u if keep else None), int(u.size)
 
 
@@ -127,7 +145,7 @@ def quant_check(measurements, samples, axis: str, model=None, rate: float | None
         return QuantCheck(axis, None, levels, None, None)
     if values is None:
         values = [_window_levels(samples, w, col, keep=True)[0] for w in windows]
-    q = grid_step(np.unique(np.concatenate(values)))
+    q = grid_step(distinct(np.concatenate(values)))
     if q is None:
         return QuantCheck(axis, None, levels, None, None)
     if model is not None and model.density and rate:
