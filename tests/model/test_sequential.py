@@ -5,6 +5,7 @@ most 1 − P (the union bound over the looks); the spending per look is what kee
 from __future__ import annotations
 
 import math
+from statistics import NormalDist
 
 import numpy as np
 import pytest
@@ -31,7 +32,7 @@ def test_wrong_verdicts_at_the_criterion_are_within_the_stated_rate(confidence):
 
 def test_one_look_without_spending_would_break_the_rate():
     # the same rule at z = Φ⁻¹(P) (no share per look) errs more often than 1 − P: the test can fail
-    z = sequential.NormalDist().inv_cdf(0.9)
+    z = NormalDist().inv_cdf(0.9)
     _, verdict = sequential.simulate(10e-6, sigmas(1.5e-6), z, true_ratio=0.5, paths=40000, seed=7)
     assert np.mean(verdict == 1) > 0.1
 

@@ -18,7 +18,6 @@ The bound is conservative: the looks are strongly correlated, so the true rates 
 from __future__ import annotations
 
 import math
-from statistics import NormalDist
 
 import numpy as np
 
@@ -48,6 +47,9 @@ class SequentialPlan:
 
 def z_bound(confidence: float, looks: int = LOOKS) -> float:
     """Φ⁻¹(1 − (1 − P)/looks): each look spends an equal share of the error rate on each side."""
+    # start-up: statistics (and random, which it loads) only for a measure with stop_when_decided
+    from statistics import NormalDist
+
     return NormalDist().inv_cdf(1.0 - (1.0 - confidence) / looks)
 
 
