@@ -68,6 +68,11 @@ def run_check(file: str, station_path: str | None = None, **kw):
     """load → `--param` → resolve the station → check; DiagnosticError for a file that cannot be checked at all."""
     # start-up: the parser (lark) and the checker (numpy) load for a check, not for --help or a usage error
     with gcpause.loading():  # engine/base/gcpause.py
+        # numpy first, here: loaded at the bottom of the checker's chain of packages, its hundreds of
+        # nested imports crossed an edge of CPython 3.11's 16 kB frame-stack chunks ~470 times, each
+        # crossing an mmap and a munmap (engine/cli/run.py, docs/performance.md)
+        import numpy  # noqa: F401
+
         from tiltlab.engine.app.check import check_file
 
     return check_file(file, station_path, **kw)

@@ -25,6 +25,11 @@ from pathlib import Path
 
 import click
 
+# numpy before tiltlab's chain of packages that needs it: loaded at its bottom, numpy's nested imports
+# crossed an edge of CPython 3.11's 16 kB frame-stack chunks ~850 times, each crossing an mmap and
+# a munmap (docs/performance.md)
+import numpy  # noqa: F401
+
 from tiltlab.engine.app.progress import BarDisplay, Fanout, LineProgress
 from tiltlab.engine.app.sched_fifo import Fifo, FifoRefused
 from tiltlab.engine.app.session import (

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1].parent
 
 # what `check` must not load for a procedure without `calibrate:` on a station without imu.calibration
@@ -65,3 +67,39 @@ def test_a_run_of_the_8_step_loads_no_module_only_a_feature_needs(tmp_path):
     modules = set(report["modules"])
     assert "tiltlab.reports.analysis.sigma.quantised" in modules  # the analysis ran its check
     assert sorted(m for m in modules if m in ("numpy.ma", "statistics")) == []
+
+
+DEPTH_CHILD = r"""
+import json, sys
+depth = []
+def hook(event, args):
+    if event == "import" and args[0] == "numpy" and not depth:
+        f, n = sys._getframe(1), 0
+        while f is not None:
+            n, f = n + 1, f.f_back
+        depth.append(n)
+sys.addaudithook(hook)
+from tiltlab.engine.cli.main import main
+try:
+    main(sys.argv[1:], prog_name="tiltlab")
+except SystemExit as e:
+    code = e.code
+print(json.dumps({"code": code, "depth": depth}), file=sys.stderr)
+"""
+
+
+@pytest.mark.parametrize("args", [("check", "procedures/paper-triaxial-8step.yaml"),
+                                  ("run", "procedures/paper-triaxial-8step.yaml", "--out", "{tmp}")])
+def test_numpy_loads_near_the_top_of_the_stack_not_at_the_bottom_of_tiltlabs_packages(tmp_path, args):
+    # loaded from the bottom of the chain of tiltlab's packages (32 frames down), numpy's own nested
+    # imports crossed an edge of CPython 3.11's 16 kB frame-stack chunks hundreds of times, each an mmap
+    # and a munmap; the command loads it first
+    import os
+
+    env = dict(os.environ, TILTLAB_REPORT_PLOTS="0")
+    argv = [a.format(tmp=tmp_path) for a in args]
+    p = subprocess.run([sys.executable, "-c", DEPTH_CHILD, *argv], capture_output=True, text=True, cwd=ROOT,
+                       timeout=300, env=env)
+    report = json.loads(p.stderr.strip().splitlines()[-1])
+    assert report["code"] == 0
+    assert report["depth"] and report["depth"][0] <= 16, report["depth"]
