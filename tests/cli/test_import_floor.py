@@ -3,6 +3,7 @@ allantools, matplotlib, aiohttp, psycopg, rich, pymodbus, pyserial) and the modu
 reports and the history stay out of its process, so that its start-up stays at the import floor."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -57,8 +58,6 @@ def test_check_with_json_output_loads_none_either():
 def test_a_run_of_the_8_step_loads_no_module_only_a_feature_needs(tmp_path):
     # numpy.ma (which np.unique asks whether its array is masked) and statistics (the sequential test's
     # NormalDist, for `stop_when_decided`) cost more to import than the 8-step's use of them
-    import os
-
     env = dict(os.environ, TILTLAB_REPORT_PLOTS="0")
     p = subprocess.run([sys.executable, "-c", CHILD, "run", "procedures/paper-triaxial-8step.yaml", "--out",
                         str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)
@@ -94,8 +93,6 @@ def test_numpy_loads_near_the_top_of_the_stack_not_at_the_bottom_of_tiltlabs_pac
     # loaded from the bottom of the chain of tiltlab's packages (32 frames down), numpy's own nested
     # imports crossed an edge of CPython 3.11's 16 kB frame-stack chunks hundreds of times, each an mmap
     # and a munmap; the command loads it first
-    import os
-
     env = dict(os.environ, TILTLAB_REPORT_PLOTS="0")
     argv = [a.format(tmp=tmp_path) for a in args]
     p = subprocess.run([sys.executable, "-c", DEPTH_CHILD, *argv], capture_output=True, text=True, cwd=ROOT,

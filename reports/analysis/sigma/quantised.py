@@ -101,7 +101,7 @@ def _window_levels(samples, w, col: int, keep: bool):
         e = min(r + BLOCK_ROWS, sl.stop)
         parts.append(distinct(np.asarray(samples.accel[r:e, col], dtype=np.float64)))
         release_rows(arrays, r, e)
-    u = distinct(np.concatenate(parts)) if len(parts) > 1 else parts[0]
+    u = distinct(np.concatenate(parts)) if len(parts) > 1 else parts[0] if parts else np.empty(0)
     return (u if keep else None), int(u.size)
 
 
