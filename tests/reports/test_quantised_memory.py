@@ -112,3 +112,12 @@ def test_the_check_in_blocks_is_the_check_of_whole_windows(tmp_path, monkeypatch
             assert (c.lsb_g, c.levels) == (None, 0.0)
             continue
         assert (c.lsb_g, c.levels, c.noise_g, c.bias_g) == _whole(ms, s, axis, model, RATE)
+
+
+def test_a_window_whose_span_holds_no_sample_counts_no_level(tmp_path):
+    # a journal's window outside the sample file (a file cut short): no level, not an IndexError
+    s = _run(tmp_path, 3000, np.tile([0.001, 0.002, -1.0], (3000, 1)))
+    far = SimpleNamespace(t0=1e6, t1=1e6 + 10.0, n=2000)
+    m = SimpleNamespace(planned=SimpleNamespace(axes=["x"]), before=far, after=far, back=None)
+    c = quant_check([m], s, "x", None, RATE)
+    assert (c.lsb_g, c.levels) == (None, 0.0)
