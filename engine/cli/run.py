@@ -25,6 +25,11 @@ from pathlib import Path
 
 import click
 
+# numpy before tiltlab's chain of packages that needs it: loaded at its bottom, numpy's nested imports
+# crossed an edge of CPython 3.11's 16 kB frame-stack chunks ~850 times, each crossing an mmap and
+# a munmap (docs/performance.md)
+import numpy  # noqa: F401
+
 from tiltlab.engine.app.progress import BarDisplay, Fanout, LineProgress
 from tiltlab.engine.app.sched_fifo import Fifo, FifoRefused
 from tiltlab.engine.app.session import (
@@ -36,6 +41,7 @@ from tiltlab.engine.app.session import (
     run_resume,
     start,
 )
+from tiltlab.engine.base import gcpause
 from tiltlab.engine.cli.main import print_diagnostics, report_errors
 from tiltlab.engine.cli.summary import (
     EXIT_BAD,
@@ -325,8 +331,9 @@ def run_command(file, station_opt, out, realtime, seed, operator, unit, serve, p
     summary's "exit status" row says which).
     """
     # start-up: the figures' modules for `run` only; plots is loaded before the pool forks, so that
-    # its workers inherit it
-    from tiltlab.reports.render import figure_pool, plots  # noqa: F401
+    # its workers inherit it (frozen with the command's modules: engine/base/gcpause.py)
+    with gcpause.loading():
+        from tiltlab.reports.render import figure_pool, plots  # noqa: F401
 
     # virtual time only: there matplotlib's import is a large part of the run's wall time, and the
     # pool's workers import it during the check and the scan (reports/render/figure_pool.py); a
@@ -386,7 +393,8 @@ def _warn(message: str) -> None:
 def _indexer(runs_dir: Path, station):
     """The run history's indexer of the runs under `runs_dir` (engine/record/history.py)."""
     # start-up: sqlite3 and the history only where a run is indexed (`tiltlab test` indexes none)
-    from tiltlab.engine.record.history import Indexer, database_url
+    with gcpause.loading():  # engine/base/gcpause.py
+        from tiltlab.engine.record.history import Indexer, database_url
 
     return Indexer(database_url(runs_dir, station), warn=_warn)
 
