@@ -4,8 +4,9 @@ The stations declare only their white density (tests/data/stations/*-white.yaml)
 has a Gauss–Markov drift (2 ug, 600 s), a random walk (0.12 ug/sqrt(s)) or a thermal ramp (5 ug/degC
 at 10 degC/h); drift-gm declares its drift (the model complete, as a check that nothing changed
 there). Each case runs the staircase of 0.5, 0.8, 1.25 and 2 r with five first-step repeats
-(`approach: true`): in the default before-after design with 60 s dwells, and in before-after-back with
-20 s dwells. Prints per case how many steps of 0.8 r or less were called resolved (must be 0), in how
+(`approach: true`): in the before-after design with 60 s dwells, in before-after-back with 20 s dwells,
+and with no design named (the station's default, docs/dsl.md: before-after-back on the white-only
+stations, before-after on drift-gm) with 60 s dwells. Prints per case how many steps of 0.8 r or less were called resolved (must be 0), in how
 many seeds the bracket contains r (must be >= 19 of 20 wherever a bracket forms; a seed without one is
 counted apart), how many brackets exclude r (must be 0), the RMS of (observed − true)/sigma (must be
 <= 1.5), how often the repeats' scatter rejected sigma (reports/analysis/sigma/repeats.py) and the ramp
@@ -38,6 +39,10 @@ CASES = {  # name: (procedure, station)
     "rw-white-before-after": ("truth-repeats-before-after", "drift-rw-white"),
     "thermal-white-before-after": ("truth-repeats-before-after", "thermal-white"),
     "gm-declared-before-after": ("truth-repeats-before-after", "drift-gm"),
+    "gm-white-default": ("truth-repeats-default", "drift-gm-white"),
+    "rw-white-default": ("truth-repeats-default", "drift-rw-white"),
+    "thermal-white-default": ("truth-repeats-default", "thermal-white"),
+    "gm-declared-default": ("truth-repeats-default", "drift-gm"),
     "gm-white-back": ("truth-repeats-back", "drift-gm-white"),
     "rw-white-back": ("truth-repeats-back", "drift-rw-white"),
     "thermal-white-back": ("truth-repeats-back", "thermal-white"),

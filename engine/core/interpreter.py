@@ -129,6 +129,7 @@ class MeasureSpec:
     back: tuple = ()  # rad per frame: the excursion of the before-after-back design's return
     spread: float | None = None  # rad: the measure's `spread`, when it has one
     sequential: "sequential.SequentialPlan | None" = None  # `stop_when_decided`: the after window's test
+    design: str = "before-after"  # the measure's `design:`, or the station's default for it (`design_of`)
 
     def planned(self, step: int) -> PlannedMeasurement:
         """The record both back ends give on: the checker's prediction, the runtime's journal event."""
@@ -139,7 +140,7 @@ class MeasureSpec:
             pose_deg={f: math.degrees(float(self.pose[k])) for k, f in enumerate(FRAMES)},
             move_deg={f: math.degrees(float(delta[k])) for k, f in enumerate(FRAMES)},
             expected_g={a: float(self.expected_g[k]) for k, a in enumerate(AXES)},
-            design=s.design, history=dict(self.history),
+            design=self.design, history=dict(self.history),
             approach_deg={FRAMES[k]: math.degrees(v) for k, v in enumerate(self.approach) if v},
             spread_deg=math.degrees(self.spread) if self.spread is not None else None)
 
@@ -716,7 +717,8 @@ class Interpreter:
         dwell, settle = self.dwell_and_settle(s)
         size = self.approach_size(s)
         spread = self.spread_size(s)
-        back = s.design == "before-after-back"
+        design = self.design_of(s)
+        back = design == "before-after-back"
         self.be.loop(s, s.repeat, ())
         first, step = tuple(self.pose), None
         for r in range(1, s.repeat + 1):
@@ -744,7 +746,7 @@ class Interpreter:
             history = {a: self.play.kind(i, expected[i]) for i, a in enumerate(AXES) if a in s.axes}
             back_sizes = tuple(deadband.excursion(self.station, delta, size, pose)) if back else ()
             spec = MeasureSpec(s, mid, r, dwell, settle, pose, plan, expected, history, sizes, back_sizes, spread,
-                               self.sequential_plan(s, dwell, expected))
+                               self.sequential_plan(s, dwell, expected), design)
             before = yield from self.be.sample(s, dwell, "before", (mid, r))
             self.be.limits(plan)
             self.play.move(expected)
@@ -760,6 +762,23 @@ class Interpreter:
                 ret = tuple(Target(k, -d, True, s.move.loc) for k, d in enumerate(delta) if d != 0.0)
                 yield from self.go(MovePlan(ret, None, None, tuple(self.pose), pose, "measure return"), True)
                 yield from self.be.settle(settle)
+
+    def design_of(self, s: ir.Measure) -> str:
+        """The measure's design: the one it names, else the station's default for its axes.
+
+        The default is the design that is right without a drift model (docs/decisions.md): where the
+        noise model of a measured axis declares a white term and no drift, before-after-back, whose
+        weights cancel a linear drift and whose shorter windows leave a slower one less time; else the
+        paper's before-after. The options that only before-after has (`return`, `spread`,
+        `stop_when_decided`) keep it."""
+        if s.design is not None:
+            return s.design
+        if s.return_after or s.spread is not None or s.stop_confidence is not None:
+            return "before-after"
+        models = self.station.noise_models
+        if any(models[a].white_only and not models[a].empty for a in s.axes if a in models):
+            return "before-after-back"
+        return "before-after"
 
     def sequential_plan(self, s: ir.Measure, dwell: float, expected) -> sequential.SequentialPlan | None:
         """`stop_when_decided: P`: the after window's looks and the test's z (engine/model/statistics/sequential.py);

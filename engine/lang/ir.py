@@ -226,7 +226,9 @@ class Measure(_Node):
     # an excursion before each repeat that re-centres the dead band's play (engine/approach.py):
     # None = none, True = size and rate from the station, an Expr = the excursion's size (an angle)
     approach: "Expr | bool | None" = None
-    design: str = "before-after"  # | before-after-back (the drift-cancelling design, docs/dsl.md)
+    # before-after | before-after-back (the drift-cancelling design, docs/dsl.md); None: none given, and
+    # the interpreter takes the station's default (engine/core/interpreter.py, `design_of`)
+    design: str | None = None
     # an angle over which the repeats' starting points are spread along the step (repeat i of n starts
     # (i − 1)/n of it past the first's pose): on a quantised output the mean difference is then unbiased
     spread: "Expr | None" = None

@@ -244,7 +244,7 @@ class _Reader:
             return_after = m["return"]
         label = self.label(m)
         approach = self._approach(m)
-        design = "before-after"
+        design = None
         if "design" in m:
             d = m["design"]
             if d not in DESIGNS:

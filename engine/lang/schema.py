@@ -71,8 +71,9 @@ def procedure_schema() -> dict:
                                                  "each wrong verdict at most 1 − P).",
                                   "examples": [0.999]},
             "design": {"enum": list(dsl.DESIGNS),
-                       "description": "before-after (default), or before-after-back: a third window after an "
-                                      "excursion back to the start pose; the estimate cancels a linear drift."},
+                       "description": "before-after, or before-after-back: a third window after an excursion back "
+                                      "to the start pose; the estimate cancels a linear drift. Without it, "
+                                      "the station's default: before-after where the noise model of every measured axis declares a drift term, or the measure has return, spread or stop_when_decided; before-after-back where a measured axis's model is white only."},
             "name": name,
         },
     }

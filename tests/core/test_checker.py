@@ -180,7 +180,8 @@ def test_noise_sufficiency_says_which_dwell_would_do():
     # at middle = 88° the y increment of 2 arcsec is g·cos(88°)·dα ≈ 0.34 ug: inside the bound, but
     # 3σ is not below half of it (the reports' below-noise rule, engine/model/criteria.py)
     paper = white_only()
-    r = run("  - start imu\n  - move middle to 88 deg\n  - measure: step middle by $step\n    axes: [y]\n", paper)
+    r = run("  - start imu\n  - move middle to 88 deg\n  - measure: step middle by $step\n    axes: [y]\n"
+            "    design: before-after\n", paper)
     (m,) = r.measurements
     sigma = paper.noise.density / math.sqrt(60.0)
     assert m.status == {"y": "ok"} and m.sigma_g == pytest.approx(sigma)

@@ -51,13 +51,14 @@ def test_repeats_that_are_not_first_steps_test_sigma_by_their_null_differences_a
     # repeats without approach are continuations on the dead band: their scatter is not the noise's
     # alone, but each repeat's before window follows the last after window with nothing moved between
     # them, a null difference the report pools (reports/analysis/sigma/repeats.py): 4·5 − 1 of them
-    r = run("        repeat: 5\n", WHITE)
+    # (in the before-after design: the back design's before window follows its own excursion)
+    r = run("        repeat: 5\n        design: before-after\n", WHITE)
     assert (r.in_run_sigma.repeats_dof, r.in_run_sigma.null_pairs, r.in_run_sigma.dof) == (0, 19, 19)
     assert r.in_run_sigma.cost_s == 0.0 and not w462(r)
 
 
 def test_a_staircase_of_single_measures_has_too_few_null_differences_to_test_sigma():
-    r = run("", WHITE)
+    r = run("        design: before-after\n", WHITE)
     assert (r.in_run_sigma.null_pairs, r.in_run_sigma.dof) == (3, 3)
     [d] = w462(r)
     assert "3 degrees of freedom" in d.message
@@ -100,10 +101,10 @@ def w463(result):
 REPEATS = "        repeat: 5\n        approach: true\n"
 
 
-def test_the_default_design_on_a_station_that_declares_no_drift_is_warned_even_with_repeats():
+def test_the_before_after_design_on_a_station_that_declares_no_drift_is_warned_even_with_repeats():
     # the truth bench (bench/bench_truth_undeclared.py): σ from the repeats keeps before-after's figures
     # true, but its drift-inflated σ leaves most seeds without a bracket; before-after-back does not
-    r = run(REPEATS, WHITE)
+    r = run(REPEATS + "        design: before-after\n", WHITE)
     assert not w462(r)
     [d] = w463(r)
     assert (d.line, d.column) == (9, 9) and "declares no drift" in d.message and "before-after" in d.message
@@ -112,6 +113,17 @@ def test_the_default_design_on_a_station_that_declares_no_drift_is_warned_even_w
     assert not w463(run(REPEATS + "        design: before-after-back\n", WHITE))
     assert not w463(run(REPEATS, DECLARED))
     assert not w463(run("", DECLARED))
+
+
+def test_a_measure_that_names_no_design_takes_the_one_that_is_right_without_a_drift_model():
+    # docs/dsl.md: before-after-back where the measured axis's model is white only, and so no W463;
+    # before-after where the model declares its drift, or where an option needs before-after
+    r = run(REPEATS, WHITE)
+    assert {m.planned.design for m in r.measurements} == {"before-after-back"} and not w463(r)
+    assert {m.planned.design for m in run(REPEATS, DECLARED).measurements} == {"before-after"}
+    kept = run(REPEATS + "        stop_when_decided: 0.99\n", WHITE)
+    assert {m.planned.design for m in kept.measurements} == {"before-after"} and w463(kept)
+    assert {m.planned.design for m in run("        return: true\n", WHITE).measurements} == {"before-after"}
 
 
 def test_the_truth_benchs_two_designs_are_told_apart_by_the_dry_run():

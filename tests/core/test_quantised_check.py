@@ -35,8 +35,9 @@ def test_a_declared_lsb_above_the_noise_is_warned_with_the_spread_that_works_and
     # the cost named is what the fixed file's own check says it adds
     fixed = check("truth-quantised-spread")
     assert not w464(fixed)
-    value, unit = re.search(r"about ([0-9.]+) (s|min|h) more station time", d.hint).groups()
-    named = float(value) * {"s": 1, "min": 60, "h": 3600}[unit]
+    value, unit, sense = re.search(r"about ([0-9.]+) (s|min|h) (more|less) station time", d.hint).groups()
+    # (less where the plain measure took the back design, which the spread's before-after leaves out)
+    named = float(value) * {"s": 1, "min": 60, "h": 3600}[unit] * (1 if sense == "more" else -1)
     assert named == pytest.approx(fixed.duration_s - r.duration_s, rel=0.1, abs=30), (named, fixed.duration_s - r.duration_s)
 
 
@@ -64,7 +65,8 @@ def test_a_plain_single_measure_is_priced_with_its_repeats_and_approach(tmp_path
     [d] = w464(r)
     assert "`repeat: 5`" in d.hint
     fixed = check("truth-quantised-spread")
-    value, unit = re.search(r"about ([0-9.]+) (s|min|h) more station time", d.hint).groups()
-    named = float(value) * {"s": 1, "min": 60, "h": 3600}[unit]
+    value, unit, sense = re.search(r"about ([0-9.]+) (s|min|h) (more|less) station time", d.hint).groups()
+    # (less where the plain measure took the back design, which the spread's before-after leaves out)
+    named = float(value) * {"s": 1, "min": 60, "h": 3600}[unit] * (1 if sense == "more" else -1)
     assert named == pytest.approx(fixed.duration_s - r.duration_s, rel=0.1), (named, fixed.duration_s - r.duration_s)
 

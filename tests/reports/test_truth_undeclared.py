@@ -32,6 +32,18 @@ def test_undeclared_drift_default_design_sigma_from_the_repeats(tmp_path, statio
     assert f.rms_z <= 1.5, f.rms_z
 
 
+@pytest.mark.parametrize("station, seeds", [("drift-gm-white", range(3)), ("drift-rw-white", range(100, 103)),
+                                           ("thermal-white", range(200, 202))])
+def test_the_default_design_brackets_r_where_the_model_declares_no_drift(tmp_path, station, seeds):
+    # a measure that names no design takes before-after-back on a white-only station (docs/dsl.md): its
+    # figures are true, as the before-after design's are, and they conclude: a bracket around r in every
+    # seed, where before-after at the same dwell forms one in about a quarter of them
+    f = _figures(tmp_path, "truth-repeats-default", station, seeds)
+    assert f.resolved_small == 0, [s.resolved_small for s in f.seeds]
+    assert all(s.brackets for s in f.seeds), [s.statement for s in f.seeds]
+    assert f.rms_z <= 1.5, f.rms_z
+
+
 def test_null_differences_test_sigma_where_no_repeat_is_a_first_step(tmp_path):
     # consecutive windows at one pose with no move between them (after of one repeat, before of the
     # next) are null differences; on a white-only station with an undeclared Gauss–Markov drift they

@@ -801,7 +801,7 @@ class _Checker:
         dt = max((g.move_time(d, spec.move.rate) for g, d in zip(self.station.gimbals, delta) if d), default=0.0)
         dead = dt + spec.settle
         back_dead = (deadband.back_time(self.station, delta, spec.back) + spec.settle) if spec.back else 0.0
-        sig = {a: self.sigma_of(a, spec.dwell, dead, s.design, back_dead) for a in s.axes}
+        sig = {a: self.sigma_of(a, spec.dwell, dead, spec.design, back_dead) for a in s.axes}
         m = Measurement(
             planned=spec.planned(self.step.index if self.step else 0),
             moved=tuple(dict.fromkeys(t.frame for t in s.move.targets)), column=s.loc.column, file=s.loc.file,

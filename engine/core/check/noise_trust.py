@@ -1,5 +1,5 @@
 """Whether a procedure's σ can be trusted before the run: the checker's W462 and what its fix costs,
-and W463, the default design on a station that declares no drift.
+and W463, the before-after design on a station that declares no drift.
 
 The report's σ comes from the station's noise model unless the run's own data test it
 (reports/analysis/sigma/repeats.py: the scatter of first-step repeats). A model with only a white term,
@@ -10,9 +10,9 @@ nothing saying so. W462 says so and prices the fix: enough first-step repeats (`
 W463: with first-step repeats the report's σ is true whatever the drift, but the default before-after
 design lets a drift the model does not declare act over two whole windows and the dead time between
 them, so the repeats' σ is large and most steps inconclusive (the truth bench,
-bench/bench_truth_undeclared.py: a bracket in 5-6 of 20 seeds against 20 of 20 with before-after-back
-at a third of the dwell; docs/decisions.md). The design stays the language's default (the paper's);
-W463 names the one that works without a drift model.
+bench/bench_truth_undeclared.py: a bracket in 5-6 of 20 seeds against 20 of 20 with before-after-back;
+docs/decisions.md). A measure that names no design takes before-after-back there
+(engine/core/interpreter.py, `design_of`); W463 is for one that asks for before-after.
 Pure functions on the checker's Measurement records; engine/core/check/checker.py calls them.
 """
 
@@ -171,7 +171,7 @@ def design_warning(models: dict, measurements):
         bare = [a for a in m.planned.axes if models[a].white_only and not models[a].empty]
         if not bare:
             continue
-        message = (f"the default before-after design on a station whose noise model declares no drift "
+        message = (f"the before-after design on a station whose noise model declares no drift "
                    f"({', '.join(bare)}): a drift it does not declare acts over both windows and the dead time "
                    "between them, so σ (measured by the run's repeats or null differences, or false without them) grows "
                    "with the dwell and steps near the resolution may come out inconclusive")
