@@ -770,14 +770,15 @@ class Interpreter:
         noise model of a measured axis declares a white term and no drift, before-after-back, whose
         weights cancel a linear drift and whose shorter windows leave a slower one less time; else the
         paper's before-after. The options that only before-after has (`return`, `spread`,
-        `stop_when_decided`) keep it."""
+        `stop_when_decided`) keep it. On a station with several units one table motion serves them
+        all, so a white-only model of any unit decides it."""
         if s.design is not None:
             return s.design
         if s.return_after or s.spread is not None or s.stop_confidence is not None:
             return "before-after"
-        models = self.station.noise_models
-        if any(models[a].white_only and not models[a].empty for a in s.axes if a in models):
-            return "before-after-back"
+        for models in self.station.unit_noise_models or (self.station.noise_models,):
+            if any(models[a].white_only and not models[a].empty for a in s.axes if a in models):
+                return "before-after-back"
         return "before-after"
 
     def sequential_plan(self, s: ir.Measure, dwell: float, expected) -> sequential.SequentialPlan | None:

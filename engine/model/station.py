@@ -272,6 +272,9 @@ class Station:
     # station's own imu fields are its first unit's. Empty on a station with one `imu:`.
     units: tuple = field(default=(), repr=False, compare=False)
     unit_name: str | None = None  # the unit's key under `imus:` in a view; None otherwise
+    # every unit's noise models, on the station and on each view: what one table motion serves is decided
+    # for all of them (a measure's default design, engine/core/interpreter.py); empty with one `imu:`
+    unit_noise_models: tuple = field(default=(), repr=False, compare=False)
 
     @property
     def geometry(self) -> Geometry:
@@ -421,7 +424,8 @@ def parse_station(text: str, file: str = "<station>", *, copies: dict | None = N
         unit_fields = _imu_fields(section, file, {}, latitude)
         views.append(replace(station, imu=section, unit=unit_fields.pop("unit_serial"), unit_name=unit_name,
                              **unit_fields))
-    return replace(station, units=tuple(views))
+    models = tuple(v.noise_models for v in views)
+    return replace(station, units=tuple(replace(v, unit_noise_models=models) for v in views), unit_noise_models=models)
 
 
 UNIT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")

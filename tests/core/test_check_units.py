@@ -96,3 +96,13 @@ def test_a_single_unit_station_checks_as_before(tmp_path):
     (tmp_path / "two.yaml").write_text(PROCEDURE)
     result = check_file(str(tmp_path / "two.yaml"))
     assert result.units == {} and "units" not in result.to_json()
+
+
+def test_one_table_motion_takes_one_default_design_for_every_unit(tmp_path):
+    # the measure names no design: right declares its drift, left a white term only, and the one motion
+    # of the table serves both, so both take before-after-back (docs/dsl.md), the run as the check
+    result = check(tmp_path, "{x: -x, y: -y, z: +z}",
+                   right_noise="2 ug/sqrt(Hz), bias_instability: 0.1 ug, random_walk: 0.01 ug/sqrt(s)")
+    designs = {name: {m.planned.design for m in r.measurements} for name, r in result.units.items()}
+    assert designs == {"left": {"before-after-back"}, "right": {"before-after-back"}}
+    assert result.units["left"].duration_s == result.units["right"].duration_s
