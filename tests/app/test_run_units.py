@@ -33,9 +33,11 @@ steps:
   - measure: step middle by $step
     axes: [y]
     approach: true
+    design: before-after
   - measure: step middle by $step
     axes: [y]
     approach: true
+    design: before-after
   - stop imu
 """
 

@@ -74,9 +74,11 @@ def drifting():
 
 
 def _one_measure(station, dwell_s, middle_deg=88.0):
+    # the before-after design named: criteria.dwell_for is its closed form (a white-only station's
+    # default is before-after-back, docs/dsl.md)
     text = ("tiltlab: 1\nprocedure: t\nparams: {step: 2 arcsec, bound: 1 ug, settle: 5 s}\nsteps:\n"
             f"  - start imu\n  - move middle to {middle_deg} deg\n"
-            f"  - measure: step middle by $step\n    axes: [y]\n    dwell: {dwell_s} s\n")
+            f"  - measure: step middle by $step\n    axes: [y]\n    dwell: {dwell_s} s\n    design: before-after\n")
     return checker.check(dsl.parse_procedure(text, "t.yaml"), station)
 
 
