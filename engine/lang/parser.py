@@ -288,7 +288,7 @@ class _Reader:
                         "`repeat: 5` (or more) with the spread")
         if design == "before-after-back":
             raise error(loc, "E127", "spread: the before-after-back design starts each repeat where the last one's "
-                        "back window was", "leave out the spread, or use the default before-after design")
+                        "back window was", "leave out the spread, or use the before-after design")
         expr = self.expr_value(m["spread"], m.value_span("spread"), "spread", u.ANGLE)
         expect_literal(expr, u.ANGLE, "spread")
         return expr

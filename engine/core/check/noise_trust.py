@@ -7,7 +7,7 @@ undated, or older than `max_age_days` (when one is given) says nothing about a d
 measure has first-step repeats, nothing in the run can catch it, and the figures may be false with
 nothing saying so. W462 says so and prices the fix: enough first-step repeats (`approach: true`,
 `repeat: REPEATS_FOR_SIGMA`) on every measure, in station time from the check's own timeline.
-W463: with first-step repeats the report's σ is true whatever the drift, but the default before-after
+W463: with first-step repeats the report's σ is true whatever the drift, but the before-after
 design lets a drift the model does not declare act over two whole windows and the dead time between
 them, so the repeats' σ is large and most steps inconclusive (the truth bench,
 bench/bench_truth_undeclared.py: a bracket in 5-6 of 20 seeds against 20 of 20 with before-after-back;
