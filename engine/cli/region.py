@@ -124,8 +124,11 @@ def _paper_comparison(geom, station, pose, move, axes, bound, frame):
 @click.option("--map-frames", "map_frames", default=None,
               help="The two frames of the --plot map, e.g. middle,inner (default: the moved frames, else middle,inner).")
 @click.option("--grid", "grid", default=361, show_default=True, type=click.IntRange(16, 1441), help="Map samples per frame.")
+@click.option("--unit", "unit_name", default=None, metavar="NAME",
+              help="On a station with several units (imus:): the unit whose mounting counts (default: the first).")
 @report_errors
-def command(station_path, move_text, axes, bound_text, over, at_text, target_text, fmt, plot_path, map_frames, grid):
+def command(station_path, move_text, axes, bound_text, over, at_text, target_text, fmt, plot_path, map_frames, grid,
+            unit_name):
     """Effective-angle range of a move on a station (exact model), with the paper's ranges beside it.
 
     For each --over frame (the others held at --at) prints the intervals of its angle over a full
@@ -172,6 +175,12 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
 
     station = load_station(station_path)
     _warn_driver_sections(station)
+    units = station.units
+    try:
+        station = station.unit_view(unit_name)
+    except KeyError:
+        names = ", ".join(v.unit_name for v in units) or "none: it has one imu:"
+        raise click.BadParameter(f"the station has no unit {unit_name!r} (its units: {names})", param_hint="--unit")
     geom = station.geometry
     pose = model.pose_vector(at)
     mv = model.pose_vector(move)
@@ -182,6 +191,7 @@ def command(station_path, move_text, axes, bound_text, over, at_text, target_tex
         "output": station.output, "local_g": station.local_g,
         "move_deg": {f: _deg(v) for f, v in move.items()}, "pose_deg": {f: _deg(pose[i]) for i, f in enumerate(FRAME_NAMES)},
         "axes": axes,
+        **({"unit": station.unit_name, "serial": station.unit, "units": [v.unit_name for v in units]} if units else {}),
     }
 
     if target is not None:
@@ -291,6 +301,9 @@ def _print_head(head, station) -> None:
     chain = "eq. (1) chain (the paper's)" if head["paper_chain"] else "not the paper's chain"
     print(f"station {station.name} ({head['file']}): {chain}; output {station.output}, local g {station.local_g:.6f} g")
     print(f"move: {move}; pose: {pose}")
+    if "unit" in head:
+        print(f"unit {head['unit']} ({head['serial']}), one of {', '.join(head['units'])}: its mounting and output "
+              "(--unit NAME for another)")
 
 
 if __name__ == "__main__":  # pragma: no cover

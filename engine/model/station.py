@@ -296,6 +296,15 @@ class Station:
     def multi_unit(self) -> bool:
         return bool(self.units)
 
+    def unit_view(self, unit_name: str | None) -> "Station":
+        """What a command of one unit computes with: the named unit's view, the first unit's when none is
+        named (KeyError for a name the station does not have); a station with one `imu:` is itself."""
+        if not self.units:
+            if unit_name is not None:
+                raise KeyError(unit_name)
+            return self
+        return self.units[0] if unit_name is None else self.view(unit_name)
+
     def view(self, unit_name: str) -> "Station":
         """The view of one unit of an `imus:` station (KeyError for a name it does not have)."""
         for v in self.units:

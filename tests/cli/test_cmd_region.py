@@ -224,3 +224,22 @@ def test_a_station_with_declared_table_errors_also_gives_the_range_at_three_sigm
     assert len(sure) == len(exact) == 2 and all(e[0] < s[0] < s[1] < e[1] for s, e in zip(sure, exact))
     assert "confident_intervals_rad" not in json.loads(run("--station", PAPER, *args).output)["frames"][0]
     assert "at 3σ (table)  deg:" in run("--station", errors, *args[:-2]).output
+
+
+TWO_UNITS = str(Path(__file__).parents[1] / "data" / "stations" / "two-units.yaml")
+
+
+def test_a_station_with_several_units_maps_the_unit_asked_for():
+    # the units are mounted differently: one move gives each its own increments (docs/stations.md)
+    args = ("--station", TWO_UNITS, "--move", "middle=10arcsec", "--axis", "y", "--over", "middle",
+            "--target", "5ug", "--format", "json")
+    first, right = run(*args), run(*args, "--unit", "right")
+    assert first.exit_code == 0 and right.exit_code == 0, (first.output, right.output)
+    a, b = json.loads(first.output), json.loads(right.output)
+    assert (a["unit"], a["serial"], a["units"]) == ("left", "SN-L1", ["left", "right"])
+    assert (b["unit"], b["serial"]) == ("right", "SN-R2")
+    assert a == json.loads(run(*args, "--unit", "left").output)  # the first unit is the default
+    assert a["solutions"][0]["angles_deg"] != b["solutions"][0]["angles_deg"]
+    assert "unit left (SN-L1), one of left, right" in run(*args[:-2]).output
+    bad = run(*args, "--unit", "nope")
+    assert bad.exit_code == 2 and "no unit 'nope'" in bad.output and "Traceback" not in bad.output
