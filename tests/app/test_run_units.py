@@ -149,3 +149,56 @@ def test_unit_option_is_refused_on_a_station_with_several_units(tmp_path):
     r = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--unit", "SN-X", "--out", str(tmp_path / "runs")])
     assert r.exit_code == 2 and "imus:" in r.output and "Traceback" not in r.output
     assert not (tmp_path / "runs").exists()  # nothing ran
+
+
+def drivers_with_failing_left(path):
+    st = load_station(STATION)
+    clock = VirtualClock(0.0)
+    table = SimTurntable(st, clock, seed=0)
+    left = FailingImu(st.view("left"), table, clock, seed=0, unit_stream=0)
+    right = SimImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    proc = parse_procedure(path.read_text(), str(path))
+    return proc, st, (table, left, clock, {"right": right})
+
+
+def test_the_first_unit_failing_stops_the_run_by_default(tmp_path):
+    proc, st, drivers = drivers_with_failing_left(write(tmp_path))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    result = session.execute(proc, st, d, drivers=drivers, reports=False)
+    assert result.status == "faulted" and "link lost" in result.reason
+    events = rf.read_journal(d / "journal.jsonl")
+    assert any(e["event"] == "safe_state" for e in events)
+    assert not any(e["event"] == "unit_fault" for e in events)
+
+
+def test_on_unit_fault_continue_goes_on_with_the_next_unit_when_the_first_fails(tmp_path):
+    proc, st, drivers = drivers_with_failing_left(write(tmp_path, "on_unit_fault: continue\n"))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    result = session.execute(proc, st, d, drivers=drivers, reports=True)
+    assert result.status == "completed", result.reason
+    events = rf.read_journal(d / "journal.jsonl")
+    faults = [e for e in events if e["event"] == "unit_fault"]
+    assert len(faults) == 1 and faults[0]["unit"] == "left" and faults[0]["serial"] == "SN-L1"
+    assert "link lost" in faults[0]["reason"]
+    ms = [e for e in events if e["event"] == "measurement"]
+    assert [m["units"]["left"].get("lost", False) for m in ms] == [False, True]
+    assert [m["units"]["right"].get("lost", False) for m in ms] == [False, False]
+    left = rf.read_samples(d / "samples.rec")
+    assert FailingImu.fail_at - 1.0 < left["t"][-1] < FailingImu.fail_at  # what arrived is kept, no more
+    right = rf.read_samples(d / "units" / "right" / "samples.rec")
+    assert np.all(np.diff(right["t"]) > 0) and right["t"][-1] >= ms[-1]["after"][1]
+    t, y = right["t"], right["ay"]
+    for m in ms:  # right's windows complete at its 100 Hz, in its own file, both before and after the fault
+        for t0, t1 in (m["before"], m["after"]):
+            assert abs(((t >= t0) & (t <= t1)).sum() - 100 * (t1 - t0)) <= 2
+    # after the fault the engine's windows are right's: its step reversed, as its own file says
+    m = ms[1]
+    before = y[(t >= m["before"][0]) & (t <= m["before"][1])].mean()
+    after = y[(t >= m["after"][0]) & (t <= m["after"][1])].mean()
+    assert after - before < -1e-6
+    assert m["observed_g"]["y"] < -1e-6
+    res = json.loads((d / "result.json").read_text())
+    assert [mm["step"] for mm in res["duts"]["right"]["measurements"]] == [4, 5]
+    assert [mm["step"] for mm in res["duts"]["left"]["measurements"]] == [4]

@@ -191,6 +191,11 @@ class Window:
     def add(self, chunk: tuple) -> None:
         self.sums.add(chunk)
 
+    def restart(self, rate: float) -> None:
+        """Its sums from nothing, for another unit's samples at `rate` (Executor._imu_failed)."""
+        self.rate = rate
+        self.sums = WindowSums(self.t0_us, self.t1_us)
+
     def extend(self, t1_us: int) -> None:
         """A sequential window not decided at a look goes on to the next one."""
         self.t1_us = self.sums.t1_us = t1_us
@@ -314,6 +319,12 @@ class Executor:
         if other_units is not None:
             other_units.bind(self._j)
         self.table, self.imu, self.clock = table, imu, clock
+        # the unit `self.imu` is (an `imus:` station's first, until it fails under `on_unit_fault:
+        # continue` and the next live one takes its place: _imu_failed) and the rate of its windows
+        first = station.units[0] if station.units else station
+        self._unit_name, self._unit_serial = first.unit_name, first.unit
+        self._imu_rate = station.imu_rate
+        self._promoted = False  # the first unit has failed and another is `self.imu`
         self.journal, self.samples, self.run_dir = journal, samples, run_dir
         self.realtime = realtime
         self.t_offset = float(t_offset)
@@ -498,7 +509,9 @@ class Executor:
             batch = self.imu.read()
             alive = self.imu.alive()
         except DriverFault as e:
-            raise RunStop(FAULTED, "imu", f"IMU: {e}") from None
+            self._imu_failed(f"IMU: {e}")  # returns only when the next unit took its place
+            self._latch_imu()  # ... read at once: this scan's samples are its
+            return
         seq = batch.seq
         n = seq.shape[0]
         if n:
@@ -601,10 +614,36 @@ class Executor:
             raise RunStop(FAULTED, "table", f"table fault: {img.fault_reason or 'fault bit set'}")
         if img.imu_on and self._imu_armed and not img.alive:
             why = getattr(self.imu, "stale_reason", None)  # a driver that can tell what happened says so
-            raise RunStop(FAULTED, "imu", (why() if why else "") or "the IMU stopped sending samples")
+            self._imu_failed((why() if why else "") or "the IMU stopped sending samples")
         for cond, text in self._active:
             if not cond(img):
                 raise RunStop(FAULTED, "interlock", f"interlock tripped: {text}")
+
+    def _imu_failed(self, reason: str) -> None:
+        """`self.imu` failed. On a station with several units under `on_unit_fault: continue`, its record
+        ends (what arrived is flushed to its file), the next live unit becomes `self.imu` and this
+        returns; otherwise, or when every unit has failed, the run stops (RunStop)."""
+        ou = self.other_units
+        if ou is None or ou.on_fault != "continue":
+            raise RunStop(FAULTED, "imu", reason)
+        self._flush_samples()
+        try:
+            self.imu.stop()
+        except Exception:  # it failed already: its stop is a courtesy
+            pass
+        nxt = ou.promote(self._unit_name, self._unit_serial, reason)
+        if nxt is None:
+            raise RunStop(FAULTED, "imu", f"unit {self._unit_name}: {reason} (every unit has failed)")
+        self.imu, self.samples = nxt.imu, nxt.writer
+        self._unit_name, self._unit_serial, self._promoted = nxt.name, nxt.serial, True
+        self._imu_rate = self.station.view(nxt.name).imu_rate
+        # an open window's sums so far are the failed unit's: it starts again on the new unit's samples,
+        # never a mean of two units (their mountings differ)
+        for w in self.windows:
+            w.restart(self._imu_rate)
+        self._batch = None
+        self._counters = {}
+        self.img.alive = nxt.alive
 
     def _write_outputs(self) -> None:
         outs = self._outputs
@@ -1348,17 +1387,24 @@ class Executor:
         t0 = int(round(img.t * 1e6))
         ends = [t0 + int(round(tau * 1e6)) for tau in stop.looks_s[:-1]] if stop is not None else []
         ends.append(t0 + int(round(d * 1e6)))  # the last look: the whole dwell, as without a test
-        w = Window(t0, ends[0], self.station.imu_rate)
+        w = Window(t0, ends[0], self._imu_rate)
         if self._batch is not None:  # this scan's samples were latched before the window opened
             w.add(self._batch)
         self.windows.append(w)
-        for k, t1 in enumerate(ends, 1):
-            w.extend(t1)
+        k = 0
+        while k < len(ends):
+            w.extend(ends[k])
+            k += 1
             t_end = (w.t1_us - 0.5) / 1e6
             end = _WindowEnd(t_end, w.t1_us / 1e6 + WINDOW_LATENCY_S)
             yield end
             if end.timed_out or stop is None:
                 break
+            if self._promoted:  # the looks' increments and noise models are the first unit's: the whole dwell
+                if k == len(ends):
+                    break
+                k = len(ends) - 1
+                continue
             before = self.before
             w.look, w.decided = k, verdicts(self.station.noise_models, stop, before.span, before.mean(), w.span,
                                             w.running_mean())

@@ -6,7 +6,9 @@ The executor's own IMU is the station's first unit: its samples drive the window
 own sample file (`units/<name>/samples.rec`, docs/run-folder.md), and started and stopped with the
 first. A unit whose driver fails or stops sending either stops the run, which goes to the safe state
 (the default), or, under the procedure's `on_unit_fault: continue`, stops only its own record: the
-journal gets a `unit_fault` event and the run goes on without it.
+journal gets a `unit_fault` event and the run goes on without it. When the executor's own IMU fails
+under `continue`, the next live unit here becomes the executor's (`promote`): from then on the
+executor reads it (its samples still to its own file) and this class no longer does.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ class Unit:
     samples: int = 0
     last_g: tuple = (math.nan, math.nan, math.nan)  # its latest reading, x, y, z (the live page)
     alive: bool = False
+    promoted: bool = False  # the executor's own IMU since the first unit failed (read by the executor)
 
 
 class UnitFault(Exception):
@@ -48,24 +51,41 @@ class OtherUnits:
         self.units = units
         self.on_fault = on_fault  # "stop" | "continue"
         self._journal: Callable[..., None] = lambda event, **fields: None  # the executor's journal (bind)
+        self._promoted_lost: list[str] = []  # the executor's own IMUs that failed, the first unit's first
 
     def bind(self, journal: Callable[..., None]) -> None:
         """The executor's journal: `unit_fault` events go where its own do, at its scan's time."""
         self._journal = journal
 
     def names_lost(self) -> list[str]:
-        return [u.name for u in self.units if u.lost is not None]
+        return self._promoted_lost + [u.name for u in self.units if u.lost is not None and u.name not in
+                                      self._promoted_lost]
+
+    def promote(self, name: str, serial: str | None, reason: str) -> Unit | None:
+        """The executor's own IMU (unit `name`) failed under `on_unit_fault: continue`: its `unit_fault`
+        is journalled and the next live unit is returned, to be the executor's from now on (None: every
+        unit has failed, and the run stops). The caller must not call this under `stop`."""
+        self._journal("unit_fault", unit=name, serial=serial, reason=reason)
+        self._promoted_lost.append(name)
+        for u in self.units:
+            if u.promoted and u.lost is None:
+                u.lost, u.running, u.alive = reason, False, False
+        for u in self.units:
+            if u.lost is None and u.running:
+                u.promoted = True
+                return u
+        return None
 
     def start(self, t: float) -> None:
         for u in self.units:
-            if u.lost is None and not u.running:
+            if u.lost is None and not u.running and not u.promoted:
                 self._guarded(u, t, lambda u=u: u.imu.start())
                 if u.lost is None:
                     u.running, u.started_at, u.sent = True, t, False
 
     def stop(self, t: float) -> None:
         for u in self.units:
-            if u.lost is None and u.running:
+            if u.lost is None and u.running and not u.promoted:
                 u.running = False
                 self._guarded(u, t, lambda u=u: u.imu.stop())
 
@@ -73,7 +93,7 @@ class OtherUnits:
         """Read every running unit once; its samples to its file. Raises UnitFault (default) or
         drops the unit (`on_unit_fault: continue`)."""
         for u in self.units:
-            if u.lost is not None or not u.running:
+            if u.lost is not None or not u.running or u.promoted:
                 continue
             try:
                 batch = u.imu.read()
