@@ -233,12 +233,18 @@ class LivePage:
             self._changed()
 
     def _unit_readings(self, ex) -> list[dict]:
-        """Each unit's column: the first is the executor's own IMU, the others its other_units."""
+        """Each unit's column: the first is the executor's own IMU, the others its other_units (the
+        first, once it failed under `on_unit_fault: continue`, as other_units kept it)."""
         img = ex.img
         first = self.units[0]
-        out = [{"name": first[0], "unit": first[1], "on": img.imu_on, "alive": img.alive, "samples": img.samples,
-                "lost": None, "x": _num(img.ax), "y": _num(img.ay), "z": _num(img.az)}]
         others = getattr(ex, "other_units", None)
+        gone = others.first if others is not None else None
+        if gone is not None:
+            out = [{"name": gone.name, "unit": gone.serial, "on": False, "alive": False, "samples": gone.samples,
+                    "lost": gone.lost, **{a: _num(v) for a, v in zip("xyz", gone.last_g)}}]
+        else:
+            out = [{"name": first[0], "unit": first[1], "on": img.imu_on, "alive": img.alive,
+                    "samples": img.samples, "lost": None, "x": _num(img.ax), "y": _num(img.ay), "z": _num(img.az)}]
         for u in (others.units if others is not None else ()):
             out.append({"name": u.name, "unit": u.serial, "on": u.running, "alive": u.alive, "samples": u.samples,
                         "lost": u.lost, **{a: _num(v) for a, v in zip("xyz", u.last_g)}})

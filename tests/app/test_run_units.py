@@ -12,6 +12,7 @@ from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.sim.imu import SimImu
 from tiltlab.drivers.sim.table import SimTurntable
 from tiltlab.engine.app import session
+from tiltlab.engine.app.console_server import LivePage
 from tiltlab.engine.cli.main import main
 from tiltlab.engine.core.devices import DriverFault
 from tiltlab.engine.lang.parser import parse_procedure
@@ -202,3 +203,25 @@ def test_on_unit_fault_continue_goes_on_with_the_next_unit_when_the_first_fails(
     res = json.loads((d / "result.json").read_text())
     assert [mm["step"] for mm in res["duts"]["right"]["measurements"]] == [4, 5]
     assert [mm["step"] for mm in res["duts"]["left"]["measurements"]] == [4]
+
+
+def test_the_live_page_shows_the_first_unit_lost_and_the_next_one_read_on(tmp_path):
+    proc, st, drivers = drivers_with_failing_left(write(tmp_path, "on_unit_fault: continue\n"))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    page = LivePage(proc, st, None)
+    page.tick_seconds = 0.0  # a tick every 32 scans whatever the machine's speed
+    try:
+        result = session.execute(proc, st, d, drivers=drivers, observer=page, reports=False)
+    finally:
+        page.close()
+    assert result.status == "completed", result.reason
+    _, data = page.snapshot()
+    units = {u["name"]: u for u in data["live"]["units"]}
+    assert "link lost" in units["left"]["lost"] and not units["right"]["lost"]
+    left = rf.read_samples(d / "samples.rec")
+    right = rf.read_samples(d / "units" / "right" / "samples.rec")
+    assert units["left"]["samples"] == left["t"].shape[0]  # its count stopped at the fault
+    assert units["left"]["y"] == float(left["ay"][-1])
+    n = units["right"]["samples"]  # right's went on to the last tick, 32 scans at most before the end
+    assert 0 <= right["t"].shape[0] - n <= 40 and units["right"]["y"] == float(right["ay"][n - 1])

@@ -325,6 +325,8 @@ class Executor:
         self._unit_name, self._unit_serial = first.unit_name, first.unit
         self._imu_rate = station.imu_rate
         self._promoted = False  # the first unit has failed and another is `self.imu`
+        self._unit = None  # ... that other one's Unit (other_units.py): its live values are kept there
+        self._unit_samples = 0  # samples `self.imu` has sent (the live page's count of the first unit)
         self.journal, self.samples, self.run_dir = journal, samples, run_dir
         self.realtime = realtime
         self.t_offset = float(t_offset)
@@ -520,6 +522,9 @@ class Executor:
             img.ax, img.ay, img.az = accel[-1].tolist()
             img.temp = float(batch.temp[-1])
             img.samples += n
+            self._unit_samples += n
+            if self._unit is not None:
+                self._unit.samples, self._unit.last_g = self._unit.samples + n, (img.ax, img.ay, img.az)
             img.last_t = float(t[-1])
             if self.samples is not None:
                 self.samples.add(seq, t, accel, batch.temp, batch.gyro)
@@ -536,6 +541,8 @@ class Executor:
             img.dropped = int(self._counters.get("dropped", 0))
             self._j("imu_counters", **{k: int(v) for k, v in self._counters.items()})  # every counter
         img.alive = bool(alive)
+        if self._unit is not None:
+            self._unit.alive = img.alive
         if not self._imu_armed and img.t - self._imu_started_at >= IMU_GRACE_S:
             self._arm_imu()
 
@@ -631,11 +638,12 @@ class Executor:
             self.imu.stop()
         except Exception:  # it failed already: its stop is a courtesy
             pass
-        nxt = ou.promote(self._unit_name, self._unit_serial, reason)
+        img = self.img
+        nxt = ou.promote(self._unit_name, self._unit_serial, reason, self._unit_samples, (img.ax, img.ay, img.az))
         if nxt is None:
             raise RunStop(FAULTED, "imu", f"unit {self._unit_name}: {reason} (every unit has failed)")
         self.imu, self.samples = nxt.imu, nxt.writer
-        self._unit_name, self._unit_serial, self._promoted = nxt.name, nxt.serial, True
+        self._unit_name, self._unit_serial, self._promoted, self._unit = nxt.name, nxt.serial, True, nxt
         self._imu_rate = self.station.view(nxt.name).imu_rate
         # an open window's sums so far are the failed unit's: it starts again on the new unit's samples,
         # never a mean of two units (their mountings differ)
@@ -643,7 +651,7 @@ class Executor:
             w.restart(self._imu_rate)
         self._batch = None
         self._counters = {}
-        self.img.alive = nxt.alive
+        img.alive = nxt.alive
 
     def _write_outputs(self) -> None:
         outs = self._outputs

@@ -52,6 +52,7 @@ class OtherUnits:
         self.on_fault = on_fault  # "stop" | "continue"
         self._journal: Callable[..., None] = lambda event, **fields: None  # the executor's journal (bind)
         self._promoted_lost: list[str] = []  # the executor's own IMUs that failed, the first unit's first
+        self.first: Unit | None = None  # the first unit once it failed: what the live page shows of it
 
     def bind(self, journal: Callable[..., None]) -> None:
         """The executor's journal: `unit_fault` events go where its own do, at its scan's time."""
@@ -61,12 +62,15 @@ class OtherUnits:
         return self._promoted_lost + [u.name for u in self.units if u.lost is not None and u.name not in
                                       self._promoted_lost]
 
-    def promote(self, name: str, serial: str | None, reason: str) -> Unit | None:
+    def promote(self, name: str, serial: str | None, reason: str, samples: int, last_g: tuple) -> Unit | None:
         """The executor's own IMU (unit `name`) failed under `on_unit_fault: continue`: its `unit_fault`
         is journalled and the next live unit is returned, to be the executor's from now on (None: every
-        unit has failed, and the run stops). The caller must not call this under `stop`."""
+        unit has failed, and the run stops). The caller must not call this under `stop`. `samples` and
+        `last_g`: the failed first unit's count and latest reading, kept for the live page."""
         self._journal("unit_fault", unit=name, serial=serial, reason=reason)
         self._promoted_lost.append(name)
+        if self.first is None:
+            self.first = Unit(name, serial, None, None, lost=reason, samples=samples, last_g=last_g)
         for u in self.units:
             if u.promoted and u.lost is None:
                 u.lost, u.running, u.alive = reason, False, False
