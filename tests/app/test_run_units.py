@@ -14,7 +14,7 @@ from tiltlab.drivers.sim.table import SimTurntable
 from tiltlab.engine.app import session
 from tiltlab.engine.app.console_server import LivePage
 from tiltlab.engine.cli.main import main
-from tiltlab.engine.core.devices import DriverFault
+from tiltlab.engine.core.devices import DriverFault, ImuBatch
 from tiltlab.engine.lang.parser import parse_procedure
 from tiltlab.engine.model.station import load_station
 from tiltlab.engine.record import run_folder as rf
@@ -152,12 +152,24 @@ def test_unit_option_is_refused_on_a_station_with_several_units(tmp_path):
     assert not (tmp_path / "runs").exists()  # nothing ran
 
 
+class CountingImu(SimImu):
+    """A simulated unit whose driver keeps a counter (as the serial IMU's), one more on every batch."""
+
+    reads = 0
+
+    def read(self):
+        b = super().read()
+        if b.seq.shape[0]:
+            self.reads += 1
+        return ImuBatch(b.seq, b.t, b.accel, b.temp, b.gyro, {"batches": self.reads})
+
+
 def drivers_with_failing_left(path):
     st = load_station(STATION)
     clock = VirtualClock(0.0)
     table = SimTurntable(st, clock, seed=0)
     left = FailingImu(st.view("left"), table, clock, seed=0, unit_stream=0)
-    right = SimImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    right = CountingImu(st.view("right"), table, clock, seed=0, unit_stream=1)
     proc = parse_procedure(path.read_text(), str(path))
     return proc, st, (table, left, clock, {"right": right})
 
@@ -177,7 +189,7 @@ def test_on_unit_fault_continue_goes_on_with_the_next_unit_when_the_first_fails(
     proc, st, drivers = drivers_with_failing_left(write(tmp_path, "on_unit_fault: continue\n"))
     d = run_dir(tmp_path)
     rf.copy_sources(d, proc.file, STATION)
-    result = session.execute(proc, st, d, drivers=drivers, reports=True)
+    result = session.execute(proc, st, d, drivers=drivers, reports=True)  # (drivers[3]: the other units)
     assert result.status == "completed", result.reason
     events = rf.read_journal(d / "journal.jsonl")
     faults = [e for e in events if e["event"] == "unit_fault"]
@@ -202,7 +214,14 @@ def test_on_unit_fault_continue_goes_on_with_the_next_unit_when_the_first_fails(
     assert m["observed_g"]["y"] < -1e-6
     res = json.loads((d / "result.json").read_text())
     assert [mm["step"] for mm in res["duts"]["right"]["measurements"]] == [4, 5]
+    assert res["duts"]["right"]["incomplete_measurements"] == []
+    second = res["duts"]["right"]["measurements"][1]  # 8 ug reversed, less right's 2.5 ug half dead band
+    assert second["expected_g"]["y"] == pytest.approx(-8e-6, rel=1e-3) and -8e-6 < second["difference_g"]["y"] < -4e-6
     assert [mm["step"] for mm in res["duts"]["left"]["measurements"]] == [4]
+    # the run's own record (the top level) is the first unit's: samples.rec, counted as the journal says
+    assert res["samples"]["count"] == res["samples"]["journal_count"] == left["t"].shape[0]
+    # right's driver counters are not the run's own: the journal's imu_counters are the first unit's only
+    assert drivers[3]["right"].reads > 0 and not any(e["event"] == "imu_counters" for e in events)
 
 
 def test_the_live_page_shows_the_first_unit_lost_and_the_next_one_read_on(tmp_path):
@@ -225,3 +244,29 @@ def test_the_live_page_shows_the_first_unit_lost_and_the_next_one_read_on(tmp_pa
     assert units["left"]["y"] == float(left["ay"][-1])
     n = units["right"]["samples"]  # right's went on to the last tick, 32 scans at most before the end
     assert 0 <= right["t"].shape[0] - n <= 40 and units["right"]["y"] == float(right["ay"][n - 1])
+
+
+class LaterFailingImu(FailingImu):
+    fail_at = 80.0  # s: after the first unit's fault, in the second measurement's after window
+
+
+def test_when_every_unit_has_failed_the_run_stops_in_its_safe_state(tmp_path):
+    path = write(tmp_path, "on_unit_fault: continue\n")
+    st = load_station(STATION)
+    clock = VirtualClock(0.0)
+    table = SimTurntable(st, clock, seed=0)
+    left = FailingImu(st.view("left"), table, clock, seed=0, unit_stream=0)
+    right = LaterFailingImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    proc = parse_procedure(path.read_text(), str(path))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    result = session.execute(proc, st, d, drivers=(table, left, clock, {"right": right}), reports=False)
+    assert result.status == "faulted" and "every unit has failed" in result.reason, result.reason
+    assert result.last_completed_step == 4
+    events = rf.read_journal(d / "journal.jsonl")
+    assert [e["unit"] for e in events if e["event"] == "unit_fault"] == ["left", "right"]
+    assert any(e["event"] == "safe_state" for e in events)
+    fault = next(e for e in events if e["event"] == "fault")
+    assert fault["t"] >= LaterFailingImu.fail_at
+    right_rec = rf.read_samples(d / "units" / "right" / "samples.rec")
+    assert FailingImu.fail_at < right_rec["t"][-1] < LaterFailingImu.fail_at  # what it sent is kept

@@ -326,8 +326,9 @@ class Executor:
         self._imu_rate = station.imu_rate
         self._promoted = False  # the first unit has failed and another is `self.imu`
         self._unit = None  # ... that other one's Unit (other_units.py): its live values are kept there
-        self._unit_samples = 0  # samples `self.imu` has sent (the live page's count of the first unit)
+        self._first_samples = 0  # the samples the first unit sent: samples.rec's (run_end, the live page)
         self.journal, self.samples, self.run_dir = journal, samples, run_dir
+        self._first_writer = samples  # samples.rec's: `self.samples` is another unit's once the first failed
         self.realtime = realtime
         self.t_offset = float(t_offset)
         self.pace = pace
@@ -522,8 +523,9 @@ class Executor:
             img.ax, img.ay, img.az = accel[-1].tolist()
             img.temp = float(batch.temp[-1])
             img.samples += n
-            self._unit_samples += n
-            if self._unit is not None:
+            if self._unit is None:
+                self._first_samples += n
+            else:
                 self._unit.samples, self._unit.last_g = self._unit.samples + n, (img.ax, img.ay, img.az)
             img.last_t = float(t[-1])
             if self.samples is not None:
@@ -539,7 +541,8 @@ class Executor:
         if batch.counters and batch.counters != self._counters:
             self._counters = dict(batch.counters)
             img.dropped = int(self._counters.get("dropped", 0))
-            self._j("imu_counters", **{k: int(v) for k, v in self._counters.items()})  # every counter
+            if self._unit is None:  # the journal's are the first unit's, as no other unit's are journalled
+                self._j("imu_counters", **{k: int(v) for k, v in self._counters.items()})  # every counter
         img.alive = bool(alive)
         if self._unit is not None:
             self._unit.alive = img.alive
@@ -631,15 +634,15 @@ class Executor:
         ends (what arrived is flushed to its file), the next live unit becomes `self.imu` and this
         returns; otherwise, or when every unit has failed, the run stops (RunStop)."""
         ou = self.other_units
-        if ou is None or ou.on_fault != "continue":
-            raise RunStop(FAULTED, "imu", reason)
+        if ou is None or ou.on_fault != "continue" or self._unit_name in ou.names_lost():
+            raise RunStop(FAULTED, "imu", reason)  # (the last: every unit has failed, journalled once)
         self._flush_samples()
         try:
             self.imu.stop()
         except Exception:  # it failed already: its stop is a courtesy
             pass
         img = self.img
-        nxt = ou.promote(self._unit_name, self._unit_serial, reason, self._unit_samples, (img.ax, img.ay, img.az))
+        nxt = ou.promote(self._unit_name, self._unit_serial, reason, self._first_samples, (img.ax, img.ay, img.az))
         if nxt is None:
             raise RunStop(FAULTED, "imu", f"unit {self._unit_name}: {reason} (every unit has failed)")
         self.imu, self.samples = nxt.imu, nxt.writer
@@ -735,7 +738,7 @@ class Executor:
             self._fault(status, source, reason, trace)
         self._guard(self._set_state, status, reason)
         self._drain()
-        lost = int(getattr(self.samples, "lost", 0) or 0)
+        lost = int(getattr(self._first_writer, "lost", 0) or 0)
         timing = self.timing.summary(self.overruns) if self.timing is not None else None
         self._guard(self._j, "run_end", status=status, reason=reason, samples=self.samples_total(),
                     last_completed_step=self.last_completed, **({"samples_not_written": lost} if lost else {}),
@@ -750,7 +753,7 @@ class Executor:
                          stopped_in_step=(self.step_index or None) if status != COMPLETED and self.step else None)
 
     def samples_total(self) -> int:
-        return int(self.run_start.get("_samples_before", 0)) + self.img.samples
+        return int(self.run_start.get("_samples_before", 0)) + self._first_samples
 
     def _compile_interlocks(self) -> None:
         for node in self.proc.interlocks:
