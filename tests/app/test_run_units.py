@@ -15,6 +15,7 @@ from tiltlab.engine.app import session
 from tiltlab.engine.app.console_server import LivePage
 from tiltlab.engine.cli.main import main
 from tiltlab.engine.core.devices import DriverFault, ImuBatch
+from tiltlab.engine.core.run.executor import Observer
 from tiltlab.engine.lang.parser import parse_procedure
 from tiltlab.engine.model.station import load_station
 from tiltlab.engine.record import run_folder as rf
@@ -270,3 +271,43 @@ def test_when_every_unit_has_failed_the_run_stops_in_its_safe_state(tmp_path):
     assert fault["t"] >= LaterFailingImu.fail_at
     right_rec = rf.read_samples(d / "units" / "right" / "samples.rec")
     assert FailingImu.fail_at < right_rec["t"][-1] < LaterFailingImu.fail_at  # what it sent is kept
+
+
+class StallAt(Observer):
+    """Stalls a simulated unit (it stops sending, its link up) at the first tick at or after a station
+    time: every 32 scans, whatever the machine's speed."""
+
+    tick_seconds = 0.0
+
+    def __init__(self, imu, at_s):
+        self.imu, self.at_s, self.stalled_at = imu, at_s, None
+
+    def tick(self, ex_):
+        if self.stalled_at is None and ex_.img.t >= self.at_s:
+            self.imu.stall()
+            self.stalled_at = ex_.img.t
+
+
+def test_the_first_unit_falling_silent_under_continue_hands_on_to_the_next(tmp_path):
+    # plain simulated units: the first stops sending, its link up (the executor's watch for silence)
+    path = write(tmp_path, "on_unit_fault: continue\n")
+    st = load_station(STATION)
+    clock = VirtualClock(0.0)
+    table = SimTurntable(st, clock, seed=0)
+    left = SimImu(st.view("left"), table, clock, seed=0, unit_stream=0)
+    right = SimImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    proc = parse_procedure(path.read_text(), str(path))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    stall = StallAt(left, 70.0)
+    result = session.execute(proc, st, d, drivers=(table, left, clock, {"right": right}), observer=stall,
+                             reports=True)
+    assert result.status == "completed", result.reason
+    events = rf.read_journal(d / "journal.jsonl")
+    faults = [e for e in events if e["event"] == "unit_fault"]
+    assert [f["unit"] for f in faults] == ["left"] and stall.stalled_at < faults[0]["t"] < stall.stalled_at + 3
+    assert rf.read_samples(d / "samples.rec")["t"][-1] <= stall.stalled_at
+    res = json.loads((d / "result.json").read_text())
+    right_ms = res["duts"]["right"]["measurements"]
+    assert [m["step"] for m in right_ms] == [4, 5] and res["duts"]["right"]["incomplete_measurements"] == []
+    assert -8e-6 < right_ms[1]["difference_g"]["y"] < -4e-6

@@ -686,6 +686,8 @@ class Executor:
             self.table.hold()
         elif cmd == "imu_start":
             self.imu.start()
+            if self._unit is not None:  # the unit that took the first's place: its column on the live page
+                self._unit.running = True
             if self.other_units is not None:
                 self.other_units.start(self.img.t)
             self.img.imu_on = True
@@ -693,6 +695,8 @@ class Executor:
             self._arm_imu(False)
         elif cmd == "imu_stop":
             self.imu.stop()
+            if self._unit is not None:
+                self._unit.running = False
             if self.other_units is not None:
                 self.other_units.stop(self.img.t)
             self.img.imu_on = False
