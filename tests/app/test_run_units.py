@@ -12,8 +12,10 @@ from tiltlab.drivers.clock import VirtualClock
 from tiltlab.drivers.sim.imu import SimImu
 from tiltlab.drivers.sim.table import SimTurntable
 from tiltlab.engine.app import session
+from tiltlab.engine.app.console_server import LivePage
 from tiltlab.engine.cli.main import main
-from tiltlab.engine.core.devices import DriverFault
+from tiltlab.engine.core.devices import DriverFault, ImuBatch
+from tiltlab.engine.core.run.executor import Observer
 from tiltlab.engine.lang.parser import parse_procedure
 from tiltlab.engine.model.station import load_station
 from tiltlab.engine.record import run_folder as rf
@@ -149,3 +151,163 @@ def test_unit_option_is_refused_on_a_station_with_several_units(tmp_path):
     r = CliRunner().invoke(main, ["run", str(write(tmp_path)), "--unit", "SN-X", "--out", str(tmp_path / "runs")])
     assert r.exit_code == 2 and "imus:" in r.output and "Traceback" not in r.output
     assert not (tmp_path / "runs").exists()  # nothing ran
+
+
+class CountingImu(SimImu):
+    """A simulated unit whose driver keeps a counter (as the serial IMU's), one more on every batch."""
+
+    reads = 0
+
+    def read(self):
+        b = super().read()
+        if b.seq.shape[0]:
+            self.reads += 1
+        return ImuBatch(b.seq, b.t, b.accel, b.temp, b.gyro, {"batches": self.reads})
+
+
+def drivers_with_failing_left(path):
+    st = load_station(STATION)
+    clock = VirtualClock(0.0)
+    table = SimTurntable(st, clock, seed=0)
+    left = FailingImu(st.view("left"), table, clock, seed=0, unit_stream=0)
+    right = CountingImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    proc = parse_procedure(path.read_text(), str(path))
+    return proc, st, (table, left, clock, {"right": right})
+
+
+def test_the_first_unit_failing_stops_the_run_by_default(tmp_path):
+    proc, st, drivers = drivers_with_failing_left(write(tmp_path))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    result = session.execute(proc, st, d, drivers=drivers, reports=False)
+    assert result.status == "faulted" and "link lost" in result.reason
+    events = rf.read_journal(d / "journal.jsonl")
+    assert any(e["event"] == "safe_state" for e in events)
+    assert not any(e["event"] == "unit_fault" for e in events)
+
+
+def test_on_unit_fault_continue_goes_on_with_the_next_unit_when_the_first_fails(tmp_path):
+    proc, st, drivers = drivers_with_failing_left(write(tmp_path, "on_unit_fault: continue\n"))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    result = session.execute(proc, st, d, drivers=drivers, reports=True)  # (drivers[3]: the other units)
+    assert result.status == "completed", result.reason
+    events = rf.read_journal(d / "journal.jsonl")
+    faults = [e for e in events if e["event"] == "unit_fault"]
+    assert len(faults) == 1 and faults[0]["unit"] == "left" and faults[0]["serial"] == "SN-L1"
+    assert "link lost" in faults[0]["reason"]
+    ms = [e for e in events if e["event"] == "measurement"]
+    assert [m["units"]["left"].get("lost", False) for m in ms] == [False, True]
+    assert [m["units"]["right"].get("lost", False) for m in ms] == [False, False]
+    left = rf.read_samples(d / "samples.rec")
+    assert FailingImu.fail_at - 1.0 < left["t"][-1] < FailingImu.fail_at  # what arrived is kept, no more
+    right = rf.read_samples(d / "units" / "right" / "samples.rec")
+    assert np.all(np.diff(right["t"]) > 0) and right["t"][-1] >= ms[-1]["after"][1]
+    t, y = right["t"], right["ay"]
+    for m in ms:  # right's windows complete at its 100 Hz, in its own file, both before and after the fault
+        for t0, t1 in (m["before"], m["after"]):
+            assert abs(((t >= t0) & (t <= t1)).sum() - 100 * (t1 - t0)) <= 2
+    # after the fault the engine's windows are right's: its step reversed, as its own file says
+    m = ms[1]
+    before = y[(t >= m["before"][0]) & (t <= m["before"][1])].mean()
+    after = y[(t >= m["after"][0]) & (t <= m["after"][1])].mean()
+    assert after - before < -1e-6
+    assert m["observed_g"]["y"] < -1e-6
+    res = json.loads((d / "result.json").read_text())
+    assert [mm["step"] for mm in res["duts"]["right"]["measurements"]] == [4, 5]
+    assert res["duts"]["right"]["incomplete_measurements"] == []
+    second = res["duts"]["right"]["measurements"][1]  # 8 ug reversed, less right's 2.5 ug half dead band
+    assert second["expected_g"]["y"] == pytest.approx(-8e-6, rel=1e-3) and -8e-6 < second["difference_g"]["y"] < -4e-6
+    assert [mm["step"] for mm in res["duts"]["left"]["measurements"]] == [4]
+    # the run's own record (the top level) is the first unit's: samples.rec, counted as the journal says
+    assert res["samples"]["count"] == res["samples"]["journal_count"] == left["t"].shape[0]
+    # right's driver counters are not the run's own: the journal's imu_counters are the first unit's only
+    assert drivers[3]["right"].reads > 0 and not any(e["event"] == "imu_counters" for e in events)
+
+
+def test_the_live_page_shows_the_first_unit_lost_and_the_next_one_read_on(tmp_path):
+    proc, st, drivers = drivers_with_failing_left(write(tmp_path, "on_unit_fault: continue\n"))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    page = LivePage(proc, st, None)
+    page.tick_seconds = 0.0  # a tick every 32 scans whatever the machine's speed
+    try:
+        result = session.execute(proc, st, d, drivers=drivers, observer=page, reports=False)
+    finally:
+        page.close()
+    assert result.status == "completed", result.reason
+    _, data = page.snapshot()
+    units = {u["name"]: u for u in data["live"]["units"]}
+    assert "link lost" in units["left"]["lost"] and not units["right"]["lost"]
+    left = rf.read_samples(d / "samples.rec")
+    right = rf.read_samples(d / "units" / "right" / "samples.rec")
+    assert units["left"]["samples"] == left["t"].shape[0]  # its count stopped at the fault
+    assert units["left"]["y"] == float(left["ay"][-1])
+    n = units["right"]["samples"]  # right's went on to the last tick, 32 scans at most before the end
+    assert 0 <= right["t"].shape[0] - n <= 40 and units["right"]["y"] == float(right["ay"][n - 1])
+
+
+class LaterFailingImu(FailingImu):
+    fail_at = 80.0  # s: after the first unit's fault, in the second measurement's after window
+
+
+def test_when_every_unit_has_failed_the_run_stops_in_its_safe_state(tmp_path):
+    path = write(tmp_path, "on_unit_fault: continue\n")
+    st = load_station(STATION)
+    clock = VirtualClock(0.0)
+    table = SimTurntable(st, clock, seed=0)
+    left = FailingImu(st.view("left"), table, clock, seed=0, unit_stream=0)
+    right = LaterFailingImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    proc = parse_procedure(path.read_text(), str(path))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    result = session.execute(proc, st, d, drivers=(table, left, clock, {"right": right}), reports=False)
+    assert result.status == "faulted" and "every unit has failed" in result.reason, result.reason
+    assert result.last_completed_step == 4
+    events = rf.read_journal(d / "journal.jsonl")
+    assert [e["unit"] for e in events if e["event"] == "unit_fault"] == ["left", "right"]
+    assert any(e["event"] == "safe_state" for e in events)
+    fault = next(e for e in events if e["event"] == "fault")
+    assert fault["t"] >= LaterFailingImu.fail_at
+    right_rec = rf.read_samples(d / "units" / "right" / "samples.rec")
+    assert FailingImu.fail_at < right_rec["t"][-1] < LaterFailingImu.fail_at  # what it sent is kept
+
+
+class StallAt(Observer):
+    """Stalls a simulated unit (it stops sending, its link up) at the first tick at or after a station
+    time: every 32 scans, whatever the machine's speed."""
+
+    tick_seconds = 0.0
+
+    def __init__(self, imu, at_s):
+        self.imu, self.at_s, self.stalled_at = imu, at_s, None
+
+    def tick(self, ex_):
+        if self.stalled_at is None and ex_.img.t >= self.at_s:
+            self.imu.stall()
+            self.stalled_at = ex_.img.t
+
+
+def test_the_first_unit_falling_silent_under_continue_hands_on_to_the_next(tmp_path):
+    # plain simulated units: the first stops sending, its link up (the executor's watch for silence)
+    path = write(tmp_path, "on_unit_fault: continue\n")
+    st = load_station(STATION)
+    clock = VirtualClock(0.0)
+    table = SimTurntable(st, clock, seed=0)
+    left = SimImu(st.view("left"), table, clock, seed=0, unit_stream=0)
+    right = SimImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    proc = parse_procedure(path.read_text(), str(path))
+    d = run_dir(tmp_path)
+    rf.copy_sources(d, proc.file, STATION)
+    stall = StallAt(left, 70.0)
+    result = session.execute(proc, st, d, drivers=(table, left, clock, {"right": right}), observer=stall,
+                             reports=True)
+    assert result.status == "completed", result.reason
+    events = rf.read_journal(d / "journal.jsonl")
+    faults = [e for e in events if e["event"] == "unit_fault"]
+    assert [f["unit"] for f in faults] == ["left"] and stall.stalled_at < faults[0]["t"] < stall.stalled_at + 3
+    assert rf.read_samples(d / "samples.rec")["t"][-1] <= stall.stalled_at
+    res = json.loads((d / "result.json").read_text())
+    right_ms = res["duts"]["right"]["measurements"]
+    assert [m["step"] for m in right_ms] == [4, 5] and res["duts"]["right"]["incomplete_measurements"] == []
+    assert -8e-6 < right_ms[1]["difference_g"]["y"] < -4e-6

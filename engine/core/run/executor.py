@@ -191,6 +191,11 @@ class Window:
     def add(self, chunk: tuple) -> None:
         self.sums.add(chunk)
 
+    def restart(self, rate: float) -> None:
+        """Its sums from nothing, for another unit's samples at `rate` (Executor._imu_failed)."""
+        self.rate = rate
+        self.sums = WindowSums(self.t0_us, self.t1_us)
+
     def extend(self, t1_us: int) -> None:
         """A sequential window not decided at a look goes on to the next one."""
         self.t1_us = self.sums.t1_us = t1_us
@@ -314,7 +319,16 @@ class Executor:
         if other_units is not None:
             other_units.bind(self._j)
         self.table, self.imu, self.clock = table, imu, clock
+        # the unit `self.imu` is (an `imus:` station's first, until it fails under `on_unit_fault:
+        # continue` and the next live one takes its place: _imu_failed) and the rate of its windows
+        first = station.units[0] if station.units else station
+        self._unit_name, self._unit_serial = first.unit_name, first.unit
+        self._imu_rate = station.imu_rate
+        self._promoted = False  # the first unit has failed and another is `self.imu`
+        self._unit = None  # ... that other one's Unit (other_units.py): its live values are kept there
+        self._first_samples = 0  # the samples the first unit sent: samples.rec's (run_end, the live page)
         self.journal, self.samples, self.run_dir = journal, samples, run_dir
+        self._first_writer = samples  # samples.rec's: `self.samples` is another unit's once the first failed
         self.realtime = realtime
         self.t_offset = float(t_offset)
         self.pace = pace
@@ -498,7 +512,9 @@ class Executor:
             batch = self.imu.read()
             alive = self.imu.alive()
         except DriverFault as e:
-            raise RunStop(FAULTED, "imu", f"IMU: {e}") from None
+            self._imu_failed(f"IMU: {e}")  # returns only when the next unit took its place
+            self._latch_imu()  # ... read at once: this scan's samples are its
+            return
         seq = batch.seq
         n = seq.shape[0]
         if n:
@@ -507,6 +523,10 @@ class Executor:
             img.ax, img.ay, img.az = accel[-1].tolist()
             img.temp = float(batch.temp[-1])
             img.samples += n
+            if self._unit is None:
+                self._first_samples += n
+            else:
+                self._unit.samples, self._unit.last_g = self._unit.samples + n, (img.ax, img.ay, img.az)
             img.last_t = float(t[-1])
             if self.samples is not None:
                 self.samples.add(seq, t, accel, batch.temp, batch.gyro)
@@ -521,8 +541,11 @@ class Executor:
         if batch.counters and batch.counters != self._counters:
             self._counters = dict(batch.counters)
             img.dropped = int(self._counters.get("dropped", 0))
-            self._j("imu_counters", **{k: int(v) for k, v in self._counters.items()})  # every counter
+            if self._unit is None:  # the journal's are the first unit's, as no other unit's are journalled
+                self._j("imu_counters", **{k: int(v) for k, v in self._counters.items()})  # every counter
         img.alive = bool(alive)
+        if self._unit is not None:
+            self._unit.alive = img.alive
         if not self._imu_armed and img.t - self._imu_started_at >= IMU_GRACE_S:
             self._arm_imu()
 
@@ -601,10 +624,37 @@ class Executor:
             raise RunStop(FAULTED, "table", f"table fault: {img.fault_reason or 'fault bit set'}")
         if img.imu_on and self._imu_armed and not img.alive:
             why = getattr(self.imu, "stale_reason", None)  # a driver that can tell what happened says so
-            raise RunStop(FAULTED, "imu", (why() if why else "") or "the IMU stopped sending samples")
+            self._imu_failed((why() if why else "") or "the IMU stopped sending samples")
         for cond, text in self._active:
             if not cond(img):
                 raise RunStop(FAULTED, "interlock", f"interlock tripped: {text}")
+
+    def _imu_failed(self, reason: str) -> None:
+        """`self.imu` failed. On a station with several units under `on_unit_fault: continue`, its record
+        ends (what arrived is flushed to its file), the next live unit becomes `self.imu` and this
+        returns; otherwise, or when every unit has failed, the run stops (RunStop)."""
+        ou = self.other_units
+        if ou is None or ou.on_fault != "continue" or self._unit_name in ou.names_lost():
+            raise RunStop(FAULTED, "imu", reason)  # (the last: every unit has failed, journalled once)
+        self._flush_samples()
+        try:
+            self.imu.stop()
+        except Exception:  # it failed already: its stop is a courtesy
+            pass
+        img = self.img
+        nxt = ou.promote(self._unit_name, self._unit_serial, reason, self._first_samples, (img.ax, img.ay, img.az))
+        if nxt is None:
+            raise RunStop(FAULTED, "imu", f"unit {self._unit_name}: {reason} (every unit has failed)")
+        self.imu, self.samples = nxt.imu, nxt.writer
+        self._unit_name, self._unit_serial, self._promoted, self._unit = nxt.name, nxt.serial, True, nxt
+        self._imu_rate = self.station.view(nxt.name).imu_rate
+        # an open window's sums so far are the failed unit's: it starts again on the new unit's samples,
+        # never a mean of two units (their mountings differ)
+        for w in self.windows:
+            w.restart(self._imu_rate)
+        self._batch = None
+        self._counters = {}
+        img.alive = nxt.alive
 
     def _write_outputs(self) -> None:
         outs = self._outputs
@@ -636,6 +686,8 @@ class Executor:
             self.table.hold()
         elif cmd == "imu_start":
             self.imu.start()
+            if self._unit is not None:  # the unit that took the first's place: its column on the live page
+                self._unit.running = True
             if self.other_units is not None:
                 self.other_units.start(self.img.t)
             self.img.imu_on = True
@@ -643,6 +695,8 @@ class Executor:
             self._arm_imu(False)
         elif cmd == "imu_stop":
             self.imu.stop()
+            if self._unit is not None:
+                self._unit.running = False
             if self.other_units is not None:
                 self.other_units.stop(self.img.t)
             self.img.imu_on = False
@@ -688,7 +742,7 @@ class Executor:
             self._fault(status, source, reason, trace)
         self._guard(self._set_state, status, reason)
         self._drain()
-        lost = int(getattr(self.samples, "lost", 0) or 0)
+        lost = int(getattr(self._first_writer, "lost", 0) or 0)
         timing = self.timing.summary(self.overruns) if self.timing is not None else None
         self._guard(self._j, "run_end", status=status, reason=reason, samples=self.samples_total(),
                     last_completed_step=self.last_completed, **({"samples_not_written": lost} if lost else {}),
@@ -703,7 +757,7 @@ class Executor:
                          stopped_in_step=(self.step_index or None) if status != COMPLETED and self.step else None)
 
     def samples_total(self) -> int:
-        return int(self.run_start.get("_samples_before", 0)) + self.img.samples
+        return int(self.run_start.get("_samples_before", 0)) + self._first_samples
 
     def _compile_interlocks(self) -> None:
         for node in self.proc.interlocks:
@@ -1348,17 +1402,24 @@ class Executor:
         t0 = int(round(img.t * 1e6))
         ends = [t0 + int(round(tau * 1e6)) for tau in stop.looks_s[:-1]] if stop is not None else []
         ends.append(t0 + int(round(d * 1e6)))  # the last look: the whole dwell, as without a test
-        w = Window(t0, ends[0], self.station.imu_rate)
+        w = Window(t0, ends[0], self._imu_rate)
         if self._batch is not None:  # this scan's samples were latched before the window opened
             w.add(self._batch)
         self.windows.append(w)
-        for k, t1 in enumerate(ends, 1):
-            w.extend(t1)
+        k = 0
+        while k < len(ends):
+            w.extend(ends[k])
+            k += 1
             t_end = (w.t1_us - 0.5) / 1e6
             end = _WindowEnd(t_end, w.t1_us / 1e6 + WINDOW_LATENCY_S)
             yield end
             if end.timed_out or stop is None:
                 break
+            if self._promoted:  # the looks' increments and noise models are the first unit's: the whole dwell
+                if k == len(ends):
+                    break
+                k = len(ends) - 1
+                continue
             before = self.before
             w.look, w.decided = k, verdicts(self.station.noise_models, stop, before.span, before.mean(), w.span,
                                             w.running_mean())
