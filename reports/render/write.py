@@ -32,9 +32,9 @@ def build(run_dir, operator: str | None = None, *, criterion=None):
         result["calibration"] = calibration
     if station is not None and station.multi_unit:
         # several units on the table: each unit's own record (the top level is the first unit's)
-        units = analyse_units(run, station, run_is_simulated(run, station), criterion)
-        # a `calibrate:` journals its positions' inputs for the first unit's mounting: its fit is the first's
-        result["duts"] = duts(units, operator, {station.units[0].unit_name: calibration})
+        # (each unit's `calibrate:` fit too, the first's being the run's own)
+        units = analyse_units(run, station, run_is_simulated(run, station), criterion, calibration)
+        result["duts"] = duts(units, operator)
     return result, run, samples, an, station
 
 
