@@ -23,6 +23,7 @@ from tiltlab.engine.model.calibration_fit import parameters
 from tiltlab.engine.model.calibration_positions import axis_densities
 from tiltlab.engine.model.calibration_table import TABLE_GROUPS, fit_with_table
 from tiltlab.engine.model.gimbal import FRAMES
+from tiltlab.engine.record.run_folder import UNITS_DIR
 
 AXES = cal.AXES
 FILE = "calibration.json"
@@ -143,13 +144,17 @@ def fitted(calibration: dict | None) -> bool:
 
 # ---------------------------------------------------------------- files
 
-def calibration_document(result: dict, run_name: str | None = None) -> dict:
-    """calibration.json: the result's `calibration` with where it comes from (docs/run-folder.md)."""
+def calibration_document(result: dict, run_name: str | None = None, unit: str | None = None) -> dict:
+    """calibration.json: the result's `calibration` with where it comes from (docs/run-folder.md); `unit`
+    names a unit of several on the table (`duts.<unit>.calibration`, its serial in the file's `unit`)."""
     h = result.get("header", {})
-    return {"schema": FILE_SCHEMA, "schema_version": FILE_VERSION,
-            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "procedure": h.get("procedure"), "station": h.get("station"), "run": run_name,
-            "calibration": result["calibration"]}
+    doc = {"schema": FILE_SCHEMA, "schema_version": FILE_VERSION,
+           "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+           "procedure": h.get("procedure"), "station": h.get("station"), "run": run_name}
+    if unit is None:
+        return {**doc, "calibration": result["calibration"]}
+    d = result["duts"][unit]
+    return {**doc, "unit_name": unit, "unit": d["unit"], "calibration": d["calibration"]}
 
 
 def imucal_document(calibration: dict, comment: str = "") -> dict:
@@ -175,16 +180,26 @@ def imucal_document(calibration: dict, comment: str = "") -> dict:
 
 
 def write_files(run_dir, result: dict, write) -> None:
-    """calibration.json (and its imucal twin when fitted) beside result.json; `write(path, text)`."""
-    c = result.get("calibration")
+    """calibration.json (and its imucal twin when fitted) beside result.json; on a station with several
+    units, every unit's after the first in its folder units/<name>/ (docs/run-folder.md); `write(path, text)`."""
+    path = Path(run_dir)
+    _write_pair(path, path.name, result, None, write)
+    for k, name in enumerate(result.get("duts") or {}):
+        if k:  # the first unit's fit is the run's own, beside result.json
+            _write_pair(path / UNITS_DIR / name, path.name, result, name, write)
+
+
+def _write_pair(folder: Path, run_name: str, result: dict, unit: str | None, write) -> None:
+    c = result.get("calibration") if unit is None else result["duts"][unit].get("calibration")
     if not c:
         return
-    path = Path(run_dir)
-    write(path / FILE, json.dumps(calibration_document(result, path.name), indent=2, allow_nan=False) + "\n")
+    folder.mkdir(parents=True, exist_ok=True)  # a unit's folder holds its samples.rec; made if it recorded none
+    write(folder / FILE, json.dumps(calibration_document(result, run_name, unit), indent=2, allow_nan=False) + "\n")
     if fitted(c):
         h = result.get("header", {})
-        doc = imucal_document(c, f"procedure {h.get('procedure')}, station {h.get('station')}, run {path.name}.")
-        write(path / IMUCAL_FILE, json.dumps(doc, indent=4) + "\n")
+        serial = f", unit {unit} ({result['duts'][unit]['unit']})" if unit is not None else ""
+        doc = imucal_document(c, f"procedure {h.get('procedure')}, station {h.get('station')}{serial}, run {run_name}.")
+        write(folder / IMUCAL_FILE, json.dumps(doc, indent=4) + "\n")
 
 
 # ---------------------------------------------------------------- the result's summary

@@ -101,3 +101,15 @@ def test_each_unit_recovers_its_own_truth_within_4_sigma(tmp_path, seed, monkeyp
     assert np.all(np.abs((vl - vr) - dt) < 4 * np.hypot(sl, sr)), ((vl - vr) - dt) / np.hypot(sl, sr)
     assert np.all(np.abs(vl - vr) > 20 * np.hypot(sl, sr))
 
+
+def test_each_unit_has_its_calibration_files(tmp_path, monkeypatch):
+    run = run_folder(tmp_path, 0, monkeypatch)
+    res = json.loads((run / "result.json").read_text())
+    assert json.loads((run / "calibration.json").read_text())["calibration"] == res["calibration"]
+    doc = json.loads((run / "units" / "right" / "calibration.json").read_text())
+    assert doc["schema"] == "tiltlab-calibration" and doc["unit"] == "SN-R2"
+    assert doc["calibration"] == res["duts"]["right"]["calibration"]
+    im = json.loads((run / "units" / "right" / "calibration-imucal.json").read_text())
+    assert im["b_a"] == pytest.approx([res["duts"]["right"]["calibration"]["bias_g"][a] for a in "xyz"])
+    assert not (run / "units" / "left").exists()  # the first unit's files are the folder's own
+
