@@ -56,6 +56,25 @@ def _fit_line(c: dict) -> str:
     return line + "." + (f" {alias}" if alias else "")
 
 
+def unit_markdown_lines(c: dict) -> list[str]:
+    """A unit's fit in its section of report.md (a station with several units): the fit line and the
+    parameters' table; the residuals per position are in result.json `duts.<name>.calibration`."""
+    out = [f"Calibration `{c['model'].get('scheme')}`: {_fit_line(c)}", "",
+           "| parameter | | value | σ | unit |", "|---|---|---:|---:|---|"]
+    return out + [f"| {g} | {k} | {v} | {s} | {un} |" for g, k, v, s, un in parameter_rows(c)]
+
+
+def unit_html_lines(c: dict, ident: str) -> list[str]:
+    """A unit's fit in its section of report.html, as unit_markdown_lines; `ident` the table's id."""
+    p = [f"<p>Calibration <code>{esc(str(c['model'].get('scheme')))}</code>: {esc(_fit_line(c))}</p>",
+         f'<table id="{esc(ident)}"><tr><th class="l">parameter</th><th class="l"></th><th>value</th>'
+         "<th>σ</th><th class=\"l\">unit</th></tr>"]
+    for g, k, v, s, un in parameter_rows(c):
+        p.append(f'<tr><td class="l">{esc(g)}</td><td class="l">{esc(k)}</td><td>{esc(v)}</td><td>{esc(s)}</td>'
+                 f'<td class="l">{esc(un)}</td></tr>')
+    return p + ["</table>"]
+
+
 def markdown_section(result: dict) -> list[str]:
     c = result.get("calibration")
     if not c:

@@ -14,7 +14,7 @@ from tiltlab.reports.analysis.axis_line import axis_lines
 from tiltlab.reports.analysis import difference
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import budget_table, criterion_text
-from tiltlab.reports.render.calibration_section import html_section
+from tiltlab.reports.render.calibration_section import html_section, unit_html_lines
 from tiltlab.reports.render.markdown import (
     REPEAT_COLUMNS,
     GYRO_HEAD,
@@ -151,6 +151,8 @@ def units_html_section(result: dict) -> list[str]:
             p.append(resolution_table(d["resolution"], f"{ident}-resolution"))
         if d["measurements"]:
             p.append(measurement_table(d["measurements"], f"{ident}-measurements"))
+        if d.get("calibration"):
+            p += unit_html_lines(d["calibration"], f"{ident}-calibration")
     return p
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from tiltlab.reports.analysis import difference
 from tiltlab.reports.analysis.measurements import AXES, fmt_g
 from tiltlab.reports.render import budget_table, criterion_text
-from tiltlab.reports.render.calibration_section import markdown_section
+from tiltlab.reports.render.calibration_section import markdown_section, unit_markdown_lines
 from tiltlab.reports.render.columns import column_unit
 from tiltlab.reports.render.tables import layout_from_result
 
@@ -242,6 +242,8 @@ def units_section(result: dict) -> list[str]:
             out += [""] + resolution_lines(d["resolution"])
         if d["measurements"]:
             out += [""] + measurement_lines(d["measurements"])
+        if d.get("calibration"):
+            out += [""] + unit_markdown_lines(d["calibration"])
     return out
 
 

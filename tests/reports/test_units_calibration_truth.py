@@ -113,3 +113,16 @@ def test_each_unit_has_its_calibration_files(tmp_path, monkeypatch):
     assert im["b_a"] == pytest.approx([res["duts"]["right"]["calibration"]["bias_g"][a] for a in "xyz"])
     assert not (run / "units" / "left").exists()  # the first unit's files are the folder's own
 
+
+def test_the_reports_show_each_units_fit(tmp_path, monkeypatch):
+    run = run_folder(tmp_path, 0, monkeypatch)
+    res = json.loads((run / "result.json").read_text())
+    md = (run / "report.md").read_text()
+    right = md[md.index("### Unit right (SN-R2)"):]
+    bias = res["duts"]["right"]["calibration"]["bias_g"]["x"] * 1e6
+    right = right.split("\n## ")[0]
+    assert f"Calibration bias K0 (µg): x {bias:+.4f}" in right  # its summary
+    assert f"| bias K0 | x | {bias:+.4f} |" in right  # its table of parameters
+    html = (run / "report.html").read_text()
+    table = html[html.index('<table id="unit-right-calibration">'):]
+    assert f"<td>{bias:+.4f}</td>" in table[:table.index("</table>")]
