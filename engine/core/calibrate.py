@@ -39,7 +39,7 @@ def calibrate(it, s: ir.Calibrate):
                    f"the stand-in value {value * 180 / 3.141592653589793:g} deg")
         return value
 
-    positions = tuple(plan(s, be.station, it.pose, angle))
+    positions = tuple(plan(s, it.poses_station, it.pose, angle))
     spec = CalibrationSpec(s, positions, dwell, settle)
     be.loop(s, len(positions), ())
     yield from be.calibration(spec)

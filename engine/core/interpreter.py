@@ -271,11 +271,15 @@ class Interpreter:
     def __init__(self, proc: ir.Procedure, backend: Backend, station, *,
                  pose=(0.0, 0.0, 0.0), variables: dict | None = None, imu_on: bool = False,
                  next_measurement: int = 1,  # numbered from 1, as steps and repeats
-                 increment=gimbal.increment):  # the model's exact increment (the checker's remembers it per pose)
+                 increment=gimbal.increment,  # the model's exact increment (the checker's remembers it per pose)
+                 poses_station=None):
         self._increment = increment
         self.proc = proc
         self.be = backend
         self.station = station
+        # where a `calibrate:`'s directions become poses: the run's station (its first unit) also when
+        # `station` is another unit's view, whose check must see the poses the one table will visit
+        self.poses_station = poses_station if poses_station is not None else station
         self.geometry = station.geometry
         self.settle_default = station.settle_time
         # a pose target becomes its angle on this station's chain (engine/model/pose_target.py)

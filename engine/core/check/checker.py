@@ -190,7 +190,8 @@ class CheckResult:
             "pose_targets": [p.to_json() for p in self.pose_targets],
             "rate_windows": list(self.rate_windows),
             **({"units": {name: {"unit": r.unit_serial, "ok": r.ok,
-                                 "measurements": [m.to_json() for m in r.measurements]}
+                                 "measurements": [m.to_json() for m in r.measurements],
+                                 "calibrations": [p.to_json() for p in r.calibrations]}
                           for name, r in self.units.items()}} if self.units else {}),
         }
 
@@ -321,7 +322,7 @@ class _Checker:
 
     def __init__(self, proc: ir.Procedure, station, floor_fraction: float, k_sigma: float, motion=None,
                  start: int = 1, stop: int | None = None, pose=None, variables=None, imu_on: bool = False,
-                 cancelled=None):
+                 cancelled=None, poses_station=None):
         self.proc = proc
         self.station = station
         self.geom = station.geometry
@@ -333,7 +334,8 @@ class _Checker:
         # a procedure comes back to the same poses with the same steps (repeats, loops, a staircase's
         # rungs): the model's exact and first-order increments once per pose and move (bench_check.py)
         self.interp = Interpreter(proc, self, station, pose=pose or (0.0, 0.0, 0.0), imu_on=imu_on,
-                                  variables=dict(variables or {}), increment=_per_pose(gimbal.increment))
+                                  variables=dict(variables or {}), increment=_per_pose(gimbal.increment),
+                                  poses_station=poses_station)
         self.linear_increment = _per_pose(gimbal.linear_increment)
         self.start, self.stop = start, stop
         self.params = self.interp.params
@@ -1141,7 +1143,7 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
           k_sigma: float = 3.0, motion=None, station_errors: DiagnosticError | None = None,
           start: int = 1, stop: int | None = None, pose=None, variables: dict | None = None,
           imu_on: bool = False, cancelled=None, today: dt.date | None = None,
-          noise_max_age_days: float | None = noise_trust.MAX_AGE_DAYS) -> CheckResult:
+          noise_max_age_days: float | None = noise_trust.MAX_AGE_DAYS, poses_station=None) -> CheckResult:
     """Execute `proc` symbolically on `station`; every finding is a Diagnostic in the result.
 
     `motion` times the moves (default: TrapezoidMotion; a simulated station's session passes the
@@ -1150,11 +1152,12 @@ def check(proc: ir.Procedure, station, *, strict: bool = False, floor_fraction: 
     check a range of steps from a given `pose` (rad), `variables` and IMU state (tiltlab.testing).
     `cancelled()`, asked before every statement, stops the check with CheckCancelled when true.
     `noise_max_age_days` (None: no limit) and `today` (default: the UTC date) judge the noise model's
-    age (W462).
+    age (W462). `poses_station`: the station a `calibrate:`'s directions are solved on when `station` is
+    a unit's view other than the first (engine/core/check/units_check.py); default `station`.
     """
     with gcpause.paused():  # engine/base/gcpause.py: thousands of records that all live to the end
         c = _Checker(proc, station, floor_fraction, k_sigma, motion, start, stop, pose, variables, imu_on,
-                     cancelled)
+                     cancelled, poses_station)
         if station_errors is not None:
             c.add_error(station_errors)
         c.run()

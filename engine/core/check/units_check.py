@@ -28,9 +28,11 @@ def check_units(proc, station, make_motion, station_errors=None, *, strict: bool
     the merged ones and `units` every unit's own result."""
     results = {}
     for k, view in enumerate(station.units):
-        # the drivers' findings cover every unit's section (drivers/factory.py): given once
+        # the drivers' findings cover every unit's section (drivers/factory.py): given once; a
+        # `calibrate:` visits the poses of the first unit's directions, whichever unit is checked
         result = checker.check(proc, view, motion=make_motion(view),
-                               station_errors=station_errors if k == 0 else None, strict=strict, **kw)
+                               station_errors=station_errors if k == 0 else None, strict=strict,
+                               poses_station=station.units[0] if k else None, **kw)
         results[view.unit_name] = dataclasses.replace(result, unit_serial=view.unit)
     diagnostics = _merged(station, results) + _w470(station, results, kw.get("k_sigma", 3.0), strict)
     diagnostics.sort(key=lambda d: (d.file != proc.file, d.line, d.column))
