@@ -98,7 +98,13 @@ def render_text(result) -> str:
         # start-up: the calibration's fit (numpy) only for a procedure that calibrates (test_import_floor.py)
         from tiltlab.engine.core.check.calibrate_check import render_plans
 
-        lines.extend(render_plans(plans))
+        if result.units:  # each unit's design: the same poses through its own mounting and noise
+            for k, (name, unit) in enumerate(result.units.items()):
+                at = ", at the first unit's poses (the labels are its directions)" if k else ""
+                lines += ["", f"calibrations of unit {name} ({unit.unit_serial}){at}"]
+                lines += [f"  {line}" if line else line for line in render_plans(unit.calibrations)]
+        else:
+            lines.extend(render_plans(plans))
     lines.append("")
     seconds = f"{result.duration_s:.1f}" if result.duration_s < 1e9 else f"{result.duration_s:.3g}"
     lines.append(f"estimated duration {_hms(result.duration_s)} ({seconds} s), "

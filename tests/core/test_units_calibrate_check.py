@@ -83,3 +83,14 @@ def test_the_json_gives_each_units_calibration_plan(tmp_path):
     assert right["rank"] == [4, 4, 4] and right["sigma_position_g"]["x"] == pytest.approx(
         doc["calibrations"][0]["sigma_position_g"]["x"] / 2, rel=1e-3)
     assert [p["input_g"]["y"] for p in right["positions"]] == [-p["input_g"]["y"] for p in doc["calibrations"][0]["positions"]]
+
+
+def test_the_text_gives_each_units_calibration_plan(tmp_path):
+    proc, st = setup(tmp_path, 'positions\n    positions: ["+x up", "x down", "+z up", "z down"]',
+                     "{x: +y, y: -x, z: +z}")
+    out = CliRunner().invoke(main, ["check", str(proc)])
+    text = out.output
+    left, right = text.index("calibrations of unit left (SN-L1)"), text.index("calibrations of unit right (SN-R2)")
+    assert left < right
+    assert "not identified: misalignment_rad.xy, scale_factor.y" in text[left:right]
+    assert "not identified: scale_factor.x, misalignment_rad.yx" in text[right:]
