@@ -93,6 +93,10 @@ def calibration_result(run, samples, station) -> dict | None:
     residuals = np.full_like(y, np.nan)
     if len(positions) < (start.get("positions") or 0):
         model["error"] = f"{len(positions)} of {start.get('positions')} positions were measured (the run stopped)"
+    empty = counts.count(0)
+    if 0 < empty < len(positions):  # a unit of several whose record ended (all empty: said below)
+        model["error"] = ((model["error"] + "; " if model["error"] else "")
+                          + f"{empty} of {len(positions)} positions have no samples of this unit")
     with_table = any(g in TABLE_GROUPS for g in fit_groups)
     if ok.any():
         try:

@@ -12,9 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tiltlab.drivers.sim.imu import ImuSimParams
+from tiltlab.drivers.clock import VirtualClock
+from tiltlab.drivers.sim.imu import ImuSimParams, SimImu
+from tiltlab.drivers.sim.table import SimTurntable
 from tiltlab.engine.app import session
+from tiltlab.engine.core.devices import DriverFault
+from tiltlab.engine.lang.parser import parse_procedure
 from tiltlab.engine.model.station import load_station
+from tiltlab.engine.record import run_folder as rf
 
 ROOT = Path(__file__).resolve().parents[2]
 STATION = ROOT / "tests/data/stations/two-units.yaml"
@@ -126,3 +131,38 @@ def test_the_reports_show_each_units_fit(tmp_path, monkeypatch):
     html = (run / "report.html").read_text()
     table = html[html.index('<table id="unit-right-calibration">'):]
     assert f"<td>{bias:+.4f}</td>" in table[:table.index("</table>")]
+
+
+class FailingImu(SimImu):
+    """A simulated unit whose driver fails from a station time on (a cable pulled mid-tumble)."""
+
+    fail_at = 150.0  # s: about half of the 24 positions (12 s each and the moves)
+
+    def read(self):
+        if self.clock.now() >= self.fail_at:
+            raise DriverFault("sim imu: link lost (test)")
+        return super().read()
+
+
+def test_a_unit_lost_mid_calibration_says_which_positions_it_lacks(tmp_path, monkeypatch):
+    monkeypatch.setenv("TILTLAB_REPORT_PLOTS", "0")
+    path = procedure(tmp_path)
+    path.write_text(path.read_text().replace("params:", "on_unit_fault: continue\nparams:"))
+    st = load_station(tmp_path / "two-units-errors.yaml")
+    clock = VirtualClock(0.0)
+    table = SimTurntable(st, clock, seed=0)
+    left = SimImu(st.view("left"), table, clock, seed=0, unit_stream=0)
+    right = FailingImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    proc = parse_procedure(path.read_text(), str(path))
+    d = tmp_path / "run"
+    d.mkdir()
+    rf.copy_sources(d, proc.file, st.file)
+    result = session.execute(proc, st, d, drivers=(table, left, clock, {"right": right}))
+    assert result.status == "completed", result.reason
+    res = json.loads((d / "result.json").read_text())
+    c = res["duts"]["right"]["calibration"]
+    lacking = [p for p in c["positions"] if p["n"] == 0]
+    assert 0 < len(lacking) < 24
+    # said first, before the fit's own failure on the positions that are left
+    assert c["model"]["error"].startswith(f"{len(lacking)} of 24 positions have no samples of this unit; no fit:")
+    assert res["calibration"]["model"]["error"] is None  # the first unit recorded every position
