@@ -277,13 +277,15 @@ class Interpreter:
         self.proc = proc
         self.be = backend
         self.station = station
-        # where a `calibrate:`'s directions become poses: the run's station (its first unit) also when
-        # `station` is another unit's view, whose check must see the poses the one table will visit
+        # where a `calibrate:`'s directions and the pose targets become poses: the run's station (its
+        # first unit) also when `station` is another unit's view, whose check must see the poses the one
+        # table will visit
         self.poses_station = poses_station if poses_station is not None else station
         self.geometry = station.geometry
         self.settle_default = station.settle_time
-        # a pose target becomes its angle on this station's chain (engine/model/pose_target.py)
-        self.params, self.poses_solved = solve_params({p.name: p.value for p in proc.params}, station.geometry)
+        # a pose target becomes its angle on that station's chain (engine/model/pose_target.py)
+        self.params, self.poses_solved = solve_params({p.name: p.value for p in proc.params},
+                                                      self.poses_station.geometry)
         bound = param_default(self.params, "bound", u.ACCELERATION)
         # the dead band's state along the commanded path (engine/model/deadband.py); a station without a
         # resolution uses half the bound

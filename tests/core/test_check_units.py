@@ -106,3 +106,18 @@ def test_one_table_motion_takes_one_default_design_for_every_unit(tmp_path):
     designs = {name: {m.planned.design for m in r.measurements} for name, r in result.units.items()}
     assert designs == {"left": {"before-after-back"}, "right": {"before-after-back"}}
     assert result.units["left"].duration_s == result.units["right"].duration_s
+
+
+def test_a_pose_target_is_solved_once_for_the_one_table(tmp_path):
+    # the target names the first unit's y: the run moves the table to that angle for every unit, so the
+    # check of the other unit must plan the same pose (its own increment there is what it is)
+    (tmp_path / "bench.yaml").write_text(STATION.format(right="{x: -y, y: +x, z: +z}", right_noise="2 ug/sqrt(Hz)"))
+    (tmp_path / "two.yaml").write_text(PROCEDURE.replace(
+        "params: {step: 10 arcsec,",
+        "params: {at: {solve: middle, move: {middle: $step}, axis: y, target: 5 ug, near: 95 deg}, step: 10 arcsec,").replace(
+        "  - move middle to 1.736542107055 rad\n", "  - move middle to $at\n"))
+    result = check_file(str(tmp_path / "two.yaml"))
+    assert not [d for d in result.diagnostics if d.severity == "error"], [d.message for d in result.diagnostics]
+    left, right = (result.units[n].measurements[0].planned for n in ("left", "right"))
+    assert left.pose_deg == right.pose_deg
+    assert left.expected_g["y"] == pytest.approx(5e-6, rel=1e-9)
