@@ -435,6 +435,7 @@ def lab(tmp_path, monkeypatch):
 LAB_STEPS = "  - start imu\n  - move middle to 30 deg\n  - sample 0.5 s as level\n  - home\n"
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_a_run_on_modbus_and_serial_links_in_real_time(tmp_path, lab):
     st_path, emu = lab
     proc = write_procedure(tmp_path, LAB_STEPS, station=st_path)

@@ -157,6 +157,7 @@ def test_a_procedure_runs_end_to_end(tmp_path, dialect, transport):
     assert abs(rested["outer"] - 5 * (1 + 5 / 720)) < 0.5, rested
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_an_interlock_that_opens_mid_run_faults_naming_it(tmp_path):
     station = _station(tmp_path, "acl3000")
     emu = Emulator("table-acutrol", "imu", "--port", 0, "--imu-port", 0, "--station", station)

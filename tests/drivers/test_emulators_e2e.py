@@ -148,6 +148,7 @@ def hardware_runs(runs_8step):
     return runs_8step
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_8step_over_modbus_and_an_imu_on_a_pty_agrees_with_the_simulator(hardware_runs, sim_result):
     code, run_dir, output, addr = hardware_runs["modbus"]
     assert addr["imu"].startswith("/dev/")
@@ -210,6 +211,7 @@ def fault_run(tmp_path, station, emulator_args, inject, when=lambda pose: pose["
     return p.returncode, folder(tmp_path / "runs"), stdout + stderr, emu
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_modbus_server_killed_mid_move(tmp_path):
     """The Modbus emulator's process is killed (SIGKILL) mid-move; the IMU streams on from its own."""
     station = fast_station(tmp_path, "lab-modbus")
@@ -238,6 +240,7 @@ def test_modbus_server_killed_mid_move(tmp_path):
     assert_no_sample_lost(run_dir)
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_an_imu_that_stalls(tmp_path):
     station = fast_station(tmp_path, "lab-modbus")
     code, run_dir, output, emu = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
@@ -248,6 +251,7 @@ def test_an_imu_that_stalls(tmp_path):
     assert_no_sample_lost(run_dir)
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_one_percent_of_the_imu_bytes_corrupted(tmp_path):
     station = fast_station(tmp_path, "lab-modbus")
     record = tmp_path / "sent.npz"
@@ -275,6 +279,7 @@ SERIAL_IMU_COUNTERS = ("bad_checksum", "truncated", "malformed", "non_finite", "
                        "duplicates", "skipped_bytes", "restarts", "bad_time", "reconnects", "lost_link", "resyncs")
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_an_imu_line_that_carries_only_garbage_says_so(tmp_path):
     """Issue 9, item 12: the fault reason is what happened, not "stopped sending samples"."""
     station = fast_station(tmp_path, "lab-modbus")
@@ -285,6 +290,7 @@ def test_an_imu_line_that_carries_only_garbage_says_so(tmp_path):
     assert_no_sample_lost(run_dir)
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_scpi_error_reply_mid_run(tmp_path):
     station = fast_station(tmp_path, "lab-scpi")
     code, run_dir, output, emu = fault_run(tmp_path, station, ("table-scpi", "imu", "--port", 0, "--imu-port", 0),
@@ -295,6 +301,7 @@ def test_scpi_error_reply_mid_run(tmp_path):
     assert_no_sample_lost(run_dir)
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_the_controller_raises_its_fault_bit_mid_move(tmp_path):
     station = fast_station(tmp_path, "lab-modbus")
     code, run_dir, output, emu = fault_run(tmp_path, station, ("table-modbus", "imu", "--pty", "--port", 0),
@@ -306,6 +313,7 @@ def test_the_controller_raises_its_fault_bit_mid_move(tmp_path):
     assert_no_sample_lost(run_dir)
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_an_interlock_on_imu_dropped_trips_on_a_noisy_line(tmp_path):
     station = fast_station(tmp_path, "lab-modbus")
     proc_file = tmp_path / "hw-dropped.yaml"

@@ -204,6 +204,7 @@ def _rig_with(station, transport="tcp", timeout=0.2, retries=2):
     return emu, server, ModbusTable(station, None, config)
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 @pytest.mark.parametrize("transport", ["tcp", "rtu"])
 @pytest.mark.parametrize("late", ["delay table 0.35", "mute table 0.35"])
 def test_three_steps_with_late_replies_move_exactly_three_steps(transport, late):

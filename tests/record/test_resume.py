@@ -443,6 +443,7 @@ REALTIME_STEPS = ("  - start imu\n"
                   "  - sample 0.2 s as third\n")
 
 
+@pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
 def test_a_real_time_run_resumes_in_real_time_without_being_told(tmp_path):
     from tiltlab.engine.app.session import (
         execute,
