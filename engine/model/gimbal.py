@@ -527,7 +527,8 @@ def _refine(h, a: np.ndarray, b: np.ndarray, cols: np.ndarray, tol: float) -> np
         width = b - a
         with np.errstate(divide="ignore", invalid="ignore"):
             x = b - fb * width / (fb - fa)
-        x = np.where(~np.isfinite(x) | (slow >= 2), 0.5 * (a + b), x)
+        bisect = ~np.isfinite(x) | (slow >= 2)
+        x = np.where(bisect, 0.5 * (a + b), x)
         x = np.clip(x, a + 0.25 * tol, b - 0.25 * tol)  # a step onto (or past) an end: just inside it
         fx = h(x)[k, cols]
         right = active & (np.sign(fx) == np.sign(fa))  # the zero is right of x: a moves
@@ -537,7 +538,9 @@ def _refine(h, a: np.ndarray, b: np.ndarray, cols: np.ndarray, tol: float) -> np
         a, fa = np.where(right, x, a), np.where(right, fx, fa)
         b, fb = np.where(left, x, b), np.where(left, fx, fb)
         side = np.where(right, 1, np.where(left, -1, side)).astype(np.int8)
-        slow = np.where(active, np.where(b - a <= 0.5 * width, 0, slow + 1), slow).astype(np.int8)
+        # a bisection halves the bracket, though rounding may leave it an ulp over half: without its own
+        # reset, one end that stays put would bisect on every step after
+        slow = np.where(active, np.where(bisect | (b - a <= 0.5 * width), 0, slow + 1), slow).astype(np.int8)
     return 0.5 * (a + b)
 
 

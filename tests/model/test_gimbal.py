@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from paper_naming import PAPER_SYMBOLS, PAPER_TEXT_SYMBOLS, paper_text_geometry
 
@@ -308,6 +308,8 @@ def _bisect_brackets(h, a, b, cols, tol):
 @FAST
 @given(st.floats(-0.3, 0.3), st.sampled_from(["x", "y", "z"]), st.sampled_from(["outer", "middle", "inner"]),
        st.lists(st.floats(-math.pi, math.pi), min_size=3, max_size=3))
+# found by the search: a bisection left its bracket an ulp over half, and every step after it bisected
+@example(-0.19159005503334842, "x", "inner", [0.0, 0.0, 0.0])
 def test_the_refinement_finds_bisections_roots_of_the_model(fraction, axis, frame, pose):
     """model._refine (regula falsi) against bisection on the brackets of the model's own increments:
     every root within the tolerance of bisection's, in a third of the evaluations or fewer."""
