@@ -4,7 +4,7 @@ import random
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from tiltlab.engine.core.check import checker
@@ -31,7 +31,11 @@ def check_text(text: str, name: str = "fuzz.yaml") -> None:
     except DiagnosticError as e:
         assert e.diagnostics and all(d.code[0] in "EW" for d in e.diagnostics)
         return
-    result = checker.check(proc, STATION)
+    try:
+        result = checker.check(proc, STATION)
+    except DiagnosticError as e:  # a file that cannot be checked at all (a pose target it cannot solve)
+        assert e.diagnostics and all(d.code[0] == "E" and d.line >= 1 and d.column >= 1 for d in e.diagnostics)
+        return
     assert isinstance(result.ok, bool)
     result.to_json()
     for d in result.diagnostics:
@@ -72,6 +76,7 @@ def test_random_text(text):
 
 @FAST
 @given(st.sampled_from(sorted(TEXTS)), st.integers(0, 2**32 - 1), st.integers(1, 6))
+@example("triaxial-resolution.yaml", 491452, 2)  # found by the search: a pose target naming no parameter
 def test_random_mutations_of_the_shipped_files(name, seed, n):
     check_text(mutate(TEXTS[name], random.Random(seed), n), name)
 
