@@ -88,37 +88,36 @@ class FailingImu(SimImu):
         return super().read()
 
 
-def drivers_with_failing_right(path):
+def unit_drivers(path, left=SimImu, right=SimImu):
+    """The procedure at `path`, the station, and simulated drivers of its two units of classes `left`
+    and `right` (each its own seed stream) on one simulated table."""
     st = load_station(STATION)
     clock = VirtualClock(0.0)
     table = SimTurntable(st, clock, seed=0)
-    left = SimImu(st.view("left"), table, clock, seed=0, unit_stream=0)
-    right = FailingImu(st.view("right"), table, clock, seed=0, unit_stream=1)
+    first = left(st.view("left"), table, clock, seed=0, unit_stream=0)
+    other = right(st.view("right"), table, clock, seed=0, unit_stream=1)
     proc = parse_procedure(path.read_text(), str(path))
-    return proc, st, (table, left, clock, {"right": right})
+    return proc, st, (table, first, clock, {"right": other})
 
 
-def run_dir(tmp_path):
+def execute(tmp_path, proc, st, drivers, **kw):
+    """The run in a folder of its own, its sources copied as `tiltlab run` copies them: (result, folder)."""
     d = tmp_path / "run"
     d.mkdir()
-    return d
+    rf.copy_sources(d, proc.file, STATION)
+    return session.execute(proc, st, d, drivers=drivers, **kw), d
 
 
 def test_a_failing_unit_stops_the_run_by_default(tmp_path):
-    proc, st, drivers = drivers_with_failing_right(write(tmp_path))
-    d = run_dir(tmp_path)
-    rf.copy_sources(d, proc.file, STATION)
-    result = session.execute(proc, st, d, drivers=drivers, reports=False)
+    result, d = execute(tmp_path, *unit_drivers(write(tmp_path), right=FailingImu), reports=False)
     assert result.status == "faulted" and "unit right" in result.reason and "link lost" in result.reason
     events = rf.read_journal(d / "journal.jsonl")
     assert any(e["event"] == "safe_state" for e in events)
 
 
 def test_on_unit_fault_continue_stops_only_that_units_record(tmp_path):
-    proc, st, drivers = drivers_with_failing_right(write(tmp_path, "on_unit_fault: continue\n"))
-    d = run_dir(tmp_path)
-    rf.copy_sources(d, proc.file, STATION)
-    result = session.execute(proc, st, d, drivers=drivers, reports=False)
+    result, d = execute(tmp_path, *unit_drivers(write(tmp_path, "on_unit_fault: continue\n"), right=FailingImu),
+                        reports=False)
     assert result.status == "completed", result.reason
     events = rf.read_journal(d / "journal.jsonl")
     faults = [e for e in events if e["event"] == "unit_fault"]
@@ -133,10 +132,7 @@ def test_on_unit_fault_continue_stops_only_that_units_record(tmp_path):
 
 
 def test_a_run_a_unit_stopped_is_resumed_with_every_unit(tmp_path):
-    proc, st, drivers = drivers_with_failing_right(write(tmp_path))
-    d = run_dir(tmp_path)
-    rf.copy_sources(d, proc.file, STATION)
-    first = session.execute(proc, st, d, drivers=drivers, reports=False)
+    first, d = execute(tmp_path, *unit_drivers(write(tmp_path), right=FailingImu), reports=False)
     assert first.status == "faulted" and first.last_completed_step == 4
     again = session.resume(d, reports=True)  # the station's own drivers: both units simulated afresh
     assert again.status == "completed", again.reason
@@ -165,21 +161,8 @@ class CountingImu(SimImu):
         return ImuBatch(b.seq, b.t, b.accel, b.temp, b.gyro, {"batches": self.reads})
 
 
-def drivers_with_failing_left(path):
-    st = load_station(STATION)
-    clock = VirtualClock(0.0)
-    table = SimTurntable(st, clock, seed=0)
-    left = FailingImu(st.view("left"), table, clock, seed=0, unit_stream=0)
-    right = CountingImu(st.view("right"), table, clock, seed=0, unit_stream=1)
-    proc = parse_procedure(path.read_text(), str(path))
-    return proc, st, (table, left, clock, {"right": right})
-
-
 def test_the_first_unit_failing_stops_the_run_by_default(tmp_path):
-    proc, st, drivers = drivers_with_failing_left(write(tmp_path))
-    d = run_dir(tmp_path)
-    rf.copy_sources(d, proc.file, STATION)
-    result = session.execute(proc, st, d, drivers=drivers, reports=False)
+    result, d = execute(tmp_path, *unit_drivers(write(tmp_path), left=FailingImu, right=CountingImu), reports=False)
     assert result.status == "faulted" and "link lost" in result.reason
     events = rf.read_journal(d / "journal.jsonl")
     assert any(e["event"] == "safe_state" for e in events)
@@ -187,10 +170,8 @@ def test_the_first_unit_failing_stops_the_run_by_default(tmp_path):
 
 
 def test_on_unit_fault_continue_goes_on_with_the_next_unit_when_the_first_fails(tmp_path):
-    proc, st, drivers = drivers_with_failing_left(write(tmp_path, "on_unit_fault: continue\n"))
-    d = run_dir(tmp_path)
-    rf.copy_sources(d, proc.file, STATION)
-    result = session.execute(proc, st, d, drivers=drivers, reports=True)  # (drivers[3]: the other units)
+    proc, st, drivers = unit_drivers(write(tmp_path, "on_unit_fault: continue\n"), left=FailingImu, right=CountingImu)
+    result, d = execute(tmp_path, proc, st, drivers, reports=True)  # (drivers[3]: the other units)
     assert result.status == "completed", result.reason
     events = rf.read_journal(d / "journal.jsonl")
     faults = [e for e in events if e["event"] == "unit_fault"]
@@ -226,13 +207,11 @@ def test_on_unit_fault_continue_goes_on_with_the_next_unit_when_the_first_fails(
 
 
 def test_the_live_page_shows_the_first_unit_lost_and_the_next_one_read_on(tmp_path):
-    proc, st, drivers = drivers_with_failing_left(write(tmp_path, "on_unit_fault: continue\n"))
-    d = run_dir(tmp_path)
-    rf.copy_sources(d, proc.file, STATION)
+    proc, st, drivers = unit_drivers(write(tmp_path, "on_unit_fault: continue\n"), left=FailingImu, right=CountingImu)
     page = LivePage(proc, st, None)
     page.tick_seconds = 0.0  # a tick every 32 scans whatever the machine's speed
     try:
-        result = session.execute(proc, st, d, drivers=drivers, observer=page, reports=False)
+        result, d = execute(tmp_path, proc, st, drivers, observer=page, reports=False)
     finally:
         page.close()
     assert result.status == "completed", result.reason
@@ -252,16 +231,8 @@ class LaterFailingImu(FailingImu):
 
 
 def test_when_every_unit_has_failed_the_run_stops_in_its_safe_state(tmp_path):
-    path = write(tmp_path, "on_unit_fault: continue\n")
-    st = load_station(STATION)
-    clock = VirtualClock(0.0)
-    table = SimTurntable(st, clock, seed=0)
-    left = FailingImu(st.view("left"), table, clock, seed=0, unit_stream=0)
-    right = LaterFailingImu(st.view("right"), table, clock, seed=0, unit_stream=1)
-    proc = parse_procedure(path.read_text(), str(path))
-    d = run_dir(tmp_path)
-    rf.copy_sources(d, proc.file, STATION)
-    result = session.execute(proc, st, d, drivers=(table, left, clock, {"right": right}), reports=False)
+    result, d = execute(tmp_path, *unit_drivers(write(tmp_path, "on_unit_fault: continue\n"), left=FailingImu,
+                                                right=LaterFailingImu), reports=False)
     assert result.status == "faulted" and "every unit has failed" in result.reason, result.reason
     assert result.last_completed_step == 4
     events = rf.read_journal(d / "journal.jsonl")
@@ -290,18 +261,9 @@ class StallAt(Observer):
 
 def test_the_first_unit_falling_silent_under_continue_hands_on_to_the_next(tmp_path):
     # plain simulated units: the first stops sending, its link up (the executor's watch for silence)
-    path = write(tmp_path, "on_unit_fault: continue\n")
-    st = load_station(STATION)
-    clock = VirtualClock(0.0)
-    table = SimTurntable(st, clock, seed=0)
-    left = SimImu(st.view("left"), table, clock, seed=0, unit_stream=0)
-    right = SimImu(st.view("right"), table, clock, seed=0, unit_stream=1)
-    proc = parse_procedure(path.read_text(), str(path))
-    d = run_dir(tmp_path)
-    rf.copy_sources(d, proc.file, STATION)
-    stall = StallAt(left, 70.0)
-    result = session.execute(proc, st, d, drivers=(table, left, clock, {"right": right}), observer=stall,
-                             reports=True)
+    proc, st, drivers = unit_drivers(write(tmp_path, "on_unit_fault: continue\n"))
+    stall = StallAt(drivers[1], 70.0)
+    result, d = execute(tmp_path, proc, st, drivers, observer=stall, reports=True)
     assert result.status == "completed", result.reason
     events = rf.read_journal(d / "journal.jsonl")
     faults = [e for e in events if e["event"] == "unit_fault"]

@@ -51,6 +51,15 @@ def _draw(axes: dict, r: float, z: float, n: int, rng, rho: float = 1.0, k_judge
     return stops, verdicts
 
 
+def _agree(oc, stops, verdicts, n):
+    """The sampled stopping looks (unless None) and verdicts within binomial error of the characteristic's."""
+    for k, p in enumerate(oc.p_stop if stops is not None else ()):
+        assert abs(stops.count(k) / n - p) < _tol(p, n), (k, stops.count(k) / n, p)
+    for a, got in verdicts.items():
+        for v, p in oc.verdicts[a].items():
+            assert abs(got.count(v) / n - p) < _tol(p, n), (a, v, got.count(v) / n, p)
+
+
 @pytest.mark.parametrize("e, tau", [(8 * UG, 90), (12.5 * UG, 110), (10 * UG, 100), (19.5 * UG, 8)])
 def test_one_axis_verdicts_and_stops_are_those_of_the_runtime_and_the_reports(e, tau):
     rng = np.random.default_rng(5)
@@ -59,10 +68,7 @@ def test_one_axis_verdicts_and_stops_are_those_of_the_runtime_and_the_reports(e,
     n = 20000
     stops, verdicts = _draw(axes, 10 * UG, z, n, rng)
     oc = so.measure_characteristic(axes, 10 * UG, z)
-    for k, p in enumerate(oc.p_stop):
-        assert abs(stops.count(k) / n - p) < _tol(p, n), (k, stops.count(k) / n, p)
-    for v, p in oc.verdicts["x"].items():
-        assert abs(verdicts["x"].count(v) / n - p) < _tol(p, n), (v, verdicts["x"].count(v) / n, p)
+    _agree(oc, stops, verdicts, n)
     assert math.isclose(sum(oc.p_stop), 1.0, abs_tol=1e-6) and math.isclose(sum(oc.verdicts["x"].values()), 1.0, abs_tol=1e-6)
 
 
@@ -74,11 +80,7 @@ def test_two_axes_stop_together_and_each_is_judged_where_the_measure_stopped():
     n = 20000
     stops, verdicts = _draw(axes, 10 * UG, z, n, rng)
     oc = so.measure_characteristic(axes, 10 * UG, z)
-    for k, p in enumerate(oc.p_stop):
-        assert abs(stops.count(k) / n - p) < _tol(p, n), (k, stops.count(k) / n, p)
-    for a in axes:
-        for v, p in oc.verdicts[a].items():
-            assert abs(verdicts[a].count(v) / n - p) < _tol(p, n), (a, v, verdicts[a].count(v) / n, p)
+    _agree(oc, stops, verdicts, n)
 
 
 def test_a_rejected_sigma_rejudges_the_stopped_window_with_the_wider_k():
@@ -88,8 +90,7 @@ def test_a_rejected_sigma_rejudges_the_stopped_window_with_the_wider_k():
     n = 20000
     _, verdicts = _draw(axes, 10 * UG, z, n, rng, rho=1.8, k_judge=4.4)
     oc = so.measure_characteristic(axes, 10 * UG, z, rho=1.8, k_judge=4.4)
-    for v, p in oc.verdicts["x"].items():
-        assert abs(verdicts["x"].count(v) / n - p) < _tol(p, n), (v, verdicts["x"].count(v) / n, p)
+    _agree(oc, None, verdicts, n)
 
 
 def test_the_stopping_looks_are_those_the_checker_samples():

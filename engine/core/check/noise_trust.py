@@ -122,20 +122,26 @@ def in_run_sigma(measurements) -> InRunSigma:
     return min(found, key=lambda f: f.dof) if found else InRunSigma()
 
 
-def repeats_cost_s(measurements, repeats: int = REPEATS_FOR_SIGMA) -> float:
+def repeats_cost_s(measurements, repeats: int = REPEATS_FOR_SIGMA, design: str | None = None) -> float:
     """Station time the fix adds, about: per measure, a repeat takes its windows and dead times, and
     `approach` adds an excursion out and back to each (taken as twice the move's dead time where the
-    measure has none yet); the measure then has max(repeats, its own) repeats."""
+    measure has none yet); the measure then has max(repeats, its own) repeats, in `design` where the
+    fix sets one (W466's `spread` keeps before-after, so a before-after-back measure gives up its third
+    window), else in its own."""
     extra = 0.0
     for m in measurements:
         if m.planned.repeat != 1:
             continue
-        windows = 3 if m.planned.design == "before-after-back" else 2
-        one = windows * m.dwell_s + m.dead_s + m.back_dead_s
         excursion = 0.0 if m.planned.approach_deg else 2.0 * m.dead_s
         n = max(repeats, m.repeats)
-        extra += n * (one + excursion) - m.repeats * one
+        extra += n * (_repeat_s(m, design or m.planned.design) + excursion) - m.repeats * _repeat_s(m, m.planned.design)
     return extra
+
+
+def _repeat_s(m, design: str) -> float:
+    """One repeat of measurement `m` in `design`: its windows and dead times."""
+    back = design == "before-after-back"
+    return (3 if back else 2) * m.dwell_s + m.dead_s + (m.back_dead_s if back else 0.0)
 
 
 def warning(models: dict, measurements, today: dt.date | None, max_age_days: float | None = MAX_AGE_DAYS):

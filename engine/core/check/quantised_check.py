@@ -45,21 +45,6 @@ def spread_angle_rad(m, lsb: float) -> float | None:
     return math.radians(move) * lsb / e if e and move else None
 
 
-def spread_cost_s(measurements, repeats: int) -> float:
-    """Station time the spread fix adds, about: as noise_trust.repeats_cost_s, but the fixed measure is
-    in the before-after design whatever its design now (a `spread` keeps a measure that names no design
-    in before-after, docs/dsl.md), so a before-after-back measure gives up its third window."""
-    extra = 0.0
-    for m in measurements:
-        if m.planned.repeat != 1:
-            continue
-        now = (3 if m.planned.design == "before-after-back" else 2) * m.dwell_s + m.dead_s + m.back_dead_s
-        fixed = 2 * m.dwell_s + m.dead_s
-        excursion = 0.0 if m.planned.approach_deg else 2.0 * m.dead_s
-        extra += max(repeats, m.repeats) * (fixed + excursion) - m.repeats * now
-    return extra
-
-
 def warning(station, measurements):
     """(measurement, message, hint) of W466 at the first measure a declared LSB leaves undecidable, or None."""
     lsb = station.imu_lsb
@@ -84,7 +69,7 @@ def warning(station, measurements):
     angle = spread_angle_rad(first, lsb)
     spread = f"`spread: {angle * 1e6:.3g} urad`" if angle else "`spread:` one LSB along the step"
     # the starts' moves are folded into the approach's excursions: the repeats and approaches cost the time
-    cost = spread_cost_s(needs, n)
+    cost = repeats_cost_s(needs, n, design="before-after")  # a `spread` keeps before-after
     message = (f"the station declares an output step of {lsb * 1e6:.3g} µg (imu.lsb, LSB) against {noise * 1e6:.2g} µg "
                f"of noise per sample ({a}): where the input sits on the LSB grid moves a window mean by up to "
                f"{beta * 1e6:.2g} µg, a difference by up to {2 * beta * 1e6:.2g} µg against its σ of {sigma * 1e6:.2g} µg, "
@@ -97,4 +82,4 @@ def warning(station, measurements):
     return first, message, hint
 
 
-__all__ = ["spread_angle_rad", "spread_cost_s", "warning"]
+__all__ = ["spread_angle_rad", "warning"]

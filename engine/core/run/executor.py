@@ -317,7 +317,7 @@ class Executor:
         # an `imus:` station's units after the first (engine/core/run/other_units.py); None: one unit
         self.other_units = other_units
         if other_units is not None:
-            other_units.bind(self._j)
+            other_units.bind(self._j, IMU_GRACE_S)
         self.table, self.imu, self.clock = table, imu, clock
         # the unit `self.imu` is (an `imus:` station's first, until it fails under `on_unit_fault:
         # continue` and the next live one takes its place: _imu_failed) and the rate of its windows
@@ -1408,17 +1408,16 @@ class Executor:
         self.windows.append(w)
         k = 0
         while k < len(ends):
-            w.extend(ends[k])
-            k += 1
+            # once another unit took the first's place (_imu_failed) the looks' increments and noise
+            # models are not its own: no look is taken, the window runs on to its whole dwell
+            k = len(ends) if self._promoted and k else k + 1
+            w.extend(ends[k - 1])
             t_end = (w.t1_us - 0.5) / 1e6
             end = _WindowEnd(t_end, w.t1_us / 1e6 + WINDOW_LATENCY_S)
             yield end
             if end.timed_out or stop is None:
                 break
-            if self._promoted:  # the looks' increments and noise models are the first unit's: the whole dwell
-                if k == len(ends):
-                    break
-                k = len(ends) - 1
+            if self._promoted:
                 continue
             before = self.before
             w.look, w.decided = k, verdicts(self.station.noise_models, stop, before.span, before.mean(), w.span,

@@ -19,9 +19,6 @@ from typing import Callable
 from tiltlab.engine.base.frozen import record
 from tiltlab.engine.core.devices import DriverFault
 
-GRACE_S = 2.0  # s after a start before a silent unit counts as failed (as the executor's own IMU_GRACE_S)
-
-
 @record
 class Unit:
     name: str
@@ -51,12 +48,14 @@ class OtherUnits:
         self.units = units
         self.on_fault = on_fault  # "stop" | "continue"
         self._journal: Callable[..., None] = lambda event, **fields: None  # the executor's journal (bind)
+        self.grace_s = 0.0  # s after a start before a silent unit counts as failed: the executor's (bind)
         self._promoted_lost: list[str] = []  # the executor's own IMUs that failed, the first unit's first
         self.first: Unit | None = None  # the first unit once it failed: what the live page shows of it
 
-    def bind(self, journal: Callable[..., None]) -> None:
-        """The executor's journal: `unit_fault` events go where its own do, at its scan's time."""
-        self._journal = journal
+    def bind(self, journal: Callable[..., None], grace_s: float) -> None:
+        """The executor's journal (`unit_fault` events go where its own do, at its scan's time) and the
+        grace it gives its own IMU after a start."""
+        self._journal, self.grace_s = journal, grace_s
 
     def names_lost(self) -> list[str]:
         return self._promoted_lost + [u.name for u in self.units if u.lost is not None and u.name not in
@@ -114,7 +113,7 @@ class OtherUnits:
                 if u.writer is not None:
                     u.writer.add(batch.seq, batch.t + t_offset if t_offset else batch.t, batch.accel, batch.temp,
                                  batch.gyro)
-            if not alive and (u.sent or t - u.started_at >= GRACE_S):
+            if not alive and (u.sent or t - u.started_at >= self.grace_s):
                 why = getattr(u.imu, "stale_reason", None)
                 self._failed(u, t, (why() if why else "") or "the IMU stopped sending samples")
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from tiltlab.engine.model.criteria import FRACTION, decidable
 from tiltlab.engine.model.plan.oc import true_change
+from tiltlab.engine.model.statistics import sequential
 from tiltlab.engine.model.statistics.student import student_k
 
 NODES = 20  # Gauss–Legendre points per look of the continuation box
@@ -198,8 +199,7 @@ class SequentialOC:
 
     def expected_fraction(self) -> float:
         """The after window's expected length as a fraction of its dwell."""
-        K = len(self.p_stop)
-        return sum(p * (k + 1) / K for k, p in enumerate(self.p_stop))
+        return sequential.expected_fraction(list(self.p_stop))
 
 
 def measure_branches(axes: dict, true_resolution_g: float, z: float, branches, fraction: float = FRACTION,
