@@ -8,14 +8,15 @@
 # before/after difference (docs/stations.md, "Noise model").
 #
 # The hold: the ADEV is computed up to a quarter of it; the shipped resolution procedures use windows
-# of up to a few minutes and dead times of seconds, so 4 h covers their τ with many degrees of
-# freedom (4 h of station time are about 25 s of wall time on the simulated station). For another
-# hold, edit the parameter. The table is at rest throughout: the pose only sets which axis sees gravity.
+# of up to a few minutes and dead times of seconds. 8 h covers their τ with enough degrees of freedom
+# that the fit's σ of a 20 s or 60 s difference is within 10 % of the truth on a drifting sensor (a 4 h
+# hold scatters about 4.5 % at one standard deviation on a random walk, and misses 10 % about once in 40
+# holds; docs/results.md, "Noise"). For another hold, edit the parameter or pass --param "hold=...". The table is at rest throughout: the pose only sets which axis sees gravity.
 tiltlab: 1
 procedure: noise-allan
 title: Static hold for the Allan deviation of every axis
 station: stations/paper.yaml
-params: {hold: 4 h, settle: 30 s}
+params: {hold: 8 h, settle: 30 s}
 interlocks: ["not table.fault"]
 steps:
   - start imu

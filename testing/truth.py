@@ -45,7 +45,7 @@ def fitted_station(station_file: str | Path, out_dir: str | Path, hold: str = "4
     out_dir = Path(out_dir)
     root = Path(__file__).resolve().parent.parent
     text = (root / "procedures" / "noise-allan.yaml").read_text(encoding="utf-8")
-    text = text.replace("hold: 4 h", f"hold: {hold}")
+    text = text.replace("hold: 8 h", f"hold: {hold}")
     proc = out_dir / "noise-allan.yaml"
     proc.write_text(text, encoding="utf-8")
     runs = out_dir / "noise-runs"

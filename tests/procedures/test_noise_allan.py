@@ -1,4 +1,4 @@
-"""Step tests of procedures/noise-allan.yaml (a four-hour hold for the Allan deviation).
+"""Step tests of procedures/noise-allan.yaml (an eight-hour hold for the Allan deviation).
 
 One test per top-level step, on the station's simulation, with the public API only (tiltlab.testing,
 docs/testing.md): what the step sends, where it leaves the table, and that the run does what
@@ -34,7 +34,7 @@ def test_step_3_settles_for_the_settle_parameter():
 
 
 def test_step_4_holds_still_and_samples_for_the_hold_parameter():
-    step = PROCEDURE.step(4, params={"hold": "20 s"})  # four hours in the procedure; 20 s here
+    step = PROCEDURE.step(4, params={"hold": "20 s"})  # eight hours in the procedure; 20 s here
     assert step.commands == {"table": [], "imu": []}
     assert step.duration_s == pytest.approx(20.0, abs=0.05)
     assert_as_predicted(step)

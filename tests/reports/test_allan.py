@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from tiltlab.engine.lang.diagnostics import DiagnosticError
+from tiltlab.engine.lang.units import TIME, parse_quantity
 from tiltlab.engine.model.noise import NoiseModel
 from tiltlab.engine.model.station import parse_station
 from tiltlab.reports.analysis.allan import analyse_axis
@@ -101,9 +103,9 @@ def test_a_random_walk_fit_predicts_sigma_at_the_shipped_dwells_with_an_interval
     assert j["white_density_g_rtHz_lo"] < density < j["white_density_g_rtHz_hi"]
 
 
-def _walk(seed: int) -> tuple[np.ndarray, NoiseModel]:
-    """4 h at 20 Hz of white noise and a random walk, as bench/bench_allan_fit.py draws them."""
-    rate, n = 20.0, 20 * 3600 * 4
+def _walk(seed: int, hours: float = 4.0) -> tuple[np.ndarray, NoiseModel]:
+    """A hold at 20 Hz of white noise and a random walk, as bench/bench_allan_fit.py draws them."""
+    rate, n = 20.0, int(20 * 3600 * hours)
     rng = np.random.default_rng(seed)
     density, k = 2e-6, 0.12e-6
     x = density * math.sqrt(rate / 2) * rng.standard_normal(n) + np.cumsum(k / math.sqrt(rate) * rng.standard_normal(n))
@@ -132,12 +134,28 @@ def test_a_random_walk_fit_relative_to_its_model_predicts_sigma_without_a_gauss_
     assert all(abs(r - 1) <= 0.10 for r in ratios), ratios
 
 
+def _shipped_hold_h() -> float:
+    params = yaml.safe_load((ROOT / "procedures" / "noise-allan.yaml").read_text(encoding="utf-8"))["params"]
+    return parse_quantity(params["hold"], TIME).value / 3600.0
+
+
+def test_the_shipped_holds_fit_predicts_sigma_at_the_shipped_dwells_within_ten_per_cent():
+    """A 4 h hold's own σ of 60 s differences scatters about 4.5 % around the truth on this random walk,
+    and the bench's seed 104 came out 12.6 % short, its fit 10.4 %: the shipped hold is long enough that
+    these five draws, that seed among them, are within 10 %."""
+    hours = _shipped_hold_h()
+    for seed in range(100, 105):
+        x, true = _walk(seed, hours)
+        ratios = _sigma_at_shipped_dwells(analyse_axis("x", x, 20.0).model, true)
+        assert all(abs(r - 1) <= 0.10 for r in ratios), (seed, ratios)
+
+
 def _noise_run(tmp_path: Path, hold: str = "20 min") -> Path:
     from tiltlab.engine.app import session
 
     text = (ROOT / "procedures" / "noise-allan.yaml").read_text(encoding="utf-8")
     text = text.replace("station: stations/paper.yaml", f"station: {ROOT / 'procedures' / 'stations' / 'paper.yaml'}")
-    text = text.replace("hold: 4 h", f"hold: {hold}")
+    text = text.replace("hold: 8 h", f"hold: {hold}")
     proc = tmp_path / "noise.yaml"
     proc.write_text(text, encoding="utf-8")
     out = tmp_path / "runs"

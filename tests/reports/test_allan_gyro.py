@@ -23,7 +23,7 @@ def _run(tmp_path: Path, station: str) -> dict:
 
     text = (ROOT / "procedures" / "noise-allan.yaml").read_text(encoding="utf-8")
     text = text.replace("station: stations/paper.yaml", f"station: {ROOT / 'procedures' / 'stations' / station}")
-    text = text.replace("hold: 4 h", "hold: 10 min")
+    text = text.replace("hold: 8 h", "hold: 10 min")
     proc = tmp_path / "noise.yaml"
     proc.write_text(text, encoding="utf-8")
     out = tmp_path / "runs"

@@ -68,7 +68,7 @@ def test_a_calibration_run_opens_with_its_parameters_and_their_sigma(tmp_path):
 
 
 def test_a_noise_run_opens_with_its_noise_terms(tmp_path):
-    proc = _procedure(tmp_path, "noise-allan.yaml", ("hold: 4 h", "hold: 10 min"))
+    proc = _procedure(tmp_path, "noise-allan.yaml", ("hold: 8 h", "hold: 10 min"))
     stdout, run_dir, result = _run(tmp_path, proc)
     first = result["summary"][:3]
     assert [ln.split(" (")[0] for ln in first] == [f"Noise of the {a} axis" for a in "xyz"]

@@ -28,7 +28,7 @@ def _noise_run(tmp_path: Path) -> Path:
     text = (ROOT / "procedures" / "noise-allan.yaml").read_text(encoding="utf-8")
     text = text.replace("station: stations/paper.yaml", f"station: {ROOT / 'procedures/stations/paper.yaml'}")
     proc = tmp_path / "noise.yaml"
-    proc.write_text(text.replace("hold: 4 h", "hold: 10 min"), encoding="utf-8")
+    proc.write_text(text.replace("hold: 8 h", "hold: 10 min"), encoding="utf-8")
     session.start(str(proc), out=str(tmp_path / "runs"), seed=1, reports=False)
     # runs/ holds the run history (tiltlab.sqlite) beside the run folder, in no set order
     return next(p for p in (tmp_path / "runs").iterdir() if p.is_dir())
