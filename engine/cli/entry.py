@@ -19,7 +19,14 @@ def main() -> None:
     # start-up: once the collector is off (above)
     from tiltlab.engine.cli.main import main as cli_main
 
-    cli_main()
+    try:
+        cli_main()
+    finally:
+        # Python's own end still follows (atexit handlers, threads waited for, buffers flushed and
+        # closed, profilers written); only its last collections are spared the objects still alive,
+        # which would otherwise all be walked once more just before the process is gone. What is
+        # freed as modules are cleared is freed as before (docs/decisions.md, "The end of the process").
+        gc.freeze()
 
 
 if __name__ == "__main__":

@@ -105,6 +105,27 @@ def test_a_run_refused_by_its_check_leaves_no_process(tmp_path):
     assert _spied(p.stdout) == ([], [])  # a real-time run draws its figures itself: no pool at all
 
 
+# what the collector still sees once the script's main() has ended (its atexit handlers run after it)
+SEEN = r"""
+import atexit, gc, sys
+atexit.register(lambda: print("SEEN", len(gc.get_objects()), flush=True))
+sys.argv = ["tiltlab", *sys.argv[1:]]
+from tiltlab.engine.cli.entry import main
+main()
+"""
+
+
+def test_python_s_last_collections_walk_nothing_the_command_left(tmp_path):
+    """Python's end collects garbage once more after clearing its modules, walking every object still
+    alive: ~5 ms of a `tiltlab check`, after its output was written. The script moves them out of the
+    collector's sight as it ends, so that walk finds nothing to do (docs/decisions.md, 112)."""
+    p = subprocess.run([sys.executable, "-c", SEEN, "check", str(EIGHT)], capture_output=True, text=True,
+                       env=_env(), timeout=60, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-2000:]
+    seen = int(p.stdout.split("SEEN")[-1].split()[0])
+    assert seen < 200, seen  # the check leaves some 8000, the handler itself a few
+
+
 def test_other_commands_start_without_the_figure_pool(tmp_path):
     p = subprocess.run([sys.executable, "-c", PLAIN, "check", str(EIGHT)], capture_output=True, text=True,
                        env=_env(), timeout=60, cwd=tmp_path)
