@@ -592,7 +592,7 @@ class Indexer:
 
     def _writer(self) -> None:
         """Writes the queue out, then ends: an idle thread would keep the report from forking its
-        figures' second process (reports/render/figure_pool.can_fork wants this process's only thread)."""
+        figures' second process (engine/base/forked.can_fork wants this process's only thread)."""
         while True:
             with self._cv:
                 if not self._queue:

@@ -24,11 +24,10 @@ import gc
 import multiprocessing.context
 import os
 import signal
-import sys
-import threading
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
+from tiltlab.engine.base.forked import can_fork, die_with_parent, switched_off
 from tiltlab.reports.render.canvas import draw
 
 
@@ -61,17 +60,6 @@ def split(jobs) -> Split:
         (out.here if side == 0 else out.pool).append(j)
         load[side] += j.cost
     return out
-
-
-def _off(name: str) -> bool:
-    return os.environ.get(name, "1").strip().lower() in ("0", "no", "false", "off")
-
-
-def can_fork() -> bool:
-    """Linux, this process's only thread, and not switched off (TILTLAB_REPORT_PARALLEL=0)."""
-    if _off("TILTLAB_REPORT_PARALLEL"):
-        return False
-    return sys.platform.startswith("linux") and hasattr(os, "fork") and threading.active_count() == 1
 
 
 class _Fork(multiprocessing.context.ForkContext):
@@ -205,7 +193,7 @@ def start() -> FigurePool | None:
     """A pool for `tiltlab run`'s report, forked now, or None where it may not fork or no figure will be
     drawn (TILTLAB_REPORT_PLOTS=0). Its worker inherits this process's modules: the figures' own
     (tiltlab.reports.render.plots) are imported before, so that it imports only matplotlib."""
-    if not can_fork() or _off("TILTLAB_REPORT_PLOTS"):
+    if not can_fork() or switched_off("TILTLAB_REPORT_PLOTS"):
         return None
     try:
         return FigurePool()
@@ -227,22 +215,6 @@ def take() -> FigurePool | None:
     global _installed
     pool, _installed = _installed, None
     return pool
-
-
-PR_SET_PDEATHSIG = 1  # prctl(2)
-
-
-def die_with_parent(parent: int) -> bool:
-    """Ask the kernel to SIGKILL this forked process when the thread that forked it ends (Linux's
-    PR_SET_PDEATHSIG; nothing where there is no prctl), so that a SIGKILL of `tiltlab run` leaves no
-    orphan drawing on; the pool is forked by the main thread, whose end is the process's. False when
-    `parent` (its pid, taken before the fork) has already gone: it died before the setting took, and
-    nothing will ever read this process's work."""
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    except Exception:  # noqa: BLE001 — no prctl (not Linux): the pool's broken pipe still ends the worker
-        pass
-    return os.getppid() == parent
 
 
 def _start_worker(parent: int) -> None:

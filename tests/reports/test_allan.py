@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -260,3 +261,24 @@ def test_a_run_on_a_station_with_a_noise_result_reports_with_that_model(noise_re
     assert st is not None and st.noise_models["y"].random_walk == pytest.approx(fit["random_walk_g_rts"])
     (m,) = an.measurements
     assert m.results["y"].sigma_source == "model"
+
+
+FORKS: list[int] = []
+os.register_at_fork(before=lambda: FORKS.append(os.getpid()))
+
+
+def test_the_axes_of_a_noise_hold_are_fitted_in_processes_of_their_own_with_the_same_numbers(noise_result,
+                                                                                              monkeypatch):
+    """Each axis's fit, draws and intervals cost seconds whatever the hold's length: the three run side by
+    side (engine/base/forked.py), and give the numbers they give one after another."""
+    from tiltlab.reports.render.write import write_all
+
+    forked = json.loads((noise_result / "result.json").read_text(encoding="utf-8"))["noise"]
+    before = len(FORKS)
+    write_all(noise_result, plots=False)
+    assert len(FORKS) - before == 3  # one per axis (the figures are off)
+    monkeypatch.setenv("TILTLAB_REPORT_PARALLEL", "0")
+    before = len(FORKS)
+    write_all(noise_result, plots=False)
+    assert len(FORKS) == before
+    assert json.loads((noise_result / "result.json").read_text(encoding="utf-8"))["noise"] == forked

@@ -1,0 +1,78 @@
+"""Independent pure work spread over forked processes (concurrent.futures' ProcessPoolExecutor, fork
+context), where forking is safe, else done here; the results are the same either way, in order.
+
+The fork is used only on Linux, with no other thread running (a fork copies one thread: a live display
+or a server thread could hold a lock forever in the child), and not where TILTLAB_REPORT_PARALLEL=0
+switches it off. Each worker dies with the process that forked it (`die_with_parent`), ignores the
+command's signals (the parent's handlers speak for the command) and moves what it inherited out of
+the collector's sight, so that its collections do not copy the parent's pages.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import os
+import signal
+import sys
+import threading
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import get_context
+
+PR_SET_PDEATHSIG = 1  # prctl(2)
+
+
+def switched_off(name: str) -> bool:
+    return os.environ.get(name, "1").strip().lower() in ("0", "no", "false", "off")
+
+
+def can_fork() -> bool:
+    """Linux, this process's only thread, and not switched off (TILTLAB_REPORT_PARALLEL=0)."""
+    if switched_off("TILTLAB_REPORT_PARALLEL"):
+        return False
+    return sys.platform.startswith("linux") and hasattr(os, "fork") and threading.active_count() == 1
+
+
+def die_with_parent(parent: int) -> bool:
+    """Ask the kernel to SIGKILL this forked process when the thread that forked it ends (Linux's
+    PR_SET_PDEATHSIG; nothing where there is no prctl), so that a SIGKILL of the command leaves no
+    orphan working on; the pool is forked by the main thread, whose end is the process's. False when
+    `parent` (its pid, taken before the fork) has already gone: it died before the setting took, and
+    nothing will ever read this process's work."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except Exception:  # noqa: BLE001 — no prctl (not Linux): the pool's broken pipe still ends the worker
+        pass
+    return os.getppid() == parent
+
+
+def _start(parent: int) -> None:
+    if not die_with_parent(parent):
+        os._exit(0)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
+        signal.signal(sig, signal.SIG_IGN)
+    gc.freeze()
+
+
+def map_forked(fn, items: list[tuple]) -> list:
+    """[fn(*item) for item in items], one forked process per item where `can_fork()` (more processes
+    than cores: the last to finish shares a core, instead of waiting for one); here where it cannot
+    fork, or for whatever a worker that died did not send back. `fn` and its results must pickle."""
+    items = list(items)
+    if len(items) < 2 or not can_fork():
+        return [fn(*item) for item in items]
+    try:
+        executor = ProcessPoolExecutor(len(items), mp_context=get_context("fork"), initializer=_start,
+                                       initargs=(os.getpid(),))
+    except OSError:  # no fork or no pipe here
+        return [fn(*item) for item in items]
+    out: list = []
+    with executor:
+        futures = [executor.submit(fn, *item) for item in items]
+        for future, item in zip(futures, items):
+            try:
+                out.append(future.result())
+            except BrokenProcessPool:
+                out.append(fn(*item))
+    return out
