@@ -1,56 +1,70 @@
 """Pure work spread over forked processes (engine/base/forked.py): the same results, in order, as one
-after another; done here where a fork is not safe, and for whatever a worker that died left undone."""
+after another; done here where a fork is not safe, and for whatever a worker that died left undone.
+
+Each case runs in a fresh process: the suite's own may hold threads (a server a test left, a writer),
+and then nothing forks at all."""
 
 from __future__ import annotations
 
+import json
 import os
-import threading
+import subprocess
+import sys
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+# in a fresh process: the items (argv[1], JSON) through map_forked, then what each was computed by
+CHILD = r"""
+import json, os, sys, threading
 from tiltlab.engine.base.forked import can_fork, map_forked
-
-
-def _power_sums(n: int, p: float) -> tuple[int, float, int]:
-    return n, sum(k ** p for k in range(n)), os.getpid()
-
-
-@settings(max_examples=15, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 2000), st.floats(0.0, 3.0)), min_size=0, max_size=4))
-def test_the_forked_results_are_those_computed_one_after_another_in_order(items):
-    out = map_forked(_power_sums, items)
-    assert [r[:2] for r in out] == [_power_sums(*i)[:2] for i in items]
-
-
-def test_two_items_or_more_are_computed_in_other_processes():
-    # one forked process per item; a quick item's process may take the next one too
-    pids = {r[2] for r in map_forked(_power_sums, [(10, 1.0), (20, 2.0), (30, 0.5)])}
-    assert os.getpid() not in pids
-
-
-def test_with_another_thread_running_or_the_switch_off_everything_is_computed_here(monkeypatch):
-    stop = threading.Event()
-    t = threading.Thread(target=stop.wait)
-    t.start()
-    try:
-        assert not can_fork()
-        assert {r[2] for r in map_forked(_power_sums, [(10, 1.0), (20, 2.0)])} == {os.getpid()}
-    finally:
-        stop.set()
-        t.join()
-    monkeypatch.setenv("TILTLAB_REPORT_PARALLEL", "0")
-    assert {r[2] for r in map_forked(_power_sums, [(10, 1.0), (20, 2.0)])} == {os.getpid()}
-
-
 PARENT = os.getpid()
-
-
-def _dies_in_a_worker(n: int) -> tuple[int, int]:
+def power_sums(n, p):
+    return n, sum(k ** p for k in range(n)), os.getpid() != PARENT
+def dies_in_a_worker(n, p):
     if n == 2 and os.getpid() != PARENT:
         os._exit(3)  # a worker killed mid-task (the OOM killer, say)
-    return n, n * n
+    return n, n * n, os.getpid() != PARENT
+items = [tuple(i) for i in json.loads(sys.argv[1])]
+mode = sys.argv[2]
+stop = threading.Event()
+if mode == "thread":
+    threading.Thread(target=stop.wait).start()
+fn = dies_in_a_worker if mode == "die" else power_sums
+out = map_forked(fn, items)
+stop.set()
+print(json.dumps({"can_fork": can_fork(), "out": out}))
+"""
+
+
+def _fresh(items, mode: str = "plain", **env) -> dict:
+    p = subprocess.run([sys.executable, "-c", CHILD, json.dumps(items), mode], capture_output=True, text=True,
+                       timeout=120, env={**{k: v for k, v in os.environ.items() if k != "TILTLAB_REPORT_PARALLEL"},
+                                         **env})
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout)
+
+
+def _serial(items):
+    return [[n, sum(k ** p for k in range(n))] for n, p in items]
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 2000), st.floats(0.0, 3.0)), min_size=0, max_size=4))
+def test_the_forked_results_are_those_computed_one_after_another_in_order(items):
+    r = _fresh(items)
+    assert [o[:2] for o in r["out"]] == _serial(items)
+    assert [o[2] for o in r["out"]] == [len(items) >= 2] * len(items)  # forked from two items on
+
+
+def test_with_another_thread_running_or_the_switch_off_everything_is_computed_here():
+    items = [[10, 1.0], [20, 2.0], [30, 0.5]]
+    for r in (_fresh(items, "thread"), _fresh(items, TILTLAB_REPORT_PARALLEL="0")):
+        assert r["can_fork"] is False and [o[:2] for o in r["out"]] == _serial(items)
+        assert not any(o[2] for o in r["out"])
 
 
 def test_what_a_worker_that_died_left_undone_is_computed_here():
-    assert map_forked(_dies_in_a_worker, [(1,), (2,), (3,)]) == [(1, 1), (2, 4), (3, 9)]
+    r = _fresh([[1, 0], [2, 0], [3, 0]], "die")
+    assert [o[:2] for o in r["out"]] == [[1, 1], [2, 4], [3, 9]]
+    assert r["out"][1][2] is False  # item 2 killed its worker: computed here

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -263,22 +265,25 @@ def test_a_run_on_a_station_with_a_noise_result_reports_with_that_model(noise_re
     assert m.results["y"].sigma_source == "model"
 
 
-FORKS: list[int] = []
-os.register_at_fork(before=lambda: FORKS.append(os.getpid()))
+
+# a fresh process (the suite's may hold threads, which rule the fork out): the forks while the report's
+# analysis runs, then result.json's noise
+REPORT = r"""
+import json, os, sys
+forks = []
+os.register_at_fork(before=lambda: forks.append(1))
+from tiltlab.reports.render.write import write_all
+write_all(sys.argv[1], plots=False)
+print(json.dumps({"forks": len(forks), "noise": json.load(open(os.path.join(sys.argv[1], "result.json")))["noise"]}))
+"""
 
 
-def test_the_axes_of_a_noise_hold_are_fitted_in_processes_of_their_own_with_the_same_numbers(noise_result,
-                                                                                              monkeypatch):
+def test_the_axes_of_a_noise_hold_are_fitted_in_processes_of_their_own_with_the_same_numbers(noise_result):
     """Each axis's fit, draws and intervals cost seconds whatever the hold's length: the three run side by
     side (engine/base/forked.py), and give the numbers they give one after another."""
-    from tiltlab.reports.render.write import write_all
-
-    forked = json.loads((noise_result / "result.json").read_text(encoding="utf-8"))["noise"]
-    before = len(FORKS)
-    write_all(noise_result, plots=False)
-    assert len(FORKS) - before == 3  # one per axis (the figures are off)
-    monkeypatch.setenv("TILTLAB_REPORT_PARALLEL", "0")
-    before = len(FORKS)
-    write_all(noise_result, plots=False)
-    assert len(FORKS) == before
-    assert json.loads((noise_result / "result.json").read_text(encoding="utf-8"))["noise"] == forked
+    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_REPORT_PARALLEL"}
+    runs = [json.loads(subprocess.run([sys.executable, "-c", REPORT, str(noise_result)], capture_output=True,
+                                      text=True, check=True, timeout=300, env=e).stdout)
+            for e in (env, {**env, "TILTLAB_REPORT_PARALLEL": "0"})]
+    assert [r["forks"] for r in runs] == [3, 0]  # one per axis (the figures are off), then none
+    assert runs[0]["noise"] == runs[1]["noise"]
