@@ -1,7 +1,8 @@
 """A step's statement as the terminal prints it: `$name` followed by the parameter's value
 (`step inner by $step (60 arcsec)`) and angles written in radians also in degrees
-(`move middle to 1.587840463127 rad (90.976557°)`), so the operator reads what the table does
-without the procedure file beside them."""
+(`move middle to 1.587840463127 rad (90.976557°)`), a parameter given by its target by what it
+solves for (`move middle to $xy_5ug (5 µg on y)`), so the operator reads what the table does without
+the procedure file beside them."""
 
 from __future__ import annotations
 
@@ -19,7 +20,11 @@ def step_text(text: str, proc) -> str:
 
     def param(m):
         p = params.get(m.group(1))
-        return m.group(0) if p is None else f"{m.group(0)} ({p.value})"
+        if p is None:
+            return m.group(0)
+        target = getattr(p.value, "target_g", None)  # a pose target (ir.PoseTarget): what it solves for
+        value = p.value if target is None else f"{target * 1e6:.4g} µg on {p.value.axis}"
+        return f"{m.group(0)} ({value})"
 
     def rad(m):
         return f"{m.group(0)} ({math.degrees(float(m.group(1))):.6f}°)"
