@@ -123,6 +123,27 @@ def start_cli(args: list[str], cwd: Path) -> subprocess.Popen:
     return subprocess.Popen(TILTLAB + args, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
 
 
+def serve_run(proc_path: Path, cwd: Path, pace: float, timeout: float = 60.0) -> tuple[subprocess.Popen, str, str]:
+    """`tiltlab run FILE --serve 0 --pace PACE` started in `cwd` (figures off, no history database):
+    (the process, the live page's view-only URL, its control URL), once both are printed."""
+    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_DB"}
+    env.update(PYTHONUNBUFFERED="1", TILTLAB_REPORT_PLOTS="0")
+    p = subprocess.Popen(TILTLAB + ["run", str(proc_path), "--serve", "0", "--pace", f"{pace:g}", "--out", "runs"],
+                         cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    view = control = None
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end and control is None:
+        line = p.stdout.readline()
+        if not line:
+            break
+        if line.startswith("live page: "):
+            view = line.split()[2]
+        if line.startswith("control: "):
+            control = line.split()[1]
+    assert view and control, p.stderr.read() if p.poll() is not None else "no URLs printed"
+    return p, view, control
+
+
 def run_cli(args: list[str], cwd: Path, timeout: float = 60) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.run(TILTLAB + args, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)

@@ -164,33 +164,24 @@ def _make_clock(station, realtime: bool):
 
 def _make_drivers(station, clock, seed: int, force_sim: bool = False):
     """(table, the station's IMU, {unit name: IMU} of an `imus:` station's other units, else {})."""
-    if station.multi_unit:
-        if force_sim:
-            # start-up: the simulator only where one is used
-            from tiltlab.drivers.sim.imu import SimImu
-            from tiltlab.drivers.sim.table import SimTurntable  # start-up: as SimImu
-
-            table = SimTurntable(station, clock, seed=seed)
-            imus = {v.unit_name: apply_calibration(v, SimImu(v, table, clock, seed=seed, unit_stream=k))
-                    for k, v in enumerate(station.units)}
-        else:
-            table = make_table(station, clock, seed)
-            imus = make_unit_imus(station, table, clock, seed)
-        first = station.units[0].unit_name
-        return table, imus.pop(first), imus
-    return (*_make_drivers_one(station, clock, seed, force_sim), {})
-
-
-def _make_drivers_one(station, clock, seed: int, force_sim: bool = False):
     if force_sim:
         # start-up: the simulator only where one is used
         from tiltlab.drivers.sim.imu import SimImu
         from tiltlab.drivers.sim.table import SimTurntable  # start-up: as SimImu
 
         table = SimTurntable(station, clock, seed=seed)
-        return table, apply_calibration(station, SimImu(station, table, clock, seed=seed))
-    with gcpause.loading():  # the drivers' modules load here (the simulator's, numpy.random)
-        return make_drivers(station, clock, seed=seed)
+        if not station.multi_unit:
+            return table, apply_calibration(station, SimImu(station, table, clock, seed=seed)), {}
+        imus = {v.unit_name: apply_calibration(v, SimImu(v, table, clock, seed=seed, unit_stream=k))
+                for k, v in enumerate(station.units)}
+    else:
+        with gcpause.loading():  # the drivers' modules load here (the simulator's, numpy.random)
+            if not station.multi_unit:
+                return (*make_drivers(station, clock, seed=seed), {})
+            table = make_table(station, clock, seed)
+            imus = make_unit_imus(station, table, clock, seed)
+    first = station.units[0].unit_name
+    return table, imus.pop(first), imus
 
 
 def _driver_info(obj) -> dict:

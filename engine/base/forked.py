@@ -47,11 +47,18 @@ def die_with_parent(parent: int) -> bool:
     return os.getppid() == parent
 
 
-def _start(parent: int) -> None:
+def become_worker(parent: int) -> None:
+    """A forked worker's first act (a pool's initializer calls it): die with `parent`, and exit now if
+    it is gone already; ignore the command's signals (the parent's handlers speak for the command: a
+    Ctrl-C aborts a run, whose report is still finished there)."""
     if not die_with_parent(parent):
         os._exit(0)
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
         signal.signal(sig, signal.SIG_IGN)
+
+
+def _start(parent: int) -> None:
+    become_worker(parent)
     gc.freeze()
 
 

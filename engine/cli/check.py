@@ -91,7 +91,7 @@ def render_text(result) -> str:
     if result.units:  # several units on the table (`imus:`): each unit's increments under its name
         for name, unit in result.units.items():
             lines += ["", f"unit {name} ({unit.unit_serial})"]
-            lines += [f"  {line}" if line else line for line in _measurement_lines(unit.measurements)]
+            lines += _indented(_measurement_lines(unit.measurements))
     else:
         lines += _measurement_lines(result.measurements)
     if plans:
@@ -102,7 +102,7 @@ def render_text(result) -> str:
             for k, (name, unit) in enumerate(result.units.items()):
                 at = ", at the first unit's poses (the labels are its directions)" if k else ""
                 lines += ["", f"calibrations of unit {name} ({unit.unit_serial}){at}"]
-                lines += [f"  {line}" if line else line for line in render_plans(unit.calibrations)]
+                lines += _indented(render_plans(unit.calibrations))
         else:
             lines.extend(render_plans(plans))
     lines.append("")
@@ -115,6 +115,11 @@ def render_text(result) -> str:
     if result.measurements:
         lines.append(result.in_run_sigma.text())
     return "\n".join(lines)
+
+
+def _indented(lines: list[str]) -> list[str]:
+    """A unit's block under its heading: two spaces before each line, none on an empty one."""
+    return [f"  {line}" if line else line for line in lines]
 
 
 def _measurement_lines(measurements) -> list[str]:

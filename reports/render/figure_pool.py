@@ -14,7 +14,7 @@ thread; a live display or a server thread could hold a lock forever in the child
 any job the pool does not draw (a worker that died, a job that does not pickle), is drawn here: the
 report is the same either way, only later (docs/decisions.md, "Figures"). The environment variable
 TILTLAB_REPORT_PARALLEL=0 forces that. Every worker dies with the process that forked it
-(`die_with_parent`): a SIGKILL of `tiltlab run` leaves no orphan drawing on.
+(engine/base/forked.py `die_with_parent`): a SIGKILL of `tiltlab run` leaves no orphan drawing on.
 """
 
 from __future__ import annotations
@@ -23,11 +23,10 @@ import ctypes
 import gc
 import multiprocessing.context
 import os
-import signal
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
-from tiltlab.engine.base.forked import can_fork, die_with_parent, switched_off
+from tiltlab.engine.base.forked import become_worker, can_fork, switched_off
 from tiltlab.reports.render.canvas import draw
 
 
@@ -218,13 +217,10 @@ def take() -> FigurePool | None:
 
 
 def _start_worker(parent: int) -> None:
-    """A worker's start (the pool's initializer): die with the parent, ignore the run's signals (the
-    parent's handlers speak for the run: a Ctrl-C aborts the run, whose report is still drawn here),
-    import matplotlib before any figure is asked for."""
-    if not die_with_parent(parent):
-        os._exit(0)
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1, signal.SIGUSR2):
-        signal.signal(sig, signal.SIG_IGN)
+    """A worker's start (the pool's initializer): a worker of engine/base/forked.py's kind (it dies
+    with the parent and leaves the run's signals to it), that imports matplotlib before any figure is
+    asked for."""
+    become_worker(parent)
     try:
         _keep_freed_memory(ctypes.CDLL(None, use_errno=True))
     except Exception:  # noqa: BLE001 — no libc handle: malloc as it is

@@ -16,7 +16,7 @@ import urllib.request
 
 import pytest
 from cdp import Browser, chromium_or_skip
-from runtime_helpers import TILTLAB, journal_lines, write_procedure
+from runtime_helpers import TILTLAB, journal_lines, serve_run, write_procedure
 
 from tiltlab.engine.app.console_server import (
     LivePage,
@@ -49,23 +49,7 @@ def _post(url: str, body: dict, token: str | None):
 
 
 def _start(tmp_path):
-    proc_path = write_procedure(tmp_path, STEPS, name="live", params=PARAMS)
-    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_DB"}
-    env.update(PYTHONUNBUFFERED="1", TILTLAB_REPORT_PLOTS="0")
-    p = subprocess.Popen(TILTLAB + ["run", str(proc_path), "--serve", "0", "--pace", "5", "--out", "runs"],
-                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    view = control = None
-    t_end = time.monotonic() + 60
-    while time.monotonic() < t_end and control is None:
-        line = p.stdout.readline()
-        if not line:
-            break
-        if line.startswith("live page: "):
-            view = line.split()[2]
-        if line.startswith("control: "):
-            control = line.split()[1]
-    assert view and control, p.stderr.read() if p.poll() is not None else "no URLs printed"
-    return p, view, control
+    return serve_run(write_procedure(tmp_path, STEPS, name="live", params=PARAMS), tmp_path, pace=5)
 
 
 @pytest.mark.slow  # seconds of real time or many examples: .ci/run runs it after the suite
@@ -353,17 +337,7 @@ def test_during_a_measure_the_page_says_which_window_and_plots_micro_g_from_its_
     few µg was invisible); and the view-only page's disabled Abort is not red."""
     exe = chromium_or_skip()
     proc_path = write_procedure(tmp_path, MEASURE_STEPS, name="live", params=PARAMS)
-    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_DB"}
-    env.update(PYTHONUNBUFFERED="1", TILTLAB_REPORT_PLOTS="0")
-    p = subprocess.Popen(TILTLAB + ["run", str(proc_path), "--serve", "0", "--pace", "4", "--out", "runs"],
-                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    view = None
-    t_end = time.monotonic() + 60
-    while time.monotonic() < t_end and view is None:
-        line = p.stdout.readline()
-        if line.startswith("live page: "):
-            view = line.split()[2]
-    assert view, p.stderr.read() if p.poll() is not None else "no URL printed"
+    p, view, _control = serve_run(proc_path, tmp_path, pace=4)
     phases = set()
 
     async def drive():

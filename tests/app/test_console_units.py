@@ -52,30 +52,14 @@ def test_a_single_unit_page_has_no_unit_columns(tmp_path):
 @pytest.mark.slow  # seconds of real time and a browser: .ci/run runs it after the suite
 def test_the_page_in_a_browser_shows_a_column_per_unit(tmp_path):
     import asyncio
-    import os
-    import subprocess
-    import time
-
     from cdp import Browser, chromium_or_skip
-    from runtime_helpers import TILTLAB
+    from runtime_helpers import serve_run
 
     exe = chromium_or_skip()
     path = procedure(tmp_path)
     text = path.read_text().replace("  - stop imu\n", "  - wait 200 s\n  - stop imu\n")  # time to look
     path.write_text(text)
-    env = {k: v for k, v in os.environ.items() if k != "TILTLAB_DB"}
-    env.update(PYTHONUNBUFFERED="1", TILTLAB_REPORT_PLOTS="0")
-    p = subprocess.Popen(TILTLAB + ["run", str(path), "--serve", "0", "--pace", "200", "--out", "runs"],
-                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    view = None
-    t_end = time.monotonic() + 60
-    while time.monotonic() < t_end and view is None:
-        line = p.stdout.readline()
-        if not line:
-            break
-        if line.startswith("live page: "):
-            view = line.split()[2]
-    assert view, p.stderr.read() if p.poll() is not None else "no URL printed"
+    p, view, _control = serve_run(path, tmp_path, pace=200)
 
     async def look():
         async with Browser(exe, str(tmp_path / "profile"), view) as page:

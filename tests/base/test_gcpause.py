@@ -3,6 +3,7 @@ by a collection just after it (it was: the counter kept counting while the colle
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import sys
 
@@ -18,6 +19,22 @@ def unfrozen(monkeypatch):
     monkeypatch.setattr(gcpause, "_frozen", False)
     yield
     gc.unfreeze()
+
+
+@contextlib.contextmanager
+def collections_started():
+    """The generations of the collections that start inside the block, in order."""
+    started = []
+
+    def note(phase, info):
+        if phase == "start":
+            started.append(info["generation"])
+
+    gc.callbacks.append(note)
+    try:
+        yield started
+    finally:
+        gc.callbacks.remove(note)
 
 
 def test_the_collector_is_off_inside_and_on_after(unfrozen):
@@ -41,19 +58,10 @@ def test_an_already_disabled_collector_stays_disabled(unfrozen):
 
 
 def test_what_the_block_built_is_not_walked_by_a_collection_just_after_it(unfrozen):
-    started = []
-
-    def note(phase, info):
-        if phase == "start":
-            started.append(info["generation"])
-
-    gc.callbacks.append(note)
-    try:
+    with collections_started() as started:
         with gcpause.paused():
             kept = [[i] for i in range(50_000)]  # 50,000 tracked lists that outlive the block
         after = [[i] for i in range(100)]  # far fewer new objects than the youngest's threshold
-    finally:
-        gc.callbacks.remove(note)
     assert started == [], f"collections of generations {started} walked what the block built"
     assert any(o is kept[0] for o in gc.get_objects(generation=2))  # promoted, not walked
     assert gc.get_freeze_count() == 0  # and not left frozen
@@ -108,20 +116,13 @@ def test_modules_loaded_after_freeze_for_good_are_frozen_with_the_rest(unfrozen,
     # they load, and then they join what the CLI froze, so no later collection walks them
     _module(tmp_path, monkeypatch, "gcpause_loaded_a")
     gcpause.freeze_for_good()
-    started = []
-
-    def note(phase, info):
-        if phase == "start":
-            started.append(info["generation"])
-
-    gc.callbacks.append(note)
     try:
-        with gcpause.loading():
-            assert not gc.isenabled()
-            import gcpause_loaded_a  # noqa: F401 — the module loaded inside the block
-        assert gc.isenabled()
+        with collections_started() as started:
+            with gcpause.loading():
+                assert not gc.isenabled()
+                import gcpause_loaded_a  # noqa: F401 — the module loaded inside the block
+            assert gc.isenabled()
     finally:
-        gc.callbacks.remove(note)
         sys.modules.pop("gcpause_loaded_a", None)
     assert started == []
     table = gcpause_loaded_a.TABLE
