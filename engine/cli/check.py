@@ -13,10 +13,16 @@ import sys
 import click
 
 from tiltlab.engine.base import gcpause
-from tiltlab.engine.base import strict_json as jsonout
 from tiltlab.engine.cli.main import print_diagnostics
 from tiltlab.engine.lang.diagnostics import DiagnosticError
 from tiltlab.engine.model.limits import duration_text
+
+
+def _json(obj, **options) -> str:
+    # start-up: the json package only for --format json (a text check never loads it)
+    from tiltlab.engine.base import strict_json
+
+    return strict_json.dumps(obj, **options)
 
 
 @click.command(name="check")
@@ -47,7 +53,7 @@ def command(file, station_path, fmt, strict, params, floor_fraction, k_sigma, no
                            params=split(params), noise_max_age_days=noise_age_days)
     except DiagnosticError as e:
         if fmt == "json":
-            print(jsonout.dumps({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
+            print(_json({"ok": False, "diagnostics": [d.to_json() for d in e.diagnostics],
                                  "measurements": [], "duration_s": 0.0}, indent=2))
         print_diagnostics(e.diagnostics)
         if fmt == "text":
@@ -55,7 +61,7 @@ def command(file, station_path, fmt, strict, params, floor_fraction, k_sigma, no
             print(f"check FAILED: {n} error{'s' if n != 1 else ''}", file=sys.stderr)
         sys.exit(1)
     if fmt == "json":
-        print(jsonout.dumps(result.to_json(), indent=2, ensure_ascii=False))  # strict: no Infinity
+        print(_json(result.to_json(), indent=2, ensure_ascii=False))  # strict: no Infinity
         print_diagnostics(result.diagnostics)
     else:
         print(render_text(result))

@@ -21,13 +21,15 @@ NOT_FOR_CHECK = ("scipy", "allantools", "matplotlib", "aiohttp", "psycopg", "ric
                  "pygls", "lsprotocol", "tiltlab.engine.app.lsp")  # the language server's only
 
 CHILD = r"""
-import json, sys
+import sys
 from tiltlab.engine.cli.main import main
 try:
     main(sys.argv[1:], prog_name="tiltlab")
 except SystemExit as e:
     code = e.code
-print(json.dumps({"code": code, "modules": sorted(sys.modules)}), file=sys.stderr)
+modules = sorted(sys.modules)  # before this script's own json
+import json
+print(json.dumps({"code": code, "modules": modules}), file=sys.stderr)
 """
 
 
@@ -47,6 +49,7 @@ def test_check_of_the_8_step_loads_none_of_the_heavy_modules():
     assert code == 0
     assert heavy(modules) == []
     assert "tiltlab.engine.core.check.checker" in modules  # it did check
+    assert "json" not in modules  # only --format json writes it
 
 
 def test_check_with_json_output_loads_none_either():
