@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import importlib
 import os
 import signal
 import sys
@@ -83,3 +84,54 @@ def map_forked(fn, items: list[tuple]) -> list:
             except BrokenProcessPool:
                 out.append(fn(*item))
     return out
+
+
+class Prepared:
+    """A forked process that imports `modules` at once, beside whatever this process does next, and later
+    runs one `map_forked(fn, items)` there, its items spread over forked processes of its own: a
+    library's import taken off the critical path of work that needs it only at its end. Where this
+    process may not fork (`can_fork()`), none is started and `map` runs map_forked here; so it does
+    when the process died. One batch: the process ends with it (`map`, else `close`)."""
+
+    def __init__(self, modules: tuple[str, ...]):
+        self.executor = None
+        if not can_fork():
+            return
+        try:
+            self.executor = ProcessPoolExecutor(1, mp_context=get_context("fork"), initializer=_prepare,
+                                                initargs=(os.getpid(), tuple(modules)))
+            self.executor.submit(int)  # the fork context forks at the first submit: now
+        except OSError:  # no fork or no pipe here
+            self.executor = None
+
+    def map(self, fn, items: list[tuple]) -> list:
+        """map_forked(fn, items), there if the process is alive, else here; the same list either way."""
+        items = list(items)
+        executor, self.executor = self.executor, None
+        if executor is not None:
+            # leaving the block waits for the process and the executor's thread: both gone before
+            # anything else here forks (can_fork)
+            with executor:
+                try:
+                    return executor.submit(map_forked, fn, items).result()
+                except BrokenProcessPool:
+                    pass
+        return map_forked(fn, items)
+
+    def close(self) -> None:
+        """End the process without a batch (idempotent; `map` ends it too)."""
+        executor, self.executor = self.executor, None
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _prepare(parent: int, modules: tuple[str, ...]) -> None:
+    become_worker(parent)
+    gc.disable()  # what the imports build is no garbage
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except Exception:  # noqa: BLE001 — a broken install: the work's own import says so, where it runs
+            pass
+    gc.freeze()  # out of the collector's sight, in this process and in those it forks for the items
+    gc.enable()

@@ -40,7 +40,7 @@ from dataclasses import field
 
 import numpy as np
 
-from tiltlab.engine.base.forked import map_forked
+from tiltlab.engine.base.forked import Prepared
 from tiltlab.engine.base.frozen import record
 from tiltlab.engine.model.noise import FLICKER_ADEV, NoiseModel, avar_basis
 from tiltlab.engine.model.noise import adev as model_adev
@@ -447,15 +447,20 @@ def analyse_windows(samples, windows: list[dict], rate: float | None, columns=No
     n = sl.stop - sl.start
     if n < MIN_SAMPLES:
         return {}
-    # the three axes in one reading of the hold, in blocks: memory of a few blocks, not of the hold
-    adevs = oadev_octave(samples.accel if columns is None else columns, sl.start, sl.stop, rate)
-    import allantools  # noqa: F401 — start-up: once, here, before the axes' processes fork (as analyse_adev)
-
     # each axis's fit, draws and intervals are a fixed cost of seconds whatever the hold's length, and
-    # independent: one forked process each (engine/base/forked.py), the same numbers as one after another
-    jobs = [(axis, *_kept(taus, dev), n, rate, float(w["t0"]), float(w["t1"]))
-            for axis, (taus, dev, _n) in zip(AXES, adevs)]
-    return {job[0]: r for job, r in zip(jobs, map_forked(analyse_adev, jobs)) if r is not None}
+    # independent: one forked process each, the same numbers as one after another; they are forked by a
+    # process that imports allantools (and the parts of SciPy behind it) while this one reads the hold,
+    # so that the import is not spent after the reading (engine/base/forked.py)
+    fitting = Prepared(("allantools",))
+    try:
+        # the three axes in one reading of the hold, in blocks: memory of a few blocks, not of the hold
+        adevs = oadev_octave(samples.accel if columns is None else columns, sl.start, sl.stop, rate)
+        jobs = [(axis, *_kept(taus, dev), n, rate, float(w["t0"]), float(w["t1"]))
+                for axis, (taus, dev, _n) in zip(AXES, adevs)]
+        fits = fitting.map(analyse_adev, jobs)
+    finally:
+        fitting.close()
+    return {job[0]: r for job, r in zip(jobs, fits) if r is not None}
 
 
 def statement(a: AxisNoise) -> str:

@@ -266,24 +266,30 @@ def test_a_run_on_a_station_with_a_noise_result_reports_with_that_model(noise_re
 
 
 
-# a fresh process (the suite's may hold threads, which rule the fork out): the forks while the report's
-# analysis runs, then result.json's noise
+# a fresh process (the suite's may hold threads, which rule the fork out): each fork made while the
+# report's analysis runs, as the pid that made it (in a file: the processes it forks make theirs too),
+# then whether this process imported allantools, and result.json's noise
 REPORT = r"""
 import json, os, sys
-forks = []
-os.register_at_fork(before=lambda: forks.append(1))
+log = sys.argv[2]
+os.register_at_fork(before=lambda: open(log, "a").write(f"{os.getpid()}\n"))
 from tiltlab.reports.render.write import write_all
 write_all(sys.argv[1], plots=False)
-print(json.dumps({"forks": len(forks), "noise": json.load(open(os.path.join(sys.argv[1], "result.json")))["noise"]}))
+forks = open(log).read().split() if os.path.exists(log) else []
+print(json.dumps({"by_this": forks.count(str(os.getpid())), "by_others": sorted(forks.count(p) for p in set(forks)
+                  if p != str(os.getpid())), "allantools_here": "allantools" in sys.modules,
+                  "noise": json.load(open(os.path.join(sys.argv[1], "result.json")))["noise"]}))
 """
 
 
-def test_the_axes_of_a_noise_hold_are_fitted_in_processes_of_their_own_with_the_same_numbers(noise_result):
+def test_the_axes_of_a_noise_hold_are_fitted_in_processes_of_their_own_with_the_same_numbers(noise_result, tmp_path):
     """Each axis's fit, draws and intervals cost seconds whatever the hold's length: the three run side by
-    side (engine/base/forked.py), and give the numbers they give one after another."""
+    side (engine/base/forked.py), forked by a process that imported allantools while this one read the
+    hold (this one never imports it), and give the numbers they give one after another."""
     env = {k: v for k, v in os.environ.items() if k != "TILTLAB_REPORT_PARALLEL"}
-    runs = [json.loads(subprocess.run([sys.executable, "-c", REPORT, str(noise_result)], capture_output=True,
-                                      text=True, check=True, timeout=300, env=e).stdout)
-            for e in (env, {**env, "TILTLAB_REPORT_PARALLEL": "0"})]
-    assert [r["forks"] for r in runs] == [3, 0]  # one per axis (the figures are off), then none
+    runs = [json.loads(subprocess.run([sys.executable, "-c", REPORT, str(noise_result), str(tmp_path / f"forks-{i}")],
+                                      capture_output=True, text=True, check=True, timeout=300, env=e).stdout)
+            for i, e in enumerate((env, {**env, "TILTLAB_REPORT_PARALLEL": "0"}))]
+    # one fork here (the fitting process, the figures are off), three by it (one per axis); then none
+    assert [(r["by_this"], r["by_others"], r["allantools_here"]) for r in runs] == [(1, [3], False), (0, [], True)]
     assert runs[0]["noise"] == runs[1]["noise"]
