@@ -58,9 +58,20 @@ def become_worker(parent: int) -> None:
         signal.signal(sig, signal.SIG_IGN)
 
 
-def _start(parent: int) -> None:
+def _start(parent: int, modules: tuple[str, ...] = ()) -> None:
+    """A pool's initializer: a worker (`become_worker`) that imports `modules` (a Prepared process's), then
+    moves all it has out of the collector's sight, in itself and in the processes it forks."""
     become_worker(parent)
+    collecting = gc.isenabled()
+    gc.disable()  # what the imports build is no garbage
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except Exception:  # noqa: BLE001 — a broken install: the work's own import says so, where it runs
+            pass
     gc.freeze()
+    if collecting:
+        gc.enable()
 
 
 def map_forked(fn, items: list[tuple]) -> list:
@@ -98,7 +109,7 @@ class Prepared:
         if not can_fork():
             return
         try:
-            self.executor = ProcessPoolExecutor(1, mp_context=get_context("fork"), initializer=_prepare,
+            self.executor = ProcessPoolExecutor(1, mp_context=get_context("fork"), initializer=_start,
                                                 initargs=(os.getpid(), tuple(modules)))
             self.executor.submit(int)  # the fork context forks at the first submit: now
         except OSError:  # no fork or no pipe here
@@ -123,15 +134,3 @@ class Prepared:
         executor, self.executor = self.executor, None
         if executor is not None:
             executor.shutdown(wait=True, cancel_futures=True)
-
-
-def _prepare(parent: int, modules: tuple[str, ...]) -> None:
-    become_worker(parent)
-    gc.disable()  # what the imports build is no garbage
-    for name in modules:
-        try:
-            importlib.import_module(name)
-        except Exception:  # noqa: BLE001 — a broken install: the work's own import says so, where it runs
-            pass
-    gc.freeze()  # out of the collector's sight, in this process and in those it forks for the items
-    gc.enable()

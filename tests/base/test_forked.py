@@ -37,8 +37,8 @@ print(json.dumps({"can_fork": can_fork(), "out": out}))
 """
 
 
-def _fresh(items, mode: str = "plain", **env) -> dict:
-    p = subprocess.run([sys.executable, "-c", CHILD, json.dumps(items), mode], capture_output=True, text=True,
+def _fresh(items, mode: str = "plain", script: str = CHILD, **env) -> dict:
+    p = subprocess.run([sys.executable, "-c", script, json.dumps(items), mode], capture_output=True, text=True,
                        timeout=120, env={**{k: v for k, v in os.environ.items() if k != "TILTLAB_REPORT_PARALLEL"},
                                          **env})
     assert p.returncode == 0, p.stderr[-2000:]
@@ -102,11 +102,7 @@ print(json.dumps({"out": out, "here": "colorsys" in sys.modules, "left": len(mul
 
 
 def _prepared(items, mode: str = "plain", **env) -> dict:
-    p = subprocess.run([sys.executable, "-c", PREPARED, json.dumps(items), mode], capture_output=True, text=True,
-                       timeout=120, env={**{k: v for k, v in os.environ.items() if k != "TILTLAB_REPORT_PARALLEL"},
-                                         **env})
-    assert p.returncode == 0, p.stderr[-2000:]
-    return json.loads(p.stdout)
+    return _fresh(items, mode, PREPARED, **env)
 
 
 @settings(max_examples=6, deadline=None)

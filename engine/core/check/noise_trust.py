@@ -133,8 +133,9 @@ def repeats_cost_s(measurements, repeats: int = REPEATS_FOR_SIGMA, design: str |
         if m.planned.repeat != 1:
             continue
         excursion = 0.0 if m.planned.approach_deg else 2.0 * m.dead_s
-        n = max(repeats, m.repeats)
-        extra += n * (_repeat_s(m, design or m.planned.design) + excursion) - m.repeats * _repeat_s(m, m.planned.design)
+        now = _repeat_s(m, m.planned.design)
+        fixed = now if design is None else _repeat_s(m, design)
+        extra += max(repeats, m.repeats) * (fixed + excursion) - m.repeats * now
     return extra
 
 
